@@ -1,0 +1,387 @@
+//! Document → [`Tree`]: validation first, then SubTrees expanded in place, uids in
+//! depth-first pre-order from 1 (as BT.CPP numbers them), ports parsed once.
+
+use super::blackboard::Blackboard;
+use super::clock::{Clock, SystemClock};
+use super::leaf::{LeafFactory, LeafSpec};
+use super::{Category, NodeInfo, NodeRt, Param, State, Status, Tag, Tree};
+use crate::bt::diagnostics::Diagnostic;
+use crate::bt::known_leaves::KnownLeaves;
+use crate::bt::model::{Document, Node};
+use crate::bt::schema::{self, blackboard_key, LeafKind, NodeClass};
+use crate::bt::validate::{self, Report};
+use crate::bt::Span;
+
+pub struct BuildOptions<'a> {
+    pub known_leaves: Option<&'a KnownLeaves>,
+    pub clock: Box<dyn Clock>,
+}
+
+impl Default for BuildOptions<'_> {
+    fn default() -> Self {
+        BuildOptions {
+            known_leaves: None,
+            clock: Box::new(SystemClock::new()),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error("{}", .0.iter().filter(|d| d.is_error()).map(|d| d.to_string()).collect::<Vec<_>>().join("\n"))]
+    Invalid(Vec<Diagnostic>),
+    #[error("{file}: no tree to execute (name one with main_tree_to_execute)")]
+    NoMainTree { file: String },
+    #[error("{file}:{span}: {id} is not supported by this engine yet")]
+    Unsupported {
+        file: String,
+        span: Span,
+        id: String,
+    },
+    #[error("{file}:{span}: cannot create leaf {id}: {message}")]
+    Leaf {
+        file: String,
+        span: Span,
+        id: String,
+        message: String,
+    },
+}
+
+/// Validates `doc` and builds its main tree; leaves come from `factory`.
+/// Returns the tree and the validation report (warnings included).
+pub fn build_tree(
+    doc: &Document,
+    factory: &mut dyn LeafFactory,
+    opts: BuildOptions<'_>,
+) -> Result<(Tree, Report), BuildError> {
+    let report = validate::validate(
+        doc,
+        &validate::Options {
+            known_leaves: opts.known_leaves,
+        },
+    );
+    if report.has_errors() {
+        return Err(BuildError::Invalid(report.diagnostics));
+    }
+    let main = doc.main_tree().ok_or_else(|| BuildError::NoMainTree {
+        file: doc.file.clone(),
+    })?;
+    let root = main.root().ok_or_else(|| BuildError::NoMainTree {
+        file: doc.file.clone(),
+    })?;
+    let capacity = report.summary.expanded_nodes.max(1);
+    let mut b = Builder {
+        doc,
+        known: opts.known_leaves,
+        factory,
+        tree: Tree {
+            file: doc.file.clone(),
+            nodes: Vec::with_capacity(capacity),
+            infos: Vec::with_capacity(capacity),
+            child_ids: Vec::with_capacity(capacity),
+            completed: Vec::new(),
+            leaves: Vec::new(),
+            leaf_ports: Vec::new(),
+            keys: Vec::new(),
+            strings: Vec::new(),
+            switch_cases: Vec::new(),
+            blackboard: Blackboard::new(),
+            clock: opts.clock,
+            events: Vec::new(),
+            recording: true,
+            wakeup: false,
+            ticks: 0,
+        },
+    };
+    b.add(root, None, 0, 0, "")?;
+    b.tree.completed = vec![false; b.tree.child_ids.len()];
+    Ok((b.tree, report))
+}
+
+struct Builder<'d, 'f> {
+    doc: &'d Document,
+    known: Option<&'d KnownLeaves>,
+    factory: &'f mut dyn LeafFactory,
+    tree: Tree,
+}
+
+impl Builder<'_, '_> {
+    /// Adds `node` (and everything below it); returns its index.
+    fn add(
+        &mut self,
+        node: &Node,
+        parent: Option<u32>,
+        depth: u32,
+        scope: u32,
+        prefix: &str,
+    ) -> Result<u32, BuildError> {
+        let i = self.tree.nodes.len() as u32;
+        let uid = i + 1;
+        let name = node.attr_value("name").map(str::to_string);
+        let path = match &name {
+            Some(n) => format!("{prefix}{n}"),
+            None => format!("{prefix}{}::{uid}", node.id),
+        };
+        let class = schema::classify(self.doc, node, self.known);
+        let ports: Vec<(String, String)> = node
+            .attrs
+            .iter()
+            .filter(|a| a.key != "name" && a.key != "_description")
+            .map(|a| (a.key.clone(), a.value.clone()))
+            .collect();
+        let (tag, category, children): (Tag, Category, Vec<&Node>) = match class {
+            NodeClass::Builtin(b) => {
+                let category = match b.category {
+                    schema::Category::Control => Category::Control,
+                    schema::Category::Decorator => Category::Decorator,
+                    schema::Category::Leaf => Category::Action,
+                };
+                let tag =
+                    self.builtin_tag(node, b.name)
+                        .ok_or_else(|| BuildError::Unsupported {
+                            file: self.doc.file.clone(),
+                            span: node.span,
+                            id: node.id.clone(),
+                        })?;
+                (tag, category, node.children.iter().collect())
+            }
+            NodeClass::SubTree => {
+                let target = self.doc.tree(&node.id).and_then(|t| t.root());
+                (
+                    Tag::SubTree,
+                    Category::SubTree,
+                    target.into_iter().collect(),
+                )
+            }
+            NodeClass::Leaf { kind, .. } => {
+                let spec = LeafSpec {
+                    uid,
+                    id: node.id.clone(),
+                    name: name.clone(),
+                    kind,
+                    ports: ports.clone(),
+                    path: path.clone(),
+                    span: node.span,
+                };
+                let leaf = self.factory.create(&spec).map_err(|e| BuildError::Leaf {
+                    file: self.doc.file.clone(),
+                    span: node.span,
+                    id: node.id.clone(),
+                    message: e.0,
+                })?;
+                let slot = self.tree.leaves.len() as u32;
+                self.tree.leaves.push(leaf);
+                self.tree.leaf_ports.push(ports.clone());
+                let condition = kind == LeafKind::Condition;
+                let category = if condition {
+                    Category::Condition
+                } else {
+                    Category::Action
+                };
+                (Tag::Leaf { slot, condition }, category, Vec::new())
+            }
+        };
+        let first = self.tree.child_ids.len() as u32;
+        let len = children.len() as u32;
+        self.tree
+            .child_ids
+            .extend(std::iter::repeat_n(0, children.len()));
+        self.tree.nodes.push(NodeRt {
+            status: Status::Idle,
+            tag,
+            st: State {
+                running_child: -1,
+                ..State::default()
+            },
+            first,
+            len,
+            scope,
+        });
+        self.tree.infos.push(NodeInfo {
+            uid,
+            id: node.id.clone(),
+            tag: (node.tag() != node.id).then(|| node.tag().to_string()),
+            name,
+            path: path.clone(),
+            category,
+            parent: parent.map(|p| p + 1),
+            children: Vec::with_capacity(children.len()),
+            depth,
+            span: node.span,
+            ports,
+        });
+        let (child_scope, child_prefix) = if matches!(tag, Tag::SubTree) {
+            (self.subtree_scope(node, scope), format!("{path}/"))
+        } else {
+            (scope, prefix.to_string())
+        };
+        for (k, child) in children.into_iter().enumerate() {
+            let c = self.add(child, Some(i), depth + 1, child_scope, &child_prefix)?;
+            self.tree.child_ids[first as usize + k] = c;
+            self.tree.infos[i as usize].children.push(c + 1);
+        }
+        Ok(i)
+    }
+
+    /// A new blackboard scope with the SubTree element's remaps and literals.
+    fn subtree_scope(&mut self, node: &Node, parent: u32) -> u32 {
+        let autoremap = node
+            .attr_value("_autoremap")
+            .and_then(schema::parse_bool)
+            .unwrap_or(false);
+        let bb = &mut self.tree.blackboard;
+        let scope = bb.add_scope(parent as usize, autoremap);
+        for a in &node.attrs {
+            if matches!(a.key.as_str(), "name" | "_autoremap" | "_description") {
+                continue;
+            }
+            match blackboard_key(&a.value) {
+                Some("=") => bb.remap(scope, &a.key, &a.key),
+                Some(parent_key) => bb.remap(scope, &a.key, parent_key),
+                None => bb.set_local(scope, &a.key, a.value.clone()),
+            }
+        }
+        if let Some(model) = self.doc.model_entry(&node.id) {
+            for port in &model.ports {
+                if node.attr(&port.name).is_some() {
+                    continue;
+                }
+                if let Some(default) = &port.default {
+                    match blackboard_key(default) {
+                        Some("=") => bb.remap(scope, &port.name, &port.name),
+                        Some(k) => bb.remap(scope, &port.name, k),
+                        None => bb.set_local(scope, &port.name, default.clone()),
+                    }
+                }
+            }
+        }
+        scope as u32
+    }
+
+    fn key(&mut self, port: &str, value: &str) -> Option<u32> {
+        let key = blackboard_key(value)?;
+        let key = if key == "=" { port } else { key };
+        self.tree.keys.push(key.to_string());
+        Some(self.tree.keys.len() as u32 - 1)
+    }
+
+    // Literals were checked by the validator; a default stands in only for absent ports.
+    fn int(&mut self, node: &Node, port: &str, default: i32) -> Param<i32> {
+        match node.attr_value(port) {
+            None => Param::Lit(default),
+            Some(v) => match self.key(port, v) {
+                Some(k) => Param::Key(k),
+                None => Param::Lit(
+                    schema::parse_int(v)
+                        .and_then(|v| i32::try_from(v).ok())
+                        .unwrap_or(default),
+                ),
+            },
+        }
+    }
+
+    fn uint(&mut self, node: &Node, port: &str) -> Param<u32> {
+        match node.attr_value(port) {
+            None => Param::Lit(0),
+            Some(v) => match self.key(port, v) {
+                Some(k) => Param::Key(k),
+                None => Param::Lit(
+                    schema::parse_int(v)
+                        .and_then(|v| u32::try_from(v).ok())
+                        .unwrap_or(0),
+                ),
+            },
+        }
+    }
+
+    fn boolean(&mut self, node: &Node, port: &str, default: bool) -> Param<bool> {
+        match node.attr_value(port) {
+            None => Param::Lit(default),
+            Some(v) => match self.key(port, v) {
+                Some(k) => Param::Key(k),
+                None => Param::Lit(schema::parse_bool(v).unwrap_or(default)),
+            },
+        }
+    }
+
+    fn string(&mut self, node: &Node, port: &str) -> Option<Param<u32>> {
+        let v = node.attr_value(port)?;
+        Some(match self.key(port, v) {
+            Some(k) => Param::Key(k),
+            None => {
+                self.tree.strings.push(v.to_string());
+                Param::Lit(self.tree.strings.len() as u32 - 1)
+            }
+        })
+    }
+
+    fn builtin_tag(&mut self, node: &Node, name: &str) -> Option<Tag> {
+        Some(match name {
+            "Sequence" => Tag::Sequence {
+                memory: false,
+                asynch: false,
+            },
+            "SequenceWithMemory" => Tag::Sequence {
+                memory: true,
+                asynch: false,
+            },
+            "AsyncSequence" => Tag::Sequence {
+                memory: false,
+                asynch: true,
+            },
+            "Fallback" => Tag::Fallback { asynch: false },
+            "AsyncFallback" => Tag::Fallback { asynch: true },
+            "ReactiveSequence" => Tag::ReactiveSequence,
+            "ReactiveFallback" => Tag::ReactiveFallback,
+            "Parallel" => Tag::Parallel {
+                success: self.int(node, "success_count", -1),
+                failure: self.int(node, "failure_count", 1),
+            },
+            "ParallelAll" => Tag::ParallelAll {
+                max_failures: self.int(node, "max_failures", 1),
+            },
+            "IfThenElse" => Tag::IfThenElse,
+            "WhileDoElse" => Tag::WhileDoElse,
+            "Inverter" => Tag::Inverter,
+            "ForceSuccess" => Tag::ForceSuccess,
+            "ForceFailure" => Tag::ForceFailure,
+            "Repeat" => Tag::Repeat {
+                cycles: self.int(node, "num_cycles", 0),
+            },
+            "RetryUntilSuccessful" => Tag::Retry {
+                attempts: self.int(node, "num_attempts", 0),
+            },
+            "KeepRunningUntilFailure" => Tag::KeepRunningUntilFailure,
+            "RunOnce" => Tag::RunOnce {
+                then_skip: self.boolean(node, "then_skip", true),
+            },
+            "Delay" => Tag::Delay {
+                msec: self.uint(node, "delay_msec"),
+            },
+            "Timeout" => Tag::Timeout {
+                msec: self.uint(node, "msec"),
+            },
+            "AlwaysSuccess" => Tag::AlwaysSuccess,
+            "AlwaysFailure" => Tag::AlwaysFailure,
+            "Sleep" => Tag::Sleep {
+                msec: self.uint(node, "msec"),
+            },
+            switch if switch.starts_with("Switch") => {
+                let cases: u8 = switch[6..].parse().unwrap_or(2);
+                let variable = self.string(node, "variable");
+                let case_base = self.tree.switch_cases.len() as u32;
+                for k in 1..=cases {
+                    let c = self.string(node, &format!("case_{k}"));
+                    self.tree.switch_cases.push(c);
+                }
+                Tag::Switch {
+                    cases,
+                    variable,
+                    case_base,
+                }
+            }
+            // The validator refuses unsupported built-ins before we get here.
+            _ => return None,
+        })
+    }
+}

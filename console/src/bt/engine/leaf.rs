@@ -1,0 +1,93 @@
+//! The leaf contract: the execution layer (policies, checkers) and the dry run
+//! implement [`Leaf`]; the engine calls it with BT.CPP StatefulActionNode timing.
+
+use super::blackboard::Blackboard;
+use super::Status;
+use crate::bt::schema::{blackboard_key, LeafKind};
+use crate::bt::Span;
+use std::time::Duration;
+
+/// What a leaf is told about its node when it is created.
+#[derive(Debug, Clone)]
+pub struct LeafSpec {
+    pub uid: u32,
+    pub id: String,
+    /// The `name` attribute, if any.
+    pub name: Option<String>,
+    pub kind: LeafKind,
+    /// Port attributes as written (`{key}` references unresolved).
+    pub ports: Vec<(String, String)>,
+    pub path: String,
+    pub span: Span,
+}
+
+impl LeafSpec {
+    /// The `name` attribute, else the ID.
+    pub fn display_name(&self) -> &str {
+        self.name.as_deref().unwrap_or(&self.id)
+    }
+}
+
+/// What a leaf may use while it runs.
+pub struct LeafCtx<'a> {
+    pub uid: u32,
+    pub now: Duration,
+    pub(super) ports: &'a [(String, String)],
+    pub(super) blackboard: &'a mut Blackboard,
+    pub(super) scope: usize,
+}
+
+impl LeafCtx<'_> {
+    /// An input port: a literal, or the blackboard entry a `{key}` names.
+    pub fn input(&self, port: &str) -> Option<String> {
+        let (_, raw) = self.ports.iter().find(|(k, _)| k == port)?;
+        match blackboard_key(raw) {
+            Some("=") => self.blackboard.get(self.scope, port).map(str::to_string),
+            Some(key) => self.blackboard.get(self.scope, key).map(str::to_string),
+            None => Some(raw.clone()),
+        }
+    }
+
+    /// Writes an output port; a port that is not a `{key}` reference is ignored
+    /// (BT.CPP refuses literals on output ports at load time).
+    pub fn set_output(&mut self, port: &str, value: impl Into<String>) -> bool {
+        let Some((_, raw)) = self.ports.iter().find(|(k, _)| k == port) else {
+            return false;
+        };
+        let key = match blackboard_key(raw) {
+            Some("=") => port.to_string(),
+            Some(key) => key.to_string(),
+            None => return false,
+        };
+        self.blackboard.set(self.scope, &key, value);
+        true
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct LeafError(pub String);
+
+/// One leaf instance. `start` is called when the node is IDLE, `tick` while it is
+/// RUNNING, `halt` only when a RUNNING node is interrupted. Conditions get `start`
+/// on every tick they receive (they are re-evaluated, never resumed), unless they
+/// returned RUNNING.
+pub trait Leaf: Send {
+    fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError>;
+    fn tick(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError>;
+    fn halt(&mut self, ctx: &mut LeafCtx<'_>);
+}
+
+/// Creates the leaf of every leaf node when a tree is built.
+pub trait LeafFactory {
+    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError>;
+}
+
+impl<F> LeafFactory for F
+where
+    F: FnMut(&LeafSpec) -> Result<Box<dyn Leaf>, LeafError>,
+{
+    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError> {
+        self(spec)
+    }
+}

@@ -1,0 +1,521 @@
+//! The tick engine: BehaviorTree.CPP 4.10 semantics on a flat arena of nodes.
+//!
+//! Nodes live in one `Vec` in depth-first pre-order (index = uid − 1), children as
+//! index ranges into one shared list, per-node state in plain fields; a tick is a
+//! recursive walk with no allocation. Every status change, leaf call, halt and
+//! retry/repeat counter change is pushed to an event buffer the caller drains.
+
+pub mod blackboard;
+mod build;
+pub mod clock;
+pub mod leaf;
+mod nodes;
+
+pub use build::{build_tree, BuildError, BuildOptions};
+pub use clock::{Clock, ManualClock, SystemClock};
+pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
+pub(crate) use nodes::switch_matches;
+
+use crate::bt::Span;
+use blackboard::Blackboard;
+use serde::Serialize;
+use std::time::Duration;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize)]
+#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
+pub enum Status {
+    #[default]
+    Idle,
+    Running,
+    Success,
+    Failure,
+    Skipped,
+}
+
+impl Status {
+    pub fn is_completed(self) -> bool {
+        matches!(self, Status::Success | Status::Failure)
+    }
+
+    /// BT.CPP's isStatusActive: neither IDLE nor SKIPPED.
+    pub fn is_active(self) -> bool {
+        !matches!(self, Status::Idle | Status::Skipped)
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Idle => "IDLE",
+            Status::Running => "RUNNING",
+            Status::Success => "SUCCESS",
+            Status::Failure => "FAILURE",
+            Status::Skipped => "SKIPPED",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CounterKind {
+    /// RetryUntilSuccessful: failed attempts so far.
+    Retry,
+    /// Repeat: completed cycles so far.
+    Repeat,
+}
+
+/// Retry attempt / repeat cycle progress of one node; `total` −1 means forever.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Counter {
+    pub kind: CounterKind,
+    pub done: i32,
+    pub total: i32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Event {
+    /// A stored status changed (BT.CPP's state-change callback).
+    Transition { uid: u32, from: Status, to: Status },
+    /// A leaf was called: `started` for start(), else tick(); what it returned.
+    LeafTick {
+        uid: u32,
+        started: bool,
+        returns: Status,
+    },
+    /// A RUNNING node was halted.
+    Halted { uid: u32 },
+    /// A retry or repeat counter changed.
+    Counter { uid: u32, counter: Counter },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Category {
+    Control,
+    Decorator,
+    Action,
+    Condition,
+    SubTree,
+}
+
+/// Static facts about one node, for views and events.
+#[derive(Debug, Clone, Serialize)]
+pub struct NodeInfo {
+    pub uid: u32,
+    /// Registration ID (`Sequence`, `PutOneStrawberryInBlender`, the tree ID of a SubTree).
+    pub id: String,
+    /// The tag as written when it differs from the ID (`Selector`).
+    pub tag: Option<String>,
+    pub name: Option<String>,
+    /// BT.CPP's full path: `Sequence::1`, `Go::3/Move::4`.
+    pub path: String,
+    pub category: Category,
+    pub parent: Option<u32>,
+    pub children: Vec<u32>,
+    pub depth: u32,
+    pub span: Span,
+    /// Port attributes as written.
+    pub ports: Vec<(String, String)>,
+}
+
+impl NodeInfo {
+    pub fn display_name(&self) -> &str {
+        self.name.as_deref().unwrap_or(&self.id)
+    }
+
+    pub fn port(&self, key: &str) -> Option<&str> {
+        self.ports
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// An error raised while ticking (BT.CPP throws these from tick()).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}:{span}: node '{path}' [{id}]: {message}")]
+pub struct TickError {
+    pub file: String,
+    pub span: Span,
+    pub uid: u32,
+    pub path: String,
+    pub id: String,
+    pub message: String,
+}
+
+/// A port value: a literal parsed at build time, or a blackboard key read per tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Param<T> {
+    Lit(T),
+    /// Index into `Tree::keys`.
+    Key(u32),
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Tag {
+    Sequence {
+        memory: bool,
+        asynch: bool,
+    },
+    ReactiveSequence,
+    Fallback {
+        asynch: bool,
+    },
+    ReactiveFallback,
+    Parallel {
+        success: Param<i32>,
+        failure: Param<i32>,
+    },
+    ParallelAll {
+        max_failures: Param<i32>,
+    },
+    IfThenElse,
+    WhileDoElse,
+    /// `variable` and the cases are string params: `Lit` indexes `Tree::strings`.
+    Switch {
+        cases: u8,
+        variable: Option<Param<u32>>,
+        case_base: u32,
+    },
+    Inverter,
+    ForceSuccess,
+    ForceFailure,
+    Repeat {
+        cycles: Param<i32>,
+    },
+    Retry {
+        attempts: Param<i32>,
+    },
+    KeepRunningUntilFailure,
+    RunOnce {
+        then_skip: Param<bool>,
+    },
+    Delay {
+        msec: Param<u32>,
+    },
+    Timeout {
+        msec: Param<u32>,
+    },
+    SubTree,
+    AlwaysSuccess,
+    AlwaysFailure,
+    Sleep {
+        msec: Param<u32>,
+    },
+    Leaf {
+        slot: u32,
+        condition: bool,
+    },
+}
+
+/// Mutable per-node state; each kind uses the fields it needs.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct State {
+    pub idx: u32,
+    pub skipped: u32,
+    pub count: i32,
+    pub running_child: i32,
+    pub succ: u32,
+    pub fail: u32,
+    pub started: bool,
+    pub done: bool,
+    pub flag: bool,
+    pub returned: Status,
+    pub t0: Duration,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NodeRt {
+    pub status: Status,
+    pub tag: Tag,
+    pub st: State,
+    pub first: u32,
+    pub len: u32,
+    pub scope: u32,
+}
+
+/// A built tree, ready to tick.
+pub struct Tree {
+    pub(crate) file: String,
+    pub(crate) nodes: Vec<NodeRt>,
+    pub(crate) infos: Vec<NodeInfo>,
+    pub(crate) child_ids: Vec<u32>,
+    /// Parallel / ParallelAll completion flags, indexed like `child_ids`.
+    pub(crate) completed: Vec<bool>,
+    pub(crate) leaves: Vec<Box<dyn Leaf>>,
+    pub(crate) leaf_ports: Vec<Vec<(String, String)>>,
+    pub(crate) keys: Vec<String>,
+    pub(crate) strings: Vec<String>,
+    pub(crate) switch_cases: Vec<Option<Param<u32>>>,
+    pub(crate) blackboard: Blackboard,
+    pub(crate) clock: Box<dyn Clock>,
+    pub(crate) events: Vec<Event>,
+    pub(crate) recording: bool,
+    pub(crate) wakeup: bool,
+    pub(crate) ticks: u64,
+}
+
+impl Tree {
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// Static facts of every node, index = uid − 1.
+    pub fn infos(&self) -> &[NodeInfo] {
+        &self.infos
+    }
+
+    pub fn info(&self, uid: u32) -> Option<&NodeInfo> {
+        self.infos.get((uid as usize).wrapping_sub(1))
+    }
+
+    pub fn status(&self, uid: u32) -> Option<Status> {
+        self.nodes
+            .get((uid as usize).wrapping_sub(1))
+            .map(|n| n.status)
+    }
+
+    /// Retry attempt / repeat cycle of a RetryUntilSuccessful or Repeat node.
+    pub fn counter(&self, uid: u32) -> Option<Counter> {
+        let i = (uid as usize).checked_sub(1)?;
+        let n = self.nodes.get(i)?;
+        let (kind, p) = match n.tag {
+            Tag::Retry { attempts } => (CounterKind::Retry, attempts),
+            Tag::Repeat { cycles } => (CounterKind::Repeat, cycles),
+            _ => return None,
+        };
+        let total = self.int_param(i, p, "").unwrap_or(0);
+        Some(Counter {
+            kind,
+            done: n.st.count,
+            total,
+        })
+    }
+
+    pub fn blackboard(&self) -> &Blackboard {
+        &self.blackboard
+    }
+
+    pub fn blackboard_mut(&mut self) -> &mut Blackboard {
+        &mut self.blackboard
+    }
+
+    /// Turn event recording off (benchmarks of the bare engine) or on (the default).
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on;
+    }
+
+    /// Events since the last drain, in the order they happened.
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
+        self.events.drain(..)
+    }
+
+    /// Root ticks so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Whether a node asked to be ticked again at once (BT.CPP's wake-up signal).
+    pub fn wakeup_requested(&self) -> bool {
+        self.wakeup
+    }
+
+    /// BT.CPP `tickExactlyOnce()`: one root tick; a completed root is reset to IDLE.
+    pub fn tick_exactly_once(&mut self) -> Result<Status, TickError> {
+        self.ticks += 1;
+        self.wakeup = false;
+        let s = self.exec(0)?;
+        if s.is_completed() {
+            self.reset_status(0);
+        }
+        Ok(s)
+    }
+
+    /// BT.CPP `tickOnce()`: one tick, repeated at once while the tree is RUNNING
+    /// and some node emitted the wake-up signal.
+    pub fn tick_once(&mut self) -> Result<Status, TickError> {
+        self.ticks += 1;
+        self.wakeup = false;
+        let mut s = self.exec(0)?;
+        while s == Status::Running && self.wakeup {
+            self.wakeup = false;
+            s = self.exec(0)?;
+        }
+        if s.is_completed() {
+            self.reset_status(0);
+        }
+        Ok(s)
+    }
+
+    /// BT.CPP `haltTree()`: halt the root, then every node, then reset the root.
+    /// Only RUNNING leaves see halt().
+    pub fn halt_tree(&mut self) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        self.halt_node(0);
+        for i in 0..self.nodes.len() {
+            self.halt_node(i);
+        }
+        self.reset_status(0);
+    }
+
+    // ---- status bookkeeping shared by every node kind ----
+
+    pub(crate) fn set_status(&mut self, i: usize, s: Status) {
+        let n = &mut self.nodes[i];
+        if n.status != s {
+            if self.recording {
+                self.events.push(Event::Transition {
+                    uid: i as u32 + 1,
+                    from: n.status,
+                    to: s,
+                });
+            }
+            n.status = s;
+        }
+    }
+
+    pub(crate) fn reset_status(&mut self, i: usize) {
+        self.set_status(i, Status::Idle);
+    }
+
+    #[inline]
+    pub(crate) fn child(&self, i: usize, k: u32) -> usize {
+        let n = &self.nodes[i];
+        self.child_ids[(n.first + k) as usize] as usize
+    }
+
+    /// BT.CPP haltChild/resetChild: halt it if RUNNING, then reset it to IDLE.
+    pub(crate) fn reset_child_at(&mut self, i: usize, k: u32) {
+        let c = self.child(i, k);
+        if self.nodes[c].status == Status::Running {
+            self.halt_node(c);
+        }
+        self.reset_status(c);
+    }
+
+    pub(crate) fn reset_children(&mut self, i: usize) {
+        for k in 0..self.nodes[i].len {
+            self.reset_child_at(i, k);
+        }
+    }
+
+    pub(crate) fn err(&self, i: usize, message: impl Into<String>) -> TickError {
+        let info = &self.infos[i];
+        TickError {
+            file: self.file.clone(),
+            span: info.span,
+            uid: info.uid,
+            path: info.path.clone(),
+            id: info.id.clone(),
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn counter_event(&mut self, i: usize, kind: CounterKind, total: i32) {
+        if self.recording {
+            let counter = Counter {
+                kind,
+                done: self.nodes[i].st.count,
+                total,
+            };
+            self.events.push(Event::Counter {
+                uid: i as u32 + 1,
+                counter,
+            });
+        }
+    }
+
+    fn read_key(&self, i: usize, key: u32, port: &str) -> Result<&str, TickError> {
+        let key = &self.keys[key as usize];
+        self.blackboard
+            .get(self.nodes[i].scope as usize, key)
+            .ok_or_else(|| {
+                self.err(
+                    i,
+                    format!("Missing parameter [{port}]: blackboard entry '{key}' is not set"),
+                )
+            })
+    }
+
+    pub(crate) fn int_param(&self, i: usize, p: Param<i32>, port: &str) -> Result<i32, TickError> {
+        match p {
+            Param::Lit(v) => Ok(v),
+            Param::Key(k) => {
+                let v = self.read_key(i, k, port)?;
+                crate::bt::schema::parse_int(v.trim())
+                    .and_then(|v| i32::try_from(v).ok())
+                    .ok_or_else(|| {
+                        self.err(
+                            i,
+                            format!("port {port}: \"{v}\" can not be converted to int"),
+                        )
+                    })
+            }
+        }
+    }
+
+    pub(crate) fn uint_param(&self, i: usize, p: Param<u32>, port: &str) -> Result<u32, TickError> {
+        match p {
+            Param::Lit(v) => Ok(v),
+            Param::Key(k) => {
+                let v = self.read_key(i, k, port)?;
+                crate::bt::schema::parse_int(v.trim())
+                    .and_then(|v| u32::try_from(v).ok())
+                    .ok_or_else(|| {
+                        self.err(
+                            i,
+                            format!("port {port}: \"{v}\" can not be converted to unsigned int"),
+                        )
+                    })
+            }
+        }
+    }
+
+    pub(crate) fn bool_param(
+        &self,
+        i: usize,
+        p: Param<bool>,
+        port: &str,
+    ) -> Result<bool, TickError> {
+        match p {
+            Param::Lit(v) => Ok(v),
+            Param::Key(k) => {
+                let v = self.read_key(i, k, port)?;
+                crate::bt::schema::parse_bool(v.trim()).ok_or_else(|| {
+                    self.err(
+                        i,
+                        format!("port {port}: \"{v}\" can not be converted to bool"),
+                    )
+                })
+            }
+        }
+    }
+
+    /// A string port; `None` when it names a blackboard entry that is not set.
+    pub(crate) fn str_param(&self, i: usize, p: Param<u32>) -> Option<&str> {
+        match p {
+            Param::Lit(s) => Some(&self.strings[s as usize]),
+            Param::Key(k) => self
+                .blackboard
+                .get(self.nodes[i].scope as usize, &self.keys[k as usize]),
+        }
+    }
+
+    pub(crate) fn now(&self) -> Duration {
+        self.clock.now()
+    }
+}

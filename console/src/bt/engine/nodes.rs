@@ -1,0 +1,842 @@
+//! What each node kind does when ticked and when halted. Every rule here mirrors
+//! BehaviorTree.CPP 4.10's `src/controls/*`, `src/decorators/*` and action nodes;
+//! the comments name the behaviour where it is easy to get wrong.
+
+use super::leaf::LeafCtx;
+use super::{CounterKind, Event, Status, Tag, TickError, Tree};
+use std::time::Duration;
+
+type R = Result<Status, TickError>;
+
+impl Tree {
+    /// BT.CPP `executeTick()`: tick, then store the result unless SKIPPED (a skipped
+    /// node keeps its status, so no transition is emitted).
+    pub(crate) fn exec(&mut self, i: usize) -> R {
+        let s = self.tick_node(i)?;
+        if s == Status::Idle {
+            return Err(self.err(i, "a node must not return IDLE"));
+        }
+        if s != Status::Skipped {
+            self.set_status(i, s);
+        }
+        Ok(s)
+    }
+
+    fn tick_node(&mut self, i: usize) -> R {
+        match self.nodes[i].tag {
+            Tag::Sequence { memory, asynch } => self.sequence(i, memory, asynch),
+            Tag::Fallback { asynch } => self.fallback(i, asynch),
+            Tag::ReactiveSequence => self.reactive(i, Status::Failure, Status::Success),
+            Tag::ReactiveFallback => self.reactive(i, Status::Success, Status::Failure),
+            Tag::Parallel { success, failure } => self.parallel(i, success, failure),
+            Tag::ParallelAll { max_failures } => self.parallel_all(i, max_failures),
+            Tag::IfThenElse => self.if_then_else(i),
+            Tag::WhileDoElse => self.while_do_else(i),
+            Tag::Switch {
+                cases,
+                variable,
+                case_base,
+            } => self.switch(i, cases, variable, case_base),
+            Tag::Inverter => self.map_child(i, |s| match s {
+                Status::Success => Status::Failure,
+                Status::Failure => Status::Success,
+                other => other,
+            }),
+            Tag::ForceSuccess => {
+                self.map_child(i, |s| if s.is_completed() { Status::Success } else { s })
+            }
+            Tag::ForceFailure => {
+                self.map_child(i, |s| if s.is_completed() { Status::Failure } else { s })
+            }
+            Tag::Repeat { cycles } => {
+                let n = self.int_param(i, cycles, "num_cycles")?;
+                self.repeat(i, n)
+            }
+            Tag::Retry { attempts } => self.retry(i, attempts),
+            Tag::KeepRunningUntilFailure => {
+                self.set_status(i, Status::Running);
+                let c = self.child(i, 0);
+                match self.exec(c)? {
+                    Status::Failure => {
+                        self.reset_child_at(i, 0);
+                        Ok(Status::Failure)
+                    }
+                    Status::Success => {
+                        self.reset_child_at(i, 0);
+                        Ok(Status::Running)
+                    }
+                    _ => Ok(Status::Running),
+                }
+            }
+            Tag::RunOnce { then_skip } => {
+                let skip = self.bool_param(i, then_skip, "then_skip")?;
+                let st = self.nodes[i].st;
+                if st.done {
+                    return Ok(if skip { Status::Skipped } else { st.returned });
+                }
+                self.set_status(i, Status::Running);
+                let c = self.child(i, 0);
+                let s = self.exec(c)?;
+                if s.is_completed() {
+                    self.nodes[i].st.done = true;
+                    self.nodes[i].st.returned = s;
+                    self.reset_child_at(i, 0);
+                }
+                Ok(s)
+            }
+            Tag::Delay { msec } => self.delay(i, msec),
+            Tag::Timeout { msec } => self.timeout(i, msec),
+            Tag::SubTree => {
+                if self.nodes[i].status == Status::Idle {
+                    self.set_status(i, Status::Running);
+                }
+                let c = self.child(i, 0);
+                let s = self.exec(c)?;
+                if s.is_completed() {
+                    self.reset_child_at(i, 0);
+                }
+                Ok(s)
+            }
+            // SyncActionNodes: no RUNNING in between.
+            Tag::AlwaysSuccess => Ok(Status::Success),
+            Tag::AlwaysFailure => Ok(Status::Failure),
+            Tag::Sleep { msec } => self.sleep(i, msec),
+            Tag::Leaf { slot, condition } => self.leaf(i, slot as usize, condition),
+        }
+    }
+
+    /// Sequence, SequenceWithMemory and AsyncSequence.
+    fn sequence(&mut self, i: usize, memory: bool, asynch: bool) -> R {
+        let n = self.nodes[i].len;
+        if !self.nodes[i].status.is_active() {
+            self.nodes[i].st.skipped = 0;
+        }
+        self.set_status(i, Status::Running);
+        while self.nodes[i].st.idx < n {
+            let idx = self.nodes[i].st.idx;
+            let c = self.child(i, idx);
+            let prev = self.nodes[c].status;
+            match self.exec(c)? {
+                Status::Running => return Ok(Status::Running),
+                Status::Failure => {
+                    if memory {
+                        // The index is kept: the next tick resumes at the failed child.
+                        for k in idx..n {
+                            self.reset_child_at(i, k);
+                        }
+                    } else {
+                        self.reset_children(i);
+                        self.nodes[i].st.idx = 0;
+                    }
+                    return Ok(Status::Failure);
+                }
+                Status::Success => {
+                    self.nodes[i].st.idx += 1;
+                    // In a tree, SequenceWithMemory and AsyncSequence yield after a
+                    // child that completed within this very tick.
+                    if (memory || asynch) && prev == Status::Idle && idx + 1 < n {
+                        self.wakeup = true;
+                        return Ok(Status::Running);
+                    }
+                }
+                Status::Skipped => {
+                    self.nodes[i].st.idx += 1;
+                    self.nodes[i].st.skipped += 1;
+                }
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+            }
+        }
+        let all_skipped = self.nodes[i].st.skipped == n;
+        self.reset_children(i);
+        self.nodes[i].st.idx = 0;
+        self.nodes[i].st.skipped = 0;
+        Ok(if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Success
+        })
+    }
+
+    /// Fallback and AsyncFallback: the mirror of Sequence.
+    fn fallback(&mut self, i: usize, asynch: bool) -> R {
+        let n = self.nodes[i].len;
+        if !self.nodes[i].status.is_active() {
+            self.nodes[i].st.skipped = 0;
+        }
+        self.set_status(i, Status::Running);
+        while self.nodes[i].st.idx < n {
+            let idx = self.nodes[i].st.idx;
+            let c = self.child(i, idx);
+            let prev = self.nodes[c].status;
+            match self.exec(c)? {
+                Status::Running => return Ok(Status::Running),
+                Status::Success => {
+                    self.reset_children(i);
+                    self.nodes[i].st.idx = 0;
+                    return Ok(Status::Success);
+                }
+                Status::Failure => {
+                    self.nodes[i].st.idx += 1;
+                    if asynch && prev == Status::Idle && idx + 1 < n {
+                        self.wakeup = true;
+                        return Ok(Status::Running);
+                    }
+                }
+                Status::Skipped => {
+                    self.nodes[i].st.idx += 1;
+                    self.nodes[i].st.skipped += 1;
+                }
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+            }
+        }
+        let all_skipped = self.nodes[i].st.skipped == n;
+        self.reset_children(i);
+        self.nodes[i].st.idx = 0;
+        self.nodes[i].st.skipped = 0;
+        Ok(if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Failure
+        })
+    }
+
+    /// ReactiveSequence (stop on FAILURE) and ReactiveFallback (stop on SUCCESS):
+    /// restart from child 0 every tick; a RUNNING child halts all the others.
+    fn reactive(&mut self, i: usize, stop_on: Status, done_with: Status) -> R {
+        let n = self.nodes[i].len;
+        let mut all_skipped = true;
+        if self.nodes[i].status == Status::Idle {
+            self.nodes[i].st.running_child = -1;
+        }
+        self.set_status(i, Status::Running);
+        for k in 0..n {
+            let c = self.child(i, k);
+            let s = self.exec(c)?;
+            all_skipped &= s == Status::Skipped;
+            match s {
+                Status::Running => {
+                    for j in 0..n {
+                        if j != k {
+                            self.reset_child_at(i, j);
+                        }
+                    }
+                    if self.nodes[i].st.running_child == -1 {
+                        self.nodes[i].st.running_child = k as i32;
+                    }
+                    return Ok(Status::Running);
+                }
+                s if s == stop_on => {
+                    self.reset_children(i);
+                    return Ok(stop_on);
+                }
+                Status::Skipped => self.reset_child_at(i, k),
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+                _ => {}
+            }
+        }
+        self.reset_children(i);
+        Ok(if all_skipped {
+            Status::Skipped
+        } else {
+            done_with
+        })
+    }
+
+    fn clear_completed(&mut self, i: usize) {
+        let (first, len) = (self.nodes[i].first as usize, self.nodes[i].len as usize);
+        self.completed[first..first + len].fill(false);
+        let st = &mut self.nodes[i].st;
+        st.succ = 0;
+        st.fail = 0;
+    }
+
+    fn parallel(&mut self, i: usize, success: super::Param<i32>, failure: super::Param<i32>) -> R {
+        let raw_s = self.int_param(i, success, "success_count")?;
+        let raw_f = self.int_param(i, failure, "failure_count")?;
+        let n = self.nodes[i].len as i64;
+        let thr = |t: i32| {
+            if t < 0 {
+                (n + t as i64 + 1).max(0)
+            } else {
+                t as i64
+            }
+        };
+        let (need_s, need_f) = (thr(raw_s), thr(raw_f));
+        if n < need_s {
+            return Err(self.err(
+                i,
+                "Number of children is less than threshold. Can never succeed.",
+            ));
+        }
+        if n < need_f {
+            return Err(self.err(
+                i,
+                "Number of children is less than threshold. Can never fail.",
+            ));
+        }
+        self.set_status(i, Status::Running);
+        let first = self.nodes[i].first as usize;
+        let mut skipped = 0i64;
+        for k in 0..n as u32 {
+            if !self.completed[first + k as usize] {
+                let c = self.child(i, k);
+                match self.exec(c)? {
+                    Status::Skipped => skipped += 1,
+                    Status::Success => {
+                        self.completed[first + k as usize] = true;
+                        self.nodes[i].st.succ += 1;
+                    }
+                    Status::Failure => {
+                        self.completed[first + k as usize] = true;
+                        self.nodes[i].st.fail += 1;
+                    }
+                    Status::Running => {}
+                    Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+                }
+            }
+            // Checked after every child, so later children may not be ticked.
+            let (succ, fail) = (self.nodes[i].st.succ as i64, self.nodes[i].st.fail as i64);
+            if succ >= need_s || (raw_s < 0 && succ + skipped >= need_s) {
+                self.clear_completed(i);
+                self.reset_children(i);
+                return Ok(Status::Success);
+            }
+            if n - fail < need_s || fail == need_f {
+                self.clear_completed(i);
+                self.reset_children(i);
+                return Ok(Status::Failure);
+            }
+        }
+        Ok(if skipped == n {
+            Status::Skipped
+        } else {
+            Status::Running
+        })
+    }
+
+    fn parallel_all(&mut self, i: usize, max_failures: super::Param<i32>) -> R {
+        let raw = self.int_param(i, max_failures, "max_failures")?;
+        let n = self.nodes[i].len as i64;
+        let thr = if raw < 0 {
+            (n + raw as i64 + 1).max(0)
+        } else {
+            raw as i64
+        };
+        if n < thr {
+            return Err(self.err(
+                i,
+                "Number of children is less than threshold. Can never fail.",
+            ));
+        }
+        self.set_status(i, Status::Running);
+        let first = self.nodes[i].first as usize;
+        let mut skipped = 0i64;
+        for k in 0..n as u32 {
+            if self.completed[first + k as usize] {
+                continue;
+            }
+            let c = self.child(i, k);
+            match self.exec(c)? {
+                Status::Success => {
+                    self.completed[first + k as usize] = true;
+                    self.nodes[i].st.succ += 1;
+                }
+                Status::Failure => {
+                    self.completed[first + k as usize] = true;
+                    self.nodes[i].st.succ += 1;
+                    self.nodes[i].st.fail += 1;
+                }
+                Status::Running => {}
+                Status::Skipped => skipped += 1,
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+            }
+        }
+        if skipped == n {
+            return Ok(Status::Skipped);
+        }
+        // `succ` counts completed children here.
+        if skipped + self.nodes[i].st.succ as i64 >= n {
+            self.reset_children(i);
+            let failed = self.nodes[i].st.fail as i64 >= thr;
+            self.clear_completed(i);
+            return Ok(if failed {
+                Status::Failure
+            } else {
+                Status::Success
+            });
+        }
+        Ok(Status::Running)
+    }
+
+    fn if_then_else(&mut self, i: usize) -> R {
+        let n = self.nodes[i].len;
+        if n != 2 && n != 3 {
+            return Err(self.err(i, "IfThenElseNode must have either 2 or 3 children"));
+        }
+        self.set_status(i, Status::Running);
+        if self.nodes[i].st.idx == 0 {
+            let c = self.child(i, 0);
+            match self.exec(c)? {
+                Status::Running => return Ok(Status::Running),
+                Status::Success => self.nodes[i].st.idx = 1,
+                // With no else branch the condition keeps its FAILURE status, as in BT.CPP.
+                Status::Failure if n == 3 => self.nodes[i].st.idx = 2,
+                Status::Failure => return Ok(Status::Failure),
+                other => {
+                    return Err(self.err(
+                        i,
+                        format!(
+                            "the condition returned {other}, which IfThenElse cannot branch on"
+                        ),
+                    ))
+                }
+            }
+        }
+        let branch = self.nodes[i].st.idx;
+        let c = self.child(i, branch);
+        let s = self.exec(c)?;
+        if s == Status::Running {
+            return Ok(Status::Running);
+        }
+        self.reset_children(i);
+        self.nodes[i].st.idx = 0;
+        Ok(s)
+    }
+
+    fn while_do_else(&mut self, i: usize) -> R {
+        let n = self.nodes[i].len;
+        if n != 2 && n != 3 {
+            return Err(self.err(i, "WhileDoElseNode must have either 2 or 3 children"));
+        }
+        self.set_status(i, Status::Running);
+        let c = self.child(i, 0);
+        let s = match self.exec(c)? {
+            Status::Running => return Ok(Status::Running),
+            Status::Success => {
+                if n == 3 {
+                    self.reset_child_at(i, 2);
+                }
+                let c = self.child(i, 1);
+                self.exec(c)?
+            }
+            Status::Failure if n == 3 => {
+                self.reset_child_at(i, 1);
+                let c = self.child(i, 2);
+                self.exec(c)?
+            }
+            Status::Failure => Status::Failure,
+            other => {
+                return Err(self.err(
+                    i,
+                    format!("the condition returned {other}, which WhileDoElse cannot branch on"),
+                ))
+            }
+        };
+        if s == Status::Running {
+            return Ok(Status::Running);
+        }
+        self.reset_children(i);
+        Ok(s)
+    }
+
+    fn switch(
+        &mut self,
+        i: usize,
+        cases: u8,
+        variable: Option<super::Param<u32>>,
+        case_base: u32,
+    ) -> R {
+        let cases = cases as u32;
+        if self.nodes[i].len != cases + 1 {
+            return Err(self.err(
+                i,
+                "Wrong number of children in SwitchNode; must be (num_cases + default)",
+            ));
+        }
+        let mut matched = cases;
+        if let Some(var) = variable.and_then(|v| self.str_param(i, v)) {
+            for k in 0..cases {
+                let Some(case) = self.switch_cases[(case_base + k) as usize] else {
+                    continue;
+                };
+                if self
+                    .str_param(i, case)
+                    .is_some_and(|c| switch_matches(var, c))
+                {
+                    matched = k;
+                    break;
+                }
+            }
+        }
+        // Switch does not set itself RUNNING first; a previously running branch is halted.
+        let running = self.nodes[i].st.running_child;
+        if running != -1 && running as u32 != matched {
+            self.reset_child_at(i, running as u32);
+        }
+        let c = self.child(i, matched);
+        let s = self.exec(c)?;
+        match s {
+            Status::Skipped => self.nodes[i].st.running_child = -1,
+            Status::Running => self.nodes[i].st.running_child = matched as i32,
+            _ => {
+                self.reset_children(i);
+                self.nodes[i].st.running_child = -1;
+            }
+        }
+        Ok(s)
+    }
+
+    /// Inverter, ForceSuccess, ForceFailure: map a completed child, pass RUNNING/SKIPPED.
+    fn map_child(&mut self, i: usize, f: impl Fn(Status) -> Status) -> R {
+        self.set_status(i, Status::Running);
+        let c = self.child(i, 0);
+        let s = self.exec(c)?;
+        if s.is_completed() {
+            self.reset_child_at(i, 0);
+        }
+        Ok(f(s))
+    }
+
+    fn repeat(&mut self, i: usize, cycles: i32) -> R {
+        let mut do_loop = self.nodes[i].st.count < cycles || cycles == -1;
+        self.set_status(i, Status::Running);
+        while do_loop {
+            let c = self.child(i, 0);
+            let prev = self.nodes[c].status;
+            match self.exec(c)? {
+                Status::Success => {
+                    self.nodes[i].st.count += 1;
+                    self.counter_event(i, CounterKind::Repeat, cycles);
+                    do_loop = self.nodes[i].st.count < cycles || cycles == -1;
+                    self.reset_child_at(i, 0);
+                    // Yield after each synchronously completed cycle.
+                    if prev == Status::Idle && do_loop {
+                        self.wakeup = true;
+                        return Ok(Status::Running);
+                    }
+                }
+                Status::Failure => {
+                    self.set_count(i, 0, CounterKind::Repeat, cycles);
+                    self.reset_child_at(i, 0);
+                    return Ok(Status::Failure);
+                }
+                // RUNNING: same cycle resumes next tick, count unchanged.
+                Status::Running => return Ok(Status::Running),
+                Status::Skipped => {
+                    self.reset_child_at(i, 0);
+                    return Ok(Status::Skipped);
+                }
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+            }
+        }
+        self.set_count(i, 0, CounterKind::Repeat, cycles);
+        Ok(Status::Success)
+    }
+
+    fn retry(&mut self, i: usize, attempts: super::Param<i32>) -> R {
+        let mut max = self.int_param(i, attempts, "num_attempts")?;
+        let mut do_loop = self.nodes[i].st.count < max || max == -1;
+        self.set_status(i, Status::Running);
+        while do_loop {
+            let c = self.child(i, 0);
+            let prev = self.nodes[c].status;
+            match self.exec(c)? {
+                Status::Success => {
+                    self.set_count(i, 0, CounterKind::Retry, max);
+                    self.reset_child_at(i, 0);
+                    return Ok(Status::Success);
+                }
+                Status::Failure => {
+                    self.nodes[i].st.count += 1;
+                    // num_attempts is re-read after each failure (BT.CPP PR #905).
+                    if let Ok(m) = self.int_param(i, attempts, "num_attempts") {
+                        max = m;
+                    }
+                    self.counter_event(i, CounterKind::Retry, max);
+                    do_loop = self.nodes[i].st.count < max || max == -1;
+                    self.reset_child_at(i, 0);
+                    if prev == Status::Idle && do_loop {
+                        self.wakeup = true;
+                        return Ok(Status::Running);
+                    }
+                }
+                // RUNNING never counts as an attempt.
+                Status::Running => return Ok(Status::Running),
+                Status::Skipped => {
+                    self.reset_child_at(i, 0);
+                    return Ok(Status::Skipped);
+                }
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+            }
+        }
+        self.set_count(i, 0, CounterKind::Retry, max);
+        Ok(Status::Failure)
+    }
+
+    fn set_count(&mut self, i: usize, v: i32, kind: CounterKind, total: i32) {
+        if self.nodes[i].st.count != v {
+            self.nodes[i].st.count = v;
+            self.counter_event(i, kind, total);
+        }
+    }
+
+    fn elapsed(&self, i: usize) -> Duration {
+        self.now().saturating_sub(self.nodes[i].st.t0)
+    }
+
+    fn delay(&mut self, i: usize, msec: super::Param<u32>) -> R {
+        let ms = self.uint_param(i, msec, "delay_msec")?;
+        if !self.nodes[i].st.started {
+            let now = self.now();
+            let st = &mut self.nodes[i].st;
+            st.started = true;
+            st.flag = false; // delay complete
+            st.t0 = now;
+            self.set_status(i, Status::Running);
+        }
+        if !self.nodes[i].st.flag && self.elapsed(i) >= Duration::from_millis(ms as u64) {
+            self.nodes[i].st.flag = true;
+        }
+        if !self.nodes[i].st.flag {
+            return Ok(Status::Running);
+        }
+        let c = self.child(i, 0);
+        let s = self.exec(c)?;
+        if s.is_completed() {
+            self.nodes[i].st.started = false;
+            self.reset_child_at(i, 0);
+        }
+        Ok(s)
+    }
+
+    /// BT.CPP halts the child from a timer thread at the deadline; here the deadline
+    /// is checked when the Timeout is next ticked, which gives the same trace.
+    fn timeout(&mut self, i: usize, msec: super::Param<u32>) -> R {
+        let ms = self.uint_param(i, msec, "msec")?;
+        if !self.nodes[i].st.started {
+            let now = self.now();
+            let st = &mut self.nodes[i].st;
+            st.started = true;
+            st.flag = false; // child halted by the deadline
+            st.t0 = now;
+            self.set_status(i, Status::Running);
+        }
+        let c = self.child(i, 0);
+        if ms > 0
+            && !self.nodes[i].st.flag
+            && self.nodes[c].status == Status::Running
+            && self.elapsed(i) >= Duration::from_millis(ms as u64)
+        {
+            self.nodes[i].st.flag = true;
+            self.reset_child_at(i, 0);
+        }
+        if self.nodes[i].st.flag {
+            self.nodes[i].st.started = false;
+            return Ok(Status::Failure);
+        }
+        let s = self.exec(c)?;
+        if s.is_completed() {
+            self.nodes[i].st.started = false;
+            self.reset_child_at(i, 0);
+        }
+        Ok(s)
+    }
+
+    /// A StatefulActionNode: RUNNING until `msec` has passed.
+    fn sleep(&mut self, i: usize, msec: super::Param<u32>) -> R {
+        match self.nodes[i].status {
+            Status::Idle => {
+                let ms = self.uint_param(i, msec, "msec")?;
+                if ms == 0 {
+                    return Ok(Status::Success);
+                }
+                let now = self.now();
+                self.nodes[i].st.started = true;
+                self.nodes[i].st.t0 = now;
+                Ok(Status::Running)
+            }
+            Status::Running => {
+                let ms = self.uint_param(i, msec, "msec")?;
+                if self.elapsed(i) >= Duration::from_millis(ms as u64) {
+                    self.nodes[i].st.started = false;
+                    Ok(Status::Success)
+                } else {
+                    Ok(Status::Running)
+                }
+            }
+            done => Ok(done),
+        }
+    }
+
+    fn leaf(&mut self, i: usize, slot: usize, condition: bool) -> R {
+        let prev = self.nodes[i].status;
+        // Actions follow StatefulActionNode: start() when IDLE, tick() while RUNNING,
+        // and a completed action not yet reset by its parent returns its status as is.
+        // Conditions are evaluated afresh on every tick they get.
+        let started = match (condition, prev) {
+            (_, Status::Running) => false,
+            (true, _) | (false, Status::Idle) => true,
+            (false, done) => return Ok(done),
+        };
+        let now = self.now();
+        let scope = self.nodes[i].scope as usize;
+        let Tree {
+            leaves,
+            leaf_ports,
+            blackboard,
+            ..
+        } = self;
+        let mut ctx = LeafCtx {
+            uid: i as u32 + 1,
+            now,
+            ports: &leaf_ports[slot],
+            blackboard,
+            scope,
+        };
+        let leaf = &mut leaves[slot];
+        let r = if started {
+            leaf.start(&mut ctx)
+        } else {
+            leaf.tick(&mut ctx)
+        };
+        let s = r.map_err(|e| self.err(i, e.0))?;
+        if !matches!(s, Status::Running | Status::Success | Status::Failure) {
+            return Err(self.err(
+                i,
+                format!("a leaf must return SUCCESS, FAILURE or RUNNING, not {s}"),
+            ));
+        }
+        if self.recording {
+            self.events.push(Event::LeafTick {
+                uid: i as u32 + 1,
+                started,
+                returns: s,
+            });
+        }
+        Ok(s)
+    }
+
+    /// BT.CPP `haltNode()`: the node's own halt(), which halts RUNNING children and
+    /// resets every child, then the node is reset to IDLE.
+    pub(crate) fn halt_node(&mut self, i: usize) {
+        let was_running = self.nodes[i].status == Status::Running;
+        if was_running && self.recording {
+            self.events.push(Event::Halted { uid: i as u32 + 1 });
+        }
+        match self.nodes[i].tag {
+            Tag::Sequence { memory, .. } => {
+                // SequenceWithMemory keeps its index across a halt, as BT.CPP does.
+                if !memory {
+                    self.nodes[i].st.idx = 0;
+                }
+                self.nodes[i].st.skipped = 0;
+                self.reset_children(i);
+            }
+            Tag::Fallback { .. } => {
+                self.nodes[i].st.idx = 0;
+                self.nodes[i].st.skipped = 0;
+                self.reset_children(i);
+            }
+            Tag::ReactiveSequence | Tag::ReactiveFallback | Tag::Switch { .. } => {
+                self.nodes[i].st.running_child = -1;
+                self.reset_children(i);
+            }
+            Tag::Parallel { .. } | Tag::ParallelAll { .. } => {
+                self.clear_completed(i);
+                self.reset_children(i);
+            }
+            Tag::IfThenElse => {
+                self.nodes[i].st.idx = 0;
+                self.reset_children(i);
+            }
+            Tag::WhileDoElse => self.reset_children(i),
+            Tag::Repeat { cycles } => {
+                let total = self.int_param(i, cycles, "num_cycles").unwrap_or(0);
+                self.set_count(i, 0, CounterKind::Repeat, total);
+                self.reset_child_at(i, 0);
+            }
+            Tag::Retry { attempts } => {
+                let total = self.int_param(i, attempts, "num_attempts").unwrap_or(0);
+                self.set_count(i, 0, CounterKind::Retry, total);
+                self.reset_child_at(i, 0);
+            }
+            Tag::Delay { .. } | Tag::Timeout { .. } => {
+                self.nodes[i].st.started = false;
+                self.reset_child_at(i, 0);
+            }
+            Tag::Inverter
+            | Tag::ForceSuccess
+            | Tag::ForceFailure
+            | Tag::KeepRunningUntilFailure
+            | Tag::RunOnce { .. }
+            | Tag::SubTree => self.reset_child_at(i, 0),
+            Tag::Sleep { .. } => self.nodes[i].st.started = false,
+            Tag::AlwaysSuccess | Tag::AlwaysFailure => {}
+            Tag::Leaf { slot, .. } => {
+                if was_running {
+                    let now = self.now();
+                    let scope = self.nodes[i].scope as usize;
+                    let slot = slot as usize;
+                    let Tree {
+                        leaves,
+                        leaf_ports,
+                        blackboard,
+                        ..
+                    } = self;
+                    let mut ctx = LeafCtx {
+                        uid: i as u32 + 1,
+                        now,
+                        ports: &leaf_ports[slot],
+                        blackboard,
+                        scope,
+                    };
+                    leaves[slot].halt(&mut ctx);
+                }
+            }
+        }
+        self.reset_status(i);
+    }
+}
+
+/// BT.CPP's CheckStringEquality: equal as strings, else as integers, else as reals
+/// (within float epsilon); a number must use the whole string.
+pub(crate) fn switch_matches(a: &str, b: &str) -> bool {
+    if a == b {
+        return true;
+    }
+    if let (Some(x), Some(y)) = (
+        crate::bt::schema::parse_int(a),
+        crate::bt::schema::parse_int(b),
+    ) {
+        if i32::try_from(x).is_ok() && i32::try_from(y).is_ok() && x == y {
+            return true;
+        }
+    }
+    match (parse_real(a), parse_real(b)) {
+        (Some(x), Some(y)) => (x - y).abs() <= f32::EPSILON as f64,
+        _ => false,
+    }
+}
+
+fn parse_real(s: &str) -> Option<f64> {
+    // from_chars takes no leading '+' or whitespace; Rust's parser would.
+    if s.starts_with('+') || s.starts_with(char::is_whitespace) || s.ends_with(char::is_whitespace)
+    {
+        return None;
+    }
+    s.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::switch_matches;
+
+    #[test]
+    fn switch_compares_like_btcpp() {
+        assert!(switch_matches("5", "5.0"));
+        assert!(switch_matches("5", "5"));
+        assert!(!switch_matches("5abc", "5"));
+        assert!(switch_matches("blue", "blue"));
+        assert!(!switch_matches("+5", "5"));
+    }
+}

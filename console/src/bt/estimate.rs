@@ -1,0 +1,348 @@
+//! The horizon estimate of the paper's Sec. V-C: with independent attempts, how
+//! likely the whole tree is to succeed, and which nodes drag it down.
+//!
+//! Per-attempt success p per leaf ID comes from a rates file. A Sequence is the
+//! product of its children, a Fallback 1 − Π(1 − p), RetryUntilSuccessful(n)
+//! 1 − (1 − p)^n, Repeat(k) p^k, Parallel follows its thresholds (children taken
+//! to complete in order, as within one BT.CPP tick). An escalation leaf
+//! (`InformStaffProblem`) ends the task unfinished, so it counts as failure.
+
+use super::engine::{Category, NodeInfo, Tree};
+use super::schema::{blackboard_key, parse_int};
+use super::Span;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+pub const DEFAULT_ESCALATION: &str = "InformStaffProblem";
+pub const DEFAULT_THRESHOLD: f64 = 0.5;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EstimateError {
+    #[error("{file}: {message}")]
+    Rates { file: String, message: String },
+    #[error("{}", .0.join("\n"))]
+    Tree(Vec<String>),
+}
+
+/// Leaf ID → per-attempt success probability.
+#[derive(Debug, Clone, Default)]
+pub struct Rates {
+    pub by_id: BTreeMap<String, f64>,
+    pub default: Option<f64>,
+}
+
+impl Rates {
+    /// `PutOneStrawberryInBlender = 0.3`, optional `default = P`.
+    pub fn from_toml(text: &str, file: &str) -> Result<Rates, EstimateError> {
+        let bad = |message: String| EstimateError::Rates {
+            file: file.into(),
+            message,
+        };
+        let table: toml::Table = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+        let mut rates = Rates::default();
+        for (k, v) in table {
+            let p = match v {
+                toml::Value::Float(f) => f,
+                toml::Value::Integer(i) => i as f64,
+                other => {
+                    return Err(bad(format!(
+                        "`{k}` must be a probability between 0 and 1, found {}",
+                        other.type_str()
+                    )))
+                }
+            };
+            if !(0.0..=1.0).contains(&p) || p.is_nan() {
+                return Err(bad(format!(
+                    "`{k}` = {p} is not a probability between 0 and 1"
+                )));
+            }
+            if k == "default" {
+                rates.default = Some(p);
+            } else {
+                rates.by_id.insert(k, p);
+            }
+        }
+        Ok(rates)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Leaf IDs that hand the task to a person: p = 0.
+    pub escalation: Vec<String>,
+    pub threshold: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            escalation: vec![DEFAULT_ESCALATION.to_string()],
+            threshold: DEFAULT_THRESHOLD,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct NodeEstimate {
+    pub uid: u32,
+    pub id: String,
+    pub name: Option<String>,
+    pub p: f64,
+    #[serde(skip)]
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Estimate {
+    /// End-to-end success probability of the main tree.
+    pub estimate: f64,
+    pub threshold: f64,
+    /// Nodes below the threshold, weakest first.
+    pub weak: Vec<NodeEstimate>,
+    /// Every node, by uid.
+    #[serde(skip)]
+    pub nodes: Vec<NodeEstimate>,
+}
+
+/// Estimates a built tree (its node infos carry the structure and the ports).
+pub fn estimate(tree: &Tree, rates: &Rates, opts: &Options) -> Result<Estimate, EstimateError> {
+    let infos = tree.infos();
+    let mut ps = vec![f64::NAN; infos.len()];
+    let mut problems = Vec::new();
+    if !infos.is_empty() {
+        eval(tree.file(), infos, 0, rates, opts, &mut ps, &mut problems);
+    }
+    if !problems.is_empty() {
+        return Err(EstimateError::Tree(problems));
+    }
+    let nodes: Vec<NodeEstimate> = infos
+        .iter()
+        .zip(&ps)
+        .map(|(info, &p)| NodeEstimate {
+            uid: info.uid,
+            id: info.id.clone(),
+            name: info.name.clone(),
+            p,
+            span: info.span,
+        })
+        .collect();
+    // Escalation leaves are the designed way out, not weak nodes.
+    let mut weak: Vec<NodeEstimate> = nodes
+        .iter()
+        .filter(|n| n.p < opts.threshold && !opts.escalation.contains(&n.id))
+        .cloned()
+        .collect();
+    weak.sort_by(|a, b| a.p.total_cmp(&b.p).then(a.uid.cmp(&b.uid)));
+    Ok(Estimate {
+        estimate: ps.first().copied().unwrap_or(1.0),
+        threshold: opts.threshold,
+        weak,
+        nodes,
+    })
+}
+
+fn eval(
+    file: &str,
+    infos: &[NodeInfo],
+    i: usize,
+    rates: &Rates,
+    opts: &Options,
+    ps: &mut [f64],
+    problems: &mut Vec<String>,
+) -> f64 {
+    let info = &infos[i];
+    let child: Vec<f64> = info
+        .children
+        .iter()
+        .map(|&c| eval(file, infos, c as usize - 1, rates, opts, ps, problems))
+        .collect();
+    let where_ = format!("{file}:{}", info.span);
+    let mut int_port = |port: &str, default: i64| -> i64 {
+        match info.port(port) {
+            None => default,
+            Some(v) if blackboard_key(v).is_some() => {
+                problems.push(format!("{where_}: {} takes {port} from the blackboard ({v}); the estimate needs a number", info.id));
+                default
+            }
+            Some(v) => parse_int(v).unwrap_or(default),
+        }
+    };
+    let n = child.len() as i64;
+    let first = child.first().copied().unwrap_or(1.0);
+    let p = match info.category {
+        Category::Action | Category::Condition => {
+            if opts.escalation.iter().any(|e| *e == info.id) {
+                0.0
+            } else {
+                match info.id.as_str() {
+                    "AlwaysSuccess" | "Sleep" => 1.0,
+                    "AlwaysFailure" => 0.0,
+                    id => match rates.by_id.get(id) {
+                        Some(&p) => p,
+                        None if info.category == Category::Condition => 1.0,
+                        None => match rates.default {
+                            Some(p) => p,
+                            None => {
+                                problems.push(format!(
+                                    "{where_}: no success rate for action {id}: add `{id} = P` or `default = P` to the rates file"
+                                ));
+                                1.0
+                            }
+                        },
+                    },
+                }
+            }
+        }
+        Category::SubTree => first,
+        Category::Decorator => match info.id.as_str() {
+            "Inverter" => 1.0 - first,
+            "ForceSuccess" => 1.0,
+            "ForceFailure" => 0.0,
+            "Repeat" => match int_port("num_cycles", 1) {
+                // A Repeat without end only ever stops by failing.
+                -1 => 0.0,
+                k => first.powi(k.max(0) as i32),
+            },
+            "RetryUntilSuccessful" => match int_port("num_attempts", 1) {
+                -1 => {
+                    if first > 0.0 {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }
+                k => 1.0 - (1.0 - first).powi(k.max(0) as i32),
+            },
+            "KeepRunningUntilFailure" => 0.0,
+            _ => first, // RunOnce, Delay, Timeout
+        },
+        Category::Control => match info.id.as_str() {
+            "Fallback" | "Selector" | "AsyncFallback" | "ReactiveFallback" => {
+                1.0 - child.iter().map(|p| 1.0 - p).product::<f64>()
+            }
+            "Parallel" => {
+                let thr = |t: i64| if t < 0 { (n + t + 1).max(0) } else { t };
+                parallel(
+                    &child,
+                    thr(int_port("success_count", -1)),
+                    thr(int_port("failure_count", 1)),
+                )
+            }
+            "ParallelAll" => {
+                let m = int_port("max_failures", 1);
+                let m = if m < 0 { (n + m + 1).max(0) } else { m };
+                at_most_failures(&child, m - 1)
+            }
+            "IfThenElse" | "WhileDoElse" => {
+                let c = first;
+                let then = child.get(1).copied().unwrap_or(0.0);
+                let els = child.get(2).copied().unwrap_or(0.0);
+                c * then + (1.0 - c) * els
+            }
+            id if id.starts_with("Switch") => switch(info, &child),
+            _ => child.iter().product(), // the Sequence family
+        },
+    };
+    ps[i] = p;
+    p
+}
+
+/// P(Parallel succeeds): children complete in order; after each, `need_s` successes
+/// win, `need_f` failures or too few possible successes lose.
+fn parallel(child: &[f64], need_s: i64, need_f: i64) -> f64 {
+    let n = child.len() as i64;
+    // dist[s][f] = probability of being undecided with s successes, f failures
+    let mut dist: BTreeMap<(i64, i64), f64> = BTreeMap::new();
+    dist.insert((0, 0), 1.0);
+    let mut win = 0.0;
+    let decided = |s: i64, f: i64| -> Option<bool> {
+        if s >= need_s {
+            Some(true)
+        } else if n - f < need_s || f == need_f {
+            Some(false)
+        } else {
+            None
+        }
+    };
+    for &p in child {
+        let mut next = BTreeMap::new();
+        for (&(s, f), &q) in &dist {
+            for (s2, f2, w) in [(s + 1, f, p), (s, f + 1, 1.0 - p)] {
+                if w == 0.0 {
+                    continue;
+                }
+                match decided(s2, f2) {
+                    Some(true) => win += q * w,
+                    Some(false) => {}
+                    None => *next.entry((s2, f2)).or_insert(0.0) += q * w,
+                }
+            }
+        }
+        dist = next;
+    }
+    win
+}
+
+/// P(at most `k` of the independent children fail).
+fn at_most_failures(child: &[f64], k: i64) -> f64 {
+    if k < 0 {
+        return 0.0;
+    }
+    let mut dist = vec![1.0f64];
+    for &p in child {
+        let mut next = vec![0.0; dist.len() + 1];
+        for (f, &q) in dist.iter().enumerate() {
+            next[f] += q * p;
+            next[f + 1] += q * (1.0 - p);
+        }
+        dist = next;
+    }
+    dist.iter().take((k + 1) as usize).sum()
+}
+
+/// The branch a literal `variable` selects; with a blackboard variable the weakest
+/// branch is taken, since the estimate cannot know which will run.
+fn switch(info: &NodeInfo, child: &[f64]) -> f64 {
+    if let Some(var) = info
+        .port("variable")
+        .filter(|v| blackboard_key(v).is_none())
+    {
+        for k in 0..child.len().saturating_sub(1) {
+            if info
+                .port(&format!("case_{}", k + 1))
+                .is_some_and(|c| super::engine::switch_matches(var, c))
+            {
+                return child[k];
+            }
+        }
+        return child.last().copied().unwrap_or(1.0);
+    }
+    child.iter().copied().fold(1.0, f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parallel_thresholds() {
+        // success 1 of 2: fails only when both fail... but failure_count 1 stops at
+        // the first failure of child 0.
+        let p = parallel(&[0.5, 0.5], 1, 2);
+        assert!((p - 0.75).abs() < 1e-12, "{p}");
+        // all must succeed
+        let p = parallel(&[0.5, 0.5], 2, 1);
+        assert!((p - 0.25).abs() < 1e-12, "{p}");
+        assert!((at_most_failures(&[0.5, 0.5], 0) - 0.25).abs() < 1e-12);
+        assert!((at_most_failures(&[0.5, 0.5], 1) - 0.75).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rates_file_rejects_non_probabilities() {
+        assert!(Rates::from_toml("A = 1.5", "r.toml").is_err());
+        assert!(Rates::from_toml("A = \"x\"", "r.toml").is_err());
+        let r = Rates::from_toml("A = 0.3\ndefault = 1", "r.toml").unwrap();
+        assert_eq!(r.by_id["A"], 0.3);
+        assert_eq!(r.default, Some(1.0));
+    }
+}

@@ -1,0 +1,30 @@
+//! Behavior trees in the BehaviorTree.CPP v4 format: the model, XML read/write with
+//! source spans, load-time validation, the tick engine, the horizon estimate and the
+//! text renderer. Nothing here knows about the TUI, tokio or plugins.
+
+pub mod diagnostics;
+pub mod dry_run;
+pub mod engine;
+pub mod estimate;
+pub mod known_leaves;
+pub mod model;
+pub mod render;
+pub mod schema;
+pub mod span;
+pub mod validate;
+pub mod xml_read;
+pub mod xml_write;
+
+pub use diagnostics::{Diagnostic, Severity};
+pub use model::{Attr, Document, ExplicitTag, Node, NodeForm, TreeDef};
+pub use span::Span;
+pub use xml_read::{parse_document, ReadError};
+
+/// Read a tree file from disk; the file name is kept for diagnostics.
+pub fn load_file(path: &std::path::Path) -> Result<Document, ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ReadError::Io {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    parse_document(&text, &path.display().to_string())
+}

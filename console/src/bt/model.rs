@@ -1,0 +1,273 @@
+//! The document model of a BehaviorTree.CPP v4 XML file, close to the XML so that
+//! diagnostics can point at it and the writer can reproduce it.
+
+use super::Span;
+use serde::Serialize;
+
+/// One attribute with the position of its name.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Attr {
+    pub key: String,
+    pub value: String,
+    pub span: Span,
+}
+
+/// The five explicit tags; `<Action ID="X"/>` selects the node by `ID` only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+pub enum ExplicitTag {
+    Action,
+    Condition,
+    Control,
+    Decorator,
+    SubTree,
+}
+
+impl ExplicitTag {
+    pub fn from_tag(tag: &str) -> Option<Self> {
+        Some(match tag {
+            "Action" => ExplicitTag::Action,
+            "Condition" => ExplicitTag::Condition,
+            "Control" => ExplicitTag::Control,
+            "Decorator" => ExplicitTag::Decorator,
+            "SubTree" => ExplicitTag::SubTree,
+            _ => return None,
+        })
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ExplicitTag::Action => "Action",
+            ExplicitTag::Condition => "Condition",
+            ExplicitTag::Control => "Control",
+            ExplicitTag::Decorator => "Decorator",
+            ExplicitTag::SubTree => "SubTree",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum NodeForm {
+    /// `<MyAction a="1"/>`: the tag is the registration ID.
+    Compact,
+    /// `<Action ID="MyAction"/>` and friends, including `<SubTree ID="T"/>`.
+    Explicit(ExplicitTag),
+}
+
+/// One node element. `attrs` holds every attribute except `ID` (whose position is
+/// `id_span`), in document order.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Node {
+    pub form: NodeForm,
+    pub id: String,
+    pub id_span: Span,
+    pub attrs: Vec<Attr>,
+    pub children: Vec<Node>,
+    pub span: Span,
+}
+
+impl Node {
+    pub fn attr(&self, key: &str) -> Option<&Attr> {
+        self.attrs.iter().find(|a| a.key == key)
+    }
+
+    pub fn attr_value(&self, key: &str) -> Option<&str> {
+        self.attr(key).map(|a| a.value.as_str())
+    }
+
+    /// The instance name: the `name` attribute, else the ID (BT.CPP's default).
+    pub fn instance_name(&self) -> &str {
+        self.attr_value("name").unwrap_or(&self.id)
+    }
+
+    /// The element's tag as written.
+    pub fn tag(&self) -> &str {
+        match self.form {
+            NodeForm::Compact => &self.id,
+            NodeForm::Explicit(t) => t.as_str(),
+        }
+    }
+
+    /// Number of nodes in this subtree, this one included (SubTrees not expanded).
+    pub fn count(&self) -> usize {
+        1 + self.children.iter().map(Node::count).sum::<usize>()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct TreeDef {
+    pub id: Option<String>,
+    pub id_span: Span,
+    /// Attributes other than `ID` (BT.CPP ignores them; kept for the round trip).
+    pub attrs: Vec<Attr>,
+    /// Must be exactly one; the validator says so when it is not.
+    pub children: Vec<Node>,
+    pub span: Span,
+}
+
+impl TreeDef {
+    pub fn root(&self) -> Option<&Node> {
+        self.children.first()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum PortDirection {
+    Input,
+    Output,
+    InOut,
+}
+
+impl PortDirection {
+    pub fn tag(self) -> &'static str {
+        match self {
+            PortDirection::Input => "input_port",
+            PortDirection::Output => "output_port",
+            PortDirection::InOut => "inout_port",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct PortModel {
+    pub direction: PortDirection,
+    pub name: String,
+    pub type_name: Option<String>,
+    pub default: Option<String>,
+    pub description: String,
+    pub span: Span,
+}
+
+/// One `<Action|Condition|Control|Decorator|SubTree ID="..">` entry of `<TreeNodesModel>`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ModelEntry {
+    pub kind: ExplicitTag,
+    pub id: String,
+    pub ports: Vec<PortModel>,
+    /// Attributes other than `ID` (e.g. `editable`), kept for the round trip.
+    pub attrs: Vec<Attr>,
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct NodesModel {
+    pub entries: Vec<ModelEntry>,
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Include {
+    pub path: Option<String>,
+    pub attrs: Vec<Attr>,
+    pub span: Span,
+}
+
+/// A whole file: `<root BTCPP_format="4" main_tree_to_execute="..">`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Document {
+    /// Shown in diagnostics; the path as the user gave it.
+    pub file: String,
+    /// Attributes of `<root>` in order (`BTCPP_format`, `main_tree_to_execute`, ...).
+    pub root_attrs: Vec<Attr>,
+    pub root_span: Span,
+    pub trees: Vec<TreeDef>,
+    pub models: Vec<NodesModel>,
+    pub includes: Vec<Include>,
+}
+
+impl Document {
+    pub fn root_attr(&self, key: &str) -> Option<&Attr> {
+        self.root_attrs.iter().find(|a| a.key == key)
+    }
+
+    pub fn tree(&self, id: &str) -> Option<&TreeDef> {
+        self.trees.iter().find(|t| t.id.as_deref() == Some(id))
+    }
+
+    /// The tree to execute: `main_tree_to_execute`, else the only tree.
+    pub fn main_tree(&self) -> Option<&TreeDef> {
+        match self.root_attr("main_tree_to_execute") {
+            Some(a) => self.tree(&a.value),
+            None if self.trees.len() == 1 => self.trees.first(),
+            None => None,
+        }
+    }
+
+    pub fn model_entry(&self, id: &str) -> Option<&ModelEntry> {
+        self.models
+            .iter()
+            .flat_map(|m| m.entries.iter())
+            .find(|e| e.id == id)
+    }
+
+    /// A copy with every span zeroed, for comparing trees read from different texts.
+    pub fn without_spans(&self) -> Document {
+        fn attrs(a: &[Attr]) -> Vec<Attr> {
+            a.iter()
+                .map(|a| Attr {
+                    span: Span::default(),
+                    ..a.clone()
+                })
+                .collect()
+        }
+        fn node(n: &Node) -> Node {
+            Node {
+                form: n.form,
+                id: n.id.clone(),
+                id_span: Span::default(),
+                attrs: attrs(&n.attrs),
+                children: n.children.iter().map(node).collect(),
+                span: Span::default(),
+            }
+        }
+        Document {
+            file: String::new(),
+            root_attrs: attrs(&self.root_attrs),
+            root_span: Span::default(),
+            trees: self
+                .trees
+                .iter()
+                .map(|t| TreeDef {
+                    id: t.id.clone(),
+                    id_span: Span::default(),
+                    attrs: attrs(&t.attrs),
+                    children: t.children.iter().map(node).collect(),
+                    span: Span::default(),
+                })
+                .collect(),
+            models: self
+                .models
+                .iter()
+                .map(|m| NodesModel {
+                    span: Span::default(),
+                    entries: m
+                        .entries
+                        .iter()
+                        .map(|e| ModelEntry {
+                            kind: e.kind,
+                            id: e.id.clone(),
+                            attrs: attrs(&e.attrs),
+                            span: Span::default(),
+                            ports: e
+                                .ports
+                                .iter()
+                                .map(|p| PortModel {
+                                    span: Span::default(),
+                                    ..p.clone()
+                                })
+                                .collect(),
+                        })
+                        .collect(),
+                })
+                .collect(),
+            includes: self
+                .includes
+                .iter()
+                .map(|i| Include {
+                    path: i.path.clone(),
+                    attrs: attrs(&i.attrs),
+                    span: Span::default(),
+                })
+                .collect(),
+        }
+    }
+}

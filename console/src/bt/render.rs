@@ -1,0 +1,208 @@
+//! A tree as compact unicode lines: a glyph per node kind, decorator parameters,
+//! retry/repeat counters and a status mark per node. Plain text, no colour, so it
+//! reads the same with NO_COLOR, in a log and in the TUI (which reuses these lines).
+
+use super::engine::{Category, Counter, CounterKind, Event, NodeInfo, Status};
+
+/// What is known about one node at render time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Mark {
+    pub status: Status,
+    /// The last SUCCESS/FAILURE/RUNNING it had, shown dimmed as "was" once it is IDLE again.
+    pub last: Option<Status>,
+    pub counter: Option<Counter>,
+    pub halted: bool,
+}
+
+/// Marks for every node, rebuilt from an event stream.
+#[derive(Debug, Clone)]
+pub struct Marks(pub Vec<Mark>);
+
+impl Marks {
+    pub fn new(nodes: usize) -> Self {
+        Marks(vec![Mark::default(); nodes])
+    }
+
+    pub fn apply(&mut self, e: &Event) {
+        let slot = |uid: u32| (uid as usize).checked_sub(1);
+        match *e {
+            Event::Transition { uid, to, .. } => {
+                if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
+                    m.status = to;
+                    if to != Status::Idle {
+                        m.last = Some(to);
+                        m.halted = false;
+                    }
+                }
+            }
+            Event::Halted { uid } => {
+                if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
+                    m.halted = true;
+                }
+            }
+            Event::Counter { uid, counter } => {
+                if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
+                    m.counter = Some(counter);
+                }
+            }
+            Event::LeafTick { .. } => {}
+        }
+    }
+
+    pub fn get(&self, uid: u32) -> Mark {
+        (uid as usize)
+            .checked_sub(1)
+            .and_then(|i| self.0.get(i))
+            .copied()
+            .unwrap_or_default()
+    }
+}
+
+pub fn glyph(info: &NodeInfo) -> &'static str {
+    match info.category {
+        Category::Action => "■",
+        Category::Condition => "◆",
+        Category::SubTree => "▣",
+        Category::Control => match info.id.as_str() {
+            "Sequence" | "AsyncSequence" => "→",
+            "SequenceWithMemory" => "⇢",
+            "ReactiveSequence" => "⟳",
+            "Fallback" | "Selector" | "AsyncFallback" => "?",
+            "ReactiveFallback" => "⁇",
+            "Parallel" | "ParallelAll" => "⇉",
+            "IfThenElse" | "WhileDoElse" => "◇",
+            _ => "⋔", // Switch2..6
+        },
+        Category::Decorator => match info.id.as_str() {
+            "Repeat" => "↻",
+            "RetryUntilSuccessful" => "⟲",
+            "Inverter" => "¬",
+            "ForceSuccess" => "⊤",
+            "ForceFailure" => "⊥",
+            "KeepRunningUntilFailure" => "∞",
+            "RunOnce" => "1",
+            _ => "◷", // Delay, Timeout
+        },
+    }
+}
+
+pub fn status_mark(s: Status) -> &'static str {
+    match s {
+        Status::Idle => "",
+        Status::Running => "● RUNNING",
+        Status::Success => "✔ SUCCESS",
+        Status::Failure => "✘ FAILURE",
+        Status::Skipped => "- SKIPPED",
+    }
+}
+
+/// "Repeat 2 cycles", "RetryUntilSuccessful 3 attempts", a leaf's name and ID.
+pub fn label(info: &NodeInfo) -> String {
+    let params = match info.id.as_str() {
+        "Repeat" => info.port("num_cycles").map(|n| {
+            if n == "-1" {
+                "forever".to_string()
+            } else {
+                format!("×{n}")
+            }
+        }),
+        "RetryUntilSuccessful" => info.port("num_attempts").map(|n| {
+            if n == "-1" {
+                "until success".to_string()
+            } else {
+                format!("{n} attempts")
+            }
+        }),
+        "Delay" => info.port("delay_msec").map(|n| format!("{n} ms")),
+        "Timeout" | "Sleep" => info.port("msec").map(|n| format!("{n} ms")),
+        "Parallel" => Some(format!(
+            "success {} failure {}",
+            info.port("success_count").unwrap_or("-1"),
+            info.port("failure_count").unwrap_or("1")
+        )),
+        "ParallelAll" => Some(format!(
+            "max_failures {}",
+            info.port("max_failures").unwrap_or("1")
+        )),
+        id if id.starts_with("Switch") => info.port("variable").map(|v| format!("on {v}")),
+        _ => None,
+    };
+    let shown_id = info
+        .tag
+        .as_deref()
+        .filter(|t| *t == "Selector")
+        .unwrap_or(&info.id);
+    let mut s = match &info.name {
+        Some(name) if name != shown_id => format!("{name} ({shown_id})"),
+        _ => shown_id.to_string(),
+    };
+    if let Some(p) = params {
+        s.push(' ');
+        s.push_str(&p);
+    }
+    s
+}
+
+pub fn counter_text(c: Counter, running: bool) -> String {
+    let total = if c.total < 0 {
+        "∞".to_string()
+    } else {
+        c.total.to_string()
+    };
+    match (c.kind, running) {
+        (CounterKind::Retry, true) => format!("attempt {}/{total}", c.done + 1),
+        (CounterKind::Retry, false) => format!("{} of {total} attempts failed", c.done),
+        (CounterKind::Repeat, true) => format!("cycle {}/{total}", c.done + 1),
+        (CounterKind::Repeat, false) => format!("{} of {total} cycles done", c.done),
+    }
+}
+
+/// One line per node, depth-first, with box-drawing guides.
+pub fn render(infos: &[NodeInfo], marks: Option<&Marks>) -> Vec<String> {
+    let mut lines = Vec::with_capacity(infos.len());
+    if infos.is_empty() {
+        return lines;
+    }
+    // Iterative walk: (uid, guide prefix, is_last)
+    let mut stack: Vec<(u32, String, bool, bool)> = vec![(infos[0].uid, String::new(), true, true)];
+    while let Some((uid, prefix, last, is_root)) = stack.pop() {
+        let Some(info) = infos.get(uid as usize - 1) else {
+            continue;
+        };
+        let mut line = prefix.clone();
+        if !is_root {
+            line.push_str(if last { "└─ " } else { "├─ " });
+        }
+        line.push_str(glyph(info));
+        line.push(' ');
+        line.push_str(&label(info));
+        if let Some(m) = marks.map(|m| m.get(uid)) {
+            if let Some(c) = m.counter {
+                line.push_str("  [");
+                line.push_str(&counter_text(c, m.status == Status::Running));
+                line.push(']');
+            }
+            if m.status != Status::Idle {
+                line.push_str("  ");
+                line.push_str(status_mark(m.status));
+            } else if m.halted {
+                line.push_str("  ◌ halted");
+            } else if let Some(was) = m.last {
+                line.push_str("  (was ");
+                line.push_str(was.as_str());
+                line.push(')');
+            }
+        }
+        lines.push(line);
+        let child_prefix = if is_root {
+            String::new()
+        } else {
+            format!("{prefix}{}", if last { "   " } else { "│  " })
+        };
+        let n = info.children.len();
+        for (k, &c) in info.children.iter().enumerate().rev() {
+            stack.push((c, child_prefix.clone(), k + 1 == n, false));
+        }
+    }
+    lines
+}

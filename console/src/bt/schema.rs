@@ -1,0 +1,517 @@
+//! What BT.CPP 4.10 registers by default: every built-in node name, its category,
+//! its ports with types and defaults, and its child-count rules. Plus the name rules
+//! and typed-literal parsing shared by the validator and the engine.
+
+use super::model::{Document, ExplicitTag, Node, NodeForm};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Category {
+    Control,
+    Decorator,
+    Leaf,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PortType {
+    Int,
+    UInt,
+    Bool,
+    Str,
+}
+
+impl PortType {
+    pub fn name(self) -> &'static str {
+        match self {
+            PortType::Int => "int",
+            PortType::UInt => "unsigned int",
+            PortType::Bool => "bool",
+            PortType::Str => "string",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct PortSpec {
+    pub name: &'static str,
+    pub ty: PortType,
+    /// Required ports have no default; BT.CPP fails on the first tick without them.
+    pub default: Option<&'static str>,
+}
+
+impl PortSpec {
+    pub fn required(&self) -> bool {
+        self.default.is_none() && self.ty != PortType::Str
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChildRule {
+    NoChildren,
+    Exactly(usize),
+    AtLeast(usize),
+    Between(usize, usize),
+}
+
+impl ChildRule {
+    pub fn accepts(self, n: usize) -> bool {
+        match self {
+            ChildRule::NoChildren => n == 0,
+            ChildRule::Exactly(k) => n == k,
+            ChildRule::AtLeast(k) => n >= k,
+            ChildRule::Between(a, b) => (a..=b).contains(&n),
+        }
+    }
+
+    pub fn describe(self) -> String {
+        match self {
+            ChildRule::NoChildren => "must not have any child".into(),
+            ChildRule::Exactly(1) => "must have exactly 1 child".into(),
+            ChildRule::Exactly(k) => format!("must have exactly {k} children"),
+            ChildRule::AtLeast(1) => "must have 1 or more children".into(),
+            ChildRule::AtLeast(k) => format!("must have {k} or more children"),
+            ChildRule::Between(a, b) => format!("must have either {a} or {b} children"),
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct Builtin {
+    pub name: &'static str,
+    pub category: Category,
+    pub ports: &'static [PortSpec],
+    /// Checked by BT.CPP when the tree is created.
+    pub load_children: ChildRule,
+    /// Checked by BT.CPP only when the node is ticked; we report it at load time too.
+    pub tick_children: Option<ChildRule>,
+    /// Known to BT.CPP but not executed by this engine yet.
+    pub supported: bool,
+}
+
+const fn p(name: &'static str, ty: PortType, default: Option<&'static str>) -> PortSpec {
+    PortSpec { name, ty, default }
+}
+
+use Category::*;
+use ChildRule::*;
+use PortType::*;
+
+const fn control(name: &'static str) -> Builtin {
+    Builtin {
+        name,
+        category: Control,
+        ports: &[],
+        load_children: AtLeast(1),
+        tick_children: None,
+        supported: true,
+    }
+}
+const fn decorator(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
+    Builtin {
+        name,
+        category: Decorator,
+        ports,
+        load_children: Exactly(1),
+        tick_children: None,
+        supported: true,
+    }
+}
+const fn leaf(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
+    Builtin {
+        name,
+        category: Leaf,
+        ports,
+        load_children: NoChildren,
+        tick_children: None,
+        supported: true,
+    }
+}
+const fn unsupported(mut b: Builtin) -> Builtin {
+    b.supported = false;
+    b
+}
+const fn switch(name: &'static str, ports: &'static [PortSpec], cases: usize) -> Builtin {
+    Builtin {
+        name,
+        category: Control,
+        ports,
+        load_children: AtLeast(1),
+        tick_children: Some(Exactly(cases + 1)),
+        supported: true,
+    }
+}
+
+const SW: PortSpec = p("variable", Str, None);
+const fn case(n: &'static str) -> PortSpec {
+    p(n, Str, None)
+}
+
+pub static BUILTINS: &[Builtin] = &[
+    control("Sequence"),
+    control("SequenceWithMemory"),
+    control("ReactiveSequence"),
+    control("AsyncSequence"),
+    control("Fallback"),
+    control("AsyncFallback"),
+    control("ReactiveFallback"),
+    Builtin {
+        name: "Parallel",
+        category: Control,
+        ports: &[
+            p("success_count", Int, Some("-1")),
+            p("failure_count", Int, Some("1")),
+        ],
+        load_children: AtLeast(1),
+        tick_children: None,
+        supported: true,
+    },
+    Builtin {
+        name: "ParallelAll",
+        category: Control,
+        ports: &[p("max_failures", Int, Some("1"))],
+        load_children: AtLeast(1),
+        tick_children: None,
+        supported: true,
+    },
+    Builtin {
+        name: "IfThenElse",
+        category: Control,
+        ports: &[],
+        load_children: AtLeast(1),
+        tick_children: Some(Between(2, 3)),
+        supported: true,
+    },
+    Builtin {
+        name: "WhileDoElse",
+        category: Control,
+        ports: &[],
+        load_children: AtLeast(1),
+        tick_children: Some(Between(2, 3)),
+        supported: true,
+    },
+    switch("Switch2", &[SW, case("case_1"), case("case_2")], 2),
+    switch(
+        "Switch3",
+        &[SW, case("case_1"), case("case_2"), case("case_3")],
+        3,
+    ),
+    switch(
+        "Switch4",
+        &[
+            SW,
+            case("case_1"),
+            case("case_2"),
+            case("case_3"),
+            case("case_4"),
+        ],
+        4,
+    ),
+    switch(
+        "Switch5",
+        &[
+            SW,
+            case("case_1"),
+            case("case_2"),
+            case("case_3"),
+            case("case_4"),
+            case("case_5"),
+        ],
+        5,
+    ),
+    switch(
+        "Switch6",
+        &[
+            SW,
+            case("case_1"),
+            case("case_2"),
+            case("case_3"),
+            case("case_4"),
+            case("case_5"),
+            case("case_6"),
+        ],
+        6,
+    ),
+    unsupported(Builtin {
+        name: "TryCatch",
+        category: Control,
+        ports: &[p("catch_on_halt", Bool, Some("false"))],
+        load_children: AtLeast(2),
+        tick_children: None,
+        supported: true,
+    }),
+    decorator("Inverter", &[]),
+    decorator("ForceSuccess", &[]),
+    decorator("ForceFailure", &[]),
+    decorator("Repeat", &[p("num_cycles", Int, None)]),
+    decorator("RetryUntilSuccessful", &[p("num_attempts", Int, None)]),
+    decorator("KeepRunningUntilFailure", &[]),
+    decorator("RunOnce", &[p("then_skip", Bool, Some("true"))]),
+    decorator("Delay", &[p("delay_msec", UInt, None)]),
+    decorator("Timeout", &[p("msec", UInt, None)]),
+    unsupported(decorator(
+        "Precondition",
+        &[p("if", Str, None), p("else", Str, Some("FAILURE"))],
+    )),
+    unsupported(decorator("SkipUnlessUpdated", &[p("entry", Str, None)])),
+    unsupported(decorator("WaitValueUpdate", &[p("entry", Str, None)])),
+    unsupported(decorator(
+        "LoopInt",
+        &[
+            p("queue", Str, None),
+            p("if_empty", Str, Some("SUCCESS")),
+            p("value", Str, None),
+        ],
+    )),
+    unsupported(decorator(
+        "LoopBool",
+        &[
+            p("queue", Str, None),
+            p("if_empty", Str, Some("SUCCESS")),
+            p("value", Str, None),
+        ],
+    )),
+    unsupported(decorator(
+        "LoopDouble",
+        &[
+            p("queue", Str, None),
+            p("if_empty", Str, Some("SUCCESS")),
+            p("value", Str, None),
+        ],
+    )),
+    unsupported(decorator(
+        "LoopString",
+        &[
+            p("queue", Str, None),
+            p("if_empty", Str, Some("SUCCESS")),
+            p("value", Str, None),
+        ],
+    )),
+    leaf("AlwaysSuccess", &[]),
+    leaf("AlwaysFailure", &[]),
+    leaf("Sleep", &[p("msec", UInt, None)]),
+    unsupported(leaf("Script", &[p("code", Str, None)])),
+    unsupported(leaf("ScriptCondition", &[p("code", Str, None)])),
+    unsupported(leaf(
+        "SetBlackboard",
+        &[p("value", Str, None), p("output_key", Str, None)],
+    )),
+    unsupported(leaf("UnsetBlackboard", &[p("key", Str, None)])),
+    unsupported(leaf("WasEntryUpdated", &[p("entry", Str, None)])),
+];
+
+/// The paper's planner writes `<Selector>`; BT.CPP 4 only knows `Fallback`.
+pub const SELECTOR_ALIAS: &str = "Selector";
+
+pub fn builtin(name: &str) -> Option<&'static Builtin> {
+    static INDEX: std::sync::OnceLock<std::collections::HashMap<&'static str, &'static Builtin>> =
+        std::sync::OnceLock::new();
+    let index = INDEX.get_or_init(|| BUILTINS.iter().map(|b| (b.name, b)).collect());
+    let name = if name == SELECTOR_ALIAS {
+        "Fallback"
+    } else {
+        name
+    };
+    index.get(name).copied()
+}
+
+pub fn builtin_names() -> impl Iterator<Item = &'static str> {
+    BUILTINS.iter().map(|b| b.name)
+}
+
+/// Attributes that are never ports.
+pub const RESERVED: &[&str] = &["name", "ID", "_autoremap", "_description"];
+
+/// Pre/post-condition scripts: parsed by BT.CPP, not run by this engine yet.
+pub const SCRIPT_ATTRS: &[&str] = &[
+    "_skipIf",
+    "_successIf",
+    "_failureIf",
+    "_while",
+    "_onSuccess",
+    "_onFailure",
+    "_post",
+    "_onHalted",
+];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LeafKind {
+    Action,
+    Condition,
+}
+
+/// What a node element turns out to be once names are resolved.
+#[derive(Debug, Clone, Copy)]
+pub enum NodeClass {
+    Builtin(&'static Builtin),
+    SubTree,
+    /// A leaf bound later (policy, checker); `declared` when a model or leaves list names it.
+    Leaf {
+        kind: LeafKind,
+        declared: bool,
+    },
+}
+
+/// Resolve a node: built-ins by ID, `<SubTree>` by tag, everything else is a leaf
+/// whose kind comes from `<TreeNodesModel>`, then the known-leaves list, then the tag.
+pub fn classify(
+    doc: &Document,
+    node: &Node,
+    known: Option<&super::known_leaves::KnownLeaves>,
+) -> NodeClass {
+    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        return NodeClass::SubTree;
+    }
+    if let Some(b) = builtin(&node.id) {
+        return NodeClass::Builtin(b);
+    }
+    if let Some(entry) = doc.model_entry(&node.id) {
+        match entry.kind {
+            ExplicitTag::Condition => {
+                return NodeClass::Leaf {
+                    kind: LeafKind::Condition,
+                    declared: true,
+                }
+            }
+            ExplicitTag::Action => {
+                return NodeClass::Leaf {
+                    kind: LeafKind::Action,
+                    declared: true,
+                }
+            }
+            _ => {}
+        }
+    }
+    if let Some(kind) = known.and_then(|k| k.kind_of(&node.id)) {
+        let kind = kind.unwrap_or(match node.form {
+            NodeForm::Explicit(ExplicitTag::Condition) => LeafKind::Condition,
+            _ => LeafKind::Action,
+        });
+        return NodeClass::Leaf {
+            kind,
+            declared: true,
+        };
+    }
+    let kind = match node.form {
+        NodeForm::Explicit(ExplicitTag::Condition) => LeafKind::Condition,
+        _ => LeafKind::Action,
+    };
+    NodeClass::Leaf {
+        kind,
+        declared: false,
+    }
+}
+
+/// BT.CPP's rule for model (node type) names and port names.
+pub fn name_problem(name: &str, is_port: bool) -> Option<String> {
+    if name.is_empty() {
+        return Some("the name is empty".into());
+    }
+    if let Some(c) = name.chars().find(|c| {
+        matches!(
+            c,
+            ' ' | '\t'
+                | '\r'
+                | '\n'
+                | '<'
+                | '>'
+                | '&'
+                | '"'
+                | '\''
+                | '/'
+                | '\\'
+                | ':'
+                | '*'
+                | '?'
+                | '|'
+                | '.'
+        ) || c.is_ascii_control()
+    }) {
+        return Some(format!("it contains the forbidden character {c:?}"));
+    }
+    if is_port && name.starts_with(|c: char| c.is_ascii_digit()) {
+        return Some("a port name may not start with a digit".into());
+    }
+    None
+}
+
+/// `{key}` names a blackboard entry (`{=}` the entry named like the port).
+pub fn blackboard_key(value: &str) -> Option<&str> {
+    let v = value.trim();
+    v.strip_prefix('{').and_then(|s| s.strip_suffix('}'))
+}
+
+/// std::from_chars-style integer: optional '-', digits, nothing else.
+pub fn parse_int(s: &str) -> Option<i64> {
+    let digits = s.strip_prefix('-').unwrap_or(s);
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    s.parse().ok()
+}
+
+pub fn parse_bool(s: &str) -> Option<bool> {
+    match s {
+        "true" | "True" | "TRUE" | "1" => Some(true),
+        "false" | "False" | "FALSE" | "0" => Some(false),
+        _ => None,
+    }
+}
+
+/// Checks a literal against a port type; the error text follows BT.CPP's.
+pub fn check_literal(port: &str, value: &str, ty: PortType) -> Result<(), String> {
+    if blackboard_key(value).is_some() {
+        return Ok(());
+    }
+    let ok = match ty {
+        Int => parse_int(value).is_some_and(|v| i32::try_from(v).is_ok()),
+        UInt => {
+            !value.starts_with('-') && parse_int(value).is_some_and(|v| u32::try_from(v).is_ok())
+        }
+        Bool => parse_bool(value).is_some(),
+        Str => true,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "the port with name \"{port}\" and value \"{value}\" can not be converted to {}",
+            ty.name()
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn literals_follow_from_chars_rules() {
+        assert!(check_literal("n", "3", Int).is_ok());
+        assert!(check_literal("n", "-1", Int).is_ok());
+        assert!(check_literal("n", "{n}", Int).is_ok());
+        assert!(check_literal("n", "abc", Int)
+            .unwrap_err()
+            .contains("can not be converted to int"));
+        assert!(check_literal("n", "+3", Int).is_err());
+        assert!(check_literal("n", "3 ", Int).is_err());
+        assert!(check_literal("n", "-3", UInt).is_err());
+        assert!(check_literal("b", "maybe", Bool).is_err());
+    }
+
+    #[test]
+    fn name_rules() {
+        assert!(name_problem("PutOneStrawberryInBlender", false).is_none());
+        assert!(name_problem("Fraise_à_mettre", false).is_none());
+        assert!(name_problem("has space", false).is_some());
+        assert!(name_problem("a.b", false).is_some());
+        assert!(name_problem("1port", true).is_some());
+        assert!(name_problem("1model", false).is_none());
+    }
+
+    #[test]
+    fn selector_is_an_alias_of_fallback() {
+        assert_eq!(builtin("Selector").unwrap().name, "Fallback");
+        assert!(builtin("Switch").is_none());
+        assert!(builtin("RetryUntilSuccesful").is_none());
+    }
+}

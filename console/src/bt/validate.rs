@@ -1,0 +1,752 @@
+//! BT.CPP's load-time rules, and the tick-time ones it would only hit later, checked
+//! on a [`Document`] before anything runs. Every finding names file:line:column;
+//! all findings of a file are reported, not just the first.
+
+use super::diagnostics::{did_you_mean, Diagnostic};
+use super::known_leaves::KnownLeaves;
+use super::model::{Document, ExplicitTag, Node, NodeForm};
+use super::schema::{self, Category, NodeClass, SCRIPT_ATTRS};
+use super::Span;
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+/// A tree whose SubTrees expand to more nodes than this is refused: a few nested
+/// SubTrees used twice each would otherwise build an exponential tree.
+pub const MAX_EXPANDED_NODES: usize = 1_000_000;
+
+/// SubTrees chain trees of up to 256 levels each; the engine recurses once per
+/// level, so the expanded depth is bounded too.
+pub const MAX_EXPANDED_DEPTH: usize = 1024;
+
+#[derive(Debug, Clone, Default)]
+pub struct Options<'a> {
+    /// When set, leaf IDs not listed (nor declared in `<TreeNodesModel>`) are errors.
+    pub known_leaves: Option<&'a KnownLeaves>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Summary {
+    pub trees: usize,
+    /// Node elements in all trees (SubTree calls counted once, not expanded).
+    pub nodes: usize,
+    pub leaves: usize,
+    pub main_tree: Option<String>,
+    /// Nodes of the main tree with SubTrees expanded: what the engine builds.
+    pub expanded_nodes: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Report {
+    pub diagnostics: Vec<Diagnostic>,
+    pub summary: Summary,
+}
+
+impl Report {
+    pub fn has_errors(&self) -> bool {
+        self.diagnostics.iter().any(Diagnostic::is_error)
+    }
+
+    pub fn errors(&self) -> impl Iterator<Item = &Diagnostic> {
+        self.diagnostics.iter().filter(|d| d.is_error())
+    }
+}
+
+pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
+    let mut v = Validator {
+        doc,
+        opts,
+        out: Vec::new(),
+        summary: Summary::default(),
+        hint_cache: HashMap::new(),
+        selectors: Vec::new(),
+    };
+    v.document();
+    let mut diagnostics = v.out;
+    diagnostics.sort_by(|a, b| (a.span, a.severity).cmp(&(b.span, b.severity)));
+    diagnostics.dedup();
+    Report {
+        diagnostics,
+        summary: v.summary,
+    }
+}
+
+struct Validator<'a> {
+    doc: &'a Document,
+    opts: &'a Options<'a>,
+    out: Vec<Diagnostic>,
+    summary: Summary,
+    /// Leaf ID → "did you mean" against built-ins; big flat trees repeat IDs.
+    hint_cache: HashMap<String, String>,
+    /// Uses of the Selector alias, reported once per file.
+    selectors: Vec<Span>,
+}
+
+impl<'a> Validator<'a> {
+    fn error(&mut self, span: Span, msg: impl Into<String>) {
+        self.out.push(Diagnostic::error(&self.doc.file, span, msg));
+    }
+
+    fn warn(&mut self, span: Span, msg: impl Into<String>) {
+        self.out
+            .push(Diagnostic::warning(&self.doc.file, span, msg));
+    }
+
+    fn known_names(&self) -> Vec<&'a str> {
+        let mut known: Vec<&str> = schema::builtin_names().collect();
+        known.push(schema::SELECTOR_ALIAS);
+        if let Some(k) = self.opts.known_leaves {
+            known.extend(k.names());
+        }
+        known.extend(
+            self.doc
+                .models
+                .iter()
+                .flat_map(|m| m.entries.iter().map(|e| e.id.as_str())),
+        );
+        known
+    }
+
+    fn builtin_hint(&mut self, id: &str) -> String {
+        if let Some(h) = self.hint_cache.get(id) {
+            return h.clone();
+        }
+        let h = did_you_mean(id, schema::builtin_names().chain([schema::SELECTOR_ALIAS]));
+        self.hint_cache.insert(id.to_string(), h.clone());
+        h
+    }
+
+    fn document(&mut self) {
+        let doc = self.doc;
+        match doc.root_attr("BTCPP_format") {
+            None => self.warn(
+                doc.root_span,
+                "<root> has no BTCPP_format attribute (BT.CPP 4 expects BTCPP_format=\"4\")",
+            ),
+            Some(a) if a.value != "4" => self.warn(
+                a.span,
+                format!(
+                    "BTCPP_format is \"{}\"; this console reads version 4 trees",
+                    a.value
+                ),
+            ),
+            Some(_) => {}
+        }
+        for a in &doc.root_attrs {
+            if a.key != "BTCPP_format" && a.key != "main_tree_to_execute" {
+                self.warn(a.span, format!("attribute {} of <root> is ignored", a.key));
+            }
+        }
+        for inc in &doc.includes {
+            self.error(
+                inc.span,
+                "<include> is not supported yet: put the included trees into this file",
+            );
+        }
+        if doc.models.len() > 1 {
+            self.error(
+                doc.models[1].span,
+                "only one <TreeNodesModel> is allowed per file",
+            );
+        }
+        self.models();
+        self.trees();
+        if let Some(&first) = self.selectors.first() {
+            let n = self.selectors.len();
+            self.warn(
+                first,
+                format!(
+                    "Selector ({n} use{}) is accepted as an alias of Fallback; BT.CPP 4 itself rejects it (`bt fmt --btcpp` writes Fallback)",
+                    if n == 1 { "" } else { "s" }
+                ),
+            );
+        }
+        self.main_tree();
+        self.recursion_and_size();
+    }
+
+    fn models(&mut self) {
+        let mut seen: HashMap<&str, Span> = HashMap::new();
+        for entry in self.doc.models.iter().flat_map(|m| m.entries.iter()) {
+            if let Some(first) = seen.insert(&entry.id, entry.span) {
+                self.error(
+                    entry.span,
+                    format!(
+                        "{} is declared twice in <TreeNodesModel> (first at {first})",
+                        entry.id
+                    ),
+                );
+            }
+            if let Some(problem) = schema::name_problem(&entry.id, false) {
+                self.error(
+                    entry.span,
+                    format!("invalid node ID \"{}\": {problem}", entry.id),
+                );
+            }
+            if let Some(b) = schema::builtin(&entry.id) {
+                self.error(
+                    entry.span,
+                    format!(
+                        "{} is a built-in node and cannot be redeclared in <TreeNodesModel>",
+                        b.name
+                    ),
+                );
+            }
+            for port in &entry.ports {
+                if let Some(problem) = schema::name_problem(&port.name, true) {
+                    self.error(
+                        port.span,
+                        format!(
+                            "invalid port name \"{}\" of {}: {problem}",
+                            port.name, entry.id
+                        ),
+                    );
+                }
+            }
+        }
+    }
+
+    fn trees(&mut self) {
+        let doc = self.doc;
+        let several = doc.trees.len() > 1;
+        let mut seen: HashMap<&str, Span> = HashMap::new();
+        self.summary.trees = doc.trees.len();
+        if doc.trees.is_empty() {
+            self.error(doc.root_span, "the file has no <BehaviorTree>");
+        }
+        for tree in &doc.trees {
+            match &tree.id {
+                None if several => self.error(
+                    tree.span,
+                    "<BehaviorTree> needs an ID when the file holds several trees",
+                ),
+                None => {}
+                Some(id) => {
+                    if let Some(first) = seen.insert(id, tree.id_span) {
+                        self.error(
+                            tree.id_span,
+                            format!("a tree with ID '{id}' is already defined at {first}"),
+                        );
+                    }
+                    if let Some(problem) = schema::name_problem(id, false) {
+                        self.error(tree.id_span, format!("invalid tree ID \"{id}\": {problem}"));
+                    } else if id == "Root" || id == "root" {
+                        self.error(tree.id_span, format!("the tree ID '{id}' is reserved"));
+                    } else if schema::builtin(id).is_some() {
+                        self.error(
+                            tree.id_span,
+                            format!("the tree ID '{id}' is the name of a built-in node"),
+                        );
+                    }
+                }
+            }
+            if tree.children.len() != 1 {
+                let id = tree.id.as_deref().unwrap_or("");
+                self.error(
+                    tree.span,
+                    format!("the tag <BehaviorTree> with ID '{id}' must have exactly 1 child"),
+                );
+            }
+            for root in &tree.children {
+                self.node(root);
+            }
+        }
+    }
+
+    fn main_tree(&mut self) {
+        let doc = self.doc;
+        match doc.root_attr("main_tree_to_execute") {
+            Some(a) => {
+                if doc.tree(&a.value).is_none() {
+                    let ids = doc.trees.iter().filter_map(|t| t.id.as_deref());
+                    let hint = did_you_mean(&a.value, ids);
+                    self.error(a.span, format!("main_tree_to_execute names '{}', which is not a tree of this file{hint}", a.value));
+                }
+            }
+            None if doc.trees.len() > 1 => self.error(
+                doc.root_span,
+                "[main_tree_to_execute] was not specified correctly: the file holds several trees, name the one to run",
+            ),
+            None => {}
+        }
+        self.summary.main_tree = doc.main_tree().and_then(|t| t.id.clone());
+    }
+
+    fn node(&mut self, node: &'a Node) {
+        self.summary.nodes += 1;
+        let class = schema::classify(self.doc, node, self.opts.known_leaves);
+        if node.form != NodeForm::Compact && node.id.is_empty() {
+            self.error(node.span, format!("<{}> needs an ID attribute", node.tag()));
+        } else {
+            match class {
+                NodeClass::Builtin(b) => self.builtin(node, b),
+                NodeClass::SubTree => self.subtree(node),
+                NodeClass::Leaf { kind, declared } => self.leaf(node, kind, declared),
+            }
+        }
+        if node.form == NodeForm::Compact {
+            if let Some(a) = node.attr("ID") {
+                self.error(
+                    a.span,
+                    format!("an ID attribute on the compact form <{}>: write <Action ID=\"..\"/> or drop it", node.id),
+                );
+            }
+        }
+        for a in &node.attrs {
+            if SCRIPT_ATTRS.contains(&a.key.as_str()) {
+                self.error(
+                    a.span,
+                    format!(
+                        "{} (pre/post-condition scripts) is not supported yet",
+                        a.key
+                    ),
+                );
+            } else if a.key == "__shared_blackboard" {
+                self.error(
+                    a.span,
+                    "__shared_blackboard is BT.CPP v3 syntax: use _autoremap=\"true\" on <SubTree>",
+                );
+            }
+        }
+        if let NodeClass::Builtin(b) = class {
+            self.parallel_thresholds(node, b);
+        }
+        self.duplicate_subtree_names(node);
+        for child in &node.children {
+            self.node(child);
+        }
+    }
+
+    fn builtin(&mut self, node: &Node, b: &'static schema::Builtin) {
+        if node.id == schema::SELECTOR_ALIAS {
+            self.selectors.push(node.id_span);
+        }
+        if !b.supported {
+            self.error(
+                node.id_span,
+                format!(
+                    "{} is a BT.CPP node that moa-console does not support yet",
+                    b.name
+                ),
+            );
+        }
+        if let NodeForm::Explicit(tag) = node.form {
+            let expected = match b.category {
+                Category::Control => ExplicitTag::Control,
+                Category::Decorator => ExplicitTag::Decorator,
+                Category::Leaf => ExplicitTag::Action,
+            };
+            if tag != expected && !(tag == ExplicitTag::Condition && b.category == Category::Leaf) {
+                self.warn(
+                    node.span,
+                    format!(
+                        "<{}> with the built-in {} ID: BT.CPP builds a {} by ID",
+                        tag.as_str(),
+                        b.name,
+                        b.name
+                    ),
+                );
+            }
+        }
+        let n = node.children.len();
+        if !b.load_children.accepts(n) {
+            if b.category == Category::Leaf {
+                self.error(
+                    node.span,
+                    format!("the node '{}' must not have any child", node.id),
+                );
+            } else {
+                self.error(
+                    node.span,
+                    format!("the node '{}' {}", node.id, b.load_children.describe()),
+                );
+            }
+        } else if let Some(rule) = b.tick_children {
+            if !rule.accepts(n) {
+                self.error(
+                    node.span,
+                    format!(
+                        "the node '{}' {} (BT.CPP only reports this when it is ticked)",
+                        node.id,
+                        rule.describe()
+                    ),
+                );
+            }
+        }
+        for a in &node.attrs {
+            if schema::RESERVED.contains(&a.key.as_str()) || SCRIPT_ATTRS.contains(&a.key.as_str())
+            {
+                if a.key == "_autoremap" {
+                    self.error(
+                        a.span,
+                        format!(
+                            "_autoremap only applies to <SubTree>, not to <{}>",
+                            node.tag()
+                        ),
+                    );
+                }
+                continue;
+            }
+            match b.ports.iter().find(|p| p.name == a.key) {
+                Some(port) => {
+                    if let Err(e) = schema::check_literal(&a.key, &a.value, port.ty) {
+                        self.error(a.span, e);
+                    }
+                }
+                None => {
+                    let hint = did_you_mean(&a.key, b.ports.iter().map(|p| p.name));
+                    self.error(
+                        a.span,
+                        format!(
+                            "a port with name [{}] is found in the XML (<{}>) but not in the providedPorts() of its registered node type{hint}",
+                            a.key,
+                            node.tag()
+                        ),
+                    );
+                }
+            }
+        }
+        for port in b.ports.iter().filter(|p| p.required()) {
+            if node.attr(port.name).is_none() {
+                self.error(
+                    node.span,
+                    format!("the node '{}' needs the port {} (BT.CPP: \"Missing parameter [{}]\" on the first tick)", node.id, port.name, port.name),
+                );
+            }
+        }
+    }
+
+    fn parallel_thresholds(&mut self, node: &Node, b: &schema::Builtin) {
+        let n = node.children.len() as i64;
+        if n == 0 {
+            return;
+        }
+        let lit = |k: &str, default: i64| match node.attr_value(k) {
+            None => Some(default),
+            Some(v) => schema::parse_int(v),
+        };
+        let resolve = |t: i64| if t < 0 { (n + t + 1).max(0) } else { t };
+        match b.name {
+            "Parallel" => {
+                if let Some(s) = lit("success_count", -1) {
+                    if resolve(s) > n {
+                        self.error(node.span, format!("Parallel needs {} successes but has {n} children: it can never succeed", resolve(s)));
+                    }
+                }
+                if let Some(f) = lit("failure_count", 1) {
+                    if resolve(f) > n {
+                        self.error(node.span, format!("Parallel needs {} failures but has {n} children: it can never fail", resolve(f)));
+                    }
+                }
+            }
+            "ParallelAll" => {
+                if let Some(f) = lit("max_failures", 1) {
+                    if resolve(f) > n {
+                        self.error(node.span, format!("ParallelAll max_failures is {} but it has {n} children: it can never fail", resolve(f)));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn duplicate_subtree_names(&mut self, node: &Node) {
+        let mut names: HashMap<&str, Span> = HashMap::new();
+        for c in &node.children {
+            if c.form != NodeForm::Explicit(ExplicitTag::SubTree) {
+                continue;
+            }
+            if let Some(name) = c.attr_value("name") {
+                if let Some(first) = names.insert(name, c.span) {
+                    self.error(c.span, format!("two SubTrees named '{name}' under the same parent (the first at {first})"));
+                }
+            }
+        }
+    }
+
+    fn subtree(&mut self, node: &Node) {
+        if !node.children.is_empty() {
+            self.error(node.span, "the node 'SubTree' must not have any child");
+        }
+        let Some(target) = self.doc.tree(&node.id) else {
+            let hint = did_you_mean(
+                &node.id,
+                self.doc.trees.iter().filter_map(|t| t.id.as_deref()),
+            );
+            self.error(
+                node.id_span,
+                format!("SubTree '{}' is not a tree of this file{hint}", node.id),
+            );
+            return;
+        };
+        let _ = target;
+        let mut autoremap = false;
+        for a in &node.attrs {
+            match a.key.as_str() {
+                "_autoremap" => match schema::parse_bool(&a.value) {
+                    Some(v) => autoremap = v,
+                    None => self.error(
+                        a.span,
+                        format!("_autoremap must be true or false, not \"{}\"", a.value),
+                    ),
+                },
+                "name" | "_description" => {}
+                k if SCRIPT_ATTRS.contains(&k) => {}
+                k => {
+                    if let Some(problem) = schema::name_problem(k, true) {
+                        self.error(a.span, format!("invalid port name \"{k}\": {problem}"));
+                    }
+                }
+            }
+        }
+        if let Some(model) = self
+            .doc
+            .model_entry(&node.id)
+            .filter(|m| m.kind == ExplicitTag::SubTree)
+        {
+            for port in &model.ports {
+                if port.default.is_none() && node.attr(&port.name).is_none() && !autoremap {
+                    self.error(
+                        node.span,
+                        format!("SubTree '{}' needs its port '{}' (declared without default in <TreeNodesModel>)", node.id, port.name),
+                    );
+                }
+            }
+        }
+    }
+
+    fn leaf(&mut self, node: &Node, kind: schema::LeafKind, declared: bool) {
+        self.summary.leaves += 1;
+        if let Some(problem) = schema::name_problem(&node.id, false) {
+            self.error(
+                node.id_span,
+                format!("invalid node ID \"{}\": {problem}", node.id),
+            );
+        }
+        if !node.children.is_empty() || (self.opts.known_leaves.is_some() && !declared) {
+            let hint = did_you_mean(&node.id, self.known_names());
+            self.error(
+                node.id_span,
+                format!("Node not recognized: {}{hint}", node.id),
+            );
+            if !node.children.is_empty() {
+                return;
+            }
+        } else if !declared {
+            let hint = self.builtin_hint(&node.id);
+            if !hint.is_empty() {
+                self.warn(
+                    node.id_span,
+                    format!("{} is taken as a leaf to bind later{hint}", node.id),
+                );
+            }
+        }
+        if let NodeForm::Explicit(tag) = node.form {
+            let tag_kind = match tag {
+                ExplicitTag::Condition => Some(schema::LeafKind::Condition),
+                ExplicitTag::Action => Some(schema::LeafKind::Action),
+                _ => None,
+            };
+            if tag_kind.is_some_and(|t| t != kind) {
+                self.warn(
+                    node.span,
+                    format!(
+                        "<{}> of {}, which is declared as {:?}: the declaration wins",
+                        tag.as_str(),
+                        node.id,
+                        kind
+                    ),
+                );
+            }
+        }
+        let model = self.doc.model_entry(&node.id);
+        for a in &node.attrs {
+            if schema::RESERVED.contains(&a.key.as_str())
+                || SCRIPT_ATTRS.contains(&a.key.as_str())
+                || a.key == "ID"
+            {
+                if a.key == "_autoremap" {
+                    self.error(
+                        a.span,
+                        format!(
+                            "_autoremap only applies to <SubTree>, not to <{}>",
+                            node.tag()
+                        ),
+                    );
+                }
+                continue;
+            }
+            if let Some(problem) = schema::name_problem(&a.key, true) {
+                self.error(
+                    a.span,
+                    format!("invalid port name \"{}\": {problem}", a.key),
+                );
+            }
+            if let Some(m) = model {
+                if !m.ports.iter().any(|p| p.name == a.key) {
+                    let hint = did_you_mean(&a.key, m.ports.iter().map(|p| p.name.as_str()));
+                    self.error(
+                        a.span,
+                        format!("a port with name [{}] is found in the XML (<{}>) but not in the <TreeNodesModel> of {}{hint}", a.key, node.tag(), node.id),
+                    );
+                }
+            }
+        }
+    }
+
+    /// SubTree cycles, and the size of the main tree once SubTrees are expanded.
+    fn recursion_and_size(&mut self) {
+        let doc = self.doc;
+        // tree id → SubTree calls inside it (target id, span)
+        let mut calls: BTreeMap<&str, Vec<(&str, Span)>> = BTreeMap::new();
+        for tree in &doc.trees {
+            let Some(id) = tree.id.as_deref() else {
+                continue;
+            };
+            let mut v = Vec::new();
+            for root in &tree.children {
+                collect_calls(root, &mut v);
+            }
+            calls.insert(id, v);
+        }
+        // Iterative DFS with colours; each cycle is reported once at the call closing it.
+        let mut state: HashMap<&str, u8> = HashMap::new(); // 1 = on stack, 2 = done
+        let mut reported = HashSet::new();
+        for &start in calls.keys() {
+            if state.contains_key(start) {
+                continue;
+            }
+            let mut stack: Vec<(&str, usize)> = vec![(start, 0)];
+            state.insert(start, 1);
+            while let Some(&mut (tree, ref mut i)) = stack.last_mut() {
+                let edges = calls.get(tree).map(Vec::as_slice).unwrap_or(&[]);
+                if *i >= edges.len() {
+                    state.insert(tree, 2);
+                    stack.pop();
+                    continue;
+                }
+                let (target, span) = edges[*i];
+                *i += 1;
+                match state.get(target) {
+                    Some(1) => {
+                        if reported.insert((tree, target)) {
+                            let pos = stack.iter().position(|(t, _)| *t == target).unwrap_or(0);
+                            let mut path: Vec<&str> =
+                                stack[pos..].iter().map(|(t, _)| *t).collect();
+                            path.push(target);
+                            self.error(span, format!("recursive SubTree: {}", path.join(" → ")));
+                        }
+                    }
+                    Some(_) => {}
+                    None if calls.contains_key(target) => {
+                        state.insert(target, 1);
+                        stack.push((target, 0));
+                    }
+                    None => {}
+                }
+            }
+        }
+        if self
+            .out
+            .iter()
+            .any(|d| d.is_error() && d.message.starts_with("recursive SubTree"))
+        {
+            return;
+        }
+        if let Some(main) = doc.main_tree() {
+            let mut memo: HashMap<&str, usize> = HashMap::new();
+            let size = main
+                .children
+                .iter()
+                .map(|r| expanded_size(doc, r, &mut memo))
+                .fold(0usize, usize::saturating_add);
+            self.summary.expanded_nodes = size;
+            let mut depth_memo: HashMap<&str, usize> = HashMap::new();
+            let depth = main
+                .children
+                .iter()
+                .map(|r| expanded_depth(doc, r, &mut depth_memo))
+                .max()
+                .unwrap_or(0);
+            if depth > MAX_EXPANDED_DEPTH {
+                self.error(
+                    main.span,
+                    format!("the main tree nests {depth} levels deep through its SubTrees; the limit is {MAX_EXPANDED_DEPTH}"),
+                );
+            }
+            if size > MAX_EXPANDED_NODES {
+                self.error(
+                    main.span,
+                    format!("the main tree expands to {size} nodes through its SubTrees; the limit is {MAX_EXPANDED_NODES}"),
+                );
+            }
+        }
+    }
+}
+
+fn collect_calls<'d>(node: &'d Node, out: &mut Vec<(&'d str, Span)>) {
+    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        out.push((&node.id, node.id_span));
+    }
+    for c in &node.children {
+        collect_calls(c, out);
+    }
+}
+
+/// Node count with SubTrees expanded (saturating), memoised per tree; call only on
+/// documents without SubTree cycles.
+pub fn expanded_size<'d>(
+    doc: &'d Document,
+    node: &'d Node,
+    memo: &mut HashMap<&'d str, usize>,
+) -> usize {
+    let mut n = 1usize;
+    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        if let Some(&m) = memo.get(node.id.as_str()) {
+            return n.saturating_add(m);
+        }
+        if let Some(tree) = doc.tree(&node.id) {
+            let m = tree
+                .children
+                .iter()
+                .map(|r| expanded_size(doc, r, memo))
+                .fold(0usize, usize::saturating_add);
+            memo.insert(&node.id, m);
+            n = n.saturating_add(m);
+        }
+        return n;
+    }
+    for c in &node.children {
+        n = n.saturating_add(expanded_size(doc, c, memo));
+    }
+    n
+}
+
+/// Depth with SubTrees expanded, memoised per tree; call only without SubTree cycles.
+pub fn expanded_depth<'d>(
+    doc: &'d Document,
+    node: &'d Node,
+    memo: &mut HashMap<&'d str, usize>,
+) -> usize {
+    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        if let Some(&m) = memo.get(node.id.as_str()) {
+            return 1 + m;
+        }
+        let m = doc
+            .tree(&node.id)
+            .map(|t| {
+                t.children
+                    .iter()
+                    .map(|r| expanded_depth(doc, r, memo))
+                    .max()
+                    .unwrap_or(0)
+            })
+            .unwrap_or(0);
+        memo.insert(&node.id, m);
+        return 1 + m;
+    }
+    1 + node
+        .children
+        .iter()
+        .map(|c| expanded_depth(doc, c, memo))
+        .max()
+        .unwrap_or(0)
+}

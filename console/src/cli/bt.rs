@@ -1,0 +1,564 @@
+//! `moa-console bt check|run|estimate|render|fmt`.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use moa_console::bt::diagnostics::did_you_mean;
+use moa_console::bt::dry_run::{parse_behave, Script, ScriptedFactory};
+use moa_console::bt::engine::{
+    build_tree, BuildError, BuildOptions, Event, ManualClock, Status, Tree,
+};
+use moa_console::bt::estimate::{self, Rates};
+use moa_console::bt::known_leaves::KnownLeaves;
+use moa_console::bt::render::{self, Marks};
+use moa_console::bt::validate::{self, Report};
+use moa_console::bt::xml_write::{write_document, WriteOptions};
+use moa_console::bt::{self as btlib, Document};
+use serde_json::json;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Subcommand)]
+pub enum BtCommand {
+    /// Validate a tree with BT.CPP's load-time rules; every error as file:line:col: message.
+    Check(CheckArgs),
+    /// Dry-run a tree with scripted leaves, one tick at a time (BT.CPP tickExactlyOnce).
+    Run(RunArgs),
+    /// Estimate end-to-end success from per-attempt success rates (paper Sec. V-C).
+    Estimate(EstimateArgs),
+    /// Draw the tree as unicode, optionally with the statuses of a `bt run --json` trace.
+    Render(RenderArgs),
+    /// Rewrite a tree as normalised XML (`--btcpp`: strict BT.CPP, Selector → Fallback).
+    Fmt(FmtArgs),
+}
+
+#[derive(Args)]
+pub struct LeavesArg {
+    /// Known action/condition IDs (one per line, or TOML); unknown leaf IDs become errors.
+    #[arg(long, value_name = "FILE")]
+    leaves: Option<PathBuf>,
+}
+
+impl LeavesArg {
+    fn load(&self) -> Result<Option<KnownLeaves>> {
+        self.leaves
+            .as_deref()
+            .map(KnownLeaves::load)
+            .transpose()
+            .map_err(Into::into)
+    }
+}
+
+#[derive(Args)]
+pub struct CheckArgs {
+    tree: PathBuf,
+    #[command(flatten)]
+    leaves: LeavesArg,
+    /// One JSON object: diagnostics and summary.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    tree: PathBuf,
+    /// KEY=SEQ: the leaf whose name (tried first) or ID is KEY plays SEQ, a comma
+    /// list of S|F|R each optionally *N; the last value repeats. Default S.
+    #[arg(long, value_name = "KEY=SEQ")]
+    behave: Vec<String>,
+    /// Stop after this many ticks if the root is still RUNNING.
+    #[arg(long, default_value_t = 20)]
+    ticks: u64,
+    /// Simulated time between ticks, for Delay, Timeout and Sleep.
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    tick_ms: u64,
+    /// JSON lines: LEAF_TICK, HALTED, TRANSITION, COUNTER and ROOT events.
+    #[arg(long)]
+    json: bool,
+    /// Also print every status transition in the readable trace.
+    #[arg(long)]
+    transitions: bool,
+    #[command(flatten)]
+    leaves: LeavesArg,
+}
+
+#[derive(Args)]
+pub struct EstimateArgs {
+    tree: PathBuf,
+    /// TOML: leaf ID = per-attempt success probability, optional `default = P`.
+    #[arg(long, value_name = "FILE")]
+    rates: PathBuf,
+    /// Nodes below this probability are listed, weakest first.
+    #[arg(long, default_value_t = estimate::DEFAULT_THRESHOLD, value_name = "P")]
+    threshold: f64,
+    /// Leaf IDs that escalate to staff and so count as task failure.
+    #[arg(long, value_name = "ID", default_values_t = [estimate::DEFAULT_ESCALATION.to_string()])]
+    escalation: Vec<String>,
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    leaves: LeavesArg,
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    tree: PathBuf,
+    /// A `bt run --json` trace of this tree: show statuses and counters.
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
+    /// With --trace: the state right after this tick (default: the end).
+    #[arg(long, value_name = "N")]
+    at_tick: Option<u64>,
+}
+
+#[derive(Args)]
+pub struct FmtArgs {
+    tree: PathBuf,
+    /// Strict BT.CPP output: Selector becomes Fallback, BTCPP_format="4" is added.
+    #[arg(long)]
+    btcpp: bool,
+    /// Write here instead of stdout.
+    #[arg(short, long, value_name = "FILE")]
+    output: Option<PathBuf>,
+}
+
+pub fn run(cmd: BtCommand) -> Result<ExitCode> {
+    match cmd {
+        BtCommand::Check(a) => check(a),
+        BtCommand::Run(a) => dry_run(a),
+        BtCommand::Estimate(a) => estimate_cmd(a),
+        BtCommand::Render(a) => render_cmd(a),
+        BtCommand::Fmt(a) => fmt(a),
+    }
+}
+
+/// Reads a tree; a malformed file prints its one error in file:line:col form.
+fn load(path: &Path) -> Result<std::result::Result<Document, String>> {
+    match btlib::load_file(path) {
+        Ok(doc) => Ok(Ok(doc)),
+        Err(btlib::ReadError::Io { file, message }) => bail!("cannot read {file}: {message}"),
+        Err(e) => Ok(Err(e.to_string())),
+    }
+}
+
+fn print_warnings(report: &Report) {
+    for d in report.diagnostics.iter().filter(|d| !d.is_error()) {
+        eprintln!("{d}");
+    }
+}
+
+/// Builds with scripted leaves; invalid trees print every error and give exit 1.
+fn build(
+    doc: &Document,
+    factory: &mut ScriptedFactory,
+    known: Option<&KnownLeaves>,
+    clock: ManualClock,
+) -> Result<std::result::Result<(Tree, Report), ()>> {
+    match build_tree(
+        doc,
+        factory,
+        BuildOptions {
+            known_leaves: known,
+            clock: Box::new(clock),
+        },
+    ) {
+        Ok(t) => Ok(Ok(t)),
+        Err(BuildError::Invalid(diags)) => {
+            for d in &diags {
+                if d.is_error() {
+                    println!("{d}");
+                } else {
+                    eprintln!("{d}");
+                }
+            }
+            Ok(Err(()))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn check(a: CheckArgs) -> Result<ExitCode> {
+    let known = a.leaves.load()?;
+    let doc = match load(&a.tree)? {
+        Ok(doc) => doc,
+        Err(e) => {
+            if a.json {
+                println!("{}", json!({"ok": false, "diagnostics": [{"message": e}]}));
+            } else {
+                println!("{e}");
+            }
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let report = validate::validate(
+        &doc,
+        &validate::Options {
+            known_leaves: known.as_ref(),
+        },
+    );
+    let ok = !report.has_errors();
+    if a.json {
+        println!(
+            "{}",
+            json!({"ok": ok, "file": doc.file, "diagnostics": report.diagnostics, "summary": report.summary})
+        );
+    } else {
+        for d in &report.diagnostics {
+            println!("{d}");
+        }
+        let s = &report.summary;
+        if ok {
+            let main = s
+                .main_tree
+                .as_deref()
+                .map(|m| format!(", main tree {m}"))
+                .unwrap_or_default();
+            println!(
+                "{}: ok: {} tree{}, {} nodes, {} leaves{main} ({} nodes expanded)",
+                doc.file,
+                s.trees,
+                if s.trees == 1 { "" } else { "s" },
+                s.nodes,
+                s.leaves,
+                s.expanded_nodes
+            );
+        } else {
+            let n = report.errors().count();
+            eprintln!("{}: {n} error{}", doc.file, if n == 1 { "" } else { "s" });
+        }
+    }
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+fn dry_run(a: RunArgs) -> Result<ExitCode> {
+    let known = a.leaves.load()?;
+    let behaves: Vec<(String, Script)> = a
+        .behave
+        .iter()
+        .map(|b| parse_behave(b))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let doc = match load(&a.tree)? {
+        Ok(doc) => doc,
+        Err(e) => {
+            println!("{e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let clock = ManualClock::new();
+    let mut factory = ScriptedFactory::new(behaves);
+    let Ok((mut tree, report)) = build(&doc, &mut factory, known.as_ref(), clock.clone())? else {
+        return Ok(ExitCode::from(1));
+    };
+    print_warnings(&report);
+    let unused = factory.unused_keys();
+    if !unused.is_empty() {
+        let names: Vec<&str> = tree
+            .infos()
+            .iter()
+            .flat_map(|i| [i.id.as_str()].into_iter().chain(i.name.as_deref()))
+            .collect();
+        let lines: Vec<String> = unused
+            .iter()
+            .map(|k| {
+                format!(
+                    "--behave {k}: no leaf has this name or ID{}",
+                    did_you_mean(k, names.iter().copied())
+                )
+            })
+            .collect();
+        bail!("{}", lines.join("\n"));
+    }
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut last = Status::Idle;
+    let mut ticks = 0;
+    for t in 1..=a.ticks {
+        ticks = t;
+        let result = tree.tick_exactly_once();
+        let events: Vec<Event> = tree.drain_events().collect();
+        for e in &events {
+            write_event(&mut out, &tree, t, e, &a)?;
+        }
+        match result {
+            Ok(s) => {
+                last = s;
+                if a.json {
+                    writeln!(out, "{}", json!({"tick": t, "event": "ROOT", "status": s}))?;
+                } else {
+                    writeln!(out, "  root → {s}")?;
+                }
+                if s.is_completed() {
+                    break;
+                }
+            }
+            Err(e) => {
+                out.flush()?;
+                tree.halt_tree();
+                bail!("tick {t}: {e}");
+            }
+        }
+        clock.advance(Duration::from_millis(a.tick_ms));
+    }
+    if !a.json {
+        if last.is_completed() {
+            writeln!(
+                out,
+                "{last} after {ticks} tick{}",
+                if ticks == 1 { "" } else { "s" }
+            )?;
+        } else {
+            writeln!(
+                out,
+                "still {last} after {ticks} ticks (raise --ticks to go on)"
+            )?;
+        }
+    }
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn write_event(out: &mut impl Write, tree: &Tree, t: u64, e: &Event, a: &RunArgs) -> Result<()> {
+    let id = |uid: u32| tree.info(uid).map(|i| i.id.as_str()).unwrap_or("?");
+    let name = |uid: u32| tree.info(uid).and_then(|i| i.name.as_deref());
+    if a.json {
+        let v = match *e {
+            Event::Transition { uid, from, to } => {
+                json!({"tick": t, "event": "TRANSITION", "uid": uid, "id": id(uid), "from": from, "to": to})
+            }
+            Event::LeafTick {
+                uid,
+                started,
+                returns,
+            } => json!({
+                "tick": t, "event": "LEAF_TICK", "uid": uid, "id": id(uid), "name": name(uid),
+                "call": if started { "start" } else { "tick" }, "returns": returns
+            }),
+            Event::Halted { uid } => {
+                json!({"tick": t, "event": "HALTED", "uid": uid, "id": id(uid)})
+            }
+            Event::Counter { uid, counter } => json!({
+                "tick": t, "event": "COUNTER", "uid": uid, "id": id(uid),
+                "kind": counter.kind, "done": counter.done, "total": counter.total
+            }),
+        };
+        writeln!(out, "{v}")?;
+        return Ok(());
+    }
+    match *e {
+        Event::LeafTick {
+            uid,
+            started,
+            returns,
+        } => writeln!(
+            out,
+            "{}",
+            tick_line(
+                t,
+                uid,
+                tree,
+                &format!("{} → {returns}", if started { "start" } else { "tick" })
+            )
+        )?,
+        Event::Halted { uid } => writeln!(out, "{}", tick_line(t, uid, tree, "halted"))?,
+        // A counter back at 0 is a reset; the readable trace shows progress only.
+        Event::Counter { counter, .. } if counter.done == 0 => {}
+        Event::Counter { uid, counter } => writeln!(
+            out,
+            "{}",
+            tick_line(t, uid, tree, &render::counter_text(counter, false))
+        )?,
+        Event::Transition { uid, from, to } if a.transitions => writeln!(
+            out,
+            "{}",
+            tick_line(t, uid, tree, &format!("{from} → {to}"))
+        )?,
+        Event::Transition { .. } => {}
+    }
+    Ok(())
+}
+
+fn tick_line(t: u64, uid: u32, tree: &Tree, what: &str) -> String {
+    match tree.info(uid) {
+        Some(info) => format!(
+            "tick {t:>3}  uid {uid:>3} {} {}  {what}",
+            render::glyph(info),
+            info.path
+        ),
+        None => format!("tick {t:>3}  uid {uid:>3}  {what}"),
+    }
+}
+
+fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
+    let known = a.leaves.load()?;
+    if !(0.0..=1.0).contains(&a.threshold) {
+        bail!(
+            "--threshold {} is not a probability between 0 and 1",
+            a.threshold
+        );
+    }
+    let text = std::fs::read_to_string(&a.rates)
+        .with_context(|| format!("cannot read {}", a.rates.display()))?;
+    let rates = Rates::from_toml(&text, &a.rates.display().to_string())?;
+    let doc = match load(&a.tree)? {
+        Ok(doc) => doc,
+        Err(e) => {
+            println!("{e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let mut factory = ScriptedFactory::default();
+    let Ok((tree, report)) = build(&doc, &mut factory, known.as_ref(), ManualClock::new())? else {
+        return Ok(ExitCode::from(1));
+    };
+    print_warnings(&report);
+    let opts = estimate::Options {
+        escalation: a.escalation,
+        threshold: a.threshold,
+    };
+    let est = estimate::estimate(&tree, &rates, &opts)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&est)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("estimated end-to-end success: {:.3}", est.estimate);
+    if est.weak.is_empty() {
+        println!("no node below {:.2}", est.threshold);
+    } else {
+        println!("nodes below {:.2}, weakest first:", est.threshold);
+        for n in &est.weak {
+            let (glyph, label) = tree
+                .info(n.uid)
+                .map(|i| (render::glyph(i), render::label(i)))
+                .unwrap_or(("", n.id.clone()));
+            println!(
+                "  {:.3}  uid {:>3} {glyph} {label}  ({}:{})",
+                n.p, n.uid, doc.file, n.span
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
+    let doc = match load(&a.tree)? {
+        Ok(doc) => doc,
+        Err(e) => {
+            println!("{e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let mut factory = ScriptedFactory::default();
+    let Ok((tree, _)) = build(&doc, &mut factory, None, ManualClock::new())? else {
+        return Ok(ExitCode::from(1));
+    };
+    let marks = match &a.trace {
+        Some(path) => Some(read_trace(path, &tree, a.at_tick)?),
+        None => None,
+    };
+    for line in render::render(tree.infos(), marks.as_ref()) {
+        println!("{line}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Replays TRANSITION, HALTED and COUNTER lines of a `bt run --json` trace.
+fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut marks = Marks::new(tree.len());
+    let status = |v: &serde_json::Value| -> Option<Status> {
+        serde_json::from_value::<StatusName>(v.clone())
+            .ok()
+            .map(|s| s.0)
+    };
+    for (n, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{}:{}: not a JSON line", path.display(), n + 1))?;
+        if at_tick.is_some_and(|t| v["tick"].as_u64().is_some_and(|x| x > t)) {
+            break;
+        }
+        let uid = v["uid"].as_u64().unwrap_or(0) as u32;
+        if uid > 0
+            && tree
+                .info(uid)
+                .is_none_or(|i| v["id"].as_str() != Some(i.id.as_str()))
+        {
+            bail!(
+                "{}:{}: uid {uid} is not {} in this tree: the trace belongs to another tree",
+                path.display(),
+                n + 1,
+                v["id"]
+            );
+        }
+        let e = match v["event"].as_str() {
+            Some("TRANSITION") => match (status(&v["from"]), status(&v["to"])) {
+                (Some(from), Some(to)) => Event::Transition { uid, from, to },
+                _ => bail!(
+                    "{}:{}: TRANSITION without valid from/to",
+                    path.display(),
+                    n + 1
+                ),
+            },
+            Some("HALTED") => Event::Halted { uid },
+            Some("COUNTER") => {
+                let kind = match v["kind"].as_str() {
+                    Some("retry") => moa_console::bt::engine::CounterKind::Retry,
+                    Some("repeat") => moa_console::bt::engine::CounterKind::Repeat,
+                    _ => bail!("{}:{}: COUNTER with unknown kind", path.display(), n + 1),
+                };
+                let counter = moa_console::bt::engine::Counter {
+                    kind,
+                    done: v["done"].as_i64().unwrap_or(0) as i32,
+                    total: v["total"].as_i64().unwrap_or(0) as i32,
+                };
+                Event::Counter { uid, counter }
+            }
+            _ => continue,
+        };
+        marks.apply(&e);
+    }
+    Ok(marks)
+}
+
+struct StatusName(Status);
+
+impl<'de> serde::Deserialize<'de> for StatusName {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        Ok(StatusName(match s.as_str() {
+            "IDLE" => Status::Idle,
+            "RUNNING" => Status::Running,
+            "SUCCESS" => Status::Success,
+            "FAILURE" => Status::Failure,
+            "SKIPPED" => Status::Skipped,
+            other => return Err(serde::de::Error::custom(format!("unknown status {other}"))),
+        }))
+    }
+}
+
+fn fmt(a: FmtArgs) -> Result<ExitCode> {
+    let doc = match load(&a.tree)? {
+        Ok(doc) => doc,
+        Err(e) => {
+            println!("{e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let xml = write_document(&doc, WriteOptions { btcpp: a.btcpp });
+    match a.output {
+        Some(p) => {
+            std::fs::write(&p, xml).with_context(|| format!("cannot write {}", p.display()))?
+        }
+        None => print!("{xml}"),
+    }
+    Ok(ExitCode::SUCCESS)
+}

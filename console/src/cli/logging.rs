@@ -1,0 +1,54 @@
+//! Logs go to a file, never to the terminal the operator is reading.
+
+use std::path::{Path, PathBuf};
+use tracing_appender::non_blocking::WorkerGuard;
+
+fn default_dir() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_STATE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/state")))?;
+    Some(base.join("moa-console"))
+}
+
+/// Starts file logging (filter from `MOA_LOG`, default `info`). A log that cannot be
+/// opened is reported once on stderr and the command goes on without it.
+pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
+    let path = match file {
+        Some(f) => f.to_path_buf(),
+        None => default_dir()?.join("moa-console.log"),
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        eprintln!(
+            "warning: cannot create log directory {}: {e}; logging is off",
+            dir.display()
+        );
+        return None;
+    }
+    let appender = match std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+    {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!(
+                "warning: cannot open log file {}: {e}; logging is off",
+                path.display()
+            );
+            return None;
+        }
+    };
+    let (writer, guard) = tracing_appender::non_blocking(appender);
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_env("MOA_LOG").unwrap_or_else(|_| "info".into());
+    let _ = tracing_subscriber::fmt()
+        .with_writer(writer)
+        .with_ansi(false)
+        .with_env_filter(filter)
+        .try_init();
+    Some(guard)
+}

@@ -1,0 +1,46 @@
+//! Command-line interface (clap). Each subcommand group has its own module; errors
+//! are `anyhow` here and typed in the library.
+
+mod bt;
+mod logging;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "moa-console",
+    version,
+    about = "Operator console for LLM-planned BehaviorTree.CPP trees run by learned policies"
+)]
+struct Cli {
+    /// Write the log here instead of the default state directory.
+    #[arg(long, global = true, value_name = "FILE")]
+    log_file: Option<std::path::PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Behavior trees: check, dry-run, estimate, render, format.
+    #[command(subcommand)]
+    Bt(bt::BtCommand),
+}
+
+/// Exit codes: 0 done, 1 the input is invalid or the work failed, 2 usage error (clap).
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let _guard = logging::init(cli.log_file.as_deref());
+    let result = match cli.command {
+        Command::Bt(cmd) => bt::run(cmd),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,1 +1,104 @@
-fn main() {}
+//! Differential test against the real BehaviorTree.CPP: seeded random trees and leaf
+//! scripts run on our engine and on BT.CPP (PyPI `behaviortreepy`, driven by
+//! `btcpp/driver.py`); leaf-call traces and root statuses must be identical.
+//!
+//! The Python environment is made by `make test` (`make btcpp-venv`); point
+//! `MOA_BTCPP_PYTHON` at another interpreter that has `behaviortreepy` to override.
+
+use moa_e2e_tests::{random_case, run_ours, Trace, ACTIONS, CONDITIONS};
+use rand::SeedableRng;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+fn python() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("MOA_BTCPP_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.venv-btcpp/bin/python");
+    venv.exists().then_some(venv)
+}
+
+#[derive(serde::Deserialize)]
+struct Reply {
+    version: String,
+    results: Vec<Trace>,
+}
+
+fn run_btcpp(py: &PathBuf, cases: &[moa_e2e_tests::Case]) -> Reply {
+    let driver = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("btcpp/driver.py");
+    let mut child = Command::new(py)
+        .arg(&driver)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {}: {e}", py.display()));
+    let request = serde_json::json!({"actions": ACTIONS, "conditions": CONDITIONS, "cases": cases});
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(request.to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "driver failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("driver prints JSON")
+}
+
+#[test]
+fn random_trees_tick_exactly_like_btcpp() {
+    let Some(py) = python() else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must run the BT.CPP differential test: run `make btcpp-venv` or set MOA_BTCPP_PYTHON"
+        );
+        eprintln!(
+            "SKIPPED: no BT.CPP Python environment (run `make btcpp-venv` or set MOA_BTCPP_PYTHON)"
+        );
+        return;
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed_b7c9);
+    let cases: Vec<_> = (0..1500).map(|_| random_case(&mut rng)).collect();
+    let reply = run_btcpp(&py, &cases);
+    assert_eq!(reply.results.len(), cases.len());
+    let mut mismatches = Vec::new();
+    let mut ticks = 0;
+    let mut calls = 0;
+    for (i, (case, theirs)) in cases.iter().zip(&reply.results).enumerate() {
+        let ours = run_ours(case);
+        ticks += theirs.ticks.len();
+        calls += theirs.ticks.iter().map(|t| t.calls.len()).sum::<usize>();
+        // Both must fail at the same tick when BT.CPP throws; messages differ.
+        let same = ours.ticks == theirs.ticks && ours.error.is_some() == theirs.error.is_some();
+        if !same {
+            mismatches.push(format!(
+                "case {i}:\n{}\nscripts {:?}\nBT.CPP: {}\nours:   {}",
+                case.xml,
+                case.scripts,
+                serde_json::to_string(theirs).unwrap(),
+                serde_json::to_string(&ours).unwrap()
+            ));
+        }
+    }
+    eprintln!(
+        "compared {} cases, {ticks} ticks, {calls} leaf calls against behaviortreepy {}",
+        cases.len(),
+        reply.version
+    );
+    assert!(
+        mismatches.is_empty(),
+        "{} of {} cases differ; first:\n{}",
+        mismatches.len(),
+        cases.len(),
+        mismatches[..mismatches.len().min(3)].join("\n\n")
+    );
+    assert!(
+        ticks > 5000 && calls > 6000,
+        "the generator should exercise the engine ({ticks} ticks, {calls} calls)"
+    );
+}

@@ -1,1 +1,299 @@
-//! placeholder
+//! Shared helpers of the end-to-end tests: seeded random trees and leaf scripts for
+//! the BT.CPP differential test, and a recording leaf.
+
+use moa_console::bt::engine::{Event, Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec, Status};
+use rand::rngs::StdRng;
+use rand::Rng;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+pub const ACTIONS: &[&str] = &["A0", "A1", "A2", "A3"];
+pub const CONDITIONS: &[&str] = &["C0", "C1", "C2"];
+
+/// One generated case: a tree, a script per leaf uid, a tick budget.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Case {
+    pub xml: String,
+    /// uid → statuses as "S" | "F" | "R"; the last one repeats.
+    pub scripts: BTreeMap<u32, Vec<String>>,
+    pub ticks: u32,
+}
+
+/// One tick of a trace: leaf calls `(op, uid, returned)` in order, then the root status.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+pub struct TickTrace {
+    pub calls: Vec<(String, u32, Option<String>)>,
+    pub root: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+pub struct Trace {
+    pub ticks: Vec<TickTrace>,
+    pub error: Option<String>,
+}
+
+struct Gen<'r> {
+    rng: &'r mut StdRng,
+    uid: u32,
+    scripts: BTreeMap<u32, Vec<String>>,
+    xml: String,
+}
+
+impl Gen<'_> {
+    fn script(&mut self, condition: bool) -> Vec<String> {
+        let len = self.rng.gen_range(1..=4);
+        (0..len)
+            .map(|_| {
+                let r = self.rng.gen_range(0..10);
+                let c = if condition {
+                    if r < 6 {
+                        "S"
+                    } else {
+                        "F"
+                    }
+                } else if r < 4 {
+                    "S"
+                } else if r < 7 {
+                    "F"
+                } else {
+                    "R"
+                };
+                c.to_string()
+            })
+            .collect()
+    }
+
+    fn node(&mut self, depth: u32, indent: usize) {
+        self.uid += 1;
+        let uid = self.uid;
+        let pad = "  ".repeat(indent);
+        // The root is never a leaf, so every case exercises some control flow.
+        let leaf = depth >= 4 || (depth > 0 && self.rng.gen_range(0..10) < 3);
+        if leaf {
+            let r = self.rng.gen_range(0..20);
+            if r < 10 {
+                let id = ACTIONS[self.rng.gen_range(0..ACTIONS.len())];
+                let s = self.script(false);
+                self.scripts.insert(uid, s);
+                let _ = writeln!(self.xml, "{pad}<{id}/>");
+            } else if r < 17 {
+                let id = CONDITIONS[self.rng.gen_range(0..CONDITIONS.len())];
+                let s = self.script(true);
+                self.scripts.insert(uid, s);
+                let _ = writeln!(self.xml, "{pad}<{id}/>");
+            } else if r < 19 {
+                let _ = writeln!(self.xml, "{pad}<AlwaysSuccess/>");
+            } else {
+                let _ = writeln!(self.xml, "{pad}<AlwaysFailure/>");
+            }
+            return;
+        }
+        let kinds = [
+            "Sequence",
+            "SequenceWithMemory",
+            "ReactiveSequence",
+            "Fallback",
+            "ReactiveFallback",
+            "Parallel",
+            "ParallelAll",
+            "IfThenElse",
+            "WhileDoElse",
+            "Inverter",
+            "ForceSuccess",
+            "ForceFailure",
+            "Repeat",
+            "RetryUntilSuccessful",
+            "KeepRunningUntilFailure",
+            "RunOnce",
+        ];
+        let kind = kinds[self.rng.gen_range(0..kinds.len())];
+        let decorator = matches!(
+            kind,
+            "Inverter"
+                | "ForceSuccess"
+                | "ForceFailure"
+                | "Repeat"
+                | "RetryUntilSuccessful"
+                | "KeepRunningUntilFailure"
+                | "RunOnce"
+        );
+        let n: i32 = if decorator {
+            1
+        } else if matches!(kind, "IfThenElse" | "WhileDoElse") {
+            self.rng.gen_range(2..=3)
+        } else {
+            self.rng.gen_range(1..=4)
+        };
+        let attrs = match kind {
+            "Parallel" => {
+                let s = self.threshold(n);
+                let f = self.threshold(n);
+                format!(" success_count=\"{s}\" failure_count=\"{f}\"")
+            }
+            "ParallelAll" => format!(" max_failures=\"{}\"", self.threshold(n)),
+            "Repeat" => format!(" num_cycles=\"{}\"", self.rng.gen_range(0..=3)),
+            "RetryUntilSuccessful" => format!(" num_attempts=\"{}\"", self.rng.gen_range(0..=3)),
+            "RunOnce" => format!(" then_skip=\"{}\"", self.rng.gen_bool(0.5)),
+            _ => String::new(),
+        };
+        let _ = writeln!(self.xml, "{pad}<{kind}{attrs}>");
+        for _ in 0..n {
+            self.node(depth + 1, indent + 1);
+        }
+        let _ = writeln!(self.xml, "{pad}</{kind}>");
+    }
+
+    /// A threshold in 1..=n or its negative form −n..=−1.
+    fn threshold(&mut self, n: i32) -> i32 {
+        let t = self.rng.gen_range(1..=n);
+        if self.rng.gen_bool(0.3) {
+            t - n - 1
+        } else {
+            t
+        }
+    }
+}
+
+pub fn random_case(rng: &mut StdRng) -> Case {
+    let mut g = Gen {
+        rng,
+        uid: 0,
+        scripts: BTreeMap::new(),
+        xml: String::new(),
+    };
+    g.xml
+        .push_str("<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"Main\">\n");
+    g.node(0, 1);
+    g.xml.push_str("</BehaviorTree>\n</root>\n");
+    let ticks = 30;
+    Case {
+        xml: g.xml,
+        scripts: g.scripts,
+        ticks,
+    }
+}
+
+/// A leaf that plays its uid's script.
+struct Scripted {
+    script: Vec<Status>,
+    calls: usize,
+}
+
+impl Scripted {
+    fn next(&mut self) -> Status {
+        let s = self.script[self.calls.min(self.script.len() - 1)];
+        self.calls += 1;
+        s
+    }
+}
+
+impl Leaf for Scripted {
+    fn start(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        Ok(self.next())
+    }
+    fn tick(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        Ok(self.next())
+    }
+    fn halt(&mut self, _: &mut LeafCtx<'_>) {}
+}
+
+pub struct CaseFactory<'c>(pub &'c Case);
+
+impl LeafFactory for CaseFactory<'_> {
+    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError> {
+        let script = self
+            .0
+            .scripts
+            .get(&spec.uid)
+            .cloned()
+            .unwrap_or_else(|| vec!["S".into()]);
+        let script = script
+            .iter()
+            .map(|s| match s.as_str() {
+                "S" => Status::Success,
+                "F" => Status::Failure,
+                _ => Status::Running,
+            })
+            .collect();
+        Ok(Box::new(Scripted { script, calls: 0 }))
+    }
+}
+
+/// Runs a case on our engine and records the same trace the Python driver does.
+pub fn run_ours(case: &Case) -> Trace {
+    use moa_console::bt::engine::{build_tree, BuildOptions, ManualClock};
+    let doc = match moa_console::bt::parse_document(&case.xml, "case.xml") {
+        Ok(d) => d,
+        Err(e) => {
+            return Trace {
+                ticks: vec![],
+                error: Some(format!("load: {e}")),
+            }
+        }
+    };
+    use moa_console::bt::{known_leaves::KnownLeaves, schema::LeafKind};
+    // What BT.CPP knows from registration: A* are stateful actions, C* conditions.
+    let known = KnownLeaves::from_ids(
+        ACTIONS
+            .iter()
+            .map(|a| (a.to_string(), Some(LeafKind::Action)))
+            .chain(
+                CONDITIONS
+                    .iter()
+                    .map(|c| (c.to_string(), Some(LeafKind::Condition))),
+            ),
+    );
+    let mut factory = CaseFactory(case);
+    let opts = BuildOptions {
+        known_leaves: Some(&known),
+        clock: Box::new(ManualClock::new()),
+    };
+    let mut tree = match build_tree(&doc, &mut factory, opts) {
+        Ok((t, _)) => t,
+        Err(e) => {
+            return Trace {
+                ticks: vec![],
+                error: Some(format!("load: {e}")),
+            }
+        }
+    };
+    let mut trace = Trace::default();
+    for _ in 0..case.ticks {
+        let r = tree.tick_exactly_once();
+        let calls = tree
+            .drain_events()
+            .filter_map(|e| match e {
+                Event::LeafTick {
+                    uid,
+                    started,
+                    returns,
+                } => Some((
+                    if started { "start" } else { "tick" }.to_string(),
+                    uid,
+                    Some(returns.as_str().to_string()),
+                )),
+                Event::Halted { uid } if case.scripts.contains_key(&uid) => {
+                    Some(("halt".to_string(), uid, None))
+                }
+                _ => None,
+            })
+            .collect();
+        match r {
+            Ok(s) => {
+                trace.ticks.push(TickTrace {
+                    calls,
+                    root: Some(s.as_str().to_string()),
+                });
+                if s.is_completed() {
+                    break;
+                }
+            }
+            Err(e) => {
+                trace.ticks.push(TickTrace { calls, root: None });
+                trace.error = Some(format!("tick: {e}"));
+                break;
+            }
+        }
+    }
+    trace
+}

@@ -426,10 +426,12 @@ impl Tree {
             }
             Status::Failure => Status::Failure,
             other => {
+                // BT.CPP resets the children, then fails on the IDLE it returns.
+                self.reset_children(i);
                 return Err(self.err(
                     i,
                     format!("the condition returned {other}, which WhileDoElse cannot branch on"),
-                ))
+                ));
             }
         };
         if s == Status::Running {

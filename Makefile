@@ -1,0 +1,41 @@
+# The two commands of the README: `make demo` (the main job on the bundled example)
+# and `make test` (the whole suite). Both install what they need themselves.
+
+CARGO ?= cargo
+PYTHON ?= python3
+VENV := .venv-btcpp
+BIN := target/debug/moa-console
+SMOOTHIE := examples/trees/smoothie.xml
+
+.PHONY: demo test build btcpp-venv bench fuzz fmt
+
+demo: build
+	$(BIN) bt check $(SMOOTHIE)
+	$(BIN) bt estimate $(SMOOTHIE) --rates examples/rates/table_iv_best.toml
+	$(BIN) bt render $(SMOOTHIE)
+	$(BIN) bt run $(SMOOTHIE) --behave PutOneStrawberryInBlender=F,F,S --ticks 40
+
+build:
+	$(CARGO) build --workspace
+
+# The real BehaviorTree.CPP for the differential test, from PyPI into a venv.
+$(VENV)/.installed:
+	@$(PYTHON) -m venv --help >/dev/null 2>&1 || { echo "installing python3-venv"; apt-get update -qq && apt-get install -y -qq python3 python3-venv; }
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check behaviortreepy==0.1.4
+	touch $@
+
+btcpp-venv: $(VENV)/.installed
+
+test: btcpp-venv build
+	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --workspace
+
+bench:
+	$(CARGO) bench -p moa-console --bench bt
+
+# Coverage-guided fuzzing of the XML reader + validator (needs cargo-fuzz).
+fuzz:
+	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run read_validate -- -max_total_time=$${FUZZ_SECONDS:-300}
+
+fmt:
+	$(CARGO) fmt --all

@@ -1,0 +1,67 @@
+"""Runs generated cases on the real BehaviorTree.CPP (via behaviortreepy) and prints
+their leaf-call traces as JSON, for tests/btcpp_differential.rs.
+
+stdin: {"actions": [ids], "conditions": [ids], "cases": [{"xml", "scripts": {uid: [S|F|R..]}, "ticks"}]}
+stdout: {"version": ..., "results": [{"ticks": [{"calls": [[op, uid, status]], "root": S}], "error": str|null}]}
+Each leaf instance (by uid) plays its script; the last value repeats.
+"""
+import json
+import sys
+
+import behaviortreepy as bt
+
+S = bt.NodeStatus
+CODE = {"S": S.SUCCESS, "F": S.FAILURE, "R": S.RUNNING}
+NAME = {S.SUCCESS: "SUCCESS", S.FAILURE: "FAILURE", S.RUNNING: "RUNNING", S.IDLE: "IDLE", S.SKIPPED: "SKIPPED"}
+
+
+def run_case(spec, actions, conditions):
+    scripts = {int(k): v for k, v in spec["scripts"].items()}
+    calls_made = {}
+    log = []
+
+    def play(node, op):
+        uid = node.uid()
+        script = scripts.get(uid, ["S"])
+        n = calls_made.get(uid, 0)
+        calls_made[uid] = n + 1
+        status = CODE[script[min(n, len(script) - 1)]]
+        log.append([op, uid, NAME[status]])
+        return status
+
+    def halted(node):
+        log.append(["halt", node.uid(), None])
+
+    factory = bt.BehaviorTreeFactory()
+    for a in actions:
+        factory.register_simple_stateful_action(a, lambda n: play(n, "start"), lambda n: play(n, "tick"), halted)
+    for c in conditions:
+        factory.register_simple_condition(c, lambda n: play(n, "start"))
+    out = {"ticks": [], "error": None}
+    try:
+        tree = factory.create_tree_from_text(spec["xml"])
+    except Exception as e:  # noqa: BLE001 - reported to the Rust side
+        out["error"] = "load: %s" % e
+        return out
+    for _ in range(spec["ticks"]):
+        log.clear()
+        try:
+            status = tree.tick_exactly_once()
+        except Exception as e:  # noqa: BLE001
+            out["ticks"].append({"calls": list(log), "root": None})
+            out["error"] = "tick: %s" % e
+            break
+        out["ticks"].append({"calls": list(log), "root": NAME[status]})
+        if status in (S.SUCCESS, S.FAILURE):
+            break
+    return out
+
+
+def main():
+    req = json.load(sys.stdin)
+    results = [run_case(c, req["actions"], req["conditions"]) for c in req["cases"]]
+    json.dump({"version": bt.__version__, "results": results}, sys.stdout)
+
+
+if __name__ == "__main__":
+    main()

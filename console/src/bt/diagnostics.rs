@@ -68,7 +68,14 @@ pub fn suggestions<'a>(name: &str, known: impl IntoIterator<Item = &'a str>) -> 
         .collect();
     scored.sort();
     scored.dedup_by(|a, b| a.1 == b.1);
-    scored.into_iter().take(3).map(|(_, k)| k).collect()
+    // A near miss hides the far ones.
+    let best = scored.first().map(|s| s.0).unwrap_or(0);
+    scored
+        .into_iter()
+        .take_while(|(d, _)| *d <= best + 1)
+        .take(3)
+        .map(|(_, k)| k)
+        .collect()
 }
 
 /// " (did you mean X?)" or " (did you mean X or Y?)", empty when nothing is close.

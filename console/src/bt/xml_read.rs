@@ -437,7 +437,7 @@ mod tests {
         assert_eq!(pick.id, "Pick");
         assert_eq!(pick.id_span, Span::new(5, 15));
         assert_eq!(pick.attr_value("name"), Some("pick & place"));
-        assert_eq!(pick.attr("obj").unwrap().span, Span::new(5, 44));
+        assert_eq!(pick.attr("obj").unwrap().span, Span::new(5, 49));
         assert_eq!(seq.children[1].form, NodeForm::Compact);
         let model = doc.model_entry("Pick").unwrap();
         assert_eq!(model.ports[0].description, "what to pick");

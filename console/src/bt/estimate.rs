@@ -132,7 +132,8 @@ pub fn estimate(tree: &Tree, rates: &Rates, opts: &Options) -> Result<Estimate, 
         .filter(|n| n.p < opts.threshold && !opts.escalation.contains(&n.id))
         .cloned()
         .collect();
-    weak.sort_by(|a, b| a.p.total_cmp(&b.p).then(a.uid.cmp(&b.uid)));
+    // Ties: the deeper (more specific) node first, so the leaf precedes its parents.
+    weak.sort_by(|a, b| a.p.total_cmp(&b.p).then(b.uid.cmp(&a.uid)));
     Ok(Estimate {
         estimate: ps.first().copied().unwrap_or(1.0),
         threshold: opts.threshold,

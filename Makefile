@@ -30,12 +30,16 @@ btcpp-venv: $(VENV)/.installed
 test: btcpp-venv build
 	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --workspace
 
-bench:
+# Ours (criterion) and the BT.CPP anchor in the same run, on the same machine.
+bench: btcpp-venv
 	$(CARGO) bench -p moa-console --bench bt
+	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
 
 # Coverage-guided fuzzing of the XML reader + validator (needs cargo-fuzz).
 fuzz:
-	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run read_validate -- -max_total_time=$${FUZZ_SECONDS:-300}
+	mkdir -p console/fuzz/corpus/read_validate
+	cp examples/trees/*.xml console/fuzz/corpus/read_validate/
+	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run read_validate -- -max_total_time=$${FUZZ_SECONDS:-300} -max_len=8192
 
 fmt:
 	$(CARGO) fmt --all

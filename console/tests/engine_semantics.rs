@@ -319,20 +319,20 @@ fn uids_are_preorder_from_one_with_subtrees_expanded_and_paths_follow_btcpp() {
       <BehaviorTree ID="Go"><Fallback><DoMove/></Fallback></BehaviorTree>
     </root>"#;
     let t = tree(xml, &[], ManualClock::new());
-    let ids: Vec<(u32, &str, &str)> = t
+    let ids: Vec<String> = t
         .infos()
         .iter()
-        .map(|i| (i.uid, i.id.as_str(), i.path.as_str()))
+        .map(|i| format!("{} {} {}", i.uid, i.id, t.path(i.uid)))
         .collect();
     assert_eq!(
         ids,
         [
-            (1, "Sequence", "Sequence::1"),
-            (2, "DoA", "DoA::2"),
-            (3, "Go", "Go::3"),
-            (4, "Fallback", "Go::3/Fallback::4"),
-            (5, "DoMove", "Go::3/DoMove::5"),
-            (6, "DoB", "last"),
+            "1 Sequence Sequence::1",
+            "2 DoA DoA::2",
+            "3 Go Go::3",
+            "4 Fallback Go::3/Fallback::4",
+            "5 DoMove Go::3/DoMove::5",
+            "6 DoB last",
         ]
     );
     assert_eq!(t.infos()[2].children, [4]);

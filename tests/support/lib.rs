@@ -200,7 +200,7 @@ impl Leaf for Scripted {
 pub struct CaseFactory<'c>(pub &'c Case);
 
 impl LeafFactory for CaseFactory<'_> {
-    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError> {
+    fn create(&mut self, spec: &LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError> {
         let script = self
             .0
             .scripts

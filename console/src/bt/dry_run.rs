@@ -84,18 +84,32 @@ pub fn parse_behave(arg: &str) -> Result<(String, Script), String> {
 }
 
 /// One leaf instance playing its script; every start() and tick() takes one value.
+/// Without a script it always succeeds (and allocates nothing, for big trees).
 pub struct ScriptedLeaf {
-    script: Script,
+    script: Option<Script>,
     calls: u64,
 }
 
 impl ScriptedLeaf {
     pub fn new(script: Script) -> Self {
-        ScriptedLeaf { script, calls: 0 }
+        ScriptedLeaf {
+            script: Some(script),
+            calls: 0,
+        }
+    }
+
+    pub fn always_success() -> Self {
+        ScriptedLeaf {
+            script: None,
+            calls: 0,
+        }
     }
 
     fn next(&mut self) -> Status {
-        let s = self.script.at(self.calls);
+        let s = self
+            .script
+            .as_ref()
+            .map_or(Status::Success, |s| s.at(self.calls));
         self.calls += 1;
         s
     }
@@ -149,20 +163,19 @@ impl ScriptedFactory {
 }
 
 impl LeafFactory for ScriptedFactory {
-    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError> {
+    fn create(&mut self, spec: &LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError> {
         let by_name = spec
             .name
-            .as_deref()
             .and_then(|n| self.find(n).map(|s| (n.to_string(), s.clone())));
-        let chosen = by_name.or_else(|| self.find(&spec.id).map(|s| (spec.id.clone(), s.clone())));
-        let script = match chosen {
+        let chosen =
+            by_name.or_else(|| self.find(spec.id).map(|s| (spec.id.to_string(), s.clone())));
+        Ok(Box::new(match chosen {
             Some((key, script)) => {
                 self.used.insert(key);
-                script
+                ScriptedLeaf::new(script)
             }
-            None => Script::default(),
-        };
-        Ok(Box::new(ScriptedLeaf::new(script)))
+            None => ScriptedLeaf::always_success(),
+        }))
     }
 }
 

@@ -403,6 +403,15 @@ pub fn classify(
 
 /// BT.CPP's rule for model (node type) names and port names.
 pub fn name_problem(name: &str, is_port: bool) -> Option<String> {
+    // Fast path for the common identifier shape.
+    if !name.is_empty()
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+        && !(is_port && name.as_bytes()[0].is_ascii_digit())
+    {
+        return None;
+    }
     if name.is_empty() {
         return Some("the name is empty".into());
     }

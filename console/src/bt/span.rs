@@ -24,24 +24,39 @@ impl std::fmt::Display for Span {
 pub struct LineIndex<'a> {
     text: &'a str,
     line_starts: Vec<usize>,
+    /// Line of the last lookup: the reader asks in document order, so a short
+    /// forward scan beats a binary search.
+    last: std::cell::Cell<usize>,
 }
 
 impl<'a> LineIndex<'a> {
     pub fn new(text: &'a str) -> Self {
         let mut line_starts = vec![0];
         line_starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        LineIndex { text, line_starts }
+        LineIndex {
+            text,
+            line_starts,
+            last: std::cell::Cell::new(0),
+        }
     }
 
     pub fn span(&self, offset: usize) -> Span {
         let offset = offset.min(self.text.len());
-        let line = match self.line_starts.binary_search(&offset) {
-            Ok(i) => i,
-            Err(i) => i - 1,
-        };
+        let mut line = self.last.get();
+        if self.line_starts[line] > offset {
+            line = match self.line_starts.binary_search(&offset) {
+                Ok(i) => i,
+                Err(i) => i - 1,
+            };
+        }
+        while line + 1 < self.line_starts.len() && self.line_starts[line + 1] <= offset {
+            line += 1;
+        }
+        self.last.set(line);
         let start = self.line_starts[line];
         // Columns count characters, so a multi-byte name does not shift the caret.
         let col = match self.text.get(start..offset) {
+            Some(s) if s.is_ascii() => s.len(),
             Some(s) => s.chars().count(),
             None => offset - start,
         };

@@ -388,7 +388,7 @@ fn tick_line(t: u64, uid: u32, tree: &Tree, what: &str) -> String {
         Some(info) => format!(
             "tick {t:>3}  uid {uid:>3} {} {}  {what}",
             render::glyph(info),
-            info.path
+            tree.path(uid)
         ),
         None => format!("tick {t:>3}  uid {uid:>3}  {what}"),
     }

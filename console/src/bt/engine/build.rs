@@ -81,7 +81,6 @@ pub fn build_tree(
             child_ids: Vec::with_capacity(capacity),
             completed: Vec::new(),
             leaves: Vec::new(),
-            leaf_ports: Vec::new(),
             keys: Vec::new(),
             strings: Vec::new(),
             switch_cases: Vec::new(),
@@ -93,7 +92,7 @@ pub fn build_tree(
             ticks: 0,
         },
     };
-    b.add(root, None, 0, 0, "")?;
+    b.add(root, None, 0, 0)?;
     b.tree.completed = vec![false; b.tree.child_ids.len()];
     Ok((b.tree, report))
 }
@@ -113,15 +112,10 @@ impl Builder<'_, '_> {
         parent: Option<u32>,
         depth: u32,
         scope: u32,
-        prefix: &str,
     ) -> Result<u32, BuildError> {
         let i = self.tree.nodes.len() as u32;
         let uid = i + 1;
-        let name = node.attr_value("name").map(str::to_string);
-        let path = match &name {
-            Some(n) => format!("{prefix}{n}"),
-            None => format!("{prefix}{}::{uid}", node.id),
-        };
+        let name = node.attr_value("name");
         let class = schema::classify(self.doc, node, self.known);
         let ports: Vec<(String, String)> = node
             .attrs
@@ -156,11 +150,10 @@ impl Builder<'_, '_> {
             NodeClass::Leaf { kind, .. } => {
                 let spec = LeafSpec {
                     uid,
-                    id: node.id.clone(),
-                    name: name.clone(),
+                    id: &node.id,
+                    name,
                     kind,
-                    ports: ports.clone(),
-                    path: path.clone(),
+                    ports: &ports,
                     span: node.span,
                 };
                 let leaf = self.factory.create(&spec).map_err(|e| BuildError::Leaf {
@@ -171,7 +164,6 @@ impl Builder<'_, '_> {
                 })?;
                 let slot = self.tree.leaves.len() as u32;
                 self.tree.leaves.push(leaf);
-                self.tree.leaf_ports.push(ports.clone());
                 let condition = kind == LeafKind::Condition;
                 let category = if condition {
                     Category::Condition
@@ -201,8 +193,7 @@ impl Builder<'_, '_> {
             uid,
             id: node.id.clone(),
             tag: (node.tag() != node.id).then(|| node.tag().to_string()),
-            name,
-            path: path.clone(),
+            name: name.map(str::to_string),
             category,
             parent: parent.map(|p| p + 1),
             children: Vec::with_capacity(children.len()),
@@ -210,13 +201,13 @@ impl Builder<'_, '_> {
             span: node.span,
             ports,
         });
-        let (child_scope, child_prefix) = if matches!(tag, Tag::SubTree) {
-            (self.subtree_scope(node, scope), format!("{path}/"))
+        let child_scope = if matches!(tag, Tag::SubTree) {
+            self.subtree_scope(node, scope)
         } else {
-            (scope, prefix.to_string())
+            scope
         };
         for (k, child) in children.into_iter().enumerate() {
-            let c = self.add(child, Some(i), depth + 1, child_scope, &child_prefix)?;
+            let c = self.add(child, Some(i), depth + 1, child_scope)?;
             self.tree.child_ids[first as usize + k] = c;
             self.tree.infos[i as usize].children.push(c + 1);
         }

@@ -8,23 +8,22 @@ use crate::bt::Span;
 use std::time::Duration;
 
 /// What a leaf is told about its node when it is created.
-#[derive(Debug, Clone)]
-pub struct LeafSpec {
+#[derive(Debug, Clone, Copy)]
+pub struct LeafSpec<'a> {
     pub uid: u32,
-    pub id: String,
+    pub id: &'a str,
     /// The `name` attribute, if any.
-    pub name: Option<String>,
+    pub name: Option<&'a str>,
     pub kind: LeafKind,
     /// Port attributes as written (`{key}` references unresolved).
-    pub ports: Vec<(String, String)>,
-    pub path: String,
+    pub ports: &'a [(String, String)],
     pub span: Span,
 }
 
-impl LeafSpec {
+impl LeafSpec<'_> {
     /// The `name` attribute, else the ID.
     pub fn display_name(&self) -> &str {
-        self.name.as_deref().unwrap_or(&self.id)
+        self.name.unwrap_or(self.id)
     }
 }
 
@@ -80,14 +79,14 @@ pub trait Leaf: Send {
 
 /// Creates the leaf of every leaf node when a tree is built.
 pub trait LeafFactory {
-    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError>;
+    fn create(&mut self, spec: &LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError>;
 }
 
 impl<F> LeafFactory for F
 where
-    F: FnMut(&LeafSpec) -> Result<Box<dyn Leaf>, LeafError>,
+    F: FnMut(&LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError>,
 {
-    fn create(&mut self, spec: &LeafSpec) -> Result<Box<dyn Leaf>, LeafError> {
+    fn create(&mut self, spec: &LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError> {
         self(spec)
     }
 }

@@ -111,8 +111,6 @@ pub struct NodeInfo {
     /// The tag as written when it differs from the ID (`Selector`).
     pub tag: Option<String>,
     pub name: Option<String>,
-    /// BT.CPP's full path: `Sequence::1`, `Go::3/Move::4`.
-    pub path: String,
     pub category: Category,
     pub parent: Option<u32>,
     pub children: Vec<u32>,
@@ -247,7 +245,6 @@ pub struct Tree {
     /// Parallel / ParallelAll completion flags, indexed like `child_ids`.
     pub(crate) completed: Vec<bool>,
     pub(crate) leaves: Vec<Box<dyn Leaf>>,
-    pub(crate) leaf_ports: Vec<Vec<(String, String)>>,
     pub(crate) keys: Vec<String>,
     pub(crate) strings: Vec<String>,
     pub(crate) switch_cases: Vec<Option<Param<u32>>>,
@@ -279,6 +276,29 @@ impl Tree {
 
     pub fn info(&self, uid: u32) -> Option<&NodeInfo> {
         self.infos.get((uid as usize).wrapping_sub(1))
+    }
+
+    /// BT.CPP's full path of a node: `Sequence::1`, `Go::3/Move::4` (the names of
+    /// enclosing SubTrees, then the node's `name`, or `ID::uid` without one).
+    /// Computed on demand, so building a big tree allocates no paths.
+    pub fn path(&self, uid: u32) -> String {
+        let Some(info) = self.info(uid) else {
+            return String::new();
+        };
+        let segment = |i: &NodeInfo| match &i.name {
+            Some(n) => n.clone(),
+            None => format!("{}::{}", i.id, i.uid),
+        };
+        let mut parts = vec![segment(info)];
+        let mut up = info.parent;
+        while let Some(p) = up.and_then(|p| self.info(p)) {
+            if p.category == Category::SubTree {
+                parts.push(segment(p));
+            }
+            up = p.parent;
+        }
+        parts.reverse();
+        parts.join("/")
     }
 
     pub fn status(&self, uid: u32) -> Option<Status> {
@@ -419,7 +439,7 @@ impl Tree {
             file: self.file.clone(),
             span: info.span,
             uid: info.uid,
-            path: info.path.clone(),
+            path: self.path(info.uid),
             id: info.id.clone(),
             message: message.into(),
         }

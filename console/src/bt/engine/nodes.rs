@@ -684,14 +684,14 @@ impl Tree {
         let scope = self.nodes[i].scope as usize;
         let Tree {
             leaves,
-            leaf_ports,
+            infos,
             blackboard,
             ..
         } = self;
         let mut ctx = LeafCtx {
             uid: i as u32 + 1,
             now,
-            ports: &leaf_ports[slot],
+            ports: &infos[i].ports,
             blackboard,
             scope,
         };
@@ -781,14 +781,14 @@ impl Tree {
                     let slot = slot as usize;
                     let Tree {
                         leaves,
-                        leaf_ports,
+                        infos,
                         blackboard,
                         ..
                     } = self;
                     let mut ctx = LeafCtx {
                         uid: i as u32 + 1,
                         now,
-                        ports: &leaf_ports[slot],
+                        ports: &infos[i].ports,
                         blackboard,
                         scope,
                     };

@@ -1,0 +1,48 @@
+"""The anchor of docs/benchmarks.md: the same trees on the real BehaviorTree.CPP
+(behaviortreepy, its bundled release build), CPU time per load and per tick.
+
+Run by `make bench` with the test venv's Python; prints one JSON object.
+Leaves are the built-in AlwaysSuccess (C++), so no Python runs inside a tick.
+"""
+import json
+import statistics
+import time
+
+import behaviortreepy as bt
+
+
+def flat(n):
+    return ('<root BTCPP_format="4"><BehaviorTree ID="Main"><Sequence>\n'
+            + "<AlwaysSuccess/>\n" * n + "</Sequence></BehaviorTree></root>\n")
+
+
+def nested():
+    inner = "<Sequence>\n" + "<AlwaysSuccess/>\n" * 100 + "</Sequence>\n"
+    mid = "<Sequence>\n" + inner * 10 + "</Sequence>\n"
+    return ('<root BTCPP_format="4"><BehaviorTree ID="Main"><Sequence>\n' + mid * 10
+            + "</Sequence></BehaviorTree></root>\n")
+
+
+def cpu(fn, reps):
+    samples = []
+    for _ in range(reps):
+        t0 = time.process_time_ns()
+        fn()
+        samples.append(time.process_time_ns() - t0)
+    return statistics.median(samples) / 1e3  # microseconds
+
+
+def main():
+    factory = bt.BehaviorTreeFactory()
+    out = {"behaviortreepy": bt.__version__}
+    for name, xml in [("flat_10000", flat(10000)), ("nested_10x10x100", nested())]:
+        out["load_" + name + "_us"] = cpu(lambda: factory.create_tree_from_text(xml), 30)
+    tree = factory.create_tree_from_text(flat(10000))
+    assert tree.tick_exactly_once() == bt.NodeStatus.SUCCESS
+    # One tick per sample is below process_time's resolution on some kernels: time 100.
+    out["tick_flat_10000_us"] = cpu(lambda: [tree.tick_exactly_once() for _ in range(100)], 30) / 100
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

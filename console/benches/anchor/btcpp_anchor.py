@@ -11,9 +11,13 @@ import time
 import behaviortreepy as bt
 
 
-def flat(n):
+def flat(n, leaf="<AlwaysSuccess/>"):
     return ('<root BTCPP_format="4"><BehaviorTree ID="Main"><Sequence>\n'
-            + "<AlwaysSuccess/>\n" * n + "</Sequence></BehaviorTree></root>\n")
+            + (leaf + "\n") * n + "</Sequence></BehaviorTree></root>\n")
+
+
+CUSTOM = '<Action ID="PutOneStrawberryInBlender" name="put"/>'
+
 
 
 def nested():
@@ -34,8 +38,11 @@ def cpu(fn, reps):
 
 def main():
     factory = bt.BehaviorTreeFactory()
+    # A registered custom action; loading never calls into Python.
+    factory.register_simple_action("PutOneStrawberryInBlender", lambda node: bt.NodeStatus.SUCCESS)
     out = {"behaviortreepy": bt.__version__}
-    for name, xml in [("flat_10000", flat(10000)), ("nested_10x10x100", nested())]:
+    for name, xml in [("flat_10000", flat(10000)), ("nested_10x10x100", nested()),
+                      ("flat_10000_custom_leaves", flat(10000, CUSTOM))]:
         out["load_" + name + "_us"] = cpu(lambda: factory.create_tree_from_text(xml), 30)
     tree = factory.create_tree_from_text(flat(10000))
     assert tree.tick_exactly_once() == bt.NodeStatus.SUCCESS

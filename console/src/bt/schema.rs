@@ -313,6 +313,30 @@ pub fn builtin(name: &str) -> Option<&'static Builtin> {
     index.get(name).copied()
 }
 
+/// Whether `name` could be within suggestion distance of a built-in name: same
+/// first letter (any case) and a length within a third. Cheap, for big trees.
+pub fn may_be_near_builtin(name: &str) -> bool {
+    // For each ASCII first letter: (shortest, longest) built-in name starting with it.
+    static RANGES: std::sync::OnceLock<[(usize, usize); 128]> = std::sync::OnceLock::new();
+    let ranges = RANGES.get_or_init(|| {
+        let mut r = [(usize::MAX, 0usize); 128];
+        for n in builtin_names().chain([SELECTOR_ALIAS]) {
+            let c = n.as_bytes()[0].to_ascii_lowercase() as usize;
+            r[c] = (r[c].0.min(n.len()), r[c].1.max(n.len()));
+        }
+        r
+    });
+    let Some(&first) = name.as_bytes().first() else {
+        return false;
+    };
+    if !first.is_ascii() {
+        return false;
+    }
+    let (lo, hi) = ranges[first.to_ascii_lowercase() as usize];
+    let limit = (name.len() / 3).max(2);
+    lo != usize::MAX && name.len() + limit >= lo && name.len() <= hi + limit
+}
+
 pub fn builtin_names() -> impl Iterator<Item = &'static str> {
     BUILTINS.iter().map(|b| b.name)
 }

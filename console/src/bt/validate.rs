@@ -107,15 +107,7 @@ impl<'a> Validator<'a> {
 
     fn builtin_hint(&mut self, id: &str) -> String {
         // Most leaf IDs are nowhere near a built-in name: skip them without hashing.
-        let limit = (id.chars().count() / 3).max(2);
-        let first = id.chars().next().map(|c| c.to_ascii_lowercase());
-        let near = schema::builtin_names()
-            .chain([schema::SELECTOR_ALIAS])
-            .any(|b| {
-                b.len().abs_diff(id.len()) <= limit
-                    && b.chars().next().map(|c| c.to_ascii_lowercase()) == first
-            });
-        if !near {
+        if !schema::may_be_near_builtin(id) {
             return String::new();
         }
         if let Some(h) = self.hint_cache.get(id) {

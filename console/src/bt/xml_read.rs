@@ -34,19 +34,42 @@ impl ReadError {
     }
 }
 
-/// A generic element, before it is given a BT meaning.
-struct Elem {
-    name: String,
-    attrs: Vec<Attr>,
-    children: Vec<Elem>,
-    text: String,
-    span: Span,
+/// What is being read at each open element.
+enum Frame {
+    Root,
+    Tree(TreeDef),
+    Node(Node),
+    Model(NodesModel),
+    Entry(ModelEntry),
+    Port(PortModel),
+    Include(Include),
+}
+
+impl Frame {
+    fn tag(&self) -> &str {
+        match self {
+            Frame::Root => "root",
+            Frame::Tree(_) => "BehaviorTree",
+            Frame::Node(n) => n.tag(),
+            Frame::Model(_) => "TreeNodesModel",
+            Frame::Entry(e) => e.kind.as_str(),
+            Frame::Port(p) => p.direction.tag(),
+            Frame::Include(_) => "include",
+        }
+    }
 }
 
 pub fn parse_document(text: &str, file: &str) -> Result<Document, ReadError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let root = parse_elements(text, file)?;
-    build_document(root, file)
+    Parser {
+        text,
+        file,
+        index: LineIndex::new(text),
+        stack: Vec::new(),
+        doc: None,
+        closed: false,
+    }
+    .run()
 }
 
 fn syntax(file: &str, span: Span, message: impl Into<String>) -> ReadError {
@@ -57,355 +80,306 @@ fn syntax(file: &str, span: Span, message: impl Into<String>) -> ReadError {
     }
 }
 
-fn parse_elements(text: &str, file: &str) -> Result<Elem, ReadError> {
-    let index = LineIndex::new(text);
-    let mut reader = Reader::from_str(text);
-    reader.config_mut().check_end_names = true;
-    let mut stack: Vec<Elem> = Vec::new();
-    let mut root: Option<Elem> = None;
+/// A streaming reader: elements become model objects as they open and are attached
+/// to their parent as they close, so a big tree is built in one pass.
+struct Parser<'t> {
+    text: &'t str,
+    file: &'t str,
+    index: LineIndex<'t>,
+    stack: Vec<Frame>,
+    doc: Option<Document>,
+    /// The root element has been closed.
+    closed: bool,
+}
 
-    loop {
-        let start = reader.buffer_position() as usize;
-        let event = reader.read_event().map_err(|e| {
-            let at = index.span(reader.error_position() as usize);
-            syntax(file, at, format!("malformed XML: {e}"))
-        })?;
-        let end = reader.buffer_position() as usize;
-        match event {
-            Event::Start(e) | Event::Empty(e) if root.is_some() => {
-                let _ = e;
-                return Err(syntax(
-                    file,
-                    index.span(start),
-                    "content after the root element: a file has exactly one <root>",
-                ));
-            }
-            Event::Start(e) => {
-                if stack.len() >= MAX_DEPTH {
-                    return Err(syntax(
-                        file,
-                        index.span(start),
-                        format!(
-                            "XML nesting deeper than {MAX_DEPTH} levels is rejected (as in BT.CPP)"
-                        ),
-                    ));
+impl<'t> Parser<'t> {
+    fn err(&self, span: Span, message: impl Into<String>) -> ReadError {
+        syntax(self.file, span, message)
+    }
+
+    fn run(mut self) -> Result<Document, ReadError> {
+        let mut reader = Reader::from_str(self.text);
+        reader.config_mut().check_end_names = true;
+        loop {
+            let start = reader.buffer_position() as usize;
+            let event = reader.read_event().map_err(|e| {
+                let at = self.index.span(reader.error_position() as usize);
+                self.err(at, format!("malformed XML: {e}"))
+            })?;
+            let end = reader.buffer_position() as usize;
+            match event {
+                Event::Start(e) => self.open(&e, start, end)?,
+                Event::Empty(e) => {
+                    self.open(&e, start, end)?;
+                    self.close(start)?;
                 }
-                stack.push(element(&e, &text[start..end], start, &index, file)?);
-            }
-            Event::Empty(e) => {
-                if stack.len() >= MAX_DEPTH {
-                    return Err(syntax(
-                        file,
-                        index.span(start),
-                        format!(
-                            "XML nesting deeper than {MAX_DEPTH} levels is rejected (as in BT.CPP)"
-                        ),
-                    ));
-                }
-                let el = element(&e, &text[start..end], start, &index, file)?;
-                match stack.last_mut() {
-                    Some(parent) => parent.children.push(el),
-                    None => root = Some(el),
-                }
-            }
-            Event::End(_) => {
-                // check_end_names guarantees a matching open element.
-                let Some(el) = stack.pop() else {
-                    return Err(syntax(
-                        file,
-                        index.span(start),
-                        "closing tag without an opening tag",
-                    ));
-                };
-                match stack.last_mut() {
-                    Some(parent) => parent.children.push(el),
-                    None => root = Some(el),
-                }
-            }
-            Event::Text(t) => {
-                let s = t
-                    .unescape()
-                    .map_err(|e| syntax(file, index.span(start), format!("malformed text: {e}")))?;
-                match stack.last_mut() {
-                    Some(parent) => parent.text.push_str(&s),
-                    None if s.trim().is_empty() => {}
-                    None => {
-                        return Err(syntax(
-                            file,
-                            index.span(start),
-                            "text outside the root element",
-                        ))
+                Event::End(_) => self.close(start)?,
+                Event::Text(t) => {
+                    let in_port = matches!(self.stack.last(), Some(Frame::Port(_)));
+                    if in_port || self.stack.is_empty() {
+                        let s = t.unescape().map_err(|e| {
+                            self.err(self.index.span(start), format!("malformed text: {e}"))
+                        })?;
+                        match self.stack.last_mut() {
+                            Some(Frame::Port(p)) => p.description.push_str(&s),
+                            _ if s.trim().is_empty() => {}
+                            _ => {
+                                return Err(self
+                                    .err(self.index.span(start), "text outside the root element"))
+                            }
+                        }
                     }
                 }
-            }
-            Event::CData(c) => {
-                if let Some(parent) = stack.last_mut() {
-                    parent.text.push_str(&String::from_utf8_lossy(&c));
+                Event::CData(c) => {
+                    if let Some(Frame::Port(p)) = self.stack.last_mut() {
+                        p.description.push_str(&String::from_utf8_lossy(&c));
+                    }
                 }
+                Event::Eof => break,
+                Event::Decl(_) | Event::PI(_) | Event::Comment(_) | Event::DocType(_) => {}
             }
-            Event::Eof => break,
-            Event::Decl(_) | Event::PI(_) | Event::Comment(_) | Event::DocType(_) => {}
         }
-    }
-    if let Some(open) = stack.last() {
-        return Err(syntax(
-            file,
-            open.span,
-            format!("element <{}> is never closed", open.name),
-        ));
-    }
-    root.ok_or_else(|| {
-        syntax(
-            file,
-            Span::new(1, 1),
-            "the file holds no XML element (expected <root BTCPP_format=\"4\">)",
-        )
-    })
-}
-
-fn element(
-    e: &BytesStart<'_>,
-    raw: &str,
-    offset: usize,
-    index: &LineIndex<'_>,
-    file: &str,
-) -> Result<Elem, ReadError> {
-    let span = index.span(offset);
-    let name = std::str::from_utf8(e.name().as_ref())
-        .map_err(|_| syntax(file, span, "element name is not UTF-8"))?
-        .to_string();
-    let offsets = attr_offsets(raw);
-    let mut attrs = Vec::new();
-    for (i, a) in e.attributes().enumerate() {
-        let a = a.map_err(|err| {
+        if let Some(open) = self.stack.last() {
+            let span = match open {
+                Frame::Node(n) => n.span,
+                Frame::Tree(t) => t.span,
+                Frame::Model(m) => m.span,
+                Frame::Entry(e) => e.span,
+                Frame::Port(p) => p.span,
+                Frame::Include(i) => i.span,
+                Frame::Root => self.doc.as_ref().map(|d| d.root_span).unwrap_or_default(),
+            };
+            return Err(self.err(span, format!("element <{}> is never closed", open.tag())));
+        }
+        self.doc.ok_or_else(|| {
             syntax(
-                file,
-                span,
-                format!("malformed attribute in <{name}>: {err}"),
+                self.file,
+                Span::new(1, 1),
+                "the file holds no XML element (expected <root BTCPP_format=\"4\">)",
             )
-        })?;
-        let key = std::str::from_utf8(a.key.as_ref())
-            .map_err(|_| syntax(file, span, "attribute name is not UTF-8"))?
-            .to_string();
-        let value = a
-            .unescape_value()
-            .map_err(|err| {
-                syntax(
-                    file,
-                    span,
-                    format!("malformed value of attribute {key}: {err}"),
-                )
-            })?
-            .into_owned();
-        let at = offsets
-            .get(i)
-            .map(|o| index.span(offset + o))
-            .unwrap_or(span);
-        attrs.push(Attr {
-            key,
-            value,
-            span: at,
-        });
+        })
     }
-    Ok(Elem {
-        name,
-        attrs,
-        children: Vec::new(),
-        text: String::new(),
-        span,
-    })
+
+    fn attrs(
+        &self,
+        e: &BytesStart<'_>,
+        raw: &str,
+        offset: usize,
+        span: Span,
+        name: &str,
+    ) -> Result<Vec<Attr>, ReadError> {
+        let mut attrs = Vec::new();
+        let mut cursor = skip_tag_name(raw);
+        for a in e.attributes() {
+            let a =
+                a.map_err(|err| self.err(span, format!("malformed attribute in <{name}>: {err}")))?;
+            let key = std::str::from_utf8(a.key.as_ref())
+                .map_err(|_| self.err(span, "attribute name is not UTF-8"))?
+                .to_string();
+            let value = a
+                .unescape_value()
+                .map_err(|err| {
+                    self.err(span, format!("malformed value of attribute {key}: {err}"))
+                })?
+                .into_owned();
+            let at = next_attr_offset(raw, &mut cursor)
+                .map(|o| self.index.span(offset + o))
+                .unwrap_or(span);
+            attrs.push(Attr {
+                key,
+                value,
+                span: at,
+            });
+        }
+        Ok(attrs)
+    }
+
+    fn open(&mut self, e: &BytesStart<'_>, start: usize, end: usize) -> Result<(), ReadError> {
+        let span = self.index.span(start);
+        if self.stack.len() >= MAX_DEPTH {
+            return Err(self.err(
+                span,
+                format!("XML nesting deeper than {MAX_DEPTH} levels is rejected (as in BT.CPP)"),
+            ));
+        }
+        let name = std::str::from_utf8(e.name().into_inner())
+            .map_err(|_| self.err(span, "element name is not UTF-8"))?;
+        let attrs = self.attrs(e, &self.text[start..end], start, span, name)?;
+        let frame = match self.stack.last() {
+            None if self.closed => {
+                return Err(self.err(span, "content after the root element: a file has exactly one <root>"));
+            }
+            None if name != "root" => {
+                return Err(self.err(span, format!("the XML must have a root node called <root> (found <{name}>)")));
+            }
+            None => {
+                self.doc = Some(Document {
+                    file: self.file.to_string(),
+                    root_attrs: attrs,
+                    root_span: span,
+                    trees: Vec::new(),
+                    models: Vec::new(),
+                    includes: Vec::new(),
+                });
+                Frame::Root
+            }
+            Some(Frame::Root) => match name {
+                "BehaviorTree" => {
+                    let (id, id_span, attrs) = split_id(attrs, span);
+                    Frame::Tree(TreeDef { id, id_span, attrs, children: Vec::new(), span })
+                }
+                "TreeNodesModel" => Frame::Model(NodesModel { entries: Vec::new(), span }),
+                "include" => {
+                    let path = attrs.iter().find(|a| a.key == "path").map(|a| a.value.clone());
+                    let attrs = attrs.into_iter().filter(|a| a.key != "path").collect();
+                    Frame::Include(Include { path, attrs, span })
+                }
+                other => {
+                    return Err(self.err(
+                        span,
+                        format!("unexpected element <{other}> under <root> (expected <BehaviorTree>, <TreeNodesModel> or <include>)"),
+                    ))
+                }
+            },
+            Some(Frame::Tree(_) | Frame::Node(_)) => Frame::Node(match ExplicitTag::from_tag(name) {
+                Some(tag) => {
+                    let (id, id_span, attrs) = split_id(attrs, span);
+                    // A missing ID stays empty here; the validator reports it with the place.
+                    Node { form: NodeForm::Explicit(tag), id: id.unwrap_or_default(), id_span, attrs, children: Vec::new(), span }
+                }
+                None => Node { form: NodeForm::Compact, id: name.to_string(), id_span: span, attrs, children: Vec::new(), span },
+            }),
+            Some(Frame::Model(_)) => {
+                let Some(kind) = ExplicitTag::from_tag(name) else {
+                    return Err(self.err(
+                        span,
+                        format!("unexpected element <{name}> in <TreeNodesModel> (expected Action, Condition, Control, Decorator or SubTree)"),
+                    ));
+                };
+                let (id, _, attrs) = split_id(attrs, span);
+                let Some(id) = id else {
+                    return Err(self.err(span, format!("<{name}> in <TreeNodesModel> has no ID")));
+                };
+                Frame::Entry(ModelEntry { kind, id, ports: Vec::new(), attrs, span })
+            }
+            Some(Frame::Entry(entry)) => {
+                let direction = match name {
+                    "input_port" => PortDirection::Input,
+                    "output_port" => PortDirection::Output,
+                    "inout_port" => PortDirection::InOut,
+                    other => {
+                        return Err(self.err(
+                            span,
+                            format!(
+                                "unexpected element <{other}> in the model of {} (expected input_port, output_port or inout_port)",
+                                entry.id
+                            ),
+                        ))
+                    }
+                };
+                let get = |k: &str| attrs.iter().find(|a| a.key == k).map(|a| a.value.clone());
+                let Some(port_name) = get("name") else {
+                    return Err(self.err(span, format!("<{name}> of {} has no name", entry.id)));
+                };
+                Frame::Port(PortModel {
+                    direction,
+                    name: port_name,
+                    type_name: get("type"),
+                    default: get("default"),
+                    description: String::new(),
+                    span,
+                })
+            }
+            Some(f @ (Frame::Port(_) | Frame::Include(_))) => {
+                return Err(self.err(span, format!("unexpected element <{name}> inside <{}>", f.tag())));
+            }
+        };
+        self.stack.push(frame);
+        Ok(())
+    }
+
+    fn document(&mut self, at: usize) -> Result<&mut Document, ReadError> {
+        let span = self.index.span(at);
+        let file = self.file;
+        self.doc
+            .as_mut()
+            .ok_or_else(|| syntax(file, span, "element outside <root>"))
+    }
+
+    fn close(&mut self, at: usize) -> Result<(), ReadError> {
+        let Some(frame) = self.stack.pop() else {
+            return Err(self.err(self.index.span(at), "closing tag without an opening tag"));
+        };
+        let parent = self.stack.last_mut();
+        match (frame, parent) {
+            (Frame::Root, None) => self.closed = true,
+            (Frame::Node(n), Some(Frame::Node(p))) => p.children.push(n),
+            (Frame::Node(n), Some(Frame::Tree(t))) => t.children.push(n),
+            (Frame::Port(mut port), Some(Frame::Entry(e))) => {
+                let trimmed = port.description.trim();
+                if trimmed.len() != port.description.len() {
+                    port.description = trimmed.to_string();
+                }
+                e.ports.push(port);
+            }
+            (Frame::Entry(entry), Some(Frame::Model(m))) => m.entries.push(entry),
+            (Frame::Tree(t), Some(Frame::Root)) => self.document(at)?.trees.push(t),
+            (Frame::Model(m), Some(Frame::Root)) => self.document(at)?.models.push(m),
+            (Frame::Include(i), Some(Frame::Root)) => self.document(at)?.includes.push(i),
+            // `open` only pushes frames under the parents they belong to.
+            _ => return Err(self.err(self.index.span(at), "element closed in an unexpected place")),
+        }
+        Ok(())
+    }
 }
 
-/// Byte offsets of attribute names inside a raw start tag, in order. quick-xml does
-/// not report attribute positions, so they are re-found here; the tag is already
-/// known to be well formed.
-fn attr_offsets(raw: &str) -> Vec<usize> {
+/// Where the attributes of a raw start tag begin: past `<` and the name.
+fn skip_tag_name(raw: &str) -> usize {
     let b = raw.as_bytes();
-    let mut out = Vec::new();
-    let mut i = 1; // past '<'
+    let mut i = 1;
     while i < b.len() && !b[i].is_ascii_whitespace() && b[i] != b'/' && b[i] != b'>' {
         i += 1;
     }
-    loop {
-        while i < b.len() && b[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if i >= b.len() || b[i] == b'/' || b[i] == b'>' {
-            break;
-        }
-        out.push(i);
-        while i < b.len() && b[i] != b'=' && !b[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        while i < b.len() && (b[i].is_ascii_whitespace() || b[i] == b'=') {
-            i += 1;
-        }
-        let Some(&quote) = b.get(i) else { break };
-        if quote != b'"' && quote != b'\'' {
-            break;
-        }
-        i += 1;
-        while i < b.len() && b[i] != quote {
-            i += 1;
-        }
-        i += 1;
-    }
-    out
+    i
 }
 
-fn build_document(root: Elem, file: &str) -> Result<Document, ReadError> {
-    if root.name != "root" {
-        return Err(syntax(
-            file,
-            root.span,
-            format!(
-                "the XML must have a root node called <root> (found <{}>)",
-                root.name
-            ),
-        ));
+/// The byte offset of the next attribute name in a raw start tag, moving `i` past
+/// its value. quick-xml does not report attribute positions, so they are re-found
+/// here; the tag is already known to be well formed.
+fn next_attr_offset(raw: &str, i: &mut usize) -> Option<usize> {
+    let b = raw.as_bytes();
+    while *i < b.len() && b[*i].is_ascii_whitespace() {
+        *i += 1;
     }
-    let mut doc = Document {
-        file: file.to_string(),
-        root_attrs: root.attrs,
-        root_span: root.span,
-        trees: Vec::new(),
-        models: Vec::new(),
-        includes: Vec::new(),
-    };
-    for child in root.children {
-        match child.name.as_str() {
-            "BehaviorTree" => {
-                let (id, id_span, attrs) = split_id(child.attrs, child.span);
-                let children = child.children.into_iter().map(|c| build_node(c, file)).collect::<Result<_, _>>()?;
-                doc.trees.push(TreeDef { id, id_span, attrs, children, span: child.span });
-            }
-            "TreeNodesModel" => doc.models.push(build_model(child, file)?),
-            "include" => {
-                let path = child.attrs.iter().find(|a| a.key == "path").map(|a| a.value.clone());
-                let attrs = child.attrs.into_iter().filter(|a| a.key != "path").collect();
-                doc.includes.push(Include { path, attrs, span: child.span });
-            }
-            other => {
-                return Err(syntax(
-                    file,
-                    child.span,
-                    format!("unexpected element <{other}> under <root> (expected <BehaviorTree>, <TreeNodesModel> or <include>)"),
-                ))
-            }
-        }
+    if *i >= b.len() || b[*i] == b'/' || b[*i] == b'>' {
+        return None;
     }
-    Ok(doc)
+    let at = *i;
+    while *i < b.len() && b[*i] != b'=' && !b[*i].is_ascii_whitespace() {
+        *i += 1;
+    }
+    while *i < b.len() && (b[*i].is_ascii_whitespace() || b[*i] == b'=') {
+        *i += 1;
+    }
+    let quote = *b.get(*i)?;
+    if quote != b'"' && quote != b'\'' {
+        return None;
+    }
+    *i += 1;
+    while *i < b.len() && b[*i] != quote {
+        *i += 1;
+    }
+    *i += 1;
+    Some(at)
 }
 
 fn split_id(attrs: Vec<Attr>, fallback: Span) -> (Option<String>, Span, Vec<Attr>) {
-    let mut id = None;
-    let mut id_span = fallback;
-    let mut rest = Vec::with_capacity(attrs.len());
-    for a in attrs {
-        if a.key == "ID" && id.is_none() {
-            id_span = a.span;
-            id = Some(a.value);
-        } else {
-            rest.push(a);
-        }
-    }
-    (id, id_span, rest)
-}
-
-fn build_node(el: Elem, file: &str) -> Result<Node, ReadError> {
-    let children = el
-        .children
-        .into_iter()
-        .map(|c| build_node(c, file))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(match ExplicitTag::from_tag(&el.name) {
-        Some(tag) => {
-            let (id, id_span, attrs) = split_id(el.attrs, el.span);
-            // A missing ID stays empty here; the validator reports it with the place.
-            Node {
-                form: NodeForm::Explicit(tag),
-                id: id.unwrap_or_default(),
-                id_span,
-                attrs,
-                children,
-                span: el.span,
-            }
-        }
-        None => Node {
-            form: NodeForm::Compact,
-            id: el.name,
-            id_span: el.span,
-            attrs: el.attrs,
-            children,
-            span: el.span,
-        },
-    })
-}
-
-fn build_model(el: Elem, file: &str) -> Result<NodesModel, ReadError> {
-    let mut entries = Vec::new();
-    for entry in el.children {
-        let Some(kind) = ExplicitTag::from_tag(&entry.name) else {
-            return Err(syntax(
-                file,
-                entry.span,
-                format!(
-                    "unexpected element <{}> in <TreeNodesModel> (expected Action, Condition, Control, Decorator or SubTree)",
-                    entry.name
-                ),
-            ));
-        };
-        let (id, _, attrs) = split_id(entry.attrs, entry.span);
-        let Some(id) = id else {
-            return Err(syntax(
-                file,
-                entry.span,
-                format!("<{}> in <TreeNodesModel> has no ID", entry.name),
-            ));
-        };
-        let mut ports = Vec::new();
-        for p in entry.children {
-            let direction = match p.name.as_str() {
-                "input_port" => PortDirection::Input,
-                "output_port" => PortDirection::Output,
-                "inout_port" => PortDirection::InOut,
-                other => {
-                    return Err(syntax(
-                        file,
-                        p.span,
-                        format!("unexpected element <{other}> in the model of {id} (expected input_port, output_port or inout_port)"),
-                    ))
-                }
-            };
-            let get = |k: &str| p.attrs.iter().find(|a| a.key == k).map(|a| a.value.clone());
-            let Some(name) = get("name") else {
-                return Err(syntax(
-                    file,
-                    p.span,
-                    format!("<{}> of {id} has no name", p.name),
-                ));
-            };
-            ports.push(PortModel {
-                direction,
-                name,
-                type_name: get("type"),
-                default: get("default"),
-                description: p.text.trim().to_string(),
-                span: p.span,
-            });
-        }
-        entries.push(ModelEntry {
-            kind,
-            id,
-            ports,
-            attrs,
-            span: entry.span,
-        });
-    }
-    Ok(NodesModel {
-        entries,
-        span: el.span,
-    })
+    let Some(pos) = attrs.iter().position(|a| a.key == "ID") else {
+        return (None, fallback, attrs);
+    };
+    let mut attrs = attrs;
+    let a = attrs.remove(pos);
+    (Some(a.value), a.span, attrs)
 }
 
 #[cfg(test)]
@@ -462,7 +436,7 @@ mod tests {
     #[test]
     fn rejects_nesting_deeper_than_the_limit() {
         let deep = format!(
-            "<root>{}{}</root>",
+            "<root><BehaviorTree ID=\"D\">{}{}</BehaviorTree></root>",
             "<Inverter>".repeat(MAX_DEPTH),
             "</Inverter>".repeat(MAX_DEPTH)
         );
@@ -473,7 +447,8 @@ mod tests {
     #[test]
     fn attribute_offsets_survive_tricky_values() {
         let raw = r#"<A x="a=b 'c'" y='"q"'   z="">"#;
-        let o = attr_offsets(raw);
+        let mut cursor = skip_tag_name(raw);
+        let o: Vec<usize> = std::iter::from_fn(|| next_attr_offset(raw, &mut cursor)).collect();
         assert_eq!(
             o.iter().map(|&i| &raw[i..i + 1]).collect::<Vec<_>>(),
             ["x", "y", "z"]

@@ -271,3 +271,29 @@ fn fmt_btcpp_writes_a_tree_without_extensions_that_checks_clean() {
     assert_eq!(code, 0, "{stdout}");
     assert!(!stderr.contains("Selector"), "{stderr}");
 }
+
+#[test]
+fn check_json_reports_malformed_xml_as_a_diagnostic() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.xml");
+    std::fs::write(
+        &bad,
+        "<root>\n  <BehaviorTree ID=\"M\"><Sequence></BehaviorTree>\n</root>\n",
+    )
+    .unwrap();
+    let (code, out, _) = run(&["bt", "check", bad.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 1);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["ok"], false);
+    assert_eq!(v["diagnostics"][0]["span"]["line"], 2);
+    assert!(
+        v["diagnostics"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("malformed XML"),
+        "{v}"
+    );
+    let (code, _, err) = run(&["bt", "check", "no/such/file.xml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read no/such/file.xml"), "{err}");
+}

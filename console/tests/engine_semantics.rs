@@ -452,3 +452,19 @@ fn tick_time_errors_name_the_node() {
         "{e}"
     );
 }
+
+#[test]
+fn tick_once_reticks_while_a_node_asked_to_wake_up() {
+    // Repeat yields after every synchronous cycle; tickOnce hides that, tickExactlyOnce does not.
+    let xml = wrap(r#"<Repeat num_cycles="3"><DoPick/></Repeat>"#);
+    let mut t = tree(&xml, &[], ManualClock::new());
+    assert_eq!(t.tick_once().unwrap(), Status::Success);
+    let calls = t
+        .drain_events()
+        .filter(|e| matches!(e, Event::LeafTick { .. }))
+        .count();
+    assert_eq!(calls, 3, "three cycles in one tick_once");
+    let mut t = tree(&xml, &[], ManualClock::new());
+    assert_eq!(t.tick_exactly_once().unwrap(), Status::Running);
+    assert!(t.wakeup_requested());
+}

@@ -172,7 +172,7 @@ fn eval(
     let first = child.first().copied().unwrap_or(1.0);
     let p = match info.category {
         Category::Action | Category::Condition => {
-            if opts.escalation.iter().any(|e| *e == info.id) {
+            if opts.escalation.contains(&info.id) {
                 0.0
             } else {
                 match info.id.as_str() {
@@ -308,12 +308,13 @@ fn switch(info: &NodeInfo, child: &[f64]) -> f64 {
         .port("variable")
         .filter(|v| blackboard_key(v).is_none())
     {
-        for k in 0..child.len().saturating_sub(1) {
+        let cases = child.len().saturating_sub(1);
+        for (k, &p) in child.iter().enumerate().take(cases) {
             if info
                 .port(&format!("case_{}", k + 1))
                 .is_some_and(|c| super::engine::switch_matches(var, c))
             {
-                return child[k];
+                return p;
             }
         }
         return child.last().copied().unwrap_or(1.0);

@@ -61,7 +61,7 @@ pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
     };
     v.document();
     let mut diagnostics = v.out;
-    diagnostics.sort_by(|a, b| (a.span, a.severity).cmp(&(b.span, b.severity)));
+    diagnostics.sort_by_key(|d| (d.span, d.severity));
     diagnostics.dedup();
     Report {
         diagnostics,
@@ -258,13 +258,13 @@ impl<'a> Validator<'a> {
     fn main_tree(&mut self) {
         let doc = self.doc;
         match doc.root_attr("main_tree_to_execute") {
-            Some(a) => {
-                if doc.tree(&a.value).is_none() {
-                    let ids = doc.trees.iter().filter_map(|t| t.id.as_deref());
-                    let hint = did_you_mean(&a.value, ids);
-                    self.error(a.span, format!("main_tree_to_execute names '{}', which is not a tree of this file{hint}", a.value));
-                }
+            Some(a) if doc.tree(&a.value).is_none() => {
+                let ids = doc.trees.iter().filter_map(|t| t.id.as_deref());
+                let hint = did_you_mean(&a.value, ids);
+                let msg = format!("main_tree_to_execute names '{}', which is not a tree of this file{hint}", a.value);
+                self.error(a.span, msg);
             }
+            Some(_) => {}
             None if doc.trees.len() > 1 => self.error(
                 doc.root_span,
                 "[main_tree_to_execute] was not specified correctly: the file holds several trees, name the one to run",
@@ -630,14 +630,11 @@ impl<'a> Validator<'a> {
                 let (target, span) = edges[*i];
                 *i += 1;
                 match state.get(target) {
-                    Some(1) => {
-                        if reported.insert((tree, target)) {
-                            let pos = stack.iter().position(|(t, _)| *t == target).unwrap_or(0);
-                            let mut path: Vec<&str> =
-                                stack[pos..].iter().map(|(t, _)| *t).collect();
-                            path.push(target);
-                            self.error(span, format!("recursive SubTree: {}", path.join(" → ")));
-                        }
+                    Some(1) if reported.insert((tree, target)) => {
+                        let pos = stack.iter().position(|(t, _)| *t == target).unwrap_or(0);
+                        let mut path: Vec<&str> = stack[pos..].iter().map(|(t, _)| *t).collect();
+                        path.push(target);
+                        self.error(span, format!("recursive SubTree: {}", path.join(" → ")));
                     }
                     Some(_) => {}
                     None if calls.contains_key(target) => {

@@ -26,6 +26,20 @@ pub enum ReadError {
 }
 
 impl ReadError {
+    /// The error as a diagnostic, for reports that list it with other findings.
+    pub fn to_diagnostic(&self) -> super::Diagnostic {
+        match self {
+            ReadError::Io { file, message } => {
+                super::Diagnostic::error(file, Span::new(1, 1), message.clone())
+            }
+            ReadError::Syntax {
+                file,
+                span,
+                message,
+            } => super::Diagnostic::error(file, *span, message.clone()),
+        }
+    }
+
     pub fn span(&self) -> Option<Span> {
         match self {
             ReadError::Io { .. } => None,

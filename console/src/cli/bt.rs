@@ -133,12 +133,12 @@ pub fn run(cmd: BtCommand) -> Result<ExitCode> {
     }
 }
 
-/// Reads a tree; a malformed file prints its one error in file:line:col form.
-fn load(path: &Path) -> Result<std::result::Result<Document, String>> {
+/// Reads a tree; a malformed file gives its one error as a diagnostic.
+fn load(path: &Path) -> Result<std::result::Result<Document, moa_console::bt::Diagnostic>> {
     match btlib::load_file(path) {
         Ok(doc) => Ok(Ok(doc)),
         Err(btlib::ReadError::Io { file, message }) => bail!("cannot read {file}: {message}"),
-        Err(e) => Ok(Err(e.to_string())),
+        Err(e) => Ok(Err(e.to_diagnostic())),
     }
 }
 
@@ -184,7 +184,10 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
         Ok(doc) => doc,
         Err(e) => {
             if a.json {
-                println!("{}", json!({"ok": false, "diagnostics": [{"message": e}]}));
+                println!(
+                    "{}",
+                    json!({"ok": false, "file": e.file, "diagnostics": [e], "summary": null})
+                );
             } else {
                 println!("{e}");
             }
@@ -473,9 +476,7 @@ fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut marks = Marks::new(tree.len());
     let status = |v: &serde_json::Value| -> Option<Status> {
-        serde_json::from_value::<StatusName>(v.clone())
-            .ok()
-            .map(|s| s.0)
+        serde_json::from_value::<Status>(v.clone()).ok()
     };
     for (n, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -527,22 +528,6 @@ fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
         marks.apply(&e);
     }
     Ok(marks)
-}
-
-struct StatusName(Status);
-
-impl<'de> serde::Deserialize<'de> for StatusName {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        let s = String::deserialize(d)?;
-        Ok(StatusName(match s.as_str() {
-            "IDLE" => Status::Idle,
-            "RUNNING" => Status::Running,
-            "SUCCESS" => Status::Success,
-            "FAILURE" => Status::Failure,
-            "SKIPPED" => Status::Skipped,
-            other => return Err(serde::de::Error::custom(format!("unknown status {other}"))),
-        }))
-    }
 }
 
 fn fmt(a: FmtArgs) -> Result<ExitCode> {

@@ -41,42 +41,31 @@ impl Blackboard {
     }
 
     /// Where `key` of `scope` really lives: (scope, key), following remaps and autoremap.
-    fn resolve<'k>(
-        &'k self,
-        mut scope: usize,
-        mut key: &'k str,
-        creating: bool,
-    ) -> (usize, &'k str) {
+    fn resolve<'k>(&'k self, mut scope: usize, mut key: &'k str) -> (usize, &'k str) {
         loop {
             let s = &self.scopes[scope];
-            match (s.remaps.get(key), s.parent) {
-                (Some(pk), Some(parent)) => {
-                    scope = parent;
-                    key = pk;
-                    continue;
-                }
-                _ => {}
+            if let (Some(pk), Some(parent)) = (s.remaps.get(key), s.parent) {
+                scope = parent;
+                key = pk;
+                continue;
             }
             if s.entries.contains_key(key) {
                 return (scope, key);
             }
             match s.parent {
-                Some(parent) if s.autoremap && !key.starts_with('_') => {
-                    let _ = creating;
-                    scope = parent;
-                }
+                Some(parent) if s.autoremap && !key.starts_with('_') => scope = parent,
                 _ => return (scope, key),
             }
         }
     }
 
     pub fn get(&self, scope: usize, key: &str) -> Option<&str> {
-        let (s, k) = self.resolve(scope, key, false);
+        let (s, k) = self.resolve(scope, key);
         self.scopes[s].entries.get(k).map(String::as_str)
     }
 
     pub fn set(&mut self, scope: usize, key: &str, value: impl Into<String>) {
-        let (s, k) = self.resolve(scope, key, true);
+        let (s, k) = self.resolve(scope, key);
         let k = k.to_string();
         self.scopes[s].entries.insert(k, value.into());
     }

@@ -207,8 +207,13 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
             json!({"ok": ok, "file": doc.file, "diagnostics": report.diagnostics, "summary": report.summary})
         );
     } else {
+        // stdout carries the contract (errors, or the one summary line); warnings go to stderr.
         for d in &report.diagnostics {
-            println!("{d}");
+            if d.is_error() {
+                println!("{d}");
+            } else {
+                eprintln!("{d}");
+            }
         }
         let s = &report.summary;
         if ok {

@@ -75,6 +75,14 @@ impl Frame {
 
 pub fn parse_document(text: &str, file: &str) -> Result<Document, ReadError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    // quick-xml would skip a second mark itself and shift every position by three bytes.
+    if text.starts_with('\u{feff}') {
+        return Err(syntax(
+            file,
+            Span::new(1, 1),
+            "more than one byte-order mark at the start of the file",
+        ));
+    }
     Parser {
         text,
         file,
@@ -177,7 +185,7 @@ impl<'t> Parser<'t> {
     fn attrs(
         &self,
         e: &BytesStart<'_>,
-        raw: &str,
+        raw: &[u8],
         offset: usize,
         span: Span,
         name: &str,
@@ -218,7 +226,8 @@ impl<'t> Parser<'t> {
         }
         let name = std::str::from_utf8(e.name().into_inner())
             .map_err(|_| self.err(span, "element name is not UTF-8"))?;
-        let attrs = self.attrs(e, &self.text[start..end], start, span, name)?;
+        let raw = self.text.as_bytes().get(start..end).unwrap_or_default();
+        let attrs = self.attrs(e, raw, start, span, name)?;
         let frame = match self.stack.last() {
             None if self.closed => {
                 return Err(self.err(span, "content after the root element: a file has exactly one <root>"));
@@ -348,8 +357,7 @@ impl<'t> Parser<'t> {
 }
 
 /// Where the attributes of a raw start tag begin: past `<` and the name.
-fn skip_tag_name(raw: &str) -> usize {
-    let b = raw.as_bytes();
+fn skip_tag_name(b: &[u8]) -> usize {
     let mut i = 1;
     while i < b.len() && !b[i].is_ascii_whitespace() && b[i] != b'/' && b[i] != b'>' {
         i += 1;
@@ -360,8 +368,7 @@ fn skip_tag_name(raw: &str) -> usize {
 /// The byte offset of the next attribute name in a raw start tag, moving `i` past
 /// its value. quick-xml does not report attribute positions, so they are re-found
 /// here; the tag is already known to be well formed.
-fn next_attr_offset(raw: &str, i: &mut usize) -> Option<usize> {
-    let b = raw.as_bytes();
+fn next_attr_offset(b: &[u8], i: &mut usize) -> Option<usize> {
     while *i < b.len() && b[*i].is_ascii_whitespace() {
         *i += 1;
     }
@@ -448,6 +455,23 @@ mod tests {
     }
 
     #[test]
+    fn a_doubled_byte_order_mark_is_an_error_not_a_crash() {
+        // Found by the fuzzer: positions shifted into a multi-byte character.
+        let e = parse_document(
+            "\u{feff}\u{feff}<root><BehaviorTree ID=\"é\"><A/></BehaviorTree></root>",
+            "b.xml",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("byte-order mark"), "{e}");
+        let doc = parse_document(
+            "\u{feff}<root><BehaviorTree ID=\"é\"><A x=\"1\"/></BehaviorTree></root>",
+            "b.xml",
+        )
+        .unwrap();
+        assert_eq!(doc.trees[0].children[0].attrs[0].span, Span::new(1, 31));
+    }
+
+    #[test]
     fn rejects_nesting_deeper_than_the_limit() {
         let deep = format!(
             "<root><BehaviorTree ID=\"D\">{}{}</BehaviorTree></root>",
@@ -461,8 +485,9 @@ mod tests {
     #[test]
     fn attribute_offsets_survive_tricky_values() {
         let raw = r#"<A x="a=b 'c'" y='"q"'   z="">"#;
-        let mut cursor = skip_tag_name(raw);
-        let o: Vec<usize> = std::iter::from_fn(|| next_attr_offset(raw, &mut cursor)).collect();
+        let mut cursor = skip_tag_name(raw.as_bytes());
+        let o: Vec<usize> =
+            std::iter::from_fn(|| next_attr_offset(raw.as_bytes(), &mut cursor)).collect();
         assert_eq!(
             o.iter().map(|&i| &raw[i..i + 1]).collect::<Vec<_>>(),
             ["x", "y", "z"]

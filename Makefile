@@ -13,7 +13,7 @@ demo: build
 	$(BIN) bt check $(SMOOTHIE)
 	$(BIN) bt estimate $(SMOOTHIE) --rates examples/rates/table_iv_best.toml
 	$(BIN) bt render $(SMOOTHIE)
-	$(BIN) bt run $(SMOOTHIE) --behave PutOneStrawberryInBlender=F,F,S --ticks 40
+	$(BIN) bt run $(SMOOTHIE) --behave PutOneStrawberryInBlender=F,F,S --tick-ms 1000 --ticks 60
 
 build:
 	$(CARGO) build --workspace

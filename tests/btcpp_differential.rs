@@ -5,7 +5,7 @@
 //! The Python environment is made by `make test` (`make btcpp-venv`); point
 //! `MOA_BTCPP_PYTHON` at another interpreter that has `behaviortreepy` to override.
 
-use moa_e2e_tests::{random_case, run_ours, Trace, ACTIONS, CONDITIONS};
+use moa_e2e_tests::{as_written, random_case, run_ours, Case, Trace, ACTIONS, CONDITIONS};
 use rand::SeedableRng;
 use std::io::Write;
 use std::path::PathBuf;
@@ -19,13 +19,28 @@ fn python() -> Option<PathBuf> {
     venv.exists().then_some(venv)
 }
 
+/// The interpreter, or None (with a notice) outside CI; under CI=true it must exist.
+fn python_or_skip() -> Option<PathBuf> {
+    let py = python();
+    if py.is_none() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must run the BT.CPP differential test: run `make btcpp-venv` or set MOA_BTCPP_PYTHON"
+        );
+        eprintln!(
+            "SKIPPED: no BT.CPP Python environment (run `make btcpp-venv` or set MOA_BTCPP_PYTHON)"
+        );
+    }
+    py
+}
+
 #[derive(serde::Deserialize)]
 struct Reply {
     version: String,
     results: Vec<Trace>,
 }
 
-fn run_btcpp(py: &PathBuf, cases: &[moa_e2e_tests::Case]) -> Reply {
+fn run_btcpp(py: &PathBuf, actions: &[&str], conditions: &[&str], cases: &[Case]) -> Reply {
     let driver = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("btcpp/driver.py");
     let mut child = Command::new(py)
         .arg(&driver)
@@ -34,7 +49,7 @@ fn run_btcpp(py: &PathBuf, cases: &[moa_e2e_tests::Case]) -> Reply {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {}: {e}", py.display()));
-    let request = serde_json::json!({"actions": ACTIONS, "conditions": CONDITIONS, "cases": cases});
+    let request = serde_json::json!({"actions": actions, "conditions": conditions, "cases": cases});
     child
         .stdin
         .take()
@@ -64,7 +79,9 @@ fn random_trees_tick_exactly_like_btcpp() {
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed_b7c9);
     let cases: Vec<_> = (0..1500).map(|_| random_case(&mut rng)).collect();
-    let reply = run_btcpp(&py, &cases);
+    // BT.CPP reads what our writer produced, so the writer is checked too.
+    let written: Vec<Case> = cases.iter().map(as_written).collect();
+    let reply = run_btcpp(&py, ACTIONS, CONDITIONS, &written);
     assert_eq!(reply.results.len(), cases.len());
     let mut mismatches = Vec::new();
     let mut ticks = 0;
@@ -101,4 +118,58 @@ fn random_trees_tick_exactly_like_btcpp() {
         ticks > 5000 && calls > 6000,
         "the generator should exercise the engine ({ticks} ticks, {calls} calls)"
     );
+}
+
+/// The paper's smoothie trees, written by `bt fmt --btcpp`, load in BT.CPP itself.
+#[test]
+fn example_trees_written_in_btcpp_form_load_in_btcpp() {
+    let Some(py) = python_or_skip() else { return };
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/trees");
+    let mut actions = Vec::new();
+    let mut conditions = Vec::new();
+    let mut cases = Vec::new();
+    for name in ["smoothie.xml", "smoothie_six_strawberries.xml"] {
+        let text = std::fs::read_to_string(root.join(name)).unwrap();
+        let doc = moa_console::bt::parse_document(&text, name).unwrap();
+        for e in doc.models.iter().flat_map(|m| &m.entries) {
+            match e.kind {
+                moa_console::bt::ExplicitTag::Condition => conditions.push(e.id.clone()),
+                _ => actions.push(e.id.clone()),
+            }
+        }
+        let xml = moa_console::bt::xml_write::write_document(
+            &doc,
+            moa_console::bt::xml_write::WriteOptions { btcpp: true },
+        );
+        // One tick: BT.CPP's Delay runs on wall-clock time, so only the first tick is compared.
+        cases.push(Case {
+            xml,
+            scripts: Default::default(),
+            ticks: 1,
+        });
+    }
+    actions.sort();
+    actions.dedup();
+    conditions.sort();
+    conditions.dedup();
+    let a: Vec<&str> = actions.iter().map(String::as_str).collect();
+    let c: Vec<&str> = conditions.iter().map(String::as_str).collect();
+    let reply = run_btcpp(&py, &a, &c, &cases);
+    for (case, theirs) in cases.iter().zip(&reply.results) {
+        assert!(
+            theirs.error.is_none(),
+            "BT.CPP refused our output: {:?}\n{}",
+            theirs.error,
+            case.xml
+        );
+        assert!(
+            theirs.ticks.first().is_some_and(|t| t.calls.len() > 3),
+            "the first tick should reach several leaves"
+        );
+        let ours = moa_e2e_tests::run_ours_with(case, &a, &c);
+        assert_eq!(
+            ours.ticks, theirs.ticks,
+            "first tick of the smoothie differs"
+        );
+    }
 }

@@ -63,7 +63,7 @@ impl Gen<'_> {
             .collect()
     }
 
-    fn node(&mut self, depth: u32, indent: usize) {
+    fn node(&mut self, depth: u32, indent: usize, parent: &str) {
         self.uid += 1;
         let uid = self.uid;
         let pad = "  ".repeat(indent);
@@ -71,16 +71,27 @@ impl Gen<'_> {
         let leaf = depth >= 4 || (depth > 0 && self.rng.gen_range(0..10) < 3);
         if leaf {
             let r = self.rng.gen_range(0..20);
+            // Explicit forms too, except under ReactiveSequence, whose load-time check
+            // in BT.CPP mistakes them for unknown nodes (a bug we do not copy).
+            let explicit = parent != "ReactiveSequence" && self.rng.gen_bool(0.3);
             if r < 10 {
                 let id = ACTIONS[self.rng.gen_range(0..ACTIONS.len())];
                 let s = self.script(false);
                 self.scripts.insert(uid, s);
-                let _ = writeln!(self.xml, "{pad}<{id}/>");
+                if explicit {
+                    let _ = writeln!(self.xml, "{pad}<Action ID=\"{id}\" name=\"act {uid}\"/>");
+                } else {
+                    let _ = writeln!(self.xml, "{pad}<{id}/>");
+                }
             } else if r < 17 {
                 let id = CONDITIONS[self.rng.gen_range(0..CONDITIONS.len())];
                 let s = self.script(true);
                 self.scripts.insert(uid, s);
-                let _ = writeln!(self.xml, "{pad}<{id}/>");
+                if explicit {
+                    let _ = writeln!(self.xml, "{pad}<Condition ID=\"{id}\"/>");
+                } else {
+                    let _ = writeln!(self.xml, "{pad}<{id}/>");
+                }
             } else if r < 19 {
                 let _ = writeln!(self.xml, "{pad}<AlwaysSuccess/>");
             } else {
@@ -138,7 +149,7 @@ impl Gen<'_> {
         };
         let _ = writeln!(self.xml, "{pad}<{kind}{attrs}>");
         for _ in 0..n {
-            self.node(depth + 1, indent + 1);
+            self.node(depth + 1, indent + 1, kind);
         }
         let _ = writeln!(self.xml, "{pad}</{kind}>");
     }
@@ -154,6 +165,16 @@ impl Gen<'_> {
     }
 }
 
+/// The case as our writer puts it in strict BT.CPP form: what the reference loads.
+pub fn as_written(case: &Case) -> Case {
+    use moa_console::bt::xml_write::{write_document, WriteOptions};
+    let doc = moa_console::bt::parse_document(&case.xml, "case.xml").expect("generated XML parses");
+    Case {
+        xml: write_document(&doc, WriteOptions { btcpp: true }),
+        ..case.clone()
+    }
+}
+
 pub fn random_case(rng: &mut StdRng) -> Case {
     let mut g = Gen {
         rng,
@@ -163,7 +184,7 @@ pub fn random_case(rng: &mut StdRng) -> Case {
     };
     g.xml
         .push_str("<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"Main\">\n");
-    g.node(0, 1);
+    g.node(0, 1, "BehaviorTree");
     g.xml.push_str("</BehaviorTree>\n</root>\n");
     let ticks = 30;
     Case {
@@ -221,6 +242,15 @@ impl LeafFactory for CaseFactory<'_> {
 
 /// Runs a case on our engine and records the same trace the Python driver does.
 pub fn run_ours(case: &Case) -> Trace {
+    run_ours_with(case, ACTIONS, CONDITIONS)
+}
+
+/// Like [`run_ours`], with the registered action and condition IDs given.
+pub fn run_ours_with<A: AsRef<str>, C: AsRef<str>>(
+    case: &Case,
+    actions: &[A],
+    conditions: &[C],
+) -> Trace {
     use moa_console::bt::engine::{build_tree, BuildOptions, ManualClock};
     let doc = match moa_console::bt::parse_document(&case.xml, "case.xml") {
         Ok(d) => d,
@@ -234,13 +264,13 @@ pub fn run_ours(case: &Case) -> Trace {
     use moa_console::bt::{known_leaves::KnownLeaves, schema::LeafKind};
     // What BT.CPP knows from registration: A* are stateful actions, C* conditions.
     let known = KnownLeaves::from_ids(
-        ACTIONS
+        actions
             .iter()
-            .map(|a| (a.to_string(), Some(LeafKind::Action)))
+            .map(|a| (a.as_ref().to_string(), Some(LeafKind::Action)))
             .chain(
-                CONDITIONS
+                conditions
                     .iter()
-                    .map(|c| (c.to_string(), Some(LeafKind::Condition))),
+                    .map(|c| (c.as_ref().to_string(), Some(LeafKind::Condition))),
             ),
     );
     let mut factory = CaseFactory(case);

@@ -141,11 +141,12 @@ fn example_trees_written_in_btcpp_form_load_in_btcpp() {
             &doc,
             moa_console::bt::xml_write::WriteOptions { btcpp: true },
         );
-        // One tick: BT.CPP's Delay runs on wall-clock time, so only the first tick is compared.
+        // Eight ticks reach the 10 s blend Delay and wait in it; BT.CPP's Delay runs on
+        // wall-clock time and ours on a clock that stands still, so both keep waiting.
         cases.push(Case {
             xml,
             scripts: Default::default(),
-            ticks: 1,
+            ticks: 8,
         });
     }
     actions.sort();
@@ -162,14 +163,12 @@ fn example_trees_written_in_btcpp_form_load_in_btcpp() {
             theirs.error,
             case.xml
         );
+        let calls: usize = theirs.ticks.iter().map(|t| t.calls.len()).sum();
         assert!(
-            theirs.ticks.first().is_some_and(|t| t.calls.len() > 3),
-            "the first tick should reach several leaves"
+            theirs.ticks.len() == 8 && calls >= 20,
+            "the ticks should reach the blender ({calls} calls)"
         );
         let ours = moa_e2e_tests::run_ours_with(case, &a, &c);
-        assert_eq!(
-            ours.ticks, theirs.ticks,
-            "first tick of the smoothie differs"
-        );
+        assert_eq!(ours.ticks, theirs.ticks, "the smoothie ticks differently");
     }
 }

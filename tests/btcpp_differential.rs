@@ -165,8 +165,8 @@ fn example_trees_written_in_btcpp_form_load_in_btcpp() {
         );
         let calls: usize = theirs.ticks.iter().map(|t| t.calls.len()).sum();
         assert!(
-            theirs.ticks.len() == 8 && calls >= 20,
-            "the ticks should reach the blender ({calls} calls)"
+            theirs.ticks.len() == 8 && calls >= 19,
+            "the ticks should reach the blender: 5 fruit × 3 calls, lid 2, switch on 2 ({calls} calls)"
         );
         let ours = moa_e2e_tests::run_ours_with(case, &a, &c);
         assert_eq!(ours.ticks, theirs.ticks, "the smoothie ticks differently");

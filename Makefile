@@ -1,6 +1,7 @@
 # The two commands of the README: `make demo` (the main job on the bundled example)
 # and `make test` (the whole suite). Both install what they need themselves.
 
+SHELL := /bin/bash
 CARGO ?= cargo
 PYTHON ?= python3
 VENV := .venv-btcpp
@@ -27,8 +28,10 @@ $(VENV)/.installed:
 
 btcpp-venv: $(VENV)/.installed
 
+# The last line sums every test binary's result, for readers of the closing line.
 test: btcpp-venv build
-	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --workspace
+	set -o pipefail; MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --workspace 2>&1 | tee target/test-output.log
+	@awk '/^test result:/ { p += $$4; f += $$6 } END { printf "tests: %d passed, %d failed\n", p, f }' target/test-output.log
 
 # Ours (criterion) and the BT.CPP anchor in the same run, on the same machine.
 bench: btcpp-venv

@@ -145,6 +145,12 @@ const fn case(n: &'static str) -> PortSpec {
     p(n, Str, None)
 }
 
+const LOOP_PORTS: &[PortSpec] = &[
+    p("queue", Str, None),
+    p("if_empty", Str, Some("SUCCESS")),
+    p("value", Str, None),
+];
+
 pub static BUILTINS: &[Builtin] = &[
     control("Sequence"),
     control("SequenceWithMemory"),
@@ -253,38 +259,10 @@ pub static BUILTINS: &[Builtin] = &[
     )),
     unsupported(decorator("SkipUnlessUpdated", &[p("entry", Str, None)])),
     unsupported(decorator("WaitValueUpdate", &[p("entry", Str, None)])),
-    unsupported(decorator(
-        "LoopInt",
-        &[
-            p("queue", Str, None),
-            p("if_empty", Str, Some("SUCCESS")),
-            p("value", Str, None),
-        ],
-    )),
-    unsupported(decorator(
-        "LoopBool",
-        &[
-            p("queue", Str, None),
-            p("if_empty", Str, Some("SUCCESS")),
-            p("value", Str, None),
-        ],
-    )),
-    unsupported(decorator(
-        "LoopDouble",
-        &[
-            p("queue", Str, None),
-            p("if_empty", Str, Some("SUCCESS")),
-            p("value", Str, None),
-        ],
-    )),
-    unsupported(decorator(
-        "LoopString",
-        &[
-            p("queue", Str, None),
-            p("if_empty", Str, Some("SUCCESS")),
-            p("value", Str, None),
-        ],
-    )),
+    unsupported(decorator("LoopInt", LOOP_PORTS)),
+    unsupported(decorator("LoopBool", LOOP_PORTS)),
+    unsupported(decorator("LoopDouble", LOOP_PORTS)),
+    unsupported(decorator("LoopString", LOOP_PORTS)),
     leaf("AlwaysSuccess", &[]),
     leaf("AlwaysFailure", &[]),
     leaf("Sleep", &[p("msec", UInt, None)]),

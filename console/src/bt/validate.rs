@@ -376,17 +376,7 @@ impl<'a> Validator<'a> {
             }
         }
         for a in &node.attrs {
-            if schema::RESERVED.contains(&a.key.as_str()) || SCRIPT_ATTRS.contains(&a.key.as_str())
-            {
-                if a.key == "_autoremap" {
-                    self.error(
-                        a.span,
-                        format!(
-                            "_autoremap only applies to <SubTree>, not to <{}>",
-                            node.tag()
-                        ),
-                    );
-                }
+            if self.reserved_attr(node, a) {
                 continue;
             }
             match b.ports.iter().find(|p| p.name == a.key) {
@@ -416,6 +406,23 @@ impl<'a> Validator<'a> {
                 );
             }
         }
+    }
+
+    /// Attributes that are not ports (reported elsewhere when misused); `_autoremap`
+    /// outside a SubTree is reported here.
+    fn reserved_attr(&mut self, node: &Node, a: &super::Attr) -> bool {
+        let key = a.key.as_str();
+        let reserved = schema::RESERVED.contains(&key) || SCRIPT_ATTRS.contains(&key);
+        if key == "_autoremap" {
+            self.error(
+                a.span,
+                format!(
+                    "_autoremap only applies to <SubTree>, not to <{}>",
+                    node.tag()
+                ),
+            );
+        }
+        reserved
     }
 
     fn parallel_thresholds(&mut self, node: &Node, b: &schema::Builtin) {
@@ -563,19 +570,7 @@ impl<'a> Validator<'a> {
         }
         let model = self.doc.model_entry(&node.id);
         for a in &node.attrs {
-            if schema::RESERVED.contains(&a.key.as_str())
-                || SCRIPT_ATTRS.contains(&a.key.as_str())
-                || a.key == "ID"
-            {
-                if a.key == "_autoremap" {
-                    self.error(
-                        a.span,
-                        format!(
-                            "_autoremap only applies to <SubTree>, not to <{}>",
-                            node.tag()
-                        ),
-                    );
-                }
+            if self.reserved_attr(node, a) {
                 continue;
             }
             if let Some(problem) = schema::name_problem(&a.key, true) {

@@ -142,6 +142,17 @@ fn load(path: &Path) -> Result<std::result::Result<Document, moa_console::bt::Di
     }
 }
 
+/// Reads a tree, printing its syntax error (file:line:col) when it is malformed.
+fn load_or_report(path: &Path) -> Result<Option<Document>> {
+    Ok(match load(path)? {
+        Ok(doc) => Some(doc),
+        Err(e) => {
+            println!("{e}");
+            None
+        }
+    })
+}
+
 fn print_warnings(report: &Report) {
     for d in report.diagnostics.iter().filter(|d| !d.is_error()) {
         eprintln!("{d}");
@@ -251,12 +262,8 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
         .map(|b| parse_behave(b))
         .collect::<std::result::Result<_, _>>()
         .map_err(anyhow::Error::msg)?;
-    let doc = match load(&a.tree)? {
-        Ok(doc) => doc,
-        Err(e) => {
-            println!("{e}");
-            return Ok(ExitCode::from(1));
-        }
+    let Some(doc) = load_or_report(&a.tree)? else {
+        return Ok(ExitCode::from(1));
     };
     let clock = ManualClock::new();
     let mut factory = ScriptedFactory::new(behaves);
@@ -413,12 +420,8 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&a.rates)
         .with_context(|| format!("cannot read {}", a.rates.display()))?;
     let rates = Rates::from_toml(&text, &a.rates.display().to_string())?;
-    let doc = match load(&a.tree)? {
-        Ok(doc) => doc,
-        Err(e) => {
-            println!("{e}");
-            return Ok(ExitCode::from(1));
-        }
+    let Some(doc) = load_or_report(&a.tree)? else {
+        return Ok(ExitCode::from(1));
     };
     let mut factory = ScriptedFactory::default();
     let Ok((tree, report)) = build(&doc, &mut factory, known.as_ref(), ManualClock::new())? else {
@@ -454,12 +457,8 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
 }
 
 fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
-    let doc = match load(&a.tree)? {
-        Ok(doc) => doc,
-        Err(e) => {
-            println!("{e}");
-            return Ok(ExitCode::from(1));
-        }
+    let Some(doc) = load_or_report(&a.tree)? else {
+        return Ok(ExitCode::from(1));
     };
     let mut factory = ScriptedFactory::default();
     let Ok((tree, _)) = build(&doc, &mut factory, None, ManualClock::new())? else {
@@ -536,12 +535,8 @@ fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
 }
 
 fn fmt(a: FmtArgs) -> Result<ExitCode> {
-    let doc = match load(&a.tree)? {
-        Ok(doc) => doc,
-        Err(e) => {
-            println!("{e}");
-            return Ok(ExitCode::from(1));
-        }
+    let Some(doc) = load_or_report(&a.tree)? else {
+        return Ok(ExitCode::from(1));
     };
     let xml = write_document(&doc, WriteOptions { btcpp: a.btcpp });
     match a.output {

@@ -24,8 +24,8 @@ impl Tree {
 
     fn tick_node(&mut self, i: usize) -> R {
         match self.nodes[i].tag {
-            Tag::Sequence { memory, asynch } => self.sequence(i, memory, asynch),
-            Tag::Fallback { asynch } => self.fallback(i, asynch),
+            Tag::Sequence { memory, asynch } => self.ordered(i, Status::Success, memory, asynch),
+            Tag::Fallback { asynch } => self.ordered(i, Status::Failure, false, asynch),
             Tag::ReactiveSequence => self.reactive(i, Status::Failure, Status::Success),
             Tag::ReactiveFallback => self.reactive(i, Status::Success, Status::Failure),
             Tag::Parallel { success, failure } => self.parallel(i, success, failure),
@@ -105,8 +105,15 @@ impl Tree {
         }
     }
 
-    /// Sequence, SequenceWithMemory and AsyncSequence.
-    fn sequence(&mut self, i: usize, memory: bool, asynch: bool) -> R {
+    /// Sequence, SequenceWithMemory, AsyncSequence (`advance_on` SUCCESS) and
+    /// Fallback, AsyncFallback (`advance_on` FAILURE): tick children in order from
+    /// the remembered index; the other completed status ends the node.
+    fn ordered(&mut self, i: usize, advance_on: Status, memory: bool, asynch: bool) -> R {
+        let stop_on = if advance_on == Status::Success {
+            Status::Failure
+        } else {
+            Status::Success
+        };
         let n = self.nodes[i].len;
         if !self.nodes[i].status.is_active() {
             self.nodes[i].st.skipped = 0;
@@ -118,7 +125,7 @@ impl Tree {
             let prev = self.nodes[c].status;
             match self.exec(c)? {
                 Status::Running => return Ok(Status::Running),
-                Status::Failure => {
+                s if s == stop_on => {
                     if memory {
                         // The index is kept: the next tick resumes at the failed child.
                         for k in idx..n {
@@ -128,22 +135,22 @@ impl Tree {
                         self.reset_children(i);
                         self.nodes[i].st.idx = 0;
                     }
-                    return Ok(Status::Failure);
+                    return Ok(stop_on);
                 }
-                Status::Success => {
+                Status::Skipped => {
                     self.nodes[i].st.idx += 1;
-                    // In a tree, SequenceWithMemory and AsyncSequence yield after a
+                    self.nodes[i].st.skipped += 1;
+                }
+                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+                _ => {
+                    self.nodes[i].st.idx += 1;
+                    // In a tree, SequenceWithMemory and the Async nodes yield after a
                     // child that completed within this very tick.
                     if (memory || asynch) && prev == Status::Idle && idx + 1 < n {
                         self.wakeup = true;
                         return Ok(Status::Running);
                     }
                 }
-                Status::Skipped => {
-                    self.nodes[i].st.idx += 1;
-                    self.nodes[i].st.skipped += 1;
-                }
-                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
             }
         }
         let all_skipped = self.nodes[i].st.skipped == n;
@@ -153,50 +160,7 @@ impl Tree {
         Ok(if all_skipped {
             Status::Skipped
         } else {
-            Status::Success
-        })
-    }
-
-    /// Fallback and AsyncFallback: the mirror of Sequence.
-    fn fallback(&mut self, i: usize, asynch: bool) -> R {
-        let n = self.nodes[i].len;
-        if !self.nodes[i].status.is_active() {
-            self.nodes[i].st.skipped = 0;
-        }
-        self.set_status(i, Status::Running);
-        while self.nodes[i].st.idx < n {
-            let idx = self.nodes[i].st.idx;
-            let c = self.child(i, idx);
-            let prev = self.nodes[c].status;
-            match self.exec(c)? {
-                Status::Running => return Ok(Status::Running),
-                Status::Success => {
-                    self.reset_children(i);
-                    self.nodes[i].st.idx = 0;
-                    return Ok(Status::Success);
-                }
-                Status::Failure => {
-                    self.nodes[i].st.idx += 1;
-                    if asynch && prev == Status::Idle && idx + 1 < n {
-                        self.wakeup = true;
-                        return Ok(Status::Running);
-                    }
-                }
-                Status::Skipped => {
-                    self.nodes[i].st.idx += 1;
-                    self.nodes[i].st.skipped += 1;
-                }
-                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
-            }
-        }
-        let all_skipped = self.nodes[i].st.skipped == n;
-        self.reset_children(i);
-        self.nodes[i].st.idx = 0;
-        self.nodes[i].st.skipped = 0;
-        Ok(if all_skipped {
-            Status::Skipped
-        } else {
-            Status::Failure
+            advance_on
         })
     }
 

@@ -48,11 +48,20 @@ impl Tree {
             Tag::ForceFailure => {
                 self.map_child(i, |s| if s.is_completed() { Status::Failure } else { s })
             }
-            Tag::Repeat { cycles } => {
-                let n = self.int_param(i, cycles, "num_cycles")?;
-                self.repeat(i, n)
-            }
-            Tag::Retry { attempts } => self.retry(i, attempts),
+            Tag::Repeat { cycles } => self.looping(
+                i,
+                Status::Success,
+                cycles,
+                "num_cycles",
+                CounterKind::Repeat,
+            ),
+            Tag::Retry { attempts } => self.looping(
+                i,
+                Status::Failure,
+                attempts,
+                "num_attempts",
+                CounterKind::Retry,
+            ),
             Tag::KeepRunningUntilFailure => {
                 self.set_status(i, Status::Running);
                 let c = self.child(i, 0);
@@ -463,80 +472,61 @@ impl Tree {
         Ok(f(s))
     }
 
-    fn repeat(&mut self, i: usize, cycles: i32) -> R {
-        let mut do_loop = self.nodes[i].st.count < cycles || cycles == -1;
-        self.set_status(i, Status::Running);
-        while do_loop {
-            let c = self.child(i, 0);
-            let prev = self.nodes[c].status;
-            match self.exec(c)? {
-                Status::Success => {
-                    self.nodes[i].st.count += 1;
-                    self.counter_event(i, CounterKind::Repeat, cycles);
-                    do_loop = self.nodes[i].st.count < cycles || cycles == -1;
-                    self.reset_child_at(i, 0);
-                    // Yield after each synchronously completed cycle.
-                    if prev == Status::Idle && do_loop {
-                        self.wakeup = true;
-                        return Ok(Status::Running);
-                    }
-                }
-                Status::Failure => {
-                    self.set_count(i, 0, CounterKind::Repeat, cycles);
-                    self.reset_child_at(i, 0);
-                    return Ok(Status::Failure);
-                }
-                // RUNNING: same cycle resumes next tick, count unchanged.
-                Status::Running => return Ok(Status::Running),
-                Status::Skipped => {
-                    self.reset_child_at(i, 0);
-                    return Ok(Status::Skipped);
-                }
-                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
-            }
-        }
-        self.set_count(i, 0, CounterKind::Repeat, cycles);
-        Ok(Status::Success)
-    }
-
-    fn retry(&mut self, i: usize, attempts: super::Param<i32>) -> R {
-        let mut max = self.int_param(i, attempts, "num_attempts")?;
+    /// Repeat (`counts` SUCCESS up to num_cycles) and RetryUntilSuccessful (`counts`
+    /// FAILURE up to num_attempts); the other completed status ends the loop at once.
+    fn looping(
+        &mut self,
+        i: usize,
+        counts: Status,
+        param: super::Param<i32>,
+        port: &str,
+        kind: CounterKind,
+    ) -> R {
+        let stop_on = if counts == Status::Success {
+            Status::Failure
+        } else {
+            Status::Success
+        };
+        let mut max = self.int_param(i, param, port)?;
         let mut do_loop = self.nodes[i].st.count < max || max == -1;
         self.set_status(i, Status::Running);
         while do_loop {
             let c = self.child(i, 0);
             let prev = self.nodes[c].status;
             match self.exec(c)? {
-                Status::Success => {
-                    self.set_count(i, 0, CounterKind::Retry, max);
-                    self.reset_child_at(i, 0);
-                    return Ok(Status::Success);
-                }
-                Status::Failure => {
+                s if s == counts => {
                     self.nodes[i].st.count += 1;
-                    // num_attempts is re-read after each failure (BT.CPP PR #905).
-                    if let Ok(m) = self.int_param(i, attempts, "num_attempts") {
-                        max = m;
+                    // Retry re-reads num_attempts after each failure (BT.CPP PR #905).
+                    if kind == CounterKind::Retry {
+                        if let Ok(m) = self.int_param(i, param, port) {
+                            max = m;
+                        }
                     }
-                    self.counter_event(i, CounterKind::Retry, max);
+                    self.counter_event(i, kind, max);
                     do_loop = self.nodes[i].st.count < max || max == -1;
                     self.reset_child_at(i, 0);
+                    // Yield after each synchronously completed iteration.
                     if prev == Status::Idle && do_loop {
                         self.wakeup = true;
                         return Ok(Status::Running);
                     }
                 }
-                // RUNNING never counts as an attempt.
+                s if s == stop_on => {
+                    self.set_count(i, 0, kind, max);
+                    self.reset_child_at(i, 0);
+                    return Ok(stop_on);
+                }
+                // RUNNING: the same iteration resumes next tick; it never counts.
                 Status::Running => return Ok(Status::Running),
                 Status::Skipped => {
                     self.reset_child_at(i, 0);
                     return Ok(Status::Skipped);
                 }
-                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+                _ => return Err(self.err(i, "a child must not return IDLE")),
             }
         }
-        self.set_count(i, 0, CounterKind::Retry, max);
-        Ok(Status::Failure)
+        self.set_count(i, 0, kind, max);
+        Ok(counts)
     }
 
     fn set_count(&mut self, i: usize, v: i32, kind: CounterKind, total: i32) {

@@ -124,6 +124,14 @@ pub struct FmtArgs {
 }
 
 pub fn run(cmd: BtCommand) -> Result<ExitCode> {
+    let (name, tree) = match &cmd {
+        BtCommand::Check(a) => ("check", &a.tree),
+        BtCommand::Run(a) => ("run", &a.tree),
+        BtCommand::Estimate(a) => ("estimate", &a.tree),
+        BtCommand::Render(a) => ("render", &a.tree),
+        BtCommand::Fmt(a) => ("fmt", &a.tree),
+    };
+    tracing::info!(command = name, tree = %tree.display(), "bt");
     match cmd {
         BtCommand::Check(a) => check(a),
         BtCommand::Run(a) => dry_run(a),
@@ -212,6 +220,7 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
         },
     );
     let ok = !report.has_errors();
+    tracing::info!(file = %doc.file, errors = report.errors().count(), "checked");
     if a.json {
         println!(
             "{}",
@@ -315,11 +324,13 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
             Err(e) => {
                 out.flush()?;
                 tree.halt_tree();
+                tracing::warn!(tick = t, error = %e, "tick failed; tree halted");
                 bail!("tick {t}: {e}");
             }
         }
         clock.advance(Duration::from_millis(a.tick_ms));
     }
+    tracing::info!(ticks, status = %last, "dry run finished");
     if !a.json {
         if last.is_completed() {
             writeln!(

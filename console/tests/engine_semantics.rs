@@ -468,3 +468,73 @@ fn tick_once_reticks_while_a_node_asked_to_wake_up() {
     assert_eq!(t.tick_exactly_once().unwrap(), Status::Running);
     assert!(t.wakeup_requested());
 }
+
+/// A leaf that records the `to` input it sees and writes `done` = its uid.
+struct PortLeaf(std::sync::Arc<std::sync::Mutex<Vec<Option<String>>>>);
+
+impl moa_console::bt::engine::Leaf for PortLeaf {
+    fn start(
+        &mut self,
+        ctx: &mut moa_console::bt::engine::LeafCtx<'_>,
+    ) -> Result<Status, moa_console::bt::engine::LeafError> {
+        self.0.lock().unwrap().push(ctx.input("to"));
+        ctx.set_output("done", ctx.uid.to_string());
+        Ok(Status::Success)
+    }
+    fn tick(
+        &mut self,
+        ctx: &mut moa_console::bt::engine::LeafCtx<'_>,
+    ) -> Result<Status, moa_console::bt::engine::LeafError> {
+        self.start(ctx)
+    }
+    fn halt(&mut self, _: &mut moa_console::bt::engine::LeafCtx<'_>) {}
+}
+
+#[test]
+fn subtree_ports_remap_keys_and_literals_and_autoremap_shares_the_parent_blackboard() {
+    use moa_console::bt::engine::{build_tree, BuildOptions, Leaf, LeafError, LeafSpec};
+    let xml = r#"<root BTCPP_format="4" main_tree_to_execute="Main">
+      <BehaviorTree ID="Main"><Sequence>
+        <SubTree ID="Go" target="{goal}" result="{out}"/>
+        <SubTree ID="Go" target="hall"/>
+        <SubTree ID="Auto" _autoremap="true"/>
+      </Sequence></BehaviorTree>
+      <BehaviorTree ID="Go"><DoGo to="{target}" done="{result}"/></BehaviorTree>
+      <BehaviorTree ID="Auto"><DoGo to="{goal}" done="{=}"/></BehaviorTree>
+    </root>"#;
+    let doc = moa_console::bt::parse_document(xml, "t.xml").unwrap();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let s2 = seen.clone();
+    let mut factory = move |_: &LeafSpec<'_>| -> Result<Box<dyn Leaf>, LeafError> {
+        Ok(Box::new(PortLeaf(s2.clone())))
+    };
+    let (mut t, _) = build_tree(
+        &doc,
+        &mut factory,
+        BuildOptions {
+            known_leaves: None,
+            clock: Box::new(ManualClock::new()),
+        },
+    )
+    .unwrap();
+    t.blackboard_mut().set(0, "goal", "kitchen");
+    assert_eq!(t.tick_exactly_once().unwrap(), Status::Success);
+    assert_eq!(
+        *seen.lock().unwrap(),
+        [
+            Some("kitchen".to_string()),
+            Some("hall".to_string()),
+            Some("kitchen".to_string())
+        ]
+    );
+    assert_eq!(
+        t.blackboard().get(0, "out"),
+        Some("3"),
+        "the output went back through the remap"
+    );
+    assert_eq!(
+        t.blackboard().get(0, "done"),
+        Some("7"),
+        "autoremap wrote into the parent"
+    );
+}

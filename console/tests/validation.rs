@@ -156,3 +156,15 @@ fn exponential_subtree_expansion_is_refused() {
         "{e:?}"
     );
 }
+
+#[test]
+fn a_reactive_sequence_takes_at_most_one_async_sequence() {
+    let e = errors(
+        r#"<root><BehaviorTree ID="M"><ReactiveSequence><AsyncSequence><DoA/></AsyncSequence><AsyncSequence><DoB/></AsyncSequence></ReactiveSequence></BehaviorTree></root>"#,
+        None,
+    );
+    assert_eq!(
+        e,
+        ["t.xml:1:28: a ReactiveSequence cannot have more than one async child (AsyncSequence)"]
+    );
+}

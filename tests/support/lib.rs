@@ -102,6 +102,8 @@ impl Gen<'_> {
         let kinds = [
             "Sequence",
             "SequenceWithMemory",
+            "AsyncSequence",
+            "AsyncFallback",
             "ReactiveSequence",
             "Fallback",
             "ReactiveFallback",

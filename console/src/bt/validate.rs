@@ -312,6 +312,9 @@ impl<'a> Validator<'a> {
         }
         if let NodeClass::Builtin(b) = class {
             self.parallel_thresholds(node, b);
+            if b.name == "ReactiveSequence" {
+                self.reactive_async_children(node);
+            }
         }
         self.duplicate_subtree_names(node);
         for child in &node.children {
@@ -423,6 +426,23 @@ impl<'a> Validator<'a> {
             );
         }
         reserved
+    }
+
+    /// BT.CPP's load-time rule: two AsyncSequence children of one ReactiveSequence
+    /// would both stay RUNNING and fight over the ticks.
+    fn reactive_async_children(&mut self, node: &Node) {
+        if node
+            .children
+            .iter()
+            .filter(|c| c.id == "AsyncSequence")
+            .count()
+            > 1
+        {
+            self.error(
+                node.span,
+                "a ReactiveSequence cannot have more than one async child (AsyncSequence)",
+            );
+        }
     }
 
     fn parallel_thresholds(&mut self, node: &Node, b: &schema::Builtin) {

@@ -38,8 +38,10 @@ bench: btcpp-venv
 	$(CARGO) bench -p moa-console --bench bt
 	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
 
-# Coverage-guided fuzzing of the XML reader + validator (needs cargo-fuzz).
+# Coverage-guided fuzzing of the XML reader, validator, writer and engine; cargo-fuzz
+# needs nightly flags, which RUSTC_BOOTSTRAP allows on the stable toolchain.
 fuzz:
+	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	mkdir -p console/fuzz/corpus/read_validate
 	cp examples/trees/*.xml console/fuzz/corpus/read_validate/
 	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run read_validate -- -max_total_time=$${FUZZ_SECONDS:-300} -max_len=8192

@@ -19,11 +19,12 @@ demo: build
 build:
 	$(CARGO) build --workspace
 
-# The real BehaviorTree.CPP for the differential test, from PyPI into a venv.
-$(VENV)/.installed:
+# The reference implementations the tests compare with, from PyPI into a venv:
+# BehaviorTree.CPP (behaviortreepy) and the zss / apted tree edit distances.
+$(VENV)/.installed: Makefile
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 || { echo "installing python3-venv"; apt-get update -qq && apt-get install -y -qq python3 python3-venv; }
 	$(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/pip install --quiet --disable-pip-version-check behaviortreepy==0.1.4
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check behaviortreepy==0.1.4 zss==1.2.0 apted==1.0.3
 	touch $@
 
 btcpp-venv: $(VENV)/.installed

@@ -1,1 +1,2 @@
 pub mod bt;
+pub mod metrics;

@@ -329,3 +329,31 @@ pub fn run_ours_with<A: AsRef<str>, C: AsRef<str>>(
     }
     trace
 }
+
+/// A random recursive tree: node k hangs under a uniformly chosen earlier node;
+/// labels from the first `alphabet` letters.
+pub fn random_labelled_tree(
+    rng: &mut StdRng,
+    nodes: usize,
+    alphabet: u8,
+) -> moa_console::metrics::tree::Nested {
+    use moa_console::metrics::tree::Nested;
+    let labels: Vec<String> = (0..nodes)
+        .map(|_| ((b'a' + rng.gen_range(0..alphabet)) as char).to_string())
+        .collect();
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); nodes];
+    for k in 1..nodes {
+        let parent = rng.gen_range(0..k);
+        children[parent].push(k);
+    }
+    fn build(k: usize, labels: &[String], children: &[Vec<usize>]) -> Nested {
+        Nested(
+            labels[k].clone(),
+            children[k]
+                .iter()
+                .map(|&c| build(c, labels, children))
+                .collect(),
+        )
+    }
+    build(0, &labels, &children)
+}

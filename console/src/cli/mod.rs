@@ -2,6 +2,7 @@
 //! are `anyhow` here and typed in the library.
 
 mod bt;
+mod eval;
 mod logging;
 
 use clap::{Parser, Subcommand};
@@ -26,6 +27,9 @@ enum Command {
     /// Behavior trees: check, dry-run, estimate, render, format.
     #[command(subcommand)]
     Bt(bt::BtCommand),
+    /// Compare trees: tree edit distance and the paper's tables.
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
 }
 
 /// Exit codes: 0 done, 1 the input is invalid or the work failed, 2 usage error (clap).
@@ -34,6 +38,7 @@ pub fn main() -> ExitCode {
     let _guard = logging::init(cli.log_file.as_deref());
     let result = match cli.command {
         Command::Bt(cmd) => bt::run(cmd),
+        Command::Eval(cmd) => eval::run(cmd),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,231 @@
+//! `moa-console eval ted|table`: the paper's Experiment 1 metrics on tree files.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use moa_console::bt::known_leaves::KnownLeaves;
+use moa_console::metrics::table::{Block, Format, Table};
+use moa_console::metrics::ted::{ted, ted_with_script, EditOp};
+use moa_console::metrics::tree::{executable_tree, LabelMode, MetricNode, MetricTree};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Subcommand)]
+pub enum EvalCommand {
+    /// Normalised tree edit distance (Zhang–Shasha, Li & Zhang normalisation) of two trees.
+    Ted(TedArgs),
+    /// The paper's Table II from two sets of trees: baseline vs baseline, proposed vs baseline.
+    Table(TableArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Labels {
+    /// `Action:ID`, `Condition:ID`, controls by tag, decorators with their parameter.
+    Kind,
+    /// Node IDs only.
+    IdOnly,
+}
+
+impl From<Labels> for LabelMode {
+    fn from(l: Labels) -> Self {
+        match l {
+            Labels::Kind => LabelMode::Kind,
+            Labels::IdOnly => LabelMode::IdOnly,
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct TedArgs {
+    a: PathBuf,
+    b: PathBuf,
+    #[arg(long, value_enum, default_value = "kind")]
+    labels: Labels,
+    /// Print an optimal edit script (renames, deletions, insertions with their places).
+    #[arg(long)]
+    explain: bool,
+    /// Known action/condition IDs (decides which leaves are conditions).
+    #[arg(long, value_name = "FILE")]
+    leaves: Option<PathBuf>,
+    /// One JSON object: ted, n1, n2, normalized (and script with --explain).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum TableFormat {
+    Md,
+    Csv,
+    Json,
+}
+
+#[derive(Args)]
+pub struct TableArgs {
+    /// Trees generated without proxy answers (the baseline condition).
+    #[arg(long, num_args = 1.., value_name = "TREE", required_unless_present = "dir")]
+    baseline: Vec<PathBuf>,
+    /// Trees generated with proxy answers, compared against the baseline ones.
+    #[arg(long, num_args = 1.., value_name = "TREE", required_unless_present = "dir")]
+    proposed: Vec<PathBuf>,
+    /// Take every *.xml of BASELINE_DIR and PROPOSED_DIR instead (sorted by name).
+    #[arg(long, num_args = 2, value_names = ["BASELINE_DIR", "PROPOSED_DIR"], conflicts_with_all = ["baseline", "proposed"])]
+    dir: Vec<PathBuf>,
+    #[arg(long, value_enum, default_value = "md")]
+    format: TableFormat,
+    #[arg(long, value_enum, default_value = "kind")]
+    labels: Labels,
+    #[arg(long, value_name = "FILE")]
+    leaves: Option<PathBuf>,
+}
+
+pub fn run(cmd: EvalCommand) -> Result<ExitCode> {
+    match cmd {
+        EvalCommand::Ted(a) => ted_cmd(a),
+        EvalCommand::Table(a) => table_cmd(a),
+    }
+}
+
+fn load(path: &Path, known: Option<&KnownLeaves>, mode: LabelMode) -> Result<MetricTree> {
+    let doc = moa_console::bt::load_file(path)?;
+    Ok(executable_tree(&doc, known, mode)?)
+}
+
+fn leaves(path: &Option<PathBuf>) -> Result<Option<KnownLeaves>> {
+    Ok(path.as_deref().map(KnownLeaves::load).transpose()?)
+}
+
+fn place(t: &MetricTree, n: &MetricNode) -> String {
+    format!("{}:{}", t.file, n.span)
+}
+
+fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
+    let known = leaves(&a.leaves)?;
+    let mode = a.labels.into();
+    let (t1, t2) = (
+        load(&a.a, known.as_ref(), mode)?,
+        load(&a.b, known.as_ref(), mode)?,
+    );
+    let (r, ops) = if a.explain {
+        ted_with_script(&t1, &t2)
+    } else {
+        (ted(&t1, &t2), Vec::new())
+    };
+    let changes: Vec<&EditOp> = ops
+        .iter()
+        .filter(|o| !matches!(o, EditOp::Keep { .. }))
+        .collect();
+    if a.json {
+        let mut v = json!({"ted": r.ted, "n1": r.n1, "n2": r.n2, "normalized": r.normalized});
+        if a.explain {
+            let node = |t: &MetricTree, i: usize| json!({"label": t.nodes[i].label, "line": t.nodes[i].span.line, "col": t.nodes[i].span.col});
+            v["script"] = changes
+                .iter()
+                .map(|op| match **op {
+                    EditOp::Rename { a, b } => {
+                        json!({"op": "rename", "a": node(&t1, a), "b": node(&t2, b)})
+                    }
+                    EditOp::Delete { a } => json!({"op": "delete", "a": node(&t1, a)}),
+                    EditOp::Insert { b } => json!({"op": "insert", "b": node(&t2, b)}),
+                    EditOp::Keep { a, b } => {
+                        json!({"op": "keep", "a": node(&t1, a), "b": node(&t2, b)})
+                    }
+                })
+                .collect();
+        }
+        println!("{v}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "TED {} (|T1| = {}, |T2| = {}), normalized {:.3}",
+        r.ted, r.n1, r.n2, r.normalized
+    );
+    if a.explain {
+        let kept = ops.len() - changes.len();
+        println!(
+            "edit script ({} change{}, {kept} node{} kept):",
+            changes.len(),
+            if changes.len() == 1 { "" } else { "s" },
+            if kept == 1 { "" } else { "s" }
+        );
+        for op in changes {
+            match *op {
+                EditOp::Rename { a, b } => println!(
+                    "  rename {} → {}  ({} → {})",
+                    t1.nodes[a].label,
+                    t2.nodes[b].label,
+                    place(&t1, &t1.nodes[a]),
+                    place(&t2, &t2.nodes[b])
+                ),
+                EditOp::Delete { a } => println!(
+                    "  delete {}  ({})",
+                    t1.nodes[a].label,
+                    place(&t1, &t1.nodes[a])
+                ),
+                EditOp::Insert { b } => println!(
+                    "  insert {}  ({})",
+                    t2.nodes[b].label,
+                    place(&t2, &t2.nodes[b])
+                ),
+                EditOp::Keep { .. } => {}
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn xml_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read directory {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "xml"))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        bail!("{} holds no .xml tree", dir.display());
+    }
+    Ok(v)
+}
+
+fn short_name(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| p.display().to_string())
+}
+
+fn table_cmd(a: TableArgs) -> Result<ExitCode> {
+    let (baseline, proposed) = match a.dir.as_slice() {
+        [b, p] => (xml_files(b)?, xml_files(p)?),
+        _ => (a.baseline, a.proposed),
+    };
+    if baseline.len() < 2 {
+        bail!("the baseline needs at least two trees to compare with each other");
+    }
+    let known = leaves(&a.leaves)?;
+    let mode = a.labels.into();
+    let base: Vec<MetricTree> = baseline
+        .iter()
+        .map(|p| load(p, known.as_ref(), mode))
+        .collect::<Result<_>>()?;
+    let prop: Vec<MetricTree> = proposed
+        .iter()
+        .map(|p| load(p, known.as_ref(), mode))
+        .collect::<Result<_>>()?;
+    let bnames: Vec<String> = baseline.iter().map(|p| short_name(p)).collect();
+    let pnames: Vec<String> = proposed.iter().map(|p| short_name(p)).collect();
+    let d = |x: &MetricTree, y: &MetricTree| ted(x, y).normalized;
+    let table = Table {
+        title: "Normalized TED against the baseline trees (lower is more similar)".into(),
+        baseline: Block::build(&bnames, &bnames, true, true, |i, j| d(&base[i], &base[j])),
+        proposed: Block::build(&pnames, &bnames, false, false, |i, j| d(&prop[i], &base[j])),
+    };
+    let format = match a.format {
+        TableFormat::Md => Format::Markdown,
+        TableFormat::Csv => Format::Csv,
+        TableFormat::Json => Format::Json,
+    };
+    print!("{}", table.render(format));
+    if format == Format::Json {
+        println!();
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,9 @@
+//! The paper's Experiment 1 metrics on real trees: normalised tree edit distance
+//! (Zhang–Shasha, Li & Zhang normalisation) and the tables built from them.
+
+pub mod table;
+pub mod ted;
+pub mod tree;
+
+pub use ted::{normalized, ted, EditOp, TedResult};
+pub use tree::{executable_tree, LabelMode, MetricTree, MetricsError};

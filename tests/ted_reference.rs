@@ -1,0 +1,80 @@
+//! Our Zhang–Shasha distances equal Python's `zss` and `apted` on a few hundred
+//! seeded random trees (`tests/ted/driver.py`, run with the venv `make test` makes).
+
+use moa_console::metrics::ted::ted;
+use moa_console::metrics::tree::MetricTree;
+use moa_e2e_tests::random_labelled_tree;
+use rand::{Rng, SeedableRng};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+fn python() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("MOA_BTCPP_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.venv-btcpp/bin/python");
+    venv.exists().then_some(venv)
+}
+
+#[test]
+fn distances_equal_python_zss_and_apted() {
+    let Some(py) = python() else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must compare with zss and apted: run `make btcpp-venv`"
+        );
+        eprintln!("SKIPPED: no reference Python environment (run `make btcpp-venv`)");
+        return;
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x7ed_2011);
+    let mut pairs = Vec::new();
+    let mut trees = Vec::new();
+    for _ in 0..300 {
+        let (n1, n2) = (rng.gen_range(1..60), rng.gen_range(1..60));
+        let alphabet = rng.gen_range(2..6);
+        let a = MetricTree::from_nested(&random_labelled_tree(&mut rng, n1, alphabet));
+        let b = MetricTree::from_nested(&random_labelled_tree(&mut rng, n2, alphabet));
+        pairs.push([a.to_bracket(), b.to_bracket()]);
+        trees.push((a, b));
+    }
+    let driver = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("ted/driver.py");
+    let mut child = Command::new(&py)
+        .arg(&driver)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {}: {e}", py.display()));
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(serde_json::json!({ "pairs": pairs }).to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "driver failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let reply: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut nonzero = 0;
+    for (k, (a, b)) in trees.iter().enumerate() {
+        let ours = ted(a, b).ted as u64;
+        nonzero += usize::from(ours > 0);
+        assert_eq!(
+            ours,
+            reply["zss"][k].as_u64().unwrap(),
+            "zss differs on pair {k}: {:?}",
+            pairs[k]
+        );
+        assert_eq!(
+            ours,
+            reply["apted"][k].as_u64().unwrap(),
+            "apted differs on pair {k}: {:?}",
+            pairs[k]
+        );
+    }
+    assert!(nonzero > 250, "the pairs should mostly differ");
+}

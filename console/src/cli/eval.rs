@@ -3,6 +3,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use moa_console::bt::known_leaves::KnownLeaves;
+use moa_console::metrics::similarity::{self, node_similarity, phrases, Embedder};
 use moa_console::metrics::table::{Block, Format, Table};
 use moa_console::metrics::ted::{ted, ted_with_script, EditOp};
 use moa_console::metrics::tree::{executable_tree, LabelMode, MetricNode, MetricTree};
@@ -14,8 +15,47 @@ use std::process::ExitCode;
 pub enum EvalCommand {
     /// Normalised tree edit distance (Zhang–Shasha, Li & Zhang normalisation) of two trees.
     Ted(TedArgs),
-    /// The paper's Table II from two sets of trees: baseline vs baseline, proposed vs baseline.
+    /// Node similarity (Sentence-BERT, mean best cosine) of A's nodes against B's.
+    Similarity(SimilarityArgs),
+    /// The paper's Tables II and III from two sets of trees: baseline vs baseline,
+    /// proposed vs baseline, with mean ± sample standard deviation per block.
     Table(TableArgs),
+}
+
+#[derive(Args)]
+pub struct SimilarityArgs {
+    a: PathBuf,
+    b: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
+    #[arg(long, value_name = "FILE")]
+    leaves: Option<PathBuf>,
+    /// One JSON object: similarity (A against B), reverse (B against A), n1, n2.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct ModelArg {
+    /// all-MiniLM-L6-v2 directory (default: MOA_EMBED_MODEL, the data directory, or
+    /// target/models of this checkout, which `make models` fills).
+    #[arg(long, value_name = "DIR")]
+    model: Option<PathBuf>,
+}
+
+impl ModelArg {
+    fn load(&self) -> Result<Embedder> {
+        Ok(Embedder::load(&similarity::model_dir(
+            self.model.as_deref(),
+        ))?)
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Metric {
+    Ted,
+    Similarity,
+    Both,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -76,11 +116,20 @@ pub struct TableArgs {
     labels: Labels,
     #[arg(long, value_name = "FILE")]
     leaves: Option<PathBuf>,
+    /// Which tables: TED (Table II), node similarity (Table III) or both.
+    #[arg(long, value_enum, default_value = "both")]
+    metric: Metric,
+    /// Also draw the matrices as heatmaps into this SVG file.
+    #[arg(long, value_name = "OUT.svg")]
+    plot: Option<PathBuf>,
+    #[command(flatten)]
+    model: ModelArg,
 }
 
 pub fn run(cmd: EvalCommand) -> Result<ExitCode> {
     match cmd {
         EvalCommand::Ted(a) => ted_cmd(a),
+        EvalCommand::Similarity(a) => similarity_cmd(a),
         EvalCommand::Table(a) => table_cmd(a),
     }
 }
@@ -192,6 +241,52 @@ fn short_name(p: &Path) -> String {
         .unwrap_or_else(|| p.display().to_string())
 }
 
+/// Embeds every node of every tree once, with a progress bar on a terminal.
+fn embed_all(embedder: &Embedder, trees: &[&MetricTree]) -> Result<Vec<Vec<Vec<f32>>>> {
+    let all: Vec<Vec<String>> = trees.iter().map(|t| phrases(t)).collect();
+    let total: usize = all.iter().map(Vec::len).sum();
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "embedding {pos}/{len} node phrases {bar:30} {per_sec}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let out = all
+        .iter()
+        .map(|p| {
+            embedder
+                .embed(p, 64, |n| bar.inc(n as u64))
+                .map_err(anyhow::Error::from)
+        })
+        .collect::<Result<Vec<_>>>();
+    bar.finish_and_clear();
+    out
+}
+
+fn similarity_cmd(a: SimilarityArgs) -> Result<ExitCode> {
+    let known = leaves(&a.leaves)?;
+    let (t1, t2) = (
+        load(&a.a, known.as_ref(), LabelMode::Kind)?,
+        load(&a.b, known.as_ref(), LabelMode::Kind)?,
+    );
+    let embedder = a.model.load()?;
+    let e = embed_all(&embedder, &[&t1, &t2])?;
+    let (ab, ba) = (node_similarity(&e[0], &e[1]), node_similarity(&e[1], &e[0]));
+    if a.json {
+        println!(
+            "{}",
+            json!({"similarity": ab, "reverse": ba, "n1": t1.len(), "n2": t2.len()})
+        );
+    } else {
+        println!(
+            "node similarity of {} against {}: {ab:.3} (the other way round: {ba:.3})",
+            t1.file, t2.file
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn table_cmd(a: TableArgs) -> Result<ExitCode> {
     let (baseline, proposed) = match a.dir.as_slice() {
         [b, p] => (xml_files(b)?, xml_files(p)?),
@@ -212,20 +307,60 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
         .collect::<Result<_>>()?;
     let bnames: Vec<String> = baseline.iter().map(|p| short_name(p)).collect();
     let pnames: Vec<String> = proposed.iter().map(|p| short_name(p)).collect();
-    let d = |x: &MetricTree, y: &MetricTree| ted(x, y).normalized;
-    let table = Table {
-        title: "Normalized TED against the baseline trees (lower is more similar)".into(),
-        baseline: Block::build(&bnames, &bnames, true, true, |i, j| d(&base[i], &base[j])),
-        proposed: Block::build(&pnames, &bnames, false, false, |i, j| d(&prop[i], &base[j])),
-    };
+    let mut tables = Vec::new();
+    if a.metric != Metric::Similarity {
+        let d = |x: &MetricTree, y: &MetricTree| ted(x, y).normalized;
+        tables.push((
+            "ted",
+            Table {
+                title: "Normalized TED against the baseline trees (lower is more similar)".into(),
+                baseline: Block::build(&bnames, &bnames, true, true, |i, j| d(&base[i], &base[j])),
+                proposed: Block::build(&pnames, &bnames, false, false, |i, j| {
+                    d(&prop[i], &base[j])
+                }),
+            },
+        ));
+    }
+    if a.metric != Metric::Ted {
+        let embedder = a.model.load()?;
+        let trees: Vec<&MetricTree> = base.iter().chain(&prop).collect();
+        let e = embed_all(&embedder, &trees)?;
+        let (eb, ep) = e.split_at(base.len());
+        tables.push((
+            "similarity",
+            Table {
+                title: "Node similarity against the baseline trees (higher is more similar)".into(),
+                baseline: Block::build(&bnames, &bnames, true, false, |i, j| {
+                    node_similarity(&eb[i], &eb[j])
+                }),
+                proposed: Block::build(&pnames, &bnames, false, false, |i, j| {
+                    node_similarity(&ep[i], &eb[j])
+                }),
+            },
+        ));
+    }
     let format = match a.format {
         TableFormat::Md => Format::Markdown,
         TableFormat::Csv => Format::Csv,
         TableFormat::Json => Format::Json,
     };
-    print!("{}", table.render(format));
     if format == Format::Json {
-        println!();
+        let v: serde_json::Map<String, serde_json::Value> = tables
+            .iter()
+            .map(|(k, t)| (k.to_string(), serde_json::to_value(t).unwrap_or_default()))
+            .collect();
+        println!("{}", serde_json::Value::Object(v));
+    } else {
+        let parts: Vec<String> = tables.iter().map(|(_, t)| t.render(format)).collect();
+        print!("{}", parts.join("\n"));
+        if format == Format::Markdown {
+            println!();
+        }
+    }
+    if let Some(path) = &a.plot {
+        let refs: Vec<&Table> = tables.iter().map(|(_, t)| t).collect();
+        moa_console::metrics::plot::write_svg(path, &refs).map_err(anyhow::Error::msg)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }

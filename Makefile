@@ -10,7 +10,7 @@ SMOOTHIE := examples/trees/smoothie.xml
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build btcpp-venv models bench fuzz fmt
+.PHONY: demo test build btcpp-venv models bench bench-ted-anchor fuzz fmt
 
 demo: build
 	$(BIN) bt check $(SMOOTHIE)
@@ -49,9 +49,15 @@ test: btcpp-venv models build
 	@awk '/^test result:/ { p += $$4; f += $$6 } END { printf "tests: %d passed, %d failed\n", p, f }' target/test-output.log
 
 # Ours (criterion) and the BT.CPP anchor in the same run, on the same machine.
-bench: btcpp-venv
+bench: btcpp-venv models
 	$(CARGO) bench -p moa-console --bench bt
 	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
+	$(CARGO) bench -p moa-console --bench metrics
+
+# Python's zss and apted on the benchmark's 1,000-node pair: several minutes.
+bench-ted-anchor: btcpp-venv
+	test -f target/bench-ted-trees.txt || $(CARGO) bench -p moa-console --bench metrics -- ted
+	$(VENV)/bin/python console/benches/anchor/ted_anchor.py target/bench-ted-trees.txt
 
 # Coverage-guided fuzzing of the XML reader, validator, writer and engine; cargo-fuzz
 # needs nightly flags, which RUSTC_BOOTSTRAP allows on the stable toolchain.

@@ -3,7 +3,7 @@
 `cargo bench --bench ted` wrote to target/bench-ted-trees.txt; CPU seconds and
 the distances (which must equal ours, printed on the file's third line).
 
-Run by `make bench-ted` with the test venv's Python; takes several minutes.
+Run by `make bench-ted-anchor` with the test venv's Python; takes several minutes.
 """
 import json
 import os

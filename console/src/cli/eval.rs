@@ -241,27 +241,26 @@ fn short_name(p: &Path) -> String {
         .unwrap_or_else(|| p.display().to_string())
 }
 
-/// Embeds every node of every tree once, with a progress bar on a terminal.
+/// Embeds the node phrases of all trees in one go (each distinct phrase once), with
+/// a progress bar on a terminal; returns each tree's vectors.
 fn embed_all(embedder: &Embedder, trees: &[&MetricTree]) -> Result<Vec<Vec<Vec<f32>>>> {
-    let all: Vec<Vec<String>> = trees.iter().map(|t| phrases(t)).collect();
-    let total: usize = all.iter().map(Vec::len).sum();
-    let bar = indicatif::ProgressBar::new(total as u64);
+    let per_tree: Vec<Vec<String>> = trees.iter().map(|t| phrases(t)).collect();
+    let flat: Vec<String> = per_tree.iter().flatten().cloned().collect();
+    let distinct = flat.iter().collect::<std::collections::HashSet<_>>().len();
+    let bar = indicatif::ProgressBar::new(distinct as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "embedding {pos}/{len} node phrases {bar:30} {per_sec}",
+            "embedding {pos}/{len} distinct node phrases {bar:30} {per_sec}",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let out = all
-        .iter()
-        .map(|p| {
-            embedder
-                .embed(p, 64, |n| bar.inc(n as u64))
-                .map_err(anyhow::Error::from)
-        })
-        .collect::<Result<Vec<_>>>();
+    let vectors = embedder.embed(&flat, 64, |n| bar.inc(n as u64));
     bar.finish_and_clear();
-    out
+    let mut vectors = vectors?.into_iter();
+    Ok(per_tree
+        .iter()
+        .map(|p| vectors.by_ref().take(p.len()).collect())
+        .collect())
 }
 
 fn similarity_cmd(a: SimilarityArgs) -> Result<ExitCode> {

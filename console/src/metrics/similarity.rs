@@ -12,6 +12,7 @@ use super::tree::{MetricNode, MetricTree, NodeKind};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
 use candle_transformers::models::bert::{BertModel, Config, DTYPE};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use tokenizers::{PaddingParams, PaddingStrategy, Tokenizer, TruncationParams};
 
@@ -102,22 +103,31 @@ impl Embedder {
         })
     }
 
-    /// Unit-length embeddings, one per sentence, in batches of `batch`.
+    /// Unit-length embeddings, one per sentence (in the given order), in batches of
+    /// `batch`. Equal sentences are embedded once, and batches are formed from
+    /// sentences of similar length so that little padding is computed.
     pub fn embed(
         &self,
         sentences: &[String],
         batch: usize,
         mut progress: impl FnMut(usize),
     ) -> Result<Vec<Vec<f32>>, SimilarityError> {
-        let mut out = Vec::with_capacity(sentences.len());
-        for chunk in sentences.chunks(batch.max(1)) {
-            out.extend(
-                self.embed_batch(chunk)
-                    .map_err(|e| SimilarityError::Embed(e.to_string()))?,
-            );
+        let mut distinct: Vec<&String> = sentences.iter().collect();
+        distinct.sort_by(|a, b| a.len().cmp(&b.len()).then_with(|| a.cmp(b)));
+        distinct.dedup();
+        let mut vectors: HashMap<&str, Vec<f32>> = HashMap::with_capacity(distinct.len());
+        for chunk in distinct.chunks(batch.max(1)) {
+            let owned: Vec<String> = chunk.iter().map(|s| (*s).clone()).collect();
+            let rows = self
+                .embed_batch(&owned)
+                .map_err(|e| SimilarityError::Embed(e.to_string()))?;
+            vectors.extend(chunk.iter().map(|s| s.as_str()).zip(rows));
             progress(chunk.len());
         }
-        Ok(out)
+        Ok(sentences
+            .iter()
+            .map(|s| vectors.get(s.as_str()).cloned().unwrap_or_default())
+            .collect())
     }
 
     fn embed_batch(

@@ -11,29 +11,6 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
-fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("MOA_BTCPP_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.venv-btcpp/bin/python");
-    venv.exists().then_some(venv)
-}
-
-/// The interpreter, or None (with a notice) outside CI; under CI=true it must exist.
-fn python_or_skip() -> Option<PathBuf> {
-    let py = python();
-    if py.is_none() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must run the BT.CPP differential test: run `make btcpp-venv` or set MOA_BTCPP_PYTHON"
-        );
-        eprintln!(
-            "SKIPPED: no BT.CPP Python environment (run `make btcpp-venv` or set MOA_BTCPP_PYTHON)"
-        );
-    }
-    py
-}
-
 #[derive(serde::Deserialize)]
 struct Reply {
     version: String,
@@ -67,14 +44,7 @@ fn run_btcpp(py: &PathBuf, actions: &[&str], conditions: &[&str], cases: &[Case]
 
 #[test]
 fn random_trees_tick_exactly_like_btcpp() {
-    let Some(py) = python() else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must run the BT.CPP differential test: run `make btcpp-venv` or set MOA_BTCPP_PYTHON"
-        );
-        eprintln!(
-            "SKIPPED: no BT.CPP Python environment (run `make btcpp-venv` or set MOA_BTCPP_PYTHON)"
-        );
+    let Some(py) = moa_e2e_tests::reference_python() else {
         return;
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed_b7c9);
@@ -123,7 +93,9 @@ fn random_trees_tick_exactly_like_btcpp() {
 /// The paper's smoothie trees, written by `bt fmt --btcpp`, load in BT.CPP itself.
 #[test]
 fn example_trees_written_in_btcpp_form_load_in_btcpp() {
-    let Some(py) = python_or_skip() else { return };
+    let Some(py) = moa_e2e_tests::reference_python() else {
+        return;
+    };
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/trees");
     let mut actions = Vec::new();
     let mut conditions = Vec::new();

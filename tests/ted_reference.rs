@@ -9,22 +9,9 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
-fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("MOA_BTCPP_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.venv-btcpp/bin/python");
-    venv.exists().then_some(venv)
-}
-
 #[test]
 fn distances_equal_python_zss_and_apted() {
-    let Some(py) = python() else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must compare with zss and apted: run `make btcpp-venv`"
-        );
-        eprintln!("SKIPPED: no reference Python environment (run `make btcpp-venv`)");
+    let Some(py) = moa_e2e_tests::reference_python() else {
         return;
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x7ed_2011);

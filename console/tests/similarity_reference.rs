@@ -84,12 +84,18 @@ fn a_missing_model_is_a_clear_error() {
 fn repeated_sentences_get_the_same_vector_in_their_place() {
     let Some(dir) = model() else { return };
     let e = Embedder::load(&dir).unwrap();
-    let s: Vec<String> = ["do in sequence", "is kiwi in blender", "do in sequence"].map(String::from).to_vec();
+    let s: Vec<String> = ["do in sequence", "is kiwi in blender", "do in sequence"]
+        .map(String::from)
+        .to_vec();
     let v = e.embed(&s, 2, |_| {}).unwrap();
     assert_eq!(v.len(), 3);
     assert_eq!(v[0], v[2]);
     assert_ne!(v[0], v[1]);
     let alone = e.embed(&s[1..2], 64, |_| {}).unwrap();
-    let d: f32 = alone[0].iter().zip(&v[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    let d: f32 = alone[0]
+        .iter()
+        .zip(&v[1])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
     assert!(d < 1e-6, "batching changed an embedding by {d}");
 }

@@ -7,6 +7,26 @@ use rand::Rng;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
+/// The interpreter of the reference venv (`make btcpp-venv`), or `MOA_BTCPP_PYTHON`;
+/// None, with a notice, outside CI; under `CI=true` it must exist.
+pub fn reference_python() -> Option<std::path::PathBuf> {
+    let py = std::env::var_os("MOA_BTCPP_PYTHON")
+        .map(std::path::PathBuf::from)
+        .or_else(|| {
+            let venv = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../.venv-btcpp/bin/python");
+            venv.exists().then_some(venv)
+        });
+    if py.is_none() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must run the reference comparisons: run `make btcpp-venv` or set MOA_BTCPP_PYTHON"
+        );
+        eprintln!("SKIPPED: no reference Python environment (run `make btcpp-venv` or set MOA_BTCPP_PYTHON)");
+    }
+    py
+}
+
 pub const ACTIONS: &[&str] = &["A0", "A1", "A2", "A3"];
 pub const CONDITIONS: &[&str] = &["C0", "C1", "C2"];
 

@@ -222,6 +222,12 @@ fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn writeln_stdout(line: &str) -> Result<()> {
+    use std::io::Write;
+    writeln!(std::io::stdout(), "{line}")?;
+    Ok(())
+}
+
 fn xml_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot read directory {}", dir.display()))?
@@ -351,7 +357,16 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
         println!("{}", serde_json::Value::Object(v));
     } else {
         let parts: Vec<String> = tables.iter().map(|(_, t)| t.render(format)).collect();
-        print!("{}", parts.join("\n"));
+        if format == Format::Csv {
+            // One CSV stream: the tables share their columns, so one header.
+            let mut lines = parts
+                .iter()
+                .enumerate()
+                .flat_map(|(k, p)| p.lines().skip(usize::from(k > 0)));
+            lines.try_for_each(|l| writeln_stdout(l))?;
+        } else {
+            print!("{}", parts.join("\n"));
+        }
         if format == Format::Markdown {
             println!();
         }

@@ -363,7 +363,7 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
                 .iter()
                 .enumerate()
                 .flat_map(|(k, p)| p.lines().skip(usize::from(k > 0)));
-            lines.try_for_each(|l| writeln_stdout(l))?;
+            lines.try_for_each(writeln_stdout)?;
         } else {
             print!("{}", parts.join("\n"));
         }

@@ -205,9 +205,7 @@ fn with_tables<R>(t1: &MetricTree, t2: &MetricTree, f: impl FnOnce(&mut Zs<'_>) 
     Some(f(&mut zs))
 }
 
-/// The unit-cost tree edit distance and its normalisation.
-pub fn ted(t1: &MetricTree, t2: &MetricTree) -> TedResult {
-    let d = with_tables(t1, t2, |zs| zs.run()).unwrap_or((t1.len() + t2.len()) as u32);
+fn result(d: u32, t1: &MetricTree, t2: &MetricTree) -> TedResult {
     TedResult {
         ted: d,
         n1: t1.len(),
@@ -216,20 +214,26 @@ pub fn ted(t1: &MetricTree, t2: &MetricTree) -> TedResult {
     }
 }
 
+/// The unit-cost tree edit distance and its normalisation.
+pub fn ted(t1: &MetricTree, t2: &MetricTree) -> TedResult {
+    // Against an empty tree, every node of the other is inserted or deleted.
+    let d = with_tables(t1, t2, |zs| zs.run()).unwrap_or((t1.len() + t2.len()) as u32);
+    result(d, t1, t2)
+}
+
 /// The distance and one optimal edit script (in post-order of the trees).
 pub fn ted_with_script(t1: &MetricTree, t2: &MetricTree) -> (TedResult, Vec<EditOp>) {
-    let r = ted(t1, t2);
-    let ops = with_tables(t1, t2, |zs| {
-        zs.run();
-        zs.script()
-    })
-    .unwrap_or_else(|| {
-        (0..t1.len())
-            .map(|a| EditOp::Delete { a })
-            .chain((0..t2.len()).map(|b| EditOp::Insert { b }))
-            .collect()
+    let computed = with_tables(t1, t2, |zs| {
+        let d = zs.run();
+        (d, zs.script())
     });
-    (r, ops)
+    let (d, ops) = computed.unwrap_or_else(|| {
+        let ops = (0..t1.len())
+            .map(|a| EditOp::Delete { a })
+            .chain((0..t2.len()).map(|b| EditOp::Insert { b }));
+        ((t1.len() + t2.len()) as u32, ops.collect())
+    });
+    (result(d, t1, t2), ops)
 }
 
 #[cfg(test)]

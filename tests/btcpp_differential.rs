@@ -7,9 +7,7 @@
 
 use moa_e2e_tests::{as_written, random_case, run_ours, Case, Trace, ACTIONS, CONDITIONS};
 use rand::SeedableRng;
-use std::io::Write;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::path::{Path, PathBuf};
 
 #[derive(serde::Deserialize)]
 struct Reply {
@@ -17,29 +15,9 @@ struct Reply {
     results: Vec<Trace>,
 }
 
-fn run_btcpp(py: &PathBuf, actions: &[&str], conditions: &[&str], cases: &[Case]) -> Reply {
-    let driver = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("btcpp/driver.py");
-    let mut child = Command::new(py)
-        .arg(&driver)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot start {}: {e}", py.display()));
+fn run_btcpp(py: &Path, actions: &[&str], conditions: &[&str], cases: &[Case]) -> Reply {
     let request = serde_json::json!({"actions": actions, "conditions": conditions, "cases": cases});
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(request.to_string().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "driver failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("driver prints JSON")
+    moa_e2e_tests::run_driver(py, "btcpp/driver.py", &request)
 }
 
 #[test]

@@ -5,9 +5,6 @@ use moa_console::metrics::ted::ted;
 use moa_console::metrics::tree::MetricTree;
 use moa_e2e_tests::random_labelled_tree;
 use rand::{Rng, SeedableRng};
-use std::io::Write;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
 
 #[test]
 fn distances_equal_python_zss_and_apted() {
@@ -25,27 +22,8 @@ fn distances_equal_python_zss_and_apted() {
         pairs.push([a.to_bracket(), b.to_bracket()]);
         trees.push((a, b));
     }
-    let driver = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("ted/driver.py");
-    let mut child = Command::new(&py)
-        .arg(&driver)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot start {}: {e}", py.display()));
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(serde_json::json!({ "pairs": pairs }).to_string().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "driver failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let reply: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let reply: serde_json::Value =
+        moa_e2e_tests::run_driver(&py, "ted/driver.py", &serde_json::json!({ "pairs": pairs }));
     let mut nonzero = 0;
     for (k, (a, b)) in trees.iter().enumerate() {
         let ours = ted(a, b).ted as u64;

@@ -27,6 +27,38 @@ pub fn reference_python() -> Option<std::path::PathBuf> {
     py
 }
 
+/// Runs `tests/<driver>` with the reference Python, `request` as JSON on stdin;
+/// returns what it prints as JSON.
+pub fn run_driver<T: serde::de::DeserializeOwned>(
+    py: &std::path::Path,
+    driver: &str,
+    request: &serde_json::Value,
+) -> T {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let script = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(driver);
+    let mut child = Command::new(py)
+        .arg(&script)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {}: {e}", py.display()));
+    child
+        .stdin
+        .take()
+        .expect("piped stdin")
+        .write_all(request.to_string().as_bytes())
+        .expect("driver reads its request");
+    let out = child.wait_with_output().expect("driver runs");
+    assert!(
+        out.status.success(),
+        "{driver} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("driver prints JSON")
+}
+
 pub const ACTIONS: &[&str] = &["A0", "A1", "A2", "A3"];
 pub const CONDITIONS: &[&str] = &["C0", "C1", "C2"];
 

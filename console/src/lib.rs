@@ -1,2 +1,4 @@
 pub mod bt;
+pub mod exec;
 pub mod metrics;
+pub mod plugins;

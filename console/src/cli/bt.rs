@@ -151,7 +151,7 @@ fn load(path: &Path) -> Result<std::result::Result<Document, moa_console::bt::Di
 }
 
 /// Reads a tree, printing its syntax error (file:line:col) when it is malformed.
-fn load_or_report(path: &Path) -> Result<Option<Document>> {
+pub(super) fn load_or_report(path: &Path) -> Result<Option<Document>> {
     Ok(match load(path)? {
         Ok(doc) => Some(doc),
         Err(e) => {

@@ -3,6 +3,7 @@
 
 mod bt;
 mod eval;
+mod exec;
 mod logging;
 
 use clap::{Parser, Subcommand};
@@ -30,6 +31,13 @@ enum Command {
     /// Compare trees: tree edit distance and the paper's tables.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
+    /// Execute a tree on the session's robot, policies and checkers.
+    Exec(exec::ExecArgs),
+    /// Per-action success rates by policy from recorded runs (the paper's Table IV form).
+    Stats(exec::StatsArgs),
+    /// Plugin libraries: what loads, what is refused and why.
+    #[command(subcommand)]
+    Plugins(exec::PluginsCommand),
 }
 
 /// Exit codes: 0 done, 1 the input is invalid or the work failed, 2 usage error (clap).
@@ -39,6 +47,9 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Bt(cmd) => bt::run(cmd),
         Command::Eval(cmd) => eval::run(cmd),
+        Command::Exec(a) => exec::exec(a),
+        Command::Stats(a) => exec::stats(a),
+        Command::Plugins(cmd) => exec::plugins(cmd),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,334 @@
+//! The session config (TOML): which plugins drive the robot, which policy runs
+//! each action ID, which checker judges each condition, and the loop's budgets.
+//!
+//! ```toml
+//! plugin_dirs = ["../../target/debug"]     # relative to this file
+//! default_policy = "sim"
+//! default_checker = "truth"
+//!
+//! [robot]
+//! plugin = "sim-aloha"
+//!
+//! [policies.sim]
+//! plugin = "sim-aloha"
+//!
+//! [checkers.truth]
+//! plugin = "sim-aloha"
+//!
+//! [actions.PutOneStrawberryInBlender]
+//! policy = "sim"
+//! instruction = "put one strawberry in the blender"
+//! budget_s = 20
+//! ```
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {file}: {source}")]
+    Read {
+        file: String,
+        source: std::io::Error,
+    },
+    #[error("{file}: {message}")]
+    Invalid { file: String, message: String },
+}
+
+/// A plugin instance: which library, and the table its constructor gets.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Instance {
+    pub plugin: String,
+    #[serde(default)]
+    pub config: toml::Table,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionBinding {
+    pub policy: Option<String>,
+    /// Text for language-conditioned policies; defaults to the node's name.
+    pub instruction: Option<String>,
+    /// Passed to the policy's `start` as JSON.
+    #[serde(default)]
+    pub params: toml::Table,
+    /// Execution budget of this action, seconds.
+    pub budget_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConditionBinding {
+    pub checker: Option<String>,
+}
+
+/// What an action's budget running out means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum OnBudget {
+    /// The action ends (SUCCESS) and its verifying condition decides.
+    #[default]
+    Verify,
+    /// The action FAILS.
+    Fail,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExecSettings {
+    /// Default execution budget of an action, seconds.
+    pub budget_s: f64,
+    pub on_budget: OnBudget,
+    /// 0: run as fast as the plugins answer on a simulated clock; 1: real time;
+    /// other values: faster or slower than real time.
+    pub time_scale: f64,
+    /// Longest a robot call (observe, command) may take, seconds.
+    pub robot_call_s: f64,
+    /// Longest a policy call (start, step, stop) may take, seconds.
+    pub policy_call_s: f64,
+    /// Longest a checker call may take, seconds (a VLM may be slow).
+    pub checker_call_s: f64,
+    /// Longest a plugin constructor may take, seconds.
+    pub constructor_s: f64,
+    /// Where node outcomes are appended (JSON lines); relative to the config file.
+    pub record: Option<PathBuf>,
+}
+
+impl Default for ExecSettings {
+    fn default() -> Self {
+        ExecSettings {
+            budget_s: 20.0,
+            on_budget: OnBudget::Verify,
+            time_scale: 0.0,
+            robot_call_s: 2.0,
+            policy_call_s: 10.0,
+            checker_call_s: 60.0,
+            constructor_s: 60.0,
+            record: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionConfig {
+    #[serde(default)]
+    pub plugin_dirs: Vec<PathBuf>,
+    pub seed: Option<u64>,
+    pub robot: Instance,
+    #[serde(default)]
+    pub policies: BTreeMap<String, Instance>,
+    #[serde(default)]
+    pub checkers: BTreeMap<String, Instance>,
+    pub default_policy: Option<String>,
+    pub default_checker: Option<String>,
+    #[serde(default)]
+    pub actions: BTreeMap<String, ActionBinding>,
+    #[serde(default)]
+    pub conditions: BTreeMap<String, ConditionBinding>,
+    #[serde(default)]
+    pub exec: ExecSettings,
+    /// Where the file was read from (paths in it are relative to its folder).
+    #[serde(skip)]
+    pub file: String,
+}
+
+fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
+    if v.is_finite() && v > 0.0 && v < 1e7 {
+        Ok(Duration::from_secs_f64(v))
+    } else {
+        Err(ConfigError::Invalid {
+            file: file.into(),
+            message: format!("{what} = {v}: must be a positive number of seconds"),
+        })
+    }
+}
+
+impl SessionConfig {
+    pub fn load(path: &Path) -> Result<SessionConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.display().to_string(),
+            source,
+        })?;
+        let mut c = Self::parse(&text, &path.display().to_string())?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        for d in &mut c.plugin_dirs {
+            if d.is_relative() {
+                *d = base.join(&*d);
+            }
+        }
+        if let Some(r) = &mut c.exec.record {
+            if r.is_relative() {
+                *r = base.join(&*r);
+            }
+        }
+        Ok(c)
+    }
+
+    /// Parses and checks the references between sections.
+    pub fn parse(text: &str, file: &str) -> Result<SessionConfig, ConfigError> {
+        let invalid = |message: String| ConfigError::Invalid {
+            file: file.into(),
+            message,
+        };
+        let mut c: SessionConfig =
+            toml::from_str(text).map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
+        c.file = file.to_string();
+        let policy_names = || c.policies.keys().map(String::as_str);
+        let checker_names = || c.checkers.keys().map(String::as_str);
+        let unknown = |what: &str, name: &str, known: Vec<&str>| {
+            let hint = crate::bt::diagnostics::did_you_mean(name, known.iter().copied());
+            let list = if known.is_empty() {
+                "none is defined".to_string()
+            } else {
+                format!("defined: {}", known.join(", "))
+            };
+            invalid(format!("{what} '{name}' is not defined ({list}){hint}"))
+        };
+        if let Some(p) = &c.default_policy {
+            if !c.policies.contains_key(p) {
+                return Err(unknown(
+                    "default_policy: policy",
+                    p,
+                    policy_names().collect(),
+                ));
+            }
+        }
+        if let Some(k) = &c.default_checker {
+            if !c.checkers.contains_key(k) {
+                return Err(unknown(
+                    "default_checker: checker",
+                    k,
+                    checker_names().collect(),
+                ));
+            }
+        }
+        for (id, b) in &c.actions {
+            if let Some(p) = &b.policy {
+                if !c.policies.contains_key(p) {
+                    return Err(unknown(
+                        &format!("actions.{id}.policy: policy"),
+                        p,
+                        policy_names().collect(),
+                    ));
+                }
+            }
+            if let Some(s) = b.budget_s {
+                secs(file, &format!("actions.{id}.budget_s"), s)?;
+            }
+        }
+        for (id, b) in &c.conditions {
+            if let Some(k) = &b.checker {
+                if !c.checkers.contains_key(k) {
+                    return Err(unknown(
+                        &format!("conditions.{id}.checker: checker"),
+                        k,
+                        checker_names().collect(),
+                    ));
+                }
+            }
+        }
+        let e = &c.exec;
+        for (what, v) in [
+            ("exec.budget_s", e.budget_s),
+            ("exec.robot_call_s", e.robot_call_s),
+            ("exec.policy_call_s", e.policy_call_s),
+            ("exec.checker_call_s", e.checker_call_s),
+            ("exec.constructor_s", e.constructor_s),
+        ] {
+            secs(file, what, v)?;
+        }
+        if !(e.time_scale.is_finite() && e.time_scale >= 0.0) {
+            return Err(invalid(format!(
+                "exec.time_scale = {}: use 0 (as fast as possible), 1 (real time) or another positive factor",
+                e.time_scale
+            )));
+        }
+        Ok(c)
+    }
+
+    /// The policy instance and binding for an action ID.
+    pub fn policy_for(&self, action_id: &str) -> Option<(&str, Option<&ActionBinding>)> {
+        let binding = self.actions.get(action_id);
+        let name = binding
+            .and_then(|b| b.policy.as_deref())
+            .or(self.default_policy.as_deref())?;
+        Some((name, binding))
+    }
+
+    pub fn checker_for(&self, condition_id: &str) -> Option<&str> {
+        self.conditions
+            .get(condition_id)
+            .and_then(|b| b.checker.as_deref())
+            .or(self.default_checker.as_deref())
+    }
+
+    pub fn budget_for(&self, action_id: &str) -> Duration {
+        let s = self
+            .actions
+            .get(action_id)
+            .and_then(|b| b.budget_s)
+            .unwrap_or(self.exec.budget_s);
+        Duration::from_secs_f64(s)
+    }
+}
+
+/// A TOML table as the JSON a plugin constructor receives.
+pub fn table_json(t: &toml::Table) -> String {
+    serde_json::to_string(t).unwrap_or_else(|_| "{}".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = r#"
+        default_policy = "sim"
+        [robot]
+        plugin = "sim-aloha"
+        [policies.sim]
+        plugin = "sim-aloha"
+        [checkers.truth]
+        plugin = "sim-aloha"
+    "#;
+
+    #[test]
+    fn bindings_fall_back_to_the_defaults() {
+        let text = format!(
+            "{BASE}\n[actions.CloseBlenderLid]\nbudget_s = 5\ninstruction = \"close the lid\"\n"
+        );
+        let c = SessionConfig::parse(&text, "s.toml").unwrap();
+        assert_eq!(c.policy_for("PutOneKiwiInBlender").unwrap().0, "sim");
+        assert_eq!(c.budget_for("CloseBlenderLid"), Duration::from_secs(5));
+        assert_eq!(c.budget_for("PutOneKiwiInBlender"), Duration::from_secs(20));
+        assert_eq!(c.checker_for("IsBlenderOn"), None);
+    }
+
+    #[test]
+    fn a_reference_to_an_undefined_policy_is_named_with_a_suggestion() {
+        let text = format!("{BASE}\n[actions.CloseBlenderLid]\npolicy = \"sm\"\n");
+        let e = SessionConfig::parse(&text, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("actions.CloseBlenderLid.policy: policy 'sm' is not defined"),
+            "{e}"
+        );
+        assert!(e.contains("did you mean sim?"), "{e}");
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_numbers_are_refused() {
+        let e = SessionConfig::parse(&format!("{BASE}\nplugin_dir = []\n"), "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field `plugin_dir`"), "{e}");
+        let e = SessionConfig::parse(&format!("{BASE}\n[exec]\nbudget_s = -1\n"), "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("exec.budget_s = -1"), "{e}");
+    }
+}

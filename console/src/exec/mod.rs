@@ -1,0 +1,15 @@
+//! Execution: action nodes drive a policy and the robot through a control loop,
+//! condition nodes are judged on the observations around the last action, and
+//! every outcome is recorded per (action ID, policy).
+
+pub mod config;
+pub mod events;
+mod leaves;
+pub mod record;
+mod rig;
+mod run;
+
+pub use config::{ConfigError, OnBudget, SessionConfig};
+pub use events::{ActionEnd, ExecEvent, LoopStats, Stamped};
+pub use leaves::INFORM_STAFF;
+pub use run::{ExecError, Executor, RunSummary, StopHandle};

@@ -1,0 +1,226 @@
+//! The plugin instances of one run and what the leaves share: the robot, the
+//! policy and checker instances by name, the observations around the last
+//! action, the events produced, and the outcome of every action attempt.
+
+use super::config::ExecSettings;
+use super::events::{ActionEnd, ExecEvent};
+use super::record::Outcome;
+use crate::bt::engine::{LeafError, Status};
+use crate::plugins::{CallError, Worker};
+use moa_plugin_api::abi_stable::std_types::{RResult, RVec};
+use moa_plugin_api::{
+    ActionChunk, CheckReply, CheckRequest, CheckerBox, Observation, PluginError, PolicyBox,
+    RobotBox, RobotInfo,
+};
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+/// Call budgets, from the session's `[exec]`.
+#[derive(Debug, Clone, Copy)]
+pub struct Budgets {
+    pub robot: Duration,
+    pub policy: Duration,
+    pub checker: Duration,
+}
+
+impl From<&ExecSettings> for Budgets {
+    fn from(e: &ExecSettings) -> Self {
+        Budgets {
+            robot: Duration::from_secs_f64(e.robot_call_s),
+            policy: Duration::from_secs_f64(e.policy_call_s),
+            checker: Duration::from_secs_f64(e.checker_call_s),
+        }
+    }
+}
+
+/// The observations a condition is judged on.
+#[derive(Debug, Clone, Default)]
+pub struct Snapshot {
+    pub before: Option<Observation>,
+    pub after: Option<Observation>,
+}
+
+/// An action attempt waiting for its verifying condition.
+#[derive(Debug, Clone)]
+pub struct Pending {
+    pub uid: u32,
+    pub action_id: String,
+    pub policy: String,
+    pub status: Status,
+    pub end: ActionEnd,
+    pub duration_s: f64,
+    pub t: f64,
+}
+
+pub struct Rig {
+    pub robot: Worker<RobotBox>,
+    pub robot_info: RobotInfo,
+    pub policies: BTreeMap<String, Worker<PolicyBox>>,
+    pub checkers: BTreeMap<String, Worker<CheckerBox>>,
+    pub budgets: Budgets,
+    pub snapshot: Snapshot,
+    /// (uid of the leaf that produced it, time, event), in order.
+    pub events: Vec<(u32, f64, ExecEvent)>,
+    pub pending: Option<Pending>,
+    pub outcomes: Vec<Outcome>,
+    /// The action whose control loop is running, if any.
+    pub running_action: Option<u32>,
+}
+
+pub type SharedRig = Arc<Mutex<Rig>>;
+
+pub fn lock(rig: &SharedRig) -> MutexGuard<'_, Rig> {
+    rig.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn flatten<T>(r: Result<RResult<T, PluginError>, CallError>) -> Result<T, String> {
+    match r {
+        Ok(RResult::ROk(v)) => Ok(v),
+        Ok(RResult::RErr(e)) => Err(e.to_string()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+impl Rig {
+    pub fn emit(&mut self, uid: u32, t: f64, event: ExecEvent) {
+        self.events.push((uid, t, event));
+    }
+
+    /// A robot that fails leaves nothing safe to do but stop: the run ends with
+    /// an error naming the node.
+    pub fn observe(&mut self) -> Result<Observation, LeafError> {
+        let budget = self.budgets.robot;
+        let who = self.robot.who().to_string();
+        let obs = flatten(self.robot.call("observe", budget, |r| r.observe()))
+            .map_err(|e| LeafError(format!("robot observe failed: {e}")))?;
+        let dof = self.robot_info.dof();
+        if obs.joints.len() != dof {
+            return Err(LeafError(format!(
+                "{who} returned {} joint positions for a {dof}-joint robot",
+                obs.joints.len()
+            )));
+        }
+        if let Some(img) = obs.images.iter().find(|i| !i.is_consistent()) {
+            return Err(LeafError(format!(
+                "{who}: image '{}' has {} bytes for {}×{} {:?}",
+                img.camera,
+                img.data.len(),
+                img.width,
+                img.height,
+                img.encoding
+            )));
+        }
+        Ok(obs)
+    }
+
+    pub fn command(&mut self, row: Vec<f64>) -> Result<(), LeafError> {
+        let budget = self.budgets.robot;
+        flatten(
+            self.robot
+                .call("command", budget, move |r| r.command(RVec::from(row))),
+        )
+        .map_err(|e| LeafError(format!("robot command failed: {e}")))
+    }
+
+    /// Errors are logged: a stop must not fail louder than what it stops.
+    pub fn safe_stop(&mut self) {
+        let budget = self.budgets.robot;
+        if let Err(e) = flatten(self.robot.call("safe_stop", budget, |r| r.safe_stop())) {
+            tracing::error!("robot safe stop failed: {e}");
+        }
+    }
+
+    fn policy(&mut self, name: &str) -> Result<&mut Worker<PolicyBox>, String> {
+        self.policies
+            .get_mut(name)
+            .ok_or_else(|| format!("policy '{name}' is not instantiated"))
+    }
+
+    pub fn policy_start(
+        &mut self,
+        name: &str,
+        request: moa_plugin_api::ActionRequest,
+    ) -> Result<(), String> {
+        let budget = self.budgets.policy;
+        flatten(
+            self.policy(name)?
+                .call("start", budget, move |p| p.start(request)),
+        )
+    }
+
+    pub fn policy_step(&mut self, name: &str, obs: Observation) -> Result<ActionChunk, String> {
+        let budget = self.budgets.policy;
+        let dof = self.robot_info.dof();
+        let chunk = flatten(
+            self.policy(name)?
+                .call("step", budget, move |p| p.step(&obs)),
+        )?;
+        validate_chunk(&chunk, dof)?;
+        Ok(chunk)
+    }
+
+    pub fn policy_stop(&mut self, name: &str) -> Result<(), String> {
+        let budget = self.budgets.policy;
+        flatten(self.policy(name)?.call("stop", budget, |p| p.stop()))
+    }
+
+    pub fn check(&mut self, name: &str, request: CheckRequest) -> Result<CheckReply, String> {
+        let budget = self.budgets.checker;
+        let checker = self
+            .checkers
+            .get_mut(name)
+            .ok_or_else(|| format!("checker '{name}' is not instantiated"))?;
+        flatten(checker.call("check", budget, move |c| c.check(request)))
+    }
+
+    /// Settles the pending attempt: by its verifying condition's verdict, or by
+    /// its own status when no condition follows it.
+    pub fn settle(&mut self, verified_by: Option<(&str, bool)>) {
+        let Some(p) = self.pending.take() else {
+            return;
+        };
+        let (success, by) = match verified_by {
+            Some((cond, holds)) => (holds, Some(cond.to_string())),
+            None => (p.status == Status::Success, None),
+        };
+        self.outcomes.push(Outcome {
+            uid: p.uid,
+            action_id: p.action_id,
+            policy: p.policy,
+            success,
+            end: p.end,
+            verified_by: by,
+            duration_s: p.duration_s,
+            t_s: p.t,
+        });
+    }
+}
+
+/// A chunk must be H × D finite numbers with D the robot's joint count.
+pub fn validate_chunk(c: &ActionChunk, dof: usize) -> Result<(), String> {
+    if c.horizon == 0 {
+        return Err("malformed action chunk: horizon 0".into());
+    }
+    if c.dof as usize != dof {
+        return Err(format!(
+            "malformed action chunk: {} joints per row for a {dof}-joint robot",
+            c.dof
+        ));
+    }
+    let want = c.horizon as usize * dof;
+    if c.targets.len() != want {
+        return Err(format!(
+            "malformed action chunk: {} values for {} × {dof}",
+            c.targets.len(),
+            c.horizon
+        ));
+    }
+    if let Some(i) = c.targets.iter().position(|v| !v.is_finite()) {
+        return Err(format!(
+            "malformed action chunk: value {i} is {}",
+            c.targets[i]
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,398 @@
+//! The executor: builds the tree on the session's plugins, ticks it once per
+//! control period (paced by the wall clock, or on a simulated clock), forwards
+//! events in order, and halts within one period when the operator stops.
+
+use super::config::SessionConfig;
+use super::events::{ExecEvent, LoopStats, Stamped};
+use super::leaves::ExecFactory;
+use super::record::{Outcome, RecordLine};
+use super::rig::{lock, Budgets, Rig, SharedRig, Snapshot};
+use crate::bt::engine::{
+    build_tree, BuildError, BuildOptions, Category, Counter, Event, ManualClock, Status, TickError,
+    Tree,
+};
+use crate::bt::Document;
+use crate::plugins::{InstanceError, Registry};
+use moa_plugin_api::abi_stable::std_types::RResult;
+use moa_plugin_api::Setup;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExecError {
+    #[error("robot: {0}")]
+    Robot(#[from] InstanceError),
+    #[error("robot '{plugin}' info: {message}")]
+    RobotInfo { plugin: String, message: String },
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    #[error("{0}; the tree was halted and the robot stopped")]
+    Tick(#[from] TickError),
+}
+
+/// Asks a running execution to stop; cheap to clone, safe from a signal handler.
+#[derive(Clone, Default)]
+pub struct StopHandle {
+    flag: Arc<AtomicBool>,
+    at: Arc<Mutex<Option<Instant>>>,
+}
+
+impl StopHandle {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn stop(&self) {
+        if let Ok(mut at) = self.at.try_lock() {
+            at.get_or_insert_with(Instant::now);
+        }
+        self.flag.store(true, Ordering::SeqCst);
+    }
+
+    pub fn is_stopped(&self) -> bool {
+        self.flag.load(Ordering::SeqCst)
+    }
+
+    fn requested_at(&self) -> Option<Instant> {
+        self.at.lock().ok().and_then(|a| *a)
+    }
+}
+
+pub struct RunSummary {
+    pub status: Status,
+    pub stopped: bool,
+    pub ticks: u64,
+    pub sim_time_s: f64,
+    pub outcomes: Vec<Outcome>,
+    pub loop_stats: LoopStats,
+}
+
+impl RunSummary {
+    pub fn record_lines(&self, run: &str, tree: &str, seed: u64) -> Vec<RecordLine> {
+        self.outcomes
+            .iter()
+            .map(|o| RecordLine {
+                run: run.into(),
+                tree: tree.into(),
+                seed,
+                outcome: o.clone(),
+            })
+            .collect()
+    }
+}
+
+pub struct Executor {
+    tree: Tree,
+    rig: SharedRig,
+    clock: ManualClock,
+    period: Duration,
+    time_scale: f64,
+    seed: u64,
+    robot_name: String,
+    /// Nearest RetryUntilSuccessful ancestor of each action node.
+    retry_of: HashMap<u32, u32>,
+}
+
+impl Executor {
+    /// Creates the robot, then the tree with its leaves (instantiating each
+    /// policy and checker the tree uses).
+    pub fn prepare(
+        doc: &Document,
+        config: &SessionConfig,
+        registry: &Registry,
+        seed: u64,
+        time_scale: f64,
+    ) -> Result<Executor, ExecError> {
+        let budget = Duration::from_secs_f64(config.exec.constructor_s);
+        let setup = Setup {
+            instance: "robot".into(),
+            config_json: super::config::table_json(&config.robot.config).into(),
+            seed,
+        };
+        let mut robot = registry.new_robot(&config.robot.plugin, setup, budget)?;
+        let info_err = |message: String| ExecError::RobotInfo {
+            plugin: config.robot.plugin.clone(),
+            message,
+        };
+        let info = match robot.call("info", budget, |r| r.info()) {
+            Ok(RResult::ROk(i)) => i,
+            Ok(RResult::RErr(e)) => return Err(info_err(e.to_string())),
+            Err(e) => return Err(info_err(e.to_string())),
+        };
+        if !(info.rate_hz.is_finite() && info.rate_hz > 0.0 && info.rate_hz <= 1000.0) {
+            return Err(info_err(format!(
+                "control rate {} Hz is not in (0, 1000]",
+                info.rate_hz
+            )));
+        }
+        let period = Duration::from_secs_f64(1.0 / info.rate_hz);
+        let robot_name = info.name.to_string();
+        let rig: SharedRig = Arc::new(Mutex::new(Rig {
+            robot,
+            robot_info: info,
+            policies: BTreeMap::new(),
+            checkers: BTreeMap::new(),
+            budgets: Budgets::from(&config.exec),
+            snapshot: Snapshot::default(),
+            events: Vec::new(),
+            pending: None,
+            outcomes: Vec::new(),
+            running_action: None,
+        }));
+        let clock = ManualClock::new();
+        let mut factory = ExecFactory {
+            config,
+            registry,
+            rig: rig.clone(),
+            seed,
+        };
+        let (mut tree, _report) = build_tree(
+            doc,
+            &mut factory,
+            BuildOptions {
+                known_leaves: None,
+                clock: Box::new(clock.clone()),
+            },
+        )?;
+        tree.set_recording(true);
+        let retry_of = tree
+            .infos()
+            .iter()
+            .filter(|i| i.category == Category::Action)
+            .filter_map(|i| {
+                let mut p = i.parent;
+                while let Some(u) = p {
+                    let info = tree.info(u)?;
+                    if info.id == "RetryUntilSuccessful" {
+                        return Some((i.uid, u));
+                    }
+                    p = info.parent;
+                }
+                None
+            })
+            .collect();
+        Ok(Executor {
+            tree,
+            rig,
+            clock,
+            period,
+            time_scale,
+            seed,
+            robot_name,
+            retry_of,
+        })
+    }
+
+    pub fn tree(&self) -> &Tree {
+        &self.tree
+    }
+
+    pub fn period(&self) -> Duration {
+        self.period
+    }
+
+    /// Moves the tree's events and the leaves' events to `sink`, interleaved in
+    /// the order they happened (a leaf's events come with its engine event).
+    fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(&Stamped)) {
+        let now = self.clock.now_s();
+        let engine: Vec<Event> = self.tree.drain_events().collect();
+        let mut leaf_events: std::collections::VecDeque<(u32, f64, ExecEvent)> =
+            std::mem::take(&mut lock(&self.rig).events).into();
+        let id = |tree: &Tree, uid: u32| tree.info(uid).map(|i| i.id.clone()).unwrap_or_default();
+        for e in engine {
+            let owner = match e {
+                Event::LeafTick { uid, .. } | Event::Halted { uid } => Some(uid),
+                _ => None,
+            };
+            if let Some(owner) = owner {
+                while leaf_events.front().is_some_and(|(u, _, _)| *u == owner) {
+                    let (_, t, mut event) = leaf_events.pop_front().expect("front exists");
+                    if let ExecEvent::ActionStarted { uid, attempt, .. } = &mut event {
+                        *attempt = self
+                            .retry_of
+                            .get(uid)
+                            .and_then(|r| counters.get(r))
+                            .map(|c| (c.done + 1, c.total));
+                    }
+                    sink(&Stamped { t, event });
+                }
+            }
+            let event = match e {
+                Event::Transition { uid, from, to } => ExecEvent::Transition {
+                    uid,
+                    id: id(&self.tree, uid),
+                    from,
+                    to,
+                },
+                Event::Counter { uid, counter } => {
+                    counters.insert(uid, counter);
+                    ExecEvent::Counter {
+                        uid,
+                        id: id(&self.tree, uid),
+                        counter,
+                    }
+                }
+                Event::Halted { uid } => ExecEvent::Halted {
+                    uid,
+                    id: id(&self.tree, uid),
+                },
+                Event::LeafTick { .. } => continue,
+            };
+            sink(&Stamped { t: now, event });
+        }
+        for (_, t, event) in leaf_events {
+            sink(&Stamped { t, event });
+        }
+    }
+
+    /// Runs to completion, to a tick error, or until `stop` is set.
+    pub fn run(
+        &mut self,
+        registry: &Registry,
+        stop: &StopHandle,
+        sink: &mut dyn FnMut(&Stamped),
+    ) -> Result<RunSummary, ExecError> {
+        let wall0 = Instant::now();
+        sink(&Stamped {
+            t: 0.0,
+            event: ExecEvent::RunStarted {
+                tree: self.tree.file().to_string(),
+                seed: self.seed,
+                robot: self.robot_name.clone(),
+                rate_hz: 1.0 / self.period.as_secs_f64(),
+                time_scale: self.time_scale,
+            },
+        });
+        let mut counters: HashMap<u32, Counter> = HashMap::new();
+        let mut periods: Vec<f64> = Vec::new();
+        let mut last_start: Option<Instant> = None;
+        let mut ticks = 0u64;
+        let mut status = Status::Idle;
+        let mut stopped = false;
+        // Wall-clock pacing: the tick deadline advances by period / time_scale.
+        let pace = (self.time_scale > 0.0)
+            .then(|| Duration::from_secs_f64(self.period.as_secs_f64() / self.time_scale));
+        let mut deadline = Instant::now();
+        loop {
+            if stop.is_stopped() {
+                self.tree.halt_tree();
+                lock(&self.rig).safe_stop();
+                self.forward(&mut counters, sink);
+                let latency_ms = stop
+                    .requested_at()
+                    .map(|t| t.elapsed().as_secs_f64() * 1e3)
+                    .unwrap_or(0.0);
+                tracing::info!(latency_ms, "operator stop: tree halted, robot stopped");
+                sink(&Stamped {
+                    t: self.clock.now_s(),
+                    event: ExecEvent::Stopped { latency_ms },
+                });
+                stopped = true;
+                break;
+            }
+            let start = Instant::now();
+            if let Some(prev) = last_start.replace(start) {
+                if pace.is_some() {
+                    periods.push((start - prev).as_secs_f64());
+                }
+            }
+            ticks += 1;
+            let result = self.tree.tick_exactly_once();
+            self.forward(&mut counters, sink);
+            for pe in registry.drain_events() {
+                sink(&Stamped {
+                    t: self.clock.now_s(),
+                    event: ExecEvent::Plugin(pe),
+                });
+            }
+            match result {
+                Ok(s) => status = s,
+                Err(e) => {
+                    self.tree.halt_tree();
+                    lock(&self.rig).safe_stop();
+                    self.forward(&mut counters, sink);
+                    return Err(e.into());
+                }
+            }
+            if status.is_completed() {
+                break;
+            }
+            match pace {
+                None => self.clock.advance(self.period),
+                Some(p) => {
+                    deadline += p;
+                    sleep_until(deadline, stop);
+                    let scaled = wall0.elapsed().as_secs_f64() * self.time_scale;
+                    self.clock.set(Duration::from_secs_f64(scaled));
+                }
+            }
+        }
+        let mut rig = lock(&self.rig);
+        rig.settle(None);
+        let outcomes = std::mem::take(&mut rig.outcomes);
+        drop(rig);
+        let loop_stats = LoopStats::from_periods(
+            self.period.as_secs_f64() / self.time_scale.max(f64::MIN_POSITIVE),
+            &periods,
+        );
+        let loop_stats = if pace.is_some() {
+            loop_stats
+        } else {
+            LoopStats {
+                nominal_period_ms: self.period.as_secs_f64() * 1e3,
+                ..LoopStats::default()
+            }
+        };
+        let sim_time_s = self.clock.now_s();
+        sink(&Stamped {
+            t: sim_time_s,
+            event: ExecEvent::RunEnded {
+                status,
+                stopped,
+                ticks,
+                sim_time_s,
+                wall_time_s: wall0.elapsed().as_secs_f64(),
+                loop_stats: loop_stats.clone(),
+            },
+        });
+        Ok(RunSummary {
+            status,
+            stopped,
+            ticks,
+            sim_time_s,
+            outcomes,
+            loop_stats,
+        })
+    }
+}
+
+/// Sleeps to `deadline` (the last stretch spinning, for a steady period), waking
+/// early when a stop is requested.
+fn sleep_until(deadline: Instant, stop: &StopHandle) {
+    const SPIN: Duration = Duration::from_micros(300);
+    loop {
+        let now = Instant::now();
+        if now >= deadline || stop.is_stopped() {
+            return;
+        }
+        let left = deadline - now;
+        if left > SPIN {
+            std::thread::sleep((left - SPIN).min(Duration::from_millis(5)));
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+trait NowSeconds {
+    fn now_s(&self) -> f64;
+}
+
+impl NowSeconds for ManualClock {
+    fn now_s(&self) -> f64 {
+        use crate::bt::engine::Clock;
+        self.now().as_secs_f64()
+    }
+}

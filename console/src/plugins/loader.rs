@@ -1,0 +1,384 @@
+//! Finding and loading plugin libraries. Every file is loaded on its own
+//! (`lib_header_from_path` + `init_root_module`; libraries are never unloaded),
+//! and whatever goes wrong is collected per file as one line, never an abort.
+
+use super::host_services::{ConsoleHost, PluginEvent};
+use super::worker::{CallError, Worker};
+use moa_plugin_api::abi_stable::library::{lib_header_from_path, LibraryError};
+use moa_plugin_api::abi_stable::std_types::RResult;
+use moa_plugin_api::{
+    CheckerBox, ExpertBox, HostBox, Manifest, PluginError, PluginKind, PluginModRef, PolicyBox,
+    RobotBox, Setup,
+};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+#[derive(Clone, Serialize)]
+pub struct LoadedPlugin {
+    pub name: String,
+    pub version: String,
+    pub api_version: String,
+    pub description: String,
+    pub kinds: Vec<&'static str>,
+    pub config_example: String,
+    pub path: PathBuf,
+    #[serde(skip)]
+    module: PluginModRef,
+}
+
+impl std::fmt::Debug for LoadedPlugin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LoadedPlugin")
+            .field("name", &self.name)
+            .field("version", &self.version)
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+impl LoadedPlugin {
+    pub fn provides(&self, kind: PluginKind) -> bool {
+        self.kinds.contains(&kind.as_str())
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LoadFailure {
+    pub path: PathBuf,
+    /// One line: what is wrong and what to do.
+    pub reason: String,
+}
+
+/// Everything found in the plugin directories.
+#[derive(Default)]
+pub struct Registry {
+    pub plugins: Vec<LoadedPlugin>,
+    pub failures: Vec<LoadFailure>,
+    events: Arc<Mutex<Vec<PluginEvent>>>,
+}
+
+/// The one-line reason for a library error; the full layout report goes to the log.
+fn describe(path: &Path, e: &LibraryError) -> String {
+    let file = path
+        .file_name()
+        .map(|f| f.to_string_lossy().to_string())
+        .unwrap_or_default();
+    match e {
+        LibraryError::OpenError { err, .. } => format!("cannot be loaded as a library: {err}"),
+        LibraryError::GetSymbolError { .. } => {
+            "not a moa plugin (it exports no abi_stable root module)".to_string()
+        }
+        LibraryError::IncompatibleVersionNumber {
+            expected_version,
+            actual_version,
+            ..
+        } => format!(
+            "plugin {file} was built against plugin-api {actual_version}, this console is {expected_version}: rebuild it"
+        ),
+        LibraryError::AbiInstability(report) => {
+            tracing::warn!(path = %path.display(), "plugin layout mismatch:\n{report}");
+            format!(
+                "plugin {file} has a layout mismatch with this console's plugin-api {} (full report in the log): rebuild it",
+                moa_plugin_api::API_VERSION
+            )
+        }
+        LibraryError::InvalidAbiHeader(h) => format!(
+            "plugin {file} was built with an incompatible abi_stable ({h:?}): rebuild it"
+        ),
+        LibraryError::InvalidCAbi { .. } => {
+            format!("plugin {file} was built by an incompatible Rust compiler: rebuild it")
+        }
+        LibraryError::RootModule { err, .. } => format!("its root module failed: {err}"),
+        LibraryError::ParseVersionError(v) => format!("its version string is garbled: {v}"),
+        LibraryError::Many(list) => list
+            .iter()
+            .map(|e| describe(path, e))
+            .collect::<Vec<_>>()
+            .join("; "),
+    }
+}
+
+fn manifest_of(module: PluginModRef) -> Result<Manifest, String> {
+    match (module.manifest())() {
+        RResult::ROk(m) => Ok(m),
+        RResult::RErr(e) => Err(format!("its manifest failed: {e}")),
+    }
+}
+
+fn load_file(path: &Path) -> Result<LoadedPlugin, String> {
+    let header = lib_header_from_path(path).map_err(|e| describe(path, &e))?;
+    let module = header
+        .init_root_module::<PluginModRef>()
+        .map_err(|e| describe(path, &e))?;
+    let m = manifest_of(module)?;
+    let kinds = PluginKind::ALL
+        .iter()
+        .filter(|k| m.kinds.contains(k))
+        .map(|k| k.as_str())
+        .collect();
+    Ok(LoadedPlugin {
+        name: m.name.to_string(),
+        version: m.version.to_string(),
+        api_version: m.api_version.to_string(),
+        description: m.description.to_string(),
+        kinds,
+        config_example: m.config_example.to_string(),
+        path: path.to_path_buf(),
+        module,
+    })
+}
+
+/// Native code runs with the operator's rights: a place anyone can write to is refused.
+fn world_writable(path: &Path) -> std::io::Result<bool> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        Ok(std::fs::metadata(path)?.permissions().mode() & 0o002 != 0)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        Ok(false)
+    }
+}
+
+/// Loads every library (`.so`, `.dylib` or `.dll`, by platform) in `dirs`.
+pub fn load_dirs(dirs: &[PathBuf]) -> Registry {
+    let mut reg = Registry::default();
+    for dir in dirs {
+        let fail = |reg: &mut Registry, path: &Path, reason: String| {
+            tracing::warn!(path = %path.display(), "plugin refused: {reason}");
+            reg.failures.push(LoadFailure {
+                path: path.to_path_buf(),
+                reason,
+            });
+        };
+        match world_writable(dir) {
+            Ok(false) => {}
+            Ok(true) => {
+                fail(
+                    &mut reg,
+                    dir,
+                    format!(
+                        "plugin directory is world-writable; refusing to load native code from it (chmod o-w {})",
+                        dir.display()
+                    ),
+                );
+                continue;
+            }
+            Err(e) => {
+                fail(
+                    &mut reg,
+                    dir,
+                    format!("plugin directory cannot be read: {e}"),
+                );
+                continue;
+            }
+        }
+        let mut files: Vec<PathBuf> = match std::fs::read_dir(dir) {
+            Ok(entries) => entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.is_file()
+                        && p.extension().and_then(|e| e.to_str())
+                            == Some(std::env::consts::DLL_EXTENSION)
+                })
+                .collect(),
+            Err(e) => {
+                fail(
+                    &mut reg,
+                    dir,
+                    format!("plugin directory cannot be read: {e}"),
+                );
+                continue;
+            }
+        };
+        files.sort();
+        for path in files {
+            if world_writable(&path).unwrap_or(true) {
+                fail(
+                    &mut reg,
+                    &path,
+                    format!(
+                        "world-writable (or unreadable) library refused (chmod o-w {})",
+                        path.display()
+                    ),
+                );
+                continue;
+            }
+            match load_file(&path) {
+                Ok(p) => {
+                    if let Some(first) = reg.plugins.iter().find(|q| q.name == p.name) {
+                        let reason = format!(
+                            "plugin '{}' is already loaded from {}; this copy is ignored",
+                            p.name,
+                            first.path.display()
+                        );
+                        fail(&mut reg, &path, reason);
+                    } else {
+                        tracing::info!(plugin = %p.name, version = %p.version, path = %path.display(), "plugin loaded");
+                        reg.plugins.push(p);
+                    }
+                }
+                Err(reason) => fail(&mut reg, &path, reason),
+            }
+        }
+    }
+    reg
+}
+
+/// Creating an instance failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum InstanceError {
+    #[error("no plugin named '{name}' is loaded{hint}")]
+    Unknown { name: String, hint: String },
+    #[error("plugin {plugin} provides no {kind} (it provides {provides})")]
+    WrongKind {
+        plugin: String,
+        kind: &'static str,
+        provides: String,
+    },
+    #[error("plugin {plugin} ({kind} '{instance}'): constructor failed: {error}")]
+    Constructor {
+        plugin: String,
+        kind: &'static str,
+        instance: String,
+        error: PluginError,
+    },
+    #[error(transparent)]
+    Call(#[from] CallError),
+    #[error("cannot start a worker thread: {0}")]
+    Thread(String),
+}
+
+impl Registry {
+    pub fn get(&self, name: &str) -> Option<&LoadedPlugin> {
+        self.plugins.iter().find(|p| p.name == name)
+    }
+
+    /// Events the plugins emitted since the last drain.
+    pub fn drain_events(&self) -> Vec<PluginEvent> {
+        self.events
+            .lock()
+            .map(|mut e| std::mem::take(&mut *e))
+            .unwrap_or_default()
+    }
+
+    fn find(&self, name: &str, kind: PluginKind) -> Result<&LoadedPlugin, InstanceError> {
+        let Some(p) = self.get(name) else {
+            let failed = self
+                .failures
+                .iter()
+                .find(|f| {
+                    f.path
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().replace('_', "-").contains(name))
+                        .unwrap_or(false)
+                })
+                .map(|f| format!(" ({} was refused: {})", f.path.display(), f.reason));
+            let hint = failed.unwrap_or_else(|| {
+                crate::bt::diagnostics::did_you_mean(
+                    name,
+                    self.plugins.iter().map(|p| p.name.as_str()),
+                )
+            });
+            return Err(InstanceError::Unknown {
+                name: name.into(),
+                hint,
+            });
+        };
+        if !p.provides(kind) {
+            return Err(InstanceError::WrongKind {
+                plugin: p.name.clone(),
+                kind: kind.as_str(),
+                provides: p.kinds.join(", "),
+            });
+        }
+        Ok(p)
+    }
+
+    /// Runs a constructor on its own thread (it may hang too), then gives the
+    /// instance a worker of its own.
+    fn construct<T: Send + 'static>(
+        &self,
+        name: &str,
+        kind: PluginKind,
+        setup: Setup,
+        budget: Duration,
+        ctor: impl FnOnce(PluginModRef, Setup, HostBox) -> RResult<T, PluginError> + Send + 'static,
+    ) -> Result<Worker<T>, InstanceError> {
+        let p = self.find(name, kind)?;
+        let module = p.module;
+        let instance = setup.instance.to_string();
+        let who = format!("plugin {} ({} '{}')", p.name, kind.as_str(), instance);
+        let host = ConsoleHost::new(&p.name, self.events.clone()).boxed();
+        let mut tmp = Worker::spawn(format!("{who} constructor"), ())
+            .map_err(|e| InstanceError::Thread(e.to_string()))?;
+        let built = tmp.call("new", budget, move |_| ctor(module, setup, host))?;
+        match built {
+            RResult::ROk(value) => {
+                Worker::spawn(who, value).map_err(|e| InstanceError::Thread(e.to_string()))
+            }
+            RResult::RErr(error) => Err(InstanceError::Constructor {
+                plugin: p.name.clone(),
+                kind: kind.as_str(),
+                instance,
+                error,
+            }),
+        }
+    }
+
+    pub fn new_robot(
+        &self,
+        plugin: &str,
+        setup: Setup,
+        budget: Duration,
+    ) -> Result<Worker<RobotBox>, InstanceError> {
+        self.construct(plugin, PluginKind::RobotDriver, setup, budget, |m, s, h| {
+            (m.new_robot())(s, h)
+        })
+    }
+
+    pub fn new_policy(
+        &self,
+        plugin: &str,
+        setup: Setup,
+        budget: Duration,
+    ) -> Result<Worker<PolicyBox>, InstanceError> {
+        self.construct(
+            plugin,
+            PluginKind::PolicyBackend,
+            setup,
+            budget,
+            |m, s, h| (m.new_policy())(s, h),
+        )
+    }
+
+    pub fn new_checker(
+        &self,
+        plugin: &str,
+        setup: Setup,
+        budget: Duration,
+    ) -> Result<Worker<CheckerBox>, InstanceError> {
+        self.construct(
+            plugin,
+            PluginKind::ConditionChecker,
+            setup,
+            budget,
+            |m, s, h| (m.new_checker())(s, h),
+        )
+    }
+
+    pub fn new_expert(
+        &self,
+        plugin: &str,
+        setup: Setup,
+        budget: Duration,
+    ) -> Result<Worker<ExpertBox>, InstanceError> {
+        self.construct(plugin, PluginKind::ExpertAgent, setup, budget, |m, s, h| {
+            (m.new_expert())(s, h)
+        })
+    }
+}

@@ -1,0 +1,13 @@
+//! The host side of plugins: loading libraries with their version and layout
+//! checks, the services the console offers them, and the worker threads every
+//! call goes through (a plugin that does not answer in time is abandoned).
+
+mod host_services;
+mod loader;
+mod worker;
+
+pub use host_services::{ConsoleHost, PluginEvent};
+pub use loader::{load_dirs, InstanceError, LoadFailure, LoadedPlugin, Registry};
+pub use worker::{CallError, Worker};
+
+pub use moa_plugin_api as api;

@@ -1,0 +1,138 @@
+//! One thread per plugin instance. Plugin calls are synchronous native code; the
+//! host sends each call to the instance's thread and waits at most the call's
+//! budget. A call that overruns is abandoned with its thread (it cannot be
+//! killed) and every later call on that instance fails at once.
+
+use std::fmt;
+use std::sync::mpsc;
+use std::thread;
+use std::time::Duration;
+
+type Job<T> = Box<dyn FnOnce(&mut T) + Send>;
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CallError {
+    #[error("{who}: {call} did not answer within {budget:?}; the instance is abandoned")]
+    Timeout {
+        who: String,
+        call: String,
+        budget: Duration,
+    },
+    #[error("{who}: abandoned after an earlier call hung; {call} not attempted")]
+    Abandoned { who: String, call: String },
+    #[error("{who}: its worker thread ended during {call}")]
+    Gone { who: String, call: String },
+}
+
+pub struct Worker<T: Send + 'static> {
+    who: String,
+    tx: mpsc::Sender<Job<T>>,
+    abandoned: bool,
+}
+
+impl<T: Send + 'static> fmt::Debug for Worker<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Worker")
+            .field("who", &self.who)
+            .field("abandoned", &self.abandoned)
+            .finish()
+    }
+}
+
+impl<T: Send + 'static> Worker<T> {
+    /// `who` names the instance in errors: `plugin sim-aloha (policy 'sim')`.
+    pub fn spawn(who: impl Into<String>, value: T) -> std::io::Result<Worker<T>> {
+        let who = who.into();
+        let (tx, rx) = mpsc::channel::<Job<T>>();
+        thread::Builder::new()
+            .name(format!(
+                "plugin {}",
+                who.chars().take(40).collect::<String>()
+            ))
+            .spawn(move || {
+                let mut value = value;
+                for job in rx {
+                    job(&mut value);
+                }
+            })?;
+        Ok(Worker {
+            who,
+            tx,
+            abandoned: false,
+        })
+    }
+
+    pub fn who(&self) -> &str {
+        &self.who
+    }
+
+    pub fn is_abandoned(&self) -> bool {
+        self.abandoned
+    }
+
+    /// Runs `f` on the instance's thread; waits at most `budget`.
+    pub fn call<R: Send + 'static>(
+        &mut self,
+        call: &str,
+        budget: Duration,
+        f: impl FnOnce(&mut T) -> R + Send + 'static,
+    ) -> Result<R, CallError> {
+        if self.abandoned {
+            return Err(CallError::Abandoned {
+                who: self.who.clone(),
+                call: call.into(),
+            });
+        }
+        let (rtx, rrx) = mpsc::sync_channel(1);
+        let gone = || CallError::Gone {
+            who: self.who.clone(),
+            call: call.into(),
+        };
+        self.tx
+            .send(Box::new(move |t| {
+                let _ = rtx.send(f(t));
+            }))
+            .map_err(|_| gone())?;
+        match rrx.recv_timeout(budget) {
+            Ok(r) => Ok(r),
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                self.abandoned = true;
+                tracing::error!(who = %self.who, call, ?budget, "plugin call abandoned");
+                Err(CallError::Timeout {
+                    who: self.who.clone(),
+                    call: call.into(),
+                    budget,
+                })
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => Err(gone()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn calls_run_on_the_worker_and_return_their_value() {
+        let mut w = Worker::spawn("counter", 0u32).unwrap();
+        for _ in 0..3 {
+            w.call("inc", Duration::from_secs(5), |n| *n += 1).unwrap();
+        }
+        assert_eq!(w.call("get", Duration::from_secs(5), |n| *n).unwrap(), 3);
+    }
+
+    #[test]
+    fn a_call_past_its_budget_abandons_the_instance() {
+        let mut w = Worker::spawn("sleepy", ()).unwrap();
+        let e = w
+            .call("nap", Duration::from_millis(20), |_| {
+                thread::sleep(Duration::from_millis(500))
+            })
+            .unwrap_err();
+        assert!(matches!(e, CallError::Timeout { .. }), "{e}");
+        assert!(e.to_string().contains("sleepy: nap did not answer"), "{e}");
+        let e = w.call("again", Duration::from_secs(5), |_| ()).unwrap_err();
+        assert!(matches!(e, CallError::Abandoned { .. }), "{e}");
+    }
+}

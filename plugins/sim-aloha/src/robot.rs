@@ -1,0 +1,178 @@
+//! The bimanual robot: 14 joints in ALOHA order, position-controlled with a
+//! velocity limit, stepped one control period per command.
+
+use crate::render;
+use crate::world::{self, Scene, SharedScene};
+use moa_plugin_api::abi_stable::std_types::{RString, RVec};
+use moa_plugin_api::{
+    CameraInfo, Host, Image, ImageEncoding, Observation, PluginError, Robot, RobotInfo, Setup,
+};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+
+pub const JOINTS_PER_ARM: [&str; 7] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+];
+pub const DOF: usize = 14;
+
+/// Both arms at rest, grippers open (gripper 1 = open, 0 = closed).
+pub const HOME: [f64; DOF] = [
+    0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 1.0, 0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 1.0,
+];
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Config {
+    #[serde(default = "default_world")]
+    world: String,
+    #[serde(default = "default_rate")]
+    rate_hz: f64,
+    /// Fruit on the table at the start (`{ strawberry = 4 }`); others keep defaults.
+    #[serde(default)]
+    fruit: BTreeMap<String, u32>,
+    /// Joint speed limit, rad/s (the gripper's range 0..1 per second times this).
+    #[serde(default = "default_speed")]
+    max_speed: f64,
+}
+
+pub fn default_world() -> String {
+    "default".into()
+}
+
+fn default_rate() -> f64 {
+    50.0
+}
+
+fn default_speed() -> f64 {
+    3.0
+}
+
+pub struct SimRobot {
+    scene: SharedScene,
+    joints: [f64; DOF],
+    rate_hz: f64,
+    max_step: f64,
+    steps: u64,
+}
+
+impl SimRobot {
+    pub fn new(setup: &Setup, host: Host) -> Result<SimRobot, PluginError> {
+        let c: Config = crate::parse_config(setup)?;
+        if !(c.rate_hz > 0.0 && c.rate_hz <= 1000.0) {
+            return Err(PluginError::invalid_config(format!(
+                "rate_hz = {}: must be in (0, 1000]",
+                c.rate_hz
+            )));
+        }
+        for k in c.fruit.keys() {
+            if !world::FRUITS.contains(&k.as_str()) {
+                return Err(PluginError::invalid_config(format!(
+                    "fruit.{k}: unknown fruit (the scene has {})",
+                    world::FRUITS.join(", ")
+                )));
+            }
+        }
+        let scene = world::create(&c.world, Scene::kitchen(&c.fruit));
+        host.info(&format!(
+            "sim-aloha world '{}' ready at {} Hz",
+            c.world, c.rate_hz
+        ));
+        Ok(SimRobot {
+            scene,
+            joints: HOME,
+            rate_hz: c.rate_hz,
+            max_step: c.max_speed / c.rate_hz,
+            steps: 0,
+        })
+    }
+}
+
+impl Robot for SimRobot {
+    fn info(&self) -> Result<RobotInfo, PluginError> {
+        let joint_names = ["left", "right"]
+            .iter()
+            .flat_map(|arm| {
+                JOINTS_PER_ARM
+                    .iter()
+                    .map(move |j| RString::from(format!("{arm}_{j}")))
+            })
+            .collect();
+        let cam = |name: &str, (width, height): (u32, u32)| CameraInfo {
+            name: name.into(),
+            width,
+            height,
+        };
+        Ok(RobotInfo {
+            name: "sim-aloha".into(),
+            joint_names,
+            rate_hz: self.rate_hz,
+            cameras: RVec::from(vec![
+                cam("cam_high", render::HIGH),
+                cam("cam_left_wrist", render::WRIST),
+                cam("cam_right_wrist", render::WRIST),
+            ]),
+        })
+    }
+
+    fn observe(&mut self) -> Result<Observation, PluginError> {
+        let scene = world::lock(&self.scene).clone();
+        let image = |camera: &str, (width, height): (u32, u32), data: Vec<u8>| Image {
+            camera: camera.into(),
+            width,
+            height,
+            encoding: ImageEncoding::Rgb8,
+            data: RVec::from(data),
+        };
+        let state = serde_json::to_string(&scene)
+            .map_err(|e| PluginError::backend(format!("cannot encode the scene: {e}")))?;
+        Ok(Observation {
+            timestamp_s: self.steps as f64 / self.rate_hz,
+            joints: RVec::from(self.joints.to_vec()),
+            images: RVec::from(vec![
+                image("cam_high", render::HIGH, render::high(&scene, &self.joints)),
+                image(
+                    "cam_left_wrist",
+                    render::WRIST,
+                    render::wrist(&scene, &self.joints, 0),
+                ),
+                image(
+                    "cam_right_wrist",
+                    render::WRIST,
+                    render::wrist(&scene, &self.joints, 1),
+                ),
+            ]),
+            sim_state_json: state.into(),
+        })
+    }
+
+    fn command(&mut self, targets: &[f64]) -> Result<(), PluginError> {
+        if targets.len() != DOF {
+            return Err(PluginError::invalid_input(format!(
+                "{} joint targets for a {DOF}-joint robot",
+                targets.len()
+            )));
+        }
+        if let Some(i) = targets.iter().position(|t| !t.is_finite()) {
+            return Err(PluginError::invalid_input(format!(
+                "joint target {i} is {}",
+                targets[i]
+            )));
+        }
+        for (q, &t) in self.joints.iter_mut().zip(targets) {
+            *q += (t - *q).clamp(-self.max_step, self.max_step);
+        }
+        self.steps += 1;
+        Ok(())
+    }
+
+    fn safe_stop(&mut self) -> Result<(), PluginError> {
+        // The sim holds position; a real arm would brake here.
+        Ok(())
+    }
+}

@@ -1,0 +1,184 @@
+//! A template plugin: copy this crate to start your own (see docs/plugins.md).
+//! It provides a condition checker that reads pixels (does a camera's image change
+//! across the action?) and a policy that holds the robot still for a while.
+
+use moa_plugin_api::abi_stable::std_types::RVec;
+use moa_plugin_api::*;
+use serde::Deserialize;
+
+/// Reads the instance's config table; unknown keys are refused by name.
+fn config<T: serde::de::DeserializeOwned + Default>(setup: &Setup) -> Result<T, PluginError> {
+    if setup.config_json.trim().is_empty() {
+        return Ok(T::default());
+    }
+    serde_json::from_str(&setup.config_json)
+        .map_err(|e| PluginError::invalid_config(format!("[{}]: {e}", setup.instance)))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct CheckerConfig {
+    /// The camera to compare.
+    camera: String,
+    /// Mean absolute pixel difference (0..255) above which the scene "changed".
+    threshold: f64,
+}
+
+impl Default for CheckerConfig {
+    fn default() -> Self {
+        CheckerConfig {
+            camera: "cam_high".into(),
+            threshold: 0.5,
+        }
+    }
+}
+
+/// Holds when the chosen camera's image changed across the last action.
+pub struct SceneChanged {
+    c: CheckerConfig,
+}
+
+impl Checker for SceneChanged {
+    fn check(&mut self, req: &CheckRequest) -> Result<CheckReply, PluginError> {
+        let (Some(a), Some(b)) = (
+            req.before.image(&self.c.camera),
+            req.after.image(&self.c.camera),
+        ) else {
+            return Ok(CheckReply {
+                verdict: Verdict::Uncertain,
+                reason: format!("no image from camera '{}'", self.c.camera).into(),
+            });
+        };
+        if a.data.len() != b.data.len() || a.data.is_empty() {
+            return Ok(CheckReply {
+                verdict: Verdict::Uncertain,
+                reason: "the before and after images differ in size".into(),
+            });
+        }
+        let diff: f64 = a
+            .data
+            .iter()
+            .zip(b.data.iter())
+            .map(|(x, y)| (*x as f64 - *y as f64).abs())
+            .sum::<f64>()
+            / a.data.len() as f64;
+        let changed = diff > self.c.threshold;
+        Ok(CheckReply {
+            verdict: if changed {
+                Verdict::Holds
+            } else {
+                Verdict::DoesNotHold
+            },
+            reason: format!(
+                "mean pixel change {diff:.2} (threshold {})",
+                self.c.threshold
+            )
+            .into(),
+        })
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct PolicyConfig {
+    /// How long to hold still, in seconds.
+    hold_s: f64,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        PolicyConfig { hold_s: 1.0 }
+    }
+}
+
+/// Sends the current joint positions back as targets until `hold_s` has passed.
+pub struct HoldStill {
+    c: PolicyConfig,
+    started_at: Option<f64>,
+}
+
+impl Policy for HoldStill {
+    fn start(&mut self, _request: &ActionRequest) -> Result<(), PluginError> {
+        self.started_at = None;
+        Ok(())
+    }
+
+    fn step(&mut self, obs: &Observation) -> Result<ActionChunk, PluginError> {
+        let t0 = *self.started_at.get_or_insert(obs.timestamp_s);
+        Ok(ActionChunk {
+            horizon: 1,
+            dof: obs.joints.len() as u32,
+            targets: RVec::from(obs.joints.to_vec()),
+            done: obs.timestamp_s - t0 >= self.c.hold_s,
+        })
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        Ok(())
+    }
+}
+
+moa_plugin_api::export_plugin! {
+    name: "template",
+    description: "template: a pixel-change condition checker and a hold-still policy",
+    config_example: r#"[checker]
+plugin = "template"
+config = { camera = "cam_high", threshold = 0.5 }"#,
+    policy: |s: &Setup, _h: Host| config(s).map(|c| HoldStill { c, started_at: None }),
+    checker: |s: &Setup, _h: Host| config(s).map(|c| SceneChanged { c }),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use moa_plugin_api::abi_stable::std_types::RString;
+
+    fn obs(t: f64, pixel: u8) -> Observation {
+        Observation {
+            timestamp_s: t,
+            joints: RVec::from(vec![0.5, -0.5]),
+            images: RVec::from(vec![Image {
+                camera: "cam_high".into(),
+                width: 2,
+                height: 1,
+                encoding: ImageEncoding::Rgb8,
+                data: RVec::from(vec![pixel; 6]),
+            }]),
+            sim_state_json: RString::new(),
+        }
+    }
+
+    fn request(before: Observation, after: Observation) -> CheckRequest {
+        CheckRequest {
+            predicate_id: "IsSomethingMoved".into(),
+            node_name: "moved".into(),
+            ports: RVec::new(),
+            before,
+            after,
+            action_between: true,
+        }
+    }
+
+    #[test]
+    fn a_changed_image_holds_and_an_unchanged_one_does_not() {
+        let mut c = SceneChanged {
+            c: CheckerConfig::default(),
+        };
+        let changed = c.check(&request(obs(0.0, 10), obs(1.0, 20))).unwrap();
+        assert_eq!(changed.verdict, Verdict::Holds);
+        let same = c.check(&request(obs(0.0, 10), obs(1.0, 10))).unwrap();
+        assert_eq!(same.verdict, Verdict::DoesNotHold);
+    }
+
+    #[test]
+    fn hold_still_echoes_the_joints_until_its_time_is_up() {
+        let mut p = HoldStill {
+            c: PolicyConfig { hold_s: 0.5 },
+            started_at: None,
+        };
+        let first = p.step(&obs(2.0, 0)).unwrap();
+        assert_eq!(first.targets.as_slice(), &[0.5, -0.5]);
+        assert!(!first.done);
+        assert!(p.step(&obs(2.6, 0)).unwrap().done);
+    }
+}

@@ -184,6 +184,42 @@ pub fn expert_box<T: Expert>(t: T) -> ExpertBox {
     ExpertAgentFfi_TO::from_value(Guarded(t), TD_Opaque)
 }
 
+/// Runs a robot constructor under the guard (used by [`crate::export_plugin!`]).
+pub fn build_robot<T: Robot>(
+    ctor: impl FnOnce(&Setup, Host) -> Result<T, PluginError>,
+    setup: &Setup,
+    host: HostBox,
+) -> RResult<RobotBox, PluginError> {
+    guard(|| ctor(setup, Host::new(host)).map(robot_box))
+}
+
+/// Runs a policy constructor under the guard.
+pub fn build_policy<T: Policy>(
+    ctor: impl FnOnce(&Setup, Host) -> Result<T, PluginError>,
+    setup: &Setup,
+    host: HostBox,
+) -> RResult<PolicyBox, PluginError> {
+    guard(|| ctor(setup, Host::new(host)).map(policy_box))
+}
+
+/// Runs a checker constructor under the guard.
+pub fn build_checker<T: Checker>(
+    ctor: impl FnOnce(&Setup, Host) -> Result<T, PluginError>,
+    setup: &Setup,
+    host: HostBox,
+) -> RResult<CheckerBox, PluginError> {
+    guard(|| ctor(setup, Host::new(host)).map(checker_box))
+}
+
+/// Runs an expert constructor under the guard.
+pub fn build_expert<T: Expert>(
+    ctor: impl FnOnce(&Setup, Host) -> Result<T, PluginError>,
+    setup: &Setup,
+    host: HostBox,
+) -> RResult<ExpertBox, PluginError> {
+    guard(|| ctor(setup, Host::new(host)).map(expert_box))
+}
+
 /// The answer of a constructor for a kind the library does not provide.
 pub fn not_provided<R>(plugin: &str, kind: PluginKind) -> RResult<R, PluginError> {
     RErr(PluginError::new(
@@ -203,7 +239,7 @@ pub fn not_provided<R>(plugin: &str, kind: PluginKind) -> RResult<R, PluginError
 ///     checker: |setup, host| MyChecker::new(setup, host),
 /// }
 /// ```
-/// Each constructor is `Fn(&Setup, Host) -> Result<impl Trait, PluginError>`; the
+/// Each constructor is `FnOnce(&Setup, Host) -> Result<impl Trait, PluginError>`; the
 /// kinds left out answer "not provided". The crate must also depend on `abi_stable`
 /// (the root-module attribute names it by absolute path).
 #[macro_export]
@@ -230,10 +266,10 @@ macro_rules! export_plugin {
             extern "C" fn manifest() -> RResult<$crate::Manifest, PluginError> {
                 guard(|| {
                     let mut kinds = RVec::new();
-                    $( let _ = &$robot; kinds.push(PluginKind::RobotDriver); )?
-                    $( let _ = &$policy; kinds.push(PluginKind::PolicyBackend); )?
-                    $( let _ = &$checker; kinds.push(PluginKind::ConditionChecker); )?
-                    $( let _ = &$expert; kinds.push(PluginKind::ExpertAgent); )?
+                    $( let _ = stringify!($robot); kinds.push(PluginKind::RobotDriver); )?
+                    $( let _ = stringify!($policy); kinds.push(PluginKind::PolicyBackend); )?
+                    $( let _ = stringify!($checker); kinds.push(PluginKind::ConditionChecker); )?
+                    $( let _ = stringify!($expert); kinds.push(PluginKind::ExpertAgent); )?
                     Ok($crate::Manifest {
                         name: RString::from(NAME),
                         version: RString::from(env!("CARGO_PKG_VERSION")),
@@ -247,28 +283,28 @@ macro_rules! export_plugin {
 
             #[allow(unreachable_code)]
             extern "C" fn new_robot(setup: Setup, host: HostBox) -> RResult<$crate::RobotBox, PluginError> {
-                $( return guard(|| ($robot)(&setup, $crate::Host::new(host)).map($crate::author::robot_box)); )?
+                $( return $crate::author::build_robot($robot, &setup, host); )?
                 let _ = (setup, host);
                 $crate::author::not_provided(NAME, PluginKind::RobotDriver)
             }
 
             #[allow(unreachable_code)]
             extern "C" fn new_policy(setup: Setup, host: HostBox) -> RResult<$crate::PolicyBox, PluginError> {
-                $( return guard(|| ($policy)(&setup, $crate::Host::new(host)).map($crate::author::policy_box)); )?
+                $( return $crate::author::build_policy($policy, &setup, host); )?
                 let _ = (setup, host);
                 $crate::author::not_provided(NAME, PluginKind::PolicyBackend)
             }
 
             #[allow(unreachable_code)]
             extern "C" fn new_checker(setup: Setup, host: HostBox) -> RResult<$crate::CheckerBox, PluginError> {
-                $( return guard(|| ($checker)(&setup, $crate::Host::new(host)).map($crate::author::checker_box)); )?
+                $( return $crate::author::build_checker($checker, &setup, host); )?
                 let _ = (setup, host);
                 $crate::author::not_provided(NAME, PluginKind::ConditionChecker)
             }
 
             #[allow(unreachable_code)]
             extern "C" fn new_expert(setup: Setup, host: HostBox) -> RResult<$crate::ExpertBox, PluginError> {
-                $( return guard(|| ($expert)(&setup, $crate::Host::new(host)).map($crate::author::expert_box)); )?
+                $( return $crate::author::build_expert($expert, &setup, host); )?
                 let _ = (setup, host);
                 $crate::author::not_provided(NAME, PluginKind::ExpertAgent)
             }

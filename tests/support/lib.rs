@@ -409,3 +409,90 @@ pub fn random_labelled_tree(
     }
     build(0, &labels, &children)
 }
+
+/// The cargo target folder of this workspace (`CARGO_TARGET_DIR` when set).
+pub fn target_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target"))
+}
+
+/// A built file of the debug profile; panics with the command that builds it.
+pub fn built(file: &str) -> std::path::PathBuf {
+    let p = target_dir().join("debug").join(file);
+    assert!(
+        p.exists(),
+        "{} is missing: run `cargo build --workspace` first (make test does)",
+        p.display()
+    );
+    p
+}
+
+/// The file name a plugin crate's cdylib gets on this platform.
+pub fn plugin_file(crate_name: &str) -> String {
+    format!(
+        "{}{}.{}",
+        std::env::consts::DLL_PREFIX,
+        crate_name.replace('-', "_"),
+        std::env::consts::DLL_EXTENSION
+    )
+}
+
+/// A private plugin folder holding copies of the named plugins' libraries.
+pub fn plugin_dir(plugins: &[&str]) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for p in plugins {
+        let file = plugin_file(&format!("moa-plugin-{p}"));
+        std::fs::copy(built(&file), dir.path().join(&file)).expect("copy plugin");
+    }
+    dir
+}
+
+/// An execution's events as JSON objects, and its summary.
+pub struct ExecRun {
+    pub events: Vec<serde_json::Value>,
+    pub summary: moa_console::exec::RunSummary,
+}
+
+impl ExecRun {
+    /// Events of one kind (`"VERDICT"`, `"OPERATOR_ALERT"`, …).
+    pub fn of(&self, kind: &str) -> Vec<&serde_json::Value> {
+        self.events.iter().filter(|e| e["event"] == kind).collect()
+    }
+}
+
+/// Builds `tree_xml` on the session `config_toml` (its `plugin_dirs` replaced by
+/// `dir`) and runs it with `seed`.
+pub fn exec_in(
+    dir: &std::path::Path,
+    tree_xml: &str,
+    config_toml: &str,
+    seed: u64,
+) -> Result<ExecRun, String> {
+    use moa_console::exec::{Executor, SessionConfig, StopHandle};
+    let mut config =
+        SessionConfig::parse(config_toml, "session.toml").map_err(|e| e.to_string())?;
+    config.plugin_dirs = vec![dir.to_path_buf()];
+    let doc = moa_console::bt::parse_document(tree_xml, "tree.xml").map_err(|e| e.to_string())?;
+    let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
+    if let Some(f) = registry.failures.first() {
+        return Err(format!("{}: {}", f.path.display(), f.reason));
+    }
+    let mut ex =
+        Executor::prepare(&doc, &config, &registry, seed, 0.0).map_err(|e| e.to_string())?;
+    let mut events = Vec::new();
+    let summary = ex
+        .run(&registry, &StopHandle::new(), &mut |s| {
+            events.push(serde_json::to_value(s).expect("events serialize"))
+        })
+        .map_err(|e| e.to_string())?;
+    Ok(ExecRun { events, summary })
+}
+
+/// The example folder of the workspace.
+pub fn example(path: &str) -> String {
+    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(path);
+    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}

@@ -210,11 +210,13 @@ impl Executor {
                 while leaf_events.front().is_some_and(|(u, _, _)| *u == owner) {
                     let (_, t, mut event) = leaf_events.pop_front().expect("front exists");
                     if let ExecEvent::ActionStarted { uid, attempt, .. } = &mut event {
-                        *attempt = self
-                            .retry_of
-                            .get(uid)
-                            .and_then(|r| counters.get(r))
-                            .map(|c| (c.done + 1, c.total));
+                        // Before its first failure a retry has sent no counter event.
+                        *attempt = self.retry_of.get(uid).and_then(|r| {
+                            counters
+                                .get(r)
+                                .map(|c| (c.done + 1, c.total))
+                                .or_else(|| self.tree.counter(*r).map(|c| (1, c.total)))
+                        });
                     }
                     sink(&Stamped { t, event });
                 }

@@ -60,7 +60,7 @@ pub struct Registry {
 }
 
 /// The one-line reason for a library error; the full layout report goes to the log.
-fn describe(path: &Path, e: &LibraryError) -> String {
+fn describe(path: &Path, e: &LibraryError, library_version: Option<&str>) -> String {
     let file = path
         .file_name()
         .map(|f| f.to_string_lossy().to_string())
@@ -79,10 +79,15 @@ fn describe(path: &Path, e: &LibraryError) -> String {
         ),
         LibraryError::AbiInstability(report) => {
             tracing::warn!(path = %path.display(), "plugin layout mismatch:\n{report}");
-            format!(
-                "plugin {file} has a layout mismatch with this console's plugin-api {} (full report in the log): rebuild it",
-                moa_plugin_api::API_VERSION
-            )
+            let ours = moa_plugin_api::API_VERSION;
+            match library_version.filter(|v| *v != ours) {
+                Some(theirs) => format!(
+                    "plugin {file} was built against plugin-api {theirs}, this console is {ours} (their layouts differ; full report in the log): rebuild it"
+                ),
+                None => format!(
+                    "plugin {file} has a layout mismatch with this console's plugin-api {ours} (full report in the log): rebuild it"
+                ),
+            }
         }
         LibraryError::InvalidAbiHeader(h) => format!(
             "plugin {file} was built with an incompatible abi_stable ({h:?}): rebuild it"
@@ -94,7 +99,7 @@ fn describe(path: &Path, e: &LibraryError) -> String {
         LibraryError::ParseVersionError(v) => format!("its version string is garbled: {v}"),
         LibraryError::Many(list) => list
             .iter()
-            .map(|e| describe(path, e))
+            .map(|e| describe(path, e, library_version))
             .collect::<Vec<_>>()
             .join("; "),
     }
@@ -108,10 +113,11 @@ fn manifest_of(module: PluginModRef) -> Result<Manifest, String> {
 }
 
 fn load_file(path: &Path) -> Result<LoadedPlugin, String> {
-    let header = lib_header_from_path(path).map_err(|e| describe(path, &e))?;
+    let header = lib_header_from_path(path).map_err(|e| describe(path, &e, None))?;
+    let version = header.version_strings().version.as_str();
     let module = header
         .init_root_module::<PluginModRef>()
-        .map_err(|e| describe(path, &e))?;
+        .map_err(|e| describe(path, &e, Some(version)))?;
     let m = manifest_of(module)?;
     let kinds = PluginKind::ALL
         .iter()

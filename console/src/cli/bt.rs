@@ -87,8 +87,19 @@ pub struct RunArgs {
 pub struct EstimateArgs {
     tree: PathBuf,
     /// TOML: leaf ID = per-attempt success probability, optional `default = P`.
-    #[arg(long, value_name = "FILE")]
-    rates: PathBuf,
+    #[arg(
+        long,
+        value_name = "FILE",
+        required_unless_present = "from_runs",
+        conflicts_with = "from_runs"
+    )]
+    rates: Option<PathBuf>,
+    /// Take the rates from recorded runs instead (`exec` outcomes, JSON lines).
+    #[arg(long, value_name = "OUTCOMES.jsonl")]
+    from_runs: Option<PathBuf>,
+    /// With --from-runs: only this policy's attempts.
+    #[arg(long, value_name = "NAME", requires = "from_runs")]
+    policy: Option<String>,
     /// Nodes below this probability are listed, weakest first.
     #[arg(long, default_value_t = estimate::DEFAULT_THRESHOLD, value_name = "P")]
     threshold: f64,
@@ -428,9 +439,15 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
             a.threshold
         );
     }
-    let text = std::fs::read_to_string(&a.rates)
-        .with_context(|| format!("cannot read {}", a.rates.display()))?;
-    let rates = Rates::from_toml(&text, &a.rates.display().to_string())?;
+    let rates = match (&a.rates, &a.from_runs) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            Rates::from_toml(&text, &path.display().to_string())?
+        }
+        (None, Some(path)) => recorded_rates(path, a.policy.as_deref())?,
+        (None, None) => bail!("give --rates FILE or --from-runs FILE"),
+    };
     let Some(doc) = load_or_report(&a.tree)? else {
         return Ok(ExitCode::from(1));
     };
@@ -557,4 +574,28 @@ fn fmt(a: FmtArgs) -> Result<ExitCode> {
         None => print!("{xml}"),
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Per-action rates from recorded outcomes, pooled over policies unless one is named.
+fn recorded_rates(path: &Path, policy: Option<&str>) -> Result<Rates> {
+    let mut lines = moa_console::exec::record::read(path)?;
+    if let Some(p) = policy {
+        lines.retain(|l| l.outcome.policy == p);
+        if lines.is_empty() {
+            bail!("{}: no outcomes recorded for policy '{p}'", path.display());
+        }
+    }
+    let mut pooled: std::collections::BTreeMap<String, (u64, u64)> = Default::default();
+    for l in &lines {
+        let e = pooled.entry(l.outcome.action_id.clone()).or_default();
+        e.1 += 1;
+        e.0 += l.outcome.success as u64;
+    }
+    Ok(Rates {
+        by_id: pooled
+            .into_iter()
+            .map(|(id, (s, n))| (id, s as f64 / n as f64))
+            .collect(),
+        default: None,
+    })
 }

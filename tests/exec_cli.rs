@@ -1,0 +1,221 @@
+//! The `exec`, `stats` and `bt estimate --from-runs` commands of the real binary,
+//! with the real plugins; an operator stop by SIGINT halts within one period.
+
+use moa_e2e_tests::{built, example, plugin_dir};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+/// The example session with its plugin folder pointed at `dir`.
+fn session_file(dir: &Path, extra: &str) -> std::path::PathBuf {
+    let text = example("sessions/sim-aloha.toml").replace(
+        "plugin_dirs = [\"../../target/debug\"]",
+        &format!("plugin_dirs = [{:?}]", dir.display().to_string()),
+    );
+    assert!(
+        text.contains(&dir.display().to_string()),
+        "the example names its plugin_dirs"
+    );
+    let path = dir.join("session.toml");
+    std::fs::write(&path, format!("{text}\n{extra}")).unwrap();
+    path
+}
+
+fn tree() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml")
+}
+
+fn console() -> Command {
+    let mut c = Command::new(built("moa-console"));
+    c.env("XDG_STATE_HOME", std::env::temp_dir().join("moa-e2e-state"));
+    c
+}
+
+#[test]
+fn exec_records_outcomes_that_stats_and_estimate_read_back() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    let record = dir.path().join("outcomes.jsonl");
+    let out = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "1", "--json", "--record"])
+        .arg(&record)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let events: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(events[0]["event"], "RUN_STARTED");
+    let last = events.last().unwrap();
+    assert_eq!(last["event"], "RUN_ENDED");
+    assert_eq!(last["status"], "SUCCESS");
+    assert!(events
+        .iter()
+        .any(|e| e["event"] == "OPERATOR_ALERT" && e["name"] == "ask staff: strawberry"));
+
+    let out = console()
+        .args(["stats", "--record"])
+        .arg(&record)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    // Seed 1: four strawberry attempts, one verified.
+    assert!(
+        text.contains("| PutOneStrawberryInBlender | 1/4 (0.25) |"),
+        "{text}"
+    );
+    let out = console()
+        .args(["stats", "--json", "--record"])
+        .arg(&record)
+        .output()
+        .unwrap();
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|r| r["policy"] == "skills"));
+
+    let out = console()
+        .args(["bt", "estimate"])
+        .arg(tree())
+        .args(["--json", "--from-runs"])
+        .arg(&record)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let est: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let p = est["estimate"].as_f64().unwrap();
+    assert!(p > 0.0 && p < 1.0, "{est}");
+}
+
+#[test]
+fn the_readable_trace_ends_with_a_per_node_table() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    let out = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "2", "--no-record"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("▶ put one strawberry in the blender [PutOneStrawberryInBlender via skills] attempt 1/3"), "{text}");
+    assert!(
+        text.contains("? IsBlenderOff: holds (the blender is off) → SUCCESS"),
+        "{text}"
+    );
+    let table = text
+        .lines()
+        .skip_while(|l| !l.starts_with("node"))
+        .collect::<Vec<_>>();
+    assert!(
+        table
+            .iter()
+            .any(|l| l.starts_with("■ put one strawberry in the blender")
+                && l.split_whitespace().rev().take(4).collect::<Vec<_>>()
+                    == ["5.96s", "0", "2", "2"]),
+        "{text}"
+    );
+    assert!(
+        text.trim_end()
+            .ends_with("SUCCESS after 30.64 s (1533 ticks)"),
+        "{text}"
+    );
+}
+
+#[test]
+fn an_action_without_a_policy_is_named_with_its_place_in_the_tree() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    let text = std::fs::read_to_string(&session)
+        .unwrap()
+        .replace("default_policy = \"skills\"\n", "");
+    std::fs::write(&session, text).unwrap();
+    let out = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .arg("--no-record")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("smoothie.xml:15:17: cannot create leaf PutOneStrawberryInBlender: no policy for action PutOneStrawberryInBlender: add [actions.PutOneStrawberryInBlender] policy = \"...\" (or default_policy)"), "{err}");
+}
+
+#[cfg(unix)]
+#[test]
+fn sigint_halts_the_tree_and_stops_the_robot_within_one_control_period() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    let mut child = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "2", "--json", "--no-record", "--time-scale", "1"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut events = Vec::new();
+    // Wait until an action runs in real time, then interrupt.
+    for line in lines.by_ref() {
+        let e: serde_json::Value = serde_json::from_str(&line.unwrap()).unwrap();
+        let started = e["event"] == "ACTION_STARTED";
+        events.push(e);
+        if started {
+            break;
+        }
+    }
+    // Some real-time periods first, so that the loop's rate is measured.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    for line in lines {
+        events.push(serde_json::from_str(&line.unwrap()).unwrap());
+    }
+    let code = child.wait().unwrap().code();
+    assert_eq!(code, Some(130), "{events:?}");
+    let halted = events
+        .iter()
+        .position(|e| e["event"] == "ACTION_ENDED" && e["end"] == "halted")
+        .expect("the running action was halted");
+    let stopped = events.iter().position(|e| e["event"] == "STOPPED").unwrap();
+    assert!(halted < stopped);
+    let latency = events[stopped]["latency_ms"].as_f64().unwrap();
+    assert!(
+        latency <= 20.0,
+        "stopped {latency} ms after the request; the period is 20 ms"
+    );
+    let end = events.last().unwrap();
+    assert_eq!(end["event"], "RUN_ENDED");
+    assert_eq!(end["stopped"], true);
+    assert!(
+        end["loop"]["periods"].as_u64().unwrap() > 0,
+        "real-time periods are measured"
+    );
+}

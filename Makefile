@@ -10,13 +10,13 @@ SMOOTHIE := examples/trees/smoothie.xml
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build btcpp-venv models bench bench-ted-anchor fuzz fmt
+.PHONY: demo test build btcpp-venv models bench bench-exec bench-ted-anchor fuzz fmt
 
 demo: build
 	$(BIN) bt check $(SMOOTHIE)
 	$(BIN) bt estimate $(SMOOTHIE) --rates examples/rates/table_iv_best.toml
 	$(BIN) bt render $(SMOOTHIE)
-	$(BIN) bt run $(SMOOTHIE) --behave PutOneStrawberryInBlender=F,F,S --tick-ms 1000 --ticks 60
+	$(BIN) exec $(SMOOTHIE) --config examples/sessions/sim-aloha.toml --seed 1 --no-record
 
 build:
 	$(CARGO) build --workspace
@@ -49,10 +49,16 @@ test: btcpp-venv models build
 	@awk '/^test result:/ { p += $$4; f += $$6 } END { printf "tests: %d passed, %d failed\n", p, f }' target/test-output.log
 
 # Ours (criterion) and the BT.CPP anchor in the same run, on the same machine.
-bench: btcpp-venv models
+bench: btcpp-venv models bench-exec
 	$(CARGO) bench -p moa-console --bench bt
 	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
 	$(CARGO) bench -p moa-console --bench metrics
+
+# Control-loop jitter at 50 Hz (a real-time run, MOA_BENCH_SECONDS, default 60) and
+# the host's cost per plugin call, on the release build of sim-aloha.
+bench-exec:
+	$(CARGO) build --release -p moa-plugin-sim-aloha
+	$(CARGO) bench -p moa-e2e-tests --bench control_loop
 
 # Python's zss and apted on the benchmark's 1,000-node pair: several minutes.
 bench-ted-anchor: btcpp-venv

@@ -434,7 +434,7 @@ impl LeafFactory for ExecFactory<'_> {
         match spec.kind {
             LeafKind::Action => {
                 let bound = self.config.policy_for(spec.id);
-                if spec.id == INFORM_STAFF && self.config.actions.get(spec.id).is_none() {
+                if spec.id == INFORM_STAFF && !self.config.actions.contains_key(spec.id) {
                     return Ok(Box::new(AlertLeaf {
                         uid: spec.uid,
                         name,

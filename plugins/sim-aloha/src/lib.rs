@@ -43,3 +43,136 @@ config = { flip_probability = 0.0, uncertain_probability = 0.0 }"#,
     policy: SkillPolicy::new,
     checker: GroundTruth::new,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use moa_plugin_api::abi_stable::std_types::RVec;
+    use moa_plugin_api::testing::FakeHost;
+    use moa_plugin_api::{ActionRequest, CheckRequest, Checker, Policy, Robot, Verdict};
+
+    fn setup(world: &str, extra: &str) -> Setup {
+        Setup {
+            instance: "t".into(),
+            config_json: format!("{{\"world\": \"{world}\"{extra}}}").into(),
+            seed: 1,
+        }
+    }
+
+    /// Runs one skill to its end the way the console does: a chunk, one row per period.
+    fn run_skill(robot: &mut SimRobot, policy: &mut SkillPolicy, id: &str) {
+        let req = ActionRequest {
+            action_id: id.into(),
+            node_name: id.into(),
+            instruction: "".into(),
+            ports: RVec::new(),
+            params_json: "{}".into(),
+            robot: robot.info().unwrap(),
+        };
+        policy.start(&req).unwrap();
+        for _ in 0..1000 {
+            let chunk = policy.step(&robot.observe().unwrap()).unwrap();
+            for i in 0..chunk.horizon as usize {
+                robot.command(chunk.row(i)).unwrap();
+            }
+            if chunk.done {
+                policy.stop().unwrap();
+                return;
+            }
+        }
+        panic!("{id} never finished");
+    }
+
+    #[test]
+    fn a_successful_pick_moves_a_strawberry_and_the_pixels_show_it() {
+        let host = FakeHost::new();
+        let mut robot = SimRobot::new(&setup("unit-pick", ""), host.host()).unwrap();
+        let info = robot.info().unwrap();
+        assert_eq!(info.dof(), 14);
+        assert_eq!(info.joint_names[6].as_str(), "left_gripper");
+        assert_eq!(info.rate_hz, 50.0);
+        let mut policy = SkillPolicy::new(
+            &setup(
+                "unit-pick",
+                ", \"success\": {\"PutOneStrawberryInBlender\": 1.0}",
+            ),
+            host.host(),
+        )
+        .unwrap();
+        // The checker reads the scene from the observations: it takes no world.
+        let checker_setup = Setup {
+            config_json: "{}".into(),
+            ..setup("unit-pick", "")
+        };
+        let mut checker = GroundTruth::new(&checker_setup, host.host()).unwrap();
+        let before = robot.observe().unwrap();
+        run_skill(&mut robot, &mut policy, "PutOneStrawberryInBlender");
+        let after = robot.observe().unwrap();
+        assert!(
+            after.timestamp_s > 2.9,
+            "the skill took its time: {}",
+            after.timestamp_s
+        );
+        let verdict = checker
+            .check(&CheckRequest {
+                predicate_id: "IsStrawberryInBlender".into(),
+                node_name: "".into(),
+                ports: RVec::new(),
+                before: before.clone(),
+                after: after.clone(),
+                action_between: true,
+            })
+            .unwrap();
+        assert_eq!(verdict.verdict, Verdict::Holds, "{}", verdict.reason);
+        let (a, b) = (
+            before.image("cam_high").unwrap(),
+            after.image("cam_high").unwrap(),
+        );
+        assert!(a.is_consistent() && b.is_consistent());
+        assert_ne!(a.data, b.data, "the top camera sees the change");
+    }
+
+    #[test]
+    fn a_failed_attempt_leaves_the_scene_as_it_was() {
+        let host = FakeHost::new();
+        let mut robot = SimRobot::new(&setup("unit-miss", ""), host.host()).unwrap();
+        let mut policy = SkillPolicy::new(
+            &setup("unit-miss", ", \"success\": {\"CloseBlenderLid\": 0.0}"),
+            host.host(),
+        )
+        .unwrap();
+        let before = robot.observe().unwrap();
+        run_skill(&mut robot, &mut policy, "CloseBlenderLid");
+        let after = robot.observe().unwrap();
+        assert_eq!(before.sim_state_json, after.sim_state_json);
+    }
+
+    #[test]
+    fn bad_config_and_unknown_skills_are_named() {
+        let host = FakeHost::new();
+        let e = SimRobot::new(
+            &setup("unit-bad", ", \"fruit\": {\"mango\": 1}"),
+            host.host(),
+        )
+        .err()
+        .unwrap();
+        assert!(e.message.contains("fruit.mango: unknown fruit"), "{e}");
+        let e = SkillPolicy::new(&setup("unit-bad", ", \"horizn\": 3"), host.host())
+            .err()
+            .unwrap();
+        assert!(e.message.contains("unknown field `horizn`"), "{e}");
+        let mut robot = SimRobot::new(&setup("unit-bad", ""), host.host()).unwrap();
+        let mut policy = SkillPolicy::new(&setup("unit-bad", ""), host.host()).unwrap();
+        let req = ActionRequest {
+            action_id: "FlyAway".into(),
+            node_name: "".into(),
+            instruction: "".into(),
+            ports: RVec::new(),
+            params_json: "{}".into(),
+            robot: robot.info().unwrap(),
+        };
+        let e = policy.start(&req).unwrap_err();
+        assert!(e.message.contains("no skill for 'FlyAway'"), "{e}");
+        assert!(robot.command(&[0.0; 3]).is_err());
+    }
+}

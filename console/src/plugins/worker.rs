@@ -6,7 +6,7 @@
 use std::fmt;
 use std::sync::mpsc;
 use std::thread;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 type Job<T> = Box<dyn FnOnce(&mut T) + Send>;
 
@@ -51,7 +51,7 @@ impl<T: Send + 'static> Worker<T> {
             ))
             .spawn(move || {
                 let mut value = value;
-                for job in rx {
+                while let Some(job) = next_job(&rx) {
                     job(&mut value);
                 }
             })?;
@@ -93,7 +93,7 @@ impl<T: Send + 'static> Worker<T> {
                 let _ = rtx.send(f(t));
             }))
             .map_err(|_| gone())?;
-        match rrx.recv_timeout(budget) {
+        match recv_spinning(&rrx, budget) {
             Ok(r) => Ok(r),
             Err(mpsc::RecvTimeoutError::Timeout) => {
                 self.abandoned = true;
@@ -105,6 +105,41 @@ impl<T: Send + 'static> Worker<T> {
                 })
             }
             Err(mpsc::RecvTimeoutError::Disconnected) => Err(gone()),
+        }
+    }
+}
+
+/// How long a waiting side spins before it parks. A control loop makes its calls
+/// in bursts (observe, step, command), and waking a parked thread costs tens of
+/// microseconds on a VM, several times the call itself.
+const SPIN: Duration = Duration::from_micros(50);
+
+fn next_job<T>(rx: &mpsc::Receiver<Job<T>>) -> Option<Job<T>> {
+    let t0 = Instant::now();
+    loop {
+        match rx.try_recv() {
+            Ok(job) => return Some(job),
+            Err(mpsc::TryRecvError::Disconnected) => return None,
+            Err(mpsc::TryRecvError::Empty) if t0.elapsed() < SPIN => std::hint::spin_loop(),
+            Err(mpsc::TryRecvError::Empty) => return rx.recv().ok(),
+        }
+    }
+}
+
+fn recv_spinning<R>(rx: &mpsc::Receiver<R>, budget: Duration) -> Result<R, mpsc::RecvTimeoutError> {
+    let t0 = Instant::now();
+    loop {
+        match rx.try_recv() {
+            Ok(r) => return Ok(r),
+            Err(mpsc::TryRecvError::Disconnected) => {
+                return Err(mpsc::RecvTimeoutError::Disconnected)
+            }
+            Err(mpsc::TryRecvError::Empty) if t0.elapsed() < SPIN.min(budget) => {
+                std::hint::spin_loop()
+            }
+            Err(mpsc::TryRecvError::Empty) => {
+                return rx.recv_timeout(budget.saturating_sub(t0.elapsed()))
+            }
         }
     }
 }

@@ -1,4 +1,6 @@
 pub mod bt;
+pub mod dialogue;
 pub mod exec;
+pub mod llm;
 pub mod metrics;
 pub mod plugins;

@@ -241,14 +241,32 @@ pub struct ExpertRequest {
     pub context: RString,
 }
 
-/// The three #Process sections. The host keeps only answers whose labels are in the
-/// request and forwards every other question with its original text.
+/// The reply in the paper's #Process form: `a)` analysis of answerability, `b)`
+/// answers each prefixed by its question label (`Q2: …`), `c)` the questions not
+/// answered, as given. The host parses it and enforces the partition itself: it
+/// keeps only answers whose labels are in the request and forwards every other
+/// question with its original text, whatever section c says.
 #[repr(C)]
 #[derive(StableAbi, Debug, Clone)]
 pub struct ExpertReply {
-    pub analysis: RString,
-    pub answers: RVec<Answer>,
-    pub not_answered: RVec<RString>,
+    pub process: RString,
+}
+
+impl ExpertReply {
+    /// Writes the three sections from structured parts (for rule-based experts).
+    pub fn from_parts(analysis: &str, answers: &[Answer], not_answered: &[&str]) -> ExpertReply {
+        let mut s = format!("a) Analysis of answerability\n{analysis}\n\nb) Answer\n");
+        for a in answers {
+            s += &format!("{}: {}\n", a.label, a.text);
+        }
+        s += "\nc) Output of questions not answered\n";
+        for q in not_answered {
+            s += &format!("{q}\n");
+        }
+        ExpertReply {
+            process: RString::from(s),
+        }
+    }
 }
 
 #[repr(u8)]

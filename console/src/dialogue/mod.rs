@@ -1,0 +1,10 @@
+//! The planning dialogue (the paper's Algorithm 1): questions, the abstention
+//! cascade of experts with the partition enforced by the host, the operator as
+//! terminal fallback, and the planner that drafts and updates the tree.
+
+pub mod cascade;
+pub mod process;
+pub mod questions;
+
+pub use cascade::{apply_reply, proxy_ratio, Answered, By, ReplyNotes};
+pub use questions::{parse_questions, Question};

@@ -1,0 +1,92 @@
+//! `[models.NAME]`: which provider, which model, how patient.
+
+use super::{Gemini, LlmError, OpenAi, Provider, RetryPolicy};
+use serde::Deserialize;
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProviderKind {
+    /// OpenAI-compatible chat completions.
+    Openai,
+    /// Gemini's native generateContent.
+    Gemini,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    pub provider: ProviderKind,
+    /// e.g. `http://127.0.0.1:8000/v1`, `https://api.openai.com/v1`,
+    /// `https://generativelanguage.googleapis.com/v1beta`.
+    pub base_url: String,
+    pub model: String,
+    /// The environment variable holding the API key (the key itself never goes in a file).
+    pub api_key_env: Option<String>,
+    /// The paper plans at 0 for stable trees (1.0 in its stochastic experiment).
+    #[serde(default)]
+    pub temperature: Option<f64>,
+    pub max_tokens: Option<u32>,
+    #[serde(default = "default_timeout")]
+    pub timeout_s: f64,
+    #[serde(default = "default_retries")]
+    pub retries: u32,
+    #[serde(default = "default_backoff")]
+    pub backoff_s: f64,
+}
+
+fn default_timeout() -> f64 {
+    120.0
+}
+
+fn default_retries() -> u32 {
+    3
+}
+
+fn default_backoff() -> f64 {
+    0.5
+}
+
+pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, LlmError> {
+    let api_key = match &c.api_key_env {
+        Some(var) => Some(std::env::var(var).map_err(|_| LlmError::MissingKey {
+            provider: name.into(),
+            var: var.clone(),
+        })?),
+        None => None,
+    };
+    if !(c.timeout_s.is_finite() && c.timeout_s > 0.0) {
+        return Err(LlmError::Config(format!(
+            "models.{name}.timeout_s = {}: must be positive",
+            c.timeout_s
+        )));
+    }
+    if !(c.backoff_s.is_finite() && c.backoff_s >= 0.0) {
+        return Err(LlmError::Config(format!(
+            "models.{name}.backoff_s = {}: must not be negative",
+            c.backoff_s
+        )));
+    }
+    let timeout = Duration::from_secs_f64(c.timeout_s);
+    let retry = RetryPolicy {
+        retries: c.retries,
+        backoff: Duration::from_secs_f64(c.backoff_s),
+    };
+    Ok(match c.provider {
+        ProviderKind::Openai => {
+            let mut p = OpenAi::new(name, &c.base_url, &c.model, api_key, timeout)?;
+            p.temperature = c.temperature;
+            p.max_tokens = c.max_tokens;
+            p.retry = retry;
+            Arc::new(p)
+        }
+        ProviderKind::Gemini => {
+            let mut p = Gemini::new(name, &c.base_url, &c.model, api_key, timeout)?;
+            p.temperature = c.temperature;
+            p.max_tokens = c.max_tokens;
+            p.retry = retry;
+            Arc::new(p)
+        }
+    })
+}

@@ -1,0 +1,149 @@
+//! LLM providers behind one small trait: OpenAI-compatible chat completions,
+//! Gemini's native `generateContent`, and a replay of recorded exchanges.
+//! Keys come from environment variables named in the config, never from files.
+
+mod config;
+mod gemini;
+mod openai;
+mod replay;
+mod retry;
+
+pub use config::{build_provider, ModelConfig, ProviderKind};
+pub use gemini::Gemini;
+pub use openai::OpenAi;
+pub use replay::{Exchange, Replay};
+pub use retry::RetryPolicy;
+
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    System,
+    User,
+    Assistant,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum Part {
+    Text {
+        text: String,
+    },
+    /// Base64 image bytes with their MIME type (for VLM checkers).
+    Image {
+        mime: String,
+        base64: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Message {
+    pub role: Role,
+    pub parts: Vec<Part>,
+}
+
+impl Message {
+    pub fn text(role: Role, text: impl Into<String>) -> Message {
+        Message {
+            role,
+            parts: vec![Part::Text { text: text.into() }],
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Request {
+    pub messages: Vec<Message>,
+    /// Overrides the model's configured temperature.
+    pub temperature: Option<f64>,
+    pub max_tokens: Option<u32>,
+    /// Structured output: the reply must be JSON matching this schema.
+    pub json_schema: Option<serde_json::Value>,
+}
+
+impl Request {
+    pub fn user(text: impl Into<String>) -> Request {
+        Request {
+            messages: vec![Message::text(Role::User, text)],
+            ..Request::default()
+        }
+    }
+
+    pub fn system_user(system: impl Into<String>, user: impl Into<String>) -> Request {
+        Request {
+            messages: vec![
+                Message::text(Role::System, system),
+                Message::text(Role::User, user),
+            ],
+            ..Request::default()
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reply {
+    pub text: String,
+    /// The model that answered, as the server names it.
+    pub model: String,
+    pub prompt_tokens: Option<u64>,
+    pub completion_tokens: Option<u64>,
+    pub latency_ms: f64,
+    /// 1 when the first attempt answered.
+    pub attempts: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LlmError {
+    #[error("{provider}: HTTP {status}: {body}")]
+    Http {
+        provider: String,
+        status: u16,
+        body: String,
+    },
+    #[error("{provider}: no answer within {timeout:?}")]
+    Timeout { provider: String, timeout: Duration },
+    #[error("{provider}: cannot connect: {message}")]
+    Connect { provider: String, message: String },
+    #[error("{provider}: the reply is not what the API promises: {message}")]
+    Garbled { provider: String, message: String },
+    #[error("{provider}: environment variable {var} (named by api_key_env) is not set")]
+    MissingKey { provider: String, var: String },
+    #[error("{0}")]
+    Config(String),
+    #[error("replay: {0}")]
+    Replay(String),
+    #[error("{provider}: gave up after {attempts} attempts: {last}")]
+    GaveUp {
+        provider: String,
+        attempts: u32,
+        last: Box<LlmError>,
+    },
+}
+
+impl LlmError {
+    /// Worth another attempt: rate limits, server errors, timeouts, dropped connections.
+    pub fn is_transient(&self) -> bool {
+        match self {
+            LlmError::Http { status, .. } => *status == 429 || *status >= 500,
+            LlmError::Timeout { .. } | LlmError::Connect { .. } => true,
+            _ => false,
+        }
+    }
+}
+
+pub trait Provider: Send + Sync {
+    /// `models.NAME` of the config, for errors and the session store.
+    fn name(&self) -> &str;
+    fn complete(&self, request: &Request) -> Result<Reply, LlmError>;
+}
+
+/// The first `n` characters of a body, for error messages.
+pub(crate) fn excerpt(body: &str, n: usize) -> String {
+    let mut s: String = body.chars().take(n).collect();
+    if body.chars().count() > n {
+        s.push('…');
+    }
+    s.replace('\n', " ")
+}

@@ -4,3 +4,4 @@ pub mod exec;
 pub mod llm;
 pub mod metrics;
 pub mod plugins;
+pub mod session;

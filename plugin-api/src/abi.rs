@@ -51,8 +51,11 @@ pub trait HostServices: Send + Sync + Clone {
     fn log(&self, level: LogLevel, message: RStr<'_>);
     /// A plugin-defined event for the session's event stream (`payload_json` is JSON).
     fn emit(&self, kind: RStr<'_>, payload_json: RStr<'_>);
-    /// A completion from the console's configured LLM providers; `request_json` and
-    /// the reply are OpenAI chat-completion JSON. `NotConfigured` until a provider is set.
+    /// A completion from the console's configured models (`[models.NAME]`).
+    /// `request_json`: `{"messages": [{"role": "system"|"user"|"assistant", "content":
+    /// "..."}], "temperature"?: f, "max_tokens"?: n}`; the reply: `{"text": "...",
+    /// "model": "...", "prompt_tokens"?: n, "completion_tokens"?: n, "latency_ms": f}`.
+    /// `NotConfigured` when the session has no models.
     #[sabi(last_prefix_field)]
     fn llm(&self, model: RStr<'_>, request_json: RStr<'_>) -> RResult<RString, PluginError>;
 }

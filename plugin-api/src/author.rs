@@ -68,7 +68,8 @@ impl Host {
             .emit(RStr::from_str(kind), RStr::from_str(payload_json));
     }
 
-    /// An OpenAI chat-completion request through the console's configured providers.
+    /// A chat completion through the console's configured models (see
+    /// `HostServices::llm` for the JSON forms).
     pub fn llm(&self, model: &str, request_json: &str) -> Result<String, PluginError> {
         self.0
             .llm(RStr::from_str(model), RStr::from_str(request_json))

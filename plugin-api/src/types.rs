@@ -58,6 +58,9 @@ pub struct Setup {
     pub config_json: RString,
     /// Seed for anything random, so a run can be reproduced.
     pub seed: u64,
+    /// The folder of the session config: relative paths in `config_json` are
+    /// relative to it.
+    pub base_dir: RString,
 }
 
 #[repr(u8)]

@@ -85,6 +85,7 @@ fn main() {
         instance: name.into(),
         config_json: "{\"world\": \"bench\"}".into(),
         seed: 0,
+        base_dir: ".".into(),
     };
     let mut robot = registry
         .new_robot("sim-aloha", setup("robot"), budget)

@@ -496,3 +496,82 @@ pub fn example(path: &str) -> String {
         .join(path);
     std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
+
+/// A scripted LLM server on 127.0.0.1: every request is recorded and answered by
+/// `respond(path, body)` with (status, body, delay).
+pub struct ScriptedServer {
+    pub url: String,
+    pub requests: std::sync::Arc<std::sync::Mutex<Vec<(String, serde_json::Value)>>>,
+    _thread: std::thread::JoinHandle<()>,
+}
+
+pub type Respond =
+    dyn Fn(&str, &serde_json::Value) -> (u16, String, std::time::Duration) + Send + Sync;
+
+impl ScriptedServer {
+    pub fn start(respond: Box<Respond>) -> ScriptedServer {
+        let server = tiny_http::Server::http("127.0.0.1:0").expect("bind 127.0.0.1");
+        let url = format!(
+            "http://{}",
+            server.server_addr().to_ip().expect("an IP address")
+        );
+        let requests = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let log = requests.clone();
+        let respond: std::sync::Arc<Respond> = respond.into();
+        let thread = std::thread::spawn(move || {
+            for mut req in server.incoming_requests() {
+                let mut body = String::new();
+                let _ = std::io::Read::read_to_string(req.as_reader(), &mut body);
+                let v: serde_json::Value =
+                    serde_json::from_str(&body).unwrap_or(serde_json::Value::Null);
+                let path = req.url().to_string();
+                log.lock().unwrap().push((path.clone(), v.clone()));
+                let respond = respond.clone();
+                // One thread per request, so a slow reply does not hold up the next.
+                std::thread::spawn(move || {
+                    let (status, text, delay) = respond(&path, &v);
+                    std::thread::sleep(delay);
+                    let header =
+                        tiny_http::Header::from_bytes("Content-Type", "application/json").unwrap();
+                    let _ = req.respond(
+                        tiny_http::Response::from_string(text)
+                            .with_status_code(status)
+                            .with_header(header),
+                    );
+                });
+            }
+        });
+        ScriptedServer {
+            url,
+            requests,
+            _thread: thread,
+        }
+    }
+
+    /// The text of the user message of each chat-completion request so far.
+    pub fn prompts(&self) -> Vec<String> {
+        self.requests
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|(_, v)| {
+                v["messages"]
+                    .as_array()
+                    .and_then(|m| m.last())
+                    .and_then(|m| m["content"].as_str())
+                    .unwrap_or_default()
+                    .to_string()
+            })
+            .collect()
+    }
+}
+
+/// An OpenAI chat-completion response carrying `text`.
+pub fn completion(text: &str) -> String {
+    serde_json::json!({
+        "id": "x", "object": "chat.completion", "model": "scripted",
+        "choices": [{"index": 0, "message": {"role": "assistant", "content": text}, "finish_reason": "stop"}],
+        "usage": {"prompt_tokens": 11, "completion_tokens": 7, "total_tokens": 18}
+    })
+    .to_string()
+}

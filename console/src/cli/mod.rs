@@ -5,6 +5,7 @@ mod bt;
 mod eval;
 mod exec;
 mod logging;
+mod plan;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -35,6 +36,11 @@ enum Command {
     Exec(exec::ExecArgs),
     /// Per-action success rates by policy from recorded runs (the paper's Table IV form).
     Stats(exec::StatsArgs),
+    /// Plan a tree in dialogue: planner, expert cascade, operator answers (headless).
+    Plan(plan::PlanArgs),
+    /// The session store: list, show, export.
+    #[command(subcommand)]
+    Sessions(plan::SessionsCommand),
     /// Plugin libraries: what loads, what is refused and why.
     #[command(subcommand)]
     Plugins(exec::PluginsCommand),
@@ -50,6 +56,8 @@ pub fn main() -> ExitCode {
         Command::Exec(a) => exec::exec(a),
         Command::Stats(a) => exec::stats(a),
         Command::Plugins(cmd) => exec::plugins(cmd),
+        Command::Plan(a) => plan::plan(a),
+        Command::Sessions(cmd) => plan::sessions(cmd),
     };
     match result {
         Ok(code) => code,

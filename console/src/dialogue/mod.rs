@@ -3,8 +3,11 @@
 //! terminal fallback, and the planner that drafts and updates the tree.
 
 pub mod cascade;
+pub mod planner;
 pub mod process;
+pub mod prompts;
 pub mod questions;
+pub mod run;
 
 pub use cascade::{apply_reply, proxy_ratio, Answered, By, ReplyNotes};
 pub use questions::{parse_questions, Question};

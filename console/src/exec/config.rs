@@ -114,11 +114,59 @@ impl Default for ExecSettings {
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
+pub struct PlannerSettings {
+    /// `[models.NAME]` the planner uses.
+    pub model: String,
+    /// Attempts to repair a tree the validator refuses.
+    #[serde(default = "default_repairs")]
+    pub max_repairs: u32,
+    #[serde(default = "default_turns")]
+    pub max_turns: u32,
+    /// Questions kept per turn (the rest are dropped, with a warning in the log).
+    #[serde(default = "default_questions")]
+    pub max_questions: usize,
+    /// Overrides of the prompt templates, by file name; relative to this file.
+    pub prompts_dir: Option<PathBuf>,
+}
+
+fn default_repairs() -> u32 {
+    2
+}
+
+fn default_turns() -> u32 {
+    5
+}
+
+fn default_questions() -> usize {
+    8
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertInstance {
+    pub name: String,
+    pub plugin: String,
+    #[serde(default)]
+    pub config: toml::Table,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VocabularyTable {
+    #[serde(default)]
+    pub actions: BTreeMap<String, String>,
+    #[serde(default)]
+    pub conditions: BTreeMap<String, String>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SessionConfig {
     #[serde(default)]
     pub plugin_dirs: Vec<PathBuf>,
     pub seed: Option<u64>,
-    pub robot: Instance,
+    /// Needed by `exec`; `plan` does without.
+    pub robot: Option<Instance>,
     #[serde(default)]
     pub policies: BTreeMap<String, Instance>,
     #[serde(default)]
@@ -131,9 +179,24 @@ pub struct SessionConfig {
     pub conditions: BTreeMap<String, ConditionBinding>,
     #[serde(default)]
     pub exec: ExecSettings,
+    /// The LLMs of the session by name.
+    #[serde(default)]
+    pub models: BTreeMap<String, crate::llm::ModelConfig>,
+    pub planner: Option<PlannerSettings>,
+    /// The expert agents in cascade order.
+    #[serde(default)]
+    pub experts: Vec<ExpertInstance>,
+    /// The action and condition IDs the planner may use, with descriptions.
+    #[serde(default)]
+    pub vocabulary: VocabularyTable,
+    /// The session store (default: the data dir's sessions.sqlite); relative to this file.
+    pub store: Option<PathBuf>,
     /// Where the file was read from (paths in it are relative to its folder).
     #[serde(skip)]
     pub file: String,
+    /// The file's folder.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
 }
 
 fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
@@ -155,12 +218,24 @@ impl SessionConfig {
         })?;
         let mut c = Self::parse(&text, &path.display().to_string())?;
         let base = path.parent().unwrap_or(Path::new("."));
+        c.base_dir = if base.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            base.to_path_buf()
+        };
         for d in &mut c.plugin_dirs {
             if d.is_relative() {
                 *d = base.join(&*d);
             }
         }
-        if let Some(r) = &mut c.exec.record {
+        for r in [
+            c.exec.record.as_mut(),
+            c.store.as_mut(),
+            c.planner.as_mut().and_then(|p| p.prompts_dir.as_mut()),
+        ]
+        .into_iter()
+        .flatten()
+        {
             if r.is_relative() {
                 *r = base.join(&*r);
             }
@@ -177,6 +252,7 @@ impl SessionConfig {
         let mut c: SessionConfig =
             toml::from_str(text).map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
         c.file = file.to_string();
+        c.base_dir = PathBuf::from(".");
         let policy_names = || c.policies.keys().map(String::as_str);
         let checker_names = || c.checkers.keys().map(String::as_str);
         let unknown = |what: &str, name: &str, known: Vec<&str>| {
@@ -188,6 +264,21 @@ impl SessionConfig {
             };
             invalid(format!("{what} '{name}' is not defined ({list}){hint}"))
         };
+        if let Some(p) = &c.planner {
+            if !c.models.contains_key(&p.model) {
+                let known: Vec<&str> = c.models.keys().map(String::as_str).collect();
+                return Err(unknown("planner.model: model", &p.model, known));
+            }
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for e in &c.experts {
+            if !seen.insert(e.name.as_str()) {
+                return Err(invalid(format!(
+                    "experts: the name '{}' is used twice",
+                    e.name
+                )));
+            }
+        }
         if let Some(p) = &c.default_policy {
             if !c.policies.contains_key(p) {
                 return Err(unknown(

@@ -384,6 +384,7 @@ impl ExecFactory<'_> {
             instance: instance.into(),
             config_json: table_json(table).into(),
             seed: self.seed,
+            base_dir: self.config.base_dir.display().to_string().into(),
         }
     }
 

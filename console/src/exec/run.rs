@@ -22,6 +22,8 @@ use std::time::{Duration, Instant};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExecError {
+    #[error("{file}: no [robot] section: exec needs a robot")]
+    NoRobot { file: String },
     #[error("robot: {0}")]
     Robot(#[from] InstanceError),
     #[error("robot '{plugin}' info: {message}")]
@@ -106,14 +108,18 @@ impl Executor {
         time_scale: f64,
     ) -> Result<Executor, ExecError> {
         let budget = Duration::from_secs_f64(config.exec.constructor_s);
+        let robot_cfg = config.robot.as_ref().ok_or_else(|| ExecError::NoRobot {
+            file: config.file.clone(),
+        })?;
         let setup = Setup {
             instance: "robot".into(),
-            config_json: super::config::table_json(&config.robot.config).into(),
+            config_json: super::config::table_json(&robot_cfg.config).into(),
             seed,
+            base_dir: config.base_dir.display().to_string().into(),
         };
-        let mut robot = registry.new_robot(&config.robot.plugin, setup, budget)?;
+        let mut robot = registry.new_robot(&robot_cfg.plugin, setup, budget)?;
         let info_err = |message: String| ExecError::RobotInfo {
-            plugin: config.robot.plugin.clone(),
+            plugin: robot_cfg.plugin.clone(),
             message,
         };
         let info = match robot.call("info", budget, |r| r.info()) {

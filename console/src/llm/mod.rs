@@ -7,12 +7,14 @@ mod gemini;
 mod openai;
 mod replay;
 mod retry;
+mod router;
 
 pub use config::{build_provider, ModelConfig, ProviderKind};
 pub use gemini::Gemini;
 pub use openai::OpenAi;
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
+pub use router::{LlmService, Router};
 
 use serde::{Deserialize, Serialize};
 use std::time::Duration;

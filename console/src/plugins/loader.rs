@@ -57,6 +57,7 @@ pub struct Registry {
     pub plugins: Vec<LoadedPlugin>,
     pub failures: Vec<LoadFailure>,
     events: Arc<Mutex<Vec<PluginEvent>>>,
+    llm: Option<Arc<dyn crate::llm::LlmService>>,
 }
 
 /// The one-line reason for a library error; the full layout report goes to the log.
@@ -260,6 +261,11 @@ pub enum InstanceError {
 }
 
 impl Registry {
+    /// The models plugins reach through the host's `llm` service.
+    pub fn set_llm(&mut self, llm: Arc<dyn crate::llm::LlmService>) {
+        self.llm = Some(llm);
+    }
+
     pub fn get(&self, name: &str) -> Option<&LoadedPlugin> {
         self.plugins.iter().find(|p| p.name == name)
     }
@@ -319,7 +325,7 @@ impl Registry {
         let module = p.module;
         let instance = setup.instance.to_string();
         let who = format!("plugin {} ({} '{}')", p.name, kind.as_str(), instance);
-        let host = ConsoleHost::new(&p.name, self.events.clone()).boxed();
+        let host = ConsoleHost::new(&p.name, self.events.clone(), self.llm.clone()).boxed();
         let mut tmp = Worker::spawn(format!("{who} constructor"), ())
             .map_err(|e| InstanceError::Thread(e.to_string()))?;
         let built = tmp.call("new", budget, move |_| ctor(module, setup, host))?;

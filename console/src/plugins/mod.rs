@@ -2,10 +2,12 @@
 //! checks, the services the console offers them, and the worker threads every
 //! call goes through (a plugin that does not answer in time is abandoned).
 
+mod experts;
 mod host_services;
 mod loader;
 mod worker;
 
+pub use experts::PluginExperts;
 pub use host_services::{ConsoleHost, PluginEvent};
 pub use loader::{load_dirs, InstanceError, LoadFailure, LoadedPlugin, Registry};
 pub use worker::{CallError, Worker};

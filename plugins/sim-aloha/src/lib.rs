@@ -56,6 +56,7 @@ mod tests {
             instance: "t".into(),
             config_json: format!("{{\"world\": \"{world}\"{extra}}}").into(),
             seed: 1,
+            base_dir: ".".into(),
         }
     }
 

@@ -1,0 +1,446 @@
+use crate::dialogue::{Answered, By, Question};
+use crate::llm::Exchange;
+use rusqlite::{params, Connection, OptionalExtension};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("session store {file}: {source}")]
+    Sql {
+        file: String,
+        source: rusqlite::Error,
+    },
+    #[error("session store {file}: {message}")]
+    Other { file: String, message: String },
+    #[error("no session {0} in the store")]
+    NoSession(String),
+}
+
+/// `$XDG_DATA_HOME/moa-console/sessions.sqlite` (else `~/.local/share/...`).
+pub fn default_path() -> PathBuf {
+    crate::exec::record::default_path().with_file_name("sessions.sqlite")
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionRow {
+    pub id: String,
+    pub created: String,
+    pub instruction: String,
+    pub status: String,
+    pub rho: Option<f64>,
+    pub tree_path: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct AnswerRow {
+    pub turn: u32,
+    pub label: String,
+    pub question: String,
+    pub by: String,
+    pub text: String,
+    /// proposed, confirmed, edited, rejected (proxy answers); given (operator).
+    pub status: String,
+}
+
+/// One connection behind a mutex: the LLM recorder writes from plugin threads.
+pub struct Store {
+    conn: Mutex<Connection>,
+    file: String,
+}
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS sessions (
+    id TEXT PRIMARY KEY, created TEXT NOT NULL, instruction TEXT NOT NULL,
+    config TEXT NOT NULL, status TEXT NOT NULL, rho REAL, tree_path TEXT);
+CREATE TABLE IF NOT EXISTS turns (
+    session TEXT NOT NULL, turn INTEGER NOT NULL, questions INTEGER NOT NULL,
+    proxy INTEGER NOT NULL, rho REAL NOT NULL, PRIMARY KEY (session, turn));
+CREATE TABLE IF NOT EXISTS questions (
+    session TEXT NOT NULL, turn INTEGER NOT NULL, label TEXT NOT NULL, text TEXT NOT NULL,
+    PRIMARY KEY (session, turn, label));
+CREATE TABLE IF NOT EXISTS answers (
+    session TEXT NOT NULL, turn INTEGER NOT NULL, label TEXT NOT NULL, by TEXT NOT NULL,
+    text TEXT NOT NULL, status TEXT NOT NULL, at TEXT NOT NULL,
+    PRIMARY KEY (session, turn, label, by));
+CREATE TABLE IF NOT EXISTS trees (
+    session TEXT NOT NULL, version INTEGER NOT NULL, turn INTEGER NOT NULL, xml TEXT NOT NULL,
+    valid INTEGER NOT NULL, PRIMARY KEY (session, version));
+CREATE TABLE IF NOT EXISTS exchanges (
+    session TEXT NOT NULL, seq INTEGER NOT NULL, model TEXT NOT NULL, request TEXT NOT NULL,
+    reply TEXT NOT NULL, latency_ms REAL NOT NULL, prompt_tokens INTEGER,
+    completion_tokens INTEGER, PRIMARY KEY (session, seq));
+";
+
+fn now() -> String {
+    // Seconds since the epoch: sortable, no time-zone crate needed.
+    let d = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    format!("{}.{:03}", d.as_secs(), d.subsec_millis())
+}
+
+impl Store {
+    pub fn open(path: &Path) -> Result<Store, StoreError> {
+        let file = path.display().to_string();
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| StoreError::Other {
+                file: file.clone(),
+                message: e.to_string(),
+            })?;
+        }
+        let sql = |source| StoreError::Sql {
+            file: file.clone(),
+            source,
+        };
+        let conn = Connection::open(path).map_err(sql)?;
+        conn.pragma_update(None, "journal_mode", "WAL")
+            .map_err(sql)?;
+        // Every statement is its own transaction, synced: a killed console loses nothing
+        // it has acknowledged.
+        conn.pragma_update(None, "synchronous", "FULL")
+            .map_err(sql)?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))
+            .map_err(sql)?;
+        conn.execute_batch(SCHEMA).map_err(sql)?;
+        Ok(Store {
+            conn: Mutex::new(conn),
+            file,
+        })
+    }
+
+    fn c(&self) -> MutexGuard<'_, Connection> {
+        self.conn.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn sql(&self, source: rusqlite::Error) -> StoreError {
+        StoreError::Sql {
+            file: self.file.clone(),
+            source,
+        }
+    }
+
+    pub fn create_session(&self, instruction: &str, config: &str) -> Result<String, StoreError> {
+        let id = format!(
+            "s{}-{:04x}",
+            now().replace('.', ""),
+            std::process::id() as u16 ^ rand_suffix()
+        );
+        self.c()
+            .execute(
+                "INSERT INTO sessions (id, created, instruction, config, status) VALUES (?1, ?2, ?3, ?4, 'planning')",
+                params![id, now(), instruction, config],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(id)
+    }
+
+    pub fn session(&self, id: &str) -> Result<SessionRow, StoreError> {
+        self.c()
+            .query_row(
+                "SELECT id, created, instruction, status, rho, tree_path FROM sessions WHERE id = ?1",
+                params![id],
+                |r| {
+                    Ok(SessionRow {
+                        id: r.get(0)?,
+                        created: r.get(1)?,
+                        instruction: r.get(2)?,
+                        status: r.get(3)?,
+                        rho: r.get(4)?,
+                        tree_path: r.get(5)?,
+                    })
+                },
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?
+            .ok_or_else(|| StoreError::NoSession(id.into()))
+    }
+
+    pub fn sessions(&self) -> Result<Vec<SessionRow>, StoreError> {
+        let conn = self.c();
+        let mut st = conn
+            .prepare("SELECT id, created, instruction, status, rho, tree_path FROM sessions ORDER BY created")
+            .map_err(|e| self.sql(e))?;
+        let rows = st
+            .query_map([], |r| {
+                Ok(SessionRow {
+                    id: r.get(0)?,
+                    created: r.get(1)?,
+                    instruction: r.get(2)?,
+                    status: r.get(3)?,
+                    rho: r.get(4)?,
+                    tree_path: r.get(5)?,
+                })
+            })
+            .map_err(|e| self.sql(e))?;
+        rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
+    }
+
+    pub fn finish_session(
+        &self,
+        id: &str,
+        status: &str,
+        rho: Option<f64>,
+        tree_path: Option<&str>,
+    ) -> Result<(), StoreError> {
+        self.c()
+            .execute(
+                "UPDATE sessions SET status = ?2, rho = ?3, tree_path = ?4 WHERE id = ?1",
+                params![id, status, rho, tree_path],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(())
+    }
+
+    pub fn record_questions(&self, id: &str, turn: u32, qs: &[Question]) -> Result<(), StoreError> {
+        for q in qs {
+            self.c()
+                .execute(
+                    "INSERT OR IGNORE INTO questions (session, turn, label, text) VALUES (?1, ?2, ?3, ?4)",
+                    params![id, turn, q.label, q.text],
+                )
+                .map_err(|e| self.sql(e))?;
+        }
+        Ok(())
+    }
+
+    /// An answer, committed before the caller goes on. A later status for the same
+    /// (turn, label, by) replaces the earlier one (a proxy answer confirmed or edited),
+    /// except that "proposed" never overwrites a decision (a resumed session re-proposes).
+    pub fn record_answer(
+        &self,
+        id: &str,
+        turn: u32,
+        a: &Answered,
+        status: &str,
+    ) -> Result<(), StoreError> {
+        let verb = if status == "proposed" {
+            "INSERT OR IGNORE"
+        } else {
+            "INSERT OR REPLACE"
+        };
+        self.c()
+            .execute(
+                &format!("{verb} INTO answers (session, turn, label, by, text, status, at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)"),
+                params![id, turn, a.question.label, a.by.as_str(), a.text, status, now()],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(())
+    }
+
+    /// The operator's stored answer to this question, if any (resume asks nothing twice).
+    pub fn operator_answer(
+        &self,
+        id: &str,
+        turn: u32,
+        q: &Question,
+    ) -> Result<Option<String>, StoreError> {
+        self.c()
+            .query_row(
+                "SELECT a.text FROM answers a JOIN questions q ON q.session = a.session AND q.turn = a.turn AND q.label = a.label
+                 WHERE a.session = ?1 AND a.turn = ?2 AND a.label = ?3 AND a.by = 'operator' AND q.text = ?4",
+                params![id, turn, q.label, q.text],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))
+    }
+
+    /// The operator's stored decision on a proxy answer: its status and text.
+    pub fn proxy_decision(
+        &self,
+        id: &str,
+        turn: u32,
+        a: &Answered,
+    ) -> Result<Option<(String, String)>, StoreError> {
+        self.c()
+            .query_row(
+                "SELECT status, text FROM answers WHERE session = ?1 AND turn = ?2 AND label = ?3 AND by = ?4 AND status != 'proposed'",
+                params![id, turn, a.question.label, a.by.as_str()],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))
+    }
+
+    pub fn answers(&self, id: &str) -> Result<Vec<AnswerRow>, StoreError> {
+        let conn = self.c();
+        let mut st = conn
+            .prepare(
+                "SELECT a.turn, a.label, q.text, a.by, a.text, a.status FROM answers a
+                 JOIN questions q ON q.session = a.session AND q.turn = a.turn AND q.label = a.label
+                 WHERE a.session = ?1 ORDER BY a.turn, a.label, a.at",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows = st
+            .query_map(params![id], |r| {
+                Ok(AnswerRow {
+                    turn: r.get(0)?,
+                    label: r.get(1)?,
+                    question: r.get(2)?,
+                    by: r.get(3)?,
+                    text: r.get(4)?,
+                    status: r.get(5)?,
+                })
+            })
+            .map_err(|e| self.sql(e))?;
+        rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
+    }
+
+    /// A tree version; the same tree of the same turn again (a resumed session) keeps
+    /// its version.
+    pub fn record_tree(
+        &self,
+        id: &str,
+        turn: u32,
+        xml: &str,
+        valid: bool,
+    ) -> Result<u32, StoreError> {
+        let existing: Option<u32> = self
+            .c()
+            .query_row(
+                "SELECT version FROM trees WHERE session = ?1 AND turn = ?2 AND xml = ?3",
+                params![id, turn, xml],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        if let Some(v) = existing {
+            return Ok(v);
+        }
+        let version: u32 = self
+            .c()
+            .query_row(
+                "SELECT COALESCE(MAX(version), 0) + 1 FROM trees WHERE session = ?1",
+                params![id],
+                |r| r.get(0),
+            )
+            .map_err(|e| self.sql(e))?;
+        self.c()
+            .execute(
+                "INSERT INTO trees (session, version, turn, xml, valid) VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![id, version, turn, xml, valid],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(version)
+    }
+
+    pub fn trees(&self, id: &str) -> Result<Vec<(u32, u32, String, bool)>, StoreError> {
+        let conn = self.c();
+        let mut st = conn
+            .prepare(
+                "SELECT version, turn, xml, valid FROM trees WHERE session = ?1 ORDER BY version",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows = st
+            .query_map(params![id], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
+            })
+            .map_err(|e| self.sql(e))?;
+        rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
+    }
+
+    pub fn record_turn(
+        &self,
+        id: &str,
+        turn: u32,
+        questions: usize,
+        proxy: usize,
+        rho: f64,
+    ) -> Result<(), StoreError> {
+        self.c()
+            .execute(
+                "INSERT OR REPLACE INTO turns (session, turn, questions, proxy, rho) VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![id, turn, questions as i64, proxy as i64, rho],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(())
+    }
+
+    pub fn record_exchange(&self, id: &str, ex: &Exchange) -> Result<(), StoreError> {
+        let request = serde_json::to_string(&ex.request).map_err(|e| StoreError::Other {
+            file: self.file.clone(),
+            message: e.to_string(),
+        })?;
+        let reply = serde_json::to_string(&ex.reply).map_err(|e| StoreError::Other {
+            file: self.file.clone(),
+            message: e.to_string(),
+        })?;
+        self.c()
+            .execute(
+                "INSERT INTO exchanges (session, seq, model, request, reply, latency_ms, prompt_tokens, completion_tokens)
+                 VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM exchanges WHERE session = ?1), ?2, ?3, ?4, ?5, ?6, ?7)",
+                params![
+                    id,
+                    ex.model,
+                    request,
+                    reply,
+                    ex.reply.latency_ms,
+                    ex.reply.prompt_tokens.map(|v| v as i64),
+                    ex.reply.completion_tokens.map(|v| v as i64)
+                ],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(())
+    }
+
+    pub fn exchanges(&self, id: &str) -> Result<Vec<Exchange>, StoreError> {
+        let conn = self.c();
+        let mut st = conn
+            .prepare("SELECT model, request, reply FROM exchanges WHERE session = ?1 ORDER BY seq")
+            .map_err(|e| self.sql(e))?;
+        let rows: Vec<(String, String, String)> = st
+            .query_map(params![id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+            .map_err(|e| self.sql(e))?
+            .collect::<Result<_, _>>()
+            .map_err(|e| self.sql(e))?;
+        rows.into_iter()
+            .map(|(model, rq, rp)| {
+                let garbled = |e: serde_json::Error| StoreError::Other {
+                    file: self.file.clone(),
+                    message: format!("a recorded exchange is garbled: {e}"),
+                };
+                Ok(Exchange {
+                    model,
+                    request: serde_json::from_str(&rq).map_err(garbled)?,
+                    reply: serde_json::from_str(&rp).map_err(garbled)?,
+                })
+            })
+            .collect()
+    }
+
+    /// Everything about one session, for `sessions export`.
+    pub fn export(&self, id: &str) -> Result<serde_json::Value, StoreError> {
+        let s = self.session(id)?;
+        let trees: Vec<serde_json::Value> = self
+            .trees(id)?
+            .into_iter()
+            .map(|(v, t, xml, valid)| serde_json::json!({"version": v, "turn": t, "valid": valid, "xml": xml}))
+            .collect();
+        let exchanges = self.exchanges(id)?;
+        Ok(serde_json::json!({
+            "session": s,
+            "answers": self.answers(id)?,
+            "trees": trees,
+            "exchanges": exchanges,
+        }))
+    }
+}
+
+fn rand_suffix() -> u16 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u64(0);
+    h.finish() as u16
+}
+
+impl By {
+    pub fn parse(s: &str) -> By {
+        if s == "operator" {
+            By::Operator
+        } else {
+            By::Agent(s.to_string())
+        }
+    }
+}

@@ -10,7 +10,7 @@ SMOOTHIE := examples/trees/smoothie.xml
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build btcpp-venv models bench bench-exec bench-ted-anchor fuzz fmt
+.PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-ted-anchor fuzz fmt
 
 demo: build
 	$(BIN) bt check $(SMOOTHIE)
@@ -49,7 +49,7 @@ test: btcpp-venv models build
 	@awk '/^test result:/ { p += $$4; f += $$6 } END { printf "tests: %d passed, %d failed\n", p, f }' target/test-output.log
 
 # Ours (criterion) and the BT.CPP anchor in the same run, on the same machine.
-bench: btcpp-venv models bench-exec
+bench: btcpp-venv models bench-exec bench-plan
 	$(CARGO) bench -p moa-console --bench bt
 	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
 	$(CARGO) bench -p moa-console --bench metrics
@@ -60,18 +60,25 @@ bench-exec:
 	$(CARGO) build --release -p moa-plugin-sim-aloha
 	$(CARGO) bench -p moa-e2e-tests --bench control_loop
 
+# LLM calls and wall time per dialogue turn for K = 1..5 experts (scripted server, 200 ms).
+bench-plan:
+	$(CARGO) build --release -p moa-console -p moa-plugin-expert-llm
+	$(CARGO) bench -p moa-e2e-tests --bench cascade_turn
+
 # Python's zss and apted on the benchmark's 1,000-node pair: several minutes.
 bench-ted-anchor: btcpp-venv
 	test -f target/bench-ted-trees.txt || $(CARGO) bench -p moa-console --bench metrics -- ted
 	$(VENV)/bin/python console/benches/anchor/ted_anchor.py target/bench-ted-trees.txt
 
-# Coverage-guided fuzzing of the XML reader, validator, writer and engine; cargo-fuzz
+# Coverage-guided fuzzing of the XML reader, validator, writer and engine, and of the
+# expert-reply parser with the cascade partition; cargo-fuzz
 # needs nightly flags, which RUSTC_BOOTSTRAP allows on the stable toolchain.
 fuzz:
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	mkdir -p console/fuzz/corpus/read_validate
 	cp examples/trees/*.xml console/fuzz/corpus/read_validate/
 	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run read_validate -- -max_total_time=$${FUZZ_SECONDS:-300} -max_len=8192
+	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run expert_reply -- -max_total_time=$${FUZZ_SECONDS:-300} -max_len=65536
 
 fmt:
 	$(CARGO) fmt --all

@@ -239,6 +239,38 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
     assert_eq!(v["session"]["status"], "planned");
     assert_eq!(v["exchanges"].as_array().unwrap().len(), prompts.len());
     assert!(!String::from_utf8_lossy(&export.stdout).contains("api_key"));
+
+    // A replay re-runs the recording as a new session without calling any model.
+    let calls = server.requests.lock().unwrap().len();
+    let out = console(dir.path())
+        .args([
+            "plan",
+            "--json",
+            "--replay",
+            done["session"].as_str().unwrap(),
+            "--config",
+        ])
+        .arg(&session)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        server.requests.lock().unwrap().len(),
+        calls,
+        "no model was called"
+    );
+    let replayed = events(&out.stdout);
+    let redone = replayed.iter().find(|e| e["event"] == "DONE").unwrap();
+    assert_ne!(redone["session"], done["session"]);
+    assert_eq!(redone["rho"], 0.75);
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join(redone["tree"].as_str().unwrap())).unwrap(),
+        std::fs::read_to_string(dir.path().join(tree)).unwrap()
+    );
 }
 
 #[test]

@@ -23,14 +23,18 @@ pub struct PlanArgs {
     #[arg(long, value_name = "SESSION.toml")]
     config: PathBuf,
     /// The task, as the operator would type it.
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present_any = ["resume", "replay"])]
     instruction: Option<String>,
     /// Operator answers: a TOML file, or `-` for JSON lines on stdin.
     #[arg(long, value_name = "FILE|-")]
     answers: Option<String>,
     /// Continue a session that stopped; nothing answered is asked again.
-    #[arg(long, value_name = "ID")]
+    #[arg(long, value_name = "ID", conflicts_with = "replay")]
     resume: Option<String>,
+    /// Re-run a recorded session as a new one: every model reply and operator
+    /// answer from the recording, no model called (a differing request is an error).
+    #[arg(long, value_name = "ID", conflicts_with_all = ["instruction", "answers"])]
+    replay: Option<String>,
     /// Events as JSON lines.
     #[arg(long)]
     json: bool,
@@ -77,6 +81,42 @@ struct AnswersFile {
 }
 
 struct FileOperator(AnswersFile);
+
+/// The operator of a recorded session: its stored answers and batch decisions.
+struct RecordedOperator {
+    store: Arc<Store>,
+    session: String,
+}
+
+impl Operator for RecordedOperator {
+    fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        self.store
+            .operator_answer(&self.session, turn, q)
+            .map_err(|e| e.to_string())
+    }
+
+    fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        proxies
+            .iter()
+            .map(|p| {
+                match self
+                    .store
+                    .proxy_decision(&self.session, turn, p)
+                    .map_err(|e| e.to_string())?
+                {
+                    Some((s, _)) if s == "rejected" => Ok(Decision::Reject),
+                    Some((s, t)) if s == "edited" => Ok(Decision::Edit(t)),
+                    Some(_) => Ok(Decision::Accept),
+                    None => Err(format!(
+                        "the recording has no decision on {}'s answer to {} (turn {turn})",
+                        p.by.as_str(),
+                        p.question.label
+                    )),
+                }
+            })
+            .collect()
+    }
+}
 
 fn decision(s: &str) -> Result<Decision, String> {
     match s.trim() {
@@ -209,12 +249,17 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         );
     };
     let store = Arc::new(open_store(&config)?);
-    let (session_id, instruction, memo) = match &a.resume {
-        Some(id) => {
+    let (session_id, instruction, memo) = match (&a.resume, &a.replay) {
+        (Some(id), _) => {
             let s = store.session(id)?;
             (id.clone(), s.instruction, store.exchanges(id)?)
         }
-        None => {
+        (None, Some(id)) => {
+            let s = store.session(id)?;
+            let new = store.create_session(&s.instruction, &std::fs::read_to_string(&a.config)?)?;
+            (new, s.instruction, Vec::new())
+        }
+        (None, None) => {
             let instruction = a
                 .instruction
                 .clone()
@@ -223,9 +268,17 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
             (id, instruction, Vec::new())
         }
     };
-    let mut providers = BTreeMap::new();
+    let mut providers: BTreeMap<String, Arc<dyn moa_console::llm::Provider>> = BTreeMap::new();
+    let recording = match &a.replay {
+        Some(id) => Some(store.exchanges(id)?),
+        None => None,
+    };
     for (name, m) in &config.models {
-        providers.insert(name.clone(), build_provider(name, m)?);
+        let p: Arc<dyn moa_console::llm::Provider> = match &recording {
+            Some(ex) => Arc::new(moa_console::llm::Replay::new(name, ex)),
+            None => build_provider(name, m)?,
+        };
+        providers.insert(name.clone(), p);
     }
     let rec_store = store.clone();
     let rec_id = session_id.clone();
@@ -288,6 +341,10 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         );
     }
     let mut operator: Box<dyn Operator> = match a.answers.as_deref() {
+        _ if a.replay.is_some() => Box::new(RecordedOperator {
+            store: store.clone(),
+            session: a.replay.clone().expect("checked"),
+        }),
         Some("-") => Box::new(StdinOperator),
         Some(path) => {
             let text =

@@ -137,14 +137,14 @@ impl Operator for FileOperator {
             return Ok(Some(a.clone()));
         }
         let text = q.text.to_lowercase();
-        Ok(self
-            .0
-            .answers
-            .iter()
-            .find(|(k, _)| {
-                moa_console::dialogue::questions::normalize_label(k).is_none()
-                    && text.contains(&k.to_lowercase())
-            })
+        let by_text = self.0.answers.iter().find(|(k, _)| {
+            k.as_str() != "*"
+                && moa_console::dialogue::questions::normalize_label(k).is_none()
+                && text.contains(&k.to_lowercase())
+        });
+        // `"*"` answers whatever nothing else matched.
+        Ok(by_text
+            .or_else(|| self.0.answers.get_key_value("*"))
             .map(|(_, v)| v.clone()))
     }
 

@@ -103,6 +103,89 @@ pub fn check_tree(xml: &str, vocabulary: &Vocabulary) -> Vec<String> {
         .collect()
 }
 
+/// Control nesting the tree grammar allows, and children per control (more at the
+/// root). Small enough that the longest tree it admits (5 × 3 × 3 leaves, about
+/// 500 tokens) fits the embedded model's token budget, so decoding always finishes.
+const GRAMMAR_DEPTH: usize = 4;
+const ROOT_WIDTH: usize = 5;
+const WIDTH: usize = 3;
+
+fn lark_str(s: &str) -> String {
+    format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
+}
+
+/// A Lark grammar of BT.CPP trees over the vocabulary, bounded in depth and width
+/// (unbounded, a small model nests forever). Enforced by the embedded model; the
+/// validator still checks every tree whoever wrote it.
+pub fn tree_grammar(v: &Vocabulary) -> String {
+    let alts = |ids: Vec<&str>| {
+        ids.iter()
+            .map(|i| lark_str(i))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    };
+    let mut g = format!(
+        "start: \"<root BTCPP_format=\\\"4\\\" main_tree_to_execute=\\\"MainTree\\\">\\n<BehaviorTree ID=\\\"MainTree\\\">\\n\" n{GRAMMAR_DEPTH} \"</BehaviorTree>\\n</root>\\n\"\n",
+    );
+    let mut leaf = vec!["action"];
+    g += &format!(
+        "action: \"<Action ID=\\\"\" ACTION \"\\\"/>\\n\"\nACTION: {}\n",
+        alts(v.action_ids())
+    );
+    if !v.conditions.is_empty() {
+        leaf.push("condition");
+        g += &format!(
+            "condition: \"<Condition ID=\\\"\" CONDITION \"\\\"/>\\n\"\nCONDITION: {}\n",
+            alts(v.condition_ids())
+        );
+    }
+    g += &format!("leaf: {}\n", leaf.join(" | "));
+    g += "n1: leaf\n";
+    for d in 2..=GRAMMAR_DEPTH {
+        let c = format!("n{}", d - 1);
+        let width = if d == GRAMMAR_DEPTH {
+            ROOT_WIDTH
+        } else {
+            WIDTH
+        };
+        let more = format!(" {c}?").repeat(width - 1);
+        g += &format!("n{d}: leaf | seq{d} | sel{d} | rep{d} | retry{d}\n");
+        g += &format!("seq{d}: \"<Sequence>\\n\" {c}{more} \"</Sequence>\\n\"\n");
+        g += &format!(
+            "sel{d}: \"<Selector>\\n\" {c} {c}{} \"</Selector>\\n\"\n",
+            " {c}?".replace("{c}", &c)
+        );
+        g += &format!(
+            "rep{d}: \"<Repeat num_cycles=\\\"\" DIGIT \"\\\">\\n\" {c} \"</Repeat>\\n\"\n"
+        );
+        g += &format!(
+            "retry{d}: \"<RetryUntilSuccessful num_attempts=\\\"3\\\">\\n\" {c} \"</RetryUntilSuccessful>\\n\"\n"
+        );
+    }
+    g += "DIGIT: /[1-5]/\n";
+    g
+}
+
+/// NONE, or up to `max` labelled questions, one per line.
+pub fn questions_grammar(max: usize) -> String {
+    let max = max.clamp(1, 9);
+    let mut alts = vec!["\"NONE\"".to_string()];
+    for n in 1..=max {
+        alts.push(
+            (1..=n)
+                .map(|i| format!("q{i}"))
+                .collect::<Vec<_>>()
+                .join(" "),
+        );
+    }
+    let mut g = format!("start: {}\n", alts.join(" | "));
+    for i in 1..=max {
+        g += &format!("q{i}: \"Q{i}: \" TEXT \"?\\n\"\n");
+    }
+    g += "TEXT: /[A-Za-z][A-Za-z ,']{4,80}/\n";
+    g
+}
+
 #[derive(Serialize)]
 struct AnswerCtx<'a> {
     label: &'a str,
@@ -122,14 +205,17 @@ fn answer_ctx(answers: &[Answered]) -> Vec<AnswerCtx<'_>> {
 }
 
 impl Planner<'_> {
-    fn ask(&self, prompt: String) -> Result<String, PlannerError> {
-        Ok(self.llm.complete(self.model, &Request::user(prompt))?.text)
+    fn ask(&self, prompt: String, grammar: Option<String>) -> Result<String, PlannerError> {
+        let mut req = Request::user(prompt);
+        req.grammar = grammar;
+        Ok(self.llm.complete(self.model, &req)?.text)
     }
 
     /// Asks for a tree and repairs it until it validates. Returns the XML and
     /// how many repairs it took.
     fn tree_from(&self, prompt: String) -> Result<(String, u32), PlannerError> {
-        let mut xml = extract_xml(&self.ask(prompt)?);
+        let grammar = Some(tree_grammar(self.vocabulary));
+        let mut xml = extract_xml(&self.ask(prompt, grammar.clone())?);
         for repairs in 0..=self.max_repairs {
             let errors = check_tree(&xml, self.vocabulary);
             if errors.is_empty() {
@@ -151,7 +237,7 @@ impl Planner<'_> {
                     condition_ids => self.vocabulary.condition_ids(),
                 },
             )?;
-            xml = extract_xml(&self.ask(prompt)?);
+            xml = extract_xml(&self.ask(prompt, grammar.clone())?);
         }
         unreachable!("the loop returns")
     }
@@ -183,7 +269,8 @@ impl Planner<'_> {
                 max_questions => self.max_questions,
             },
         )?;
-        let mut qs = parse_questions(&self.ask(prompt)?);
+        let mut qs =
+            parse_questions(&self.ask(prompt, Some(questions_grammar(self.max_questions)))?);
         qs.truncate(self.max_questions);
         Ok(qs)
     }
@@ -218,6 +305,61 @@ mod tests {
         assert_eq!(
             extract_xml("tree: <root a=\"1\"></root> ok"),
             "<root a=\"1\"></root>"
+        );
+    }
+
+    /// Feeds `text` byte by byte (a one-byte-per-token vocabulary) through `grammar`.
+    fn accepts(grammar: &str, text: &str) -> bool {
+        let env = toktrie::ApproximateTokEnv::single_byte_env();
+        let factory = llguidance::ParserFactory::new_simple(&env).unwrap();
+        let parser =
+            factory.create_parser(llguidance::api::TopLevelGrammar::from_lark(grammar.into()));
+        let mut m = llguidance::Matcher::new(parser);
+        assert!(m.get_error().is_none(), "{:?}\n{grammar}", m.get_error());
+        for b in text.bytes() {
+            if m.consume_token(b as u32).is_err() {
+                return false;
+            }
+        }
+        m.is_accepting().unwrap_or(false)
+    }
+
+    fn vocab() -> Vocabulary {
+        let e = |id: &str| Entry {
+            id: id.into(),
+            description: String::new(),
+        };
+        Vocabulary {
+            actions: vec![e("Go"), e("InformStaffProblem")],
+            conditions: vec![e("IsThere")],
+        }
+    }
+
+    #[test]
+    fn the_tree_grammar_accepts_valid_trees_and_only_known_ids() {
+        let g = tree_grammar(&vocab());
+        let tree = "<root BTCPP_format=\"4\" main_tree_to_execute=\"MainTree\">\n<BehaviorTree ID=\"MainTree\">\n<Selector>\n<RetryUntilSuccessful num_attempts=\"3\">\n<Sequence>\n<Action ID=\"Go\"/>\n<Condition ID=\"IsThere\"/>\n</Sequence>\n</RetryUntilSuccessful>\n<Action ID=\"InformStaffProblem\"/>\n</Selector>\n</BehaviorTree>\n</root>\n";
+        assert!(accepts(&g, tree), "{g}");
+        assert!(
+            check_tree(tree, &vocab()).is_empty(),
+            "what the grammar allows loads"
+        );
+        assert!(!accepts(&g, &tree.replace("\"Go\"", "\"Fly\"")));
+        assert!(!accepts(
+            &g,
+            &tree.replace("<Selector>\n", "<Selector>\n<Bogus/>\n")
+        ));
+    }
+
+    #[test]
+    fn the_questions_grammar_is_none_or_labelled_lines() {
+        let g = questions_grammar(3);
+        assert!(accepts(&g, "NONE"));
+        assert!(accepts(&g, "Q1: How many strawberries?\nQ2: Which cup?\n"));
+        assert!(!accepts(&g, "Q2: out of order?\n"));
+        assert_eq!(
+            parse_questions("Q1: How many strawberries?\nQ2: Which cup?\n").len(),
+            2
         );
     }
 

@@ -228,6 +228,12 @@ impl SessionConfig {
                 *d = base.join(&*d);
             }
         }
+        for m in c.models.values_mut() {
+            let embedded = m.provider == crate::llm::ProviderKind::Embedded;
+            if embedded && !m.model.is_empty() && Path::new(&m.model).is_relative() {
+                m.model = base.join(&m.model).display().to_string();
+            }
+        }
         for r in [
             c.exec.record.as_mut(),
             c.store.as_mut(),

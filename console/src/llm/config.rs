@@ -12,6 +12,8 @@ pub enum ProviderKind {
     Openai,
     /// Gemini's native generateContent.
     Gemini,
+    /// SmolLM2-135M on the CPU, offline (`make models` fetches it).
+    Embedded,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -20,7 +22,11 @@ pub struct ModelConfig {
     pub provider: ProviderKind,
     /// e.g. `http://127.0.0.1:8000/v1`, `https://api.openai.com/v1`,
     /// `https://generativelanguage.googleapis.com/v1beta`.
+    #[serde(default)]
     pub base_url: String,
+    /// The server's model name; for `embedded`, the GGUF file (default: the one
+    /// `make models` unpacks).
+    #[serde(default)]
     pub model: String,
     /// The environment variable holding the API key (the key itself never goes in a file).
     pub api_key_env: Option<String>,
@@ -73,7 +79,24 @@ pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, 
         retries: c.retries,
         backoff: Duration::from_secs_f64(c.backoff_s),
     };
+    if c.provider != ProviderKind::Embedded && (c.base_url.is_empty() || c.model.is_empty()) {
+        return Err(LlmError::Config(format!(
+            "models.{name}: base_url and model are required for this provider"
+        )));
+    }
     Ok(match c.provider {
+        ProviderKind::Embedded => {
+            let path = if c.model.is_empty() {
+                std::path::PathBuf::from(super::DEFAULT_GGUF)
+            } else {
+                std::path::PathBuf::from(&c.model)
+            };
+            Arc::new(super::Embedded::load(
+                name,
+                &path,
+                c.max_tokens.unwrap_or(1024),
+            )?)
+        }
         ProviderKind::Openai => {
             let mut p = OpenAi::new(name, &c.base_url, &c.model, api_key, timeout)?;
             p.temperature = c.temperature;

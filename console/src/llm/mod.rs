@@ -3,6 +3,7 @@
 //! Keys come from environment variables named in the config, never from files.
 
 mod config;
+mod embedded;
 mod gemini;
 mod openai;
 mod replay;
@@ -10,6 +11,7 @@ mod retry;
 mod router;
 
 pub use config::{build_provider, ModelConfig, ProviderKind};
+pub use embedded::{Embedded, DEFAULT_GGUF};
 pub use gemini::Gemini;
 pub use openai::OpenAi;
 pub use replay::{Exchange, Replay};
@@ -63,6 +65,10 @@ pub struct Request {
     pub max_tokens: Option<u32>,
     /// Structured output: the reply must be JSON matching this schema.
     pub json_schema: Option<serde_json::Value>,
+    /// A Lark grammar the reply must follow; enforced by the embedded model,
+    /// ignored by servers (the validator still checks what they return).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grammar: Option<String>,
 }
 
 impl Request {

@@ -115,5 +115,6 @@ fn parse_request(json: &str) -> Result<Request, String> {
         temperature: r.temperature,
         max_tokens: r.max_tokens,
         json_schema: None,
+        grammar: None,
     })
 }

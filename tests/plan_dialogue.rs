@@ -274,6 +274,95 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
 }
 
 #[test]
+fn a_rejected_proxy_answer_goes_to_the_operator_and_the_question_cap_warns() {
+    let dir = plugin_dir(&["expert-llm"]);
+    let server = ScriptedServer::start(respond(Arc::new(AtomicBool::new(false))));
+    let session = session_file(dir.path(), &server.url);
+    let text = std::fs::read_to_string(&session)
+        .unwrap()
+        .replace("max_turns = 4", "max_turns = 4\nmax_questions = 3");
+    std::fs::write(&session, text).unwrap();
+    std::fs::write(
+        dir.path().join("answers.toml"),
+        "[answers]\n\"*\" = \"the operator says so\"\n[proxy]\nQ2 = \"reject\"\nQ1 = \"edit: three\"\n",
+    )
+    .unwrap();
+    let out = console(dir.path())
+        .args([
+            "plan",
+            "--json",
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+            "--config",
+        ])
+        .arg(&session)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ev = events(&out.stdout);
+    let answers: Vec<(String, String, String)> = ev
+        .iter()
+        .filter(|e| e["event"] == "ANSWER")
+        .map(|e| {
+            (
+                e["label"].as_str().unwrap().to_string(),
+                e["by"].as_str().unwrap().to_string(),
+                e["status"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    let s = |a: &str, b: &str, c: &str| (a.to_string(), b.to_string(), c.to_string());
+    assert_eq!(
+        answers,
+        [
+            s("Q2", "robot", "rejected"),
+            s("Q1", "smoothie", "edited"),
+            s("Q3", "commonsense", "confirmed"),
+            s("Q2", "operator", "given"),
+        ]
+    );
+    let turn = ev.iter().find(|e| e["event"] == "TURN").unwrap();
+    assert_eq!(
+        (turn["questions"].as_u64(), turn["proxy"].as_u64()),
+        (Some(3), Some(2))
+    );
+    assert!(ev.iter().any(|e| e["event"] == "WARNING"
+        && e["message"]
+            .as_str()
+            .unwrap()
+            .contains("the question cap (planner.max_questions) keeps the first 3")));
+    // sessions list / show read the same store.
+    let list = console(dir.path())
+        .args(["sessions", "list", "--json", "--store", "sessions.sqlite"])
+        .output()
+        .unwrap();
+    let rows: Value = serde_json::from_slice(&list.stdout).unwrap();
+    assert_eq!(rows[0]["instruction"], "Make a smoothie");
+    assert_eq!(rows[0]["status"], "planned");
+    let show = console(dir.path())
+        .args([
+            "sessions",
+            "show",
+            rows[0]["id"].as_str().unwrap(),
+            "--store",
+            "sessions.sqlite",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&show.stdout);
+    assert!(
+        text.contains("Q1 How many strawberries go into the smoothie? → three [smoothie, edited]"),
+        "{text}"
+    );
+}
+
+#[test]
 fn an_unanswerable_operator_question_ends_with_exit_3() {
     let dir = plugin_dir(&["expert-llm"]);
     let server = ScriptedServer::start(respond(Arc::new(AtomicBool::new(false))));

@@ -259,7 +259,7 @@ impl Planner<'_> {
         instruction: &str,
         tree: &str,
         known: &[Answered],
-    ) -> Result<Vec<Question>, PlannerError> {
+    ) -> Result<(Vec<Question>, usize), PlannerError> {
         let prompt = self.prompts.render(
             "analyze_uncertainty.j2",
             context! {
@@ -271,8 +271,9 @@ impl Planner<'_> {
         )?;
         let mut qs =
             parse_questions(&self.ask(prompt, Some(questions_grammar(self.max_questions)))?);
+        let asked = qs.len();
         qs.truncate(self.max_questions);
-        Ok(qs)
+        Ok((qs, asked))
     }
 
     pub fn update(

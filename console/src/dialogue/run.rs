@@ -127,7 +127,16 @@ impl Dialogue<'_> {
         let (mut asked, mut by_operator) = (0usize, 0usize);
         let names = self.experts.names();
         for turn in 1..=self.limits.max_turns {
-            let questions = self.planner.analyze(self.instruction, &tree, &known)?;
+            let (questions, asked_for) = self.planner.analyze(self.instruction, &tree, &known)?;
+            if asked_for > questions.len() {
+                emit(DialogueEvent::Warning {
+                    turn,
+                    message: format!(
+                        "the planner asked {asked_for} questions; the question cap (planner.max_questions) keeps the first {}",
+                        questions.len()
+                    ),
+                });
+            }
             if questions.is_empty() {
                 return Ok(Outcome::Done {
                     tree,

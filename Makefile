@@ -12,7 +12,9 @@ MODEL_DIR := target/models/all-MiniLM-L6-v2
 
 .PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-ted-anchor fuzz fmt
 
-demo: build
+demo: build models
+	$(BIN) plan --config examples/sessions/plan-embedded.toml --instruction "Make a smoothie" \
+		--answers examples/sessions/catch-all-answers.toml --out target/demo-plans
 	$(BIN) bt check $(SMOOTHIE)
 	$(BIN) bt estimate $(SMOOTHIE) --rates examples/rates/table_iv_best.toml
 	$(BIN) bt render $(SMOOTHIE)

@@ -208,13 +208,12 @@ impl Embedded {
 
     fn generate(&self, req: &Request) -> Result<(String, u64, u64), LlmError> {
         let e = |m: String| err(&self.name, m);
-        let mut matcher = match &req.grammar {
-            Some(g) => Some(Matcher::new(
+        let mut matcher = req.grammar.as_ref().map(|g| {
+            Matcher::new(
                 self.factory
                     .create_parser(TopLevelGrammar::from_lark(g.clone())),
-            )),
-            None => None,
-        };
+            )
+        });
         if let Some(m) = &matcher {
             if let Some(msg) = m.get_error() {
                 return Err(e(format!("grammar: {msg}")));

@@ -364,6 +364,73 @@ mod tests {
         );
     }
 
+    /// Replies in order, and keeps the prompts it was sent.
+    struct Scripted {
+        replies: std::sync::Mutex<Vec<String>>,
+        prompts: std::sync::Mutex<Vec<String>>,
+    }
+
+    impl LlmService for Scripted {
+        fn complete(&self, _model: &str, r: &Request) -> Result<crate::llm::Reply, LlmError> {
+            let text = match &r.messages[0].parts[0] {
+                crate::llm::Part::Text { text } => text.clone(),
+                crate::llm::Part::Image { .. } => String::new(),
+            };
+            self.prompts.lock().unwrap().push(text);
+            let mut q = self.replies.lock().unwrap();
+            if q.is_empty() {
+                return Err(LlmError::Replay("no more scripted replies".into()));
+            }
+            Ok(crate::llm::Reply {
+                text: q.remove(0),
+                model: "s".into(),
+                prompt_tokens: None,
+                completion_tokens: None,
+                latency_ms: 0.0,
+                attempts: 1,
+            })
+        }
+    }
+
+    #[test]
+    fn an_invalid_tree_goes_back_with_the_validator_errors_a_bounded_number_of_times() {
+        let good = r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Action ID="Go"/></BehaviorTree></root>"#;
+        let bad = good.replace("\"Go\"", "\"Fly\"");
+        let llm = Scripted {
+            replies: std::sync::Mutex::new(vec![bad.clone(), good.to_string()]),
+            prompts: Default::default(),
+        };
+        let prompts = Prompts::load(None).unwrap();
+        let v = vocab();
+        let p = Planner {
+            llm: &llm,
+            model: "m",
+            prompts: &prompts,
+            vocabulary: &v,
+            max_repairs: 2,
+            max_questions: 5,
+        };
+        let (xml, repairs) = p.generate("go").unwrap();
+        assert_eq!((xml.as_str(), repairs), (good, 1));
+        let sent = llm.prompts.lock().unwrap().clone();
+        assert!(
+            sent[1].contains("does not load") && sent[1].contains("Fly"),
+            "{}",
+            sent[1]
+        );
+        // Never valid: a clear failure after max_repairs repairs.
+        let llm = Scripted {
+            replies: std::sync::Mutex::new(vec![bad.clone(); 3]),
+            prompts: Default::default(),
+        };
+        let p = Planner { llm: &llm, ..p };
+        let e = p.generate("go").unwrap_err().to_string();
+        assert!(
+            e.contains("still invalid after 2 repairs") && e.contains("Fly"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn unknown_ids_are_validator_errors() {
         let v = Vocabulary {

@@ -299,7 +299,7 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
     let budget = Duration::from_secs_f64(config.exec.constructor_s);
     let mut experts = PluginExperts {
         experts: Vec::new(),
-        budget: Duration::from_secs_f64(config.exec.checker_call_s),
+        budget: Duration::from_secs_f64(config.exec.expert_call_s),
     };
     for e in &config.experts {
         let setup = moa_console::plugins::api::Setup {

@@ -93,6 +93,8 @@ pub struct ExecSettings {
     pub checker_call_s: f64,
     /// Longest a plugin constructor may take, seconds.
     pub constructor_s: f64,
+    /// Longest an expert agent may take to answer (it may call a slow model), seconds.
+    pub expert_call_s: f64,
     /// Where node outcomes are appended (JSON lines); relative to the config file.
     pub record: Option<PathBuf>,
 }
@@ -107,6 +109,7 @@ impl Default for ExecSettings {
             policy_call_s: 10.0,
             checker_call_s: 60.0,
             constructor_s: 60.0,
+            expert_call_s: 300.0,
             record: None,
         }
     }
@@ -335,6 +338,7 @@ impl SessionConfig {
             ("exec.policy_call_s", e.policy_call_s),
             ("exec.checker_call_s", e.checker_call_s),
             ("exec.constructor_s", e.constructor_s),
+            ("exec.expert_call_s", e.expert_call_s),
         ] {
             secs(file, what, v)?;
         }

@@ -105,6 +105,55 @@ fn exec_records_outcomes_that_stats_and_estimate_read_back() {
 }
 
 #[test]
+fn exec_under_a_planning_session_records_its_outcomes_in_the_store() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    // A top-level key: before the first table.
+    let text = std::fs::read_to_string(&session).unwrap();
+    std::fs::write(&session, format!("store = \"sessions.sqlite\"\n{text}")).unwrap();
+    let store = moa_console::session::Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    let id = store.create_session("Make a smoothie", "").unwrap();
+    let out = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "1", "--no-record", "--session", &id])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let outcomes = store.outcomes(&id).unwrap();
+    let strawberries: Vec<bool> = outcomes
+        .iter()
+        .filter(|o| o.outcome.action_id == "PutOneStrawberryInBlender")
+        .map(|o| o.outcome.success)
+        .collect();
+    assert_eq!(strawberries, [false, false, false, true], "seed 1");
+    assert_eq!(
+        store.export(&id).unwrap()["outcomes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        outcomes.len()
+    );
+    // An unknown session is refused before anything runs.
+    let out = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .args(["--no-record", "--session", "nope"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no session nope in the store"));
+}
+
+#[test]
 fn the_readable_trace_ends_with_a_per_node_table() {
     let dir = plugin_dir(&["sim-aloha"]);
     let session = session_file(dir.path(), "");

@@ -40,6 +40,9 @@ pub struct ExecArgs {
     /// More plugin directories, after the config's.
     #[arg(long = "plugin-dir", value_name = "DIR")]
     plugin_dirs: Vec<PathBuf>,
+    /// Also record the outcomes under this planning session in the session store.
+    #[arg(long, value_name = "ID")]
+    session: Option<String>,
 }
 
 #[derive(Args)]
@@ -95,6 +98,18 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             .or_else(|| config.exec.record.clone())
             .unwrap_or_else(record::default_path)
     });
+    let store = match &a.session {
+        Some(id) => {
+            let path = config
+                .store
+                .clone()
+                .unwrap_or_else(moa_console::session::default_path);
+            let s = moa_console::session::Store::open(&path)?;
+            s.session(id)?;
+            Some((s, id.clone()))
+        }
+        None => None,
+    };
     let stop = StopHandle::new();
     {
         let stop = stop.clone();
@@ -193,6 +208,9 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
         if summary.stopped {
             break;
         }
+    }
+    if let Some((s, id)) = &store {
+        s.record_outcomes(id, &all_lines)?;
     }
     if let Some(path) = &record_path {
         record::append(path, &all_lines)?;

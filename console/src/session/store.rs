@@ -67,6 +67,10 @@ CREATE TABLE IF NOT EXISTS answers (
 CREATE TABLE IF NOT EXISTS trees (
     session TEXT NOT NULL, version INTEGER NOT NULL, turn INTEGER NOT NULL, xml TEXT NOT NULL,
     valid INTEGER NOT NULL, PRIMARY KEY (session, version));
+CREATE TABLE IF NOT EXISTS outcomes (
+    session TEXT NOT NULL, run TEXT NOT NULL, seed INTEGER NOT NULL, tree TEXT NOT NULL,
+    uid INTEGER NOT NULL, action_id TEXT NOT NULL, policy TEXT NOT NULL, success INTEGER NOT NULL,
+    outcome TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS exchanges (
     session TEXT NOT NULL, seq INTEGER NOT NULL, model TEXT NOT NULL, request TEXT NOT NULL,
     reply TEXT NOT NULL, latency_ms REAL NOT NULL, prompt_tokens INTEGER,
@@ -410,6 +414,58 @@ impl Store {
             .collect()
     }
 
+    /// Node outcomes of an execution of this session's tree (`exec --session`).
+    pub fn record_outcomes(
+        &self,
+        id: &str,
+        lines: &[crate::exec::record::RecordLine],
+    ) -> Result<(), StoreError> {
+        self.session(id)?;
+        let mut conn = self.c();
+        let tx = conn.transaction().map_err(|e| self.sql(e))?;
+        for l in lines {
+            let json = serde_json::to_string(&l.outcome).map_err(|e| StoreError::Other {
+                file: self.file.clone(),
+                message: e.to_string(),
+            })?;
+            tx.execute(
+                "INSERT INTO outcomes (session, run, seed, tree, uid, action_id, policy, success, outcome) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                params![id, l.run, l.seed as i64, l.tree, l.outcome.uid, l.outcome.action_id, l.outcome.policy, l.outcome.success, json],
+            )
+            .map_err(|e| self.sql(e))?;
+        }
+        tx.commit().map_err(|e| self.sql(e))
+    }
+
+    pub fn outcomes(&self, id: &str) -> Result<Vec<crate::exec::record::RecordLine>, StoreError> {
+        let conn = self.c();
+        let mut st = conn
+            .prepare(
+                "SELECT run, seed, tree, outcome FROM outcomes WHERE session = ?1 ORDER BY rowid",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows: Vec<(String, i64, String, String)> = st
+            .query_map(params![id], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
+            })
+            .map_err(|e| self.sql(e))?
+            .collect::<Result<_, _>>()
+            .map_err(|e| self.sql(e))?;
+        rows.into_iter()
+            .map(|(run, seed, tree, json)| {
+                Ok(crate::exec::record::RecordLine {
+                    run,
+                    seed: seed as u64,
+                    tree,
+                    outcome: serde_json::from_str(&json).map_err(|e| StoreError::Other {
+                        file: self.file.clone(),
+                        message: format!("a recorded outcome is garbled: {e}"),
+                    })?,
+                })
+            })
+            .collect()
+    }
+
     /// Everything about one session, for `sessions export`.
     pub fn export(&self, id: &str) -> Result<serde_json::Value, StoreError> {
         let s = self.session(id)?;
@@ -424,6 +480,7 @@ impl Store {
             "answers": self.answers(id)?,
             "trees": trees,
             "exchanges": exchanges,
+            "outcomes": self.outcomes(id)?,
         }))
     }
 }

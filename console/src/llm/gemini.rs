@@ -1,7 +1,7 @@
 //! Gemini's native API: `POST {base_url}/models/{model}:generateContent`, the key
 //! in the `x-goog-api-key` header (never in the URL, so it cannot reach a log).
 
-use super::openai::transport_error;
+use super::http::{AttemptError, HttpJson};
 use super::{excerpt, LlmError, Part, Provider, Reply, Request, RetryPolicy, Role};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
@@ -13,9 +13,8 @@ pub struct Gemini {
     pub temperature: Option<f64>,
     pub max_tokens: Option<u32>,
     pub api_key: Option<String>,
-    pub timeout: Duration,
     pub retry: RetryPolicy,
-    client: reqwest::blocking::Client,
+    http: HttpJson,
 }
 
 impl Gemini {
@@ -26,10 +25,7 @@ impl Gemini {
         api_key: Option<String>,
         timeout: Duration,
     ) -> Result<Gemini, LlmError> {
-        let client = reqwest::blocking::Client::builder()
-            .timeout(timeout)
-            .build()
-            .map_err(|e| LlmError::Config(format!("{name}: cannot build the HTTP client: {e}")))?;
+        let http = HttpJson::new(name, timeout)?;
         Ok(Gemini {
             name: name.into(),
             base_url: base_url.trim_end_matches('/').into(),
@@ -37,9 +33,8 @@ impl Gemini {
             temperature: None,
             max_tokens: None,
             api_key,
-            timeout,
             retry: RetryPolicy::default(),
-            client,
+            http,
         })
     }
 
@@ -92,50 +87,20 @@ impl Gemini {
         body
     }
 
-    fn attempt(&self, body: &Value) -> Result<(String, Value), (LlmError, Option<Duration>)> {
+    fn attempt(&self, body: &Value) -> Result<(String, Value), AttemptError> {
         let url = format!("{}/models/{}:generateContent", self.base_url, self.model);
-        let mut rb = self.client.post(&url).json(body);
-        if let Some(k) = &self.api_key {
-            rb = rb.header("x-goog-api-key", k);
-        }
-        let resp = rb
-            .send()
-            .map_err(|e| (transport_error(&self.name, self.timeout, e), None))?;
-        let status = resp.status().as_u16();
-        let text = resp
-            .text()
-            .map_err(|e| (transport_error(&self.name, self.timeout, e), None))?;
-        if !(200..300).contains(&status) {
-            return Err((
-                LlmError::Http {
-                    provider: self.name.clone(),
-                    status,
-                    body: excerpt(&text, 300),
-                },
-                None,
-            ));
-        }
-        let garbled = |message: String| {
-            (
-                LlmError::Garbled {
-                    provider: self.name.clone(),
-                    message,
-                },
-                None,
-            )
-        };
-        let v: Value = serde_json::from_str(&text)
-            .map_err(|e| garbled(format!("{e}: {}", excerpt(&text, 200))))?;
+        let auth = self.api_key.as_ref().map(|k| ("x-goog-api-key", k.clone()));
+        let v = self.http.post(&url, auth, body)?;
         let parts = v["candidates"][0]["content"]["parts"]
             .as_array()
             .ok_or_else(|| {
-                garbled(format!(
+                self.http.garbled(format!(
                     "no candidates[0].content.parts in {}",
-                    excerpt(&text, 200)
+                    excerpt(&v.to_string(), 200)
                 ))
             })?;
         let out: String = parts.iter().filter_map(|p| p["text"].as_str()).collect();
-        Ok((out, v))
+        Ok((out, v.clone()))
     }
 }
 

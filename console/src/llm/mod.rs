@@ -5,6 +5,7 @@
 mod config;
 mod embedded;
 mod gemini;
+mod http;
 mod openai;
 mod replay;
 mod retry;

@@ -1,6 +1,7 @@
 //! OpenAI-compatible chat completions (`POST {base_url}/chat/completions`): OpenAI,
 //! vLLM, Ollama, llama.cpp's server, Gemini's OpenAI endpoint.
 
+use super::http::{AttemptError, HttpJson};
 use super::{excerpt, LlmError, Part, Provider, Reply, Request, RetryPolicy, Role};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
@@ -12,9 +13,8 @@ pub struct OpenAi {
     pub temperature: Option<f64>,
     pub max_tokens: Option<u32>,
     pub api_key: Option<String>,
-    pub timeout: Duration,
     pub retry: RetryPolicy,
-    client: reqwest::blocking::Client,
+    http: HttpJson,
 }
 
 impl OpenAi {
@@ -25,10 +25,7 @@ impl OpenAi {
         api_key: Option<String>,
         timeout: Duration,
     ) -> Result<OpenAi, LlmError> {
-        let client = reqwest::blocking::Client::builder()
-            .timeout(timeout)
-            .build()
-            .map_err(|e| LlmError::Config(format!("{name}: cannot build the HTTP client: {e}")))?;
+        let http = HttpJson::new(name, timeout)?;
         Ok(OpenAi {
             name: name.into(),
             base_url: base_url.trim_end_matches('/').into(),
@@ -36,9 +33,8 @@ impl OpenAi {
             temperature: None,
             max_tokens: None,
             api_key,
-            timeout,
             retry: RetryPolicy::default(),
-            client,
+            http,
         })
     }
 
@@ -85,77 +81,22 @@ impl OpenAi {
         body
     }
 
-    fn attempt(&self, body: &Value) -> Result<(String, Value), (LlmError, Option<Duration>)> {
+    fn attempt(&self, body: &Value) -> Result<(String, Value), AttemptError> {
         let url = format!("{}/chat/completions", self.base_url);
-        let mut rb = self.client.post(&url).json(body);
-        if let Some(k) = &self.api_key {
-            rb = rb.bearer_auth(k);
-        }
-        let resp = rb
-            .send()
-            .map_err(|e| (transport_error(&self.name, self.timeout, e), None))?;
-        let status = resp.status().as_u16();
-        let retry_after = resp
-            .headers()
-            .get(reqwest::header::RETRY_AFTER)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.trim().parse::<f64>().ok())
-            .map(Duration::from_secs_f64);
-        let text = resp
-            .text()
-            .map_err(|e| (transport_error(&self.name, self.timeout, e), None))?;
-        if !(200..300).contains(&status) {
-            return Err((
-                LlmError::Http {
-                    provider: self.name.clone(),
-                    status,
-                    body: excerpt(&text, 300),
-                },
-                retry_after,
-            ));
-        }
-        let garbled = |message: String| {
-            (
-                LlmError::Garbled {
-                    provider: self.name.clone(),
-                    message,
-                },
-                None,
-            )
-        };
-        let v: Value = serde_json::from_str(&text)
-            .map_err(|e| garbled(format!("{e}: {}", excerpt(&text, 200))))?;
+        let auth = self
+            .api_key
+            .as_ref()
+            .map(|k| ("Authorization", format!("Bearer {k}")));
+        let v = self.http.post(&url, auth, body)?;
         let content = v["choices"][0]["message"]["content"]
             .as_str()
             .ok_or_else(|| {
-                garbled(format!(
+                self.http.garbled(format!(
                     "no choices[0].message.content in {}",
-                    excerpt(&text, 200)
+                    excerpt(&v.to_string(), 200)
                 ))
             })?;
-        Ok((content.to_string(), v))
-    }
-}
-
-pub(super) fn transport_error(provider: &str, timeout: Duration, e: reqwest::Error) -> LlmError {
-    if e.is_timeout() {
-        LlmError::Timeout {
-            provider: provider.into(),
-            timeout,
-        }
-    } else {
-        // The error chain without the URL's query (where some APIs put keys).
-        let e = e.without_url();
-        let mut message = e.to_string();
-        let mut src = std::error::Error::source(&e);
-        while let Some(s) = src {
-            message = format!("{message}: {s}");
-            src = s.source();
-        }
-        LlmError::Connect {
-            provider: provider.into(),
-            message,
-        }
+        Ok((content.to_string(), v.clone()))
     }
 }
 

@@ -1,0 +1,95 @@
+//! The HTTP half both server providers share: one blocking client with the
+//! call timeout, a JSON POST, and errors that say what happened (status and body
+//! start, timeout, connection refused, garbled JSON) with any Retry-After.
+
+use super::{excerpt, LlmError};
+use serde_json::Value;
+use std::time::Duration;
+
+/// An attempt's failure, with the wait the server asked for (429 Retry-After).
+pub(super) type AttemptError = (LlmError, Option<Duration>);
+
+pub(super) struct HttpJson {
+    pub name: String,
+    pub timeout: Duration,
+    client: reqwest::blocking::Client,
+}
+
+impl HttpJson {
+    pub fn new(name: &str, timeout: Duration) -> Result<HttpJson, LlmError> {
+        let client = reqwest::blocking::Client::builder()
+            .timeout(timeout)
+            .build()
+            .map_err(|e| LlmError::Config(format!("{name}: cannot build the HTTP client: {e}")))?;
+        Ok(HttpJson {
+            name: name.into(),
+            timeout,
+            client,
+        })
+    }
+
+    pub fn garbled(&self, message: String) -> AttemptError {
+        (
+            LlmError::Garbled {
+                provider: self.name.clone(),
+                message,
+            },
+            None,
+        )
+    }
+
+    /// POSTs `body` with the `auth` header (name, value), and parses a 2xx reply.
+    pub fn post(
+        &self,
+        url: &str,
+        auth: Option<(&str, String)>,
+        body: &Value,
+    ) -> Result<Value, AttemptError> {
+        let mut rb = self.client.post(url).json(body);
+        if let Some((header, value)) = auth {
+            rb = rb.header(header, value);
+        }
+        let resp = rb.send().map_err(|e| (self.transport_error(e), None))?;
+        let status = resp.status().as_u16();
+        let retry_after = resp
+            .headers()
+            .get(reqwest::header::RETRY_AFTER)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .map(Duration::from_secs_f64);
+        let text = resp.text().map_err(|e| (self.transport_error(e), None))?;
+        if !(200..300).contains(&status) {
+            return Err((
+                LlmError::Http {
+                    provider: self.name.clone(),
+                    status,
+                    body: excerpt(&text, 300),
+                },
+                retry_after,
+            ));
+        }
+        serde_json::from_str(&text)
+            .map_err(|e| self.garbled(format!("{e}: {}", excerpt(&text, 200))))
+    }
+
+    fn transport_error(&self, e: reqwest::Error) -> LlmError {
+        if e.is_timeout() {
+            return LlmError::Timeout {
+                provider: self.name.clone(),
+                timeout: self.timeout,
+            };
+        }
+        // The error chain without the URL (where some APIs put keys).
+        let e = e.without_url();
+        let mut message = e.to_string();
+        let mut src = std::error::Error::source(&e);
+        while let Some(s) = src {
+            message = format!("{message}: {s}");
+            src = s.source();
+        }
+        LlmError::Connect {
+            provider: self.name.clone(),
+            message,
+        }
+    }
+}

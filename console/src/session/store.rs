@@ -50,6 +50,19 @@ pub struct Store {
     file: String,
 }
 
+const SESSION_COLUMNS: &str = "id, created, instruction, status, rho, tree_path";
+
+fn session_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<SessionRow> {
+    Ok(SessionRow {
+        id: r.get(0)?,
+        created: r.get(1)?,
+        instruction: r.get(2)?,
+        status: r.get(3)?,
+        rho: r.get(4)?,
+        tree_path: r.get(5)?,
+    })
+}
+
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS sessions (
     id TEXT PRIMARY KEY, created TEXT NOT NULL, instruction TEXT NOT NULL,
@@ -143,18 +156,9 @@ impl Store {
     pub fn session(&self, id: &str) -> Result<SessionRow, StoreError> {
         self.c()
             .query_row(
-                "SELECT id, created, instruction, status, rho, tree_path FROM sessions WHERE id = ?1",
+                &format!("SELECT {SESSION_COLUMNS} FROM sessions WHERE id = ?1"),
                 params![id],
-                |r| {
-                    Ok(SessionRow {
-                        id: r.get(0)?,
-                        created: r.get(1)?,
-                        instruction: r.get(2)?,
-                        status: r.get(3)?,
-                        rho: r.get(4)?,
-                        tree_path: r.get(5)?,
-                    })
-                },
+                session_row,
             )
             .optional()
             .map_err(|e| self.sql(e))?
@@ -164,20 +168,11 @@ impl Store {
     pub fn sessions(&self) -> Result<Vec<SessionRow>, StoreError> {
         let conn = self.c();
         let mut st = conn
-            .prepare("SELECT id, created, instruction, status, rho, tree_path FROM sessions ORDER BY created")
+            .prepare(&format!(
+                "SELECT {SESSION_COLUMNS} FROM sessions ORDER BY created"
+            ))
             .map_err(|e| self.sql(e))?;
-        let rows = st
-            .query_map([], |r| {
-                Ok(SessionRow {
-                    id: r.get(0)?,
-                    created: r.get(1)?,
-                    instruction: r.get(2)?,
-                    status: r.get(3)?,
-                    rho: r.get(4)?,
-                    tree_path: r.get(5)?,
-                })
-            })
-            .map_err(|e| self.sql(e))?;
+        let rows = st.query_map([], session_row).map_err(|e| self.sql(e))?;
         rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
     }
 

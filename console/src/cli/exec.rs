@@ -162,6 +162,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             return Err(e).context("cannot write the trace");
         }
         let summary = summary?;
+        trace.add_outcomes(&summary.outcomes);
         last = summary.status;
         if summary.status == Status::Success {
             succeeded += 1;
@@ -238,14 +239,13 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     })
 }
 
-/// Per-node tallies for the closing table. An action attempt counts as ok when
-/// its verifying condition held (or, with none after it, when it succeeded).
+/// Per-node tallies for the closing table. Actions are tallied from the run's
+/// recorded outcomes (ok = its verifying condition held, or, with none after it,
+/// it succeeded); conditions, alerts and halted attempts from the events.
 #[derive(Default)]
 struct Trace {
     nodes: BTreeMap<u32, Tally>,
     alerts: u32,
-    /// The last action, until a condition or another leaf settles it.
-    unsettled: Option<(u32, Status)>,
 }
 
 #[derive(Default)]
@@ -267,46 +267,40 @@ impl Tally {
 }
 
 impl Trace {
-    fn settle(&mut self, verified: Option<bool>) {
-        if let Some((uid, status)) = self.unsettled.take() {
-            let ok = verified.unwrap_or(status == Status::Success);
-            self.nodes.entry(uid).or_default().count(ok);
-        }
-    }
-
     fn observe(&mut self, s: &Stamped) {
         match &s.event {
-            ExecEvent::ActionStarted { .. } => self.settle(None),
+            // Halted attempts are not outcomes: a call, neither ok nor failed.
             ExecEvent::ActionEnded {
                 uid,
-                status,
+                end: moa_console::exec::ActionEnd::Halted,
                 duration_s,
                 ..
             } => {
                 let t = self.nodes.entry(*uid).or_default();
                 t.attempts += 1;
                 t.time_s += duration_s;
-                if *status == Status::Idle {
-                    // Halted: neither ok nor failed.
-                    return;
-                }
-                self.unsettled = Some((*uid, *status));
             }
             ExecEvent::Verdict { uid, status, .. } => {
-                self.settle(Some(*status == Status::Success));
                 let t = self.nodes.entry(*uid).or_default();
                 t.attempts += 1;
                 t.count(*status == Status::Success);
             }
             ExecEvent::OperatorAlert { uid, .. } => {
-                self.settle(None);
                 self.alerts += 1;
                 let t = self.nodes.entry(*uid).or_default();
                 t.attempts += 1;
                 t.count(true);
             }
-            ExecEvent::RunEnded { .. } => self.settle(None),
             _ => {}
+        }
+    }
+
+    fn add_outcomes(&mut self, outcomes: &[moa_console::exec::record::Outcome]) {
+        for o in outcomes {
+            let t = self.nodes.entry(o.uid).or_default();
+            t.attempts += 1;
+            t.time_s += o.duration_s;
+            t.count(o.success);
         }
     }
 

@@ -73,13 +73,10 @@ impl PolicyLeaf {
                     a.row = 0;
                 }
                 Err(e) => {
-                    rig.emit(
+                    rig.fault(
                         self.uid,
                         Self::t(ctx.now),
-                        ExecEvent::PluginFault {
-                            uid: self.uid,
-                            error: format!("policy '{}' step: {e}", self.policy),
-                        },
+                        format!("policy '{}' step: {e}", self.policy),
                     );
                     drop(rig);
                     return self.finish(ctx, Status::Failure, ActionEnd::Fault);
@@ -116,14 +113,7 @@ impl PolicyLeaf {
         rig.running_action = None;
         let t = Self::t(ctx.now);
         if let Err(e) = rig.policy_stop(&self.policy) {
-            rig.emit(
-                self.uid,
-                t,
-                ExecEvent::PluginFault {
-                    uid: self.uid,
-                    error: format!("policy '{}' stop: {e}", self.policy),
-                },
-            );
+            rig.fault(self.uid, t, format!("policy '{}' stop: {e}", self.policy));
         }
         let after = rig.observe()?;
         rig.snapshot = Snapshot {
@@ -190,14 +180,7 @@ impl Leaf for PolicyLeaf {
             },
         );
         if let Err(e) = rig.policy_start(&self.policy, request) {
-            rig.emit(
-                self.uid,
-                t,
-                ExecEvent::PluginFault {
-                    uid: self.uid,
-                    error: format!("policy '{}' start: {e}", self.policy),
-                },
-            );
+            rig.fault(self.uid, t, format!("policy '{}' start: {e}", self.policy));
             rig.emit(
                 self.uid,
                 t,
@@ -299,13 +282,10 @@ impl Leaf for CheckerLeaf {
         let (verdict, reason) = match rig.check(&self.checker, request) {
             Ok(reply) => (reply.verdict, reply.reason.to_string()),
             Err(e) => {
-                rig.emit(
+                rig.fault(
                     self.uid,
                     t,
-                    ExecEvent::PluginFault {
-                        uid: self.uid,
-                        error: format!("checker '{}' check: {e}", self.checker),
-                    },
+                    format!("checker '{}' check: {e}", self.checker),
                 );
                 (Verdict::Uncertain, format!("checker failed: {e}"))
             }

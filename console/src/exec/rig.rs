@@ -87,6 +87,11 @@ impl Rig {
         self.events.push((uid, t, event));
     }
 
+    /// A plugin call of node `uid` failed; the node fails, the run goes on.
+    pub fn fault(&mut self, uid: u32, t: f64, error: String) {
+        self.emit(uid, t, ExecEvent::PluginFault { uid, error });
+    }
+
     /// A robot that fails leaves nothing safe to do but stop: the run ends with
     /// an error naming the node.
     pub fn observe(&mut self) -> Result<Observation, LeafError> {

@@ -3,8 +3,11 @@
 //! written to `target/bench-ted-trees.txt` so that `benches/anchor/ted_anchor.py`
 //! times Python's zss and apted on exactly the same pair.
 
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
+use candle_transformers::models::bert::{BertModel, Config, DTYPE};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use moa_console::metrics::similarity::{model_dir, Embedder};
+use moa_console::metrics::similarity::{model_dir, Embedder, BATCH};
 use moa_console::metrics::ted::ted;
 use moa_console::metrics::tree::{MetricTree, Nested};
 use rand::rngs::StdRng;
@@ -161,6 +164,24 @@ fn embedding(c: &mut Criterion) {
         nodes.iter().collect::<std::collections::HashSet<_>>().len(),
         distinct.len()
     );
+    let dir = if model_dir(None).join("config.json").exists() {
+        model_dir(None)
+    } else {
+        local
+    };
+    let anchor = CandleBert::load(&dir);
+    let ours = embedder.embed(&distinct, BATCH, |_| {}).expect("embeds");
+    let worst = anchor
+        .embed(&distinct, BATCH)
+        .iter()
+        .flatten()
+        .zip(ours.iter().flatten())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    eprintln!("largest difference from candle's BertModel: {worst:.2e}");
+    assert!(worst <= 1e-5, "the encoder and the anchor disagree");
+    let one_thread = Embedder::load(&dir).expect("loads").with_threads(1);
+
     let mut g = c.benchmark_group("embed");
     g.sample_size(10).measurement_time(Duration::from_secs(10));
     g.throughput(Throughput::Elements(distinct.len() as u64));
@@ -168,22 +189,104 @@ fn embedding(c: &mut Criterion) {
         b.iter(|| {
             black_box(
                 embedder
-                    .embed(black_box(&distinct), 64, |_| {})
+                    .embed(black_box(&distinct), BATCH, |_| {})
                     .expect("embeds"),
             )
         })
+    });
+    g.bench_function("1000_distinct_node_phrases_one_thread", |b| {
+        b.iter(|| {
+            black_box(
+                one_thread
+                    .embed(black_box(&distinct), BATCH, |_| {})
+                    .expect("embeds"),
+            )
+        })
+    });
+    g.bench_function("1000_distinct_node_phrases_candle_bertmodel", |b| {
+        b.iter(|| black_box(anchor.embed(black_box(&distinct), BATCH)))
     });
     g.throughput(Throughput::Elements(nodes.len() as u64));
     g.bench_function("all_nodes_of_the_example_trees", |b| {
         b.iter(|| {
             black_box(
                 embedder
-                    .embed(black_box(&nodes), 64, |_| {})
+                    .embed(black_box(&nodes), BATCH, |_| {})
                     .expect("embeds"),
             )
         })
     });
     g.finish();
+}
+
+/// The anchor: candle-transformers' BertModel on padded, length-sorted batches, the
+/// path the embedder took before `metrics::bert` (same pooling and normalisation).
+struct CandleBert {
+    model: BertModel,
+    tokenizer: tokenizers::Tokenizer,
+}
+
+impl CandleBert {
+    fn load(dir: &std::path::Path) -> CandleBert {
+        let config: Config = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("config.json")).expect("config"),
+        )
+        .expect("config parses");
+        let mut tokenizer =
+            tokenizers::Tokenizer::from_file(dir.join("tokenizer.json")).expect("tokenizer");
+        tokenizer
+            .with_truncation(Some(tokenizers::TruncationParams {
+                max_length: 256,
+                ..Default::default()
+            }))
+            .expect("truncation");
+        tokenizer.with_padding(Some(tokenizers::PaddingParams {
+            strategy: tokenizers::PaddingStrategy::BatchLongest,
+            ..Default::default()
+        }));
+        let weights = std::fs::read(dir.join("model.safetensors")).expect("weights");
+        let vb = VarBuilder::from_buffered_safetensors(weights, DTYPE, &Device::Cpu)
+            .expect("weights load");
+        CandleBert {
+            model: BertModel::load(vb, &config).expect("model loads"),
+            tokenizer,
+        }
+    }
+
+    fn embed(&self, sentences: &[String], batch: usize) -> Vec<Vec<f32>> {
+        let mut order: Vec<usize> = (0..sentences.len()).collect();
+        order.sort_by_key(|&k| sentences[k].len());
+        let mut out = vec![Vec::new(); sentences.len()];
+        for chunk in order.chunks(batch) {
+            let texts: Vec<&str> = chunk.iter().map(|&k| sentences[k].as_str()).collect();
+            let enc = self.tokenizer.encode_batch(texts, true).expect("tokenizes");
+            let (rows, len) = (enc.len(), enc[0].get_ids().len());
+            let flat = |f: &dyn Fn(&tokenizers::Encoding) -> &[u32]| -> Tensor {
+                let v: Vec<u32> = enc.iter().flat_map(|e| f(e).to_vec()).collect();
+                Tensor::from_vec(v, (rows, len), &Device::Cpu).expect("tensor")
+            };
+            let (ids, types, mask) = (
+                flat(&|e| e.get_ids()),
+                flat(&|e| e.get_type_ids()),
+                flat(&|e| e.get_attention_mask()),
+            );
+            let pooled = (|| -> candle_core::Result<Vec<Vec<f32>>> {
+                let hidden = self.model.forward(&ids, &types, Some(&mask))?;
+                let m = mask.to_dtype(DType::F32)?.unsqueeze(2)?;
+                let mean = hidden
+                    .broadcast_mul(&m)?
+                    .sum(1)?
+                    .broadcast_div(&m.sum(1)?)?;
+                let norm = mean.sqr()?.sum_keepdim(1)?.sqrt()?;
+                mean.broadcast_div(&norm)?.to_vec2::<f32>()
+            })()
+            .expect("forward");
+            for (&k, v) in chunk.iter().zip(pooled) {
+                out[k] = v;
+            }
+        }
+        out
+    }
 }
 
 criterion_group!(metric_benches, benches, embedding);

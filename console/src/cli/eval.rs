@@ -260,7 +260,7 @@ fn embed_all(embedder: &Embedder, trees: &[&MetricTree]) -> Result<Vec<Vec<Vec<f
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let vectors = embedder.embed(&flat, 64, |n| bar.inc(n as u64));
+    let vectors = embedder.embed(&flat, similarity::BATCH, |n| bar.inc(n as u64));
     bar.finish_and_clear();
     let mut vectors = vectors?.into_iter();
     Ok(per_tree

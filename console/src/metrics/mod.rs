@@ -1,6 +1,7 @@
 //! The paper's Experiment 1 metrics on real trees: normalised tree edit distance
 //! (Zhang–Shasha, Li & Zhang normalisation) and the tables built from them.
 
+pub mod bert;
 pub mod plot;
 pub mod similarity;
 pub mod table;

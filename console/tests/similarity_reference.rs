@@ -99,3 +99,32 @@ fn repeated_sentences_get_the_same_vector_in_their_place() {
         .fold(0.0, f32::max);
     assert!(d < 1e-6, "batching changed an embedding by {d}");
 }
+
+#[test]
+fn the_thread_count_changes_no_embedding() {
+    let Some(dir) = model() else { return };
+    let sentences: Vec<String> = (0..40)
+        .map(|k| format!("put {k} strawberries in the blender, then close the lid"))
+        .chain(["do in sequence".to_string(), "a".to_string()])
+        .collect();
+    let one = Embedder::load(&dir)
+        .unwrap()
+        .with_threads(1)
+        .embed(&sentences, 8, |_| {})
+        .unwrap();
+    let mut done = 0;
+    let three = Embedder::load(&dir)
+        .unwrap()
+        .with_threads(3)
+        .embed(&sentences, 8, |n| done += n)
+        .unwrap();
+    assert_eq!(
+        done,
+        sentences.len(),
+        "progress counts every distinct sentence"
+    );
+    assert_eq!(
+        one, three,
+        "each sentence is computed the same way on any thread"
+    );
+}

@@ -53,7 +53,9 @@ pub trait HostServices: Send + Sync + Clone {
     fn emit(&self, kind: RStr<'_>, payload_json: RStr<'_>);
     /// A completion from the console's configured models (`[models.NAME]`).
     /// `request_json`: `{"messages": [{"role": "system"|"user"|"assistant", "content":
-    /// "..."}], "temperature"?: f, "max_tokens"?: n}`; the reply: `{"text": "...",
+    /// "..."} or {"role", "parts": [{"type": "text", "text"} | {"type": "image", "mime":
+    /// "image/png", "base64"}]}], "temperature"?: f, "max_tokens"?: n, "json_schema"?:
+    /// {...}}`; the reply: `{"text": "...",
     /// "model": "...", "prompt_tokens"?: n, "completion_tokens"?: n, "latency_ms": f}`.
     /// `NotConfigured` when the session has no models.
     #[sabi(last_prefix_field)]

@@ -2,7 +2,9 @@
 //! into the session's stream, and the LLM service (not configured until the
 //! dialogue layer provides one).
 
-use crate::llm::{LlmService, Message, Request, Role};
+use crate::llm::{LlmService, Message, Part, Request, Role};
+use base64::engine::general_purpose::STANDARD as BASE64;
+use base64::Engine as _;
 use moa_plugin_api::abi::HostServices_TO;
 use moa_plugin_api::abi_stable::sabi_trait::TD_Opaque;
 use moa_plugin_api::abi_stable::std_types::{RArc, RErr, ROk, RResult, RStr, RString};
@@ -91,12 +93,16 @@ impl HostServices for ConsoleHost {
     }
 }
 
-/// `{"messages": [{"role", "content"}], "temperature"?, "max_tokens"?}` → a request.
+/// `{"messages": [{"role", "content" | "parts"}], "temperature"?, "max_tokens"?,
+/// "json_schema"?}` → a request. `parts` carries images for VLM checkers:
+/// `{"type": "text", "text"}` or `{"type": "image", "mime": "image/png", "base64"}`.
 fn parse_request(json: &str) -> Result<Request, String> {
     #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
     struct Msg {
         role: Role,
-        content: String,
+        content: Option<String>,
+        parts: Option<Vec<Part>>,
     }
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]
@@ -104,17 +110,108 @@ fn parse_request(json: &str) -> Result<Request, String> {
         messages: Vec<Msg>,
         temperature: Option<f64>,
         max_tokens: Option<u32>,
+        json_schema: Option<serde_json::Value>,
     }
     let r: Req = serde_json::from_str(json).map_err(|e| e.to_string())?;
+    let messages = r
+        .messages
+        .into_iter()
+        .enumerate()
+        .map(|(k, m)| match (m.content, m.parts) {
+            (Some(text), None) => Ok(Message::text(m.role, text)),
+            (None, Some(parts)) => {
+                for (j, part) in parts.iter().enumerate() {
+                    if let Part::Image { mime, base64 } = part {
+                        let at = format!("messages[{k}].parts[{j}]");
+                        if !mime.starts_with("image/") {
+                            return Err(format!("{at}: mime {mime:?} is not an image type"));
+                        }
+                        BASE64
+                            .decode(base64)
+                            .map_err(|e| format!("{at}: the image is not base64: {e}"))?;
+                    }
+                }
+                Ok(Message {
+                    role: m.role,
+                    parts,
+                })
+            }
+            _ => Err(format!(
+                "messages[{k}]: give exactly one of \"content\" (text) or \"parts\""
+            )),
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    if let Some(schema) = &r.json_schema {
+        if !schema.is_object() {
+            return Err("json_schema must be a JSON Schema object".into());
+        }
+    }
     Ok(Request {
-        messages: r
-            .messages
-            .into_iter()
-            .map(|m| Message::text(m.role, m.content))
-            .collect(),
+        messages,
         temperature: r.temperature,
         max_tokens: r.max_tokens,
-        json_schema: None,
+        json_schema: r.json_schema,
         grammar: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_messages_parse_as_before() {
+        let r = parse_request(
+            r#"{"messages": [{"role": "user", "content": "hi"}], "temperature": 0.5}"#,
+        )
+        .unwrap();
+        assert_eq!(r.messages, vec![Message::text(Role::User, "hi")]);
+        assert_eq!(r.temperature, Some(0.5));
+        assert!(r.json_schema.is_none());
+    }
+
+    #[test]
+    fn image_parts_and_a_schema_reach_the_request() {
+        let r = parse_request(
+            r#"{"messages": [{"role": "user", "parts": [
+                {"type": "text", "text": "before, after"},
+                {"type": "image", "mime": "image/png", "base64": "iVBORw0KGgo="},
+                {"type": "image", "mime": "image/png", "base64": "iVBORw0KGgo="}]}],
+               "json_schema": {"type": "object"}}"#,
+        )
+        .unwrap();
+        assert_eq!(r.messages[0].parts.len(), 3);
+        assert!(matches!(&r.messages[0].parts[1], Part::Image { mime, .. } if mime == "image/png"));
+        assert_eq!(r.json_schema, Some(serde_json::json!({"type": "object"})));
+    }
+
+    #[test]
+    fn bad_messages_name_their_place() {
+        for (json, says) in [
+            (
+                r#"{"messages": [{"role": "user"}]}"#,
+                "messages[0]: give exactly one",
+            ),
+            (
+                r#"{"messages": [{"role": "user", "content": "a", "parts": []}]}"#,
+                "messages[0]: give exactly one",
+            ),
+            (
+                r#"{"messages": [{"role": "user", "parts": [{"type": "image", "mime": "text/plain", "base64": "AA=="}]}]}"#,
+                "messages[0].parts[0]: mime",
+            ),
+            (
+                r#"{"messages": [{"role": "user", "parts": [{"type": "image", "mime": "image/png", "base64": "not base64!"}]}]}"#,
+                "messages[0].parts[0]: the image is not base64",
+            ),
+            (
+                r#"{"messages": [], "json_schema": "object"}"#,
+                "json_schema must be",
+            ),
+            (r#"{"messages": [], "tools": []}"#, "unknown field `tools`"),
+        ] {
+            let e = parse_request(json).expect_err(json);
+            assert!(e.contains(says), "{json}: {e}");
+        }
+    }
 }

@@ -268,3 +268,98 @@ fn sigint_halts_the_tree_and_stops_the_robot_within_one_control_period() {
         "real-time periods are measured"
     );
 }
+
+/// A condition judged by checker-vlm: the console's OpenAI client sends the
+/// model the images before and after the action, and the verdict drives the tree.
+#[test]
+fn a_vlm_checker_judges_a_condition_from_the_images_before_and_after() {
+    use moa_e2e_tests::{completion, ScriptedServer};
+    let server = ScriptedServer::start(Box::new(|_, body| {
+        // Holds after an action (two images), does not hold before any (one).
+        let images = body["messages"][0]["content"]
+            .as_array()
+            .map_or(0, |p| p.iter().filter(|x| x["type"] == "image_url").count());
+        let verdict = if images == 2 {
+            "holds"
+        } else {
+            "does_not_hold"
+        };
+        let reply = format!(r#"{{"verdict": "{verdict}", "reason": "{images} images"}}"#);
+        (200, completion(&reply), std::time::Duration::ZERO)
+    }));
+    let dir = plugin_dir(&["sim-aloha", "checker-vlm"]);
+    let session = session_file(
+        dir.path(),
+        &format!(
+            r#"
+[models.vlm]
+provider = "openai"
+base_url = "{}/v1"
+model = "scripted-vlm"
+
+[checkers.vlm]
+plugin = "checker-vlm"
+config = {{ model = "vlm", cameras = ["cam_high"] }}
+
+[conditions.IsStrawberryInBlender]
+checker = "vlm"
+"#,
+            server.url
+        ),
+    );
+    let tree = dir.path().join("tree.xml");
+    std::fs::write(
+        &tree,
+        r#"<root BTCPP_format="4"><BehaviorTree ID="Main"><Fallback>
+  <Condition ID="IsStrawberryInBlender"/>
+  <Sequence>
+    <Action ID="PutOneStrawberryInBlender"/>
+    <Condition ID="IsStrawberryInBlender"/>
+  </Sequence>
+</Fallback></BehaviorTree></root>"#,
+    )
+    .unwrap();
+    let out = console()
+        .arg("exec")
+        .arg(&tree)
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "2", "--json", "--no-record"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let events: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let verdicts: Vec<&serde_json::Value> =
+        events.iter().filter(|e| e["event"] == "VERDICT").collect();
+    assert_eq!(verdicts.len(), 2, "{events:?}");
+    assert_eq!(verdicts[0]["verdict"], "does not hold", "{:?}", verdicts[0]);
+    assert_eq!(verdicts[1]["verdict"], "holds", "{:?}", verdicts[1]);
+    assert_eq!(events.last().unwrap()["status"], "SUCCESS", "{events:?}");
+    let requests = server.requests.lock().unwrap();
+    assert_eq!(requests.len(), 2);
+    let (path, body) = &requests[1];
+    assert_eq!(path, "/v1/chat/completions");
+    assert_eq!(body["model"], "scripted-vlm");
+    let parts = body["messages"][0]["content"].as_array().unwrap();
+    assert!(parts[0]["text"]
+        .as_str()
+        .unwrap()
+        .contains("Condition: IsStrawberryInBlender"));
+    for image in &parts[1..] {
+        let url = image["image_url"]["url"].as_str().unwrap();
+        assert!(
+            url.starts_with("data:image/png;base64,iVBORw0KGgo"),
+            "a PNG: {}",
+            &url[..40]
+        );
+    }
+    assert!(body["response_format"]["json_schema"].is_object(), "{body}");
+}

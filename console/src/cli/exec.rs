@@ -7,11 +7,13 @@ use clap::{Args, Subcommand};
 use moa_console::bt::engine::{Category, Status};
 use moa_console::bt::render;
 use moa_console::exec::{record, ExecEvent, Executor, SessionConfig, Stamped, StopHandle};
+use moa_console::llm::{build_provider, Provider, Router};
 use moa_console::plugins::{load_dirs, Registry};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 #[derive(Args)]
 pub struct ExecArgs {
@@ -88,7 +90,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     };
     let mut dirs = config.plugin_dirs.clone();
     dirs.extend(a.plugin_dirs.iter().cloned());
-    let registry = load_dirs(&dirs);
+    let mut registry = load_dirs(&dirs);
     for f in &registry.failures {
         eprintln!("warning: plugin {}: {}", f.path.display(), f.reason);
     }
@@ -106,10 +108,25 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
                 .unwrap_or_else(moa_console::session::default_path);
             let s = moa_console::session::Store::open(&path)?;
             s.session(id)?;
-            Some((s, id.clone()))
+            Some((Arc::new(s), id.clone()))
         }
         None => None,
     };
+    // Checkers (a VLM judge) and policies may ask the session's models; with a
+    // session, each exchange is recorded under it like the planner's.
+    if !config.models.is_empty() {
+        let mut providers: BTreeMap<String, Arc<dyn Provider>> = BTreeMap::new();
+        for (name, m) in &config.models {
+            providers.insert(name.clone(), build_provider(name, m)?);
+        }
+        let mut router = Router::new(providers);
+        if let Some((s, id)) = &store {
+            let (s, id) = (s.clone(), id.clone());
+            router = router
+                .with_recorder(move |ex| s.record_exchange(&id, ex).map_err(|e| e.to_string()));
+        }
+        registry.set_llm(Arc::new(router));
+    }
     let stop = StopHandle::new();
     {
         let stop = stop.clone();

@@ -31,30 +31,47 @@ fn console() -> Command {
     c
 }
 
-#[test]
-fn exec_records_outcomes_that_stats_and_estimate_read_back() {
-    let dir = plugin_dir(&["sim-aloha"]);
-    let session = session_file(dir.path(), "");
-    let record = dir.path().join("outcomes.jsonl");
-    let out = console()
-        .arg("exec")
-        .arg(tree())
+/// The events of a successful `exec --json` run (`last_arg`: a path after `args`).
+fn exec_json(
+    tree: &Path,
+    session: &Path,
+    args: &[&str],
+    last_arg: Option<&Path>,
+) -> Vec<serde_json::Value> {
+    let mut c = console();
+    c.arg("exec")
+        .arg(tree)
         .arg("--config")
-        .arg(&session)
-        .args(["--seed", "1", "--json", "--record"])
-        .arg(&record)
-        .output()
-        .unwrap();
+        .arg(session)
+        .arg("--json")
+        .args(args);
+    if let Some(p) = last_arg {
+        c.arg(p);
+    }
+    let out = c.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let events: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+    String::from_utf8(out.stdout)
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+        .collect()
+}
+
+#[test]
+fn exec_records_outcomes_that_stats_and_estimate_read_back() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    let record = dir.path().join("outcomes.jsonl");
+    let events = exec_json(
+        &tree(),
+        &session,
+        &["--seed", "1", "--record"],
+        Some(&record),
+    );
     assert_eq!(events[0]["event"], "RUN_STARTED");
     let last = events.last().unwrap();
     assert_eq!(last["event"], "RUN_ENDED");
@@ -319,24 +336,7 @@ checker = "vlm"
 </Fallback></BehaviorTree></root>"#,
     )
     .unwrap();
-    let out = console()
-        .arg("exec")
-        .arg(&tree)
-        .arg("--config")
-        .arg(&session)
-        .args(["--seed", "2", "--json", "--no-record"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let events: Vec<serde_json::Value> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let events = exec_json(&tree, &session, &["--seed", "2", "--no-record"], None);
     let verdicts: Vec<&serde_json::Value> =
         events.iter().filter(|e| e["event"] == "VERDICT").collect();
     assert_eq!(verdicts.len(), 2, "{events:?}");

@@ -102,11 +102,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     });
     let store = match &a.session {
         Some(id) => {
-            let path = config
-                .store
-                .clone()
-                .unwrap_or_else(moa_console::session::default_path);
-            let s = moa_console::session::Store::open(&path)?;
+            let s = super::plan::open_store(&config)?;
             s.session(id)?;
             Some((Arc::new(s), id.clone()))
         }
@@ -121,9 +117,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
         }
         let mut router = Router::new(providers);
         if let Some((s, id)) = &store {
-            let (s, id) = (s.clone(), id.clone());
-            router = router
-                .with_recorder(move |ex| s.record_exchange(&id, ex).map_err(|e| e.to_string()));
+            router = router.with_recorder(s.clone().exchange_recorder(id.clone()));
         }
         registry.set_llm(Arc::new(router));
     }

@@ -217,7 +217,8 @@ impl Operator for StdinOperator {
     }
 }
 
-fn open_store(config: &SessionConfig) -> Result<Store> {
+/// The session store the config names, or the default one.
+pub(super) fn open_store(config: &SessionConfig) -> Result<Store> {
     let path = config.store.clone().unwrap_or_else(session::default_path);
     Ok(Store::open(&path)?)
 }
@@ -280,16 +281,10 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         };
         providers.insert(name.clone(), p);
     }
-    let rec_store = store.clone();
-    let rec_id = session_id.clone();
     let router: Arc<dyn LlmService> = Arc::new(
         Router::new(providers)
             .with_memo(memo)
-            .with_recorder(move |ex| {
-                rec_store
-                    .record_exchange(&rec_id, ex)
-                    .map_err(|e| e.to_string())
-            }),
+            .with_recorder(store.clone().exchange_recorder(session_id.clone())),
     );
     let mut registry = load_dirs(&config.plugin_dirs);
     for f in &registry.failures {
@@ -340,20 +335,20 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
             config.file
         );
     }
-    let mut operator: Box<dyn Operator> = match a.answers.as_deref() {
-        _ if a.replay.is_some() => Box::new(RecordedOperator {
+    let mut operator: Box<dyn Operator> = match (&a.replay, a.answers.as_deref()) {
+        (Some(recorded), _) => Box::new(RecordedOperator {
             store: store.clone(),
-            session: a.replay.clone().expect("checked"),
+            session: recorded.clone(),
         }),
-        Some("-") => Box::new(StdinOperator),
-        Some(path) => {
+        (None, Some("-")) => Box::new(StdinOperator),
+        (None, Some(path)) => {
             let text =
                 std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
             Box::new(FileOperator(
                 toml::from_str(&text).with_context(|| format!("{path}: not an answers file"))?,
             ))
         }
-        None => Box::new(FileOperator(AnswersFile::default())),
+        (None, None) => Box::new(FileOperator(AnswersFile::default())),
     };
     let mut dialogue = Dialogue {
         planner: Planner {

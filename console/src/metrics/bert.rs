@@ -64,6 +64,11 @@ impl BertConfig {
                 c.position_embedding_type
             )));
         }
+        if c.type_vocab_size == 0 || c.hidden_size == 0 {
+            return Err(BertError::Config(
+                "hidden_size and type_vocab_size must be at least 1".into(),
+            ));
+        }
         if c.num_attention_heads == 0 || c.hidden_size % c.num_attention_heads != 0 {
             return Err(BertError::Config(format!(
                 "hidden_size {} is not a multiple of num_attention_heads {}",
@@ -266,6 +271,7 @@ impl Bert {
             &s.qkv[..rows * 3 * h],
             &mut s.context[..rows * h],
             offsets,
+            h,
             self.config.num_attention_heads,
         );
         // x ← LayerNorm(x + context·Wo + bo)
@@ -283,8 +289,7 @@ impl Bert {
 /// Scaled dot-product attention within each sequence (rows `offsets[s]..offsets[s+1]`
 /// of `qkv`, each row `[q | k | v]`), head by head.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
-fn attention(qkv: &[f32], context: &mut [f32], offsets: &[usize], heads: usize) {
-    let h = context.len() / offsets[offsets.len() - 1].max(1);
+fn attention(qkv: &[f32], context: &mut [f32], offsets: &[usize], h: usize, heads: usize) {
     let d = h / heads;
     let scale = 1.0 / (d as f32).sqrt();
     let mut scores = Vec::new();

@@ -3,7 +3,7 @@ use crate::llm::Exchange;
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -355,6 +355,18 @@ impl Store {
             )
             .map_err(|e| self.sql(e))?;
         Ok(())
+    }
+
+    /// A `Router` recorder: each exchange is committed under `session` before the
+    /// reply is used.
+    pub fn exchange_recorder(
+        self: Arc<Self>,
+        session: String,
+    ) -> impl Fn(&Exchange) -> Result<(), String> + Send + Sync + 'static {
+        move |ex| {
+            self.record_exchange(&session, ex)
+                .map_err(|e| e.to_string())
+        }
     }
 
     pub fn record_exchange(&self, id: &str, ex: &Exchange) -> Result<(), StoreError> {

@@ -72,7 +72,10 @@ fn exec_records_outcomes_that_stats_and_estimate_read_back() {
         &["--seed", "1", "--record"],
         Some(&record),
     );
-    assert_eq!(events[0]["event"], "RUN_STARTED");
+    // The stream's first line says its version.
+    assert_eq!(events[0]["event"], "STREAM");
+    assert_eq!(events[0]["version"], moa_console::session::STREAM_VERSION);
+    assert_eq!(events[1]["event"], "RUN_STARTED");
     let last = events.last().unwrap();
     assert_eq!(last["event"], "RUN_ENDED");
     assert_eq!(last["status"], "SUCCESS");

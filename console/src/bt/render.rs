@@ -59,11 +59,16 @@ impl Marks {
 }
 
 pub fn glyph(info: &NodeInfo) -> &'static str {
-    match info.category {
+    glyph_of(info.category, &info.id)
+}
+
+/// The glyph of a node of `category` registered as `id`.
+pub fn glyph_of(category: Category, id: &str) -> &'static str {
+    match category {
         Category::Action => "■",
         Category::Condition => "◆",
         Category::SubTree => "▣",
-        Category::Control => match info.id.as_str() {
+        Category::Control => match id {
             "Sequence" | "AsyncSequence" => "→",
             "SequenceWithMemory" => "⇢",
             "ReactiveSequence" => "⟳",
@@ -73,7 +78,7 @@ pub fn glyph(info: &NodeInfo) -> &'static str {
             "IfThenElse" | "WhileDoElse" => "◇",
             _ => "⋔", // Switch2..6
         },
-        Category::Decorator => match info.id.as_str() {
+        Category::Decorator => match id {
             "Repeat" => "↻",
             "RetryUntilSuccessful" => "⟲",
             "Inverter" => "¬",

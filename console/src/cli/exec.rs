@@ -2,18 +2,17 @@
 //! and policy from recorded runs; `plugins list`.
 
 use super::bt::load_or_report;
+use super::frontend::{Printed, Printer, Style};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use moa_console::bt::engine::{Category, Status};
-use moa_console::bt::render;
-use moa_console::exec::{record, ExecEvent, Executor, SessionConfig, Stamped, StopHandle};
-use moa_console::llm::{build_provider, Provider, Router};
+use moa_console::bt::engine::Status;
+use moa_console::exec::record;
 use moa_console::plugins::{load_dirs, Registry};
-use std::collections::BTreeMap;
+use moa_console::session::runner::ExecOutcome;
+use moa_console::session::{ExecOptions, Runner, RunnerOptions, SessionConfig, Start};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
 
 #[derive(Args)]
 pub struct ExecArgs {
@@ -88,362 +87,121 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     let Some(doc) = load_or_report(&a.tree)? else {
         return Ok(ExitCode::from(1));
     };
-    let mut dirs = config.plugin_dirs.clone();
-    dirs.extend(a.plugin_dirs.iter().cloned());
-    let mut registry = load_dirs(&dirs);
-    for f in &registry.failures {
-        eprintln!("warning: plugin {}: {}", f.path.display(), f.reason);
-    }
-    let record_path = (!a.no_record).then(|| {
+    let record = (!a.no_record).then(|| {
         a.record
             .clone()
             .or_else(|| config.exec.record.clone())
             .unwrap_or_else(record::default_path)
     });
-    let store = match &a.session {
-        Some(id) => {
-            let s = super::plan::open_store(&config)?;
-            s.session(id)?;
-            Some((Arc::new(s), id.clone()))
-        }
-        None => None,
+    let opts = ExecOptions {
+        runs: a.runs,
+        seed: a.seed.or(config.seed).unwrap_or(0),
+        time_scale,
+        record,
     };
-    // Checkers (a VLM judge) and policies may ask the session's models; with a
-    // session, each exchange is recorded under it like the planner's.
-    if !config.models.is_empty() {
-        let mut providers: BTreeMap<String, Arc<dyn Provider>> = BTreeMap::new();
-        for (name, m) in &config.models {
-            providers.insert(name.clone(), build_provider(name, m)?);
+    let config_file = a.config.display().to_string();
+    let mut runner = Runner::new(
+        config,
+        RunnerOptions {
+            command: "exec",
+            out_dir: PathBuf::from("plans"),
+            extra_plugin_dirs: a.plugin_dirs.clone(),
+            config_text: String::new(),
+        },
+    );
+    let style = if a.json {
+        Style::Json
+    } else {
+        Style::Readable {
+            exec_trace: a.runs == 1,
         }
-        let mut router = Router::new(providers);
-        if let Some((s, id)) = &store {
-            router = router.with_recorder(s.clone().exchange_recorder(id.clone()));
-        }
-        registry.set_llm(Arc::new(router));
+    };
+    let printer = Printer::start(runner.bus(), style);
+    let start = match &a.session {
+        Some(id) => Start::Attach { id: id.clone() },
+        None => Start::Detached,
+    };
+    let outcome = (|| -> Result<ExecOutcome> {
+        runner.begin(start)?;
+        super::plan::on_interrupt(&runner)?;
+        let out = runner
+            .execute(&doc, &opts, None)
+            .with_context(|| format!("cannot run {} on {config_file}", doc.file))?;
+        Ok(out.unwrap_or_default())
+    })();
+    runner.finish()?;
+    let printed = printer.finish()?;
+    let out = outcome?;
+    if !a.json {
+        summarize(&out, printed, a.runs)?;
     }
-    let stop = StopHandle::new();
-    {
-        let stop = stop.clone();
-        // A second Ctrl-C leaves at once.
-        ctrlc::set_handler(move || {
-            if stop.is_stopped() {
-                std::process::exit(130);
-            }
-            stop.stop();
-        })
-        .context("cannot install the Ctrl-C handler")?;
-    }
-    let seed0 = a.seed.or(config.seed).unwrap_or(0);
-    let stdout = std::io::stdout();
-    let mut out = std::io::LineWriter::new(stdout.lock());
-    let mut all_lines = Vec::new();
-    let mut succeeded = 0;
-    let mut unaided = 0;
-    let mut last = Status::Idle;
-    for k in 0..a.runs {
-        let seed = seed0 + k as u64;
-        let mut executor = Executor::prepare(&doc, &config, &registry, seed, time_scale)
-            .with_context(|| format!("cannot prepare {} on {}", doc.file, a.config.display()))?;
-        let mut trace = Trace::default();
-        let mut write_err = None;
-        let verbose = a.runs == 1;
-        let summary = {
-            let tree = executor.tree_infos();
-            let mut sink = |s: &Stamped| {
-                trace.observe(s);
-                let r = if a.json {
-                    serde_json::to_string(s)
-                        .map_err(std::io::Error::other)
-                        .and_then(|j| writeln!(out, "{j}"))
-                } else if verbose {
-                    match readable(s, &tree) {
-                        Some(line) => writeln!(out, "{line}"),
-                        None => Ok(()),
-                    }
-                } else {
-                    Ok(())
-                };
-                if let Err(e) = r {
-                    write_err.get_or_insert(e);
-                }
-            };
-            executor.run(&registry, &stop, &mut sink)
-        };
-        if let Some(e) = write_err {
-            return Err(e).context("cannot write the trace");
-        }
-        let summary = summary?;
-        trace.add_outcomes(&summary.outcomes);
-        last = summary.status;
-        if summary.status == Status::Success {
-            succeeded += 1;
-            if trace.alerts == 0 {
-                unaided += 1;
-            }
-        }
-        let run_id = format!("{}-{seed}", std::process::id());
-        all_lines.extend(summary.record_lines(&run_id, &doc.file, seed));
-        if !a.json {
-            if verbose {
-                writeln!(out)?;
-                write!(out, "{}", trace.table(&executor.tree_infos()))?;
-                writeln!(
-                    out,
-                    "{} after {:.2} s ({} ticks){}",
-                    summary.status,
-                    summary.sim_time_s,
-                    summary.ticks,
-                    if summary.loop_stats.periods > 0 {
-                        format!(
-                            "; loop {:.1} Hz, jitter p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-                            summary.loop_stats.rate_hz,
-                            summary.loop_stats.jitter_p50_ms,
-                            summary.loop_stats.jitter_p99_ms,
-                            summary.loop_stats.jitter_max_ms
-                        )
-                    } else {
-                        String::new()
-                    }
-                )?;
-            } else {
-                writeln!(
-                    out,
-                    "run {:>3} (seed {seed}): {} after {:.1} s, {} staff alert{}",
-                    k + 1,
-                    summary.status,
-                    summary.sim_time_s,
-                    trace.alerts,
-                    if trace.alerts == 1 { "" } else { "s" }
-                )?;
-            }
-        }
-        if summary.stopped {
-            break;
-        }
-    }
-    if let Some((s, id)) = &store {
-        s.record_outcomes(id, &all_lines)?;
-    }
-    if let Some(path) = &record_path {
-        record::append(path, &all_lines)?;
-        tracing::info!(path = %path.display(), n = all_lines.len(), "outcomes recorded");
-    }
-    if !a.json && a.runs > 1 {
-        writeln!(
-            out,
-            "\n{succeeded}/{} runs ended in SUCCESS, {unaided} of them without a staff alert",
-            a.runs
-        )?;
-        write!(
-            out,
-            "{}",
-            record::rates_markdown(&record::rates(&all_lines))
-        )?;
-    }
-    if stop.is_stopped() {
+    if out.stopped {
         return Ok(ExitCode::from(130));
     }
-    Ok(if a.runs == 1 && last != Status::Success {
+    let last = out.runs.last().map(|r| r.status);
+    Ok(if a.runs == 1 && last != Some(Status::Success) {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
     })
 }
 
-/// Per-node tallies for the closing table. Actions are tallied from the run's
-/// recorded outcomes (ok = its verifying condition held, or, with none after it,
-/// it succeeded); conditions, alerts and halted attempts from the events.
-#[derive(Default)]
-struct Trace {
-    nodes: BTreeMap<u32, Tally>,
-    alerts: u32,
-}
-
-#[derive(Default)]
-struct Tally {
-    attempts: u32,
-    successes: u32,
-    failures: u32,
-    time_s: f64,
-}
-
-impl Tally {
-    fn count(&mut self, ok: bool) {
-        if ok {
-            self.successes += 1;
-        } else {
-            self.failures += 1;
-        }
-    }
-}
-
-impl Trace {
-    fn observe(&mut self, s: &Stamped) {
-        match &s.event {
-            // Halted attempts are not outcomes: a call, neither ok nor failed.
-            ExecEvent::ActionEnded {
-                uid,
-                end: moa_console::exec::ActionEnd::Halted,
-                duration_s,
-                ..
-            } => {
-                let t = self.nodes.entry(*uid).or_default();
-                t.attempts += 1;
-                t.time_s += duration_s;
+/// The closing lines: the per-node table of a single run, or one line per run
+/// and the rates of several.
+pub(super) fn summarize(out: &ExecOutcome, printed: Printed, runs: u32) -> Result<()> {
+    let stdout = std::io::stdout();
+    let mut w = stdout.lock();
+    let mut traces = printed.runs.into_iter();
+    let (mut succeeded, mut unaided) = (0, 0);
+    for (k, r) in out.runs.iter().enumerate() {
+        let mut trace = traces.next().unwrap_or_default();
+        trace.add_outcomes(&r.outcomes);
+        if r.status == Status::Success {
+            succeeded += 1;
+            if r.alerts == 0 {
+                unaided += 1;
             }
-            ExecEvent::Verdict { uid, status, .. } => {
-                let t = self.nodes.entry(*uid).or_default();
-                t.attempts += 1;
-                t.count(*status == Status::Success);
-            }
-            ExecEvent::OperatorAlert { uid, .. } => {
-                self.alerts += 1;
-                let t = self.nodes.entry(*uid).or_default();
-                t.attempts += 1;
-                t.count(true);
-            }
-            _ => {}
         }
-    }
-
-    fn add_outcomes(&mut self, outcomes: &[moa_console::exec::record::Outcome]) {
-        for o in outcomes {
-            let t = self.nodes.entry(o.uid).or_default();
-            t.attempts += 1;
-            t.time_s += o.duration_s;
-            t.count(o.success);
-        }
-    }
-
-    fn table(&self, tree: &TreeInfos) -> String {
-        let mut s = format!(
-            "{:<50} {:>5} {:>3} {:>5} {:>7}\n",
-            "node (action ok = verified)", "calls", "ok", "fail", "time"
-        );
-        for (uid, t) in &self.nodes {
-            let label = tree.label(*uid);
-            s += &format!(
-                "{:<50} {:>5} {:>3} {:>5} {:>6.2}s\n",
-                label.chars().take(50).collect::<String>(),
-                t.attempts,
-                t.successes,
-                t.failures,
-                t.time_s
-            );
-        }
-        s
-    }
-}
-
-/// What the readable trace needs of the tree, detached from the executor's borrow.
-struct TreeInfos {
-    labels: BTreeMap<u32, String>,
-}
-
-impl TreeInfos {
-    fn label(&self, uid: u32) -> String {
-        self.labels
-            .get(&uid)
-            .cloned()
-            .unwrap_or_else(|| format!("uid {uid}"))
-    }
-}
-
-trait TreeInfosExt {
-    fn tree_infos(&self) -> TreeInfos;
-}
-
-impl TreeInfosExt for Executor {
-    fn tree_infos(&self) -> TreeInfos {
-        let tree = self.tree();
-        TreeInfos {
-            labels: tree
-                .infos()
-                .iter()
-                .map(|i| {
-                    let label = if matches!(i.category, Category::Action | Category::Condition) {
-                        format!("{} {}", render::glyph(i), i.display_name())
-                    } else {
-                        format!("{} {}", render::glyph(i), tree.path(i.uid))
-                    };
-                    (i.uid, label)
-                })
-                .collect(),
-        }
-    }
-}
-
-fn readable(s: &Stamped, tree: &TreeInfos) -> Option<String> {
-    let t = s.t;
-    Some(match &s.event {
-        ExecEvent::RunStarted {
-            tree: file,
-            seed,
-            robot,
-            rate_hz,
-            time_scale,
-        } => format!(
-            "running {file} on {robot} at {rate_hz} Hz (seed {seed}, {})",
-            if *time_scale == 0.0 {
-                "simulated clock".to_string()
-            } else {
-                format!("time scale {time_scale}")
-            }
-        ),
-        ExecEvent::ActionStarted {
-            id,
-            name,
-            policy,
-            attempt,
-            ..
-        } => format!(
-            "{t:>8.2}s  ▶ {name} [{id} via {policy}]{}",
-            attempt
-                .map(|(k, n)| if n < 0 {
-                    format!(" attempt {k}")
+        if runs == 1 {
+            writeln!(w)?;
+            write!(w, "{}", trace.table())?;
+            let l = &r.loop_stats;
+            writeln!(
+                w,
+                "{} after {:.2} s ({} ticks){}",
+                r.status,
+                r.sim_time_s,
+                r.ticks,
+                if l.periods > 0 {
+                    format!(
+                        "; loop {:.1} Hz, jitter p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+                        l.rate_hz, l.jitter_p50_ms, l.jitter_p99_ms, l.jitter_max_ms
+                    )
                 } else {
-                    format!(" attempt {k}/{n}")
-                })
-                .unwrap_or_default()
-        ),
-        ExecEvent::ActionEnded {
-            id,
-            status,
-            end,
-            steps,
-            duration_s,
-            ..
-        } => format!(
-            "{t:>8.2}s  ■ {id} → {status} ({}, {steps} steps, {duration_s:.2} s)",
-            serde_json::to_value(end)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default()
-        ),
-        ExecEvent::Verdict {
-            id,
-            verdict,
-            reason,
-            status,
-            ..
-        } => format!("{t:>8.2}s  ? {id}: {verdict} ({reason}) → {status}"),
-        ExecEvent::OperatorAlert { name, .. } => {
-            format!("{t:>8.2}s  ! OPERATOR ALERT: {name}")
+                    String::new()
+                }
+            )?;
+        } else {
+            writeln!(
+                w,
+                "run {:>3} (seed {}): {} after {:.1} s, {} staff alert{}",
+                k + 1,
+                r.seed,
+                r.status,
+                r.sim_time_s,
+                r.alerts,
+                if r.alerts == 1 { "" } else { "s" }
+            )?;
         }
-        ExecEvent::PluginFault { uid, error } => {
-            format!("{t:>8.2}s  ✗ {}: {error}", tree.label(*uid))
-        }
-        ExecEvent::Counter { uid, counter, .. } if counter.done > 0 => format!(
-            "{t:>8.2}s  ↻ {} {}",
-            tree.label(*uid),
-            render::counter_text(*counter, false)
-        ),
-        ExecEvent::Stopped { latency_ms } => format!(
-            "{t:>8.2}s  stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
-        ),
-        ExecEvent::Plugin(p) => format!("{t:>8.2}s  · {} {}: {}", p.plugin, p.kind, p.payload),
-        _ => return None,
-    })
+    }
+    if runs > 1 {
+        writeln!(
+            w,
+            "\n{succeeded}/{runs} runs ended in SUCCESS, {unaided} of them without a staff alert"
+        )?;
+        write!(w, "{}", record::rates_markdown(&record::rates(&out.lines)))?;
+    }
+    Ok(())
 }
 
 pub fn stats(a: StatsArgs) -> Result<ExitCode> {

@@ -4,8 +4,11 @@
 mod bt;
 mod eval;
 mod exec;
+mod frontend;
 mod logging;
 mod plan;
+mod replay;
+mod run;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -36,8 +39,12 @@ enum Command {
     Exec(exec::ExecArgs),
     /// Per-action success rates by policy from recorded runs (the paper's Table IV form).
     Stats(exec::StatsArgs),
+    /// One session from instruction to executed tree: plan, accept, estimate, execute.
+    Run(run::RunArgs),
     /// Plan a tree in dialogue: planner, expert cascade, operator answers (headless).
     Plan(plan::PlanArgs),
+    /// Print a recorded event stream (JSON lines) as the live session showed it.
+    Replay(replay::ReplayArgs),
     /// The session store: list, show, export.
     #[command(subcommand)]
     Sessions(plan::SessionsCommand),
@@ -56,7 +63,9 @@ pub fn main() -> ExitCode {
         Command::Exec(a) => exec::exec(a),
         Command::Stats(a) => exec::stats(a),
         Command::Plugins(cmd) => exec::plugins(cmd),
+        Command::Run(a) => run::run(a),
         Command::Plan(a) => plan::plan(a),
+        Command::Replay(a) => replay::replay(a),
         Command::Sessions(cmd) => plan::sessions(cmd),
     };
     match result {

@@ -3,11 +3,17 @@
 //! terminal fallback, and the planner that drafts and updates the tree.
 
 pub mod cascade;
+pub mod events;
+pub mod journal;
 pub mod planner;
 pub mod process;
 pub mod prompts;
 pub mod questions;
 pub mod run;
+#[cfg(test)]
+mod tests;
 
 pub use cascade::{apply_reply, proxy_ratio, Answered, By, ReplyNotes};
+pub use events::{AnswerStatus, DialogueEvent};
+pub use journal::{Journal, MemoryJournal};
 pub use questions::{parse_questions, Question};

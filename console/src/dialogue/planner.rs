@@ -205,17 +205,28 @@ fn answer_ctx(answers: &[Answered]) -> Vec<AnswerCtx<'_>> {
 }
 
 impl Planner<'_> {
-    fn ask(&self, prompt: String, grammar: Option<String>) -> Result<String, PlannerError> {
+    fn ask(
+        &self,
+        purpose: &str,
+        prompt: String,
+        grammar: Option<String>,
+    ) -> Result<String, PlannerError> {
         let mut req = Request::user(prompt);
         req.grammar = grammar;
+        req.purpose = Some(purpose.to_string());
         Ok(self.llm.complete(self.model, &req)?.text)
     }
 
     /// Asks for a tree and repairs it until it validates. Returns the XML and
     /// how many repairs it took.
-    fn tree_from(&self, prompt: String) -> Result<(String, u32), PlannerError> {
+    fn tree_from(
+        &self,
+        purpose: &str,
+        prompt: String,
+        on_repair: &mut dyn FnMut(u32, &[String]),
+    ) -> Result<(String, u32), PlannerError> {
         let grammar = Some(tree_grammar(self.vocabulary));
-        let mut xml = extract_xml(&self.ask(prompt, grammar.clone())?);
+        let mut xml = extract_xml(&self.ask(purpose, prompt, grammar.clone())?);
         for repairs in 0..=self.max_repairs {
             let errors = check_tree(&xml, self.vocabulary);
             if errors.is_empty() {
@@ -228,6 +239,7 @@ impl Planner<'_> {
                 });
             }
             tracing::warn!(repairs, "planner tree invalid: {}", errors.join("; "));
+            on_repair(repairs + 1, &errors);
             let prompt = self.prompts.render(
                 "repair_bt.j2",
                 context! {
@@ -237,12 +249,17 @@ impl Planner<'_> {
                     condition_ids => self.vocabulary.condition_ids(),
                 },
             )?;
-            xml = extract_xml(&self.ask(prompt, grammar.clone())?);
+            xml = extract_xml(&self.ask("repair", prompt, grammar.clone())?);
         }
         unreachable!("the loop returns")
     }
 
-    pub fn generate(&self, instruction: &str) -> Result<(String, u32), PlannerError> {
+    /// The first tree; `on_repair(attempt, errors)` hears of each repair asked for.
+    pub fn generate(
+        &self,
+        instruction: &str,
+        on_repair: &mut dyn FnMut(u32, &[String]),
+    ) -> Result<(String, u32), PlannerError> {
         let prompt = self.prompts.render(
             "generate_bt.j2",
             context! {
@@ -251,7 +268,7 @@ impl Planner<'_> {
                 conditions => self.vocabulary.conditions,
             },
         )?;
-        self.tree_from(prompt)
+        self.tree_from("generate", prompt, on_repair)
     }
 
     pub fn analyze(
@@ -269,8 +286,11 @@ impl Planner<'_> {
                 max_questions => self.max_questions,
             },
         )?;
-        let mut qs =
-            parse_questions(&self.ask(prompt, Some(questions_grammar(self.max_questions)))?);
+        let mut qs = parse_questions(&self.ask(
+            "analyze",
+            prompt,
+            Some(questions_grammar(self.max_questions)),
+        )?);
         let asked = qs.len();
         qs.truncate(self.max_questions);
         Ok((qs, asked))
@@ -281,6 +301,7 @@ impl Planner<'_> {
         instruction: &str,
         tree: &str,
         answers: &[Answered],
+        on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
         let prompt = self.prompts.render(
             "update_bt.j2",
@@ -292,7 +313,7 @@ impl Planner<'_> {
                 condition_ids => self.vocabulary.condition_ids(),
             },
         )?;
-        self.tree_from(prompt)
+        self.tree_from("update", prompt, on_repair)
     }
 }
 
@@ -410,8 +431,17 @@ mod tests {
             max_repairs: 2,
             max_questions: 5,
         };
-        let (xml, repairs) = p.generate("go").unwrap();
+        let mut reported = Vec::new();
+        let (xml, repairs) = p
+            .generate("go", &mut |k, e| reported.push((k, e.to_vec())))
+            .unwrap();
         assert_eq!((xml.as_str(), repairs), (good, 1));
+        assert_eq!(reported.len(), 1);
+        assert_eq!(reported[0].0, 1);
+        assert!(
+            reported[0].1.iter().any(|e| e.contains("Fly")),
+            "{reported:?}"
+        );
         let sent = llm.prompts.lock().unwrap().clone();
         assert!(
             sent[1].contains("does not load") && sent[1].contains("Fly"),
@@ -424,7 +454,7 @@ mod tests {
             prompts: Default::default(),
         };
         let p = Planner { llm: &llm, ..p };
-        let e = p.generate("go").unwrap_err().to_string();
+        let e = p.generate("go", &mut |_, _| {}).unwrap_err().to_string();
         assert!(
             e.contains("still invalid after 2 repairs") && e.contains("Fly"),
             "{e}"

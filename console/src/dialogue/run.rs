@@ -1,13 +1,14 @@
 //! Algorithm 1: draft, then per turn ask, let the cascade answer what it can, let
 //! the operator confirm the proxy answers and answer the rest, update. Every
-//! question and answer is committed to the store before anything uses it, and
-//! answers already in the store are reused, so a resumed session asks nothing twice.
+//! question and answer is recorded in the journal before anything uses it, and
+//! answers already recorded are reused, so a resumed session asks nothing twice.
 
 use super::cascade::{apply_reply, proxy_ratio, Answered, By};
+use super::events::{AnswerStatus, Asked, DialogueEvent, Dropped, ProxyAnswer};
+use super::journal::Journal;
 use super::planner::{Planner, PlannerError};
 use super::questions::Question;
-use crate::session::{Store, StoreError};
-use serde::Serialize;
+use crate::cancel::CancelToken;
 
 /// The operator's word on one proxy answer.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -21,6 +22,15 @@ pub enum Decision {
 pub trait Operator {
     /// The operator's answer, or None when none can be had now (headless without one).
     fn answer(&mut self, turn: u32, question: &Question) -> Result<Option<String>, String>;
+    /// All questions of a turn at once (a console shows them together); one
+    /// answer or None per question, in order. Scripts answer one by one.
+    fn answer_batch(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+    ) -> Result<Vec<Option<String>>, String> {
+        questions.iter().map(|q| self.answer(turn, q)).collect()
+    }
     /// One decision per proxy answer, in order.
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String>;
 }
@@ -30,41 +40,6 @@ pub trait Experts {
     fn names(&self) -> Vec<String>;
     /// Expert `k`'s #Process reply to `residual`.
     fn ask(&mut self, k: usize, residual: &[Question], context: &str) -> Result<String, String>;
-}
-
-#[derive(Debug, Clone, Serialize)]
-#[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
-pub enum DialogueEvent {
-    Tree {
-        turn: u32,
-        version: u32,
-        repairs: u32,
-        #[serde(skip)]
-        xml: String,
-    },
-    Question {
-        turn: u32,
-        label: String,
-        text: String,
-    },
-    Answer {
-        turn: u32,
-        label: String,
-        by: String,
-        text: String,
-        status: String,
-    },
-    Turn {
-        turn: u32,
-        questions: usize,
-        proxy: usize,
-        rho: f64,
-        expert_calls: usize,
-    },
-    Warning {
-        turn: u32,
-        message: String,
-    },
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -86,20 +61,22 @@ pub enum Outcome {
 pub enum DialogueError {
     #[error(transparent)]
     Planner(#[from] PlannerError),
-    #[error(transparent)]
-    Store(#[from] StoreError),
+    #[error("session store: {0}")]
+    Journal(String),
     #[error("operator: {0}")]
     Operator(String),
+    #[error("stopped by the operator; resume the session to go on")]
+    Cancelled,
 }
 
 pub struct Dialogue<'a> {
     pub planner: Planner<'a>,
     pub experts: &'a mut dyn Experts,
     pub operator: &'a mut dyn Operator,
-    pub store: &'a Store,
-    pub session: &'a str,
+    pub journal: &'a mut dyn Journal,
     pub instruction: &'a str,
     pub limits: Limits,
+    pub cancel: CancelToken,
 }
 
 fn context(instruction: &str, tree: &str, known: &[Answered]) -> String {
@@ -114,28 +91,80 @@ fn context(instruction: &str, tree: &str, known: &[Answered]) -> String {
 }
 
 impl Dialogue<'_> {
-    pub fn run(&mut self, emit: &mut dyn FnMut(DialogueEvent)) -> Result<Outcome, DialogueError> {
-        let (mut tree, repairs) = self.planner.generate(self.instruction)?;
-        let version = self.store.record_tree(self.session, 0, &tree, true)?;
-        emit(DialogueEvent::Tree {
-            turn: 0,
+    fn record(&mut self, e: DialogueEvent) -> Result<(), DialogueError> {
+        self.journal.record(e).map_err(DialogueError::Journal)
+    }
+
+    fn check_cancel(&self) -> Result<(), DialogueError> {
+        if self.cancel.is_cancelled() {
+            Err(DialogueError::Cancelled)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// A planner call; a cancel during it wins over whatever error it ended in.
+    fn planned<T>(&self, r: Result<T, PlannerError>) -> Result<T, DialogueError> {
+        self.check_cancel()?;
+        Ok(r?)
+    }
+
+    fn record_tree(&mut self, turn: u32, xml: &str, repairs: u32) -> Result<(), DialogueError> {
+        let version = self
+            .journal
+            .tree_version(turn, xml)
+            .map_err(DialogueError::Journal)?;
+        self.record(DialogueEvent::Tree {
+            turn,
             version,
             repairs,
-            xml: tree.clone(),
+            path: None,
+            xml: xml.to_string(),
+        })
+    }
+
+    /// Generate or update, with each repair reported.
+    fn tree_step(
+        &mut self,
+        turn: u32,
+        step: impl FnOnce(
+            &Planner<'_>,
+            &mut dyn FnMut(u32, &[String]),
+        ) -> Result<(String, u32), PlannerError>,
+    ) -> Result<(String, u32), DialogueError> {
+        let mut repairs: Vec<(u32, Vec<String>)> = Vec::new();
+        let r = step(&self.planner, &mut |attempt, errors| {
+            repairs.push((attempt, errors.to_vec()))
         });
+        for (attempt, errors) in repairs {
+            self.record(DialogueEvent::PlannerRepair {
+                turn,
+                attempt,
+                errors,
+            })?;
+        }
+        self.planned(r)
+    }
+
+    pub fn run(&mut self) -> Result<Outcome, DialogueError> {
+        self.check_cancel()?;
+        let instruction = self.instruction;
+        let (mut tree, repairs) = self.tree_step(0, |p, on| p.generate(instruction, on))?;
+        self.record_tree(0, &tree, repairs)?;
         let mut known: Vec<Answered> = Vec::new();
         let (mut asked, mut by_operator) = (0usize, 0usize);
         let names = self.experts.names();
         for turn in 1..=self.limits.max_turns {
-            let (questions, asked_for) = self.planner.analyze(self.instruction, &tree, &known)?;
+            let analyzed = self.planner.analyze(instruction, &tree, &known);
+            let (questions, asked_for) = self.planned(analyzed)?;
             if asked_for > questions.len() {
-                emit(DialogueEvent::Warning {
+                self.journal.warn(
                     turn,
-                    message: format!(
+                    format!(
                         "the planner asked {asked_for} questions; the question cap (planner.max_questions) keeps the first {}",
                         questions.len()
                     ),
-                });
+                );
             }
             if questions.is_empty() {
                 return Ok(Outcome::Done {
@@ -144,17 +173,15 @@ impl Dialogue<'_> {
                     turns: turn - 1,
                 });
             }
-            self.store
-                .record_questions(self.session, turn, &questions)?;
             for q in &questions {
-                emit(DialogueEvent::Question {
+                self.record(DialogueEvent::Question {
                     turn,
                     label: q.label.clone(),
                     text: q.text.clone(),
-                });
+                })?;
             }
             // The cascade: each expert sees only the residual; early exit when empty.
-            let ctx = context(self.instruction, &tree, &known);
+            let ctx = context(instruction, &tree, &known);
             let mut residual = questions.clone();
             let mut proxies: Vec<Answered> = Vec::new();
             let mut calls = 0;
@@ -163,57 +190,83 @@ impl Dialogue<'_> {
                     break;
                 }
                 calls += 1;
-                let reply = match self.experts.ask(k, &residual, &ctx) {
+                let reply = self.experts.ask(k, &residual, &ctx);
+                self.check_cancel()?;
+                let reply = match reply {
                     Ok(r) => r,
                     Err(e) => {
-                        emit(DialogueEvent::Warning {
+                        self.record(DialogueEvent::ExpertReplied {
                             turn,
-                            message: format!(
-                                "expert {name} failed and abstains on everything: {e}"
-                            ),
-                        });
+                            expert: name.clone(),
+                            answered: Vec::new(),
+                            abstained: residual.iter().map(|q| q.label.clone()).collect(),
+                            dropped: Vec::new(),
+                            failed: Some(e.clone()),
+                        })?;
+                        self.journal.warn(
+                            turn,
+                            format!("expert {name} failed and abstains on everything: {e}"),
+                        );
                         continue;
                     }
                 };
                 let (answers, rest, notes) = apply_reply(name, &residual, &reply);
                 if notes.unparseable {
-                    emit(DialogueEvent::Warning {
+                    self.journal.warn(
                         turn,
-                        message: format!("expert {name}'s reply has no answer section (b); it abstains on everything"),
-                    });
+                        format!("expert {name}'s reply has no answer section (b); it abstains on everything"),
+                    );
                 }
-                for (what, labels) in [
+                let mut dropped = Vec::new();
+                for (what, why, labels) in [
                     (
                         "answers to questions not in its residual",
+                        "not in its residual",
                         &notes.unknown_labels,
                     ),
-                    ("second answers", &notes.duplicate_labels),
-                    ("empty answers", &notes.empty_answers),
+                    ("second answers", "answered twice", &notes.duplicate_labels),
+                    ("empty answers", "empty answer", &notes.empty_answers),
                 ] {
                     if !labels.is_empty() {
                         let message =
                             format!("expert {name}: dropped {what}: {}", labels.join(", "));
                         tracing::warn!("{message}");
-                        emit(DialogueEvent::Warning { turn, message });
+                        self.journal.warn(turn, message);
+                        dropped.extend(labels.iter().map(|l| Dropped {
+                            label: l.clone(),
+                            why: why.to_string(),
+                        }));
                     }
                 }
-                for a in &answers {
-                    self.store
-                        .record_answer(self.session, turn, a, "proposed")?;
-                }
+                self.record(DialogueEvent::ExpertReplied {
+                    turn,
+                    expert: name.clone(),
+                    answered: answers.iter().map(|a| a.question.label.clone()).collect(),
+                    abstained: rest.iter().map(|q| q.label.clone()).collect(),
+                    dropped,
+                    failed: None,
+                })?;
                 proxies.extend(answers);
                 residual = rest;
             }
-            // Batch confirmation: decisions already stored are reused.
+            if !proxies.is_empty() {
+                self.record(DialogueEvent::Proposed {
+                    turn,
+                    answers: proxies.iter().map(ProxyAnswer::from).collect(),
+                })?;
+            }
+            // Batch confirmation: decisions already recorded are reused.
             let mut decisions: Vec<Option<Decision>> = Vec::with_capacity(proxies.len());
             for p in &proxies {
-                decisions.push(self.store.proxy_decision(self.session, turn, p)?.map(
-                    |(status, text)| match status.as_str() {
-                        "rejected" => Decision::Reject,
-                        "edited" => Decision::Edit(text),
-                        _ => Decision::Accept,
-                    },
-                ));
+                let d = self
+                    .journal
+                    .proxy_decision(turn, p)
+                    .map_err(DialogueError::Journal)?;
+                decisions.push(d.map(|(status, text)| match status {
+                    AnswerStatus::Rejected => Decision::Reject,
+                    AnswerStatus::Edited => Decision::Edit(text),
+                    _ => Decision::Accept,
+                }));
             }
             let open: Vec<Answered> = proxies
                 .iter()
@@ -222,10 +275,9 @@ impl Dialogue<'_> {
                 .map(|(p, _)| p.clone())
                 .collect();
             if !open.is_empty() {
-                let fresh = self
-                    .operator
-                    .confirm(turn, &open)
-                    .map_err(DialogueError::Operator)?;
+                let fresh = self.operator.confirm(turn, &open);
+                self.check_cancel()?;
+                let fresh = fresh.map_err(DialogueError::Operator)?;
                 if fresh.len() != open.len() {
                     return Err(DialogueError::Operator(format!(
                         "{} decisions for {} proxy answers",
@@ -241,57 +293,78 @@ impl Dialogue<'_> {
             let mut accepted: Vec<Answered> = Vec::new();
             for (p, d) in proxies.iter().zip(decisions) {
                 let (status, text) = match d.unwrap_or(Decision::Accept) {
-                    Decision::Accept => ("confirmed", p.text.clone()),
-                    Decision::Edit(t) => ("edited", t),
-                    Decision::Reject => ("rejected", p.text.clone()),
+                    Decision::Accept => (AnswerStatus::Confirmed, p.text.clone()),
+                    Decision::Edit(t) => (AnswerStatus::Edited, t),
+                    Decision::Reject => (AnswerStatus::Rejected, p.text.clone()),
                 };
-                let a = Answered {
-                    text: text.clone(),
-                    ..p.clone()
-                };
-                self.store.record_answer(self.session, turn, &a, status)?;
-                emit(DialogueEvent::Answer {
+                self.record(DialogueEvent::Answer {
                     turn,
                     label: p.question.label.clone(),
                     by: p.by.as_str().to_string(),
-                    text,
-                    status: status.into(),
-                });
-                if status == "rejected" {
+                    text: text.clone(),
+                    status,
+                })?;
+                if status == AnswerStatus::Rejected {
                     residual.push(p.question.clone());
                 } else {
-                    accepted.push(a);
+                    accepted.push(Answered { text, ..p.clone() });
                 }
             }
             residual.sort_by_key(|q| questions.iter().position(|x| x == q));
-            // The operator, terminal fallback: stored answers first.
-            let mut missing = Vec::new();
+            // The operator, terminal fallback: recorded answers first, then the
+            // rest of the turn's residual as one batch.
+            let mut answers: Vec<Option<String>> = Vec::with_capacity(residual.len());
             for q in &residual {
-                let text = match self.store.operator_answer(self.session, turn, q)? {
-                    Some(t) => Some(t),
-                    None => self
-                        .operator
-                        .answer(turn, q)
-                        .map_err(DialogueError::Operator)?,
-                };
+                answers.push(
+                    self.journal
+                        .operator_answer(turn, q)
+                        .map_err(DialogueError::Journal)?,
+                );
+            }
+            let pending: Vec<Question> = residual
+                .iter()
+                .zip(&answers)
+                .filter(|(_, a)| a.is_none())
+                .map(|(q, _)| q.clone())
+                .collect();
+            if !pending.is_empty() {
+                self.record(DialogueEvent::OperatorPending {
+                    turn,
+                    questions: pending.iter().map(Asked::from).collect(),
+                })?;
+                let fresh = self.operator.answer_batch(turn, &pending);
+                self.check_cancel()?;
+                let fresh = fresh.map_err(DialogueError::Operator)?;
+                if fresh.len() != pending.len() {
+                    return Err(DialogueError::Operator(format!(
+                        "{} answers for {} questions",
+                        fresh.len(),
+                        pending.len()
+                    )));
+                }
+                let mut fresh = fresh.into_iter();
+                for a in answers.iter_mut().filter(|a| a.is_none()) {
+                    *a = fresh.next().flatten();
+                }
+            }
+            let mut missing = Vec::new();
+            for (q, text) in residual.iter().zip(answers) {
                 let Some(text) = text.filter(|t| !t.trim().is_empty()) else {
                     missing.push(q.clone());
                     continue;
                 };
-                let a = Answered {
-                    question: q.clone(),
-                    by: By::Operator,
-                    text: text.clone(),
-                };
-                self.store.record_answer(self.session, turn, &a, "given")?;
-                emit(DialogueEvent::Answer {
+                self.record(DialogueEvent::Answer {
                     turn,
                     label: q.label.clone(),
-                    by: "operator".into(),
+                    by: By::Operator.as_str().to_string(),
+                    text: text.clone(),
+                    status: AnswerStatus::Given,
+                })?;
+                accepted.push(Answered {
+                    question: q.clone(),
+                    by: By::Operator,
                     text,
-                    status: "given".into(),
                 });
-                accepted.push(a);
             }
             if !missing.is_empty() {
                 return Ok(Outcome::NeedOperator {
@@ -302,30 +375,19 @@ impl Dialogue<'_> {
             let rho = proxy_ratio(questions.len(), residual.len());
             asked += questions.len();
             by_operator += residual.len();
-            self.store.record_turn(
-                self.session,
-                turn,
-                questions.len(),
-                questions.len() - residual.len(),
-                rho,
-            )?;
-            emit(DialogueEvent::Turn {
+            self.record(DialogueEvent::Turn {
                 turn,
                 questions: questions.len(),
                 proxy: questions.len() - residual.len(),
                 rho,
                 expert_calls: calls,
-            });
+            })?;
             accepted.sort_by_key(|a| questions.iter().position(|x| *x == a.question));
-            let (updated, repairs) = self.planner.update(self.instruction, &tree, &accepted)?;
+            let current = tree.clone();
+            let (updated, repairs) =
+                self.tree_step(turn, |p, on| p.update(instruction, &current, &accepted, on))?;
             tree = updated;
-            let version = self.store.record_tree(self.session, turn, &tree, true)?;
-            emit(DialogueEvent::Tree {
-                turn,
-                version,
-                repairs,
-                xml: tree.clone(),
-            });
+            self.record_tree(turn, &tree, repairs)?;
             known.extend(accepted);
         }
         Ok(Outcome::TurnCap {

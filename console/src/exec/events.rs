@@ -1,9 +1,68 @@
 //! What an execution reports, in order: the engine's node events interleaved with
 //! what the leaves did (policy started, chunk budget ran out, verdicts, alerts).
 
-use crate::bt::engine::{Counter, Status};
-use crate::plugins::PluginEvent;
+use crate::bt::engine::{Category, Counter, Status};
 use serde::{Deserialize, Serialize};
+
+/// A condition checker's word, as events carry it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum VerdictKind {
+    #[serde(rename = "holds")]
+    Holds,
+    #[serde(rename = "does not hold")]
+    DoesNotHold,
+    #[serde(rename = "uncertain")]
+    Uncertain,
+}
+
+impl From<moa_plugin_api::Verdict> for VerdictKind {
+    fn from(v: moa_plugin_api::Verdict) -> VerdictKind {
+        match v {
+            moa_plugin_api::Verdict::Holds => VerdictKind::Holds,
+            moa_plugin_api::Verdict::DoesNotHold => VerdictKind::DoesNotHold,
+            moa_plugin_api::Verdict::Uncertain => VerdictKind::Uncertain,
+        }
+    }
+}
+
+impl VerdictKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            VerdictKind::Holds => "holds",
+            VerdictKind::DoesNotHold => "does not hold",
+            VerdictKind::Uncertain => "uncertain",
+        }
+    }
+}
+
+impl std::fmt::Display for VerdictKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One node of the executed tree, for a live view built from the stream alone.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NodeRow {
+    pub uid: u32,
+    pub parent: Option<u32>,
+    pub kind: Category,
+    pub id: String,
+    pub name: Option<String>,
+    /// Line in the tree file (1-based).
+    pub line: u32,
+}
+
+/// What became of a plugin instance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InstanceState {
+    /// A call overran its budget or was stopped in flight; the instance takes no
+    /// more calls.
+    Abandoned,
+    /// Its worker thread ended.
+    Gone,
+}
 
 /// How an action ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -19,7 +78,7 @@ pub enum ActionEnd {
     Halted,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
 pub enum ExecEvent {
     RunStarted {
@@ -28,6 +87,9 @@ pub enum ExecEvent {
         robot: String,
         rate_hz: f64,
         time_scale: f64,
+        /// The node table, uid order.
+        #[serde(default)]
+        nodes: Vec<NodeRow>,
     },
     ActionStarted {
         uid: u32,
@@ -35,8 +97,14 @@ pub enum ExecEvent {
         name: String,
         policy: String,
         /// Attempt k of n under the nearest RetryUntilSuccessful (n −1: forever).
-        #[serde(skip_serializing_if = "Option::is_none")]
+        #[serde(default, skip_serializing_if = "Option::is_none")]
         attempt: Option<(i32, i32)>,
+        /// Cycle k of n under the nearest Repeat.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cycle: Option<(i32, i32)>,
+        /// The action's execution budget, seconds.
+        #[serde(default)]
+        budget_s: f64,
     },
     ActionEnded {
         uid: u32,
@@ -51,7 +119,7 @@ pub enum ExecEvent {
         uid: u32,
         id: String,
         checker: String,
-        verdict: &'static str,
+        verdict: VerdictKind,
         reason: String,
         status: Status,
     },
@@ -65,7 +133,19 @@ pub enum ExecEvent {
         uid: u32,
         error: String,
     },
-    Plugin(PluginEvent),
+    /// A plugin instance stopped taking calls.
+    PluginStatus {
+        plugin: String,
+        instance: String,
+        state: InstanceState,
+        reason: String,
+    },
+    /// Control-loop timing of the last second (real-time runs, at most 1 Hz).
+    Loop {
+        rate_hz: f64,
+        jitter_p99_ms: f64,
+        periods: usize,
+    },
     Transition {
         uid: u32,
         id: String,
@@ -99,7 +179,7 @@ pub enum ExecEvent {
 
 /// Control-loop timing. Periods are measured only when the loop is paced by the
 /// wall clock (time_scale > 0).
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct LoopStats {
     pub nominal_period_ms: f64,
     pub periods: usize,
@@ -137,8 +217,27 @@ impl LoopStats {
     }
 }
 
+impl ExecEvent {
+    /// The JSON `event` names of this group, for reading a stream back.
+    pub const NAMES: &'static [&'static str] = &[
+        "RUN_STARTED",
+        "ACTION_STARTED",
+        "ACTION_ENDED",
+        "VERDICT",
+        "OPERATOR_ALERT",
+        "PLUGIN_FAULT",
+        "PLUGIN_STATUS",
+        "LOOP",
+        "TRANSITION",
+        "COUNTER",
+        "HALTED",
+        "STOPPED",
+        "RUN_ENDED",
+    ];
+}
+
 /// An event with the simulated (or scaled wall) time it happened at.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Stamped {
     pub t: f64,
     #[serde(flatten)]

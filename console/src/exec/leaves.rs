@@ -153,6 +153,11 @@ impl Leaf for PolicyLeaf {
         let t = Self::t(ctx.now);
         let ports = resolve_ports(&self.ports, ctx);
         let mut rig = lock(&self.rig);
+        if rig.stopping() {
+            // An operator stop is on its way: nothing new starts; the tree is
+            // halted before the next tick.
+            return Ok(Status::Running);
+        }
         if let Some(other) = rig.running_action.filter(|u| *u != self.uid) {
             return Err(LeafError(format!(
                 "action uid {other} is still running; one robot runs one action at a time (parallel actions are not supported)"
@@ -177,6 +182,8 @@ impl Leaf for PolicyLeaf {
                 name: self.name.clone(),
                 policy: self.policy.clone(),
                 attempt: None,
+                cycle: None,
+                budget_s: self.budget.as_secs_f64(),
             },
         );
         if let Err(e) = rig.policy_start(&self.policy, request) {
@@ -264,6 +271,9 @@ impl Leaf for CheckerLeaf {
         let t = ctx.now.as_secs_f64();
         let ports = resolve_ports(&self.ports, ctx);
         let mut rig = lock(&self.rig);
+        if rig.stopping() {
+            return Ok(Status::Failure);
+        }
         let (before, after, action_between) = match (&rig.snapshot.before, &rig.snapshot.after) {
             (Some(b), Some(a)) => (b.clone(), a.clone(), true),
             _ => {
@@ -306,7 +316,7 @@ impl Leaf for CheckerLeaf {
                 uid: self.uid,
                 id: self.id.clone(),
                 checker: self.checker.clone(),
-                verdict: verdict.as_str(),
+                verdict: verdict.into(),
                 reason,
                 status,
             },
@@ -330,6 +340,9 @@ pub struct AlertLeaf {
 impl Leaf for AlertLeaf {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
         let mut rig = lock(&self.rig);
+        if rig.stopping() {
+            return Ok(Status::Running);
+        }
         rig.settle(None);
         rig.emit(
             self.uid,

@@ -2,14 +2,14 @@
 //! condition nodes are judged on the observations around the last action, and
 //! every outcome is recorded per (action ID, policy).
 
-pub mod config;
 pub mod events;
 mod leaves;
 pub mod record;
 mod rig;
 mod run;
 
-pub use config::{ConfigError, OnBudget, SessionConfig};
-pub use events::{ActionEnd, ExecEvent, LoopStats, Stamped};
+// The session config lives with the session; execution reads its bindings.
+pub use crate::session::config::{self as config, ConfigError, OnBudget, SessionConfig};
+pub use events::{ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, Stamped, VerdictKind};
 pub use leaves::INFORM_STAFF;
 pub use run::{ExecError, Executor, RunSummary, StopHandle};

@@ -3,7 +3,7 @@
 //! action, the events produced, and the outcome of every action attempt.
 
 use super::config::ExecSettings;
-use super::events::{ActionEnd, ExecEvent};
+use super::events::{ActionEnd, ExecEvent, InstanceState};
 use super::record::Outcome;
 use crate::bt::engine::{LeafError, Status};
 use crate::plugins::{CallError, Worker};
@@ -66,6 +66,9 @@ pub struct Rig {
     pub outcomes: Vec<Outcome>,
     /// The action whose control loop is running, if any.
     pub running_action: Option<u32>,
+    /// The run's clock at the current tick, seconds.
+    pub now_s: f64,
+    pub stop_flag: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 pub type SharedRig = Arc<Mutex<Rig>>;
@@ -157,10 +160,11 @@ impl Rig {
     pub fn policy_step(&mut self, name: &str, obs: Observation) -> Result<ActionChunk, String> {
         let budget = self.budgets.policy;
         let dof = self.robot_info.dof();
-        let chunk = flatten(
-            self.policy(name)?
-                .call("step", budget, move |p| p.step(&obs)),
-        )?;
+        let r = self
+            .policy(name)?
+            .call("step", budget, move |p| p.step(&obs));
+        self.note_lost(name, "policy", &r);
+        let chunk = flatten(r)?;
         validate_chunk(&chunk, dof)?;
         Ok(chunk)
     }
@@ -176,7 +180,61 @@ impl Rig {
             .checkers
             .get_mut(name)
             .ok_or_else(|| format!("checker '{name}' is not instantiated"))?;
-        flatten(checker.call("check", budget, move |c| c.check(request)))
+        let r = checker.call("check", budget, move |c| c.check(request));
+        self.note_lost(name, "checker", &r);
+        flatten(r)
+    }
+
+    /// An operator stop was asked for: leaves start nothing new.
+    pub fn stopping(&self) -> bool {
+        self.stop_flag
+            .as_ref()
+            .is_some_and(|f| f.load(std::sync::atomic::Ordering::SeqCst))
+    }
+
+    /// A call that abandoned its instance is reported once, as a PLUGIN_STATUS.
+    fn note_lost<T>(&mut self, instance: &str, kind: &str, r: &Result<T, CallError>) {
+        let (state, reason) = match r {
+            Err(e @ (CallError::Timeout { .. } | CallError::Interrupted { .. })) => {
+                (InstanceState::Abandoned, e.to_string())
+            }
+            Err(e @ CallError::Gone { .. }) => (InstanceState::Gone, e.to_string()),
+            _ => return,
+        };
+        let worker = match kind {
+            "policy" => self.policies.get(instance).map(|w| w.who().to_string()),
+            _ => self.checkers.get(instance).map(|w| w.who().to_string()),
+        };
+        let plugin = worker
+            .as_deref()
+            .and_then(|w| w.strip_prefix("plugin "))
+            .and_then(|w| w.split(' ').next())
+            .unwrap_or_default()
+            .to_string();
+        let uid = self.running_action.unwrap_or(0);
+        self.events.push((
+            uid,
+            self.now_s,
+            ExecEvent::PluginStatus {
+                plugin,
+                instance: format!("{kind} '{instance}'"),
+                state,
+                reason,
+            },
+        ));
+    }
+
+    /// Policies and checkers give up a call in flight when `flag` is set (an
+    /// operator stop); the robot's calls are never interrupted, its safe stop
+    /// must go through.
+    pub fn set_interrupt(&mut self, flag: Arc<std::sync::atomic::AtomicBool>) {
+        self.stop_flag = Some(flag.clone());
+        for w in self.policies.values_mut() {
+            w.set_interrupt(flag.clone());
+        }
+        for w in self.checkers.values_mut() {
+            w.set_interrupt(flag.clone());
+        }
     }
 
     /// Settles the pending attempt: by its verifying condition's verdict, or by

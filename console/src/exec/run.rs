@@ -3,16 +3,17 @@
 //! events in order, and halts within one period when the operator stops.
 
 use super::config::SessionConfig;
-use super::events::{ExecEvent, LoopStats, Stamped};
+use super::events::{ExecEvent, LoopStats, NodeRow};
 use super::leaves::ExecFactory;
 use super::record::{Outcome, RecordLine};
 use super::rig::{lock, Budgets, Rig, SharedRig, Snapshot};
 use crate::bt::engine::{
-    build_tree, BuildError, BuildOptions, Category, Counter, Event, ManualClock, Status, TickError,
-    Tree,
+    build_tree, BuildError, BuildOptions, Category, Counter, Event as EngineEvent, ManualClock,
+    Status, TickError, Tree,
 };
 use crate::bt::Document;
 use crate::plugins::{InstanceError, Registry};
+use crate::session::Event;
 use moa_plugin_api::abi_stable::std_types::RResult;
 use moa_plugin_api::Setup;
 use std::collections::{BTreeMap, HashMap};
@@ -44,6 +45,11 @@ pub struct StopHandle {
 impl StopHandle {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The flag itself, for waits that must end when a stop comes.
+    pub fn flag(&self) -> Arc<AtomicBool> {
+        self.flag.clone()
     }
 
     pub fn stop(&self) {
@@ -95,7 +101,12 @@ pub struct Executor {
     robot_name: String,
     /// Nearest RetryUntilSuccessful ancestor of each action node.
     retry_of: HashMap<u32, u32>,
+    /// Nearest Repeat ancestor of each action node.
+    repeat_of: HashMap<u32, u32>,
 }
+
+/// How often a real-time run reports its loop timing.
+const LOOP_REPORT: Duration = Duration::from_secs(1);
 
 impl Executor {
     /// Creates the robot, then the tree with its leaves (instantiating each
@@ -146,6 +157,8 @@ impl Executor {
             pending: None,
             outcomes: Vec::new(),
             running_action: None,
+            now_s: 0.0,
+            stop_flag: None,
         }));
         let clock = ManualClock::new();
         let mut factory = ExecFactory {
@@ -163,22 +176,25 @@ impl Executor {
             },
         )?;
         tree.set_recording(true);
-        let retry_of = tree
-            .infos()
-            .iter()
-            .filter(|i| i.category == Category::Action)
-            .filter_map(|i| {
-                let mut p = i.parent;
-                while let Some(u) = p {
-                    let info = tree.info(u)?;
-                    if info.id == "RetryUntilSuccessful" {
-                        return Some((i.uid, u));
+        let nearest = |id: &str| -> HashMap<u32, u32> {
+            tree.infos()
+                .iter()
+                .filter(|i| i.category == Category::Action)
+                .filter_map(|i| {
+                    let mut p = i.parent;
+                    while let Some(u) = p {
+                        let info = tree.info(u)?;
+                        if info.id == id {
+                            return Some((i.uid, u));
+                        }
+                        p = info.parent;
                     }
-                    p = info.parent;
-                }
-                None
-            })
-            .collect();
+                    None
+                })
+                .collect()
+        };
+        let retry_of = nearest("RetryUntilSuccessful");
+        let repeat_of = nearest("Repeat");
         Ok(Executor {
             tree,
             rig,
@@ -188,7 +204,24 @@ impl Executor {
             seed,
             robot_name,
             retry_of,
+            repeat_of,
         })
+    }
+
+    /// The node table a live view is built from.
+    pub fn node_rows(&self) -> Vec<NodeRow> {
+        self.tree
+            .infos()
+            .iter()
+            .map(|i| NodeRow {
+                uid: i.uid,
+                parent: i.parent,
+                kind: i.category,
+                id: i.id.clone(),
+                name: i.name.clone(),
+                line: i.span.line,
+            })
+            .collect()
     }
 
     pub fn tree(&self) -> &Tree {
@@ -201,40 +234,51 @@ impl Executor {
 
     /// Moves the tree's events and the leaves' events to `sink`, interleaved in
     /// the order they happened (a leaf's events come with its engine event).
-    fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(&Stamped)) {
+    fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(Event)) {
         let now = self.clock.now_s();
-        let engine: Vec<Event> = self.tree.drain_events().collect();
+        let engine: Vec<EngineEvent> = self.tree.drain_events().collect();
         let mut leaf_events: std::collections::VecDeque<(u32, f64, ExecEvent)> =
             std::mem::take(&mut lock(&self.rig).events).into();
         let id = |tree: &Tree, uid: u32| tree.info(uid).map(|i| i.id.clone()).unwrap_or_default();
         for e in engine {
             let owner = match e {
-                Event::LeafTick { uid, .. } | Event::Halted { uid } => Some(uid),
+                EngineEvent::LeafTick { uid, .. } | EngineEvent::Halted { uid } => Some(uid),
                 _ => None,
             };
             if let Some(owner) = owner {
                 while leaf_events.front().is_some_and(|(u, _, _)| *u == owner) {
                     let (_, t, mut event) = leaf_events.pop_front().expect("front exists");
-                    if let ExecEvent::ActionStarted { uid, attempt, .. } = &mut event {
-                        // Before its first failure a retry has sent no counter event.
-                        *attempt = self.retry_of.get(uid).and_then(|r| {
-                            counters
-                                .get(r)
-                                .map(|c| (c.done + 1, c.total))
-                                .or_else(|| self.tree.counter(*r).map(|c| (1, c.total)))
-                        });
+                    if let ExecEvent::ActionStarted {
+                        uid,
+                        attempt,
+                        cycle,
+                        ..
+                    } = &mut event
+                    {
+                        // Before its first failure (cycle) a decorator has sent
+                        // no counter event.
+                        let progress = |of: &HashMap<u32, u32>| {
+                            of.get(uid).and_then(|r| {
+                                counters
+                                    .get(r)
+                                    .map(|c| (c.done + 1, c.total))
+                                    .or_else(|| self.tree.counter(*r).map(|c| (1, c.total)))
+                            })
+                        };
+                        *attempt = progress(&self.retry_of);
+                        *cycle = progress(&self.repeat_of);
                     }
-                    sink(&Stamped { t, event });
+                    sink(Event::exec(t, event));
                 }
             }
             let event = match e {
-                Event::Transition { uid, from, to } => ExecEvent::Transition {
+                EngineEvent::Transition { uid, from, to } => ExecEvent::Transition {
                     uid,
                     id: id(&self.tree, uid),
                     from,
                     to,
                 },
-                Event::Counter { uid, counter } => {
+                EngineEvent::Counter { uid, counter } => {
                     counters.insert(uid, counter);
                     ExecEvent::Counter {
                         uid,
@@ -242,16 +286,16 @@ impl Executor {
                         counter,
                     }
                 }
-                Event::Halted { uid } => ExecEvent::Halted {
+                EngineEvent::Halted { uid } => ExecEvent::Halted {
                     uid,
                     id: id(&self.tree, uid),
                 },
-                Event::LeafTick { .. } => continue,
+                EngineEvent::LeafTick { .. } => continue,
             };
-            sink(&Stamped { t: now, event });
+            sink(Event::exec(now, event));
         }
         for (_, t, event) in leaf_events {
-            sink(&Stamped { t, event });
+            sink(Event::exec(t, event));
         }
     }
 
@@ -260,19 +304,25 @@ impl Executor {
         &mut self,
         registry: &Registry,
         stop: &StopHandle,
-        sink: &mut dyn FnMut(&Stamped),
+        sink: &mut dyn FnMut(Event),
     ) -> Result<RunSummary, ExecError> {
         let wall0 = Instant::now();
-        sink(&Stamped {
-            t: 0.0,
-            event: ExecEvent::RunStarted {
+        lock(&self.rig).set_interrupt(stop.flag());
+        let plugin_events = registry.events().clone();
+        plugin_events.set_time(0.0);
+        sink(Event::exec(
+            0.0,
+            ExecEvent::RunStarted {
                 tree: self.tree.file().to_string(),
                 seed: self.seed,
                 robot: self.robot_name.clone(),
                 rate_hz: 1.0 / self.period.as_secs_f64(),
                 time_scale: self.time_scale,
+                nodes: self.node_rows(),
             },
-        });
+        ));
+        let mut window: Vec<f64> = Vec::new();
+        let mut last_report = Instant::now();
         let mut counters: HashMap<u32, Counter> = HashMap::new();
         let mut periods: Vec<f64> = Vec::new();
         let mut last_start: Option<Instant> = None;
@@ -293,27 +343,43 @@ impl Executor {
                     .map(|t| t.elapsed().as_secs_f64() * 1e3)
                     .unwrap_or(0.0);
                 tracing::info!(latency_ms, "operator stop: tree halted, robot stopped");
-                sink(&Stamped {
-                    t: self.clock.now_s(),
-                    event: ExecEvent::Stopped { latency_ms },
-                });
+                sink(Event::exec(
+                    self.clock.now_s(),
+                    ExecEvent::Stopped { latency_ms },
+                ));
                 stopped = true;
                 break;
             }
             let start = Instant::now();
             if let Some(prev) = last_start.replace(start) {
                 if pace.is_some() {
-                    periods.push((start - prev).as_secs_f64());
+                    let p = (start - prev).as_secs_f64();
+                    periods.push(p);
+                    window.push(p);
                 }
             }
+            if pace.is_some() && last_report.elapsed() >= LOOP_REPORT && !window.is_empty() {
+                let nominal = self.period.as_secs_f64() / self.time_scale;
+                let s = LoopStats::from_periods(nominal, &window);
+                sink(Event::exec(
+                    self.clock.now_s(),
+                    ExecEvent::Loop {
+                        rate_hz: s.rate_hz,
+                        jitter_p99_ms: s.jitter_p99_ms,
+                        periods: s.periods,
+                    },
+                ));
+                window.clear();
+                last_report = Instant::now();
+            }
+            let now = self.clock.now_s();
+            plugin_events.set_time(now);
+            lock(&self.rig).now_s = now;
             ticks += 1;
             let result = self.tree.tick_exactly_once();
             self.forward(&mut counters, sink);
             for pe in registry.drain_events() {
-                sink(&Stamped {
-                    t: self.clock.now_s(),
-                    event: ExecEvent::Plugin(pe),
-                });
+                sink(Event::Plugin(pe));
             }
             match result {
                 Ok(s) => status = s,
@@ -354,9 +420,9 @@ impl Executor {
             }
         };
         let sim_time_s = self.clock.now_s();
-        sink(&Stamped {
-            t: sim_time_s,
-            event: ExecEvent::RunEnded {
+        sink(Event::exec(
+            sim_time_s,
+            ExecEvent::RunEnded {
                 status,
                 stopped,
                 ticks,
@@ -364,7 +430,7 @@ impl Executor {
                 wall_time_s: wall0.elapsed().as_secs_f64(),
                 loop_stats: loop_stats.clone(),
             },
-        });
+        ));
         Ok(RunSummary {
             status,
             stopped,

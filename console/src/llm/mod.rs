@@ -17,7 +17,7 @@ pub use gemini::Gemini;
 pub use openai::OpenAi;
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
-pub use router::{LlmService, Router};
+pub use router::{CallReport, LlmService, Router};
 
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -70,9 +70,23 @@ pub struct Request {
     /// ignored by servers (the validator still checks what they return).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grammar: Option<String>,
+    /// What the call is for (`generate`, `analyze`, `update`, `repair`, a plugin's
+    /// name), for events and the log; never sent to a model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub purpose: Option<String>,
 }
 
 impl Request {
+    /// The same call to a model: equal in everything the model sees (`purpose`
+    /// is the console's own note).
+    pub fn same_call(&self, other: &Request) -> bool {
+        self.messages == other.messages
+            && self.temperature == other.temperature
+            && self.max_tokens == other.max_tokens
+            && self.json_schema == other.json_schema
+            && self.grammar == other.grammar
+    }
+
     pub fn user(text: impl Into<String>) -> Request {
         Request {
             messages: vec![Message::text(Role::User, text)],
@@ -123,6 +137,8 @@ pub enum LlmError {
     Config(String),
     #[error("replay: {0}")]
     Replay(String),
+    #[error("{model}: the call was abandoned: the operator stopped the session")]
+    Cancelled { model: String },
     #[error("{provider}: gave up after {attempts} attempts: {last}")]
     GaveUp {
         provider: String,

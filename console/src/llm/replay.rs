@@ -44,7 +44,7 @@ impl Provider for Replay {
                 self.exchanges.len()
             )));
         };
-        if &ex.request != req {
+        if !ex.request.same_call(req) {
             return Err(LlmError::Replay(format!(
                 "model {}: call {} differs from the recording (the session diverged)",
                 self.name,

@@ -1,6 +1,6 @@
 //! The cascade's experts as plugin instances, each called on its worker thread.
 
-use super::{CallError, Worker};
+use super::Worker;
 use crate::dialogue::run::Experts;
 use crate::dialogue::Question;
 use moa_plugin_api::abi_stable::std_types::{RResult, RVec};
@@ -35,9 +35,7 @@ impl Experts for PluginExperts {
         match worker.call("answer", self.budget, move |e| e.answer(request)) {
             Ok(RResult::ROk(reply)) => Ok(reply.process.to_string()),
             Ok(RResult::RErr(e)) => Err(e.to_string()),
-            Err(e @ CallError::Timeout { .. })
-            | Err(e @ CallError::Abandoned { .. })
-            | Err(e @ CallError::Gone { .. }) => Err(e.to_string()),
+            Err(e) => Err(e.to_string()),
         }
     }
 }

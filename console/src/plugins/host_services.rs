@@ -9,31 +9,96 @@ use moa_plugin_api::abi::HostServices_TO;
 use moa_plugin_api::abi_stable::sabi_trait::TD_Opaque;
 use moa_plugin_api::abi_stable::std_types::{RArc, RErr, ROk, RResult, RStr, RString};
 use moa_plugin_api::{ErrorKind, HostBox, HostServices, LogLevel, PluginError};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-/// An event a plugin emitted, with the plugin that emitted it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+/// An event a plugin emitted, with the plugin and instance that emitted it and
+/// the stream time it was emitted at.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "event", rename = "PLUGIN")]
 pub struct PluginEvent {
+    /// The stream's clock when the plugin emitted it (the run's time during an
+    /// execution, seconds since the session began while planning).
+    #[serde(default)]
+    pub t: f64,
     pub plugin: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instance: Option<String>,
     pub kind: String,
     pub payload: serde_json::Value,
+}
+
+type EventSink = Arc<dyn Fn(PluginEvent) + Send + Sync>;
+
+/// Where plugin events go: straight to the session's stream when a sink is set,
+/// else into a bounded buffer that the executor drains each tick.
+#[derive(Default)]
+pub struct PluginEvents {
+    buffer: Mutex<Vec<PluginEvent>>,
+    sink: Mutex<Option<EventSink>>,
+    /// f64 bits of the stream time.
+    now: AtomicU64,
+    dropped: AtomicU64,
+}
+
+/// Events kept for a drain that never comes (nobody drains while planning
+/// without a sink): past this they are counted and dropped.
+const BUFFERED: usize = 10_000;
+
+impl PluginEvents {
+    pub fn set_sink(&self, sink: Option<EventSink>) {
+        *self.sink.lock().unwrap_or_else(|e| e.into_inner()) = sink;
+    }
+
+    /// The stream time that events emitted from now on are stamped with.
+    pub fn set_time(&self, t: f64) {
+        self.now.store(t.to_bits(), Ordering::Relaxed);
+    }
+
+    pub fn time(&self) -> f64 {
+        f64::from_bits(self.now.load(Ordering::Relaxed))
+    }
+
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    fn push(&self, e: PluginEvent) {
+        let sink = self.sink.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        if let Some(sink) = sink {
+            return sink(e);
+        }
+        let mut b = self.buffer.lock().unwrap_or_else(|e| e.into_inner());
+        if b.len() < BUFFERED {
+            b.push(e);
+        } else {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    pub fn drain(&self) -> Vec<PluginEvent> {
+        std::mem::take(&mut *self.buffer.lock().unwrap_or_else(|e| e.into_inner()))
+    }
 }
 
 #[derive(Clone)]
 pub struct ConsoleHost {
     plugin: String,
-    events: Arc<Mutex<Vec<PluginEvent>>>,
+    instance: Option<String>,
+    events: Arc<PluginEvents>,
     llm: Option<Arc<dyn LlmService>>,
 }
 
 impl ConsoleHost {
     pub fn new(
         plugin: &str,
-        events: Arc<Mutex<Vec<PluginEvent>>>,
+        instance: Option<&str>,
+        events: Arc<PluginEvents>,
         llm: Option<Arc<dyn LlmService>>,
     ) -> ConsoleHost {
         ConsoleHost {
             plugin: plugin.to_string(),
+            instance: instance.map(str::to_string),
             events,
             llm,
         }
@@ -60,13 +125,13 @@ impl HostServices for ConsoleHost {
         // A payload that is not JSON is kept as text rather than dropped.
         let payload = serde_json::from_str(payload_json.as_str())
             .unwrap_or_else(|_| serde_json::Value::String(payload_json.to_string()));
-        if let Ok(mut events) = self.events.lock() {
-            events.push(PluginEvent {
-                plugin: self.plugin.clone(),
-                kind: kind.to_string(),
-                payload,
-            });
-        }
+        self.events.push(PluginEvent {
+            t: self.events.time(),
+            plugin: self.plugin.clone(),
+            instance: self.instance.clone(),
+            kind: kind.to_string(),
+            payload,
+        });
     }
 
     fn llm(&self, model: RStr<'_>, request_json: RStr<'_>) -> RResult<RString, PluginError> {
@@ -80,7 +145,10 @@ impl HostServices for ConsoleHost {
             ));
         };
         let request = match parse_request(request_json.as_str()) {
-            Ok(r) => r,
+            Ok(mut r) => {
+                r.purpose = Some(format!("plugin {}", self.plugin));
+                r
+            }
             Err(e) => return RErr(PluginError::invalid_input(format!("llm request: {e}"))),
         };
         match llm.complete(model.as_str(), &request) {
@@ -152,6 +220,7 @@ fn parse_request(json: &str) -> Result<Request, String> {
         max_tokens: r.max_tokens,
         json_schema: r.json_schema,
         grammar: None,
+        purpose: None,
     })
 }
 

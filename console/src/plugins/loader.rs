@@ -2,7 +2,7 @@
 //! (`lib_header_from_path` + `init_root_module`; libraries are never unloaded),
 //! and whatever goes wrong is collected per file as one line, never an abort.
 
-use super::host_services::{ConsoleHost, PluginEvent};
+use super::host_services::{ConsoleHost, PluginEvent, PluginEvents};
 use super::worker::{CallError, Worker};
 use moa_plugin_api::abi_stable::library::{lib_header_from_path, LibraryError};
 use moa_plugin_api::abi_stable::std_types::RResult;
@@ -12,7 +12,7 @@ use moa_plugin_api::{
 };
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Duration;
 
 #[derive(Clone, Serialize)]
@@ -56,7 +56,7 @@ pub struct LoadFailure {
 pub struct Registry {
     pub plugins: Vec<LoadedPlugin>,
     pub failures: Vec<LoadFailure>,
-    events: Arc<Mutex<Vec<PluginEvent>>>,
+    events: Arc<PluginEvents>,
     llm: Option<Arc<dyn crate::llm::LlmService>>,
 }
 
@@ -266,16 +266,22 @@ impl Registry {
         self.llm = Some(llm);
     }
 
+    pub fn llm(&self) -> Option<Arc<dyn crate::llm::LlmService>> {
+        self.llm.clone()
+    }
+
     pub fn get(&self, name: &str) -> Option<&LoadedPlugin> {
         self.plugins.iter().find(|p| p.name == name)
     }
 
-    /// Events the plugins emitted since the last drain.
+    /// Events the plugins emitted since the last drain (none once a sink is set).
     pub fn drain_events(&self) -> Vec<PluginEvent> {
-        self.events
-            .lock()
-            .map(|mut e| std::mem::take(&mut *e))
-            .unwrap_or_default()
+        self.events.drain()
+    }
+
+    /// Plugin events: their sink and the clock that stamps them.
+    pub fn events(&self) -> &Arc<PluginEvents> {
+        &self.events
     }
 
     fn find(&self, name: &str, kind: PluginKind) -> Result<&LoadedPlugin, InstanceError> {
@@ -325,7 +331,13 @@ impl Registry {
         let module = p.module;
         let instance = setup.instance.to_string();
         let who = format!("plugin {} ({} '{}')", p.name, kind.as_str(), instance);
-        let host = ConsoleHost::new(&p.name, self.events.clone(), self.llm.clone()).boxed();
+        let host = ConsoleHost::new(
+            &p.name,
+            Some(&instance),
+            self.events.clone(),
+            self.llm.clone(),
+        )
+        .boxed();
         let mut tmp = Worker::spawn(format!("{who} constructor"), ())
             .map_err(|e| InstanceError::Thread(e.to_string()))?;
         let built = tmp.call("new", budget, move |_| ctor(module, setup, host))?;

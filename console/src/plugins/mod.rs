@@ -8,7 +8,7 @@ mod loader;
 mod worker;
 
 pub use experts::PluginExperts;
-pub use host_services::{ConsoleHost, PluginEvent};
+pub use host_services::{ConsoleHost, PluginEvent, PluginEvents};
 pub use loader::{load_dirs, InstanceError, LoadFailure, LoadedPlugin, Registry};
 pub use worker::{CallError, Worker};
 

@@ -4,7 +4,8 @@
 //! killed) and every later call on that instance fails at once.
 
 use std::fmt;
-use std::sync::mpsc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -22,12 +23,16 @@ pub enum CallError {
     Abandoned { who: String, call: String },
     #[error("{who}: its worker thread ended during {call}")]
     Gone { who: String, call: String },
+    #[error("{who}: {call} abandoned: the operator stopped the run")]
+    Interrupted { who: String, call: String },
 }
 
 pub struct Worker<T: Send + 'static> {
     who: String,
     tx: mpsc::Sender<Job<T>>,
     abandoned: bool,
+    /// Set by an operator stop: a call in flight is abandoned at once.
+    interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl<T: Send + 'static> fmt::Debug for Worker<T> {
@@ -59,7 +64,14 @@ impl<T: Send + 'static> Worker<T> {
             who,
             tx,
             abandoned: false,
+            interrupt: None,
         })
+    }
+
+    /// Calls made while `flag` is set, or in flight when it is set, are abandoned
+    /// (the instance with them): a stop must not wait for a hung plugin.
+    pub fn set_interrupt(&mut self, flag: Arc<AtomicBool>) {
+        self.interrupt = Some(flag);
     }
 
     pub fn who(&self) -> &str {
@@ -93,9 +105,17 @@ impl<T: Send + 'static> Worker<T> {
                 let _ = rtx.send(f(t));
             }))
             .map_err(|_| gone())?;
-        match recv_spinning(&rrx, budget) {
+        match recv_spinning(&rrx, budget, self.interrupt.as_deref()) {
             Ok(r) => Ok(r),
-            Err(mpsc::RecvTimeoutError::Timeout) => {
+            Err(Waited::Interrupted) => {
+                self.abandoned = true;
+                tracing::warn!(who = %self.who, call, "plugin call abandoned by an operator stop");
+                Err(CallError::Interrupted {
+                    who: self.who.clone(),
+                    call: call.into(),
+                })
+            }
+            Err(Waited::Timeout) => {
                 self.abandoned = true;
                 tracing::error!(who = %self.who, call, ?budget, "plugin call abandoned");
                 Err(CallError::Timeout {
@@ -104,9 +124,15 @@ impl<T: Send + 'static> Worker<T> {
                     budget,
                 })
             }
-            Err(mpsc::RecvTimeoutError::Disconnected) => Err(gone()),
+            Err(Waited::Disconnected) => Err(gone()),
         }
     }
+}
+
+enum Waited {
+    Timeout,
+    Disconnected,
+    Interrupted,
 }
 
 /// How long a waiting side spins before it parks. A control loop makes its calls
@@ -126,20 +152,43 @@ fn next_job<T>(rx: &mpsc::Receiver<Job<T>>) -> Option<Job<T>> {
     }
 }
 
-fn recv_spinning<R>(rx: &mpsc::Receiver<R>, budget: Duration) -> Result<R, mpsc::RecvTimeoutError> {
+/// How often a parked wait looks at the interrupt flag: well inside one control
+/// period at 50 Hz.
+const INTERRUPT_POLL: Duration = Duration::from_millis(2);
+
+fn recv_spinning<R>(
+    rx: &mpsc::Receiver<R>,
+    budget: Duration,
+    interrupt: Option<&AtomicBool>,
+) -> Result<R, Waited> {
     let t0 = Instant::now();
+    let interrupted = || interrupt.is_some_and(|f| f.load(Ordering::SeqCst));
     loop {
         match rx.try_recv() {
             Ok(r) => return Ok(r),
-            Err(mpsc::TryRecvError::Disconnected) => {
-                return Err(mpsc::RecvTimeoutError::Disconnected)
-            }
+            Err(mpsc::TryRecvError::Disconnected) => return Err(Waited::Disconnected),
             Err(mpsc::TryRecvError::Empty) if t0.elapsed() < SPIN.min(budget) => {
                 std::hint::spin_loop()
             }
-            Err(mpsc::TryRecvError::Empty) => {
-                return rx.recv_timeout(budget.saturating_sub(t0.elapsed()))
-            }
+            Err(mpsc::TryRecvError::Empty) => loop {
+                if interrupted() {
+                    return Err(Waited::Interrupted);
+                }
+                let left = budget.saturating_sub(t0.elapsed());
+                if left.is_zero() {
+                    return Err(Waited::Timeout);
+                }
+                let slice = if interrupt.is_some() {
+                    left.min(INTERRUPT_POLL)
+                } else {
+                    left
+                };
+                match rx.recv_timeout(slice) {
+                    Ok(r) => return Ok(r),
+                    Err(mpsc::RecvTimeoutError::Disconnected) => return Err(Waited::Disconnected),
+                    Err(mpsc::RecvTimeoutError::Timeout) => {}
+                }
+            },
         }
     }
 }
@@ -169,5 +218,30 @@ mod tests {
         assert!(e.to_string().contains("sleepy: nap did not answer"), "{e}");
         let e = w.call("again", Duration::from_secs(5), |_| ()).unwrap_err();
         assert!(matches!(e, CallError::Abandoned { .. }), "{e}");
+    }
+
+    #[test]
+    fn an_interrupt_abandons_a_call_in_flight_long_before_its_budget() {
+        let mut w = Worker::spawn("hung", ()).unwrap();
+        let flag = Arc::new(AtomicBool::new(false));
+        w.set_interrupt(flag.clone());
+        let setter = {
+            let flag = flag.clone();
+            thread::spawn(move || {
+                thread::sleep(Duration::from_millis(50));
+                flag.store(true, Ordering::SeqCst);
+            })
+        };
+        let t0 = Instant::now();
+        let e = w
+            .call("check", Duration::from_secs(60), |_| {
+                thread::sleep(Duration::from_secs(3))
+            })
+            .unwrap_err();
+        let waited = t0.elapsed();
+        setter.join().unwrap();
+        assert!(matches!(e, CallError::Interrupted { .. }), "{e}");
+        assert!(waited < Duration::from_secs(1), "waited {waited:?}");
+        assert!(w.is_abandoned());
     }
 }

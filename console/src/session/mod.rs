@@ -1,7 +1,25 @@
-//! The session store: one SQLite file per lab (WAL), holding every question, who
-//! answered it, every answer and its confirmation, every tree version and every
-//! LLM exchange (never a key), each committed before anything depends on it.
+//! A session from instruction to executed tree, for every frontend: the config,
+//! the one event stream (`Event`), its bus and the store that records it, the
+//! operators without a screen, and the `Runner` that assembles and drives it.
+//!
+//! The store is one SQLite file per lab (WAL), holding every question, who
+//! answered it, every answer and its confirmation, every tree version, every
+//! LLM exchange (never a key) and every event, each committed before anything
+//! depends on it.
 
+pub mod bus;
+pub mod config;
+pub mod event;
+pub mod operators;
+mod recorder;
+pub mod runner;
 mod store;
 
+pub use bus::{Bus, Sequenced, Subscription};
+pub use config::SessionConfig;
+pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
+pub use recorder::Recorder;
+pub use runner::{
+    ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start,
+};
 pub use store::{default_path, AnswerRow, SessionRow, Store, StoreError};

@@ -1,4 +1,5 @@
-use crate::dialogue::{Answered, By, Question};
+use super::event::{Event, SessionEvent};
+use crate::dialogue::{AnswerStatus, Answered, By, DialogueEvent, Question};
 use crate::llm::Exchange;
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::Serialize;
@@ -84,6 +85,9 @@ CREATE TABLE IF NOT EXISTS outcomes (
     session TEXT NOT NULL, run TEXT NOT NULL, seed INTEGER NOT NULL, tree TEXT NOT NULL,
     uid INTEGER NOT NULL, action_id TEXT NOT NULL, policy TEXT NOT NULL, success INTEGER NOT NULL,
     outcome TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS events (
+    session TEXT NOT NULL, stream INTEGER NOT NULL, seq INTEGER NOT NULL, event TEXT NOT NULL,
+    json TEXT NOT NULL, PRIMARY KEY (session, stream, seq));
 CREATE TABLE IF NOT EXISTS exchanges (
     session TEXT NOT NULL, seq INTEGER NOT NULL, model TEXT NOT NULL, request TEXT NOT NULL,
     reply TEXT NOT NULL, latency_ms REAL NOT NULL, prompt_tokens INTEGER,
@@ -176,56 +180,113 @@ impl Store {
         rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
     }
 
-    pub fn finish_session(
-        &self,
-        id: &str,
-        status: &str,
-        rho: Option<f64>,
-        tree_path: Option<&str>,
-    ) -> Result<(), StoreError> {
+    /// A new stream of `id`'s events (one per process that works on the session).
+    pub fn new_stream(&self, id: &str) -> Result<u32, StoreError> {
         self.c()
-            .execute(
-                "UPDATE sessions SET status = ?2, rho = ?3, tree_path = ?4 WHERE id = ?1",
-                params![id, status, rho, tree_path],
+            .query_row(
+                "SELECT COALESCE(MAX(stream), 0) + 1 FROM events WHERE session = ?1",
+                params![id],
+                |r| r.get(0),
             )
-            .map_err(|e| self.sql(e))?;
-        Ok(())
+            .map_err(|e| self.sql(e))
     }
 
-    pub fn record_questions(&self, id: &str, turn: u32, qs: &[Question]) -> Result<(), StoreError> {
-        for q in qs {
-            self.c()
-                .execute(
-                    "INSERT OR IGNORE INTO questions (session, turn, label, text) VALUES (?1, ?2, ?3, ?4)",
-                    params![id, turn, q.label, q.text],
-                )
-                .map_err(|e| self.sql(e))?;
+    /// Records a batch of the session's events in one transaction: each in the
+    /// event log, and the dialogue's questions, answers, trees and turns and the
+    /// session's status in their tables. Re-recording what a resumed session
+    /// re-emits changes nothing (a decision is never overwritten by "proposed").
+    pub fn write_events(
+        &self,
+        id: &str,
+        stream: u32,
+        events: &[(u64, &Event)],
+    ) -> Result<(), StoreError> {
+        let mut conn = self.c();
+        let tx = conn.transaction().map_err(|e| self.sql(e))?;
+        let at = now();
+        for (seq, e) in events {
+            let json = e.to_json_line();
+            tx.execute(
+                "INSERT OR REPLACE INTO events (session, stream, seq, event, json) VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![id, stream, *seq as i64, e.name(), json],
+            )
+            .map_err(|e| self.sql(e))?;
+            match e {
+                Event::Dialogue(d) => apply_dialogue(&tx, id, d, &at),
+                Event::Session(SessionEvent::SessionStatus {
+                    status, rho, tree, ..
+                }) => tx
+                    .execute(
+                        "UPDATE sessions SET status = ?2, rho = COALESCE(?3, rho), tree_path = COALESCE(?4, tree_path) WHERE id = ?1",
+                        params![id, status.as_str(), rho, tree],
+                    )
+                    .map(drop),
+                _ => Ok(()),
+            }
+            .map_err(|e| self.sql(e))?;
         }
-        Ok(())
+        tx.commit().map_err(|e| self.sql(e))
     }
 
-    /// An answer, committed before the caller goes on. A later status for the same
-    /// (turn, label, by) replaces the earlier one (a proxy answer confirmed or edited),
-    /// except that "proposed" never overwrites a decision (a resumed session re-proposes).
-    pub fn record_answer(
-        &self,
-        id: &str,
-        turn: u32,
-        a: &Answered,
-        status: &str,
-    ) -> Result<(), StoreError> {
-        let verb = if status == "proposed" {
-            "INSERT OR IGNORE"
-        } else {
-            "INSERT OR REPLACE"
-        };
-        self.c()
-            .execute(
-                &format!("{verb} INTO answers (session, turn, label, by, text, status, at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)"),
-                params![id, turn, a.question.label, a.by.as_str(), a.text, status, now()],
-            )
+    /// The session's recorded events, stream by stream, in order.
+    pub fn events(&self, id: &str) -> Result<Vec<Event>, StoreError> {
+        self.session(id)?;
+        let conn = self.c();
+        let mut st = conn
+            .prepare("SELECT json FROM events WHERE session = ?1 ORDER BY stream, seq")
             .map_err(|e| self.sql(e))?;
-        Ok(())
+        let rows: Vec<String> = st
+            .query_map(params![id], |r| r.get(0))
+            .map_err(|e| self.sql(e))?
+            .collect::<Result<_, _>>()
+            .map_err(|e| self.sql(e))?;
+        rows.iter()
+            .enumerate()
+            .map(|(k, j)| {
+                Event::from_json_line(j).map_err(|e| StoreError::Other {
+                    file: self.file.clone(),
+                    message: format!("event {} of session {id}: {e}", k + 1),
+                })
+            })
+            .collect()
+    }
+
+    /// Whether the session's robot was executing when its last stream ended
+    /// (a run started and no run ended after it).
+    pub fn execution_interrupted(&self, id: &str) -> Result<bool, StoreError> {
+        let last: Option<String> = self
+            .c()
+            .query_row(
+                "SELECT event FROM events WHERE session = ?1 AND event IN ('RUN_STARTED', 'RUN_ENDED') ORDER BY stream DESC, seq DESC LIMIT 1",
+                params![id],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        Ok(last.as_deref() == Some("RUN_STARTED"))
+    }
+
+    /// The tree version recorded for (turn, xml), or the next free version.
+    pub fn tree_version(&self, id: &str, turn: u32, xml: &str) -> Result<u32, StoreError> {
+        let conn = self.c();
+        let existing: Option<u32> = conn
+            .query_row(
+                "SELECT version FROM trees WHERE session = ?1 AND turn = ?2 AND xml = ?3",
+                params![id, turn, xml],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        match existing {
+            Some(v) => Ok(v),
+            None => conn
+                .query_row(
+                    "SELECT COALESCE(MAX(version), 0) + 1 FROM trees WHERE session = ?1",
+                    params![id],
+                    |r| r.get(0),
+                )
+                .map_err(|e| self.sql(e)),
+        }
     }
 
     /// The operator's stored answer to this question, if any (resume asks nothing twice).
@@ -252,15 +313,24 @@ impl Store {
         id: &str,
         turn: u32,
         a: &Answered,
-    ) -> Result<Option<(String, String)>, StoreError> {
-        self.c()
+    ) -> Result<Option<(AnswerStatus, String)>, StoreError> {
+        let row: Option<(String, String)> = self
+            .c()
             .query_row(
                 "SELECT status, text FROM answers WHERE session = ?1 AND turn = ?2 AND label = ?3 AND by = ?4 AND status != 'proposed'",
                 params![id, turn, a.question.label, a.by.as_str()],
                 |r| Ok((r.get(0)?, r.get(1)?)),
             )
             .optional()
-            .map_err(|e| self.sql(e))
+            .map_err(|e| self.sql(e))?;
+        row.map(|(status, text)| match AnswerStatus::parse(&status) {
+            Some(st) => Ok((st, text)),
+            None => Err(StoreError::Other {
+                file: self.file.clone(),
+                message: format!("answer status `{status}` is not one this console writes"),
+            }),
+        })
+        .transpose()
     }
 
     pub fn answers(&self, id: &str) -> Result<Vec<AnswerRow>, StoreError> {
@@ -289,42 +359,6 @@ impl Store {
 
     /// A tree version; the same tree of the same turn again (a resumed session) keeps
     /// its version.
-    pub fn record_tree(
-        &self,
-        id: &str,
-        turn: u32,
-        xml: &str,
-        valid: bool,
-    ) -> Result<u32, StoreError> {
-        let existing: Option<u32> = self
-            .c()
-            .query_row(
-                "SELECT version FROM trees WHERE session = ?1 AND turn = ?2 AND xml = ?3",
-                params![id, turn, xml],
-                |r| r.get(0),
-            )
-            .optional()
-            .map_err(|e| self.sql(e))?;
-        if let Some(v) = existing {
-            return Ok(v);
-        }
-        let version: u32 = self
-            .c()
-            .query_row(
-                "SELECT COALESCE(MAX(version), 0) + 1 FROM trees WHERE session = ?1",
-                params![id],
-                |r| r.get(0),
-            )
-            .map_err(|e| self.sql(e))?;
-        self.c()
-            .execute(
-                "INSERT INTO trees (session, version, turn, xml, valid) VALUES (?1, ?2, ?3, ?4, ?5)",
-                params![id, version, turn, xml, valid],
-            )
-            .map_err(|e| self.sql(e))?;
-        Ok(version)
-    }
-
     pub fn trees(&self, id: &str) -> Result<Vec<(u32, u32, String, bool)>, StoreError> {
         let conn = self.c();
         let mut st = conn
@@ -340,25 +374,6 @@ impl Store {
         rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
     }
 
-    pub fn record_turn(
-        &self,
-        id: &str,
-        turn: u32,
-        questions: usize,
-        proxy: usize,
-        rho: f64,
-    ) -> Result<(), StoreError> {
-        self.c()
-            .execute(
-                "INSERT OR REPLACE INTO turns (session, turn, questions, proxy, rho) VALUES (?1, ?2, ?3, ?4, ?5)",
-                params![id, turn, questions as i64, proxy as i64, rho],
-            )
-            .map_err(|e| self.sql(e))?;
-        Ok(())
-    }
-
-    /// A `Router` recorder: each exchange is committed under `session` before the
-    /// reply is used.
     pub fn exchange_recorder(
         self: Arc<Self>,
         session: String,
@@ -489,6 +504,69 @@ impl Store {
             "exchanges": exchanges,
             "outcomes": self.outcomes(id)?,
         }))
+    }
+}
+
+fn apply_dialogue(
+    tx: &rusqlite::Transaction<'_>,
+    id: &str,
+    e: &DialogueEvent,
+    at: &str,
+) -> rusqlite::Result<()> {
+    let answer = |turn: u32, label: &str, by: &str, text: &str, status: AnswerStatus| {
+        // "proposed" never overwrites a decision (a resumed session re-proposes).
+        let verb = if status == AnswerStatus::Proposed {
+            "INSERT OR IGNORE"
+        } else {
+            "INSERT OR REPLACE"
+        };
+        tx.execute(
+            &format!("{verb} INTO answers (session, turn, label, by, text, status, at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)"),
+            params![id, turn, label, by, text, status.as_str(), at],
+        )
+        .map(drop)
+    };
+    match e {
+        DialogueEvent::Question { turn, label, text } => tx
+            .execute(
+                "INSERT OR IGNORE INTO questions (session, turn, label, text) VALUES (?1, ?2, ?3, ?4)",
+                params![id, turn, label, text],
+            )
+            .map(drop),
+        DialogueEvent::Proposed { turn, answers } => {
+            for a in answers {
+                answer(*turn, &a.label, &a.by, &a.text, AnswerStatus::Proposed)?;
+            }
+            Ok(())
+        }
+        DialogueEvent::Answer {
+            turn,
+            label,
+            by,
+            text,
+            status,
+        } => answer(*turn, label, by, text, *status),
+        DialogueEvent::Tree {
+            turn, version, xml, ..
+        } => tx
+            .execute(
+                "INSERT OR IGNORE INTO trees (session, version, turn, xml, valid) VALUES (?1, ?2, ?3, ?4, 1)",
+                params![id, version, turn, xml],
+            )
+            .map(drop),
+        DialogueEvent::Turn {
+            turn,
+            questions,
+            proxy,
+            rho,
+            ..
+        } => tx
+            .execute(
+                "INSERT OR REPLACE INTO turns (session, turn, questions, proxy, rho) VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![id, turn, *questions as i64, *proxy as i64, rho],
+            )
+            .map(drop),
+        _ => Ok(()),
     }
 }
 

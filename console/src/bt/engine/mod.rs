@@ -59,7 +59,7 @@ impl std::fmt::Display for Status {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CounterKind {
     /// RetryUntilSuccessful: failed attempts so far.
@@ -69,7 +69,7 @@ pub enum CounterKind {
 }
 
 /// Retry attempt / repeat cycle progress of one node; `total` −1 means forever.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Counter {
     pub kind: CounterKind,
     pub done: i32,
@@ -92,7 +92,7 @@ pub enum Event {
     Counter { uid: u32, counter: Counter },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Category {
     Control,

@@ -97,6 +97,14 @@ pub struct ExecSettings {
     pub expert_call_s: f64,
     /// Where node outcomes are appended (JSON lines); relative to the config file.
     pub record: Option<PathBuf>,
+    /// Per-attempt success rates for the horizon estimate before a run (a
+    /// `bt estimate --rates` file); without it `run` uses the recorded outcomes.
+    pub rates: Option<PathBuf>,
+    /// Nodes estimated below this are listed before a run.
+    pub estimate_threshold: f64,
+    /// A tree whose end-to-end estimate is below this runs only on the
+    /// operator's explicit word.
+    pub min_estimate: f64,
 }
 
 impl Default for ExecSettings {
@@ -111,6 +119,9 @@ impl Default for ExecSettings {
             constructor_s: 60.0,
             expert_call_s: 300.0,
             record: None,
+            rates: None,
+            estimate_threshold: crate::bt::estimate::DEFAULT_THRESHOLD,
+            min_estimate: 0.0,
         }
     }
 }
@@ -239,6 +250,7 @@ impl SessionConfig {
         }
         for r in [
             c.exec.record.as_mut(),
+            c.exec.rates.as_mut(),
             c.store.as_mut(),
             c.planner.as_mut().and_then(|p| p.prompts_dir.as_mut()),
         ]
@@ -347,6 +359,16 @@ impl SessionConfig {
                 "exec.time_scale = {}: use 0 (as fast as possible), 1 (real time) or another positive factor",
                 e.time_scale
             )));
+        }
+        for (what, v) in [
+            ("exec.estimate_threshold", e.estimate_threshold),
+            ("exec.min_estimate", e.min_estimate),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(invalid(format!(
+                    "{what} = {v}: give a probability between 0 and 1"
+                )));
+            }
         }
         Ok(c)
     }

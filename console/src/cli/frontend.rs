@@ -1,0 +1,426 @@
+//! The headless frontend: one subscriber of the session's bus that prints every
+//! event, as JSON lines (`--json`) or as a readable trace, on its own thread, so
+//! a slow terminal never holds the session up. It also tallies each run's nodes
+//! for the closing table.
+
+use moa_console::bt::engine::{Category, Status};
+use moa_console::bt::render;
+use moa_console::dialogue::DialogueEvent;
+use moa_console::exec::{ActionEnd, ExecEvent, NodeRow};
+use moa_console::session::{Bus, Event, SessionEvent};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::thread::JoinHandle;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    Json,
+    /// Readable text; `exec_trace` false prints no per-event execution lines
+    /// (multi-run summaries).
+    Readable {
+        exec_trace: bool,
+    },
+}
+
+/// What the printer learned, handed back when it ends.
+#[derive(Default)]
+pub struct Printed {
+    /// One tally per execution, in order.
+    pub runs: Vec<Trace>,
+    pub write_error: Option<std::io::Error>,
+}
+
+pub struct Printer {
+    thread: JoinHandle<Printed>,
+}
+
+impl Printer {
+    /// Subscribes to `bus` now (before anything is emitted) and prints until it closes.
+    pub fn start(bus: &Bus, style: Style) -> Printer {
+        let sub = bus.subscribe_complete("stdout");
+        let thread = std::thread::spawn(move || {
+            let stdout = std::io::stdout();
+            let mut out = std::io::LineWriter::new(stdout.lock());
+            let mut printed = Printed::default();
+            for e in sub.rx.iter() {
+                if let Event::Exec(s) = &e.event {
+                    if let ExecEvent::RunStarted { nodes, .. } = &s.event {
+                        printed.runs.push(Trace::new(nodes));
+                    }
+                    if let Some(t) = printed.runs.last_mut() {
+                        t.observe(&s.event);
+                    }
+                }
+                if printed.write_error.is_some() {
+                    continue;
+                }
+                let r = match style {
+                    Style::Json => writeln!(out, "{}", e.event.to_json_line()),
+                    Style::Readable { exec_trace } => {
+                        let labels = printed.runs.last();
+                        match readable(&e.event, labels, exec_trace) {
+                            Some(line) => writeln!(out, "{line}"),
+                            None => Ok(()),
+                        }
+                    }
+                };
+                if let Err(err) = r {
+                    printed.write_error = Some(err);
+                }
+            }
+            let _ = out.flush();
+            printed
+        });
+        Printer { thread }
+    }
+
+    /// Waits for the bus to close and everything to be printed.
+    pub fn finish(self) -> anyhow::Result<Printed> {
+        let mut p = self
+            .thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("the output thread panicked"))?;
+        if let Some(e) = p.write_error.take() {
+            return Err(anyhow::Error::new(e).context("cannot write the output"));
+        }
+        Ok(p)
+    }
+}
+
+/// Per-node tallies of one run, for the closing table. Actions are tallied from
+/// the run's recorded outcomes (ok = its verifying condition held, or, with none
+/// after it, it succeeded); conditions, alerts and halted attempts from events.
+#[derive(Default)]
+pub struct Trace {
+    labels: BTreeMap<u32, String>,
+    nodes: BTreeMap<u32, Tally>,
+    pub alerts: u32,
+}
+
+#[derive(Default)]
+struct Tally {
+    attempts: u32,
+    successes: u32,
+    failures: u32,
+    time_s: f64,
+}
+
+impl Tally {
+    fn count(&mut self, ok: bool) {
+        if ok {
+            self.successes += 1;
+        } else {
+            self.failures += 1;
+        }
+    }
+}
+
+/// Leaves by name, other nodes by their path (`Name` or `ID::uid`, SubTrees as
+/// segments), as `Tree::path` writes them.
+fn labels(nodes: &[NodeRow]) -> BTreeMap<u32, String> {
+    let by_uid: BTreeMap<u32, &NodeRow> = nodes.iter().map(|n| (n.uid, n)).collect();
+    let segment = |n: &NodeRow| match &n.name {
+        Some(name) => name.clone(),
+        None => format!("{}::{}", n.id, n.uid),
+    };
+    nodes
+        .iter()
+        .map(|n| {
+            let glyph = render::glyph_of(n.kind, &n.id);
+            let label = if matches!(n.kind, Category::Action | Category::Condition) {
+                n.name.clone().unwrap_or_else(|| n.id.clone())
+            } else {
+                let mut parts = vec![segment(n)];
+                let mut up = n.parent;
+                // Bounded by the node count: a malformed table cannot loop.
+                for _ in 0..nodes.len() {
+                    let Some(p) = up.and_then(|u| by_uid.get(&u)) else {
+                        break;
+                    };
+                    if p.kind == Category::SubTree {
+                        parts.push(segment(p));
+                    }
+                    up = p.parent;
+                }
+                parts.reverse();
+                parts.join("/")
+            };
+            (n.uid, format!("{glyph} {label}"))
+        })
+        .collect()
+}
+
+impl Trace {
+    fn new(nodes: &[NodeRow]) -> Trace {
+        Trace {
+            labels: labels(nodes),
+            ..Trace::default()
+        }
+    }
+
+    fn label(&self, uid: u32) -> String {
+        self.labels
+            .get(&uid)
+            .cloned()
+            .unwrap_or_else(|| format!("uid {uid}"))
+    }
+
+    fn observe(&mut self, e: &ExecEvent) {
+        match e {
+            // Halted attempts are not outcomes: a call, neither ok nor failed.
+            ExecEvent::ActionEnded {
+                uid,
+                end: ActionEnd::Halted,
+                duration_s,
+                ..
+            } => {
+                let t = self.nodes.entry(*uid).or_default();
+                t.attempts += 1;
+                t.time_s += duration_s;
+            }
+            ExecEvent::Verdict { uid, status, .. } => {
+                let t = self.nodes.entry(*uid).or_default();
+                t.attempts += 1;
+                t.count(*status == Status::Success);
+            }
+            ExecEvent::OperatorAlert { uid, .. } => {
+                self.alerts += 1;
+                let t = self.nodes.entry(*uid).or_default();
+                t.attempts += 1;
+                t.count(true);
+            }
+            _ => {}
+        }
+    }
+
+    pub fn add_outcomes(&mut self, outcomes: &[moa_console::exec::record::Outcome]) {
+        for o in outcomes {
+            let t = self.nodes.entry(o.uid).or_default();
+            t.attempts += 1;
+            t.time_s += o.duration_s;
+            t.count(o.success);
+        }
+    }
+
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "{:<50} {:>5} {:>3} {:>5} {:>7}\n",
+            "node (action ok = verified)", "calls", "ok", "fail", "time"
+        );
+        for (uid, t) in &self.nodes {
+            let label = self.label(*uid);
+            s += &format!(
+                "{:<50} {:>5} {:>3} {:>5} {:>6.2}s\n",
+                label.chars().take(50).collect::<String>(),
+                t.attempts,
+                t.successes,
+                t.failures,
+                t.time_s
+            );
+        }
+        s
+    }
+}
+
+fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String> {
+    let label = |uid: u32| {
+        trace
+            .map(|t| t.label(uid))
+            .unwrap_or_else(|| format!("uid {uid}"))
+    };
+    Some(match e {
+        Event::Stream(_) | Event::Llm(_) | Event::DryRun(_) => return None,
+        // The headless stdin protocol is JSON whatever the style.
+        Event::Dialogue(DialogueEvent::Ask { .. } | DialogueEvent::Confirm { .. })
+        | Event::Session(SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. }) => {
+            e.to_json_line()
+        }
+        Event::Warning(w) => format!("  ! {}", w.message),
+        Event::Dialogue(d) => match d {
+            DialogueEvent::Tree {
+                turn,
+                version,
+                path,
+                ..
+            } => format!(
+                "turn {turn}: tree v{version} → {}",
+                path.as_deref().unwrap_or("(not written)")
+            ),
+            DialogueEvent::Question { label, text, .. } => format!("  ? {label}: {text}"),
+            DialogueEvent::Answer {
+                label,
+                by,
+                text,
+                status,
+                ..
+            } => format!("  → {label} [{by}, {status}]: {text}"),
+            DialogueEvent::Turn {
+                turn,
+                questions,
+                proxy,
+                rho,
+                expert_calls,
+            } => format!(
+                "turn {turn}: {questions} questions, {proxy} answered by experts ({expert_calls} calls), ρ = {rho:.2}"
+            ),
+            DialogueEvent::PlannerRepair { attempt, errors, .. } => format!(
+                "  ! the planner's tree does not load; repair {attempt}: {}",
+                errors.first().map(String::as_str).unwrap_or_default()
+            ),
+            DialogueEvent::NeedOperator {
+                session,
+                turn,
+                questions,
+            } => {
+                let mut s = format!("turn {turn}: the operator must answer (resume with --resume {session} --answers FILE):");
+                for q in questions {
+                    s += &format!("\n  {}: {}", q.label, q.text);
+                }
+                s
+            }
+            DialogueEvent::Done {
+                session,
+                rho,
+                turns,
+                tree,
+                turn_cap: false,
+            } => format!("planned in {turns} turns, ρ = {rho:.2}: {tree} (session {session})"),
+            DialogueEvent::Done {
+                session,
+                turns,
+                tree,
+                turn_cap: true,
+                ..
+            } => format!(
+                "stopped at the turn cap ({turns} turns, planner.max_turns) with questions still coming; last tree: {tree} (session {session})"
+            ),
+            DialogueEvent::ExpertReplied { .. }
+            | DialogueEvent::Proposed { .. }
+            | DialogueEvent::OperatorPending { .. }
+            | DialogueEvent::Ask { .. }
+            | DialogueEvent::Confirm { .. } => return None,
+        },
+        Event::Session(s) => match s {
+            SessionEvent::Estimate {
+                p,
+                threshold,
+                min_estimate,
+                weak,
+            } => {
+                let mut s = format!("estimated end-to-end success: {p:.3}");
+                if *p < *min_estimate {
+                    s += &format!(" (below exec.min_estimate {min_estimate:.2}: runs only on explicit confirmation)");
+                }
+                if !weak.is_empty() {
+                    s += &format!("\nnodes below {threshold:.2}, weakest first:");
+                    for n in weak {
+                        s += &format!("\n  {:.3}  uid {:>3} {} ({}, line {})", n.p, n.uid, n.name, n.id, n.line);
+                    }
+                }
+                s
+            }
+            SessionEvent::TreeDecision {
+                version, accepted, ..
+            } => format!(
+                "tree v{version} {}",
+                if *accepted {
+                    "accepted by the operator"
+                } else {
+                    "declined by the operator"
+                }
+            ),
+            SessionEvent::Resumed { session, step } => {
+                format!("resuming session {session} at the {step}")
+            }
+            SessionEvent::SessionStatus { .. }
+            | SessionEvent::AcceptTree { .. }
+            | SessionEvent::AskRestart { .. } => return None,
+        },
+        Event::Plugin(p) if exec_trace => {
+            format!("{:>8.2}s  · {} {}: {}", p.t, p.plugin, p.kind, p.payload)
+        }
+        Event::Plugin(_) => return None,
+        Event::Exec(_) if !exec_trace => return None,
+        Event::Exec(s) => {
+            let t = s.t;
+            match &s.event {
+                ExecEvent::RunStarted {
+                    tree: file,
+                    seed,
+                    robot,
+                    rate_hz,
+                    time_scale,
+                    ..
+                } => format!(
+                    "running {file} on {robot} at {rate_hz} Hz (seed {seed}, {})",
+                    if *time_scale == 0.0 {
+                        "simulated clock".to_string()
+                    } else {
+                        format!("time scale {time_scale}")
+                    }
+                ),
+                ExecEvent::ActionStarted {
+                    id,
+                    name,
+                    policy,
+                    attempt,
+                    ..
+                } => format!(
+                    "{t:>8.2}s  ▶ {name} [{id} via {policy}]{}",
+                    attempt
+                        .map(|(k, n)| if n < 0 {
+                            format!(" attempt {k}")
+                        } else {
+                            format!(" attempt {k}/{n}")
+                        })
+                        .unwrap_or_default()
+                ),
+                ExecEvent::ActionEnded {
+                    id,
+                    status,
+                    end,
+                    steps,
+                    duration_s,
+                    ..
+                } => format!(
+                    "{t:>8.2}s  ■ {id} → {status} ({}, {steps} steps, {duration_s:.2} s)",
+                    serde_json::to_value(end)
+                        .ok()
+                        .and_then(|v| v.as_str().map(str::to_string))
+                        .unwrap_or_default()
+                ),
+                ExecEvent::Verdict {
+                    id,
+                    verdict,
+                    reason,
+                    status,
+                    ..
+                } => format!("{t:>8.2}s  ? {id}: {verdict} ({reason}) → {status}"),
+                ExecEvent::OperatorAlert { name, .. } => {
+                    format!("{t:>8.2}s  ! OPERATOR ALERT: {name}")
+                }
+                ExecEvent::PluginFault { uid, error } => {
+                    format!("{t:>8.2}s  ✗ {}: {error}", label(*uid))
+                }
+                ExecEvent::PluginStatus {
+                    instance, state, ..
+                } => format!(
+                    "{t:>8.2}s  ✗ {instance}: {}",
+                    serde_json::to_value(state)
+                        .ok()
+                        .and_then(|v| v.as_str().map(str::to_string))
+                        .unwrap_or_default()
+                ),
+                ExecEvent::Counter { uid, counter, .. } if counter.done > 0 => format!(
+                    "{t:>8.2}s  ↻ {} {}",
+                    label(*uid),
+                    render::counter_text(*counter, false)
+                ),
+                ExecEvent::Stopped { latency_ms } => format!(
+                    "{t:>8.2}s  stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
+                ),
+                _ => return None,
+            }
+        }
+    })
+}

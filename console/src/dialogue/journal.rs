@@ -1,0 +1,116 @@
+//! What the dialogue needs of a store: a place to record its events before it
+//! goes on, and the answers and decisions already recorded, so a resumed session
+//! asks nothing twice. The session layer backs it with SQLite; `MemoryJournal`
+//! keeps it in memory (tests, replays).
+
+use super::cascade::Answered;
+use super::events::{AnswerStatus, DialogueEvent};
+use super::questions::Question;
+
+pub trait Journal {
+    /// Records `event`; returns once it is durable (an error stops the dialogue).
+    fn record(&mut self, event: DialogueEvent) -> Result<(), String>;
+    /// A warning for the operator (not part of the dialogue's record).
+    fn warn(&mut self, turn: u32, message: String);
+    /// The operator's recorded answer to `question` in `turn`.
+    fn operator_answer(&self, turn: u32, question: &Question) -> Result<Option<String>, String>;
+    /// The recorded decision on a proxy answer (not `Proposed`), with its final text.
+    fn proxy_decision(
+        &self,
+        turn: u32,
+        proxy: &Answered,
+    ) -> Result<Option<(AnswerStatus, String)>, String>;
+    /// The version of `xml` if it was recorded for `turn`, else the next free one.
+    fn tree_version(&self, turn: u32, xml: &str) -> Result<u32, String>;
+}
+
+/// A journal in memory: every event kept in order, lookups answered from them.
+#[derive(Debug, Default, Clone)]
+pub struct MemoryJournal {
+    pub events: Vec<DialogueEvent>,
+    pub warnings: Vec<(u32, String)>,
+}
+
+impl MemoryJournal {
+    /// A journal that already holds `events` (a killed session's record).
+    pub fn with(events: Vec<DialogueEvent>) -> MemoryJournal {
+        MemoryJournal {
+            events,
+            warnings: Vec::new(),
+        }
+    }
+}
+
+impl Journal for MemoryJournal {
+    fn record(&mut self, event: DialogueEvent) -> Result<(), String> {
+        self.events.push(event);
+        Ok(())
+    }
+
+    fn warn(&mut self, turn: u32, message: String) {
+        self.warnings.push((turn, message));
+    }
+
+    fn operator_answer(&self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        let asked_same = |label: &str| {
+            self.events.iter().any(|e| {
+                matches!(e, DialogueEvent::Question { turn: t, label: l, text }
+                    if *t == turn && l == label && *text == q.text)
+            })
+        };
+        Ok(self.events.iter().rev().find_map(|e| match e {
+            DialogueEvent::Answer {
+                turn: t,
+                label,
+                by,
+                text,
+                status: AnswerStatus::Given,
+            } if *t == turn && *label == q.label && by == "operator" && asked_same(label) => {
+                Some(text.clone())
+            }
+            _ => None,
+        }))
+    }
+
+    fn proxy_decision(
+        &self,
+        turn: u32,
+        p: &Answered,
+    ) -> Result<Option<(AnswerStatus, String)>, String> {
+        Ok(self.events.iter().rev().find_map(|e| match e {
+            DialogueEvent::Answer {
+                turn: t,
+                label,
+                by,
+                text,
+                status,
+            } if *t == turn
+                && *label == p.question.label
+                && by == p.by.as_str()
+                && *status != AnswerStatus::Proposed =>
+            {
+                Some((*status, text.clone()))
+            }
+            _ => None,
+        }))
+    }
+
+    fn tree_version(&self, turn: u32, xml: &str) -> Result<u32, String> {
+        let mut max = 0;
+        for e in &self.events {
+            if let DialogueEvent::Tree {
+                turn: t,
+                version,
+                xml: x,
+                ..
+            } = e
+            {
+                if *t == turn && x == xml {
+                    return Ok(*version);
+                }
+                max = max.max(*version);
+            }
+        }
+        Ok(max + 1)
+    }
+}

@@ -1,0 +1,166 @@
+//! The session's event bus: every event gets the next sequence number and goes
+//! to each subscriber's channel in that order. Emitting never blocks: a
+//! complete subscriber (JSON lines, the store) has an unbounded queue; a display
+//! subscriber (the TUI) has a bounded one, and when it lags its updates are
+//! dropped and counted, so a stuck view costs display updates, never a control
+//! period.
+
+use super::event::Event;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::Instant;
+
+/// An event with its place in the session's stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sequenced {
+    pub seq: u64,
+    pub event: Event,
+}
+
+enum Tx {
+    Complete(mpsc::Sender<Arc<Sequenced>>),
+    Display(mpsc::SyncSender<Arc<Sequenced>>),
+}
+
+struct Subscriber {
+    name: String,
+    tx: Tx,
+    dropped: Arc<AtomicU64>,
+}
+
+/// What a subscriber reads.
+pub struct Subscription {
+    pub rx: mpsc::Receiver<Arc<Sequenced>>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Subscription {
+    /// Events that did not reach this subscriber because its queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// A counter that outlives the subscription (for reports after it is moved).
+    pub fn dropped_counter(&self) -> Arc<AtomicU64> {
+        self.dropped.clone()
+    }
+}
+
+struct Inner {
+    seq: u64,
+    subscribers: Vec<Subscriber>,
+}
+
+pub struct Bus {
+    inner: Mutex<Inner>,
+    t0: Instant,
+}
+
+impl Default for Bus {
+    fn default() -> Self {
+        Bus {
+            inner: Mutex::new(Inner {
+                seq: 0,
+                subscribers: Vec::new(),
+            }),
+            t0: Instant::now(),
+        }
+    }
+}
+
+impl Bus {
+    pub fn new() -> Arc<Bus> {
+        Arc::new(Bus::default())
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn add(&self, name: &str, tx: Tx, dropped: Arc<AtomicU64>) {
+        self.lock().subscribers.push(Subscriber {
+            name: name.to_string(),
+            tx,
+            dropped,
+        });
+    }
+
+    /// Every event, in order (JSON lines, the store).
+    pub fn subscribe_complete(&self, name: &str) -> Subscription {
+        let (tx, rx) = mpsc::channel();
+        let dropped = Arc::new(AtomicU64::new(0));
+        self.add(name, Tx::Complete(tx), dropped.clone());
+        Subscription { rx, dropped }
+    }
+
+    /// Events for a view: at most `capacity` waiting; past that they are dropped
+    /// and counted.
+    pub fn subscribe_display(&self, name: &str, capacity: usize) -> Subscription {
+        let (tx, rx) = mpsc::sync_channel(capacity.max(1));
+        let dropped = Arc::new(AtomicU64::new(0));
+        self.add(name, Tx::Display(tx), dropped.clone());
+        Subscription { rx, dropped }
+    }
+
+    /// Sends `event` to every subscriber; returns its sequence number.
+    pub fn emit(&self, event: impl Into<Event>) -> u64 {
+        let mut inner = self.lock();
+        inner.seq += 1;
+        let e = Arc::new(Sequenced {
+            seq: inner.seq,
+            event: event.into(),
+        });
+        inner.subscribers.retain(|s| match &s.tx {
+            // A subscriber that hung up is removed.
+            Tx::Complete(tx) => tx.send(e.clone()).is_ok(),
+            Tx::Display(tx) => match tx.try_send(e.clone()) {
+                Ok(()) => true,
+                Err(mpsc::TrySendError::Full(_)) => {
+                    s.dropped.fetch_add(1, Ordering::Relaxed);
+                    true
+                }
+                Err(mpsc::TrySendError::Disconnected(_)) => false,
+            },
+        });
+        inner.seq
+    }
+
+    /// Ends every subscription (their readers see the channel close after the
+    /// events already sent).
+    pub fn close(&self) {
+        let mut inner = self.lock();
+        for s in &inner.subscribers {
+            let d = s.dropped.load(Ordering::Relaxed);
+            if d > 0 {
+                tracing::info!(subscriber = %s.name, dropped = d, "display updates dropped");
+            }
+        }
+        inner.subscribers.clear();
+    }
+
+    /// Seconds since the bus was made (the plan-time clock of plugin events).
+    pub fn elapsed_s(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn complete_subscribers_get_everything_in_order_and_a_full_display_drops() {
+        let bus = Bus::new();
+        let all = bus.subscribe_complete("all");
+        let view = bus.subscribe_display("view", 2);
+        for k in 0..5 {
+            bus.emit(Event::warning(None, format!("w{k}")));
+        }
+        bus.close();
+        let got: Vec<u64> = all.rx.iter().map(|e| e.seq).collect();
+        assert_eq!(got, vec![1, 2, 3, 4, 5]);
+        let shown: Vec<u64> = view.rx.iter().map(|e| e.seq).collect();
+        assert_eq!(shown, vec![1, 2]);
+        assert_eq!(view.dropped(), 3);
+    }
+}

@@ -1,0 +1,803 @@
+//! One event stream for every frontend. A session's planning dialogue, its
+//! executions, what plugins emit, every LLM call and every warning are
+//! `Event`s, written as JSON lines (headless), shown by the TUI, and recorded in
+//! the session store, in one order. The stream's first line says its version;
+//! every line reads back into the type it was written from.
+
+use crate::bt::engine::{Counter, Status};
+use crate::dialogue::DialogueEvent;
+use crate::exec::{ExecEvent, Stamped};
+use crate::plugins::PluginEvent;
+use serde::{Deserialize, Serialize};
+
+/// The stream format's version, on its first line (`STREAM`). Readers refuse a
+/// newer one; older ones read with the fields added since taking defaults.
+pub const STREAM_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "STREAM")]
+pub struct StreamHeader {
+    pub version: u32,
+    /// The command that wrote it: `run`, `plan`, `exec`, `bt run`.
+    pub command: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub session: Option<String>,
+}
+
+/// Where a session stands, as the store keeps it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionStatus {
+    Planning,
+    /// Operator answers are missing; resume with more.
+    Waiting,
+    /// The dialogue ended with a tree.
+    Planned,
+    /// The dialogue hit planner.max_turns with questions still coming.
+    TurnCap,
+    /// The operator accepted the tree; execution has not begun.
+    Accepted,
+    /// The robot is (or was, when killed) executing the tree.
+    Executing,
+    /// Executed to the end (the run's status says how it went).
+    Executed,
+    /// The operator stopped it; resumable.
+    Stopped,
+    /// The operator declined the tree or the estimate.
+    Declined,
+    Failed,
+}
+
+impl SessionStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SessionStatus::Planning => "planning",
+            SessionStatus::Waiting => "waiting",
+            SessionStatus::Planned => "planned",
+            // The store has said "turn cap" since the first release.
+            SessionStatus::TurnCap => "turn cap",
+            SessionStatus::Accepted => "accepted",
+            SessionStatus::Executing => "executing",
+            SessionStatus::Executed => "executed",
+            SessionStatus::Stopped => "stopped",
+            SessionStatus::Declined => "declined",
+            SessionStatus::Failed => "failed",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<SessionStatus> {
+        [
+            SessionStatus::Planning,
+            SessionStatus::Waiting,
+            SessionStatus::Planned,
+            SessionStatus::TurnCap,
+            SessionStatus::Accepted,
+            SessionStatus::Executing,
+            SessionStatus::Executed,
+            SessionStatus::Stopped,
+            SessionStatus::Declined,
+            SessionStatus::Failed,
+        ]
+        .into_iter()
+        .find(|v| v.as_str() == s)
+    }
+}
+
+impl std::fmt::Display for SessionStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A node whose estimated success is below the threshold.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WeakNode {
+    pub uid: u32,
+    pub id: String,
+    pub name: String,
+    pub p: f64,
+    pub line: u32,
+}
+
+/// What the session runner decides and reports between the dialogue and the robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+pub enum SessionEvent {
+    SessionStatus {
+        session: String,
+        status: SessionStatus,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rho: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tree: Option<String>,
+    },
+    /// The horizon estimate of the tree about to run (paper Sec. V-C).
+    Estimate {
+        p: f64,
+        threshold: f64,
+        min_estimate: f64,
+        weak: Vec<WeakNode>,
+    },
+    /// The operator's word on the tree (and, below `min_estimate`, on running it anyway).
+    TreeDecision {
+        version: u32,
+        accepted: bool,
+        below_estimate: bool,
+    },
+    /// Headless stdin protocol: the console waits for the operator's word on the tree.
+    AcceptTree {
+        version: u32,
+        path: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        p: Option<f64>,
+        below_estimate: bool,
+    },
+    /// Headless stdin protocol: the session was killed while the robot executed;
+    /// the console waits for `{"restart": true|false}`.
+    AskRestart { session: String },
+    /// A killed session was resumed at `step`.
+    Resumed { session: String, step: String },
+}
+
+impl SessionEvent {
+    pub const NAMES: &'static [&'static str] = &[
+        "SESSION_STATUS",
+        "ESTIMATE",
+        "TREE_DECISION",
+        "ACCEPT_TREE",
+        "ASK_RESTART",
+        "RESUMED",
+    ];
+}
+
+/// One model call: who asked what of which model, and what it cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "LLM_CALL")]
+pub struct LlmCall {
+    pub model: String,
+    pub purpose: String,
+    pub prompt_tokens: Option<u64>,
+    pub completion_tokens: Option<u64>,
+    pub latency_ms: f64,
+    /// Attempts after the first (429, 5xx, time-outs).
+    pub retries: u32,
+    /// Answered from a resumed session's recording; no model was called.
+    pub memoized: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "WARNING")]
+pub struct Warning {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turn: Option<u32>,
+    pub message: String,
+}
+
+/// `bt run`: one engine event of a dry run, by tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DryRunLine {
+    pub tick: u64,
+    #[serde(flatten)]
+    pub event: DryRunEvent,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+pub enum DryRunEvent {
+    Transition {
+        uid: u32,
+        id: String,
+        from: Status,
+        to: Status,
+    },
+    LeafTick {
+        uid: u32,
+        id: String,
+        name: Option<String>,
+        /// `start` or `tick`.
+        call: String,
+        returns: Status,
+    },
+    Halted {
+        uid: u32,
+        id: String,
+    },
+    Counter {
+        uid: u32,
+        id: String,
+        #[serde(flatten)]
+        counter: Counter,
+    },
+    Root {
+        status: Status,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Event {
+    Stream(StreamHeader),
+    Session(SessionEvent),
+    Dialogue(DialogueEvent),
+    Exec(Stamped),
+    Plugin(PluginEvent),
+    Llm(LlmCall),
+    Warning(Warning),
+    DryRun(DryRunLine),
+}
+
+impl From<DialogueEvent> for Event {
+    fn from(e: DialogueEvent) -> Event {
+        Event::Dialogue(e)
+    }
+}
+
+impl From<SessionEvent> for Event {
+    fn from(e: SessionEvent) -> Event {
+        Event::Session(e)
+    }
+}
+
+impl Event {
+    pub fn exec(t: f64, event: ExecEvent) -> Event {
+        Event::Exec(Stamped { t, event })
+    }
+
+    pub fn warning(turn: Option<u32>, message: impl Into<String>) -> Event {
+        Event::Warning(Warning {
+            turn,
+            message: message.into(),
+        })
+    }
+
+    pub fn header(command: &str, session: Option<&str>) -> Event {
+        Event::Stream(StreamHeader {
+            version: STREAM_VERSION,
+            command: command.to_string(),
+            session: session.map(str::to_string),
+        })
+    }
+
+    /// The line's `event` name.
+    pub fn name(&self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v["event"].as_str().map(str::to_string))
+            .unwrap_or_default()
+    }
+
+    pub fn to_json_line(&self) -> String {
+        // Every field is a string, a number, a bool, a list or a map: this cannot fail.
+        serde_json::to_string(self).unwrap_or_else(|e| {
+            format!(r#"{{"event":"WARNING","message":"an event did not serialize: {e}"}}"#)
+        })
+    }
+
+    /// Reads one JSON line back, naming what is wrong with it.
+    pub fn from_json_line(line: &str) -> Result<Event, String> {
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| format!("not a JSON line: {e}"))?;
+        Event::from_value(v)
+    }
+
+    pub fn from_value(v: serde_json::Value) -> Result<Event, String> {
+        let name = v
+            .get("event")
+            .and_then(|n| n.as_str())
+            .ok_or("no \"event\" name")?
+            .to_string();
+        let read = |e: serde_json::Error| format!("event {name}: {e}");
+        let is_dry_run = v.get("tick").is_some();
+        Ok(match name.as_str() {
+            "STREAM" => {
+                let h: StreamHeader = serde_json::from_value(v).map_err(read)?;
+                if h.version > STREAM_VERSION {
+                    return Err(format!(
+                        "stream version {} is newer than this console's {STREAM_VERSION}: upgrade moa-console",
+                        h.version
+                    ));
+                }
+                Event::Stream(h)
+            }
+            "LLM_CALL" => Event::Llm(serde_json::from_value(v).map_err(read)?),
+            "WARNING" => Event::Warning(serde_json::from_value(v).map_err(read)?),
+            "PLUGIN" => Event::Plugin(serde_json::from_value(v).map_err(read)?),
+            "LEAF_TICK" | "ROOT" => Event::DryRun(serde_json::from_value(v).map_err(read)?),
+            "TRANSITION" | "HALTED" | "COUNTER" if is_dry_run => {
+                Event::DryRun(serde_json::from_value(v).map_err(read)?)
+            }
+            n if SessionEvent::NAMES.contains(&n) => {
+                Event::Session(serde_json::from_value(v).map_err(read)?)
+            }
+            n if DialogueEvent::NAMES.contains(&n) => {
+                Event::Dialogue(serde_json::from_value(v).map_err(read)?)
+            }
+            n if ExecEvent::NAMES.contains(&n) => {
+                Event::Exec(serde_json::from_value(v).map_err(read)?)
+            }
+            _ => return Err(format!("unknown event {name}")),
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for Event {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Event, D::Error> {
+        let v = serde_json::Value::deserialize(d)?;
+        Event::from_value(v).map_err(serde::de::Error::custom)
+    }
+}
+
+/// Reads a whole JSON-lines stream; an error names the line.
+pub fn read_stream(text: &str, file: &str) -> Result<Vec<Event>, String> {
+    let mut out = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let e = Event::from_json_line(line).map_err(|e| format!("{file}:{}: {e}", k + 1))?;
+        out.push(e);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bt::engine::{Category, CounterKind};
+    use crate::dialogue::events::{AnswerStatus, Asked, Dropped, ProxyAnswer};
+    use crate::exec::{ActionEnd, InstanceState, LoopStats, NodeRow, VerdictKind};
+    use proptest::prelude::*;
+
+    fn text() -> impl Strategy<Value = String> {
+        // Quotes, backslashes, newlines and non-ASCII must survive a JSON line.
+        "[a-zA-Z0-9 \"\\\\\n→ρé]{0,12}"
+    }
+
+    fn num() -> impl Strategy<Value = f64> {
+        -1.0e6..1.0e6f64
+    }
+
+    fn status() -> impl Strategy<Value = Status> {
+        prop_oneof![
+            Just(Status::Idle),
+            Just(Status::Running),
+            Just(Status::Success),
+            Just(Status::Failure),
+            Just(Status::Skipped)
+        ]
+    }
+
+    fn dialogue() -> impl Strategy<Value = DialogueEvent> {
+        let answer_status = prop_oneof![
+            Just(AnswerStatus::Proposed),
+            Just(AnswerStatus::Confirmed),
+            Just(AnswerStatus::Edited),
+            Just(AnswerStatus::Rejected),
+            Just(AnswerStatus::Given)
+        ];
+        fn proxy() -> impl Strategy<Value = ProxyAnswer> {
+            (text(), text(), text(), text()).prop_map(|(label, question, by, text)| ProxyAnswer {
+                label,
+                question,
+                by,
+                text,
+            })
+        }
+        fn asked() -> impl Strategy<Value = Asked> {
+            (text(), text()).prop_map(|(label, text)| Asked { label, text })
+        }
+        prop_oneof![
+            (
+                any::<u32>(),
+                any::<u32>(),
+                any::<u32>(),
+                proptest::option::of(text()),
+                text()
+            )
+                .prop_map(|(turn, version, repairs, path, xml)| DialogueEvent::Tree {
+                    turn,
+                    version,
+                    repairs,
+                    path,
+                    xml
+                }),
+            (
+                any::<u32>(),
+                any::<u32>(),
+                proptest::collection::vec(text(), 0..3)
+            )
+                .prop_map(|(turn, attempt, errors)| DialogueEvent::PlannerRepair {
+                    turn,
+                    attempt,
+                    errors
+                }),
+            (any::<u32>(), text(), text())
+                .prop_map(|(turn, label, text)| DialogueEvent::Question { turn, label, text }),
+            (
+                any::<u32>(),
+                text(),
+                proptest::collection::vec(text(), 0..3),
+                proptest::collection::vec(text(), 0..3),
+                proptest::collection::vec((text(), text()), 0..2),
+                proptest::option::of(text())
+            )
+                .prop_map(|(turn, expert, answered, abstained, dropped, failed)| {
+                    DialogueEvent::ExpertReplied {
+                        turn,
+                        expert,
+                        answered,
+                        abstained,
+                        dropped: dropped
+                            .into_iter()
+                            .map(|(label, why)| Dropped { label, why })
+                            .collect(),
+                        failed,
+                    }
+                }),
+            (any::<u32>(), proptest::collection::vec(proxy(), 0..3))
+                .prop_map(|(turn, answers)| DialogueEvent::Proposed { turn, answers }),
+            (any::<u32>(), text(), text(), text(), answer_status).prop_map(
+                |(turn, label, by, text, status)| DialogueEvent::Answer {
+                    turn,
+                    label,
+                    by,
+                    text,
+                    status
+                }
+            ),
+            (any::<u32>(), proptest::collection::vec(asked(), 0..3))
+                .prop_map(|(turn, questions)| DialogueEvent::OperatorPending { turn, questions }),
+            (any::<u32>(), 0..50usize, 0..50usize, 0.0..1.0f64, 0..9usize).prop_map(
+                |(turn, questions, proxy, rho, expert_calls)| DialogueEvent::Turn {
+                    turn,
+                    questions,
+                    proxy,
+                    rho,
+                    expert_calls
+                }
+            ),
+            (any::<u32>(), text(), text()).prop_map(|(turn, label, text)| DialogueEvent::Ask {
+                turn,
+                label,
+                text
+            }),
+            (any::<u32>(), proptest::collection::vec(proxy(), 0..2))
+                .prop_map(|(turn, answers)| DialogueEvent::Confirm { turn, answers }),
+            (
+                text(),
+                any::<u32>(),
+                proptest::collection::vec(asked(), 0..2)
+            )
+                .prop_map(|(session, turn, questions)| DialogueEvent::NeedOperator {
+                    session,
+                    turn,
+                    questions
+                }),
+            (text(), 0.0..1.0f64, any::<u32>(), text(), any::<bool>()).prop_map(
+                |(session, rho, turns, tree, turn_cap)| DialogueEvent::Done {
+                    session,
+                    rho,
+                    turns,
+                    tree,
+                    turn_cap
+                }
+            ),
+        ]
+    }
+
+    fn exec() -> impl Strategy<Value = ExecEvent> {
+        let node = (
+            1..100u32,
+            proptest::option::of(1..100u32),
+            text(),
+            proptest::option::of(text()),
+            any::<u32>(),
+        )
+            .prop_map(|(uid, parent, id, name, line)| NodeRow {
+                uid,
+                parent,
+                kind: Category::Decorator,
+                id,
+                name,
+                line,
+            });
+        let pair = proptest::option::of((-1..10i32, -1..10i32));
+        let verdict = prop_oneof![
+            Just(VerdictKind::Holds),
+            Just(VerdictKind::DoesNotHold),
+            Just(VerdictKind::Uncertain)
+        ];
+        prop_oneof![
+            (
+                text(),
+                any::<u64>(),
+                text(),
+                num(),
+                num(),
+                proptest::collection::vec(node, 0..3)
+            )
+                .prop_map(|(tree, seed, robot, rate_hz, time_scale, nodes)| {
+                    ExecEvent::RunStarted {
+                        tree,
+                        seed,
+                        robot,
+                        rate_hz,
+                        time_scale,
+                        nodes,
+                    }
+                }),
+            (
+                any::<u32>(),
+                text(),
+                text(),
+                text(),
+                pair.clone(),
+                pair,
+                num()
+            )
+                .prop_map(|(uid, id, name, policy, attempt, cycle, budget_s)| {
+                    ExecEvent::ActionStarted {
+                        uid,
+                        id,
+                        name,
+                        policy,
+                        attempt,
+                        cycle,
+                        budget_s,
+                    }
+                }),
+            (any::<u32>(), text(), text(), status(), any::<u64>(), num()).prop_map(
+                |(uid, id, policy, status, steps, duration_s)| ExecEvent::ActionEnded {
+                    uid,
+                    id,
+                    policy,
+                    status,
+                    end: ActionEnd::Budget,
+                    steps,
+                    duration_s
+                }
+            ),
+            (any::<u32>(), text(), text(), verdict, text(), status()).prop_map(
+                |(uid, id, checker, verdict, reason, status)| ExecEvent::Verdict {
+                    uid,
+                    id,
+                    checker,
+                    verdict,
+                    reason,
+                    status
+                }
+            ),
+            (any::<u32>(), text()).prop_map(|(uid, name)| ExecEvent::OperatorAlert { uid, name }),
+            (any::<u32>(), text()).prop_map(|(uid, error)| ExecEvent::PluginFault { uid, error }),
+            (text(), text(), text()).prop_map(|(plugin, instance, reason)| {
+                ExecEvent::PluginStatus {
+                    plugin,
+                    instance,
+                    state: InstanceState::Abandoned,
+                    reason,
+                }
+            }),
+            (num(), num(), 0..100usize).prop_map(|(rate_hz, jitter_p99_ms, periods)| {
+                ExecEvent::Loop {
+                    rate_hz,
+                    jitter_p99_ms,
+                    periods,
+                }
+            }),
+            (any::<u32>(), text(), status(), status())
+                .prop_map(|(uid, id, from, to)| ExecEvent::Transition { uid, id, from, to }),
+            (any::<u32>(), text(), -1..9i32, -1..9i32).prop_map(|(uid, id, done, total)| {
+                ExecEvent::Counter {
+                    uid,
+                    id,
+                    counter: Counter {
+                        kind: CounterKind::Retry,
+                        done,
+                        total,
+                    },
+                }
+            }),
+            (any::<u32>(), text()).prop_map(|(uid, id)| ExecEvent::Halted { uid, id }),
+            num().prop_map(|latency_ms| ExecEvent::Stopped { latency_ms }),
+            (status(), any::<bool>(), any::<u64>(), num(), num(), num()).prop_map(
+                |(status, stopped, ticks, sim_time_s, wall_time_s, j)| ExecEvent::RunEnded {
+                    status,
+                    stopped,
+                    ticks,
+                    sim_time_s,
+                    wall_time_s,
+                    loop_stats: LoopStats {
+                        nominal_period_ms: 20.0,
+                        periods: 3,
+                        rate_hz: 50.0,
+                        jitter_p50_ms: j,
+                        jitter_p99_ms: j,
+                        jitter_max_ms: j,
+                    },
+                }
+            ),
+        ]
+    }
+
+    fn session_event() -> impl Strategy<Value = SessionEvent> {
+        let weak = (any::<u32>(), text(), text(), 0.0..1.0f64, any::<u32>()).prop_map(
+            |(uid, id, name, p, line)| WeakNode {
+                uid,
+                id,
+                name,
+                p,
+                line,
+            },
+        );
+        prop_oneof![
+            (
+                text(),
+                proptest::option::of(0.0..1.0f64),
+                proptest::option::of(text())
+            )
+                .prop_map(|(session, rho, tree)| SessionEvent::SessionStatus {
+                    session,
+                    status: SessionStatus::Executing,
+                    rho,
+                    tree
+                }),
+            (
+                0.0..1.0f64,
+                0.0..1.0f64,
+                0.0..1.0f64,
+                proptest::collection::vec(weak, 0..3)
+            )
+                .prop_map(|(p, threshold, min_estimate, weak)| {
+                    SessionEvent::Estimate {
+                        p,
+                        threshold,
+                        min_estimate,
+                        weak,
+                    }
+                }),
+            (any::<u32>(), any::<bool>(), any::<bool>()).prop_map(
+                |(version, accepted, below_estimate)| SessionEvent::TreeDecision {
+                    version,
+                    accepted,
+                    below_estimate
+                }
+            ),
+            (
+                any::<u32>(),
+                text(),
+                proptest::option::of(0.0..1.0f64),
+                any::<bool>()
+            )
+                .prop_map(|(version, path, p, below_estimate)| {
+                    SessionEvent::AcceptTree {
+                        version,
+                        path,
+                        p,
+                        below_estimate,
+                    }
+                }),
+            text().prop_map(|session| SessionEvent::AskRestart { session }),
+            (text(), text()).prop_map(|(session, step)| SessionEvent::Resumed { session, step }),
+        ]
+    }
+
+    fn event() -> impl Strategy<Value = Event> {
+        let payload = prop_oneof![
+            text().prop_map(serde_json::Value::String),
+            (text(), num()).prop_map(|(k, v)| serde_json::json!({ k: v, "list": [1, "two"] })),
+        ];
+        prop_oneof![
+            (text(), proptest::option::of(text())).prop_map(|(command, session)| {
+                Event::Stream(StreamHeader {
+                    version: STREAM_VERSION,
+                    command,
+                    session,
+                })
+            }),
+            session_event().prop_map(Event::Session),
+            dialogue().prop_map(Event::Dialogue),
+            (num(), exec()).prop_map(|(t, event)| Event::Exec(Stamped { t, event })),
+            (num(), text(), proptest::option::of(text()), text(), payload).prop_map(
+                |(t, plugin, instance, kind, payload)| Event::Plugin(PluginEvent {
+                    t,
+                    plugin,
+                    instance,
+                    kind,
+                    payload
+                })
+            ),
+            (
+                text(),
+                text(),
+                proptest::option::of(any::<u64>()),
+                num(),
+                any::<u32>(),
+                any::<bool>(),
+                proptest::option::of(text())
+            )
+                .prop_map(
+                    |(model, purpose, tokens, latency_ms, retries, memoized, error)| {
+                        Event::Llm(LlmCall {
+                            model,
+                            purpose,
+                            prompt_tokens: tokens,
+                            completion_tokens: tokens,
+                            latency_ms,
+                            retries,
+                            memoized,
+                            error,
+                        })
+                    }
+                ),
+            (proptest::option::of(any::<u32>()), text())
+                .prop_map(|(turn, message)| Event::Warning(Warning { turn, message })),
+            (any::<u64>(), any::<u32>(), text(), status()).prop_map(|(tick, uid, id, to)| {
+                Event::DryRun(DryRunLine {
+                    tick,
+                    event: DryRunEvent::Transition {
+                        uid,
+                        id,
+                        from: Status::Idle,
+                        to,
+                    },
+                })
+            }),
+            (any::<u64>(), status()).prop_map(|(tick, status)| Event::DryRun(DryRunLine {
+                tick,
+                event: DryRunEvent::Root { status }
+            })),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #[test]
+        fn every_event_reads_back_from_its_json_line(events in proptest::collection::vec(event(), 1..8)) {
+            let text: String = events.iter().map(|e| e.to_json_line() + "\n").collect();
+            let back = read_stream(&text, "stream.jsonl").map_err(TestCaseError::fail)?;
+            prop_assert_eq!(back, events);
+        }
+    }
+
+    #[test]
+    fn a_bad_line_is_named_by_its_number_and_event() {
+        let text = "{\"event\":\"STREAM\",\"version\":1,\"command\":\"run\"}\n{\"event\":\"TURN\",\"turn\":1}\n";
+        let e = read_stream(text, "run.jsonl").unwrap_err();
+        assert!(
+            e.starts_with("run.jsonl:2: event TURN: missing field"),
+            "{e}"
+        );
+        let e = Event::from_json_line("{\"event\":\"NOPE\"}").unwrap_err();
+        assert_eq!(e, "unknown event NOPE");
+        let newer = format!(
+            "{{\"event\":\"STREAM\",\"version\":{},\"command\":\"run\"}}",
+            STREAM_VERSION + 1
+        );
+        assert!(Event::from_json_line(&newer)
+            .unwrap_err()
+            .contains("upgrade moa-console"));
+    }
+
+    #[test]
+    fn exec_lines_keep_the_names_and_fields_scripts_read() {
+        let line = Event::exec(
+            1.5,
+            ExecEvent::Verdict {
+                uid: 3,
+                id: "IsBlenderOn".into(),
+                checker: "truth".into(),
+                verdict: VerdictKind::DoesNotHold,
+                reason: "off".into(),
+                status: Status::Failure,
+            },
+        )
+        .to_json_line();
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(v["t"], 1.5);
+        assert_eq!(v["event"], "VERDICT");
+        assert_eq!(v["verdict"], "does not hold");
+        assert_eq!(v["status"], "FAILURE");
+    }
+}

@@ -1,0 +1,255 @@
+//! Operators without a screen: an answers file, JSON lines on stdin, and a
+//! recorded session's answers (replay). Each also gives its word on the tree
+//! before it runs, and on restarting an execution that was interrupted.
+
+use super::bus::Bus;
+use super::event::SessionEvent;
+use super::store::Store;
+use crate::dialogue::events::{DialogueEvent, ProxyAnswer};
+use crate::dialogue::questions::normalize_label;
+use crate::dialogue::run::{Decision, Operator};
+use crate::dialogue::{AnswerStatus, Answered, Question};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::io::BufRead;
+use std::sync::Arc;
+
+/// What the operator is asked before the robot moves.
+#[derive(Debug, Clone)]
+pub struct TreeReview {
+    pub version: u32,
+    pub path: String,
+    /// End-to-end estimate, when success rates are known.
+    pub estimate: Option<f64>,
+    /// The estimate is below `exec.min_estimate`: accepting means running anyway.
+    pub below_estimate: bool,
+}
+
+/// The operator of a whole session (`run`): the dialogue's operator, plus its
+/// word on the tree and on re-running an interrupted execution.
+pub trait SessionOperator: Operator {
+    fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String>;
+    /// The session was killed while the robot executed: run the tree again?
+    fn restart_execution(&mut self, session: &str) -> Result<bool, String>;
+}
+
+/// `[answers]`: a question label or a text fragment → the answer.
+/// `[proxy]`: a label → "accept", "reject" or "edit: new text" (default accept).
+/// `[run]`: the operator's word on the tree (`accept`, default true), on running a
+/// tree below `exec.min_estimate` (`run_below_estimate`, default false) and on
+/// re-running an interrupted execution (`restart`, default false).
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct AnswersFile {
+    #[serde(default)]
+    pub answers: BTreeMap<String, String>,
+    #[serde(default)]
+    pub proxy: BTreeMap<String, String>,
+    #[serde(default)]
+    pub run: RunAnswers,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunAnswers {
+    pub accept: bool,
+    pub run_below_estimate: bool,
+    pub restart: bool,
+}
+
+impl Default for RunAnswers {
+    fn default() -> Self {
+        RunAnswers {
+            accept: true,
+            run_below_estimate: false,
+            restart: false,
+        }
+    }
+}
+
+pub fn decision(s: &str) -> Result<Decision, String> {
+    match s.trim() {
+        "accept" => Ok(Decision::Accept),
+        "reject" => Ok(Decision::Reject),
+        other => match other.strip_prefix("edit:") {
+            Some(t) => Ok(Decision::Edit(t.trim().to_string())),
+            None => Err(format!(
+                "proxy decision `{other}`: use accept, reject or \"edit: new text\""
+            )),
+        },
+    }
+}
+
+pub struct FileOperator(pub AnswersFile);
+
+impl FileOperator {
+    pub fn load(path: &str) -> Result<FileOperator, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        toml::from_str(&text)
+            .map(FileOperator)
+            .map_err(|e| format!("{path}: not an answers file: {e}"))
+    }
+}
+
+impl Operator for FileOperator {
+    fn answer(&mut self, _turn: u32, q: &Question) -> Result<Option<String>, String> {
+        if let Some(a) = self.0.answers.get(&q.label) {
+            return Ok(Some(a.clone()));
+        }
+        let text = q.text.to_lowercase();
+        let by_text = self.0.answers.iter().find(|(k, _)| {
+            k.as_str() != "*" && normalize_label(k).is_none() && text.contains(&k.to_lowercase())
+        });
+        // `"*"` answers whatever nothing else matched.
+        Ok(by_text
+            .or_else(|| self.0.answers.get_key_value("*"))
+            .map(|(_, v)| v.clone()))
+    }
+
+    fn confirm(&mut self, _turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        proxies
+            .iter()
+            .map(|p| match self.0.proxy.get(&p.question.label) {
+                Some(d) => decision(d),
+                None => Ok(Decision::Accept),
+            })
+            .collect()
+    }
+}
+
+impl SessionOperator for FileOperator {
+    fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String> {
+        Ok(self.0.run.accept && (!review.below_estimate || self.0.run.run_below_estimate))
+    }
+
+    fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
+        Ok(self.0.run.restart)
+    }
+}
+
+/// Questions out as JSON-line events (ASK, CONFIRM, ACCEPT_TREE, ASK_RESTART),
+/// answers in as JSON lines on stdin.
+pub struct StdinOperator {
+    pub bus: Arc<Bus>,
+}
+
+fn read_json_line() -> Result<serde_json::Value, String> {
+    let mut line = String::new();
+    let n = std::io::stdin()
+        .lock()
+        .read_line(&mut line)
+        .map_err(|e| e.to_string())?;
+    if n == 0 {
+        return Err("stdin ended while an answer was expected".into());
+    }
+    serde_json::from_str(&line).map_err(|e| format!("not a JSON line ({e}): {}", line.trim()))
+}
+
+impl Operator for StdinOperator {
+    fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        self.bus.emit(DialogueEvent::Ask {
+            turn,
+            label: q.label.clone(),
+            text: q.text.clone(),
+        });
+        let v = read_json_line()?;
+        if v["label"] != q.label.as_str() {
+            return Err(format!("expected the answer to {}, got {v}", q.label));
+        }
+        Ok(v["text"].as_str().map(str::to_string))
+    }
+
+    fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        self.bus.emit(DialogueEvent::Confirm {
+            turn,
+            answers: proxies.iter().map(ProxyAnswer::from).collect(),
+        });
+        let v = read_json_line()?;
+        if v["accept"] == "all" {
+            return Ok(vec![Decision::Accept; proxies.len()]);
+        }
+        let d = &v["decisions"];
+        proxies
+            .iter()
+            .map(|p| match &d[p.question.label.as_str()] {
+                serde_json::Value::Null => Ok(Decision::Accept),
+                serde_json::Value::String(s) => decision(s),
+                other => match other["edit"].as_str() {
+                    Some(t) => Ok(Decision::Edit(t.to_string())),
+                    None => Err(format!("decision for {}: {other}", p.question.label)),
+                },
+            })
+            .collect()
+    }
+}
+
+fn yes(v: &serde_json::Value, key: &str) -> Result<bool, String> {
+    v[key]
+        .as_bool()
+        .ok_or_else(|| format!("expected {{\"{key}\": true|false}}, got {v}"))
+}
+
+impl SessionOperator for StdinOperator {
+    fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String> {
+        self.bus.emit(SessionEvent::AcceptTree {
+            version: review.version,
+            path: review.path.clone(),
+            p: review.estimate,
+            below_estimate: review.below_estimate,
+        });
+        yes(&read_json_line()?, "accept")
+    }
+
+    fn restart_execution(&mut self, session: &str) -> Result<bool, String> {
+        self.bus.emit(SessionEvent::AskRestart {
+            session: session.to_string(),
+        });
+        yes(&read_json_line()?, "restart")
+    }
+}
+
+/// The operator of a recorded session: its stored answers and batch decisions.
+pub struct RecordedOperator {
+    pub store: Arc<Store>,
+    pub session: String,
+}
+
+impl Operator for RecordedOperator {
+    fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        self.store
+            .operator_answer(&self.session, turn, q)
+            .map_err(|e| e.to_string())
+    }
+
+    fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        proxies
+            .iter()
+            .map(|p| {
+                match self
+                    .store
+                    .proxy_decision(&self.session, turn, p)
+                    .map_err(|e| e.to_string())?
+                {
+                    Some((AnswerStatus::Rejected, _)) => Ok(Decision::Reject),
+                    Some((AnswerStatus::Edited, t)) => Ok(Decision::Edit(t)),
+                    Some(_) => Ok(Decision::Accept),
+                    None => Err(format!(
+                        "the recording has no decision on {}'s answer to {} (turn {turn})",
+                        p.by.as_str(),
+                        p.question.label
+                    )),
+                }
+            })
+            .collect()
+    }
+}
+
+impl SessionOperator for RecordedOperator {
+    fn accept_tree(&mut self, _review: &TreeReview) -> Result<bool, String> {
+        Err("a replayed session only plans; it does not run the robot".into())
+    }
+
+    fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
+        Ok(false)
+    }
+}

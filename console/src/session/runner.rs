@@ -1,0 +1,828 @@
+//! The session runner: what every frontend calls. Given a session config it
+//! assembles the models, plugins, experts and store, runs the planning dialogue,
+//! asks the operator to accept the tree (with the horizon estimate as the gate),
+//! binds and executes it, and records everything. It reports only through the
+//! event bus; a frontend subscribes to the bus and talks back through the
+//! operator port, the cancel token and the stop handle.
+
+use super::bus::Bus;
+use super::config::SessionConfig;
+use super::event::{Event, SessionEvent, SessionStatus, WeakNode};
+use super::operators::{SessionOperator, TreeReview};
+use super::recorder::Recorder;
+use super::store::{Store, StoreError};
+use crate::bt::engine::Status;
+use crate::bt::estimate::{self, Rates};
+use crate::bt::Document;
+use crate::cancel::CancelToken;
+use crate::dialogue::journal::Journal;
+use crate::dialogue::planner::{Entry, Planner, Vocabulary};
+use crate::dialogue::prompts::Prompts;
+use crate::dialogue::run::{Dialogue, DialogueError, Limits, Operator, Outcome};
+use crate::dialogue::{AnswerStatus, Answered, DialogueEvent, Question};
+use crate::exec::{record, ExecError, ExecEvent, Executor, StopHandle};
+use crate::llm::{build_provider, LlmService, Provider, Replay, Router};
+use crate::plugins::{load_dirs, PluginExperts, Registry};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("session {session}: {source}")]
+    Dialogue {
+        session: String,
+        source: DialogueError,
+    },
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Exec(#[from] ExecError),
+    #[error("session store: {0}")]
+    Record(String),
+    #[error("operator: {0}")]
+    Operator(String),
+}
+
+/// How a session begins.
+#[derive(Debug, Clone)]
+pub enum Start {
+    /// A new session for this instruction.
+    New { instruction: String },
+    /// Continue a stopped or killed session; nothing answered is asked again.
+    Resume { id: String },
+    /// Re-run a recorded session as a new one, every model reply and answer from
+    /// the recording.
+    Replay { id: String },
+    /// Record an execution under an existing session (`exec --session`).
+    Attach { id: String },
+    /// No session and no store (`exec` alone).
+    Detached,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunnerOptions {
+    /// The command writing the stream (`run`, `plan`, `exec`).
+    pub command: &'static str,
+    /// Tree versions go to `out_dir/SESSION/vN.xml` and `final.xml`.
+    pub out_dir: PathBuf,
+    /// Plugin directories after the config's.
+    pub extra_plugin_dirs: Vec<PathBuf>,
+    /// The config file's text, stored with a new session.
+    pub config_text: String,
+}
+
+/// How the dialogue ended.
+#[derive(Debug, Clone)]
+pub enum PlanOutcome {
+    Planned {
+        xml: String,
+        path: PathBuf,
+        version: u32,
+        rho: f64,
+        turns: u32,
+        turn_cap: bool,
+    },
+    /// The operator must answer these; resume with more answers.
+    NeedOperator { turn: u32, questions: Vec<Question> },
+    /// The operator cancelled; resumable.
+    Stopped,
+}
+
+#[derive(Debug, Clone)]
+pub struct ExecOptions {
+    pub runs: u32,
+    pub seed: u64,
+    pub time_scale: f64,
+    /// Outcomes appended here (what `stats` reads); None records nothing there.
+    pub record: Option<PathBuf>,
+}
+
+/// One execution of the tree.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    pub seed: u64,
+    pub status: Status,
+    pub stopped: bool,
+    pub ticks: u64,
+    pub sim_time_s: f64,
+    pub alerts: u32,
+    pub outcomes: Vec<record::Outcome>,
+    pub loop_stats: crate::exec::LoopStats,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ExecOutcome {
+    pub runs: Vec<RunResult>,
+    pub lines: Vec<record::RecordLine>,
+    pub stopped: bool,
+}
+
+/// What `run` did, for the frontend's exit status.
+#[derive(Debug, Clone)]
+pub enum SessionOutcome {
+    Planned(PlanOutcome),
+    Declined,
+    Executed(ExecOutcome),
+    /// The resumed session had already executed its tree to the end.
+    AlreadyExecuted,
+}
+
+struct Opened {
+    id: String,
+    instruction: String,
+    store: Arc<Store>,
+    recorder: Recorder,
+}
+
+pub struct Runner {
+    pub config: SessionConfig,
+    bus: Arc<Bus>,
+    cancel: CancelToken,
+    stop: StopHandle,
+    options: RunnerOptions,
+    registry: Registry,
+    session: Option<Opened>,
+    replaying: Option<String>,
+    executing: Arc<AtomicBool>,
+}
+
+impl Runner {
+    /// A runner with its bus; nothing is loaded or emitted until `begin`, so the
+    /// frontend can subscribe first.
+    pub fn new(config: SessionConfig, options: RunnerOptions) -> Runner {
+        Runner {
+            config,
+            bus: Bus::new(),
+            cancel: CancelToken::new(),
+            stop: StopHandle::new(),
+            options,
+            registry: Registry::default(),
+            session: None,
+            replaying: None,
+            executing: Arc::new(AtomicBool::new(false)),
+        }
+    }
+
+    pub fn bus(&self) -> &Arc<Bus> {
+        &self.bus
+    }
+
+    /// Stops a dialogue during a long LLM call or backoff; the session resumes.
+    pub fn cancel_token(&self) -> CancelToken {
+        self.cancel.clone()
+    }
+
+    /// Halts the tree and safe-stops the robot within one control period.
+    pub fn stop_handle(&self) -> StopHandle {
+        self.stop.clone()
+    }
+
+    pub fn session_id(&self) -> Option<&str> {
+        self.session.as_ref().map(|s| s.id.as_str())
+    }
+
+    pub fn store(&self) -> Option<&Arc<Store>> {
+        self.session.as_ref().map(|s| &s.store)
+    }
+
+    pub fn registry(&self) -> &Registry {
+        &self.registry
+    }
+
+    fn open_store(&self) -> Result<Arc<Store>, SessionError> {
+        let path = self
+            .config
+            .store
+            .clone()
+            .unwrap_or_else(super::default_path);
+        Ok(Arc::new(Store::open(&path)?))
+    }
+
+    /// Opens (or creates) the session, writes the stream header, loads the
+    /// plugins and connects models, plugins and store to the bus.
+    pub fn begin(&mut self, start: Start) -> Result<(), SessionError> {
+        let (opened, memo) = match &start {
+            Start::Detached => (None, Vec::new()),
+            Start::New { instruction } => {
+                let store = self.open_store()?;
+                let id = store.create_session(instruction, &self.options.config_text)?;
+                (Some((store, id, instruction.clone())), Vec::new())
+            }
+            Start::Resume { id } | Start::Attach { id } => {
+                let store = self.open_store()?;
+                let s = store.session(id)?;
+                let memo = match start {
+                    Start::Resume { .. } => store.exchanges(id)?,
+                    _ => Vec::new(),
+                };
+                (Some((store, id.clone(), s.instruction)), memo)
+            }
+            Start::Replay { id } => {
+                let store = self.open_store()?;
+                let s = store.session(id)?;
+                let new = store.create_session(&s.instruction, &self.options.config_text)?;
+                self.replaying = Some(id.clone());
+                (Some((store, new, s.instruction)), Vec::new())
+            }
+        };
+        if let Some((store, id, instruction)) = opened {
+            let recorder =
+                Recorder::start(&self.bus, store.clone(), &id).map_err(SessionError::Record)?;
+            self.session = Some(Opened {
+                id,
+                instruction,
+                store,
+                recorder,
+            });
+        }
+        self.bus
+            .emit(Event::header(self.options.command, self.session_id()));
+        if let Start::Resume { id } = &start {
+            let step = self.resume_step(id)?;
+            self.bus.emit(SessionEvent::Resumed {
+                session: id.clone(),
+                step: step.to_string(),
+            });
+        }
+        let mut dirs = self.config.plugin_dirs.clone();
+        dirs.extend(self.options.extra_plugin_dirs.iter().cloned());
+        self.registry = load_dirs(&dirs);
+        for f in &self.registry.failures {
+            self.bus.emit(Event::warning(
+                None,
+                format!("plugin {}: {}", f.path.display(), f.reason),
+            ));
+        }
+        self.connect_plugin_events();
+        if !self.config.models.is_empty() {
+            let router = self.router(memo)?;
+            self.registry.set_llm(router);
+        }
+        Ok(())
+    }
+
+    fn resume_step(&self, id: &str) -> Result<&'static str, SessionError> {
+        let store = &self.session.as_ref().expect("opened above").store;
+        Ok(if store.execution_interrupted(id)? {
+            "execution"
+        } else {
+            match SessionStatus::parse(&store.session(id)?.status) {
+                Some(SessionStatus::Planned | SessionStatus::Accepted) => "tree",
+                Some(SessionStatus::Executed) => "done",
+                _ => "dialogue",
+            }
+        })
+    }
+
+    /// Plugin events go straight to the bus, stamped when emitted: with the run's
+    /// clock while executing (the executor sets it), else seconds since the start.
+    fn connect_plugin_events(&self) {
+        let bus = self.bus.clone();
+        let executing = self.executing.clone();
+        let events = self.registry.events().clone();
+        let clock = events.clone();
+        events.set_sink(Some(Arc::new(move |mut pe| {
+            if !executing.load(Ordering::Relaxed) {
+                pe.t = bus.elapsed_s();
+            } else {
+                pe.t = clock.time();
+            }
+            bus.emit(Event::Plugin(pe));
+        })));
+    }
+
+    /// The session's models by name: recorded before use, memoized on resume,
+    /// replayed from a recording, reported as LLM_CALL events, cancellable.
+    fn router(&self, memo: Vec<crate::llm::Exchange>) -> Result<Arc<dyn LlmService>, SessionError> {
+        let recording = match (&self.replaying, &self.session) {
+            (Some(id), Some(s)) => Some(s.store.exchanges(id)?),
+            _ => None,
+        };
+        let mut providers: BTreeMap<String, Arc<dyn Provider>> = BTreeMap::new();
+        for (name, m) in &self.config.models {
+            let p: Arc<dyn Provider> = match &recording {
+                Some(ex) => Arc::new(Replay::new(name, ex)),
+                None => build_provider(name, m).map_err(|e| SessionError::Setup(e.to_string()))?,
+            };
+            providers.insert(name.clone(), p);
+        }
+        let bus = self.bus.clone();
+        let mut router = Router::new(providers)
+            .with_memo(memo)
+            .with_cancel(self.cancel.clone())
+            .with_observer(move |r| {
+                bus.emit(Event::Llm(super::event::LlmCall {
+                    model: r.model.to_string(),
+                    purpose: r.request.purpose.clone().unwrap_or_default(),
+                    prompt_tokens: r.reply.and_then(|x| x.prompt_tokens),
+                    completion_tokens: r.reply.and_then(|x| x.completion_tokens),
+                    latency_ms: r.reply.map_or(0.0, |x| x.latency_ms),
+                    retries: r.reply.map_or(0, |x| x.attempts.saturating_sub(1)),
+                    memoized: r.memoized,
+                    error: r.error.map(|e| e.to_string()),
+                }));
+            });
+        if let Some(s) = &self.session {
+            router = router.with_recorder(s.store.clone().exchange_recorder(s.id.clone()));
+        }
+        Ok(Arc::new(router))
+    }
+
+    fn opened(&self) -> Result<&Opened, SessionError> {
+        self.session
+            .as_ref()
+            .ok_or_else(|| SessionError::Setup("no session is open".into()))
+    }
+
+    /// Emits `event` and waits until the store has it.
+    fn durable(&self, event: impl Into<Event>) -> Result<(), SessionError> {
+        let seq = self.bus.emit(event);
+        if let Some(s) = &self.session {
+            s.recorder.wait(seq).map_err(SessionError::Record)?;
+        }
+        Ok(())
+    }
+
+    fn status(
+        &self,
+        status: SessionStatus,
+        rho: Option<f64>,
+        tree: Option<&Path>,
+    ) -> Result<(), SessionError> {
+        let Some(s) = &self.session else {
+            return Ok(());
+        };
+        self.durable(SessionEvent::SessionStatus {
+            session: s.id.clone(),
+            status,
+            rho,
+            tree: tree.map(|p| p.display().to_string()),
+        })
+    }
+
+    fn experts(&self) -> Result<PluginExperts, SessionError> {
+        let budget = Duration::from_secs_f64(self.config.exec.constructor_s);
+        let mut experts = PluginExperts {
+            experts: Vec::new(),
+            budget: Duration::from_secs_f64(self.config.exec.expert_call_s),
+        };
+        for e in &self.config.experts {
+            let setup = moa_plugin_api::Setup {
+                instance: e.name.as_str().into(),
+                config_json: super::config::table_json(&e.config).into(),
+                seed: self.config.seed.unwrap_or(0),
+                base_dir: self.config.base_dir.display().to_string().into(),
+            };
+            let mut w = self
+                .registry
+                .new_expert(&e.plugin, setup, budget)
+                .map_err(|err| SessionError::Setup(format!("expert '{}': {err}", e.name)))?;
+            // A cancel abandons an expert call in flight.
+            w.set_interrupt(self.cancel.flag());
+            experts.experts.push((e.name.clone(), w));
+        }
+        Ok(experts)
+    }
+
+    fn vocabulary(&self) -> Result<Vocabulary, SessionError> {
+        let entries = |m: &BTreeMap<String, String>| {
+            m.iter()
+                .map(|(id, d)| Entry {
+                    id: id.clone(),
+                    description: d.clone(),
+                })
+                .collect()
+        };
+        let v = Vocabulary {
+            actions: entries(&self.config.vocabulary.actions),
+            conditions: entries(&self.config.vocabulary.conditions),
+        };
+        if v.actions.is_empty() {
+            return Err(SessionError::Setup(format!(
+                "{}: [vocabulary.actions] is empty: the planner needs the robot's action IDs",
+                self.config.file
+            )));
+        }
+        Ok(v)
+    }
+
+    /// The planning dialogue (Algorithm 1) of the open session.
+    pub fn plan(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
+        let Some(ps) = self.config.planner.clone() else {
+            return Err(SessionError::Setup(format!(
+                "{}: no [planner] section (planner.model names one of [models])",
+                self.config.file
+            )));
+        };
+        let opened = self.opened()?;
+        let (id, instruction) = (opened.id.clone(), opened.instruction.clone());
+        let prompts = Prompts::load(ps.prompts_dir.as_deref())
+            .map_err(|e| SessionError::Setup(e.to_string()))?;
+        let vocabulary = self.vocabulary()?;
+        let mut experts = self.experts()?;
+        self.status(SessionStatus::Planning, None, None)?;
+        let llm = self.registry_llm()?;
+        let mut journal = SessionJournal { runner: self };
+        let mut dialogue = Dialogue {
+            planner: Planner {
+                llm: llm.as_ref(),
+                model: &ps.model,
+                prompts: &prompts,
+                vocabulary: &vocabulary,
+                max_repairs: ps.max_repairs,
+                max_questions: ps.max_questions,
+            },
+            experts: &mut experts,
+            operator,
+            journal: &mut journal,
+            instruction: &instruction,
+            limits: Limits {
+                max_turns: ps.max_turns,
+            },
+            cancel: self.cancel.clone(),
+        };
+        let outcome = dialogue.run();
+        match outcome {
+            Ok(Outcome::NeedOperator { turn, questions }) => {
+                self.durable(DialogueEvent::NeedOperator {
+                    session: id.clone(),
+                    turn,
+                    questions: questions.iter().map(Into::into).collect(),
+                })?;
+                self.status(SessionStatus::Waiting, None, None)?;
+                Ok(PlanOutcome::NeedOperator { turn, questions })
+            }
+            Ok(Outcome::Done { tree, rho, turns }) => self.planned(&id, tree, rho, turns, false),
+            Ok(Outcome::TurnCap { tree, rho, turns }) => self.planned(&id, tree, rho, turns, true),
+            Err(DialogueError::Cancelled) => {
+                self.status(SessionStatus::Stopped, None, None)?;
+                Ok(PlanOutcome::Stopped)
+            }
+            Err(e) => {
+                self.status(SessionStatus::Failed, None, None)?;
+                Err(SessionError::Dialogue {
+                    session: id,
+                    source: e,
+                })
+            }
+        }
+    }
+
+    fn registry_llm(&self) -> Result<Arc<dyn LlmService>, SessionError> {
+        self.registry
+            .llm()
+            .ok_or_else(|| SessionError::Setup(format!("{}: no [models]", self.config.file)))
+    }
+
+    fn planned(
+        &self,
+        id: &str,
+        xml: String,
+        rho: f64,
+        turns: u32,
+        turn_cap: bool,
+    ) -> Result<PlanOutcome, SessionError> {
+        let store = &self.opened()?.store;
+        let version = store
+            .trees(id)?
+            .iter()
+            .rev()
+            .find(|t| t.2 == xml)
+            .map_or(0, |t| t.0);
+        let path = write_tree(&self.options.out_dir, id, "final.xml", &xml)?;
+        self.durable(DialogueEvent::Done {
+            session: id.to_string(),
+            rho,
+            turns,
+            tree: path.display().to_string(),
+            turn_cap,
+        })?;
+        let status = if turn_cap {
+            SessionStatus::TurnCap
+        } else {
+            SessionStatus::Planned
+        };
+        self.status(status, Some(rho), Some(&path))?;
+        Ok(PlanOutcome::Planned {
+            xml,
+            path,
+            version,
+            rho,
+            turns,
+            turn_cap,
+        })
+    }
+
+    /// The success rates of the estimate gate: `exec.rates`, else what the
+    /// outcome record holds; None when neither exists.
+    fn rates(&self, record: Option<&Path>) -> Result<Option<Rates>, SessionError> {
+        if let Some(path) = &self.config.exec.rates {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| SessionError::Setup(format!("cannot read {}: {e}", path.display())))?;
+            return Rates::from_toml(&text, &path.display().to_string())
+                .map(Some)
+                .map_err(|e| SessionError::Setup(e.to_string()));
+        }
+        let Some(path) = record.filter(|p| p.exists()) else {
+            return Ok(None);
+        };
+        let lines = record::read(path).map_err(|e| SessionError::Setup(e.to_string()))?;
+        let mut by_id: BTreeMap<String, (u32, u32)> = BTreeMap::new();
+        for l in &lines {
+            let e = by_id.entry(l.outcome.action_id.clone()).or_default();
+            e.0 += u32::from(l.outcome.success);
+            e.1 += 1;
+        }
+        Ok(Some(Rates {
+            by_id: by_id
+                .into_iter()
+                .map(|(k, (ok, n))| (k, f64::from(ok) / f64::from(n)))
+                .collect(),
+            // Conditions and unseen actions: no evidence against them.
+            default: Some(1.0),
+        }))
+    }
+
+    /// The estimate of the bound tree, emitted; None without rates.
+    fn estimate(
+        &self,
+        executor: &Executor,
+        record: Option<&Path>,
+    ) -> Result<Option<f64>, SessionError> {
+        let Some(rates) = self.rates(record)? else {
+            self.bus.emit(Event::warning(
+                None,
+                "no success rates (exec.rates, or recorded outcomes): the horizon estimate is skipped",
+            ));
+            return Ok(None);
+        };
+        let opts = estimate::Options {
+            threshold: self.config.exec.estimate_threshold,
+            ..estimate::Options::default()
+        };
+        let est = estimate::estimate(executor.tree(), &rates, &opts)
+            .map_err(|e| SessionError::Setup(format!("horizon estimate: {e}")))?;
+        self.bus.emit(SessionEvent::Estimate {
+            p: est.estimate,
+            threshold: est.threshold,
+            min_estimate: self.config.exec.min_estimate,
+            weak: est
+                .weak
+                .iter()
+                .map(|n| WeakNode {
+                    uid: n.uid,
+                    id: n.id.clone(),
+                    name: n.name.clone().unwrap_or_else(|| n.id.clone()),
+                    p: n.p,
+                    line: n.span.line,
+                })
+                .collect(),
+        });
+        Ok(Some(est.estimate))
+    }
+
+    /// Executes `doc` `runs` times. With `gate`, the operator first sees the
+    /// estimate and accepts the tree (explicitly when it is below
+    /// `exec.min_estimate`); nothing moves before that.
+    pub fn execute(
+        &mut self,
+        doc: &Document,
+        opts: &ExecOptions,
+        mut gate: Option<(&mut dyn SessionOperator, u32)>,
+    ) -> Result<Option<ExecOutcome>, SessionError> {
+        if opts.runs == 0 {
+            return Err(SessionError::Setup("runs must be at least 1".into()));
+        }
+        let mut out = ExecOutcome::default();
+        for k in 0..opts.runs {
+            let seed = opts.seed.wrapping_add(u64::from(k));
+            let mut executor =
+                Executor::prepare(doc, &self.config, &self.registry, seed, opts.time_scale)?;
+            if k == 0 {
+                if let Some((operator, version)) = gate.take() {
+                    let p = self.estimate(&executor, opts.record.as_deref())?;
+                    let below = p.is_some_and(|p| p < self.config.exec.min_estimate);
+                    let review = TreeReview {
+                        version,
+                        path: doc.file.clone(),
+                        estimate: p,
+                        below_estimate: below,
+                    };
+                    let accepted = operator
+                        .accept_tree(&review)
+                        .map_err(SessionError::Operator)?;
+                    self.durable(SessionEvent::TreeDecision {
+                        version,
+                        accepted,
+                        below_estimate: below,
+                    })?;
+                    if !accepted {
+                        self.status(SessionStatus::Declined, None, None)?;
+                        return Ok(None);
+                    }
+                    self.status(SessionStatus::Accepted, None, None)?;
+                }
+            }
+            // Durable before the robot moves: a killed session knows it was executing.
+            self.status(SessionStatus::Executing, None, None)?;
+            let bus = self.bus.clone();
+            let mut alerts = 0u32;
+            self.executing.store(true, Ordering::Relaxed);
+            let summary = executor.run(&self.registry, &self.stop, &mut |e: Event| {
+                if let Event::Exec(s) = &e {
+                    if matches!(s.event, ExecEvent::OperatorAlert { .. }) {
+                        alerts += 1;
+                    }
+                }
+                bus.emit(e);
+            });
+            self.executing.store(false, Ordering::Relaxed);
+            let summary = match summary {
+                Ok(s) => s,
+                Err(e) => {
+                    self.status(SessionStatus::Failed, None, None)?;
+                    self.save_outcomes(&out.lines, opts)?;
+                    return Err(e.into());
+                }
+            };
+            let run_id = format!("{}-{seed}", std::process::id());
+            out.lines
+                .extend(summary.record_lines(&run_id, &doc.file, seed));
+            out.stopped = summary.stopped;
+            out.runs.push(RunResult {
+                seed,
+                status: summary.status,
+                stopped: summary.stopped,
+                ticks: summary.ticks,
+                sim_time_s: summary.sim_time_s,
+                alerts,
+                outcomes: summary.outcomes,
+                loop_stats: summary.loop_stats,
+            });
+            if out.stopped {
+                break;
+            }
+        }
+        self.save_outcomes(&out.lines, opts)?;
+        let status = if out.stopped {
+            SessionStatus::Stopped
+        } else {
+            SessionStatus::Executed
+        };
+        self.status(status, None, None)?;
+        Ok(Some(out))
+    }
+
+    fn save_outcomes(
+        &self,
+        lines: &[record::RecordLine],
+        opts: &ExecOptions,
+    ) -> Result<(), SessionError> {
+        if let Some(s) = &self.session {
+            s.store.record_outcomes(&s.id, lines)?;
+        }
+        if let Some(path) = &opts.record {
+            record::append(path, lines).map_err(|e| SessionError::Setup(e.to_string()))?;
+            tracing::info!(path = %path.display(), n = lines.len(), "outcomes recorded");
+        }
+        Ok(())
+    }
+
+    /// A whole session: plan, accept the tree (estimate gate), execute. A resumed
+    /// session that was killed while executing runs again only on the
+    /// operator's word.
+    pub fn run_session(
+        &mut self,
+        operator: &mut dyn SessionOperator,
+        opts: &ExecOptions,
+    ) -> Result<SessionOutcome, SessionError> {
+        let id = self.opened()?.id.clone();
+        let store = self.opened()?.store.clone();
+        let interrupted = store.execution_interrupted(&id)?;
+        if SessionStatus::parse(&store.session(&id)?.status) == Some(SessionStatus::Executed)
+            && !interrupted
+        {
+            return Ok(SessionOutcome::AlreadyExecuted);
+        }
+        let planned = self.plan(operator)?;
+        let PlanOutcome::Planned {
+            xml,
+            path,
+            version,
+            turn_cap,
+            ..
+        } = &planned
+        else {
+            return Ok(SessionOutcome::Planned(planned));
+        };
+        if *turn_cap {
+            return Ok(SessionOutcome::Planned(planned));
+        }
+        let doc = crate::bt::parse_document(xml, &path.display().to_string()).map_err(|e| {
+            SessionError::Setup(format!("the planned tree does not read back: {e}"))
+        })?;
+        if interrupted {
+            let restart = operator
+                .restart_execution(&id)
+                .map_err(SessionError::Operator)?;
+            if !restart {
+                self.status(SessionStatus::Stopped, None, None)?;
+                return Ok(SessionOutcome::Declined);
+            }
+        }
+        match self.execute(&doc, opts, Some((operator, *version)))? {
+            Some(out) => Ok(SessionOutcome::Executed(out)),
+            None => Ok(SessionOutcome::Declined),
+        }
+    }
+
+    /// Closes the bus and waits until the store has every event.
+    pub fn finish(mut self) -> Result<(), SessionError> {
+        self.registry.events().set_sink(None);
+        self.bus.close();
+        match self.session.take() {
+            Some(s) => s.recorder.finish().map_err(SessionError::Record),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The dialogue's journal for a stored session: events through the bus (the
+/// store is one subscriber), each waited for until durable; tree versions
+/// written to files; lookups from the store.
+struct SessionJournal<'r> {
+    runner: &'r Runner,
+}
+
+impl Journal for SessionJournal<'_> {
+    fn record(&mut self, mut event: DialogueEvent) -> Result<(), String> {
+        let s = self.runner.opened().map_err(|e| e.to_string())?;
+        if let DialogueEvent::Tree {
+            version, xml, path, ..
+        } = &mut event
+        {
+            let p = write_tree(
+                &self.runner.options.out_dir,
+                &s.id,
+                &format!("v{version}.xml"),
+                xml,
+            )
+            .map_err(|e| e.to_string())?;
+            *path = Some(p.display().to_string());
+        }
+        self.runner.durable(event).map_err(|e| e.to_string())
+    }
+
+    fn warn(&mut self, turn: u32, message: String) {
+        self.runner.bus.emit(Event::warning(Some(turn), message));
+    }
+
+    fn operator_answer(&self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        let s = self.runner.opened().map_err(|e| e.to_string())?;
+        s.store
+            .operator_answer(&s.id, turn, q)
+            .map_err(|e| e.to_string())
+    }
+
+    fn proxy_decision(
+        &self,
+        turn: u32,
+        p: &Answered,
+    ) -> Result<Option<(AnswerStatus, String)>, String> {
+        let s = self.runner.opened().map_err(|e| e.to_string())?;
+        s.store
+            .proxy_decision(&s.id, turn, p)
+            .map_err(|e| e.to_string())
+    }
+
+    fn tree_version(&self, turn: u32, xml: &str) -> Result<u32, String> {
+        let s = self.runner.opened().map_err(|e| e.to_string())?;
+        s.store
+            .tree_version(&s.id, turn, xml)
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// Writes a tree version as strict BT.CPP XML (Selector as Fallback).
+fn write_tree(out: &Path, session: &str, name: &str, xml: &str) -> Result<PathBuf, SessionError> {
+    let dir = out.join(session);
+    let io = |what: &str, p: &Path, e: std::io::Error| {
+        SessionError::Setup(format!("cannot {what} {}: {e}", p.display()))
+    };
+    std::fs::create_dir_all(&dir).map_err(|e| io("create", &dir, e))?;
+    let path = dir.join(name);
+    let text = match crate::bt::parse_document(xml, name) {
+        Ok(doc) => crate::bt::xml_write::write_document(
+            &doc,
+            crate::bt::xml_write::WriteOptions { btcpp: true },
+        ),
+        Err(_) => xml.to_string(),
+    };
+    std::fs::write(&path, text).map_err(|e| io("write", &path, e))?;
+    Ok(path)
+}

@@ -2,7 +2,7 @@
 //! server: three experts and an operator; every question answered exactly once;
 //! kill -9 mid-dialogue and --resume asks nothing again.
 
-use moa_e2e_tests::{built, completion, plugin_dir, ScriptedServer};
+use moa_e2e_tests::{built, plugin_dir, smoothie, ScriptedServer};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
@@ -11,116 +11,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-fn smoothie_tree() -> String {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
-    )
-    .unwrap();
-    format!("Here is the tree:\n```xml\n{text}\n```")
-}
-
-/// The planner and the three experts, told apart by their prompts.
-fn respond(update_delay: Arc<AtomicBool>) -> Box<moa_e2e_tests::Respond> {
-    Box::new(move |_, body: &Value| {
-        let prompt = body["messages"][0]["content"]
-            .as_str()
-            .unwrap_or_default()
-            .to_string();
-        let reply = if prompt.contains("Reply with the XML of the tree only") {
-            smoothie_tree()
-        } else if prompt.contains("List the information the tree needs") {
-            if prompt.contains("What is known so far") {
-                "NONE".to_string()
-            } else {
-                "Q1: How many strawberries go into the smoothie?\nQ2: Can the robot close the blender lid?\nQ3: Should the blender be switched off after blending?\nQ4: Which cup does the customer want?".to_string()
-            }
-        } else if prompt.contains("You are the Robot Expert") {
-            "a) Analysis of answerability\nQ2 is about the robot's skills.\nb) Answer\nQ2: Yes, it has the CloseBlenderLid skill.\nc) Output of questions not answered\nQ1: How many strawberries go into the smoothie?\nQ3: Should the blender be switched off after blending?\nQ4: Which cup does the customer want?".to_string()
-        } else if prompt.contains("You are the Task Domain Expert") {
-            // Also answers Q2, which is no longer in its residual: dropped by the host.
-            "a) Analysis\nThe manual gives the recipe.\nb) Answer\nQ1: Two strawberries.\nQ2: Of course.\nc) Output of questions not answered\nQ3, Q4".to_string()
-        } else if prompt.contains("You are the Commonsense Expert") {
-            "a) Analysis\nMachines are switched off after use.\nb) Answer\nQ3: Yes, switch it off.\nc) Output of questions not answered\nQ4: Which cup does the customer want?".to_string()
-        } else if prompt.contains("Update the behavior tree") {
-            if update_delay.load(Ordering::SeqCst) {
-                std::thread::sleep(Duration::from_secs(30));
-            }
-            smoothie_tree()
-        } else {
-            return (400, format!("unexpected prompt: {prompt}"), Duration::ZERO);
-        };
-        (200, completion(&reply), Duration::ZERO)
-    })
-}
-
 fn session_file(dir: &Path, url: &str) -> std::path::PathBuf {
-    let platform = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/platforms/aloha.toml");
-    let prompts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../prompts/prerequisites");
-    let text = format!(
-        r#"
-plugin_dirs = [{dir:?}]
-store = "sessions.sqlite"
-
-[models.planner]
-provider = "openai"
-base_url = "{url}/v1"
-model = "scripted-planner"
-temperature = 0.0
-retries = 0
-
-[models.experts]
-provider = "openai"
-base_url = "{url}/v1"
-model = "scripted-expert"
-retries = 0
-
-[planner]
-model = "planner"
-max_turns = 4
-
-[[experts]]
-name = "robot"
-plugin = "expert-llm"
-config = {{ title = "Robot Expert", model = "experts", platform = {platform:?} }}
-
-[[experts]]
-name = "smoothie"
-plugin = "expert-llm"
-config = {{ title = "Task Domain Expert", model = "experts", prerequisites = {smoothie:?} }}
-
-[[experts]]
-name = "commonsense"
-plugin = "expert-llm"
-config = {{ title = "Commonsense Expert", model = "experts", prerequisites = {commonsense:?} }}
-
-[vocabulary.actions]
-PutOneStrawberryInBlender = "put one strawberry in the blender"
-PutOneBananaInBlender = "put one banana in the blender"
-PutOneKiwiInBlender = "put one kiwi in the blender"
-CloseBlenderLid = "close the lid"
-SwitchBlenderOn = "switch the blender on"
-SwitchBlenderOff = "switch the blender off"
-InformStaffProblem = "ask the staff for help"
-
-[vocabulary.conditions]
-IsStrawberryAvailable = "a strawberry is on the counter"
-IsStrawberryInBlender = "the strawberry is in the jar"
-IsBananaAvailable = "a banana is on the counter"
-IsBananaInBlender = "the banana is in the jar"
-IsKiwiAvailable = "a kiwi is on the counter"
-IsKiwiInBlender = "the kiwi is in the jar"
-IsBlenderLidClosed = "the lid is on"
-IsBlenderOn = "the blender runs"
-IsBlenderOff = "the blender is off"
-"#,
-        dir = dir.display().to_string(),
-        platform = platform.display().to_string(),
-        smoothie = prompts.join("smoothie.md").display().to_string(),
-        commonsense = prompts.join("commonsense.md").display().to_string(),
-    );
     let path = dir.join("session.toml");
-    std::fs::write(&path, text).unwrap();
+    std::fs::write(&path, smoothie::planning_config(dir, url)).unwrap();
     path
+}
+
+fn respond(update_delay: Arc<AtomicBool>) -> Box<moa_e2e_tests::Respond> {
+    smoothie::respond(update_delay)
 }
 
 fn console(dir: &Path) -> Command {

@@ -390,6 +390,11 @@ impl Executor {
                     return Err(e.into());
                 }
             }
+            if stop.is_stopped() {
+                // A stop that came during this tick (a plugin call it abandoned)
+                // is handled at the top, even if the tree just completed.
+                continue;
+            }
             if status.is_completed() {
                 break;
             }

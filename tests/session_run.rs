@@ -11,7 +11,7 @@ use moa_e2e_tests::{built, example, plugin_dir, smoothie, ScriptedServer};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -249,6 +249,20 @@ fn spawn_run(dir: &Path, args: &[String]) -> Child {
         .unwrap()
 }
 
+/// `run --resume ID --answers -`: the child, its stdin and its event lines.
+fn resume_on_stdin(
+    dir: &Path,
+    session: &Path,
+    id: &str,
+) -> (Child, ChildStdin, BufReader<ChildStdout>) {
+    let mut args = run_args(session);
+    args.extend(["--resume", id, "--answers", "-", "--seed", "2"].map(String::from));
+    let mut child = spawn_run(dir, &args);
+    let stdin = child.stdin.take().unwrap();
+    let out = BufReader::new(child.stdout.take().unwrap());
+    (child, stdin, out)
+}
+
 /// Reads events until `until` holds for one; returns them all.
 fn read_until(
     out: &mut impl BufRead,
@@ -310,16 +324,7 @@ fn killed_while_planning_then_resumed_asks_nothing_again_and_runs() {
     child.wait().unwrap();
     slow_update.store(false, std::sync::atomic::Ordering::SeqCst);
     // Resumed on stdin: any ASK or CONFIRM would be a question asked twice.
-    let out = console(dir.path())
-        .args(run_args(&session))
-        .args(["--resume", &id, "--answers", "-", "--seed", "2"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut resumed = out;
-    let mut stdin = resumed.stdin.take().unwrap();
-    let mut rout = BufReader::new(resumed.stdout.take().unwrap());
+    let (mut resumed, mut stdin, mut rout) = resume_on_stdin(dir.path(), &session, &id);
     let before = read_until(
         &mut rout,
         |e| e["event"] == "ACCEPT_TREE",
@@ -392,15 +397,7 @@ fn killed_while_executing_is_not_run_again_without_the_operators_word() {
     );
     assert!(!names(&v).contains(&"RUN_STARTED"), "{:?}", names(&v));
     // On stdin the operator is asked, says yes, and the tree runs again.
-    let mut resumed = console(dir.path())
-        .args(run_args(&session))
-        .args(["--resume", &id, "--answers", "-", "--seed", "2"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdin = resumed.stdin.take().unwrap();
-    let mut rout = BufReader::new(resumed.stdout.take().unwrap());
+    let (mut resumed, mut stdin, mut rout) = resume_on_stdin(dir.path(), &session, &id);
     let asked = read_until(
         &mut rout,
         |e| e["event"] == "ASK_RESTART",
@@ -493,4 +490,87 @@ fn a_stop_during_a_hung_checker_call_safe_stops_the_robot_within_one_period() {
         "nothing started after the stop"
     );
     assert!(!names(&rest).contains(&"OPERATOR_ALERT"));
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_during_a_slow_llm_call_stops_at_once_and_the_session_resumes() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let slow_update = Arc::new(AtomicBool::new(true));
+    let server = ScriptedServer::start(smoothie::respond(slow_update.clone()));
+    let session = session_file(dir.path(), &server.url, "");
+    answers_file(dir.path(), "");
+    let mut args = run_args(&session);
+    args.extend(
+        [
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ]
+        .map(String::from),
+    );
+    let mut child = spawn_run(dir.path(), &args);
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    // The update call that follows TURN takes 30 s on the server.
+    let got = read_until(&mut out, |e| e["event"] == "TURN", Duration::from_secs(60));
+    let id = got[0]["session"].as_str().unwrap().to_string();
+    std::thread::sleep(Duration::from_millis(200));
+    let t0 = Instant::now();
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let code = child.wait().unwrap().code();
+    assert!(
+        t0.elapsed() < Duration::from_secs(5),
+        "waited {:?} for the call",
+        t0.elapsed()
+    );
+    assert_eq!(code, Some(130));
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut out, &mut rest).unwrap();
+    assert!(
+        rest.contains(r#""status":"stopped""#),
+        "the session is left stopped: {rest}"
+    );
+    let store = Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    assert_eq!(store.session(&id).unwrap().status, "stopped");
+    drop(store);
+    // Resumed: everything before the cancelled call comes from the recording.
+    slow_update.store(false, std::sync::atomic::Ordering::SeqCst);
+    let out = console(dir.path())
+        .args(run_args(&session))
+        .args(["--resume", &id, "--answers", "answers.toml", "--seed", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = values(&lines(&out.stdout));
+    let calls: Vec<(&str, bool)> = v
+        .iter()
+        .filter(|e| e["event"] == "LLM_CALL")
+        .map(|e| {
+            (
+                e["purpose"].as_str().unwrap(),
+                e["memoized"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        calls,
+        [
+            ("generate", true),
+            ("analyze", true),
+            ("plugin expert-llm", true),
+            ("plugin expert-llm", true),
+            ("plugin expert-llm", true),
+            ("update", false),
+            ("analyze", false)
+        ]
+    );
+    assert!(names(&v).contains(&"RUN_ENDED"));
 }

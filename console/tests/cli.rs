@@ -99,6 +99,12 @@ fn run_json_reports_leaf_ticks_halts_counters_and_root() {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
+    assert_eq!(events[0]["event"], "STREAM");
+    assert_eq!(events[0]["command"], "bt run");
+    // The lines read back into the session's event type, and write out the same.
+    let back = moa_console::session::read_stream(&out, "stdout").unwrap();
+    let again: Vec<String> = back.iter().map(|e| e.to_json_line()).collect();
+    assert_eq!(again, out.lines().collect::<Vec<_>>());
     let puts: Vec<&serde_json::Value> = events
         .iter()
         .filter(|e| e["event"] == "LEAF_TICK" && e["id"] == "PutOneStrawberryInBlender")

@@ -2,10 +2,15 @@
 //! sim-aloha, and the host's overhead per plugin call (worker-thread round trip)
 //! next to the same call made directly on the plugin's Rust type.
 //!
-//! `make bench-exec` (MOA_BENCH_SECONDS sets the real-time run, default 60).
+//! The jitter is measured three times in one run, the loop's events going to the
+//! session's bus: with no subscriber, with a JSON-lines subscriber that keeps up,
+//! and with that one plus a display subscriber that never reads (a stuck TUI).
+//!
+//! `make bench-exec` (MOA_BENCH_SECONDS sets each real-time row, default 20).
 
 use moa_console::exec::{Executor, SessionConfig, StopHandle};
 use moa_console::plugins::{load_dirs, Worker};
+use moa_console::session::{Bus, Event};
 use moa_plugin_api::abi_stable::std_types::RVec;
 use moa_plugin_api::testing::FakeHost;
 use moa_plugin_api::{Robot, Setup};
@@ -71,7 +76,7 @@ fn main() {
     let seconds: f64 = std::env::var("MOA_BENCH_SECONDS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(60.0);
+        .unwrap_or(20.0);
     let dir = release_plugins();
     let registry = load_dirs(std::slice::from_ref(&dir));
     assert!(registry.failures.is_empty(), "{:?}", registry.failures);
@@ -124,23 +129,72 @@ fn main() {
         via_observe - direct_observe
     );
 
-    // Jitter: the loop paced by the wall clock for `seconds`.
+    // Jitter: the loop paced by the wall clock for `seconds`, per row.
     let mut config = SessionConfig::parse(SESSION, "bench.toml").unwrap();
     config.plugin_dirs = vec![dir];
     let doc = moa_console::bt::parse_document(TREE, "bench.xml").unwrap();
-    let mut ex = Executor::prepare(&doc, &config, &registry, 0, 1.0).unwrap();
-    let stop = StopHandle::new();
-    {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_secs_f64(seconds));
-            stop.stop();
+    println!("control loop, {seconds} s per row at 50 Hz in real time, events through the bus:");
+    for row in [Row::Bare, Row::Json, Row::JsonAndStalledView] {
+        let bus = Bus::new();
+        let json = (row != Row::Bare).then(|| {
+            let sub = bus.subscribe_complete("json");
+            std::thread::spawn(move || {
+                let mut out = std::io::sink();
+                let mut n = 0u64;
+                for e in sub.rx.iter() {
+                    let _ = std::io::Write::write_all(&mut out, e.event.to_json_line().as_bytes());
+                    n += 1;
+                }
+                n
+            })
         });
+        // Subscribed and never read: its queue fills, then updates are dropped.
+        let stalled = (row == Row::JsonAndStalledView).then(|| bus.subscribe_display("tui", 16));
+        let mut ex = Executor::prepare(&doc, &config, &registry, 0, 1.0).unwrap();
+        let stop = StopHandle::new();
+        {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_secs_f64(seconds));
+                stop.stop();
+            });
+        }
+        let summary = ex
+            .run(&registry, &stop, &mut |e: Event| {
+                bus.emit(e);
+            })
+            .unwrap();
+        bus.close();
+        let written = json.map(|t| t.join().unwrap()).unwrap_or(0);
+        let s = &summary.loop_stats;
+        println!(
+            "  {:<38} {} periods, {:.3} Hz; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; {written} events written{}",
+            row.label(),
+            s.periods,
+            s.rate_hz,
+            s.jitter_p50_ms,
+            s.jitter_p99_ms,
+            s.jitter_max_ms,
+            stalled
+                .map(|v| format!(", {} display updates dropped", v.dropped()))
+                .unwrap_or_default()
+        );
     }
-    let summary = ex.run(&registry, &stop, &mut |_| {}).unwrap();
-    let s = &summary.loop_stats;
-    println!(
-        "control loop, {seconds} s at 50 Hz in real time: {} periods, {:.3} Hz; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-        s.periods, s.rate_hz, s.jitter_p50_ms, s.jitter_p99_ms, s.jitter_max_ms
-    );
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Row {
+    Bare,
+    Json,
+    JsonAndStalledView,
+}
+
+impl Row {
+    fn label(self) -> &'static str {
+        match self {
+            Row::Bare => "no subscriber:",
+            Row::Json => "JSON-lines subscriber:",
+            Row::JsonAndStalledView => "JSON lines + a display never read:",
+        }
+    }
 }

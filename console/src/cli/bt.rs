@@ -13,6 +13,8 @@ use moa_console::bt::render::{self, Marks};
 use moa_console::bt::validate::{self, Report};
 use moa_console::bt::xml_write::{write_document, WriteOptions};
 use moa_console::bt::{self as btlib, Document};
+use moa_console::session::event::{DryRunEvent, DryRunLine};
+use moa_console::session::Event as SessionEvent;
 use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -313,6 +315,13 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut last = Status::Idle;
     let mut ticks = 0;
+    if a.json {
+        writeln!(
+            out,
+            "{}",
+            SessionEvent::header("bt run", None).to_json_line()
+        )?;
+    }
     for t in 1..=a.ticks {
         ticks = t;
         let result = tree.tick_exactly_once();
@@ -324,7 +333,11 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
             Ok(s) => {
                 last = s;
                 if a.json {
-                    writeln!(out, "{}", json!({"tick": t, "event": "ROOT", "status": s}))?;
+                    let root = SessionEvent::DryRun(DryRunLine {
+                        tick: t,
+                        event: DryRunEvent::Root { status: s },
+                    });
+                    writeln!(out, "{}", root.to_json_line())?;
                 } else {
                     writeln!(out, "  root → {s}")?;
                 }
@@ -364,27 +377,34 @@ fn write_event(out: &mut impl Write, tree: &Tree, t: u64, e: &Event, a: &RunArgs
     let id = |uid: u32| tree.info(uid).map(|i| i.id.as_str()).unwrap_or("?");
     let name = |uid: u32| tree.info(uid).and_then(|i| i.name.as_deref());
     if a.json {
-        let v = match *e {
-            Event::Transition { uid, from, to } => {
-                json!({"tick": t, "event": "TRANSITION", "uid": uid, "id": id(uid), "from": from, "to": to})
-            }
+        let id = |uid: u32| id(uid).to_string();
+        let event = match *e {
+            Event::Transition { uid, from, to } => DryRunEvent::Transition {
+                uid,
+                id: id(uid),
+                from,
+                to,
+            },
             Event::LeafTick {
                 uid,
                 started,
                 returns,
-            } => json!({
-                "tick": t, "event": "LEAF_TICK", "uid": uid, "id": id(uid), "name": name(uid),
-                "call": if started { "start" } else { "tick" }, "returns": returns
-            }),
-            Event::Halted { uid } => {
-                json!({"tick": t, "event": "HALTED", "uid": uid, "id": id(uid)})
-            }
-            Event::Counter { uid, counter } => json!({
-                "tick": t, "event": "COUNTER", "uid": uid, "id": id(uid),
-                "kind": counter.kind, "done": counter.done, "total": counter.total
-            }),
+            } => DryRunEvent::LeafTick {
+                uid,
+                id: id(uid),
+                name: name(uid).map(str::to_string),
+                call: if started { "start" } else { "tick" }.to_string(),
+                returns,
+            },
+            Event::Halted { uid } => DryRunEvent::Halted { uid, id: id(uid) },
+            Event::Counter { uid, counter } => DryRunEvent::Counter {
+                uid,
+                id: id(uid),
+                counter,
+            },
         };
-        writeln!(out, "{v}")?;
+        let line = SessionEvent::DryRun(DryRunLine { tick: t, event });
+        writeln!(out, "{}", line.to_json_line())?;
         return Ok(());
     }
     match *e {

@@ -20,30 +20,72 @@ pub struct ExecArgs {
     /// The session config (robot, policies, checkers, bindings).
     #[arg(long, value_name = "SESSION.toml")]
     config: PathBuf,
-    /// Seed for the plugins' randomness (default: the config's `seed`, else 0).
-    #[arg(long, value_name = "N")]
-    seed: Option<u64>,
-    /// Events as JSON lines instead of the readable trace.
-    #[arg(long)]
-    json: bool,
-    /// 0 runs on a simulated clock as fast as the plugins answer; 1 is real time.
-    #[arg(long, value_name = "X")]
-    time_scale: Option<f64>,
-    /// Run the tree this many times, seeds N, N+1, … (a fresh robot each run).
-    #[arg(long, default_value_t = 1, value_name = "K")]
-    runs: u32,
-    /// Append node outcomes here (default: the config's exec.record, else the data dir).
-    #[arg(long, value_name = "FILE", conflicts_with = "no_record")]
-    record: Option<PathBuf>,
-    /// Do not record outcomes.
-    #[arg(long)]
-    no_record: bool,
+    #[command(flatten)]
+    run: ExecFlags,
     /// More plugin directories, after the config's.
     #[arg(long = "plugin-dir", value_name = "DIR")]
     plugin_dirs: Vec<PathBuf>,
     /// Also record the outcomes under this planning session in the session store.
     #[arg(long, value_name = "ID")]
     session: Option<String>,
+}
+
+/// How a tree is executed: shared by `exec` and `run`.
+#[derive(Args)]
+pub struct ExecFlags {
+    /// Seed for the plugins' randomness (default: the config's `seed`, else 0).
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// Events as JSON lines instead of the readable trace.
+    #[arg(long)]
+    pub json: bool,
+    /// 0 runs on a simulated clock as fast as the plugins answer; 1 is real time.
+    #[arg(long, value_name = "X")]
+    time_scale: Option<f64>,
+    /// Run the tree this many times, seeds N, N+1, … (a fresh robot each run).
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    pub runs: u32,
+    /// Append node outcomes here (default: the config's exec.record, else the data dir).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_record")]
+    record: Option<PathBuf>,
+    /// Do not record outcomes.
+    #[arg(long)]
+    no_record: bool,
+}
+
+impl ExecFlags {
+    /// The execution options, the config's values under the flags.
+    pub fn options(&self, config: &SessionConfig) -> Result<ExecOptions> {
+        if self.runs == 0 {
+            bail!("--runs must be at least 1");
+        }
+        let time_scale = self.time_scale.unwrap_or(config.exec.time_scale);
+        if !(time_scale.is_finite() && time_scale >= 0.0) {
+            bail!("--time-scale {time_scale}: use 0 (simulated clock) or a positive factor");
+        }
+        Ok(ExecOptions {
+            runs: self.runs,
+            seed: self.seed.or(config.seed).unwrap_or(0),
+            time_scale,
+            record: (!self.no_record).then(|| {
+                self.record
+                    .clone()
+                    .or_else(|| config.exec.record.clone())
+                    .unwrap_or_else(record::default_path)
+            }),
+        })
+    }
+
+    /// JSON lines, or the readable trace (per event for a single run).
+    pub fn style(&self) -> Style {
+        if self.json {
+            Style::Json
+        } else {
+            Style::Readable {
+                exec_trace: self.runs == 1,
+            }
+        }
+    }
 }
 
 #[derive(Args)]
@@ -76,28 +118,10 @@ pub struct ListArgs {
 /// Exit status of `exec`: 0 the tree succeeded, 1 it failed or could not run,
 /// 130 the operator stopped it.
 pub fn exec(a: ExecArgs) -> Result<ExitCode> {
-    if a.runs == 0 {
-        bail!("--runs must be at least 1");
-    }
     let config = SessionConfig::load(&a.config)?;
-    let time_scale = a.time_scale.unwrap_or(config.exec.time_scale);
-    if !(time_scale.is_finite() && time_scale >= 0.0) {
-        bail!("--time-scale {time_scale}: use 0 (simulated clock) or a positive factor");
-    }
+    let opts = a.run.options(&config)?;
     let Some(doc) = load_or_report(&a.tree)? else {
         return Ok(ExitCode::from(1));
-    };
-    let record = (!a.no_record).then(|| {
-        a.record
-            .clone()
-            .or_else(|| config.exec.record.clone())
-            .unwrap_or_else(record::default_path)
-    });
-    let opts = ExecOptions {
-        runs: a.runs,
-        seed: a.seed.or(config.seed).unwrap_or(0),
-        time_scale,
-        record,
     };
     let config_file = a.config.display().to_string();
     let mut runner = Runner::new(
@@ -109,14 +133,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             config_text: String::new(),
         },
     );
-    let style = if a.json {
-        Style::Json
-    } else {
-        Style::Readable {
-            exec_trace: a.runs == 1,
-        }
-    };
-    let printer = Printer::start(runner.bus(), style);
+    let printer = Printer::start(runner.bus(), a.run.style());
     let start = match &a.session {
         Some(id) => Start::Attach { id: id.clone() },
         None => Start::Detached,
@@ -132,14 +149,24 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     runner.finish()?;
     let printed = printer.finish()?;
     let out = outcome?;
-    if !a.json {
-        summarize(&out, printed, a.runs)?;
+    finish_exec(&out, printed, &a.run)
+}
+
+/// The closing lines unless JSON, and the exit status of an execution: 0 the
+/// tree succeeded (or several runs finished), 1 it failed, 130 stopped.
+pub(super) fn finish_exec(
+    out: &ExecOutcome,
+    printed: Printed,
+    flags: &ExecFlags,
+) -> Result<ExitCode> {
+    if !flags.json {
+        summarize(out, printed, flags.runs)?;
     }
     if out.stopped {
         return Ok(ExitCode::from(130));
     }
     let last = out.runs.last().map(|r| r.status);
-    Ok(if a.runs == 1 && last != Some(Status::Success) {
+    Ok(if flags.runs == 1 && last != Some(Status::Success) {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS

@@ -228,6 +228,38 @@ fn parse_request(json: &str) -> Result<Request, String> {
 mod tests {
     use super::*;
 
+    fn event(t: f64) -> PluginEvent {
+        PluginEvent {
+            t,
+            plugin: "p".into(),
+            instance: None,
+            kind: "k".into(),
+            payload: serde_json::Value::Null,
+        }
+    }
+
+    #[test]
+    fn undrained_plugin_events_are_bounded_and_a_sink_gets_them_stamped() {
+        let events = PluginEvents::default();
+        for k in 0..BUFFERED + 5 {
+            events.push(event(k as f64));
+        }
+        assert_eq!(events.drain().len(), BUFFERED);
+        assert_eq!(events.dropped(), 5);
+        let got = Arc::new(Mutex::new(Vec::new()));
+        let g = got.clone();
+        events.set_sink(Some(Arc::new(move |e| g.lock().unwrap().push(e))));
+        events.set_time(2.5);
+        let host = ConsoleHost::new("p", Some("robot"), Arc::new(events), None);
+        host.emit("moved".into(), r#"{"x": 1}"#.into());
+        let got = got.lock().unwrap();
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].t, 2.5);
+        assert_eq!(got[0].instance.as_deref(), Some("robot"));
+        assert_eq!(got[0].payload["x"], 1);
+        assert!(host.events.drain().is_empty(), "nothing buffered once a sink is set");
+    }
+
     #[test]
     fn text_messages_parse_as_before() {
         let r = parse_request(

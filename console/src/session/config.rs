@@ -408,6 +408,22 @@ pub fn table_json(t: &toml::Table) -> String {
 mod tests {
     use super::*;
 
+    #[test]
+    fn every_example_session_config_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/sessions");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let path = e.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            // Answers files live beside the configs.
+            if path.extension().is_some_and(|x| x == "toml") && !name.contains("answers") {
+                SessionConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+        assert!(n >= 4, "{n} configs in {}", dir.display());
+    }
+
     const BASE: &str = r#"
         default_policy = "sim"
         [robot]

@@ -12,9 +12,15 @@ MODEL_DIR := target/models/all-MiniLM-L6-v2
 
 .PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-ted-anchor fuzz fmt
 
+# On a terminal the session opens in the operator console (the TUI); without one
+# it runs headless with the example answers and ends with a summary.
 demo: build models
-	$(BIN) plan --config examples/sessions/plan-embedded.toml --instruction "Make a smoothie" \
-		--answers examples/sessions/catch-all-answers.toml --out target/demo-plans
+	@if [ -t 0 ] && [ -t 1 ]; then \
+		$(BIN) run examples/sessions/demo.toml --instruction "Make a smoothie" --out target/demo-plans; \
+	else \
+		$(BIN) run examples/sessions/demo.toml --instruction "Make a smoothie" \
+			--answers examples/sessions/catch-all-answers.toml --out target/demo-plans --no-record; \
+	fi
 	$(BIN) bt check $(SMOOTHIE)
 	$(BIN) bt estimate $(SMOOTHIE) --rates examples/rates/table_iv_best.toml
 	$(BIN) bt render $(SMOOTHIE)

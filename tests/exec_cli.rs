@@ -75,7 +75,9 @@ fn exec_records_outcomes_that_stats_and_estimate_read_back() {
     // The stream's first line says its version.
     assert_eq!(events[0]["event"], "STREAM");
     assert_eq!(events[0]["version"], moa_console::session::STREAM_VERSION);
-    assert_eq!(events[1]["event"], "RUN_STARTED");
+    // Then what the plugin directories held, then the run.
+    assert_eq!(events[1]["event"], "PLUGINS");
+    assert_eq!(events[2]["event"], "RUN_STARTED");
     let last = events.last().unwrap();
     assert_eq!(last["event"], "RUN_ENDED");
     assert_eq!(last["status"], "SUCCESS");

@@ -6,3 +6,4 @@ pub mod llm;
 pub mod metrics;
 pub mod plugins;
 pub mod session;
+pub mod ui;

@@ -333,6 +333,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 format!("resuming session {session} at the {step}")
             }
             SessionEvent::SessionStatus { .. }
+            | SessionEvent::Plugins { .. }
             | SessionEvent::AcceptTree { .. }
             | SessionEvent::AskRestart { .. } => return None,
         },

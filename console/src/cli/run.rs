@@ -8,6 +8,8 @@ use clap::Args;
 use moa_console::session::{
     PlanOutcome, Runner, RunnerOptions, SessionConfig, SessionOutcome, Start,
 };
+use moa_console::ui::tui::{self, TuiOptions};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -28,6 +30,12 @@ pub struct RunArgs {
     answers: Option<String>,
     #[command(flatten)]
     run: ExecFlags,
+    /// Never open the terminal UI, even on a terminal.
+    #[arg(long)]
+    headless: bool,
+    /// No bell when an alert arrives (terminal UI).
+    #[arg(long)]
+    no_bell: bool,
     /// Where tree versions are written (`DIR/SESSION/vN.xml`, `final.xml`).
     #[arg(long, value_name = "DIR", default_value = "plans")]
     out: PathBuf,
@@ -48,7 +56,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             config_text: config_text(&a.config)?,
         },
     );
-    let printer = Printer::start(runner.bus(), a.run.style());
     let start = match (&a.resume, &a.instruction) {
         (Some(id), _) => Start::Resume { id: id.clone() },
         (None, Some(i)) => Start::New {
@@ -56,6 +63,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         },
         (None, None) => bail!("give --instruction or --resume ID"),
     };
+    // On a terminal, with nobody else answering, the operator is at the keyboard.
+    let terminal = std::io::stdin().is_terminal() && std::io::stdout().is_terminal();
+    if terminal && !a.headless && !a.run.json && a.answers.is_none() {
+        return tui(runner, start, opts, &a);
+    }
+    let printer = Printer::start(runner.bus(), a.run.style());
     let outcome = (|| -> Result<SessionOutcome> {
         runner.begin(start)?;
         on_interrupt(&runner)?;
@@ -86,5 +99,47 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             )
         }
         SessionOutcome::Executed(out) => finish_exec(&out, printed, &a.run)?,
+    })
+}
+
+fn tui(
+    runner: Runner,
+    start: Start,
+    opts: moa_console::session::ExecOptions,
+    a: &RunArgs,
+) -> Result<ExitCode> {
+    let instruction = a.instruction.clone().unwrap_or_default();
+    let end = tui::run(
+        runner,
+        start,
+        opts,
+        &instruction,
+        TuiOptions::from_env(!a.no_bell),
+    )?;
+    if end.signalled {
+        eprintln!("the terminal went away: the robot was stopped and the session left resumable");
+        return Ok(ExitCode::from(130));
+    }
+    let Some(outcome) = end.outcome else {
+        return Ok(ExitCode::from(130));
+    };
+    Ok(match outcome? {
+        SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => ExitCode::from(3),
+        SessionOutcome::Planned(PlanOutcome::Stopped) => ExitCode::from(130),
+        SessionOutcome::Planned(PlanOutcome::Planned { .. }) => ExitCode::from(4),
+        SessionOutcome::Declined => ExitCode::from(5),
+        SessionOutcome::AlreadyExecuted => ExitCode::from(1),
+        SessionOutcome::Executed(out) if out.stopped => ExitCode::from(130),
+        SessionOutcome::Executed(out) => {
+            if out
+                .runs
+                .iter()
+                .all(|r| r.status == moa_console::bt::engine::Status::Success)
+            {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
     })
 }

@@ -257,7 +257,10 @@ mod tests {
         assert_eq!(got[0].t, 2.5);
         assert_eq!(got[0].instance.as_deref(), Some("robot"));
         assert_eq!(got[0].payload["x"], 1);
-        assert!(host.events.drain().is_empty(), "nothing buffered once a sink is set");
+        assert!(
+            host.events.drain().is_empty(),
+            "nothing buffered once a sink is set"
+        );
     }
 
     #[test]

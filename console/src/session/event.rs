@@ -99,6 +99,21 @@ pub struct WeakNode {
     pub line: u32,
 }
 
+/// A plugin library that loaded, or one that was refused and why.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PluginRow {
+    pub file: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub version: Option<String>,
+    #[serde(default)]
+    pub kinds: Vec<String>,
+    /// Why it was refused (the same line as `plugins list`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+}
+
 /// What the session runner decides and reports between the dialogue and the robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
@@ -135,6 +150,8 @@ pub enum SessionEvent {
     /// Headless stdin protocol: the session was killed while the robot executed;
     /// the console waits for `{"restart": true|false}`.
     AskRestart { session: String },
+    /// The plugin directories were read.
+    Plugins { plugins: Vec<PluginRow> },
     /// A killed session was resumed at `step`.
     Resumed { session: String, step: String },
 }
@@ -146,6 +163,7 @@ impl SessionEvent {
         "TREE_DECISION",
         "ACCEPT_TREE",
         "ASK_RESTART",
+        "PLUGINS",
         "RESUMED",
     ];
 }
@@ -679,6 +697,26 @@ mod tests {
                     }
                 }),
             text().prop_map(|session| SessionEvent::AskRestart { session }),
+            proptest::collection::vec(
+                (
+                    text(),
+                    proptest::option::of(text()),
+                    proptest::option::of(text())
+                ),
+                0..3
+            )
+            .prop_map(|rows| SessionEvent::Plugins {
+                plugins: rows
+                    .into_iter()
+                    .map(|(file, name, refused)| PluginRow {
+                        file,
+                        version: name.clone(),
+                        name,
+                        kinds: vec!["robot".into()],
+                        refused,
+                    })
+                    .collect()
+            }),
             (text(), text()).prop_map(|(session, step)| SessionEvent::Resumed { session, step }),
         ]
     }

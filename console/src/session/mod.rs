@@ -23,3 +23,17 @@ pub use runner::{
     ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start,
 };
 pub use store::{default_path, AnswerRow, SessionRow, Store, StoreError};
+
+/// The node table of a tree version (as the engine numbers it, so execution
+/// events' uids match), for views of a tree before it runs.
+pub fn tree_nodes(xml: &str, file: &str) -> Result<Vec<crate::bt::engine::NodeInfo>, String> {
+    let doc = crate::bt::parse_document(xml, file).map_err(|e| e.to_string())?;
+    let mut factory = crate::bt::dry_run::ScriptedFactory::default();
+    let (tree, _) = crate::bt::engine::build_tree(
+        &doc,
+        &mut factory,
+        crate::bt::engine::BuildOptions::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(tree.infos().to_vec())
+}

@@ -7,7 +7,7 @@
 
 use super::bus::Bus;
 use super::config::SessionConfig;
-use super::event::{Event, SessionEvent, SessionStatus, WeakNode};
+use super::event::{Event, PluginRow, SessionEvent, SessionStatus, WeakNode};
 use super::operators::{SessionOperator, TreeReview};
 use super::recorder::Recorder;
 use super::store::{Store, StoreError};
@@ -258,6 +258,23 @@ impl Runner {
                 format!("plugin {}: {}", f.path.display(), f.reason),
             ));
         }
+        let loaded = self.registry.plugins.iter().map(|p| PluginRow {
+            file: p.path.display().to_string(),
+            name: Some(p.name.clone()),
+            version: Some(p.version.clone()),
+            kinds: p.kinds.iter().map(|k| k.to_string()).collect(),
+            refused: None,
+        });
+        let refused = self.registry.failures.iter().map(|f| PluginRow {
+            file: f.path.display().to_string(),
+            name: None,
+            version: None,
+            kinds: Vec::new(),
+            refused: Some(f.reason.clone()),
+        });
+        self.bus.emit(SessionEvent::Plugins {
+            plugins: loaded.chain(refused).collect(),
+        });
         self.connect_plugin_events();
         if !self.config.models.is_empty() {
             let router = self.router(memo)?;

@@ -1,0 +1,230 @@
+//! The operator console in a terminal (ratatui + crossterm on a tokio loop).
+//! The session runs on its own thread and reaches the screen only through its
+//! events (a display subscription: a lagging screen drops updates, never a
+//! control period); the screen reaches the session only through the operator
+//! port, the cancel token and the stop handle. Frames are drawn when something
+//! changed, at most 10 times a second: events are taken in batches per tick.
+
+pub mod editor;
+pub mod operator;
+pub mod state;
+pub mod update;
+pub mod views;
+
+use crate::session::runner::{ExecOptions, SessionOutcome};
+use crate::session::{Runner, SessionError, Start};
+use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind};
+use futures_util::StreamExt;
+use operator::{Pending, Reply, TuiOperator};
+use state::{App, Prompt, View};
+use std::io::Write;
+use std::sync::mpsc;
+use std::time::Duration;
+use update::Command;
+
+/// The slow tick: events are applied and the screen redrawn at most this often.
+pub const TICK: Duration = Duration::from_millis(100);
+
+/// Display updates the screen may lag behind before they are dropped.
+const QUEUE: usize = 8192;
+
+#[derive(Debug, Clone, Copy)]
+pub struct TuiOptions {
+    /// Colour as well as symbols and bold/reverse (off with NO_COLOR or TERM=dumb).
+    pub colour: bool,
+    /// Ring the terminal bell when an alert arrives.
+    pub bell: bool,
+}
+
+impl TuiOptions {
+    pub fn from_env(bell: bool) -> TuiOptions {
+        let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+        let dumb = std::env::var("TERM").is_ok_and(|t| t == "dumb");
+        TuiOptions {
+            colour: !no_color && !dumb,
+            bell,
+        }
+    }
+}
+
+/// How the console ended.
+pub struct TuiEnd {
+    /// The session's result, when it ran to an end.
+    pub outcome: Option<Result<SessionOutcome, SessionError>>,
+    /// A hang-up or terminate signal ended it (the session is left resumable).
+    pub signalled: bool,
+}
+
+/// Restores the terminal however the loop is left (an error, a return).
+struct Restore;
+
+impl Drop for Restore {
+    fn drop(&mut self) {
+        let _ = crossterm::execute!(std::io::stdout(), crossterm::event::DisableBracketedPaste);
+        ratatui::restore();
+    }
+}
+
+/// Runs `runner` from `start` with the operator at this terminal until they quit.
+pub fn run(
+    runner: Runner,
+    start: Start,
+    opts: ExecOptions,
+    instruction: &str,
+    ui: TuiOptions,
+) -> std::io::Result<TuiEnd> {
+    let sub = runner.bus().subscribe_display("tui", QUEUE);
+    let (stop, cancel) = (runner.stop_handle(), runner.cancel_token());
+    let (op_tx, mut op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
+    let (done_tx, done_rx) = mpsc::channel();
+    let session = std::thread::Builder::new()
+        .name("session".into())
+        .spawn(move || {
+            let mut runner = runner;
+            let mut operator = TuiOperator { ui: op_tx };
+            let r = runner
+                .begin(start)
+                .and_then(|()| runner.run_session(&mut operator, &opts));
+            let finished = runner.finish();
+            let _ = done_tx.send(match (r, finished) {
+                (Ok(o), Ok(())) => Ok(o),
+                (Err(e), _) | (Ok(_), Err(e)) => Err(e),
+            });
+        })?;
+    let mut app = App::new(instruction, ui.colour, ui.bell);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let mut outcome = None;
+    let mut signalled = false;
+    rt.block_on(async {
+        let mut terminal = ratatui::try_init()?;
+        let _restore = Restore;
+        crossterm::execute!(std::io::stdout(), crossterm::event::EnableBracketedPaste)?;
+        let mut keys = EventStream::new();
+        let mut tick = tokio::time::interval(TICK);
+        let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let mut reply_to: Option<mpsc::SyncSender<Reply>> = None;
+        loop {
+            if app.dirty {
+                terminal.draw(|f| views::draw(f, &app))?;
+                app.dirty = false;
+            }
+            let mut commands = Vec::new();
+            tokio::select! {
+                ev = keys.next() => match ev {
+                    Some(Ok(TermEvent::Key(k))) if k.kind == KeyEventKind::Press => {
+                        commands = update::key(&mut app, k);
+                    }
+                    Some(Ok(TermEvent::Paste(text))) => update::paste(&mut app, &text),
+                    Some(Ok(TermEvent::Resize(..))) => app.dirty = true,
+                    Some(Ok(_)) => {}
+                    // The terminal is gone: as a hang-up.
+                    Some(Err(_)) | None => {
+                        signalled = true;
+                        commands = vec![Command::Stop, Command::Quit];
+                    }
+                },
+                Some((request, tx)) = op_rx.recv() => {
+                    if matches!(request, operator::Request::Answers { .. } | operator::Request::Confirm { .. }) {
+                        app.view = View::Dialogue;
+                    }
+                    app.prompt = Some(Prompt::from_request(request));
+                    reply_to = Some(tx);
+                    app.dirty = true;
+                }
+                _ = tick.tick() => {
+                    while let Ok(e) = sub.rx.try_recv() {
+                        commands.extend(update::apply(&mut app, &e.event));
+                    }
+                    if app.dropped != sub.dropped() {
+                        app.dropped = sub.dropped();
+                        app.dirty = true;
+                    }
+                    if app.finished.is_none() {
+                        if let Ok(r) = done_rx.try_recv() {
+                            app.finished = Some(match &r {
+                                Ok(o) => ended(o),
+                                Err(e) => format!("session failed: {e}"),
+                            });
+                            app.dirty = true;
+                            outcome = Some(r);
+                        }
+                    }
+                }
+                _ = hup.recv() => {
+                    signalled = true;
+                    commands = vec![Command::Stop, Command::Quit];
+                }
+                _ = term.recv() => {
+                    signalled = true;
+                    commands = vec![Command::Stop, Command::Quit];
+                }
+            }
+            let mut quit = false;
+            for c in commands {
+                match c {
+                    Command::Reply(r) => {
+                        if let Some(tx) = reply_to.take() {
+                            let _ = tx.send(r);
+                        }
+                    }
+                    Command::Stop => {
+                        stop.stop();
+                        cancel.cancel();
+                    }
+                    Command::Bell => {
+                        let _ = std::io::stdout().write_all(b"\x07");
+                    }
+                    Command::Quit => quit = true,
+                }
+            }
+            if quit {
+                if let Some(tx) = reply_to.take() {
+                    let _ = tx.send(Reply::Gone);
+                }
+                break;
+            }
+        }
+        Ok::<(), std::io::Error>(())
+    })?;
+    // The session ends on its own after a stop: the robot is safe-stopped and
+    // what was recorded is written before the process goes.
+    if outcome.is_none() {
+        stop.stop();
+        cancel.cancel();
+        outcome = done_rx.recv().ok();
+    }
+    let _ = session.join();
+    Ok(TuiEnd { outcome, signalled })
+}
+
+/// The bar's closing line for a session that ended.
+fn ended(o: &SessionOutcome) -> String {
+    use crate::session::PlanOutcome;
+    match o {
+        SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => {
+            "session waiting for answers (resume it)".into()
+        }
+        SessionOutcome::Planned(PlanOutcome::Stopped) => "session stopped (resumable)".into(),
+        SessionOutcome::Planned(PlanOutcome::Planned { .. }) => {
+            "turn cap reached: the planner still has questions".into()
+        }
+        SessionOutcome::Declined => "not executed: declined".into(),
+        SessionOutcome::AlreadyExecuted => "this session already executed its tree".into(),
+        SessionOutcome::Executed(out) => match out.runs.last() {
+            Some(r) if out.stopped => {
+                format!("stopped by the operator after {:.1} s", r.sim_time_s)
+            }
+            Some(r) => format!(
+                "run ended: {} after {:.1} s, {} staff alert{}",
+                r.status,
+                r.sim_time_s,
+                r.alerts,
+                if r.alerts == 1 { "" } else { "s" }
+            ),
+            None => "no run".into(),
+        },
+    }
+}

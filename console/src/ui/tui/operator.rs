@@ -1,0 +1,100 @@
+//! The operator port of a TUI session: the session's thread asks, the UI shows
+//! the request and the operator's reply goes back. Nothing else crosses.
+
+use crate::dialogue::events::ProxyAnswer;
+use crate::dialogue::run::{Decision, Operator};
+use crate::dialogue::{Answered, Question};
+use crate::session::operators::{SessionOperator, TreeReview};
+use std::sync::mpsc;
+use tokio::sync::mpsc::UnboundedSender;
+
+#[derive(Debug, Clone)]
+pub enum Request {
+    Answers {
+        turn: u32,
+        questions: Vec<Question>,
+    },
+    Confirm {
+        turn: u32,
+        proxies: Vec<ProxyAnswer>,
+    },
+    AcceptTree(TreeReview),
+    Restart {
+        session: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    Answers(Vec<Option<String>>),
+    Decisions(Vec<Decision>),
+    Yes(bool),
+    /// The operator quit or stopped: the session ends resumable.
+    Gone,
+}
+
+pub type Pending = (Request, mpsc::SyncSender<Reply>);
+
+pub struct TuiOperator {
+    pub ui: UnboundedSender<Pending>,
+}
+
+impl TuiOperator {
+    fn ask(&self, r: Request) -> Result<Reply, String> {
+        let (tx, rx) = mpsc::sync_channel(1);
+        self.ui
+            .send((r, tx))
+            .map_err(|_| "the console's screen is gone".to_string())?;
+        match rx.recv() {
+            Ok(Reply::Gone) | Err(_) => Err("the operator left the console".into()),
+            Ok(r) => Ok(r),
+        }
+    }
+}
+
+impl Operator for TuiOperator {
+    fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        Ok(self
+            .answer_batch(turn, std::slice::from_ref(q))?
+            .pop()
+            .flatten())
+    }
+
+    fn answer_batch(&mut self, turn: u32, qs: &[Question]) -> Result<Vec<Option<String>>, String> {
+        match self.ask(Request::Answers {
+            turn,
+            questions: qs.to_vec(),
+        })? {
+            Reply::Answers(a) => Ok(a),
+            other => Err(format!("expected answers, got {other:?}")),
+        }
+    }
+
+    fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        match self.ask(Request::Confirm {
+            turn,
+            proxies: proxies.iter().map(ProxyAnswer::from).collect(),
+        })? {
+            Reply::Decisions(d) => Ok(d),
+            other => Err(format!("expected decisions, got {other:?}")),
+        }
+    }
+}
+
+impl SessionOperator for TuiOperator {
+    fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String> {
+        match self.ask(Request::AcceptTree(review.clone()))? {
+            Reply::Yes(y) => Ok(y),
+            other => Err(format!("expected yes or no, got {other:?}")),
+        }
+    }
+
+    fn restart_execution(&mut self, session: &str) -> Result<bool, String> {
+        match self.ask(Request::Restart {
+            session: session.to_string(),
+        })? {
+            Reply::Yes(y) => Ok(y),
+            other => Err(format!("expected yes or no, got {other:?}")),
+        }
+    }
+}

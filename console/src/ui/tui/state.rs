@@ -1,0 +1,240 @@
+//! Everything the console shows, built from the session's events and the
+//! operator's keys. Plain data: `update` changes it, the views draw it.
+
+use super::editor::Editor;
+use super::operator::Request;
+use crate::bt::engine::{NodeInfo, Status};
+use crate::bt::render::Marks;
+use crate::dialogue::events::ProxyAnswer;
+use crate::dialogue::run::Decision;
+use crate::dialogue::{AnswerStatus, Question};
+use crate::session::operators::TreeReview;
+use crate::session::SessionStatus;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum View {
+    Dialogue,
+    Tree,
+    Plugins,
+    Log,
+}
+
+impl View {
+    pub const ALL: [View; 4] = [View::Dialogue, View::Tree, View::Plugins, View::Log];
+
+    pub fn title(self) -> &'static str {
+        match self {
+            View::Dialogue => "1 Dialogue",
+            View::Tree => "2 Tree",
+            View::Plugins => "3 Plugins",
+            View::Log => "4 Log",
+        }
+    }
+}
+
+/// One expert's part in a question.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Part {
+    Answered,
+    Abstained,
+    Dropped(String),
+    Failed,
+}
+
+#[derive(Debug, Clone)]
+pub struct QuestionRow {
+    pub label: String,
+    pub text: String,
+    /// Per expert in cascade order (absent: the cascade ended before it).
+    pub parts: BTreeMap<String, Part>,
+    /// Who answered, the text, its status.
+    pub answer: Option<(String, String, AnswerStatus)>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct TurnRows {
+    pub turn: u32,
+    pub rows: Vec<QuestionRow>,
+    pub rho: Option<f64>,
+    pub expert_calls: usize,
+}
+
+/// What the operator is being asked now.
+#[derive(Debug, Clone)]
+pub enum Prompt {
+    Answers {
+        turn: u32,
+        questions: Vec<Question>,
+        editors: Vec<Editor>,
+        /// Answers already submitted (each is kept as soon as it is).
+        given: Vec<Option<String>>,
+        focus: usize,
+    },
+    Confirm {
+        turn: u32,
+        proxies: Vec<ProxyAnswer>,
+        decisions: Vec<Decision>,
+        focus: usize,
+        /// Editing the focused proxy's text.
+        editing: Option<Editor>,
+    },
+    AcceptTree(TreeReview),
+    Restart {
+        session: String,
+    },
+}
+
+impl Prompt {
+    pub fn from_request(r: Request) -> Prompt {
+        match r {
+            Request::Answers { turn, questions } => Prompt::Answers {
+                turn,
+                editors: vec![Editor::default(); questions.len()],
+                given: vec![None; questions.len()],
+                questions,
+                focus: 0,
+            },
+            Request::Confirm { turn, proxies } => Prompt::Confirm {
+                turn,
+                decisions: vec![Decision::Accept; proxies.len()],
+                proxies,
+                focus: 0,
+                editing: None,
+            },
+            Request::AcceptTree(r) => Prompt::AcceptTree(r),
+            Request::Restart { session } => Prompt::Restart { session },
+        }
+    }
+}
+
+/// The tree as drafted, updated and executed.
+#[derive(Debug, Clone, Default)]
+pub struct TreeState {
+    pub version: u32,
+    pub nodes: Vec<NodeInfo>,
+    pub marks: Option<Marks>,
+    /// Lines that are new in this version (labels not in the previous one).
+    pub changed: BTreeSet<u32>,
+    /// Nodes estimated below the threshold: uid → p.
+    pub weak: BTreeMap<u32, f64>,
+    pub estimate: Option<(f64, f64)>,
+    pub folded: BTreeSet<u32>,
+    pub selected: usize,
+    pub scroll: usize,
+    /// Keep the running node in view.
+    pub follow: bool,
+    pub running: Option<u32>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ActionNow {
+    pub uid: u32,
+    pub id: String,
+    pub name: String,
+    pub policy: String,
+    pub budget_s: f64,
+    pub started_t: f64,
+    pub attempt: Option<(i32, i32)>,
+    pub cycle: Option<(i32, i32)>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ExecPanel {
+    pub action: Option<ActionNow>,
+    pub t: f64,
+    pub rate_hz: Option<f64>,
+    pub jitter_p99_ms: Option<f64>,
+    /// (condition, verdict, reason, checker)
+    pub last_verdict: Option<(String, String, String, String)>,
+    /// uid → (ok, failed)
+    pub tally: BTreeMap<u32, (u32, u32)>,
+    pub status: Option<Status>,
+    pub robot: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Alert {
+    pub text: String,
+    pub acked: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct App {
+    pub view: View,
+    pub session: Option<String>,
+    pub instruction: String,
+    pub status: Option<SessionStatus>,
+    /// Experts in cascade order, as they first replied.
+    pub experts: Vec<String>,
+    pub turns: Vec<TurnRows>,
+    /// Earlier turns are folded to one line unless opened.
+    pub open_turns: BTreeSet<u32>,
+    pub prompt: Option<Prompt>,
+    /// This session's answers, for Up/Down in an input.
+    pub history: Vec<String>,
+    pub tree: TreeState,
+    pub exec: ExecPanel,
+    pub plugins: Vec<String>,
+    pub alerts: Vec<Alert>,
+    pub log: VecDeque<String>,
+    pub help: bool,
+    pub confirm_quit: bool,
+    /// The session thread ended (with this line).
+    pub finished: Option<String>,
+    pub executing: bool,
+    pub stop_requested: bool,
+    /// Display updates the bus dropped because the screen lagged.
+    pub dropped: u64,
+    pub colour: bool,
+    pub bell: bool,
+    /// Something changed since the last frame.
+    pub dirty: bool,
+}
+
+/// Lines kept in the log pane.
+pub const LOG_LINES: usize = 500;
+
+impl App {
+    pub fn new(instruction: &str, colour: bool, bell: bool) -> App {
+        App {
+            view: View::Dialogue,
+            session: None,
+            instruction: instruction.to_string(),
+            status: None,
+            experts: Vec::new(),
+            turns: Vec::new(),
+            open_turns: BTreeSet::new(),
+            prompt: None,
+            history: Vec::new(),
+            tree: TreeState {
+                follow: true,
+                ..TreeState::default()
+            },
+            exec: ExecPanel::default(),
+            plugins: Vec::new(),
+            alerts: Vec::new(),
+            log: VecDeque::new(),
+            help: false,
+            confirm_quit: false,
+            finished: None,
+            executing: false,
+            stop_requested: false,
+            dropped: 0,
+            colour,
+            bell,
+            dirty: true,
+        }
+    }
+
+    pub fn log_line(&mut self, line: String) {
+        if self.log.len() == LOG_LINES {
+            self.log.pop_front();
+        }
+        self.log.push_back(line);
+    }
+
+    pub fn unacked_alerts(&self) -> impl Iterator<Item = &Alert> {
+        self.alerts.iter().filter(|a| !a.acked)
+    }
+}

@@ -1,0 +1,782 @@
+//! The console's logic without a terminal: an event or a key changes the state
+//! and may give commands (a reply to the session, a stop, a bell, quit). Pure:
+//! no I/O, no clock, so tests drive it directly.
+
+use super::editor::Editor;
+use super::operator::Reply;
+use super::state::{ActionNow, Alert, App, Part, Prompt, QuestionRow, TurnRows, View};
+use crate::bt::engine::{Event as EngineEvent, Status};
+use crate::bt::render::Marks;
+use crate::dialogue::run::Decision;
+use crate::dialogue::DialogueEvent;
+use crate::exec::ExecEvent;
+use crate::session::{Event, SessionEvent};
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// The operator's reply to the pending request.
+    Reply(Reply),
+    /// Halt the tree and safe-stop the robot; cancel the dialogue.
+    Stop,
+    Bell,
+    Quit,
+}
+
+fn turn_mut(app: &mut App, turn: u32) -> &mut TurnRows {
+    if let Some(i) = app.turns.iter().position(|t| t.turn == turn) {
+        return &mut app.turns[i];
+    }
+    app.turns.push(TurnRows {
+        turn,
+        ..TurnRows::default()
+    });
+    app.turns.last_mut().expect("just pushed")
+}
+
+fn row_mut<'a>(app: &'a mut App, turn: u32, label: &str) -> Option<&'a mut QuestionRow> {
+    turn_mut(app, turn)
+        .rows
+        .iter_mut()
+        .find(|r| r.label == label)
+}
+
+/// Labels of the tree's nodes in order, for "what changed" between versions.
+fn labels(nodes: &[crate::bt::engine::NodeInfo]) -> Vec<(u32, String)> {
+    nodes
+        .iter()
+        .map(|n| {
+            (
+                n.uid,
+                format!("{}|{}", n.depth, crate::bt::render::label(n)),
+            )
+        })
+        .collect()
+}
+
+fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
+    match crate::session::tree_nodes(xml, file) {
+        Ok(nodes) => {
+            let old: std::collections::BTreeSet<String> = labels(&app.tree.nodes)
+                .into_iter()
+                .map(|(_, l)| l)
+                .collect();
+            app.tree.changed = if app.tree.nodes.is_empty() {
+                Default::default()
+            } else {
+                labels(&nodes)
+                    .into_iter()
+                    .filter(|(_, l)| !old.contains(l))
+                    .map(|(u, _)| u)
+                    .collect()
+            };
+            app.tree.version = version;
+            app.tree.nodes = nodes;
+            app.tree.marks = None;
+            app.tree.folded.clear();
+            app.tree.weak.clear();
+        }
+        Err(e) => app.log_line(format!("tree v{version} cannot be shown: {e}")),
+    }
+}
+
+/// Applies one event of the session's stream. Returns a bell when an alert came.
+pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
+    app.dirty = true;
+    let mut out = Vec::new();
+    let mut alert = |app: &mut App, text: String| {
+        app.log_line(format!("ALERT {text}"));
+        app.alerts.push(Alert { text, acked: false });
+        if app.bell {
+            out.push(Command::Bell);
+        }
+    };
+    match e {
+        Event::Stream(h) => app.session = h.session.clone(),
+        Event::Warning(w) => app.log_line(format!("warning: {}", w.message)),
+        Event::Llm(c) => app.log_line(format!(
+            "llm {} {} {:.0} ms{}{}",
+            c.model,
+            c.purpose,
+            c.latency_ms,
+            if c.memoized { " (recorded)" } else { "" },
+            c.error
+                .as_deref()
+                .map(|e| format!(": {e}"))
+                .unwrap_or_default()
+        )),
+        Event::Plugin(p) => app.log_line(format!("{} {}: {}", p.plugin, p.kind, p.payload)),
+        Event::DryRun(_) => {}
+        Event::Session(s) => match s {
+            SessionEvent::SessionStatus {
+                session, status, ..
+            } => {
+                app.session = Some(session.clone());
+                app.status = Some(*status);
+            }
+            SessionEvent::Estimate {
+                p, threshold, weak, ..
+            } => {
+                app.tree.estimate = Some((*p, *threshold));
+                app.tree.weak = weak.iter().map(|w| (w.uid, w.p)).collect();
+            }
+            SessionEvent::TreeDecision {
+                version, accepted, ..
+            } => app.log_line(format!(
+                "tree v{version} {}",
+                if *accepted { "accepted" } else { "declined" }
+            )),
+            SessionEvent::Resumed { step, .. } => app.log_line(format!("resumed at the {step}")),
+            SessionEvent::Plugins { plugins } => {
+                for p in plugins {
+                    app.plugins.push(match (&p.refused, &p.name) {
+                        (Some(why), _) => format!("refused  {}: {why}", p.file),
+                        (None, name) => format!(
+                            "loaded   {:<12} {:<8} {:<20} {}",
+                            name.as_deref().unwrap_or_default(),
+                            p.version.as_deref().unwrap_or_default(),
+                            p.kinds.join(", "),
+                            p.file
+                        ),
+                    });
+                }
+            }
+            SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. } => {}
+        },
+        Event::Dialogue(d) => match d {
+            DialogueEvent::Tree {
+                version, xml, path, ..
+            } => set_tree(app, *version, xml, path.as_deref().unwrap_or("tree.xml")),
+            DialogueEvent::Question { turn, label, text } => {
+                let t = turn_mut(app, *turn);
+                if !t.rows.iter().any(|r| r.label == *label) {
+                    t.rows.push(QuestionRow {
+                        label: label.clone(),
+                        text: text.clone(),
+                        parts: Default::default(),
+                        answer: None,
+                    });
+                }
+                app.open_turns = [*turn].into();
+            }
+            DialogueEvent::ExpertReplied {
+                turn,
+                expert,
+                answered,
+                abstained,
+                dropped,
+                failed,
+            } => {
+                if !app.experts.contains(expert) {
+                    app.experts.push(expert.clone());
+                }
+                let mut set = |label: &str, part: Part| {
+                    if let Some(r) = row_mut(app, *turn, label) {
+                        r.parts.insert(expert.clone(), part);
+                    }
+                };
+                for l in answered {
+                    set(l, Part::Answered);
+                }
+                for l in abstained {
+                    set(
+                        l,
+                        if failed.is_some() {
+                            Part::Failed
+                        } else {
+                            Part::Abstained
+                        },
+                    );
+                }
+                for d in dropped {
+                    set(&d.label, Part::Dropped(d.why.clone()));
+                }
+                turn_mut(app, *turn).expert_calls += 1;
+            }
+            DialogueEvent::Answer {
+                turn,
+                label,
+                by,
+                text,
+                status,
+            } => {
+                if let Some(r) = row_mut(app, *turn, label) {
+                    r.answer = Some((by.clone(), text.clone(), *status));
+                }
+                if by == "operator" && !app.history.contains(text) {
+                    app.history.push(text.clone());
+                }
+            }
+            DialogueEvent::Turn {
+                turn,
+                rho,
+                expert_calls,
+                ..
+            } => {
+                let t = turn_mut(app, *turn);
+                t.rho = Some(*rho);
+                t.expert_calls = *expert_calls;
+            }
+            DialogueEvent::PlannerRepair {
+                attempt, errors, ..
+            } => app.log_line(format!(
+                "planner repair {attempt}: {}",
+                errors.first().map(String::as_str).unwrap_or_default()
+            )),
+            DialogueEvent::NeedOperator { .. }
+            | DialogueEvent::Done { .. }
+            | DialogueEvent::Proposed { .. }
+            | DialogueEvent::OperatorPending { .. }
+            | DialogueEvent::Ask { .. }
+            | DialogueEvent::Confirm { .. } => {}
+        },
+        Event::Exec(s) => {
+            app.exec.t = s.t;
+            match &s.event {
+                ExecEvent::RunStarted { robot, .. } => {
+                    app.executing = true;
+                    app.exec = Default::default();
+                    app.exec.robot = Some(robot.clone());
+                    app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
+                    app.view = View::Tree;
+                }
+                ExecEvent::ActionStarted {
+                    uid,
+                    id,
+                    name,
+                    policy,
+                    attempt,
+                    cycle,
+                    budget_s,
+                } => {
+                    app.exec.action = Some(ActionNow {
+                        uid: *uid,
+                        id: id.clone(),
+                        name: name.clone(),
+                        policy: policy.clone(),
+                        budget_s: *budget_s,
+                        started_t: s.t,
+                        attempt: *attempt,
+                        cycle: *cycle,
+                    });
+                    app.tree.running = Some(*uid);
+                }
+                ExecEvent::ActionEnded { uid, .. } => {
+                    if app.exec.action.as_ref().is_some_and(|a| a.uid == *uid) {
+                        app.exec.action = None;
+                    }
+                }
+                ExecEvent::Verdict {
+                    uid,
+                    id,
+                    checker,
+                    verdict,
+                    reason,
+                    status,
+                } => {
+                    app.exec.last_verdict = Some((
+                        id.clone(),
+                        verdict.to_string(),
+                        reason.clone(),
+                        checker.clone(),
+                    ));
+                    let t = app.exec.tally.entry(*uid).or_default();
+                    if *status == Status::Success {
+                        t.0 += 1;
+                    } else {
+                        t.1 += 1;
+                    }
+                }
+                ExecEvent::OperatorAlert { name, .. } => {
+                    alert(app, format!("staff needed: {name}"))
+                }
+                ExecEvent::PluginFault { error, .. } => alert(app, format!("plugin fault: {error}")),
+                ExecEvent::PluginStatus {
+                    instance,
+                    state,
+                    reason,
+                    ..
+                } => {
+                    let line = format!("{instance} {state:?}: {reason}").to_lowercase();
+                    app.plugins.push(line.clone());
+                    alert(app, line);
+                }
+                ExecEvent::Loop {
+                    rate_hz,
+                    jitter_p99_ms,
+                    ..
+                } => {
+                    app.exec.rate_hz = Some(*rate_hz);
+                    app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
+                }
+                ExecEvent::Transition { uid, from, to, .. } => {
+                    if let Some(m) = &mut app.tree.marks {
+                        m.apply(&EngineEvent::Transition {
+                            uid: *uid,
+                            from: *from,
+                            to: *to,
+                        });
+                    }
+                }
+                ExecEvent::Counter { uid, counter, .. } => {
+                    if let Some(m) = &mut app.tree.marks {
+                        m.apply(&EngineEvent::Counter {
+                            uid: *uid,
+                            counter: *counter,
+                        });
+                    }
+                }
+                ExecEvent::Halted { uid, .. } => {
+                    if let Some(m) = &mut app.tree.marks {
+                        m.apply(&EngineEvent::Halted { uid: *uid });
+                    }
+                }
+                ExecEvent::Stopped { latency_ms } => app.log_line(format!(
+                    "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
+                )),
+                ExecEvent::RunEnded { status, .. } => {
+                    app.executing = false;
+                    app.exec.status = Some(*status);
+                    app.exec.action = None;
+                    app.tree.running = None;
+                }
+            }
+        }
+    }
+    out
+}
+
+fn ctrl(k: &KeyEvent, c: char) -> bool {
+    k.modifiers.contains(KeyModifiers::CONTROL) && k.code == KeyCode::Char(c)
+}
+
+/// Keys every editor shares. Returns false when the key is not an editing key.
+fn edit(e: &mut Editor, k: &KeyEvent, history: &[String]) -> bool {
+    let alt = k.modifiers.contains(KeyModifiers::ALT);
+    match k.code {
+        KeyCode::Char('w') if ctrl(k, 'w') => e.delete_word(),
+        KeyCode::Char('a') if ctrl(k, 'a') => e.home(),
+        KeyCode::Char('e') if ctrl(k, 'e') => e.end(),
+        // A line break: Ctrl-J or Alt-Enter (Shift-Enter needs the kitty protocol).
+        KeyCode::Char('j') if ctrl(k, 'j') => e.insert('\n'),
+        KeyCode::Enter if alt => e.insert('\n'),
+        KeyCode::Char(c) if !k.modifiers.contains(KeyModifiers::CONTROL) => e.insert(c),
+        KeyCode::Backspace if alt => e.delete_word(),
+        KeyCode::Backspace => e.backspace(),
+        KeyCode::Delete => e.delete(),
+        KeyCode::Left if k.modifiers.contains(KeyModifiers::CONTROL) || alt => e.word_left(),
+        KeyCode::Right if k.modifiers.contains(KeyModifiers::CONTROL) || alt => e.word_right(),
+        KeyCode::Left => e.left(),
+        KeyCode::Right => e.right(),
+        KeyCode::Home => e.home(),
+        KeyCode::End => e.end(),
+        KeyCode::Up => e.history(history, true),
+        KeyCode::Down => e.history(history, false),
+        _ => return false,
+    }
+    true
+}
+
+/// Pasted text goes to the input that has focus.
+pub fn paste(app: &mut App, text: &str) {
+    app.dirty = true;
+    match &mut app.prompt {
+        Some(Prompt::Answers { editors, focus, .. }) => {
+            if let Some(e) = editors.get_mut(*focus) {
+                e.paste(text);
+            }
+        }
+        Some(Prompt::Confirm {
+            editing: Some(e), ..
+        }) => e.paste(text),
+        _ => {}
+    }
+}
+
+/// A key. The stop key (Ctrl-S, or F12) works from every view and prompt.
+pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    app.dirty = true;
+    if ctrl(&k, 's') || k.code == KeyCode::F(12) {
+        app.stop_requested = true;
+        app.log_line("stop requested by the operator".into());
+        return vec![Command::Stop];
+    }
+    if ctrl(&k, 'c') {
+        return quit(app);
+    }
+    if app.confirm_quit {
+        app.confirm_quit = false;
+        return match k.code {
+            KeyCode::Char('y') => vec![Command::Stop, Command::Quit],
+            _ => Vec::new(),
+        };
+    }
+    if app.help {
+        app.help = false;
+        return Vec::new();
+    }
+    if let Some(cmds) = prompt_key(app, &k) {
+        return cmds;
+    }
+    match k.code {
+        KeyCode::Char('?') => app.help = true,
+        KeyCode::Char('q') => return quit(app),
+        KeyCode::Char(c @ '1'..='4') => app.view = View::ALL[c as usize - '1' as usize],
+        KeyCode::Tab => {
+            let i = View::ALL.iter().position(|v| *v == app.view).unwrap_or(0);
+            app.view = View::ALL[(i + 1) % View::ALL.len()];
+        }
+        KeyCode::Char('!') => {
+            for a in &mut app.alerts {
+                a.acked = true;
+            }
+        }
+        _ if app.view == View::Tree => tree_key(app, &k),
+        _ if app.view == View::Dialogue => dialogue_key(app, &k),
+        _ => {}
+    }
+    Vec::new()
+}
+
+fn quit(app: &mut App) -> Vec<Command> {
+    if app.finished.is_some() {
+        return vec![Command::Quit];
+    }
+    // A run in progress, or a question open: ask first.
+    app.confirm_quit = true;
+    Vec::new()
+}
+
+fn dialogue_key(app: &mut App, k: &KeyEvent) {
+    let Some(last) = app.turns.last().map(|t| t.turn) else {
+        return;
+    };
+    if k.code == KeyCode::Char('o') {
+        // Open or fold every earlier turn.
+        if app.open_turns.len() > 1 {
+            app.open_turns = [last].into();
+        } else {
+            app.open_turns = app.turns.iter().map(|t| t.turn).collect();
+        }
+    }
+}
+
+fn tree_key(app: &mut App, k: &KeyEvent) {
+    let n = app.tree.nodes.len();
+    if n == 0 {
+        return;
+    }
+    let t = &mut app.tree;
+    match k.code {
+        KeyCode::Down | KeyCode::Char('j') => {
+            t.follow = false;
+            t.selected = (t.selected + 1).min(n - 1);
+        }
+        KeyCode::Up | KeyCode::Char('k') => {
+            t.follow = false;
+            t.selected = t.selected.saturating_sub(1);
+        }
+        KeyCode::PageDown => {
+            t.follow = false;
+            t.selected = (t.selected + 10).min(n - 1);
+        }
+        KeyCode::PageUp => {
+            t.follow = false;
+            t.selected = t.selected.saturating_sub(10);
+        }
+        KeyCode::Char('f') => t.follow = !t.follow,
+        KeyCode::Enter | KeyCode::Char(' ') => {
+            if let Some(uid) = super::views::tree::visible(t).get(t.selected).copied() {
+                if !t.folded.remove(&uid) {
+                    t.folded.insert(uid);
+                }
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Keys while the operator is asked something; None when the key is not for it.
+fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
+    let history = app.history.clone();
+    let prompt = app.prompt.as_mut()?;
+    let reply = match prompt {
+        Prompt::Answers {
+            editors,
+            given,
+            focus,
+            ..
+        } => match k.code {
+            KeyCode::Enter if !k.modifiers.contains(KeyModifiers::ALT) => {
+                let text = editors[*focus].text.trim().to_string();
+                if text.is_empty() {
+                    return Some(Vec::new());
+                }
+                given[*focus] = Some(text);
+                match given.iter().position(Option::is_none) {
+                    Some(next) => {
+                        *focus = next;
+                        None
+                    }
+                    None => Some(Reply::Answers(given.clone())),
+                }
+            }
+            KeyCode::Tab | KeyCode::BackTab => {
+                let n = editors.len();
+                *focus = if k.code == KeyCode::Tab {
+                    (*focus + 1) % n
+                } else {
+                    (*focus + n - 1) % n
+                };
+                None
+            }
+            KeyCode::Esc => return Some(Vec::new()),
+            _ => {
+                if !edit(&mut editors[*focus], k, &history) {
+                    return None;
+                }
+                None
+            }
+        },
+        Prompt::Confirm {
+            proxies,
+            decisions,
+            focus,
+            editing,
+            ..
+        } => {
+            if let Some(e) = editing {
+                match k.code {
+                    KeyCode::Enter if !k.modifiers.contains(KeyModifiers::ALT) => {
+                        let t = e.text.trim().to_string();
+                        if !t.is_empty() {
+                            decisions[*focus] = Decision::Edit(t);
+                        }
+                        *editing = None;
+                    }
+                    KeyCode::Esc => *editing = None,
+                    _ => {
+                        edit(e, k, &history);
+                    }
+                }
+                None
+            } else {
+                match k.code {
+                    KeyCode::Char('A') => {
+                        Some(Reply::Decisions(vec![Decision::Accept; proxies.len()]))
+                    }
+                    KeyCode::Enter => Some(Reply::Decisions(decisions.clone())),
+                    KeyCode::Down | KeyCode::Char('j') => {
+                        *focus = (*focus + 1).min(proxies.len().saturating_sub(1));
+                        None
+                    }
+                    KeyCode::Up | KeyCode::Char('k') => {
+                        *focus = focus.saturating_sub(1);
+                        None
+                    }
+                    KeyCode::Char('a') => {
+                        decisions[*focus] = Decision::Accept;
+                        None
+                    }
+                    KeyCode::Char('r') => {
+                        decisions[*focus] = Decision::Reject;
+                        None
+                    }
+                    KeyCode::Char('e') => {
+                        let current = match &decisions[*focus] {
+                            Decision::Edit(t) => t.clone(),
+                            _ => proxies[*focus].text.clone(),
+                        };
+                        *editing = Some(Editor::with(&current));
+                        None
+                    }
+                    _ => return None,
+                }
+            }
+        }
+        Prompt::AcceptTree(_) | Prompt::Restart { .. } => match k.code {
+            KeyCode::Char('y') => Some(Reply::Yes(true)),
+            KeyCode::Char('n') => Some(Reply::Yes(false)),
+            KeyCode::Char('t') => {
+                app.view = View::Tree;
+                return Some(Vec::new());
+            }
+            _ => return None,
+        },
+    };
+    Some(match reply {
+        Some(r) => {
+            app.prompt = None;
+            vec![Command::Reply(r)]
+        }
+        None => Vec::new(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dialogue::events::{Dropped, ProxyAnswer};
+    use crate::dialogue::{AnswerStatus, Question};
+    use crate::ui::tui::operator::Request;
+
+    fn press(code: KeyCode) -> KeyEvent {
+        KeyEvent::new(code, KeyModifiers::NONE)
+    }
+
+    fn typed(app: &mut App, s: &str) {
+        for c in s.chars() {
+            key(app, press(KeyCode::Char(c)));
+        }
+    }
+
+    fn q(label: &str) -> Question {
+        Question {
+            label: label.into(),
+            text: format!("question {label}"),
+        }
+    }
+
+    #[test]
+    fn the_cascade_table_shows_each_experts_part() {
+        let mut app = App::new("Make a smoothie", false, false);
+        for l in ["Q1", "Q2"] {
+            apply(
+                &mut app,
+                &Event::Dialogue(DialogueEvent::Question {
+                    turn: 1,
+                    label: l.into(),
+                    text: format!("question {l}"),
+                }),
+            );
+        }
+        apply(
+            &mut app,
+            &Event::Dialogue(DialogueEvent::ExpertReplied {
+                turn: 1,
+                expert: "robot".into(),
+                answered: vec!["Q2".into()],
+                abstained: vec!["Q1".into()],
+                dropped: vec![Dropped {
+                    label: "Q9".into(),
+                    why: "not in its residual".into(),
+                }],
+                failed: None,
+            }),
+        );
+        apply(
+            &mut app,
+            &Event::Dialogue(DialogueEvent::Answer {
+                turn: 1,
+                label: "Q1".into(),
+                by: "operator".into(),
+                text: "two".into(),
+                status: AnswerStatus::Given,
+            }),
+        );
+        let rows = &app.turns[0].rows;
+        assert_eq!(rows[0].parts["robot"], Part::Abstained);
+        assert_eq!(rows[1].parts["robot"], Part::Answered);
+        assert_eq!(rows[0].answer.as_ref().unwrap().1, "two");
+        assert_eq!(app.experts, vec!["robot"]);
+        assert_eq!(app.history, vec!["two"]);
+    }
+
+    #[test]
+    fn all_pending_questions_are_answered_in_one_reply() {
+        let mut app = App::new("x", false, false);
+        app.prompt = Some(Prompt::from_request(Request::Answers {
+            turn: 1,
+            questions: vec![q("Q1"), q("Q3")],
+        }));
+        typed(&mut app, "two");
+        assert_eq!(key(&mut app, press(KeyCode::Enter)), vec![]);
+        // An empty answer is not submitted.
+        assert_eq!(key(&mut app, press(KeyCode::Enter)), vec![]);
+        typed(&mut app, "the tall glass");
+        let cmds = key(&mut app, press(KeyCode::Enter));
+        assert_eq!(
+            cmds,
+            vec![Command::Reply(Reply::Answers(vec![
+                Some("two".into()),
+                Some("the tall glass".into())
+            ]))]
+        );
+        assert!(app.prompt.is_none());
+    }
+
+    #[test]
+    fn a_proxy_can_be_edited_or_rejected_before_the_batch_goes() {
+        let mut app = App::new("x", false, false);
+        let p = |l: &str| ProxyAnswer {
+            label: l.into(),
+            question: "q".into(),
+            by: "robot".into(),
+            text: "yes".into(),
+        };
+        app.prompt = Some(Prompt::from_request(Request::Confirm {
+            turn: 1,
+            proxies: vec![p("Q1"), p("Q2"), p("Q3")],
+        }));
+        key(&mut app, press(KeyCode::Char('r')));
+        key(&mut app, press(KeyCode::Down));
+        key(&mut app, press(KeyCode::Char('e')));
+        key(
+            &mut app,
+            KeyEvent::new(KeyCode::Char('w'), KeyModifiers::CONTROL),
+        );
+        typed(&mut app, "with the left arm");
+        key(&mut app, press(KeyCode::Enter));
+        let cmds = key(&mut app, press(KeyCode::Enter));
+        assert_eq!(
+            cmds,
+            vec![Command::Reply(Reply::Decisions(vec![
+                Decision::Reject,
+                Decision::Edit("with the left arm".into()),
+                Decision::Accept
+            ]))]
+        );
+    }
+
+    #[test]
+    fn the_stop_key_works_from_any_view_and_quit_asks_first() {
+        let mut app = App::new("x", false, false);
+        app.prompt = Some(Prompt::from_request(Request::Answers {
+            turn: 1,
+            questions: vec![q("Q1")],
+        }));
+        let cmds = key(
+            &mut app,
+            KeyEvent::new(KeyCode::Char('s'), KeyModifiers::CONTROL),
+        );
+        assert_eq!(cmds, vec![Command::Stop]);
+        app.prompt = None;
+        assert_eq!(key(&mut app, press(KeyCode::Char('q'))), vec![]);
+        assert!(app.confirm_quit);
+        assert_eq!(key(&mut app, press(KeyCode::Char('n'))), vec![]);
+        key(&mut app, press(KeyCode::Char('q')));
+        assert_eq!(
+            key(&mut app, press(KeyCode::Char('y'))),
+            vec![Command::Stop, Command::Quit]
+        );
+    }
+
+    #[test]
+    fn alerts_stay_until_acknowledged_and_ring_the_bell() {
+        let mut app = App::new("x", false, true);
+        let cmds = apply(
+            &mut app,
+            &Event::exec(
+                3.0,
+                ExecEvent::OperatorAlert {
+                    uid: 9,
+                    name: "ask staff: strawberry".into(),
+                },
+            ),
+        );
+        assert_eq!(cmds, vec![Command::Bell]);
+        assert_eq!(app.unacked_alerts().count(), 1);
+        key(&mut app, press(KeyCode::Char('!')));
+        assert_eq!(app.unacked_alerts().count(), 0);
+    }
+}

@@ -1,0 +1,99 @@
+//! The cascade answer table: per turn, each question with one column per
+//! expert in cascade order (✔ answered, · abstained, ✗ dropped, ! failed), then
+//! who answered and the answer; ρ and the expert calls. Earlier turns fold.
+
+use super::super::state::{App, Part, TurnRows};
+use super::fit;
+use ratatui::layout::Rect;
+use ratatui::style::{Modifier, Style};
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Borders, Paragraph};
+use ratatui::Frame;
+
+fn part(p: Option<&Part>) -> &'static str {
+    match p {
+        Some(Part::Answered) => "✔",
+        Some(Part::Abstained) => "·",
+        Some(Part::Dropped(_)) => "✗",
+        Some(Part::Failed) => "!",
+        None => " ",
+    }
+}
+
+fn summary(t: &TurnRows) -> String {
+    format!(
+        "turn {}: {} questions, {} expert calls, ρ {}",
+        t.turn,
+        t.rows.len(),
+        t.expert_calls,
+        t.rho.map_or("–".into(), |r| format!("{r:.2}"))
+    )
+}
+
+pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
+    let mut out = vec![Line::from(fit(
+        &format!("instruction: {}", app.instruction),
+        width,
+    ))];
+    if app.turns.is_empty() {
+        out.push(Line::from("the planner is drafting the tree…"));
+        return out;
+    }
+    // Expert columns: 3 characters each, headed by their initials.
+    let heads: String = app
+        .experts
+        .iter()
+        .map(|e| format!("{:^3}", e.chars().take(2).collect::<String>()))
+        .collect();
+    for t in &app.turns {
+        if !app.open_turns.contains(&t.turn) {
+            out.push(Line::styled(
+                fit(&format!("▸ {}", summary(t)), width),
+                Style::default().add_modifier(Modifier::DIM),
+            ));
+            continue;
+        }
+        out.push(Line::styled(
+            fit(&format!("▾ {}", summary(t)), width),
+            Style::default().add_modifier(Modifier::BOLD),
+        ));
+        out.push(Line::from(fit(
+            &format!("  {:<4} {:<30} {heads} {:<11} answer", "", "question", "by"),
+            width,
+        )));
+        for r in &t.rows {
+            let cells: String = app
+                .experts
+                .iter()
+                .map(|e| format!(" {} ", part(r.parts.get(e))))
+                .collect();
+            let (by, text, status) = match &r.answer {
+                Some((by, text, st)) => (by.as_str(), text.as_str(), st.as_str()),
+                None => ("", "", "waiting"),
+            };
+            let line = format!(
+                "  {:<4} {:<30} {cells} {:<11} {text} [{status}]",
+                r.label,
+                fit(&r.text, 30),
+                fit(by, 11)
+            );
+            out.push(Line::from(fit(&line, width)));
+            for (e, p) in &r.parts {
+                if let Part::Dropped(why) = p {
+                    out.push(Line::from(fit(&format!("        ✗ {e}: {why}"), width)));
+                }
+            }
+        }
+    }
+    out
+}
+
+pub fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let block = Block::default().borders(Borders::ALL).title(" dialogue ");
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let all = lines(app, inner.width as usize);
+    // The newest lines stay in view.
+    let skip = all.len().saturating_sub(inner.height as usize);
+    f.render_widget(Paragraph::new(all[skip..].to_vec()), inner);
+}

@@ -1,0 +1,73 @@
+//! The execution panel: the running action, its policy and instruction, the
+//! budget countdown, the loop's rate and jitter, the last verdict, the tally.
+
+use super::super::state::App;
+use super::fit;
+use ratatui::layout::Rect;
+use ratatui::widgets::{Block, Borders, Paragraph};
+use ratatui::Frame;
+
+pub fn lines(app: &App, width: usize) -> Vec<String> {
+    let e = &app.exec;
+    let mut out = Vec::new();
+    match &e.action {
+        Some(a) => {
+            let left = (a.budget_s - (e.t - a.started_t)).max(0.0);
+            let mut s = format!("▶ {} via {}", a.name, a.policy);
+            if let Some((k, n)) = a.attempt {
+                s += &format!(
+                    " · attempt {k}/{}",
+                    if n < 0 { "∞".into() } else { n.to_string() }
+                );
+            }
+            if let Some((k, n)) = a.cycle {
+                s += &format!(
+                    " · cycle {k}/{}",
+                    if n < 0 { "∞".into() } else { n.to_string() }
+                );
+            }
+            out.push(s);
+            out.push(format!(
+                "  {} · budget {left:.1} s of {:.0} s",
+                a.id, a.budget_s
+            ));
+        }
+        None => out.push(match (e.status, app.executing) {
+            (Some(s), false) => format!("run ended: {s}"),
+            _ if app.executing => "between actions".to_string(),
+            _ => "not running".to_string(),
+        }),
+    }
+    out.push(format!(
+        "t {:.2} s · loop {} · jitter p99 {}",
+        e.t,
+        e.rate_hz.map_or("–".into(), |r| format!("{r:.1} Hz")),
+        e.jitter_p99_ms.map_or("–".into(), |j| format!("{j:.2} ms"))
+    ));
+    if let Some((id, verdict, reason, checker)) = &e.last_verdict {
+        out.push(format!("? {id}: {verdict} ({reason}) [{checker}]"));
+    }
+    let (ok, failed) = e
+        .tally
+        .values()
+        .fold((0, 0), |(a, b), (o, f)| (a + o, b + f));
+    out.push(format!("conditions this run: {ok} held, {failed} did not"));
+    out.into_iter().map(|l| fit(&l, width)).collect()
+}
+
+pub fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let block = Block::default().borders(Borders::ALL).title(format!(
+        " execution{} ",
+        app.exec
+            .robot
+            .as_deref()
+            .map(|r| format!(" · {r}"))
+            .unwrap_or_default()
+    ));
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    f.render_widget(
+        Paragraph::new(lines(app, inner.width as usize).join("\n")),
+        inner,
+    );
+}

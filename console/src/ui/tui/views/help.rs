@@ -1,0 +1,82 @@
+//! The key bar of the current view, and every key behind `?`.
+
+use super::super::state::{App, Prompt, View};
+use super::fit;
+use ratatui::layout::Rect;
+use ratatui::style::{Modifier, Style};
+use ratatui::widgets::{Block, Borders, Clear, Paragraph};
+use ratatui::Frame;
+
+pub fn bar_text(app: &App) -> String {
+    if app.confirm_quit {
+        return "quit? y stops the robot, leaves the session resumable and quits · any other key stays".into();
+    }
+    let context = match (&app.prompt, app.view) {
+        (Some(Prompt::Answers { .. }), _) => "Enter submit · Tab next · ↑↓ history · Ctrl-W word",
+        (Some(Prompt::Confirm { .. }), _) => "a/r/e accept reject edit · A all · Enter send",
+        (Some(_), _) => "y yes · n no · t tree",
+        (None, View::Tree) => "↑↓ select · Enter fold · f follow",
+        (None, View::Dialogue) => "o open/fold turns",
+        (None, _) => "",
+    };
+    format!("{context} │ 1-4 views · Ctrl-S STOP · ! ack · ? keys · q quit")
+}
+
+pub fn bar(f: &mut Frame, app: &App, area: Rect) {
+    let text = match &app.finished {
+        Some(end) => format!("{end} │ q quit"),
+        None => bar_text(app),
+    };
+    f.render_widget(
+        Paragraph::new(fit(&text, area.width as usize))
+            .style(Style::default().add_modifier(Modifier::REVERSED)),
+        area,
+    );
+}
+
+pub const KEYS: &[(&str, &str)] = &[
+    (
+        "Ctrl-S, F12",
+        "stop: halt the tree and safe-stop the robot, from any view",
+    ),
+    ("1 2 3 4, Tab", "dialogue, tree, plugins, log"),
+    ("?", "this help (any key closes it)"),
+    ("!", "acknowledge the alerts"),
+    (
+        "q, Ctrl-C",
+        "quit (asks first; the session stays resumable)",
+    ),
+    (
+        "Enter",
+        "questions: submit the answer; proxies: send the batch",
+    ),
+    ("Tab, Shift-Tab", "questions: the next or previous input"),
+    ("Ctrl-J, Alt-Enter", "a line break in an answer"),
+    ("← → Home End", "move in an answer; Ctrl/Alt-← → by word"),
+    ("Ctrl-W, Alt-Backspace", "delete the word before the cursor"),
+    (
+        "↑ ↓",
+        "answers: this session's earlier answers; tree: select a node",
+    ),
+    ("a r e A", "proxies: accept, reject, edit, accept all"),
+    ("y n t", "tree and restart prompts: yes, no, show the tree"),
+    ("Enter, Space", "tree: fold or unfold the selected subtree"),
+    ("f", "tree: follow the running node"),
+    ("o", "dialogue: open or fold the earlier turns"),
+];
+
+pub fn overlay(f: &mut Frame, _app: &App, area: Rect) {
+    let w = area.width.min(76);
+    let h = (KEYS.len() as u16 + 2).min(area.height);
+    let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, h);
+    let lines: Vec<String> = KEYS
+        .iter()
+        .map(|(k, what)| fit(&format!("{k:<22} {what}"), w as usize - 2))
+        .collect();
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(lines.join("\n"))
+            .block(Block::default().borders(Borders::ALL).title(" keys ")),
+        r,
+    );
+}

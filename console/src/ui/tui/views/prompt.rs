@@ -1,0 +1,153 @@
+//! What the operator is asked: the turn's questions with an input each, the
+//! batch of proxy answers, the tree before it runs, a restart.
+
+use super::super::state::{App, Prompt};
+use super::{accent, fit};
+use crate::dialogue::run::Decision;
+use ratatui::layout::Rect;
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Borders, Paragraph};
+use ratatui::Frame;
+
+pub fn height(app: &App, area: Rect) -> u16 {
+    let want = match &app.prompt {
+        Some(Prompt::Answers {
+            questions, editors, ..
+        }) => questions
+            .iter()
+            .zip(editors)
+            .map(|(_, e)| 2 + e.text.matches('\n').count() as u16)
+            .sum::<u16>(),
+        Some(Prompt::Confirm { proxies, .. }) => proxies.len() as u16 + 2,
+        Some(_) => 3,
+        None => 0,
+    } + 2;
+    want.min(area.height.saturating_sub(3)).max(4)
+}
+
+pub fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let Some(p) = &app.prompt else { return };
+    let w = area.width.saturating_sub(2) as usize;
+    let (title, lines): (String, Vec<Line>) = match p {
+        Prompt::Answers {
+            turn,
+            questions,
+            editors,
+            given,
+            focus,
+        } => {
+            let mut lines = Vec::new();
+            for (k, q) in questions.iter().enumerate() {
+                let mark = if given[k].is_some() {
+                    "✔"
+                } else if k == *focus {
+                    "▶"
+                } else {
+                    " "
+                };
+                lines.push(Line::styled(
+                    fit(&format!("{mark} {}: {}", q.label, q.text), w),
+                    if k == *focus {
+                        Style::default().add_modifier(Modifier::BOLD)
+                    } else {
+                        Style::default()
+                    },
+                ));
+                let text = given[k].clone().unwrap_or_else(|| editors[k].text.clone());
+                for (i, l) in text.split('\n').enumerate() {
+                    let prefix = if i == 0 { "  > " } else { "    " };
+                    lines.push(Line::from(fit(&format!("{prefix}{l}"), w)));
+                }
+            }
+            (format!(" turn {turn}: the operator's questions (Enter submits one, Tab moves, Ctrl-J new line) "), lines)
+        }
+        Prompt::Confirm {
+            turn,
+            proxies,
+            decisions,
+            focus,
+            editing,
+        } => {
+            let mut lines = vec![Line::from(
+                "the experts' answers: a accept · r reject · e edit · A accept all · Enter send",
+            )];
+            for (k, (p, d)) in proxies.iter().zip(decisions).enumerate() {
+                let (mark, text) = match d {
+                    Decision::Accept => ("✔ accept", p.text.clone()),
+                    Decision::Reject => ("✗ reject", p.text.clone()),
+                    Decision::Edit(t) => ("✎ edited", t.clone()),
+                };
+                let text = match (editing, k == *focus) {
+                    (Some(e), true) => format!("{}▏", e.text),
+                    _ => text,
+                };
+                let line = format!(
+                    "{} {:<4} [{}] {mark}: {text}",
+                    if k == *focus { "▶" } else { " " },
+                    p.label,
+                    p.by
+                );
+                let mut style = Style::default();
+                if k == *focus {
+                    style = style.add_modifier(Modifier::REVERSED);
+                }
+                lines.push(Line::styled(fit(&line, w), style));
+            }
+            (format!(" turn {turn}: confirm the proxy answers "), lines)
+        }
+        Prompt::AcceptTree(r) => {
+            let est = r
+                .estimate
+                .map_or("no estimate".to_string(), |p| format!("estimate {p:.3}"));
+            let mut lines = vec![Line::from(fit(
+                &format!("tree v{} ({est}) from {}", r.version, r.path),
+                w,
+            ))];
+            if r.below_estimate {
+                lines.push(Line::from(Span::styled(
+                    "⚠ below exec.min_estimate: y runs it anyway",
+                    accent(app, Color::Red),
+                )));
+            }
+            lines.push(Line::from(
+                "y run it on the robot · n decline · t show the tree",
+            ));
+            (" accept the tree? ".to_string(), lines)
+        }
+        Prompt::Restart { session } => (
+            " restart the run? ".to_string(),
+            vec![
+                Line::from(fit(
+                    &format!("session {session} was killed while the robot executed its tree"),
+                    w,
+                )),
+                Line::from("y run the tree again from the start · n leave it stopped"),
+            ],
+        ),
+    };
+    let block = Block::default()
+        .borders(Borders::ALL)
+        .title(Span::styled(title, accent(app, Color::Yellow)));
+    f.render_widget(Paragraph::new(lines).block(block), area);
+    // The terminal's cursor sits in the focused input.
+    if let Some(Prompt::Answers {
+        editors,
+        focus,
+        questions,
+        ..
+    }) = &app.prompt
+    {
+        let above: u16 = editors[..*focus]
+            .iter()
+            .map(|e| 2 + e.text.matches('\n').count() as u16)
+            .sum();
+        let (line, col) = editors[*focus].cursor_line_col();
+        let _ = questions;
+        let y = area.y + 1 + above + 1 + line as u16;
+        let x = area.x + 1 + 4 + col as u16;
+        if y < area.y + area.height - 1 && x < area.x + area.width - 1 {
+            f.set_cursor_position((x, y));
+        }
+    }
+}

@@ -11,6 +11,9 @@ pub mod state;
 pub mod update;
 pub mod views;
 
+#[cfg(test)]
+mod tests;
+
 use crate::session::runner::{ExecOptions, SessionOutcome};
 use crate::session::{Runner, SessionError, Start};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind};

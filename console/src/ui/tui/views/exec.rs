@@ -4,7 +4,7 @@
 use super::super::state::App;
 use super::fit;
 use ratatui::layout::Rect;
-use ratatui::widgets::{Block, Borders, Paragraph};
+use ratatui::widgets::{Block, Borders, Paragraph, Wrap};
 use ratatui::Frame;
 
 pub fn lines(app: &App, width: usize) -> Vec<String> {
@@ -66,8 +66,9 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     ));
     let inner = block.inner(area);
     f.render_widget(block, area);
+    // Wrapped, not cut: the panel is narrow beside a wide tree.
     f.render_widget(
-        Paragraph::new(lines(app, inner.width as usize).join("\n")),
+        Paragraph::new(lines(app, usize::MAX).join("\n")).wrap(Wrap { trim: false }),
         inner,
     );
 }

@@ -19,7 +19,7 @@ pub fn bar_text(app: &App) -> String {
         (None, View::Dialogue) => "o open/fold turns",
         (None, _) => "",
     };
-    format!("{context} │ 1-4 views · Ctrl-S STOP · ! ack · ? keys · q quit")
+    format!("Ctrl-S STOP · q quit · ? keys · 1-4 views · ! ack │ {context}")
 }
 
 pub fn bar(f: &mut Frame, app: &App, area: Rect) {

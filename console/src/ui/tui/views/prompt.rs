@@ -19,7 +19,7 @@ pub fn height(app: &App, area: Rect) -> u16 {
             .zip(editors)
             .map(|(_, e)| 2 + e.text.matches('\n').count() as u16)
             .sum::<u16>(),
-        Some(Prompt::Confirm { proxies, .. }) => proxies.len() as u16 + 2,
+        Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
         Some(_) => 3,
         None => 0,
     } + 2;
@@ -60,7 +60,12 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     lines.push(Line::from(fit(&format!("{prefix}{l}"), w)));
                 }
             }
-            (format!(" turn {turn}: the operator's questions (Enter submits one, Tab moves, Ctrl-J new line) "), lines)
+            (
+                format!(
+                    " turn {turn}: your answers · Enter submits one · Tab moves · Ctrl-J new line "
+                ),
+                lines,
+            )
         }
         Prompt::Confirm {
             turn,
@@ -82,17 +87,24 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     (Some(e), true) => format!("{}▏", e.text),
                     _ => text,
                 };
-                let line = format!(
-                    "{} {:<4} [{}] {mark}: {text}",
-                    if k == *focus { "▶" } else { " " },
-                    p.label,
-                    p.by
-                );
+                let focused = k == *focus;
+                lines.push(Line::from(fit(
+                    &format!(
+                        "{} {}: {}",
+                        if focused { "▶" } else { " " },
+                        p.label,
+                        p.question
+                    ),
+                    w,
+                )));
                 let mut style = Style::default();
-                if k == *focus {
+                if focused {
                     style = style.add_modifier(Modifier::REVERSED);
                 }
-                lines.push(Line::styled(fit(&line, w), style));
+                lines.push(Line::styled(
+                    fit(&format!("    {mark} [{}]: {text}", p.by), w),
+                    style,
+                ));
             }
             (format!(" turn {turn}: confirm the proxy answers "), lines)
         }

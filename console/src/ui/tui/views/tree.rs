@@ -60,7 +60,10 @@ pub fn draw_with_panel(f: &mut Frame, app: &App, area: Rect) {
 pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     let t = &app.tree;
     let title = match t.estimate {
-        Some((p, th)) => format!(" tree v{} · estimate {p:.3} (⚠ below {th:.2}) ", t.version),
+        Some((p, th)) => format!(
+            " tree v{} · estimated success {p:.3} · ⚠ nodes below {th:.2} ",
+            t.version
+        ),
         None => format!(" tree v{} ", t.version),
     };
     let block = Block::default().borders(Borders::ALL).title(title);
@@ -96,6 +99,14 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         .map(|(row, uid)| {
             let i = *uid as usize - 1;
             let mut text = String::new();
+            // The status first, so a long name cut at the edge never hides it.
+            let status = t.marks.as_ref().map(|m| m.get(*uid).status);
+            text.push(match status {
+                Some(Status::Running) => '●',
+                Some(Status::Success) => '✔',
+                Some(Status::Failure) => '✘',
+                _ => ' ',
+            });
             text.push(if t.changed.contains(uid) { '+' } else { ' ' });
             text.push(if t.folded.contains(uid) { '▸' } else { ' ' });
             text.push_str(lines.get(i).map(String::as_str).unwrap_or_default());
@@ -113,7 +124,6 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                 style = style.add_modifier(Modifier::UNDERLINED);
             }
             if app.colour {
-                let status = t.marks.as_ref().map(|m| m.get(*uid).status);
                 style = match status {
                     Some(Status::Success) => style.fg(Color::Green),
                     Some(Status::Failure) => style.fg(Color::Red),

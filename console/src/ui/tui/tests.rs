@@ -1,0 +1,360 @@
+//! Every view drawn on a `TestBackend` at 80×24 and 120×40 from a scripted
+//! session's events (no clock: the events carry time), compared with insta
+//! snapshots; colour only where it is allowed.
+
+use super::operator::Request;
+use super::state::{App, Prompt, View};
+use super::update::apply;
+use super::views;
+use crate::bt::engine::{Counter, CounterKind, Status};
+use crate::dialogue::events::{Dropped, ProxyAnswer};
+use crate::dialogue::{AnswerStatus, DialogueEvent, Question};
+use crate::exec::{ExecEvent, VerdictKind};
+use crate::session::event::{SessionEvent, StreamHeader, WeakNode};
+use crate::session::operators::TreeReview;
+use crate::session::{Event, SessionStatus, STREAM_VERSION};
+use ratatui::backend::TestBackend;
+use ratatui::style::Color;
+use ratatui::Terminal;
+
+fn smoothie() -> String {
+    std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
+    )
+    .unwrap()
+}
+
+fn d(e: DialogueEvent) -> Event {
+    Event::Dialogue(e)
+}
+
+/// A smoothie session: turn 1 with three experts, the tree, a run under way.
+fn session(colour: bool) -> App {
+    let mut app = App::new("Make a smoothie", colour, false);
+    let mut events = vec![
+        Event::Stream(StreamHeader {
+            version: STREAM_VERSION,
+            command: "run".into(),
+            session: Some("s-test".into()),
+        }),
+        Event::Session(SessionEvent::SessionStatus {
+            session: "s-test".into(),
+            status: SessionStatus::Planning,
+            rho: None,
+            tree: None,
+        }),
+        d(DialogueEvent::Tree {
+            turn: 0,
+            version: 1,
+            repairs: 0,
+            path: Some("plans/s-test/v1.xml".into()),
+            xml: smoothie(),
+        }),
+    ];
+    let qs = [
+        ("Q1", "How many strawberries go into the smoothie?"),
+        ("Q2", "Can the robot close the blender lid?"),
+        ("Q3", "Should the blender be switched off after blending?"),
+        ("Q4", "Which cup does the customer want?"),
+    ];
+    for (l, t) in qs {
+        events.push(d(DialogueEvent::Question {
+            turn: 1,
+            label: l.into(),
+            text: t.into(),
+        }));
+    }
+    let replied = |expert: &str, answered: &[&str], abstained: &[&str], dropped: &[&str]| {
+        d(DialogueEvent::ExpertReplied {
+            turn: 1,
+            expert: expert.into(),
+            answered: answered.iter().map(|s| s.to_string()).collect(),
+            abstained: abstained.iter().map(|s| s.to_string()).collect(),
+            dropped: dropped
+                .iter()
+                .map(|l| Dropped {
+                    label: l.to_string(),
+                    why: "not in its residual".into(),
+                })
+                .collect(),
+            failed: None,
+        })
+    };
+    events.push(replied("robot", &["Q2"], &["Q1", "Q3", "Q4"], &[]));
+    events.push(replied("smoothie", &["Q1"], &["Q3", "Q4"], &["Q2"]));
+    events.push(replied("commonsense", &["Q3"], &["Q4"], &[]));
+    for (l, by, t, s) in [
+        (
+            "Q2",
+            "robot",
+            "Yes, it has the CloseBlenderLid skill.",
+            AnswerStatus::Confirmed,
+        ),
+        ("Q1", "smoothie", "Three.", AnswerStatus::Edited),
+        (
+            "Q3",
+            "commonsense",
+            "Yes, switch it off.",
+            AnswerStatus::Confirmed,
+        ),
+        ("Q4", "operator", "the tall glass", AnswerStatus::Given),
+    ] {
+        events.push(d(DialogueEvent::Answer {
+            turn: 1,
+            label: l.into(),
+            by: by.into(),
+            text: t.into(),
+            status: s,
+        }));
+    }
+    events.push(d(DialogueEvent::Turn {
+        turn: 1,
+        questions: 4,
+        proxy: 3,
+        rho: 0.75,
+        expert_calls: 3,
+    }));
+    events.push(Event::Session(SessionEvent::Estimate {
+        p: 0.344,
+        threshold: 0.5,
+        min_estimate: 0.0,
+        weak: vec![WeakNode {
+            uid: 8,
+            id: "PutOneStrawberryInBlender".into(),
+            name: "put one strawberry in the blender".into(),
+            p: 0.3,
+            line: 15,
+        }],
+    }));
+    for e in events {
+        apply(&mut app, &e);
+    }
+    app
+}
+
+fn executing(app: &mut App) {
+    let x = |t: f64, e: ExecEvent| Event::exec(t, e);
+    let mut events = vec![x(
+        0.0,
+        ExecEvent::RunStarted {
+            tree: "plans/s-test/final.xml".into(),
+            seed: 1,
+            robot: "sim-aloha".into(),
+            rate_hz: 50.0,
+            time_scale: 1.0,
+            nodes: Vec::new(),
+        },
+    )];
+    for uid in [1, 2, 3, 4, 6, 7] {
+        events.push(x(
+            0.0,
+            ExecEvent::Transition {
+                uid,
+                id: String::new(),
+                from: Status::Idle,
+                to: Status::Running,
+            },
+        ));
+    }
+    events.push(x(
+        0.0,
+        ExecEvent::Verdict {
+            uid: 5,
+            id: "IsStrawberryAvailable".into(),
+            checker: "truth".into(),
+            verdict: VerdictKind::Holds,
+            reason: "4 on the counter".into(),
+            status: Status::Success,
+        },
+    ));
+    events.push(x(
+        2.98,
+        ExecEvent::Counter {
+            uid: 6,
+            id: "RetryUntilSuccessful".into(),
+            counter: Counter {
+                kind: CounterKind::Retry,
+                done: 1,
+                total: 3,
+            },
+        },
+    ));
+    events.push(x(
+        2.98,
+        ExecEvent::ActionStarted {
+            uid: 8,
+            id: "PutOneStrawberryInBlender".into(),
+            name: "put one strawberry in the blender".into(),
+            policy: "skills".into(),
+            attempt: Some((2, 3)),
+            cycle: Some((1, 2)),
+            budget_s: 20.0,
+        },
+    ));
+    events.push(x(
+        3.0,
+        ExecEvent::Transition {
+            uid: 8,
+            id: String::new(),
+            from: Status::Idle,
+            to: Status::Running,
+        },
+    ));
+    events.push(x(
+        4.5,
+        ExecEvent::Loop {
+            rate_hz: 50.0,
+            jitter_p99_ms: 0.41,
+            periods: 50,
+        },
+    ));
+    events.push(x(
+        4.5,
+        ExecEvent::OperatorAlert {
+            uid: 11,
+            name: "ask staff: strawberry".into(),
+        },
+    ));
+    for e in events {
+        apply(app, &e);
+    }
+}
+
+fn screen(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| views::draw(f, app)).unwrap();
+    t
+}
+
+fn both_sizes(name: &str, app: &App) {
+    for (w, h) in [(80, 24), (120, 40)] {
+        insta::assert_snapshot!(format!("{name}_{w}x{h}"), screen(app, w, h).backend());
+    }
+}
+
+fn q(label: &str, text: &str) -> Question {
+    Question {
+        label: label.into(),
+        text: text.into(),
+    }
+}
+
+#[test]
+fn dialogue_with_the_turns_questions_open() {
+    let mut app = session(false);
+    app.prompt = Some(Prompt::from_request(Request::Answers {
+        turn: 2,
+        questions: vec![
+            q("Q1", "Which fruit replaces the kiwi?"),
+            q("Q2", "How long should it blend?"),
+        ],
+    }));
+    for c in "banana".chars() {
+        super::update::key(
+            &mut app,
+            crossterm::event::KeyEvent::new(
+                crossterm::event::KeyCode::Char(c),
+                crossterm::event::KeyModifiers::NONE,
+            ),
+        );
+    }
+    both_sizes("dialogue_answers", &app);
+}
+
+#[test]
+fn dialogue_batch_confirmation() {
+    let mut app = session(false);
+    let p = |l: &str, by: &str, t: &str| ProxyAnswer {
+        label: l.into(),
+        question: format!("question {l}?"),
+        by: by.into(),
+        text: t.into(),
+    };
+    app.prompt = Some(Prompt::from_request(Request::Confirm {
+        turn: 1,
+        proxies: vec![
+            p("Q2", "robot", "Yes, it has the CloseBlenderLid skill."),
+            p("Q1", "smoothie", "Two strawberries."),
+            p("Q3", "commonsense", "Yes, switch it off."),
+        ],
+    }));
+    if let Some(Prompt::Confirm { decisions, .. }) = &mut app.prompt {
+        decisions[1] = crate::dialogue::run::Decision::Reject;
+    }
+    both_sizes("dialogue_confirm", &app);
+}
+
+#[test]
+fn the_tree_before_it_runs_with_the_estimate_and_the_accept_prompt() {
+    let mut app = session(false);
+    app.view = View::Tree;
+    app.prompt = Some(Prompt::AcceptTree(TreeReview {
+        version: 2,
+        path: "plans/s-test/final.xml".into(),
+        estimate: Some(0.344),
+        below_estimate: false,
+    }));
+    both_sizes("tree_accept", &app);
+}
+
+#[test]
+fn the_tree_while_it_runs_with_the_execution_panel_and_an_alert() {
+    let mut app = session(false);
+    executing(&mut app);
+    both_sizes("tree_running", &app);
+}
+
+#[test]
+fn help_plugins_and_a_screen_too_small() {
+    let mut app = session(false);
+    app.help = true;
+    insta::assert_snapshot!("help_80x24", screen(&app, 80, 24).backend());
+    app.help = false;
+    app.view = View::Plugins;
+    apply(
+        &mut app,
+        &Event::Session(SessionEvent::Plugins {
+            plugins: vec![crate::session::event::PluginRow {
+                file: "target/debug/libmoa_plugin_sim_aloha.so".into(),
+                name: Some("sim-aloha".into()),
+                version: Some("0.1.0".into()),
+                kinds: vec!["robot".into(), "policy".into(), "checker".into()],
+                refused: None,
+            }],
+        }),
+    );
+    insta::assert_snapshot!("plugins_80x24", screen(&app, 80, 24).backend());
+    insta::assert_snapshot!("too_small", screen(&app, 60, 20).backend());
+}
+
+#[test]
+fn colour_only_where_allowed_and_state_readable_without_it() {
+    let colours = |app: &App| {
+        let t = screen(app, 120, 40);
+        t.backend()
+            .buffer()
+            .content()
+            .iter()
+            .filter(|c| c.fg != Color::Reset)
+            .count()
+    };
+    let mut plain = session(false);
+    executing(&mut plain);
+    let mut coloured = session(true);
+    executing(&mut coloured);
+    assert_eq!(colours(&plain), 0, "NO_COLOR: no colour at all");
+    assert!(colours(&coloured) > 0);
+    // Without colour the running path is in reverse video and statuses are words.
+    let t = screen(&plain, 120, 40);
+    let text = t.backend().to_string();
+    assert!(text.contains("● RUNNING"), "{text}");
+    assert!(text.contains("attempt 2/3"), "{text}");
+    let reversed = t
+        .backend()
+        .buffer()
+        .content()
+        .iter()
+        .filter(|c| c.modifier.contains(ratatui::style::Modifier::REVERSED))
+        .count();
+    assert!(reversed > 0);
+}

@@ -1,0 +1,310 @@
+//! The operator console on the real binary in a pseudo-terminal (80×24,
+//! NO_COLOR): a smoothie session against the scripted LLM server and sim-aloha.
+//! The operator rejects one proxy answer, edits another, types the answers the
+//! planner asks for, accepts the tree and watches it run; the screen is resized
+//! mid-run; the stop key halts the robot within one control period; a hang-up
+//! leaves the session resumable; quitting gives back echo and canonical mode.
+//! Tests wait for text on the screen, never a blind sleep.
+
+#![cfg(unix)]
+
+use moa_console::session::{Event, Store};
+use moa_e2e_tests::{built, example, plugin_dir, smoothie, ScriptedServer};
+use portable_pty::{native_pty_system, Child, CommandBuilder, MasterPty, PtySize};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+fn session_file(dir: &Path, url: &str) -> PathBuf {
+    let sim = example("sessions/sim-aloha.toml");
+    let tables = &sim[sim.find("[robot]").unwrap()..];
+    let rates = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rates/table_iv_best.toml");
+    let text = format!(
+        "default_policy = \"skills\"\ndefault_checker = \"truth\"\n{}\n{tables}\nrates = {:?}\n",
+        smoothie::planning_config(dir, url),
+        rates.display().to_string(),
+    );
+    let path = dir.join("session.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+struct Console {
+    master: Box<dyn MasterPty + Send>,
+    writer: Box<dyn Write + Send>,
+    child: Box<dyn Child + Send + Sync>,
+    screen: Arc<Mutex<vt100::Parser>>,
+    bytes: Arc<Mutex<usize>>,
+}
+
+impl Console {
+    /// `sh -c 'moa-console ARGS; stty -a'`: after the console, the terminal's modes.
+    fn start(dir: &Path, args: &[&str]) -> Console {
+        let pty = native_pty_system()
+            .openpty(PtySize {
+                rows: 24,
+                cols: 80,
+                pixel_width: 0,
+                pixel_height: 0,
+            })
+            .unwrap();
+        let quoted: Vec<String> = args.iter().map(|a| format!("'{a}'")).collect();
+        let mut cmd = CommandBuilder::new("sh");
+        cmd.arg("-c");
+        cmd.arg(format!(
+            "'{}' {}; echo \"EXIT=$?\"; stty -a",
+            built("moa-console").display(),
+            quoted.join(" ")
+        ));
+        cmd.cwd(dir);
+        cmd.env("NO_COLOR", "1");
+        cmd.env("TERM", "xterm-256color");
+        cmd.env("XDG_STATE_HOME", dir.join("state"));
+        let child = pty.slave.spawn_command(cmd).unwrap();
+        drop(pty.slave);
+        let mut reader = pty.master.try_clone_reader().unwrap();
+        let writer = pty.master.take_writer().unwrap();
+        let screen = Arc::new(Mutex::new(vt100::Parser::new(24, 80, 0)));
+        let bytes = Arc::new(Mutex::new(0usize));
+        let (s, b) = (screen.clone(), bytes.clone());
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 8192];
+            while let Ok(n) = reader.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                s.lock().unwrap().process(&buf[..n]);
+                *b.lock().unwrap() += n;
+            }
+        });
+        Console {
+            master: pty.master,
+            writer,
+            child,
+            screen,
+            bytes,
+        }
+    }
+
+    fn text(&self) -> String {
+        self.screen.lock().unwrap().screen().contents()
+    }
+
+    fn wait_for(&self, what: &str) -> String {
+        let t0 = Instant::now();
+        loop {
+            let text = self.text();
+            if text.contains(what) {
+                return text;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "`{what}` never appeared; the screen:\n{text}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn keys(&mut self, s: &str) {
+        self.writer.write_all(s.as_bytes()).unwrap();
+        self.writer.flush().unwrap();
+        // The console reads keys as they come; a short gap keeps them apart.
+        std::thread::sleep(Duration::from_millis(60));
+    }
+
+    fn resize(&mut self, rows: u16, cols: u16) {
+        self.master
+            .resize(PtySize {
+                rows,
+                cols,
+                pixel_width: 0,
+                pixel_height: 0,
+            })
+            .unwrap();
+        self.screen
+            .lock()
+            .unwrap()
+            .screen_mut()
+            .set_size(rows, cols);
+    }
+}
+
+const ENTER: &str = "\r";
+const CTRL_W: &str = "\x17";
+const CTRL_S: &str = "\x13";
+const DOWN: &str = "\x1b[B";
+
+/// The smoothie dialogue by keys: Q2's robot answer rejected, Q1's edited, the
+/// operator answers Q2 and Q4, the tree accepted.
+fn drive_dialogue(c: &mut Console) {
+    c.wait_for("confirm the proxy answers");
+    c.keys("r");
+    c.keys(DOWN);
+    c.keys("e");
+    c.keys(CTRL_W);
+    c.keys(CTRL_W);
+    c.keys("Three");
+    c.keys(ENTER);
+    let s = c.wait_for("edited [smoothie]: Three");
+    assert!(s.contains("reject [robot]"), "{s}");
+    c.keys(ENTER);
+    c.wait_for("your answers");
+    c.keys("yes it can");
+    c.keys(ENTER);
+    c.keys("the tall glass");
+    c.keys(ENTER);
+    c.wait_for("accept the tree?");
+}
+
+fn setup() -> (tempfile::TempDir, ScriptedServer, PathBuf) {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    let session = session_file(dir.path(), &server.url);
+    (dir, server, session)
+}
+
+fn only_session(dir: &Path) -> (Store, String) {
+    let store = Store::open(&dir.join("sessions.sqlite")).unwrap();
+    let id = store.sessions().unwrap()[0].id.clone();
+    (store, id)
+}
+
+#[test]
+fn an_operator_runs_a_smoothie_session_from_the_keyboard() {
+    let (dir, _server, session) = setup();
+    let cfg = session.display().to_string();
+    let mut c = Console::start(
+        dir.path(),
+        &[
+            "run",
+            &cfg,
+            "--instruction",
+            "Make a smoothie",
+            "--seed",
+            "2",
+            "--no-record",
+        ],
+    );
+    drive_dialogue(&mut c);
+    c.wait_for("tree v2 (estimate 0.344)");
+    // The tree before it runs, with the weakest node flagged.
+    c.keys("t");
+    c.wait_for("⚠ nodes below 0.50");
+    c.keys("y");
+    c.wait_for("execution");
+    // Resized mid-run: the views are laid out again.
+    c.resize(30, 100);
+    let s = c.wait_for("run ended: SUCCESS");
+    assert!(s.contains("q quit"), "{s}");
+    let steady = *c.bytes.lock().unwrap();
+    c.keys("q");
+    let s = c.wait_for("EXIT=0");
+    // stty after the console: echo and canonical mode are back.
+    let modes = c.wait_for("icanon");
+    assert!(modes.contains(" echo ") || modes.contains(" echo\n"), "{s}");
+    assert!(
+        !modes.contains("-icanon") && !modes.contains("-echo "),
+        "{modes}"
+    );
+    assert!(c.child.wait().unwrap().success());
+    // Light on the link: the whole session drew a few hundred KB at most.
+    assert!(steady < 2_000_000, "{steady} bytes written");
+    let (store, id) = only_session(dir.path());
+    let answers = store.answers(&id).unwrap();
+    let find = |label: &str, by: &str| {
+        answers
+            .iter()
+            .find(|a| a.label == label && a.by == by)
+            .unwrap_or_else(|| panic!("no answer {label} by {by}: {answers:?}"))
+            .clone()
+    };
+    assert_eq!(find("Q2", "robot").status, "rejected");
+    assert_eq!(find("Q2", "operator").text, "yes it can");
+    assert_eq!(find("Q1", "smoothie").status, "edited");
+    assert_eq!(find("Q1", "smoothie").text, "Three");
+    assert_eq!(find("Q4", "operator").text, "the tall glass");
+    assert_eq!(store.session(&id).unwrap().status, "executed");
+}
+
+fn exec_events(store: &Store, id: &str) -> Vec<Event> {
+    store.events(id).unwrap()
+}
+
+#[test]
+fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
+    let (dir, _server, session) = setup();
+    let cfg = session.display().to_string();
+    // Real time, so the run is still going when the stop key comes.
+    let mut c = Console::start(
+        dir.path(),
+        &[
+            "run",
+            &cfg,
+            "--instruction",
+            "Make a smoothie",
+            "--seed",
+            "2",
+            "--no-record",
+            "--time-scale",
+            "1",
+        ],
+    );
+    drive_dialogue(&mut c);
+    c.keys("y");
+    c.wait_for("▶ put one strawberry");
+    c.keys(CTRL_S);
+    c.wait_for("stopped by the operator");
+    c.keys("q");
+    c.wait_for("EXIT=130");
+    let (store, id) = only_session(dir.path());
+    let stopped = exec_events(&store, &id)
+        .into_iter()
+        .find_map(|e| match e {
+            Event::Exec(s) => match s.event {
+                moa_console::exec::ExecEvent::Stopped { latency_ms } => Some(latency_ms),
+                _ => None,
+            },
+            _ => None,
+        })
+        .expect("a STOPPED event");
+    // One control period is 20 ms; slack for a loaded 2-core machine.
+    assert!(
+        stopped <= 50.0,
+        "the robot stopped {stopped} ms after the key"
+    );
+    assert_eq!(store.session(&id).unwrap().status, "stopped");
+
+    // A hang-up during the run: the robot is stopped, the session resumable.
+    let (dir, _server, session) = setup();
+    let cfg = session.display().to_string();
+    let mut c = Console::start(
+        dir.path(),
+        &[
+            "run",
+            &cfg,
+            "--instruction",
+            "Make a smoothie",
+            "--seed",
+            "2",
+            "--no-record",
+            "--time-scale",
+            "1",
+        ],
+    );
+    drive_dialogue(&mut c);
+    c.keys("y");
+    c.wait_for("▶ put one strawberry");
+    let pid = c.child.process_id().expect("a pid");
+    // The console is the shell's child: signal it, as sshd's hang-up would.
+    let out = std::process::Command::new("pkill")
+        .args(["-HUP", "-P", &pid.to_string(), "moa-console"])
+        .status()
+        .unwrap();
+    assert!(out.success());
+    c.wait_for("EXIT=130");
+    let (store, id) = only_session(dir.path());
+    assert_eq!(store.session(&id).unwrap().status, "stopped");
+    assert!(store.execution_interrupted(&id).is_ok());
+}

@@ -31,6 +31,18 @@ pub trait Operator {
     ) -> Result<Vec<Option<String>>, String> {
         questions.iter().map(|q| self.answer(turn, q)).collect()
     }
+    /// As `answer_batch`, for an operator who answers one question after another
+    /// (a console): `commit(k, text)` records the answer to `questions[k]` the
+    /// moment it is given, so a crash loses at most the one being typed.
+    fn answer_batch_live(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+        commit: &mut dyn FnMut(usize, &str) -> Result<(), String>,
+    ) -> Result<Vec<Option<String>>, String> {
+        let _ = commit;
+        self.answer_batch(turn, questions)
+    }
     /// One decision per proxy answer, in order.
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String>;
 }
@@ -314,12 +326,17 @@ impl Dialogue<'_> {
             // The operator, terminal fallback: recorded answers first, then the
             // rest of the turn's residual as one batch.
             let mut answers: Vec<Option<String>> = Vec::with_capacity(residual.len());
+            // Answers committed live during this turn (not recorded twice); a
+            // resumed session's stored answers are recorded again, so that its
+            // stream shows them.
+            let mut recorded: Vec<bool> = Vec::with_capacity(residual.len());
             for q in &residual {
-                answers.push(
-                    self.journal
-                        .operator_answer(turn, q)
-                        .map_err(DialogueError::Journal)?,
-                );
+                let a = self
+                    .journal
+                    .operator_answer(turn, q)
+                    .map_err(DialogueError::Journal)?;
+                recorded.push(false);
+                answers.push(a);
             }
             let pending: Vec<Question> = residual
                 .iter()
@@ -332,7 +349,27 @@ impl Dialogue<'_> {
                     turn,
                     questions: pending.iter().map(Asked::from).collect(),
                 })?;
-                let fresh = self.operator.answer_batch(turn, &pending);
+                // Answers given one by one are recorded as they come.
+                let mut committed = vec![false; pending.len()];
+                let fresh = {
+                    let journal = &mut *self.journal;
+                    let mut commit = |k: usize, text: &str| -> Result<(), String> {
+                        let q = pending.get(k).ok_or_else(|| format!("no question {k}"))?;
+                        if text.trim().is_empty() {
+                            return Ok(());
+                        }
+                        journal.record(DialogueEvent::Answer {
+                            turn,
+                            label: q.label.clone(),
+                            by: By::Operator.as_str().to_string(),
+                            text: text.to_string(),
+                            status: AnswerStatus::Given,
+                        })?;
+                        committed[k] = true;
+                        Ok(())
+                    };
+                    self.operator.answer_batch_live(turn, &pending, &mut commit)
+                };
                 self.check_cancel()?;
                 let fresh = fresh.map_err(DialogueError::Operator)?;
                 if fresh.len() != pending.len() {
@@ -342,17 +379,30 @@ impl Dialogue<'_> {
                         pending.len()
                     )));
                 }
-                let mut fresh = fresh.into_iter();
-                for a in answers.iter_mut().filter(|a| a.is_none()) {
-                    *a = fresh.next().flatten();
+                let mut fresh = fresh.into_iter().zip(committed);
+                for (a, already) in answers.iter_mut().zip(recorded.iter_mut()) {
+                    if a.is_none() {
+                        if let Some((text, c)) = fresh.next() {
+                            *a = text;
+                            *already = c;
+                        }
+                    }
                 }
             }
             let mut missing = Vec::new();
-            for (q, text) in residual.iter().zip(answers) {
+            for ((q, text), already) in residual.iter().zip(answers).zip(recorded) {
                 let Some(text) = text.filter(|t| !t.trim().is_empty()) else {
                     missing.push(q.clone());
                     continue;
                 };
+                if already {
+                    accepted.push(Answered {
+                        question: q.clone(),
+                        by: By::Operator,
+                        text,
+                    });
+                    continue;
+                }
                 self.record(DialogueEvent::Answer {
                     turn,
                     label: q.label.clone(),

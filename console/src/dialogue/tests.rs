@@ -133,7 +133,7 @@ fn vocab() -> Vocabulary {
 fn run(
     model: &Model,
     experts: &mut ScriptedExperts,
-    operator: &mut ScriptedOperator,
+    operator: &mut dyn Operator,
     journal: &mut MemoryJournal,
     cancel: CancelToken,
 ) -> Result<Outcome, DialogueError> {
@@ -361,4 +361,49 @@ fn a_failing_expert_abstains_on_everything_and_is_reported() {
         DialogueEvent::ExpertReplied { expert, failed: Some(f), abstained, .. }
             if expert == "e1" && f.contains("connection refused") && abstained.len() == 3)));
     assert!(j.warnings.iter().any(|(_, w)| w.contains("e1 failed")));
+}
+
+/// An operator at a console: answers the first question, then the console dies.
+struct DiesAfterOne;
+
+impl Operator for DiesAfterOne {
+    fn answer(&mut self, _turn: u32, _q: &Question) -> Result<Option<String>, String> {
+        unreachable!("a console answers in a batch")
+    }
+
+    fn answer_batch_live(
+        &mut self,
+        _turn: u32,
+        questions: &[Question],
+        commit: &mut dyn FnMut(usize, &str) -> Result<(), String>,
+    ) -> Result<Vec<Option<String>>, String> {
+        assert_eq!(questions.len(), 3);
+        commit(0, "Two.")?;
+        Err("the console was killed".into())
+    }
+
+    fn confirm(&mut self, _turn: u32, p: &[Answered]) -> Result<Vec<Decision>, String> {
+        Ok(vec![Decision::Accept; p.len()])
+    }
+}
+
+#[test]
+fn an_answer_given_at_a_console_is_recorded_before_the_next_is_typed() {
+    let mut ex = experts(vec![Box::new(|_| Ok(process(&[])))]);
+    let mut j = MemoryJournal::default();
+    let e = run(&model(), &mut ex, &mut DiesAfterOne, &mut j, CancelToken::new()).unwrap_err();
+    assert!(e.to_string().contains("killed"), "{e}");
+    assert_eq!(
+        answers(&j),
+        vec![("Q1".into(), "operator".into(), AnswerStatus::Given)]
+    );
+    // Resumed: only Q2 and Q3 are asked, and Q1's answer is recorded once more in
+    // the new run's stream (so its views show it), not asked.
+    let mut ex = experts(vec![Box::new(|_| Ok(process(&[])))]);
+    let mut op = ScriptedOperator::default();
+    op.answers.insert("Q2".into(), "Yes.".into());
+    op.answers.insert("Q3".into(), "The red cup.".into());
+    let mut j2 = MemoryJournal::with(j.events.clone());
+    run(&model(), &mut ex, &mut op, &mut j2, CancelToken::new()).unwrap();
+    assert_eq!(op.batches, vec![vec!["Q2", "Q3"]]);
 }

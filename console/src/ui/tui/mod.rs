@@ -168,6 +168,11 @@ pub fn run(
             let mut quit = false;
             for c in commands {
                 match c {
+                    Command::Answered(k, text) => {
+                        if let Some(tx) = &reply_to {
+                            let _ = tx.send(Reply::Answer(k, text));
+                        }
+                    }
                     Command::Reply(r) => {
                         if let Some(tx) = reply_to.take() {
                             let _ = tx.send(r);

@@ -26,6 +26,8 @@ pub enum Request {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reply {
+    /// One answer given (question k); more may follow before `Answers`.
+    Answer(usize, String),
     Answers(Vec<Option<String>>),
     Decisions(Vec<Decision>),
     Yes(bool),
@@ -61,12 +63,33 @@ impl Operator for TuiOperator {
     }
 
     fn answer_batch(&mut self, turn: u32, qs: &[Question]) -> Result<Vec<Option<String>>, String> {
-        match self.ask(Request::Answers {
-            turn,
-            questions: qs.to_vec(),
-        })? {
-            Reply::Answers(a) => Ok(a),
-            other => Err(format!("expected answers, got {other:?}")),
+        self.answer_batch_live(turn, qs, &mut |_, _| Ok(()))
+    }
+
+    fn answer_batch_live(
+        &mut self,
+        turn: u32,
+        qs: &[Question],
+        commit: &mut dyn FnMut(usize, &str) -> Result<(), String>,
+    ) -> Result<Vec<Option<String>>, String> {
+        let (tx, rx) = mpsc::sync_channel(qs.len() + 1);
+        self.ui
+            .send((
+                Request::Answers {
+                    turn,
+                    questions: qs.to_vec(),
+                },
+                tx,
+            ))
+            .map_err(|_| "the console's screen is gone".to_string())?;
+        loop {
+            match rx.recv() {
+                // Each answer is recorded the moment the operator submits it.
+                Ok(Reply::Answer(k, text)) => commit(k, &text)?,
+                Ok(Reply::Answers(a)) => return Ok(a),
+                Ok(Reply::Gone) | Err(_) => return Err("the operator left the console".into()),
+                Ok(other) => return Err(format!("expected answers, got {other:?}")),
+            }
         }
     }
 

@@ -17,6 +17,8 @@ use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 pub enum Command {
     /// The operator's reply to the pending request.
     Reply(Reply),
+    /// One of the turn's questions answered (recorded at once; the prompt stays).
+    Answered(usize, String),
     /// Halt the tree and safe-stop the robot; cancel the dialogue.
     Stop,
     Bell,
@@ -512,13 +514,18 @@ fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
                 if text.is_empty() {
                     return Some(Vec::new());
                 }
-                given[*focus] = Some(text);
+                given[*focus] = Some(text.clone());
+                let submitted = Command::Answered(*focus, text);
                 match given.iter().position(Option::is_none) {
                     Some(next) => {
                         *focus = next;
-                        None
+                        return Some(vec![submitted]);
                     }
-                    None => Some(Reply::Answers(given.clone())),
+                    None => {
+                        let all = given.clone();
+                        app.prompt = None;
+                        return Some(vec![submitted, Command::Reply(Reply::Answers(all))]);
+                    }
                 }
             }
             KeyCode::Tab | KeyCode::BackTab => {
@@ -690,17 +697,23 @@ mod tests {
             questions: vec![q("Q1"), q("Q3")],
         }));
         typed(&mut app, "two");
-        assert_eq!(key(&mut app, press(KeyCode::Enter)), vec![]);
+        assert_eq!(
+            key(&mut app, press(KeyCode::Enter)),
+            vec![Command::Answered(0, "two".into())]
+        );
         // An empty answer is not submitted.
         assert_eq!(key(&mut app, press(KeyCode::Enter)), vec![]);
         typed(&mut app, "the tall glass");
         let cmds = key(&mut app, press(KeyCode::Enter));
         assert_eq!(
             cmds,
-            vec![Command::Reply(Reply::Answers(vec![
-                Some("two".into()),
-                Some("the tall glass".into())
-            ]))]
+            vec![
+                Command::Answered(1, "the tall glass".into()),
+                Command::Reply(Reply::Answers(vec![
+                    Some("two".into()),
+                    Some("the tall glass".into())
+                ]))
+            ]
         );
         assert!(app.prompt.is_none());
     }

@@ -72,6 +72,7 @@ bench: btcpp-venv models bench-exec bench-plan
 	$(CARGO) bench -p moa-console --bench bt
 	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
 	$(CARGO) bench -p moa-console --bench metrics
+	$(CARGO) bench -p moa-console --bench tui
 
 # Control-loop jitter at 50 Hz (a real-time run, MOA_BENCH_SECONDS, default 60) and
 # the host's cost per plugin call, on the release build of sim-aloha.

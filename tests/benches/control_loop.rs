@@ -134,7 +134,12 @@ fn main() {
     config.plugin_dirs = vec![dir];
     let doc = moa_console::bt::parse_document(TREE, "bench.xml").unwrap();
     println!("control loop, {seconds} s per row at 50 Hz in real time, events through the bus:");
-    for row in [Row::Bare, Row::Json, Row::JsonAndStalledView] {
+    for row in [
+        Row::Bare,
+        Row::Json,
+        Row::JsonAndStalledView,
+        Row::JsonAndTui,
+    ] {
         let bus = Bus::new();
         let json = (row != Row::Bare).then(|| {
             let sub = bus.subscribe_complete("json");
@@ -150,6 +155,21 @@ fn main() {
         });
         // Subscribed and never read: its queue fills, then updates are dropped.
         let stalled = (row == Row::JsonAndStalledView).then(|| bus.subscribe_display("tui", 16));
+        // The console's own loop: events in batches, a frame at most every 100 ms.
+        let tui = (row == Row::JsonAndTui).then(|| {
+            let sub = bus.subscribe_display("tui", 8192);
+            std::thread::spawn(move || tui_frames(sub))
+        });
+        // The tree the console draws, as a session's dialogue would have sent it.
+        bus.emit(Event::Dialogue(
+            moa_console::dialogue::DialogueEvent::Tree {
+                turn: 0,
+                version: 1,
+                repairs: 0,
+                path: None,
+                xml: TREE.to_string(),
+            },
+        ));
         let mut ex = Executor::prepare(&doc, &config, &registry, 0, 1.0).unwrap();
         let stop = StopHandle::new();
         {
@@ -166,6 +186,7 @@ fn main() {
             .unwrap();
         bus.close();
         let written = json.map(|t| t.join().unwrap()).unwrap_or(0);
+        let frames = tui.map(|t| t.join().unwrap());
         let s = &summary.loop_stats;
         println!(
             "  {:<38} {} periods, {:.3} Hz; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; {written} events written{}",
@@ -177,9 +198,52 @@ fn main() {
             s.jitter_max_ms,
             stalled
                 .map(|v| format!(", {} display updates dropped", v.dropped()))
+                .or(frames.map(|(f, b)| format!(", {f} frames, {b} bytes to the terminal")))
                 .unwrap_or_default()
         );
     }
+}
+
+/// Draws what the console would, to a counted sink: (frames, bytes).
+fn tui_frames(sub: moa_console::session::Subscription) -> (u64, u64) {
+    use moa_console::ui::tui::{state::App, update::apply, views, TICK};
+    use ratatui::backend::CrosstermBackend;
+    let mut app = App::new("bench", false, false);
+    let mut out = Vec::new();
+    let mut term = ratatui::Terminal::with_options(
+        CrosstermBackend::new(&mut out),
+        ratatui::TerminalOptions {
+            viewport: ratatui::Viewport::Fixed(ratatui::layout::Rect::new(0, 0, 80, 24)),
+        },
+    )
+    .unwrap();
+    let mut frames = 0;
+    loop {
+        std::thread::sleep(TICK);
+        let mut closed = false;
+        loop {
+            match sub.rx.try_recv() {
+                Ok(e) => {
+                    apply(&mut app, &e.event);
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    closed = true;
+                    break;
+                }
+            }
+        }
+        if app.dirty {
+            term.draw(|f| views::draw(f, &app)).unwrap();
+            app.dirty = false;
+            frames += 1;
+        }
+        if closed {
+            break;
+        }
+    }
+    drop(term);
+    (frames, out.len() as u64)
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -187,6 +251,7 @@ enum Row {
     Bare,
     Json,
     JsonAndStalledView,
+    JsonAndTui,
 }
 
 impl Row {
@@ -195,6 +260,7 @@ impl Row {
             Row::Bare => "no subscriber:",
             Row::Json => "JSON-lines subscriber:",
             Row::JsonAndStalledView => "JSON lines + a display never read:",
+            Row::JsonAndTui => "JSON lines + the TUI drawing:",
         }
     }
 }

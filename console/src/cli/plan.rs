@@ -202,7 +202,7 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
         }
         SessionsCommand::Replay(a) => {
             let events = open(&a.store)?.events(&a.id)?;
-            super::replay::print(events, a.json)?;
+            return super::replay::show(events, a.json, &format!("session {}", a.id));
         }
         SessionsCommand::Export(a) => {
             println!(

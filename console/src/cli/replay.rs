@@ -21,7 +21,22 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&a.stream)
         .with_context(|| format!("cannot read {}", a.stream.display()))?;
     let events = read_stream(&text, &a.stream.display().to_string()).map_err(anyhow::Error::msg)?;
-    print(events, a.json)?;
+    show(events, a.json, &a.stream.display().to_string())
+}
+
+/// On a terminal (and without --json) the recording opens in the console's
+/// views, read-only; else it is printed.
+pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<ExitCode> {
+    use std::io::IsTerminal;
+    if !json && std::io::stdin().is_terminal() && std::io::stdout().is_terminal() {
+        moa_console::ui::tui::review::review(
+            events,
+            &format!("review of {title}"),
+            moa_console::ui::tui::TuiOptions::from_env(false),
+        )?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    print(events, json)?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -391,7 +391,14 @@ impl Operator for DiesAfterOne {
 fn an_answer_given_at_a_console_is_recorded_before_the_next_is_typed() {
     let mut ex = experts(vec![Box::new(|_| Ok(process(&[])))]);
     let mut j = MemoryJournal::default();
-    let e = run(&model(), &mut ex, &mut DiesAfterOne, &mut j, CancelToken::new()).unwrap_err();
+    let e = run(
+        &model(),
+        &mut ex,
+        &mut DiesAfterOne,
+        &mut j,
+        CancelToken::new(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("killed"), "{e}");
     assert_eq!(
         answers(&j),

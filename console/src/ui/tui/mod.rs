@@ -7,6 +7,7 @@
 
 pub mod editor;
 pub mod operator;
+pub mod review;
 pub mod state;
 pub mod update;
 pub mod views;
@@ -146,13 +147,21 @@ pub fn run(
                         app.dirty = true;
                     }
                     if app.finished.is_none() {
-                        if let Ok(r) = done_rx.try_recv() {
-                            app.finished = Some(match &r {
-                                Ok(o) => ended(o),
-                                Err(e) => format!("session failed: {e}"),
-                            });
-                            app.dirty = true;
-                            outcome = Some(r);
+                        match done_rx.try_recv() {
+                            Ok(r) => {
+                                app.finished = Some(match &r {
+                                    Ok(o) => ended(o),
+                                    Err(e) => format!("session failed: {e}"),
+                                });
+                                app.dirty = true;
+                                outcome = Some(r);
+                            }
+                            // The session's thread panicked (the panic hook has
+                            // restored the terminal already): leave.
+                            Err(mpsc::TryRecvError::Disconnected) => {
+                                commands = vec![Command::Stop, Command::Quit];
+                            }
+                            Err(mpsc::TryRecvError::Empty) => {}
                         }
                     }
                 }

@@ -190,6 +190,8 @@ pub struct App {
     pub bell: bool,
     /// Something changed since the last frame.
     pub dirty: bool,
+    /// Reviewing a recording: (events shown, events in all, playing).
+    pub review: Option<(usize, usize, bool)>,
 }
 
 /// Lines kept in the log pane.
@@ -224,6 +226,7 @@ impl App {
             colour,
             bell,
             dirty: true,
+            review: None,
         }
     }
 

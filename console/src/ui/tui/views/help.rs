@@ -23,9 +23,14 @@ pub fn bar_text(app: &App) -> String {
 }
 
 pub fn bar(f: &mut Frame, app: &App, area: Rect) {
-    let text = match &app.finished {
-        Some(end) => format!("{end} │ q quit"),
-        None => bar_text(app),
+    let text = match (&app.review, &app.finished) {
+        (Some((at, n, playing)), _) => format!(
+            "review: event {at} of {n}{} │ Space next · p {} · G end · 1-4 views · q quit",
+            if *playing { " (playing)" } else { "" },
+            if *playing { "pause" } else { "play" }
+        ),
+        (None, Some(end)) => format!("{end} │ q quit"),
+        (None, None) => bar_text(app),
     };
     f.render_widget(
         Paragraph::new(fit(&text, area.width as usize))

@@ -1,0 +1,200 @@
+//! The operator console's cost: the time to draw the tree view of a 500-node
+//! tree, and the bytes a 50-node tree ticking at 50 Hz sends to the terminal per
+//! second, drawn the way the console draws (events applied in batches, a frame
+//! at most every 100 ms, ratatui sending only the cells that changed).
+//!
+//! `cargo bench -p moa-console --bench tui` (part of `make bench`).
+
+use moa_console::bt::dry_run::{Script, ScriptedFactory};
+use moa_console::bt::engine::{build_tree, BuildOptions, Event as EngineEvent, ManualClock};
+use moa_console::dialogue::DialogueEvent;
+use moa_console::exec::ExecEvent;
+use moa_console::session::Event;
+use moa_console::ui::tui::state::{App, View};
+use moa_console::ui::tui::update::apply;
+use moa_console::ui::tui::views;
+use ratatui::backend::{CrosstermBackend, TestBackend};
+use ratatui::Terminal;
+use std::io::Write;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// `n` retried action + condition pairs under one Sequence: 1 + 3n nodes.
+fn tree_xml(pairs: usize) -> String {
+    let mut s = String::from(
+        r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Sequence name="all">"#,
+    );
+    for k in 0..pairs {
+        s += &format!(
+            r#"<RetryUntilSuccessful num_attempts="3"><Sequence><Action ID="Step{k}" name="step {k}"/></Sequence></RetryUntilSuccessful>"#
+        );
+    }
+    s + "</Sequence></BehaviorTree></root>"
+}
+
+fn app_with(xml: &str) -> App {
+    let mut app = App::new("bench", false, false);
+    app.view = View::Tree;
+    apply(
+        &mut app,
+        &Event::Dialogue(DialogueEvent::Tree {
+            turn: 0,
+            version: 1,
+            repairs: 0,
+            path: None,
+            xml: xml.to_string(),
+        }),
+    );
+    app
+}
+
+/// Counts what would go to the terminal.
+struct Counting(Arc<AtomicU64>);
+
+impl Write for Counting {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.fetch_add(b.len() as u64, Ordering::Relaxed);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    // 1. Drawing the tree view of a 500-node tree (499 = 1 + 3 × 166 nodes, +1).
+    let xml = tree_xml(167);
+    let mut app = app_with(&xml);
+    let nodes = app.tree.nodes.len();
+    apply(
+        &mut app,
+        &Event::exec(
+            0.0,
+            ExecEvent::RunStarted {
+                tree: "bench.xml".into(),
+                seed: 0,
+                robot: "bench".into(),
+                rate_hz: 50.0,
+                time_scale: 1.0,
+                nodes: Vec::new(),
+            },
+        ),
+    );
+    for (w, h) in [(80u16, 24u16), (120, 40)] {
+        let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+        let rounds: Vec<f64> = (0..9)
+            .map(|_| {
+                let t0 = Instant::now();
+                for _ in 0..200 {
+                    app.dirty = true;
+                    t.draw(|f| views::draw(f, &app)).unwrap();
+                }
+                t0.elapsed().as_secs_f64() / 200.0 * 1e6
+            })
+            .collect();
+        println!(
+            "tree view, {nodes} nodes, {w}×{h}: {:.0} µs per frame (median of 9 × 200)",
+            median(rounds)
+        );
+    }
+
+    // 2. Bytes to the terminal while a 50-node tree ticks at 50 Hz for 60 s of
+    // simulated time: each leaf runs 10 ticks and fails, then runs 10 ticks and
+    // succeeds, again and again (a script long enough never to settle).
+    let xml = tree_xml(16);
+    let doc = moa_console::bt::parse_document(&xml, "bench.xml").unwrap();
+    let behaves = (0..16)
+        .map(|k| {
+            let cycle = vec!["R*10,F,R*10,S"; 400].join(",");
+            (format!("Step{k}"), cycle.parse::<Script>().unwrap())
+        })
+        .collect();
+    let mut factory = ScriptedFactory::new(behaves);
+    let clock = ManualClock::new();
+    let (mut tree, _) = build_tree(
+        &doc,
+        &mut factory,
+        BuildOptions {
+            known_leaves: None,
+            clock: Box::new(clock.clone()),
+        },
+    )
+    .unwrap();
+    let mut app = app_with(&xml);
+    let nodes = app.tree.nodes.len();
+    apply(
+        &mut app,
+        &Event::exec(
+            0.0,
+            ExecEvent::RunStarted {
+                tree: "bench.xml".into(),
+                seed: 0,
+                robot: "bench".into(),
+                rate_hz: 50.0,
+                time_scale: 1.0,
+                nodes: Vec::new(),
+            },
+        ),
+    );
+    let written = Arc::new(AtomicU64::new(0));
+    // A fixed 80×24 viewport: no terminal is asked for its size.
+    let mut term = Terminal::with_options(
+        CrosstermBackend::new(Counting(written.clone())),
+        ratatui::TerminalOptions {
+            viewport: ratatui::Viewport::Fixed(ratatui::layout::Rect::new(0, 0, 80, 24)),
+        },
+    )
+    .unwrap();
+    term.draw(|f| views::draw(f, &app)).unwrap();
+    let first_frame = written.load(Ordering::Relaxed);
+    let period = Duration::from_millis(20);
+    let ticks = 60 * 50;
+    let (mut events, mut frames) = (0u64, 0u64);
+    for k in 0..ticks {
+        let t = k as f64 * 0.02;
+        let r = tree.tick_exactly_once().unwrap();
+        for e in tree.drain_events().collect::<Vec<_>>() {
+            let ev = match e {
+                EngineEvent::Transition { uid, from, to } => ExecEvent::Transition {
+                    uid,
+                    id: String::new(),
+                    from,
+                    to,
+                },
+                EngineEvent::Counter { uid, counter } => ExecEvent::Counter {
+                    uid,
+                    id: String::new(),
+                    counter,
+                },
+                EngineEvent::Halted { uid } => ExecEvent::Halted {
+                    uid,
+                    id: String::new(),
+                },
+                EngineEvent::LeafTick { .. } => continue,
+            };
+            events += 1;
+            apply(&mut app, &Event::exec(t, ev));
+        }
+        clock.advance(period);
+        // The console's slow tick: a frame every 5 control periods, if anything changed.
+        if k % 5 == 4 && app.dirty {
+            term.draw(|f| views::draw(f, &app)).unwrap();
+            app.dirty = false;
+            frames += 1;
+        }
+        if r.is_completed() {
+            tree.halt_tree();
+        }
+    }
+    let bytes = written.load(Ordering::Relaxed) - first_frame;
+    println!(
+        "terminal output, {nodes}-node tree at 50 Hz for 60 s (80×24): first frame {first_frame} bytes; then {events} events, {frames} frames, {:.1} KB/s",
+        bytes as f64 / 60.0 / 1024.0
+    );
+}

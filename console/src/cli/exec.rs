@@ -131,6 +131,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             out_dir: PathBuf::from("plans"),
             extra_plugin_dirs: a.plugin_dirs.clone(),
             config_text: String::new(),
+            config_path: None,
         },
     );
     let printer = Printer::start(runner.bus(), a.run.style());

@@ -1,7 +1,15 @@
 //! Logs go to a file, never to the terminal the operator is reading.
 
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use tracing_appender::non_blocking::WorkerGuard;
+
+static PATH: OnceLock<PathBuf> = OnceLock::new();
+
+/// The log file in use, if logging is on (the TUI's log pane tails it).
+pub fn path() -> Option<PathBuf> {
+    PATH.get().cloned()
+}
 
 fn default_dir() -> Option<PathBuf> {
     let base = std::env::var_os("XDG_STATE_HOME")
@@ -42,6 +50,7 @@ pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
             return None;
         }
     };
+    let _ = PATH.set(path.clone());
     let (writer, guard) = tracing_appender::non_blocking(appender);
     let filter =
         tracing_subscriber::EnvFilter::try_from_env("MOA_LOG").unwrap_or_else(|_| "info".into());

@@ -23,8 +23,9 @@ struct Cli {
     /// Write the log here instead of the default state directory.
     #[arg(long, global = true, value_name = "FILE")]
     log_file: Option<std::path::PathBuf>,
+    /// Without one, on a terminal: the stored sessions, to review or resume.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand)]
@@ -57,7 +58,16 @@ enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let _guard = logging::init(cli.log_file.as_deref());
-    let result = match cli.command {
+    let Some(command) = cli.command else {
+        return match run::browse() {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::from(1)
+            }
+        };
+    };
+    let result = match command {
         Command::Bt(cmd) => bt::run(cmd),
         Command::Eval(cmd) => eval::run(cmd),
         Command::Exec(a) => exec::exec(a),

@@ -129,6 +129,7 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
             out_dir: a.out.clone(),
             extra_plugin_dirs: Vec::new(),
             config_text: config_text(&a.config)?,
+            config_path: Some(a.config.clone()),
         },
     );
     let style = if a.json {

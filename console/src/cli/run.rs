@@ -54,6 +54,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             out_dir: a.out.clone(),
             extra_plugin_dirs: Vec::new(),
             config_text: config_text(&a.config)?,
+            config_path: Some(a.config.clone()),
         },
     );
     let start = match (&a.resume, &a.instruction) {
@@ -114,7 +115,10 @@ fn tui(
         start,
         opts,
         &instruction,
-        TuiOptions::from_env(!a.no_bell),
+        TuiOptions {
+            log: super::logging::path(),
+            ..TuiOptions::from_env(!a.no_bell)
+        },
     )?;
     if end.signalled {
         eprintln!("the terminal went away: the robot was stopped and the session left resumable");
@@ -142,4 +146,66 @@ fn tui(
             }
         }
     })
+}
+
+/// `moa-console` alone, on a terminal: the stored sessions; review one, or
+/// resume it with the config it last ran with.
+pub fn browse() -> Result<ExitCode> {
+    use moa_console::session::Store;
+    use moa_console::ui::tui::sessions::{self, Choice};
+    if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
+        bail!("no command given: see moa-console --help (the sessions browser needs a terminal)");
+    }
+    let store = Store::open(&moa_console::session::default_path())?;
+    let mut rows = store.sessions()?;
+    rows.reverse();
+    let ui = TuiOptions {
+        log: super::logging::path(),
+        ..TuiOptions::from_env(true)
+    };
+    match sessions::browse(&rows, &ui)? {
+        None => Ok(ExitCode::SUCCESS),
+        Some(Choice::Review(id)) => {
+            super::replay::show(store.events(&id)?, false, &format!("session {id}"))
+        }
+        Some(Choice::Resume(id)) => {
+            let row = store.session(&id)?;
+            let Some(path) = row.config_path.map(PathBuf::from).filter(|p| p.exists()) else {
+                bail!(
+                    "session {id} has no config file on record (or it moved): moa-console run SESSION.toml --resume {id}"
+                );
+            };
+            drop(store);
+            let config = SessionConfig::load(&path)?;
+            // As `run --resume` with no flags: one run, the config's seed and clock.
+            let opts = moa_console::session::ExecOptions {
+                runs: 1,
+                seed: config.seed.unwrap_or(0),
+                time_scale: config.exec.time_scale,
+                record: Some(
+                    config
+                        .exec
+                        .record
+                        .clone()
+                        .unwrap_or_else(moa_console::exec::record::default_path),
+                ),
+            };
+            let runner = Runner::new(
+                config,
+                RunnerOptions {
+                    command: "run",
+                    out_dir: PathBuf::from("plans"),
+                    extra_plugin_dirs: Vec::new(),
+                    config_text: config_text(&path)?,
+                    config_path: Some(path),
+                },
+            );
+            let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
+            Ok(match end.outcome {
+                Some(Ok(_)) => ExitCode::SUCCESS,
+                Some(Err(e)) => return Err(e.into()),
+                None => ExitCode::from(130),
+            })
+        }
+    }
 }

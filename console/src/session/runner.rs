@@ -74,6 +74,8 @@ pub struct RunnerOptions {
     pub extra_plugin_dirs: Vec<PathBuf>,
     /// The config file's text, stored with a new session.
     pub config_text: String,
+    /// The config file, recorded so the console can resume the session later.
+    pub config_path: Option<PathBuf>,
 }
 
 /// How the dialogue ended.
@@ -231,6 +233,12 @@ impl Runner {
             }
         };
         if let Some((store, id, instruction)) = opened {
+            if let (Some(p), false) = (
+                &self.options.config_path,
+                matches!(start, Start::Attach { .. }),
+            ) {
+                store.set_config_path(&id, p)?;
+            }
             let recorder =
                 Recorder::start(&self.bus, store.clone(), &id).map_err(SessionError::Record)?;
             self.session = Some(Opened {

@@ -32,6 +32,8 @@ pub struct SessionRow {
     pub status: String,
     pub rho: Option<f64>,
     pub tree_path: Option<String>,
+    /// The session config file it last ran with (resume from the console).
+    pub config_path: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -51,7 +53,7 @@ pub struct Store {
     file: String,
 }
 
-const SESSION_COLUMNS: &str = "id, created, instruction, status, rho, tree_path";
+const SESSION_COLUMNS: &str = "id, created, instruction, status, rho, tree_path, config_path";
 
 fn session_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<SessionRow> {
     Ok(SessionRow {
@@ -61,6 +63,7 @@ fn session_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<SessionRow> {
         status: r.get(3)?,
         rho: r.get(4)?,
         tree_path: r.get(5)?,
+        config_path: r.get(6)?,
     })
 }
 
@@ -125,6 +128,15 @@ impl Store {
         conn.busy_timeout(std::time::Duration::from_secs(5))
             .map_err(sql)?;
         conn.execute_batch(SCHEMA).map_err(sql)?;
+        // Stores written before the console recorded config paths gain the column.
+        let has_path: bool = conn
+            .prepare("SELECT 1 FROM pragma_table_info('sessions') WHERE name = 'config_path'")
+            .and_then(|mut st| st.exists([]))
+            .map_err(sql)?;
+        if !has_path {
+            conn.execute_batch("ALTER TABLE sessions ADD COLUMN config_path TEXT")
+                .map_err(sql)?;
+        }
         Ok(Store {
             conn: Mutex::new(conn),
             file,
@@ -178,6 +190,18 @@ impl Store {
             .map_err(|e| self.sql(e))?;
         let rows = st.query_map([], session_row).map_err(|e| self.sql(e))?;
         rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
+    }
+
+    /// The config file the session runs with (absolute), for resuming it later.
+    pub fn set_config_path(&self, id: &str, path: &Path) -> Result<(), StoreError> {
+        let path = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+        self.c()
+            .execute(
+                "UPDATE sessions SET config_path = ?2 WHERE id = ?1",
+                params![id, path.display().to_string()],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(())
     }
 
     /// A new stream of `id`'s events (one per process that works on the session).

@@ -8,12 +8,38 @@
 pub mod editor;
 pub mod operator;
 pub mod review;
+pub mod sessions;
 pub mod state;
 pub mod update;
 pub mod views;
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod log_tail_tests {
+    use super::LogTail;
+    use std::io::Write;
+
+    #[test]
+    fn only_new_whole_lines_are_read_and_truncation_starts_over() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("moa.log");
+        std::fs::write(&path, "old line\n").unwrap();
+        let mut t = LogTail::new(path.clone());
+        assert!(t.poll().is_empty());
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
+        write!(f, "one\ntwo\nhalf").unwrap();
+        assert_eq!(t.poll(), vec!["log: one", "log: two"]);
+        writeln!(f, " done").unwrap();
+        assert_eq!(t.poll(), vec!["log: half done"]);
+        std::fs::write(&path, "fresh\n").unwrap();
+        assert_eq!(t.poll(), vec!["log: fresh"]);
+    }
+}
 
 use crate::session::runner::{ExecOptions, SessionOutcome};
 use crate::session::{Runner, SessionError, Start};
@@ -32,12 +58,57 @@ pub const TICK: Duration = Duration::from_millis(100);
 /// Display updates the screen may lag behind before they are dropped.
 const QUEUE: usize = 8192;
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct TuiOptions {
     /// Colour as well as symbols and bold/reverse (off with NO_COLOR or TERM=dumb).
     pub colour: bool,
     /// Ring the terminal bell when an alert arrives.
     pub bell: bool,
+    /// The console's log file: its new lines go to the log pane.
+    pub log: Option<std::path::PathBuf>,
+}
+
+/// The new lines of a growing log file, read a bounded amount per tick.
+struct LogTail {
+    path: std::path::PathBuf,
+    offset: u64,
+}
+
+/// Bytes read from the log per tick at most: a runaway log cannot stall the screen.
+const LOG_READ: u64 = 64 * 1024;
+
+impl LogTail {
+    /// From the file's current end: this session's lines only.
+    fn new(path: std::path::PathBuf) -> LogTail {
+        let offset = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        LogTail { path, offset }
+    }
+
+    fn poll(&mut self) -> Vec<String> {
+        use std::io::{Read, Seek, SeekFrom};
+        let Ok(mut f) = std::fs::File::open(&self.path) else {
+            return Vec::new();
+        };
+        let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+        if len < self.offset {
+            // Rotated or truncated: start again.
+            self.offset = 0;
+        }
+        if len == self.offset || f.seek(SeekFrom::Start(self.offset)).is_err() {
+            return Vec::new();
+        }
+        let mut buf = Vec::new();
+        let _ = f.take(LOG_READ).read_to_end(&mut buf);
+        // Whole lines only; the rest is read next time.
+        let Some(end) = buf.iter().rposition(|b| *b == b'\n') else {
+            return Vec::new();
+        };
+        self.offset += end as u64 + 1;
+        String::from_utf8_lossy(&buf[..end])
+            .lines()
+            .map(|l| format!("log: {l}"))
+            .collect()
+    }
 }
 
 impl TuiOptions {
@@ -47,6 +118,7 @@ impl TuiOptions {
         TuiOptions {
             colour: !no_color && !dumb,
             bell,
+            log: None,
         }
     }
 }
@@ -110,6 +182,7 @@ pub fn run(
         let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
         let mut reply_to: Option<mpsc::SyncSender<Reply>> = None;
+        let mut tail = ui.log.clone().map(LogTail::new);
         loop {
             if app.dirty {
                 terminal.draw(|f| views::draw(f, &app))?;
@@ -141,6 +214,13 @@ pub fn run(
                 _ = tick.tick() => {
                     while let Ok(e) = sub.rx.try_recv() {
                         commands.extend(update::apply(&mut app, &e.event));
+                    }
+                    if let Some(t) = &mut tail {
+                        let lines = t.poll();
+                        app.dirty |= !lines.is_empty();
+                        for l in lines {
+                            app.log_line(l);
+                        }
                     }
                     if app.dropped != sub.dropped() {
                         app.dropped = sub.dropped();

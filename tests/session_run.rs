@@ -19,17 +19,7 @@ use std::time::{Duration, Instant};
 /// The planning session of the dialogue tests, with sim-aloha's robot,
 /// skills and ground-truth checker, and the paper's rates for the estimate.
 fn session_file(dir: &Path, url: &str, exec_extra: &str) -> PathBuf {
-    let sim = example("sessions/sim-aloha.toml");
-    let tables = &sim[sim.find("[robot]").expect("the example has a [robot]")..];
-    let rates = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rates/table_iv_best.toml");
-    let text = format!(
-        "default_policy = \"skills\"\ndefault_checker = \"truth\"\n{}\n{tables}\nrates = {:?}\n{exec_extra}\n",
-        smoothie::planning_config(dir, url),
-        rates.display().to_string(),
-    );
-    let path = dir.join("session.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+    smoothie::run_config(dir, url, exec_extra)
 }
 
 fn console(dir: &Path) -> Command {

@@ -9,7 +9,7 @@
 #![cfg(unix)]
 
 use moa_console::session::{Event, Store};
-use moa_e2e_tests::{built, example, plugin_dir, smoothie, ScriptedServer};
+use moa_e2e_tests::{built, plugin_dir, smoothie, ScriptedServer};
 use portable_pty::{native_pty_system, Child, CommandBuilder, MasterPty, PtySize};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -18,17 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 fn session_file(dir: &Path, url: &str) -> PathBuf {
-    let sim = example("sessions/sim-aloha.toml");
-    let tables = &sim[sim.find("[robot]").unwrap()..];
-    let rates = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rates/table_iv_best.toml");
-    let text = format!(
-        "default_policy = \"skills\"\ndefault_checker = \"truth\"\n{}\n{tables}\nrates = {:?}\n",
-        smoothie::planning_config(dir, url),
-        rates.display().to_string(),
-    );
-    let path = dir.join("session.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+    smoothie::run_config(dir, url, "")
 }
 
 struct Console {

@@ -50,6 +50,18 @@ fn app_with(xml: &str) -> App {
 }
 
 /// Counts what would go to the terminal.
+fn start_run(app: &mut App) {
+    let started = ExecEvent::RunStarted {
+        tree: "bench.xml".into(),
+        seed: 0,
+        robot: "bench".into(),
+        rate_hz: 50.0,
+        time_scale: 1.0,
+        nodes: Vec::new(),
+    };
+    apply(app, &Event::exec(0.0, started));
+}
+
 struct Counting(Arc<AtomicU64>);
 
 impl Write for Counting {
@@ -72,20 +84,7 @@ fn main() {
     let xml = tree_xml(167);
     let mut app = app_with(&xml);
     let nodes = app.tree.nodes.len();
-    apply(
-        &mut app,
-        &Event::exec(
-            0.0,
-            ExecEvent::RunStarted {
-                tree: "bench.xml".into(),
-                seed: 0,
-                robot: "bench".into(),
-                rate_hz: 50.0,
-                time_scale: 1.0,
-                nodes: Vec::new(),
-            },
-        ),
-    );
+    start_run(&mut app);
     for (w, h) in [(80u16, 24u16), (120, 40)] {
         let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
         let rounds: Vec<f64> = (0..9)
@@ -128,20 +127,7 @@ fn main() {
     .unwrap();
     let mut app = app_with(&xml);
     let nodes = app.tree.nodes.len();
-    apply(
-        &mut app,
-        &Event::exec(
-            0.0,
-            ExecEvent::RunStarted {
-                tree: "bench.xml".into(),
-                seed: 0,
-                robot: "bench".into(),
-                rate_hz: 50.0,
-                time_scale: 1.0,
-                nodes: Vec::new(),
-            },
-        ),
-    );
+    start_run(&mut app);
     let written = Arc::new(AtomicU64::new(0));
     // A fixed 80×24 viewport: no terminal is asked for its size.
     let mut term = Terminal::with_options(

@@ -697,4 +697,22 @@ IsBlenderOff = "the blender is off"
         );
         text
     }
+
+    /// `planning_config` with sim-aloha's robot, skills and ground-truth checker
+    /// and the paper's rates for the estimate gate, `exec_extra` appended to
+    /// `[exec]`; written to `dir/session.toml`.
+    pub fn run_config(dir: &Path, url: &str, exec_extra: &str) -> std::path::PathBuf {
+        let sim = crate::example("sessions/sim-aloha.toml");
+        let tables = &sim[sim.find("[robot]").expect("the example has a [robot]")..];
+        let rates =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rates/table_iv_best.toml");
+        let text = format!(
+            "default_policy = \"skills\"\ndefault_checker = \"truth\"\n{}\n{tables}\nrates = {:?}\n{exec_extra}\n",
+            planning_config(dir, url),
+            rates.display().to_string(),
+        );
+        let path = dir.join("session.toml");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
 }

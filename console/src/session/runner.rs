@@ -292,7 +292,7 @@ impl Runner {
     }
 
     fn resume_step(&self, id: &str) -> Result<&'static str, SessionError> {
-        let store = &self.session.as_ref().expect("opened above").store;
+        let store = &self.opened()?.store;
         Ok(if store.execution_interrupted(id)? {
             "execution"
         } else {

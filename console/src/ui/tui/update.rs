@@ -26,14 +26,17 @@ pub enum Command {
 }
 
 fn turn_mut(app: &mut App, turn: u32) -> &mut TurnRows {
-    if let Some(i) = app.turns.iter().position(|t| t.turn == turn) {
-        return &mut app.turns[i];
-    }
-    app.turns.push(TurnRows {
-        turn,
-        ..TurnRows::default()
-    });
-    app.turns.last_mut().expect("just pushed")
+    let i = match app.turns.iter().position(|t| t.turn == turn) {
+        Some(i) => i,
+        None => {
+            app.turns.push(TurnRows {
+                turn,
+                ..TurnRows::default()
+            });
+            app.turns.len() - 1
+        }
+    };
+    &mut app.turns[i]
 }
 
 fn row_mut<'a>(app: &'a mut App, turn: u32, label: &str) -> Option<&'a mut QuestionRow> {

@@ -306,6 +306,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 threshold,
                 min_estimate,
                 weak,
+                ..
             } => {
                 let mut s = format!("estimated end-to-end success: {p:.3}");
                 if *p < *min_estimate {

@@ -105,6 +105,9 @@ pub enum ExecEvent {
         /// The action's execution budget, seconds.
         #[serde(default)]
         budget_s: f64,
+        /// What a language-conditioned policy is told (the binding's, else the name).
+        #[serde(default)]
+        instruction: String,
     },
     ActionEnded {
         uid: u32,

@@ -184,6 +184,7 @@ impl Leaf for PolicyLeaf {
                 attempt: None,
                 cycle: None,
                 budget_s: self.budget.as_secs_f64(),
+                instruction: self.instruction.clone(),
             },
         );
         if let Err(e) = rig.policy_start(&self.policy, request) {

@@ -132,6 +132,9 @@ pub enum SessionEvent {
         threshold: f64,
         min_estimate: f64,
         weak: Vec<WeakNode>,
+        /// Every node's estimate, by uid (uid, p).
+        #[serde(default)]
+        nodes: Vec<(u32, f64)>,
     },
     /// The operator's word on the tree (and, below `min_estimate`, on running it anyway).
     TreeDecision {
@@ -559,6 +562,7 @@ mod tests {
                     ExecEvent::ActionStarted {
                         uid,
                         id,
+                        instruction: format!("{name}!"),
                         name,
                         policy,
                         attempt,
@@ -669,6 +673,7 @@ mod tests {
             )
                 .prop_map(|(p, threshold, min_estimate, weak)| {
                     SessionEvent::Estimate {
+                        nodes: weak.iter().map(|w| (w.uid, w.p)).collect(),
                         p,
                         threshold,
                         min_estimate,

@@ -607,6 +607,7 @@ impl Runner {
                     line: n.span.line,
                 })
                 .collect(),
+            nodes: est.nodes.iter().map(|n| (n.uid, n.p)).collect(),
         });
         Ok(Some(est.estimate))
     }

@@ -118,6 +118,8 @@ pub struct TreeState {
     pub changed: BTreeSet<u32>,
     /// Nodes estimated below the threshold: uid → p.
     pub weak: BTreeMap<u32, f64>,
+    /// Every node's estimate: uid → p.
+    pub p: BTreeMap<u32, f64>,
     pub estimate: Option<(f64, f64)>,
     pub folded: BTreeSet<u32>,
     pub selected: usize,
@@ -133,6 +135,7 @@ pub struct ActionNow {
     pub id: String,
     pub name: String,
     pub policy: String,
+    pub instruction: String,
     pub budget_s: f64,
     pub started_t: f64,
     pub attempt: Option<(i32, i32)>,

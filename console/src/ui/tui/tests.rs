@@ -125,6 +125,7 @@ fn session(colour: bool) -> App {
             p: 0.3,
             line: 15,
         }],
+        nodes: vec![(1, 0.344), (8, 0.3), (9, 1.0)],
     }));
     for e in events {
         apply(&mut app, &e);
@@ -189,6 +190,7 @@ fn executing(app: &mut App) {
             attempt: Some((2, 3)),
             cycle: Some((1, 2)),
             budget_s: 20.0,
+            instruction: "pick one strawberry and drop it into the blender jar".into(),
         },
     ));
     events.push(x(

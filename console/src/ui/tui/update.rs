@@ -80,6 +80,7 @@ fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
             app.tree.marks = None;
             app.tree.folded.clear();
             app.tree.weak.clear();
+            app.tree.p.clear();
         }
         Err(e) => app.log_line(format!("tree v{version} cannot be shown: {e}")),
     }
@@ -120,10 +121,15 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
                 app.status = Some(*status);
             }
             SessionEvent::Estimate {
-                p, threshold, weak, ..
+                p,
+                threshold,
+                weak,
+                nodes,
+                ..
             } => {
                 app.tree.estimate = Some((*p, *threshold));
                 app.tree.weak = weak.iter().map(|w| (w.uid, w.p)).collect();
+                app.tree.p = nodes.iter().copied().collect();
             }
             SessionEvent::TreeDecision {
                 version, accepted, ..
@@ -253,12 +259,14 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
                     attempt,
                     cycle,
                     budget_s,
+                    instruction,
                 } => {
                     app.exec.action = Some(ActionNow {
                         uid: *uid,
                         id: id.clone(),
                         name: name.clone(),
                         policy: policy.clone(),
+                        instruction: instruction.clone(),
                         budget_s: *budget_s,
                         started_t: s.t,
                         attempt: *attempt,

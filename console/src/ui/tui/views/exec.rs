@@ -31,6 +31,9 @@ pub fn lines(app: &App, width: usize) -> Vec<String> {
                 "  {} · budget {left:.1} s of {:.0} s",
                 a.id, a.budget_s
             ));
+            if !a.instruction.is_empty() && a.instruction != a.name {
+                out.push(format!("  told: \"{}\"", a.instruction));
+            }
         }
         None => out.push(match (e.status, app.executing) {
             (Some(s), false) => format!("run ended: {s}"),

@@ -110,8 +110,11 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             text.push(if t.changed.contains(uid) { '+' } else { ' ' });
             text.push(if t.folded.contains(uid) { '▸' } else { ' ' });
             text.push_str(lines.get(i).map(String::as_str).unwrap_or_default());
-            if let Some(p) = t.weak.get(uid) {
-                text.push_str(&format!("  ⚠ {p:.2}"));
+            // Before it runs, every node's estimate; the weak ones flagged.
+            match (t.weak.get(uid), t.p.get(uid), &t.marks) {
+                (Some(p), _, _) => text.push_str(&format!("  ⚠ {p:.2}")),
+                (None, Some(p), None) => text.push_str(&format!("  p {p:.2}")),
+                _ => {}
             }
             let mut style = Style::default();
             if path.contains(uid) {

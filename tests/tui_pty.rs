@@ -145,6 +145,9 @@ fn drive_dialogue(c: &mut Console) {
     c.keys(ENTER);
     c.keys("the tall glass");
     c.keys(ENTER);
+    // The planner is done: keep its tree.
+    c.wait_for("the tree as planned");
+    c.keys(ENTER);
     c.wait_for("accept the tree?");
 }
 

@@ -43,9 +43,20 @@ pub trait Operator {
         let _ = commit;
         self.answer_batch(turn, questions)
     }
+    /// The planner has no more questions: the operator's note to ask it for
+    /// another round ("the kiwi is out; use two bananas"), or None to keep the tree.
+    fn review_tree(&mut self, turn: u32, tree: &str) -> Result<Option<String>, String> {
+        let _ = (turn, tree);
+        Ok(None)
+    }
     /// One decision per proxy answer, in order.
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String>;
 }
+
+/// The question an operator's request for another round answers.
+pub const REVISE: &str = "What should change in the tree?";
+/// Its label (planner questions are Q1..Qn).
+pub const REVISE_LABEL: &str = "R1";
 
 /// The experts in cascade order.
 pub trait Experts {
@@ -179,11 +190,58 @@ impl Dialogue<'_> {
                 );
             }
             if questions.is_empty() {
-                return Ok(Outcome::Done {
-                    tree,
-                    rho: proxy_ratio(asked, by_operator),
-                    turns: turn - 1,
-                });
+                // The planner is done; the operator may still ask for another
+                // round with a note (recorded as their answer to REVISE, so a
+                // resumed session replays it instead of asking).
+                let revise = Question {
+                    label: REVISE_LABEL.into(),
+                    text: REVISE.into(),
+                };
+                let note = match self
+                    .journal
+                    .operator_answer(turn, &revise)
+                    .map_err(DialogueError::Journal)?
+                {
+                    Some(n) => Some(n),
+                    None => {
+                        let n = self.operator.review_tree(turn, &tree);
+                        self.check_cancel()?;
+                        n.map_err(DialogueError::Operator)?
+                    }
+                };
+                let Some(note) = note.filter(|n| !n.trim().is_empty()) else {
+                    return Ok(Outcome::Done {
+                        tree,
+                        rho: proxy_ratio(asked, by_operator),
+                        turns: turn - 1,
+                    });
+                };
+                self.record(DialogueEvent::Question {
+                    turn,
+                    label: revise.label.clone(),
+                    text: revise.text.clone(),
+                })?;
+                self.record(DialogueEvent::Answer {
+                    turn,
+                    label: revise.label.clone(),
+                    by: By::Operator.as_str().to_string(),
+                    text: note.clone(),
+                    status: AnswerStatus::Given,
+                })?;
+                // Not a planner question: ρ counts only those.
+                let asked_note = vec![Answered {
+                    question: revise,
+                    by: By::Operator,
+                    text: note,
+                }];
+                let current = tree.clone();
+                let (updated, repairs) = self.tree_step(turn, |p, on| {
+                    p.update(instruction, &current, &asked_note, on)
+                })?;
+                tree = updated;
+                self.record_tree(turn, &tree, repairs)?;
+                known.extend(asked_note);
+                continue;
             }
             for q in &questions {
                 self.record(DialogueEvent::Question {

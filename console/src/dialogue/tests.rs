@@ -414,3 +414,60 @@ fn an_answer_given_at_a_console_is_recorded_before_the_next_is_typed() {
     run(&model(), &mut ex, &mut op, &mut j2, CancelToken::new()).unwrap();
     assert_eq!(op.batches, vec![vec!["Q2", "Q3"]]);
 }
+
+/// Keeps the planner's tree the first time, asking for another round with a note.
+#[derive(Default)]
+struct Reviser {
+    reviews: u32,
+}
+
+impl Operator for Reviser {
+    fn answer(&mut self, _turn: u32, _q: &Question) -> Result<Option<String>, String> {
+        Ok(Some("an answer".into()))
+    }
+
+    fn review_tree(&mut self, _turn: u32, tree: &str) -> Result<Option<String>, String> {
+        assert!(tree.contains("<root"), "{tree}");
+        self.reviews += 1;
+        Ok((self.reviews == 1).then(|| "The kiwi is out: use two bananas.".to_string()))
+    }
+
+    fn confirm(&mut self, _turn: u32, p: &[Answered]) -> Result<Vec<Decision>, String> {
+        Ok(vec![Decision::Accept; p.len()])
+    }
+}
+
+#[test]
+fn the_operator_can_ask_for_another_round_with_a_note_and_it_is_replayed_on_resume() {
+    let mut ex = experts(vec![Box::new(|_| Ok(process(&[])))]);
+    let mut op = Reviser::default();
+    let mut j = MemoryJournal::default();
+    let out = run(&model(), &mut ex, &mut op, &mut j, CancelToken::new()).unwrap();
+    assert!(matches!(out, Outcome::Done { .. }), "{out:?}");
+    assert_eq!(op.reviews, 2, "asked after each time the planner was done");
+    // The note is the operator's answer to R1 in turn 2 and reached UpdateBT.
+    let note = j.events.iter().find_map(|e| match e {
+        DialogueEvent::Answer {
+            turn, label, text, ..
+        } if label == "R1" => Some((*turn, text.clone())),
+        _ => None,
+    });
+    assert_eq!(note, Some((2, "The kiwi is out: use two bananas.".into())));
+    let trees = j
+        .events
+        .iter()
+        .filter(|e| matches!(e, DialogueEvent::Tree { .. }))
+        .count();
+    assert_eq!(trees, 3, "draft, after turn 1, after the note");
+    // ρ counts the planner's three questions only.
+    let Outcome::Done { rho, .. } = out else {
+        unreachable!()
+    };
+    assert_eq!(rho, 0.0);
+    // Resumed: the note comes from the record; the operator is asked only at the end.
+    let mut ex = experts(vec![Box::new(|_| Ok(process(&[])))]);
+    let mut op2 = Reviser { reviews: 1 };
+    let mut j2 = MemoryJournal::with(j.events.clone());
+    run(&model(), &mut ex, &mut op2, &mut j2, CancelToken::new()).unwrap();
+    assert_eq!(op2.reviews, 2, "one review, after the replayed round");
+}

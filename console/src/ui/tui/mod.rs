@@ -204,8 +204,13 @@ pub fn run(
                     }
                 },
                 Some((request, tx)) = op_rx.recv() => {
-                    if matches!(request, operator::Request::Answers { .. } | operator::Request::Confirm { .. }) {
-                        app.view = View::Dialogue;
+                    match request {
+                        operator::Request::Answers { .. } | operator::Request::Confirm { .. } => {
+                            app.view = View::Dialogue
+                        }
+                        // The tree is what is being judged.
+                        operator::Request::ReviewTree { .. } => app.view = View::Tree,
+                        _ => {}
                     }
                     app.prompt = Some(Prompt::from_request(request));
                     reply_to = Some(tx);

@@ -18,6 +18,10 @@ pub enum Request {
         turn: u32,
         proxies: Vec<ProxyAnswer>,
     },
+    /// The planner is done: keep the tree, or a note for another round.
+    ReviewTree {
+        turn: u32,
+    },
     AcceptTree(TreeReview),
     Restart {
         session: String,
@@ -31,6 +35,8 @@ pub enum Reply {
     Answers(Vec<Option<String>>),
     Decisions(Vec<Decision>),
     Yes(bool),
+    /// The operator's note for another round, or None to keep the tree.
+    Note(Option<String>),
     /// The operator quit or stopped: the session ends resumable.
     Gone,
 }
@@ -90,6 +96,13 @@ impl Operator for TuiOperator {
                 Ok(Reply::Gone) | Err(_) => return Err("the operator left the console".into()),
                 Ok(other) => return Err(format!("expected answers, got {other:?}")),
             }
+        }
+    }
+
+    fn review_tree(&mut self, turn: u32, _tree: &str) -> Result<Option<String>, String> {
+        match self.ask(Request::ReviewTree { turn })? {
+            Reply::Note(n) => Ok(n),
+            other => Err(format!("expected a note or none, got {other:?}")),
         }
     }
 

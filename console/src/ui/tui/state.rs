@@ -79,6 +79,11 @@ pub enum Prompt {
         /// Editing the focused proxy's text.
         editing: Option<Editor>,
     },
+    /// The planner is done: Enter keeps the tree, `a` writes a note for another round.
+    Review {
+        turn: u32,
+        note: Option<Editor>,
+    },
     AcceptTree(TreeReview),
     Restart {
         session: String,
@@ -102,6 +107,7 @@ impl Prompt {
                 focus: 0,
                 editing: None,
             },
+            Request::ReviewTree { turn } => Prompt::Review { turn, note: None },
             Request::AcceptTree(r) => Prompt::AcceptTree(r),
             Request::Restart { session } => Prompt::Restart { session },
         }

@@ -612,6 +612,37 @@ fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
                 }
             }
         }
+        Prompt::Review { note, .. } => match note {
+            Some(e) => match k.code {
+                KeyCode::Enter if !k.modifiers.contains(KeyModifiers::ALT) => {
+                    let t = e.text.trim().to_string();
+                    if t.is_empty() {
+                        return Some(Vec::new());
+                    }
+                    Some(Reply::Note(Some(t)))
+                }
+                KeyCode::Esc => {
+                    *note = None;
+                    None
+                }
+                _ => {
+                    edit(e, k, &history);
+                    None
+                }
+            },
+            None => match k.code {
+                KeyCode::Enter => Some(Reply::Note(None)),
+                KeyCode::Char('a') => {
+                    *note = Some(Editor::default());
+                    None
+                }
+                KeyCode::Char('t') => {
+                    app.view = View::Tree;
+                    return Some(Vec::new());
+                }
+                _ => return None,
+            },
+        },
         Prompt::AcceptTree(_) | Prompt::Restart { .. } => match k.code {
             KeyCode::Char('y') => Some(Reply::Yes(true)),
             KeyCode::Char('n') => Some(Reply::Yes(false)),
@@ -760,6 +791,24 @@ mod tests {
                 Decision::Accept
             ]))]
         );
+    }
+
+    #[test]
+    fn the_tree_is_kept_or_sent_back_with_a_note() {
+        let mut app = App::new("x", false, false);
+        app.prompt = Some(Prompt::from_request(Request::ReviewTree { turn: 2 }));
+        assert_eq!(
+            key(&mut app, press(KeyCode::Enter)),
+            vec![Command::Reply(Reply::Note(None))]
+        );
+        app.prompt = Some(Prompt::from_request(Request::ReviewTree { turn: 2 }));
+        key(&mut app, press(KeyCode::Char('a')));
+        typed(&mut app, "use two bananas");
+        assert_eq!(
+            key(&mut app, press(KeyCode::Enter)),
+            vec![Command::Reply(Reply::Note(Some("use two bananas".into())))]
+        );
+        assert!(app.prompt.is_none());
     }
 
     #[test]

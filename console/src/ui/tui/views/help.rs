@@ -14,6 +14,7 @@ pub fn bar_text(app: &App) -> String {
     let context = match (&app.prompt, app.view) {
         (Some(Prompt::Answers { .. }), _) => "Enter submit · Tab next · ↑↓ history · Ctrl-W word",
         (Some(Prompt::Confirm { .. }), _) => "a/r/e accept reject edit · A all · Enter send",
+        (Some(Prompt::Review { .. }), _) => "Enter keep · a ask again · t tree",
         (Some(_), _) => "y yes · n no · t tree",
         (None, View::Tree) => "↑↓ select · Enter fold · f follow",
         (None, View::Dialogue) => "o open/fold turns",
@@ -42,7 +43,7 @@ pub fn bar(f: &mut Frame, app: &App, area: Rect) {
 pub const KEYS: &[(&str, &str)] = &[
     (
         "Ctrl-S, F12",
-        "stop: halt the tree and safe-stop the robot, from any view",
+        "stop: halt the tree, safe-stop the robot (any view)",
     ),
     ("1 2 3 4, Tab", "dialogue, tree, plugins, log"),
     ("?", "this help (any key closes it)"),
@@ -53,7 +54,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ),
     (
         "Enter",
-        "questions: submit the answer; proxies: send the batch",
+        "questions: submit one; proxies: send the batch",
     ),
     ("Tab, Shift-Tab", "questions: the next or previous input"),
     ("Ctrl-J, Alt-Enter", "a line break in an answer"),
@@ -61,10 +62,14 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Ctrl-W, Alt-Backspace", "delete the word before the cursor"),
     (
         "↑ ↓",
-        "answers: this session's earlier answers; tree: select a node",
+        "answers: earlier answers; tree: select a node",
     ),
     ("a r e A", "proxies: accept, reject, edit, accept all"),
     ("y n t", "tree and restart prompts: yes, no, show the tree"),
+    (
+        "Enter, a",
+        "the planned tree: keep it, or ask again with a note",
+    ),
     ("Enter, Space", "tree: fold or unfold the selected subtree"),
     ("f", "tree: follow the running node"),
     ("o", "dialogue: open or fold the earlier turns"),

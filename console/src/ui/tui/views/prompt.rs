@@ -20,6 +20,7 @@ pub fn height(app: &App, area: Rect) -> u16 {
             .map(|(_, e)| 2 + e.text.matches('\n').count() as u16)
             .sum::<u16>(),
         Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
+        Some(Prompt::Review { note: Some(e), .. }) => 3 + e.text.matches('\n').count() as u16,
         Some(_) => 3,
         None => 0,
     } + 2;
@@ -107,6 +108,30 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                 ));
             }
             (format!(" turn {turn}: confirm the proxy answers "), lines)
+        }
+        Prompt::Review { turn, note } => {
+            let mut lines = vec![Line::from(fit(
+                &format!(
+                    "the planner has no more questions after turn {turn}; tree v{} is its answer",
+                    app.tree.version
+                ),
+                w,
+            ))];
+            match note {
+                Some(e) => {
+                    lines.push(Line::from(
+                        "your note for another round (Enter sends, Esc cancels):",
+                    ));
+                    for (i, l) in e.text.split('\n').enumerate() {
+                        let prefix = if i == 0 { "  > " } else { "    " };
+                        lines.push(Line::from(fit(&format!("{prefix}{l}▏"), w)));
+                    }
+                }
+                None => lines.push(Line::from(
+                    "Enter keep this tree · a ask again with a note · t show the tree",
+                )),
+            }
+            (" the tree as planned ".to_string(), lines)
         }
         Prompt::AcceptTree(r) => {
             let est = r

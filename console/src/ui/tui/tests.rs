@@ -325,7 +325,13 @@ fn help_plugins_and_a_screen_too_small() {
             }],
         }),
     );
-    insta::assert_snapshot!("plugins_80x24", screen(&app, 80, 24).backend());
+    both_sizes("plugins", &app);
+    app.view = View::Log;
+    apply(
+        &mut app,
+        &Event::warning(Some(1), "expert smoothie: dropped second answers: Q2"),
+    );
+    both_sizes("log", &app);
     insta::assert_snapshot!("too_small", screen(&app, 60, 20).backend());
 }
 
@@ -359,4 +365,45 @@ fn colour_only_where_allowed_and_state_readable_without_it() {
         .filter(|c| c.modifier.contains(ratatui::style::Modifier::REVERSED))
         .count();
     assert!(reversed > 0);
+}
+
+#[test]
+fn a_recording_with_impossible_uids_draws_without_a_panic() {
+    let mut app = session(false);
+    executing(&mut app);
+    for uid in [0, 9_999, u32::MAX] {
+        apply(
+            &mut app,
+            &Event::exec(
+                5.0,
+                ExecEvent::Verdict {
+                    uid,
+                    id: "X".into(),
+                    checker: "c".into(),
+                    verdict: VerdictKind::Uncertain,
+                    reason: "?".into(),
+                    status: Status::Failure,
+                },
+            ),
+        );
+        apply(
+            &mut app,
+            &Event::exec(
+                5.0,
+                ExecEvent::ActionStarted {
+                    uid,
+                    id: "X".into(),
+                    name: "x".into(),
+                    policy: "p".into(),
+                    attempt: None,
+                    cycle: None,
+                    budget_s: 1.0,
+                    instruction: String::new(),
+                },
+            ),
+        );
+        for (w, h) in [(80, 24), (120, 40)] {
+            screen(&app, w, h);
+        }
+    }
 }

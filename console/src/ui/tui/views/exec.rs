@@ -55,6 +55,17 @@ pub fn lines(app: &App, width: usize) -> Vec<String> {
         .values()
         .fold((0, 0), |(a, b), (o, f)| (a + o, b + f));
     out.push(format!("conditions this run: {ok} held, {failed} did not"));
+    // Per node, the most failed first.
+    let mut per: Vec<(&u32, &(u32, u32))> = e.tally.iter().collect();
+    per.sort_by_key(|(uid, (ok, f))| (std::cmp::Reverse(*f), std::cmp::Reverse(*ok), **uid));
+    for (uid, (ok, f)) in per.into_iter().take(4) {
+        let name = app
+            .tree
+            .nodes
+            .get((*uid as usize).wrapping_sub(1))
+            .map_or_else(|| format!("uid {uid}"), |n| n.display_name().to_string());
+        out.push(format!("  {name}: {ok} ✔ {f} ✘"));
+    }
     out.into_iter().map(|l| fit(&l, width)).collect()
 }
 

@@ -52,18 +52,12 @@ pub const KEYS: &[(&str, &str)] = &[
         "q, Ctrl-C",
         "quit (asks first; the session stays resumable)",
     ),
-    (
-        "Enter",
-        "questions: submit one; proxies: send the batch",
-    ),
+    ("Enter", "questions: submit one; proxies: send the batch"),
     ("Tab, Shift-Tab", "questions: the next or previous input"),
     ("Ctrl-J, Alt-Enter", "a line break in an answer"),
     ("← → Home End", "move in an answer; Ctrl/Alt-← → by word"),
     ("Ctrl-W, Alt-Backspace", "delete the word before the cursor"),
-    (
-        "↑ ↓",
-        "answers: earlier answers; tree: select a node",
-    ),
+    ("↑ ↓", "answers: earlier answers; tree: select a node"),
     ("a r e A", "proxies: accept, reject, edit, accept all"),
     ("y n t", "tree and restart prompts: yes, no, show the tree"),
     (

@@ -38,7 +38,11 @@ fn running_path(t: &TreeState) -> BTreeSet<u32> {
     for _ in 0..t.nodes.len() {
         let Some(u) = at else { break };
         path.insert(u);
-        at = t.nodes.get(u as usize - 1).and_then(|n| n.parent);
+        // A uid from a recording may be anything: 0 finds no node.
+        at = t
+            .nodes
+            .get((u as usize).wrapping_sub(1))
+            .and_then(|n| n.parent);
     }
     path
 }
@@ -97,7 +101,7 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         .skip(top)
         .take(height)
         .map(|(row, uid)| {
-            let i = *uid as usize - 1;
+            let i = (*uid as usize).wrapping_sub(1);
             let mut text = String::new();
             // The status first, so a long name cut at the edge never hides it.
             let status = t.marks.as_ref().map(|m| m.get(*uid).status);
@@ -110,6 +114,10 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             text.push(if t.changed.contains(uid) { '+' } else { ' ' });
             text.push(if t.folded.contains(uid) { '▸' } else { ' ' });
             text.push_str(lines.get(i).map(String::as_str).unwrap_or_default());
+            // This run's verdicts on the node.
+            if let Some((ok, failed)) = app.exec.tally.get(uid) {
+                text.push_str(&format!("  [held {ok} · not {failed}]"));
+            }
             // Before it runs, every node's estimate; the weak ones flagged.
             match (t.weak.get(uid), t.p.get(uid), &t.marks) {
                 (Some(p), _, _) => text.push_str(&format!("  ⚠ {p:.2}")),

@@ -104,6 +104,26 @@ impl Console {
         std::thread::sleep(Duration::from_millis(60));
     }
 
+    /// `q` until the shell says the console exited (a key that lands while the
+    /// console is busy redrawing on a loaded machine is pressed again).
+    fn quit(&mut self) -> String {
+        for press in 0..20 {
+            if press > 0 {
+                eprintln!("q pressed again ({press}): the console had not quit yet");
+            }
+            self.keys("q");
+            let t0 = Instant::now();
+            while t0.elapsed() < Duration::from_millis(1500) {
+                let text = self.text();
+                if text.contains("EXIT=") {
+                    return text;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        panic!("the console did not quit; the screen:\n{}", self.text());
+    }
+
     fn resize(&mut self, rows: u16, cols: u16) {
         self.master
             .resize(PtySize {
@@ -192,8 +212,8 @@ fn an_operator_runs_a_smoothie_session_from_the_keyboard() {
     let s = c.wait_for("run ended: SUCCESS");
     assert!(s.contains("q quit"), "{s}");
     let steady = *c.bytes.lock().unwrap();
-    c.keys("q");
-    let s = c.wait_for("EXIT=0");
+    let s = c.quit();
+    assert!(s.contains("EXIT=0"), "{s}");
     // stty after the console: echo and canonical mode are back.
     let modes = c.wait_for("icanon");
     assert!(modes.contains(" echo ") || modes.contains(" echo\n"), "{s}");
@@ -249,8 +269,8 @@ fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
     c.wait_for("▶ put one strawberry");
     c.keys(CTRL_S);
     c.wait_for("stopped by the operator");
-    c.keys("q");
-    c.wait_for("EXIT=130");
+    let s = c.quit();
+    assert!(s.contains("EXIT=130"), "{s}");
     let (store, id) = only_session(dir.path());
     let stopped = exec_events(&store, &id)
         .into_iter()

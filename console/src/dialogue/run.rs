@@ -57,6 +57,8 @@ pub trait Operator {
 pub const REVISE: &str = "What should change in the tree?";
 /// Its label (planner questions are Q1..Qn).
 pub const REVISE_LABEL: &str = "R1";
+/// Rounds the operator may ask for with a note in one session.
+pub const MAX_REVISIONS: u32 = 20;
 
 /// The experts in cascade order.
 pub trait Experts {
@@ -177,7 +179,11 @@ impl Dialogue<'_> {
         let mut known: Vec<Answered> = Vec::new();
         let (mut asked, mut by_operator) = (0usize, 0usize);
         let names = self.experts.names();
-        for turn in 1..=self.limits.max_turns {
+        // The turn cap counts the planner's question turns; a round the operator
+        // asked for with a note is not one of them (its own cap is MAX_REVISIONS).
+        let (mut turn, mut question_turns, mut revisions) = (0u32, 0u32, 0u32);
+        while question_turns < self.limits.max_turns {
+            turn += 1;
             let analyzed = self.planner.analyze(instruction, &tree, &known);
             let (questions, asked_for) = self.planned(analyzed)?;
             if asked_for > questions.len() {
@@ -209,13 +215,25 @@ impl Dialogue<'_> {
                         n.map_err(DialogueError::Operator)?
                     }
                 };
-                let Some(note) = note.filter(|n| !n.trim().is_empty()) else {
+                let note = note.filter(|n| !n.trim().is_empty());
+                let note = match note {
+                    Some(_) if revisions == MAX_REVISIONS => {
+                        self.journal.warn(
+                            turn,
+                            format!("{MAX_REVISIONS} rounds asked for with a note: the tree is kept as it is"),
+                        );
+                        None
+                    }
+                    n => n,
+                };
+                let Some(note) = note else {
                     return Ok(Outcome::Done {
                         tree,
                         rho: proxy_ratio(asked, by_operator),
-                        turns: turn - 1,
+                        turns: question_turns,
                     });
                 };
+                revisions += 1;
                 self.record(DialogueEvent::Question {
                     turn,
                     label: revise.label.clone(),
@@ -243,6 +261,7 @@ impl Dialogue<'_> {
                 known.extend(asked_note);
                 continue;
             }
+            question_turns += 1;
             for q in &questions {
                 self.record(DialogueEvent::Question {
                     turn,

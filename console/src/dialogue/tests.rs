@@ -471,3 +471,39 @@ fn the_operator_can_ask_for_another_round_with_a_note_and_it_is_replayed_on_resu
     run(&model(), &mut ex, &mut op2, &mut j2, CancelToken::new()).unwrap();
     assert_eq!(op2.reviews, 2, "one review, after the replayed round");
 }
+
+#[test]
+fn a_round_asked_for_with_a_note_does_not_use_up_the_planners_turns() {
+    // One turn allowed, no planner questions: the note's round still ends in
+    // Done (the planner looks at the new tree once more), not at the turn cap.
+    let model = Model {
+        questions: "NONE",
+        analyses: Mutex::new(0),
+    };
+    let prompts = Prompts::load(None).unwrap();
+    let v = vocab();
+    let mut ex = experts(vec![]);
+    let mut op = Reviser::default();
+    let mut j = MemoryJournal::default();
+    let out = Dialogue {
+        planner: Planner {
+            llm: &model,
+            model: "planner",
+            prompts: &prompts,
+            vocabulary: &v,
+            max_repairs: 1,
+            max_questions: 8,
+        },
+        experts: &mut ex,
+        operator: &mut op,
+        journal: &mut j,
+        instruction: "Make a smoothie",
+        limits: Limits { max_turns: 1 },
+        cancel: CancelToken::new(),
+    }
+    .run()
+    .unwrap();
+    assert!(matches!(out, Outcome::Done { turns: 0, .. }), "{out:?}");
+    assert_eq!(op.reviews, 2);
+    assert_eq!(*model.analyses.lock().unwrap(), 2);
+}

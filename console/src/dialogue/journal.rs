@@ -41,6 +41,30 @@ impl MemoryJournal {
     }
 }
 
+impl MemoryJournal {
+    /// The latest answer to `label` in `turn` by `by` whose status `keep` accepts.
+    fn last_answer(
+        &self,
+        turn: u32,
+        label: &str,
+        by: &str,
+        keep: impl Fn(AnswerStatus) -> bool,
+    ) -> Option<(AnswerStatus, String)> {
+        self.events.iter().rev().find_map(|e| match e {
+            DialogueEvent::Answer {
+                turn: t,
+                label: l,
+                by: b,
+                text,
+                status,
+            } if *t == turn && l == label && b == by && keep(*status) => {
+                Some((*status, text.clone()))
+            }
+            _ => None,
+        })
+    }
+}
+
 impl Journal for MemoryJournal {
     fn record(&mut self, event: DialogueEvent) -> Result<(), String> {
         self.events.push(event);
@@ -52,24 +76,14 @@ impl Journal for MemoryJournal {
     }
 
     fn operator_answer(&self, turn: u32, q: &Question) -> Result<Option<String>, String> {
-        let asked_same = |label: &str| {
-            self.events.iter().any(|e| {
-                matches!(e, DialogueEvent::Question { turn: t, label: l, text }
-                    if *t == turn && l == label && *text == q.text)
-            })
-        };
-        Ok(self.events.iter().rev().find_map(|e| match e {
-            DialogueEvent::Answer {
-                turn: t,
-                label,
-                by,
-                text,
-                status: AnswerStatus::Given,
-            } if *t == turn && *label == q.label && by == "operator" && asked_same(label) => {
-                Some(text.clone())
-            }
-            _ => None,
-        }))
+        let asked_same = self.events.iter().any(|e| {
+            matches!(e, DialogueEvent::Question { turn: t, label, text }
+                if *t == turn && *label == q.label && *text == q.text)
+        });
+        Ok(self
+            .last_answer(turn, &q.label, "operator", |s| s == AnswerStatus::Given)
+            .filter(|_| asked_same)
+            .map(|(_, text)| text))
     }
 
     fn proxy_decision(
@@ -77,22 +91,11 @@ impl Journal for MemoryJournal {
         turn: u32,
         p: &Answered,
     ) -> Result<Option<(AnswerStatus, String)>, String> {
-        Ok(self.events.iter().rev().find_map(|e| match e {
-            DialogueEvent::Answer {
-                turn: t,
-                label,
-                by,
-                text,
-                status,
-            } if *t == turn
-                && *label == p.question.label
-                && by == p.by.as_str()
-                && *status != AnswerStatus::Proposed =>
-            {
-                Some((*status, text.clone()))
-            }
-            _ => None,
-        }))
+        Ok(
+            self.last_answer(turn, &p.question.label, p.by.as_str(), |s| {
+                s != AnswerStatus::Proposed
+            }),
+        )
     }
 
     fn tree_version(&self, turn: u32, xml: &str) -> Result<u32, String> {

@@ -39,11 +39,6 @@ impl Subscription {
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
-
-    /// A counter that outlives the subscription (for reports after it is moved).
-    pub fn dropped_counter(&self) -> Arc<AtomicU64> {
-        self.dropped.clone()
-    }
 }
 
 struct Inner {

@@ -281,14 +281,6 @@ impl Event {
         })
     }
 
-    /// The line's `event` name.
-    pub fn name(&self) -> String {
-        serde_json::to_value(self)
-            .ok()
-            .and_then(|v| v["event"].as_str().map(str::to_string))
-            .unwrap_or_default()
-    }
-
     pub fn to_json_line(&self) -> String {
         // Every field is a string, a number, a bool, a list or a map: this cannot fail.
         serde_json::to_string(self).unwrap_or_else(|e| {

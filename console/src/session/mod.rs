@@ -18,7 +18,6 @@ mod store;
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
-pub use recorder::Recorder;
 pub use runner::{
     ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start,
 };

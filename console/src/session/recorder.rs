@@ -22,8 +22,6 @@ struct State {
 pub struct Recorder {
     state: Arc<(Mutex<State>, Condvar)>,
     thread: Option<JoinHandle<()>>,
-    pub session: String,
-    pub stream: u32,
 }
 
 impl Recorder {
@@ -66,8 +64,6 @@ impl Recorder {
         Ok(Recorder {
             state,
             thread: Some(thread),
-            session: session.to_string(),
-            stream,
         })
     }
 

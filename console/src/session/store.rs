@@ -229,10 +229,15 @@ impl Store {
         let tx = conn.transaction().map_err(|e| self.sql(e))?;
         let at = now();
         for (seq, e) in events {
-            let json = e.to_json_line();
+            // One serialisation gives both the name and the line.
+            let v = serde_json::to_value(e).map_err(|err| StoreError::Other {
+                file: self.file.clone(),
+                message: format!("an event did not serialise: {err}"),
+            })?;
+            let name = v["event"].as_str().unwrap_or_default().to_string();
             tx.execute(
                 "INSERT OR REPLACE INTO events (session, stream, seq, event, json) VALUES (?1, ?2, ?3, ?4, ?5)",
-                params![id, stream, *seq as i64, e.name(), json],
+                params![id, stream, *seq as i64, name, v.to_string()],
             )
             .map_err(|e| self.sql(e))?;
             match e {

@@ -284,7 +284,10 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 turns,
                 tree,
                 turn_cap: false,
-            } => format!("planned in {turns} turns, ρ = {rho:.2}: {tree} (session {session})"),
+            } => {
+                let rho = rho.map_or("no questions asked".to_string(), |r| format!("ρ = {r:.2}"));
+                format!("planned in {turns} turns, {rho}: {tree} (session {session})")
+            }
             DialogueEvent::Done {
                 session,
                 turns,

@@ -86,13 +86,10 @@ pub fn apply_reply(
     (answered, rest, notes)
 }
 
-/// ρ = 1 − |R_K| / |Q| (1 when there were no questions).
-pub fn proxy_ratio(questions: usize, residual: usize) -> f64 {
-    if questions == 0 {
-        1.0
-    } else {
-        1.0 - residual as f64 / questions as f64
-    }
+/// ρ = 1 − |R_K| / |Q|; undefined (None) when no question was asked: a session
+/// with no questions delegated nothing, it did not delegate everything.
+pub fn proxy_ratio(questions: usize, residual: usize) -> Option<f64> {
+    (questions > 0).then(|| 1.0 - residual as f64 / questions as f64)
 }
 
 #[cfg(test)]
@@ -137,7 +134,7 @@ mod tests {
 
     #[test]
     fn rho_counts_what_the_operator_did_not_have_to_answer() {
-        assert_eq!(proxy_ratio(4, 1), 0.75);
-        assert_eq!(proxy_ratio(0, 0), 1.0);
+        assert_eq!(proxy_ratio(4, 1), Some(0.75));
+        assert_eq!(proxy_ratio(0, 0), None);
     }
 }

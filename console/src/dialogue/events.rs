@@ -191,7 +191,8 @@ pub enum DialogueEvent {
     /// The dialogue ended with a tree.
     Done {
         session: String,
-        rho: f64,
+        /// None when no question was asked in the whole session.
+        rho: Option<f64>,
         turns: u32,
         tree: String,
         turn_cap: bool,

@@ -10,8 +10,11 @@ pub mod process;
 pub mod prompts;
 pub mod questions;
 pub mod run;
+pub mod steps;
+mod steps_planner;
 #[cfg(test)]
 mod tests;
+pub mod vocabulary;
 
 pub use cascade::{apply_reply, proxy_ratio, Answered, By, ReplyNotes};
 pub use events::{AnswerStatus, DialogueEvent};

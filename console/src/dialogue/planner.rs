@@ -4,48 +4,23 @@
 
 use super::prompts::{PromptError, Prompts};
 use super::questions::{parse_questions, Question};
+pub use super::vocabulary::{Entry, Vocabulary};
 use super::Answered;
-use crate::bt::known_leaves::KnownLeaves;
-use crate::bt::schema::LeafKind;
 use crate::bt::validate;
 use crate::llm::{LlmError, LlmService, Request};
 use minijinja::context;
 use serde::Serialize;
 
-#[derive(Debug, Clone, Serialize)]
-pub struct Entry {
-    pub id: String,
-    pub description: String,
-}
-
-/// The action and condition IDs the session's robot offers.
-#[derive(Debug, Clone, Default)]
-pub struct Vocabulary {
-    pub actions: Vec<Entry>,
-    pub conditions: Vec<Entry>,
-}
-
-impl Vocabulary {
-    fn known(&self) -> KnownLeaves {
-        KnownLeaves::from_ids(
-            self.actions
-                .iter()
-                .map(|e| (e.id.clone(), Some(LeafKind::Action)))
-                .chain(
-                    self.conditions
-                        .iter()
-                        .map(|e| (e.id.clone(), Some(LeafKind::Condition))),
-                ),
-        )
-    }
-
-    fn action_ids(&self) -> Vec<&str> {
-        self.actions.iter().map(|e| e.id.as_str()).collect()
-    }
-
-    fn condition_ids(&self) -> Vec<&str> {
-        self.conditions.iter().map(|e| e.id.as_str()).collect()
-    }
+/// How the planner writes trees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanMode {
+    /// Free-form BT.CPP XML (for capable models).
+    #[default]
+    Xml,
+    /// A step list over the vocabulary, compiled into the paper's idiom (the
+    /// default for the embedded model; see `steps`).
+    Steps,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -56,6 +31,8 @@ pub enum PlannerError {
     Prompt(#[from] PromptError),
     #[error("the planner's tree is still invalid after {repairs} repairs:\n{errors}")]
     Invalid { repairs: u32, errors: String },
+    #[error(transparent)]
+    Steps(#[from] super::steps::StepsError),
 }
 
 pub struct Planner<'a> {
@@ -65,6 +42,7 @@ pub struct Planner<'a> {
     pub vocabulary: &'a Vocabulary,
     pub max_repairs: u32,
     pub max_questions: usize,
+    pub mode: PlanMode,
 }
 
 /// The XML in a reply: a ```xml block, else from `<root` to `</root>`.
@@ -205,7 +183,7 @@ fn answer_ctx(answers: &[Answered]) -> Vec<AnswerCtx<'_>> {
 }
 
 impl Planner<'_> {
-    fn ask(
+    pub(super) fn ask(
         &self,
         purpose: &str,
         prompt: String,
@@ -260,6 +238,9 @@ impl Planner<'_> {
         instruction: &str,
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
+        if self.mode == PlanMode::Steps {
+            return self.generate_steps(instruction, on_repair);
+        }
         let prompt = self.prompts.render(
             "generate_bt.j2",
             context! {
@@ -277,6 +258,9 @@ impl Planner<'_> {
         tree: &str,
         known: &[Answered],
     ) -> Result<(Vec<Question>, usize), PlannerError> {
+        if self.mode == PlanMode::Steps {
+            return self.analyze_steps(instruction, tree, known);
+        }
         let prompt = self.prompts.render(
             "analyze_uncertainty.j2",
             context! {
@@ -303,6 +287,9 @@ impl Planner<'_> {
         answers: &[Answered],
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
+        if self.mode == PlanMode::Steps {
+            return self.update_steps(instruction, tree, answers, on_repair);
+        }
         let prompt = self.prompts.render(
             "update_bt.j2",
             context! {
@@ -350,10 +337,12 @@ mod tests {
         let e = |id: &str| Entry {
             id: id.into(),
             description: String::new(),
+            ..Entry::default()
         };
         Vocabulary {
             actions: vec![e("Go"), e("InformStaffProblem")],
             conditions: vec![e("IsThere")],
+            staff: None,
         }
     }
 
@@ -430,6 +419,7 @@ mod tests {
             vocabulary: &v,
             max_repairs: 2,
             max_questions: 5,
+            mode: PlanMode::Xml,
         };
         let mut reported = Vec::new();
         let (xml, repairs) = p
@@ -467,8 +457,10 @@ mod tests {
             actions: vec![Entry {
                 id: "Go".into(),
                 description: "".into(),
+                ..Entry::default()
             }],
             conditions: vec![],
+            staff: None,
         };
         let ok = r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Action ID="Go"/></BehaviorTree></root>"#;
         assert!(check_tree(ok, &v).is_empty());

@@ -4,7 +4,7 @@
 use minijinja::Environment;
 use std::path::Path;
 
-pub const TEMPLATES: [(&str, &str); 6] = [
+pub const TEMPLATES: [(&str, &str); 11] = [
     (
         "generate_bt.j2",
         include_str!("../../../prompts/generate_bt.j2"),
@@ -22,6 +22,26 @@ pub const TEMPLATES: [(&str, &str); 6] = [
         include_str!("../../../prompts/repair_bt.j2"),
     ),
     ("process.j2", include_str!("../../../prompts/process.j2")),
+    (
+        "steps_vocabulary.j2",
+        include_str!("../../../prompts/steps_vocabulary.j2"),
+    ),
+    (
+        "generate_steps.j2",
+        include_str!("../../../prompts/generate_steps.j2"),
+    ),
+    (
+        "update_steps.j2",
+        include_str!("../../../prompts/update_steps.j2"),
+    ),
+    (
+        "analyze_steps.j2",
+        include_str!("../../../prompts/analyze_steps.j2"),
+    ),
+    (
+        "extract_value.j2",
+        include_str!("../../../prompts/extract_value.j2"),
+    ),
     (
         "prerequisites/robot.j2",
         include_str!("../../../prompts/prerequisites/robot.j2"),

@@ -75,11 +75,19 @@ pub struct Limits {
 #[derive(Debug)]
 pub enum Outcome {
     /// The planner has no more questions.
-    Done { tree: String, rho: f64, turns: u32 },
+    Done {
+        tree: String,
+        rho: Option<f64>,
+        turns: u32,
+    },
     /// Operator questions nobody could answer now; the session can be resumed.
     NeedOperator { turn: u32, questions: Vec<Question> },
     /// The turn cap was hit with questions still coming; the last tree is kept.
-    TurnCap { tree: String, rho: f64, turns: u32 },
+    TurnCap {
+        tree: String,
+        rho: Option<f64>,
+        turns: u32,
+    },
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -499,7 +507,8 @@ impl Dialogue<'_> {
                     questions: missing,
                 });
             }
-            let rho = proxy_ratio(questions.len(), residual.len());
+            // The turn has questions (an empty turn ended above), so ρ is defined.
+            let rho = 1.0 - residual.len() as f64 / questions.len() as f64;
             asked += questions.len();
             by_operator += residual.len();
             self.record(DialogueEvent::Turn {

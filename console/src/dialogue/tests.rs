@@ -122,11 +122,14 @@ fn vocab() -> Vocabulary {
         actions: vec![Entry {
             id: "Go".into(),
             description: "go".into(),
+            ..Entry::default()
         }],
         conditions: vec![Entry {
             id: "IsThere".into(),
             description: "there".into(),
+            ..Entry::default()
         }],
+        staff: None,
     }
 }
 
@@ -147,6 +150,7 @@ fn run(
             vocabulary: &v,
             max_repairs: 1,
             max_questions: 8,
+            mode: super::planner::PlanMode::Xml,
         },
         experts,
         operator,
@@ -197,7 +201,7 @@ fn the_cascade_partitions_exits_early_and_confirms_in_one_batch() {
     let mut j = MemoryJournal::default();
     let out = run(&model(), &mut ex, &mut op, &mut j, CancelToken::new()).unwrap();
     assert!(
-        matches!(out, Outcome::Done { rho, turns: 1, .. } if rho == 1.0),
+        matches!(out, Outcome::Done { rho: Some(r), turns: 1, .. } if r == 1.0),
         "{out:?}"
     );
     assert_eq!(
@@ -278,6 +282,7 @@ fn rejected_and_edited_proxies_and_the_operators_batch_give_rho() {
         panic!("{out:?}")
     };
     // Q1 (rejected) and Q3 went to the operator: ρ = 1 − 2/3.
+    let rho = rho.expect("questions were asked");
     assert!((rho - 1.0 / 3.0).abs() < 1e-12, "{rho}");
     assert_eq!(
         op.batches,
@@ -463,7 +468,7 @@ fn the_operator_can_ask_for_another_round_with_a_note_and_it_is_replayed_on_resu
     let Outcome::Done { rho, .. } = out else {
         unreachable!()
     };
-    assert_eq!(rho, 0.0);
+    assert_eq!(rho, Some(0.0));
     // Resumed: the note comes from the record; the operator is asked only at the end.
     let mut ex = experts(vec![Box::new(|_| Ok(process(&[])))]);
     let mut op2 = Reviser { reviews: 1 };
@@ -493,6 +498,7 @@ fn a_round_asked_for_with_a_note_does_not_use_up_the_planners_turns() {
             vocabulary: &v,
             max_repairs: 1,
             max_questions: 8,
+            mode: super::planner::PlanMode::Xml,
         },
         experts: &mut ex,
         operator: &mut op,
@@ -503,7 +509,18 @@ fn a_round_asked_for_with_a_note_does_not_use_up_the_planners_turns() {
     }
     .run()
     .unwrap();
-    assert!(matches!(out, Outcome::Done { turns: 0, .. }), "{out:?}");
+    // No planner question in the whole session: ρ is undefined, not 1.
+    assert!(
+        matches!(
+            out,
+            Outcome::Done {
+                turns: 0,
+                rho: None,
+                ..
+            }
+        ),
+        "{out:?}"
+    );
     assert_eq!(op.reviews, 2);
     assert_eq!(*model.analyses.lock().unwrap(), 2);
 }

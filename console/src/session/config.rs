@@ -21,6 +21,9 @@
 //! budget_s = 20
 //! ```
 
+use crate::dialogue::planner::PlanMode;
+use crate::dialogue::vocabulary::{Entry, Port, PortValues, Vocabulary};
+use indexmap::IndexMap;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -141,6 +144,16 @@ pub struct PlannerSettings {
     pub max_questions: usize,
     /// Overrides of the prompt templates, by file name; relative to this file.
     pub prompts_dir: Option<PathBuf>,
+    /// "xml" (free-form trees) or "steps" (a step list compiled into the paper's
+    /// idiom); default: steps for the embedded model, xml for the others.
+    pub mode: Option<PlanMode>,
+    /// The action a failed step falls back to in steps mode.
+    #[serde(default = "default_staff")]
+    pub staff_action: String,
+}
+
+fn default_staff() -> String {
+    "InformStaffProblem".into()
 }
 
 fn default_repairs() -> u32 {
@@ -164,13 +177,90 @@ pub struct ExpertInstance {
     pub config: toml::Table,
 }
 
+/// A port an action's step sets: a question and the values it takes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PortSpec {
+    pub question: String,
+    /// The words it may be; without them, a whole number.
+    pub choices: Option<Vec<String>>,
+}
+
+/// `Id = "description"`, or a table for the steps planner.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum ActionSpec {
+    Described(String),
+    Full {
+        description: String,
+        /// The condition that verifies the action.
+        #[serde(default)]
+        verify: Option<String>,
+        /// The condition that must hold before it.
+        #[serde(default)]
+        precondition: Option<String>,
+        /// It is done a number of times; the question that asks how many.
+        #[serde(default)]
+        count: Option<String>,
+        #[serde(default)]
+        ports: IndexMap<String, PortSpec>,
+    },
+}
+
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VocabularyTable {
     #[serde(default)]
-    pub actions: BTreeMap<String, String>,
+    pub actions: IndexMap<String, ActionSpec>,
     #[serde(default)]
-    pub conditions: BTreeMap<String, String>,
+    pub conditions: IndexMap<String, String>,
+}
+
+impl VocabularyTable {
+    /// The planner's vocabulary, in the file's order; `staff` is the fallback action.
+    pub fn to_vocabulary(&self, staff: Option<String>) -> Vocabulary {
+        let actions = self
+            .actions
+            .iter()
+            .map(|(id, spec)| match spec {
+                ActionSpec::Described(d) => Entry::plain(id, d),
+                ActionSpec::Full {
+                    description,
+                    verify,
+                    precondition,
+                    count,
+                    ports,
+                } => Entry {
+                    id: id.clone(),
+                    description: description.clone(),
+                    verify: verify.clone(),
+                    precondition: precondition.clone(),
+                    count: count.clone(),
+                    ports: ports
+                        .iter()
+                        .map(|(name, p)| Port {
+                            name: name.clone(),
+                            question: p.question.clone(),
+                            values: match &p.choices {
+                                Some(c) => PortValues::Choices { choices: c.clone() },
+                                None => PortValues::Number,
+                            },
+                        })
+                        .collect(),
+                },
+            })
+            .collect();
+        let conditions = self
+            .conditions
+            .iter()
+            .map(|(id, d)| Entry::plain(id, d))
+            .collect();
+        Vocabulary {
+            actions,
+            conditions,
+            staff,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -225,6 +315,18 @@ fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
 }
 
 impl SessionConfig {
+    /// The planner's mode: as set, else steps for the embedded model.
+    pub fn plan_mode(&self) -> PlanMode {
+        let Some(p) = &self.planner else {
+            return PlanMode::Xml;
+        };
+        p.mode
+            .unwrap_or_else(|| match self.models.get(&p.model).map(|m| m.provider) {
+                Some(crate::llm::ProviderKind::Embedded) => PlanMode::Steps,
+                _ => PlanMode::Xml,
+            })
+    }
+
     pub fn load(path: &Path) -> Result<SessionConfig, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             file: path.display().to_string(),
@@ -290,6 +392,15 @@ impl SessionConfig {
                 let known: Vec<&str> = c.models.keys().map(String::as_str).collect();
                 return Err(unknown("planner.model: model", &p.model, known));
             }
+        }
+        if let Some(problem) = c
+            .vocabulary
+            .to_vocabulary(None)
+            .problems()
+            .into_iter()
+            .next()
+        {
+            return Err(invalid(problem));
         }
         let mut seen = std::collections::BTreeSet::new();
         for e in &c.experts {

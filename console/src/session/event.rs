@@ -488,15 +488,22 @@ mod tests {
                     turn,
                     questions
                 }),
-            (text(), 0.0..1.0f64, any::<u32>(), text(), any::<bool>()).prop_map(
-                |(session, rho, turns, tree, turn_cap)| DialogueEvent::Done {
-                    session,
-                    rho,
-                    turns,
-                    tree,
-                    turn_cap
-                }
-            ),
+            (
+                text(),
+                proptest::option::of(0.0..1.0f64),
+                any::<u32>(),
+                text(),
+                any::<bool>()
+            )
+                .prop_map(|(session, rho, turns, tree, turn_cap)| {
+                    DialogueEvent::Done {
+                        session,
+                        rho,
+                        turns,
+                        tree,
+                        turn_cap,
+                    }
+                }),
         ]
     }
 

@@ -16,7 +16,7 @@ use crate::bt::estimate::{self, Rates};
 use crate::bt::Document;
 use crate::cancel::CancelToken;
 use crate::dialogue::journal::Journal;
-use crate::dialogue::planner::{Entry, Planner, Vocabulary};
+use crate::dialogue::planner::{PlanMode, Planner, Vocabulary};
 use crate::dialogue::prompts::Prompts;
 use crate::dialogue::run::{Dialogue, DialogueError, Limits, Operator, Outcome};
 use crate::dialogue::{AnswerStatus, Answered, DialogueEvent, Question};
@@ -85,7 +85,8 @@ pub enum PlanOutcome {
         xml: String,
         path: PathBuf,
         version: u32,
-        rho: f64,
+        /// None when no question was asked.
+        rho: Option<f64>,
         turns: u32,
         turn_cap: bool,
     },
@@ -415,18 +416,20 @@ impl Runner {
     }
 
     fn vocabulary(&self) -> Result<Vocabulary, SessionError> {
-        let entries = |m: &BTreeMap<String, String>| {
-            m.iter()
-                .map(|(id, d)| Entry {
-                    id: id.clone(),
-                    description: d.clone(),
-                })
-                .collect()
-        };
-        let v = Vocabulary {
-            actions: entries(&self.config.vocabulary.actions),
-            conditions: entries(&self.config.vocabulary.conditions),
-        };
+        let staff = self.config.planner.as_ref().map(|p| p.staff_action.clone());
+        let mut v = self.config.vocabulary.to_vocabulary(None);
+        if let Some(s) = staff.filter(|s| v.action(s).is_some()) {
+            v.staff = Some(s);
+        } else if self.config.plan_mode() == PlanMode::Steps {
+            return Err(SessionError::Setup(format!(
+                "{}: planner.mode = \"steps\" needs its staff action ({}) in [vocabulary.actions]",
+                self.config.file,
+                self.config
+                    .planner
+                    .as_ref()
+                    .map_or("InformStaffProblem", |p| p.staff_action.as_str())
+            )));
+        }
         if v.actions.is_empty() {
             return Err(SessionError::Setup(format!(
                 "{}: [vocabulary.actions] is empty: the planner needs the robot's action IDs",
@@ -461,6 +464,7 @@ impl Runner {
                 vocabulary: &vocabulary,
                 max_repairs: ps.max_repairs,
                 max_questions: ps.max_questions,
+                mode: self.config.plan_mode(),
             },
             experts: &mut experts,
             operator,
@@ -508,7 +512,7 @@ impl Runner {
         &self,
         id: &str,
         xml: String,
-        rho: f64,
+        rho: Option<f64>,
         turns: u32,
         turn_cap: bool,
     ) -> Result<PlanOutcome, SessionError> {
@@ -532,7 +536,7 @@ impl Runner {
         } else {
             SessionStatus::Planned
         };
-        self.status(status, Some(rho), Some(&path))?;
+        self.status(status, rho, Some(&path))?;
         Ok(PlanOutcome::Planned {
             xml,
             path,

@@ -1,0 +1,892 @@
+//! Planning as steps (`planner.mode = "steps"`): the model only chooses *what* to
+//! do, as a numbered list of vocabulary actions with their counts and port values,
+//! under a grammar that admits nothing else; the console compiles the list into
+//! the paper's idiom (precondition check, `RetryUntilSuccessful` around action and
+//! verifying condition, `Repeat` for counts, a `Selector` falling back to the
+//! staff action). A compiled tree reads back into its steps, so a resumed session
+//! or an update starts from the recorded tree.
+
+use super::vocabulary::{Entry, PortValues, Vocabulary};
+use crate::bt::model::{ExplicitTag, Node, NodeForm};
+use std::fmt::Write as _;
+
+/// Steps a plan may have (the grammar's bound, so decoding always ends).
+pub const MAX_STEPS: usize = 16;
+/// `x9` at most: larger counts come from answers, not from the draft.
+pub const MAX_DRAFT_COUNT: u32 = 9;
+/// Largest count or wait an answer may set.
+pub const MAX_COUNT: u32 = 99;
+pub const MAX_WAIT_S: u32 = 999;
+pub const MAX_NUMBER: u32 = 9999;
+/// Attempts of every verified action (the paper's three).
+pub const ATTEMPTS: u32 = 3;
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Step {
+    /// A vocabulary action; `count` only for an action that declares one.
+    Action {
+        id: String,
+        count: Option<u32>,
+        /// Port values set so far, in the vocabulary's port order.
+        ports: Vec<(String, String)>,
+    },
+    /// A condition that must hold, else the staff is told.
+    Check { condition: String },
+    /// Let time pass (`Delay` over `AlwaysSuccess`).
+    Wait { seconds: u32 },
+}
+
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum StepsError {
+    #[error("steps line {line}: {message}")]
+    Line { line: usize, message: String },
+    #[error("the plan has no steps")]
+    Empty,
+    #[error("the plan has {0} steps; at most {MAX_STEPS}")]
+    TooLong(usize),
+    #[error("the tree is not in the steps idiom at {at}: {message}")]
+    NotSteps { at: String, message: String },
+    #[error("steps mode needs a staff action: add InformStaffProblem to [vocabulary.actions] or set planner.staff_action")]
+    NoStaff,
+}
+
+fn lark_str(s: &str) -> String {
+    let e = s
+        .replace('\\', "\\\\")
+        .replace('"', "\\\"")
+        .replace('\n', "\\n");
+    format!("\"{e}\"")
+}
+
+/// The numbered lines of `steps`, as the model writes them.
+pub fn render(steps: &[Step]) -> String {
+    let mut s = String::new();
+    for (i, step) in steps.iter().enumerate() {
+        let _ = writeln!(s, "{}. {}", i + 1, render_step(step));
+    }
+    s
+}
+
+pub fn render_step(step: &Step) -> String {
+    match step {
+        Step::Action { id, count, ports } => {
+            let mut s = id.clone();
+            if let Some(n) = count {
+                let _ = write!(s, " x{n}");
+            }
+            for (k, v) in ports {
+                let _ = write!(s, " {k}={v}");
+            }
+            s
+        }
+        Step::Check { condition } => format!("Check {condition}"),
+        Step::Wait { seconds } => format!("Wait {seconds}"),
+    }
+}
+
+/// The order a step list may take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepOrder {
+    /// The vocabulary's order: each step action at most once (one with ports up
+    /// to once per value of its first port), in the order the session lists them,
+    /// a `Wait` after any of them, up to two `Check`s first. The model chooses
+    /// which steps and how often, not their order: a small model copies a list
+    /// well and orders one badly.
+    Vocabulary,
+    /// Any order, 1 to `MAX_STEPS` steps (an operator's note may reorder).
+    Free,
+}
+
+/// The rule of one action's step text (` xN` when it takes a count, then its
+/// ports in order, each optional).
+fn action_rule(a: &Entry) -> String {
+    let mut rule = lark_str(&a.id);
+    if a.count.is_some() {
+        rule += " (\" x\" COUNT)?";
+    }
+    for p in &a.ports {
+        let value = match &p.values {
+            PortValues::Choices { choices } => format!(
+                "({})",
+                choices
+                    .iter()
+                    .map(|c| lark_str(c))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            ),
+            PortValues::Number => "NUMBER".into(),
+        };
+        rule += &format!(" ({} {value})?", lark_str(&format!(" {}=", p.name)));
+    }
+    rule
+}
+
+/// How many times in a row an action may be listed in vocabulary order.
+fn repeats(a: &Entry) -> usize {
+    match a.ports.first().map(|p| &p.values) {
+        Some(PortValues::Choices { choices }) => choices.len().clamp(1, 4),
+        Some(PortValues::Number) => 4,
+        None => 1,
+    }
+}
+
+/// A Lark grammar of step lists over `v`, one step per line: an action of the
+/// vocabulary, a `Check` of a condition, or a `Wait` in seconds. Bounded in
+/// length either way, so decoding always ends.
+pub fn grammar(v: &Vocabulary, order: StepOrder) -> Result<String, StepsError> {
+    v.staff.as_ref().ok_or(StepsError::NoStaff)?;
+    let actions: Vec<&Entry> = v.step_actions().collect();
+    let mut g = String::new();
+    for (k, a) in actions.iter().enumerate() {
+        let _ = writeln!(g, "a{k}: {}", action_rule(a));
+    }
+    let check = if v.conditions.is_empty() {
+        None
+    } else {
+        let conds: Vec<String> = v.conditions.iter().map(|c| lark_str(&c.id)).collect();
+        let _ = writeln!(g, "check: \"Check \" ({})", conds.join(" | "));
+        Some("check")
+    };
+    g += "wait: \"Wait \" SECONDS\n";
+    match order {
+        StepOrder::Free => {
+            let mut alts: Vec<String> = (0..actions.len()).map(|k| format!("a{k}")).collect();
+            alts.extend(check.map(String::from));
+            alts.push("wait".into());
+            let _ = writeln!(g, "step: {}", alts.join(" | "));
+            g += "start: l1\n";
+            for i in 1..=MAX_STEPS {
+                let next = if i < MAX_STEPS {
+                    format!(" l{}?", i + 1)
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(g, "l{i}: \"{i}. \" step \"\\n\"{next}");
+            }
+        }
+        StepOrder::Vocabulary => {
+            let n = actions.len();
+            if n == 0 {
+                return Err(StepsError::Empty);
+            }
+            // line{k}: action k (as often as it may repeat), then perhaps a wait.
+            for (k, a) in actions.iter().enumerate() {
+                let one = format!("\"- \" a{k} \"\\n\"");
+                let more = format!(" ({one})?").repeat(repeats(a) - 1);
+                let _ = writeln!(g, "line{k}: {one}{more} (\"- \" wait \"\\n\")?");
+            }
+            // rest{k}: any in-order selection of actions k..; some{k}: a non-empty one.
+            for k in 0..n {
+                let next = if k + 1 < n {
+                    format!(" rest{}", k + 1)
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(
+                    g,
+                    "rest{k}: (line{k}{next}){}",
+                    if k + 1 < n {
+                        format!(" | rest{}", k + 1)
+                    } else {
+                        "?".into()
+                    }
+                );
+                let some_next = if k + 1 < n {
+                    format!(" | some{}", k + 1)
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(g, "some{k}: line{k}{next}{some_next}");
+            }
+            let checks = match check {
+                Some(c) => format!("(\"- \" {c} \"\\n\")? (\"- \" {c} \"\\n\")? "),
+                None => String::new(),
+            };
+            let _ = writeln!(g, "start: {checks}some0");
+        }
+    }
+    g += "COUNT: /[1-9]/\nSECONDS: /[1-9][0-9]?[0-9]?/\nNUMBER: /[1-9][0-9]?[0-9]?[0-9]?/\n";
+    Ok(g)
+}
+
+fn number(line: usize, s: &str, max: u32) -> Result<u32, StepsError> {
+    match s.parse::<u32>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(StepsError::Line {
+            line,
+            message: format!("'{s}' is not a whole number from 1 to {max}"),
+        }),
+    }
+}
+
+fn parse_action(line: usize, a: &Entry, words: &[&str]) -> Result<Step, StepsError> {
+    let bad = |message: String| StepsError::Line { line, message };
+    let mut count = a.count.as_ref().map(|_| 1);
+    let mut ports: Vec<(String, String)> = Vec::new();
+    for w in words {
+        if let Some(n) = w.strip_prefix('x').filter(|n| n.parse::<u32>().is_ok()) {
+            if count.is_none() {
+                return Err(bad(format!("{} takes no count", a.id)));
+            }
+            count = Some(number(line, n, MAX_COUNT)?);
+        } else if let Some((k, val)) = w.split_once('=') {
+            let Some(p) = a.ports.iter().find(|p| p.name == k) else {
+                return Err(bad(format!("{} has no port '{k}'", a.id)));
+            };
+            let ok = match &p.values {
+                PortValues::Choices { choices } => choices.iter().any(|c| c == val),
+                PortValues::Number => number(line, val, MAX_NUMBER).is_ok(),
+            };
+            if !ok {
+                return Err(bad(format!("'{val}' is not a value of {}.{k}", a.id)));
+            }
+            ports.retain(|(n, _)| n != k);
+            ports.push((k.to_string(), val.to_string()));
+        } else {
+            return Err(bad(format!(
+                "'{w}' after {} is neither xN nor port=value",
+                a.id
+            )));
+        }
+    }
+    ports.sort_by_key(|(k, _)| a.ports.iter().position(|p| &p.name == k));
+    Ok(Step::Action {
+        id: a.id.clone(),
+        count,
+        ports,
+    })
+}
+
+/// Reads a step list (what the grammar admits, and the same with any numbering
+/// or none); every ID is checked against `v`.
+pub fn parse(text: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
+    let mut steps = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let t = raw.trim();
+        let t = t.strip_prefix("- ").unwrap_or(t);
+        let t = t
+            .split_once(". ")
+            .filter(|(n, _)| !n.is_empty() && n.chars().all(|c| c.is_ascii_digit()))
+            .map_or(t, |(_, rest)| rest)
+            .trim();
+        if t.is_empty() {
+            continue;
+        }
+        let words: Vec<&str> = t.split_whitespace().collect();
+        let bad = |message: String| StepsError::Line { line, message };
+        let step = match words[0] {
+            "Check" => match words.get(1..) {
+                Some([c]) if v.has_condition(c) => Step::Check {
+                    condition: c.to_string(),
+                },
+                _ => {
+                    return Err(bad(format!(
+                        "'{t}': Check takes one condition of the vocabulary"
+                    )))
+                }
+            },
+            "Wait" => match words.get(1..) {
+                Some([s]) => Step::Wait {
+                    seconds: number(line, s, MAX_WAIT_S)?,
+                },
+                _ => return Err(bad(format!("'{t}': Wait takes a number of seconds"))),
+            },
+            id => match v.step_actions().find(|a| a.id == id) {
+                Some(a) => parse_action(line, a, &words[1..])?,
+                None => {
+                    let hint = crate::bt::diagnostics::did_you_mean(
+                        id,
+                        v.step_actions().map(|a| a.id.as_str()),
+                    );
+                    return Err(bad(format!(
+                        "'{id}' is not a step action of the vocabulary{hint}"
+                    )));
+                }
+            },
+        };
+        steps.push(step);
+    }
+    if steps.is_empty() {
+        return Err(StepsError::Empty);
+    }
+    if steps.len() > MAX_STEPS {
+        return Err(StepsError::TooLong(steps.len()));
+    }
+    Ok(steps)
+}
+
+fn esc(s: &str) -> std::borrow::Cow<'_, str> {
+    quick_xml::escape::escape(s)
+}
+
+/// The tree of `steps` in the paper's idiom, as BT.CPP v4 XML.
+pub fn compile(steps: &[Step], v: &Vocabulary, title: &str) -> Result<String, StepsError> {
+    let staff = v.staff.as_deref().ok_or(StepsError::NoStaff)?;
+    let mut x = String::from(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<root BTCPP_format=\"4\" main_tree_to_execute=\"MainTree\">\n  <BehaviorTree ID=\"MainTree\">\n",
+    );
+    let _ = writeln!(x, "    <Sequence name=\"{}\">", esc(title));
+    for (i, step) in steps.iter().enumerate() {
+        let pad = "      ";
+        match step {
+            Step::Wait { seconds } => {
+                let _ = writeln!(
+                    x,
+                    "{pad}<Delay name=\"wait {seconds} s\" delay_msec=\"{}\">\n{pad}  <AlwaysSuccess/>\n{pad}</Delay>",
+                    u64::from(*seconds) * 1000
+                );
+            }
+            Step::Check { condition } => {
+                let _ = writeln!(
+                    x,
+                    "{pad}<Selector name=\"check_{condition}\">\n{pad}  <Condition ID=\"{condition}\"/>\n{pad}  <Action ID=\"{staff}\" name=\"ask staff: {condition}\"/>\n{pad}</Selector>"
+                );
+            }
+            Step::Action { id, count, ports } => {
+                let a = v.action(id).ok_or_else(|| StepsError::Line {
+                    line: i + 1,
+                    message: format!("'{id}' is not in the vocabulary"),
+                })?;
+                let attrs: String = ports
+                    .iter()
+                    .map(|(k, val)| format!(" {k}=\"{}\"", esc(val)))
+                    .collect();
+                let leaf = |tag: &str, cid: &str| format!("<{tag} ID=\"{cid}\"{attrs}/>");
+                let mut body: Vec<String> = Vec::new();
+                let action = format!(
+                    "<Action ID=\"{id}\" name=\"{}\"{attrs}/>",
+                    esc(&a.description)
+                );
+                let mut indent = pad.to_string();
+                if count.is_some() {
+                    indent += "  ";
+                }
+                let inner = match &a.verify {
+                    None => vec![format!("{indent}{action}")],
+                    Some(check) => {
+                        let i1 = format!("{indent}  ");
+                        let mut lines = vec![format!("{indent}<Selector name=\"{id}_or_staff\">")];
+                        let retry_pad = if a.precondition.is_some() {
+                            format!("{i1}  ")
+                        } else {
+                            i1.clone()
+                        };
+                        if let Some(pre) = &a.precondition {
+                            lines.push(format!("{i1}<Sequence>"));
+                            lines.push(format!("{i1}  {}", leaf("Condition", pre)));
+                        }
+                        lines.push(format!(
+                            "{retry_pad}<RetryUntilSuccessful num_attempts=\"{ATTEMPTS}\">"
+                        ));
+                        lines.push(format!("{retry_pad}  <Sequence>"));
+                        lines.push(format!("{retry_pad}    {action}"));
+                        lines.push(format!("{retry_pad}    {}", leaf("Condition", check)));
+                        lines.push(format!("{retry_pad}  </Sequence>"));
+                        lines.push(format!("{retry_pad}</RetryUntilSuccessful>"));
+                        if a.precondition.is_some() {
+                            lines.push(format!("{i1}</Sequence>"));
+                        }
+                        lines.push(format!(
+                            "{i1}<Action ID=\"{staff}\" name=\"ask staff: {id}\"/>"
+                        ));
+                        lines.push(format!("{indent}</Selector>"));
+                        lines
+                    }
+                };
+                if let Some(n) = count {
+                    body.push(format!(
+                        "{pad}<Repeat name=\"{id} x{n}\" num_cycles=\"{n}\">"
+                    ));
+                    body.extend(inner);
+                    body.push(format!("{pad}</Repeat>"));
+                } else {
+                    body.extend(inner);
+                }
+                for l in body {
+                    x += &l;
+                    x.push('\n');
+                }
+            }
+        }
+    }
+    x += "    </Sequence>\n  </BehaviorTree>\n";
+    x += &nodes_model(steps, v, staff);
+    x += "</root>\n";
+    Ok(x)
+}
+
+/// The leaves the tree uses, with the ports it sets, so BT.CPP and the validator
+/// know their kinds and ports without the session's vocabulary.
+fn nodes_model(steps: &[Step], v: &Vocabulary, staff: &str) -> String {
+    let mut leaves: Vec<(&str, String, Vec<String>)> = Vec::new();
+    let mut add = |tag: &'static str, id: &str, ports: Vec<String>| match leaves
+        .iter_mut()
+        .find(|(t, i, _)| *t == tag && i == id)
+    {
+        Some((_, _, p)) => {
+            for q in ports {
+                if !p.contains(&q) {
+                    p.push(q);
+                }
+            }
+        }
+        None => leaves.push((tag, id.to_string(), ports)),
+    };
+    for s in steps {
+        match s {
+            Step::Check { condition } => {
+                add("Condition", condition, vec![]);
+                add("Action", staff, vec![]);
+            }
+            Step::Wait { .. } => {}
+            Step::Action { id, ports, .. } => {
+                let names: Vec<String> = ports.iter().map(|(k, _)| k.clone()).collect();
+                add("Action", id, names.clone());
+                if let Some(a) = v.action(id) {
+                    for c in a.precondition.iter().chain(&a.verify) {
+                        add("Condition", c, names.clone());
+                    }
+                    if a.verify.is_some() {
+                        add("Action", staff, vec![]);
+                    }
+                }
+            }
+        }
+    }
+    let mut x = String::from("  <TreeNodesModel>\n");
+    for (tag, id, ports) in leaves {
+        if ports.is_empty() {
+            let _ = writeln!(x, "    <{tag} ID=\"{id}\"/>");
+        } else {
+            let _ = write!(x, "    <{tag} ID=\"{id}\">");
+            for p in ports {
+                let _ = write!(x, "<input_port name=\"{p}\"/>");
+            }
+            let _ = writeln!(x, "</{tag}>");
+        }
+    }
+    x += "  </TreeNodesModel>\n";
+    x
+}
+
+fn is(node: &Node, tag: ExplicitTag) -> bool {
+    node.form == NodeForm::Explicit(tag)
+}
+
+fn is_control(node: &Node, id: &str) -> bool {
+    node.form == NodeForm::Compact && node.id == id
+}
+
+/// The steps of a tree `compile` wrote (names are ignored, structure is not).
+pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
+    let staff = v.staff.as_deref().ok_or(StepsError::NoStaff)?;
+    let not = |node: &Node, message: &str| StepsError::NotSteps {
+        at: format!("line {}", node.span.line),
+        message: message.to_string(),
+    };
+    let doc = crate::bt::parse_document(xml, "planned.xml").map_err(|e| StepsError::NotSteps {
+        at: "the document".into(),
+        message: e.to_string(),
+    })?;
+    let root = doc
+        .main_tree()
+        .and_then(|t| t.root())
+        .ok_or_else(|| StepsError::NotSteps {
+            at: "the document".into(),
+            message: "no main tree".into(),
+        })?;
+    if !is_control(root, "Sequence") {
+        return Err(not(root, "the main tree is not one Sequence of steps"));
+    }
+    let action_of = |node: &Node| -> Result<Step, StepsError> {
+        let a = v
+            .step_actions()
+            .find(|a| a.id == node.id)
+            .ok_or_else(|| not(node, &format!("'{}' is not a step action", node.id)))?;
+        let mut ports = Vec::new();
+        for p in &a.ports {
+            if let Some(val) = node.attr_value(&p.name) {
+                ports.push((p.name.clone(), val.to_string()));
+            }
+        }
+        Ok(Step::Action {
+            id: a.id.clone(),
+            count: a.count.as_ref().map(|_| 1),
+            ports,
+        })
+    };
+    let staff_leaf = |n: &Node| is(n, ExplicitTag::Action) && n.id == staff;
+    // Selector[ (Sequence[pre,] Retry[Sequence[Action, Condition]]) , staff ]
+    let verified = |node: &Node| -> Result<Step, StepsError> {
+        let [body, fallback] = node.children.as_slice() else {
+            return Err(not(node, "a Selector of a step has two children"));
+        };
+        if !staff_leaf(fallback) {
+            return Err(not(fallback, "the step's fallback is not the staff action"));
+        }
+        if is(body, ExplicitTag::Condition) {
+            return Ok(Step::Check {
+                condition: body.id.clone(),
+            });
+        }
+        let retry = if is_control(body, "Sequence") {
+            match body.children.as_slice() {
+                [pre, retry] if is(pre, ExplicitTag::Condition) => retry,
+                _ => return Err(not(body, "expected a precondition and a retry")),
+            }
+        } else {
+            body
+        };
+        if !is_control(retry, "RetryUntilSuccessful") {
+            return Err(not(retry, "expected RetryUntilSuccessful"));
+        }
+        match retry.children.as_slice() {
+            [seq] if is_control(seq, "Sequence") => match seq.children.as_slice() {
+                [act, check]
+                    if is(act, ExplicitTag::Action) && is(check, ExplicitTag::Condition) =>
+                {
+                    action_of(act)
+                }
+                _ => Err(not(seq, "expected an action and its verifying condition")),
+            },
+            _ => Err(not(retry, "expected one Sequence")),
+        }
+    };
+    let one = |node: &Node| -> Result<Step, StepsError> {
+        if is(node, ExplicitTag::Action) {
+            action_of(node)
+        } else if is_control(node, "Selector") || is_control(node, "Fallback") {
+            verified(node)
+        } else {
+            Err(not(node, &format!("<{}> is not a step", node.tag())))
+        }
+    };
+    let mut steps = Vec::new();
+    for node in &root.children {
+        let step = if is_control(node, "Repeat") {
+            let n = node
+                .attr_value("num_cycles")
+                .and_then(|s| s.parse::<u32>().ok())
+                .filter(|n| (1..=MAX_COUNT).contains(n))
+                .ok_or_else(|| not(node, "num_cycles is not a count from 1 to 99"))?;
+            let [inner] = node.children.as_slice() else {
+                return Err(not(node, "a Repeat has one child"));
+            };
+            match one(inner)? {
+                Step::Action {
+                    id,
+                    count: Some(_),
+                    ports,
+                } => Step::Action {
+                    id,
+                    count: Some(n),
+                    ports,
+                },
+                _ => return Err(not(node, "only an action with a count is repeated")),
+            }
+        } else if is_control(node, "Delay") {
+            let ms = node
+                .attr_value("delay_msec")
+                .and_then(|s| s.parse::<u64>().ok())
+                .filter(|ms| ms % 1000 == 0 && (1..=u64::from(MAX_WAIT_S)).contains(&(ms / 1000)))
+                .ok_or_else(|| not(node, "delay_msec is not whole seconds"))?;
+            Step::Wait {
+                seconds: (ms / 1000) as u32,
+            }
+        } else {
+            one(node)?
+        };
+        steps.push(step);
+    }
+    if steps.is_empty() {
+        return Err(StepsError::Empty);
+    }
+    Ok(steps)
+}
+
+/// A parameter of one step that a question can set.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Param {
+    Count,
+    Port(String),
+}
+
+/// Which step a question's answer edits.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Target {
+    /// The step at this index.
+    Step(usize),
+    /// An action with a count that the plan does not list yet: a count above 0
+    /// adds it where the vocabulary's order puts it.
+    Absent(String),
+}
+
+/// A question the plan could ask: one parameter of one step.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Candidate {
+    pub text: String,
+    pub target: Target,
+    pub param: Param,
+}
+
+/// `{port}` in a question → that port's value in the step (left as is when unset).
+fn fill(question: &str, ports: &[(String, String)]) -> String {
+    let mut q = question.to_string();
+    for (k, val) in ports {
+        q = q.replace(&format!("{{{k}}}"), &val.replace('_', " "));
+    }
+    q
+}
+
+/// The parameter questions of the plan, in the vocabulary's order: the count of
+/// every action that takes one (listed or not: "how many kiwi pieces?" may add
+/// the kiwi), and each port of the listed steps. Each distinct text once.
+pub fn candidates(steps: &[Step], v: &Vocabulary) -> Vec<Candidate> {
+    let mut out: Vec<Candidate> = Vec::new();
+    for a in v.step_actions() {
+        let listed: Vec<(usize, &[(String, String)])> = steps
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| match s {
+                Step::Action { id, ports, .. } if id == &a.id => Some((i, ports.as_slice())),
+                _ => None,
+            })
+            .collect();
+        if let Some(q) = &a.count {
+            match listed.first() {
+                Some((i, ports)) => out.push(Candidate {
+                    text: fill(q, ports),
+                    target: Target::Step(*i),
+                    param: Param::Count,
+                }),
+                None => out.push(Candidate {
+                    text: q.clone(),
+                    target: Target::Absent(a.id.clone()),
+                    param: Param::Count,
+                }),
+            }
+        }
+        for (i, ports) in &listed {
+            for p in &a.ports {
+                out.push(Candidate {
+                    text: fill(&p.question, ports),
+                    target: Target::Step(*i),
+                    param: Param::Port(p.name.clone()),
+                });
+            }
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    out.retain(|c| seen.insert(c.text.clone()));
+    out
+}
+
+/// Where the vocabulary's order puts a new step of action `id`: before the first
+/// action step that comes later in the vocabulary (with the waits after it).
+fn insertion_point(steps: &[Step], id: &str, v: &Vocabulary) -> usize {
+    let rank = |x: &str| v.step_actions().position(|a| a.id == x);
+    let Some(r) = rank(id) else {
+        return steps.len();
+    };
+    steps
+        .iter()
+        .position(
+            |s| matches!(s, Step::Action { id: other, .. } if rank(other).is_some_and(|o| o > r)),
+        )
+        .unwrap_or(steps.len())
+}
+
+/// Sets `param` of the candidate's step; a count of 0 removes the step (or adds
+/// nothing). The value must be one the parameter's grammar admits.
+pub fn apply(
+    steps: &mut Vec<Step>,
+    target: &Target,
+    param: &Param,
+    value: &str,
+    v: &Vocabulary,
+) -> Result<(), String> {
+    let i = match target {
+        Target::Step(i) => *i,
+        Target::Absent(id) => {
+            let n: u32 = count_value(value)
+                .filter(|n| *n <= MAX_COUNT)
+                .ok_or_else(|| format!("'{value}' is not a count from 0 to {MAX_COUNT}"))?;
+            if n > 0 && *param == Param::Count {
+                let at = insertion_point(steps, id, v);
+                steps.insert(
+                    at,
+                    Step::Action {
+                        id: id.clone(),
+                        count: Some(n),
+                        ports: Vec::new(),
+                    },
+                );
+            }
+            return Ok(());
+        }
+    };
+    let Some(Step::Action { id, count, ports }) = steps.get_mut(i) else {
+        return Err(format!("step {} is not an action", i + 1));
+    };
+    let a = v
+        .action(id)
+        .ok_or_else(|| format!("'{id}' is not in the vocabulary"))?;
+    match param {
+        Param::Count => {
+            let n: u32 = count_value(value)
+                .filter(|n| *n <= MAX_COUNT)
+                .ok_or_else(|| format!("'{value}' is not a count from 0 to {MAX_COUNT}"))?;
+            if n == 0 {
+                steps.remove(i);
+            } else {
+                *count = Some(n);
+            }
+        }
+        Param::Port(name) => {
+            let p = a
+                .ports
+                .iter()
+                .find(|p| &p.name == name)
+                .ok_or_else(|| format!("{id} has no port '{name}'"))?;
+            let ok = match &p.values {
+                PortValues::Choices { choices } => choices.iter().any(|c| c == value),
+                PortValues::Number => value
+                    .parse::<u32>()
+                    .is_ok_and(|n| (1..=MAX_NUMBER).contains(&n)),
+            };
+            if !ok {
+                return Err(format!("'{value}' is not a value of {id}.{name}"));
+            }
+            ports.retain(|(k, _)| k != name);
+            ports.push((name.clone(), value.to_string()));
+            ports.sort_by_key(|(k, _)| a.ports.iter().position(|p| &p.name == k));
+        }
+    }
+    Ok(())
+}
+
+/// Counts as words, by value (index 0 is "no").
+pub const NUMBER_WORDS: [&str; 13] = [
+    "no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven",
+    "twelve",
+];
+
+/// A count a model wrote under `value_grammar`: digits, or a number word.
+pub fn count_value(s: &str) -> Option<u32> {
+    let t = s.trim().to_ascii_lowercase();
+    match t.as_str() {
+        "none" | "zero" => Some(0),
+        _ => match t.parse::<u32>() {
+            Ok(n) => Some(n),
+            Err(_) => NUMBER_WORDS.iter().position(|w| *w == t).map(|n| n as u32),
+        },
+    }
+}
+
+/// The words a port parameter takes, when it is a choice.
+pub fn choices(steps: &[Step], c: &Candidate, v: &Vocabulary) -> Option<Vec<String>> {
+    let step = match &c.target {
+        Target::Step(i) => steps.get(*i),
+        Target::Absent(_) => None,
+    };
+    match (&c.param, step) {
+        (Param::Port(name), Some(Step::Action { id, .. })) => v
+            .action(id)
+            .and_then(|a| a.ports.iter().find(|p| &p.name == name))
+            .and_then(|p| match &p.values {
+                PortValues::Choices { choices } => Some(choices.clone()),
+                PortValues::Number => None,
+            }),
+        _ => None,
+    }
+}
+
+/// The counts an answer's text names, as written ("Two", "3", "no"), each once.
+pub fn counts_in(answer: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for w in answer.split(|c: char| !c.is_ascii_alphanumeric()) {
+        let known = count_value(w).is_some_and(|n| n <= MAX_COUNT)
+            || w.eq_ignore_ascii_case("none")
+            || w.eq_ignore_ascii_case("zero");
+        if !w.is_empty() && known && !out.iter().any(|o| o == w) {
+            out.push(w.to_string());
+        }
+    }
+    out
+}
+
+/// The grammar of one parameter's value given `answer` (what the model may
+/// reply): one of the choices; for a count, one of the counts the answer names
+/// (any count when it names none: a tiny model copies a number far better than
+/// it reads one); else a number from 1.
+pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) -> String {
+    let alts = |ws: Vec<String>| {
+        ws.iter()
+            .map(|w| lark_str(w))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    };
+    match (param, choices) {
+        (_, Some(cs)) => format!("start: {}\n", alts(cs.to_vec())),
+        (Param::Count, None) => {
+            let named = counts_in(answer);
+            if named.is_empty() {
+                let all = NUMBER_WORDS.iter().map(|w| w.to_string()).collect();
+                format!("start: /[0-9][0-9]?/ | {}\n", alts(all))
+            } else {
+                format!("start: {}\n", alts(named))
+            }
+        }
+        (Param::Port(_), None) => "start: /[1-9][0-9]?[0-9]?[0-9]?/\n".into(),
+    }
+}
+
+/// What a `choice_grammar` reply says when nothing is open.
+pub const NOTHING_OPEN: &str = "- (none)\n";
+
+/// `NOTHING_OPEN`, or an in-order selection of `candidates`, one per line
+/// (`- text`), at most `max`. Every line starts with `- `, so a model that begins
+/// with "No…" is not forced into the empty answer by its first token.
+pub fn choice_grammar(candidates: &[String], max: usize) -> String {
+    let n = candidates.len();
+    let max = max.clamp(1, n.max(1));
+    let mut g = format!("start: {}", lark_str(NOTHING_OPEN));
+    for i in 0..n {
+        g += &format!(" | p{i}_1");
+    }
+    g.push('\n');
+    for (i, c) in candidates.iter().enumerate() {
+        let _ = writeln!(g, "c{i}: {}", lark_str(&format!("- {c}\n")));
+    }
+    // p{i}_{k}: candidate i chosen as the k-th; then any later one, up to max.
+    for i in 0..n {
+        for k in 1..=max {
+            let mut alts = vec![format!("c{i}")];
+            if k < max {
+                for j in i + 1..n {
+                    alts.push(format!("c{i} p{j}_{}", k + 1));
+                }
+            }
+            let _ = writeln!(g, "p{i}_{k}: {}", alts.join(" | "));
+        }
+    }
+    g
+}
+
+/// The candidates a `choice_grammar` reply chose, in order (unknown lines are dropped).
+pub fn parse_choice(reply: &str, candidates: &[String]) -> Vec<usize> {
+    let mut out = Vec::new();
+    for line in reply.lines() {
+        let t = line.trim().trim_start_matches('-').trim();
+        if let Some(i) = candidates.iter().position(|c| c == t) {
+            if !out.contains(&i) {
+                out.push(i);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,222 @@
+//! The planner's three calls in steps mode. GenerateBT: a step list under the
+//! steps grammar, compiled. AnalyzeUncertainty: the candidate questions are the
+//! plan's unset parameters; the model only picks which of them the instruction
+//! and the answers leave open (a copy of some, or NONE), and with none left no
+//! call is made. UpdateBT: each answer to a parameter question becomes that
+//! parameter's value, read by the model under the parameter's grammar; an
+//! operator's note has the step list rewritten.
+
+use super::cascade::Answered;
+use super::planner::{check_tree, Planner, PlannerError};
+use super::questions::Question;
+use super::steps::{self, Candidate, Step, StepOrder, Target};
+use minijinja::context;
+use serde::Serialize;
+
+#[derive(Serialize)]
+struct Known<'a> {
+    question: &'a str,
+    text: &'a str,
+}
+
+fn known(answers: &[Answered]) -> Vec<Known<'_>> {
+    answers
+        .iter()
+        .map(|a| Known {
+            question: &a.question.text,
+            text: &a.text,
+        })
+        .collect()
+}
+
+impl Planner<'_> {
+    fn step_prompt_vars(&self) -> (Vec<&super::vocabulary::Entry>, Vec<&str>) {
+        (
+            self.vocabulary.step_actions().collect(),
+            self.vocabulary.condition_ids(),
+        )
+    }
+
+    /// Asks for a step list until one parses (a model without the grammar may
+    /// write anything), then compiles and checks it.
+    fn steps_from(
+        &self,
+        purpose: &str,
+        instruction: &str,
+        prompt: String,
+        order: StepOrder,
+        on_repair: &mut dyn FnMut(u32, &[String]),
+    ) -> Result<(String, u32), PlannerError> {
+        let grammar = Some(steps::grammar(self.vocabulary, order)?);
+        let mut prompt = prompt;
+        for repairs in 0..=self.max_repairs {
+            let reply = self.ask(purpose, prompt.clone(), grammar.clone())?;
+            let errors = match steps::parse(&reply, self.vocabulary) {
+                Ok(list) => {
+                    let xml = steps::compile(&list, self.vocabulary, instruction)?;
+                    let errors = check_tree(&xml, self.vocabulary);
+                    if errors.is_empty() {
+                        return Ok((xml, repairs));
+                    }
+                    errors
+                }
+                Err(e) => vec![e.to_string()],
+            };
+            if repairs == self.max_repairs {
+                return Err(PlannerError::Invalid {
+                    repairs,
+                    errors: errors.join("\n"),
+                });
+            }
+            tracing::warn!(repairs, "planner steps invalid: {}", errors.join("; "));
+            on_repair(repairs + 1, &errors);
+            prompt = format!(
+                "{prompt}\n\nYour plan\n{reply}\nwas refused: {}\nWrite it again, one step per line.",
+                errors.join("; ")
+            );
+        }
+        unreachable!("the loop returns")
+    }
+
+    pub(super) fn generate_steps(
+        &self,
+        instruction: &str,
+        on_repair: &mut dyn FnMut(u32, &[String]),
+    ) -> Result<(String, u32), PlannerError> {
+        let (actions, conditions) = self.step_prompt_vars();
+        let prompt = self.prompts.render(
+            "generate_steps.j2",
+            context! {
+                instruction => instruction,
+                actions => actions,
+                conditions => conditions,
+                answers => Vec::<Known>::new(),
+            },
+        )?;
+        self.steps_from(
+            "generate",
+            instruction,
+            prompt,
+            StepOrder::Vocabulary,
+            on_repair,
+        )
+    }
+
+    /// The plan's parameter questions no answer has set yet.
+    fn open_candidates(&self, list: &[Step], answers: &[Answered]) -> Vec<Candidate> {
+        steps::candidates(list, self.vocabulary)
+            .into_iter()
+            .filter(|c| !answers.iter().any(|a| a.question.text == c.text))
+            .collect()
+    }
+
+    pub(super) fn analyze_steps(
+        &self,
+        instruction: &str,
+        tree: &str,
+        answers: &[Answered],
+    ) -> Result<(Vec<Question>, usize), PlannerError> {
+        let list = steps::decompile(tree, self.vocabulary)?;
+        let open: Vec<String> = self
+            .open_candidates(&list, answers)
+            .into_iter()
+            .map(|c| c.text)
+            .collect();
+        if open.is_empty() {
+            return Ok((Vec::new(), 0));
+        }
+        let prompt = self.prompts.render(
+            "analyze_steps.j2",
+            context! {
+                instruction => instruction,
+                steps => steps::render(&list),
+                answers => known(answers),
+                candidates => open,
+            },
+        )?;
+        let reply = self.ask(
+            "analyze",
+            prompt,
+            Some(steps::choice_grammar(&open, self.max_questions)),
+        )?;
+        let chosen = steps::parse_choice(&reply, &open);
+        let asked = chosen.len();
+        let questions = chosen
+            .into_iter()
+            .take(self.max_questions)
+            .enumerate()
+            .map(|(k, i)| Question {
+                label: format!("Q{}", k + 1),
+                text: open[i].clone(),
+            })
+            .collect();
+        Ok((questions, asked))
+    }
+
+    pub(super) fn update_steps(
+        &self,
+        instruction: &str,
+        tree: &str,
+        answers: &[Answered],
+        on_repair: &mut dyn FnMut(u32, &[String]),
+    ) -> Result<(String, u32), PlannerError> {
+        let mut list = steps::decompile(tree, self.vocabulary)?;
+        let candidates = steps::candidates(&list, self.vocabulary);
+        // Later steps first, so that a step removed (count 0) moves no index still to come.
+        let mut edits: Vec<(&Candidate, &Answered)> = Vec::new();
+        let mut notes: Vec<&Answered> = Vec::new();
+        for a in answers {
+            match candidates.iter().find(|c| c.text == a.question.text) {
+                Some(c) => edits.push((c, a)),
+                None => notes.push(a),
+            }
+        }
+        // Listed steps from the last, then the additions (which find their own place).
+        edits.sort_by_key(|(c, _)| match c.target {
+            Target::Step(i) => (0, std::cmp::Reverse(i)),
+            Target::Absent(_) => (1, std::cmp::Reverse(0)),
+        });
+        for (c, a) in edits {
+            let choices = steps::choices(&list, c, self.vocabulary);
+            let grammar = steps::value_grammar(choices.as_deref(), &c.param, &a.text);
+            let prompt = self.prompts.render(
+                "extract_value.j2",
+                context! { question => c.text, answer => a.text, choices => choices },
+            )?;
+            let value = self.ask("update", prompt, Some(grammar))?;
+            let value = value.trim();
+            if let Err(e) = steps::apply(&mut list, &c.target, &c.param, value, self.vocabulary) {
+                // A model without the grammar may answer anything: the parameter
+                // keeps its value, and the log says why.
+                tracing::warn!(question = %c.text, "answer not applied: {e}");
+            }
+        }
+        if list.is_empty() {
+            return Err(PlannerError::Steps(steps::StepsError::Empty));
+        }
+        if notes.is_empty() {
+            let xml = steps::compile(&list, self.vocabulary, instruction)?;
+            let errors = check_tree(&xml, self.vocabulary);
+            if !errors.is_empty() {
+                return Err(PlannerError::Invalid {
+                    repairs: 0,
+                    errors: errors.join("\n"),
+                });
+            }
+            return Ok((xml, 0));
+        }
+        let (actions, conditions) = self.step_prompt_vars();
+        let note: Vec<&str> = notes.iter().map(|a| a.text.as_str()).collect();
+        let prompt = self.prompts.render(
+            "update_steps.j2",
+            context! {
+                instruction => instruction,
+                actions => actions,
+                conditions => conditions,
+                steps => steps::render(&list),
+                note => note.join(" "),
+            },
+        )?;
+        self.steps_from("update", instruction, prompt, StepOrder::Free, on_repair)
+    }
+}

@@ -122,3 +122,83 @@ fn example_trees_written_in_btcpp_form_load_in_btcpp() {
         assert_eq!(ours.ticks, theirs.ticks, "the smoothie ticks differently");
     }
 }
+
+/// Trees the steps planner compiles (random step lists over the demo session's
+/// vocabulary) load in BT.CPP and tick exactly as ours, leaves failing at random.
+#[test]
+fn compiled_step_lists_load_and_tick_like_btcpp() {
+    use moa_console::dialogue::steps::{compile, Step};
+    use rand::Rng;
+    let Some(py) = moa_e2e_tests::reference_python() else {
+        return;
+    };
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/sessions/demo.toml");
+    let config = moa_console::session::SessionConfig::load(&root).unwrap();
+    let v = config
+        .vocabulary
+        .to_vocabulary(Some("InformStaffProblem".into()));
+    let step_actions: Vec<_> = v.step_actions().cloned().collect();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x57e9);
+    let mut cases = Vec::new();
+    for _ in 0..200 {
+        let n = rng.gen_range(1..8);
+        let steps: Vec<Step> = (0..n)
+            .map(|_| match rng.gen_range(0..10) {
+                0 => Step::Wait {
+                    seconds: rng.gen_range(1..5),
+                },
+                1 => Step::Check {
+                    condition: v.conditions[rng.gen_range(0..v.conditions.len())]
+                        .id
+                        .clone(),
+                },
+                _ => {
+                    let a = &step_actions[rng.gen_range(0..step_actions.len())];
+                    Step::Action {
+                        id: a.id.clone(),
+                        count: a.count.as_ref().map(|_| rng.gen_range(1..4)),
+                        ports: vec![],
+                    }
+                }
+            })
+            .collect();
+        let xml = compile(&steps, &v, "random plan").unwrap();
+        let doc = moa_console::bt::parse_document(&xml, "compiled.xml").unwrap();
+        let written = moa_console::bt::xml_write::write_document(
+            &doc,
+            moa_console::bt::xml_write::WriteOptions { btcpp: true },
+        );
+        // Each leaf (by uid) succeeds or fails at random, then repeats its last status.
+        let leaves = doc
+            .main_tree()
+            .and_then(|t| t.root())
+            .map_or(0, |r| r.count()) as u32;
+        let scripts = (1..=leaves)
+            .map(|uid| {
+                let s: Vec<String> = (0..rng.gen_range(1..4))
+                    .map(|_| if rng.gen_bool(0.7) { "S" } else { "F" }.to_string())
+                    .collect();
+                (uid, s)
+            })
+            .collect();
+        cases.push(Case {
+            xml: written,
+            scripts,
+            ticks: 40,
+        });
+    }
+    let a: Vec<&str> = v.action_ids();
+    let c: Vec<&str> = v.condition_ids();
+    let reply = run_btcpp(&py, &a, &c, &cases);
+    assert_eq!(reply.results.len(), cases.len());
+    for (case, theirs) in cases.iter().zip(&reply.results) {
+        assert!(
+            theirs.error.is_none(),
+            "BT.CPP refused a compiled tree: {:?}\n{}",
+            theirs.error,
+            case.xml
+        );
+        let ours = moa_e2e_tests::run_ours_with(case, &a, &c);
+        assert_eq!(ours.ticks, theirs.ticks, "ticks differ:\n{}", case.xml);
+    }
+}

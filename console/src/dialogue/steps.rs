@@ -12,8 +12,6 @@ use std::fmt::Write as _;
 
 /// Steps a plan may have (the grammar's bound, so decoding always ends).
 pub const MAX_STEPS: usize = 16;
-/// `x9` at most: larger counts come from answers, not from the draft.
-pub const MAX_DRAFT_COUNT: u32 = 9;
 /// Largest count or wait an answer may set.
 pub const MAX_COUNT: u32 = 99;
 pub const MAX_WAIT_S: u32 = 999;
@@ -205,7 +203,7 @@ pub fn grammar(v: &Vocabulary, order: StepOrder) -> Result<String, StepsError> {
             let _ = writeln!(g, "start: {checks}some0");
         }
     }
-    g += "COUNT: /[1-9]/\nSECONDS: /[1-9][0-9]?[0-9]?/\nNUMBER: /[1-9][0-9]?[0-9]?[0-9]?/\n";
+    g += "COUNT: /[1-9][0-9]?/\nSECONDS: /[1-9][0-9]?[0-9]?/\nNUMBER: /[1-9][0-9]?[0-9]?[0-9]?/\n";
     Ok(g)
 }
 

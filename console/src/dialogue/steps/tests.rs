@@ -1,1 +1,297 @@
 use super::*;
+use crate::dialogue::vocabulary::Port;
+use proptest::prelude::*;
+
+fn smoothie() -> Vocabulary {
+    let fruit = |id: &str, f: &str| Entry {
+        id: id.into(),
+        description: format!("put one {f} in"),
+        precondition: Some(format!("Is{}Available", &id[6..id.len() - 9])),
+        verify: Some(format!("Is{}InBlender", &id[6..id.len() - 9])),
+        count: Some(format!("How many {f} pieces?")),
+        ports: vec![],
+    };
+    let verified = |id: &str, c: &str| Entry {
+        verify: Some(c.into()),
+        ..Entry::plain(id, "do it")
+    };
+    let conds = [
+        "IsStrawberryAvailable",
+        "IsStrawberryInBlender",
+        "IsKiwiAvailable",
+        "IsKiwiInBlender",
+        "IsBlenderLidClosed",
+        "IsGlassOnTable",
+        "IsBottleAvailable",
+    ];
+    Vocabulary {
+        actions: vec![
+            Entry::plain("InformStaffProblem", "tell the staff"),
+            fruit("PutOneStrawberryInBlender", "strawberry"),
+            fruit("PutOneKiwiInBlender", "kiwi"),
+            verified("CloseBlenderLid", "IsBlenderLidClosed"),
+            Entry {
+                precondition: Some("IsBottleAvailable".into()),
+                ports: vec![
+                    Port {
+                        name: "bottle".into(),
+                        question: "Which bottle?".into(),
+                        values: PortValues::Choices {
+                            choices: vec!["tequila".into(), "lime_juice".into()],
+                        },
+                    },
+                    Port {
+                        name: "amount_ml".into(),
+                        question: "How many millilitres of {bottle}?".into(),
+                        values: PortValues::Number,
+                    },
+                ],
+                ..verified("PourFromBottle", "IsBottleAvailable")
+            },
+            Entry {
+                count: Some("How many shakes?".into()),
+                ..Entry::plain("ShakeShaker", "shake once")
+            },
+            Entry::plain("ServeGlass", "serve"),
+        ],
+        conditions: conds.iter().map(|c| Entry::plain(c, "")).collect(),
+        staff: Some("InformStaffProblem".into()),
+    }
+}
+
+fn step(id: &str, count: Option<u32>) -> Step {
+    Step::Action {
+        id: id.into(),
+        count,
+        ports: vec![],
+    }
+}
+
+/// Feeds `text` byte by byte through `grammar`.
+fn accepts(grammar: &str, text: &str) -> bool {
+    let env = toktrie::ApproximateTokEnv::single_byte_env();
+    let factory = llguidance::ParserFactory::new_simple(&env).unwrap();
+    let parser = factory.create_parser(llguidance::api::TopLevelGrammar::from_lark(grammar.into()));
+    let mut m = llguidance::Matcher::new(parser);
+    assert!(m.get_error().is_none(), "{:?}\n{grammar}", m.get_error());
+    for b in text.bytes() {
+        if m.consume_token(b as u32).is_err() {
+            return false;
+        }
+    }
+    m.is_accepting().unwrap_or(false)
+}
+
+#[test]
+fn the_compiled_idiom_matches_the_papers_smoothie_shape() {
+    let v = smoothie();
+    let steps = vec![
+        step("PutOneStrawberryInBlender", Some(2)),
+        step("CloseBlenderLid", None),
+        Step::Wait { seconds: 10 },
+        Step::Check {
+            condition: "IsGlassOnTable".into(),
+        },
+        step("ServeGlass", None),
+    ];
+    let xml = compile(&steps, &v, "Make a smoothie").unwrap();
+    assert!(
+        crate::dialogue::planner::check_tree(&xml, &v).is_empty(),
+        "{xml}"
+    );
+    let doc = crate::bt::parse_document(&xml, "t.xml").unwrap();
+    let t = crate::metrics::tree::executable_tree(&doc, None, Default::default()).unwrap();
+    assert_eq!(
+        t.to_bracket(),
+        "{Sequence\
+{Repeat(2){Fallback{Sequence{Condition:IsStrawberryAvailable}{RetryUntilSuccessful(3){Sequence{Action:PutOneStrawberryInBlender}{Condition:IsStrawberryInBlender}}}}{Action:InformStaffProblem}}}\
+{Fallback{RetryUntilSuccessful(3){Sequence{Action:CloseBlenderLid}{Condition:IsBlenderLidClosed}}}{Action:InformStaffProblem}}\
+{Delay(10000){Action:AlwaysSuccess}}\
+{Fallback{Condition:IsGlassOnTable}{Action:InformStaffProblem}}\
+{Action:ServeGlass}}"
+    );
+    assert_eq!(decompile(&xml, &v).unwrap(), steps);
+}
+
+#[test]
+fn ports_reach_the_action_and_its_conditions_and_read_back() {
+    let v = smoothie();
+    let steps = vec![Step::Action {
+        id: "PourFromBottle".into(),
+        count: None,
+        ports: vec![
+            ("bottle".into(), "tequila".into()),
+            ("amount_ml".into(), "45".into()),
+        ],
+    }];
+    let xml = compile(&steps, &v, "pour").unwrap();
+    assert!(
+        xml.contains("<Condition ID=\"IsBottleAvailable\" bottle=\"tequila\" amount_ml=\"45\"/>"),
+        "{xml}"
+    );
+    assert!(xml.contains("<input_port name=\"bottle\"/>"), "{xml}");
+    assert!(
+        crate::dialogue::planner::check_tree(&xml, &v).is_empty(),
+        "{xml}"
+    );
+    assert_eq!(decompile(&xml, &v).unwrap(), steps);
+    let c = candidates(&steps, &v);
+    let texts: Vec<&str> = c.iter().map(|c| c.text.as_str()).collect();
+    assert_eq!(
+        texts,
+        [
+            "How many strawberry pieces?",
+            "How many kiwi pieces?",
+            "Which bottle?",
+            "How many millilitres of tequila?",
+            "How many shakes?"
+        ]
+    );
+}
+
+#[test]
+fn a_tree_not_in_the_idiom_is_refused_with_its_line() {
+    let v = smoothie();
+    let xml = r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Sequence>
+<Parallel success_count="1" failure_count="1"><Action ID="ServeGlass"/></Parallel>
+</Sequence></BehaviorTree></root>"#;
+    let e = decompile(xml, &v).unwrap_err().to_string();
+    assert!(
+        e.contains("line 2") && e.contains("<Parallel> is not a step"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_vocabulary_order_grammar_admits_selections_in_order_only() {
+    let v = smoothie();
+    let g = grammar(&v, StepOrder::Vocabulary).unwrap();
+    assert!(
+        accepts(
+            &g,
+            "- PutOneStrawberryInBlender x2\n- CloseBlenderLid\n- Wait 10\n"
+        ),
+        "{g}"
+    );
+    assert!(accepts(&g, "- Check IsGlassOnTable\n- PourFromBottle bottle=tequila amount_ml=45\n- PourFromBottle bottle=lime_juice\n- ServeGlass\n"));
+    // Out of order, twice, the staff action, an unknown ID, nothing at all.
+    assert!(!accepts(
+        &g,
+        "- CloseBlenderLid\n- PutOneStrawberryInBlender\n"
+    ));
+    assert!(!accepts(&g, "- CloseBlenderLid\n- CloseBlenderLid\n"));
+    assert!(!accepts(&g, "- InformStaffProblem\n"));
+    assert!(!accepts(&g, "- Fly\n"));
+    assert!(!accepts(&g, ""));
+    let free = grammar(&v, StepOrder::Free).unwrap();
+    assert!(accepts(
+        &free,
+        "1. CloseBlenderLid\n2. PutOneStrawberryInBlender x3\n"
+    ));
+    assert!(
+        !accepts(&free, "1. ServeGlass x2\n"),
+        "no count on ServeGlass"
+    );
+}
+
+#[test]
+fn answers_set_counts_add_absent_actions_in_order_and_zero_drops() {
+    let v = smoothie();
+    let mut steps = vec![
+        step("PutOneStrawberryInBlender", Some(1)),
+        step("ServeGlass", None),
+    ];
+    let c = candidates(&steps, &v);
+    assert_eq!(c[1].target, Target::Absent("PutOneKiwiInBlender".into()));
+    apply(&mut steps, &c[1].target, &c[1].param, "Two", &v).unwrap();
+    apply(&mut steps, &c[0].target, &c[0].param, "3", &v).unwrap();
+    assert_eq!(
+        steps,
+        [
+            step("PutOneStrawberryInBlender", Some(3)),
+            step("PutOneKiwiInBlender", Some(2)),
+            step("ServeGlass", None)
+        ]
+    );
+    apply(&mut steps, &Target::Step(0), &Param::Count, "no", &v).unwrap();
+    assert_eq!(steps.len(), 2);
+    assert!(apply(&mut steps, &Target::Step(0), &Param::Count, "lots", &v).is_err());
+}
+
+#[test]
+fn the_value_grammar_admits_the_counts_the_answer_names() {
+    assert_eq!(
+        counts_in("Two strawberries and 3 bananas, no kiwi"),
+        ["Two", "3", "no"]
+    );
+    let g = value_grammar(None, &Param::Count, "Two strawberries and 3 bananas");
+    assert!(accepts(&g, "Two") && accepts(&g, "3"));
+    assert!(!accepts(&g, "Seven"));
+    let any = value_grammar(None, &Param::Count, "the usual");
+    assert!(accepts(&any, "7") && accepts(&any, "seven"));
+    let c = vec!["tequila".to_string(), "lime_juice".to_string()];
+    let g = value_grammar(Some(&c), &Param::Port("bottle".into()), "");
+    assert!(accepts(&g, "lime_juice") && !accepts(&g, "rum"));
+}
+
+#[test]
+fn the_choice_grammar_is_nothing_or_candidates_in_order() {
+    let c = vec![
+        "How many?".to_string(),
+        "Which cup?".to_string(),
+        "When?".to_string(),
+    ];
+    let g = choice_grammar(&c, 2);
+    assert!(accepts(&g, NOTHING_OPEN));
+    assert!(accepts(&g, "- How many?\n- When?\n"));
+    assert!(!accepts(&g, "- When?\n- How many?\n"), "out of order");
+    assert!(
+        !accepts(&g, "- How many?\n- Which cup?\n- When?\n"),
+        "more than max"
+    );
+    assert_eq!(parse_choice("- Which cup?\n- nonsense\n", &c), [1]);
+}
+
+fn arb_step() -> impl Strategy<Value = Step> {
+    prop_oneof![
+        (1u32..=MAX_COUNT).prop_map(|n| step("PutOneStrawberryInBlender", Some(n))),
+        (1u32..=MAX_COUNT).prop_map(|n| step("PutOneKiwiInBlender", Some(n))),
+        Just(step("CloseBlenderLid", None)),
+        (1u32..=MAX_COUNT).prop_map(|n| step("ShakeShaker", Some(n))),
+        Just(step("ServeGlass", None)),
+        (1u32..=MAX_WAIT_S).prop_map(|seconds| Step::Wait { seconds }),
+        prop::sample::select(vec!["IsGlassOnTable", "IsKiwiAvailable"]).prop_map(|c| Step::Check {
+            condition: c.into()
+        }),
+        (
+            proptest::option::of(prop::sample::select(vec!["tequila", "lime_juice"])),
+            proptest::option::of(1u32..=MAX_NUMBER)
+        )
+            .prop_map(|(b, ml)| Step::Action {
+                id: "PourFromBottle".into(),
+                count: None,
+                ports: b
+                    .map(|b| ("bottle".to_string(), b.to_string()))
+                    .into_iter()
+                    .chain(ml.map(|m| ("amount_ml".to_string(), m.to_string())))
+                    .collect(),
+            }),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    /// Every step list compiles to a tree that validates, reads back to the same
+    /// steps, and prints as lines that parse to them again.
+    #[test]
+    fn any_step_list_compiles_validates_and_round_trips(steps in prop::collection::vec(arb_step(), 1..MAX_STEPS)) {
+        let v = smoothie();
+        let xml = compile(&steps, &v, "a task").unwrap();
+        let errors = crate::dialogue::planner::check_tree(&xml, &v);
+        prop_assert!(errors.is_empty(), "{errors:?}\n{xml}");
+        prop_assert_eq!(&decompile(&xml, &v).unwrap(), &steps);
+        prop_assert_eq!(&parse(&render(&steps), &v).unwrap(), &steps);
+        prop_assert!(accepts(&grammar(&v, StepOrder::Free).unwrap(), &render(&steps)), "{}", render(&steps));
+    }
+}

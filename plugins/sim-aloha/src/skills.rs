@@ -120,6 +120,9 @@ fn press(arm: usize, waist: f64, duration: f64, effect: Effect) -> Skill {
     }
 }
 
+/// The speeds of the simulated blender's switch (the optional `speed` port).
+pub const BLENDER_SPEEDS: [&str; 3] = ["low", "medium", "high"];
+
 fn skill_for(id: &str, ports: &BTreeMap<String, String>) -> Result<Skill, PluginError> {
     let port = |name: &str| {
         ports.get(name).cloned().ok_or_else(|| {
@@ -131,7 +134,19 @@ fn skill_for(id: &str, ports: &BTreeMap<String, String>) -> Result<Skill, Plugin
         "PutOneBananaInBlender" => pick_and_place(LEFT, -0.35, "banana"),
         "PutOneKiwiInBlender" => pick_and_place(RIGHT, 0.3, "kiwi"),
         "CloseBlenderLid" => press(LEFT, 0.7, 2.5, Effect::CloseLid),
-        "SwitchBlenderOn" => press(RIGHT, -0.9, 1.5, Effect::Switch(true)),
+        "SwitchBlenderOn" => {
+            // The speed is the operator's preference; the simulated blender runs
+            // the same at every speed, but a speed it does not have is refused.
+            if let Some(speed) = ports.get("speed") {
+                if !BLENDER_SPEEDS.contains(&speed.as_str()) {
+                    return Err(PluginError::invalid_input(format!(
+                        "SwitchBlenderOn: the blender has no speed '{speed}' (it has {})",
+                        BLENDER_SPEEDS.join(", ")
+                    )));
+                }
+            }
+            press(RIGHT, -0.9, 1.5, Effect::Switch(true))
+        }
         "SwitchBlenderOff" => press(RIGHT, -0.9, 1.5, Effect::Switch(false)),
         "PourFromBottle" => {
             let bottle = port("bottle")?;

@@ -1,0 +1,69 @@
+//! Sentence embeddings with all-MiniLM-L6-v2 (the model `eval similarity` uses,
+//! from the files `make models` unpacks), run by candle's BERT: WordPiece tokens
+//! truncated at 256, mean pooling over the tokens, L2 normalisation, as
+//! sentence-transformers does it.
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
+use candle_transformers::models::bert::{BertModel, Config};
+use std::path::Path;
+use tokenizers::{Tokenizer, TruncationParams};
+
+/// sentence-transformers' `max_seq_length` for this model.
+const MAX_TOKENS: usize = 256;
+
+pub struct Embedder {
+    model: BertModel,
+    tokenizer: Tokenizer,
+}
+
+impl Embedder {
+    /// Loads `dir` (model.safetensors, tokenizer.json, config.json); the error
+    /// names the file.
+    pub fn load(dir: &Path) -> Result<Embedder, String> {
+        let file = |f: &str| dir.join(f);
+        let fail = |f: &str, e: &dyn std::fmt::Display| format!("{}: {e}", file(f).display());
+        let config_text =
+            std::fs::read_to_string(file("config.json")).map_err(|e| fail("config.json", &e))?;
+        let config: Config =
+            serde_json::from_str(&config_text).map_err(|e| fail("config.json", &e))?;
+        let mut tokenizer =
+            Tokenizer::from_file(file("tokenizer.json")).map_err(|e| fail("tokenizer.json", &e))?;
+        tokenizer
+            .with_truncation(Some(TruncationParams {
+                max_length: MAX_TOKENS,
+                ..TruncationParams::default()
+            }))
+            .map_err(|e| fail("tokenizer.json", &e))?;
+        tokenizer.with_padding(None);
+        let weights =
+            std::fs::read(file("model.safetensors")).map_err(|e| fail("model.safetensors", &e))?;
+        let vb = VarBuilder::from_buffered_safetensors(weights, DType::F32, &Device::Cpu)
+            .map_err(|e| fail("model.safetensors", &e))?;
+        let model = BertModel::load(vb, &config).map_err(|e| fail("model.safetensors", &e))?;
+        Ok(Embedder { model, tokenizer })
+    }
+
+    /// The unit-length embedding of `text`.
+    pub fn embed(&self, text: &str) -> Result<Vec<f32>, String> {
+        let enc = self
+            .tokenizer
+            .encode(text, true)
+            .map_err(|e| format!("tokenizing {text:?}: {e}"))?;
+        let run = || -> candle_core::Result<Vec<f32>> {
+            let ids = Tensor::new(enc.get_ids(), &Device::Cpu)?.unsqueeze(0)?;
+            let types = ids.zeros_like()?;
+            let mask = ids.ones_like()?;
+            let hidden = self.model.forward(&ids, &types, Some(&mask))?;
+            let mean = hidden.mean(1)?.squeeze(0)?;
+            let norm = mean.sqr()?.sum_all()?.sqrt()?;
+            mean.broadcast_div(&norm)?.to_vec1::<f32>()
+        };
+        run().map_err(|e| format!("embedding {text:?}: {e}"))
+    }
+}
+
+/// The cosine of two unit vectors.
+pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}

@@ -1,0 +1,206 @@
+use super::*;
+use moa_plugin_api::abi_stable::std_types::RVec;
+use moa_plugin_api::testing::FakeHost;
+use std::sync::OnceLock;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn model_dir() -> PathBuf {
+    let d = root().join("target/models/all-MiniLM-L6-v2");
+    assert!(
+        d.join("model.safetensors").exists(),
+        "{} is missing: run `make models`",
+        d.display()
+    );
+    d
+}
+
+fn facts(name: &str) -> Vec<Fact> {
+    facts::load(&root().join(format!("examples/facts/{name}.toml"))).unwrap()
+}
+
+/// One expert per facts file, built once (embedding the forms takes a moment).
+fn expert(name: &str) -> &'static FactsExpert {
+    static RECIPE: OnceLock<FactsExpert> = OnceLock::new();
+    static ROBOT: OnceLock<FactsExpert> = OnceLock::new();
+    let cell = if name == "smoothie-recipe" {
+        &RECIPE
+    } else {
+        &ROBOT
+    };
+    cell.get_or_init(|| {
+        let e = Embedder::load(&model_dir()).unwrap();
+        FactsExpert::with(name.into(), facts(name), e, DEFAULT_THRESHOLD).unwrap()
+    })
+}
+
+#[derive(Deserialize)]
+struct Labelled {
+    q: Vec<Item>,
+}
+
+#[derive(Deserialize)]
+struct Item {
+    facts: String,
+    text: String,
+    expect: String,
+}
+
+/// (precision, recall) at `t` over the labelled set, from each question's match.
+fn score(items: &[(Item, Match, String)], t: f32) -> (f64, f64, usize, usize, usize) {
+    let (mut tp, mut fp, mut fneg) = (0, 0, 0);
+    for (item, m, fact) in items {
+        let answered = m.similarity >= t;
+        match (answered, item.expect.as_str()) {
+            (true, e) if e == fact => tp += 1,
+            (true, _) => fp += 1,
+            (false, "none") => {}
+            (false, _) => fneg += 1,
+        }
+    }
+    let p = if tp + fp == 0 {
+        1.0
+    } else {
+        tp as f64 / (tp + fp) as f64
+    };
+    let r = if tp + fneg == 0 {
+        1.0
+    } else {
+        tp as f64 / (tp + fneg) as f64
+    };
+    (p, r, tp, fp, fneg)
+}
+
+/// The table behind DEFAULT_THRESHOLD (printed with --nocapture), and a guard
+/// that the default keeps what docs/benchmarks.md says of it.
+#[test]
+fn precision_and_recall_of_answer_or_abstain_on_the_labelled_questions() {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("eval/questions.toml"))
+            .unwrap();
+    let labelled: Labelled = toml::from_str(&text).unwrap();
+    let n = labelled.q.len();
+    let mut items = Vec::new();
+    for item in labelled.q {
+        let e = expert(&item.facts);
+        assert!(
+            item.expect == "none" || e.facts().iter().any(|f| f.id == item.expect),
+            "{}: no fact '{}'",
+            item.text,
+            item.expect
+        );
+        let m = e.closest(&item.text).unwrap();
+        let fact = e.facts()[m.fact].id.clone();
+        items.push((item, m, fact));
+    }
+    println!("{n} labelled questions\n\n| threshold | precision | recall | right | wrong | missed |\n|---:|---:|---:|---:|---:|---:|");
+    for k in 10..=19 {
+        let t = k as f32 * 0.05;
+        let (p, r, tp, fp, fneg) = score(&items, t);
+        println!("| {t:.2} | {p:.2} | {r:.2} | {tp} | {fp} | {fneg} |");
+    }
+    for (item, m, fact) in &items {
+        println!(
+            "{:.3} {:<14} {:<14} {}",
+            m.similarity, item.expect, fact, item.text
+        );
+    }
+    let (p, r, ..) = score(&items, DEFAULT_THRESHOLD);
+    assert_eq!(p, 1.0, "a wrong answer at the default threshold");
+    assert!(r >= 0.85, "recall {r:.2} at the default threshold");
+}
+
+fn question(label: &str, text: &str) -> Question {
+    Question {
+        label: label.into(),
+        text: text.into(),
+    }
+}
+
+#[test]
+fn a_question_outside_the_facts_is_forwarded_with_its_text_unchanged() {
+    let e = expert("smoothie-recipe");
+    let qs = vec![
+        question("Q1", "How many strawberries go into the smoothie?"),
+        question(
+            "Q2",
+            "Which blender speed should be used, low, medium or high?",
+        ),
+    ];
+    let reply = e.reply(&qs).unwrap();
+    // The host's own reading of the reply: Q1 answered from the fact, Q2 forwarded as asked.
+    let residual: Vec<moa_console::dialogue::Question> = qs
+        .iter()
+        .map(|q| moa_console::dialogue::Question {
+            label: q.label.to_string(),
+            text: q.text.to_string(),
+        })
+        .collect();
+    let (answers, rest, notes) = moa_console::dialogue::apply_reply("recipe", &residual, &reply);
+    assert!(!notes.unparseable, "{reply}");
+    assert_eq!(answers.len(), 1, "{reply}");
+    assert_eq!(answers[0].text, "Two strawberries.");
+    assert_eq!(rest, residual[1..]);
+    assert!(
+        reply.contains("c) Output of questions not answered\nQ2: Which blender speed should be used, low, medium or high?\n"),
+        "{reply}"
+    );
+}
+
+#[test]
+fn the_plugin_refuses_a_bad_config_at_construction_in_one_line() {
+    let host = FakeHost::new();
+    let setup = |config: &str| Setup {
+        instance: "recipe".into(),
+        config_json: config.into(),
+        seed: 0,
+        base_dir: root().display().to_string().into(),
+    };
+    let err = |config: &str| match FactsExpert::new(&setup(config), host.host()) {
+        Ok(_) => panic!("{config} was accepted"),
+        Err(e) => e.message.to_string(),
+    };
+    let e = err(
+        r#"{"title": "T", "facts": "examples/facts/nope.toml", "embeddings": "target/models/all-MiniLM-L6-v2"}"#,
+    );
+    assert!(e.contains("nope.toml") && !e.contains('\n'), "{e}");
+    let e = err(
+        r#"{"title": "T", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/nowhere"}"#,
+    );
+    assert!(
+        e.contains("target/nowhere") && e.contains("make models"),
+        "{e}"
+    );
+    let e = err(
+        r#"{"title": "T", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/models/all-MiniLM-L6-v2", "threshold": 1.5}"#,
+    );
+    assert!(e.contains("threshold = 1.5"), "{e}");
+    assert!(facts::parse(
+        "[[facts]]\nid = \"x\"\nanswer = \"a\"\nquestions = []\n",
+        "f.toml"
+    )
+    .unwrap_err()
+    .contains("has no question"));
+    // And a good one answers through the exported module's guard, as the console calls it.
+    let mut e = FactsExpert::new(
+        &setup(r#"{"title": "Task Domain Expert", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/models/all-MiniLM-L6-v2"}"#),
+        host.host(),
+    )
+    .unwrap();
+    let reply = e
+        .answer(&ExpertRequest {
+            questions: RVec::from(vec![question(
+                "Q1",
+                "How long should the blender run, in seconds?",
+            )]),
+            context: "".into(),
+        })
+        .unwrap();
+    assert!(
+        reply.process.contains("Q1: Blend for 10 seconds"),
+        "{}",
+        reply.process
+    );
+}

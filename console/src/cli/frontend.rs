@@ -297,8 +297,31 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             } => format!(
                 "stopped at the turn cap ({turns} turns, planner.max_turns) with questions still coming; last tree: {tree} (session {session})"
             ),
-            DialogueEvent::ExpertReplied { .. }
-            | DialogueEvent::Proposed { .. }
+            // One row of the turn's cascade table: what each expert took and passed on.
+            DialogueEvent::ExpertReplied {
+                expert,
+                answered,
+                abstained,
+                dropped,
+                failed,
+                ..
+            } => {
+                let list = |v: &[String]| if v.is_empty() { "–".to_string() } else { v.join(" ") };
+                let mut row = format!(
+                    "  | {expert:<12} answered {:<12} forwarded {}",
+                    list(answered),
+                    list(abstained)
+                );
+                if !dropped.is_empty() {
+                    let d: Vec<String> = dropped.iter().map(|d| format!("{} ({})", d.label, d.why)).collect();
+                    row += &format!("  dropped {}", d.join(", "));
+                }
+                if let Some(f) = failed {
+                    row += &format!("  failed: {f}");
+                }
+                row
+            }
+            DialogueEvent::Proposed { .. }
             | DialogueEvent::OperatorPending { .. }
             | DialogueEvent::Ask { .. }
             | DialogueEvent::Confirm { .. } => return None,

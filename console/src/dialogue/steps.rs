@@ -608,6 +608,8 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
 pub enum Param {
     Count,
     Port(String),
+    /// The seconds to wait after the step (a `Wait` right after it).
+    Wait,
 }
 
 /// Which step a question's answer edits.
@@ -664,6 +666,13 @@ pub fn candidates(steps: &[Step], v: &Vocabulary) -> Vec<Candidate> {
                     param: Param::Count,
                 }),
             }
+        }
+        if let (Some(q), Some((i, ports))) = (&a.wait, listed.first()) {
+            out.push(Candidate {
+                text: fill(q, ports),
+                target: Target::Step(*i),
+                param: Param::Wait,
+            });
         }
         for (i, ports) in &listed {
             for p in &a.ports {
@@ -724,6 +733,21 @@ pub fn apply(
             return Ok(());
         }
     };
+    if *param == Param::Wait {
+        let seconds = count_value(value)
+            .filter(|n| (1..=MAX_WAIT_S).contains(n))
+            .ok_or_else(|| {
+                format!("'{value}' is not a number of seconds from 1 to {MAX_WAIT_S}")
+            })?;
+        if !matches!(steps.get(i), Some(Step::Action { .. })) {
+            return Err(format!("step {} is not an action", i + 1));
+        }
+        match steps.get_mut(i + 1) {
+            Some(Step::Wait { seconds: s }) => *s = seconds,
+            _ => steps.insert(i + 1, Step::Wait { seconds }),
+        }
+        return Ok(());
+    }
     let Some(Step::Action { id, count, ports }) = steps.get_mut(i) else {
         return Err(format!("step {} is not an action", i + 1));
     };
@@ -741,6 +765,8 @@ pub fn apply(
                 *count = Some(n);
             }
         }
+        // Set above, before the step was borrowed.
+        Param::Wait => {}
         Param::Port(name) => {
             let p = a
                 .ports
@@ -815,7 +841,8 @@ pub fn counts_in(answer: &str) -> Vec<String> {
 }
 
 /// The grammar of one parameter's value given `answer` (what the model may
-/// reply): one of the choices; for a count, one of the counts the answer names
+/// reply): one of the choices (those the answer names, when it names any); for
+/// a count or a wait, one of the numbers the answer names
 /// (any count when it names none: a tiny model copies a number far better than
 /// it reads one); else a number from 1.
 pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) -> String {
@@ -826,8 +853,23 @@ pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) ->
             .join(" | ")
     };
     match (param, choices) {
-        (_, Some(cs)) => format!("start: {}\n", alts(cs.to_vec())),
-        (Param::Count, None) => {
+        (_, Some(cs)) => {
+            // The choices the answer names ("High speed" names high), if any.
+            let words: Vec<String> = answer
+                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                .map(str::to_ascii_lowercase)
+                .collect();
+            let named: Vec<String> = cs
+                .iter()
+                .filter(|c| words.iter().any(|w| *w == c.to_ascii_lowercase()))
+                .cloned()
+                .collect();
+            format!(
+                "start: {}\n",
+                alts(if named.is_empty() { cs.to_vec() } else { named })
+            )
+        }
+        (Param::Count | Param::Wait, None) => {
             let named = counts_in(answer);
             if named.is_empty() {
                 let all = NUMBER_WORDS.iter().map(|w| w.to_string()).collect();

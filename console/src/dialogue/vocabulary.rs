@@ -37,6 +37,8 @@ pub struct Entry {
     pub precondition: Option<String>,
     /// The action is done a number of times (a `Repeat`); this asks how many.
     pub count: Option<String>,
+    /// Time may have to pass after the action (a blender runs); this asks how long.
+    pub wait: Option<String>,
     pub ports: Vec<Port>,
 }
 

@@ -202,6 +202,9 @@ pub enum ActionSpec {
         /// It is done a number of times; the question that asks how many.
         #[serde(default)]
         count: Option<String>,
+        /// Time may have to pass after it; the question that asks how long (seconds).
+        #[serde(default)]
+        wait: Option<String>,
         #[serde(default)]
         ports: IndexMap<String, PortSpec>,
     },
@@ -229,6 +232,7 @@ impl VocabularyTable {
                     verify,
                     precondition,
                     count,
+                    wait,
                     ports,
                 } => Entry {
                     id: id.clone(),
@@ -236,6 +240,7 @@ impl VocabularyTable {
                     verify: verify.clone(),
                     precondition: precondition.clone(),
                     count: count.clone(),
+                    wait: wait.clone(),
                     ports: ports
                         .iter()
                         .map(|(name, p)| Port {

@@ -9,10 +9,12 @@ fn smoothie() -> Vocabulary {
         precondition: Some(format!("Is{}Available", &id[6..id.len() - 9])),
         verify: Some(format!("Is{}InBlender", &id[6..id.len() - 9])),
         count: Some(format!("How many {f} pieces?")),
+        wait: None,
         ports: vec![],
     };
     let verified = |id: &str, c: &str| Entry {
         verify: Some(c.into()),
+        wait: (id == "CloseBlenderLid").then(|| "How long to wait after the lid?".into()),
         ..Entry::plain(id, "do it")
     };
     let conds = [
@@ -213,6 +215,14 @@ fn answers_set_counts_add_absent_actions_in_order_and_zero_drops() {
             step("ServeGlass", None)
         ]
     );
+    // A wait after a step: inserted, then changed in place.
+    let mut lid = vec![step("CloseBlenderLid", None), step("ServeGlass", None)];
+    let c = candidates(&lid, &v);
+    let w = c.iter().find(|c| c.param == Param::Wait).unwrap();
+    apply(&mut lid, &w.target, &w.param, "10", &v).unwrap();
+    apply(&mut lid, &w.target, &w.param, "twelve", &v).unwrap();
+    assert_eq!(lid[1], Step::Wait { seconds: 12 });
+    assert_eq!(lid.len(), 3);
     apply(&mut steps, &Target::Step(0), &Param::Count, "no", &v).unwrap();
     assert_eq!(steps.len(), 2);
     assert!(apply(&mut steps, &Target::Step(0), &Param::Count, "lots", &v).is_err());
@@ -232,6 +242,8 @@ fn the_value_grammar_admits_the_counts_the_answer_names() {
     let c = vec!["tequila".to_string(), "lime_juice".to_string()];
     let g = value_grammar(Some(&c), &Param::Port("bottle".into()), "");
     assert!(accepts(&g, "lime_juice") && !accepts(&g, "rum"));
+    let g = value_grammar(Some(&c), &Param::Port("bottle".into()), "Tequila, please");
+    assert!(accepts(&g, "tequila") && !accepts(&g, "lime_juice"));
 }
 
 #[test]

@@ -6,25 +6,25 @@ CARGO ?= cargo
 PYTHON ?= python3
 VENV := .venv-btcpp
 BIN := target/debug/moa-console
-SMOOTHIE := examples/trees/smoothie.xml
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
 .PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-ted-anchor fuzz fmt
 
-# On a terminal the session opens in the operator console (the TUI); without one
-# it runs headless with the example answers and ends with a summary.
+# The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
+# it with two offline experts (the robot's spec, the recipe) and the operator,
+# then the planned tree is estimated and run on the simulated ALOHA. On a terminal
+# the session opens in the operator console (the TUI); without one it runs
+# headless with the example answers. Then the planned tree is checked and drawn.
 demo: build models
 	@if [ -t 0 ] && [ -t 1 ]; then \
 		$(BIN) run examples/sessions/demo.toml --instruction "Make a smoothie" --out target/demo-plans; \
 	else \
 		$(BIN) run examples/sessions/demo.toml --instruction "Make a smoothie" \
-			--answers examples/sessions/catch-all-answers.toml --out target/demo-plans --no-record; \
+			--answers examples/sessions/demo-answers.toml --out target/demo-plans --no-record; \
 	fi
-	$(BIN) bt check $(SMOOTHIE)
-	$(BIN) bt estimate $(SMOOTHIE) --rates examples/rates/table_iv_best.toml
-	$(BIN) bt render $(SMOOTHIE)
-	$(BIN) exec $(SMOOTHIE) --config examples/sessions/sim-aloha.toml --seed 1 --no-record
+	@tree=$$(ls -t target/demo-plans/*/final.xml | head -1); \
+		$(BIN) bt check $$tree && $(BIN) bt render $$tree
 
 build:
 	$(CARGO) build --workspace

@@ -1,58 +1,104 @@
-//! A whole `plan` session on the embedded SmolLM2-135M, on the CPU, offline: the
-//! tree it writes loads (content not asserted: at 135M it is weak).
+//! The offline smoothie session of `make demo`, headless: the embedded
+//! SmolLM2-135M plans in steps mode, the two expert-facts experts (the robot's
+//! spec, the recipe) answer what their facts say, the operator answers the rest
+//! from the example answers, and the planned tree runs on sim-aloha.
 
 use moa_e2e_tests::built;
 use std::path::Path;
 use std::process::Command;
 
+fn events(stdout: &str) -> Vec<serde_json::Value> {
+    stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .collect()
+}
+
 #[test]
-fn the_embedded_model_plans_a_tree_that_bt_check_accepts() {
+fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let gguf = root.join("target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf");
-    assert!(
-        gguf.exists(),
-        "{} is missing: run `make models`",
-        gguf.display()
-    );
+    for model in [
+        "target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf",
+        "target/models/all-MiniLM-L6-v2/model.safetensors",
+    ] {
+        assert!(
+            root.join(model).exists(),
+            "{model} is missing: run `make models`"
+        );
+    }
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(built("moa-console"))
         .current_dir(dir.path())
         .env("XDG_STATE_HOME", dir.path())
         .env("XDG_DATA_HOME", dir.path())
         .args([
-            "plan",
+            "run",
             "--json",
+            "--no-record",
             "--instruction",
             "Make a smoothie",
-            "--config",
         ])
-        .arg(root.join("examples/sessions/plan-embedded.toml"))
+        .arg(root.join("examples/sessions/demo.toml"))
         .arg("--answers")
-        .arg(root.join("examples/sessions/catch-all-answers.toml"))
+        .arg(root.join("examples/sessions/demo-answers.toml"))
+        .arg("--out")
+        .arg(dir.path().join("plans"))
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    // 0: the planner had no more questions; 4: it stopped at its one-turn cap.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    let ev = events(&stdout);
+    let of = |name: &'static str| ev.iter().filter(move |e| e["event"] == name);
+
+    // A turn with a proxy answer and an operator question; the robot expert
+    // forwards what its spec does not say, the recipe answers the quantities.
+    let turns: Vec<_> = of("TURN").collect();
     assert!(
-        matches!(out.status.code(), Some(0) | Some(4)),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+        turns.iter().any(|t| {
+            let (q, p) = (
+                t["questions"].as_u64().unwrap(),
+                t["proxy"].as_u64().unwrap(),
+            );
+            p >= 1 && q > p
+        }),
+        "no turn with both a proxy answer and an operator question: {turns:?}"
     );
-    let done: serde_json::Value = stdout
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .find(|e| e["event"] == "DONE")
-        .expect("a DONE event");
-    let tree = dir.path().join(done["tree"].as_str().unwrap());
+    let answers: Vec<_> = of("ANSWER").collect();
+    assert!(answers.iter().any(|a| a["by"] == "recipe"), "{answers:?}");
+    assert!(answers.iter().any(|a| a["by"] == "operator"), "{answers:?}");
+    assert!(
+        of("EXPERT_REPLIED")
+            .any(|e| e["expert"] == "robot" && e["answered"].as_array().unwrap().is_empty()),
+        "the robot expert abstains on recipe questions"
+    );
+
+    // The final tree has every fruit the recipe's answers call for, as many times.
+    let done = of("DONE").next().expect("a DONE event");
+    let path = done["tree"].as_str().unwrap();
+    let xml = std::fs::read_to_string(path).unwrap();
+    for (fruit, n) in [("Strawberry", 2), ("Banana", 2), ("Kiwi", 1)] {
+        let repeat = format!("<Repeat name=\"PutOne{fruit}InBlender x{n}\" num_cycles=\"{n}\">");
+        assert!(xml.contains(&repeat), "{repeat} missing:\n{xml}");
+    }
+    assert!(
+        xml.contains("delay_msec=\"10000\""),
+        "the recipe's 10 s blend:\n{xml}"
+    );
     let check = Command::new(built("moa-console"))
-        .args(["bt", "check"])
-        .arg(&tree)
+        .args(["bt", "check", path])
         .output()
         .unwrap();
     assert!(
         check.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&check.stdout),
-        std::fs::read_to_string(&tree).unwrap()
+        "{}",
+        String::from_utf8_lossy(&check.stdout)
     );
+
+    // And that tree ran on sim-aloha.
+    let started = of("RUN_STARTED").next().expect("the planned tree runs");
+    assert_eq!(started["tree"], done["tree"]);
+    let ended = of("RUN_ENDED").next().expect("the run ends");
+    assert_eq!(ended["status"], "SUCCESS", "{stdout}");
+    assert!(of("ACTION_ENDED").any(|a| a["id"] == "PutOneKiwiInBlender"));
 }

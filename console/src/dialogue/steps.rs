@@ -87,7 +87,7 @@ pub fn render_step(step: &Step) -> String {
 pub enum StepOrder {
     /// The vocabulary's order: each step action at most once (one with ports up
     /// to once per value of its first port), in the order the session lists them,
-    /// a `Wait` after any of them, up to two `Check`s first. The model chooses
+    /// a `Wait` after those that declare one, up to two `Check`s first. The model chooses
     /// which steps and how often, not their order: a small model copies a list
     /// well and orders one badly.
     Vocabulary,
@@ -167,11 +167,17 @@ pub fn grammar(v: &Vocabulary, order: StepOrder) -> Result<String, StepsError> {
             if n == 0 {
                 return Err(StepsError::Empty);
             }
-            // line{k}: action k (as often as it may repeat), then perhaps a wait.
+            // line{k}: action k (as often as it may repeat), then a wait if the
+            // vocabulary says time may pass after it.
             for (k, a) in actions.iter().enumerate() {
                 let one = format!("\"- \" a{k} \"\\n\"");
                 let more = format!(" ({one})?").repeat(repeats(a) - 1);
-                let _ = writeln!(g, "line{k}: {one}{more} (\"- \" wait \"\\n\")?");
+                let wait = if a.wait.is_some() {
+                    " (\"- \" wait \"\\n\")?"
+                } else {
+                    ""
+                };
+                let _ = writeln!(g, "line{k}: {one}{more}{wait}");
             }
             // rest{k}: any in-order selection of actions k..; some{k}: a non-empty one.
             for k in 0..n {
@@ -674,6 +680,10 @@ pub fn candidates(steps: &[Step], v: &Vocabulary) -> Vec<Candidate> {
                 param: Param::Wait,
             });
         }
+        // Each listed step's ports, with the step's other values filled in, so
+        // each pour of a cocktail asks its own amount ("How many millilitres of
+        // {bottle}?"); a choice's question reads the same for every step and is
+        // asked once (its answer may name several: a step for each).
         for (i, ports) in &listed {
             for p in &a.ports {
                 out.push(Candidate {
@@ -773,17 +783,43 @@ pub fn apply(
                 .iter()
                 .find(|p| &p.name == name)
                 .ok_or_else(|| format!("{id} has no port '{name}'"))?;
+            let mut values: Vec<&str> = value.split(", ").map(str::trim).collect();
             let ok = match &p.values {
-                PortValues::Choices { choices } => choices.iter().any(|c| c == value),
-                PortValues::Number => value
-                    .parse::<u32>()
-                    .is_ok_and(|n| (1..=MAX_NUMBER).contains(&n)),
+                PortValues::Choices { choices } => {
+                    let mapped: Option<Vec<&str>> =
+                        values.iter().map(|x| choice_of(choices, x)).collect();
+                    mapped.map(|m| values = m).is_some()
+                }
+                PortValues::Number => {
+                    values.len() == 1
+                        && count_value(value).is_some_and(|n| (1..=MAX_NUMBER).contains(&n))
+                }
             };
             if !ok {
                 return Err(format!("'{value}' is not a value of {id}.{name}"));
             }
+            if values.len() > 1 {
+                // "tequila, lime_juice": one step per value, in that order, each
+                // with only this port set (the others belong to another value).
+                let (id, count) = (id.clone(), *count);
+                let copies: Vec<Step> = values
+                    .iter()
+                    .map(|x| Step::Action {
+                        id: id.clone(),
+                        count,
+                        ports: vec![(name.clone(), x.to_string())],
+                    })
+                    .collect();
+                steps.splice(i..=i, copies);
+                return Ok(());
+            }
             ports.retain(|(k, _)| k != name);
-            ports.push((name.clone(), value.to_string()));
+            // A number is stored in digits, however the answer wrote it.
+            let stored = match (&p.values, count_value(value)) {
+                (PortValues::Number, Some(n)) => n.to_string(),
+                _ => values[0].to_string(),
+            };
+            ports.push((name.clone(), stored));
             ports.sort_by_key(|(k, _)| a.ports.iter().position(|p| &p.name == k));
         }
     }
@@ -828,11 +864,14 @@ pub fn choices(steps: &[Step], c: &Candidate, v: &Vocabulary) -> Option<Vec<Stri
 
 /// The counts an answer's text names, as written ("Two", "3", "no"), each once.
 pub fn counts_in(answer: &str) -> Vec<String> {
+    numbers_in(answer, MAX_COUNT)
+}
+
+/// The numbers up to `max` an answer's text names, as written, each once.
+fn numbers_in(answer: &str, max: u32) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for w in answer.split(|c: char| !c.is_ascii_alphanumeric()) {
-        let known = count_value(w).is_some_and(|n| n <= MAX_COUNT)
-            || w.eq_ignore_ascii_case("none")
-            || w.eq_ignore_ascii_case("zero");
+        let known = count_value(w).is_some_and(|n| n <= max);
         if !w.is_empty() && known && !out.iter().any(|o| o == w) {
             out.push(w.to_string());
         }
@@ -854,16 +893,24 @@ pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) ->
     };
     match (param, choices) {
         (_, Some(cs)) => {
-            // The choices the answer names ("High speed" names high), if any.
-            let words: Vec<String> = answer
-                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-                .map(str::to_ascii_lowercase)
-                .collect();
-            let named: Vec<String> = cs
+            // The choices the answer names ("High speed" names high, "lime juice"
+            // names lime_juice), in the order it names them.
+            // Offered as the answer writes them: a tiny model copies text far
+            // better than it maps it to an identifier.
+            let mut named: Vec<(usize, String)> = cs
                 .iter()
-                .filter(|c| words.iter().any(|w| *w == c.to_ascii_lowercase()))
-                .cloned()
+                .filter_map(|c| {
+                    mentioned(answer, c).map(|at| (at, answer[at..at + c.len()].to_string()))
+                })
                 .collect();
+            named.sort();
+            let named: Vec<String> = named.into_iter().map(|(_, c)| c).collect();
+            if named.len() > 1 {
+                // Several named: the answer's list as it stands, or one of them.
+                let mut all = vec![named.join(", ")];
+                all.extend(named);
+                return format!("start: {}\n", alts(all));
+            }
             format!(
                 "start: {}\n",
                 alts(if named.is_empty() { cs.to_vec() } else { named })
@@ -878,8 +925,43 @@ pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) ->
                 format!("start: {}\n", alts(named))
             }
         }
-        (Param::Port(_), None) => "start: /[1-9][0-9]?[0-9]?[0-9]?/\n".into(),
+        (Param::Port(_), None) => {
+            let named = numbers_in(answer, MAX_NUMBER);
+            if named.is_empty() {
+                "start: /[1-9][0-9]?[0-9]?[0-9]?/\n".into()
+            } else {
+                format!("start: {}\n", alts(named))
+            }
+        }
     }
+}
+
+/// Where `answer` names the word `choice` (its `_` read as a space), as a whole
+/// word, ignoring case.
+fn mentioned(answer: &str, choice: &str) -> Option<usize> {
+    let text = answer.to_ascii_lowercase();
+    let phrase = choice.to_ascii_lowercase().replace('_', " ");
+    let bytes = text.as_bytes();
+    let boundary = |i: usize| i >= bytes.len() || !bytes[i].is_ascii_alphanumeric();
+    let mut from = 0;
+    while let Some(k) = text[from..].find(&phrase) {
+        let at = from + k;
+        let end = at + phrase.len();
+        if (at == 0 || boundary(at - 1)) && boundary(end) {
+            return Some(at);
+        }
+        from = at + 1;
+    }
+    None
+}
+
+/// The choice a value written as `surface` stands for ("Lime juice" → lime_juice).
+pub fn choice_of<'c>(choices: &'c [String], surface: &str) -> Option<&'c str> {
+    let norm = |x: &str| x.trim().to_ascii_lowercase().replace('_', " ");
+    choices
+        .iter()
+        .find(|c| norm(c) == norm(surface))
+        .map(String::as_str)
 }
 
 /// What a `choice_grammar` reply says when nothing is open.

@@ -137,6 +137,7 @@ fn ports_reach_the_action_and_its_conditions_and_read_back() {
         "{xml}"
     );
     assert_eq!(decompile(&xml, &v).unwrap(), steps);
+    // Every port is asked, with the step's other values filled in.
     let c = candidates(&steps, &v);
     let texts: Vec<&str> = c.iter().map(|c| c.text.as_str()).collect();
     assert_eq!(
@@ -149,6 +150,14 @@ fn ports_reach_the_action_and_its_conditions_and_read_back() {
             "How many shakes?"
         ]
     );
+    let half = vec![Step::Action {
+        id: "PourFromBottle".into(),
+        count: None,
+        ports: vec![("bottle".into(), "lime_juice".into())],
+    }];
+    let c = candidates(&half, &v);
+    assert_eq!(c[3].text, "How many millilitres of lime juice?");
+    assert_eq!(c[3].param, Param::Port("amount_ml".into()));
 }
 
 #[test]
@@ -242,8 +251,43 @@ fn the_value_grammar_admits_the_counts_the_answer_names() {
     let c = vec!["tequila".to_string(), "lime_juice".to_string()];
     let g = value_grammar(Some(&c), &Param::Port("bottle".into()), "");
     assert!(accepts(&g, "lime_juice") && !accepts(&g, "rum"));
+    // As the answer writes them.
     let g = value_grammar(Some(&c), &Param::Port("bottle".into()), "Tequila, please");
-    assert!(accepts(&g, "tequila") && !accepts(&g, "lime_juice"));
+    assert!(accepts(&g, "Tequila") && !accepts(&g, "lime_juice"));
+    // Several named: the answer's list in its order, or one of them.
+    let g = value_grammar(
+        Some(&c),
+        &Param::Port("bottle".into()),
+        "Lime juice, then tequila.",
+    );
+    assert!(accepts(&g, "Lime juice, tequila") && accepts(&g, "tequila"));
+    assert!(!accepts(&g, "tequila, Lime juice"));
+    assert_eq!(choice_of(&c, "Lime juice"), Some("lime_juice"));
+    let g = value_grammar(
+        None,
+        &Param::Port("amount_ml".into()),
+        "45 ml, or 50 at most",
+    );
+    assert!(accepts(&g, "45") && accepts(&g, "50") && !accepts(&g, "1000"));
+    let mut pours = vec![step("PourFromBottle", None), step("ServeGlass", None)];
+    let bottle = Param::Port("bottle".into());
+    apply(
+        &mut pours,
+        &Target::Step(0),
+        &bottle,
+        "Lime juice, tequila",
+        &smoothie(),
+    )
+    .unwrap();
+    let bottles: Vec<_> = pours
+        .iter()
+        .filter_map(|s| match s {
+            Step::Action { ports, .. } => ports.first().map(|p| p.1.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(bottles, ["lime_juice", "tequila"]);
+    assert_eq!(pours.len(), 3);
 }
 
 #[test]

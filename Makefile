@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-ted-anchor fuzz fmt
+.PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-planner bench-ted-anchor fuzz fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -84,6 +84,11 @@ bench-exec:
 bench-plan:
 	$(CARGO) build --release -p moa-console -p moa-plugin-expert-llm
 	$(CARGO) bench -p moa-e2e-tests --bench cascade_turn
+
+# The offline planner on the smoothie and the cocktail, steps mode beside free XML
+# (the dev build, as `make demo` runs it).
+bench-planner: build models
+	$(CARGO) bench -p moa-e2e-tests --bench planner
 
 # Python's zss and apted on the benchmark's 1,000-node pair: several minutes.
 bench-ted-anchor: btcpp-venv

@@ -1,0 +1,139 @@
+//! The offline planner (`make bench-planner`): the smoothie and the cocktail with
+//! their example answers, planned by the embedded SmolLM2-135M in steps mode and,
+//! in the same run, in free-XML mode; per plan the normalised TED of the final
+//! tree to the hand-written reference (by `eval ted`), the planning wall time, the
+//! model calls and the tokens they generated. Runs the dev build `make demo` uses.
+//!
+//! Free-XML mode runs the same session with `mode = "xml"`: the config is copied
+//! to a temporary directory with its relative paths made absolute.
+
+use moa_e2e_tests::built;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+struct Task {
+    name: &'static str,
+    config: &'static str,
+    instruction: &'static str,
+    answers: &'static str,
+    reference: &'static str,
+}
+
+const TASKS: [Task; 2] = [
+    Task {
+        name: "smoothie",
+        config: "examples/sessions/demo.toml",
+        instruction: "Make a smoothie",
+        answers: "examples/sessions/demo-answers.toml",
+        reference: "examples/trees/smoothie.xml",
+    },
+    Task {
+        name: "cocktail",
+        config: "examples/sessions/cocktail.toml",
+        instruction: "Make a Margarita",
+        answers: "examples/sessions/cocktail-answers.toml",
+        reference: "examples/trees/cocktail.xml",
+    },
+];
+
+/// `config` with `mode` set under [planner], written to `dir` with every
+/// `"../` path of the examples made absolute.
+fn with_mode(root: &Path, config: &str, mode: &str, dir: &Path) -> PathBuf {
+    let path = root.join(config);
+    let base = path.parent().unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text
+        .replace("\"../", &format!("\"{}/../", base.display()))
+        .replace("[planner]\n", &format!("[planner]\nmode = \"{mode}\"\n"));
+    let out = dir.join(format!("{mode}-{}", path.file_name().unwrap().to_string_lossy()));
+    std::fs::write(&out, text).unwrap();
+    out
+}
+
+struct Row {
+    task: &'static str,
+    mode: &'static str,
+    nted: Option<f64>,
+    seconds: f64,
+    calls: usize,
+    generated: u64,
+    turns: String,
+    note: String,
+}
+
+fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
+    let config = with_mode(root, task.config, mode, dir);
+    let t0 = Instant::now();
+    let out = Command::new(built("moa-console"))
+        .current_dir(dir)
+        .env("XDG_STATE_HOME", dir)
+        .env("XDG_DATA_HOME", dir)
+        .args(["plan", "--json", "--instruction", task.instruction, "--config"])
+        .arg(&config)
+        .arg("--answers")
+        .arg(root.join(task.answers))
+        .arg("--out")
+        .arg(dir.join(format!("plans-{}-{mode}", task.name)))
+        .output()
+        .unwrap();
+    let seconds = t0.elapsed().as_secs_f64();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let events: Vec<serde_json::Value> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let llm: Vec<&serde_json::Value> = events.iter().filter(|e| e["event"] == "LLM_CALL").collect();
+    let generated = llm.iter().filter_map(|e| e["completion_tokens"].as_u64()).sum();
+    let done = events.iter().find(|e| e["event"] == "DONE");
+    let mut row = Row {
+        task: task.name,
+        mode,
+        nted: None,
+        seconds,
+        calls: llm.len(),
+        generated,
+        turns: done.map_or("–".into(), |d| d["turns"].to_string()),
+        note: String::new(),
+    };
+    let Some(tree) = done.and_then(|d| d["tree"].as_str()) else {
+        let err = String::from_utf8_lossy(&out.stderr);
+        row.note = format!("no tree: {}", err.lines().next().unwrap_or("").trim());
+        return row;
+    };
+    let ted = Command::new(built("moa-console"))
+        .args(["eval", "ted", "--json", tree])
+        .arg(root.join(task.reference))
+        .output()
+        .unwrap();
+    match serde_json::from_slice::<serde_json::Value>(&ted.stdout) {
+        Ok(v) => row.nted = v["normalized"].as_f64(),
+        Err(_) => row.note = String::from_utf8_lossy(&ted.stderr).lines().next().unwrap_or("").to_string(),
+    }
+    row
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = tempfile::tempdir().unwrap();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("offline planner, SmolLM2-135M (Q8_0), {threads} cores; N-TED to the hand-written tree\n");
+    println!("| task | mode | N-TED | planning | model calls | generated tokens | turns | |");
+    println!("|---|---|---:|---:|---:|---:|---:|---|");
+    for task in &TASKS {
+        for mode in ["steps", "xml"] {
+            let r = plan(&root, task, mode, dir.path());
+            println!(
+                "| {} | {} | {} | {:.1} s | {} | {} | {} | {} |",
+                r.task,
+                r.mode,
+                r.nted.map_or("–".into(), |n| format!("{n:.3}")),
+                r.seconds,
+                r.calls,
+                r.generated,
+                r.turns,
+                r.note
+            );
+        }
+    }
+}

@@ -46,7 +46,10 @@ fn with_mode(root: &Path, config: &str, mode: &str, dir: &Path) -> PathBuf {
     let text = text
         .replace("\"../", &format!("\"{}/../", base.display()))
         .replace("[planner]\n", &format!("[planner]\nmode = \"{mode}\"\n"));
-    let out = dir.join(format!("{mode}-{}", path.file_name().unwrap().to_string_lossy()));
+    let out = dir.join(format!(
+        "{mode}-{}",
+        path.file_name().unwrap().to_string_lossy()
+    ));
     std::fs::write(&out, text).unwrap();
     out
 }
@@ -69,7 +72,13 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         .current_dir(dir)
         .env("XDG_STATE_HOME", dir)
         .env("XDG_DATA_HOME", dir)
-        .args(["plan", "--json", "--instruction", task.instruction, "--config"])
+        .args([
+            "plan",
+            "--json",
+            "--instruction",
+            task.instruction,
+            "--config",
+        ])
         .arg(&config)
         .arg("--answers")
         .arg(root.join(task.answers))
@@ -84,7 +93,10 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
     let llm: Vec<&serde_json::Value> = events.iter().filter(|e| e["event"] == "LLM_CALL").collect();
-    let generated = llm.iter().filter_map(|e| e["completion_tokens"].as_u64()).sum();
+    let generated = llm
+        .iter()
+        .filter_map(|e| e["completion_tokens"].as_u64())
+        .sum();
     let done = events.iter().find(|e| e["event"] == "DONE");
     let mut row = Row {
         task: task.name,
@@ -108,7 +120,13 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         .unwrap();
     match serde_json::from_slice::<serde_json::Value>(&ted.stdout) {
         Ok(v) => row.nted = v["normalized"].as_f64(),
-        Err(_) => row.note = String::from_utf8_lossy(&ted.stderr).lines().next().unwrap_or("").to_string(),
+        Err(_) => {
+            row.note = String::from_utf8_lossy(&ted.stderr)
+                .lines()
+                .next()
+                .unwrap_or("")
+                .to_string()
+        }
     }
     row
 }
@@ -117,7 +135,9 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = tempfile::tempdir().unwrap();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("offline planner, SmolLM2-135M (Q8_0), {threads} cores; N-TED to the hand-written tree\n");
+    println!(
+        "offline planner, SmolLM2-135M (Q8_0), {threads} cores; N-TED to the hand-written tree\n"
+    );
     println!("| task | mode | N-TED | planning | model calls | generated tokens | turns | |");
     println!("|---|---|---:|---:|---:|---:|---:|---|");
     for task in &TASKS {

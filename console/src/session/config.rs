@@ -188,26 +188,50 @@ pub struct PortSpec {
 
 /// `Id = "description"`, or a table for the steps planner.
 #[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
+#[serde(try_from = "toml::Value")]
 pub enum ActionSpec {
     Described(String),
-    Full {
-        description: String,
-        /// The condition that verifies the action.
-        #[serde(default)]
-        verify: Option<String>,
-        /// The condition that must hold before it.
-        #[serde(default)]
-        precondition: Option<String>,
-        /// It is done a number of times; the question that asks how many.
-        #[serde(default)]
-        count: Option<String>,
-        /// Time may have to pass after it; the question that asks how long (seconds).
-        #[serde(default)]
-        wait: Option<String>,
-        #[serde(default)]
-        ports: IndexMap<String, PortSpec>,
-    },
+    Full(ActionTable),
+}
+
+/// An action of the vocabulary in the table form.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionTable {
+    pub description: String,
+    /// The condition that verifies the action.
+    #[serde(default)]
+    pub verify: Option<String>,
+    /// The condition that must hold before it.
+    #[serde(default)]
+    pub precondition: Option<String>,
+    /// It is done a number of times; the question that asks how many.
+    #[serde(default)]
+    pub count: Option<String>,
+    /// Time may have to pass after it; the question that asks how long (seconds).
+    #[serde(default)]
+    pub wait: Option<String>,
+    #[serde(default)]
+    pub ports: IndexMap<String, PortSpec>,
+}
+
+// By hand rather than `untagged`, so that a typo in a table is named ("unknown
+// field `verfy`") instead of "did not match any variant".
+impl TryFrom<toml::Value> for ActionSpec {
+    type Error = String;
+
+    fn try_from(v: toml::Value) -> Result<ActionSpec, String> {
+        match v {
+            toml::Value::String(d) => Ok(ActionSpec::Described(d)),
+            toml::Value::Table(t) => ActionTable::deserialize(t)
+                .map(ActionSpec::Full)
+                .map_err(|e| e.message().to_string()),
+            other => Err(format!(
+                "an action is a description (a string) or a table, not a {}",
+                other.type_str()
+            )),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -227,21 +251,15 @@ impl VocabularyTable {
             .iter()
             .map(|(id, spec)| match spec {
                 ActionSpec::Described(d) => Entry::plain(id, d),
-                ActionSpec::Full {
-                    description,
-                    verify,
-                    precondition,
-                    count,
-                    wait,
-                    ports,
-                } => Entry {
+                ActionSpec::Full(a) => Entry {
                     id: id.clone(),
-                    description: description.clone(),
-                    verify: verify.clone(),
-                    precondition: precondition.clone(),
-                    count: count.clone(),
-                    wait: wait.clone(),
-                    ports: ports
+                    description: a.description.clone(),
+                    verify: a.verify.clone(),
+                    precondition: a.precondition.clone(),
+                    count: a.count.clone(),
+                    wait: a.wait.clone(),
+                    ports: a
+                        .ports
                         .iter()
                         .map(|(name, p)| Port {
                             name: name.clone(),
@@ -573,6 +591,43 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("did you mean sim?"), "{e}");
+    }
+
+    #[test]
+    fn the_vocabulary_keeps_the_files_order_and_checks_its_references() {
+        let text = r#"
+            [vocabulary.actions]
+            InformStaffProblem = "tell the staff"
+            [vocabulary.actions.Zebra]
+            description = "z"
+            verify = "IsDone"
+            count = "How many?"
+            [vocabulary.actions.Apple]
+            description = "a"
+            [vocabulary.conditions]
+            IsDone = "done"
+        "#;
+        let c = SessionConfig::parse(text, "s.toml").unwrap();
+        let v = c.vocabulary.to_vocabulary(None);
+        assert_eq!(v.action_ids(), ["InformStaffProblem", "Zebra", "Apple"]);
+        assert_eq!(v.action("Zebra").unwrap().verify.as_deref(), Some("IsDone"));
+        // A typo is named, and so is a condition the vocabulary lacks.
+        let e = SessionConfig::parse(&text.replace("verify =", "verfy ="), "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field `verfy`"), "{e}");
+        let e = SessionConfig::parse(
+            &text.replace("verify = \"IsDone\"", "verify = \"IsDon\""),
+            "s.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains(
+                "vocabulary.actions.Zebra.verify: 'IsDon' is not in [vocabulary.conditions]"
+            ) && e.contains("did you mean IsDone?"),
+            "{e}"
+        );
     }
 
     #[test]

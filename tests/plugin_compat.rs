@@ -100,24 +100,26 @@ fn plugins_built_against_another_api_are_refused_with_the_reason() {
     let ours = moa_plugin_api::API_VERSION;
     // An older minor version: refused by the version check alone.
     let older = build_variant("older", "0.0.9", |t| t);
+    let file = |p: &Path| p.file_name().unwrap().to_string_lossy().to_string();
     assert_eq!(
         refusal(&older),
         format!(
-            "plugin {} was built against plugin-api 0.0.9, this console is {ours}: rebuild it",
-            older.file_name().unwrap().to_string_lossy()
+            "library {} was built against plugin-api 0.0.9, this console is {ours}: rebuild it",
+            file(&older)
         )
     );
     // A newer one passes the version check (abi_stable allows newer minors) and
-    // is caught by the layout check, which records the crate version.
+    // is caught by the layout check, which finds only the versions differ.
     let newer = build_variant("newer", "0.9.0", |t| t);
     assert_eq!(
         refusal(&newer),
         format!(
-            "plugin {} was built against plugin-api 0.9.0, this console is {ours} (their layouts differ; full report in the log): rebuild it",
-            newer.file_name().unwrap().to_string_lossy()
+            "library {} was built against plugin-api 0.9.0, newer than this console's {ours}; the layouts agree, but a console loads no plugin built against a newer plugin-api: rebuild it against {ours}, or update the console",
+            file(&newer)
         )
     );
-    // Same version, but an observation grew a field.
+    // Same version, but an observation grew a field: the line names the type,
+    // the way there and the sizes; the thousand-line report is in the log.
     let changed = build_variant("changed-layout", ours, |t| {
         let old = "    pub sim_state_json: RString,\n}";
         assert!(t.contains(old), "types.rs changed: update this test");
@@ -129,7 +131,10 @@ fn plugins_built_against_another_api_are_refused_with_the_reason() {
     });
     let why = refusal(&changed);
     assert!(
-        why.contains("has a layout mismatch with this console's plugin-api"),
+        why.starts_with(&format!(
+            "library {} does not match this console's plugin-api {ours}: incompatible type size of Observation (via ",
+            file(&changed)
+        )),
         "{why}"
     );
     assert!(

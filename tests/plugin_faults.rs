@@ -56,6 +56,70 @@ fn a_well_behaved_fixture_runs_the_tree_without_staff() {
     assert_eq!(run.of("ACTION_ENDED")[0]["steps"], 3);
 }
 
+/// A plugin's events carry its instance and the node it served, and reach the
+/// stream in the order they were emitted among the engine's events.
+#[test]
+fn plugin_events_name_instance_and_node_and_keep_their_place() {
+    let dir = plugin_dir(&["fixture"]);
+    let run = exec_in(
+        dir.path(),
+        TREE,
+        &session("", "emit = true", "emit = true", ""),
+        0,
+    )
+    .unwrap();
+    assert_eq!(run.summary.status.as_str(), "SUCCESS");
+    let action = run.of("ACTION_STARTED")[0]["uid"].as_u64().unwrap();
+    let verdict = &run.of("VERDICT")[0];
+    let check_uid = verdict["uid"].as_u64().unwrap();
+    // Where each event stands in the stream.
+    let at = |pred: &dyn Fn(&serde_json::Value) -> bool| {
+        run.events
+            .iter()
+            .position(|e| pred(e))
+            .unwrap_or_else(|| panic!("missing in {:#?}", run.events))
+    };
+    let plugin_call = |call: &'static str| {
+        move |e: &serde_json::Value| e["event"] == "PLUGIN" && e["payload"]["call"] == call
+    };
+    let started = at(&|e| e["event"] == "ACTION_STARTED");
+    let start = at(&plugin_call("start"));
+    let first_step = at(&plugin_call("step"));
+    let stop = at(&plugin_call("stop"));
+    let ended = at(&|e| e["event"] == "ACTION_ENDED");
+    let check = at(&plugin_call("check"));
+    let judged = at(&|e| e["event"] == "VERDICT");
+    assert!(
+        started < start && start < first_step && first_step < stop && stop < ended,
+        "start {start}, step {first_step}, stop {stop} within the action {started}..{ended}"
+    );
+    assert!(
+        ended < check && check < judged,
+        "the check's event comes with its verdict"
+    );
+    // The action's leaf ends RUNNING → SUCCESS after its stop call.
+    let success = run
+        .events
+        .iter()
+        .position(|e| e["event"] == "TRANSITION" && e["uid"] == action && e["to"] == "SUCCESS")
+        .unwrap();
+    assert!(stop < success, "{stop} {success}");
+    for e in run.of("PLUGIN") {
+        assert_eq!(e["plugin"], "fixture");
+        let (instance, uid) = match e["payload"]["call"].as_str().unwrap() {
+            "check" => ("c", check_uid),
+            _ => ("p", action),
+        };
+        assert_eq!(e["instance"], instance, "{e}");
+        assert_eq!(e["uid"], uid, "{e}");
+    }
+    assert_eq!(
+        run.of("PLUGIN").len(),
+        1 + 3 + 1 + 1,
+        "start, three steps, stop, check"
+    );
+}
+
 #[test]
 fn a_panicking_policy_fails_its_node_with_the_plugin_named_and_the_run_goes_on() {
     let dir = plugin_dir(&["fixture"]);
@@ -298,21 +362,40 @@ fn plugins_list_shows_kinds_and_a_panicking_manifest_as_a_refusal() {
         v["loaded"][1]["kinds"],
         serde_json::json!(["policy", "robot", "checker"])
     );
-    // The manifest panics: the console lists the refusal and exits normally.
-    let out = Command::new(built("moa-console"))
-        .env("MOA_FIXTURE_MANIFEST", "panic")
-        .args(["plugins", "list", "--dir"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
+    assert_eq!(v["loaded"][0]["api_version"], moa_plugin_api::API_VERSION);
+    // The manifest panics: the console lists the refusal, the other plugin still
+    // loads, and the exit status says a library was refused (unless allowed).
+    let list = |extra: &[&str]| {
+        Command::new(built("moa-console"))
+            .env("MOA_FIXTURE_MANIFEST", "panic")
+            .args(["plugins", "list", "--dir"])
+            .arg(dir.path())
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = list(&[]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}");
+    assert_eq!(out.status.code(), Some(1), "{text}");
     assert!(
         text.contains("its manifest failed: panicked: fixture: manifest panics as configured"),
         "{text}"
     );
     assert!(
-        text.contains("sim-aloha"),
-        "the other plugin still loads: {text}"
+        text.contains("sim-aloha")
+            && text.contains(&format!("api {}", moa_plugin_api::API_VERSION)),
+        "the other plugin still loads, with the plugin-api it was built against: {text}"
+    );
+    assert!(list(&["--allow-refused"]).status.success());
+    // A directory that does not exist fails too.
+    let out = Command::new(built("moa-console"))
+        .args(["plugins", "list", "--dir", "/nonexistent/plugins"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("/nonexistent/plugins: plugin directory cannot be read"),
+        "{text}"
     );
 }

@@ -113,6 +113,9 @@ pub struct ListArgs {
     config: Option<PathBuf>,
     #[arg(long)]
     json: bool,
+    /// Exit 0 even when a directory is missing or a library was refused.
+    #[arg(long)]
+    allow_refused: bool,
 }
 
 /// Exit status of `exec`: 0 the tree succeeded, 1 it failed or could not run,
@@ -264,6 +267,12 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
         bail!("no plugin directory: give --dir DIR or --config SESSION.toml");
     }
     let reg: Registry = load_dirs(&dirs);
+    // A plugin's CI relies on this: a missing directory or a refused library fails.
+    let status = if reg.failures.is_empty() || a.allow_refused {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    };
     if a.json {
         let v = serde_json::json!({
             "api_version": moa_console::plugins::api::API_VERSION,
@@ -271,7 +280,7 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
             "failed": reg.failures,
         });
         println!("{v}");
-        return Ok(ExitCode::SUCCESS);
+        return Ok(status);
     }
     println!(
         "plugin-api {}; searched {}",
@@ -284,9 +293,10 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
     println!("loaded ({}):", reg.plugins.len());
     for p in &reg.plugins {
         println!(
-            "  {:<12} {:<8} {:<24} {}",
+            "  {:<12} {:<8} api {:<7} {:<24} {}",
             p.name,
             p.version,
+            p.api_version,
             p.kinds.join(", "),
             p.path.display()
         );
@@ -297,5 +307,5 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
             println!("  {}: {}", f.path.display(), f.reason);
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(status)
 }

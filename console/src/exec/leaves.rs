@@ -67,7 +67,7 @@ impl PolicyLeaf {
         let mut rig = lock(&self.rig);
         if a.chunk.is_none() {
             let obs = rig.observe()?;
-            match rig.policy_step(&self.policy, obs) {
+            match rig.policy_step(self.uid, &self.policy, obs) {
                 Ok(c) => {
                     a.chunk = Some(c);
                     a.row = 0;
@@ -112,7 +112,7 @@ impl PolicyLeaf {
         let mut rig = lock(&self.rig);
         rig.running_action = None;
         let t = Self::t(ctx.now);
-        if let Err(e) = rig.policy_stop(&self.policy) {
+        if let Err(e) = rig.policy_stop(self.uid, &self.policy) {
             rig.fault(self.uid, t, format!("policy '{}' stop: {e}", self.policy));
         }
         let after = rig.observe()?;
@@ -187,7 +187,7 @@ impl Leaf for PolicyLeaf {
                 instruction: self.instruction.clone(),
             },
         );
-        if let Err(e) = rig.policy_start(&self.policy, request) {
+        if let Err(e) = rig.policy_start(self.uid, &self.policy, request) {
             rig.fault(self.uid, t, format!("policy '{}' start: {e}", self.policy));
             rig.emit(
                 self.uid,
@@ -236,7 +236,7 @@ impl Leaf for PolicyLeaf {
         let t = Self::t(ctx.now);
         let mut rig = lock(&self.rig);
         rig.running_action = None;
-        if let Err(e) = rig.policy_stop(&self.policy) {
+        if let Err(e) = rig.policy_stop(self.uid, &self.policy) {
             tracing::error!(uid = self.uid, "policy stop during halt: {e}");
         }
         rig.safe_stop();
@@ -290,7 +290,7 @@ impl Leaf for CheckerLeaf {
             after,
             action_between,
         };
-        let (verdict, reason) = match rig.check(&self.checker, request) {
+        let (verdict, reason) = match rig.check(self.uid, &self.checker, request) {
             Ok(reply) => (reply.verdict, reply.reason.to_string()),
             Err(e) => {
                 rig.fault(

@@ -60,8 +60,10 @@ pub struct Rig {
     pub checkers: BTreeMap<String, Worker<CheckerBox>>,
     pub budgets: Budgets,
     pub snapshot: Snapshot,
-    /// (uid of the leaf that produced it, time, event), in order.
-    pub events: Vec<(u32, f64, ExecEvent)>,
+    /// (uid of the leaf that produced it, time, order, event), in order.
+    pub events: Vec<(u32, f64, u64, ExecEvent)>,
+    /// Where plugins' events wait during the run; its counter orders both kinds.
+    pub plugin_events: Arc<crate::plugins::PluginEvents>,
     pub pending: Option<Pending>,
     pub outcomes: Vec<Outcome>,
     /// The action whose control loop is running, if any.
@@ -87,7 +89,8 @@ fn flatten<T>(r: Result<RResult<T, PluginError>, CallError>) -> Result<T, String
 
 impl Rig {
     pub fn emit(&mut self, uid: u32, t: f64, event: ExecEvent) {
-        self.events.push((uid, t, event));
+        let seq = self.plugin_events.next_seq();
+        self.events.push((uid, t, seq, event));
     }
 
     /// A plugin call of node `uid` failed; the node fails, the run goes on.
@@ -145,42 +148,72 @@ impl Rig {
             .ok_or_else(|| format!("policy '{name}' is not instantiated"))
     }
 
+    /// Plugin events emitted from now on are node `uid`'s (None: the action
+    /// running, if any).
+    pub fn serve(&self, uid: Option<u32>) {
+        self.plugin_events.serve(uid.or(self.running_action));
+    }
+
     pub fn policy_start(
         &mut self,
+        uid: u32,
         name: &str,
         request: moa_plugin_api::ActionRequest,
     ) -> Result<(), String> {
         let budget = self.budgets.policy;
-        flatten(
-            self.policy(name)?
-                .call("start", budget, move |p| p.start(request)),
-        )
+        self.serve(Some(uid));
+        let r = self
+            .policy(name)
+            .map(|w| w.call("start", budget, move |p| p.start(request)));
+        self.serve(None);
+        flatten(r?)
     }
 
-    pub fn policy_step(&mut self, name: &str, obs: Observation) -> Result<ActionChunk, String> {
+    pub fn policy_step(
+        &mut self,
+        uid: u32,
+        name: &str,
+        obs: Observation,
+    ) -> Result<ActionChunk, String> {
         let budget = self.budgets.policy;
         let dof = self.robot_info.dof();
+        self.serve(Some(uid));
         let r = self
-            .policy(name)?
-            .call("step", budget, move |p| p.step(&obs));
+            .policy(name)
+            .map(|w| w.call("step", budget, move |p| p.step(&obs)));
+        self.serve(None);
+        let r = r?;
         self.note_lost(name, "policy", &r);
         let chunk = flatten(r)?;
         validate_chunk(&chunk, dof)?;
         Ok(chunk)
     }
 
-    pub fn policy_stop(&mut self, name: &str) -> Result<(), String> {
+    pub fn policy_stop(&mut self, uid: u32, name: &str) -> Result<(), String> {
         let budget = self.budgets.policy;
-        flatten(self.policy(name)?.call("stop", budget, |p| p.stop()))
+        self.serve(Some(uid));
+        let r = self
+            .policy(name)
+            .map(|w| w.call("stop", budget, |p| p.stop()));
+        self.serve(None);
+        flatten(r?)
     }
 
-    pub fn check(&mut self, name: &str, request: CheckRequest) -> Result<CheckReply, String> {
+    pub fn check(
+        &mut self,
+        uid: u32,
+        name: &str,
+        request: CheckRequest,
+    ) -> Result<CheckReply, String> {
         let budget = self.budgets.checker;
-        let checker = self
+        self.serve(Some(uid));
+        let r = self
             .checkers
             .get_mut(name)
-            .ok_or_else(|| format!("checker '{name}' is not instantiated"))?;
-        let r = checker.call("check", budget, move |c| c.check(request));
+            .ok_or_else(|| format!("checker '{name}' is not instantiated"))
+            .map(|c| c.call("check", budget, move |c| c.check(request)));
+        self.serve(None);
+        let r = r?;
         self.note_lost(name, "checker", &r);
         flatten(r)
     }
@@ -212,9 +245,11 @@ impl Rig {
             .unwrap_or_default()
             .to_string();
         let uid = self.running_action.unwrap_or(0);
+        let seq = self.plugin_events.next_seq();
         self.events.push((
             uid,
             self.now_s,
+            seq,
             ExecEvent::PluginStatus {
                 plugin,
                 instance: format!("{kind} '{instance}'"),

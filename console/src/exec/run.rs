@@ -154,6 +154,7 @@ impl Executor {
             budgets: Budgets::from(&config.exec),
             snapshot: Snapshot::default(),
             events: Vec::new(),
+            plugin_events: registry.events().clone(),
             pending: None,
             outcomes: Vec::new(),
             running_action: None,
@@ -237,8 +238,32 @@ impl Executor {
     fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(Event)) {
         let now = self.clock.now_s();
         let engine: Vec<EngineEvent> = self.tree.drain_events().collect();
-        let mut leaf_events: std::collections::VecDeque<(u32, f64, ExecEvent)> =
-            std::mem::take(&mut lock(&self.rig).events).into();
+        // The leaves' events and the plugins' (emitted during their calls), in
+        // the one order they happened; a plugin event outside any node's call
+        // goes with the event before it.
+        let (own, plugin_events) = {
+            let mut rig = lock(&self.rig);
+            (std::mem::take(&mut rig.events), rig.plugin_events.drain())
+        };
+        let mut merged: Vec<(Option<u32>, f64, u64, LeafItem)> = own
+            .into_iter()
+            .map(|(uid, t, seq, e)| (Some(uid), t, seq, LeafItem::Exec(e)))
+            .chain(
+                plugin_events
+                    .into_iter()
+                    .map(|pe| (pe.uid, pe.t, pe.seq, LeafItem::Plugin(pe))),
+            )
+            .collect();
+        merged.sort_by_key(|(_, _, seq, _)| *seq);
+        let mut owner_before = merged.iter().find_map(|(u, ..)| *u).unwrap_or(0);
+        let mut leaf_events: std::collections::VecDeque<(u32, f64, LeafItem)> = merged
+            .into_iter()
+            .map(|(u, t, _, item)| {
+                let owner = u.unwrap_or(owner_before);
+                owner_before = owner;
+                (owner, t, item)
+            })
+            .collect();
         let id = |tree: &Tree, uid: u32| tree.info(uid).map(|i| i.id.clone()).unwrap_or_default();
         for e in engine {
             let owner = match e {
@@ -247,7 +272,14 @@ impl Executor {
             };
             if let Some(owner) = owner {
                 while leaf_events.front().is_some_and(|(u, _, _)| *u == owner) {
-                    let (_, t, mut event) = leaf_events.pop_front().expect("front exists");
+                    let (_, t, item) = leaf_events.pop_front().expect("front exists");
+                    let mut event = match item {
+                        LeafItem::Exec(e) => e,
+                        LeafItem::Plugin(pe) => {
+                            sink(Event::Plugin(pe));
+                            continue;
+                        }
+                    };
                     if let ExecEvent::ActionStarted {
                         uid,
                         attempt,
@@ -294,8 +326,11 @@ impl Executor {
             };
             sink(Event::exec(now, event));
         }
-        for (_, t, event) in leaf_events {
-            sink(Event::exec(t, event));
+        for (_, t, item) in leaf_events {
+            match item {
+                LeafItem::Exec(e) => sink(Event::exec(t, e)),
+                LeafItem::Plugin(pe) => sink(Event::Plugin(pe)),
+            }
         }
     }
 
@@ -310,6 +345,9 @@ impl Executor {
         lock(&self.rig).set_interrupt(stop.flag());
         let plugin_events = registry.events().clone();
         plugin_events.set_time(0.0);
+        // Until the run ends, plugin events wait to be merged with the engine's.
+        plugin_events.hold(true);
+        let _release = Release(plugin_events.clone());
         sink(Event::exec(
             0.0,
             ExecEvent::RunStarted {
@@ -378,9 +416,6 @@ impl Executor {
             ticks += 1;
             let result = self.tree.tick_exactly_once();
             self.forward(&mut counters, sink);
-            for pe in registry.drain_events() {
-                sink(Event::Plugin(pe));
-            }
             match result {
                 Ok(s) => status = s,
                 Err(e) => {
@@ -412,6 +447,8 @@ impl Executor {
         rig.settle(None);
         let outcomes = std::mem::take(&mut rig.outcomes);
         drop(rig);
+        // What the last tick and the settling left, plugins' events included.
+        self.forward(&mut counters, sink);
         let loop_stats = LoopStats::from_periods(
             self.period.as_secs_f64() / self.time_scale.max(f64::MIN_POSITIVE),
             &periods,
@@ -473,5 +510,20 @@ impl NowSeconds for ManualClock {
     fn now_s(&self) -> f64 {
         use crate::bt::engine::Clock;
         self.now().as_secs_f64()
+    }
+}
+
+/// An event of the leaves' queue: the executor's own or a plugin's.
+enum LeafItem {
+    Exec(ExecEvent),
+    Plugin(crate::plugins::PluginEvent),
+}
+
+/// Plugin events go straight to the session again when the run ends, however it ends.
+struct Release(Arc<crate::plugins::PluginEvents>);
+
+impl Drop for Release {
+    fn drop(&mut self) {
+        self.0.hold(false);
     }
 }

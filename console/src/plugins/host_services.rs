@@ -9,7 +9,7 @@ use moa_plugin_api::abi::HostServices_TO;
 use moa_plugin_api::abi_stable::sabi_trait::TD_Opaque;
 use moa_plugin_api::abi_stable::std_types::{RArc, RErr, ROk, RResult, RStr, RString};
 use moa_plugin_api::{ErrorKind, HostBox, HostServices, LogLevel, PluginError};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// An event a plugin emitted, with the plugin and instance that emitted it and
@@ -24,8 +24,14 @@ pub struct PluginEvent {
     pub plugin: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instance: Option<String>,
+    /// The node whose call (or whose action's robot calls) emitted it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uid: Option<u32>,
     pub kind: String,
     pub payload: serde_json::Value,
+    /// Emission order among the run's events (engine and plugin), not streamed.
+    #[serde(skip)]
+    pub seq: u64,
 }
 
 type EventSink = Arc<dyn Fn(PluginEvent) + Send + Sync>;
@@ -39,6 +45,14 @@ pub struct PluginEvents {
     /// f64 bits of the stream time.
     now: AtomicU64,
     dropped: AtomicU64,
+    /// One counter for every event of a run, so plugin and engine events can be
+    /// put back in the order they happened.
+    seq: AtomicU64,
+    /// uid + 1 of the node being served (0: none).
+    serving: AtomicU32,
+    /// During a run events wait in the buffer for the executor, which merges
+    /// them with its own.
+    hold: AtomicBool,
 }
 
 /// Events kept for a drain that never comes (nobody drains while planning
@@ -63,8 +77,30 @@ impl PluginEvents {
         self.dropped.load(Ordering::Relaxed)
     }
 
-    fn push(&self, e: PluginEvent) {
-        let sink = self.sink.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    /// The next number of the run's one event order.
+    pub fn next_seq(&self) -> u64 {
+        self.seq.fetch_add(1, Ordering::Relaxed)
+    }
+
+    /// The node that events emitted from now on are stamped with.
+    pub fn serve(&self, uid: Option<u32>) {
+        self.serving
+            .store(uid.map_or(0, |u| u.saturating_add(1)), Ordering::Relaxed);
+    }
+
+    /// Holds events in the buffer for the executor (during a run) or not.
+    pub fn hold(&self, on: bool) {
+        self.hold.store(on, Ordering::Relaxed);
+    }
+
+    fn push(&self, mut e: PluginEvent) {
+        e.seq = self.next_seq();
+        e.uid = self.serving.load(Ordering::Relaxed).checked_sub(1);
+        let sink = if self.hold.load(Ordering::Relaxed) {
+            None
+        } else {
+            self.sink.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        };
         if let Some(sink) = sink {
             return sink(e);
         }
@@ -129,8 +165,10 @@ impl HostServices for ConsoleHost {
             t: self.events.time(),
             plugin: self.plugin.clone(),
             instance: self.instance.clone(),
+            uid: None,
             kind: kind.to_string(),
             payload,
+            seq: 0,
         });
     }
 
@@ -233,8 +271,10 @@ mod tests {
             t,
             plugin: "p".into(),
             instance: None,
+            uid: None,
             kind: "k".into(),
             payload: serde_json::Value::Null,
+            seq: 0,
         }
     }
 

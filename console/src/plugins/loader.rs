@@ -60,12 +60,103 @@ pub struct Registry {
     llm: Option<Arc<dyn crate::llm::LlmService>>,
 }
 
-/// The one-line reason for a library error; the full layout report goes to the log.
+/// What abi_stable's layout report says first: its first error, the type it is
+/// in, and the path of fields that leads there from the root module.
+#[derive(Debug, PartialEq, Eq)]
+pub struct LayoutSummary {
+    pub error: String,
+    pub expected: String,
+    pub found: String,
+    pub type_name: String,
+    pub path: Vec<String>,
+    /// Every error in the report is "incompatible package versions".
+    pub versions_only: bool,
+}
+
+/// Reads abi_stable's report (it runs to a thousand lines): its first error,
+/// followed down through the errors nested inside it to the innermost, which
+/// names the type that changed.
+pub fn summarize_layout_report(report: &str) -> Option<LayoutSummary> {
+    let lines: Vec<&str> = report.lines().map(str::trim).collect();
+    let is_error = |l: &str| l.starts_with("Error:");
+    let versions_only = lines
+        .iter()
+        .filter(|l| is_error(l))
+        .all(|l| *l == "Error:incompatible package versions");
+    let mut chosen = lines.iter().position(|l| is_error(l))?;
+    loop {
+        // "N error(s)inside:" after this error: N > 0 means a nested cause follows.
+        let Some(h) = (chosen + 1..lines.len()).find(|&i| lines[i].ends_with("error(s)inside:"))
+        else {
+            break;
+        };
+        let nested = lines[h]
+            .split_whitespace()
+            .next()
+            .and_then(|n| n.parse::<usize>().ok())
+            .unwrap_or(0);
+        match (h + 1..lines.len()).find(|&i| is_error(lines[i])) {
+            Some(next) if nested > 0 => chosen = next,
+            _ => break,
+        }
+    }
+    let after = |label: &str| {
+        lines[chosen..]
+            .iter()
+            .position(|l| *l == label)
+            .and_then(|k| lines.get(chosen + k + 1))
+            .map(|v| v.to_string())
+            .unwrap_or_default()
+    };
+    let block_start = lines[..chosen]
+        .iter()
+        .rposition(|l| l.ends_with("error(s)inside:"))
+        .unwrap_or(0);
+    let expected_at = lines[block_start..chosen]
+        .iter()
+        .position(|l| *l == "Layout of expected type:")
+        .map_or(chosen, |k| block_start + k);
+    let type_name = lines[expected_at..chosen]
+        .iter()
+        .find_map(|l| l.strip_prefix("type:"))
+        .or_else(|| {
+            lines[..chosen]
+                .iter()
+                .rev()
+                .find_map(|l| l.strip_prefix("type:"))
+        })
+        .unwrap_or("?")
+        .to_string();
+    let path = lines[block_start..expected_at]
+        .iter()
+        .filter_map(|l| l.strip_prefix("field_name:"))
+        .filter(|f| {
+            !(f.chars().all(|c| c.is_ascii_digit())
+                || f.starts_with("field_")
+                || f.starts_with("__")
+                || matches!(*f, "obj" | "vtable"))
+        })
+        .map(str::to_string)
+        .collect();
+    Some(LayoutSummary {
+        error: lines[chosen].trim_start_matches("Error:").to_string(),
+        expected: after("Expected:"),
+        found: after("Found:"),
+        type_name,
+        path,
+        versions_only,
+    })
+}
+
+/// The one-line reason for a library error, naming the library by its file (its
+/// manifest cannot be read before these checks pass); the full layout report
+/// goes to the log, a summary into the line.
 fn describe(path: &Path, e: &LibraryError, library_version: Option<&str>) -> String {
     let file = path
         .file_name()
         .map(|f| f.to_string_lossy().to_string())
         .unwrap_or_default();
+    let ours = moa_plugin_api::API_VERSION;
     match e {
         LibraryError::OpenError { err, .. } => format!("cannot be loaded as a library: {err}"),
         LibraryError::GetSymbolError { .. } => {
@@ -76,28 +167,44 @@ fn describe(path: &Path, e: &LibraryError, library_version: Option<&str>) -> Str
             actual_version,
             ..
         } => format!(
-            "plugin {file} was built against plugin-api {actual_version}, this console is {expected_version}: rebuild it"
+            "library {file} was built against plugin-api {actual_version}, this console is {expected_version}: rebuild it"
         ),
         LibraryError::AbiInstability(report) => {
+            let report = report.to_string();
             tracing::warn!(path = %path.display(), "plugin layout mismatch:\n{report}");
-            let ours = moa_plugin_api::API_VERSION;
-            match library_version.filter(|v| *v != ours) {
-                Some(theirs) => format!(
-                    "plugin {file} was built against plugin-api {theirs}, this console is {ours} (their layouts differ; full report in the log): rebuild it"
+            let summary = summarize_layout_report(&report);
+            let theirs = library_version.filter(|v| *v != ours);
+            match (theirs, &summary) {
+                (Some(theirs), Some(s)) if s.versions_only => format!(
+                    "library {file} was built against plugin-api {theirs}, newer than this console's {ours}; the layouts agree, but a console loads no plugin built against a newer plugin-api: rebuild it against {ours}, or update the console"
                 ),
-                None => format!(
-                    "plugin {file} has a layout mismatch with this console's plugin-api {ours} (full report in the log): rebuild it"
+                (_, Some(s)) => {
+                    let via = if s.path.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (via {})", s.path.join("."))
+                    };
+                    let built = theirs
+                        .map(|t| format!(" built against plugin-api {t}"))
+                        .unwrap_or_default();
+                    format!(
+                        "library {file}{built} does not match this console's plugin-api {ours}: {} of {}{via}, expected {}, found {} (full report in the log): rebuild it",
+                        s.error, s.type_name, s.expected, s.found
+                    )
+                }
+                (_, None) => format!(
+                    "library {file} has a layout mismatch with this console's plugin-api {ours} (full report in the log): rebuild it"
                 ),
             }
         }
         LibraryError::InvalidAbiHeader(h) => format!(
-            "plugin {file} was built with an incompatible abi_stable ({h:?}): rebuild it"
+            "library {file} was built with an incompatible abi_stable (its header {h:?}; this console uses abi_stable 0.11): rebuild it"
         ),
         LibraryError::InvalidCAbi { .. } => {
-            format!("plugin {file} was built by an incompatible Rust compiler: rebuild it")
+            format!("library {file} was built by an incompatible Rust compiler (its C ABI checks failed): rebuild it with this console's toolchain")
         }
-        LibraryError::RootModule { err, .. } => format!("its root module failed: {err}"),
-        LibraryError::ParseVersionError(v) => format!("its version string is garbled: {v}"),
+        LibraryError::RootModule { err, .. } => format!("library {file}: its root module failed: {err}"),
+        LibraryError::ParseVersionError(v) => format!("library {file}: its version string is garbled: {v}"),
         LibraryError::Many(list) => list
             .iter()
             .map(|e| describe(path, e, library_version))
@@ -119,7 +226,10 @@ fn load_file(path: &Path) -> Result<LoadedPlugin, String> {
     let module = header
         .init_root_module::<PluginModRef>()
         .map_err(|e| describe(path, &e, Some(version)))?;
-    let m = manifest_of(module)?;
+    let m = manifest_of(module).map_err(|e| {
+        let file = path.file_name().unwrap_or_default().to_string_lossy();
+        format!("library {file}: {e}")
+    })?;
     let kinds = PluginKind::ALL
         .iter()
         .filter(|k| m.kinds.contains(k))

@@ -741,15 +741,25 @@ mod tests {
             session_event().prop_map(Event::Session),
             dialogue().prop_map(Event::Dialogue),
             (num(), exec()).prop_map(|(t, event)| Event::Exec(Stamped { t, event })),
-            (num(), text(), proptest::option::of(text()), text(), payload).prop_map(
-                |(t, plugin, instance, kind, payload)| Event::Plugin(PluginEvent {
-                    t,
-                    plugin,
-                    instance,
-                    kind,
-                    payload
-                })
-            ),
+            (
+                num(),
+                text(),
+                proptest::option::of(text()),
+                proptest::option::of(any::<u32>()),
+                text(),
+                payload
+            )
+                .prop_map(|(t, plugin, instance, uid, kind, payload)| {
+                    Event::Plugin(PluginEvent {
+                        t,
+                        plugin,
+                        instance,
+                        uid,
+                        kind,
+                        payload,
+                        seq: 0,
+                    })
+                }),
             (
                 text(),
                 text(),

@@ -242,7 +242,8 @@ pub fn not_provided<R>(plugin: &str, kind: PluginKind) -> RResult<R, PluginError
 /// ```
 /// Each constructor is `FnOnce(&Setup, Host) -> Result<impl Trait, PluginError>`; the
 /// kinds left out answer "not provided". The crate must also depend on `abi_stable`
-/// (the root-module attribute names it by absolute path).
+/// (the root-module attribute names it by absolute path). The macro also defines
+/// `pub fn root_module()` in the calling module, for tests.
 #[macro_export]
 macro_rules! export_plugin {
     (
@@ -321,6 +322,14 @@ macro_rules! export_plugin {
                 }
                 .leak_into_prefix()
             }
+        }
+
+        /// This library's root module, as the console loads it: a test that
+        /// drives it (`moa_plugin_api::testing::Harness`) goes through the same
+        /// entry points and panic guard.
+        #[allow(dead_code)]
+        pub fn root_module() -> $crate::PluginModRef {
+            __moa_plugin_export::get_root_module()
         }
     };
 }

@@ -12,6 +12,7 @@
 pub mod abi;
 pub mod author;
 pub mod error;
+pub mod rules;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod types;

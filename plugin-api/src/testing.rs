@@ -1,11 +1,18 @@
-//! A fake host for plugin authors' unit tests: records what the plugin logs and
-//! emits; the LLM service answers `NotConfigured` unless a reply is scripted.
+//! The test kit for plugin authors (feature `testing`): a fake host that records
+//! what the plugin logs and emits (its LLM answers `NotConfigured` unless a reply
+//! is scripted), builders with sane defaults for what the console sends, a fake
+//! robot, and a harness that drives the plugin through its exported root module,
+//! the console's entry points and panic guard.
 
-use crate::abi::{HostBox, HostServices, HostServices_TO};
+use crate::abi::{HostBox, HostServices, HostServices_TO, PluginModRef};
 use crate::error::{ErrorKind, PluginError};
-use crate::types::LogLevel;
+use crate::types::{
+    ActionChunk, ActionRequest, CameraInfo, CheckReply, CheckRequest, ExpertReply, ExpertRequest,
+    Image, ImageEncoding, LogLevel, Manifest, Observation, Pair, Question, RobotInfo,
+};
+use crate::{CheckerBox, ExpertBox, PolicyBox, RobotBox, Setup};
 use abi_stable::sabi_trait::TD_Opaque;
-use abi_stable::std_types::{RArc, RErr, ROk, RResult, RStr, RString};
+use abi_stable::std_types::{RArc, RErr, ROk, RResult, RStr, RString, RVec, Tuple2};
 use std::sync::{Arc, Mutex};
 
 #[derive(Debug, Default)]
@@ -61,5 +68,294 @@ impl HostServices for FakeHost {
                 "the fake host has no LLM reply scripted",
             )),
         }
+    }
+}
+
+// ---- Builders with sane defaults -------------------------------------------------
+
+/// A `Setup` for instance `instance` with `config_json` (`{}` when empty), seed
+/// 0, relative paths against the current directory.
+pub fn setup(instance: &str, config_json: &str) -> Setup {
+    Setup {
+        instance: instance.into(),
+        config_json: if config_json.trim().is_empty() {
+            "{}".into()
+        } else {
+            config_json.into()
+        },
+        seed: 0,
+        base_dir: ".".into(),
+    }
+}
+
+/// The ALOHA's joints: per arm waist, shoulder, elbow, forearm_roll,
+/// wrist_angle, wrist_rotate, gripper; left arm first.
+pub const ALOHA_JOINTS: [&str; 7] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+];
+
+/// A bimanual ALOHA: 14 joints at 50 Hz, `cam_high` and the two wrist cameras
+/// at 640 × 480.
+pub fn aloha() -> RobotInfo {
+    let joint_names = ["left", "right"]
+        .iter()
+        .flat_map(|arm| {
+            ALOHA_JOINTS
+                .iter()
+                .map(move |j| format!("{arm}_{j}").into())
+        })
+        .collect();
+    let cameras = ["cam_high", "cam_left_wrist", "cam_right_wrist"]
+        .iter()
+        .map(|c| CameraInfo {
+            name: (*c).into(),
+            width: 640,
+            height: 480,
+        })
+        .collect();
+    RobotInfo {
+        name: "aloha (test kit)".into(),
+        joint_names,
+        rate_hz: 50.0,
+        cameras,
+    }
+}
+
+/// An observation of `robot` at rest: joints 0, every camera a mid-grey RGB image.
+pub fn observation(robot: &RobotInfo) -> Observation {
+    Observation {
+        timestamp_s: 0.0,
+        joints: RVec::from(vec![0.0; robot.dof()]),
+        images: robot
+            .cameras
+            .iter()
+            .map(|c| Image {
+                camera: c.name.clone(),
+                width: c.width,
+                height: c.height,
+                encoding: ImageEncoding::Rgb8,
+                data: RVec::from(vec![128u8; c.width as usize * c.height as usize * 3]),
+            })
+            .collect(),
+        sim_state_json: "".into(),
+    }
+}
+
+/// Ports as the host resolves them, from (key, value) pairs.
+pub fn ports(pairs: &[(&str, &str)]) -> RVec<Pair> {
+    pairs
+        .iter()
+        .map(|(k, v)| Tuple2((*k).into(), (*v).into()))
+        .collect()
+}
+
+/// The request `start` gets for action `action_id` on `robot`: named and
+/// instructed by its ID, no ports, no params.
+pub fn action_request(action_id: &str, robot: &RobotInfo) -> ActionRequest {
+    ActionRequest {
+        action_id: action_id.into(),
+        node_name: action_id.into(),
+        instruction: action_id.into(),
+        ports: RVec::new(),
+        params_json: "{}".into(),
+        robot: robot.clone(),
+    }
+}
+
+/// The request `check` gets for `predicate_id` after an action from `before` to `after`.
+pub fn check_request(predicate_id: &str, before: Observation, after: Observation) -> CheckRequest {
+    CheckRequest {
+        predicate_id: predicate_id.into(),
+        node_name: predicate_id.into(),
+        ports: RVec::new(),
+        before,
+        after,
+        action_between: true,
+    }
+}
+
+/// The questions an expert gets, labelled Q1.. in order.
+pub fn expert_request(questions: &[&str], context: &str) -> ExpertRequest {
+    ExpertRequest {
+        questions: questions
+            .iter()
+            .enumerate()
+            .map(|(i, q)| Question {
+                label: format!("Q{}", i + 1).into(),
+                text: (*q).into(),
+            })
+            .collect(),
+        context: context.into(),
+    }
+}
+
+// ---- A fake robot and the harness ------------------------------------------------
+
+/// A robot that goes where it is told: each row sent becomes its joint positions
+/// (and is kept), its clock advances one control period per row.
+#[derive(Debug, Clone)]
+pub struct FakeRobot {
+    pub info: RobotInfo,
+    pub joints: Vec<f64>,
+    pub commands: Vec<Vec<f64>>,
+    pub time_s: f64,
+}
+
+impl FakeRobot {
+    pub fn new(info: RobotInfo) -> FakeRobot {
+        FakeRobot {
+            joints: vec![0.0; info.dof()],
+            info,
+            commands: Vec::new(),
+            time_s: 0.0,
+        }
+    }
+
+    pub fn observe(&self) -> Observation {
+        let mut o = observation(&self.info);
+        o.timestamp_s = self.time_s;
+        o.joints = RVec::from(self.joints.clone());
+        o
+    }
+
+    pub fn command(&mut self, row: &[f64]) {
+        self.joints = row.to_vec();
+        self.commands.push(row.to_vec());
+        self.time_s += 1.0 / self.info.rate_hz;
+    }
+}
+
+/// What one action did under the harness.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionRun {
+    /// `step` calls made.
+    pub steps: u32,
+    /// Rows sent to the robot (one per control period).
+    pub rows: usize,
+    /// The policy said done (else the row budget ran out).
+    pub done: bool,
+}
+
+fn ok<T>(r: RResult<T, PluginError>) -> Result<T, PluginError> {
+    r.into_result()
+}
+
+/// Drives a plugin through its exported root module, the way the console does:
+/// the same entry points, the same panic guard, the host's chunk rule, a fake
+/// host (`host()`) and, for policies, a fake robot.
+///
+/// ```ignore
+/// let h = Harness::new(crate::root_module());
+/// let mut p = h.policy(testing::setup("p", "{}"))?;
+/// let mut robot = FakeRobot::new(testing::aloha());
+/// let run = h.run_action(&mut p, testing::action_request("Wave", &robot.info), &mut robot, 500)?;
+/// ```
+pub struct Harness {
+    root: PluginModRef,
+    host: FakeHost,
+}
+
+impl Harness {
+    pub fn new(root: PluginModRef) -> Harness {
+        Harness {
+            root,
+            host: FakeHost::new(),
+        }
+    }
+
+    /// The fake host every instance made by this harness gets.
+    pub fn host(&self) -> &FakeHost {
+        &self.host
+    }
+
+    pub fn host_mut(&mut self) -> &mut FakeHost {
+        &mut self.host
+    }
+
+    pub fn manifest(&self) -> Result<Manifest, PluginError> {
+        ok((self.root.manifest())())
+    }
+
+    pub fn robot(&self, setup: Setup) -> Result<RobotBox, PluginError> {
+        ok((self.root.new_robot())(setup, self.host.boxed()))
+    }
+
+    pub fn policy(&self, setup: Setup) -> Result<PolicyBox, PluginError> {
+        ok((self.root.new_policy())(setup, self.host.boxed()))
+    }
+
+    pub fn checker(&self, setup: Setup) -> Result<CheckerBox, PluginError> {
+        ok((self.root.new_checker())(setup, self.host.boxed()))
+    }
+
+    pub fn expert(&self, setup: Setup) -> Result<ExpertBox, PluginError> {
+        ok((self.root.new_expert())(setup, self.host.boxed()))
+    }
+
+    /// start → step … → stop as the console runs an action: `step` with the
+    /// robot's observation whenever the last chunk is used up, one row per
+    /// control period, each chunk checked by `rules::validate_chunk`, until the
+    /// policy says done or `max_rows` rows were sent. `stop` is called whatever
+    /// happened after a successful start. An error names the call.
+    pub fn run_action(
+        &self,
+        policy: &mut PolicyBox,
+        request: ActionRequest,
+        robot: &mut FakeRobot,
+        max_rows: usize,
+    ) -> Result<ActionRun, String> {
+        let dof = robot.info.dof();
+        ok(policy.start(request)).map_err(|e| format!("start: {e}"))?;
+        let mut run = ActionRun {
+            steps: 0,
+            rows: 0,
+            done: false,
+        };
+        let result = (|| {
+            while run.rows < max_rows {
+                let chunk: ActionChunk =
+                    ok(policy.step(&robot.observe())).map_err(|e| format!("step: {e}"))?;
+                run.steps += 1;
+                crate::rules::validate_chunk(&chunk, dof).map_err(|e| format!("step: {e}"))?;
+                for row in chunk.targets.chunks(dof) {
+                    if run.rows == max_rows {
+                        break;
+                    }
+                    robot.command(row);
+                    run.rows += 1;
+                }
+                if chunk.done {
+                    run.done = true;
+                    break;
+                }
+            }
+            Ok(())
+        })();
+        let stopped = ok(policy.stop()).map_err(|e| format!("stop: {e}"));
+        result.and(stopped).map(|_| run)
+    }
+
+    /// One `check`, as the console asks it.
+    pub fn check(
+        &self,
+        checker: &mut CheckerBox,
+        request: CheckRequest,
+    ) -> Result<CheckReply, PluginError> {
+        ok(checker.check(request))
+    }
+
+    /// One `answer`, as the console asks it.
+    pub fn answer(
+        &self,
+        expert: &mut ExpertBox,
+        request: ExpertRequest,
+    ) -> Result<ExpertReply, PluginError> {
+        ok(expert.answer(request))
     }
 }

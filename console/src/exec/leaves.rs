@@ -302,7 +302,7 @@ impl Leaf for CheckerLeaf {
             }
         };
         // The paper's bounded error: what cannot be confirmed did not happen.
-        let status = if verdict == Verdict::Holds {
+        let status = if moa_plugin_api::rules::condition_succeeds(verdict) {
             Status::Success
         } else {
             Status::Failure

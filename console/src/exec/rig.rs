@@ -295,30 +295,5 @@ impl Rig {
     }
 }
 
-/// A chunk must be H × D finite numbers with D the robot's joint count.
-pub fn validate_chunk(c: &ActionChunk, dof: usize) -> Result<(), String> {
-    if c.horizon == 0 {
-        return Err("malformed action chunk: horizon 0".into());
-    }
-    if c.dof as usize != dof {
-        return Err(format!(
-            "malformed action chunk: {} joints per row for a {dof}-joint robot",
-            c.dof
-        ));
-    }
-    let want = c.horizon as usize * dof;
-    if c.targets.len() != want {
-        return Err(format!(
-            "malformed action chunk: {} values for {} × {dof}",
-            c.targets.len(),
-            c.horizon
-        ));
-    }
-    if let Some(i) = c.targets.iter().position(|v| !v.is_finite()) {
-        return Err(format!(
-            "malformed action chunk: value {i} is {}",
-            c.targets[i]
-        ));
-    }
-    Ok(())
-}
+/// The host's chunk rule, shared with plugins' tests.
+pub use moa_plugin_api::rules::validate_chunk;

@@ -280,6 +280,44 @@ mod tests {
         (info.width, info.height, info.color_type, buf)
     }
 
+    /// Through the exported module and its guard, as the console calls it.
+    #[test]
+    fn the_harness_gets_the_models_verdict_and_a_bad_config_in_one_line() {
+        use moa_plugin_api::testing::{self, Harness};
+        let mut h = Harness::new(crate::root_module());
+        h.host_mut().llm_reply = Some(
+            r#"{"text": "{\"verdict\": \"does_not_hold\", \"reason\": \"the jar is empty\"}"}"#
+                .into(),
+        );
+        let mut c = h
+            .checker(testing::setup(
+                "vlm",
+                r#"{"model": "vlm", "cameras": ["cam_high"]}"#,
+            ))
+            .unwrap();
+        let info = testing::aloha();
+        let r = h
+            .check(
+                &mut c,
+                testing::check_request(
+                    "IsStrawberryInBlender",
+                    testing::observation(&info),
+                    testing::observation(&info),
+                ),
+            )
+            .unwrap();
+        assert_eq!(r.verdict, Verdict::DoesNotHold);
+        assert_eq!(r.reason.as_str(), "the jar is empty");
+        let e = h
+            .checker(testing::setup("vlm", r#"{"modle": "vlm"}"#))
+            .err()
+            .unwrap();
+        assert!(
+            e.message.contains("modle") && !e.message.contains('\n'),
+            "{e}"
+        );
+    }
+
     #[test]
     fn the_model_sees_the_condition_and_the_images_before_and_after() {
         let mut host = FakeHost::new();

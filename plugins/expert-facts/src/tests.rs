@@ -1,5 +1,4 @@
 use super::*;
-use moa_plugin_api::abi_stable::std_types::RVec;
 use moa_plugin_api::testing::FakeHost;
 use std::sync::OnceLock;
 
@@ -184,20 +183,15 @@ fn the_plugin_refuses_a_bad_config_at_construction_in_one_line() {
     .unwrap_err()
     .contains("has no question"));
     // And a good one answers through the exported module's guard, as the console calls it.
-    let mut e = FactsExpert::new(
-        &setup(r#"{"title": "Task Domain Expert", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/models/all-MiniLM-L6-v2"}"#),
-        host.host(),
-    )
-    .unwrap();
-    let reply = e
-        .answer(&ExpertRequest {
-            questions: RVec::from(vec![question(
-                "Q1",
-                "How long should the blender run, in seconds?",
-            )]),
-            context: "".into(),
-        })
+    let h = moa_plugin_api::testing::Harness::new(crate::root_module());
+    let mut e = h
+        .expert(setup(r#"{"title": "Task Domain Expert", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/models/all-MiniLM-L6-v2"}"#))
         .unwrap();
+    let request = moa_plugin_api::testing::expert_request(
+        &["How long should the blender run, in seconds?"],
+        "",
+    );
+    let reply = h.answer(&mut e, request).unwrap();
     assert!(
         reply.process.contains("Q1: Blend for 10 seconds"),
         "{}",

@@ -139,6 +139,32 @@ mod tests {
     use moa_plugin_api::abi_stable::std_types::RVec;
     use moa_plugin_api::testing::FakeHost;
 
+    /// Through the exported module and its guard, as the console calls it.
+    #[test]
+    fn the_harness_gets_the_models_reply_as_the_process_text() {
+        use moa_plugin_api::testing::{self, Harness};
+        let mut h = Harness::new(crate::root_module());
+        h.host_mut().llm_reply = Some(r#"{"text": "b) Answer\nQ1: Two."}"#.into());
+        let mut setup = testing::setup(
+            "recipe",
+            r#"{"title": "Task Domain Expert", "model": "m", "prerequisites": "../../prompts/prerequisites/smoothie.md"}"#,
+        );
+        setup.base_dir = env!("CARGO_MANIFEST_DIR").into();
+        let mut e = h.expert(setup).unwrap();
+        let reply = h
+            .answer(
+                &mut e,
+                testing::expert_request(&["How many strawberries?"], "make a smoothie"),
+            )
+            .unwrap();
+        assert_eq!(reply.process.as_str(), "b) Answer\nQ1: Two.");
+        let sent = &h.host().recorded.lock().unwrap().llm_requests[0].1;
+        assert!(
+            sent.contains("2 strawberries, 2 bananas and 1 kiwi"),
+            "{sent}"
+        );
+    }
+
     #[test]
     fn the_robot_prerequisites_render_from_the_platform_spec_and_the_reply_passes_through() {
         let mut host = FakeHost::new();

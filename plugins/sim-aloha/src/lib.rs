@@ -84,6 +84,32 @@ mod tests {
         panic!("{id} never finished");
     }
 
+    /// Through the exported module and its guard, as the console calls it: the
+    /// blender's speed port is checked at start.
+    #[test]
+    fn the_harness_runs_a_skill_and_refuses_a_speed_the_blender_lacks() {
+        use moa_plugin_api::testing::{self, FakeRobot, Harness};
+        let h = Harness::new(crate::root_module());
+        assert_eq!(h.manifest().unwrap().kinds.len(), 3);
+        let _robot = h.robot(setup("harness-speed", "")).unwrap();
+        let mut policy = h.policy(setup("harness-speed", "")).unwrap();
+        let mut robot = FakeRobot::new(testing::aloha());
+        let mut request = testing::action_request("SwitchBlenderOn", &robot.info);
+        request.ports = testing::ports(&[("speed", "turbo")]);
+        let e = h
+            .run_action(&mut policy, request.clone(), &mut robot, 1000)
+            .unwrap_err();
+        assert!(
+            e.contains("the blender has no speed 'turbo' (it has low, medium, high)"),
+            "{e}"
+        );
+        request.ports = testing::ports(&[("speed", "high")]);
+        let run = h
+            .run_action(&mut policy, request, &mut robot, 1000)
+            .unwrap();
+        assert!(run.done && run.rows > 50, "{run:?}");
+    }
+
     #[test]
     fn a_successful_pick_moves_a_strawberry_and_the_pixels_show_it() {
         let host = FakeHost::new();

@@ -131,42 +131,24 @@ config = { camera = "cam_high", threshold = 0.5 }"#,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use moa_plugin_api::abi_stable::std_types::RString;
-
-    fn obs(t: f64, pixel: u8) -> Observation {
-        Observation {
-            timestamp_s: t,
-            joints: RVec::from(vec![0.5, -0.5]),
-            images: RVec::from(vec![Image {
-                camera: "cam_high".into(),
-                width: 2,
-                height: 1,
-                encoding: ImageEncoding::Rgb8,
-                data: RVec::from(vec![pixel; 6]),
-            }]),
-            sim_state_json: RString::new(),
-        }
-    }
-
-    fn request(before: Observation, after: Observation) -> CheckRequest {
-        CheckRequest {
-            predicate_id: "IsSomethingMoved".into(),
-            node_name: "moved".into(),
-            ports: RVec::new(),
-            before,
-            after,
-            action_between: true,
-        }
-    }
+    use moa_plugin_api::testing;
 
     #[test]
     fn a_changed_image_holds_and_an_unchanged_one_does_not() {
         let mut c = SceneChanged {
             c: CheckerConfig::default(),
         };
-        let changed = c.check(&request(obs(0.0, 10), obs(1.0, 20))).unwrap();
+        let info = testing::aloha();
+        let before = testing::observation(&info);
+        let mut after = testing::observation(&info);
+        after.images[0].data.iter_mut().for_each(|b| *b = 20);
+        let changed = c
+            .check(&testing::check_request("IsMoved", before.clone(), after))
+            .unwrap();
         assert_eq!(changed.verdict, Verdict::Holds);
-        let same = c.check(&request(obs(0.0, 10), obs(1.0, 10))).unwrap();
+        let same = c
+            .check(&testing::check_request("IsMoved", before.clone(), before))
+            .unwrap();
         assert_eq!(same.verdict, Verdict::DoesNotHold);
     }
 
@@ -176,9 +158,13 @@ mod tests {
             c: PolicyConfig { hold_s: 0.5 },
             started_at: None,
         };
-        let first = p.step(&obs(2.0, 0)).unwrap();
-        assert_eq!(first.targets.as_slice(), &[0.5, -0.5]);
+        let mut obs = testing::observation(&testing::aloha());
+        obs.timestamp_s = 2.0;
+        obs.joints[0] = 0.5;
+        let first = p.step(&obs).unwrap();
+        assert_eq!(first.targets.as_slice(), obs.joints.as_slice());
         assert!(!first.done);
-        assert!(p.step(&obs(2.6, 0)).unwrap().done);
+        obs.timestamp_s = 2.6;
+        assert!(p.step(&obs).unwrap().done);
     }
 }

@@ -76,7 +76,7 @@ fn plugin_events_name_instance_and_node_and_keep_their_place() {
     let at = |pred: &dyn Fn(&serde_json::Value) -> bool| {
         run.events
             .iter()
-            .position(|e| pred(e))
+            .position(pred)
             .unwrap_or_else(|| panic!("missing in {:#?}", run.events))
     };
     let plugin_call = |call: &'static str| {

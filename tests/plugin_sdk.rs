@@ -50,6 +50,31 @@ const TREE: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
   <TreeNodesModel><Action ID="HoldStill"/><Condition ID="IsSceneChanged"/></TreeNodesModel>
 </root>"#;
 
+/// docs/plugins.md's TOML blocks: the first is the template's manifest (its
+/// library and dependency lines, verbatim), the others parse as session configs.
+#[test]
+fn the_guides_toml_is_the_templates_and_its_session_snippets_parse() {
+    let guide = std::fs::read_to_string(workspace().join("docs/plugins.md")).unwrap();
+    let blocks: Vec<&str> = guide
+        .split("```toml\n")
+        .skip(1)
+        .map(|b| b.split("```").next().unwrap())
+        .collect();
+    assert!(blocks.len() >= 2, "{blocks:?}");
+    let manifest =
+        std::fs::read_to_string(workspace().join("plugins/template/Cargo.toml")).unwrap();
+    for line in blocks[0].lines().filter(|l| !l.trim().is_empty()) {
+        assert!(
+            manifest.lines().any(|m| m == line),
+            "the guide's `{line}` is not in plugins/template/Cargo.toml"
+        );
+    }
+    for b in &blocks[1..] {
+        moa_console::session::SessionConfig::parse(b, "guide.toml")
+            .unwrap_or_else(|e| panic!("{e}\n{b}"));
+    }
+}
+
 #[test]
 fn the_template_builds_tests_loads_and_runs_outside_the_workspace() {
     let out_of_tree = tempfile::tempdir().unwrap();

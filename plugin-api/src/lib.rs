@@ -30,3 +30,9 @@ pub use abi_stable;
 /// The plugin-api version; the host refuses a plugin built against an
 /// incompatible one (for 0.x versions, another minor version).
 pub const API_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// docs/plugins.md, whose Rust blocks are compiled and run as this crate's doc
+/// tests (with the `testing` feature, which `cargo test --workspace` turns on).
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/plugins.md")]
+pub struct PluginsGuide;

@@ -84,12 +84,8 @@ pub fn summarize_layout_report(report: &str) -> Option<LayoutSummary> {
         .filter(|l| is_error(l))
         .all(|l| *l == "Error:incompatible package versions");
     let mut chosen = lines.iter().position(|l| is_error(l))?;
-    loop {
-        // "N error(s)inside:" after this error: N > 0 means a nested cause follows.
-        let Some(h) = (chosen + 1..lines.len()).find(|&i| lines[i].ends_with("error(s)inside:"))
-        else {
-            break;
-        };
+    // "N error(s)inside:" after an error: N > 0 means a nested cause follows.
+    while let Some(h) = (chosen + 1..lines.len()).find(|&i| lines[i].ends_with("error(s)inside:")) {
         let nested = lines[h]
             .split_whitespace()
             .next()

@@ -24,9 +24,11 @@ impl std::fmt::Display for Span {
 pub struct LineIndex<'a> {
     text: &'a str,
     line_starts: Vec<usize>,
-    /// Line of the last lookup: the reader asks in document order, so a short
-    /// forward scan beats a binary search.
-    last: std::cell::Cell<usize>,
+    /// The last lookup (line, offset, column): the reader asks in document
+    /// order, so a short forward scan beats a binary search, and a column is
+    /// counted on from the last one rather than from the line's start (a
+    /// one-line 500 KB file made that quadratic).
+    last: std::cell::Cell<(usize, usize, usize)>,
 }
 
 impl<'a> LineIndex<'a> {
@@ -36,13 +38,17 @@ impl<'a> LineIndex<'a> {
         LineIndex {
             text,
             line_starts,
-            last: std::cell::Cell::new(0),
+            last: std::cell::Cell::new((0, 0, 0)),
         }
     }
 
     pub fn span(&self, offset: usize) -> Span {
-        let offset = offset.min(self.text.len());
-        let mut line = self.last.get();
+        let mut offset = offset.min(self.text.len());
+        while !self.text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let (last_line, last_offset, last_col) = self.last.get();
+        let mut line = last_line;
         if self.line_starts[line] > offset {
             line = match self.line_starts.binary_search(&offset) {
                 Ok(i) => i,
@@ -52,14 +58,15 @@ impl<'a> LineIndex<'a> {
         while line + 1 < self.line_starts.len() && self.line_starts[line + 1] <= offset {
             line += 1;
         }
-        self.last.set(line);
         let start = self.line_starts[line];
         // Columns count characters, so a multi-byte name does not shift the caret.
-        let col = match self.text.get(start..offset) {
-            Some(s) if s.is_ascii() => s.len(),
-            Some(s) => s.chars().count(),
-            None => offset - start,
+        let (from, col0) = if line == last_line && offset >= last_offset && last_offset >= start {
+            (last_offset, last_col)
+        } else {
+            (start, 0)
         };
+        let col = col0 + self.text[from..offset].chars().count();
+        self.last.set((line, offset, col));
         Span::new(line as u32 + 1, col as u32 + 1)
     }
 }
@@ -77,5 +84,9 @@ mod tests {
         assert_eq!(idx.span(text.find('f').unwrap()), Span::new(3, 1));
         // 'é' is two bytes but one column.
         assert_eq!(idx.span(text.find("\nf").unwrap()), Span::new(2, 4));
+        // Backwards, within a line and across lines, and into a character.
+        assert_eq!(idx.span(4), Span::new(2, 2));
+        assert_eq!(idx.span(1), Span::new(1, 2));
+        assert_eq!(idx.span(text.find('é').unwrap() + 1), Span::new(2, 3));
     }
 }

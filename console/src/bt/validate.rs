@@ -4,7 +4,7 @@
 
 use super::diagnostics::{did_you_mean, Diagnostic};
 use super::known_leaves::KnownLeaves;
-use super::model::{Document, ExplicitTag, Node, NodeForm};
+use super::model::{Document, ExplicitTag, Node, NodeForm, TreeDef};
 use super::schema::{self, Category, NodeClass, SCRIPT_ATTRS};
 use super::Span;
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -668,18 +668,17 @@ impl<'a> Validator<'a> {
             return;
         }
         if let Some(main) = doc.main_tree() {
-            let mut memo: HashMap<&str, usize> = HashMap::new();
+            let per_tree = expanded_per_tree(doc);
             let size = main
                 .children
                 .iter()
-                .map(|r| expanded_size(doc, r, &mut memo))
+                .map(|r| size_within(r, &per_tree))
                 .fold(0usize, usize::saturating_add);
             self.summary.expanded_nodes = size;
-            let mut depth_memo: HashMap<&str, usize> = HashMap::new();
             let depth = main
                 .children
                 .iter()
-                .map(|r| expanded_depth(doc, r, &mut depth_memo))
+                .map(|r| depth_within(r, &per_tree))
                 .max()
                 .unwrap_or(0);
             if depth > MAX_EXPANDED_DEPTH {
@@ -707,62 +706,85 @@ fn collect_calls<'d>(node: &'d Node, out: &mut Vec<(&'d str, Span)>) {
     }
 }
 
-/// Node count with SubTrees expanded (saturating), memoised per tree; call only on
-/// documents without SubTree cycles.
-pub fn expanded_size<'d>(
-    doc: &'d Document,
-    node: &'d Node,
-    memo: &mut HashMap<&'d str, usize>,
-) -> usize {
-    let mut n = 1usize;
-    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        if let Some(&m) = memo.get(node.id.as_str()) {
-            return n.saturating_add(m);
-        }
-        if let Some(tree) = doc.tree(&node.id) {
-            let m = tree
+/// Per tree, by ID: its node count with SubTrees expanded (saturating) and its
+/// depth, the children of its `<BehaviorTree>` counted. Trees are done callees
+/// first, with an explicit stack over the call graph, so that a long chain of
+/// SubTrees costs no stack (recursion stays within one tree, whose nesting the
+/// reader bounds); a call back into a tree being done (a cycle, reported
+/// elsewhere) counts as empty.
+pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, (usize, usize)> {
+    let index: HashMap<&str, &TreeDef> = doc
+        .trees
+        .iter()
+        .filter_map(|t| t.id.as_deref().map(|id| (id, t)))
+        .collect();
+    let mut done: HashMap<&str, (usize, usize)> = HashMap::with_capacity(index.len());
+    let mut open: std::collections::HashSet<&str> = std::collections::HashSet::new();
+    for &root in index.keys() {
+        let mut stack: Vec<(&str, bool)> = vec![(root, false)];
+        while let Some((t, callees_done)) = stack.pop() {
+            if done.contains_key(t) {
+                continue;
+            }
+            let Some(def) = index.get(t) else {
+                done.insert(t, (0, 0));
+                continue;
+            };
+            if !callees_done {
+                if !open.insert(t) {
+                    continue;
+                }
+                stack.push((t, true));
+                let mut calls = Vec::new();
+                for r in &def.children {
+                    collect_calls(r, &mut calls);
+                }
+                for (c, _) in calls {
+                    if !done.contains_key(c) && !open.contains(c) {
+                        stack.push((c, false));
+                    }
+                }
+                continue;
+            }
+            let size = def
                 .children
                 .iter()
-                .map(|r| expanded_size(doc, r, memo))
+                .map(|r| size_within(r, &done))
                 .fold(0usize, usize::saturating_add);
-            memo.insert(&node.id, m);
-            n = n.saturating_add(m);
+            let depth = def
+                .children
+                .iter()
+                .map(|r| depth_within(r, &done))
+                .max()
+                .unwrap_or(0);
+            open.remove(t);
+            done.insert(t, (size, depth));
         }
-        return n;
     }
-    for c in &node.children {
-        n = n.saturating_add(expanded_size(doc, c, memo));
-    }
-    n
+    done
 }
 
-/// Depth with SubTrees expanded, memoised per tree; call only without SubTree cycles.
-pub fn expanded_depth<'d>(
-    doc: &'d Document,
-    node: &'d Node,
-    memo: &mut HashMap<&'d str, usize>,
-) -> usize {
+/// `node`'s expanded size, its SubTrees' from `per_tree`.
+fn size_within(node: &Node, per_tree: &HashMap<&str, (usize, usize)>) -> usize {
     if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        if let Some(&m) = memo.get(node.id.as_str()) {
-            return 1 + m;
-        }
-        let m = doc
-            .tree(&node.id)
-            .map(|t| {
-                t.children
-                    .iter()
-                    .map(|r| expanded_depth(doc, r, memo))
-                    .max()
-                    .unwrap_or(0)
-            })
-            .unwrap_or(0);
-        memo.insert(&node.id, m);
-        return 1 + m;
+        let callee = per_tree.get(node.id.as_str()).map_or(0, |m| m.0);
+        return 1usize.saturating_add(callee);
+    }
+    node.children
+        .iter()
+        .map(|c| size_within(c, per_tree))
+        .fold(1usize, usize::saturating_add)
+}
+
+/// `node`'s expanded depth, its SubTrees' from `per_tree`.
+fn depth_within(node: &Node, per_tree: &HashMap<&str, (usize, usize)>) -> usize {
+    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        return 1usize.saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.1));
     }
     1 + node
         .children
         .iter()
-        .map(|c| expanded_depth(doc, c, memo))
+        .map(|c| depth_within(c, per_tree))
         .max()
         .unwrap_or(0)
 }

@@ -1,0 +1,38 @@
+//! Input that used to crash or exhaust the console (issue 14), each refused in
+//! one line instead: regression tests.
+
+use moa_console::bt::parse_document;
+use moa_console::bt::validate::{validate, Options};
+
+/// 96 trees of 250 nested Inverters, each calling the next: 24,000 levels once
+/// expanded, in a 510 KB file. The expanded depth used to be computed by
+/// recursion through the SubTrees and overflowed the stack before its limit was
+/// checked (also in `plan`, on such a reply, and again on `--resume`).
+#[test]
+fn a_deep_chain_of_subtrees_is_refused_not_a_stack_overflow() {
+    let trees = 96;
+    let mut xml = String::from(r#"<root BTCPP_format="4" main_tree_to_execute="T0">"#);
+    for t in 0..trees {
+        xml += &format!(r#"<BehaviorTree ID="T{t}">"#);
+        xml += &"<Inverter>".repeat(250);
+        if t + 1 < trees {
+            xml += &format!(r#"<SubTree ID="T{}"/>"#, t + 1);
+        } else {
+            xml += "<AlwaysSuccess/>";
+        }
+        xml += &"</Inverter>".repeat(250);
+        xml += "</BehaviorTree>";
+    }
+    xml += "</root>";
+    // Line:column of every element of this one-line file used to be counted
+    // from the line's start: 22 s to read it in a debug build, now 20 ms.
+    let doc = parse_document(&xml, "deep.xml").unwrap();
+    // The test thread's 2 MB stack is what the old recursion overflowed.
+    let report = validate(&doc, &Options { known_leaves: None });
+    let errors: Vec<String> = report.errors().map(|d| d.to_string()).collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].contains("nests 24096 levels deep through its SubTrees; the limit is 1024"),
+        "{errors:?}"
+    );
+}

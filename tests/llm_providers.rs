@@ -92,6 +92,35 @@ fn rate_limits_and_server_errors_are_retried_then_given_up() {
     assert_eq!(s.requests.lock().unwrap().len(), 4);
 }
 
+/// A Retry-After that `Duration` cannot hold used to panic the client (and,
+/// through a plugin's `host.llm`, cross the plugin boundary): ignored or clamped.
+#[test]
+fn a_garbled_retry_after_is_ignored_not_a_panic() {
+    let n = Arc::new(AtomicU32::new(0));
+    let k = n.clone();
+    let s = ScriptedServer::start_with_headers(Box::new(move |_, _| {
+        let asked = ["-1", "NaN", "inf"];
+        match k.fetch_add(1, Ordering::SeqCst) as usize {
+            i if i < asked.len() => (
+                429,
+                "{\"error\": \"slow down\"}".into(),
+                Duration::ZERO,
+                vec![("Retry-After".to_string(), asked[i].to_string())],
+            ),
+            _ => (200, completion("after all"), Duration::ZERO, Vec::new()),
+        }
+    }));
+    let mut p = OpenAi::new("m", &s.url, "x", None, Duration::from_secs(5)).unwrap();
+    fast(&mut p);
+    let t0 = std::time::Instant::now();
+    let r = p.complete(&Request::user("hi")).unwrap();
+    assert_eq!((r.text.as_str(), r.attempts), ("after all", 4));
+    assert!(
+        t0.elapsed() < Duration::from_secs(5),
+        "the backoff applied, not the header"
+    );
+}
+
 #[test]
 fn a_bad_request_is_not_retried_and_garbage_is_named() {
     let s = ScriptedServer::start(Box::new(|_, _| {

@@ -508,8 +508,20 @@ pub struct ScriptedServer {
 pub type Respond =
     dyn Fn(&str, &serde_json::Value) -> (u16, String, std::time::Duration) + Send + Sync;
 
+/// As `Respond`, with extra response headers (name, value).
+pub type RespondWithHeaders = dyn Fn(&str, &serde_json::Value) -> (u16, String, std::time::Duration, Vec<(String, String)>)
+    + Send
+    + Sync;
+
 impl ScriptedServer {
     pub fn start(respond: Box<Respond>) -> ScriptedServer {
+        Self::start_with_headers(Box::new(move |path, v| {
+            let (status, text, delay) = respond(path, v);
+            (status, text, delay, Vec::new())
+        }))
+    }
+
+    pub fn start_with_headers(respond: Box<RespondWithHeaders>) -> ScriptedServer {
         let server = tiny_http::Server::http("127.0.0.1:0").expect("bind 127.0.0.1");
         let url = format!(
             "http://{}",
@@ -517,7 +529,7 @@ impl ScriptedServer {
         );
         let requests = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let log = requests.clone();
-        let respond: std::sync::Arc<Respond> = respond.into();
+        let respond: std::sync::Arc<RespondWithHeaders> = respond.into();
         let thread = std::thread::spawn(move || {
             for mut req in server.incoming_requests() {
                 let mut body = String::new();
@@ -529,15 +541,19 @@ impl ScriptedServer {
                 let respond = respond.clone();
                 // One thread per request, so a slow reply does not hold up the next.
                 std::thread::spawn(move || {
-                    let (status, text, delay) = respond(&path, &v);
+                    let (status, text, delay, headers) = respond(&path, &v);
                     std::thread::sleep(delay);
                     let header =
                         tiny_http::Header::from_bytes("Content-Type", "application/json").unwrap();
-                    let _ = req.respond(
-                        tiny_http::Response::from_string(text)
-                            .with_status_code(status)
-                            .with_header(header),
-                    );
+                    let mut response = tiny_http::Response::from_string(text)
+                        .with_status_code(status)
+                        .with_header(header);
+                    for (k, val) in headers {
+                        if let Ok(h) = tiny_http::Header::from_bytes(k.as_bytes(), val.as_bytes()) {
+                            response = response.with_header(h);
+                        }
+                    }
+                    let _ = req.respond(response);
                 });
             }
         });

@@ -54,6 +54,43 @@ fn default_backoff() -> f64 {
     0.5
 }
 
+/// The longest a call may be given (a day): a number past it is a typo, and
+/// `Duration` cannot hold some of them.
+pub const MAX_TIMEOUT_S: f64 = 86_400.0;
+/// Retries are waited out (backoff doubles to 30 s): past this a call never ends.
+pub const MAX_RETRIES: u32 = 20;
+
+impl ModelConfig {
+    /// The numbers that become durations or loop counts, checked: one line
+    /// naming the field.
+    pub fn check(&self, name: &str) -> Result<(), String> {
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= MAX_TIMEOUT_S)
+        {
+            return Err(format!(
+                "models.{name}.timeout_s = {}: give seconds above 0 and at most {MAX_TIMEOUT_S}",
+                self.timeout_s
+            ));
+        }
+        if !(self.backoff_s.is_finite()
+            && self.backoff_s >= 0.0
+            && self.backoff_s <= super::retry::MAX_PAUSE.as_secs_f64())
+        {
+            return Err(format!(
+                "models.{name}.backoff_s = {}: give seconds from 0 to {}",
+                self.backoff_s,
+                super::retry::MAX_PAUSE.as_secs_f64()
+            ));
+        }
+        if self.retries > MAX_RETRIES {
+            return Err(format!(
+                "models.{name}.retries = {}: at most {MAX_RETRIES}",
+                self.retries
+            ));
+        }
+        Ok(())
+    }
+}
+
 pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, LlmError> {
     let api_key = match &c.api_key_env {
         Some(var) => Some(std::env::var(var).map_err(|_| LlmError::MissingKey {
@@ -62,18 +99,7 @@ pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, 
         })?),
         None => None,
     };
-    if !(c.timeout_s.is_finite() && c.timeout_s > 0.0) {
-        return Err(LlmError::Config(format!(
-            "models.{name}.timeout_s = {}: must be positive",
-            c.timeout_s
-        )));
-    }
-    if !(c.backoff_s.is_finite() && c.backoff_s >= 0.0) {
-        return Err(LlmError::Config(format!(
-            "models.{name}.backoff_s = {}: must not be negative",
-            c.backoff_s
-        )));
-    }
+    c.check(name).map_err(LlmError::Config)?;
     let timeout = Duration::from_secs_f64(c.timeout_s);
     let retry = RetryPolicy {
         retries: c.retries,

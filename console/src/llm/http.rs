@@ -55,8 +55,7 @@ impl HttpJson {
             .headers()
             .get(reqwest::header::RETRY_AFTER)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.trim().parse::<f64>().ok())
-            .map(Duration::from_secs_f64);
+            .and_then(super::retry::server_wait);
         let text = resp.text().map_err(|e| (self.transport_error(e), None))?;
         if !(200..300).contains(&status) {
             return Err((

@@ -410,6 +410,9 @@ impl SessionConfig {
             };
             invalid(format!("{what} '{name}' is not defined ({list}){hint}"))
         };
+        for (name, m) in &c.models {
+            m.check(name).map_err(&invalid)?;
+        }
         if let Some(p) = &c.planner {
             if !c.models.contains_key(&p.model) {
                 let known: Vec<&str> = c.models.keys().map(String::as_str).collect();
@@ -628,6 +631,26 @@ mod tests {
             ) && e.contains("did you mean IsDone?"),
             "{e}"
         );
+    }
+
+    /// Numbers that became durations or loop counts used to panic later
+    /// (`Duration::from_secs_f64(1e20)`, a backoff doubling past `Duration::MAX`).
+    #[test]
+    fn model_durations_and_retries_are_checked_when_the_config_is_read() {
+        for (field, value, expect) in [
+            ("timeout_s", "1e20", "models.m.timeout_s = 100000000000000000000: give seconds above 0 and at most 86400"),
+            ("timeout_s", "-1", "models.m.timeout_s = -1"),
+            ("timeout_s", "nan", "models.m.timeout_s = NaN"),
+            ("backoff_s", "1e19", "models.m.backoff_s = 10000000000000000000: give seconds from 0 to 30"),
+            ("backoff_s", "inf", "models.m.backoff_s = inf"),
+            ("retries", "4000000000", "models.m.retries = 4000000000: at most 20"),
+        ] {
+            let text = format!(
+                "[models.m]\nprovider = \"openai\"\nbase_url = \"http://127.0.0.1:1/v1\"\nmodel = \"x\"\n{field} = {value}\n"
+            );
+            let e = SessionConfig::parse(&text, "s.toml").unwrap_err().to_string();
+            assert!(e.contains(expect) && !e.contains('\n'), "{field} = {value}: {e}");
+        }
     }
 
     #[test]

@@ -36,3 +36,30 @@ fn a_deep_chain_of_subtrees_is_refused_not_a_stack_overflow() {
         "{errors:?}"
     );
 }
+
+/// `--tick-ms 18446744073710` used to wrap the manual clock (nanoseconds in a
+/// u64) round to a small time, so a `Delay` never ended; the clock now stops at
+/// its end and the Delay is over after one tick.
+#[test]
+fn a_huge_tick_ends_a_delay_instead_of_wrapping_the_clock() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("d.xml");
+    std::fs::write(
+        &t,
+        r#"<root BTCPP_format="4"><BehaviorTree ID="M"><Delay delay_msec="1000"><AlwaysSuccess/></Delay></BehaviorTree></root>"#,
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_moa-console"))
+        .args(["bt", "run"])
+        .arg(&t)
+        .args(["--tick-ms", "18446744073710", "--ticks", "5"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("SUCCESS"), "{text}");
+}

@@ -39,17 +39,41 @@ impl ManualClock {
         Self::default()
     }
 
+    /// Moves the clock on, stopping at its end (about 584 years) rather than
+    /// wrapping round to 0, where a `Delay` would never end.
     pub fn advance(&self, by: Duration) {
-        self.0.fetch_add(by.as_nanos() as u64, Ordering::SeqCst);
+        let by = u64::try_from(by.as_nanos()).unwrap_or(u64::MAX);
+        let _ = self
+            .0
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |t| {
+                Some(t.saturating_add(by))
+            });
     }
 
     pub fn set(&self, to: Duration) {
-        self.0.store(to.as_nanos() as u64, Ordering::SeqCst);
+        let to = u64::try_from(to.as_nanos()).unwrap_or(u64::MAX);
+        self.0.store(to, Ordering::SeqCst);
     }
 }
 
 impl Clock for ManualClock {
     fn now(&self) -> Duration {
         Duration::from_nanos(self.0.load(Ordering::SeqCst))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_manual_clock_saturates_instead_of_wrapping() {
+        let c = ManualClock::new();
+        c.advance(Duration::from_millis(18_446_744_073_710));
+        assert_eq!(c.now(), Duration::from_nanos(u64::MAX));
+        c.advance(Duration::from_secs(1));
+        assert_eq!(c.now(), Duration::from_nanos(u64::MAX));
+        c.set(Duration::MAX);
+        assert_eq!(c.now(), Duration::from_nanos(u64::MAX));
     }
 }

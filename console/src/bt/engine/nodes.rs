@@ -495,7 +495,8 @@ impl Tree {
             let prev = self.nodes[c].status;
             match self.exec(c)? {
                 s if s == counts => {
-                    self.nodes[i].st.count += 1;
+                    // Saturating: an endless Repeat (-1) counts a cycle per tick.
+                    self.nodes[i].st.count = self.nodes[i].st.count.saturating_add(1);
                     // Retry re-reads num_attempts after each failure (BT.CPP PR #905).
                     if kind == CounterKind::Retry {
                         if let Ok(m) = self.int_param(i, param, port) {

@@ -2,6 +2,7 @@ pub mod bt;
 pub mod cancel;
 pub mod dialogue;
 pub mod exec;
+pub mod input;
 pub mod llm;
 pub mod metrics;
 pub mod plugins;

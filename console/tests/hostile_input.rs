@@ -63,3 +63,39 @@ fn a_huge_tick_ends_a_delay_instead_of_wrapping_the_clock() {
     );
     assert!(text.contains("SUCCESS"), "{text}");
 }
+
+fn console(args: &[&str], env: &[(&str, &str)]) -> (i32, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_moa-console"))
+        .args(args)
+        .envs(env.iter().copied())
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.code().unwrap_or(-1), text)
+}
+
+/// Files used to be read whole before any limit: `bt check /dev/zero` grew past
+/// 8 GB. A device or a directory is refused, and a file over the cap
+/// (MOA_MAX_INPUT_MB, 64 by default) before it is read.
+#[test]
+fn devices_and_files_over_the_cap_are_refused_before_reading() {
+    let (code, text) = console(&["bt", "check", "/dev/zero"], &[]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("/dev/zero: not a regular file"), "{text}");
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.xml");
+    std::fs::write(&big, " ".repeat(3 << 20)).unwrap();
+    let big_s = big.to_str().unwrap();
+    let (code, text) = console(&["bt", "check", big_s], &[("MOA_MAX_INPUT_MB", "1")]);
+    assert_eq!(code, 1, "{text}");
+    assert!(
+        text.contains("3.0 MiB is over the input cap of 1 MiB (set MOA_MAX_INPUT_MB to raise it)"),
+        "{text}"
+    );
+    assert_eq!(text.trim().lines().count(), 1, "{text}");
+    // The same cap guards session configs and answers files.
+    let (code, text) = console(&["run", "/dev/zero", "--instruction", "x"], &[]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("not a regular file"), "{text}");
+}

@@ -35,9 +35,9 @@ impl KnownLeaves {
 
     pub fn load(path: &Path) -> Result<Self, KnownLeavesError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| KnownLeavesError::Read {
+        let text = crate::input::read_text(path).map_err(|e| KnownLeavesError::Read {
             file: file.clone(),
-            message: e.to_string(),
+            message: e.reason(),
         })?;
         if path.extension().is_some_and(|e| e == "toml") {
             Self::parse_toml(&text, &file)

@@ -22,9 +22,9 @@ pub use xml_read::{parse_document, ReadError};
 
 /// Read a tree file from disk; the file name is kept for diagnostics.
 pub fn load_file(path: &std::path::Path) -> Result<Document, ReadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ReadError::Io {
+    let text = crate::input::read_text(path).map_err(|e| ReadError::Io {
         file: path.display().to_string(),
-        message: e.to_string(),
+        message: e.reason(),
     })?;
     parse_document(&text, &path.display().to_string())
 }

@@ -461,8 +461,7 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
     }
     let rates = match (&a.rates, &a.from_runs) {
         (Some(path), _) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
+            let text = moa_console::input::read_text(path)?;
             Rates::from_toml(&text, &path.display().to_string())?
         }
         (None, Some(path)) => recorded_rates(path, a.policy.as_deref())?,
@@ -524,8 +523,7 @@ fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
 
 /// Replays TRANSITION, HALTED and COUNTER lines of a `bt run --json` trace.
 fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = moa_console::input::read_text(path)?;
     let mut marks = Marks::new(tree.len());
     let status = |v: &serde_json::Value| -> Option<Status> {
         serde_json::from_value::<Status>(v.clone()).ok()

@@ -115,7 +115,7 @@ pub(super) fn on_interrupt(runner: &Runner) -> Result<()> {
 }
 
 pub(super) fn config_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+    Ok(moa_console::input::read_text(path)?)
 }
 
 /// Exit status: 0 planned, 1 error, 3 operator questions left unanswered (resume

@@ -2,7 +2,7 @@
 //! printed as the live session was (readable) or as JSON lines.
 
 use super::frontend::{Printer, Style};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use moa_console::session::{read_stream, Bus, Event};
 use std::path::PathBuf;
@@ -18,8 +18,7 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
-    let text = std::fs::read_to_string(&a.stream)
-        .with_context(|| format!("cannot read {}", a.stream.display()))?;
+    let text = moa_console::input::read_text(&a.stream)?;
     let events = read_stream(&text, &a.stream.display().to_string()).map_err(anyhow::Error::msg)?;
     show(events, a.json, &a.stream.display().to_string())
 }

@@ -351,9 +351,9 @@ impl SessionConfig {
     }
 
     pub fn load(path: &Path) -> Result<SessionConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = crate::input::read_text(path).map_err(|e| ConfigError::Read {
             file: path.display().to_string(),
-            source,
+            source: std::io::Error::other(e.reason()),
         })?;
         let mut c = Self::parse(&text, &path.display().to_string())?;
         let base = path.parent().unwrap_or(Path::new("."));

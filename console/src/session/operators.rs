@@ -84,7 +84,8 @@ pub struct FileOperator(pub AnswersFile);
 
 impl FileOperator {
     pub fn load(path: &str) -> Result<FileOperator, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        let text =
+            crate::input::read_text(std::path::Path::new(path)).map_err(|e| e.to_string())?;
         toml::from_str(&text)
             .map(FileOperator)
             .map_err(|e| format!("{path}: not an answers file: {e}"))

@@ -551,8 +551,8 @@ impl Runner {
     /// outcome record holds; None when neither exists.
     fn rates(&self, record: Option<&Path>) -> Result<Option<Rates>, SessionError> {
         if let Some(path) = &self.config.exec.rates {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| SessionError::Setup(format!("cannot read {}: {e}", path.display())))?;
+            let text =
+                crate::input::read_text(path).map_err(|e| SessionError::Setup(e.to_string()))?;
             return Rates::from_toml(&text, &path.display().to_string())
                 .map(Some)
                 .map_err(|e| SessionError::Setup(e.to_string()));

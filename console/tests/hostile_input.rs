@@ -99,3 +99,42 @@ fn devices_and_files_over_the_cap_are_refused_before_reading() {
     assert_eq!(code, 1, "{text}");
     assert!(text.contains("not a regular file"), "{text}");
 }
+
+/// `eval ted` of two flat 100k-node trees used to abort allocating 40 GB; the
+/// tables' size is now estimated first and refused with the figure.
+#[test]
+fn a_ted_too_large_for_memory_is_refused_with_its_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let flat = |n: usize| {
+        format!(
+            r#"<root BTCPP_format="4"><BehaviorTree ID="M"><Sequence>{}</Sequence></BehaviorTree></root>"#,
+            "<AlwaysSuccess/>".repeat(n)
+        )
+    };
+    let (a, b) = (dir.path().join("a.xml"), dir.path().join("b.xml"));
+    std::fs::write(&a, flat(100_000)).unwrap();
+    std::fs::write(&b, flat(100_000)).unwrap();
+    let (code, text) = console(
+        &["eval", "ted", a.to_str().unwrap(), b.to_str().unwrap()],
+        &[],
+    );
+    assert_eq!(code, 1, "{text}");
+    assert!(
+        text.contains("comparing trees of 100001 and 100001 nodes needs 76296.2 MiB of tables; the cap is 1024 MiB (raise it with --max-memory-mb)"),
+        "{text}"
+    );
+    // Small trees pass under a small cap.
+    std::fs::write(&a, flat(10)).unwrap();
+    let (code, text) = console(
+        &[
+            "eval",
+            "ted",
+            a.to_str().unwrap(),
+            a.to_str().unwrap(),
+            "--max-memory-mb",
+            "1",
+        ],
+        &[],
+    );
+    assert_eq!(code, 0, "{text}");
+}

@@ -90,6 +90,9 @@ pub struct TedArgs {
     /// One JSON object: ted, n1, n2, normalized (and script with --explain).
     #[arg(long)]
     json: bool,
+    /// Refuse a comparison whose tables would need more memory than this (MiB).
+    #[arg(long, value_name = "MB", default_value_t = moa_console::metrics::ted::DEFAULT_MAX_TABLE_MB)]
+    max_memory_mb: u64,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -154,6 +157,8 @@ fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
         load(&a.a, known.as_ref(), mode)?,
         load(&a.b, known.as_ref(), mode)?,
     );
+    moa_console::metrics::ted::check_memory(t1.len(), t2.len(), a.max_memory_mb)
+        .map_err(anyhow::Error::msg)?;
     let (r, ops) = if a.explain {
         ted_with_script(&t1, &t2)
     } else {
@@ -310,6 +315,14 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
         .iter()
         .map(|p| load(p, known.as_ref(), mode))
         .collect::<Result<_>>()?;
+    // The largest pair decides the tables' size.
+    let largest = |ts: &[MetricTree]| ts.iter().map(MetricTree::len).max().unwrap_or(0);
+    moa_console::metrics::ted::check_memory(
+        largest(&base).max(largest(&prop)),
+        largest(&base),
+        moa_console::metrics::ted::DEFAULT_MAX_TABLE_MB,
+    )
+    .map_err(anyhow::Error::msg)?;
     let bnames: Vec<String> = baseline.iter().map(|p| short_name(p)).collect();
     let pnames: Vec<String> = proposed.iter().map(|p| short_name(p)).collect();
     let mut tables = Vec::new();

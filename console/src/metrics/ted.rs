@@ -214,6 +214,27 @@ fn result(d: u32, t1: &MetricTree, t2: &MetricTree) -> TedResult {
     }
 }
 
+/// The default cap on the two tables `ted` allocates (`eval --max-memory-mb`).
+pub const DEFAULT_MAX_TABLE_MB: u64 = 1024;
+
+/// Bytes of the two tables Zhang–Shasha needs for trees of `n1` and `n2` nodes.
+pub fn table_bytes(n1: usize, n2: usize) -> u128 {
+    let (n, m) = (n1 as u128, n2 as u128);
+    (n * m + (n + 1) * (m + 1)) * std::mem::size_of::<u32>() as u128
+}
+
+/// Refuses a comparison whose tables would exceed `max_mb` MiB, with the figure.
+pub fn check_memory(n1: usize, n2: usize, max_mb: u64) -> Result<(), String> {
+    let need = table_bytes(n1, n2);
+    if need > u128::from(max_mb) << 20 {
+        return Err(format!(
+            "comparing trees of {n1} and {n2} nodes needs {:.1} MiB of tables; the cap is {max_mb} MiB (raise it with --max-memory-mb)",
+            need as f64 / (1u64 << 20) as f64
+        ));
+    }
+    Ok(())
+}
+
 /// The unit-cost tree edit distance and its normalisation.
 pub fn ted(t1: &MetricTree, t2: &MetricTree) -> TedResult {
     // Against an empty tree, every node of the other is inserted or deleted.

@@ -121,6 +121,20 @@ fn a_garbled_retry_after_is_ignored_not_a_panic() {
     );
 }
 
+/// Reply bodies used to be buffered whole (a 1 GB body took 2 GB): past 16 MiB
+/// the reply is refused.
+#[test]
+fn an_oversized_reply_is_refused_not_buffered() {
+    let s = ScriptedServer::start(Box::new(|_, _| (200, " ".repeat(17 << 20), Duration::ZERO)));
+    let mut p = OpenAi::new("m", &s.url, "x", None, Duration::from_secs(20)).unwrap();
+    fast(&mut p);
+    let e = p.complete(&Request::user("hi")).unwrap_err().to_string();
+    assert!(
+        e.contains("the reply is over 16 MiB; refused unread"),
+        "{e}"
+    );
+}
+
 #[test]
 fn a_bad_request_is_not_retried_and_garbage_is_named() {
     let s = ScriptedServer::start(Box::new(|_, _| {

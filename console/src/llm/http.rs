@@ -6,6 +6,10 @@ use super::{excerpt, LlmError};
 use serde_json::Value;
 use std::time::Duration;
 
+/// The largest reply body read (a chat completion is kilobytes; a server that
+/// sends a gigabyte is refused, not buffered).
+pub const MAX_REPLY_BYTES: u64 = 16 << 20;
+
 /// An attempt's failure, with the wait the server asked for (429 Retry-After).
 pub(super) type AttemptError = (LlmError, Option<Duration>);
 
@@ -38,6 +42,13 @@ impl HttpJson {
         )
     }
 
+    fn too_large(&self) -> AttemptError {
+        self.garbled(format!(
+            "the reply is over {} MiB; refused unread",
+            MAX_REPLY_BYTES >> 20
+        ))
+    }
+
     /// POSTs `body` with the `auth` header (name, value), and parses a 2xx reply.
     pub fn post(
         &self,
@@ -56,7 +67,27 @@ impl HttpJson {
             .get(reqwest::header::RETRY_AFTER)
             .and_then(|v| v.to_str().ok())
             .and_then(super::retry::server_wait);
-        let text = resp.text().map_err(|e| (self.transport_error(e), None))?;
+        if resp.content_length().is_some_and(|n| n > MAX_REPLY_BYTES) {
+            return Err(self.too_large());
+        }
+        let mut bytes = Vec::new();
+        std::io::Read::read_to_end(
+            &mut std::io::Read::take(resp, MAX_REPLY_BYTES + 1),
+            &mut bytes,
+        )
+        .map_err(|e| {
+            (
+                LlmError::Connect {
+                    provider: self.name.clone(),
+                    message: format!("reading the reply: {e}"),
+                },
+                None,
+            )
+        })?;
+        if bytes.len() as u64 > MAX_REPLY_BYTES {
+            return Err(self.too_large());
+        }
+        let text = String::from_utf8_lossy(&bytes).into_owned();
         if !(200..300).contains(&status) {
             return Err((
                 LlmError::Http {

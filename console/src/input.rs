@@ -82,3 +82,71 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
     }
     Ok(text)
 }
+
+/// One line for a TOML error: `file:line:col: section.key: message`. toml's own
+/// rendering quotes the offending line, which spans five lines and may echo a
+/// value that is a secret.
+pub fn toml_error(text: &str, file: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim().replace('\n', " ");
+    let Some(span) = e.span() else {
+        return format!("{file}: {message}");
+    };
+    let at = span.start.min(text.len());
+    let before = &text[..at];
+    let line_no = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let col = before[line_start..].chars().count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("");
+    // The key on that line, when the error points past its `=`, under the last
+    // [section] above it.
+    let key = line
+        .split_once('=')
+        .filter(|(k, _)| line_start + k.len() < at)
+        .map(|(k, _)| k.trim().trim_matches('"').to_string());
+    let section = before[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let path = match (section, key) {
+        (Some(s), Some(k)) => format!("{s}.{k}: "),
+        (None, Some(k)) => format!("{k}: "),
+        _ => String::new(),
+    };
+    format!("{file}:{line_no}:{col}: {path}{message}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_toml_error_is_one_line_naming_the_field_and_never_quoting_the_line() {
+        let text = "[models.m]\nprovider = \"openaii\"\napi_key = \"sk-secret\"\n";
+        #[derive(serde::Deserialize)]
+        #[allow(dead_code)]
+        struct M {
+            provider: Kind,
+        }
+        #[derive(serde::Deserialize)]
+        #[serde(rename_all = "lowercase")]
+        #[allow(dead_code)]
+        enum Kind {
+            Openai,
+            Gemini,
+        }
+        #[derive(serde::Deserialize)]
+        #[allow(dead_code)]
+        struct C {
+            models: std::collections::BTreeMap<String, M>,
+        }
+        let e = toml::from_str::<C>(text).err().unwrap();
+        let line = toml_error(text, "s.toml", &e);
+        assert_eq!(
+            line,
+            "s.toml:2:12: models.m.provider: unknown variant `openaii`, expected `openai` or `gemini`"
+        );
+        assert!(!line.contains("sk-secret"));
+    }
+}

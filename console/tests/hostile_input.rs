@@ -138,3 +138,56 @@ fn a_ted_too_large_for_memory_is_refused_with_its_figure() {
     );
     assert_eq!(code, 0, "{text}");
 }
+
+/// Errors say what and where once: a missing plugin directory used to end in
+/// "robot: no plugin named 'sim-aloha' is loaded: no plugin named 'sim-aloha' is
+/// loaded" (twice, the cause absent), an unknown provider in toml's five-line
+/// snippet.
+#[test]
+fn an_error_names_its_cause_once_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("s.toml");
+    std::fs::write(
+        &cfg,
+        "plugin_dirs = [\"/nonexistent/plugins\"]\ndefault_policy = \"p\"\n[robot]\nplugin = \"sim-aloha\"\n[policies.p]\nplugin = \"sim-aloha\"\n",
+    )
+    .unwrap();
+    let tree = dir.path().join("t.xml");
+    std::fs::write(
+        &tree,
+        r#"<root BTCPP_format="4"><BehaviorTree ID="M"><AlwaysSuccess/></BehaviorTree></root>"#,
+    )
+    .unwrap();
+    let (code, text) = console(
+        &[
+            "exec",
+            tree.to_str().unwrap(),
+            "--config",
+            cfg.to_str().unwrap(),
+            "--no-record",
+        ],
+        &[("XDG_STATE_HOME", dir.path().to_str().unwrap())],
+    );
+    assert_eq!(code, 1, "{text}");
+    let error = text.lines().find(|l| l.starts_with("error:")).unwrap();
+    assert_eq!(
+        error
+            .matches("no plugin named 'sim-aloha' is loaded")
+            .count(),
+        1,
+        "{error}"
+    );
+    assert!(
+        error.contains("(/nonexistent/plugins: plugin directory cannot be read"),
+        "{error}"
+    );
+
+    std::fs::write(&cfg, "[models.m]\nprovider = \"openaii\"\n").unwrap();
+    let (code, text) = console(&["run", cfg.to_str().unwrap(), "--instruction", "x"], &[]);
+    assert_eq!(code, 1, "{text}");
+    assert_eq!(text.trim().lines().count(), 1, "{text}");
+    assert!(
+        text.contains("s.toml:2:12: models.m.provider: unknown variant `openaii`, expected one of `openai`, `gemini`, `embedded`"),
+        "{text}"
+    );
+}

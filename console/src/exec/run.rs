@@ -25,14 +25,28 @@ use std::time::{Duration, Instant};
 pub enum ExecError {
     #[error("{file}: no [robot] section: exec needs a robot")]
     NoRobot { file: String },
+    // Not `#[from]`: the message carries the cause already, and a source would
+    // have it printed twice ("robot: X: X").
     #[error("robot: {0}")]
-    Robot(#[from] InstanceError),
+    Robot(InstanceError),
     #[error("robot '{plugin}' info: {message}")]
     RobotInfo { plugin: String, message: String },
     #[error(transparent)]
     Build(#[from] BuildError),
     #[error("{0}; the tree was halted and the robot stopped")]
-    Tick(#[from] TickError),
+    Tick(TickError),
+}
+
+impl From<InstanceError> for ExecError {
+    fn from(e: InstanceError) -> ExecError {
+        ExecError::Robot(e)
+    }
+}
+
+impl From<TickError> for ExecError {
+    fn from(e: TickError) -> ExecError {
+        ExecError::Tick(e)
+    }
 }
 
 /// Asks a running execution to stop; cheap to clone, safe from a signal handler.

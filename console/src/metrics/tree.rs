@@ -23,7 +23,7 @@ pub enum LabelMode {
 
 #[derive(Debug, thiserror::Error)]
 pub enum MetricsError {
-    #[error("{0}")]
+    #[error(transparent)]
     Read(#[from] crate::bt::ReadError),
     #[error("{file}: the tree is not valid, so it is not compared:\n{errors}")]
     Invalid { file: String, errors: String },

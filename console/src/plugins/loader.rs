@@ -402,7 +402,14 @@ impl Registry {
                         .unwrap_or(false)
                 })
                 .map(|f| format!(" ({} was refused: {})", f.path.display(), f.reason));
-            let hint = failed.unwrap_or_else(|| {
+            // A directory that could not be read is the likely cause.
+            let dir_failed = || {
+                self.failures
+                    .iter()
+                    .find(|f| f.reason.starts_with("plugin directory"))
+                    .map(|f| format!(" ({}: {})", f.path.display(), f.reason))
+            };
+            let hint = failed.or_else(dir_failed).unwrap_or_else(|| {
                 crate::bt::diagnostics::did_you_mean(
                     name,
                     self.plugins.iter().map(|p| p.name.as_str()),

@@ -31,6 +31,9 @@ use std::time::Duration;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// A TOML syntax or type error, as one line with its place.
+    #[error("{line}")]
+    Toml { line: String },
     #[error("cannot read {file}: {source}")]
     Read {
         file: String,
@@ -395,8 +398,9 @@ impl SessionConfig {
             file: file.into(),
             message,
         };
-        let mut c: SessionConfig =
-            toml::from_str(text).map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
+        let mut c: SessionConfig = toml::from_str(text).map_err(|e| ConfigError::Toml {
+            line: crate::input::toml_error(text, file, &e),
+        })?;
         c.file = file.to_string();
         c.base_dir = PathBuf::from(".");
         let policy_names = || c.policies.keys().map(String::as_str);

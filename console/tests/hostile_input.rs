@@ -191,3 +191,18 @@ fn an_error_names_its_cause_once_in_one_line() {
         "{text}"
     );
 }
+
+/// Control characters in attributes (`&#x1b;`) were written raw by `bt fmt`
+/// (not XML 1.0) and printed raw to the terminal by `bt run`: refused, with the
+/// place.
+#[test]
+fn control_characters_in_attributes_are_refused_with_their_place() {
+    let xml = "<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"M\">\n  <AlwaysSuccess name=\"ok&#x1b;[2J\"/>\n</BehaviorTree></root>";
+    let e = parse_document(xml, "ctl.xml").unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "ctl.xml:3:18: attribute name of <AlwaysSuccess> holds the control character U+001B; XML 1.0 allows none but tab and line breaks"
+    );
+    // Tabs and line breaks stay allowed.
+    assert!(parse_document(&xml.replace("&#x1b;[2J", "a&#9;b&#10;c"), "ok.xml").is_ok());
+}

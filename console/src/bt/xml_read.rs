@@ -207,6 +207,20 @@ impl<'t> Parser<'t> {
             let at = next_attr_offset(raw, &mut cursor)
                 .map(|o| self.index.span(offset + o))
                 .unwrap_or(span);
+            // `&#x1b;` and its kind are no XML 1.0 characters, and printed raw
+            // they drive the operator's terminal.
+            if let Some(c) = value
+                .chars()
+                .find(|c| c.is_control() && !matches!(c, '\t' | '\n' | '\r'))
+            {
+                return Err(self.err(
+                    at,
+                    format!(
+                        "attribute {key} of <{name}> holds the control character U+{:04X}; XML 1.0 allows none but tab and line breaks",
+                        c as u32
+                    ),
+                ));
+            }
             attrs.push(Attr {
                 key,
                 value,

@@ -432,6 +432,20 @@ impl SessionConfig {
         {
             return Err(invalid(problem));
         }
+        // An expert's `model` names one of [models] (expert-llm's convention):
+        // one that names none used to make the expert abstain all session.
+        for e in &c.experts {
+            if let Some(toml::Value::String(m)) = e.config.get("model") {
+                if !c.models.contains_key(m) {
+                    let known: Vec<&str> = c.models.keys().map(String::as_str).collect();
+                    return Err(unknown(
+                        &format!("experts '{}' config.model: model", e.name),
+                        m,
+                        known,
+                    ));
+                }
+            }
+        }
         let mut seen = std::collections::BTreeSet::new();
         for e in &c.experts {
             if !seen.insert(e.name.as_str()) {
@@ -655,6 +669,32 @@ mod tests {
             let e = SessionConfig::parse(&text, "s.toml").unwrap_err().to_string();
             assert!(e.contains(expect) && !e.contains('\n'), "{field} = {value}: {e}");
         }
+    }
+
+    #[test]
+    fn an_expert_naming_no_configured_model_is_refused_at_load() {
+        let text = r#"
+            [models.experts]
+            provider = "openai"
+            base_url = "http://127.0.0.1:1/v1"
+            model = "x"
+            [[experts]]
+            name = "robot"
+            plugin = "expert-llm"
+            config = { title = "Robot Expert", model = "expert" }
+        "#;
+        let e = SessionConfig::parse(text, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(
+                "experts 'robot' config.model: model 'expert' is not defined (defined: experts)"
+            ) && e.contains("did you mean experts?"),
+            "{e}"
+        );
+        assert!(
+            SessionConfig::parse(&text.replace("\"expert\" }", "\"experts\" }"), "s.toml").is_ok()
+        );
     }
 
     #[test]

@@ -206,3 +206,51 @@ fn control_characters_in_attributes_are_refused_with_their_place() {
     // Tabs and line breaks stay allowed.
     assert!(parse_document(&xml.replace("&#x1b;[2J", "a&#9;b&#10;c"), "ok.xml").is_ok());
 }
+
+/// A session that failed before its dialogue began stayed "planning" for ever;
+/// `sessions list` created the store it was asked to read.
+#[test]
+fn a_session_failing_before_its_dialogue_is_marked_failed_and_listing_creates_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().to_str().unwrap();
+    let env = [("XDG_DATA_HOME", data), ("XDG_STATE_HOME", data)];
+    let store = dir.path().join("moa-console/sessions.sqlite");
+    let (code, text) = console(&["sessions", "list", "--json"], &env);
+    assert_eq!((code, text.trim()), (0, "[]"), "{text}");
+    assert!(!store.exists(), "listing created the store");
+    let (code, text) = console(&["sessions", "export", "s1"], &env);
+    assert_eq!(code, 1);
+    assert!(text.contains("no session store at"), "{text}");
+    assert!(!store.exists());
+
+    // An expert plugin that is not there: the dialogue never starts.
+    let cfg = dir.path().join("s.toml");
+    std::fs::write(
+        &cfg,
+        "[models.m]\nprovider = \"openai\"\nbase_url = \"http://127.0.0.1:1/v1\"\nmodel = \"x\"\n[planner]\nmodel = \"m\"\n[[experts]]\nname = \"e\"\nplugin = \"no-such-plugin\"\n[vocabulary.actions]\nGo = \"go\"\n",
+    )
+    .unwrap();
+    let (code, text) = console(
+        &[
+            "plan",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--instruction",
+            "go",
+            "--answers",
+            "-",
+        ],
+        &env,
+    );
+    assert_eq!(code, 1, "{text}");
+    let (_, list) = console(&["sessions", "list", "--json"], &env);
+    let rows: serde_json::Value = serde_json::from_str(list.trim()).unwrap();
+    assert_eq!(rows[0]["status"], "failed", "{list}");
+    let id = rows[0]["id"].as_str().unwrap();
+    let (_, events) = console(&["sessions", "replay", id, "--json"], &env);
+    assert!(
+        events.contains("the session failed before its dialogue began")
+            && events.contains("no-such-plugin"),
+        "{events}"
+    );
+}

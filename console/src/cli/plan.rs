@@ -163,14 +163,23 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
 }
 
 pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
+    // Read only: listing or exporting never creates a store or writes to one.
+    let path = |p: &Option<PathBuf>| p.clone().unwrap_or_else(session::default_path);
     let open = |p: &Option<PathBuf>| -> Result<Store> {
-        Ok(Store::open(
-            &p.clone().unwrap_or_else(session::default_path),
-        )?)
+        let at = path(p);
+        Store::open_read_only(&at)?.ok_or_else(|| {
+            anyhow::anyhow!(
+                "no session store at {} (no session was recorded there)",
+                at.display()
+            )
+        })
     };
     match cmd {
         SessionsCommand::List(a) => {
-            let s = open(&a.store)?.sessions()?;
+            let s = match Store::open_read_only(&path(&a.store))? {
+                Some(store) => store.sessions()?,
+                None => Vec::new(),
+            };
             if a.json {
                 println!("{}", serde_json::to_string(&s)?);
             } else {

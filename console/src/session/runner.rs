@@ -449,12 +449,29 @@ impl Runner {
         };
         let opened = self.opened()?;
         let (id, instruction) = (opened.id.clone(), opened.instruction.clone());
-        let prompts = Prompts::load(ps.prompts_dir.as_deref())
-            .map_err(|e| SessionError::Setup(e.to_string()))?;
-        let vocabulary = self.vocabulary()?;
-        let mut experts = self.experts()?;
+        let prepared = (|| -> Result<_, SessionError> {
+            let prompts = Prompts::load(ps.prompts_dir.as_deref())
+                .map_err(|e| SessionError::Setup(e.to_string()))?;
+            Ok((
+                prompts,
+                self.vocabulary()?,
+                self.experts()?,
+                self.registry_llm()?,
+            ))
+        })();
+        let (prompts, vocabulary, mut experts, llm) = match prepared {
+            Ok(p) => p,
+            Err(e) => {
+                // Not left "planning" for ever: failed, with the reason in the record.
+                self.bus.emit(Event::warning(
+                    None,
+                    format!("the session failed before its dialogue began: {e}"),
+                ));
+                self.status(SessionStatus::Failed, None, None)?;
+                return Err(e);
+            }
+        };
         self.status(SessionStatus::Planning, None, None)?;
-        let llm = self.registry_llm()?;
         let mut journal = SessionJournal { runner: self };
         let mut dialogue = Dialogue {
             planner: Planner {

@@ -106,6 +106,32 @@ fn now() -> String {
 }
 
 impl Store {
+    /// For reading only (`sessions list`, `show`, `export`): None when there is no
+    /// store yet, which is then not created; nothing is written.
+    pub fn open_read_only(path: &Path) -> Result<Option<Store>, StoreError> {
+        if !path.exists() {
+            return Ok(None);
+        }
+        let file = path.display().to_string();
+        let conn = Connection::open_with_flags(
+            path,
+            rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|source| StoreError::Sql {
+            file: file.clone(),
+            source,
+        })?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))
+            .map_err(|source| StoreError::Sql {
+                file: file.clone(),
+                source,
+            })?;
+        Ok(Some(Store {
+            conn: Mutex::new(conn),
+            file,
+        }))
+    }
+
     pub fn open(path: &Path) -> Result<Store, StoreError> {
         let file = path.display().to_string();
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -36,12 +36,20 @@ pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
         );
         return None;
     }
-    let appender = match std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-    {
-        Ok(f) => f,
+    let mut options = std::fs::OpenOptions::new();
+    options.create(true).append(true);
+    // The log may name hosts, prompts and paths: the operator's only.
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    let appender = match options.open(&path) {
+        Ok(f) => {
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = f.set_permissions(std::fs::Permissions::from_mode(0o600));
+            }
+            f
+        }
         Err(e) => {
             eprintln!(
                 "warning: cannot open log file {}: {e}; logging is off",

@@ -213,7 +213,10 @@ impl Runner {
             Start::Detached => (None, Vec::new()),
             Start::New { instruction } => {
                 let store = self.open_store()?;
-                let id = store.create_session(instruction, &self.options.config_text)?;
+                let id = store.create_session(
+                    instruction,
+                    &super::config::redacted(&self.options.config_text),
+                )?;
                 (Some((store, id, instruction.clone())), Vec::new())
             }
             Start::Resume { id } | Start::Attach { id } => {
@@ -228,7 +231,10 @@ impl Runner {
             Start::Replay { id } => {
                 let store = self.open_store()?;
                 let s = store.session(id)?;
-                let new = store.create_session(&s.instruction, &self.options.config_text)?;
+                let new = store.create_session(
+                    &s.instruction,
+                    &super::config::redacted(&self.options.config_text),
+                )?;
                 self.replaying = Some(id.clone());
                 (Some((store, new, s.instruction)), Vec::new())
             }

@@ -145,6 +145,18 @@ impl Store {
             source,
         };
         let conn = Connection::open(path).map_err(sql)?;
+        // Answers, prompts and replies are the operator's only (SQLite gives its
+        // -wal and -shm files the database's mode).
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).map_err(
+                |e| StoreError::Other {
+                    file: file.clone(),
+                    message: e.to_string(),
+                },
+            )?;
+        }
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(sql)?;
         // Every statement is its own transaction, synced: a killed console loses nothing

@@ -323,18 +323,94 @@ fn libraries_that_are_not_moa_plugins_are_refused_in_one_line() {
 
 #[cfg(unix)]
 #[test]
-fn a_world_writable_plugin_directory_is_refused() {
+fn a_plugin_others_can_change_is_refused_before_it_is_opened() {
     use std::os::unix::fs::PermissionsExt;
+    let lib = plugin_file("moa-plugin-fixture");
+    let refusal = |dir: &std::path::Path| {
+        let reg = moa_console::plugins::load_dirs(&[dir.to_path_buf()]);
+        assert!(reg.plugins.is_empty(), "{:?}", reg.plugins);
+        reg.failures[0].reason.clone()
+    };
+    // A directory anyone may write to.
     let dir = plugin_dir(&["fixture"]);
     std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
-    let reg = moa_console::plugins::load_dirs(&[dir.path().to_path_buf()]);
+    let why = refusal(dir.path());
+    assert!(
+        why.contains("can be written by anyone") && why.contains("chmod go-w"),
+        "{why}"
+    );
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o700)).unwrap();
+    // A library its group may write to (the old check looked at o+w only).
+    std::fs::set_permissions(
+        dir.path().join(&lib),
+        std::fs::Permissions::from_mode(0o664),
+    )
+    .unwrap();
+    let why = refusal(dir.path());
+    assert!(
+        why.starts_with("library ") && why.contains("can be written by its group"),
+        "{why}"
+    );
+    std::fs::set_permissions(
+        dir.path().join(&lib),
+        std::fs::Permissions::from_mode(0o644),
+    )
+    .unwrap();
+    // A symlink into an open (not sticky) directory: the real path is checked.
+    let open = tempfile::tempdir().unwrap();
+    std::fs::copy(dir.path().join(&lib), open.path().join(&lib)).unwrap();
+    std::fs::set_permissions(open.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
+    let links = tempfile::tempdir().unwrap();
+    std::os::unix::fs::symlink(open.path().join(&lib), links.path().join(&lib)).unwrap();
+    let why = refusal(links.path());
+    assert!(
+        why.contains(&format!(
+            "directory {}",
+            open.path().canonicalize().unwrap().display()
+        )),
+        "{why}"
+    );
+    std::fs::set_permissions(open.path(), std::fs::Permissions::from_mode(0o700)).unwrap();
+    // A library another user owns (root can give it away to test this).
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        std::os::unix::fs::chown(dir.path().join(&lib), Some(65534), None).unwrap();
+        let why = refusal(dir.path());
+        assert!(
+            why.contains("belongs to uid 65534, neither root nor you"),
+            "{why}"
+        );
+    }
+}
+
+/// A session may pin its libraries by SHA-256: another build is refused unopened.
+#[test]
+fn pinned_libraries_load_only_with_their_hash() {
+    let dir = plugin_dir(&["fixture"]);
+    let lib = plugin_file("moa-plugin-fixture");
+    let hash = moa_console::plugins::sha256_hex(&dir.path().join(&lib)).unwrap();
+    let pins: std::collections::BTreeMap<String, String> = [(lib.clone(), hash.clone())].into();
+    let reg = moa_console::plugins::load_dirs_pinned(&[dir.path().to_path_buf()], Some(&pins));
+    assert_eq!(reg.plugins.len(), 1, "{:?}", reg.failures);
+    let wrong: std::collections::BTreeMap<String, String> = [(lib.clone(), "00".repeat(32))].into();
+    let reg = moa_console::plugins::load_dirs_pinned(&[dir.path().to_path_buf()], Some(&wrong));
     assert!(reg.plugins.is_empty());
     assert!(
-        reg.failures[0].reason.contains("world-writable"),
+        reg.failures[0]
+            .reason
+            .contains(&format!("has SHA-256 {hash}, the session pins 0000")),
         "{:?}",
         reg.failures
     );
-    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o700)).unwrap();
+    let none = std::collections::BTreeMap::new();
+    let reg = moa_console::plugins::load_dirs_pinned(&[dir.path().to_path_buf()], Some(&none));
+    assert!(
+        reg.failures[0]
+            .reason
+            .contains("is not pinned in [plugin_sha256]"),
+        "{:?}",
+        reg.failures
+    );
 }
 
 #[test]

@@ -50,7 +50,7 @@ const TREE: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
   <TreeNodesModel><Action ID="HoldStill"/><Condition ID="IsSceneChanged"/></TreeNodesModel>
 </root>"#;
 
-/// docs/plugins.md's TOML blocks: the first is the template's manifest (its
+/// docs/plugins.md's TOML blocks: the Cargo one is the template's manifest (its
 /// library and dependency lines, verbatim), the others parse as session configs.
 #[test]
 fn the_guides_toml_is_the_templates_and_its_session_snippets_parse() {
@@ -61,15 +61,18 @@ fn the_guides_toml_is_the_templates_and_its_session_snippets_parse() {
         .map(|b| b.split("```").next().unwrap())
         .collect();
     assert!(blocks.len() >= 2, "{blocks:?}");
+    let (cargo, sessions): (Vec<&str>, Vec<&str>) =
+        blocks.iter().partition(|b| b.contains("crate-type"));
+    assert_eq!(cargo.len(), 1, "one Cargo.toml block: {blocks:?}");
     let manifest =
         std::fs::read_to_string(workspace().join("plugins/template/Cargo.toml")).unwrap();
-    for line in blocks[0].lines().filter(|l| !l.trim().is_empty()) {
+    for line in cargo[0].lines().filter(|l| !l.trim().is_empty()) {
         assert!(
             manifest.lines().any(|m| m == line),
             "the guide's `{line}` is not in plugins/template/Cargo.toml"
         );
     }
-    for b in &blocks[1..] {
+    for b in &sessions {
         moa_console::session::SessionConfig::parse(b, "guide.toml")
             .unwrap_or_else(|e| panic!("{e}\n{b}"));
     }

@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use moa_console::bt::engine::Status;
 use moa_console::exec::record;
-use moa_console::plugins::{load_dirs, Registry};
+use moa_console::plugins::Registry;
 use moa_console::session::runner::ExecOutcome;
 use moa_console::session::{ExecOptions, Runner, RunnerOptions, SessionConfig, Start};
 use std::io::Write;
@@ -259,14 +259,17 @@ pub fn stats(a: StatsArgs) -> Result<ExitCode> {
 pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
     let PluginsCommand::List(a) = cmd;
     let mut dirs = Vec::new();
+    let mut pins = None;
     if let Some(c) = &a.config {
-        dirs.extend(SessionConfig::load(c)?.plugin_dirs);
+        let c = SessionConfig::load(c)?;
+        dirs.extend(c.plugin_dirs);
+        pins = c.plugin_sha256;
     }
     dirs.extend(a.dirs.iter().cloned());
     if dirs.is_empty() {
         bail!("no plugin directory: give --dir DIR or --config SESSION.toml");
     }
-    let reg: Registry = load_dirs(&dirs);
+    let reg: Registry = moa_console::plugins::load_dirs_pinned(&dirs, pins.as_ref());
     // A plugin's CI relies on this: a missing directory or a refused library fails.
     let status = if reg.failures.is_empty() || a.allow_refused {
         ExitCode::SUCCESS

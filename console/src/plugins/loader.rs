@@ -243,22 +243,85 @@ fn load_file(path: &Path) -> Result<LoadedPlugin, String> {
     })
 }
 
-/// Native code runs with the operator's rights: a place anyone can write to is refused.
-fn world_writable(path: &Path) -> std::io::Result<bool> {
+/// Native code runs with the operator's rights, and loading a library runs its
+/// constructors before anything else is known of it. So before it is opened:
+/// its real path (symlinks resolved), and every directory up to the root, must
+/// belong to root or to this user, and nobody else may write to them (a sticky
+/// directory such as /tmp excepted: others cannot replace what is in it).
+fn untrusted(path: &Path) -> Option<String> {
     #[cfg(unix)]
     {
-        use std::os::unix::fs::PermissionsExt;
-        Ok(std::fs::metadata(path)?.permissions().mode() & 0o002 != 0)
+        use std::os::unix::fs::MetadataExt;
+        let real = match std::fs::canonicalize(path) {
+            Ok(r) => r,
+            Err(e) => return Some(format!("cannot resolve {}: {e}", path.display())),
+        };
+        // SAFETY: geteuid has no preconditions and cannot fail.
+        let me = unsafe { libc::geteuid() };
+        let mut at: Option<&Path> = Some(real.as_path());
+        let mut first = true;
+        while let Some(p) = at {
+            let meta = match std::fs::metadata(p) {
+                Ok(m) => m,
+                Err(e) => return Some(format!("cannot read {}: {e}", p.display())),
+            };
+            let what = if first && meta.is_file() {
+                "library"
+            } else {
+                "directory"
+            };
+            if meta.uid() != 0 && meta.uid() != me {
+                return Some(format!(
+                    "{what} {} belongs to uid {}, neither root nor you; refusing to load native code from it",
+                    p.display(),
+                    meta.uid()
+                ));
+            }
+            let sticky = meta.mode() & 0o1000 != 0;
+            if meta.mode() & 0o022 != 0 && !(meta.is_dir() && sticky) {
+                let who = if meta.mode() & 0o002 != 0 {
+                    "anyone"
+                } else {
+                    "its group"
+                };
+                return Some(format!(
+                    "{what} {} can be written by {who}; refusing to load native code from it (chmod go-w {})",
+                    p.display(),
+                    p.display()
+                ));
+            }
+            first = false;
+            at = p.parent();
+        }
+        None
     }
     #[cfg(not(unix))]
     {
         let _ = path;
-        Ok(false)
+        None
     }
+}
+
+/// The SHA-256 of a file, in hex.
+pub fn sha256_hex(path: &Path) -> std::io::Result<String> {
+    use sha2::Digest;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    std::io::copy(&mut f, &mut h)?;
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// Loads every library (`.so`, `.dylib` or `.dll`, by platform) in `dirs`.
 pub fn load_dirs(dirs: &[PathBuf]) -> Registry {
+    load_dirs_pinned(dirs, None)
+}
+
+/// As `load_dirs`; with `pins` (file name → SHA-256), a library is loaded only
+/// when its hash is the one pinned.
+pub fn load_dirs_pinned(
+    dirs: &[PathBuf],
+    pins: Option<&std::collections::BTreeMap<String, String>>,
+) -> Registry {
     let mut reg = Registry::default();
     for dir in dirs {
         let fail = |reg: &mut Registry, path: &Path, reason: String| {
@@ -268,25 +331,9 @@ pub fn load_dirs(dirs: &[PathBuf]) -> Registry {
                 reason,
             });
         };
-        match world_writable(dir) {
-            Ok(false) => {}
-            Ok(true) => {
-                fail(
-                    &mut reg,
-                    dir,
-                    format!(
-                        "plugin directory is world-writable; refusing to load native code from it (chmod o-w {})",
-                        dir.display()
-                    ),
-                );
-                continue;
-            }
-            Err(e) => {
-                fail(
-                    &mut reg,
-                    dir,
-                    format!("plugin directory cannot be read: {e}"),
-                );
+        if dir.exists() {
+            if let Some(reason) = untrusted(dir) {
+                fail(&mut reg, dir, format!("plugin directory refused: {reason}"));
                 continue;
             }
         }
@@ -310,16 +357,35 @@ pub fn load_dirs(dirs: &[PathBuf]) -> Registry {
         };
         files.sort();
         for path in files {
-            if world_writable(&path).unwrap_or(true) {
-                fail(
-                    &mut reg,
-                    &path,
-                    format!(
-                        "world-writable (or unreadable) library refused (chmod o-w {})",
-                        path.display()
-                    ),
-                );
+            if let Some(reason) = untrusted(&path) {
+                fail(&mut reg, &path, reason);
                 continue;
+            }
+            if let Some(pins) = pins {
+                let file = path
+                    .file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .to_string();
+                match (pins.get(&file), sha256_hex(&path)) {
+                    (None, _) => {
+                        fail(&mut reg, &path, format!("library {file} is not pinned in [plugin_sha256]; refusing to load it"));
+                        continue;
+                    }
+                    (Some(want), Ok(got)) if !want.eq_ignore_ascii_case(&got) => {
+                        fail(&mut reg, &path, format!("library {file} has SHA-256 {got}, the session pins {want}; refusing to load it"));
+                        continue;
+                    }
+                    (_, Err(e)) => {
+                        fail(
+                            &mut reg,
+                            &path,
+                            format!("library {file} cannot be read: {e}"),
+                        );
+                        continue;
+                    }
+                    _ => {}
+                }
             }
             match load_file(&path) {
                 Ok(p) => {

@@ -9,7 +9,9 @@ mod worker;
 
 pub use experts::PluginExperts;
 pub use host_services::{ConsoleHost, PluginEvent, PluginEvents};
-pub use loader::{load_dirs, InstanceError, LoadFailure, LoadedPlugin, Registry};
+pub use loader::{
+    load_dirs, load_dirs_pinned, sha256_hex, InstanceError, LoadFailure, LoadedPlugin, Registry,
+};
 pub use worker::{CallError, Worker};
 
 pub use moa_plugin_api as api;

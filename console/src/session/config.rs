@@ -294,6 +294,9 @@ impl VocabularyTable {
 pub struct SessionConfig {
     #[serde(default)]
     pub plugin_dirs: Vec<PathBuf>,
+    /// When given, only libraries listed here (file name → SHA-256 in hex) are
+    /// loaded, and only with that hash.
+    pub plugin_sha256: Option<BTreeMap<String, String>>,
     pub seed: Option<u64>,
     /// Needed by `exec`; `plan` does without.
     pub robot: Option<Instance>,

@@ -22,7 +22,7 @@ use crate::dialogue::run::{Dialogue, DialogueError, Limits, Operator, Outcome};
 use crate::dialogue::{AnswerStatus, Answered, DialogueEvent, Question};
 use crate::exec::{record, ExecError, ExecEvent, Executor, StopHandle};
 use crate::llm::{build_provider, LlmService, Provider, Replay, Router};
-use crate::plugins::{load_dirs, PluginExperts, Registry};
+use crate::plugins::{load_dirs_pinned, PluginExperts, Registry};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -266,7 +266,7 @@ impl Runner {
         }
         let mut dirs = self.config.plugin_dirs.clone();
         dirs.extend(self.options.extra_plugin_dirs.iter().cloned());
-        self.registry = load_dirs(&dirs);
+        self.registry = load_dirs_pinned(&dirs, self.config.plugin_sha256.as_ref());
         for f in &self.registry.failures {
             self.bus.emit(Event::warning(
                 None,

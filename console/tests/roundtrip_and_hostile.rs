@@ -86,6 +86,7 @@ fn document() -> impl Strategy<Value = Document> {
             .collect(),
         models: vec![],
         includes: vec![],
+        index: Default::default(),
     })
 }
 

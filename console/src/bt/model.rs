@@ -161,6 +161,31 @@ pub struct Include {
     pub span: Span,
 }
 
+/// Lookups by ID, built on first use: a linear scan per node made validation
+/// quadratic (50,000 model entries took minutes). Built for the document's
+/// current counts of trees and entries; a document changed since falls back
+/// to the scan, so the index is never stale.
+#[derive(Debug, Clone, Default)]
+pub struct DocIndex {
+    cell: std::sync::OnceLock<IndexMaps>,
+}
+
+#[derive(Debug, Clone)]
+struct IndexMaps {
+    trees: std::collections::HashMap<String, usize>,
+    /// (model, entry) of each ID's first entry.
+    entries: std::collections::HashMap<String, (usize, usize)>,
+    counts: (usize, usize),
+}
+
+// The index is a cache of the document: it does not take part in comparisons.
+impl PartialEq for DocIndex {
+    fn eq(&self, _: &DocIndex) -> bool {
+        true
+    }
+}
+impl Eq for DocIndex {}
+
 /// A whole file: `<root BTCPP_format="4" main_tree_to_execute="..">`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Document {
@@ -172,15 +197,51 @@ pub struct Document {
     pub trees: Vec<TreeDef>,
     pub models: Vec<NodesModel>,
     pub includes: Vec<Include>,
+    #[serde(skip)]
+    pub index: DocIndex,
 }
 
 impl Document {
+    fn counts(&self) -> (usize, usize) {
+        (
+            self.trees.len(),
+            self.models.iter().map(|m| m.entries.len()).sum(),
+        )
+    }
+
+    /// The index, when it matches the document as it is now.
+    fn maps(&self) -> Option<&IndexMaps> {
+        let m = self.index.cell.get_or_init(|| {
+            let mut trees = std::collections::HashMap::with_capacity(self.trees.len());
+            for (i, t) in self.trees.iter().enumerate() {
+                if let Some(id) = &t.id {
+                    trees.entry(id.clone()).or_insert(i);
+                }
+            }
+            let mut entries = std::collections::HashMap::new();
+            for (mi, m) in self.models.iter().enumerate() {
+                for (ei, e) in m.entries.iter().enumerate() {
+                    entries.entry(e.id.clone()).or_insert((mi, ei));
+                }
+            }
+            IndexMaps {
+                trees,
+                entries,
+                counts: self.counts(),
+            }
+        });
+        (m.counts == self.counts()).then_some(m)
+    }
+
     pub fn root_attr(&self, key: &str) -> Option<&Attr> {
         self.root_attrs.iter().find(|a| a.key == key)
     }
 
     pub fn tree(&self, id: &str) -> Option<&TreeDef> {
-        self.trees.iter().find(|t| t.id.as_deref() == Some(id))
+        match self.maps() {
+            Some(m) => m.trees.get(id).map(|&i| &self.trees[i]),
+            None => self.trees.iter().find(|t| t.id.as_deref() == Some(id)),
+        }
     }
 
     /// The tree to execute: `main_tree_to_execute`, else the only tree.
@@ -193,10 +254,17 @@ impl Document {
     }
 
     pub fn model_entry(&self, id: &str) -> Option<&ModelEntry> {
-        self.models
-            .iter()
-            .flat_map(|m| m.entries.iter())
-            .find(|e| e.id == id)
+        match self.maps() {
+            Some(m) => m
+                .entries
+                .get(id)
+                .map(|&(mi, ei)| &self.models[mi].entries[ei]),
+            None => self
+                .models
+                .iter()
+                .flat_map(|m| m.entries.iter())
+                .find(|e| e.id == id),
+        }
     }
 
     /// A copy with every span zeroed, for comparing trees read from different texts.
@@ -268,6 +336,7 @@ impl Document {
                     span: Span::default(),
                 })
                 .collect(),
+            index: DocIndex::default(),
         }
     }
 }

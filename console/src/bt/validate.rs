@@ -57,6 +57,8 @@ pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
         out: Vec::new(),
         summary: Summary::default(),
         hint_cache: HashMap::new(),
+        known_cache: None,
+        hints: 0,
         selectors: Vec::new(),
     };
     v.document();
@@ -76,9 +78,18 @@ struct Validator<'a> {
     summary: Summary,
     /// Leaf ID → "did you mean" against built-ins; big flat trees repeat IDs.
     hint_cache: HashMap<String, String>,
+    /// Every name a leaf may have, built once for "did you mean" (it used to
+    /// be rebuilt for each unknown node).
+    known_cache: Option<Vec<&'a str>>,
+    /// Unknown nodes given a "did you mean" so far: past `MAX_HINTS` the
+    /// errors come without one (each costs a comparison with every name).
+    hints: usize,
     /// Uses of the Selector alias, reported once per file.
     selectors: Vec<Span>,
 }
+
+/// Unknown nodes that get a "did you mean" hint; the rest are listed without.
+const MAX_HINTS: usize = 200;
 
 impl<'a> Validator<'a> {
     fn error(&mut self, span: Span, msg: impl Into<String>) {
@@ -553,7 +564,15 @@ impl<'a> Validator<'a> {
             );
         }
         if !node.children.is_empty() || (self.opts.known_leaves.is_some() && !declared) {
-            let hint = did_you_mean(&node.id, self.known_names());
+            let hint = if self.hints < MAX_HINTS {
+                self.hints += 1;
+                if self.known_cache.is_none() {
+                    self.known_cache = Some(self.known_names());
+                }
+                did_you_mean(&node.id, self.known_cache.iter().flatten().copied())
+            } else {
+                String::new()
+            };
             self.error(
                 node.id_span,
                 format!("Node not recognized: {}{hint}", node.id),

@@ -192,12 +192,23 @@ impl<'t> Parser<'t> {
     ) -> Result<Vec<Attr>, ReadError> {
         let mut attrs = Vec::new();
         let mut cursor = skip_tag_name(raw);
-        for a in e.attributes() {
+        // quick-xml's own duplicate check compares each attribute with every one
+        // before it (50,000 attributes took seconds): a set does it here.
+        let mut seen = std::collections::HashSet::new();
+        for a in e.attributes().with_checks(false) {
             let a =
                 a.map_err(|err| self.err(span, format!("malformed attribute in <{name}>: {err}")))?;
             let key = std::str::from_utf8(a.key.as_ref())
                 .map_err(|_| self.err(span, "attribute name is not UTF-8"))?
                 .to_string();
+            if !seen.insert(key.clone()) {
+                return Err(self.err(
+                    span,
+                    format!(
+                        "malformed attribute in <{name}>: the attribute `{key}` is given twice"
+                    ),
+                ));
+            }
             let value = a
                 .unescape_value()
                 .map_err(|err| {
@@ -257,6 +268,7 @@ impl<'t> Parser<'t> {
                     trees: Vec::new(),
                     models: Vec::new(),
                     includes: Vec::new(),
+                    index: Default::default(),
                 });
                 Frame::Root
             }

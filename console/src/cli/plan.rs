@@ -96,22 +96,80 @@ pub(super) fn headless_operator(
 
 /// Ctrl-C: the first cancels the dialogue and stops the robot (the session stays
 /// resumable); the second says so again; the third leaves at once.
+/// The session Ctrl-C stops: its cancel token and stop handle, and the presses
+/// counted since it was set.
+struct Interrupt {
+    cancel: moa_console::cancel::CancelToken,
+    stop: moa_console::exec::StopHandle,
+    presses: u32,
+}
+
+static INTERRUPT: std::sync::Mutex<Option<Interrupt>> = std::sync::Mutex::new(None);
+
+/// Ctrl-C stops `runner`'s session: once cancels and stops, twice says what is
+/// happening, three times leaves. The process-wide handler is installed once
+/// (`ctrlc` allows no second one); each session takes it over.
 pub(super) fn on_interrupt(runner: &Runner) -> Result<()> {
-    let (cancel, stop) = (runner.cancel_token(), runner.stop_handle());
-    let presses = std::sync::atomic::AtomicU32::new(0);
-    ctrlc::set_handler(move || {
-        match presses.fetch_add(1, std::sync::atomic::Ordering::SeqCst) {
-            0 => {
-                cancel.cancel();
-                stop.stop();
-            }
-            1 => eprintln!(
-                "stopping: the robot is being safe-stopped and the session recorded; Ctrl-C once more leaves at once"
-            ),
-            _ => std::process::exit(130),
-        }
-    })
-    .context("cannot install the Ctrl-C handler")
+    static INSTALLED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    *INTERRUPT.lock().unwrap_or_else(|e| e.into_inner()) = Some(Interrupt {
+        cancel: runner.cancel_token(),
+        stop: runner.stop_handle(),
+        presses: 0,
+    });
+    INSTALLED
+        .get_or_init(|| {
+            ctrlc::set_handler(|| {
+                let mut slot = INTERRUPT.lock().unwrap_or_else(|e| e.into_inner());
+                let Some(i) = slot.as_mut() else {
+                    std::process::exit(130)
+                };
+                i.presses += 1;
+                match i.presses {
+                    1 => {
+                        i.cancel.cancel();
+                        i.stop.stop();
+                    }
+                    2 => eprintln!(
+                        "stopping: the robot is being safe-stopped and the session recorded; Ctrl-C once more leaves at once"
+                    ),
+                    _ => std::process::exit(130),
+                }
+            })
+            .map_err(|e| e.to_string())
+        })
+        .clone()
+        .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_session_in_one_process_takes_over_ctrl_c() {
+        let runner = |_: u32| {
+            let config = SessionConfig::parse("", "s.toml").unwrap();
+            Runner::new(
+                config,
+                RunnerOptions {
+                    command: "plan",
+                    out_dir: PathBuf::from("plans"),
+                    extra_plugin_dirs: Vec::new(),
+                    config_text: String::new(),
+                    config_path: None,
+                },
+            )
+        };
+        let (first, second) = (runner(1), runner(2));
+        on_interrupt(&first).unwrap();
+        // `ctrlc` refuses a second handler: this used to fail.
+        on_interrupt(&second).unwrap();
+        let slot = INTERRUPT.lock().unwrap();
+        let i = slot.as_ref().unwrap();
+        i.cancel.cancel();
+        assert!(second.cancel_token().is_cancelled());
+        assert!(!first.cancel_token().is_cancelled());
+    }
 }
 
 pub(super) fn config_text(path: &Path) -> Result<String> {

@@ -141,37 +141,6 @@ pub(super) fn on_interrupt(runner: &Runner) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_second_session_in_one_process_takes_over_ctrl_c() {
-        let runner = |_: u32| {
-            let config = SessionConfig::parse("", "s.toml").unwrap();
-            Runner::new(
-                config,
-                RunnerOptions {
-                    command: "plan",
-                    out_dir: PathBuf::from("plans"),
-                    extra_plugin_dirs: Vec::new(),
-                    config_text: String::new(),
-                    config_path: None,
-                },
-            )
-        };
-        let (first, second) = (runner(1), runner(2));
-        on_interrupt(&first).unwrap();
-        // `ctrlc` refuses a second handler: this used to fail.
-        on_interrupt(&second).unwrap();
-        let slot = INTERRUPT.lock().unwrap();
-        let i = slot.as_ref().unwrap();
-        i.cancel.cancel();
-        assert!(second.cancel_token().is_cancelled());
-        assert!(!first.cancel_token().is_cancelled());
-    }
-}
-
 pub(super) fn config_text(path: &Path) -> Result<String> {
     Ok(moa_console::input::read_text(path)?)
 }
@@ -280,4 +249,35 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_session_in_one_process_takes_over_ctrl_c() {
+        let runner = |_: u32| {
+            let config = SessionConfig::parse("", "s.toml").unwrap();
+            Runner::new(
+                config,
+                RunnerOptions {
+                    command: "plan",
+                    out_dir: PathBuf::from("plans"),
+                    extra_plugin_dirs: Vec::new(),
+                    config_text: String::new(),
+                    config_path: None,
+                },
+            )
+        };
+        let (first, second) = (runner(1), runner(2));
+        on_interrupt(&first).unwrap();
+        // `ctrlc` refuses a second handler: this used to fail.
+        on_interrupt(&second).unwrap();
+        let slot = INTERRUPT.lock().unwrap();
+        let i = slot.as_ref().unwrap();
+        i.cancel.cancel();
+        assert!(second.cancel_token().is_cancelled());
+        assert!(!first.cancel_token().is_cancelled());
+    }
 }

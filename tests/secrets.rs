@@ -52,17 +52,20 @@ fn no_key_reaches_the_store_the_log_the_output_or_a_tree() {
             .output()
             .unwrap()
     };
+    let plan = |config: &str| {
+        console(&[
+            "plan",
+            "--json",
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+            "--config",
+            config,
+        ])
+    };
     let mut outputs: Vec<(String, Vec<u8>)> = Vec::new();
-    let planned = console(&[
-        "plan",
-        "--json",
-        "--instruction",
-        "Make a smoothie",
-        "--answers",
-        "answers.toml",
-        "--config",
-        "session.toml",
-    ]);
+    let planned = plan("session.toml");
     assert!(
         planned.status.success(),
         "{}",
@@ -86,16 +89,7 @@ fn no_key_reaches_the_store_the_log_the_output_or_a_tree() {
         ),
     ] {
         std::fs::write(dir.path().join("inline.toml"), inline).unwrap();
-        let refused = console(&[
-            "plan",
-            "--json",
-            "--instruction",
-            "Make a smoothie",
-            "--answers",
-            "answers.toml",
-            "--config",
-            "inline.toml",
-        ]);
+        let refused = plan("inline.toml");
         assert!(!refused.status.success());
         outputs.push(("refused stdout".into(), refused.stdout));
         outputs.push(("refused stderr".into(), refused.stderr));

@@ -12,32 +12,30 @@ pub const DEFAULT_MAX_MB: u64 = 64;
 /// Raises or lowers the cap, in MiB.
 pub const MAX_MB_ENV: &str = "MOA_MAX_INPUT_MB";
 
+/// A file that was not read, and why.
 #[derive(Debug, thiserror::Error)]
-pub enum InputError {
-    #[error("{path}: not a regular file (a device, a pipe or a directory); give a file")]
-    NotRegular { path: String },
-    #[error("{path}: {size_mb:.1} MiB is over the input cap of {max_mb} MiB (set {MAX_MB_ENV} to raise it)")]
-    TooLarge {
-        path: String,
-        size_mb: f64,
-        max_mb: u64,
-    },
-    #[error("{path}: {message}")]
-    Io { path: String, message: String },
+#[error("{path}: {problem}")]
+pub struct InputError {
+    pub path: String,
+    pub problem: Problem,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum Problem {
+    #[error("not a regular file (a device, a pipe or a directory); give a file")]
+    NotRegular,
+    #[error(
+        "{size_mb:.1} MiB is over the input cap of {max_mb} MiB (set {MAX_MB_ENV} to raise it)"
+    )]
+    TooLarge { size_mb: f64, max_mb: u64 },
+    #[error("{0}")]
+    Io(String),
 }
 
 impl InputError {
     /// What is wrong, without the path (for errors that name the file themselves).
     pub fn reason(&self) -> String {
-        let full = self.to_string();
-        let path = match self {
-            InputError::NotRegular { path } | InputError::Io { path, .. } => path,
-            InputError::TooLarge { path, .. } => path,
-        };
-        full.strip_prefix(path.as_str())
-            .and_then(|r| r.strip_prefix(": "))
-            .unwrap_or(&full)
-            .to_string()
+        self.problem.to_string()
     }
 }
 
@@ -53,20 +51,21 @@ pub fn max_bytes() -> u64 {
 /// The text of `path`, refused before reading when it is not a regular file or
 /// is over the cap (and while reading, should it grow past it).
 pub fn read_text(path: &Path) -> Result<String, InputError> {
-    let name = path.display().to_string();
-    let io = |e: std::io::Error| InputError::Io {
-        path: name.clone(),
-        message: e.to_string(),
+    let fail = |problem: Problem| InputError {
+        path: path.display().to_string(),
+        problem,
     };
+    let io = |e: std::io::Error| fail(Problem::Io(e.to_string()));
     let meta = std::fs::metadata(path).map_err(io)?;
     if !meta.is_file() {
-        return Err(InputError::NotRegular { path: name });
+        return Err(fail(Problem::NotRegular));
     }
     let max = max_bytes();
-    let too_large = |size: u64| InputError::TooLarge {
-        path: name.clone(),
-        size_mb: size as f64 / (1u64 << 20) as f64,
-        max_mb: max >> 20,
+    let too_large = |size: u64| {
+        fail(Problem::TooLarge {
+            size_mb: size as f64 / (1u64 << 20) as f64,
+            max_mb: max >> 20,
+        })
     };
     if meta.len() > max {
         return Err(too_large(meta.len()));

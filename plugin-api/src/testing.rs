@@ -88,25 +88,13 @@ pub fn setup(instance: &str, config_json: &str) -> Setup {
     }
 }
 
-/// The ALOHA's joints: per arm waist, shoulder, elbow, forearm_roll,
-/// wrist_angle, wrist_rotate, gripper; left arm first.
-pub const ALOHA_JOINTS: [&str; 7] = [
-    "waist",
-    "shoulder",
-    "elbow",
-    "forearm_roll",
-    "wrist_angle",
-    "wrist_rotate",
-    "gripper",
-];
-
 /// A bimanual ALOHA: 14 joints at 50 Hz, `cam_high` and the two wrist cameras
 /// at 640 × 480.
 pub fn aloha() -> RobotInfo {
     let joint_names = ["left", "right"]
         .iter()
         .flat_map(|arm| {
-            ALOHA_JOINTS
+            crate::types::ALOHA_JOINTS_PER_ARM
                 .iter()
                 .map(move |j| format!("{arm}_{j}").into())
         })

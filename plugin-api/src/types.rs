@@ -125,6 +125,18 @@ pub struct CameraInfo {
     pub height: u32,
 }
 
+/// The joints of each arm of an ALOHA (Interbotix vx300s and gripper), in the
+/// order its drivers report them; the left arm's come first, as `left_waist`.
+pub const ALOHA_JOINTS_PER_ARM: [&str; 7] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+];
+
 #[repr(C)]
 #[derive(StableAbi, Debug, Clone, PartialEq)]
 pub struct RobotInfo {

@@ -165,13 +165,13 @@ pub fn questions_grammar(max: usize) -> String {
 }
 
 #[derive(Serialize)]
-struct AnswerCtx<'a> {
+pub(super) struct AnswerCtx<'a> {
     label: &'a str,
     question: &'a str,
     text: &'a str,
 }
 
-fn answer_ctx(answers: &[Answered]) -> Vec<AnswerCtx<'_>> {
+pub(super) fn answer_ctx(answers: &[Answered]) -> Vec<AnswerCtx<'_>> {
     answers
         .iter()
         .map(|a| AnswerCtx {

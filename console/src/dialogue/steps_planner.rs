@@ -7,27 +7,10 @@
 //! operator's note has the step list rewritten.
 
 use super::cascade::Answered;
-use super::planner::{check_tree, Planner, PlannerError};
+use super::planner::{answer_ctx, check_tree, AnswerCtx, Planner, PlannerError};
 use super::questions::Question;
 use super::steps::{self, Candidate, Step, StepOrder, Target};
 use minijinja::context;
-use serde::Serialize;
-
-#[derive(Serialize)]
-struct Known<'a> {
-    question: &'a str,
-    text: &'a str,
-}
-
-fn known(answers: &[Answered]) -> Vec<Known<'_>> {
-    answers
-        .iter()
-        .map(|a| Known {
-            question: &a.question.text,
-            text: &a.text,
-        })
-        .collect()
-}
 
 impl Planner<'_> {
     fn step_prompt_vars(&self) -> (Vec<&super::vocabulary::Entry>, Vec<&str>) {
@@ -90,7 +73,7 @@ impl Planner<'_> {
                 instruction => instruction,
                 actions => actions,
                 conditions => conditions,
-                answers => Vec::<Known>::new(),
+                answers => Vec::<AnswerCtx>::new(),
             },
         )?;
         self.steps_from(
@@ -130,7 +113,7 @@ impl Planner<'_> {
             context! {
                 instruction => instruction,
                 steps => steps::render(&list),
-                answers => known(answers),
+                answers => answer_ctx(answers),
                 candidates => open,
             },
         )?;

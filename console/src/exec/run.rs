@@ -286,7 +286,9 @@ impl Executor {
             };
             if let Some(owner) = owner {
                 while leaf_events.front().is_some_and(|(u, _, _)| *u == owner) {
-                    let (_, t, item) = leaf_events.pop_front().expect("front exists");
+                    let Some((_, t, item)) = leaf_events.pop_front() else {
+                        break;
+                    };
                     let mut event = match item {
                         LeafItem::Exec(e) => e,
                         LeafItem::Plugin(pe) => {

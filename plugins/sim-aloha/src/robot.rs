@@ -10,15 +10,7 @@ use moa_plugin_api::{
 use serde::Deserialize;
 use std::collections::BTreeMap;
 
-pub const JOINTS_PER_ARM: [&str; 7] = [
-    "waist",
-    "shoulder",
-    "elbow",
-    "forearm_roll",
-    "wrist_angle",
-    "wrist_rotate",
-    "gripper",
-];
+pub use moa_plugin_api::ALOHA_JOINTS_PER_ARM as JOINTS_PER_ARM;
 pub const DOF: usize = 14;
 
 /// Both arms at rest, grippers open (gripper 1 = open, 0 = closed).

@@ -99,12 +99,12 @@ fn refusal(lib: &Path) -> String {
 fn plugins_built_against_another_api_are_refused_with_the_reason() {
     let ours = moa_plugin_api::API_VERSION;
     // An older minor version: refused by the version check alone.
-    let older = build_variant("older", "0.0.9", |t| t);
+    let older = build_variant("older", "0.1.0", |t| t);
     let file = |p: &Path| p.file_name().unwrap().to_string_lossy().to_string();
     assert_eq!(
         refusal(&older),
         format!(
-            "library {} was built against plugin-api 0.0.9, this console is {ours}: rebuild it",
+            "library {} was built against plugin-api 0.1.0, this console is {ours}: rebuild it",
             file(&older)
         )
     );

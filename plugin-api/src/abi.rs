@@ -27,14 +27,19 @@ pub trait RobotDriverFfi: Send {
 
 #[sabi_trait]
 pub trait PolicyBackendFfi: Send {
+    /// Whether this instance can run the action ID: asked for every action node
+    /// before the run, so a tree is refused before the robot moves.
+    fn supports(&self, action_id: RStr<'_>) -> RResult<(), PluginError>;
     fn start(&mut self, request: ActionRequest) -> RResult<(), PluginError>;
-    fn step(&mut self, observation: &Observation) -> RResult<ActionChunk, PluginError>;
+    fn step(&mut self, request: &StepRequest) -> RResult<ActionChunk, PluginError>;
     #[sabi(last_prefix_field)]
     fn stop(&mut self) -> RResult<(), PluginError>;
 }
 
 #[sabi_trait]
 pub trait ConditionCheckerFfi: Send {
+    /// Whether this instance can judge the predicate ID (asked before the run).
+    fn supports(&self, predicate_id: RStr<'_>) -> RResult<(), PluginError>;
     #[sabi(last_prefix_field)]
     fn check(&mut self, request: CheckRequest) -> RResult<CheckReply, PluginError>;
 }

@@ -25,14 +25,28 @@ pub trait Robot: Send + 'static {
 
 /// A learned (or scripted) policy that drives one action node at a time.
 pub trait Policy: Send + 'static {
+    /// Whether this instance can run `action_id`; the console asks for every
+    /// action node bound to it before the run and refuses the tree on an error
+    /// (say why: "no skill for 'AddCrushedIce'"). The default runs anything.
+    fn supports(&self, action_id: &str) -> Result<(), PluginError> {
+        let _ = action_id;
+        Ok(())
+    }
     fn start(&mut self, request: &ActionRequest) -> Result<(), PluginError>;
-    /// The next chunk of joint targets for this observation.
-    fn step(&mut self, observation: &Observation) -> Result<ActionChunk, PluginError>;
+    /// The next chunk of joint targets for this observation (see [`StepRequest`]
+    /// for what row 0 means and when the host asks).
+    fn step(&mut self, request: &StepRequest) -> Result<ActionChunk, PluginError>;
     fn stop(&mut self) -> Result<(), PluginError>;
 }
 
 /// Judges a condition node from the observations before and after the last action.
 pub trait Checker: Send + 'static {
+    /// Whether this instance can judge `predicate_id` (asked before the run).
+    /// The default judges anything.
+    fn supports(&self, predicate_id: &str) -> Result<(), PluginError> {
+        let _ = predicate_id;
+        Ok(())
+    }
     fn check(&mut self, request: &CheckRequest) -> Result<CheckReply, PluginError>;
 }
 
@@ -146,11 +160,14 @@ impl<T: Robot> RobotDriverFfi for Guarded<T> {
 }
 
 impl<T: Policy> PolicyBackendFfi for Guarded<T> {
+    fn supports(&self, action_id: RStr<'_>) -> RResult<(), PluginError> {
+        guard(|| self.0.supports(action_id.as_str()))
+    }
     fn start(&mut self, request: ActionRequest) -> RResult<(), PluginError> {
         guard(|| self.0.start(&request))
     }
-    fn step(&mut self, observation: &Observation) -> RResult<ActionChunk, PluginError> {
-        guard(|| self.0.step(observation))
+    fn step(&mut self, request: &StepRequest) -> RResult<ActionChunk, PluginError> {
+        guard(|| self.0.step(request))
     }
     fn stop(&mut self) -> RResult<(), PluginError> {
         guard(|| self.0.stop())
@@ -158,6 +175,9 @@ impl<T: Policy> PolicyBackendFfi for Guarded<T> {
 }
 
 impl<T: Checker> ConditionCheckerFfi for Guarded<T> {
+    fn supports(&self, predicate_id: RStr<'_>) -> RResult<(), PluginError> {
+        guard(|| self.0.supports(predicate_id.as_str()))
+    }
     fn check(&mut self, request: CheckRequest) -> RResult<CheckReply, PluginError> {
         guard(|| self.0.check(&request))
     }

@@ -8,7 +8,7 @@ use crate::abi::{HostBox, HostServices, HostServices_TO, PluginModRef};
 use crate::error::{ErrorKind, PluginError};
 use crate::types::{
     ActionChunk, ActionRequest, CameraInfo, CheckReply, CheckRequest, ExpertReply, ExpertRequest,
-    Image, ImageEncoding, LogLevel, Manifest, Observation, Pair, Question, RobotInfo,
+    Image, ImageEncoding, LogLevel, Manifest, Observation, Pair, Question, RobotInfo, StepRequest,
 };
 use crate::{CheckerBox, ExpertBox, PolicyBox, RobotBox, Setup};
 use abi_stable::sabi_trait::TD_Opaque;
@@ -157,6 +157,16 @@ pub fn action_request(action_id: &str, robot: &RobotInfo) -> ActionRequest {
 }
 
 /// The request `check` gets for `predicate_id` after an action from `before` to `after`.
+/// The request for a chunk from `observation`, `rows_executed` rows into the
+/// action, as the console asks when the last chunk is used up.
+pub fn step_request(observation: Observation, rows_executed: u64) -> StepRequest {
+    StepRequest {
+        observation,
+        rows_executed,
+        prefetch: false,
+    }
+}
+
 pub fn check_request(predicate_id: &str, before: Observation, after: Observation) -> CheckRequest {
     CheckRequest {
         predicate_id: predicate_id.into(),
@@ -307,8 +317,13 @@ impl Harness {
         };
         let result = (|| {
             while run.rows < max_rows {
+                let request = StepRequest {
+                    observation: robot.observe(),
+                    rows_executed: run.rows as u64,
+                    prefetch: false,
+                };
                 let chunk: ActionChunk =
-                    ok(policy.step(&robot.observe())).map_err(|e| format!("step: {e}"))?;
+                    ok(policy.step(&request)).map_err(|e| format!("step: {e}"))?;
                 run.steps += 1;
                 crate::rules::validate_chunk(&chunk, dof).map_err(|e| format!("step: {e}"))?;
                 for row in chunk.targets.chunks(dof) {
@@ -327,6 +342,21 @@ impl Harness {
         })();
         let stopped = ok(policy.stop()).map_err(|e| format!("stop: {e}"));
         result.and(stopped).map(|_| run)
+    }
+
+    /// The preflight question the console asks before a run: can this policy
+    /// run `action_id`?
+    pub fn policy_supports(&self, policy: &PolicyBox, action_id: &str) -> Result<(), PluginError> {
+        ok(policy.supports(action_id.into()))
+    }
+
+    /// Can this checker judge `predicate_id`?
+    pub fn checker_supports(
+        &self,
+        checker: &CheckerBox,
+        predicate_id: &str,
+    ) -> Result<(), PluginError> {
+        ok(checker.supports(predicate_id.into()))
     }
 
     /// One `check`, as the console asks it.

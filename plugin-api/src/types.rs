@@ -171,6 +171,24 @@ impl ActionChunk {
     }
 }
 
+/// What the host asks a policy for: the next chunk, from this observation.
+///
+/// Row 0 of the reply is the target for the first command after the
+/// observation. The host may ask ahead of time (`prefetch`), while the last
+/// chunk still plays; it then starts the new chunk at the row that lines up
+/// with the time it is adopted, so the rows that went stale while the policy
+/// thought are skipped.
+#[repr(C)]
+#[derive(StableAbi, Debug, Clone, PartialEq)]
+pub struct StepRequest {
+    pub observation: Observation,
+    /// Rows the host had sent to the robot since `start` when the observation
+    /// was taken: a scripted policy continues from there.
+    pub rows_executed: u64,
+    /// Whether the current chunk was still playing when this was asked.
+    pub prefetch: bool,
+}
+
 /// A key/value pair (input ports, resolved by the host).
 pub type Pair = Tuple2<RString, RString>;
 

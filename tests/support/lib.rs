@@ -469,6 +469,17 @@ pub fn exec_in(
     config_toml: &str,
     seed: u64,
 ) -> Result<ExecRun, String> {
+    exec_scaled(dir, tree_xml, config_toml, seed, 0.0)
+}
+
+/// As [`exec_in`], paced at `time_scale` (1: real time).
+pub fn exec_scaled(
+    dir: &std::path::Path,
+    tree_xml: &str,
+    config_toml: &str,
+    seed: u64,
+    time_scale: f64,
+) -> Result<ExecRun, String> {
     use moa_console::exec::{Executor, SessionConfig, StopHandle};
     let mut config =
         SessionConfig::parse(config_toml, "session.toml").map_err(|e| e.to_string())?;
@@ -479,7 +490,7 @@ pub fn exec_in(
         return Err(format!("{}: {}", f.path.display(), f.reason));
     }
     let mut ex =
-        Executor::prepare(&doc, &config, &registry, seed, 0.0).map_err(|e| e.to_string())?;
+        Executor::prepare(&doc, &config, &registry, seed, time_scale).map_err(|e| e.to_string())?;
     let mut events = Vec::new();
     let summary = ex
         .run(&registry, &StopHandle::new(), &mut |s| {
@@ -489,12 +500,16 @@ pub fn exec_in(
     Ok(ExecRun { events, summary })
 }
 
-/// The example folder of the workspace.
+/// The example folder of the workspace. A session's platform spec is named by
+/// its absolute path, so the text works from any folder.
 pub fn example(path: &str) -> String {
-    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(path);
-    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    let examples = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    let p = examples.join(path);
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    text.replace(
+        "\"../platforms/",
+        &format!("\"{}/", examples.join("platforms").display()),
+    )
 }
 
 /// A scripted LLM server on 127.0.0.1: every request is recorded and answered by

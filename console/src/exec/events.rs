@@ -76,6 +76,8 @@ pub enum ActionEnd {
     Fault,
     /// Halted by the tree or the operator.
     Halted,
+    /// The robot edge refused a target; the robot holds.
+    Refused,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -115,8 +117,36 @@ pub enum ExecEvent {
         policy: String,
         status: Status,
         end: ActionEnd,
+        /// Control periods the action ran.
         steps: u64,
         duration_s: f64,
+        /// Periods the robot held its last target because a chunk was late.
+        #[serde(default)]
+        held: u64,
+        /// Targets the robot edge clamped.
+        #[serde(default)]
+        clamps: u64,
+    },
+    /// The robot edge moved a joint target onto its limit (the first time per
+    /// joint and action; `ACTION_ENDED.clamps` counts them all).
+    Clamped {
+        uid: u32,
+        joint: String,
+        wanted: f64,
+        sent: f64,
+        why: String,
+    },
+    /// The robot edge refused a target: the action fails, the robot holds.
+    Refused {
+        uid: u32,
+        id: String,
+        reason: String,
+    },
+    /// A chunk came late: the robot held its last target for `held` periods.
+    PolicyLate {
+        uid: u32,
+        policy: String,
+        held: u64,
     },
     Verdict {
         uid: u32,
@@ -190,6 +220,9 @@ pub struct LoopStats {
     pub jitter_p50_ms: f64,
     pub jitter_p99_ms: f64,
     pub jitter_max_ms: f64,
+    /// Times the watchdog held the robot (no command for two periods).
+    #[serde(default)]
+    pub watchdog_holds: u64,
 }
 
 impl LoopStats {
@@ -216,6 +249,7 @@ impl LoopStats {
             jitter_p50_ms: q(0.5),
             jitter_p99_ms: q(0.99),
             jitter_max_ms: q(1.0),
+            watchdog_holds: 0,
         }
     }
 }
@@ -226,6 +260,9 @@ impl ExecEvent {
         "RUN_STARTED",
         "ACTION_STARTED",
         "ACTION_ENDED",
+        "CLAMPED",
+        "REFUSED",
+        "POLICY_LATE",
         "VERDICT",
         "OPERATOR_ALERT",
         "PLUGIN_FAULT",

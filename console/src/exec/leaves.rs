@@ -2,14 +2,17 @@
 //! one period per tick, a condition node asks its checker about the observations
 //! around the last action, InformStaffProblem alerts the operator.
 
+use super::chunking::{Adopted, ChunkPlan, Chunker, Execution};
 use super::config::{table_json, OnBudget, SessionConfig};
 use super::events::{ActionEnd, ExecEvent};
-use super::rig::{lock, Pending, SharedRig, Snapshot};
+use super::rig::{lock, CommandError, Pending, Rig, SharedRig, Snapshot, StepInFlight};
+use super::safety::Finding;
 use crate::bt::engine::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec, Status};
 use crate::bt::schema::LeafKind;
 use crate::plugins::Registry;
 use moa_plugin_api::abi_stable::std_types::{RString, RVec, Tuple2};
-use moa_plugin_api::{ActionChunk, ActionRequest, CheckRequest, Pair, Setup, Verdict};
+use moa_plugin_api::{ActionChunk, ActionRequest, CheckRequest, Pair, Setup, StepRequest, Verdict};
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
 /// The action ID the console handles itself: raise an operator alert, succeed.
@@ -28,9 +31,22 @@ fn resolve_ports(ports: &[String], ctx: &LeafCtx<'_>) -> RVec<Pair> {
 struct Active {
     t0: Duration,
     before: moa_plugin_api::Observation,
-    chunk: Option<ActionChunk>,
-    row: usize,
-    steps: u64,
+    chunker: Chunker,
+    /// The step asked for, and the step whose observation it was planned from.
+    asked: Option<StepInFlight>,
+    asked_at: u64,
+    /// Open loop: a chunk that came before it was needed.
+    ready: Option<(u64, ActionChunk)>,
+    /// Control periods since the start; rows sent and periods held.
+    step: u64,
+    held: u64,
+    /// Holding since this step, waiting for a late chunk.
+    late_since: Option<u64>,
+    /// Targets the robot edge changed, and the joints already reported.
+    clamps: u64,
+    clamped: BTreeSet<String>,
+    /// No chunk adopted yet: the first is waited for, the robot at rest.
+    first: bool,
 }
 
 pub struct PolicyLeaf {
@@ -43,8 +59,19 @@ pub struct PolicyLeaf {
     ports: Vec<String>,
     budget: Duration,
     on_budget: OnBudget,
+    plan: ChunkPlan,
+    /// On a simulated clock: a chunk is waited for when it is needed, so a run
+    /// does not depend on how fast the machine thinks.
+    simulated: bool,
     rig: SharedRig,
     active: Option<Active>,
+}
+
+/// What a control period ended in, besides running on.
+enum Ended {
+    Done,
+    Fault(String),
+    Refused(String),
 }
 
 impl PolicyLeaf {
@@ -52,52 +79,186 @@ impl PolicyLeaf {
         now.as_secs_f64()
     }
 
-    /// One control period: a new chunk when the last is used up, one row to the robot.
+    /// Takes the chunk asked for when it has come, or waits for it when it is
+    /// needed now and waiting is the rule here.
+    fn collect(&self, rig: &mut Rig, a: &mut Active) -> Result<(), String> {
+        if a.asked.is_some() {
+            let needed = a.chunker.needs(a.step, a.asked_at);
+            let wait = needed && (self.simulated || self.plan.prefetch_rows == 0 || a.first);
+            if let Some(chunk) = rig.policy_collect(self.uid, &self.policy, &mut a.asked, wait)? {
+                if self.plan.execution == Execution::OpenLoop && !needed {
+                    a.ready = Some((a.asked_at, chunk));
+                } else {
+                    self.adopt(a, a.asked_at, chunk);
+                }
+            }
+        }
+        if a.chunker.needs(a.step, a.asked_at) {
+            if let Some((at, chunk)) = a.ready.take() {
+                self.adopt(a, at, chunk);
+            }
+        }
+        Ok(())
+    }
+
+    fn adopt(&self, a: &mut Active, at: u64, chunk: ActionChunk) {
+        match a.chunker.adopt(at, a.step, chunk) {
+            Adopted::Yes { .. } => a.first = false,
+            Adopted::Stale => tracing::warn!(
+                uid = self.uid,
+                policy = %self.policy,
+                "a chunk came {} periods late, after all its rows: dropped",
+                a.step - at
+            ),
+        }
+    }
+
+    /// Asks for the next chunk when it is due and none is out.
+    fn ask(&self, rig: &mut Rig, a: &mut Active) -> Result<Option<Ended>, LeafError> {
+        if a.asked.is_some() || a.ready.is_some() || !a.chunker.wants(a.step) {
+            return Ok(None);
+        }
+        let observation = rig.observe()?;
+        let playing = a.chunker.clone().target(a.step).is_some();
+        let request = StepRequest {
+            observation,
+            rows_executed: a.step,
+            prefetch: playing,
+        };
+        match rig.policy_submit(&self.policy, request) {
+            Ok(f) => {
+                a.asked = Some(f);
+                a.asked_at = a.step;
+                Ok(None)
+            }
+            Err(e) => Ok(Some(Ended::Fault(format!(
+                "policy '{}' step: {e}",
+                self.policy
+            )))),
+        }
+    }
+
+    /// One control period: collect or ask for chunks, one row (or a hold) to
+    /// the robot.
     fn control_step(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
-        let Some(a) = self.active.as_mut() else {
+        let Some(mut a) = self.active.take() else {
             return Err(LeafError("ticked while not started".into()));
         };
         if ctx.now.saturating_sub(a.t0) >= self.budget {
+            self.active = Some(a);
             let status = match self.on_budget {
                 OnBudget::Verify => Status::Success,
                 OnBudget::Fail => Status::Failure,
             };
             return self.finish(ctx, status, ActionEnd::Budget);
         }
-        let mut rig = lock(&self.rig);
-        if a.chunk.is_none() {
-            let obs = rig.observe()?;
-            match rig.policy_step(self.uid, &self.policy, obs) {
-                Ok(c) => {
-                    a.chunk = Some(c);
-                    a.row = 0;
-                }
-                Err(e) => {
-                    rig.fault(
-                        self.uid,
-                        Self::t(ctx.now),
-                        format!("policy '{}' step: {e}", self.policy),
-                    );
-                    drop(rig);
-                    return self.finish(ctx, Status::Failure, ActionEnd::Fault);
-                }
-            }
-        }
-        let chunk = a.chunk.as_ref().expect("a chunk was just set");
-        let row = chunk.row(a.row).to_vec();
-        let horizon = chunk.horizon as usize;
-        let done = chunk.done;
-        rig.command(row)?;
-        a.row += 1;
-        a.steps += 1;
-        if a.row == horizon {
-            a.chunk = None;
-            if done {
+        let rig_handle = self.rig.clone();
+        let mut rig = lock(&rig_handle);
+        let t = Self::t(ctx.now);
+        let ended = self.period(&mut rig, &mut a, t);
+        drop(rig);
+        self.active = Some(a);
+        match ended {
+            Ok(None) => Ok(Status::Running),
+            Ok(Some(Ended::Done)) => self.finish(ctx, Status::Success, ActionEnd::Done),
+            Ok(Some(Ended::Fault(e))) => {
+                let mut rig = lock(&self.rig);
+                rig.fault(self.uid, t, e);
                 drop(rig);
-                return self.finish(ctx, Status::Success, ActionEnd::Done);
+                self.finish(ctx, Status::Failure, ActionEnd::Fault)
+            }
+            Ok(Some(Ended::Refused(reason))) => {
+                let mut rig = lock(&self.rig);
+                rig.emit(
+                    self.uid,
+                    t,
+                    ExecEvent::Refused {
+                        uid: self.uid,
+                        id: self.id.clone(),
+                        reason,
+                    },
+                );
+                drop(rig);
+                self.finish(ctx, Status::Failure, ActionEnd::Refused)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    fn period(&self, rig: &mut Rig, a: &mut Active, t: f64) -> Result<Option<Ended>, LeafError> {
+        let fault = |e: String| {
+            Ok(Some(Ended::Fault(format!(
+                "policy '{}' step: {e}",
+                self.policy
+            ))))
+        };
+        if let Err(e) = self.collect(rig, a) {
+            return fault(e);
+        }
+        if let Some(ended) = self.ask(rig, a)? {
+            return Ok(Some(ended));
+        }
+        // What was just asked may be needed now.
+        if let Err(e) = self.collect(rig, a) {
+            return fault(e);
+        }
+        if a.chunker.finished(a.step) {
+            return Ok(Some(Ended::Done));
+        }
+        match a.chunker.target(a.step) {
+            Some(row) => match rig.command(row) {
+                Ok(found) => {
+                    for f in found {
+                        a.clamps = a.clamps.saturating_add(1);
+                        tracing::warn!(uid = self.uid, "robot edge: {f}");
+                        let Finding::Clamped {
+                            joint,
+                            wanted,
+                            sent,
+                            why,
+                        } = f;
+                        if a.clamped.insert(joint.clone()) {
+                            rig.emit(
+                                self.uid,
+                                t,
+                                ExecEvent::Clamped {
+                                    uid: self.uid,
+                                    joint,
+                                    wanted,
+                                    sent,
+                                    why: why.to_string(),
+                                },
+                            );
+                        }
+                    }
+                    if let Some(since) = a.late_since.take() {
+                        rig.emit(
+                            self.uid,
+                            t,
+                            ExecEvent::PolicyLate {
+                                uid: self.uid,
+                                policy: self.policy.clone(),
+                                held: a.step - since,
+                            },
+                        );
+                    }
+                }
+                Err(CommandError::Refused(r)) => return Ok(Some(Ended::Refused(r.to_string()))),
+                Err(CommandError::Robot(e)) => return Err(e),
+            },
+            None => {
+                // The chunk is late: the robot holds its last target, and the
+                // period is counted, never skipped.
+                rig.hold(&a.before.joints)?;
+                a.held = a.held.saturating_add(1);
+                a.late_since.get_or_insert(a.step);
             }
         }
-        Ok(Status::Running)
+        a.step += 1;
+        if a.chunker.finished(a.step) {
+            return Ok(Some(Ended::Done));
+        }
+        Ok(None)
     }
 
     fn finish(
@@ -112,6 +273,11 @@ impl PolicyLeaf {
         let mut rig = lock(&self.rig);
         rig.running_action = None;
         let t = Self::t(ctx.now);
+        if matches!(end, ActionEnd::Fault | ActionEnd::Refused) {
+            // The robot holds first: the policy's stop may hang.
+            rig.safe_stop();
+        }
+        drop(a.asked);
         if let Err(e) = rig.policy_stop(self.uid, &self.policy) {
             rig.fault(self.uid, t, format!("policy '{}' stop: {e}", self.policy));
         }
@@ -140,8 +306,10 @@ impl PolicyLeaf {
                 policy: self.policy.clone(),
                 status,
                 end,
-                steps: a.steps,
+                steps: a.step,
                 duration_s,
+                held: a.held,
+                clamps: a.clamps,
             },
         );
         Ok(status)
@@ -165,6 +333,9 @@ impl Leaf for PolicyLeaf {
         }
         rig.settle(None);
         let before = rig.observe()?;
+        if rig.last_target.is_none() {
+            rig.last_target = Some(before.joints.to_vec());
+        }
         let request = ActionRequest {
             action_id: self.id.as_str().into(),
             node_name: self.name.as_str().into(),
@@ -200,6 +371,8 @@ impl Leaf for PolicyLeaf {
                     end: ActionEnd::Fault,
                     steps: 0,
                     duration_s: 0.0,
+                    held: 0,
+                    clamps: 0,
                 },
             );
             rig.pending = Some(Pending {
@@ -218,9 +391,16 @@ impl Leaf for PolicyLeaf {
         self.active = Some(Active {
             t0: ctx.now,
             before,
-            chunk: None,
-            row: 0,
-            steps: 0,
+            chunker: Chunker::new(self.plan),
+            asked: None,
+            asked_at: 0,
+            ready: None,
+            step: 0,
+            held: 0,
+            late_since: None,
+            clamps: 0,
+            clamped: BTreeSet::new(),
+            first: true,
         });
         self.control_step(ctx)
     }
@@ -236,10 +416,12 @@ impl Leaf for PolicyLeaf {
         let t = Self::t(ctx.now);
         let mut rig = lock(&self.rig);
         rig.running_action = None;
+        // The robot first: a safe stop must not wait on a policy that hangs.
+        rig.safe_stop();
+        drop(a.asked);
         if let Err(e) = rig.policy_stop(self.uid, &self.policy) {
             tracing::error!(uid = self.uid, "policy stop during halt: {e}");
         }
-        rig.safe_stop();
         // A halted attempt says nothing about the policy: it is not recorded.
         let duration_s = ctx.now.saturating_sub(a.t0).as_secs_f64();
         rig.emit(
@@ -251,8 +433,10 @@ impl Leaf for PolicyLeaf {
                 policy: self.policy.clone(),
                 status: Status::Idle,
                 end: ActionEnd::Halted,
-                steps: a.steps,
+                steps: a.step,
                 duration_s,
+                held: a.held,
+                clamps: a.clamps,
             },
         );
     }
@@ -370,9 +554,50 @@ pub struct ExecFactory<'a> {
     pub registry: &'a Registry,
     pub rig: SharedRig,
     pub seed: u64,
+    /// The run is on a simulated clock (time_scale 0).
+    pub simulated: bool,
+    /// Preflight: one line per node no bound plugin can run.
+    pub unsupported: Vec<String>,
+    /// What each (instance, ID) answered, asked once.
+    pub supported: BTreeMap<(String, String), Result<(), String>>,
+    /// The tree's file, for the preflight lines.
+    pub tree_file: String,
 }
 
 impl ExecFactory<'_> {
+    /// Asks the instance once per ID whether it can serve the node, and notes
+    /// a refusal with the node's place.
+    fn preflight(&mut self, spec: &LeafSpec<'_>, kind: &str, instance: &str) {
+        let key = (format!("{kind} {instance}"), spec.id.to_string());
+        let answer = match self.supported.get(&key) {
+            Some(a) => a.clone(),
+            None => {
+                let mut rig = lock(&self.rig);
+                let a = if kind == "policy" {
+                    rig.policy_supports(instance, spec.id)
+                } else {
+                    rig.checker_supports(instance, spec.id)
+                };
+                drop(rig);
+                self.supported.insert(key, a.clone());
+                a
+            }
+        };
+        if let Err(why) = answer {
+            let plugin = match kind {
+                "policy" => self.config.policies.get(instance),
+                _ => self.config.checkers.get(instance),
+            }
+            .map(|i| i.plugin.as_str())
+            .unwrap_or("?");
+            let does = if kind == "policy" { "run" } else { "judge" };
+            self.unsupported.push(format!(
+                "{}:{}:{}: {}: {kind} '{instance}' ({plugin}) cannot {does} it: {why}",
+                self.tree_file, spec.span.line, spec.span.col, spec.id
+            ));
+        }
+    }
+
     fn setup(&self, instance: &str, table: &toml::Table) -> Setup {
         Setup {
             instance: instance.into(),
@@ -444,6 +669,7 @@ impl LeafFactory for ExecFactory<'_> {
                 };
                 let policy = policy.to_string();
                 self.ensure_policy(&policy)?;
+                self.preflight(spec, "policy", &policy);
                 Ok(Box::new(PolicyLeaf {
                     uid: spec.uid,
                     id: spec.id.to_string(),
@@ -458,6 +684,8 @@ impl LeafFactory for ExecFactory<'_> {
                     ports,
                     budget: self.config.budget_for(spec.id),
                     on_budget: self.config.exec.on_budget,
+                    plan: self.config.chunk_plan_for(spec.id),
+                    simulated: self.simulated,
                     rig: self.rig.clone(),
                     active: None,
                 }))
@@ -471,6 +699,7 @@ impl LeafFactory for ExecFactory<'_> {
                 };
                 let checker = checker.to_string();
                 self.ensure_checker(&checker)?;
+                self.preflight(spec, "checker", &checker);
                 Ok(Box::new(CheckerLeaf {
                     uid: spec.uid,
                     id: spec.id.to_string(),

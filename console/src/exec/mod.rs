@@ -2,11 +2,14 @@
 //! condition nodes are judged on the observations around the last action, and
 //! every outcome is recorded per (action ID, policy).
 
+pub mod chunking;
 pub mod events;
 mod leaves;
 pub mod record;
 mod rig;
 mod run;
+pub mod safety;
+mod watchdog;
 
 // The session config lives with the session; execution reads its bindings.
 pub use crate::session::config::{self as config, ConfigError, OnBudget, SessionConfig};

@@ -5,12 +5,13 @@
 use super::config::ExecSettings;
 use super::events::{ActionEnd, ExecEvent, InstanceState};
 use super::record::Outcome;
+use super::safety::{Edge, Finding, Refusal};
 use crate::bt::engine::{LeafError, Status};
-use crate::plugins::{CallError, Worker};
+use crate::plugins::{CallError, InFlight, Worker};
 use moa_plugin_api::abi_stable::std_types::{RResult, RVec};
 use moa_plugin_api::{
     ActionChunk, CheckReply, CheckRequest, CheckerBox, Observation, PluginError, PolicyBox,
-    RobotBox, RobotInfo,
+    RobotBox, RobotInfo, StepRequest,
 };
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -71,6 +72,24 @@ pub struct Rig {
     /// The run's clock at the current tick, seconds.
     pub now_s: f64,
     pub stop_flag: Option<Arc<std::sync::atomic::AtomicBool>>,
+    /// The limits every target passes before the driver (none without a
+    /// platform spec).
+    pub edge: Option<Edge>,
+    /// The last row the driver was sent: a held robot is sent it again.
+    pub last_target: Option<Vec<f64>>,
+    /// When the driver last got a command, for the watchdog.
+    pub fed: Arc<super::watchdog::Feed>,
+}
+
+/// A step asked of a policy, its answer to come.
+pub type StepInFlight = InFlight<RResult<ActionChunk, PluginError>>;
+
+/// Why a row did not reach the robot.
+#[derive(Debug)]
+pub enum CommandError {
+    /// The robot edge refused it; the robot holds.
+    Refused(Refusal),
+    Robot(LeafError),
 }
 
 pub type SharedRig = Arc<Mutex<Rig>>;
@@ -83,6 +102,15 @@ fn flatten<T>(r: Result<RResult<T, PluginError>, CallError>) -> Result<T, String
     match r {
         Ok(RResult::ROk(v)) => Ok(v),
         Ok(RResult::RErr(e)) => Err(e.to_string()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A preflight answer: a refusal is the plugin's reason as it wrote it.
+fn support(r: Result<RResult<(), PluginError>, CallError>) -> Result<(), String> {
+    match r {
+        Ok(RResult::ROk(())) => Ok(()),
+        Ok(RResult::RErr(e)) => Err(e.message.to_string()),
         Err(e) => Err(e.to_string()),
     }
 }
@@ -125,13 +153,36 @@ impl Rig {
         Ok(obs)
     }
 
-    pub fn command(&mut self, row: Vec<f64>) -> Result<(), LeafError> {
+    /// One row to the driver, through the robot edge; what it clamped comes back.
+    pub fn command(&mut self, row: Vec<f64>) -> Result<Vec<Finding>, CommandError> {
+        let (row, found) = match (&self.edge, &self.last_target) {
+            (Some(edge), Some(last)) => edge.filter(&row, last),
+            (Some(edge), None) => edge.filter(&row, &[]),
+            (None, _) => Ok((row, Vec::new())),
+        }
+        .map_err(CommandError::Refused)?;
+        self.send(row).map_err(CommandError::Robot)?;
+        Ok(found)
+    }
+
+    /// The last target again (the robot holds where it was told to be), or,
+    /// before any, where it is.
+    pub fn hold(&mut self, at: &[f64]) -> Result<(), LeafError> {
+        let row = self.last_target.clone().unwrap_or_else(|| at.to_vec());
+        self.send(row)
+    }
+
+    fn send(&mut self, row: Vec<f64>) -> Result<(), LeafError> {
         let budget = self.budgets.robot;
+        let kept = row.clone();
         flatten(
             self.robot
                 .call("command", budget, move |r| r.command(RVec::from(row))),
         )
-        .map_err(|e| LeafError(format!("robot command failed: {e}")))
+        .map_err(|e| LeafError(format!("robot command failed: {e}")))?;
+        self.last_target = Some(kept);
+        self.fed.feed();
+        Ok(())
     }
 
     /// Errors are logged: a stop must not fail louder than what it stops.
@@ -169,24 +220,75 @@ impl Rig {
         flatten(r?)
     }
 
-    pub fn policy_step(
+    /// Asks for a chunk; the policy thinks on its own thread while the loop
+    /// goes on. Its plugin events go to the action running.
+    pub fn policy_submit(
+        &mut self,
+        name: &str,
+        request: StepRequest,
+    ) -> Result<StepInFlight, String> {
+        let budget = self.budgets.policy;
+        let r = self
+            .policy(name)?
+            .submit("step", budget, move |p| p.step(&request));
+        self.note_lost(name, "policy", &r);
+        r.map_err(|e| e.to_string())
+    }
+
+    /// The chunk asked for, when it has come (`wait`: wait for it); checked
+    /// by the host's chunk rule.
+    pub fn policy_collect(
         &mut self,
         uid: u32,
         name: &str,
-        obs: Observation,
-    ) -> Result<ActionChunk, String> {
-        let budget = self.budgets.policy;
+        asked: &mut Option<StepInFlight>,
+        wait: bool,
+    ) -> Result<Option<ActionChunk>, String> {
         let dof = self.robot_info.dof();
-        self.serve(Some(uid));
-        let r = self
-            .policy(name)
-            .map(|w| w.call("step", budget, move |p| p.step(&obs)));
-        self.serve(None);
-        let r = r?;
+        let Some(f) = asked.take() else {
+            return Ok(None);
+        };
+        let r = if wait {
+            self.serve(Some(uid));
+            let r = self.policy(name).map(|w| w.wait(f));
+            self.serve(None);
+            r?
+        } else {
+            let worker = self.policy(name)?;
+            match worker.poll(&f) {
+                None => {
+                    *asked = Some(f);
+                    return Ok(None);
+                }
+                Some(r) => r,
+            }
+        };
         self.note_lost(name, "policy", &r);
         let chunk = flatten(r)?;
         validate_chunk(&chunk, dof)?;
-        Ok(chunk)
+        Ok(Some(chunk))
+    }
+
+    /// The preflight question: can policy `name` run `action_id`?
+    pub fn policy_supports(&mut self, name: &str, action_id: &str) -> Result<(), String> {
+        let budget = self.budgets.policy;
+        let id = action_id.to_string();
+        let r = self
+            .policy(name)?
+            .call("supports", budget, move |p| p.supports(id.as_str().into()));
+        support(r)
+    }
+
+    /// Can checker `name` judge `predicate_id`?
+    pub fn checker_supports(&mut self, name: &str, predicate_id: &str) -> Result<(), String> {
+        let budget = self.budgets.checker;
+        let id = predicate_id.to_string();
+        let r = self
+            .checkers
+            .get_mut(name)
+            .ok_or_else(|| format!("checker '{name}' is not instantiated"))?
+            .call("supports", budget, move |c| c.supports(id.as_str().into()));
+        support(r)
     }
 
     pub fn policy_stop(&mut self, uid: u32, name: &str) -> Result<(), String> {

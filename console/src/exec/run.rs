@@ -35,6 +35,11 @@ pub enum ExecError {
     Build(#[from] BuildError),
     #[error("{0}; the tree was halted and the robot stopped")]
     Tick(TickError),
+    /// Nodes no bound plugin can serve, found before anything moved.
+    #[error("refused before the robot moved: {}", lines.join("; "))]
+    Preflight { lines: Vec<String> },
+    #[error(transparent)]
+    Platform(#[from] super::safety::SpecError),
 }
 
 impl From<InstanceError> for ExecError {
@@ -160,6 +165,18 @@ impl Executor {
         }
         let period = Duration::from_secs_f64(1.0 / info.rate_hz);
         let robot_name = info.name.to_string();
+        let edge = match &config.exec.platform {
+            Some(p) => {
+                let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();
+                Some(super::safety::Edge::load(
+                    &config.base_dir.join(p),
+                    &names,
+                    info.rate_hz,
+                    config.exec.on_limit,
+                )?)
+            }
+            None => None,
+        };
         let rig: SharedRig = Arc::new(Mutex::new(Rig {
             robot,
             robot_info: info,
@@ -174,6 +191,9 @@ impl Executor {
             running_action: None,
             now_s: 0.0,
             stop_flag: None,
+            edge,
+            last_target: None,
+            fed: Arc::default(),
         }));
         let clock = ManualClock::new();
         let mut factory = ExecFactory {
@@ -181,6 +201,10 @@ impl Executor {
             registry,
             rig: rig.clone(),
             seed,
+            simulated: time_scale == 0.0,
+            unsupported: Vec::new(),
+            supported: BTreeMap::new(),
+            tree_file: doc.file.clone(),
         };
         let (mut tree, _report) = build_tree(
             doc,
@@ -190,6 +214,11 @@ impl Executor {
                 clock: Box::new(clock.clone()),
             },
         )?;
+        if !factory.unsupported.is_empty() {
+            return Err(ExecError::Preflight {
+                lines: std::mem::take(&mut factory.unsupported),
+            });
+        }
         tree.set_recording(true);
         let nearest = |id: &str| -> HashMap<u32, u32> {
             tree.infos()
@@ -387,6 +416,12 @@ impl Executor {
         let pace = (self.time_scale > 0.0)
             .then(|| Duration::from_secs_f64(self.period.as_secs_f64() / self.time_scale));
         let mut deadline = Instant::now();
+        // In real time, a stalled loop must not leave the robot on its last
+        // command: the watchdog holds it after two silent periods.
+        let watchdog = pace.map(|p| {
+            let rig = lock(&self.rig);
+            super::watchdog::Watchdog::start(rig.fed.clone(), rig.robot.poster(), p)
+        });
         loop {
             if stop.is_stopped() {
                 self.tree.halt_tree();
@@ -470,7 +505,10 @@ impl Executor {
             &periods,
         );
         let loop_stats = if pace.is_some() {
-            loop_stats
+            LoopStats {
+                watchdog_holds: watchdog.as_ref().map_or(0, |w| w.holds()),
+                ..loop_stats
+            }
         } else {
             LoopStats {
                 nominal_period_ms: self.period.as_secs_f64() * 1e3,

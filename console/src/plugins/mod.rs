@@ -12,6 +12,6 @@ pub use host_services::{ConsoleHost, PluginEvent, PluginEvents};
 pub use loader::{
     load_dirs, load_dirs_pinned, sha256_hex, InstanceError, LoadFailure, LoadedPlugin, Registry,
 };
-pub use worker::{CallError, Worker};
+pub use worker::{CallError, InFlight, Poster, Worker};
 
 pub use moa_plugin_api as api;

@@ -89,6 +89,56 @@ impl<T: Send + 'static> Worker<T> {
         budget: Duration,
         f: impl FnOnce(&mut T) -> R + Send + 'static,
     ) -> Result<R, CallError> {
+        let f = self.submit(call, budget, f)?;
+        self.wait(f)
+    }
+}
+
+/// A call sent to the instance's thread whose answer is collected later
+/// ([`Worker::poll`], [`Worker::wait`]): a policy thinks while the robot moves.
+pub struct InFlight<R> {
+    call: String,
+    rx: mpsc::Receiver<R>,
+    t0: Instant,
+    budget: Duration,
+}
+
+impl<R> InFlight<R> {
+    /// How long it has been out.
+    pub fn elapsed(&self) -> Duration {
+        self.t0.elapsed()
+    }
+}
+
+/// Sends jobs to an instance's thread from elsewhere (the watchdog), answered
+/// by no one; they run between the owner's calls.
+#[derive(Clone)]
+pub struct Poster<T: Send + 'static> {
+    tx: mpsc::Sender<Job<T>>,
+}
+
+impl<T: Send + 'static> Poster<T> {
+    /// False when the thread has ended.
+    pub fn post(&self, f: impl FnOnce(&mut T) + Send + 'static) -> bool {
+        self.tx.send(Box::new(f)).is_ok()
+    }
+}
+
+impl<T: Send + 'static> Worker<T> {
+    pub fn poster(&self) -> Poster<T> {
+        Poster {
+            tx: self.tx.clone(),
+        }
+    }
+
+    /// Sends `f` to the instance's thread and returns at once. Calls made after
+    /// it run after it, in order; dropping the handle forgets the answer.
+    pub fn submit<R: Send + 'static>(
+        &mut self,
+        call: &str,
+        budget: Duration,
+        f: impl FnOnce(&mut T) -> R + Send + 'static,
+    ) -> Result<InFlight<R>, CallError> {
         if self.abandoned {
             return Err(CallError::Abandoned {
                 who: self.who.clone(),
@@ -96,35 +146,70 @@ impl<T: Send + 'static> Worker<T> {
             });
         }
         let (rtx, rrx) = mpsc::sync_channel(1);
-        let gone = || CallError::Gone {
-            who: self.who.clone(),
-            call: call.into(),
-        };
         self.tx
             .send(Box::new(move |t| {
                 let _ = rtx.send(f(t));
             }))
-            .map_err(|_| gone())?;
-        match recv_spinning(&rrx, budget, self.interrupt.as_deref()) {
+            .map_err(|_| CallError::Gone {
+                who: self.who.clone(),
+                call: call.into(),
+            })?;
+        Ok(InFlight {
+            call: call.into(),
+            rx: rrx,
+            t0: Instant::now(),
+            budget,
+        })
+    }
+
+    /// The answer if it has come; past its budget the instance is abandoned.
+    pub fn poll<R>(&mut self, f: &InFlight<R>) -> Option<Result<R, CallError>> {
+        match f.rx.try_recv() {
+            Ok(r) => Some(Ok(r)),
+            Err(mpsc::TryRecvError::Disconnected) => Some(Err(CallError::Gone {
+                who: self.who.clone(),
+                call: f.call.clone(),
+            })),
+            Err(mpsc::TryRecvError::Empty) => {
+                if self
+                    .interrupt
+                    .as_deref()
+                    .is_some_and(|i| i.load(Ordering::SeqCst))
+                {
+                    return Some(Err(self.give_up(&f.call, Waited::Interrupted, f.budget)));
+                }
+                if f.t0.elapsed() >= f.budget {
+                    return Some(Err(self.give_up(&f.call, Waited::Timeout, f.budget)));
+                }
+                None
+            }
+        }
+    }
+
+    /// Waits for the answer for what is left of its budget.
+    pub fn wait<R>(&mut self, f: InFlight<R>) -> Result<R, CallError> {
+        let left = f.budget.saturating_sub(f.t0.elapsed());
+        match recv_spinning(&f.rx, left, self.interrupt.as_deref()) {
             Ok(r) => Ok(r),
-            Err(Waited::Interrupted) => {
+            Err(w) => Err(self.give_up(&f.call, w, f.budget)),
+        }
+    }
+
+    fn give_up(&mut self, call: &str, why: Waited, budget: Duration) -> CallError {
+        let who = self.who.clone();
+        let call = call.to_string();
+        match why {
+            Waited::Disconnected => CallError::Gone { who, call },
+            Waited::Interrupted => {
                 self.abandoned = true;
                 tracing::warn!(who = %self.who, call, "plugin call abandoned by an operator stop");
-                Err(CallError::Interrupted {
-                    who: self.who.clone(),
-                    call: call.into(),
-                })
+                CallError::Interrupted { who, call }
             }
-            Err(Waited::Timeout) => {
+            Waited::Timeout => {
                 self.abandoned = true;
                 tracing::error!(who = %self.who, call, ?budget, "plugin call abandoned");
-                Err(CallError::Timeout {
-                    who: self.who.clone(),
-                    call: call.into(),
-                    budget,
-                })
+                CallError::Timeout { who, call, budget }
             }
-            Err(Waited::Disconnected) => Err(gone()),
         }
     }
 }
@@ -204,6 +289,33 @@ mod tests {
             w.call("inc", Duration::from_secs(5), |n| *n += 1).unwrap();
         }
         assert_eq!(w.call("get", Duration::from_secs(5), |n| *n).unwrap(), 3);
+    }
+
+    #[test]
+    fn a_submitted_call_is_answered_later_and_calls_after_it_wait_their_turn() {
+        let mut w = Worker::spawn("slow", Vec::<u32>::new()).unwrap();
+        let f = w
+            .submit("think", Duration::from_secs(5), |v| {
+                thread::sleep(Duration::from_millis(50));
+                v.push(1);
+                7
+            })
+            .unwrap();
+        assert!(w.poll(&f).is_none(), "answered before it could have been");
+        // The next call runs after the submitted one.
+        let seen = w
+            .call("read", Duration::from_secs(5), |v| v.clone())
+            .unwrap();
+        assert_eq!(seen, vec![1]);
+        assert_eq!(w.poll(&f).unwrap().unwrap(), 7);
+        let f = w
+            .submit("nap", Duration::from_millis(20), |_| {
+                thread::sleep(Duration::from_millis(300))
+            })
+            .unwrap();
+        let e = w.wait(f).unwrap_err();
+        assert!(matches!(e, CallError::Timeout { .. }), "{e}");
+        assert!(w.is_abandoned());
     }
 
     #[test]

@@ -63,6 +63,12 @@ pub struct ActionBinding {
     pub params: toml::Table,
     /// Execution budget of this action, seconds.
     pub budget_s: Option<f64>,
+    /// How this action's chunks are played (over `[exec]`'s).
+    pub execution: Option<crate::exec::chunking::Execution>,
+    /// Open-loop: rows played of each chunk (openpi's `action_horizon`).
+    pub action_horizon: Option<u32>,
+    pub prefetch_rows: Option<u32>,
+    pub ensemble_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -111,6 +117,19 @@ pub struct ExecSettings {
     /// A tree whose end-to-end estimate is below this runs only on the
     /// operator's explicit word.
     pub min_estimate: f64,
+    /// How chunks are played: "open-loop" (each chunk's rows in turn) or
+    /// "ensemble" (ACT's temporal ensembling).
+    pub execution: crate::exec::chunking::Execution,
+    /// Ask for the next chunk this many rows before it is needed, while the
+    /// current one plays (0: ask when needed and wait).
+    pub prefetch_rows: u32,
+    /// Ensembling's weight decay m (w_i = exp(−m·i), i = 0 the oldest).
+    pub ensemble_m: f64,
+    /// What to do with a joint target outside the robot's limits.
+    pub on_limit: crate::exec::safety::OnLimit,
+    /// The platform spec whose `[[joints]]` limits and `[kinematics]` the
+    /// robot edge enforces; relative to this file.
+    pub platform: Option<PathBuf>,
 }
 
 impl Default for ExecSettings {
@@ -128,6 +147,11 @@ impl Default for ExecSettings {
             rates: None,
             estimate_threshold: crate::bt::estimate::DEFAULT_THRESHOLD,
             min_estimate: 0.0,
+            execution: crate::exec::chunking::Execution::OpenLoop,
+            prefetch_rows: 0,
+            ensemble_m: 0.01,
+            on_limit: crate::exec::safety::OnLimit::Clamp,
+            platform: None,
         }
     }
 }
@@ -331,6 +355,45 @@ pub struct SessionConfig {
     #[serde(skip)]
     pub base_dir: PathBuf,
 }
+
+/// Row counts stay small (they size buffers and waits), m stays finite.
+fn check_chunking(
+    file: &str,
+    at: &str,
+    action_horizon: Option<u32>,
+    prefetch_rows: Option<u32>,
+    ensemble_m: Option<f64>,
+) -> Result<(), ConfigError> {
+    let invalid = |message: String| ConfigError::Invalid {
+        file: file.into(),
+        message,
+    };
+    if let Some(n) = action_horizon {
+        if !(1..=MAX_ROWS).contains(&n) {
+            return Err(invalid(format!(
+                "{at}.action_horizon = {n}: give 1 to {MAX_ROWS} rows"
+            )));
+        }
+    }
+    if let Some(n) = prefetch_rows {
+        if n > MAX_ROWS {
+            return Err(invalid(format!(
+                "{at}.prefetch_rows = {n}: give 0 (off) to {MAX_ROWS} rows"
+            )));
+        }
+    }
+    if let Some(m) = ensemble_m {
+        if !(m.is_finite() && m.abs() <= 10.0) {
+            return Err(invalid(format!(
+                "{at}.ensemble_m = {m}: give a number between -10 and 10 (ACT uses 0.01)"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The most rows a chunk setting may name (100 s at 50 Hz).
+const MAX_ROWS: u32 = 5000;
 
 fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
     if v.is_finite() && v > 0.0 && v < 1e7 {
@@ -540,6 +603,13 @@ impl SessionConfig {
             if let Some(s) = b.budget_s {
                 secs(file, &format!("actions.{id}.budget_s"), s)?;
             }
+            check_chunking(
+                file,
+                &format!("actions.{id}"),
+                b.action_horizon,
+                b.prefetch_rows,
+                b.ensemble_m,
+            )?;
         }
         for (id, b) in &c.conditions {
             if let Some(k) = &b.checker {
@@ -553,6 +623,13 @@ impl SessionConfig {
             }
         }
         let e = &c.exec;
+        check_chunking(
+            file,
+            "exec",
+            None,
+            Some(e.prefetch_rows),
+            Some(e.ensemble_m),
+        )?;
         for (what, v) in [
             ("exec.budget_s", e.budget_s),
             ("exec.robot_call_s", e.robot_call_s),
@@ -596,6 +673,19 @@ impl SessionConfig {
             .get(condition_id)
             .and_then(|b| b.checker.as_deref())
             .or(self.default_checker.as_deref())
+    }
+
+    /// How the action's chunks are played: its binding over `[exec]`.
+    pub fn chunk_plan_for(&self, action_id: &str) -> crate::exec::chunking::ChunkPlan {
+        let b = self.actions.get(action_id);
+        crate::exec::chunking::ChunkPlan {
+            execution: b.and_then(|b| b.execution).unwrap_or(self.exec.execution),
+            action_horizon: b.and_then(|b| b.action_horizon),
+            prefetch_rows: b
+                .and_then(|b| b.prefetch_rows)
+                .unwrap_or(self.exec.prefetch_rows),
+            ensemble_m: b.and_then(|b| b.ensemble_m).unwrap_or(self.exec.ensemble_m),
+        }
     }
 
     pub fn budget_for(&self, action_id: &str) -> Duration {

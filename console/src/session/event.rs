@@ -577,7 +577,9 @@ mod tests {
                     status,
                     end: ActionEnd::Budget,
                     steps,
-                    duration_s
+                    duration_s,
+                    held: steps / 3,
+                    clamps: steps / 5,
                 }
             ),
             (any::<u32>(), text(), text(), verdict, text(), status()).prop_map(
@@ -636,6 +638,7 @@ mod tests {
                         jitter_p50_ms: j,
                         jitter_p99_ms: j,
                         jitter_max_ms: j,
+                        watchdog_holds: ticks / 7,
                     },
                 }
             ),

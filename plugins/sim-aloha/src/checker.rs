@@ -146,6 +146,16 @@ fn judge(req: &CheckRequest, before: &Scene, after: &Scene) -> Result<(bool, Str
 }
 
 impl Checker for GroundTruth {
+    fn supports(&self, predicate_id: &str) -> Result<(), PluginError> {
+        if PREDICATES.contains(&predicate_id) {
+            Ok(())
+        } else {
+            Err(PluginError::invalid_input(format!(
+                "no ground truth for '{predicate_id}'"
+            )))
+        }
+    }
+
     fn check(&mut self, req: &CheckRequest) -> Result<CheckReply, PluginError> {
         let scenes = scene_of(&req.before.sim_state_json, "before")
             .and_then(|b| Ok((b, scene_of(&req.after.sim_state_json, "after")?)));

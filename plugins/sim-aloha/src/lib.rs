@@ -9,7 +9,7 @@ mod skills;
 mod world;
 
 pub use checker::GroundTruth;
-pub use robot::SimRobot;
+pub use robot::{SimRobot, HOME};
 pub use skills::{SkillPolicy, DEFAULT_SUCCESS};
 
 use moa_plugin_api::{PluginError, Setup};
@@ -71,11 +71,14 @@ mod tests {
             robot: robot.info().unwrap(),
         };
         policy.start(&req).unwrap();
+        let mut rows = 0;
         for _ in 0..1000 {
-            let chunk = policy.step(&robot.observe().unwrap()).unwrap();
+            let request = moa_plugin_api::testing::step_request(robot.observe().unwrap(), rows);
+            let chunk = policy.step(&request).unwrap();
             for i in 0..chunk.horizon as usize {
                 robot.command(chunk.row(i)).unwrap();
             }
+            rows += chunk.horizon as u64;
             if chunk.done {
                 policy.stop().unwrap();
                 return;

@@ -31,6 +31,9 @@ struct Config {
     /// Joint speed limit, rad/s (the gripper's range 0..1 per second times this).
     #[serde(default = "default_speed")]
     max_speed: f64,
+    /// Every command and safe stop the robot receives, appended here as JSON
+    /// lines (relative to the session config's folder): what reached the motors.
+    command_log: Option<std::path::PathBuf>,
 }
 
 pub fn default_world() -> String {
@@ -51,6 +54,7 @@ pub struct SimRobot {
     rate_hz: f64,
     max_step: f64,
     steps: u64,
+    log: Option<std::io::LineWriter<std::fs::File>>,
 }
 
 impl SimRobot {
@@ -75,13 +79,38 @@ impl SimRobot {
             "sim-aloha world '{}' ready at {} Hz",
             c.world, c.rate_hz
         ));
+        let log = match &c.command_log {
+            Some(p) => {
+                let path = std::path::Path::new(setup.base_dir.as_str()).join(p);
+                let file = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(|e| {
+                        PluginError::invalid_config(format!("command_log {}: {e}", path.display()))
+                    })?;
+                Some(std::io::LineWriter::new(file))
+            }
+            None => None,
+        };
         Ok(SimRobot {
             scene,
             joints: HOME,
             rate_hz: c.rate_hz,
             max_step: c.max_speed / c.rate_hz,
             steps: 0,
+            log,
         })
+    }
+}
+
+impl SimRobot {
+    fn record(&mut self, line: &serde_json::Value) {
+        use std::io::Write;
+        if let Some(w) = self.log.as_mut() {
+            // A log that cannot be written must not stop the robot.
+            let _ = writeln!(w, "{line}");
+        }
     }
 }
 
@@ -156,6 +185,7 @@ impl Robot for SimRobot {
                 targets[i]
             )));
         }
+        self.record(&serde_json::json!({ "step": self.steps, "command": targets }));
         for (q, &t) in self.joints.iter_mut().zip(targets) {
             *q += (t - *q).clamp(-self.max_step, self.max_step);
         }
@@ -165,6 +195,7 @@ impl Robot for SimRobot {
 
     fn safe_stop(&mut self) -> Result<(), PluginError> {
         // The sim holds position; a real arm would brake here.
+        self.record(&serde_json::json!({ "step": self.steps, "safe_stop": true }));
         Ok(())
     }
 }

@@ -7,7 +7,7 @@
 use crate::robot::{DOF, HOME};
 use crate::world::{self, SharedScene};
 use moa_plugin_api::abi_stable::std_types::RVec;
-use moa_plugin_api::{ActionChunk, ActionRequest, Host, Observation, PluginError, Policy, Setup};
+use moa_plugin_api::{ActionChunk, ActionRequest, Host, PluginError, Policy, Setup, StepRequest};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Deserialize;
@@ -162,7 +162,7 @@ fn skill_for(id: &str, ports: &BTreeMap<String, String>) -> Result<Skill, Plugin
             press(LEFT, -0.6, 3.0, Effect::Pour { bottle, ml })
         }
         "CloseShaker" => press(RIGHT, 0.5, 2.0, Effect::CloseShaker),
-        "ShakeShaker" => press(RIGHT, 0.5, 1.0, Effect::Shake),
+        "ShakeShaker" => press(RIGHT, 0.5, 1.5, Effect::Shake),
         "PourShakerIntoGlass" => press(RIGHT, 0.2, 3.0, Effect::PourIntoGlass),
         "ServeGlass" => press(RIGHT, 0.0, 2.0, Effect::Serve),
         other => {
@@ -327,6 +327,16 @@ impl SkillPolicy {
 }
 
 impl Policy for SkillPolicy {
+    fn supports(&self, action_id: &str) -> Result<(), PluginError> {
+        if SKILLS.contains(&action_id) {
+            Ok(())
+        } else {
+            Err(PluginError::invalid_input(format!(
+                "no skill for '{action_id}'"
+            )))
+        }
+    }
+
     fn start(&mut self, request: &ActionRequest) -> Result<(), PluginError> {
         let ports: BTreeMap<String, String> = request
             .ports
@@ -370,17 +380,20 @@ impl Policy for SkillPolicy {
         Ok(())
     }
 
-    fn step(&mut self, _observation: &Observation) -> Result<ActionChunk, PluginError> {
+    fn step(&mut self, request: &StepRequest) -> Result<ActionChunk, PluginError> {
         let horizon = self.horizon;
         let Some(r) = self.running.as_mut() else {
             return Err(PluginError::invalid_input("step() before start()"));
         };
+        // The script goes on from where the robot was when the host observed it
+        // (a prefetched request comes before the last chunk has played out).
+        let k = request.rows_executed;
         let mut targets = Vec::with_capacity(horizon as usize * DOF);
         for i in 0..horizon as u64 {
-            let t = (r.k + i + 1) as f64 / r.rate_hz;
+            let t = (k + i + 1) as f64 / r.rate_hz;
             targets.extend_from_slice(&r.skill.pose_at(t));
         }
-        r.k += horizon as u64;
+        r.k = k + horizon as u64;
         let until = r.k as f64 / r.rate_hz;
         let done = until >= r.skill.duration();
         let due: Vec<Effect> = r.skill.effects[r.applied..]

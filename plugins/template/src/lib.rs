@@ -103,7 +103,8 @@ impl Policy for HoldStill {
         Ok(())
     }
 
-    fn step(&mut self, obs: &Observation) -> Result<ActionChunk, PluginError> {
+    fn step(&mut self, request: &StepRequest) -> Result<ActionChunk, PluginError> {
+        let obs = &request.observation;
         let t0 = *self.started_at.get_or_insert(obs.timestamp_s);
         Ok(ActionChunk {
             horizon: 1,
@@ -161,10 +162,10 @@ mod tests {
         let mut obs = testing::observation(&testing::aloha());
         obs.timestamp_s = 2.0;
         obs.joints[0] = 0.5;
-        let first = p.step(&obs).unwrap();
+        let first = p.step(&testing::step_request(obs.clone(), 0)).unwrap();
         assert_eq!(first.targets.as_slice(), obs.joints.as_slice());
         assert!(!first.done);
         obs.timestamp_s = 2.6;
-        assert!(p.step(&obs).unwrap().done);
+        assert!(p.step(&testing::step_request(obs, 30)).unwrap().done);
     }
 }

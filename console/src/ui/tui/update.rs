@@ -304,6 +304,17 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
                     alert(app, format!("staff needed: {name}"))
                 }
                 ExecEvent::PluginFault { error, .. } => alert(app, format!("plugin fault: {error}")),
+                ExecEvent::Refused { id, reason, .. } => {
+                    alert(app, format!("robot edge refused {id}: {reason}"))
+                }
+                ExecEvent::Clamped {
+                    joint, wanted, sent, why, ..
+                } => app.log_line(format!(
+                    "robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
+                )),
+                ExecEvent::PolicyLate { policy, held, .. } => app.log_line(format!(
+                    "policy '{policy}' late: the robot held {held} periods"
+                )),
                 ExecEvent::PluginStatus {
                     instance,
                     state,

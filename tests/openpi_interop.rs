@@ -1,0 +1,207 @@
+//! policy-openpi against openpi's own server module (PyPI openpi-server 0.1.0)
+//! serving a test policy that checks what it receives (ALOHA state f64[14],
+//! three uint8 [3, 224, 224] cameras, the prompt) and answers a chunk made from
+//! the state. Then servers that answer late, raise, or die mid-node: the node
+//! fails with the reason, no late reply is applied, the robot holds.
+
+use moa_e2e_tests::{exec_in, plugin_dir};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const POLICY: &str = r#"
+import os, sys, time
+import numpy as np
+from openpi_server.websocket_policy_server import WebsocketPolicyServer
+
+mode, port = sys.argv[1], int(sys.argv[2])
+
+class TestPolicy:
+    calls = 0
+    def infer(self, obs):
+        TestPolicy.calls += 1
+        state = obs["state"]
+        assert state.dtype == np.float64 and state.shape == (14,), (state.dtype, state.shape)
+        assert sorted(obs["images"]) == ["cam_high", "cam_left_wrist", "cam_right_wrist"], list(obs["images"])
+        for name, img in obs["images"].items():
+            assert img.dtype == np.uint8 and img.shape == (3, 224, 224), (name, img.dtype, img.shape)
+        assert obs["prompt"] == "wave hello", obs["prompt"]
+        if TestPolicy.calls == 2:
+            if mode == "late":
+                time.sleep(3)
+            elif mode == "raise":
+                raise ValueError("the test policy refuses")
+            elif mode == "die":
+                os._exit(3)
+        rows = np.arange(1, 11)[:, None] * 0.001
+        return {"actions": (state[None, :] + rows).astype(np.float32)}
+
+    def reset(self):
+        pass
+
+WebsocketPolicyServer(TestPolicy(), host="127.0.0.1", port=port, metadata={"reset_pose": [0, -1.5, 1.5, 0, 0, 0]}).serve_forever()
+"#;
+
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn python() -> String {
+    std::env::var("MOA_BTCPP_PYTHON")
+        .expect("MOA_BTCPP_PYTHON: the reference venv's python (make test sets it)")
+}
+
+/// Starts the server on a free port and waits for /healthz.
+fn serve(dir: &Path, mode: &str) -> (Server, u16) {
+    let script = dir.join("policy_server.py");
+    std::fs::write(&script, POLICY).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let child = Command::new(python())
+        .arg(&script)
+        .arg(mode)
+        .arg(port.to_string())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("python");
+    let server = Server(child);
+    let t0 = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the openpi server did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    (server, port)
+}
+
+const TREE: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
+  <BehaviorTree ID="T">
+    <Action ID="Wave" name="wave"/>
+  </BehaviorTree>
+  <TreeNodesModel><Action ID="Wave"/></TreeNodesModel>
+</root>"#;
+
+fn session(port: u16, log: &Path) -> String {
+    format!(
+        r#"
+default_policy = "pi"
+[robot]
+plugin = "sim-aloha"
+config = {{ world = "openpi-{port}", command_log = {:?} }}
+[policies.pi]
+plugin = "policy-openpi"
+config = {{ url = "ws://127.0.0.1:{port}", timeout_s = 1.0, reconnects = 1, backoff_s = 0.1 }}
+[actions.Wave]
+instruction = "wave hello"
+budget_s = 0.5
+[exec]
+prefetch_rows = 4
+"#,
+        log.display().to_string()
+    )
+}
+
+fn log_lines(log: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn the_real_openpi_server_drives_sim_aloha_with_its_chunks() {
+    let dir = plugin_dir(&["sim-aloha", "policy-openpi"]);
+    let (_server, port) = serve(dir.path(), "ok");
+    let log = dir.path().join("ok.jsonl");
+    let run = exec_in(dir.path(), TREE, &session(port, &log), 0).unwrap();
+    assert_eq!(
+        run.summary.status.as_str(),
+        "SUCCESS",
+        "{:#?}",
+        run.of("PLUGIN_FAULT")
+    );
+    assert!(run.of("PLUGIN_FAULT").is_empty());
+    let ended = &run.of("ACTION_ENDED")[0];
+    assert_eq!(ended["end"], "budget");
+    // Every row sent is the server's: the state it was sent plus 0.001·(row + 1),
+    // rows 4.. of each chunk after the first (asked 4 rows ahead).
+    let rows: Vec<Vec<f64>> = log_lines(&log)
+        .iter()
+        .filter_map(|l| {
+            l["command"]
+                .as_array()
+                .map(|r| r.iter().map(|v| v.as_f64().unwrap()).collect())
+        })
+        .collect();
+    assert_eq!(rows.len(), 25, "0.5 s at 50 Hz");
+    let home = moa_plugin_sim_aloha::HOME;
+    for j in 0..14 {
+        assert!(
+            (rows[0][j] - (home[j] as f32 as f64 + 0.001)).abs() < 1e-6,
+            "joint {j}: {}",
+            rows[0][j]
+        );
+    }
+}
+
+fn fault_of(mode: &str) -> (String, Vec<serde_json::Value>, moa_e2e_tests::ExecRun) {
+    let dir = plugin_dir(&["sim-aloha", "policy-openpi"]);
+    let (_server, port) = serve(dir.path(), mode);
+    let log = dir.path().join(format!("{mode}.jsonl"));
+    let run = exec_in(dir.path(), TREE, &session(port, &log), 0).unwrap();
+    assert_eq!(run.summary.status.as_str(), "FAILURE");
+    let faults = run.of("PLUGIN_FAULT");
+    let fault = faults[0]["error"].as_str().unwrap().to_string();
+    (fault, log_lines(&log), run)
+}
+
+#[test]
+fn a_late_reply_drops_the_connection_and_is_never_applied() {
+    let (fault, log, run) = fault_of("late");
+    assert!(
+        fault.contains("no reply within 1s; the connection was dropped"),
+        "{fault}"
+    );
+    assert_eq!(run.of("ACTION_ENDED")[0]["end"], "fault");
+    // The first chunk's rows only (10 rows: 4 ahead of its end the second was
+    // asked, and never came), then the robot was told to hold.
+    let commands = log.iter().filter(|l| l.get("command").is_some()).count();
+    assert_eq!(commands, 10, "{log:?}");
+    assert_eq!(log.last().unwrap()["safe_stop"], true, "{log:?}");
+}
+
+#[test]
+fn a_server_that_raises_is_shown_by_its_traceback_line() {
+    let (fault, log, _) = fault_of("raise");
+    assert!(
+        fault.contains("the server failed: ValueError: the test policy refuses"),
+        "{fault}"
+    );
+    assert_eq!(log.last().unwrap()["safe_stop"], true);
+}
+
+#[test]
+fn a_server_that_dies_mid_node_fails_it_and_the_robot_holds() {
+    let (fault, log, _) = fault_of("die");
+    assert!(
+        fault.starts_with("policy 'pi' step: backend error: openpi server ws://127.0.0.1:"),
+        "{fault}"
+    );
+    assert!(
+        fault.contains("reconnects failed") || fault.contains("closed") || fault.contains("broke"),
+        "{fault}"
+    );
+    assert_eq!(log.last().unwrap()["safe_stop"], true);
+}

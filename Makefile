@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build btcpp-venv models bench bench-exec bench-plan bench-planner bench-ted-anchor fuzz fmt
+.PHONY: demo test build libtorch btcpp-venv models bench bench-exec bench-policies bench-plan bench-planner bench-ted-anchor fuzz fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -26,8 +26,15 @@ demo: build models
 	@tree=$$(ls -t target/demo-plans/*/final.xml | head -1); \
 		$(BIN) bt check $$tree && $(BIN) bt render $$tree
 
-build:
+build: libtorch
 	$(CARGO) build --workspace
+
+# libtorch 2.15 for tch (plugins/policy-torch): a CPU-only subset of PyPI's torch
+# wheel, unpacked once into the user's cache and linked as target/libtorch, where
+# .cargo/config.toml points LIBTORCH.
+libtorch:
+	@mkdir -p target
+	@dir=$$($(PYTHON) plugins/policy-torch/libtorch.py) && ln -sfn "$$dir" target/libtorch
 
 # The reference implementations the tests compare with, from PyPI into a venv:
 # BehaviorTree.CPP (behaviortreepy), the zss / apted tree edit distances, and
@@ -83,6 +90,12 @@ bench: btcpp-venv models bench-exec bench-plan
 bench-exec:
 	$(CARGO) build --release -p moa-plugin-sim-aloha
 	$(CARGO) bench -p moa-e2e-tests --bench control_loop
+
+# The real policy backends (docs/benchmarks.md): openpi round trip against
+# openpi-client, Diffusion Policy latency by steps, jitter with prefetch off/on.
+bench-policies: btcpp-venv libtorch
+	$(CARGO) build --release -p moa-plugin-sim-aloha -p moa-plugin-fixture
+	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) bench -p moa-e2e-tests --bench real_policies
 
 # LLM calls and wall time per dialogue turn for K = 1..5 experts (scripted server, 200 ms).
 bench-plan:

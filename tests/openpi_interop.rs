@@ -205,3 +205,78 @@ fn a_server_that_dies_mid_node_fails_it_and_the_robot_holds() {
     );
     assert_eq!(log.last().unwrap()["safe_stop"], true);
 }
+
+/// The smoothie on sim-aloha with the lid closed by π0.5's client (the test
+/// server) and the blender switched on by the Diffusion Policy fixture: both
+/// drive the arms for their budget; the simulated world does not change under
+/// them, so their conditions fail, the retries run out and the staff is told;
+/// the other steps run their simulated skills, and the tree completes.
+#[test]
+fn the_smoothie_runs_with_openpi_on_one_node_and_diffusion_policy_on_another() {
+    let dir = plugin_dir(&["sim-aloha", "policy-openpi", "policy-torch"]);
+    let (_server, port) = serve(dir.path(), "ok");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let fixture = root.join("plugins/policy-torch/fixture");
+    let config = format!(
+        r#"
+default_policy = "sim"
+default_checker = "truth"
+[robot]
+plugin = "sim-aloha"
+config = {{ world = "two-policies-{port}" }}
+[policies.sim]
+plugin = "sim-aloha"
+config = {{ world = "two-policies-{port}" }}
+[policies.pi]
+plugin = "policy-openpi"
+config = {{ url = "ws://127.0.0.1:{port}", timeout_s = 5.0 }}
+[policies.dp]
+plugin = "policy-torch"
+config = {{ model = {:?}, checkpoint = {:?}, inference_steps = 4 }}
+[checkers.truth]
+plugin = "sim-aloha"
+[actions.CloseBlenderLid]
+policy = "pi"
+instruction = "wave hello"
+budget_s = 0.3
+[actions.SwitchBlenderOn]
+policy = "dp"
+budget_s = 0.3
+[exec]
+platform = {:?}
+"#,
+        fixture.join("dp_fixture.pt").display().to_string(),
+        fixture.join("dp_fixture.json").display().to_string(),
+        root.join("examples/platforms/aloha.toml")
+            .display()
+            .to_string(),
+    );
+    let tree = std::fs::read_to_string(root.join("examples/trees/smoothie.xml")).unwrap();
+    let run = exec_in(dir.path(), &tree, &config, 1).unwrap();
+    assert_eq!(run.summary.status.as_str(), "SUCCESS");
+    assert!(
+        run.of("PLUGIN_FAULT").is_empty(),
+        "{:#?}",
+        run.of("PLUGIN_FAULT")
+    );
+    let by = |policy: &str| -> Vec<&serde_json::Value> {
+        run.of("ACTION_ENDED")
+            .into_iter()
+            .filter(|e| e["policy"] == policy)
+            .collect()
+    };
+    for policy in ["pi", "dp"] {
+        let ended = by(policy);
+        assert_eq!(ended.len(), 3, "{policy}: three attempts");
+        assert!(
+            ended.iter().all(|e| e["steps"].as_u64().unwrap() >= 14),
+            "{policy} drove the arms: {ended:?}"
+        );
+    }
+    let alerts: Vec<&str> = run
+        .of("OPERATOR_ALERT")
+        .iter()
+        .map(|e| e["name"].as_str().unwrap())
+        .collect();
+    assert!(alerts.len() >= 2, "{alerts:?}");
+}

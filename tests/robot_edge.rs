@@ -231,3 +231,35 @@ fn prefetch_keeps_a_slow_policy_in_time_and_lateness_is_counted() {
         .sum();
     assert!(reported > 0 && reported <= held, "{reported} of {held}");
 }
+
+/// The smoothie's simulated skills played by ACT's ensembling (a chunk asked
+/// every period) and by open loop asking 5 rows ahead: on the simulated clock
+/// both finish the tree as plain open loop does, the skills going on from the
+/// rows the host says were executed.
+#[test]
+fn the_smoothie_runs_with_ensembling_and_with_prefetch() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let tree = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
+    )
+    .unwrap();
+    let base = moa_e2e_tests::example("sessions/sim-aloha.toml");
+    let plain = exec_in(dir.path(), &tree, &base, 3).unwrap();
+    for exec in ["execution = \"ensemble\"", "prefetch_rows = 5"] {
+        let config = base.replace("[exec]\n", &format!("[exec]\n{exec}\n"));
+        assert!(config.contains(exec));
+        let run = exec_in(dir.path(), &tree, &config, 3).unwrap();
+        assert_eq!(run.summary.status.as_str(), "SUCCESS", "{exec}");
+        assert!(run.of("PLUGIN_FAULT").is_empty(), "{exec}");
+        assert!(run.of("CLAMPED").is_empty(), "{exec}: {:?}", run.of("CLAMPED"));
+        // The same attempts succeed and fail: only how rows are played changed.
+        let outcomes = |r: &moa_e2e_tests::ExecRun| -> Vec<(String, bool)> {
+            r.summary
+                .outcomes
+                .iter()
+                .map(|o| (o.action_id.clone(), o.success))
+                .collect()
+        };
+        assert_eq!(outcomes(&run), outcomes(&plain), "{exec}");
+    }
+}

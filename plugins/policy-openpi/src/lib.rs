@@ -3,9 +3,9 @@
 //! `images` uint8 [3, 224, 224] per camera, the action's instruction as
 //! `prompt`) and turns the reply's `actions` [H, 14] into a chunk.
 
-mod client;
+pub mod client;
 mod resize;
-mod wire;
+pub mod wire;
 
 pub use resize::{resize_bilinear, resize_with_pad_chw};
 

@@ -1,10 +1,43 @@
-//! Small RGB renders of the scene, so checkers get real pixels: a top view
-//! (`cam_high`) and one view per wrist.
+//! RGB renders of the scene, so checkers and policies get real pixels: a top
+//! view (`cam_high`) and one view per wrist. Each view is drawn on a small
+//! canvas and scaled to the camera's resolution (nearest neighbour), so a frame
+//! costs little more than its copy, and only an observation renders one.
 
 use crate::world::Scene;
 
+/// The canvases views are drawn on.
 pub const HIGH: (u32, u32) = (64, 48);
 pub const WRIST: (u32, u32) = (32, 24);
+
+/// ALOHA's cameras: 640×480.
+pub const DEFAULT_RESOLUTION: (u32, u32) = (640, 480);
+
+/// A canvas of `from` pixels scaled to `to`, nearest neighbour.
+pub fn scale(data: &[u8], from: (u32, u32), to: (u32, u32)) -> Vec<u8> {
+    if from == to {
+        return data.to_vec();
+    }
+    let (fw, fh) = (from.0 as usize, from.1 as usize);
+    let (tw, th) = (to.0 as usize, to.1 as usize);
+    let cols: Vec<usize> = (0..tw).map(|x| x * fw / tw).collect();
+    let mut out = Vec::with_capacity(tw * th * 3);
+    let mut scaled_row = Vec::with_capacity(tw * 3);
+    let mut last_src = usize::MAX;
+    for y in 0..th {
+        let src = y * fh / th;
+        // Consecutive output rows from one canvas row are copies of the first.
+        if src != last_src {
+            let row = &data[src * fw * 3..][..fw * 3];
+            scaled_row.clear();
+            for &x in &cols {
+                scaled_row.extend_from_slice(&row[x * 3..x * 3 + 3]);
+            }
+            last_src = src;
+        }
+        out.extend_from_slice(&scaled_row);
+    }
+    out
+}
 
 type Rgb = [u8; 3];
 
@@ -148,4 +181,24 @@ pub fn wrist(scene: &Scene, joints: &[f64], arm: usize) -> Vec<u8> {
     c.rect(mid - gap / 2 - 3, 6, mid - gap / 2, 24, ARM);
     c.rect(mid + gap / 2, 6, mid + gap / 2 + 3, 24, ARM);
     c.data
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_canvas_scales_by_nearest_neighbour() {
+        // Two pixels, red and blue, side by side, doubled each way.
+        let canvas = [255, 0, 0, 0, 0, 255];
+        let out = scale(&canvas, (2, 1), (4, 2));
+        let row = [255, 0, 0, 255, 0, 0, 0, 0, 255, 0, 0, 255];
+        assert_eq!(out, [row, row].concat());
+        let frame = scale(
+            &high(&Scene::kitchen(&Default::default()), &[0.0; 14]),
+            HIGH,
+            DEFAULT_RESOLUTION,
+        );
+        assert_eq!(frame.len(), 640 * 480 * 3);
+    }
 }

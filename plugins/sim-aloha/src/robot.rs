@@ -34,6 +34,13 @@ struct Config {
     /// Every command and safe stop the robot receives, appended here as JSON
     /// lines (relative to the session config's folder): what reached the motors.
     command_log: Option<std::path::PathBuf>,
+    /// Every camera's [width, height] (ALOHA's 640×480 by default).
+    #[serde(default = "default_resolution")]
+    resolution: (u32, u32),
+}
+
+fn default_resolution() -> (u32, u32) {
+    render::DEFAULT_RESOLUTION
 }
 
 pub fn default_world() -> String {
@@ -55,6 +62,7 @@ pub struct SimRobot {
     max_step: f64,
     steps: u64,
     log: Option<std::io::LineWriter<std::fs::File>>,
+    resolution: (u32, u32),
 }
 
 impl SimRobot {
@@ -64,6 +72,12 @@ impl SimRobot {
             return Err(PluginError::invalid_config(format!(
                 "rate_hz = {}: must be in (0, 1000]",
                 c.rate_hz
+            )));
+        }
+        let (w, h) = c.resolution;
+        if !((16..=4096).contains(&w) && (16..=4096).contains(&h)) {
+            return Err(PluginError::invalid_config(format!(
+                "resolution = [{w}, {h}]: give 16 to 4096 pixels each way"
             )));
         }
         for k in c.fruit.keys() {
@@ -100,6 +114,7 @@ impl SimRobot {
             max_step: c.max_speed / c.rate_hz,
             steps: 0,
             log,
+            resolution: c.resolution,
         })
     }
 }
@@ -134,21 +149,22 @@ impl Robot for SimRobot {
             joint_names,
             rate_hz: self.rate_hz,
             cameras: RVec::from(vec![
-                cam("cam_high", render::HIGH),
-                cam("cam_left_wrist", render::WRIST),
-                cam("cam_right_wrist", render::WRIST),
+                cam("cam_high", self.resolution),
+                cam("cam_left_wrist", self.resolution),
+                cam("cam_right_wrist", self.resolution),
             ]),
         })
     }
 
     fn observe(&mut self) -> Result<Observation, PluginError> {
         let scene = world::lock(&self.scene).clone();
-        let image = |camera: &str, (width, height): (u32, u32), data: Vec<u8>| Image {
+        let to = self.resolution;
+        let image = |camera: &str, canvas: (u32, u32), data: Vec<u8>| Image {
             camera: camera.into(),
-            width,
-            height,
+            width: to.0,
+            height: to.1,
             encoding: ImageEncoding::Rgb8,
-            data: RVec::from(data),
+            data: RVec::from(render::scale(&data, canvas, to)),
         };
         let state = serde_json::to_string(&scene)
             .map_err(|e| PluginError::backend(format!("cannot encode the scene: {e}")))?;

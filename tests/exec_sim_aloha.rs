@@ -94,9 +94,16 @@ fn strawberries_that_fail_three_times_fall_back_to_staff() {
 fn recorded_success_rates_agree_with_the_configured_probabilities() {
     let dir = plugin_dir(&["sim-aloha"]);
     let tree = example("trees/smoothie.xml");
+    // 150 runs: the ground truth reads the scene, not the pixels, so the cameras
+    // render small here (640×480 would only copy megabytes per observation).
+    let small = session().replace(
+        "world = \"default\",",
+        "world = \"default\", resolution = [64, 48],",
+    );
+    assert!(small.contains("resolution"));
     let mut lines = Vec::new();
     for seed in 100..250 {
-        let run = exec_in(dir.path(), &tree, &session(), seed).unwrap();
+        let run = exec_in(dir.path(), &tree, &small, seed).unwrap();
         lines.extend(run.summary.outcomes.into_iter().map(|outcome| RecordLine {
             run: seed.to_string(),
             tree: "smoothie.xml".into(),

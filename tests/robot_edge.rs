@@ -251,7 +251,11 @@ fn the_smoothie_runs_with_ensembling_and_with_prefetch() {
         let run = exec_in(dir.path(), &tree, &config, 3).unwrap();
         assert_eq!(run.summary.status.as_str(), "SUCCESS", "{exec}");
         assert!(run.of("PLUGIN_FAULT").is_empty(), "{exec}");
-        assert!(run.of("CLAMPED").is_empty(), "{exec}: {:?}", run.of("CLAMPED"));
+        assert!(
+            run.of("CLAMPED").is_empty(),
+            "{exec}: {:?}",
+            run.of("CLAMPED")
+        );
         // The same attempts succeed and fail: only how rows are played changed.
         let outcomes = |r: &moa_e2e_tests::ExecRun| -> Vec<(String, bool)> {
             r.summary

@@ -77,6 +77,7 @@ impl HostServices for FakeHost {
 /// 0, relative paths against the current directory.
 pub fn setup(instance: &str, config_json: &str) -> Setup {
     Setup {
+        run: "test".into(),
         instance: instance.into(),
         config_json: if config_json.trim().is_empty() {
             "{}".into()

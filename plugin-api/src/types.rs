@@ -61,6 +61,10 @@ pub struct Setup {
     /// The folder of the session config: relative paths in `config_json` are
     /// relative to it.
     pub base_dir: RString,
+    /// Names the run the instance is built for (one execution of a tree, one
+    /// planning session): the instances of one run share it, no other run in
+    /// the process has it. A simulator keys its world by it.
+    pub run: RString,
 }
 
 #[repr(u8)]

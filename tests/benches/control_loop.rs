@@ -91,6 +91,7 @@ fn main() {
         config_json: "{\"world\": \"bench\"}".into(),
         seed: 0,
         base_dir: ".".into(),
+        run: "bench".into(),
     };
     let mut robot = registry
         .new_robot("sim-aloha", setup("robot"), budget)

@@ -205,8 +205,16 @@ pub(super) fn summarize(out: &ExecOutcome, printed: Printed, runs: u32) -> Resul
                 r.ticks,
                 if l.periods > 0 {
                     format!(
-                        "; loop {:.1} Hz, jitter p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-                        l.rate_hz, l.jitter_p50_ms, l.jitter_p99_ms, l.jitter_max_ms
+                        "; loop {:.1} Hz, jitter p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms{}",
+                        l.rate_hz,
+                        l.jitter_p50_ms,
+                        l.jitter_p99_ms,
+                        l.jitter_max_ms,
+                        if l.watchdog_holds > 0 {
+                            format!("; the watchdog held the robot {} times", l.watchdog_holds)
+                        } else {
+                            String::new()
+                        }
                     )
                 } else {
                     String::new()

@@ -409,13 +409,40 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     end,
                     steps,
                     duration_s,
+                    held,
+                    clamps,
                     ..
                 } => format!(
-                    "{t:>8.2}s  ■ {id} → {status} ({}, {steps} steps, {duration_s:.2} s)",
+                    "{t:>8.2}s  ■ {id} → {status} ({}, {steps} steps, {duration_s:.2} s{}{})",
                     serde_json::to_value(end)
                         .ok()
                         .and_then(|v| v.as_str().map(str::to_string))
-                        .unwrap_or_default()
+                        .unwrap_or_default(),
+                    if *held > 0 {
+                        format!(", held {held} periods for late chunks")
+                    } else {
+                        String::new()
+                    },
+                    if *clamps > 0 {
+                        format!(", {clamps} targets clamped")
+                    } else {
+                        String::new()
+                    }
+                ),
+                ExecEvent::Clamped {
+                    joint,
+                    wanted,
+                    sent,
+                    why,
+                    ..
+                } => format!(
+                    "{t:>8.2}s  ⚠ robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
+                ),
+                ExecEvent::Refused { id, reason, .. } => {
+                    format!("{t:>8.2}s  ✗ robot edge refused {id}: {reason}; the robot holds")
+                }
+                ExecEvent::PolicyLate { policy, held, .. } => format!(
+                    "{t:>8.2}s  ⚠ policy '{policy}' was late: the robot held its last target {held} periods"
                 ),
                 ExecEvent::Verdict {
                     id,

@@ -179,6 +179,11 @@ impl Chunker {
         }
     }
 
+    /// Whether a live chunk has a row for `step`.
+    pub fn covers(&self, step: u64) -> bool {
+        self.live.iter().any(|p| (p.from..p.until).contains(&step))
+    }
+
     /// A done chunk was adopted and has played out: the action is over.
     pub fn finished(&self, step: u64) -> bool {
         self.done && step >= self.until()

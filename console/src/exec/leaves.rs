@@ -119,7 +119,7 @@ impl PolicyLeaf {
             return Ok(None);
         }
         let observation = rig.observe()?;
-        let playing = a.chunker.clone().target(a.step).is_some();
+        let playing = a.chunker.covers(a.step);
         let request = StepRequest {
             observation,
             rows_executed: a.step,
@@ -556,6 +556,8 @@ pub struct ExecFactory<'a> {
     pub seed: u64,
     /// The run is on a simulated clock (time_scale 0).
     pub simulated: bool,
+    /// The run's id, given to every constructor (`Setup::run`).
+    pub run_id: String,
     /// Preflight: one line per node no bound plugin can run.
     pub unsupported: Vec<String>,
     /// What each (instance, ID) answered, asked once.
@@ -600,6 +602,7 @@ impl ExecFactory<'_> {
 
     fn setup(&self, instance: &str, table: &toml::Table) -> Setup {
         Setup {
+            run: self.run_id.as_str().into(),
             instance: instance.into(),
             config_json: table_json(table).into(),
             seed: self.seed,

@@ -141,7 +141,9 @@ impl Executor {
         let robot_cfg = config.robot.as_ref().ok_or_else(|| ExecError::NoRobot {
             file: config.file.clone(),
         })?;
+        let run_id = crate::plugins::new_run_id();
         let setup = Setup {
+            run: run_id.as_str().into(),
             instance: "robot".into(),
             config_json: super::config::table_json(&robot_cfg.config).into(),
             seed,
@@ -202,6 +204,7 @@ impl Executor {
             rig: rig.clone(),
             seed,
             simulated: time_scale == 0.0,
+            run_id,
             unsupported: Vec::new(),
             supported: BTreeMap::new(),
             tree_file: doc.file.clone(),

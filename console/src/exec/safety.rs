@@ -23,6 +23,9 @@ pub enum OnLimit {
 pub enum SpecError {
     #[error("{file}: {message}")]
     Invalid { file: String, message: String },
+    /// A TOML error, one line with its place.
+    #[error("{0}")]
+    Toml(String),
 }
 
 /// One joint's limits: position in [min, max], speed at most `max_velocity`
@@ -167,10 +170,8 @@ impl Edge {
             file: file.clone(),
             message: e.reason(),
         })?;
-        let spec: SpecFile = toml::from_str(&text).map_err(|e| SpecError::Invalid {
-            file: file.clone(),
-            message: crate::input::toml_error(&file, &text, &e),
-        })?;
+        let spec: SpecFile = toml::from_str(&text)
+            .map_err(|e| SpecError::Toml(crate::input::toml_error(&text, &file, &e)))?;
         Edge::new(
             &file,
             spec.joints,
@@ -404,6 +405,34 @@ mod tests {
             "{}",
             pts[1].1
         );
+    }
+
+    #[test]
+    fn a_spec_error_is_one_line_with_its_place() {
+        let dir = std::env::temp_dir().join(format!("edge-spec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, "[[joints]]\nname = \"left_waist\"\nmin = \"low\"\n").unwrap();
+        let e = Edge::load(&path, &["left_waist".into()], 50.0, OnLimit::Clamp)
+            .unwrap_err()
+            .to_string();
+        let file = path.display().to_string();
+        assert!(e.starts_with(&format!("{file}:3:7: ")), "{e}");
+        assert_eq!(e.matches(&file).count(), 1, "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        std::fs::write(
+            &path,
+            "[[joints]]\nname = \"left_knee\"\nmin = 0.0\nmax = 1.0\nmax_velocity = 1.0\n",
+        )
+        .unwrap();
+        let e = Edge::load(&path, &["left_waist".into()], 50.0, OnLimit::Clamp)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            format!("{file}: joints.left_knee: the robot has no such joint (it has left_waist)")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

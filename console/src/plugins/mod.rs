@@ -15,3 +15,10 @@ pub use loader::{
 pub use worker::{CallError, InFlight, Poster, Worker};
 
 pub use moa_plugin_api as api;
+
+/// A run id no other run of this process has (`Setup::run`).
+pub fn new_run_id() -> String {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    format!("{}-{n}", std::process::id())
+}

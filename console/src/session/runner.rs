@@ -409,6 +409,7 @@ impl Runner {
                 config_json: super::config::table_json(&e.config).into(),
                 seed: self.config.seed.unwrap_or(0),
                 base_dir: self.config.base_dir.display().to_string().into(),
+                run: crate::plugins::new_run_id().into(),
             };
             let mut w = self
                 .registry

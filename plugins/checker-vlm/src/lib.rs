@@ -265,6 +265,7 @@ mod tests {
             config_json: config.into(),
             seed: 0,
             base_dir: ".".into(),
+            run: "test".into(),
         };
         VlmChecker::new(&setup, host.host())
     }

@@ -156,6 +156,7 @@ fn the_plugin_refuses_a_bad_config_at_construction_in_one_line() {
         config_json: config.into(),
         seed: 0,
         base_dir: root().display().to_string().into(),
+        run: "test".into(),
     };
     let err = |config: &str| match FactsExpert::new(&setup(config), host.host()) {
         Ok(_) => panic!("{config} was accepted"),

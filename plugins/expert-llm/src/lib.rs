@@ -174,6 +174,7 @@ mod tests {
             config_json: r#"{"title": "Robot Expert", "model": "m", "platform": "../../examples/platforms/aloha.toml"}"#.into(),
             seed: 0,
             base_dir: env!("CARGO_MANIFEST_DIR").into(),
+            run: "test".into(),
         };
         let mut e = LlmExpert::new(&setup, host.host()).unwrap();
         assert!(

@@ -57,7 +57,44 @@ mod tests {
             config_json: format!("{{\"world\": \"{world}\"{extra}}}").into(),
             seed: 1,
             base_dir: ".".into(),
+            run: "unit".into(),
         }
+    }
+
+    /// Two runs in one process, both on the world named "default": each
+    /// robot's skills move its own world's fruit.
+    #[test]
+    fn two_runs_with_the_same_world_name_do_not_share_it() {
+        let host = FakeHost::new();
+        let of_run = |run: &str, extra: &str| Setup {
+            run: run.into(),
+            ..setup("default", extra)
+        };
+        let sure = ", \"success\": {\"PutOneStrawberryInBlender\": 1.0}";
+        let mut robot_a = SimRobot::new(&of_run("a", ""), host.host()).unwrap();
+        let mut policy_a = SkillPolicy::new(&of_run("a", sure), host.host()).unwrap();
+        let mut robot_b = SimRobot::new(&of_run("b", ""), host.host()).unwrap();
+        run_skill(&mut robot_a, &mut policy_a, "PutOneStrawberryInBlender");
+        let in_blender = |r: &mut SimRobot| -> serde_json::Value {
+            let s: serde_json::Value =
+                serde_json::from_str(&r.observe().unwrap().sim_state_json).unwrap();
+            s["blender"].clone()
+        };
+        assert_eq!(in_blender(&mut robot_a)["strawberry"], 1);
+        assert_eq!(
+            in_blender(&mut robot_b)["strawberry"],
+            serde_json::Value::Null
+        );
+        // The world goes with its robot.
+        drop(robot_a);
+        let e = policy_a.start(&moa_plugin_api::testing::action_request(
+            "CloseBlenderLid",
+            &robot_b.info().unwrap(),
+        ));
+        assert!(e
+            .unwrap_err()
+            .message
+            .contains("no sim-aloha world 'default'"));
     }
 
     /// Runs one skill to its end the way the console does: a chunk, one row per period.
@@ -131,6 +168,7 @@ mod tests {
         .unwrap();
         // The checker reads the scene from the observations: it takes no world.
         let checker_setup = Setup {
+            run: "unit".into(),
             config_json: "{}".into(),
             ..setup("unit-pick", "")
         };

@@ -56,6 +56,8 @@ fn default_speed() -> f64 {
 }
 
 pub struct SimRobot {
+    run: String,
+    world: String,
     scene: SharedScene,
     joints: [f64; DOF],
     rate_hz: f64,
@@ -88,7 +90,7 @@ impl SimRobot {
                 )));
             }
         }
-        let scene = world::create(&c.world, Scene::kitchen(&c.fruit));
+        let scene = world::create(&setup.run, &c.world, Scene::kitchen(&c.fruit));
         host.info(&format!(
             "sim-aloha world '{}' ready at {} Hz",
             c.world, c.rate_hz
@@ -108,6 +110,8 @@ impl SimRobot {
             None => None,
         };
         Ok(SimRobot {
+            run: setup.run.to_string(),
+            world: c.world.clone(),
             scene,
             joints: HOME,
             rate_hz: c.rate_hz,
@@ -116,6 +120,12 @@ impl SimRobot {
             log,
             resolution: c.resolution,
         })
+    }
+}
+
+impl Drop for SimRobot {
+    fn drop(&mut self) {
+        world::remove(&self.run, &self.world, &self.scene);
     }
 }
 

@@ -223,6 +223,7 @@ struct Running {
 }
 
 pub struct SkillPolicy {
+    run: String,
     world: String,
     horizon: u32,
     success: BTreeMap<String, f64>,
@@ -261,6 +262,7 @@ impl SkillPolicy {
             success.insert(k.clone(), check_probability(&format!("success.{k}"), p)?);
         }
         Ok(SkillPolicy {
+            run: setup.run.to_string(),
             world: c.world,
             horizon: c.horizon,
             success,
@@ -271,7 +273,7 @@ impl SkillPolicy {
     }
 
     fn scene(&self) -> Result<SharedScene, PluginError> {
-        world::lookup(&self.world).ok_or_else(|| {
+        world::lookup(&self.run, &self.world).ok_or_else(|| {
             PluginError::backend(format!(
                 "no sim-aloha world '{}': the session's robot must be sim-aloha with the same `world`",
                 self.world

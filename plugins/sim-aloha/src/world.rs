@@ -1,6 +1,7 @@
-//! The simulated tabletop: what is where. One world per name, shared by the robot,
-//! the skill policy and the checker of this library (they are separate instances
-//! built by separate constructors, as a lab's real robot, policy and camera are).
+//! The simulated tabletop: what is where. One world per run and name, shared by
+//! the robot and the skill policy of that run (they are separate instances
+//! built by separate constructors, as a lab's real robot and policy are); two
+//! runs in one process never share one, whatever their worlds are called.
 
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
@@ -69,23 +70,36 @@ fn registry() -> &'static Mutex<HashMap<String, SharedScene>> {
     WORLDS.get_or_init(Default::default)
 }
 
-/// A fresh world under `name` (a new robot instance starts a new episode).
-pub fn create(name: &str, scene: Scene) -> SharedScene {
+fn key(run: &str, name: &str) -> String {
+    format!("{run}\u{0}{name}")
+}
+
+/// A fresh world under `name` in `run` (a new robot instance starts a new episode).
+pub fn create(run: &str, name: &str, scene: Scene) -> SharedScene {
     let shared = Arc::new(Mutex::new(scene));
     registry()
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .insert(name.to_string(), shared.clone());
+        .insert(key(run, name), shared.clone());
     shared
 }
 
-/// The world a robot created under `name`, if any.
-pub fn lookup(name: &str) -> Option<SharedScene> {
+/// The world a robot of `run` created under `name`, if any.
+pub fn lookup(run: &str, name: &str) -> Option<SharedScene> {
     registry()
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .get(name)
+        .get(&key(run, name))
         .cloned()
+}
+
+/// Forgets the world, when it is still `scene` (its robot is gone).
+pub fn remove(run: &str, name: &str, scene: &SharedScene) {
+    let mut worlds = registry().lock().unwrap_or_else(|e| e.into_inner());
+    let k = key(run, name);
+    if worlds.get(&k).is_some_and(|s| Arc::ptr_eq(s, scene)) {
+        worlds.remove(&k);
+    }
 }
 
 /// Locks a scene; a poisoned lock (a panic elsewhere) still yields the data.

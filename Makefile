@@ -94,7 +94,7 @@ bench-exec:
 # The real policy backends (docs/benchmarks.md): openpi round trip against
 # openpi-client, Diffusion Policy latency by steps, jitter with prefetch off/on.
 bench-policies: btcpp-venv libtorch
-	$(CARGO) build --release -p moa-plugin-sim-aloha -p moa-plugin-fixture
+	$(CARGO) build --release -p moa-plugin-sim-aloha -p moa-plugin-fixture -p moa-plugin-policy-torch
 	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) bench -p moa-e2e-tests --bench real_policies
 
 # LLM calls and wall time per dialogue turn for K = 1..5 experts (scripted server, 200 ms).

@@ -147,33 +147,45 @@ fn openpi_round_trip(n: usize) {
     }
 }
 
+/// One `step` of the release policy-torch plugin through the host (worker
+/// thread, ABI), as an action node asks it.
 fn dp_latency() {
+    let dir = release_plugins(&["moa-plugin-policy-torch"]);
+    let registry = moa_console::plugins::load_dirs(&[dir]);
+    if let Some(f) = registry.failures.first() {
+        panic!("{}: {}", f.path.display(), f.reason);
+    }
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plugins/policy-torch/fixture");
-    let model = moa_plugin_policy_torch::Model::load(
-        &fixture.join("dp_fixture.pt"),
-        &fixture.join("dp_fixture.json"),
-    )
-    .unwrap();
-    let states = vec![vec![0.1; 14]; 2];
-    println!(
-        "\nDiffusion Policy chunk (fixture, 358k parameters, [16, 14]), DDIM, by denoising steps:"
-    );
+    let robot = moa_plugin_api::testing::aloha();
+    let budget = Duration::from_secs(60);
+    println!("\nDiffusion Policy chunk (fixture, 358k parameters, horizon 16, 8 rows executed), one `step` through the host, DDIM, 2 threads, by denoising steps:");
     println!("| steps | median | p90 |");
     println!("|---:|---:|---:|");
     for steps in [1usize, 5, 10, 20, 50, 100] {
-        let mut times: Vec<f64> = (0..20)
-            .map(|_| {
+        let config = format!(
+            r#"{{"model": {:?}, "checkpoint": {:?}, "inference_steps": {steps}, "threads": 2}}"#,
+            fixture.join("dp_fixture.pt").display().to_string(),
+            fixture.join("dp_fixture.json").display().to_string()
+        );
+        let setup = moa_plugin_api::testing::setup("dp", &config);
+        let mut w = registry.new_policy("policy-torch", setup, budget).unwrap();
+        let request = moa_plugin_api::testing::action_request("Think", &robot);
+        w.call("start", budget, move |p| p.start(request))
+            .unwrap()
+            .unwrap();
+        let mut times: Vec<f64> = (0..25u64)
+            .map(|k| {
+                let step = moa_plugin_api::testing::step_request(
+                    moa_plugin_api::testing::observation(&robot),
+                    k,
+                );
                 let t = Instant::now();
-                model
-                    .sample(
-                        &states,
-                        moa_plugin_policy_torch::Scheduler::Ddim,
-                        steps,
-                        &mut || vec![0.5; 16 * 14],
-                    )
+                w.call("step", budget, move |p| p.step(&step))
+                    .unwrap()
                     .unwrap();
                 t.elapsed().as_secs_f64() * 1e3
             })
+            .skip(5)
             .collect();
         println!(
             "| {steps} | {:.2} ms | {:.2} ms |",
@@ -183,9 +195,9 @@ fn dp_latency() {
     }
 }
 
-fn release_plugins() -> PathBuf {
+fn release_plugins(plugins: &[&str]) -> PathBuf {
     let dir = tempfile::tempdir().unwrap().keep();
-    for p in ["moa-plugin-sim-aloha", "moa-plugin-fixture"] {
+    for p in plugins {
         let lib = target_dir().join("release").join(plugin_file(p));
         assert!(
             lib.exists(),
@@ -198,24 +210,33 @@ fn release_plugins() -> PathBuf {
 }
 
 fn jitter(seconds: f64) {
-    let dir = release_plugins();
+    let dir = release_plugins(&["moa-plugin-sim-aloha", "moa-plugin-fixture"]);
     let tree = r#"<root BTCPP_format="4" main_tree_to_execute="T">
   <BehaviorTree ID="T"><Action ID="Think" name="think"/></BehaviorTree>
   <TreeNodesModel><Action ID="Think"/></TreeNodesModel>
 </root>"#;
-    println!("\nControl loop at 50 Hz, sim-aloha (640×480 cameras), a policy thinking 60 ms per 25-row chunk, {seconds} s each:");
-    println!("| prefetch | periods | jitter p50 | p99 | max | held periods | watchdog holds |");
-    println!("|---|---:|---:|---:|---:|---:|---:|");
-    for prefetch in [0u32, 10] {
+    println!("\nControl loop at 50 Hz, sim-aloha, a policy thinking 60 ms per 25-row chunk, {seconds} s each:");
+    println!(
+        "| prefetch | cameras | periods | jitter p50 | p99 | max | held periods | watchdog holds |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|");
+    // The last row is the floor: the same loop with a policy that answers at once.
+    for (prefetch, (w, h), think) in [
+        (0u32, (640, 480), 60),
+        (10, (640, 480), 60),
+        (10, (64, 48), 60),
+        (10, (640, 480), 0),
+    ] {
         let chunks = (seconds * 50.0 / if prefetch == 0 { 25.0 } else { 15.0 }).ceil() as u32;
         let config = format!(
             r#"
 default_policy = "p"
 [robot]
 plugin = "sim-aloha"
+config = {{ resolution = [{w}, {h}] }}
 [policies.p]
 plugin = "fixture"
-config = {{ think_ms = 60, horizon = 25, steps = {chunks} }}
+config = {{ think_ms = {think}, horizon = 25, steps = {chunks} }}
 [exec]
 budget_s = {seconds}
 prefetch_rows = {prefetch}
@@ -225,7 +246,7 @@ prefetch_rows = {prefetch}
         let s = &run.summary.loop_stats;
         let held = run.of("ACTION_ENDED")[0]["held"].as_u64().unwrap();
         println!(
-            "| {} | {} | {:.3} ms | {:.3} ms | {:.3} ms | {held} | {} |",
+            "| {} | {w}×{h} | {think} ms | {} | {:.3} ms | {:.3} ms | {:.3} ms | {held} | {} |",
             if prefetch == 0 {
                 "off (ask when needed, wait)".to_string()
             } else {
@@ -245,7 +266,14 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(10.0);
-    openpi_round_trip(200);
-    dp_latency();
-    jitter(seconds);
+    let only = std::env::var("MOA_BENCH_ONLY").unwrap_or_default();
+    if only.is_empty() || only == "openpi" {
+        openpi_round_trip(200);
+    }
+    if only.is_empty() || only == "dp" {
+        dp_latency();
+    }
+    if only.is_empty() || only == "jitter" {
+        jitter(seconds);
+    }
 }

@@ -92,13 +92,9 @@ pub fn setup(instance: &str, config_json: &str) -> Setup {
 /// A bimanual ALOHA: 14 joints at 50 Hz, `cam_high` and the two wrist cameras
 /// at 640 × 480.
 pub fn aloha() -> RobotInfo {
-    let joint_names = ["left", "right"]
-        .iter()
-        .flat_map(|arm| {
-            crate::types::ALOHA_JOINTS_PER_ARM
-                .iter()
-                .map(move |j| format!("{arm}_{j}").into())
-        })
+    let joint_names = crate::types::aloha_joint_names()
+        .into_iter()
+        .map(Into::into)
         .collect();
     let cameras = ["cam_high", "cam_left_wrist", "cam_right_wrist"]
         .iter()

@@ -155,6 +155,32 @@ impl RobotInfo {
     pub fn dof(&self) -> usize {
         self.joint_names.len()
     }
+
+    /// Where each named joint is in this robot's joint vector; an error names
+    /// the first joint it lacks.
+    pub fn joint_indices(&self, names: &[String]) -> Result<Vec<usize>, String> {
+        names
+            .iter()
+            .map(|j| {
+                self.joint_names
+                    .iter()
+                    .position(|n| n.as_str() == j)
+                    .ok_or_else(|| format!("robot '{}' has no joint {j}", self.name))
+            })
+            .collect()
+    }
+}
+
+/// ALOHA's 14 joint names in its drivers' order: `left_waist` … `right_gripper`.
+pub fn aloha_joint_names() -> Vec<String> {
+    ["left", "right"]
+        .iter()
+        .flat_map(|arm| {
+            ALOHA_JOINTS_PER_ARM
+                .iter()
+                .map(move |j| format!("{arm}_{j}"))
+        })
+        .collect()
 }
 
 /// H rows of D joint targets, row-major, to be sent one row per control period.

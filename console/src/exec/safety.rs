@@ -271,23 +271,29 @@ impl Edge {
         })
     }
 
-    /// The gripper's point of each arm for joint positions `q`, in the table frame.
+    /// The gripper's point of `a` for joint positions `q`, in the table frame,
+    /// and its distance from the arm's shoulder.
+    fn tool_point(a: &Arm, q: &[f64]) -> (Point3<f64>, f64) {
+        let mut t = Isometry3::identity();
+        for (i, axis, point) in &a.joints {
+            let theta = q.get(*i).copied().unwrap_or(0.0);
+            // Rotation about an axis through `point`.
+            let about = Translation3::from(*point)
+                * UnitQuaternion::from_axis_angle(axis, theta)
+                * Translation3::from(-*point);
+            t *= about;
+        }
+        let tool = t * a.tool;
+        (a.base * tool, (tool - a.shoulder).norm())
+    }
+
+    /// Each arm's name, gripper point (table frame) and distance from its shoulder.
     pub fn tool_points(&self, q: &[f64]) -> Vec<(String, Point3<f64>, f64)> {
         self.arms
             .iter()
             .map(|a| {
-                let mut t = Isometry3::identity();
-                for (i, axis, point) in &a.joints {
-                    let theta = q.get(*i).copied().unwrap_or(0.0);
-                    // Rotation about an axis through `point`.
-                    let about = Translation3::from(*point)
-                        * UnitQuaternion::from_axis_angle(axis, theta)
-                        * Translation3::from(-*point);
-                    t *= about;
-                }
-                let tool = t * a.tool;
-                let distance = (tool - a.shoulder).norm();
-                (a.name.clone(), a.base * tool, distance)
+                let (p, d) = Self::tool_point(a, q);
+                (a.name.clone(), p, d)
             })
             .collect()
     }
@@ -342,17 +348,19 @@ impl Edge {
         }
         // Whatever the clamps made of it, a pose that puts a gripper in the
         // table or out of reach is never sent.
-        for (arm, p, distance) in self.tool_points(&out) {
+        // Per tick: no allocation unless a pose is refused.
+        for a in &self.arms {
+            let (p, distance) = Self::tool_point(a, &out);
             if p.z < self.table_min_z {
                 return Err(Refusal::BelowTable {
-                    arm,
+                    arm: a.name.clone(),
                     z: p.z,
                     min: self.table_min_z,
                 });
             }
             if distance > self.reach_m {
                 return Err(Refusal::OutOfReach {
-                    arm,
+                    arm: a.name.clone(),
                     distance,
                     reach: self.reach_m,
                 });
@@ -367,14 +375,7 @@ mod tests {
     use super::*;
 
     fn aloha() -> (Edge, Vec<String>) {
-        let names: Vec<String> = ["left", "right"]
-            .iter()
-            .flat_map(|a| {
-                moa_plugin_api::ALOHA_JOINTS_PER_ARM
-                    .iter()
-                    .map(move |j| format!("{a}_{j}"))
-            })
-            .collect();
+        let names = moa_plugin_api::aloha_joint_names();
         let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/platforms/aloha.toml");
         (
             Edge::load(&spec, &names, 50.0, OnLimit::Clamp).unwrap(),

@@ -13,7 +13,6 @@ use client::Client;
 use moa_plugin_api::abi_stable::std_types::RVec;
 use moa_plugin_api::{
     ActionChunk, ActionRequest, Host, ImageEncoding, PluginError, Policy, Setup, StepRequest,
-    ALOHA_JOINTS_PER_ARM,
 };
 use rmpv::Value;
 use serde::Deserialize;
@@ -64,10 +63,7 @@ fn default_cameras() -> Vec<(String, String)> {
         .collect()
 }
 fn default_state() -> Vec<String> {
-    ["left", "right"]
-        .iter()
-        .flat_map(|a| ALOHA_JOINTS_PER_ARM.iter().map(move |j| format!("{a}_{j}")))
-        .collect()
+    moa_plugin_api::aloha_joint_names()
 }
 
 /// The most rows a reply may carry.
@@ -235,25 +231,10 @@ impl OpenPi {
 
 impl Policy for OpenPi {
     fn start(&mut self, request: &ActionRequest) -> Result<(), PluginError> {
-        let names: Vec<&str> = request
+        self.joints = request
             .robot
-            .joint_names
-            .iter()
-            .map(|n| n.as_str())
-            .collect();
-        self.joints = self
-            .c
-            .state_joints
-            .iter()
-            .map(|j| {
-                names.iter().position(|n| n == j).ok_or_else(|| {
-                    PluginError::invalid_config(format!(
-                        "state_joints: robot '{}' has no joint {j}",
-                        request.robot.name
-                    ))
-                })
-            })
-            .collect::<Result<_, _>>()?;
+            .joint_indices(&self.c.state_joints)
+            .map_err(|e| PluginError::invalid_config(format!("state_joints: {e}")))?;
         // The action node's instruction is the language prompt.
         self.prompt = request.instruction.to_string();
         Ok(())

@@ -13,9 +13,7 @@ pub use checkpoint::Checkpoint;
 pub use sampler::{Sampling, Schedule, Scheduler};
 
 use moa_plugin_api::abi_stable::std_types::RVec;
-use moa_plugin_api::{
-    ActionChunk, ActionRequest, Host, PluginError, Policy, Setup, StepRequest, ALOHA_JOINTS_PER_ARM,
-};
+use moa_plugin_api::{ActionChunk, ActionRequest, Host, PluginError, Policy, Setup, StepRequest};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Deserialize;
@@ -50,10 +48,7 @@ fn default_steps() -> usize {
     10
 }
 fn default_state() -> Vec<String> {
-    ["left", "right"]
-        .iter()
-        .flat_map(|a| ALOHA_JOINTS_PER_ARM.iter().map(move |j| format!("{a}_{j}")))
-        .collect()
+    moa_plugin_api::aloha_joint_names()
 }
 
 /// The network and its checkpoint, ready to sample.
@@ -240,25 +235,10 @@ impl DiffusionPolicy {
 
 impl Policy for DiffusionPolicy {
     fn start(&mut self, request: &ActionRequest) -> Result<(), PluginError> {
-        let names: Vec<&str> = request
+        self.joints = request
             .robot
-            .joint_names
-            .iter()
-            .map(|n| n.as_str())
-            .collect();
-        self.joints = self
-            .c
-            .state_joints
-            .iter()
-            .map(|j| {
-                names.iter().position(|n| n == j).ok_or_else(|| {
-                    PluginError::invalid_config(format!(
-                        "state_joints: robot '{}' has no joint {j}",
-                        request.robot.name
-                    ))
-                })
-            })
-            .collect::<Result<_, _>>()?;
+            .joint_indices(&self.c.state_joints)
+            .map_err(|e| PluginError::invalid_config(format!("state_joints: {e}")))?;
         self.window.clear();
         Ok(())
     }

@@ -10,7 +10,6 @@ use moa_plugin_api::{
 use serde::Deserialize;
 use std::collections::BTreeMap;
 
-pub use moa_plugin_api::ALOHA_JOINTS_PER_ARM as JOINTS_PER_ARM;
 pub const DOF: usize = 14;
 
 /// Both arms at rest, grippers open (gripper 1 = open, 0 = closed).
@@ -141,13 +140,9 @@ impl SimRobot {
 
 impl Robot for SimRobot {
     fn info(&self) -> Result<RobotInfo, PluginError> {
-        let joint_names = ["left", "right"]
-            .iter()
-            .flat_map(|arm| {
-                JOINTS_PER_ARM
-                    .iter()
-                    .map(move |j| RString::from(format!("{arm}_{j}")))
-            })
+        let joint_names = moa_plugin_api::aloha_joint_names()
+            .into_iter()
+            .map(RString::from)
             .collect();
         let cam = |name: &str, (width, height): (u32, u32)| CameraInfo {
             name: name.into(),

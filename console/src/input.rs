@@ -86,34 +86,7 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
 /// rendering quotes the offending line, which spans five lines and may echo a
 /// value that is a secret.
 pub fn toml_error(text: &str, file: &str, e: &toml::de::Error) -> String {
-    let message = e.message().trim().replace('\n', " ");
-    let Some(span) = e.span() else {
-        return format!("{file}: {message}");
-    };
-    let at = span.start.min(text.len());
-    let before = &text[..at];
-    let line_no = before.matches('\n').count() + 1;
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let col = before[line_start..].chars().count() + 1;
-    let line = text[line_start..].lines().next().unwrap_or("");
-    // The key on that line, when the error points past its `=`, under the last
-    // [section] above it.
-    let key = line
-        .split_once('=')
-        .filter(|(k, _)| line_start + k.len() < at)
-        .map(|(k, _)| k.trim().trim_matches('"').to_string());
-    let section = before[..line_start]
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
-    let path = match (section, key) {
-        (Some(s), Some(k)) => format!("{s}.{k}: "),
-        (None, Some(k)) => format!("{k}: "),
-        _ => String::new(),
-    };
-    format!("{file}:{line_no}:{col}: {path}{message}")
+    moa_plugin_api::diagnostics::error_at(text, file, e.span(), e.message())
 }
 
 #[cfg(test)]

@@ -18,6 +18,9 @@ pub struct KnownLeaves {
 pub enum KnownLeavesError {
     #[error("{file}: {message}")]
     Read { file: String, message: String },
+    /// Not TOML: `file:line:col: key: message`.
+    #[error("{0}")]
+    Toml(String),
     #[error("{file}:{line}: {message}")]
     Line {
         file: String,
@@ -85,10 +88,8 @@ impl KnownLeaves {
     }
 
     pub fn parse_toml(text: &str, file: &str) -> Result<Self, KnownLeavesError> {
-        let value: toml::Table = toml::from_str(text).map_err(|e| KnownLeavesError::Read {
-            file: file.into(),
-            message: e.to_string(),
-        })?;
+        let value: toml::Table = toml::from_str(text)
+            .map_err(|e| KnownLeavesError::Toml(crate::input::toml_error(text, file, &e)))?;
         let mut ids = BTreeMap::new();
         for (key, kind) in [
             ("actions", LeafKind::Action),

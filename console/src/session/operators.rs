@@ -86,9 +86,12 @@ impl FileOperator {
     pub fn load(path: &str) -> Result<FileOperator, String> {
         let text =
             crate::input::read_text(std::path::Path::new(path)).map_err(|e| e.to_string())?;
-        toml::from_str(&text)
-            .map(FileOperator)
-            .map_err(|e| format!("{path}: not an answers file: {e}"))
+        toml::from_str(&text).map(FileOperator).map_err(|e| {
+            format!(
+                "not an answers file: {}",
+                crate::input::toml_error(&text, path, &e)
+            )
+        })
     }
 }
 
@@ -252,5 +255,25 @@ impl SessionOperator for RecordedOperator {
 
     fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
         Ok(false)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_answers_file_that_is_not_one_is_refused_in_one_line_with_its_place() {
+        let dir = std::env::temp_dir().join(format!("moa-answers-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("answers.toml");
+        std::fs::write(&path, "[answers]\nQ1 = \"high\"\nQ2 = 3\n").unwrap();
+        let path = path.display().to_string();
+        let e = FileOperator::load(&path).err().unwrap();
+        assert_eq!(
+            e,
+            format!("not an answers file: {path}:3:6: answers.Q2: invalid type: integer `3`, expected a string")
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -14,6 +14,7 @@
 //! strawberries"); similarity says what kind of question it is, `about` which
 //! thing it asks of.
 
+use moa_plugin_api::diagnostics::error_at;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -50,7 +51,7 @@ struct File {
 }
 
 pub fn parse(text: &str, name: &str) -> Result<Vec<Fact>, String> {
-    let f: File = toml::from_str(text).map_err(|e| format!("{name}: {}", e.message()))?;
+    let f: File = toml::from_str(text).map_err(|e| error_at(text, name, e.span(), e.message()))?;
     for (i, fact) in f.facts.iter().enumerate() {
         if fact.questions.iter().all(|q| q.trim().is_empty()) {
             return Err(format!(

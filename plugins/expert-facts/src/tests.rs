@@ -183,6 +183,12 @@ fn the_plugin_refuses_a_bad_config_at_construction_in_one_line() {
     )
     .unwrap_err()
     .contains("has no question"));
+    // A file that is not the facts format: one line naming the place, not toml's snippet.
+    let e = facts::parse("[[facts]]\nid = 3\n", "f.toml").unwrap_err();
+    assert_eq!(
+        e,
+        "f.toml:2:6: facts.id: invalid type: integer `3`, expected a string"
+    );
     // And a good one answers through the exported module's guard, as the console calls it.
     let h = moa_plugin_api::testing::Harness::new(crate::root_module());
     let mut e = h

@@ -60,7 +60,12 @@ impl LlmExpert {
             (None, Some(p)) => {
                 let text = read(&setup.base_dir, p)?;
                 let platform: toml::Value = toml::from_str(&text).map_err(|e| {
-                    PluginError::invalid_config(format!("{}: {e}", p.display()))
+                    PluginError::invalid_config(moa_plugin_api::diagnostics::error_at(
+                        &text,
+                        &p.display().to_string(),
+                        e.span(),
+                        e.message(),
+                    ))
                 })?;
                 env.get_template("robot")
                     .and_then(|t| t.render(context! { platform => platform }))

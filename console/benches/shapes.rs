@@ -1,6 +1,10 @@
 //! Hostile shapes (issue 14, item 7): documents built to hit the paths that were
-//! quadratic, each read and validated once, timed. `cargo bench -p moa-console --bench shapes`.
+//! quadratic, each read and validated once (or built and estimated), timed.
+//! `cargo bench -p moa-console --bench shapes --profile dev`.
 
+use moa_console::bt::dry_run::ScriptedFactory;
+use moa_console::bt::engine::{build_tree, BuildOptions, ManualClock};
+use moa_console::bt::estimate::{self, Rates};
 use moa_console::bt::known_leaves::KnownLeaves;
 use moa_console::bt::parse_document;
 use moa_console::bt::schema::LeafKind;
@@ -28,6 +32,42 @@ fn shape_with(name: &str, xml: String, known: Option<&KnownLeaves>) {
         read.as_secs_f64(),
         total.as_secs_f64(),
         report.errors().count()
+    );
+}
+
+/// A Parallel of `n` children, each succeeding with p = 0.5, built and estimated.
+fn estimate_shape(name: &str, control: &str, n: usize) {
+    let children = "<A/>".repeat(n);
+    let xml = format!(
+        r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M">{control}{children}</{}></BehaviorTree><TreeNodesModel><Action ID="A"/></TreeNodesModel></root>"#,
+        control
+            .trim_start_matches('<')
+            .split([' ', '>'])
+            .next()
+            .unwrap_or_default()
+    );
+    let t0 = Instant::now();
+    let doc = parse_document(&xml, name).expect("the shape parses");
+    let (tree, _) = build_tree(
+        &doc,
+        &mut ScriptedFactory::default(),
+        BuildOptions {
+            known_leaves: None,
+            clock: Box::new(ManualClock::new()),
+        },
+    )
+    .expect("the shape builds");
+    let built = t0.elapsed();
+    let rates = Rates::from_toml("A = 0.5", "rates.toml").expect("rates");
+    let est = estimate::estimate(&tree, &rates, &estimate::Options::default())
+        .expect("the shape estimates");
+    let total = t0.elapsed();
+    println!(
+        "| {name} | {:.1} MB | {:.3} s | {:.3} s | p = {:.4} |",
+        xml.len() as f64 / 1e6,
+        built.as_secs_f64(),
+        total.as_secs_f64(),
+        est.estimate
     );
 }
 
@@ -90,5 +130,21 @@ fn main() {
     shape(
         "96 chained SubTrees of 250 Inverters",
         format!(r#"<root BTCPP_format="4" main_tree_to_execute="T0">{deep}</root>"#),
+    );
+    println!("\n| estimate shape | size | read + build | + estimate | result |\n|---|---:|---:|---:|---:|");
+    estimate_shape(
+        "Parallel of 20,000, default thresholds",
+        "<Parallel>",
+        20_000,
+    );
+    estimate_shape(
+        "Parallel of 20,000, 10,000 to succeed or fail",
+        r#"<Parallel success_count="10000" failure_count="10000">"#,
+        20_000,
+    );
+    estimate_shape(
+        "ParallelAll of 20,000, 10,000 failures allowed",
+        r#"<ParallelAll max_failures="10000">"#,
+        20_000,
     );
 }

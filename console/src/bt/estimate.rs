@@ -20,6 +20,9 @@ pub const DEFAULT_THRESHOLD: f64 = 0.5;
 pub enum EstimateError {
     #[error("{file}: {message}")]
     Rates { file: String, message: String },
+    /// A rates file that is not TOML: `file:line:col: key: message`.
+    #[error("{0}")]
+    RatesToml(String),
     #[error("{}", .0.join("\n"))]
     Tree(Vec<String>),
 }
@@ -38,7 +41,8 @@ impl Rates {
             file: file.into(),
             message,
         };
-        let table: toml::Table = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+        let table: toml::Table = toml::from_str(text)
+            .map_err(|e| EstimateError::RatesToml(crate::input::toml_error(text, file, &e)))?;
         let mut rates = Rates::default();
         for (k, v) in table {
             let p = match v {
@@ -248,14 +252,40 @@ fn eval(
     p
 }
 
+/// The probability mass the Parallel estimates may drop, in all: states less
+/// likely than this together are not followed (what is printed is unchanged;
+/// a Parallel of 20,000 even children takes a window of ~1,000 states, not 10,000).
+const DROPPED_MASS: f64 = 1e-15;
+
+/// Drops the unlikely ends of a window of states (together at most `budget`),
+/// moving `lo` with the front; false when nothing is left.
+fn trim(next: &[f64], lo: &mut i64, budget: f64, dist: &mut Vec<f64>) -> bool {
+    let (mut a, mut b) = (0, next.len());
+    let mut dropped = 0.0;
+    while a < b && (next[a] == 0.0 || dropped + next[a] <= budget / 2.0) {
+        dropped += next[a];
+        a += 1;
+    }
+    dropped = 0.0;
+    while b > a && (next[b - 1] == 0.0 || dropped + next[b - 1] <= budget / 2.0) {
+        dropped += next[b - 1];
+        b -= 1;
+    }
+    *lo += a as i64;
+    dist.clear();
+    dist.extend_from_slice(&next[a..b]);
+    a < b
+}
+
 /// P(Parallel succeeds): children complete in order; after each, `need_s` successes
 /// win, `need_f` failures or too few possible successes lose.
+///
+/// After t children an undecided state is its failure count f (successes are
+/// t − f), and only f with t − need_s < f ≤ n − need_s can be undecided, so each
+/// child costs at most min(need_s, n − need_s + 1) steps (linear for the default
+/// thresholds), fewer once the unlikely states are dropped.
 fn parallel(child: &[f64], need_s: i64, need_f: i64) -> f64 {
     let n = child.len() as i64;
-    // dist[s][f] = probability of being undecided with s successes, f failures
-    let mut dist: BTreeMap<(i64, i64), f64> = BTreeMap::new();
-    dist.insert((0, 0), 1.0);
-    let mut win = 0.0;
     let decided = |s: i64, f: i64| -> Option<bool> {
         if s >= need_s {
             Some(true)
@@ -265,40 +295,62 @@ fn parallel(child: &[f64], need_s: i64, need_f: i64) -> f64 {
             None
         }
     };
-    for &p in child {
-        let mut next = BTreeMap::new();
-        for (&(s, f), &q) in &dist {
-            for (s2, f2, w) in [(s + 1, f, p), (s, f + 1, 1.0 - p)] {
-                if w == 0.0 {
-                    continue;
-                }
+    let budget = DROPPED_MASS / child.len().max(1) as f64;
+    // dist[f - lo] = probability of being undecided with f failures.
+    let mut lo = 0i64;
+    let mut dist = vec![1.0f64];
+    let mut next: Vec<f64> = Vec::new();
+    let mut win = 0.0;
+    for (t, &p) in child.iter().enumerate() {
+        let t = t as i64;
+        next.clear();
+        next.resize(dist.len() + 1, 0.0);
+        for (k, &q) in dist.iter().enumerate() {
+            let f = lo + k as i64;
+            let s = t - f;
+            for (s2, f2, w, at) in [(s + 1, f, p, k), (s, f + 1, 1.0 - p, k + 1)] {
                 match decided(s2, f2) {
                     Some(true) => win += q * w,
                     Some(false) => {}
-                    None => *next.entry((s2, f2)).or_insert(0.0) += q * w,
+                    None => next[at] += q * w,
                 }
             }
         }
-        dist = next;
+        if !trim(&next, &mut lo, budget, &mut dist) {
+            break;
+        }
     }
     win
 }
 
-/// P(at most `k` of the independent children fail).
+/// P(at most `k` of the independent children fail): failure counts past `k`
+/// are never kept, nor the unlikely ends of the window.
 fn at_most_failures(child: &[f64], k: i64) -> f64 {
     if k < 0 {
         return 0.0;
     }
+    let budget = DROPPED_MASS / child.len().max(1) as f64;
+    // dist[f - lo] = probability of f failures so far (f ≤ k).
+    let mut lo = 0i64;
     let mut dist = vec![1.0f64];
+    let mut next: Vec<f64> = Vec::new();
     for &p in child {
-        let mut next = vec![0.0; dist.len() + 1];
+        let keep = (k - lo + 1).clamp(0, dist.len() as i64 + 1) as usize;
+        next.clear();
+        next.resize(keep, 0.0);
         for (f, &q) in dist.iter().enumerate() {
-            next[f] += q * p;
-            next[f + 1] += q * (1.0 - p);
+            if let Some(slot) = next.get_mut(f) {
+                *slot += q * p;
+            }
+            if let Some(slot) = next.get_mut(f + 1) {
+                *slot += q * (1.0 - p);
+            }
         }
-        dist = next;
+        if !trim(&next, &mut lo, budget, &mut dist) {
+            return 0.0;
+        }
     }
-    dist.iter().take((k + 1) as usize).sum()
+    dist.iter().sum()
 }
 
 /// The branch a literal `variable` selects; with a blackboard variable the weakest
@@ -325,6 +377,79 @@ fn switch(info: &NodeInfo, child: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every outcome of every child, run in order under the thresholds.
+    fn parallel_by_enumeration(child: &[f64], need_s: i64, need_f: i64) -> f64 {
+        let n = child.len();
+        let mut win = 0.0;
+        for bits in 0u32..(1 << n) {
+            let w: f64 = (0..n)
+                .map(|i| {
+                    if bits >> i & 1 == 1 {
+                        child[i]
+                    } else {
+                        1.0 - child[i]
+                    }
+                })
+                .product();
+            let (mut s, mut f) = (0i64, 0i64);
+            for i in 0..n {
+                if bits >> i & 1 == 1 {
+                    s += 1
+                } else {
+                    f += 1
+                }
+                if s >= need_s {
+                    win += w;
+                    break;
+                }
+                if n as i64 - f < need_s || f == need_f {
+                    break;
+                }
+            }
+        }
+        win
+    }
+
+    #[test]
+    fn the_windowed_parallel_and_parallel_all_agree_with_enumeration() {
+        let child = [0.9, 0.3, 0.75, 0.5, 0.0, 1.0, 0.6];
+        for n in 0..=child.len() {
+            let c = &child[..n];
+            for need_s in 0..=n as i64 + 1 {
+                for need_f in 0..=n as i64 + 1 {
+                    let (a, b) = (
+                        parallel(c, need_s, need_f),
+                        parallel_by_enumeration(c, need_s, need_f),
+                    );
+                    assert!(
+                        (a - b).abs() < 1e-12,
+                        "n {n} s {need_s} f {need_f}: {a} vs {b}"
+                    );
+                }
+            }
+            for k in -1..=n as i64 {
+                let brute: f64 = (0u32..(1 << n))
+                    .filter(|bits| (n as u32 - bits.count_ones()) as i64 <= k)
+                    .map(|bits| {
+                        (0..n)
+                            .map(|i| if bits >> i & 1 == 1 { c[i] } else { 1.0 - c[i] })
+                            .product::<f64>()
+                    })
+                    .sum();
+                let a = at_most_failures(c, k);
+                assert!((a - brute).abs() < 1e-12, "n {n} k {k}: {a} vs {brute}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_rates_file_that_is_not_toml_is_one_line_with_its_place() {
+        let e = Rates::from_toml("A = 0.5\nB = \n", "r.toml").unwrap_err();
+        let line = e.to_string();
+        assert!(line.starts_with("r.toml:2:"), "{line}");
+        assert!(!line.contains('\n'), "{line}");
+    }
 
     #[test]
     fn parallel_thresholds() {

@@ -150,9 +150,12 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             .with_context(|| format!("cannot run {} on {config_file}", doc.file))?;
         Ok(out.unwrap_or_default())
     })();
-    runner.finish()?;
-    let printed = printer.finish()?;
+    // The work's own error first: a store that fails says so there with how to go on.
+    let finished = runner.finish();
+    let printed = printer.finish();
     let out = outcome?;
+    finished?;
+    let printed = printed?;
     finish_exec(&out, printed, &a.run)
 }
 

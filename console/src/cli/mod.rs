@@ -56,13 +56,20 @@ enum Command {
 
 /// Exit codes: 0 done, 1 the input is invalid or the work failed, 2 usage error (clap).
 pub fn main() -> ExitCode {
+    // A file-size limit (RLIMIT_FSIZE) would kill the console mid-write; ignored,
+    // the write fails with EFBIG and the store's error says so in one line.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to "ignore" installs no handler code.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let cli = Cli::parse();
     let _guard = logging::init(cli.log_file.as_deref());
     let Some(command) = cli.command else {
         return match run::browse() {
             Ok(code) => code,
             Err(e) => {
-                eprintln!("error: {e:#}");
+                eprintln!("error: {}", said_once(&e));
                 ExitCode::from(1)
             }
         };
@@ -81,9 +88,23 @@ pub fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("error: {e:#}");
+            let line = said_once(&e);
+            tracing::error!("{line}");
+            eprintln!("error: {line}");
             ExitCode::from(1)
         }
     }
+}
+
+/// An error and its causes, each said once: most of the library's errors already
+/// include their cause's text, which anyhow's `{:#}` would repeat.
+fn said_once(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !out.contains(&c) {
+            out = format!("{out}: {c}");
+        }
+    }
+    out
 }

@@ -179,9 +179,13 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         let mut operator = headless_operator(a.answers.as_deref(), a.replay.as_deref(), &runner)?;
         Ok(runner.plan(operator.as_mut())?)
     })();
-    runner.finish()?;
-    printer.finish()?;
-    Ok(match outcome? {
+    // The dialogue's own error first: a store that fails says so there with how to go on.
+    let finished = runner.finish();
+    let printed = printer.finish();
+    let outcome = outcome?;
+    finished?;
+    printed?;
+    Ok(match outcome {
         PlanOutcome::Planned { turn_cap: true, .. } => ExitCode::from(4),
         PlanOutcome::Planned { .. } => ExitCode::SUCCESS,
         PlanOutcome::NeedOperator { .. } => ExitCode::from(3),

@@ -77,9 +77,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         Ok(runner.run_session(operator.as_mut(), &opts)?)
     })();
     let session = runner.session_id().map(str::to_string);
-    runner.finish()?;
-    let printed = printer.finish()?;
+    // The session's own error first: a store that fails says so there with how to go on.
+    let finished = runner.finish();
+    let printed = printer.finish();
     let outcome = outcome?;
+    finished?;
+    let printed = printed?;
     Ok(match outcome {
         SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => ExitCode::from(3),
         SessionOutcome::Planned(PlanOutcome::Stopped) => ExitCode::from(130),

@@ -94,7 +94,8 @@ pub enum Outcome {
 pub enum DialogueError {
     #[error(transparent)]
     Planner(#[from] PlannerError),
-    #[error("session store: {0}")]
+    /// The journal could not record (its message names the store).
+    #[error("{0}")]
     Journal(String),
     #[error("operator: {0}")]
     Operator(String),

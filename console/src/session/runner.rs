@@ -33,19 +33,29 @@ use std::time::Duration;
 pub enum SessionError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    #[error("session {session}: {source}")]
+    /// The dialogue stopped on a fault; what was recorded is kept.
+    #[error("session {session}: {error}{}", kept(session, error))]
     Dialogue {
         session: String,
-        source: DialogueError,
+        error: DialogueError,
     },
     #[error("{0}")]
     Setup(String),
     #[error(transparent)]
     Exec(#[from] ExecError),
-    #[error("session store: {0}")]
+    /// The store could not record an event (its message names the store).
+    #[error("{0}")]
     Record(String),
     #[error("operator: {0}")]
     Operator(String),
+}
+
+/// How to go on after a dialogue's fault (a store fault says it already).
+fn kept(session: &str, e: &DialogueError) -> String {
+    match e {
+        DialogueError::Journal(_) => String::new(),
+        _ => format!(" (the answers recorded before are kept: resume with --resume {session})"),
+    }
 }
 
 /// How a session begins.
@@ -375,7 +385,12 @@ impl Runner {
     fn durable(&self, event: impl Into<Event>) -> Result<(), SessionError> {
         let seq = self.bus.emit(event);
         if let Some(s) = &self.session {
-            s.recorder.wait(seq).map_err(SessionError::Record)?;
+            s.recorder.wait(seq).map_err(|e| {
+                SessionError::Record(format!(
+                    "{e} (the answers recorded before are kept: resume with --resume {})",
+                    s.id
+                ))
+            })?;
         }
         Ok(())
     }
@@ -448,6 +463,17 @@ impl Runner {
 
     /// The planning dialogue (Algorithm 1) of the open session.
     pub fn plan(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
+        let id = self.session_id().map(str::to_string);
+        self.plan_dialogue(operator).map_err(|e| match (e, id) {
+            // A store that fails mid-dialogue (a full disk) loses nothing it acknowledged.
+            (SessionError::Store(s @ StoreError::Sql { .. }), Some(id)) => SessionError::Record(
+                format!("{s} (the answers recorded before are kept: resume with --resume {id})"),
+            ),
+            (e, _) => e,
+        })
+    }
+
+    fn plan_dialogue(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
         let Some(ps) = self.config.planner.clone() else {
             return Err(SessionError::Setup(format!(
                 "{}: no [planner] section (planner.model names one of [models])",
@@ -517,10 +543,14 @@ impl Runner {
                 Ok(PlanOutcome::Stopped)
             }
             Err(e) => {
-                self.status(SessionStatus::Failed, None, None)?;
+                // On a full disk this cannot be written either; the dialogue's
+                // error is the one to report.
+                if let Err(mark) = self.status(SessionStatus::Failed, None, None) {
+                    tracing::warn!("session {id}: cannot mark it failed: {mark}");
+                }
                 Err(SessionError::Dialogue {
                     session: id,
-                    source: e,
+                    error: e,
                 })
             }
         }

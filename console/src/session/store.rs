@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("session store {file}: {source}")]
+    #[error("session store {file}: {source}{}", write_hint(source))]
     Sql {
         file: String,
         source: rusqlite::Error,
@@ -17,6 +17,24 @@ pub enum StoreError {
     Other { file: String, message: String },
     #[error("no session {0} in the store")]
     NoSession(String),
+}
+
+/// SQLite says "disk I/O error" when a write hits a file-size limit and
+/// "database or disk is full" on ENOSPC; both mean nothing more can be stored.
+fn write_hint(e: &rusqlite::Error) -> &'static str {
+    use rusqlite::ffi;
+    match e {
+        rusqlite::Error::SqliteFailure(f, _)
+            if f.code == rusqlite::ErrorCode::DiskFull
+                || matches!(
+                    f.extended_code,
+                    ffi::SQLITE_IOERR_WRITE | ffi::SQLITE_IOERR_FSYNC | ffi::SQLITE_IOERR_TRUNCATE
+                ) =>
+        {
+            " (a write failed: the disk is full or a file-size limit is reached)"
+        }
+        _ => "",
+    }
 }
 
 /// `$XDG_DATA_HOME/moa-console/sessions.sqlite` (else `~/.local/share/...`).

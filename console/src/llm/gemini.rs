@@ -91,17 +91,23 @@ impl Gemini {
         let url = format!("{}/models/{}:generateContent", self.base_url, self.model);
         let auth = self.api_key.as_ref().map(|k| ("x-goog-api-key", k.clone()));
         let v = self.http.post(&url, auth, body)?;
-        let parts = v["candidates"][0]["content"]["parts"]
-            .as_array()
-            .ok_or_else(|| {
-                self.http.garbled(format!(
-                    "no candidates[0].content.parts in {}",
-                    excerpt(&v.to_string(), 200)
-                ))
-            })?;
-        let out: String = parts.iter().filter_map(|p| p["text"].as_str()).collect();
-        Ok((out, v.clone()))
+        let text = text_of(&self.name, &v).map_err(|e| (e, None))?;
+        Ok((text, v))
     }
+}
+
+/// The text of a `generateContent` reply: the text parts of the first candidate.
+pub fn text_of(provider: &str, v: &Value) -> Result<String, LlmError> {
+    let parts = v["candidates"][0]["content"]["parts"]
+        .as_array()
+        .ok_or_else(|| LlmError::Garbled {
+            provider: provider.to_string(),
+            message: format!(
+                "no candidates[0].content.parts in {}",
+                excerpt(&v.to_string(), 200)
+            ),
+        })?;
+    Ok(parts.iter().filter_map(|p| p["text"].as_str()).collect())
 }
 
 impl Provider for Gemini {

@@ -87,19 +87,12 @@ impl HttpJson {
         if bytes.len() as u64 > MAX_REPLY_BYTES {
             return Err(self.too_large());
         }
-        let text = String::from_utf8_lossy(&bytes).into_owned();
-        if !(200..300).contains(&status) {
-            return Err((
-                LlmError::Http {
-                    provider: self.name.clone(),
-                    status,
-                    body: excerpt(&text, 300),
-                },
-                retry_after,
-            ));
-        }
-        serde_json::from_str(&text)
-            .map_err(|e| self.garbled(format!("{e}: {}", excerpt(&text, 200))))
+        reply_json(&self.name, status, &bytes).map_err(|e| {
+            let wait = matches!(e, LlmError::Http { .. })
+                .then_some(retry_after)
+                .flatten();
+            (e, wait)
+        })
     }
 
     fn transport_error(&self, e: reqwest::Error) -> LlmError {
@@ -122,4 +115,21 @@ impl HttpJson {
             message,
         }
     }
+}
+
+/// A reply as the providers read it: a 2xx body parsed as JSON; any other status
+/// as an HTTP error with the body's start.
+pub fn reply_json(provider: &str, status: u16, body: &[u8]) -> Result<Value, LlmError> {
+    let text = String::from_utf8_lossy(body);
+    if !(200..300).contains(&status) {
+        return Err(LlmError::Http {
+            provider: provider.to_string(),
+            status,
+            body: excerpt(&text, 300),
+        });
+    }
+    serde_json::from_str(&text).map_err(|e| LlmError::Garbled {
+        provider: provider.to_string(),
+        message: format!("{e}: {}", excerpt(&text, 200)),
+    })
 }

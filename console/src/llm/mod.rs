@@ -19,6 +19,15 @@ pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
 pub use router::{CallReport, LlmService, Router};
 
+/// The readers of what a server sends, each a pure function (the fuzz targets
+/// call them on any bytes).
+pub mod reply {
+    pub use super::gemini::text_of as gemini_text;
+    pub use super::http::{reply_json, MAX_REPLY_BYTES};
+    pub use super::openai::content_of as openai_content;
+    pub use super::retry::server_wait;
+}
+
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 

@@ -88,16 +88,23 @@ impl OpenAi {
             .as_ref()
             .map(|k| ("Authorization", format!("Bearer {k}")));
         let v = self.http.post(&url, auth, body)?;
-        let content = v["choices"][0]["message"]["content"]
-            .as_str()
-            .ok_or_else(|| {
-                self.http.garbled(format!(
-                    "no choices[0].message.content in {}",
-                    excerpt(&v.to_string(), 200)
-                ))
-            })?;
-        Ok((content.to_string(), v.clone()))
+        let content = content_of(&self.name, &v).map_err(|e| (e, None))?;
+        Ok((content, v))
     }
+}
+
+/// The text of a chat completion: `choices[0].message.content`.
+pub fn content_of(provider: &str, v: &Value) -> Result<String, LlmError> {
+    v["choices"][0]["message"]["content"]
+        .as_str()
+        .map(str::to_string)
+        .ok_or_else(|| LlmError::Garbled {
+            provider: provider.to_string(),
+            message: format!(
+                "no choices[0].message.content in {}",
+                excerpt(&v.to_string(), 200)
+            ),
+        })
 }
 
 impl Provider for OpenAi {

@@ -216,28 +216,112 @@ fn manifest_of(module: PluginModRef) -> Result<Manifest, String> {
     }
 }
 
+/// The longest name, version and description a manifest may give, and the
+/// largest config example (what `plugins list` prints, and what the store keeps).
+const MAX_NAME: usize = 64;
+const MAX_DESCRIPTION: usize = 4096;
+const MAX_CONFIG_EXAMPLE: usize = 64 << 10;
+
+/// What the console keeps of a plugin's manifest, checked: a name sessions can
+/// refer to, short fields, and no control characters that would reach the
+/// operator's terminal (they are escaped; a name or version with one is refused).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ManifestInfo {
+    pub name: String,
+    pub version: String,
+    pub api_version: String,
+    pub description: String,
+    pub kinds: Vec<&'static str>,
+    pub config_example: String,
+}
+
+/// Reads a library's manifest, or says in one line which field is wrong.
+pub fn read_manifest(m: &Manifest) -> Result<ManifestInfo, String> {
+    let name = m.name.as_str();
+    if name.is_empty()
+        || name.chars().count() > MAX_NAME
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+    {
+        return Err(format!(
+            "its manifest names it {:?}: a plugin name is 1 to {MAX_NAME} ASCII letters, digits, '-', '_' or '.'",
+            clipped(name, MAX_NAME)
+        ));
+    }
+    for (field, v) in [("version", &m.version), ("api_version", &m.api_version)] {
+        if v.is_empty() || v.chars().count() > MAX_NAME || v.chars().any(char::is_control) {
+            return Err(format!(
+                "plugin {name}: its manifest's {field} {:?} is not 1 to {MAX_NAME} printable characters",
+                clipped(v, MAX_NAME)
+            ));
+        }
+    }
+    if m.description.chars().count() > MAX_DESCRIPTION {
+        return Err(format!(
+            "plugin {name}: its manifest's description is over {MAX_DESCRIPTION} characters"
+        ));
+    }
+    if m.config_example.len() > MAX_CONFIG_EXAMPLE {
+        return Err(format!(
+            "plugin {name}: its manifest's config_example is over {} KiB",
+            MAX_CONFIG_EXAMPLE >> 10
+        ));
+    }
+    let kinds: Vec<&'static str> = PluginKind::ALL
+        .iter()
+        .filter(|k| m.kinds.contains(k))
+        .map(|k| k.as_str())
+        .collect();
+    if kinds.is_empty() {
+        return Err(format!(
+            "plugin {name}: its manifest declares no kind (expert, policy, robot or checker)"
+        ));
+    }
+    Ok(ManifestInfo {
+        name: name.to_string(),
+        version: m.version.to_string(),
+        api_version: m.api_version.to_string(),
+        description: escape_controls(&m.description, false),
+        kinds,
+        config_example: escape_controls(&m.config_example, true),
+    })
+}
+
+fn clipped(s: &str, n: usize) -> String {
+    s.chars().take(n).collect()
+}
+
+/// Control characters as `\u{..}` escapes (newlines and tabs kept where asked).
+fn escape_controls(s: &str, keep_lines: bool) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_control() && !(keep_lines && matches!(c, '\n' | '\t')) {
+            out.extend(c.escape_unicode());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 fn load_file(path: &Path) -> Result<LoadedPlugin, String> {
     let header = lib_header_from_path(path).map_err(|e| describe(path, &e, None))?;
     let version = header.version_strings().version.as_str();
     let module = header
         .init_root_module::<PluginModRef>()
         .map_err(|e| describe(path, &e, Some(version)))?;
-    let m = manifest_of(module).map_err(|e| {
-        let file = path.file_name().unwrap_or_default().to_string_lossy();
-        format!("library {file}: {e}")
-    })?;
-    let kinds = PluginKind::ALL
-        .iter()
-        .filter(|k| m.kinds.contains(k))
-        .map(|k| k.as_str())
-        .collect();
+    let file = path.file_name().unwrap_or_default().to_string_lossy();
+    let m = manifest_of(module)
+        .and_then(|m| read_manifest(&m))
+        .map_err(|e| format!("library {file}: {e}"))?;
     Ok(LoadedPlugin {
-        name: m.name.to_string(),
-        version: m.version.to_string(),
-        api_version: m.api_version.to_string(),
-        description: m.description.to_string(),
-        kinds,
-        config_example: m.config_example.to_string(),
+        name: m.name,
+        version: m.version,
+        api_version: m.api_version,
+        description: m.description,
+        kinds: m.kinds,
+        config_example: m.config_example,
         path: path.to_path_buf(),
         module,
     })
@@ -583,5 +667,67 @@ impl Registry {
         self.construct(plugin, PluginKind::ExpertAgent, setup, budget, |m, s, h| {
             (m.new_expert())(s, h)
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use moa_plugin_api::abi_stable::std_types::{RString, RVec};
+
+    fn manifest(name: &str, description: &str, kinds: Vec<PluginKind>) -> Manifest {
+        Manifest {
+            name: RString::from(name),
+            version: RString::from("1.0.0"),
+            api_version: RString::from(moa_plugin_api::API_VERSION),
+            description: RString::from(description),
+            kinds: RVec::from(kinds),
+            config_example: RString::from("[policies.p]\nplugin = \"x\"\n"),
+        }
+    }
+
+    #[test]
+    fn a_manifest_reads_with_its_kinds_in_order_and_controls_escaped() {
+        let m = manifest(
+            "sim-aloha",
+            "a robot\x1b[2J",
+            vec![PluginKind::ConditionChecker, PluginKind::RobotDriver],
+        );
+        let info = read_manifest(&m).unwrap();
+        assert_eq!(info.kinds, vec!["robot", "checker"]);
+        assert_eq!(info.description, "a robot\\u{1b}[2J");
+        assert!(info.config_example.contains('\n'));
+    }
+
+    #[test]
+    fn a_bad_manifest_is_refused_in_one_line_naming_the_field() {
+        let cases = [
+            (
+                manifest("", "", vec![PluginKind::RobotDriver]),
+                "names it \"\"",
+            ),
+            (
+                manifest("a b", "", vec![PluginKind::RobotDriver]),
+                "names it \"a b\"",
+            ),
+            (manifest("ok", "", vec![]), "declares no kind"),
+            (
+                manifest(
+                    "ok",
+                    &"x".repeat(MAX_DESCRIPTION + 1),
+                    vec![PluginKind::PolicyBackend],
+                ),
+                "description is over",
+            ),
+        ];
+        for (m, want) in cases {
+            let e = read_manifest(&m).unwrap_err();
+            assert!(e.contains(want), "{e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
+        let mut m = manifest("ok", "", vec![PluginKind::PolicyBackend]);
+        m.version = RString::from("1\n2");
+        let e = read_manifest(&m).unwrap_err();
+        assert!(e.contains("version \"1\\n2\""), "{e}");
     }
 }

@@ -10,7 +10,8 @@ mod worker;
 pub use experts::PluginExperts;
 pub use host_services::{ConsoleHost, PluginEvent, PluginEvents};
 pub use loader::{
-    load_dirs, load_dirs_pinned, sha256_hex, InstanceError, LoadFailure, LoadedPlugin, Registry,
+    load_dirs, load_dirs_pinned, read_manifest, sha256_hex, summarize_layout_report, InstanceError,
+    LayoutSummary, LoadFailure, LoadedPlugin, ManifestInfo, Registry,
 };
 pub use worker::{CallError, InFlight, Poster, Worker};
 

@@ -58,13 +58,18 @@ fn python() -> String {
 
 /// Starts the server on a free port and waits for /healthz.
 fn serve(dir: &Path, mode: &str) -> (Server, u16) {
-    let script = dir.join("policy_server.py");
-    std::fs::write(&script, POLICY).unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
+    (serve_on(dir, mode, port), port)
+}
+
+/// Starts the server on `port` and waits until it accepts connections.
+fn serve_on(dir: &Path, mode: &str, port: u16) -> Server {
+    let script = dir.join("policy_server.py");
+    std::fs::write(&script, POLICY).unwrap();
     let child = Command::new(python())
         .arg(&script)
         .arg(mode)
@@ -82,7 +87,7 @@ fn serve(dir: &Path, mode: &str) -> (Server, u16) {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
-    (server, port)
+    server
 }
 
 const TREE: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
@@ -279,4 +284,68 @@ platform = {:?}
         .map(|e| e["name"].as_str().unwrap())
         .collect();
     assert!(alerts.len() >= 2, "{alerts:?}");
+}
+
+/// A server that goes away and comes back on the same port: the step that finds
+/// the connection dead fails (its node would), the next one reconnects with
+/// doubling waits and is answered, and the host is told; a server that stays
+/// away is given up on after the configured reconnects, in one line.
+#[test]
+fn a_server_that_comes_back_is_reconnected_to() {
+    use moa_plugin_api::testing::{
+        action_request, aloha, observation, setup, step_request, FakeHost,
+    };
+    use moa_plugin_api::Policy;
+    let dir = tempfile::tempdir().unwrap();
+    let (server, port) = serve(dir.path(), "ok");
+    let host = FakeHost::new();
+    let config = format!(
+        r#"{{"url": "ws://127.0.0.1:{port}", "timeout_s": 2.0, "reconnects": 6, "backoff_s": 0.1}}"#
+    );
+    let mut pi = moa_plugin_policy_openpi::OpenPi::new(&setup("pi", &config), host.host()).unwrap();
+    let robot = aloha();
+    let mut request = action_request("Wave", &robot);
+    request.instruction = "wave hello".into();
+    pi.start(&request).unwrap();
+    let step =
+        |pi: &mut moa_plugin_policy_openpi::OpenPi| pi.step(&step_request(observation(&robot), 0));
+    assert_eq!(step(&mut pi).unwrap().horizon, 10);
+
+    drop(server);
+    let e = step(&mut pi).unwrap_err().to_string();
+    assert!(
+        e.contains(&format!("openpi server ws://127.0.0.1:{port}")),
+        "{e}"
+    );
+
+    // Back after a moment: the waits (0.1 + 0.2 + 0.4 + … s) outlast its start.
+    let back = {
+        let dir = dir.path().to_path_buf();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(300));
+            serve_on(&dir, "ok", port)
+        })
+    };
+    let chunk = step(&mut pi).unwrap();
+    assert_eq!(chunk.horizon, 10);
+    let logs = host.recorded.lock().unwrap().logs.clone();
+    assert!(
+        logs.iter()
+            .any(|(_, m)| m.contains("reconnected to the openpi server")),
+        "{logs:?}"
+    );
+    let server = back.join().unwrap();
+
+    // Gone for good: the reconnects are spent, and the line says so.
+    drop(server);
+    let _ = step(&mut pi);
+    let t0 = Instant::now();
+    let e = step(&mut pi).unwrap_err().to_string();
+    assert!(
+        e.contains("the connection is lost and 6 reconnects failed"),
+        "{e}"
+    );
+    assert!(!e.contains('\n'), "{e}");
+    // 0.1 + 0.2 + … + 3.2 s of waiting, no more.
+    assert!(t0.elapsed() < Duration::from_secs(10), "{:?}", t0.elapsed());
 }

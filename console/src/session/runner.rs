@@ -54,8 +54,13 @@ pub enum SessionError {
 fn kept(session: &str, e: &DialogueError) -> String {
     match e {
         DialogueError::Journal(_) => String::new(),
-        _ => format!(" (the answers recorded before are kept: resume with --resume {session})"),
+        _ => kept_hint(session),
     }
+}
+
+/// What a fault mid-session leaves: everything acknowledged is in the store.
+fn kept_hint(session: &str) -> String {
+    format!(" (the answers recorded before are kept: resume with --resume {session})")
 }
 
 /// How a session begins.
@@ -385,12 +390,9 @@ impl Runner {
     fn durable(&self, event: impl Into<Event>) -> Result<(), SessionError> {
         let seq = self.bus.emit(event);
         if let Some(s) = &self.session {
-            s.recorder.wait(seq).map_err(|e| {
-                SessionError::Record(format!(
-                    "{e} (the answers recorded before are kept: resume with --resume {})",
-                    s.id
-                ))
-            })?;
+            s.recorder
+                .wait(seq)
+                .map_err(|e| SessionError::Record(format!("{e}{}", kept_hint(&s.id))))?;
         }
         Ok(())
     }
@@ -466,9 +468,9 @@ impl Runner {
         let id = self.session_id().map(str::to_string);
         self.plan_dialogue(operator).map_err(|e| match (e, id) {
             // A store that fails mid-dialogue (a full disk) loses nothing it acknowledged.
-            (SessionError::Store(s @ StoreError::Sql { .. }), Some(id)) => SessionError::Record(
-                format!("{s} (the answers recorded before are kept: resume with --resume {id})"),
-            ),
+            (SessionError::Store(s @ StoreError::Sql { .. }), Some(id)) => {
+                SessionError::Record(format!("{s}{}", kept_hint(&id)))
+            }
             (e, _) => e,
         })
     }

@@ -186,6 +186,13 @@ fn a_slow_server_times_out_and_a_dead_one_is_a_connect_error() {
     };
     let e = p.complete(&Request::user("hi")).unwrap_err();
     assert!(matches!(e, LlmError::Connect { .. }), "{e}");
+    // Named by its origin, never by the path (or a query, where some APIs put keys).
+    assert!(
+        e.to_string()
+            .starts_with(&format!("m: cannot connect: {url}: ")),
+        "{e}"
+    );
+    assert!(!e.to_string().contains("/chat/completions"), "{e}");
 }
 
 #[test]

@@ -60,7 +60,9 @@ impl HttpJson {
         if let Some((header, value)) = auth {
             rb = rb.header(header, value);
         }
-        let resp = rb.send().map_err(|e| (self.transport_error(e), None))?;
+        let resp = rb
+            .send()
+            .map_err(|e| (self.transport_error(e, url), None))?;
         let status = resp.status().as_u16();
         let retry_after = resp
             .headers()
@@ -95,16 +97,20 @@ impl HttpJson {
         })
     }
 
-    fn transport_error(&self, e: reqwest::Error) -> LlmError {
+    fn transport_error(&self, e: reqwest::Error, url: &str) -> LlmError {
         if e.is_timeout() {
             return LlmError::Timeout {
                 provider: self.name.clone(),
                 timeout: self.timeout,
             };
         }
-        // The error chain without the URL (where some APIs put keys).
+        // The error chain without the URL's path and query (where some APIs put
+        // keys): the server is named by its origin.
         let e = e.without_url();
-        let mut message = e.to_string();
+        let origin = reqwest::Url::parse(url)
+            .map(|u| u.origin().ascii_serialization())
+            .unwrap_or_default();
+        let mut message = format!("{origin}: {e}");
         let mut src = std::error::Error::source(&e);
         while let Some(s) = src {
             message = format!("{message}: {s}");

@@ -407,3 +407,36 @@ fn a_recording_with_impossible_uids_draws_without_a_panic() {
         }
     }
 }
+
+#[test]
+fn a_failed_session_shows_its_whole_reason_in_the_dialogue() {
+    let mut app = App::new("Make a smoothie", false, false);
+    app.finished = Some(
+        "session failed: session s1-ab: planner: gave up after 4 attempts: planner: cannot connect: http://127.0.0.1:11434: connection refused (the answers recorded before are kept: resume with --resume s1-ab)".into(),
+    );
+    let t = screen(&app, 80, 24);
+    let cells: Vec<&str> = t
+        .backend()
+        .buffer()
+        .content()
+        .iter()
+        .map(|c| c.symbol())
+        .collect();
+    // The rows inside the border, joined: a reason wrapped over rows reads on.
+    let flat = cells
+        .chunks(80)
+        .map(|row| {
+            row.concat()
+                .trim_matches(|c| c == '│' || c == ' ')
+                .to_string()
+        })
+        .filter(|r| !r.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ");
+    // Not "drafting" any more, and every word of the reason is on the screen.
+    assert!(!flat.contains("drafting"));
+    for w in ["connection refused", "--resume s1-ab)"] {
+        assert!(flat.contains(w), "{w} not on the screen:\n{}", t.backend());
+    }
+    both_sizes("failed_session", &app);
+}

@@ -36,7 +36,10 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
         width,
     ))];
     if app.turns.is_empty() {
-        out.push(Line::from("the planner is drafting the tree…"));
+        if app.finished.is_none() {
+            out.push(Line::from("the planner is drafting the tree…"));
+        }
+        ending(app, width, &mut out);
         return out;
     }
     // Expert columns: 3 characters each, headed by their initials.
@@ -85,7 +88,22 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
             }
         }
     }
+    ending(app, width, &mut out);
     out
+}
+
+/// How the session ended, in full: the status bar has room for its start only,
+/// and a failure's line names the place and the way to resume.
+fn ending(app: &App, width: usize, out: &mut Vec<Line<'static>>) {
+    if let Some(end) = &app.finished {
+        out.push(Line::from(""));
+        for l in textwrap::wrap(end, width.max(1)) {
+            out.push(Line::styled(
+                l.into_owned(),
+                Style::default().add_modifier(Modifier::BOLD),
+            ));
+        }
+    }
 }
 
 pub fn draw(f: &mut Frame, app: &App, area: Rect) {

@@ -88,7 +88,8 @@ fn rate_limits_and_server_errors_are_retried_then_given_up() {
     fast(&mut p);
     let e = p.complete(&Request::user("hi")).unwrap_err();
     assert!(matches!(e, LlmError::GaveUp { attempts: 4, .. }), "{e}");
-    assert!(e.to_string().contains("HTTP 503: down"), "{e}");
+    // The provider named once, the last attempt's error after it.
+    assert_eq!(e.to_string(), "m: gave up after 4 attempts: HTTP 503: down");
     assert_eq!(s.requests.lock().unwrap().len(), 4);
 }
 

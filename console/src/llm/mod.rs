@@ -148,12 +148,24 @@ pub enum LlmError {
     Replay(String),
     #[error("{model}: the call was abandoned: the operator stopped the session")]
     Cancelled { model: String },
-    #[error("{provider}: gave up after {attempts} attempts: {last}")]
+    #[error(
+        "{provider}: gave up after {attempts} attempts: {}",
+        unnamed(provider, last)
+    )]
     GaveUp {
         provider: String,
         attempts: u32,
         last: Box<LlmError>,
     },
+}
+
+/// The last attempt's error without the provider's name, said already.
+fn unnamed(provider: &str, last: &LlmError) -> String {
+    let s = last.to_string();
+    match s.strip_prefix(provider).and_then(|r| r.strip_prefix(": ")) {
+        Some(rest) => rest.to_string(),
+        None => s,
+    }
 }
 
 impl LlmError {

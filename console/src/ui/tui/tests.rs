@@ -412,7 +412,7 @@ fn a_recording_with_impossible_uids_draws_without_a_panic() {
 fn a_failed_session_shows_its_whole_reason_in_the_dialogue() {
     let mut app = App::new("Make a smoothie", false, false);
     app.finished = Some(
-        "session failed: session s1-ab: planner: gave up after 4 attempts: planner: cannot connect: http://127.0.0.1:11434: connection refused (the answers recorded before are kept: resume with --resume s1-ab)".into(),
+        "session failed: session s1-ab: planner: gave up after 4 attempts: cannot connect: http://127.0.0.1:11434: connection refused (the answers recorded before are kept: resume with --resume s1-ab)".into(),
     );
     let t = screen(&app, 80, 24);
     let cells: Vec<&str> = t

@@ -1,6 +1,27 @@
 //! One-line errors about a text file, for the console and plugins alike.
 
+use std::borrow::Cow;
 use std::ops::Range;
+
+/// `s` with its control characters escaped (`\n`, `\t`, `\r`, else `\u{1b}`), so
+/// that a name from a file or a server can neither break an error's one line
+/// nor send the terminal an escape sequence.
+pub fn printable(s: &str) -> Cow<'_, str> {
+    if !s.chars().any(char::is_control) {
+        return Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        match c {
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            c if c.is_control() => out.extend(c.escape_unicode()),
+            c => out.push(c),
+        }
+    }
+    Cow::Owned(out)
+}
 
 /// `file:line:col: section.key: message` for an error at byte `span` of `text`
 /// (a TOML file's error as toml reports it: its message and span). toml's own
@@ -61,6 +82,12 @@ mod tests {
             error_at(text, "f.toml", None, "bad\nthing"),
             "f.toml: bad thing"
         );
+    }
+
+    #[test]
+    fn control_characters_are_escaped_and_plain_text_borrowed() {
+        assert!(matches!(printable("plain – text"), Cow::Borrowed(_)));
+        assert_eq!(printable("plan\ner\x1b[2J\t"), "plan\\ner\\u{1b}[2J\\t");
     }
 
     #[test]

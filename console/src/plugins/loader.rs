@@ -6,6 +6,7 @@ use super::host_services::{ConsoleHost, PluginEvent, PluginEvents};
 use super::worker::{CallError, Worker};
 use moa_plugin_api::abi_stable::library::{lib_header_from_path, LibraryError};
 use moa_plugin_api::abi_stable::std_types::RResult;
+use moa_plugin_api::diagnostics::printable;
 use moa_plugin_api::{
     CheckerBox, ExpertBox, HostBox, Manifest, PluginError, PluginKind, PluginModRef, PolicyBox,
     RobotBox, Setup,
@@ -292,17 +293,20 @@ fn clipped(s: &str, n: usize) -> String {
     s.chars().take(n).collect()
 }
 
-/// Control characters as `\u{..}` escapes (newlines and tabs kept where asked).
+/// Control characters escaped (newlines and tabs kept where asked).
 fn escape_controls(s: &str, keep_lines: bool) -> String {
-    let mut out = String::with_capacity(s.len());
-    for c in s.chars() {
-        if c.is_control() && !(keep_lines && matches!(c, '\n' | '\t')) {
-            out.extend(c.escape_unicode());
-        } else {
-            out.push(c);
-        }
+    if !keep_lines {
+        return printable(s).into_owned();
     }
-    out
+    s.split('\n')
+        .map(|line| {
+            line.split('\t')
+                .map(printable)
+                .collect::<Vec<_>>()
+                .join("\t")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 fn load_file(path: &Path) -> Result<LoadedPlugin, String> {

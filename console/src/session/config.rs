@@ -24,6 +24,7 @@
 use crate::dialogue::planner::PlanMode;
 use crate::dialogue::vocabulary::{Entry, Port, PortValues, Vocabulary};
 use indexmap::IndexMap;
+use moa_plugin_api::diagnostics::printable;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -34,12 +35,13 @@ pub enum ConfigError {
     /// A TOML syntax or type error, as one line with its place.
     #[error("{line}")]
     Toml { line: String },
-    #[error("cannot read {file}: {source}")]
+    #[error("cannot read {}: {source}", printable(file))]
     Read {
         file: String,
         source: std::io::Error,
     },
-    #[error("{file}: {message}")]
+    /// Names from the file are in the message: escaped, it stays one line.
+    #[error("{}: {}", printable(file), printable(message))]
     Invalid { file: String, message: String },
 }
 
@@ -706,6 +708,21 @@ pub fn table_json(t: &toml::Table) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by the session_config fuzz target: a name with an escaped newline
+    /// was echoed raw and split the error over two lines.
+    #[test]
+    fn a_name_with_control_characters_is_escaped_in_the_error() {
+        let text = "[models.planner]\nprovider = \"openai\"\nmodel = \"m\"\n[planner]\nmodel = \"plan\\ner\\u001b[2J\"\n";
+        let e = SessionConfig::parse(text, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains('\n') && !e.contains('\x1b'), "{e}");
+        assert!(
+            e.contains("model 'plan\\ner\\u{1b}[2J' is not defined"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn every_example_session_config_loads() {

@@ -408,6 +408,56 @@ fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
     }
 }
 
+/// Fields whose value names something the console refers to (and echoes).
+const NAME_FIELDS: [&str; 7] = [
+    "name",
+    "plugin",
+    "model",
+    "default_policy",
+    "default_checker",
+    "policy",
+    "checker",
+];
+
+/// Every key, and every value that is a name, free of control characters: they
+/// end up in error lines, event streams and the terminal.
+fn names_printable(v: &toml::Value, path: &str) -> Result<(), String> {
+    let bad = |s: &str| s.chars().any(char::is_control);
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let here = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                if bad(k) {
+                    return Err(format!(
+                        "the key \"{}\" has a control character; names are printable",
+                        printable(&here)
+                    ));
+                }
+                if let (true, toml::Value::String(s)) = (NAME_FIELDS.contains(&k.as_str()), v) {
+                    if bad(s) {
+                        return Err(format!(
+                            "{here} = \"{}\": a name has no control characters",
+                            printable(s)
+                        ));
+                    }
+                }
+                names_printable(v, &here)?;
+            }
+        }
+        toml::Value::Array(a) => {
+            for (i, v) in a.iter().enumerate() {
+                names_printable(v, &format!("{path}[{i}]"))?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
 /// Whether a config key names a secret (`api_key`, `token`, `password`, …); a
 /// key ending in `_env` names an environment variable and is kept.
 pub fn is_secret_key(key: &str) -> bool {
@@ -522,6 +572,9 @@ impl SessionConfig {
         })?;
         c.file = file.to_string();
         c.base_dir = PathBuf::from(".");
+        if let Ok(v) = toml::from_str::<toml::Value>(text) {
+            names_printable(&v, "").map_err(invalid)?;
+        }
         let policy_names = || c.policies.keys().map(String::as_str);
         let checker_names = || c.checkers.keys().map(String::as_str);
         let unknown = |what: &str, name: &str, known: Vec<&str>| {
@@ -717,11 +770,24 @@ mod tests {
         let e = SessionConfig::parse(text, "s.toml")
             .unwrap_err()
             .to_string();
-        assert!(!e.contains('\n') && !e.contains('\x1b'), "{e}");
+        assert_eq!(
+            e,
+            "s.toml: planner.model = \"plan\\ner\\u{1b}[2J\": a name has no control characters"
+        );
+        let text = "[models.\"a\\tb\"]\nprovider = \"openai\"\nmodel = \"m\"\n";
+        let e = SessionConfig::parse(text, "s.toml")
+            .unwrap_err()
+            .to_string();
         assert!(
-            e.contains("model 'plan\\ner\\u{1b}[2J' is not defined"),
+            e.contains("the key \"models.a\\tb\" has a control character"),
             "{e}"
         );
+        // Whatever else a message echoes stays on its line.
+        let e = ConfigError::Invalid {
+            file: "s.toml".into(),
+            message: "two\nlines".into(),
+        };
+        assert_eq!(e.to_string(), "s.toml: two\\nlines");
     }
 
     #[test]

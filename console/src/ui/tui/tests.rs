@@ -411,6 +411,21 @@ fn a_recording_with_impossible_uids_draws_without_a_panic() {
 #[test]
 fn a_failed_session_shows_its_whole_reason_in_the_dialogue() {
     let mut app = App::new("Make a smoothie", false, false);
+    for e in [
+        Event::Stream(StreamHeader {
+            version: STREAM_VERSION,
+            command: "run".into(),
+            session: Some("s1-ab".into()),
+        }),
+        Event::Session(SessionEvent::SessionStatus {
+            session: "s1-ab".into(),
+            status: SessionStatus::Failed,
+            rho: None,
+            tree: None,
+        }),
+    ] {
+        apply(&mut app, &e);
+    }
     app.finished = Some(
         "session failed: session s1-ab: planner: gave up after 4 attempts: cannot connect: http://127.0.0.1:11434: connection refused (the answers recorded before are kept: resume with --resume s1-ab)".into(),
     );

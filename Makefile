@@ -112,15 +112,19 @@ bench-ted-anchor: btcpp-venv
 	test -f target/bench-ted-trees.txt || $(CARGO) bench -p moa-console --bench metrics -- ted
 	$(VENV)/bin/python console/benches/anchor/ted_anchor.py target/bench-ted-trees.txt
 
-# Coverage-guided fuzzing of the XML reader, validator, writer and engine, and of the
-# expert-reply parser with the cascade partition; cargo-fuzz
-# needs nightly flags, which RUSTC_BOOTSTRAP allows on the stable toolchain.
+# Coverage-guided fuzzing (docs/conformance.md): the XML reader, validator, writer
+# and engine; the expert-reply parser with the cascade partition; the session config
+# loader; the OpenAI/Gemini reply readers; the plugin manifest and layout-report
+# readers. Each target starts from its committed corpus (console/fuzz/corpus) and
+# runs FUZZ_SECONDS (default 300); cargo-fuzz needs nightly flags, which
+# RUSTC_BOOTSTRAP allows on the stable toolchain.
+FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384
 fuzz:
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
-	mkdir -p console/fuzz/corpus/read_validate
-	cp examples/trees/*.xml console/fuzz/corpus/read_validate/
-	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run read_validate -- -max_total_time=$${FUZZ_SECONDS:-300} -max_len=8192
-	cd console/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run expert_reply -- -max_total_time=$${FUZZ_SECONDS:-300} -max_len=65536
+	cd console/fuzz && for t in $(FUZZ_TARGETS); do \
+	  RUSTC_BOOTSTRAP=1 cargo fuzz run $${t%%:*} corpus/$${t%%:*} -- \
+	    -max_total_time=$${FUZZ_SECONDS:-300} -max_len=$${t##*:} -timeout=10 -print_final_stats=1 || exit 1; \
+	done
 
 fmt:
 	$(CARGO) fmt --all

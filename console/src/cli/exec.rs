@@ -308,10 +308,10 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
     for p in &reg.plugins {
         println!(
             "  {:<12} {:<8} api {:<7} {:<24} {}",
-            p.name,
-            p.version,
-            p.api_version,
-            p.kinds.join(", "),
+            p.manifest.name,
+            p.manifest.version,
+            p.manifest.api_version,
+            p.manifest.kinds.join(", "),
             p.path.display()
         );
     }

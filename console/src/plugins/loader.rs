@@ -18,12 +18,8 @@ use std::time::Duration;
 
 #[derive(Clone, Serialize)]
 pub struct LoadedPlugin {
-    pub name: String,
-    pub version: String,
-    pub api_version: String,
-    pub description: String,
-    pub kinds: Vec<&'static str>,
-    pub config_example: String,
+    #[serde(flatten)]
+    pub manifest: ManifestInfo,
     pub path: PathBuf,
     #[serde(skip)]
     module: PluginModRef,
@@ -32,8 +28,8 @@ pub struct LoadedPlugin {
 impl std::fmt::Debug for LoadedPlugin {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LoadedPlugin")
-            .field("name", &self.name)
-            .field("version", &self.version)
+            .field("name", &self.manifest.name)
+            .field("version", &self.manifest.version)
             .field("path", &self.path)
             .finish()
     }
@@ -41,7 +37,7 @@ impl std::fmt::Debug for LoadedPlugin {
 
 impl LoadedPlugin {
     pub fn provides(&self, kind: PluginKind) -> bool {
-        self.kinds.contains(&kind.as_str())
+        self.manifest.kinds.contains(&kind.as_str())
     }
 }
 
@@ -226,7 +222,7 @@ const MAX_CONFIG_EXAMPLE: usize = 64 << 10;
 /// What the console keeps of a plugin's manifest, checked: a name sessions can
 /// refer to, short fields, and no control characters that would reach the
 /// operator's terminal (they are escaped; a name or version with one is refused).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct ManifestInfo {
     pub name: String,
     pub version: String,
@@ -320,12 +316,7 @@ fn load_file(path: &Path) -> Result<LoadedPlugin, String> {
         .and_then(|m| read_manifest(&m))
         .map_err(|e| format!("library {file}: {e}"))?;
     Ok(LoadedPlugin {
-        name: m.name,
-        version: m.version,
-        api_version: m.api_version,
-        description: m.description,
-        kinds: m.kinds,
-        config_example: m.config_example,
+        manifest: m,
         path: path.to_path_buf(),
         module,
     })
@@ -477,15 +468,19 @@ pub fn load_dirs_pinned(
             }
             match load_file(&path) {
                 Ok(p) => {
-                    if let Some(first) = reg.plugins.iter().find(|q| q.name == p.name) {
+                    if let Some(first) = reg
+                        .plugins
+                        .iter()
+                        .find(|q| q.manifest.name == p.manifest.name)
+                    {
                         let reason = format!(
                             "plugin '{}' is already loaded from {}; this copy is ignored",
-                            p.name,
+                            p.manifest.name,
                             first.path.display()
                         );
                         fail(&mut reg, &path, reason);
                     } else {
-                        tracing::info!(plugin = %p.name, version = %p.version, path = %path.display(), "plugin loaded");
+                        tracing::info!(plugin = %p.manifest.name, version = %p.manifest.version, path = %path.display(), "plugin loaded");
                         reg.plugins.push(p);
                     }
                 }
@@ -531,7 +526,7 @@ impl Registry {
     }
 
     pub fn get(&self, name: &str) -> Option<&LoadedPlugin> {
-        self.plugins.iter().find(|p| p.name == name)
+        self.plugins.iter().find(|p| p.manifest.name == name)
     }
 
     /// Events the plugins emitted since the last drain (none once a sink is set).
@@ -566,7 +561,7 @@ impl Registry {
             let hint = failed.or_else(dir_failed).unwrap_or_else(|| {
                 crate::bt::diagnostics::did_you_mean(
                     name,
-                    self.plugins.iter().map(|p| p.name.as_str()),
+                    self.plugins.iter().map(|p| p.manifest.name.as_str()),
                 )
             });
             return Err(InstanceError::Unknown {
@@ -576,9 +571,9 @@ impl Registry {
         };
         if !p.provides(kind) {
             return Err(InstanceError::WrongKind {
-                plugin: p.name.clone(),
+                plugin: p.manifest.name.clone(),
                 kind: kind.as_str(),
-                provides: p.kinds.join(", "),
+                provides: p.manifest.kinds.join(", "),
             });
         }
         Ok(p)
@@ -597,9 +592,14 @@ impl Registry {
         let p = self.find(name, kind)?;
         let module = p.module;
         let instance = setup.instance.to_string();
-        let who = format!("plugin {} ({} '{}')", p.name, kind.as_str(), instance);
+        let who = format!(
+            "plugin {} ({} '{}')",
+            p.manifest.name,
+            kind.as_str(),
+            instance
+        );
         let host = ConsoleHost::new(
-            &p.name,
+            &p.manifest.name,
             Some(&instance),
             self.events.clone(),
             self.llm.clone(),
@@ -613,7 +613,7 @@ impl Registry {
                 Worker::spawn(who, value).map_err(|e| InstanceError::Thread(e.to_string()))
             }
             RResult::RErr(error) => Err(InstanceError::Constructor {
-                plugin: p.name.clone(),
+                plugin: p.manifest.name.clone(),
                 kind: kind.as_str(),
                 instance,
                 error,

@@ -290,9 +290,9 @@ impl Runner {
         }
         let loaded = self.registry.plugins.iter().map(|p| PluginRow {
             file: p.path.display().to_string(),
-            name: Some(p.name.clone()),
-            version: Some(p.version.clone()),
-            kinds: p.kinds.iter().map(|k| k.to_string()).collect(),
+            name: Some(p.manifest.name.clone()),
+            version: Some(p.manifest.version.clone()),
+            kinds: p.manifest.kinds.iter().map(|k| k.to_string()).collect(),
             refused: None,
         });
         let refused = self.registry.failures.iter().map(|f| PluginRow {

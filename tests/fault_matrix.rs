@@ -9,27 +9,14 @@
 //! | robot driver error mid-action | the run ends naming the node; the tree is halted and the robot stopped |
 //! | the store's disk fills (a file-size limit) during a dialogue | `plan` fails in one line naming the store; the answers stored before are kept, and resuming asks only what was not stored |
 
-use moa_e2e_tests::{built, exec_in, plugin_dir, smoothie, ScriptedServer};
+use moa_e2e_tests::{console_in, exec_in, json_lines, plugin_dir, smoothie, ScriptedServer};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-
-fn console(dir: &Path) -> Command {
-    let mut c = Command::new(built("moa-console"));
-    c.current_dir(dir).env("XDG_STATE_HOME", dir.join("state"));
-    c
-}
-
-fn events(stdout: &[u8]) -> Vec<Value> {
-    String::from_utf8_lossy(stdout)
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
-}
 
 /// The smoothie session in `dir` (its store there too), its plugins from
 /// `plugins`, the planner model retried once, quickly, with a short timeout;
@@ -44,26 +31,24 @@ fn session_file(plugins: &Path, dir: &Path, url: &str, extra: &str) -> PathBuf {
     path
 }
 
-/// Starts `plan` answering over stdin: the proxy answers confirmed with Q1
-/// edited, Q4 answered when asked. Returns the child, its stdout lines, and
-/// the session id once the first TREE names it.
-fn start_plan(dir: &Path, session: &Path) -> Child {
-    console(dir)
-        .args([
-            "plan",
-            "--json",
-            "--instruction",
-            "Make a smoothie",
-            "--answers",
-            "-",
-            "--config",
-        ])
+/// Starts `plan --json --answers - --config SESSION` with `args` (a new
+/// instruction or a resume), every stream piped.
+fn spawn_plan(dir: &Path, session: &Path, args: &[&str]) -> Child {
+    console_in(dir)
+        .arg("plan")
+        .args(args)
+        .args(["--json", "--answers", "-", "--config"])
         .arg(session)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+/// A new smoothie session, its operator on stdin (see `drive`).
+fn start_plan(dir: &Path, session: &Path) -> Child {
+    spawn_plan(dir, session, &["--instruction", "Make a smoothie"])
 }
 
 /// What one `plan` printed, with the session id and the labels it asked for.
@@ -130,28 +115,14 @@ fn drive(mut child: Child, mut at_ask: impl FnMut(&Child)) -> Planned {
 
 /// Resumes `id` with no operator at all: anything asked again fails it.
 fn resume(dir: &Path, session: &Path, id: &str, answers: Option<&str>) -> Planned {
-    let mut c = console(dir);
-    c.args([
-        "plan",
-        "--json",
-        "--resume",
-        id,
-        "--answers",
-        "-",
-        "--config",
-    ])
-    .arg(session)
-    .stdin(Stdio::piped())
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    let mut child = c.spawn().unwrap();
+    let mut child = spawn_plan(dir, session, &["--resume", id]);
     let mut stdin = child.stdin.take().unwrap();
     if let Some(a) = answers {
         writeln!(stdin, "{a}").unwrap();
     }
     drop(stdin);
     let out = child.wait_with_output().unwrap();
-    let ev = events(&out.stdout);
+    let ev = json_lines(&out.stdout);
     Planned {
         asked: ev
             .iter()

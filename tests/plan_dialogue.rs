@@ -2,7 +2,7 @@
 //! server: three experts and an operator; every question answered exactly once;
 //! kill -9 mid-dialogue and --resume asks nothing again.
 
-use moa_e2e_tests::{built, plugin_dir, smoothie, ScriptedServer};
+use moa_e2e_tests::{built, console_in, json_lines, plugin_dir, smoothie, ScriptedServer};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
@@ -21,19 +21,6 @@ fn respond(update_delay: Arc<AtomicBool>) -> Box<moa_e2e_tests::Respond> {
     smoothie::respond(update_delay)
 }
 
-fn console(dir: &Path) -> Command {
-    let mut c = Command::new(built("moa-console"));
-    c.current_dir(dir).env("XDG_STATE_HOME", dir.join("state"));
-    c
-}
-
-fn events(stdout: &[u8]) -> Vec<Value> {
-    String::from_utf8_lossy(stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
-        .collect()
-}
-
 #[test]
 fn a_smoothie_session_with_three_experts_answers_every_question_once() {
     let dir = plugin_dir(&["expert-llm"]);
@@ -44,7 +31,7 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
         "[answers]\ncup = \"the tall glass\"\n",
     )
     .unwrap();
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args([
             "plan",
             "--json",
@@ -63,7 +50,7 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    let ev = events(&out.stdout);
+    let ev = json_lines(&out.stdout);
     let of = |k: &str| ev.iter().filter(|e| e["event"] == k).collect::<Vec<_>>();
     assert_eq!(of("QUESTION").len(), 4);
     let answers = of("ANSWER");
@@ -123,7 +110,7 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
         .unwrap();
     assert!(!domain.contains("Q2: Can the robot"), "{domain}");
     // The store has it all.
-    let export = console(dir.path())
+    let export = console_in(dir.path())
         .args([
             "sessions",
             "export",
@@ -140,7 +127,7 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
 
     // A replay re-runs the recording as a new session without calling any model.
     let calls = server.requests.lock().unwrap().len();
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args([
             "plan",
             "--json",
@@ -161,7 +148,7 @@ fn a_smoothie_session_with_three_experts_answers_every_question_once() {
         calls,
         "no model was called"
     );
-    let replayed = events(&out.stdout);
+    let replayed = json_lines(&out.stdout);
     let redone = replayed.iter().find(|e| e["event"] == "DONE").unwrap();
     assert_ne!(redone["session"], done["session"]);
     assert_eq!(redone["rho"], 0.75);
@@ -185,7 +172,7 @@ fn a_rejected_proxy_answer_goes_to_the_operator_and_the_question_cap_warns() {
         "[answers]\n\"*\" = \"the operator says so\"\n[proxy]\nQ2 = \"reject\"\nQ1 = \"edit: three\"\n",
     )
     .unwrap();
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args([
             "plan",
             "--json",
@@ -203,7 +190,7 @@ fn a_rejected_proxy_answer_goes_to_the_operator_and_the_question_cap_warns() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let ev = events(&out.stdout);
+    let ev = json_lines(&out.stdout);
     let answers: Vec<(String, String, String)> = ev
         .iter()
         .filter(|e| e["event"] == "ANSWER")
@@ -236,14 +223,14 @@ fn a_rejected_proxy_answer_goes_to_the_operator_and_the_question_cap_warns() {
             .unwrap()
             .contains("the question cap (planner.max_questions) keeps the first 3")));
     // sessions list / show read the same store.
-    let list = console(dir.path())
+    let list = console_in(dir.path())
         .args(["sessions", "list", "--json", "--store", "sessions.sqlite"])
         .output()
         .unwrap();
     let rows: Value = serde_json::from_slice(&list.stdout).unwrap();
     assert_eq!(rows[0]["instruction"], "Make a smoothie");
     assert_eq!(rows[0]["status"], "planned");
-    let show = console(dir.path())
+    let show = console_in(dir.path())
         .args([
             "sessions",
             "show",
@@ -265,7 +252,7 @@ fn an_unanswerable_operator_question_ends_with_exit_3() {
     let dir = plugin_dir(&["expert-llm"]);
     let server = ScriptedServer::start(respond(Arc::new(AtomicBool::new(false))));
     let session = session_file(dir.path(), &server.url);
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args([
             "plan",
             "--json",
@@ -277,7 +264,7 @@ fn an_unanswerable_operator_question_ends_with_exit_3() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(3));
-    let ev = events(&out.stdout);
+    let ev = json_lines(&out.stdout);
     let need = ev.iter().find(|e| e["event"] == "NEED_OPERATOR").unwrap();
     assert_eq!(need["questions"][0]["label"], "Q4");
 }
@@ -289,7 +276,7 @@ fn kill_9_mid_dialogue_then_resume_asks_nothing_twice() {
     let slow_update = Arc::new(AtomicBool::new(true));
     let server = ScriptedServer::start(respond(slow_update.clone()));
     let session = session_file(dir.path(), &server.url);
-    let mut child = console(dir.path())
+    let mut child = console_in(dir.path())
         .args([
             "plan",
             "--json",
@@ -349,7 +336,7 @@ fn kill_9_mid_dialogue_then_resume_asks_nothing_twice() {
     slow_update.store(false, Ordering::SeqCst);
 
     let id = session_id.expect("the session id from the first TREE path");
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args([
             "plan",
             "--json",
@@ -369,7 +356,7 @@ fn kill_9_mid_dialogue_then_resume_asks_nothing_twice() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    let ev = events(&out.stdout);
+    let ev = json_lines(&out.stdout);
     assert!(
         !ev.iter()
             .any(|e| e["event"] == "ASK" || e["event"] == "CONFIRM"),

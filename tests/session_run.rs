@@ -7,7 +7,7 @@
 //! the robot within one control period.
 
 use moa_console::session::{read_stream, Event, Store};
-use moa_e2e_tests::{built, example, plugin_dir, smoothie, ScriptedServer};
+use moa_e2e_tests::{console_in, example, plugin_dir, smoothie, ScriptedServer};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -20,12 +20,6 @@ use std::time::{Duration, Instant};
 /// skills and ground-truth checker, and the paper's rates for the estimate.
 fn session_file(dir: &Path, url: &str, exec_extra: &str) -> PathBuf {
     smoothie::run_config(dir, url, exec_extra)
-}
-
-fn console(dir: &Path) -> Command {
-    let mut c = Command::new(built("moa-console"));
-    c.current_dir(dir).env("XDG_STATE_HOME", dir.join("state"));
-    c
 }
 
 fn run_args(session: &Path) -> Vec<String> {
@@ -94,7 +88,7 @@ fn a_smoothie_session_runs_from_instruction_to_executed_tree() {
     let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
     let session = session_file(dir.path(), &server.url, "");
     answers_file(dir.path(), "");
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args(run_args(&session))
         .args([
             "--instruction",
@@ -150,13 +144,13 @@ fn a_smoothie_session_runs_from_instruction_to_executed_tree() {
         .all(|o| o.outcome.success));
     // `replay` prints the stored stream's file as it was.
     std::fs::write(dir.path().join("run.jsonl"), text.join("\n")).unwrap();
-    let replayed = console(dir.path())
+    let replayed = console_in(dir.path())
         .args(["replay", "run.jsonl", "--json"])
         .output()
         .unwrap();
     assert!(replayed.status.success());
     assert_eq!(lines(&replayed.stdout), text);
-    let readable = console(dir.path())
+    let readable = console_in(dir.path())
         .args([
             "sessions",
             "replay",
@@ -183,7 +177,7 @@ fn a_tree_below_the_minimum_estimate_runs_only_on_explicit_word() {
     let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
     let session = session_file(dir.path(), &server.url, "min_estimate = 0.5");
     answers_file(dir.path(), "");
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args(run_args(&session))
         .args([
             "--instruction",
@@ -207,7 +201,7 @@ fn a_tree_below_the_minimum_estimate_runs_only_on_explicit_word() {
     let id = v[0]["session"].as_str().unwrap();
     // Resumed with the operator's explicit word: no question again, and it runs.
     answers_file(dir.path(), "[run]\nrun_below_estimate = true\n");
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args(run_args(&session))
         .args(["--resume", id, "--answers", "answers.toml", "--seed", "2"])
         .output()
@@ -230,7 +224,7 @@ fn a_tree_below_the_minimum_estimate_runs_only_on_explicit_word() {
 }
 
 fn spawn_run(dir: &Path, args: &[String]) -> Child {
-    console(dir)
+    console_in(dir)
         .args(args)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -369,7 +363,7 @@ fn killed_while_executing_is_not_run_again_without_the_operators_word() {
     child.kill().unwrap();
     child.wait().unwrap();
     // The answers file does not say to restart: nothing runs.
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args(run_args(&session))
         .args(["--resume", &id, "--answers", "answers.toml"])
         .output()
@@ -426,7 +420,7 @@ fn a_stop_during_a_hung_checker_call_safe_stops_the_robot_within_one_period() {
         r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Sequence><Condition ID="IsBlenderOff"/><Action ID="SwitchBlenderOn"/></Sequence></BehaviorTree></root>"#,
     )
     .unwrap();
-    let mut child = console(dir.path())
+    let mut child = console_in(dir.path())
         .args([
             "exec",
             "tree.xml",
@@ -529,7 +523,7 @@ fn ctrl_c_during_a_slow_llm_call_stops_at_once_and_the_session_resumes() {
     drop(store);
     // Resumed: everything before the cancelled call comes from the recording.
     slow_update.store(false, std::sync::atomic::Ordering::SeqCst);
-    let out = console(dir.path())
+    let out = console_in(dir.path())
         .args(run_args(&session))
         .args(["--resume", &id, "--answers", "answers.toml", "--seed", "2"])
         .output()

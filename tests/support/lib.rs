@@ -428,6 +428,21 @@ pub fn built(file: &str) -> std::path::PathBuf {
     p
 }
 
+/// The built console, run in `dir` with its state (logs) kept there.
+pub fn console_in(dir: &std::path::Path) -> std::process::Command {
+    let mut c = std::process::Command::new(built("moa-console"));
+    c.current_dir(dir).env("XDG_STATE_HOME", dir.join("state"));
+    c
+}
+
+/// A `--json` run's stdout as its events, one per line.
+pub fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect()
+}
+
 /// The file name a plugin crate's cdylib gets on this platform.
 pub fn plugin_file(crate_name: &str) -> String {
     format!(

@@ -6,5 +6,7 @@ pub mod input;
 pub mod llm;
 pub mod metrics;
 pub mod plugins;
+pub mod secrets;
 pub mod session;
+pub mod signals;
 pub mod ui;

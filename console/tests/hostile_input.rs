@@ -203,8 +203,41 @@ fn control_characters_in_attributes_are_refused_with_their_place() {
         e,
         "ctl.xml:3:18: attribute name of <AlwaysSuccess> holds the control character U+001B; XML 1.0 allows none but tab and line breaks"
     );
-    // Tabs and line breaks stay allowed.
-    assert!(parse_document(&xml.replace("&#x1b;[2J", "a&#9;b&#10;c"), "ok.xml").is_ok());
+    // Tabs and line breaks stay allowed in values that are not names.
+    let ok = xml.replace("name=\"ok&#x1b;[2J\"", "note=\"a&#9;b&#10;c\"");
+    assert!(parse_document(&ok, "ok.xml").is_ok());
+}
+
+/// `&#10;` in a name forged lines of the trace and the summary table (a fake
+/// "SUCCESS after 0.00 s"); ESC or a bidi override in an element name or an
+/// attribute key passed `bt fmt`, `check`, `render` and `run`. Refused at load
+/// with the place.
+#[test]
+fn names_with_line_breaks_escapes_or_bidi_are_refused_with_their_place() {
+    let tree = |node: &str| {
+        format!("<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"M\">\n  {node}\n</BehaviorTree></root>")
+    };
+    let e = parse_document(&tree("<AlwaysSuccess name=\"x&#10;SUCCESS after 0.00 s\"/>"), "n.xml")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "n.xml:3:18: attribute name of <AlwaysSuccess> holds U+000A; names have no control, bidi or zero-width characters (line breaks included)"
+    );
+    let e = parse_document(&tree("<Always\u{1b}[2J/>"), "n.xml").unwrap_err().to_string();
+    assert!(
+        e.starts_with("n.xml:3:3: an element name holds U+001B;"),
+        "{e}"
+    );
+    let e = parse_document(&tree("<AlwaysSuccess na\u{202e}me=\"x\"/>"), "n.xml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("n.xml:3:18: an attribute name of <AlwaysSuccess> holds U+202E;"),
+        "{e}"
+    );
+    let e = parse_document(&tree("<Action ID=\"Go\u{2066}\"/>"), "n.xml").unwrap_err().to_string();
+    assert!(e.contains("attribute ID of <Action> holds U+2066"), "{e}");
 }
 
 /// A session that failed before its dialogue began stayed "planning" for ever;

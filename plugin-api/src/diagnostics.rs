@@ -3,24 +3,84 @@
 use std::borrow::Cow;
 use std::ops::Range;
 
+/// Whether `c` may not reach a terminal as it is: a control character (C0, DEL
+/// and C1, which start escape sequences), or one that reorders or hides text
+/// (bidi embeddings, overrides and isolates, zero-width marks, line separators).
+pub fn is_unsafe_char(c: char) -> bool {
+    c.is_control()
+        || matches!(
+            c,
+            '\u{061C}'
+                | '\u{200B}'..='\u{200F}'
+                | '\u{2028}'..='\u{202E}'
+                | '\u{2060}'..='\u{2069}'
+                | '\u{FEFF}'
+        )
+}
+
 /// `s` with its control characters escaped (`\n`, `\t`, `\r`, else `\u{1b}`), so
 /// that a name from a file or a server can neither break an error's one line
-/// nor send the terminal an escape sequence.
+/// nor send the terminal an escape sequence. Bidi and zero-width characters are
+/// escaped too, so what is shown is what is there.
 pub fn printable(s: &str) -> Cow<'_, str> {
-    if !s.chars().any(char::is_control) {
+    escape(s, false)
+}
+
+/// As [`printable`], but line breaks and tabs are kept: for text that may span
+/// lines (a report, a tree), written to a terminal.
+pub fn terminal(s: &str) -> Cow<'_, str> {
+    escape(s, true)
+}
+
+fn escape(s: &str, keep_lines: bool) -> Cow<'_, str> {
+    let kept = |c: char| keep_lines && (c == '\n' || c == '\t');
+    if !s.chars().any(|c| is_unsafe_char(c) && !kept(c)) {
         return Cow::Borrowed(s);
     }
     let mut out = String::with_capacity(s.len() + 8);
     for c in s.chars() {
         match c {
+            c if kept(c) => out.push(c),
             '\n' => out.push_str("\\n"),
             '\t' => out.push_str("\\t"),
             '\r' => out.push_str("\\r"),
-            c if c.is_control() => out.extend(c.escape_unicode()),
+            c if is_unsafe_char(c) => out.extend(c.escape_unicode()),
             c => out.push(c),
         }
     }
     Cow::Owned(out)
+}
+
+/// JSON text (as serde_json writes it) with the characters serde_json leaves
+/// raw but a terminal acts on (DEL, C1, bidi) written as `\uXXXX` escapes; still
+/// the same JSON value.
+pub fn json_safe(s: &str) -> Cow<'_, str> {
+    if !s.chars().any(is_unsafe_char) {
+        return Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if is_unsafe_char(c) {
+            // All of them are in the basic plane: one \uXXXX each.
+            out.push_str(&format!("\\u{:04x}", c as u32));
+        } else {
+            out.push(c);
+        }
+    }
+    Cow::Owned(out)
+}
+
+/// `s` cut to at most `max` bytes (at a character boundary), with how long it
+/// was: a 15 MB reason is not one line on a terminal.
+pub fn cut(s: &str, max: usize) -> Cow<'_, str> {
+    if s.len() <= max {
+        return Cow::Borrowed(s);
+    }
+    let mut at = max;
+    while !s.is_char_boundary(at) {
+        at -= 1;
+    }
+    Cow::Owned(format!("{}… ({} bytes in all)", &s[..at], s.len()))
 }
 
 /// `file:line:col: section.key: message` for an error at byte `span` of `text`
@@ -88,6 +148,36 @@ mod tests {
     fn control_characters_are_escaped_and_plain_text_borrowed() {
         assert!(matches!(printable("plain – text"), Cow::Borrowed(_)));
         assert_eq!(printable("plan\ner\x1b[2J\t"), "plan\\ner\\u{1b}[2J\\t");
+    }
+
+    #[test]
+    fn terminal_text_keeps_its_lines_and_loses_every_escape() {
+        let hostile = "ok\n\x1b]52;c;aGk=\x07 \u{9b}2J \u{202e}txt.exe\u{2066}";
+        let t = terminal(hostile);
+        assert_eq!(
+            t,
+            "ok\n\\u{1b}]52;c;aGk=\\u{7} \\u{9b}2J \\u{202e}txt.exe\\u{2066}"
+        );
+        assert!(!t.chars().any(|c| c != '\n' && is_unsafe_char(c)));
+        assert!(!printable(hostile).contains('\n'));
+        assert!(matches!(terminal("two\nlines\tand – é"), Cow::Borrowed(_)));
+    }
+
+    #[test]
+    fn json_keeps_its_value_with_c1_and_bidi_escaped() {
+        let v = serde_json::json!({"q": "a\u{9b}b\u{202e}c\u{7f}"});
+        let text = serde_json::to_string(&v).unwrap();
+        let safe = json_safe(&text);
+        assert!(safe.is_ascii(), "{safe}");
+        let back: serde_json::Value = serde_json::from_str(&safe).unwrap();
+        assert_eq!(back, v);
+    }
+
+    #[test]
+    fn long_text_is_cut_at_a_character_with_its_length() {
+        assert_eq!(cut("short", 10), "short");
+        let long = "é".repeat(10);
+        assert_eq!(cut(&long, 5), "éé… (20 bytes in all)");
     }
 
     #[test]

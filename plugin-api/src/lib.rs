@@ -11,6 +11,7 @@
 
 pub mod abi;
 pub mod author;
+pub mod claim;
 pub mod diagnostics;
 pub mod error;
 pub mod rules;

@@ -109,6 +109,7 @@ pub fn aloha() -> RobotInfo {
         joint_names,
         rate_hz: 50.0,
         cameras,
+        joint_bounds: crate::types::aloha_joint_bounds().into(),
     }
 }
 

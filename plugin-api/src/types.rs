@@ -149,6 +149,48 @@ pub struct RobotInfo {
     /// The control rate the host runs the loop at.
     pub rate_hz: f64,
     pub cameras: RVec<CameraInfo>,
+    /// The limits the driver's joints must stay within, by name. The console
+    /// enforces them on every target when the session gives no platform spec;
+    /// a robot that declares none runs policies only with `exec.unbounded = true`.
+    pub joint_bounds: RVec<JointBound>,
+}
+
+/// One joint's limits as its robot declares them: position in [min, max],
+/// speed at most `max_velocity` per second (radians, or the gripper's unit).
+#[repr(C)]
+#[derive(StableAbi, Debug, Clone, PartialEq)]
+pub struct JointBound {
+    pub name: RString,
+    pub min: f64,
+    pub max: f64,
+    pub max_velocity: f64,
+}
+
+/// The ALOHA's limits (Interbotix vx300s arms, normalised grippers), as
+/// `examples/platforms/aloha.toml` has them, in [`aloha_joint_names`] order.
+pub fn aloha_joint_bounds() -> Vec<JointBound> {
+    const PI: f64 = 3.14158;
+    const SPEED: f64 = 3.14159;
+    // (min, max, max_velocity) per joint of one arm.
+    const ARM: [(f64, f64, f64); 7] = [
+        (-PI, PI, SPEED),
+        (-1.85005, 1.25664, SPEED),
+        (-1.76278, 1.6057, SPEED),
+        (-PI, PI, SPEED),
+        (-1.8675, 2.23402, SPEED),
+        (-PI, PI, SPEED),
+        (0.0, 1.0, 4.0),
+    ];
+    aloha_joint_names()
+        .into_iter()
+        .zip(ARM.iter().chain(ARM.iter()))
+        .map(|(name, &(min, max, max_velocity))| JointBound {
+            name: name.into(),
+            min,
+            max,
+            max_velocity,
+        })
+        .collect()
 }
 
 impl RobotInfo {

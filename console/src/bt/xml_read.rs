@@ -232,6 +232,29 @@ impl<'t> Parser<'t> {
                     ),
                 ));
             }
+            // A name is echoed in every trace, table and error: an escape or a
+            // bidi override in it would drive the terminal, a line break in
+            // it (`&#10;`) would forge a line of the trace.
+            if let Some(c) = key.chars().find(|&c| unsafe_in_name(c)) {
+                return Err(self.err(
+                    at,
+                    format!(
+                        "an attribute name of <{name}> holds U+{:04X}; names have no control, bidi or zero-width characters",
+                        c as u32
+                    ),
+                ));
+            }
+            if matches!(key.as_str(), "name" | "ID") {
+                if let Some(c) = value.chars().find(|&c| unsafe_in_name(c)) {
+                    return Err(self.err(
+                        at,
+                        format!(
+                            "attribute {key} of <{name}> holds U+{:04X}; names have no control, bidi or zero-width characters (line breaks included)",
+                            c as u32
+                        ),
+                    ));
+                }
+            }
             attrs.push(Attr {
                 key,
                 value,
@@ -251,6 +274,15 @@ impl<'t> Parser<'t> {
         }
         let name = std::str::from_utf8(e.name().into_inner())
             .map_err(|_| self.err(span, "element name is not UTF-8"))?;
+        if let Some(c) = name.chars().find(|&c| unsafe_in_name(c)) {
+            return Err(self.err(
+                span,
+                format!(
+                    "an element name holds U+{:04X}; names have no control, bidi or zero-width characters",
+                    c as u32
+                ),
+            ));
+        }
         let raw = self.text.as_bytes().get(start..end).unwrap_or_default();
         let attrs = self.attrs(e, raw, start, span, name)?;
         let frame = match self.stack.last() {
@@ -427,6 +459,11 @@ fn split_id(attrs: Vec<Attr>, fallback: Span) -> (Option<String>, Span, Vec<Attr
     let mut attrs = attrs;
     let a = attrs.remove(pos);
     (Some(a.value), a.span, attrs)
+}
+
+/// Whether `c` may not stand in a name: what a terminal would act on.
+fn unsafe_in_name(c: char) -> bool {
+    moa_plugin_api::diagnostics::is_unsafe_char(c)
 }
 
 #[cfg(test)]

@@ -168,7 +168,7 @@ pub(super) fn load_or_report(path: &Path) -> Result<Option<Document>> {
     Ok(match load(path)? {
         Ok(doc) => Some(doc),
         Err(e) => {
-            println!("{e}");
+            outln!("{e}")?;
             None
         }
     })
@@ -176,7 +176,7 @@ pub(super) fn load_or_report(path: &Path) -> Result<Option<Document>> {
 
 fn print_warnings(report: &Report) {
     for d in report.diagnostics.iter().filter(|d| !d.is_error()) {
-        eprintln!("{d}");
+        errln!("{d}");
     }
 }
 
@@ -199,9 +199,9 @@ fn build(
         Err(BuildError::Invalid(diags)) => {
             for d in &diags {
                 if d.is_error() {
-                    println!("{d}");
+                    outln!("{d}")?;
                 } else {
-                    eprintln!("{d}");
+                    errln!("{d}");
                 }
             }
             Ok(Err(()))
@@ -216,12 +216,12 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
         Ok(doc) => doc,
         Err(e) => {
             if a.json {
-                println!(
+                outln!(
                     "{}",
                     json!({"ok": false, "file": e.file, "diagnostics": [e], "summary": null})
-                );
+                )?;
             } else {
-                println!("{e}");
+                outln!("{e}")?;
             }
             return Ok(ExitCode::from(1));
         }
@@ -235,17 +235,17 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
     let ok = !report.has_errors();
     tracing::info!(file = %doc.file, errors = report.errors().count(), "checked");
     if a.json {
-        println!(
+        outln!(
             "{}",
             json!({"ok": ok, "file": doc.file, "diagnostics": report.diagnostics, "summary": report.summary})
-        );
+        )?;
     } else {
         // stdout carries the contract (errors, or the one summary line); warnings go to stderr.
         for d in &report.diagnostics {
             if d.is_error() {
-                println!("{d}");
+                outln!("{d}")?;
             } else {
-                eprintln!("{d}");
+                errln!("{d}");
             }
         }
         let s = &report.summary;
@@ -255,7 +255,7 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
                 .as_deref()
                 .map(|m| format!(", main tree {m}"))
                 .unwrap_or_default();
-            println!(
+            outln!(
                 "{}: ok: {} tree{}, {} nodes, {} leaves{main} ({} nodes expanded)",
                 doc.file,
                 s.trees,
@@ -263,10 +263,10 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
                 s.nodes,
                 s.leaves,
                 s.expanded_nodes
-            );
+            )?;
         } else {
             let n = report.errors().count();
-            eprintln!("{}: {n} error{}", doc.file, if n == 1 { "" } else { "s" });
+            errln!("{}: {n} error{}", doc.file, if n == 1 { "" } else { "s" });
         }
     }
     Ok(if ok {
@@ -481,23 +481,23 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
     };
     let est = estimate::estimate(&tree, &rates, &opts)?;
     if a.json {
-        println!("{}", serde_json::to_string(&est)?);
+        outln!("{}", serde_json::to_string(&est)?)?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!("estimated end-to-end success: {:.3}", est.estimate);
+    outln!("estimated end-to-end success: {:.3}", est.estimate)?;
     if est.weak.is_empty() {
-        println!("no node below {:.2}", est.threshold);
+        outln!("no node below {:.2}", est.threshold)?;
     } else {
-        println!("nodes below {:.2}, weakest first:", est.threshold);
+        outln!("nodes below {:.2}, weakest first:", est.threshold)?;
         for n in &est.weak {
             let (glyph, label) = tree
                 .info(n.uid)
                 .map(|i| (render::glyph(i), render::label(i)))
                 .unwrap_or(("", n.id.clone()));
-            println!(
+            outln!(
                 "  {:.3}  uid {:>3} {glyph} {label}  ({}:{})",
                 n.p, n.uid, doc.file, n.span
-            );
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -516,7 +516,7 @@ fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
         None => None,
     };
     for line in render::render(tree.infos(), marks.as_ref()) {
-        println!("{line}");
+        outln!("{line}")?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -589,7 +589,7 @@ fn fmt(a: FmtArgs) -> Result<ExitCode> {
         Some(p) => {
             std::fs::write(&p, xml).with_context(|| format!("cannot write {}", p.display()))?
         }
-        None => print!("{xml}"),
+        None => out!("{xml}")?,
     }
     Ok(ExitCode::SUCCESS)
 }

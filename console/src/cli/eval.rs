@@ -186,40 +186,40 @@ fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
                 })
                 .collect();
         }
-        println!("{v}");
+        outln!("{v}")?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    outln!(
         "TED {} (|T1| = {}, |T2| = {}), normalized {:.3}",
         r.ted, r.n1, r.n2, r.normalized
-    );
+    )?;
     if a.explain {
         let kept = ops.len() - changes.len();
-        println!(
+        outln!(
             "edit script ({} change{}, {kept} node{} kept):",
             changes.len(),
             if changes.len() == 1 { "" } else { "s" },
             if kept == 1 { "" } else { "s" }
-        );
+        )?;
         for op in changes {
             match *op {
-                EditOp::Rename { a, b } => println!(
+                EditOp::Rename { a, b } => outln!(
                     "  rename {} → {}  ({} → {})",
                     t1.nodes[a].label,
                     t2.nodes[b].label,
                     place(&t1, &t1.nodes[a]),
                     place(&t2, &t2.nodes[b])
-                ),
-                EditOp::Delete { a } => println!(
+                )?,
+                EditOp::Delete { a } => outln!(
                     "  delete {}  ({})",
                     t1.nodes[a].label,
                     place(&t1, &t1.nodes[a])
-                ),
-                EditOp::Insert { b } => println!(
+                )?,
+                EditOp::Insert { b } => outln!(
                     "  insert {}  ({})",
                     t2.nodes[b].label,
                     place(&t2, &t2.nodes[b])
-                ),
+                )?,
                 EditOp::Keep { .. } => {}
             }
         }
@@ -284,15 +284,15 @@ fn similarity_cmd(a: SimilarityArgs) -> Result<ExitCode> {
     let e = embed_all(&embedder, &[&t1, &t2])?;
     let (ab, ba) = (node_similarity(&e[0], &e[1]), node_similarity(&e[1], &e[0]));
     if a.json {
-        println!(
+        outln!(
             "{}",
             json!({"similarity": ab, "reverse": ba, "n1": t1.len(), "n2": t2.len()})
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "node similarity of {} against {}: {ab:.3} (the other way round: {ba:.3})",
             t1.file, t2.file
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -367,7 +367,7 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
             .iter()
             .map(|(k, t)| (k.to_string(), serde_json::to_value(t).unwrap_or_default()))
             .collect();
-        println!("{}", serde_json::Value::Object(v));
+        outln!("{}", serde_json::Value::Object(v))?;
     } else {
         let parts: Vec<String> = tables.iter().map(|(_, t)| t.render(format)).collect();
         if format == Format::Csv {
@@ -378,16 +378,16 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
                 .flat_map(|(k, p)| p.lines().skip(usize::from(k > 0)));
             lines.try_for_each(writeln_stdout)?;
         } else {
-            print!("{}", parts.join("\n"));
+            out!("{}", parts.join("\n"))?;
         }
         if format == Format::Markdown {
-            println!();
+            outln!()?;
         }
     }
     if let Some(path) = &a.plot {
         let refs: Vec<&Table> = tables.iter().map(|(_, t)| t).collect();
         moa_console::metrics::plot::write_svg(path, &refs).map_err(anyhow::Error::msg)?;
-        eprintln!("wrote {}", path.display());
+        errln!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }

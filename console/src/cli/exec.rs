@@ -2,7 +2,8 @@
 //! and policy from recorded runs; `plugins list`.
 
 use super::bt::load_or_report;
-use super::frontend::{Printed, Printer, Style};
+use super::frontend::{stopper, Printed, Printer, Style};
+use super::interrupt::{said_stopped, stopped_status};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use moa_console::bt::engine::Status;
@@ -60,9 +61,8 @@ impl ExecFlags {
             bail!("--runs must be at least 1");
         }
         let time_scale = self.time_scale.unwrap_or(config.exec.time_scale);
-        if !(time_scale.is_finite() && time_scale >= 0.0) {
-            bail!("--time-scale {time_scale}: use 0 (simulated clock) or a positive factor");
-        }
+        let time_scale = moa_console::exec::check_time_scale(time_scale)
+            .map_err(|e| anyhow::anyhow!("--{e}"))?;
         Ok(ExecOptions {
             runs: self.runs,
             seed: self.seed.or(config.seed).unwrap_or(0),
@@ -137,14 +137,14 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             config_path: None,
         },
     );
-    let printer = Printer::start(runner.bus(), a.run.style());
+    let printer = Printer::start(runner.bus(), a.run.style(), stopper(&runner));
     let start = match &a.session {
         Some(id) => Start::Attach { id: id.clone() },
         None => Start::Detached,
     };
     let outcome = (|| -> Result<ExecOutcome> {
         runner.begin(start)?;
-        super::plan::on_interrupt(&runner)?;
+        super::interrupt::on_interrupt(&runner)?;
         let out = runner
             .execute(&doc, &opts, None)
             .with_context(|| format!("cannot run {} on {config_file}", doc.file))?;
@@ -156,6 +156,9 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     let out = outcome?;
     finished?;
     let printed = printed?;
+    if out.stopped {
+        said_stopped("the tree was halted and the robot safe-stopped", None);
+    }
     finish_exec(&out, printed, &a.run)
 }
 
@@ -170,7 +173,7 @@ pub(super) fn finish_exec(
         summarize(out, printed, flags.runs)?;
     }
     if out.stopped {
-        return Ok(ExitCode::from(130));
+        return Ok(ExitCode::from(stopped_status()));
     }
     let last = out.runs.last().map(|r| r.status);
     Ok(if flags.runs == 1 && last != Some(Status::Success) {
@@ -251,18 +254,18 @@ pub fn stats(a: StatsArgs) -> Result<ExitCode> {
     let lines = record::read(&path)?;
     let rows = record::rates(&lines);
     if a.json {
-        println!("{}", serde_json::to_string(&rows)?);
+        outln!("{}", serde_json::to_string(&rows)?)?;
     } else if rows.is_empty() {
-        println!("no outcomes recorded in {}", path.display());
+        outln!("no outcomes recorded in {}", path.display())?;
     } else {
         let runs: std::collections::BTreeSet<&str> = lines.iter().map(|l| l.run.as_str()).collect();
-        println!(
+        outln!(
             "per-attempt success by action and policy, {} attempts over {} runs ({})\n",
             lines.len(),
             runs.len(),
             path.display()
-        );
-        print!("{}", record::rates_markdown(&rows));
+        )?;
+        out!("{}", record::rates_markdown(&rows))?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -293,32 +296,32 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
             "loaded": reg.plugins,
             "failed": reg.failures,
         });
-        println!("{v}");
+        outln!("{v}")?;
         return Ok(status);
     }
-    println!(
+    outln!(
         "plugin-api {}; searched {}",
         moa_console::plugins::api::API_VERSION,
         dirs.iter()
             .map(|d| d.display().to_string())
             .collect::<Vec<_>>()
             .join(", ")
-    );
-    println!("loaded ({}):", reg.plugins.len());
+    )?;
+    outln!("loaded ({}):", reg.plugins.len())?;
     for p in &reg.plugins {
-        println!(
+        outln!(
             "  {:<12} {:<8} api {:<7} {:<24} {}",
             p.manifest.name,
             p.manifest.version,
             p.manifest.api_version,
             p.manifest.kinds.join(", "),
             p.path.display()
-        );
+        )?;
     }
     if !reg.failures.is_empty() {
-        println!("refused ({}):", reg.failures.len());
+        outln!("refused ({}):", reg.failures.len())?;
         for f in &reg.failures {
-            println!("  {}: {}", f.path.display(), f.reason);
+            outln!("  {}: {}", f.path.display(), f.reason)?;
         }
     }
     Ok(status)

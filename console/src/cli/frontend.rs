@@ -35,8 +35,10 @@ pub struct Printer {
 }
 
 impl Printer {
-    /// Subscribes to `bus` now (before anything is emitted) and prints until it closes.
-    pub fn start(bus: &Bus, style: Style) -> Printer {
+    /// Subscribes to `bus` now (before anything is emitted) and prints until it
+    /// closes. When stdout can no longer be written (`| head`, a dead SSH pipe),
+    /// `on_closed` is called once: a session nobody can follow is stopped.
+    pub fn start(bus: &Bus, style: Style, on_closed: impl Fn() + Send + 'static) -> Printer {
         let sub = bus.subscribe_complete("stdout");
         let thread = std::thread::spawn(move || {
             let stdout = std::io::stdout();
@@ -55,16 +57,24 @@ impl Printer {
                     continue;
                 }
                 let r = match style {
-                    Style::Json => writeln!(out, "{}", e.event.to_json_line()),
+                    Style::Json => {
+                        let line = e.event.to_json_line();
+                        let line = moa_plugin_api::diagnostics::json_safe(&line);
+                        writeln!(out, "{}", moa_console::secrets::redact(&line))
+                    }
                     Style::Readable { exec_trace } => {
                         let labels = printed.runs.last();
                         match readable(&e.event, labels, exec_trace) {
-                            Some(line) => writeln!(out, "{line}"),
+                            Some(line) => {
+                                writeln!(out, "{}", moa_console::secrets::for_terminal(&line))
+                            }
                             None => Ok(()),
                         }
                     }
                 };
                 if let Err(err) = r {
+                    tracing::warn!("stdout: {err}: stopping the session");
+                    on_closed();
                     printed.write_error = Some(err);
                 }
             }
@@ -84,6 +94,26 @@ impl Printer {
             return Err(anyhow::Error::new(e).context("cannot write the output"));
         }
         Ok(p)
+    }
+}
+
+/// Text from outside (a model, a server, a plugin) as one line of the trace:
+/// no line breaks or escapes of its own, and cut when it is long.
+fn one_line(s: &str) -> String {
+    use moa_plugin_api::diagnostics::{cut, printable};
+    cut(&printable(s), MAX_FIELD).into_owned()
+}
+
+/// The most of one outside text a trace line shows.
+const MAX_FIELD: usize = 2000;
+
+/// What stops `runner`'s session when its output is gone: the dialogue is
+/// cancelled and the robot safe-stopped.
+pub fn stopper(runner: &moa_console::session::Runner) -> impl Fn() + Send + 'static {
+    let (stop, cancel) = (runner.stop_handle(), runner.cancel_token());
+    move || {
+        cancel.cancel();
+        stop.stop();
     }
 }
 
@@ -235,7 +265,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
         | Event::Session(SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. }) => {
             e.to_json_line()
         }
-        Event::Warning(w) => format!("  ! {}", w.message),
+        Event::Warning(w) => format!("  ! {}", one_line(&w.message)),
         Event::Dialogue(d) => match d {
             DialogueEvent::Tree {
                 turn,
@@ -246,14 +276,16 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 "turn {turn}: tree v{version} → {}",
                 path.as_deref().unwrap_or("(not written)")
             ),
-            DialogueEvent::Question { label, text, .. } => format!("  ? {label}: {text}"),
+            DialogueEvent::Question { label, text, .. } => {
+                format!("  ? {label}: {}", one_line(text))
+            }
             DialogueEvent::Answer {
                 label,
                 by,
                 text,
                 status,
                 ..
-            } => format!("  → {label} [{by}, {status}]: {text}"),
+            } => format!("  → {label} [{by}, {status}]: {}", one_line(text)),
             DialogueEvent::Turn {
                 turn,
                 questions,
@@ -265,7 +297,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             ),
             DialogueEvent::PlannerRepair { attempt, errors, .. } => format!(
                 "  ! the planner's tree does not load; repair {attempt}: {}",
-                errors.first().map(String::as_str).unwrap_or_default()
+                one_line(errors.first().map(String::as_str).unwrap_or_default())
             ),
             DialogueEvent::NeedOperator {
                 session,
@@ -274,7 +306,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             } => {
                 let mut s = format!("turn {turn}: the operator must answer (resume with --resume {session} --answers FILE):");
                 for q in questions {
-                    s += &format!("\n  {}: {}", q.label, q.text);
+                    s += &format!("\n  {}: {}", q.label, one_line(&q.text));
                 }
                 s
             }
@@ -365,7 +397,13 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             | SessionEvent::AskRestart { .. } => return None,
         },
         Event::Plugin(p) if exec_trace => {
-            format!("{:>8.2}s  · {} {}: {}", p.t, p.plugin, p.kind, p.payload)
+            format!(
+                "{:>8.2}s  · {} {}: {}",
+                p.t,
+                p.plugin,
+                p.kind,
+                one_line(&p.payload.to_string())
+            )
         }
         Event::Plugin(_) => return None,
         Event::Exec(_) if !exec_trace => return None,
@@ -439,7 +477,10 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     "{t:>8.2}s  ⚠ robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
                 ),
                 ExecEvent::Refused { id, reason, .. } => {
-                    format!("{t:>8.2}s  ✗ robot edge refused {id}: {reason}; the robot holds")
+                    format!(
+                        "{t:>8.2}s  ✗ robot edge refused {id}: {}; the robot holds",
+                        one_line(reason)
+                    )
                 }
                 ExecEvent::PolicyLate { policy, held, .. } => format!(
                     "{t:>8.2}s  ⚠ policy '{policy}' was late: the robot held its last target {held} periods"
@@ -450,12 +491,12 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     reason,
                     status,
                     ..
-                } => format!("{t:>8.2}s  ? {id}: {verdict} ({reason}) → {status}"),
+                } => format!("{t:>8.2}s  ? {id}: {verdict} ({}) → {status}", one_line(reason)),
                 ExecEvent::OperatorAlert { name, .. } => {
                     format!("{t:>8.2}s  ! OPERATOR ALERT: {name}")
                 }
                 ExecEvent::PluginFault { uid, error } => {
-                    format!("{t:>8.2}s  ✗ {}: {error}", label(*uid))
+                    format!("{t:>8.2}s  ✗ {}: {}", label(*uid), one_line(error))
                 }
                 ExecEvent::PluginStatus {
                     instance, state, ..

@@ -30,7 +30,7 @@ pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     if let Err(e) = std::fs::create_dir_all(dir) {
-        eprintln!(
+        errln!(
             "warning: cannot create log directory {}: {e}; logging is off",
             dir.display()
         );
@@ -51,7 +51,7 @@ pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
             f
         }
         Err(e) => {
-            eprintln!(
+            errln!(
                 "warning: cannot open log file {}: {e}; logging is off",
                 path.display()
             );

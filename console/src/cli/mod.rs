@@ -1,10 +1,13 @@
 //! Command-line interface (clap). Each subcommand group has its own module; errors
 //! are `anyhow` here and typed in the library.
 
+#[macro_use]
+mod out;
 mod bt;
 mod eval;
 mod exec;
 mod frontend;
+mod interrupt;
 mod logging;
 mod plan;
 mod replay;
@@ -64,12 +67,16 @@ pub fn main() -> ExitCode {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     let cli = Cli::parse();
+    if let Err(e) = interrupt::install() {
+        errln!("error: {e}");
+        return ExitCode::from(1);
+    }
     let _guard = logging::init(cli.log_file.as_deref());
     let Some(command) = cli.command else {
         return match run::browse() {
             Ok(code) => code,
             Err(e) => {
-                eprintln!("error: {}", said_once(&e));
+                errln!("error: {}", said_once(&e));
                 ExitCode::from(1)
             }
         };
@@ -87,10 +94,17 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        // Nobody reads stdout any more (`| head`, a dead SSH pipe): a run was
+        // safe-stopped by the printer; say so once where someone may see it.
+        Err(e) if out::is_broken_pipe(&e) => {
+            tracing::warn!("stdout closed: {}", said_once(&e));
+            errln!("error: stdout was closed (broken pipe); anything running was stopped");
+            ExitCode::from(141)
+        }
         Err(e) => {
             let line = said_once(&e);
-            tracing::error!("{line}");
-            eprintln!("error: {line}");
+            tracing::error!("{}", moa_console::secrets::redact(&line));
+            errln!("error: {line}");
             ExitCode::from(1)
         }
     }

@@ -1,6 +1,7 @@
 //! `plan`: the planning dialogue, headless. `sessions`: what the store holds.
 
-use super::frontend::{Printer, Style};
+use super::frontend::{stopper, Printer, Style};
+use super::interrupt::{said_stopped, stopped_status};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use moa_console::session::operators::{
@@ -94,53 +95,6 @@ pub(super) fn headless_operator(
     })
 }
 
-/// Ctrl-C: the first cancels the dialogue and stops the robot (the session stays
-/// resumable); the second says so again; the third leaves at once.
-/// The session Ctrl-C stops: its cancel token and stop handle, and the presses
-/// counted since it was set.
-struct Interrupt {
-    cancel: moa_console::cancel::CancelToken,
-    stop: moa_console::exec::StopHandle,
-    presses: u32,
-}
-
-static INTERRUPT: std::sync::Mutex<Option<Interrupt>> = std::sync::Mutex::new(None);
-
-/// Ctrl-C stops `runner`'s session: once cancels and stops, twice says what is
-/// happening, three times leaves. The process-wide handler is installed once
-/// (`ctrlc` allows no second one); each session takes it over.
-pub(super) fn on_interrupt(runner: &Runner) -> Result<()> {
-    static INSTALLED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    *INTERRUPT.lock().unwrap_or_else(|e| e.into_inner()) = Some(Interrupt {
-        cancel: runner.cancel_token(),
-        stop: runner.stop_handle(),
-        presses: 0,
-    });
-    INSTALLED
-        .get_or_init(|| {
-            ctrlc::set_handler(|| {
-                let mut slot = INTERRUPT.lock().unwrap_or_else(|e| e.into_inner());
-                let Some(i) = slot.as_mut() else {
-                    std::process::exit(130)
-                };
-                i.presses += 1;
-                match i.presses {
-                    1 => {
-                        i.cancel.cancel();
-                        i.stop.stop();
-                    }
-                    2 => eprintln!(
-                        "stopping: the robot is being safe-stopped and the session recorded; Ctrl-C once more leaves at once"
-                    ),
-                    _ => std::process::exit(130),
-                }
-            })
-            .map_err(|e| e.to_string())
-        })
-        .clone()
-        .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))
-}
-
 pub(super) fn config_text(path: &Path) -> Result<String> {
     Ok(moa_console::input::read_text(path)?)
 }
@@ -164,7 +118,7 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
     } else {
         Style::Readable { exec_trace: true }
     };
-    let printer = Printer::start(runner.bus(), style);
+    let printer = Printer::start(runner.bus(), style, stopper(&runner));
     let start = match (&a.resume, &a.replay, &a.instruction) {
         (Some(id), _, _) => Start::Resume { id: id.clone() },
         (None, Some(id), _) => Start::Replay { id: id.clone() },
@@ -173,12 +127,14 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         },
         (None, None, None) => bail!("give --instruction, --resume ID or --replay ID"),
     };
+    let resume = format!("moa-console plan --config {} --resume", a.config.display());
     let outcome = (|| -> Result<PlanOutcome> {
         runner.begin(start)?;
-        on_interrupt(&runner)?;
+        super::interrupt::on_interrupt(&runner)?;
         let mut operator = headless_operator(a.answers.as_deref(), a.replay.as_deref(), &runner)?;
         Ok(runner.plan(operator.as_mut())?)
     })();
+    let session = runner.session_id().map(str::to_string);
     // The dialogue's own error first: a store that fails says so there with how to go on.
     let finished = runner.finish();
     let printed = printer.finish();
@@ -189,7 +145,13 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         PlanOutcome::Planned { turn_cap: true, .. } => ExitCode::from(4),
         PlanOutcome::Planned { .. } => ExitCode::SUCCESS,
         PlanOutcome::NeedOperator { .. } => ExitCode::from(3),
-        PlanOutcome::Stopped => ExitCode::from(130),
+        PlanOutcome::Stopped => {
+            said_stopped(
+                "the answers given so far are kept",
+                session.map(|id| format!("{resume} {id}")).as_deref(),
+            );
+            ExitCode::from(stopped_status())
+        }
     })
 }
 
@@ -212,10 +174,10 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
                 None => Vec::new(),
             };
             if a.json {
-                println!("{}", serde_json::to_string(&s)?);
+                outln!("{}", serde_json::to_string(&s)?)?;
             } else {
                 for r in s {
-                    println!(
+                    outln!(
                         "{}  {:<9} ρ {:<5} {}",
                         r.id,
                         r.status,
@@ -223,22 +185,22 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
                             .map(|v| format!("{v:.2}"))
                             .unwrap_or_else(|| "–".into()),
                         r.instruction
-                    );
+                    )?;
                 }
             }
         }
         SessionsCommand::Show(a) => {
             let st = open(&a.store)?;
             let s = st.session(&a.id)?;
-            println!("{}: \"{}\" ({})", s.id, s.instruction, s.status);
+            outln!("{}: \"{}\" ({})", s.id, s.instruction, s.status)?;
             for r in st.answers(&a.id)? {
-                println!(
+                outln!(
                     "  turn {} {} {} → {} [{}, {}]",
                     r.turn, r.label, r.question, r.text, r.by, r.status
-                );
+                )?;
             }
             for (v, t, _, _) in st.trees(&a.id)? {
-                println!("  tree v{v} (turn {t})");
+                outln!("  tree v{v} (turn {t})")?;
             }
         }
         SessionsCommand::Replay(a) => {
@@ -246,42 +208,11 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
             return super::replay::show(events, a.json, &format!("session {}", a.id));
         }
         SessionsCommand::Export(a) => {
-            println!(
+            outln!(
                 "{}",
                 serde_json::to_string_pretty(&open(&a.store)?.export(&a.id)?)?
-            );
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_second_session_in_one_process_takes_over_ctrl_c() {
-        let runner = |_: u32| {
-            let config = SessionConfig::parse("", "s.toml").unwrap();
-            Runner::new(
-                config,
-                RunnerOptions {
-                    command: "plan",
-                    out_dir: PathBuf::from("plans"),
-                    extra_plugin_dirs: Vec::new(),
-                    config_text: String::new(),
-                    config_path: None,
-                },
-            )
-        };
-        let (first, second) = (runner(1), runner(2));
-        on_interrupt(&first).unwrap();
-        // `ctrlc` refuses a second handler: this used to fail.
-        on_interrupt(&second).unwrap();
-        let slot = INTERRUPT.lock().unwrap();
-        let i = slot.as_ref().unwrap();
-        i.cancel.cancel();
-        assert!(second.cancel_token().is_cancelled());
-        assert!(!first.cancel_token().is_cancelled());
-    }
 }

@@ -1,8 +1,9 @@
 //! `run`: one session from instruction to executed tree, headless.
 
 use super::exec::{finish_exec, ExecFlags};
-use super::frontend::Printer;
-use super::plan::{config_text, headless_operator, on_interrupt};
+use super::frontend::{stopper, Printer};
+use super::interrupt::{on_interrupt, said_stopped, stopped_by, stopped_status};
+use super::plan::{config_text, headless_operator};
 use anyhow::{bail, Result};
 use clap::Args;
 use moa_console::session::{
@@ -69,7 +70,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if terminal && !a.headless && !a.run.json && a.answers.is_none() {
         return tui(runner, start, opts, &a);
     }
-    let printer = Printer::start(runner.bus(), a.run.style());
+    let printer = Printer::start(runner.bus(), a.run.style(), stopper(&runner));
+    let resume = format!("moa-console run {} --resume", a.config.display());
     let outcome = (|| -> Result<SessionOutcome> {
         runner.begin(start)?;
         on_interrupt(&runner)?;
@@ -85,14 +87,20 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let printed = printed?;
     Ok(match outcome {
         SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => ExitCode::from(3),
-        SessionOutcome::Planned(PlanOutcome::Stopped) => ExitCode::from(130),
+        SessionOutcome::Planned(PlanOutcome::Stopped) => {
+            said_stopped(
+                "the answers given so far are kept",
+                session.map(|id| format!("{resume} {id}")).as_deref(),
+            );
+            ExitCode::from(stopped_status())
+        }
         SessionOutcome::Planned(PlanOutcome::Planned { .. }) => ExitCode::from(4),
         SessionOutcome::Declined => {
             if !a.run.json {
-                println!(
+                outln!(
                     "not executed: the operator declined (resume with --resume {})",
                     session.unwrap_or_default()
-                );
+                )?;
             }
             ExitCode::from(5)
         }
@@ -102,7 +110,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 session.unwrap_or_default()
             )
         }
-        SessionOutcome::Executed(out) => finish_exec(&out, printed, &a.run)?,
+        SessionOutcome::Executed(out) => {
+            if out.stopped {
+                said_stopped(
+                    "the tree was halted and the robot safe-stopped",
+                    session.map(|id| format!("{resume} {id}")).as_deref(),
+                );
+            }
+            finish_exec(&out, printed, &a.run)?
+        }
     })
 }
 
@@ -113,6 +129,7 @@ fn tui(
     a: &RunArgs,
 ) -> Result<ExitCode> {
     let instruction = a.instruction.clone().unwrap_or_default();
+    on_interrupt(&runner)?;
     let end = tui::run(
         runner,
         start,
@@ -124,19 +141,26 @@ fn tui(
         },
     )?;
     if end.signalled {
-        eprintln!("the terminal went away: the robot was stopped and the session left resumable");
-        return Ok(ExitCode::from(130));
+        match stopped_by() {
+            Some(sig) => errln!(
+                "stopped by {sig}: the robot was stopped and the session left resumable"
+            ),
+            None => errln!(
+                "the terminal went away: the robot was stopped and the session left resumable"
+            ),
+        }
+        return Ok(ExitCode::from(stopped_status()));
     }
     let Some(outcome) = end.outcome else {
-        return Ok(ExitCode::from(130));
+        return Ok(ExitCode::from(stopped_status()));
     };
     Ok(match outcome? {
         SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => ExitCode::from(3),
-        SessionOutcome::Planned(PlanOutcome::Stopped) => ExitCode::from(130),
+        SessionOutcome::Planned(PlanOutcome::Stopped) => ExitCode::from(stopped_status()),
         SessionOutcome::Planned(PlanOutcome::Planned { .. }) => ExitCode::from(4),
         SessionOutcome::Declined => ExitCode::from(5),
         SessionOutcome::AlreadyExecuted => ExitCode::from(1),
-        SessionOutcome::Executed(out) if out.stopped => ExitCode::from(130),
+        SessionOutcome::Executed(out) if out.stopped => ExitCode::from(stopped_status()),
         SessionOutcome::Executed(out) => {
             if out
                 .runs
@@ -203,11 +227,12 @@ pub fn browse() -> Result<ExitCode> {
                     config_path: Some(path),
                 },
             );
+            on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
             Ok(match end.outcome {
                 Some(Ok(_)) => ExitCode::SUCCESS,
                 Some(Err(e)) => return Err(e.into()),
-                None => ExitCode::from(130),
+                None => ExitCode::from(stopped_status()),
             })
         }
     }

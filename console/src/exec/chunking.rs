@@ -45,6 +45,13 @@ impl Default for ChunkPlan {
     }
 }
 
+/// An ensembled target that came out infinite or NaN: refused, never sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the ensembled target for step {step} is not finite")]
+pub struct NonFinite {
+    pub step: u64,
+}
+
 /// What became of an answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Adopted {
@@ -161,20 +168,26 @@ impl Chunker {
     }
 
     /// The target for `step`, None when no chunk covers it (the robot holds).
-    /// Chunks that end before `step` are let go.
-    pub fn target(&mut self, step: u64) -> Option<Vec<f64>> {
+    /// Chunks that end before `step` are let go. An ensembled target that is
+    /// not finite is refused here, before the robot edge.
+    pub fn target(&mut self, step: u64) -> Result<Option<Vec<f64>>, NonFinite> {
         while self.live.front().is_some_and(|p| p.until <= step) {
             self.live.pop_front();
         }
         match self.plan.execution {
-            Execution::OpenLoop => self
+            Execution::OpenLoop => Ok(self
                 .live
                 .front()
                 .and_then(|p| p.row(step))
-                .map(<[f64]>::to_vec),
+                .map(<[f64]>::to_vec)),
             Execution::Ensemble => {
                 let rows: Vec<&[f64]> = self.live.iter().filter_map(|p| p.row(step)).collect();
+                if rows.is_empty() {
+                    return Ok(None);
+                }
                 ensemble(&rows, self.plan.ensemble_m)
+                    .map(Some)
+                    .ok_or(NonFinite { step })
             }
         }
     }
@@ -190,19 +203,26 @@ impl Chunker {
     }
 }
 
-/// ACT's weighted mean of the predictions for one step, oldest first.
+/// ACT's weighted mean of the predictions for one step, oldest first. The
+/// weights are normalised in log space (the largest is 1), so no `m` in its
+/// range overflows them, and the mean is taken of normalised weights, so
+/// finite rows give a finite mean however large they are. None when there is
+/// no row, or the mean is not finite (the caller refuses it).
 pub fn ensemble(rows: &[&[f64]], m: f64) -> Option<Vec<f64>> {
     let first = rows.first()?;
-    let mut sum = vec![0.0; first.len()];
-    let mut weights = 0.0;
-    for (i, row) in rows.iter().enumerate() {
-        let w = (-m * i as f64).exp();
-        weights += w;
-        for (s, v) in sum.iter_mut().zip(row.iter()) {
-            *s += w * v;
+    let n = rows.len();
+    // log w_i = −m·i; its largest value is at i = 0 for m ≥ 0, else at the newest.
+    let top = if m >= 0.0 { 0.0 } else { -m * (n - 1) as f64 };
+    let weights: Vec<f64> = (0..n).map(|i| (-m * i as f64 - top).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    let mut mean = vec![0.0; first.len()];
+    for (row, w) in rows.iter().zip(&weights) {
+        let p = w / total;
+        for (s, v) in mean.iter_mut().zip(row.iter()) {
+            *s += p * v;
         }
     }
-    Some(sum.into_iter().map(|s| s / weights).collect())
+    mean.iter().all(|v| v.is_finite()).then_some(mean)
 }
 
 #[cfg(test)]
@@ -236,20 +256,20 @@ mod tests {
             c.adopt(0, 0, chunk(&[0.0, 1.0, 2.0, 3.0, 4.0], false)),
             Adopted::Yes { offset: 0 }
         );
-        assert_eq!(c.target(0), Some(vec![0.0]));
+        assert_eq!(c.target(0).unwrap(), Some(vec![0.0]));
         assert!(!c.wants(0), "3 rows to go, the prefetch is 2");
         assert!(c.wants(1));
         // Asked at step 1; it comes at step 3, when the first chunk's 3 rows are
         // used: its rows 0 and 1 are the past, row 2 lines up with step 3.
-        assert_eq!(c.target(2), Some(vec![2.0]));
+        assert_eq!(c.target(2).unwrap(), Some(vec![2.0]));
         assert!(c.needs(3, 1));
         assert_eq!(
             c.adopt(1, 3, chunk(&[10.0, 11.0, 12.0, 13.0, 14.0], false)),
             Adopted::Yes { offset: 2 }
         );
-        assert_eq!(c.target(3), Some(vec![12.0]));
-        assert_eq!(c.target(5), Some(vec![14.0]));
-        assert_eq!(c.target(6), None, "the chunk has run out: hold");
+        assert_eq!(c.target(3).unwrap(), Some(vec![12.0]));
+        assert_eq!(c.target(5).unwrap(), Some(vec![14.0]));
+        assert_eq!(c.target(6).unwrap(), None, "the chunk has run out: hold");
         // A reply so late all its rows are past is not used.
         assert_eq!(c.adopt(1, 9, chunk(&[1.0; 5], false)), Adopted::Stale);
     }
@@ -259,7 +279,7 @@ mod tests {
         let mut c = open_loop(Some(2), 0);
         c.adopt(0, 0, chunk(&[0.0, 1.0, 2.0, 3.0], true));
         assert!(!c.wants(1) && !c.finished(3));
-        assert_eq!(c.target(3), Some(vec![3.0]));
+        assert_eq!(c.target(3).unwrap(), Some(vec![3.0]));
         assert!(c.finished(4));
     }
 
@@ -273,10 +293,10 @@ mod tests {
         c.adopt(0, 0, chunk(&[0.0, 0.0, 0.0], false));
         c.adopt(1, 1, chunk(&[1.0, 1.0, 1.0], false));
         let w1 = (-1.0f64).exp();
-        let a = c.target(1).unwrap()[0];
+        let a = c.target(1).unwrap().unwrap()[0];
         assert!((a - w1 / (1.0 + w1)).abs() < 1e-12, "{a}");
         assert_eq!(
-            c.target(3),
+            c.target(3).unwrap(),
             Some(vec![1.0]),
             "only the newer chunk reaches step 3"
         );
@@ -301,6 +321,35 @@ mod tests {
                 (den > 0.0).then(|| num / den)
             })
             .collect()
+    }
+
+    #[test]
+    fn ensembling_never_overflows_its_weights_and_refuses_a_non_finite_mean() {
+        // m = −10 over 100 chunks: exp(10·99) overflows unless normalised.
+        let rows: Vec<Vec<f64>> = (0..100).map(|i| vec![i as f64]).collect();
+        let refs: Vec<&[f64]> = rows.iter().map(Vec::as_slice).collect();
+        let mean = ensemble(&refs, -10.0).unwrap();
+        assert!((mean[0] - 99.0).abs() < 1e-3, "the newest dominates: {mean:?}");
+        let mean = ensemble(&refs, 10.0).unwrap();
+        assert!(mean[0].abs() < 1e-3, "the oldest dominates: {mean:?}");
+        // Finite rows near f64::MAX: their plain sum is inf, their mean is not.
+        let big = [f64::MAX, f64::MAX * 0.99];
+        let refs: Vec<&[f64]> = big.iter().map(std::slice::from_ref).collect();
+        let mean = ensemble(&refs, 0.0).unwrap();
+        assert!(mean[0].is_finite() && mean[0] > f64::MAX * 0.98, "{mean:?}");
+        // The chunker refuses rather than hands a NaN on.
+        let mut c = Chunker::new(ChunkPlan {
+            execution: Execution::Ensemble,
+            ensemble_m: -10.0,
+            ..ChunkPlan::default()
+        });
+        for s in 0..80 {
+            let _ = c.adopt(s, s, chunk(&[1.0; 100], false));
+            let t = c.target(s);
+            assert!(t.as_ref().is_ok_and(|r| r.as_ref().is_some_and(|r| (r[0] - 1.0).abs() < 1e-9)), "{s}: {t:?}");
+        }
+        let _ = c.adopt(80, 80, chunk(&[f64::NAN], false));
+        assert_eq!(c.target(80), Err(NonFinite { step: 80 }));
     }
 
     proptest! {
@@ -328,7 +377,7 @@ mod tests {
                     let _ = c.adopt(*s, *a, chunk(rows, false));
                     next += 1;
                 }
-                let got = c.target(t).map(|r| r[0]);
+                let got = c.target(t).unwrap().map(|r| r[0]);
                 match (got, want[t as usize]) {
                     (Some(g), Some(w)) => prop_assert!((g - w).abs() < 1e-9, "step {}: {} vs {}", t, g, w),
                     (g, w) => prop_assert_eq!(g, w, "step {}", t),

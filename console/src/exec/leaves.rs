@@ -125,7 +125,7 @@ impl PolicyLeaf {
             rows_executed: a.step,
             prefetch: playing,
         };
-        match rig.policy_submit(&self.policy, request) {
+        match rig.policy_submit(self.uid, &self.policy, request) {
             Ok(f) => {
                 a.asked = Some(f);
                 a.asked_at = a.step;
@@ -205,7 +205,11 @@ impl PolicyLeaf {
         if a.chunker.finished(a.step) {
             return Ok(Some(Ended::Done));
         }
-        match a.chunker.target(a.step) {
+        let target = match a.chunker.target(a.step) {
+            Ok(t) => t,
+            Err(e) => return Ok(Some(Ended::Refused(e.to_string()))),
+        };
+        match target {
             Some(row) => match rig.command(row) {
                 Ok(found) => {
                     for f in found {

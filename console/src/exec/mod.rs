@@ -15,4 +15,6 @@ mod watchdog;
 pub use crate::session::config::{self as config, ConfigError, OnBudget, SessionConfig};
 pub use events::{ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, Stamped, VerdictKind};
 pub use leaves::INFORM_STAFF;
-pub use run::{ExecError, Executor, RunSummary, StopHandle};
+pub use run::{
+    check_time_scale, ExecError, Executor, RunSummary, StopHandle, RATES_HZ, TIME_SCALES,
+};

@@ -84,6 +84,12 @@ pub struct Rig {
 /// A step asked of a policy, its answer to come.
 pub type StepInFlight = InFlight<RResult<ActionChunk, PluginError>>;
 
+/// Why `send` sent nothing.
+enum Sent {
+    NonFinite(Refusal),
+    Robot(LeafError),
+}
+
 /// Why a row did not reach the robot.
 #[derive(Debug)]
 pub enum CommandError {
@@ -98,10 +104,17 @@ pub fn lock(rig: &SharedRig) -> MutexGuard<'_, Rig> {
     rig.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The most of a checker's reason that is kept.
+const MAX_REASON: usize = 4096;
+
 fn flatten<T>(r: Result<RResult<T, PluginError>, CallError>) -> Result<T, String> {
     match r {
         Ok(RResult::ROk(v)) => Ok(v),
-        Ok(RResult::RErr(e)) => Err(e.to_string()),
+        Ok(RResult::RErr(e)) => Err(moa_plugin_api::diagnostics::cut(
+            &e.to_string(),
+            crate::plugins::MAX_PLUGIN_TEXT,
+        )
+        .into_owned()),
         Err(e) => Err(e.to_string()),
     }
 }
@@ -161,7 +174,10 @@ impl Rig {
             (None, _) => Ok((row, Vec::new())),
         }
         .map_err(CommandError::Refused)?;
-        self.send(row).map_err(CommandError::Robot)?;
+        self.send(row).map_err(|e| match e {
+            Sent::NonFinite(r) => CommandError::Refused(r),
+            Sent::Robot(e) => CommandError::Robot(e),
+        })?;
         Ok(found)
     }
 
@@ -169,10 +185,29 @@ impl Rig {
     /// before any, where it is.
     pub fn hold(&mut self, at: &[f64]) -> Result<(), LeafError> {
         let row = self.last_target.clone().unwrap_or_else(|| at.to_vec());
-        self.send(row)
+        self.send(row).map_err(|e| match e {
+            Sent::NonFinite(r) => LeafError(format!("the robot cannot hold: {r}")),
+            Sent::Robot(e) => e,
+        })
     }
 
-    fn send(&mut self, row: Vec<f64>) -> Result<(), LeafError> {
+    /// The one way to the driver: nothing that is not finite passes, with or
+    /// without a robot edge.
+    fn send(&mut self, row: Vec<f64>) -> Result<(), Sent> {
+        let names: Vec<String> = if row.iter().all(|v| v.is_finite()) {
+            Vec::new()
+        } else {
+            self.robot_info
+                .joint_names
+                .iter()
+                .map(|n| n.to_string())
+                .collect()
+        };
+        super::safety::finite(&row, &names).map_err(Sent::NonFinite)?;
+        self.send_checked(row).map_err(Sent::Robot)
+    }
+
+    fn send_checked(&mut self, row: Vec<f64>) -> Result<(), LeafError> {
         let budget = self.budgets.robot;
         let kept = row.clone();
         flatten(
@@ -220,17 +255,18 @@ impl Rig {
         flatten(r?)
     }
 
-    /// Asks for a chunk; the policy thinks on its own thread while the loop
-    /// goes on. Its plugin events go to the action running.
+    /// Asks for a chunk for action `uid`; the policy thinks on its own thread
+    /// while the loop goes on, and what it emits meanwhile is that action's.
     pub fn policy_submit(
         &mut self,
+        uid: u32,
         name: &str,
         request: StepRequest,
     ) -> Result<StepInFlight, String> {
         let budget = self.budgets.policy;
-        let r = self
-            .policy(name)?
-            .submit("step", budget, move |p| p.step(&request));
+        let r = self.policy(name)?.submit("step", budget, move |p| {
+            crate::plugins::PluginEvents::serving_call(Some(uid), || p.step(&request))
+        });
         self.note_lost(name, "policy", &r);
         r.map_err(|e| e.to_string())
     }
@@ -317,7 +353,14 @@ impl Rig {
         self.serve(None);
         let r = r?;
         self.note_lost(name, "checker", &r);
-        flatten(r)
+        let mut reply = flatten(r)?;
+        // A VLM's reason is a sentence; 15 MB of it is not shown or stored whole.
+        if reply.reason.len() > MAX_REASON {
+            reply.reason = moa_plugin_api::diagnostics::cut(&reply.reason, MAX_REASON)
+                .into_owned()
+                .into();
+        }
+        Ok(reply)
     }
 
     /// An operator stop was asked for: leaves start nothing new.

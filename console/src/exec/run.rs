@@ -40,6 +40,12 @@ pub enum ExecError {
     Preflight { lines: Vec<String> },
     #[error(transparent)]
     Platform(#[from] super::safety::SpecError),
+    /// Policies would drive a robot with no known limits.
+    #[error("refused before the robot moved: robot '{robot}' declares no joint limits and the session gives no exec.platform, so nothing would bound the targets of {}; give a platform spec, or set exec.unbounded = true to run without bounds", nodes.join(", "))]
+    Unbounded { robot: String, nodes: Vec<String> },
+    /// A setting out of its range, found before anything moved.
+    #[error("{0}")]
+    Settings(String),
 }
 
 impl From<InstanceError> for ExecError {
@@ -55,10 +61,13 @@ impl From<TickError> for ExecError {
 }
 
 /// Asks a running execution to stop; cheap to clone, safe from a signal handler.
+/// It also tells whether a run is driving the robot, so that a process about to
+/// leave can wait for the safe stop first.
 #[derive(Clone, Default)]
 pub struct StopHandle {
     flag: Arc<AtomicBool>,
     at: Arc<Mutex<Option<Instant>>>,
+    driving: Arc<(Mutex<bool>, std::sync::Condvar)>,
 }
 
 impl StopHandle {
@@ -84,6 +93,63 @@ impl StopHandle {
 
     fn requested_at(&self) -> Option<Instant> {
         self.at.lock().ok().and_then(|a| *a)
+    }
+
+    fn set_driving(&self, on: bool) {
+        let (m, cv) = &*self.driving;
+        *m.lock().unwrap_or_else(|e| e.into_inner()) = on;
+        cv.notify_all();
+    }
+
+    /// Whether a run is commanding the robot now (between its first command
+    /// and its end, safe stop included).
+    pub fn is_driving(&self) -> bool {
+        *self.driving.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Waits until no run drives the robot (its safe stop done), at most
+    /// `limit`; true when none does.
+    pub fn wait_safe(&self, limit: Duration) -> bool {
+        let (m, cv) = &*self.driving;
+        let g = m.lock().unwrap_or_else(|e| e.into_inner());
+        let (g, _) = cv
+            .wait_timeout_while(g, limit, |driving| *driving)
+            .unwrap_or_else(|e| e.into_inner());
+        !*g
+    }
+}
+
+/// Held while a run drives the robot: however the run is left, a panic
+/// included, the robot is safe-stopped unless the run completed, and waiters
+/// are told.
+struct Driving<'a> {
+    stop: &'a StopHandle,
+    rig: SharedRig,
+    /// The run ended as it should (completed, or stopped and safe-stopped).
+    completed: bool,
+}
+
+impl<'a> Driving<'a> {
+    fn start(stop: &'a StopHandle, rig: SharedRig) -> Driving<'a> {
+        stop.set_driving(true);
+        Driving {
+            stop,
+            rig,
+            completed: false,
+        }
+    }
+}
+
+impl Drop for Driving<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            // An internal fault: the robot first, the report after.
+            lock(&self.rig).safe_stop();
+            tracing::error!("internal fault during execution: the robot was safe-stopped");
+        } else if !self.completed {
+            lock(&self.rig).safe_stop();
+        }
+        self.stop.set_driving(false);
     }
 }
 
@@ -124,6 +190,27 @@ pub struct Executor {
     repeat_of: HashMap<u32, u32>,
 }
 
+/// The time scales a run accepts besides 0 (the simulated clock): a hundredth
+/// of real time to a hundred times it. Outside them a period becomes a
+/// duration that overflows or a loop that never sleeps.
+pub const TIME_SCALES: std::ops::RangeInclusive<f64> = 0.01..=100.0;
+
+/// The control rates a robot may ask for, Hz.
+pub const RATES_HZ: std::ops::RangeInclusive<f64> = 1.0..=1000.0;
+
+/// `v` as a time scale, or why not (the accepted range in the message).
+pub fn check_time_scale(v: f64) -> Result<f64, String> {
+    if v == 0.0 || TIME_SCALES.contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "time scale {v}: use 0 (the simulated clock, as fast as possible) or a factor from {} to {} (1 is real time)",
+            TIME_SCALES.start(),
+            TIME_SCALES.end()
+        ))
+    }
+}
+
 /// How often a real-time run reports its loop timing.
 const LOOP_REPORT: Duration = Duration::from_secs(1);
 
@@ -159,26 +246,35 @@ impl Executor {
             Ok(RResult::RErr(e)) => return Err(info_err(e.to_string())),
             Err(e) => return Err(info_err(e.to_string())),
         };
-        if !(info.rate_hz.is_finite() && info.rate_hz > 0.0 && info.rate_hz <= 1000.0) {
+        if !RATES_HZ.contains(&info.rate_hz) {
             return Err(info_err(format!(
-                "control rate {} Hz is not in (0, 1000]",
-                info.rate_hz
+                "control rate {} Hz is not in [{}, {}]",
+                info.rate_hz,
+                RATES_HZ.start(),
+                RATES_HZ.end()
             )));
         }
+        let time_scale = check_time_scale(time_scale).map_err(ExecError::Settings)?;
         let period = Duration::from_secs_f64(1.0 / info.rate_hz);
         let robot_name = info.name.to_string();
+        let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();
         let edge = match &config.exec.platform {
-            Some(p) => {
-                let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();
-                Some(super::safety::Edge::load(
-                    &config.base_dir.join(p),
-                    &names,
-                    info.rate_hz,
-                    config.exec.on_limit,
-                )?)
-            }
+            Some(p) => Some(super::safety::Edge::load(
+                &config.base_dir.join(p),
+                &names,
+                info.rate_hz,
+                config.exec.on_limit,
+            )?),
+            None if !info.joint_bounds.is_empty() => Some(super::safety::Edge::declared(
+                &robot_cfg.plugin,
+                &info.joint_bounds,
+                &names,
+                info.rate_hz,
+                config.exec.on_limit,
+            )?),
             None => None,
         };
+        let unbounded = edge.is_none();
         let rig: SharedRig = Arc::new(Mutex::new(Rig {
             robot,
             robot_info: info,
@@ -221,6 +317,20 @@ impl Executor {
             return Err(ExecError::Preflight {
                 lines: std::mem::take(&mut factory.unsupported),
             });
+        }
+        if unbounded && !config.exec.unbounded {
+            let driven: Vec<String> = tree
+                .infos()
+                .iter()
+                .filter(|i| i.category == Category::Action && i.id != super::INFORM_STAFF)
+                .map(|i| format!("{} ({}:{}:{})", i.id, doc.file, i.span.line, i.span.col))
+                .collect();
+            if !driven.is_empty() {
+                return Err(ExecError::Unbounded {
+                    robot: robot_cfg.plugin.clone(),
+                    nodes: driven,
+                });
+            }
         }
         tree.set_recording(true);
         let nearest = |id: &str| -> HashMap<u32, u32> {
@@ -390,6 +500,7 @@ impl Executor {
         sink: &mut dyn FnMut(Event),
     ) -> Result<RunSummary, ExecError> {
         let wall0 = Instant::now();
+        let mut driving = Driving::start(stop, self.rig.clone());
         lock(&self.rig).set_interrupt(stop.flag());
         let plugin_events = registry.events().clone();
         plugin_events.set_time(0.0);
@@ -475,6 +586,7 @@ impl Executor {
                 Err(e) => {
                     self.tree.halt_tree();
                     lock(&self.rig).safe_stop();
+                    driving.completed = true;
                     self.forward(&mut counters, sink);
                     return Err(e.into());
                 }
@@ -493,10 +605,17 @@ impl Executor {
                     deadline += p;
                     sleep_until(deadline, stop);
                     let scaled = wall0.elapsed().as_secs_f64() * self.time_scale;
-                    self.clock.set(Duration::from_secs_f64(scaled));
+                    // Bounded by the time scale's range; saturate rather than panic.
+                    self.clock.set(
+                        Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX),
+                    );
                 }
             }
         }
+        // Stopped, the robot was safe-stopped above; completed, it holds its
+        // last target as the tree left it.
+        driving.completed = true;
+        drop(driving);
         let mut rig = lock(&self.rig);
         rig.settle(None);
         let outcomes = std::mem::take(&mut rig.outcomes);

@@ -88,6 +88,8 @@ struct SpecFile {
 /// The checks for one robot, its joints in the driver's order.
 #[derive(Debug, Clone)]
 pub struct Edge {
+    /// The driver's joint names, in its order.
+    names: Vec<String>,
     /// Per driver joint: its limit, if the spec names it.
     limits: Vec<Option<JointLimit>>,
     arms: Vec<Arm>,
@@ -134,6 +136,8 @@ impl std::fmt::Display for Finding {
 /// The robot edge's reasons to refuse a target, one line each.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Refusal {
+    #[error("{joint} = {wanted}: a target must be a finite number")]
+    NonFinite { joint: String, wanted: f64 },
     #[error("{joint} = {wanted:.4} is outside its limits [{min:.4}, {max:.4}]")]
     Position {
         joint: String,
@@ -262,6 +266,7 @@ impl Edge {
             }
         }
         Ok(Edge {
+            names: joint_names.to_vec(),
             limits,
             arms,
             table_min_z,
@@ -269,6 +274,34 @@ impl Edge {
             period_s: 1.0 / rate_hz,
             on_limit,
         })
+    }
+
+    /// The limits a robot declares itself (no kinematics): what the edge
+    /// enforces when the session names no platform spec.
+    pub fn declared(
+        robot: &str,
+        bounds: &[moa_plugin_api::JointBound],
+        joint_names: &[String],
+        rate_hz: f64,
+        on_limit: OnLimit,
+    ) -> Result<Edge, SpecError> {
+        let joints = bounds
+            .iter()
+            .map(|b| JointLimit {
+                name: b.name.to_string(),
+                min: b.min,
+                max: b.max,
+                max_velocity: b.max_velocity,
+            })
+            .collect();
+        Edge::new(
+            &format!("robot '{robot}' declared limits"),
+            joints,
+            None,
+            joint_names,
+            rate_hz,
+            on_limit,
+        )
     }
 
     /// The gripper's point of `a` for joint positions `q`, in the table frame,
@@ -302,6 +335,8 @@ impl Edge {
     /// period before). Returns the row to send and what was clamped, or why it
     /// is refused.
     pub fn filter(&self, row: &[f64], last: &[f64]) -> Result<(Vec<f64>, Vec<Finding>), Refusal> {
+        // In every mode: NaN.clamp() is NaN, and no bound holds against it.
+        finite(row, &self.names)?;
         let mut out = row.to_vec();
         let mut found = Vec::new();
         for (i, limit) in self.limits.iter().enumerate() {
@@ -370,6 +405,17 @@ impl Edge {
     }
 }
 
+/// Refuses a row with a value that is not finite, naming its joint.
+pub fn finite(row: &[f64], names: &[String]) -> Result<(), Refusal> {
+    match row.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(Refusal::NonFinite {
+            joint: names.get(i).cloned().unwrap_or_else(|| format!("joint {i}")),
+            wanted: row[i],
+        }),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -434,6 +480,51 @@ mod tests {
             format!("{file}: joints.left_knee: the robot has no such joint (it has left_waist)")
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_target_that_is_not_finite_is_refused_in_every_mode() {
+        let (edge, _) = aloha();
+        for on_limit in [OnLimit::Clamp, OnLimit::Refuse] {
+            let edge = Edge {
+                on_limit,
+                ..edge.clone()
+            };
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut row = HOME;
+                row[3] = bad;
+                let e = edge.filter(&row, &HOME).unwrap_err();
+                assert!(
+                    matches!(&e, Refusal::NonFinite { joint, wanted }
+                        if joint == "left_forearm_roll" && wanted.to_bits() == bad.to_bits()),
+                    "{on_limit:?}: {e}"
+                );
+            }
+        }
+        // A joint the spec does not name is checked too.
+        let e = finite(&[0.0, f64::NAN], &[]).unwrap_err();
+        assert_eq!(e.to_string(), "joint 1 = NaN: a target must be a finite number");
+    }
+
+    #[test]
+    fn the_aloha_bounds_a_driver_declares_are_the_platform_specs() {
+        let names = moa_plugin_api::aloha_joint_names();
+        let declared = Edge::declared(
+            "sim-aloha",
+            &moa_plugin_api::aloha_joint_bounds(),
+            &names,
+            50.0,
+            OnLimit::Clamp,
+        )
+        .unwrap();
+        let (spec, _) = aloha();
+        assert_eq!(declared.limits, spec.limits);
+        // A declared edge bounds a wild target as the spec's does.
+        let mut wild = HOME;
+        wild[2] = 1e30;
+        let (sent, found) = declared.filter(&wild, &HOME).unwrap();
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(sent[2] < 1.7, "{sent:?}");
     }
 
     #[test]

@@ -57,6 +57,8 @@ fn default_backoff() -> f64 {
 /// The longest a call may be given (a day): a number past it is a typo, and
 /// `Duration` cannot hold some of them.
 pub const MAX_TIMEOUT_S: f64 = 86_400.0;
+/// The shortest: a millisecond (less cannot even connect).
+pub const MIN_TIMEOUT_S: f64 = 0.001;
 /// Retries are waited out (backoff doubles to 30 s): past this a call never ends.
 pub const MAX_RETRIES: u32 = 20;
 
@@ -64,10 +66,9 @@ impl ModelConfig {
     /// The numbers that become durations or loop counts, checked: one line
     /// naming the field.
     pub fn check(&self, name: &str) -> Result<(), String> {
-        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= MAX_TIMEOUT_S)
-        {
+        if !(MIN_TIMEOUT_S..=MAX_TIMEOUT_S).contains(&self.timeout_s) {
             return Err(format!(
-                "models.{name}.timeout_s = {}: give seconds above 0 and at most {MAX_TIMEOUT_S}",
+                "models.{name}.timeout_s = {}: give seconds from {MIN_TIMEOUT_S} to {MAX_TIMEOUT_S}",
                 self.timeout_s
             ));
         }
@@ -93,10 +94,14 @@ impl ModelConfig {
 
 pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, LlmError> {
     let api_key = match &c.api_key_env {
-        Some(var) => Some(std::env::var(var).map_err(|_| LlmError::MissingKey {
-            provider: name.into(),
-            var: var.clone(),
-        })?),
+        Some(var) => {
+            let key = std::env::var(var).map_err(|_| LlmError::MissingKey {
+                provider: name.into(),
+                var: var.clone(),
+            })?;
+            crate::secrets::register(&key);
+            Some(key)
+        }
         None => None,
     };
     c.check(name).map_err(LlmError::Config)?;

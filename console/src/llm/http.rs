@@ -2,13 +2,42 @@
 //! call timeout, a JSON POST, and errors that say what happened (status and body
 //! start, timeout, connection refused, garbled JSON) with any Retry-After.
 
-use super::{excerpt, LlmError};
+use super::{body_excerpt, LlmError};
 use serde_json::Value;
 use std::time::Duration;
 
 /// The largest reply body read (a chat completion is kilobytes; a server that
 /// sends a gigabyte is refused, not buffered).
 pub const MAX_REPLY_BYTES: u64 = 16 << 20;
+
+/// Reads at most `limit` bytes of `r`, giving up at `deadline` (`Err(None)`).
+/// A blocking read may overrun the deadline by one read's timeout (the
+/// client's, the same length), never more.
+fn read_until(
+    mut r: impl std::io::Read,
+    deadline: std::time::Instant,
+    limit: u64,
+) -> Result<Vec<u8>, Option<std::io::Error>> {
+    let mut bytes = Vec::new();
+    let mut buf = [0u8; 16 * 1024];
+    loop {
+        if std::time::Instant::now() >= deadline {
+            return Err(None);
+        }
+        match r.read(&mut buf) {
+            Ok(0) => return Ok(bytes),
+            Ok(n) => {
+                bytes.extend_from_slice(&buf[..n]);
+                if bytes.len() as u64 >= limit {
+                    return Ok(bytes);
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => return Err(None),
+            Err(e) => return Err(Some(e)),
+        }
+    }
+}
 
 /// An attempt's failure, with the wait the server asked for (429 Retry-After).
 pub(super) type AttemptError = (LlmError, Option<Duration>);
@@ -56,6 +85,9 @@ impl HttpJson {
         auth: Option<(&str, String)>,
         body: &Value,
     ) -> Result<Value, AttemptError> {
+        // The timeout bounds the whole exchange: reqwest's bounds each read,
+        // and a server that trickles a byte at a time would never be done.
+        let deadline = std::time::Instant::now() + self.timeout;
         let mut rb = self.client.post(url).json(body);
         if let Some((header, value)) = auth {
             rb = rb.header(header, value);
@@ -72,19 +104,18 @@ impl HttpJson {
         if resp.content_length().is_some_and(|n| n > MAX_REPLY_BYTES) {
             return Err(self.too_large());
         }
-        let mut bytes = Vec::new();
-        std::io::Read::read_to_end(
-            &mut std::io::Read::take(resp, MAX_REPLY_BYTES + 1),
-            &mut bytes,
-        )
-        .map_err(|e| {
-            (
-                LlmError::Connect {
+        let bytes = read_until(resp, deadline, MAX_REPLY_BYTES + 1).map_err(|e| {
+            let error = match e {
+                None => LlmError::Timeout {
+                    provider: self.name.clone(),
+                    timeout: self.timeout,
+                },
+                Some(e) => LlmError::Connect {
                     provider: self.name.clone(),
                     message: format!("reading the reply: {e}"),
                 },
-                None,
-            )
+            };
+            (error, None)
         })?;
         if bytes.len() as u64 > MAX_REPLY_BYTES {
             return Err(self.too_large());
@@ -126,16 +157,15 @@ impl HttpJson {
 /// A reply as the providers read it: a 2xx body parsed as JSON; any other status
 /// as an HTTP error with the body's start.
 pub fn reply_json(provider: &str, status: u16, body: &[u8]) -> Result<Value, LlmError> {
-    let text = String::from_utf8_lossy(body);
     if !(200..300).contains(&status) {
         return Err(LlmError::Http {
             provider: provider.to_string(),
             status,
-            body: excerpt(&text, 300),
+            body: body_excerpt(body, 300),
         });
     }
-    serde_json::from_str(&text).map_err(|e| LlmError::Garbled {
+    serde_json::from_slice(body).map_err(|e| LlmError::Garbled {
         provider: provider.to_string(),
-        message: format!("{e}: {}", excerpt(&text, 200)),
+        message: format!("{e}: {}", body_excerpt(body, 200)),
     })
 }

@@ -12,6 +12,10 @@ use moa_plugin_api::{ErrorKind, HostBox, HostServices, LogLevel, PluginError};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
+/// The most of one text a plugin hands the host (a log line, an event, a
+/// reason) that is kept; the rest is cut, with its length said.
+pub const MAX_PLUGIN_TEXT: usize = 64 * 1024;
+
 /// An event a plugin emitted, with the plugin and instance that emitted it and
 /// the stream time it was emitted at.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -55,6 +59,11 @@ pub struct PluginEvents {
     hold: AtomicBool,
 }
 
+thread_local! {
+    /// The node a plugin call on this thread serves, when the call said so.
+    static CALL_UID: std::cell::Cell<Option<Option<u32>>> = const { std::cell::Cell::new(None) };
+}
+
 /// Events kept for a drain that never comes (nobody drains while planning
 /// without a sink): past this they are counted and dropped.
 const BUFFERED: usize = 10_000;
@@ -83,6 +92,21 @@ impl PluginEvents {
     }
 
     /// The node that events emitted from now on are stamped with.
+    /// Runs `f` (a plugin call, on the instance's thread) with the events it
+    /// emits there attributed to node `uid`, whatever the loop serves
+    /// meanwhile: a policy that thinks while the robot moves emits for its own
+    /// action, not for the node the loop is at when the event comes.
+    pub fn serving_call<R>(uid: Option<u32>, f: impl FnOnce() -> R) -> R {
+        struct Reset(Option<Option<u32>>);
+        impl Drop for Reset {
+            fn drop(&mut self) {
+                CALL_UID.with(|c| c.set(self.0));
+            }
+        }
+        let _reset = Reset(CALL_UID.with(|c| c.replace(Some(uid))));
+        f()
+    }
+
     pub fn serve(&self, uid: Option<u32>) {
         self.serving
             .store(uid.map_or(0, |u| u.saturating_add(1)), Ordering::Relaxed);
@@ -95,7 +119,9 @@ impl PluginEvents {
 
     fn push(&self, mut e: PluginEvent) {
         e.seq = self.next_seq();
-        e.uid = self.serving.load(Ordering::Relaxed).checked_sub(1);
+        e.uid = CALL_UID
+            .with(|c| c.get())
+            .unwrap_or_else(|| self.serving.load(Ordering::Relaxed).checked_sub(1));
         let sink = if self.hold.load(Ordering::Relaxed) {
             None
         } else {
@@ -148,7 +174,7 @@ impl ConsoleHost {
 impl HostServices for ConsoleHost {
     fn log(&self, level: LogLevel, message: RStr<'_>) {
         let plugin = self.plugin.as_str();
-        let message = message.as_str();
+        let message = moa_plugin_api::diagnostics::cut(message.as_str(), MAX_PLUGIN_TEXT);
         match level {
             LogLevel::Error => tracing::error!(target: "plugin", plugin, "{message}"),
             LogLevel::Warn => tracing::warn!(target: "plugin", plugin, "{message}"),
@@ -158,9 +184,15 @@ impl HostServices for ConsoleHost {
     }
 
     fn emit(&self, kind: RStr<'_>, payload_json: RStr<'_>) {
-        // A payload that is not JSON is kept as text rather than dropped.
-        let payload = serde_json::from_str(payload_json.as_str())
-            .unwrap_or_else(|_| serde_json::Value::String(payload_json.to_string()));
+        // A payload that is not JSON is kept as text rather than dropped; a
+        // payload over the bound is kept as its cut text.
+        let text = payload_json.as_str();
+        let payload = match serde_json::from_str(text) {
+            Ok(v) if text.len() <= MAX_PLUGIN_TEXT => v,
+            _ => serde_json::Value::String(
+                moa_plugin_api::diagnostics::cut(text, MAX_PLUGIN_TEXT).into_owned(),
+            ),
+        };
         self.events.push(PluginEvent {
             t: self.events.time(),
             plugin: self.plugin.clone(),

@@ -8,7 +8,7 @@ mod loader;
 mod worker;
 
 pub use experts::PluginExperts;
-pub use host_services::{ConsoleHost, PluginEvent, PluginEvents};
+pub use host_services::{ConsoleHost, PluginEvent, PluginEvents, MAX_PLUGIN_TEXT};
 pub use loader::{
     load_dirs, load_dirs_pinned, read_manifest, sha256_hex, summarize_layout_report, InstanceError,
     LayoutSummary, LoadFailure, LoadedPlugin, ManifestInfo, Registry,

@@ -130,8 +130,13 @@ pub struct ExecSettings {
     /// What to do with a joint target outside the robot's limits.
     pub on_limit: crate::exec::safety::OnLimit,
     /// The platform spec whose `[[joints]]` limits and `[kinematics]` the
-    /// robot edge enforces; relative to this file.
+    /// robot edge enforces; relative to this file. Without it, the limits
+    /// the robot plugin declares.
     pub platform: Option<PathBuf>,
+    /// Run policies on a robot that declares no limits and has no platform
+    /// spec: only NaN and infinity are refused then. Off: such a tree is
+    /// refused before the robot moves.
+    pub unbounded: bool,
 }
 
 impl Default for ExecSettings {
@@ -154,6 +159,7 @@ impl Default for ExecSettings {
             ensemble_m: 0.01,
             on_limit: crate::exec::safety::OnLimit::Clamp,
             platform: None,
+            unbounded: false,
         }
     }
 }
@@ -397,13 +403,21 @@ fn check_chunking(
 /// The most rows a chunk setting may name (100 s at 50 Hz).
 const MAX_ROWS: u32 = 5000;
 
+/// The seconds a budget or timeout may be: a millisecond (less is no time for
+/// any call) to about eleven days (more is no bound).
+pub const SECONDS: std::ops::RangeInclusive<f64> = 0.001..=1e6;
+
 fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
-    if v.is_finite() && v > 0.0 && v < 1e7 {
+    if SECONDS.contains(&v) {
         Ok(Duration::from_secs_f64(v))
     } else {
         Err(ConfigError::Invalid {
             file: file.into(),
-            message: format!("{what} = {v}: must be a positive number of seconds"),
+            message: format!(
+                "{what} = {v}: give a number of seconds from {} to {}",
+                SECONDS.start(),
+                SECONDS.end()
+            ),
         })
     }
 }
@@ -422,7 +436,7 @@ const NAME_FIELDS: [&str; 7] = [
 /// Every key, and every value that is a name, free of control characters: they
 /// end up in error lines, event streams and the terminal.
 fn names_printable(v: &toml::Value, path: &str) -> Result<(), String> {
-    let bad = |s: &str| s.chars().any(char::is_control);
+    let bad = |s: &str| s.chars().any(moa_plugin_api::diagnostics::is_unsafe_char);
     match v {
         toml::Value::Table(t) => {
             for (k, v) in t {
@@ -452,6 +466,14 @@ fn names_printable(v: &toml::Value, path: &str) -> Result<(), String> {
             for (i, v) in a.iter().enumerate() {
                 names_printable(v, &format!("{path}[{i}]"))?;
             }
+        }
+        // TOML has nan and inf; JSON (what a plugin is given) has neither, and
+        // no setting means them.
+        toml::Value::Float(f) if !f.is_finite() => {
+            return Err(format!(
+                "{} = {f}: a number must be finite",
+                printable(path)
+            ))
         }
         _ => {}
     }
@@ -574,6 +596,10 @@ impl SessionConfig {
         c.base_dir = PathBuf::from(".");
         if let Ok(v) = toml::from_str::<toml::Value>(text) {
             names_printable(&v, "").map_err(invalid)?;
+            // Whatever the session's keys are, no text leaves with one in it.
+            if let toml::Value::Table(t) = &v {
+                crate::secrets::register_from_config(t);
+            }
         }
         let policy_names = || c.policies.keys().map(String::as_str);
         let checker_names = || c.checkers.keys().map(String::as_str);
@@ -695,11 +721,8 @@ impl SessionConfig {
         ] {
             secs(file, what, v)?;
         }
-        if !(e.time_scale.is_finite() && e.time_scale >= 0.0) {
-            return Err(invalid(format!(
-                "exec.time_scale = {}: use 0 (as fast as possible), 1 (real time) or another positive factor",
-                e.time_scale
-            )));
+        if let Err(why) = crate::exec::check_time_scale(e.time_scale) {
+            return Err(invalid(format!("exec.{}", why.replacen("time scale ", "time_scale = ", 1))));
         }
         for (what, v) in [
             ("exec.estimate_threshold", e.estimate_threshold),
@@ -883,7 +906,7 @@ mod tests {
     #[test]
     fn model_durations_and_retries_are_checked_when_the_config_is_read() {
         for (field, value, expect) in [
-            ("timeout_s", "1e20", "models.m.timeout_s = 100000000000000000000: give seconds above 0 and at most 86400"),
+            ("timeout_s", "1e20", "models.m.timeout_s = 100000000000000000000: give seconds from 0.001 to 86400"),
             ("timeout_s", "-1", "models.m.timeout_s = -1"),
             ("timeout_s", "nan", "models.m.timeout_s = NaN"),
             ("backoff_s", "1e19", "models.m.backoff_s = 10000000000000000000: give seconds from 0 to 30"),

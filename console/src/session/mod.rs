@@ -10,6 +10,7 @@
 pub mod bus;
 pub mod config;
 pub mod event;
+pub mod lock;
 pub mod operators;
 mod recorder;
 pub mod runner;

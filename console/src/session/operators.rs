@@ -11,7 +11,8 @@ use crate::dialogue::run::{Decision, Operator};
 use crate::dialogue::{AnswerStatus, Answered, Question};
 use serde::Deserialize;
 use std::collections::BTreeMap;
-use std::io::BufRead;
+use moa_plugin_api::diagnostics::printable;
+use std::io::{BufRead, Read};
 use std::sync::Arc;
 
 /// What the operator is asked before the robot moves.
@@ -137,16 +138,36 @@ pub struct StdinOperator {
     pub bus: Arc<Bus>,
 }
 
+/// The longest line an operator's answer may be on stdin (an answer is a few
+/// words; a line without end, `/dev/zero`, is refused, not buffered).
+pub const MAX_LINE_BYTES: u64 = 1 << 20;
+
 fn read_json_line() -> Result<serde_json::Value, String> {
-    let mut line = String::new();
-    let n = std::io::stdin()
-        .lock()
-        .read_line(&mut line)
-        .map_err(|e| e.to_string())?;
+    read_json_line_from(&mut std::io::stdin().lock())
+}
+
+fn read_json_line_from(input: &mut impl BufRead) -> Result<serde_json::Value, String> {
+    let mut line = Vec::new();
+    let n = input
+        .take(MAX_LINE_BYTES + 1)
+        .read_until(b'\n', &mut line)
+        .map_err(|e| format!("stdin: {e}"))?;
     if n == 0 {
         return Err("stdin ended while an answer was expected".into());
     }
-    serde_json::from_str(&line).map_err(|e| format!("not a JSON line ({e}): {}", line.trim()))
+    if n as u64 > MAX_LINE_BYTES {
+        return Err(format!(
+            "stdin: a line is over {} KiB; an answer is one JSON line",
+            MAX_LINE_BYTES >> 10
+        ));
+    }
+    let line = String::from_utf8_lossy(&line);
+    serde_json::from_str(&line).map_err(|e| {
+        format!(
+            "not a JSON line ({e}): {}",
+            moa_plugin_api::diagnostics::cut(&printable(line.trim()), 200)
+        )
+    })
 }
 
 impl Operator for StdinOperator {
@@ -275,5 +296,22 @@ mod tests {
             format!("not an answers file: {path}:3:6: answers.Q2: invalid type: integer `3`, expected a string")
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod line_tests {
+    use super::*;
+
+    #[test]
+    fn a_line_without_end_is_refused_after_its_bound() {
+        let mut zeros = std::io::BufReader::new(std::io::repeat(0));
+        let e = read_json_line_from(&mut zeros).unwrap_err();
+        assert_eq!(e, "stdin: a line is over 1024 KiB; an answer is one JSON line");
+        let mut ok = std::io::Cursor::new(b"{\"accept\": true}\nrest".to_vec());
+        assert_eq!(read_json_line_from(&mut ok).unwrap()["accept"], true);
+        let mut bad = std::io::Cursor::new(b"\x1b[2Jnope\n".to_vec());
+        let e = read_json_line_from(&mut bad).unwrap_err();
+        assert!(e.ends_with("\\u{1b}[2Jnope"), "{e}");
     }
 }

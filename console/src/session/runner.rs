@@ -155,6 +155,8 @@ struct Opened {
     instruction: String,
     store: Arc<Store>,
     recorder: Recorder,
+    /// This process's hold on the session, released when the runner goes.
+    _lock: super::lock::SessionLock,
 }
 
 pub struct Runner {
@@ -212,13 +214,15 @@ impl Runner {
         &self.registry
     }
 
-    fn open_store(&self) -> Result<Arc<Store>, SessionError> {
-        let path = self
-            .config
+    fn store_path(&self) -> PathBuf {
+        self.config
             .store
             .clone()
-            .unwrap_or_else(super::default_path);
-        Ok(Arc::new(Store::open(&path)?))
+            .unwrap_or_else(super::default_path)
+    }
+
+    fn open_store(&self) -> Result<Arc<Store>, SessionError> {
+        Ok(Arc::new(Store::open(&self.store_path())?))
     }
 
     /// Opens (or creates) the session, writes the stream header, loads the
@@ -255,6 +259,10 @@ impl Runner {
             }
         };
         if let Some((store, id, instruction)) = opened {
+            // One process per session: a second console is refused here,
+            // before it loads a plugin or writes a line.
+            let lock = super::lock::lock_session(&self.store_path(), &id)
+                .map_err(|e| SessionError::Setup(e.to_string()))?;
             if let (Some(p), false) = (
                 &self.options.config_path,
                 matches!(start, Start::Attach { .. }),
@@ -268,6 +276,7 @@ impl Runner {
                 instruction,
                 store,
                 recorder,
+                _lock: lock,
             });
         }
         self.bus

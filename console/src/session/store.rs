@@ -293,7 +293,7 @@ impl Store {
             let name = v["event"].as_str().unwrap_or_default().to_string();
             tx.execute(
                 "INSERT OR REPLACE INTO events (session, stream, seq, event, json) VALUES (?1, ?2, ?3, ?4, ?5)",
-                params![id, stream, *seq as i64, name, v.to_string()],
+                params![id, stream, *seq as i64, name, stored_json(&v.to_string())],
             )
             .map_err(|e| self.sql(e))?;
             match e {
@@ -478,6 +478,7 @@ impl Store {
             file: self.file.clone(),
             message: e.to_string(),
         })?;
+        let (request, reply) = (stored_json(&request), stored_json(&reply));
         self.c()
             .execute(
                 "INSERT INTO exchanges (session, seq, model, request, reply, latency_ms, prompt_tokens, completion_tokens)
@@ -670,4 +671,11 @@ impl By {
             By::Agent(s.to_string())
         }
     }
+}
+
+/// JSON as the store keeps it: the session's secrets redacted (a server that
+/// echoes a key), the characters a terminal acts on escaped, so what `sessions
+/// export` later prints is safe as it is.
+fn stored_json(json: &str) -> String {
+    crate::secrets::redact(&moa_plugin_api::diagnostics::json_safe(json)).into_owned()
 }

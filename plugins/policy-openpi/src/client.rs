@@ -28,6 +28,8 @@ pub struct Client {
     socket: Option<Socket>,
     /// The server's metadata frame of the current connection.
     pub metadata: Value,
+    /// The most msgpack values one reply may hold.
+    pub max_items: usize,
 }
 
 /// The last line of a Python traceback: the exception.
@@ -52,6 +54,7 @@ impl Client {
             timeout,
             socket: None,
             metadata: Value::Nil,
+            max_items: wire::MAX_ITEMS,
         })
     }
 
@@ -110,7 +113,7 @@ impl Client {
         let config = WebSocketConfig::default()
             .max_message_size(Some(MAX_REPLY))
             .max_frame_size(Some(MAX_REPLY));
-        let timeout = self.timeout;
+        let (timeout, max_items) = (self.timeout, self.max_items);
         let url = self.url.clone();
         let (socket, metadata) = self.rt.block_on(async move {
             let (mut ws, _) = tokio::time::timeout(
@@ -120,7 +123,7 @@ impl Client {
             .await
             .map_err(|_| format!("{url}: no connection within {timeout:?}"))?
             .map_err(|e| format!("{url}: {e}"))?;
-            let first = tokio::time::timeout(timeout, read_reply(&mut ws))
+            let first = tokio::time::timeout(timeout, read_reply(&mut ws, max_items))
                 .await
                 .map_err(|_| format!("{url}: no metadata frame within {timeout:?}"))??;
             Ok::<_, String>((ws, first))
@@ -136,13 +139,20 @@ impl Client {
             return Err("not connected".into());
         };
         let bytes = wire::encode(observation);
-        let timeout = self.timeout;
+        let (timeout, max_items) = (self.timeout, self.max_items);
         let result = self.rt.block_on(async {
+            // One reply per request: a frame that is already there answers
+            // nothing asked, and would be taken for this observation's answer.
+            if let Some(what) = unsolicited(&mut ws).await {
+                return Err(format!(
+                    "{what} with no request outstanding; the connection was dropped so it cannot answer the next observation"
+                ));
+            }
             let exchange = async {
                 ws.send(Message::binary(bytes))
                     .await
                     .map_err(|e| format!("send: {e}"))?;
-                read_reply(&mut ws).await
+                read_reply(&mut ws, max_items).await
             };
             match tokio::time::timeout(timeout, exchange).await {
                 Ok(r) => r,
@@ -166,11 +176,36 @@ impl Client {
     }
 }
 
+/// What the server sent unasked, if anything is waiting: the stream is polled
+/// without waiting, once before and once after the runtime has looked at the
+/// socket (`yield_now` lets the I/O driver run).
+async fn unsolicited(ws: &mut Socket) -> Option<String> {
+    use futures_util::FutureExt;
+    for _ in 0..2 {
+        loop {
+            match ws.next().now_or_never() {
+                None => break,
+                Some(Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_)))) => {}
+                Some(Some(Ok(Message::Binary(b)))) => {
+                    return Some(format!("the server sent a {}-byte frame", b.len()))
+                }
+                Some(Some(Ok(Message::Text(_)))) => return Some("the server sent a text frame".into()),
+                Some(Some(Ok(Message::Close(_))) | None) => {
+                    return Some("the server closed the connection".into())
+                }
+                Some(Some(Err(e))) => return Some(format!("the connection broke ({e})")),
+            }
+        }
+        tokio::task::yield_now().await;
+    }
+    None
+}
+
 /// The next binary frame as msgpack; a text frame is the server's traceback.
-async fn read_reply(ws: &mut Socket) -> Result<Value, String> {
+async fn read_reply(ws: &mut Socket, max_items: usize) -> Result<Value, String> {
     loop {
         match ws.next().await {
-            Some(Ok(Message::Binary(b))) => return wire::decode(&b),
+            Some(Ok(Message::Binary(b))) => return wire::decode(&b, max_items),
             Some(Ok(Message::Text(t))) => {
                 return Err(format!("the server failed: {}", last_line(t.as_str())))
             }

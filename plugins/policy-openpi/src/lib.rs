@@ -42,6 +42,13 @@ struct Config {
     /// The model's square image size.
     #[serde(default = "default_image_size")]
     image_size: u32,
+    /// The most msgpack values one reply may hold (a reply is a few dozen).
+    #[serde(default = "default_max_items")]
+    max_reply_items: usize,
+}
+
+fn default_max_items() -> usize {
+    wire::MAX_ITEMS
 }
 
 fn default_timeout() -> f64 {
@@ -89,10 +96,10 @@ impl OpenPi {
             ("timeout_s", c.timeout_s, 3600.0),
             ("backoff_s", c.backoff_s, 60.0),
         ] {
-            if !(v.is_finite() && v > 0.0 && v <= max) {
+            if !(v.is_finite() && v >= 0.001 && v <= max) {
                 return Err(invalid(
                     setup,
-                    format!("{what} = {v}: give a positive number up to {max}"),
+                    format!("{what} = {v}: give a number from 0.001 to {max}"),
                 ));
             }
         }
@@ -114,8 +121,15 @@ impl OpenPi {
             })?),
             None => None,
         };
+        if !(16..=1 << 24).contains(&c.max_reply_items) {
+            return Err(invalid(
+                setup,
+                format!("max_reply_items = {}: give 16 to 16777216", c.max_reply_items),
+            ));
+        }
         let mut client = Client::new(&c.url, api_key, Duration::from_secs_f64(c.timeout_s))
             .map_err(PluginError::backend)?;
+        client.max_items = c.max_reply_items;
         client.healthz().map_err(|e| {
             PluginError::backend(format!("openpi server {} is not ready: {e}", c.url))
         })?;
@@ -268,6 +282,6 @@ moa_plugin_api::export_plugin! {
     description: "π0 / π0.5 through openpi's websocket policy server (ALOHA observation, [H, 14] chunks)",
     config_example: r#"[policies.pi05]
 plugin = "policy-openpi"
-config = { url = "ws://127.0.0.1:8000", timeout_s = 10, api_key_env = "OPENPI_API_KEY" }"#,
+config = { url = "ws://127.0.0.1:8000", timeout_s = 10 }"#,
     policy: OpenPi::new,
 }

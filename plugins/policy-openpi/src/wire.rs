@@ -72,10 +72,79 @@ pub fn encode(v: &Value) -> Vec<u8> {
 /// The most nesting a reply may have (a reply is a few maps deep).
 const MAX_DEPTH: usize = 64;
 
-pub fn decode(bytes: &[u8]) -> Result<Value, String> {
+/// The most values (map entries count twice, keys and values) a reply may
+/// hold by default: an openpi reply is a few dozen; each costs some 40 bytes
+/// decoded, so a frame of millions of tiny entries cannot take the memory.
+pub const MAX_ITEMS: usize = 65_536;
+
+/// Decodes a reply of at most `max_items` values, counted before anything is
+/// allocated for them.
+pub fn decode(bytes: &[u8], max_items: usize) -> Result<Value, String> {
+    count_items(bytes, max_items)?;
     let mut r = bytes;
     rmpv::decode::read_value_with_max_depth(&mut r, MAX_DEPTH)
         .map_err(|e| format!("the reply is not msgpack: {e}"))
+}
+
+/// Walks the msgpack structure without building it: the values it holds, or
+/// an error when they are more than `max` or a length runs past the bytes.
+pub fn count_items(bytes: &[u8], max: usize) -> Result<usize, String> {
+    let over = || format!("the reply holds more than {max} values (max_reply_items)");
+    let short = || "the reply is not msgpack: a length runs past its end".to_string();
+    let (mut at, mut items) = (0usize, 0usize);
+    // Values still to read at this position.
+    let mut pending: u64 = 1;
+    let uint = |at: usize, n: usize| -> Option<u64> {
+        let b = bytes.get(at..at + n)?;
+        Some(b.iter().fold(0u64, |acc, &x| (acc << 8) | u64::from(x)))
+    };
+    while pending > 0 {
+        pending -= 1;
+        items += 1;
+        if items > max {
+            return Err(over());
+        }
+        let m = *bytes.get(at).ok_or_else(short)?;
+        at += 1;
+        // (bytes of payload to skip, values that follow)
+        let (skip, follow): (u64, u64) = match m {
+            0x00..=0x7f | 0xe0..=0xff | 0xc0 | 0xc2 | 0xc3 => (0, 0),
+            0x80..=0x8f => (0, 2 * u64::from(m & 0x0f)),
+            0x90..=0x9f => (0, u64::from(m & 0x0f)),
+            0xa0..=0xbf => (u64::from(m & 0x1f), 0),
+            0xc4 | 0xd9 => (uint(at, 1).ok_or_else(short)? + 1, 0),
+            0xc5 | 0xda => (uint(at, 2).ok_or_else(short)? + 2, 0),
+            0xc6 | 0xdb => (uint(at, 4).ok_or_else(short)? + 4, 0),
+            0xc7 => (uint(at, 1).ok_or_else(short)? + 2, 0),
+            0xc8 => (uint(at, 2).ok_or_else(short)? + 3, 0),
+            0xc9 => (uint(at, 4).ok_or_else(short)? + 5, 0),
+            0xca | 0xce | 0xd2 => (4, 0),
+            0xcb | 0xcf | 0xd3 => (8, 0),
+            0xcc | 0xd0 => (1, 0),
+            0xcd | 0xd1 => (2, 0),
+            0xd4 => (2, 0),
+            0xd5 => (3, 0),
+            0xd6 => (5, 0),
+            0xd7 => (9, 0),
+            0xd8 => (17, 0),
+            0xdc => (2, uint(at, 2).ok_or_else(short)?),
+            0xdd => (4, uint(at, 4).ok_or_else(short)?),
+            0xde => (2, 2 * uint(at, 2).ok_or_else(short)?),
+            0xdf => (4, 2 * uint(at, 4).ok_or_else(short)?),
+            0xc1 => return Err("the reply is not msgpack: marker 0xc1".into()),
+        };
+        at = usize::try_from(skip)
+            .ok()
+            .and_then(|s| at.checked_add(s))
+            .filter(|&a| a <= bytes.len())
+            .ok_or_else(short)?;
+        // Every value takes at least a byte: more than are left is a lie.
+        pending = pending.checked_add(follow).ok_or_else(over)?;
+        if pending > (bytes.len() - at) as u64 {
+            return Err(if pending as usize > max { over() } else { short() });
+        }
+    }
+    Ok(items)
 }
 
 /// A map entry by key, whether the key is str or bin.
@@ -172,7 +241,7 @@ mod tests {
         want.extend_from_slice(&[0x91, 0x03]);
         assert_eq!(want.len(), 55);
         assert_eq!(got, want);
-        let back = floats(&decode(&got).unwrap()).unwrap();
+        let back = floats(&decode(&got, MAX_ITEMS).unwrap()).unwrap();
         assert_eq!(back.shape, vec![3]);
         assert_eq!(back.values, vec![0.0, 1.0, 2.0]);
     }
@@ -184,6 +253,18 @@ mod tests {
         assert_eq!(e, "shape [50, 14] of <f8 needs 5600 bytes, the data has 8");
         let huge = ndarray(Dtype::F64, &[usize::MAX, 2], vec![]);
         assert_eq!(floats(&huge).unwrap_err(), "a shape too large");
-        assert!(decode(&[0x91; 200]).is_err(), "nesting is bounded");
+        assert!(decode(&[0x91; 200], MAX_ITEMS).is_err(), "nesting is bounded");
+        // A map of many tiny entries is refused before it is built.
+        let mut big = vec![0xdf];
+        big.extend(1_000_000u32.to_be_bytes());
+        big.extend(std::iter::repeat_n(0x01u8, 2_000_000));
+        let e = decode(&big, MAX_ITEMS).unwrap_err();
+        assert!(e.contains("more than 65536 values"), "{e}");
+        // A header that claims more than the bytes hold is no reason to allocate.
+        let mut lie = vec![0xdd];
+        lie.extend(u32::MAX.to_be_bytes());
+        assert!(decode(&lie, usize::MAX).is_err());
+        // The map, its four keys and values, and the one entry of its shape.
+        assert_eq!(count_items(&encode(&f64_array(&[1.0, 2.0])), 100).unwrap(), 10);
     }
 }

@@ -39,6 +39,40 @@ struct Config {
     /// libtorch's intra-op threads (0: its default).
     #[serde(default)]
     threads: i32,
+    /// The most the model file's archive may unpack to, MiB: libtorch inflates
+    /// every entry in memory, so a small file can claim gigabytes.
+    #[serde(default = "default_max_model_mb")]
+    max_model_mb: u64,
+}
+
+fn default_max_model_mb() -> u64 {
+    DEFAULT_MAX_MODEL_MB
+}
+
+/// A Diffusion Policy U-Net is some hundreds of MiB unpacked.
+pub const DEFAULT_MAX_MODEL_MB: u64 = 1024;
+
+/// What the TorchScript archive at `model` unpacks to, refused over
+/// `max_mb` MiB before libtorch reads it (its entries' sizes as the zip's
+/// central directory declares them; libtorch inflates into buffers of exactly
+/// those sizes).
+pub fn check_archive(model: &Path, max_mb: u64) -> Result<u64, String> {
+    let at = model.display();
+    let file = std::fs::File::open(model).map_err(|e| format!("{at}: {e}"))?;
+    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| format!("{at}: not a TorchScript archive (a zip file): {e}"))?;
+    let mut total: u64 = 0;
+    for i in 0..zip.len() {
+        let entry = zip.by_index_raw(i).map_err(|e| format!("{at}: {e}"))?;
+        total = total.saturating_add(entry.size());
+    }
+    if total > max_mb.saturating_mul(1 << 20) {
+        return Err(format!(
+            "{at}: the archive unpacks to {:.1} MiB, over max_model_mb = {max_mb} (raise it in the policy's config if the model is that large)",
+            total as f64 / f64::from(1 << 20)
+        ));
+    }
+    Ok(total)
 }
 
 fn default_scheduler() -> Scheduler {
@@ -61,11 +95,12 @@ pub struct Model {
 impl Model {
     /// Loads both files and runs the network once on zeros: a wrong file or a
     /// wrong shape is refused here, in one line, not at the first tick.
-    pub fn load(model: &Path, checkpoint: &Path) -> Result<Model, String> {
+    pub fn load(model: &Path, checkpoint: &Path, max_model_mb: u64) -> Result<Model, String> {
         let ck = Checkpoint::load(checkpoint)?;
         if !model.is_file() {
             return Err(format!("{}: no such file", model.display()));
         }
+        check_archive(model, max_model_mb)?;
         let mut net = CModule::load_on_device(model, Device::Cpu).map_err(|e| {
             format!(
                 "{}: not a TorchScript module: {}",
@@ -200,7 +235,8 @@ impl DiffusionPolicy {
         }
         let base = Path::new(setup.base_dir.as_str());
         let model =
-            Model::load(&base.join(&c.model), &base.join(&c.checkpoint)).map_err(invalid)?;
+            Model::load(&base.join(&c.model), &base.join(&c.checkpoint), c.max_model_mb)
+                .map_err(invalid)?;
         if c.inference_steps > model.ck.num_train_timesteps {
             return Err(invalid(format!(
                 "inference_steps = {}: the model was trained with {} timesteps",

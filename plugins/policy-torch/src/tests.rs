@@ -11,7 +11,7 @@ fn fixture(name: &str) -> PathBuf {
 /// diffusers' own schedulers gave in PyTorch (fixture/make_fixture.py).
 #[test]
 fn the_fixture_samples_what_pytorch_sampled_for_the_same_noise() {
-    let model = Model::load(&fixture("dp_fixture.pt"), &fixture("dp_fixture.json")).unwrap();
+    let model = Model::load(&fixture("dp_fixture.pt"), &fixture("dp_fixture.json"), crate::DEFAULT_MAX_MODEL_MB).unwrap();
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(fixture("dp_reference.json")).unwrap())
             .unwrap();
@@ -43,16 +43,16 @@ fn the_fixture_samples_what_pytorch_sampled_for_the_same_noise() {
 fn a_missing_or_wrong_checkpoint_is_refused_in_one_line_at_load() {
     let dir = std::env::temp_dir().join(format!("policy-torch-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let e = Model::load(&dir.join("none.pt"), &fixture("dp_fixture.json"))
+    let e = Model::load(&dir.join("none.pt"), &fixture("dp_fixture.json"), crate::DEFAULT_MAX_MODEL_MB)
         .err()
         .unwrap();
     assert!(e.ends_with("none.pt: no such file"), "{e}");
     let garbage = dir.join("garbage.pt");
     std::fs::write(&garbage, b"not a model").unwrap();
-    let e = Model::load(&garbage, &fixture("dp_fixture.json"))
+    let e = Model::load(&garbage, &fixture("dp_fixture.json"), crate::DEFAULT_MAX_MODEL_MB)
         .err()
         .unwrap();
-    assert!(e.contains("garbage.pt: not a TorchScript module"), "{e}");
+    assert!(e.contains("garbage.pt: not a TorchScript archive"), "{e}");
     assert!(!e.contains('\n'), "{e}");
     // Stats and network disagree on the action size: found by the dry run.
     let mut ck: serde_json::Value =
@@ -63,7 +63,7 @@ fn a_missing_or_wrong_checkpoint_is_refused_in_one_line_at_load() {
     ck["stats"]["action"]["max"] = serde_json::json!(vec![1.0; 7]);
     let wrong = dir.join("wrong.json");
     std::fs::write(&wrong, ck.to_string()).unwrap();
-    let e = Model::load(&fixture("dp_fixture.pt"), &wrong)
+    let e = Model::load(&fixture("dp_fixture.pt"), &wrong, crate::DEFAULT_MAX_MODEL_MB)
         .err()
         .unwrap();
     assert!(e.contains("dp_fixture.pt: "), "{e}");
@@ -74,11 +74,24 @@ fn a_missing_or_wrong_checkpoint_is_refused_in_one_line_at_load() {
     assert!(!e.contains('\n'), "{e}");
     ck["n_action_steps"] = 64.into();
     std::fs::write(&wrong, ck.to_string()).unwrap();
-    let e = Model::load(&fixture("dp_fixture.pt"), &wrong)
+    let e = Model::load(&fixture("dp_fixture.pt"), &wrong, crate::DEFAULT_MAX_MODEL_MB)
         .err()
         .unwrap();
     assert!(e.contains("does not fit in horizon 16"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_archive_that_unpacks_past_the_bound_is_refused_before_libtorch_reads_it() {
+    let unpacked = crate::check_archive(&fixture("dp_fixture.pt"), 16).unwrap();
+    assert!(unpacked > 1 << 10, "{unpacked}");
+    let e = Model::load(&fixture("dp_fixture.pt"), &fixture("dp_fixture.json"), 0)
+        .err()
+        .unwrap();
+    assert!(
+        e.contains("dp_fixture.pt: the archive unpacks to ") && e.contains("over max_model_mb = 0"),
+        "{e}"
+    );
 }
 
 /// Through the exported module: two chunks of the 8 executed rows drive the

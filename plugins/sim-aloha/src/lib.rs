@@ -61,6 +61,28 @@ mod tests {
         }
     }
 
+    /// One robot instance drives through a command log at a time: a second
+    /// (another session, another console) is refused, and is free once the
+    /// first is gone.
+    #[test]
+    fn a_command_log_is_driven_by_one_robot_at_a_time() {
+        let host = FakeHost::new();
+        let dir = std::env::temp_dir().join(format!("sim-aloha-claim-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = format!(", \"command_log\": {:?}", dir.join("motors.jsonl").display().to_string());
+        let first = SimRobot::new(&setup("a", &log), host.host()).unwrap();
+        let e = SimRobot::new(&setup("b", &log), host.host()).err().unwrap();
+        assert!(
+            e.message.contains("the robot is held by process")
+                && e.message.contains("one robot instance drives it at a time"),
+            "{}",
+            e.message
+        );
+        drop(first);
+        assert!(SimRobot::new(&setup("c", &log), host.host()).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// Two runs in one process, both on the world named "default": each
     /// robot's skills move its own world's fruit.
     #[test]

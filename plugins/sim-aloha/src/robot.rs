@@ -64,14 +64,16 @@ pub struct SimRobot {
     steps: u64,
     log: Option<std::io::LineWriter<std::fs::File>>,
     resolution: (u32, u32),
+    /// Held while this instance drives through its command log.
+    _claim: Option<moa_plugin_api::claim::Claim>,
 }
 
 impl SimRobot {
     pub fn new(setup: &Setup, host: Host) -> Result<SimRobot, PluginError> {
         let c: Config = crate::parse_config(setup)?;
-        if !(c.rate_hz > 0.0 && c.rate_hz <= 1000.0) {
+        if !(1.0..=1000.0).contains(&c.rate_hz) {
             return Err(PluginError::invalid_config(format!(
-                "rate_hz = {}: must be in (0, 1000]",
+                "rate_hz = {}: give 1 to 1000",
                 c.rate_hz
             )));
         }
@@ -94,6 +96,24 @@ impl SimRobot {
             "sim-aloha world '{}' ready at {} Hz",
             c.world, c.rate_hz
         ));
+        // The log stands for the motors: one robot instance at a time drives
+        // through it, in this process or any other.
+        let claim = match &c.command_log {
+            Some(p) => {
+                let path = std::path::Path::new(setup.base_dir.as_str()).join(p);
+                let mut lock = path.clone().into_os_string();
+                lock.push(".lock");
+                Some(
+                    moa_plugin_api::claim::claim(std::path::Path::new(&lock)).map_err(|e| {
+                        PluginError::invalid_config(format!(
+                            "command_log {}: the robot is {e}; one robot instance drives it at a time",
+                            path.display()
+                        ))
+                    })?,
+                )
+            }
+            None => None,
+        };
         let log = match &c.command_log {
             Some(p) => {
                 let path = std::path::Path::new(setup.base_dir.as_str()).join(p);
@@ -118,6 +138,7 @@ impl SimRobot {
             steps: 0,
             log,
             resolution: c.resolution,
+            _claim: claim,
         })
     }
 }
@@ -158,6 +179,7 @@ impl Robot for SimRobot {
                 cam("cam_left_wrist", self.resolution),
                 cam("cam_right_wrist", self.resolution),
             ]),
+            joint_bounds: moa_plugin_api::aloha_joint_bounds().into(),
         })
     }
 

@@ -127,7 +127,7 @@ impl TuiOptions {
 pub struct TuiEnd {
     /// The session's result, when it ran to an end.
     pub outcome: Option<Result<SessionOutcome, SessionError>>,
-    /// A hang-up or terminate signal ended it (the session is left resumable).
+    /// A terminating signal (a hang-up, SIGTERM …) ended it (the session is left resumable).
     pub signalled: bool,
 }
 
@@ -179,8 +179,20 @@ pub fn run(
         crossterm::execute!(std::io::stdout(), crossterm::event::EnableBracketedPaste)?;
         let mut keys = EventStream::new();
         let mut tick = tokio::time::interval(TICK);
-        let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        // Every terminating signal (a hang-up, `kill`, SIGUSR1 …) ends the
+        // console the way a stop key does.
+        let (sig_tx, mut signals) = tokio::sync::mpsc::unbounded_channel::<i32>();
+        for sig in crate::signals::terminating_signals() {
+            let mut s = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(sig))?;
+            let tx = sig_tx.clone();
+            tokio::spawn(async move {
+                while s.recv().await.is_some() {
+                    if tx.send(sig).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
         let mut reply_to: Option<mpsc::SyncSender<Reply>> = None;
         let mut tail = ui.log.clone().map(LogTail::new);
         loop {
@@ -250,11 +262,7 @@ pub fn run(
                         }
                     }
                 }
-                _ = hup.recv() => {
-                    signalled = true;
-                    commands = vec![Command::Stop, Command::Quit];
-                }
-                _ = term.recv() => {
+                Some(_) = signals.recv() => {
                     signalled = true;
                     commands = vec![Command::Stop, Command::Quit];
                 }

@@ -151,10 +151,14 @@ fn the_real_openpi_server_drives_sim_aloha_with_its_chunks() {
         })
         .collect();
     assert_eq!(rows.len(), 25, "0.5 s at 50 Hz");
+    // sim-aloha declares its limits, and with no platform spec they bound the
+    // targets: the open grippers (1.0, their maximum) stay at 1.0.
     let home = moa_plugin_sim_aloha::HOME;
+    let bounds = moa_plugin_api::aloha_joint_bounds();
     for j in 0..14 {
+        let want = (home[j] as f32 as f64 + 0.001).min(bounds[j].max);
         assert!(
-            (rows[0][j] - (home[j] as f32 as f64 + 0.001)).abs() < 1e-6,
+            (rows[0][j] - want).abs() < 1e-6,
             "joint {j}: {}",
             rows[0][j]
         );
@@ -348,4 +352,90 @@ fn a_server_that_comes_back_is_reconnected_to() {
     assert!(!e.contains('\n'), "{e}");
     // 0.1 + 0.2 + … + 3.2 s of waiting, no more.
     assert!(t0.elapsed() < Duration::from_secs(10), "{:?}", t0.elapsed());
+}
+
+/// A server that answers each request twice, written with `websockets` and
+/// openpi-client's msgpack (openpi's own server cannot be made to).
+const DOUBLE: &str = r#"
+import asyncio, sys
+import numpy as np
+from websockets.asyncio.server import serve
+from openpi_client import msgpack_numpy
+
+port = int(sys.argv[1])
+packer = msgpack_numpy.Packer()
+
+async def handler(ws):
+    await ws.send(packer.pack({}))
+    n = 0
+    async for msg in ws:
+        obs = msgpack_numpy.unpackb(msg)
+        n += 1
+        rows = np.arange(1, 11)[:, None] * 0.001 * n
+        reply = packer.pack({"actions": (obs["state"][None, :] + rows).astype(np.float32)})
+        await ws.send(reply)
+        await ws.send(reply)
+
+def health(conn, request):
+    if request.path == "/healthz":
+        return conn.respond(200, "OK\n")
+
+async def main():
+    async with serve(handler, "127.0.0.1", port, process_request=health, compression=None):
+        await asyncio.Future()
+
+asyncio.run(main())
+"#;
+
+/// Two frames per request: the extra one was taken as the answer to the next
+/// observation. A frame with no request outstanding drops the connection and
+/// fails the node; only the first chunk's rows reached the motors.
+#[test]
+fn a_frame_nobody_asked_for_drops_the_connection_and_fails_the_node() {
+    let dir = plugin_dir(&["sim-aloha", "policy-openpi"]);
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let script = dir.path().join("double.py");
+    std::fs::write(&script, DOUBLE).unwrap();
+    let _server = Server(
+        Command::new(python())
+            .arg(&script)
+            .arg(port.to_string())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("python"),
+    );
+    let t0 = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the server did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let log = dir.path().join("double.jsonl");
+    let run = exec_in(dir.path(), TREE, &session(port, &log), 0).unwrap();
+    assert_eq!(run.summary.status.as_str(), "FAILURE");
+    let fault = run.of("PLUGIN_FAULT")[0]["error"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(
+        fault.contains("-byte frame with no request outstanding; the connection was dropped"),
+        "{fault}"
+    );
+    let rows: Vec<f64> = log_lines(&log)
+        .iter()
+        .filter_map(|l| l["command"].as_array().map(|r| r[0].as_f64().unwrap()))
+        .collect();
+    // Only chunk 1 (n = 1) was played, 0.001·(row + 1) over the waist's home,
+    // up to when the next step (asked 4 rows ahead) found the extra frame.
+    assert!((5..=10).contains(&rows.len()), "{rows:?}");
+    for (i, v) in rows.iter().enumerate() {
+        assert!((v - 0.001 * (i + 1) as f64).abs() < 1e-6, "row {i}: {v}");
+    }
 }

@@ -374,6 +374,15 @@ fn killed_while_executing_is_not_run_again_without_the_operators_word() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // The console declined the restart for the operator: it says so, once.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with(&format!(
+            "session {id}: its interrupted run was not repeated"
+        )) && err.contains("restart = true under [run]"),
+        "{err}"
+    );
     let v = values(&lines(&out.stdout));
     assert_eq!(
         v.iter().find(|e| e["event"] == "RESUMED").unwrap()["step"],

@@ -316,7 +316,9 @@ fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
         .status()
         .unwrap();
     assert!(out.success());
-    c.wait_for("EXIT=130");
+    // 128 + SIGHUP, with the signal named.
+    c.wait_for("EXIT=129");
+    c.wait_for("stopped by SIGHUP: the robot was stopped and the session left resumable");
     let (store, id) = only_session(dir.path());
     assert_eq!(store.session(&id).unwrap().status, "stopped");
     assert!(store.execution_interrupted(&id).is_ok());

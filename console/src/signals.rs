@@ -40,4 +40,3 @@ pub fn signal_name(sig: i32) -> String {
         n => format!("signal {n}"),
     }
 }
-

@@ -215,16 +215,23 @@ fn control_characters_in_attributes_are_refused_with_their_place() {
 #[test]
 fn names_with_line_breaks_escapes_or_bidi_are_refused_with_their_place() {
     let tree = |node: &str| {
-        format!("<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"M\">\n  {node}\n</BehaviorTree></root>")
+        format!(
+            "<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"M\">\n  {node}\n</BehaviorTree></root>"
+        )
     };
-    let e = parse_document(&tree("<AlwaysSuccess name=\"x&#10;SUCCESS after 0.00 s\"/>"), "n.xml")
-        .unwrap_err()
-        .to_string();
+    let e = parse_document(
+        &tree("<AlwaysSuccess name=\"x&#10;SUCCESS after 0.00 s\"/>"),
+        "n.xml",
+    )
+    .unwrap_err()
+    .to_string();
     assert_eq!(
         e,
         "n.xml:3:18: attribute name of <AlwaysSuccess> holds U+000A; names have no control, bidi or zero-width characters (line breaks included)"
     );
-    let e = parse_document(&tree("<Always\u{1b}[2J/>"), "n.xml").unwrap_err().to_string();
+    let e = parse_document(&tree("<Always\u{1b}[2J/>"), "n.xml")
+        .unwrap_err()
+        .to_string();
     assert!(
         e.starts_with("n.xml:3:3: an element name holds U+001B;"),
         "{e}"
@@ -236,7 +243,9 @@ fn names_with_line_breaks_escapes_or_bidi_are_refused_with_their_place() {
         e.starts_with("n.xml:3:18: an attribute name of <AlwaysSuccess> holds U+202E;"),
         "{e}"
     );
-    let e = parse_document(&tree("<Action ID=\"Go\u{2066}\"/>"), "n.xml").unwrap_err().to_string();
+    let e = parse_document(&tree("<Action ID=\"Go\u{2066}\"/>"), "n.xml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("attribute ID of <Action> holds U+2066"), "{e}");
 }
 

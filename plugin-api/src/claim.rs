@@ -17,7 +17,9 @@ pub struct Claim {
 #[derive(Debug)]
 pub enum ClaimError {
     /// Another process holds it: `P on host H` as that process wrote it.
-    Held { holder: String },
+    Held {
+        holder: String,
+    },
     Io(String),
 }
 

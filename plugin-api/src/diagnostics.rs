@@ -70,6 +70,17 @@ pub fn json_safe(s: &str) -> Cow<'_, str> {
     Cow::Owned(out)
 }
 
+/// A number as a person wrote it in a config: `1e-300` and `1e20` in
+/// scientific form (Rust's `{}` writes them out in full, 300 digits), the rest
+/// as usual.
+pub fn number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// `s` cut to at most `max` bytes (at a character boundary), with how long it
 /// was: a 15 MB reason is not one line on a terminal.
 pub fn cut(s: &str, max: usize) -> Cow<'_, str> {
@@ -171,6 +182,15 @@ mod tests {
         assert!(safe.is_ascii(), "{safe}");
         let back: serde_json::Value = serde_json::from_str(&safe).unwrap();
         assert_eq!(back, v);
+    }
+
+    #[test]
+    fn numbers_far_from_one_are_shown_as_written() {
+        assert_eq!(number(1e-300), "1e-300");
+        assert_eq!(number(1e20), "1e20");
+        assert_eq!(number(-2.5), "-2.5");
+        assert_eq!(number(0.001), "0.001");
+        assert_eq!(number(f64::NAN), "NaN");
     }
 
     #[test]

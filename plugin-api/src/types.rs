@@ -168,6 +168,8 @@ pub struct JointBound {
 
 /// The ALOHA's limits (Interbotix vx300s arms, normalised grippers), as
 /// `examples/platforms/aloha.toml` has them, in [`aloha_joint_names`] order.
+// The spec's numbers as Interbotix writes them, not π.
+#[allow(clippy::approx_constant)]
 pub fn aloha_joint_bounds() -> Vec<JointBound> {
     const PI: f64 = 3.14158;
     const SPEED: f64 = 3.14159;

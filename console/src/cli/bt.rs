@@ -496,7 +496,10 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
                 .unwrap_or(("", n.id.clone()));
             outln!(
                 "  {:.3}  uid {:>3} {glyph} {label}  ({}:{})",
-                n.p, n.uid, doc.file, n.span
+                n.p,
+                n.uid,
+                doc.file,
+                n.span
             )?;
         }
     }

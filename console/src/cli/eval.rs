@@ -191,7 +191,10 @@ fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
     }
     outln!(
         "TED {} (|T1| = {}, |T2| = {}), normalized {:.3}",
-        r.ted, r.n1, r.n2, r.normalized
+        r.ted,
+        r.n1,
+        r.n2,
+        r.normalized
     )?;
     if a.explain {
         let kept = ops.len() - changes.len();
@@ -291,7 +294,8 @@ fn similarity_cmd(a: SimilarityArgs) -> Result<ExitCode> {
     } else {
         outln!(
             "node similarity of {} against {}: {ab:.3} (the other way round: {ba:.3})",
-            t1.file, t2.file
+            t1.file,
+            t2.file
         )?;
     }
     Ok(ExitCode::SUCCESS)

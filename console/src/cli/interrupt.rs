@@ -9,9 +9,9 @@ use anyhow::Result;
 use moa_console::cancel::CancelToken;
 use moa_console::exec::StopHandle;
 use moa_console::session::Runner;
+use moa_console::signals::{signal_name, terminating_signals};
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::{Mutex, OnceLock};
-use moa_console::signals::{signal_name, terminating_signals};
 use std::time::Duration;
 
 /// The session a signal stops: its cancel token and stop handle, and the
@@ -115,7 +115,7 @@ fn received(sig: i32) {
     let mut slot = INTERRUPT.lock().unwrap_or_else(|e| e.into_inner());
     let Some(i) = slot.as_mut() else {
         // No session yet: nothing moves, nothing to record.
-        std::process::exit(i32::from(stopped_status()))
+        leave()
     };
     i.count += 1;
     match i.count {
@@ -138,9 +138,25 @@ fn received(sig: i32) {
                     SAFE_STOP_WAIT.as_secs()
                 );
             }
-            std::process::exit(i32::from(stopped_status()))
+            leave()
         }
     }
+}
+
+/// Leaves now, the terminal given back first if a full-screen view has it.
+fn leave() -> ! {
+    use std::io::IsTerminal;
+    if std::io::stdout().is_terminal()
+        && crossterm::terminal::is_raw_mode_enabled().unwrap_or(false)
+    {
+        let _ = crossterm::terminal::disable_raw_mode();
+        let _ = crossterm::execute!(
+            std::io::stdout(),
+            crossterm::terminal::LeaveAlternateScreen,
+            crossterm::cursor::Show
+        );
+    }
+    std::process::exit(i32::from(stopped_status()))
 }
 
 #[cfg(test)]

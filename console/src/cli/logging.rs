@@ -59,7 +59,7 @@ pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
         }
     };
     let _ = PATH.set(path.clone());
-    let (writer, guard) = tracing_appender::non_blocking(appender);
+    let (writer, guard) = tracing_appender::non_blocking(Redacting(appender));
     let filter =
         tracing_subscriber::EnvFilter::try_from_env("MOA_LOG").unwrap_or_else(|_| "info".into());
     let _ = tracing_subscriber::fmt()
@@ -68,4 +68,22 @@ pub fn init(file: Option<&Path>) -> Option<WorkerGuard> {
         .with_env_filter(filter)
         .try_init();
     Some(guard)
+}
+
+/// The log file, with the session's secrets redacted from every line (a server
+/// that echoes a key in an error, a plugin that logs its config). The
+/// non-blocking writer hands over each event's text whole.
+struct Redacting(std::fs::File);
+
+impl std::io::Write for Redacting {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let text = String::from_utf8_lossy(buf);
+        self.0
+            .write_all(moa_console::secrets::redact(&text).as_bytes())?;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
 }

@@ -50,4 +50,3 @@ macro_rules! out {
 macro_rules! errln {
     ($($t:tt)*) => { $crate::cli::out::stderr(format_args!($($t)*)) };
 }
-

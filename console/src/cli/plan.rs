@@ -196,7 +196,12 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
             for r in st.answers(&a.id)? {
                 outln!(
                     "  turn {} {} {} → {} [{}, {}]",
-                    r.turn, r.label, r.question, r.text, r.by, r.status
+                    r.turn,
+                    r.label,
+                    r.question,
+                    r.text,
+                    r.by,
+                    r.status
                 )?;
             }
             for (v, t, _, _) in st.trees(&a.id)? {

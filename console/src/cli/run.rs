@@ -104,6 +104,13 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             }
             ExitCode::from(5)
         }
+        SessionOutcome::NotRestarted => {
+            let id = session.unwrap_or_default();
+            errln!(
+                "session {id}: its interrupted run was not repeated (the answers do not say restart); to repeat it: {resume} {id} --answers FILE with restart = true under [run], or --answers - and answer the ASK_RESTART"
+            );
+            ExitCode::from(5)
+        }
         SessionOutcome::AlreadyExecuted => {
             bail!(
                 "session {} has already executed its tree; start a new session, or run the tree with exec",
@@ -142,9 +149,9 @@ fn tui(
     )?;
     if end.signalled {
         match stopped_by() {
-            Some(sig) => errln!(
-                "stopped by {sig}: the robot was stopped and the session left resumable"
-            ),
+            Some(sig) => {
+                errln!("stopped by {sig}: the robot was stopped and the session left resumable")
+            }
             None => errln!(
                 "the terminal went away: the robot was stopped and the session left resumable"
             ),
@@ -160,6 +167,7 @@ fn tui(
         SessionOutcome::Planned(PlanOutcome::Planned { .. }) => ExitCode::from(4),
         SessionOutcome::Declined => ExitCode::from(5),
         SessionOutcome::AlreadyExecuted => ExitCode::from(1),
+        SessionOutcome::NotRestarted => ExitCode::from(5),
         SessionOutcome::Executed(out) if out.stopped => ExitCode::from(stopped_status()),
         SessionOutcome::Executed(out) => {
             if out

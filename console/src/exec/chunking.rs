@@ -329,7 +329,10 @@ mod tests {
         let rows: Vec<Vec<f64>> = (0..100).map(|i| vec![i as f64]).collect();
         let refs: Vec<&[f64]> = rows.iter().map(Vec::as_slice).collect();
         let mean = ensemble(&refs, -10.0).unwrap();
-        assert!((mean[0] - 99.0).abs() < 1e-3, "the newest dominates: {mean:?}");
+        assert!(
+            (mean[0] - 99.0).abs() < 1e-3,
+            "the newest dominates: {mean:?}"
+        );
         let mean = ensemble(&refs, 10.0).unwrap();
         assert!(mean[0].abs() < 1e-3, "the oldest dominates: {mean:?}");
         // Finite rows near f64::MAX: their plain sum is inf, their mean is not.
@@ -346,7 +349,11 @@ mod tests {
         for s in 0..80 {
             let _ = c.adopt(s, s, chunk(&[1.0; 100], false));
             let t = c.target(s);
-            assert!(t.as_ref().is_ok_and(|r| r.as_ref().is_some_and(|r| (r[0] - 1.0).abs() < 1e-9)), "{s}: {t:?}");
+            assert!(
+                t.as_ref()
+                    .is_ok_and(|r| r.as_ref().is_some_and(|r| (r[0] - 1.0).abs() < 1e-9)),
+                "{s}: {t:?}"
+            );
         }
         let _ = c.adopt(80, 80, chunk(&[f64::NAN], false));
         assert_eq!(c.target(80), Err(NonFinite { step: 80 }));

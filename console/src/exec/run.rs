@@ -204,7 +204,8 @@ pub fn check_time_scale(v: f64) -> Result<f64, String> {
         Ok(v)
     } else {
         Err(format!(
-            "time scale {v}: use 0 (the simulated clock, as fast as possible) or a factor from {} to {} (1 is real time)",
+            "time scale {}: use 0 (the simulated clock, as fast as possible) or a factor from {} to {} (1 is real time)",
+            moa_plugin_api::diagnostics::number(v),
             TIME_SCALES.start(),
             TIME_SCALES.end()
         ))
@@ -249,7 +250,7 @@ impl Executor {
         if !RATES_HZ.contains(&info.rate_hz) {
             return Err(info_err(format!(
                 "control rate {} Hz is not in [{}, {}]",
-                info.rate_hz,
+                moa_plugin_api::diagnostics::number(info.rate_hz),
                 RATES_HZ.start(),
                 RATES_HZ.end()
             )));
@@ -606,9 +607,8 @@ impl Executor {
                     sleep_until(deadline, stop);
                     let scaled = wall0.elapsed().as_secs_f64() * self.time_scale;
                     // Bounded by the time scale's range; saturate rather than panic.
-                    self.clock.set(
-                        Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX),
-                    );
+                    self.clock
+                        .set(Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX));
                 }
             }
         }

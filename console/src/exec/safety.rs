@@ -410,7 +410,10 @@ pub fn finite(row: &[f64], names: &[String]) -> Result<(), Refusal> {
     match row.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(Refusal::NonFinite {
-            joint: names.get(i).cloned().unwrap_or_else(|| format!("joint {i}")),
+            joint: names
+                .get(i)
+                .cloned()
+                .unwrap_or_else(|| format!("joint {i}")),
             wanted: row[i],
         }),
     }
@@ -503,7 +506,10 @@ mod tests {
         }
         // A joint the spec does not name is checked too.
         let e = finite(&[0.0, f64::NAN], &[]).unwrap_err();
-        assert_eq!(e.to_string(), "joint 1 = NaN: a target must be a finite number");
+        assert_eq!(
+            e.to_string(),
+            "joint 1 = NaN: a target must be a finite number"
+        );
     }
 
     #[test]

@@ -69,7 +69,7 @@ impl ModelConfig {
         if !(MIN_TIMEOUT_S..=MAX_TIMEOUT_S).contains(&self.timeout_s) {
             return Err(format!(
                 "models.{name}.timeout_s = {}: give seconds from {MIN_TIMEOUT_S} to {MAX_TIMEOUT_S}",
-                self.timeout_s
+                moa_plugin_api::diagnostics::number(self.timeout_s)
             ));
         }
         if !(self.backoff_s.is_finite()

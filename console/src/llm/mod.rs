@@ -198,9 +198,7 @@ pub(crate) fn excerpt(body: &str, n: usize) -> String {
 /// escaped, or, when it is not text (a compressed or binary body), its size.
 pub(crate) fn body_excerpt(body: &[u8], n: usize) -> String {
     match std::str::from_utf8(body) {
-        Ok(text) if !text.chars().any(|c| c.is_control() && !c.is_whitespace()) => {
-            excerpt(text, n)
-        }
+        Ok(text) if !text.chars().any(|c| c.is_control() && !c.is_whitespace()) => excerpt(text, n),
         _ => format!("({} bytes that are not text)", body.len()),
     }
 }

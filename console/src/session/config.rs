@@ -414,7 +414,8 @@ fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
         Err(ConfigError::Invalid {
             file: file.into(),
             message: format!(
-                "{what} = {v}: give a number of seconds from {} to {}",
+                "{what} = {}: give a number of seconds from {} to {}",
+                moa_plugin_api::diagnostics::number(v),
                 SECONDS.start(),
                 SECONDS.end()
             ),
@@ -722,7 +723,10 @@ impl SessionConfig {
             secs(file, what, v)?;
         }
         if let Err(why) = crate::exec::check_time_scale(e.time_scale) {
-            return Err(invalid(format!("exec.{}", why.replacen("time scale ", "time_scale = ", 1))));
+            return Err(invalid(format!(
+                "exec.{}",
+                why.replacen("time scale ", "time_scale = ", 1)
+            )));
         }
         for (what, v) in [
             ("exec.estimate_threshold", e.estimate_threshold),
@@ -906,18 +910,35 @@ mod tests {
     #[test]
     fn model_durations_and_retries_are_checked_when_the_config_is_read() {
         for (field, value, expect) in [
-            ("timeout_s", "1e20", "models.m.timeout_s = 100000000000000000000: give seconds from 0.001 to 86400"),
+            (
+                "timeout_s",
+                "1e20",
+                "models.m.timeout_s = 1e20: give seconds from 0.001 to 86400",
+            ),
             ("timeout_s", "-1", "models.m.timeout_s = -1"),
             ("timeout_s", "nan", "models.m.timeout_s = NaN"),
-            ("backoff_s", "1e19", "models.m.backoff_s = 10000000000000000000: give seconds from 0 to 30"),
+            (
+                "backoff_s",
+                "1e19",
+                "models.m.backoff_s = 10000000000000000000: give seconds from 0 to 30",
+            ),
             ("backoff_s", "inf", "models.m.backoff_s = inf"),
-            ("retries", "4000000000", "models.m.retries = 4000000000: at most 20"),
+            (
+                "retries",
+                "4000000000",
+                "models.m.retries = 4000000000: at most 20",
+            ),
         ] {
             let text = format!(
                 "[models.m]\nprovider = \"openai\"\nbase_url = \"http://127.0.0.1:1/v1\"\nmodel = \"x\"\n{field} = {value}\n"
             );
-            let e = SessionConfig::parse(&text, "s.toml").unwrap_err().to_string();
-            assert!(e.contains(expect) && !e.contains('\n'), "{field} = {value}: {e}");
+            let e = SessionConfig::parse(&text, "s.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(expect) && !e.contains('\n'),
+                "{field} = {value}: {e}"
+            );
         }
     }
 

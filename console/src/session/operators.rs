@@ -9,9 +9,9 @@ use crate::dialogue::events::{DialogueEvent, ProxyAnswer};
 use crate::dialogue::questions::normalize_label;
 use crate::dialogue::run::{Decision, Operator};
 use crate::dialogue::{AnswerStatus, Answered, Question};
+use moa_plugin_api::diagnostics::printable;
 use serde::Deserialize;
 use std::collections::BTreeMap;
-use moa_plugin_api::diagnostics::printable;
 use std::io::{BufRead, Read};
 use std::sync::Arc;
 
@@ -307,7 +307,10 @@ mod line_tests {
     fn a_line_without_end_is_refused_after_its_bound() {
         let mut zeros = std::io::BufReader::new(std::io::repeat(0));
         let e = read_json_line_from(&mut zeros).unwrap_err();
-        assert_eq!(e, "stdin: a line is over 1024 KiB; an answer is one JSON line");
+        assert_eq!(
+            e,
+            "stdin: a line is over 1024 KiB; an answer is one JSON line"
+        );
         let mut ok = std::io::Cursor::new(b"{\"accept\": true}\nrest".to_vec());
         assert_eq!(read_json_line_from(&mut ok).unwrap()["accept"], true);
         let mut bad = std::io::Cursor::new(b"\x1b[2Jnope\n".to_vec());

@@ -148,6 +148,9 @@ pub enum SessionOutcome {
     Executed(ExecOutcome),
     /// The resumed session had already executed its tree to the end.
     AlreadyExecuted,
+    /// The resumed session's execution had been interrupted, and the operator
+    /// (or an answers file without `restart = true`) did not run it again.
+    NotRestarted,
 }
 
 struct Opened {
@@ -567,6 +570,29 @@ impl Runner {
         }
     }
 
+    /// `final.xml`, unless the operator edited the one written before (a
+    /// resumed session): the edit is kept and said so, and the planned tree,
+    /// the one that runs, goes beside it.
+    fn write_final(&self, id: &str, xml: &str) -> Result<PathBuf, SessionError> {
+        let out = &self.options.out_dir;
+        let existing = out.join(id).join("final.xml");
+        if let Ok(on_disk) = std::fs::read_to_string(&existing) {
+            if on_disk != tree_text(xml, "final.xml") {
+                let planned = write_tree(out, id, "final-planned.xml", xml)?;
+                self.bus.emit(Event::warning(
+                    None,
+                    format!(
+                        "{} was edited after it was written: kept as it is; the session goes on with the planned tree ({}); to run the edit, exec it with --session {id}",
+                        existing.display(),
+                        planned.display()
+                    ),
+                ));
+                return Ok(planned);
+            }
+        }
+        write_tree(out, id, "final.xml", xml)
+    }
+
     fn registry_llm(&self) -> Result<Arc<dyn LlmService>, SessionError> {
         self.registry
             .llm()
@@ -588,7 +614,7 @@ impl Runner {
             .rev()
             .find(|t| t.2 == xml)
             .map_or(0, |t| t.0);
-        let path = write_tree(&self.options.out_dir, id, "final.xml", &xml)?;
+        let path = self.write_final(id, &xml)?;
         self.durable(DialogueEvent::Done {
             session: id.to_string(),
             rho,
@@ -827,7 +853,7 @@ impl Runner {
                 .map_err(SessionError::Operator)?;
             if !restart {
                 self.status(SessionStatus::Stopped, None, None)?;
-                return Ok(SessionOutcome::Declined);
+                return Ok(SessionOutcome::NotRestarted);
             }
         }
         match self.execute(&doc, opts, Some((operator, *version)))? {
@@ -911,13 +937,17 @@ fn write_tree(out: &Path, session: &str, name: &str, xml: &str) -> Result<PathBu
     };
     std::fs::create_dir_all(&dir).map_err(|e| io("create", &dir, e))?;
     let path = dir.join(name);
-    let text = match crate::bt::parse_document(xml, name) {
+    std::fs::write(&path, tree_text(xml, name)).map_err(|e| io("write", &path, e))?;
+    Ok(path)
+}
+
+/// A tree as the session writes it: strict BT.CPP XML when it reads.
+fn tree_text(xml: &str, name: &str) -> String {
+    match crate::bt::parse_document(xml, name) {
         Ok(doc) => crate::bt::xml_write::write_document(
             &doc,
             crate::bt::xml_write::WriteOptions { btcpp: true },
         ),
         Err(_) => xml.to_string(),
-    };
-    std::fs::write(&path, text).map_err(|e| io("write", &path, e))?;
-    Ok(path)
+    }
 }

@@ -155,7 +155,14 @@ impl Store {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| StoreError::Other {
                 file: file.clone(),
-                message: e.to_string(),
+                message: match dir.ancestors().find(|a| a.is_file()) {
+                    Some(f) => format!(
+                        "cannot create its folder {}: {} is a file, not a folder",
+                        dir.display(),
+                        f.display()
+                    ),
+                    None => format!("cannot create its folder {}: {e}", dir.display()),
+                },
             })?;
         }
         let sql = |source| StoreError::Sql {

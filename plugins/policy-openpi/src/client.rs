@@ -189,7 +189,9 @@ async fn unsolicited(ws: &mut Socket) -> Option<String> {
                 Some(Some(Ok(Message::Binary(b)))) => {
                     return Some(format!("the server sent a {}-byte frame", b.len()))
                 }
-                Some(Some(Ok(Message::Text(_)))) => return Some("the server sent a text frame".into()),
+                Some(Some(Ok(Message::Text(_)))) => {
+                    return Some("the server sent a text frame".into())
+                }
                 Some(Some(Ok(Message::Close(_))) | None) => {
                     return Some("the server closed the connection".into())
                 }

@@ -124,7 +124,10 @@ impl OpenPi {
         if !(16..=1 << 24).contains(&c.max_reply_items) {
             return Err(invalid(
                 setup,
-                format!("max_reply_items = {}: give 16 to 16777216", c.max_reply_items),
+                format!(
+                    "max_reply_items = {}: give 16 to 16777216",
+                    c.max_reply_items
+                ),
             ));
         }
         let mut client = Client::new(&c.url, api_key, Duration::from_secs_f64(c.timeout_s))

@@ -141,7 +141,11 @@ pub fn count_items(bytes: &[u8], max: usize) -> Result<usize, String> {
         // Every value takes at least a byte: more than are left is a lie.
         pending = pending.checked_add(follow).ok_or_else(over)?;
         if pending > (bytes.len() - at) as u64 {
-            return Err(if pending as usize > max { over() } else { short() });
+            return Err(if pending as usize > max {
+                over()
+            } else {
+                short()
+            });
         }
     }
     Ok(items)
@@ -253,7 +257,10 @@ mod tests {
         assert_eq!(e, "shape [50, 14] of <f8 needs 5600 bytes, the data has 8");
         let huge = ndarray(Dtype::F64, &[usize::MAX, 2], vec![]);
         assert_eq!(floats(&huge).unwrap_err(), "a shape too large");
-        assert!(decode(&[0x91; 200], MAX_ITEMS).is_err(), "nesting is bounded");
+        assert!(
+            decode(&[0x91; 200], MAX_ITEMS).is_err(),
+            "nesting is bounded"
+        );
         // A map of many tiny entries is refused before it is built.
         let mut big = vec![0xdf];
         big.extend(1_000_000u32.to_be_bytes());
@@ -265,6 +272,9 @@ mod tests {
         lie.extend(u32::MAX.to_be_bytes());
         assert!(decode(&lie, usize::MAX).is_err());
         // The map, its four keys and values, and the one entry of its shape.
-        assert_eq!(count_items(&encode(&f64_array(&[1.0, 2.0])), 100).unwrap(), 10);
+        assert_eq!(
+            count_items(&encode(&f64_array(&[1.0, 2.0])), 100).unwrap(),
+            10
+        );
     }
 }

@@ -234,9 +234,12 @@ impl DiffusionPolicy {
             tch::set_num_threads(c.threads);
         }
         let base = Path::new(setup.base_dir.as_str());
-        let model =
-            Model::load(&base.join(&c.model), &base.join(&c.checkpoint), c.max_model_mb)
-                .map_err(invalid)?;
+        let model = Model::load(
+            &base.join(&c.model),
+            &base.join(&c.checkpoint),
+            c.max_model_mb,
+        )
+        .map_err(invalid)?;
         if c.inference_steps > model.ck.num_train_timesteps {
             return Err(invalid(format!(
                 "inference_steps = {}: the model was trained with {} timesteps",

@@ -11,7 +11,12 @@ fn fixture(name: &str) -> PathBuf {
 /// diffusers' own schedulers gave in PyTorch (fixture/make_fixture.py).
 #[test]
 fn the_fixture_samples_what_pytorch_sampled_for_the_same_noise() {
-    let model = Model::load(&fixture("dp_fixture.pt"), &fixture("dp_fixture.json"), crate::DEFAULT_MAX_MODEL_MB).unwrap();
+    let model = Model::load(
+        &fixture("dp_fixture.pt"),
+        &fixture("dp_fixture.json"),
+        crate::DEFAULT_MAX_MODEL_MB,
+    )
+    .unwrap();
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(fixture("dp_reference.json")).unwrap())
             .unwrap();
@@ -43,15 +48,23 @@ fn the_fixture_samples_what_pytorch_sampled_for_the_same_noise() {
 fn a_missing_or_wrong_checkpoint_is_refused_in_one_line_at_load() {
     let dir = std::env::temp_dir().join(format!("policy-torch-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let e = Model::load(&dir.join("none.pt"), &fixture("dp_fixture.json"), crate::DEFAULT_MAX_MODEL_MB)
-        .err()
-        .unwrap();
+    let e = Model::load(
+        &dir.join("none.pt"),
+        &fixture("dp_fixture.json"),
+        crate::DEFAULT_MAX_MODEL_MB,
+    )
+    .err()
+    .unwrap();
     assert!(e.ends_with("none.pt: no such file"), "{e}");
     let garbage = dir.join("garbage.pt");
     std::fs::write(&garbage, b"not a model").unwrap();
-    let e = Model::load(&garbage, &fixture("dp_fixture.json"), crate::DEFAULT_MAX_MODEL_MB)
-        .err()
-        .unwrap();
+    let e = Model::load(
+        &garbage,
+        &fixture("dp_fixture.json"),
+        crate::DEFAULT_MAX_MODEL_MB,
+    )
+    .err()
+    .unwrap();
     assert!(e.contains("garbage.pt: not a TorchScript archive"), "{e}");
     assert!(!e.contains('\n'), "{e}");
     // Stats and network disagree on the action size: found by the dry run.
@@ -63,9 +76,13 @@ fn a_missing_or_wrong_checkpoint_is_refused_in_one_line_at_load() {
     ck["stats"]["action"]["max"] = serde_json::json!(vec![1.0; 7]);
     let wrong = dir.join("wrong.json");
     std::fs::write(&wrong, ck.to_string()).unwrap();
-    let e = Model::load(&fixture("dp_fixture.pt"), &wrong, crate::DEFAULT_MAX_MODEL_MB)
-        .err()
-        .unwrap();
+    let e = Model::load(
+        &fixture("dp_fixture.pt"),
+        &wrong,
+        crate::DEFAULT_MAX_MODEL_MB,
+    )
+    .err()
+    .unwrap();
     assert!(e.contains("dp_fixture.pt: "), "{e}");
     assert!(
         e.ends_with("RuntimeError: Given groups=1, weight of size [32, 14, 5], expected input[1, 7, 16] to have 14 channels, but got 7 channels instead"),
@@ -74,9 +91,13 @@ fn a_missing_or_wrong_checkpoint_is_refused_in_one_line_at_load() {
     assert!(!e.contains('\n'), "{e}");
     ck["n_action_steps"] = 64.into();
     std::fs::write(&wrong, ck.to_string()).unwrap();
-    let e = Model::load(&fixture("dp_fixture.pt"), &wrong, crate::DEFAULT_MAX_MODEL_MB)
-        .err()
-        .unwrap();
+    let e = Model::load(
+        &fixture("dp_fixture.pt"),
+        &wrong,
+        crate::DEFAULT_MAX_MODEL_MB,
+    )
+    .err()
+    .unwrap();
     assert!(e.contains("does not fit in horizon 16"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }

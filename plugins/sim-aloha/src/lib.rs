@@ -69,7 +69,10 @@ mod tests {
         let host = FakeHost::new();
         let dir = std::env::temp_dir().join(format!("sim-aloha-claim-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let log = format!(", \"command_log\": {:?}", dir.join("motors.jsonl").display().to_string());
+        let log = format!(
+            ", \"command_log\": {:?}",
+            dir.join("motors.jsonl").display().to_string()
+        );
         let first = SimRobot::new(&setup("a", &log), host.host()).unwrap();
         let e = SimRobot::new(&setup("b", &log), host.host()).err().unwrap();
         assert!(

@@ -74,7 +74,7 @@ impl SimRobot {
         if !(1.0..=1000.0).contains(&c.rate_hz) {
             return Err(PluginError::invalid_config(format!(
                 "rate_hz = {}: give 1 to 1000",
-                c.rate_hz
+                moa_plugin_api::diagnostics::number(c.rate_hz)
             )));
         }
         let (w, h) = c.resolution;

@@ -183,7 +183,14 @@ pub fn run(
         // console the way a stop key does.
         let (sig_tx, mut signals) = tokio::sync::mpsc::unbounded_channel::<i32>();
         for sig in crate::signals::terminating_signals() {
-            let mut s = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(sig))?;
+            // tokio keeps no slot for SIGRTMAX; the process-wide handler
+            // (which also stops the session) still has it.
+            let Ok(mut s) =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(sig))
+            else {
+                tracing::debug!("the terminal UI does not listen for signal {sig}");
+                continue;
+            };
             let tx = sig_tx.clone();
             tokio::spawn(async move {
                 while s.recv().await.is_some() {
@@ -323,6 +330,9 @@ fn ended(o: &SessionOutcome) -> String {
         }
         SessionOutcome::Declined => "not executed: declined".into(),
         SessionOutcome::AlreadyExecuted => "this session already executed its tree".into(),
+        SessionOutcome::NotRestarted => {
+            "the interrupted run was not repeated (resume and answer yes to run it again)".into()
+        }
         SessionOutcome::Executed(out) => match out.runs.last() {
             Some(r) if out.stopped => {
                 format!("stopped by the operator after {:.1} s", r.sim_time_s)

@@ -475,3 +475,29 @@ fn plugins_list_shows_kinds_and_a_panicking_manifest_as_a_refusal() {
         "{text}"
     );
 }
+
+/// A 15 MB reason from a checker (a VLM that rambles) was printed as one line
+/// and stored whole: it is cut, with its length, where the host receives it.
+#[test]
+fn a_checkers_endless_reason_is_cut_with_its_length() {
+    let dir = plugin_dir(&["fixture"]);
+    let run = exec_in(
+        dir.path(),
+        TREE,
+        &session("", "", "reason_bytes = 15000000", ""),
+        0,
+    )
+    .unwrap();
+    let reason = run.of("VERDICT")[0]["reason"].as_str().unwrap().to_string();
+    assert!(reason.len() < 5000, "{} bytes", reason.len());
+    assert!(
+        reason.starts_with("fixture judged IsDone"),
+        "{}",
+        &reason[..40]
+    );
+    assert!(
+        reason.ends_with("… (15000000 bytes in all)"),
+        "{}",
+        &reason[reason.len() - 40..]
+    );
+}

@@ -296,3 +296,24 @@ fn a_session_failing_before_its_dialogue_is_marked_failed_and_listing_creates_no
         "{events}"
     );
 }
+
+/// A store path under a regular file said only "File exists (os error 17)".
+#[test]
+fn a_store_under_a_file_names_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("afile"), "not a folder").unwrap();
+    let config = dir.path().join("s.toml");
+    std::fs::write(&config, "store = \"afile/sessions.sqlite\"\n").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_moa-console"))
+        .current_dir(dir.path())
+        .env("XDG_STATE_HOME", dir.path().join("state"))
+        .args(["plan", "--config", "s.toml", "--instruction", "x"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(
+        err.trim(),
+        "error: session store afile/sessions.sqlite: cannot create its folder afile: afile is a file, not a folder"
+    );
+}

@@ -169,3 +169,25 @@ pub fn reply_json(provider: &str, status: u16, body: &[u8]) -> Result<Value, Llm
         message: format!("{e}: {}", body_excerpt(body, 200)),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_body_is_one_escaped_line_or_its_size_when_it_is_not_text() {
+        let gzip = [
+            0x1f, 0x8b, 0x08, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x03, 0xff,
+        ];
+        let e = reply_json("p", 502, &gzip).unwrap_err().to_string();
+        assert_eq!(e, "p: HTTP 502: (11 bytes that are not text)");
+        let e = reply_json("p", 401, b"bad\n\x1b[2Jkey")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "p: HTTP 401: (11 bytes that are not text)");
+        let e = reply_json("p", 401, "bad key\nsee docs \u{202e}".as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "p: HTTP 401: bad key see docs \\u{202e}");
+    }
+}

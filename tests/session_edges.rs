@@ -322,6 +322,16 @@ fn what_a_server_sends_reaches_no_terminal_raw_and_no_key_is_echoed() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert_eq!(raw(&out.stdout), None, "{args:?}");
+        if args[1] == "export" {
+            // Escaped, still the same JSON: the question reads back as it came.
+            let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+            assert!(
+                serde_json::to_string(&v)
+                    .unwrap()
+                    .contains("\u{202e}txt.exe"),
+                "the bidi override is kept as a value: {v}"
+            );
+        }
         assert!(
             !String::from_utf8_lossy(&out.stdout).contains(KEY),
             "{args:?}"

@@ -93,7 +93,7 @@ mod tests {
         assert!(matches!(redact("short and plain"), Cow::Borrowed(_)));
         assert_eq!(
             for_terminal("\x1b[2Jsk-test-redact-0123456789\n"),
-            "\\u{1b}[2J[redacted]\n"
+            "\\u001b[2J[redacted]\n"
         );
     }
 

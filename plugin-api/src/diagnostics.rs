@@ -23,24 +23,38 @@ pub fn is_unsafe_char(c: char) -> bool {
 /// nor send the terminal an escape sequence. Bidi and zero-width characters are
 /// escaped too, so what is shown is what is there.
 pub fn printable(s: &str) -> Cow<'_, str> {
-    escape(s, false)
+    escape(s)
 }
 
 /// As [`printable`], but line breaks and tabs are kept: for text that may span
-/// lines (a report, a tree), written to a terminal.
+/// lines (a report, a tree), written to a terminal. The escapes are JSON's
+/// (`\u001b`), so JSON text stays the same JSON value through it (serde_json
+/// escapes C0 itself; the rest can only stand inside its strings).
 pub fn terminal(s: &str) -> Cow<'_, str> {
-    escape(s, true)
+    if !s
+        .chars()
+        .any(|c| is_unsafe_char(c) && c != '\n' && c != '\t')
+    {
+        return Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if is_unsafe_char(c) && c != '\n' && c != '\t' {
+            out.push_str(&format!("\\u{:04x}", c as u32));
+        } else {
+            out.push(c);
+        }
+    }
+    Cow::Owned(out)
 }
 
-fn escape(s: &str, keep_lines: bool) -> Cow<'_, str> {
-    let kept = |c: char| keep_lines && (c == '\n' || c == '\t');
-    if !s.chars().any(|c| is_unsafe_char(c) && !kept(c)) {
+fn escape(s: &str) -> Cow<'_, str> {
+    if !s.chars().any(is_unsafe_char) {
         return Cow::Borrowed(s);
     }
     let mut out = String::with_capacity(s.len() + 8);
     for c in s.chars() {
         match c {
-            c if kept(c) => out.push(c),
             '\n' => out.push_str("\\n"),
             '\t' => out.push_str("\\t"),
             '\r' => out.push_str("\\r"),
@@ -53,21 +67,9 @@ fn escape(s: &str, keep_lines: bool) -> Cow<'_, str> {
 
 /// JSON text (as serde_json writes it) with the characters serde_json leaves
 /// raw but a terminal acts on (DEL, C1, bidi) written as `\uXXXX` escapes; still
-/// the same JSON value.
+/// the same JSON value. (Every such character is in the basic plane.)
 pub fn json_safe(s: &str) -> Cow<'_, str> {
-    if !s.chars().any(is_unsafe_char) {
-        return Cow::Borrowed(s);
-    }
-    let mut out = String::with_capacity(s.len() + 8);
-    for c in s.chars() {
-        if is_unsafe_char(c) {
-            // All of them are in the basic plane: one \uXXXX each.
-            out.push_str(&format!("\\u{:04x}", c as u32));
-        } else {
-            out.push(c);
-        }
-    }
-    Cow::Owned(out)
+    terminal(s)
 }
 
 /// A number as a person wrote it in a config: `1e-300` and `1e20` in
@@ -167,7 +169,7 @@ mod tests {
         let t = terminal(hostile);
         assert_eq!(
             t,
-            "ok\n\\u{1b}]52;c;aGk=\\u{7} \\u{9b}2J \\u{202e}txt.exe\\u{2066}"
+            "ok\n\\u001b]52;c;aGk=\\u0007 \\u009b2J \\u202etxt.exe\\u2066"
         );
         assert!(!t.chars().any(|c| c != '\n' && is_unsafe_char(c)));
         assert!(!printable(hostile).contains('\n'));

@@ -426,3 +426,38 @@ fn ensembling_with_a_steep_weight_sends_only_finite_targets() {
     }
     assert!(out.status.success(), "{err}");
 }
+
+/// An internal fault during execution (here the frontend's own event sink
+/// panicking mid-action) safe-stops the robot before the panic goes on.
+#[test]
+fn a_fault_inside_the_run_safe_stops_the_robot_first() {
+    use moa_console::exec::{Executor, SessionConfig, StopHandle};
+    let dir = plugin_dir(&["sim-aloha"]);
+    let path = session(dir.path(), "", "time_scale = 0");
+    let mut config = SessionConfig::load(&path).unwrap();
+    config.plugin_dirs = vec![dir.path().to_path_buf()];
+    let tree = std::fs::read_to_string(dir.path().join("tree.xml")).unwrap();
+    let doc = moa_console::bt::parse_document(&tree, "tree.xml").unwrap();
+    let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
+    let mut ex = Executor::prepare(&doc, &config, &registry, 0, 0.0).unwrap();
+    let stop = StopHandle::new();
+    let mut commands_at_fault = 0;
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut steps = 0;
+        let _ = ex.run(&registry, &stop, &mut |e| {
+            let v = serde_json::to_value(&e).unwrap();
+            if v["event"] == "TRANSITION" {
+                steps += 1;
+                if steps == 40 {
+                    commands_at_fault = motors(dir.path()).len();
+                    panic!("a fault in the frontend");
+                }
+            }
+        });
+    }));
+    assert!(unwound.is_err(), "the sink's panic went on");
+    assert!(commands_at_fault > 0, "the robot had moved");
+    let log = motors(dir.path());
+    assert_eq!(log.last().unwrap()["safe_stop"], true, "{:?}", log.last());
+    assert!(!stop.is_driving(), "waiters are told the robot is stopped");
+}

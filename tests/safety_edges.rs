@@ -5,9 +5,9 @@
 //! become durations are refused with their range before anything moves, and
 //! no target a policy makes up reaches the motors unbounded.
 
-use moa_e2e_tests::{console_in, example, json_lines, plugin_dir};
+use moa_e2e_tests::{console_in, example, json_lines, plugin_dir, read_until_event};
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -76,26 +76,6 @@ fn exec(dir: &Path, extra: &[&str]) -> Command {
     c
 }
 
-/// Reads `child`'s JSON lines until one is `event`; returns them all.
-fn until(out: &mut impl BufRead, event: &str) -> Vec<Value> {
-    let t0 = Instant::now();
-    let mut got = Vec::new();
-    let mut line = String::new();
-    while t0.elapsed() < Duration::from_secs(60) {
-        line.clear();
-        if out.read_line(&mut line).unwrap() == 0 {
-            break;
-        }
-        let v: Value = serde_json::from_str(&line).unwrap();
-        let done = v["event"] == event;
-        got.push(v);
-        if done {
-            return got;
-        }
-    }
-    panic!("no {event} came");
-}
-
 fn signal(child: &Child, sig: &str) {
     let ok = Command::new("kill")
         .args([&format!("-{sig}"), &child.id().to_string()])
@@ -120,10 +100,10 @@ fn every_terminating_signal_safe_stops_the_robot_mid_motion() {
             .spawn()
             .unwrap();
         let mut out = BufReader::new(child.stdout.take().unwrap());
-        until(&mut out, "ACTION_STARTED");
+        read_until_event(&mut out, "ACTION_STARTED");
         std::thread::sleep(Duration::from_millis(300));
         signal(&child, sig);
-        let rest = until(&mut out, "RUN_ENDED");
+        let rest = read_until_event(&mut out, "RUN_ENDED");
         let status = child.wait().unwrap();
         let mut err = String::new();
         std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
@@ -160,7 +140,7 @@ fn a_burst_of_signals_does_not_skip_the_safe_stop() {
         .spawn()
         .unwrap();
     let mut out = BufReader::new(child.stdout.take().unwrap());
-    until(&mut out, "ACTION_STARTED");
+    read_until_event(&mut out, "ACTION_STARTED");
     std::thread::sleep(Duration::from_millis(300));
     for _ in 0..3 {
         signal(&child, "TERM");
@@ -187,7 +167,7 @@ fn a_closed_stdout_stops_the_run_with_one_line() {
         .spawn()
         .unwrap();
     let mut out = BufReader::new(child.stdout.take().unwrap());
-    until(&mut out, "ACTION_STARTED");
+    read_until_event(&mut out, "ACTION_STARTED");
     drop(out);
     let status = child.wait().unwrap();
     let mut err = String::new();
@@ -230,7 +210,7 @@ fn a_second_console_on_the_same_robot_is_refused() {
         .spawn()
         .unwrap();
     let mut out = BufReader::new(first.stdout.take().unwrap());
-    until(&mut out, "ACTION_STARTED");
+    read_until_event(&mut out, "ACTION_STARTED");
     let moved = motors(dir.path()).len();
     let second = exec(dir.path(), &["--time-scale", "1"]).output().unwrap();
     let err = String::from_utf8_lossy(&second.stderr);

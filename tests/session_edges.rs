@@ -4,9 +4,9 @@
 //! a stopped plan says how to resume, and nothing a server sends reaches the
 //! terminal or the store as escape sequences or as the session's key.
 
-use moa_e2e_tests::{built, console_in, plugin_dir, smoothie, ScriptedServer};
+use moa_e2e_tests::{built, console_in, plugin_dir, read_until_event, smoothie, ScriptedServer};
 use serde_json::Value;
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufReader, Write};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
@@ -33,25 +33,6 @@ fn plan(dir: &Path, extra: &[&str]) -> Command {
     c
 }
 
-fn until(out: &mut impl BufRead, event: &str) -> Vec<Value> {
-    let t0 = Instant::now();
-    let mut got = Vec::new();
-    let mut line = String::new();
-    while t0.elapsed() < Duration::from_secs(60) {
-        line.clear();
-        if out.read_line(&mut line).unwrap() == 0 {
-            break;
-        }
-        let v: Value = serde_json::from_str(&line).unwrap();
-        let done = v["event"] == event;
-        got.push(v);
-        if done {
-            return got;
-        }
-    }
-    panic!("no {event} came");
-}
-
 /// Two consoles resuming one session both went on (and both drove the robot
 /// when it came to that). The second is refused with who holds it; a holder
 /// killed with -9 leaves the session free.
@@ -72,7 +53,7 @@ fn a_session_is_held_by_one_process_and_a_crash_frees_it() {
     .unwrap();
     let _stdin = first.stdin.take().unwrap();
     let mut out = BufReader::new(first.stdout.take().unwrap());
-    let got = until(&mut out, "CONFIRM");
+    let got = read_until_event(&mut out, "CONFIRM");
     let id = got[0]["session"].as_str().unwrap().to_string();
     // The first waits on its operator, holding the session.
     let second = plan(dir.path(), &["--resume", &id, "--answers", "answers.toml"])
@@ -167,7 +148,7 @@ fn a_stopped_plan_says_how_to_resume() {
     .spawn()
     .unwrap();
     let mut out = BufReader::new(child.stdout.take().unwrap());
-    let got = until(&mut out, "TURN");
+    let got = read_until_event(&mut out, "TURN");
     let id = got[0]["session"].as_str().unwrap().to_string();
     std::thread::sleep(Duration::from_millis(200));
     Command::new("kill")

@@ -443,6 +443,28 @@ pub fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// Reads a child's JSON lines until one is `event` (60 s at most); returns
+/// them all, that one last.
+pub fn read_until_event(out: &mut impl std::io::BufRead, event: &str) -> Vec<serde_json::Value> {
+    let t0 = std::time::Instant::now();
+    let mut got = Vec::new();
+    let mut line = String::new();
+    while t0.elapsed() < std::time::Duration::from_secs(60) {
+        line.clear();
+        if out.read_line(&mut line).unwrap_or(0) == 0 {
+            break;
+        }
+        let v: serde_json::Value =
+            serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"));
+        let done = v["event"] == event;
+        got.push(v);
+        if done {
+            return got;
+        }
+    }
+    panic!("no {event} came");
+}
+
 /// The file name a plugin crate's cdylib gets on this platform.
 pub fn plugin_file(crate_name: &str) -> String {
     format!(

@@ -65,13 +65,6 @@ fn escape(s: &str) -> Cow<'_, str> {
     Cow::Owned(out)
 }
 
-/// JSON text (as serde_json writes it) with the characters serde_json leaves
-/// raw but a terminal acts on (DEL, C1, bidi) written as `\uXXXX` escapes; still
-/// the same JSON value. (Every such character is in the basic plane.)
-pub fn json_safe(s: &str) -> Cow<'_, str> {
-    terminal(s)
-}
-
 /// A number as a person wrote it in a config: `1e-300` and `1e20` in
 /// scientific form (Rust's `{}` writes them out in full, 300 digits), the rest
 /// as usual.
@@ -180,7 +173,7 @@ mod tests {
     fn json_keeps_its_value_with_c1_and_bidi_escaped() {
         let v = serde_json::json!({"q": "a\u{9b}b\u{202e}c\u{7f}"});
         let text = serde_json::to_string(&v).unwrap();
-        let safe = json_safe(&text);
+        let safe = terminal(&text);
         assert!(safe.is_ascii(), "{safe}");
         let back: serde_json::Value = serde_json::from_str(&safe).unwrap();
         assert_eq!(back, v);

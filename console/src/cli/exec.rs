@@ -61,8 +61,12 @@ impl ExecFlags {
             bail!("--runs must be at least 1");
         }
         let time_scale = self.time_scale.unwrap_or(config.exec.time_scale);
-        let time_scale = moa_console::exec::check_time_scale(time_scale)
-            .map_err(|e| anyhow::anyhow!("--{e}"))?;
+        let time_scale = moa_console::exec::check_time_scale(time_scale).map_err(|why| {
+            anyhow::anyhow!(
+                "--time-scale {}: {why}",
+                moa_plugin_api::diagnostics::number(time_scale)
+            )
+        })?;
         Ok(ExecOptions {
             runs: self.runs,
             seed: self.seed.or(config.seed).unwrap_or(0),

@@ -57,11 +57,12 @@ impl Printer {
                     continue;
                 }
                 let r = match style {
-                    Style::Json => {
-                        let line = e.event.to_json_line();
-                        let line = moa_plugin_api::diagnostics::json_safe(&line);
-                        writeln!(out, "{}", moa_console::secrets::redact(&line))
-                    }
+                    // The sanitiser's escapes are JSON's: the line stays the same JSON.
+                    Style::Json => writeln!(
+                        out,
+                        "{}",
+                        moa_console::secrets::for_terminal(&e.event.to_json_line())
+                    ),
                     Style::Readable { exec_trace } => {
                         let labels = printed.runs.last();
                         match readable(&e.event, labels, exec_trace) {
@@ -107,14 +108,10 @@ fn one_line(s: &str) -> String {
 /// The most of one outside text a trace line shows.
 const MAX_FIELD: usize = 2000;
 
-/// What stops `runner`'s session when its output is gone: the dialogue is
-/// cancelled and the robot safe-stopped.
+/// What stops `runner`'s session when its output is gone.
 pub fn stopper(runner: &moa_console::session::Runner) -> impl Fn() + Send + 'static {
-    let (stop, cancel) = (runner.stop_handle(), runner.cancel_token());
-    move || {
-        cancel.cancel();
-        stop.stop();
-    }
+    let stopper = runner.stopper();
+    move || stopper.stop()
 }
 
 /// Per-node tallies of one run, for the closing table. Actions are tallied from

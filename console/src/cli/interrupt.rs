@@ -6,19 +6,15 @@
 //! happening; a third leaves, but only once no run drives the robot.
 
 use anyhow::Result;
-use moa_console::cancel::CancelToken;
-use moa_console::exec::StopHandle;
-use moa_console::session::Runner;
+use moa_console::session::{Runner, Stopper};
 use moa_console::signals::{signal_name, terminating_signals};
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::{Mutex, OnceLock};
 use std::time::Duration;
 
-/// The session a signal stops: its cancel token and stop handle, and the
-/// signals counted since it was set.
+/// The session a signal stops, and the signals counted since it was set.
 struct Interrupt {
-    cancel: CancelToken,
-    stop: StopHandle,
+    stopper: Stopper,
     count: u32,
 }
 
@@ -91,21 +87,18 @@ pub fn install() -> Result<()> {
 pub fn on_interrupt(runner: &Runner) -> Result<()> {
     install()?;
     *INTERRUPT.lock().unwrap_or_else(|e| e.into_inner()) = Some(Interrupt {
-        cancel: runner.cancel_token(),
-        stop: runner.stop_handle(),
+        stopper: runner.stopper(),
         count: 0,
     });
     Ok(())
 }
 
-/// Cancels and stops the session, if one is set (from the panic hook or a
-/// frontend that can no longer report).
+/// Stops the session, if one is set (from the panic hook).
 pub fn stop_session() {
     // try_lock: a panic while the slot is held must not deadlock its own hook.
     if let Ok(slot) = INTERRUPT.try_lock() {
         if let Some(i) = slot.as_ref() {
-            i.cancel.cancel();
-            i.stop.stop();
+            i.stopper.stop();
         }
     }
 }
@@ -120,8 +113,7 @@ fn received(sig: i32) {
     i.count += 1;
     match i.count {
         1 => {
-            i.cancel.cancel();
-            i.stop.stop();
+            i.stopper.stop();
             if sig != libc::SIGINT {
                 tracing::warn!("{}: stopping the session", signal_name(sig));
             }
@@ -130,9 +122,9 @@ fn received(sig: i32) {
             "stopping: the robot is being safe-stopped and the session recorded; once more leaves as soon as the robot is stopped"
         ),
         _ => {
-            let stop = i.stop.clone();
+            let stopper = i.stopper.clone();
             drop(slot);
-            if !stop.wait_safe(SAFE_STOP_WAIT) {
+            if !stopper.wait_safe(SAFE_STOP_WAIT) {
                 errln!(
                     "the robot's safe stop did not finish in {} s: leaving anyway",
                     SAFE_STOP_WAIT.as_secs()

@@ -194,16 +194,9 @@ impl Rig {
     /// The one way to the driver: nothing that is not finite passes, with or
     /// without a robot edge.
     fn send(&mut self, row: Vec<f64>) -> Result<(), Sent> {
-        let names: Vec<String> = if row.iter().all(|v| v.is_finite()) {
-            Vec::new()
-        } else {
-            self.robot_info
-                .joint_names
-                .iter()
-                .map(|n| n.to_string())
-                .collect()
-        };
-        super::safety::finite(&row, &names).map_err(Sent::NonFinite)?;
+        let names = &self.robot_info.joint_names;
+        super::safety::finite(&row, |i| names.get(i).map(|n| n.to_string()))
+            .map_err(Sent::NonFinite)?;
         self.send_checked(row).map_err(Sent::Robot)
     }
 

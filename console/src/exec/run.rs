@@ -198,14 +198,14 @@ pub const TIME_SCALES: std::ops::RangeInclusive<f64> = 0.01..=100.0;
 /// The control rates a robot may ask for, Hz.
 pub const RATES_HZ: std::ops::RangeInclusive<f64> = 1.0..=1000.0;
 
-/// `v` as a time scale, or why not (the accepted range in the message).
+/// `v` as a time scale, or what to give instead (the accepted range); the
+/// caller names where the value came from.
 pub fn check_time_scale(v: f64) -> Result<f64, String> {
     if v == 0.0 || TIME_SCALES.contains(&v) {
         Ok(v)
     } else {
         Err(format!(
-            "time scale {}: use 0 (the simulated clock, as fast as possible) or a factor from {} to {} (1 is real time)",
-            moa_plugin_api::diagnostics::number(v),
+            "use 0 (the simulated clock, as fast as possible) or a factor from {} to {} (1 is real time)",
             TIME_SCALES.start(),
             TIME_SCALES.end()
         ))
@@ -255,7 +255,12 @@ impl Executor {
                 RATES_HZ.end()
             )));
         }
-        let time_scale = check_time_scale(time_scale).map_err(ExecError::Settings)?;
+        let time_scale = check_time_scale(time_scale).map_err(|why| {
+            ExecError::Settings(format!(
+                "time scale {}: {why}",
+                moa_plugin_api::diagnostics::number(time_scale)
+            ))
+        })?;
         let period = Duration::from_secs_f64(1.0 / info.rate_hz);
         let robot_name = info.name.to_string();
         let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();

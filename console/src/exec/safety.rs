@@ -336,7 +336,7 @@ impl Edge {
     /// is refused.
     pub fn filter(&self, row: &[f64], last: &[f64]) -> Result<(Vec<f64>, Vec<Finding>), Refusal> {
         // In every mode: NaN.clamp() is NaN, and no bound holds against it.
-        finite(row, &self.names)?;
+        finite(row, |i| self.names.get(i).cloned())?;
         let mut out = row.to_vec();
         let mut found = Vec::new();
         for (i, limit) in self.limits.iter().enumerate() {
@@ -405,15 +405,13 @@ impl Edge {
     }
 }
 
-/// Refuses a row with a value that is not finite, naming its joint.
-pub fn finite(row: &[f64], names: &[String]) -> Result<(), Refusal> {
+/// Refuses a row with a value that is not finite, naming its joint by
+/// `name_of` (asked only then).
+pub fn finite(row: &[f64], name_of: impl Fn(usize) -> Option<String>) -> Result<(), Refusal> {
     match row.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(Refusal::NonFinite {
-            joint: names
-                .get(i)
-                .cloned()
-                .unwrap_or_else(|| format!("joint {i}")),
+            joint: name_of(i).unwrap_or_else(|| format!("joint {i}")),
             wanted: row[i],
         }),
     }
@@ -505,7 +503,7 @@ mod tests {
             }
         }
         // A joint the spec does not name is checked too.
-        let e = finite(&[0.0, f64::NAN], &[]).unwrap_err();
+        let e = finite(&[0.0, f64::NAN], |_| None).unwrap_err();
         assert_eq!(
             e.to_string(),
             "joint 1 = NaN: a target must be a finite number"

@@ -724,8 +724,8 @@ impl SessionConfig {
         }
         if let Err(why) = crate::exec::check_time_scale(e.time_scale) {
             return Err(invalid(format!(
-                "exec.{}",
-                why.replacen("time scale ", "time_scale = ", 1)
+                "exec.time_scale = {}: {why}",
+                moa_plugin_api::diagnostics::number(e.time_scale)
             )));
         }
         for (what, v) in [

@@ -20,7 +20,7 @@ pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
 pub use runner::{
-    ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start,
+    ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start, Stopper,
 };
 pub use store::{default_path, AnswerRow, SessionRow, Store, StoreError};
 

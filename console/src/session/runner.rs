@@ -93,6 +93,25 @@ pub struct RunnerOptions {
     pub config_path: Option<PathBuf>,
 }
 
+/// Stops one session; cheap to clone, callable from any thread.
+#[derive(Clone)]
+pub struct Stopper {
+    cancel: CancelToken,
+    stop: StopHandle,
+}
+
+impl Stopper {
+    pub fn stop(&self) {
+        self.cancel.cancel();
+        self.stop.stop();
+    }
+
+    /// Waits until no run drives the robot, at most `limit`; true when none does.
+    pub fn wait_safe(&self, limit: std::time::Duration) -> bool {
+        self.stop.wait_safe(limit)
+    }
+}
+
 /// How the dialogue ended.
 #[derive(Debug, Clone)]
 pub enum PlanOutcome {
@@ -203,6 +222,16 @@ impl Runner {
     /// Halts the tree and safe-stops the robot within one control period.
     pub fn stop_handle(&self) -> StopHandle {
         self.stop.clone()
+    }
+
+    /// What stops this session from anywhere (a stop key, a signal, a
+    /// frontend that lost its output, a panic): the dialogue cancelled and
+    /// the robot safe-stopped.
+    pub fn stopper(&self) -> Stopper {
+        Stopper {
+            cancel: self.cancel.clone(),
+            stop: self.stop.clone(),
+        }
     }
 
     pub fn session_id(&self) -> Option<&str> {
@@ -576,9 +605,10 @@ impl Runner {
     fn write_final(&self, id: &str, xml: &str) -> Result<PathBuf, SessionError> {
         let out = &self.options.out_dir;
         let existing = out.join(id).join("final.xml");
+        let text = tree_text(xml, "final.xml");
         if let Ok(on_disk) = std::fs::read_to_string(&existing) {
-            if on_disk != tree_text(xml, "final.xml") {
-                let planned = write_tree(out, id, "final-planned.xml", xml)?;
+            if on_disk != text {
+                let planned = write_text(out, id, "final-planned.xml", &text)?;
                 self.bus.emit(Event::warning(
                     None,
                     format!(
@@ -590,7 +620,7 @@ impl Runner {
                 return Ok(planned);
             }
         }
-        write_tree(out, id, "final.xml", xml)
+        write_text(out, id, "final.xml", &text)
     }
 
     fn registry_llm(&self) -> Result<Arc<dyn LlmService>, SessionError> {
@@ -931,13 +961,18 @@ impl Journal for SessionJournal<'_> {
 
 /// Writes a tree version as strict BT.CPP XML (Selector as Fallback).
 fn write_tree(out: &Path, session: &str, name: &str, xml: &str) -> Result<PathBuf, SessionError> {
+    write_text(out, session, name, &tree_text(xml, name))
+}
+
+/// Writes `text` as `out/SESSION/NAME`.
+fn write_text(out: &Path, session: &str, name: &str, text: &str) -> Result<PathBuf, SessionError> {
     let dir = out.join(session);
     let io = |what: &str, p: &Path, e: std::io::Error| {
         SessionError::Setup(format!("cannot {what} {}: {e}", p.display()))
     };
     std::fs::create_dir_all(&dir).map_err(|e| io("create", &dir, e))?;
     let path = dir.join(name);
-    std::fs::write(&path, tree_text(xml, name)).map_err(|e| io("write", &path, e))?;
+    std::fs::write(&path, text).map_err(|e| io("write", &path, e))?;
     Ok(path)
 }
 

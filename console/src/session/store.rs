@@ -681,8 +681,8 @@ impl By {
 }
 
 /// JSON as the store keeps it: the session's secrets redacted (a server that
-/// echoes a key), the characters a terminal acts on escaped, so what `sessions
-/// export` later prints is safe as it is.
+/// echoes a key), the characters a terminal acts on escaped (as JSON escapes,
+/// so the value is the same), so what `sessions export` prints is safe as it is.
 fn stored_json(json: &str) -> String {
-    crate::secrets::redact(&moa_plugin_api::diagnostics::json_safe(json)).into_owned()
+    crate::secrets::for_terminal(json).into_owned()
 }

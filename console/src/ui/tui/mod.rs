@@ -150,7 +150,7 @@ pub fn run(
     ui: TuiOptions,
 ) -> std::io::Result<TuiEnd> {
     let sub = runner.bus().subscribe_display("tui", QUEUE);
-    let (stop, cancel) = (runner.stop_handle(), runner.cancel_token());
+    let stopper = runner.stopper();
     let (op_tx, mut op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
     let (done_tx, done_rx) = mpsc::channel();
     let session = std::thread::Builder::new()
@@ -287,10 +287,7 @@ pub fn run(
                             let _ = tx.send(r);
                         }
                     }
-                    Command::Stop => {
-                        stop.stop();
-                        cancel.cancel();
-                    }
+                    Command::Stop => stopper.stop(),
                     Command::Bell => {
                         let _ = std::io::stdout().write_all(b"\x07");
                     }
@@ -309,8 +306,7 @@ pub fn run(
     // The session ends on its own after a stop: the robot is safe-stopped and
     // what was recorded is written before the process goes.
     if outcome.is_none() {
-        stop.stop();
-        cancel.cancel();
+        stopper.stop();
         outcome = done_rx.recv().ok();
     }
     let _ = session.join();

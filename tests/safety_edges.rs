@@ -411,7 +411,8 @@ fn ensembling_with_a_steep_weight_sends_only_finite_targets() {
 /// panicking mid-action) safe-stops the robot before the panic goes on.
 #[test]
 fn a_fault_inside_the_run_safe_stops_the_robot_first() {
-    use moa_console::exec::{Executor, SessionConfig, StopHandle};
+    use moa_console::exec::{Executor, StopHandle};
+    use moa_console::session::config::SessionConfig;
     let dir = plugin_dir(&["sim-aloha"]);
     let path = session(dir.path(), "", "time_scale = 0");
     let mut config = SessionConfig::load(&path).unwrap();
@@ -419,7 +420,7 @@ fn a_fault_inside_the_run_safe_stops_the_robot_first() {
     let tree = std::fs::read_to_string(dir.path().join("tree.xml")).unwrap();
     let doc = moa_console::bt::parse_document(&tree, "tree.xml").unwrap();
     let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
-    let mut ex = Executor::prepare(&doc, &config, &registry, 0, 0.0).unwrap();
+    let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 0.0).unwrap();
     let stop = StopHandle::new();
     let mut commands_at_fault = 0;
     let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

@@ -8,8 +8,9 @@
 //!
 //! `make bench-exec` (MOA_BENCH_SECONDS sets each real-time row, default 20).
 
-use moa_console::exec::{Executor, SessionConfig, StopHandle};
+use moa_console::exec::{Executor, StopHandle};
 use moa_console::plugins::{load_dirs, Worker};
+use moa_console::session::config::SessionConfig;
 use moa_console::session::{Bus, Event};
 use moa_plugin_api::abi_stable::std_types::RVec;
 use moa_plugin_api::testing::FakeHost;
@@ -171,7 +172,7 @@ fn main() {
                 xml: TREE.to_string(),
             },
         ));
-        let mut ex = Executor::prepare(&doc, &config, &registry, 0, 1.0).unwrap();
+        let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 1.0).unwrap();
         let stop = StopHandle::new();
         {
             let stop = stop.clone();
@@ -181,8 +182,8 @@ fn main() {
             });
         }
         let summary = ex
-            .run(&registry, &stop, &mut |e: Event| {
-                bus.emit(e);
+            .run(&registry, &stop, &mut |item| {
+                bus.emit(Event::from(item));
             })
             .unwrap();
         bus.close();

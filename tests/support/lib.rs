@@ -517,7 +517,8 @@ pub fn exec_scaled(
     seed: u64,
     time_scale: f64,
 ) -> Result<ExecRun, String> {
-    use moa_console::exec::{Executor, SessionConfig, StopHandle};
+    use moa_console::exec::{Executor, StopHandle};
+    use moa_console::session::config::SessionConfig;
     let mut config =
         SessionConfig::parse(config_toml, "session.toml").map_err(|e| e.to_string())?;
     config.plugin_dirs = vec![dir.to_path_buf()];
@@ -526,8 +527,8 @@ pub fn exec_scaled(
     if let Some(f) = registry.failures.first() {
         return Err(format!("{}: {}", f.path.display(), f.reason));
     }
-    let mut ex =
-        Executor::prepare(&doc, &config, &registry, seed, time_scale).map_err(|e| e.to_string())?;
+    let mut ex = Executor::prepare(&doc, &config.bindings, &registry, seed, time_scale)
+        .map_err(|e| e.to_string())?;
     let mut events = Vec::new();
     let summary = ex
         .run(&registry, &StopHandle::new(), &mut |s| {

@@ -1,6 +1,8 @@
 //! Behavior trees in the BehaviorTree.CPP v4 format: the model, XML read/write with
 //! source spans, load-time validation, the tick engine, the horizon estimate and the
 //! text renderer. Nothing here knows about the TUI, tokio or plugins.
+//!
+//! May import: `input` (file limits). Never: anything else of the crate.
 
 pub mod diagnostics;
 pub mod dry_run;

@@ -60,7 +60,7 @@ impl ExecFlags {
         if self.runs == 0 {
             bail!("--runs must be at least 1");
         }
-        let time_scale = self.time_scale.unwrap_or(config.exec.time_scale);
+        let time_scale = self.time_scale.unwrap_or(config.bindings.exec.time_scale);
         let time_scale = moa_console::exec::check_time_scale(time_scale).map_err(|why| {
             anyhow::anyhow!(
                 "--time-scale {}: {why}",
@@ -74,7 +74,7 @@ impl ExecFlags {
             record: (!self.no_record).then(|| {
                 self.record
                     .clone()
-                    .or_else(|| config.exec.record.clone())
+                    .or_else(|| config.bindings.exec.record.clone())
                     .unwrap_or_else(record::default_path)
             }),
         })

@@ -216,9 +216,10 @@ pub fn browse() -> Result<ExitCode> {
             let opts = moa_console::session::ExecOptions {
                 runs: 1,
                 seed: config.seed.unwrap_or(0),
-                time_scale: config.exec.time_scale,
+                time_scale: config.bindings.exec.time_scale,
                 record: Some(
                     config
+                        .bindings
                         .exec
                         .record
                         .clone()

@@ -1,6 +1,9 @@
 //! The planning dialogue (the paper's Algorithm 1): questions, the abstention
 //! cascade of experts with the partition enforced by the host, the operator as
 //! terminal fallback, and the planner that drafts and updates the tree.
+//!
+//! May import: `bt`, `llm`, `metrics`, `cancel`. Never: `plugins`, `exec`,
+//! `session`, `ui` (experts reach it through the `Expert` trait).
 
 pub mod cascade;
 pub mod events;

@@ -284,6 +284,21 @@ pub struct Stamped {
     pub event: ExecEvent,
 }
 
+/// What a run hands its caller, in the order it happened: its own events and
+/// what the plugins emitted meanwhile. The session wraps these into its stream.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum RunItem {
+    Exec(Stamped),
+    Plugin(crate::plugins::PluginEvent),
+}
+
+impl RunItem {
+    pub fn exec(t: f64, event: ExecEvent) -> RunItem {
+        RunItem::Exec(Stamped { t, event })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

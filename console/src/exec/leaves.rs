@@ -2,8 +2,8 @@
 //! one period per tick, a condition node asks its checker about the observations
 //! around the last action, InformStaffProblem alerts the operator.
 
+use super::bindings::{table_json, Bindings, OnBudget};
 use super::chunking::{Adopted, ChunkPlan, Chunker, Execution};
-use super::config::{table_json, OnBudget, SessionConfig};
 use super::events::{ActionEnd, ExecEvent};
 use super::rig::{lock, CommandError, Pending, Rig, SharedRig, Snapshot, StepInFlight};
 use super::safety::Finding;
@@ -554,7 +554,7 @@ impl Leaf for AlertLeaf {
 /// Creates leaves from the session config; a policy or checker instance is
 /// constructed the first time a node needs it.
 pub struct ExecFactory<'a> {
-    pub config: &'a SessionConfig,
+    pub config: &'a Bindings,
     pub registry: &'a Registry,
     pub rig: SharedRig,
     pub seed: u64,

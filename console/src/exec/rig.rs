@@ -2,7 +2,7 @@
 //! policy and checker instances by name, the observations around the last
 //! action, the events produced, and the outcome of every action attempt.
 
-use super::config::ExecSettings;
+use super::bindings::ExecSettings;
 use super::events::{ActionEnd, ExecEvent, InstanceState};
 use super::record::Outcome;
 use super::safety::{Edge, Finding, Refusal};

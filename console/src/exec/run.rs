@@ -2,8 +2,8 @@
 //! control period (paced by the wall clock, or on a simulated clock), forwards
 //! events in order, and halts within one period when the operator stops.
 
-use super::config::SessionConfig;
-use super::events::{ExecEvent, LoopStats, NodeRow};
+use super::bindings::Bindings;
+use super::events::{ExecEvent, LoopStats, NodeRow, RunItem};
 use super::leaves::ExecFactory;
 use super::record::{Outcome, RecordLine};
 use super::rig::{lock, Budgets, Rig, SharedRig, Snapshot};
@@ -13,7 +13,6 @@ use crate::bt::engine::{
 };
 use crate::bt::Document;
 use crate::plugins::{InstanceError, Registry};
-use crate::session::Event;
 use moa_plugin_api::abi_stable::std_types::RResult;
 use moa_plugin_api::Setup;
 use std::collections::{BTreeMap, HashMap};
@@ -220,7 +219,7 @@ impl Executor {
     /// policy and checker the tree uses).
     pub fn prepare(
         doc: &Document,
-        config: &SessionConfig,
+        config: &Bindings,
         registry: &Registry,
         seed: u64,
         time_scale: f64,
@@ -233,7 +232,7 @@ impl Executor {
         let setup = Setup {
             run: run_id.as_str().into(),
             instance: "robot".into(),
-            config_json: super::config::table_json(&robot_cfg.config).into(),
+            config_json: super::bindings::table_json(&robot_cfg.config).into(),
             seed,
             base_dir: config.base_dir.display().to_string().into(),
         };
@@ -397,7 +396,7 @@ impl Executor {
 
     /// Moves the tree's events and the leaves' events to `sink`, interleaved in
     /// the order they happened (a leaf's events come with its engine event).
-    fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(Event)) {
+    fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(RunItem)) {
         let now = self.clock.now_s();
         let engine: Vec<EngineEvent> = self.tree.drain_events().collect();
         // The leaves' events and the plugins' (emitted during their calls), in
@@ -440,7 +439,7 @@ impl Executor {
                     let mut event = match item {
                         LeafItem::Exec(e) => e,
                         LeafItem::Plugin(pe) => {
-                            sink(Event::Plugin(pe));
+                            sink(RunItem::Plugin(pe));
                             continue;
                         }
                     };
@@ -464,7 +463,7 @@ impl Executor {
                         *attempt = progress(&self.retry_of);
                         *cycle = progress(&self.repeat_of);
                     }
-                    sink(Event::exec(t, event));
+                    sink(RunItem::exec(t, event));
                 }
             }
             let event = match e {
@@ -488,12 +487,12 @@ impl Executor {
                 },
                 EngineEvent::LeafTick { .. } => continue,
             };
-            sink(Event::exec(now, event));
+            sink(RunItem::exec(now, event));
         }
         for (_, t, item) in leaf_events {
             match item {
-                LeafItem::Exec(e) => sink(Event::exec(t, e)),
-                LeafItem::Plugin(pe) => sink(Event::Plugin(pe)),
+                LeafItem::Exec(e) => sink(RunItem::exec(t, e)),
+                LeafItem::Plugin(pe) => sink(RunItem::Plugin(pe)),
             }
         }
     }
@@ -503,7 +502,7 @@ impl Executor {
         &mut self,
         registry: &Registry,
         stop: &StopHandle,
-        sink: &mut dyn FnMut(Event),
+        sink: &mut dyn FnMut(RunItem),
     ) -> Result<RunSummary, ExecError> {
         let wall0 = Instant::now();
         let mut driving = Driving::start(stop, self.rig.clone());
@@ -513,7 +512,7 @@ impl Executor {
         // Until the run ends, plugin events wait to be merged with the engine's.
         plugin_events.hold(true);
         let _release = Release(plugin_events.clone());
-        sink(Event::exec(
+        sink(RunItem::exec(
             0.0,
             ExecEvent::RunStarted {
                 tree: self.tree.file().to_string(),
@@ -552,7 +551,7 @@ impl Executor {
                     .map(|t| t.elapsed().as_secs_f64() * 1e3)
                     .unwrap_or(0.0);
                 tracing::info!(latency_ms, "operator stop: tree halted, robot stopped");
-                sink(Event::exec(
+                sink(RunItem::exec(
                     self.clock.now_s(),
                     ExecEvent::Stopped { latency_ms },
                 ));
@@ -570,7 +569,7 @@ impl Executor {
             if pace.is_some() && last_report.elapsed() >= LOOP_REPORT && !window.is_empty() {
                 let nominal = self.period.as_secs_f64() / self.time_scale;
                 let s = LoopStats::from_periods(nominal, &window);
-                sink(Event::exec(
+                sink(RunItem::exec(
                     self.clock.now_s(),
                     ExecEvent::Loop {
                         rate_hz: s.rate_hz,
@@ -643,7 +642,7 @@ impl Executor {
             }
         };
         let sim_time_s = self.clock.now_s();
-        sink(Event::exec(
+        sink(RunItem::exec(
             sim_time_s,
             ExecEvent::RunEnded {
                 status,

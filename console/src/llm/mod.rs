@@ -1,6 +1,8 @@
 //! LLM providers behind one small trait: OpenAI-compatible chat completions,
 //! Gemini's native `generateContent`, and a replay of recorded exchanges.
 //! Keys come from environment variables named in the config, never from files.
+//!
+//! May import: `bt`, `cancel`, `secrets`. Never: `dialogue`, `exec`, `session`, `ui`.
 
 mod config;
 mod embedded;

@@ -1,5 +1,7 @@
 //! The paper's Experiment 1 metrics on real trees: normalised tree edit distance
 //! (Zhang–Shasha, Li & Zhang normalisation) and the tables built from them.
+//!
+//! May import: `bt`. Never: `dialogue`, `exec`, `session`, `ui`.
 
 pub mod bert;
 pub mod plot;

@@ -1,6 +1,9 @@
 //! The host side of plugins: loading libraries with their version and layout
 //! checks, the services the console offers them, and the worker threads every
 //! call goes through (a plugin that does not answer in time is abandoned).
+//!
+//! May import: `bt`, `llm`, `dialogue` (to serve experts). Never: `exec`,
+//! `session`, `ui`.
 
 mod experts;
 mod host_services;

@@ -23,12 +23,15 @@
 
 use crate::dialogue::planner::PlanMode;
 use crate::dialogue::vocabulary::{Entry, Port, PortValues, Vocabulary};
+pub use crate::exec::bindings::{
+    table_json, ActionBinding, Bindings, ConditionBinding, ExecSettings, Instance, OnBudget,
+    SECONDS,
+};
 use indexmap::IndexMap;
 use moa_plugin_api::diagnostics::printable;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -43,125 +46,6 @@ pub enum ConfigError {
     /// Names from the file are in the message: escaped, it stays one line.
     #[error("{}: {}", printable(file), printable(message))]
     Invalid { file: String, message: String },
-}
-
-/// A plugin instance: which library, and the table its constructor gets.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Instance {
-    pub plugin: String,
-    #[serde(default)]
-    pub config: toml::Table,
-}
-
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ActionBinding {
-    pub policy: Option<String>,
-    /// Text for language-conditioned policies; defaults to the node's name.
-    pub instruction: Option<String>,
-    /// Passed to the policy's `start` as JSON.
-    #[serde(default)]
-    pub params: toml::Table,
-    /// Execution budget of this action, seconds.
-    pub budget_s: Option<f64>,
-    /// How this action's chunks are played (over `[exec]`'s).
-    pub execution: Option<crate::exec::chunking::Execution>,
-    /// Open-loop: rows played of each chunk (openpi's `action_horizon`).
-    pub action_horizon: Option<u32>,
-    pub prefetch_rows: Option<u32>,
-    pub ensemble_m: Option<f64>,
-}
-
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ConditionBinding {
-    pub checker: Option<String>,
-}
-
-/// What an action's budget running out means.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum OnBudget {
-    /// The action ends (SUCCESS) and its verifying condition decides.
-    #[default]
-    Verify,
-    /// The action FAILS.
-    Fail,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ExecSettings {
-    /// Default execution budget of an action, seconds.
-    pub budget_s: f64,
-    pub on_budget: OnBudget,
-    /// 0: run as fast as the plugins answer on a simulated clock; 1: real time;
-    /// other values: faster or slower than real time.
-    pub time_scale: f64,
-    /// Longest a robot call (observe, command) may take, seconds.
-    pub robot_call_s: f64,
-    /// Longest a policy call (start, step, stop) may take, seconds.
-    pub policy_call_s: f64,
-    /// Longest a checker call may take, seconds (a VLM may be slow).
-    pub checker_call_s: f64,
-    /// Longest a plugin constructor may take, seconds.
-    pub constructor_s: f64,
-    /// Longest an expert agent may take to answer (it may call a slow model), seconds.
-    pub expert_call_s: f64,
-    /// Where node outcomes are appended (JSON lines); relative to the config file.
-    pub record: Option<PathBuf>,
-    /// Per-attempt success rates for the horizon estimate before a run (a
-    /// `bt estimate --rates` file); without it `run` uses the recorded outcomes.
-    pub rates: Option<PathBuf>,
-    /// Nodes estimated below this are listed before a run.
-    pub estimate_threshold: f64,
-    /// A tree whose end-to-end estimate is below this runs only on the
-    /// operator's explicit word.
-    pub min_estimate: f64,
-    /// How chunks are played: "open-loop" (each chunk's rows in turn) or
-    /// "ensemble" (ACT's temporal ensembling).
-    pub execution: crate::exec::chunking::Execution,
-    /// Ask for the next chunk this many rows before it is needed, while the
-    /// current one plays (0: ask when needed and wait).
-    pub prefetch_rows: u32,
-    /// Ensembling's weight decay m (w_i = exp(−m·i), i = 0 the oldest).
-    pub ensemble_m: f64,
-    /// What to do with a joint target outside the robot's limits.
-    pub on_limit: crate::exec::safety::OnLimit,
-    /// The platform spec whose `[[joints]]` limits and `[kinematics]` the
-    /// robot edge enforces; relative to this file. Without it, the limits
-    /// the robot plugin declares.
-    pub platform: Option<PathBuf>,
-    /// Run policies on a robot that declares no limits and has no platform
-    /// spec: only NaN and infinity are refused then. Off: such a tree is
-    /// refused before the robot moves.
-    pub unbounded: bool,
-}
-
-impl Default for ExecSettings {
-    fn default() -> Self {
-        ExecSettings {
-            budget_s: 20.0,
-            on_budget: OnBudget::Verify,
-            time_scale: 0.0,
-            robot_call_s: 2.0,
-            policy_call_s: 10.0,
-            checker_call_s: 60.0,
-            constructor_s: 60.0,
-            expert_call_s: 300.0,
-            record: None,
-            rates: None,
-            estimate_threshold: crate::bt::estimate::DEFAULT_THRESHOLD,
-            min_estimate: 0.0,
-            execution: crate::exec::chunking::Execution::OpenLoop,
-            prefetch_rows: 0,
-            ensemble_m: 0.01,
-            on_limit: crate::exec::safety::OnLimit::Clamp,
-            platform: None,
-            unbounded: false,
-        }
-    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -321,105 +205,85 @@ impl VocabularyTable {
     }
 }
 
+/// The session file as written: one flat TOML table (its keys are the public
+/// interface and stay where they are).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SessionConfig {
+struct SessionFile {
     #[serde(default)]
+    plugin_dirs: Vec<PathBuf>,
+    plugin_sha256: Option<BTreeMap<String, String>>,
+    seed: Option<u64>,
+    robot: Option<Instance>,
+    #[serde(default)]
+    policies: BTreeMap<String, Instance>,
+    #[serde(default)]
+    checkers: BTreeMap<String, Instance>,
+    default_policy: Option<String>,
+    default_checker: Option<String>,
+    #[serde(default)]
+    actions: BTreeMap<String, ActionBinding>,
+    #[serde(default)]
+    conditions: BTreeMap<String, ConditionBinding>,
+    #[serde(default)]
+    exec: ExecSettings,
+    #[serde(default)]
+    models: BTreeMap<String, crate::llm::ModelConfig>,
+    planner: Option<PlannerSettings>,
+    #[serde(default)]
+    experts: Vec<ExpertInstance>,
+    #[serde(default)]
+    vocabulary: VocabularyTable,
+    store: Option<PathBuf>,
+}
+
+/// A session: the plugins it may load, what the execution is bound to, the
+/// models, the planner, the experts and the vocabulary.
+#[derive(Debug, Clone)]
+pub struct SessionConfig {
     pub plugin_dirs: Vec<PathBuf>,
     /// When given, only libraries listed here (file name → SHA-256 in hex) are
     /// loaded, and only with that hash.
     pub plugin_sha256: Option<BTreeMap<String, String>>,
     pub seed: Option<u64>,
-    /// Needed by `exec`; `plan` does without.
-    pub robot: Option<Instance>,
-    #[serde(default)]
-    pub policies: BTreeMap<String, Instance>,
-    #[serde(default)]
-    pub checkers: BTreeMap<String, Instance>,
-    pub default_policy: Option<String>,
-    pub default_checker: Option<String>,
-    #[serde(default)]
-    pub actions: BTreeMap<String, ActionBinding>,
-    #[serde(default)]
-    pub conditions: BTreeMap<String, ConditionBinding>,
-    #[serde(default)]
-    pub exec: ExecSettings,
+    /// The robot, policies, checkers, their bindings and `[exec]`, with the
+    /// file they were read from.
+    pub bindings: Bindings,
     /// The LLMs of the session by name.
-    #[serde(default)]
     pub models: BTreeMap<String, crate::llm::ModelConfig>,
     pub planner: Option<PlannerSettings>,
     /// The expert agents in cascade order.
-    #[serde(default)]
     pub experts: Vec<ExpertInstance>,
     /// The action and condition IDs the planner may use, with descriptions.
-    #[serde(default)]
     pub vocabulary: VocabularyTable,
     /// The session store (default: the data dir's sessions.sqlite); relative to this file.
     pub store: Option<PathBuf>,
-    /// Where the file was read from (paths in it are relative to its folder).
-    #[serde(skip)]
-    pub file: String,
-    /// The file's folder.
-    #[serde(skip)]
-    pub base_dir: PathBuf,
 }
 
-/// Row counts stay small (they size buffers and waits), m stays finite.
-fn check_chunking(
-    file: &str,
-    at: &str,
-    action_horizon: Option<u32>,
-    prefetch_rows: Option<u32>,
-    ensemble_m: Option<f64>,
-) -> Result<(), ConfigError> {
-    let invalid = |message: String| ConfigError::Invalid {
-        file: file.into(),
-        message,
-    };
-    if let Some(n) = action_horizon {
-        if !(1..=MAX_ROWS).contains(&n) {
-            return Err(invalid(format!(
-                "{at}.action_horizon = {n}: give 1 to {MAX_ROWS} rows"
-            )));
+impl SessionFile {
+    fn into_config(self, file: &str) -> SessionConfig {
+        SessionConfig {
+            plugin_dirs: self.plugin_dirs,
+            plugin_sha256: self.plugin_sha256,
+            seed: self.seed,
+            bindings: Bindings {
+                robot: self.robot,
+                policies: self.policies,
+                checkers: self.checkers,
+                default_policy: self.default_policy,
+                default_checker: self.default_checker,
+                actions: self.actions,
+                conditions: self.conditions,
+                exec: self.exec,
+                file: file.to_string(),
+                base_dir: PathBuf::from("."),
+            },
+            models: self.models,
+            planner: self.planner,
+            experts: self.experts,
+            vocabulary: self.vocabulary,
+            store: self.store,
         }
-    }
-    if let Some(n) = prefetch_rows {
-        if n > MAX_ROWS {
-            return Err(invalid(format!(
-                "{at}.prefetch_rows = {n}: give 0 (off) to {MAX_ROWS} rows"
-            )));
-        }
-    }
-    if let Some(m) = ensemble_m {
-        if !(m.is_finite() && m.abs() <= 10.0) {
-            return Err(invalid(format!(
-                "{at}.ensemble_m = {m}: give a number between -10 and 10 (ACT uses 0.01)"
-            )));
-        }
-    }
-    Ok(())
-}
-
-/// The most rows a chunk setting may name (100 s at 50 Hz).
-const MAX_ROWS: u32 = 5000;
-
-/// The seconds a budget or timeout may be: a millisecond (less is no time for
-/// any call) to about eleven days (more is no bound).
-pub const SECONDS: std::ops::RangeInclusive<f64> = 0.001..=1e6;
-
-fn secs(file: &str, what: &str, v: f64) -> Result<Duration, ConfigError> {
-    if SECONDS.contains(&v) {
-        Ok(Duration::from_secs_f64(v))
-    } else {
-        Err(ConfigError::Invalid {
-            file: file.into(),
-            message: format!(
-                "{what} = {}: give a number of seconds from {} to {}",
-                moa_plugin_api::diagnostics::number(v),
-                SECONDS.start(),
-                SECONDS.end()
-            ),
-        })
     }
 }
 
@@ -533,6 +397,16 @@ pub fn redacted(text: &str) -> String {
 }
 
 impl SessionConfig {
+    /// Where the file was read from (paths in it are relative to its folder).
+    pub fn file(&self) -> &str {
+        &self.bindings.file
+    }
+
+    /// The file's folder.
+    pub fn base_dir(&self) -> &Path {
+        &self.bindings.base_dir
+    }
+
     /// The planner's mode: as set, else steps for the embedded model.
     pub fn plan_mode(&self) -> PlanMode {
         let Some(p) = &self.planner else {
@@ -552,7 +426,7 @@ impl SessionConfig {
         })?;
         let mut c = Self::parse(&text, &path.display().to_string())?;
         let base = path.parent().unwrap_or(Path::new("."));
-        c.base_dir = if base.as_os_str().is_empty() {
+        c.bindings.base_dir = if base.as_os_str().is_empty() {
             PathBuf::from(".")
         } else {
             base.to_path_buf()
@@ -569,8 +443,8 @@ impl SessionConfig {
             }
         }
         for r in [
-            c.exec.record.as_mut(),
-            c.exec.rates.as_mut(),
+            c.bindings.exec.record.as_mut(),
+            c.bindings.exec.rates.as_mut(),
             c.store.as_mut(),
             c.planner.as_mut().and_then(|p| p.prompts_dir.as_mut()),
         ]
@@ -590,11 +464,10 @@ impl SessionConfig {
             file: file.into(),
             message,
         };
-        let mut c: SessionConfig = toml::from_str(text).map_err(|e| ConfigError::Toml {
+        let f: SessionFile = toml::from_str(text).map_err(|e| ConfigError::Toml {
             line: crate::input::toml_error(text, file, &e),
         })?;
-        c.file = file.to_string();
-        c.base_dir = PathBuf::from(".");
+        let c = f.into_config(file);
         if let Ok(v) = toml::from_str::<toml::Value>(text) {
             names_printable(&v, "").map_err(invalid)?;
             // Whatever the session's keys are, no text leaves with one in it.
@@ -602,16 +475,8 @@ impl SessionConfig {
                 crate::secrets::register_from_config(t);
             }
         }
-        let policy_names = || c.policies.keys().map(String::as_str);
-        let checker_names = || c.checkers.keys().map(String::as_str);
         let unknown = |what: &str, name: &str, known: Vec<&str>| {
-            let hint = crate::bt::diagnostics::did_you_mean(name, known.iter().copied());
-            let list = if known.is_empty() {
-                "none is defined".to_string()
-            } else {
-                format!("defined: {}", known.join(", "))
-            };
-            invalid(format!("{what} '{name}' is not defined ({list}){hint}"))
+            invalid(crate::exec::bindings::unknown(what, name, known))
         };
         for (name, m) in &c.models {
             m.check(name).map_err(&invalid)?;
@@ -654,140 +519,15 @@ impl SessionConfig {
                 )));
             }
         }
-        if let Some(p) = &c.default_policy {
-            if !c.policies.contains_key(p) {
-                return Err(unknown(
-                    "default_policy: policy",
-                    p,
-                    policy_names().collect(),
-                ));
-            }
-        }
-        if let Some(k) = &c.default_checker {
-            if !c.checkers.contains_key(k) {
-                return Err(unknown(
-                    "default_checker: checker",
-                    k,
-                    checker_names().collect(),
-                ));
-            }
-        }
-        for (id, b) in &c.actions {
-            if let Some(p) = &b.policy {
-                if !c.policies.contains_key(p) {
-                    return Err(unknown(
-                        &format!("actions.{id}.policy: policy"),
-                        p,
-                        policy_names().collect(),
-                    ));
-                }
-            }
-            if let Some(s) = b.budget_s {
-                secs(file, &format!("actions.{id}.budget_s"), s)?;
-            }
-            check_chunking(
-                file,
-                &format!("actions.{id}"),
-                b.action_horizon,
-                b.prefetch_rows,
-                b.ensemble_m,
-            )?;
-        }
-        for (id, b) in &c.conditions {
-            if let Some(k) = &b.checker {
-                if !c.checkers.contains_key(k) {
-                    return Err(unknown(
-                        &format!("conditions.{id}.checker: checker"),
-                        k,
-                        checker_names().collect(),
-                    ));
-                }
-            }
-        }
-        let e = &c.exec;
-        check_chunking(
-            file,
-            "exec",
-            None,
-            Some(e.prefetch_rows),
-            Some(e.ensemble_m),
-        )?;
-        for (what, v) in [
-            ("exec.budget_s", e.budget_s),
-            ("exec.robot_call_s", e.robot_call_s),
-            ("exec.policy_call_s", e.policy_call_s),
-            ("exec.checker_call_s", e.checker_call_s),
-            ("exec.constructor_s", e.constructor_s),
-            ("exec.expert_call_s", e.expert_call_s),
-        ] {
-            secs(file, what, v)?;
-        }
-        if let Err(why) = crate::exec::check_time_scale(e.time_scale) {
-            return Err(invalid(format!(
-                "exec.time_scale = {}: {why}",
-                moa_plugin_api::diagnostics::number(e.time_scale)
-            )));
-        }
-        for (what, v) in [
-            ("exec.estimate_threshold", e.estimate_threshold),
-            ("exec.min_estimate", e.min_estimate),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(invalid(format!(
-                    "{what} = {v}: give a probability between 0 and 1"
-                )));
-            }
-        }
+        c.bindings.check().map_err(invalid)?;
         Ok(c)
     }
-
-    /// The policy instance and binding for an action ID.
-    pub fn policy_for(&self, action_id: &str) -> Option<(&str, Option<&ActionBinding>)> {
-        let binding = self.actions.get(action_id);
-        let name = binding
-            .and_then(|b| b.policy.as_deref())
-            .or(self.default_policy.as_deref())?;
-        Some((name, binding))
-    }
-
-    pub fn checker_for(&self, condition_id: &str) -> Option<&str> {
-        self.conditions
-            .get(condition_id)
-            .and_then(|b| b.checker.as_deref())
-            .or(self.default_checker.as_deref())
-    }
-
-    /// How the action's chunks are played: its binding over `[exec]`.
-    pub fn chunk_plan_for(&self, action_id: &str) -> crate::exec::chunking::ChunkPlan {
-        let b = self.actions.get(action_id);
-        crate::exec::chunking::ChunkPlan {
-            execution: b.and_then(|b| b.execution).unwrap_or(self.exec.execution),
-            action_horizon: b.and_then(|b| b.action_horizon),
-            prefetch_rows: b
-                .and_then(|b| b.prefetch_rows)
-                .unwrap_or(self.exec.prefetch_rows),
-            ensemble_m: b.and_then(|b| b.ensemble_m).unwrap_or(self.exec.ensemble_m),
-        }
-    }
-
-    pub fn budget_for(&self, action_id: &str) -> Duration {
-        let s = self
-            .actions
-            .get(action_id)
-            .and_then(|b| b.budget_s)
-            .unwrap_or(self.exec.budget_s);
-        Duration::from_secs_f64(s)
-    }
-}
-
-/// A TOML table as the JSON a plugin constructor receives.
-pub fn table_json(t: &toml::Table) -> String {
-    serde_json::to_string(t).unwrap_or_else(|_| "{}".into())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     /// Found by the session_config fuzz target: a name with an escaped newline
     /// was echoed raw and split the error over two lines.
@@ -849,10 +589,19 @@ mod tests {
             "{BASE}\n[actions.CloseBlenderLid]\nbudget_s = 5\ninstruction = \"close the lid\"\n"
         );
         let c = SessionConfig::parse(&text, "s.toml").unwrap();
-        assert_eq!(c.policy_for("PutOneKiwiInBlender").unwrap().0, "sim");
-        assert_eq!(c.budget_for("CloseBlenderLid"), Duration::from_secs(5));
-        assert_eq!(c.budget_for("PutOneKiwiInBlender"), Duration::from_secs(20));
-        assert_eq!(c.checker_for("IsBlenderOn"), None);
+        assert_eq!(
+            c.bindings.policy_for("PutOneKiwiInBlender").unwrap().0,
+            "sim"
+        );
+        assert_eq!(
+            c.bindings.budget_for("CloseBlenderLid"),
+            Duration::from_secs(5)
+        );
+        assert_eq!(
+            c.bindings.budget_for("PutOneKiwiInBlender"),
+            Duration::from_secs(20)
+        );
+        assert_eq!(c.bindings.checker_for("IsBlenderOn"), None);
     }
 
     #[test]

@@ -6,7 +6,7 @@
 
 use crate::bt::engine::{Counter, Status};
 use crate::dialogue::DialogueEvent;
-use crate::exec::{ExecEvent, Stamped};
+use crate::exec::{ExecEvent, RunItem, Stamped};
 use crate::plugins::PluginEvent;
 use serde::{Deserialize, Serialize};
 
@@ -252,6 +252,15 @@ pub enum Event {
 impl From<DialogueEvent> for Event {
     fn from(e: DialogueEvent) -> Event {
         Event::Dialogue(e)
+    }
+}
+
+impl From<RunItem> for Event {
+    fn from(item: RunItem) -> Event {
+        match item {
+            RunItem::Exec(s) => Event::Exec(s),
+            RunItem::Plugin(p) => Event::Plugin(p),
+        }
     }
 }
 

@@ -6,6 +6,10 @@
 //! answered it, every answer and its confirmation, every tree version, every
 //! LLM exchange (never a key) and every event, each committed before anything
 //! depends on it.
+//!
+//! May import every library folder below it (`bt`, `llm`, `dialogue`,
+//! `plugins`, `exec`, …). Never: `ui` (frontends depend on the session, not
+//! the other way).
 
 pub mod bus;
 pub mod config;

@@ -456,17 +456,17 @@ impl Runner {
     }
 
     fn experts(&self) -> Result<PluginExperts, SessionError> {
-        let budget = Duration::from_secs_f64(self.config.exec.constructor_s);
+        let budget = Duration::from_secs_f64(self.config.bindings.exec.constructor_s);
         let mut experts = PluginExperts {
             experts: Vec::new(),
-            budget: Duration::from_secs_f64(self.config.exec.expert_call_s),
+            budget: Duration::from_secs_f64(self.config.bindings.exec.expert_call_s),
         };
         for e in &self.config.experts {
             let setup = moa_plugin_api::Setup {
                 instance: e.name.as_str().into(),
                 config_json: super::config::table_json(&e.config).into(),
                 seed: self.config.seed.unwrap_or(0),
-                base_dir: self.config.base_dir.display().to_string().into(),
+                base_dir: self.config.base_dir().display().to_string().into(),
                 run: crate::plugins::new_run_id().into(),
             };
             let mut w = self
@@ -488,7 +488,7 @@ impl Runner {
         } else if self.config.plan_mode() == PlanMode::Steps {
             return Err(SessionError::Setup(format!(
                 "{}: planner.mode = \"steps\" needs its staff action ({}) in [vocabulary.actions]",
-                self.config.file,
+                self.config.file(),
                 self.config
                     .planner
                     .as_ref()
@@ -498,7 +498,7 @@ impl Runner {
         if v.actions.is_empty() {
             return Err(SessionError::Setup(format!(
                 "{}: [vocabulary.actions] is empty: the planner needs the robot's action IDs",
-                self.config.file
+                self.config.file()
             )));
         }
         Ok(v)
@@ -520,7 +520,7 @@ impl Runner {
         let Some(ps) = self.config.planner.clone() else {
             return Err(SessionError::Setup(format!(
                 "{}: no [planner] section (planner.model names one of [models])",
-                self.config.file
+                self.config.file()
             )));
         };
         let opened = self.opened()?;
@@ -626,7 +626,7 @@ impl Runner {
     fn registry_llm(&self) -> Result<Arc<dyn LlmService>, SessionError> {
         self.registry
             .llm()
-            .ok_or_else(|| SessionError::Setup(format!("{}: no [models]", self.config.file)))
+            .ok_or_else(|| SessionError::Setup(format!("{}: no [models]", self.config.file())))
     }
 
     fn planned(
@@ -671,7 +671,7 @@ impl Runner {
     /// The success rates of the estimate gate: `exec.rates`, else what the
     /// outcome record holds; None when neither exists.
     fn rates(&self, record: Option<&Path>) -> Result<Option<Rates>, SessionError> {
-        if let Some(path) = &self.config.exec.rates {
+        if let Some(path) = &self.config.bindings.exec.rates {
             let text =
                 crate::input::read_text(path).map_err(|e| SessionError::Setup(e.to_string()))?;
             return Rates::from_toml(&text, &path.display().to_string())
@@ -712,7 +712,7 @@ impl Runner {
             return Ok(None);
         };
         let opts = estimate::Options {
-            threshold: self.config.exec.estimate_threshold,
+            threshold: self.config.bindings.exec.estimate_threshold,
             ..estimate::Options::default()
         };
         let est = estimate::estimate(executor.tree(), &rates, &opts)
@@ -720,7 +720,7 @@ impl Runner {
         self.bus.emit(SessionEvent::Estimate {
             p: est.estimate,
             threshold: est.threshold,
-            min_estimate: self.config.exec.min_estimate,
+            min_estimate: self.config.bindings.exec.min_estimate,
             weak: est
                 .weak
                 .iter()
@@ -752,12 +752,17 @@ impl Runner {
         let mut out = ExecOutcome::default();
         for k in 0..opts.runs {
             let seed = opts.seed.wrapping_add(u64::from(k));
-            let mut executor =
-                Executor::prepare(doc, &self.config, &self.registry, seed, opts.time_scale)?;
+            let mut executor = Executor::prepare(
+                doc,
+                &self.config.bindings,
+                &self.registry,
+                seed,
+                opts.time_scale,
+            )?;
             if k == 0 {
                 if let Some((operator, version)) = gate.take() {
                     let p = self.estimate(&executor, opts.record.as_deref())?;
-                    let below = p.is_some_and(|p| p < self.config.exec.min_estimate);
+                    let below = p.is_some_and(|p| p < self.config.bindings.exec.min_estimate);
                     let review = TreeReview {
                         version,
                         path: doc.file.clone(),
@@ -784,7 +789,8 @@ impl Runner {
             let bus = self.bus.clone();
             let mut alerts = 0u32;
             self.executing.store(true, Ordering::Relaxed);
-            let summary = executor.run(&self.registry, &self.stop, &mut |e: Event| {
+            let summary = executor.run(&self.registry, &self.stop, &mut |item| {
+                let e = Event::from(item);
                 if let Event::Exec(s) = &e {
                     if matches!(s.event, ExecEvent::OperatorAlert { .. }) {
                         alerts += 1;

@@ -40,3 +40,28 @@ pub fn signal_name(sig: i32) -> String {
         n => format!("signal {n}"),
     }
 }
+
+/// The last terminating signal received (0: none), for the exit status.
+static LAST_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+/// Notes that `sig` arrived (the frontend's handler calls this first).
+pub fn received(sig: i32) {
+    LAST_SIGNAL.store(sig, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// The exit status for a stopped session: 130 as for Ctrl-C, or 128 + the
+/// signal that stopped it.
+pub fn stopped_status() -> u8 {
+    match LAST_SIGNAL.load(std::sync::atomic::Ordering::SeqCst) {
+        0 | libc::SIGINT => 130,
+        n => (128 + n).clamp(129, 255) as u8,
+    }
+}
+
+/// Whether a signal other than Ctrl-C stopped the session, and which.
+pub fn stopped_by() -> Option<String> {
+    match LAST_SIGNAL.load(std::sync::atomic::Ordering::SeqCst) {
+        0 | libc::SIGINT => None,
+        n => Some(signal_name(n)),
+    }
+}

@@ -1,17 +1,13 @@
-//! `exec`: run a tree on the session's robot; `stats`: success rates per action
-//! and policy from recorded runs; `plugins list`.
+//! `exec`: run a tree on the session's robot, headless; the flags `run` shares.
 
 use super::bt::load_or_report;
-use super::frontend::{stopper, Printed, Printer, Style};
-use super::interrupt::{said_stopped, stopped_status};
+use super::interrupt::{on_interrupt, said_stopped};
 use anyhow::{bail, Context, Result};
-use clap::{Args, Subcommand};
-use moa_console::bt::engine::Status;
+use clap::Args;
 use moa_console::exec::record;
-use moa_console::plugins::Registry;
 use moa_console::session::runner::ExecOutcome;
 use moa_console::session::{ExecOptions, Runner, RunnerOptions, SessionConfig, Start};
-use std::io::Write;
+use moa_console::ui::headless::{self, Printed, Style};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -92,38 +88,8 @@ impl ExecFlags {
     }
 }
 
-#[derive(Args)]
-pub struct StatsArgs {
-    /// Recorded outcomes (default: the data dir's outcomes.jsonl).
-    #[arg(long, value_name = "FILE")]
-    record: Option<PathBuf>,
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(Subcommand)]
-pub enum PluginsCommand {
-    /// What loaded from the plugin directories, and what was refused and why.
-    List(ListArgs),
-}
-
-#[derive(Args)]
-pub struct ListArgs {
-    /// A plugin directory (repeatable).
-    #[arg(long = "dir", value_name = "DIR")]
-    dirs: Vec<PathBuf>,
-    /// Take the plugin directories of this session config too.
-    #[arg(long, value_name = "SESSION.toml")]
-    config: Option<PathBuf>,
-    #[arg(long)]
-    json: bool,
-    /// Exit 0 even when a directory is missing or a library was refused.
-    #[arg(long)]
-    allow_refused: bool,
-}
-
-/// Exit status of `exec`: 0 the tree succeeded, 1 it failed or could not run,
-/// 130 the operator stopped it.
+/// Exit status of `exec`: `ExecOutcome::exit_code` (0 the tree succeeded, or
+/// several runs finished; 1 it failed or could not run; 130 stopped).
 pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     let config = SessionConfig::load(&a.config)?;
     let opts = a.run.options(&config)?;
@@ -131,7 +97,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(1));
     };
     let config_file = a.config.display().to_string();
-    let mut runner = Runner::new(
+    let runner = Runner::new(
         config,
         RunnerOptions {
             command: "exec",
@@ -141,192 +107,29 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             config_path: None,
         },
     );
-    let printer = Printer::start(runner.bus(), a.run.style(), stopper(&runner));
     let start = match &a.session {
         Some(id) => Start::Attach { id: id.clone() },
         None => Start::Detached,
     };
-    let outcome = (|| -> Result<ExecOutcome> {
-        runner.begin(start)?;
-        super::interrupt::on_interrupt(&runner)?;
+    on_interrupt(&runner)?;
+    let driven = headless::drive(runner, a.run.style(), start, |runner| {
         let out = runner
             .execute(&doc, &opts, None)
             .with_context(|| format!("cannot run {} on {config_file}", doc.file))?;
-        Ok(out.unwrap_or_default())
-    })();
-    // The work's own error first: a store that fails says so there with how to go on.
-    let finished = runner.finish();
-    let printed = printer.finish();
-    let out = outcome?;
-    finished?;
-    let printed = printed?;
+        anyhow::Ok(out.unwrap_or_default())
+    })?;
+    let out = driven.outcome;
     if out.stopped {
         said_stopped("the tree was halted and the robot safe-stopped", None);
     }
-    finish_exec(&out, printed, &a.run)
+    closing_lines(&out, driven.printed, &a.run)?;
+    Ok(ExitCode::from(out.exit_code()))
 }
 
-/// The closing lines unless JSON, and the exit status of an execution: 0 the
-/// tree succeeded (or several runs finished), 1 it failed, 130 stopped.
-pub(super) fn finish_exec(
-    out: &ExecOutcome,
-    printed: Printed,
-    flags: &ExecFlags,
-) -> Result<ExitCode> {
+/// The closing lines of an execution, unless the output is JSON.
+pub(super) fn closing_lines(out: &ExecOutcome, printed: Printed, flags: &ExecFlags) -> Result<()> {
     if !flags.json {
-        summarize(out, printed, flags.runs)?;
-    }
-    if out.stopped {
-        return Ok(ExitCode::from(stopped_status()));
-    }
-    let last = out.runs.last().map(|r| r.status);
-    Ok(if flags.runs == 1 && last != Some(Status::Success) {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
-}
-
-/// The closing lines: the per-node table of a single run, or one line per run
-/// and the rates of several.
-pub(super) fn summarize(out: &ExecOutcome, printed: Printed, runs: u32) -> Result<()> {
-    let stdout = std::io::stdout();
-    let mut w = stdout.lock();
-    let mut traces = printed.runs.into_iter();
-    let (mut succeeded, mut unaided) = (0, 0);
-    for (k, r) in out.runs.iter().enumerate() {
-        let mut trace = traces.next().unwrap_or_default();
-        trace.add_outcomes(&r.outcomes);
-        if r.status == Status::Success {
-            succeeded += 1;
-            if r.alerts == 0 {
-                unaided += 1;
-            }
-        }
-        if runs == 1 {
-            writeln!(w)?;
-            write!(w, "{}", trace.table())?;
-            let l = &r.loop_stats;
-            writeln!(
-                w,
-                "{} after {:.2} s ({} ticks){}",
-                r.status,
-                r.sim_time_s,
-                r.ticks,
-                if l.periods > 0 {
-                    format!(
-                        "; loop {:.1} Hz, jitter p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms{}",
-                        l.rate_hz,
-                        l.jitter_p50_ms,
-                        l.jitter_p99_ms,
-                        l.jitter_max_ms,
-                        if l.watchdog_holds > 0 {
-                            format!("; the watchdog held the robot {} times", l.watchdog_holds)
-                        } else {
-                            String::new()
-                        }
-                    )
-                } else {
-                    String::new()
-                }
-            )?;
-        } else {
-            writeln!(
-                w,
-                "run {:>3} (seed {}): {} after {:.1} s, {} staff alert{}",
-                k + 1,
-                r.seed,
-                r.status,
-                r.sim_time_s,
-                r.alerts,
-                if r.alerts == 1 { "" } else { "s" }
-            )?;
-        }
-    }
-    if runs > 1 {
-        writeln!(
-            w,
-            "\n{succeeded}/{runs} runs ended in SUCCESS, {unaided} of them without a staff alert"
-        )?;
-        write!(w, "{}", record::rates_markdown(&record::rates(&out.lines)))?;
+        headless::summary::write(out, printed, flags.runs)?;
     }
     Ok(())
-}
-
-pub fn stats(a: StatsArgs) -> Result<ExitCode> {
-    let path = a.record.unwrap_or_else(record::default_path);
-    let lines = record::read(&path)?;
-    let rows = record::rates(&lines);
-    if a.json {
-        outln!("{}", serde_json::to_string(&rows)?)?;
-    } else if rows.is_empty() {
-        outln!("no outcomes recorded in {}", path.display())?;
-    } else {
-        let runs: std::collections::BTreeSet<&str> = lines.iter().map(|l| l.run.as_str()).collect();
-        outln!(
-            "per-attempt success by action and policy, {} attempts over {} runs ({})\n",
-            lines.len(),
-            runs.len(),
-            path.display()
-        )?;
-        out!("{}", record::rates_markdown(&rows))?;
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
-    let PluginsCommand::List(a) = cmd;
-    let mut dirs = Vec::new();
-    let mut pins = None;
-    if let Some(c) = &a.config {
-        let c = SessionConfig::load(c)?;
-        dirs.extend(c.plugin_dirs);
-        pins = c.plugin_sha256;
-    }
-    dirs.extend(a.dirs.iter().cloned());
-    if dirs.is_empty() {
-        bail!("no plugin directory: give --dir DIR or --config SESSION.toml");
-    }
-    let reg: Registry = moa_console::plugins::load_dirs_pinned(&dirs, pins.as_ref());
-    // A plugin's CI relies on this: a missing directory or a refused library fails.
-    let status = if reg.failures.is_empty() || a.allow_refused {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    };
-    if a.json {
-        let v = serde_json::json!({
-            "api_version": moa_console::plugins::api::API_VERSION,
-            "loaded": reg.plugins,
-            "failed": reg.failures,
-        });
-        outln!("{v}")?;
-        return Ok(status);
-    }
-    outln!(
-        "plugin-api {}; searched {}",
-        moa_console::plugins::api::API_VERSION,
-        dirs.iter()
-            .map(|d| d.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", ")
-    )?;
-    outln!("loaded ({}):", reg.plugins.len())?;
-    for p in &reg.plugins {
-        outln!(
-            "  {:<12} {:<8} api {:<7} {:<24} {}",
-            p.manifest.name,
-            p.manifest.version,
-            p.manifest.api_version,
-            p.manifest.kinds.join(", "),
-            p.path.display()
-        )?;
-    }
-    if !reg.failures.is_empty() {
-        outln!("refused ({}):", reg.failures.len())?;
-        for f in &reg.failures {
-            outln!("  {}: {}", f.path.display(), f.reason)?;
-        }
-    }
-    Ok(status)
 }

@@ -8,7 +8,7 @@
 use anyhow::Result;
 use moa_console::session::{Runner, Stopper};
 use moa_console::signals::{signal_name, terminating_signals};
-use std::sync::atomic::{AtomicI32, Ordering};
+pub use moa_console::signals::{stopped_by, stopped_status};
 use std::sync::{Mutex, OnceLock};
 use std::time::Duration;
 
@@ -20,29 +20,9 @@ struct Interrupt {
 
 static INTERRUPT: Mutex<Option<Interrupt>> = Mutex::new(None);
 
-/// The last terminating signal received (0: none), for the exit status.
-static LAST_SIGNAL: AtomicI32 = AtomicI32::new(0);
-
 /// How long a process that is asked to leave waits for a safe stop in
 /// progress: more than any robot call budget a lab would give a stop.
 const SAFE_STOP_WAIT: Duration = Duration::from_secs(10);
-
-/// The exit status for a stopped session: 130 as for Ctrl-C, or 128 + the
-/// signal that stopped it.
-pub fn stopped_status() -> u8 {
-    match LAST_SIGNAL.load(Ordering::SeqCst) {
-        0 | libc::SIGINT => 130,
-        n => (128 + n).clamp(129, 255) as u8,
-    }
-}
-
-/// Whether a signal other than Ctrl-C stopped the session, and which.
-pub fn stopped_by() -> Option<String> {
-    match LAST_SIGNAL.load(Ordering::SeqCst) {
-        0 | libc::SIGINT => None,
-        n => Some(signal_name(n)),
-    }
-}
 
 /// The one line a stopped command leaves on stderr: what stopped it, what was
 /// kept, and the command that resumes it.
@@ -104,7 +84,7 @@ pub fn stop_session() {
 }
 
 fn received(sig: i32) {
-    LAST_SIGNAL.store(sig, Ordering::SeqCst);
+    moa_console::signals::received(sig);
     let mut slot = INTERRUPT.lock().unwrap_or_else(|e| e.into_inner());
     let Some(i) = slot.as_mut() else {
         // No session yet: nothing moves, nothing to record.

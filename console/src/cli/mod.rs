@@ -1,17 +1,22 @@
-//! Command-line interface (clap). Each subcommand group has its own module; errors
-//! are `anyhow` here and typed in the library.
+//! Command-line interface (clap): each command has its own file, which parses
+//! its arguments, picks a frontend (`ui::headless` or `ui::tui`) and prints; the
+//! session is driven by the library, and the exit status is the outcome's.
+//! Errors are `anyhow` here and typed in the library; output goes through
+//! `out.rs` (sanitised, a closed pipe is an error, never a panic).
 
 #[macro_use]
 mod out;
 mod bt;
 mod eval;
 mod exec;
-mod frontend;
 mod interrupt;
 mod logging;
 mod plan;
+mod plugins;
 mod replay;
 mod run;
+mod sessions;
+mod stats;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -42,7 +47,7 @@ enum Command {
     /// Execute a tree on the session's robot, policies and checkers.
     Exec(exec::ExecArgs),
     /// Per-action success rates by policy from recorded runs (the paper's Table IV form).
-    Stats(exec::StatsArgs),
+    Stats(stats::StatsArgs),
     /// One session from instruction to executed tree: plan, accept, estimate, execute.
     Run(run::RunArgs),
     /// Plan a tree in dialogue: planner, expert cascade, operator answers (headless).
@@ -51,10 +56,10 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// The session store: list, show, export.
     #[command(subcommand)]
-    Sessions(plan::SessionsCommand),
+    Sessions(sessions::SessionsCommand),
     /// Plugin libraries: what loads, what is refused and why.
     #[command(subcommand)]
-    Plugins(exec::PluginsCommand),
+    Plugins(plugins::PluginsCommand),
 }
 
 /// Exit codes: 0 done, 1 the input is invalid or the work failed, 2 usage error (clap).
@@ -85,12 +90,12 @@ pub fn main() -> ExitCode {
         Command::Bt(cmd) => bt::run(cmd),
         Command::Eval(cmd) => eval::run(cmd),
         Command::Exec(a) => exec::exec(a),
-        Command::Stats(a) => exec::stats(a),
-        Command::Plugins(cmd) => exec::plugins(cmd),
+        Command::Stats(a) => stats::stats(a),
+        Command::Plugins(cmd) => plugins::plugins(cmd),
         Command::Run(a) => run::run(a),
         Command::Plan(a) => plan::plan(a),
         Command::Replay(a) => replay::replay(a),
-        Command::Sessions(cmd) => plan::sessions(cmd),
+        Command::Sessions(cmd) => sessions::sessions(cmd),
     };
     match result {
         Ok(code) => code,

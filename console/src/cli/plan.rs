@@ -1,14 +1,14 @@
-//! `plan`: the planning dialogue, headless. `sessions`: what the store holds.
+//! `plan`: the planning dialogue, headless.
 
-use super::frontend::{stopper, Printer, Style};
-use super::interrupt::{said_stopped, stopped_status};
+use super::interrupt::{on_interrupt, said_stopped};
 use anyhow::{bail, Context, Result};
-use clap::{Args, Subcommand};
+use clap::Args;
 use moa_console::session::operators::{
     AnswersFile, FileOperator, RecordedOperator, SessionOperator, StdinOperator,
 };
-use moa_console::session::{self, PlanOutcome, Runner, RunnerOptions, SessionConfig, Start, Store};
-use std::path::{Path, PathBuf};
+use moa_console::session::{PlanOutcome, Runner, RunnerOptions, SessionConfig, Start};
+use moa_console::ui::headless::{self, Style};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Args)]
@@ -36,43 +36,6 @@ pub struct PlanArgs {
     out: PathBuf,
 }
 
-#[derive(Subcommand)]
-pub enum SessionsCommand {
-    /// Every session in the store.
-    List(StoreArg),
-    /// One session: its answers and trees.
-    Show(IdArg),
-    /// One session as JSON: answers, trees, LLM exchanges.
-    Export(IdArg),
-    /// Re-emit a session's recorded event stream (JSON lines with --json).
-    Replay(ReplayArgs),
-}
-
-#[derive(Args)]
-pub struct ReplayArgs {
-    id: String,
-    #[arg(long, value_name = "FILE")]
-    store: Option<PathBuf>,
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(Args)]
-pub struct StoreArg {
-    /// The session store (default: the data dir's sessions.sqlite).
-    #[arg(long, value_name = "FILE")]
-    store: Option<PathBuf>,
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(Args)]
-pub struct IdArg {
-    id: String,
-    #[arg(long, value_name = "FILE")]
-    store: Option<PathBuf>,
-}
-
 /// The operator a headless frontend has: a recording (replay), stdin, a file, or none.
 pub(super) fn headless_operator(
     answers: Option<&str>,
@@ -95,30 +58,20 @@ pub(super) fn headless_operator(
     })
 }
 
-pub(super) fn config_text(path: &Path) -> Result<String> {
-    Ok(moa_console::input::read_text(path)?)
-}
-
-/// Exit status: 0 planned, 1 error, 3 operator questions left unanswered (resume
-/// with more answers), 4 the turn cap was reached, 130 stopped by the operator.
+/// Exit status: `PlanOutcome::exit_code` (0 planned, 3 operator questions left
+/// unanswered: resume with more answers, 4 the turn cap was reached, 130
+/// stopped by the operator); 1 an error.
 pub fn plan(a: PlanArgs) -> Result<ExitCode> {
     let config = SessionConfig::load(&a.config)?;
-    let mut runner = Runner::new(
+    let runner = Runner::new(
         config,
-        RunnerOptions {
-            command: "plan",
-            out_dir: a.out.clone(),
-            extra_plugin_dirs: Vec::new(),
-            config_text: config_text(&a.config)?,
-            config_path: Some(a.config.clone()),
-        },
+        RunnerOptions::for_file("plan", &a.config, a.out.clone())?,
     );
     let style = if a.json {
         Style::Json
     } else {
         Style::Readable { exec_trace: true }
     };
-    let printer = Printer::start(runner.bus(), style, stopper(&runner));
     let start = match (&a.resume, &a.replay, &a.instruction) {
         (Some(id), _, _) => Start::Resume { id: id.clone() },
         (None, Some(id), _) => Start::Replay { id: id.clone() },
@@ -127,97 +80,22 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         },
         (None, None, None) => bail!("give --instruction, --resume ID or --replay ID"),
     };
-    let resume = format!("moa-console plan --config {} --resume", a.config.display());
-    let outcome = (|| -> Result<PlanOutcome> {
-        runner.begin(start)?;
-        super::interrupt::on_interrupt(&runner)?;
-        let mut operator = headless_operator(a.answers.as_deref(), a.replay.as_deref(), &runner)?;
-        Ok(runner.plan(operator.as_mut())?)
-    })();
-    let session = runner.session_id().map(str::to_string);
-    // The dialogue's own error first: a store that fails says so there with how to go on.
-    let finished = runner.finish();
-    let printed = printer.finish();
-    let outcome = outcome?;
-    finished?;
-    printed?;
-    Ok(match outcome {
-        PlanOutcome::Planned { turn_cap: true, .. } => ExitCode::from(4),
-        PlanOutcome::Planned { .. } => ExitCode::SUCCESS,
-        PlanOutcome::NeedOperator { .. } => ExitCode::from(3),
-        PlanOutcome::Stopped => {
-            said_stopped(
-                "the answers given so far are kept",
-                session.map(|id| format!("{resume} {id}")).as_deref(),
-            );
-            ExitCode::from(stopped_status())
-        }
-    })
-}
-
-pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
-    // Read only: listing or exporting never creates a store or writes to one.
-    let path = |p: &Option<PathBuf>| p.clone().unwrap_or_else(session::default_path);
-    let open = |p: &Option<PathBuf>| -> Result<Store> {
-        let at = path(p);
-        Store::open_read_only(&at)?.ok_or_else(|| {
-            anyhow::anyhow!(
-                "no session store at {} (no session was recorded there)",
-                at.display()
+    on_interrupt(&runner)?;
+    let driven = headless::drive(runner, style, start, |runner| {
+        let mut operator = headless_operator(a.answers.as_deref(), a.replay.as_deref(), runner)?;
+        anyhow::Ok(runner.plan(operator.as_mut())?)
+    })?;
+    if let PlanOutcome::Stopped = driven.outcome {
+        let resume = |id: &str| {
+            format!(
+                "moa-console plan --config {} --resume {id}",
+                a.config.display()
             )
-        })
-    };
-    match cmd {
-        SessionsCommand::List(a) => {
-            let s = match Store::open_read_only(&path(&a.store))? {
-                Some(store) => store.sessions()?,
-                None => Vec::new(),
-            };
-            if a.json {
-                outln!("{}", serde_json::to_string(&s)?)?;
-            } else {
-                for r in s {
-                    outln!(
-                        "{}  {:<9} ρ {:<5} {}",
-                        r.id,
-                        r.status,
-                        r.rho
-                            .map(|v| format!("{v:.2}"))
-                            .unwrap_or_else(|| "–".into()),
-                        r.instruction
-                    )?;
-                }
-            }
-        }
-        SessionsCommand::Show(a) => {
-            let st = open(&a.store)?;
-            let s = st.session(&a.id)?;
-            outln!("{}: \"{}\" ({})", s.id, s.instruction, s.status)?;
-            for r in st.answers(&a.id)? {
-                outln!(
-                    "  turn {} {} {} → {} [{}, {}]",
-                    r.turn,
-                    r.label,
-                    r.question,
-                    r.text,
-                    r.by,
-                    r.status
-                )?;
-            }
-            for (v, t, _, _) in st.trees(&a.id)? {
-                outln!("  tree v{v} (turn {t})")?;
-            }
-        }
-        SessionsCommand::Replay(a) => {
-            let events = open(&a.store)?.events(&a.id)?;
-            return super::replay::show(events, a.json, &format!("session {}", a.id));
-        }
-        SessionsCommand::Export(a) => {
-            outln!(
-                "{}",
-                serde_json::to_string_pretty(&open(&a.store)?.export(&a.id)?)?
-            )?;
-        }
+        };
+        said_stopped(
+            "the answers given so far are kept",
+            driven.session.as_deref().map(resume).as_deref(),
+        );
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(ExitCode::from(driven.outcome.exit_code()))
 }

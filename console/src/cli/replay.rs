@@ -1,10 +1,10 @@
 //! `replay RUN.jsonl`: a recorded stream re-emitted through the same types and
 //! printed as the live session was (readable) or as JSON lines.
 
-use super::frontend::{Printer, Style};
 use anyhow::Result;
 use clap::Args;
 use moa_console::session::{read_stream, Bus, Event};
+use moa_console::ui::headless::{Printer, Style};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

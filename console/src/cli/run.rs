@@ -1,14 +1,14 @@
 //! `run`: one session from instruction to executed tree, headless.
 
-use super::exec::{finish_exec, ExecFlags};
-use super::frontend::{stopper, Printer};
-use super::interrupt::{on_interrupt, said_stopped, stopped_by, stopped_status};
-use super::plan::{config_text, headless_operator};
+use super::exec::{closing_lines, ExecFlags};
+use super::interrupt::{on_interrupt, said_stopped, stopped_by};
+use super::plan::headless_operator;
 use anyhow::{bail, Result};
 use clap::Args;
 use moa_console::session::{
-    PlanOutcome, Runner, RunnerOptions, SessionConfig, SessionOutcome, Start,
+    ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionConfig, SessionOutcome, Start,
 };
+use moa_console::ui::headless;
 use moa_console::ui::tui::{self, TuiOptions};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -42,21 +42,15 @@ pub struct RunArgs {
     out: PathBuf,
 }
 
-/// Exit status: 0 the tree ran and succeeded, 1 it failed or could not run, 3
-/// operator answers are missing, 4 the turn cap was reached, 5 the operator
-/// declined the tree, 130 stopped by the operator.
+/// Exit status: `SessionOutcome::exit_code` (0 the tree ran and succeeded, 1 it
+/// failed or could not run, 3 operator answers are missing, 4 the turn cap was
+/// reached, 5 the operator declined the tree, 130 stopped by the operator).
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let config = SessionConfig::load(&a.config)?;
     let opts = a.run.options(&config)?;
-    let mut runner = Runner::new(
+    let runner = Runner::new(
         config,
-        RunnerOptions {
-            command: "run",
-            out_dir: a.out.clone(),
-            extra_plugin_dirs: Vec::new(),
-            config_text: config_text(&a.config)?,
-            config_path: Some(a.config.clone()),
-        },
+        RunnerOptions::for_file("run", &a.config, a.out.clone())?,
     );
     let start = match (&a.resume, &a.instruction) {
         (Some(id), _) => Start::Resume { id: id.clone() },
@@ -65,78 +59,49 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         },
         (None, None) => bail!("give --instruction or --resume ID"),
     };
+    on_interrupt(&runner)?;
     // On a terminal, with nobody else answering, the operator is at the keyboard.
     let terminal = std::io::stdin().is_terminal() && std::io::stdout().is_terminal();
     if terminal && !a.headless && !a.run.json && a.answers.is_none() {
         return tui(runner, start, opts, &a);
     }
-    let printer = Printer::start(runner.bus(), a.run.style(), stopper(&runner));
-    let resume = format!("moa-console run {} --resume", a.config.display());
-    let outcome = (|| -> Result<SessionOutcome> {
-        runner.begin(start)?;
-        on_interrupt(&runner)?;
-        let mut operator = headless_operator(a.answers.as_deref(), None, &runner)?;
-        Ok(runner.run_session(operator.as_mut(), &opts)?)
-    })();
-    let session = runner.session_id().map(str::to_string);
-    // The session's own error first: a store that fails says so there with how to go on.
-    let finished = runner.finish();
-    let printed = printer.finish();
-    let outcome = outcome?;
-    finished?;
-    let printed = printed?;
-    Ok(match outcome {
-        SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => ExitCode::from(3),
-        SessionOutcome::Planned(PlanOutcome::Stopped) => {
-            said_stopped(
-                "the answers given so far are kept",
-                session.map(|id| format!("{resume} {id}")).as_deref(),
-            );
-            ExitCode::from(stopped_status())
+    let driven = headless::drive(runner, a.run.style(), start, |runner| {
+        let mut operator = headless_operator(a.answers.as_deref(), None, runner)?;
+        anyhow::Ok(runner.run_session(operator.as_mut(), &opts)?)
+    })?;
+    let resume = |id: &str| format!("moa-console run {} --resume {id}", a.config.display());
+    let id = driven.session.clone().unwrap_or_default();
+    match &driven.outcome {
+        SessionOutcome::Planned(PlanOutcome::Stopped) => said_stopped(
+            "the answers given so far are kept",
+            driven.session.as_deref().map(resume).as_deref(),
+        ),
+        SessionOutcome::Declined if !a.run.json => {
+            outln!("not executed: the operator declined (resume with --resume {id})")?
         }
-        SessionOutcome::Planned(PlanOutcome::Planned { .. }) => ExitCode::from(4),
-        SessionOutcome::Declined => {
-            if !a.run.json {
-                outln!(
-                    "not executed: the operator declined (resume with --resume {})",
-                    session.unwrap_or_default()
-                )?;
-            }
-            ExitCode::from(5)
-        }
-        SessionOutcome::NotRestarted => {
-            let id = session.unwrap_or_default();
-            errln!(
-                "session {id}: its interrupted run was not repeated (the answers do not say restart); to repeat it: {resume} {id} --answers FILE with restart = true under [run], or --answers - and answer the ASK_RESTART"
-            );
-            ExitCode::from(5)
-        }
-        SessionOutcome::AlreadyExecuted => {
-            bail!(
-                "session {} has already executed its tree; start a new session, or run the tree with exec",
-                session.unwrap_or_default()
-            )
-        }
+        SessionOutcome::NotRestarted => errln!(
+            "session {id}: its interrupted run was not repeated (the answers do not say restart); to repeat it: {} --answers FILE with restart = true under [run], or --answers - and answer the ASK_RESTART",
+            resume(&id)
+        ),
+        SessionOutcome::AlreadyExecuted => bail!(
+            "session {id} has already executed its tree; start a new session, or run the tree with exec"
+        ),
         SessionOutcome::Executed(out) => {
             if out.stopped {
                 said_stopped(
                     "the tree was halted and the robot safe-stopped",
-                    session.map(|id| format!("{resume} {id}")).as_deref(),
+                    driven.session.as_deref().map(resume).as_deref(),
                 );
             }
-            finish_exec(&out, printed, &a.run)?
+            closing_lines(out, driven.printed, &a.run)?;
         }
-    })
+        _ => {}
+    }
+    Ok(ExitCode::from(driven.outcome.exit_code()))
 }
 
-fn tui(
-    runner: Runner,
-    start: Start,
-    opts: moa_console::session::ExecOptions,
-    a: &RunArgs,
-) -> Result<ExitCode> {
+fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<ExitCode> {
     let instruction = a.instruction.clone().unwrap_or_default();
-    on_interrupt(&runner)?;
     let end = tui::run(
         runner,
         start,
@@ -156,31 +121,11 @@ fn tui(
                 "the terminal went away: the robot was stopped and the session left resumable"
             ),
         }
-        return Ok(ExitCode::from(stopped_status()));
     }
-    let Some(outcome) = end.outcome else {
-        return Ok(ExitCode::from(stopped_status()));
-    };
-    Ok(match outcome? {
-        SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => ExitCode::from(3),
-        SessionOutcome::Planned(PlanOutcome::Stopped) => ExitCode::from(stopped_status()),
-        SessionOutcome::Planned(PlanOutcome::Planned { .. }) => ExitCode::from(4),
-        SessionOutcome::Declined => ExitCode::from(5),
-        SessionOutcome::AlreadyExecuted => ExitCode::from(1),
-        SessionOutcome::NotRestarted => ExitCode::from(5),
-        SessionOutcome::Executed(out) if out.stopped => ExitCode::from(stopped_status()),
-        SessionOutcome::Executed(out) => {
-            if out
-                .runs
-                .iter()
-                .all(|r| r.status == moa_console::bt::engine::Status::Success)
-            {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::from(1)
-            }
-        }
-    })
+    match end.exit_code() {
+        Ok(code) => Ok(ExitCode::from(code)),
+        Err(e) => Err(anyhow::anyhow!("{e}")),
+    }
 }
 
 /// `moa-console` alone, on a terminal: the stored sessions; review one, or
@@ -228,21 +173,14 @@ pub fn browse() -> Result<ExitCode> {
             };
             let runner = Runner::new(
                 config,
-                RunnerOptions {
-                    command: "run",
-                    out_dir: PathBuf::from("plans"),
-                    extra_plugin_dirs: Vec::new(),
-                    config_text: config_text(&path)?,
-                    config_path: Some(path),
-                },
+                RunnerOptions::for_file("run", &path, PathBuf::from("plans"))?,
             );
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
-            Ok(match end.outcome {
-                Some(Ok(_)) => ExitCode::SUCCESS,
-                Some(Err(e)) => return Err(e.into()),
-                None => ExitCode::from(stopped_status()),
-            })
+            match end.exit_code() {
+                Ok(code) => Ok(ExitCode::from(code)),
+                Err(e) => Err(anyhow::anyhow!("{e}")),
+            }
         }
     }
 }

@@ -3,8 +3,12 @@
 //! forwarded with its original text, whatever the agent claims. So S_1..S_K and
 //! R_K are pairwise disjoint and cover Q however the agents behave.
 
+use super::events::{DialogueEvent, Dropped};
+use super::journal::Journal;
 use super::process;
 use super::questions::Question;
+use super::run::{DialogueError, Experts};
+use crate::cancel::CancelToken;
 use serde::{Deserialize, Serialize};
 
 /// Who answered a question.
@@ -90,6 +94,117 @@ pub fn apply_reply(
 /// with no questions delegated nothing, it did not delegate everything.
 pub fn proxy_ratio(questions: usize, residual: usize) -> Option<f64> {
     (questions > 0).then(|| 1.0 - residual as f64 / questions as f64)
+}
+
+/// The abstention cascade of one turn (Algorithm 1's inner loop): expert k
+/// sees only the residual R_{k-1}, its reply is partitioned by [`apply_reply`],
+/// and the loop ends early once nothing is left. Every reply is recorded.
+pub struct Cascade<'a> {
+    pub experts: &'a mut dyn Experts,
+    pub journal: &'a mut dyn Journal,
+    pub cancel: &'a CancelToken,
+}
+
+/// What a cascade left: the proxy answers, the residual R_K for the operator,
+/// and how many experts were called.
+pub struct Passed {
+    pub proxies: Vec<Answered>,
+    pub residual: Vec<Question>,
+    pub calls: usize,
+}
+
+fn record(journal: &mut dyn Journal, e: DialogueEvent) -> Result<(), DialogueError> {
+    journal.record(e).map_err(DialogueError::Journal)
+}
+
+impl Cascade<'_> {
+    pub fn run(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+        ctx: &str,
+    ) -> Result<Passed, DialogueError> {
+        let names = self.experts.names();
+        let mut residual = questions.to_vec();
+        let mut proxies: Vec<Answered> = Vec::new();
+        let mut calls = 0;
+        for (k, name) in names.iter().enumerate() {
+            if residual.is_empty() {
+                break;
+            }
+            calls += 1;
+            let reply = self.experts.ask(k, &residual, ctx);
+            if self.cancel.is_cancelled() {
+                return Err(DialogueError::Cancelled);
+            }
+            let reply = match reply {
+                Ok(r) => r,
+                Err(e) => {
+                    record(
+                        self.journal,
+                        DialogueEvent::ExpertReplied {
+                            turn,
+                            expert: name.clone(),
+                            answered: Vec::new(),
+                            abstained: residual.iter().map(|q| q.label.clone()).collect(),
+                            dropped: Vec::new(),
+                            failed: Some(e.clone()),
+                        },
+                    )?;
+                    self.journal.warn(
+                        turn,
+                        format!("expert {name} failed and abstains on everything: {e}"),
+                    );
+                    continue;
+                }
+            };
+            let (answers, rest, notes) = apply_reply(name, &residual, &reply);
+            if notes.unparseable {
+                self.journal.warn(
+                    turn,
+                    format!("expert {name}'s reply has no answer section (b); it abstains on everything"),
+                );
+            }
+            let mut dropped = Vec::new();
+            for (what, why, labels) in [
+                (
+                    "answers to questions not in its residual",
+                    "not in its residual",
+                    &notes.unknown_labels,
+                ),
+                ("second answers", "answered twice", &notes.duplicate_labels),
+                ("empty answers", "empty answer", &notes.empty_answers),
+            ] {
+                if !labels.is_empty() {
+                    let message = format!("expert {name}: dropped {what}: {}", labels.join(", "));
+                    tracing::warn!("{message}");
+                    self.journal.warn(turn, message);
+                    dropped.extend(labels.iter().map(|l| Dropped {
+                        label: l.clone(),
+                        why: why.to_string(),
+                    }));
+                }
+            }
+            record(
+                self.journal,
+                DialogueEvent::ExpertReplied {
+                    turn,
+                    expert: name.clone(),
+                    answered: answers.iter().map(|a| a.question.label.clone()).collect(),
+                    abstained: rest.iter().map(|q| q.label.clone()).collect(),
+                    dropped,
+                    failed: None,
+                },
+            )?;
+            proxies.extend(answers);
+            residual = rest;
+        }
+        Ok(Passed {
+            proxies,
+            residual,
+            calls,
+        })
+    }
 }
 
 #[cfg(test)]

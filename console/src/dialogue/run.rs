@@ -3,8 +3,8 @@
 //! question and answer is recorded in the journal before anything uses it, and
 //! answers already recorded are reused, so a resumed session asks nothing twice.
 
-use super::cascade::{apply_reply, proxy_ratio, Answered, By};
-use super::events::{AnswerStatus, Asked, DialogueEvent, Dropped, ProxyAnswer};
+use super::cascade::{proxy_ratio, Answered, By, Cascade};
+use super::events::{AnswerStatus, Asked, DialogueEvent, ProxyAnswer};
 use super::journal::Journal;
 use super::planner::{Planner, PlannerError};
 use super::questions::Question;
@@ -113,6 +113,19 @@ pub struct Dialogue<'a> {
     pub cancel: CancelToken,
 }
 
+/// Questions asked and answered by the operator over the session, for ρ.
+#[derive(Default)]
+struct Tally {
+    asked: usize,
+    by_operator: usize,
+}
+
+impl Tally {
+    fn rho(&self) -> Option<f64> {
+        proxy_ratio(self.asked, self.by_operator)
+    }
+}
+
 fn context(instruction: &str, tree: &str, known: &[Answered]) -> String {
     let mut s = format!("Instruction: {instruction}\n\nCurrent tree:\n{tree}\n");
     if !known.is_empty() {
@@ -186,351 +199,343 @@ impl Dialogue<'_> {
         let (mut tree, repairs) = self.tree_step(0, |p, on| p.generate(instruction, on))?;
         self.record_tree(0, &tree, repairs)?;
         let mut known: Vec<Answered> = Vec::new();
-        let (mut asked, mut by_operator) = (0usize, 0usize);
-        let names = self.experts.names();
+        let mut tally = Tally::default();
         // The turn cap counts the planner's question turns; a round the operator
         // asked for with a note is not one of them (its own cap is MAX_REVISIONS).
         let (mut turn, mut question_turns, mut revisions) = (0u32, 0u32, 0u32);
         while question_turns < self.limits.max_turns {
             turn += 1;
-            let analyzed = self.planner.analyze(instruction, &tree, &known);
-            let (questions, asked_for) = self.planned(analyzed)?;
-            if asked_for > questions.len() {
-                self.journal.warn(
-                    turn,
-                    format!(
-                        "the planner asked {asked_for} questions; the question cap (planner.max_questions) keeps the first {}",
-                        questions.len()
-                    ),
-                );
-            }
-            if questions.is_empty() {
-                // The planner is done; the operator may still ask for another
-                // round with a note (recorded as their answer to REVISE, so a
-                // resumed session replays it instead of asking).
-                let revise = Question {
-                    label: REVISE_LABEL.into(),
-                    text: REVISE.into(),
-                };
-                let note = match self
-                    .journal
-                    .operator_answer(turn, &revise)
-                    .map_err(DialogueError::Journal)?
-                {
-                    Some(n) => Some(n),
-                    None => {
-                        let n = self.operator.review_tree(turn, &tree);
-                        self.check_cancel()?;
-                        n.map_err(DialogueError::Operator)?
-                    }
-                };
-                let note = note.filter(|n| !n.trim().is_empty());
-                let note = match note {
-                    Some(_) if revisions == MAX_REVISIONS => {
-                        self.journal.warn(
-                            turn,
-                            format!("{MAX_REVISIONS} rounds asked for with a note: the tree is kept as it is"),
-                        );
-                        None
-                    }
-                    n => n,
-                };
-                let Some(note) = note else {
+            let questions = self.questions(turn, &tree, &known)?;
+            let answered = if questions.is_empty() {
+                let Some(note) = self.review(turn, &tree, revisions)? else {
                     return Ok(Outcome::Done {
                         tree,
-                        rho: proxy_ratio(asked, by_operator),
+                        rho: tally.rho(),
                         turns: question_turns,
                     });
                 };
                 revisions += 1;
-                self.record(DialogueEvent::Question {
-                    turn,
-                    label: revise.label.clone(),
-                    text: revise.text.clone(),
-                })?;
-                self.record(DialogueEvent::Answer {
-                    turn,
-                    label: revise.label.clone(),
-                    by: By::Operator.as_str().to_string(),
-                    text: note.clone(),
-                    status: AnswerStatus::Given,
-                })?;
-                // Not a planner question: ρ counts only those.
-                let asked_note = vec![Answered {
-                    question: revise,
-                    by: By::Operator,
-                    text: note,
-                }];
-                let current = tree.clone();
-                let (updated, repairs) = self.tree_step(turn, |p, on| {
-                    p.update(instruction, &current, &asked_note, on)
-                })?;
-                tree = updated;
-                self.record_tree(turn, &tree, repairs)?;
-                known.extend(asked_note);
-                continue;
-            }
-            question_turns += 1;
-            for q in &questions {
-                self.record(DialogueEvent::Question {
-                    turn,
-                    label: q.label.clone(),
-                    text: q.text.clone(),
-                })?;
-            }
-            // The cascade: each expert sees only the residual; early exit when empty.
-            let ctx = context(instruction, &tree, &known);
-            let mut residual = questions.clone();
-            let mut proxies: Vec<Answered> = Vec::new();
-            let mut calls = 0;
-            for (k, name) in names.iter().enumerate() {
-                if residual.is_empty() {
-                    break;
-                }
-                calls += 1;
-                let reply = self.experts.ask(k, &residual, &ctx);
-                self.check_cancel()?;
-                let reply = match reply {
-                    Ok(r) => r,
-                    Err(e) => {
-                        self.record(DialogueEvent::ExpertReplied {
+                note
+            } else {
+                question_turns += 1;
+                match self.question_turn(turn, &questions, &tree, &known, &mut tally)? {
+                    Ok(accepted) => accepted,
+                    Err(missing) => {
+                        return Ok(Outcome::NeedOperator {
                             turn,
-                            expert: name.clone(),
-                            answered: Vec::new(),
-                            abstained: residual.iter().map(|q| q.label.clone()).collect(),
-                            dropped: Vec::new(),
-                            failed: Some(e.clone()),
-                        })?;
-                        self.journal.warn(
-                            turn,
-                            format!("expert {name} failed and abstains on everything: {e}"),
-                        );
-                        continue;
+                            questions: missing,
+                        })
                     }
-                };
-                let (answers, rest, notes) = apply_reply(name, &residual, &reply);
-                if notes.unparseable {
-                    self.journal.warn(
+                }
+            };
+            let current = tree.clone();
+            let (updated, repairs) =
+                self.tree_step(turn, |p, on| p.update(instruction, &current, &answered, on))?;
+            tree = updated;
+            self.record_tree(turn, &tree, repairs)?;
+            known.extend(answered);
+        }
+        Ok(Outcome::TurnCap {
+            tree,
+            rho: tally.rho(),
+            turns: self.limits.max_turns,
+        })
+    }
+
+    /// The planner's questions on the tree, capped (the cap said in a warning).
+    fn questions(
+        &mut self,
+        turn: u32,
+        tree: &str,
+        known: &[Answered],
+    ) -> Result<Vec<Question>, DialogueError> {
+        let analyzed = self.planner.analyze(self.instruction, tree, known);
+        let (questions, asked_for) = self.planned(analyzed)?;
+        if asked_for > questions.len() {
+            self.journal.warn(
+                turn,
+                format!(
+                    "the planner asked {asked_for} questions; the question cap (planner.max_questions) keeps the first {}",
+                    questions.len()
+                ),
+            );
+        }
+        Ok(questions)
+    }
+
+    /// The planner is done; the operator may still ask for another round with
+    /// a note (recorded as their answer to REVISE, so a resumed session replays
+    /// it instead of asking). The note as an answer, or None to keep the tree.
+    fn review(
+        &mut self,
+        turn: u32,
+        tree: &str,
+        revisions: u32,
+    ) -> Result<Option<Vec<Answered>>, DialogueError> {
+        let revise = Question {
+            label: REVISE_LABEL.into(),
+            text: REVISE.into(),
+        };
+        let note = match self
+            .journal
+            .operator_answer(turn, &revise)
+            .map_err(DialogueError::Journal)?
+        {
+            Some(n) => Some(n),
+            None => {
+                let n = self.operator.review_tree(turn, tree);
+                self.check_cancel()?;
+                n.map_err(DialogueError::Operator)?
+            }
+        };
+        let Some(note) = note.filter(|n| !n.trim().is_empty()) else {
+            return Ok(None);
+        };
+        if revisions == MAX_REVISIONS {
+            self.journal.warn(
+                turn,
+                format!("{MAX_REVISIONS} rounds asked for with a note: the tree is kept as it is"),
+            );
+            return Ok(None);
+        }
+        self.record(DialogueEvent::Question {
+            turn,
+            label: revise.label.clone(),
+            text: revise.text.clone(),
+        })?;
+        self.record(DialogueEvent::Answer {
+            turn,
+            label: revise.label.clone(),
+            by: By::Operator.as_str().to_string(),
+            text: note.clone(),
+            status: AnswerStatus::Given,
+        })?;
+        // Not a planner question: ρ counts only those.
+        Ok(Some(vec![Answered {
+            question: revise,
+            by: By::Operator,
+            text: note,
+        }]))
+    }
+
+    /// One turn of questions: recorded, passed down the cascade, the proxy
+    /// answers confirmed, the rest answered by the operator. The accepted
+    /// answers in question order, or the questions still missing an answer.
+    fn question_turn(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+        tree: &str,
+        known: &[Answered],
+        tally: &mut Tally,
+    ) -> Result<Result<Vec<Answered>, Vec<Question>>, DialogueError> {
+        for q in questions {
+            self.record(DialogueEvent::Question {
+                turn,
+                label: q.label.clone(),
+                text: q.text.clone(),
+            })?;
+        }
+        let ctx = context(self.instruction, tree, known);
+        let passed = Cascade {
+            experts: &mut *self.experts,
+            journal: &mut *self.journal,
+            cancel: &self.cancel,
+        }
+        .run(turn, questions, &ctx)?;
+        let mut residual = passed.residual;
+        let mut accepted = self.confirm_proxies(turn, &passed.proxies, &mut residual)?;
+        residual.sort_by_key(|q| questions.iter().position(|x| x == q));
+        let missing = self.ask_operator(turn, &residual, &mut accepted)?;
+        if !missing.is_empty() {
+            return Ok(Err(missing));
+        }
+        // The turn has questions (an empty turn is a review), so ρ is defined.
+        let rho = 1.0 - residual.len() as f64 / questions.len() as f64;
+        tally.asked += questions.len();
+        tally.by_operator += residual.len();
+        self.record(DialogueEvent::Turn {
+            turn,
+            questions: questions.len(),
+            proxy: questions.len() - residual.len(),
+            rho,
+            expert_calls: passed.calls,
+        })?;
+        accepted.sort_by_key(|a| questions.iter().position(|x| *x == a.question));
+        Ok(Ok(accepted))
+    }
+
+    /// Batch confirmation of the proxy answers (decisions already recorded are
+    /// reused); a rejected one goes back to `residual`. The answers kept.
+    fn confirm_proxies(
+        &mut self,
+        turn: u32,
+        proxies: &[Answered],
+        residual: &mut Vec<Question>,
+    ) -> Result<Vec<Answered>, DialogueError> {
+        if !proxies.is_empty() {
+            self.record(DialogueEvent::Proposed {
+                turn,
+                answers: proxies.iter().map(ProxyAnswer::from).collect(),
+            })?;
+        }
+        let mut decisions: Vec<Option<Decision>> = Vec::with_capacity(proxies.len());
+        for p in proxies {
+            let d = self
+                .journal
+                .proxy_decision(turn, p)
+                .map_err(DialogueError::Journal)?;
+            decisions.push(d.map(|(status, text)| match status {
+                AnswerStatus::Rejected => Decision::Reject,
+                AnswerStatus::Edited => Decision::Edit(text),
+                _ => Decision::Accept,
+            }));
+        }
+        let open: Vec<Answered> = proxies
+            .iter()
+            .zip(&decisions)
+            .filter(|(_, d)| d.is_none())
+            .map(|(p, _)| p.clone())
+            .collect();
+        if !open.is_empty() {
+            let fresh = self.operator.confirm(turn, &open);
+            self.check_cancel()?;
+            let fresh = fresh.map_err(DialogueError::Operator)?;
+            if fresh.len() != open.len() {
+                return Err(DialogueError::Operator(format!(
+                    "{} decisions for {} proxy answers",
+                    fresh.len(),
+                    open.len()
+                )));
+            }
+            let mut fresh = fresh.into_iter();
+            for d in decisions.iter_mut().filter(|d| d.is_none()) {
+                *d = fresh.next();
+            }
+        }
+        let mut accepted: Vec<Answered> = Vec::new();
+        for (p, d) in proxies.iter().zip(decisions) {
+            let (status, text) = match d.unwrap_or(Decision::Accept) {
+                Decision::Accept => (AnswerStatus::Confirmed, p.text.clone()),
+                Decision::Edit(t) => (AnswerStatus::Edited, t),
+                Decision::Reject => (AnswerStatus::Rejected, p.text.clone()),
+            };
+            self.record(DialogueEvent::Answer {
+                turn,
+                label: p.question.label.clone(),
+                by: p.by.as_str().to_string(),
+                text: text.clone(),
+                status,
+            })?;
+            if status == AnswerStatus::Rejected {
+                residual.push(p.question.clone());
+            } else {
+                accepted.push(Answered { text, ..p.clone() });
+            }
+        }
+        Ok(accepted)
+    }
+
+    /// The operator, terminal fallback: recorded answers first, then the rest
+    /// of the turn's residual as one batch; answers go to `accepted`. The
+    /// questions still without an answer.
+    fn ask_operator(
+        &mut self,
+        turn: u32,
+        residual: &[Question],
+        accepted: &mut Vec<Answered>,
+    ) -> Result<Vec<Question>, DialogueError> {
+        let mut answers: Vec<Option<String>> = Vec::with_capacity(residual.len());
+        // Answers committed live during this turn (not recorded twice); a
+        // resumed session's stored answers are recorded again, so that its
+        // stream shows them.
+        let mut recorded: Vec<bool> = Vec::with_capacity(residual.len());
+        for q in residual {
+            let a = self
+                .journal
+                .operator_answer(turn, q)
+                .map_err(DialogueError::Journal)?;
+            recorded.push(false);
+            answers.push(a);
+        }
+        let pending: Vec<Question> = residual
+            .iter()
+            .zip(&answers)
+            .filter(|(_, a)| a.is_none())
+            .map(|(q, _)| q.clone())
+            .collect();
+        if !pending.is_empty() {
+            self.record(DialogueEvent::OperatorPending {
+                turn,
+                questions: pending.iter().map(Asked::from).collect(),
+            })?;
+            // Answers given one by one are recorded as they come.
+            let mut committed = vec![false; pending.len()];
+            let fresh = {
+                let journal = &mut *self.journal;
+                let mut commit = |k: usize, text: &str| -> Result<(), String> {
+                    let q = pending.get(k).ok_or_else(|| format!("no question {k}"))?;
+                    if text.trim().is_empty() {
+                        return Ok(());
+                    }
+                    journal.record(DialogueEvent::Answer {
                         turn,
-                        format!("expert {name}'s reply has no answer section (b); it abstains on everything"),
-                    );
-                }
-                let mut dropped = Vec::new();
-                for (what, why, labels) in [
-                    (
-                        "answers to questions not in its residual",
-                        "not in its residual",
-                        &notes.unknown_labels,
-                    ),
-                    ("second answers", "answered twice", &notes.duplicate_labels),
-                    ("empty answers", "empty answer", &notes.empty_answers),
-                ] {
-                    if !labels.is_empty() {
-                        let message =
-                            format!("expert {name}: dropped {what}: {}", labels.join(", "));
-                        tracing::warn!("{message}");
-                        self.journal.warn(turn, message);
-                        dropped.extend(labels.iter().map(|l| Dropped {
-                            label: l.clone(),
-                            why: why.to_string(),
-                        }));
-                    }
-                }
-                self.record(DialogueEvent::ExpertReplied {
-                    turn,
-                    expert: name.clone(),
-                    answered: answers.iter().map(|a| a.question.label.clone()).collect(),
-                    abstained: rest.iter().map(|q| q.label.clone()).collect(),
-                    dropped,
-                    failed: None,
-                })?;
-                proxies.extend(answers);
-                residual = rest;
-            }
-            if !proxies.is_empty() {
-                self.record(DialogueEvent::Proposed {
-                    turn,
-                    answers: proxies.iter().map(ProxyAnswer::from).collect(),
-                })?;
-            }
-            // Batch confirmation: decisions already recorded are reused.
-            let mut decisions: Vec<Option<Decision>> = Vec::with_capacity(proxies.len());
-            for p in &proxies {
-                let d = self
-                    .journal
-                    .proxy_decision(turn, p)
-                    .map_err(DialogueError::Journal)?;
-                decisions.push(d.map(|(status, text)| match status {
-                    AnswerStatus::Rejected => Decision::Reject,
-                    AnswerStatus::Edited => Decision::Edit(text),
-                    _ => Decision::Accept,
-                }));
-            }
-            let open: Vec<Answered> = proxies
-                .iter()
-                .zip(&decisions)
-                .filter(|(_, d)| d.is_none())
-                .map(|(p, _)| p.clone())
-                .collect();
-            if !open.is_empty() {
-                let fresh = self.operator.confirm(turn, &open);
-                self.check_cancel()?;
-                let fresh = fresh.map_err(DialogueError::Operator)?;
-                if fresh.len() != open.len() {
-                    return Err(DialogueError::Operator(format!(
-                        "{} decisions for {} proxy answers",
-                        fresh.len(),
-                        open.len()
-                    )));
-                }
-                let mut fresh = fresh.into_iter();
-                for d in decisions.iter_mut().filter(|d| d.is_none()) {
-                    *d = fresh.next();
-                }
-            }
-            let mut accepted: Vec<Answered> = Vec::new();
-            for (p, d) in proxies.iter().zip(decisions) {
-                let (status, text) = match d.unwrap_or(Decision::Accept) {
-                    Decision::Accept => (AnswerStatus::Confirmed, p.text.clone()),
-                    Decision::Edit(t) => (AnswerStatus::Edited, t),
-                    Decision::Reject => (AnswerStatus::Rejected, p.text.clone()),
+                        label: q.label.clone(),
+                        by: By::Operator.as_str().to_string(),
+                        text: text.to_string(),
+                        status: AnswerStatus::Given,
+                    })?;
+                    committed[k] = true;
+                    Ok(())
                 };
-                self.record(DialogueEvent::Answer {
-                    turn,
-                    label: p.question.label.clone(),
-                    by: p.by.as_str().to_string(),
-                    text: text.clone(),
-                    status,
-                })?;
-                if status == AnswerStatus::Rejected {
-                    residual.push(p.question.clone());
-                } else {
-                    accepted.push(Answered { text, ..p.clone() });
-                }
+                self.operator.answer_batch_live(turn, &pending, &mut commit)
+            };
+            self.check_cancel()?;
+            let fresh = fresh.map_err(DialogueError::Operator)?;
+            if fresh.len() != pending.len() {
+                return Err(DialogueError::Operator(format!(
+                    "{} answers for {} questions",
+                    fresh.len(),
+                    pending.len()
+                )));
             }
-            residual.sort_by_key(|q| questions.iter().position(|x| x == q));
-            // The operator, terminal fallback: recorded answers first, then the
-            // rest of the turn's residual as one batch.
-            let mut answers: Vec<Option<String>> = Vec::with_capacity(residual.len());
-            // Answers committed live during this turn (not recorded twice); a
-            // resumed session's stored answers are recorded again, so that its
-            // stream shows them.
-            let mut recorded: Vec<bool> = Vec::with_capacity(residual.len());
-            for q in &residual {
-                let a = self
-                    .journal
-                    .operator_answer(turn, q)
-                    .map_err(DialogueError::Journal)?;
-                recorded.push(false);
-                answers.push(a);
-            }
-            let pending: Vec<Question> = residual
-                .iter()
-                .zip(&answers)
-                .filter(|(_, a)| a.is_none())
-                .map(|(q, _)| q.clone())
-                .collect();
-            if !pending.is_empty() {
-                self.record(DialogueEvent::OperatorPending {
-                    turn,
-                    questions: pending.iter().map(Asked::from).collect(),
-                })?;
-                // Answers given one by one are recorded as they come.
-                let mut committed = vec![false; pending.len()];
-                let fresh = {
-                    let journal = &mut *self.journal;
-                    let mut commit = |k: usize, text: &str| -> Result<(), String> {
-                        let q = pending.get(k).ok_or_else(|| format!("no question {k}"))?;
-                        if text.trim().is_empty() {
-                            return Ok(());
-                        }
-                        journal.record(DialogueEvent::Answer {
-                            turn,
-                            label: q.label.clone(),
-                            by: By::Operator.as_str().to_string(),
-                            text: text.to_string(),
-                            status: AnswerStatus::Given,
-                        })?;
-                        committed[k] = true;
-                        Ok(())
-                    };
-                    self.operator.answer_batch_live(turn, &pending, &mut commit)
-                };
-                self.check_cancel()?;
-                let fresh = fresh.map_err(DialogueError::Operator)?;
-                if fresh.len() != pending.len() {
-                    return Err(DialogueError::Operator(format!(
-                        "{} answers for {} questions",
-                        fresh.len(),
-                        pending.len()
-                    )));
-                }
-                let mut fresh = fresh.into_iter().zip(committed);
-                for (a, already) in answers.iter_mut().zip(recorded.iter_mut()) {
-                    if a.is_none() {
-                        if let Some((text, c)) = fresh.next() {
-                            *a = text;
-                            *already = c;
-                        }
+            let mut fresh = fresh.into_iter().zip(committed);
+            for (a, already) in answers.iter_mut().zip(recorded.iter_mut()) {
+                if a.is_none() {
+                    if let Some((text, c)) = fresh.next() {
+                        *a = text;
+                        *already = c;
                     }
                 }
             }
-            let mut missing = Vec::new();
-            for ((q, text), already) in residual.iter().zip(answers).zip(recorded) {
-                let Some(text) = text.filter(|t| !t.trim().is_empty()) else {
-                    missing.push(q.clone());
-                    continue;
-                };
-                if already {
-                    accepted.push(Answered {
-                        question: q.clone(),
-                        by: By::Operator,
-                        text,
-                    });
-                    continue;
-                }
-                self.record(DialogueEvent::Answer {
-                    turn,
-                    label: q.label.clone(),
-                    by: By::Operator.as_str().to_string(),
-                    text: text.clone(),
-                    status: AnswerStatus::Given,
-                })?;
+        }
+        let mut missing = Vec::new();
+        for ((q, text), already) in residual.iter().zip(answers).zip(recorded) {
+            let Some(text) = text.filter(|t| !t.trim().is_empty()) else {
+                missing.push(q.clone());
+                continue;
+            };
+            if already {
                 accepted.push(Answered {
                     question: q.clone(),
                     by: By::Operator,
                     text,
                 });
+                continue;
             }
-            if !missing.is_empty() {
-                return Ok(Outcome::NeedOperator {
-                    turn,
-                    questions: missing,
-                });
-            }
-            // The turn has questions (an empty turn ended above), so ρ is defined.
-            let rho = 1.0 - residual.len() as f64 / questions.len() as f64;
-            asked += questions.len();
-            by_operator += residual.len();
-            self.record(DialogueEvent::Turn {
+            self.record(DialogueEvent::Answer {
                 turn,
-                questions: questions.len(),
-                proxy: questions.len() - residual.len(),
-                rho,
-                expert_calls: calls,
+                label: q.label.clone(),
+                by: By::Operator.as_str().to_string(),
+                text: text.clone(),
+                status: AnswerStatus::Given,
             })?;
-            accepted.sort_by_key(|a| questions.iter().position(|x| *x == a.question));
-            let current = tree.clone();
-            let (updated, repairs) =
-                self.tree_step(turn, |p, on| p.update(instruction, &current, &accepted, on))?;
-            tree = updated;
-            self.record_tree(turn, &tree, repairs)?;
-            known.extend(accepted);
+            accepted.push(Answered {
+                question: q.clone(),
+                by: By::Operator,
+                text,
+            });
         }
-        Ok(Outcome::TurnCap {
-            tree,
-            rho: proxy_ratio(asked, by_operator),
-            turns: self.limits.max_turns,
-        })
+        Ok(missing)
     }
 }

@@ -16,6 +16,7 @@ pub mod config;
 pub mod event;
 pub mod lock;
 pub mod operators;
+pub mod outcome;
 mod recorder;
 pub mod runner;
 mod store;
@@ -23,6 +24,7 @@ mod store;
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
+pub use outcome::ExecOutcome;
 pub use runner::{
     ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start, Stopper,
 };

@@ -9,9 +9,9 @@ use super::bus::Bus;
 use super::config::SessionConfig;
 use super::event::{Event, PluginRow, SessionEvent, SessionStatus, WeakNode};
 use super::operators::{SessionOperator, TreeReview};
+pub use super::outcome::{ExecOptions, ExecOutcome, PlanOutcome, RunResult, SessionOutcome};
 use super::recorder::Recorder;
 use super::store::{Store, StoreError};
-use crate::bt::engine::Status;
 use crate::bt::estimate::{self, Rates};
 use crate::bt::Document;
 use crate::cancel::CancelToken;
@@ -93,6 +93,24 @@ pub struct RunnerOptions {
     pub config_path: Option<PathBuf>,
 }
 
+impl RunnerOptions {
+    /// A session read from `config_path`: its text is stored with a new
+    /// session, its path kept to resume it later; no extra plugin directories.
+    pub fn for_file(
+        command: &'static str,
+        config_path: &Path,
+        out_dir: PathBuf,
+    ) -> Result<RunnerOptions, crate::input::InputError> {
+        Ok(RunnerOptions {
+            command,
+            out_dir,
+            extra_plugin_dirs: Vec::new(),
+            config_text: crate::input::read_text(config_path)?,
+            config_path: Some(config_path.to_path_buf()),
+        })
+    }
+}
+
 /// Stops one session; cheap to clone, callable from any thread.
 #[derive(Clone)]
 pub struct Stopper {
@@ -110,66 +128,6 @@ impl Stopper {
     pub fn wait_safe(&self, limit: std::time::Duration) -> bool {
         self.stop.wait_safe(limit)
     }
-}
-
-/// How the dialogue ended.
-#[derive(Debug, Clone)]
-pub enum PlanOutcome {
-    Planned {
-        xml: String,
-        path: PathBuf,
-        version: u32,
-        /// None when no question was asked.
-        rho: Option<f64>,
-        turns: u32,
-        turn_cap: bool,
-    },
-    /// The operator must answer these; resume with more answers.
-    NeedOperator { turn: u32, questions: Vec<Question> },
-    /// The operator cancelled; resumable.
-    Stopped,
-}
-
-#[derive(Debug, Clone)]
-pub struct ExecOptions {
-    pub runs: u32,
-    pub seed: u64,
-    pub time_scale: f64,
-    /// Outcomes appended here (what `stats` reads); None records nothing there.
-    pub record: Option<PathBuf>,
-}
-
-/// One execution of the tree.
-#[derive(Debug, Clone)]
-pub struct RunResult {
-    pub seed: u64,
-    pub status: Status,
-    pub stopped: bool,
-    pub ticks: u64,
-    pub sim_time_s: f64,
-    pub alerts: u32,
-    pub outcomes: Vec<record::Outcome>,
-    pub loop_stats: crate::exec::LoopStats,
-}
-
-#[derive(Debug, Clone, Default)]
-pub struct ExecOutcome {
-    pub runs: Vec<RunResult>,
-    pub lines: Vec<record::RecordLine>,
-    pub stopped: bool,
-}
-
-/// What `run` did, for the frontend's exit status.
-#[derive(Debug, Clone)]
-pub enum SessionOutcome {
-    Planned(PlanOutcome),
-    Declined,
-    Executed(ExecOutcome),
-    /// The resumed session had already executed its tree to the end.
-    AlreadyExecuted,
-    /// The resumed session's execution had been interrupted, and the operator
-    /// (or an answers file without `restart = true`) did not run it again.
-    NotRestarted,
 }
 
 struct Opened {

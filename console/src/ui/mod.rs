@@ -1,8 +1,10 @@
-//! Frontends that are more than printing: the terminal UI. It knows the session
-//! only through its events, the operator port, the cancel token and the stop
-//! handle; nothing of HTTP, XML or plugins.
+//! The frontends: headless (JSON lines or a readable trace) and the terminal UI.
+//! Each knows the session only through its events, the operator port, the
+//! cancel token and the stop handle; nothing of HTTP, XML or plugins. Both give
+//! the session outcome's one exit status (`SessionOutcome::exit_code`).
 //!
 //! May import: `session`, `exec` and `dialogue` (their event types), `bt`
 //! (rendering), `signals`. Never: `llm`, `plugins`.
 
+pub mod headless;
 pub mod tui;

@@ -1,13 +1,13 @@
-//! The headless frontend: one subscriber of the session's bus that prints every
-//! event, as JSON lines (`--json`) or as a readable trace, on its own thread, so
-//! a slow terminal never holds the session up. It also tallies each run's nodes
-//! for the closing table.
+//! The printer: one subscriber of the session's bus that prints every event, as
+//! JSON lines (`--json`) or as a readable trace, on its own thread, so a slow
+//! terminal never holds the session up. It also tallies each run's nodes for
+//! the closing table.
 
-use moa_console::bt::engine::{Category, Status};
-use moa_console::bt::render;
-use moa_console::dialogue::DialogueEvent;
-use moa_console::exec::{ActionEnd, ExecEvent, NodeRow};
-use moa_console::session::{Bus, Event, SessionEvent};
+use crate::bt::engine::{Category, Status};
+use crate::bt::render;
+use crate::dialogue::DialogueEvent;
+use crate::exec::{ActionEnd, ExecEvent, NodeRow};
+use crate::session::{Bus, Event, SessionEvent};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::thread::JoinHandle;
@@ -28,6 +28,15 @@ pub struct Printed {
     /// One tally per execution, in order.
     pub runs: Vec<Trace>,
     pub write_error: Option<std::io::Error>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// Kept as the io error, so that a closed pipe is told apart (exit 141).
+    #[error("cannot write the output: {0}")]
+    Write(#[source] std::io::Error),
+    #[error("the output thread panicked")]
+    Panicked,
 }
 
 pub struct Printer {
@@ -61,13 +70,13 @@ impl Printer {
                     Style::Json => writeln!(
                         out,
                         "{}",
-                        moa_console::secrets::for_terminal(&e.event.to_json_line())
+                        crate::secrets::for_terminal(&e.event.to_json_line())
                     ),
                     Style::Readable { exec_trace } => {
                         let labels = printed.runs.last();
                         match readable(&e.event, labels, exec_trace) {
                             Some(line) => {
-                                writeln!(out, "{}", moa_console::secrets::for_terminal(&line))
+                                writeln!(out, "{}", crate::secrets::for_terminal(&line))
                             }
                             None => Ok(()),
                         }
@@ -86,13 +95,10 @@ impl Printer {
     }
 
     /// Waits for the bus to close and everything to be printed.
-    pub fn finish(self) -> anyhow::Result<Printed> {
-        let mut p = self
-            .thread
-            .join()
-            .map_err(|_| anyhow::anyhow!("the output thread panicked"))?;
+    pub fn finish(self) -> Result<Printed, OutputError> {
+        let mut p = self.thread.join().map_err(|_| OutputError::Panicked)?;
         if let Some(e) = p.write_error.take() {
-            return Err(anyhow::Error::new(e).context("cannot write the output"));
+            return Err(OutputError::Write(e));
         }
         Ok(p)
     }
@@ -107,12 +113,6 @@ fn one_line(s: &str) -> String {
 
 /// The most of one outside text a trace line shows.
 const MAX_FIELD: usize = 2000;
-
-/// What stops `runner`'s session when its output is gone.
-pub fn stopper(runner: &moa_console::session::Runner) -> impl Fn() + Send + 'static {
-    let stopper = runner.stopper();
-    move || stopper.stop()
-}
 
 /// Per-node tallies of one run, for the closing table. Actions are tallied from
 /// the run's recorded outcomes (ok = its verifying condition held, or, with none
@@ -178,7 +178,7 @@ fn labels(nodes: &[NodeRow]) -> BTreeMap<u32, String> {
 }
 
 impl Trace {
-    fn new(nodes: &[NodeRow]) -> Trace {
+    pub fn new(nodes: &[NodeRow]) -> Trace {
         Trace {
             labels: labels(nodes),
             ..Trace::default()
@@ -192,7 +192,7 @@ impl Trace {
             .unwrap_or_else(|| format!("uid {uid}"))
     }
 
-    fn observe(&mut self, e: &ExecEvent) {
+    pub fn observe(&mut self, e: &ExecEvent) {
         match e {
             // Halted attempts are not outcomes: a call, neither ok nor failed.
             ExecEvent::ActionEnded {
@@ -220,7 +220,7 @@ impl Trace {
         }
     }
 
-    pub fn add_outcomes(&mut self, outcomes: &[moa_console::exec::record::Outcome]) {
+    pub fn add_outcomes(&mut self, outcomes: &[crate::exec::record::Outcome]) {
         for o in outcomes {
             let t = self.nodes.entry(o.uid).or_default();
             t.attempts += 1;

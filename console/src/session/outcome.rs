@@ -1,0 +1,112 @@
+//! How a session ended, and the one exit status every frontend gives for it.
+//!
+//! | status | meaning |
+//! |---|---|
+//! | 0 | planned (`plan`), or the tree ran and succeeded; several runs (`--runs K`): all of them finished |
+//! | 1 | the tree failed, or could not run |
+//! | 3 | operator answers are missing (resume with more) |
+//! | 4 | the planner's turn cap was reached |
+//! | 5 | the operator declined the tree, or did not restart an interrupted run |
+//! | 130, 128 + N | stopped by Ctrl-C, or by signal N |
+
+use crate::bt::engine::Status;
+use crate::dialogue::Question;
+use crate::exec::record;
+use std::path::PathBuf;
+
+/// How the dialogue ended.
+#[derive(Debug, Clone)]
+pub enum PlanOutcome {
+    Planned {
+        xml: String,
+        path: PathBuf,
+        version: u32,
+        /// None when no question was asked.
+        rho: Option<f64>,
+        turns: u32,
+        turn_cap: bool,
+    },
+    /// The operator must answer these; resume with more answers.
+    NeedOperator { turn: u32, questions: Vec<Question> },
+    /// The operator cancelled; resumable.
+    Stopped,
+}
+
+#[derive(Debug, Clone)]
+pub struct ExecOptions {
+    pub runs: u32,
+    pub seed: u64,
+    pub time_scale: f64,
+    /// Outcomes appended here (what `stats` reads); None records nothing there.
+    pub record: Option<PathBuf>,
+}
+
+/// One execution of the tree.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    pub seed: u64,
+    pub status: Status,
+    pub stopped: bool,
+    pub ticks: u64,
+    pub sim_time_s: f64,
+    pub alerts: u32,
+    pub outcomes: Vec<record::Outcome>,
+    pub loop_stats: crate::exec::LoopStats,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ExecOutcome {
+    pub runs: Vec<RunResult>,
+    pub lines: Vec<record::RecordLine>,
+    pub stopped: bool,
+}
+
+/// What `run` did, for the frontend's exit status.
+#[derive(Debug, Clone)]
+pub enum SessionOutcome {
+    Planned(PlanOutcome),
+    Declined,
+    Executed(ExecOutcome),
+    /// The resumed session had already executed its tree to the end.
+    AlreadyExecuted,
+    /// The resumed session's execution had been interrupted, and the operator
+    /// (or an answers file without `restart = true`) did not run it again.
+    NotRestarted,
+}
+
+impl PlanOutcome {
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            PlanOutcome::Planned { turn_cap: true, .. } => 4,
+            PlanOutcome::Planned { .. } => 0,
+            PlanOutcome::NeedOperator { .. } => 3,
+            PlanOutcome::Stopped => crate::signals::stopped_status(),
+        }
+    }
+}
+
+impl ExecOutcome {
+    /// One run: 0 only if it succeeded. Several runs are an evaluation: 0 once
+    /// they all finished, whatever each one's status.
+    pub fn exit_code(&self) -> u8 {
+        if self.stopped {
+            return crate::signals::stopped_status();
+        }
+        match self.runs.as_slice() {
+            [one] if one.status == Status::Success => 0,
+            [_] | [] => 1,
+            _ => 0,
+        }
+    }
+}
+
+impl SessionOutcome {
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            SessionOutcome::Planned(p) => p.exit_code(),
+            SessionOutcome::Declined | SessionOutcome::NotRestarted => 5,
+            SessionOutcome::AlreadyExecuted => 1,
+            SessionOutcome::Executed(out) => out.exit_code(),
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! The closing lines of an execution: the per-node table of a single run, or
+//! one line per run and the success rates of several.
+
+use super::printer::Printed;
+use crate::bt::engine::Status;
+use crate::exec::record;
+use crate::session::ExecOutcome;
+use std::io::Write;
+
+/// Writes the closing lines to stdout (the trace's tallies with the run's outcomes).
+pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<()> {
+    let stdout = std::io::stdout();
+    let mut w = stdout.lock();
+    let mut traces = printed.runs.into_iter();
+    let (mut succeeded, mut unaided) = (0, 0);
+    for (k, r) in out.runs.iter().enumerate() {
+        let mut trace = traces.next().unwrap_or_default();
+        trace.add_outcomes(&r.outcomes);
+        if r.status == Status::Success {
+            succeeded += 1;
+            if r.alerts == 0 {
+                unaided += 1;
+            }
+        }
+        if runs == 1 {
+            writeln!(w)?;
+            write!(w, "{}", trace.table())?;
+            let l = &r.loop_stats;
+            writeln!(
+                w,
+                "{} after {:.2} s ({} ticks){}",
+                r.status,
+                r.sim_time_s,
+                r.ticks,
+                if l.periods > 0 {
+                    format!(
+                        "; loop {:.1} Hz, jitter p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms{}",
+                        l.rate_hz,
+                        l.jitter_p50_ms,
+                        l.jitter_p99_ms,
+                        l.jitter_max_ms,
+                        if l.watchdog_holds > 0 {
+                            format!("; the watchdog held the robot {} times", l.watchdog_holds)
+                        } else {
+                            String::new()
+                        }
+                    )
+                } else {
+                    String::new()
+                }
+            )?;
+        } else {
+            writeln!(
+                w,
+                "run {:>3} (seed {}): {} after {:.1} s, {} staff alert{}",
+                k + 1,
+                r.seed,
+                r.status,
+                r.sim_time_s,
+                r.alerts,
+                if r.alerts == 1 { "" } else { "s" }
+            )?;
+        }
+    }
+    if runs > 1 {
+        writeln!(
+            w,
+            "\n{succeeded}/{runs} runs ended in SUCCESS, {unaided} of them without a staff alert"
+        )?;
+        write!(w, "{}", record::rates_markdown(&record::rates(&out.lines)))?;
+    }
+    Ok(())
+}

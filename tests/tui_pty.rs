@@ -323,3 +323,56 @@ fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
     assert_eq!(store.session(&id).unwrap().status, "stopped");
     assert!(store.execution_interrupted(&id).is_ok());
 }
+
+/// The same outcome gives the same exit status in both frontends: a tree the
+/// operator declines is 5 from the keyboard and from an answers file.
+#[test]
+fn a_declined_tree_exits_5_in_the_console_and_headless() {
+    let (dir, _server, session) = setup();
+    let cfg = session.display().to_string();
+    let mut c = Console::start(
+        dir.path(),
+        &[
+            "run",
+            &cfg,
+            "--instruction",
+            "Make a smoothie",
+            "--seed",
+            "2",
+            "--no-record",
+        ],
+    );
+    drive_dialogue(&mut c);
+    c.keys("n");
+    c.wait_for("not executed: declined");
+    let s = c.quit();
+    assert!(s.contains("EXIT=5"), "{s}");
+    let (store, id) = only_session(dir.path());
+    assert_eq!(store.session(&id).unwrap().status, "declined");
+    drop(store);
+
+    std::fs::write(
+        dir.path().join("answers.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[run]\naccept = false\n",
+    )
+    .unwrap();
+    let out = moa_e2e_tests::console_in(dir.path())
+        .args([
+            "run",
+            &cfg,
+            "--instruction",
+            "Make a smoothie",
+            "--seed",
+            "2",
+        ])
+        .args(["--no-record", "--answers", "answers.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(5),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

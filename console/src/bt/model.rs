@@ -74,11 +74,6 @@ impl Node {
         self.attr(key).map(|a| a.value.as_str())
     }
 
-    /// The instance name: the `name` attribute, else the ID (BT.CPP's default).
-    pub fn instance_name(&self) -> &str {
-        self.attr_value("name").unwrap_or(&self.id)
-    }
-
     /// The element's tag as written.
     pub fn tag(&self) -> &str {
         match self.form {

@@ -104,16 +104,6 @@ impl Request {
             ..Request::default()
         }
     }
-
-    pub fn system_user(system: impl Into<String>, user: impl Into<String>) -> Request {
-        Request {
-            messages: vec![
-                Message::text(Role::System, system),
-                Message::text(Role::User, user),
-            ],
-            ..Request::default()
-        }
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

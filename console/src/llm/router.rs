@@ -32,7 +32,6 @@ pub struct Router {
     observer: Option<Observer>,
     cancel: Option<CancelToken>,
     memo: Mutex<VecDeque<Exchange>>,
-    calls: Mutex<u64>,
 }
 
 /// How often a cancellable call looks at its token.
@@ -46,7 +45,6 @@ impl Router {
             observer: None,
             cancel: None,
             memo: Mutex::new(VecDeque::new()),
-            calls: Mutex::new(0),
         }
     }
 
@@ -129,11 +127,6 @@ impl Router {
         self
     }
 
-    /// Live calls made so far (memoized ones not counted).
-    pub fn live_calls(&self) -> u64 {
-        *self.calls.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
     pub fn names(&self) -> impl Iterator<Item = &str> {
         self.providers.keys().map(String::as_str)
     }
@@ -186,7 +179,6 @@ impl LlmService for Router {
                 return Err(e);
             }
         };
-        *self.calls.lock().unwrap_or_else(|e| e.into_inner()) += 1;
         if let Some(rec) = &self.recorder {
             rec(&Exchange {
                 model: model.to_string(),

@@ -110,3 +110,51 @@ impl SessionOutcome {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(status: Status) -> RunResult {
+        RunResult {
+            seed: 0,
+            status,
+            stopped: false,
+            ticks: 1,
+            sim_time_s: 0.0,
+            alerts: 0,
+            outcomes: Vec::new(),
+            loop_stats: Default::default(),
+        }
+    }
+
+    fn executed(runs: Vec<RunResult>, stopped: bool) -> SessionOutcome {
+        SessionOutcome::Executed(ExecOutcome {
+            runs,
+            lines: Vec::new(),
+            stopped,
+        })
+    }
+
+    #[test]
+    fn one_run_exits_0_only_on_success_and_an_evaluation_once_all_runs_finished() {
+        assert_eq!(executed(vec![run(Status::Success)], false).exit_code(), 0);
+        assert_eq!(executed(vec![run(Status::Failure)], false).exit_code(), 1);
+        assert_eq!(executed(Vec::new(), false).exit_code(), 1);
+        let eval = vec![run(Status::Failure), run(Status::Success)];
+        assert_eq!(executed(eval.clone(), false).exit_code(), 0);
+        // No signal in this process: a stop is Ctrl-C's 130.
+        assert_eq!(executed(eval, true).exit_code(), 130);
+        assert_eq!(SessionOutcome::Declined.exit_code(), 5);
+        assert_eq!(SessionOutcome::NotRestarted.exit_code(), 5);
+        assert_eq!(SessionOutcome::AlreadyExecuted.exit_code(), 1);
+        assert_eq!(
+            SessionOutcome::Planned(PlanOutcome::NeedOperator {
+                turn: 1,
+                questions: Vec::new()
+            })
+            .exit_code(),
+            3
+        );
+    }
+}

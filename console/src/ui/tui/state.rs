@@ -162,6 +162,18 @@ pub struct ExecPanel {
     pub robot: Option<String>,
 }
 
+impl ExecPanel {
+    /// A verdict on `uid`: held (counted ok) or not.
+    pub fn count_verdict(&mut self, uid: u32, held: bool) {
+        let t = self.tally.entry(uid).or_default();
+        if held {
+            t.0 += 1;
+        } else {
+            t.1 += 1;
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Alert {
     pub text: String,

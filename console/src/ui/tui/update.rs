@@ -9,7 +9,7 @@ use crate::bt::engine::{Event as EngineEvent, Status};
 use crate::bt::render::Marks;
 use crate::dialogue::run::Decision;
 use crate::dialogue::DialogueEvent;
-use crate::exec::ExecEvent;
+use crate::exec::{ExecEvent, Stamped};
 use crate::session::{Event, SessionEvent};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
@@ -90,13 +90,6 @@ fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
 pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
     app.dirty = true;
     let mut out = Vec::new();
-    let mut alert = |app: &mut App, text: String| {
-        app.log_line(format!("ALERT {text}"));
-        app.alerts.push(Alert { text, acked: false });
-        if app.bell {
-            out.push(Command::Bell);
-        }
-    };
     match e {
         Event::Stream(h) => app.session = h.session.clone(),
         Event::Warning(w) => app.log_line(format!("warning: {}", w.message)),
@@ -113,261 +106,278 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
         )),
         Event::Plugin(p) => app.log_line(format!("{} {}: {}", p.plugin, p.kind, p.payload)),
         Event::DryRun(_) => {}
-        Event::Session(s) => match s {
-            SessionEvent::SessionStatus {
-                session, status, ..
-            } => {
-                app.session = Some(session.clone());
-                app.status = Some(*status);
-            }
-            SessionEvent::Estimate {
-                p,
-                threshold,
-                weak,
-                nodes,
-                ..
-            } => {
-                app.tree.estimate = Some((*p, *threshold));
-                app.tree.weak = weak.iter().map(|w| (w.uid, w.p)).collect();
-                app.tree.p = nodes.iter().copied().collect();
-            }
-            SessionEvent::TreeDecision {
-                version, accepted, ..
-            } => app.log_line(format!(
-                "tree v{version} {}",
-                if *accepted { "accepted" } else { "declined" }
-            )),
-            SessionEvent::Resumed { step, .. } => app.log_line(format!("resumed at the {step}")),
-            SessionEvent::Plugins { plugins } => {
-                for p in plugins {
-                    app.plugins.push(match (&p.refused, &p.name) {
-                        (Some(why), _) => format!("refused  {}: {why}", p.file),
-                        (None, name) => format!(
-                            "loaded   {:<12} {:<8} {:<20} {}",
-                            name.as_deref().unwrap_or_default(),
-                            p.version.as_deref().unwrap_or_default(),
-                            p.kinds.join(", "),
-                            p.file
-                        ),
-                    });
-                }
-            }
-            SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. } => {}
-        },
-        Event::Dialogue(d) => match d {
-            DialogueEvent::Tree {
-                version, xml, path, ..
-            } => set_tree(app, *version, xml, path.as_deref().unwrap_or("tree.xml")),
-            DialogueEvent::Question { turn, label, text } => {
-                let t = turn_mut(app, *turn);
-                if !t.rows.iter().any(|r| r.label == *label) {
-                    t.rows.push(QuestionRow {
-                        label: label.clone(),
-                        text: text.clone(),
-                        parts: Default::default(),
-                        answer: None,
-                    });
-                }
-                app.open_turns = [*turn].into();
-            }
-            DialogueEvent::ExpertReplied {
-                turn,
-                expert,
-                answered,
-                abstained,
-                dropped,
-                failed,
-            } => {
-                if !app.experts.contains(expert) {
-                    app.experts.push(expert.clone());
-                }
-                let mut set = |label: &str, part: Part| {
-                    if let Some(r) = row_mut(app, *turn, label) {
-                        r.parts.insert(expert.clone(), part);
-                    }
-                };
-                for l in answered {
-                    set(l, Part::Answered);
-                }
-                for l in abstained {
-                    set(
-                        l,
-                        if failed.is_some() {
-                            Part::Failed
-                        } else {
-                            Part::Abstained
-                        },
-                    );
-                }
-                for d in dropped {
-                    set(&d.label, Part::Dropped(d.why.clone()));
-                }
-                turn_mut(app, *turn).expert_calls += 1;
-            }
-            DialogueEvent::Answer {
-                turn,
-                label,
-                by,
-                text,
-                status,
-            } => {
-                if let Some(r) = row_mut(app, *turn, label) {
-                    r.answer = Some((by.clone(), text.clone(), *status));
-                }
-                if by == "operator" && !app.history.contains(text) {
-                    app.history.push(text.clone());
-                }
-            }
-            DialogueEvent::Turn {
-                turn,
-                rho,
-                expert_calls,
-                ..
-            } => {
-                let t = turn_mut(app, *turn);
-                t.rho = Some(*rho);
-                t.expert_calls = *expert_calls;
-            }
-            DialogueEvent::PlannerRepair {
-                attempt, errors, ..
-            } => app.log_line(format!(
-                "planner repair {attempt}: {}",
-                errors.first().map(String::as_str).unwrap_or_default()
-            )),
-            DialogueEvent::NeedOperator { .. }
-            | DialogueEvent::Done { .. }
-            | DialogueEvent::Proposed { .. }
-            | DialogueEvent::OperatorPending { .. }
-            | DialogueEvent::Ask { .. }
-            | DialogueEvent::Confirm { .. } => {}
-        },
-        Event::Exec(s) => {
-            app.exec.t = s.t;
-            match &s.event {
-                ExecEvent::RunStarted { robot, .. } => {
-                    app.executing = true;
-                    app.exec = Default::default();
-                    app.exec.robot = Some(robot.clone());
-                    app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
-                    app.view = View::Tree;
-                }
-                ExecEvent::ActionStarted {
-                    uid,
-                    id,
-                    name,
-                    policy,
-                    attempt,
-                    cycle,
-                    budget_s,
-                    instruction,
-                } => {
-                    app.exec.action = Some(ActionNow {
-                        uid: *uid,
-                        id: id.clone(),
-                        name: name.clone(),
-                        policy: policy.clone(),
-                        instruction: instruction.clone(),
-                        budget_s: *budget_s,
-                        started_t: s.t,
-                        attempt: *attempt,
-                        cycle: *cycle,
-                    });
-                    app.tree.running = Some(*uid);
-                }
-                ExecEvent::ActionEnded { uid, .. } => {
-                    if app.exec.action.as_ref().is_some_and(|a| a.uid == *uid) {
-                        app.exec.action = None;
-                    }
-                }
-                ExecEvent::Verdict {
-                    uid,
-                    id,
-                    checker,
-                    verdict,
-                    reason,
-                    status,
-                } => {
-                    app.exec.last_verdict = Some((
-                        id.clone(),
-                        verdict.to_string(),
-                        reason.clone(),
-                        checker.clone(),
-                    ));
-                    let t = app.exec.tally.entry(*uid).or_default();
-                    if *status == Status::Success {
-                        t.0 += 1;
-                    } else {
-                        t.1 += 1;
-                    }
-                }
-                ExecEvent::OperatorAlert { name, .. } => {
-                    alert(app, format!("staff needed: {name}"))
-                }
-                ExecEvent::PluginFault { error, .. } => alert(app, format!("plugin fault: {error}")),
-                ExecEvent::Refused { id, reason, .. } => {
-                    alert(app, format!("robot edge refused {id}: {reason}"))
-                }
-                ExecEvent::Clamped {
-                    joint, wanted, sent, why, ..
-                } => app.log_line(format!(
-                    "robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
-                )),
-                ExecEvent::PolicyLate { policy, held, .. } => app.log_line(format!(
-                    "policy '{policy}' late: the robot held {held} periods"
-                )),
-                ExecEvent::PluginStatus {
-                    instance,
-                    state,
-                    reason,
-                    ..
-                } => {
-                    let line = format!("{instance} {state:?}: {reason}").to_lowercase();
-                    app.plugins.push(line.clone());
-                    alert(app, line);
-                }
-                ExecEvent::Loop {
-                    rate_hz,
-                    jitter_p99_ms,
-                    ..
-                } => {
-                    app.exec.rate_hz = Some(*rate_hz);
-                    app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
-                }
-                ExecEvent::Transition { uid, from, to, .. } => {
-                    if let Some(m) = &mut app.tree.marks {
-                        m.apply(&EngineEvent::Transition {
-                            uid: *uid,
-                            from: *from,
-                            to: *to,
-                        });
-                    }
-                }
-                ExecEvent::Counter { uid, counter, .. } => {
-                    if let Some(m) = &mut app.tree.marks {
-                        m.apply(&EngineEvent::Counter {
-                            uid: *uid,
-                            counter: *counter,
-                        });
-                    }
-                }
-                ExecEvent::Halted { uid, .. } => {
-                    if let Some(m) = &mut app.tree.marks {
-                        m.apply(&EngineEvent::Halted { uid: *uid });
-                    }
-                }
-                ExecEvent::Stopped { latency_ms } => app.log_line(format!(
-                    "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
-                )),
-                ExecEvent::RunEnded { status, .. } => {
-                    app.executing = false;
-                    app.exec.status = Some(*status);
-                    app.exec.action = None;
-                    app.tree.running = None;
-                }
-            }
-        }
+        Event::Session(s) => apply_session(app, s),
+        Event::Dialogue(d) => apply_dialogue(app, d),
+        Event::Exec(s) => apply_exec(app, s, &mut out),
     }
     out
+}
+
+/// An alert: logged, listed until acknowledged, and a bell when enabled.
+fn alert(app: &mut App, out: &mut Vec<Command>, text: String) {
+    app.log_line(format!("ALERT {text}"));
+    app.alerts.push(Alert { text, acked: false });
+    if app.bell {
+        out.push(Command::Bell);
+    }
+}
+
+fn apply_session(app: &mut App, s: &SessionEvent) {
+    match s {
+        SessionEvent::SessionStatus {
+            session, status, ..
+        } => {
+            app.session = Some(session.clone());
+            app.status = Some(*status);
+        }
+        SessionEvent::Estimate {
+            p,
+            threshold,
+            weak,
+            nodes,
+            ..
+        } => {
+            app.tree.estimate = Some((*p, *threshold));
+            app.tree.weak = weak.iter().map(|w| (w.uid, w.p)).collect();
+            app.tree.p = nodes.iter().copied().collect();
+        }
+        SessionEvent::TreeDecision {
+            version, accepted, ..
+        } => app.log_line(format!(
+            "tree v{version} {}",
+            if *accepted { "accepted" } else { "declined" }
+        )),
+        SessionEvent::Resumed { step, .. } => app.log_line(format!("resumed at the {step}")),
+        SessionEvent::Plugins { plugins } => {
+            for p in plugins {
+                app.plugins.push(match (&p.refused, &p.name) {
+                    (Some(why), _) => format!("refused  {}: {why}", p.file),
+                    (None, name) => format!(
+                        "loaded   {:<12} {:<8} {:<20} {}",
+                        name.as_deref().unwrap_or_default(),
+                        p.version.as_deref().unwrap_or_default(),
+                        p.kinds.join(", "),
+                        p.file
+                    ),
+                });
+            }
+        }
+        SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. } => {}
+    }
+}
+
+fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
+    match d {
+        DialogueEvent::Tree {
+            version, xml, path, ..
+        } => set_tree(app, *version, xml, path.as_deref().unwrap_or("tree.xml")),
+        DialogueEvent::Question { turn, label, text } => {
+            let t = turn_mut(app, *turn);
+            if !t.rows.iter().any(|r| r.label == *label) {
+                t.rows.push(QuestionRow {
+                    label: label.clone(),
+                    text: text.clone(),
+                    parts: Default::default(),
+                    answer: None,
+                });
+            }
+            app.open_turns = [*turn].into();
+        }
+        DialogueEvent::ExpertReplied {
+            turn,
+            expert,
+            answered,
+            abstained,
+            dropped,
+            failed,
+        } => {
+            if !app.experts.contains(expert) {
+                app.experts.push(expert.clone());
+            }
+            let mut set = |label: &str, part: Part| {
+                if let Some(r) = row_mut(app, *turn, label) {
+                    r.parts.insert(expert.clone(), part);
+                }
+            };
+            for l in answered {
+                set(l, Part::Answered);
+            }
+            for l in abstained {
+                set(
+                    l,
+                    if failed.is_some() {
+                        Part::Failed
+                    } else {
+                        Part::Abstained
+                    },
+                );
+            }
+            for d in dropped {
+                set(&d.label, Part::Dropped(d.why.clone()));
+            }
+            turn_mut(app, *turn).expert_calls += 1;
+        }
+        DialogueEvent::Answer {
+            turn,
+            label,
+            by,
+            text,
+            status,
+        } => {
+            if let Some(r) = row_mut(app, *turn, label) {
+                r.answer = Some((by.clone(), text.clone(), *status));
+            }
+            if by == "operator" && !app.history.contains(text) {
+                app.history.push(text.clone());
+            }
+        }
+        DialogueEvent::Turn {
+            turn,
+            rho,
+            expert_calls,
+            ..
+        } => {
+            let t = turn_mut(app, *turn);
+            t.rho = Some(*rho);
+            t.expert_calls = *expert_calls;
+        }
+        DialogueEvent::PlannerRepair {
+            attempt, errors, ..
+        } => app.log_line(format!(
+            "planner repair {attempt}: {}",
+            errors.first().map(String::as_str).unwrap_or_default()
+        )),
+        DialogueEvent::NeedOperator { .. }
+        | DialogueEvent::Done { .. }
+        | DialogueEvent::Proposed { .. }
+        | DialogueEvent::OperatorPending { .. }
+        | DialogueEvent::Ask { .. }
+        | DialogueEvent::Confirm { .. } => {}
+    }
+}
+
+/// The live tree's marks follow the engine's node events.
+fn mark(app: &mut App, e: EngineEvent) {
+    if let Some(m) = &mut app.tree.marks {
+        m.apply(&e);
+    }
+}
+
+fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
+    app.exec.t = s.t;
+    match &s.event {
+        ExecEvent::RunStarted { robot, .. } => {
+            app.executing = true;
+            app.exec = Default::default();
+            app.exec.robot = Some(robot.clone());
+            app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
+            app.view = View::Tree;
+        }
+        ExecEvent::ActionStarted {
+            uid,
+            id,
+            name,
+            policy,
+            attempt,
+            cycle,
+            budget_s,
+            instruction,
+        } => {
+            app.exec.action = Some(ActionNow {
+                uid: *uid,
+                id: id.clone(),
+                name: name.clone(),
+                policy: policy.clone(),
+                instruction: instruction.clone(),
+                budget_s: *budget_s,
+                started_t: s.t,
+                attempt: *attempt,
+                cycle: *cycle,
+            });
+            app.tree.running = Some(*uid);
+        }
+        ExecEvent::ActionEnded { uid, .. } => {
+            if app.exec.action.as_ref().is_some_and(|a| a.uid == *uid) {
+                app.exec.action = None;
+            }
+        }
+        ExecEvent::Verdict {
+            uid,
+            id,
+            checker,
+            verdict,
+            reason,
+            status,
+        } => {
+            app.exec.last_verdict = Some((
+                id.clone(),
+                verdict.to_string(),
+                reason.clone(),
+                checker.clone(),
+            ));
+            app.exec.count_verdict(*uid, *status == Status::Success);
+        }
+        ExecEvent::OperatorAlert { name, .. } => alert(app, out, format!("staff needed: {name}")),
+        ExecEvent::PluginFault { error, .. } => alert(app, out, format!("plugin fault: {error}")),
+        ExecEvent::Refused { id, reason, .. } => {
+            alert(app, out, format!("robot edge refused {id}: {reason}"))
+        }
+        ExecEvent::Clamped {
+            joint,
+            wanted,
+            sent,
+            why,
+            ..
+        } => app.log_line(format!(
+            "robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
+        )),
+        ExecEvent::PolicyLate { policy, held, .. } => app.log_line(format!(
+            "policy '{policy}' late: the robot held {held} periods"
+        )),
+        ExecEvent::PluginStatus {
+            instance,
+            state,
+            reason,
+            ..
+        } => {
+            let line = format!("{instance} {state:?}: {reason}").to_lowercase();
+            app.plugins.push(line.clone());
+            alert(app, out, line);
+        }
+        ExecEvent::Loop {
+            rate_hz,
+            jitter_p99_ms,
+            ..
+        } => {
+            app.exec.rate_hz = Some(*rate_hz);
+            app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
+        }
+        ExecEvent::Transition { uid, from, to, .. } => mark(
+            app,
+            EngineEvent::Transition {
+                uid: *uid,
+                from: *from,
+                to: *to,
+            },
+        ),
+        ExecEvent::Counter { uid, counter, .. } => mark(
+            app,
+            EngineEvent::Counter {
+                uid: *uid,
+                counter: *counter,
+            },
+        ),
+        ExecEvent::Halted { uid, .. } => mark(app, EngineEvent::Halted { uid: *uid }),
+        ExecEvent::Stopped { latency_ms } => app.log_line(format!(
+            "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
+        )),
+        ExecEvent::RunEnded { status, .. } => {
+            app.executing = false;
+            app.exec.status = Some(*status);
+            app.exec.action = None;
+            app.tree.running = None;
+        }
+    }
 }
 
 fn ctrl(k: &KeyEvent, c: char) -> bool {
@@ -521,156 +531,200 @@ fn tree_key(app: &mut App, k: &KeyEvent) {
 }
 
 /// Keys while the operator is asked something; None when the key is not for it.
+/// What a key did to the prompt it was typed into.
+enum KeyOut {
+    /// Not a key of this prompt.
+    Unhandled,
+    /// Taken; nothing to send.
+    Taken,
+    /// Taken, with these commands.
+    Commands(Vec<Command>),
+    /// The prompt is answered: it closes with these commands.
+    Close(Vec<Command>),
+    /// The prompt is answered with this reply.
+    Reply(Reply),
+    /// Look at the tree first.
+    ShowTree,
+}
+
 fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
     let history = app.history.clone();
-    let prompt = app.prompt.as_mut()?;
-    let reply = match prompt {
+    let out = match app.prompt.as_mut()? {
         Prompt::Answers {
             editors,
             given,
             focus,
             ..
-        } => match k.code {
-            KeyCode::Enter if !k.modifiers.contains(KeyModifiers::ALT) => {
-                let text = editors[*focus].text.trim().to_string();
-                if text.is_empty() {
-                    return Some(Vec::new());
-                }
-                given[*focus] = Some(text.clone());
-                let submitted = Command::Answered(*focus, text);
-                match given.iter().position(Option::is_none) {
-                    Some(next) => {
-                        *focus = next;
-                        return Some(vec![submitted]);
-                    }
-                    None => {
-                        let all = given.clone();
-                        app.prompt = None;
-                        return Some(vec![submitted, Command::Reply(Reply::Answers(all))]);
-                    }
-                }
-            }
-            KeyCode::Tab | KeyCode::BackTab => {
-                let n = editors.len();
-                *focus = if k.code == KeyCode::Tab {
-                    (*focus + 1) % n
-                } else {
-                    (*focus + n - 1) % n
-                };
-                None
-            }
-            KeyCode::Esc => return Some(Vec::new()),
-            _ => {
-                if !edit(&mut editors[*focus], k, &history) {
-                    return None;
-                }
-                None
-            }
-        },
+        } => answers_key(editors, given, focus, k, &history),
         Prompt::Confirm {
             proxies,
             decisions,
             focus,
             editing,
             ..
-        } => {
-            if let Some(e) = editing {
-                match k.code {
-                    KeyCode::Enter if !k.modifiers.contains(KeyModifiers::ALT) => {
-                        let t = e.text.trim().to_string();
-                        if !t.is_empty() {
-                            decisions[*focus] = Decision::Edit(t);
-                        }
-                        *editing = None;
-                    }
-                    KeyCode::Esc => *editing = None,
-                    _ => {
-                        edit(e, k, &history);
-                    }
-                }
-                None
-            } else {
-                match k.code {
-                    KeyCode::Char('A') => {
-                        Some(Reply::Decisions(vec![Decision::Accept; proxies.len()]))
-                    }
-                    KeyCode::Enter => Some(Reply::Decisions(decisions.clone())),
-                    KeyCode::Down | KeyCode::Char('j') => {
-                        *focus = (*focus + 1).min(proxies.len().saturating_sub(1));
-                        None
-                    }
-                    KeyCode::Up | KeyCode::Char('k') => {
-                        *focus = focus.saturating_sub(1);
-                        None
-                    }
-                    KeyCode::Char('a') => {
-                        decisions[*focus] = Decision::Accept;
-                        None
-                    }
-                    KeyCode::Char('r') => {
-                        decisions[*focus] = Decision::Reject;
-                        None
-                    }
-                    KeyCode::Char('e') => {
-                        let current = match &decisions[*focus] {
-                            Decision::Edit(t) => t.clone(),
-                            _ => proxies[*focus].text.clone(),
-                        };
-                        *editing = Some(Editor::with(&current));
-                        None
-                    }
-                    _ => return None,
-                }
-            }
-        }
-        Prompt::Review { note, .. } => match note {
-            Some(e) => match k.code {
-                KeyCode::Enter if !k.modifiers.contains(KeyModifiers::ALT) => {
-                    let t = e.text.trim().to_string();
-                    if t.is_empty() {
-                        return Some(Vec::new());
-                    }
-                    Some(Reply::Note(Some(t)))
-                }
-                KeyCode::Esc => {
-                    *note = None;
-                    None
-                }
-                _ => {
-                    edit(e, k, &history);
-                    None
-                }
-            },
-            None => match k.code {
-                KeyCode::Enter => Some(Reply::Note(None)),
-                KeyCode::Char('a') => {
-                    *note = Some(Editor::default());
-                    None
-                }
-                KeyCode::Char('t') => {
-                    app.view = View::Tree;
-                    return Some(Vec::new());
-                }
-                _ => return None,
-            },
-        },
+        } => confirm_key(proxies, decisions, focus, editing, k, &history),
+        Prompt::Review { note, .. } => review_key(note, k, &history),
         Prompt::AcceptTree(_) | Prompt::Restart { .. } => match k.code {
-            KeyCode::Char('y') => Some(Reply::Yes(true)),
-            KeyCode::Char('n') => Some(Reply::Yes(false)),
-            KeyCode::Char('t') => {
-                app.view = View::Tree;
-                return Some(Vec::new());
-            }
-            _ => return None,
+            KeyCode::Char('y') => KeyOut::Reply(Reply::Yes(true)),
+            KeyCode::Char('n') => KeyOut::Reply(Reply::Yes(false)),
+            KeyCode::Char('t') => KeyOut::ShowTree,
+            _ => KeyOut::Unhandled,
         },
     };
-    Some(match reply {
-        Some(r) => {
+    Some(match out {
+        KeyOut::Unhandled => return None,
+        KeyOut::Taken => Vec::new(),
+        KeyOut::Commands(c) => c,
+        KeyOut::Close(c) => {
+            app.prompt = None;
+            c
+        }
+        KeyOut::Reply(r) => {
             app.prompt = None;
             vec![Command::Reply(r)]
         }
-        None => Vec::new(),
+        KeyOut::ShowTree => {
+            app.view = View::Tree;
+            Vec::new()
+        }
     })
+}
+
+fn plain_enter(k: &KeyEvent) -> bool {
+    k.code == KeyCode::Enter && !k.modifiers.contains(KeyModifiers::ALT)
+}
+
+/// The turn's questions: Enter records the focused answer and moves to the
+/// next open one; the last one closes the prompt with every answer.
+fn answers_key(
+    editors: &mut [Editor],
+    given: &mut [Option<String>],
+    focus: &mut usize,
+    k: &KeyEvent,
+    history: &[String],
+) -> KeyOut {
+    match k.code {
+        _ if plain_enter(k) => {
+            let text = editors[*focus].text.trim().to_string();
+            if text.is_empty() {
+                return KeyOut::Taken;
+            }
+            given[*focus] = Some(text.clone());
+            let submitted = Command::Answered(*focus, text);
+            match given.iter().position(Option::is_none) {
+                Some(next) => {
+                    *focus = next;
+                    KeyOut::Commands(vec![submitted])
+                }
+                None => KeyOut::Close(vec![
+                    submitted,
+                    Command::Reply(Reply::Answers(given.to_vec())),
+                ]),
+            }
+        }
+        KeyCode::Tab | KeyCode::BackTab => {
+            let n = editors.len();
+            *focus = if k.code == KeyCode::Tab {
+                (*focus + 1) % n
+            } else {
+                (*focus + n - 1) % n
+            };
+            KeyOut::Commands(Vec::new())
+        }
+        KeyCode::Esc => KeyOut::Taken,
+        _ if edit(&mut editors[*focus], k, history) => KeyOut::Commands(Vec::new()),
+        _ => KeyOut::Unhandled,
+    }
+}
+
+/// The proxy answers: accept, reject or edit each, then send all at once.
+fn confirm_key(
+    proxies: &[crate::dialogue::events::ProxyAnswer],
+    decisions: &mut [Decision],
+    focus: &mut usize,
+    editing: &mut Option<Editor>,
+    k: &KeyEvent,
+    history: &[String],
+) -> KeyOut {
+    if let Some(e) = editing {
+        match k.code {
+            _ if plain_enter(k) => {
+                let t = e.text.trim().to_string();
+                if !t.is_empty() {
+                    decisions[*focus] = Decision::Edit(t);
+                }
+                *editing = None;
+            }
+            KeyCode::Esc => *editing = None,
+            _ => {
+                edit(e, k, history);
+            }
+        }
+        return KeyOut::Taken;
+    }
+    match k.code {
+        KeyCode::Char('A') => {
+            KeyOut::Reply(Reply::Decisions(vec![Decision::Accept; proxies.len()]))
+        }
+        KeyCode::Enter => KeyOut::Reply(Reply::Decisions(decisions.to_vec())),
+        KeyCode::Down | KeyCode::Char('j') => {
+            *focus = (*focus + 1).min(proxies.len().saturating_sub(1));
+            KeyOut::Taken
+        }
+        KeyCode::Up | KeyCode::Char('k') => {
+            *focus = focus.saturating_sub(1);
+            KeyOut::Taken
+        }
+        KeyCode::Char('a') => {
+            decisions[*focus] = Decision::Accept;
+            KeyOut::Taken
+        }
+        KeyCode::Char('r') => {
+            decisions[*focus] = Decision::Reject;
+            KeyOut::Taken
+        }
+        KeyCode::Char('e') => {
+            let current = match &decisions[*focus] {
+                Decision::Edit(t) => t.clone(),
+                _ => proxies[*focus].text.clone(),
+            };
+            *editing = Some(Editor::with(&current));
+            KeyOut::Taken
+        }
+        _ => KeyOut::Unhandled,
+    }
+}
+
+/// The finished tree: keep it (Enter), or ask for another round with a note.
+fn review_key(note: &mut Option<Editor>, k: &KeyEvent, history: &[String]) -> KeyOut {
+    match note {
+        Some(e) => match k.code {
+            _ if plain_enter(k) => {
+                let t = e.text.trim().to_string();
+                if t.is_empty() {
+                    return KeyOut::Taken;
+                }
+                KeyOut::Reply(Reply::Note(Some(t)))
+            }
+            KeyCode::Esc => {
+                *note = None;
+                KeyOut::Taken
+            }
+            _ => {
+                edit(e, k, history);
+                KeyOut::Taken
+            }
+        },
+        None => match k.code {
+            KeyCode::Enter => KeyOut::Reply(Reply::Note(None)),
+            KeyCode::Char('a') => {
+                *note = Some(Editor::default());
+                KeyOut::Taken
+            }
+            KeyCode::Char('t') => KeyOut::ShowTree,
+            _ => KeyOut::Unhandled,
+        },
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,151 @@
+//! The layout keeps its promises: each folder of `console/src` imports only the
+//! folders its `mod.rs` allows, and the central loops stay in stages (no
+//! function over 120 lines in the CLI, the dialogue's Algorithm 1 or the TUI's
+//! update). Read from the sources as rustfmt writes them.
+
+use std::path::{Path, PathBuf};
+
+fn src() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../console/src")
+}
+
+fn rust_files(at: &Path) -> Vec<PathBuf> {
+    if at.is_file() {
+        return vec![at.to_path_buf()];
+    }
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(at).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(rust_files(&p));
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Every `crate::FOLDER` a file names, comments aside.
+fn imports(text: &str) -> Vec<(usize, String)> {
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let code = line.split("//").next().unwrap_or_default();
+        let mut rest = code;
+        while let Some(i) = rest.find("crate::") {
+            let name: String = rest[i + 7..]
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            out.push((n + 1, name));
+            rest = &rest[i + 7..];
+        }
+    }
+    out
+}
+
+#[test]
+fn each_folder_imports_only_what_its_mod_rs_allows() {
+    // folder → the folders it must never import (its mod.rs says the same).
+    let rules: [(&str, &[&str]); 8] = [
+        (
+            "bt",
+            &[
+                "llm", "metrics", "dialogue", "plugins", "exec", "session", "ui",
+            ],
+        ),
+        ("llm", &["dialogue", "exec", "session", "ui", "plugins"]),
+        ("metrics", &["dialogue", "exec", "session", "ui", "plugins"]),
+        ("dialogue", &["plugins", "exec", "session", "ui"]),
+        ("plugins", &["exec", "session", "ui"]),
+        ("exec", &["session", "dialogue", "ui"]),
+        ("session", &["ui"]),
+        ("ui", &["llm", "plugins"]),
+    ];
+    let mut broken = Vec::new();
+    for (folder, never) in rules {
+        for file in rust_files(&src().join(folder)) {
+            let text = std::fs::read_to_string(&file).unwrap();
+            for (line, name) in imports(&text) {
+                if never.contains(&name.as_str()) {
+                    broken.push(format!(
+                        "{}:{line}: {folder} imports crate::{name}",
+                        file.display()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(broken.is_empty(), "{}", broken.join("\n"));
+}
+
+/// (name, first line, length) of every function body in a rustfmt'ed file.
+fn functions(text: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let t = line.trim_start();
+        let indent = &line[..line.len() - t.len()];
+        let t = t
+            .trim_start_matches("pub ")
+            .trim_start_matches("pub(crate) ")
+            .trim_start_matches("pub(super) ")
+            .trim_start_matches("async ")
+            .trim_start_matches("const ")
+            .trim_start_matches("unsafe ");
+        let Some(rest) = t.strip_prefix("fn ") else {
+            continue;
+        };
+        let name: String = rest
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        // The signature ends at the first line ending in `{` (a body) or `;` (none).
+        let Some(open) = (i..lines.len()).find(|&j| {
+            let l = lines[j].trim_end();
+            l.ends_with('{') || l.ends_with(';')
+        }) else {
+            continue;
+        };
+        if lines[open].trim_end().ends_with(';') {
+            continue;
+        }
+        let close = format!("{indent}}}");
+        if let Some(end) = (open + 1..lines.len()).find(|&j| lines[j] == close) {
+            out.push((name, i + 1, end - i + 1));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_function_in_the_cli_the_dialogue_or_the_tui_update_is_over_120_lines() {
+    let mut long = Vec::new();
+    for at in ["cli", "dialogue/run.rs", "ui/tui/update.rs"] {
+        for file in rust_files(&src().join(at)) {
+            let text = std::fs::read_to_string(&file).unwrap();
+            for (name, line, len) in functions(&text) {
+                if len > 120 {
+                    long.push(format!(
+                        "{}:{line}: fn {name} is {len} lines",
+                        file.display()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(long.is_empty(), "{}", long.join("\n"));
+}
+
+/// The checks themselves: they see an import and a long function.
+#[test]
+fn the_checks_find_what_they_look_for() {
+    assert_eq!(
+        imports("use crate::session::Event; // crate::ui\n"),
+        [(1, "session".to_string())]
+    );
+    let body = "    let x = 1;\n".repeat(130);
+    let text = format!("pub fn big() {{\n{body}}}\n\nfn small() {{\n}}\n");
+    let f = functions(&text);
+    assert_eq!(f[0], ("big".to_string(), 1, 132));
+    assert_eq!(f[1], ("small".to_string(), 134, 2));
+}

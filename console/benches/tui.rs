@@ -146,24 +146,10 @@ fn main() {
         let t = k as f64 * 0.02;
         let r = tree.tick_exactly_once().unwrap();
         for e in tree.drain_events().collect::<Vec<_>>() {
-            let ev = match e {
-                EngineEvent::Transition { uid, from, to } => ExecEvent::Transition {
-                    uid,
-                    id: String::new(),
-                    from,
-                    to,
-                },
-                EngineEvent::Counter { uid, counter } => ExecEvent::Counter {
-                    uid,
-                    id: String::new(),
-                    counter,
-                },
-                EngineEvent::Halted { uid } => ExecEvent::Halted {
-                    uid,
-                    id: String::new(),
-                },
-                EngineEvent::LeafTick { .. } => continue,
-            };
+            if matches!(e, EngineEvent::LeafTick { .. }) {
+                continue;
+            }
+            let ev = ExecEvent::Node(tree.describe(&e));
             events += 1;
             apply(&mut app, &Event::exec(t, ev));
         }

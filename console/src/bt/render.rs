@@ -2,7 +2,7 @@
 //! retry/repeat counters and a status mark per node. Plain text, no colour, so it
 //! reads the same with NO_COLOR, in a log and in the TUI (which reuses these lines).
 
-use super::engine::{Category, Counter, CounterKind, Event, NodeInfo, Status};
+use super::engine::{Category, Counter, CounterKind, NodeEvent, NodeInfo, Status};
 
 /// What is known about one node at render time.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -23,10 +23,10 @@ impl Marks {
         Marks(vec![Mark::default(); nodes])
     }
 
-    pub fn apply(&mut self, e: &Event) {
+    pub fn apply(&mut self, e: &NodeEvent) {
         let slot = |uid: u32| (uid as usize).checked_sub(1);
         match *e {
-            Event::Transition { uid, to, .. } => {
+            NodeEvent::Transition { uid, to, .. } => {
                 if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
                     m.status = to;
                     if to != Status::Idle {
@@ -35,17 +35,17 @@ impl Marks {
                     }
                 }
             }
-            Event::Halted { uid } => {
+            NodeEvent::Halted { uid, .. } => {
                 if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
                     m.halted = true;
                 }
             }
-            Event::Counter { uid, counter } => {
+            NodeEvent::Counter { uid, counter, .. } => {
                 if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
                     m.counter = Some(counter);
                 }
             }
-            Event::LeafTick { .. } => {}
+            NodeEvent::LeafTick { .. } => {}
         }
     }
 

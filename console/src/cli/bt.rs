@@ -13,6 +13,7 @@ use moa_console::bt::render::{self, Marks};
 use moa_console::bt::validate::{self, Report};
 use moa_console::bt::xml_write::{write_document, WriteOptions};
 use moa_console::bt::{self as btlib, Document};
+use moa_console::exec::{ExecEvent, Stamped};
 use moa_console::session::event::{DryRunEvent, DryRunLine};
 use moa_console::session::Event as SessionEvent;
 use serde_json::json;
@@ -374,36 +375,11 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
 }
 
 fn write_event(out: &mut impl Write, tree: &Tree, t: u64, e: &Event, a: &RunArgs) -> Result<()> {
-    let id = |uid: u32| tree.info(uid).map(|i| i.id.as_str()).unwrap_or("?");
-    let name = |uid: u32| tree.info(uid).and_then(|i| i.name.as_deref());
     if a.json {
-        let id = |uid: u32| id(uid).to_string();
-        let event = match *e {
-            Event::Transition { uid, from, to } => DryRunEvent::Transition {
-                uid,
-                id: id(uid),
-                from,
-                to,
-            },
-            Event::LeafTick {
-                uid,
-                started,
-                returns,
-            } => DryRunEvent::LeafTick {
-                uid,
-                id: id(uid),
-                name: name(uid).map(str::to_string),
-                call: if started { "start" } else { "tick" }.to_string(),
-                returns,
-            },
-            Event::Halted { uid } => DryRunEvent::Halted { uid, id: id(uid) },
-            Event::Counter { uid, counter } => DryRunEvent::Counter {
-                uid,
-                id: id(uid),
-                counter,
-            },
-        };
-        let line = SessionEvent::DryRun(DryRunLine { tick: t, event });
+        let line = SessionEvent::DryRun(DryRunLine {
+            tick: t,
+            event: DryRunEvent::Node(tree.describe(e)),
+        });
         writeln!(out, "{}", line.to_json_line())?;
         return Ok(());
     }
@@ -525,60 +501,41 @@ fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
 }
 
 /// Replays TRANSITION, HALTED and COUNTER lines of a `bt run --json` trace.
+/// The marks a recorded run leaves on `tree` (a `bt run --json` or an
+/// `exec --json` stream), up to `at_tick`; read through the one stream reader.
 fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
     let text = moa_console::input::read_text(path)?;
+    let file = path.display().to_string();
     let mut marks = Marks::new(tree.len());
-    let status = |v: &serde_json::Value| -> Option<Status> {
-        serde_json::from_value::<Status>(v.clone()).ok()
-    };
     for (n, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
-        let v: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{}:{}: not a JSON line", path.display(), n + 1))?;
-        if at_tick.is_some_and(|t| v["tick"].as_u64().is_some_and(|x| x > t)) {
-            break;
-        }
-        let uid = v["uid"].as_u64().unwrap_or(0) as u32;
-        if uid > 0
-            && tree
-                .info(uid)
-                .is_none_or(|i| v["id"].as_str() != Some(i.id.as_str()))
-        {
-            bail!(
-                "{}:{}: uid {uid} is not {} in this tree: the trace belongs to another tree",
-                path.display(),
-                n + 1,
-                v["id"]
-            );
-        }
-        let e = match v["event"].as_str() {
-            Some("TRANSITION") => match (status(&v["from"]), status(&v["to"])) {
-                (Some(from), Some(to)) => Event::Transition { uid, from, to },
-                _ => bail!(
-                    "{}:{}: TRANSITION without valid from/to",
-                    path.display(),
-                    n + 1
-                ),
-            },
-            Some("HALTED") => Event::Halted { uid },
-            Some("COUNTER") => {
-                let kind = match v["kind"].as_str() {
-                    Some("retry") => moa_console::bt::engine::CounterKind::Retry,
-                    Some("repeat") => moa_console::bt::engine::CounterKind::Repeat,
-                    _ => bail!("{}:{}: COUNTER with unknown kind", path.display(), n + 1),
-                };
-                let counter = moa_console::bt::engine::Counter {
-                    kind,
-                    done: v["done"].as_i64().unwrap_or(0) as i32,
-                    total: v["total"].as_i64().unwrap_or(0) as i32,
-                };
-                Event::Counter { uid, counter }
+        let event = SessionEvent::from_json_line(line)
+            .map_err(|e| anyhow::anyhow!("{file}:{}: {e}", n + 1))?;
+        let node = match event {
+            SessionEvent::DryRun(DryRunLine { tick, .. }) if at_tick.is_some_and(|t| tick > t) => {
+                break
             }
+            SessionEvent::DryRun(DryRunLine {
+                event: DryRunEvent::Node(node),
+                ..
+            }) => node,
+            SessionEvent::Exec(Stamped {
+                event: ExecEvent::Node(node),
+                ..
+            }) => node,
             _ => continue,
         };
-        marks.apply(&e);
+        let uid = node.uid();
+        if tree.info(uid).is_none_or(|i| i.id != node.id()) {
+            bail!(
+                "{file}:{}: uid {uid} is not {} in this tree: the trace belongs to another tree",
+                n + 1,
+                node.id()
+            );
+        }
+        marks.apply(&node);
     }
     Ok(marks)
 }

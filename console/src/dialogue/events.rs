@@ -114,8 +114,9 @@ pub struct Dropped {
     pub why: String,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, strum::VariantNames)]
 #[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+#[strum(serialize_all = "SCREAMING_SNAKE_CASE")]
 pub enum DialogueEvent {
     /// A tree version: the draft (turn 0) or the update after a turn.
     Tree {
@@ -197,22 +198,4 @@ pub enum DialogueEvent {
         tree: String,
         turn_cap: bool,
     },
-}
-
-impl DialogueEvent {
-    /// The JSON `event` names of this group, for reading a stream back.
-    pub const NAMES: &'static [&'static str] = &[
-        "TREE",
-        "PLANNER_REPAIR",
-        "QUESTION",
-        "EXPERT_REPLIED",
-        "PROPOSED",
-        "ANSWER",
-        "OPERATOR_PENDING",
-        "TURN",
-        "ASK",
-        "CONFIRM",
-        "NEED_OPERATOR",
-        "DONE",
-    ];
 }

@@ -1,7 +1,7 @@
 //! What an execution reports, in order: the engine's node events interleaved with
 //! what the leaves did (policy started, chunk budget ran out, verdicts, alerts).
 
-use crate::bt::engine::{Category, Counter, Status};
+use crate::bt::engine::{Category, NodeEvent, Status};
 use serde::{Deserialize, Serialize};
 
 /// A condition checker's word, as events carry it.
@@ -80,8 +80,9 @@ pub enum ActionEnd {
     Refused,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, strum::VariantNames)]
 #[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+#[strum(serialize_all = "SCREAMING_SNAKE_CASE")]
 pub enum ExecEvent {
     RunStarted {
         tree: String,
@@ -143,11 +144,7 @@ pub enum ExecEvent {
         reason: String,
     },
     /// A chunk came late: the robot held its last target for `held` periods.
-    PolicyLate {
-        uid: u32,
-        policy: String,
-        held: u64,
-    },
+    PolicyLate { uid: u32, policy: String, held: u64 },
     Verdict {
         uid: u32,
         id: String,
@@ -157,15 +154,9 @@ pub enum ExecEvent {
         status: Status,
     },
     /// InformStaffProblem: the operator must step in.
-    OperatorAlert {
-        uid: u32,
-        name: String,
-    },
+    OperatorAlert { uid: u32, name: String },
     /// A plugin call failed; the node it served fails.
-    PluginFault {
-        uid: u32,
-        error: String,
-    },
+    PluginFault { uid: u32, error: String },
     /// A plugin instance stopped taking calls.
     PluginStatus {
         plugin: String,
@@ -179,26 +170,8 @@ pub enum ExecEvent {
         jitter_p99_ms: f64,
         periods: usize,
     },
-    Transition {
-        uid: u32,
-        id: String,
-        from: Status,
-        to: Status,
-    },
-    Counter {
-        uid: u32,
-        id: String,
-        #[serde(flatten)]
-        counter: Counter,
-    },
-    Halted {
-        uid: u32,
-        id: String,
-    },
     /// The operator stopped the run; `latency_ms` from the request to a halted tree.
-    Stopped {
-        latency_ms: f64,
-    },
+    Stopped { latency_ms: f64 },
     RunEnded {
         status: Status,
         stopped: bool,
@@ -208,6 +181,10 @@ pub enum ExecEvent {
         #[serde(rename = "loop")]
         loop_stats: LoopStats,
     },
+    /// The tree's own events (`TRANSITION`, `COUNTER`, `HALTED`), in the one
+    /// shape every stream gives them.
+    #[serde(untagged)]
+    Node(NodeEvent),
 }
 
 /// Control-loop timing. Periods are measured only when the loop is paced by the
@@ -252,28 +229,6 @@ impl LoopStats {
             watchdog_holds: 0,
         }
     }
-}
-
-impl ExecEvent {
-    /// The JSON `event` names of this group, for reading a stream back.
-    pub const NAMES: &'static [&'static str] = &[
-        "RUN_STARTED",
-        "ACTION_STARTED",
-        "ACTION_ENDED",
-        "CLAMPED",
-        "REFUSED",
-        "POLICY_LATE",
-        "VERDICT",
-        "OPERATOR_ALERT",
-        "PLUGIN_FAULT",
-        "PLUGIN_STATUS",
-        "LOOP",
-        "TRANSITION",
-        "COUNTER",
-        "HALTED",
-        "STOPPED",
-        "RUN_ENDED",
-    ];
 }
 
 /// An event with the simulated (or scaled wall) time it happened at.

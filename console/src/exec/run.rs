@@ -425,7 +425,6 @@ impl Executor {
                 (owner, t, item)
             })
             .collect();
-        let id = |tree: &Tree, uid: u32| tree.info(uid).map(|i| i.id.clone()).unwrap_or_default();
         for e in engine {
             let owner = match e {
                 EngineEvent::LeafTick { uid, .. } | EngineEvent::Halted { uid } => Some(uid),
@@ -467,25 +466,12 @@ impl Executor {
                 }
             }
             let event = match e {
-                EngineEvent::Transition { uid, from, to } => ExecEvent::Transition {
-                    uid,
-                    id: id(&self.tree, uid),
-                    from,
-                    to,
-                },
+                EngineEvent::LeafTick { .. } => continue,
                 EngineEvent::Counter { uid, counter } => {
                     counters.insert(uid, counter);
-                    ExecEvent::Counter {
-                        uid,
-                        id: id(&self.tree, uid),
-                        counter,
-                    }
+                    ExecEvent::Node(self.tree.describe(&e))
                 }
-                EngineEvent::Halted { uid } => ExecEvent::Halted {
-                    uid,
-                    id: id(&self.tree, uid),
-                },
-                EngineEvent::LeafTick { .. } => continue,
+                _ => ExecEvent::Node(self.tree.describe(&e)),
             };
             sink(RunItem::exec(now, event));
         }

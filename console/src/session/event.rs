@@ -4,11 +4,12 @@
 //! the session store, in one order. The stream's first line says its version;
 //! every line reads back into the type it was written from.
 
-use crate::bt::engine::{Counter, Status};
+use crate::bt::engine::{NodeEvent, Status};
 use crate::dialogue::DialogueEvent;
 use crate::exec::{ExecEvent, RunItem, Stamped};
 use crate::plugins::PluginEvent;
 use serde::{Deserialize, Serialize};
+use strum::VariantNames;
 
 /// The stream format's version, on its first line (`STREAM`). Readers refuse a
 /// newer one; older ones read with the fields added since taking defaults.
@@ -115,8 +116,9 @@ pub struct PluginRow {
 }
 
 /// What the session runner decides and reports between the dialogue and the robot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, strum::VariantNames)]
 #[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+#[strum(serialize_all = "SCREAMING_SNAKE_CASE")]
 pub enum SessionEvent {
     SessionStatus {
         session: String,
@@ -159,18 +161,6 @@ pub enum SessionEvent {
     Resumed { session: String, step: String },
 }
 
-impl SessionEvent {
-    pub const NAMES: &'static [&'static str] = &[
-        "SESSION_STATUS",
-        "ESTIMATE",
-        "TREE_DECISION",
-        "ACCEPT_TREE",
-        "ASK_RESTART",
-        "PLUGINS",
-        "RESUMED",
-    ];
-}
-
 /// One model call: who asked what of which model, and what it cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename = "LLM_CALL")]
@@ -204,36 +194,15 @@ pub struct DryRunLine {
     pub event: DryRunEvent,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, strum::VariantNames)]
 #[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+#[strum(serialize_all = "SCREAMING_SNAKE_CASE")]
 pub enum DryRunEvent {
-    Transition {
-        uid: u32,
-        id: String,
-        from: Status,
-        to: Status,
-    },
-    LeafTick {
-        uid: u32,
-        id: String,
-        name: Option<String>,
-        /// `start` or `tick`.
-        call: String,
-        returns: Status,
-    },
-    Halted {
-        uid: u32,
-        id: String,
-    },
-    Counter {
-        uid: u32,
-        id: String,
-        #[serde(flatten)]
-        counter: Counter,
-    },
-    Root {
-        status: Status,
-    },
+    /// What the root returned this tick.
+    Root { status: Status },
+    /// The tree's events, as `exec` gives them.
+    #[serde(untagged)]
+    Node(NodeEvent),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -311,7 +280,10 @@ impl Event {
             .ok_or("no \"event\" name")?
             .to_string();
         let read = |e: serde_json::Error| format!("event {name}: {e}");
-        let is_dry_run = v.get("tick").is_some();
+        // One group per name, the names derived from the types. A node event
+        // is the same in every stream; its stamp says which: a dry run's tick
+        // or an execution's time.
+        let is = |names: &[&str]| names.contains(&name.as_str());
         Ok(match name.as_str() {
             "STREAM" => {
                 let h: StreamHeader = serde_json::from_value(v).map_err(read)?;
@@ -326,19 +298,20 @@ impl Event {
             "LLM_CALL" => Event::Llm(serde_json::from_value(v).map_err(read)?),
             "WARNING" => Event::Warning(serde_json::from_value(v).map_err(read)?),
             "PLUGIN" => Event::Plugin(serde_json::from_value(v).map_err(read)?),
-            "LEAF_TICK" | "ROOT" => Event::DryRun(serde_json::from_value(v).map_err(read)?),
-            "TRANSITION" | "HALTED" | "COUNTER" if is_dry_run => {
+            _ if is(NodeEvent::VARIANTS) && v.get("tick").is_some() => {
                 Event::DryRun(serde_json::from_value(v).map_err(read)?)
             }
-            n if SessionEvent::NAMES.contains(&n) => {
+            _ if is(NodeEvent::VARIANTS) => Event::Exec(serde_json::from_value(v).map_err(read)?),
+            _ if is(DryRunEvent::VARIANTS) => {
+                Event::DryRun(serde_json::from_value(v).map_err(read)?)
+            }
+            _ if is(SessionEvent::VARIANTS) => {
                 Event::Session(serde_json::from_value(v).map_err(read)?)
             }
-            n if DialogueEvent::NAMES.contains(&n) => {
+            _ if is(DialogueEvent::VARIANTS) => {
                 Event::Dialogue(serde_json::from_value(v).map_err(read)?)
             }
-            n if ExecEvent::NAMES.contains(&n) => {
-                Event::Exec(serde_json::from_value(v).map_err(read)?)
-            }
+            _ if is(ExecEvent::VARIANTS) => Event::Exec(serde_json::from_value(v).map_err(read)?),
             _ => return Err(format!("unknown event {name}")),
         })
     }
@@ -367,7 +340,7 @@ pub fn read_stream(text: &str, file: &str) -> Result<Vec<Event>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bt::engine::{Category, CounterKind};
+    use crate::bt::engine::{Call, Category, Counter, CounterKind};
     use crate::dialogue::events::{AnswerStatus, Asked, Dropped, ProxyAnswer};
     use crate::exec::{ActionEnd, InstanceState, LoopStats, NodeRow, VerdictKind};
     use proptest::prelude::*;
@@ -517,7 +490,7 @@ mod tests {
     }
 
     fn exec() -> impl Strategy<Value = ExecEvent> {
-        let node = (
+        let row = (
             1..100u32,
             proptest::option::of(1..100u32),
             text(),
@@ -545,7 +518,7 @@ mod tests {
                 text(),
                 num(),
                 num(),
-                proptest::collection::vec(node, 0..3)
+                proptest::collection::vec(row, 0..3)
             )
                 .prop_map(|(tree, seed, robot, rate_hz, time_scale, nodes)| {
                     ExecEvent::RunStarted {
@@ -618,20 +591,23 @@ mod tests {
                     periods,
                 }
             }),
-            (any::<u32>(), text(), status(), status())
-                .prop_map(|(uid, id, from, to)| ExecEvent::Transition { uid, id, from, to }),
-            (any::<u32>(), text(), -1..9i32, -1..9i32).prop_map(|(uid, id, done, total)| {
-                ExecEvent::Counter {
+            node().prop_map(ExecEvent::Node),
+            (any::<u32>(), text(), num(), num(), text()).prop_map(
+                |(uid, joint, wanted, sent, why)| ExecEvent::Clamped {
                     uid,
-                    id,
-                    counter: Counter {
-                        kind: CounterKind::Retry,
-                        done,
-                        total,
-                    },
+                    joint,
+                    wanted,
+                    sent,
+                    why
                 }
+            ),
+            (any::<u32>(), text(), text()).prop_map(|(uid, id, reason)| ExecEvent::Refused {
+                uid,
+                id,
+                reason
             }),
-            (any::<u32>(), text()).prop_map(|(uid, id)| ExecEvent::Halted { uid, id }),
+            (any::<u32>(), text(), any::<u64>())
+                .prop_map(|(uid, policy, held)| ExecEvent::PolicyLate { uid, policy, held }),
             num().prop_map(|latency_ms| ExecEvent::Stopped { latency_ms }),
             (status(), any::<bool>(), any::<u64>(), num(), num(), num()).prop_map(
                 |(status, stopped, ticks, sim_time_s, wall_time_s, j)| ExecEvent::RunEnded {
@@ -649,6 +625,38 @@ mod tests {
                         jitter_max_ms: j,
                         watchdog_holds: ticks / 7,
                     },
+                }
+            ),
+        ]
+    }
+
+    /// Every kind of engine event, as `bt run` and `exec` carry them.
+    fn node() -> impl Strategy<Value = NodeEvent> {
+        let kind = prop_oneof![Just(CounterKind::Retry), Just(CounterKind::Repeat)];
+        let call = prop_oneof![Just(Call::Start), Just(Call::Tick)];
+        prop_oneof![
+            (any::<u32>(), text(), status(), status())
+                .prop_map(|(uid, id, from, to)| NodeEvent::Transition { uid, id, from, to }),
+            (
+                any::<u32>(),
+                text(),
+                proptest::option::of(text()),
+                call,
+                status()
+            )
+                .prop_map(|(uid, id, name, call, returns)| NodeEvent::LeafTick {
+                    uid,
+                    id,
+                    name,
+                    call,
+                    returns
+                }),
+            (any::<u32>(), text()).prop_map(|(uid, id)| NodeEvent::Halted { uid, id }),
+            (any::<u32>(), text(), kind, -1..9i32, -1..9i32).prop_map(
+                |(uid, id, kind, done, total)| NodeEvent::Counter {
+                    uid,
+                    id,
+                    counter: Counter { kind, done, total },
                 }
             ),
         ]
@@ -797,15 +805,10 @@ mod tests {
                 ),
             (proptest::option::of(any::<u32>()), text())
                 .prop_map(|(turn, message)| Event::Warning(Warning { turn, message })),
-            (any::<u64>(), any::<u32>(), text(), status()).prop_map(|(tick, uid, id, to)| {
+            (any::<u64>(), node()).prop_map(|(tick, node)| {
                 Event::DryRun(DryRunLine {
                     tick,
-                    event: DryRunEvent::Transition {
-                        uid,
-                        id,
-                        from: Status::Idle,
-                        to,
-                    },
+                    event: DryRunEvent::Node(node),
                 })
             }),
             (any::<u64>(), status()).prop_map(|(tick, status)| Event::DryRun(DryRunLine {

@@ -76,7 +76,9 @@ pub struct Counter {
     pub total: i32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// What the engine records as it ticks: compact (no names, no allocation),
+/// read by [`Tree::describe`] into the [`NodeEvent`] that streams carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Event {
     /// A stored status changed (BT.CPP's state-change callback).
     Transition { uid: u32, from: Status, to: Status },
@@ -90,6 +92,67 @@ pub enum Event {
     Halted { uid: u32 },
     /// A retry or repeat counter changed.
     Counter { uid: u32, counter: Counter },
+}
+
+/// How a leaf was called.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Call {
+    Start,
+    Tick,
+}
+
+/// An engine event as every stream carries it (`bt run`, `exec`, the session
+/// store, the TUI): the event with its node's ID, and a leaf call's instance
+/// name, so that a reader needs no tree. One shape, written and read by serde.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, strum::VariantNames)]
+#[serde(tag = "event", rename_all = "SCREAMING_SNAKE_CASE")]
+#[strum(serialize_all = "SCREAMING_SNAKE_CASE")]
+pub enum NodeEvent {
+    Transition {
+        uid: u32,
+        id: String,
+        from: Status,
+        to: Status,
+    },
+    LeafTick {
+        uid: u32,
+        id: String,
+        name: Option<String>,
+        call: Call,
+        returns: Status,
+    },
+    Halted {
+        uid: u32,
+        id: String,
+    },
+    Counter {
+        uid: u32,
+        id: String,
+        #[serde(flatten)]
+        counter: Counter,
+    },
+}
+
+impl NodeEvent {
+    pub fn uid(&self) -> u32 {
+        match self {
+            NodeEvent::Transition { uid, .. }
+            | NodeEvent::LeafTick { uid, .. }
+            | NodeEvent::Halted { uid, .. }
+            | NodeEvent::Counter { uid, .. } => *uid,
+        }
+    }
+
+    /// The ID of the node it happened to.
+    pub fn id(&self) -> &str {
+        match self {
+            NodeEvent::Transition { id, .. }
+            | NodeEvent::LeafTick { id, .. }
+            | NodeEvent::Halted { id, .. }
+            | NodeEvent::Counter { id, .. } => id,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -281,6 +344,37 @@ impl Tree {
     /// BT.CPP's full path of a node: `Sequence::1`, `Go::3/Move::4` (the names of
     /// enclosing SubTrees, then the node's `name`, or `ID::uid` without one).
     /// Computed on demand, so building a big tree allocates no paths.
+    /// `e` as streams carry it: with its node's ID (and a leaf's name).
+    pub fn describe(&self, e: &Event) -> NodeEvent {
+        let info = |uid: u32| self.info(uid);
+        let id = |uid: u32| info(uid).map(|i| i.id.clone()).unwrap_or_default();
+        match *e {
+            Event::Transition { uid, from, to } => NodeEvent::Transition {
+                uid,
+                id: id(uid),
+                from,
+                to,
+            },
+            Event::LeafTick {
+                uid,
+                started,
+                returns,
+            } => NodeEvent::LeafTick {
+                uid,
+                id: id(uid),
+                name: info(uid).and_then(|i| i.name.clone()),
+                call: if started { Call::Start } else { Call::Tick },
+                returns,
+            },
+            Event::Halted { uid } => NodeEvent::Halted { uid, id: id(uid) },
+            Event::Counter { uid, counter } => NodeEvent::Counter {
+                uid,
+                id: id(uid),
+                counter,
+            },
+        }
+    }
+
     pub fn path(&self, uid: u32) -> String {
         let Some(info) = self.info(uid) else {
             return String::new();

@@ -3,7 +3,7 @@
 //! terminal never holds the session up. It also tallies each run's nodes for
 //! the closing table.
 
-use crate::bt::engine::{Category, Status};
+use crate::bt::engine::{Category, NodeEvent, Status};
 use crate::bt::render;
 use crate::dialogue::DialogueEvent;
 use crate::exec::{ActionEnd, ExecEvent, NodeRow};
@@ -504,7 +504,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                         .and_then(|v| v.as_str().map(str::to_string))
                         .unwrap_or_default()
                 ),
-                ExecEvent::Counter { uid, counter, .. } if counter.done > 0 => format!(
+                ExecEvent::Node(NodeEvent::Counter { uid, counter, .. }) if counter.done > 0 => format!(
                     "{t:>8.2}s  ↻ {} {}",
                     label(*uid),
                     render::counter_text(*counter, false)

@@ -6,7 +6,7 @@ use super::operator::Request;
 use super::state::{App, Prompt, View};
 use super::update::apply;
 use super::views;
-use crate::bt::engine::{Counter, CounterKind, Status};
+use crate::bt::engine::{Counter, CounterKind, NodeEvent, Status};
 use crate::dialogue::events::{Dropped, ProxyAnswer};
 use crate::dialogue::{AnswerStatus, DialogueEvent, Question};
 use crate::exec::{ExecEvent, VerdictKind};
@@ -149,12 +149,12 @@ fn executing(app: &mut App) {
     for uid in [1, 2, 3, 4, 6, 7] {
         events.push(x(
             0.0,
-            ExecEvent::Transition {
+            ExecEvent::Node(NodeEvent::Transition {
                 uid,
                 id: String::new(),
                 from: Status::Idle,
                 to: Status::Running,
-            },
+            }),
         ));
     }
     events.push(x(
@@ -170,7 +170,7 @@ fn executing(app: &mut App) {
     ));
     events.push(x(
         2.98,
-        ExecEvent::Counter {
+        ExecEvent::Node(NodeEvent::Counter {
             uid: 6,
             id: "RetryUntilSuccessful".into(),
             counter: Counter {
@@ -178,7 +178,7 @@ fn executing(app: &mut App) {
                 done: 1,
                 total: 3,
             },
-        },
+        }),
     ));
     events.push(x(
         2.98,
@@ -195,12 +195,12 @@ fn executing(app: &mut App) {
     ));
     events.push(x(
         3.0,
-        ExecEvent::Transition {
+        ExecEvent::Node(NodeEvent::Transition {
             uid: 8,
             id: String::new(),
             from: Status::Idle,
             to: Status::Running,
-        },
+        }),
     ));
     events.push(x(
         4.5,

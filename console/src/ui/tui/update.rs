@@ -5,7 +5,7 @@
 use super::editor::Editor;
 use super::operator::Reply;
 use super::state::{ActionNow, Alert, App, Part, Prompt, QuestionRow, TurnRows, View};
-use crate::bt::engine::{Event as EngineEvent, Status};
+use crate::bt::engine::Status;
 use crate::bt::render::Marks;
 use crate::dialogue::run::Decision;
 use crate::dialogue::DialogueEvent;
@@ -256,13 +256,6 @@ fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
     }
 }
 
-/// The live tree's marks follow the engine's node events.
-fn mark(app: &mut App, e: EngineEvent) {
-    if let Some(m) = &mut app.tree.marks {
-        m.apply(&e);
-    }
-}
-
 fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
     app.exec.t = s.t;
     match &s.event {
@@ -352,22 +345,11 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.exec.rate_hz = Some(*rate_hz);
             app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
         }
-        ExecEvent::Transition { uid, from, to, .. } => mark(
-            app,
-            EngineEvent::Transition {
-                uid: *uid,
-                from: *from,
-                to: *to,
-            },
-        ),
-        ExecEvent::Counter { uid, counter, .. } => mark(
-            app,
-            EngineEvent::Counter {
-                uid: *uid,
-                counter: *counter,
-            },
-        ),
-        ExecEvent::Halted { uid, .. } => mark(app, EngineEvent::Halted { uid: *uid }),
+        ExecEvent::Node(n) => {
+            if let Some(m) = &mut app.tree.marks {
+                m.apply(n);
+            }
+        }
         ExecEvent::Stopped { latency_ms } => app.log_line(format!(
             "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
         )),

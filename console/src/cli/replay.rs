@@ -28,7 +28,7 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
 pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<ExitCode> {
     use std::io::IsTerminal;
     if !json && std::io::stdin().is_terminal() && std::io::stdout().is_terminal() {
-        moa_console::ui::tui::review::review(
+        moa_console::ui::tui::review(
             events,
             &format!("review of {title}"),
             moa_console::ui::tui::TuiOptions::from_env(false),

@@ -132,7 +132,7 @@ fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<E
 /// resume it with the config it last ran with.
 pub fn browse() -> Result<ExitCode> {
     use moa_console::session::Store;
-    use moa_console::ui::tui::sessions::{self, Choice};
+    use moa_console::ui::tui::sessions::Choice;
     if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
         bail!("no command given: see moa-console --help (the sessions browser needs a terminal)");
     }
@@ -143,7 +143,7 @@ pub fn browse() -> Result<ExitCode> {
         log: super::logging::path(),
         ..TuiOptions::from_env(true)
     };
-    match sessions::browse(&rows, &ui)? {
+    match tui::browse(&rows, &ui)? {
         None => Ok(ExitCode::SUCCESS),
         Some(Choice::Review(id)) => {
             super::replay::show(store.events(&id)?, false, &format!("session {id}"))

@@ -1,11 +1,82 @@
 //! Node outcomes per (action ID, policy), appended as JSON lines, and the
 //! per-action success-rate table built from them (the paper's Table IV form).
 
-use super::events::ActionEnd;
+use super::events::{ActionEnd, ExecEvent};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
+
+/// One node's tally over a run: its calls, how many were ok and how many
+/// failed, and the time spent in them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NodeTally {
+    pub attempts: u32,
+    pub successes: u32,
+    pub failures: u32,
+    pub time_s: f64,
+}
+
+impl NodeTally {
+    fn count(&mut self, ok: bool) {
+        self.attempts += 1;
+        if ok {
+            self.successes += 1;
+        } else {
+            self.failures += 1;
+        }
+    }
+}
+
+/// Per-node tallies of one run, by uid, for the headless closing table and the
+/// TUI's marks. Conditions (their verdicts), staff alerts (ok) and halted
+/// attempts (a call, neither ok nor failed) are counted from the run's events;
+/// actions from its recorded outcomes (ok = its verifying condition held, or,
+/// with none after it, it succeeded).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tallies {
+    pub nodes: BTreeMap<u32, NodeTally>,
+    pub alerts: u32,
+}
+
+impl Tallies {
+    pub fn observe(&mut self, e: &ExecEvent) {
+        match e {
+            ExecEvent::ActionEnded {
+                uid,
+                end: ActionEnd::Halted,
+                duration_s,
+                ..
+            } => {
+                let t = self.nodes.entry(*uid).or_default();
+                t.attempts += 1;
+                t.time_s += duration_s;
+            }
+            ExecEvent::Verdict { uid, status, .. } => self
+                .nodes
+                .entry(*uid)
+                .or_default()
+                .count(*status == crate::bt::engine::Status::Success),
+            ExecEvent::OperatorAlert { uid, .. } => {
+                self.alerts += 1;
+                self.nodes.entry(*uid).or_default().count(true);
+            }
+            _ => {}
+        }
+    }
+
+    pub fn add_outcomes(&mut self, outcomes: &[Outcome]) {
+        for o in outcomes {
+            let t = self.nodes.entry(o.uid).or_default();
+            t.time_s += o.duration_s;
+            t.count(o.success);
+        }
+    }
+
+    pub fn get(&self, uid: u32) -> Option<&NodeTally> {
+        self.nodes.get(&uid)
+    }
+}
 
 /// One action attempt: did it achieve what its verifying condition checks?
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -94,6 +94,41 @@ pub enum Event {
     Counter { uid: u32, counter: Counter },
 }
 
+/// A node as its path sees it.
+pub struct PathStep<'a> {
+    pub parent: Option<u32>,
+    pub category: Category,
+    pub id: &'a str,
+    pub name: Option<&'a str>,
+}
+
+/// BT.CPP's path of a node in any node table (the engine's, or a stream's
+/// `RUN_STARTED` rows): `Name` or `ID::uid`, with each SubTree above it as a
+/// segment (`Go::3/Move::4`). At most `limit` steps up, so a malformed table
+/// cannot loop.
+pub fn path_in<'a>(uid: u32, limit: usize, node: impl Fn(u32) -> Option<PathStep<'a>>) -> String {
+    let Some(first) = node(uid) else {
+        return String::new();
+    };
+    let segment = |u: u32, s: &PathStep<'_>| match s.name {
+        Some(n) => n.to_string(),
+        None => format!("{}::{u}", s.id),
+    };
+    let mut parts = vec![segment(uid, &first)];
+    let mut up = first.parent;
+    for _ in 0..limit {
+        let Some((u, p)) = up.and_then(|u| node(u).map(|p| (u, p))) else {
+            break;
+        };
+        if p.category == Category::SubTree {
+            parts.push(segment(u, &p));
+        }
+        up = p.parent;
+    }
+    parts.reverse();
+    parts.join("/")
+}
+
 /// How a leaf was called.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -376,23 +411,14 @@ impl Tree {
     }
 
     pub fn path(&self, uid: u32) -> String {
-        let Some(info) = self.info(uid) else {
-            return String::new();
-        };
-        let segment = |i: &NodeInfo| match &i.name {
-            Some(n) => n.clone(),
-            None => format!("{}::{}", i.id, i.uid),
-        };
-        let mut parts = vec![segment(info)];
-        let mut up = info.parent;
-        while let Some(p) = up.and_then(|p| self.info(p)) {
-            if p.category == Category::SubTree {
-                parts.push(segment(p));
-            }
-            up = p.parent;
-        }
-        parts.reverse();
-        parts.join("/")
+        path_in(uid, self.len(), |u| {
+            self.info(u).map(|i| PathStep {
+                parent: i.parent,
+                category: i.category,
+                id: &i.id,
+                name: i.name.as_deref(),
+            })
+        })
     }
 
     pub fn status(&self, uid: u32) -> Option<Status> {

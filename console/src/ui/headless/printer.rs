@@ -3,10 +3,11 @@
 //! terminal never holds the session up. It also tallies each run's nodes for
 //! the closing table.
 
-use crate::bt::engine::{Category, NodeEvent, Status};
+use crate::bt::engine::{path_in, Category, NodeEvent, PathStep};
 use crate::bt::render;
 use crate::dialogue::DialogueEvent;
-use crate::exec::{ActionEnd, ExecEvent, NodeRow};
+use crate::exec::record::Tallies;
+use crate::exec::{ExecEvent, NodeRow};
 use crate::session::{Bus, Event, SessionEvent};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -114,42 +115,16 @@ fn one_line(s: &str) -> String {
 /// The most of one outside text a trace line shows.
 const MAX_FIELD: usize = 2000;
 
-/// Per-node tallies of one run, for the closing table. Actions are tallied from
-/// the run's recorded outcomes (ok = its verifying condition held, or, with none
-/// after it, it succeeded); conditions, alerts and halted attempts from events.
+/// One run as the closing table shows it: each node's label and tally.
 #[derive(Default)]
 pub struct Trace {
     labels: BTreeMap<u32, String>,
-    nodes: BTreeMap<u32, Tally>,
-    pub alerts: u32,
+    pub tallies: Tallies,
 }
 
-#[derive(Default)]
-struct Tally {
-    attempts: u32,
-    successes: u32,
-    failures: u32,
-    time_s: f64,
-}
-
-impl Tally {
-    fn count(&mut self, ok: bool) {
-        if ok {
-            self.successes += 1;
-        } else {
-            self.failures += 1;
-        }
-    }
-}
-
-/// Leaves by name, other nodes by their path (`Name` or `ID::uid`, SubTrees as
-/// segments), as `Tree::path` writes them.
+/// Leaves by name, other nodes by their path (as `Tree::path` writes it).
 fn labels(nodes: &[NodeRow]) -> BTreeMap<u32, String> {
     let by_uid: BTreeMap<u32, &NodeRow> = nodes.iter().map(|n| (n.uid, n)).collect();
-    let segment = |n: &NodeRow| match &n.name {
-        Some(name) => name.clone(),
-        None => format!("{}::{}", n.id, n.uid),
-    };
     nodes
         .iter()
         .map(|n| {
@@ -157,20 +132,14 @@ fn labels(nodes: &[NodeRow]) -> BTreeMap<u32, String> {
             let label = if matches!(n.kind, Category::Action | Category::Condition) {
                 n.name.clone().unwrap_or_else(|| n.id.clone())
             } else {
-                let mut parts = vec![segment(n)];
-                let mut up = n.parent;
-                // Bounded by the node count: a malformed table cannot loop.
-                for _ in 0..nodes.len() {
-                    let Some(p) = up.and_then(|u| by_uid.get(&u)) else {
-                        break;
-                    };
-                    if p.kind == Category::SubTree {
-                        parts.push(segment(p));
-                    }
-                    up = p.parent;
-                }
-                parts.reverse();
-                parts.join("/")
+                path_in(n.uid, nodes.len(), |u| {
+                    by_uid.get(&u).map(|r| PathStep {
+                        parent: r.parent,
+                        category: r.kind,
+                        id: &r.id,
+                        name: r.name.as_deref(),
+                    })
+                })
             };
             (n.uid, format!("{glyph} {label}"))
         })
@@ -193,40 +162,11 @@ impl Trace {
     }
 
     pub fn observe(&mut self, e: &ExecEvent) {
-        match e {
-            // Halted attempts are not outcomes: a call, neither ok nor failed.
-            ExecEvent::ActionEnded {
-                uid,
-                end: ActionEnd::Halted,
-                duration_s,
-                ..
-            } => {
-                let t = self.nodes.entry(*uid).or_default();
-                t.attempts += 1;
-                t.time_s += duration_s;
-            }
-            ExecEvent::Verdict { uid, status, .. } => {
-                let t = self.nodes.entry(*uid).or_default();
-                t.attempts += 1;
-                t.count(*status == Status::Success);
-            }
-            ExecEvent::OperatorAlert { uid, .. } => {
-                self.alerts += 1;
-                let t = self.nodes.entry(*uid).or_default();
-                t.attempts += 1;
-                t.count(true);
-            }
-            _ => {}
-        }
+        self.tallies.observe(e);
     }
 
     pub fn add_outcomes(&mut self, outcomes: &[crate::exec::record::Outcome]) {
-        for o in outcomes {
-            let t = self.nodes.entry(o.uid).or_default();
-            t.attempts += 1;
-            t.time_s += o.duration_s;
-            t.count(o.success);
-        }
+        self.tallies.add_outcomes(outcomes);
     }
 
     pub fn table(&self) -> String {
@@ -234,7 +174,7 @@ impl Trace {
             "{:<50} {:>5} {:>3} {:>5} {:>7}\n",
             "node (action ok = verified)", "calls", "ok", "fail", "time"
         );
-        for (uid, t) in &self.nodes {
+        for (uid, t) in &self.tallies.nodes {
             let label = self.label(*uid);
             s += &format!(
                 "{:<50} {:>5} {:>3} {:>5} {:>6.2}s\n",

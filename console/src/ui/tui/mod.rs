@@ -4,10 +4,13 @@
 //! control period); the screen reaches the session only through the operator
 //! port, the cancel token and the stop handle. Frames are drawn when something
 //! changed, at most 10 times a second: events are taken in batches per tick.
+//!
+//! One loop serves every screen (a live session, a recording under review, the
+//! sessions browser): keys, session events, operator requests, ticks and the
+//! session's end become one `AppEvent` into the pure `update::update`.
 
 pub mod editor;
 pub mod operator;
-pub mod review;
 pub mod sessions;
 pub mod state;
 pub mod update;
@@ -42,15 +45,16 @@ mod log_tail_tests {
 }
 
 use crate::session::runner::{ExecOptions, SessionOutcome};
-use crate::session::{Runner, SessionError, Start};
+use crate::session::{Event, Runner, SessionError, SessionRow, Start, Stopper, Subscription};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind};
 use futures_util::StreamExt;
 use operator::{Pending, Reply, TuiOperator};
-use state::{App, Prompt, View};
+use sessions::Choice;
+use state::App;
 use std::io::Write;
 use std::sync::mpsc;
 use std::time::Duration;
-use update::Command;
+use update::{AppEvent, Command};
 
 /// The slow tick: events are applied and the screen redrawn at most this often.
 pub const TICK: Duration = Duration::from_millis(100);
@@ -164,7 +168,7 @@ pub fn run(
 ) -> std::io::Result<TuiEnd> {
     let sub = runner.bus().subscribe_display("tui", QUEUE);
     let stopper = runner.stopper();
-    let (op_tx, mut op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
+    let (op_tx, op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
     let (done_tx, done_rx) = mpsc::channel();
     let session = std::thread::Builder::new()
         .name("session".into())
@@ -181,149 +185,237 @@ pub fn run(
             });
         })?;
     let mut app = App::new(instruction, ui.colour, ui.bell);
+    let mut feeds = Feeds {
+        sub: Some(sub),
+        requests: Some(op_rx),
+        done: Some(done_rx),
+        tail: ui.log.clone().map(LogTail::new),
+        ..Feeds::default()
+    };
+    let signalled = event_loop(&mut app, &mut feeds, Some(&stopper))?.signalled;
+    // The session ends on its own after a stop: the robot is safe-stopped and
+    // what was recorded is written before the process goes.
+    if let Some(done) = feeds.done.take() {
+        stopper.stop();
+        feeds.outcome = done.recv().ok();
+    }
+    let _ = session.join();
+    Ok(TuiEnd {
+        outcome: feeds.outcome,
+        signalled,
+    })
+}
+
+/// A recorded session through the same views, read-only: step through its
+/// events one by one, or play them.
+pub fn review(events: Vec<Event>, title: &str, ui: TuiOptions) -> std::io::Result<()> {
+    let mut app = App::new(title, ui.colour, false);
+    app.review = Some((0, events.len(), false));
+    let mut feeds = Feeds {
+        recording: events,
+        ..Feeds::default()
+    };
+    event_loop(&mut app, &mut feeds, None)?;
+    Ok(())
+}
+
+/// The stored sessions (newest first) until the operator opens one or quits.
+pub fn browse(rows: &[SessionRow], ui: &TuiOptions) -> std::io::Result<Option<Choice>> {
+    let mut app = App::new("", ui.colour, false);
+    app.browse = Some(state::Browse {
+        rows: rows.to_vec(),
+        selected: 0,
+    });
+    Ok(event_loop(&mut app, &mut Feeds::default(), None)?.choice)
+}
+
+/// Where a console's events come from besides the keyboard, the tick and the
+/// signals.
+#[derive(Default)]
+struct Feeds {
+    /// The live session's display subscription.
+    sub: Option<Subscription>,
+    /// The session's requests to the operator.
+    requests: Option<tokio::sync::mpsc::UnboundedReceiver<Pending>>,
+    /// The session's outcome, until it has come.
+    done: Option<mpsc::Receiver<Result<SessionOutcome, SessionError>>>,
+    outcome: Option<Result<SessionOutcome, SessionError>>,
+    tail: Option<LogTail>,
+    /// A recording under review, shown a `Step` at a time.
+    recording: Vec<Event>,
+}
+
+impl Feeds {
+    /// What the slow tick brings: the session's events in a batch, the log's
+    /// new lines, and the session's end.
+    fn tick(&mut self) -> Vec<AppEvent> {
+        let mut out = Vec::new();
+        if let Some(sub) = &self.sub {
+            while let Ok(e) = sub.rx.try_recv() {
+                out.push(AppEvent::Session(e.event.clone()));
+            }
+        }
+        out.push(AppEvent::Tick {
+            log: self.tail.as_mut().map(LogTail::poll).unwrap_or_default(),
+            dropped: self.sub.as_ref().map_or(0, |s| s.dropped()),
+        });
+        let Some(done) = &self.done else {
+            return out;
+        };
+        match done.try_recv() {
+            Ok(r) => {
+                out.push(AppEvent::End(match &r {
+                    Ok(o) => ended(o),
+                    Err(e) => format!("session failed: {e}"),
+                }));
+                self.outcome = Some(r);
+                self.done = None;
+            }
+            // The session's thread panicked (the panic hook has restored the
+            // terminal already): leave.
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.done = None;
+                out.push(AppEvent::Gone);
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+        }
+        out
+    }
+}
+
+async fn request(
+    rx: &mut Option<tokio::sync::mpsc::UnboundedReceiver<Pending>>,
+) -> Option<Pending> {
+    match rx {
+        Some(rx) => rx.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Every terminating signal (a hang-up, `kill`, SIGUSR1 …) as one feed: the
+/// console ends the way a stop key ends it.
+fn signal_feed() -> tokio::sync::mpsc::UnboundedReceiver<i32> {
+    let (tx, rx) = tokio::sync::mpsc::unbounded_channel::<i32>();
+    for sig in crate::signals::terminating_signals() {
+        // tokio keeps no slot for SIGRTMAX; the process-wide handler (which
+        // also stops the session) still has it.
+        let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(sig))
+        else {
+            tracing::debug!("the terminal UI does not listen for signal {sig}");
+            continue;
+        };
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            while s.recv().await.is_some() {
+                if tx.send(sig).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    rx
+}
+
+/// How the loop was left.
+#[derive(Default)]
+struct Ended {
+    /// The terminal went away or a signal came.
+    signalled: bool,
+    /// The browser's choice.
+    choice: Option<Choice>,
+}
+
+/// The one loop of every console screen (live, review, browse): each source
+/// becomes an [`AppEvent`], [`update::update`] changes the state, the loop
+/// carries out the commands, and draws when something changed.
+fn event_loop(
+    app: &mut App,
+    feeds: &mut Feeds,
+    stopper: Option<&Stopper>,
+) -> std::io::Result<Ended> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let mut outcome = None;
-    let mut signalled = false;
     rt.block_on(async {
         let mut terminal = ratatui::try_init()?;
         let _restore = Restore;
         crossterm::execute!(std::io::stdout(), crossterm::event::EnableBracketedPaste)?;
         let mut keys = EventStream::new();
         let mut tick = tokio::time::interval(TICK);
-        // Every terminating signal (a hang-up, `kill`, SIGUSR1 …) ends the
-        // console the way a stop key does.
-        let (sig_tx, mut signals) = tokio::sync::mpsc::unbounded_channel::<i32>();
-        for sig in crate::signals::terminating_signals() {
-            // tokio keeps no slot for SIGRTMAX; the process-wide handler
-            // (which also stops the session) still has it.
-            let Ok(mut s) =
-                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(sig))
-            else {
-                tracing::debug!("the terminal UI does not listen for signal {sig}");
-                continue;
-            };
-            let tx = sig_tx.clone();
-            tokio::spawn(async move {
-                while s.recv().await.is_some() {
-                    if tx.send(sig).is_err() {
-                        break;
-                    }
-                }
-            });
-        }
+        let mut signals = signal_feed();
         let mut reply_to: Option<mpsc::SyncSender<Reply>> = None;
-        let mut tail = ui.log.clone().map(LogTail::new);
+        let mut ended = Ended::default();
         loop {
             if app.dirty {
-                terminal.draw(|f| views::draw(f, &app))?;
+                terminal.draw(|f| views::draw(f, app))?;
                 app.dirty = false;
             }
-            let mut commands = Vec::new();
-            tokio::select! {
+            let events = tokio::select! {
                 ev = keys.next() => match ev {
-                    Some(Ok(TermEvent::Key(k))) if k.kind == KeyEventKind::Press => {
-                        commands = update::key(&mut app, k);
-                    }
-                    Some(Ok(TermEvent::Paste(text))) => update::paste(&mut app, &text),
-                    Some(Ok(TermEvent::Resize(..))) => app.dirty = true,
-                    Some(Ok(_)) => {}
+                    Some(Ok(TermEvent::Key(k))) if k.kind == KeyEventKind::Press => vec![AppEvent::Key(k)],
+                    Some(Ok(TermEvent::Paste(text))) => vec![AppEvent::Paste(text)],
+                    Some(Ok(TermEvent::Resize(..))) => vec![AppEvent::Resize],
+                    Some(Ok(_)) => Vec::new(),
                     // The terminal is gone: as a hang-up.
                     Some(Err(_)) | None => {
-                        signalled = true;
-                        commands = vec![Command::Stop, Command::Quit];
+                        ended.signalled = true;
+                        vec![AppEvent::Gone]
                     }
                 },
-                Some((request, tx)) = op_rx.recv() => {
-                    match request {
-                        operator::Request::Answers { .. } | operator::Request::Confirm { .. } => {
-                            app.view = View::Dialogue
-                        }
-                        // The tree is what is being judged.
-                        operator::Request::ReviewTree { .. } => app.view = View::Tree,
-                        _ => {}
-                    }
-                    app.prompt = Some(Prompt::from_request(request));
+                Some((r, tx)) = request(&mut feeds.requests) => {
                     reply_to = Some(tx);
-                    app.dirty = true;
+                    vec![AppEvent::Request(r)]
                 }
-                _ = tick.tick() => {
-                    while let Ok(e) = sub.rx.try_recv() {
-                        commands.extend(update::apply(&mut app, &e.event));
-                    }
-                    if let Some(t) = &mut tail {
-                        let lines = t.poll();
-                        app.dirty |= !lines.is_empty();
-                        for l in lines {
-                            app.log_line(l);
-                        }
-                    }
-                    if app.dropped != sub.dropped() {
-                        app.dropped = sub.dropped();
-                        app.dirty = true;
-                    }
-                    if app.finished.is_none() {
-                        match done_rx.try_recv() {
-                            Ok(r) => {
-                                app.finished = Some(match &r {
-                                    Ok(o) => ended(o),
-                                    Err(e) => format!("session failed: {e}"),
-                                });
-                                app.dirty = true;
-                                outcome = Some(r);
-                            }
-                            // The session's thread panicked (the panic hook has
-                            // restored the terminal already): leave.
-                            Err(mpsc::TryRecvError::Disconnected) => {
-                                commands = vec![Command::Stop, Command::Quit];
-                            }
-                            Err(mpsc::TryRecvError::Empty) => {}
-                        }
-                    }
-                }
+                _ = tick.tick() => feeds.tick(),
                 Some(_) = signals.recv() => {
-                    signalled = true;
-                    commands = vec![Command::Stop, Command::Quit];
+                    ended.signalled = true;
+                    vec![AppEvent::Gone]
                 }
-            }
+            };
             let mut quit = false;
-            for c in commands {
-                match c {
-                    Command::Answered(k, text) => {
-                        if let Some(tx) = &reply_to {
-                            let _ = tx.send(Reply::Answer(k, text));
+            for e in events {
+                for c in update::update(app, e) {
+                    match c {
+                        Command::Answered(k, text) => {
+                            if let Some(tx) = &reply_to {
+                                let _ = tx.send(Reply::Answer(k, text));
+                            }
+                        }
+                        Command::Reply(r) => {
+                            if let Some(tx) = reply_to.take() {
+                                let _ = tx.send(r);
+                            }
+                        }
+                        Command::Stop => {
+                            if let Some(s) = stopper {
+                                s.stop();
+                            }
+                        }
+                        Command::Bell => {
+                            let _ = std::io::stdout().write_all(b"\x07");
+                        }
+                        Command::Quit => quit = true,
+                        Command::Step(n) => {
+                            let at = app.review.map_or(0, |r| r.0);
+                            for e in feeds.recording.iter().skip(at).take(n).cloned() {
+                                update::update(app, AppEvent::Session(e));
+                            }
+                        }
+                        Command::Open(choice) => {
+                            ended.choice = Some(choice);
+                            quit = true;
                         }
                     }
-                    Command::Reply(r) => {
-                        if let Some(tx) = reply_to.take() {
-                            let _ = tx.send(r);
-                        }
-                    }
-                    Command::Stop => stopper.stop(),
-                    Command::Bell => {
-                        let _ = std::io::stdout().write_all(b"\x07");
-                    }
-                    Command::Quit => quit = true,
                 }
             }
             if quit {
                 if let Some(tx) = reply_to.take() {
                     let _ = tx.send(Reply::Gone);
                 }
-                break;
+                return Ok(ended);
             }
         }
-        Ok::<(), std::io::Error>(())
-    })?;
-    // The session ends on its own after a stop: the robot is safe-stopped and
-    // what was recorded is written before the process goes.
-    if outcome.is_none() {
-        stopper.stop();
-        outcome = done_rx.recv().ok();
-    }
-    let _ = session.join();
-    Ok(TuiEnd { outcome, signalled })
+    })
 }
 
 /// The bar's closing line for a session that ended.

@@ -1,9 +1,8 @@
 //! The stored sessions, newest first: open one to review it read-only (its
 //! recorded events through the same views) or to resume it.
 
-use super::{Restore, TuiOptions};
 use crate::session::SessionRow;
-use crossterm::event::{Event as TermEvent, KeyCode, KeyEventKind};
+use crossterm::event::KeyCode;
 use ratatui::layout::{Constraint, Layout};
 use ratatui::style::{Modifier, Style};
 use ratatui::text::Line;
@@ -118,33 +117,6 @@ pub fn key(code: KeyCode, rows: &[SessionRow], selected: usize) -> (usize, Optio
         ),
         KeyCode::Char('q') | KeyCode::Esc => (selected, None, true),
         _ => (selected, None, false),
-    }
-}
-
-/// Shows `rows` (newest first) until the operator picks one or quits.
-pub fn browse(rows: &[SessionRow], _ui: &TuiOptions) -> std::io::Result<Option<Choice>> {
-    let mut terminal = ratatui::try_init()?;
-    let _restore = Restore;
-    let mut selected = 0;
-    loop {
-        terminal.draw(|f| draw(f, rows, selected))?;
-        // Blocking reads: nothing else changes this screen.
-        match crossterm::event::read()? {
-            TermEvent::Key(k) if k.kind == KeyEventKind::Press => {
-                let ctrl_c = k.code == KeyCode::Char('c')
-                    && k.modifiers
-                        .contains(crossterm::event::KeyModifiers::CONTROL);
-                let (s, choice, quit) = key(k.code, rows, selected);
-                selected = s;
-                if quit || ctrl_c {
-                    return Ok(None);
-                }
-                if choice.is_some() {
-                    return Ok(choice);
-                }
-            }
-            _ => {}
-        }
     }
 }
 

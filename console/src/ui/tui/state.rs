@@ -156,22 +156,10 @@ pub struct ExecPanel {
     pub jitter_p99_ms: Option<f64>,
     /// (condition, verdict, reason, checker)
     pub last_verdict: Option<(String, String, String, String)>,
-    /// uid → (ok, failed)
-    pub tally: BTreeMap<u32, (u32, u32)>,
+    /// This run's per-node tallies (a condition's verdicts: held, not).
+    pub tallies: crate::exec::record::Tallies,
     pub status: Option<Status>,
     pub robot: Option<String>,
-}
-
-impl ExecPanel {
-    /// A verdict on `uid`: held (counted ok) or not.
-    pub fn count_verdict(&mut self, uid: u32, held: bool) {
-        let t = self.tally.entry(uid).or_default();
-        if held {
-            t.0 += 1;
-        } else {
-            t.1 += 1;
-        }
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -213,6 +201,15 @@ pub struct App {
     pub dirty: bool,
     /// Reviewing a recording: (events shown, events in all, playing).
     pub review: Option<(usize, usize, bool)>,
+    /// The sessions browser, when that is what is shown.
+    pub browse: Option<Browse>,
+}
+
+/// The stored sessions (newest first) and the one selected.
+#[derive(Debug, Clone)]
+pub struct Browse {
+    pub rows: Vec<crate::session::SessionRow>,
+    pub selected: usize,
 }
 
 /// Lines kept in the log pane.
@@ -248,6 +245,7 @@ impl App {
             bell,
             dirty: true,
             review: None,
+            browse: None,
         }
     }
 

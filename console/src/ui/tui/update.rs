@@ -3,15 +3,39 @@
 //! no I/O, no clock, so tests drive it directly.
 
 use super::editor::Editor;
-use super::operator::Reply;
+use super::operator::{Reply, Request};
+use super::sessions::Choice;
 use super::state::{ActionNow, Alert, App, Part, Prompt, QuestionRow, TurnRows, View};
-use crate::bt::engine::Status;
 use crate::bt::render::Marks;
 use crate::dialogue::run::Decision;
 use crate::dialogue::DialogueEvent;
 use crate::exec::{ExecEvent, Stamped};
 use crate::session::{Event, SessionEvent};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+/// Everything that changes the console, from any of its sources: one stream
+/// into [`update`], for a live session, a recording under review and the
+/// sessions browser alike.
+#[derive(Debug, Clone)]
+pub enum AppEvent {
+    Key(KeyEvent),
+    Paste(String),
+    /// The terminal changed size.
+    Resize,
+    /// An event of the session's stream (live, or the recording's next one).
+    Session(Event),
+    /// The session asks the operator (the loop keeps the reply's channel).
+    Request(Request),
+    /// The slow tick: the log's new lines and the display queue's drops so far.
+    Tick {
+        log: Vec<String>,
+        dropped: u64,
+    },
+    /// The session ended, with the bar's closing line.
+    End(String),
+    /// The terminal went away or a signal came: stop and leave.
+    Gone,
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Command {
@@ -23,6 +47,117 @@ pub enum Command {
     Stop,
     Bell,
     Quit,
+    /// Review: show the recording's next `n` events.
+    Step(usize),
+    /// Browser: open this session.
+    Open(Choice),
+}
+
+/// Events a playing review shows per tick (100 a second).
+pub const PLAY: usize = 10;
+
+/// The console's one state change: whatever happened, the state it leaves and
+/// what the loop must do (reply, stop, ring, quit, step, open).
+pub fn update(app: &mut App, e: AppEvent) -> Vec<Command> {
+    match e {
+        AppEvent::Key(k) if app.browse.is_some() => browse_key(app, k),
+        AppEvent::Key(k) if app.review.is_some() => review_key_event(app, k),
+        AppEvent::Key(k) => key(app, k),
+        AppEvent::Paste(text) => {
+            paste(app, &text);
+            Vec::new()
+        }
+        AppEvent::Resize => {
+            app.dirty = true;
+            Vec::new()
+        }
+        AppEvent::Session(e) => {
+            let out = apply(app, &e);
+            if let Some((at, n, playing)) = &mut app.review {
+                *at += 1;
+                if *at >= *n {
+                    *playing = false;
+                }
+            }
+            out
+        }
+        AppEvent::Request(r) => {
+            match r {
+                Request::Answers { .. } | Request::Confirm { .. } => app.view = View::Dialogue,
+                // The tree is what is being judged.
+                Request::ReviewTree { .. } => app.view = View::Tree,
+                _ => {}
+            }
+            app.prompt = Some(Prompt::from_request(r));
+            app.dirty = true;
+            Vec::new()
+        }
+        AppEvent::Tick { log, dropped } => {
+            app.dirty |= !log.is_empty();
+            for l in log {
+                app.log_line(l);
+            }
+            if app.dropped != dropped {
+                app.dropped = dropped;
+                app.dirty = true;
+            }
+            match app.review {
+                Some((_, _, true)) => vec![Command::Step(PLAY)],
+                _ => Vec::new(),
+            }
+        }
+        AppEvent::End(line) => {
+            app.finished = Some(line);
+            app.dirty = true;
+            Vec::new()
+        }
+        AppEvent::Gone => vec![Command::Stop, Command::Quit],
+    }
+}
+
+/// A recording's keys: step, play, jump to the end; views, folds and
+/// scrolling as in a live session, never a reply.
+fn review_key_event(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    let Some((at, n, playing)) = &mut app.review else {
+        return Vec::new();
+    };
+    app.dirty = true;
+    match k.code {
+        KeyCode::Char('q') | KeyCode::Esc => vec![Command::Quit],
+        KeyCode::Char(' ') | KeyCode::Char('n') => vec![Command::Step(1)],
+        KeyCode::Char('p') => {
+            *playing = !*playing;
+            Vec::new()
+        }
+        KeyCode::Char('G') => vec![Command::Step(n.saturating_sub(*at))],
+        _ => {
+            let cmds = key(app, k);
+            app.confirm_quit = false;
+            if cmds.contains(&Command::Quit) {
+                vec![Command::Quit]
+            } else {
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// The sessions browser's keys.
+fn browse_key(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    let Some(b) = &mut app.browse else {
+        return Vec::new();
+    };
+    app.dirty = true;
+    if ctrl(&k, 'c') {
+        return vec![Command::Quit];
+    }
+    let (selected, choice, quit) = super::sessions::key(k.code, &b.rows, b.selected);
+    b.selected = selected;
+    match (choice, quit) {
+        (_, true) => vec![Command::Quit],
+        (Some(c), _) => vec![Command::Open(c)],
+        (None, false) => Vec::new(),
+    }
 }
 
 fn turn_mut(app: &mut App, turn: u32) -> &mut TurnRows {
@@ -258,6 +393,7 @@ fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
 
 fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
     app.exec.t = s.t;
+    app.exec.tallies.observe(&s.event);
     match &s.event {
         ExecEvent::RunStarted { robot, .. } => {
             app.executing = true;
@@ -295,12 +431,11 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             }
         }
         ExecEvent::Verdict {
-            uid,
             id,
             checker,
             verdict,
             reason,
-            status,
+            ..
         } => {
             app.exec.last_verdict = Some((
                 id.clone(),
@@ -308,7 +443,6 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
                 reason.clone(),
                 checker.clone(),
             ));
-            app.exec.count_verdict(*uid, *status == Status::Success);
         }
         ExecEvent::OperatorAlert { name, .. } => alert(app, out, format!("staff needed: {name}")),
         ExecEvent::PluginFault { error, .. } => alert(app, out, format!("plugin fault: {error}")),
@@ -714,7 +848,6 @@ mod tests {
     use super::*;
     use crate::dialogue::events::{Dropped, ProxyAnswer};
     use crate::dialogue::{AnswerStatus, Question};
-    use crate::ui::tui::operator::Request;
 
     fn press(code: KeyCode) -> KeyEvent {
         KeyEvent::new(code, KeyModifiers::NONE)
@@ -731,6 +864,84 @@ mod tests {
             label: label.into(),
             text: format!("question {label}"),
         }
+    }
+
+    #[test]
+    fn one_update_serves_a_live_session_a_review_and_the_browser() {
+        // Live: a request opens its prompt on its view; the end is said; a
+        // hang-up stops and quits.
+        let mut app = App::new("smoothie", false, false);
+        app.view = View::Tree;
+        let r = Request::Answers {
+            turn: 1,
+            questions: vec![q("Q1")],
+        };
+        assert!(update(&mut app, AppEvent::Request(r)).is_empty());
+        assert_eq!(app.view, View::Dialogue);
+        assert!(matches!(app.prompt, Some(Prompt::Answers { .. })));
+        update(
+            &mut app,
+            AppEvent::Tick {
+                log: vec!["log: one".into()],
+                dropped: 3,
+            },
+        );
+        assert_eq!(
+            (app.log.back().map(String::as_str), app.dropped),
+            (Some("log: one"), 3)
+        );
+        update(&mut app, AppEvent::End("run ended: SUCCESS".into()));
+        assert_eq!(app.finished.as_deref(), Some("run ended: SUCCESS"));
+        assert_eq!(
+            update(&mut app, AppEvent::Gone),
+            [Command::Stop, Command::Quit]
+        );
+
+        // Review: space steps, p plays (a tick steps a batch), the last event stops play.
+        let mut app = App::new("recording", false, false);
+        app.review = Some((0, 2, false));
+        let space = AppEvent::Key(press(KeyCode::Char(' ')));
+        assert_eq!(update(&mut app, space), [Command::Step(1)]);
+        update(&mut app, AppEvent::Key(press(KeyCode::Char('p'))));
+        let tick = || AppEvent::Tick {
+            log: Vec::new(),
+            dropped: 0,
+        };
+        assert_eq!(update(&mut app, tick()), [Command::Step(PLAY)]);
+        for _ in 0..2 {
+            update(&mut app, AppEvent::Session(Event::warning(None, "w")));
+        }
+        assert_eq!(app.review, Some((2, 2, false)));
+        assert!(update(&mut app, tick()).is_empty());
+        assert_eq!(
+            update(&mut app, AppEvent::Key(press(KeyCode::Char('q')))),
+            [Command::Quit]
+        );
+
+        // Browse: move down, open, resume.
+        let row = |id: &str| crate::session::SessionRow {
+            id: id.into(),
+            created: "0".into(),
+            instruction: "i".into(),
+            status: "executed".into(),
+            rho: None,
+            tree_path: None,
+            config_path: None,
+        };
+        let mut app = App::new("", false, false);
+        app.browse = Some(super::super::state::Browse {
+            rows: vec![row("s2"), row("s1")],
+            selected: 0,
+        });
+        update(&mut app, AppEvent::Key(press(KeyCode::Down)));
+        assert_eq!(
+            update(&mut app, AppEvent::Key(press(KeyCode::Enter))),
+            [Command::Open(Choice::Review("s1".into()))]
+        );
+        assert_eq!(
+            update(&mut app, AppEvent::Key(press(KeyCode::Char('r')))),
+            [Command::Open(Choice::Resume("s1".into()))]
+        );
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 use super::super::state::App;
 use super::fit;
+use crate::bt::engine::Category;
 use ratatui::layout::Rect;
 use ratatui::widgets::{Block, Borders, Paragraph, Wrap};
 use ratatui::Frame;
@@ -50,19 +51,32 @@ pub fn lines(app: &App, width: usize) -> Vec<String> {
     if let Some((id, verdict, reason, checker)) = &e.last_verdict {
         out.push(format!("? {id}: {verdict} ({reason}) [{checker}]"));
     }
-    let (ok, failed) = e
-        .tally
-        .values()
-        .fold((0, 0), |(a, b), (o, f)| (a + o, b + f));
+    // Conditions only: their tallies are verdicts (an alert's is not).
+    let is_condition = |uid: u32| {
+        app.tree
+            .nodes
+            .get((uid as usize).wrapping_sub(1))
+            .is_some_and(|n| n.category == Category::Condition)
+    };
+    let verdicts: Vec<(u32, u32, u32)> = e
+        .tallies
+        .nodes
+        .iter()
+        .filter(|(uid, _)| is_condition(**uid))
+        .map(|(uid, t)| (*uid, t.successes, t.failures))
+        .collect();
+    let (ok, failed) = verdicts
+        .iter()
+        .fold((0, 0), |(a, b), (_, o, f)| (a + o, b + f));
     out.push(format!("conditions this run: {ok} held, {failed} did not"));
     // Per node, the most failed first.
-    let mut per: Vec<(&u32, &(u32, u32))> = e.tally.iter().collect();
-    per.sort_by_key(|(uid, (ok, f))| (std::cmp::Reverse(*f), std::cmp::Reverse(*ok), **uid));
-    for (uid, (ok, f)) in per.into_iter().take(4) {
+    let mut per = verdicts;
+    per.sort_by_key(|(uid, ok, f)| (std::cmp::Reverse(*f), std::cmp::Reverse(*ok), *uid));
+    for (uid, ok, f) in per.into_iter().take(4) {
         let name = app
             .tree
             .nodes
-            .get((*uid as usize).wrapping_sub(1))
+            .get((uid as usize).wrapping_sub(1))
             .map_or_else(|| format!("uid {uid}"), |n| n.display_name().to_string());
         out.push(format!("  {name}: {ok} ✔ {f} ✘"));
     }

@@ -29,6 +29,9 @@ pub fn accent(app: &App, colour: Color) -> Style {
 }
 
 pub fn draw(f: &mut Frame, app: &App) {
+    if let Some(b) = &app.browse {
+        return super::sessions::draw(f, &b.rows, b.selected);
+    }
     let area = f.area();
     if area.width < MIN.0 || area.height < MIN.1 {
         f.render_widget(

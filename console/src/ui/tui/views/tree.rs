@@ -4,7 +4,7 @@
 
 use super::super::state::{App, TreeState};
 use super::{accent, exec, fit};
-use crate::bt::engine::Status;
+use crate::bt::engine::{Category, Status};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::Line;
@@ -115,8 +115,12 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             text.push(if t.folded.contains(uid) { '▸' } else { ' ' });
             text.push_str(lines.get(i).map(String::as_str).unwrap_or_default());
             // This run's verdicts on the node.
-            if let Some((ok, failed)) = app.exec.tally.get(uid) {
-                text.push_str(&format!("  [held {ok} · not {failed}]"));
+            let condition = t.nodes.get(i).map(|n| n.category) == Some(Category::Condition);
+            if let (Some(tally), true) = (app.exec.tallies.get(*uid), condition) {
+                text.push_str(&format!(
+                    "  [held {} · not {}]",
+                    tally.successes, tally.failures
+                ));
             }
             // Before it runs, every node's estimate; the weak ones flagged.
             match (t.weak.get(uid), t.p.get(uid), &t.marks) {

@@ -32,15 +32,6 @@ pub enum PlanOutcome {
     Stopped,
 }
 
-#[derive(Debug, Clone)]
-pub struct ExecOptions {
-    pub runs: u32,
-    pub seed: u64,
-    pub time_scale: f64,
-    /// Outcomes appended here (what `stats` reads); None records nothing there.
-    pub record: Option<PathBuf>,
-}
-
 /// One execution of the tree.
 #[derive(Debug, Clone)]
 pub struct RunResult {

@@ -9,7 +9,7 @@ use super::bus::Bus;
 use super::config::SessionConfig;
 use super::event::{Event, PluginRow, SessionEvent, SessionStatus, WeakNode};
 use super::operators::{SessionOperator, TreeReview};
-pub use super::outcome::{ExecOptions, ExecOutcome, PlanOutcome, RunResult, SessionOutcome};
+pub use super::outcome::{ExecOutcome, PlanOutcome, RunResult, SessionOutcome};
 use super::recorder::Recorder;
 use super::store::{Store, StoreError};
 use crate::bt::estimate::{self, Rates};
@@ -109,6 +109,16 @@ impl RunnerOptions {
             config_path: Some(config_path.to_path_buf()),
         })
     }
+}
+
+/// How a tree is executed: runs, seeds, clock and where outcomes go.
+#[derive(Debug, Clone)]
+pub struct ExecOptions {
+    pub runs: u32,
+    pub seed: u64,
+    pub time_scale: f64,
+    /// Outcomes appended here (what `stats` reads); None records nothing there.
+    pub record: Option<PathBuf>,
 }
 
 /// Stops one session; cheap to clone, callable from any thread.

@@ -20,12 +20,17 @@ fn part(p: Option<&Part>) -> &'static str {
     }
 }
 
+/// `n` and the noun, singular for one.
+fn count(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
+}
+
 fn summary(t: &TurnRows) -> String {
     format!(
-        "turn {}: {} questions, {} expert calls, ρ {}",
+        "turn {}: {}, {}, ρ {}",
         t.turn,
-        t.rows.len(),
-        t.expert_calls,
+        count(t.rows.len(), "question"),
+        count(t.expert_calls, "expert call"),
         t.rho.map_or("–".into(), |r| format!("{r:.2}"))
     )
 }
@@ -114,4 +119,14 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     // The newest lines stay in view.
     let skip = all.len().saturating_sub(inner.height as usize);
     f.render_widget(Paragraph::new(all[skip..].to_vec()), inner);
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn one_is_singular() {
+        assert_eq!(super::count(1, "question"), "1 question");
+        assert_eq!(super::count(0, "expert call"), "0 expert calls");
+        assert_eq!(super::count(2, "question"), "2 questions");
+    }
 }

@@ -11,6 +11,9 @@ pub struct Mark {
     /// The last SUCCESS/FAILURE/RUNNING it had, shown dimmed as "was" once it is IDLE again.
     pub last: Option<Status>,
     pub counter: Option<Counter>,
+    /// The furthest its counter got since the run began: BT.CPP resets a
+    /// counter when its node completes, and a finished run shows this instead.
+    pub reached: Option<Counter>,
     pub halted: bool,
 }
 
@@ -43,6 +46,9 @@ impl Marks {
             NodeEvent::Counter { uid, counter, .. } => {
                 if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
                     m.counter = Some(counter);
+                    if counter.done > 0 {
+                        m.reached = Some(counter);
+                    }
                 }
             }
             NodeEvent::LeafTick { .. } => {}
@@ -182,7 +188,14 @@ pub fn render(infos: &[NodeInfo], marks: Option<&Marks>) -> Vec<String> {
         line.push(' ');
         line.push_str(&label(info));
         if let Some(m) = marks.map(|m| m.get(uid)) {
-            if let Some(c) = m.counter {
+            // While it runs, its counter as it is; after, the last value it
+            // reached rather than BT.CPP's reset.
+            let counter = match (m.status, m.counter, m.reached) {
+                (Status::Running, c, _) => c,
+                (_, Some(c), Some(r)) if c.done == 0 => Some(r),
+                (_, c, _) => c,
+            };
+            if let Some(c) = counter {
                 line.push_str("  [");
                 line.push_str(&counter_text(c, m.status == Status::Running));
                 line.push(']');
@@ -210,4 +223,67 @@ pub fn render(infos: &[NodeInfo], marks: Option<&Marks>) -> Vec<String> {
         }
     }
     lines
+}
+
+#[cfg(test)]
+mod counter_tests {
+    use super::*;
+    use crate::bt::engine::Category;
+
+    fn node(uid: u32, id: &str, parent: Option<u32>, children: Vec<u32>) -> NodeInfo {
+        NodeInfo {
+            uid,
+            id: id.into(),
+            tag: None,
+            name: None,
+            category: if children.is_empty() {
+                Category::Action
+            } else {
+                Category::Decorator
+            },
+            parent,
+            children,
+            depth: u32::from(parent.is_some()),
+            span: Default::default(),
+            ports: vec![("num_cycles".into(), "2".into())],
+        }
+    }
+
+    #[test]
+    fn a_finished_run_shows_the_counter_it_reached_not_the_reset() {
+        let infos = vec![
+            node(1, "Repeat", None, vec![2]),
+            node(2, "Act", Some(1), vec![]),
+        ];
+        let mut marks = Marks::new(2);
+        let counter = |done| NodeEvent::Counter {
+            uid: 1,
+            id: "Repeat".into(),
+            counter: Counter {
+                kind: CounterKind::Repeat,
+                done,
+                total: 2,
+            },
+        };
+        let to = |to| NodeEvent::Transition {
+            uid: 1,
+            id: "Repeat".into(),
+            from: Status::Idle,
+            to,
+        };
+        marks.apply(&to(Status::Running));
+        marks.apply(&counter(1));
+        assert!(render(&infos, Some(&marks))[0].contains("[cycle 2/2]"));
+        marks.apply(&counter(2));
+        marks.apply(&counter(0));
+        // Running again (an outer loop): the reset counter, as it is.
+        assert!(render(&infos, Some(&marks))[0].contains("[cycle 1/2]"));
+        marks.apply(&to(Status::Success));
+        marks.apply(&to(Status::Idle));
+        let line = &render(&infos, Some(&marks))[0];
+        assert!(
+            line.contains("[2 of 2 cycles done]") && line.contains("(was SUCCESS)"),
+            "{line}"
+        );
+    }
 }

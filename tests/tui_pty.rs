@@ -178,6 +178,22 @@ fn setup() -> (tempfile::TempDir, ScriptedServer, PathBuf) {
     (dir, server, session)
 }
 
+/// `run SESSION --instruction "Make a smoothie" --seed 2 --no-record EXTRA…` at the keyboard.
+fn smoothie_run(dir: &Path, session: &Path, extra: &[&str]) -> Console {
+    let cfg = session.display().to_string();
+    let mut args = vec![
+        "run",
+        &cfg,
+        "--instruction",
+        "Make a smoothie",
+        "--seed",
+        "2",
+        "--no-record",
+    ];
+    args.extend_from_slice(extra);
+    Console::start(dir, &args)
+}
+
 fn only_session(dir: &Path) -> (Store, String) {
     let store = Store::open(&dir.join("sessions.sqlite")).unwrap();
     let id = store.sessions().unwrap()[0].id.clone();
@@ -187,19 +203,7 @@ fn only_session(dir: &Path) -> (Store, String) {
 #[test]
 fn an_operator_runs_a_smoothie_session_from_the_keyboard() {
     let (dir, _server, session) = setup();
-    let cfg = session.display().to_string();
-    let mut c = Console::start(
-        dir.path(),
-        &[
-            "run",
-            &cfg,
-            "--instruction",
-            "Make a smoothie",
-            "--seed",
-            "2",
-            "--no-record",
-        ],
-    );
+    let mut c = smoothie_run(dir.path(), &session, &[]);
     drive_dialogue(&mut c);
     c.wait_for("tree v2 (estimate 0.344)");
     // The tree before it runs, with the weakest node flagged.
@@ -248,22 +252,8 @@ fn exec_events(store: &Store, id: &str) -> Vec<Event> {
 #[test]
 fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
     let (dir, _server, session) = setup();
-    let cfg = session.display().to_string();
     // Real time, so the run is still going when the stop key comes.
-    let mut c = Console::start(
-        dir.path(),
-        &[
-            "run",
-            &cfg,
-            "--instruction",
-            "Make a smoothie",
-            "--seed",
-            "2",
-            "--no-record",
-            "--time-scale",
-            "1",
-        ],
-    );
+    let mut c = smoothie_run(dir.path(), &session, &["--time-scale", "1"]);
     drive_dialogue(&mut c);
     c.keys("y");
     c.wait_for("▶ put one strawberry");
@@ -291,21 +281,7 @@ fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
 
     // A hang-up during the run: the robot is stopped, the session resumable.
     let (dir, _server, session) = setup();
-    let cfg = session.display().to_string();
-    let mut c = Console::start(
-        dir.path(),
-        &[
-            "run",
-            &cfg,
-            "--instruction",
-            "Make a smoothie",
-            "--seed",
-            "2",
-            "--no-record",
-            "--time-scale",
-            "1",
-        ],
-    );
+    let mut c = smoothie_run(dir.path(), &session, &["--time-scale", "1"]);
     drive_dialogue(&mut c);
     c.keys("y");
     c.wait_for("▶ put one strawberry");
@@ -329,19 +305,7 @@ fn the_stop_key_halts_the_robot_and_a_hang_up_leaves_the_session_resumable() {
 #[test]
 fn a_declined_tree_exits_5_in_the_console_and_headless() {
     let (dir, _server, session) = setup();
-    let cfg = session.display().to_string();
-    let mut c = Console::start(
-        dir.path(),
-        &[
-            "run",
-            &cfg,
-            "--instruction",
-            "Make a smoothie",
-            "--seed",
-            "2",
-            "--no-record",
-        ],
-    );
+    let mut c = smoothie_run(dir.path(), &session, &[]);
     drive_dialogue(&mut c);
     c.keys("n");
     c.wait_for("not executed: declined");
@@ -356,6 +320,7 @@ fn a_declined_tree_exits_5_in_the_console_and_headless() {
         "[answers]\ncup = \"the tall glass\"\n[run]\naccept = false\n",
     )
     .unwrap();
+    let cfg = session.display().to_string();
     let out = moa_e2e_tests::console_in(dir.path())
         .args([
             "run",

@@ -64,6 +64,28 @@ fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
         }),
         "no turn with both a proxy answer and an operator question: {turns:?}"
     );
+    // Every open parameter in the first turn: one operator round, not one per parameter.
+    assert_eq!(turns.len(), 1, "{turns:?}");
+    assert_eq!(turns[0]["questions"], 5, "{turns:?}");
+    // The speed question says what it allows.
+    assert!(
+        of("QUESTION")
+            .any(|q| q["allowed"]["choices"] == serde_json::json!(["low", "medium", "high"])),
+        "the speed question carries its choices"
+    );
+    // Each live model call is announced before it ends, under the same number.
+    let mut started = std::collections::BTreeSet::new();
+    for e in &ev {
+        match e["event"].as_str() {
+            Some("LLM_CALL_STARTED") => assert!(started.insert(e["call"].as_u64().unwrap())),
+            Some("LLM_CALL") => assert!(
+                started.contains(&e["call"].as_u64().unwrap()),
+                "LLM_CALL {e} without its start"
+            ),
+            _ => {}
+        }
+    }
+    assert!(!started.is_empty());
     let answers: Vec<_> = of("ANSWER").collect();
     assert!(answers.iter().any(|a| a["by"] == "recipe"), "{answers:?}");
     assert!(answers.iter().any(|a| a["by"] == "operator"), "{answers:?}");

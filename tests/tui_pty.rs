@@ -211,6 +211,10 @@ fn an_operator_runs_a_smoothie_session_from_the_keyboard() {
     c.wait_for("⚠ nodes below 0.50");
     c.keys("y");
     c.wait_for("execution");
+    // A simulated run is watched in the robot's own time; > speeds it up to max.
+    c.wait_for("sim 1×");
+    c.keys(">>");
+    c.wait_for("sim max");
     // Resized mid-run: the views are laid out again.
     c.resize(30, 100);
     let s = c.wait_for("run ended: SUCCESS");

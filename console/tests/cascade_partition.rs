@@ -7,9 +7,11 @@ use std::collections::BTreeSet;
 
 fn questions(n: usize) -> Vec<Question> {
     (1..=n)
-        .map(|i| Question {
-            label: format!("Q{i}"),
-            text: format!("Question {i}: how many units of item {i} * 3?"),
+        .map(|i| {
+            Question::new(
+                format!("Q{i}"),
+                format!("Question {i}: how many units of item {i} * 3?"),
+            )
         })
         .collect()
 }

@@ -39,6 +39,11 @@ pub struct ExecFlags {
     /// 0 runs on a simulated clock as fast as the plugins answer; 1 is real time.
     #[arg(long, value_name = "X")]
     time_scale: Option<f64>,
+    /// Watch a run on the simulated clock at this pace: 0.5, 1 (the robot's own
+    /// time), 4, … up to 100, or max [default: max headless, 1 in the terminal UI].
+    /// The run's ticks and results are the same at any pace.
+    #[arg(long, value_name = "X|max", value_parser = parse_speed)]
+    pub speed: Option<f64>,
     /// Run the tree this many times, seeds N, N+1, … (a fresh robot each run).
     #[arg(long, default_value_t = 1, value_name = "K")]
     pub runs: u32,
@@ -67,6 +72,7 @@ impl ExecFlags {
             runs: self.runs,
             seed: self.seed.or(config.seed).unwrap_or(0),
             time_scale,
+            watch: moa_console::exec::WatchSpeed::new(self.speed.unwrap_or(0.0)),
             record: (!self.no_record).then(|| {
                 self.record
                     .clone()
@@ -85,6 +91,19 @@ impl ExecFlags {
                 exec_trace: self.runs == 1,
             }
         }
+    }
+}
+
+/// `--speed`: `max`, or a factor in (0, 100].
+fn parse_speed(s: &str) -> Result<f64, String> {
+    if s == "max" {
+        return Ok(0.0);
+    }
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= 100.0 => Ok(x),
+        _ => Err(format!(
+            "'{s}': give max, or a factor above 0 and at most 100 (1 is the robot's own time)"
+        )),
     }
 }
 

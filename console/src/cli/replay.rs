@@ -46,7 +46,7 @@ pub fn print(events: Vec<Event>, json: bool) -> Result<()> {
     } else {
         Style::Readable { exec_trace: true }
     };
-    let printer = Printer::start(&bus, style, || {});
+    let printer = Printer::start(&bus, style, None, || {});
     for e in events {
         bus.emit(e);
     }

@@ -63,6 +63,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // On a terminal, with nobody else answering, the operator is at the keyboard.
     let terminal = std::io::stdin().is_terminal() && std::io::stdout().is_terminal();
     if terminal && !a.headless && !a.run.json && a.answers.is_none() {
+        // In the console the run is watched in the robot's own time unless told.
+        if a.run.speed.is_none() {
+            opts.watch.set(1.0);
+        }
         return tui(runner, start, opts, &a);
     }
     let driven = headless::drive(runner, a.run.style(), start, |runner| {
@@ -162,6 +166,7 @@ pub fn browse() -> Result<ExitCode> {
                 runs: 1,
                 seed: config.seed.unwrap_or(0),
                 time_scale: config.bindings.exec.time_scale,
+                watch: moa_console::exec::WatchSpeed::new(1.0),
                 record: Some(
                     config
                         .bindings

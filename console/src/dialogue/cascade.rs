@@ -133,6 +133,14 @@ impl Cascade<'_> {
                 break;
             }
             calls += 1;
+            record(
+                self.journal,
+                DialogueEvent::ExpertAsked {
+                    turn,
+                    expert: name.clone(),
+                    questions: residual.iter().map(|q| q.label.clone()).collect(),
+                },
+            )?;
             let reply = self.experts.ask(k, &residual, ctx);
             if self.cancel.is_cancelled() {
                 return Err(DialogueError::Cancelled);
@@ -213,10 +221,7 @@ mod tests {
 
     fn qs(n: usize) -> Vec<Question> {
         (1..=n)
-            .map(|i| Question {
-                label: format!("Q{i}"),
-                text: format!("question number {i}?"),
-            })
+            .map(|i| Question::new(format!("Q{i}"), format!("question number {i}?")))
             .collect()
     }
 

@@ -3,7 +3,7 @@
 //! operator's answers, and each turn's ρ. The session store is fed from these.
 
 use super::cascade::{Answered, By};
-use super::questions::Question;
+use super::questions::{Allowed, Question};
 use serde::{Deserialize, Serialize};
 
 /// Where an answer stands.
@@ -54,6 +54,8 @@ impl std::fmt::Display for AnswerStatus {
 pub struct Asked {
     pub label: String,
     pub text: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub allowed: Option<Allowed>,
 }
 
 impl From<&Question> for Asked {
@@ -61,6 +63,7 @@ impl From<&Question> for Asked {
         Asked {
             label: q.label.clone(),
             text: q.text.clone(),
+            allowed: q.allowed.clone(),
         }
     }
 }
@@ -70,6 +73,7 @@ impl From<&Asked> for Question {
         Question {
             label: a.label.clone(),
             text: a.text.clone(),
+            allowed: a.allowed.clone(),
         }
     }
 }
@@ -97,10 +101,7 @@ impl From<&Answered> for ProxyAnswer {
 impl ProxyAnswer {
     pub fn answered(&self) -> Answered {
         Answered {
-            question: Question {
-                label: self.label.clone(),
-                text: self.question.clone(),
-            },
+            question: Question::new(self.label.clone(), self.question.clone()),
             by: By::parse(&self.by),
             text: self.text.clone(),
         }
@@ -139,6 +140,16 @@ pub enum DialogueEvent {
         turn: u32,
         label: String,
         text: String,
+        /// What an answer may be (shown under the question).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        allowed: Option<Allowed>,
+    },
+    /// An expert of the cascade is asked the residual (labels) now; its
+    /// EXPERT_REPLIED follows.
+    ExpertAsked {
+        turn: u32,
+        expert: String,
+        questions: Vec<String>,
     },
     /// One expert call of the cascade: what it answered, abstained on, and what
     /// the host dropped from its reply. `failed` when the call itself failed.
@@ -177,6 +188,9 @@ pub enum DialogueEvent {
         turn: u32,
         label: String,
         text: String,
+        /// What the answer may be; an answer outside it is refused and asked again.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        allowed: Option<Allowed>,
     },
     /// Headless stdin protocol: the console waits for the batch decision.
     Confirm {

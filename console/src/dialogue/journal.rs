@@ -77,7 +77,7 @@ impl Journal for MemoryJournal {
 
     fn operator_answer(&self, turn: u32, q: &Question) -> Result<Option<String>, String> {
         let asked_same = self.events.iter().any(|e| {
-            matches!(e, DialogueEvent::Question { turn: t, label, text }
+            matches!(e, DialogueEvent::Question { turn: t, label, text, .. }
                 if *t == turn && *label == q.label && *text == q.text)
         });
         Ok(self

@@ -4,7 +4,7 @@
 use minijinja::Environment;
 use std::path::Path;
 
-pub const TEMPLATES: [(&str, &str); 11] = [
+pub const TEMPLATES: [(&str, &str); 10] = [
     (
         "generate_bt.j2",
         include_str!("../../../prompts/generate_bt.j2"),
@@ -33,10 +33,6 @@ pub const TEMPLATES: [(&str, &str); 11] = [
     (
         "update_steps.j2",
         include_str!("../../../prompts/update_steps.j2"),
-    ),
-    (
-        "analyze_steps.j2",
-        include_str!("../../../prompts/analyze_steps.j2"),
     ),
     (
         "extract_value.j2",

@@ -8,6 +8,78 @@ pub struct Question {
     /// `Q1`, `Q2`, … (unique within a turn).
     pub label: String,
     pub text: String,
+    /// What an answer may be, where the vocabulary says (steps mode).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub allowed: Option<Allowed>,
+}
+
+impl Question {
+    pub fn new(label: impl Into<String>, text: impl Into<String>) -> Question {
+        Question {
+            label: label.into(),
+            text: text.into(),
+            allowed: None,
+        }
+    }
+}
+
+/// The answers a question admits: one of the vocabulary's words, or a whole
+/// number in a range (a count, a wait in seconds, a port's number).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Allowed {
+    Choice { choices: Vec<String> },
+    Count { max: u32 },
+    Seconds { max: u32 },
+    Number { min: u32, max: u32 },
+}
+
+impl Allowed {
+    /// What the operator is shown under the question.
+    pub fn hint(&self) -> String {
+        match self {
+            Allowed::Choice { choices } => format!("one of: {}", choices.join(", ")),
+            Allowed::Count { max } => format!("a count from 0 to {max}"),
+            Allowed::Seconds { max } => format!("seconds, from 1 to {max}"),
+            Allowed::Number { min, max } => format!("a number from {min} to {max}"),
+        }
+    }
+
+    /// The words a console offers to pick from.
+    pub fn choices(&self) -> &[String] {
+        match self {
+            Allowed::Choice { choices } => choices,
+            _ => &[],
+        }
+    }
+
+    /// Whether `answer` gives a value this admits: it names one of the choices
+    /// (as a word, `_` read as a space), or a number in range (digits or a
+    /// number word). The refusal is one line.
+    pub fn check(&self, answer: &str) -> Result<(), String> {
+        let (min, max, what) = match self {
+            Allowed::Choice { choices } => {
+                return if choices.iter().any(|c| super::steps::names(answer, c)) {
+                    Ok(())
+                } else {
+                    Err(format!("the answer names none of {}", choices.join(", ")))
+                };
+            }
+            Allowed::Count { max } => (0, *max, "a count"),
+            Allowed::Seconds { max } => (1, *max, "a number of seconds"),
+            Allowed::Number { min, max } => (*min, *max, "a number"),
+        };
+        let numbers = super::steps::numbers_named(answer);
+        if numbers.is_empty() {
+            return Err(format!(
+                "the answer names no number; give {what} from {min} to {max}"
+            ));
+        }
+        match numbers.iter().find(|n| !(min..=max).contains(*n)) {
+            Some(n) => Err(format!("{n} is outside {min} to {max}")),
+            None => Ok(()),
+        }
+    }
 }
 
 /// `Q12`, `q12`, `Q 12` → `Q12`; anything else → None.
@@ -57,7 +129,7 @@ pub fn parse_questions(reply: &str) -> Vec<Question> {
     for line in reply.lines() {
         if let Some((label, text)) = split_labelled(line) {
             if !text.is_empty() && !out.iter().any(|q| q.label == label) {
-                out.push(Question { label, text });
+                out.push(Question::new(label, text));
             }
         }
     }

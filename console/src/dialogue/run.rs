@@ -272,10 +272,7 @@ impl Dialogue<'_> {
         tree: &str,
         revisions: u32,
     ) -> Result<Option<Vec<Answered>>, DialogueError> {
-        let revise = Question {
-            label: REVISE_LABEL.into(),
-            text: REVISE.into(),
-        };
+        let revise = Question::new(REVISE_LABEL, REVISE);
         let note = match self
             .journal
             .operator_answer(turn, &revise)
@@ -302,6 +299,7 @@ impl Dialogue<'_> {
             turn,
             label: revise.label.clone(),
             text: revise.text.clone(),
+            allowed: None,
         })?;
         self.record(DialogueEvent::Answer {
             turn,
@@ -334,6 +332,7 @@ impl Dialogue<'_> {
                 turn,
                 label: q.label.clone(),
                 text: q.text.clone(),
+                allowed: q.allowed.clone(),
             })?;
         }
         let ctx = context(self.instruction, tree, known);

@@ -6,6 +6,7 @@
 //! staff action). A compiled tree reads back into its steps, so a resumed session
 //! or an update starts from the recorded tree.
 
+use super::questions::Allowed;
 use super::vocabulary::{Entry, PortValues, Vocabulary};
 use crate::bt::model::{ExplicitTag, Node, NodeForm};
 use std::fmt::Write as _;
@@ -862,6 +863,144 @@ pub fn choices(steps: &[Step], c: &Candidate, v: &Vocabulary) -> Option<Vec<Stri
     }
 }
 
+/// What an answer to the candidate's question may be.
+pub fn allowed(steps: &[Step], c: &Candidate, v: &Vocabulary) -> Allowed {
+    match (choices(steps, c, v), &c.param) {
+        (Some(choices), _) => Allowed::Choice { choices },
+        (None, Param::Count) => Allowed::Count { max: MAX_COUNT },
+        (None, Param::Wait) => Allowed::Seconds { max: MAX_WAIT_S },
+        (None, Param::Port(_)) => Allowed::Number {
+            min: 1,
+            max: MAX_NUMBER,
+        },
+    }
+}
+
+/// Words of a question that say nothing of its subject.
+const STOP_WORDS: &[&str] = &[
+    "how", "many", "much", "long", "should", "the", "go", "goes", "into", "be", "used", "use",
+    "in", "of", "an", "to", "for", "which", "what", "is", "are", "do", "does", "with", "and", "or",
+    "it", "its", "this", "that", "on", "at", "by", "from", "run", "should",
+];
+
+/// A word's crude singular, the same on both sides of a comparison.
+fn singular(w: &str) -> String {
+    if let Some(stem) = w.strip_suffix("ies") {
+        return format!("{stem}y");
+    }
+    match w.strip_suffix('s') {
+        Some(stem) if stem.len() > 2 => stem.to_string(),
+        _ => w.to_string(),
+    }
+}
+
+fn words(s: &str) -> Vec<String> {
+    s.split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(|w| w.to_ascii_lowercase())
+        .collect()
+}
+
+/// Words that name a number of seconds after it.
+const SECONDS: &[&str] = &["s", "sec", "secs", "second", "seconds"];
+
+/// The values an instruction (or an operator's note) states for candidates, by
+/// candidate index: a choice it names; a number followed within two words by
+/// the candidate's subject ("three bananas" for "How many banana pieces…?",
+/// "no kiwi"), a subject being a word of its question no other candidate's
+/// question has; a number of seconds for the one wait. What it does not state
+/// this way stays open.
+pub fn stated(
+    given: &str,
+    candidates: &[Candidate],
+    steps: &[Step],
+    v: &Vocabulary,
+) -> Vec<(usize, String)> {
+    let said = words(given);
+    let content: Vec<std::collections::BTreeSet<String>> = candidates
+        .iter()
+        .map(|c| {
+            words(&c.text)
+                .into_iter()
+                .filter(|w| w.len() > 1 && !STOP_WORDS.contains(&w.as_str()))
+                .map(|w| singular(&w))
+                .collect()
+        })
+        .collect();
+    let waits = candidates.iter().filter(|c| c.param == Param::Wait).count();
+    let numbers: Vec<(usize, &String)> = said
+        .iter()
+        .enumerate()
+        .filter(|(_, w)| count_value(w).is_some())
+        .collect();
+    let mut out = Vec::new();
+    for (i, c) in candidates.iter().enumerate() {
+        let subject = |w: &str| {
+            let w = singular(w);
+            content[i].contains(&w)
+                && content
+                    .iter()
+                    .enumerate()
+                    .all(|(j, other)| j == i || !other.contains(&w))
+        };
+        let value = match allowed(steps, c, v) {
+            Allowed::Choice { choices } => choices.into_iter().find(|w| names(given, w)),
+            Allowed::Seconds { .. } => numbers
+                .iter()
+                .find(|(k, _)| {
+                    waits == 1
+                        && said
+                            .get(k + 1)
+                            .is_some_and(|w| SECONDS.contains(&w.as_str()))
+                })
+                .map(|(_, n)| n.to_string()),
+            Allowed::Count { .. } | Allowed::Number { .. } => numbers
+                .iter()
+                .find(|(k, _)| said.iter().skip(k + 1).take(2).any(|w| subject(w)))
+                .map(|(_, n)| n.to_string()),
+        };
+        if let Some(value) = value {
+            out.push((i, value));
+        }
+    }
+    out
+}
+
+/// The order edits are applied in: listed steps from the last (a step removed
+/// by a count of 0 moves no index still to come), then the additions (which
+/// find their own place).
+pub fn edit_order(c: &Candidate) -> (u8, std::cmp::Reverse<usize>) {
+    match c.target {
+        Target::Step(i) => (0, std::cmp::Reverse(i)),
+        Target::Absent(_) => (1, std::cmp::Reverse(0)),
+    }
+}
+
+/// Sets each candidate's value in `edit_order`; a value a parameter does not
+/// take is left out, and said in the log.
+pub fn apply_values(steps: &mut Vec<Step>, mut edits: Vec<(&Candidate, String)>, v: &Vocabulary) {
+    edits.sort_by_key(|(c, _)| edit_order(c));
+    for (c, value) in edits {
+        if let Err(e) = apply(steps, &c.target, &c.param, &value, v) {
+            tracing::warn!(question = %c.text, "value not applied: {e}");
+        }
+    }
+}
+
+/// The numbers an answer names (digits or number words), in order.
+pub fn numbers_named(answer: &str) -> Vec<u32> {
+    answer
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .filter_map(count_value)
+        .collect()
+}
+
+/// Whether `answer` names the word `choice` (its `_` read as a space).
+pub fn names(answer: &str, choice: &str) -> bool {
+    mentioned(answer, choice).is_some()
+}
+
 /// The counts an answer's text names, as written ("Two", "3", "no"), each once.
 pub fn counts_in(answer: &str) -> Vec<String> {
     numbers_in(answer, MAX_COUNT)
@@ -962,52 +1101,6 @@ pub fn choice_of<'c>(choices: &'c [String], surface: &str) -> Option<&'c str> {
         .iter()
         .find(|c| norm(c) == norm(surface))
         .map(String::as_str)
-}
-
-/// What a `choice_grammar` reply says when nothing is open.
-pub const NOTHING_OPEN: &str = "- (none)\n";
-
-/// `NOTHING_OPEN`, or an in-order selection of `candidates`, one per line
-/// (`- text`), at most `max`. Every line starts with `- `, so a model that begins
-/// with "No…" is not forced into the empty answer by its first token.
-pub fn choice_grammar(candidates: &[String], max: usize) -> String {
-    let n = candidates.len();
-    let max = max.clamp(1, n.max(1));
-    let mut g = format!("start: {}", lark_str(NOTHING_OPEN));
-    for i in 0..n {
-        g += &format!(" | p{i}_1");
-    }
-    g.push('\n');
-    for (i, c) in candidates.iter().enumerate() {
-        let _ = writeln!(g, "c{i}: {}", lark_str(&format!("- {c}\n")));
-    }
-    // p{i}_{k}: candidate i chosen as the k-th; then any later one, up to max.
-    for i in 0..n {
-        for k in 1..=max {
-            let mut alts = vec![format!("c{i}")];
-            if k < max {
-                for j in i + 1..n {
-                    alts.push(format!("c{i} p{j}_{}", k + 1));
-                }
-            }
-            let _ = writeln!(g, "p{i}_{k}: {}", alts.join(" | "));
-        }
-    }
-    g
-}
-
-/// The candidates a `choice_grammar` reply chose, in order (unknown lines are dropped).
-pub fn parse_choice(reply: &str, candidates: &[String]) -> Vec<usize> {
-    let mut out = Vec::new();
-    for line in reply.lines() {
-        let t = line.trim().trim_start_matches('-').trim();
-        if let Some(i) = candidates.iter().position(|c| c == t) {
-            if !out.contains(&i) {
-                out.push(i);
-            }
-        }
-    }
-    out
 }
 
 #[cfg(test)]

@@ -7,9 +7,9 @@
 //! operator's note has the step list rewritten.
 
 use super::cascade::Answered;
-use super::planner::{answer_ctx, check_tree, AnswerCtx, Planner, PlannerError};
+use super::planner::{check_tree, AnswerCtx, Planner, PlannerError};
 use super::questions::Question;
-use super::steps::{self, Candidate, Step, StepOrder, Target};
+use super::steps::{self, Candidate, Step, StepOrder};
 use minijinja::context;
 
 impl Planner<'_> {
@@ -76,13 +76,38 @@ impl Planner<'_> {
                 answers => Vec::<AnswerCtx>::new(),
             },
         )?;
-        self.steps_from(
+        let (xml, repairs) = self.steps_from(
             "generate",
             instruction,
             prompt,
             StepOrder::Vocabulary,
             on_repair,
-        )
+        )?;
+        // What the instruction states ("three bananas", "no kiwi") is set on
+        // the draft, not left to the model's copy of it.
+        let mut list = steps::decompile(&xml, self.vocabulary)?;
+        let candidates = steps::candidates(&list, self.vocabulary);
+        let stated = self.stated(instruction, &list, &candidates, &[]);
+        if stated.is_empty() {
+            return Ok((xml, repairs));
+        }
+        let edits = stated
+            .into_iter()
+            .map(|(i, value)| (&candidates[i], value))
+            .collect();
+        steps::apply_values(&mut list, edits, self.vocabulary);
+        if list.is_empty() {
+            return Err(PlannerError::Steps(steps::StepsError::Empty));
+        }
+        let xml = steps::compile(&list, self.vocabulary, instruction)?;
+        let errors = check_tree(&xml, self.vocabulary);
+        if !errors.is_empty() {
+            return Err(PlannerError::Invalid {
+                repairs,
+                errors: errors.join("\n"),
+            });
+        }
+        Ok((xml, repairs))
     }
 
     /// The plan's parameter questions no answer has set yet.
@@ -93,6 +118,30 @@ impl Planner<'_> {
             .collect()
     }
 
+    /// The values the instruction and the operator's notes state, by candidate.
+    fn stated(
+        &self,
+        instruction: &str,
+        list: &[Step],
+        candidates: &[Candidate],
+        answers: &[Answered],
+    ) -> Vec<(usize, String)> {
+        let given = std::iter::once(instruction)
+            .chain(
+                answers
+                    .iter()
+                    .filter(|a| a.question.label == super::run::REVISE_LABEL)
+                    .map(|a| a.text.as_str()),
+            )
+            .collect::<Vec<_>>()
+            .join(" ");
+        steps::stated(&given, candidates, list, self.vocabulary)
+    }
+
+    /// The open parameters of the plan, all asked in this turn (at most
+    /// `max_questions`): every candidate the instruction (or an operator's
+    /// note) does not state a value for. No model call: a 135M model asked
+    /// which were open copied one line per turn.
     pub(super) fn analyze_steps(
         &self,
         instruction: &str,
@@ -100,40 +149,25 @@ impl Planner<'_> {
         answers: &[Answered],
     ) -> Result<(Vec<Question>, usize), PlannerError> {
         let list = steps::decompile(tree, self.vocabulary)?;
-        let open: Vec<String> = self
-            .open_candidates(&list, answers)
+        let candidates = self.open_candidates(&list, answers);
+        let settled: Vec<usize> = self
+            .stated(instruction, &list, &candidates, answers)
             .into_iter()
-            .map(|c| c.text)
+            .map(|(i, _)| i)
             .collect();
-        if open.is_empty() {
-            return Ok((Vec::new(), 0));
+        let mut open: Vec<Question> = Vec::new();
+        for (i, c) in candidates.iter().enumerate() {
+            if !settled.contains(&i) {
+                open.push(Question {
+                    label: format!("Q{}", open.len() + 1),
+                    text: c.text.clone(),
+                    allowed: Some(steps::allowed(&list, c, self.vocabulary)),
+                });
+            }
         }
-        let prompt = self.prompts.render(
-            "analyze_steps.j2",
-            context! {
-                instruction => instruction,
-                steps => steps::render(&list),
-                answers => answer_ctx(answers),
-                candidates => open,
-            },
-        )?;
-        let reply = self.ask(
-            "analyze",
-            prompt,
-            Some(steps::choice_grammar(&open, self.max_questions)),
-        )?;
-        let chosen = steps::parse_choice(&reply, &open);
-        let asked = chosen.len();
-        let questions = chosen
-            .into_iter()
-            .take(self.max_questions)
-            .enumerate()
-            .map(|(k, i)| Question {
-                label: format!("Q{}", k + 1),
-                text: open[i].clone(),
-            })
-            .collect();
-        Ok((questions, asked))
+        let asked = open.len();
+        open.truncate(self.max_questions);
+        Ok((open, asked))
     }
 
     pub(super) fn update_steps(
@@ -145,7 +179,6 @@ impl Planner<'_> {
     ) -> Result<(String, u32), PlannerError> {
         let mut list = steps::decompile(tree, self.vocabulary)?;
         let candidates = steps::candidates(&list, self.vocabulary);
-        // Later steps first, so that a step removed (count 0) moves no index still to come.
         let mut edits: Vec<(&Candidate, &Answered)> = Vec::new();
         let mut notes: Vec<&Answered> = Vec::new();
         for a in answers {
@@ -154,11 +187,7 @@ impl Planner<'_> {
                 None => notes.push(a),
             }
         }
-        // Listed steps from the last, then the additions (which find their own place).
-        edits.sort_by_key(|(c, _)| match c.target {
-            Target::Step(i) => (0, std::cmp::Reverse(i)),
-            Target::Absent(_) => (1, std::cmp::Reverse(0)),
-        });
+        edits.sort_by_key(|(c, _)| steps::edit_order(c));
         for (c, a) in edits {
             let choices = steps::choices(&list, c, self.vocabulary);
             let grammar = steps::value_grammar(choices.as_deref(), &c.param, &a.text);

@@ -15,6 +15,7 @@ pub mod record;
 mod rig;
 mod run;
 pub mod safety;
+pub mod watch;
 mod watchdog;
 
 pub use bindings::{Bindings, ExecSettings, OnBudget};
@@ -25,3 +26,4 @@ pub use leaves::INFORM_STAFF;
 pub use run::{
     check_time_scale, ExecError, Executor, RunSummary, StopHandle, RATES_HZ, TIME_SCALES,
 };
+pub use watch::WatchSpeed;

@@ -187,6 +187,8 @@ pub struct Executor {
     retry_of: HashMap<u32, u32>,
     /// Nearest Repeat ancestor of each action node.
     repeat_of: HashMap<u32, u32>,
+    /// The pace a simulated run is watched at (max unless a frontend says).
+    watch: super::WatchSpeed,
 }
 
 /// The time scales a run accepts besides 0 (the simulated clock): a hundredth
@@ -367,6 +369,7 @@ impl Executor {
             robot_name,
             retry_of,
             repeat_of,
+            watch: super::WatchSpeed::default(),
         })
     }
 
@@ -483,6 +486,12 @@ impl Executor {
         }
     }
 
+    /// A simulated run sleeps between ticks at `watch`'s speed (read each
+    /// tick); its ticks and results do not change. A wall-clock run ignores it.
+    pub fn watch_at(&mut self, watch: super::WatchSpeed) {
+        self.watch = watch;
+    }
+
     /// Runs to completion, to a tick error, or until `stop` is set.
     pub fn run(
         &mut self,
@@ -521,6 +530,7 @@ impl Executor {
         let pace = (self.time_scale > 0.0)
             .then(|| Duration::from_secs_f64(self.period.as_secs_f64() / self.time_scale));
         let mut deadline = Instant::now();
+        let mut pacer = super::watch::Pacer::new();
         // In real time, a stalled loop must not leave the robot on its last
         // command: the watchdog holds it after two silent periods.
         let watchdog = pace.map(|p| {
@@ -591,7 +601,12 @@ impl Executor {
                 break;
             }
             match pace {
-                None => self.clock.advance(self.period),
+                None => {
+                    self.clock.advance(self.period);
+                    if let Some(at) = pacer.next(&self.watch, self.period) {
+                        sleep_until(at, stop);
+                    }
+                }
                 Some(p) => {
                     deadline += p;
                     sleep_until(deadline, stop);

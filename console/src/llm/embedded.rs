@@ -206,7 +206,11 @@ impl Embedded {
         out
     }
 
-    fn generate(&self, req: &Request) -> Result<(String, u64, u64), LlmError> {
+    fn generate(
+        &self,
+        req: &Request,
+        progress: &super::Progress,
+    ) -> Result<(String, u64, u64), LlmError> {
         let e = |m: String| err(&self.name, m);
         let mut matcher = req.grammar.as_ref().map(|g| {
             Matcher::new(
@@ -275,6 +279,7 @@ impl Embedded {
                 }
             };
             out.push(next);
+            progress.set_tokens(out.len() as u64);
             if matcher.as_mut().is_some_and(|m| m.is_stopped()) {
                 break;
             }
@@ -301,9 +306,9 @@ impl Provider for Embedded {
         &self.name
     }
 
-    fn complete(&self, req: &Request) -> Result<Reply, LlmError> {
+    fn complete_with(&self, req: &Request, progress: &super::Progress) -> Result<Reply, LlmError> {
         let t0 = Instant::now();
-        let (text, prompt_tokens, completion_tokens) = self.generate(req)?;
+        let (text, prompt_tokens, completion_tokens) = self.generate(req, progress)?;
         Ok(Reply {
             text,
             model: self

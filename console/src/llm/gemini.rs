@@ -2,7 +2,7 @@
 //! in the `x-goog-api-key` header (never in the URL, so it cannot reach a log).
 
 use super::http::{AttemptError, HttpJson};
-use super::{excerpt, LlmError, Part, Provider, Reply, Request, RetryPolicy, Role};
+use super::{excerpt, LlmError, Part, Progress, Provider, Reply, Request, RetryPolicy, Role};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 
@@ -115,10 +115,13 @@ impl Provider for Gemini {
         &self.name
     }
 
-    fn complete(&self, req: &Request) -> Result<Reply, LlmError> {
+    fn complete_with(&self, req: &Request, progress: &Progress) -> Result<Reply, LlmError> {
         let body = self.body(req);
         let t0 = Instant::now();
-        let ((text, v), attempts) = self.retry.run(&self.name, |_| self.attempt(&body))?;
+        let ((text, v), attempts) = self.retry.run(&self.name, |n| {
+            progress.set_attempt(n);
+            self.attempt(&body)
+        })?;
         Ok(Reply {
             text,
             model: v["modelVersion"]

@@ -9,6 +9,7 @@ mod embedded;
 mod gemini;
 mod http;
 mod openai;
+mod progress;
 mod replay;
 mod retry;
 mod router;
@@ -17,9 +18,10 @@ pub use config::{build_provider, ModelConfig, ProviderKind};
 pub use embedded::{Embedded, DEFAULT_GGUF};
 pub use gemini::Gemini;
 pub use openai::OpenAi;
+pub use progress::{purpose_words, CallView, InFlight, Progress};
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
-pub use router::{CallReport, LlmService, Router};
+pub use router::{CallReport, CallStage, LlmService, Router};
 
 /// The readers of what a server sends, each a pure function (the fuzz targets
 /// call them on any bytes).
@@ -174,7 +176,13 @@ impl LlmError {
 pub trait Provider: Send + Sync {
     /// `models.NAME` of the config, for errors and the session store.
     fn name(&self) -> &str;
-    fn complete(&self, request: &Request) -> Result<Reply, LlmError>;
+    /// One call; the provider keeps `progress` (tokens decoded, the attempt)
+    /// current while it works, for the frontends' view of calls in flight.
+    fn complete_with(&self, request: &Request, progress: &Progress) -> Result<Reply, LlmError>;
+
+    fn complete(&self, request: &Request) -> Result<Reply, LlmError> {
+        self.complete_with(request, &Progress::default())
+    }
 }
 
 /// The first `n` characters of a body, for error messages.

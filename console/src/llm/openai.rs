@@ -2,7 +2,7 @@
 //! vLLM, Ollama, llama.cpp's server, Gemini's OpenAI endpoint.
 
 use super::http::{AttemptError, HttpJson};
-use super::{excerpt, LlmError, Part, Provider, Reply, Request, RetryPolicy, Role};
+use super::{excerpt, LlmError, Part, Progress, Provider, Reply, Request, RetryPolicy, Role};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 
@@ -112,10 +112,13 @@ impl Provider for OpenAi {
         &self.name
     }
 
-    fn complete(&self, req: &Request) -> Result<Reply, LlmError> {
+    fn complete_with(&self, req: &Request, progress: &Progress) -> Result<Reply, LlmError> {
         let body = self.body(req);
         let t0 = Instant::now();
-        let ((text, v), attempts) = self.retry.run(&self.name, |_| self.attempt(&body))?;
+        let ((text, v), attempts) = self.retry.run(&self.name, |n| {
+            progress.set_attempt(n);
+            self.attempt(&body)
+        })?;
         Ok(Reply {
             text,
             model: v["model"].as_str().unwrap_or(&self.model).to_string(),

@@ -35,7 +35,7 @@ impl Provider for Replay {
         &self.name
     }
 
-    fn complete(&self, req: &Request) -> Result<Reply, LlmError> {
+    fn complete_with(&self, req: &Request, _: &super::Progress) -> Result<Reply, LlmError> {
         let mut next = self.next.lock().unwrap_or_else(|e| e.into_inner());
         let Some(ex) = self.exchanges.get(*next) else {
             return Err(LlmError::Replay(format!(

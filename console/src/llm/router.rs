@@ -2,9 +2,10 @@
 //! used, and a memo of a killed session's exchanges so that a resumed session
 //! re-runs to where it stopped without calling any model again.
 
-use super::{Exchange, LlmError, Provider, Reply, Request};
+use super::{Exchange, InFlight, LlmError, Progress, Provider, Reply, Request};
 use crate::cancel::CancelToken;
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// What the planner, the experts and plugins call.
@@ -15,9 +16,21 @@ pub trait LlmService: Send + Sync {
 type Recorder = Box<dyn Fn(&Exchange) -> Result<(), String> + Send + Sync>;
 type Observer = Box<dyn Fn(CallReport<'_>) + Send + Sync>;
 
+/// Where a call is when the observer hears of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CallStage {
+    /// A live call goes to its provider (not said of a memoized one).
+    Started,
+    /// Answered, failed, or answered from a recording.
+    Ended,
+}
+
 /// What the router tells its observer about each call.
 #[derive(Debug, Clone, Copy)]
 pub struct CallReport<'a> {
+    /// The call's number in this session, from 1; its start and end share it.
+    pub call: u64,
+    pub stage: CallStage,
     pub model: &'a str,
     pub request: &'a Request,
     pub reply: Option<&'a Reply>,
@@ -32,6 +45,8 @@ pub struct Router {
     observer: Option<Observer>,
     cancel: Option<CancelToken>,
     memo: Mutex<VecDeque<Exchange>>,
+    in_flight: InFlight,
+    calls: AtomicU64,
 }
 
 /// How often a cancellable call looks at its token.
@@ -45,6 +60,8 @@ impl Router {
             observer: None,
             cancel: None,
             memo: Mutex::new(VecDeque::new()),
+            in_flight: InFlight::default(),
+            calls: AtomicU64::new(0),
         }
     }
 
@@ -71,6 +88,13 @@ impl Router {
         self
     }
 
+    /// Live calls are listed in `in_flight` while they last (the frontends'
+    /// progress lines).
+    pub fn with_in_flight(mut self, in_flight: InFlight) -> Self {
+        self.in_flight = in_flight;
+        self
+    }
+
     fn observe(&self, report: CallReport<'_>) {
         if let Some(o) = &self.observer {
             o(report);
@@ -82,9 +106,10 @@ impl Router {
         model: &str,
         provider: &Arc<dyn Provider>,
         request: &Request,
+        progress: Arc<Progress>,
     ) -> Result<Reply, LlmError> {
         let Some(cancel) = &self.cancel else {
-            return provider.complete(request);
+            return provider.complete_with(request, &progress);
         };
         let cancelled = || LlmError::Cancelled {
             model: model.to_string(),
@@ -97,7 +122,7 @@ impl Router {
         std::thread::Builder::new()
             .name(format!("llm {model}"))
             .spawn(move || {
-                let _ = tx.send(p.complete(&r));
+                let _ = tx.send(p.complete_with(&r, &progress));
             })
             .map_err(|e| LlmError::Config(format!("cannot start a thread for the call: {e}")))?;
         loop {
@@ -134,6 +159,16 @@ impl Router {
 
 impl LlmService for Router {
     fn complete(&self, model: &str, request: &Request) -> Result<Reply, LlmError> {
+        let call = self.calls.fetch_add(1, Ordering::Relaxed) + 1;
+        let base = CallReport {
+            call,
+            stage: CallStage::Ended,
+            model,
+            request,
+            reply: None,
+            error: None,
+            memoized: false,
+        };
         {
             let mut memo = self.memo.lock().unwrap_or_else(|e| e.into_inner());
             if let Some(front) = memo.front() {
@@ -141,11 +176,9 @@ impl LlmService for Router {
                     let reply = memo.pop_front().expect("front exists").reply;
                     drop(memo);
                     self.observe(CallReport {
-                        model,
-                        request,
                         reply: Some(&reply),
-                        error: None,
                         memoized: true,
+                        ..base
                     });
                     return Ok(reply);
                 }
@@ -166,15 +199,20 @@ impl LlmService for Router {
                 )
             ))
         })?;
-        let reply = match self.call_provider(model, provider, request) {
+        let purpose = request.purpose.as_deref().unwrap_or_default();
+        let live = self.in_flight.register(call, model, purpose);
+        self.observe(CallReport {
+            stage: CallStage::Started,
+            ..base
+        });
+        let reply = self.call_provider(model, provider, request, live.progress.clone());
+        drop(live);
+        let reply = match reply {
             Ok(r) => r,
             Err(e) => {
                 self.observe(CallReport {
-                    model,
-                    request,
-                    reply: None,
                     error: Some(&e),
-                    memoized: false,
+                    ..base
                 });
                 return Err(e);
             }
@@ -188,12 +226,85 @@ impl LlmService for Router {
             .map_err(|e| LlmError::Config(format!("cannot record the exchange: {e}")))?;
         }
         self.observe(CallReport {
-            model,
-            request,
             reply: Some(&reply),
-            error: None,
-            memoized: false,
+            ..base
         });
         Ok(reply)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::mpsc;
+
+    /// Says it decoded 7 tokens, then waits to be let go.
+    struct Slow {
+        go: Mutex<mpsc::Receiver<()>>,
+    }
+
+    impl Provider for Slow {
+        fn name(&self) -> &str {
+            "slow"
+        }
+        fn complete_with(&self, _: &Request, progress: &Progress) -> Result<Reply, LlmError> {
+            progress.set_tokens(7);
+            let _ = self.go.lock().unwrap().recv();
+            Ok(Reply {
+                text: "done".into(),
+                model: "slow".into(),
+                prompt_tokens: None,
+                completion_tokens: Some(7),
+                latency_ms: 1.0,
+                attempts: 1,
+            })
+        }
+    }
+
+    #[test]
+    fn a_live_call_is_started_listed_with_its_tokens_then_ended() {
+        let (go, rx) = mpsc::channel();
+        let providers: BTreeMap<String, Arc<dyn Provider>> = [(
+            "m".to_string(),
+            Arc::new(Slow { go: Mutex::new(rx) }) as Arc<dyn Provider>,
+        )]
+        .into();
+        let live = InFlight::default();
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let log = seen.clone();
+        let router = Arc::new(
+            Router::new(providers)
+                .with_in_flight(live.clone())
+                .with_observer(move |r| log.lock().unwrap().push((r.call, r.stage))),
+        );
+        let r = router.clone();
+        let call = std::thread::spawn(move || {
+            let mut req = Request::user("hi");
+            req.purpose = Some("generate".into());
+            r.complete("m", &req)
+        });
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        let view = loop {
+            match live.snapshot().first() {
+                Some(v) if v.tokens == 7 => break v.clone(),
+                _ if std::time::Instant::now() > deadline => panic!("the call never showed"),
+                _ => std::thread::sleep(std::time::Duration::from_millis(5)),
+            }
+        };
+        assert_eq!(
+            (view.call, view.model.as_str(), view.purpose.as_str()),
+            (1, "m", "generate")
+        );
+        assert_eq!(*seen.lock().unwrap(), [(1, CallStage::Started)]);
+        go.send(()).unwrap();
+        assert_eq!(call.join().unwrap().unwrap().text, "done");
+        assert!(
+            live.snapshot().is_empty(),
+            "an ended call is no longer listed"
+        );
+        assert_eq!(
+            *seen.lock().unwrap(),
+            [(1, CallStage::Started), (1, CallStage::Ended)]
+        );
     }
 }

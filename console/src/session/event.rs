@@ -161,10 +161,23 @@ pub enum SessionEvent {
     Resumed { session: String, step: String },
 }
 
+/// A live model call goes out (its LLM_CALL follows with the same `call`), so a
+/// frontend can show a call that has not ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "LLM_CALL_STARTED")]
+pub struct LlmCallStarted {
+    pub call: u64,
+    pub model: String,
+    pub purpose: String,
+}
+
 /// One model call: who asked what of which model, and what it cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename = "LLM_CALL")]
 pub struct LlmCall {
+    /// The call's number in the session (0 in recordings made before 0.3.1).
+    #[serde(default)]
+    pub call: u64,
     pub model: String,
     pub purpose: String,
     pub prompt_tokens: Option<u64>,
@@ -213,6 +226,7 @@ pub enum Event {
     Dialogue(DialogueEvent),
     Exec(Stamped),
     Plugin(PluginEvent),
+    LlmStarted(LlmCallStarted),
     Llm(LlmCall),
     Warning(Warning),
     DryRun(DryRunLine),
@@ -296,6 +310,7 @@ impl Event {
                 Event::Stream(h)
             }
             "LLM_CALL" => Event::Llm(serde_json::from_value(v).map_err(read)?),
+            "LLM_CALL_STARTED" => Event::LlmStarted(serde_json::from_value(v).map_err(read)?),
             "WARNING" => Event::Warning(serde_json::from_value(v).map_err(read)?),
             "PLUGIN" => Event::Plugin(serde_json::from_value(v).map_err(read)?),
             _ if is(NodeEvent::VARIANTS) && v.get("tick").is_some() => {
@@ -350,6 +365,16 @@ mod tests {
         "[a-zA-Z0-9 \"\\\\\n→ρé]{0,12}"
     }
 
+    fn allowed() -> impl Strategy<Value = crate::dialogue::questions::Allowed> {
+        use crate::dialogue::questions::Allowed;
+        prop_oneof![
+            proptest::collection::vec(text(), 0..3).prop_map(|choices| Allowed::Choice { choices }),
+            any::<u32>().prop_map(|max| Allowed::Count { max }),
+            any::<u32>().prop_map(|max| Allowed::Seconds { max }),
+            (any::<u32>(), any::<u32>()).prop_map(|(min, max)| Allowed::Number { min, max }),
+        ]
+    }
+
     fn num() -> impl Strategy<Value = f64> {
         -1.0e6..1.0e6f64
     }
@@ -381,7 +406,13 @@ mod tests {
             })
         }
         fn asked() -> impl Strategy<Value = Asked> {
-            (text(), text()).prop_map(|(label, text)| Asked { label, text })
+            (text(), text(), proptest::option::of(allowed())).prop_map(|(label, text, allowed)| {
+                Asked {
+                    label,
+                    text,
+                    allowed,
+                }
+            })
         }
         prop_oneof![
             (
@@ -408,8 +439,22 @@ mod tests {
                     attempt,
                     errors
                 }),
-            (any::<u32>(), text(), text())
-                .prop_map(|(turn, label, text)| DialogueEvent::Question { turn, label, text }),
+            (any::<u32>(), text(), text()).prop_map(|(turn, label, text)| {
+                DialogueEvent::Question {
+                    turn,
+                    label,
+                    text,
+                    allowed: None,
+                }
+            }),
+            (any::<u32>(), text(), text(), allowed()).prop_map(|(turn, label, text, a)| {
+                DialogueEvent::Question {
+                    turn,
+                    label,
+                    text,
+                    allowed: Some(a),
+                }
+            }),
             (
                 any::<u32>(),
                 text(),
@@ -453,11 +498,18 @@ mod tests {
                     expert_calls
                 }
             ),
-            (any::<u32>(), text(), text()).prop_map(|(turn, label, text)| DialogueEvent::Ask {
-                turn,
-                label,
-                text
-            }),
+            (
+                any::<u32>(),
+                text(),
+                text(),
+                proptest::option::of(allowed())
+            )
+                .prop_map(|(turn, label, text, allowed)| DialogueEvent::Ask {
+                    turn,
+                    label,
+                    text,
+                    allowed
+                }),
             (any::<u32>(), proptest::collection::vec(proxy(), 0..2))
                 .prop_map(|(turn, answers)| DialogueEvent::Confirm { turn, answers }),
             (
@@ -780,9 +832,15 @@ mod tests {
                         seq: 0,
                     })
                 }),
+            (any::<u64>(), text(), text()).prop_map(|(call, model, purpose)| {
+                Event::LlmStarted(LlmCallStarted {
+                    call,
+                    model,
+                    purpose,
+                })
+            }),
             (
-                text(),
-                text(),
+                (any::<u64>(), text(), text()),
                 proptest::option::of(any::<u64>()),
                 num(),
                 any::<u32>(),
@@ -790,8 +848,9 @@ mod tests {
                 proptest::option::of(text())
             )
                 .prop_map(
-                    |(model, purpose, tokens, latency_ms, retries, memoized, error)| {
+                    |((call, model, purpose), tokens, latency_ms, retries, memoized, error)| {
                         Event::Llm(LlmCall {
+                            call,
                             model,
                             purpose,
                             prompt_tokens: tokens,

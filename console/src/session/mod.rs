@@ -21,6 +21,8 @@ mod recorder;
 pub mod runner;
 mod store;
 
+/// The model calls in flight, as the runner lists them for a frontend.
+pub use crate::llm::{CallView, InFlight};
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};

@@ -96,19 +96,36 @@ impl FileOperator {
     }
 }
 
-impl Operator for FileOperator {
-    fn answer(&mut self, _turn: u32, q: &Question) -> Result<Option<String>, String> {
-        if let Some(a) = self.0.answers.get(&q.label) {
-            return Ok(Some(a.clone()));
+impl FileOperator {
+    /// The entry that answers `q`: its label, a fragment of its text, or `"*"`.
+    fn entry(&self, q: &Question) -> Option<(&String, &String)> {
+        if let Some(kv) = self.0.answers.get_key_value(&q.label) {
+            return Some(kv);
         }
         let text = q.text.to_lowercase();
         let by_text = self.0.answers.iter().find(|(k, _)| {
             k.as_str() != "*" && normalize_label(k).is_none() && text.contains(&k.to_lowercase())
         });
         // `"*"` answers whatever nothing else matched.
-        Ok(by_text
-            .or_else(|| self.0.answers.get_key_value("*"))
-            .map(|(_, v)| v.clone()))
+        by_text.or_else(|| self.0.answers.get_key_value("*"))
+    }
+}
+
+impl Operator for FileOperator {
+    fn answer(&mut self, _turn: u32, q: &Question) -> Result<Option<String>, String> {
+        let Some((key, answer)) = self.entry(q) else {
+            return Ok(None);
+        };
+        // Refused here, before the planner reads a value the vocabulary does not have.
+        if let Some(Err(why)) = q.allowed.as_ref().map(|a| a.check(answer)) {
+            return Err(format!(
+                "answers file: [answers] {key:?} = {answer:?} does not answer {} ({:?}): {why}; allowed: {}",
+                q.label,
+                q.text,
+                q.allowed.as_ref().map(|a| a.hint()).unwrap_or_default()
+            ));
+        }
+        Ok(Some(answer.clone()))
     }
 
     fn confirm(&mut self, _turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
@@ -170,18 +187,44 @@ fn read_json_line_from(input: &mut impl BufRead) -> Result<serde_json::Value, St
     })
 }
 
+/// Answers outside what a question allows that stdin may send before the
+/// session gives up on it (a script that repeats itself does not loop forever).
+const MAX_REFUSALS: u32 = 3;
+
 impl Operator for StdinOperator {
     fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
-        self.bus.emit(DialogueEvent::Ask {
-            turn,
-            label: q.label.clone(),
-            text: q.text.clone(),
-        });
-        let v = read_json_line()?;
-        if v["label"] != q.label.as_str() {
-            return Err(format!("expected the answer to {}, got {v}", q.label));
+        for refusals in 0.. {
+            self.bus.emit(DialogueEvent::Ask {
+                turn,
+                label: q.label.clone(),
+                text: q.text.clone(),
+                allowed: q.allowed.clone(),
+            });
+            let v = read_json_line()?;
+            if v["label"] != q.label.as_str() {
+                return Err(format!("expected the answer to {}, got {v}", q.label));
+            }
+            let Some(text) = v["text"].as_str() else {
+                return Ok(None);
+            };
+            match q.allowed.as_ref().map(|a| a.check(text)) {
+                Some(Err(why)) if refusals < MAX_REFUSALS => {
+                    self.bus.emit(crate::session::Event::warning(
+                        Some(turn),
+                        format!("{}: answer refused: {why}; asked again", q.label),
+                    ))
+                }
+                Some(Err(why)) => {
+                    return Err(format!(
+                        "{}: {} answers refused in a row, the last: {why}",
+                        q.label,
+                        MAX_REFUSALS + 1
+                    ))
+                }
+                _ => return Ok(Some(text.to_string())),
+            };
         }
-        Ok(v["text"].as_str().map(str::to_string))
+        unreachable!("the loop returns")
     }
 
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
@@ -282,6 +325,31 @@ impl SessionOperator for RecordedOperator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_answer_outside_its_question_is_an_error_naming_the_entry() {
+        use crate::dialogue::questions::Allowed;
+        let mut op = FileOperator(
+            toml::from_str("[answers]\nspeed = \"as fast as it goes\"\n\"*\" = \"Two.\"\n")
+                .unwrap(),
+        );
+        let speed = Question {
+            allowed: Some(Allowed::Choice {
+                choices: vec!["low".into(), "high".into()],
+            }),
+            ..Question::new("Q1", "Which blender speed should be used?")
+        };
+        let e = op.answer(1, &speed).unwrap_err();
+        assert_eq!(
+            e,
+            "answers file: [answers] \"speed\" = \"as fast as it goes\" does not answer Q1 (\"Which blender speed should be used?\"): the answer names none of low, high; allowed: one of: low, high"
+        );
+        let count = Question {
+            allowed: Some(Allowed::Count { max: 99 }),
+            ..Question::new("Q2", "How many kiwi pieces?")
+        };
+        assert_eq!(op.answer(1, &count).unwrap().as_deref(), Some("Two."));
+    }
 
     #[test]
     fn an_answers_file_that_is_not_one_is_refused_in_one_line_with_its_place() {

@@ -119,6 +119,8 @@ pub struct ExecOptions {
     pub time_scale: f64,
     /// Outcomes appended here (what `stats` reads); None records nothing there.
     pub record: Option<PathBuf>,
+    /// The pace a simulated run is watched at (the TUI's speed keys change it).
+    pub watch: crate::exec::WatchSpeed,
 }
 
 /// Stops one session; cheap to clone, callable from any thread.
@@ -159,6 +161,7 @@ pub struct Runner {
     session: Option<Opened>,
     replaying: Option<String>,
     executing: Arc<AtomicBool>,
+    in_flight: crate::llm::InFlight,
 }
 
 impl Runner {
@@ -175,11 +178,17 @@ impl Runner {
             session: None,
             replaying: None,
             executing: Arc::new(AtomicBool::new(false)),
+            in_flight: crate::llm::InFlight::default(),
         }
     }
 
     pub fn bus(&self) -> &Arc<Bus> {
         &self.bus
+    }
+
+    /// The model calls under way, with their tokens so far (for progress lines).
+    pub fn calls_in_flight(&self) -> crate::llm::InFlight {
+        self.in_flight.clone()
     }
 
     /// Stops a dialogue during a long LLM call or backoff; the session resumes.
@@ -371,8 +380,18 @@ impl Runner {
         let mut router = Router::new(providers)
             .with_memo(memo)
             .with_cancel(self.cancel.clone())
+            .with_in_flight(self.in_flight.clone())
             .with_observer(move |r| {
+                if r.stage == crate::llm::CallStage::Started {
+                    bus.emit(Event::LlmStarted(super::event::LlmCallStarted {
+                        call: r.call,
+                        model: r.model.to_string(),
+                        purpose: r.request.purpose.clone().unwrap_or_default(),
+                    }));
+                    return;
+                }
                 bus.emit(Event::Llm(super::event::LlmCall {
+                    call: r.call,
                     model: r.model.to_string(),
                     purpose: r.request.purpose.clone().unwrap_or_default(),
                     prompt_tokens: r.reply.and_then(|x| x.prompt_tokens),
@@ -727,6 +746,7 @@ impl Runner {
                 seed,
                 opts.time_scale,
             )?;
+            executor.watch_at(opts.watch.clone());
             if k == 0 {
                 if let Some((operator, version)) = gate.take() {
                     let p = self.estimate(&executor, opts.record.as_deref())?;

@@ -620,7 +620,9 @@ fn apply_dialogue(
         .map(drop)
     };
     match e {
-        DialogueEvent::Question { turn, label, text } => tx
+        DialogueEvent::Question {
+            turn, label, text, ..
+        } => tx
             .execute(
                 "INSERT OR IGNORE INTO questions (session, turn, label, text) VALUES (?1, ?2, ?3, ?4)",
                 params![id, turn, label, text],

@@ -132,10 +132,7 @@ fn a_question_outside_the_facts_is_forwarded_with_its_text_unchanged() {
     // The host's own reading of the reply: Q1 answered from the fact, Q2 forwarded as asked.
     let residual: Vec<moa_console::dialogue::Question> = qs
         .iter()
-        .map(|q| moa_console::dialogue::Question {
-            label: q.label.to_string(),
-            text: q.text.to_string(),
-        })
+        .map(|q| moa_console::dialogue::Question::new(q.label.to_string(), q.text.to_string()))
         .collect();
     let (answers, rest, notes) = moa_console::dialogue::apply_reply("recipe", &residual, &reply);
     assert!(!notes.unparseable, "{reply}");

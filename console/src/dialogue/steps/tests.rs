@@ -291,21 +291,76 @@ fn the_value_grammar_admits_the_counts_the_answer_names() {
 }
 
 #[test]
-fn the_choice_grammar_is_nothing_or_candidates_in_order() {
-    let c = vec![
-        "How many?".to_string(),
-        "Which cup?".to_string(),
-        "When?".to_string(),
+fn what_the_instruction_states_is_settled_and_the_rest_stays_open() {
+    let v = smoothie();
+    let list = vec![
+        step("PutOneStrawberryInBlender", Some(1)),
+        step("CloseBlenderLid", None),
+        Step::Action {
+            id: "PourFromBottle".into(),
+            count: None,
+            ports: vec![("bottle".into(), "tequila".into())],
+        },
     ];
-    let g = choice_grammar(&c, 2);
-    assert!(accepts(&g, NOTHING_OPEN));
-    assert!(accepts(&g, "- How many?\n- When?\n"));
-    assert!(!accepts(&g, "- When?\n- How many?\n"), "out of order");
+    let cs = candidates(&list, &v);
+    let texts: Vec<&str> = cs.iter().map(|c| c.text.as_str()).collect();
+    let stated_for = |given: &str| -> Vec<(&str, String)> {
+        stated(given, &cs, &list, &v)
+            .into_iter()
+            .map(|(i, val)| (texts[i], val))
+            .collect()
+    };
     assert!(
-        !accepts(&g, "- How many?\n- Which cup?\n- When?\n"),
-        "more than max"
+        stated_for("Make a drink").is_empty(),
+        "nothing stated, all open"
     );
-    assert_eq!(parse_choice("- Which cup?\n- nonsense\n", &c), [1]);
+    assert_eq!(
+        stated_for("three strawberries and no kiwi, wait 20 s"),
+        [
+            ("How many strawberry pieces?", "three".to_string()),
+            ("How many kiwi pieces?", "no".to_string()),
+            ("How long to wait after the lid?", "20".to_string()),
+        ]
+    );
+    // "pieces" is in both fruit questions: it names neither.
+    assert!(stated_for("two pieces").is_empty());
+    assert_eq!(
+        stated_for("pour lime juice"),
+        [("Which bottle?", "lime_juice".to_string())]
+    );
+    // Applied to the list: the count set, the absent kiwi left out (0).
+    let mut l = list.clone();
+    let edits = stated("three strawberries, no kiwi", &cs, &list, &v)
+        .into_iter()
+        .map(|(i, val)| (&cs[i], val))
+        .collect();
+    apply_values(&mut l, edits, &v);
+    assert_eq!(l[0], step("PutOneStrawberryInBlender", Some(3)));
+    assert_eq!(l.len(), list.len());
+}
+
+#[test]
+fn an_answer_must_name_what_its_question_allows() {
+    use crate::dialogue::questions::Allowed;
+    let speed = Allowed::Choice {
+        choices: vec!["low".into(), "medium".into(), "high".into()],
+    };
+    assert!(speed.check("High speed, please.").is_ok());
+    let why = speed.check("as fast as it goes").unwrap_err();
+    assert_eq!(why, "the answer names none of low, medium, high");
+    let juice = Allowed::Choice {
+        choices: vec!["lime_juice".into()],
+    };
+    assert!(juice.check("Lime juice").is_ok());
+    let count = Allowed::Count { max: MAX_COUNT };
+    assert!(count.check("Two, please").is_ok());
+    assert!(count.check("no kiwi").is_ok(), "no is a count of 0");
+    assert_eq!(count.check("120").unwrap_err(), "120 is outside 0 to 99");
+    assert_eq!(
+        count.check("Use the defaults").unwrap_err(),
+        "the answer names no number; give a count from 0 to 99"
+    );
+    assert_eq!(count.hint(), "a count from 0 to 99");
 }
 
 fn arb_step() -> impl Strategy<Value = Step> {

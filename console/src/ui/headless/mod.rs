@@ -3,6 +3,7 @@
 //! operators), and the closing lines. `drive` runs any session work this way.
 
 pub mod printer;
+mod progress;
 pub mod summary;
 
 pub use printer::{OutputError, Printed, Printer, Style, Trace};
@@ -32,7 +33,8 @@ where
     E: From<SessionError> + From<OutputError>,
 {
     let stopper = runner.stopper();
-    let printer = Printer::start(runner.bus(), style, move || stopper.stop());
+    let calls = runner.calls_in_flight();
+    let printer = Printer::start(runner.bus(), style, Some(calls), move || stopper.stop());
     let outcome = runner
         .begin(start)
         .map_err(E::from)

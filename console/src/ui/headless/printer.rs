@@ -48,13 +48,35 @@ impl Printer {
     /// Subscribes to `bus` now (before anything is emitted) and prints until it
     /// closes. When stdout can no longer be written (`| head`, a dead SSH pipe),
     /// `on_closed` is called once: a session nobody can follow is stopped.
-    pub fn start(bus: &Bus, style: Style, on_closed: impl Fn() + Send + 'static) -> Printer {
+    ///
+    /// A readable trace on a terminal also shows the `calls` in flight as a
+    /// progress line on stderr.
+    pub fn start(
+        bus: &Bus,
+        style: Style,
+        calls: Option<crate::session::InFlight>,
+        on_closed: impl Fn() + Send + 'static,
+    ) -> Printer {
         let sub = bus.subscribe_complete("stdout");
+        let mut progress = match style {
+            Style::Readable { .. } => calls.and_then(super::progress::CallLine::on_terminal),
+            Style::Json => None,
+        };
         let thread = std::thread::spawn(move || {
             let stdout = std::io::stdout();
             let mut out = std::io::LineWriter::new(stdout.lock());
             let mut printed = Printed::default();
-            for e in sub.rx.iter() {
+            loop {
+                let e = match sub.rx.recv_timeout(PROGRESS_TICK) {
+                    Ok(e) => e,
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                        if let Some(p) = &mut progress {
+                            p.refresh();
+                        }
+                        continue;
+                    }
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                };
                 if let Event::Exec(s) = &e.event {
                     if let ExecEvent::RunStarted { nodes, .. } = &s.event {
                         printed.runs.push(Trace::new(nodes));
@@ -77,7 +99,11 @@ impl Printer {
                         let labels = printed.runs.last();
                         match readable(&e.event, labels, exec_trace) {
                             Some(line) => {
-                                writeln!(out, "{}", crate::secrets::for_terminal(&line))
+                                let line = crate::secrets::for_terminal(&line);
+                                match &progress {
+                                    Some(p) => p.suspend(|| writeln!(out, "{line}")),
+                                    None => writeln!(out, "{line}"),
+                                }
                             }
                             None => Ok(()),
                         }
@@ -88,6 +114,9 @@ impl Printer {
                     on_closed();
                     printed.write_error = Some(err);
                 }
+            }
+            if let Some(p) = &mut progress {
+                p.clear();
             }
             let _ = out.flush();
             printed
@@ -104,6 +133,9 @@ impl Printer {
         Ok(p)
     }
 }
+
+/// How often the progress line is redrawn while a call is under way.
+const PROGRESS_TICK: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// Text from outside (a model, a server, a plugin) as one line of the trace:
 /// no line breaks or escapes of its own, and cut when it is long.
@@ -189,6 +221,11 @@ impl Trace {
     }
 }
 
+/// `n` and the noun, singular for one.
+pub fn count(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
+}
+
 fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String> {
     let label = |uid: u32| {
         trace
@@ -196,7 +233,8 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             .unwrap_or_else(|| format!("uid {uid}"))
     };
     Some(match e {
-        Event::Stream(_) | Event::Llm(_) | Event::DryRun(_) => return None,
+        // A call in flight is the terminal's progress line, not a printed one.
+        Event::Stream(_) | Event::Llm(_) | Event::LlmStarted(_) | Event::DryRun(_) => return None,
         // The headless stdin protocol is JSON whatever the style.
         Event::Dialogue(DialogueEvent::Ask { .. } | DialogueEvent::Confirm { .. })
         | Event::Session(SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. }) => {
@@ -204,6 +242,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
         }
         Event::Warning(w) => format!("  ! {}", one_line(&w.message)),
         Event::Dialogue(d) => match d {
+            DialogueEvent::ExpertAsked { .. } => return None,
             DialogueEvent::Tree {
                 turn,
                 version,
@@ -213,9 +252,15 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 "turn {turn}: tree v{version} → {}",
                 path.as_deref().unwrap_or("(not written)")
             ),
-            DialogueEvent::Question { label, text, .. } => {
-                format!("  ? {label}: {}", one_line(text))
-            }
+            DialogueEvent::Question {
+                label,
+                text,
+                allowed,
+                ..
+            } => match allowed {
+                Some(a) => format!("  ? {label}: {} ({})", one_line(text), one_line(&a.hint())),
+                None => format!("  ? {label}: {}", one_line(text)),
+            },
             DialogueEvent::Answer {
                 label,
                 by,
@@ -230,7 +275,9 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 rho,
                 expert_calls,
             } => format!(
-                "turn {turn}: {questions} questions, {proxy} answered by experts ({expert_calls} calls), ρ = {rho:.2}"
+                "turn {turn}: {}, {proxy} answered by experts ({}), ρ = {rho:.2}",
+                count(*questions, "question"),
+                count(*expert_calls, "call")
             ),
             DialogueEvent::PlannerRepair { attempt, errors, .. } => format!(
                 "  ! the planner's tree does not load; repair {attempt}: {}",
@@ -255,7 +302,7 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                 turn_cap: false,
             } => {
                 let rho = rho.map_or("no questions asked".to_string(), |r| format!("ρ = {r:.2}"));
-                format!("planned in {turns} turns, {rho}: {tree} (session {session})")
+                format!("planned in {}, {rho}: {tree} (session {session})", count(*turns as usize, "turn"))
             }
             DialogueEvent::Done {
                 session,

@@ -167,6 +167,8 @@ pub fn run(
     ui: TuiOptions,
 ) -> std::io::Result<TuiEnd> {
     let sub = runner.bus().subscribe_display("tui", QUEUE);
+    let calls = runner.calls_in_flight();
+    let (watch, time_scale) = (opts.watch.clone(), opts.time_scale);
     let stopper = runner.stopper();
     let (op_tx, op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
     let (done_tx, done_rx) = mpsc::channel();
@@ -185,11 +187,15 @@ pub fn run(
             });
         })?;
     let mut app = App::new(instruction, ui.colour, ui.bell);
+    app.speed = watch.get();
+    app.time_scale = Some(time_scale);
     let mut feeds = Feeds {
         sub: Some(sub),
         requests: Some(op_rx),
         done: Some(done_rx),
         tail: ui.log.clone().map(LogTail::new),
+        calls: Some(calls),
+        watch: Some(watch),
         ..Feeds::default()
     };
     let signalled = event_loop(&mut app, &mut feeds, Some(&stopper))?.signalled;
@@ -243,6 +249,10 @@ struct Feeds {
     tail: Option<LogTail>,
     /// A recording under review, shown a `Step` at a time.
     recording: Vec<Event>,
+    /// The live session's model calls in flight.
+    calls: Option<crate::session::InFlight>,
+    /// The live run's pace, which the speed keys set.
+    watch: Option<crate::exec::WatchSpeed>,
 }
 
 impl Feeds {
@@ -258,6 +268,7 @@ impl Feeds {
         out.push(AppEvent::Tick {
             log: self.tail.as_mut().map(LogTail::poll).unwrap_or_default(),
             dropped: self.sub.as_ref().map_or(0, |s| s.dropped()),
+            calls: self.calls.as_ref().map(crate::session::InFlight::snapshot),
         });
         let Some(done) = &self.done else {
             return out;
@@ -404,6 +415,11 @@ fn event_loop(
                         Command::Open(choice) => {
                             ended.choice = Some(choice);
                             quit = true;
+                        }
+                        Command::Speed(s) => {
+                            if let Some(w) = &feeds.watch {
+                                w.set(s);
+                            }
                         }
                     }
                 }

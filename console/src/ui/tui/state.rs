@@ -70,6 +70,8 @@ pub enum Prompt {
         /// Answers already submitted (each is kept as soon as it is).
         given: Vec<Option<String>>,
         focus: usize,
+        /// Why the focused answer was refused (outside what its question allows).
+        refused: Option<String>,
     },
     Confirm {
         turn: u32,
@@ -99,6 +101,7 @@ impl Prompt {
                 given: vec![None; questions.len()],
                 questions,
                 focus: 0,
+                refused: None,
             },
             Request::Confirm { turn, proxies } => Prompt::Confirm {
                 turn,
@@ -132,6 +135,8 @@ pub struct TreeState {
     pub scroll: usize,
     /// Keep the running node in view.
     pub follow: bool,
+    /// The tree alone, without the execution panel.
+    pub zoom: bool,
     pub running: Option<u32>,
 }
 
@@ -187,6 +192,8 @@ pub struct App {
     pub plugins: Vec<String>,
     pub alerts: Vec<Alert>,
     pub log: VecDeque<String>,
+    /// Log lines scrolled back from the newest (0: follow).
+    pub log_scroll: usize,
     pub help: bool,
     pub confirm_quit: bool,
     /// The session thread ended (with this line).
@@ -203,6 +210,14 @@ pub struct App {
     pub review: Option<(usize, usize, bool)>,
     /// The sessions browser, when that is what is shown.
     pub browse: Option<Browse>,
+    /// The model calls under way (live: refreshed each tick with their tokens).
+    pub calls: Vec<crate::session::CallView>,
+    /// The expert of the cascade being asked now, the labels, since when.
+    pub asking: Option<(String, Vec<String>, std::time::Instant)>,
+    /// The pace a simulated run is watched at (0: max).
+    pub speed: f64,
+    /// The run's time scale once it started (0: the simulated clock).
+    pub time_scale: Option<f64>,
 }
 
 /// The stored sessions (newest first) and the one selected.
@@ -235,6 +250,7 @@ impl App {
             plugins: Vec::new(),
             alerts: Vec::new(),
             log: VecDeque::new(),
+            log_scroll: 0,
             help: false,
             confirm_quit: false,
             finished: None,
@@ -246,6 +262,10 @@ impl App {
             dirty: true,
             review: None,
             browse: None,
+            calls: Vec::new(),
+            asking: None,
+            speed: 0.0,
+            time_scale: None,
         }
     }
 

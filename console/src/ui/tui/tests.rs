@@ -62,6 +62,7 @@ fn session(colour: bool) -> App {
             turn: 1,
             label: l.into(),
             text: t.into(),
+            allowed: None,
         }));
     }
     let replied = |expert: &str, answered: &[&str], abstained: &[&str], dropped: &[&str]| {
@@ -235,10 +236,7 @@ fn both_sizes(name: &str, app: &App) {
 }
 
 fn q(label: &str, text: &str) -> Question {
-    Question {
-        label: label.into(),
-        text: text.into(),
-    }
+    Question::new(label, text)
 }
 
 #[test]
@@ -261,6 +259,116 @@ fn dialogue_with_the_turns_questions_open() {
         );
     }
     both_sizes("dialogue_answers", &app);
+}
+
+/// Keys into the console, as the terminal sends them.
+fn keys(app: &mut App, codes: &[crossterm::event::KeyCode]) -> Vec<super::update::Command> {
+    codes
+        .iter()
+        .flat_map(|c| {
+            super::update::key(
+                app,
+                crossterm::event::KeyEvent::new(*c, crossterm::event::KeyModifiers::NONE),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_question_shows_its_choices_refuses_others_and_picks_with_the_arrows() {
+    use crate::dialogue::questions::Allowed;
+    use crossterm::event::KeyCode;
+    let mut app = session(false);
+    let speed = Question {
+        allowed: Some(Allowed::Choice {
+            choices: vec!["low".into(), "medium".into(), "high".into()],
+        }),
+        ..q("Q1", "Which blender speed should be used?")
+    };
+    let count = Question {
+        allowed: Some(Allowed::Count { max: 99 }),
+        ..q("Q2", "How many kiwi pieces go into the smoothie?")
+    };
+    app.prompt = Some(Prompt::from_request(Request::Answers {
+        turn: 1,
+        questions: vec![speed, count],
+    }));
+    let typed: Vec<KeyCode> = "fast".chars().map(KeyCode::Char).collect();
+    keys(&mut app, &typed);
+    // Outside the choices: refused in one line, the text kept, nothing sent.
+    assert!(keys(&mut app, &[KeyCode::Enter]).is_empty());
+    insta::assert_snapshot!("answers_refused_80x24", screen(&app, 80, 24).backend());
+    // ↑↓ step through the choices; Enter takes one.
+    keys(
+        &mut app,
+        &[KeyCode::Down, KeyCode::Down, KeyCode::Down, KeyCode::Up],
+    );
+    let sent = keys(&mut app, &[KeyCode::Enter]);
+    assert_eq!(
+        sent,
+        [super::update::Command::Answered(0, "medium".into())],
+        "the second choice after three downs and an up"
+    );
+    let typed: Vec<KeyCode> = "lots".chars().map(KeyCode::Char).collect();
+    keys(&mut app, &typed);
+    assert!(keys(&mut app, &[KeyCode::Enter]).is_empty());
+    let Some(Prompt::Answers { refused, .. }) = &app.prompt else {
+        panic!("the prompt stays open")
+    };
+    assert_eq!(
+        refused.as_deref(),
+        Some("the answer names no number; give a count from 0 to 99")
+    );
+}
+
+#[test]
+fn a_model_call_in_flight_shows_who_how_long_and_its_tokens() {
+    let mut app = App::new("Make a smoothie", false, false);
+    apply(
+        &mut app,
+        &Event::LlmStarted(crate::session::event::LlmCallStarted {
+            call: 1,
+            model: "planner".into(),
+            purpose: "generate".into(),
+        }),
+    );
+    let live = crate::session::CallView {
+        call: 1,
+        model: "planner".into(),
+        purpose: "generate".into(),
+        elapsed: std::time::Duration::from_millis(12_340),
+        tokens: 140,
+        retries: 1,
+    };
+    super::update::update(
+        &mut app,
+        super::update::AppEvent::Tick {
+            log: Vec::new(),
+            dropped: 0,
+            calls: Some(vec![live]),
+        },
+    );
+    insta::assert_snapshot!("call_in_flight_80x24", screen(&app, 80, 24).backend());
+    // Its end takes it away, into the log with its tokens.
+    apply(
+        &mut app,
+        &Event::Llm(crate::session::event::LlmCall {
+            call: 1,
+            model: "planner".into(),
+            purpose: "generate".into(),
+            prompt_tokens: Some(400),
+            completion_tokens: Some(152),
+            latency_ms: 13_000.0,
+            retries: 1,
+            memoized: false,
+            error: None,
+        }),
+    );
+    assert!(app.calls.is_empty());
+    assert_eq!(
+        app.log.back().map(String::as_str),
+        Some("llm planner generate 13000 ms, 152 tokens, 1 retries")
+    );
 }
 
 #[test]
@@ -454,4 +562,47 @@ fn a_failed_session_shows_its_whole_reason_in_the_dialogue() {
         assert!(flat.contains(w), "{w} not on the screen:\n{}", t.backend());
     }
     both_sizes("failed_session", &app);
+}
+
+#[test]
+fn a_long_log_line_wraps_whole_and_the_log_scrolls_back() {
+    use crossterm::event::KeyCode;
+    let mut app = App::new("Make a smoothie", false, false);
+    app.view = View::Log;
+    let long = format!("plugin sim-aloha: {} END", "word ".repeat(40));
+    app.log_line(long);
+    for k in 0..40 {
+        app.log_line(format!("line {k}"));
+    }
+    let text = |app: &App| {
+        let t = screen(app, 80, 24);
+        let b = t.backend().buffer().clone();
+        (0..24)
+            .map(|y| {
+                (0..80)
+                    .map(|x| b[(x, y)].symbol().to_string())
+                    .collect::<String>()
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert!(text(&app).contains("line 39") && !text(&app).contains("END"));
+    keys(&mut app, &[KeyCode::Home]);
+    let back = text(&app);
+    assert!(back.contains("END"), "the whole line, wrapped:\n{back}");
+    assert!(back.contains("lines back · End follows"), "{back}");
+    keys(&mut app, &[KeyCode::End]);
+    assert!(text(&app).contains("line 39"));
+}
+
+#[test]
+fn z_shows_the_tree_alone() {
+    let mut app = session(false);
+    executing(&mut app);
+    app.view = View::Tree;
+    let before = format!("{:?}", screen(&app, 80, 24).backend());
+    keys(&mut app, &[crossterm::event::KeyCode::Char('z')]);
+    let after = format!("{:?}", screen(&app, 80, 24).backend());
+    assert!(before.contains(" execution "), "{before}");
+    assert!(!after.contains(" execution "), "{after}");
 }

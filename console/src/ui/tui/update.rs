@@ -26,10 +26,12 @@ pub enum AppEvent {
     Session(Event),
     /// The session asks the operator (the loop keeps the reply's channel).
     Request(Request),
-    /// The slow tick: the log's new lines and the display queue's drops so far.
+    /// The slow tick: the log's new lines, the display queue's drops so far,
+    /// and (live) the model calls under way.
     Tick {
         log: Vec<String>,
         dropped: u64,
+        calls: Option<Vec<crate::session::CallView>>,
     },
     /// The session ended, with the bar's closing line.
     End(String),
@@ -51,6 +53,8 @@ pub enum Command {
     Step(usize),
     /// Browser: open this session.
     Open(Choice),
+    /// Watch the simulated run at this speed (0: max).
+    Speed(f64),
 }
 
 /// Events a playing review shows per tick (100 a second).
@@ -92,8 +96,18 @@ pub fn update(app: &mut App, e: AppEvent) -> Vec<Command> {
             app.dirty = true;
             Vec::new()
         }
-        AppEvent::Tick { log, dropped } => {
+        AppEvent::Tick {
+            log,
+            dropped,
+            calls,
+        } => {
             app.dirty |= !log.is_empty();
+            if let Some(calls) = calls {
+                // Shown to a tenth of a second: redraw when that moves.
+                app.dirty |= !calls.is_empty() || !app.calls.is_empty();
+                app.calls = calls;
+            }
+            app.dirty |= app.asking.is_some();
             for l in log {
                 app.log_line(l);
             }
@@ -228,17 +242,22 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
     match e {
         Event::Stream(h) => app.session = h.session.clone(),
         Event::Warning(w) => app.log_line(format!("warning: {}", w.message)),
-        Event::Llm(c) => app.log_line(format!(
-            "llm {} {} {:.0} ms{}{}",
-            c.model,
-            c.purpose,
-            c.latency_ms,
-            if c.memoized { " (recorded)" } else { "" },
-            c.error
-                .as_deref()
-                .map(|e| format!(": {e}"))
-                .unwrap_or_default()
-        )),
+        Event::LlmStarted(c) => {
+            if !app.calls.iter().any(|v| v.call == c.call) {
+                app.calls.push(crate::session::CallView {
+                    call: c.call,
+                    model: c.model.clone(),
+                    purpose: c.purpose.clone(),
+                    elapsed: std::time::Duration::ZERO,
+                    tokens: 0,
+                    retries: 0,
+                });
+            }
+        }
+        Event::Llm(c) => {
+            app.calls.retain(|v| v.call != c.call);
+            llm_line(app, c);
+        }
         Event::Plugin(p) => app.log_line(format!("{} {}: {}", p.plugin, p.kind, p.payload)),
         Event::DryRun(_) => {}
         Event::Session(s) => apply_session(app, s),
@@ -246,6 +265,24 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
         Event::Exec(s) => apply_exec(app, s, &mut out),
     }
     out
+}
+
+/// A finished model call in the log: what, how long, its tokens and retries.
+fn llm_line(app: &mut App, c: &crate::session::event::LlmCall) {
+    let mut s = format!("llm {} {} {:.0} ms", c.model, c.purpose, c.latency_ms);
+    if let Some(n) = c.completion_tokens {
+        s += &format!(", {n} tokens");
+    }
+    if c.retries > 0 {
+        s += &format!(", {} retries", c.retries);
+    }
+    if c.memoized {
+        s += " (recorded)";
+    }
+    if let Some(e) = &c.error {
+        s += &format!(": {e}");
+    }
+    app.log_line(s);
 }
 
 /// An alert: logged, listed until acknowledged, and a bell when enabled.
@@ -302,11 +339,19 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
 }
 
 fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
+    if !matches!(d, DialogueEvent::ExpertAsked { .. }) {
+        app.asking = None;
+    }
     match d {
+        DialogueEvent::ExpertAsked {
+            expert, questions, ..
+        } => app.asking = Some((expert.clone(), questions.clone(), std::time::Instant::now())),
         DialogueEvent::Tree {
             version, xml, path, ..
         } => set_tree(app, *version, xml, path.as_deref().unwrap_or("tree.xml")),
-        DialogueEvent::Question { turn, label, text } => {
+        DialogueEvent::Question {
+            turn, label, text, ..
+        } => {
             let t = turn_mut(app, *turn);
             if !t.rows.iter().any(|r| r.label == *label) {
                 t.rows.push(QuestionRow {
@@ -395,8 +440,11 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
     app.exec.t = s.t;
     app.exec.tallies.observe(&s.event);
     match &s.event {
-        ExecEvent::RunStarted { robot, .. } => {
+        ExecEvent::RunStarted {
+            robot, time_scale, ..
+        } => {
             app.executing = true;
+            app.time_scale = Some(*time_scale);
             app.exec = Default::default();
             app.exec.robot = Some(robot.clone());
             app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
@@ -581,11 +629,27 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
                 a.acked = true;
             }
         }
+        KeyCode::Char(c @ ('<' | '-' | '>' | '+')) => return speed(app, matches!(c, '>' | '+')),
         _ if app.view == View::Tree => tree_key(app, &k),
         _ if app.view == View::Dialogue => dialogue_key(app, &k),
+        _ if app.view == View::Log => log_key(app, &k),
         _ => {}
     }
     Vec::new()
+}
+
+/// The speed keys: the next slower or faster pace for a simulated run; a run
+/// on the wall clock keeps its time scale, and says so.
+fn speed(app: &mut App, up: bool) -> Vec<Command> {
+    if let Some(scale) = app.time_scale.filter(|s| *s > 0.0) {
+        app.log_line(format!(
+            "the run is on the wall clock (time scale {}): the speed keys pace simulated runs only",
+            moa_plugin_api::diagnostics::number(scale)
+        ));
+        return Vec::new();
+    }
+    app.speed = crate::exec::watch::next_speed(app.speed, up);
+    vec![Command::Speed(app.speed)]
 }
 
 fn quit(app: &mut App) -> Vec<Command> {
@@ -611,7 +675,26 @@ fn dialogue_key(app: &mut App, k: &KeyEvent) {
     }
 }
 
+/// Scrolling back through the log (by wrapped lines, roughly: a page is 10).
+fn log_key(app: &mut App, k: &KeyEvent) {
+    let most = app.log.len() * 4;
+    app.log_scroll = match k.code {
+        KeyCode::Up | KeyCode::Char('k') => app.log_scroll + 1,
+        KeyCode::Down | KeyCode::Char('j') => app.log_scroll.saturating_sub(1),
+        KeyCode::PageUp => app.log_scroll + 10,
+        KeyCode::PageDown => app.log_scroll.saturating_sub(10),
+        KeyCode::End => 0,
+        KeyCode::Home => most,
+        _ => return,
+    }
+    .min(most);
+}
+
 fn tree_key(app: &mut App, k: &KeyEvent) {
+    if k.code == KeyCode::Char('z') {
+        app.tree.zoom = !app.tree.zoom;
+        return;
+    }
     let n = app.tree.nodes.len();
     if n == 0 {
         return;
@@ -667,11 +750,23 @@ fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
     let history = app.history.clone();
     let out = match app.prompt.as_mut()? {
         Prompt::Answers {
+            questions,
             editors,
             given,
             focus,
+            refused,
             ..
-        } => answers_key(editors, given, focus, k, &history),
+        } => answers_key(
+            AnswerInputs {
+                questions,
+                editors,
+                given,
+                focus,
+                refused,
+            },
+            k,
+            &history,
+        ),
         Prompt::Confirm {
             proxies,
             decisions,
@@ -710,19 +805,38 @@ fn plain_enter(k: &KeyEvent) -> bool {
     k.code == KeyCode::Enter && !k.modifiers.contains(KeyModifiers::ALT)
 }
 
-/// The turn's questions: Enter records the focused answer and moves to the
-/// next open one; the last one closes the prompt with every answer.
-fn answers_key(
-    editors: &mut [Editor],
-    given: &mut [Option<String>],
-    focus: &mut usize,
-    k: &KeyEvent,
-    history: &[String],
-) -> KeyOut {
+/// The answers prompt's parts a key may change.
+struct AnswerInputs<'a> {
+    questions: &'a [crate::dialogue::Question],
+    editors: &'a mut [Editor],
+    given: &'a mut [Option<String>],
+    focus: &'a mut usize,
+    refused: &'a mut Option<String>,
+}
+
+/// The turn's questions: Enter records the focused answer (refused in one line
+/// when it is outside what the question allows, the text kept) and moves to the
+/// next open one; the last one closes the prompt with every answer. ↑↓ on a
+/// question with choices steps through them.
+fn answers_key(a: AnswerInputs<'_>, k: &KeyEvent, history: &[String]) -> KeyOut {
+    let AnswerInputs {
+        questions,
+        editors,
+        given,
+        focus,
+        refused,
+    } = a;
+    *refused = None;
+    let allowed = questions.get(*focus).and_then(|q| q.allowed.as_ref());
+    let choices = allowed.map_or(&[][..], |a| a.choices());
     match k.code {
         _ if plain_enter(k) => {
             let text = editors[*focus].text.trim().to_string();
             if text.is_empty() {
+                return KeyOut::Taken;
+            }
+            if let Some(Err(why)) = allowed.map(|a| a.check(&text)) {
+                *refused = Some(why);
                 return KeyOut::Taken;
             }
             given[*focus] = Some(text.clone());
@@ -745,6 +859,18 @@ fn answers_key(
             } else {
                 (*focus + n - 1) % n
             };
+            KeyOut::Commands(Vec::new())
+        }
+        KeyCode::Up | KeyCode::Down if !choices.is_empty() => {
+            let now = choices.iter().position(|c| *c == editors[*focus].text);
+            let n = choices.len();
+            let next = match (now, k.code == KeyCode::Down) {
+                (None, true) => 0,
+                (None, false) => n - 1,
+                (Some(i), true) => (i + 1) % n,
+                (Some(i), false) => (i + n - 1) % n,
+            };
+            editors[*focus] = Editor::with(&choices[next]);
             KeyOut::Commands(Vec::new())
         }
         KeyCode::Esc => KeyOut::Taken,
@@ -860,10 +986,7 @@ mod tests {
     }
 
     fn q(label: &str) -> Question {
-        Question {
-            label: label.into(),
-            text: format!("question {label}"),
-        }
+        Question::new(label, format!("question {label}"))
     }
 
     #[test]
@@ -884,6 +1007,7 @@ mod tests {
             AppEvent::Tick {
                 log: vec!["log: one".into()],
                 dropped: 3,
+                calls: None,
             },
         );
         assert_eq!(
@@ -906,6 +1030,7 @@ mod tests {
         let tick = || AppEvent::Tick {
             log: Vec::new(),
             dropped: 0,
+            calls: None,
         };
         assert_eq!(update(&mut app, tick()), [Command::Step(PLAY)]);
         for _ in 0..2 {
@@ -954,6 +1079,7 @@ mod tests {
                     turn: 1,
                     label: l.into(),
                     text: format!("question {l}"),
+                    allowed: None,
                 }),
             );
         }

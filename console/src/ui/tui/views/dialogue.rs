@@ -41,9 +41,10 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
         width,
     ))];
     if app.turns.is_empty() {
-        if app.finished.is_none() {
+        if app.finished.is_none() && app.calls.is_empty() {
             out.push(Line::from("the planner is drafting the tree…"));
         }
+        working(app, width, &mut out);
         ending(app, width, &mut out);
         return out;
     }
@@ -93,8 +94,31 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
             }
         }
     }
+    working(app, width, &mut out);
     ending(app, width, &mut out);
     out
+}
+
+/// What the session waits on now, one line each: the model calls in flight
+/// (who, for what, how long, tokens so far and their rate, the retry) and the
+/// expert being asked.
+fn working(app: &App, width: usize, out: &mut Vec<Line<'static>>) {
+    if app.finished.is_some() {
+        return;
+    }
+    for c in &app.calls {
+        out.push(Line::from(fit(&format!("⋯ {}", c.line()), width)));
+    }
+    if let Some((expert, labels, since)) = &app.asking {
+        out.push(Line::from(fit(
+            &format!(
+                "⋯ asking the {expert} expert about {} ({:.1} s)",
+                labels.join(", "),
+                since.elapsed().as_secs_f64()
+            ),
+            width,
+        )));
+    }
 }
 
 /// How the session ended, in full: the status bar has room for its start only,

@@ -12,15 +12,28 @@ pub fn bar_text(app: &App) -> String {
         return "quit? y stops the robot, leaves the session resumable and quits · any other key stays".into();
     }
     let context = match (&app.prompt, app.view) {
+        (
+            Some(Prompt::Answers {
+                questions, focus, ..
+            }),
+            _,
+        ) if questions
+            .get(*focus)
+            .and_then(|q| q.allowed.as_ref())
+            .is_some_and(|a| !a.choices().is_empty()) =>
+        {
+            "Enter · Tab · ↑↓ choose"
+        }
         (Some(Prompt::Answers { .. }), _) => "Enter submit · Tab next · ↑↓ history · Ctrl-W word",
         (Some(Prompt::Confirm { .. }), _) => "a/r/e accept reject edit · A all · Enter send",
         (Some(Prompt::Review { .. }), _) => "Enter keep · a ask again · t tree",
         (Some(_), _) => "y yes · n no · t tree",
-        (None, View::Tree) => "↑↓ select · Enter fold · f follow",
+        (None, View::Tree) => "↑↓ Enter fold · f follow · z zoom · < > speed",
+        (None, View::Log) => "↑↓ PgUp PgDn scroll · End newest",
         (None, View::Dialogue) => "o open/fold turns",
         (None, _) => "",
     };
-    format!("Ctrl-S STOP · q quit · ? keys · 1-4 views · ! ack │ {context}")
+    format!("Ctrl-S STOP · q quit · ? keys │ {context}")
 }
 
 pub fn bar(f: &mut Frame, app: &App, area: Rect) {
@@ -57,7 +70,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Ctrl-J, Alt-Enter", "a line break in an answer"),
     ("← → Home End", "move in an answer; Ctrl/Alt-← → by word"),
     ("Ctrl-W, Alt-Backspace", "delete the word before the cursor"),
-    ("↑ ↓", "answers: earlier answers; tree: select a node"),
+    ("↑ ↓", "answers: choices or earlier answers; tree: select"),
     ("a r e A", "proxies: accept, reject, edit, accept all"),
     ("y n t", "tree and restart prompts: yes, no, show the tree"),
     (
@@ -65,7 +78,12 @@ pub const KEYS: &[(&str, &str)] = &[
         "the planned tree: keep it, or ask again with a note",
     ),
     ("Enter, Space", "tree: fold or unfold the selected subtree"),
-    ("f", "tree: follow the running node"),
+    ("f, z", "tree: follow the running node; the tree alone"),
+    (
+        "↑↓ PgUp PgDn End",
+        "log: scroll back (lines wrap); End: the newest",
+    ),
+    ("< > (- +)", "a simulated run's pace: ½×, 1×, 4×, max"),
     ("o", "dialogue: open or fold the earlier turns"),
 ];
 

@@ -102,6 +102,11 @@ fn header(f: &mut Frame, app: &App, area: Rect) {
         " {} ",
         app.status.map(|s| s.as_str()).unwrap_or("starting")
     )));
+    // The run's clock: the pace a simulated run is watched at, or the wall's scale.
+    spans.push(Span::raw(match app.time_scale {
+        Some(s) if s > 0.0 => format!(" wall ×{} ", moa_plugin_api::diagnostics::number(s)),
+        _ => format!(" sim {} ", crate::exec::watch::label(app.speed)),
+    }));
     for v in View::ALL {
         let s = if v == app.view {
             Style::default().add_modifier(Modifier::REVERSED | Modifier::BOLD)

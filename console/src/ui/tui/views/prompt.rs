@@ -17,7 +17,7 @@ pub fn height(app: &App, area: Rect) -> u16 {
         }) => questions
             .iter()
             .zip(editors)
-            .map(|(_, e)| 2 + e.text.matches('\n').count() as u16)
+            .map(|(q, e)| rows(q, e))
             .sum::<u16>(),
         Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
         Some(Prompt::Review { note: Some(e), .. }) => 3 + e.text.matches('\n').count() as u16,
@@ -25,6 +25,11 @@ pub fn height(app: &App, area: Rect) -> u16 {
         None => 0,
     } + 2;
     want.min(area.height.saturating_sub(3)).max(4)
+}
+
+/// A question's lines: itself, what it allows (when the vocabulary says), its input.
+fn rows(q: &crate::dialogue::Question, e: &super::super::editor::Editor) -> u16 {
+    2 + u16::from(q.allowed.is_some()) + e.text.matches('\n').count() as u16
 }
 
 pub fn draw(f: &mut Frame, app: &App, area: Rect) {
@@ -37,6 +42,7 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             editors,
             given,
             focus,
+            refused,
         } => {
             let mut lines = Vec::new();
             for (k, q) in questions.iter().enumerate() {
@@ -55,6 +61,18 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                         Style::default()
                     },
                 ));
+                if let Some(a) = &q.allowed {
+                    let keys = if a.choices().is_empty() {
+                        ""
+                    } else {
+                        " · ↑↓ choose"
+                    };
+                    let line = match refused.as_ref().filter(|_| k == *focus) {
+                        Some(why) => format!("  ✗ refused: {why}"),
+                        None => format!("  ({}{keys})", a.hint()),
+                    };
+                    lines.push(Line::from(fit(&line, w)));
+                }
                 let text = given[k].clone().unwrap_or_else(|| editors[k].text.clone());
                 for (i, l) in text.split('\n').enumerate() {
                     let prefix = if i == 0 { "  > " } else { "    " };
@@ -175,13 +193,15 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         ..
     }) = &app.prompt
     {
-        let above: u16 = editors[..*focus]
+        let above: u16 = questions
             .iter()
-            .map(|e| 2 + e.text.matches('\n').count() as u16)
+            .zip(editors)
+            .take(*focus)
+            .map(|(q, e)| rows(q, e))
             .sum();
+        let hint = u16::from(questions[*focus].allowed.is_some());
         let (line, col) = editors[*focus].cursor_line_col();
-        let _ = questions;
-        let y = area.y + 1 + above + 1 + line as u16;
+        let y = area.y + 1 + above + 1 + hint + line as u16;
         let x = area.x + 1 + 4 + col as u16;
         if y < area.y + area.height - 1 && x < area.x + area.width - 1 {
             f.set_cursor_position((x, y));

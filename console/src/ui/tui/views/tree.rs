@@ -48,7 +48,9 @@ fn running_path(t: &TreeState) -> BTreeSet<u32> {
 }
 
 pub fn draw_with_panel(f: &mut Frame, app: &App, area: Rect) {
-    if area.width >= 110 {
+    if app.tree.zoom {
+        draw(f, app, area);
+    } else if area.width >= 110 {
         let [tree, panel] =
             Layout::horizontal([Constraint::Min(60), Constraint::Length(44)]).areas(area);
         draw(f, app, tree);

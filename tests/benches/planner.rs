@@ -1,6 +1,7 @@
 //! The offline planner (`make bench-planner`): the smoothie and the cocktail with
 //! their example answers, planned by the embedded SmolLM2-135M in steps mode and,
-//! in the same run, in free-XML mode; per plan the normalised TED of the final
+//! in the same run, in free-XML mode; then five tasks steps mode was not built
+//! on (tea, plants, table, laundry, pancakes: `examples/sessions/unseen/`); per plan the normalised TED of the final
 //! tree to the hand-written reference (by `eval ted`), the planning wall time, the
 //! model calls and the tokens they generated. Runs the dev build `make demo` uses.
 //!
@@ -18,15 +19,38 @@ struct Task {
     instruction: &'static str,
     answers: &'static str,
     reference: &'static str,
+    /// Also planned in free-XML mode (the two tasks steps mode was built on).
+    xml_too: bool,
 }
 
-const TASKS: [Task; 2] = [
+/// An unseen task: `examples/sessions/unseen/NAME.toml`, its answers beside it,
+/// its reference `examples/trees/unseen/NAME.xml` (compiled by `bt steps` from
+/// NAME.steps).
+const fn unseen(
+    name: &'static str,
+    config: &'static str,
+    answers: &'static str,
+    reference: &'static str,
+    instruction: &'static str,
+) -> Task {
+    Task {
+        name,
+        config,
+        instruction,
+        answers,
+        reference,
+        xml_too: false,
+    }
+}
+
+const TASKS: [Task; 7] = [
     Task {
         name: "smoothie",
         config: "examples/sessions/demo.toml",
         instruction: "Make a smoothie",
         answers: "examples/sessions/demo-answers.toml",
         reference: "examples/trees/smoothie.xml",
+        xml_too: true,
     },
     Task {
         name: "cocktail",
@@ -34,7 +58,43 @@ const TASKS: [Task; 2] = [
         instruction: "Make a Margarita",
         answers: "examples/sessions/cocktail-answers.toml",
         reference: "examples/trees/cocktail.xml",
+        xml_too: true,
     },
+    unseen(
+        "tea",
+        "examples/sessions/unseen/tea.toml",
+        "examples/sessions/unseen/tea-answers.toml",
+        "examples/trees/unseen/tea.xml",
+        "Make a cup of tea with two sugars",
+    ),
+    unseen(
+        "plants",
+        "examples/sessions/unseen/plants.toml",
+        "examples/sessions/unseen/plants-answers.toml",
+        "examples/trees/unseen/plants.xml",
+        "Water the plants",
+    ),
+    unseen(
+        "table",
+        "examples/sessions/unseen/table.toml",
+        "examples/sessions/unseen/table-answers.toml",
+        "examples/trees/unseen/table.xml",
+        "Set the table for dinner",
+    ),
+    unseen(
+        "laundry",
+        "examples/sessions/unseen/laundry.toml",
+        "examples/sessions/unseen/laundry-answers.toml",
+        "examples/trees/unseen/laundry.xml",
+        "Do the laundry",
+    ),
+    unseen(
+        "pancakes",
+        "examples/sessions/unseen/pancakes.toml",
+        "examples/sessions/unseen/pancakes-answers.toml",
+        "examples/trees/unseen/pancakes.xml",
+        "Make three pancakes",
+    ),
 ];
 
 /// `config` with `mode` set under [planner], written to `dir` with every
@@ -141,7 +201,12 @@ fn main() {
     println!("| task | mode | N-TED | planning | model calls | generated tokens | turns | |");
     println!("|---|---|---:|---:|---:|---:|---:|---|");
     for task in &TASKS {
-        for mode in ["steps", "xml"] {
+        let modes: &[&'static str] = if task.xml_too {
+            &["steps", "xml"]
+        } else {
+            &["steps"]
+        };
+        for &mode in modes {
             let r = plan(&root, task, mode, dir.path());
             println!(
                 "| {} | {} | {} | {:.1} s | {} | {} | {} | {} |",

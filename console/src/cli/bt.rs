@@ -34,6 +34,21 @@ pub enum BtCommand {
     Render(RenderArgs),
     /// Rewrite a tree as normalised XML (`--btcpp`: strict BT.CPP, Selector → Fallback).
     Fmt(FmtArgs),
+    /// Compile a step list (`- PutOneKiwiInBlender x2`, `- Wait 10`, one per line, as
+    /// the steps planner writes it) into the paper's idiom over a session's vocabulary.
+    Steps(StepsArgs),
+}
+
+#[derive(Args)]
+pub struct StepsArgs {
+    /// The step list.
+    steps: PathBuf,
+    /// The session config whose vocabulary the steps use.
+    #[arg(long, value_name = "SESSION.toml")]
+    config: PathBuf,
+    /// The tree's name (the root Sequence's).
+    #[arg(long, default_value = "plan")]
+    title: String,
 }
 
 #[derive(Args)]
@@ -144,6 +159,7 @@ pub fn run(cmd: BtCommand) -> Result<ExitCode> {
         BtCommand::Estimate(a) => ("estimate", &a.tree),
         BtCommand::Render(a) => ("render", &a.tree),
         BtCommand::Fmt(a) => ("fmt", &a.tree),
+        BtCommand::Steps(a) => ("steps", &a.steps),
     };
     tracing::info!(command = name, tree = %tree.display(), "bt");
     match cmd {
@@ -152,7 +168,20 @@ pub fn run(cmd: BtCommand) -> Result<ExitCode> {
         BtCommand::Estimate(a) => estimate_cmd(a),
         BtCommand::Render(a) => render_cmd(a),
         BtCommand::Fmt(a) => fmt(a),
+        BtCommand::Steps(a) => steps(a),
     }
+}
+
+/// `bt steps`: the step list's tree on stdout; an error names the line.
+fn steps(a: StepsArgs) -> Result<ExitCode> {
+    use moa_console::dialogue::steps;
+    let config = moa_console::session::SessionConfig::load(&a.config)?;
+    let v = config.planner_vocabulary().map_err(anyhow::Error::msg)?;
+    let text = moa_console::input::read_text(&a.steps)?;
+    let list = steps::parse(&text, &v).with_context(|| a.steps.display().to_string())?;
+    let xml = steps::compile(&list, &v, &a.title)?;
+    outln!("{}", xml.trim_end())?;
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Reads a tree; a malformed file gives its one error as a diagnostic.

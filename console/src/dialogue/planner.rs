@@ -402,25 +402,40 @@ mod tests {
         }
     }
 
+    impl Scripted {
+        fn new(replies: Vec<String>) -> Scripted {
+            Scripted {
+                replies: std::sync::Mutex::new(replies),
+                prompts: Default::default(),
+            }
+        }
+    }
+
+    fn planner<'a>(
+        llm: &'a Scripted,
+        prompts: &'a Prompts,
+        vocabulary: &'a Vocabulary,
+        mode: PlanMode,
+    ) -> Planner<'a> {
+        Planner {
+            llm,
+            model: "m",
+            prompts,
+            vocabulary,
+            max_repairs: 2,
+            max_questions: 5,
+            mode,
+        }
+    }
+
     #[test]
     fn an_invalid_tree_goes_back_with_the_validator_errors_a_bounded_number_of_times() {
         let good = r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Action ID="Go"/></BehaviorTree></root>"#;
         let bad = good.replace("\"Go\"", "\"Fly\"");
-        let llm = Scripted {
-            replies: std::sync::Mutex::new(vec![bad.clone(), good.to_string()]),
-            prompts: Default::default(),
-        };
+        let llm = Scripted::new(vec![bad.clone(), good.to_string()]);
         let prompts = Prompts::load(None).unwrap();
         let v = vocab();
-        let p = Planner {
-            llm: &llm,
-            model: "m",
-            prompts: &prompts,
-            vocabulary: &v,
-            max_repairs: 2,
-            max_questions: 5,
-            mode: PlanMode::Xml,
-        };
+        let p = planner(&llm, &prompts, &v, PlanMode::Xml);
         let mut reported = Vec::new();
         let (xml, repairs) = p
             .generate("go", &mut |k, e| reported.push((k, e.to_vec())))
@@ -439,15 +454,74 @@ mod tests {
             sent[1]
         );
         // Never valid: a clear failure after max_repairs repairs.
-        let llm = Scripted {
-            replies: std::sync::Mutex::new(vec![bad.clone(); 3]),
-            prompts: Default::default(),
-        };
+        let llm = Scripted::new(vec![bad.clone(); 3]);
         let p = Planner { llm: &llm, ..p };
         let e = p.generate("go", &mut |_, _| {}).unwrap_err().to_string();
         assert!(
             e.contains("still invalid after 2 repairs") && e.contains("Fly"),
             "{e}"
+        );
+    }
+
+    /// Tea over a steps vocabulary: three actions, one with a count, the staff.
+    fn tea() -> Vocabulary {
+        use super::super::vocabulary::Entry;
+        Vocabulary {
+            actions: vec![
+                Entry::plain("InformStaffProblem", "tell the staff"),
+                Entry::plain("FillKettle", "fill the kettle"),
+                Entry {
+                    count: Some("How many sugar cubes go into the tea?".into()),
+                    ..Entry::plain("AddSugarCube", "drop one sugar cube in")
+                },
+                Entry::plain("AddMilk", "pour milk in"),
+            ],
+            conditions: vec![],
+            staff: Some("InformStaffProblem".into()),
+        }
+    }
+
+    #[test]
+    fn the_steps_draft_is_one_decision_per_action_with_the_stated_counts_set() {
+        let llm = Scripted::new(vec![" yes".into(), " yes".into(), " no".into()]);
+        let prompts = Prompts::load(None).unwrap();
+        let v = tea();
+        let p = planner(&llm, &prompts, &v, PlanMode::Steps);
+        let (xml, _) = p
+            .generate("Make tea with two sugars", &mut |_, _| {})
+            .unwrap();
+        let list = super::super::steps::decompile(&xml, &v).unwrap();
+        assert_eq!(
+            super::super::steps::render(&list),
+            "1. FillKettle\n2. AddSugarCube x2\n",
+            "milk declined, the stated two sugars set"
+        );
+        let sent = llm.prompts.lock().unwrap().clone();
+        assert_eq!(
+            sent.len(),
+            3,
+            "one call per step action, none for the staff"
+        );
+        assert!(
+            sent[2]
+                .trim_end()
+                .ends_with("Step: AddMilk (pour milk in). Needed:"),
+            "{}",
+            sent[2]
+        );
+        // Nothing needed: every action, and the log says so.
+        let llm = Scripted::new(vec![" no".into(); 3]);
+        let p = Planner { llm: &llm, ..p };
+        let (xml, _) = p.generate("Make tea", &mut |_, _| {}).unwrap();
+        let list = super::super::steps::decompile(&xml, &v).unwrap();
+        assert_eq!(list.len(), 3);
+        // The questions: every parameter the instruction does not state, no call.
+        let (qs, asked) = p.analyze("Make tea", &xml, &[]).unwrap();
+        assert_eq!(asked, 1);
+        assert_eq!(qs[0].text, "How many sugar cubes go into the tea?");
+        assert!(
+            llm.prompts.lock().unwrap().len() == 3,
+            "analysis made no call"
         );
     }
 

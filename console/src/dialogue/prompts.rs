@@ -27,8 +27,8 @@ pub const TEMPLATES: [(&str, &str); 10] = [
         include_str!("../../../prompts/steps_vocabulary.j2"),
     ),
     (
-        "generate_steps.j2",
-        include_str!("../../../prompts/generate_steps.j2"),
+        "include_step.j2",
+        include_str!("../../../prompts/include_step.j2"),
     ),
     (
         "update_steps.j2",

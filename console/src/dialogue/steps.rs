@@ -83,19 +83,6 @@ pub fn render_step(step: &Step) -> String {
     }
 }
 
-/// The order a step list may take.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum StepOrder {
-    /// The vocabulary's order: each step action at most once (one with ports up
-    /// to once per value of its first port), in the order the session lists them,
-    /// a `Wait` after those that declare one, up to two `Check`s first. The model chooses
-    /// which steps and how often, not their order: a small model copies a list
-    /// well and orders one badly.
-    Vocabulary,
-    /// Any order, 1 to `MAX_STEPS` steps (an operator's note may reorder).
-    Free,
-}
-
 /// The rule of one action's step text (` xN` when it takes a count, then its
 /// ports in order, each optional).
 fn action_rule(a: &Entry) -> String {
@@ -120,19 +107,10 @@ fn action_rule(a: &Entry) -> String {
     rule
 }
 
-/// How many times in a row an action may be listed in vocabulary order.
-fn repeats(a: &Entry) -> usize {
-    match a.ports.first().map(|p| &p.values) {
-        Some(PortValues::Choices { choices }) => choices.len().clamp(1, 4),
-        Some(PortValues::Number) => 4,
-        None => 1,
-    }
-}
-
 /// A Lark grammar of step lists over `v`, one step per line: an action of the
 /// vocabulary, a `Check` of a condition, or a `Wait` in seconds. Bounded in
 /// length either way, so decoding always ends.
-pub fn grammar(v: &Vocabulary, order: StepOrder) -> Result<String, StepsError> {
+pub fn grammar(v: &Vocabulary) -> Result<String, StepsError> {
     v.staff.as_ref().ok_or(StepsError::NoStaff)?;
     let actions: Vec<&Entry> = v.step_actions().collect();
     let mut g = String::new();
@@ -147,68 +125,18 @@ pub fn grammar(v: &Vocabulary, order: StepOrder) -> Result<String, StepsError> {
         Some("check")
     };
     g += "wait: \"Wait \" SECONDS\n";
-    match order {
-        StepOrder::Free => {
-            let mut alts: Vec<String> = (0..actions.len()).map(|k| format!("a{k}")).collect();
-            alts.extend(check.map(String::from));
-            alts.push("wait".into());
-            let _ = writeln!(g, "step: {}", alts.join(" | "));
-            g += "start: l1\n";
-            for i in 1..=MAX_STEPS {
-                let next = if i < MAX_STEPS {
-                    format!(" l{}?", i + 1)
-                } else {
-                    String::new()
-                };
-                let _ = writeln!(g, "l{i}: \"{i}. \" step \"\\n\"{next}");
-            }
-        }
-        StepOrder::Vocabulary => {
-            let n = actions.len();
-            if n == 0 {
-                return Err(StepsError::Empty);
-            }
-            // line{k}: action k (as often as it may repeat), then a wait if the
-            // vocabulary says time may pass after it.
-            for (k, a) in actions.iter().enumerate() {
-                let one = format!("\"- \" a{k} \"\\n\"");
-                let more = format!(" ({one})?").repeat(repeats(a) - 1);
-                let wait = if a.wait.is_some() {
-                    " (\"- \" wait \"\\n\")?"
-                } else {
-                    ""
-                };
-                let _ = writeln!(g, "line{k}: {one}{more}{wait}");
-            }
-            // rest{k}: any in-order selection of actions k..; some{k}: a non-empty one.
-            for k in 0..n {
-                let next = if k + 1 < n {
-                    format!(" rest{}", k + 1)
-                } else {
-                    String::new()
-                };
-                let _ = writeln!(
-                    g,
-                    "rest{k}: (line{k}{next}){}",
-                    if k + 1 < n {
-                        format!(" | rest{}", k + 1)
-                    } else {
-                        "?".into()
-                    }
-                );
-                let some_next = if k + 1 < n {
-                    format!(" | some{}", k + 1)
-                } else {
-                    String::new()
-                };
-                let _ = writeln!(g, "some{k}: line{k}{next}{some_next}");
-            }
-            let checks = match check {
-                Some(c) => format!("(\"- \" {c} \"\\n\")? (\"- \" {c} \"\\n\")? "),
-                None => String::new(),
-            };
-            let _ = writeln!(g, "start: {checks}some0");
-        }
+    let mut alts: Vec<String> = (0..actions.len()).map(|k| format!("a{k}")).collect();
+    alts.extend(check.map(String::from));
+    alts.push("wait".into());
+    let _ = writeln!(g, "step: {}", alts.join(" | "));
+    g += "start: l1\n";
+    for i in 1..=MAX_STEPS {
+        let next = if i < MAX_STEPS {
+            format!(" l{}?", i + 1)
+        } else {
+            String::new()
+        };
+        let _ = writeln!(g, "l{i}: \"{i}. \" step \"\\n\"{next}");
     }
     g += "COUNT: /[1-9][0-9]?/\nSECONDS: /[1-9][0-9]?[0-9]?/\nNUMBER: /[1-9][0-9]?[0-9]?[0-9]?/\n";
     Ok(g)
@@ -685,10 +613,19 @@ pub fn candidates(steps: &[Step], v: &Vocabulary) -> Vec<Candidate> {
         // each pour of a cocktail asks its own amount ("How many millilitres of
         // {bottle}?"); a choice's question reads the same for every step and is
         // asked once (its answer may name several: a step for each).
+        // A question that names a port not set yet ("How many millilitres of
+        // {bottle}?" before the bottle is chosen) waits for a later turn.
         for (i, ports) in &listed {
             for p in &a.ports {
+                let text = fill(&p.question, ports);
+                if a.ports
+                    .iter()
+                    .any(|o| text.contains(&format!("{{{}}}", o.name)))
+                {
+                    continue;
+                }
                 out.push(Candidate {
-                    text: fill(&p.question, ports),
+                    text,
                     target: Target::Step(*i),
                     param: Param::Port(p.name.clone()),
                 });
@@ -1056,10 +993,14 @@ pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) ->
             )
         }
         (Param::Count | Param::Wait, None) => {
-            let named = counts_in(answer);
+            // A wait takes seconds up to MAX_WAIT_S ("120 seconds"), a count up to MAX_COUNT.
+            let (named, digits) = match param {
+                Param::Wait => (numbers_in(answer, MAX_WAIT_S), "/[0-9][0-9]?[0-9]?/"),
+                _ => (counts_in(answer), "/[0-9][0-9]?/"),
+            };
             if named.is_empty() {
                 let all = NUMBER_WORDS.iter().map(|w| w.to_string()).collect();
-                format!("start: /[0-9][0-9]?/ | {}\n", alts(all))
+                format!("start: {digits} | {}\n", alts(all))
             } else {
                 format!("start: {}\n", alts(named))
             }

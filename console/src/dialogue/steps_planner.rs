@@ -1,16 +1,19 @@
-//! The planner's three calls in steps mode. GenerateBT: a step list under the
-//! steps grammar, compiled. AnalyzeUncertainty: the candidate questions are the
-//! plan's unset parameters; the model only picks which of them the instruction
-//! and the answers leave open (a copy of some, or NONE), and with none left no
-//! call is made. UpdateBT: each answer to a parameter question becomes that
-//! parameter's value, read by the model under the parameter's grammar; an
-//! operator's note has the step list rewritten.
+//! The planner's three steps in steps mode. GenerateBT: a yes-or-no decision of
+//! the model per vocabulary action, in the vocabulary's order, with what the
+//! instruction states set on it, compiled. AnalyzeUncertainty, without a model
+//! call: every unset parameter the instruction does not state is asked, in one
+//! turn. UpdateBT: each answer to a parameter question becomes that parameter's
+//! value, read by the model under the parameter's grammar; an operator's note
+//! has the step list rewritten.
 
 use super::cascade::Answered;
-use super::planner::{check_tree, AnswerCtx, Planner, PlannerError};
+use super::planner::{check_tree, Planner, PlannerError};
 use super::questions::Question;
-use super::steps::{self, Candidate, Step, StepOrder};
+use super::steps::{self, Candidate, Step};
 use minijinja::context;
+
+/// A one-word decision.
+const YES_NO: &str = "start: \" yes\" | \" no\"\n";
 
 impl Planner<'_> {
     fn step_prompt_vars(&self) -> (Vec<&super::vocabulary::Entry>, Vec<&str>) {
@@ -27,10 +30,9 @@ impl Planner<'_> {
         purpose: &str,
         instruction: &str,
         prompt: String,
-        order: StepOrder,
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
-        let grammar = Some(steps::grammar(self.vocabulary, order)?);
+        let grammar = Some(steps::grammar(self.vocabulary)?);
         let mut prompt = prompt;
         for repairs in 0..=self.max_repairs {
             let reply = self.ask(purpose, prompt.clone(), grammar.clone())?;
@@ -61,28 +63,39 @@ impl Planner<'_> {
         unreachable!("the loop returns")
     }
 
+    /// GenerateBT in steps mode: the model decides on each step action of the
+    /// vocabulary on its own, yes or no, in the vocabulary's order (a 135M
+    /// model writing the list itself copied its first decision down the list,
+    /// or stopped after one step of a task it had not seen). Counts start at 1
+    /// and every parameter is then a question; a model that wants none of the
+    /// steps gets them all, and the log says so.
     pub(super) fn generate_steps(
         &self,
         instruction: &str,
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
-        let (actions, conditions) = self.step_prompt_vars();
-        let prompt = self.prompts.render(
-            "generate_steps.j2",
-            context! {
-                instruction => instruction,
-                actions => actions,
-                conditions => conditions,
-                answers => Vec::<AnswerCtx>::new(),
-            },
-        )?;
-        let (xml, repairs) = self.steps_from(
-            "generate",
-            instruction,
-            prompt,
-            StepOrder::Vocabulary,
-            on_repair,
-        )?;
+        let _ = on_repair;
+        let repairs = 0;
+        let step = |a: &super::vocabulary::Entry| Step::Action {
+            id: a.id.clone(),
+            count: a.count.as_ref().map(|_| 1),
+            ports: Vec::new(),
+        };
+        let mut list = Vec::new();
+        for a in self.vocabulary.step_actions() {
+            let prompt = self.prompts.render(
+                "include_step.j2",
+                context! { instruction => instruction, id => a.id, description => a.description },
+            )?;
+            if self.ask("generate", prompt, Some(YES_NO.into()))?.trim() == "yes" {
+                list.push(step(a));
+            }
+        }
+        if list.is_empty() {
+            tracing::warn!("the planner needed none of the steps: the draft takes them all");
+            list = self.vocabulary.step_actions().map(step).collect();
+        }
+        let xml = steps::compile(&list, self.vocabulary, instruction)?;
         // What the instruction states ("three bananas", "no kiwi") is set on
         // the draft, not left to the model's copy of it.
         let mut list = steps::decompile(&xml, self.vocabulary)?;
@@ -229,6 +242,6 @@ impl Planner<'_> {
                 note => note.join(" "),
             },
         )?;
-        self.steps_from("update", instruction, prompt, StepOrder::Free, on_repair)
+        self.steps_from("update", instruction, prompt, on_repair)
     }
 }

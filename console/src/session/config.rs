@@ -407,6 +407,32 @@ impl SessionConfig {
         &self.bindings.base_dir
     }
 
+    /// The planner's vocabulary, its staff action set from `[planner]`; an
+    /// error in one line when steps mode lacks the staff action or there are
+    /// no actions at all.
+    pub fn planner_vocabulary(&self) -> Result<Vocabulary, String> {
+        let staff = self.planner.as_ref().map(|p| p.staff_action.clone());
+        let mut v = self.vocabulary.to_vocabulary(None);
+        if let Some(s) = staff.filter(|s| v.action(s).is_some()) {
+            v.staff = Some(s);
+        } else if self.plan_mode() == PlanMode::Steps {
+            return Err(format!(
+                "{}: planner.mode = \"steps\" needs its staff action ({}) in [vocabulary.actions]",
+                self.file(),
+                self.planner
+                    .as_ref()
+                    .map_or("InformStaffProblem", |p| p.staff_action.as_str())
+            ));
+        }
+        if v.actions.is_empty() {
+            return Err(format!(
+                "{}: [vocabulary.actions] is empty: the planner needs the robot's action IDs",
+                self.file()
+            ));
+        }
+        Ok(v)
+    }
+
     /// The planner's mode: as set, else steps for the embedded model.
     pub fn plan_mode(&self) -> PlanMode {
         let Some(p) = &self.planner else {

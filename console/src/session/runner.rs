@@ -16,7 +16,7 @@ use crate::bt::estimate::{self, Rates};
 use crate::bt::Document;
 use crate::cancel::CancelToken;
 use crate::dialogue::journal::Journal;
-use crate::dialogue::planner::{PlanMode, Planner, Vocabulary};
+use crate::dialogue::planner::{Planner, Vocabulary};
 use crate::dialogue::prompts::Prompts;
 use crate::dialogue::run::{Dialogue, DialogueError, Limits, Operator, Outcome};
 use crate::dialogue::{AnswerStatus, Answered, DialogueEvent, Question};
@@ -468,27 +468,9 @@ impl Runner {
     }
 
     fn vocabulary(&self) -> Result<Vocabulary, SessionError> {
-        let staff = self.config.planner.as_ref().map(|p| p.staff_action.clone());
-        let mut v = self.config.vocabulary.to_vocabulary(None);
-        if let Some(s) = staff.filter(|s| v.action(s).is_some()) {
-            v.staff = Some(s);
-        } else if self.config.plan_mode() == PlanMode::Steps {
-            return Err(SessionError::Setup(format!(
-                "{}: planner.mode = \"steps\" needs its staff action ({}) in [vocabulary.actions]",
-                self.config.file(),
-                self.config
-                    .planner
-                    .as_ref()
-                    .map_or("InformStaffProblem", |p| p.staff_action.as_str())
-            )));
-        }
-        if v.actions.is_empty() {
-            return Err(SessionError::Setup(format!(
-                "{}: [vocabulary.actions] is empty: the planner needs the robot's action IDs",
-                self.config.file()
-            )));
-        }
-        Ok(v)
+        self.config
+            .planner_vocabulary()
+            .map_err(SessionError::Setup)
     }
 
     /// The planning dialogue (Algorithm 1) of the open session.

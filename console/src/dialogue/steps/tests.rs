@@ -174,27 +174,14 @@ fn a_tree_not_in_the_idiom_is_refused_with_its_line() {
 }
 
 #[test]
-fn the_vocabulary_order_grammar_admits_selections_in_order_only() {
+fn the_step_grammar_admits_vocabulary_steps_in_any_order_only() {
     let v = smoothie();
-    let g = grammar(&v, StepOrder::Vocabulary).unwrap();
+    let free = grammar(&v).unwrap();
     assert!(
-        accepts(
-            &g,
-            "- PutOneStrawberryInBlender x2\n- CloseBlenderLid\n- Wait 10\n"
-        ),
-        "{g}"
+        !accepts(&free, "1. InformStaffProblem\n"),
+        "not the staff action"
     );
-    assert!(accepts(&g, "- Check IsGlassOnTable\n- PourFromBottle bottle=tequila amount_ml=45\n- PourFromBottle bottle=lime_juice\n- ServeGlass\n"));
-    // Out of order, twice, the staff action, an unknown ID, nothing at all.
-    assert!(!accepts(
-        &g,
-        "- CloseBlenderLid\n- PutOneStrawberryInBlender\n"
-    ));
-    assert!(!accepts(&g, "- CloseBlenderLid\n- CloseBlenderLid\n"));
-    assert!(!accepts(&g, "- InformStaffProblem\n"));
-    assert!(!accepts(&g, "- Fly\n"));
-    assert!(!accepts(&g, ""));
-    let free = grammar(&v, StepOrder::Free).unwrap();
+    assert!(!accepts(&free, "1. Fly\n"));
     assert!(accepts(
         &free,
         "1. CloseBlenderLid\n2. PutOneStrawberryInBlender x3\n"
@@ -403,6 +390,6 @@ proptest! {
         prop_assert!(errors.is_empty(), "{errors:?}\n{xml}");
         prop_assert_eq!(&decompile(&xml, &v).unwrap(), &steps);
         prop_assert_eq!(&parse(&render(&steps), &v).unwrap(), &steps);
-        prop_assert!(accepts(&grammar(&v, StepOrder::Free).unwrap(), &render(&steps)), "{}", render(&steps));
+        prop_assert!(accepts(&grammar(&v).unwrap(), &render(&steps)), "{}", render(&steps));
     }
 }

@@ -124,3 +124,46 @@ fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
     assert_eq!(ended["status"], "SUCCESS", "{stdout}");
     assert!(of("ACTION_ENDED").any(|a| a["id"] == "PutOneKiwiInBlender"));
 }
+
+/// The embedded model's prefix cache changes no reply: three calls that share a
+/// preamble (the second keeps it, the third starts from it) answer as a fresh
+/// model answers each.
+#[test]
+fn replies_with_the_prefix_cache_equal_a_fresh_models() {
+    use moa_console::llm::{Embedded, Provider, Request};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let gguf = root.join("target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf");
+    assert!(
+        gguf.exists(),
+        "{} is missing: run `make models`",
+        gguf.display()
+    );
+    let preamble = "A robot plans the steps of a task. Does the task need the step?\n\
+        Task: \"Make toast\". Step: PutBreadInToaster (put bread in). Needed: yes\n\
+        Task: \"Boil an egg\". Step: AddSalt (add salt). Needed: no\n";
+    let ask = |step: &str, grammar: Option<&str>| {
+        let mut r = Request::user(format!(
+            "{preamble}Task: \"Make tea\". Step: {step}. Needed:"
+        ));
+        r.grammar = grammar.map(str::to_string);
+        r.max_tokens = Some(12);
+        r
+    };
+    let calls = [
+        ask(
+            "FillKettle (fill the kettle)",
+            Some("start: \" yes\" | \" no\"\n"),
+        ),
+        ask("AddSalt (add salt)", Some("start: \" yes\" | \" no\"\n")),
+        ask("StirCup (stir the cup)", None),
+    ];
+    let cached = Embedded::load("planner", &gguf, 64).unwrap();
+    for (k, req) in calls.iter().enumerate() {
+        let fresh = Embedded::load("planner", &gguf, 64).unwrap();
+        assert_eq!(
+            cached.complete(req).unwrap().text,
+            fresh.complete(req).unwrap().text,
+            "call {k}"
+        );
+    }
+}

@@ -15,13 +15,23 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use toktrie::{ApproximateTokEnv, TokEnv, TokRxInfo, TokTrie, TokenId};
 
+/// The shortest prompt prefix worth keeping the KV cache of.
+const MIN_PREFIX: usize = 32;
+
 /// Where `make models` puts the GGUF, relative to the workspace.
 pub const DEFAULT_GGUF: &str = "target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf";
 
 pub struct Embedded {
     name: String,
     path: PathBuf,
+    /// The loaded weights (a clone shares them); held for the length of a call,
+    /// so calls run one at a time.
     model: Mutex<ModelWeights>,
+    /// The model with the KV cache of a prompt prefix recent calls shared, and
+    /// that prefix: the planner's calls of one kind share a long preamble.
+    prefix: Mutex<Option<(Vec<TokenId>, ModelWeights)>>,
+    /// The last call's prompt, to find the prefix the next one shares.
+    last_prompt: Mutex<Vec<TokenId>>,
     env: TokEnv,
     factory: ParserFactory,
     im_start: TokenId,
@@ -168,6 +178,8 @@ impl Embedded {
             name: name.into(),
             path: path.to_path_buf(),
             model: Mutex::new(model),
+            prefix: Mutex::new(None),
+            last_prompt: Mutex::new(Vec::new()),
             env,
             factory,
             im_start,
@@ -206,6 +218,35 @@ impl Embedded {
         out
     }
 
+    /// A model ready to read `prompt` from the returned position: the cached
+    /// prefix's when the prompt extends it; else, when the prompt shares at
+    /// least `MIN_PREFIX` tokens with the last one, that shared part is read
+    /// once and kept for the calls that follow; else a fresh model at 0.
+    fn after_prefix(
+        &self,
+        weights: &ModelWeights,
+        prompt: &[TokenId],
+    ) -> candle_core::Result<(ModelWeights, usize)> {
+        let mut prefix = self.prefix.lock().unwrap_or_else(|p| p.into_inner());
+        let mut last = self.last_prompt.lock().unwrap_or_else(|p| p.into_inner());
+        let shared = last.iter().zip(prompt).take_while(|(a, b)| a == b).count();
+        *last = prompt.to_vec();
+        if let Some((tokens, model)) = prefix.as_ref() {
+            if prompt.len() > tokens.len() && prompt.starts_with(tokens) {
+                return Ok((model.clone(), tokens.len()));
+            }
+        }
+        let mut model = weights.clone();
+        // Less than the whole prompt: its last token's logits are the first step's.
+        if shared >= MIN_PREFIX && shared < prompt.len() {
+            let x = Tensor::new(&prompt[..shared], &Device::Cpu)?.unsqueeze(0)?;
+            model.forward(&x, 0)?;
+            *prefix = Some((prompt[..shared].to_vec(), model.clone()));
+            return Ok((model, shared));
+        }
+        Ok((model, 0))
+    }
+
     fn generate(
         &self,
         req: &Request,
@@ -224,11 +265,13 @@ impl Embedded {
             }
         }
         let prompt = self.prompt_tokens(req);
-        let mut model = self.model.lock().unwrap_or_else(|p| p.into_inner());
+        let weights = self.model.lock().unwrap_or_else(|p| p.into_inner());
+        let (mut model, mut pos) = self
+            .after_prefix(&weights, &prompt)
+            .map_err(|x| e(x.to_string()))?;
         let max = req.max_tokens.unwrap_or(self.max_tokens) as usize;
         let mut out: Vec<TokenId> = Vec::new();
-        let mut input = prompt.clone();
-        let mut pos = 0usize;
+        let mut input = prompt[pos..].to_vec();
         for _ in 0..max {
             let x = Tensor::new(input.as_slice(), &Device::Cpu)
                 .and_then(|t| t.unsqueeze(0))

@@ -933,9 +933,10 @@ pub fn numbers_named(answer: &str) -> Vec<u32> {
         .collect()
 }
 
-/// Whether `answer` names the word `choice` (its `_` read as a space).
+/// Whether `answer` names the word `choice`, either written with a space for
+/// its `_` ("Lime juice") or as it is (`lime_juice`, picked from the choices).
 pub fn names(answer: &str, choice: &str) -> bool {
-    mentioned(answer, choice).is_some()
+    mentioned(&answer.replace('_', " "), choice).is_some()
 }
 
 /// The counts an answer's text names, as written ("Two", "3", "no"), each once.

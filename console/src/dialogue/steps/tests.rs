@@ -339,6 +339,7 @@ fn an_answer_must_name_what_its_question_allows() {
         choices: vec!["lime_juice".into()],
     };
     assert!(juice.check("Lime juice").is_ok());
+    assert!(juice.check("lime_juice").is_ok(), "as the choices list it");
     let count = Allowed::Count { max: MAX_COUNT };
     assert!(count.check("Two, please").is_ok());
     assert!(count.check("no kiwi").is_ok(), "no is a count of 0");

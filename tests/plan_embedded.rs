@@ -167,3 +167,36 @@ fn replies_with_the_prefix_cache_equal_a_fresh_models() {
         );
     }
 }
+
+/// A fresh machine: two loaders at once (the tests of this file, a console and
+/// a test) both re-quantize the model; each gets a whole copy, neither fails.
+#[test]
+fn two_loaders_that_re_quantize_at_once_both_get_a_whole_model() {
+    use moa_console::llm::Embedded;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let gguf = root.join("target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf");
+    assert!(
+        gguf.exists(),
+        "{} is missing: run `make models`",
+        gguf.display()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let fresh = dir.path().join("SmolLM2-135M-Instruct.Q4_1.gguf");
+    std::fs::copy(&gguf, &fresh).unwrap();
+    let loads: Vec<_> = (0..2)
+        .map(|_| {
+            let f = fresh.clone();
+            std::thread::spawn(move || Embedded::load("planner", &f, 16).map(drop))
+        })
+        .collect();
+    for l in loads {
+        l.join().unwrap().unwrap();
+    }
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains("partial"))
+        .collect();
+    assert!(left.is_empty(), "half files left: {left:?}");
+    Embedded::load("planner", &fresh, 16).unwrap();
+}

@@ -105,11 +105,24 @@ fn q8_copy(name: &str, src: &Path) -> Result<PathBuf, LlmError> {
     let metadata: Vec<(&str, &gguf_file::Value)> =
         ct.metadata.iter().map(|(k, v)| (k.as_str(), v)).collect();
     let refs: Vec<(&str, &QTensor)> = tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
-    // Written beside, then renamed: a killed run leaves no half file behind.
-    let tmp = dst.with_extension("partial");
-    let mut out = std::fs::File::create(&tmp).map_err(|e| fail(e.to_string()))?;
-    gguf_file::write(&mut out, &metadata, &refs).map_err(|e| fail(e.to_string()))?;
-    std::fs::rename(&tmp, &dst).map_err(|e| fail(e.to_string()))?;
+    // Written beside under a name of this writer's own, then renamed: a killed
+    // run leaves no half file behind, and two processes (or threads) that
+    // re-quantize at once each rename a whole file (the last one wins) instead
+    // of truncating each other's.
+    static WRITERS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let k = WRITERS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dst.with_extension(format!("partial.{}.{k}", std::process::id()));
+    let written = std::fs::File::create(&tmp)
+        .map_err(|e| e.to_string())
+        .and_then(|mut out| {
+            gguf_file::write(&mut out, &metadata, &refs).map_err(|e| e.to_string())?;
+            out.sync_all().map_err(|e| e.to_string())
+        })
+        .and_then(|()| std::fs::rename(&tmp, &dst).map_err(|e| e.to_string()));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(fail(e));
+    }
     tracing::info!(from = %src.display(), to = %dst.display(), "embedded model re-quantized to Q8_0");
     Ok(dst)
 }

@@ -239,7 +239,7 @@ impl Planner<'_> {
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
         if self.mode == PlanMode::Steps {
-            return self.generate_steps(instruction, on_repair);
+            return self.generate_steps(instruction);
         }
         let prompt = self.prompts.render(
             "generate_bt.j2",

@@ -69,13 +69,7 @@ impl Planner<'_> {
     /// or stopped after one step of a task it had not seen). Counts start at 1
     /// and every parameter is then a question; a model that wants none of the
     /// steps gets them all, and the log says so.
-    pub(super) fn generate_steps(
-        &self,
-        instruction: &str,
-        on_repair: &mut dyn FnMut(u32, &[String]),
-    ) -> Result<(String, u32), PlannerError> {
-        let _ = on_repair;
-        let repairs = 0;
+    pub(super) fn generate_steps(&self, instruction: &str) -> Result<(String, u32), PlannerError> {
         let step = |a: &super::vocabulary::Entry| Step::Action {
             id: a.id.clone(),
             count: a.count.as_ref().map(|_| 1),
@@ -95,16 +89,11 @@ impl Planner<'_> {
             tracing::warn!("the planner needed none of the steps: the draft takes them all");
             list = self.vocabulary.step_actions().map(step).collect();
         }
-        let xml = steps::compile(&list, self.vocabulary, instruction)?;
         // What the instruction states ("three bananas", "no kiwi") is set on
-        // the draft, not left to the model's copy of it.
-        let mut list = steps::decompile(&xml, self.vocabulary)?;
+        // the draft, not asked.
         let candidates = steps::candidates(&list, self.vocabulary);
-        let stated = self.stated(instruction, &list, &candidates, &[]);
-        if stated.is_empty() {
-            return Ok((xml, repairs));
-        }
-        let edits = stated
+        let edits = self
+            .stated(instruction, &list, &candidates, &[])
             .into_iter()
             .map(|(i, value)| (&candidates[i], value))
             .collect();
@@ -116,11 +105,12 @@ impl Planner<'_> {
         let errors = check_tree(&xml, self.vocabulary);
         if !errors.is_empty() {
             return Err(PlannerError::Invalid {
-                repairs,
+                repairs: 0,
                 errors: errors.join("\n"),
             });
         }
-        Ok((xml, repairs))
+        // No repairs: the draft is compiled, never written by the model.
+        Ok((xml, 0))
     }
 
     /// The plan's parameter questions no answer has set yet.

@@ -125,19 +125,25 @@ fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
     assert!(of("ACTION_ENDED").any(|a| a["id"] == "PutOneKiwiInBlender"));
 }
 
+/// The planner model as `make models` leaves it.
+fn smol_gguf() -> std::path::PathBuf {
+    let gguf = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf");
+    assert!(
+        gguf.exists(),
+        "{} is missing: run `make models`",
+        gguf.display()
+    );
+    gguf
+}
+
 /// The embedded model's prefix cache changes no reply: three calls that share a
 /// preamble (the second keeps it, the third starts from it) answer as a fresh
 /// model answers each.
 #[test]
 fn replies_with_the_prefix_cache_equal_a_fresh_models() {
     use moa_console::llm::{Embedded, Provider, Request};
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let gguf = root.join("target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf");
-    assert!(
-        gguf.exists(),
-        "{} is missing: run `make models`",
-        gguf.display()
-    );
+    let gguf = smol_gguf();
     let preamble = "A robot plans the steps of a task. Does the task need the step?\n\
         Task: \"Make toast\". Step: PutBreadInToaster (put bread in). Needed: yes\n\
         Task: \"Boil an egg\". Step: AddSalt (add salt). Needed: no\n";
@@ -173,13 +179,7 @@ fn replies_with_the_prefix_cache_equal_a_fresh_models() {
 #[test]
 fn two_loaders_that_re_quantize_at_once_both_get_a_whole_model() {
     use moa_console::llm::Embedded;
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let gguf = root.join("target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf");
-    assert!(
-        gguf.exists(),
-        "{} is missing: run `make models`",
-        gguf.display()
-    );
+    let gguf = smol_gguf();
     let dir = tempfile::tempdir().unwrap();
     let fresh = dir.path().join("SmolLM2-135M-Instruct.Q4_1.gguf");
     std::fs::copy(&gguf, &fresh).unwrap();

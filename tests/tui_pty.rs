@@ -178,18 +178,20 @@ fn setup() -> (tempfile::TempDir, ScriptedServer, PathBuf) {
     (dir, server, session)
 }
 
+/// The smoothie session's arguments after `run SESSION`, at the keyboard and headless.
+const SMOOTHIE: [&str; 5] = [
+    "--instruction",
+    "Make a smoothie",
+    "--seed",
+    "2",
+    "--no-record",
+];
+
 /// `run SESSION --instruction "Make a smoothie" --seed 2 --no-record EXTRA…` at the keyboard.
 fn smoothie_run(dir: &Path, session: &Path, extra: &[&str]) -> Console {
     let cfg = session.display().to_string();
-    let mut args = vec![
-        "run",
-        &cfg,
-        "--instruction",
-        "Make a smoothie",
-        "--seed",
-        "2",
-        "--no-record",
-    ];
+    let mut args = vec!["run", &cfg];
+    args.extend_from_slice(&SMOOTHIE);
     args.extend_from_slice(extra);
     Console::start(dir, &args)
 }
@@ -326,15 +328,9 @@ fn a_declined_tree_exits_5_in_the_console_and_headless() {
     .unwrap();
     let cfg = session.display().to_string();
     let out = moa_e2e_tests::console_in(dir.path())
-        .args([
-            "run",
-            &cfg,
-            "--instruction",
-            "Make a smoothie",
-            "--seed",
-            "2",
-        ])
-        .args(["--no-record", "--answers", "answers.toml"])
+        .args(["run", &cfg])
+        .args(SMOOTHIE)
+        .args(["--answers", "answers.toml"])
         .output()
         .unwrap();
     assert_eq!(

@@ -98,10 +98,16 @@ impl Planner<'_> {
             .map(|(i, value)| (&candidates[i], value))
             .collect();
         steps::apply_values(&mut list, edits, self.vocabulary);
+        // No repairs: the draft is compiled, never written by the model.
+        Ok((self.compiled(&list, instruction)?, 0))
+    }
+
+    /// The tree of a step list the console edited (not the model), checked.
+    fn compiled(&self, list: &[Step], instruction: &str) -> Result<String, PlannerError> {
         if list.is_empty() {
             return Err(PlannerError::Steps(steps::StepsError::Empty));
         }
-        let xml = steps::compile(&list, self.vocabulary, instruction)?;
+        let xml = steps::compile(list, self.vocabulary, instruction)?;
         let errors = check_tree(&xml, self.vocabulary);
         if !errors.is_empty() {
             return Err(PlannerError::Invalid {
@@ -109,8 +115,7 @@ impl Planner<'_> {
                 errors: errors.join("\n"),
             });
         }
-        // No repairs: the draft is compiled, never written by the model.
-        Ok((xml, 0))
+        Ok(xml)
     }
 
     /// The plan's parameter questions no answer has set yet.
@@ -210,15 +215,7 @@ impl Planner<'_> {
             return Err(PlannerError::Steps(steps::StepsError::Empty));
         }
         if notes.is_empty() {
-            let xml = steps::compile(&list, self.vocabulary, instruction)?;
-            let errors = check_tree(&xml, self.vocabulary);
-            if !errors.is_empty() {
-                return Err(PlannerError::Invalid {
-                    repairs: 0,
-                    errors: errors.join("\n"),
-                });
-            }
-            return Ok((xml, 0));
+            return Ok((self.compiled(&list, instruction)?, 0));
         }
         let (actions, conditions) = self.step_prompt_vars();
         let note: Vec<&str> = notes.iter().map(|a| a.text.as_str()).collect();

@@ -32,13 +32,6 @@ impl WatchSpeed {
     pub fn get(&self) -> f64 {
         f64::from_bits(self.0.load(Ordering::Relaxed))
     }
-
-    /// `SPEEDS`' next faster (`up`) or slower one from the current speed.
-    pub fn step(&self, up: bool) -> f64 {
-        let next = next_speed(self.get(), up);
-        self.set(next);
-        next
-    }
 }
 
 /// The speed of `SPEEDS` after `now`, faster (`up`) or slower; the ends stay.
@@ -105,13 +98,20 @@ mod tests {
     #[test]
     fn speeds_step_through_the_offered_ones_and_stop_at_the_ends() {
         let w = WatchSpeed::new(1.0);
-        assert_eq!(w.step(true), 4.0);
-        assert_eq!(w.step(true), 0.0);
-        assert_eq!(w.step(true), 0.0, "max is the fastest");
-        assert_eq!(w.step(false), 4.0);
-        assert_eq!(w.step(false), 1.0);
-        assert_eq!(w.step(false), 0.5);
-        assert_eq!(w.step(false), 0.5);
+        let mut s = w.get();
+        for (up, want) in [
+            (true, 4.0),
+            (true, 0.0),
+            (true, 0.0),
+            (false, 4.0),
+            (false, 1.0),
+            (false, 0.5),
+            (false, 0.5),
+        ] {
+            s = next_speed(s, up);
+            assert_eq!(s, want, "max is the fastest, ½× the slowest");
+            w.set(s);
+        }
         w.set(f64::NAN);
         w.set(-1.0);
         w.set(1e9);

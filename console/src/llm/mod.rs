@@ -18,7 +18,7 @@ pub use config::{build_provider, ModelConfig, ProviderKind};
 pub use embedded::{Embedded, DEFAULT_GGUF};
 pub use gemini::Gemini;
 pub use openai::OpenAi;
-pub use progress::{purpose_words, CallView, InFlight, Progress};
+pub use progress::{CallView, InFlight, Progress};
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
 pub use router::{CallReport, CallStage, LlmService, Router};

@@ -88,7 +88,7 @@ impl CallView {
 }
 
 /// What a call's purpose means to an operator.
-pub fn purpose_words(purpose: &str) -> String {
+fn purpose_words(purpose: &str) -> String {
     match purpose {
         "generate" => "drafting the tree".into(),
         "analyze" => "finding what is still open".into(),

@@ -12,6 +12,7 @@ pub mod known_leaves;
 pub mod model;
 pub mod render;
 pub mod schema;
+pub mod script;
 pub mod span;
 pub mod validate;
 pub mod xml_read;

@@ -49,8 +49,8 @@ fn literals() {
     assert_eq!(real(v, "-628"), -628.0);
     assert_eq!(run(v, "0x100"), Ok(Value::Int(256)));
     assert_eq!(run(v, "0X100"), Ok(Value::Int(256)));
-    assert_eq!(real(v, "3.14"), 3.14);
-    assert_eq!(real(v, "-3.14"), -3.14);
+    assert_eq!(real(v, "2.5"), 2.5);
+    assert_eq!(real(v, "-2.5"), -2.5);
     assert_eq!(real(v, "3.14e2"), 314.0);
     assert_eq!(real(v, "3.14e-2"), 0.0314);
     assert_eq!(real(v, "3e2"), 300.0);

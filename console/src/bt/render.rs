@@ -51,7 +51,13 @@ impl Marks {
                     }
                 }
             }
-            NodeEvent::LeafTick { .. } => {}
+            NodeEvent::Skipped { uid, .. } => {
+                if let Some(m) = slot(uid).and_then(|i| self.0.get_mut(i)) {
+                    m.last = Some(Status::Skipped);
+                    m.halted = false;
+                }
+            }
+            NodeEvent::LeafTick { .. } | NodeEvent::BlackboardWrite { .. } => {}
         }
     }
 

@@ -253,12 +253,12 @@ pub static BUILTINS: &[Builtin] = &[
     decorator("RunOnce", &[p("then_skip", Bool, Some("true"))]),
     decorator("Delay", &[p("delay_msec", UInt, None)]),
     decorator("Timeout", &[p("msec", UInt, None)]),
-    unsupported(decorator(
+    decorator(
         "Precondition",
         &[p("if", Str, None), p("else", Str, Some("FAILURE"))],
-    )),
-    unsupported(decorator("SkipUnlessUpdated", &[p("entry", Str, None)])),
-    unsupported(decorator("WaitValueUpdate", &[p("entry", Str, None)])),
+    ),
+    decorator("SkipUnlessUpdated", &[p("entry", Str, None)]),
+    decorator("WaitValueUpdate", &[p("entry", Str, None)]),
     unsupported(decorator("LoopInt", LOOP_PORTS)),
     unsupported(decorator("LoopBool", LOOP_PORTS)),
     unsupported(decorator("LoopDouble", LOOP_PORTS)),
@@ -266,14 +266,14 @@ pub static BUILTINS: &[Builtin] = &[
     leaf("AlwaysSuccess", &[]),
     leaf("AlwaysFailure", &[]),
     leaf("Sleep", &[p("msec", UInt, None)]),
-    unsupported(leaf("Script", &[p("code", Str, None)])),
-    unsupported(leaf("ScriptCondition", &[p("code", Str, None)])),
-    unsupported(leaf(
+    leaf("Script", &[p("code", Str, None)]),
+    leaf("ScriptCondition", &[p("code", Str, None)]),
+    leaf(
         "SetBlackboard",
         &[p("value", Str, None), p("output_key", Str, None)],
-    )),
-    unsupported(leaf("UnsetBlackboard", &[p("key", Str, None)])),
-    unsupported(leaf("WasEntryUpdated", &[p("entry", Str, None)])),
+    ),
+    leaf("UnsetBlackboard", &[p("key", Str, None)]),
+    leaf("WasEntryUpdated", &[p("entry", Str, None)]),
 ];
 
 /// The paper's planner writes `<Selector>`; BT.CPP 4 only knows `Fallback`.
@@ -322,7 +322,7 @@ pub fn builtin_names() -> impl Iterator<Item = &'static str> {
 /// Attributes that are never ports.
 pub const RESERVED: &[&str] = &["name", "ID", "_autoremap", "_description"];
 
-/// Pre/post-condition scripts: parsed by BT.CPP, not run by this engine yet.
+/// Pre/post-condition scripts, in the order BT.CPP's XML schema lists them.
 pub const SCRIPT_ATTRS: &[&str] = &[
     "_skipIf",
     "_successIf",

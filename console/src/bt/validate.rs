@@ -307,13 +307,7 @@ impl<'a> Validator<'a> {
         }
         for a in &node.attrs {
             if SCRIPT_ATTRS.contains(&a.key.as_str()) {
-                self.error(
-                    a.span,
-                    format!(
-                        "{} (pre/post-condition scripts) is not supported yet",
-                        a.key
-                    ),
-                );
+                self.script(a);
             } else if a.key == "__shared_blackboard" {
                 self.error(
                     a.span,
@@ -333,7 +327,35 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// A script attribute must parse (BT.CPP parses them when it builds the tree).
+    fn script(&mut self, a: &super::Attr) {
+        if let Err(e) = crate::bt::script::Script::parse(&a.value) {
+            let span = crate::bt::engine::script_span(a, e.offset);
+            self.error(span, format!("{}: {}", a.key, e.message));
+        }
+    }
+
+    /// `code` and `if` are parsed when the tree is built. An empty one loads, as in
+    /// BT.CPP: a no-op for Script, an error when ScriptCondition or Precondition ticks.
+    fn script_port(&mut self, node: &Node, b: &schema::Builtin) {
+        let port = match b.name {
+            "Script" | "ScriptCondition" => "code",
+            "Precondition" => "if",
+            _ => return,
+        };
+        let Some(a) = node.attr(port) else { return };
+        if schema::blackboard_key(&a.value).is_some() {
+            self.error(
+                a.span,
+                format!("{port} must be written in the attribute: moa-console parses scripts when it loads the tree, not from the blackboard"),
+            );
+        } else if !a.value.is_empty() {
+            self.script(a);
+        }
+    }
+
     fn builtin(&mut self, node: &Node, b: &'static schema::Builtin) {
+        self.script_port(node, b);
         if node.id == schema::SELECTOR_ALIAS {
             self.selectors.push(node.id_span);
         }

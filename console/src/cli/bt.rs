@@ -5,7 +5,7 @@ use clap::{Args, Subcommand};
 use moa_console::bt::diagnostics::did_you_mean;
 use moa_console::bt::dry_run::{parse_behave, Script, ScriptedFactory};
 use moa_console::bt::engine::{
-    build_tree, BuildError, BuildOptions, Event, ManualClock, Status, Tree,
+    build_tree, BuildError, BuildOptions, Event, NodeEvent, ManualClock, Status, Tree,
 };
 use moa_console::bt::estimate::{self, Rates};
 use moa_console::bt::known_leaves::KnownLeaves;
@@ -441,6 +441,17 @@ fn write_event(out: &mut impl Write, tree: &Tree, t: u64, e: &Event, a: &RunArgs
             tick_line(t, uid, tree, &format!("{from} → {to}"))
         )?,
         Event::Transition { .. } => {}
+        Event::Skipped { uid } => writeln!(out, "{}", tick_line(t, uid, tree, "skipped"))?,
+        Event::Write { uid, .. } => {
+            if let NodeEvent::BlackboardWrite { key, value, .. } = tree.describe(e) {
+                let printable = moa_plugin_api::diagnostics::printable;
+                let what = match value {
+                    Some(v) => format!("{} := {}", printable(&key), printable(&v)),
+                    None => format!("{} unset", printable(&key)),
+                };
+                writeln!(out, "{}", tick_line(t, uid, tree, &what))?;
+            }
+        }
     }
     Ok(())
 }

@@ -4,7 +4,8 @@
 use super::blackboard::Blackboard;
 use super::clock::{Clock, SystemClock};
 use super::leaf::{LeafFactory, LeafSpec};
-use super::{Category, NodeInfo, NodeRt, Param, State, Status, Tag, Tree};
+use super::{Category, Conditions, NodeInfo, NodeRt, Param, State, Status, Tag, Tree, NO_SCRIPT};
+use crate::bt::script::Script;
 use crate::bt::diagnostics::Diagnostic;
 use crate::bt::known_leaves::KnownLeaves;
 use crate::bt::model::{Document, Node};
@@ -37,6 +38,12 @@ pub enum BuildError {
         file: String,
         span: Span,
         id: String,
+    },
+    #[error("{file}:{span}: {message}")]
+    Script {
+        file: String,
+        span: Span,
+        message: String,
     },
     #[error("{file}:{span}: cannot create leaf {id}: {message}")]
     Leaf {
@@ -84,7 +91,11 @@ pub fn build_tree(
             keys: Vec::new(),
             strings: Vec::new(),
             switch_cases: Vec::new(),
-            blackboard: Blackboard::new(),
+            scripts: Vec::new(),
+            conditions: Vec::new(),
+            written: Vec::new(),
+            halt_error: None,
+            blackboard: Blackboard::recording(),
             clock: opts.clock,
             events: Vec::new(),
             recording: true,
@@ -130,13 +141,16 @@ impl Builder<'_, '_> {
                     schema::Category::Decorator => Category::Decorator,
                     schema::Category::Leaf => Category::Action,
                 };
-                let tag =
-                    self.builtin_tag(node, b.name)
-                        .ok_or_else(|| BuildError::Unsupported {
+                let tag = match self.script_tag(node, b.name)? {
+                    Some(tag) => tag,
+                    None => self.builtin_tag(node, b.name).ok_or_else(|| {
+                        BuildError::Unsupported {
                             file: self.doc.file.clone(),
                             span: node.span,
                             id: node.id.clone(),
-                        })?;
+                        }
+                    })?,
+                };
                 (tag, category, node.children.iter().collect())
             }
             NodeClass::SubTree => {
@@ -148,12 +162,17 @@ impl Builder<'_, '_> {
                 )
             }
             NodeClass::Leaf { kind, .. } => {
+                let leaf_ports: Vec<(String, String)> = ports
+                    .iter()
+                    .filter(|(k, _)| !schema::SCRIPT_ATTRS.contains(&k.as_str()))
+                    .cloned()
+                    .collect();
                 let spec = LeafSpec {
                     uid,
                     id: &node.id,
                     name,
                     kind,
-                    ports: &ports,
+                    ports: &leaf_ports,
                     span: node.span,
                 };
                 let leaf = self.factory.create(&spec).map_err(|e| BuildError::Leaf {
@@ -173,6 +192,7 @@ impl Builder<'_, '_> {
                 (Tag::Leaf { slot, condition }, category, Vec::new())
             }
         };
+        let cond = self.conditions(node)?;
         let first = self.tree.child_ids.len() as u32;
         let len = children.len() as u32;
         self.tree
@@ -188,6 +208,7 @@ impl Builder<'_, '_> {
             first,
             len,
             scope,
+            cond,
         });
         self.tree.infos.push(NodeInfo {
             uid,
@@ -212,6 +233,51 @@ impl Builder<'_, '_> {
             self.tree.infos[i as usize].children.push(c + 1);
         }
         Ok(i)
+    }
+
+    /// Parses a script attribute once, at load; a syntax error names the place in the file.
+    fn script(&mut self, attr: &crate::bt::Attr) -> Result<u32, BuildError> {
+        let script = Script::parse(&attr.value).map_err(|e| BuildError::Script {
+            file: self.doc.file.clone(),
+            span: script_span(attr, e.offset),
+            message: format!("{}: {}", attr.key, e.message),
+        })?;
+        self.tree.scripts.push(script);
+        Ok(self.tree.scripts.len() as u32 - 1)
+    }
+
+    /// The node's pre/post-condition scripts: 1 + their index, or 0 without any.
+    fn conditions(&mut self, node: &Node) -> Result<u32, BuildError> {
+        let mut c = Conditions::default();
+        let mut any = false;
+        for a in &node.attrs {
+            let slot = match a.key.as_str() {
+                "_failureIf" => &mut c.pre[0],
+                "_successIf" => &mut c.pre[1],
+                "_skipIf" => &mut c.pre[2],
+                "_while" => &mut c.pre[3],
+                "_onSuccess" => &mut c.post[0],
+                "_onFailure" => &mut c.post[1],
+                "_post" => &mut c.post[2],
+                "_onHalted" => &mut c.post[3],
+                _ => continue,
+            };
+            *slot = Some(self.script(a)?);
+            any = true;
+        }
+        if !any {
+            return Ok(0);
+        }
+        self.tree.conditions.push(c);
+        Ok(self.tree.conditions.len() as u32)
+    }
+
+    /// `code` / `if`: parsed at load; an empty `code` is BT.CPP's no-op.
+    fn code(&mut self, node: &Node, port: &str) -> Result<u32, BuildError> {
+        match node.attr(port) {
+            Some(a) if !a.value.is_empty() => self.script(a),
+            _ => Ok(NO_SCRIPT),
+        }
     }
 
     /// A new blackboard scope with the SubTree element's remaps and literals.
@@ -306,6 +372,56 @@ impl Builder<'_, '_> {
         })
     }
 
+    /// The built-ins that run scripts or touch the blackboard directly.
+    fn script_tag(&mut self, node: &Node, name: &str) -> Result<Option<Tag>, BuildError> {
+        let entry = |b: &mut Self| {
+            let v = node.attr_value("entry").unwrap_or_default();
+            let key = blackboard_key(v).unwrap_or(v);
+            b.tree.keys.push(key.to_string());
+            b.tree.keys.len() as u32 - 1
+        };
+        Ok(Some(match name {
+            "Script" => Tag::Script {
+                code: self.code(node, "code")?,
+            },
+            "ScriptCondition" => Tag::ScriptCondition {
+                code: self.code(node, "code")?,
+            },
+            "Precondition" => Tag::Precondition {
+                code: self.code(node, "if")?,
+                otherwise: self.string(node, "else").unwrap_or_else(|| {
+                    self.tree.strings.push("FAILURE".into());
+                    Param::Lit(self.tree.strings.len() as u32 - 1)
+                }),
+            },
+            "SetBlackboard" => {
+                let raw = node.attr_value("value").unwrap_or_default().to_string();
+                self.tree.strings.push(raw);
+                let value = self.tree.strings.len() as u32 - 1;
+                let key = self.string(node, "output_key").unwrap_or(Param::Lit(value));
+                Tag::SetBlackboard { value, key }
+            }
+            "UnsetBlackboard" => {
+                let Some(key) = self.string(node, "key") else {
+                    return Ok(None);
+                };
+                Tag::UnsetBlackboard { key }
+            }
+            "WasEntryUpdated" => Tag::WasEntryUpdated {
+                entry: entry(self),
+            },
+            "SkipUnlessUpdated" => Tag::EntryUpdated {
+                entry: entry(self),
+                if_not: Status::Skipped,
+            },
+            "WaitValueUpdate" => Tag::EntryUpdated {
+                entry: entry(self),
+                if_not: Status::Running,
+            },
+            _ => return Ok(None),
+        }))
+    }
+
     fn builtin_tag(&mut self, node: &Node, name: &str) -> Option<Tag> {
         Some(match name {
             "Sequence" => Tag::Sequence {
@@ -374,5 +490,21 @@ impl Builder<'_, '_> {
             // The validator refuses unsupported built-ins before we get here.
             _ => return None,
         })
+    }
+}
+
+/// Where byte `offset` of an attribute's value is in the file: the value starts
+/// after `key="`; a newline inside the value moves to the next line.
+pub fn script_span(attr: &crate::bt::Attr, offset: usize) -> Span {
+    let before = &attr.value[..offset.min(attr.value.len())];
+    match before.rfind('\n') {
+        Some(nl) => Span::new(
+            attr.span.line + before.matches('\n').count() as u32,
+            (before.len() - nl) as u32,
+        ),
+        None => Span::new(
+            attr.span.line,
+            attr.span.col + attr.key.len() as u32 + 2 + before.chars().count() as u32,
+        ),
     }
 }

@@ -41,8 +41,8 @@ impl LeafCtx<'_> {
     pub fn input(&self, port: &str) -> Option<String> {
         let (_, raw) = self.ports.iter().find(|(k, _)| k == port)?;
         match blackboard_key(raw) {
-            Some("=") => self.blackboard.get(self.scope, port).map(str::to_string),
-            Some(key) => self.blackboard.get(self.scope, key).map(str::to_string),
+            Some("=") => self.blackboard.get(self.scope, port).map(|v| v.into_owned()),
+            Some(key) => self.blackboard.get(self.scope, key).map(|v| v.into_owned()),
             None => Some(raw.clone()),
         }
     }
@@ -58,7 +58,7 @@ impl LeafCtx<'_> {
             Some(key) => key.to_string(),
             None => return false,
         };
-        self.blackboard.set(self.scope, &key, value);
+        self.blackboard.set(self.scope, &key, value.into());
         true
     }
 }

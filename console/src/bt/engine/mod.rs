@@ -10,8 +10,9 @@ mod build;
 pub mod clock;
 pub mod leaf;
 mod nodes;
+mod scripted;
 
-pub use build::{build_tree, BuildError, BuildOptions};
+pub use build::{build_tree, script_span, BuildError, BuildOptions};
 pub use clock::{Clock, ManualClock, SystemClock};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
 pub(crate) use nodes::switch_matches;
@@ -92,6 +93,11 @@ pub enum Event {
     Halted { uid: u32 },
     /// A retry or repeat counter changed.
     Counter { uid: u32, counter: Counter },
+    /// A node returned SKIPPED (its stored status does not change, so no transition).
+    Skipped { uid: u32 },
+    /// A node wrote (or unset) a blackboard entry: `slot` indexes the writes kept
+    /// until the next drain.
+    Write { uid: u32, slot: u32 },
 }
 
 /// A node as its path sees it.
@@ -167,6 +173,21 @@ pub enum NodeEvent {
         #[serde(flatten)]
         counter: Counter,
     },
+    /// The node returned SKIPPED to its parent; its stored status stays as it was.
+    Skipped {
+        uid: u32,
+        id: String,
+    },
+    /// A blackboard entry written by the node (a script, SetBlackboard, an output
+    /// port); `value` is its string form, absent when the entry was unset or left
+    /// empty. `key` is where it landed: SubTree remaps followed.
+    BlackboardWrite {
+        uid: u32,
+        id: String,
+        key: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        value: Option<String>,
+    },
 }
 
 impl NodeEvent {
@@ -175,7 +196,9 @@ impl NodeEvent {
             NodeEvent::Transition { uid, .. }
             | NodeEvent::LeafTick { uid, .. }
             | NodeEvent::Halted { uid, .. }
-            | NodeEvent::Counter { uid, .. } => *uid,
+            | NodeEvent::Counter { uid, .. }
+            | NodeEvent::Skipped { uid, .. }
+            | NodeEvent::BlackboardWrite { uid, .. } => *uid,
         }
     }
 
@@ -185,7 +208,9 @@ impl NodeEvent {
             NodeEvent::Transition { id, .. }
             | NodeEvent::LeafTick { id, .. }
             | NodeEvent::Halted { id, .. }
-            | NodeEvent::Counter { id, .. } => id,
+            | NodeEvent::Counter { id, .. }
+            | NodeEvent::Skipped { id, .. }
+            | NodeEvent::BlackboardWrite { id, .. } => id,
         }
     }
 }
@@ -306,6 +331,46 @@ pub(crate) enum Tag {
         slot: u32,
         condition: bool,
     },
+    /// `code` indexes `Tree::scripts`; [`NO_SCRIPT`] for an empty `code` (a no-op).
+    Script {
+        code: u32,
+    },
+    ScriptCondition {
+        code: u32,
+    },
+    /// `value` indexes `Tree::strings` (the attribute as written).
+    SetBlackboard {
+        value: u32,
+        key: Param<u32>,
+    },
+    UnsetBlackboard {
+        key: Param<u32>,
+    },
+    Precondition {
+        code: u32,
+        otherwise: Param<u32>,
+    },
+    /// WasEntryUpdated; `entry` indexes `Tree::keys`.
+    WasEntryUpdated {
+        entry: u32,
+    },
+    /// SkipUnlessUpdated (SKIPPED) and WaitValueUpdate (RUNNING).
+    EntryUpdated {
+        entry: u32,
+        if_not: Status,
+    },
+}
+
+/// `Tag::Script` / `Tag::ScriptCondition` with an empty `code`.
+pub(crate) const NO_SCRIPT: u32 = u32::MAX;
+
+/// A node's pre- and post-condition scripts (indices into `Tree::scripts`), in
+/// BT.CPP's order: `_failureIf`, `_successIf`, `_skipIf`, `_while`, then
+/// `_onSuccess`, `_onFailure`, `_post`, `_onHalted`.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Conditions {
+    pub pre: [Option<u32>; 4],
+    pub post: [Option<u32>; 4],
 }
 
 /// Mutable per-node state; each kind uses the fields it needs.
@@ -322,6 +387,8 @@ pub(crate) struct State {
     pub flag: bool,
     pub returned: Status,
     pub t0: Duration,
+    /// The entry sequence number last seen (WasEntryUpdated and friends).
+    pub seq: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -332,6 +399,8 @@ pub(crate) struct NodeRt {
     pub first: u32,
     pub len: u32,
     pub scope: u32,
+    /// 1 + index into `Tree::conditions`, 0 for a node without scripts.
+    pub cond: u32,
 }
 
 /// A built tree, ready to tick.
@@ -346,6 +415,12 @@ pub struct Tree {
     pub(crate) keys: Vec<String>,
     pub(crate) strings: Vec<String>,
     pub(crate) switch_cases: Vec<Option<Param<u32>>>,
+    pub(crate) scripts: Vec<crate::bt::script::Script>,
+    pub(crate) conditions: Vec<Conditions>,
+    /// Blackboard writes the events since the last drain refer to.
+    pub(crate) written: Vec<(u32, blackboard::Write)>,
+    /// An error raised by an `_onHalted` script while halting, returned by the next tick.
+    pub(crate) halt_error: Option<TickError>,
     pub(crate) blackboard: Blackboard,
     pub(crate) clock: Box<dyn Clock>,
     pub(crate) events: Vec<Event>,
@@ -407,6 +482,16 @@ impl Tree {
                 id: id(uid),
                 counter,
             },
+            Event::Skipped { uid } => NodeEvent::Skipped { uid, id: id(uid) },
+            Event::Write { uid, slot } => {
+                let w = self.written.get(slot as usize).map(|(_, w)| w);
+                NodeEvent::BlackboardWrite {
+                    uid,
+                    id: id(uid),
+                    key: w.map(|w| w.key.clone()).unwrap_or_default(),
+                    value: w.and_then(|w| w.value.as_ref().map(|v| v.to_string())),
+                }
+            }
         }
     }
 
@@ -455,6 +540,7 @@ impl Tree {
     /// Turn event recording off (benchmarks of the bare engine) or on (the default).
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
+        self.blackboard.log = on.then(Vec::new);
     }
 
     /// Events since the last drain, in the order they happened.
@@ -474,8 +560,7 @@ impl Tree {
 
     /// BT.CPP `tickExactlyOnce()`: one root tick; a completed root is reset to IDLE.
     pub fn tick_exactly_once(&mut self) -> Result<Status, TickError> {
-        self.ticks += 1;
-        self.wakeup = false;
+        self.begin_tick()?;
         let s = self.exec(0)?;
         if s.is_completed() {
             self.reset_status(0);
@@ -486,8 +571,7 @@ impl Tree {
     /// BT.CPP `tickOnce()`: one tick, repeated at once while the tree is RUNNING
     /// and some node emitted the wake-up signal.
     pub fn tick_once(&mut self) -> Result<Status, TickError> {
-        self.ticks += 1;
-        self.wakeup = false;
+        self.begin_tick()?;
         let mut s = self.exec(0)?;
         while s == Status::Running && self.wakeup {
             self.wakeup = false;
@@ -497,6 +581,46 @@ impl Tree {
             self.reset_status(0);
         }
         Ok(s)
+    }
+
+    fn begin_tick(&mut self) -> Result<(), TickError> {
+        self.ticks += 1;
+        self.wakeup = false;
+        if self.events.is_empty() {
+            self.written.clear();
+        }
+        // Writes made from outside the tree (the session's config) are not a node's.
+        if let Some(log) = &mut self.blackboard.log {
+            log.clear();
+        }
+        match self.halt_error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    /// Moves the blackboard's write log into the event buffer, as writes of `uid`.
+    pub(crate) fn collect_writes(&mut self, i: usize) {
+        let Some(log) = &mut self.blackboard.log else {
+            return;
+        };
+        for w in log.drain(..) {
+            let slot = self.written.len() as u32;
+            self.written.push((i as u32 + 1, w));
+            self.events.push(Event::Write {
+                uid: i as u32 + 1,
+                slot,
+            });
+        }
+    }
+
+    /// The final value of every root blackboard entry (empty entries as `None`).
+    pub fn root_entries(&self) -> Vec<(String, Option<String>)> {
+        self.blackboard
+            .entries(0)
+            .into_iter()
+            .map(|(k, e)| (k.to_string(), e.value.as_ref().map(|v| v.to_string())))
+            .collect()
     }
 
     /// BT.CPP `haltTree()`: halt the root, then every node, then reset the root.
@@ -579,7 +703,12 @@ impl Tree {
         }
     }
 
-    fn read_key(&self, i: usize, key: u32, port: &str) -> Result<&str, TickError> {
+    fn read_key(
+        &self,
+        i: usize,
+        key: u32,
+        port: &str,
+    ) -> Result<std::borrow::Cow<'_, str>, TickError> {
         let key = &self.keys[key as usize];
         self.blackboard
             .get(self.nodes[i].scope as usize, key)
@@ -646,9 +775,9 @@ impl Tree {
     }
 
     /// A string port; `None` when it names a blackboard entry that is not set.
-    pub(crate) fn str_param(&self, i: usize, p: Param<u32>) -> Option<&str> {
+    pub(crate) fn str_param(&self, i: usize, p: Param<u32>) -> Option<std::borrow::Cow<'_, str>> {
         match p {
-            Param::Lit(s) => Some(&self.strings[s as usize]),
+            Param::Lit(s) => Some(std::borrow::Cow::Borrowed(&self.strings[s as usize])),
             Param::Key(k) => self
                 .blackboard
                 .get(self.nodes[i].scope as usize, &self.keys[k as usize]),

@@ -12,17 +12,22 @@ impl Tree {
     /// BT.CPP `executeTick()`: tick, then store the result unless SKIPPED (a skipped
     /// node keeps its status, so no transition is emitted).
     pub(crate) fn exec(&mut self, i: usize) -> R {
-        let s = self.tick_node(i)?;
+        let s = match self.nodes[i].cond {
+            0 => self.tick_node(i)?,
+            c => self.tick_with_conditions(i, c as usize - 1)?,
+        };
         if s == Status::Idle {
             return Err(self.err(i, "a node must not return IDLE"));
         }
         if s != Status::Skipped {
             self.set_status(i, s);
+        } else if self.recording {
+            self.events.push(Event::Skipped { uid: i as u32 + 1 });
         }
         Ok(s)
     }
 
-    fn tick_node(&mut self, i: usize) -> R {
+    pub(crate) fn tick_node(&mut self, i: usize) -> R {
         match self.nodes[i].tag {
             Tag::Sequence { memory, asynch } => self.ordered(i, Status::Success, memory, asynch),
             Tag::Fallback { asynch } => self.ordered(i, Status::Failure, false, asynch),
@@ -111,6 +116,50 @@ impl Tree {
             Tag::AlwaysFailure => Ok(Status::Failure),
             Tag::Sleep { msec } => self.sleep(i, msec),
             Tag::Leaf { slot, condition } => self.leaf(i, slot as usize, condition),
+            Tag::Script { code } => {
+                if code != super::NO_SCRIPT {
+                    self.run_script(i, code)?;
+                }
+                Ok(Status::Success)
+            }
+            Tag::ScriptCondition { code } => {
+                if code == super::NO_SCRIPT {
+                    return Err(self.err(i, "ScriptCondition has an empty code"));
+                }
+                Ok(if self.test_script(i, code)? {
+                    Status::Success
+                } else {
+                    Status::Failure
+                })
+            }
+            Tag::SetBlackboard { value, key } => self.set_blackboard(i, value, key),
+            Tag::UnsetBlackboard { key } => {
+                let key = self
+                    .str_param(i, key)
+                    .ok_or_else(|| self.err(i, "missing input port [key]"))?
+                    .into_owned();
+                let scope = self.nodes[i].scope as usize;
+                self.blackboard.unset(scope, &key);
+                self.collect_writes(i);
+                Ok(Status::Success)
+            }
+            Tag::Precondition { code, otherwise } => self.precondition(i, code, otherwise),
+            Tag::WasEntryUpdated { entry } => Ok(if self.entry_updated(i, entry) {
+                Status::Success
+            } else {
+                Status::Failure
+            }),
+            Tag::EntryUpdated { entry, if_not } => {
+                let c = self.child(i, 0);
+                if !self.nodes[i].st.flag {
+                    if !self.entry_updated(i, entry) {
+                        return Ok(if_not);
+                    }
+                }
+                let s = self.exec(c)?;
+                self.nodes[i].st.flag = s == Status::Running;
+                Ok(s)
+            }
         }
     }
 
@@ -436,7 +485,7 @@ impl Tree {
                 };
                 if self
                     .str_param(i, case)
-                    .is_some_and(|c| switch_matches(var, c))
+                    .is_some_and(|c| switch_matches(&var, &c))
                 {
                     matched = k;
                     break;
@@ -670,6 +719,7 @@ impl Tree {
                 returns: s,
             });
         }
+        self.collect_writes(i);
         Ok(s)
     }
 
@@ -728,7 +778,19 @@ impl Tree {
             | Tag::RunOnce { .. }
             | Tag::SubTree => self.reset_child_at(i, 0),
             Tag::Sleep { .. } => self.nodes[i].st.started = false,
-            Tag::AlwaysSuccess | Tag::AlwaysFailure => {}
+            // Precondition keeps its "child running" flag across a halt, as BT.CPP does.
+            Tag::Precondition { .. } => self.reset_child_at(i, 0),
+            Tag::EntryUpdated { .. } => {
+                self.nodes[i].st.flag = false;
+                self.reset_child_at(i, 0);
+            }
+            Tag::AlwaysSuccess
+            | Tag::AlwaysFailure
+            | Tag::Script { .. }
+            | Tag::ScriptCondition { .. }
+            | Tag::SetBlackboard { .. }
+            | Tag::UnsetBlackboard { .. }
+            | Tag::WasEntryUpdated { .. } => {}
             Tag::Leaf { slot, .. } => {
                 if was_running {
                     let now = self.now();
@@ -752,6 +814,7 @@ impl Tree {
             }
         }
         self.reset_status(i);
+        self.on_halted(i);
     }
 }
 

@@ -97,6 +97,7 @@ fn example_trees_written_in_btcpp_form_load_in_btcpp() {
             xml,
             scripts: Default::default(),
             ticks: 8,
+            blackboard: false,
         });
     }
     actions.sort();
@@ -185,6 +186,7 @@ fn compiled_step_lists_load_and_tick_like_btcpp() {
             xml: written,
             scripts,
             ticks: 40,
+            blackboard: false,
         });
     }
     let a: Vec<&str> = v.action_ids();

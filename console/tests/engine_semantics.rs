@@ -528,12 +528,12 @@ fn subtree_ports_remap_keys_and_literals_and_autoremap_shares_the_parent_blackbo
         ]
     );
     assert_eq!(
-        t.blackboard().get(0, "out"),
+        t.blackboard().get(0, "out").as_deref(),
         Some("3"),
         "the output went back through the remap"
     );
     assert_eq!(
-        t.blackboard().get(0, "done"),
+        t.blackboard().get(0, "done").as_deref(),
         Some("7"),
         "autoremap wrote into the parent"
     );

@@ -2,7 +2,8 @@
 their leaf-call traces as JSON, for tests/btcpp_differential.rs.
 
 stdin: {"actions": [ids], "conditions": [ids], "cases": [{"xml", "scripts": {uid: [S|F|R..]}, "ticks"}]}
-stdout: {"version": ..., "results": [{"ticks": [{"calls": [[op, uid, status]], "root": S}], "error": str|null}]}
+stdout: {"version": ..., "results": [{"ticks": [{"calls": [[op, uid, status]], "root": S}], "error": str|null,
+         "blackboard": {key: string|null} when the case asks for it ("blackboard": true)}]}
 Each leaf instance (by uid) plays its script; the last value repeats.
 """
 import json
@@ -54,7 +55,20 @@ def run_case(spec, actions, conditions):
         out["ticks"].append({"calls": list(log), "root": NAME[status]})
         if status in (S.SUCCESS, S.FAILURE):
             break
+    if spec.get("blackboard"):
+        out["blackboard"] = root_entries(tree.root_blackboard())
     return out
+
+
+def root_entries(bb):
+    """Every root entry as BT.CPP converts it to a string; an empty entry is null."""
+    entries = {}
+    for key in bb.get_keys():
+        try:
+            entries[key] = bb.get_string(key)
+        except Exception:  # noqa: BLE001 - BT.CPP throws for an entry with no value
+            entries[key] = None
+    return entries
 
 
 def main():

@@ -7,6 +7,8 @@ use rand::Rng;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
+pub mod scripted;
+
 /// The interpreter of the reference venv (`make btcpp-venv`), or `MOA_BTCPP_PYTHON`;
 /// None, with a notice, outside CI; under `CI=true` it must exist.
 pub fn reference_python() -> Option<std::path::PathBuf> {
@@ -69,6 +71,9 @@ pub struct Case {
     /// uid → statuses as "S" | "F" | "R"; the last one repeats.
     pub scripts: BTreeMap<u32, Vec<String>>,
     pub ticks: u32,
+    /// Report the root blackboard's final entries too.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub blackboard: bool,
 }
 
 /// One tick of a trace: leaf calls `(op, uid, returned)` in order, then the root status.
@@ -82,6 +87,9 @@ pub struct TickTrace {
 pub struct Trace {
     pub ticks: Vec<TickTrace>,
     pub error: Option<String>,
+    /// Root entries → string form (null when empty), when the case asked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blackboard: Option<BTreeMap<String, Option<String>>>,
 }
 
 struct Gen<'r> {
@@ -245,6 +253,7 @@ pub fn random_case(rng: &mut StdRng) -> Case {
         xml: g.xml,
         scripts: g.scripts,
         ticks,
+        blackboard: false,
     }
 }
 
@@ -312,6 +321,7 @@ pub fn run_ours_with<A: AsRef<str>, C: AsRef<str>>(
             return Trace {
                 ticks: vec![],
                 error: Some(format!("load: {e}")),
+                blackboard: None,
             }
         }
     };
@@ -338,6 +348,7 @@ pub fn run_ours_with<A: AsRef<str>, C: AsRef<str>>(
             return Trace {
                 ticks: vec![],
                 error: Some(format!("load: {e}")),
+                blackboard: None,
             }
         }
     };
@@ -378,6 +389,9 @@ pub fn run_ours_with<A: AsRef<str>, C: AsRef<str>>(
                 break;
             }
         }
+    }
+    if case.blackboard {
+        trace.blackboard = Some(tree.root_entries().into_iter().collect());
     }
     trace
 }

@@ -5,7 +5,7 @@ use clap::{Args, Subcommand};
 use moa_console::bt::diagnostics::did_you_mean;
 use moa_console::bt::dry_run::{parse_behave, Script, ScriptedFactory};
 use moa_console::bt::engine::{
-    build_tree, BuildError, BuildOptions, Event, NodeEvent, ManualClock, Status, Tree,
+    build_tree, BuildError, BuildOptions, Event, ManualClock, NodeEvent, Status, Tree,
 };
 use moa_console::bt::estimate::{self, Rates};
 use moa_console::bt::known_leaves::KnownLeaves;

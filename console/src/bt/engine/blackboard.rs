@@ -15,6 +15,9 @@ pub struct Entry {
     pub seq: u64,
     /// Created by a script's `:=` (BT.CPP's `AnyTypeAllowed` entry).
     pub scripted: bool,
+    /// Emptied by a SetBlackboard literal: BT.CPP retypes the entry as `BT::Any`,
+    /// and every later literal onto it throws.
+    pub retyped: bool,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -141,11 +144,14 @@ impl Blackboard {
         e.value = value;
     }
 
-    /// Empties an entry (it stays declared).
-    pub fn clear(&mut self, scope: usize, key: &str) {
+    /// Empties an entry (it stays declared) and marks it retyped (see [`Entry::retyped`]).
+    pub fn clear_retyped(&mut self, scope: usize, key: &str) {
         let (s, k) = self.place(scope, key);
         let k = k.to_string();
-        self.write(s, k, None);
+        self.write(s, k.clone(), None);
+        if let Some(e) = self.scopes[s].entries.get_mut(&k) {
+            e.retyped = true;
+        }
     }
 
     /// Declares an empty entry where BT.CPP would create it: `scripted` for a

@@ -5,11 +5,11 @@ use super::blackboard::Blackboard;
 use super::clock::{Clock, SystemClock};
 use super::leaf::{LeafFactory, LeafSpec};
 use super::{Category, Conditions, NodeInfo, NodeRt, Param, State, Status, Tag, Tree, NO_SCRIPT};
-use crate::bt::script::Script;
 use crate::bt::diagnostics::Diagnostic;
 use crate::bt::known_leaves::KnownLeaves;
 use crate::bt::model::{Document, Node};
 use crate::bt::schema::{self, blackboard_key, LeafKind, NodeClass};
+use crate::bt::script::Script;
 use crate::bt::validate::{self, Report};
 use crate::bt::Span;
 
@@ -143,13 +143,14 @@ impl Builder<'_, '_> {
                 };
                 let tag = match self.script_tag(node, b.name)? {
                     Some(tag) => tag,
-                    None => self.builtin_tag(node, b.name).ok_or_else(|| {
-                        BuildError::Unsupported {
-                            file: self.doc.file.clone(),
-                            span: node.span,
-                            id: node.id.clone(),
-                        }
-                    })?,
+                    None => {
+                        self.builtin_tag(node, b.name)
+                            .ok_or_else(|| BuildError::Unsupported {
+                                file: self.doc.file.clone(),
+                                span: node.span,
+                                id: node.id.clone(),
+                            })?
+                    }
                 };
                 (tag, category, node.children.iter().collect())
             }
@@ -193,6 +194,7 @@ impl Builder<'_, '_> {
             }
         };
         let cond = self.conditions(node)?;
+        self.declare_port_entries(node, &class, scope);
         let first = self.tree.child_ids.len() as u32;
         let len = children.len() as u32;
         self.tree
@@ -233,6 +235,29 @@ impl Builder<'_, '_> {
             self.tree.infos[i as usize].children.push(c + 1);
         }
         Ok(i)
+    }
+
+    /// BT.CPP creates an empty entry for every `{key}` port when it builds a node
+    /// (a SubTree's remaps are links, not entries). SetBlackboard's `value` is an
+    /// untyped port: its entry takes any first value, like one a script made.
+    fn declare_port_entries(&mut self, node: &Node, class: &NodeClass, scope: u32) {
+        if matches!(class, NodeClass::SubTree) {
+            return;
+        }
+        for a in &node.attrs {
+            if schema::RESERVED.contains(&a.key.as_str())
+                || schema::SCRIPT_ATTRS.contains(&a.key.as_str())
+            {
+                continue;
+            }
+            let key = match blackboard_key(&a.value) {
+                Some("=") => a.key.as_str(),
+                Some(k) => k,
+                None => continue,
+            };
+            let untyped = node.id == "SetBlackboard" && a.key == "value";
+            self.tree.blackboard.create(scope as usize, key, untyped);
+        }
     }
 
     /// Parses a script attribute once, at load; a syntax error names the place in the file.
@@ -407,9 +432,7 @@ impl Builder<'_, '_> {
                 };
                 Tag::UnsetBlackboard { key }
             }
-            "WasEntryUpdated" => Tag::WasEntryUpdated {
-                entry: entry(self),
-            },
+            "WasEntryUpdated" => Tag::WasEntryUpdated { entry: entry(self) },
             "SkipUnlessUpdated" => Tag::EntryUpdated {
                 entry: entry(self),
                 if_not: Status::Skipped,

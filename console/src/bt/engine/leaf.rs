@@ -41,7 +41,10 @@ impl LeafCtx<'_> {
     pub fn input(&self, port: &str) -> Option<String> {
         let (_, raw) = self.ports.iter().find(|(k, _)| k == port)?;
         match blackboard_key(raw) {
-            Some("=") => self.blackboard.get(self.scope, port).map(|v| v.into_owned()),
+            Some("=") => self
+                .blackboard
+                .get(self.scope, port)
+                .map(|v| v.into_owned()),
             Some(key) => self.blackboard.get(self.scope, key).map(|v| v.into_owned()),
             None => Some(raw.clone()),
         }

@@ -3,7 +3,7 @@
 //! the comments name the behaviour where it is easy to get wrong.
 
 use super::leaf::LeafCtx;
-use super::{CounterKind, Event, Status, Tag, TickError, Tree};
+use super::{Category, CounterKind, Event, Status, Tag, TickError, Tree};
 use std::time::Duration;
 
 type R = Result<Status, TickError>;
@@ -23,6 +23,18 @@ impl Tree {
             self.set_status(i, s);
         } else if self.recording {
             self.events.push(Event::Skipped { uid: i as u32 + 1 });
+        }
+        // BT.CPP's DecoratorNode::executeTick (SubTree is one too): a child left
+        // SUCCESS or FAILURE is reset to IDLE, whatever the decorator did.
+        if matches!(
+            self.infos[i].category,
+            Category::Decorator | Category::SubTree
+        ) && self.nodes[i].len == 1
+        {
+            let c = self.child(i, 0);
+            if self.nodes[c].status.is_completed() {
+                self.reset_status(c);
+            }
         }
         Ok(s)
     }
@@ -151,10 +163,8 @@ impl Tree {
             }),
             Tag::EntryUpdated { entry, if_not } => {
                 let c = self.child(i, 0);
-                if !self.nodes[i].st.flag {
-                    if !self.entry_updated(i, entry) {
-                        return Ok(if_not);
-                    }
+                if !self.nodes[i].st.flag && !self.entry_updated(i, entry) {
+                    return Ok(if_not);
                 }
                 let s = self.exec(c)?;
                 self.nodes[i].st.flag = s == Status::Running;

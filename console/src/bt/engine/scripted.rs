@@ -120,8 +120,8 @@ impl Tree {
     }
 
     /// `SetBlackboard`: a literal is stored as a string; `{src}` copies that entry.
-    /// Onto an entry a script created, a literal leaves the entry empty: BT.CPP
-    /// 4.10 does the same (see docs/conformance.md).
+    /// Onto an entry a script created, a string leaves the entry empty and a second
+    /// one throws: BT.CPP 4.10 does the same (see docs/conformance.md).
     pub(crate) fn set_blackboard(&mut self, i: usize, value: u32, key: Param<u32>) -> R {
         let Some(key) = self.str_param(i, key).map(|k| k.into_owned()) else {
             return Err(self.err(i, "missing port [output_key]"));
@@ -141,14 +141,17 @@ impl Tree {
         let Some(out) = out else {
             return Ok(Status::Failure);
         };
-        let scripted = self
+        let (scripted, retyped) = self
             .blackboard
             .entry(scope, &key)
-            .is_some_and(|e| e.scripted);
-        if scripted && matches!(out, Value::Str(_)) {
-            self.blackboard.clear(scope, &key);
-        } else {
-            self.blackboard.set(scope, &key, out);
+            .map_or((false, false), |e| (e.scripted, e.retyped));
+        match &out {
+            Value::Str(v) if retyped => {
+                let m = format!("Can't convert string [{v}] to type [BT::Any]");
+                return Err(self.err(i, m));
+            }
+            Value::Str(_) if scripted => self.blackboard.clear_retyped(scope, &key),
+            _ => self.blackboard.set(scope, &key, out),
         }
         self.collect_writes(i);
         Ok(Status::Success)

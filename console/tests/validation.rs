@@ -26,7 +26,7 @@ fn reports_every_error_of_a_file_with_positions_and_suggestions() {
       <Repeat num_cycles="abc"><DoB/></Repeat>
       <Repeat><DoC/></Repeat>
       <Inverter/>
-      <DoD _skipIf="x == 1"/>
+      <DoD _skipIf="x == 1 +"/>
       <Switch3 variable="{v}"><DoE/></Switch3>
     </Sequence>
   </BehaviorTree>
@@ -38,7 +38,8 @@ fn reports_every_error_of_a_file_with_positions_and_suggestions() {
         "t.xml:5:15: the port with name \"num_cycles\" and value \"abc\" can not be converted to int",
         "t.xml:6:7: the node 'Repeat' needs the port num_cycles",
         "t.xml:7:7: the node 'Inverter' must have exactly 1 child",
-        "t.xml:8:12: _skipIf (pre/post-condition scripts) is not supported yet",
+        // The column points into the attribute, at the missing operand.
+        "t.xml:8:29: _skipIf: Expected operand at position 8",
         "t.xml:9:7: the node 'Switch3' must have exactly 4 children (BT.CPP only reports this when it is ticked)",
     ];
     for x in expect {

@@ -180,8 +180,29 @@ fn eval(
                 0.0
             } else {
                 match info.id.as_str() {
-                    "AlwaysSuccess" | "Sleep" => 1.0,
+                    "AlwaysSuccess" | "Sleep" | "Script" | "SetBlackboard" | "UnsetBlackboard" => {
+                        1.0
+                    }
                     "AlwaysFailure" => 0.0,
+                    "ScriptCondition" => match constant(info.port("code")) {
+                        Some(holds) => f64::from(u8::from(holds)),
+                        None => {
+                            problems.push(not_estimable(
+                                &where_,
+                                info,
+                                "its code reads the blackboard",
+                            ));
+                            1.0
+                        }
+                    },
+                    "WasEntryUpdated" => {
+                        problems.push(not_estimable(
+                            &where_,
+                            info,
+                            "it depends on when the entry is written",
+                        ));
+                        1.0
+                    }
                     id => match rates.by_id.get(id) {
                         Some(&p) => p,
                         None if info.category == Category::Condition => 1.0,
@@ -219,6 +240,30 @@ fn eval(
                 k => 1.0 - (1.0 - first).powi(k.max(0) as i32),
             },
             "KeepRunningUntilFailure" => 0.0,
+            "Precondition" => match (
+                constant(info.port("if")),
+                info.port("else").unwrap_or("FAILURE"),
+            ) {
+                (Some(true), _) => first,
+                (Some(false), "SUCCESS") => 1.0,
+                (Some(false), "FAILURE") => 0.0,
+                _ => {
+                    problems.push(not_estimable(
+                        &where_,
+                        info,
+                        "its `if` reads the blackboard",
+                    ));
+                    first
+                }
+            },
+            "SkipUnlessUpdated" | "WaitValueUpdate" => {
+                problems.push(not_estimable(
+                    &where_,
+                    info,
+                    "it depends on when the entry is written",
+                ));
+                first
+            }
             _ => first, // RunOnce, Delay, Timeout
         },
         Category::Control => match info.id.as_str() {
@@ -248,7 +293,54 @@ fn eval(
             _ => child.iter().product(), // the Sequence family
         },
     };
+    let p = with_conditions(&where_, info, p, problems);
     ps[i] = p;
+    p
+}
+
+/// The truth of a script known at load (`"true"`, `"0"`); `None` when it reads
+/// the blackboard or does not parse.
+fn constant(code: Option<&str>) -> Option<bool> {
+    let script = crate::bt::script::Script::parse(code?).ok()?;
+    script.constant()?.to_bool().ok()
+}
+
+fn not_estimable(where_: &str, info: &NodeInfo, why: &str) -> String {
+    format!(
+        "{where_}: not estimable: {} ({}) {why}, which the estimate cannot know at load",
+        info.display_name(),
+        info.id
+    )
+}
+
+/// Pre-conditions decide before the node runs: a constant `_failureIf`,
+/// `_successIf` or `_skipIf` that holds gives 0, 1 or 1 (a skipped child does
+/// not fail its parent); one that reads the blackboard is listed as not estimable.
+fn with_conditions(where_: &str, info: &NodeInfo, p: f64, problems: &mut Vec<String>) -> f64 {
+    let mut p = p;
+    for (key, if_true) in [("_failureIf", 0.0), ("_successIf", 1.0), ("_skipIf", 1.0)] {
+        let Some(code) = info.port(key) else { continue };
+        match constant(Some(code)) {
+            Some(true) => return if_true,
+            Some(false) => {}
+            None => problems.push(not_estimable(
+                where_,
+                info,
+                &format!("its {key} reads the blackboard"),
+            )),
+        }
+    }
+    if let Some(code) = info.port("_while") {
+        match constant(Some(code)) {
+            Some(false) => p = 1.0,
+            Some(true) => {}
+            None => problems.push(not_estimable(
+                where_,
+                info,
+                "its _while reads the blackboard",
+            )),
+        }
+    }
     p
 }
 

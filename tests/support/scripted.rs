@@ -211,6 +211,10 @@ impl Gen<'_> {
             "Precondition",
             "SkipUnlessUpdated",
             "WaitValueUpdate",
+            "LoopInt",
+            "LoopDouble",
+            "LoopString",
+            "LoopBool",
         ]);
         let n = match kind {
             "Sequence" | "Fallback" | "SequenceWithMemory" | "ReactiveSequence"
@@ -229,14 +233,58 @@ impl Gen<'_> {
             "SkipUnlessUpdated" | "WaitValueUpdate" => {
                 format!(" entry=\"{}\"", self.pick(&["a", "b", "s"]))
             }
+            // Each loop writes its own entry: BT.CPP types an output port's entry
+            // at load (an int for LoopInt), which this engine does not model.
+            loop_id if loop_id.starts_with("Loop") => {
+                // A queue from the blackboard is left out: 4.9 changed how a loop
+                // takes one, and the unit tests pin 4.10's way.
+                let queue = match (loop_id, self.rng.gen_range(0..4)) {
+                    (_, 0) => String::new(),
+                    ("LoopString", _) => "x;y;".to_string(),
+                    ("LoopBool", _) => "true;0;1".to_string(),
+                    ("LoopDouble", _) => "1.5;2;-3e1".to_string(),
+                    _ => "1;2;3".to_string(),
+                };
+                let out = format!("l{}", loop_id[4..].to_lowercase());
+                let if_empty = self.pick(&["SUCCESS", "FAILURE", "SKIPPED"]);
+                format!(" queue=\"{queue}\" value=\"{{{out}}}\" if_empty=\"{if_empty}\"")
+            }
             _ => String::new(),
         };
         attrs.push_str(&self.conditions());
         let _ = writeln!(self.xml, "{pad}<{kind}{attrs}>");
-        for _ in 0..n {
-            self.node(depth + 1, indent + 1);
+        if matches!(kind, "SkipUnlessUpdated" | "WaitValueUpdate") {
+            // 4.8.2 halts these without halting a RUNNING child (fixed in 4.10,
+            // #1112, which the engine follows): their child here never runs on.
+            self.uid += 1;
+            let uid = self.uid;
+            self.sync_leaf(&"  ".repeat(indent + 1), uid);
+        } else {
+            for _ in 0..n {
+                self.node(depth + 1, indent + 1);
+            }
         }
         let _ = writeln!(self.xml, "{pad}</{kind}>");
+    }
+
+    /// A leaf that completes in the tick it starts.
+    fn sync_leaf(&mut self, pad: &str, uid: u32) {
+        let cond = self.conditions();
+        let line = match self.rng.gen_range(0..4) {
+            0 => {
+                let id = self.pick(CONDITIONS);
+                let script = self.statuses(true);
+                self.scripts.insert(uid, script);
+                format!("<{id}{cond}/>")
+            }
+            1 => format!("<Script code=\"{}\"{cond}/>", attr(&self.code())),
+            2 => format!(
+                "<ScriptCondition code=\"{}\"{cond}/>",
+                attr(&self.boolean(2))
+            ),
+            _ => format!("<AlwaysSuccess{cond}/>"),
+        };
+        let _ = writeln!(self.xml, "{pad}{line}");
     }
 }
 

@@ -4,6 +4,7 @@
 use super::blackboard::Blackboard;
 use super::clock::{Clock, SystemClock};
 use super::leaf::{LeafFactory, LeafSpec};
+use super::scripted::{LoopKind, LoopQueue, LoopRt};
 use super::{Category, Conditions, NodeInfo, NodeRt, Param, State, Status, Tag, Tree, NO_SCRIPT};
 use crate::bt::diagnostics::Diagnostic;
 use crate::bt::known_leaves::KnownLeaves;
@@ -92,6 +93,7 @@ pub fn build_tree(
             strings: Vec::new(),
             switch_cases: Vec::new(),
             scripts: Vec::new(),
+            loops: Vec::new(),
             conditions: Vec::new(),
             written: Vec::new(),
             halt_error: None,
@@ -431,6 +433,44 @@ impl Builder<'_, '_> {
                     return Ok(None);
                 };
                 Tag::UnsetBlackboard { key }
+            }
+            loop_id if loop_id.starts_with("Loop") => {
+                let kind = match loop_id {
+                    "LoopInt" => LoopKind::Int,
+                    "LoopBool" => LoopKind::Bool,
+                    "LoopDouble" => LoopKind::Double,
+                    _ => LoopKind::Str,
+                };
+                let raw = node.attr_value("queue").unwrap_or_default();
+                let queue = match blackboard_key(raw) {
+                    Some(k) => {
+                        let k = if k == "=" { "queue" } else { k };
+                        self.tree.keys.push(k.to_string());
+                        LoopQueue::Key(self.tree.keys.len() as u32 - 1)
+                    }
+                    None => LoopQueue::Static(kind.parse(raw).map_err(|message| {
+                        BuildError::Script {
+                            file: self.doc.file.clone(),
+                            span: node.attr("queue").map_or(node.span, |a| a.span),
+                            message: format!("queue: {message}"),
+                        }
+                    })?),
+                };
+                let if_empty = self.string(node, "if_empty").unwrap_or_else(|| {
+                    self.tree.strings.push("SUCCESS".into());
+                    Param::Lit(self.tree.strings.len() as u32 - 1)
+                });
+                let value = self.string(node, "value");
+                self.tree.loops.push(LoopRt {
+                    kind,
+                    queue,
+                    if_empty,
+                    value,
+                    items: Default::default(),
+                });
+                Tag::Loop {
+                    slot: self.tree.loops.len() as u32 - 1,
+                }
             }
             "WasEntryUpdated" => Tag::WasEntryUpdated { entry: entry(self) },
             "SkipUnlessUpdated" => Tag::EntryUpdated {

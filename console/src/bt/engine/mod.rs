@@ -359,6 +359,10 @@ pub(crate) enum Tag {
         entry: u32,
         if_not: Status,
     },
+    /// LoopInt / LoopBool / LoopDouble / LoopString; `slot` indexes `Tree::loops`.
+    Loop {
+        slot: u32,
+    },
 }
 
 /// `Tag::Script` / `Tag::ScriptCondition` with an empty `code`.
@@ -416,6 +420,7 @@ pub struct Tree {
     pub(crate) strings: Vec<String>,
     pub(crate) switch_cases: Vec<Option<Param<u32>>>,
     pub(crate) scripts: Vec<crate::bt::script::Script>,
+    pub(crate) loops: Vec<scripted::LoopRt>,
     pub(crate) conditions: Vec<Conditions>,
     /// Blackboard writes the events since the last drain refer to.
     pub(crate) written: Vec<(u32, blackboard::Write)>,

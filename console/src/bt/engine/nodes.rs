@@ -161,6 +161,7 @@ impl Tree {
             } else {
                 Status::Failure
             }),
+            Tag::Loop { slot } => self.loop_node(i, slot as usize),
             Tag::EntryUpdated { entry, if_not } => {
                 let c = self.child(i, 0);
                 if !self.nodes[i].st.flag && !self.entry_updated(i, entry) {
@@ -794,6 +795,8 @@ impl Tree {
                 self.nodes[i].st.flag = false;
                 self.reset_child_at(i, 0);
             }
+            // The queue and "child running" are reset when the loop is next ticked IDLE.
+            Tag::Loop { .. } => self.reset_child_at(i, 0),
             Tag::AlwaysSuccess
             | Tag::AlwaysFailure
             | Tag::Script { .. }

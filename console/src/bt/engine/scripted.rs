@@ -5,7 +5,71 @@
 //! `WasEntryUpdated` and the entry-updated decorators.
 
 use super::{Param, Status, TickError, Tree};
+use crate::bt::script::value::{int_prefix, real_prefix};
 use crate::bt::script::Value;
+use std::collections::VecDeque;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LoopKind {
+    Int,
+    Bool,
+    Double,
+    Str,
+}
+
+impl LoopKind {
+    /// BT.CPP's `convertFromString<SharedQueue<T>>`: split on `;` (a `,` is part of
+    /// an element), each part converted as the port type converts a string.
+    pub fn parse(self, s: &str) -> Result<VecDeque<Value>, String> {
+        let mut out = VecDeque::new();
+        if s.is_empty() {
+            return Ok(out);
+        }
+        for part in s.split(';') {
+            // splitString drops the empty part after a trailing ';'.
+            if part.is_empty() && out.len() + 1 == s.split(';').count() {
+                break;
+            }
+            out.push_back(match self {
+                LoopKind::Int => Value::Int(
+                    int_prefix(part)
+                        .filter(|v| i32::try_from(*v).is_ok())
+                        .ok_or_else(|| format!("Can't convert string [{part}] to integer"))?,
+                ),
+                LoopKind::Double => Value::Real(
+                    real_prefix(part)
+                        .ok_or_else(|| format!("Can't convert string [{part}] to double"))?,
+                ),
+                LoopKind::Bool => match part {
+                    "1" | "true" | "TRUE" | "True" => Value::Int(1),
+                    "0" | "false" | "FALSE" | "False" => Value::Int(0),
+                    _ => return Err(format!("Can't convert string [{part}] to boolean")),
+                },
+                LoopKind::Str => Value::Str(part.to_string()),
+            });
+        }
+        Ok(out)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub(crate) enum LoopQueue {
+    /// A literal, parsed at load.
+    Static(VecDeque<Value>),
+    /// `{key}`: a string entry, parsed when the loop starts.
+    Key(u32),
+}
+
+/// A Loop node's ports and the queue it is working through.
+#[derive(Debug, Clone)]
+pub(crate) struct LoopRt {
+    pub kind: LoopKind,
+    pub queue: LoopQueue,
+    pub if_empty: Param<u32>,
+    /// The `value` output port (a `{key}`), if any.
+    pub value: Option<Param<u32>>,
+    pub items: Option<VecDeque<Value>>,
+}
 
 type R = Result<Status, TickError>;
 
@@ -88,18 +152,7 @@ impl Tree {
     /// `Precondition`: the child runs when `if` holds (checked again only once
     /// the child completed), else the `else` status.
     pub(crate) fn precondition(&mut self, i: usize, code: u32, otherwise: Param<u32>) -> R {
-        let otherwise = match self.str_param(i, otherwise).as_deref() {
-            Some("SUCCESS") => Status::Success,
-            Some("FAILURE") => Status::Failure,
-            Some("RUNNING") => Status::Running,
-            Some("SKIPPED") => Status::Skipped,
-            Some("IDLE") => Status::Idle,
-            Some(other) => {
-                let m = format!("Cannot convert this to NodeStatus: {other}");
-                return Err(self.err(i, m));
-            }
-            None => return Err(self.err(i, "Missing parameter [else] in Precondition")),
-        };
+        let otherwise = self.status_param(i, otherwise, "else")?;
         if !self.nodes[i].st.flag {
             if code == super::NO_SCRIPT {
                 return Err(self.err(i, "Precondition has an empty if"));
@@ -155,6 +208,92 @@ impl Tree {
         }
         self.collect_writes(i);
         Ok(Status::Success)
+    }
+
+    /// `LoopInt` and friends (BT.CPP 4.10's LoopNode): an element per iteration
+    /// into `value`, RUNNING after each; `if_empty` once nothing is left (also
+    /// when the queue was empty from the start); a failing child fails the loop.
+    pub(crate) fn loop_node(&mut self, i: usize, slot: usize) -> R {
+        if self.nodes[i].status == Status::Idle {
+            self.nodes[i].st.flag = false;
+            let lp = &mut self.loops[slot];
+            lp.items = match &lp.queue {
+                LoopQueue::Static(q) => Some(q.clone()),
+                LoopQueue::Key(_) => None,
+            };
+        }
+        let mut popped = false;
+        if !self.nodes[i].st.flag {
+            if let LoopQueue::Key(k) = self.loops[slot].queue {
+                if self.loops[slot].items.is_none() {
+                    let scope = self.nodes[i].scope as usize;
+                    let key = &self.keys[k as usize];
+                    if let Some(entry) = self.blackboard.entry(scope, key) {
+                        let text = match &entry.value {
+                            Some(v) => v.to_string(),
+                            None => return Err(self.err(i, "Any::cast failed because it is empty")),
+                        };
+                        let items = self.loops[slot]
+                            .kind
+                            .parse(&text)
+                            .map_err(|e| self.err(i, e))?;
+                        self.loops[slot].items = Some(items);
+                    }
+                }
+            }
+            if let Some(v) = self.loops[slot]
+                .items
+                .as_mut()
+                .and_then(VecDeque::pop_front)
+            {
+                popped = true;
+                if let Some(out) = self.loops[slot].value {
+                    self.write_output(i, out, v);
+                }
+            }
+        }
+        if !popped && !self.nodes[i].st.flag {
+            let if_empty = self.loops[slot].if_empty;
+            return self.status_param(i, if_empty, "if_empty");
+        }
+        if self.nodes[i].status == Status::Idle {
+            self.set_status(i, Status::Running);
+        }
+        let c = self.child(i, 0);
+        let s = self.exec(c)?;
+        self.nodes[i].st.flag = s == Status::Running;
+        if s.is_completed() {
+            self.reset_child_at(i, 0);
+        }
+        Ok(if s == Status::Failure {
+            Status::Failure
+        } else {
+            Status::Running
+        })
+    }
+
+    /// An output port: a `{key}` is written; a literal is ignored, as BT.CPP's
+    /// failed `setOutput` is.
+    fn write_output(&mut self, i: usize, port: Param<u32>, v: Value) {
+        if let Param::Key(k) = port {
+            let scope = self.nodes[i].scope as usize;
+            let key = self.keys[k as usize].clone();
+            self.blackboard.set(scope, &key, v);
+            self.collect_writes(i);
+        }
+    }
+
+    /// A NodeStatus port (`else`, `if_empty`), as BT.CPP converts it.
+    pub(crate) fn status_param(&self, i: usize, p: Param<u32>, port: &str) -> R {
+        match self.str_param(i, p).as_deref() {
+            Some("SUCCESS") => Ok(Status::Success),
+            Some("FAILURE") => Ok(Status::Failure),
+            Some("RUNNING") => Ok(Status::Running),
+            Some("SKIPPED") => Ok(Status::Skipped),
+            Some("IDLE") => Ok(Status::Idle),
+            Some(other) => Err(self.err(i, format!("Cannot convert this to NodeStatus: {other}"))),
+            None => Err(self.err(i, format!("Missing parameter [{port}]"))),
+        }
     }
 
     /// Whether entry `entry`'s sequence number moved since this node last looked.

@@ -6,7 +6,7 @@
 mod eval;
 mod lexer;
 mod parser;
-mod value;
+pub(crate) mod value;
 
 pub use parser::{SyntaxError, MAX_DEPTH, MAX_NESTING};
 pub use value::Value;

@@ -101,3 +101,41 @@ fn a_syntax_error_is_a_load_error_at_its_column() {
         "{e:?}"
     );
 }
+
+#[test]
+fn try_catch_runs_the_catch_after_a_failure_and_then_fails() {
+    let xml = wrap(r#"<TryCatch><DoA/><DoB/><DoCleanup/></TryCatch>"#);
+    let mut t = tree(&xml, &[("DoA", "S"), ("DoB", "R,F"), ("DoCleanup", "R,S")], ManualClock::new());
+    let (ticks, root) = run(&mut t, 10);
+    assert_eq!(
+        ticks,
+        vec![
+            vec!["DoA:start=S".to_string(), "DoB:start=R".into()],
+            vec!["DoB:tick=F".into(), "DoCleanup:start=R".into()],
+            vec!["DoCleanup:tick=S".into()],
+        ]
+    );
+    assert_eq!(root, Status::Failure);
+    let mut t = tree(&xml, &[], ManualClock::new());
+    let (ticks, root) = run(&mut t, 10);
+    assert_eq!(ticks, vec![vec!["DoA:start=S".to_string(), "DoB:start=S".into()]]);
+    assert_eq!(root, Status::Success, "no failure: the catch never runs");
+}
+
+#[test]
+fn try_catch_with_catch_on_halt_cleans_up_when_halted_in_the_try_block() {
+    let xml = wrap(r#"<TryCatch catch_on_halt="true"><DoLong/><DoCleanup/></TryCatch>"#);
+    let mut t = tree(&xml, &[("DoLong", "R")], ManualClock::new());
+    tick(&mut t);
+    t.drain_events().for_each(drop);
+    t.halt_tree();
+    let events: Vec<_> = t.drain_events().collect();
+    let calls: Vec<String> = events
+        .into_iter()
+        .filter_map(|e| match e {
+            moa_console::bt::engine::Event::LeafTick { uid, .. } => Some(t.path(uid)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(calls, vec!["DoCleanup::3".to_string()], "the catch ran once during the halt");
+}

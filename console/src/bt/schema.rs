@@ -83,8 +83,6 @@ pub struct Builtin {
     pub load_children: ChildRule,
     /// Checked by BT.CPP only when the node is ticked; we report it at load time too.
     pub tick_children: Option<ChildRule>,
-    /// Known to BT.CPP but not executed by this engine yet.
-    pub supported: bool,
 }
 
 const fn p(name: &'static str, ty: PortType, default: Option<&'static str>) -> PortSpec {
@@ -102,7 +100,6 @@ const fn control(name: &'static str) -> Builtin {
         ports: &[],
         load_children: AtLeast(1),
         tick_children: None,
-        supported: true,
     }
 }
 const fn decorator(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
@@ -112,7 +109,6 @@ const fn decorator(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
         ports,
         load_children: Exactly(1),
         tick_children: None,
-        supported: true,
     }
 }
 const fn leaf(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
@@ -122,12 +118,7 @@ const fn leaf(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
         ports,
         load_children: NoChildren,
         tick_children: None,
-        supported: true,
     }
-}
-const fn unsupported(mut b: Builtin) -> Builtin {
-    b.supported = false;
-    b
 }
 const fn switch(name: &'static str, ports: &'static [PortSpec], cases: usize) -> Builtin {
     Builtin {
@@ -136,7 +127,6 @@ const fn switch(name: &'static str, ports: &'static [PortSpec], cases: usize) ->
         ports,
         load_children: AtLeast(1),
         tick_children: Some(Exactly(cases + 1)),
-        supported: true,
     }
 }
 
@@ -168,7 +158,6 @@ pub static BUILTINS: &[Builtin] = &[
         ],
         load_children: AtLeast(1),
         tick_children: None,
-        supported: true,
     },
     Builtin {
         name: "ParallelAll",
@@ -176,7 +165,6 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[p("max_failures", Int, Some("1"))],
         load_children: AtLeast(1),
         tick_children: None,
-        supported: true,
     },
     Builtin {
         name: "IfThenElse",
@@ -184,7 +172,6 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[],
         load_children: AtLeast(1),
         tick_children: Some(Between(2, 3)),
-        supported: true,
     },
     Builtin {
         name: "WhileDoElse",
@@ -192,7 +179,6 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[],
         load_children: AtLeast(1),
         tick_children: Some(Between(2, 3)),
-        supported: true,
     },
     switch("Switch2", &[SW, case("case_1"), case("case_2")], 2),
     switch(
@@ -236,14 +222,13 @@ pub static BUILTINS: &[Builtin] = &[
         ],
         6,
     ),
-    unsupported(Builtin {
+    Builtin {
         name: "TryCatch",
         category: Control,
         ports: &[p("catch_on_halt", Bool, Some("false"))],
-        load_children: AtLeast(2),
-        tick_children: None,
-        supported: true,
-    }),
+        load_children: AtLeast(1),
+        tick_children: Some(AtLeast(2)),
+    },
     decorator("Inverter", &[]),
     decorator("ForceSuccess", &[]),
     decorator("ForceFailure", &[]),

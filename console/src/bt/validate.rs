@@ -359,15 +359,6 @@ impl<'a> Validator<'a> {
         if node.id == schema::SELECTOR_ALIAS {
             self.selectors.push(node.id_span);
         }
-        if !b.supported {
-            self.error(
-                node.id_span,
-                format!(
-                    "{} is a BT.CPP node that moa-console does not support yet",
-                    b.name
-                ),
-            );
-        }
         if let NodeForm::Explicit(tag) = node.form {
             let expected = match b.category {
                 Category::Control => ExplicitTag::Control,

@@ -472,6 +472,9 @@ impl Builder<'_, '_> {
                     slot: self.tree.loops.len() as u32 - 1,
                 }
             }
+            "TryCatch" => Tag::TryCatch {
+                catch_on_halt: self.boolean(node, "catch_on_halt", false),
+            },
             "WasEntryUpdated" => Tag::WasEntryUpdated { entry: entry(self) },
             "SkipUnlessUpdated" => Tag::EntryUpdated {
                 entry: entry(self),

@@ -359,6 +359,11 @@ pub(crate) enum Tag {
         entry: u32,
         if_not: Status,
     },
+    /// TryCatch (4.10): the children but the last as a Sequence; on a failure the
+    /// last child (the catch) runs, then the node fails.
+    TryCatch {
+        catch_on_halt: Param<bool>,
+    },
     /// LoopInt / LoopBool / LoopDouble / LoopString; `slot` indexes `Tree::loops`.
     Loop {
         slot: u32,

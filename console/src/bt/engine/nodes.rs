@@ -162,6 +162,7 @@ impl Tree {
                 Status::Failure
             }),
             Tag::Loop { slot } => self.loop_node(i, slot as usize),
+            Tag::TryCatch { .. } => self.try_catch(i),
             Tag::EntryUpdated { entry, if_not } => {
                 let c = self.child(i, 0);
                 if !self.nodes[i].st.flag && !self.entry_updated(i, entry) {
@@ -795,6 +796,7 @@ impl Tree {
                 self.nodes[i].st.flag = false;
                 self.reset_child_at(i, 0);
             }
+            Tag::TryCatch { catch_on_halt } => self.halt_try_catch(i, catch_on_halt),
             // The queue and "child running" are reset when the loop is next ticked IDLE.
             Tag::Loop { .. } => self.reset_child_at(i, 0),
             Tag::AlwaysSuccess

@@ -272,6 +272,83 @@ impl Tree {
         })
     }
 
+    /// TryCatch: `st.idx` the try child, `st.flag` in the catch.
+    pub(crate) fn try_catch(&mut self, i: usize) -> R {
+        let n = self.nodes[i].len;
+        if n < 2 {
+            return Err(self.err(i, "TryCatch requires at least 2 children"));
+        }
+        if !self.nodes[i].status.is_active() {
+            self.nodes[i].st.skipped = 0;
+            self.nodes[i].st.flag = false;
+        }
+        self.set_status(i, Status::Running);
+        let tries = n - 1;
+        if !self.nodes[i].st.flag {
+            while self.nodes[i].st.idx < tries {
+                let c = self.child(i, self.nodes[i].st.idx);
+                match self.exec(c)? {
+                    Status::Running => return Ok(Status::Running),
+                    Status::Failure => {
+                        self.reset_children(i);
+                        self.nodes[i].st.idx = 0;
+                        self.nodes[i].st.flag = true;
+                        break;
+                    }
+                    Status::Skipped => {
+                        self.nodes[i].st.idx += 1;
+                        self.nodes[i].st.skipped += 1;
+                    }
+                    Status::Success => self.nodes[i].st.idx += 1,
+                    Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+                }
+            }
+            if !self.nodes[i].st.flag {
+                let all_skipped = self.nodes[i].st.skipped == tries;
+                self.reset_children(i);
+                self.nodes[i].st.idx = 0;
+                self.nodes[i].st.skipped = 0;
+                return Ok(if all_skipped {
+                    Status::Skipped
+                } else {
+                    Status::Success
+                });
+            }
+        }
+        let c = self.child(i, n - 1);
+        if self.exec(c)? == Status::Running {
+            return Ok(Status::Running);
+        }
+        self.reset_children(i);
+        self.nodes[i].st.idx = 0;
+        self.nodes[i].st.flag = false;
+        Ok(Status::Failure)
+    }
+
+    /// TryCatch's halt: with `catch_on_halt`, a halt inside the try block runs the
+    /// catch once (halted if it keeps running).
+    pub(crate) fn halt_try_catch(&mut self, i: usize, catch_on_halt: Param<bool>) {
+        let n = self.nodes[i].len;
+        let catch = self.bool_param(i, catch_on_halt, "catch_on_halt").unwrap_or(false);
+        if catch && !self.nodes[i].st.flag && self.nodes[i].status.is_active() && n >= 2 {
+            for k in 0..n - 1 {
+                self.reset_child_at(i, k);
+            }
+            let c = self.child(i, n - 1);
+            match self.exec(c) {
+                Ok(Status::Running) => self.reset_child_at(i, n - 1),
+                Ok(_) => {}
+                Err(e) => {
+                    self.halt_error.get_or_insert(e);
+                }
+            }
+        }
+        self.nodes[i].st.idx = 0;
+        self.nodes[i].st.skipped = 0;
+        self.nodes[i].st.flag = false;
+        self.reset_children(i);
+    }
+
     /// An output port: a `{key}` is written; a literal is ignored, as BT.CPP's
     /// failed `setOutput` is.
     fn write_output(&mut self, i: usize, port: Param<u32>, v: Value) {

@@ -89,7 +89,10 @@ fn example_trees_written_in_btcpp_form_load_in_btcpp() {
         }
         let xml = moa_console::bt::xml_write::write_document(
             &doc,
-            moa_console::bt::xml_write::WriteOptions { btcpp: true },
+            moa_console::bt::xml_write::WriteOptions {
+                btcpp: true,
+                ..Default::default()
+            },
         );
         // Eight ticks reach the 10 s blend Delay and wait in it; BT.CPP's Delay runs on
         // wall-clock time and ours on a clock that stands still, so both keep waiting.
@@ -167,7 +170,10 @@ fn compiled_step_lists_load_and_tick_like_btcpp() {
         let doc = moa_console::bt::parse_document(&xml, "compiled.xml").unwrap();
         let written = moa_console::bt::xml_write::write_document(
             &doc,
-            moa_console::bt::xml_write::WriteOptions { btcpp: true },
+            moa_console::bt::xml_write::WriteOptions {
+                btcpp: true,
+                ..Default::default()
+            },
         );
         // Each leaf (by uid) succeeds or fails at random, then repeats its last status.
         let leaves = doc

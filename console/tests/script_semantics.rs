@@ -105,7 +105,11 @@ fn a_syntax_error_is_a_load_error_at_its_column() {
 #[test]
 fn try_catch_runs_the_catch_after_a_failure_and_then_fails() {
     let xml = wrap(r#"<TryCatch><DoA/><DoB/><DoCleanup/></TryCatch>"#);
-    let mut t = tree(&xml, &[("DoA", "S"), ("DoB", "R,F"), ("DoCleanup", "R,S")], ManualClock::new());
+    let mut t = tree(
+        &xml,
+        &[("DoA", "S"), ("DoB", "R,F"), ("DoCleanup", "R,S")],
+        ManualClock::new(),
+    );
     let (ticks, root) = run(&mut t, 10);
     assert_eq!(
         ticks,
@@ -118,7 +122,10 @@ fn try_catch_runs_the_catch_after_a_failure_and_then_fails() {
     assert_eq!(root, Status::Failure);
     let mut t = tree(&xml, &[], ManualClock::new());
     let (ticks, root) = run(&mut t, 10);
-    assert_eq!(ticks, vec![vec!["DoA:start=S".to_string(), "DoB:start=S".into()]]);
+    assert_eq!(
+        ticks,
+        vec![vec!["DoA:start=S".to_string(), "DoB:start=S".into()]]
+    );
     assert_eq!(root, Status::Success, "no failure: the catch never runs");
 }
 
@@ -137,5 +144,9 @@ fn try_catch_with_catch_on_halt_cleans_up_when_halted_in_the_try_block() {
             _ => None,
         })
         .collect();
-    assert_eq!(calls, vec!["DoCleanup::3".to_string()], "the catch ran once during the halt");
+    assert_eq!(
+        calls,
+        vec!["DoCleanup::3".to_string()],
+        "the catch ran once during the halt"
+    );
 }

@@ -232,7 +232,13 @@ pub fn as_written(case: &Case) -> Case {
     use moa_console::bt::xml_write::{write_document, WriteOptions};
     let doc = moa_console::bt::parse_document(&case.xml, "case.xml").expect("generated XML parses");
     Case {
-        xml: write_document(&doc, WriteOptions { btcpp: true }),
+        xml: write_document(
+            &doc,
+            WriteOptions {
+                btcpp: true,
+                ..Default::default()
+            },
+        ),
         ..case.clone()
     }
 }

@@ -8,6 +8,7 @@ pub mod diagnostics;
 pub mod dry_run;
 pub mod engine;
 pub mod estimate;
+pub mod include;
 pub mod known_leaves;
 pub mod model;
 pub mod render;
@@ -23,11 +24,14 @@ pub use model::{Attr, Document, ExplicitTag, Node, NodeForm, TreeDef};
 pub use span::Span;
 pub use xml_read::{parse_document, ReadError};
 
-/// Read a tree file from disk; the file name is kept for diagnostics.
+/// Read a tree file from disk, with the files its `<include>`s name; the file
+/// name is kept for diagnostics.
 pub fn load_file(path: &std::path::Path) -> Result<Document, ReadError> {
     let text = crate::input::read_text(path).map_err(|e| ReadError::Io {
         file: path.display().to_string(),
         message: e.reason(),
     })?;
-    parse_document(&text, &path.display().to_string())
+    let mut doc = parse_document(&text, &path.display().to_string())?;
+    include::resolve(&mut doc, path)?;
+    Ok(doc)
 }

@@ -97,6 +97,10 @@ pub struct TreeDef {
     /// Must be exactly one; the validator says so when it is not.
     pub children: Vec<Node>,
     pub span: Span,
+    /// The file it came from when an `<include>` brought it in; `None` for the
+    /// document's own trees.
+    #[serde(skip)]
+    pub file: Option<String>,
 }
 
 impl TreeDef {
@@ -147,12 +151,18 @@ pub struct ModelEntry {
 pub struct NodesModel {
     pub entries: Vec<ModelEntry>,
     pub span: Span,
+    /// The included file it came from; `None` for the document's own.
+    #[serde(skip)]
+    pub file: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Include {
     pub path: Option<String>,
     pub attrs: Vec<Attr>,
+    /// Its trees were read into the document (`bt::load_file` does that).
+    #[serde(skip)]
+    pub resolved: bool,
     pub span: Span,
 }
 
@@ -295,6 +305,7 @@ impl Document {
                     attrs: attrs(&t.attrs),
                     children: t.children.iter().map(node).collect(),
                     span: Span::default(),
+                    file: t.file.clone(),
                 })
                 .collect(),
             models: self
@@ -302,6 +313,7 @@ impl Document {
                 .iter()
                 .map(|m| NodesModel {
                     span: Span::default(),
+                    file: m.file.clone(),
                     entries: m
                         .entries
                         .iter()
@@ -329,6 +341,7 @@ impl Document {
                     path: i.path.clone(),
                     attrs: attrs(&i.attrs),
                     span: Span::default(),
+                    resolved: i.resolved,
                 })
                 .collect(),
             index: DocIndex::default(),

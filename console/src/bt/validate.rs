@@ -60,6 +60,7 @@ pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
         known_cache: None,
         hints: 0,
         selectors: Vec::new(),
+        in_file: None,
     };
     v.document();
     let mut diagnostics = v.out;
@@ -86,19 +87,25 @@ struct Validator<'a> {
     hints: usize,
     /// Uses of the Selector alias, reported once per file.
     selectors: Vec<Span>,
+    /// The included file of the tree being walked, if it came from one.
+    in_file: Option<&'a str>,
 }
 
 /// Unknown nodes that get a "did you mean" hint; the rest are listed without.
 const MAX_HINTS: usize = 200;
 
 impl<'a> Validator<'a> {
+    /// The file a finding is in: an included tree's own while it is walked.
+    fn file(&self) -> &'a str {
+        self.in_file.unwrap_or(&self.doc.file)
+    }
+
     fn error(&mut self, span: Span, msg: impl Into<String>) {
-        self.out.push(Diagnostic::error(&self.doc.file, span, msg));
+        self.out.push(Diagnostic::error(self.file(), span, msg));
     }
 
     fn warn(&mut self, span: Span, msg: impl Into<String>) {
-        self.out
-            .push(Diagnostic::warning(&self.doc.file, span, msg));
+        self.out.push(Diagnostic::warning(self.file(), span, msg));
     }
 
     fn known_names(&self) -> Vec<&'a str> {
@@ -150,17 +157,15 @@ impl<'a> Validator<'a> {
                 self.warn(a.span, format!("attribute {} of <root> is ignored", a.key));
             }
         }
-        for inc in &doc.includes {
+        for inc in doc.includes.iter().filter(|i| !i.resolved) {
             self.error(
                 inc.span,
-                "<include> is not supported yet: put the included trees into this file",
+                "<include> is read relative to its file: load this tree from a file (bt check FILE)",
             );
         }
-        if doc.models.len() > 1 {
-            self.error(
-                doc.models[1].span,
-                "only one <TreeNodesModel> is allowed per file",
-            );
+        let own: Vec<_> = doc.models.iter().filter(|m| m.file.is_none()).collect();
+        if own.len() > 1 {
+            self.error(own[1].span, "only one <TreeNodesModel> is allowed per file");
         }
         self.models();
         self.trees();
@@ -228,6 +233,7 @@ impl<'a> Validator<'a> {
             self.error(doc.root_span, "the file has no <BehaviorTree>");
         }
         for tree in &doc.trees {
+            self.in_file = tree.file.as_deref();
             match &tree.id {
                 None if several => self.error(
                     tree.span,
@@ -260,9 +266,11 @@ impl<'a> Validator<'a> {
                     format!("the tag <BehaviorTree> with ID '{id}' must have exactly 1 child"),
                 );
             }
+            self.in_file = tree.file.as_deref();
             for root in &tree.children {
                 self.node(root);
             }
+            self.in_file = None;
         }
     }
 

@@ -307,13 +307,13 @@ impl<'t> Parser<'t> {
             Some(Frame::Root) => match name {
                 "BehaviorTree" => {
                     let (id, id_span, attrs) = split_id(attrs, span);
-                    Frame::Tree(TreeDef { id, id_span, attrs, children: Vec::new(), span })
+                    Frame::Tree(TreeDef { id, id_span, attrs, children: Vec::new(), span, file: None })
                 }
-                "TreeNodesModel" => Frame::Model(NodesModel { entries: Vec::new(), span }),
+                "TreeNodesModel" => Frame::Model(NodesModel { entries: Vec::new(), span, file: None }),
                 "include" => {
                     let path = attrs.iter().find(|a| a.key == "path").map(|a| a.value.clone());
                     let attrs = attrs.into_iter().filter(|a| a.key != "path").collect();
-                    Frame::Include(Include { path, attrs, span })
+                    Frame::Include(Include { path, attrs, span, resolved: false })
                 }
                 other => {
                     return Err(self.err(

@@ -10,6 +10,8 @@ use std::fmt::Write;
 pub struct WriteOptions {
     /// Strict BT.CPP output: no extensions.
     pub btcpp: bool,
+    /// Write the trees of included files in place of their `<include>`s.
+    pub inline_includes: bool,
 }
 
 pub fn write_document(doc: &Document, opts: WriteOptions) -> String {
@@ -29,6 +31,9 @@ pub fn write_document(doc: &Document, opts: WriteOptions) -> String {
     attrs(&mut out, &doc.root_attrs);
     out.push_str(">\n");
     for inc in &doc.includes {
+        if opts.inline_includes && inc.resolved {
+            continue;
+        }
         out.push_str("  <include");
         if let Some(p) = &inc.path {
             attr(&mut out, "path", p);
@@ -36,7 +41,12 @@ pub fn write_document(doc: &Document, opts: WriteOptions) -> String {
         attrs(&mut out, &inc.attrs);
         out.push_str("/>\n");
     }
-    for tree in &doc.trees {
+    // An included tree is written by its own file, unless includes are inlined.
+    for tree in doc
+        .trees
+        .iter()
+        .filter(|t| opts.inline_includes || t.file.is_none())
+    {
         out.push_str("  <BehaviorTree");
         if let Some(id) = &tree.id {
             attr(&mut out, "ID", id);
@@ -52,9 +62,20 @@ pub fn write_document(doc: &Document, opts: WriteOptions) -> String {
         }
         out.push_str("  </BehaviorTree>\n");
     }
-    for model in &doc.models {
+    // One <TreeNodesModel> per file: inlined includes bring their entries into it.
+    let models: Vec<&NodesModel> = doc
+        .models
+        .iter()
+        .filter(|m| opts.inline_includes || m.file.is_none())
+        .collect();
+    let groups: Vec<Vec<&ModelEntry>> = if opts.inline_includes && !models.is_empty() {
+        vec![models.iter().flat_map(|m| &m.entries).collect()]
+    } else {
+        models.iter().map(|m| m.entries.iter().collect()).collect()
+    };
+    for entries in groups {
         out.push_str("  <TreeNodesModel>\n");
-        for e in &model.entries {
+        for e in entries {
             let _ = write!(out, "    <{}", e.kind.as_str());
             attr(&mut out, "ID", &e.id);
             attrs(&mut out, &e.attrs);

@@ -147,6 +147,9 @@ pub struct FmtArgs {
     /// Strict BT.CPP output: Selector becomes Fallback, BTCPP_format="4" is added.
     #[arg(long)]
     btcpp: bool,
+    /// Write the trees of `<include>`d files into this one, in place of the includes.
+    #[arg(long)]
+    inline_includes: bool,
     /// Write here instead of stdout.
     #[arg(short, long, value_name = "FILE")]
     output: Option<PathBuf>,
@@ -584,7 +587,13 @@ fn fmt(a: FmtArgs) -> Result<ExitCode> {
     let Some(doc) = load_or_report(&a.tree)? else {
         return Ok(ExitCode::from(1));
     };
-    let xml = write_document(&doc, WriteOptions { btcpp: a.btcpp });
+    let xml = write_document(
+        &doc,
+        WriteOptions {
+            btcpp: a.btcpp,
+            inline_includes: a.inline_includes,
+        },
+    );
     match a.output {
         Some(p) => {
             std::fs::write(&p, xml).with_context(|| format!("cannot write {}", p.display()))?

@@ -957,7 +957,10 @@ fn tree_text(xml: &str, name: &str) -> String {
     match crate::bt::parse_document(xml, name) {
         Ok(doc) => crate::bt::xml_write::write_document(
             &doc,
-            crate::bt::xml_write::WriteOptions { btcpp: true },
+            crate::bt::xml_write::WriteOptions {
+                btcpp: true,
+                ..Default::default()
+            },
         ),
         Err(_) => xml.to_string(),
     }

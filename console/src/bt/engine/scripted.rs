@@ -329,7 +329,9 @@ impl Tree {
     /// catch once (halted if it keeps running).
     pub(crate) fn halt_try_catch(&mut self, i: usize, catch_on_halt: Param<bool>) {
         let n = self.nodes[i].len;
-        let catch = self.bool_param(i, catch_on_halt, "catch_on_halt").unwrap_or(false);
+        let catch = self
+            .bool_param(i, catch_on_halt, "catch_on_halt")
+            .unwrap_or(false);
         if catch && !self.nodes[i].st.flag && self.nodes[i].status.is_active() && n >= 2 {
             for k in 0..n - 1 {
                 self.reset_child_at(i, k);

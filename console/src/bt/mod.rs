@@ -15,6 +15,7 @@ pub mod render;
 pub mod schema;
 pub mod script;
 pub mod span;
+pub mod upgrade;
 pub mod validate;
 pub mod xml_read;
 pub mod xml_write;

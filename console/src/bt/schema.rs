@@ -264,12 +264,30 @@ pub static BUILTINS: &[Builtin] = &[
 /// The paper's planner writes `<Selector>`; BT.CPP 4 only knows `Fallback`.
 pub const SELECTOR_ALIAS: &str = "Selector";
 
+/// v3 names BT.CPP 4.10 still registers, with their v4 names.
+pub const V3_ALIASES: &[(&str, &str)] = &[("SequenceStar", "SequenceWithMemory")];
+
+/// What to write instead of a v3 node BT.CPP 4 no longer knows.
+pub fn v3_hint(id: &str) -> Option<&'static str> {
+    Some(match id {
+        "BlackboardCheckInt" | "BlackboardCheckDouble" | "BlackboardCheckString"
+        | "BlackboardCheckBool" => {
+            "a BT.CPP v3 node: in v4 write <Precondition if=\"key == value\" else=\"FAILURE\"> around the child, or a _skipIf / _failureIf script"
+        }
+        "SubTreePlus" => "v3's SubTreePlus is v4's <SubTree> (bt fmt --upgrade rewrites it)",
+        "SequenceStar" => "v3's SequenceStar is v4's SequenceWithMemory",
+        _ => return None,
+    })
+}
+
 pub fn builtin(name: &str) -> Option<&'static Builtin> {
     static INDEX: std::sync::OnceLock<std::collections::HashMap<&'static str, &'static Builtin>> =
         std::sync::OnceLock::new();
     let index = INDEX.get_or_init(|| BUILTINS.iter().map(|b| (b.name, b)).collect());
     let name = if name == SELECTOR_ALIAS {
         "Fallback"
+    } else if let Some((_, v4)) = V3_ALIASES.iter().find(|(v3, _)| *v3 == name) {
+        v4
     } else {
         name
     };

@@ -141,7 +141,7 @@ impl<'a> Validator<'a> {
         match doc.root_attr("BTCPP_format") {
             None => self.warn(
                 doc.root_span,
-                "<root> has no BTCPP_format attribute (BT.CPP 4 expects BTCPP_format=\"4\")",
+                "<root> has no BTCPP_format attribute: BT.CPP 4 loads it with the warning \"Please check if your XML is compatible with version 4.x of BT.CPP\" (bt fmt --upgrade rewrites a v3 tree)",
             ),
             Some(a) if a.value != "4" => self.warn(
                 a.span,
@@ -307,9 +307,12 @@ impl<'a> Validator<'a> {
         }
         if node.form == NodeForm::Compact {
             if let Some(a) = node.attr("ID") {
+                let hint = schema::v3_hint(&node.id)
+                    .map(|h| format!(" ({h})"))
+                    .unwrap_or_default();
                 self.error(
                     a.span,
-                    format!("an ID attribute on the compact form <{}>: write <Action ID=\"..\"/> or drop it", node.id),
+                    format!("an ID attribute on the compact form <{}>: write <Action ID=\"..\"/> or drop it{hint}", node.id),
                 );
             }
         }
@@ -366,6 +369,12 @@ impl<'a> Validator<'a> {
         self.script_port(node, b);
         if node.id == schema::SELECTOR_ALIAS {
             self.selectors.push(node.id_span);
+        }
+        if let Some((v3, v4)) = schema::V3_ALIASES.iter().find(|(v3, _)| *v3 == node.id) {
+            self.warn(
+                node.id_span,
+                format!("{v3} is BT.CPP v3's name of {v4}; BT.CPP 4 still accepts it (bt fmt --upgrade renames it)"),
+            );
         }
         if let NodeForm::Explicit(tag) = node.form {
             let expected = match b.category {
@@ -585,7 +594,9 @@ impl<'a> Validator<'a> {
             );
         }
         if !node.children.is_empty() || (self.opts.known_leaves.is_some() && !declared) {
-            let hint = if self.hints < MAX_HINTS {
+            let hint = if let Some(h) = schema::v3_hint(&node.id) {
+                format!(": {h}")
+            } else if self.hints < MAX_HINTS {
                 self.hints += 1;
                 if self.known_cache.is_none() {
                     self.known_cache = Some(self.known_names());

@@ -150,6 +150,10 @@ pub struct FmtArgs {
     /// Write the trees of `<include>`d files into this one, in place of the includes.
     #[arg(long)]
     inline_includes: bool,
+    /// Rewrite a BT.CPP v3 tree as v4 (as BT.CPP's convert_v3_to_v4.py does);
+    /// each change is listed on stderr.
+    #[arg(long)]
+    upgrade: bool,
     /// Write here instead of stdout.
     #[arg(short, long, value_name = "FILE")]
     output: Option<PathBuf>,
@@ -584,9 +588,14 @@ fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
 }
 
 fn fmt(a: FmtArgs) -> Result<ExitCode> {
-    let Some(doc) = load_or_report(&a.tree)? else {
+    let Some(mut doc) = load_or_report(&a.tree)? else {
         return Ok(ExitCode::from(1));
     };
+    if a.upgrade {
+        for note in moa_console::bt::upgrade::v3_to_v4(&mut doc) {
+            eprintln!("{}", moa_plugin_api::diagnostics::printable(&note));
+        }
+    }
     let xml = write_document(
         &doc,
         WriteOptions {

@@ -2,11 +2,13 @@
 their leaf-call traces as JSON, for tests/btcpp_differential.rs.
 
 stdin: {"actions": [ids], "conditions": [ids], "cases": [{"xml", "scripts": {uid: [S|F|R..]}, "ticks"}]}
+  a case may name its own "actions" and "conditions", and a "path" to load instead of "xml"
 stdout: {"version": ..., "results": [{"ticks": [{"calls": [[op, uid, status]], "root": S}], "error": str|null,
          "blackboard": {key: string|null} when the case asks for it ("blackboard": true)}]}
 Each leaf instance (by uid) plays its script; the last value repeats.
 """
 import json
+import os
 import sys
 
 import behaviortreepy as bt
@@ -33,6 +35,8 @@ def run_case(spec, actions, conditions):
     def halted(node):
         log.append(["halt", node.uid(), None])
 
+    actions = spec.get("actions", actions)
+    conditions = spec.get("conditions", conditions)
     factory = bt.BehaviorTreeFactory()
     for a in actions:
         factory.register_simple_stateful_action(a, lambda n: play(n, "start"), lambda n: play(n, "tick"), halted)
@@ -40,7 +44,10 @@ def run_case(spec, actions, conditions):
         factory.register_simple_condition(c, lambda n: play(n, "start"))
     out = {"ticks": [], "error": None}
     try:
-        tree = factory.create_tree_from_text(spec["xml"])
+        if spec.get("path"):
+            tree = factory.create_tree_from_file(spec["path"])
+        else:
+            tree = factory.create_tree_from_text(spec["xml"])
     except Exception as e:  # noqa: BLE001 - reported to the Rust side
         out["error"] = "load: %s" % e
         return out
@@ -73,7 +80,16 @@ def root_entries(bb):
 
 def main():
     req = json.load(sys.stdin)
-    results = [run_case(c, req["actions"], req["conditions"]) for c in req["cases"]]
+    # BT.CPP writes its warnings to C's stdout: send them to stderr, keep stdout for JSON.
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        results = [run_case(c, req["actions"], req["conditions"]) for c in req["cases"]]
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
     json.dump({"version": bt.__version__, "results": results}, sys.stdout)
 
 

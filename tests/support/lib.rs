@@ -263,6 +263,19 @@ pub fn random_case(rng: &mut StdRng) -> Case {
     }
 }
 
+/// A leaf that succeeds at once.
+pub struct Succeeds;
+
+impl Leaf for Succeeds {
+    fn start(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        Ok(Status::Success)
+    }
+    fn tick(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        Ok(Status::Success)
+    }
+    fn halt(&mut self, _: &mut LeafCtx<'_>) {}
+}
+
 /// A leaf that plays its uid's script.
 struct Scripted {
     script: Vec<Status>,

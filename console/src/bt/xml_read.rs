@@ -347,7 +347,9 @@ impl<'t> Parser<'t> {
                 let direction = match name {
                     "input_port" => PortDirection::Input,
                     "output_port" => PortDirection::Output,
-                    "inout_port" => PortDirection::InOut,
+                    // Groot 1's name for an in/out port, still in Nav2's model file;
+                    // BT.CPP skips elements it does not read here.
+                    "inout_port" | "bidirectional_port" => PortDirection::InOut,
                     other => {
                         return Err(self.err(
                             span,

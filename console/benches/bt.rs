@@ -40,6 +40,21 @@ pub fn nested(leaf: &str) -> String {
     s
 }
 
+/// The scripted shape of docs/benchmarks.md: a Sequence of 999 leaves (1,000
+/// nodes), each with a `_skipIf`, every tenth a `Script` that touches numbers.
+pub fn scripted() -> String {
+    let mut s = String::from("<root BTCPP_format=\"4\"><BehaviorTree ID=\"Main\"><Sequence>\n");
+    for k in 0..999 {
+        if k % 10 == 9 {
+            s.push_str("<Script code=\"m := n * 2 + 1\" _skipIf=\"n &gt; 5\"/>\n");
+        } else {
+            s.push_str("<AlwaysSuccess _skipIf=\"n &gt; 5\"/>\n");
+        }
+    }
+    s.push_str("</Sequence></BehaviorTree></root>\n");
+    s
+}
+
 fn load(xml: &str) -> Tree {
     let doc = parse_document(xml, "bench.xml").expect("bench XML parses");
     let mut f = ScriptedFactory::default();
@@ -58,6 +73,7 @@ fn benches(c: &mut Criterion) {
         ("flat_10000_AlwaysSuccess", flat(10_000, builtin)),
         ("nested_10x10x100_AlwaysSuccess", nested(builtin)),
         ("flat_10000_custom_leaves", flat(10_000, custom)),
+        ("scripted_1000", scripted()),
     ] {
         g.bench_function(name, |b| b.iter(|| black_box(load(black_box(&xml)))));
     }
@@ -83,20 +99,38 @@ fn benches(c: &mut Criterion) {
     ] {
         let mut tree = load(&xml);
         tree.set_recording(events);
-        g.bench_function(name, |b| {
-            b.iter_batched_ref(
-                || (),
-                |_| {
-                    let s = tree.tick_exactly_once().expect("tick");
-                    // Consume the events as a subscriber would.
-                    black_box(tree.drain_events().count());
-                    black_box(s)
-                },
-                BatchSize::SmallInput,
-            )
-        });
+        tick_bench(&mut g, name, &mut tree);
+    }
+    for (name, events) in [
+        ("scripted_1000_events_on", true),
+        ("scripted_1000_events_off", false),
+    ] {
+        let mut tree = load(&scripted());
+        tree.set_recording(events);
+        tree.blackboard_mut()
+            .set(0, "n", moa_console::bt::script::Value::Int(1));
+        tick_bench(&mut g, name, &mut tree);
     }
     g.finish();
+}
+
+fn tick_bench(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    tree: &mut Tree,
+) {
+    g.bench_function(name, |b| {
+        b.iter_batched_ref(
+            || (),
+            |_| {
+                let s = tree.tick_exactly_once().expect("tick");
+                // Consume the events as a subscriber would.
+                black_box(tree.drain_events().count());
+                black_box(s)
+            },
+            BatchSize::SmallInput,
+        )
+    });
 }
 
 criterion_group! {

@@ -27,6 +27,18 @@ def nested():
             + "</Sequence></BehaviorTree></root>\n")
 
 
+def scripted():
+    """docs/benchmarks.md's scripted shape: 999 leaves with a _skipIf, every tenth a Script."""
+    leaves = []
+    for k in range(999):
+        if k % 10 == 9:
+            leaves.append('<Script code="m := n * 2 + 1" _skipIf="n &gt; 5"/>')
+        else:
+            leaves.append('<AlwaysSuccess _skipIf="n &gt; 5"/>')
+    return ('<root BTCPP_format="4"><BehaviorTree ID="Main"><Sequence>\n'
+            + "\n".join(leaves) + "\n</Sequence></BehaviorTree></root>\n")
+
+
 def cpu(fn, reps):
     samples = []
     for _ in range(reps):
@@ -48,6 +60,12 @@ def main():
     assert tree.tick_exactly_once() == bt.NodeStatus.SUCCESS
     # One tick per sample is below process_time's resolution on some kernels: time 100.
     out["tick_flat_10000_us"] = cpu(lambda: [tree.tick_exactly_once() for _ in range(100)], 30) / 100
+    xml = scripted()
+    out["load_scripted_1000_us"] = cpu(lambda: factory.create_tree_from_text(xml), 30)
+    tree = factory.create_tree_from_text(xml)
+    tree.root_blackboard().set_int("n", 1)
+    assert tree.tick_exactly_once() == bt.NodeStatus.SUCCESS
+    out["tick_scripted_1000_us"] = cpu(lambda: [tree.tick_exactly_once() for _ in range(100)], 30) / 100
     print(json.dumps(out))
 
 

@@ -88,6 +88,7 @@ pub fn glyph_of(category: Category, id: &str) -> &'static str {
             "ReactiveFallback" => "⁇",
             "Parallel" | "ParallelAll" => "⇉",
             "IfThenElse" | "WhileDoElse" => "◇",
+            "TryCatch" => "⚑",
             _ => "⋔", // Switch2..6
         },
         Category::Decorator => match id {
@@ -98,6 +99,9 @@ pub fn glyph_of(category: Category, id: &str) -> &'static str {
             "ForceFailure" => "⊥",
             "KeepRunningUntilFailure" => "∞",
             "RunOnce" => "1",
+            "Precondition" => "⊢",
+            "SkipUnlessUpdated" | "WaitValueUpdate" => "Δ",
+            id if id.starts_with("Loop") => "∀",
             _ => "◷", // Delay, Timeout
         },
     }
@@ -142,6 +146,18 @@ pub fn label(info: &NodeInfo) -> String {
             info.port("max_failures").unwrap_or("1")
         )),
         id if id.starts_with("Switch") => info.port("variable").map(|v| format!("on {v}")),
+        "Script" | "ScriptCondition" => info.port("code").map(|c| format!("[{c}]")),
+        "Precondition" => info.port("if").map(|c| format!("if [{c}]")),
+        "SetBlackboard" => Some(format!(
+            "{} ← {}",
+            info.port("output_key").unwrap_or("?"),
+            info.port("value").unwrap_or("")
+        )),
+        "UnsetBlackboard" => info.port("key").map(str::to_string),
+        "WasEntryUpdated" | "SkipUnlessUpdated" | "WaitValueUpdate" => {
+            info.port("entry").map(str::to_string)
+        }
+        id if id.starts_with("Loop") => info.port("queue").map(|q| format!("over {q}")),
         _ => None,
     };
     let shown_id = info
@@ -156,6 +172,12 @@ pub fn label(info: &NodeInfo) -> String {
     if let Some(p) = params {
         s.push(' ');
         s.push_str(&p);
+    }
+    // Pre/post conditions decide whether and how the node runs: show them.
+    for key in crate::bt::schema::SCRIPT_ATTRS {
+        if let Some(code) = info.port(key) {
+            s.push_str(&format!(" {key}[{code}]"));
+        }
     }
     s
 }

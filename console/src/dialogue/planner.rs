@@ -117,6 +117,14 @@ pub fn tree_grammar(v: &Vocabulary) -> String {
             alts(v.condition_ids())
         );
     }
+    if v.scripts {
+        // A small, always-valid part of BT.CPP's scripting: set or step a
+        // number, test one against a number.
+        leaf.extend(["script", "scriptcond"]);
+        g += "script: \"<Script code=\\\"\" VAR (\" := \" | \" += \" | \" -= \") NUM \"\\\"/>\\n\"\n";
+        g += "scriptcond: \"<ScriptCondition code=\\\"\" VAR (\" == \" | \" != \" | \" &lt; \" | \" &gt; \" | \" &lt;= \" | \" &gt;= \") NUM \"\\\"/>\\n\"\n";
+        g += "VAR: /[a-z][a-z_]{0,15}/\nNUM: /[0-9]{1,3}/\n";
+    }
     g += &format!("leaf: {}\n", leaf.join(" | "));
     g += "n1: leaf\n";
     for d in 2..=GRAMMAR_DEPTH {
@@ -247,6 +255,7 @@ impl Planner<'_> {
                 instruction => instruction,
                 actions => self.vocabulary.actions,
                 conditions => self.vocabulary.conditions,
+                scripts => self.vocabulary.scripts,
             },
         )?;
         self.tree_from("generate", prompt, on_repair)
@@ -343,6 +352,7 @@ mod tests {
             actions: vec![e("Go"), e("InformStaffProblem")],
             conditions: vec![e("IsThere")],
             staff: None,
+            scripts: false,
         }
     }
 
@@ -360,6 +370,27 @@ mod tests {
             &g,
             &tree.replace("<Selector>\n", "<Selector>\n<Bogus/>\n")
         ));
+    }
+
+    #[test]
+    fn with_scripts_the_grammar_allows_script_nodes_that_load_and_run() {
+        let v = Vocabulary {
+            scripts: true,
+            ..vocab()
+        };
+        let g = tree_grammar(&v);
+        let tree = "<root BTCPP_format=\"4\" main_tree_to_execute=\"MainTree\">\n<BehaviorTree ID=\"MainTree\">\n<Sequence>\n<Script code=\"tries := 0\"/>\n<Repeat num_cycles=\"3\">\n<Sequence>\n<Action ID=\"Go\"/>\n<Script code=\"tries += 1\"/>\n</Sequence>\n</Repeat>\n<ScriptCondition code=\"tries &gt;= 3\"/>\n</Sequence>\n</BehaviorTree>\n</root>\n";
+        assert!(accepts(&g, tree), "{g}");
+        assert!(
+            check_tree(tree, &v).is_empty(),
+            "{:?}",
+            check_tree(tree, &v)
+        );
+        assert!(
+            !accepts(&tree_grammar(&vocab()), tree),
+            "not without the vocabulary allowing scripts"
+        );
+        assert!(!accepts(&g, &tree.replace("tries += 1", "tries += ")));
     }
 
     #[test]
@@ -478,6 +509,7 @@ mod tests {
             ],
             conditions: vec![],
             staff: Some("InformStaffProblem".into()),
+            scripts: false,
         }
     }
 
@@ -535,6 +567,7 @@ mod tests {
             }],
             conditions: vec![],
             staff: None,
+            scripts: false,
         };
         let ok = r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Action ID="Go"/></BehaviorTree></root>"#;
         assert!(check_tree(ok, &v).is_empty());

@@ -130,6 +130,7 @@ fn vocab() -> Vocabulary {
             ..Entry::default()
         }],
         staff: None,
+        scripts: false,
     }
 }
 

@@ -60,6 +60,9 @@ pub struct Vocabulary {
     pub conditions: Vec<Entry>,
     /// The action a failed step falls back to (the paper's InformStaffProblem).
     pub staff: Option<String>,
+    /// The planner may write BT.CPP scripts (`Script`, `ScriptCondition`,
+    /// `_skipIf`…) over blackboard values (`[vocabulary] scripts = true`).
+    pub scripts: bool,
 }
 
 impl Vocabulary {

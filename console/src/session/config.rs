@@ -160,6 +160,9 @@ pub struct VocabularyTable {
     pub actions: IndexMap<String, ActionSpec>,
     #[serde(default)]
     pub conditions: IndexMap<String, String>,
+    /// Let the planner write BT.CPP scripts (Script, ScriptCondition, _skipIf…).
+    #[serde(default)]
+    pub scripts: bool,
 }
 
 impl VocabularyTable {
@@ -201,6 +204,7 @@ impl VocabularyTable {
             actions,
             conditions,
             staff,
+            scripts: self.scripts,
         }
     }
 }

@@ -141,6 +141,8 @@ impl Builder<'_, '_> {
                 let category = match b.category {
                     schema::Category::Control => Category::Control,
                     schema::Category::Decorator => Category::Decorator,
+                    // ScriptCondition is a ConditionNode in BT.CPP.
+                    schema::Category::Leaf if b.name == "ScriptCondition" => Category::Condition,
                     schema::Category::Leaf => Category::Action,
                 };
                 let tag = match self.script_tag(node, b.name)? {

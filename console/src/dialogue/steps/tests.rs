@@ -58,6 +58,7 @@ fn smoothie() -> Vocabulary {
         ],
         conditions: conds.iter().map(|c| Entry::plain(c, "")).collect(),
         staff: Some("InformStaffProblem".into()),
+        scripts: false,
     }
 }
 

@@ -57,6 +57,7 @@ pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
         out: Vec::new(),
         summary: Summary::default(),
         hint_cache: HashMap::new(),
+        script_cache: HashMap::new(),
         known_cache: None,
         hints: 0,
         selectors: Vec::new(),
@@ -79,6 +80,8 @@ struct Validator<'a> {
     summary: Summary,
     /// Leaf ID → "did you mean" against built-ins; big flat trees repeat IDs.
     hint_cache: HashMap<String, String>,
+    /// Scripts parsed so far and their syntax error, if any.
+    script_cache: HashMap<&'a str, Option<crate::bt::script::SyntaxError>>,
     /// Every name a leaf may have, built once for "did you mean" (it used to
     /// be rebuilt for each unknown node).
     known_cache: Option<Vec<&'a str>>,
@@ -339,8 +342,17 @@ impl<'a> Validator<'a> {
     }
 
     /// A script attribute must parse (BT.CPP parses them when it builds the tree).
-    fn script(&mut self, a: &super::Attr) {
-        if let Err(e) = crate::bt::script::Script::parse(&a.value) {
+    /// Each distinct script is parsed once (a tree repeats its conditions).
+    fn script(&mut self, a: &'a super::Attr) {
+        let result = match self.script_cache.get(a.value.as_str()) {
+            Some(r) => r.clone(),
+            None => {
+                let r = crate::bt::script::Script::parse(&a.value).err();
+                self.script_cache.insert(&a.value, r.clone());
+                r
+            }
+        };
+        if let Some(e) = result {
             let span = crate::bt::engine::script_span(a, e.offset);
             self.error(span, format!("{}: {}", a.key, e.message));
         }
@@ -348,7 +360,7 @@ impl<'a> Validator<'a> {
 
     /// `code` and `if` are parsed when the tree is built. An empty one loads, as in
     /// BT.CPP: a no-op for Script, an error when ScriptCondition or Precondition ticks.
-    fn script_port(&mut self, node: &Node, b: &schema::Builtin) {
+    fn script_port(&mut self, node: &'a Node, b: &schema::Builtin) {
         let port = match b.name {
             "Script" | "ScriptCondition" => "code",
             "Precondition" => "if",
@@ -365,7 +377,7 @@ impl<'a> Validator<'a> {
         }
     }
 
-    fn builtin(&mut self, node: &Node, b: &'static schema::Builtin) {
+    fn builtin(&mut self, node: &'a Node, b: &'static schema::Builtin) {
         self.script_port(node, b);
         if node.id == schema::SELECTOR_ALIAS {
             self.selectors.push(node.id_span);

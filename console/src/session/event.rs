@@ -711,6 +711,15 @@ mod tests {
                     counter: Counter { kind, done, total },
                 }
             ),
+            (any::<u32>(), text()).prop_map(|(uid, id)| NodeEvent::Skipped { uid, id }),
+            (any::<u32>(), text(), text(), proptest::option::of(text())).prop_map(
+                |(uid, id, key, value)| NodeEvent::BlackboardWrite {
+                    uid,
+                    id,
+                    key,
+                    value
+                }
+            ),
         ]
     }
 

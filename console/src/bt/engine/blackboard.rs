@@ -4,8 +4,8 @@
 //! as strings (BT.CPP's string conversion on use).
 
 use crate::bt::script::{Value, Vars};
+use rustc_hash::FxHashMap as HashMap;
 use std::borrow::Cow;
-use std::collections::HashMap;
 
 /// One entry: empty until written (a port declared it, or `:=` failed).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -86,21 +86,23 @@ impl Blackboard {
         };
         for _ in 0..=self.scopes.len() {
             let s = &self.scopes[scope];
+            let Some(parent) = s.parent else { break };
             if s.entries.contains_key(key) {
                 break;
             }
-            match (s.parent, s.remaps.get(key)) {
-                (Some(parent), Some(pk)) => {
-                    scope = parent;
-                    key = pk;
-                }
-                (Some(parent), None) if s.autoremap && !key.starts_with('_') => scope = parent,
-                _ => break,
+            if let Some(pk) = s.remaps.get(key) {
+                scope = parent;
+                key = pk;
+            } else if s.autoremap && !key.starts_with('_') {
+                scope = parent;
+            } else {
+                break;
             }
         }
         (scope, key)
     }
 
+    /// BT.CPP `getEntry`: this scope, then a remap or autoremap to the parent.
     pub fn entry(&self, scope: usize, key: &str) -> Option<&Entry> {
         let (s, k) = self.place(scope, key);
         self.scopes[s].entries.get(k)
@@ -122,24 +124,34 @@ impl Blackboard {
     /// Writes an entry (creating it where BT.CPP would) and bumps its sequence.
     pub fn set(&mut self, scope: usize, key: &str, value: impl Into<Value>) {
         let (s, k) = self.place(scope, key);
-        let k = k.to_string();
-        self.write(s, k, Some(value.into()));
+        // `place` borrows self: copy the key out only when it is not the caller's.
+        if std::ptr::eq(k, key) {
+            self.write(s, key, Some(value.into()));
+        } else {
+            let k = k.to_string();
+            self.write(s, &k, Some(value.into()));
+        }
     }
 
     /// Sets an entry in this very scope (SubTree literal ports).
     pub fn set_local(&mut self, scope: usize, key: &str, value: impl Into<Value>) {
-        self.write(scope, key.to_string(), Some(value.into()));
+        self.write(scope, key, Some(value.into()));
     }
 
-    fn write(&mut self, scope: usize, key: String, value: Option<Value>) {
+    /// Stores a value; allocates only for a new entry (and for the log).
+    fn write(&mut self, scope: usize, key: &str, value: Option<Value>) {
         if let Some(log) = &mut self.log {
             log.push(Write {
                 scope,
-                key: key.clone(),
+                key: key.to_string(),
                 value: value.clone(),
             });
         }
-        let e = self.scopes[scope].entries.entry(key).or_default();
+        let entries = &mut self.scopes[scope].entries;
+        let e = match entries.get_mut(key) {
+            Some(e) => e,
+            None => entries.entry(key.to_string()).or_default(),
+        };
         e.seq += 1;
         e.value = value;
     }
@@ -148,7 +160,7 @@ impl Blackboard {
     pub fn clear_retyped(&mut self, scope: usize, key: &str) {
         let (s, k) = self.place(scope, key);
         let k = k.to_string();
-        self.write(s, k.clone(), None);
+        self.write(s, &k, None);
         if let Some(e) = self.scopes[s].entries.get_mut(&k) {
             e.retyped = true;
         }

@@ -82,6 +82,7 @@ pub fn build_tree(
         doc,
         known: opts.known_leaves,
         factory,
+        parsed: Default::default(),
         tree: Tree {
             file: doc.file.clone(),
             nodes: Vec::with_capacity(capacity),
@@ -115,13 +116,16 @@ struct Builder<'d, 'f> {
     known: Option<&'d KnownLeaves>,
     factory: &'f mut dyn LeafFactory,
     tree: Tree,
+    /// Source → index in `tree.scripts`: a script written many times is parsed
+    /// once and shared (scripts are immutable).
+    parsed: std::collections::HashMap<&'d str, u32>,
 }
 
-impl Builder<'_, '_> {
+impl<'d> Builder<'d, '_> {
     /// Adds `node` (and everything below it); returns its index.
     fn add(
         &mut self,
-        node: &Node,
+        node: &'d Node,
         parent: Option<u32>,
         depth: u32,
         scope: u32,
@@ -265,18 +269,23 @@ impl Builder<'_, '_> {
     }
 
     /// Parses a script attribute once, at load; a syntax error names the place in the file.
-    fn script(&mut self, attr: &crate::bt::Attr) -> Result<u32, BuildError> {
+    fn script(&mut self, attr: &'d crate::bt::Attr) -> Result<u32, BuildError> {
+        if let Some(&k) = self.parsed.get(attr.value.as_str()) {
+            return Ok(k);
+        }
         let script = Script::parse(&attr.value).map_err(|e| BuildError::Script {
             file: self.doc.file.clone(),
             span: script_span(attr, e.offset),
             message: format!("{}: {}", attr.key, e.message),
         })?;
         self.tree.scripts.push(script);
-        Ok(self.tree.scripts.len() as u32 - 1)
+        let k = self.tree.scripts.len() as u32 - 1;
+        self.parsed.insert(&attr.value, k);
+        Ok(k)
     }
 
     /// The node's pre/post-condition scripts: 1 + their index, or 0 without any.
-    fn conditions(&mut self, node: &Node) -> Result<u32, BuildError> {
+    fn conditions(&mut self, node: &'d Node) -> Result<u32, BuildError> {
         let mut c = Conditions::default();
         let mut any = false;
         for a in &node.attrs {
@@ -302,7 +311,7 @@ impl Builder<'_, '_> {
     }
 
     /// `code` / `if`: parsed at load; an empty `code` is BT.CPP's no-op.
-    fn code(&mut self, node: &Node, port: &str) -> Result<u32, BuildError> {
+    fn code(&mut self, node: &'d Node, port: &str) -> Result<u32, BuildError> {
         match node.attr(port) {
             Some(a) if !a.value.is_empty() => self.script(a),
             _ => Ok(NO_SCRIPT),
@@ -402,7 +411,7 @@ impl Builder<'_, '_> {
     }
 
     /// The built-ins that run scripts or touch the blackboard directly.
-    fn script_tag(&mut self, node: &Node, name: &str) -> Result<Option<Tag>, BuildError> {
+    fn script_tag(&mut self, node: &'d Node, name: &str) -> Result<Option<Tag>, BuildError> {
         let entry = |b: &mut Self| {
             let v = node.attr_value("entry").unwrap_or_default();
             let key = blackboard_key(v).unwrap_or(v);

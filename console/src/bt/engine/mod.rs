@@ -370,6 +370,28 @@ pub(crate) enum Tag {
     },
 }
 
+impl Tag {
+    /// A BT.CPP DecoratorNode (SubTree is one): one child, reset when it completes.
+    pub(crate) fn is_decorator(&self) -> bool {
+        matches!(
+            self,
+            Tag::Inverter
+                | Tag::ForceSuccess
+                | Tag::ForceFailure
+                | Tag::Repeat { .. }
+                | Tag::Retry { .. }
+                | Tag::KeepRunningUntilFailure
+                | Tag::RunOnce { .. }
+                | Tag::Delay { .. }
+                | Tag::Timeout { .. }
+                | Tag::SubTree
+                | Tag::Precondition { .. }
+                | Tag::EntryUpdated { .. }
+                | Tag::Loop { .. }
+        )
+    }
+}
+
 /// `Tag::Script` / `Tag::ScriptCondition` with an empty `code`.
 pub(crate) const NO_SCRIPT: u32 = u32::MAX;
 

@@ -3,7 +3,7 @@
 //! the comments name the behaviour where it is easy to get wrong.
 
 use super::leaf::LeafCtx;
-use super::{Category, CounterKind, Event, Status, Tag, TickError, Tree};
+use super::{CounterKind, Event, Status, Tag, TickError, Tree};
 use std::time::Duration;
 
 type R = Result<Status, TickError>;
@@ -26,11 +26,7 @@ impl Tree {
         }
         // BT.CPP's DecoratorNode::executeTick (SubTree is one too): a child left
         // SUCCESS or FAILURE is reset to IDLE, whatever the decorator did.
-        if matches!(
-            self.infos[i].category,
-            Category::Decorator | Category::SubTree
-        ) && self.nodes[i].len == 1
-        {
+        if self.nodes[i].tag.is_decorator() && self.nodes[i].len == 1 {
             let c = self.child(i, 0);
             if self.nodes[c].status.is_completed() {
                 self.reset_status(c);

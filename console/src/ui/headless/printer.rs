@@ -496,6 +496,13 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     label(*uid),
                     render::counter_text(*counter, false)
                 ),
+                ExecEvent::Node(NodeEvent::Skipped { uid, .. }) => {
+                    format!("{t:>8.2}s  - {} skipped", label(*uid))
+                }
+                ExecEvent::Node(NodeEvent::BlackboardWrite { uid, key, value, .. }) => match value {
+                    Some(v) => format!("{t:>8.2}s  ✎ {}: {} := {}", label(*uid), one_line(key), one_line(v)),
+                    None => format!("{t:>8.2}s  ✎ {}: {} unset", label(*uid), one_line(key)),
+                },
                 ExecEvent::Stopped { latency_ms } => format!(
                     "{t:>8.2}s  stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
                 ),

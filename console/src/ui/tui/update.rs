@@ -6,6 +6,7 @@ use super::editor::Editor;
 use super::operator::{Reply, Request};
 use super::sessions::Choice;
 use super::state::{ActionNow, Alert, App, Part, Prompt, QuestionRow, TurnRows, View};
+use crate::bt::engine::NodeEvent;
 use crate::bt::render::Marks;
 use crate::dialogue::run::Decision;
 use crate::dialogue::DialogueEvent;
@@ -530,6 +531,24 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
         ExecEvent::Node(n) => {
             if let Some(m) = &mut app.tree.marks {
                 m.apply(n);
+            }
+            // A script's decision is visible: every blackboard write is a log line.
+            if let NodeEvent::BlackboardWrite {
+                uid,
+                id,
+                key,
+                value,
+            } = n
+            {
+                let who = (*uid as usize)
+                    .checked_sub(1)
+                    .and_then(|i| app.tree.nodes.get(i))
+                    .map_or(id.as_str(), |i| i.display_name())
+                    .to_string();
+                app.log_line(match value {
+                    Some(v) => format!("✎ {who}: {key} := {v}"),
+                    None => format!("✎ {who}: {key} unset"),
+                });
             }
         }
         ExecEvent::Stopped { latency_ms } => app.log_line(format!(

@@ -82,6 +82,7 @@ fn document() -> impl Strategy<Value = Document> {
                 attrs: vec![],
                 children: vec![root],
                 span: Span::default(),
+                file: None,
             })
             .collect(),
         models: vec![],
@@ -130,7 +131,13 @@ fn btcpp_mode_writes_fallback_for_selector() {
         "t.xml",
     )
     .unwrap();
-    let xml = write_document(&doc, WriteOptions { btcpp: true });
+    let xml = write_document(
+        &doc,
+        WriteOptions {
+            btcpp: true,
+            ..Default::default()
+        },
+    );
     assert!(
         xml.contains("<Fallback>")
             && !xml.contains("Selector")

@@ -18,12 +18,16 @@ pub struct Entry {
     /// Emptied by a SetBlackboard literal: BT.CPP retypes the entry as `BT::Any`,
     /// and every later literal onto it throws.
     pub retyped: bool,
+    /// Its key and scope, for the write log (shared: logging a write allocates nothing).
+    key: std::sync::Arc<str>,
+    scope: usize,
 }
 
 #[derive(Debug, Clone, Default)]
 struct Scope {
     parent: Option<usize>,
-    entries: HashMap<String, Entry>,
+    /// key → index in `Blackboard::arena`
+    entries: HashMap<String, u32>,
     /// child key → parent key (`port="{parent_key}"` on the SubTree element)
     remaps: HashMap<String, String>,
     autoremap: bool,
@@ -33,13 +37,32 @@ struct Scope {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Write {
     pub scope: usize,
-    pub key: String,
+    pub key: std::sync::Arc<str>,
     pub value: Option<Value>,
 }
+
+/// Where a script's names live, resolved once and kept while no entry is
+/// created or removed (`Blackboard::epoch`): a script then reads and writes
+/// entries by index, with no hashing.
+#[derive(Debug, Clone, Default)]
+pub struct Site {
+    epoch: u64,
+    scope: usize,
+    /// Per name of the script: its entry's index, or [`MISSING`].
+    slots: Vec<u32>,
+}
+
+const MISSING: u32 = u32::MAX;
 
 #[derive(Debug, Clone, Default)]
 pub struct Blackboard {
     scopes: Vec<Scope>,
+    /// Every live entry; an unset one's slot is reused by the next new entry.
+    arena: Vec<Entry>,
+    free: Vec<u32>,
+    /// Bumped whenever an entry is created or removed; starts at 1 so that a
+    /// fresh [`Site`] (epoch 0) is resolved on first use.
+    epoch: u64,
     /// Writes since the engine last collected them, when recording.
     pub(crate) log: Option<Vec<Write>>,
 }
@@ -48,7 +71,8 @@ impl Blackboard {
     pub fn new() -> Self {
         Blackboard {
             scopes: vec![Scope::default()],
-            log: None,
+            epoch: 1,
+            ..Blackboard::default()
         }
     }
 
@@ -71,14 +95,15 @@ impl Blackboard {
     }
 
     pub fn remap(&mut self, scope: usize, child_key: &str, parent_key: &str) {
+        self.epoch += 1;
         self.scopes[scope]
             .remaps
             .insert(child_key.to_string(), parent_key.to_string());
     }
 
-    /// Where `key` of `scope` lives or would be created (BT.CPP `createEntryImpl`):
-    /// this scope if it holds it, else through a remap or autoremap to the parent.
-    /// The hops are bounded by the number of scopes.
+    /// Where `key` of `scope` lives or would be created (BT.CPP `getEntry` and
+    /// `createEntryImpl`): this scope if it holds it, else through a remap or
+    /// autoremap to the parent. The hops are bounded by the number of scopes.
     fn place<'k>(&'k self, scope: usize, key: &'k str) -> (usize, &'k str) {
         let (mut scope, mut key) = match key.strip_prefix('@') {
             Some(k) => (0, k),
@@ -102,10 +127,14 @@ impl Blackboard {
         (scope, key)
     }
 
+    fn slot(&self, scope: usize, key: &str) -> Option<u32> {
+        let (s, k) = self.place(scope, key);
+        self.scopes[s].entries.get(k).copied()
+    }
+
     /// BT.CPP `getEntry`: this scope, then a remap or autoremap to the parent.
     pub fn entry(&self, scope: usize, key: &str) -> Option<&Entry> {
-        let (s, k) = self.place(scope, key);
-        self.scopes[s].entries.get(k)
+        self.slot(scope, key).map(|i| &self.arena[i as usize])
     }
 
     /// The value of an entry; `None` when it is missing or empty.
@@ -123,62 +152,71 @@ impl Blackboard {
 
     /// Writes an entry (creating it where BT.CPP would) and bumps its sequence.
     pub fn set(&mut self, scope: usize, key: &str, value: impl Into<Value>) {
-        let (s, k) = self.place(scope, key);
-        // `place` borrows self: copy the key out only when it is not the caller's.
-        if std::ptr::eq(k, key) {
-            self.write(s, key, Some(value.into()));
-        } else {
-            let k = k.to_string();
-            self.write(s, &k, Some(value.into()));
-        }
+        let slot = self.create(scope, key, false);
+        self.write(slot, Some(value.into()));
     }
 
     /// Sets an entry in this very scope (SubTree literal ports).
     pub fn set_local(&mut self, scope: usize, key: &str, value: impl Into<Value>) {
-        self.write(scope, key, Some(value.into()));
+        let slot = match self.scopes[scope].entries.get(key) {
+            Some(&i) => i,
+            None => self.insert(scope, key.to_string(), false),
+        };
+        self.write(slot, Some(value.into()));
     }
 
-    /// Stores a value; allocates only for a new entry (and for the log).
-    fn write(&mut self, scope: usize, key: &str, value: Option<Value>) {
+    fn write(&mut self, slot: u32, value: Option<Value>) {
+        let e = &mut self.arena[slot as usize];
         if let Some(log) = &mut self.log {
             log.push(Write {
-                scope,
-                key: key.to_string(),
+                scope: e.scope,
+                key: e.key.clone(),
                 value: value.clone(),
             });
         }
-        let entries = &mut self.scopes[scope].entries;
-        let e = match entries.get_mut(key) {
-            Some(e) => e,
-            None => entries.entry(key.to_string()).or_default(),
-        };
         e.seq += 1;
         e.value = value;
     }
 
-    /// Empties an entry (it stays declared) and marks it retyped (see [`Entry::retyped`]).
-    pub fn clear_retyped(&mut self, scope: usize, key: &str) {
-        let (s, k) = self.place(scope, key);
-        let k = k.to_string();
-        self.write(s, &k, None);
-        if let Some(e) = self.scopes[s].entries.get_mut(&k) {
-            e.retyped = true;
-        }
+    fn insert(&mut self, scope: usize, key: String, scripted: bool) -> u32 {
+        let entry = Entry {
+            scripted,
+            key: key.as_str().into(),
+            scope,
+            ..Entry::default()
+        };
+        let slot = match self.free.pop() {
+            Some(i) => {
+                self.arena[i as usize] = entry;
+                i
+            }
+            None => {
+                self.arena.push(entry);
+                self.arena.len() as u32 - 1
+            }
+        };
+        self.scopes[scope].entries.insert(key, slot);
+        self.epoch += 1;
+        slot
     }
 
-    /// Declares an empty entry where BT.CPP would create it: `scripted` for a
-    /// script's `:=`, else a `{key}` port.
-    pub fn create(&mut self, scope: usize, key: &str, scripted: bool) {
+    /// Empties an entry (it stays declared) and marks it retyped (see [`Entry::retyped`]).
+    pub fn clear_retyped(&mut self, scope: usize, key: &str) {
+        let slot = self.create(scope, key, false);
+        self.write(slot, None);
+        self.arena[slot as usize].retyped = true;
+    }
+
+    /// Declares an empty entry where BT.CPP would create it (`scripted` for a
+    /// script's `:=`, else a `{key}` port), unless it exists; its index.
+    pub fn create(&mut self, scope: usize, key: &str, scripted: bool) -> u32 {
         let (s, k) = self.place(scope, key);
-        if !self.scopes[s].entries.contains_key(k) {
-            let k = k.to_string();
-            self.scopes[s].entries.insert(
-                k,
-                Entry {
-                    scripted,
-                    ..Entry::default()
-                },
-            );
+        match self.scopes[s].entries.get(k) {
+            Some(&i) => i,
+            None => {
+                let k = k.to_string();
+                self.insert(s, k, scripted)
+            }
         }
     }
 
@@ -189,11 +227,14 @@ impl Blackboard {
             Some(k) => (0, k),
             None => (scope, key),
         };
-        if self.scopes[scope].entries.remove(key).is_some() {
+        if let Some(slot) = self.scopes[scope].entries.remove(key) {
+            self.arena[slot as usize] = Entry::default();
+            self.free.push(slot);
+            self.epoch += 1;
             if let Some(log) = &mut self.log {
                 log.push(Write {
                     scope,
-                    key: key.to_string(),
+                    key: key.into(),
                     value: None,
                 });
             }
@@ -205,15 +246,36 @@ impl Blackboard {
         let mut v: Vec<_> = self
             .scopes
             .get(scope)
-            .map(|s| s.entries.iter().map(|(k, e)| (k.as_str(), e)).collect())
+            .map(|s| {
+                s.entries
+                    .iter()
+                    .map(|(k, &i)| (k.as_str(), &self.arena[i as usize]))
+                    .collect()
+            })
             .unwrap_or_default();
         v.sort_by(|a, b| a.0.cmp(b.0));
         v
     }
 
-    /// A scope as a script sees it.
-    pub fn vars(&mut self, scope: usize) -> ScopeVars<'_> {
-        ScopeVars { bb: self, scope }
+    /// A scope as a script sees it, its names resolved through `site`.
+    pub fn vars<'a>(
+        &'a mut self,
+        scope: usize,
+        names: &[String],
+        site: &'a mut Site,
+    ) -> ScopeVars<'a> {
+        if site.epoch != self.epoch || site.scope != scope || site.slots.len() != names.len() {
+            site.slots.clear();
+            site.slots
+                .extend(names.iter().map(|n| self.slot(scope, n).unwrap_or(MISSING)));
+            site.epoch = self.epoch;
+            site.scope = scope;
+        }
+        ScopeVars {
+            bb: self,
+            scope,
+            site,
+        }
     }
 }
 
@@ -229,23 +291,38 @@ impl From<&str> for Value {
     }
 }
 
-/// One scope of a blackboard, for a script.
+/// One scope of a blackboard, for a script: names by the indices its [`Site`] holds.
 pub struct ScopeVars<'a> {
     bb: &'a mut Blackboard,
     scope: usize,
+    site: &'a mut Site,
 }
 
 impl Vars for ScopeVars<'_> {
-    fn get(&self, key: &str) -> Option<Option<&Value>> {
-        self.bb.entry(self.scope, key).map(|e| e.value.as_ref())
+    #[inline]
+    fn get(&self, name: usize, _: &[String]) -> Option<Option<&Value>> {
+        match self.site.slots[name] {
+            MISSING => None,
+            i => Some(self.bb.arena[i as usize].value.as_ref()),
+        }
     }
 
-    fn create(&mut self, key: &str) {
-        self.bb.create(self.scope, key, true);
+    fn create(&mut self, name: usize, names: &[String]) {
+        let current = self.site.epoch == self.bb.epoch;
+        let slot = self.bb.create(self.scope, &names[name], true);
+        self.site.slots[name] = slot;
+        // Only this name's place changed: the rest of the site stays valid.
+        if current {
+            self.site.epoch = self.bb.epoch;
+        }
     }
 
-    fn put(&mut self, key: &str, value: Value) {
-        self.bb.set(self.scope, key, value);
+    #[inline]
+    fn put(&mut self, name: usize, names: &[String], value: Value) {
+        match self.site.slots[name] {
+            MISSING => self.bb.set(self.scope, &names[name], value),
+            i => self.bb.write(i, Some(value)),
+        }
     }
 }
 

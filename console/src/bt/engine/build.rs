@@ -94,6 +94,7 @@ pub fn build_tree(
             strings: Vec::new(),
             switch_cases: Vec::new(),
             scripts: Vec::new(),
+            sites: Vec::new(),
             loops: Vec::new(),
             conditions: Vec::new(),
             written: Vec::new(),
@@ -279,6 +280,7 @@ impl<'d> Builder<'d, '_> {
             message: format!("{}: {}", attr.key, e.message),
         })?;
         self.tree.scripts.push(script);
+        self.tree.sites.push(Default::default());
         let k = self.tree.scripts.len() as u32 - 1;
         self.parsed.insert(&attr.value, k);
         Ok(k)

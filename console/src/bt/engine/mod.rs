@@ -447,6 +447,8 @@ pub struct Tree {
     pub(crate) strings: Vec<String>,
     pub(crate) switch_cases: Vec<Option<Param<u32>>>,
     pub(crate) scripts: Vec<crate::bt::script::Script>,
+    /// Where each script's names live, cached (one per script).
+    pub(crate) sites: Vec<blackboard::Site>,
     pub(crate) loops: Vec<scripted::LoopRt>,
     pub(crate) conditions: Vec<Conditions>,
     /// Blackboard writes the events since the last drain refer to.
@@ -520,7 +522,7 @@ impl Tree {
                 NodeEvent::BlackboardWrite {
                     uid,
                     id: id(uid),
-                    key: w.map(|w| w.key.clone()).unwrap_or_default(),
+                    key: w.map(|w| w.key.to_string()).unwrap_or_default(),
                     value: w.and_then(|w| w.value.as_ref().map(|v| v.to_string())),
                 }
             }

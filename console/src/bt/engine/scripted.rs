@@ -134,14 +134,22 @@ impl Tree {
     /// Runs script `k` in node `i`'s blackboard scope; its writes become events.
     pub(crate) fn run_script(&mut self, i: usize, k: u32) -> Result<Value, TickError> {
         let scope = self.nodes[i].scope as usize;
-        let r = self.scripts[k as usize].run(&mut self.blackboard.vars(scope));
+        let script = &self.scripts[k as usize];
+        let site = &mut self.sites[k as usize];
+        let r = script.run(&mut self.blackboard.vars(scope, script.names(), site));
         self.collect_writes(i);
         r.map_err(|e| self.script_err(i, k, e))
     }
 
     pub(crate) fn test_script(&mut self, i: usize, k: u32) -> Result<bool, TickError> {
-        let v = self.run_script(i, k)?;
-        v.to_bool().map_err(|e| self.script_err(i, k, e))
+        let scope = self.nodes[i].scope as usize;
+        let script = &self.scripts[k as usize];
+        let site = &mut self.sites[k as usize];
+        let r = script.test(&mut self.blackboard.vars(scope, script.names(), site));
+        if script.writes() {
+            self.collect_writes(i);
+        }
+        r.map_err(|e| self.script_err(i, k, e))
     }
 
     fn script_err(&self, i: usize, k: u32, message: String) -> TickError {

@@ -17,39 +17,52 @@ fn not_init(side: &str, op: &str) -> String {
 }
 
 /// `StringToDouble`: `true`/`false`, a registered enum, else the string as a number.
-fn string_to_real(v: &Value, vars: &dyn Vars) -> Result<f64, String> {
+fn string_to_real<V: Vars + ?Sized>(v: &Value, vars: &V) -> Result<f64, String> {
     if let Value::Str(s) = v {
         match s.as_str() {
             "true" => return Ok(1.0),
             "false" => return Ok(0.0),
             _ => {}
         }
-        if let Some(e) = vars.enum_value(s) {
+        if let Some(e) = vars.has_enums().then(|| vars.enum_value(s)).flatten() {
             return Ok(e as f64);
         }
     }
     v.to_real()
 }
 
-pub(crate) struct Eval<'p, 'v> {
+/// A comparison of two numbers; `==` within float epsilon.
+#[inline]
+pub(crate) fn holds(op: CmpOp, a: f64, b: f64) -> bool {
+    match op {
+        CmpOp::Eq => same(a, b),
+        CmpOp::Ne => !same(a, b),
+        CmpOp::Lt => a < b,
+        CmpOp::Gt => a > b,
+        CmpOp::Le => a <= b,
+        CmpOp::Ge => a >= b,
+    }
+}
+
+pub(crate) struct Eval<'p, 'v, V: Vars + ?Sized> {
     pub prog: &'p Program,
-    pub vars: &'v mut dyn Vars,
+    pub vars: &'v mut V,
 }
 
 type R = Result<Option<Value>, String>;
 
-impl Eval<'_, '_> {
+impl<V: Vars + ?Sized> Eval<'_, '_, V> {
     /// An expression's value; `None` is an entry that exists but holds nothing.
     pub fn expr(&mut self, k: u32) -> R {
         match &self.prog.exprs[k as usize] {
             Expr::Lit(v) => Ok(Some(v.clone())),
             Expr::Name(n) => {
-                let name = &self.prog.names[*n as usize];
-                if let Some(e) = self.vars.enum_value(name) {
+                let names = &self.prog.names;
+                if let Some(e) = self.enum_at(*n) {
                     return Ok(Some(Value::Real(e as f64)));
                 }
-                match self.vars.get(name) {
-                    None => Err(format!("Variable not found: {name}")),
+                match self.vars.get(*n as usize, names) {
+                    None => Err(format!("Variable not found: {}", names[*n as usize])),
                     Some(v) => Ok(v.cloned()),
                 }
             }
@@ -87,7 +100,47 @@ impl Eval<'_, '_> {
         })))
     }
 
+    /// Name `n` as a registered enum (enums come before variables in BT.CPP).
+    #[inline]
+    fn enum_at(&self, n: u32) -> Option<i64> {
+        if !self.vars.has_enums() {
+            return None;
+        }
+        self.vars.enum_value(&self.prog.names[n as usize])
+    }
+
+    /// A name or literal that holds a number, read in place (no clone): the
+    /// common case of a pre-condition, evaluated without building values.
+    #[inline]
+    fn number_at(&self, k: u32) -> Option<f64> {
+        let v = match &self.prog.exprs[k as usize] {
+            Expr::Lit(v) => v,
+            Expr::Name(n) => {
+                if self.enum_at(*n).is_some() {
+                    return None;
+                }
+                self.vars.get(*n as usize, &self.prog.names)??
+            }
+            _ => return None,
+        };
+        match v {
+            Value::Real(r) => Some(*r),
+            Value::Int(i) if i.unsigned_abs() < (1u64 << f64::MANTISSA_DIGITS) => Some(*i as f64),
+            _ => None,
+        }
+    }
+
     fn binary(&mut self, op: BinOp, a: u32, b: u32) -> R {
+        if matches!(op, BinOp::Plus | BinOp::Minus | BinOp::Times | BinOp::Div) {
+            if let (Some(l), Some(r)) = (self.number_at(a), self.number_at(b)) {
+                return Ok(Some(Value::Real(match op {
+                    BinOp::Plus => l + r,
+                    BinOp::Minus => l - r,
+                    BinOp::Times => l * r,
+                    _ => l / r,
+                })));
+            }
+        }
         let l = self.expr(a)?;
         let r = self.expr(b)?;
         let l = l.ok_or_else(|| not_init("left", op.as_str()))?;
@@ -133,7 +186,23 @@ impl Eval<'_, '_> {
         }
     }
 
+    /// `a OP b` of two numbers (names or literals), when expression `k` is one.
+    #[inline]
+    pub fn numeric_comparison(&self, k: u32) -> Option<bool> {
+        let Expr::Compare { first, at, len: 1 } = self.prog.exprs[k as usize] else {
+            return None;
+        };
+        let (op, b) = self.prog.chain[at as usize];
+        Some(holds(op, self.number_at(first)?, self.number_at(b)?))
+    }
+
     fn compare(&mut self, first: u32, at: u32, len: u32) -> R {
+        if len == 1 {
+            let (op, k) = self.prog.chain[at as usize];
+            if let (Some(a), Some(b)) = (self.number_at(first), self.number_at(k)) {
+                return Ok(Some(Value::Real(f64::from(u8::from(holds(op, a, b))))));
+            }
+        }
         let mut l = self.expr(first)?;
         for &(op, k) in &self.prog.chain[at as usize..(at + len) as usize] {
             let r = self.expr(k)?;
@@ -152,16 +221,9 @@ impl Eval<'_, '_> {
                     CmpOp::Ge => a >= b,
                 },
                 _ => {
-                    let a = string_to_real(lv, &*self.vars)?;
-                    let b = string_to_real(rv, &*self.vars)?;
-                    match op {
-                        CmpOp::Eq => same(a, b),
-                        CmpOp::Ne => !same(a, b),
-                        CmpOp::Lt => a < b,
-                        CmpOp::Gt => a > b,
-                        CmpOp::Le => a <= b,
-                        CmpOp::Ge => a >= b,
-                    }
+                    let a = string_to_real(lv, self.vars)?;
+                    let b = string_to_real(rv, self.vars)?;
+                    holds(op, a, b)
                 }
             };
             if !holds {
@@ -176,22 +238,23 @@ impl Eval<'_, '_> {
         let Expr::Name(n) = self.prog.exprs[lhs as usize] else {
             return Err("Assignment left operand not a blackboard entry".into());
         };
-        let key = &self.prog.names[n as usize];
+        let (n, names) = (n as usize, &self.prog.names);
+        let key = &names[n];
         // The entry is looked up (and created by `:=`) before the right side runs.
-        if self.vars.get(key).is_none() {
+        if self.vars.get(n, names).is_none() {
             if op != AssignOp::Create {
                 return Err(format!(
                     "The blackboard entry [{key}] doesn't exist, yet. If you want to create a new one, use the operator [:=] instead of [=]"
                 ));
             }
-            self.vars.create(key);
+            self.vars.create(n, names);
         }
         let value = self.expr(rhs)?;
-        let key = &self.prog.names[n as usize];
+        let (names, key) = (&self.prog.names, &self.prog.names[n]);
         let Some(value) = value else {
             return Err(not_init("right", op.as_str()));
         };
-        let dst = self.vars.get(key).flatten().cloned();
+        let dst = self.vars.get(n, names).flatten().cloned();
         let prefix = |dst: &Value| {
             format!(
                 "Error assigning a value to entry [{key}] with type [{}]. ",
@@ -204,7 +267,7 @@ impl Eval<'_, '_> {
                 Some(dst) => match (&dst, &value) {
                     (Value::Str(_), Value::Str(_)) => value,
                     (d, Value::Str(_)) if d.is_number() => {
-                        Value::Real(string_to_real(&value, &*self.vars)?)
+                        Value::Real(string_to_real(&value, self.vars)?)
                     }
                     (_, Value::Str(_)) => {
                         return Err(format!(
@@ -253,7 +316,7 @@ impl Eval<'_, '_> {
                 copy_into(&temp, &dst)?
             }
         };
-        self.vars.put(key, stored.clone());
+        self.vars.put(n, names, stored.clone());
         Ok(Some(stored))
     }
 }

@@ -11,16 +11,22 @@ pub(crate) mod value;
 pub use parser::{SyntaxError, MAX_DEPTH, MAX_NESTING};
 pub use value::Value;
 
-/// The variables a script reads and writes: a blackboard scope.
+/// The variables a script reads and writes: a blackboard scope. A variable is
+/// named by its index in the script's names (`names[name]` is its text), so an
+/// implementation may resolve the names once and then index.
 pub trait Vars {
     /// `None`: no such entry. `Some(None)`: the entry exists but holds nothing
     /// (declared by a port, or created by `:=` whose right side failed).
-    fn get(&self, key: &str) -> Option<Option<&Value>>;
+    fn get(&self, name: usize, names: &[String]) -> Option<Option<&Value>>;
     /// Creates an empty entry (`:=` on a new key).
-    fn create(&mut self, key: &str);
+    fn create(&mut self, name: usize, names: &[String]);
     /// Stores a value and bumps the entry's sequence number.
-    fn put(&mut self, key: &str, value: Value);
-    /// A registered scripting enum (`registerScriptingEnum`).
+    fn put(&mut self, name: usize, names: &[String], value: Value);
+    /// Whether any scripting enum is registered (`registerScriptingEnum`).
+    fn has_enums(&self) -> bool {
+        false
+    }
+    /// A registered scripting enum's value.
     fn enum_value(&self, _name: &str) -> Option<i64> {
         None
     }
@@ -31,14 +37,73 @@ pub trait Vars {
 pub struct Script {
     source: String,
     program: parser::Program,
+    /// It assigns (so running it may write the blackboard).
+    writes: bool,
+    /// `name OP number` (or `number OP name`), the shape of most pre-conditions,
+    /// tested without the general evaluator.
+    fast: Option<FastComparison>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct FastComparison {
+    name: usize,
+    op: parser::CmpOp,
+    number: f64,
+    /// The name is on the left.
+    name_first: bool,
+}
+
+impl FastComparison {
+    fn of(p: &parser::Program) -> Option<FastComparison> {
+        use parser::Expr;
+        let [s] = p.statements.as_slice() else {
+            return None;
+        };
+        let Expr::Compare { first, at, len: 1 } = p.exprs[*s as usize] else {
+            return None;
+        };
+        let (op, second) = p.chain[at as usize];
+        let number = |k: u32| match &p.exprs[k as usize] {
+            Expr::Lit(Value::Real(r)) => Some(*r),
+            Expr::Lit(v @ Value::Int(_)) => v.to_real().ok(),
+            _ => None,
+        };
+        let name = |k: u32| match p.exprs[k as usize] {
+            Expr::Name(n) => Some(n as usize),
+            _ => None,
+        };
+        match (name(first), number(second), number(first), name(second)) {
+            (Some(name), Some(number), _, _) => Some(FastComparison {
+                name,
+                op,
+                number,
+                name_first: true,
+            }),
+            (_, _, Some(number), Some(name)) => Some(FastComparison {
+                name,
+                op,
+                number,
+                name_first: false,
+            }),
+            _ => None,
+        }
+    }
 }
 
 impl Script {
     /// Parses `source` as BT.CPP does; an empty script is an error ("Empty Script").
     pub fn parse(source: &str) -> Result<Script, SyntaxError> {
+        let program = parser::parse(source)?;
+        let writes = program
+            .exprs
+            .iter()
+            .any(|e| matches!(e, parser::Expr::Assign(..)));
+        let fast = FastComparison::of(&program);
         Ok(Script {
             source: source.to_string(),
-            program: parser::parse(source)?,
+            program,
+            writes,
+            fast,
         })
     }
 
@@ -48,7 +113,7 @@ impl Script {
 
     /// Runs every statement; the value of the last one. An error carries BT.CPP's
     /// message for the statement that failed; what earlier statements wrote stays.
-    pub fn run(&self, vars: &mut dyn Vars) -> Result<Value, String> {
+    pub fn run<V: Vars + ?Sized>(&self, vars: &mut V) -> Result<Value, String> {
         let mut ev = eval::Eval {
             prog: &self.program,
             vars,
@@ -61,8 +126,38 @@ impl Script {
     }
 
     /// Runs the script for its truth: `Any::cast<bool>()` of its value.
-    pub fn test(&self, vars: &mut dyn Vars) -> Result<bool, String> {
+    pub fn test<V: Vars + ?Sized>(&self, vars: &mut V) -> Result<bool, String> {
+        if let (Some(f), false) = (self.fast, vars.has_enums()) {
+            let v = match vars.get(f.name, &self.program.names) {
+                Some(Some(Value::Real(r))) => Some(*r),
+                Some(Some(v @ Value::Int(_))) => v.to_real().ok(),
+                _ => None,
+            };
+            if let Some(v) = v {
+                let (a, b) = if f.name_first {
+                    (v, f.number)
+                } else {
+                    (f.number, v)
+                };
+                return Ok(eval::holds(f.op, a, b));
+            }
+        }
+        if let [s] = self.program.statements.as_slice() {
+            let ev = eval::Eval {
+                prog: &self.program,
+                vars,
+            };
+            // A comparison of numbers (most pre-conditions) gives its truth directly.
+            if let Some(holds) = ev.numeric_comparison(*s) {
+                return Ok(holds);
+            }
+        }
         self.run(vars)?.to_bool()
+    }
+
+    /// Whether running it may write the blackboard.
+    pub fn writes(&self) -> bool {
+        self.writes
     }
 
     /// Names the script reads or writes, in first-use order.

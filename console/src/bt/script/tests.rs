@@ -11,14 +11,17 @@ struct Map {
 }
 
 impl Vars for Map {
-    fn get(&self, key: &str) -> Option<Option<&Value>> {
-        self.entries.get(key).map(Option::as_ref)
+    fn get(&self, n: usize, names: &[String]) -> Option<Option<&Value>> {
+        self.entries.get(&names[n]).map(Option::as_ref)
     }
-    fn create(&mut self, key: &str) {
-        self.entries.insert(key.to_string(), None);
+    fn create(&mut self, n: usize, names: &[String]) {
+        self.entries.insert(names[n].clone(), None);
     }
-    fn put(&mut self, key: &str, value: Value) {
-        self.entries.insert(key.to_string(), Some(value));
+    fn put(&mut self, n: usize, names: &[String], value: Value) {
+        self.entries.insert(names[n].clone(), Some(value));
+    }
+    fn has_enums(&self) -> bool {
+        !self.enums.is_empty()
     }
     fn enum_value(&self, name: &str) -> Option<i64> {
         self.enums.get(name).copied()
@@ -162,7 +165,7 @@ fn comparisons_chain_and_convert() {
     assert_eq!(real(v, "0.1 + 0.2 == 0.3"), 1.0);
     assert_eq!(real(v, "A:=0; A!=-1"), 1.0);
     assert_eq!(real(v, "A:=-1; A!=-1"), 0.0);
-    v.create("empty");
+    v.entries.insert("empty".into(), None);
     for src in ["empty < 0", "empty == 0", "empty + 1", "empty += 1"] {
         assert!(run(v, src).is_err(), "{src}");
     }

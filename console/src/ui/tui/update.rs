@@ -14,6 +14,31 @@ use crate::exec::{ExecEvent, Stamped};
 use crate::session::{Event, SessionEvent};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
+/// An engine event: the tree's marks, and a log line for each blackboard write
+/// (so a script's decision is visible).
+fn apply_node(app: &mut App, n: &NodeEvent) {
+    if let Some(m) = &mut app.tree.marks {
+        m.apply(n);
+    }
+    if let NodeEvent::BlackboardWrite {
+        uid,
+        id,
+        key,
+        value,
+    } = n
+    {
+        let who = (*uid as usize)
+            .checked_sub(1)
+            .and_then(|i| app.tree.nodes.get(i))
+            .map_or(id.as_str(), |i| i.display_name())
+            .to_string();
+        app.log_line(match value {
+            Some(v) => format!("✎ {who}: {key} := {v}"),
+            None => format!("✎ {who}: {key} unset"),
+        });
+    }
+}
+
 /// Everything that changes the console, from any of its sources: one stream
 /// into [`update`], for a live session, a recording under review and the
 /// sessions browser alike.
@@ -528,29 +553,7 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.exec.rate_hz = Some(*rate_hz);
             app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
         }
-        ExecEvent::Node(n) => {
-            if let Some(m) = &mut app.tree.marks {
-                m.apply(n);
-            }
-            // A script's decision is visible: every blackboard write is a log line.
-            if let NodeEvent::BlackboardWrite {
-                uid,
-                id,
-                key,
-                value,
-            } = n
-            {
-                let who = (*uid as usize)
-                    .checked_sub(1)
-                    .and_then(|i| app.tree.nodes.get(i))
-                    .map_or(id.as_str(), |i| i.display_name())
-                    .to_string();
-                app.log_line(match value {
-                    Some(v) => format!("✎ {who}: {key} := {v}"),
-                    None => format!("✎ {who}: {key} unset"),
-                });
-            }
-        }
+        ExecEvent::Node(n) => apply_node(app, n),
         ExecEvent::Stopped { latency_ms } => app.log_line(format!(
             "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
         )),

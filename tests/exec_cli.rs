@@ -368,3 +368,55 @@ checker = "vlm"
     }
     assert!(body["response_format"]["json_schema"].is_object(), "{body}");
 }
+
+/// A tree's scripts run on the robot: a value from the session's `[blackboard]`,
+/// a Script, an `_onSuccess` count and a `_skipIf` that skips a step; the stream
+/// carries each write and the skip.
+#[test]
+fn scripts_count_on_the_robot_and_skip_a_step_by_a_configured_value() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "[blackboard]\nfruit_goal = 2\n");
+    let xml = std::fs::read_to_string(tree())
+        .unwrap()
+        .replacen(
+            "<Sequence name=\"make_smoothie\">",
+            "<Sequence name=\"make_smoothie\">\n<Script name=\"count fruit\" code=\"fruit := 0\"/>",
+            1,
+        )
+        .replace(
+            "name=\"put one strawberry in the blender\"/>",
+            "name=\"put one strawberry in the blender\" _onSuccess=\"fruit += 1\"/>",
+        )
+        .replace(
+            "<Repeat name=\"add_bananas\" num_cycles=\"2\">",
+            "<Repeat name=\"add_bananas\" num_cycles=\"2\" _skipIf=\"fruit &gt;= fruit_goal\">",
+        );
+    let scripted = dir.path().join("scripted.xml");
+    std::fs::write(&scripted, xml).unwrap();
+    let events = exec_json(&scripted, &session, &["--seed", "2", "--no-record"], None);
+    let writes: Vec<String> = events
+        .iter()
+        .filter(|e| e["event"] == "BLACKBOARD_WRITE")
+        .map(|e| {
+            format!(
+                "{}={}",
+                e["key"].as_str().unwrap(),
+                e["value"].as_str().unwrap()
+            )
+        })
+        .collect();
+    assert_eq!(writes, ["fruit=0", "fruit=1", "fruit=2"], "{events:?}");
+    let skipped: Vec<&str> = events
+        .iter()
+        .filter(|e| e["event"] == "SKIPPED")
+        .filter_map(|e| e["id"].as_str())
+        .collect();
+    assert_eq!(skipped, ["Repeat"], "the bananas are skipped");
+    assert!(
+        !events
+            .iter()
+            .any(|e| e["event"] == "ACTION_STARTED" && e["id"] == "PutOneBananaInBlender"),
+        "no banana is put"
+    );
+    assert_eq!(events.last().unwrap()["status"], "SUCCESS");
+}

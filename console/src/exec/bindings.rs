@@ -185,10 +185,36 @@ pub struct Bindings {
     pub actions: BTreeMap<String, ActionBinding>,
     pub conditions: BTreeMap<String, ConditionBinding>,
     pub exec: ExecSettings,
+    /// Root blackboard entries set before the tree is first ticked (`[blackboard]`),
+    /// for the tree's scripts and `{key}` ports.
+    pub blackboard: BTreeMap<String, BlackboardValue>,
     /// Where the bindings were read from, for messages.
     pub file: String,
     /// The file's folder.
     pub base_dir: PathBuf,
+}
+
+/// A `[blackboard]` value as TOML writes it: a whole number, a real, a bool (an
+/// integer 1 or 0, as BT.CPP converts a bool) or a string.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum BlackboardValue {
+    Int(i64),
+    Real(f64),
+    Bool(bool),
+    Str(String),
+}
+
+impl From<&BlackboardValue> for crate::bt::script::Value {
+    fn from(v: &BlackboardValue) -> Self {
+        use crate::bt::script::Value;
+        match v {
+            BlackboardValue::Int(i) => Value::Int(*i),
+            BlackboardValue::Real(r) => Value::Real(*r),
+            BlackboardValue::Bool(b) => Value::Int(i64::from(*b)),
+            BlackboardValue::Str(s) => Value::Str(s.clone()),
+        }
+    }
 }
 
 /// A reference that names nothing, or a number out of its range, as one line

@@ -340,6 +340,10 @@ impl Executor {
             }
         }
         tree.set_recording(true);
+        for (key, value) in &config.blackboard {
+            tree.blackboard_mut()
+                .set(0, key, crate::bt::script::Value::from(value));
+        }
         let nearest = |id: &str| -> HashMap<u32, u32> {
             tree.infos()
                 .iter()

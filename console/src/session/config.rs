@@ -238,6 +238,8 @@ struct SessionFile {
     experts: Vec<ExpertInstance>,
     #[serde(default)]
     vocabulary: VocabularyTable,
+    #[serde(default)]
+    blackboard: BTreeMap<String, crate::exec::bindings::BlackboardValue>,
     store: Option<PathBuf>,
 }
 
@@ -279,6 +281,7 @@ impl SessionFile {
                 actions: self.actions,
                 conditions: self.conditions,
                 exec: self.exec,
+                blackboard: self.blackboard,
                 file: file.to_string(),
                 base_dir: PathBuf::from("."),
             },

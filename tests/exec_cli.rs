@@ -419,4 +419,20 @@ fn scripts_count_on_the_robot_and_skip_a_step_by_a_configured_value() {
         "no banana is put"
     );
     assert_eq!(events.last().unwrap()["status"], "SUCCESS");
+    let out = console()
+        .arg("exec")
+        .arg(&scripted)
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "2", "--no-record"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("✎ ■ count fruit: fruit := 0"), "{text}");
+    assert!(text.contains("- ↻ add_bananas skipped"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("↻ add_bananas") && l.ends_with("skipped 1")),
+        "the closing table counts the skip: {text}"
+    );
 }

@@ -15,6 +15,8 @@ pub struct NodeTally {
     pub successes: u32,
     pub failures: u32,
     pub time_s: f64,
+    /// Times it returned SKIPPED (a `_skipIf`, a `_while`, `SkipUnlessUpdated`).
+    pub skipped: u32,
 }
 
 impl NodeTally {
@@ -60,6 +62,9 @@ impl Tallies {
             ExecEvent::OperatorAlert { uid, .. } => {
                 self.alerts += 1;
                 self.nodes.entry(*uid).or_default().count(true);
+            }
+            ExecEvent::Node(crate::bt::engine::NodeEvent::Skipped { uid, .. }) => {
+                self.nodes.entry(*uid).or_default().skipped += 1;
             }
             _ => {}
         }

@@ -209,13 +209,17 @@ impl Trace {
         for (uid, t) in &self.tallies.nodes {
             let label = self.label(*uid);
             s += &format!(
-                "{:<50} {:>5} {:>3} {:>5} {:>6.2}s\n",
+                "{:<50} {:>5} {:>3} {:>5} {:>6.2}s",
                 label.chars().take(50).collect::<String>(),
                 t.attempts,
                 t.successes,
                 t.failures,
                 t.time_s
             );
+            if t.skipped > 0 {
+                s += &format!("  skipped {}", t.skipped);
+            }
+            s.push('\n');
         }
         s
     }

@@ -150,3 +150,27 @@ fn try_catch_with_catch_on_halt_cleans_up_when_halted_in_the_try_block() {
         "the catch ran once during the halt"
     );
 }
+
+#[test]
+fn registered_enums_read_as_numbers_before_entries() {
+    let xml = wrap(
+        r#"<Sequence>
+             <Script code="color := BLUE; name := 'RED'"/>
+             <ScriptCondition code="color == 2 &amp;&amp; name == RED"/>
+           </Sequence>"#,
+    );
+    let mut t = tree(&xml, &[], ManualClock::new());
+    t.set_enums([("RED".to_string(), 1), ("BLUE".to_string(), 2)]);
+    let (_, root) = run(&mut t, 2);
+    assert_eq!(
+        root,
+        Status::Success,
+        "an enum is a number; a string naming one converts"
+    );
+    let mut t = tree(&xml, &[], ManualClock::new());
+    let e = t.tick_exactly_once().unwrap_err();
+    assert!(
+        e.message.contains("Variable not found: BLUE"),
+        "without the enums BLUE is an unknown variable: {e}"
+    );
+}

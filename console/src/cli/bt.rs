@@ -97,6 +97,10 @@ pub struct RunArgs {
     /// Also print every status transition in the readable trace.
     #[arg(long)]
     transitions: bool,
+    /// NAME=N: a scripting enum the tree's scripts read as the integer N
+    /// (BT.CPP's registerScriptingEnum).
+    #[arg(long = "enum", value_name = "NAME=N", value_parser = parse_enum)]
+    enums: Vec<(String, i64)>,
     #[command(flatten)]
     leaves: LeavesArg,
 }
@@ -189,6 +193,20 @@ fn steps(a: StepsArgs) -> Result<ExitCode> {
     let xml = steps::compile(&list, &v, &a.title)?;
     outln!("{}", xml.trim_end())?;
     Ok(ExitCode::SUCCESS)
+}
+
+fn parse_enum(s: &str) -> std::result::Result<(String, i64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("'{s}': write NAME=N"))?;
+    let value: i64 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': {value:?} is not a whole number"))?;
+    if let Some(problem) = moa_console::bt::schema::name_problem(name, false) {
+        return Err(format!("'{s}': {problem}"));
+    }
+    Ok((name.to_string(), value))
 }
 
 /// Reads a tree; a malformed file gives its one error as a diagnostic.
@@ -329,6 +347,7 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
     let Ok((mut tree, report)) = build(&doc, &mut factory, known.as_ref(), clock.clone())? else {
         return Ok(ExitCode::from(1));
     };
+    tree.set_enums(a.enums.iter().cloned());
     print_warnings(&report);
     let unused = factory.unused_keys();
     if !unused.is_empty() {

@@ -188,6 +188,9 @@ pub struct Bindings {
     /// Root blackboard entries set before the tree is first ticked (`[blackboard]`),
     /// for the tree's scripts and `{key}` ports.
     pub blackboard: BTreeMap<String, BlackboardValue>,
+    /// Scripting enums (`[enums]`, BT.CPP's `registerScriptingEnum`): names the
+    /// tree's scripts read as these numbers.
+    pub enums: BTreeMap<String, i64>,
     /// Where the bindings were read from, for messages.
     pub file: String,
     /// The file's folder.

@@ -240,6 +240,8 @@ struct SessionFile {
     vocabulary: VocabularyTable,
     #[serde(default)]
     blackboard: BTreeMap<String, crate::exec::bindings::BlackboardValue>,
+    #[serde(default)]
+    enums: BTreeMap<String, i64>,
     store: Option<PathBuf>,
 }
 
@@ -282,6 +284,7 @@ impl SessionFile {
                 conditions: self.conditions,
                 exec: self.exec,
                 blackboard: self.blackboard,
+                enums: self.enums,
                 file: file.to_string(),
                 base_dir: PathBuf::from("."),
             },

@@ -257,12 +257,14 @@ impl Blackboard {
         v
     }
 
-    /// A scope as a script sees it, its names resolved through `site`.
+    /// A scope as a script sees it, its names resolved through `site`, with the
+    /// registered scripting enums.
     pub fn vars<'a>(
         &'a mut self,
         scope: usize,
         names: &[String],
         site: &'a mut Site,
+        enums: &'a HashMap<String, i64>,
     ) -> ScopeVars<'a> {
         if site.epoch != self.epoch || site.scope != scope || site.slots.len() != names.len() {
             site.slots.clear();
@@ -275,6 +277,7 @@ impl Blackboard {
             bb: self,
             scope,
             site,
+            enums,
         }
     }
 }
@@ -296,9 +299,19 @@ pub struct ScopeVars<'a> {
     bb: &'a mut Blackboard,
     scope: usize,
     site: &'a mut Site,
+    enums: &'a HashMap<String, i64>,
 }
 
 impl Vars for ScopeVars<'_> {
+    #[inline]
+    fn has_enums(&self) -> bool {
+        !self.enums.is_empty()
+    }
+
+    fn enum_value(&self, name: &str) -> Option<i64> {
+        self.enums.get(name).copied()
+    }
+
     #[inline]
     fn get(&self, name: usize, _: &[String]) -> Option<Option<&Value>> {
         match self.site.slots[name] {

@@ -95,6 +95,7 @@ pub fn build_tree(
             switch_cases: Vec::new(),
             scripts: Vec::new(),
             sites: Vec::new(),
+            enums: Default::default(),
             loops: Vec::new(),
             conditions: Vec::new(),
             written: Vec::new(),

@@ -449,6 +449,8 @@ pub struct Tree {
     pub(crate) scripts: Vec<crate::bt::script::Script>,
     /// Where each script's names live, cached (one per script).
     pub(crate) sites: Vec<blackboard::Site>,
+    /// Registered scripting enums.
+    pub(crate) enums: rustc_hash::FxHashMap<String, i64>,
     pub(crate) loops: Vec<scripted::LoopRt>,
     pub(crate) conditions: Vec<Conditions>,
     /// Blackboard writes the events since the last drain refer to.
@@ -569,6 +571,12 @@ impl Tree {
 
     pub fn blackboard_mut(&mut self) -> &mut Blackboard {
         &mut self.blackboard
+    }
+
+    /// BT.CPP's `registerScriptingEnum`: names scripts read as these numbers
+    /// (before any blackboard entry of that name).
+    pub fn set_enums(&mut self, enums: impl IntoIterator<Item = (String, i64)>) {
+        self.enums = enums.into_iter().collect();
     }
 
     /// Turn event recording off (benchmarks of the bare engine) or on (the default).

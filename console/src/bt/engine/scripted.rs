@@ -136,7 +136,11 @@ impl Tree {
         let scope = self.nodes[i].scope as usize;
         let script = &self.scripts[k as usize];
         let site = &mut self.sites[k as usize];
-        let r = script.run(&mut self.blackboard.vars(scope, script.names(), site));
+        let r = script.run(
+            &mut self
+                .blackboard
+                .vars(scope, script.names(), site, &self.enums),
+        );
         self.collect_writes(i);
         r.map_err(|e| self.script_err(i, k, e))
     }
@@ -145,7 +149,11 @@ impl Tree {
         let scope = self.nodes[i].scope as usize;
         let script = &self.scripts[k as usize];
         let site = &mut self.sites[k as usize];
-        let r = script.test(&mut self.blackboard.vars(scope, script.names(), site));
+        let r = script.test(
+            &mut self
+                .blackboard
+                .vars(scope, script.names(), site, &self.enums),
+        );
         if script.writes() {
             self.collect_writes(i);
         }

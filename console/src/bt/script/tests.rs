@@ -223,3 +223,16 @@ fn a_failed_create_leaves_an_empty_entry() {
     assert!(run(v, "z := z + 1").is_err());
     assert_eq!(v.entries.get("z"), Some(&None));
 }
+
+proptest::proptest! {
+    /// Any text parses or is refused, and what parses runs or fails, without a panic.
+    #[test]
+    fn any_text_parses_and_runs_without_a_panic(src in "[ a-z0-9_@'.:=+*/&|^~!<>?();\\-xé\\n]{0,40}") {
+        if let Ok(s) = Script::parse(&src) {
+            let mut v = Map::default();
+            v.put(0, &["a".to_string()], Value::Int(3));
+            let _ = s.run(&mut v);
+            let _ = s.test(&mut v);
+        }
+    }
+}

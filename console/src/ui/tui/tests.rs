@@ -606,3 +606,55 @@ fn z_shows_the_tree_alone() {
     assert!(before.contains(" execution "), "{before}");
     assert!(!after.contains(" execution "), "{after}");
 }
+
+/// An `exec` stream carries no planned tree: the run's node table is shown, and
+/// a skipped node reads "was SKIPPED".
+#[test]
+fn an_exec_stream_shows_its_node_table_as_the_tree() {
+    use crate::bt::engine::Category;
+    use crate::exec::events::NodeRow;
+    let row = |uid, parent, kind, id: &str, name: Option<&str>| NodeRow {
+        uid,
+        parent,
+        kind,
+        id: id.into(),
+        name: name.map(str::to_string),
+        line: uid + 1,
+    };
+    let mut app = App::new("exec", false, false);
+    let x = |e: ExecEvent| Event::exec(0.0, e);
+    for e in [
+        x(ExecEvent::RunStarted {
+            tree: "t.xml".into(),
+            seed: 1,
+            robot: "sim-aloha".into(),
+            rate_hz: 50.0,
+            time_scale: 0.0,
+            nodes: vec![
+                row(1, None, Category::Control, "Sequence", None),
+                row(2, Some(1), Category::Action, "Script", Some("count")),
+                row(
+                    3,
+                    Some(1),
+                    Category::Decorator,
+                    "Repeat",
+                    Some("add_bananas"),
+                ),
+                row(4, Some(3), Category::Action, "PutOneBananaInBlender", None),
+            ],
+        }),
+        x(ExecEvent::Node(NodeEvent::Skipped {
+            uid: 3,
+            id: "Repeat".into(),
+        })),
+    ] {
+        apply(&mut app, &e);
+    }
+    assert_eq!(app.tree.nodes.len(), 4);
+    assert_eq!(app.tree.nodes[0].children, vec![2, 3]);
+    assert_eq!(app.tree.nodes[3].depth, 2);
+    app.view = View::Tree;
+    let text = format!("{:?}", screen(&app, 80, 24).backend().buffer());
+    assert!(text.contains("add_bananas (Repeat)"), "{text}");
+    assert!(text.contains("was SKIPPED"), "{text}");
+}

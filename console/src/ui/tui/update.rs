@@ -14,6 +14,36 @@ use crate::exec::{ExecEvent, Stamped};
 use crate::session::{Event, SessionEvent};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
+/// A run's node table as the tree view's nodes (names, kinds, nesting; no ports),
+/// when the rows are in uid order with each parent before its children; else none.
+fn nodes_of(rows: &[crate::exec::events::NodeRow]) -> Vec<crate::bt::engine::NodeInfo> {
+    let mut out: Vec<crate::bt::engine::NodeInfo> = Vec::with_capacity(rows.len());
+    for (k, r) in rows.iter().enumerate() {
+        let parent = r.parent.and_then(|p| (p as usize).checked_sub(1));
+        if r.uid as usize != k + 1 || parent.is_some_and(|p| p >= k) || (k > 0) != parent.is_some()
+        {
+            return Vec::new();
+        }
+        let depth = parent.map_or(0, |p| out[p].depth + 1);
+        if let Some(p) = parent {
+            out[p].children.push(r.uid);
+        }
+        out.push(crate::bt::engine::NodeInfo {
+            uid: r.uid,
+            id: r.id.clone(),
+            tag: None,
+            name: r.name.clone(),
+            category: r.kind,
+            parent: r.parent,
+            children: Vec::new(),
+            depth,
+            span: crate::bt::Span::new(r.line, 1),
+            ports: Vec::new(),
+        });
+    }
+    out
+}
+
 /// An engine event: the tree's marks, and a log line for each blackboard write
 /// (so a script's decision is visible).
 fn apply_node(app: &mut App, n: &NodeEvent) {
@@ -467,8 +497,15 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
     app.exec.tallies.observe(&s.event);
     match &s.event {
         ExecEvent::RunStarted {
-            robot, time_scale, ..
+            robot,
+            time_scale,
+            nodes,
+            ..
         } => {
+            // An `exec` stream has no planned tree: its node table stands in.
+            if app.tree.nodes.is_empty() {
+                app.tree.nodes = nodes_of(nodes);
+            }
             app.executing = true;
             app.time_scale = Some(*time_scale);
             app.exec = Default::default();

@@ -12,14 +12,8 @@
 use moa_console::bt::known_leaves::KnownLeaves;
 use moa_console::bt::model::{Attr, Document, ExplicitTag, Node, NodeForm};
 use moa_console::bt::schema::{self, LeafKind, SCRIPT_ATTRS};
-use moa_e2e_tests::Trace;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-
-#[derive(serde::Deserialize)]
-struct Reply {
-    results: Vec<Trace>,
-}
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Kind {
@@ -339,7 +333,8 @@ fn verdicts_on_public_trees_equal_btcpps() {
         })
         .collect();
     let request = serde_json::json!({"actions": [], "conditions": [], "cases": cases});
-    let reply: Reply = moa_e2e_tests::run_driver(&py, "btcpp/driver.py", &request);
+    let reply: moa_e2e_tests::DriverReply =
+        moa_e2e_tests::run_driver(&py, "btcpp/driver.py", &request);
     let mut differ = Vec::new();
     let (mut loads, mut refusals) = (0, 0);
     for (j, theirs) in judged.iter().zip(&reply.results) {

@@ -5,17 +5,14 @@
 //! The Python environment is made by `make test` (`make btcpp-venv`); point
 //! `MOA_BTCPP_PYTHON` at another interpreter that has `behaviortreepy` to override.
 
-use moa_e2e_tests::{as_written, random_case, run_ours, Case, Trace, ACTIONS, CONDITIONS};
+use moa_e2e_tests::{
+    as_written, assert_no_mismatches, mismatch, random_case, run_ours, Case, DriverReply, ACTIONS,
+    CONDITIONS,
+};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 
-#[derive(serde::Deserialize)]
-struct Reply {
-    version: String,
-    results: Vec<Trace>,
-}
-
-fn run_btcpp(py: &Path, actions: &[&str], conditions: &[&str], cases: &[Case]) -> Reply {
+fn run_btcpp(py: &Path, actions: &[&str], conditions: &[&str], cases: &[Case]) -> DriverReply {
     let request = serde_json::json!({"actions": actions, "conditions": conditions, "cases": cases});
     moa_e2e_tests::run_driver(py, "btcpp/driver.py", &request)
 }
@@ -38,30 +35,14 @@ fn random_trees_tick_exactly_like_btcpp() {
         let ours = run_ours(case);
         ticks += theirs.ticks.len();
         calls += theirs.ticks.iter().map(|t| t.calls.len()).sum::<usize>();
-        // Both must fail at the same tick when BT.CPP throws; messages differ.
-        let same = ours.ticks == theirs.ticks && ours.error.is_some() == theirs.error.is_some();
-        if !same {
-            mismatches.push(format!(
-                "case {i}:\n{}\nscripts {:?}\nBT.CPP: {}\nours:   {}",
-                case.xml,
-                case.scripts,
-                serde_json::to_string(theirs).unwrap(),
-                serde_json::to_string(&ours).unwrap()
-            ));
-        }
+        mismatches.extend(mismatch(i, case, &ours, theirs));
     }
     eprintln!(
         "compared {} cases, {ticks} ticks, {calls} leaf calls against behaviortreepy {}",
         cases.len(),
         reply.version
     );
-    assert!(
-        mismatches.is_empty(),
-        "{} of {} cases differ; first:\n{}",
-        mismatches.len(),
-        cases.len(),
-        mismatches[..mismatches.len().min(3)].join("\n\n")
-    );
+    assert_no_mismatches(&mismatches, cases.len());
     assert!(
         ticks > 5000 && calls > 6000,
         "the generator should exercise the engine ({ticks} ticks, {calls} calls)"

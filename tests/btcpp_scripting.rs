@@ -5,14 +5,10 @@
 //! blackboard's final entries must be identical.
 
 use moa_e2e_tests::scripted::random_scripted_case;
-use moa_e2e_tests::{run_ours, Case, Trace, ACTIONS, CONDITIONS};
+use moa_e2e_tests::{
+    assert_no_mismatches, mismatch, run_ours, Case, DriverReply, ACTIONS, CONDITIONS,
+};
 use rand::SeedableRng;
-
-#[derive(serde::Deserialize)]
-struct Reply {
-    version: String,
-    results: Vec<Trace>,
-}
 
 #[test]
 fn random_scripted_trees_run_exactly_like_btcpp() {
@@ -22,7 +18,7 @@ fn random_scripted_trees_run_exactly_like_btcpp() {
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x5c41_97ed);
     let cases: Vec<Case> = (0..2500).map(|_| random_scripted_case(&mut rng)).collect();
     let request = serde_json::json!({"actions": ACTIONS, "conditions": CONDITIONS, "cases": cases});
-    let reply: Reply = moa_e2e_tests::run_driver(&py, "btcpp/driver.py", &request);
+    let reply: DriverReply = moa_e2e_tests::run_driver(&py, "btcpp/driver.py", &request);
     assert_eq!(reply.results.len(), cases.len());
     let mut mismatches = Vec::new();
     let (mut ticks, mut errors, mut written) = (0, 0, 0);
@@ -31,31 +27,14 @@ fn random_scripted_trees_run_exactly_like_btcpp() {
         ticks += theirs.ticks.len();
         errors += usize::from(theirs.error.is_some());
         written += theirs.blackboard.as_ref().map_or(0, |b| b.len());
-        let same = ours.ticks == theirs.ticks
-            && ours.error.is_some() == theirs.error.is_some()
-            && ours.blackboard == theirs.blackboard;
-        if !same {
-            mismatches.push(format!(
-                "case {i}:\n{}\nscripts {:?}\nBT.CPP: {}\nours:   {}",
-                case.xml,
-                case.scripts,
-                serde_json::to_string(theirs).unwrap(),
-                serde_json::to_string(&ours).unwrap()
-            ));
-        }
+        mismatches.extend(mismatch(i, case, &ours, theirs));
     }
     eprintln!(
         "compared {} scripted cases, {ticks} ticks, {errors} raised errors, {written} final entries against behaviortreepy {}",
         cases.len(),
         reply.version
     );
-    assert!(
-        mismatches.is_empty(),
-        "{} of {} cases differ; first:\n{}",
-        mismatches.len(),
-        cases.len(),
-        mismatches[..mismatches.len().min(3)].join("\n\n")
-    );
+    assert_no_mismatches(&mismatches, cases.len());
     // The generator must reach the interesting paths, not only errors.
     assert!(ticks > 4000, "{ticks} ticks");
     assert!(

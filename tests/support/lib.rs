@@ -263,6 +263,41 @@ pub fn random_case(rng: &mut StdRng) -> Case {
     }
 }
 
+/// What `btcpp/driver.py` prints.
+#[derive(serde::Deserialize)]
+pub struct DriverReply {
+    pub version: String,
+    pub results: Vec<Trace>,
+}
+
+/// How case `i` differs between our trace and BT.CPP's, if it does: the leaf
+/// calls and roots of every tick, an error at the same tick (messages differ),
+/// and the final blackboard when the case asked for it.
+pub fn mismatch(i: usize, case: &Case, ours: &Trace, theirs: &Trace) -> Option<String> {
+    let same = ours.ticks == theirs.ticks
+        && ours.error.is_some() == theirs.error.is_some()
+        && ours.blackboard == theirs.blackboard;
+    (!same).then(|| {
+        format!(
+            "case {i}:\n{}\nscripts {:?}\nBT.CPP: {}\nours:   {}",
+            case.xml,
+            case.scripts,
+            serde_json::to_string(theirs).unwrap(),
+            serde_json::to_string(ours).unwrap()
+        )
+    })
+}
+
+/// Fails with the first three mismatches, if any.
+pub fn assert_no_mismatches(mismatches: &[String], cases: usize) {
+    assert!(
+        mismatches.is_empty(),
+        "{} of {cases} cases differ; first:\n{}",
+        mismatches.len(),
+        mismatches[..mismatches.len().min(3)].join("\n\n")
+    );
+}
+
 /// A leaf that succeeds at once.
 pub struct Succeeds;
 

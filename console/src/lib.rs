@@ -5,6 +5,7 @@ pub mod exec;
 pub mod input;
 pub mod llm;
 pub mod metrics;
+pub mod monitor;
 pub mod plugins;
 pub mod secrets;
 pub mod session;

@@ -18,10 +18,10 @@ CODE = {"S": S.SUCCESS, "F": S.FAILURE, "R": S.RUNNING}
 NAME = {S.SUCCESS: "SUCCESS", S.FAILURE: "FAILURE", S.RUNNING: "RUNNING", S.IDLE: "IDLE", S.SKIPPED: "SKIPPED"}
 
 
-def run_case(spec, actions, conditions):
+def load_case(spec, actions, conditions, log):
+    """The case's tree on BT.CPP, each leaf playing its script into `log`."""
     scripts = {int(k): v for k, v in spec["scripts"].items()}
     calls_made = {}
-    log = []
 
     def play(node, op):
         uid = node.uid()
@@ -42,12 +42,16 @@ def run_case(spec, actions, conditions):
         factory.register_simple_stateful_action(a, lambda n: play(n, "start"), lambda n: play(n, "tick"), halted)
     for c in conditions:
         factory.register_simple_condition(c, lambda n: play(n, "start"))
+    if spec.get("path"):
+        return factory.create_tree_from_file(spec["path"])
+    return factory.create_tree_from_text(spec["xml"])
+
+
+def run_case(spec, actions, conditions):
+    log = []
     out = {"ticks": [], "error": None}
     try:
-        if spec.get("path"):
-            tree = factory.create_tree_from_file(spec["path"])
-        else:
-            tree = factory.create_tree_from_text(spec["xml"])
+        tree = load_case(spec, actions, conditions, log)
     except Exception as e:  # noqa: BLE001 - reported to the Rust side
         out["error"] = "load: %s" % e
         return out
@@ -78,19 +82,25 @@ def root_entries(bb):
     return entries
 
 
-def main():
+def serve(run):
+    """Reads the request, runs `run(request)` with C's stdout sent to stderr (BT.CPP
+    writes its warnings there), prints its result as JSON."""
     req = json.load(sys.stdin)
-    # BT.CPP writes its warnings to C's stdout: send them to stderr, keep stdout for JSON.
     sys.stdout.flush()
     saved = os.dup(1)
     os.dup2(2, 1)
     try:
-        results = [run_case(c, req["actions"], req["conditions"]) for c in req["cases"]]
+        out = run(req)
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
-    json.dump({"version": bt.__version__, "results": results}, sys.stdout)
+    json.dump(out, sys.stdout)
+
+
+def main():
+    serve(lambda req: {"version": bt.__version__,
+                       "results": [run_case(c, req["actions"], req["conditions"]) for c in req["cases"]]})
 
 
 if __name__ == "__main__":

@@ -170,6 +170,11 @@ pub enum ExecEvent {
         jitter_p99_ms: f64,
         periods: usize,
     },
+    /// A monitor's breakpoint (`by`: "Groot2") holds the tree before or after
+    /// `uid`: the robot holds its last target, no policy is asked.
+    BreakpointHeld { uid: u32, id: String, by: String },
+    /// The breakpoint at `uid` was unlocked or removed; the tree goes on.
+    BreakpointReleased { uid: u32, by: String },
     /// The operator stopped the run; `latency_ms` from the request to a halted tree.
     Stopped { latency_ms: f64 },
     RunEnded {

@@ -11,6 +11,7 @@ pub mod bindings;
 pub mod chunking;
 pub mod events;
 mod leaves;
+pub mod observe;
 pub mod record;
 mod rig;
 mod run;
@@ -23,6 +24,7 @@ pub use events::{
     ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, RunItem, Stamped, VerdictKind,
 };
 pub use leaves::INFORM_STAFF;
+pub use observe::Observer;
 pub use run::{
     check_time_scale, ExecError, Executor, RunSummary, StopHandle, RATES_HZ, TIME_SCALES,
 };

@@ -191,6 +191,18 @@ impl Rig {
         })
     }
 
+    /// A breakpoint holds the tree: the robot is sent its last target again
+    /// (keeping the watchdog fed); before any target it has not moved.
+    pub fn hold_last(&mut self) {
+        let Some(row) = self.last_target.clone() else {
+            return;
+        };
+        if let Err(e) = self.send_checked(row) {
+            tracing::error!("robot hold at a breakpoint failed: {e}");
+            self.safe_stop();
+        }
+    }
+
     /// The one way to the driver: nothing that is not finite passes, with or
     /// without a robot edge.
     fn send(&mut self, row: Vec<f64>) -> Result<(), Sent> {

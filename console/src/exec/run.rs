@@ -189,6 +189,10 @@ pub struct Executor {
     repeat_of: HashMap<u32, u32>,
     /// The pace a simulated run is watched at (max unless a frontend says).
     watch: super::WatchSpeed,
+    /// Monitors and log writers that watch the run.
+    observers: Vec<Box<dyn super::Observer>>,
+    /// Who sets the tree's breakpoints (said when one holds the robot).
+    hooks_by: Option<String>,
 }
 
 /// The time scales a run accepts besides 0 (the simulated clock): a hundredth
@@ -374,6 +378,8 @@ impl Executor {
             retry_of,
             repeat_of,
             watch: super::WatchSpeed::default(),
+            observers: Vec::new(),
+            hooks_by: None,
         })
     }
 
@@ -395,6 +401,19 @@ impl Executor {
 
     pub fn tree(&self) -> &Tree {
         &self.tree
+    }
+
+    /// Adds a watcher of the run (a monitor, a log writer).
+    pub fn observe(&mut self, observer: Box<dyn super::Observer>) {
+        self.observers.push(observer);
+    }
+
+    /// Lets `by` (a monitor: "Groot2") put breakpoints and replace hooks on the
+    /// tree's nodes. While a breakpoint holds, the robot holds its last target
+    /// and no policy is asked.
+    pub fn set_hooks(&mut self, by: &str, hooks: Arc<dyn crate::bt::engine::TickHooks>) {
+        self.tree.set_hooks(Some(hooks));
+        self.hooks_by = Some(by.to_string());
     }
 
     pub fn period(&self) -> Duration {
@@ -496,13 +515,87 @@ impl Executor {
         self.watch = watch;
     }
 
-    /// Runs to completion, to a tick error, or until `stop` is set.
+    /// Runs to completion, to a tick error, or until `stop` is set. Every item
+    /// goes to the observers, then to `sink`.
     pub fn run(
         &mut self,
         registry: &Registry,
         stop: &StopHandle,
         sink: &mut dyn FnMut(RunItem),
     ) -> Result<RunSummary, ExecError> {
+        let observers = std::cell::RefCell::new(std::mem::take(&mut self.observers));
+        for o in observers.borrow_mut().iter_mut() {
+            o.started(&self.tree);
+        }
+        let result = {
+            let mut tee = |item: RunItem| {
+                for o in observers.borrow_mut().iter_mut() {
+                    o.item(&item);
+                }
+                sink(item);
+            };
+            self.run_observed(registry, stop, &mut tee, &observers)
+        };
+        let mut observers = observers.into_inner();
+        for o in &mut observers {
+            o.finished();
+        }
+        self.observers = observers;
+        result
+    }
+
+    /// After a tick: the observers see the tree; a breakpoint that holds keeps
+    /// the robot on its last target (and says so when the hold starts and ends).
+    fn after_tick(
+        &mut self,
+        observers: &Observers,
+        held_before: &mut Option<u32>,
+        sink: &mut dyn FnMut(RunItem),
+    ) {
+        for o in observers.borrow_mut().iter_mut() {
+            o.ticked(&self.tree);
+        }
+        let held = self.tree.held_at();
+        if held.is_some() {
+            lock(&self.rig).hold_last();
+        }
+        if held == *held_before {
+            return;
+        }
+        let now = self.clock.now_s();
+        let by = self.hooks_by.clone().unwrap_or_default();
+        if let Some(uid) = *held_before {
+            sink(RunItem::exec(
+                now,
+                ExecEvent::BreakpointReleased {
+                    uid,
+                    by: by.clone(),
+                },
+            ));
+        }
+        if let Some(uid) = held {
+            let id = self
+                .tree
+                .info(uid)
+                .map(|i| i.id.clone())
+                .unwrap_or_default();
+            tracing::info!(uid, %id, %by, "breakpoint: the robot holds");
+            sink(RunItem::exec(
+                now,
+                ExecEvent::BreakpointHeld { uid, id, by },
+            ));
+        }
+        *held_before = held;
+    }
+
+    fn run_observed(
+        &mut self,
+        registry: &Registry,
+        stop: &StopHandle,
+        sink: &mut dyn FnMut(RunItem),
+        observers: &Observers,
+    ) -> Result<RunSummary, ExecError> {
+        let mut held_before: Option<u32> = None;
         let wall0 = Instant::now();
         let mut driving = Driving::start(stop, self.rig.clone());
         lock(&self.rig).set_interrupt(stop.flag());
@@ -586,6 +679,7 @@ impl Executor {
             ticks += 1;
             let result = self.tree.tick_exactly_once();
             self.forward(&mut counters, sink);
+            self.after_tick(observers, &mut held_before, sink);
             match result {
                 Ok(s) => status = s,
                 Err(e) => {
@@ -668,6 +762,9 @@ impl Executor {
         })
     }
 }
+
+/// The run's watchers, lent to the sink and to each tick in turn.
+type Observers = std::cell::RefCell<Vec<Box<dyn super::Observer>>>;
 
 /// Sleeps to `deadline` (the last stretch spinning, for a steady period), waking
 /// early when a stop is requested.

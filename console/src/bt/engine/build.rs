@@ -106,6 +106,10 @@ pub fn build_tree(
             recording: true,
             wakeup: false,
             ticks: 0,
+            hooks: None,
+            held: None,
+            holding: false,
+            parked: Vec::new(),
         },
     };
     b.add(root, None, 0, 0)?;

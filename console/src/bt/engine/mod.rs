@@ -8,12 +8,14 @@
 pub mod blackboard;
 mod build;
 pub mod clock;
+pub mod hooks;
 pub mod leaf;
 mod nodes;
 mod scripted;
 
 pub use build::{build_tree, script_span, BuildError, BuildOptions};
 pub use clock::{Clock, ManualClock, SystemClock};
+pub use hooks::{HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
 pub(crate) use nodes::switch_matches;
 
@@ -463,6 +465,14 @@ pub struct Tree {
     pub(crate) recording: bool,
     pub(crate) wakeup: bool,
     pub(crate) ticks: u64,
+    /// A monitor's breakpoints and fault injection (Groot2), if one is attached.
+    pub(crate) hooks: Option<std::sync::Arc<dyn TickHooks>>,
+    /// The node a breakpoint held during the last tick.
+    pub(crate) held: Option<u32>,
+    /// Set by a pre-tick hold for `exec`: report RUNNING, keep the stored status.
+    pub(crate) holding: bool,
+    /// Results a post-tick breakpoint keeps until it is unlocked: (uid, status).
+    pub(crate) parked: Vec<(u32, Status)>,
 }
 
 impl Tree {
@@ -628,6 +638,7 @@ impl Tree {
     fn begin_tick(&mut self) -> Result<(), TickError> {
         self.ticks += 1;
         self.wakeup = false;
+        self.held = None;
         if self.events.is_empty() {
             self.written.clear();
         }
@@ -662,6 +673,19 @@ impl Tree {
             .entries(0)
             .into_iter()
             .map(|(k, e)| (k.to_string(), e.value.as_ref().map(|v| v.to_string())))
+            .collect()
+    }
+
+    /// The entries of the blackboard node `uid` works on that live there (a
+    /// SubTree's own, not its parent's remapped ones), sorted by key.
+    pub fn local_entries(&self, uid: u32) -> Vec<(String, Option<crate::bt::script::Value>)> {
+        let Some(n) = self.nodes.get(uid.wrapping_sub(1) as usize) else {
+            return Vec::new();
+        };
+        self.blackboard
+            .entries(n.scope as usize)
+            .into_iter()
+            .map(|(k, e)| (k.to_string(), e.value.clone()))
             .collect()
     }
 

@@ -13,9 +13,13 @@ impl Tree {
     /// node keeps its status, so no transition is emitted).
     pub(crate) fn exec(&mut self, i: usize) -> R {
         let s = match self.nodes[i].cond {
-            0 => self.tick_node(i)?,
+            0 => self.tick_hooked(i)?,
             c => self.tick_with_conditions(i, c as usize - 1)?,
         };
+        if std::mem::take(&mut self.holding) {
+            // Held by a breakpoint before its tick: not ticked, status kept.
+            return Ok(Status::Running);
+        }
         if s == Status::Idle {
             return Err(self.err(i, "a node must not return IDLE"));
         }
@@ -735,6 +739,11 @@ impl Tree {
     /// resets every child, then the node is reset to IDLE.
     pub(crate) fn halt_node(&mut self, i: usize) {
         let was_running = self.nodes[i].status == Status::Running;
+        if !self.parked.is_empty() {
+            // A halted node forgets the result a breakpoint kept for it.
+            let uid = i as u32 + 1;
+            self.parked.retain(|(u, _)| *u != uid);
+        }
         if was_running && self.recording {
             self.events.push(Event::Halted { uid: i as u32 + 1 });
         }

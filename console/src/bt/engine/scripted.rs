@@ -102,8 +102,11 @@ impl Tree {
         }
         let s = match decided {
             Some(s) => s,
-            None => self.tick_node(i)?,
+            None => self.tick_hooked(i)?,
         };
+        if self.holding {
+            return Ok(Status::Running);
+        }
         if s.is_completed() {
             let on = if s == Status::Success {
                 conds.post[0]

@@ -165,6 +165,8 @@ pub struct ExecPanel {
     pub tallies: crate::exec::record::Tallies,
     pub status: Option<Status>,
     pub robot: Option<String>,
+    /// A monitor's breakpoint holds the run: (node id, who set it).
+    pub paused: Option<(String, String)>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -590,6 +590,16 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.exec.rate_hz = Some(*rate_hz);
             app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
         }
+        ExecEvent::BreakpointHeld { id, by, .. } => {
+            app.log_line(format!(
+                "paused at breakpoint by {by}: {id}; the robot holds"
+            ));
+            app.exec.paused = Some((id.clone(), by.clone()));
+        }
+        ExecEvent::BreakpointReleased { by, .. } => {
+            app.log_line(format!("breakpoint released by {by}; the run goes on"));
+            app.exec.paused = None;
+        }
         ExecEvent::Node(n) => apply_node(app, n),
         ExecEvent::Stopped { latency_ms } => app.log_line(format!(
             "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"

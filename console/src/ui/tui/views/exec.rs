@@ -11,6 +11,11 @@ use ratatui::Frame;
 pub fn lines(app: &App, width: usize) -> Vec<String> {
     let e = &app.exec;
     let mut out = Vec::new();
+    if let Some((id, by)) = &e.paused {
+        out.push(format!(
+            "⏸ paused at breakpoint by {by}: {id} (the robot holds)"
+        ));
+    }
     match &e.action {
         Some(a) => {
             let left = (a.budget_s - (e.t - a.started_t)).max(0.0);

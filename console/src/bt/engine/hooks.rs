@@ -1,0 +1,94 @@
+//! Hooks an outside monitor puts on nodes (Groot2's breakpoints and fault
+//! injection): asked before and after a node's tick, as BT.CPP's pre- and
+//! post-tick callbacks are.
+//!
+//! One deliberate difference: BT.CPP blocks the ticking thread at a breakpoint.
+//! Here a held node returns RUNNING without being ticked, so the control loop
+//! keeps its period, the robot is held in place by the executor and an operator
+//! stop still works.
+
+use super::{Status, TickError, Tree};
+
+/// What a hook decides about one tick of a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HookVerdict {
+    /// Tick the node (or keep its result) as if no hook were there.
+    Go,
+    /// Return this completed status instead (a replace hook, or an unlocked
+    /// breakpoint that was told the result).
+    Return(Status),
+    /// A breakpoint holds: the node is not ticked and reports RUNNING.
+    Hold,
+}
+
+/// The monitor's side. Called on the ticking thread: must not block.
+pub trait TickHooks: Send + Sync {
+    /// Cheap test whether any hook is set; the tick path asks it per node.
+    fn armed(&self) -> bool;
+    /// Before the node's tick (not asked while the node is SUCCESS or FAILURE).
+    fn before(&self, uid: u32) -> HookVerdict;
+    /// After the node's tick returned `status`.
+    fn after(&self, uid: u32, status: Status) -> HookVerdict;
+}
+
+impl Tree {
+    /// Lets `hooks` see every tick from now on (None: no monitor).
+    pub fn set_hooks(&mut self, hooks: Option<std::sync::Arc<dyn TickHooks>>) {
+        self.hooks = hooks;
+    }
+
+    /// True while a breakpoint holds some node (it reported RUNNING untouched
+    /// in the last tick).
+    pub fn held(&self) -> bool {
+        self.held.is_some()
+    }
+
+    /// The node a breakpoint held in the last tick.
+    pub fn held_at(&self) -> Option<u32> {
+        self.held
+    }
+
+    /// The node's own tick, with the monitor's hooks around it.
+    pub(crate) fn tick_hooked(&mut self, i: usize) -> Result<Status, TickError> {
+        let Some(hooks) = self.hooks.as_ref().filter(|h| h.armed()).cloned() else {
+            return self.tick_node(i);
+        };
+        let uid = i as u32 + 1;
+        if let Some(parked) = self.parked.iter().position(|(u, _)| *u == uid) {
+            // A post-tick breakpoint holds the result it saw until unlocked.
+            return match hooks.after(uid, self.parked[parked].1) {
+                HookVerdict::Hold => self.hold(uid),
+                HookVerdict::Return(s) => {
+                    self.parked.swap_remove(parked);
+                    Ok(s)
+                }
+                HookVerdict::Go => Ok(self.parked.swap_remove(parked).1),
+            };
+        }
+        if !self.nodes[i].status.is_completed() {
+            match hooks.before(uid) {
+                HookVerdict::Go => {}
+                HookVerdict::Return(s) => return Ok(s),
+                HookVerdict::Hold => return self.hold(uid),
+            }
+        }
+        let s = self.tick_node(i)?;
+        match hooks.after(uid, s) {
+            HookVerdict::Go => Ok(s),
+            HookVerdict::Return(r) => Ok(r),
+            HookVerdict::Hold => {
+                // The tick happened: keep its status so a RUNNING leaf can
+                // still be halted, and report RUNNING until unlocked.
+                self.set_status(i, s);
+                self.parked.push((uid, s));
+                self.hold(uid)
+            }
+        }
+    }
+
+    fn hold(&mut self, uid: u32) -> Result<Status, TickError> {
+        self.held = Some(uid);
+        self.holding = true;
+        Ok(Status::Running)
+    }
+}

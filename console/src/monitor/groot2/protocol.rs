@@ -1,0 +1,500 @@
+//! The server's state and its answer to each request, as BT.CPP's
+//! `Groot2Publisher::serverLoop` gives them (`groot2_protocol.h` for the bytes).
+//! No I/O here: `server.rs` moves the frames.
+
+use super::layout::Instance;
+use crate::bt::engine::{HookVerdict, Status};
+use crate::bt::script::Value;
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+pub const PROTOCOL_ID: u8 = 2;
+/// Without a request for this long, every hook is removed: a vanished client
+/// must not leave the robot held at a breakpoint.
+pub const HEARTBEAT: Duration = Duration::from_secs(5);
+/// Transitions kept while recording (BT.CPP keeps the last 1,000).
+const MAX_TRANSITIONS: usize = 1000;
+
+/// One hook, with the JSON fields BT.CPP's `to_json` writes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Hook {
+    pub enabled: bool,
+    pub uid: u16,
+    /// 0: interactive breakpoint, 1: replace (fault injection).
+    pub mode: u8,
+    /// Remove after it fired once (`once`, `remove_when_done`).
+    pub once: bool,
+    pub desired: Status,
+    /// 0: before the tick, 1: after it.
+    pub position: u8,
+    /// An interactive breakpoint was unlocked.
+    ready: bool,
+    /// BREAKPOINT_REACHED was published for the present stop.
+    reached: bool,
+}
+
+impl Hook {
+    fn to_json(&self) -> serde_json::Value {
+        // nlohmann's objects are sorted by key; so is this one.
+        let mut m = BTreeMap::new();
+        m.insert("desired_status", serde_json::json!(self.desired.as_str()));
+        m.insert("enabled", serde_json::json!(self.enabled));
+        m.insert("mode", serde_json::json!(self.mode));
+        m.insert("once", serde_json::json!(self.once));
+        m.insert("position", serde_json::json!(self.position));
+        m.insert("uid", serde_json::json!(self.uid));
+        serde_json::json!(m)
+    }
+}
+
+/// Everything a reply is made of, shared by the ticking thread (statuses,
+/// blackboard, hooks) and the server thread (requests).
+pub struct State {
+    pub tree_id: [u8; 16],
+    pub xml: String,
+    /// 3 bytes per node: uid (u16 LE), status.
+    status: Vec<u8>,
+    /// uid → index of its status byte.
+    offset: HashMap<u16, usize>,
+    instances: Vec<Instance>,
+    /// Local entries per instance, as the last tick left them.
+    blackboards: Vec<Vec<(String, Option<Value>)>>,
+    recording: Option<Instant>,
+    transitions: VecDeque<[u8; 9]>,
+    hooks: Vec<Hook>,
+    last_request: Instant,
+    /// Uids whose breakpoint was reached, for the PUB socket.
+    pub reached: Vec<u16>,
+}
+
+/// A reply: the frames to send.
+pub type Frames = Vec<Vec<u8>>;
+
+fn error(msg: &str) -> Frames {
+    vec![b"error".to_vec(), msg.as_bytes().to_vec()]
+}
+
+/// A fresh random tree id (a UUIDv4, as BT.CPP makes one).
+pub fn new_tree_id() -> [u8; 16] {
+    let mut id = [0u8; 16];
+    let mut seed = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+        ^ (std::process::id() as u64) << 32;
+    for b in id.iter_mut() {
+        // splitmix64: enough to tell two trees apart; nothing secret.
+        seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        *b = (z ^ (z >> 31)) as u8;
+    }
+    id[6] = (id[6] & 0x4F) | 0x40;
+    id[8] = (id[8] & 0xBF) | 0x80;
+    id
+}
+
+fn status_code(s: Status) -> u8 {
+    match s {
+        Status::Idle => 0,
+        Status::Running => 1,
+        Status::Success => 2,
+        Status::Failure => 3,
+        Status::Skipped => 4,
+    }
+}
+
+impl State {
+    pub fn new(xml: String, instances: Vec<Instance>) -> State {
+        let order = super::layout::status_order(&instances);
+        let mut status = Vec::with_capacity(order.len() * 3);
+        let mut offset = HashMap::with_capacity(order.len());
+        for uid in order {
+            // More than 65,535 nodes cannot be addressed; `publish` refuses them.
+            let uid = uid as u16;
+            status.extend_from_slice(&uid.to_le_bytes());
+            offset.insert(uid, status.len());
+            status.push(0);
+        }
+        State {
+            tree_id: new_tree_id(),
+            xml,
+            status,
+            offset,
+            blackboards: vec![Vec::new(); instances.len()],
+            instances,
+            recording: None,
+            transitions: VecDeque::new(),
+            hooks: Vec::new(),
+            last_request: Instant::now(),
+            reached: Vec::new(),
+        }
+    }
+
+    /// A new tree (replanned, resumed): new id, statuses and hooks.
+    pub fn replace_tree(&mut self, xml: String, instances: Vec<Instance>) {
+        let last = self.last_request;
+        *self = State::new(xml, instances);
+        self.last_request = last;
+    }
+
+    pub fn instances(&self) -> &[Instance] {
+        &self.instances
+    }
+
+    pub fn set_blackboard(&mut self, instance: usize, entries: Vec<(String, Option<Value>)>) {
+        if let Some(b) = self.blackboards.get_mut(instance) {
+            *b = entries;
+        }
+    }
+
+    /// A status change: "10 + previous" when the node went back to IDLE.
+    pub fn transition(&mut self, uid: u32, from: Status, to: Status) {
+        let code = if to == Status::Idle {
+            10 + status_code(from)
+        } else {
+            status_code(to)
+        };
+        let Ok(uid) = u16::try_from(uid) else { return };
+        if let Some(&at) = self.offset.get(&uid) {
+            self.status[at] = code;
+        }
+        if let Some(t0) = self.recording {
+            let us = t0.elapsed().as_micros() as u64;
+            let mut rec = [0u8; 9];
+            rec[..6].copy_from_slice(&us.to_le_bytes()[..6]);
+            rec[6..8].copy_from_slice(&uid.to_le_bytes());
+            rec[8] = status_code(to);
+            self.transitions.push_back(rec);
+            while self.transitions.len() > MAX_TRANSITIONS {
+                self.transitions.pop_front();
+            }
+        }
+    }
+
+    pub fn status_buffer(&self) -> &[u8] {
+        &self.status
+    }
+
+    pub fn hooks_armed(&self) -> bool {
+        !self.hooks.is_empty()
+    }
+
+    /// Drops every hook when no request came for [`HEARTBEAT`]; true if it did.
+    pub fn expire_hooks(&mut self) -> bool {
+        if !self.hooks.is_empty() && self.last_request.elapsed() >= HEARTBEAT {
+            tracing::warn!("Groot2 client silent for 5 s: its hooks were removed");
+            self.hooks.clear();
+            return true;
+        }
+        false
+    }
+
+    /// One request's reply. `parts` are the request's frames.
+    pub fn handle(&mut self, parts: &[Vec<u8>]) -> Frames {
+        self.last_request = Instant::now();
+        let Some(head) = parts.first() else {
+            return error("wrong request header");
+        };
+        if head.len() != 6 {
+            return error("wrong request header");
+        }
+        let mut reply_head = Vec::with_capacity(22);
+        reply_head.push(PROTOCOL_ID);
+        reply_head.extend_from_slice(&head[1..6]);
+        reply_head.extend_from_slice(&self.tree_id);
+        let payload = parts.get(1);
+        let need_payload = || {
+            if parts.len() != 2 {
+                Err(error("must be 2 parts message"))
+            } else {
+                Ok(parts[1].as_slice())
+            }
+        };
+        let body: Result<Option<Vec<u8>>, Frames> = match head[1] {
+            b'T' => Ok(Some(self.xml.as_bytes().to_vec())),
+            b'S' => Ok(Some(self.status.clone())),
+            b'B' => need_payload().and_then(|p| self.blackboard_dump(p).map(Some)),
+            b'I' => need_payload().and_then(|p| self.insert_hooks(p).map(|_| None)),
+            b'U' => need_payload().and_then(|p| self.unlock(p).map(|_| None)),
+            b'R' => need_payload().and_then(|p| self.remove_hook(p).map(|_| None)),
+            b'A' => {
+                self.hooks.clear();
+                Ok(None)
+            }
+            b'X' => {
+                for h in &mut self.hooks {
+                    h.enabled = false;
+                }
+                Ok(None)
+            }
+            b'D' => {
+                let all: Vec<_> = self.hooks.iter().map(Hook::to_json).collect();
+                Ok(Some(serde_json::Value::Array(all).to_string().into_bytes()))
+            }
+            b'r' => need_payload().map(|p| self.toggle_recording(p)),
+            b't' => {
+                let all: Vec<u8> = self.transitions.drain(..).flatten().collect();
+                Ok(Some(all))
+            }
+            _ => Err(error("Request not recognized")),
+        };
+        let _ = payload;
+        match body {
+            Ok(Some(b)) => vec![reply_head, b],
+            Ok(None) => vec![reply_head],
+            Err(e) => e,
+        }
+    }
+
+    fn toggle_recording(&mut self, cmd: &[u8]) -> Option<Vec<u8>> {
+        match cmd {
+            b"start" => {
+                self.recording = Some(Instant::now());
+                self.transitions.clear();
+                let now = SystemTime::now()
+                    .duration_since(UNIX_EPOCH)
+                    .map_or(0, |d| d.as_micros());
+                Some(now.to_string().into_bytes())
+            }
+            b"stop" => {
+                self.recording = None;
+                None
+            }
+            _ => None,
+        }
+    }
+
+    /// `{"MainTree": {...}, "Sub::3": {...}, "ROOT": {...}}` as MessagePack.
+    fn blackboard_dump(&self, names: &[u8]) -> Result<Vec<u8>, Frames> {
+        let names = String::from_utf8_lossy(names);
+        let mut dump: BTreeMap<String, &[(String, Option<Value>)]> = BTreeMap::new();
+        let mut root_needed = false;
+        for name in names.split(';').filter(|n| !n.is_empty()) {
+            let Some(i) = self
+                .instances
+                .iter()
+                .position(|i| i.blackboard_name() == name)
+            else {
+                continue;
+            };
+            if name == "ROOT" && i != 0 {
+                return Err(error(
+                    "blackboard dump request uses reserved name [ROOT] together with an external root blackboard export",
+                ));
+            }
+            dump.insert(name.to_string(), &self.blackboards[i]);
+            // Since 4.10 a SubTree's dump comes with the root blackboard's.
+            root_needed |= i != 0;
+        }
+        if root_needed {
+            dump.insert("ROOT".to_string(), &self.blackboards[0]);
+        }
+        // Writing into a Vec cannot fail: the results carry nothing.
+        let mut out = Vec::new();
+        let w = &mut out;
+        let _ = rmp::encode::write_map_len(w, dump.len() as u32);
+        for (name, entries) in dump {
+            let _ = rmp::encode::write_str(w, &name);
+            if entries.is_empty() {
+                // nlohmann's empty `json` is null.
+                let _ = rmp::encode::write_nil(w);
+                continue;
+            }
+            let _ = rmp::encode::write_map_len(w, entries.len() as u32);
+            for (key, value) in entries {
+                let _ = rmp::encode::write_str(w, key);
+                write_value(w, value.as_ref());
+            }
+        }
+        Ok(out)
+    }
+
+    fn parse_json(payload: &[u8]) -> Result<serde_json::Value, Frames> {
+        serde_json::from_slice(payload).map_err(|e| error(&e.to_string()))
+    }
+
+    fn insert_hooks(&mut self, payload: &[u8]) -> Result<(), Frames> {
+        let json = Self::parse_json(payload)?;
+        let list = match json {
+            serde_json::Value::Array(a) => a,
+            one => vec![one],
+        };
+        for j in list {
+            let new = hook_from_json(&j).map_err(|e| error(&e))?;
+            if !self.offset.contains_key(&new.uid) {
+                // BT.CPP's insertHook ignores a node it does not have.
+                continue;
+            }
+            match self
+                .hooks
+                .iter_mut()
+                .find(|h| h.uid == new.uid && h.position == new.position)
+            {
+                Some(h) => {
+                    let was_breakpoint = h.mode == 0;
+                    let (ready, reached) = (h.ready, h.reached);
+                    *h = Hook {
+                        ready,
+                        reached,
+                        ..new
+                    };
+                    if was_breakpoint && h.mode == 1 {
+                        h.ready = true;
+                    }
+                }
+                None => self.hooks.push(new),
+            }
+        }
+        Ok(())
+    }
+
+    fn uid_position(j: &serde_json::Value) -> Result<(u16, u8), Frames> {
+        let uid = j
+            .get("uid")
+            .and_then(|v| v.as_u64())
+            .and_then(|v| u16::try_from(v).ok());
+        let pos = j
+            .get("position")
+            .and_then(|v| v.as_u64())
+            .and_then(|v| u8::try_from(v).ok());
+        match (uid, pos) {
+            (Some(u), Some(p)) => Ok((u, p)),
+            _ => Err(error("a hook needs `uid` and `position`")),
+        }
+    }
+
+    fn unlock(&mut self, payload: &[u8]) -> Result<(), Frames> {
+        let j = Self::parse_json(payload)?;
+        let (uid, pos) = Self::uid_position(&j)?;
+        let desired = match j.get("desired_status").and_then(|v| v.as_str()) {
+            Some("SUCCESS") => Status::Success,
+            Some("FAILURE") => Status::Failure,
+            _ => Status::Skipped,
+        };
+        let remove = j
+            .get("remove_when_done")
+            .and_then(|v| v.as_bool())
+            .unwrap_or(false);
+        let hook = self
+            .hooks
+            .iter_mut()
+            .find(|h| h.uid == uid && h.position == pos)
+            .filter(|_| self.offset.contains_key(&uid))
+            .ok_or_else(|| error("Node ID not found"))?;
+        hook.desired = desired;
+        hook.once |= remove;
+        if hook.mode == 0 {
+            hook.ready = true;
+        }
+        Ok(())
+    }
+
+    fn remove_hook(&mut self, payload: &[u8]) -> Result<(), Frames> {
+        let j = Self::parse_json(payload)?;
+        let (uid, pos) = Self::uid_position(&j)?;
+        let before = self.hooks.len();
+        self.hooks.retain(|h| !(h.uid == uid && h.position == pos));
+        if self.hooks.len() == before {
+            return Err(error("Node ID not found"));
+        }
+        Ok(())
+    }
+
+    /// The tick side of a hook at (uid, position): BT.CPP's `runHook`, except
+    /// that a breakpoint holds (the node reports RUNNING) instead of blocking.
+    pub fn run_hook(&mut self, uid: u32, position: u8) -> HookVerdict {
+        let Ok(uid) = u16::try_from(uid) else {
+            return HookVerdict::Go;
+        };
+        let Some(at) = self
+            .hooks
+            .iter()
+            .position(|h| h.uid == uid && h.position == position)
+        else {
+            return HookVerdict::Go;
+        };
+        let h = &mut self.hooks[at];
+        if !h.enabled {
+            return HookVerdict::Go;
+        }
+        if h.mode == 0 {
+            if !h.reached {
+                h.reached = true;
+                self.reached.push(uid);
+            }
+            if !h.ready {
+                return HookVerdict::Hold;
+            }
+            h.ready = false;
+            h.reached = false;
+        } else {
+            self.reached.push(uid);
+        }
+        let desired = h.desired;
+        if h.once {
+            self.hooks.remove(at);
+        }
+        if desired.is_completed() {
+            HookVerdict::Return(desired)
+        } else {
+            HookVerdict::Go
+        }
+    }
+}
+
+fn write_value(w: &mut Vec<u8>, v: Option<&Value>) {
+    // Into a Vec: cannot fail.
+    let _ = match v {
+        None => rmp::encode::write_nil(w).map(|_| ()),
+        Some(Value::Int(i)) if *i >= 0 => rmp::encode::write_uint(w, *i as u64)
+            .map(|_| ())
+            .map_err(|_| std::io::ErrorKind::Other.into()),
+        Some(Value::Int(i)) => rmp::encode::write_sint(w, *i)
+            .map(|_| ())
+            .map_err(|_| std::io::ErrorKind::Other.into()),
+        // nlohmann writes a float32 where it holds the value exactly.
+        Some(Value::Real(r)) if (*r as f32) as f64 == *r => {
+            rmp::encode::write_f32(w, *r as f32).map_err(|_| std::io::ErrorKind::Other.into())
+        }
+        Some(Value::Real(r)) => {
+            rmp::encode::write_f64(w, *r).map_err(|_| std::io::ErrorKind::Other.into())
+        }
+        Some(Value::Str(s)) => {
+            rmp::encode::write_str(w, s).map_err(|_| std::io::ErrorKind::Other.into())
+        }
+    };
+}
+
+fn hook_from_json(j: &serde_json::Value) -> Result<Hook, String> {
+    let field = |k: &str| j.get(k).ok_or_else(|| format!("a hook needs `{k}`"));
+    let desired = match field("desired_status")?.as_str() {
+        Some("SUCCESS") => Status::Success,
+        Some("FAILURE") => Status::Failure,
+        Some("SKIPPED") => Status::Skipped,
+        Some("RUNNING") => Status::Running,
+        Some("IDLE") => Status::Idle,
+        other => return Err(format!("a hook's desired_status cannot be {other:?}")),
+    };
+    let num = |k: &str, max: u64| -> Result<u64, String> {
+        field(k)?
+            .as_u64()
+            .filter(|v| *v <= max)
+            .ok_or_else(|| format!("a hook's `{k}` must be a number up to {max}"))
+    };
+    let flag = |k: &str| -> Result<bool, String> {
+        field(k)?
+            .as_bool()
+            .ok_or_else(|| format!("a hook's `{k}` must be true or false"))
+    };
+    Ok(Hook {
+        enabled: flag("enabled")?,
+        uid: num("uid", u16::MAX as u64)? as u16,
+        mode: num("mode", 1)? as u8,
+        once: flag("once")?,
+        desired,
+        position: num("position", 1)? as u8,
+        ready: false,
+        reached: false,
+    })
+}

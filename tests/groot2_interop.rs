@@ -1,0 +1,385 @@
+//! Our Groot2 server against BT.CPP's own `Groot2Publisher` (behaviortreepy):
+//! the same trees, ticked with the same leaf scripts, asked the same requests
+//! over ZeroMQ. FULLTREE is compared as canonical XML (uids, paths, attributes,
+//! models), STATUS, BLACKBOARD, HOOKS_DUMP and the error replies byte for byte,
+//! recorded transitions as (uid, status).
+
+use moa_console::bt::engine::{build_tree, BuildOptions, ManualClock, Tree};
+use moa_console::bt::known_leaves::KnownLeaves;
+use moa_console::bt::schema::LeafKind;
+use moa_console::exec::{ExecEvent, Observer, RunItem};
+use moa_console::monitor::groot2::Groot2;
+use moa_e2e_tests::{reference_python, run_driver, Case, CaseFactory, ACTIONS, CONDITIONS};
+use std::collections::BTreeMap;
+
+const MAIN_AND_SUBTREES: &str = r#"<root BTCPP_format="4" main_tree_to_execute="MainTree">
+  <BehaviorTree ID="MainTree">
+    <Sequence name="seq">
+      <Script code="count := 7; label := 'hello'"/>
+      <SubTree ID="Go" target="{count}"/>
+      <A0 _skipIf="count == 0"/>
+      <SubTree ID="Go" name="second" _autoremap="true"/>
+      <Fallback _onSuccess="done := true">
+        <C0/>
+        <A1/>
+      </Fallback>
+    </Sequence>
+  </BehaviorTree>
+  <BehaviorTree ID="Go">
+    <ReactiveSequence>
+      <C1/>
+      <SubTree ID="Deep"/>
+      <Script code="local := 3.5"/>
+    </ReactiveSequence>
+  </BehaviorTree>
+  <BehaviorTree ID="Deep">
+    <RetryUntilSuccessful num_attempts="2">
+      <A2/>
+    </RetryUntilSuccessful>
+  </BehaviorTree>
+</root>"#;
+
+const BUILTIN_PORTS: &str = r#"<root BTCPP_format="4">
+  <BehaviorTree ID="Ports">
+    <Parallel success_count="2" failure_count="1">
+      <Repeat num_cycles="2"><A0/></Repeat>
+      <Timeout msec="500"><ForceSuccess><A1/></ForceSuccess></Timeout>
+      <Precondition if="true" else="FAILURE"><AlwaysSuccess/></Precondition>
+      <Switch2 variable="1" case_1="1" case_2="2"><A2/><A3/><AlwaysFailure/></Switch2>
+    </Parallel>
+  </BehaviorTree>
+</root>"#;
+
+fn cases() -> Vec<(Case, &'static str)> {
+    let case = |xml: &str, scripts: &[(u32, &[&str])], ticks| Case {
+        xml: xml.to_string(),
+        scripts: scripts
+            .iter()
+            .map(|(u, s)| (*u, s.iter().map(|x| x.to_string()).collect()))
+            .collect(),
+        ticks,
+        blackboard: false,
+    };
+    vec![
+        (
+            case(
+                MAIN_AND_SUBTREES,
+                &[(8, &["F", "S"]), (13, &["F"]), (14, &["R", "S"])],
+                6,
+            ),
+            "MainTree;nobody",
+        ),
+        (
+            case(BUILTIN_PORTS, &[(3, &["R", "S"]), (6, &["R", "S"])], 5),
+            "Ports",
+        ),
+    ]
+}
+
+fn registered() -> KnownLeaves {
+    KnownLeaves::from_ids(
+        ACTIONS
+            .iter()
+            .map(|a| (a.to_string(), Some(LeafKind::Action)))
+            .chain(
+                CONDITIONS
+                    .iter()
+                    .map(|c| (c.to_string(), Some(LeafKind::Condition))),
+            ),
+    )
+}
+
+fn our_tree(case: &Case) -> (moa_console::bt::Document, Tree) {
+    let doc = moa_console::bt::parse_document(&case.xml, "case.xml").expect("case parses");
+    let known = registered();
+    let opts = BuildOptions {
+        known_leaves: Some(&known),
+        clock: Box::new(ManualClock::new()),
+    };
+    let (tree, _) = build_tree(&doc, &mut CaseFactory(case), opts).expect("case builds");
+    (doc, tree)
+}
+
+/// A REQ client on its own runtime.
+struct Client {
+    rt: tokio::runtime::Runtime,
+    sock: zeromq::ReqSocket,
+}
+
+impl Client {
+    fn connect(port: u16) -> Client {
+        use zeromq::Socket;
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let mut sock = zeromq::ReqSocket::new();
+        rt.block_on(sock.connect(&format!("tcp://127.0.0.1:{port}")))
+            .expect("connects");
+        Client { rt, sock }
+    }
+
+    fn ask_raw(&mut self, frames: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        use zeromq::{SocketRecv, SocketSend};
+        let msg = zeromq::ZmqMessage::try_from(
+            frames
+                .into_iter()
+                .map(bytes::Bytes::from)
+                .collect::<Vec<_>>(),
+        )
+        .expect("frames");
+        let sock = &mut self.sock;
+        self.rt.block_on(async {
+            sock.send(msg).await.expect("request sent");
+            let reply = tokio::time::timeout(std::time::Duration::from_secs(5), sock.recv())
+                .await
+                .expect("a reply within 5 s")
+                .expect("reply");
+            reply.into_vec().into_iter().map(|b| b.to_vec()).collect()
+        })
+    }
+
+    fn ask(&mut self, letter: u8, payload: Option<&[u8]>) -> Vec<Vec<u8>> {
+        let mut frames = vec![vec![2, letter, 0x44, 0x33, 0x22, 0x11]];
+        frames.extend(payload.map(|p| p.to_vec()));
+        self.ask_raw(frames)
+    }
+}
+
+#[derive(Debug, serde::Deserialize, PartialEq)]
+struct Seen {
+    fulltree: String,
+    status: Vec<String>,
+    transitions: Vec<(u16, u8)>,
+    blackboard: String,
+    hooks: String,
+    /// Insert a replace hook before uid 1, dump, remove it, remove it again, a BLACKBOARD
+    /// request with no payload. (4.8.2 dumps and removes only pre-tick hooks,
+    /// and unlocking a missing breakpoint is no error there; unit tests pin
+    /// 4.10's behaviour for both.)
+    hook_replies: (Vec<String>, String, Vec<String>, Vec<String>, Vec<String>),
+    unknown: Vec<String>,
+    bad_header: Vec<String>,
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+/// Our server, asked what the driver asks BT.CPP's.
+fn ask_ours(case: &Case, names: &str, port: u16) -> Seen {
+    let (doc, mut tree) = our_tree(case);
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    server
+        .publish(&doc, &tree, Some(&registered()))
+        .expect("tree published");
+    let mut feed = server.observer();
+    feed.started(&tree);
+    let mut client = Client::connect(port);
+    let fulltree = String::from_utf8(client.ask(b'T', None)[1].clone()).expect("utf-8");
+    let mut status = vec![hex(&client.ask(b'S', None)[1])];
+    client.ask(b'r', Some(b"start"));
+    for _ in 0..case.ticks {
+        let s = tree.tick_exactly_once().expect("ticks");
+        let events: Vec<_> = tree.drain_events().collect();
+        for e in events {
+            feed.item(&RunItem::exec(0.0, ExecEvent::Node(tree.describe(&e))));
+        }
+        feed.ticked(&tree);
+        status.push(hex(&client.ask(b'S', None)[1]));
+        if s.is_completed() {
+            break;
+        }
+    }
+    let data = client.ask(b't', None)[1].clone();
+    let transitions = data
+        .chunks(9)
+        .map(|r| (u16::from_le_bytes([r[6], r[7]]), r[8]))
+        .collect();
+    let text = |f: Vec<Vec<u8>>| {
+        f.into_iter()
+            .map(|x| String::from_utf8_lossy(&x).into_owned())
+            .collect()
+    };
+    Seen {
+        fulltree,
+        status,
+        transitions,
+        blackboard: hex(&client.ask(b'B', Some(names.as_bytes()))[1]),
+        hooks: String::from_utf8_lossy(&client.ask(b'D', None)[1]).into_owned(),
+        hook_replies: {
+            let hook = br#"{"enabled":true,"uid":1,"mode":1,"once":false,"desired_status":"FAILURE","position":0}"#;
+            let hexes = |f: Vec<Vec<u8>>| f.iter().map(|x| hex(x)).collect();
+            (
+                hexes(client.ask(b'I', Some(hook))),
+                String::from_utf8_lossy(&client.ask(b'D', None)[1]).into_owned(),
+                hexes(client.ask(b'R', Some(br#"{"uid":1,"position":0}"#))),
+                text(client.ask(b'R', Some(br#"{"uid":1,"position":0}"#))),
+                text(client.ask(b'B', None)),
+            )
+        },
+        unknown: text(client.ask(b'Z', None)),
+        bad_header: text(client.ask_raw(vec![vec![2, b'T', 0, 0, 0]])),
+    }
+}
+
+/// An XML element, canonical: attributes sorted, text dropped, children in order.
+#[derive(Debug, PartialEq, Eq, Clone)]
+struct El {
+    name: String,
+    attrs: BTreeMap<String, String>,
+    children: Vec<El>,
+}
+
+fn canonical(xml: &str) -> El {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(xml);
+    let mut stack = vec![El {
+        name: "#doc".into(),
+        attrs: BTreeMap::new(),
+        children: vec![],
+    }];
+    let element = |e: &quick_xml::events::BytesStart<'_>| El {
+        name: String::from_utf8_lossy(e.name().as_ref()).into_owned(),
+        attrs: e
+            .attributes()
+            .map(|a| {
+                let a = a.expect("attribute");
+                (
+                    String::from_utf8_lossy(a.key.as_ref()).into_owned(),
+                    a.unescape_value().expect("value").into_owned(),
+                )
+            })
+            .collect(),
+        children: vec![],
+    };
+    loop {
+        match reader.read_event().expect("well-formed XML") {
+            Event::Start(e) => stack.push(element(&e)),
+            Event::Empty(e) => {
+                let el = element(&e);
+                stack.last_mut().expect("parent").children.push(el);
+            }
+            Event::End(_) => {
+                let done = stack.pop().expect("open element");
+                stack.last_mut().expect("parent").children.push(done);
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    stack.pop().expect("document")
+}
+
+/// Splits off the `<TreeNodesModel>`; the models by ID, each one's ports sorted
+/// by name (BT.CPP writes them in hash order).
+fn split_models(mut doc: El) -> (El, BTreeMap<String, El>) {
+    let root = &mut doc.children[0];
+    let at = root
+        .children
+        .iter()
+        .position(|c| c.name == "TreeNodesModel")
+        .expect("a TreeNodesModel");
+    let models = root.children.remove(at);
+    let by_id = models
+        .children
+        .into_iter()
+        .map(|mut m| {
+            m.children
+                .sort_by(|a, b| a.attrs.get("name").cmp(&b.attrs.get("name")));
+            (m.attrs["ID"].clone(), m)
+        })
+        .collect();
+    (doc, by_id)
+}
+
+#[test]
+fn our_groot2_replies_equal_btcpp_publishers() {
+    let Some(py) = reference_python() else { return };
+    // Ports far from Groot2's own, one pair per case on each side.
+    let base = 17_000 + (std::process::id() % 1000) as u16 * 8;
+    let cases = cases();
+    let request = serde_json::json!({
+        "actions": ACTIONS, "conditions": CONDITIONS, "port": base,
+        "cases": cases.iter().map(|(c, names)| {
+            let mut v = serde_json::to_value(c).expect("case");
+            v["blackboards"] = serde_json::json!(names);
+            v
+        }).collect::<Vec<_>>(),
+    });
+    #[derive(serde::Deserialize)]
+    struct Reply {
+        results: Vec<Seen>,
+    }
+    let theirs: Reply = run_driver(&py, "btcpp/groot2_driver.py", &request);
+    for (i, ((case, names), theirs)) in cases.iter().zip(theirs.results).enumerate() {
+        let ours = ask_ours(case, names, base + 100 + 2 * i as u16);
+        let (our_tree, our_models) = split_models(canonical(&ours.fulltree));
+        let (their_tree, mut their_models) = split_models(canonical(&theirs.fulltree));
+        assert_eq!(our_tree, their_tree, "case {i}: FULLTREE trees differ");
+        // Port descriptions are BT.CPP's prose and left out of ours.
+        for m in their_models.values_mut() {
+            for p in &mut m.children {
+                p.children.clear();
+            }
+        }
+        // What 4.10 has that behaviortreepy's 4.8.2 has not: TryCatch, the
+        // SequenceStar alias, and untyped Loop queues.
+        let mut ours_cmp = our_models.clone();
+        ours_cmp.remove("TryCatch");
+        ours_cmp.remove("SequenceStar");
+        for id in ["LoopBool", "LoopDouble", "LoopInt", "LoopString"] {
+            for m in [ours_cmp.get_mut(id), their_models.get_mut(id)]
+                .into_iter()
+                .flatten()
+            {
+                for p in &mut m.children {
+                    if p.attrs.get("name").map(String::as_str) == Some("queue") {
+                        p.attrs.remove("type");
+                    }
+                }
+            }
+        }
+        assert_eq!(ours_cmp, their_models, "case {i}: TreeNodesModel differs");
+        assert_eq!(
+            ours.status, theirs.status,
+            "case {i}: STATUS buffers differ"
+        );
+        assert_eq!(
+            ours.transitions, theirs.transitions,
+            "case {i}: recorded transitions differ"
+        );
+        assert_eq!(
+            ours.blackboard, theirs.blackboard,
+            "case {i}: BLACKBOARD dumps differ"
+        );
+        assert_eq!(ours.hooks, theirs.hooks, "case {i}: HOOKS_DUMP differs");
+        // The reply headers carry each server's own tree id: compare the rest.
+        let strip = |v: &[String]| -> Vec<String> {
+            v.iter()
+                .map(|f| f.get(..12).unwrap_or(f).to_string())
+                .collect()
+        };
+        let (o, t) = (&ours.hook_replies, &theirs.hook_replies);
+        assert_eq!(
+            strip(&o.0),
+            strip(&t.0),
+            "case {i}: HOOK_INSERT reply differs"
+        );
+        assert_eq!(o.1, t.1, "case {i}: HOOKS_DUMP after an insert differs");
+        assert_eq!(
+            strip(&o.2),
+            strip(&t.2),
+            "case {i}: HOOK_REMOVE reply differs"
+        );
+        assert_eq!((&o.3, &o.4), (&t.3, &t.4), "case {i}: error replies differ");
+        assert_eq!(
+            ours.unknown, theirs.unknown,
+            "case {i}: unknown-request reply differs"
+        );
+        assert_eq!(
+            ours.bad_header, theirs.bad_header,
+            "case {i}: bad-header reply differs"
+        );
+    }
+}

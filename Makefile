@@ -42,9 +42,10 @@ libtorch:
 	@dir=$$($(PYTHON) plugins/policy-torch/libtorch.py) && ln -sfn "$$dir" target/libtorch
 
 # The reference implementations the tests compare with, from PyPI into a venv:
-# BehaviorTree.CPP (behaviortreepy), the zss / apted tree edit distances, and
+# BehaviorTree.CPP (behaviortreepy), the zss / apted tree edit distances,
 # openpi's websocket policy server (its client 0.1.2 imports typing_extensions
-# without declaring it).
+# without declaring it), and the monitors' clients and readers: pyzmq, btview
+# (a Groot2 terminal client), mcap.
 $(VENV)/bin/pip:
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 || { echo "installing python3-venv"; apt-get update -qq && apt-get install -y -qq python3 python3-venv; }
 	$(PYTHON) -m venv $(VENV)
@@ -53,6 +54,7 @@ $(VENV)/.installed: Makefile | $(VENV)/bin/pip
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check behaviortreepy==0.1.4 zss==1.2.0 apted==1.0.3
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check openpi-server==0.1.0 openpi-client==0.1.2 \
 		websockets==15.0.1 'numpy<2' msgpack==1.1.0 typing_extensions==4.16.0 pillow==13.0.0 dm-tree==0.1.10
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check pyzmq==27.3.0 btview==0.2.0 mcap==1.6.0
 	touch $@
 
 btcpp-venv: $(VENV)/.installed

@@ -1,24 +1,13 @@
 //! The `exec`, `stats` and `bt estimate --from-runs` commands of the real binary,
 //! with the real plugins; an operator stop by SIGINT halts within one period.
 
-use moa_e2e_tests::{built, example, plugin_dir};
+use moa_e2e_tests::{built, plugin_dir};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-/// The example session with its plugin folder pointed at `dir`.
 fn session_file(dir: &Path, extra: &str) -> std::path::PathBuf {
-    let text = example("sessions/sim-aloha.toml").replace(
-        "plugin_dirs = [\"../../target/debug\"]",
-        &format!("plugin_dirs = [{:?}]", dir.display().to_string()),
-    );
-    assert!(
-        text.contains(&dir.display().to_string()),
-        "the example names its plugin_dirs"
-    );
-    let path = dir.join("session.toml");
-    std::fs::write(&path, format!("{text}\n{extra}")).unwrap();
-    path
+    moa_e2e_tests::sim_aloha_session(dir, extra)
 }
 
 fn tree() -> std::path::PathBuf {

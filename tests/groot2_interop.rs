@@ -8,7 +8,9 @@ use moa_console::bt::engine::{build_tree, BuildOptions, ManualClock, Tree};
 use moa_console::bt::known_leaves::KnownLeaves;
 use moa_console::bt::schema::LeafKind;
 use moa_console::exec::{ExecEvent, Observer, RunItem};
+use moa_console::monitor::btlog::FileLogger2;
 use moa_console::monitor::groot2::Groot2;
+use moa_e2e_tests::groot2::Client;
 use moa_e2e_tests::{reference_python, run_driver, Case, CaseFactory, ACTIONS, CONDITIONS};
 use std::collections::BTreeMap;
 
@@ -100,52 +102,6 @@ fn our_tree(case: &Case) -> (moa_console::bt::Document, Tree) {
     (doc, tree)
 }
 
-/// A REQ client on its own runtime.
-struct Client {
-    rt: tokio::runtime::Runtime,
-    sock: zeromq::ReqSocket,
-}
-
-impl Client {
-    fn connect(port: u16) -> Client {
-        use zeromq::Socket;
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .expect("runtime");
-        let mut sock = zeromq::ReqSocket::new();
-        rt.block_on(sock.connect(&format!("tcp://127.0.0.1:{port}")))
-            .expect("connects");
-        Client { rt, sock }
-    }
-
-    fn ask_raw(&mut self, frames: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
-        use zeromq::{SocketRecv, SocketSend};
-        let msg = zeromq::ZmqMessage::try_from(
-            frames
-                .into_iter()
-                .map(bytes::Bytes::from)
-                .collect::<Vec<_>>(),
-        )
-        .expect("frames");
-        let sock = &mut self.sock;
-        self.rt.block_on(async {
-            sock.send(msg).await.expect("request sent");
-            let reply = tokio::time::timeout(std::time::Duration::from_secs(5), sock.recv())
-                .await
-                .expect("a reply within 5 s")
-                .expect("reply");
-            reply.into_vec().into_iter().map(|b| b.to_vec()).collect()
-        })
-    }
-
-    fn ask(&mut self, letter: u8, payload: Option<&[u8]>) -> Vec<Vec<u8>> {
-        let mut frames = vec![vec![2, letter, 0x44, 0x33, 0x22, 0x11]];
-        frames.extend(payload.map(|p| p.to_vec()));
-        self.ask_raw(frames)
-    }
-}
-
 #[derive(Debug, serde::Deserialize, PartialEq)]
 struct Seen {
     fulltree: String,
@@ -166,13 +122,14 @@ fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
-/// Our server, asked what the driver asks BT.CPP's.
-fn ask_ours(case: &Case, names: &str, port: u16) -> Seen {
+/// Our server, asked what the driver asks BT.CPP's; the run logged to `btlog`.
+fn ask_ours(case: &Case, names: &str, port: u16, btlog: &std::path::Path) -> Seen {
     let (doc, mut tree) = our_tree(case);
     let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
     server
         .publish(&doc, &tree, Some(&registered()))
         .expect("tree published");
+    let mut log = FileLogger2::create(btlog, &doc, &tree, Some(&registered())).expect("log opens");
     let mut feed = server.observer();
     feed.started(&tree);
     let mut client = Client::connect(port);
@@ -183,7 +140,9 @@ fn ask_ours(case: &Case, names: &str, port: u16) -> Seen {
         let s = tree.tick_exactly_once().expect("ticks");
         let events: Vec<_> = tree.drain_events().collect();
         for e in events {
-            feed.item(&RunItem::exec(0.0, ExecEvent::Node(tree.describe(&e))));
+            let item = RunItem::exec(0.0, ExecEvent::Node(tree.describe(&e)));
+            feed.item(&item);
+            log.item(&item);
         }
         feed.ticked(&tree);
         status.push(hex(&client.ask(b'S', None)[1]));
@@ -191,6 +150,7 @@ fn ask_ours(case: &Case, names: &str, port: u16) -> Seen {
             break;
         }
     }
+    log.finished();
     let data = client.ask(b't', None)[1].clone();
     let transitions = data
         .chunks(9)
@@ -293,17 +253,51 @@ fn split_models(mut doc: El) -> (El, BTreeMap<String, El>) {
     (doc, by_id)
 }
 
+/// A `.btlog`: (magic and protocol bytes, tree XML, (uid, status) per
+/// transition, their µs offsets).
+type BtLog = (Vec<u8>, String, Vec<(u16, u8)>, Vec<u64>);
+
+fn read_btlog(path: &std::path::Path) -> BtLog {
+    let d = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let n = i32::from_le_bytes(d[19..23].try_into().expect("4 bytes")) as usize;
+    let xml = String::from_utf8(d[23..23 + n].to_vec()).expect("utf-8 XML");
+    let rest = &d[31 + n..];
+    assert_eq!(
+        rest.len() % 9,
+        0,
+        "{}: transitions are 9 bytes each",
+        path.display()
+    );
+    let recs: Vec<&[u8]> = rest.chunks(9).collect();
+    let at = |r: &[u8]| {
+        let mut t = [0u8; 8];
+        t[..6].copy_from_slice(&r[..6]);
+        u64::from_le_bytes(t)
+    };
+    (
+        d[..19].to_vec(),
+        xml,
+        recs.iter()
+            .map(|r| (u16::from_le_bytes([r[6], r[7]]), r[8]))
+            .collect(),
+        recs.iter().map(|r| at(r)).collect(),
+    )
+}
+
 #[test]
-fn our_groot2_replies_equal_btcpp_publishers() {
+fn our_groot2_replies_and_btlog_equal_btcpp_publisher_and_file_logger() {
     let Some(py) = reference_python() else { return };
     // Ports far from Groot2's own, one pair per case on each side.
     let base = 17_000 + (std::process::id() % 1000) as u16 * 8;
     let cases = cases();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let log = |side: &str, i: usize| dir.path().join(format!("{side}-{i}.btlog"));
     let request = serde_json::json!({
         "actions": ACTIONS, "conditions": CONDITIONS, "port": base,
-        "cases": cases.iter().map(|(c, names)| {
+        "cases": cases.iter().enumerate().map(|(i, (c, names))| {
             let mut v = serde_json::to_value(c).expect("case");
             v["blackboards"] = serde_json::json!(names);
+            v["btlog"] = serde_json::json!(log("theirs", i));
             v
         }).collect::<Vec<_>>(),
     });
@@ -313,7 +307,22 @@ fn our_groot2_replies_equal_btcpp_publishers() {
     }
     let theirs: Reply = run_driver(&py, "btcpp/groot2_driver.py", &request);
     for (i, ((case, names), theirs)) in cases.iter().zip(theirs.results).enumerate() {
-        let ours = ask_ours(case, names, base + 100 + 2 * i as u16);
+        let ours = ask_ours(case, names, base + 100 + 2 * i as u16, &log("ours", i));
+        let (our_log, their_log) = (read_btlog(&log("ours", i)), read_btlog(&log("theirs", i)));
+        assert_eq!(our_log.0, their_log.0, "case {i}: .btlog headers differ");
+        assert_eq!(
+            split_models(canonical(&our_log.1)).0,
+            split_models(canonical(&their_log.1)).0,
+            "case {i}: .btlog trees differ"
+        );
+        assert_eq!(
+            our_log.2, their_log.2,
+            "case {i}: .btlog transitions differ"
+        );
+        assert!(
+            our_log.3.windows(2).all(|w| w[0] <= w[1]),
+            "case {i}: .btlog time goes back"
+        );
         let (our_tree, our_models) = split_models(canonical(&ours.fulltree));
         let (their_tree, mut their_models) = split_models(canonical(&theirs.fulltree));
         assert_eq!(our_tree, their_tree, "case {i}: FULLTREE trees differ");

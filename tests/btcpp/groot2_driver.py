@@ -2,12 +2,15 @@
 tests/groot2_interop.rs: the same requests go to moa-console's server there.
 
 stdin: {"actions": [ids], "conditions": [ids], "port": P,
-        "cases": [{"xml", "scripts": {uid: [S|F|R..]}, "ticks", "blackboards": "A;B"}]}
+        "cases": [{"xml", "scripts": {uid: [S|F|R..]}, "ticks", "blackboards": "A;B",
+                   "btlog": where FileLogger2 writes the run, optional}]}
 stdout: {"results": [{"fulltree": xml, "status": [hex before the first tick, after each tick],
          "blackboard": hex, "hooks": text, "unknown": [frames], "bad_header": [frames],
          "transitions": [[uid, status]]}]}
 """
+import gc
 import struct
+import time
 
 import behaviortreepy as bt
 import zmq
@@ -26,6 +29,7 @@ def ask(sock, letter, payload=None, header=None):
 def run_case(spec, actions, conditions, port):
     tree = load_case(spec, actions, conditions, [])
     publisher = bt.Groot2Publisher(tree, port)
+    logger = bt.FileLogger(tree, spec["btlog"]) if spec.get("btlog") else None
     ctx = zmq.Context()
     sock = ctx.socket(zmq.REQ)
     sock.setsockopt(zmq.RCVTIMEO, 5000)
@@ -56,6 +60,11 @@ def run_case(spec, actions, conditions, port):
     sock.close()
     ctx.term()
     del publisher
+    if logger is not None:
+        time.sleep(0.1)  # its writer thread wakes every 10 ms
+        logger.flush()
+        del logger
+        gc.collect()
     return out
 
 

@@ -7,6 +7,7 @@ use rand::Rng;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
+pub mod groot2;
 pub mod scripted;
 
 /// The interpreter of the reference venv (`make btcpp-venv`), or `MOA_BTCPP_PYTHON`;
@@ -616,6 +617,22 @@ pub fn example(path: &str) -> String {
         "\"../platforms/",
         &format!("\"{}/", examples.join("platforms").display()),
     )
+}
+
+/// The example sim-aloha session, its plugin folder pointed at `dir`, with
+/// `extra` appended; written to `dir/session.toml`.
+pub fn sim_aloha_session(dir: &std::path::Path, extra: &str) -> std::path::PathBuf {
+    let text = example("sessions/sim-aloha.toml").replace(
+        "plugin_dirs = [\"../../target/debug\"]",
+        &format!("plugin_dirs = [{:?}]", dir.display().to_string()),
+    );
+    assert!(
+        text.contains(&dir.display().to_string()),
+        "the example names its plugin_dirs"
+    );
+    let path = dir.join("session.toml");
+    std::fs::write(&path, format!("{text}\n{extra}")).expect("session written");
+    path
 }
 
 /// A scripted LLM server on 127.0.0.1: every request is recorded and answered by

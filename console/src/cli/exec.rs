@@ -53,6 +53,16 @@ pub struct ExecFlags {
     /// Do not record outcomes.
     #[arg(long)]
     no_record: bool,
+    /// Serve Groot2's protocol (Groot2, btview) on this address [default:
+    /// 127.0.0.1:1667]; its publisher takes the next port.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:1667")]
+    groot2: Option<String>,
+    /// Write BT.CPP's FileLogger2 log of each run (FILE.btlog; Groot2 replays it).
+    #[arg(long, value_name = "FILE.btlog")]
+    btlog: Option<PathBuf>,
+    /// Write BT.CPP's SqliteLogger database (FILE.db3 or FILE.btdb; runs append).
+    #[arg(long, value_name = "FILE.db3")]
+    btdb: Option<PathBuf>,
 }
 
 impl ExecFlags {
@@ -68,7 +78,20 @@ impl ExecFlags {
                 moa_plugin_api::diagnostics::number(time_scale)
             )
         })?;
+        // The config's paths are relative to it; a flag's to where it was typed.
+        let mut monitors = config
+            .monitor
+            .resolve(&config.bindings.base_dir, "[monitor]")
+            .map_err(|e| anyhow::anyhow!("{}: {e}", config.bindings.file))?;
+        if let Some(a) = &self.groot2 {
+            let addr = moa_console::monitor::settings::parse_addr(a)
+                .map_err(|e| anyhow::anyhow!("--groot2 {a}: {e}"))?;
+            monitors.groot2 = Some(addr);
+        }
+        monitors.btlog = self.btlog.clone().or(monitors.btlog);
+        monitors.btdb = self.btdb.clone().or(monitors.btdb);
         Ok(ExecOptions {
+            monitors,
             runs: self.runs,
             seed: self.seed.or(config.seed).unwrap_or(0),
             time_scale,

@@ -167,6 +167,10 @@ pub fn browse() -> Result<ExitCode> {
                 seed: config.seed.unwrap_or(0),
                 time_scale: config.bindings.exec.time_scale,
                 watch: moa_console::exec::WatchSpeed::new(1.0),
+                monitors: config
+                    .monitor
+                    .resolve(&config.bindings.base_dir, "[monitor]")
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", config.bindings.file))?,
                 record: Some(
                     config
                         .bindings

@@ -544,48 +544,54 @@ impl Executor {
         result
     }
 
-    /// After a tick: the observers see the tree; a breakpoint that holds keeps
-    /// the robot on its last target (and says so when the hold starts and ends).
-    fn after_tick(
+    /// A breakpoint released in the last tick, said before that tick's events
+    /// (the released node runs in it); one that began, said after them.
+    fn hold_changes(
         &mut self,
-        observers: &Observers,
         held_before: &mut Option<u32>,
         sink: &mut dyn FnMut(RunItem),
+        after_events: bool,
     ) {
-        for o in observers.borrow_mut().iter_mut() {
-            o.ticked(&self.tree);
-        }
         let held = self.tree.held_at();
-        if held.is_some() {
-            lock(&self.rig).hold_last();
-        }
         if held == *held_before {
             return;
         }
         let now = self.clock.now_s();
         let by = self.hooks_by.clone().unwrap_or_default();
-        if let Some(uid) = *held_before {
-            sink(RunItem::exec(
-                now,
-                ExecEvent::BreakpointReleased {
-                    uid,
-                    by: by.clone(),
-                },
-            ));
+        match (*held_before, held) {
+            (Some(uid), _) if !after_events => {
+                sink(RunItem::exec(
+                    now,
+                    ExecEvent::BreakpointReleased { uid, by },
+                ));
+                *held_before = None;
+            }
+            (None, Some(uid)) if after_events => {
+                let id = self
+                    .tree
+                    .info(uid)
+                    .map(|i| i.id.clone())
+                    .unwrap_or_default();
+                tracing::info!(uid, %id, %by, "breakpoint: the robot holds");
+                sink(RunItem::exec(
+                    now,
+                    ExecEvent::BreakpointHeld { uid, id, by },
+                ));
+                *held_before = held;
+            }
+            _ => {}
         }
-        if let Some(uid) = held {
-            let id = self
-                .tree
-                .info(uid)
-                .map(|i| i.id.clone())
-                .unwrap_or_default();
-            tracing::info!(uid, %id, %by, "breakpoint: the robot holds");
-            sink(RunItem::exec(
-                now,
-                ExecEvent::BreakpointHeld { uid, id, by },
-            ));
+    }
+
+    /// After a tick: the observers see the tree; while a breakpoint holds, the
+    /// robot is sent its last target again.
+    fn after_tick(&mut self, observers: &Observers) {
+        for o in observers.borrow_mut().iter_mut() {
+            o.ticked(&self.tree);
         }
-        *held_before = held;
+        if self.tree.held() {
+            lock(&self.rig).hold_last();
+        }
     }
 
     fn run_observed(
@@ -678,8 +684,10 @@ impl Executor {
             lock(&self.rig).now_s = now;
             ticks += 1;
             let result = self.tree.tick_exactly_once();
+            self.hold_changes(&mut held_before, sink, false);
             self.forward(&mut counters, sink);
-            self.after_tick(observers, &mut held_before, sink);
+            self.hold_changes(&mut held_before, sink, true);
+            self.after_tick(observers);
             match result {
                 Ok(s) => status = s,
                 Err(e) => {

@@ -5,4 +5,65 @@
 //! and the tree after each tick, on the control loop's thread, and never blocks
 //! it. May import: `bt`, `exec`. Never: `session`, `dialogue`, `ui`.
 
+pub mod btlog;
 pub mod groot2;
+pub mod settings;
+
+use crate::bt::known_leaves::KnownLeaves;
+use crate::bt::model::Document;
+use crate::exec::Executor;
+use settings::{per_run, Monitors};
+
+#[derive(Debug, thiserror::Error)]
+pub enum MonitorError {
+    #[error(transparent)]
+    Groot2(#[from] groot2::Groot2Error),
+    #[error(transparent)]
+    Log(#[from] btlog::LogError),
+}
+
+/// A session's monitors: the servers live as long as the session (clients keep
+/// their connection across runs and new trees); the log files are per run.
+pub struct Watchers {
+    settings: Monitors,
+    groot2: Option<groot2::Groot2>,
+}
+
+impl Watchers {
+    /// Binds the servers `settings` asks for; a port in use is an error here,
+    /// before anything moves.
+    pub fn start(settings: Monitors) -> Result<Watchers, MonitorError> {
+        let groot2 = settings.groot2.map(groot2::Groot2::start).transpose()?;
+        Ok(Watchers { settings, groot2 })
+    }
+
+    pub fn groot2(&self) -> Option<&groot2::Groot2> {
+        self.groot2.as_ref()
+    }
+
+    /// Lets every monitor watch run `k` of `executor`, whose tree came from
+    /// `doc`; `registered` are the leaf types the session binds.
+    pub fn attach(
+        &self,
+        executor: &mut Executor,
+        doc: &Document,
+        registered: Option<&KnownLeaves>,
+        k: u32,
+    ) -> Result<(), MonitorError> {
+        if let Some(g) = &self.groot2 {
+            g.publish(doc, executor.tree(), registered)?;
+            executor.observe(g.observer());
+            executor.set_hooks("Groot2", g.hooks());
+        }
+        if let Some(p) = &self.settings.btlog {
+            let log = btlog::FileLogger2::create(&per_run(p, k), doc, executor.tree(), registered)?;
+            executor.observe(Box::new(log));
+        }
+        if let Some(p) = &self.settings.btdb {
+            // One file for the session: each run appends its own session_id.
+            let log = btlog::SqliteLogger::create(p, doc, executor.tree(), registered, true)?;
+            executor.observe(Box::new(log));
+        }
+        Ok(())
+    }
+}

@@ -243,6 +243,8 @@ struct SessionFile {
     #[serde(default)]
     enums: BTreeMap<String, i64>,
     store: Option<PathBuf>,
+    #[serde(default)]
+    monitor: crate::monitor::settings::MonitorSettings,
 }
 
 /// A session: the plugins it may load, what the execution is bound to, the
@@ -266,6 +268,8 @@ pub struct SessionConfig {
     pub vocabulary: VocabularyTable,
     /// The session store (default: the data dir's sessions.sqlite); relative to this file.
     pub store: Option<PathBuf>,
+    /// `[monitor]`: Groot2 / Foxglove servers and BT.CPP log files, as written.
+    pub monitor: crate::monitor::settings::MonitorSettings,
 }
 
 impl SessionFile {
@@ -293,6 +297,7 @@ impl SessionFile {
             experts: self.experts,
             vocabulary: self.vocabulary,
             store: self.store,
+            monitor: self.monitor,
         }
     }
 }
@@ -467,6 +472,14 @@ impl SessionConfig {
         } else {
             base.to_path_buf()
         };
+        // Addresses checked at load; paths stay as written until a run resolves
+        // them against `base_dir`.
+        c.monitor
+            .resolve(&c.bindings.base_dir, "[monitor]")
+            .map_err(|message| ConfigError::Invalid {
+                file: path.display().to_string(),
+                message,
+            })?;
         for d in &mut c.plugin_dirs {
             if d.is_relative() {
                 *d = base.join(&*d);

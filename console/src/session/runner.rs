@@ -121,6 +121,8 @@ pub struct ExecOptions {
     pub record: Option<PathBuf>,
     /// The pace a simulated run is watched at (the TUI's speed keys change it).
     pub watch: crate::exec::WatchSpeed,
+    /// Groot2 / Foxglove servers and BT.CPP log files for the runs.
+    pub monitors: crate::monitor::settings::Monitors,
 }
 
 /// Stops one session; cheap to clone, callable from any thread.
@@ -162,6 +164,8 @@ pub struct Runner {
     replaying: Option<String>,
     executing: Arc<AtomicBool>,
     in_flight: crate::llm::InFlight,
+    /// The monitors' servers, started with the first run that asks for them.
+    watchers: Option<crate::monitor::Watchers>,
 }
 
 impl Runner {
@@ -179,6 +183,7 @@ impl Runner {
             replaying: None,
             executing: Arc::new(AtomicBool::new(false)),
             in_flight: crate::llm::InFlight::default(),
+            watchers: None,
         }
     }
 
@@ -706,6 +711,44 @@ impl Runner {
         Ok(Some(est.estimate))
     }
 
+    /// Attaches the monitors `opts` asks for to run `k` (the servers start
+    /// with the first run and serve every later one).
+    fn watch(
+        &mut self,
+        executor: &mut Executor,
+        doc: &Document,
+        opts: &ExecOptions,
+        k: u32,
+    ) -> Result<(), SessionError> {
+        if !opts.monitors.any() {
+            return Ok(());
+        }
+        if self.watchers.is_none() {
+            let w = crate::monitor::Watchers::start(opts.monitors.clone())
+                .map_err(|e| SessionError::Setup(e.to_string()))?;
+            self.watchers = Some(w);
+        }
+        let registered = crate::bt::known_leaves::KnownLeaves::from_ids(
+            self.config
+                .bindings
+                .actions
+                .keys()
+                .map(|a| (a.clone(), Some(crate::bt::schema::LeafKind::Action)))
+                .chain(
+                    self.config
+                        .bindings
+                        .conditions
+                        .keys()
+                        .map(|c| (c.clone(), Some(crate::bt::schema::LeafKind::Condition))),
+                ),
+        );
+        if let Some(w) = &self.watchers {
+            w.attach(executor, doc, Some(&registered), k)
+                .map_err(|e| SessionError::Setup(e.to_string()))?;
+        }
+        Ok(())
+    }
+
     /// Executes `doc` `runs` times. With `gate`, the operator first sees the
     /// estimate and accepts the tree (explicitly when it is below
     /// `exec.min_estimate`); nothing moves before that.
@@ -729,6 +772,7 @@ impl Runner {
                 opts.time_scale,
             )?;
             executor.watch_at(opts.watch.clone());
+            self.watch(&mut executor, doc, opts, k)?;
             if k == 0 {
                 if let Some((operator, version)) = gate.take() {
                     let p = self.estimate(&executor, opts.record.as_deref())?;

@@ -118,9 +118,11 @@ pub fn path_in<'a>(uid: u32, limit: usize, node: impl Fn(u32) -> Option<PathStep
     let Some(first) = node(uid) else {
         return String::new();
     };
+    // A node named as its ID gets the uid too (BT.CPP's createNodeFromXML); a
+    // SubTree's segment is its name whenever it has one.
     let segment = |u: u32, s: &PathStep<'_>| match s.name {
-        Some(n) => n.to_string(),
-        None => format!("{}::{u}", s.id),
+        Some(n) if n != s.id || s.category == Category::SubTree => n.to_string(),
+        _ => format!("{}::{u}", s.id),
     };
     let mut parts = vec![segment(uid, &first)];
     let mut up = first.parent;

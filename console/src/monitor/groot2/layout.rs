@@ -128,7 +128,7 @@ fn node_xml(tree: &Tree, uid: u32, depth: usize, x: &mut String) {
         attr(x, "ID", &info.id);
         attr(x, "_fullpath", &tree.path(uid));
     } else {
-        let _ = write!(x, "<{}", info.id);
+        let _ = write!(x, "<{}", registration_id(&info.id));
         attr(x, "name", info.name.as_deref().unwrap_or(&info.id));
     }
     let _ = write!(x, " _uid=\"{uid}\"");
@@ -148,7 +148,17 @@ fn node_xml(tree: &Tree, uid: u32, depth: usize, x: &mut String) {
         node_xml(tree, c, depth + 1, x);
     }
     indent(depth, x);
-    let _ = writeln!(x, "</{}>", info.id);
+    let _ = writeln!(x, "</{}>", registration_id(&info.id));
+}
+
+/// The ID BT.CPP registers a node under: the paper's `Selector` is BT.CPP's
+/// `Fallback` (Groot2's model knows only that one).
+fn registration_id(id: &str) -> &str {
+    if id == crate::bt::schema::SELECTOR_ALIAS {
+        "Fallback"
+    } else {
+        id
+    }
 }
 
 fn model_xml(m: &Model, x: &mut String) {

@@ -1,0 +1,130 @@
+//! `[monitor]` in a session file (and the flags over it): which monitors a run
+//! serves and which log files it writes.
+
+use serde::Deserialize;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::path::{Path, PathBuf};
+
+/// As written in the session file; addresses are checked by [`parse_addr`].
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MonitorSettings {
+    /// Serve Groot2's protocol here ("127.0.0.1:1667", or a bare port).
+    pub groot2: Option<String>,
+    /// Serve Foxglove's WebSocket protocol here ("127.0.0.1:8765").
+    pub foxglove: Option<String>,
+    /// Write BT.CPP's FileLogger2 `.btlog` of each run here.
+    pub btlog: Option<PathBuf>,
+    /// Write BT.CPP's SqliteLogger `.db3`/`.btdb` here (runs append).
+    pub btdb: Option<PathBuf>,
+    /// Record each run's channels to this MCAP file.
+    pub mcap: Option<PathBuf>,
+}
+
+/// What a run serves and writes, checked.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Monitors {
+    pub groot2: Option<SocketAddr>,
+    pub foxglove: Option<SocketAddr>,
+    pub btlog: Option<PathBuf>,
+    pub btdb: Option<PathBuf>,
+    pub mcap: Option<PathBuf>,
+}
+
+impl Monitors {
+    pub fn any(&self) -> bool {
+        *self != Monitors::default()
+    }
+}
+
+impl MonitorSettings {
+    /// Checked, paths relative to `base` (the session file's folder); `what`
+    /// names the place for errors ("session.toml [monitor]").
+    pub fn resolve(&self, base: &Path, what: &str) -> Result<Monitors, String> {
+        let addr = |key: &str, v: &Option<String>| {
+            v.as_deref()
+                .map(|s| parse_addr(s).map_err(|e| format!("{what} {key} = \"{s}\": {e}")))
+                .transpose()
+        };
+        let path = |p: &Option<PathBuf>| p.as_ref().map(|p| base.join(p));
+        Ok(Monitors {
+            groot2: addr("groot2", &self.groot2)?,
+            foxglove: addr("foxglove", &self.foxglove)?,
+            btlog: path(&self.btlog),
+            btdb: path(&self.btdb),
+            mcap: path(&self.mcap),
+        })
+    }
+}
+
+/// "PORT" (loopback) or "IP:PORT". Another interface than loopback only when
+/// it is written out; names are not resolved. The port after it must exist
+/// too (Groot2's publisher).
+pub fn parse_addr(s: &str) -> Result<SocketAddr, String> {
+    let addr = match s.parse::<u16>() {
+        Ok(port) => SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), port),
+        Err(_) => s
+            .parse::<SocketAddr>()
+            .map_err(|_| "give a port, or an IP address and a port (127.0.0.1:1667)".to_string())?,
+    };
+    if addr.port() == 0 || addr.port() == u16::MAX {
+        return Err("the port must be between 1 and 65534".into());
+    }
+    Ok(addr)
+}
+
+/// The file of run `k` (from 0) of a session: the path itself for the first,
+/// `name-k.ext` after it, so that `--runs K` keeps every run's log.
+pub fn per_run(path: &Path, k: u32) -> PathBuf {
+    if k == 0 {
+        return path.to_path_buf();
+    }
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}-{k}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{k}"),
+    };
+    path.with_file_name(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn addresses_default_to_loopback_and_leave_room_for_the_publisher() {
+        assert_eq!(
+            parse_addr("1667").unwrap(),
+            "127.0.0.1:1667".parse().unwrap()
+        );
+        assert_eq!(
+            parse_addr("0.0.0.0:1700").unwrap(),
+            "0.0.0.0:1700".parse().unwrap()
+        );
+        assert!(parse_addr("65535").unwrap_err().contains("65534"));
+        assert!(parse_addr("localhost:1667")
+            .unwrap_err()
+            .contains("IP address"));
+        let s = MonitorSettings {
+            groot2: Some("x".into()),
+            ..Default::default()
+        };
+        let e = s.resolve(Path::new("."), "s.toml [monitor]").unwrap_err();
+        assert!(e.starts_with("s.toml [monitor] groot2 = \"x\": "), "{e}");
+    }
+
+    #[test]
+    fn later_runs_get_their_own_files() {
+        assert_eq!(
+            per_run(Path::new("a/run.btlog"), 0),
+            Path::new("a/run.btlog")
+        );
+        assert_eq!(
+            per_run(Path::new("a/run.btlog"), 2),
+            Path::new("a/run-2.btlog")
+        );
+    }
+}

@@ -1,0 +1,327 @@
+//! A live `exec` on sim-aloha watched from outside: PyPI's btview (a Groot2
+//! client nobody here wrote) sees the statuses our `--json` stream gives at the
+//! same moment; a Groot2 breakpoint holds the robot before an action until it
+//! is unlocked, a replace hook fails an action without commanding the robot,
+//! and a client that goes silent loses its hooks after 5 s.
+
+use moa_e2e_tests::groot2::Client;
+use moa_e2e_tests::{built, plugin_dir, read_until_event, reference_python, sim_aloha_session};
+use std::io::BufReader;
+use std::path::Path;
+use std::process::{Child, ChildStdout, Command, Stdio};
+
+/// A second and a half of sleep first, so a client can set hooks before the
+/// action is reached.
+const TREE: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
+  <BehaviorTree ID="T">
+    <Sequence name="one_strawberry">
+      <Sleep msec="1500"/>
+      <PutOneStrawberryInBlender name="put"/>
+      <AlwaysSuccess/>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+const PUT: u32 = 3;
+
+struct Live {
+    child: Child,
+    out: BufReader<ChildStdout>,
+    _dir: tempfile::TempDir,
+    port: u16,
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start(port: u16, extra_args: &[&str]) -> Live {
+    let dir = plugin_dir(&["sim-aloha"]);
+    // The sim's policy succeeds for sure: the test is about the monitor.
+    let session = sim_aloha_session(dir.path(), "");
+    let text = std::fs::read_to_string(&session).expect("session").replace(
+        "PutOneStrawberryInBlender = 0.3",
+        "PutOneStrawberryInBlender = 1.0",
+    );
+    std::fs::write(&session, text).expect("session written");
+    let tree = dir.path().join("tree.xml");
+    std::fs::write(&tree, TREE).expect("tree written");
+    let mut child = Command::new(built("moa-console"))
+        .current_dir(dir.path())
+        .env("XDG_STATE_HOME", dir.path().join("state"))
+        .arg("exec")
+        .arg(&tree)
+        .arg("--config")
+        .arg(&session)
+        .args(["--json", "--speed", "1", "--no-record", "--groot2"])
+        .arg(format!("127.0.0.1:{port}"))
+        .args(extra_args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("console starts");
+    let out = BufReader::new(child.stdout.take().expect("stdout"));
+    Live {
+        child,
+        out,
+        _dir: dir,
+        port,
+    }
+}
+
+fn port(offset: u16) -> u16 {
+    20_000 + (std::process::id() % 2000) as u16 * 4 + offset
+}
+
+/// Node statuses as the stream has them: uid → what btview prints (`RUNNING`,
+/// `IDLE`, `was SUCCESS` for a node reset after it succeeded).
+fn statuses(events: &[serde_json::Value]) -> std::collections::BTreeMap<u64, String> {
+    let mut s = std::collections::BTreeMap::new();
+    for e in events.iter().filter(|e| e["event"] == "TRANSITION") {
+        let to = e["to"].as_str().unwrap_or_default();
+        let shown = if to == "IDLE" {
+            format!("was {}", e["from"].as_str().unwrap_or_default())
+        } else {
+            to.to_string()
+        };
+        s.insert(e["uid"].as_u64().unwrap_or(0), shown);
+    }
+    s
+}
+
+fn btview(py: &Path) -> Command {
+    let exe = py.parent().expect("venv bin").join("btview");
+    let mut c = Command::new(exe);
+    c.env("NO_COLOR", "1");
+    c
+}
+
+#[test]
+fn btview_sees_the_held_tree_and_the_robot_waits_at_a_groot2_breakpoint() {
+    let Some(py) = reference_python() else { return };
+    let mut live = start(port(0), &[]);
+    let mut seen = read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    assert_eq!(
+        client.insert_hook(PUT, 0, 0, "SKIPPED").len(),
+        1,
+        "HOOK_INSERT is answered"
+    );
+    seen.extend(read_until_event(&mut live.out, "BREAKPOINT_HELD"));
+    let held = seen.last().expect("held");
+    assert_eq!(
+        (held["uid"].as_u64(), held["by"].as_str()),
+        (Some(3), Some("Groot2"))
+    );
+    // The tree holds still: btview's picture is the stream's, node by node.
+    let snap = btview(&py)
+        .args([
+            "snapshot",
+            "--port",
+            &live.port.to_string(),
+            "--no-color",
+            "--uid",
+        ])
+        .output()
+        .expect("btview runs");
+    let text = String::from_utf8_lossy(&snap.stdout);
+    assert!(
+        snap.status.success(),
+        "btview snapshot: {text}{}",
+        String::from_utf8_lossy(&snap.stderr)
+    );
+    let ours = statuses(&seen);
+    let line = |name: &str| {
+        text.lines()
+            .find(|l| l.contains(name))
+            .unwrap_or_default()
+            .to_string()
+    };
+    for (uid, name) in [
+        (1u64, "one_strawberry"),
+        (2, "Sleep"),
+        (3, "put"),
+        (4, "AlwaysSuccess"),
+    ] {
+        let shown = ours.get(&uid).map_or("IDLE", String::as_str);
+        assert!(
+            line(name).ends_with(shown),
+            "uid {uid}: stream {shown}, btview: {text}"
+        );
+    }
+    assert_eq!(ours.get(&1).map(String::as_str), Some("RUNNING"));
+    assert_eq!(ours.get(&2).map(String::as_str), Some("SUCCESS"));
+    assert!(!ours.contains_key(&3), "the held action has not run");
+    // Held: no policy asked, no action started, for a while. btview's echo
+    // watches the rest of the run.
+    let echo = btview(&py)
+        .args([
+            "echo",
+            "--json",
+            "--poll-hz",
+            "50",
+            "--duration",
+            "3",
+            "--port",
+        ])
+        .arg(live.port.to_string())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("btview echo runs");
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    client.ask(b'S', None);
+    assert_eq!(client.unlock(PUT, 0, "SKIPPED").len(), 1, "unlocked");
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    let echoed = echo.wait_with_output().expect("btview echo ends");
+    let echoed: Vec<serde_json::Value> = String::from_utf8_lossy(&echoed.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert!(!echoed.is_empty(), "btview echo saw the run go on");
+    // Each status btview saw a node take is one the stream gave it (it polls,
+    // so it may miss some; the process ends with the run, so its last poll may
+    // be before the end).
+    for e in &echoed {
+        let uid = e["uid"].as_u64().expect("uid");
+        let to = e["to"].as_str().expect("to");
+        assert!(
+            rest.iter()
+                .any(|o| o["event"] == "TRANSITION" && o["uid"] == uid && o["to"] == to),
+            "btview saw uid {uid} become {to}, the stream did not: {e}"
+        );
+    }
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn a_replace_hook_fails_an_action_without_commanding_the_robot() {
+    if reference_python().is_none() {
+        return;
+    }
+    let mut live = start(port(2), &[]);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    client.insert_hook(PUT, 0, 1, "FAILURE");
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert!(
+        !rest.iter().any(|e| e["event"] == "ACTION_STARTED"),
+        "the policy was never asked"
+    );
+    assert!(rest
+        .iter()
+        .any(|e| e["event"] == "TRANSITION" && e["uid"] == PUT && e["to"] == "FAILURE"));
+    assert_eq!(rest.last().expect("end")["status"], "FAILURE");
+}
+
+#[test]
+fn a_silent_client_loses_its_breakpoints_after_five_seconds() {
+    if reference_python().is_none() {
+        return;
+    }
+    let mut live = start(port(4), &[]);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    client.insert_hook(PUT, 0, 0, "SKIPPED");
+    let t0 = std::time::Instant::now();
+    read_until_event(&mut live.out, "BREAKPOINT_HELD");
+    // No request from here on: the hook goes, the run goes on by itself.
+    read_until_event(&mut live.out, "BREAKPOINT_RELEASED");
+    let waited = t0.elapsed().as_secs_f64();
+    assert!(
+        (4.5..12.0).contains(&waited),
+        "released after {waited:.1} s"
+    );
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+/// (uid, status) per transition of a `.btlog`.
+fn btlog_transitions(path: &Path) -> Vec<(i64, i64)> {
+    let d = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&d[..19], b"BTCPP4-FileLogger2\x01", "{}", path.display());
+    let n = i32::from_le_bytes(d[19..23].try_into().expect("4 bytes")) as usize;
+    d[31 + n..]
+        .chunks(9)
+        .map(|r| (i64::from(u16::from_le_bytes([r[6], r[7]])), i64::from(r[8])))
+        .collect()
+}
+
+#[test]
+fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = sim_aloha_session(dir.path(), "[monitor]\nbtdb = \"runs.db3\"\n");
+    let tree = dir.path().join("tree.xml");
+    std::fs::write(&tree, TREE).expect("tree written");
+    let out = Command::new(built("moa-console"))
+        .current_dir(dir.path())
+        .env("XDG_STATE_HOME", dir.path().join("state"))
+        .arg("exec")
+        .arg(&tree)
+        .arg("--config")
+        .arg(&session)
+        .args([
+            "--json",
+            "--no-record",
+            "--runs",
+            "2",
+            "--btlog",
+            "run.btlog",
+        ])
+        .output()
+        .expect("console runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let db = rusqlite::Connection::open(dir.path().join("runs.db3")).expect("database");
+    // The tables as BT.CPP 4.10's SqliteLogger creates them (bt_sqlite_logger.cpp).
+    let tables: Vec<String> = db
+        .prepare("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")
+        .and_then(|mut s| s.query_map([], |r| r.get(0))?.collect())
+        .expect("tables");
+    assert_eq!(
+        tables,
+        ["Definitions", "Nodes", "Transitions", "sqlite_sequence"]
+    );
+    let sessions: Vec<(i64, String)> = db
+        .prepare("SELECT session_id, xml_tree FROM Definitions ORDER BY session_id")
+        .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
+        .expect("definitions");
+    assert_eq!(
+        sessions.iter().map(|s| s.0).collect::<Vec<_>>(),
+        [1, 2],
+        "two runs, appended"
+    );
+    assert!(sessions[0].1.contains("_uid=\"3\"") && sessions[0].1.contains("<TreeNodesModel>"));
+    let paths: Vec<(i64, String)> = db
+        .prepare("SELECT node_uid, fullpath FROM Nodes WHERE session_id = 1 ORDER BY node_uid")
+        .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
+        .expect("nodes");
+    let want = [
+        (1, "one_strawberry"),
+        (2, "Sleep::2"),
+        (3, "put"),
+        (4, "AlwaysSuccess::4"),
+    ];
+    assert_eq!(paths, want.map(|(u, p)| (u, p.to_string())));
+    for (k, log) in [(1, "run.btlog"), (2, "run-1.btlog")] {
+        let rows: Vec<(i64, i64, i64)> = db
+            .prepare("SELECT timestamp, node_uid, state FROM Transitions WHERE session_id = ? ORDER BY timestamp")
+            .and_then(|mut s| s.query_map([k], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?.collect())
+            .expect("transitions");
+        assert!(
+            rows.windows(2).all(|w| w[0].0 < w[1].0),
+            "timestamps increase strictly"
+        );
+        let from_db: Vec<(i64, i64)> = rows.iter().map(|r| (r.1, r.2)).collect();
+        assert_eq!(
+            from_db,
+            btlog_transitions(&dir.path().join(log)),
+            "run {k}: the database and {log} agree"
+        );
+        assert!(from_db.contains(&(3, 2)), "run {k}: the action succeeded");
+    }
+}

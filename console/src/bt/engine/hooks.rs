@@ -92,3 +92,117 @@ impl Tree {
         Ok(Status::Running)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bt::engine::{
+        build_tree, BuildOptions, Event, Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec,
+    };
+    use std::sync::{Arc, Mutex};
+
+    struct Once;
+    impl Leaf for Once {
+        fn start(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+            Ok(Status::Success)
+        }
+        fn tick(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+            Ok(Status::Success)
+        }
+        fn halt(&mut self, _: &mut LeafCtx<'_>) {}
+    }
+    struct F;
+    impl LeafFactory for F {
+        fn create(&mut self, _: &LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError> {
+            Ok(Box::new(Once))
+        }
+    }
+
+    /// Holds `uid` at `position` while `hold` is set, then lets it go.
+    struct Point {
+        uid: u32,
+        position: u8,
+        hold: Mutex<bool>,
+    }
+    impl TickHooks for Point {
+        fn armed(&self) -> bool {
+            true
+        }
+        fn before(&self, uid: u32) -> HookVerdict {
+            self.at(uid, 0)
+        }
+        fn after(&self, uid: u32, _: Status) -> HookVerdict {
+            self.at(uid, 1)
+        }
+    }
+    impl Point {
+        fn at(&self, uid: u32, position: u8) -> HookVerdict {
+            if uid == self.uid && position == self.position && *self.hold.lock().unwrap() {
+                HookVerdict::Hold
+            } else {
+                HookVerdict::Go
+            }
+        }
+    }
+
+    fn tree(point: Arc<Point>) -> Tree {
+        let doc = crate::bt::parse_document(
+            r#"<root BTCPP_format="4"><BehaviorTree ID="T"><Sequence><Act/><Act/></Sequence></BehaviorTree></root>"#,
+            "t.xml",
+        )
+        .unwrap();
+        let (mut t, _) = build_tree(&doc, &mut F, BuildOptions::default()).unwrap();
+        t.set_hooks(Some(point));
+        t
+    }
+
+    fn leaf_calls(t: &mut Tree) -> Vec<u32> {
+        t.drain_events()
+            .filter_map(|e| match e {
+                Event::LeafTick { uid, .. } => Some(uid),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_pre_tick_hold_leaves_the_node_unticked_and_idle() {
+        let p = Arc::new(Point {
+            uid: 3,
+            position: 0,
+            hold: Mutex::new(true),
+        });
+        let mut t = tree(p.clone());
+        assert_eq!(t.tick_exactly_once().unwrap(), Status::Running);
+        assert_eq!(t.held_at(), Some(3));
+        assert_eq!(t.status(3), Some(Status::Idle), "its stored status is kept");
+        assert_eq!(leaf_calls(&mut t), [2], "the held leaf was not called");
+        assert_eq!(t.tick_exactly_once().unwrap(), Status::Running);
+        assert!(leaf_calls(&mut t).is_empty());
+        *p.hold.lock().unwrap() = false;
+        assert_eq!(t.tick_exactly_once().unwrap(), Status::Success);
+        assert_eq!(t.held_at(), None);
+        assert_eq!(leaf_calls(&mut t), [3]);
+    }
+
+    #[test]
+    fn a_post_tick_hold_keeps_the_result_until_released() {
+        let p = Arc::new(Point {
+            uid: 2,
+            position: 1,
+            hold: Mutex::new(true),
+        });
+        let mut t = tree(p.clone());
+        assert_eq!(t.tick_exactly_once().unwrap(), Status::Running);
+        assert_eq!(leaf_calls(&mut t), [2], "ticked once, then held");
+        assert_eq!(t.tick_exactly_once().unwrap(), Status::Running);
+        assert!(leaf_calls(&mut t).is_empty(), "not ticked again while held");
+        *p.hold.lock().unwrap() = false;
+        assert_eq!(t.tick_exactly_once().unwrap(), Status::Success);
+        assert_eq!(
+            leaf_calls(&mut t),
+            [3],
+            "the kept SUCCESS let the sequence go on"
+        );
+    }
+}

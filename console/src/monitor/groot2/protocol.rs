@@ -498,3 +498,140 @@ fn hook_from_json(j: &serde_json::Value) -> Result<Hook, String> {
         reached: false,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> State {
+        let inst = Instance {
+            tree_id: "T".into(),
+            path: String::new(),
+            subtree: None,
+            nodes: vec![1, 2, 3],
+        };
+        State::new("<root/>".into(), vec![inst])
+    }
+
+    fn ask(s: &mut State, letter: u8, payload: &str) -> Frames {
+        s.handle(&[vec![2, letter, 1, 0, 0, 0], payload.as_bytes().to_vec()])
+    }
+
+    fn hook(uid: u32, position: u8, mode: u8, desired: &str, once: bool) -> String {
+        serde_json::json!({"enabled": true, "uid": uid, "mode": mode, "once": once,
+            "desired_status": desired, "position": position})
+        .to_string()
+    }
+
+    fn is_error(f: &Frames, msg: &str) -> bool {
+        f.len() == 2 && f[0] == b"error" && f[1] == msg.as_bytes()
+    }
+
+    #[test]
+    fn a_breakpoint_holds_until_unlocked_then_returns_what_it_was_told() {
+        let mut s = state();
+        ask(&mut s, b'I', &hook(2, 0, 0, "SKIPPED", false));
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Hold);
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Hold);
+        assert_eq!(s.reached, [2], "BREAKPOINT_REACHED once per stop");
+        assert_eq!(s.run_hook(3, 0), HookVerdict::Go, "other nodes tick");
+        let r = ask(
+            &mut s,
+            b'U',
+            r#"{"uid":2,"position":0,"desired_status":"SUCCESS","remove_when_done":true}"#,
+        );
+        assert_eq!(r.len(), 1, "unlocked: a header only");
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Return(Status::Success));
+        assert!(!s.hooks_armed(), "removed when done");
+    }
+
+    #[test]
+    fn a_replace_hook_substitutes_a_completed_status_and_once_removes_it() {
+        let mut s = state();
+        ask(&mut s, b'I', &hook(1, 1, 1, "FAILURE", true));
+        assert_eq!(
+            s.run_hook(1, 0),
+            HookVerdict::Go,
+            "a post hook is not asked before"
+        );
+        assert_eq!(s.run_hook(1, 1), HookVerdict::Return(Status::Failure));
+        assert_eq!(s.run_hook(1, 1), HookVerdict::Go);
+        ask(&mut s, b'I', &hook(1, 0, 1, "SKIPPED", false));
+        assert_eq!(s.run_hook(1, 0), HookVerdict::Go, "SKIPPED: tick as usual");
+    }
+
+    #[test]
+    fn hooks_are_dumped_and_removed_by_position_as_bt_cpp_4_10_does() {
+        let mut s = state();
+        ask(
+            &mut s,
+            b'I',
+            &format!(
+                "[{},{}]",
+                hook(1, 0, 0, "SKIPPED", false),
+                hook(1, 1, 1, "SUCCESS", false)
+            ),
+        );
+        let dump = ask(&mut s, b'D', "");
+        let text = String::from_utf8(dump[1].clone()).unwrap();
+        assert_eq!(
+            text,
+            r#"[{"desired_status":"SKIPPED","enabled":true,"mode":0,"once":false,"position":0,"uid":1},{"desired_status":"SUCCESS","enabled":true,"mode":1,"once":false,"position":1,"uid":1}]"#
+        );
+        assert_eq!(ask(&mut s, b'R', r#"{"uid":1,"position":1}"#).len(), 1);
+        assert!(is_error(
+            &ask(&mut s, b'R', r#"{"uid":1,"position":1}"#),
+            "Node ID not found"
+        ));
+        assert!(is_error(
+            &ask(
+                &mut s,
+                b'U',
+                r#"{"uid":3,"position":0,"desired_status":"SUCCESS","remove_when_done":true}"#
+            ),
+            "Node ID not found"
+        ));
+        assert!(is_error(
+            &ask(&mut s, b'I', r#"{"uid":1}"#),
+            "a hook needs `desired_status`"
+        ));
+        assert!(ask(&mut s, b'I', "not json")[0] == b"error");
+        // X disables: a held breakpoint lets go.
+        assert_eq!(s.run_hook(1, 0), HookVerdict::Hold);
+        ask(&mut s, b'X', "");
+        assert_eq!(s.run_hook(1, 0), HookVerdict::Go);
+        ask(&mut s, b'A', "");
+        assert!(!s.hooks_armed());
+    }
+
+    #[test]
+    fn a_silent_client_loses_its_hooks() {
+        let mut s = state();
+        ask(&mut s, b'I', &hook(2, 0, 0, "SKIPPED", false));
+        assert!(!s.expire_hooks(), "a client that just spoke keeps them");
+        s.last_request -= HEARTBEAT;
+        assert!(s.expire_hooks());
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Go);
+    }
+
+    #[test]
+    fn statuses_keep_the_last_result_of_a_reset_node_and_record_raw_codes() {
+        let mut s = state();
+        ask(&mut s, b'r', "start");
+        s.transition(2, Status::Idle, Status::Running);
+        s.transition(2, Status::Running, Status::Success);
+        s.transition(2, Status::Success, Status::Idle);
+        assert_eq!(s.status_buffer(), [1, 0, 0, 2, 0, 12, 3, 0, 0]);
+        let t = ask(&mut s, b't', "");
+        let recs: Vec<(u8, u8)> = t[1].chunks(9).map(|r| (r[6], r[8])).collect();
+        assert_eq!(recs, [(2, 1), (2, 2), (2, 0)]);
+        assert!(
+            ask(&mut s, b't', "")[1].is_empty(),
+            "GET_TRANSITIONS drains"
+        );
+        assert!(is_error(
+            &s.handle(&[vec![2, b'B', 0, 0, 0, 0]]),
+            "must be 2 parts message"
+        ));
+    }
+}

@@ -507,6 +507,16 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     Some(v) => format!("{t:>8.2}s  ✎ {}: {} := {}", label(*uid), one_line(key), one_line(v)),
                     None => format!("{t:>8.2}s  ✎ {}: {} unset", label(*uid), one_line(key)),
                 },
+                ExecEvent::BreakpointHeld { uid, by, .. } => format!(
+                    "{t:>8.2}s  ⏸ paused at breakpoint by {}: {}; the robot holds",
+                    one_line(by),
+                    label(*uid)
+                ),
+                ExecEvent::BreakpointReleased { uid, by } => format!(
+                    "{t:>8.2}s  ▷ breakpoint at {} released by {}",
+                    label(*uid),
+                    one_line(by)
+                ),
                 ExecEvent::Stopped { latency_ms } => format!(
                     "{t:>8.2}s  stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
                 ),

@@ -1305,4 +1305,26 @@ mod tests {
         key(&mut app, press(KeyCode::Char('!')));
         assert_eq!(app.unacked_alerts().count(), 0);
     }
+
+    #[test]
+    fn a_groot2_breakpoint_shows_in_the_execution_panel_until_released() {
+        let mut app = App::new("x", false, true);
+        let held = ExecEvent::BreakpointHeld {
+            uid: 3,
+            id: "PutOneStrawberryInBlender".into(),
+            by: "Groot2".into(),
+        };
+        apply(&mut app, &Event::exec(1.0, held));
+        let lines = super::super::views::exec::lines(&app, 80);
+        assert_eq!(
+            lines[0],
+            "⏸ paused at breakpoint by Groot2: PutOneStrawberryInBlender (the robot holds)"
+        );
+        let released = ExecEvent::BreakpointReleased {
+            uid: 3,
+            by: "Groot2".into(),
+        };
+        apply(&mut app, &Event::exec(2.0, released));
+        assert!(!super::super::views::exec::lines(&app, 80)[0].contains("paused"));
+    }
 }

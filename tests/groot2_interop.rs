@@ -392,3 +392,23 @@ fn our_groot2_replies_and_btlog_equal_btcpp_publisher_and_file_logger() {
         );
     }
 }
+
+#[test]
+fn a_new_tree_gets_a_new_id_on_the_same_sockets() {
+    let (case, _) = &cases()[0];
+    let (other, _) = &cases()[1];
+    let port = 19_000 + (std::process::id() % 1000) as u16 * 2;
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let (doc, tree) = our_tree(case);
+    server.publish(&doc, &tree, None).expect("published");
+    let mut client = Client::connect(port);
+    let first = client.ask(b'T', None);
+    let (doc2, tree2) = our_tree(other);
+    server
+        .publish(&doc2, &tree2, None)
+        .expect("published again");
+    let second = client.ask(b'T', None);
+    assert_ne!(first[0][6..], second[0][6..], "the tree id changed");
+    assert_ne!(first[1], second[1], "the new tree is served");
+    assert!(String::from_utf8_lossy(&second[1]).contains("ID=\"Ports\""));
+}

@@ -325,3 +325,129 @@ fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
         assert!(from_db.contains(&(3, 2)), "run {k}: the action succeeded");
     }
 }
+
+/// Runs a Python script of tests/btcpp with the reference venv; its JSON out.
+fn python_json(py: &Path, script: &str, args: &[String]) -> serde_json::Value {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("btcpp")
+        .join(script);
+    let out = Command::new(py)
+        .arg(path)
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{script}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{script}: {e}"))
+}
+
+#[test]
+fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
+    let Some(py) = reference_python() else { return };
+    let fox = port(6);
+    let mut live = start(
+        port(8),
+        &[
+            "--foxglove",
+            &format!("127.0.0.1:{fox}"),
+            "--mcap",
+            "run.mcap",
+        ],
+    );
+    let client = {
+        let py = py.clone();
+        std::thread::spawn(move || {
+            python_json(&py, "foxglove_client.py", &[fox.to_string(), "20".into()])
+        })
+    };
+    let mut events = read_until_event(&mut live.out, "RUN_ENDED");
+    let _ = live.child.wait();
+    events.retain(|e| e["event"].is_string());
+    let seen = client.join().expect("client");
+    let topics: Vec<&str> = seen["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .filter_map(|t| t.as_str())
+        .collect();
+    for t in [
+        "/moa/stream",
+        "/moa/tree",
+        "/moa/actions",
+        "/moa/joints",
+        "/moa/targets",
+        "/moa/camera/cam_high",
+    ] {
+        assert!(topics.contains(&t), "{t} advertised: {topics:?}");
+    }
+    let msgs = seen["messages"].as_array().expect("messages");
+    // The same transitions at the same moments: Foxglove's /moa/tree is the
+    // stream's tail from when the client subscribed.
+    let tree_fox: Vec<&serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m["topic"] == "/moa/tree")
+        .map(|m| &m["json"])
+        .collect();
+    let tree_ours: Vec<&serde_json::Value> = events
+        .iter()
+        .filter(|e| e["event"] == "TRANSITION")
+        .collect();
+    assert!(!tree_fox.is_empty(), "transitions reached Foxglove");
+    assert_eq!(
+        tree_fox[..],
+        tree_ours[tree_ours.len() - tree_fox.len()..],
+        "the same transitions, in order"
+    );
+    assert!(
+        msgs.iter()
+            .any(|m| m["topic"] == "/moa/camera/cam_high" && m["bytes"].as_u64() > Some(100)),
+        "camera frames came"
+    );
+    assert!(msgs
+        .iter()
+        .any(|m| m["topic"] == "/moa/joints" && m["json"]["position"].is_object()));
+    // The recording, read by Foxglove's own reader: indexed, chunked, typed.
+    let mcap = live._dir.path().join("run.mcap");
+    let rec = python_json(&py, "mcap_reader.py", &[mcap.display().to_string()]);
+    assert_eq!(rec["indexed"], true, "{rec}");
+    assert_eq!(
+        rec["schemas"]["/moa/camera/cam_high"],
+        "foxglove.CompressedImage"
+    );
+    let stream: Vec<serde_json::Value> = rec["stream"]
+        .as_array()
+        .expect("stream")
+        .iter()
+        .map(|l| serde_json::from_str(l.as_str().expect("line")).expect("json line"))
+        .collect();
+    let kinds = |v: &[serde_json::Value]| {
+        v.iter()
+            .filter_map(|e| e["event"].as_str().map(str::to_string))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        kinds(&stream),
+        kinds(&events),
+        "the recording holds the whole stream"
+    );
+    // And `replay` reads it back as it reads a JSON-lines stream.
+    let out = Command::new(built("moa-console"))
+        .arg("replay")
+        .arg(&mcap)
+        .arg("--json")
+        .output()
+        .expect("replay runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let replayed: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    assert_eq!(kinds(&replayed), kinds(&stream));
+}

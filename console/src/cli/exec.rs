@@ -63,6 +63,13 @@ pub struct ExecFlags {
     /// Write BT.CPP's SqliteLogger database (FILE.db3 or FILE.btdb; runs append).
     #[arg(long, value_name = "FILE.db3")]
     btdb: Option<PathBuf>,
+    /// Serve Foxglove's WebSocket protocol on this address [default: 127.0.0.1:8765].
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<String>,
+    /// Record the session (stream, tree, joints, cameras) to this MCAP file.
+    /// (`--record` names the outcome record.)
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
 }
 
 impl ExecFlags {
@@ -83,11 +90,17 @@ impl ExecFlags {
             .monitor
             .resolve(&config.bindings.base_dir, "[monitor]")
             .map_err(|e| anyhow::anyhow!("{}: {e}", config.bindings.file))?;
+        let addr = |flag: &str, a: &str| {
+            moa_console::monitor::settings::parse_addr(a)
+                .map_err(|e| anyhow::anyhow!("--{flag} {a}: {e}"))
+        };
         if let Some(a) = &self.groot2 {
-            let addr = moa_console::monitor::settings::parse_addr(a)
-                .map_err(|e| anyhow::anyhow!("--groot2 {a}: {e}"))?;
-            monitors.groot2 = Some(addr);
+            monitors.groot2 = Some(addr("groot2", a)?);
         }
+        if let Some(a) = &self.foxglove {
+            monitors.foxglove = Some(addr("foxglove", a)?);
+        }
+        monitors.mcap = self.mcap.clone().or(monitors.mcap);
         monitors.btlog = self.btlog.clone().or(monitors.btlog);
         monitors.btdb = self.btdb.clone().or(monitors.btdb);
         Ok(ExecOptions {
@@ -139,7 +152,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(1));
     };
     let config_file = a.config.display().to_string();
-    let runner = Runner::new(
+    let mut runner = Runner::new(
         config,
         RunnerOptions {
             command: "exec",
@@ -149,6 +162,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
             config_path: None,
         },
     );
+    runner.start_monitors(&opts.monitors)?;
     let start = match &a.session {
         Some(id) => Start::Attach { id: id.clone() },
         None => Start::Detached,

@@ -10,7 +10,8 @@ use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct ReplayArgs {
-    /// A JSON-lines stream written by `run`, `plan`, `exec` or `bt run` with --json.
+    /// A JSON-lines stream written by `run`, `plan`, `exec` or `bt run` with
+    /// --json, or an MCAP recording (`--mcap`).
     stream: PathBuf,
     /// JSON lines out (each line read back and written again).
     #[arg(long)]
@@ -18,7 +19,12 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
-    let text = moa_console::input::read_text(&a.stream)?;
+    // A recording holds the stream in its /moa/stream channel.
+    let text = if a.stream.extension().is_some_and(|e| e == "mcap") {
+        moa_console::monitor::foxglove::stream_lines(&a.stream).map_err(anyhow::Error::msg)?
+    } else {
+        moa_console::input::read_text(&a.stream)?
+    };
     let events = read_stream(&text, &a.stream.display().to_string()).map_err(anyhow::Error::msg)?;
     show(events, a.json, &a.stream.display().to_string())
 }

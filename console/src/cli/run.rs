@@ -48,10 +48,12 @@ pub struct RunArgs {
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let config = SessionConfig::load(&a.config)?;
     let opts = a.run.options(&config)?;
-    let runner = Runner::new(
+    let mut runner = Runner::new(
         config,
         RunnerOptions::for_file("run", &a.config, a.out.clone())?,
     );
+    // Before planning: a recording and a Foxglove client see the dialogue too.
+    runner.start_monitors(&opts.monitors)?;
     let start = match (&a.resume, &a.instruction) {
         (Some(id), _) => Start::Resume { id: id.clone() },
         (None, Some(i)) => Start::New {

@@ -24,7 +24,7 @@ pub use events::{
     ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, RunItem, Stamped, VerdictKind,
 };
 pub use leaves::INFORM_STAFF;
-pub use observe::Observer;
+pub use observe::{Observer, RobotTap};
 pub use run::{
     check_time_scale, ExecError, Executor, RunSummary, StopHandle, RATES_HZ, TIME_SCALES,
 };

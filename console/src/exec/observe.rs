@@ -15,3 +15,15 @@ pub trait Observer: Send {
     /// The run ended (however it ended): flush what is buffered.
     fn finished(&mut self) {}
 }
+
+/// What the robot saw and was told, for a monitor that shows it (Foxglove).
+/// Called on the control loop's thread with the rig locked: copy what is
+/// needed, drop what cannot keep up, never wait.
+pub trait RobotTap: Send + Sync {
+    /// The robot's joint names, once before the run.
+    fn robot(&self, _joint_names: &[String]) {}
+    /// An observation a policy or a checker was given (`t`: the run's clock).
+    fn observed(&self, _t: f64, _obs: &moa_plugin_api::Observation) {}
+    /// A target row the driver was sent.
+    fn commanded(&self, _t: f64, _target: &[f64]) {}
+}

@@ -79,6 +79,8 @@ pub struct Rig {
     pub last_target: Option<Vec<f64>>,
     /// When the driver last got a command, for the watchdog.
     pub fed: Arc<super::watchdog::Feed>,
+    /// A monitor that shows what the robot saw and was told.
+    pub tap: Option<Arc<dyn super::RobotTap>>,
 }
 
 /// A step asked of a policy, its answer to come.
@@ -163,6 +165,9 @@ impl Rig {
                 img.encoding
             )));
         }
+        if let Some(tap) = &self.tap {
+            tap.observed(self.now_s, &obs);
+        }
         Ok(obs)
     }
 
@@ -220,6 +225,9 @@ impl Rig {
                 .call("command", budget, move |r| r.command(RVec::from(row))),
         )
         .map_err(|e| LeafError(format!("robot command failed: {e}")))?;
+        if let Some(tap) = &self.tap {
+            tap.commanded(self.now_s, &kept);
+        }
         self.last_target = Some(kept);
         self.fed.feed();
         Ok(())

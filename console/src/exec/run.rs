@@ -303,6 +303,7 @@ impl Executor {
             edge,
             last_target: None,
             fed: Arc::default(),
+            tap: None,
         }));
         let clock = ManualClock::new();
         let mut factory = ExecFactory {
@@ -406,6 +407,19 @@ impl Executor {
     /// Adds a watcher of the run (a monitor, a log writer).
     pub fn observe(&mut self, observer: Box<dyn super::Observer>) {
         self.observers.push(observer);
+    }
+
+    /// Shows `tap` what the robot observes and is commanded.
+    pub fn tap_robot(&mut self, tap: Arc<dyn super::RobotTap>) {
+        let mut rig = lock(&self.rig);
+        let names: Vec<String> = rig
+            .robot_info
+            .joint_names
+            .iter()
+            .map(|n| n.to_string())
+            .collect();
+        tap.robot(&names);
+        rig.tap = Some(tap);
     }
 
     /// Lets `by` (a monitor: "Groot2") put breakpoints and replace hooks on the

@@ -6,6 +6,7 @@
 //! it. May import: `bt`, `exec`. Never: `session`, `dialogue`, `ui`.
 
 pub mod btlog;
+pub mod foxglove;
 pub mod groot2;
 pub mod settings;
 
@@ -20,6 +21,8 @@ pub enum MonitorError {
     Groot2(#[from] groot2::Groot2Error),
     #[error(transparent)]
     Log(#[from] btlog::LogError),
+    #[error(transparent)]
+    Foxglove(#[from] foxglove::FoxgloveError),
 }
 
 /// A session's monitors: the servers live as long as the session (clients keep
@@ -27,6 +30,7 @@ pub enum MonitorError {
 pub struct Watchers {
     settings: Monitors,
     groot2: Option<groot2::Groot2>,
+    foxglove: Option<std::sync::Arc<foxglove::Hub>>,
 }
 
 impl Watchers {
@@ -34,7 +38,23 @@ impl Watchers {
     /// before anything moves.
     pub fn start(settings: Monitors) -> Result<Watchers, MonitorError> {
         let groot2 = settings.groot2.map(groot2::Groot2::start).transpose()?;
-        Ok(Watchers { settings, groot2 })
+        let foxglove = if settings.foxglove.is_some() || settings.mcap.is_some() {
+            let hub = foxglove::Hub::start(settings.foxglove, settings.mcap.as_deref())?;
+            Some(std::sync::Arc::new(hub))
+        } else {
+            None
+        };
+        Ok(Watchers {
+            settings,
+            groot2,
+            foxglove,
+        })
+    }
+
+    /// Foxglove's channels (live and recorded), when asked for: they take every
+    /// line of the session's stream.
+    pub fn foxglove(&self) -> Option<&std::sync::Arc<foxglove::Hub>> {
+        self.foxglove.as_ref()
     }
 
     pub fn groot2(&self) -> Option<&groot2::Groot2> {
@@ -54,6 +74,9 @@ impl Watchers {
             g.publish(doc, executor.tree(), registered)?;
             executor.observe(g.observer());
             executor.set_hooks("Groot2", g.hooks());
+        }
+        if let Some(hub) = &self.foxglove {
+            executor.tap_robot(hub.tap());
         }
         if let Some(p) = &self.settings.btlog {
             let log = btlog::FileLogger2::create(&per_run(p, k), doc, executor.tree(), registered)?;

@@ -166,6 +166,8 @@ pub struct Runner {
     in_flight: crate::llm::InFlight,
     /// The monitors' servers, started with the first run that asks for them.
     watchers: Option<crate::monitor::Watchers>,
+    /// Moves the stream to Foxglove; joined at `finish` so a recording is whole.
+    forwarder: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Runner {
@@ -184,6 +186,7 @@ impl Runner {
             executing: Arc::new(AtomicBool::new(false)),
             in_flight: crate::llm::InFlight::default(),
             watchers: None,
+            forwarder: None,
         }
     }
 
@@ -711,6 +714,39 @@ impl Runner {
         Ok(Some(est.estimate))
     }
 
+    /// Starts the monitors' servers and recordings now (before planning, so a
+    /// recording holds the dialogue too); a port in use is an error here. Every
+    /// event of the stream goes to Foxglove from here on.
+    pub fn start_monitors(
+        &mut self,
+        monitors: &crate::monitor::settings::Monitors,
+    ) -> Result<(), SessionError> {
+        if !monitors.any() || self.watchers.is_some() {
+            return Ok(());
+        }
+        let w = crate::monitor::Watchers::start(monitors.clone())
+            .map_err(|e| SessionError::Setup(e.to_string()))?;
+        if let Some(hub) = w.foxglove().cloned() {
+            let sub = self.bus.subscribe_complete("foxglove");
+            let forward = std::thread::Builder::new()
+                .name("foxglove-stream".into())
+                .spawn(move || {
+                    for e in sub.rx {
+                        if let Ok(line) = serde_json::to_string(&e.event) {
+                            hub.line(&line);
+                        }
+                    }
+                    if let Err(e) = hub.close_recording() {
+                        tracing::error!("{e}");
+                    }
+                })
+                .map_err(|e| SessionError::Setup(format!("Foxglove stream: {e}")))?;
+            self.forwarder = Some(forward);
+        }
+        self.watchers = Some(w);
+        Ok(())
+    }
+
     /// Attaches the monitors `opts` asks for to run `k` (the servers start
     /// with the first run and serve every later one).
     fn watch(
@@ -724,9 +760,7 @@ impl Runner {
             return Ok(());
         }
         if self.watchers.is_none() {
-            let w = crate::monitor::Watchers::start(opts.monitors.clone())
-                .map_err(|e| SessionError::Setup(e.to_string()))?;
-            self.watchers = Some(w);
+            self.start_monitors(&opts.monitors)?;
         }
         let registered = crate::bt::known_leaves::KnownLeaves::from_ids(
             self.config
@@ -916,6 +950,10 @@ impl Runner {
     pub fn finish(mut self) -> Result<(), SessionError> {
         self.registry.events().set_sink(None);
         self.bus.close();
+        if let Some(f) = self.forwarder.take() {
+            // The bus is closed: it writes what is queued and closes the MCAP file.
+            let _ = f.join();
+        }
         match self.session.take() {
             Some(s) => s.recorder.finish().map_err(SessionError::Record),
             None => Ok(()),

@@ -1,0 +1,358 @@
+//! Foxglove, live and recorded: the official SDK's WebSocket server and its
+//! MCAP writer on one context, so both get the same channels.
+//!
+//! Channels (JSON with a JSON schema unless named otherwise):
+//! - `/moa/stream`: every line of the session's JSON stream, as `--json`
+//!   writes it (what `moa-console replay run.mcap` reads back);
+//! - `/moa/tree`: node transitions; `/moa/counters`: retry/repeat counters;
+//! - `/moa/actions`: actions started and ended; `/moa/verdicts`: condition
+//!   verdicts with their reason; `/moa/robot_edge`: clamps and refusals;
+//!   `/moa/alerts`: staff alerts, plugin faults, breakpoints; `/moa/loop`: the
+//!   control loop's rate and jitter;
+//! - `/moa/dialogue`: questions, expert and operator answers (who answered);
+//! - `/moa/joints` and `/moa/targets`: joint positions and commanded targets;
+//! - `/moa/camera/NAME`: `foxglove.CompressedImage` (JPEG), the frames the
+//!   policies and checkers saw, at most [`MAX_FPS`] per camera, dropped when
+//!   the encoder is still busy rather than slowing the loop.
+
+use crate::exec::RobotTap;
+use foxglove::messages::CompressedImage;
+use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+/// Frames per second and camera, at most.
+pub const MAX_FPS: f64 = 30.0;
+/// Frames waiting for the encoder, at most; past that a frame is dropped.
+const FRAMES_IN_FLIGHT: usize = 2;
+const JPEG_QUALITY: u8 = 80;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FoxgloveError {
+    #[error("Foxglove server: cannot listen on {0}: {1}")]
+    Bind(SocketAddr, String),
+    #[error("MCAP recording {0}: {1}")]
+    Mcap(String, String),
+}
+
+type McapFile = foxglove::McapWriterHandle<std::io::BufWriter<std::fs::File>>;
+
+/// The channels of a session, on one context.
+pub struct Hub {
+    ctx: Arc<Context>,
+    server: Option<foxglove::WebSocketServerHandle>,
+    mcap: Mutex<Option<(String, McapFile)>>,
+    json: HashMap<&'static str, Arc<RawChannel>>,
+    frames: mpsc::Sender<Frame>,
+    in_flight: Arc<AtomicUsize>,
+}
+
+/// The topics of the JSON channels, and what each holds (its schema's title).
+const TOPICS: [(&str, &str); 11] = [
+    ("/moa/stream", "a line of the session's JSON stream"),
+    ("/moa/tree", "a node's status change"),
+    ("/moa/counters", "a retry or repeat counter"),
+    ("/moa/actions", "an action started or ended"),
+    ("/moa/verdicts", "a condition's verdict and its reason"),
+    (
+        "/moa/robot_edge",
+        "a target the robot edge clamped or refused",
+    ),
+    ("/moa/alerts", "a staff alert, plugin fault or breakpoint"),
+    ("/moa/loop", "the control loop's rate and jitter"),
+    ("/moa/dialogue", "a question, an answer and who gave it"),
+    ("/moa/joints", "joint positions by name"),
+    ("/moa/targets", "the commanded joint targets by name"),
+];
+
+/// Which typed channel a stream event also goes to.
+fn topic_of(event: &str) -> Option<&'static str> {
+    Some(match event {
+        "TRANSITION" => "/moa/tree",
+        "COUNTER" => "/moa/counters",
+        "ACTION_STARTED" | "ACTION_ENDED" => "/moa/actions",
+        "VERDICT" => "/moa/verdicts",
+        "CLAMPED" | "REFUSED" => "/moa/robot_edge",
+        "OPERATOR_ALERT"
+        | "PLUGIN_FAULT"
+        | "PLUGIN_STATUS"
+        | "BREAKPOINT_HELD"
+        | "BREAKPOINT_RELEASED"
+        | "STOPPED" => "/moa/alerts",
+        "LOOP" | "RUN_STARTED" | "RUN_ENDED" => "/moa/loop",
+        "QUESTION" | "EXPERT_ASKED" | "EXPERT_REPLIED" | "ANSWER" | "PROPOSED" | "TURN" => {
+            "/moa/dialogue"
+        }
+        _ => return None,
+    })
+}
+
+struct Frame {
+    t_ns: u64,
+    camera: String,
+    width: u32,
+    height: u32,
+    mono: bool,
+    data: Vec<u8>,
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+impl Hub {
+    /// A context with the WebSocket server (when `addr`) and the MCAP file
+    /// (when `mcap`) as its sinks.
+    pub fn start(addr: Option<SocketAddr>, mcap: Option<&Path>) -> Result<Hub, FoxgloveError> {
+        let ctx = Context::new();
+        let server = match addr {
+            Some(a) => Some(
+                ctx.websocket_server()
+                    .name("moa-console")
+                    .bind(a.ip().to_string(), a.port())
+                    .start_blocking()
+                    .map_err(|e| FoxgloveError::Bind(a, e.to_string()))?,
+            ),
+            None => None,
+        };
+        let mcap = match mcap {
+            Some(p) => {
+                let shown = p.display().to_string();
+                let file = ctx
+                    .mcap_writer()
+                    .create_new_buffered_file(p)
+                    .map_err(|e| FoxgloveError::Mcap(shown.clone(), e.to_string()))?;
+                Some((shown, file))
+            }
+            None => None,
+        };
+        let mut json = HashMap::new();
+        for (topic, title) in TOPICS {
+            let schema = serde_json::json!({"type": "object", "title": title}).to_string();
+            let ch = ctx
+                .channel_builder(topic)
+                .message_encoding("json")
+                .schema(Schema::new(topic, "jsonschema", schema.into_bytes()))
+                .build_raw()
+                .map_err(|e| FoxgloveError::Mcap(topic.into(), e.to_string()))?;
+            json.insert(topic, ch);
+        }
+        let (frames, rx) = mpsc::channel::<Frame>();
+        let in_flight = Arc::new(AtomicUsize::new(0));
+        spawn_encoder(ctx.clone(), rx, in_flight.clone());
+        Ok(Hub {
+            ctx,
+            server,
+            mcap: Mutex::new(mcap),
+            json,
+            frames,
+            in_flight,
+        })
+    }
+
+    /// The port the server listens on (None without one).
+    pub fn port(&self) -> Option<u16> {
+        self.server.as_ref().map(|s| s.port())
+    }
+
+    fn log(&self, topic: &str, msg: &[u8], t_ns: u64) {
+        if let Some(ch) = self.json.get(topic) {
+            ch.log_with_meta(
+                msg,
+                PartialMetadata {
+                    log_time: Some(t_ns),
+                },
+            );
+        }
+    }
+
+    /// One line of the session's stream: to `/moa/stream`, and to its typed
+    /// channel.
+    pub fn line(&self, line: &str) {
+        let t = now_ns();
+        self.log("/moa/stream", line.as_bytes(), t);
+        let event = serde_json::from_str::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v.get("event").and_then(|e| e.as_str()).map(str::to_string));
+        if let Some(topic) = event.as_deref().and_then(topic_of) {
+            self.log(topic, line.as_bytes(), t);
+        }
+    }
+
+    /// Finishes the MCAP file (its summary and index); the server stays.
+    pub fn close_recording(&self) -> Result<(), FoxgloveError> {
+        let taken = self.mcap.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some((shown, file)) = taken {
+            file.close()
+                .map_err(|e| FoxgloveError::Mcap(shown, e.to_string()))?;
+        }
+        Ok(())
+    }
+
+    /// The robot's side for this hub: joints, targets, camera frames.
+    pub fn tap(self: &Arc<Self>) -> Arc<dyn RobotTap> {
+        Arc::new(Tap {
+            hub: self.clone(),
+            names: Mutex::new(Vec::new()),
+            last_frame: Mutex::new(HashMap::new()),
+        })
+    }
+}
+
+impl Drop for Hub {
+    fn drop(&mut self) {
+        if let Err(e) = self.close_recording() {
+            tracing::error!("{e}");
+        }
+        if let Some(s) = self.server.take() {
+            // Shuts the server's sockets; its clients see the session end.
+            let _ = s.stop();
+        }
+        let _ = &self.ctx;
+    }
+}
+
+/// Encodes frames to JPEG off the control loop and logs them.
+fn spawn_encoder(ctx: Arc<Context>, rx: mpsc::Receiver<Frame>, in_flight: Arc<AtomicUsize>) {
+    let spawned = std::thread::Builder::new()
+        .name("foxglove-frames".into())
+        .spawn(move || {
+            let mut channels: HashMap<String, Channel<CompressedImage>> = HashMap::new();
+            for f in rx {
+                let jpeg = encode_jpeg(&f);
+                in_flight.fetch_sub(1, Ordering::AcqRel);
+                let Some(data) = jpeg else { continue };
+                let ch = channels.entry(f.camera.clone()).or_insert_with(|| {
+                    ctx.channel_builder(format!("/moa/camera/{}", f.camera))
+                        .build()
+                });
+                let stamp = foxglove::messages::Timestamp::new_checked(
+                    (f.t_ns / 1_000_000_000) as u32,
+                    (f.t_ns % 1_000_000_000) as u32,
+                );
+                ch.log_with_meta(
+                    &CompressedImage {
+                        timestamp: stamp,
+                        frame_id: f.camera.clone(),
+                        data: data.into(),
+                        format: "jpeg".into(),
+                    },
+                    PartialMetadata {
+                        log_time: Some(f.t_ns),
+                    },
+                );
+            }
+        });
+    if let Err(e) = spawned {
+        tracing::error!("Foxglove: no frame encoder ({e}); cameras are not shown");
+    }
+}
+
+fn encode_jpeg(f: &Frame) -> Option<Vec<u8>> {
+    let (w, h) = (u16::try_from(f.width).ok()?, u16::try_from(f.height).ok()?);
+    let mut out = Vec::new();
+    let color = if f.mono {
+        jpeg_encoder::ColorType::Luma
+    } else {
+        jpeg_encoder::ColorType::Rgb
+    };
+    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY)
+        .encode(&f.data, w, h, color)
+        .map_err(|e| tracing::debug!("frame of {} not encoded: {e}", f.camera))
+        .ok()?;
+    Some(out)
+}
+
+struct Tap {
+    hub: Arc<Hub>,
+    names: Mutex<Vec<String>>,
+    /// The run time of each camera's last frame sent.
+    last_frame: Mutex<HashMap<String, f64>>,
+}
+
+impl Tap {
+    fn joints(&self, topic: &str, key: &str, t: f64, values: &[f64]) {
+        let names = self.names.lock().unwrap_or_else(|p| p.into_inner());
+        let by_name: serde_json::Map<String, serde_json::Value> = values
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let name = names
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| format!("joint_{i}"));
+                (name, serde_json::json!(v))
+            })
+            .collect();
+        let msg = serde_json::json!({"t": t, key: by_name}).to_string();
+        self.hub.log(topic, msg.as_bytes(), now_ns());
+    }
+}
+
+impl RobotTap for Tap {
+    fn robot(&self, joint_names: &[String]) {
+        *self.names.lock().unwrap_or_else(|p| p.into_inner()) = joint_names.to_vec();
+    }
+
+    fn observed(&self, t: f64, obs: &moa_plugin_api::Observation) {
+        self.joints("/moa/joints", "position", t, &obs.joints);
+        let mut last = self.last_frame.lock().unwrap_or_else(|p| p.into_inner());
+        for img in obs.images.iter() {
+            let due = last
+                .get(img.camera.as_str())
+                .is_none_or(|prev| t - prev >= 1.0 / MAX_FPS || t < *prev);
+            if !due {
+                continue;
+            }
+            // A busy encoder costs this frame, never the loop's period.
+            if self.hub.in_flight.load(Ordering::Acquire) >= FRAMES_IN_FLIGHT {
+                continue;
+            }
+            self.hub.in_flight.fetch_add(1, Ordering::AcqRel);
+            last.insert(img.camera.to_string(), t);
+            let frame = Frame {
+                t_ns: now_ns(),
+                camera: img.camera.to_string(),
+                width: img.width,
+                height: img.height,
+                mono: img.encoding == moa_plugin_api::ImageEncoding::Mono8,
+                data: img.data.to_vec(),
+            };
+            if self.hub.frames.send(frame).is_err() {
+                self.hub.in_flight.fetch_sub(1, Ordering::AcqRel);
+            }
+        }
+    }
+
+    fn commanded(&self, t: f64, target: &[f64]) {
+        self.joints("/moa/targets", "target", t, target);
+    }
+}
+
+/// The session stream recorded in an MCAP file (`/moa/stream`), as JSON lines.
+pub fn stream_lines(path: &Path) -> Result<String, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out = String::new();
+    let stream = mcap::MessageStream::new(&bytes)
+        .map_err(|e| format!("{}: not an MCAP file: {e}", path.display()))?;
+    for m in stream {
+        let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
+        if m.channel.topic == "/moa/stream" {
+            out.push_str(&String::from_utf8_lossy(&m.data));
+            out.push('\n');
+        }
+    }
+    if out.is_empty() {
+        return Err(format!(
+            "{}: no /moa/stream channel: not a moa-console recording",
+            path.display()
+        ));
+    }
+    Ok(out)
+}

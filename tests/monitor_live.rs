@@ -252,6 +252,11 @@ fn btlog_transitions(path: &Path) -> Vec<(i64, i64)> {
 fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
     let dir = plugin_dir(&["sim-aloha"]);
     let session = sim_aloha_session(dir.path(), "[monitor]\nbtdb = \"runs.db3\"\n");
+    let text = std::fs::read_to_string(&session).expect("session");
+    std::fs::write(&session, format!("store = \"sessions.sqlite\"\n{text}")).expect("written");
+    let store =
+        moa_console::session::Store::open(&dir.path().join("sessions.sqlite")).expect("store");
+    let id = store.create_session("one strawberry", "").expect("session");
     let tree = dir.path().join("tree.xml");
     std::fs::write(&tree, TREE).expect("tree written");
     let out = Command::new(built("moa-console"))

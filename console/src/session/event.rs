@@ -159,6 +159,14 @@ pub enum SessionEvent {
     Plugins { plugins: Vec<PluginRow> },
     /// A killed session was resumed at `step`.
     Resumed { session: String, step: String },
+    /// Run `run` (seed `seed`) is recorded in `path`: an MCAP file ("mcap"),
+    /// BT.CPP's FileLogger2 log ("btlog") or its SQLite log ("btdb").
+    Recording {
+        run: u32,
+        seed: u64,
+        kind: String,
+        path: String,
+    },
 }
 
 /// A live model call goes out (its LLM_CALL follows with the same `call`), so a

@@ -780,6 +780,27 @@ impl Runner {
             w.attach(executor, doc, Some(&registered), k)
                 .map_err(|e| SessionError::Setup(e.to_string()))?;
         }
+        let m = &opts.monitors;
+        let files = [
+            ("mcap", m.mcap.clone()),
+            (
+                "btlog",
+                m.btlog
+                    .as_deref()
+                    .map(|p| crate::monitor::settings::per_run(p, k)),
+            ),
+            ("btdb", m.btdb.clone()),
+        ];
+        for (kind, path) in files {
+            if let Some(path) = path {
+                self.bus.emit(SessionEvent::Recording {
+                    run: k,
+                    seed: opts.seed.wrapping_add(u64::from(k)),
+                    kind: kind.into(),
+                    path: path.display().to_string(),
+                });
+            }
+        }
         Ok(())
     }
 

@@ -109,6 +109,9 @@ CREATE TABLE IF NOT EXISTS outcomes (
 CREATE TABLE IF NOT EXISTS events (
     session TEXT NOT NULL, stream INTEGER NOT NULL, seq INTEGER NOT NULL, event TEXT NOT NULL,
     json TEXT NOT NULL, PRIMARY KEY (session, stream, seq));
+CREATE TABLE IF NOT EXISTS recordings (
+    session TEXT NOT NULL, run INTEGER NOT NULL, seed INTEGER NOT NULL, kind TEXT NOT NULL,
+    path TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS exchanges (
     session TEXT NOT NULL, seq INTEGER NOT NULL, model TEXT NOT NULL, request TEXT NOT NULL,
     reply TEXT NOT NULL, latency_ms REAL NOT NULL, prompt_tokens INTEGER,
@@ -313,11 +316,38 @@ impl Store {
                         params![id, status.as_str(), rho, tree],
                     )
                     .map(drop),
+                Event::Session(SessionEvent::Recording {
+                    run,
+                    seed,
+                    kind,
+                    path,
+                }) => tx
+                    .execute(
+                        "INSERT INTO recordings (session, run, seed, kind, path) VALUES (?1, ?2, ?3, ?4, ?5)",
+                        params![id, run, *seed as i64, kind, path],
+                    )
+                    .map(drop),
                 _ => Ok(()),
             }
             .map_err(|e| self.sql(e))?;
         }
         tx.commit().map_err(|e| self.sql(e))
+    }
+
+    /// The files each run of the session was recorded in: (run, seed, kind, path).
+    pub fn recordings(&self, id: &str) -> Result<Vec<(u32, u64, String, String)>, StoreError> {
+        let conn = self.c();
+        let mut st = conn
+            .prepare(
+                "SELECT run, seed, kind, path FROM recordings WHERE session = ?1 ORDER BY rowid",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows = st
+            .query_map(params![id], |r| {
+                Ok((r.get(0)?, r.get::<_, i64>(1)? as u64, r.get(2)?, r.get(3)?))
+            })
+            .map_err(|e| self.sql(e))?;
+        rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
     }
 
     /// The session's recorded events, stream by stream, in order.

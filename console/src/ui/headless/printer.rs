@@ -379,6 +379,9 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             SessionEvent::Resumed { session, step } => {
                 format!("resuming session {session} at the {step}")
             }
+            SessionEvent::Recording { run, kind, path, .. } => {
+                format!("run {} recorded in {} ({kind})", run + 1, one_line(path))
+            }
             SessionEvent::SessionStatus { .. }
             | SessionEvent::Plugins { .. }
             | SessionEvent::AcceptTree { .. }

@@ -376,6 +376,9 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
             if *accepted { "accepted" } else { "declined" }
         )),
         SessionEvent::Resumed { step, .. } => app.log_line(format!("resumed at the {step}")),
+        SessionEvent::Recording {
+            run, kind, path, ..
+        } => app.log_line(format!("run {} recorded in {path} ({kind})", run + 1)),
         SessionEvent::Plugins { plugins } => {
             for p in plugins {
                 app.plugins.push(match (&p.refused, &p.name) {

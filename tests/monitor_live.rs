@@ -455,4 +455,27 @@ fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
         .map(|l| serde_json::from_str(l).expect("json"))
         .collect();
     assert_eq!(kinds(&replayed), kinds(&stream));
+    // The picture for a report: the recorded statuses at a moment of the run,
+    // while the sleep ran (RUNNING) and at the end.
+    let tree = live._dir.path().join("tree.xml");
+    let picture = |at: &str| {
+        let out = Command::new(built("moa-console"))
+            .args(["bt", "render"])
+            .arg(&tree)
+            .arg("--trace")
+            .arg(&mcap)
+            .args(["--svg", "--at-time", at])
+            .output()
+            .expect("bt render runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).expect("utf-8")
+    };
+    let early = picture("0.5");
+    assert_eq!(early.matches("<rect").count(), 4);
+    assert!(early.contains("Sleep 1500 ms · RUNNING"), "{early}");
+    assert!(picture("100").contains("put (PutOneStrawberryInBlender) · was SUCCESS"));
 }

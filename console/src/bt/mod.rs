@@ -8,6 +8,7 @@ pub mod diagnostics;
 pub mod dry_run;
 pub mod engine;
 pub mod estimate;
+pub mod export;
 pub mod include;
 pub mod known_leaves;
 pub mod model;

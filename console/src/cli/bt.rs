@@ -32,6 +32,9 @@ pub enum BtCommand {
     Estimate(EstimateArgs),
     /// Draw the tree as unicode, optionally with the statuses of a `bt run --json` trace.
     Render(RenderArgs),
+    /// Write a tree as Graphviz DOT, Mermaid or nested JSON (with --trace, each
+    /// node's status and counter at that moment).
+    Export(ExportArgs),
     /// Rewrite a tree as normalised XML (`--btcpp`: strict BT.CPP, Selector → Fallback).
     Fmt(FmtArgs),
     /// Compile a step list (`- PutOneKiwiInBlender x2`, `- Wait 10`, one per line, as
@@ -137,12 +140,37 @@ pub struct EstimateArgs {
 #[derive(Args)]
 pub struct RenderArgs {
     tree: PathBuf,
-    /// A `bt run --json` trace of this tree: show statuses and counters.
+    #[command(flatten)]
+    at: TraceArgs,
+    /// An SVG picture instead of text lines (a figure for a report).
+    #[arg(long)]
+    svg: bool,
+}
+
+/// A recorded run whose statuses and counters a picture shows.
+#[derive(Args)]
+pub struct TraceArgs {
+    /// A recorded run of this tree: a `bt run --json` trace, an `exec --json`
+    /// or `run --json` stream, or an MCAP recording (`--mcap`).
     #[arg(long, value_name = "FILE")]
     trace: Option<PathBuf>,
-    /// With --trace: the state right after this tick (default: the end).
+    /// With a `bt run` trace: the state right after this tick (default: the end).
     #[arg(long, value_name = "N")]
     at_tick: Option<u64>,
+    /// With an `exec` stream or a recording: the state at this time of the run,
+    /// seconds (default: the end).
+    #[arg(long, value_name = "S")]
+    at_time: Option<f64>,
+}
+
+#[derive(Args)]
+pub struct ExportArgs {
+    tree: PathBuf,
+    /// dot, mermaid or json.
+    #[arg(long, value_name = "FORMAT")]
+    format: moa_console::bt::export::Format,
+    #[command(flatten)]
+    at: TraceArgs,
 }
 
 #[derive(Args)]
@@ -169,6 +197,7 @@ pub fn run(cmd: BtCommand) -> Result<ExitCode> {
         BtCommand::Run(a) => ("run", &a.tree),
         BtCommand::Estimate(a) => ("estimate", &a.tree),
         BtCommand::Render(a) => ("render", &a.tree),
+        BtCommand::Export(a) => ("export", &a.tree),
         BtCommand::Fmt(a) => ("fmt", &a.tree),
         BtCommand::Steps(a) => ("steps", &a.steps),
     };
@@ -178,6 +207,7 @@ pub fn run(cmd: BtCommand) -> Result<ExitCode> {
         BtCommand::Run(a) => dry_run(a),
         BtCommand::Estimate(a) => estimate_cmd(a),
         BtCommand::Render(a) => render_cmd(a),
+        BtCommand::Export(a) => export_cmd(a),
         BtCommand::Fmt(a) => fmt(a),
         BtCommand::Steps(a) => steps(a),
     }
@@ -548,29 +578,66 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
-    let Some(doc) = load_or_report(&a.tree)? else {
-        return Ok(ExitCode::from(1));
+/// The tree of `path` and the marks `at` asks for; None when it does not load
+/// (already reported).
+fn tree_and_marks(path: &Path, at: &TraceArgs) -> Result<Option<(Tree, Option<Marks>)>> {
+    let Some(doc) = load_or_report(path)? else {
+        return Ok(None);
     };
     let mut factory = ScriptedFactory::default();
     let Ok((tree, _)) = build(&doc, &mut factory, None, ManualClock::new())? else {
-        return Ok(ExitCode::from(1));
+        return Ok(None);
     };
-    let marks = match &a.trace {
-        Some(path) => Some(read_trace(path, &tree, a.at_tick)?),
+    if let Some(t) = at.at_time.filter(|t| !t.is_finite() || *t < 0.0) {
+        bail!("--at-time {t}: give a time of the run in seconds, 0 or more");
+    }
+    let marks = match &at.trace {
+        Some(p) => Some(read_trace(p, &tree, at.at_tick, at.at_time)?),
         None => None,
     };
+    Ok(Some((tree, marks)))
+}
+
+fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
+    let Some((tree, marks)) = tree_and_marks(&a.tree, &a.at)? else {
+        return Ok(ExitCode::from(1));
+    };
+    if a.svg {
+        out!(
+            "{}",
+            moa_console::bt::export::svg(tree.infos(), marks.as_ref())
+        )?;
+        return Ok(ExitCode::SUCCESS);
+    }
     for line in render::render(tree.infos(), marks.as_ref()) {
         outln!("{line}")?;
     }
     Ok(ExitCode::SUCCESS)
 }
 
+fn export_cmd(a: ExportArgs) -> Result<ExitCode> {
+    let Some((tree, marks)) = tree_and_marks(&a.tree, &a.at)? else {
+        return Ok(ExitCode::from(1));
+    };
+    let text = moa_console::bt::export::export(tree.infos(), marks.as_ref(), a.format);
+    out!("{text}")?;
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Replays TRANSITION, HALTED and COUNTER lines of a `bt run --json` trace.
 /// The marks a recorded run leaves on `tree` (a `bt run --json` or an
 /// `exec --json` stream), up to `at_tick`; read through the one stream reader.
-fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
-    let text = moa_console::input::read_text(path)?;
+fn read_trace(
+    path: &Path,
+    tree: &Tree,
+    at_tick: Option<u64>,
+    at_time: Option<f64>,
+) -> Result<Marks> {
+    let text = if path.extension().is_some_and(|e| e == "mcap") {
+        moa_console::monitor::foxglove::stream_lines(path).map_err(anyhow::Error::msg)?
+    } else {
+        moa_console::input::read_text(path)?
+    };
     let file = path.display().to_string();
     let mut marks = Marks::new(tree.len());
     for (n, line) in text.lines().enumerate() {
@@ -587,6 +654,7 @@ fn read_trace(path: &Path, tree: &Tree, at_tick: Option<u64>) -> Result<Marks> {
                 event: DryRunEvent::Node(node),
                 ..
             }) => node,
+            SessionEvent::Exec(Stamped { t, .. }) if at_time.is_some_and(|at| t > at) => break,
             SessionEvent::Exec(Stamped {
                 event: ExecEvent::Node(node),
                 ..

@@ -2,9 +2,14 @@
 //! sim-aloha, and the host's overhead per plugin call (worker-thread round trip)
 //! next to the same call made directly on the plugin's Rust type.
 //!
-//! The jitter is measured three times in one run, the loop's events going to the
-//! session's bus: with no subscriber, with a JSON-lines subscriber that keeps up,
-//! and with that one plus a display subscriber that never reads (a stuck TUI).
+//! The jitter is measured several times in one run, the loop's events going to
+//! the session's bus: with no subscriber, with a JSON-lines subscriber that keeps
+//! up, with that one plus a display subscriber that never reads (a stuck TUI),
+//! with the TUI drawing; then with each monitor attached: a Groot2 server polled
+//! by a client at 50 Hz, the same with a client stuck on an unread reply, a
+//! Foxglove server with a client reading everything (cameras included), the same
+//! with a client that subscribed and never reads, and an MCAP recording with
+//! BT.CPP's two log files.
 //!
 //! `make bench-exec` (MOA_BENCH_SECONDS sets each real-time row, default 20).
 
@@ -136,12 +141,22 @@ fn main() {
     config.plugin_dirs = vec![dir];
     let doc = moa_console::bt::parse_document(TREE, "bench.xml").unwrap();
     println!("control loop, {seconds} s per row at 50 Hz in real time, events through the bus:");
-    for row in [
+    let rows = [
         Row::Bare,
         Row::Json,
         Row::JsonAndStalledView,
         Row::JsonAndTui,
-    ] {
+        Row::Groot2,
+        Row::Groot2Stuck,
+        Row::Foxglove,
+        Row::FoxgloveStuck,
+        Row::Files,
+    ];
+    let only = std::env::var("MOA_BENCH_ROWS").ok();
+    for row in rows {
+        if only.as_deref().is_some_and(|o| !row.label().to_lowercase().contains(&o.to_lowercase())) {
+            continue;
+        }
         let bus = Bus::new();
         let json = (row != Row::Bare).then(|| {
             let sub = bus.subscribe_complete("json");
@@ -173,6 +188,20 @@ fn main() {
             },
         ));
         let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 1.0).unwrap();
+        let files = tempfile::tempdir().unwrap();
+        let monitors = row.monitors(files.path());
+        let watchers = moa_console::monitor::Watchers::start(monitors.clone()).unwrap();
+        watchers.attach(&mut ex, &doc, None, 0).unwrap();
+        let forward = watchers.foxglove().cloned().map(|hub| {
+            // As the session runner forwards its stream.
+            let sub = bus.subscribe_complete("foxglove");
+            std::thread::spawn(move || {
+                for e in sub.rx.iter() {
+                    hub.line(&e.event.to_json_line());
+                }
+            })
+        });
+        let clients = Clients::start(row, &monitors);
         let stop = StopHandle::new();
         {
             let stop = stop.clone();
@@ -187,6 +216,11 @@ fn main() {
             })
             .unwrap();
         bus.close();
+        if let Some(f) = forward {
+            f.join().unwrap();
+        }
+        let seen = clients.finish();
+        drop(watchers);
         let written = json.map(|t| t.join().unwrap()).unwrap_or(0);
         let frames = tui.map(|t| t.join().unwrap());
         let s = &summary.loop_stats;
@@ -201,6 +235,7 @@ fn main() {
             stalled
                 .map(|v| format!(", {} display updates dropped", v.dropped()))
                 .or(frames.map(|(f, b)| format!(", {f} frames, {b} bytes to the terminal")))
+                .or(seen)
                 .unwrap_or_default()
         );
     }
@@ -254,7 +289,15 @@ enum Row {
     Json,
     JsonAndStalledView,
     JsonAndTui,
+    Groot2,
+    Groot2Stuck,
+    Foxglove,
+    FoxgloveStuck,
+    Files,
 }
+
+const GROOT2_PORT: u16 = 17_667;
+const FOXGLOVE_PORT: u16 = 18_765;
 
 impl Row {
     fn label(self) -> &'static str {
@@ -263,6 +306,137 @@ impl Row {
             Row::Json => "JSON-lines subscriber:",
             Row::JsonAndStalledView => "JSON lines + a display never read:",
             Row::JsonAndTui => "JSON lines + the TUI drawing:",
+            Row::Groot2 => "JSON + Groot2, polled at 50 Hz:",
+            Row::Groot2Stuck => "JSON + Groot2, polled + a stuck client:",
+            Row::Foxglove => "JSON + Foxglove, a client reading:",
+            Row::FoxgloveStuck => "JSON + Foxglove, a client never reading:",
+            Row::Files => "JSON + MCAP, .btlog and SQLite files:",
         }
     }
+
+    fn monitors(self, dir: &std::path::Path) -> moa_console::monitor::settings::Monitors {
+        let local = |port| Some(std::net::SocketAddr::from(([127, 0, 0, 1], port)));
+        let mut m = moa_console::monitor::settings::Monitors::default();
+        match self {
+            Row::Groot2 | Row::Groot2Stuck => m.groot2 = local(GROOT2_PORT),
+            Row::Foxglove | Row::FoxgloveStuck => m.foxglove = local(FOXGLOVE_PORT),
+            Row::Files => {
+                m.mcap = Some(dir.join("bench.mcap"));
+                m.btlog = Some(dir.join("bench.btlog"));
+                m.btdb = Some(dir.join("bench.db3"));
+            }
+            _ => {}
+        }
+        m
+    }
+}
+
+/// The clients of a row, each on a thread until the row ends.
+struct Clients {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<String>>,
+}
+
+impl Clients {
+    fn start(row: Row, m: &moa_console::monitor::settings::Monitors) -> Clients {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let mut threads = Vec::new();
+        if let Some(addr) = m.groot2 {
+            let s = stop.clone();
+            threads.push(std::thread::spawn(move || {
+                let mut c = moa_e2e_tests::groot2::Client::connect(addr.port());
+                let mut polls = 0u64;
+                while !s.load(Ordering::Relaxed) {
+                    c.ask(b'S', None);
+                    polls += 1;
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                format!(", {polls} STATUS polls")
+            }));
+            if row == Row::Groot2Stuck {
+                let s = stop.clone();
+                threads.push(std::thread::spawn(move || groot2_stuck(addr.port(), &s)));
+            }
+        }
+        if let Some(addr) = m.foxglove {
+            let s = stop.clone();
+            let read = row == Row::Foxglove;
+            threads.push(std::thread::spawn(move || foxglove_client(addr.port(), read, &s)));
+        }
+        Clients { stop, threads }
+    }
+
+    fn finish(self) -> Option<String> {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        let seen: String = self.threads.into_iter().filter_map(|t| t.join().ok()).collect();
+        (!seen.is_empty()).then_some(seen)
+    }
+}
+
+/// A Groot2 client that sends FULLTREE and never reads the reply.
+fn groot2_stuck(port: u16, stop: &std::sync::atomic::AtomicBool) -> String {
+    use zeromq::{Socket, SocketSend};
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        let mut sock = zeromq::ReqSocket::new();
+        sock.connect(&format!("tcp://127.0.0.1:{port}")).await.unwrap();
+        let head = zeromq::ZmqMessage::from(vec![2u8, b'T', 1, 0, 0, 0]);
+        sock.send(head).await.unwrap();
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    ", a client stuck on an unread reply".to_string()
+}
+
+/// A Foxglove client that subscribes to every channel; it reads them all, or
+/// none (a stuck client).
+fn foxglove_client(port: u16, read: bool, stop: &std::sync::atomic::AtomicBool) -> String {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::{client::IntoClientRequest, Message};
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+        let (mut messages, mut bytes) = (0u64, 0u64);
+        let mut subscribed = false;
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if subscribed && !read {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                continue;
+            }
+            let Ok(Some(Ok(msg))) = tokio::time::timeout(Duration::from_millis(100), ws.next()).await else {
+                continue;
+            };
+            match msg {
+                Message::Text(t) => {
+                    let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap_or_default();
+                    if v["op"] == "advertise" {
+                        let subs: Vec<serde_json::Value> = v["channels"]
+                            .as_array()
+                            .into_iter()
+                            .flatten()
+                            .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
+                            .collect();
+                        let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                        ws.send(Message::Text(sub.to_string().into())).await.unwrap();
+                        subscribed = true;
+                    }
+                }
+                Message::Binary(b) => {
+                    messages += 1;
+                    bytes += b.len() as u64;
+                }
+                _ => {}
+            }
+        }
+        if read {
+            format!(", Foxglove client got {messages} messages, {bytes} bytes")
+        } else {
+            ", a Foxglove client subscribed and never reading".to_string()
+        }
+    })
 }

@@ -30,6 +30,8 @@ pub const MAX_FPS: f64 = 30.0;
 /// Frames waiting for the encoder, at most; past that a frame is dropped.
 const FRAMES_IN_FLIGHT: usize = 2;
 const JPEG_QUALITY: u8 = 80;
+/// The largest recording `replay` reads (it reads it whole).
+const MAX_RECORDING: u64 = 2 << 30;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FoxgloveError {
@@ -47,8 +49,10 @@ pub struct Hub {
     server: Option<foxglove::WebSocketServerHandle>,
     mcap: Mutex<Option<(String, McapFile)>>,
     json: HashMap<&'static str, Arc<RawChannel>>,
-    frames: mpsc::Sender<Frame>,
+    robot: mpsc::Sender<Robot>,
     in_flight: Arc<AtomicUsize>,
+    /// The robot's joint names, for the joint channels.
+    names: Arc<Mutex<Vec<String>>>,
 }
 
 /// The topics of the JSON channels, and what each holds (its schema's title).
@@ -89,6 +93,13 @@ fn topic_of(event: &str) -> Option<&'static str> {
         }
         _ => return None,
     })
+}
+
+/// What the robot side hands the worker thread.
+enum Robot {
+    Frame(Frame),
+    /// (topic, key, run time, values): joint positions or targets.
+    Joints(&'static str, &'static str, f64, Vec<f64>),
 }
 
 struct Frame {
@@ -143,16 +154,19 @@ impl Hub {
                 .map_err(|e| FoxgloveError::Mcap(topic.into(), e.to_string()))?;
             json.insert(topic, ch);
         }
-        let (frames, rx) = mpsc::channel::<Frame>();
+        let (robot, rx) = mpsc::channel::<Robot>();
         let in_flight = Arc::new(AtomicUsize::new(0));
-        spawn_encoder(ctx.clone(), rx, in_flight.clone());
+        let names: Arc<Mutex<Vec<String>>> = Arc::default();
+        let joints = (json["/moa/joints"].clone(), json["/moa/targets"].clone());
+        spawn_robot_worker(ctx.clone(), rx, in_flight.clone(), names.clone(), joints);
         Ok(Hub {
             ctx,
             server,
             mcap: Mutex::new(mcap),
             json,
-            frames,
+            robot,
             in_flight,
+            names,
         })
     }
 
@@ -199,7 +213,6 @@ impl Hub {
     pub fn tap(self: &Arc<Self>) -> Arc<dyn RobotTap> {
         Arc::new(Tap {
             hub: self.clone(),
-            names: Mutex::new(Vec::new()),
             last_frame: Mutex::new(HashMap::new()),
         })
     }
@@ -218,40 +231,69 @@ impl Drop for Hub {
     }
 }
 
-/// Encodes frames to JPEG off the control loop and logs them.
-fn spawn_encoder(ctx: Arc<Context>, rx: mpsc::Receiver<Frame>, in_flight: Arc<AtomicUsize>) {
+/// Off the control loop: encodes frames to JPEG and logs them, logs joints
+/// (an MCAP sink writes to disk as it logs).
+fn spawn_robot_worker(
+    ctx: Arc<Context>,
+    rx: mpsc::Receiver<Robot>,
+    in_flight: Arc<AtomicUsize>,
+    names: Arc<Mutex<Vec<String>>>,
+    joints: (Arc<RawChannel>, Arc<RawChannel>),
+) {
     let spawned = std::thread::Builder::new()
-        .name("foxglove-frames".into())
+        .name("foxglove-robot".into())
         .spawn(move || {
             let mut channels: HashMap<String, Channel<CompressedImage>> = HashMap::new();
-            for f in rx {
-                let jpeg = encode_jpeg(&f);
-                in_flight.fetch_sub(1, Ordering::AcqRel);
-                let Some(data) = jpeg else { continue };
-                let ch = channels.entry(f.camera.clone()).or_insert_with(|| {
-                    ctx.channel_builder(format!("/moa/camera/{}", f.camera))
-                        .build()
-                });
-                let stamp = foxglove::messages::Timestamp::new_checked(
-                    (f.t_ns / 1_000_000_000) as u32,
-                    (f.t_ns % 1_000_000_000) as u32,
-                );
-                ch.log_with_meta(
-                    &CompressedImage {
-                        timestamp: stamp,
-                        frame_id: f.camera.clone(),
-                        data: data.into(),
-                        format: "jpeg".into(),
-                    },
-                    PartialMetadata {
-                        log_time: Some(f.t_ns),
-                    },
-                );
+            for msg in rx {
+                match msg {
+                    Robot::Frame(f) => {
+                        let jpeg = encode_jpeg(&f);
+                        in_flight.fetch_sub(1, Ordering::AcqRel);
+                        if let Some(data) = jpeg {
+                            log_frame(&ctx, &mut channels, f, data);
+                        }
+                    }
+                    Robot::Joints(topic, key, t, values) => {
+                        let names = names.lock().unwrap_or_else(|p| p.into_inner());
+                        let by_name: serde_json::Map<String, serde_json::Value> = values
+                            .iter()
+                            .enumerate()
+                            .map(|(i, v)| {
+                                let name = names.get(i).cloned().unwrap_or_else(|| format!("joint_{i}"));
+                                (name, serde_json::json!(v))
+                            })
+                            .collect();
+                        let msg = serde_json::json!({"t": t, key: by_name}).to_string();
+                        let ch = if topic == "/moa/joints" { &joints.0 } else { &joints.1 };
+                        ch.log_with_meta(msg.as_bytes(), PartialMetadata { log_time: Some(now_ns()) });
+                    }
+                }
             }
         });
     if let Err(e) = spawned {
-        tracing::error!("Foxglove: no frame encoder ({e}); cameras are not shown");
+        tracing::error!("Foxglove: no robot worker ({e}); joints and cameras are not shown");
     }
+}
+
+fn log_frame(ctx: &Arc<Context>, channels: &mut HashMap<String, Channel<CompressedImage>>, f: Frame, data: Vec<u8>) {
+    let ch = channels
+        .entry(f.camera.clone())
+        .or_insert_with(|| ctx.channel_builder(format!("/moa/camera/{}", f.camera)).build());
+    let stamp = foxglove::messages::Timestamp::new_checked(
+        (f.t_ns / 1_000_000_000) as u32,
+        (f.t_ns % 1_000_000_000) as u32,
+    );
+    ch.log_with_meta(
+        &CompressedImage {
+            timestamp: stamp,
+            frame_id: f.camera.clone(),
+            data: data.into(),
+            format: "jpeg".into(),
+        },
+        PartialMetadata {
+            log_time: Some(f.t_ns),
+        },
+    );
 }
 
 fn encode_jpeg(f: &Frame) -> Option<Vec<u8>> {
@@ -271,47 +313,24 @@ fn encode_jpeg(f: &Frame) -> Option<Vec<u8>> {
 
 struct Tap {
     hub: Arc<Hub>,
-    names: Mutex<Vec<String>>,
     /// The run time of each camera's last frame sent.
     last_frame: Mutex<HashMap<String, f64>>,
 }
 
-impl Tap {
-    fn joints(&self, topic: &str, key: &str, t: f64, values: &[f64]) {
-        let names = self.names.lock().unwrap_or_else(|p| p.into_inner());
-        let by_name: serde_json::Map<String, serde_json::Value> = values
-            .iter()
-            .enumerate()
-            .map(|(i, v)| {
-                let name = names
-                    .get(i)
-                    .cloned()
-                    .unwrap_or_else(|| format!("joint_{i}"));
-                (name, serde_json::json!(v))
-            })
-            .collect();
-        let msg = serde_json::json!({"t": t, key: by_name}).to_string();
-        self.hub.log(topic, msg.as_bytes(), now_ns());
-    }
-}
-
 impl RobotTap for Tap {
     fn robot(&self, joint_names: &[String]) {
-        *self.names.lock().unwrap_or_else(|p| p.into_inner()) = joint_names.to_vec();
+        *self.hub.names.lock().unwrap_or_else(|p| p.into_inner()) = joint_names.to_vec();
     }
 
     fn observed(&self, t: f64, obs: &moa_plugin_api::Observation) {
-        self.joints("/moa/joints", "position", t, &obs.joints);
+        let _ = self.hub.robot.send(Robot::Joints("/moa/joints", "position", t, obs.joints.to_vec()));
         let mut last = self.last_frame.lock().unwrap_or_else(|p| p.into_inner());
         for img in obs.images.iter() {
             let due = last
                 .get(img.camera.as_str())
                 .is_none_or(|prev| t - prev >= 1.0 / MAX_FPS || t < *prev);
-            if !due {
-                continue;
-            }
             // A busy encoder costs this frame, never the loop's period.
-            if self.hub.in_flight.load(Ordering::Acquire) >= FRAMES_IN_FLIGHT {
+            if !due || self.hub.in_flight.load(Ordering::Acquire) >= FRAMES_IN_FLIGHT {
                 continue;
             }
             self.hub.in_flight.fetch_add(1, Ordering::AcqRel);
@@ -324,19 +343,26 @@ impl RobotTap for Tap {
                 mono: img.encoding == moa_plugin_api::ImageEncoding::Mono8,
                 data: img.data.to_vec(),
             };
-            if self.hub.frames.send(frame).is_err() {
+            if self.hub.robot.send(Robot::Frame(frame)).is_err() {
                 self.hub.in_flight.fetch_sub(1, Ordering::AcqRel);
             }
         }
     }
 
     fn commanded(&self, t: f64, target: &[f64]) {
-        self.joints("/moa/targets", "target", t, target);
+        let _ = self.hub.robot.send(Robot::Joints("/moa/targets", "target", t, target.to_vec()));
     }
 }
 
 /// The session stream recorded in an MCAP file (`/moa/stream`), as JSON lines.
 pub fn stream_lines(path: &Path) -> Result<String, String> {
+    let size = std::fs::metadata(path).map_err(|e| format!("{}: {e}", path.display()))?.len();
+    if size > MAX_RECORDING {
+        return Err(format!(
+            "{}: {size} bytes; a recording is read whole, and at most {MAX_RECORDING} bytes",
+            path.display()
+        ));
+    }
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out = String::new();
     let stream = mcap::MessageStream::new(&bytes)

@@ -46,18 +46,19 @@ fn imports(text: &str) -> Vec<(usize, String)> {
 #[test]
 fn each_folder_imports_only_what_its_mod_rs_allows() {
     // folder → the folders it must never import (its mod.rs says the same).
-    let rules: [(&str, &[&str]); 8] = [
+    let rules: [(&str, &[&str]); 9] = [
         (
             "bt",
             &[
-                "llm", "metrics", "dialogue", "plugins", "exec", "session", "ui",
+                "llm", "metrics", "dialogue", "plugins", "exec", "session", "ui", "monitor",
             ],
         ),
         ("llm", &["dialogue", "exec", "session", "ui", "plugins"]),
         ("metrics", &["dialogue", "exec", "session", "ui", "plugins"]),
-        ("dialogue", &["plugins", "exec", "session", "ui"]),
-        ("plugins", &["exec", "session", "ui"]),
-        ("exec", &["session", "dialogue", "ui"]),
+        ("dialogue", &["plugins", "exec", "session", "ui", "monitor"]),
+        ("plugins", &["exec", "session", "ui", "monitor"]),
+        ("exec", &["session", "dialogue", "ui", "monitor"]),
+        ("monitor", &["session", "dialogue", "ui", "llm"]),
         ("session", &["ui"]),
         ("ui", &["llm", "plugins"]),
     ];

@@ -3,7 +3,8 @@
 //!
 //! Each is an [`exec::Observer`](crate::exec::Observer): it sees the run's items
 //! and the tree after each tick, on the control loop's thread, and never blocks
-//! it. May import: `bt`, `exec`. Never: `session`, `dialogue`, `ui`.
+//! it. May import: `bt`, `exec`, `plugins`. Never: `session`, `dialogue`,
+//! `ui`, `llm`.
 
 pub mod btlog;
 pub mod foxglove;

@@ -127,6 +127,8 @@ async fn serve(rep: &mut zeromq::RepSocket, shared: Arc<Shared>) {
             Ok(m) => m,
             Err(e) => {
                 tracing::debug!("Groot2 request not read: {e}");
+                // A socket that keeps failing must not spin a core.
+                tokio::time::sleep(std::time::Duration::from_millis(10)).await;
                 continue;
             }
         };

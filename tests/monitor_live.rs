@@ -273,6 +273,8 @@ fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
             "2",
             "--btlog",
             "run.btlog",
+            "--session",
+            &id,
         ])
         .output()
         .expect("console runs");
@@ -280,6 +282,30 @@ fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+    // The store links each run to its files.
+    let linked: Vec<(u32, String, String)> = store
+        .recordings(&id)
+        .expect("recordings")
+        .into_iter()
+        .map(|(run, _, kind, path)| {
+            let name = Path::new(&path)
+                .file_name()
+                .expect("a file")
+                .to_string_lossy()
+                .into_owned();
+            (run, kind, name)
+        })
+        .collect();
+    let want = [
+        (0, "btlog", "run.btlog"),
+        (0, "btdb", "runs.db3"),
+        (1, "btlog", "run-1.btlog"),
+        (1, "btdb", "runs.db3"),
+    ];
+    assert_eq!(
+        linked,
+        want.map(|(r, k, p)| (r, k.to_string(), p.to_string()))
     );
     let db = rusqlite::Connection::open(dir.path().join("runs.db3")).expect("database");
     // The tables as BT.CPP 4.10's SqliteLogger creates them (bt_sqlite_logger.cpp).

@@ -154,7 +154,10 @@ fn main() {
     ];
     let only = std::env::var("MOA_BENCH_ROWS").ok();
     for row in rows {
-        if only.as_deref().is_some_and(|o| !row.label().to_lowercase().contains(&o.to_lowercase())) {
+        if only
+            .as_deref()
+            .is_some_and(|o| !row.label().to_lowercase().contains(&o.to_lowercase()))
+        {
             continue;
         }
         let bus = Bus::new();
@@ -362,14 +365,20 @@ impl Clients {
         if let Some(addr) = m.foxglove {
             let s = stop.clone();
             let read = row == Row::Foxglove;
-            threads.push(std::thread::spawn(move || foxglove_client(addr.port(), read, &s)));
+            threads.push(std::thread::spawn(move || {
+                foxglove_client(addr.port(), read, &s)
+            }));
         }
         Clients { stop, threads }
     }
 
     fn finish(self) -> Option<String> {
         self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        let seen: String = self.threads.into_iter().filter_map(|t| t.join().ok()).collect();
+        let seen: String = self
+            .threads
+            .into_iter()
+            .filter_map(|t| t.join().ok())
+            .collect();
         (!seen.is_empty()).then_some(seen)
     }
 }
@@ -377,10 +386,15 @@ impl Clients {
 /// A Groot2 client that sends FULLTREE and never reads the reply.
 fn groot2_stuck(port: u16, stop: &std::sync::atomic::AtomicBool) -> String {
     use zeromq::{Socket, SocketSend};
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let mut sock = zeromq::ReqSocket::new();
-        sock.connect(&format!("tcp://127.0.0.1:{port}")).await.unwrap();
+        sock.connect(&format!("tcp://127.0.0.1:{port}"))
+            .await
+            .unwrap();
         let head = zeromq::ZmqMessage::from(vec![2u8, b'T', 1, 0, 0, 0]);
         sock.send(head).await.unwrap();
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -395,9 +409,14 @@ fn groot2_stuck(port: u16, stop: &std::sync::atomic::AtomicBool) -> String {
 fn foxglove_client(port: u16, read: bool, stop: &std::sync::atomic::AtomicBool) -> String {
     use futures_util::{SinkExt, StreamExt};
     use tokio_tungstenite::tungstenite::{client::IntoClientRequest, Message};
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
-        let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+        let mut req = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .unwrap();
         req.headers_mut()
             .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
         let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
@@ -408,7 +427,9 @@ fn foxglove_client(port: u16, read: bool, stop: &std::sync::atomic::AtomicBool) 
                 tokio::time::sleep(Duration::from_millis(50)).await;
                 continue;
             }
-            let Ok(Some(Ok(msg))) = tokio::time::timeout(Duration::from_millis(100), ws.next()).await else {
+            let Ok(Some(Ok(msg))) =
+                tokio::time::timeout(Duration::from_millis(100), ws.next()).await
+            else {
                 continue;
             };
             match msg {
@@ -422,7 +443,9 @@ fn foxglove_client(port: u16, read: bool, stop: &std::sync::atomic::AtomicBool) 
                             .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
                             .collect();
                         let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
-                        ws.send(Message::Text(sub.to_string().into())).await.unwrap();
+                        ws.send(Message::Text(sub.to_string().into()))
+                            .await
+                            .unwrap();
                         subscribed = true;
                     }
                 }

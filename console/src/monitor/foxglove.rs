@@ -259,13 +259,25 @@ fn spawn_robot_worker(
                             .iter()
                             .enumerate()
                             .map(|(i, v)| {
-                                let name = names.get(i).cloned().unwrap_or_else(|| format!("joint_{i}"));
+                                let name = names
+                                    .get(i)
+                                    .cloned()
+                                    .unwrap_or_else(|| format!("joint_{i}"));
                                 (name, serde_json::json!(v))
                             })
                             .collect();
                         let msg = serde_json::json!({"t": t, key: by_name}).to_string();
-                        let ch = if topic == "/moa/joints" { &joints.0 } else { &joints.1 };
-                        ch.log_with_meta(msg.as_bytes(), PartialMetadata { log_time: Some(now_ns()) });
+                        let ch = if topic == "/moa/joints" {
+                            &joints.0
+                        } else {
+                            &joints.1
+                        };
+                        ch.log_with_meta(
+                            msg.as_bytes(),
+                            PartialMetadata {
+                                log_time: Some(now_ns()),
+                            },
+                        );
                     }
                 }
             }
@@ -275,10 +287,16 @@ fn spawn_robot_worker(
     }
 }
 
-fn log_frame(ctx: &Arc<Context>, channels: &mut HashMap<String, Channel<CompressedImage>>, f: Frame, data: Vec<u8>) {
-    let ch = channels
-        .entry(f.camera.clone())
-        .or_insert_with(|| ctx.channel_builder(format!("/moa/camera/{}", f.camera)).build());
+fn log_frame(
+    ctx: &Arc<Context>,
+    channels: &mut HashMap<String, Channel<CompressedImage>>,
+    f: Frame,
+    data: Vec<u8>,
+) {
+    let ch = channels.entry(f.camera.clone()).or_insert_with(|| {
+        ctx.channel_builder(format!("/moa/camera/{}", f.camera))
+            .build()
+    });
     let stamp = foxglove::messages::Timestamp::new_checked(
         (f.t_ns / 1_000_000_000) as u32,
         (f.t_ns % 1_000_000_000) as u32,
@@ -323,7 +341,12 @@ impl RobotTap for Tap {
     }
 
     fn observed(&self, t: f64, obs: &moa_plugin_api::Observation) {
-        let _ = self.hub.robot.send(Robot::Joints("/moa/joints", "position", t, obs.joints.to_vec()));
+        let _ = self.hub.robot.send(Robot::Joints(
+            "/moa/joints",
+            "position",
+            t,
+            obs.joints.to_vec(),
+        ));
         let mut last = self.last_frame.lock().unwrap_or_else(|p| p.into_inner());
         for img in obs.images.iter() {
             let due = last
@@ -350,13 +373,18 @@ impl RobotTap for Tap {
     }
 
     fn commanded(&self, t: f64, target: &[f64]) {
-        let _ = self.hub.robot.send(Robot::Joints("/moa/targets", "target", t, target.to_vec()));
+        let _ = self
+            .hub
+            .robot
+            .send(Robot::Joints("/moa/targets", "target", t, target.to_vec()));
     }
 }
 
 /// The session stream recorded in an MCAP file (`/moa/stream`), as JSON lines.
 pub fn stream_lines(path: &Path) -> Result<String, String> {
-    let size = std::fs::metadata(path).map_err(|e| format!("{}: {e}", path.display()))?.len();
+    let size = std::fs::metadata(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .len();
     if size > MAX_RECORDING {
         return Err(format!(
             "{}: {size} bytes; a recording is read whole, and at most {MAX_RECORDING} bytes",

@@ -432,11 +432,14 @@ fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
         tree_ours[tree_ours.len() - tree_fox.len()..],
         "the same transitions, in order"
     );
-    assert!(
-        msgs.iter()
-            .any(|m| m["topic"] == "/moa/camera/cam_high" && m["bytes"].as_u64() > Some(100)),
-        "camera frames came"
-    );
+    for cam in ["cam_high", "cam_left_wrist", "cam_right_wrist"] {
+        let topic = format!("/moa/camera/{cam}");
+        assert!(
+            msgs.iter()
+                .any(|m| m["topic"] == topic.as_str() && m["bytes"].as_u64() > Some(100)),
+            "frames of every camera came: {topic}"
+        );
+    }
     assert!(msgs
         .iter()
         .any(|m| m["topic"] == "/moa/joints" && m["json"]["position"].is_object()));

@@ -12,8 +12,9 @@
 //! - `/moa/dialogue`: questions, expert and operator answers (who answered);
 //! - `/moa/joints` and `/moa/targets`: joint positions and commanded targets;
 //! - `/moa/camera/NAME`: `foxglove.CompressedImage` (JPEG), the frames the
-//!   policies and checkers saw, at most [`MAX_FPS`] per camera, dropped when
-//!   the encoder is still busy rather than slowing the loop.
+//!   policies and checkers saw, at most [`MAX_FPS`] per camera, a camera's
+//!   frame dropped while its previous one is still being encoded rather than
+//!   slowing the loop.
 
 use crate::exec::RobotTap;
 use foxglove::messages::CompressedImage;
@@ -21,14 +22,12 @@ use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
 use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Frames per second and camera, at most.
 pub const MAX_FPS: f64 = 30.0;
-/// Frames waiting for the encoder, at most; past that a frame is dropped.
-const FRAMES_IN_FLIGHT: usize = 2;
 const JPEG_QUALITY: u8 = 80;
 /// The largest recording `replay` reads (it reads it whole).
 const MAX_RECORDING: u64 = 2 << 30;
@@ -50,7 +49,6 @@ pub struct Hub {
     mcap: Mutex<Option<(String, McapFile)>>,
     json: HashMap<&'static str, Arc<RawChannel>>,
     robot: mpsc::Sender<Robot>,
-    in_flight: Arc<AtomicUsize>,
     /// The robot's joint names, for the joint channels.
     names: Arc<Mutex<Vec<String>>>,
 }
@@ -109,6 +107,8 @@ struct Frame {
     height: u32,
     mono: bool,
     data: Vec<u8>,
+    /// Set while this camera's frame waits for the encoder; cleared after.
+    busy: Arc<AtomicBool>,
 }
 
 fn now_ns() -> u64 {
@@ -155,17 +155,15 @@ impl Hub {
             json.insert(topic, ch);
         }
         let (robot, rx) = mpsc::channel::<Robot>();
-        let in_flight = Arc::new(AtomicUsize::new(0));
         let names: Arc<Mutex<Vec<String>>> = Arc::default();
         let joints = (json["/moa/joints"].clone(), json["/moa/targets"].clone());
-        spawn_robot_worker(ctx.clone(), rx, in_flight.clone(), names.clone(), joints);
+        spawn_robot_worker(ctx.clone(), rx, names.clone(), joints);
         Ok(Hub {
             ctx,
             server,
             mcap: Mutex::new(mcap),
             json,
             robot,
-            in_flight,
             names,
         })
     }
@@ -236,7 +234,6 @@ impl Drop for Hub {
 fn spawn_robot_worker(
     ctx: Arc<Context>,
     rx: mpsc::Receiver<Robot>,
-    in_flight: Arc<AtomicUsize>,
     names: Arc<Mutex<Vec<String>>>,
     joints: (Arc<RawChannel>, Arc<RawChannel>),
 ) {
@@ -248,7 +245,7 @@ fn spawn_robot_worker(
                 match msg {
                     Robot::Frame(f) => {
                         let jpeg = encode_jpeg(&f);
-                        in_flight.fetch_sub(1, Ordering::AcqRel);
+                        f.busy.store(false, Ordering::Release);
                         if let Some(data) = jpeg {
                             log_frame(&ctx, &mut channels, f, data);
                         }
@@ -331,8 +328,9 @@ fn encode_jpeg(f: &Frame) -> Option<Vec<u8>> {
 
 struct Tap {
     hub: Arc<Hub>,
-    /// The run time of each camera's last frame sent.
-    last_frame: Mutex<HashMap<String, f64>>,
+    /// Per camera: the run time of its last frame sent, and whether that one
+    /// is still being encoded.
+    last_frame: Mutex<HashMap<String, (f64, Arc<AtomicBool>)>>,
 }
 
 impl RobotTap for Tap {
@@ -349,15 +347,18 @@ impl RobotTap for Tap {
         ));
         let mut last = self.last_frame.lock().unwrap_or_else(|p| p.into_inner());
         for img in obs.images.iter() {
-            let due = last
-                .get(img.camera.as_str())
-                .is_none_or(|prev| t - prev >= 1.0 / MAX_FPS || t < *prev);
-            // A busy encoder costs this frame, never the loop's period.
-            if !due || self.hub.in_flight.load(Ordering::Acquire) >= FRAMES_IN_FLIGHT {
+            let (prev, busy) = last
+                .entry(img.camera.to_string())
+                .or_insert_with(|| (f64::NEG_INFINITY, Arc::default()));
+            let due = t - *prev >= 1.0 / MAX_FPS || t < *prev;
+            // A camera whose last frame is still being encoded loses this one:
+            // a slow encoder costs frames, never the loop's period.
+            if !due || busy.load(Ordering::Acquire) {
                 continue;
             }
-            self.hub.in_flight.fetch_add(1, Ordering::AcqRel);
-            last.insert(img.camera.to_string(), t);
+            *prev = t;
+            busy.store(true, Ordering::Release);
+            let busy = busy.clone();
             let frame = Frame {
                 t_ns: now_ns(),
                 camera: img.camera.to_string(),
@@ -365,9 +366,10 @@ impl RobotTap for Tap {
                 height: img.height,
                 mono: img.encoding == moa_plugin_api::ImageEncoding::Mono8,
                 data: img.data.to_vec(),
+                busy: busy.clone(),
             };
             if self.hub.robot.send(Robot::Frame(frame)).is_err() {
-                self.hub.in_flight.fetch_sub(1, Ordering::AcqRel);
+                busy.store(false, Ordering::Release);
             }
         }
     }

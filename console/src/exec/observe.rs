@@ -20,8 +20,8 @@ pub trait Observer: Send {
 /// Called on the control loop's thread with the rig locked: copy what is
 /// needed, drop what cannot keep up, never wait.
 pub trait RobotTap: Send + Sync {
-    /// The robot's joint names, once before the run.
-    fn robot(&self, _joint_names: &[String]) {}
+    /// The robot's joint and camera names, once before the run.
+    fn robot(&self, _joint_names: &[String], _cameras: &[String]) {}
     /// An observation a policy or a checker was given (`t`: the run's clock).
     fn observed(&self, _t: f64, _obs: &moa_plugin_api::Observation) {}
     /// A target row the driver was sent.

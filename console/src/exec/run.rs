@@ -412,13 +412,10 @@ impl Executor {
     /// Shows `tap` what the robot observes and is commanded.
     pub fn tap_robot(&mut self, tap: Arc<dyn super::RobotTap>) {
         let mut rig = lock(&self.rig);
-        let names: Vec<String> = rig
-            .robot_info
-            .joint_names
-            .iter()
-            .map(|n| n.to_string())
-            .collect();
-        tap.robot(&names);
+        let info = &rig.robot_info;
+        let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();
+        let cameras: Vec<String> = info.cameras.iter().map(|c| c.name.to_string()).collect();
+        tap.robot(&names, &cameras);
         rig.tap = Some(tap);
     }
 

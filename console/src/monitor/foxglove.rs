@@ -51,6 +51,9 @@ pub struct Hub {
     robot: mpsc::Sender<Robot>,
     /// The robot's joint names, for the joint channels.
     names: Arc<Mutex<Vec<String>>>,
+    /// A channel per camera, made when the robot names its cameras (so a client
+    /// subscribes before the first frame).
+    cameras: Arc<Mutex<HashMap<String, Channel<CompressedImage>>>>,
 }
 
 /// The topics of the JSON channels, and what each holds (its schema's title).
@@ -156,8 +159,9 @@ impl Hub {
         }
         let (robot, rx) = mpsc::channel::<Robot>();
         let names: Arc<Mutex<Vec<String>>> = Arc::default();
+        let cameras: Arc<Mutex<HashMap<String, Channel<CompressedImage>>>> = Arc::default();
         let joints = (json["/moa/joints"].clone(), json["/moa/targets"].clone());
-        spawn_robot_worker(ctx.clone(), rx, names.clone(), joints);
+        spawn_robot_worker(ctx.clone(), rx, names.clone(), cameras.clone(), joints);
         Ok(Hub {
             ctx,
             server,
@@ -165,6 +169,7 @@ impl Hub {
             json,
             robot,
             names,
+            cameras,
         })
     }
 
@@ -235,18 +240,19 @@ fn spawn_robot_worker(
     ctx: Arc<Context>,
     rx: mpsc::Receiver<Robot>,
     names: Arc<Mutex<Vec<String>>>,
+    cameras: Arc<Mutex<HashMap<String, Channel<CompressedImage>>>>,
     joints: (Arc<RawChannel>, Arc<RawChannel>),
 ) {
     let spawned = std::thread::Builder::new()
         .name("foxglove-robot".into())
         .spawn(move || {
-            let mut channels: HashMap<String, Channel<CompressedImage>> = HashMap::new();
             for msg in rx {
                 match msg {
                     Robot::Frame(f) => {
                         let jpeg = encode_jpeg(&f);
                         f.busy.store(false, Ordering::Release);
                         if let Some(data) = jpeg {
+                            let mut channels = cameras.lock().unwrap_or_else(|p| p.into_inner());
                             log_frame(&ctx, &mut channels, f, data);
                         }
                     }
@@ -334,8 +340,17 @@ struct Tap {
 }
 
 impl RobotTap for Tap {
-    fn robot(&self, joint_names: &[String]) {
+    fn robot(&self, joint_names: &[String], cameras: &[String]) {
         *self.hub.names.lock().unwrap_or_else(|p| p.into_inner()) = joint_names.to_vec();
+        let mut channels = self.hub.cameras.lock().unwrap_or_else(|p| p.into_inner());
+        for cam in cameras {
+            channels.entry(cam.clone()).or_insert_with(|| {
+                self.hub
+                    .ctx
+                    .channel_builder(format!("/moa/camera/{cam}"))
+                    .build()
+            });
+        }
     }
 
     fn observed(&self, t: f64, obs: &moa_plugin_api::Observation) {

@@ -3,6 +3,7 @@
 //! (btview) watch a moa-console session as they watch a BT.CPP executor, set
 //! breakpoints and inject results.
 
+mod guard;
 pub mod layout;
 pub mod models;
 pub mod protocol;

@@ -1,5 +1,6 @@
 //! The sockets: REP on the port (requests and replies), PUB on port + 1
-//! (BREAKPOINT_REACHED), on a thread of their own with a small tokio runtime.
+//! (BREAKPOINT_REACHED), behind the frame-size guard, on a thread of their own
+//! with a small tokio runtime.
 //! The control loop only locks the shared state for a moment; it never waits
 //! on a socket.
 
@@ -58,10 +59,12 @@ impl Drop for Sockets {
     }
 }
 
-fn endpoint(addr: SocketAddr) -> String {
-    match addr {
-        SocketAddr::V4(a) => format!("tcp://{}:{}", a.ip(), a.port()),
-        SocketAddr::V6(a) => format!("tcp://[{}]:{}", a.ip(), a.port()),
+/// The loopback address a socket bound to an ephemeral port got.
+fn inner(bound: zeromq::ZmqResult<zeromq::Endpoint>) -> Result<SocketAddr, Groot2Error> {
+    let fail = |why: String| Groot2Error::Runtime(format!("inner socket: {why}"));
+    match bound.map_err(|e| fail(e.to_string()))? {
+        zeromq::Endpoint::Tcp(_, port) => Ok(SocketAddr::from(([127, 0, 0, 1], port))),
+        other => Err(fail(format!("bound to {other}"))),
     }
 }
 
@@ -85,19 +88,36 @@ pub fn start(addr: SocketAddr, shared: Arc<Shared>) -> Result<Sockets, Groot2Err
                 }
             };
             rt.block_on(async move {
-                let mut rep = zeromq::RepSocket::new();
-                if let Err(e) = rep.bind(&endpoint(addr)).await {
-                    let _ = ready_tx.send(Err(Groot2Error::Bind(addr, e.to_string())));
-                    return;
-                }
-                let mut publisher = zeromq::PubSocket::new();
-                if let Err(e) = publisher.bind(&endpoint(pub_addr)).await {
-                    let _ = ready_tx.send(Err(Groot2Error::Bind(pub_addr, e.to_string())));
-                    return;
-                }
+                // Clients reach the sockets through the guard only (guard.rs):
+                // the sockets listen on loopback ports of their own.
+                let bound = async {
+                    let rep_front = tokio::net::TcpListener::bind(addr)
+                        .await
+                        .map_err(|e| Groot2Error::Bind(addr, e.to_string()))?;
+                    let pub_front = tokio::net::TcpListener::bind(pub_addr)
+                        .await
+                        .map_err(|e| Groot2Error::Bind(pub_addr, e.to_string()))?;
+                    let mut rep = zeromq::RepSocket::new();
+                    let rep_inner = inner(rep.bind("tcp://127.0.0.1:0").await)?;
+                    let mut publisher = zeromq::PubSocket::new();
+                    let pub_inner = inner(publisher.bind("tcp://127.0.0.1:0").await)?;
+                    Ok::<_, Groot2Error>((
+                        rep_front, pub_front, rep, rep_inner, publisher, pub_inner,
+                    ))
+                };
+                let (rep_front, pub_front, mut rep, rep_inner, mut publisher, pub_inner) =
+                    match bound.await {
+                        Ok(b) => b,
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
+                            return;
+                        }
+                    };
                 let _ = ready_tx.send(Ok(()));
                 tokio::select! {
                     _ = stop_rx => {}
+                    _ = super::guard::serve(rep_front, rep_inner) => {}
+                    _ = super::guard::serve(pub_front, pub_inner) => {}
                     _ = serve(&mut rep, shared.clone()) => {}
                     _ = publish(&mut publisher, shared.clone()) => {}
                     _ = heartbeat(shared) => {}

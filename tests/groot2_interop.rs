@@ -412,3 +412,36 @@ fn a_new_tree_gets_a_new_id_on_the_same_sockets() {
     assert_ne!(first[1], second[1], "the new tree is served");
     assert!(String::from_utf8_lossy(&second[1]).contains("ID=\"Ports\""));
 }
+
+#[test]
+fn a_client_declaring_a_huge_frame_is_dropped_and_the_server_goes_on() {
+    use std::io::{Read, Write};
+    let (case, _) = &cases()[0];
+    let port = 19_500 + (std::process::id() % 1000) as u16 * 2;
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let (doc, tree) = our_tree(case);
+    server.publish(&doc, &tree, None).expect("published");
+    // A ZMTP greeting, then a frame that says it is 2^64 − 1 bytes long.
+    let mut raw = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connects");
+    let mut hostile = vec![0xff, 0, 0, 0, 0, 0, 0, 0, 1, 0x7f, 3, 0];
+    hostile.resize(64, 0);
+    hostile.push(0x02);
+    hostile.extend_from_slice(&u64::MAX.to_be_bytes());
+    raw.write_all(&hostile).expect("sent");
+    raw.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .expect("timeout");
+    let mut buf = [0u8; 4096];
+    let mut closed = false;
+    for _ in 0..20 {
+        match raw.read(&mut buf) {
+            Ok(0) | Err(_) => {
+                closed = true;
+                break;
+            }
+            Ok(_) => {}
+        }
+    }
+    assert!(closed, "the hostile client's connection was closed");
+    let mut client = Client::connect(port);
+    assert_eq!(client.ask(b'S', None).len(), 2, "another client is served");
+}

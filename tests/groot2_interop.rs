@@ -9,6 +9,7 @@ use moa_console::bt::known_leaves::KnownLeaves;
 use moa_console::bt::schema::LeafKind;
 use moa_console::exec::{ExecEvent, Observer, RunItem};
 use moa_console::monitor::btlog::FileLogger2;
+use moa_console::monitor::groot2::layout::Snapshot;
 use moa_console::monitor::groot2::Groot2;
 use moa_e2e_tests::groot2::Client;
 use moa_e2e_tests::{reference_python, run_driver, Case, CaseFactory, ACTIONS, CONDITIONS};
@@ -126,10 +127,9 @@ fn hex(b: &[u8]) -> String {
 fn ask_ours(case: &Case, names: &str, port: u16, btlog: &std::path::Path) -> Seen {
     let (doc, mut tree) = our_tree(case);
     let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
-    server
-        .publish(&doc, &tree, Some(&registered()))
-        .expect("tree published");
-    let mut log = FileLogger2::create(btlog, &doc, &tree, Some(&registered())).expect("log opens");
+    let snapshot = Snapshot::of(&doc, &tree, Some(&registered()));
+    server.publish(&snapshot).expect("tree published");
+    let mut log = FileLogger2::create(btlog, &snapshot).expect("log opens");
     let mut feed = server.observer();
     feed.started(&tree);
     let mut client = Client::connect(port);
@@ -400,12 +400,14 @@ fn a_new_tree_gets_a_new_id_on_the_same_sockets() {
     let port = 19_000 + (std::process::id() % 1000) as u16 * 2;
     let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
     let (doc, tree) = our_tree(case);
-    server.publish(&doc, &tree, None).expect("published");
+    server
+        .publish(&Snapshot::of(&doc, &tree, None))
+        .expect("published");
     let mut client = Client::connect(port);
     let first = client.ask(b'T', None);
     let (doc2, tree2) = our_tree(other);
     server
-        .publish(&doc2, &tree2, None)
+        .publish(&Snapshot::of(&doc2, &tree2, None))
         .expect("published again");
     let second = client.ask(b'T', None);
     assert_ne!(first[0][6..], second[0][6..], "the tree id changed");
@@ -420,7 +422,9 @@ fn a_client_declaring_a_huge_frame_is_dropped_and_the_server_goes_on() {
     let port = 19_500 + (std::process::id() % 1000) as u16 * 2;
     let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
     let (doc, tree) = our_tree(case);
-    server.publish(&doc, &tree, None).expect("published");
+    server
+        .publish(&Snapshot::of(&doc, &tree, None))
+        .expect("published");
     // A ZMTP greeting, then a frame that says it is 2^64 − 1 bytes long.
     let mut raw = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connects");
     let mut hostile = vec![0xff, 0, 0, 0, 0, 0, 0, 0, 1, 0x7f, 3, 0];

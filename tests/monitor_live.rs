@@ -5,7 +5,9 @@
 //! and a client that goes silent loses its hooks after 5 s.
 
 use moa_e2e_tests::groot2::Client;
-use moa_e2e_tests::{built, plugin_dir, read_until_event, reference_python, sim_aloha_session};
+use moa_e2e_tests::{
+    built, console_in, plugin_dir, read_until_event, reference_python, sim_aloha_session,
+};
 use std::io::BufReader;
 use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Stdio};
@@ -48,9 +50,7 @@ fn start(port: u16, extra_args: &[&str]) -> Live {
     std::fs::write(&session, text).expect("session written");
     let tree = dir.path().join("tree.xml");
     std::fs::write(&tree, TREE).expect("tree written");
-    let mut child = Command::new(built("moa-console"))
-        .current_dir(dir.path())
-        .env("XDG_STATE_HOME", dir.path().join("state"))
+    let mut child = console_in(dir.path())
         .arg("exec")
         .arg(&tree)
         .arg("--config")
@@ -69,6 +69,14 @@ fn start(port: u16, extra_args: &[&str]) -> Live {
         _dir: dir,
         port,
     }
+}
+
+/// A run that has started, with a Groot2 client connected to it.
+fn started(offset: u16) -> (Live, Client) {
+    let mut live = start(port(offset), &[]);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let client = Client::connect(live.port);
+    (live, client)
 }
 
 fn port(offset: u16) -> u16 {
@@ -200,9 +208,7 @@ fn a_replace_hook_fails_an_action_without_commanding_the_robot() {
     if reference_python().is_none() {
         return;
     }
-    let mut live = start(port(2), &[]);
-    read_until_event(&mut live.out, "RUN_STARTED");
-    let mut client = Client::connect(live.port);
+    let (mut live, mut client) = started(2);
     client.insert_hook(PUT, 0, 1, "FAILURE");
     let rest = read_until_event(&mut live.out, "RUN_ENDED");
     assert!(
@@ -220,9 +226,7 @@ fn a_silent_client_loses_its_breakpoints_after_five_seconds() {
     if reference_python().is_none() {
         return;
     }
-    let mut live = start(port(4), &[]);
-    read_until_event(&mut live.out, "RUN_STARTED");
-    let mut client = Client::connect(live.port);
+    let (mut live, mut client) = started(4);
     client.insert_hook(PUT, 0, 0, "SKIPPED");
     let t0 = std::time::Instant::now();
     read_until_event(&mut live.out, "BREAKPOINT_HELD");
@@ -259,9 +263,7 @@ fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
     let id = store.create_session("one strawberry", "").expect("session");
     let tree = dir.path().join("tree.xml");
     std::fs::write(&tree, TREE).expect("tree written");
-    let out = Command::new(built("moa-console"))
-        .current_dir(dir.path())
-        .env("XDG_STATE_HOME", dir.path().join("state"))
+    let out = console_in(dir.path())
         .arg("exec")
         .arg(&tree)
         .arg("--config")

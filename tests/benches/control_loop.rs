@@ -200,7 +200,9 @@ fn main() {
             let sub = bus.subscribe_complete("foxglove");
             std::thread::spawn(move || {
                 for e in sub.rx.iter() {
-                    hub.line(&e.event.to_json_line());
+                    if let Ok(v) = serde_json::to_value(&e.event) {
+                        hub.event(&v);
+                    }
                 }
             })
         });

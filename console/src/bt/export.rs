@@ -181,13 +181,16 @@ pub fn svg(infos: &[NodeInfo], marks: Option<&Marks>) -> String {
         .collect();
     // Subtree widths bottom-up (children come after their parent in uid order).
     let mut width = own_w.clone();
-    for i in infos.iter().rev() {
-        let kids: f64 = i
-            .children
+    // The width a node's children take side by side.
+    let children_span = |i: &NodeInfo, width: &[f64]| {
+        i.children
             .iter()
             .map(|c| width[*c as usize - 1])
             .sum::<f64>()
-            + GAP * (i.children.len().saturating_sub(1)) as f64;
+            + GAP * (i.children.len().saturating_sub(1)) as f64
+    };
+    for i in infos.iter().rev() {
+        let kids = children_span(i, &width);
         let k = i.uid as usize - 1;
         width[k] = width[k].max(kids);
     }
@@ -197,12 +200,7 @@ pub fn svg(infos: &[NodeInfo], marks: Option<&Marks>) -> String {
     for i in infos {
         let k = i.uid as usize - 1;
         centre[k] = left[k] + width[k] / 2.0;
-        let kids: f64 = i
-            .children
-            .iter()
-            .map(|c| width[*c as usize - 1])
-            .sum::<f64>()
-            + GAP * (i.children.len().saturating_sub(1)) as f64;
+        let kids = children_span(i, &width);
         let mut x = left[k] + (width[k] - kids) / 2.0;
         for c in &i.children {
             left[*c as usize - 1] = x;

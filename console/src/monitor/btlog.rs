@@ -3,10 +3,9 @@
 //! file is written by a thread of its own; the control loop only queues the
 //! transitions.
 
-use super::groot2::layout;
+use super::groot2::layout::{self, Snapshot};
+use super::groot2::protocol::status_code;
 use crate::bt::engine::{NodeEvent, Status, Tree};
-use crate::bt::known_leaves::KnownLeaves;
-use crate::bt::model::Document;
 use crate::exec::{ExecEvent, Observer, RunItem};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -31,16 +30,6 @@ fn now_us() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_micros() as i64)
-}
-
-fn status_code(s: Status) -> u8 {
-    match s {
-        Status::Idle => 0,
-        Status::Running => 1,
-        Status::Success => 2,
-        Status::Failure => 3,
-        Status::Skipped => 4,
-    }
 }
 
 /// One status change as the loggers see it: (µs since the epoch, uid, from, to).
@@ -82,20 +71,14 @@ impl Drop for Queue {
 pub struct FileLogger2(Queue);
 
 impl FileLogger2 {
-    pub fn create(
-        path: &Path,
-        doc: &Document,
-        tree: &Tree,
-        registered: Option<&KnownLeaves>,
-    ) -> Result<FileLogger2, LogError> {
+    pub fn create(path: &Path, snapshot: &Snapshot) -> Result<FileLogger2, LogError> {
         if path.extension().and_then(|e| e.to_str()) != Some("btlog") {
             return Err(file_error(
                 path,
                 "the file extension must be .btlog (Groot2 opens only those)",
             ));
         }
-        let instances = layout::instances(doc, tree);
-        let xml = layout::full_tree_xml(doc, tree, &instances, registered);
+        let xml = &snapshot.xml;
         let file = std::fs::File::create(path).map_err(|e| file_error(path, e))?;
         let mut out = std::io::BufWriter::new(file);
         let first = now_us();
@@ -159,17 +142,15 @@ pub struct SqliteLogger(Queue);
 impl SqliteLogger {
     pub fn create(
         path: &Path,
-        doc: &Document,
         tree: &Tree,
-        registered: Option<&KnownLeaves>,
+        snapshot: &Snapshot,
         append: bool,
     ) -> Result<SqliteLogger, LogError> {
         let ext = path.extension().and_then(|e| e.to_str());
         if !matches!(ext, Some("db3" | "btdb")) {
             return Err(file_error(path, "the file extension must be .db3 or .btdb"));
         }
-        let instances = layout::instances(doc, tree);
-        let xml = layout::full_tree_xml(doc, tree, &instances, registered);
+        let xml = &snapshot.xml;
         let db = rusqlite::Connection::open(path).map_err(|e| file_error(path, e))?;
         let setup = || -> rusqlite::Result<i64> {
             for sql in SCHEMA {
@@ -182,7 +163,7 @@ impl SqliteLogger {
             }
             db.execute(
                 "INSERT into Definitions (date, xml_tree) VALUES (datetime('now','localtime'),?);",
-                [&xml],
+                [xml],
             )?;
             let session: i64 = db.query_row(
                 "SELECT MAX(session_id) FROM Definitions LIMIT 1;",
@@ -190,7 +171,7 @@ impl SqliteLogger {
                 |r| r.get(0),
             )?;
             let tx = db.unchecked_transaction()?;
-            for uid in layout::status_order(&instances) {
+            for uid in layout::status_order(&snapshot.instances) {
                 tx.execute(
                     "INSERT INTO Nodes VALUES (?, ?, ?)",
                     rusqlite::params![session, tree.path(uid), uid],

@@ -189,15 +189,17 @@ impl Hub {
         }
     }
 
-    /// One line of the session's stream: to `/moa/stream`, and to its typed
-    /// channel.
-    pub fn line(&self, line: &str) {
+    /// One event of the session's stream, as serialised: to `/moa/stream`, and
+    /// to the typed channel of its `event` name.
+    pub fn event(&self, event: &serde_json::Value) {
         let t = now_ns();
+        let line = event.to_string();
         self.log("/moa/stream", line.as_bytes(), t);
-        let event = serde_json::from_str::<serde_json::Value>(line)
-            .ok()
-            .and_then(|v| v.get("event").and_then(|e| e.as_str()).map(str::to_string));
-        if let Some(topic) = event.as_deref().and_then(topic_of) {
+        if let Some(topic) = event
+            .get("event")
+            .and_then(|e| e.as_str())
+            .and_then(topic_of)
+        {
             self.log(topic, line.as_bytes(), t);
         }
     }

@@ -71,21 +71,27 @@ impl Watchers {
         registered: Option<&KnownLeaves>,
         k: u32,
     ) -> Result<(), MonitorError> {
-        if let Some(g) = &self.groot2 {
-            g.publish(doc, executor.tree(), registered)?;
-            executor.observe(g.observer());
-            executor.set_hooks("Groot2", g.hooks());
-        }
         if let Some(hub) = &self.foxglove {
             executor.tap_robot(hub.tap());
         }
+        let s = &self.settings;
+        if self.groot2.is_none() && s.btlog.is_none() && s.btdb.is_none() {
+            return Ok(());
+        }
+        // The tree's XML and layout, once for the server and both log files.
+        let snapshot = groot2::layout::Snapshot::of(doc, executor.tree(), registered);
+        if let Some(g) = &self.groot2 {
+            g.publish(&snapshot)?;
+            executor.observe(g.observer());
+            executor.set_hooks("Groot2", g.hooks());
+        }
         if let Some(p) = &self.settings.btlog {
-            let log = btlog::FileLogger2::create(&per_run(p, k), doc, executor.tree(), registered)?;
+            let log = btlog::FileLogger2::create(&per_run(p, k), &snapshot)?;
             executor.observe(Box::new(log));
         }
         if let Some(p) = &self.settings.btdb {
             // One file for the session: each run appends its own session_id.
-            let log = btlog::SqliteLogger::create(p, doc, executor.tree(), registered, true)?;
+            let log = btlog::SqliteLogger::create(p, executor.tree(), &snapshot, true)?;
             executor.observe(Box::new(log));
         }
         Ok(())

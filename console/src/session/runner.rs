@@ -732,8 +732,8 @@ impl Runner {
                 .name("foxglove-stream".into())
                 .spawn(move || {
                     for e in sub.rx {
-                        if let Ok(line) = serde_json::to_string(&e.event) {
-                            hub.line(&line);
+                        if let Ok(v) = serde_json::to_value(&e.event) {
+                            hub.event(&v);
                         }
                     }
                     if let Err(e) = hub.close_recording() {

@@ -72,6 +72,25 @@ pub fn instances(doc: &Document, tree: &Tree) -> Vec<Instance> {
     out
 }
 
+/// A tree as BT.CPP's monitors and loggers describe it: its instances and its
+/// FULLTREE XML, made once per run and shared by the Groot2 server and the
+/// log files.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub instances: Vec<Instance>,
+    pub xml: String,
+}
+
+impl Snapshot {
+    /// `registered`: the leaf types the session can run, listed in the model
+    /// as BT.CPP lists its factory's.
+    pub fn of(doc: &Document, tree: &Tree, registered: Option<&KnownLeaves>) -> Snapshot {
+        let instances = instances(doc, tree);
+        let xml = full_tree_xml(doc, tree, &instances, registered);
+        Snapshot { instances, xml }
+    }
+}
+
 /// The status buffer's node order: instance by instance.
 pub fn status_order(instances: &[Instance]) -> Vec<u32> {
     instances

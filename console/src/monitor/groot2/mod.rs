@@ -11,8 +11,6 @@ mod server;
 
 use crate::bt::engine::NodeEvent;
 use crate::bt::engine::{HookVerdict, Status, TickHooks, Tree};
-use crate::bt::known_leaves::KnownLeaves;
-use crate::bt::model::Document;
 use crate::exec::{ExecEvent, Observer, RunItem};
 use server::Shared;
 use std::net::SocketAddr;
@@ -59,23 +57,16 @@ impl Groot2 {
         self.addr
     }
 
-    /// Serves `tree` from now on: a new tree id (clients refetch), its XML, all
-    /// statuses IDLE, no hooks. The sockets stay as they are. `registered`: the
-    /// leaf types the session can run, listed in the model as BT.CPP lists its
-    /// factory's.
-    pub fn publish(
-        &self,
-        doc: &Document,
-        tree: &Tree,
-        registered: Option<&KnownLeaves>,
-    ) -> Result<(), Groot2Error> {
-        if tree.len() > u16::MAX as usize {
-            return Err(Groot2Error::TooLarge(tree.len()));
+    /// Serves the tree of `snapshot` from now on: a new tree id (clients
+    /// refetch), its XML, all statuses IDLE, no hooks. The sockets stay as they
+    /// are.
+    pub fn publish(&self, snapshot: &layout::Snapshot) -> Result<(), Groot2Error> {
+        let nodes: usize = snapshot.instances.iter().map(|i| i.nodes.len()).sum();
+        if nodes > u16::MAX as usize {
+            return Err(Groot2Error::TooLarge(nodes));
         }
-        let instances = layout::instances(doc, tree);
-        let xml = layout::full_tree_xml(doc, tree, &instances, registered);
         let mut state = self.shared.lock();
-        state.replace_tree(xml, instances);
+        state.replace_tree(snapshot.xml.clone(), snapshot.instances.clone());
         self.shared.rearm(&state);
         Ok(())
     }

@@ -94,7 +94,8 @@ pub fn new_tree_id() -> [u8; 16] {
     id
 }
 
-fn status_code(s: Status) -> u8 {
+/// A status as Groot2 and BT.CPP's log files code it.
+pub fn status_code(s: Status) -> u8 {
     match s {
         Status::Idle => 0,
         Status::Running => 1,

@@ -173,11 +173,6 @@ impl Hub {
         })
     }
 
-    /// The port the server listens on (None without one).
-    pub fn port(&self) -> Option<u16> {
-        self.server.as_ref().map(|s| s.port())
-    }
-
     fn log(&self, topic: &str, msg: &[u8], t_ns: u64) {
         if let Some(ch) = self.json.get(topic) {
             ch.log_with_meta(
@@ -232,7 +227,6 @@ impl Drop for Hub {
             // Shuts the server's sockets; its clients see the session end.
             let _ = s.stop();
         }
-        let _ = &self.ctx;
     }
 }
 

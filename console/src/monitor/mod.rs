@@ -53,13 +53,9 @@ impl Watchers {
     }
 
     /// Foxglove's channels (live and recorded), when asked for: they take every
-    /// line of the session's stream.
+    /// event of the session's stream.
     pub fn foxglove(&self) -> Option<&std::sync::Arc<foxglove::Hub>> {
         self.foxglove.as_ref()
-    }
-
-    pub fn groot2(&self) -> Option<&groot2::Groot2> {
-        self.groot2.as_ref()
     }
 
     /// Lets every monitor watch run `k` of `executor`, whose tree came from

@@ -17,8 +17,6 @@ pub struct Instance {
     /// BT.CPP's `_fullpath`: empty for the main tree, else `Sub::3` or the
     /// SubTree's name, each enclosing SubTree a segment before a `/`.
     pub path: String,
-    /// The SubTree node it expands (None for the main tree).
-    pub subtree: Option<u32>,
     /// Its nodes, in creation (uid) order: the root first.
     pub nodes: Vec<u32>,
 }
@@ -43,7 +41,6 @@ pub fn instances(doc: &Document, tree: &Tree) -> Vec<Instance> {
     let mut out = vec![Instance {
         tree_id: main_id,
         path: String::new(),
-        subtree: None,
         nodes: Vec::new(),
     }];
     // The instance each node belongs to: its nearest SubTree ancestor's.
@@ -59,7 +56,6 @@ pub fn instances(doc: &Document, tree: &Tree) -> Vec<Instance> {
             out.push(Instance {
                 tree_id: tree.info(sub).map(|i| i.id.clone()).unwrap_or_default(),
                 path: tree.path(sub),
-                subtree: Some(sub),
                 nodes: Vec::new(),
             });
             out.len() - 1

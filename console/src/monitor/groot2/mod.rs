@@ -34,7 +34,6 @@ pub enum Groot2Error {
 /// A running server. Dropping it closes its sockets.
 pub struct Groot2 {
     shared: Arc<Shared>,
-    addr: SocketAddr,
     _sockets: server::Sockets,
 }
 
@@ -48,13 +47,8 @@ impl Groot2 {
         tracing::info!(%addr, "Groot2 server listening");
         Ok(Groot2 {
             shared,
-            addr,
             _sockets: sockets,
         })
-    }
-
-    pub fn addr(&self) -> SocketAddr {
-        self.addr
     }
 
     /// Serves the tree of `snapshot` from now on: a new tree id (clients

@@ -204,7 +204,6 @@ impl State {
         reply_head.push(PROTOCOL_ID);
         reply_head.extend_from_slice(&head[1..6]);
         reply_head.extend_from_slice(&self.tree_id);
-        let payload = parts.get(1);
         let need_payload = || {
             if parts.len() != 2 {
                 Err(error("must be 2 parts message"))
@@ -240,7 +239,6 @@ impl State {
             }
             _ => Err(error("Request not recognized")),
         };
-        let _ = payload;
         match body {
             Ok(Some(b)) => vec![reply_head, b],
             Ok(None) => vec![reply_head],
@@ -508,7 +506,6 @@ mod tests {
         let inst = Instance {
             tree_id: "T".into(),
             path: String::new(),
-            subtree: None,
             nodes: vec![1, 2, 3],
         };
         State::new("<root/>".into(), vec![inst])

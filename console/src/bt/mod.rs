@@ -16,6 +16,7 @@ pub mod render;
 pub mod schema;
 pub mod script;
 pub mod span;
+pub mod splice;
 pub mod upgrade;
 pub mod validate;
 pub mod xml_read;

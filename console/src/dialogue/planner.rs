@@ -172,6 +172,21 @@ pub fn questions_grammar(max: usize) -> String {
     g
 }
 
+/// A step that failed for good during the run, as the planner is told it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Failure<'a> {
+    /// Where it is in the running tree (BT.CPP's path).
+    pub path: &'a str,
+    /// One line: what failed, how often, why.
+    pub summary: &'a str,
+    /// Each attempt with its verdicts, one line each.
+    pub attempts: Vec<String>,
+    /// Actions already done in the run.
+    pub succeeded: &'a [String],
+    /// The root blackboard: key, value.
+    pub blackboard: Vec<(String, String)>,
+}
+
 #[derive(Serialize)]
 pub(super) struct AnswerCtx<'a> {
     label: &'a str,
@@ -287,6 +302,42 @@ impl Planner<'_> {
         let asked = qs.len();
         qs.truncate(self.max_questions);
         Ok((qs, asked))
+    }
+
+    /// Recovery: the subtree that replaces `failed` (at `failure.path` of the
+    /// running `tree`), validated and repaired as every tree is. In steps mode
+    /// the step list is drafted for the failure as for a new task.
+    pub fn repair_failure(
+        &self,
+        instruction: &str,
+        tree: &str,
+        failed: &str,
+        failure: &Failure<'_>,
+        on_repair: &mut dyn FnMut(u32, &[String]),
+    ) -> Result<(String, u32), PlannerError> {
+        if self.mode == PlanMode::Steps {
+            let task = format!(
+                "{instruction}: redo the step that failed ({})",
+                failure.summary
+            );
+            return self.generate_steps(&task);
+        }
+        let prompt = self.prompts.render(
+            "repair_failure.j2",
+            context! {
+                instruction => instruction,
+                tree => tree,
+                failed => failed,
+                path => failure.path,
+                summary => failure.summary,
+                attempts => failure.attempts,
+                succeeded => failure.succeeded,
+                blackboard => failure.blackboard,
+                action_ids => self.vocabulary.action_ids(),
+                condition_ids => self.vocabulary.condition_ids(),
+            },
+        )?;
+        self.tree_from("recovery", prompt, on_repair)
     }
 
     pub fn update(

@@ -4,7 +4,7 @@
 use minijinja::Environment;
 use std::path::Path;
 
-pub const TEMPLATES: [(&str, &str); 10] = [
+pub const TEMPLATES: [(&str, &str); 11] = [
     (
         "generate_bt.j2",
         include_str!("../../../prompts/generate_bt.j2"),
@@ -20,6 +20,10 @@ pub const TEMPLATES: [(&str, &str); 10] = [
     (
         "repair_bt.j2",
         include_str!("../../../prompts/repair_bt.j2"),
+    ),
+    (
+        "repair_failure.j2",
+        include_str!("../../../prompts/repair_failure.j2"),
     ),
     ("process.j2", include_str!("../../../prompts/process.j2")),
     (

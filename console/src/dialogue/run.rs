@@ -111,6 +111,22 @@ pub struct Dialogue<'a> {
     pub instruction: &'a str,
     pub limits: Limits,
     pub cancel: CancelToken,
+    /// Where the dialogue begins: a draft of the planner's (planning), or a
+    /// tree given with its repairs (a recovery round's proposal); and the
+    /// number of its first turn (a recovery round's turns are numbered apart
+    /// from the planning's, so the journal tells them apart).
+    pub start: Start,
+}
+
+#[derive(Debug, Clone, Default)]
+pub enum Start {
+    #[default]
+    Draft,
+    Given {
+        tree: String,
+        repairs: u32,
+        first_turn: u32,
+    },
 }
 
 /// Questions asked and answered by the operator over the session, for ρ.
@@ -196,13 +212,20 @@ impl Dialogue<'_> {
     pub fn run(&mut self) -> Result<Outcome, DialogueError> {
         self.check_cancel()?;
         let instruction = self.instruction;
-        let (mut tree, repairs) = self.tree_step(0, |p, on| p.generate(instruction, on))?;
-        self.record_tree(0, &tree, repairs)?;
+        let (first, (mut tree, repairs)) = match std::mem::take(&mut self.start) {
+            Start::Draft => (0, self.tree_step(0, |p, on| p.generate(instruction, on))?),
+            Start::Given {
+                tree,
+                repairs,
+                first_turn,
+            } => (first_turn, (tree, repairs)),
+        };
+        self.record_tree(first, &tree, repairs)?;
         let mut known: Vec<Answered> = Vec::new();
         let mut tally = Tally::default();
         // The turn cap counts the planner's question turns; a round the operator
         // asked for with a note is not one of them (its own cap is MAX_REVISIONS).
-        let (mut turn, mut question_turns, mut revisions) = (0u32, 0u32, 0u32);
+        let (mut turn, mut question_turns, mut revisions) = (first, 0u32, 0u32);
         while question_turns < self.limits.max_turns {
             turn += 1;
             let questions = self.questions(turn, &tree, &known)?;

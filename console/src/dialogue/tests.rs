@@ -159,6 +159,7 @@ fn run(
         instruction: "Make a smoothie",
         limits: Limits { max_turns: 3 },
         cancel,
+        start: Default::default(),
     }
     .run()
 }
@@ -507,6 +508,7 @@ fn a_round_asked_for_with_a_note_does_not_use_up_the_planners_turns() {
         instruction: "Make a smoothie",
         limits: Limits { max_turns: 1 },
         cancel: CancelToken::new(),
+        start: Default::default(),
     }
     .run()
     .unwrap();

@@ -175,6 +175,28 @@ pub enum ExecEvent {
     BreakpointHeld { uid: u32, id: String, by: String },
     /// The breakpoint at `uid` was unlocked or removed; the tree goes on.
     BreakpointReleased { uid: u32, by: String },
+    /// A step failed for good (its retries spent, its staff fallback next):
+    /// the robot holds while a repair is made.
+    RecoveryStarted {
+        failure: super::recovery::FailureContext,
+    },
+    /// The run goes on after a recovery: at the repaired subtree (`replaced`:
+    /// the uid it took the place of; `nodes`: the new tree's table, whose
+    /// uids the events from here on use), or at the staff fallback when no
+    /// repair was taken (`note` says why).
+    RunResumed {
+        at: ResumedAt,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        replaced: Option<u32>,
+        tree: String,
+        /// The session's tree version of the repaired tree (0: none).
+        #[serde(default)]
+        version: u32,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        nodes: Vec<NodeRow>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        note: Option<String>,
+    },
     /// The operator stopped the run; `latency_ms` from the request to a halted tree.
     Stopped { latency_ms: f64 },
     RunEnded {
@@ -190,6 +212,14 @@ pub enum ExecEvent {
     /// shape every stream gives them.
     #[serde(untagged)]
     Node(NodeEvent),
+}
+
+/// The node a run resumes at.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ResumedAt {
+    pub uid: u32,
+    pub id: String,
+    pub path: String,
 }
 
 /// Control-loop timing. Periods are measured only when the loop is paced by the

@@ -13,6 +13,7 @@ pub mod events;
 mod leaves;
 pub mod observe;
 pub mod record;
+pub mod recovery;
 mod rig;
 mod run;
 pub mod safety;
@@ -21,7 +22,8 @@ mod watchdog;
 
 pub use bindings::{Bindings, ExecSettings, OnBudget};
 pub use events::{
-    ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, RunItem, Stamped, VerdictKind,
+    ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, ResumedAt, RunItem, Stamped,
+    VerdictKind,
 };
 pub use leaves::INFORM_STAFF;
 pub use observe::{Observer, RobotTap};

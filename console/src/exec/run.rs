@@ -3,7 +3,7 @@
 //! events in order, and halts within one period when the operator stops.
 
 use super::bindings::Bindings;
-use super::events::{ExecEvent, LoopStats, NodeRow, RunItem};
+use super::events::{ExecEvent, LoopStats, NodeRow, ResumedAt, RunItem};
 use super::leaves::ExecFactory;
 use super::record::{Outcome, RecordLine};
 use super::rig::{lock, Budgets, Rig, SharedRig, Snapshot};
@@ -193,6 +193,25 @@ pub struct Executor {
     observers: Vec<Box<dyn super::Observer>>,
     /// Who sets the tree's breakpoints (said when one holds the robot).
     hooks_by: Option<String>,
+    /// The monitor's hooks (Groot2), kept to put on a repaired tree too.
+    monitor_hooks: Option<Arc<dyn crate::bt::engine::TickHooks>>,
+    /// A recovery decides on failures at staff fallbacks in this run.
+    recovery_on: bool,
+    staff: Arc<super::recovery::StaffHold>,
+    history: super::recovery::History,
+    /// What a repaired tree is built with.
+    bindings: Bindings,
+    run_id: String,
+}
+
+/// Where a run stands with a failure.
+enum Recovering {
+    No,
+    /// A repair is under way for the step at `fallback`, held at `staff`.
+    Waiting {
+        fallback: u32,
+        staff: u32,
+    },
 }
 
 /// The time scales a run accepts besides 0 (the simulated clock): a hundredth
@@ -312,7 +331,7 @@ impl Executor {
             rig: rig.clone(),
             seed,
             simulated: time_scale == 0.0,
-            run_id,
+            run_id: run_id.clone(),
             unsupported: Vec::new(),
             supported: BTreeMap::new(),
             tree_file: doc.file.clone(),
@@ -349,25 +368,7 @@ impl Executor {
             tree.blackboard_mut()
                 .set(0, key, crate::bt::script::Value::from(value));
         }
-        let nearest = |id: &str| -> HashMap<u32, u32> {
-            tree.infos()
-                .iter()
-                .filter(|i| i.category == Category::Action)
-                .filter_map(|i| {
-                    let mut p = i.parent;
-                    while let Some(u) = p {
-                        let info = tree.info(u)?;
-                        if info.id == id {
-                            return Some((i.uid, u));
-                        }
-                        p = info.parent;
-                    }
-                    None
-                })
-                .collect()
-        };
-        let retry_of = nearest("RetryUntilSuccessful");
-        let repeat_of = nearest("Repeat");
+        let (retry_of, repeat_of) = nearest_counters(&tree);
         Ok(Executor {
             tree,
             rig,
@@ -381,6 +382,12 @@ impl Executor {
             watch: super::WatchSpeed::default(),
             observers: Vec::new(),
             hooks_by: None,
+            monitor_hooks: None,
+            recovery_on: false,
+            staff: Arc::default(),
+            history: Default::default(),
+            bindings: config.clone(),
+            run_id,
         })
     }
 
@@ -423,8 +430,30 @@ impl Executor {
     /// tree's nodes. While a breakpoint holds, the robot holds its last target
     /// and no policy is asked.
     pub fn set_hooks(&mut self, by: &str, hooks: Arc<dyn crate::bt::engine::TickHooks>) {
-        self.tree.set_hooks(Some(hooks));
+        self.monitor_hooks = Some(hooks);
         self.hooks_by = Some(by.to_string());
+        self.install_hooks();
+    }
+
+    /// The monitor's hooks and the staff hold, on the tree as it is now.
+    fn install_hooks(&mut self) {
+        let mut hooks: Vec<Arc<dyn crate::bt::engine::TickHooks>> = Vec::new();
+        if self.recovery_on {
+            self.staff.arm(&self.tree);
+            hooks.push(self.staff.clone());
+        }
+        hooks.extend(self.monitor_hooks.clone());
+        let hooks: Option<Arc<dyn crate::bt::engine::TickHooks>> = match hooks.len() {
+            0 => None,
+            1 => hooks.pop(),
+            _ => Some(Arc::new(super::recovery::Chain(hooks))),
+        };
+        self.tree.set_hooks(hooks);
+    }
+
+    /// Whether the run holds at `uid` for a recovery (not a monitor's breakpoint).
+    fn recovery_hold(&self, uid: u32) -> bool {
+        self.recovery_on && self.staff.is_point(uid)
     }
 
     pub fn period(&self) -> Duration {
@@ -434,6 +463,13 @@ impl Executor {
     /// Moves the tree's events and the leaves' events to `sink`, interleaved in
     /// the order they happened (a leaf's events come with its engine event).
     fn forward(&mut self, counters: &mut HashMap<u32, Counter>, sink: &mut dyn FnMut(RunItem)) {
+        let history = &mut self.history;
+        let mut sink = |item: RunItem| {
+            if let RunItem::Exec(s) = &item {
+                history.push(&s.event);
+            }
+            sink(item)
+        };
         let now = self.clock.now_s();
         let engine: Vec<EngineEvent> = self.tree.drain_events().collect();
         // The leaves' events and the plugins' (emitted during their calls), in
@@ -534,6 +570,34 @@ impl Executor {
         stop: &StopHandle,
         sink: &mut dyn FnMut(RunItem),
     ) -> Result<RunSummary, ExecError> {
+        self.run_with(registry, stop, None, sink)
+    }
+
+    /// As `run`, and when a step's retries are spent `recovery` decides: the
+    /// run holds before each staff fallback (the robot holding its last
+    /// target) until it does.
+    pub fn run_recovering(
+        &mut self,
+        registry: &Registry,
+        stop: &StopHandle,
+        recovery: &mut dyn super::recovery::Recovery,
+        sink: &mut dyn FnMut(RunItem),
+    ) -> Result<RunSummary, ExecError> {
+        self.recovery_on = true;
+        self.install_hooks();
+        let r = self.run_with(registry, stop, Some(recovery), sink);
+        self.recovery_on = false;
+        self.install_hooks();
+        r
+    }
+
+    fn run_with(
+        &mut self,
+        registry: &Registry,
+        stop: &StopHandle,
+        recovery: Option<&mut dyn super::recovery::Recovery>,
+        sink: &mut dyn FnMut(RunItem),
+    ) -> Result<RunSummary, ExecError> {
         let observers = std::cell::RefCell::new(std::mem::take(&mut self.observers));
         for o in observers.borrow_mut().iter_mut() {
             o.started(&self.tree);
@@ -545,7 +609,7 @@ impl Executor {
                 }
                 sink(item);
             };
-            self.run_observed(registry, stop, &mut tee, &observers)
+            self.run_observed(registry, stop, recovery, &mut tee, &observers)
         };
         let mut observers = observers.into_inner();
         for o in &mut observers {
@@ -563,7 +627,7 @@ impl Executor {
         sink: &mut dyn FnMut(RunItem),
         after_events: bool,
     ) {
-        let held = self.tree.held_at();
+        let held = self.tree.held_at().filter(|u| !self.recovery_hold(*u));
         if held == *held_before {
             return;
         }
@@ -605,14 +669,179 @@ impl Executor {
         }
     }
 
+    /// A failure held at a staff fallback: offered to the recovery, and once
+    /// it decides, the run goes on with the repaired tree or the staff
+    /// fallback. True when the run is to stop.
+    fn recovery_step(
+        &mut self,
+        recovery: &mut dyn super::recovery::Recovery,
+        state: &mut Recovering,
+        registry: &Registry,
+        counters: &mut HashMap<u32, Counter>,
+        sink: &mut dyn FnMut(RunItem),
+    ) -> bool {
+        let Some(held) = self.tree.held_at().filter(|u| self.recovery_hold(*u)) else {
+            return false;
+        };
+        let now = self.clock.now_s();
+        match *state {
+            Recovering::No => {
+                let Some(fallback) = self.tree.info(held).and_then(|i| i.parent) else {
+                    return false;
+                };
+                let images = {
+                    let rig = lock(&self.rig);
+                    let snap = &rig.snapshot;
+                    let mut v = Vec::new();
+                    for (phase, obs) in [("before", &snap.before), ("after", &snap.after)] {
+                        if let Some(o) = obs {
+                            v.extend(super::recovery::ImageRef::of(phase, o));
+                        }
+                    }
+                    v
+                };
+                let failure = self.history.context(&self.tree, fallback, held, images);
+                let file = self.tree.file().to_string();
+                let offered = recovery.begin(&failure, &file);
+                if offered {
+                    tracing::info!(path = %failure.path, "recovery: the robot holds while the plan is repaired");
+                    sink(RunItem::exec(now, ExecEvent::RecoveryStarted { failure }));
+                    *state = Recovering::Waiting {
+                        fallback,
+                        staff: held,
+                    };
+                } else {
+                    self.staff.release(held);
+                }
+                false
+            }
+            Recovering::Waiting { fallback, staff } => {
+                // On the simulated clock nothing else happens meanwhile: wait a
+                // little for the decision instead of spinning.
+                let wait = if self.time_scale == 0.0 {
+                    Duration::from_millis(20)
+                } else {
+                    Duration::ZERO
+                };
+                let Some(decision) = recovery.poll(wait) else {
+                    return false;
+                };
+                *state = Recovering::No;
+                let staff_at = |t: &Tree| ResumedAt {
+                    uid: staff,
+                    id: super::INFORM_STAFF.to_string(),
+                    path: t.path(staff),
+                };
+                let resumed = match decision {
+                    super::recovery::RecoveryDecision::Stop => return true,
+                    super::recovery::RecoveryDecision::Decline { why } => {
+                        self.staff.release(staff);
+                        ExecEvent::RunResumed {
+                            at: staff_at(&self.tree),
+                            replaced: None,
+                            tree: self.tree.file().to_string(),
+                            version: 0,
+                            nodes: Vec::new(),
+                            note: Some(why),
+                        }
+                    }
+                    super::recovery::RecoveryDecision::Swap { doc, version } => {
+                        match self.swap(&doc, fallback, registry) {
+                            Ok(first) => {
+                                counters.clear();
+                                ExecEvent::RunResumed {
+                                    at: ResumedAt {
+                                        uid: first,
+                                        id: self
+                                            .tree
+                                            .info(first)
+                                            .map(|i| i.id.clone())
+                                            .unwrap_or_default(),
+                                        path: self.tree.path(first),
+                                    },
+                                    replaced: Some(fallback),
+                                    tree: doc.file.clone(),
+                                    version,
+                                    nodes: self.node_rows(),
+                                    note: None,
+                                }
+                            }
+                            Err(why) => {
+                                tracing::warn!("recovery: the repaired tree cannot run: {why}");
+                                self.staff.release(staff);
+                                ExecEvent::RunResumed {
+                                    at: staff_at(&self.tree),
+                                    replaced: None,
+                                    tree: self.tree.file().to_string(),
+                                    version: 0,
+                                    nodes: Vec::new(),
+                                    note: Some(format!(
+                                        "the repaired tree cannot run ({why}): the staff fallback runs"
+                                    )),
+                                }
+                            }
+                        }
+                    }
+                };
+                sink(RunItem::exec(now, resumed));
+                false
+            }
+        }
+    }
+
+    /// Builds `doc` (the running tree with the subtree at `fallback` replaced)
+    /// on the same robot, clock and plugins, and goes on with it where the old
+    /// one stood. The uid it resumes at.
+    fn swap(&mut self, doc: &Document, fallback: u32, registry: &Registry) -> Result<u32, String> {
+        let mut factory = ExecFactory {
+            config: &self.bindings,
+            registry,
+            rig: self.rig.clone(),
+            seed: self.seed,
+            simulated: self.time_scale == 0.0,
+            run_id: self.run_id.clone(),
+            unsupported: Vec::new(),
+            supported: BTreeMap::new(),
+            tree_file: doc.file.clone(),
+        };
+        let (mut tree, _) = build_tree(
+            doc,
+            &mut factory,
+            BuildOptions {
+                known_leaves: None,
+                clock: Box::new(self.clock.clone()),
+            },
+        )
+        .map_err(|e| e.to_string())?;
+        if !factory.unsupported.is_empty() {
+            return Err(factory.unsupported.join("; "));
+        }
+        tree.set_recording(true);
+        let first = tree
+            .resume_from(
+                &self.tree,
+                crate::bt::engine::Splice {
+                    old_target: fallback,
+                    new_count: 1,
+                },
+            )
+            .map_err(|e| e.to_string())?;
+        self.tree = tree;
+        (self.retry_of, self.repeat_of) = nearest_counters(&self.tree);
+        self.install_hooks();
+        Ok(first)
+    }
+
     fn run_observed(
         &mut self,
         registry: &Registry,
         stop: &StopHandle,
+        mut recovery: Option<&mut dyn super::recovery::Recovery>,
         sink: &mut dyn FnMut(RunItem),
         observers: &Observers,
     ) -> Result<RunSummary, ExecError> {
         let mut held_before: Option<u32> = None;
+        let mut recovering = Recovering::No;
         let wall0 = Instant::now();
         let mut driving = Driving::start(stop, self.rig.clone());
         lock(&self.rig).set_interrupt(stop.flag());
@@ -709,6 +938,20 @@ impl Executor {
                     return Err(e.into());
                 }
             }
+            let was_waiting = matches!(recovering, Recovering::Waiting { .. });
+            if let Some(r) = recovery.as_deref_mut() {
+                if self.recovery_step(r, &mut recovering, registry, &mut counters, sink) {
+                    stop.stop();
+                    continue;
+                }
+            }
+            let waiting = matches!(recovering, Recovering::Waiting { .. });
+            if was_waiting && !waiting {
+                // The loop stood while the repair was made: its timing starts again.
+                deadline = Instant::now();
+                last_start = None;
+                window.clear();
+            }
             if stop.is_stopped() {
                 // A stop that came during this tick (a plugin call it abandoned)
                 // is handled at the top, even if the tree just completed.
@@ -718,6 +961,9 @@ impl Executor {
                 break;
             }
             match pace {
+                // While a repair is made the simulated clock stands still
+                // (`poll` waited for it instead).
+                None if waiting => {}
                 None => {
                     self.clock.advance(self.period);
                     if let Some(at) = pacer.next(&self.watch, self.period) {
@@ -780,6 +1026,28 @@ impl Executor {
             loop_stats,
         })
     }
+}
+
+/// Each action's nearest RetryUntilSuccessful and Repeat ancestors.
+fn nearest_counters(tree: &Tree) -> (HashMap<u32, u32>, HashMap<u32, u32>) {
+    let nearest = |id: &str| -> HashMap<u32, u32> {
+        tree.infos()
+            .iter()
+            .filter(|i| i.category == Category::Action)
+            .filter_map(|i| {
+                let mut p = i.parent;
+                while let Some(u) = p {
+                    let info = tree.info(u)?;
+                    if info.id == id {
+                        return Some((i.uid, u));
+                    }
+                    p = info.parent;
+                }
+                None
+            })
+            .collect()
+    };
+    (nearest("RetryUntilSuccessful"), nearest("Repeat"))
 }
 
 /// The run's watchers, lent to the sink and to each tick in turn.

@@ -245,6 +245,8 @@ struct SessionFile {
     store: Option<PathBuf>,
     #[serde(default)]
     monitor: crate::monitor::settings::MonitorSettings,
+    #[serde(default)]
+    recovery: super::recovery::RecoverySettings,
 }
 
 /// A session: the plugins it may load, what the execution is bound to, the
@@ -270,6 +272,8 @@ pub struct SessionConfig {
     pub store: Option<PathBuf>,
     /// `[monitor]`: Groot2 / Foxglove servers and BT.CPP log files, as written.
     pub monitor: crate::monitor::settings::MonitorSettings,
+    /// `[recovery]`: repairing the plan at a step that failed for good.
+    pub recovery: super::recovery::RecoverySettings,
 }
 
 impl SessionFile {
@@ -298,6 +302,7 @@ impl SessionFile {
             vocabulary: self.vocabulary,
             store: self.store,
             monitor: self.monitor,
+            recovery: self.recovery,
         }
     }
 }
@@ -530,6 +535,7 @@ impl SessionConfig {
         for (name, m) in &c.models {
             m.check(name).map_err(&invalid)?;
         }
+        c.recovery.check().map_err(&invalid)?;
         if let Some(p) = &c.planner {
             if !c.models.contains_key(&p.model) {
                 let known: Vec<&str> = c.models.keys().map(String::as_str).collect();

@@ -159,6 +159,30 @@ pub enum SessionEvent {
     Plugins { plugins: Vec<PluginRow> },
     /// A killed session was resumed at `step`.
     Resumed { session: String, step: String },
+    /// The word on recovery round `round`'s repair (tree `version`):
+    /// `accept` (it is swapped in), `edit` (another round with the note in
+    /// `why`), `stop`, or `declined` (none offered; `why` says why, and the
+    /// staff fallback runs). `by`: operator, auto or console.
+    RecoveryDecided {
+        round: u32,
+        decision: String,
+        version: u32,
+        by: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        why: Option<String>,
+    },
+    /// Headless stdin protocol: the console waits for the operator's word on a
+    /// repair: `{"recovery": "accept" | "stop"}` or `{"recovery": "edit", "note": "…"}`.
+    AcceptRepair {
+        round: u32,
+        version: u32,
+        path: String,
+        failure: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        p_old: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        p_new: Option<f64>,
+    },
     /// Run `run` (seed `seed`) is recorded in `path`: an MCAP file ("mcap"),
     /// BT.CPP's FileLogger2 log ("btlog") or its SQLite log ("btdb").
     Recording {

@@ -18,6 +18,7 @@ pub mod lock;
 pub mod operators;
 pub mod outcome;
 mod recorder;
+pub mod recovery;
 pub mod runner;
 mod store;
 

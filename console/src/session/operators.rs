@@ -26,12 +26,49 @@ pub struct TreeReview {
     pub below_estimate: bool,
 }
 
+/// What the operator is shown when a recovery round proposes a repair.
+#[derive(Debug, Clone)]
+pub struct RepairReview {
+    pub round: u32,
+    /// What failed, how often, why (one line).
+    pub failure: String,
+    /// The failed step's path in the running tree.
+    pub path: String,
+    /// The failed step's subtree and its proposed replacement, as XML lines.
+    pub old: Vec<String>,
+    pub new: Vec<String>,
+    /// Horizon estimates of the running tree and of the repaired one.
+    pub estimate_old: Option<f64>,
+    pub estimate_new: Option<f64>,
+    /// The repaired tree's version and file.
+    pub version: u32,
+    pub tree: String,
+}
+
+/// The operator's word on a repair.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RepairChoice {
+    /// Swap it in and go on.
+    Keep,
+    /// Another round, with this note for the planner.
+    Note(String),
+    /// Stop the run.
+    Stop,
+}
+
 /// The operator of a whole session (`run`): the dialogue's operator, plus its
-/// word on the tree and on re-running an interrupted execution.
+/// word on the tree, on re-running an interrupted execution and on a repair.
 pub trait SessionOperator: Operator {
     fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String>;
     /// The session was killed while the robot executed: run the tree again?
     fn restart_execution(&mut self, session: &str) -> Result<bool, String>;
+    /// Whether this operator gives a word on repairs (an answers file
+    /// without `[recovery]` does not: the staff fallback runs).
+    fn decides_repairs(&self) -> bool {
+        true
+    }
+    /// A recovery round's repair: keep it, another round with a note, or stop.
+    fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String>;
 }
 
 /// `[answers]`: a question label or a text fragment → the answer.
@@ -48,6 +85,24 @@ pub struct AnswersFile {
     pub proxy: BTreeMap<String, String>,
     #[serde(default)]
     pub run: RunAnswers,
+    /// `[recovery]`: the word on every repair (`decision`), and a note for
+    /// one more round on the first one (`note`).
+    pub recovery: Option<RecoveryAnswers>,
+}
+
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RecoveryAnswers {
+    pub decision: RecoveryWord,
+    #[serde(default)]
+    pub note: Option<String>,
+}
+
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum RecoveryWord {
+    Accept,
+    Stop,
 }
 
 #[derive(Debug, Deserialize)]
@@ -146,6 +201,23 @@ impl SessionOperator for FileOperator {
 
     fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
         Ok(self.0.run.restart)
+    }
+
+    fn decides_repairs(&self) -> bool {
+        self.0.recovery.is_some()
+    }
+
+    fn decide_repair(&mut self, _review: &RepairReview) -> Result<RepairChoice, String> {
+        let Some(r) = self.0.recovery.as_mut() else {
+            return Err("the answers file has no [recovery] decision".into());
+        };
+        if let Some(note) = r.note.take().filter(|n| !n.trim().is_empty()) {
+            return Ok(RepairChoice::Note(note));
+        }
+        Ok(match r.decision {
+            RecoveryWord::Accept => RepairChoice::Keep,
+            RecoveryWord::Stop => RepairChoice::Stop,
+        })
     }
 }
 
@@ -274,6 +346,35 @@ impl SessionOperator for StdinOperator {
         });
         yes(&read_json_line()?, "restart")
     }
+
+    fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String> {
+        self.bus.emit(SessionEvent::AcceptRepair {
+            round: review.round,
+            version: review.version,
+            path: review.tree.clone(),
+            failure: review.failure.clone(),
+            p_old: review.estimate_old,
+            p_new: review.estimate_new,
+        });
+        repair_choice(&read_json_line()?)
+    }
+}
+
+/// `{"recovery": "accept" | "stop"}` or `{"recovery": "edit", "note": "…"}`.
+fn repair_choice(v: &serde_json::Value) -> Result<RepairChoice, String> {
+    match v["recovery"].as_str() {
+        Some("accept") => Ok(RepairChoice::Keep),
+        Some("stop") => Ok(RepairChoice::Stop),
+        Some("edit") => match v["note"].as_str().filter(|n| !n.trim().is_empty()) {
+            Some(n) => Ok(RepairChoice::Note(n.to_string())),
+            None => Err(format!(
+                "an edit needs a note: {{\"recovery\": \"edit\", \"note\": \"…\"}}, got {v}"
+            )),
+        },
+        _ => Err(format!(
+            "expected {{\"recovery\": \"accept\" | \"stop\" | \"edit\"}}, got {v}"
+        )),
+    }
 }
 
 /// The operator of a recorded session: its stored answers and batch decisions.
@@ -319,6 +420,14 @@ impl SessionOperator for RecordedOperator {
 
     fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
         Ok(false)
+    }
+
+    fn decides_repairs(&self) -> bool {
+        false
+    }
+
+    fn decide_repair(&mut self, _review: &RepairReview) -> Result<RepairChoice, String> {
+        Err("a replayed session only plans; it does not run the robot".into())
     }
 }
 

@@ -544,6 +544,7 @@ impl Runner {
                 max_turns: ps.max_turns,
             },
             cancel: self.cancel.clone(),
+            start: Default::default(),
         };
         let outcome = dialogue.run();
         match outcome {
@@ -817,6 +818,11 @@ impl Runner {
             return Err(SessionError::Setup("runs must be at least 1".into()));
         }
         let mut out = ExecOutcome::default();
+        let (mut operator, version) = match gate.take() {
+            Some((o, v)) => (Some(o), v),
+            None => (None, 0),
+        };
+        let mut rounds = 0u32;
         for k in 0..opts.runs {
             let seed = opts.seed.wrapping_add(u64::from(k));
             let mut executor = Executor::prepare(
@@ -829,7 +835,7 @@ impl Runner {
             executor.watch_at(opts.watch.clone());
             self.watch(&mut executor, doc, opts, k)?;
             if k == 0 {
-                if let Some((operator, version)) = gate.take() {
+                if let Some(operator) = operator.as_deref_mut() {
                     let p = self.estimate(&executor, opts.record.as_deref())?;
                     let below = p.is_some_and(|p| p < self.config.bindings.exec.min_estimate);
                     let review = TreeReview {
@@ -858,7 +864,7 @@ impl Runner {
             let bus = self.bus.clone();
             let mut alerts = 0u32;
             self.executing.store(true, Ordering::Relaxed);
-            let summary = executor.run(&self.registry, &self.stop, &mut |item| {
+            let mut sink = |item| {
                 let e = Event::from(item);
                 if let Event::Exec(s) = &e {
                     if matches!(s.event, ExecEvent::OperatorAlert { .. }) {
@@ -866,7 +872,28 @@ impl Runner {
                     }
                 }
                 bus.emit(e);
-            });
+            };
+            let this: &Runner = self;
+            let summary = match operator.as_deref_mut().filter(|_| this.recovers()) {
+                Some(op) => {
+                    let mut recovery = super::recovery::SessionRecovery::new(
+                        this,
+                        op,
+                        doc.clone(),
+                        rounds,
+                        opts.record.clone(),
+                    );
+                    let s = executor.run_recovering(
+                        &this.registry,
+                        &this.stop,
+                        &mut recovery,
+                        &mut sink,
+                    );
+                    rounds += recovery.rounds();
+                    s
+                }
+                None => executor.run(&this.registry, &this.stop, &mut sink),
+            };
             self.executing.store(false, Ordering::Relaxed);
             let summary = match summary {
                 Ok(s) => s,
@@ -982,10 +1009,83 @@ impl Runner {
     }
 }
 
+/// What a recovery round needs of the runner.
+impl Runner {
+    pub(super) fn vocabulary_for_recovery(&self) -> Result<Vocabulary, String> {
+        self.vocabulary().map_err(|e| e.to_string())
+    }
+
+    pub(super) fn experts_for_recovery(&self) -> Result<PluginExperts, String> {
+        self.experts().map_err(|e| e.to_string())
+    }
+
+    pub(super) fn llm_for_recovery(&self) -> Result<Arc<dyn LlmService>, String> {
+        self.registry_llm().map_err(|e| e.to_string())
+    }
+
+    pub(super) fn instruction_for_recovery(&self) -> Result<String, String> {
+        self.opened()
+            .map(|o| o.instruction.clone())
+            .map_err(|e| e.to_string())
+    }
+
+    pub(super) fn journal_for_recovery(&self) -> SessionJournal<'_> {
+        SessionJournal { runner: self }
+    }
+
+    pub(super) fn durable_event(&self, event: impl Into<Event>) -> Result<(), String> {
+        self.durable(event).map_err(|e| e.to_string())
+    }
+
+    /// Records the repaired tree as a version of the session's (written as
+    /// `vN.xml`, its `TREE` event in the stream); its version.
+    pub(super) fn record_repaired_tree(&self, turn: u32, xml: &str) -> Result<u32, String> {
+        let mut journal = self.journal_for_recovery();
+        let version = journal.tree_version(turn, xml)?;
+        journal.record(DialogueEvent::Tree {
+            turn,
+            version,
+            repairs: 0,
+            path: None,
+            xml: xml.to_string(),
+        })?;
+        Ok(version)
+    }
+
+    pub(super) fn repaired_tree_path(&self, version: u32) -> PathBuf {
+        let id = self.session_id().unwrap_or_default();
+        self.options
+            .out_dir
+            .join(id)
+            .join(format!("v{version}.xml"))
+    }
+
+    /// The horizon estimate of `doc` from the session's rates, if any.
+    pub(super) fn estimate_doc(&self, doc: &Document, record: Option<&Path>) -> Option<f64> {
+        let rates = self.rates(record).ok().flatten()?;
+        let tree = super::recovery::inert_tree(doc)?;
+        let opts = estimate::Options {
+            threshold: self.config.bindings.exec.estimate_threshold,
+            ..estimate::Options::default()
+        };
+        estimate::estimate(&tree, &rates, &opts)
+            .ok()
+            .map(|e| e.estimate)
+    }
+
+    /// Whether a run of this session repairs its failures: a stored session
+    /// with a planner, and `[recovery]` not off.
+    fn recovers(&self) -> bool {
+        self.session.is_some()
+            && self.config.planner.is_some()
+            && self.config.recovery.mode != super::recovery::RecoveryMode::Off
+    }
+}
+
 /// The dialogue's journal for a stored session: events through the bus (the
 /// store is one subscriber), each waited for until durable; tree versions
 /// written to files; lookups from the store.
-struct SessionJournal<'r> {
+pub(super) struct SessionJournal<'r> {
     runner: &'r Runner,
 }
 

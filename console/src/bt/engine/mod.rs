@@ -11,6 +11,7 @@ pub mod clock;
 pub mod hooks;
 pub mod leaf;
 mod nodes;
+mod resume;
 mod scripted;
 
 pub use build::{build_tree, script_span, BuildError, BuildOptions};
@@ -18,6 +19,7 @@ pub use clock::{Clock, ManualClock, SystemClock};
 pub use hooks::{HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
 pub(crate) use nodes::switch_matches;
+pub use resume::{ResumeError, Splice};
 
 use crate::bt::Span;
 use blackboard::Blackboard;

@@ -382,9 +382,28 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             SessionEvent::Recording { run, kind, path, .. } => {
                 format!("run {} recorded in {} ({kind})", run + 1, one_line(path))
             }
+            SessionEvent::RecoveryDecided {
+                round,
+                decision,
+                version,
+                by,
+                why,
+            } => {
+                let mut s = match decision.as_str() {
+                    "accept" => format!("repair round {}: tree v{version} kept ({by}); the run goes on with it", round + 1),
+                    "stop" => format!("repair round {}: tree v{version} not kept ({by}); the run stops", round + 1),
+                    "edit" => format!("repair round {}: tree v{version} sent back with a note ({by})", round + 1),
+                    _ => format!("repair round {}: no repair offered", round + 1),
+                };
+                if let Some(w) = why {
+                    s += &format!(": {}", one_line(w));
+                }
+                s
+            }
             SessionEvent::SessionStatus { .. }
             | SessionEvent::Plugins { .. }
             | SessionEvent::AcceptTree { .. }
+            | SessionEvent::AcceptRepair { .. }
             | SessionEvent::AskRestart { .. } => return None,
         },
         Event::Plugin(p) if exec_trace => {
@@ -520,6 +539,22 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     label(*uid),
                     one_line(by)
                 ),
+                ExecEvent::RecoveryStarted { failure } => format!(
+                    "{t:>8.2}s  ⚠ {}: the robot holds while the plan is repaired at {}",
+                    one_line(&failure.summary()),
+                    one_line(&failure.path)
+                ),
+                ExecEvent::RunResumed { at, replaced, version, note, .. } => match (replaced, note) {
+                    (Some(_), _) => format!(
+                        "{t:>8.2}s  ↻ resumed at {} in the repaired tree v{version}",
+                        one_line(&at.path)
+                    ),
+                    (None, note) => format!(
+                        "{t:>8.2}s  ↻ resumed at {} ({})",
+                        one_line(&at.path),
+                        one_line(note.as_deref().unwrap_or("no repair"))
+                    ),
+                },
                 ExecEvent::Stopped { latency_ms } => format!(
                     "{t:>8.2}s  stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
                 ),

@@ -4,7 +4,7 @@
 use crate::dialogue::events::ProxyAnswer;
 use crate::dialogue::run::{Decision, Operator};
 use crate::dialogue::{Answered, Question};
-use crate::session::operators::{SessionOperator, TreeReview};
+use crate::session::operators::{RepairChoice, RepairReview, SessionOperator, TreeReview};
 use std::sync::mpsc;
 use tokio::sync::mpsc::UnboundedSender;
 
@@ -26,6 +26,8 @@ pub enum Request {
     Restart {
         session: String,
     },
+    /// A recovery round's repair: keep it, a note for another round, or stop.
+    Repair(RepairReview),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +39,7 @@ pub enum Reply {
     Yes(bool),
     /// The operator's note for another round, or None to keep the tree.
     Note(Option<String>),
+    Repair(RepairChoice),
     /// The operator quit or stopped: the session ends resumable.
     Gone,
 }
@@ -131,6 +134,13 @@ impl SessionOperator for TuiOperator {
         })? {
             Reply::Yes(y) => Ok(y),
             other => Err(format!("expected yes or no, got {other:?}")),
+        }
+    }
+
+    fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String> {
+        match self.ask(Request::Repair(review.clone()))? {
+            Reply::Repair(c) => Ok(c),
+            other => Err(format!("expected keep, a note or stop, got {other:?}")),
         }
     }
 }

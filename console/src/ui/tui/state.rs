@@ -90,6 +90,11 @@ pub enum Prompt {
     Restart {
         session: String,
     },
+    /// A repair of the running tree: k keeps it, e writes a note, s stops.
+    Repair {
+        review: crate::session::operators::RepairReview,
+        note: Option<Editor>,
+    },
 }
 
 impl Prompt {
@@ -113,6 +118,7 @@ impl Prompt {
             Request::ReviewTree { turn } => Prompt::Review { turn, note: None },
             Request::AcceptTree(r) => Prompt::AcceptTree(r),
             Request::Restart { session } => Prompt::Restart { session },
+            Request::Repair(review) => Prompt::Repair { review, note: None },
         }
     }
 }

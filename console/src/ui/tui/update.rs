@@ -393,7 +393,20 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
                 });
             }
         }
-        SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. } => {}
+        SessionEvent::RecoveryDecided {
+            round,
+            decision,
+            version,
+            by,
+            why,
+        } => app.log_line(format!(
+            "repair round {}: {decision} tree v{version} ({by}){}",
+            round + 1,
+            why.as_ref().map(|w| format!(": {w}")).unwrap_or_default()
+        )),
+        SessionEvent::AcceptTree { .. }
+        | SessionEvent::AskRestart { .. }
+        | SessionEvent::AcceptRepair { .. } => {}
     }
 }
 
@@ -602,6 +615,41 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
         ExecEvent::BreakpointReleased { by, .. } => {
             app.log_line(format!("breakpoint released by {by}; the run goes on"));
             app.exec.paused = None;
+        }
+        ExecEvent::RecoveryStarted { failure } => {
+            alert(
+                app,
+                out,
+                format!(
+                    "{}: the plan is being repaired at {} (the robot holds)",
+                    failure.summary(),
+                    failure.path
+                ),
+            );
+            app.exec.paused = Some((failure.path.clone(), "recovery".into()));
+        }
+        ExecEvent::RunResumed {
+            at,
+            replaced,
+            nodes,
+            note,
+            version,
+            ..
+        } => {
+            app.exec.paused = None;
+            if replaced.is_some() && !nodes.is_empty() {
+                // The repaired tree: its uids from here on.
+                app.tree.nodes = nodes_of(nodes);
+                app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
+                app.exec.tallies = Default::default();
+                app.log_line(format!(
+                    "repaired (tree v{version}): the run goes on at {}",
+                    at.path
+                ));
+            } else {
+                let why = note.as_deref().unwrap_or("no repair");
+                app.log_line(format!("{why}; the run goes on at {}", at.path));
+            }
         }
         ExecEvent::Node(n) => apply_node(app, n),
         ExecEvent::Stopped { latency_ms } => app.log_line(format!(
@@ -847,6 +895,7 @@ fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
             ..
         } => confirm_key(proxies, decisions, focus, editing, k, &history),
         Prompt::Review { note, .. } => review_key(note, k, &history),
+        Prompt::Repair { note, .. } => repair_key(note, k, &history),
         Prompt::AcceptTree(_) | Prompt::Restart { .. } => match k.code {
             KeyCode::Char('y') => KeyOut::Reply(Reply::Yes(true)),
             KeyCode::Char('n') => KeyOut::Reply(Reply::Yes(false)),
@@ -1032,6 +1081,30 @@ fn review_key(note: &mut Option<Editor>, k: &KeyEvent, history: &[String]) -> Ke
         None => match k.code {
             KeyCode::Enter => KeyOut::Reply(Reply::Note(None)),
             KeyCode::Char('a') => {
+                *note = Some(Editor::default());
+                KeyOut::Taken
+            }
+            KeyCode::Char('t') => KeyOut::ShowTree,
+            _ => KeyOut::Unhandled,
+        },
+    }
+}
+
+/// A repair: k keeps it, e opens a note for another round (Enter sends it,
+/// Esc closes it), s stops the run.
+fn repair_key(note: &mut Option<Editor>, k: &KeyEvent, history: &[String]) -> KeyOut {
+    use crate::session::operators::RepairChoice;
+    match note {
+        Some(_) => match review_key(note, k, history) {
+            KeyOut::Reply(Reply::Note(Some(t))) => {
+                KeyOut::Reply(Reply::Repair(RepairChoice::Note(t)))
+            }
+            other => other,
+        },
+        None => match k.code {
+            KeyCode::Char('k') => KeyOut::Reply(Reply::Repair(RepairChoice::Keep)),
+            KeyCode::Char('s') => KeyOut::Reply(Reply::Repair(RepairChoice::Stop)),
+            KeyCode::Char('e') => {
                 *note = Some(Editor::default());
                 KeyOut::Taken
             }

@@ -27,6 +27,8 @@ pub fn bar_text(app: &App) -> String {
         (Some(Prompt::Answers { .. }), _) => "Enter submit · Tab next · ↑↓ history · Ctrl-W word",
         (Some(Prompt::Confirm { .. }), _) => "a/r/e accept reject edit · A all · Enter send",
         (Some(Prompt::Review { .. }), _) => "Enter keep · a ask again · t tree",
+        (Some(Prompt::Repair { note: None, .. }), _) => "k keep · e note · s stop · t tree",
+        (Some(Prompt::Repair { .. }), _) => "Enter send the note · Esc back",
         (Some(_), _) => "y yes · n no · t tree",
         (None, View::Tree) => "↑↓ Enter fold · f follow · z zoom · < > speed",
         (None, View::Log) => "↑↓ PgUp PgDn scroll · End newest",

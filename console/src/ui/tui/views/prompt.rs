@@ -21,6 +21,12 @@ pub fn height(app: &App, area: Rect) -> u16 {
             .sum::<u16>(),
         Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
         Some(Prompt::Review { note: Some(e), .. }) => 3 + e.text.matches('\n').count() as u16,
+        Some(Prompt::Repair { review, note }) => {
+            (3 + review.old.len() + review.new.len()) as u16
+                + note
+                    .as_ref()
+                    .map_or(0, |e| 1 + e.text.matches('\n').count() as u16)
+        }
         Some(_) => 3,
         None => 0,
     } + 2;
@@ -169,6 +175,51 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                 "y run it on the robot · n decline · t show the tree",
             ));
             (" accept the tree? ".to_string(), lines)
+        }
+        Prompt::Repair { review, note } => {
+            let est = |p: Option<f64>| p.map_or("–".to_string(), |p| format!("{p:.3}"));
+            let mut lines = vec![
+                Line::from(fit(&format!("{} at {}", review.failure, review.path), w)),
+                Line::from(fit(
+                    &format!(
+                        "tree v{}: estimate {} → {}",
+                        review.version,
+                        est(review.estimate_old),
+                        est(review.estimate_new)
+                    ),
+                    w,
+                )),
+            ];
+            for l in &review.old {
+                lines.push(Line::styled(
+                    fit(&format!("- {l}"), w),
+                    accent(app, Color::Red),
+                ));
+            }
+            for l in &review.new {
+                lines.push(Line::styled(
+                    fit(&format!("+ {l}"), w),
+                    accent(app, Color::Green),
+                ));
+            }
+            match note {
+                Some(e) => {
+                    lines.push(Line::from(
+                        "your note for another round (Enter sends, Esc back):",
+                    ));
+                    for (i, l) in e.text.split('\n').enumerate() {
+                        let prefix = if i == 0 { "  > " } else { "    " };
+                        lines.push(Line::from(fit(&format!("{prefix}{l}▏"), w)));
+                    }
+                }
+                None => lines.push(Line::from(
+                    "k keep it and go on · e another round with a note · s stop · t tree",
+                )),
+            }
+            (
+                format!(" repair round {}: the robot holds ", review.round + 1),
+                lines,
+            )
         }
         Prompt::Restart { session } => (
             " restart the run? ".to_string(),

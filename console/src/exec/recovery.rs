@@ -1,0 +1,413 @@
+//! Recovery at a failed node: when a step's retries are spent and its staff
+//! fallback (`InformStaffProblem` under a Fallback) is about to run, the run
+//! holds there (the robot in its safe state, holding its last target), gathers
+//! what a planner needs ([`FailureContext`]) and asks its [`Recovery`] for a
+//! decision: a repaired tree to go on with, the staff fallback as planned, or a
+//! stop. The executor swaps the tree without redoing finished work
+//! (`Tree::resume_from`).
+
+use super::events::{ActionEnd, ExecEvent, VerdictKind};
+use crate::bt::engine::{HookVerdict, Status, TickHooks, Tree};
+use crate::bt::Document;
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+use std::sync::{Arc, Mutex};
+
+/// One attempt of an action inside the failed step, with what the checkers
+/// said of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attempt {
+    pub uid: u32,
+    pub action: String,
+    pub policy: String,
+    /// Attempt k of n under the nearest RetryUntilSuccessful.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attempt: Option<(i32, i32)>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end: Option<ActionEnd>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub status: Option<Status>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub verdicts: Vec<VerdictLine>,
+    /// A plugin fault or a refusal at the robot edge, if one ended it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VerdictLine {
+    pub condition: String,
+    pub checker: String,
+    pub verdict: VerdictKind,
+    pub reason: String,
+}
+
+/// A camera frame a checker judged the last attempt on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageRef {
+    /// "before" or "after" the last attempt.
+    pub phase: String,
+    pub camera: String,
+    pub width: u32,
+    pub height: u32,
+    /// The pixels, row-major, 3 bytes each (RGB) or 1 (mono); not in the stream.
+    #[serde(skip)]
+    pub pixels: Vec<u8>,
+    #[serde(skip)]
+    pub rgb: bool,
+}
+
+impl ImageRef {
+    /// The frames of an observation, for the record of a failure.
+    pub fn of(phase: &str, obs: &moa_plugin_api::Observation) -> Vec<ImageRef> {
+        obs.images
+            .iter()
+            .map(|i| ImageRef {
+                phase: phase.to_string(),
+                camera: i.camera.to_string(),
+                width: i.width,
+                height: i.height,
+                pixels: i.data.to_vec(),
+                rgb: i.encoding == moa_plugin_api::ImageEncoding::Rgb8,
+            })
+            .collect()
+    }
+}
+
+/// What a planner needs to repair the plan at the failure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailureContext {
+    /// The smallest subtree holding the failure: the step's Fallback.
+    pub uid: u32,
+    pub id: String,
+    pub path: String,
+    /// Where it is written (line:col of the running tree's file).
+    pub line: u32,
+    pub col: u32,
+    /// The staff fallback the run holds at.
+    pub staff_uid: u32,
+    /// The action that failed last, if one did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_action: Option<String>,
+    pub attempts: Vec<Attempt>,
+    /// Conditions judged in the step before any attempt (its preconditions).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub checks: Vec<VerdictLine>,
+    /// Actions that already succeeded in this run (not to be redone).
+    pub succeeded: Vec<String>,
+    /// The root blackboard, as strings.
+    pub blackboard: Vec<(String, Option<String>)>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub images: Vec<ImageRef>,
+}
+
+impl FailureContext {
+    /// Each attempt as one line: the action, its policy, how it ended, what
+    /// the checkers said.
+    pub fn attempt_lines(&self) -> Vec<String> {
+        self.attempts
+            .iter()
+            .map(|a| {
+                let mut s = format!("{} with {}", a.action, a.policy);
+                if let Some((k, n)) = a.attempt {
+                    s += &format!(" (attempt {k} of {n})");
+                }
+                if let Some(st) = a.status {
+                    s += &format!(", ended {st}");
+                }
+                for v in &a.verdicts {
+                    s += &format!("; {} {}: {}", v.condition, v.verdict, v.reason);
+                }
+                if let Some(f) = &a.fault {
+                    s += &format!("; {f}");
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// One line for a log or a prompt: which step failed, how often, why.
+    pub fn summary(&self) -> String {
+        let why: Vec<String> = self
+            .checks
+            .iter()
+            .filter(|v| v.verdict != VerdictKind::Holds)
+            .map(|v| format!("{} {}: {}", v.condition, v.verdict, v.reason))
+            .chain(self.attempts.iter().flat_map(|a| {
+                a.verdicts
+                    .iter()
+                    .filter(|v| v.verdict != VerdictKind::Holds)
+                    .map(|v| format!("{} {}: {}", v.condition, v.verdict, v.reason))
+                    .chain(a.fault.clone())
+                    .collect::<Vec<_>>()
+            }))
+            .collect();
+        let tried = self.attempts.len();
+        let mut s = match &self.failed_action {
+            Some(what) => format!("{what} failed after {tried} attempt{}", plural(tried)),
+            None => format!("{} failed before any attempt", self.path),
+        };
+        if let Some(last) = why.last() {
+            s += &format!(" ({last})");
+        }
+        s
+    }
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 {
+        ""
+    } else {
+        "s"
+    }
+}
+
+/// The decision on a failure.
+#[derive(Debug, Clone)]
+pub enum RecoveryDecision {
+    /// Go on with this tree, which replaces the failed subtree: `version` is
+    /// the session's tree version (0 when none), for the record.
+    Swap { doc: Document, version: u32 },
+    /// Go on as planned: the staff fallback runs.
+    Decline { why: String },
+    /// Stop the run (the robot safe-stops).
+    Stop,
+}
+
+/// The session's side: whether a failure is offered for repair, and, while
+/// the robot holds, the decision once there is one. Called on the control
+/// loop's thread between ticks, after the robot was told to hold its last
+/// target; in real time the watchdog keeps it held if a call takes longer
+/// than two periods, and a stop ends the run once the call returns.
+pub trait Recovery {
+    /// A failure was found; true when a repair is under way for it (the run
+    /// holds until `poll` decides), false to let the staff fallback run.
+    fn begin(&mut self, failure: &FailureContext, tree_file: &str) -> bool;
+    /// The decision, if there is one yet; waits at most `wait` for it.
+    fn poll(&mut self, wait: std::time::Duration) -> Option<RecoveryDecision>;
+}
+
+/// Holds the run before each staff fallback until the executor releases it.
+#[derive(Default)]
+pub(super) struct StaffHold {
+    pub staff: Mutex<HashSet<u32>>,
+    released: Mutex<HashSet<u32>>,
+}
+
+impl StaffHold {
+    pub fn arm(&self, tree: &Tree) {
+        let staff: HashSet<u32> = staff_points(tree).into_iter().map(|(s, _)| s).collect();
+        *lock(&self.staff) = staff;
+        lock(&self.released).clear();
+    }
+
+    pub fn release(&self, uid: u32) {
+        lock(&self.released).insert(uid);
+    }
+
+    pub fn is_point(&self, uid: u32) -> bool {
+        lock(&self.staff).contains(&uid)
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl TickHooks for StaffHold {
+    fn armed(&self) -> bool {
+        true
+    }
+    fn before(&self, uid: u32) -> HookVerdict {
+        if self.is_point(uid) && !lock(&self.released).contains(&uid) {
+            HookVerdict::Hold
+        } else {
+            HookVerdict::Go
+        }
+    }
+    fn after(&self, uid: u32, status: Status) -> HookVerdict {
+        // Released for one run of the fallback: the next failure asks again.
+        if status.is_completed() {
+            lock(&self.released).remove(&uid);
+        }
+        HookVerdict::Go
+    }
+}
+
+/// Several monitors' hooks on one tree: the first that does not say Go decides.
+pub(super) struct Chain(pub Vec<Arc<dyn TickHooks>>);
+
+impl TickHooks for Chain {
+    fn armed(&self) -> bool {
+        self.0.iter().any(|h| h.armed())
+    }
+    fn before(&self, uid: u32) -> HookVerdict {
+        self.0
+            .iter()
+            .filter(|h| h.armed())
+            .map(|h| h.before(uid))
+            .find(|v| *v != HookVerdict::Go)
+            .unwrap_or(HookVerdict::Go)
+    }
+    fn after(&self, uid: u32, status: Status) -> HookVerdict {
+        let mut verdict = HookVerdict::Go;
+        for h in self.0.iter().filter(|h| h.armed()) {
+            let v = h.after(uid, status);
+            if verdict == HookVerdict::Go {
+                verdict = v;
+            }
+        }
+        verdict
+    }
+}
+
+/// Each staff fallback of the tree with the Fallback it is the last child of:
+/// (staff uid, fallback uid).
+pub fn staff_points(tree: &Tree) -> Vec<(u32, u32)> {
+    tree.infos()
+        .iter()
+        .filter(|i| i.id == super::INFORM_STAFF)
+        .filter_map(|i| {
+            let p = tree.info(i.parent?)?;
+            let fallback = matches!(p.id.as_str(), "Fallback" | "ReactiveFallback" | "Selector");
+            (fallback && p.children.last() == Some(&i.uid) && p.children.len() > 1)
+                .then_some((i.uid, p.uid))
+        })
+        .collect()
+}
+
+/// The run's events a failure context is gathered from, the newest last.
+#[derive(Default)]
+pub(super) struct History {
+    events: std::collections::VecDeque<ExecEvent>,
+}
+
+/// Enough for a few steps' attempts; older ones are of no use to a repair.
+const HISTORY: usize = 512;
+
+impl History {
+    pub fn push(&mut self, e: &ExecEvent) {
+        let keep = matches!(
+            e,
+            ExecEvent::ActionStarted { .. }
+                | ExecEvent::ActionEnded { .. }
+                | ExecEvent::Verdict { .. }
+                | ExecEvent::PluginFault { .. }
+                | ExecEvent::Refused { .. }
+        );
+        if keep {
+            if self.events.len() == HISTORY {
+                self.events.pop_front();
+            }
+            self.events.push_back(e.clone());
+        }
+    }
+
+    /// The failure at `fallback` (holding `staff`) as a planner is told it.
+    pub fn context(
+        &self,
+        tree: &Tree,
+        fallback: u32,
+        staff: u32,
+        images: Vec<ImageRef>,
+    ) -> FailureContext {
+        let inside = |uid: u32| within(tree, uid, fallback);
+        let mut attempts: Vec<Attempt> = Vec::new();
+        let mut succeeded: Vec<String> = Vec::new();
+        let mut checks: Vec<VerdictLine> = Vec::new();
+        for e in &self.events {
+            match e {
+                ExecEvent::ActionStarted {
+                    uid,
+                    id,
+                    policy,
+                    attempt,
+                    ..
+                } if inside(*uid) => attempts.push(Attempt {
+                    uid: *uid,
+                    action: id.clone(),
+                    policy: policy.clone(),
+                    attempt: *attempt,
+                    end: None,
+                    status: None,
+                    verdicts: Vec::new(),
+                    fault: None,
+                }),
+                ExecEvent::ActionEnded {
+                    uid, status, end, ..
+                } if inside(*uid) => {
+                    if let Some(a) = attempts.iter_mut().rev().find(|a| a.uid == *uid) {
+                        a.end = Some(*end);
+                        a.status = Some(*status);
+                    }
+                }
+                ExecEvent::Verdict {
+                    uid,
+                    id,
+                    checker,
+                    verdict,
+                    reason,
+                    ..
+                } if inside(*uid) => {
+                    let line = VerdictLine {
+                        condition: id.clone(),
+                        checker: checker.clone(),
+                        verdict: *verdict,
+                        reason: reason.clone(),
+                    };
+                    match attempts.last_mut() {
+                        Some(a) => a.verdicts.push(line),
+                        None => checks.push(line),
+                    }
+                }
+                ExecEvent::PluginFault { uid, error } if inside(*uid) => {
+                    if let Some(a) = attempts.last_mut() {
+                        a.fault = Some(error.clone());
+                    }
+                }
+                ExecEvent::Refused { uid, reason, .. } if inside(*uid) => {
+                    if let Some(a) = attempts.last_mut() {
+                        a.fault = Some(format!("refused at the robot edge: {reason}"));
+                    }
+                }
+                ExecEvent::ActionEnded {
+                    id,
+                    status: Status::Success,
+                    ..
+                } => {
+                    if !succeeded.contains(id) {
+                        succeeded.push(id.clone());
+                    }
+                }
+                _ => {}
+            }
+        }
+        let info = tree.info(fallback);
+        FailureContext {
+            uid: fallback,
+            id: info.map(|i| i.id.clone()).unwrap_or_default(),
+            path: tree.path(fallback),
+            line: info.map_or(0, |i| i.span.line),
+            col: info.map_or(0, |i| i.span.col),
+            staff_uid: staff,
+            failed_action: attempts.last().map(|a| a.action.clone()),
+            attempts,
+            checks,
+            succeeded,
+            blackboard: tree.root_entries(),
+            images,
+        }
+    }
+}
+
+fn within(tree: &Tree, uid: u32, top: u32) -> bool {
+    let mut u = Some(uid);
+    for _ in 0..=tree.len() {
+        match u {
+            Some(x) if x == top => return true,
+            Some(x) => u = tree.info(x).and_then(|i| i.parent),
+            None => return false,
+        }
+    }
+    false
+}

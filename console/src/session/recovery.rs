@@ -1,0 +1,493 @@
+//! Recovery rounds: when a step of the running tree fails for good, the
+//! planner proposes a replacement for that step from the failure's context,
+//! the proposal goes through the same validation, questions, expert cascade
+//! and operator as planning (a round of turns of its own, with ρ), the
+//! operator keeps it, asks for another round with a note, or stops, and the
+//! executor swaps it in where the run stood.
+
+use super::event::SessionEvent;
+use super::operators::{RepairChoice, RepairReview, SessionOperator};
+use super::runner::Runner;
+use crate::bt::engine::{build_tree, BuildOptions};
+use crate::bt::{splice, Document, Span};
+use crate::dialogue::planner::{check_tree, Failure, Planner};
+use crate::dialogue::prompts::Prompts;
+use crate::dialogue::run::{Decision, Dialogue, Limits, Operator, Outcome, Start};
+use crate::dialogue::{Answered, Question};
+use crate::exec::recovery::{FailureContext, Recovery, RecoveryDecision};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// `[recovery] mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RecoveryMode {
+    /// The planner proposes, the operator decides.
+    #[default]
+    Ask,
+    /// The planner's repair is taken when it validates and its estimate
+    /// passes; the operator is told.
+    Auto,
+    /// No repair: the staff fallback runs (the paper's behaviour).
+    Off,
+}
+
+/// `[recovery]` of a session file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecoverySettings {
+    pub mode: RecoveryMode,
+    /// Repairs per run.
+    pub max_repairs: u32,
+    /// Repairs per failing action in a run.
+    pub max_per_node: u32,
+    /// Seconds the planner may take for one repair (its questions' answers
+    /// not counted); over it, the repair is not offered.
+    pub budget_s: f64,
+}
+
+impl Default for RecoverySettings {
+    fn default() -> Self {
+        RecoverySettings {
+            mode: RecoveryMode::Ask,
+            max_repairs: 2,
+            max_per_node: 1,
+            budget_s: 300.0,
+        }
+    }
+}
+
+/// Bounds of `[recovery]`'s numbers: a run is not a planning session.
+const MAX_REPAIRS: u32 = 20;
+const BUDGET_S: std::ops::RangeInclusive<f64> = 1.0..=3600.0;
+/// Rounds an operator may ask for with a note on one failure.
+const MAX_NOTES: u32 = 3;
+/// A recovery round's turns are numbered from this times the round, apart
+/// from the planning's (which stay far below it).
+pub const ROUND_TURNS: u32 = 1000;
+
+impl RecoverySettings {
+    pub fn check(&self) -> Result<(), String> {
+        if self.max_repairs > MAX_REPAIRS || self.max_per_node > MAX_REPAIRS {
+            return Err(format!(
+                "[recovery] max_repairs and max_per_node: at most {MAX_REPAIRS} (got {} and {})",
+                self.max_repairs, self.max_per_node
+            ));
+        }
+        if !BUDGET_S.contains(&self.budget_s) {
+            return Err(format!(
+                "[recovery] budget_s: {} is not in [{}, {}] seconds",
+                moa_plugin_api::diagnostics::number(self.budget_s),
+                BUDGET_S.start(),
+                BUDGET_S.end()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A recovery for one execution of a session: the runner's planner, experts
+/// and store, and the session's operator.
+pub(super) struct SessionRecovery<'r> {
+    pub runner: &'r Runner,
+    pub operator: &'r mut dyn SessionOperator,
+    pub settings: RecoverySettings,
+    /// The running tree as a document (the last repair's once one was kept).
+    pub doc: Document,
+    /// Recovery rounds of the session before this run's.
+    pub rounds_before: u32,
+    pub repairs: u32,
+    pub per_node: BTreeMap<String, u32>,
+    pending: Option<FailureContext>,
+    /// The outcome record the estimate's rates may come from.
+    record: Option<std::path::PathBuf>,
+}
+
+impl<'r> SessionRecovery<'r> {
+    pub fn new(
+        runner: &'r Runner,
+        operator: &'r mut dyn SessionOperator,
+        doc: Document,
+        rounds_before: u32,
+        record: Option<std::path::PathBuf>,
+    ) -> Self {
+        SessionRecovery {
+            runner,
+            operator,
+            settings: runner.config.recovery.clone(),
+            doc,
+            rounds_before,
+            repairs: 0,
+            per_node: BTreeMap::new(),
+            pending: None,
+            record,
+        }
+    }
+
+    /// Rounds this run began (kept or not).
+    pub fn rounds(&self) -> u32 {
+        self.repairs
+    }
+
+    fn warn(&self, message: String) {
+        tracing::info!("recovery: {message}");
+        self.runner.bus().emit(super::Event::warning(None, message));
+    }
+
+    fn decided(&self, round: u32, decision: &str, version: u32, by: &str, why: Option<String>) {
+        let event = SessionEvent::RecoveryDecided {
+            round,
+            decision: decision.to_string(),
+            version,
+            by: by.to_string(),
+            why,
+        };
+        if let Err(e) = self.runner.durable_event(event) {
+            tracing::error!("recovery: {e}");
+        }
+    }
+
+    /// The whole round: proposal, questions, the operator's word.
+    fn round(&mut self, failure: FailureContext) -> RecoveryDecision {
+        let round = self.rounds_before + self.repairs;
+        match self.propose(round, &failure) {
+            Ok(d) => d,
+            Err(why) => {
+                self.decided(round, "declined", 0, "console", Some(why.clone()));
+                RecoveryDecision::Decline { why }
+            }
+        }
+    }
+
+    fn propose(
+        &mut self,
+        round: u32,
+        failure: &FailureContext,
+    ) -> Result<RecoveryDecision, String> {
+        let runner = self.runner;
+        let ps = runner
+            .config
+            .planner
+            .clone()
+            .ok_or("no [planner] in the session: nothing can repair the plan")?;
+        let prompts = Prompts::load(ps.prompts_dir.as_deref()).map_err(|e| e.to_string())?;
+        let vocabulary = runner.vocabulary_for_recovery()?;
+        let mut experts = runner.experts_for_recovery()?;
+        let llm = runner.llm_for_recovery()?;
+        let instruction = runner.instruction_for_recovery()?;
+        let at = Span::new(failure.line, failure.col);
+        let failed = splice::node_at(&self.doc, at)
+            .ok_or_else(|| format!("the failed step {} is not in the main tree", failure.path))?
+            .clone();
+        let failed_xml = splice::as_document(&failed, "Failed");
+        let tree_xml = crate::bt::xml_write::write_document(
+            &self.doc,
+            crate::bt::xml_write::WriteOptions::default(),
+        );
+        let attempts = failure.attempt_lines();
+        let summary = failure.summary();
+        let blackboard: Vec<(String, String)> = failure
+            .blackboard
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone().unwrap_or_default()))
+            .collect();
+        let failure_notes = Failure {
+            path: &failure.path,
+            summary: &summary,
+            attempts: attempts.clone(),
+            succeeded: &failure.succeeded,
+            blackboard,
+        };
+        let planner = Planner {
+            llm: llm.as_ref(),
+            model: &ps.model,
+            prompts: &prompts,
+            vocabulary: &vocabulary,
+            max_repairs: ps.max_repairs,
+            max_questions: ps.max_questions,
+            mode: runner.config.plan_mode(),
+        };
+        let started = Instant::now();
+        let budget = Duration::from_secs_f64(self.settings.budget_s);
+        let first_turn = ROUND_TURNS * (round + 1);
+        let (mut proposal, repairs) = planner
+            .repair_failure(
+                &instruction,
+                &tree_xml,
+                &failed_xml,
+                &failure_notes,
+                &mut |_, _| {},
+            )
+            .map_err(|e| format!("the planner could not repair {}: {e}", failure.path))?;
+        let task = format!("{instruction} (repairing {}: {summary})", failure.path);
+        let mut note: Option<String> = None;
+        for notes in 0..=MAX_NOTES {
+            if started.elapsed() > budget {
+                return Err(format!(
+                    "the repair took longer than [recovery] budget_s = {}: not offered",
+                    self.settings.budget_s
+                ));
+            }
+            let turn0 = first_turn + notes * (ROUND_TURNS / (MAX_NOTES + 1));
+            let mut journal = runner.journal_for_recovery();
+            let mut op = RoundOperator {
+                inner: &mut *self.operator,
+                note: note.take(),
+            };
+            let outcome = Dialogue {
+                planner: Planner {
+                    ..planner_copy(&planner)
+                },
+                experts: &mut experts,
+                operator: &mut op,
+                journal: &mut journal,
+                instruction: &task,
+                limits: Limits {
+                    max_turns: ps.max_turns,
+                },
+                cancel: runner.cancel_token(),
+                start: Start::Given {
+                    tree: proposal.clone(),
+                    repairs: if notes == 0 { repairs } else { 0 },
+                    first_turn: turn0,
+                },
+            }
+            .run()
+            .map_err(|e| format!("the recovery round stopped: {e}"))?;
+            proposal = match outcome {
+                Outcome::Done { tree, .. } | Outcome::TurnCap { tree, .. } => tree,
+                Outcome::NeedOperator { questions, .. } => {
+                    return Err(format!(
+                        "the repair has {} question{} nobody could answer now",
+                        questions.len(),
+                        if questions.len() == 1 { "" } else { "s" }
+                    ))
+                }
+            };
+            let (new_doc, text) = self.spliced(&proposal, at, &vocabulary)?;
+            let version = runner.record_repaired_tree(turn0, &text)?;
+            let path = runner.repaired_tree_path(version);
+            let new_doc = Document {
+                file: path.display().to_string(),
+                ..new_doc
+            };
+            let (old_p, new_p) = (
+                runner.estimate_doc(&self.doc, self.record.as_deref()),
+                runner.estimate_doc(&new_doc, self.record.as_deref()),
+            );
+            let min = runner.config.bindings.exec.min_estimate;
+            if let Some(p) = new_p.filter(|p| *p < min) {
+                return Err(format!(
+                    "the repaired tree's estimate {p:.2} is below exec.min_estimate {min:.2}: not offered"
+                ));
+            }
+            let choice = match self.settings.mode {
+                RecoveryMode::Auto => {
+                    self.warn(format!(
+                        "recovery.mode = auto: the repair of {} (tree v{version}) is taken without asking",
+                        failure.path
+                    ));
+                    RepairChoice::Keep
+                }
+                _ => self
+                    .operator
+                    .decide_repair(&RepairReview {
+                        round,
+                        failure: summary.clone(),
+                        path: failure.path.clone(),
+                        old: xml_lines(&failed_xml),
+                        new: xml_lines(&proposal),
+                        estimate_old: old_p,
+                        estimate_new: new_p,
+                        version,
+                        tree: path.display().to_string(),
+                    })
+                    .map_err(|e| format!("operator: {e}"))?,
+            };
+            let by = if self.settings.mode == RecoveryMode::Auto {
+                "auto"
+            } else {
+                "operator"
+            };
+            match choice {
+                RepairChoice::Keep => {
+                    self.decided(round, "accept", version, by, None);
+                    self.doc = new_doc.clone();
+                    return Ok(RecoveryDecision::Swap {
+                        doc: new_doc,
+                        version,
+                    });
+                }
+                RepairChoice::Stop => {
+                    self.decided(round, "stop", version, by, None);
+                    return Ok(RecoveryDecision::Stop);
+                }
+                RepairChoice::Note(n) if notes < MAX_NOTES => {
+                    self.decided(round, "edit", version, by, Some(n.clone()));
+                    note = Some(n);
+                }
+                RepairChoice::Note(_) => {
+                    return Err(format!(
+                        "{MAX_NOTES} rounds with a note on one failure: the staff fallback runs"
+                    ))
+                }
+            }
+        }
+        Err("no repair was kept".into())
+    }
+
+    /// The running tree with the failed step replaced by `proposal`, checked
+    /// against the vocabulary; with its text.
+    fn spliced(
+        &self,
+        proposal: &str,
+        at: Span,
+        vocabulary: &crate::dialogue::planner::Vocabulary,
+    ) -> Result<(Document, String), String> {
+        let repair =
+            crate::bt::parse_document(proposal, "repair.xml").map_err(|e| e.to_string())?;
+        let node = splice::proposed(&repair).map_err(|e| e.to_string())?;
+        let doc = splice::replace_at(&self.doc, at, node).map_err(|e| e.to_string())?;
+        let text = crate::bt::xml_write::write_document(
+            &doc,
+            crate::bt::xml_write::WriteOptions {
+                btcpp: true,
+                ..Default::default()
+            },
+        );
+        let errors = check_tree(&text, vocabulary);
+        if !errors.is_empty() {
+            return Err(format!(
+                "the repaired tree does not validate: {}",
+                errors.join("; ")
+            ));
+        }
+        let doc = crate::bt::parse_document(&text, &self.doc.file).map_err(|e| e.to_string())?;
+        Ok((doc, text))
+    }
+}
+
+fn planner_copy<'a>(p: &Planner<'a>) -> Planner<'a> {
+    Planner {
+        llm: p.llm,
+        model: p.model,
+        prompts: p.prompts,
+        vocabulary: p.vocabulary,
+        max_repairs: p.max_repairs,
+        max_questions: p.max_questions,
+        mode: p.mode,
+    }
+}
+
+fn xml_lines(xml: &str) -> Vec<String> {
+    let doc = crate::bt::parse_document(xml, "repair.xml").ok();
+    let node = doc.as_ref().and_then(|d| splice::proposed(d).ok());
+    match node {
+        Some(n) => {
+            let text = splice::as_document(&n, "T");
+            // The subtree's own lines: between the BehaviorTree tags.
+            text.lines()
+                .filter(|l| {
+                    let t = l.trim();
+                    !(t.starts_with("<?xml")
+                        || t.starts_with("<root")
+                        || t.starts_with("</root")
+                        || t.starts_with("<BehaviorTree")
+                        || t.starts_with("</BehaviorTree"))
+                })
+                .map(|l| l.strip_prefix("    ").unwrap_or(l).to_string())
+                .collect()
+        }
+        None => xml.lines().map(str::to_string).collect(),
+    }
+}
+
+impl Recovery for SessionRecovery<'_> {
+    fn begin(&mut self, failure: &FailureContext, _tree_file: &str) -> bool {
+        if self.settings.mode == RecoveryMode::Off {
+            return false;
+        }
+        if self.settings.mode == RecoveryMode::Ask && !self.operator.decides_repairs() {
+            self.warn(format!(
+                "{}: no repair is asked for (the answers file has no [recovery] decision): the staff fallback runs",
+                failure.summary()
+            ));
+            return false;
+        }
+        if self.repairs >= self.settings.max_repairs {
+            self.warn(format!(
+                "{}: no repair (recovery.max_repairs = {} this run): the staff fallback runs",
+                failure.summary(),
+                self.settings.max_repairs
+            ));
+            return false;
+        }
+        let node = failure
+            .failed_action
+            .clone()
+            .unwrap_or_else(|| failure.path.clone());
+        let done = self.per_node.get(&node).copied().unwrap_or(0);
+        if done >= self.settings.max_per_node {
+            self.warn(format!(
+                "{}: no repair ({node} was repaired {done} time{} already, recovery.max_per_node = {}): the staff fallback runs",
+                failure.summary(),
+                if done == 1 { "" } else { "s" },
+                self.settings.max_per_node
+            ));
+            return false;
+        }
+        *self.per_node.entry(node).or_default() += 1;
+        self.repairs += 1;
+        self.pending = Some(failure.clone());
+        true
+    }
+
+    fn poll(&mut self, _wait: Duration) -> Option<RecoveryDecision> {
+        let failure = self.pending.take()?;
+        Some(self.round(failure))
+    }
+}
+
+/// The session's operator for a recovery round: its answers and
+/// confirmations; its word on the proposal comes after the round
+/// (`decide_repair`), so the round's review only carries a note given there.
+struct RoundOperator<'o> {
+    inner: &'o mut dyn SessionOperator,
+    note: Option<String>,
+}
+
+impl Operator for RoundOperator<'_> {
+    fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        self.inner.answer(turn, q)
+    }
+    fn answer_batch(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+    ) -> Result<Vec<Option<String>>, String> {
+        self.inner.answer_batch(turn, questions)
+    }
+    fn answer_batch_live(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+        commit: &mut dyn FnMut(usize, &str) -> Result<(), String>,
+    ) -> Result<Vec<Option<String>>, String> {
+        self.inner.answer_batch_live(turn, questions, commit)
+    }
+    fn review_tree(&mut self, _turn: u32, _tree: &str) -> Result<Option<String>, String> {
+        Ok(self.note.take())
+    }
+    fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        self.inner.confirm(turn, proxies)
+    }
+}
+
+/// Builds `doc` with inert leaves, for its horizon estimate.
+pub(super) fn inert_tree(doc: &Document) -> Option<crate::bt::engine::Tree> {
+    let mut f = crate::bt::dry_run::ScriptedFactory::new(Vec::new());
+    build_tree(doc, &mut f, BuildOptions::default())
+        .ok()
+        .map(|(t, _)| t)
+}

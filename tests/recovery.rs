@@ -1,0 +1,269 @@
+//! Recovery at a failed node, on the real binary: a smoothie session on
+//! sim-aloha whose world has no banana, so the banana step fails for good.
+//! The scripted planner (an HTTP server on 127.0.0.1) proposes a kiwi step in
+//! its place, the recovery round asks one question that the experts answer,
+//! the answers file keeps the repair, and the run goes on at the repaired
+//! step without redoing the strawberries; a "stop" stops the run with the
+//! robot safe-stopped; an answers file without `[recovery]` keeps the
+//! paper's staff fallback and says so.
+
+use moa_console::session::{read_stream, Store};
+use moa_e2e_tests::{completion, console_in, plugin_dir, smoothie, ScriptedServer};
+use serde_json::Value;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Duration;
+
+const KIWI_STEP: &str = r#"```xml
+<root BTCPP_format="4" main_tree_to_execute="Repair">
+  <BehaviorTree ID="Repair">
+    <Fallback name="kiwi_for_banana">
+      <Sequence>
+        <Condition ID="IsKiwiAvailable"/>
+        <RetryUntilSuccessful num_attempts="3">
+          <Sequence>
+            <Action ID="PutOneKiwiInBlender" name="put one kiwi in the blender"/>
+            <Condition ID="IsKiwiInBlender"/>
+          </Sequence>
+        </RetryUntilSuccessful>
+      </Sequence>
+      <Action ID="InformStaffProblem" name="ask staff: kiwi for banana"/>
+    </Fallback>
+  </BehaviorTree>
+</root>
+```"#;
+
+const QUESTION: &str = "Q1: Is a kiwi a good replacement for the banana?";
+
+/// The smoothie's planner and experts, and the recovery round's replies.
+fn server() -> ScriptedServer {
+    let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
+    ScriptedServer::start(Box::new(move |path, body: &Value| {
+        let prompt = body["messages"][0]["content"].as_str().unwrap_or_default();
+        let repairing = prompt.contains("(repairing ");
+        let reply = if prompt.contains("one step failed for good") {
+            KIWI_STEP.to_string()
+        } else if repairing && prompt.contains("List the information the tree needs") {
+            if prompt.contains("What is known so far") {
+                "NONE".to_string()
+            } else {
+                QUESTION.to_string()
+            }
+        } else if repairing && prompt.contains("You are the Robot Expert") {
+            format!("a) Analysis\nNot about the robot.\nb) Answer\nNONE\nc) Output of questions not answered\n{QUESTION}")
+        } else if repairing && prompt.contains("You are the Task Domain Expert") {
+            "a) Analysis\nThe manual allows a kiwi for a banana.\nb) Answer\nQ1: Yes, a kiwi replaces a banana.\nc) Output of questions not answered\nNONE".to_string()
+        } else if repairing && prompt.contains("Update the behavior tree") {
+            KIWI_STEP.to_string()
+        } else {
+            return plan(path, body);
+        };
+        (200, completion(&reply), Duration::ZERO)
+    }))
+}
+
+/// The run session with a world without bananas, three kiwis, and every
+/// skill sure to succeed (so only the banana step fails).
+fn session(dir: &Path, url: &str) -> std::path::PathBuf {
+    let path = smoothie::run_config(dir, url, "");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let world = "fruit = { strawberry = 4, banana = 3, kiwi = 2 }";
+    assert!(text.contains(world), "the example's world changed");
+    let text = text.replace(world, "fruit = { strawberry = 4, banana = 0, kiwi = 3 }");
+    let success = "success = { PutOneStrawberryInBlender = 0.3, PutOneBananaInBlender = 0.6, PutOneKiwiInBlender = 0.6, CloseBlenderLid = 0.7 }";
+    assert!(text.contains(success), "the example's skills changed");
+    let text = text.replace(
+        success,
+        "success = { PutOneStrawberryInBlender = 1.0, PutOneBananaInBlender = 1.0, PutOneKiwiInBlender = 1.0, CloseBlenderLid = 1.0 }",
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn run(dir: &Path, session: &Path, recovery: &str) -> (Vec<String>, Vec<Value>, bool, String) {
+    std::fs::write(
+        dir.join("answers.toml"),
+        format!("[answers]\ncup = \"the tall glass\"\n{recovery}"),
+    )
+    .unwrap();
+    let out = console_in(dir)
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args([
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ])
+        .args(["--seed", "2"])
+        .output()
+        .unwrap();
+    let text: Vec<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(str::to_string)
+        .collect();
+    let values = text
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    (text, values, out.status.success(), stderr)
+}
+
+/// The stream's events by name, without the engine's per-node detail.
+fn outline(v: &[Value]) -> Vec<String> {
+    v.iter()
+        .filter(|e| {
+            !matches!(
+                e["event"].as_str(),
+                Some("TRANSITION" | "COUNTER" | "HALTED" | "PLUGIN" | "TREE")
+            )
+        })
+        .map(|e| match e["event"].as_str().unwrap_or_default() {
+            "WARNING" => format!("WARNING {}", e["message"]),
+            "RECOVERY_DECIDED" => format!("RECOVERY_DECIDED {} {:?}", e["decision"], e["why"]),
+            n => n.to_string(),
+        })
+        .collect()
+}
+
+fn starts_of<'a>(v: &'a [Value], id: &str) -> Vec<&'a Value> {
+    v.iter()
+        .filter(|e| e["event"] == "ACTION_STARTED" && e["id"] == id)
+        .collect()
+}
+
+#[test]
+fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redoing_work() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = session(dir.path(), &server.url);
+    let (text, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    let at = |name: &str| {
+        v.iter()
+            .position(|e| e["event"] == name)
+            .unwrap_or_else(|| panic!("no {name} in {:?}\n{stderr}", outline(&v)))
+    };
+    let (started, decided, resumed) = (
+        at("RECOVERY_STARTED"),
+        at("RECOVERY_DECIDED"),
+        at("RUN_RESUMED"),
+    );
+    assert!(started < decided && decided < resumed);
+    // The failure context: the banana step, its precondition's verdict, what
+    // was done before, the blackboard.
+    let failure = &v[started]["failure"];
+    assert!(
+        failure["path"]
+            .as_str()
+            .unwrap()
+            .contains("banana_or_staff"),
+        "{failure}"
+    );
+    assert_eq!(failure["checks"][0]["condition"], "IsBananaAvailable");
+    assert_eq!(failure["checks"][0]["verdict"], "does not hold");
+    assert_eq!(failure["succeeded"][0], "PutOneStrawberryInBlender");
+    // The round: the planner's repair prompt saw the failure, its question went
+    // down the cascade (the task expert answered it: ρ = 1), the repaired tree
+    // is a new version recorded as a TREE of the round's turns.
+    let prompts = server.prompts();
+    let repair = prompts
+        .iter()
+        .find(|p| p.contains("one step failed for good"))
+        .expect("a repair prompt");
+    assert!(
+        repair.contains("IsBananaAvailable does not hold"),
+        "{repair}"
+    );
+    assert!(repair.contains("Already done, not to be redone: PutOneStrawberryInBlender"));
+    let round: Vec<&Value> = v[started..decided]
+        .iter()
+        .filter(|e| e["turn"].as_u64().is_some_and(|t| t >= 1000))
+        .collect();
+    assert!(
+        round
+            .iter()
+            .any(|e| e["event"] == "TURN" && e["rho"] == 1.0),
+        "{round:?}"
+    );
+    let tree = round
+        .iter()
+        .rev()
+        .find(|e| e["event"] == "TREE")
+        .expect("the repaired tree");
+    assert!(tree["xml"].as_str().unwrap().contains("kiwi_for_banana"));
+    assert!(tree["xml"].as_str().unwrap().contains("add_strawberries"));
+    assert_eq!(v[decided]["decision"], "accept");
+    assert_eq!(v[decided]["by"], "operator");
+    assert_eq!(v[decided]["version"], tree["version"]);
+    // The swap: the run resumes at the repaired step, in the new node table.
+    let r = &v[resumed];
+    assert_eq!(r["version"], tree["version"], "{r}");
+    assert_eq!(r["at"]["id"], "Fallback");
+    let rows = r["nodes"].as_array().unwrap();
+    assert!(rows.iter().any(|n| n["name"] == "kiwi_for_banana"));
+    // Nothing done before is redone; the repaired step runs twice (its Repeat's
+    // two cycles) and the original kiwi step once; no staff was called.
+    let after = &v[resumed..];
+    assert_eq!(
+        starts_of(&v[..started], "PutOneStrawberryInBlender").len(),
+        2
+    );
+    assert!(starts_of(after, "PutOneStrawberryInBlender").is_empty());
+    assert_eq!(starts_of(after, "PutOneKiwiInBlender").len(), 3);
+    assert!(!v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+    // The stream reads back, and the store holds it all (the TUI's replay
+    // reads the same events).
+    let events = read_stream(&text.join("\n"), "stdout").unwrap();
+    let id = v[0]["session"].as_str().unwrap();
+    let store = Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    assert_eq!(store.events(id).unwrap(), events);
+}
+
+#[test]
+fn a_repair_the_operator_does_not_keep_stops_the_run_and_the_robot() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = session(dir.path(), &server.url);
+    let (text, v, _, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"stop\"\n");
+    let decided = v
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
+    assert_eq!(decided["decision"], "stop");
+    assert!(v.iter().any(|e| e["event"] == "STOPPED"));
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["stopped"], true);
+    assert!(!v.iter().any(|e| e["event"] == "RUN_RESUMED"));
+    assert!(starts_of(&v, "PutOneKiwiInBlender").is_empty());
+}
+
+#[test]
+fn without_a_word_on_repairs_the_staff_fallback_runs_and_the_console_says_so() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = session(dir.path(), &server.url);
+    let (text, v, ok, stderr) = run(dir.path(), &session, "");
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    assert!(!v.iter().any(|e| e["event"] == "RECOVERY_STARTED"));
+    let warned = v.iter().any(|e| {
+        e["event"] == "WARNING"
+            && e["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("no repair is asked for"))
+    });
+    assert!(warned, "{:?}", outline(&v));
+    assert!(v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
+    assert!(!server
+        .prompts()
+        .iter()
+        .any(|p| p.contains("one step failed for good")));
+}

@@ -8,78 +8,10 @@
 //! paper's staff fallback and says so.
 
 use moa_console::session::{read_stream, Store};
-use moa_e2e_tests::{completion, console_in, plugin_dir, smoothie, ScriptedServer};
+use moa_e2e_tests::recovery::{server, session};
+use moa_e2e_tests::{console_in, plugin_dir};
 use serde_json::Value;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
-use std::time::Duration;
-
-const KIWI_STEP: &str = r#"```xml
-<root BTCPP_format="4" main_tree_to_execute="Repair">
-  <BehaviorTree ID="Repair">
-    <Fallback name="kiwi_for_banana">
-      <Sequence>
-        <Condition ID="IsKiwiAvailable"/>
-        <RetryUntilSuccessful num_attempts="3">
-          <Sequence>
-            <Action ID="PutOneKiwiInBlender" name="put one kiwi in the blender"/>
-            <Condition ID="IsKiwiInBlender"/>
-          </Sequence>
-        </RetryUntilSuccessful>
-      </Sequence>
-      <Action ID="InformStaffProblem" name="ask staff: kiwi for banana"/>
-    </Fallback>
-  </BehaviorTree>
-</root>
-```"#;
-
-const QUESTION: &str = "Q1: Is a kiwi a good replacement for the banana?";
-
-/// The smoothie's planner and experts, and the recovery round's replies.
-fn server() -> ScriptedServer {
-    let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
-    ScriptedServer::start(Box::new(move |path, body: &Value| {
-        let prompt = body["messages"][0]["content"].as_str().unwrap_or_default();
-        let repairing = prompt.contains("(repairing ");
-        let reply = if prompt.contains("one step failed for good") {
-            KIWI_STEP.to_string()
-        } else if repairing && prompt.contains("List the information the tree needs") {
-            if prompt.contains("What is known so far") {
-                "NONE".to_string()
-            } else {
-                QUESTION.to_string()
-            }
-        } else if repairing && prompt.contains("You are the Robot Expert") {
-            format!("a) Analysis\nNot about the robot.\nb) Answer\nNONE\nc) Output of questions not answered\n{QUESTION}")
-        } else if repairing && prompt.contains("You are the Task Domain Expert") {
-            "a) Analysis\nThe manual allows a kiwi for a banana.\nb) Answer\nQ1: Yes, a kiwi replaces a banana.\nc) Output of questions not answered\nNONE".to_string()
-        } else if repairing && prompt.contains("Update the behavior tree") {
-            KIWI_STEP.to_string()
-        } else {
-            return plan(path, body);
-        };
-        (200, completion(&reply), Duration::ZERO)
-    }))
-}
-
-/// The run session with a world without bananas, three kiwis, and every
-/// skill sure to succeed (so only the banana step fails).
-fn session(dir: &Path, url: &str) -> std::path::PathBuf {
-    let path = smoothie::run_config(dir, url, "");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let world = "fruit = { strawberry = 4, banana = 3, kiwi = 2 }";
-    assert!(text.contains(world), "the example's world changed");
-    let text = text.replace(world, "fruit = { strawberry = 4, banana = 0, kiwi = 3 }");
-    let success = "success = { PutOneStrawberryInBlender = 0.3, PutOneBananaInBlender = 0.6, PutOneKiwiInBlender = 0.6, CloseBlenderLid = 0.7 }";
-    assert!(text.contains(success), "the example's skills changed");
-    let text = text.replace(
-        success,
-        "success = { PutOneStrawberryInBlender = 1.0, PutOneBananaInBlender = 1.0, PutOneKiwiInBlender = 1.0, CloseBlenderLid = 1.0 }",
-    );
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 fn run(dir: &Path, session: &Path, recovery: &str) -> (Vec<String>, Vec<Value>, bool, String) {
     std::fs::write(
@@ -142,7 +74,7 @@ fn starts_of<'a>(v: &'a [Value], id: &str) -> Vec<&'a Value> {
 fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redoing_work() {
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = server();
-    let session = session(dir.path(), &server.url);
+    let session = session(dir.path(), &server.url, 1.0);
     let (text, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
     assert!(ok, "{:?}\n{stderr}", outline(&v));
     let at = |name: &str| {
@@ -232,8 +164,8 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
 fn a_repair_the_operator_does_not_keep_stops_the_run_and_the_robot() {
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = server();
-    let session = session(dir.path(), &server.url);
-    let (text, v, _, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"stop\"\n");
+    let session = session(dir.path(), &server.url, 1.0);
+    let (_, v, _, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"stop\"\n");
     let decided = v
         .iter()
         .find(|e| e["event"] == "RECOVERY_DECIDED")
@@ -250,8 +182,8 @@ fn a_repair_the_operator_does_not_keep_stops_the_run_and_the_robot() {
 fn without_a_word_on_repairs_the_staff_fallback_runs_and_the_console_says_so() {
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = server();
-    let session = session(dir.path(), &server.url);
-    let (text, v, ok, stderr) = run(dir.path(), &session, "");
+    let session = session(dir.path(), &server.url, 1.0);
+    let (_, v, ok, stderr) = run(dir.path(), &session, "");
     assert!(ok, "{:?}\n{stderr}", outline(&v));
     assert!(!v.iter().any(|e| e["event"] == "RECOVERY_STARTED"));
     let warned = v.iter().any(|e| {

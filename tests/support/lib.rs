@@ -870,3 +870,86 @@ IsBlenderOff = "the blender is off"
         path
     }
 }
+
+/// The recovery tests' and bench's fixture: a smoothie session on sim-aloha
+/// whose banana step fails, and a scripted planner that repairs it with a
+/// kiwi step (one question of the round answered by the task expert).
+pub mod recovery {
+    use super::{completion, smoothie, ScriptedServer};
+    use serde_json::Value;
+    use std::path::Path;
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    pub const KIWI_STEP: &str = r#"```xml
+    <root BTCPP_format="4" main_tree_to_execute="Repair">
+      <BehaviorTree ID="Repair">
+        <Fallback name="kiwi_for_banana">
+          <Sequence>
+            <Condition ID="IsKiwiAvailable"/>
+            <RetryUntilSuccessful num_attempts="3">
+              <Sequence>
+                <Action ID="PutOneKiwiInBlender" name="put one kiwi in the blender"/>
+                <Condition ID="IsKiwiInBlender"/>
+              </Sequence>
+            </RetryUntilSuccessful>
+          </Sequence>
+          <Action ID="InformStaffProblem" name="ask staff: kiwi for banana"/>
+        </Fallback>
+      </BehaviorTree>
+    </root>
+    ```"#;
+
+    pub const QUESTION: &str = "Q1: Is a kiwi a good replacement for the banana?";
+
+    /// The smoothie's planner and experts, and the recovery round's replies.
+    pub fn server() -> ScriptedServer {
+        let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
+        ScriptedServer::start(Box::new(move |path, body: &Value| {
+            let prompt = body["messages"][0]["content"].as_str().unwrap_or_default();
+            let repairing = prompt.contains("(repairing ");
+            let reply = if prompt.contains("one step failed for good") {
+                KIWI_STEP.to_string()
+            } else if repairing && prompt.contains("List the information the tree needs") {
+                if prompt.contains("What is known so far") {
+                    "NONE".to_string()
+                } else {
+                    QUESTION.to_string()
+                }
+            } else if repairing && prompt.contains("You are the Robot Expert") {
+                format!("a) Analysis\nNot about the robot.\nb) Answer\nNONE\nc) Output of questions not answered\n{QUESTION}")
+            } else if repairing && prompt.contains("You are the Task Domain Expert") {
+                "a) Analysis\nThe manual allows a kiwi for a banana.\nb) Answer\nQ1: Yes, a kiwi replaces a banana.\nc) Output of questions not answered\nNONE".to_string()
+            } else if repairing && prompt.contains("Update the behavior tree") {
+                KIWI_STEP.to_string()
+            } else {
+                return plan(path, body);
+            };
+            (200, completion(&reply), Duration::ZERO)
+        }))
+    }
+
+    /// The run session with three kiwis, and every skill sure to succeed but the
+    /// banana's (`banana_success`); with 1.0 the world has no banana, so its step
+    /// fails before any attempt.
+    pub fn session(dir: &Path, url: &str, banana_success: f64) -> std::path::PathBuf {
+        let path = smoothie::run_config(dir, url, "");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let world = "fruit = { strawberry = 4, banana = 3, kiwi = 2 }";
+        assert!(text.contains(world), "the example's world changed");
+        let bananas = if banana_success >= 1.0 { 0 } else { 3 };
+        let text = text.replace(
+            world,
+            &format!("fruit = {{ strawberry = 4, banana = {bananas}, kiwi = 3 }}"),
+        );
+        let success = "success = { PutOneStrawberryInBlender = 0.3, PutOneBananaInBlender = 0.6, PutOneKiwiInBlender = 0.6, CloseBlenderLid = 0.7 }";
+        assert!(text.contains(success), "the example's skills changed");
+        let text = text.replace(
+            success,
+            &format!("success = {{ PutOneStrawberryInBlender = 1.0, PutOneBananaInBlender = {banana_success:?}, PutOneKiwiInBlender = 1.0, CloseBlenderLid = 1.0 }}"),
+        );
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+}

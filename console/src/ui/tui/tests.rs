@@ -408,6 +408,57 @@ fn the_tree_before_it_runs_with_the_estimate_and_the_accept_prompt() {
 }
 
 #[test]
+fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
+    let mut app = session(false);
+    executing(&mut app);
+    app.prompt = Some(Prompt::Repair {
+        review: crate::session::operators::RepairReview {
+            round: 0,
+            failure: "banana_or_staff failed before any attempt (IsBananaAvailable does not hold: 0 banana on the table)".into(),
+            path: "banana_or_staff".into(),
+            old: vec![
+                "<Fallback name=\"banana_or_staff\">".into(),
+                "  <Sequence>…</Sequence>".into(),
+                "</Fallback>".into(),
+            ],
+            new: vec![
+                "<Fallback name=\"kiwi_for_banana\">".into(),
+                "  <Sequence>…</Sequence>".into(),
+                "</Fallback>".into(),
+            ],
+            estimate_old: Some(0.344),
+            estimate_new: Some(0.41),
+            version: 5,
+            tree: "plans/s-test/v5.xml".into(),
+        },
+        note: None,
+    });
+    both_sizes("recovery_prompt", &app);
+    // `e` opens the note; Enter sends it as another round.
+    use crossterm::event::KeyCode;
+    let mut keyed = app.clone();
+    keys(
+        &mut keyed,
+        &[KeyCode::Char('e'), KeyCode::Char('n'), KeyCode::Char('o')],
+    );
+    assert_eq!(
+        keys(&mut keyed, &[KeyCode::Enter]),
+        vec![super::update::Command::Reply(
+            super::operator::Reply::Repair(crate::session::operators::RepairChoice::Note(
+                "no".into()
+            ))
+        )]
+    );
+    let mut keyed = app.clone();
+    assert_eq!(
+        keys(&mut keyed, &[KeyCode::Char('k')]),
+        vec![super::update::Command::Reply(
+            super::operator::Reply::Repair(crate::session::operators::RepairChoice::Keep)
+        )]
+    );
+}
+
+#[test]
 fn the_tree_while_it_runs_with_the_execution_panel_and_an_alert() {
     let mut app = session(false);
     executing(&mut app);

@@ -616,6 +616,26 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.log_line(format!("breakpoint released by {by}; the run goes on"));
             app.exec.paused = None;
         }
+        ExecEvent::RecoveryStarted { .. } | ExecEvent::RunResumed { .. } => {
+            apply_recovery(app, &s.event, out)
+        }
+        ExecEvent::Node(n) => apply_node(app, n),
+        ExecEvent::Stopped { latency_ms } => app.log_line(format!(
+            "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
+        )),
+        ExecEvent::RunEnded { status, .. } => {
+            app.executing = false;
+            app.exec.status = Some(*status);
+            app.exec.action = None;
+            app.tree.running = None;
+        }
+    }
+}
+
+/// A failed step's repair: the alert while the robot holds, and the new tree
+/// (its uids from then on) when the run goes on with it.
+fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
+    match e {
         ExecEvent::RecoveryStarted { failure } => {
             alert(
                 app,
@@ -651,16 +671,7 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
                 app.log_line(format!("{why}; the run goes on at {}", at.path));
             }
         }
-        ExecEvent::Node(n) => apply_node(app, n),
-        ExecEvent::Stopped { latency_ms } => app.log_line(format!(
-            "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
-        )),
-        ExecEvent::RunEnded { status, .. } => {
-            app.executing = false;
-            app.exec.status = Some(*status);
-            app.exec.action = None;
-            app.tree.running = None;
-        }
+        _ => {}
     }
 }
 

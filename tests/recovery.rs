@@ -132,6 +132,7 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
     assert!(tree["xml"].as_str().unwrap().contains("kiwi_for_banana"));
     assert!(tree["xml"].as_str().unwrap().contains("add_strawberries"));
     assert_eq!(v[decided]["decision"], "accept");
+    assert_eq!(v[decided]["round"], 0, "the session's first round");
     assert_eq!(v[decided]["by"], "operator");
     assert_eq!(v[decided]["version"], tree["version"]);
     // The swap: the run resumes at the repaired step, in the new node table.

@@ -23,6 +23,16 @@ pub enum PlanMode {
     Steps,
 }
 
+/// What the planner plans: a whole task, or the repair of a step that failed
+/// during a run (steps mode then asks only the repair's own unset ports, not
+/// the task's counts again, so nothing done is redone).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Scope {
+    #[default]
+    Task,
+    Repair,
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum PlannerError {
     #[error(transparent)]
@@ -33,6 +43,8 @@ pub enum PlannerError {
     Invalid { repairs: u32, errors: String },
     #[error(transparent)]
     Steps(#[from] super::steps::StepsError),
+    #[error("no step of the vocabulary can replace {failed}: {why}")]
+    NoRepair { failed: String, why: String },
 }
 
 pub struct Planner<'a> {
@@ -43,6 +55,7 @@ pub struct Planner<'a> {
     pub max_repairs: u32,
     pub max_questions: usize,
     pub mode: PlanMode,
+    pub scope: Scope,
 }
 
 /// The XML in a reply: a ```xml block, else from `<root` to `</root>`.
@@ -185,6 +198,10 @@ pub struct Failure<'a> {
     pub succeeded: &'a [String],
     /// The root blackboard: key, value.
     pub blackboard: Vec<(String, String)>,
+    /// The action that failed last, if one was tried.
+    pub action: Option<&'a str>,
+    /// The step's conditions judged not to hold before any attempt.
+    pub unmet: Vec<String>,
 }
 
 #[derive(Serialize)]
@@ -306,7 +323,8 @@ impl Planner<'_> {
 
     /// Recovery: the subtree that replaces `failed` (at `failure.path` of the
     /// running `tree`), validated and repaired as every tree is. In steps mode
-    /// the step list is drafted for the failure as for a new task.
+    /// the failed step is enabled or replaced by another step (see
+    /// `repair_steps`).
     pub fn repair_failure(
         &self,
         instruction: &str,
@@ -316,11 +334,7 @@ impl Planner<'_> {
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
         if self.mode == PlanMode::Steps {
-            let task = format!(
-                "{instruction}: redo the step that failed ({})",
-                failure.summary
-            );
-            return self.generate_steps(&task);
+            return self.repair_steps(instruction, failed, failure);
         }
         let prompt = self.prompts.render(
             "repair_failure.j2",
@@ -507,6 +521,7 @@ mod tests {
             max_repairs: 2,
             max_questions: 5,
             mode,
+            scope: Scope::Task,
         }
     }
 
@@ -626,5 +641,198 @@ mod tests {
         let e = check_tree(&bad, &v);
         assert_eq!(e.len(), 1, "{e:?}");
         assert!(e[0].contains("Fly"), "{e:?}");
+    }
+
+    /// Fruit that can replace each other, a blender lid a pour needs open.
+    fn kitchen() -> Vocabulary {
+        let fruit = |f: &str, name: &str| Entry {
+            id: format!("PutOne{f}InBlender"),
+            description: format!("pick one {name} piece and drop it into the blender jar"),
+            precondition: Some(format!("Is{f}Available")),
+            verify: Some(format!("Is{f}InBlender")),
+            count: Some(format!("How many {name} pieces?")),
+            ..Entry::default()
+        };
+        let cond = |id: &str, d: &str| Entry::plain(id, d);
+        Vocabulary {
+            actions: vec![
+                Entry::plain("InformStaffProblem", "alert the staff"),
+                fruit("Banana", "banana"),
+                Entry {
+                    verify: Some("IsBlenderLidOpen".into()),
+                    ..Entry::plain("OpenBlenderLid", "take the lid off the blender jar")
+                },
+                fruit("Kiwi", "kiwi"),
+                Entry {
+                    precondition: Some("IsBlenderLidOpen".into()),
+                    verify: Some("IsMilkInBlender".into()),
+                    ports: vec![crate::dialogue::vocabulary::Port {
+                        name: "amount_ml".into(),
+                        question: "How much milk?".into(),
+                        values: crate::dialogue::vocabulary::PortValues::Number,
+                    }],
+                    ..Entry::plain("PourMilk", "pour milk into the blender jar")
+                },
+                Entry::plain("SwitchBlenderOn", "start the blender"),
+                fruit("Strawberry", "strawberry"),
+            ],
+            conditions: vec![
+                cond("IsBananaAvailable", "a banana piece is on the counter"),
+                cond("IsStrawberryAvailable", "a strawberry is on the counter"),
+                cond("IsStrawberryInBlender", "the strawberry is in the jar"),
+                cond("IsBananaInBlender", "the banana piece is in the jar"),
+                cond("IsKiwiAvailable", "a kiwi piece is on the counter"),
+                cond("IsKiwiInBlender", "the kiwi piece is in the jar"),
+                cond("IsBlenderLidOpen", "the jar is open"),
+                cond("IsMilkInBlender", "milk is in the jar"),
+            ],
+            staff: Some("InformStaffProblem".into()),
+            scripts: false,
+        }
+    }
+
+    /// The failed step's subtree as recovery hands it over: the step of `id`
+    /// compiled, its Selector as a document of its own.
+    fn failed_step(v: &Vocabulary, step: &str) -> String {
+        let list = super::super::steps::parse(&format!("1. {step}\n"), v).unwrap();
+        let xml = super::super::steps::compile(&list, v, "t").unwrap();
+        let doc = crate::bt::parse_document(&xml, "t.xml").unwrap();
+        let mut node = doc.main_tree().unwrap().root().unwrap();
+        while node.tag() != "Selector" {
+            node = &node.children[0];
+        }
+        crate::bt::splice::as_document(node, "Failed")
+    }
+
+    fn failure<'a>(unmet: &[&str], action: Option<&'a str>) -> Failure<'a> {
+        Failure {
+            path: "Make/Repeat/Selector",
+            summary: "it failed",
+            attempts: vec!["PourMilk with skills (attempt 1 of 3), ended FAILURE".into()],
+            succeeded: &[],
+            blackboard: vec![],
+            action,
+            unmet: unmet.iter().map(|s| s.to_string()).collect(),
+        }
+    }
+
+    #[test]
+    fn a_step_whose_precondition_another_step_verifies_is_enabled_without_a_call() {
+        let (llm, prompts, v) = (
+            Scripted::new(vec![]),
+            Prompts::load(None).unwrap(),
+            kitchen(),
+        );
+        let p = planner(&llm, &prompts, &v, PlanMode::Steps);
+        let failed = failed_step(&v, "PourMilk amount_ml=200");
+        let (xml, _) = p
+            .repair_failure(
+                "Make a shake",
+                "",
+                &failed,
+                &failure(&["IsBlenderLidOpen"], None),
+                &mut |_, _| {},
+            )
+            .unwrap();
+        let list = super::super::steps::decompile(&xml, &v).unwrap();
+        assert_eq!(
+            super::super::steps::render(&list),
+            "1. OpenBlenderLid\n2. PourMilk amount_ml=200\n",
+            "the lid first, then the pour again with its amount"
+        );
+        assert!(llm.prompts.lock().unwrap().is_empty(), "no model call");
+        assert!(xml.contains("OpenBlenderLid first, then PourMilk"), "{xml}");
+    }
+
+    #[test]
+    fn a_step_is_replaced_by_the_close_step_the_model_chooses_and_nothing_is_asked_again() {
+        let llm = Scripted::new(vec!["PutOneKiwiInBlender".into()]);
+        let (prompts, v) = (Prompts::load(None).unwrap(), kitchen());
+        let p = Planner {
+            scope: Scope::Repair,
+            ..planner(&llm, &prompts, &v, PlanMode::Steps)
+        };
+        let failed = failed_step(&v, "PutOneBananaInBlender x2");
+        let why = failure(&["IsBananaAvailable"], None);
+        let (xml, _) = p
+            .repair_failure("Make a smoothie", "", &failed, &why, &mut |_, _| {})
+            .unwrap();
+        let list = super::super::steps::decompile(&xml, &v).unwrap();
+        // Once: the repair stands for the one cycle of the banana's Repeat that failed.
+        assert_eq!(
+            super::super::steps::render(&list),
+            "1. PutOneKiwiInBlender x1\n"
+        );
+        let sent = llm.prompts.lock().unwrap().clone();
+        assert_eq!(sent.len(), 1, "one choice");
+        assert!(
+            sent[0].contains("PutOneBananaInBlender (pick one banana piece and drop it into the blender jar), because this did not hold: a banana piece is on the counter."),
+            "{}",
+            sent[0]
+        );
+        // The closest first, those about as close only (not the lid or the
+        // milk), and a way to decline.
+        let listed: Vec<&str> = sent[0]
+            .lines()
+            .filter_map(|l| l.strip_prefix("- "))
+            .map(|l| l.split(' ').next().unwrap())
+            .collect();
+        assert_eq!(
+            listed,
+            ["PutOneKiwiInBlender", "PutOneStrawberryInBlender", "none"],
+            "{}",
+            sent[0]
+        );
+        // A repair asks no count again (a task would: every fruit's).
+        let (qs, _) = p.analyze("Make a smoothie", &xml, &[]).unwrap();
+        assert!(qs.is_empty(), "{qs:?}");
+        let task = Planner {
+            scope: Scope::Task,
+            ..planner_of(&p)
+        };
+        assert!(!task
+            .analyze("Make a smoothie", &xml, &[])
+            .unwrap()
+            .0
+            .is_empty());
+    }
+
+    #[test]
+    fn a_step_the_model_replaces_by_none_or_that_failed_its_attempts_is_no_repair() {
+        let llm = Scripted::new(vec!["none".into()]);
+        let (prompts, v) = (Prompts::load(None).unwrap(), kitchen());
+        let p = planner(&llm, &prompts, &v, PlanMode::Steps);
+        let failed = failed_step(&v, "PutOneBananaInBlender x2");
+        let repair = |f: Failure<'_>| {
+            p.repair_failure("Make a smoothie", "", &failed, &f, &mut |_, _| {})
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            repair(failure(&["IsBananaAvailable"], None)),
+            "no step of the vocabulary can replace PutOneBananaInBlender: the planner took none of PutOneKiwiInBlender, PutOneStrawberryInBlender"
+        );
+        assert_eq!(
+            repair(failure(&[], Some("PutOneBananaInBlender"))),
+            "no step of the vocabulary can replace PutOneBananaInBlender: it failed 1 attempt, and steps mode replaces only a step whose precondition did not hold"
+        );
+        assert_eq!(
+            llm.prompts.lock().unwrap().len(),
+            1,
+            "no call for the second"
+        );
+    }
+
+    fn planner_of<'a>(p: &Planner<'a>) -> Planner<'a> {
+        Planner {
+            llm: p.llm,
+            model: p.model,
+            prompts: p.prompts,
+            vocabulary: p.vocabulary,
+            max_repairs: p.max_repairs,
+            max_questions: p.max_questions,
+            mode: p.mode,
+            scope: p.scope,
+        }
     }
 }

@@ -4,7 +4,7 @@
 use minijinja::Environment;
 use std::path::Path;
 
-pub const TEMPLATES: [(&str, &str); 11] = [
+pub const TEMPLATES: [(&str, &str); 12] = [
     (
         "generate_bt.j2",
         include_str!("../../../prompts/generate_bt.j2"),
@@ -33,6 +33,10 @@ pub const TEMPLATES: [(&str, &str); 11] = [
     (
         "include_step.j2",
         include_str!("../../../prompts/include_step.j2"),
+    ),
+    (
+        "replace_step.j2",
+        include_str!("../../../prompts/replace_step.j2"),
     ),
     (
         "update_steps.j2",

@@ -49,7 +49,7 @@ pub enum StepsError {
     NoStaff,
 }
 
-fn lark_str(s: &str) -> String {
+pub(super) fn lark_str(s: &str) -> String {
     let e = s
         .replace('\\', "\\\\")
         .replace('"', "\\\"")

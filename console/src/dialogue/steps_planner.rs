@@ -4,16 +4,67 @@
 //! call: every unset parameter the instruction does not state is asked, in one
 //! turn. UpdateBT: each answer to a parameter question becomes that parameter's
 //! value, read by the model under the parameter's grammar; an operator's note
-//! has the step list rewritten.
+//! has the step list rewritten. Recovery: the failed step is enabled by the step
+//! that brings its unmet precondition about, or replaced by the first other
+//! step the model chooses among the closest ones.
 
 use super::cascade::Answered;
-use super::planner::{check_tree, Planner, PlannerError};
+use super::planner::{check_tree, Failure, Planner, PlannerError, Scope};
 use super::questions::Question;
-use super::steps::{self, Candidate, Step};
+use super::steps::{self, Candidate, Param, Step, Target};
+use super::vocabulary::Entry;
+use crate::bt::model::Node;
 use minijinja::context;
+use std::collections::BTreeSet;
 
 /// A one-word decision.
 const YES_NO: &str = "start: \" yes\" | \" no\"\n";
+
+/// Other steps a repair offers the model to choose from, closest first.
+const REPAIR_ALTERNATIVES: usize = 3;
+
+/// The lower-case words of a description.
+fn word_set(s: &str) -> BTreeSet<String> {
+    s.split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
+        .collect()
+}
+
+/// Shared words over all words of two descriptions (Jaccard), 0 to 1.
+fn closeness(a: &str, b: &str) -> f64 {
+    let (a, b) = (word_set(a), word_set(b));
+    let all = a.union(&b).count();
+    if all == 0 {
+        return 0.0;
+    }
+    a.intersection(&b).count() as f64 / all as f64
+}
+
+/// The first leaf of `node` (depth first) whose ID `step` accepts.
+fn step_leaf<'n>(node: &'n Node, step: &dyn Fn(&str) -> bool) -> Option<&'n Node> {
+    if node.children.is_empty() && step(&node.id) {
+        return Some(node);
+    }
+    node.children.iter().find_map(|c| step_leaf(c, step))
+}
+
+/// One run of `a` with the port values of `from` it shares.
+fn once(a: &Entry, from: &[(String, String)]) -> Step {
+    Step::Action {
+        id: a.id.clone(),
+        count: None,
+        ports: a
+            .ports
+            .iter()
+            .filter_map(|p| {
+                from.iter()
+                    .find(|(k, _)| *k == p.name)
+                    .map(|(k, v)| (k.clone(), v.clone()))
+            })
+            .collect(),
+    }
+}
 
 impl Planner<'_> {
     fn step_prompt_vars(&self) -> (Vec<&super::vocabulary::Entry>, Vec<&str>) {
@@ -157,7 +208,11 @@ impl Planner<'_> {
         answers: &[Answered],
     ) -> Result<(Vec<Question>, usize), PlannerError> {
         let list = steps::decompile(tree, self.vocabulary)?;
-        let candidates = self.open_candidates(&list, answers);
+        let candidates: Vec<Candidate> = self
+            .open_candidates(&list, answers)
+            .into_iter()
+            .filter(|c| self.scope == Scope::Task || unset_port(&list, c))
+            .collect();
         let settled: Vec<usize> = self
             .stated(instruction, &list, &candidates, answers)
             .into_iter()
@@ -230,5 +285,154 @@ impl Planner<'_> {
             },
         )?;
         self.steps_from("update", instruction, prompt, on_repair)
+    }
+
+    /// Recovery in steps mode. When a precondition of the failed step did not
+    /// hold and a step of the vocabulary verifies exactly that condition, that
+    /// step goes first and the failed one runs again ("open the lid, then
+    /// pour"), with no model call. When none does, the model chooses among
+    /// the other step actions about as close in description as the closest
+    /// (a kiwi for a banana), closest first, or none. Either runs once where
+    /// the failed step ran (one cycle of its `Repeat`), with the failed step's
+    /// port values where it has the same ports. A step that failed its
+    /// attempts is not repaired here: its staff fallback runs.
+    pub(super) fn repair_steps(
+        &self,
+        instruction: &str,
+        failed_xml: &str,
+        failure: &Failure<'_>,
+    ) -> Result<(String, u32), PlannerError> {
+        let v = self.vocabulary;
+        let doc = crate::bt::parse_document(failed_xml, "failed.xml").map_err(|e| {
+            PlannerError::Steps(steps::StepsError::NotSteps {
+                at: failure.path.to_string(),
+                message: e.to_string(),
+            })
+        })?;
+        // The action that failed, else (nothing was tried) the step's action.
+        let root = doc.main_tree().and_then(|t| t.root());
+        let leaf = failure
+            .action
+            .and_then(|want| root.and_then(|r| step_leaf(r, &|id| id == want)))
+            .or_else(|| {
+                root.and_then(|r| step_leaf(r, &|id| v.step_actions().any(|a| a.id == id)))
+            });
+        let no_step = || PlannerError::NoRepair {
+            failed: failure.path.to_string(),
+            why: "it holds no step action of the vocabulary".into(),
+        };
+        let leaf = leaf.ok_or_else(no_step)?;
+        let failed = v
+            .step_actions()
+            .find(|a| a.id == leaf.id)
+            .ok_or_else(no_step)?;
+        let ports: Vec<(String, String)> = failed
+            .ports
+            .iter()
+            .filter_map(|p| {
+                leaf.attr_value(&p.name)
+                    .map(|val| (p.name.clone(), val.to_string()))
+            })
+            .collect();
+        for cond in &failure.unmet {
+            let enabler = v
+                .step_actions()
+                .find(|e| e.id != failed.id && e.verify.as_deref() == Some(cond.as_str()));
+            if let Some(e) = enabler {
+                tracing::info!(failed = %failed.id, step = %e.id, "repair: {cond} first");
+                let list = [once(e, &[]), once(failed, &ports)];
+                let title = format!("{} first, then {}", e.id, failed.id);
+                return Ok((self.compiled(&list, &title)?, 0));
+            }
+        }
+        // A step that can be done but failed its attempts is no case for
+        // another step (a lid for a banana): the staff is told, as before.
+        let Some(cond) = failure.unmet.first() else {
+            let n = failure.attempts.len();
+            return Err(PlannerError::NoRepair {
+                failed: failed.id.clone(),
+                why: format!(
+                    "it failed {n} attempt{}, and steps mode replaces only a step whose precondition did not hold",
+                    if n == 1 { "" } else { "s" }
+                ),
+            });
+        };
+        let why = format!(
+            "this did not hold: {}",
+            v.conditions
+                .iter()
+                .find(|c| &c.id == cond)
+                .map_or(cond.as_str(), |c| c.description.as_str())
+        );
+        let mut others: Vec<(f64, &Entry)> = v
+            .step_actions()
+            .filter(|e| e.id != failed.id)
+            .map(|e| (closeness(&failed.description, &e.description), e))
+            .filter(|(c, _)| *c > 0.0)
+            .collect();
+        // Stable: ties keep the vocabulary's order. Only steps about as close
+        // as the closest are offered (a kiwi or a strawberry for a banana, not
+        // the lid).
+        others.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let best = others.first().map_or(0.0, |(c, _)| *c);
+        let options: Vec<&Entry> = others
+            .into_iter()
+            .filter(|(c, _)| *c >= best / 2.0)
+            .take(REPAIR_ALTERNATIVES)
+            .map(|(_, e)| e)
+            .collect();
+        if options.is_empty() {
+            return Err(PlannerError::NoRepair {
+                failed: failed.id.clone(),
+                why: "no other step action is like it".into(),
+            });
+        }
+        let prompt = self.prompts.render(
+            "replace_step.j2",
+            context! {
+                instruction => instruction,
+                failed => failed.id,
+                failed_description => failed.description,
+                why => why,
+                options => options,
+            },
+        )?;
+        let grammar = options
+            .iter()
+            .map(|e| steps::lark_str(&e.id))
+            .chain(std::iter::once("\"none\"".to_string()))
+            .collect::<Vec<_>>()
+            .join(" | ");
+        let reply = self.ask("recovery", prompt, Some(format!("start: {grammar}\n")))?;
+        let chosen = options.iter().find(|e| e.id == reply.trim());
+        tracing::info!(failed = %failed.id, reply = %reply.trim(), "repair: the step to take its place");
+        match chosen {
+            Some(e) => {
+                let title = format!("{} for {}", e.id, failed.id);
+                Ok((self.compiled(&[once(e, &ports)], &title)?, 0))
+            }
+            None => Err(PlannerError::NoRepair {
+                failed: failed.id.clone(),
+                why: format!(
+                    "the planner took none of {}",
+                    options
+                        .iter()
+                        .map(|e| e.id.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            }),
+        }
+    }
+}
+
+/// In a repair, only a port the repair's own step leaves unset is asked.
+fn unset_port(list: &[Step], c: &Candidate) -> bool {
+    match (&c.target, &c.param) {
+        (Target::Step(i), Param::Port(name)) => matches!(
+            list.get(*i),
+            Some(Step::Action { ports, .. }) if !ports.iter().any(|(k, _)| k == name)
+        ),
+        _ => false,
     }
 }

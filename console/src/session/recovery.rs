@@ -10,7 +10,7 @@ use super::operators::{RepairChoice, RepairReview, SessionOperator};
 use super::runner::Runner;
 use crate::bt::engine::{build_tree, BuildOptions};
 use crate::bt::{splice, Document, Span};
-use crate::dialogue::planner::{check_tree, Failure, Planner};
+use crate::dialogue::planner::{check_tree, Failure, Planner, Scope};
 use crate::dialogue::prompts::Prompts;
 use crate::dialogue::run::{Decision, Dialogue, Limits, Operator, Outcome, Start};
 use crate::dialogue::{Answered, Question};
@@ -150,7 +150,8 @@ impl<'r> SessionRecovery<'r> {
 
     /// The whole round: proposal, questions, the operator's word.
     fn round(&mut self, failure: FailureContext) -> RecoveryDecision {
-        let round = self.rounds_before + self.repairs;
+        // Counted from 0; `begin` has counted this run's round already.
+        let round = self.rounds_before + self.repairs.saturating_sub(1);
         match self.propose(round, &failure) {
             Ok(d) => d,
             Err(why) => {
@@ -198,6 +199,13 @@ impl<'r> SessionRecovery<'r> {
             attempts: attempts.clone(),
             succeeded: &failure.succeeded,
             blackboard,
+            action: failure.failed_action.as_deref(),
+            unmet: failure
+                .checks
+                .iter()
+                .filter(|v| v.verdict != crate::exec::VerdictKind::Holds)
+                .map(|v| v.condition.clone())
+                .collect(),
         };
         let planner = Planner {
             llm: llm.as_ref(),
@@ -207,6 +215,7 @@ impl<'r> SessionRecovery<'r> {
             max_repairs: ps.max_repairs,
             max_questions: ps.max_questions,
             mode: runner.config.plan_mode(),
+            scope: Scope::Repair,
         };
         let started = Instant::now();
         let budget = Duration::from_secs_f64(self.settings.budget_s);
@@ -377,6 +386,7 @@ fn planner_copy<'a>(p: &Planner<'a>) -> Planner<'a> {
         max_repairs: p.max_repairs,
         max_questions: p.max_questions,
         mode: p.mode,
+        scope: p.scope,
     }
 }
 

@@ -535,6 +535,7 @@ impl Runner {
                 max_repairs: ps.max_repairs,
                 max_questions: ps.max_questions,
                 mode: self.config.plan_mode(),
+                scope: crate::dialogue::planner::Scope::Task,
             },
             experts: &mut experts,
             operator,

@@ -20,7 +20,16 @@ pub struct NodeTally {
 }
 
 impl NodeTally {
-    fn count(&mut self, ok: bool) {
+    /// Another tally of the same node (a step before and after a tree swap).
+    pub fn add(&mut self, o: &NodeTally) {
+        self.attempts += o.attempts;
+        self.successes += o.successes;
+        self.failures += o.failures;
+        self.time_s += o.time_s;
+        self.skipped += o.skipped;
+    }
+
+    pub fn count(&mut self, ok: bool) {
         self.attempts += 1;
         if ok {
             self.successes += 1;

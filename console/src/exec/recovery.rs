@@ -276,10 +276,17 @@ pub fn staff_points(tree: &Tree) -> Vec<(u32, u32)> {
         .collect()
 }
 
-/// The run's events a failure context is gathered from, the newest last.
+/// The run's events a failure context is gathered from, the newest last, each
+/// with its number; when each node was last entered (from IDLE), so a failure
+/// is told with the attempts of its step's last entry only (cycle 2 of a
+/// `Repeat`, not cycle 1's success).
 #[derive(Default)]
 pub(super) struct History {
-    events: std::collections::VecDeque<ExecEvent>,
+    events: std::collections::VecDeque<(u64, ExecEvent)>,
+    seq: u64,
+    entered: std::collections::HashMap<u32, u64>,
+    /// Actions that ended SUCCESS in trees swapped out by a repair.
+    done_before: Vec<String>,
 }
 
 /// Enough for a few steps' attempts; older ones are of no use to a repair.
@@ -287,6 +294,16 @@ const HISTORY: usize = 512;
 
 impl History {
     pub fn push(&mut self, e: &ExecEvent) {
+        self.seq += 1;
+        if let ExecEvent::Node(crate::bt::engine::NodeEvent::Transition {
+            uid,
+            from: Status::Idle,
+            ..
+        }) = e
+        {
+            self.entered.insert(*uid, self.seq);
+            return;
+        }
         let keep = matches!(
             e,
             ExecEvent::ActionStarted { .. }
@@ -299,8 +316,38 @@ impl History {
             if self.events.len() == HISTORY {
                 self.events.pop_front();
             }
-            self.events.push_back(e.clone());
+            self.events.push_back((self.seq, e.clone()));
         }
+    }
+
+    /// A repaired tree replaces the running one: its uids are new, so what
+    /// happened before is kept only as the actions that succeeded.
+    pub fn rebase(&mut self) {
+        let done = self.succeeded();
+        for id in done {
+            if !self.done_before.contains(&id) {
+                self.done_before.push(id);
+            }
+        }
+        self.events.clear();
+        self.entered.clear();
+    }
+
+    fn succeeded(&self) -> Vec<String> {
+        let mut out = self.done_before.clone();
+        for (_, e) in &self.events {
+            if let ExecEvent::ActionEnded {
+                id,
+                status: Status::Success,
+                ..
+            } = e
+            {
+                if !out.contains(id) {
+                    out.push(id.clone());
+                }
+            }
+        }
+        out
     }
 
     /// The failure at `fallback` (holding `staff`) as a planner is told it.
@@ -311,11 +358,12 @@ impl History {
         staff: u32,
         images: Vec<ImageRef>,
     ) -> FailureContext {
-        let inside = |uid: u32| within(tree, uid, fallback);
+        let since = self.entered.get(&fallback).copied().unwrap_or(0);
+        let inside = |seq: u64, uid: u32| seq >= since && within(tree, uid, fallback);
         let mut attempts: Vec<Attempt> = Vec::new();
-        let mut succeeded: Vec<String> = Vec::new();
         let mut checks: Vec<VerdictLine> = Vec::new();
-        for e in &self.events {
+        for (seq, e) in &self.events {
+            let seq = *seq;
             match e {
                 ExecEvent::ActionStarted {
                     uid,
@@ -323,7 +371,7 @@ impl History {
                     policy,
                     attempt,
                     ..
-                } if inside(*uid) => attempts.push(Attempt {
+                } if inside(seq, *uid) => attempts.push(Attempt {
                     uid: *uid,
                     action: id.clone(),
                     policy: policy.clone(),
@@ -335,7 +383,7 @@ impl History {
                 }),
                 ExecEvent::ActionEnded {
                     uid, status, end, ..
-                } if inside(*uid) => {
+                } if inside(seq, *uid) => {
                     if let Some(a) = attempts.iter_mut().rev().find(|a| a.uid == *uid) {
                         a.end = Some(*end);
                         a.status = Some(*status);
@@ -348,7 +396,7 @@ impl History {
                     verdict,
                     reason,
                     ..
-                } if inside(*uid) => {
+                } if inside(seq, *uid) => {
                     let line = VerdictLine {
                         condition: id.clone(),
                         checker: checker.clone(),
@@ -360,28 +408,22 @@ impl History {
                         None => checks.push(line),
                     }
                 }
-                ExecEvent::PluginFault { uid, error } if inside(*uid) => {
+                ExecEvent::PluginFault { uid, error } if inside(seq, *uid) => {
                     if let Some(a) = attempts.last_mut() {
                         a.fault = Some(error.clone());
                     }
                 }
-                ExecEvent::Refused { uid, reason, .. } if inside(*uid) => {
+                ExecEvent::Refused { uid, reason, .. } if inside(seq, *uid) => {
                     if let Some(a) = attempts.last_mut() {
                         a.fault = Some(format!("refused at the robot edge: {reason}"));
-                    }
-                }
-                ExecEvent::ActionEnded {
-                    id,
-                    status: Status::Success,
-                    ..
-                } => {
-                    if !succeeded.contains(id) {
-                        succeeded.push(id.clone());
                     }
                 }
                 _ => {}
             }
         }
+        // What ended SUCCESS (in this step's last entry too: the policy's part
+        // was done even where its check then failed).
+        let succeeded = self.succeeded();
         let info = tree.info(fallback);
         FailureContext {
             uid: fallback,

@@ -827,6 +827,7 @@ impl Executor {
             )
             .map_err(|e| e.to_string())?;
         self.tree = tree;
+        self.history.rebase();
         (self.retry_of, self.repeat_of) = nearest_counters(&self.tree);
         self.install_hooks();
         Ok(first)

@@ -6,7 +6,7 @@
 use crate::bt::engine::{path_in, Category, NodeEvent, PathStep};
 use crate::bt::render;
 use crate::dialogue::DialogueEvent;
-use crate::exec::record::Tallies;
+use crate::exec::record::{NodeTally, Tallies};
 use crate::exec::{ExecEvent, NodeRow};
 use crate::session::{Bus, Event, SessionEvent};
 use std::collections::BTreeMap;
@@ -82,7 +82,7 @@ impl Printer {
                         printed.runs.push(Trace::new(nodes));
                     }
                     if let Some(t) = printed.runs.last_mut() {
-                        t.observe(&s.event);
+                        t.observe(s.t, &s.event);
                     }
                 }
                 if printed.write_error.is_some() {
@@ -152,6 +152,11 @@ const MAX_FIELD: usize = 2000;
 pub struct Trace {
     labels: BTreeMap<u32, String>,
     pub tallies: Tallies,
+    /// The tallies of trees a repair swapped out, by label (their uids are
+    /// not the running tree's).
+    earlier: Vec<(String, NodeTally)>,
+    /// Each swap's time and the labels of the tree it replaced.
+    swaps: Vec<(f64, BTreeMap<u32, String>)>,
 }
 
 /// Leaves by name, other nodes by their path (as `Tree::path` writes it).
@@ -193,12 +198,41 @@ impl Trace {
             .unwrap_or_else(|| format!("uid {uid}"))
     }
 
-    pub fn observe(&mut self, e: &ExecEvent) {
+    pub fn observe(&mut self, t: f64, e: &ExecEvent) {
+        if let ExecEvent::RunResumed { nodes, .. } = e {
+            if !nodes.is_empty() {
+                let before = std::mem::take(&mut self.tallies.nodes);
+                for (uid, tally) in before {
+                    self.earlier.push((self.label(uid), tally));
+                }
+                let old = std::mem::replace(&mut self.labels, labels(nodes));
+                self.swaps.push((t, old));
+            }
+        }
         self.tallies.observe(e);
     }
 
+    /// The run's verified outcomes; one decided by a swap's time (the robot
+    /// holds from the failure to the swap) is counted under its label in the
+    /// tree it ran in.
     pub fn add_outcomes(&mut self, outcomes: &[crate::exec::record::Outcome]) {
-        self.tallies.add_outcomes(outcomes);
+        let mut now = Vec::new();
+        for o in outcomes {
+            match self.swaps.iter().find(|(t, _)| o.t_s <= *t) {
+                Some((_, labels)) => {
+                    let label = labels
+                        .get(&o.uid)
+                        .cloned()
+                        .unwrap_or_else(|| format!("uid {}", o.uid));
+                    let mut tally = NodeTally::default();
+                    tally.time_s = o.duration_s;
+                    tally.count(o.success);
+                    self.earlier.push((label, tally));
+                }
+                None => now.push(o.clone()),
+            }
+        }
+        self.tallies.add_outcomes(&now);
     }
 
     pub fn table(&self) -> String {
@@ -206,8 +240,20 @@ impl Trace {
             "{:<50} {:>5} {:>3} {:>5} {:>7}\n",
             "node (action ok = verified)", "calls", "ok", "fail", "time"
         );
-        for (uid, t) in &self.tallies.nodes {
-            let label = self.label(*uid);
+        // One row per label: a step's tally before a swap and after it add up.
+        let mut rows: Vec<(String, NodeTally)> = Vec::new();
+        let now = self
+            .tallies
+            .nodes
+            .iter()
+            .map(|(uid, t)| (self.label(*uid), *t));
+        for (label, t) in self.earlier.iter().cloned().chain(now) {
+            match rows.iter_mut().find(|(l, _)| *l == label) {
+                Some((_, r)) => r.add(&t),
+                None => rows.push((label, t)),
+            }
+        }
+        for (label, t) in &rows {
             s += &format!(
                 "{:<50} {:>5} {:>3} {:>5} {:>6.2}s",
                 label.chars().take(50).collect::<String>(),

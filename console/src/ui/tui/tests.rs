@@ -434,6 +434,26 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
         note: None,
     });
     both_sizes("recovery_prompt", &app);
+    // A whole step each side (the demo's banana and kiwi, 12 lines each): the
+    // diff is cut, the key line stays, and the tree stays in view above it.
+    let mut long = app.clone();
+    if let Some(Prompt::Repair { review, .. }) = &mut long.prompt {
+        let step = |f: &str| -> Vec<String> {
+            (0..12)
+                .map(|i| format!("  <Node n=\"{i}\" of=\"{f}\"/>"))
+                .collect()
+        };
+        review.old = step("banana");
+        review.new = step("kiwi");
+    }
+    let text = format!("{:?}", screen(&long, 80, 24).backend());
+    assert!(text.contains("k keep it and go on"), "{text}");
+    assert!(text.contains("more lines (t shows the tree)"), "{text}");
+    assert!(text.contains("┌ tree v1"), "{text}");
+    insta::assert_snapshot!(
+        "recovery_prompt_long_80x24",
+        screen(&long, 80, 24).backend()
+    );
     // `e` opens the note; Enter sends it as another round.
     use crossterm::event::KeyCode;
     let mut keyed = app.clone();
@@ -708,4 +728,115 @@ fn an_exec_stream_shows_its_node_table_as_the_tree() {
     let text = format!("{:?}", screen(&app, 80, 24).backend().buffer());
     assert!(text.contains("add_bananas (Repeat)"), "{text}");
     assert!(text.contains("was SKIPPED"), "{text}");
+}
+
+/// A repair round shows its trees while the robot holds; a kept repair marks
+/// only its own lines as new, and a declined one gives the view back the tree
+/// that goes on running, with its statuses.
+#[test]
+fn the_tree_view_follows_a_repair_kept_or_declined() {
+    let x = |t: f64, e: ExecEvent| Event::exec(t, e);
+    let failure: crate::exec::recovery::FailureContext =
+        serde_json::from_value(serde_json::json!({
+            "uid": 3, "id": "Fallback", "path": "banana_or_staff", "line": 9, "col": 7,
+            "staff_uid": 9, "attempts": [], "succeeded": [], "blackboard": []
+        }))
+        .unwrap();
+    let mut app = session(false);
+    executing(&mut app);
+    let (version, nodes, marks) = (
+        app.tree.version,
+        app.tree.nodes.clone(),
+        app.tree.marks.clone(),
+    );
+    assert!(marks.is_some());
+    let rows: Vec<crate::exec::NodeRow> = nodes
+        .iter()
+        .map(|n| crate::exec::NodeRow {
+            uid: n.uid,
+            parent: n.parent,
+            kind: n.category,
+            id: n.id.clone(),
+            name: n.name.clone(),
+            line: n.span.line,
+        })
+        .collect();
+    let round = |app: &mut App| {
+        super::update::apply(
+            app,
+            &x(
+                5.0,
+                ExecEvent::RecoveryStarted {
+                    failure: failure.clone(),
+                },
+            ),
+        );
+        // The round's proposal, a document of the step alone.
+        super::update::apply(
+            app,
+            &d(DialogueEvent::Tree {
+                turn: 1000,
+                version: version + 1,
+                repairs: 0,
+                path: None,
+                xml: r#"<root BTCPP_format="4" main_tree_to_execute="R"><BehaviorTree ID="R"><Action ID="PutOneKiwiInBlender"/></BehaviorTree></root>"#.into(),
+            }),
+        );
+        assert_eq!(
+            app.tree.nodes.len(),
+            1,
+            "the proposal is shown while the robot holds"
+        );
+    };
+    let resumed = |replaced: Option<u32>, nodes: Vec<crate::exec::NodeRow>| {
+        x(
+            5.0,
+            ExecEvent::RunResumed {
+                at: crate::exec::events::ResumedAt {
+                    uid: 3,
+                    id: "Fallback".into(),
+                    path: "banana_or_staff".into(),
+                },
+                replaced,
+                tree: "plans/s-test/v3.xml".into(),
+                version: if replaced.is_some() { version + 2 } else { 0 },
+                nodes,
+                note: replaced.is_none().then(|| "not offered".into()),
+            },
+        )
+    };
+    // Declined: the running tree comes back as it was.
+    let mut declined = app.clone();
+    round(&mut declined);
+    super::update::apply(&mut declined, &resumed(None, Vec::new()));
+    let dbg = |v: &dyn std::fmt::Debug| format!("{v:?}");
+    assert_eq!(dbg(&declined.tree.nodes), dbg(&nodes));
+    assert_eq!(declined.tree.version, version);
+    assert_eq!(dbg(&declined.tree.marks), dbg(&marks), "with its statuses");
+    assert!(declined.tree.changed.is_empty());
+    // Kept: the round's last tree (the running one, a step renamed) is the one
+    // the run resumes with; its one new line is marked, its ports are kept.
+    let mut kept = app.clone();
+    round(&mut kept);
+    super::update::apply(
+        &mut kept,
+        &d(DialogueEvent::Tree {
+            turn: 1000,
+            version: version + 2,
+            repairs: 0,
+            path: Some("plans/s-test/v3.xml".into()),
+            xml: smoothie().replace("strawberry_or_staff", "kiwi_for_strawberry"),
+        }),
+    );
+    let mut new_rows = rows.clone();
+    new_rows[2].name = Some("kiwi_for_strawberry".into());
+    super::update::apply(&mut kept, &resumed(Some(3), new_rows));
+    assert_eq!(kept.tree.version, version + 2);
+    assert_eq!(kept.tree.changed, [3].into_iter().collect());
+    assert!(!nodes[1].ports.is_empty());
+    assert_eq!(
+        dbg(&kept.tree.nodes[1].ports),
+        dbg(&nodes[1].ports),
+        "the Repeat keeps its num_cycles"
+    );
 }

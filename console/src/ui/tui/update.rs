@@ -264,22 +264,33 @@ fn labels(nodes: &[crate::bt::engine::NodeInfo]) -> Vec<(u32, String)> {
         .collect()
 }
 
+/// The uids of `nodes` whose labels `before` does not have (none when there
+/// is nothing before).
+fn changed(
+    before: &[crate::bt::engine::NodeInfo],
+    nodes: &[crate::bt::engine::NodeInfo],
+) -> std::collections::BTreeSet<u32> {
+    if before.is_empty() {
+        return Default::default();
+    }
+    let old: std::collections::BTreeSet<String> =
+        labels(before).into_iter().map(|(_, l)| l).collect();
+    labels(nodes)
+        .into_iter()
+        .filter(|(_, l)| !old.contains(l))
+        .map(|(u, _)| u)
+        .collect()
+}
+
 fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
     match crate::session::tree_nodes(xml, file) {
         Ok(nodes) => {
-            let old: std::collections::BTreeSet<String> = labels(&app.tree.nodes)
-                .into_iter()
-                .map(|(_, l)| l)
-                .collect();
-            app.tree.changed = if app.tree.nodes.is_empty() {
-                Default::default()
-            } else {
-                labels(&nodes)
-                    .into_iter()
-                    .filter(|(_, l)| !old.contains(l))
-                    .map(|(u, _)| u)
-                    .collect()
-            };
+            let before = app
+                .tree
+                .before_repair
+                .as_ref()
+                .map_or(&app.tree.nodes, |(_, n, _)| n);
+            app.tree.changed = changed(before, &nodes);
             app.tree.version = version;
             app.tree.nodes = nodes;
             app.tree.marks = None;
@@ -647,6 +658,11 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                 ),
             );
             app.exec.paused = Some((failure.path.clone(), "recovery".into()));
+            app.tree.before_repair = Some((
+                app.tree.version,
+                app.tree.nodes.clone(),
+                app.tree.marks.clone(),
+            ));
         }
         ExecEvent::RunResumed {
             at,
@@ -657,9 +673,28 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
             ..
         } => {
             app.exec.paused = None;
+            let before = app.tree.before_repair.take();
             if replaced.is_some() && !nodes.is_empty() {
-                // The repaired tree: its uids from here on.
-                app.tree.nodes = nodes_of(nodes);
+                // The repaired tree: its uids from here on; its new lines
+                // marked against the tree that ran before. The round's last
+                // tree (read from its document, with its ports) is kept when
+                // it is the one the run resumed with.
+                let same = app.tree.nodes.len() == nodes.len()
+                    && app
+                        .tree
+                        .nodes
+                        .iter()
+                        .zip(nodes)
+                        .all(|(n, r)| n.uid == r.uid && n.id == r.id && n.name == r.name);
+                if !same {
+                    app.tree.nodes = nodes_of(nodes);
+                }
+                if *version > 0 {
+                    app.tree.version = *version;
+                }
+                app.tree.changed = before
+                    .as_ref()
+                    .map_or_else(Default::default, |(_, n, _)| changed(n, &app.tree.nodes));
                 app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
                 app.exec.tallies = Default::default();
                 app.log_line(format!(
@@ -667,6 +702,12 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                     at.path
                 ));
             } else {
+                // The run goes on with the tree it had: the round's proposals
+                // leave the view.
+                if let Some((v, n, m)) = before {
+                    (app.tree.version, app.tree.nodes, app.tree.marks) = (v, n, m);
+                    app.tree.changed.clear();
+                }
                 let why = note.as_deref().unwrap_or("no repair");
                 app.log_line(format!("{why}; the run goes on at {}", at.path));
             }

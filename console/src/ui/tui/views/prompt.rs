@@ -22,10 +22,13 @@ pub fn height(app: &App, area: Rect) -> u16 {
         Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
         Some(Prompt::Review { note: Some(e), .. }) => 3 + e.text.matches('\n').count() as u16,
         Some(Prompt::Repair { review, note }) => {
-            (3 + review.old.len() + review.new.len()) as u16
+            let want = (3 + review.old.len() + review.new.len()) as u16
                 + note
                     .as_ref()
                     .map_or(0, |e| 1 + e.text.matches('\n').count() as u16)
+                + 2;
+            // The tree and the held robot stay in view above a long diff.
+            return want.min(area.height * 2 / 3).max(6);
         }
         Some(_) => 3,
         None => 0,
@@ -190,18 +193,30 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     w,
                 )),
             ];
-            for l in &review.old {
-                lines.push(Line::styled(
-                    fit(&format!("- {l}"), w),
-                    accent(app, Color::Red),
-                ));
-            }
-            for l in &review.new {
-                lines.push(Line::styled(
-                    fit(&format!("+ {l}"), w),
-                    accent(app, Color::Green),
-                ));
-            }
+            let tail = note.as_ref().map_or(1, |e| 1 + e.text.split('\n').count());
+            let room = (area.height as usize).saturating_sub(2 + 2 + tail);
+            let (old, new) = diff_rows(review.old.len(), review.new.len(), room);
+            let side = |lines: &mut Vec<Line>, all: &[String], shown: usize, sign: &str, c| {
+                let cut = shown < all.len();
+                let keep = if cut { shown.saturating_sub(1) } else { shown };
+                for l in &all[..keep] {
+                    lines.push(Line::styled(fit(&format!("{sign} {l}"), w), accent(app, c)));
+                }
+                if cut && shown > 0 {
+                    lines.push(Line::styled(
+                        fit(
+                            &format!(
+                                "{sign} … {} more lines (t shows the tree)",
+                                all.len() - keep
+                            ),
+                            w,
+                        ),
+                        accent(app, c),
+                    ));
+                }
+            };
+            side(&mut lines, &review.old, old, "-", Color::Red);
+            side(&mut lines, &review.new, new, "+", Color::Green);
             match note {
                 Some(e) => {
                     lines.push(Line::from(
@@ -258,4 +273,15 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             f.set_cursor_position((x, y));
         }
     }
+}
+
+/// How many of a diff's removed and added lines fit in `room` rows: all when
+/// they fit, else each side at least one and the added side (the proposal)
+/// the larger share.
+fn diff_rows(old: usize, new: usize, room: usize) -> (usize, usize) {
+    if old + new <= room {
+        return (old, new);
+    }
+    let o = old.min((room / 3).max(1));
+    (o, new.min(room.saturating_sub(o)))
 }

@@ -1,7 +1,8 @@
 //! The offline smoothie session of `make demo`, headless: the embedded
 //! SmolLM2-135M plans in steps mode, the two expert-facts experts (the robot's
 //! spec, the recipe) answer what their facts say, the operator answers the rest
-//! from the example answers, and the planned tree runs on sim-aloha.
+//! from the example answers, and the planned tree runs on sim-aloha, where
+//! the step of a missing banana is repaired with a kiwi.
 
 use moa_e2e_tests::built;
 use std::path::Path;
@@ -123,6 +124,50 @@ fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
     let ended = of("RUN_ENDED").next().expect("the run ends");
     assert_eq!(ended["status"], "SUCCESS", "{stdout}");
     assert!(of("ACTION_ENDED").any(|a| a["id"] == "PutOneKiwiInBlender"));
+
+    // The counter holds one banana piece of the recipe's two: the second
+    // banana's step fails before any attempt, the embedded planner puts a kiwi
+    // in its place, the answers file keeps it, and the run goes on there
+    // without redoing the strawberries.
+    let at = |name: &str| ev.iter().position(|e| e["event"] == name);
+    let started = at("RECOVERY_STARTED").expect("a recovery");
+    let failure = &ev[started]["failure"];
+    assert_eq!(
+        failure["path"], "PutOneBananaInBlender_or_staff",
+        "{failure}"
+    );
+    assert_eq!(failure["checks"][0]["condition"], "IsBananaAvailable");
+    assert!(
+        failure["attempts"].as_array().unwrap().is_empty(),
+        "{failure}"
+    );
+    let decided = at("RECOVERY_DECIDED").unwrap();
+    assert_eq!(ev[decided]["decision"], "accept", "{}", ev[decided]);
+    assert_eq!(ev[decided]["round"], 0);
+    let resumed = at("RUN_RESUMED").unwrap();
+    let r = &ev[resumed];
+    assert_eq!(r["version"], ev[decided]["version"]);
+    assert_eq!(
+        r["at"]["path"], "PutOneKiwiInBlender for PutOneBananaInBlender",
+        "{r}"
+    );
+    let after = &ev[resumed..];
+    let starts = |id: &str| {
+        after
+            .iter()
+            .filter(|e| e["event"] == "ACTION_STARTED" && e["id"] == id)
+            .count()
+    };
+    assert_eq!(
+        starts("PutOneStrawberryInBlender"),
+        0,
+        "nothing done is redone"
+    );
+    assert_eq!(starts("PutOneBananaInBlender"), 0);
+    assert!(
+        starts("PutOneKiwiInBlender") >= 2,
+        "the repair's kiwi and the recipe's"
+    );
 }
 
 /// The planner model as `make models` leaves it.

@@ -123,6 +123,15 @@ impl Prompt {
     }
 }
 
+/// What the tree view shows of one tree.
+#[derive(Debug, Clone, Default)]
+pub struct Shown {
+    pub version: u32,
+    pub nodes: Vec<NodeInfo>,
+    pub marks: Option<Marks>,
+    pub changed: BTreeSet<u32>,
+}
+
 /// The tree as drafted, updated and executed.
 #[derive(Debug, Clone, Default)]
 pub struct TreeState {
@@ -131,10 +140,10 @@ pub struct TreeState {
     pub marks: Option<Marks>,
     /// Lines that are new in this version (labels not in the previous one).
     pub changed: BTreeSet<u32>,
-    /// While a failed step is repaired: the running tree's version, nodes and
-    /// marks, which the round's trees and the swapped-in one are compared
-    /// with, and which come back when no repair is kept.
-    pub before_repair: Option<(u32, Vec<NodeInfo>, Option<Marks>)>,
+    /// While a failed step is repaired: the running tree as shown, which the
+    /// round's trees and the swapped-in one are compared with, and which
+    /// comes back when no repair is kept.
+    pub before_repair: Option<Shown>,
     /// Nodes estimated below the threshold: uid → p.
     pub weak: BTreeMap<u32, f64>,
     /// Every node's estimate: uid → p.

@@ -813,7 +813,7 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
     assert_eq!(dbg(&declined.tree.nodes), dbg(&nodes));
     assert_eq!(declined.tree.version, version);
     assert_eq!(dbg(&declined.tree.marks), dbg(&marks), "with its statuses");
-    assert!(declined.tree.changed.is_empty());
+    assert_eq!(declined.tree.changed, app.tree.changed);
     // Kept: the round's last tree (the running one, a step renamed) is the one
     // the run resumes with; its one new line is marked, its ports are kept.
     let mut kept = app.clone();
@@ -833,6 +833,11 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
     super::update::apply(&mut kept, &resumed(Some(3), new_rows));
     assert_eq!(kept.tree.version, version + 2);
     assert_eq!(kept.tree.changed, [3].into_iter().collect());
+    // A later round that is declined leaves those marks as they were.
+    round(&mut kept);
+    super::update::apply(&mut kept, &resumed(None, Vec::new()));
+    assert_eq!(kept.tree.changed, [3].into_iter().collect());
+    assert_eq!(kept.tree.version, version + 2);
     assert!(!nodes[1].ports.is_empty());
     assert_eq!(
         dbg(&kept.tree.nodes[1].ports),

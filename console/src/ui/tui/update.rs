@@ -289,7 +289,7 @@ fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
                 .tree
                 .before_repair
                 .as_ref()
-                .map_or(&app.tree.nodes, |(_, n, _)| n);
+                .map_or(&app.tree.nodes, |b| &b.nodes);
             app.tree.changed = changed(before, &nodes);
             app.tree.version = version;
             app.tree.nodes = nodes;
@@ -658,11 +658,12 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                 ),
             );
             app.exec.paused = Some((failure.path.clone(), "recovery".into()));
-            app.tree.before_repair = Some((
-                app.tree.version,
-                app.tree.nodes.clone(),
-                app.tree.marks.clone(),
-            ));
+            app.tree.before_repair = Some(super::state::Shown {
+                version: app.tree.version,
+                nodes: app.tree.nodes.clone(),
+                marks: app.tree.marks.clone(),
+                changed: app.tree.changed.clone(),
+            });
         }
         ExecEvent::RunResumed {
             at,
@@ -694,7 +695,7 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                 }
                 app.tree.changed = before
                     .as_ref()
-                    .map_or_else(Default::default, |(_, n, _)| changed(n, &app.tree.nodes));
+                    .map_or_else(Default::default, |b| changed(&b.nodes, &app.tree.nodes));
                 app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
                 app.exec.tallies = Default::default();
                 app.log_line(format!(
@@ -704,9 +705,11 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
             } else {
                 // The run goes on with the tree it had: the round's proposals
                 // leave the view.
-                if let Some((v, n, m)) = before {
-                    (app.tree.version, app.tree.nodes, app.tree.marks) = (v, n, m);
-                    app.tree.changed.clear();
+                if let Some(b) = before {
+                    app.tree.version = b.version;
+                    app.tree.nodes = b.nodes;
+                    app.tree.marks = b.marks;
+                    app.tree.changed = b.changed;
                 }
                 let why = note.as_deref().unwrap_or("no repair");
                 app.log_line(format!("{why}; the run goes on at {}", at.path));

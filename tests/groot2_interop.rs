@@ -449,3 +449,66 @@ fn a_client_declaring_a_huge_frame_is_dropped_and_the_server_goes_on() {
     let mut client = Client::connect(port);
     assert_eq!(client.ask(b'S', None).len(), 2, "another client is served");
 }
+
+/// A repair swaps a new tree in during the run: the Groot2 server serves it
+/// under a new tree id from then on, the `.btlog` goes on in a file of its own
+/// with the new tree, and the `.btdb` appends a session with it.
+#[test]
+fn a_repaired_tree_is_served_and_logged_from_the_swap_on() {
+    use moa_console::monitor::btlog::SqliteLogger;
+    let (case, _) = &cases()[0];
+    let (other, _) = &cases()[1];
+    let port = 21_000 + (std::process::id() % 1000) as u16 * 2;
+    let dir = tempfile::tempdir().expect("dir");
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let (doc, tree) = our_tree(case);
+    let snapshot = Snapshot::of(&doc, &tree, Some(&registered()));
+    server.publish(&snapshot).expect("published");
+    let btlog = dir.path().join("run.btlog");
+    let btdb = dir.path().join("runs.btdb");
+    let mut watchers: Vec<Box<dyn Observer>> = vec![
+        server.watch(Some(registered())),
+        Box::new(FileLogger2::with_repairs(&btlog, &snapshot, Some(registered())).expect("btlog")),
+        Box::new(
+            SqliteLogger::with_repairs(&btdb, &tree, &snapshot, Some(registered())).expect("btdb"),
+        ),
+    ];
+    for w in &mut watchers {
+        w.started(&tree);
+    }
+    let mut client = Client::connect(port);
+    let first = client.ask(b'T', None);
+    let (doc2, tree2) = our_tree(other);
+    for w in &mut watchers {
+        w.swapped(&doc2, &tree2);
+    }
+    let second = client.ask(b'T', None);
+    assert_ne!(first[0][6..], second[0][6..], "the tree id changed");
+    let served = String::from_utf8_lossy(&second[1]).to_string();
+    assert!(served.contains("ID=\"Ports\""), "{served}");
+    for w in &mut watchers {
+        w.finished();
+    }
+    let repaired = dir.path().join("run.repair1.btlog");
+    let xml_of = |p: &std::path::Path| {
+        let d = std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let n = i32::from_le_bytes(d[19..23].try_into().expect("4 bytes")) as usize;
+        String::from_utf8_lossy(&d[23..23 + n]).to_string()
+    };
+    assert_eq!(
+        xml_of(&btlog),
+        snapshot.xml,
+        "the run's file keeps its tree"
+    );
+    assert_eq!(
+        xml_of(&repaired),
+        served,
+        "the repair's file has the tree Groot2 serves"
+    );
+    let db = rusqlite::Connection::open(&btdb).expect("database");
+    let trees: Vec<String> = db
+        .prepare("SELECT xml_tree FROM Definitions ORDER BY session_id")
+        .and_then(|mut s| s.query_map([], |r| r.get(0))?.collect())
+        .expect("definitions");
+    assert_eq!(trees, [snapshot.xml.clone(), served], "a session per tree");
+}

@@ -75,6 +75,12 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = server();
     let session = session(dir.path(), &server.url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap();
+    std::fs::write(
+        &session,
+        format!("{text}\n[monitor]\nbtlog = \"run.btlog\"\n"),
+    )
+    .unwrap();
     let (text, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
     assert!(ok, "{:?}\n{stderr}", outline(&v));
     let at = |name: &str| {
@@ -155,6 +161,26 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
     assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
     // The stream reads back, and the store holds it all (the TUI's replay
     // reads the same events).
+    // BT.CPP's log holds one tree a file: the run goes on in a second one
+    // with the repaired tree, which the stream names.
+    let logged = v[resumed..]
+        .iter()
+        .find(|e| e["event"] == "RECORDING" && e["kind"] == "btlog")
+        .expect("the repaired tree's log");
+    assert!(
+        logged["path"]
+            .as_str()
+            .unwrap()
+            .ends_with("run.repair1.btlog"),
+        "{logged}"
+    );
+    let xml_of = |p: &Path| {
+        let d = std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let n = i32::from_le_bytes(d[19..23].try_into().unwrap()) as usize;
+        String::from_utf8_lossy(&d[23..23 + n]).to_string()
+    };
+    assert!(!xml_of(&dir.path().join("run.btlog")).contains("kiwi_for_banana"));
+    assert!(xml_of(Path::new(logged["path"].as_str().unwrap())).contains("kiwi_for_banana"));
     let events = read_stream(&text.join("\n"), "stdout").unwrap();
     let id = v[0]["session"].as_str().unwrap();
     let store = Store::open(&dir.path().join("sessions.sqlite")).unwrap();

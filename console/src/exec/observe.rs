@@ -4,6 +4,7 @@
 
 use super::RunItem;
 use crate::bt::engine::Tree;
+use crate::bt::Document;
 
 pub trait Observer: Send {
     /// The tree a run is about to tick (first, and again after a new tree).
@@ -12,6 +13,9 @@ pub trait Observer: Send {
     fn item(&mut self, _item: &RunItem) {}
     /// After each tick, with the tree as the tick left it.
     fn ticked(&mut self, _tree: &Tree) {}
+    /// A repair swapped `tree` (built from `doc`) in for the running one: its
+    /// uids from now on (before the run's `RUN_RESUMED`).
+    fn swapped(&mut self, _doc: &Document, _tree: &Tree) {}
     /// The run ended (however it ended): flush what is buffered.
     fn finished(&mut self) {}
 }

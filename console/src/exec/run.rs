@@ -679,6 +679,7 @@ impl Executor {
         registry: &Registry,
         counters: &mut HashMap<u32, Counter>,
         sink: &mut dyn FnMut(RunItem),
+        observers: &Observers,
     ) -> bool {
         let Some(held) = self.tree.held_at().filter(|u| self.recovery_hold(*u)) else {
             return false;
@@ -749,6 +750,9 @@ impl Executor {
                         match self.swap(&doc, fallback, registry) {
                             Ok(first) => {
                                 counters.clear();
+                                for o in observers.borrow_mut().iter_mut() {
+                                    o.swapped(&doc, &self.tree);
+                                }
                                 ExecEvent::RunResumed {
                                     at: ResumedAt {
                                         uid: first,
@@ -941,7 +945,8 @@ impl Executor {
             }
             let was_waiting = matches!(recovering, Recovering::Waiting { .. });
             if let Some(r) = recovery.as_deref_mut() {
-                if self.recovery_step(r, &mut recovering, registry, &mut counters, sink) {
+                if self.recovery_step(r, &mut recovering, registry, &mut counters, sink, observers)
+                {
                     stop.stop();
                     continue;
                 }

@@ -6,6 +6,8 @@
 use super::groot2::layout::{self, Snapshot};
 use super::groot2::protocol::status_code;
 use crate::bt::engine::{NodeEvent, Status, Tree};
+use crate::bt::known_leaves::KnownLeaves;
+use crate::bt::Document;
 use crate::exec::{ExecEvent, Observer, RunItem};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -71,6 +73,22 @@ impl Drop for Queue {
 pub struct FileLogger2(Queue);
 
 impl FileLogger2 {
+    /// Goes on in `name.repairN.btlog` after each repair of the run (a file
+    /// holds one tree), with the repaired tree's XML; `registered` as for the
+    /// first file's snapshot.
+    pub fn with_repairs(
+        path: &Path,
+        snapshot: &Snapshot,
+        registered: Option<KnownLeaves>,
+    ) -> Result<Relogged<FileLogger2>, LogError> {
+        Ok(Relogged {
+            log: FileLogger2::create(path, snapshot)?,
+            path: path.to_path_buf(),
+            registered,
+            repairs: 0,
+        })
+    }
+
     pub fn create(path: &Path, snapshot: &Snapshot) -> Result<FileLogger2, LogError> {
         if path.extension().and_then(|e| e.to_str()) != Some("btlog") {
             return Err(file_error(
@@ -127,6 +145,59 @@ impl Observer for FileLogger2 {
     }
 }
 
+/// A log that starts again with the repaired tree when a repair swaps it in:
+/// a new `.btlog` file, or a new session of the same `.btdb`.
+pub struct Relogged<L> {
+    log: L,
+    path: PathBuf,
+    registered: Option<KnownLeaves>,
+    repairs: u32,
+}
+
+impl<L: Observer> Relogged<L> {
+    fn swap(
+        &mut self,
+        doc: &Document,
+        tree: &Tree,
+        open: impl FnOnce(&Path, &Snapshot) -> Result<L, LogError>,
+    ) {
+        self.log.finished();
+        self.repairs += 1;
+        let snapshot = Snapshot::of(doc, tree, self.registered.as_ref());
+        match open(&self.path, &snapshot) {
+            Ok(log) => self.log = log,
+            Err(e) => tracing::error!("{e}; the log of the repaired tree is not written"),
+        }
+    }
+}
+
+impl Observer for Relogged<FileLogger2> {
+    fn item(&mut self, item: &RunItem) {
+        self.log.item(item);
+    }
+    fn finished(&mut self) {
+        self.log.finished();
+    }
+    fn swapped(&mut self, doc: &Document, tree: &Tree) {
+        let n = self.repairs + 1;
+        self.swap(doc, tree, |p, s| {
+            FileLogger2::create(&super::settings::after_repair(p, n), s)
+        });
+    }
+}
+
+impl Observer for Relogged<SqliteLogger> {
+    fn item(&mut self, item: &RunItem) {
+        self.log.item(item);
+    }
+    fn finished(&mut self) {
+        self.log.finished();
+    }
+    fn swapped(&mut self, doc: &Document, tree: &Tree) {
+        self.swap(doc, tree, |p, s| SqliteLogger::create(p, tree, s, true));
+    }
+}
+
 /// BT.CPP's `SqliteLogger` tables, as its constructor creates them.
 const SCHEMA: [&str; 3] = [
     "CREATE TABLE IF NOT EXISTS Transitions (timestamp  INTEGER PRIMARY KEY NOT NULL, session_id INTEGER NOT NULL, node_uid   INTEGER NOT NULL, duration   INTEGER, state      INTEGER NOT NULL,extra_data VARCHAR );",
@@ -140,6 +211,21 @@ const SCHEMA: [&str; 3] = [
 pub struct SqliteLogger(Queue);
 
 impl SqliteLogger {
+    /// Appends a session with the repaired tree after each repair of the run.
+    pub fn with_repairs(
+        path: &Path,
+        tree: &Tree,
+        snapshot: &Snapshot,
+        registered: Option<KnownLeaves>,
+    ) -> Result<Relogged<SqliteLogger>, LogError> {
+        Ok(Relogged {
+            log: SqliteLogger::create(path, tree, snapshot, true)?,
+            path: path.to_path_buf(),
+            registered,
+            repairs: 0,
+        })
+    }
+
     pub fn create(
         path: &Path,
         tree: &Tree,

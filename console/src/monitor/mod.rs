@@ -76,18 +76,21 @@ impl Watchers {
         }
         // The tree's XML and layout, once for the server and both log files.
         let snapshot = groot2::layout::Snapshot::of(doc, executor.tree(), registered);
+        // A repair's tree is served and logged the same way (`swapped`).
+        let registered = registered.cloned();
         if let Some(g) = &self.groot2 {
             g.publish(&snapshot)?;
-            executor.observe(g.observer());
+            executor.observe(g.watch(registered.clone()));
             executor.set_hooks("Groot2", g.hooks());
         }
         if let Some(p) = &self.settings.btlog {
-            let log = btlog::FileLogger2::create(&per_run(p, k), &snapshot)?;
+            let log =
+                btlog::FileLogger2::with_repairs(&per_run(p, k), &snapshot, registered.clone())?;
             executor.observe(Box::new(log));
         }
         if let Some(p) = &self.settings.btdb {
             // One file for the session: each run appends its own session_id.
-            let log = btlog::SqliteLogger::create(p, executor.tree(), &snapshot, true)?;
+            let log = btlog::SqliteLogger::with_repairs(p, executor.tree(), &snapshot, registered)?;
             executor.observe(Box::new(log));
         }
         Ok(())

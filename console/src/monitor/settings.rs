@@ -90,6 +90,20 @@ pub fn per_run(path: &Path, k: u32) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// The `.btlog` a run goes on in after its `n`-th repair (from 1): FileLogger2
+/// holds one tree per file, so `name.repairN.ext` beside the run's own.
+pub fn after_repair(path: &Path, n: u32) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.repair{n}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.repair{n}"),
+    };
+    path.with_file_name(name)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

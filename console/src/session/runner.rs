@@ -865,14 +865,41 @@ impl Runner {
             let bus = self.bus.clone();
             let mut alerts = 0u32;
             self.executing.store(true, Ordering::Relaxed);
+            // After each repair kept, the run's .btlog goes on in a file of its own.
+            let btlog = opts
+                .monitors
+                .btlog
+                .as_deref()
+                .map(|p| crate::monitor::settings::per_run(p, k));
+            let mut swaps = 0u32;
             let mut sink = |item| {
                 let e = Event::from(item);
+                let mut relogged = None;
                 if let Event::Exec(s) = &e {
-                    if matches!(s.event, ExecEvent::OperatorAlert { .. }) {
-                        alerts += 1;
+                    match &s.event {
+                        ExecEvent::OperatorAlert { .. } => alerts += 1,
+                        ExecEvent::RunResumed {
+                            replaced: Some(_),
+                            nodes,
+                            ..
+                        } if !nodes.is_empty() => {
+                            swaps += 1;
+                            relogged = btlog
+                                .as_deref()
+                                .map(|p| crate::monitor::settings::after_repair(p, swaps));
+                        }
+                        _ => {}
                     }
                 }
                 bus.emit(e);
+                if let Some(path) = relogged {
+                    bus.emit(SessionEvent::Recording {
+                        run: k,
+                        seed: opts.seed.wrapping_add(u64::from(k)),
+                        kind: "btlog".into(),
+                        path: path.display().to_string(),
+                    });
+                }
             };
             let this: &Runner = self;
             let summary = match operator.as_deref_mut().filter(|_| this.recovers()) {

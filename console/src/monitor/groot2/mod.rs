@@ -11,6 +11,8 @@ mod server;
 
 use crate::bt::engine::NodeEvent;
 use crate::bt::engine::{HookVerdict, Status, TickHooks, Tree};
+use crate::bt::known_leaves::KnownLeaves;
+use crate::bt::Document;
 use crate::exec::{ExecEvent, Observer, RunItem};
 use server::Shared;
 use std::net::SocketAddr;
@@ -67,9 +69,16 @@ impl Groot2 {
 
     /// What the run feeds: statuses, recorded transitions, blackboards.
     pub fn observer(&self) -> Box<dyn Observer> {
+        self.watch(None)
+    }
+
+    /// As `observer`; a repair's tree is served from the swap on (a new tree
+    /// id: clients refetch), its models listing `registered`.
+    pub fn watch(&self, registered: Option<KnownLeaves>) -> Box<dyn Observer> {
         Box::new(Feed {
             shared: self.shared.clone(),
             dirty: true,
+            registered,
         })
     }
 
@@ -85,10 +94,19 @@ struct Feed {
     shared: Arc<Shared>,
     /// A blackboard entry changed since the last snapshot.
     dirty: bool,
+    registered: Option<KnownLeaves>,
 }
 
 impl Observer for Feed {
     fn started(&mut self, _tree: &Tree) {
+        self.dirty = true;
+    }
+
+    fn swapped(&mut self, doc: &Document, tree: &Tree) {
+        let snapshot = layout::Snapshot::of(doc, tree, self.registered.as_ref());
+        let mut state = self.shared.lock();
+        state.replace_tree(snapshot.xml, snapshot.instances);
+        self.shared.rearm(&state);
         self.dirty = true;
     }
 

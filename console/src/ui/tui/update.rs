@@ -584,31 +584,10 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
         }
         ExecEvent::OperatorAlert { name, .. } => alert(app, out, format!("staff needed: {name}")),
         ExecEvent::PluginFault { error, .. } => alert(app, out, format!("plugin fault: {error}")),
-        ExecEvent::Refused { id, reason, .. } => {
-            alert(app, out, format!("robot edge refused {id}: {reason}"))
-        }
-        ExecEvent::Clamped {
-            joint,
-            wanted,
-            sent,
-            why,
-            ..
-        } => app.log_line(format!(
-            "robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
-        )),
-        ExecEvent::PolicyLate { policy, held, .. } => app.log_line(format!(
-            "policy '{policy}' late: the robot held {held} periods"
-        )),
-        ExecEvent::PluginStatus {
-            instance,
-            state,
-            reason,
-            ..
-        } => {
-            let line = format!("{instance} {state:?}: {reason}").to_lowercase();
-            app.plugins.push(line.clone());
-            alert(app, out, line);
-        }
+        ExecEvent::Refused { .. }
+        | ExecEvent::Clamped { .. }
+        | ExecEvent::PolicyLate { .. }
+        | ExecEvent::PluginStatus { .. } => apply_edge(app, &s.event, out),
         ExecEvent::Loop {
             rate_hz,
             jitter_p99_ms,
@@ -640,6 +619,39 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.exec.action = None;
             app.tree.running = None;
         }
+    }
+}
+
+/// What the robot edge and the plugins report: refusals, clamps, late
+/// policies, instances that stopped or came back.
+fn apply_edge(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
+    match e {
+        ExecEvent::Refused { id, reason, .. } => {
+            alert(app, out, format!("robot edge refused {id}: {reason}"))
+        }
+        ExecEvent::Clamped {
+            joint,
+            wanted,
+            sent,
+            why,
+            ..
+        } => app.log_line(format!(
+            "robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
+        )),
+        ExecEvent::PolicyLate { policy, held, .. } => app.log_line(format!(
+            "policy '{policy}' late: the robot held {held} periods"
+        )),
+        ExecEvent::PluginStatus {
+            instance,
+            state,
+            reason,
+            ..
+        } => {
+            let line = format!("{instance} {state:?}: {reason}").to_lowercase();
+            app.plugins.push(line.clone());
+            alert(app, out, line);
+        }
+        _ => {}
     }
 }
 

@@ -226,3 +226,92 @@ fn without_a_word_on_repairs_the_staff_fallback_runs_and_the_console_says_so() {
         .iter()
         .any(|p| p.contains("one step failed for good")));
 }
+
+/// Killed after the operator kept a repair: resumed with an answers file that
+/// only allows the restart, the run meets the same failure, the round's
+/// recorded answers and the operator's recorded word stand, nothing is asked
+/// again, and the run finishes with the repair.
+#[cfg(unix)]
+#[test]
+fn a_session_killed_after_a_kept_repair_keeps_the_operators_word_on_resume() {
+    use std::io::BufRead;
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = session(dir.path(), &server.url, 1.0);
+    let session = session.display().to_string();
+    std::fs::write(
+        dir.path().join("answers.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"accept\"\n",
+    )
+    .unwrap();
+    let mut child = console_in(dir.path())
+        .args(["run", &session, "--json", "--no-record"])
+        .args([
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ])
+        .args(["--seed", "2", "--time-scale", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let first = moa_e2e_tests::read_until_event(&mut out, "RUN_RESUMED");
+    let id = first[0]["session"].as_str().unwrap().to_string();
+    let kept = first
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap()
+        .clone();
+    assert_eq!(kept["decision"], "accept");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let _ = out.lines().count();
+    std::fs::write(
+        dir.path().join("again.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[run]\nrestart = true\n",
+    )
+    .unwrap();
+    let again = console_in(dir.path())
+        .args(["run", &session, "--json", "--no-record"])
+        .args(["--resume", &id, "--answers", "again.toml", "--seed", "2"])
+        .output()
+        .unwrap();
+    let v: Vec<Value> = String::from_utf8_lossy(&again.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{:?}\n{stderr}", outline(&v));
+    let decided = v
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
+    assert_eq!(decided["decision"], "accept", "{decided}");
+    assert_eq!(decided["round"], kept["round"]);
+    assert_eq!(
+        decided["version"], kept["version"],
+        "the same repaired tree"
+    );
+    assert!(
+        v.iter().any(|e| e["event"] == "WARNING"
+            && e["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("recorded word on tree v"))),
+        "{:?}",
+        outline(&v)
+    );
+    // The round's question went to the experts as before; none to the
+    // operator (whose answers file has no word on it either).
+    let round: Vec<&Value> = v
+        .iter()
+        .filter(|e| e["event"] == "ANSWER" && e["turn"].as_u64().is_some_and(|t| t >= 1000))
+        .collect();
+    assert!(!round.is_empty(), "{:?}", outline(&v));
+    assert!(round.iter().all(|e| e["by"] != "operator"), "{round:?}");
+    assert!(!v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+}

@@ -230,6 +230,9 @@ impl<'r> SessionRecovery<'r> {
             )
             .map_err(|e| format!("the planner could not repair {}: {e}", failure.path))?;
         let task = format!("{instruction} (repairing {}: {summary})", failure.path);
+        // A session resumed after a crash: the operator's words on this round
+        // stand for the same proposals.
+        let recorded = runner.recorded_repair_words(round);
         let mut note: Option<String> = None;
         for notes in 0..=MAX_NOTES {
             if started.elapsed() > budget {
@@ -291,13 +294,24 @@ impl<'r> SessionRecovery<'r> {
                     "the repaired tree's estimate {p:.2} is below exec.min_estimate {min:.2}: not offered"
                 ));
             }
-            let choice = match self.settings.mode {
-                RecoveryMode::Auto => {
+            let said = recorded
+                .get(notes as usize)
+                .filter(|(v, _, _)| *v == version)
+                .and_then(|(_, d, why)| recorded_choice(d, why.as_deref()));
+            let choice = match (self.settings.mode, said) {
+                (RecoveryMode::Auto, _) => {
                     self.warn(format!(
                         "recovery.mode = auto: the repair of {} (tree v{version}) is taken without asking",
                         failure.path
                     ));
                     RepairChoice::Keep
+                }
+                (_, Some(c)) => {
+                    self.warn(format!(
+                        "repair round {}: the operator's recorded word on tree v{version} stands; nothing is asked again",
+                        round + 1
+                    ));
+                    c
                 }
                 _ => self
                     .operator
@@ -377,6 +391,17 @@ impl<'r> SessionRecovery<'r> {
     }
 }
 
+/// A recorded `RECOVERY_DECIDED` as the operator's choice (`declined` is the
+/// console's, not a choice).
+fn recorded_choice(decision: &str, why: Option<&str>) -> Option<RepairChoice> {
+    match decision {
+        "accept" => Some(RepairChoice::Keep),
+        "stop" => Some(RepairChoice::Stop),
+        "edit" => Some(RepairChoice::Note(why.unwrap_or_default().to_string())),
+        _ => None,
+    }
+}
+
 fn planner_copy<'a>(p: &Planner<'a>) -> Planner<'a> {
     Planner {
         llm: p.llm,
@@ -418,7 +443,11 @@ impl Recovery for SessionRecovery<'_> {
         if self.settings.mode == RecoveryMode::Off {
             return false;
         }
-        if self.settings.mode == RecoveryMode::Ask && !self.operator.decides_repairs() {
+        let next = self.rounds_before + self.repairs;
+        if self.settings.mode == RecoveryMode::Ask
+            && !self.operator.decides_repairs()
+            && self.runner.recorded_repair_words(next).is_empty()
+        {
             self.warn(format!(
                 "{}: no repair is asked for (the answers file has no [recovery] decision): the staff fallback runs",
                 failure.summary()

@@ -1065,6 +1065,37 @@ impl Runner {
         self.durable(event).map_err(|e| e.to_string())
     }
 
+    /// The operator's recorded words on recovery round `round` of this
+    /// session (an earlier process's, before a crash), in order: the tree
+    /// version each was said of, the decision, its note.
+    pub(super) fn recorded_repair_words(&self, round: u32) -> Vec<(u32, String, Option<String>)> {
+        let Ok(s) = self.opened() else {
+            return Vec::new();
+        };
+        let events = match s.store.events(&s.id) {
+            Ok(e) => e,
+            Err(e) => {
+                tracing::warn!("recovery: the recorded decisions cannot be read: {e}");
+                return Vec::new();
+            }
+        };
+        events
+            .into_iter()
+            .filter_map(|e| match e {
+                Event::Session(SessionEvent::RecoveryDecided {
+                    round: r,
+                    decision,
+                    version,
+                    by,
+                    why,
+                }) if r == round && by != "console" && by != "auto" => {
+                    Some((version, decision, why))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Records the repaired tree as a version of the session's (written as
     /// `vN.xml`, its `TREE` event in the stream); its version.
     pub(super) fn record_repaired_tree(&self, turn: u32, xml: &str) -> Result<u32, String> {

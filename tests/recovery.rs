@@ -8,7 +8,7 @@
 //! paper's staff fallback and says so.
 
 use moa_console::session::{read_stream, Store};
-use moa_e2e_tests::recovery::{server, session};
+use moa_e2e_tests::recovery::{server, server_planning, session};
 use moa_e2e_tests::{console_in, plugin_dir};
 use serde_json::Value;
 use std::path::Path;
@@ -314,4 +314,86 @@ fn a_session_killed_after_a_kept_repair_keeps_the_operators_word_on_resume() {
     assert!(!v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
     let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
     assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+}
+
+/// A tree without staff fallbacks: the banana step's precondition fails and
+/// nothing catches it, so the root would fail.
+const NO_STAFF: &str = r#"<root BTCPP_format="4" main_tree_to_execute="MainTree">
+  <BehaviorTree ID="MainTree">
+    <Sequence name="make_smoothie">
+      <RetryUntilSuccessful name="add_strawberry" num_attempts="3">
+        <Sequence>
+          <Action ID="PutOneStrawberryInBlender" name="put one strawberry in the blender"/>
+          <Condition ID="IsStrawberryInBlender"/>
+        </Sequence>
+      </RetryUntilSuccessful>
+      <Sequence name="add_banana">
+        <Condition ID="IsBananaAvailable"/>
+        <RetryUntilSuccessful num_attempts="3">
+          <Sequence>
+            <Action ID="PutOneBananaInBlender" name="put one banana in the blender"/>
+            <Condition ID="IsBananaInBlender"/>
+          </Sequence>
+        </RetryUntilSuccessful>
+      </Sequence>
+      <RetryUntilSuccessful name="close_lid" num_attempts="3">
+        <Sequence>
+          <Action ID="CloseBlenderLid" name="close the lid"/>
+          <Condition ID="IsBlenderLidClosed"/>
+        </Sequence>
+      </RetryUntilSuccessful>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+
+/// Where no staff fallback catches a failure, the failed step is held with its
+/// FAILURE and repaired itself; kept, the run goes on after the strawberry and
+/// finishes; with no word on repairs, the FAILURE goes up and the run fails as
+/// it did before recovery.
+#[test]
+fn a_step_whose_failure_would_end_the_run_is_repaired_itself() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server_planning(NO_STAFF);
+    let session = session(dir.path(), &server.url, 1.0);
+    let (_, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    let at = |name: &str| {
+        v.iter()
+            .position(|e| e["event"] == name)
+            .unwrap_or_else(|| panic!("no {name}: {:?}\n{stderr}", outline(&v)))
+    };
+    let failure = &v[at("RECOVERY_STARTED")]["failure"];
+    assert_eq!(failure["path"], "add_banana", "{failure}");
+    assert_eq!(failure["checks"][0]["condition"], "IsBananaAvailable");
+    assert_eq!(
+        failure["uid"], failure["staff_uid"],
+        "held at the step itself"
+    );
+    let resumed = &v[at("RUN_RESUMED")];
+    assert_eq!(resumed["replaced"], failure["uid"]);
+    let after = &v[at("RUN_RESUMED")..];
+    assert!(
+        starts_of(after, "PutOneStrawberryInBlender").is_empty(),
+        "not redone"
+    );
+    assert!(!starts_of(after, "PutOneKiwiInBlender").is_empty());
+    assert!(
+        !starts_of(after, "CloseBlenderLid").is_empty(),
+        "the run went on"
+    );
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+
+    // No word on repairs: the paper's behaviour, the root fails.
+    let (_, v, _, stderr) = run(dir.path(), &session, "");
+    assert!(
+        !v.iter().any(|e| e["event"] == "RECOVERY_STARTED"),
+        "{:?}\n{stderr}",
+        outline(&v)
+    );
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["status"], "FAILURE", "{:?}", outline(&v));
+    assert!(v
+        .iter()
+        .all(|e| e["event"] != "ACTION_STARTED" || e["id"] != "CloseBlenderLid"));
 }

@@ -905,12 +905,30 @@ pub mod recovery {
 
     /// The smoothie's planner and experts, and the recovery round's replies.
     pub fn server() -> ScriptedServer {
+        serve(None)
+    }
+
+    /// As `server`, but the planner plans `tree` and asks nothing.
+    pub fn server_planning(tree: &str) -> ScriptedServer {
+        serve(Some(format!("```xml\n{tree}\n```")))
+    }
+
+    fn serve(tree: Option<String>) -> ScriptedServer {
         let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
         ScriptedServer::start(Box::new(move |path, body: &Value| {
             let prompt = body["messages"][0]["content"].as_str().unwrap_or_default();
             let repairing = prompt.contains("(repairing ");
+            let planning = |what: &str| !repairing && prompt.contains(what);
             let reply = if prompt.contains("one step failed for good") {
                 KIWI_STEP.to_string()
+            } else if let (Some(t), true) = (
+                &tree,
+                planning("Reply with the XML of the tree only")
+                    || planning("Update the behavior tree"),
+            ) {
+                t.clone()
+            } else if tree.is_some() && planning("List the information the tree needs") {
+                "NONE".to_string()
             } else if repairing && prompt.contains("List the information the tree needs") {
                 if prompt.contains("What is known so far") {
                     "NONE".to_string()

@@ -1,6 +1,7 @@
 //! Recovery at a failed node: when a step's retries are spent and its staff
-//! fallback (`InformStaffProblem` under a Fallback) is about to run, the run
-//! holds there (the robot in its safe state, holding its last target), gathers
+//! fallback (`InformStaffProblem` under a Fallback) is about to run, or a step
+//! that no staff fallback catches has failed so that the run would end, the
+//! run holds there (the robot in its safe state, holding its last target), gathers
 //! what a planner needs ([`FailureContext`]) and asks its [`Recovery`] for a
 //! decision: a repaired tree to go on with, the staff fallback as planned, or a
 //! stop. The executor swaps the tree without redoing finished work
@@ -77,14 +78,16 @@ impl ImageRef {
 /// What a planner needs to repair the plan at the failure.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FailureContext {
-    /// The smallest subtree holding the failure: the step's Fallback.
+    /// The smallest subtree holding the failure: the step's Fallback, or the
+    /// failed step whose FAILURE would end the run.
     pub uid: u32,
     pub id: String,
     pub path: String,
     /// Where it is written (line:col of the running tree's file).
     pub line: u32,
     pub col: u32,
-    /// The staff fallback the run holds at.
+    /// The node the run holds at: the staff fallback, or (no staff fallback
+    /// catching it) the failed step itself, its FAILURE kept.
     pub staff_uid: u32,
     /// The action that failed last, if one did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -187,10 +190,13 @@ pub trait Recovery {
     fn poll(&mut self, wait: std::time::Duration) -> Option<RecoveryDecision>;
 }
 
-/// Holds the run before each staff fallback until the executor releases it.
+/// Holds the run before each staff fallback, and after each step whose failure
+/// would end the run, until the executor releases it.
 #[derive(Default)]
 pub(super) struct StaffHold {
     pub staff: Mutex<HashSet<u32>>,
+    /// Steps whose FAILURE would end the run (`fatal_points`).
+    fatal: Mutex<HashSet<u32>>,
     released: Mutex<HashSet<u32>>,
 }
 
@@ -198,6 +204,7 @@ impl StaffHold {
     pub fn arm(&self, tree: &Tree) {
         let staff: HashSet<u32> = staff_points(tree).into_iter().map(|(s, _)| s).collect();
         *lock(&self.staff) = staff;
+        *lock(&self.fatal) = fatal_points(tree).into_iter().collect();
         lock(&self.released).clear();
     }
 
@@ -206,7 +213,12 @@ impl StaffHold {
     }
 
     pub fn is_point(&self, uid: u32) -> bool {
-        lock(&self.staff).contains(&uid)
+        lock(&self.staff).contains(&uid) || self.is_fatal(uid)
+    }
+
+    /// A step held after it failed (not a staff fallback about to run).
+    pub fn is_fatal(&self, uid: u32) -> bool {
+        lock(&self.fatal).contains(&uid)
     }
 }
 
@@ -219,13 +231,22 @@ impl TickHooks for StaffHold {
         true
     }
     fn before(&self, uid: u32) -> HookVerdict {
-        if self.is_point(uid) && !lock(&self.released).contains(&uid) {
+        if lock(&self.staff).contains(&uid) && !lock(&self.released).contains(&uid) {
             HookVerdict::Hold
         } else {
             HookVerdict::Go
         }
     }
     fn after(&self, uid: u32, status: Status) -> HookVerdict {
+        // A step that would end the run holds, its FAILURE kept, until the
+        // recovery decides; released once, the FAILURE goes up as it came.
+        if status == Status::Failure && self.is_fatal(uid) {
+            return if lock(&self.released).remove(&uid) {
+                HookVerdict::Go
+            } else {
+                HookVerdict::Hold
+            };
+        }
         // Released for one run of the fallback: the next failure asks again.
         if status.is_completed() {
             lock(&self.released).remove(&uid);
@@ -274,6 +295,39 @@ pub fn staff_points(tree: &Tree) -> Vec<(u32, u32)> {
                 .then_some((i.uid, p.uid))
         })
         .collect()
+}
+
+/// The steps whose FAILURE would end the run, where no staff fallback catches
+/// it: the children of the root's Sequence (and of Sequences that Repeats and
+/// SubTrees hold under it), each a step however deep it is (a Sequence of a
+/// precondition and a retry is one step). A step that fails there is held
+/// after its tick, its FAILURE kept, and repaired as a staff fallback's is.
+pub fn fatal_points(tree: &Tree) -> Vec<u32> {
+    let sequence = |i: &crate::bt::engine::NodeInfo| {
+        matches!(
+            i.id.as_str(),
+            "Sequence" | "ReactiveSequence" | "SequenceWithMemory"
+        )
+    };
+    let passes = |i: &crate::bt::engine::NodeInfo| {
+        i.id == "Repeat" || i.category == crate::bt::engine::Category::SubTree
+    };
+    let mut out = Vec::new();
+    // (node, whether it is on the root's chain of Sequences)
+    let mut stack = vec![(1u32, true)];
+    // A tree's nodes are visited once each: the loop is bounded by its size.
+    while let Some((uid, top)) = stack.pop() {
+        let Some(i) = tree.info(uid) else { continue };
+        if passes(i) {
+            stack.extend(i.children.iter().map(|c| (*c, top)));
+        } else if top && sequence(i) {
+            stack.extend(i.children.iter().map(|c| (*c, false)));
+        } else {
+            out.push(uid);
+        }
+    }
+    out.sort_unstable();
+    out
 }
 
 /// The run's events a failure context is gathered from, the newest last, each
@@ -452,4 +506,52 @@ fn within(tree: &Tree, uid: u32, top: u32) -> bool {
         }
     }
     false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tree(xml: &str) -> Tree {
+        let doc = crate::bt::parse_document(xml, "t.xml").unwrap();
+        let mut f = crate::bt::dry_run::ScriptedFactory::new(Vec::new());
+        crate::bt::engine::build_tree(&doc, &mut f, Default::default())
+            .unwrap()
+            .0
+    }
+
+    fn names(t: &Tree, uids: &[u32]) -> Vec<String> {
+        uids.iter()
+            .map(|u| {
+                let i = t.info(*u).unwrap();
+                i.name.clone().unwrap_or_else(|| i.id.clone())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_steps_whose_failure_ends_the_run_are_the_root_sequences_children() {
+        let t = tree(
+            r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M">
+            <Sequence name="task">
+              <RetryUntilSuccessful name="strawberry" num_attempts="3"><Action ID="A"/></RetryUntilSuccessful>
+              <Sequence name="banana"><Condition ID="C"/><Action ID="B"/></Sequence>
+              <Repeat name="kiwis" num_cycles="2"><Sequence name="kiwi"><Action ID="K"/></Sequence></Repeat>
+              <Fallback name="lid_or_staff"><Action ID="L"/><Action ID="InformStaffProblem"/></Fallback>
+            </Sequence></BehaviorTree></root>"#,
+        );
+        assert_eq!(
+            names(&t, &fatal_points(&t)),
+            ["strawberry", "banana", "kiwi", "lid_or_staff"],
+            "a step whole, through a Repeat; not the root, not inside a step"
+        );
+        let single = tree(
+            r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Fallback name="f"><Action ID="A"/><Action ID="B"/></Fallback></BehaviorTree></root>"#,
+        );
+        assert_eq!(
+            fatal_points(&single),
+            [1],
+            "a root that is no Sequence is the step"
+        );
+    }
 }

@@ -687,7 +687,14 @@ impl Executor {
         let now = self.clock.now_s();
         match *state {
             Recovering::No => {
-                let Some(fallback) = self.tree.info(held).and_then(|i| i.parent) else {
+                // A failed step that would end the run is repaired itself; a
+                // staff fallback's step is its Fallback.
+                let step = if self.staff.is_fatal(held) {
+                    Some(held)
+                } else {
+                    self.tree.info(held).and_then(|i| i.parent)
+                };
+                let Some(fallback) = step else {
                     return false;
                 };
                 let images = {
@@ -730,7 +737,7 @@ impl Executor {
                 *state = Recovering::No;
                 let staff_at = |t: &Tree| ResumedAt {
                     uid: staff,
-                    id: super::INFORM_STAFF.to_string(),
+                    id: t.info(staff).map(|i| i.id.clone()).unwrap_or_default(),
                     path: t.path(staff),
                 };
                 let resumed = match decision {

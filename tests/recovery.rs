@@ -78,7 +78,7 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
     let text = std::fs::read_to_string(&session).unwrap();
     std::fs::write(
         &session,
-        format!("{text}\n[monitor]\nbtlog = \"run.btlog\"\n"),
+        format!("{text}\n[monitor]\nbtlog = \"run.btlog\"\n\n[recovery]\nimages = true\n"),
     )
     .unwrap();
     let (text, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
@@ -120,6 +120,34 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
         "{repair}"
     );
     assert!(repair.contains("Already done, not to be redone: PutOneStrawberryInBlender"));
+    // `[recovery] images`: the frames the checker judged, as JPEG after the
+    // text, the prompt says so; no other request carries images.
+    let with_images: Vec<Vec<String>> = server
+        .bodies()
+        .iter()
+        .map(|b| moa_e2e_tests::message_images(&b["messages"][0]["content"]))
+        .filter(|i| !i.is_empty())
+        .collect();
+    assert_eq!(with_images.len(), 1, "only the repair prompt");
+    let frames = &with_images[0];
+    assert!(!frames.is_empty() && frames.len() <= 6, "{}", frames.len());
+    for f in frames {
+        use base64::Engine as _;
+        let b64 = f
+            .strip_prefix("data:image/jpeg;base64,")
+            .expect("a JPEG data URL");
+        let jpeg = base64::engine::general_purpose::STANDARD
+            .decode(b64)
+            .unwrap();
+        assert_eq!(&jpeg[..2], [0xFF, 0xD8], "a JPEG");
+    }
+    assert!(
+        repair.contains(&format!(
+            "The {} camera frames after this text",
+            frames.len()
+        )),
+        "{repair}"
+    );
     let round: Vec<&Value> = v[started..decided]
         .iter()
         .filter(|e| e["turn"].as_u64().is_some_and(|t| t >= 1000))

@@ -704,18 +704,25 @@ impl ScriptedServer {
 
     /// The text of the user message of each chat-completion request so far.
     pub fn prompts(&self) -> Vec<String> {
+        self.bodies()
+            .iter()
+            .map(|v| {
+                v["messages"]
+                    .as_array()
+                    .and_then(|m| m.last())
+                    .map(|m| message_text(&m["content"]))
+                    .unwrap_or_default()
+            })
+            .collect()
+    }
+
+    /// Each request's JSON body so far.
+    pub fn bodies(&self) -> Vec<serde_json::Value> {
         self.requests
             .lock()
             .unwrap()
             .iter()
-            .map(|(_, v)| {
-                v["messages"]
-                    .as_array()
-                    .and_then(|m| m.last())
-                    .and_then(|m| m["content"].as_str())
-                    .unwrap_or_default()
-                    .to_string()
-            })
+            .map(|(_, v)| v.clone())
             .collect()
     }
 }
@@ -874,6 +881,32 @@ IsBlenderOff = "the blender is off"
 /// The recovery tests' and bench's fixture: a smoothie session on sim-aloha
 /// whose banana step fails, and a scripted planner that repairs it with a
 /// kiwi step (one question of the round answered by the task expert).
+/// The text of a chat message's `content`: the string, or its text parts
+/// (a message with images is an array of parts).
+pub fn message_text(content: &serde_json::Value) -> String {
+    match content.as_array() {
+        Some(parts) => parts
+            .iter()
+            .filter_map(|p| p["text"].as_str())
+            .collect::<Vec<_>>()
+            .join(""),
+        None => content.as_str().unwrap_or_default().to_string(),
+    }
+}
+
+/// The image URLs of a chat message's `content` parts.
+pub fn message_images(content: &serde_json::Value) -> Vec<String> {
+    content
+        .as_array()
+        .map(|parts| {
+            parts
+                .iter()
+                .filter_map(|p| p["image_url"]["url"].as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 pub mod recovery {
     use super::{completion, smoothie, ScriptedServer};
     use serde_json::Value;
@@ -916,7 +949,7 @@ pub mod recovery {
     fn serve(tree: Option<String>) -> ScriptedServer {
         let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
         ScriptedServer::start(Box::new(move |path, body: &Value| {
-            let prompt = body["messages"][0]["content"].as_str().unwrap_or_default();
+            let prompt = &super::message_text(&body["messages"][0]["content"]);
             let repairing = prompt.contains("(repairing ");
             let planning = |what: &str| !repairing && prompt.contains(what);
             let reply = if prompt.contains("one step failed for good") {

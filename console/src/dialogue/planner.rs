@@ -198,6 +198,9 @@ pub struct Failure<'a> {
     pub succeeded: &'a [String],
     /// The root blackboard: key, value.
     pub blackboard: Vec<(String, String)>,
+    /// The camera frames the checkers judged the last attempt on, sent with
+    /// the prompt (`[recovery] images`); none for a text-only model.
+    pub images: Vec<crate::llm::Part>,
     /// The action that failed last, if one was tried.
     pub action: Option<&'a str>,
     /// The step's conditions judged not to hold before any attempt.
@@ -229,7 +232,19 @@ impl Planner<'_> {
         prompt: String,
         grammar: Option<String>,
     ) -> Result<String, PlannerError> {
+        self.ask_with(purpose, prompt, &[], grammar)
+    }
+
+    /// As `ask`, with `images` after the prompt's text.
+    fn ask_with(
+        &self,
+        purpose: &str,
+        prompt: String,
+        images: &[crate::llm::Part],
+        grammar: Option<String>,
+    ) -> Result<String, PlannerError> {
         let mut req = Request::user(prompt);
+        req.messages[0].parts.extend(images.iter().cloned());
         req.grammar = grammar;
         req.purpose = Some(purpose.to_string());
         Ok(self.llm.complete(self.model, &req)?.text)
@@ -241,10 +256,11 @@ impl Planner<'_> {
         &self,
         purpose: &str,
         prompt: String,
+        images: &[crate::llm::Part],
         on_repair: &mut dyn FnMut(u32, &[String]),
     ) -> Result<(String, u32), PlannerError> {
         let grammar = Some(tree_grammar(self.vocabulary));
-        let mut xml = extract_xml(&self.ask(purpose, prompt, grammar.clone())?);
+        let mut xml = extract_xml(&self.ask_with(purpose, prompt, images, grammar.clone())?);
         for repairs in 0..=self.max_repairs {
             let errors = check_tree(&xml, self.vocabulary);
             if errors.is_empty() {
@@ -290,7 +306,7 @@ impl Planner<'_> {
                 scripts => self.vocabulary.scripts,
             },
         )?;
-        self.tree_from("generate", prompt, on_repair)
+        self.tree_from("generate", prompt, &[], on_repair)
     }
 
     pub fn analyze(
@@ -349,9 +365,10 @@ impl Planner<'_> {
                 blackboard => failure.blackboard,
                 action_ids => self.vocabulary.action_ids(),
                 condition_ids => self.vocabulary.condition_ids(),
+                images => failure.images.len(),
             },
         )?;
-        self.tree_from("recovery", prompt, on_repair)
+        self.tree_from("recovery", prompt, &failure.images, on_repair)
     }
 
     pub fn update(
@@ -374,7 +391,7 @@ impl Planner<'_> {
                 condition_ids => self.vocabulary.condition_ids(),
             },
         )?;
-        self.tree_from("update", prompt, on_repair)
+        self.tree_from("update", prompt, &[], on_repair)
     }
 }
 
@@ -711,6 +728,7 @@ mod tests {
             attempts: vec!["PourMilk with skills (attempt 1 of 3), ended FAILURE".into()],
             succeeded: &[],
             blackboard: vec![],
+            images: vec![],
             action,
             unmet: unmet.iter().map(|s| s.to_string()).collect(),
         }

@@ -31,3 +31,21 @@ pub trait RobotTap: Send + Sync {
     /// A target row the driver was sent.
     fn commanded(&self, _t: f64, _target: &[f64]) {}
 }
+
+/// A camera frame as JPEG (quality 80): `data` row-major, 1 byte a pixel when
+/// `mono`, else 3 (RGB).
+pub fn jpeg(width: u32, height: u32, mono: bool, data: &[u8]) -> Result<Vec<u8>, String> {
+    let w = u16::try_from(width).map_err(|_| format!("{width} px wide is more than JPEG holds"))?;
+    let h =
+        u16::try_from(height).map_err(|_| format!("{height} px high is more than JPEG holds"))?;
+    let color = if mono {
+        jpeg_encoder::ColorType::Luma
+    } else {
+        jpeg_encoder::ColorType::Rgb
+    };
+    let mut out = Vec::new();
+    jpeg_encoder::Encoder::new(&mut out, 80)
+        .encode(data, w, h, color)
+        .map_err(|e| e.to_string())?;
+    Ok(out)
+}

@@ -28,7 +28,6 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Frames per second and camera, at most.
 pub const MAX_FPS: f64 = 30.0;
-const JPEG_QUALITY: u8 = 80;
 /// The largest recording `replay` reads (it reads it whole).
 const MAX_RECORDING: u64 = 2 << 30;
 
@@ -314,18 +313,9 @@ fn log_frame(
 }
 
 fn encode_jpeg(f: &Frame) -> Option<Vec<u8>> {
-    let (w, h) = (u16::try_from(f.width).ok()?, u16::try_from(f.height).ok()?);
-    let mut out = Vec::new();
-    let color = if f.mono {
-        jpeg_encoder::ColorType::Luma
-    } else {
-        jpeg_encoder::ColorType::Rgb
-    };
-    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY)
-        .encode(&f.data, w, h, color)
+    crate::exec::observe::jpeg(f.width, f.height, f.mono, &f.data)
         .map_err(|e| tracing::debug!("frame of {} not encoded: {e}", f.camera))
-        .ok()?;
-    Some(out)
+        .ok()
 }
 
 struct Tap {

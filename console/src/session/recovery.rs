@@ -45,6 +45,9 @@ pub struct RecoverySettings {
     /// Seconds the planner may take for one repair (its questions' answers
     /// not counted); over it, the repair is not offered.
     pub budget_s: f64,
+    /// Send the camera frames the checkers judged the last attempt on with
+    /// the repair prompt (JPEG), for a planner model that reads images.
+    pub images: bool,
 }
 
 impl Default for RecoverySettings {
@@ -54,6 +57,7 @@ impl Default for RecoverySettings {
             max_repairs: 2,
             max_per_node: 1,
             budget_s: 300.0,
+            images: false,
         }
     }
 }
@@ -61,6 +65,9 @@ impl Default for RecoverySettings {
 /// Bounds of `[recovery]`'s numbers: a run is not a planning session.
 const MAX_REPAIRS: u32 = 20;
 const BUDGET_S: std::ops::RangeInclusive<f64> = 1.0..=3600.0;
+/// Camera frames a repair prompt carries at most (a robot's cameras, before
+/// and after), so a plugin's many frames do not make the request huge.
+const MAX_IMAGES: usize = 8;
 /// Rounds an operator may ask for with a note on one failure.
 const MAX_NOTES: u32 = 3;
 /// A recovery round's turns are numbered from this times the round, apart
@@ -199,6 +206,16 @@ impl<'r> SessionRecovery<'r> {
             attempts: attempts.clone(),
             succeeded: &failure.succeeded,
             blackboard,
+            images: if self.settings.images {
+                failure
+                    .images
+                    .iter()
+                    .take(MAX_IMAGES)
+                    .filter_map(image_part)
+                    .collect()
+            } else {
+                Vec::new()
+            },
             action: failure.failed_action.as_deref(),
             unmet: failure
                 .checks
@@ -389,6 +406,24 @@ impl<'r> SessionRecovery<'r> {
         let doc = crate::bt::parse_document(&text, &self.doc.file).map_err(|e| e.to_string())?;
         Ok((doc, text))
     }
+}
+
+/// A camera frame as a JPEG image part of the planner's request.
+fn image_part(i: &crate::exec::recovery::ImageRef) -> Option<crate::llm::Part> {
+    use base64::Engine as _;
+    let jpeg = crate::exec::observe::jpeg(i.width, i.height, !i.rgb, &i.pixels)
+        .map_err(|e| {
+            tracing::warn!(
+                "recovery: the {} frame of {} is not sent: {e}",
+                i.phase,
+                i.camera
+            )
+        })
+        .ok()?;
+    Some(crate::llm::Part::Image {
+        mime: "image/jpeg".into(),
+        base64: base64::engine::general_purpose::STANDARD.encode(jpeg),
+    })
 }
 
 /// A recorded `RECOVERY_DECIDED` as the operator's choice (`declined` is the

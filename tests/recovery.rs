@@ -8,7 +8,7 @@
 //! paper's staff fallback and says so.
 
 use moa_console::session::{read_stream, Store};
-use moa_e2e_tests::recovery::{server, server_planning, session};
+use moa_e2e_tests::recovery::{server, server_planning, server_slow_to_repair, session};
 use moa_e2e_tests::{console_in, plugin_dir};
 use serde_json::Value;
 use std::path::Path;
@@ -424,4 +424,68 @@ fn a_step_whose_failure_would_end_the_run_is_repaired_itself() {
     assert!(v
         .iter()
         .all(|e| e["event"] != "ACTION_STARTED" || e["id"] != "CloseBlenderLid"));
+}
+
+/// A stop while the planner works on a repair (its reply would take 30 s): the
+/// call is given up, the robot is safe-stopped, and nothing moves after the
+/// failure.
+#[cfg(unix)]
+#[test]
+fn a_stop_during_a_repair_round_safe_stops_the_robot_at_once() {
+    use std::io::BufRead;
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server_slow_to_repair(std::time::Duration::from_secs(30));
+    let session = session(dir.path(), &server.url, 1.0).display().to_string();
+    std::fs::write(
+        dir.path().join("answers.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"accept\"\n",
+    )
+    .unwrap();
+    let mut child = console_in(dir.path())
+        .args(["run", &session, "--json", "--no-record"])
+        .args([
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ])
+        .args(["--seed", "2", "--time-scale", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    moa_e2e_tests::read_until_event(&mut out, "RECOVERY_STARTED");
+    // The round's repair call is on its way.
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let asked = std::time::Instant::now();
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let rest: Vec<Value> = out
+        .lines()
+        .map_while(Result::ok)
+        .filter_map(|l| serde_json::from_str(&l).ok())
+        .collect();
+    let status = child.wait().unwrap();
+    let took = asked.elapsed();
+    assert!(
+        took < std::time::Duration::from_secs(10),
+        "{took:?}: {:?}",
+        outline(&rest)
+    );
+    assert!(!status.success());
+    assert!(
+        rest.iter().any(|e| e["event"] == "STOPPED"),
+        "{:?}",
+        outline(&rest)
+    );
+    assert!(
+        !rest.iter().any(|e| e["event"] == "ACTION_STARTED"),
+        "nothing moves after the failure: {:?}",
+        outline(&rest)
+    );
+    let end = rest
+        .iter()
+        .find(|e| e["event"] == "RUN_ENDED")
+        .expect("the run ends");
+    assert_ne!(end["status"], "SUCCESS");
 }

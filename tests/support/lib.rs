@@ -938,22 +938,27 @@ pub mod recovery {
 
     /// The smoothie's planner and experts, and the recovery round's replies.
     pub fn server() -> ScriptedServer {
-        serve(None)
+        serve(None, Duration::ZERO)
     }
 
     /// As `server`, but the planner plans `tree` and asks nothing.
     pub fn server_planning(tree: &str) -> ScriptedServer {
-        serve(Some(format!("```xml\n{tree}\n```")))
+        serve(Some(format!("```xml\n{tree}\n```")), Duration::ZERO)
     }
 
-    fn serve(tree: Option<String>) -> ScriptedServer {
+    /// As `server`, but the repair's reply takes `delay`.
+    pub fn server_slow_to_repair(delay: Duration) -> ScriptedServer {
+        serve(None, delay)
+    }
+
+    fn serve(tree: Option<String>, repair_delay: Duration) -> ScriptedServer {
         let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
         ScriptedServer::start(Box::new(move |path, body: &Value| {
             let prompt = &super::message_text(&body["messages"][0]["content"]);
             let repairing = prompt.contains("(repairing ");
             let planning = |what: &str| !repairing && prompt.contains(what);
             let reply = if prompt.contains("one step failed for good") {
-                KIWI_STEP.to_string()
+                return (200, completion(KIWI_STEP), repair_delay);
             } else if let (Some(t), true) = (
                 &tree,
                 planning("Reply with the XML of the tree only")

@@ -161,6 +161,12 @@ impl<'r> SessionRecovery<'r> {
         let round = self.rounds_before + self.repairs.saturating_sub(1);
         match self.propose(round, &failure) {
             Ok(d) => d,
+            // Stopped meanwhile: the run stops, as the operator asked.
+            Err(_) if self.runner.cancel_token().is_cancelled() => {
+                let why = "the session was stopped during the round".to_string();
+                self.decided(round, "stop", 0, "operator", Some(why));
+                RecoveryDecision::Stop
+            }
             Err(why) => {
                 self.decided(round, "declined", 0, "console", Some(why.clone()));
                 RecoveryDecision::Decline { why }

@@ -168,8 +168,11 @@ impl<'r> SessionRecovery<'r> {
                 RecoveryDecision::Stop
             }
             Err(why) => {
-                self.decided(round, "declined", 0, "console", Some(why.clone()));
-                RecoveryDecision::Decline { why }
+                // The reason is said once, in RECOVERY_DECIDED.
+                self.decided(round, "declined", 0, "console", Some(why));
+                RecoveryDecision::Decline {
+                    why: "no repair was kept".into(),
+                }
             }
         }
     }

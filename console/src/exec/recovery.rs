@@ -170,7 +170,7 @@ fn plural(n: usize) -> &'static str {
 pub enum RecoveryDecision {
     /// Go on with this tree, which replaces the failed subtree: `version` is
     /// the session's tree version (0 when none), for the record.
-    Swap { doc: Document, version: u32 },
+    Swap { doc: Box<Document>, version: u32 },
     /// Go on as planned: the staff fallback runs.
     Decline { why: String },
     /// Stop the run (the robot safe-stops).

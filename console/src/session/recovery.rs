@@ -364,7 +364,7 @@ impl<'r> SessionRecovery<'r> {
                     self.decided(round, "accept", version, by, None);
                     self.doc = new_doc.clone();
                     return Ok(RecoveryDecision::Swap {
-                        doc: new_doc,
+                        doc: Box::new(new_doc),
                         version,
                     });
                 }

@@ -224,8 +224,10 @@ impl Trace {
                         .get(&o.uid)
                         .cloned()
                         .unwrap_or_else(|| format!("uid {}", o.uid));
-                    let mut tally = NodeTally::default();
-                    tally.time_s = o.duration_s;
+                    let mut tally = NodeTally {
+                        time_s: o.duration_s,
+                        ..NodeTally::default()
+                    };
                     tally.count(o.success);
                     self.earlier.push((label, tally));
                 }

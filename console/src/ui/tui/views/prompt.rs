@@ -22,7 +22,7 @@ pub fn height(app: &App, area: Rect) -> u16 {
         Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
         Some(Prompt::Review { note: Some(e), .. }) => 3 + e.text.matches('\n').count() as u16,
         Some(Prompt::Repair { review, note }) => {
-            let want = (3 + review.old.len() + review.new.len()) as u16
+            let want = (2 + FAILURE_ROWS + review.old.len() + review.new.len()) as u16
                 + note
                     .as_ref()
                     .map_or(0, |e| 1 + e.text.matches('\n').count() as u16)
@@ -181,9 +181,22 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         }
         Prompt::Repair { review, note } => {
             let est = |p: Option<f64>| p.map_or("–".to_string(), |p| format!("{p:.3}"));
-            let mut lines = vec![
-                Line::from(fit(&format!("{} at {}", review.failure, review.path), w)),
-                Line::from(fit(
+            // The failure whole where it fits in two rows (its reason is last).
+            let what = format!("{} at {}", review.failure, review.path);
+            let wrapped = textwrap::wrap(&what, w.max(1));
+            let mut lines: Vec<Line> = wrapped
+                .iter()
+                .take(FAILURE_ROWS)
+                .enumerate()
+                .map(|(k, l)| {
+                    if k + 1 == FAILURE_ROWS && wrapped.len() > FAILURE_ROWS {
+                        Line::from(fit(&format!("{l} {}", wrapped[k + 1..].join(" ")), w))
+                    } else {
+                        Line::from(l.to_string())
+                    }
+                })
+                .collect();
+            lines.push(Line::from(fit(
                     &format!(
                         "tree v{}: estimate {} → {}",
                         review.version,
@@ -191,10 +204,10 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                         est(review.estimate_new)
                     ),
                     w,
-                )),
-            ];
+                )));
+            let head = lines.len();
             let tail = note.as_ref().map_or(1, |e| 1 + e.text.split('\n').count());
-            let room = (area.height as usize).saturating_sub(2 + 2 + tail);
+            let room = (area.height as usize).saturating_sub(2 + head + tail);
             let (old, new) = diff_rows(review.old.len(), review.new.len(), room);
             let side = |lines: &mut Vec<Line>, all: &[String], shown: usize, sign: &str, c| {
                 let cut = shown < all.len();
@@ -274,6 +287,9 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         }
     }
 }
+
+/// Rows the failure of a repair prompt takes at most.
+const FAILURE_ROWS: usize = 2;
 
 /// How many of a diff's removed and added lines fit in `room` rows: all when
 /// they fit, else each side at least one and the added side (the proposal)

@@ -94,6 +94,8 @@ pub enum Prompt {
     Repair {
         review: crate::session::operators::RepairReview,
         note: Option<Editor>,
+        /// The diff folded away (`t`), so the tree has the screen.
+        folded: bool,
     },
 }
 
@@ -118,7 +120,11 @@ impl Prompt {
             Request::ReviewTree { turn } => Prompt::Review { turn, note: None },
             Request::AcceptTree(r) => Prompt::AcceptTree(r),
             Request::Restart { session } => Prompt::Restart { session },
-            Request::Repair(review) => Prompt::Repair { review, note: None },
+            Request::Repair(review) => Prompt::Repair {
+                review,
+                note: None,
+                folded: false,
+            },
         }
     }
 }

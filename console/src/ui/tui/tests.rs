@@ -432,6 +432,7 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
             tree: "plans/s-test/v5.xml".into(),
         },
         note: None,
+        folded: false,
     });
     both_sizes("recovery_prompt", &app);
     // A whole step each side (the demo's banana and kiwi, 12 lines each): the
@@ -453,6 +454,23 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
     insta::assert_snapshot!(
         "recovery_prompt_long_80x24",
         screen(&long, 80, 24).backend()
+    );
+    // `t` folds the diff away: the tree has the screen, the keys stay; `t`
+    // again brings the diff back.
+    use crossterm::event::KeyCode as Code;
+    let mut folded = long.clone();
+    keys(&mut folded, &[Code::Char('t')]);
+    let text = format!("{:?}", screen(&folded, 80, 24).backend());
+    assert!(!text.contains("<Node n="), "{text}");
+    assert!(text.contains("t the diff"), "{text}");
+    insta::assert_snapshot!(
+        "recovery_prompt_folded_80x24",
+        screen(&folded, 80, 24).backend()
+    );
+    keys(&mut folded, &[Code::Char('t')]);
+    assert_eq!(
+        format!("{:?}", screen(&folded, 80, 24).backend()),
+        format!("{:?}", screen(&long, 80, 24).backend())
     );
     // `e` opens the note; Enter sends it as another round.
     use crossterm::event::KeyCode;

@@ -962,7 +962,7 @@ fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
             ..
         } => confirm_key(proxies, decisions, focus, editing, k, &history),
         Prompt::Review { note, .. } => review_key(note, k, &history),
-        Prompt::Repair { note, .. } => repair_key(note, k, &history),
+        Prompt::Repair { note, folded, .. } => repair_key(note, folded, k, &history),
         Prompt::AcceptTree(_) | Prompt::Restart { .. } => match k.code {
             KeyCode::Char('y') => KeyOut::Reply(Reply::Yes(true)),
             KeyCode::Char('n') => KeyOut::Reply(Reply::Yes(false)),
@@ -1158,8 +1158,13 @@ fn review_key(note: &mut Option<Editor>, k: &KeyEvent, history: &[String]) -> Ke
 }
 
 /// A repair: k keeps it, e opens a note for another round (Enter sends it,
-/// Esc closes it), s stops the run.
-fn repair_key(note: &mut Option<Editor>, k: &KeyEvent, history: &[String]) -> KeyOut {
+/// Esc closes it), s stops the run, t folds the diff away and back.
+fn repair_key(
+    note: &mut Option<Editor>,
+    folded: &mut bool,
+    k: &KeyEvent,
+    history: &[String],
+) -> KeyOut {
     use crate::session::operators::RepairChoice;
     match note {
         Some(_) => match review_key(note, k, history) {
@@ -1175,7 +1180,11 @@ fn repair_key(note: &mut Option<Editor>, k: &KeyEvent, history: &[String]) -> Ke
                 *note = Some(Editor::default());
                 KeyOut::Taken
             }
-            KeyCode::Char('t') => KeyOut::ShowTree,
+            // The tree in full while the robot holds, and back to the diff.
+            KeyCode::Char('t') => {
+                *folded = !*folded;
+                KeyOut::ShowTree
+            }
             _ => KeyOut::Unhandled,
         },
     }

@@ -27,6 +27,14 @@ pub fn bar_text(app: &App) -> String {
         (Some(Prompt::Answers { .. }), _) => "Enter submit · Tab next · ↑↓ history · Ctrl-W word",
         (Some(Prompt::Confirm { .. }), _) => "a/r/e accept reject edit · A all · Enter send",
         (Some(Prompt::Review { .. }), _) => "Enter keep · a ask again · t tree",
+        (
+            Some(Prompt::Repair {
+                note: None,
+                folded: true,
+                ..
+            }),
+            _,
+        ) => "k keep · e note · s stop · t diff",
         (Some(Prompt::Repair { note: None, .. }), _) => "k keep · e note · s stop · t tree",
         (Some(Prompt::Repair { .. }), _) => "Enter send the note · Esc back",
         (Some(_), _) => "y yes · n no · t tree",

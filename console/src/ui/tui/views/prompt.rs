@@ -21,7 +21,12 @@ pub fn height(app: &App, area: Rect) -> u16 {
             .sum::<u16>(),
         Some(Prompt::Confirm { proxies, .. }) => 2 * proxies.len() as u16 + 1,
         Some(Prompt::Review { note: Some(e), .. }) => 3 + e.text.matches('\n').count() as u16,
-        Some(Prompt::Repair { review, note }) => {
+        Some(Prompt::Repair {
+            folded: true,
+            note: None,
+            ..
+        }) => (FAILURE_ROWS + 2) as u16,
+        Some(Prompt::Repair { review, note, .. }) => {
             let want = (2 + FAILURE_ROWS + review.old.len() + review.new.len()) as u16
                 + note
                     .as_ref()
@@ -179,7 +184,11 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             ));
             (" accept the tree? ".to_string(), lines)
         }
-        Prompt::Repair { review, note } => {
+        Prompt::Repair {
+            review,
+            note,
+            folded,
+        } => {
             let est = |p: Option<f64>| p.map_or("–".to_string(), |p| format!("{p:.3}"));
             // The failure whole where it fits in two rows (its reason is last).
             let what = format!("{} at {}", review.failure, review.path);
@@ -197,14 +206,14 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                 })
                 .collect();
             lines.push(Line::from(fit(
-                    &format!(
-                        "tree v{}: estimate {} → {}",
-                        review.version,
-                        est(review.estimate_old),
-                        est(review.estimate_new)
-                    ),
-                    w,
-                )));
+                &format!(
+                    "tree v{}: estimate {} → {}",
+                    review.version,
+                    est(review.estimate_old),
+                    est(review.estimate_new)
+                ),
+                w,
+            )));
             let head = lines.len();
             let tail = note.as_ref().map_or(1, |e| 1 + e.text.split('\n').count());
             let room = (area.height as usize).saturating_sub(2 + head + tail);
@@ -228,8 +237,10 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     ));
                 }
             };
-            side(&mut lines, &review.old, old, "-", Color::Red);
-            side(&mut lines, &review.new, new, "+", Color::Green);
+            if !*folded || note.is_some() {
+                side(&mut lines, &review.old, old, "-", Color::Red);
+                side(&mut lines, &review.new, new, "+", Color::Green);
+            }
             match note {
                 Some(e) => {
                     lines.push(Line::from(
@@ -240,6 +251,9 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                         lines.push(Line::from(fit(&format!("{prefix}{l}▏"), w)));
                     }
                 }
+                None if *folded => lines.push(Line::from(
+                    "k keep it and go on · e another round with a note · s stop · t the diff",
+                )),
                 None => lines.push(Line::from(
                     "k keep it and go on · e another round with a note · s stop · t tree",
                 )),

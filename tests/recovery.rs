@@ -489,3 +489,44 @@ fn a_stop_during_a_repair_round_safe_stops_the_robot_at_once() {
         .expect("the run ends");
     assert_ne!(end["status"], "SUCCESS");
 }
+
+/// A repair the horizon estimate puts below `exec.min_estimate` is not offered:
+/// the console says why, once, and the staff fallback runs.
+#[test]
+fn a_repair_below_the_minimum_estimate_is_not_offered() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = session(dir.path(), &server.url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap();
+    assert!(text.contains("\nrates = "), "{text}");
+    std::fs::write(
+        &session,
+        text.replace("\nrates = ", "\nmin_estimate = 0.99\nrates = "),
+    )
+    .unwrap();
+    let (_, v, ok, stderr) = run(
+        dir.path(),
+        &session,
+        "[recovery]\ndecision = \"accept\"\n[run]\nrun_below_estimate = true\n",
+    );
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    let decided = v
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
+    assert_eq!(decided["decision"], "declined", "{decided}");
+    assert!(
+        decided["why"]
+            .as_str()
+            .unwrap()
+            .contains("is below exec.min_estimate 0.99: not offered"),
+        "{decided}"
+    );
+    assert!(!v
+        .iter()
+        .any(|e| e["event"] == "RUN_RESUMED" && !e["replaced"].is_null()));
+    assert!(
+        v.iter().any(|e| e["event"] == "OPERATOR_ALERT"),
+        "the staff fallback ran"
+    );
+}

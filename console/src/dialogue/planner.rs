@@ -776,7 +776,7 @@ mod tests {
             .repair_failure("Make a smoothie", "", &failed, &why, &mut |_, _| {})
             .unwrap();
         let list = super::super::steps::decompile(&xml, &v).unwrap();
-        // Once: the repair stands for the one cycle of the banana's Repeat that failed.
+        // Once a cycle: inside the banana's Repeat, one kiwi for each banana left.
         assert_eq!(
             super::super::steps::render(&list),
             "1. PutOneKiwiInBlender x1\n"

@@ -292,9 +292,10 @@ impl Planner<'_> {
     /// step goes first and the failed one runs again ("open the lid, then
     /// pour"), with no model call. When none does, the model chooses among
     /// the other step actions about as close in description as the closest
-    /// (a kiwi for a banana), closest first, or none. Either runs once where
-    /// the failed step ran (one cycle of its `Repeat`), with the failed step's
-    /// port values where it has the same ports. A step that failed its
+    /// (a kiwi for a banana), closest first, or none. Either takes the failed
+    /// step's place once a cycle: inside its `Repeat`, for the cycle that
+    /// failed and the ones after it, with the failed step's port values where
+    /// it has the same ports. A step that failed its
     /// attempts is not repaired here: its staff fallback runs.
     pub(super) fn repair_steps(
         &self,

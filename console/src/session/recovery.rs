@@ -574,3 +574,40 @@ pub(super) fn inert_tree(doc: &Document) -> Option<crate::bt::engine::Tree> {
         .ok()
         .map(|(t, _)| t)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(toml_text: &str) -> Result<(), String> {
+        let s: RecoverySettings = toml::from_str(toml_text).map_err(|e| e.to_string())?;
+        s.check()
+    }
+
+    #[test]
+    fn the_bounds_of_recovery_are_checked_where_they_are_read() {
+        assert_eq!(settings(""), Ok(()), "the defaults");
+        assert_eq!(
+            settings("mode = \"auto\"\nimages = true\nbudget_s = 3600"),
+            Ok(())
+        );
+        let e = settings("max_repairs = 21").unwrap_err();
+        assert!(
+            e.contains("[recovery] max_repairs and max_per_node: at most 20 (got 21 and 1)"),
+            "{e}"
+        );
+        let e = settings("max_per_node = 1000000").unwrap_err();
+        assert!(e.contains("at most 20"), "{e}");
+        for bad in ["0", "0.5", "3601", "nan", "inf", "-1"] {
+            let e = settings(&format!("budget_s = {bad}")).unwrap_err();
+            assert!(e.starts_with("[recovery] budget_s: "), "{bad}: {e}");
+        }
+        let e = settings("mode = \"sometimes\"").unwrap_err();
+        assert!(e.contains("sometimes"), "{e}");
+        let e = settings("decision = \"accept\"").unwrap_err();
+        assert!(
+            e.contains("decision"),
+            "an answers-file key in a session file: {e}"
+        );
+    }
+}

@@ -27,6 +27,9 @@ struct Console {
     child: Box<dyn Child + Send + Sync>,
     screen: Arc<Mutex<vt100::Parser>>,
     bytes: Arc<Mutex<usize>>,
+    /// Set to let the reader go (and with it the last copy of the pty's
+    /// master) at its next read: the terminal closes as a terminal emulator's does.
+    hang_up: Arc<AtomicBool>,
 }
 
 impl Console {
@@ -58,11 +61,12 @@ impl Console {
         let writer = pty.master.take_writer().unwrap();
         let screen = Arc::new(Mutex::new(vt100::Parser::new(24, 80, 0)));
         let bytes = Arc::new(Mutex::new(0usize));
-        let (s, b) = (screen.clone(), bytes.clone());
+        let hang_up = Arc::new(AtomicBool::new(false));
+        let (s, b, h) = (screen.clone(), bytes.clone(), hang_up.clone());
         std::thread::spawn(move || {
             let mut buf = [0u8; 8192];
             while let Ok(n) = reader.read(&mut buf) {
-                if n == 0 {
+                if n == 0 || h.load(std::sync::atomic::Ordering::SeqCst) {
                     break;
                 }
                 s.lock().unwrap().process(&buf[..n]);
@@ -75,6 +79,7 @@ impl Console {
             child,
             screen,
             bytes,
+            hang_up,
         }
     }
 
@@ -340,4 +345,73 @@ fn a_declined_tree_exits_5_in_the_console_and_headless() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The terminal itself goes (a closed SSH connection, `tmux kill-server`): the
+/// pty's master is closed mid-run, so the console can no longer draw. The
+/// robot is safe-stopped before the process goes: the motors' log ends on the
+/// safe stop, not on a command.
+#[test]
+fn a_terminal_that_goes_away_mid_run_leaves_the_robot_safe_stopped() {
+    let (dir, _server, session) = setup();
+    let text = std::fs::read_to_string(&session).unwrap();
+    let with_log = text.replacen(
+        "rate_hz = 50.0,",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+        1,
+    );
+    assert_ne!(
+        text, with_log,
+        "the session's robot has a rate_hz to extend"
+    );
+    std::fs::write(&session, with_log).unwrap();
+    let mut c = smoothie_run(dir.path(), &session, &["--time-scale", "1"]);
+    drive_dialogue(&mut c);
+    c.keys("y");
+    c.wait_for("▶ put one strawberry");
+    let shell = c.child.process_id().expect("a pid");
+    let out = std::process::Command::new("pgrep")
+        .args(["-P", &shell.to_string(), "moa-console"])
+        .output()
+        .unwrap();
+    let console: u32 = String::from_utf8_lossy(&out.stdout)
+        .trim()
+        .parse()
+        .expect("the console is the shell's child");
+    let Console {
+        master,
+        writer,
+        mut child,
+        hang_up,
+        ..
+    } = c;
+    drop(writer);
+    drop(master);
+    // The running tree redraws the screen often: the reader's next read
+    // returns and it lets the master's last copy go.
+    hang_up.store(true, std::sync::atomic::Ordering::SeqCst);
+    let _ = child.wait();
+    // The console is no longer the test's grandchild once the shell is gone:
+    // it is gone when /proc says so (or only its zombie is left).
+    let t0 = Instant::now();
+    loop {
+        let state = std::fs::read_to_string(format!("/proc/{console}/stat")).unwrap_or_default();
+        let gone = state.is_empty()
+            || state
+                .rsplit(')')
+                .next()
+                .is_some_and(|s| s.trim_start().starts_with('Z'));
+        if gone {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the console is still running 30 s after its terminal went"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let log = std::fs::read_to_string(dir.path().join("motors.jsonl")).unwrap();
+    let last = log.lines().last().expect("the robot was driven");
+    let last: serde_json::Value = serde_json::from_str(last).unwrap();
+    assert_eq!(last["safe_stop"], true, "the motors' last line: {last}");
 }

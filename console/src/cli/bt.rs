@@ -680,7 +680,7 @@ fn fmt(a: FmtArgs) -> Result<ExitCode> {
     };
     if a.upgrade {
         for note in moa_console::bt::upgrade::v3_to_v4(&mut doc) {
-            eprintln!("{}", moa_plugin_api::diagnostics::printable(&note));
+            errln!("{}", moa_plugin_api::diagnostics::printable(&note));
         }
     }
     let xml = write_document(

@@ -153,9 +153,43 @@ struct Restore;
 
 impl Drop for Restore {
     fn drop(&mut self) {
-        let _ = crossterm::execute!(std::io::stdout(), crossterm::event::DisableBracketedPaste);
-        ratatui::restore();
+        give_terminal_back();
     }
+}
+
+/// The full screen, in raw mode, with bracketed paste. Not `ratatui::try_init`:
+/// its panic hook and `ratatui::restore` report a failed restore with
+/// `eprintln!`, which panics when the terminal is gone (a dropped SSH
+/// connection, `tmux kill-server`), and a panic while panicking aborts the
+/// process before the robot is safe-stopped.
+fn take_terminal() -> std::io::Result<ratatui::DefaultTerminal> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            give_terminal_back();
+            previous(info);
+        }));
+    });
+    crossterm::terminal::enable_raw_mode()?;
+    crossterm::execute!(
+        std::io::stdout(),
+        crossterm::terminal::EnterAlternateScreen,
+        crossterm::event::EnableBracketedPaste
+    )?;
+    ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(std::io::stdout()))
+}
+
+/// Gives the terminal back as it was; each step is tried whatever the one
+/// before did, and a terminal that is gone has nothing to give back to.
+fn give_terminal_back() {
+    let _ = crossterm::terminal::disable_raw_mode();
+    let _ = crossterm::execute!(
+        std::io::stdout(),
+        crossterm::event::DisableBracketedPaste,
+        crossterm::terminal::LeaveAlternateScreen,
+        crossterm::cursor::Show
+    );
 }
 
 /// Runs `runner` from `start` with the operator at this terminal until they quit.
@@ -198,9 +232,13 @@ pub fn run(
         watch: Some(watch),
         ..Feeds::default()
     };
-    let signalled = event_loop(&mut app, &mut feeds, Some(&stopper))?.signalled;
-    // The session ends on its own after a stop: the robot is safe-stopped and
-    // what was recorded is written before the process goes.
+    let ended = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        event_loop(&mut app, &mut feeds, Some(&stopper))
+    }));
+    // However the loop was left (a quit, a signal, a terminal that can no
+    // longer be drawn on, a fault of the console itself), the session ends on
+    // its own after a stop: the robot is safe-stopped and what was recorded is
+    // written before the process goes.
     if let Some(done) = feeds.done.take() {
         stopper.stop();
         feeds.outcome = done.recv().ok();
@@ -208,7 +246,10 @@ pub fn run(
     let _ = session.join();
     Ok(TuiEnd {
         outcome: feeds.outcome,
-        signalled,
+        signalled: match ended {
+            Ok(ended) => ended?.signalled,
+            Err(panic) => std::panic::resume_unwind(panic),
+        },
     })
 }
 
@@ -348,9 +389,8 @@ fn event_loop(
         .enable_all()
         .build()?;
     rt.block_on(async {
-        let mut terminal = ratatui::try_init()?;
         let _restore = Restore;
-        crossterm::execute!(std::io::stdout(), crossterm::event::EnableBracketedPaste)?;
+        let mut terminal = take_terminal()?;
         let mut keys = EventStream::new();
         let mut tick = tokio::time::interval(TICK);
         let mut signals = signal_feed();

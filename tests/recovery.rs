@@ -47,6 +47,33 @@ fn run(dir: &Path, session: &Path, recovery: &str) -> (Vec<String>, Vec<Value>, 
     (text, values, out.status.success(), stderr)
 }
 
+/// `run SESSION --json` in real time with an answers file that keeps the
+/// repair, its JSON lines piped.
+fn accepting_in_real_time(
+    dir: &Path,
+    session: &str,
+    stderr: std::process::Stdio,
+) -> std::process::Child {
+    std::fs::write(
+        dir.join("answers.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"accept\"\n",
+    )
+    .unwrap();
+    console_in(dir)
+        .args(["run", session, "--json", "--no-record"])
+        .args([
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ])
+        .args(["--seed", "2", "--time-scale", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .unwrap()
+}
+
 /// The stream's events by name, without the engine's per-node detail.
 fn outline(v: &[Value]) -> Vec<String> {
     v.iter()
@@ -267,24 +294,7 @@ fn a_session_killed_after_a_kept_repair_keeps_the_operators_word_on_resume() {
     let server = server();
     let session = session(dir.path(), &server.url, 1.0);
     let session = session.display().to_string();
-    std::fs::write(
-        dir.path().join("answers.toml"),
-        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"accept\"\n",
-    )
-    .unwrap();
-    let mut child = console_in(dir.path())
-        .args(["run", &session, "--json", "--no-record"])
-        .args([
-            "--instruction",
-            "Make a smoothie",
-            "--answers",
-            "answers.toml",
-        ])
-        .args(["--seed", "2", "--time-scale", "1"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = accepting_in_real_time(dir.path(), &session, std::process::Stdio::null());
     let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
     let first = moa_e2e_tests::read_until_event(&mut out, "RUN_RESUMED");
     let id = first[0]["session"].as_str().unwrap().to_string();
@@ -436,24 +446,7 @@ fn a_stop_during_a_repair_round_safe_stops_the_robot_at_once() {
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = server_slow_to_repair(std::time::Duration::from_secs(30));
     let session = session(dir.path(), &server.url, 1.0).display().to_string();
-    std::fs::write(
-        dir.path().join("answers.toml"),
-        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"accept\"\n",
-    )
-    .unwrap();
-    let mut child = console_in(dir.path())
-        .args(["run", &session, "--json", "--no-record"])
-        .args([
-            "--instruction",
-            "Make a smoothie",
-            "--answers",
-            "answers.toml",
-        ])
-        .args(["--seed", "2", "--time-scale", "1"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = accepting_in_real_time(dir.path(), &session, std::process::Stdio::piped());
     let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
     moa_e2e_tests::read_until_event(&mut out, "RECOVERY_STARTED");
     // The round's repair call is on its way.

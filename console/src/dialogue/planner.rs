@@ -47,6 +47,9 @@ pub enum PlannerError {
     NoRepair { failed: String, why: String },
 }
 
+/// Every field is a reference or a small choice: a copy shares the model
+/// and prompts, for a round that changes only its scope.
+#[derive(Clone, Copy)]
 pub struct Planner<'a> {
     pub llm: &'a dyn LlmService,
     pub model: &'a str,
@@ -806,7 +809,7 @@ mod tests {
         assert!(qs.is_empty(), "{qs:?}");
         let task = Planner {
             scope: Scope::Task,
-            ..planner_of(&p)
+            ..p
         };
         assert!(!task
             .analyze("Make a smoothie", &xml, &[])
@@ -839,18 +842,5 @@ mod tests {
             1,
             "no call for the second"
         );
-    }
-
-    fn planner_of<'a>(p: &Planner<'a>) -> Planner<'a> {
-        Planner {
-            llm: p.llm,
-            model: p.model,
-            prompts: p.prompts,
-            vocabulary: p.vocabulary,
-            max_repairs: p.max_repairs,
-            max_questions: p.max_questions,
-            mode: p.mode,
-            scope: p.scope,
-        }
     }
 }

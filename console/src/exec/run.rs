@@ -735,62 +735,51 @@ impl Executor {
                     return false;
                 };
                 *state = Recovering::No;
-                let staff_at = |t: &Tree| ResumedAt {
-                    uid: staff,
-                    id: t.info(staff).map(|i| i.id.clone()).unwrap_or_default(),
-                    path: t.path(staff),
+                let at = |t: &Tree, uid| ResumedAt {
+                    uid,
+                    id: t.info(uid).map(|i| i.id.clone()).unwrap_or_default(),
+                    path: t.path(uid),
                 };
-                let resumed = match decision {
+                // The repaired tree in place, or why the staff fallback runs.
+                let swapped = match decision {
                     super::recovery::RecoveryDecision::Stop => return true,
-                    super::recovery::RecoveryDecision::Decline { why } => {
+                    super::recovery::RecoveryDecision::Decline { why } => Err(why),
+                    super::recovery::RecoveryDecision::Swap { doc, version } => {
+                        match self.swap(&doc, fallback, registry) {
+                            Ok(first) => Ok((doc, version, first)),
+                            Err(why) => {
+                                tracing::warn!("recovery: the repaired tree cannot run: {why}");
+                                Err(format!(
+                                    "the repaired tree cannot run ({why}): the staff fallback runs"
+                                ))
+                            }
+                        }
+                    }
+                };
+                let resumed = match swapped {
+                    Ok((doc, version, first)) => {
+                        counters.clear();
+                        for o in observers.borrow_mut().iter_mut() {
+                            o.swapped(&doc, &self.tree);
+                        }
+                        ExecEvent::RunResumed {
+                            at: at(&self.tree, first),
+                            replaced: Some(fallback),
+                            tree: doc.file.clone(),
+                            version,
+                            nodes: self.node_rows(),
+                            note: None,
+                        }
+                    }
+                    Err(note) => {
                         self.staff.release(staff);
                         ExecEvent::RunResumed {
-                            at: staff_at(&self.tree),
+                            at: at(&self.tree, staff),
                             replaced: None,
                             tree: self.tree.file().to_string(),
                             version: 0,
                             nodes: Vec::new(),
-                            note: Some(why),
-                        }
-                    }
-                    super::recovery::RecoveryDecision::Swap { doc, version } => {
-                        match self.swap(&doc, fallback, registry) {
-                            Ok(first) => {
-                                counters.clear();
-                                for o in observers.borrow_mut().iter_mut() {
-                                    o.swapped(&doc, &self.tree);
-                                }
-                                ExecEvent::RunResumed {
-                                    at: ResumedAt {
-                                        uid: first,
-                                        id: self
-                                            .tree
-                                            .info(first)
-                                            .map(|i| i.id.clone())
-                                            .unwrap_or_default(),
-                                        path: self.tree.path(first),
-                                    },
-                                    replaced: Some(fallback),
-                                    tree: doc.file.clone(),
-                                    version,
-                                    nodes: self.node_rows(),
-                                    note: None,
-                                }
-                            }
-                            Err(why) => {
-                                tracing::warn!("recovery: the repaired tree cannot run: {why}");
-                                self.staff.release(staff);
-                                ExecEvent::RunResumed {
-                                    at: staff_at(&self.tree),
-                                    replaced: None,
-                                    tree: self.tree.file().to_string(),
-                                    version: 0,
-                                    nodes: Vec::new(),
-                                    note: Some(format!(
-                                        "the repaired tree cannot run ({why}): the staff fallback runs"
-                                    )),
-                                }
-                            }
+                            note: Some(note),
                         }
                     }
                 };

@@ -274,9 +274,7 @@ impl<'r> SessionRecovery<'r> {
                 note: note.take(),
             };
             let outcome = Dialogue {
-                planner: Planner {
-                    ..planner_copy(&planner)
-                },
+                planner,
                 experts: &mut experts,
                 operator: &mut op,
                 journal: &mut journal,
@@ -443,19 +441,6 @@ fn recorded_choice(decision: &str, why: Option<&str>) -> Option<RepairChoice> {
         "stop" => Some(RepairChoice::Stop),
         "edit" => Some(RepairChoice::Note(why.unwrap_or_default().to_string())),
         _ => None,
-    }
-}
-
-fn planner_copy<'a>(p: &Planner<'a>) -> Planner<'a> {
-    Planner {
-        llm: p.llm,
-        model: p.model,
-        prompts: p.prompts,
-        vocabulary: p.vocabulary,
-        max_repairs: p.max_repairs,
-        max_questions: p.max_questions,
-        mode: p.mode,
-        scope: p.scope,
     }
 }
 

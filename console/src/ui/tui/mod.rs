@@ -46,8 +46,7 @@ mod log_tail_tests {
 
 use crate::session::runner::{ExecOptions, SessionOutcome};
 use crate::session::{Event, Runner, SessionError, SessionRow, Start, Stopper, Subscription};
-use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind};
-use futures_util::StreamExt;
+use crossterm::event::{Event as TermEvent, KeyEventKind};
 use operator::{Pending, Reply, TuiOperator};
 use sessions::Choice;
 use state::App;
@@ -368,6 +367,96 @@ fn signal_feed() -> tokio::sync::mpsc::UnboundedReceiver<i32> {
     rx
 }
 
+/// The terminal's input, read on a thread of its own. Not crossterm's
+/// `EventStream`: it reads in the caller's `poll`, and once the terminal is
+/// gone (a dropped SSH connection, `tmux kill-server`) its read loop spins on
+/// end-of-file without returning, so the console's loop never got to the
+/// hang-up and the process never left. This thread looks for the hang-up
+/// itself before each wait for input and says so as the last item it sends.
+struct Keyboard {
+    events: tokio::sync::mpsc::UnboundedReceiver<std::io::Result<TermEvent>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// How long the keyboard thread waits for input before it looks again for a
+/// hang-up or the loop's end.
+const KEY_WAIT: Duration = Duration::from_millis(50);
+
+impl Keyboard {
+    fn start() -> Keyboard {
+        let (tx, events) = tokio::sync::mpsc::unbounded_channel();
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let halt = stop.clone();
+        let read = move || {
+            while !halt.load(std::sync::atomic::Ordering::SeqCst) {
+                if terminal_hung_up() {
+                    let gone = std::io::Error::other("the terminal hung up");
+                    let _ = tx.send(Err(gone));
+                    return;
+                }
+                let ev = match crossterm::event::poll(KEY_WAIT) {
+                    Ok(false) => continue,
+                    Ok(true) => crossterm::event::read(),
+                    Err(e) => Err(e),
+                };
+                let failed = ev.is_err();
+                if tx.send(ev).is_err() || failed {
+                    return;
+                }
+            }
+        };
+        let thread = std::thread::Builder::new()
+            .name("keyboard".into())
+            .spawn(read)
+            .ok();
+        Keyboard {
+            events,
+            stop,
+            thread,
+        }
+    }
+}
+
+impl Drop for Keyboard {
+    /// Waits for the thread, so that the next screen's keys are not read by
+    /// this one's; but not for long, since a thread caught in a terminal that
+    /// went away may never come back.
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        let Some(thread) = self.thread.take() else {
+            return;
+        };
+        let t0 = std::time::Instant::now();
+        while !thread.is_finished() && t0.elapsed() < KEY_WAIT * 4 {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if thread.is_finished() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Whether the terminal the keys come from has hung up.
+fn terminal_hung_up() -> bool {
+    use std::os::fd::AsRawFd;
+    // crossterm reads stdin when it is a terminal, else /dev/tty (whose
+    // hang-up the failed draws report).
+    let stdin = std::io::stdin();
+    let fd = stdin.as_raw_fd();
+    if unsafe { libc::isatty(fd) } != 1 {
+        return false;
+    }
+    let mut p = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, no wait.
+    let n = unsafe { libc::poll(&mut p, 1, 0) };
+    n > 0 && p.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0
+}
+
 /// How the loop was left.
 #[derive(Default)]
 struct Ended {
@@ -391,7 +480,7 @@ fn event_loop(
     rt.block_on(async {
         let _restore = Restore;
         let mut terminal = take_terminal()?;
-        let mut keys = EventStream::new();
+        let mut keys = Keyboard::start();
         let mut tick = tokio::time::interval(TICK);
         let mut signals = signal_feed();
         let mut reply_to: Option<mpsc::SyncSender<Reply>> = None;
@@ -402,7 +491,7 @@ fn event_loop(
                 app.dirty = false;
             }
             let events = tokio::select! {
-                ev = keys.next() => match ev {
+                ev = keys.events.recv() => match ev {
                     Some(Ok(TermEvent::Key(k))) if k.kind == KeyEventKind::Press => vec![AppEvent::Key(k)],
                     Some(Ok(TermEvent::Paste(text))) => vec![AppEvent::Paste(text)],
                     Some(Ok(TermEvent::Resize(..))) => vec![AppEvent::Resize],

@@ -211,12 +211,23 @@ fn replies_with_the_prefix_cache_equal_a_fresh_models() {
     let cached = Embedded::load("planner", &gguf, 64).unwrap();
     for (k, req) in calls.iter().enumerate() {
         let fresh = Embedded::load("planner", &gguf, 64).unwrap();
-        assert_eq!(
-            cached.complete(req).unwrap().text,
-            fresh.complete(req).unwrap().text,
-            "call {k}"
+        let reply = cached.complete(req).unwrap();
+        assert_eq!(reply.text, fresh.complete(req).unwrap().text, "call {k}");
+        // When the first token came: within the call.
+        let first = reply.first_token_ms.expect("the embedded model says");
+        assert!(
+            first > 0.0 && first <= reply.latency_ms,
+            "call {k}: {first} ms"
         );
     }
+    // A reply that could not fit the model's positions is refused before it starts.
+    let mut long = ask("StirCup (stir the cup)", None);
+    long.max_tokens = Some(5_000);
+    let err = cached.complete(&long).unwrap_err().to_string();
+    assert!(
+        err.contains("more than the model's 4096 positions"),
+        "{err}"
+    );
 }
 
 /// A fresh machine: two loaders at once (the tests of this file, a console and
@@ -244,4 +255,100 @@ fn two_loaders_that_re_quantize_at_once_both_get_a_whole_model() {
         .collect();
     assert!(left.is_empty(), "half files left: {left:?}");
     Embedded::load("planner", &fresh, 16).unwrap();
+}
+
+/// The embedded planner's own llama decoder (`moa_console::llm::llama`)
+/// computes what candle's `quantized_llama` computes, bit for bit: the logits
+/// of a prompt read at once and in two parts (as the prefix cache reads it),
+/// of every greedy step after it, of a forked copy, and of a step's allowed
+/// tokens alone.
+#[test]
+fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
+    use candle_core::quantized::gguf_file;
+    use candle_core::{Device, Tensor};
+    use candle_transformers::models::quantized_llama::ModelWeights;
+    use moa_console::llm::llama::{Model, Weights};
+    use std::sync::Arc;
+    let gguf = smol_gguf();
+    // The copy the embedded provider loads (it re-quantizes the file once).
+    moa_console::llm::Embedded::load("planner", &gguf, 1).unwrap();
+    let q8 = gguf.with_file_name("SmolLM2-135M-Instruct.Q8_0.gguf");
+    let read = || {
+        let mut f = std::fs::File::open(&q8).unwrap();
+        let ct = gguf_file::Content::read(&mut f).unwrap();
+        (ct, f)
+    };
+    let (ct, mut f) = read();
+    let reference = ModelWeights::from_gguf(ct, &mut f, &Device::Cpu).unwrap();
+    let (ct, mut f) = read();
+    let weights = Arc::new(Weights::from_gguf(&ct, &mut f).unwrap());
+    let theirs = |m: &mut ModelWeights, tokens: &[u32], pos: usize| -> Vec<f32> {
+        let x = Tensor::new(tokens, &Device::Cpu)
+            .unwrap()
+            .unsqueeze(0)
+            .unwrap();
+        m.forward(&x, pos)
+            .unwrap()
+            .squeeze(0)
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
+    let argmax = |l: &[f32]| {
+        l.iter()
+            .enumerate()
+            .fold((0, f32::MIN), |a, (i, &x)| if x > a.1 { (i, x) } else { a })
+            .0 as u32
+    };
+    // A prompt of 150 tokens spread over the vocabulary.
+    let prompt: Vec<u32> = (0..150u32).map(|i| (i * 7919 + 13) % 49152).collect();
+
+    // At once, then 40 greedy steps; a copy forked half-way goes on alike.
+    let mut theirs_m = reference.clone();
+    let mut ours_m = Model::new(weights.clone());
+    let mut want = theirs(&mut theirs_m, &prompt, 0);
+    let h = ours_m.forward(&prompt).unwrap();
+    assert_eq!(
+        ours_m.logits(&h, None).unwrap(),
+        want,
+        "the prompt's logits"
+    );
+    let mut fork = None;
+    for step in 0..40 {
+        let next = argmax(&want);
+        if step == 20 {
+            fork = Some((ours_m.fork(4).unwrap(), next));
+        }
+        want = theirs(&mut theirs_m, &[next], prompt.len() + step);
+        let h = ours_m.forward(&[next]).unwrap();
+        let got = ours_m.logits(&h, None).unwrap();
+        assert_eq!(got, want, "step {step}'s logits");
+        // The allowed tokens' rows alone, ascending: the same values.
+        let mut allowed = vec![3, 198, 4_000, argmax(&want), 49_151];
+        allowed.sort_unstable();
+        allowed.dedup();
+        let expected: Vec<f32> = allowed.iter().map(|&i| got[i as usize]).collect();
+        assert_eq!(
+            ours_m.logits(&h, Some(&allowed)).unwrap(),
+            expected,
+            "step {step}'s allowed tokens"
+        );
+        if step == 20 {
+            let (mut forked, next) = fork.take().unwrap();
+            let h = forked.forward(&[next]).unwrap();
+            assert_eq!(forked.logits(&h, None).unwrap(), want, "a forked copy");
+        }
+    }
+
+    // In two parts, as the prefix cache reads a prompt that shares a preamble.
+    let mut theirs_m = reference.clone();
+    let mut ours_m = Model::new(weights);
+    theirs(&mut theirs_m, &prompt[..64], 0);
+    ours_m.forward(&prompt[..64]).unwrap();
+    let h = ours_m.forward(&prompt[64..]).unwrap();
+    assert_eq!(
+        ours_m.logits(&h, None).unwrap(),
+        theirs(&mut theirs_m, &prompt[64..], 64),
+        "the prompt read in two parts"
+    );
 }

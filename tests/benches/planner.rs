@@ -3,7 +3,9 @@
 //! in the same run, in free-XML mode; then five tasks steps mode was not built
 //! on (tea, plants, table, laundry, pancakes: `examples/sessions/unseen/`); per plan the normalised TED of the final
 //! tree to the hand-written reference (by `eval ted`), the planning wall time, the
-//! model calls and the tokens they generated. Runs the dev build `make demo` uses.
+//! model calls, the tokens they generated and the decode rate (tokens a second
+//! after each call's first, from `LLM_CALL`'s `first_token_ms`). Runs the dev
+//! build `make demo` uses.
 //!
 //! Free-XML mode runs the same session with `mode = "xml"`: the config is copied
 //! to a temporary directory with its relative paths made absolute.
@@ -114,6 +116,9 @@ fn with_mode(root: &Path, config: &str, mode: &str, dir: &Path) -> PathBuf {
     out
 }
 
+/// The fewest tokens a call decodes to count in the decode rate.
+const DECODE_MIN: u64 = 8;
+
 struct Row {
     task: &'static str,
     mode: &'static str,
@@ -121,6 +126,9 @@ struct Row {
     seconds: f64,
     calls: usize,
     generated: u64,
+    /// Tokens a second after each call's first, over the calls that decoded
+    /// at least `DECODE_MIN` tokens (the prompt's reading left out).
+    decode: Option<f64>,
     turns: String,
     note: String,
 }
@@ -157,6 +165,21 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         .iter()
         .filter_map(|e| e["completion_tokens"].as_u64())
         .sum();
+    let (mut after_first, mut decoding_s) = (0u64, 0f64);
+    for e in &llm {
+        let (Some(n), Some(first), Some(total)) = (
+            e["completion_tokens"].as_u64(),
+            e["first_token_ms"].as_f64(),
+            e["latency_ms"].as_f64(),
+        ) else {
+            continue;
+        };
+        if n >= DECODE_MIN {
+            after_first += n - 1;
+            decoding_s += (total - first) / 1e3;
+        }
+    }
+    let decode = (decoding_s > 0.0).then(|| after_first as f64 / decoding_s);
     let done = events.iter().find(|e| e["event"] == "DONE");
     let mut row = Row {
         task: task.name,
@@ -165,6 +188,7 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         seconds,
         calls: llm.len(),
         generated,
+        decode,
         turns: done.map_or("–".into(), |d| d["turns"].to_string()),
         note: String::new(),
     };
@@ -198,8 +222,10 @@ fn main() {
     println!(
         "offline planner, SmolLM2-135M (Q8_0), {threads} cores; N-TED to the hand-written tree\n"
     );
-    println!("| task | mode | N-TED | planning | model calls | generated tokens | turns | |");
-    println!("|---|---|---:|---:|---:|---:|---:|---|");
+    println!(
+        "| task | mode | N-TED | planning | model calls | generated tokens | decode | turns | |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---|");
     for task in &TASKS {
         let modes: &[&'static str] = if task.xml_too {
             &["steps", "xml"]
@@ -209,13 +235,14 @@ fn main() {
         for &mode in modes {
             let r = plan(&root, task, mode, dir.path());
             println!(
-                "| {} | {} | {} | {:.1} s | {} | {} | {} | {} |",
+                "| {} | {} | {} | {:.1} s | {} | {} | {} | {} | {} |",
                 r.task,
                 r.mode,
                 r.nted.map_or("–".into(), |n| format!("{n:.3}")),
                 r.seconds,
                 r.calls,
                 r.generated,
+                r.decode.map_or("–".into(), |d| format!("{d:.1} tokens/s")),
                 r.turns,
                 r.note
             );

@@ -514,6 +514,7 @@ mod tests {
                 completion_tokens: None,
                 latency_ms: 0.0,
                 attempts: 1,
+                first_token_ms: None,
             })
         }
     }

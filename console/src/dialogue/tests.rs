@@ -40,6 +40,7 @@ impl LlmService for Model {
             completion_tokens: None,
             latency_ms: 0.0,
             attempts: 1,
+            first_token_ms: None,
         })
     }
 }

@@ -4,10 +4,10 @@
 //! grammar when it has one. At 135M the answers are poor; the point is a planning
 //! pipeline that runs with no server and no network, and trees that always load.
 
+use super::llama::{Model, Weights};
 use super::{LlmError, Provider, Reply, Request, Role};
 use candle_core::quantized::gguf_file;
-use candle_core::{Device, Tensor};
-use candle_transformers::models::quantized_llama::ModelWeights;
+use candle_core::Device;
 use llguidance::api::TopLevelGrammar;
 use llguidance::{Matcher, ParserFactory};
 use std::path::{Path, PathBuf};
@@ -24,12 +24,12 @@ pub const DEFAULT_GGUF: &str = "target/models/smollm2/SmolLM2-135M-Instruct.Q4_1
 pub struct Embedded {
     name: String,
     path: PathBuf,
-    /// The loaded weights (a clone shares them); held for the length of a call,
-    /// so calls run one at a time.
-    model: Mutex<ModelWeights>,
+    /// The loaded weights; held for the length of a call, so calls run one at
+    /// a time.
+    model: Mutex<Arc<Weights>>,
     /// The model with the KV cache of a prompt prefix recent calls shared, and
     /// that prefix: the planner's calls of one kind share a long preamble.
-    prefix: Mutex<Option<(Vec<TokenId>, ModelWeights)>>,
+    prefix: Mutex<Option<(Vec<TokenId>, Model)>>,
     /// The last call's prompt, to find the prefix the next one shares.
     last_prompt: Mutex<Vec<TokenId>>,
     env: TokEnv,
@@ -185,12 +185,12 @@ impl Embedded {
         let info = TokRxInfo::new(words.len() as u32, eos);
         let env: TokEnv = Arc::new(ApproximateTokEnv::new(TokTrie::from(&info, &words)));
         let factory = ParserFactory::new_simple(&env).map_err(|e| err(name, e))?;
-        let model = ModelWeights::from_gguf(ct, &mut file, &Device::Cpu)
+        let model = Weights::from_gguf(&ct, &mut file)
             .map_err(|e| err(name, format!("cannot load {}: {e}", path.display())))?;
         Ok(Embedded {
             name: name.into(),
             path: path.to_path_buf(),
-            model: Mutex::new(model),
+            model: Mutex::new(Arc::new(model)),
             prefix: Mutex::new(None),
             last_prompt: Mutex::new(Vec::new()),
             env,
@@ -235,36 +235,46 @@ impl Embedded {
     /// prefix's when the prompt extends it; else, when the prompt shares at
     /// least `MIN_PREFIX` tokens with the last one, that shared part is read
     /// once and kept for the calls that follow; else a fresh model at 0.
+    /// `room`: the positions the call reads and writes after the prompt's
+    /// cached part, so the cache is sized once.
     fn after_prefix(
         &self,
-        weights: &ModelWeights,
+        weights: &Arc<Weights>,
         prompt: &[TokenId],
-    ) -> candle_core::Result<(ModelWeights, usize)> {
+        room: usize,
+    ) -> candle_core::Result<(Model, usize)> {
         let mut prefix = self.prefix.lock().unwrap_or_else(|p| p.into_inner());
         let mut last = self.last_prompt.lock().unwrap_or_else(|p| p.into_inner());
         let shared = last.iter().zip(prompt).take_while(|(a, b)| a == b).count();
         *last = prompt.to_vec();
         if let Some((tokens, model)) = prefix.as_ref() {
             if prompt.len() > tokens.len() && prompt.starts_with(tokens) {
-                return Ok((model.clone(), tokens.len()));
+                return Ok((
+                    model.fork(prompt.len() - tokens.len() + room)?,
+                    tokens.len(),
+                ));
             }
         }
-        let mut model = weights.clone();
+        let mut model = Model::new(weights.clone());
         // Less than the whole prompt: its last token's logits are the first step's.
         if shared >= MIN_PREFIX && shared < prompt.len() {
-            let x = Tensor::new(&prompt[..shared], &Device::Cpu)?.unsqueeze(0)?;
-            model.forward(&x, 0)?;
-            *prefix = Some((prompt[..shared].to_vec(), model.clone()));
+            model.reserve(shared)?;
+            model.forward(&prompt[..shared])?;
+            *prefix = Some((prompt[..shared].to_vec(), model.fork(0)?));
+            let model = model.fork(prompt.len() - shared + room)?;
             return Ok((model, shared));
         }
+        model.reserve(prompt.len() + room)?;
         Ok((model, 0))
     }
 
+    /// The reply to `req` greedily decoded; the call began at `t0`.
     fn generate(
         &self,
         req: &Request,
         progress: &super::Progress,
-    ) -> Result<(String, u64, u64), LlmError> {
+        t0: Instant,
+    ) -> Result<Generated, LlmError> {
         let e = |m: String| err(&self.name, m);
         let mut matcher = req.grammar.as_ref().map(|g| {
             Matcher::new(
@@ -278,24 +288,28 @@ impl Embedded {
             }
         }
         let prompt = self.prompt_tokens(req);
-        let weights = self.model.lock().unwrap_or_else(|p| p.into_inner());
-        let (mut model, mut pos) = self
-            .after_prefix(&weights, &prompt)
-            .map_err(|x| e(x.to_string()))?;
         let max = req.max_tokens.unwrap_or(self.max_tokens) as usize;
+        if prompt.len() + max > super::llama::MAX_POSITIONS {
+            return Err(e(format!(
+                "a prompt of {} tokens and a reply of up to {max} are more than the model's {} positions",
+                prompt.len(),
+                super::llama::MAX_POSITIONS
+            )));
+        }
+        let weights = self.model.lock().unwrap_or_else(|p| p.into_inner());
+        let (mut model, pos) = self
+            .after_prefix(&weights, &prompt, max)
+            .map_err(|x| e(x.to_string()))?;
+        let input_at_start = prompt.len() - pos;
         let mut out: Vec<TokenId> = Vec::new();
         let mut input = prompt[pos..].to_vec();
+        let mut first_token = None;
+        let mut allowed_total = 0usize;
+        let vocab = weights.vocab() as u32;
         for _ in 0..max {
-            let x = Tensor::new(input.as_slice(), &Device::Cpu)
-                .and_then(|t| t.unsqueeze(0))
-                .map_err(|x| e(x.to_string()))?;
-            let logits = model
-                .forward(&x, pos)
-                .and_then(|l| l.squeeze(0))
-                .and_then(|l| l.to_dtype(candle_core::DType::F32))
-                .and_then(|l| l.to_vec1::<f32>())
-                .map_err(|x| e(x.to_string()))?;
-            pos += input.len();
+            let hidden = model.forward(&input).map_err(|x| e(x.to_string()))?;
+            // The prompt is read: what follows is decoding.
+            first_token.get_or_insert_with(|| t0.elapsed());
             // Greedy within what the grammar allows (temperature 0, as the paper plans).
             let next = match matcher.as_mut() {
                 Some(m) => {
@@ -305,10 +319,17 @@ impl Embedded {
                     let mask = m
                         .compute_mask_or_eos()
                         .map_err(|x| e(format!("grammar: {x}")))?;
+                    let mut allowed = mask.to_list();
+                    allowed.retain(|&t| t < vocab);
+                    allowed_total += allowed.len();
+                    let logits = model
+                        .logits(&hidden, Some(&allowed))
+                        .map_err(|x| e(x.to_string()))?;
+                    // The first of the highest, as over the whole vocabulary.
                     let mut best: Option<(TokenId, f32)> = None;
-                    for (i, &l) in logits.iter().enumerate() {
-                        if mask.is_allowed(i as TokenId) && best.is_none_or(|(_, b)| l > b) {
-                            best = Some((i as TokenId, l));
+                    for (&t, &l) in allowed.iter().zip(&logits) {
+                        if best.is_none_or(|(_, b)| l > b) {
+                            best = Some((t, l));
                         }
                     }
                     let Some((t, _)) = best else { break };
@@ -319,6 +340,7 @@ impl Embedded {
                     t
                 }
                 None => {
+                    let logits = model.logits(&hidden, None).map_err(|x| e(x.to_string()))?;
                     let (t, _) =
                         logits
                             .iter()
@@ -353,8 +375,33 @@ impl Embedded {
             }
         }
         let text = String::from_utf8_lossy(&self.env.tok_trie().decode(&out)).to_string();
-        Ok((text, prompt.len() as u64, out.len() as u64))
+        if let Some(first) = first_token {
+            let decoding = t0.elapsed().saturating_sub(first).as_secs_f64();
+            tracing::debug!(
+                "embedded: {} prompt tokens ({} from the cache) read in {:.0} ms; {} tokens decoded, {:.1} tokens/s after the first; {:.0} tokens allowed a step",
+                prompt.len(),
+                prompt.len() - input_at_start,
+                first.as_secs_f64() * 1e3,
+                out.len(),
+                if decoding > 0.0 { out.len().saturating_sub(1) as f64 / decoding } else { 0.0 },
+                allowed_total as f64 / out.len().max(1) as f64
+            );
+        }
+        Ok(Generated {
+            text,
+            prompt_tokens: prompt.len() as u64,
+            completion_tokens: out.len() as u64,
+            first_token,
+        })
     }
+}
+
+/// What one call decoded, and when its first token came.
+struct Generated {
+    text: String,
+    prompt_tokens: u64,
+    completion_tokens: u64,
+    first_token: Option<std::time::Duration>,
 }
 
 impl Provider for Embedded {
@@ -364,18 +411,19 @@ impl Provider for Embedded {
 
     fn complete_with(&self, req: &Request, progress: &super::Progress) -> Result<Reply, LlmError> {
         let t0 = Instant::now();
-        let (text, prompt_tokens, completion_tokens) = self.generate(req, progress)?;
+        let g = self.generate(req, progress, t0)?;
         Ok(Reply {
-            text,
+            text: g.text,
             model: self
                 .path
                 .file_name()
                 .map(|f| f.to_string_lossy().to_string())
                 .unwrap_or_else(|| "embedded".into()),
-            prompt_tokens: Some(prompt_tokens),
-            completion_tokens: Some(completion_tokens),
+            prompt_tokens: Some(g.prompt_tokens),
+            completion_tokens: Some(g.completion_tokens),
             latency_ms: t0.elapsed().as_secs_f64() * 1e3,
             attempts: 1,
+            first_token_ms: g.first_token.map(|d| d.as_secs_f64() * 1e3),
         })
     }
 }

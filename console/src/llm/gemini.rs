@@ -132,6 +132,7 @@ impl Provider for Gemini {
             completion_tokens: v["usageMetadata"]["candidatesTokenCount"].as_u64(),
             latency_ms: t0.elapsed().as_secs_f64() * 1e3,
             attempts,
+            first_token_ms: None,
         })
     }
 }

@@ -8,6 +8,7 @@ mod config;
 mod embedded;
 mod gemini;
 mod http;
+pub mod llama;
 mod openai;
 mod progress;
 mod replay;
@@ -118,6 +119,10 @@ pub struct Reply {
     pub latency_ms: f64,
     /// 1 when the first attempt answered.
     pub attempts: u32,
+    /// Until the first generated token, where the provider knows it (the
+    /// embedded model): the prompt's reading; the rest of `latency_ms` is decoding.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_token_ms: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

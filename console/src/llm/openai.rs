@@ -126,6 +126,7 @@ impl Provider for OpenAi {
             completion_tokens: v["usage"]["completion_tokens"].as_u64(),
             latency_ms: t0.elapsed().as_secs_f64() * 1e3,
             attempts,
+            first_token_ms: None,
         })
     }
 }

@@ -257,6 +257,7 @@ mod tests {
                 completion_tokens: Some(7),
                 latency_ms: 1.0,
                 attempts: 1,
+                first_token_ms: None,
             })
         }
     }

@@ -215,6 +215,10 @@ pub struct LlmCall {
     pub prompt_tokens: Option<u64>,
     pub completion_tokens: Option<u64>,
     pub latency_ms: f64,
+    /// Until the first generated token, where the provider says (the embedded
+    /// model): the rest of `latency_ms` is decoding.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_token_ms: Option<f64>,
     /// Attempts after the first (429, 5xx, time-outs).
     pub retries: u32,
     /// Answered from a resumed session's recording; no model was called.
@@ -883,13 +887,20 @@ mod tests {
             (
                 (any::<u64>(), text(), text()),
                 proptest::option::of(any::<u64>()),
-                num(),
+                (num(), proptest::option::of(num())),
                 any::<u32>(),
                 any::<bool>(),
                 proptest::option::of(text())
             )
                 .prop_map(
-                    |((call, model, purpose), tokens, latency_ms, retries, memoized, error)| {
+                    |(
+                        (call, model, purpose),
+                        tokens,
+                        (latency_ms, first_token_ms),
+                        retries,
+                        memoized,
+                        error,
+                    )| {
                         Event::Llm(LlmCall {
                             call,
                             model,
@@ -897,6 +908,7 @@ mod tests {
                             prompt_tokens: tokens,
                             completion_tokens: tokens,
                             latency_ms,
+                            first_token_ms,
                             retries,
                             memoized,
                             error,

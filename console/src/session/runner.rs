@@ -405,6 +405,7 @@ impl Runner {
                     prompt_tokens: r.reply.and_then(|x| x.prompt_tokens),
                     completion_tokens: r.reply.and_then(|x| x.completion_tokens),
                     latency_ms: r.reply.map_or(0.0, |x| x.latency_ms),
+                    first_token_ms: r.reply.and_then(|x| x.first_token_ms),
                     retries: r.reply.map_or(0, |x| x.attempts.saturating_sub(1)),
                     memoized: r.memoized,
                     error: r.error.map(|e| e.to_string()),

@@ -359,6 +359,7 @@ fn a_model_call_in_flight_shows_who_how_long_and_its_tokens() {
             prompt_tokens: Some(400),
             completion_tokens: Some(152),
             latency_ms: 13_000.0,
+            first_token_ms: None,
             retries: 1,
             memoized: false,
             error: None,

@@ -79,27 +79,24 @@ pub fn per_run(path: &Path, k: u32) -> PathBuf {
     if k == 0 {
         return path.to_path_buf();
     }
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let name = match path.extension() {
-        Some(ext) => format!("{stem}-{k}.{}", ext.to_string_lossy()),
-        None => format!("{stem}-{k}"),
-    };
-    path.with_file_name(name)
+    with_suffix(path, &format!("-{k}"))
 }
 
 /// The `.btlog` a run goes on in after its `n`-th repair (from 1): FileLogger2
 /// holds one tree per file, so `name.repairN.ext` beside the run's own.
 pub fn after_repair(path: &Path, n: u32) -> PathBuf {
+    with_suffix(path, &format!(".repair{n}"))
+}
+
+/// `path` with `suffix` between its stem and its extension.
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let name = match path.extension() {
-        Some(ext) => format!("{stem}.repair{n}.{}", ext.to_string_lossy()),
-        None => format!("{stem}.repair{n}"),
+        Some(ext) => format!("{stem}{suffix}.{}", ext.to_string_lossy()),
+        None => format!("{stem}{suffix}"),
     };
     path.with_file_name(name)
 }

@@ -217,14 +217,34 @@ impl Hub {
     }
 }
 
+/// How long the end of a session waits for its Foxglove clients to close.
+const SHUTDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
 impl Drop for Hub {
     fn drop(&mut self) {
         if let Err(e) = self.close_recording() {
             tracing::error!("{e}");
         }
         if let Some(s) = self.server.take() {
-            // Shuts the server's sockets; its clients see the session end.
-            let _ = s.stop();
+            // Gracefully: the clients get what is queued for them (the run's
+            // last events) and a close frame. Dropping the shutdown handle
+            // instead aborts them at once, mid-message. Bounded, on a thread
+            // outside any async runtime: a client that does not read cannot
+            // hold the process.
+            let handle = s.stop();
+            let (done, finished) = std::sync::mpsc::channel();
+            let stopping = std::thread::Builder::new()
+                .name("foxglove-stop".into())
+                .spawn(move || {
+                    handle.wait_blocking();
+                    let _ = done.send(());
+                });
+            if stopping.is_ok() && finished.recv_timeout(SHUTDOWN_WAIT).is_err() {
+                tracing::warn!(
+                    "Foxglove: the clients did not close within {} s",
+                    SHUTDOWN_WAIT.as_secs()
+                );
+            }
         }
     }
 }

@@ -352,3 +352,122 @@ fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
         "the prompt read in two parts"
     );
 }
+
+/// A drafted run read in one pass (`Model::forward_each`) gives after each of
+/// its tokens the logits a step of its own gives, bit for bit; a rejected
+/// draft is forgotten (`Model::truncate`) and what follows is as if it had
+/// never been read.
+#[test]
+fn a_draft_read_in_one_pass_gives_each_steps_logits() {
+    use candle_core::quantized::gguf_file;
+    use moa_console::llm::llama::{Model, Weights};
+    use std::sync::Arc;
+    let gguf = smol_gguf();
+    moa_console::llm::Embedded::load("planner", &gguf, 1).unwrap();
+    let q8 = gguf.with_file_name("SmolLM2-135M-Instruct.Q8_0.gguf");
+    let mut f = std::fs::File::open(&q8).unwrap();
+    let ct = gguf_file::Content::read(&mut f).unwrap();
+    let weights = Arc::new(Weights::from_gguf(&ct, &mut f).unwrap());
+    let argmax = |l: &[f32]| {
+        l.iter()
+            .enumerate()
+            .fold((0, f32::MIN), |a, (i, &x)| if x > a.1 { (i, x) } else { a })
+            .0 as u32
+    };
+    let prompt: Vec<u32> = (0..90u32).map(|i| (i * 7919 + 13) % 49152).collect();
+
+    // One token a step: the tokens and each step's logits.
+    let mut stepwise = Model::new(weights.clone());
+    let h = stepwise.forward(&prompt).unwrap();
+    let mut logits = vec![stepwise.logits(&h, None).unwrap()];
+    let mut tokens = Vec::new();
+    for _ in 0..24 {
+        let next = argmax(logits.last().unwrap());
+        tokens.push(next);
+        let h = stepwise.forward(&[next]).unwrap();
+        logits.push(stepwise.logits(&h, None).unwrap());
+    }
+
+    let mut drafted = Model::new(weights);
+    let h = drafted.forward(&prompt).unwrap();
+    assert_eq!(drafted.logits(&h, None).unwrap(), logits[0]);
+    // Tokens 0..6 in one pass: the states after each are the steps'.
+    let states = drafted.forward_each(&tokens[0..6]).unwrap();
+    for (i, h) in states.iter().enumerate() {
+        assert_eq!(
+            drafted.logits(h, None).unwrap(),
+            logits[i + 1],
+            "draft token {i}"
+        );
+    }
+    // Token 6 with a wrong guess after it: the first state holds, the guess
+    // is forgotten, and the next pass goes on from token 7 as the steps did.
+    let wrong = (tokens[7] + 1) % 49152;
+    let states = drafted.forward_each(&[tokens[6], wrong, 17]).unwrap();
+    assert_eq!(drafted.logits(&states[0], None).unwrap(), logits[7]);
+    drafted.truncate(drafted.len() - 2);
+    assert_eq!(drafted.len(), prompt.len() + 7);
+    let states = drafted.forward_each(&tokens[7..]).unwrap();
+    for (i, h) in states.iter().enumerate() {
+        assert_eq!(
+            drafted.logits(h, None).unwrap(),
+            logits[i + 8],
+            "after the rejected draft, token {}",
+            i + 7
+        );
+    }
+}
+
+/// The embedded provider's drafts (the bytes a grammar forces, read in one
+/// pass and kept while greedy decoding picks them) change no reply: a tree
+/// grammar with long forced runs, and one whose forced runs the model
+/// tokenizes its own way, answer as one token a pass answers.
+#[test]
+fn drafted_replies_equal_one_token_at_a_time() {
+    use moa_console::llm::{Embedded, Provider, Request};
+    let gguf = smol_gguf();
+    let tree = r#"start: "<root BTCPP_format=\"4\">\n  <BehaviorTree ID=\"Main\">\n    <Sequence>\n" step step+ "    </Sequence>\n  </BehaviorTree>\n</root>"
+step: "      <Action ID=\"" NAME "\"/>\n"
+NAME: "AddBanana" | "AddKiwi" | "PourMilk" | "BlendFruit" | "PourIntoGlass"
+"#;
+    let words = r#"start: "Steps:" (" " WORD ",")+ " done."
+WORD: /[a-z]{2,9}/
+"#;
+    let ask = |text: &str, grammar: &str, max: u32| {
+        let mut r = Request::user(text.to_string());
+        r.grammar = Some(grammar.to_string());
+        r.max_tokens = Some(max);
+        r
+    };
+    let calls = [
+        ask(
+            "Write the behaviour tree that makes a smoothie from a banana and a kiwi.",
+            tree,
+            160,
+        ),
+        ask(
+            "List the steps of making tea in lowercase words.",
+            words,
+            40,
+        ),
+    ];
+    let drafted = Embedded::load("planner", &gguf, 64).unwrap();
+    let stepwise = Embedded::load("planner", &gguf, 64)
+        .unwrap()
+        .with_drafts(false);
+    for (k, req) in calls.iter().enumerate() {
+        let want = stepwise.complete(req);
+        let got = drafted.complete(req);
+        match (got, want) {
+            (Ok(got), Ok(want)) => {
+                assert_eq!(got.text, want.text, "call {k}");
+                assert_eq!(got.completion_tokens, want.completion_tokens, "call {k}");
+            }
+            (got, want) => assert_eq!(
+                got.map(|r| r.text).map_err(|e| e.to_string()),
+                want.map(|r| r.text).map_err(|e| e.to_string()),
+                "call {k}"
+            ),
+        }
+    }
+}

@@ -3,5 +3,6 @@
 mod cli;
 
 fn main() -> std::process::ExitCode {
+    moa_console::llm::set_thread_defaults();
     cli::main()
 }

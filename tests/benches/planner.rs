@@ -99,17 +99,26 @@ const TASKS: [Task; 7] = [
     ),
 ];
 
-/// `config` with `mode` set under [planner], written to `dir` with every
-/// `"../` path of the examples made absolute.
-fn with_mode(root: &Path, config: &str, mode: &str, dir: &Path) -> PathBuf {
+/// `config` with `mode` set under [planner] (and the embedded model's drafts
+/// off unless `drafts`), written to `dir` with every `"../` path of the
+/// examples made absolute.
+fn with_mode(root: &Path, config: &str, mode: &str, drafts: bool, dir: &Path) -> PathBuf {
     let path = root.join(config);
     let base = path.parent().unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     let text = text
         .replace("\"../", &format!("\"{}/../", base.display()))
         .replace("[planner]\n", &format!("[planner]\nmode = \"{mode}\"\n"));
+    let text = if drafts {
+        text
+    } else {
+        text.replace(
+            "provider = \"embedded\"\n",
+            "provider = \"embedded\"\ndrafts = false\n",
+        )
+    };
     let out = dir.join(format!(
-        "{mode}-{}",
+        "{mode}-{drafts}-{}",
         path.file_name().unwrap().to_string_lossy()
     ));
     std::fs::write(&out, text).unwrap();
@@ -131,10 +140,12 @@ struct Row {
     decode: Option<f64>,
     turns: String,
     note: String,
+    /// Each call's tokens and the final tree: what drafts must not change.
+    replies: (Vec<Option<u64>>, Option<String>),
 }
 
-fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
-    let config = with_mode(root, task.config, mode, dir);
+fn plan(root: &Path, task: &Task, mode: &'static str, drafts: bool, dir: &Path) -> Row {
+    let config = with_mode(root, task.config, mode, drafts, dir);
     let t0 = Instant::now();
     let out = Command::new(built("moa-console"))
         .current_dir(dir)
@@ -151,7 +162,7 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         .arg("--answers")
         .arg(root.join(task.answers))
         .arg("--out")
-        .arg(dir.join(format!("plans-{}-{mode}", task.name)))
+        .arg(dir.join(format!("plans-{}-{mode}-{drafts}", task.name)))
         .output()
         .unwrap();
     let seconds = t0.elapsed().as_secs_f64();
@@ -191,6 +202,13 @@ fn plan(root: &Path, task: &Task, mode: &'static str, dir: &Path) -> Row {
         decode,
         turns: done.map_or("–".into(), |d| d["turns"].to_string()),
         note: String::new(),
+        replies: (
+            llm.iter()
+                .map(|e| e["completion_tokens"].as_u64())
+                .collect(),
+            done.and_then(|d| d["tree"].as_str())
+                .and_then(|t| std::fs::read_to_string(t).ok()),
+        ),
     };
     let Some(tree) = done.and_then(|d| d["tree"].as_str()) else {
         let err = String::from_utf8_lossy(&out.stderr);
@@ -227,17 +245,35 @@ fn main() {
     );
     println!("|---|---|---:|---:|---:|---:|---:|---:|---|");
     for task in &TASKS {
-        let modes: &[&'static str] = if task.xml_too {
-            &["steps", "xml"]
+        // Free XML decodes long replies: first one token a pass (the anchor),
+        // then with drafts, which must give the same calls and tree.
+        let runs: &[(&'static str, bool)] = if task.xml_too {
+            &[("steps", true), ("xml", false), ("xml", true)]
         } else {
-            &["steps"]
+            &[("steps", true)]
         };
-        for &mode in modes {
-            let r = plan(&root, task, mode, dir.path());
+        let mut anchor = None;
+        for &(mode, drafts) in runs {
+            let mut r = plan(&root, task, mode, drafts, dir.path());
+            if mode == "xml" && !drafts {
+                anchor = Some(r.replies.clone());
+            } else if mode == "xml" {
+                let same = anchor.as_ref() == Some(&r.replies);
+                r.note = format!(
+                    "{}drafts on: {}",
+                    r.note,
+                    if same {
+                        "the same calls and tree"
+                    } else {
+                        "NOT the same calls and tree"
+                    }
+                );
+            }
             println!(
-                "| {} | {} | {} | {:.1} s | {} | {} | {} | {} | {} |",
+                "| {} | {}{} | {} | {:.1} s | {} | {} | {} | {} | {} |",
                 r.task,
                 r.mode,
+                if drafts { "" } else { ", one token a pass" },
                 r.nted.map_or("–".into(), |n| format!("{n:.3}")),
                 r.seconds,
                 r.calls,

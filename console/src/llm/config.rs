@@ -40,6 +40,10 @@ pub struct ModelConfig {
     pub retries: u32,
     #[serde(default = "default_backoff")]
     pub backoff_s: f64,
+    /// `embedded` only: read the tokens a grammar forces next in one pass over
+    /// the weights (default true); false reads one token a pass. The replies
+    /// are the same either way.
+    pub drafts: Option<bool>,
 }
 
 fn default_timeout() -> f64 {
@@ -82,6 +86,11 @@ impl ModelConfig {
                 super::retry::MAX_PAUSE.as_secs_f64()
             ));
         }
+        if self.drafts.is_some() && self.provider != ProviderKind::Embedded {
+            return Err(format!(
+                "models.{name}.drafts: only the embedded provider drafts tokens"
+            ));
+        }
         if self.retries > MAX_RETRIES {
             return Err(format!(
                 "models.{name}.retries = {}: at most {MAX_RETRIES}",
@@ -122,11 +131,10 @@ pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, 
             } else {
                 std::path::PathBuf::from(&c.model)
             };
-            Arc::new(super::Embedded::load(
-                name,
-                &path,
-                c.max_tokens.unwrap_or(1024),
-            )?)
+            Arc::new(
+                super::Embedded::load(name, &path, c.max_tokens.unwrap_or(1024))?
+                    .with_drafts(c.drafts.unwrap_or(true)),
+            )
         }
         ProviderKind::Openai => {
             let mut p = OpenAi::new(name, &c.base_url, &c.model, api_key, timeout)?;

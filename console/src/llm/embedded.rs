@@ -18,6 +18,36 @@ use toktrie::{ApproximateTokEnv, TokEnv, TokRxInfo, TokTrie, TokenId};
 /// The shortest prompt prefix worth keeping the KV cache of.
 const MIN_PREFIX: usize = 32;
 
+/// The most drafted tokens read in one pass (see `Embedded::draft`): each
+/// costs its share of arithmetic and its own attention whether it is kept or
+/// not (8 decoded the smoothie's tree at 69 tokens/s, 16 at 60).
+const MAX_DRAFT: usize = 8;
+/// The first draft's most tokens; later ones follow how far drafts held.
+const FIRST_DRAFT: usize = 4;
+
+/// The thread counts the embedded model decodes fastest with, where the
+/// environment does not set them; called first thing in `main`, before any
+/// thread starts (environment variables are the only knob candle reads).
+///
+/// candle runs its quantized products on a pool of its own
+/// (`CANDLE_NUM_THREADS`, default rayon's count) and its small ops (norms,
+/// softmax, rotary, the attention's products through gemm) on rayon's
+/// (`RAYON_NUM_THREADS`). With both at the core count, every small op of a
+/// token's 30 layers wakes rayon's workers while the other pool's spin for
+/// the next product: 28 ms a token on 2 cores. With rayon at one thread the
+/// small ops run inline: 17 ms, the same arithmetic (gemm's products are
+/// split by rows and columns, never along a sum).
+pub fn set_thread_defaults() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_some() {
+        return;
+    }
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        std::env::set_var("CANDLE_NUM_THREADS", cores.to_string());
+    }
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+}
+
 /// Where `make models` puts the GGUF, relative to the workspace.
 pub const DEFAULT_GGUF: &str = "target/models/smollm2/SmolLM2-135M-Instruct.Q4_1.gguf";
 
@@ -38,6 +68,8 @@ pub struct Embedded {
     im_end: TokenId,
     eos: TokenId,
     max_tokens: u32,
+    /// Whether runs are drafted and verified in one pass (see `draft`).
+    drafts: bool,
 }
 
 /// GPT-2's byte-level alphabet: printable bytes stand for themselves, the others
@@ -199,7 +231,15 @@ impl Embedded {
             im_end,
             eos,
             max_tokens,
+            drafts: true,
         })
+    }
+
+    /// Decodes one token a pass when `false` (drafts are on by default): the
+    /// same replies, more slowly, to compare with.
+    pub fn with_drafts(mut self, on: bool) -> Embedded {
+        self.drafts = on;
+        self
     }
 
     /// SmolLM2's chat template, tokenized; text greedily by the trie (the grammar,
@@ -268,6 +308,32 @@ impl Embedded {
         Ok((model, 0))
     }
 
+    /// A guess at the tokens after `history` (the prompt and the reply so
+    /// far), at most `limit` of them: what followed the last time its last
+    /// few tokens were read (a tag, an indentation, an action name the reply
+    /// or the prompt's examples already spelled out, tokenized as the model
+    /// tokenizes them), else the bytes the grammar forces next, tokenized
+    /// longest-first. They are read in one pass with the token before them
+    /// and kept while greedy decoding picks them, so what is decoded is what
+    /// one step at a time would decode; a run guessed right costs one pass
+    /// over the weights instead of one a token. The grammar is asked on a
+    /// copy of the matcher: forcing bytes into the real one is not something
+    /// a step of decoding does.
+    fn draft(&self, history: &[TokenId], m: &Matcher, limit: usize, vocab: u32) -> Vec<TokenId> {
+        let limit = limit.min(MAX_DRAFT);
+        if limit == 0 || !self.drafts {
+            return Vec::new();
+        }
+        let mut draft = repeated(history, limit);
+        if draft.is_empty() {
+            let bytes = m.deep_clone().compute_ff_bytes();
+            draft = self.env.tok_trie().greedy_tokenize(&bytes);
+            draft.truncate(limit);
+        }
+        draft.retain(|&t| t < vocab);
+        draft
+    }
+
     /// The reply to `req` greedily decoded; the call began at `t0`.
     fn generate(
         &self,
@@ -302,14 +368,26 @@ impl Embedded {
             .map_err(|x| e(x.to_string()))?;
         let input_at_start = prompt.len() - pos;
         let mut out: Vec<TokenId> = Vec::new();
-        let mut input = prompt[pos..].to_vec();
-        let mut first_token = None;
+        // The prompt and the reply so far, where drafts are looked up.
+        let mut history = prompt.clone();
         let mut allowed_total = 0usize;
+        let mut passes = 0usize;
         let vocab = weights.vocab() as u32;
-        for _ in 0..max {
-            let hidden = model.forward(&input).map_err(|x| e(x.to_string()))?;
-            // The prompt is read: what follows is decoding.
-            first_token.get_or_insert_with(|| t0.elapsed());
+        // The hidden states not yet decoded from, and the drafted token read
+        // after each of them but the last (see `draft`).
+        let mut states = std::collections::VecDeque::from([model
+            .forward(&prompt[pos..])
+            .map_err(|x| e(x.to_string()))?]);
+        let mut drafted = std::collections::VecDeque::new();
+        // How long the next draft may be: a pass reads every drafted token,
+        // right or wrong, so the length follows how far drafts were right.
+        let (mut reach, mut guessed) = (FIRST_DRAFT, 0);
+        // The prompt is read: what follows is decoding.
+        let first_token = Some(t0.elapsed());
+        while out.len() < max {
+            let Some(hidden) = states.pop_front() else {
+                break;
+            };
             // Greedy within what the grammar allows (temperature 0, as the paper plans).
             let next = match matcher.as_mut() {
                 Some(m) => {
@@ -357,11 +435,48 @@ impl Embedded {
                 }
             };
             out.push(next);
+            history.push(next);
             progress.set_tokens(out.len() as u64);
             if matcher.as_mut().is_some_and(|m| m.is_stopped()) {
                 break;
             }
-            input = vec![next];
+            match drafted.pop_front() {
+                // The draft guessed it: the next state was read with it.
+                Some(d) if d == next => {
+                    guessed += 1;
+                    if drafted.is_empty() {
+                        // All of it: the next may be longer.
+                        reach = (reach * 2).min(MAX_DRAFT);
+                    }
+                    continue;
+                }
+                // Not: what was read after this state is forgotten, and the
+                // next draft is as long as this one's right part and one.
+                Some(_) => {
+                    model.truncate(model.len() - (drafted.len() + 1));
+                    states.clear();
+                    drafted.clear();
+                    reach = guessed + 1;
+                }
+                None => {}
+            }
+            if states.is_empty() {
+                let limit = reach.min((max - out.len()).saturating_sub(1));
+                let draft = match matcher.as_mut() {
+                    Some(m) => self.draft(&history, m, limit, vocab),
+                    None => Vec::new(),
+                };
+                guessed = 0;
+                let mut input = Vec::with_capacity(draft.len() + 1);
+                input.push(next);
+                input.extend_from_slice(&draft);
+                states = model
+                    .forward_each(&input)
+                    .map_err(|x| e(x.to_string()))?
+                    .into();
+                drafted = draft.into();
+                passes += 1;
+            }
         }
         if let Some(m) = matcher.as_mut() {
             if !m.is_accepting().unwrap_or(false) {
@@ -378,11 +493,12 @@ impl Embedded {
         if let Some(first) = first_token {
             let decoding = t0.elapsed().saturating_sub(first).as_secs_f64();
             tracing::debug!(
-                "embedded: {} prompt tokens ({} from the cache) read in {:.0} ms; {} tokens decoded, {:.1} tokens/s after the first; {:.0} tokens allowed a step",
+                "embedded: {} prompt tokens ({} from the cache) read in {:.0} ms; {} tokens decoded in {} passes, {:.1} tokens/s after the first; {:.0} tokens allowed a step",
                 prompt.len(),
                 prompt.len() - input_at_start,
                 first.as_secs_f64() * 1e3,
                 out.len(),
+                passes,
                 if decoding > 0.0 { out.len().saturating_sub(1) as f64 / decoding } else { 0.0 },
                 allowed_total as f64 / out.len().max(1) as f64
             );
@@ -394,6 +510,23 @@ impl Embedded {
             first_token,
         })
     }
+}
+
+/// The tokens that followed the latest earlier run of `history`'s last few
+/// (four, else three, else two), at most `limit`.
+fn repeated(history: &[TokenId], limit: usize) -> Vec<TokenId> {
+    let len = history.len();
+    for n in (2..=4).rev() {
+        if len <= n {
+            continue;
+        }
+        let tail = &history[len - n..];
+        if let Some(at) = (0..len - n).rev().find(|&i| &history[i..i + n] == tail) {
+            let from = at + n;
+            return history[from..(from + limit).min(len)].to_vec();
+        }
+    }
+    Vec::new()
 }
 
 /// What one call decoded, and when its first token came.

@@ -7,7 +7,12 @@
 //!   reads it, so a step neither concatenates the cache anew nor repeats it
 //!   per query head: it reads it where it lies;
 //! - a constrained step asks for the logits of the tokens the grammar allows
-//!   only, which for most steps is a few rows of the 49,152-row output matrix.
+//!   only, which for most steps is a few rows of the 49,152-row output matrix;
+//! - the Q8_0 products are `moa_q8`'s, which read a weight row once for all
+//!   the rows of the input (a prompt, a drafted run of tokens);
+//! - [`Model::forward_each`] reads a drafted run of tokens in one pass, each
+//!   token attending as its own step would (the embedded provider keeps the
+//!   run while greedy decoding picks it, [`Model::truncate`] forgets the rest).
 //!
 //! Every element is computed by the same candle kernel on the same operands,
 //! laid out alike, as in `candle_transformers::models::quantized_llama` (a
@@ -27,11 +32,49 @@ use std::sync::Arc;
 /// Positions the rotary tables cover: the longest prompt and reply together.
 pub const MAX_POSITIONS: usize = 4096;
 
+/// A quantized weight matrix: ours where it is Q8_0 and the CPU has AVX2
+/// (`moa_q8`: the weights read once for all the input's rows, the same bits),
+/// else candle's.
+enum Linear {
+    Q8(moa_q8::Q8Matrix),
+    Candle(QMatMul),
+}
+
+impl Linear {
+    fn new(t: QTensor) -> Result<Linear> {
+        if t.dtype() == GgmlDType::Q8_0 {
+            let (rows, cols) = t.shape().dims2()?;
+            if let Some(m) = moa_q8::Q8Matrix::new(t.data()?.into_owned(), rows, cols) {
+                return Ok(Linear::Q8(m));
+            }
+        }
+        Ok(Linear::Candle(QMatMul::from_qtensor(t)?))
+    }
+
+    /// `x` (`[.., cols]`) times the matrix transposed: `[.., rows]`.
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        match self {
+            Linear::Candle(m) => m.forward(x),
+            Linear::Q8(m) => {
+                let dims = x.dims().to_vec();
+                let m_rows = x.elem_count() / m.cols();
+                let lhs = x.flatten_all()?.to_vec1::<f32>()?;
+                let out = m.matmul(&lhs, m_rows);
+                let mut shape = dims;
+                if let Some(last) = shape.last_mut() {
+                    *last = m.rows();
+                }
+                Tensor::from_vec(out, shape, &Device::Cpu)
+            }
+        }
+    }
+}
+
 /// Matmuls over one input: one fused matmul whose output columns are the
 /// parts side by side, or (where the parts' types differ) one per part.
 struct Projections {
-    fused: Option<QMatMul>,
-    parts: Vec<QMatMul>,
+    fused: Option<Linear>,
+    parts: Vec<Linear>,
     widths: Vec<usize>,
 }
 
@@ -42,16 +85,13 @@ impl Projections {
             .map(|t| t.shape().dims2().map(|d| d.0))
             .collect::<Result<Vec<_>>>()?;
         let fused = match stacked_rows(&parts)? {
-            Some(t) => Some(QMatMul::from_qtensor(t)?),
+            Some(t) => Some(Linear::new(t)?),
             None => None,
         };
         let parts = if fused.is_some() {
             Vec::new()
         } else {
-            parts
-                .into_iter()
-                .map(QMatMul::from_qtensor)
-                .collect::<Result<_>>()?
+            parts.into_iter().map(Linear::new).collect::<Result<_>>()?
         };
         Ok(Projections {
             fused,
@@ -108,11 +148,11 @@ struct Layer {
     attn_norm: Tensor,
     /// Query, key and value.
     qkv: Projections,
-    out: QMatMul,
+    out: Linear,
     ffn_norm: Tensor,
     /// Gate and up.
     gate_up: Projections,
-    down: QMatMul,
+    down: Linear,
 }
 
 /// The output matrix's rows as bytes, to build the matrix of a step's
@@ -204,10 +244,10 @@ impl Weights {
             layers.push(Layer {
                 attn_norm: w("attn_norm")?.dequantize(device)?,
                 qkv: Projections::new(vec![w("attn_q")?, w("attn_k")?, w("attn_v")?])?,
-                out: QMatMul::from_qtensor(w("attn_output")?)?,
+                out: Linear::new(w("attn_output")?)?,
                 ffn_norm: w("ffn_norm")?.dequantize(device)?,
                 gate_up: Projections::new(vec![w("ffn_gate")?, w("ffn_up")?])?,
-                down: QMatMul::from_qtensor(w("ffn_down")?)?,
+                down: Linear::new(w("ffn_down")?)?,
             });
         }
         Ok(Weights {
@@ -246,6 +286,14 @@ fn rotary_tables(dim: usize, freq_base: f32) -> Result<(Tensor, Tensor)> {
         .reshape((MAX_POSITIONS, 1))?
         .matmul(&theta.reshape((1, n))?)?;
     Ok((angles.cos()?, angles.sin()?))
+}
+
+/// How a pass's tokens attend: the prompt's in one masked product, a
+/// draft's one token at a time.
+#[derive(Clone, Copy)]
+enum Attention {
+    Masked,
+    PerToken,
 }
 
 /// One layer's keys and values, `[1, n_head, capacity, head_dim]` (each KV
@@ -332,6 +380,27 @@ impl Model {
     /// Reads `tokens` after the positions read so far; the hidden state after
     /// the last of them, normalised, `[1, hidden]`: [`Model::logits`] of it.
     pub fn forward(&mut self, tokens: &[u32]) -> Result<Tensor> {
+        let x = self.read(tokens, Attention::Masked)?;
+        x.i((.., tokens.len() - 1, ..))
+    }
+
+    /// Reads `tokens` as if one step each (the same bits as `forward` of one
+    /// token after another, each reading only the keys before it), in one
+    /// pass over the weights; the normalised hidden state after each of them.
+    /// What a drafted run of tokens is verified with.
+    pub fn forward_each(&mut self, tokens: &[u32]) -> Result<Vec<Tensor>> {
+        let x = self.read(tokens, Attention::PerToken)?;
+        (0..tokens.len()).map(|i| x.i((.., i, ..))).collect()
+    }
+
+    /// Forgets the positions from `len` on (a rejected draft's), as if they
+    /// had never been read.
+    pub fn truncate(&mut self, len: usize) {
+        self.len = self.len.min(len);
+    }
+
+    /// The normalised hidden states after `tokens`, `[1, t, hidden]`.
+    fn read(&mut self, tokens: &[u32], how: Attention) -> Result<Tensor> {
         let t = tokens.len();
         if t == 0 {
             candle_core::bail!("no tokens to read");
@@ -344,10 +413,13 @@ impl Model {
             .embeddings
             .index_select(&ids, 0)?
             .reshape((1, t, w.hidden))?;
-        let mask = (t > 1).then(|| causal_mask(t, pos)).transpose()?;
+        let how = match how {
+            Attention::Masked if t > 1 => Some(causal_mask(t, pos)?),
+            _ => None,
+        };
         for (layer, cache) in w.layers.iter().zip(&self.cache) {
             let h = candle_nn::ops::rms_norm(&x, &layer.attn_norm, w.eps)?;
-            let attn = self.attention(&w, layer, cache, &h, pos, mask.as_ref())?;
+            let attn = self.attention(&w, layer, cache, &h, pos, how.as_ref())?;
             let x1 = (attn + &x)?;
             let h = candle_nn::ops::rms_norm(&x1, &layer.ffn_norm, w.eps)?;
             let gu = layer.gate_up.forward(&h)?;
@@ -357,8 +429,7 @@ impl Model {
             x = (ff + x1)?;
         }
         self.len += t;
-        let x = candle_nn::ops::rms_norm(&x, &w.norm, w.eps)?;
-        x.i((.., t - 1, ..))
+        candle_nn::ops::rms_norm(&x, &w.norm, w.eps)
     }
 
     fn attention(
@@ -386,21 +457,37 @@ impl Model {
         let v = heads(&qkv[2], nkv)?;
         cache.k.slice_set(&repeat_heads(&k, nh / nkv)?, 2, pos)?;
         cache.v.slice_set(&repeat_heads(&v, nh / nkv)?, 2, pos)?;
-        let keys = cache.k.narrow(2, 0, pos + t)?;
-        let values = cache.v.narrow(2, 0, pos + t)?;
-        let att = (q.matmul(&keys.t()?)? / (hd as f64).sqrt())?;
-        let att = match mask {
-            None => att,
+        let scale = (hd as f64).sqrt();
+        let y = match mask {
+            // The prompt: one product over every position, the causal mask.
             Some(mask) => {
+                let keys = cache.k.narrow(2, 0, pos + t)?;
+                let values = cache.v.narrow(2, 0, pos + t)?;
+                let att = (q.matmul(&keys.t()?)? / scale)?;
                 let mask = mask.broadcast_as(att.shape())?;
-                mask.where_cond(&w.neg_inf.broadcast_as(att.shape())?, &att)?
+                let att = mask.where_cond(&w.neg_inf.broadcast_as(att.shape())?, &att)?;
+                candle_nn::ops::softmax_last_dim(&att)?.matmul(&values)?
+            }
+            // One token at a time, each over the keys up to its own: the
+            // products a single step computes, shape for shape.
+            None => {
+                let step = |i: usize, q: &Tensor| {
+                    let keys = cache.k.narrow(2, 0, pos + i + 1)?;
+                    let values = cache.v.narrow(2, 0, pos + i + 1)?;
+                    let att = (q.matmul(&keys.t()?)? / scale)?;
+                    candle_nn::ops::softmax_last_dim(&att)?.matmul(&values)
+                };
+                if t == 1 {
+                    step(0, &q)?
+                } else {
+                    let each = (0..t)
+                        .map(|i| step(i, &q.narrow(2, i, 1)?.contiguous()?))
+                        .collect::<Result<Vec<_>>>()?;
+                    Tensor::cat(&each, 2)?
+                }
             }
         };
-        let att = candle_nn::ops::softmax_last_dim(&att)?;
-        let y = att
-            .matmul(&values)?
-            .transpose(1, 2)?
-            .reshape((1, t, w.hidden))?;
+        let y = y.transpose(1, 2)?.reshape((1, t, w.hidden))?;
         layer.out.forward(&y)
     }
 

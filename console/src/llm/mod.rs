@@ -16,7 +16,7 @@ mod retry;
 mod router;
 
 pub use config::{build_provider, ModelConfig, ProviderKind};
-pub use embedded::{Embedded, DEFAULT_GGUF};
+pub use embedded::{set_thread_defaults, Embedded, DEFAULT_GGUF};
 pub use gemini::Gemini;
 pub use openai::OpenAi;
 pub use progress::{CallView, InFlight, Progress};

@@ -58,14 +58,12 @@ impl Q8Matrix {
     }
 
     /// `lhs` (`m` rows of `cols` values) times this matrix transposed: `m`
-    /// rows of `rows` values, row after row. Spread over candle's thread pool.
-    pub fn matmul(&self, lhs: &[f32], m: usize) -> Vec<f32> {
-        assert_eq!(
-            lhs.len(),
-            m * self.cols,
-            "lhs is not {m} rows of {}",
-            self.cols
-        );
+    /// rows of `rows` values, row after row; `None` where `lhs` is not `m`
+    /// rows of `cols` values. Spread over candle's thread pool.
+    pub fn matmul(&self, lhs: &[f32], m: usize) -> Option<Vec<f32>> {
+        if m.checked_mul(self.cols) != Some(lhs.len()) {
+            return None;
+        }
         let blocks = self.cols / BLOCK;
         let mut quantized = vec![BlockQ8_0::zeros(); m * blocks];
         for (row, q) in lhs
@@ -117,7 +115,7 @@ impl Q8Matrix {
                 j += w;
             }
         });
-        out
+        Some(out)
     }
 }
 
@@ -148,6 +146,7 @@ unsafe fn tile_at(
             }
         }};
     }
+    debug_assert!(w >= 1 && a >= 1 && (w <= 2 || a == 1) && w <= 4 && a <= 4);
     match (w, a) {
         (1, 1) => run!(1, 1),
         (2, 1) => run!(2, 1),
@@ -251,4 +250,58 @@ unsafe fn tile<const W: usize, const A: usize>(
 ) -> [[f32; A]; W] {
     // Q8Matrix::new refuses CPUs without AVX2: never called.
     [[0.0; A]; W]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::quantized::{GgmlDType, QMatMul, QTensor};
+    use candle_core::{Device, Module, Tensor};
+
+    /// Every output element is candle's bit for bit, for input row counts
+    /// and weight row counts that leave every kind of tile and tail.
+    #[test]
+    fn products_are_candles_bit_for_bit() {
+        if !supported() {
+            return;
+        }
+        let cols = 96;
+        for rows in [1usize, 3, 7, 12] {
+            let w: Vec<f32> = (0..rows * cols)
+                .map(|i| ((i * 37 % 101) as f32 - 50.0) / 17.0)
+                .collect();
+            let w = Tensor::from_vec(w, (rows, cols), &Device::Cpu).unwrap();
+            let q = QTensor::quantize(&w, GgmlDType::Q8_0).unwrap();
+            let ours = Q8Matrix::new(q.data().unwrap().into_owned(), rows, cols).unwrap();
+            let theirs = QMatMul::from_qtensor(q).unwrap();
+            for m in [1usize, 2, 3, 4, 5, 9] {
+                let x: Vec<f32> = (0..m * cols)
+                    .map(|i| ((i * 53 % 89) as f32 - 44.0) / 9.0)
+                    .collect();
+                let want = theirs
+                    .forward(&Tensor::from_vec(x.clone(), (m, cols), &Device::Cpu).unwrap())
+                    .unwrap()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1::<f32>()
+                    .unwrap();
+                assert_eq!(ours.matmul(&x, m).unwrap(), want, "{m} rows by {rows}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_misshapen_input_or_matrix_is_refused() {
+        if !supported() {
+            return;
+        }
+        assert!(
+            Q8Matrix::new(vec![0; 34], 1, 40).is_none(),
+            "not whole blocks"
+        );
+        assert!(Q8Matrix::new(vec![0; 33], 1, 32).is_none(), "short bytes");
+        let m = Q8Matrix::new(vec![0; 68], 2, 32).unwrap();
+        assert!(m.matmul(&[0.0; 31], 1).is_none());
+        assert_eq!(m.matmul(&[0.0; 64], 2).unwrap().len(), 4);
+    }
 }

@@ -59,7 +59,12 @@ impl Linear {
                 let dims = x.dims().to_vec();
                 let m_rows = x.elem_count() / m.cols();
                 let lhs = x.flatten_all()?.to_vec1::<f32>()?;
-                let out = m.matmul(&lhs, m_rows);
+                let out = m.matmul(&lhs, m_rows).ok_or_else(|| {
+                    candle_core::Error::Msg(format!(
+                        "a product of {dims:?} with a matrix of {} columns",
+                        m.cols()
+                    ))
+                })?;
                 let mut shape = dims;
                 if let Some(last) = shape.last_mut() {
                     *last = m.rows();

@@ -3,7 +3,7 @@
 //!
 //! May import: `bt`. Never: `dialogue`, `exec`, `session`, `ui`.
 
-pub mod bert;
+pub use moa_bert as bert;
 pub mod plot;
 pub mod similarity;
 pub mod table;

@@ -1,11 +1,10 @@
 //! Sentence embeddings with all-MiniLM-L6-v2 (the model `eval similarity` uses,
-//! from the files `make models` unpacks), run by candle's BERT: WordPiece tokens
-//! truncated at 256, mean pooling over the tokens, L2 normalisation, as
-//! sentence-transformers does it.
+//! from the files `make models` unpacks), run by the console's BERT encoder
+//! (`moa-bert`, the same pass `eval similarity` runs): WordPiece tokens truncated
+//! at 256, mean pooling over the tokens, L2 normalisation, as sentence-transformers
+//! does it.
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::VarBuilder;
-use candle_transformers::models::bert::{BertModel, Config};
+use moa_bert::{Bert, BertConfig};
 use std::path::Path;
 use tokenizers::{Tokenizer, TruncationParams};
 
@@ -13,7 +12,7 @@ use tokenizers::{Tokenizer, TruncationParams};
 const MAX_TOKENS: usize = 256;
 
 pub struct Embedder {
-    model: BertModel,
+    model: Bert,
     tokenizer: Tokenizer,
 }
 
@@ -25,8 +24,7 @@ impl Embedder {
         let fail = |f: &str, e: &dyn std::fmt::Display| format!("{}: {e}", file(f).display());
         let config_text =
             std::fs::read_to_string(file("config.json")).map_err(|e| fail("config.json", &e))?;
-        let config: Config =
-            serde_json::from_str(&config_text).map_err(|e| fail("config.json", &e))?;
+        let config = BertConfig::parse(&config_text).map_err(|e| fail("config.json", &e))?;
         let mut tokenizer =
             Tokenizer::from_file(file("tokenizer.json")).map_err(|e| fail("tokenizer.json", &e))?;
         tokenizer
@@ -38,9 +36,7 @@ impl Embedder {
         tokenizer.with_padding(None);
         let weights =
             std::fs::read(file("model.safetensors")).map_err(|e| fail("model.safetensors", &e))?;
-        let vb = VarBuilder::from_buffered_safetensors(weights, DType::F32, &Device::Cpu)
-            .map_err(|e| fail("model.safetensors", &e))?;
-        let model = BertModel::load(vb, &config).map_err(|e| fail("model.safetensors", &e))?;
+        let model = Bert::load(config, &weights).map_err(|e| fail("model.safetensors", &e))?;
         Ok(Embedder { model, tokenizer })
     }
 
@@ -50,16 +46,11 @@ impl Embedder {
             .tokenizer
             .encode(text, true)
             .map_err(|e| format!("tokenizing {text:?}: {e}"))?;
-        let run = || -> candle_core::Result<Vec<f32>> {
-            let ids = Tensor::new(enc.get_ids(), &Device::Cpu)?.unsqueeze(0)?;
-            let types = ids.zeros_like()?;
-            let mask = ids.ones_like()?;
-            let hidden = self.model.forward(&ids, &types, Some(&mask))?;
-            let mean = hidden.mean(1)?.squeeze(0)?;
-            let norm = mean.sqr()?.sum_all()?.sqrt()?;
-            mean.broadcast_div(&norm)?.to_vec1::<f32>()
-        };
-        run().map_err(|e| format!("embedding {text:?}: {e}"))
+        self.model
+            .embed(&[enc.get_ids()])
+            .map_err(|e| format!("embedding {text:?}: {e}"))?
+            .pop()
+            .ok_or_else(|| format!("embedding {text:?}: no vector came back"))
     }
 }
 

@@ -1,7 +1,10 @@
-//! A BERT encoder forward pass for CPU inference: what the sentence embedder runs.
+//! A BERT encoder forward pass for CPU inference: what the sentence embedders
+//! run (the console's node similarity, `moa_console::metrics::similarity`, and
+//! the offline expert, `plugins/expert-facts`). Its own crate so that the
+//! expert needs neither the console nor candle's model zoo.
 //!
 //! Why not candle's `BertModel` (which computes the same function and is kept as
-//! the anchor in `benches/metrics.rs`): for node phrases of ~8 tokens its time goes
+//! the anchor in the console's `benches/metrics.rs`): for node phrases of ~8 tokens its time goes
 //! into padding, per-op allocation, a scalar erf and its thread barrier rather than
 //! into the matmuls; this pass packs the sequences of a batch without padding, fuses
 //! bias and residual into the matmul, and leaves the threads to the caller (one

@@ -512,10 +512,7 @@ impl Model {
                     bytes.extend_from_slice(row);
                 }
                 let storage = QStorage::from_data(Cow::Owned(bytes), &Device::Cpu, rows.dtype)?;
-                Some(QMatMul::from_qtensor(QTensor::new(
-                    storage,
-                    (ids.len(), w.hidden),
-                )?)?)
+                Some(Linear::new(QTensor::new(storage, (ids.len(), w.hidden))?)?)
             }
             _ => None,
         };

@@ -732,6 +732,11 @@ mod tests {
                 "4000000000",
                 "models.m.retries = 4000000000: at most 20",
             ),
+            (
+                "drafts",
+                "false",
+                "models.m.drafts: only the embedded provider drafts tokens",
+            ),
         ] {
             let text = format!(
                 "[models.m]\nprovider = \"openai\"\nbase_url = \"http://127.0.0.1:1/v1\"\nmodel = \"x\"\n{field} = {value}\n"

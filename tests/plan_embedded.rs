@@ -257,6 +257,25 @@ fn two_loaders_that_re_quantize_at_once_both_get_a_whole_model() {
     Embedded::load("planner", &fresh, 16).unwrap();
 }
 
+/// The Q8_0 copy the embedded provider loads (it re-quantizes the file
+/// once), opened: its GGUF header and the file positioned after it.
+fn read_q8() -> (candle_core::quantized::gguf_file::Content, std::fs::File) {
+    let gguf = smol_gguf();
+    moa_console::llm::Embedded::load("planner", &gguf, 1).unwrap();
+    let mut f =
+        std::fs::File::open(gguf.with_file_name("SmolLM2-135M-Instruct.Q8_0.gguf")).unwrap();
+    let ct = candle_core::quantized::gguf_file::Content::read(&mut f).unwrap();
+    (ct, f)
+}
+
+/// The first of the highest logits: greedy decoding's pick.
+fn argmax(l: &[f32]) -> u32 {
+    l.iter()
+        .enumerate()
+        .fold((0, f32::MIN), |a, (i, &x)| if x > a.1 { (i, x) } else { a })
+        .0 as u32
+}
+
 /// The embedded planner's own llama decoder (`moa_console::llm::llama`)
 /// computes what candle's `quantized_llama` computes, bit for bit: the logits
 /// of a prompt read at once and in two parts (as the prefix cache reads it),
@@ -264,23 +283,13 @@ fn two_loaders_that_re_quantize_at_once_both_get_a_whole_model() {
 /// tokens alone.
 #[test]
 fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
-    use candle_core::quantized::gguf_file;
     use candle_core::{Device, Tensor};
     use candle_transformers::models::quantized_llama::ModelWeights;
     use moa_console::llm::llama::{Model, Weights};
     use std::sync::Arc;
-    let gguf = smol_gguf();
-    // The copy the embedded provider loads (it re-quantizes the file once).
-    moa_console::llm::Embedded::load("planner", &gguf, 1).unwrap();
-    let q8 = gguf.with_file_name("SmolLM2-135M-Instruct.Q8_0.gguf");
-    let read = || {
-        let mut f = std::fs::File::open(&q8).unwrap();
-        let ct = gguf_file::Content::read(&mut f).unwrap();
-        (ct, f)
-    };
-    let (ct, mut f) = read();
+    let (ct, mut f) = read_q8();
     let reference = ModelWeights::from_gguf(ct, &mut f, &Device::Cpu).unwrap();
-    let (ct, mut f) = read();
+    let (ct, mut f) = read_q8();
     let weights = Arc::new(Weights::from_gguf(&ct, &mut f).unwrap());
     let theirs = |m: &mut ModelWeights, tokens: &[u32], pos: usize| -> Vec<f32> {
         let x = Tensor::new(tokens, &Device::Cpu)
@@ -293,12 +302,6 @@ fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
             .unwrap()
             .to_vec1::<f32>()
             .unwrap()
-    };
-    let argmax = |l: &[f32]| {
-        l.iter()
-            .enumerate()
-            .fold((0, f32::MIN), |a, (i, &x)| if x > a.1 { (i, x) } else { a })
-            .0 as u32
     };
     // A prompt of 150 tokens spread over the vocabulary.
     let prompt: Vec<u32> = (0..150u32).map(|i| (i * 7919 + 13) % 49152).collect();
@@ -359,21 +362,10 @@ fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
 /// never been read.
 #[test]
 fn a_draft_read_in_one_pass_gives_each_steps_logits() {
-    use candle_core::quantized::gguf_file;
     use moa_console::llm::llama::{Model, Weights};
     use std::sync::Arc;
-    let gguf = smol_gguf();
-    moa_console::llm::Embedded::load("planner", &gguf, 1).unwrap();
-    let q8 = gguf.with_file_name("SmolLM2-135M-Instruct.Q8_0.gguf");
-    let mut f = std::fs::File::open(&q8).unwrap();
-    let ct = gguf_file::Content::read(&mut f).unwrap();
+    let (ct, mut f) = read_q8();
     let weights = Arc::new(Weights::from_gguf(&ct, &mut f).unwrap());
-    let argmax = |l: &[f32]| {
-        l.iter()
-            .enumerate()
-            .fold((0, f32::MIN), |a, (i, &x)| if x > a.1 { (i, x) } else { a })
-            .0 as u32
-    };
     let prompt: Vec<u32> = (0..90u32).map(|i| (i * 7919 + 13) % 49152).collect();
 
     // One token a step: the tokens and each step's logits.

@@ -367,8 +367,9 @@ impl Embedded {
             .after_prefix(&weights, &prompt, max)
             .map_err(|x| e(x.to_string()))?;
         let input_at_start = prompt.len() - pos;
-        let mut out: Vec<TokenId> = Vec::new();
-        // The prompt and the reply so far, where drafts are looked up.
+        // The prompt and the reply so far (from `start`), where drafts are
+        // looked up.
+        let start = prompt.len();
         let mut history = prompt.clone();
         let mut allowed_total = 0usize;
         let mut passes = 0usize;
@@ -383,8 +384,8 @@ impl Embedded {
         // right or wrong, so the length follows how far drafts were right.
         let (mut reach, mut guessed) = (FIRST_DRAFT, 0);
         // The prompt is read: what follows is decoding.
-        let first_token = Some(t0.elapsed());
-        while out.len() < max {
+        let first_token = t0.elapsed();
+        while (history.len() - start) < max {
             let Some(hidden) = states.pop_front() else {
                 break;
             };
@@ -434,9 +435,8 @@ impl Embedded {
                     t
                 }
             };
-            out.push(next);
             history.push(next);
-            progress.set_tokens(out.len() as u64);
+            progress.set_tokens((history.len() - start) as u64);
             if matcher.as_mut().is_some_and(|m| m.is_stopped()) {
                 break;
             }
@@ -461,7 +461,7 @@ impl Embedded {
                 None => {}
             }
             if states.is_empty() {
-                let limit = reach.min((max - out.len()).saturating_sub(1));
+                let limit = reach.min((max - (history.len() - start)).saturating_sub(1));
                 let draft = match matcher.as_mut() {
                     Some(m) => self.draft(&history, m, limit, vocab),
                     None => Vec::new(),
@@ -478,35 +478,34 @@ impl Embedded {
                 passes += 1;
             }
         }
+        let decoded = &history[start..];
         if let Some(m) = matcher.as_mut() {
             if !m.is_accepting().unwrap_or(false) {
                 return Err(LlmError::Garbled {
                     provider: self.name.clone(),
                     message: format!(
                         "the embedded model stopped after {} tokens before its grammar was complete (raise max_tokens)",
-                        out.len()
+                        decoded.len()
                     ),
                 });
             }
         }
-        let text = String::from_utf8_lossy(&self.env.tok_trie().decode(&out)).to_string();
-        if let Some(first) = first_token {
-            let decoding = t0.elapsed().saturating_sub(first).as_secs_f64();
-            tracing::debug!(
-                "embedded: {} prompt tokens ({} from the cache) read in {:.0} ms; {} tokens decoded in {} passes, {:.1} tokens/s after the first; {:.0} tokens allowed a step",
-                prompt.len(),
-                prompt.len() - input_at_start,
-                first.as_secs_f64() * 1e3,
-                out.len(),
-                passes,
-                if decoding > 0.0 { out.len().saturating_sub(1) as f64 / decoding } else { 0.0 },
-                allowed_total as f64 / out.len().max(1) as f64
-            );
-        }
+        let text = String::from_utf8_lossy(&self.env.tok_trie().decode(decoded)).to_string();
+        let decoding = t0.elapsed().saturating_sub(first_token).as_secs_f64();
+        tracing::debug!(
+            "embedded: {} prompt tokens ({} from the cache) read in {:.0} ms; {} tokens decoded in {} passes, {:.1} tokens/s after the first; {:.0} tokens allowed a step",
+            prompt.len(),
+            prompt.len() - input_at_start,
+            first_token.as_secs_f64() * 1e3,
+            decoded.len(),
+            passes,
+            if decoding > 0.0 { decoded.len().saturating_sub(1) as f64 / decoding } else { 0.0 },
+            allowed_total as f64 / decoded.len().max(1) as f64
+        );
         Ok(Generated {
             text,
             prompt_tokens: prompt.len() as u64,
-            completion_tokens: out.len() as u64,
+            completion_tokens: decoded.len() as u64,
             first_token,
         })
     }
@@ -534,7 +533,7 @@ struct Generated {
     text: String,
     prompt_tokens: u64,
     completion_tokens: u64,
-    first_token: Option<std::time::Duration>,
+    first_token: std::time::Duration,
 }
 
 impl Provider for Embedded {
@@ -556,7 +555,7 @@ impl Provider for Embedded {
             completion_tokens: Some(g.completion_tokens),
             latency_ms: t0.elapsed().as_secs_f64() * 1e3,
             attempts: 1,
-            first_token_ms: g.first_token.map(|d| d.as_secs_f64() * 1e3),
+            first_token_ms: Some(g.first_token.as_secs_f64() * 1e3),
         })
     }
 }

@@ -142,6 +142,18 @@ fn attr(key: &str, value: &str) -> Attr {
     }
 }
 
+/// A compact-form element.
+fn element(id: &str, attrs: &[(&str, &str)], children: Vec<Node>) -> Node {
+    Node {
+        form: NodeForm::Compact,
+        id: id.into(),
+        id_span: Default::default(),
+        attrs: attrs.iter().map(|(k, v)| attr(k, v)).collect(),
+        children,
+        span: Default::default(),
+    }
+}
+
 /// Mutations whose verdict both sides must share.
 fn mutations(doc: &Document) -> Vec<(&'static str, Document)> {
     let mut out = Vec::new();
@@ -208,6 +220,79 @@ fn mutations(doc: &Document) -> Vec<(&'static str, Document)> {
                 n.children.push(c);
             })
             .is_some()
+    });
+    // What BT.CPP refuses when it creates the tree (a node constructor reads a
+    // port, a typed port converts its literal, an entry gets one type), and the
+    // near misses it loads.
+    let first = |d: &mut Document, node: Node| {
+        first_in_doc(d, &control)
+            .map(|n| n.children.insert(0, node))
+            .is_some()
+    };
+    let around = |d: &mut Document, id: &str, attrs: &[(&str, &str)]| {
+        first_in_doc(d, &control)
+            .map(|n| {
+                let c = n.children.remove(0);
+                n.children.insert(0, element(id, attrs, vec![c]));
+            })
+            .is_some()
+    };
+    m("a Script without code", &|d| {
+        first(d, element("Script", &[], vec![]))
+    });
+    m("a ScriptCondition with an empty code", &|d| {
+        first(d, element("ScriptCondition", &[("code", "")], vec![]))
+    });
+    m("a WasEntryUpdated without entry", &|d| {
+        first(d, element("WasEntryUpdated", &[], vec![]))
+    });
+    m("a Precondition without if", &|d| {
+        around(d, "Precondition", &[("else", "FAILURE")])
+    });
+    m("a SkipUnlessUpdated with an empty entry", &|d| {
+        around(d, "SkipUnlessUpdated", &[("entry", "")])
+    });
+    m("a LoopInt over a queue that is not ints", &|d| {
+        around(d, "LoopInt", &[("queue", "1;x;3"), ("value", "{moa_v}")])
+    });
+    m("a LoopDouble over a queue of numbers", &|d| {
+        around(
+            d,
+            "LoopDouble",
+            &[("queue", "1.5;2x;-3e1"), ("value", "{moa_v}")],
+        )
+    });
+    m("a LoopString without queue", &|d| {
+        around(d, "LoopString", &[("value", "{moa_v}")])
+    });
+    m("a num_cycles that is not a number", &|d| {
+        around(d, "Repeat", &[("num_cycles", "abc")])
+    });
+    m("a num_cycles from_chars reads as 3", &|d| {
+        around(d, "Repeat", &[("num_cycles", "3.5")])
+    });
+    m("a then_skip that is not a bool", &|d| {
+        around(d, "RunOnce", &[("then_skip", "yes")])
+    });
+    m("a negative delay_msec", &|d| {
+        around(d, "Delay", &[("delay_msec", "-1")])
+    });
+    m("an int entry later used as unsigned", &|d| {
+        let n = |id: &str, port: &str| {
+            element(
+                id,
+                &[(port, "{moa_n}")],
+                vec![element("AlwaysSuccess", &[], vec![])],
+            )
+        };
+        first(
+            d,
+            element(
+                "Sequence",
+                &[],
+                vec![n("Repeat", "num_cycles"), n("Delay", "delay_msec")],
+            ),
+        )
     });
     m("a SubTree of a missing tree", &|d| {
         first_in_doc(d, &|n| n.form == NodeForm::Explicit(ExplicitTag::SubTree))

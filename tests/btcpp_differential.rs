@@ -49,6 +49,55 @@ fn random_trees_tick_exactly_like_btcpp() {
     );
 }
 
+/// Typed ports with literals BT.CPP converts when it creates the tree (numbers
+/// through `std::from_chars` and a range check, bools from a list; `"3.5"` loads
+/// as 3, `"+1"`, `" 1"` or `"-1"` for an unsigned port are refused) and timed
+/// nodes whose literal it refuses: the same trees load, or are refused, and tick
+/// the same.
+#[test]
+fn random_trees_with_odd_literals_load_and_tick_like_btcpp() {
+    let Some(py) = moa_e2e_tests::reference_python() else {
+        return;
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x0dd_11e7);
+    let cases: Vec<_> = (0..1500)
+        .map(|_| moa_e2e_tests::random_case_with(&mut rng, true))
+        .collect();
+    let written: Vec<Case> = cases.iter().map(as_written).collect();
+    let reply = run_btcpp(&py, ACTIONS, CONDITIONS, &written);
+    assert_eq!(reply.results.len(), cases.len());
+    let mut mismatches = Vec::new();
+    let (mut refused, mut odd_loaded) = (0, 0);
+    for (i, (case, theirs)) in cases.iter().zip(&reply.results).enumerate() {
+        let ours = run_ours(case);
+        let load_error = theirs
+            .error
+            .as_deref()
+            .is_some_and(|e| e.starts_with("load:"));
+        refused += usize::from(load_error);
+        // A literal the plain generator never writes (it writes 0..=3, ±n and bools).
+        // A literal that loads and that the plain generator never writes.
+        let odd = moa_e2e_tests::ODD_INTS_LOADING
+            .iter()
+            .chain(moa_e2e_tests::ODD_BOOLS_LOADING)
+            .chain(&["1x", "1.9"])
+            .filter(|v| v.parse::<i64>().is_err() && v.parse::<bool>().is_err())
+            .any(|v| case.xml.contains(&format!("=\"{v}\"")));
+        odd_loaded += usize::from(odd && !load_error);
+        mismatches.extend(mismatch(i, case, &ours, theirs));
+    }
+    eprintln!(
+        "compared {} cases against behaviortreepy {}: {refused} refused at load, {odd_loaded} loaded with an odd literal",
+        cases.len(),
+        reply.version
+    );
+    assert_no_mismatches(&mismatches, cases.len());
+    assert!(
+        refused > 100 && odd_loaded > 50 && refused < cases.len() / 2,
+        "both verdicts must be exercised: {refused} refused, {odd_loaded} odd literals loaded"
+    );
+}
+
 /// The paper's smoothie trees, written by `bt fmt --btcpp`, load in BT.CPP itself.
 #[test]
 fn example_trees_written_in_btcpp_form_load_in_btcpp() {

@@ -44,10 +44,13 @@ fn a_loop_splits_on_semicolons_only_and_an_empty_queue_gives_if_empty() {
     let mut f = |_: &moa_console::bt::engine::LeafSpec<'_>| -> Result<Box<dyn moa_console::bt::engine::Leaf>, _> {
         unreachable!("no leaves")
     };
+    // Refused by the validator (so by `bt check` too), at the attribute.
     match build_tree(&doc, &mut f, BuildOptions::default()) {
-        Err(BuildError::Script { message, .. }) => {
+        Err(e @ BuildError::Invalid(_)) => {
+            let message = e.to_string();
             assert!(
-                message.contains("Can't convert string [x] to integer"),
+                message.contains("Can't convert string [x] to integer")
+                    && message.starts_with("t.xml:1:"),
                 "{message}"
             )
         }

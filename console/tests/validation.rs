@@ -169,3 +169,79 @@ fn a_reactive_sequence_takes_at_most_one_async_sequence() {
         ["t.xml:1:28: a ReactiveSequence cannot have more than one async child (AsyncSequence)"]
     );
 }
+
+/// What BT.CPP 4.10 refuses when it creates the tree, with its messages: ports
+/// node constructors read, Loop queues and typed literals it converts, an entry
+/// given two strong types; and the near misses it loads.
+#[test]
+fn bt_cpp_refusals_when_the_tree_is_created_are_load_errors() {
+    let xml = r#"<root BTCPP_format="4">
+  <BehaviorTree ID="Main">
+    <Sequence>
+      <Script/>
+      <ScriptCondition/>
+      <Precondition else="FAILURE"><AlwaysSuccess/></Precondition>
+      <WasEntryUpdated name="seen"/>
+      <SkipUnlessUpdated entry=""><AlwaysSuccess/></SkipUnlessUpdated>
+      <LoopInt queue="1;x;3" value="{v}"><AlwaysSuccess/></LoopInt>
+      <LoopBool queue="true;2"><AlwaysSuccess/></LoopBool>
+      <LoopString><AlwaysSuccess/></LoopString>
+      <Repeat num_cycles=" {n}"><AlwaysSuccess/></Repeat>
+      <Delay delay_msec="-1"><AlwaysSuccess/></Delay>
+      <RunOnce then_skip="yes"><AlwaysSuccess/></RunOnce>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+    let e = errors(xml, None);
+    let expect = [
+        "t.xml:4:7: Missing port [code] in Script",
+        "t.xml:5:7: Missing port [code] in ScriptCondition",
+        "t.xml:6:7: Missing parameter [if] in Precondition",
+        "t.xml:7:7: Missing port 'entry' in seen",
+        "t.xml:8:7: Missing port 'entry' in SkipUnlessUpdated",
+        "t.xml:9:16: the port with name \"queue\" and value \"1;x;3\" can not be converted to a queue of int: Can't convert string [x] to integer",
+        "t.xml:10:17: the port with name \"queue\" and value \"true;2\" can not be converted to a queue of bool: convertFromString(): invalid bool conversion",
+        "t.xml:11:7: [queue] not found",
+        "t.xml:12:15: the port with name \"num_cycles\" and value \" {n}\" can not be converted to int",
+        "t.xml:13:14: the port with name \"delay_msec\" and value \"-1\" can not be converted to unsigned int",
+        "t.xml:14:16: the port with name \"then_skip\" and value \"yes\" can not be converted to bool",
+    ];
+    for x in expect {
+        assert!(
+            e.iter().any(|got| got.starts_with(x)),
+            "missing {x:?} in\n{}",
+            e.join("\n")
+        );
+    }
+    assert_eq!(e.len(), expect.len(), "{}", e.join("\n"));
+
+    // The near misses load: from_chars reads "3.5" as 3, an empty `code` is a
+    // no-op (`if=""` throws only when ticked), an empty literal queue is empty.
+    let xml = r#"<root BTCPP_format="4"><BehaviorTree ID="Main"><Sequence>
+      <Script code=""/>
+      <Precondition if=""><AlwaysSuccess/></Precondition>
+      <Repeat num_cycles="3.5"><AlwaysSuccess/></Repeat>
+      <Timeout msec="-0"><AlwaysSuccess/></Timeout>
+      <LoopInt queue="" value="{v}"><AlwaysSuccess/></LoopInt>
+      <LoopDouble queue="1.5;2x;" value="{d}"><AlwaysSuccess/></LoopDouble>
+      <LoopString queue=" {q} "><AlwaysSuccess/></LoopString>
+      <Precondition if="true" else="BAD"><AlwaysSuccess/></Precondition>
+    </Sequence></BehaviorTree></root>"#;
+    assert_eq!(errors(xml, None), Vec::<String>::new());
+
+    // One entry, an int then an unsigned int: refused at the second port.
+    let xml = r#"<root BTCPP_format="4"><BehaviorTree ID="Main"><Sequence>
+      <Repeat num_cycles="{n}"><AlwaysSuccess/></Repeat>
+      <SubTree ID="Wait" ms="{n}"/>
+    </Sequence></BehaviorTree>
+    <BehaviorTree ID="Wait"><Delay delay_msec="{ms}"><AlwaysSuccess/></Delay></BehaviorTree>
+    </root>"#;
+    let xml = xml.replace(
+        "<root BTCPP_format=\"4\">",
+        "<root BTCPP_format=\"4\" main_tree_to_execute=\"Main\">",
+    );
+    assert_eq!(
+        errors(&xml, None),
+        ["t.xml:5:36: The creation of the tree failed because the port [ms] was initially created with type [int] and, later type [unsigned int] was used somewhere else."]
+    );
+}

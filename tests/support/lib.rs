@@ -98,7 +98,31 @@ struct Gen<'r> {
     uid: u32,
     scripts: BTreeMap<u32, Vec<String>>,
     xml: String,
+    /// Also literals BT.CPP converts when it creates the tree (see [`odd_literal`]).
+    odd_literals: bool,
 }
+
+/// Literals for a typed port that BT.CPP converts when it creates the node
+/// (`std::from_chars` then a range check, 4.10 `basic_types.cpp`; bools from a
+/// fixed list): these load (`"3.5"` is 3, `"0x3"` is 0, `"1 "` is 1)...
+pub const ODD_INTS_LOADING: &[&str] = &["3.5", "2x", "1 ", "0x3", "-0"];
+/// ...and these are refused.
+pub const ODD_INTS_REFUSED: &[&str] = &[
+    "abc",
+    "+1",
+    " 1",
+    "",
+    "-",
+    "2147483648",
+    "{}",
+    " {n}",
+    "99999999999999999999",
+];
+pub const ODD_BOOLS_LOADING: &[&str] = &["TRUE", "False", "1", "0"];
+pub const ODD_BOOLS_REFUSED: &[&str] = &["maybe", "", "yes", " true", "true "];
+/// Unsigned literals that are all refused (a valid Delay or Timeout would run
+/// on BT.CPP's wall clock).
+pub const BAD_UINTS: &[&str] = &["-1", "abc", "", "4294967296", "+5", "{}"];
 
 impl Gen<'_> {
     fn script(&mut self, condition: bool) -> Vec<String> {
@@ -198,7 +222,7 @@ impl Gen<'_> {
         } else {
             self.rng.gen_range(1..=4)
         };
-        let attrs = match kind {
+        let mut attrs = match kind {
             "Parallel" => {
                 let s = self.threshold(n);
                 let f = self.threshold(n);
@@ -210,11 +234,67 @@ impl Gen<'_> {
             "RunOnce" => format!(" then_skip=\"{}\"", self.rng.gen_bool(0.5)),
             _ => String::new(),
         };
+        let wrap = if self.odd_literals {
+            self.odd_literal(kind, &mut attrs)
+        } else {
+            None
+        };
+        if let Some((_, open)) = &wrap {
+            let _ = writeln!(self.xml, "{pad}{open}");
+        }
         let _ = writeln!(self.xml, "{pad}<{kind}{attrs}>");
         for _ in 0..n {
             self.node(depth + 1, indent + 1, kind);
         }
         let _ = writeln!(self.xml, "{pad}</{kind}>");
+        if let Some((timed, _)) = wrap {
+            let _ = writeln!(self.xml, "{pad}</{timed}>");
+        }
+    }
+
+    /// Now and then a typed port's literal from [`ODD_INTS_LOADING`] and the like
+    /// instead, or (for a node without typed ports) a Delay / Timeout around it
+    /// whose literal BT.CPP refuses (the tree is refused, so uids do not matter).
+    /// Parallel thresholds only get literals that are refused or read as 1 (one
+    /// beyond the children is an error `bt check` reports at load and BT.CPP
+    /// when ticked).
+    fn odd_literal(&mut self, kind: &str, attrs: &mut String) -> Option<(&'static str, String)> {
+        let typed = matches!(
+            kind,
+            "Parallel" | "ParallelAll" | "Repeat" | "RetryUntilSuccessful" | "RunOnce"
+        );
+        if !self.rng.gen_bool(if typed { 0.25 } else { 0.02 }) {
+            return None;
+        }
+        let pick = |rng: &mut StdRng, of: &[&'static str]| of[rng.gen_range(0..of.len())];
+        let port = match kind {
+            "Parallel" => ["success_count", "failure_count"][self.rng.gen_range(0..2)],
+            "ParallelAll" => "max_failures",
+            "Repeat" => "num_cycles",
+            "RetryUntilSuccessful" => "num_attempts",
+            "RunOnce" => "then_skip",
+            _ => {
+                let (timed, p) =
+                    [("Delay", "delay_msec"), ("Timeout", "msec")][self.rng.gen_range(0..2)];
+                let v = pick(self.rng, BAD_UINTS);
+                return Some((timed, format!("<{timed} {p}=\"{v}\">")));
+            }
+        };
+        let loads = self.rng.gen_bool(0.5);
+        let value = match (kind, loads) {
+            ("RunOnce", true) => pick(self.rng, ODD_BOOLS_LOADING),
+            ("RunOnce", false) => pick(self.rng, ODD_BOOLS_REFUSED),
+            ("Parallel" | "ParallelAll", true) => pick(self.rng, &["1x", "1.9", "1 "]),
+            (_, true) => pick(self.rng, ODD_INTS_LOADING),
+            (_, false) => pick(self.rng, ODD_INTS_REFUSED),
+        };
+        let re = format!(" {port}=\"");
+        if let Some(at) = attrs.find(&re) {
+            let start = at + re.len();
+            let end = start + attrs[start..].find('"').unwrap_or(0);
+            attrs.replace_range(start..end, value);
+        }
+        None
     }
 
     /// A threshold in 1..=n or its negative form −n..=−1.
@@ -245,11 +325,19 @@ pub fn as_written(case: &Case) -> Case {
 }
 
 pub fn random_case(rng: &mut StdRng) -> Case {
+    random_case_with(rng, false)
+}
+
+/// [`random_case`], with `odd_literals` some typed ports get a literal from
+/// [`ODD_INTS_LOADING`] and the like, and some nodes a Delay or Timeout around them
+/// whose literal BT.CPP refuses when it creates the tree.
+pub fn random_case_with(rng: &mut StdRng, odd_literals: bool) -> Case {
     let mut g = Gen {
         rng,
         uid: 0,
         scripts: BTreeMap::new(),
         xml: String::new(),
+        odd_literals,
     };
     g.xml
         .push_str("<root BTCPP_format=\"4\">\n<BehaviorTree ID=\"Main\">\n");

@@ -18,6 +18,12 @@ struct Gen<'r> {
     uid: u32,
     scripts: BTreeMap<u32, Vec<String>>,
     xml: String,
+    /// Also the cases BT.CPP refuses when it creates the tree (a node without a
+    /// port its constructor reads, a Loop queue its type cannot convert) and an
+    /// entry `n` that a typed port (`Repeat num_cycles="{n}"`) may declare.
+    extras: bool,
+    /// `n` is set (by a SetBlackboard string) and read.
+    typed_n: bool,
 }
 
 const INTS: &[&str] = &["a", "b"];
@@ -38,6 +44,9 @@ impl Gen<'_> {
     /// A number-valued expression.
     fn number(&mut self, depth: u32) -> String {
         if depth == 0 || self.rng.gen_bool(0.4) {
+            if self.typed_n && self.rng.gen_bool(0.25) {
+                return "n".to_string();
+            }
             return match self.rng.gen_range(0..5) {
                 0 => self.rng.gen_range(0..5).to_string(),
                 1 => format!("{}.5", self.rng.gen_range(0..3)),
@@ -72,6 +81,14 @@ impl Gen<'_> {
 
     /// One statement that writes.
     fn assignment(&mut self) -> String {
+        if self.typed_n && self.rng.gen_bool(0.15) {
+            // A string through the entry's converter when a port typed it.
+            return match self.rng.gen_range(0..3) {
+                0 => format!("n = '{}'", self.pick(&["3", "1", "2x", "x"])),
+                1 => format!("n = {}", self.rng.gen_range(0..4)),
+                _ => format!("n := '{}'", self.rng.gen_range(0..4)),
+            };
+        }
         let v = self.pick(INTS);
         match self.rng.gen_range(0..8) {
             0 => format!("{v} += 1"),
@@ -121,6 +138,9 @@ impl Gen<'_> {
                 // throws there aborts the process: `_onHalted` only appends to s.
                 let s = match (pre, key) {
                     (true, _) => self.boolean(1),
+                    // A node refused when the tree is created halts the nodes made
+                    // before it as they are destroyed: there `s` may not exist yet.
+                    (false, "_onHalted") if self.extras => "h := 1".to_string(),
                     (false, "_onHalted") => format!("s = (s .. '{}')", self.pick(&["h", "x"])),
                     (false, _) => self.code(),
                 };
@@ -130,7 +150,31 @@ impl Gen<'_> {
         out
     }
 
+    /// A leaf BT.CPP refuses (or throws for when ticked) for a port its
+    /// constructor reads: missing, empty or only spaces.
+    fn refused_leaf(&mut self) -> Option<String> {
+        if !self.extras || !self.rng.gen_bool(0.04) {
+            return None;
+        }
+        Some(
+            self.pick(&[
+                "<Script/>",
+                "<ScriptCondition/>",
+                "<Script code=\" \"/>",
+                "<ScriptCondition code=\"\"/>",
+                "<WasEntryUpdated/>",
+                "<WasEntryUpdated entry=\"\"/>",
+                "<WasEntryUpdated name=\"seen\"/>",
+            ])
+            .to_string(),
+        )
+    }
+
     fn leaf(&mut self, pad: &str, uid: u32) {
+        if let Some(line) = self.refused_leaf() {
+            let _ = writeln!(self.xml, "{pad}{line}");
+            return;
+        }
         let cond = self.conditions();
         let line = match self.rng.gen_range(0..20) {
             0..=5 => {
@@ -156,7 +200,11 @@ impl Gen<'_> {
                 } else {
                     self.rng.gen_range(0..9).to_string()
                 };
-                let key = self.pick(&["a", "b", "d", "e"]);
+                let key = if self.typed_n && self.rng.gen_bool(0.3) {
+                    "n"
+                } else {
+                    self.pick(&["a", "b", "d", "e"])
+                };
                 format!("<SetBlackboard value=\"{value}\" output_key=\"{key}\"{cond}/>")
             }
             16 => format!(
@@ -222,16 +270,50 @@ impl Gen<'_> {
             "IfThenElse" => self.rng.gen_range(2..=3),
             _ => 1,
         };
+        let refused = self.extras && self.rng.gen_bool(0.05);
         let mut attrs = match kind {
+            "Repeat" | "RetryUntilSuccessful" if self.typed_n && self.rng.gen_bool(0.4) => {
+                // Declares `n` as an int when the tree is created.
+                let port = if kind == "Repeat" {
+                    "num_cycles"
+                } else {
+                    "num_attempts"
+                };
+                format!(" {port}=\"{{n}}\"")
+            }
             "Repeat" => format!(" num_cycles=\"{}\"", self.rng.gen_range(1..=3)),
             "RetryUntilSuccessful" => format!(" num_attempts=\"{}\"", self.rng.gen_range(1..=3)),
+            "Precondition" if refused => {
+                format!(" else=\"{}\"", self.pick(&["FAILURE", "SUCCESS"]))
+            }
             "Precondition" => format!(
                 " if=\"{}\" else=\"{}\"",
                 attr(&self.boolean(1)),
                 self.pick(&["FAILURE", "SUCCESS", "SKIPPED"])
             ),
+            "SkipUnlessUpdated" | "WaitValueUpdate" if refused => {
+                self.pick(&["", " entry=\"\""]).to_string()
+            }
             "SkipUnlessUpdated" | "WaitValueUpdate" => {
                 format!(" entry=\"{}\"", self.pick(&["a", "b", "s"]))
+            }
+            loop_id if loop_id.starts_with("Loop") && refused => {
+                // Queues 4.10 converts when it builds the node (and 4.8.2 when
+                // it reads the XML); the ones that load are the same on both.
+                let queue = match loop_id {
+                    "LoopInt" => {
+                        self.pick(&["1;x;3", "1;;3", "1.5;2x", "99999999999", "1;2;", ";"])
+                    }
+                    "LoopDouble" => self.pick(&["1e;.5;x1", "1.5;2", "2;;", "x"]),
+                    "LoopBool" => self.pick(&["true;2", "TRUE;False;1", "yes"]),
+                    _ => "",
+                };
+                let out = format!("l{}", loop_id[4..].to_lowercase());
+                if loop_id == "LoopString" {
+                    format!(" value=\"{{{out}}}\"")
+                } else {
+                    format!(" queue=\"{queue}\" value=\"{{{out}}}\"")
+                }
             }
             // Each loop writes its own entry: BT.CPP types an output port's entry
             // at load (an int for LoopInt), which this engine does not model.
@@ -290,11 +372,22 @@ impl Gen<'_> {
 
 /// A tree under a root Sequence whose first child declares the variables.
 pub fn random_scripted_case(rng: &mut StdRng) -> Case {
+    random_scripted_case_with(rng, false)
+}
+
+/// [`random_scripted_case`]; with `extras`, also nodes BT.CPP refuses when it
+/// creates the tree, and in some cases an entry `n` that the root's second child
+/// sets from a string, that Repeat / RetryUntilSuccessful may take their count
+/// from (which makes it an int when the tree is created), and that scripts read
+/// and assign.
+pub fn random_scripted_case_with(rng: &mut StdRng, extras: bool) -> Case {
     let mut g = Gen {
         rng,
         uid: 2,
         scripts: BTreeMap::new(),
         xml: String::new(),
+        extras,
+        typed_n: false,
     };
     let (a, b) = (g.rng.gen_range(0..4), g.rng.gen_range(0..4));
     g.xml
@@ -303,6 +396,14 @@ pub fn random_scripted_case(rng: &mut StdRng) -> Case {
         g.xml,
         "    <Script code=\"a := {a}; b := {b}; s := &apos;x&apos;\"/>"
     );
+    if extras && g.rng.gen_bool(0.5) {
+        g.typed_n = true;
+        g.uid += 1;
+        // Not " 2": the wheel of the reference converts a string to a real with
+        // `std::stod` (which skips spaces), 4.10 with `std::from_chars`.
+        let v = g.pick(&["1", "2", "3", "0", "-1", "2.5", "2x", "x"]);
+        let _ = writeln!(g.xml, "    <SetBlackboard value=\"{v}\" output_key=\"n\"/>");
+    }
     g.node(0, 2);
     g.xml.push_str("  </Sequence>\n</BehaviorTree>\n</root>\n");
     Case {

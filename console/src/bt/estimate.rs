@@ -8,7 +8,7 @@
 //! (`InformStaffProblem`) ends the task unfinished, so it counts as failure.
 
 use super::engine::{Category, NodeInfo, Tree};
-use super::schema::{blackboard_key, parse_int};
+use super::schema::blackboard_key;
 use super::Span;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -169,7 +169,8 @@ fn eval(
                 problems.push(format!("{where_}: {} takes {port} from the blackboard ({v}); the estimate needs a number", info.id));
                 default
             }
-            Some(v) => parse_int(v).unwrap_or(default),
+            // The engine reads a literal as BT.CPP converts it ("3.5" is 3).
+            Some(v) => crate::bt::schema::convert_int(v, false).unwrap_or(default),
         }
     };
     let n = child.len() as i64;

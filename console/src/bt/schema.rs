@@ -471,16 +471,51 @@ pub fn parse_bool(s: &str) -> Option<bool> {
     }
 }
 
-/// Checks a literal against a port type; the error text follows BT.CPP's.
+/// BT.CPP's `convertFromString<int>` / `<unsigned>` (4.10 `src/basic_types.cpp`:
+/// `ConvertWithBoundCheck`): `std::from_chars` into an `int64_t`, which reads an
+/// optional `-` and the digits after it and ignores whatever follows (`"3.5"` is 3,
+/// `"0x10"` is 0), then a range check. The error is BT.CPP's.
+pub fn convert_int(s: &str, unsigned: bool) -> Result<i64, String> {
+    let v = crate::bt::script::value::int_prefix(s)
+        .ok_or_else(|| format!("Can't convert string [{s}] to integer"))?;
+    let fits = if unsigned {
+        u32::try_from(v).is_ok()
+    } else {
+        i32::try_from(v).is_ok()
+    };
+    if fits {
+        Ok(v)
+    } else {
+        Err(format!(
+            "Value out of bound when converting [{s}] to integer"
+        ))
+    }
+}
+
+/// BT.CPP's `convertFromString<bool>`.
+pub fn convert_bool(s: &str) -> Result<bool, String> {
+    parse_bool(s).ok_or_else(|| "convertFromString(): invalid bool conversion".to_string())
+}
+
+/// Whether XML parsing takes a port value for a blackboard entry before it
+/// converts a literal (4.10 `XMLParser::PImpl::createNodeFromXML`): at least three
+/// characters, the first `{` and the last `}`, nothing trimmed. `" {n}"` and
+/// `"{}"` are literals there, and cannot be numbers.
+pub fn is_blackboard_literal(value: &str) -> bool {
+    value.len() >= 3 && value.starts_with('{') && value.ends_with('}')
+}
+
+/// Checks a literal against a port type as BT.CPP does when it creates the node
+/// (a strongly typed port's converter is run on the literal); the error text follows
+/// BT.CPP's. `NodeStatus` ports (`else`, `if_empty`) have no converter there and are
+/// only read when ticked, so they are `Str` here.
 pub fn check_literal(port: &str, value: &str, ty: PortType) -> Result<(), String> {
-    if blackboard_key(value).is_some() {
+    if is_blackboard_literal(value) {
         return Ok(());
     }
     let ok = match ty {
-        Int => parse_int(value).is_some_and(|v| i32::try_from(v).is_ok()),
-        UInt => {
-            !value.starts_with('-') && parse_int(value).is_some_and(|v| u32::try_from(v).is_ok())
-        }
+        Int => convert_int(value, false).is_ok(),
+        UInt => convert_int(value, true).is_ok(),
         Bool => parse_bool(value).is_some(),
         Str => true,
     };
@@ -491,6 +526,105 @@ pub fn check_literal(port: &str, value: &str, ty: PortType) -> Result<(), String
             "the port with name \"{port}\" and value \"{value}\" can not be converted to {}",
             ty.name()
         ))
+    }
+}
+
+/// The type a built-in's port gives the entry it names (`port="{key}"`) when the
+/// tree is created (4.10 `createNodeFromXML`: `blackboard->createEntry(key,
+/// port_info)` for each port the XML remaps), from each node's `providedPorts()`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum EntryType {
+    /// `AnyTypeAllowed`: an untyped port (SetBlackboard's, ScriptCondition's `code`,
+    /// 4.10's Loop `queue`); the first value written decides, as for a script's `:=`.
+    Untyped,
+    /// `BT::Any` (the entry-updated nodes' `entry`): not strongly typed, and a
+    /// string cannot be converted to it.
+    Any,
+    Int,
+    UInt,
+    Bool,
+    Real,
+    Str,
+    /// `NodeStatus` (`else`, `if_empty`): strongly typed, no string converter.
+    Status,
+}
+
+impl EntryType {
+    /// BT.CPP's `TypeInfo::isStronglyTyped`.
+    pub fn strongly_typed(self) -> bool {
+        !matches!(self, EntryType::Untyped | EntryType::Any)
+    }
+
+    /// The name BT.CPP's messages give the type (`BT::demangle`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EntryType::Untyped => "BT::AnyTypeAllowed",
+            EntryType::Any => "BT::Any",
+            EntryType::Int => "int",
+            EntryType::UInt => "unsigned int",
+            EntryType::Bool => "bool",
+            EntryType::Real => "double",
+            EntryType::Str => "std::string",
+            EntryType::Status => "BT::NodeStatus",
+        }
+    }
+}
+
+/// BT.CPP's `isBlackboardPointer` (4.10 `src/tree_node.cpp`), which node
+/// constructors use (a Loop's `queue`): spaces around are trimmed, then `{key}`
+/// with at least one character inside. The key, trimmed of nothing more.
+pub fn blackboard_pointer(value: &str) -> Option<&str> {
+    let v = value.trim_matches(' ');
+    (v.len() >= 3 && v.starts_with('{') && v.ends_with('}')).then(|| &v[1..v.len() - 1])
+}
+
+/// A Loop node's literal `queue` as 4.10's `convertFromString<SharedQueue<T>>`
+/// (`decorators/loop_node.h`) converts it when the node is built: split on `;`
+/// only (`splitString`, which drops the empty part after a trailing `;`), each
+/// part converted as `convertFromString<T>` does; `t` is the type of the `value`
+/// port (`Int`, `Real`, `Bool`, `Str`).
+pub fn convert_queue(
+    t: EntryType,
+    s: &str,
+) -> Result<std::collections::VecDeque<crate::bt::script::Value>, String> {
+    use crate::bt::script::Value;
+    let mut out = std::collections::VecDeque::new();
+    if s.is_empty() {
+        return Ok(out);
+    }
+    let parts = s.strip_suffix(';').unwrap_or(s);
+    for part in parts.split(';') {
+        out.push_back(match t {
+            EntryType::Int => Value::Int(convert_int(part, false)?),
+            EntryType::Real => Value::Real(
+                crate::bt::script::value::real_prefix(part)
+                    .ok_or_else(|| format!("Can't convert string [{part}] to double"))?,
+            ),
+            EntryType::Bool => Value::Int(i64::from(convert_bool(part)?)),
+            _ => Value::Str(part.to_string()),
+        });
+    }
+    Ok(out)
+}
+
+/// [`EntryType`] of port `port` of built-in `node` (a v4 name).
+pub fn entry_type(node: &str, port: &str) -> EntryType {
+    match (node, port) {
+        ("SetBlackboard", _) | ("ScriptCondition", "code") | (_, "queue") => EntryType::Untyped,
+        (_, "entry") => EntryType::Any,
+        (_, "else" | "if_empty") => EntryType::Status,
+        ("LoopInt", "value") => EntryType::Int,
+        ("LoopBool", "value") => EntryType::Bool,
+        ("LoopDouble", "value") => EntryType::Real,
+        _ => match builtin(node).and_then(|b| b.ports.iter().find(|p| p.name == port)) {
+            Some(p) => match p.ty {
+                Int => EntryType::Int,
+                UInt => EntryType::UInt,
+                Bool => EntryType::Bool,
+                Str => EntryType::Str,
+            },
+            None => EntryType::Untyped,
+        },
     }
 }
 
@@ -507,9 +641,29 @@ mod tests {
             .unwrap_err()
             .contains("can not be converted to int"));
         assert!(check_literal("n", "+3", Int).is_err());
-        assert!(check_literal("n", "3 ", Int).is_err());
+        assert!(check_literal("n", " 3", Int).is_err());
+        assert!(check_literal("n", "", Int).is_err());
+        assert!(check_literal("n", "-", Int).is_err());
         assert!(check_literal("n", "-3", UInt).is_err());
         assert!(check_literal("b", "maybe", Bool).is_err());
+        // from_chars reads the leading digits and ignores the rest.
+        assert!(check_literal("n", "3 ", Int).is_ok());
+        assert!(check_literal("n", "3.5", Int).is_ok());
+        assert_eq!(convert_int("3.5", false), Ok(3));
+        assert_eq!(convert_int("0x10", false), Ok(0));
+        assert_eq!(convert_int("-0", true), Ok(0));
+        assert!(check_literal("n", "2147483647", Int).is_ok());
+        assert_eq!(
+            convert_int("2147483648", false),
+            Err("Value out of bound when converting [2147483648] to integer".into())
+        );
+        assert!(check_literal("n", "4294967295x", UInt).is_ok());
+        assert!(check_literal("n", "4294967296", UInt).is_err());
+        assert!(check_literal("n", "99999999999999999999", Int).is_err());
+        // Only `{…}` exactly is an entry: XML parsing trims nothing.
+        assert!(check_literal("n", " {n}", Int).is_err());
+        assert!(check_literal("n", "{}", Int).is_err());
+        assert!(check_literal("n", "{=}", Int).is_ok());
     }
 
     #[test]

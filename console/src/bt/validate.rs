@@ -184,6 +184,55 @@ impl<'a> Validator<'a> {
         }
         self.main_tree();
         self.recursion_and_size();
+        if !self.out.iter().any(Diagnostic::is_error) {
+            self.port_entry_types();
+        }
+    }
+
+    /// The entries `{key}` ports declare when BT.CPP creates the main tree, typed
+    /// as the ports are: a port that would give an entry a second strong type
+    /// fails the creation. Walked as the engine builds it (SubTrees expanded, each
+    /// with its blackboard scope), after the other checks passed (so the walk is
+    /// bounded).
+    fn port_entry_types(&mut self) {
+        let doc = self.doc;
+        let Some(main) = doc.main_tree() else { return };
+        let mut bb = crate::bt::engine::blackboard::Blackboard::new();
+        let file = main.file.as_deref().unwrap_or(&doc.file);
+        for root in &main.children {
+            if let Err(d) = self.entry_types_in(root, &mut bb, 0, file) {
+                self.out.push(d);
+                return;
+            }
+        }
+    }
+
+    fn entry_types_in(
+        &self,
+        node: &'a Node,
+        bb: &mut crate::bt::engine::blackboard::Blackboard,
+        scope: usize,
+        file: &'a str,
+    ) -> Result<(), Diagnostic> {
+        use crate::bt::engine::blackboard::{declare_port_entries, subtree_scope};
+        let class = schema::classify(self.doc, node, self.opts.known_leaves);
+        declare_port_entries(bb, node, &class, scope)
+            .map_err(|(span, msg)| Diagnostic::error(file, span, msg))?;
+        if let NodeClass::SubTree = class {
+            let Some(tree) = self.doc.tree(&node.id) else {
+                return Ok(());
+            };
+            let inner = subtree_scope(bb, self.doc, node, scope);
+            let tree_file = tree.file.as_deref().unwrap_or(&self.doc.file);
+            for root in &tree.children {
+                self.entry_types_in(root, bb, inner, tree_file)?;
+            }
+            return Ok(());
+        }
+        for c in &node.children {
+            self.entry_types_in(c, bb, scope, file)?;
+        }
+        Ok(())
     }
 
     fn models(&mut self) {
@@ -377,8 +426,55 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// What BT.CPP's node constructors read, so that a tree without it is refused
+    /// when it is created, with BT.CPP's messages (4.10: `ScriptNode` and
+    /// `ScriptCondition::loadExecutor`, `PreconditionNode::loadExecutor`,
+    /// `EntryUpdatedAction` / `EntryUpdatedDecorator`, and `LoopNode`, which reads
+    /// `queue` raw and converts a literal one there and then).
+    fn constructor_ports(&mut self, node: &'a Node, b: &schema::Builtin) {
+        let missing = match b.name {
+            "Script" | "ScriptCondition" if node.attr("code").is_none() => {
+                format!("Missing port [code] in {}", b.name)
+            }
+            "Precondition" if node.attr("if").is_none() => {
+                "Missing parameter [if] in Precondition".to_string()
+            }
+            "WasEntryUpdated" | "SkipUnlessUpdated" | "WaitValueUpdate"
+                if node.attr_value("entry").is_none_or(str::is_empty) =>
+            {
+                // BT.CPP names the instance.
+                let name = node.attr_value("name").unwrap_or(&node.id);
+                format!("Missing port 'entry' in {name}")
+            }
+            "LoopInt" | "LoopBool" | "LoopDouble" | "LoopString" => {
+                let Some(a) = node.attr("queue") else {
+                    let msg = format!("[queue] not found: {} needs its port queue", b.name);
+                    self.error(node.span, msg);
+                    return;
+                };
+                if schema::blackboard_pointer(&a.value).is_none() {
+                    let t = schema::entry_type(b.name, "value");
+                    if let Err(e) = schema::convert_queue(t, &a.value) {
+                        self.error(
+                            a.span,
+                            format!(
+                                "the port with name \"queue\" and value \"{}\" can not be converted to a queue of {}: {e}",
+                                a.value,
+                                t.name()
+                            ),
+                        );
+                    }
+                }
+                return;
+            }
+            _ => return,
+        };
+        self.error(node.span, missing);
+    }
+
     fn builtin(&mut self, node: &'a Node, b: &'static schema::Builtin) {
         self.script_port(node, b);
+        self.constructor_ports(node, b);
         if node.id == schema::SELECTOR_ALIAS {
             self.selectors.push(node.id_span);
         }
@@ -505,7 +601,7 @@ impl<'a> Validator<'a> {
         }
         let lit = |k: &str, default: i64| match node.attr_value(k) {
             None => Some(default),
-            Some(v) => schema::parse_int(v),
+            Some(v) => schema::convert_int(v, false).ok(),
         };
         let resolve = |t: i64| if t < 0 { (n + t + 1).max(0) } else { t };
         match b.name {

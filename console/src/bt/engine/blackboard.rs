@@ -3,6 +3,8 @@
 //! remaps and `_autoremap` to the parent, `@key` for the root. Ports read entries
 //! as strings (BT.CPP's string conversion on use).
 
+use crate::bt::model::Node;
+use crate::bt::schema::EntryType;
 use crate::bt::script::{Value, Vars};
 use rustc_hash::FxHashMap as HashMap;
 use std::borrow::Cow;
@@ -18,6 +20,14 @@ pub struct Entry {
     /// Emptied by a SetBlackboard literal: BT.CPP retypes the entry as `BT::Any`,
     /// and every later literal onto it throws.
     pub retyped: bool,
+    /// The strong type a built-in's port gave it when the tree was created
+    /// (`num_cycles="{n}"` makes `n` an int): a string written to it is converted
+    /// to that type. `None` for the untyped ones (`scripted`, `retyped`) and those
+    /// of leaf ports or of SubTree literals.
+    pub declared: Option<EntryType>,
+    /// The value's type is its own, not `declared`: a script wrote a number into
+    /// the empty entry (`Any::copyInto` then keeps the number's type).
+    pub own_type: bool,
     /// Its key and scope, for the write log (shared: logging a write allocates nothing).
     key: std::sync::Arc<str>,
     scope: usize,
@@ -200,11 +210,114 @@ impl Blackboard {
         slot
     }
 
-    /// Empties an entry (it stays declared) and marks it retyped (see [`Entry::retyped`]).
-    pub fn clear_retyped(&mut self, scope: usize, key: &str) {
-        let slot = self.create(scope, key, false);
-        self.write(slot, None);
-        self.arena[slot as usize].retyped = true;
+    /// Declares the entry a `{key}` port names when the tree is created (4.10
+    /// `createNodeFromXML`): a new one empty, with the port's type (`None`: a leaf's
+    /// port, untyped here); an existing one keeps its type. Two strong types on one
+    /// entry are refused, the first and the second returned, unless the first is a
+    /// string (BT.CPP's "special case related to convertFromString").
+    pub fn declare(
+        &mut self,
+        scope: usize,
+        key: &str,
+        ty: Option<EntryType>,
+    ) -> Result<(), (EntryType, EntryType)> {
+        let (s, k) = self.place(scope, key);
+        if let Some(&i) = self.scopes[s].entries.get(k) {
+            let prev = self.arena[i as usize].declared;
+            return match (prev, ty) {
+                (Some(p), Some(t)) if t.strongly_typed() && p != t && p != EntryType::Str => {
+                    Err((p, t))
+                }
+                _ => Ok(()),
+            };
+        }
+        let k = k.to_string();
+        let slot = self.insert(s, k, ty == Some(EntryType::Untyped));
+        let e = &mut self.arena[slot as usize];
+        e.retyped = ty == Some(EntryType::Any);
+        e.declared = ty.filter(|t| t.strongly_typed());
+        Ok(())
+    }
+
+    /// BT.CPP's `SetBlackboard` (4.10 `set_blackboard_node.h`, then
+    /// `Blackboard::set<Any>`): the value (a literal string, or a copy of entry
+    /// `src`, whose type a missing `key` then takes) is converted to the type of
+    /// `key`'s entry when it is a string and that type is not (an untyped entry
+    /// is emptied and becomes `BT::Any`), and a value of another type than a
+    /// strongly typed entry's is refused. `Ok(false)`: nothing to write (the node
+    /// fails).
+    pub(crate) fn set_blackboard(
+        &mut self,
+        scope: usize,
+        key: &str,
+        value: SetValue<'_>,
+    ) -> Result<bool, String> {
+        let (mut out, mut out_ty) = match value {
+            SetValue::Literal(s) => (Some(Value::Str(s.to_string())), ValueType::Str),
+            SetValue::Entry(src) => {
+                let Some(si) = self.slot(scope, src) else {
+                    return Err("Can't find the port referred by [value]".into());
+                };
+                let e = &self.arena[si as usize];
+                let (out, ty) = (e.value.clone(), e.value_type());
+                if self.slot(scope, key).is_none() {
+                    let (scripted, retyped, declared) = (e.scripted, e.retyped, e.declared);
+                    let d = self.create(scope, key, scripted);
+                    let d = &mut self.arena[d as usize];
+                    (d.retyped, d.declared) = (retyped, declared);
+                }
+                (out, ty)
+            }
+        };
+        if out.is_none() {
+            return Ok(false);
+        }
+        let dst = self.slot(scope, key);
+        if let (Some(d), Some(Value::Str(s))) = (dst, &out) {
+            let e = &self.arena[d as usize];
+            if e.scripted {
+                // AnyTypeAllowed has no converter: the value parses to nothing.
+                (out, out_ty) = (None, ValueType::Empty);
+            } else if e.retyped {
+                return Err(format!(
+                    "Can't convert string [{s}] to type [BT::Any]: {NO_ANY}"
+                ));
+            } else if let Some(t) = e.declared.filter(|t| *t != EntryType::Str) {
+                if t == EntryType::Status {
+                    (out, out_ty) = (None, ValueType::Empty);
+                } else {
+                    let v = convert(t, s).map_err(|m| {
+                        format!("Can't convert string [{s}] to type [{}]: {m}", t.name())
+                    })?;
+                    (out, out_ty) = (Some(v), ValueType::Declared(t));
+                }
+            }
+        }
+        let Some(d) = dst else {
+            self.set(scope, key, out.expect("a value"));
+            return Ok(true);
+        };
+        let e = &self.arena[d as usize];
+        if e.scripted || e.retyped {
+            // Not strongly typed: the entry becomes `BT::Any`, holding the value.
+            let e = &mut self.arena[d as usize];
+            (e.scripted, e.retyped) = (false, true);
+        } else {
+            let prev = match e.declared {
+                Some(t) => ValueType::Declared(t),
+                // A plain entry (a literal's, a leaf's) has its first value's type.
+                None => e.value_type(),
+            };
+            if prev != ValueType::Empty && !prev.same(out_ty) {
+                return Err(format!(
+                    "Blackboard::set({key}): once declared, the type of a port shall not change. Previously declared type [{}], current type [BT::Any]",
+                    prev.name()
+                ));
+            }
+            self.arena[d as usize].own_type = false;
+        }
+        self.write(d, out);
+        Ok(true)
     }
 
     /// Declares an empty entry where BT.CPP would create it (`scripted` for a
@@ -282,6 +395,162 @@ impl Blackboard {
     }
 }
 
+/// Declares in `bb` the entry of every `{key}` port of `node` as BT.CPP does
+/// when it creates the node (4.10 `createNodeFromXML`), with the port's type
+/// ([`crate::bt::schema::entry_type`]; a leaf's ports are untyped here); a SubTree's remaps
+/// are links, not entries. The first port that would give an entry a second
+/// strong type is refused with BT.CPP's message.
+pub(crate) fn declare_port_entries(
+    bb: &mut Blackboard,
+    node: &Node,
+    class: &crate::bt::schema::NodeClass,
+    scope: usize,
+) -> Result<(), (crate::bt::Span, String)> {
+    let builtin = match class {
+        crate::bt::schema::NodeClass::SubTree => return Ok(()),
+        crate::bt::schema::NodeClass::Builtin(b) => Some(b.name),
+        crate::bt::schema::NodeClass::Leaf { .. } => None,
+    };
+    for a in &node.attrs {
+        if crate::bt::schema::RESERVED.contains(&a.key.as_str())
+            || crate::bt::schema::SCRIPT_ATTRS.contains(&a.key.as_str())
+        {
+            continue;
+        }
+        let key = match crate::bt::schema::blackboard_key(&a.value) {
+            Some("=") => a.key.as_str(),
+            Some(k) => k,
+            None => continue,
+        };
+        let ty = builtin.map(|b| crate::bt::schema::entry_type(b, &a.key));
+        bb.declare(scope, key, ty).map_err(|(first, then)| {
+            (
+                a.span,
+                format!(
+                    "The creation of the tree failed because the port [{key}] was initially created with type [{}] and, later type [{}] was used somewhere else.",
+                    first.name(),
+                    then.name()
+                ),
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// A new blackboard scope in `bb` for a SubTree element, with its remaps and
+/// literals and the defaults of its `<TreeNodesModel>` ports.
+pub(crate) fn subtree_scope(
+    bb: &mut Blackboard,
+    doc: &crate::bt::model::Document,
+    node: &Node,
+    parent: usize,
+) -> usize {
+    let autoremap = node
+        .attr_value("_autoremap")
+        .and_then(crate::bt::schema::parse_bool)
+        .unwrap_or(false);
+    let scope = bb.add_scope(parent, autoremap);
+    for a in &node.attrs {
+        if matches!(a.key.as_str(), "name" | "_autoremap" | "_description") {
+            continue;
+        }
+        match crate::bt::schema::blackboard_key(&a.value) {
+            Some("=") => bb.remap(scope, &a.key, &a.key),
+            Some(parent_key) => bb.remap(scope, &a.key, parent_key),
+            None => bb.set_local(scope, &a.key, a.value.clone()),
+        }
+    }
+    if let Some(model) = doc.model_entry(&node.id) {
+        for port in &model.ports {
+            if node.attr(&port.name).is_some() {
+                continue;
+            }
+            if let Some(default) = &port.default {
+                match crate::bt::schema::blackboard_key(default) {
+                    Some("=") => bb.remap(scope, &port.name, &port.name),
+                    Some(k) => bb.remap(scope, &port.name, k),
+                    None => bb.set_local(scope, &port.name, default.clone()),
+                }
+            }
+        }
+    }
+    scope
+}
+
+/// What a `SetBlackboard` writes: its `value` as written, or the entry it names.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum SetValue<'a> {
+    Literal(&'a str),
+    Entry(&'a str),
+}
+
+/// What BT.CPP's message says when a string is converted to `BT::Any`.
+const NO_ANY: &str =
+    "You didn't implement the template specialization of convertFromString for this type: BT::Any";
+
+/// A value's type as BT.CPP's `Any::type()` gives it: the entry's declared type
+/// when it was converted to it, else its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ValueType {
+    Declared(EntryType),
+    Int64,
+    Real,
+    Str,
+    Empty,
+}
+
+impl ValueType {
+    fn same(self, other: ValueType) -> bool {
+        let norm = |t| match t {
+            ValueType::Declared(EntryType::Real) => ValueType::Real,
+            ValueType::Declared(EntryType::Str) => ValueType::Str,
+            t => t,
+        };
+        norm(self) == norm(other)
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            ValueType::Declared(t) => t.name(),
+            ValueType::Int64 => "long",
+            ValueType::Real => "double",
+            ValueType::Str => "std::string",
+            ValueType::Empty => "",
+        }
+    }
+}
+
+impl Entry {
+    fn value_type(&self) -> ValueType {
+        match (&self.value, self.declared) {
+            (None, _) => ValueType::Empty,
+            (Some(_), Some(t)) if !self.own_type => ValueType::Declared(t),
+            (Some(Value::Int(_)), _) => ValueType::Int64,
+            (Some(Value::Real(_)), _) => ValueType::Real,
+            (Some(Value::Str(_)), _) => ValueType::Str,
+        }
+    }
+}
+
+/// A string converted to a declared type, as that type's `convertFromString` does.
+fn convert(t: EntryType, s: &str) -> Result<Value, String> {
+    use crate::bt::schema::{convert_bool, convert_int};
+    match t {
+        EntryType::Int => convert_int(s, false).map(Value::Int),
+        EntryType::UInt => convert_int(s, true).map(Value::Int),
+        EntryType::Bool => convert_bool(s).map(|b| Value::Int(i64::from(b))),
+        EntryType::Real => crate::bt::script::value::real_prefix(s)
+            .map(Value::Real)
+            .ok_or_else(|| format!("Can't convert string [{s}] to double")),
+        EntryType::Str => Ok(Value::Str(s.to_string())),
+        EntryType::Status => Err(format!(
+            "The right operand is a string, can't convert to {}",
+            t.name()
+        )),
+        EntryType::Untyped | EntryType::Any => Err(NO_ANY.to_string()),
+    }
+}
+
 impl From<String> for Value {
     fn from(s: String) -> Self {
         Value::Str(s)
@@ -334,7 +603,29 @@ impl Vars for ScopeVars<'_> {
     fn put(&mut self, name: usize, names: &[String], value: Value) {
         match self.site.slots[name] {
             MISSING => self.bb.set(self.scope, &names[name], value),
-            i => self.bb.write(i, Some(value)),
+            i => {
+                let e = &mut self.bb.arena[i as usize];
+                if e.value.is_none() && e.declared.is_some() {
+                    // `Any::copyInto` an empty entry: the value keeps its own type.
+                    e.own_type = true;
+                }
+                self.bb.write(i, Some(value))
+            }
+        }
+    }
+
+    fn convert(&self, name: usize, _: &[String], s: &str) -> Option<Result<Value, String>> {
+        let e = &self.bb.arena[*self.site.slots.get(name).filter(|&&i| i != MISSING)? as usize];
+        if e.retyped {
+            return Some(Err(NO_ANY.to_string()));
+        }
+        e.declared.map(|t| convert(t, s))
+    }
+
+    fn put_converted(&mut self, name: usize, names: &[String], value: Value) {
+        self.put(name, names, value);
+        if let Some(&i) = self.site.slots.get(name).filter(|&&i| i != MISSING) {
+            self.bb.arena[i as usize].own_type = false;
         }
     }
 }

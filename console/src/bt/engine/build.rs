@@ -251,27 +251,16 @@ impl<'d> Builder<'d, '_> {
         Ok(i)
     }
 
-    /// BT.CPP creates an empty entry for every `{key}` port when it builds a node
-    /// (a SubTree's remaps are links, not entries). SetBlackboard's `value` is an
-    /// untyped port: its entry takes any first value, like one a script made.
+    /// BT.CPP creates an empty entry for every `{key}` port when it builds a node,
+    /// typed as the port is (see [`declare_port_entries`]); the validator refused
+    /// two strong types on one entry already.
     fn declare_port_entries(&mut self, node: &Node, class: &NodeClass, scope: u32) {
-        if matches!(class, NodeClass::SubTree) {
-            return;
-        }
-        for a in &node.attrs {
-            if schema::RESERVED.contains(&a.key.as_str())
-                || schema::SCRIPT_ATTRS.contains(&a.key.as_str())
-            {
-                continue;
-            }
-            let key = match blackboard_key(&a.value) {
-                Some("=") => a.key.as_str(),
-                Some(k) => k,
-                None => continue,
-            };
-            let untyped = node.id == "SetBlackboard" && a.key == "value";
-            self.tree.blackboard.create(scope as usize, key, untyped);
-        }
+        let _ = super::blackboard::declare_port_entries(
+            &mut self.tree.blackboard,
+            node,
+            class,
+            scope as usize,
+        );
     }
 
     /// Parses a script attribute once, at load; a syntax error names the place in the file.
@@ -327,37 +316,8 @@ impl<'d> Builder<'d, '_> {
 
     /// A new blackboard scope with the SubTree element's remaps and literals.
     fn subtree_scope(&mut self, node: &Node, parent: u32) -> u32 {
-        let autoremap = node
-            .attr_value("_autoremap")
-            .and_then(schema::parse_bool)
-            .unwrap_or(false);
-        let bb = &mut self.tree.blackboard;
-        let scope = bb.add_scope(parent as usize, autoremap);
-        for a in &node.attrs {
-            if matches!(a.key.as_str(), "name" | "_autoremap" | "_description") {
-                continue;
-            }
-            match blackboard_key(&a.value) {
-                Some("=") => bb.remap(scope, &a.key, &a.key),
-                Some(parent_key) => bb.remap(scope, &a.key, parent_key),
-                None => bb.set_local(scope, &a.key, a.value.clone()),
-            }
-        }
-        if let Some(model) = self.doc.model_entry(&node.id) {
-            for port in &model.ports {
-                if node.attr(&port.name).is_some() {
-                    continue;
-                }
-                if let Some(default) = &port.default {
-                    match blackboard_key(default) {
-                        Some("=") => bb.remap(scope, &port.name, &port.name),
-                        Some(k) => bb.remap(scope, &port.name, k),
-                        None => bb.set_local(scope, &port.name, default.clone()),
-                    }
-                }
-            }
-        }
-        scope as u32
+        super::blackboard::subtree_scope(&mut self.tree.blackboard, self.doc, node, parent as usize)
+            as u32
     }
 
     fn key(&mut self, port: &str, value: &str) -> Option<u32> {
@@ -367,14 +327,16 @@ impl<'d> Builder<'d, '_> {
         Some(self.tree.keys.len() as u32 - 1)
     }
 
-    // Literals were checked by the validator; a default stands in only for absent ports.
+    // Literals were checked by the validator and are read as BT.CPP converts them
+    // ("3.5" is 3); a default stands in only for absent ports.
     fn int(&mut self, node: &Node, port: &str, default: i32) -> Param<i32> {
         match node.attr_value(port) {
             None => Param::Lit(default),
             Some(v) => match self.key(port, v) {
                 Some(k) => Param::Key(k),
                 None => Param::Lit(
-                    schema::parse_int(v)
+                    schema::convert_int(v, false)
+                        .ok()
                         .and_then(|v| i32::try_from(v).ok())
                         .unwrap_or(default),
                 ),
@@ -388,7 +350,8 @@ impl<'d> Builder<'d, '_> {
             Some(v) => match self.key(port, v) {
                 Some(k) => Param::Key(k),
                 None => Param::Lit(
-                    schema::parse_int(v)
+                    schema::convert_int(v, true)
+                        .ok()
                         .and_then(|v| u32::try_from(v).ok())
                         .unwrap_or(0),
                 ),

@@ -4,8 +4,9 @@
 //! `Script`, `ScriptCondition`, `Precondition`, `SetBlackboard`,
 //! `WasEntryUpdated` and the entry-updated decorators.
 
+use super::blackboard::SetValue;
 use super::{Param, Status, TickError, Tree};
-use crate::bt::script::value::{int_prefix, real_prefix};
+use crate::bt::schema::{self, EntryType};
 use crate::bt::script::Value;
 use std::collections::VecDeque;
 
@@ -18,37 +19,15 @@ pub(crate) enum LoopKind {
 }
 
 impl LoopKind {
-    /// BT.CPP's `convertFromString<SharedQueue<T>>`: split on `;` (a `,` is part of
-    /// an element), each part converted as the port type converts a string.
+    /// BT.CPP's `convertFromString<SharedQueue<T>>` (see [`schema::convert_queue`]).
     pub fn parse(self, s: &str) -> Result<VecDeque<Value>, String> {
-        let mut out = VecDeque::new();
-        if s.is_empty() {
-            return Ok(out);
-        }
-        for part in s.split(';') {
-            // splitString drops the empty part after a trailing ';'.
-            if part.is_empty() && out.len() + 1 == s.split(';').count() {
-                break;
-            }
-            out.push_back(match self {
-                LoopKind::Int => Value::Int(
-                    int_prefix(part)
-                        .filter(|v| i32::try_from(*v).is_ok())
-                        .ok_or_else(|| format!("Can't convert string [{part}] to integer"))?,
-                ),
-                LoopKind::Double => Value::Real(
-                    real_prefix(part)
-                        .ok_or_else(|| format!("Can't convert string [{part}] to double"))?,
-                ),
-                LoopKind::Bool => match part {
-                    "1" | "true" | "TRUE" | "True" => Value::Int(1),
-                    "0" | "false" | "FALSE" | "False" => Value::Int(0),
-                    _ => return Err(format!("Can't convert string [{part}] to boolean")),
-                },
-                LoopKind::Str => Value::Str(part.to_string()),
-            });
-        }
-        Ok(out)
+        let t = match self {
+            LoopKind::Int => EntryType::Int,
+            LoopKind::Bool => EntryType::Bool,
+            LoopKind::Double => EntryType::Real,
+            LoopKind::Str => EntryType::Str,
+        };
+        schema::convert_queue(t, s)
     }
 }
 
@@ -191,39 +170,27 @@ impl Tree {
         Ok(s)
     }
 
-    /// `SetBlackboard`: a literal is stored as a string; `{src}` copies that entry.
-    /// Onto an entry a script created, a string leaves the entry empty and a second
-    /// one throws: BT.CPP 4.10 does the same (see docs/conformance.md).
+    /// `SetBlackboard`: a literal is a string, `{src}` that entry's value, written
+    /// as BT.CPP's `SetBlackboard` and `Blackboard::set` do (see
+    /// [`Blackboard::set_blackboard`](super::blackboard::Blackboard::set_blackboard)):
+    /// a string is converted to the type a port gave the entry, onto an entry a
+    /// script created it leaves that entry empty and a second one throws (a BT.CPP
+    /// bug 4.10 still has, see docs/conformance.md).
     pub(crate) fn set_blackboard(&mut self, i: usize, value: u32, key: Param<u32>) -> R {
         let Some(key) = self.str_param(i, key).map(|k| k.into_owned()) else {
             return Err(self.err(i, "missing port [output_key]"));
         };
         let scope = self.nodes[i].scope as usize;
         let raw = &self.strings[value as usize];
-        let out = match crate::bt::schema::blackboard_key(raw) {
-            Some(src) => {
-                let src = if src == "=" { "value" } else { src };
-                let Some(entry) = self.blackboard.entry(scope, src) else {
-                    return Err(self.err(i, "Can't find the port referred by [value]"));
-                };
-                entry.value.clone()
-            }
-            None => Some(Value::Str(raw.clone())),
+        let value = match crate::bt::schema::blackboard_key(raw) {
+            Some("=") => SetValue::Entry("value"),
+            Some(src) => SetValue::Entry(src),
+            None => SetValue::Literal(raw),
         };
-        let Some(out) = out else {
-            return Ok(Status::Failure);
-        };
-        let (scripted, retyped) = self
-            .blackboard
-            .entry(scope, &key)
-            .map_or((false, false), |e| (e.scripted, e.retyped));
-        match &out {
-            Value::Str(v) if retyped => {
-                let m = format!("Can't convert string [{v}] to type [BT::Any]");
-                return Err(self.err(i, m));
-            }
-            Value::Str(_) if scripted => self.blackboard.clear_retyped(scope, &key),
-            _ => self.blackboard.set(scope, &key, out),
+        match self.blackboard.set_blackboard(scope, &key, value) {
+            Ok(true) => {}
+            Ok(false) => return Ok(Status::Failure),
+            Err(m) => return Err(self.err(i, m)),
         }
         self.collect_writes(i);
         Ok(Status::Success)

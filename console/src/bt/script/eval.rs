@@ -261,6 +261,22 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
                 dst.type_name()
             )
         };
+        // A string onto an entry that is empty or holds no string goes through the
+        // entry's converter when a port typed it (an empty untyped entry takes
+        // any first value).
+        let converted = match (op, &dst, &value) {
+            (
+                AssignOp::Create | AssignOp::Existing,
+                None | Some(Value::Int(_) | Value::Real(_)),
+                Value::Str(s),
+            ) => self.vars.convert(n, names, s),
+            _ => None,
+        };
+        if let Some(v) = converted {
+            let v = v?;
+            self.vars.put_converted(n, names, v.clone());
+            return Ok(Some(v));
+        }
         let stored = match op {
             AssignOp::Create | AssignOp::Existing => match dst {
                 None => value,

@@ -22,6 +22,17 @@ pub trait Vars {
     fn create(&mut self, name: usize, names: &[String]);
     /// Stores a value and bumps the entry's sequence number.
     fn put(&mut self, name: usize, names: &[String], value: Value);
+    /// The entry's string converter (BT.CPP's `TypeInfo::converter`), which an
+    /// assignment of a string to an entry that is empty or holds no string uses:
+    /// `None` when the entry has none (one `:=` created), else `s` converted to
+    /// the type a port gave the entry, or why it cannot be.
+    fn convert(&self, _name: usize, _names: &[String], _s: &str) -> Option<Result<Value, String>> {
+        None
+    }
+    /// Stores what [`Vars::convert`] gave: the value has the entry's type.
+    fn put_converted(&mut self, name: usize, names: &[String], value: Value) {
+        self.put(name, names, value);
+    }
     /// Whether any scripting enum is registered (`registerScriptingEnum`).
     fn has_enums(&self) -> bool {
         false

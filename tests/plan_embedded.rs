@@ -276,17 +276,128 @@ fn argmax(l: &[f32]) -> u32 {
         .0 as u32
 }
 
-/// The embedded planner's own llama decoder (`moa_console::llm::llama`)
-/// computes what candle's `quantized_llama` computes, bit for bit: the logits
-/// of a prompt read at once and in two parts (as the prefix cache reads it),
-/// of every greedy step after it, of a forked copy, and of a step's allowed
-/// tokens alone.
+/// Panics unless `got` is `want` bit for bit, naming the first difference
+/// (not 49,152 values).
+fn same_bits(got: &[f32], want: &[f32], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths");
+    let differ: Vec<usize> = (0..got.len())
+        .filter(|&i| got[i].to_bits() != want[i].to_bits())
+        .collect();
+    if let Some(&i) = differ.first() {
+        panic!(
+            "{what}: {} of {} values differ, the first at {i}: {} against {}",
+            differ.len(),
+            got.len(),
+            got[i],
+            want[i]
+        );
+    }
+}
+
+/// The largest difference between two logit vectors, and where.
+fn worst(got: &[f32], want: &[f32]) -> (f32, usize) {
+    got.iter()
+        .zip(want)
+        .enumerate()
+        .fold((0.0, 0), |(w, at), (i, (a, b))| {
+            let d = (a - b).abs();
+            if d > w || d.is_nan() {
+                (d, i)
+            } else {
+                (w, at)
+            }
+        })
+}
+
+/// How far the highest logit leads the second.
+fn lead(l: &[f32]) -> f32 {
+    let best = argmax(l) as usize;
+    let second = l
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != best)
+        .fold(f32::MIN, |m, (_, &x)| m.max(x));
+    l[best] - second
+}
+
+/// Whether this process is a test's child (`in_child`).
+fn is_child() -> bool {
+    std::env::var_os("MOA_TEST_CHILD").is_some()
+}
+
+/// Runs test `name` of this binary again in a child process with `env` set:
+/// what a process chooses once (a kernel's path) cannot be switched inside
+/// one. Panics with the child's output unless its test passed.
+fn in_child(name: &str, env: &[(&str, &std::ffi::OsStr)]) {
+    let mut c = Command::new(std::env::current_exe().unwrap());
+    c.args(["--exact", name, "--test-threads=1"])
+        .env("MOA_TEST_CHILD", "1");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let out = c.output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("1 passed"),
+        "{name} with {env:?}:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A prompt of `n` tokens spread over the vocabulary.
+fn spread_prompt(n: u32) -> Vec<u32> {
+    (0..n).map(|i| (i * 7919 + 13) % 49152).collect()
+}
+
+/// Whether candle's Q8_0 products in this process are its AVX2 kernel
+/// (`vec_dot_q8_0_q8_0`, which moa-q8 matches bit for bit): the CPU has no
+/// VNNI, or `MISTRALRS_FORCE_AVX2=1` keeps candle off its VNNI kernel.
+fn candle_products_are_avx2() -> bool {
+    let vnni = std::arch::is_x86_feature_detected!("avx512vnni")
+        || std::arch::is_x86_feature_detected!("avxvnni");
+    std::arch::is_x86_feature_detected!("avx2")
+        && (!vnni || std::env::var_os("MISTRALRS_FORCE_AVX2").is_some_and(|v| v == "1"))
+}
+
+/// What our decoder (`moa_console::llm::llama`) shares with candle's
+/// `quantized_llama` is the model, not every bit. The Q8_0 products are the
+/// same (moa-q8's are candle's AVX2 kernel bit for bit: console/q8's tests),
+/// but candle's attention sums in `gemm`'s order, which is the CPU's (AVX-512
+/// or AVX2 micro-kernels, long sums blocked by the cache's geometry), and
+/// where the CPU has VNNI candle's Q8_0 products quantize their input to Q8_K
+/// instead. The 8-bit quantization before every product turns those last
+/// bits into whole quantization steps: logits that span about 30 differ by
+/// up to 1.4 after a 150-token prompt (docs/benchmarks.md).
+///
+/// Stated, both fed the same tokens (the prompt, then 40 of candle's greedy
+/// picks):
+/// - the logits of a first token alone are candle's bit for bit where
+///   candle's products are its AVX2 kernel (one key: the softmax is exactly
+///   1 and the attention the value itself, in any order);
+/// - every logit after the prompt and after each step is within `EPS` of
+///   candle's;
+/// - greedy decoding picks candle's token wherever candle's best leads its
+///   second by more than `2 * EPS` (a closer race is rounding's to decide),
+///   which at least 30 of the 41 picks do.
+///
+/// Checked with candle's own choice of kernels on this CPU, and in a child
+/// process with candle's Q8_0 products kept to its AVX2 kernel
+/// (`MISTRALRS_FORCE_AVX2=1`: the path of a CPU without VNNI). gemm has no
+/// such switch: its AVX2 micro-kernels run only where the CPU lacks AVX-512
+/// (the test passed under `qemu-x86_64 -cpu Haswell` too, docs/benchmarks.md).
 #[test]
-fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
+fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
     use candle_core::{Device, Tensor};
     use candle_transformers::models::quantized_llama::ModelWeights;
     use moa_console::llm::llama::{Model, Weights};
     use std::sync::Arc;
+    const EPS: f32 = 2.0;
+    if !is_child() {
+        in_child(
+            "the_llama_decoder_gives_quantized_llamas_logits_within_eps",
+            &[("MISTRALRS_FORCE_AVX2", "1".as_ref())],
+        );
+    }
     let (ct, mut f) = read_q8();
     let reference = ModelWeights::from_gguf(ct, &mut f, &Device::Cpu).unwrap();
     let (ct, mut f) = read_q8();
@@ -303,57 +414,151 @@ fn the_llama_decoder_gives_candles_logits_bit_for_bit() {
             .to_vec1::<f32>()
             .unwrap()
     };
-    // A prompt of 150 tokens spread over the vocabulary.
-    let prompt: Vec<u32> = (0..150u32).map(|i| (i * 7919 + 13) % 49152).collect();
+    let ours = |m: &mut Model, tokens: &[u32]| -> Vec<f32> {
+        let h = m.forward(tokens).unwrap();
+        m.logits(&h, None).unwrap()
+    };
+    let prompt = spread_prompt(150);
 
-    // At once, then 40 greedy steps; a copy forked half-way goes on alike.
+    if candle_products_are_avx2() {
+        let want = theirs(&mut reference.clone(), &prompt[..1], 0);
+        let got = ours(&mut Model::new(weights.clone()), &prompt[..1]);
+        same_bits(&got, &want, "a first token alone");
+    }
+
     let mut theirs_m = reference.clone();
-    let mut ours_m = Model::new(weights.clone());
+    let mut ours_m = Model::new(weights);
     let mut want = theirs(&mut theirs_m, &prompt, 0);
-    let h = ours_m.forward(&prompt).unwrap();
-    assert_eq!(
-        ours_m.logits(&h, None).unwrap(),
-        want,
-        "the prompt's logits"
-    );
-    let mut fork = None;
-    for step in 0..40 {
+    let mut got = ours(&mut ours_m, &prompt);
+    let mut decided = 0;
+    for step in 0..=40 {
+        let (d, at) = worst(&got, &want);
+        {
+            let b = argmax(&want) as usize;
+            let sec = (0..want.len()).filter(|&i| i != b).fold(0usize, |m, i| if want[i] > want[m] || m == b { i } else { m });
+            let dl = ((got[b] - got[sec]) - (want[b] - want[sec])).abs();
+            eprintln!("PROBE step {step} d {d} lead {} dlead {dl} dtop {} agree {}", lead(&want), (got[b]-want[b]).abs(), argmax(&got) == argmax(&want));
+        }
+        assert!(
+            d <= EPS,
+            "after step {step} (0: the prompt), token {at}: {} against candle's {}",
+            got[at],
+            want[at]
+        );
         let next = argmax(&want);
-        if step == 20 {
-            fork = Some((ours_m.fork(4).unwrap(), next));
+        if lead(&want) > 2.0 * EPS {
+            assert_eq!(argmax(&got), next, "step {step}'s pick");
+            decided += 1;
+        }
+        if step == 40 {
+            break;
         }
         want = theirs(&mut theirs_m, &[next], prompt.len() + step);
-        let h = ours_m.forward(&[next]).unwrap();
-        let got = ours_m.logits(&h, None).unwrap();
-        assert_eq!(got, want, "step {step}'s logits");
-        // The allowed tokens' rows alone, ascending: the same values.
-        let mut allowed = vec![3, 198, 4_000, argmax(&want), 49_151];
+        got = ours(&mut ours_m, &[next]);
+    }
+    assert!(
+        decided >= 30,
+        "{decided} of 41 picks led by more than 2 EPS"
+    );
+}
+
+/// The decoder's own guarantee, bit for bit, so that the planner's reply is
+/// the same on every CPU and however the provider reads its tokens:
+/// - the logits after a prompt read at once, in two parts (as the prefix
+///   cache reads it) and token by token (as drafts and steps read it);
+/// - those of 24 greedy steps after it, of a copy forked half-way, of a
+///   step's allowed tokens alone;
+/// - and all of it again in a child process on the portable kernels
+///   (`MOA_Q8_PORTABLE=1`: the path of a CPU without AVX2, plain Rust lane by
+///   lane), which must be the AVX2 path's bits (the parent compares the
+///   child's logits, written to a file, with its own).
+#[test]
+fn the_llama_decoder_gives_itself_bit_for_bit_on_every_path() {
+    use moa_console::llm::llama::{kernels, Kernels, Model, Weights};
+    use std::sync::Arc;
+    let dir = tempfile::tempdir().unwrap();
+    let child_out = dir.path().join("logits");
+    if !is_child() && kernels() == Kernels::Avx2 {
+        in_child(
+            "the_llama_decoder_gives_itself_bit_for_bit_on_every_path",
+            &[
+                ("MOA_Q8_PORTABLE", "1".as_ref()),
+                ("MOA_TEST_OUT", child_out.as_os_str()),
+            ],
+        );
+    }
+    if is_child() {
+        assert_eq!(kernels(), Kernels::Portable, "MOA_Q8_PORTABLE=1");
+    }
+    let (ct, mut f) = read_q8();
+    let weights = Arc::new(Weights::from_gguf(&ct, &mut f).unwrap());
+    let ours = |m: &mut Model, tokens: &[u32]| -> Vec<f32> {
+        let h = m.forward(tokens).unwrap();
+        m.logits(&h, None).unwrap()
+    };
+    let prompt = spread_prompt(60);
+    let mut at_once = Model::new(weights.clone());
+    let mut logits = vec![ours(&mut at_once, &prompt)];
+    let mut parts = Model::new(weights.clone());
+    ours(&mut parts, &prompt[..25]);
+    same_bits(&ours(&mut parts, &prompt[25..]), &logits[0], "two parts");
+    let mut each = Model::new(weights.clone());
+    for &t in &prompt[..prompt.len() - 1] {
+        each.forward(&[t]).unwrap();
+    }
+    same_bits(
+        &ours(&mut each, &prompt[prompt.len() - 1..]),
+        &logits[0],
+        "token by token",
+    );
+    for step in 0..24 {
+        let next = argmax(logits.last().unwrap());
+        let forked = (step == 12).then(|| at_once.fork(4).unwrap());
+        let h = at_once.forward(&[next]).unwrap();
+        let got = at_once.logits(&h, None).unwrap();
+        let mut allowed = vec![3, 198, 4_000, next, 49_151];
         allowed.sort_unstable();
         allowed.dedup();
         let expected: Vec<f32> = allowed.iter().map(|&i| got[i as usize]).collect();
-        assert_eq!(
-            ours_m.logits(&h, Some(&allowed)).unwrap(),
-            expected,
-            "step {step}'s allowed tokens"
+        same_bits(
+            &at_once.logits(&h, Some(&allowed)).unwrap(),
+            &expected,
+            &format!("step {step}'s allowed tokens"),
         );
-        if step == 20 {
-            let (mut forked, next) = fork.take().unwrap();
-            let h = forked.forward(&[next]).unwrap();
-            assert_eq!(forked.logits(&h, None).unwrap(), want, "a forked copy");
+        if let Some(mut forked) = forked {
+            same_bits(&ours(&mut forked, &[next]), &got, "a forked copy");
         }
+        logits.push(got);
     }
-
-    // In two parts, as the prefix cache reads a prompt that shares a preamble.
-    let mut theirs_m = reference.clone();
-    let mut ours_m = Model::new(weights);
-    theirs(&mut theirs_m, &prompt[..64], 0);
-    ours_m.forward(&prompt[..64]).unwrap();
-    let h = ours_m.forward(&prompt[64..]).unwrap();
-    assert_eq!(
-        ours_m.logits(&h, None).unwrap(),
-        theirs(&mut theirs_m, &prompt[64..], 64),
-        "the prompt read in two parts"
-    );
+    let bits: Vec<u8> = logits
+        .iter()
+        .flatten()
+        .flat_map(|x| x.to_bits().to_le_bytes())
+        .collect();
+    match std::env::var_os("MOA_TEST_OUT") {
+        Some(out) if is_child() => std::fs::write(out, bits).unwrap(),
+        _ if kernels() == Kernels::Avx2 => {
+            let portable = std::fs::read(&child_out).unwrap();
+            assert_eq!(portable.len(), bits.len());
+            if portable != bits {
+                let value = |b: &[u8], i: usize| {
+                    f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]])
+                };
+                let i = (0..bits.len() / 4)
+                    .find(|&i| bits[4 * i..4 * i + 4] != portable[4 * i..4 * i + 4])
+                    .unwrap();
+                panic!(
+                    "the portable kernels' logits differ from AVX2's: pass {}, token {}: {} against {}",
+                    i / logits[0].len(),
+                    i % logits[0].len(),
+                    value(&portable, i),
+                    value(&bits, i)
+                );
+            }
+        }
+        // No AVX2 here: the portable path is the only one.
+        _ => {}
+    }
 }
 
 /// A drafted run read in one pass (`Model::forward_each`) gives after each of

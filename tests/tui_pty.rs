@@ -415,3 +415,123 @@ fn a_terminal_that_goes_away_mid_run_leaves_the_robot_safe_stopped() {
     let last: serde_json::Value = serde_json::from_str(last).unwrap();
     assert_eq!(last["safe_stop"], true, "the motors' last line: {last}");
 }
+
+/// A smoothie run at the keyboard, stopped by `stop` in its second
+/// strawberry (every skill sure to succeed), then resumed with `run --resume`
+/// in the console: the operator is told what was done, goes on with `c`, and
+/// the run ends without a strawberry done twice (the motors' log witnesses).
+fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_success: f64) {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let session = moa_e2e_tests::recovery::session(dir.path(), &server.url, banana_success);
+    let text = std::fs::read_to_string(&session).unwrap().replacen(
+        "rate_hz = 50.0,",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+        1,
+    );
+    std::fs::write(&session, text).unwrap();
+    let mut c = smoothie_run(dir.path(), &session, &["--time-scale", "1"]);
+    drive_dialogue(&mut c);
+    c.keys("y");
+    stop(&mut c);
+    c.wait_for("EXIT=");
+    let (store, id) = only_session(dir.path());
+    assert!(
+        store.execution_interrupted(&id).unwrap(),
+        "the run did not end"
+    );
+    drop(store);
+    let cfg = session.display().to_string();
+    let mut c = Console::start(
+        dir.path(),
+        &[
+            "run",
+            &cfg,
+            "--resume",
+            &id,
+            "--time-scale",
+            "0",
+            "--speed",
+            "max",
+        ],
+    );
+    let s = c.wait_for("the run did not end");
+    assert!(
+        s.contains("verified so far:") && s.contains("IsStrawberryInBlender ×"),
+        "{s}"
+    );
+    assert!(s.contains("c go on"), "{s}");
+    c.keys("c");
+    if banana_success >= 1.0 {
+        // The failed step's repair is offered again, and kept.
+        c.wait_for("repair round");
+        c.keys("k");
+    }
+    let s = c.wait_for("run ended: SUCCESS");
+    assert!(!s.contains("accept the tree?"), "{s}");
+    let s = c.quit();
+    assert!(s.contains("EXIT=0"), "{s}");
+    let log = std::fs::read_to_string(dir.path().join("motors.jsonl")).unwrap();
+    let (mut last, mut put) = (0, 0);
+    for l in log.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        if let Some(n) = v
+            .get("scene")
+            .map(|s| s["blender"]["strawberry"].as_u64().unwrap_or(0))
+        {
+            put += n.saturating_sub(last);
+            last = n;
+        }
+    }
+    assert_eq!(put, 2, "two strawberries in all, none twice");
+}
+
+/// Waits for the second strawberry (cycle 2 of 2) to start.
+fn second_strawberry(c: &mut Console) {
+    c.wait_for("cycle 2/2");
+}
+
+#[test]
+fn a_run_quit_with_q_goes_on_from_its_stop_when_resumed_in_the_console() {
+    let server = moa_e2e_tests::recovery::server();
+    stop_then_go_on(
+        |c| {
+            second_strawberry(c);
+            c.keys("q");
+            c.wait_for("quit? y stops the robot");
+            c.keys("y");
+        },
+        server,
+        0.999,
+    );
+}
+
+#[test]
+fn a_run_stopped_with_ctrl_s_goes_on_from_its_stop_when_resumed_in_the_console() {
+    let server = moa_e2e_tests::recovery::server();
+    stop_then_go_on(
+        |c| {
+            second_strawberry(c);
+            c.keys(CTRL_S);
+            c.wait_for("stopped by the operator");
+            let _ = c.quit();
+        },
+        server,
+        0.999,
+    );
+}
+
+#[test]
+fn a_run_stopped_in_its_repair_prompt_goes_on_at_the_failed_step_when_resumed() {
+    let server = moa_e2e_tests::recovery::server();
+    stop_then_go_on(
+        |c| {
+            // No banana: its step fails for good, and the repair is offered.
+            c.wait_for("repair round");
+            c.keys("s");
+            c.wait_for("stopped by the operator");
+            let _ = c.quit();
+        },
+        server,
+        1.0,
+    );
+}

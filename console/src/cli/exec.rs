@@ -28,7 +28,7 @@ pub struct ExecArgs {
 }
 
 /// How a tree is executed: shared by `exec` and `run`.
-#[derive(Args)]
+#[derive(Args, Default)]
 pub struct ExecFlags {
     /// Seed for the plugins' randomness (default: the config's `seed`, else 0).
     #[arg(long, value_name = "N")]
@@ -44,9 +44,10 @@ pub struct ExecFlags {
     /// The run's ticks and results are the same at any pace.
     #[arg(long, value_name = "X|max", value_parser = parse_speed)]
     pub speed: Option<f64>,
-    /// Run the tree this many times, seeds N, N+1, … (a fresh robot each run).
-    #[arg(long, default_value_t = 1, value_name = "K")]
-    pub runs: u32,
+    /// Run the tree this many times, seeds N, N+1, … (a fresh robot each run)
+    /// [default: 1; a resumed session: as its first run].
+    #[arg(long, value_name = "K")]
+    pub runs: Option<u32>,
     /// Append node outcomes here (default: the config's exec.record, else the data dir).
     #[arg(long, value_name = "FILE", conflicts_with = "no_record")]
     record: Option<PathBuf>,
@@ -75,10 +76,24 @@ pub struct ExecFlags {
 impl ExecFlags {
     /// The execution options, the config's values under the flags.
     pub fn options(&self, config: &SessionConfig) -> Result<ExecOptions> {
-        if self.runs == 0 {
+        self.options_over(config, None)
+    }
+
+    /// The execution options of a resumed session: the flags given now, else
+    /// what its first run was given (`kept`), else the config's values.
+    pub fn options_over(
+        &self,
+        config: &SessionConfig,
+        kept: Option<&moa_console::session::KeptOptions>,
+    ) -> Result<ExecOptions> {
+        let runs = self.runs.or(kept.map(|k| k.runs)).unwrap_or(1);
+        if runs == 0 {
             bail!("--runs must be at least 1");
         }
-        let time_scale = self.time_scale.unwrap_or(config.bindings.exec.time_scale);
+        let time_scale = self
+            .time_scale
+            .or(kept.map(|k| k.time_scale))
+            .unwrap_or(config.bindings.exec.time_scale);
         let time_scale = moa_console::exec::check_time_scale(time_scale).map_err(|why| {
             anyhow::anyhow!(
                 "--time-scale {}: {why}",
@@ -86,10 +101,13 @@ impl ExecFlags {
             )
         })?;
         // The config's paths are relative to it; a flag's to where it was typed.
-        let mut monitors = config
-            .monitor
-            .resolve(&config.bindings.base_dir, "[monitor]")
-            .map_err(|e| anyhow::anyhow!("{}: {e}", config.bindings.file))?;
+        let mut monitors = match kept {
+            Some(k) => k.monitors().map_err(|e| anyhow::anyhow!("{e}"))?,
+            None => config
+                .monitor
+                .resolve(&config.bindings.base_dir, "[monitor]")
+                .map_err(|e| anyhow::anyhow!("{}: {e}", config.bindings.file))?,
+        };
         let addr = |flag: &str, a: &str| {
             moa_console::monitor::settings::parse_addr(a)
                 .map_err(|e| anyhow::anyhow!("--{flag} {a}: {e}"))
@@ -103,28 +121,40 @@ impl ExecFlags {
         monitors.mcap = self.mcap.clone().or(monitors.mcap);
         monitors.btlog = self.btlog.clone().or(monitors.btlog);
         monitors.btdb = self.btdb.clone().or(monitors.btdb);
+        let record = match (self.no_record, &self.record, kept) {
+            (true, _, _) => None,
+            (false, Some(r), _) => Some(r.clone()),
+            (false, None, Some(k)) => k.record.clone(),
+            (false, None, None) => Some(
+                config
+                    .bindings
+                    .exec
+                    .record
+                    .clone()
+                    .unwrap_or_else(record::default_path),
+            ),
+        };
         Ok(ExecOptions {
             monitors,
-            runs: self.runs,
-            seed: self.seed.or(config.seed).unwrap_or(0),
+            runs,
+            seed: self
+                .seed
+                .or(kept.map(|k| k.seed))
+                .or(config.seed)
+                .unwrap_or(0),
             time_scale,
             watch: moa_console::exec::WatchSpeed::new(self.speed.unwrap_or(0.0)),
-            record: (!self.no_record).then(|| {
-                self.record
-                    .clone()
-                    .or_else(|| config.bindings.exec.record.clone())
-                    .unwrap_or_else(record::default_path)
-            }),
+            record,
         })
     }
 
     /// JSON lines, or the readable trace (per event for a single run).
-    pub fn style(&self) -> Style {
+    pub fn style(&self, runs: u32) -> Style {
         if self.json {
             Style::Json
         } else {
             Style::Readable {
-                exec_trace: self.runs == 1,
+                exec_trace: runs == 1,
             }
         }
     }
@@ -168,7 +198,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
         None => Start::Detached,
     };
     on_interrupt(&runner)?;
-    let driven = headless::drive(runner, a.run.style(), start, |runner| {
+    let driven = headless::drive(runner, a.run.style(opts.runs), start, |runner| {
         let out = runner
             .execute(&doc, &opts, None)
             .with_context(|| format!("cannot run {} on {config_file}", doc.file))?;
@@ -178,14 +208,19 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
     if out.stopped {
         said_stopped("the tree was halted and the robot safe-stopped", None);
     }
-    closing_lines(&out, driven.printed, &a.run)?;
+    closing_lines(&out, driven.printed, &a.run, opts.runs)?;
     Ok(ExitCode::from(out.exit_code()))
 }
 
 /// The closing lines of an execution, unless the output is JSON.
-pub(super) fn closing_lines(out: &ExecOutcome, printed: Printed, flags: &ExecFlags) -> Result<()> {
+pub(super) fn closing_lines(
+    out: &ExecOutcome,
+    printed: Printed,
+    flags: &ExecFlags,
+    runs: u32,
+) -> Result<()> {
     if !flags.json {
-        headless::summary::write(out, printed, flags.runs)?;
+        headless::summary::write(out, printed, runs)?;
     }
     Ok(())
 }

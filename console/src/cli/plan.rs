@@ -37,11 +37,26 @@ pub struct PlanArgs {
 }
 
 /// The operator a headless frontend has: a recording (replay), stdin, a file, or none.
+/// An answers file read before the session opens, so that one that does not
+/// read leaves no session behind.
+pub(super) fn answers_file(answers: Option<&str>) -> Result<Option<FileOperator>> {
+    match answers {
+        Some(path) if path != "-" => Ok(Some(
+            FileOperator::load(path).map_err(anyhow::Error::msg)?,
+        )),
+        _ => Ok(None),
+    }
+}
+
 pub(super) fn headless_operator(
     answers: Option<&str>,
+    file: Option<FileOperator>,
     replay: Option<&str>,
     runner: &Runner,
 ) -> Result<Box<dyn SessionOperator>> {
+    if let Some(file) = file {
+        return Ok(Box::new(file));
+    }
     Ok(match (replay, answers) {
         (Some(recorded), _) => Box::new(RecordedOperator {
             store: runner
@@ -80,9 +95,11 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         },
         (None, None, None) => bail!("give --instruction, --resume ID or --replay ID"),
     };
+    let file = answers_file(a.answers.as_deref())?;
     on_interrupt(&runner)?;
     let driven = headless::drive(runner, style, start, |runner| {
-        let mut operator = headless_operator(a.answers.as_deref(), a.replay.as_deref(), runner)?;
+        let mut operator =
+            headless_operator(a.answers.as_deref(), file, a.replay.as_deref(), runner)?;
         anyhow::Ok(runner.plan(operator.as_mut())?)
     })?;
     if let PlanOutcome::Stopped = driven.outcome {

@@ -2,7 +2,7 @@
 
 use super::exec::{closing_lines, ExecFlags};
 use super::interrupt::{on_interrupt, said_stopped, stopped_by};
-use super::plan::headless_operator;
+use super::plan::{answers_file, headless_operator};
 use anyhow::{bail, Result};
 use clap::Args;
 use moa_console::session::{
@@ -23,7 +23,9 @@ pub struct RunArgs {
     #[arg(long, required_unless_present = "resume")]
     instruction: Option<String>,
     /// Continue a session that stopped or was killed: nothing answered is asked
-    /// again, and an interrupted execution runs again only on the operator's word.
+    /// again; a run that did not end goes on from its stop, or runs again from
+    /// its first step, only on the operator's word. The first run's --out,
+    /// --runs, --seed, --time-scale, --record and monitors are kept unless given.
     #[arg(long, value_name = "ID", conflicts_with = "instruction")]
     resume: Option<String>,
     /// Operator answers and decisions: a TOML file, or `-` for JSON lines on stdin.
@@ -37,9 +39,10 @@ pub struct RunArgs {
     /// No bell when an alert arrives (terminal UI).
     #[arg(long)]
     no_bell: bool,
-    /// Where tree versions are written (`DIR/SESSION/vN.xml`, `final.xml`).
-    #[arg(long, value_name = "DIR", default_value = "plans")]
-    out: PathBuf,
+    /// Where tree versions are written (`DIR/SESSION/vN.xml`, `final.xml`)
+    /// [default: plans; a resumed session: as its first run].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 /// Exit status: `SessionOutcome::exit_code` (0 the tree ran and succeeded, 1 it
@@ -47,11 +50,18 @@ pub struct RunArgs {
 /// reached, 5 the operator declined the tree, 130 stopped by the operator).
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let config = SessionConfig::load(&a.config)?;
-    let opts = a.run.options(&config)?;
-    let mut runner = Runner::new(
-        config,
-        RunnerOptions::for_file("run", &a.config, a.out.clone())?,
-    );
+    // A resumed session runs as its first run did, unless told otherwise.
+    let kept = match &a.resume {
+        Some(id) => moa_console::session::kept_options(&config, id).map_err(anyhow::Error::msg)?,
+        None => None,
+    };
+    let opts = a.run.options_over(&config, kept.as_ref())?;
+    let out = a
+        .out
+        .clone()
+        .or_else(|| kept.as_ref().map(|k| k.out_dir.clone()))
+        .unwrap_or_else(|| PathBuf::from("plans"));
+    let mut runner = Runner::new(config, RunnerOptions::for_file("run", &a.config, out)?);
     // Before planning: a recording and a Foxglove client see the dialogue too.
     runner.start_monitors(&opts.monitors)?;
     let start = match (&a.resume, &a.instruction) {
@@ -71,8 +81,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         return tui(runner, start, opts, &a);
     }
-    let driven = headless::drive(runner, a.run.style(), start, |runner| {
-        let mut operator = headless_operator(a.answers.as_deref(), None, runner)?;
+    let file = answers_file(a.answers.as_deref())?;
+    let driven = headless::drive(runner, a.run.style(opts.runs), start, |runner| {
+        let mut operator = headless_operator(a.answers.as_deref(), file, None, runner)?;
         anyhow::Ok(runner.run_session(operator.as_mut(), &opts)?)
     })?;
     let resume = |id: &str| format!("moa-console run {} --resume {id}", a.config.display());
@@ -85,8 +96,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         SessionOutcome::Declined if !a.run.json => {
             outln!("not executed: the operator declined (resume with --resume {id})")?
         }
-        SessionOutcome::NotRestarted => errln!(
-            "session {id}: its interrupted run was not repeated (the answers do not say restart); to repeat it: {} --answers FILE with restart = true under [run], or --answers - and answer the ASK_RESTART",
+        SessionOutcome::NotRestarted { summary } => errln!(
+            "session {id}: its run did not end ({summary}) and was left as it was (the answers say neither continue nor restart): {} --answers FILE with continue = true under [run] goes on from the stop, restart = true runs it from the first step; or --answers - and answer the ASK_RESTART",
             resume(&id)
         ),
         SessionOutcome::AlreadyExecuted => bail!(
@@ -99,7 +110,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                     driven.session.as_deref().map(resume).as_deref(),
                 );
             }
-            closing_lines(out, driven.printed, &a.run)?;
+            closing_lines(out, driven.printed, &a.run, opts.runs)?;
         }
         _ => {}
     }
@@ -163,29 +174,15 @@ pub fn browse() -> Result<ExitCode> {
             };
             drop(store);
             let config = SessionConfig::load(&path)?;
-            // As `run --resume` with no flags: one run, the config's seed and clock.
-            let opts = moa_console::session::ExecOptions {
-                runs: 1,
-                seed: config.seed.unwrap_or(0),
-                time_scale: config.bindings.exec.time_scale,
-                watch: moa_console::exec::WatchSpeed::new(1.0),
-                monitors: config
-                    .monitor
-                    .resolve(&config.bindings.base_dir, "[monitor]")
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", config.bindings.file))?,
-                record: Some(
-                    config
-                        .bindings
-                        .exec
-                        .record
-                        .clone()
-                        .unwrap_or_else(moa_console::exec::record::default_path),
-                ),
-            };
-            let runner = Runner::new(
-                config,
-                RunnerOptions::for_file("run", &path, PathBuf::from("plans"))?,
-            );
+            // As `run --resume` with no flags: as the first run ran, watched
+            // in the robot's own time.
+            let kept =
+                moa_console::session::kept_options(&config, &id).map_err(anyhow::Error::msg)?;
+            let opts = super::exec::ExecFlags::default().options_over(&config, kept.as_ref())?;
+            opts.watch.set(1.0);
+            let out = kept.map_or_else(|| PathBuf::from("plans"), |k| k.out_dir);
+            let mut runner = Runner::new(config, RunnerOptions::for_file("run", &path, out)?);
+            runner.start_monitors(&opts.monitors)?;
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
             match end.exit_code() {

@@ -49,6 +49,11 @@ pub trait Operator {
         let _ = (turn, tree);
         Ok(None)
     }
+    /// Whether `review_tree` asks someone (the operator console): then their
+    /// word to keep the tree is recorded too, and a resume does not ask again.
+    fn reviews_trees(&self) -> bool {
+        false
+    }
     /// One decision per proxy answer, in order.
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String>;
 }
@@ -305,7 +310,24 @@ impl Dialogue<'_> {
             None => {
                 let n = self.operator.review_tree(turn, tree);
                 self.check_cancel()?;
-                n.map_err(DialogueError::Operator)?
+                let n = n.map_err(DialogueError::Operator)?;
+                if n.is_none() && self.operator.reviews_trees() {
+                    // "Keep it", recorded as an empty note: asked once.
+                    self.record(DialogueEvent::Question {
+                        turn,
+                        label: revise.label.clone(),
+                        text: revise.text.clone(),
+                        allowed: None,
+                    })?;
+                    self.record(DialogueEvent::Answer {
+                        turn,
+                        label: revise.label.clone(),
+                        by: By::Operator.as_str().to_string(),
+                        text: String::new(),
+                        status: AnswerStatus::Given,
+                    })?;
+                }
+                n
             }
         };
         let Some(note) = note.filter(|n| !n.trim().is_empty()) else {

@@ -93,6 +93,13 @@ pub enum ExecEvent {
         /// The node table, uid order.
         #[serde(default)]
         nodes: Vec<NodeRow>,
+        /// The session's tree version it runs (0: none, a tree file of `exec`).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        version: u32,
+        /// This run goes on with an earlier one that stopped: the tree's state
+        /// from its last checkpoint, the clock from where it stopped.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        continues: Option<Continues>,
     },
     ActionStarted {
         uid: u32,
@@ -199,6 +206,14 @@ pub enum ExecEvent {
     },
     /// The operator stopped the run; `latency_ms` from the request to a halted tree.
     Stopped { latency_ms: f64 },
+    /// The tree's state after a step ended (an action completed) or a repair
+    /// went in: what a stopped or killed run goes on from, so that no finished
+    /// step is done again. Written to the store before the next tick.
+    Checkpoint { state: crate::bt::engine::Checkpoint },
+    /// An action ended with `status`, said the moment it did (before the tree
+    /// goes on, so before its checkpoint) and written to the store at once: a
+    /// run killed before the next checkpoint does not do it again.
+    StepDone { uid: u32, id: String, status: Status },
     RunEnded {
         status: Status,
         stopped: bool,
@@ -212,6 +227,22 @@ pub enum ExecEvent {
     /// shape every stream gives them.
     #[serde(untagged)]
     Node(NodeEvent),
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
+/// Where a continued run takes up an earlier one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Continues {
+    /// The earlier run's clock when it stopped (this run's clock starts there).
+    pub stopped_at: f64,
+    /// The earlier run's clock at the checkpoint the tree's state is from.
+    pub checkpoint_at: f64,
+    /// The actions that were under way and start again: uid and ID.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub restarted: Vec<(u32, String)>,
 }
 
 /// The node a run resumes at.

@@ -320,8 +320,30 @@ impl PolicyLeaf {
     }
 }
 
-impl Leaf for PolicyLeaf {
-    fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+impl PolicyLeaf {
+    /// An ended action is said at once (`STEP_DONE`), unless a stop cut it
+    /// short: then it neither finished nor failed, and starts again on resume.
+    fn said(&self, ctx: &LeafCtx<'_>, r: Result<Status, LeafError>) -> Result<Status, LeafError> {
+        if let Ok(status @ (Status::Success | Status::Failure)) = r {
+            let hook = {
+                let rig = lock(&self.rig);
+                rig.step_done.clone().filter(|_| !rig.stopping())
+            };
+            if let Some(hook) = hook {
+                hook(
+                    Self::t(ctx.now),
+                    ExecEvent::StepDone {
+                        uid: self.uid,
+                        id: self.id.clone(),
+                        status,
+                    },
+                );
+            }
+        }
+        r
+    }
+
+    fn begin(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
         let t = Self::t(ctx.now);
         let ports = resolve_ports(&self.ports, ctx);
         let mut rig = lock(&self.rig);
@@ -408,9 +430,17 @@ impl Leaf for PolicyLeaf {
         });
         self.control_step(ctx)
     }
+}
+
+impl Leaf for PolicyLeaf {
+    fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        let r = self.begin(ctx);
+        self.said(ctx, r)
+    }
 
     fn tick(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
-        self.control_step(ctx)
+        let r = self.control_step(ctx);
+        self.said(ctx, r)
     }
 
     fn halt(&mut self, ctx: &mut LeafCtx<'_>) {
@@ -461,7 +491,10 @@ impl Leaf for CheckerLeaf {
         let ports = resolve_ports(&self.ports, ctx);
         let mut rig = lock(&self.rig);
         if rig.stopping() {
-            return Ok(Status::Failure);
+            // An operator stop is on its way: no verdict is made up (a false
+            // FAILURE would count against the step and have it done again when
+            // the run goes on); the tree is halted before the next tick.
+            return Ok(Status::Running);
         }
         let (before, after, action_between) = match (&rig.snapshot.before, &rig.snapshot.after) {
             (Some(b), Some(a)) => (b.clone(), a.clone(), true),
@@ -480,6 +513,9 @@ impl Leaf for CheckerLeaf {
         };
         let (verdict, reason) = match rig.check(self.uid, &self.checker, request) {
             Ok(reply) => (reply.verdict, reply.reason.to_string()),
+            // A call the stop abandoned has no verdict either (its instance is
+            // reported abandoned).
+            Err(_) if rig.stopping() => return Ok(Status::Running),
             Err(e) => {
                 rig.fault(
                     self.uid,

@@ -22,7 +22,7 @@ mod watchdog;
 
 pub use bindings::{Bindings, ExecSettings, OnBudget};
 pub use events::{
-    ActionEnd, ExecEvent, InstanceState, LoopStats, NodeRow, ResumedAt, RunItem, Stamped,
+    ActionEnd, Continues, ExecEvent, InstanceState, LoopStats, NodeRow, ResumedAt, RunItem, Stamped,
     VerdictKind,
 };
 pub use leaves::INFORM_STAFF;

@@ -81,7 +81,14 @@ pub struct Rig {
     pub fed: Arc<super::watchdog::Feed>,
     /// A monitor that shows what the robot saw and was told.
     pub tap: Option<Arc<dyn super::RobotTap>>,
+    /// Plugin calls a stop abandoned in flight, so far.
+    pub interrupted_calls: u64,
+    /// Told at once when an action ends (the session makes it durable).
+    pub step_done: Option<StepDoneHook>,
 }
+
+/// Where an action's end goes the moment it happens: (time, `STEP_DONE`).
+pub type StepDoneHook = Arc<dyn Fn(f64, ExecEvent) + Send + Sync>;
 
 /// A step asked of a policy, its answer to come.
 pub type StepInFlight = InFlight<RResult<ActionChunk, PluginError>>;
@@ -385,6 +392,12 @@ impl Rig {
 
     /// A call that abandoned its instance is reported once, as a PLUGIN_STATUS.
     fn note_lost<T>(&mut self, instance: &str, kind: &str, r: &Result<T, CallError>) {
+        // A policy's step a stop abandoned leaves its action neither done nor
+        // failed: the tick it happened in is not checkpointed. (A checker's
+        // abandoned call gives no verdict at all: see `CheckerLeaf`.)
+        if kind == "policy" && matches!(r, Err(CallError::Interrupted { .. })) {
+            self.interrupted_calls += 1;
+        }
         let (state, reason) = match r {
             Err(e @ (CallError::Timeout { .. } | CallError::Interrupted { .. })) => {
                 (InstanceState::Abandoned, e.to_string())

@@ -202,6 +202,14 @@ pub struct Executor {
     /// What a repaired tree is built with.
     bindings: Bindings,
     run_id: String,
+    /// The clock's start: zero, or where the earlier run this one continues stopped.
+    origin: Duration,
+    /// Set by `continue_from`: what RUN_STARTED says of the run it goes on with.
+    continues: Option<super::events::Continues>,
+    /// A step ended (or a repair went in) since the last checkpoint.
+    checkpoint_due: bool,
+    /// The session's version of the tree (0: none), for RUN_STARTED.
+    version: u32,
 }
 
 /// Where a run stands with a failure.
@@ -323,6 +331,8 @@ impl Executor {
             last_target: None,
             fed: Arc::default(),
             tap: None,
+            interrupted_calls: 0,
+            step_done: None,
         }));
         let clock = ManualClock::new();
         let mut factory = ExecFactory {
@@ -388,7 +398,62 @@ impl Executor {
             history: Default::default(),
             bindings: config.clone(),
             run_id,
+            origin: Duration::ZERO,
+            continues: None,
+            checkpoint_due: false,
+            version: 0,
         })
+    }
+
+    /// `hook` hears of every action's end the moment it happens (a
+    /// `STEP_DONE`), before the tree goes on: the session writes it to the
+    /// store before the robot is sent anything else.
+    pub fn on_step_done(&mut self, hook: super::rig::StepDoneHook) {
+        lock(&self.rig).step_done = Some(hook);
+    }
+
+    /// The session's version of the tree it runs, said by RUN_STARTED.
+    pub fn set_version(&mut self, version: u32) {
+        self.version = version;
+    }
+
+    /// Goes on with a run of this tree that stopped: `checkpoint` (its last,
+    /// `checkpoint_at` on its clock) restored onto the tree, the clock from
+    /// `stopped_at`. The actions under way then start again; every finished
+    /// step stays done. Refused, changing nothing, for another tree's checkpoint.
+    /// `done`: the actions that ended after the checkpoint (their
+    /// `STEP_DONE`s), restored as ended.
+    pub fn continue_from(
+        &mut self,
+        checkpoint: &crate::bt::engine::Checkpoint,
+        done: &[(u32, Status)],
+        checkpoint_at: f64,
+        stopped_at: f64,
+    ) -> Result<(), crate::bt::engine::RestoreError> {
+        let restarted = self.tree.restore(checkpoint, done)?;
+        let at = stopped_at.max(checkpoint_at).max(0.0);
+        // Bounded like every clock value: saturate rather than panic.
+        self.origin = Duration::try_from_secs_f64(at).unwrap_or(Duration::MAX);
+        self.clock.set(self.origin);
+        self.continues = Some(super::events::Continues {
+            stopped_at: at,
+            checkpoint_at,
+            restarted: restarted
+                .into_iter()
+                .filter(|&u| {
+                    self.tree
+                        .info(u)
+                        .is_some_and(|i| i.category == Category::Action)
+                })
+                .map(|u| {
+                    (
+                        u,
+                        self.tree.info(u).map(|i| i.id.clone()).unwrap_or_default(),
+                    )
+                })
+                .collect(),
+        });
+        Ok(())
     }
 
     /// The node table a live view is built from.
@@ -498,6 +563,9 @@ impl Executor {
                 (owner, t, item)
             })
             .collect();
+        if engine.iter().any(|e| self.tree.ends_step(e)) {
+            self.checkpoint_due = true;
+        }
         for e in engine {
             let owner = match e {
                 EngineEvent::LeafTick { uid, .. } | EngineEvent::Halted { uid } => Some(uid),
@@ -789,6 +857,19 @@ impl Executor {
         }
     }
 
+    /// A checkpoint of the tree, when a step ended or a repair went in since
+    /// the last one.
+    fn checkpoint(&mut self, now: f64, sink: &mut dyn FnMut(RunItem)) {
+        if std::mem::take(&mut self.checkpoint_due) {
+            sink(RunItem::exec(
+                now,
+                ExecEvent::Checkpoint {
+                    state: self.tree.checkpoint(),
+                },
+            ));
+        }
+    }
+
     /// Builds `doc` (the running tree with the subtree at `fallback` replaced)
     /// on the same robot, clock and plugins, and goes on with it where the old
     /// one stood. The uid it resumes at.
@@ -827,6 +908,7 @@ impl Executor {
             )
             .map_err(|e| e.to_string())?;
         self.tree = tree;
+        self.checkpoint_due = true;
         self.history.rebase();
         (self.retry_of, self.repeat_of) = nearest_counters(&self.tree);
         self.install_hooks();
@@ -847,12 +929,13 @@ impl Executor {
         let mut driving = Driving::start(stop, self.rig.clone());
         lock(&self.rig).set_interrupt(stop.flag());
         let plugin_events = registry.events().clone();
-        plugin_events.set_time(0.0);
+        let t_start = self.origin.as_secs_f64();
+        plugin_events.set_time(t_start);
         // Until the run ends, plugin events wait to be merged with the engine's.
         plugin_events.hold(true);
         let _release = Release(plugin_events.clone());
         sink(RunItem::exec(
-            0.0,
+            t_start,
             ExecEvent::RunStarted {
                 tree: self.tree.file().to_string(),
                 seed: self.seed,
@@ -860,11 +943,16 @@ impl Executor {
                 rate_hz: 1.0 / self.period.as_secs_f64(),
                 time_scale: self.time_scale,
                 nodes: self.node_rows(),
+                version: self.version,
+                continues: self.continues.clone(),
             },
         ));
         let mut window: Vec<f64> = Vec::new();
         let mut last_report = Instant::now();
         let mut counters: HashMap<u32, Counter> = HashMap::new();
+        // A continued run: the restored statuses and counters, as events.
+        self.forward(&mut counters, sink);
+        self.checkpoint_due = false;
         let mut periods: Vec<f64> = Vec::new();
         let mut last_start: Option<Instant> = None;
         let mut ticks = 0u64;
@@ -924,11 +1012,16 @@ impl Executor {
             plugin_events.set_time(now);
             lock(&self.rig).now_s = now;
             ticks += 1;
+            let interrupted = lock(&self.rig).interrupted_calls;
             let result = self.tree.tick_exactly_once();
             self.hold_changes(&mut held_before, sink, false);
             self.forward(&mut counters, sink);
             self.hold_changes(&mut held_before, sink, true);
             self.after_tick(observers);
+            // A tick whose plugin call a stop abandoned has no true result to keep.
+            if result.is_ok() && lock(&self.rig).interrupted_calls == interrupted {
+                self.checkpoint(now, sink);
+            }
             match result {
                 Ok(s) => status = s,
                 Err(e) => {
@@ -946,6 +1039,8 @@ impl Executor {
                     stop.stop();
                     continue;
                 }
+                // A repair that went in is kept by a checkpoint of the new tree.
+                self.checkpoint(self.clock.now_s(), sink);
             }
             let waiting = matches!(recovering, Recovering::Waiting { .. });
             if was_waiting && !waiting {
@@ -977,8 +1072,8 @@ impl Executor {
                     sleep_until(deadline, stop);
                     let scaled = wall0.elapsed().as_secs_f64() * self.time_scale;
                     // Bounded by the time scale's range; saturate rather than panic.
-                    self.clock
-                        .set(Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX));
+                    let scaled = Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX);
+                    self.clock.set(self.origin.saturating_add(scaled));
                 }
             }
         }

@@ -89,7 +89,7 @@ pub fn after_repair(path: &Path, n: u32) -> PathBuf {
 }
 
 /// `path` with `suffix` between its stem and its extension.
-fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+pub fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())

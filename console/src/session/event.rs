@@ -152,13 +152,35 @@ pub enum SessionEvent {
         p: Option<f64>,
         below_estimate: bool,
     },
-    /// Headless stdin protocol: the session was killed while the robot executed;
-    /// the console waits for `{"restart": true|false}`.
-    AskRestart { session: String },
+    /// Headless stdin protocol: a run of the resumed session did not end
+    /// (`done` says what it did); the console waits for `{"resume":
+    /// "continue" | "restart" | "leave"}` (`can_continue` false, with `why`:
+    /// only a restart can run it).
+    AskRestart {
+        session: String,
+        #[serde(default)]
+        done: String,
+        #[serde(default)]
+        can_continue: bool,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        why: Option<String>,
+    },
+    /// The word on a run that did not end, before anything moves: `continue`,
+    /// `restart` or `leave`; `done` says what the run had done.
+    ResumeDecided {
+        choice: String,
+        done: String,
+    },
     /// The plugin directories were read.
     Plugins { plugins: Vec<PluginRow> },
     /// A killed session was resumed at `step`.
-    Resumed { session: String, step: String },
+    Resumed {
+        session: String,
+        step: String,
+        /// The session's instruction, for a frontend that was not told it.
+        #[serde(default, skip_serializing_if = "String::is_empty")]
+        instruction: String,
+    },
     /// The word on recovery round `round`'s repair (tree `version`):
     /// `accept` (it is swapped in), `edit` (another round with the note in
     /// `why`), `stop`, or `declined` (none offered; `why` says why, and the
@@ -606,9 +628,10 @@ mod tests {
                 text(),
                 num(),
                 num(),
-                proptest::collection::vec(row, 0..3)
+                proptest::collection::vec(row, 0..3),
+                proptest::option::of((num(), num(), any::<u32>(), text()))
             )
-                .prop_map(|(tree, seed, robot, rate_hz, time_scale, nodes)| {
+                .prop_map(|(tree, seed, robot, rate_hz, time_scale, nodes, c)| {
                     ExecEvent::RunStarted {
                         tree,
                         seed,
@@ -616,6 +639,14 @@ mod tests {
                         rate_hz,
                         time_scale,
                         nodes,
+                        version: seed as u32 % 4,
+                        continues: c.map(|(stopped_at, checkpoint_at, uid, id)| {
+                            crate::exec::Continues {
+                                stopped_at,
+                                checkpoint_at,
+                                restarted: vec![(uid, id)],
+                            }
+                        }),
                     }
                 }),
             (
@@ -697,6 +728,53 @@ mod tests {
             (any::<u32>(), text(), any::<u64>())
                 .prop_map(|(uid, policy, held)| ExecEvent::PolicyLate { uid, policy, held }),
             num().prop_map(|latency_ms| ExecEvent::Stopped { latency_ms }),
+            (any::<u32>(), text(), status())
+                .prop_map(|(uid, id, status)| ExecEvent::StepDone { uid, id, status }),
+            (
+                any::<u32>(),
+                text(),
+                proptest::collection::vec((1..100u32, status(), -3..4i32, any::<u64>()), 0..3),
+                proptest::collection::vec((0..3usize, text(), proptest::option::of(num())), 0..3),
+            )
+                .prop_map(|(nodes, shape, states, entries)| ExecEvent::Checkpoint {
+                    state: crate::bt::engine::Checkpoint {
+                        nodes,
+                        shape,
+                        states: states
+                            .into_iter()
+                            .map(|(uid, status, count, t0_ns)| crate::bt::engine::NodeState {
+                                uid,
+                                status,
+                                idx: uid % 3,
+                                skipped: 0,
+                                count,
+                                running_child: count - 1,
+                                succ: 0,
+                                fail: 1,
+                                started: count > 0,
+                                done: false,
+                                flag: true,
+                                returned: status,
+                                t0_ns,
+                                seq: 2,
+                            })
+                            .collect(),
+                        completed: vec![nodes % 7],
+                        loops: vec![(1, vec![crate::bt::engine::Stored::Int(3)])],
+                        entries: entries
+                            .into_iter()
+                            .map(|(scope, key, v)| crate::bt::engine::StoredEntry {
+                                scope,
+                                value: v.map(crate::bt::engine::Stored::Real),
+                                seq: key.len() as u64,
+                                key,
+                                scripted: scope == 1,
+                                retyped: false,
+                                own_type: scope == 2,
+                            })
+                            .collect(),
+                    },
+                }),
             (status(), any::<bool>(), any::<u64>(), num(), num(), num()).prop_map(
                 |(status, stopped, ticks, sim_time_s, wall_time_s, j)| ExecEvent::RunEnded {
                     status,
@@ -817,7 +895,15 @@ mod tests {
                         below_estimate,
                     }
                 }),
-            text().prop_map(|session| SessionEvent::AskRestart { session }),
+            (text(), text(), any::<bool>()).prop_map(|(session, done, can_continue)| {
+                SessionEvent::AskRestart {
+                    why: (!can_continue).then(|| done.clone()),
+                    session,
+                    done,
+                    can_continue,
+                }
+            }),
+            (text(), text()).prop_map(|(choice, done)| SessionEvent::ResumeDecided { choice, done }),
             proptest::collection::vec(
                 (
                     text(),
@@ -838,7 +924,11 @@ mod tests {
                     })
                     .collect()
             }),
-            (text(), text()).prop_map(|(session, step)| SessionEvent::Resumed { session, step }),
+            (text(), text()).prop_map(|(session, step)| SessionEvent::Resumed {
+                instruction: format!("{step}?"),
+                session,
+                step,
+            }),
         ]
     }
 

@@ -14,11 +14,13 @@
 pub mod bus;
 pub mod config;
 pub mod event;
+pub mod kept;
 pub mod lock;
 pub mod operators;
 pub mod outcome;
 mod recorder;
 pub mod recovery;
+pub mod resume;
 pub mod runner;
 mod store;
 
@@ -31,7 +33,21 @@ pub use outcome::ExecOutcome;
 pub use runner::{
     ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start, Stopper,
 };
+pub use kept::KeptOptions;
 pub use store::{default_path, AnswerRow, SessionRow, Store, StoreError};
+
+/// How session `id`'s first `run` ran, if the store kept it (a store older
+/// than this console's, or a session that never ran `run`, has none).
+pub fn kept_options(config: &SessionConfig, id: &str) -> Result<Option<KeptOptions>, String> {
+    let path = config.store.clone().unwrap_or_else(default_path);
+    let store = Store::open(&path).map_err(|e| e.to_string())?;
+    let Some(json) = store.run_options(id).map_err(|e| e.to_string())? else {
+        return Ok(None);
+    };
+    serde_json::from_str(&json)
+        .map(Some)
+        .map_err(|e| format!("{}: session {id}'s kept run options: {e}", path.display()))
+}
 
 /// The node table of a tree version (as the engine numbers it, so execution
 /// events' uids match), for views of a tree before it runs.

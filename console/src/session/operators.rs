@@ -56,12 +56,48 @@ pub enum RepairChoice {
     Stop,
 }
 
+/// A run of the session that did not end (stopped, or the process ended), as
+/// the operator is asked about it when the session is resumed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoppedRun {
+    pub session: String,
+    /// What was done, one line ("stopped at 10.8 s in PutOneStrawberryInBlender,
+    /// cycle 2 of 2; verified so far: IsStrawberryInBlender ×1").
+    pub summary: String,
+    /// Why it cannot go on from where it stopped (only a restart can run it).
+    pub cannot_continue: Option<String>,
+    /// The tree it ran: its version, XML and file.
+    pub tree: Option<(u32, String, String)>,
+}
+
+/// The operator's word on a run that did not end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResumeChoice {
+    /// Go on from where it stopped: finished steps stay done.
+    Continue,
+    /// Run the tree again from its first step.
+    Restart,
+    /// Neither: the session stays as it is, resumable.
+    Leave,
+}
+
+impl ResumeChoice {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ResumeChoice::Continue => "continue",
+            ResumeChoice::Restart => "restart",
+            ResumeChoice::Leave => "leave",
+        }
+    }
+}
+
 /// The operator of a whole session (`run`): the dialogue's operator, plus its
 /// word on the tree, on re-running an interrupted execution and on a repair.
 pub trait SessionOperator: Operator {
     fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String>;
-    /// The session was killed while the robot executed: run the tree again?
-    fn restart_execution(&mut self, session: &str) -> Result<bool, String>;
+    /// A run of the session did not end: go on from its stop, run it again
+    /// from the first step, or leave it?
+    fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String>;
     /// Whether this operator gives a word on repairs (an answers file
     /// without `[recovery]` does not: the staff fallback runs).
     fn decides_repairs(&self) -> bool {
@@ -75,7 +111,8 @@ pub trait SessionOperator: Operator {
 /// `[proxy]`: a label → "accept", "reject" or "edit: new text" (default accept).
 /// `[run]`: the operator's word on the tree (`accept`, default true), on running a
 /// tree below `exec.min_estimate` (`run_below_estimate`, default false) and on
-/// re-running an interrupted execution (`restart`, default false).
+/// a run that did not end: go on from its stop (`continue`, default false) or
+/// run it again from the first step (`restart`, default false).
 #[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct AnswersFile {
@@ -111,6 +148,8 @@ pub struct RunAnswers {
     pub accept: bool,
     pub run_below_estimate: bool,
     pub restart: bool,
+    #[serde(rename = "continue")]
+    pub go_on: bool,
 }
 
 impl Default for RunAnswers {
@@ -119,6 +158,25 @@ impl Default for RunAnswers {
             accept: true,
             run_below_estimate: false,
             restart: false,
+            go_on: false,
+        }
+    }
+}
+
+impl RunAnswers {
+    /// `[run]`'s word on a run that did not end.
+    pub fn resume_choice(&self, run: &StoppedRun) -> Result<ResumeChoice, String> {
+        match (self.go_on, self.restart) {
+            (true, true) => Err("the answers' [run] says both continue = true and restart = true: give one (continue goes on from the stop, restart runs the tree from its first step)".into()),
+            (true, false) => match &run.cannot_continue {
+                Some(why) => Err(format!(
+                    "the answers' [run] says continue = true, but session {}'s run cannot go on from its stop: {why}; restart = true runs it from the first step",
+                    run.session
+                )),
+                None => Ok(ResumeChoice::Continue),
+            },
+            (false, true) => Ok(ResumeChoice::Restart),
+            (false, false) => Ok(ResumeChoice::Leave),
         }
     }
 }
@@ -199,8 +257,8 @@ impl SessionOperator for FileOperator {
         Ok(self.0.run.accept && (!review.below_estimate || self.0.run.run_below_estimate))
     }
 
-    fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
-        Ok(self.0.run.restart)
+    fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String> {
+        self.0.run.resume_choice(run)
     }
 
     fn decides_repairs(&self) -> bool {
@@ -340,11 +398,14 @@ impl SessionOperator for StdinOperator {
         yes(&read_json_line()?, "accept")
     }
 
-    fn restart_execution(&mut self, session: &str) -> Result<bool, String> {
+    fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String> {
         self.bus.emit(SessionEvent::AskRestart {
-            session: session.to_string(),
+            session: run.session.clone(),
+            done: run.summary.clone(),
+            can_continue: run.cannot_continue.is_none(),
+            why: run.cannot_continue.clone(),
         });
-        yes(&read_json_line()?, "restart")
+        resume_choice(&read_json_line()?, run)
     }
 
     fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String> {
@@ -357,6 +418,29 @@ impl SessionOperator for StdinOperator {
             p_new: review.estimate_new,
         });
         repair_choice(&read_json_line()?)
+    }
+}
+
+/// `{"resume": "continue" | "restart" | "leave"}`; also `{"continue": true}`
+/// and `{"restart": true | false}` (the reply before there was a choice).
+fn resume_choice(v: &serde_json::Value, run: &StoppedRun) -> Result<ResumeChoice, String> {
+    let choice = match (v["resume"].as_str(), v["continue"].as_bool(), v["restart"].as_bool()) {
+        (Some("continue"), None, None) | (None, Some(true), None) => ResumeChoice::Continue,
+        (Some("restart"), None, None) | (None, None, Some(true)) => ResumeChoice::Restart,
+        (Some("leave"), None, None) | (None, None, Some(false)) | (None, Some(false), None) => {
+            ResumeChoice::Leave
+        }
+        _ => {
+            return Err(format!(
+                "expected {{\"resume\": \"continue\" | \"restart\" | \"leave\"}}, got {v}"
+            ))
+        }
+    };
+    match (&run.cannot_continue, choice) {
+        (Some(why), ResumeChoice::Continue) => Err(format!(
+            "the run cannot go on from its stop: {why}; reply {{\"resume\": \"restart\"}} to run it from the first step"
+        )),
+        _ => Ok(choice),
     }
 }
 
@@ -418,8 +502,8 @@ impl SessionOperator for RecordedOperator {
         Err("a replayed session only plans; it does not run the robot".into())
     }
 
-    fn restart_execution(&mut self, _session: &str) -> Result<bool, String> {
-        Ok(false)
+    fn resume_run(&mut self, _run: &StoppedRun) -> Result<ResumeChoice, String> {
+        Ok(ResumeChoice::Leave)
     }
 
     fn decides_repairs(&self) -> bool {

@@ -60,9 +60,10 @@ pub enum SessionOutcome {
     Executed(ExecOutcome),
     /// The resumed session had already executed its tree to the end.
     AlreadyExecuted,
-    /// The resumed session's execution had been interrupted, and the operator
-    /// (or an answers file without `restart = true`) did not run it again.
-    NotRestarted,
+    /// A run of the resumed session had not ended, and the operator (or an
+    /// answers file with neither `continue` nor `restart`) left it; `summary`
+    /// says what it had done.
+    NotRestarted { summary: String },
 }
 
 impl PlanOutcome {
@@ -95,7 +96,7 @@ impl SessionOutcome {
     pub fn exit_code(&self) -> u8 {
         match self {
             SessionOutcome::Planned(p) => p.exit_code(),
-            SessionOutcome::Declined | SessionOutcome::NotRestarted => 5,
+            SessionOutcome::Declined | SessionOutcome::NotRestarted { .. } => 5,
             SessionOutcome::AlreadyExecuted => 1,
             SessionOutcome::Executed(out) => out.exit_code(),
         }
@@ -137,7 +138,10 @@ mod tests {
         // No signal in this process: a stop is Ctrl-C's 130.
         assert_eq!(executed(eval, true).exit_code(), 130);
         assert_eq!(SessionOutcome::Declined.exit_code(), 5);
-        assert_eq!(SessionOutcome::NotRestarted.exit_code(), 5);
+        assert_eq!(SessionOutcome::NotRestarted {
+                summary: String::new()
+            }
+            .exit_code(), 5);
         assert_eq!(SessionOutcome::AlreadyExecuted.exit_code(), 1);
         assert_eq!(
             SessionOutcome::Planned(PlanOutcome::NeedOperator {

@@ -67,9 +67,38 @@ impl Recorder {
         })
     }
 
+    /// Waits on this recorder from another thread (the control loop's).
+    pub fn waiter(&self) -> Waiter {
+        Waiter(self.state.clone())
+    }
+
     /// Returns once event `seq` is committed, or the store's error.
     pub fn wait(&self, seq: u64) -> Result<(), String> {
-        let (m, cv) = &*self.state;
+        self.waiter().wait(seq)
+    }
+
+    /// Waits for everything sent so far (the bus must be closed first).
+    pub fn finish(mut self) -> Result<(), String> {
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        let (m, _) = &*self.state;
+        let s = m.lock().unwrap_or_else(|e| e.into_inner());
+        match &s.error {
+            Some(e) => Err(e.clone()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// A recorder's commits, awaited from any thread.
+#[derive(Clone)]
+pub struct Waiter(Arc<(Mutex<State>, Condvar)>);
+
+impl Waiter {
+    /// Returns once event `seq` is committed, or the store's error.
+    pub fn wait(&self, seq: u64) -> Result<(), String> {
+        let (m, cv) = &*self.0;
         let mut s = m.lock().unwrap_or_else(|e| e.into_inner());
         loop {
             if let Some(e) = &s.error {
@@ -84,19 +113,6 @@ impl Recorder {
                 ));
             }
             s = cv.wait(s).unwrap_or_else(|e| e.into_inner());
-        }
-    }
-
-    /// Waits for everything sent so far (the bus must be closed first).
-    pub fn finish(mut self) -> Result<(), String> {
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-        let (m, _) = &*self.state;
-        let s = m.lock().unwrap_or_else(|e| e.into_inner());
-        match &s.error {
-            Some(e) => Err(e.clone()),
-            None => Ok(()),
         }
     }
 }

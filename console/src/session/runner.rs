@@ -8,7 +8,7 @@
 use super::bus::Bus;
 use super::config::SessionConfig;
 use super::event::{Event, PluginRow, SessionEvent, SessionStatus, WeakNode};
-use super::operators::{SessionOperator, TreeReview};
+use super::operators::{ResumeChoice, SessionOperator, TreeReview};
 pub use super::outcome::{ExecOutcome, PlanOutcome, RunResult, SessionOutcome};
 use super::recorder::Recorder;
 use super::store::{Store, StoreError};
@@ -303,6 +303,7 @@ impl Runner {
             self.bus.emit(SessionEvent::Resumed {
                 session: id.clone(),
                 step: step.to_string(),
+                instruction: self.opened()?.instruction.clone(),
             });
         }
         let mut dirs = self.config.plugin_dirs.clone();
@@ -814,18 +815,65 @@ impl Runner {
         &mut self,
         doc: &Document,
         opts: &ExecOptions,
-        mut gate: Option<(&mut dyn SessionOperator, u32)>,
+        gate: Option<(&mut dyn SessionOperator, u32)>,
+    ) -> Result<Option<ExecOutcome>, SessionError> {
+        let (operator, version) = match gate {
+            Some((o, v)) => (Some(o), v),
+            None => (None, 0),
+        };
+        let runs = Runs {
+            version,
+            ask: operator.is_some(),
+            first: 0,
+            from: None,
+        };
+        self.execute_runs(doc, opts, operator, runs)
+    }
+
+    /// The operator's word on tree `version` that a process before this one
+    /// recorded: accepted (true, and whether below the estimate), if it was.
+    fn accepted_before(&self, version: u32) -> Result<Option<bool>, SessionError> {
+        let Some(s) = &self.session else {
+            return Ok(None);
+        };
+        if version == 0 {
+            return Ok(None);
+        }
+        Ok(s.store
+            .events(&s.id)?
+            .into_iter()
+            .rev()
+            .find_map(|e| match e {
+                Event::Session(SessionEvent::TreeDecision {
+                    version: v,
+                    accepted: true,
+                    below_estimate,
+                }) if v == version => Some(below_estimate),
+                _ => None,
+            }))
+    }
+
+    /// Runs `first..opts.runs` of `doc`; the first of them goes on from a
+    /// stopped run's checkpoint when `runs.from` says so.
+    fn execute_runs(
+        &mut self,
+        doc: &Document,
+        opts: &ExecOptions,
+        mut operator: Option<&mut dyn SessionOperator>,
+        runs: Runs,
     ) -> Result<Option<ExecOutcome>, SessionError> {
         if opts.runs == 0 {
             return Err(SessionError::Setup("runs must be at least 1".into()));
         }
         let mut out = ExecOutcome::default();
-        let (mut operator, version) = match gate.take() {
-            Some((o, v)) => (Some(o), v),
-            None => (None, 0),
-        };
+        let Runs {
+            version,
+            ask,
+            first,
+            mut from,
+        } = runs;
         let mut rounds = 0u32;
-        for k in 0..opts.runs {
+        for k in first..opts.runs.max(first + 1) {
             let seed = opts.seed.wrapping_add(u64::from(k));
             let mut executor = Executor::prepare(
                 doc,
@@ -834,29 +882,61 @@ impl Runner {
                 seed,
                 opts.time_scale,
             )?;
+            executor.set_version(version);
+            if let Some(s) = &self.session {
+                // An action's end is in the store before the tree goes on.
+                let (bus, waiter) = (self.bus.clone(), s.recorder.waiter());
+                executor.on_step_done(Arc::new(move |t, event| {
+                    let seq = bus.emit(Event::Exec(crate::exec::Stamped { t, event }));
+                    if let Err(e) = waiter.wait(seq) {
+                        tracing::error!("an action's end was not recorded: {e}");
+                    }
+                }));
+            }
+            if let Some(c) = from.take() {
+                executor
+                    .continue_from(&c.checkpoint, &c.done, c.checkpoint_at, c.stopped_at)
+                    .map_err(|e| {
+                        SessionError::Setup(format!(
+                            "the run cannot go on from its checkpoint: {e}; restart runs it from the first step"
+                        ))
+                    })?;
+            }
             executor.watch_at(opts.watch.clone());
             self.watch(&mut executor, doc, opts, k)?;
-            if k == 0 {
+            if k == first && ask {
                 if let Some(operator) = operator.as_deref_mut() {
                     let p = self.estimate(&executor, opts.record.as_deref())?;
                     let below = p.is_some_and(|p| p < self.config.bindings.exec.min_estimate);
-                    let review = TreeReview {
-                        version,
-                        path: doc.file.clone(),
-                        estimate: p,
-                        below_estimate: below,
-                    };
-                    let accepted = operator
-                        .accept_tree(&review)
-                        .map_err(SessionError::Operator)?;
-                    self.durable(SessionEvent::TreeDecision {
-                        version,
-                        accepted,
-                        below_estimate: below,
-                    })?;
-                    if !accepted {
-                        self.status(SessionStatus::Declined, None, None)?;
-                        return Ok(None);
+                    if let Some(was_below) = self.accepted_before(version)? {
+                        // The operator's word stands: a resumed session does
+                        // not ask for it again, and says so.
+                        self.bus.emit(Event::warning(
+                            None,
+                            format!(
+                                "tree v{version} was accepted before the session was resumed{}: it is not asked again",
+                                if was_below { " (below exec.min_estimate)" } else { "" }
+                            ),
+                        ));
+                    } else {
+                        let review = TreeReview {
+                            version,
+                            path: doc.file.clone(),
+                            estimate: p,
+                            below_estimate: below,
+                        };
+                        let accepted = operator
+                            .accept_tree(&review)
+                            .map_err(SessionError::Operator)?;
+                        self.durable(SessionEvent::TreeDecision {
+                            version,
+                            accepted,
+                            below_estimate: below,
+                        })?;
+                        if !accepted {
+                            self.status(SessionStatus::Declined, None, None)?;
+                            return Ok(None);
+                        }
                     }
                     self.status(SessionStatus::Accepted, None, None)?;
                 }
@@ -873,11 +953,17 @@ impl Runner {
                 .as_deref()
                 .map(|p| crate::monitor::settings::per_run(p, k));
             let mut swaps = 0u32;
+            // A checkpoint is waited for until the store has it, before the
+            // next tick: however the process ends, no finished step is lost.
+            let recorder = self.session.as_ref().map(|s| &s.recorder);
+            let mut unrecorded = false;
             let mut sink = |item| {
                 let e = Event::from(item);
                 let mut relogged = None;
+                let mut durable = false;
                 if let Event::Exec(s) = &e {
                     match &s.event {
+                        ExecEvent::Checkpoint { .. } => durable = true,
                         ExecEvent::OperatorAlert { .. } => alerts += 1,
                         ExecEvent::RunResumed {
                             replaced: Some(_),
@@ -892,7 +978,17 @@ impl Runner {
                         _ => {}
                     }
                 }
-                bus.emit(e);
+                let seq = bus.emit(e);
+                if let (true, Some(r), false) = (durable, recorder, unrecorded) {
+                    if let Err(why) = r.wait(seq) {
+                        // Said once; the run goes on (the robot is not stopped for it).
+                        unrecorded = true;
+                        bus.emit(Event::warning(
+                            None,
+                            format!("the run's checkpoints cannot be recorded ({why}): if it stops now, resuming it may repeat steps"),
+                        ));
+                    }
+                }
                 if let Some(path) = relogged {
                     bus.emit(SessionEvent::Recording {
                         run: k,
@@ -976,8 +1072,8 @@ impl Runner {
     }
 
     /// A whole session: plan, accept the tree (estimate gate), execute. A resumed
-    /// session that was killed while executing runs again only on the
-    /// operator's word.
+    /// session whose run did not end (stopped, or the process ended) goes on
+    /// or runs again only on the operator's word, and is not planned again.
     pub fn run_session(
         &mut self,
         operator: &mut dyn SessionOperator,
@@ -985,10 +1081,15 @@ impl Runner {
     ) -> Result<SessionOutcome, SessionError> {
         let id = self.opened()?.id.clone();
         let store = self.opened()?.store.clone();
-        let interrupted = store.execution_interrupted(&id)?;
-        if SessionStatus::parse(&store.session(&id)?.status) == Some(SessionStatus::Executed)
-            && !interrupted
-        {
+        // Kept once, by the first `run`: every resume runs the same way.
+        let kept = super::kept::KeptOptions::of(opts, &self.options.out_dir);
+        let kept = serde_json::to_string(&kept)
+            .map_err(|e| SessionError::Setup(format!("the run's options: {e}")))?;
+        store.set_run_options(&id, &kept)?;
+        if let Some(run) = super::resume::interrupted(&store.events(&id)?) {
+            return self.resume_run(operator, opts, run);
+        }
+        if SessionStatus::parse(&store.session(&id)?.status) == Some(SessionStatus::Executed) {
             return Ok(SessionOutcome::AlreadyExecuted);
         }
         let planned = self.plan(operator)?;
@@ -1008,19 +1109,134 @@ impl Runner {
         let doc = crate::bt::parse_document(xml, &path.display().to_string()).map_err(|e| {
             SessionError::Setup(format!("the planned tree does not read back: {e}"))
         })?;
-        if interrupted {
-            let restart = operator
-                .restart_execution(&id)
-                .map_err(SessionError::Operator)?;
-            if !restart {
-                self.status(SessionStatus::Stopped, None, None)?;
-                return Ok(SessionOutcome::NotRestarted);
-            }
-        }
         match self.execute(&doc, opts, Some((operator, *version)))? {
             Some(out) => Ok(SessionOutcome::Executed(out)),
             None => Ok(SessionOutcome::Declined),
         }
+    }
+
+    /// A run of this session that did not end: the operator is told what it
+    /// did and chooses. Nothing is planned or accepted again (their word on
+    /// the tree stands); nothing moves before the choice is recorded.
+    fn resume_run(
+        &mut self,
+        operator: &mut dyn SessionOperator,
+        opts: &ExecOptions,
+        run: super::resume::Interrupted,
+    ) -> Result<SessionOutcome, SessionError> {
+        let id = self.opened()?.id.clone();
+        let now = self.tree_of_run(run.version, &run.tree)?;
+        let (from, cannot_continue) = match &run.checkpoint {
+            None => (None, None),
+            Some((at, cp, v)) => match self.tree_of_run(*v, &run.tree) {
+                Err(e) => (None, Some(e.to_string())),
+                Ok(doc) => match super::recovery::inert_tree(&doc).map(|t| t.shape()) {
+                    Some(shape) if shape == cp.shape => {
+                        let c = Continuation {
+                            checkpoint: cp.clone(),
+                            done: run.done_since.clone(),
+                            checkpoint_at: *at,
+                            stopped_at: run.stopped_at,
+                        };
+                        (Some((doc, *v, c)), None)
+                    }
+                    _ => (
+                        None,
+                        Some(format!(
+                            "its checkpoint is not of the tree {} (it was changed after it ran)",
+                            doc.file
+                        )),
+                    ),
+                },
+            },
+        };
+        let view = super::operators::StoppedRun {
+            session: id.clone(),
+            summary: run.summary.clone(),
+            cannot_continue,
+            tree: Some((
+                run.version,
+                crate::bt::xml_write::write_document(&now, Default::default()),
+                now.file.clone(),
+            )),
+        };
+        let choice = operator.resume_run(&view).map_err(SessionError::Operator)?;
+        self.durable(SessionEvent::ResumeDecided {
+            choice: choice.as_str().to_string(),
+            done: run.summary.clone(),
+        })?;
+        // The run it was, of the runs the first process was asked for.
+        let k = run.seed.wrapping_sub(opts.seed);
+        let first = if k < u64::from(opts.runs) {
+            k as u32
+        } else {
+            0
+        };
+        let again = |version| Runs {
+            version,
+            ask: false,
+            first,
+            from: None,
+        };
+        let out = match (choice, from) {
+            (ResumeChoice::Leave, _) => {
+                self.status(SessionStatus::Stopped, None, None)?;
+                return Ok(SessionOutcome::NotRestarted {
+                    summary: run.summary,
+                });
+            }
+            (ResumeChoice::Restart, _) => {
+                self.execute_runs(&now, opts, Some(operator), again(run.version))?
+            }
+            (ResumeChoice::Continue, Some((doc, version, c))) => self.execute_runs(
+                &doc,
+                opts,
+                Some(operator),
+                Runs {
+                    from: Some(c),
+                    ..again(version)
+                },
+            )?,
+            (ResumeChoice::Continue, None) => {
+                self.bus.emit(Event::warning(
+                    None,
+                    "the run had finished no step: it goes on from its first one",
+                ));
+                self.execute_runs(&now, opts, Some(operator), again(run.version))?
+            }
+        };
+        Ok(match out {
+            Some(out) => SessionOutcome::Executed(out),
+            None => SessionOutcome::Declined,
+        })
+    }
+
+    /// The tree a run ran: the session's version `version` (as recorded), or,
+    /// from a stream older than versions in RUN_STARTED, the file it named.
+    fn tree_of_run(&self, version: u32, file: &str) -> Result<Document, SessionError> {
+        let s = self.opened()?;
+        let (xml, path) = if version > 0 {
+            let xml = s
+                .store
+                .trees(&s.id)?
+                .into_iter()
+                .find(|t| t.0 == version)
+                .map(|t| t.2)
+                .ok_or_else(|| {
+                    SessionError::Setup(format!(
+                        "session {}: tree v{version}, which its run ran, is not in the store",
+                        s.id
+                    ))
+                })?;
+            let path = self.repaired_tree_path(version);
+            (xml, path.display().to_string())
+        } else {
+            let xml = crate::input::read_text(Path::new(file))
+                .map_err(|e| SessionError::Setup(e.to_string()))?;
+            (xml, file.to_string())
+        };
+        crate::bt::parse_document(&xml, &path)
+            .map_err(|e| SessionError::Setup(format!("the tree the run ran does not read: {e}")))
     }
 
     /// Closes the bus and waits until the store has every event.
@@ -1036,6 +1252,27 @@ impl Runner {
             None => Ok(()),
         }
     }
+}
+
+/// Which runs `execute_runs` does, and how the first begins.
+struct Runs {
+    /// The session's version of the tree (0: none).
+    version: u32,
+    /// The operator accepts the tree before the first run moves.
+    ask: bool,
+    /// The first run (of `opts.runs`, from 0).
+    first: u32,
+    /// It goes on from a stopped run's checkpoint.
+    from: Option<Continuation>,
+}
+
+/// A stopped run's checkpoint, the actions that ended after it, and where
+/// on its clock it was taken and the run stopped.
+struct Continuation {
+    checkpoint: crate::bt::engine::Checkpoint,
+    done: Vec<(u32, crate::bt::engine::Status)>,
+    checkpoint_at: f64,
+    stopped_at: f64,
 }
 
 /// What a recovery round needs of the runner.
@@ -1067,8 +1304,8 @@ impl Runner {
     }
 
     /// The operator's recorded words on recovery round `round` of this
-    /// session (an earlier process's, before a crash), in order: the tree
-    /// version each was said of, the decision, its note.
+    /// session (an earlier process's, before a crash or a stop), in order: the
+    /// tree version each was said of, the decision, its note.
     pub(super) fn recorded_repair_words(&self, round: u32) -> Vec<(u32, String, Option<String>)> {
         let Ok(s) = self.opened() else {
             return Vec::new();
@@ -1089,7 +1326,9 @@ impl Runner {
                     version,
                     by,
                     why,
-                }) if r == round && by != "console" && by != "auto" => {
+                    // A stop was the word on that run, not on the repair: the
+                    // operator's word to go on (or restart) supersedes it.
+                }) if r == round && by != "console" && by != "auto" && decision != "stop" => {
                     Some((version, decision, why))
                 }
                 _ => None,

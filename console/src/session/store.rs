@@ -203,6 +203,15 @@ impl Store {
             conn.execute_batch("ALTER TABLE sessions ADD COLUMN config_path TEXT")
                 .map_err(sql)?;
         }
+        // And those written before they recorded a run's options.
+        let has_options: bool = conn
+            .prepare("SELECT 1 FROM pragma_table_info('sessions') WHERE name = 'run_options'")
+            .and_then(|mut st| st.exists([]))
+            .map_err(sql)?;
+        if !has_options {
+            conn.execute_batch("ALTER TABLE sessions ADD COLUMN run_options TEXT")
+                .map_err(sql)?;
+        }
         Ok(Store {
             conn: Mutex::new(conn),
             file,
@@ -268,6 +277,30 @@ impl Store {
             )
             .map_err(|e| self.sql(e))?;
         Ok(())
+    }
+
+    /// How the session's first `run` ran (JSON: its output folder, runs,
+    /// seed, clock, outcome record and monitors), kept for every resume.
+    pub fn set_run_options(&self, id: &str, json: &str) -> Result<(), StoreError> {
+        self.c()
+            .execute(
+                "UPDATE sessions SET run_options = ?2 WHERE id = ?1 AND run_options IS NULL",
+                params![id, json],
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(())
+    }
+
+    pub fn run_options(&self, id: &str) -> Result<Option<String>, StoreError> {
+        self.c()
+            .query_row(
+                "SELECT run_options FROM sessions WHERE id = ?1",
+                params![id],
+                |r| r.get(0),
+            )
+            .optional()
+            .map(Option::flatten)
+            .map_err(|e| self.sql(e))
     }
 
     /// A new stream of `id`'s events (one per process that works on the session).
@@ -373,19 +406,25 @@ impl Store {
             .collect()
     }
 
-    /// Whether the session's robot was executing when its last stream ended
-    /// (a run started and no run ended after it).
+    /// Whether the session's last run did not end: it started and no run
+    /// ended after it, or the operator stopped it.
     pub fn execution_interrupted(&self, id: &str) -> Result<bool, StoreError> {
-        let last: Option<String> = self
+        let last: Option<(String, String)> = self
             .c()
             .query_row(
-                "SELECT event FROM events WHERE session = ?1 AND event IN ('RUN_STARTED', 'RUN_ENDED') ORDER BY stream DESC, seq DESC LIMIT 1",
+                "SELECT event, json FROM events WHERE session = ?1 AND event IN ('RUN_STARTED', 'RUN_ENDED') ORDER BY stream DESC, seq DESC LIMIT 1",
                 params![id],
-                |r| r.get(0),
+                |r| Ok((r.get(0)?, r.get(1)?)),
             )
             .optional()
             .map_err(|e| self.sql(e))?;
-        Ok(last.as_deref() == Some("RUN_STARTED"))
+        Ok(match last {
+            Some((event, _)) if event == "RUN_STARTED" => true,
+            // A run the operator stopped did not end either.
+            Some((_, json)) => serde_json::from_str::<serde_json::Value>(&json)
+                .is_ok_and(|v| v["stopped"] == true),
+            None => false,
+        })
     }
 
     /// The tree version recorded for (turn, xml), or the next free version.

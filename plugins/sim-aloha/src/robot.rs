@@ -63,6 +63,9 @@ pub struct SimRobot {
     max_step: f64,
     steps: u64,
     log: Option<std::io::LineWriter<std::fs::File>>,
+    /// The scene as the log last said it: a change is logged with the
+    /// command after it (what the skills did to the world, step by step).
+    logged_scene: Option<Scene>,
     resolution: (u32, u32),
     /// Held while this instance drives through its command log.
     _claim: Option<moa_plugin_api::claim::Claim>,
@@ -137,6 +140,7 @@ impl SimRobot {
             max_step: c.max_speed / c.rate_hz,
             steps: 0,
             log,
+            logged_scene: None,
             resolution: c.resolution,
             _claim: claim,
         })
@@ -229,6 +233,13 @@ impl Robot for SimRobot {
             )));
         }
         self.record(&serde_json::json!({ "step": self.steps, "command": targets }));
+        if self.log.is_some() {
+            let scene = world::lock(&self.scene).clone();
+            if self.logged_scene.as_ref() != Some(&scene) {
+                self.record(&serde_json::json!({ "step": self.steps, "scene": scene }));
+                self.logged_scene = Some(scene);
+            }
+        }
         for (q, &t) in self.joints.iter_mut().zip(targets) {
             *q += (t - *q).clamp(-self.max_step, self.max_step);
         }

@@ -395,6 +395,46 @@ impl Blackboard {
     }
 }
 
+/// What a checkpoint's restore needs (`checkpoint.rs`): entries put back as
+/// they were, without logging them as writes of this run.
+impl Blackboard {
+    pub fn scope_count(&self) -> usize {
+        self.scopes.len()
+    }
+
+    /// Removes an entry of this very scope, logging nothing.
+    pub(crate) fn unset_quietly(&mut self, scope: usize, key: &str) {
+        if let Some(slot) = self.scopes[scope].entries.remove(key) {
+            self.arena[slot as usize] = Entry::default();
+            self.free.push(slot);
+            self.epoch += 1;
+        }
+    }
+
+    /// Sets an entry of this very scope as a checkpoint had it (its flags:
+    /// scripted, retyped, own type), logging nothing; the type a port declared
+    /// stays as the tree was built.
+    pub(crate) fn put_back(
+        &mut self,
+        scope: usize,
+        key: &str,
+        value: Option<Value>,
+        seq: u64,
+        (scripted, retyped, own_type): (bool, bool, bool),
+    ) {
+        let slot = match self.scopes[scope].entries.get(key) {
+            Some(&i) => i,
+            None => self.insert(scope, key.to_string(), scripted),
+        };
+        let e = &mut self.arena[slot as usize];
+        e.value = value;
+        e.seq = seq;
+        e.scripted = scripted;
+        e.retyped = retyped;
+        e.own_type = own_type;
+    }
+}
+
 /// Declares in `bb` the entry of every `{key}` port of `node` as BT.CPP does
 /// when it creates the node (4.10 `createNodeFromXML`), with the port's type
 /// ([`crate::bt::schema::entry_type`]; a leaf's ports are untyped here); a SubTree's remaps

@@ -7,6 +7,7 @@
 
 pub mod blackboard;
 mod build;
+mod checkpoint;
 pub mod clock;
 pub mod hooks;
 pub mod leaf;
@@ -19,6 +20,7 @@ pub use clock::{Clock, ManualClock, SystemClock};
 pub use hooks::{HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
 pub(crate) use nodes::switch_matches;
+pub use checkpoint::{Checkpoint, NodeState, RestoreError, Stored, StoredEntry};
 pub use resume::{ResumeError, Splice};
 
 use crate::bt::Span;
@@ -426,6 +428,9 @@ pub(crate) struct State {
     pub t0: Duration,
     /// The entry sequence number last seen (WasEntryUpdated and friends).
     pub seq: u64,
+    /// A plugin leaf restored RUNNING from a checkpoint: its instance is new,
+    /// so its next tick is a start (its parents see the run they had).
+    pub fresh: bool,
 }
 
 #[derive(Debug, Clone, Copy)]

@@ -692,7 +692,7 @@ impl Tree {
         // and a completed action not yet reset by its parent returns its status as is.
         // Conditions are evaluated afresh on every tick they get.
         let started = match (condition, prev) {
-            (_, Status::Running) => false,
+            (_, Status::Running) => std::mem::take(&mut self.nodes[i].st.fresh),
             (true, _) | (false, Status::Idle) => true,
             (false, done) => return Ok(done),
         };
@@ -812,7 +812,8 @@ impl Tree {
             | Tag::UnsetBlackboard { .. }
             | Tag::WasEntryUpdated { .. } => {}
             Tag::Leaf { slot, .. } => {
-                if was_running {
+                // A restored leaf never started here has nothing to halt.
+                if was_running && !std::mem::take(&mut self.nodes[i].st.fresh) {
                     let now = self.now();
                     let scope = self.nodes[i].scope as usize;
                     let slot = slot as usize;

@@ -424,9 +424,15 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     "declined by the operator"
                 }
             ),
-            SessionEvent::Resumed { session, step } => {
+            SessionEvent::Resumed { session, step, .. } => {
                 format!("resuming session {session} at the {step}")
             }
+            SessionEvent::ResumeDecided { choice, done } => match choice.as_str() {
+                "continue" => format!("the run that did not end ({}) goes on from its stop", one_line(done)),
+                "restart" => format!("the run that did not end ({}) runs again from its first step", one_line(done)),
+                // Said once, by the closing line (exit 5) that tells how to go on.
+                _ => return None,
+            },
             SessionEvent::Recording { run, kind, path, .. } => {
                 format!("run {} recorded in {} ({kind})", run + 1, one_line(path))
             }
@@ -474,14 +480,16 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     robot,
                     rate_hz,
                     time_scale,
+                    continues,
                     ..
                 } => format!(
-                    "running {file} on {robot} at {rate_hz} Hz (seed {seed}, {})",
+                    "running {file} on {robot} at {rate_hz} Hz (seed {seed}, {}){}",
                     if *time_scale == 0.0 {
                         "simulated clock".to_string()
                     } else {
                         format!("time scale {time_scale}")
-                    }
+                    },
+                    continues.as_ref().map(continued).unwrap_or_default()
                 ),
                 ExecEvent::ActionStarted {
                     id,
@@ -610,4 +618,18 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
             }
         }
     })
+}
+
+/// What a continued run's RUN_STARTED adds: where it takes up the stopped one.
+fn continued(c: &crate::exec::Continues) -> String {
+    let again = if c.restarted.is_empty() {
+        String::new()
+    } else {
+        let ids: Vec<&str> = c.restarted.iter().map(|(_, id)| id.as_str()).collect();
+        format!("; {} starts again", one_line(&ids.join(", ")))
+    };
+    format!(
+        ", going on from {:.1} s with the tree as its checkpoint at {:.1} s left it{again}",
+        c.stopped_at, c.checkpoint_at
+    )
 }

@@ -29,7 +29,11 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
             writeln!(
                 w,
                 "{} after {:.2} s ({} ticks){}",
-                r.status,
+                if r.stopped {
+                    "stopped by the operator (tree halted, robot safe-stopped)".to_string()
+                } else {
+                    r.status.to_string()
+                },
                 r.sim_time_s,
                 r.ticks,
                 if l.periods > 0 {
@@ -55,7 +59,11 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
                 "run {:>3} (seed {}): {} after {:.1} s, {} staff alert{}",
                 k + 1,
                 r.seed,
-                r.status,
+                if r.stopped {
+                    "stopped (robot safe-stopped)".to_string()
+                } else {
+                    r.status.to_string()
+                },
                 r.sim_time_s,
                 r.alerts,
                 if r.alerts == 1 { "" } else { "s" }

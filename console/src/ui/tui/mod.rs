@@ -576,9 +576,9 @@ fn ended(o: &SessionOutcome) -> String {
         }
         SessionOutcome::Declined => "not executed: declined".into(),
         SessionOutcome::AlreadyExecuted => "this session already executed its tree".into(),
-        SessionOutcome::NotRestarted => {
-            "the interrupted run was not repeated (resume and answer yes to run it again)".into()
-        }
+        SessionOutcome::NotRestarted { summary } => format!(
+            "the run that did not end was left as it was ({summary}); resume to go on or restart"
+        ),
         SessionOutcome::Executed(out) => match out.runs.last() {
             Some(r) if out.stopped => {
                 format!("stopped by the operator after {:.1} s", r.sim_time_s)

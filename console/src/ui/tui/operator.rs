@@ -4,7 +4,9 @@
 use crate::dialogue::events::ProxyAnswer;
 use crate::dialogue::run::{Decision, Operator};
 use crate::dialogue::{Answered, Question};
-use crate::session::operators::{RepairChoice, RepairReview, SessionOperator, TreeReview};
+use crate::session::operators::{
+    RepairChoice, RepairReview, ResumeChoice, SessionOperator, StoppedRun, TreeReview,
+};
 use std::sync::mpsc;
 use tokio::sync::mpsc::UnboundedSender;
 
@@ -23,9 +25,8 @@ pub enum Request {
         turn: u32,
     },
     AcceptTree(TreeReview),
-    Restart {
-        session: String,
-    },
+    /// A run of the resumed session did not end: go on, run it again, or leave it.
+    Restart(StoppedRun),
     /// A recovery round's repair: keep it, a note for another round, or stop.
     Repair(RepairReview),
 }
@@ -40,6 +41,7 @@ pub enum Reply {
     /// The operator's note for another round, or None to keep the tree.
     Note(Option<String>),
     Repair(RepairChoice),
+    Resume(ResumeChoice),
     /// The operator quit or stopped: the session ends resumable.
     Gone,
 }
@@ -102,6 +104,10 @@ impl Operator for TuiOperator {
         }
     }
 
+    fn reviews_trees(&self) -> bool {
+        true
+    }
+
     fn review_tree(&mut self, turn: u32, _tree: &str) -> Result<Option<String>, String> {
         match self.ask(Request::ReviewTree { turn })? {
             Reply::Note(n) => Ok(n),
@@ -128,12 +134,10 @@ impl SessionOperator for TuiOperator {
         }
     }
 
-    fn restart_execution(&mut self, session: &str) -> Result<bool, String> {
-        match self.ask(Request::Restart {
-            session: session.to_string(),
-        })? {
-            Reply::Yes(y) => Ok(y),
-            other => Err(format!("expected yes or no, got {other:?}")),
+    fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String> {
+        match self.ask(Request::Restart(run.clone()))? {
+            Reply::Resume(c) => Ok(c),
+            other => Err(format!("expected continue, restart or leave, got {other:?}")),
         }
     }
 

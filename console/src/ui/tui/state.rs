@@ -87,9 +87,8 @@ pub enum Prompt {
         note: Option<Editor>,
     },
     AcceptTree(TreeReview),
-    Restart {
-        session: String,
-    },
+    /// A run of the resumed session did not end: c goes on, r restarts, n leaves it.
+    Restart(crate::session::operators::StoppedRun),
     /// A repair of the running tree: k keeps it, e writes a note, s stops.
     Repair {
         review: crate::session::operators::RepairReview,
@@ -119,7 +118,7 @@ impl Prompt {
             },
             Request::ReviewTree { turn } => Prompt::Review { turn, note: None },
             Request::AcceptTree(r) => Prompt::AcceptTree(r),
-            Request::Restart { session } => Prompt::Restart { session },
+            Request::Restart(run) => Prompt::Restart(run),
             Request::Repair(review) => Prompt::Repair {
                 review,
                 note: None,
@@ -205,6 +204,8 @@ pub struct App {
     pub view: View,
     pub session: Option<String>,
     pub instruction: String,
+    /// Where a resumed session stood (`RESUMED`'s step).
+    pub resumed: Option<String>,
     pub status: Option<SessionStatus>,
     /// Experts in cascade order, as they first replied.
     pub experts: Vec<String>,
@@ -263,6 +264,7 @@ impl App {
             view: View::Dialogue,
             session: None,
             instruction: instruction.to_string(),
+            resumed: None,
             status: None,
             experts: Vec::new(),
             turns: Vec::new(),

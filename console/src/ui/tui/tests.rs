@@ -145,6 +145,8 @@ fn executing(app: &mut App) {
             rate_hz: 50.0,
             time_scale: 1.0,
             nodes: Vec::new(),
+            version: 0,
+            continues: None,
         },
     )];
     for uid in [1, 2, 3, 4, 6, 7] {
@@ -732,6 +734,8 @@ fn an_exec_stream_shows_its_node_table_as_the_tree() {
                 ),
                 row(4, Some(3), Category::Action, "PutOneBananaInBlender", None),
             ],
+            version: 0,
+            continues: None,
         }),
         x(ExecEvent::Node(NodeEvent::Skipped {
             uid: 3,

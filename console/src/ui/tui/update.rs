@@ -142,10 +142,17 @@ pub fn update(app: &mut App, e: AppEvent) -> Vec<Command> {
             out
         }
         AppEvent::Request(r) => {
-            match r {
+            match &r {
                 Request::Answers { .. } | Request::Confirm { .. } => app.view = View::Dialogue,
                 // The tree is what is being judged.
                 Request::ReviewTree { .. } => app.view = View::Tree,
+                // The tree the run that did not end ran, as it left it.
+                Request::Restart(run) => {
+                    if let Some((version, xml, file)) = &run.tree {
+                        set_tree(app, *version, xml, file);
+                    }
+                    app.view = View::Tree;
+                }
                 _ => {}
             }
             app.prompt = Some(Prompt::from_request(r));
@@ -386,7 +393,15 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
             "tree v{version} {}",
             if *accepted { "accepted" } else { "declined" }
         )),
-        SessionEvent::Resumed { step, .. } => app.log_line(format!("resumed at the {step}")),
+        SessionEvent::Resumed {
+            step, instruction, ..
+        } => {
+            if app.instruction.is_empty() {
+                app.instruction = instruction.clone();
+            }
+            app.resumed = Some(step.clone());
+            app.log_line(format!("resumed at the {step}"))
+        }
         SessionEvent::Recording {
             run, kind, path, ..
         } => app.log_line(format!("run {} recorded in {path} ({kind})", run + 1)),
@@ -415,6 +430,11 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
             round + 1,
             why.as_ref().map(|w| format!(": {w}")).unwrap_or_default()
         )),
+        SessionEvent::ResumeDecided { choice, done } => app.log_line(match choice.as_str() {
+            "continue" => format!("the run that did not end ({done}) goes on from its stop"),
+            "restart" => format!("the run that did not end ({done}) runs again from its first step"),
+            _ => format!("the run that did not end ({done}) is left as it was"),
+        }),
         SessionEvent::AcceptTree { .. }
         | SessionEvent::AskRestart { .. }
         | SessionEvent::AcceptRepair { .. } => {}
@@ -527,11 +547,27 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             robot,
             time_scale,
             nodes,
+            continues,
             ..
         } => {
-            // An `exec` stream has no planned tree: its node table stands in.
-            if app.tree.nodes.is_empty() {
+            // An `exec` stream has no planned tree: its node table stands in;
+            // a run that goes on with a stopped one runs the tree it ran
+            // (repaired, perhaps).
+            if app.tree.nodes.is_empty() || continues.is_some() {
                 app.tree.nodes = nodes_of(nodes);
+            }
+            if let Some(c) = continues {
+                app.log_line(format!(
+                    "the run goes on from {:.1} s, where it stopped; finished steps stay done{}",
+                    c.stopped_at,
+                    match c.restarted.as_slice() {
+                        [] => String::new(),
+                        r => format!(
+                            " ({} starts again)",
+                            r.iter().map(|(_, id)| id.as_str()).collect::<Vec<_>>().join(", ")
+                        ),
+                    }
+                ));
             }
             app.executing = true;
             app.time_scale = Some(*time_scale);
@@ -613,6 +649,7 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
         ExecEvent::Stopped { latency_ms } => app.log_line(format!(
             "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
         )),
+        ExecEvent::Checkpoint { .. } | ExecEvent::StepDone { .. } => {}
         ExecEvent::RunEnded { status, .. } => {
             app.executing = false;
             app.exec.status = Some(*status);
@@ -963,12 +1000,24 @@ fn prompt_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
         } => confirm_key(proxies, decisions, focus, editing, k, &history),
         Prompt::Review { note, .. } => review_key(note, k, &history),
         Prompt::Repair { note, folded, .. } => repair_key(note, folded, k, &history),
-        Prompt::AcceptTree(_) | Prompt::Restart { .. } => match k.code {
+        Prompt::AcceptTree(_) => match k.code {
             KeyCode::Char('y') => KeyOut::Reply(Reply::Yes(true)),
             KeyCode::Char('n') => KeyOut::Reply(Reply::Yes(false)),
             KeyCode::Char('t') => KeyOut::ShowTree,
             _ => KeyOut::Unhandled,
         },
+        Prompt::Restart(run) => {
+            use crate::session::operators::ResumeChoice;
+            match k.code {
+                KeyCode::Char('c') if run.cannot_continue.is_none() => {
+                    KeyOut::Reply(Reply::Resume(ResumeChoice::Continue))
+                }
+                KeyCode::Char('r') => KeyOut::Reply(Reply::Resume(ResumeChoice::Restart)),
+                KeyCode::Char('n') => KeyOut::Reply(Reply::Resume(ResumeChoice::Leave)),
+                KeyCode::Char('t') => KeyOut::ShowTree,
+                _ => KeyOut::Unhandled,
+            }
+        }
     };
     Some(match out {
         KeyOut::Unhandled => return None,

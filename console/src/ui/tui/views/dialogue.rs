@@ -41,8 +41,16 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
         width,
     ))];
     if app.turns.is_empty() {
-        if app.finished.is_none() && app.calls.is_empty() {
-            out.push(Line::from("the planner is drafting the tree…"));
+        match app.resumed.as_deref() {
+            // Nothing is planned again: the dialogue is in the store.
+            Some("execution") => out.push(Line::from(fit(
+                "resumed at the execution: the dialogue and the tree were recorded before (sessions replay shows them)",
+                width,
+            ))),
+            _ if app.finished.is_none() && app.calls.is_empty() => {
+                out.push(Line::from("the planner is drafting the tree…"))
+            }
+            _ => {}
         }
         working(app, width, &mut out);
         ending(app, width, &mut out);

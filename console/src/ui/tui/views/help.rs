@@ -37,6 +37,10 @@ pub fn bar_text(app: &App) -> String {
         ) => "k keep · e note · s stop · t diff",
         (Some(Prompt::Repair { note: None, .. }), _) => "k keep · e note · s stop · t tree",
         (Some(Prompt::Repair { .. }), _) => "Enter send the note · Esc back",
+        (Some(Prompt::Restart(r)), _) if r.cannot_continue.is_none() => {
+            "c go on · r restart · n leave · t tree"
+        }
+        (Some(Prompt::Restart(_)), _) => "r restart · n leave · t tree",
         (Some(_), _) => "y yes · n no · t tree",
         (None, View::Tree) => "↑↓ Enter fold · f follow · z zoom · < > speed",
         (None, View::Log) => "↑↓ PgUp PgDn scroll · End newest",
@@ -82,7 +86,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Ctrl-W, Alt-Backspace", "delete the word before the cursor"),
     ("↑ ↓", "answers: choices or earlier answers; tree: select"),
     ("a r e A", "proxies: accept, reject, edit, accept all"),
-    ("y n t", "tree and restart prompts: yes, no, show the tree"),
+    ("y n · c r · t", "accept the tree; a stopped run: go on, restart"),
     (
         "Enter, a",
         "the planned tree: keep it, or ask again with a note",

@@ -35,10 +35,26 @@ pub fn height(app: &App, area: Rect) -> u16 {
             // The tree and the held robot stay in view above a long diff.
             return want.min(area.height * 2 / 3).max(6);
         }
+        Some(Prompt::Restart(run)) => {
+            let w = area.width.saturating_sub(2).max(20) as usize;
+            restart_text(run, w).len() as u16 + 1 + u16::from(run.cannot_continue.is_some())
+        }
         Some(_) => 3,
         None => 0,
     } + 2;
     want.min(area.height.saturating_sub(3)).max(4)
+}
+
+/// What a run that did not end had done, wrapped to `w` (three rows at most).
+fn restart_text(run: &crate::session::operators::StoppedRun, w: usize) -> Vec<String> {
+    textwrap::wrap(
+        &format!("session {}'s run did not end: {}", run.session, run.summary),
+        w,
+    )
+    .into_iter()
+    .take(3)
+    .map(|l| l.into_owned())
+    .collect()
 }
 
 /// A question's lines: itself, what it allows (when the vocabulary says), its input.
@@ -263,16 +279,26 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                 lines,
             )
         }
-        Prompt::Restart { session } => (
-            " restart the run? ".to_string(),
-            vec![
-                Line::from(fit(
-                    &format!("session {session} was killed while the robot executed its tree"),
+        Prompt::Restart(run) => {
+            let mut lines: Vec<Line> = restart_text(run, w.max(20))
+                .into_iter()
+                .map(Line::from)
+                .collect();
+            match &run.cannot_continue {
+                None => lines.push(Line::from(fit(
+                    "c go on from the stop · r run it again from the first step · n leave it",
                     w,
-                )),
-                Line::from("y run the tree again from the start · n leave it stopped"),
-            ],
-        ),
+                ))),
+                Some(why) => {
+                    lines.push(Line::from(fit(&format!("it cannot go on from the stop: {why}"), w)));
+                    lines.push(Line::from(fit(
+                        "r run it again from the first step · n leave it",
+                        w,
+                    )));
+                }
+            }
+            (" the run did not end ".to_string(), lines)
+        }
     };
     let block = Block::default()
         .borders(Borders::ALL)

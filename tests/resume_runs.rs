@@ -1,0 +1,387 @@
+//! Every way a run stops is a way it resumes, and a resumed run never does a
+//! finished step again without the operator's word: on the real binary, a
+//! smoothie session (scripted LLM server on 127.0.0.1, sim-aloha with a
+//! command log, every skill sure to succeed) is stopped in its second
+//! strawberry by SIGINT, SIGTERM and `kill -9`, and in a repair prompt; then
+//! resumed headless with an answers file that says nothing (exit 5, one line
+//! saying what was done), with `continue = true` (it goes on from the stop:
+//! the motors' log shows two strawberries in all), and on stdin with a
+//! restart (from the first step, on the operator's word).
+
+#![cfg(unix)]
+
+use moa_console::session::Store;
+use moa_e2e_tests::{console_in, plugin_dir, read_until_event, recovery, smoothie, ScriptedServer};
+use serde_json::Value;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// The smoothie run session, every skill sure to succeed, the motors' log on.
+fn session(dir: &Path, url: &str) -> PathBuf {
+    let path = recovery::session(dir, url, 0.999);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text
+        .replace(
+            "PutOneBananaInBlender = 0.999",
+            "PutOneBananaInBlender = 1.0",
+        )
+        .replacen(
+            "rate_hz = 50.0,",
+            "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+            1,
+        );
+    assert!(text.contains("command_log"), "the example's robot changed");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn answers(dir: &Path, name: &str, run: &str) -> String {
+    std::fs::write(
+        dir.join(name),
+        format!("[answers]\ncup = \"the tall glass\"\n{run}"),
+    )
+    .unwrap();
+    name.to_string()
+}
+
+fn events(stdout: &[u8]) -> Vec<Value> {
+    String::from_utf8_lossy(stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect()
+}
+
+fn named<'a>(v: &'a [Value], name: &'a str) -> impl Iterator<Item = &'a Value> + 'a {
+    v.iter().filter(move |e| e["event"] == name)
+}
+
+/// The first run, in twice real time so that the stop comes mid-motion.
+fn first_run(dir: &Path, session: &Path) -> Child {
+    answers(dir, "answers.toml", "");
+    console_in(dir)
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args([
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ])
+        .args(["--time-scale", "2", "--seed", "3"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Reads the first run's stream until its second strawberry starts; its session.
+fn until_second_strawberry(child: &mut Child) -> (String, BufReader<std::process::ChildStdout>) {
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut id = None;
+    loop {
+        let got = read_until_event(&mut out, "ACTION_STARTED");
+        id = id.or_else(|| {
+            got.iter()
+                .find_map(|e| e["session"].as_str().map(String::from))
+        });
+        let last = got.last().unwrap();
+        if last["id"] == "PutOneStrawberryInBlender" && last["cycle"][0] == 2 {
+            return (id.expect("the stream names its session"), out);
+        }
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = std::process::Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+/// How many times a strawberry went into the blender, by the motors' log:
+/// each process starts a fresh simulated world, so every rise counts.
+fn strawberries_put(dir: &Path) -> usize {
+    let log = std::fs::read_to_string(dir.join("motors.jsonl")).unwrap();
+    let mut last = 0u64;
+    let mut rises = 0;
+    for l in log.lines() {
+        let v: Value = serde_json::from_str(l).unwrap();
+        if let Some(scene) = v.get("scene") {
+            let n = scene["blender"]["strawberry"].as_u64().unwrap_or(0);
+            if n > last {
+                rises += (n - last) as usize;
+            }
+            last = n;
+        }
+    }
+    rises
+}
+
+fn resume(dir: &Path, session: &Path, id: &str, answers: &str) -> std::process::Output {
+    console_in(dir)
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args(["--resume", id, "--answers", answers, "--time-scale", "0"])
+        .output()
+        .unwrap()
+}
+
+/// Stopped in the second strawberry by `sig`: resumed with answers that say
+/// nothing, it exits 5 and says what was done; with `continue = true` it goes
+/// on from the stop and does no strawberry twice.
+fn stop_and_go_on(sig: &str) {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    let session = session(dir.path(), &server.url);
+    let mut child = first_run(dir.path(), &session);
+    let (id, out) = until_second_strawberry(&mut child);
+    signal(&child, sig);
+    child.wait().unwrap();
+    let _ = out.lines().count();
+
+    let left = resume(dir.path(), &session, &id, "answers.toml");
+    let err = String::from_utf8_lossy(&left.stderr);
+    assert_eq!(left.status.code(), Some(5), "{sig}: {err}");
+    assert_eq!(err.lines().count(), 1, "{sig}: one line: {err}");
+    let how = if sig == "-KILL" {
+        "interrupted"
+    } else {
+        "stopped"
+    };
+    assert!(
+        err.contains(&format!("{how} at "))
+            && err.contains("in PutOneStrawberryInBlender, cycle 2 of 2")
+            && err.contains("verified so far: IsStrawberryInBlender ×1")
+            && err.contains("continue = true under [run]"),
+        "{sig}: {err}"
+    );
+    let v = events(&left.stdout);
+    assert_eq!(named(&v, "RESUMED").next().unwrap()["step"], "execution");
+    assert_eq!(named(&v, "RUN_STARTED").count(), 0, "{sig}: nothing moved");
+    assert_eq!(strawberries_put(dir.path()), 1, "{sig}");
+
+    answers(dir.path(), "go-on.toml", "[run]\ncontinue = true\n");
+    let on = resume(dir.path(), &session, &id, "go-on.toml");
+    let v = events(&on.stdout);
+    let err = String::from_utf8_lossy(&on.stderr);
+    assert!(on.status.success(), "{sig}: {err}");
+    // Nothing planned, accepted or asked again; one run, going on.
+    for none in ["LLM_CALL", "TREE_DECISION", "ACCEPT_TREE", "ASK", "CONFIRM"] {
+        assert_eq!(
+            named(&v, none).count(),
+            0,
+            "{sig}: {none} in the resumed stream"
+        );
+    }
+    assert_eq!(
+        named(&v, "RESUME_DECIDED").next().unwrap()["choice"],
+        "continue"
+    );
+    let started: Vec<&Value> = named(&v, "RUN_STARTED").collect();
+    assert_eq!(started.len(), 1);
+    assert!(started[0]["continues"]["stopped_at"].as_f64().unwrap() > 0.0);
+    let first = named(&v, "ACTION_STARTED").next().unwrap();
+    assert_eq!(first["id"], "PutOneStrawberryInBlender", "{sig}");
+    assert_eq!(first["cycle"], serde_json::json!([2, 2]), "{sig}");
+    let end = named(&v, "RUN_ENDED").last().unwrap();
+    assert_eq!(end["status"], "SUCCESS", "{sig}");
+    // Two strawberries in all: the first process's and the second's.
+    assert_eq!(strawberries_put(dir.path()), 2, "{sig}");
+    // The store holds both streams: two RUN_STARTED, the second going on.
+    let store = Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    assert_eq!(store.session(&id).unwrap().status, "executed");
+    assert!(!store.execution_interrupted(&id).unwrap());
+    // Resumed once more, it has already run to its end.
+    let again = resume(dir.path(), &session, &id, "go-on.toml");
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("has already executed its tree"));
+}
+
+#[test]
+fn a_run_stopped_by_ctrl_c_goes_on_from_its_stop() {
+    stop_and_go_on("-INT");
+}
+
+#[test]
+fn a_run_stopped_by_sigterm_goes_on_from_its_stop() {
+    stop_and_go_on("-TERM");
+}
+
+#[test]
+fn a_killed_run_goes_on_from_its_stop() {
+    stop_and_go_on("-KILL");
+}
+
+/// On stdin the operator is told what was done and restarts: the tree runs
+/// from its first step, on their word; the tree is not accepted again.
+#[test]
+fn a_stopped_run_restarts_from_its_first_step_on_the_operators_word() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    let session = session(dir.path(), &server.url);
+    let mut child = first_run(dir.path(), &session);
+    let (id, out) = until_second_strawberry(&mut child);
+    signal(&child, "-INT");
+    child.wait().unwrap();
+    let _ = out.lines().count();
+    let mut resumed = console_in(dir.path())
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args(["--resume", &id, "--answers", "-", "--time-scale", "0"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = resumed.stdin.take().unwrap();
+    let mut rout = BufReader::new(resumed.stdout.take().unwrap());
+    let asked = read_until_event(&mut rout, "ASK_RESTART");
+    let ask = asked.last().unwrap();
+    assert!(
+        ask["done"]
+            .as_str()
+            .unwrap()
+            .contains("in PutOneStrawberryInBlender, cycle 2 of 2"),
+        "{ask}"
+    );
+    assert_eq!(ask["can_continue"], true);
+    assert!(!asked.iter().any(|e| e["event"] == "RUN_STARTED"));
+    writeln!(stdin, "{}", serde_json::json!({"resume": "restart"})).unwrap();
+    let rest = read_until_event(&mut rout, "RUN_ENDED");
+    assert!(!rest.iter().any(|e| e["event"] == "ACCEPT_TREE"));
+    let started = rest.iter().find(|e| e["event"] == "RUN_STARTED").unwrap();
+    assert!(started.get("continues").is_none(), "{started}");
+    let first = rest
+        .iter()
+        .find(|e| e["event"] == "ACTION_STARTED")
+        .unwrap();
+    assert_eq!(first["cycle"], serde_json::json!([1, 2]));
+    assert_eq!(rest.last().unwrap()["status"], "SUCCESS");
+    drop(stdin);
+    assert!(resumed.wait().unwrap().success());
+    // One strawberry before the stop, two more in the restarted run.
+    assert_eq!(strawberries_put(dir.path()), 3);
+}
+
+/// `s` in a repair prompt (an answers file whose `[recovery]` says stop):
+/// the run stops at the failed banana step. Resumed with `continue = true`,
+/// the strawberries are not put again, the repair is offered again and kept,
+/// and the run ends.
+#[test]
+fn a_run_stopped_in_a_repair_prompt_goes_on_at_the_failed_step() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = recovery::server();
+    let session = recovery::session(dir.path(), &server.url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap().replacen(
+        "rate_hz = 50.0,",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+        1,
+    );
+    std::fs::write(&session, text).unwrap();
+    let cfg = session.display().to_string();
+    let stop = answers(dir.path(), "stop.toml", "[recovery]\ndecision = \"stop\"\n");
+    let first = console_in(dir.path())
+        .args(["run", &cfg, "--json", "--no-record", "--seed", "2"])
+        .args(["--instruction", "Make a smoothie", "--answers", &stop])
+        .output()
+        .unwrap();
+    let v = events(&first.stdout);
+    assert_eq!(
+        first.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let decided = named(&v, "RECOVERY_DECIDED").next().unwrap();
+    assert_eq!(decided["decision"], "stop");
+    let id = v[0]["session"].as_str().unwrap().to_string();
+    assert_eq!(strawberries_put(dir.path()), 2);
+
+    let go_on = answers(
+        dir.path(),
+        "go-on.toml",
+        "[run]\ncontinue = true\n[recovery]\ndecision = \"accept\"\n",
+    );
+    let on = console_in(dir.path())
+        .args(["run", &cfg, "--json", "--no-record"])
+        .args(["--resume", &id, "--answers", &go_on])
+        .output()
+        .unwrap();
+    let v = events(&on.stdout);
+    assert!(
+        on.status.success(),
+        "{}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    let kinds: Vec<&str> = named(&v, "ACTION_STARTED")
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
+    assert!(!kinds.contains(&"PutOneStrawberryInBlender"), "{kinds:?}");
+    assert!(kinds.contains(&"PutOneKiwiInBlender"), "{kinds:?}");
+    let decided: Vec<&Value> = named(&v, "RECOVERY_DECIDED").collect();
+    assert_eq!(decided.last().unwrap()["decision"], "accept");
+    assert_eq!(named(&v, "RUN_ENDED").last().unwrap()["status"], "SUCCESS");
+    assert_eq!(strawberries_put(dir.path()), 2, "no strawberry twice");
+}
+
+/// A resumed session runs as its first run did: its --out is kept (the tree
+/// it goes on with is the first run's file), without typing it again.
+#[test]
+fn a_resumed_run_keeps_the_first_runs_out_folder() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    let session = session(dir.path(), &server.url);
+    answers(dir.path(), "answers.toml", "");
+    let mut child = console_in(dir.path())
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args([
+            "--instruction",
+            "Make a smoothie",
+            "--answers",
+            "answers.toml",
+        ])
+        .args(["--time-scale", "2", "--out", "kept-plans"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (id, out) = until_second_strawberry(&mut child);
+    signal(&child, "-KILL");
+    child.wait().unwrap();
+    drop(out);
+    answers(dir.path(), "go-on.toml", "[run]\ncontinue = true\n");
+    let on = resume(dir.path(), &session, &id, "go-on.toml");
+    assert!(
+        on.status.success(),
+        "{}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    let v = events(&on.stdout);
+    let started = named(&v, "RUN_STARTED").next().unwrap();
+    let tree = started["tree"].as_str().unwrap();
+    assert!(
+        Path::new(tree).starts_with(dir.path().canonicalize().unwrap().join("kept-plans"))
+            || tree.contains("/kept-plans/"),
+        "{tree}"
+    );
+    assert!(!dir.path().join("plans").exists(), "no second out folder");
+}

@@ -280,6 +280,51 @@ fn sigint_halts_the_tree_and_stops_the_robot_within_one_control_period() {
     );
 }
 
+/// A stopped exec closes by saying so (not "RUNNING after …"), and that the
+/// robot was safe-stopped.
+#[cfg(unix)]
+#[test]
+fn a_stopped_exec_says_it_stopped_and_safe_stopped_the_robot() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = session_file(dir.path(), "");
+    let mut child = console()
+        .arg("exec")
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .args(["--seed", "2", "--no-record", "--time-scale", "1"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut text = String::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        let started = line.contains("▶ ");
+        text += &line;
+        text += "\n";
+        if started {
+            break;
+        }
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    for line in lines {
+        text += &line.unwrap();
+        text += "\n";
+    }
+    assert_eq!(child.wait().unwrap().code(), Some(130), "{text}");
+    let last = text.lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("stopped by the operator (tree halted, robot safe-stopped) after "),
+        "{text}"
+    );
+    assert!(!text.contains("RUNNING after"), "{text}");
+}
+
 /// A condition judged by checker-vlm: the console's OpenAI client sends the
 /// model the images before and after the action, and the verdict drives the tree.
 #[test]

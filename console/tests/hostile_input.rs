@@ -295,6 +295,56 @@ fn a_session_failing_before_its_dialogue_is_marked_failed_and_listing_creates_no
             && events.contains("no-such-plugin"),
         "{events}"
     );
+
+    // An answers file or a config that does not read: one line naming its
+    // place, and no session at all (none left "planning").
+    let answers = dir.path().join("a.toml");
+    std::fs::write(&answers, "[answers]\ncup = \"the tall glass\n").unwrap();
+    let bad_cfg = dir.path().join("bad.toml");
+    std::fs::write(&bad_cfg, "[planner\nmodel = \"m\"\n").unwrap();
+    for (what, args) in [
+        (
+            "a.toml",
+            vec![
+                "run",
+                cfg.to_str().unwrap(),
+                "--instruction",
+                "go",
+                "--answers",
+                answers.to_str().unwrap(),
+            ],
+        ),
+        (
+            "a.toml",
+            vec![
+                "plan",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--instruction",
+                "go",
+                "--answers",
+                answers.to_str().unwrap(),
+            ],
+        ),
+        (
+            "bad.toml",
+            vec![
+                "run",
+                bad_cfg.to_str().unwrap(),
+                "--instruction",
+                "go",
+                "--answers",
+                "-",
+            ],
+        ),
+    ] {
+        let (code, text) = console(&args, &env);
+        assert_eq!(code, 1, "{text}");
+        assert!(text.contains(what), "{text}");
+        let (_, list) = console(&["sessions", "list", "--json"], &env);
+        let rows: serde_json::Value = serde_json::from_str(list.trim()).unwrap();
+        assert_eq!(rows.as_array().unwrap().len(), 1, "{what}: {list}");
+    }
 }
 
 /// A store path under a regular file said only "File exists (os error 17)".

@@ -80,7 +80,15 @@ fn outline(v: &[Value]) -> Vec<String> {
         .filter(|e| {
             !matches!(
                 e["event"].as_str(),
-                Some("TRANSITION" | "COUNTER" | "HALTED" | "PLUGIN" | "TREE")
+                Some(
+                    "TRANSITION"
+                        | "COUNTER"
+                        | "HALTED"
+                        | "PLUGIN"
+                        | "TREE"
+                        | "CHECKPOINT"
+                        | "STEP_DONE"
+                )
             )
         })
         .map(|e| match e["event"].as_str().unwrap_or_default() {
@@ -283,12 +291,12 @@ fn without_a_word_on_repairs_the_staff_fallback_runs_and_the_console_says_so() {
 }
 
 /// Killed after the operator kept a repair: resumed with an answers file that
-/// only allows the restart, the run meets the same failure, the round's
-/// recorded answers and the operator's recorded word stand, nothing is asked
-/// again, and the run finishes with the repair.
+/// says restart, the run starts again from its first step in the repaired
+/// tree (the operator's word on the repair stands), so the failed step is not
+/// met again, nothing is planned or asked again, and the run finishes.
 #[cfg(unix)]
 #[test]
-fn a_session_killed_after_a_kept_repair_keeps_the_operators_word_on_resume() {
+fn a_session_killed_after_a_kept_repair_restarts_in_the_repaired_tree() {
     use std::io::BufRead;
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = server();
@@ -323,33 +331,81 @@ fn a_session_killed_after_a_kept_repair_keeps_the_operators_word_on_resume() {
         .collect();
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{:?}\n{stderr}", outline(&v));
-    let decided = v
-        .iter()
-        .find(|e| e["event"] == "RECOVERY_DECIDED")
-        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
-    assert_eq!(decided["decision"], "accept", "{decided}");
-    assert_eq!(decided["round"], kept["round"]);
-    assert_eq!(
-        decided["version"], kept["version"],
-        "the same repaired tree"
-    );
+    let decided = v.iter().find(|e| e["event"] == "RESUME_DECIDED").unwrap();
+    assert_eq!(decided["choice"], "restart");
+    let started = v.iter().find(|e| e["event"] == "RUN_STARTED").unwrap();
+    assert_eq!(started["version"], kept["version"], "the repaired tree");
+    assert!(started.get("continues").is_none());
+    for none in [
+        "LLM_CALL",
+        "RECOVERY_STARTED",
+        "OPERATOR_ALERT",
+        "ACCEPT_TREE",
+        "ASK",
+    ] {
+        assert!(
+            !v.iter().any(|e| e["event"] == none),
+            "{none}: {:?}",
+            outline(&v)
+        );
+    }
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+}
+
+/// Killed while a repair round's planner call was out: the run did not end;
+/// resumed with `continue = true`, it goes on at the failed step (the
+/// strawberries are not put again), the repair is made again and kept, and the
+/// run finishes.
+#[cfg(unix)]
+#[test]
+fn a_session_killed_during_a_repair_round_goes_on_at_the_failed_step() {
+    use std::io::BufRead;
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server_slow_to_repair(std::time::Duration::from_secs(2));
+    let session = session(dir.path(), &server.url, 1.0);
+    let session = session.display().to_string();
+    let mut child = accepting_in_real_time(dir.path(), &session, std::process::Stdio::null());
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let first = moa_e2e_tests::read_until_event(&mut out, "RECOVERY_STARTED");
+    let id = first[0]["session"].as_str().unwrap().to_string();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let _ = out.lines().count();
+    std::fs::write(
+        dir.path().join("go-on.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[run]\ncontinue = true\n[recovery]\ndecision = \"accept\"\n",
+    )
+    .unwrap();
+    let on = console_in(dir.path())
+        .args([
+            "run",
+            &session,
+            "--json",
+            "--no-record",
+            "--time-scale",
+            "0",
+        ])
+        .args(["--resume", &id, "--answers", "go-on.toml"])
+        .output()
+        .unwrap();
+    let v: Vec<Value> = String::from_utf8_lossy(&on.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let stderr = String::from_utf8_lossy(&on.stderr);
+    assert!(on.status.success(), "{:?}\n{stderr}", outline(&v));
+    let started = v.iter().find(|e| e["event"] == "RUN_STARTED").unwrap();
+    assert!(started.get("continues").is_some(), "{started}");
     assert!(
-        v.iter().any(|e| e["event"] == "WARNING"
-            && e["message"]
-                .as_str()
-                .is_some_and(|m| m.contains("recorded word on tree v"))),
+        !v.iter()
+            .any(|e| e["event"] == "ACTION_STARTED" && e["id"] == "PutOneStrawberryInBlender"),
         "{:?}",
         outline(&v)
     );
-    // The round's question went to the experts as before; none to the
-    // operator (whose answers file has no word on it either).
-    let round: Vec<&Value> = v
-        .iter()
-        .filter(|e| e["event"] == "ANSWER" && e["turn"].as_u64().is_some_and(|t| t >= 1000))
-        .collect();
-    assert!(!round.is_empty(), "{:?}", outline(&v));
-    assert!(round.iter().all(|e| e["by"] != "operator"), "{round:?}");
-    assert!(!v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
+    assert!(v.iter().any(|e| e["event"] == "RECOVERY_STARTED"));
+    let decided = v.iter().find(|e| e["event"] == "RECOVERY_DECIDED").unwrap();
+    assert_eq!(decided["decision"], "accept");
     let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
     assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
 }

@@ -63,7 +63,7 @@ fn outline(v: &[Value]) -> Vec<String> {
         .filter(|e| {
             !matches!(
                 e["event"].as_str().unwrap(),
-                "TRANSITION" | "COUNTER" | "HALTED" | "PLUGIN"
+                "TRANSITION" | "COUNTER" | "HALTED" | "PLUGIN" | "CHECKPOINT" | "STEP_DONE"
             )
         })
         .map(|e| {
@@ -379,8 +379,9 @@ fn killed_while_executing_is_not_run_again_without_the_operators_word() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
         err.starts_with(&format!(
-            "session {id}: its interrupted run was not repeated"
-        )) && err.contains("restart = true under [run]"),
+            "session {id}: its run did not end (interrupted at "
+        )) && err.contains("continue = true under [run]")
+            && err.contains("restart = true runs it from the first step"),
         "{err}"
     );
     let v = values(&lines(&out.stdout));
@@ -389,7 +390,8 @@ fn killed_while_executing_is_not_run_again_without_the_operators_word() {
         "execution"
     );
     assert!(!names(&v).contains(&"RUN_STARTED"), "{:?}", names(&v));
-    // On stdin the operator is asked, says yes, and the tree runs again.
+    // On stdin the operator is asked, says restart (the reply of before there
+    // was a choice), and the tree runs again; its acceptance stands.
     let (mut resumed, mut stdin, mut rout) = resume_on_stdin(dir.path(), &session, &id);
     let asked = read_until(
         &mut rout,
@@ -398,18 +400,13 @@ fn killed_while_executing_is_not_run_again_without_the_operators_word() {
     );
     assert!(!names(&asked).contains(&"RUN_STARTED"));
     writeln!(stdin, "{}", serde_json::json!({"restart": true})).unwrap();
-    read_until(
-        &mut rout,
-        |e| e["event"] == "ACCEPT_TREE",
-        Duration::from_secs(60),
-    );
-    writeln!(stdin, "{}", serde_json::json!({"accept": true})).unwrap();
     let rest = read_until(
         &mut rout,
         |e| e["event"] == "RUN_ENDED",
         Duration::from_secs(60),
     );
     assert_eq!(rest.last().unwrap()["status"], "SUCCESS");
+    assert!(!names(&rest).contains(&"ACCEPT_TREE"), "{:?}", names(&rest));
     assert!(resumed.wait().unwrap().success());
 }
 

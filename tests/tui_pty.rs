@@ -462,8 +462,10 @@ fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_succes
     assert!(s.contains("c go on"), "{s}");
     c.keys("c");
     if banana_success >= 1.0 {
-        // The failed step's repair is offered again, and kept.
-        c.wait_for("repair round");
+        // The failed step's repair is offered again (the round's confirmed
+        // answer stands: it is not asked again), and kept.
+        let s = c.wait_for("repair round");
+        assert!(!s.contains("confirm the proxy answers"), "{s}");
         c.keys("k");
     }
     let s = c.wait_for("run ended: SUCCESS");
@@ -525,7 +527,10 @@ fn a_run_stopped_in_its_repair_prompt_goes_on_at_the_failed_step_when_resumed() 
     let server = moa_e2e_tests::recovery::server();
     stop_then_go_on(
         |c| {
-            // No banana: its step fails for good, and the repair is offered.
+            // No banana: its step fails for good; the round's proxy answer is
+            // confirmed, and the repair is offered.
+            c.wait_for("turn 1001: confirm the proxy answers");
+            c.keys(ENTER);
             c.wait_for("repair round");
             c.keys("s");
             c.wait_for("stopped by the operator");

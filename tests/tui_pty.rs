@@ -55,6 +55,8 @@ impl Console {
         cmd.env("NO_COLOR", "1");
         cmd.env("TERM", "xterm-256color");
         cmd.env("XDG_STATE_HOME", dir.join("state"));
+        // The default session store (the sessions browser's) is the test's own.
+        cmd.env("XDG_DATA_HOME", dir.join("data"));
         let child = pty.slave.spawn_command(cmd).unwrap();
         drop(pty.slave);
         let mut reader = pty.master.try_clone_reader().unwrap();
@@ -539,4 +541,76 @@ fn a_run_stopped_in_its_repair_prompt_goes_on_at_the_failed_step_when_resumed() 
         server,
         1.0,
     );
+}
+
+/// From the sessions browser (`moa-console` alone): a session whose run was
+/// stopped in a repair prompt (headless, its answers file said stop) is
+/// resumed with `r`; the operator is told what the run did, goes on with `c`,
+/// keeps the repair, and the run ends without a strawberry done twice.
+#[test]
+fn a_stopped_run_goes_on_from_the_sessions_browser() {
+    let server = moa_e2e_tests::recovery::server();
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let session = moa_e2e_tests::recovery::session(dir.path(), &server.url, 1.0);
+    // The default store, which the browser lists.
+    let text = std::fs::read_to_string(&session).unwrap();
+    let text = text
+        .replacen("store = \"sessions.sqlite\"\n", "", 1)
+        .replacen(
+            "rate_hz = 50.0,",
+            "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+            1,
+        );
+    assert!(!text.contains("store ="), "the fixture names its store");
+    std::fs::write(&session, text).unwrap();
+    std::fs::write(
+        dir.path().join("stop.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"stop\"\n",
+    )
+    .unwrap();
+    let first = moa_e2e_tests::console_in(dir.path())
+        .env("XDG_DATA_HOME", dir.path().join("data"))
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args(["--instruction", "Make a smoothie", "--answers", "stop.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        first.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let mut c = Console::start(dir.path(), &[]);
+    c.wait_for("r resume");
+    c.keys("r");
+    let s = c.wait_for("the run did not end");
+    assert!(
+        s.contains("in PutOneBananaInBlender") || s.contains("after "),
+        "{s}"
+    );
+    c.keys("c");
+    let s = c.wait_for("repair round");
+    assert!(!s.contains("accept the tree?"), "{s}");
+    c.keys("k");
+    c.wait_for("run ended: SUCCESS");
+    let s = c.quit();
+    assert!(s.contains("EXIT=0"), "{s}");
+    let log = std::fs::read_to_string(dir.path().join("motors.jsonl")).unwrap();
+    let (mut last, mut put) = (0, 0);
+    for l in log.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        if let Some(n) = v
+            .get("scene")
+            .map(|s| s["blender"]["strawberry"].as_u64().unwrap_or(0))
+        {
+            put += n.saturating_sub(last);
+            last = n;
+        }
+    }
+    assert_eq!(put, 2, "two strawberries in all, none twice");
 }

@@ -55,6 +55,11 @@ pub fn register_from_config(table: &toml::Table) {
     }
 }
 
+/// Whether any secret is registered (nothing to redact otherwise).
+pub fn any() -> bool {
+    !SECRETS.read().unwrap_or_else(|e| e.into_inner()).is_empty()
+}
+
 /// `text` with every registered secret replaced by [`REDACTED`].
 pub fn redact(text: &str) -> Cow<'_, str> {
     let s = SECRETS.read().unwrap_or_else(|e| e.into_inner());

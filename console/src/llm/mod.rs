@@ -158,6 +158,52 @@ pub enum LlmError {
     },
 }
 
+impl LlmError {
+    /// The error with every registered secret redacted from its text.
+    pub fn redacted(self) -> LlmError {
+        let r = |s: String| crate::secrets::redact(&s).into_owned();
+        match self {
+            LlmError::Http {
+                provider,
+                status,
+                body,
+            } => LlmError::Http {
+                provider: r(provider),
+                status,
+                body: r(body),
+            },
+            LlmError::Timeout { provider, timeout } => LlmError::Timeout {
+                provider: r(provider),
+                timeout,
+            },
+            LlmError::Connect { provider, message } => LlmError::Connect {
+                provider: r(provider),
+                message: r(message),
+            },
+            LlmError::Garbled { provider, message } => LlmError::Garbled {
+                provider: r(provider),
+                message: r(message),
+            },
+            LlmError::MissingKey { provider, var } => LlmError::MissingKey {
+                provider: r(provider),
+                var,
+            },
+            LlmError::Config(m) => LlmError::Config(r(m)),
+            LlmError::Replay(m) => LlmError::Replay(r(m)),
+            LlmError::Cancelled { model } => LlmError::Cancelled { model: r(model) },
+            LlmError::GaveUp {
+                provider,
+                attempts,
+                last,
+            } => LlmError::GaveUp {
+                provider: r(provider),
+                attempts,
+                last: Box::new(last.redacted()),
+            },
+        }
+    }
+}
+
 /// The last attempt's error without the provider's name, said already.
 fn unnamed(provider: &str, last: &LlmError) -> String {
     let s = last.to_string();

@@ -205,7 +205,16 @@ impl LlmService for Router {
             stage: CallStage::Started,
             ..base
         });
-        let reply = self.call_provider(model, provider, request, live.progress.clone());
+        // A server that echoes the key (in an error, or in its reply) echoes
+        // it to no one: not the planner, the record, a stream or a monitor.
+        let reply = self
+            .call_provider(model, provider, request, live.progress.clone())
+            .map(|mut r| {
+                r.text = crate::secrets::redact(&r.text).into_owned();
+                r.model = crate::secrets::redact(&r.model).into_owned();
+                r
+            })
+            .map_err(LlmError::redacted);
         drop(live);
         let reply = match reply {
             Ok(r) => r,

@@ -10,6 +10,25 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Instant;
 
+/// `event` without the registered secrets: read back from its JSON line with
+/// every secret replaced, when the line holds one (a server that echoed the
+/// key in an error, a plugin's payload).
+fn redacted(event: Event) -> Event {
+    if !crate::secrets::any() {
+        return event;
+    }
+    let line = event.to_json_line();
+    match crate::secrets::redact(&line) {
+        std::borrow::Cow::Borrowed(_) => event,
+        std::borrow::Cow::Owned(clean) => Event::from_json_line(&clean).unwrap_or_else(|e| {
+            Event::warning(
+                None,
+                format!("an event that held a secret was withheld: {e}"),
+            )
+        }),
+    }
+}
+
 /// An event with its place in the session's stream.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequenced {
@@ -97,13 +116,16 @@ impl Bus {
         Subscription { rx, dropped }
     }
 
-    /// Sends `event` to every subscriber; returns its sequence number.
+    /// Sends `event` to every subscriber, with the session's secrets
+    /// redacted first (no subscriber, the store, a recording or a monitor,
+    /// ever sees a key a server echoed); returns its sequence number.
     pub fn emit(&self, event: impl Into<Event>) -> u64 {
+        let event = redacted(event.into());
         let mut inner = self.lock();
         inner.seq += 1;
         let e = Arc::new(Sequenced {
             seq: inner.seq,
-            event: event.into(),
+            event,
         });
         inner.subscribers.retain(|s| match &s.tx {
             // A subscriber that hung up is removed.

@@ -91,7 +91,17 @@ fn signal(child: &Child, sig: &str) {
 #[cfg(unix)]
 #[test]
 fn every_terminating_signal_safe_stops_the_robot_mid_motion() {
-    for (sig, code) in [("TERM", 143), ("HUP", 129), ("USR1", 138), ("QUIT", 131)] {
+    for (sig, code) in [
+        ("TERM", 143),
+        ("HUP", 129),
+        ("USR1", 138),
+        ("QUIT", 131),
+        // Abort-class signals another process sends (systemd's watchdog: SIGABRT).
+        ("ABRT", 134),
+        ("TRAP", 133),
+        ("SYS", 159),
+        ("STKFLT", 144),
+    ] {
         let dir = plugin_dir(&["sim-aloha"]);
         session(dir.path(), "", "");
         let mut child = exec(dir.path(), &["--time-scale", "1"])
@@ -125,6 +135,105 @@ fn every_terminating_signal_safe_stops_the_robot_mid_motion() {
             "SIG{sig}: the last thing the motors got is the safe stop"
         );
     }
+}
+
+/// Where the console cannot act (SIGKILL; an abort of its own, as a failed
+/// allocation; a console that hangs), the robot's own controller stops the
+/// arm: sim-aloha's with `command_timeout_ms`, the reference for every driver.
+/// The motors' log ends on the controller's safe stop after `kill -9` and
+/// after an abort mid-run; a console stopped with SIGSTOP is timed out and the
+/// arm stopped, and once it goes on the run does too.
+#[cfg(unix)]
+#[test]
+fn the_robots_controller_stops_the_arm_when_the_console_cannot() {
+    let last_by = |dir: &Path| -> String {
+        // The controller writes after the console is gone: a short wait for it.
+        let t0 = std::time::Instant::now();
+        loop {
+            let log = motors(dir);
+            if let Some(by) = log.last().and_then(|l| l["by"].as_str()) {
+                return by.to_string();
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "no controller stop: {:?}",
+                log.last()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    // kill -9 mid-motion.
+    let dir = plugin_dir(&["sim-aloha"]);
+    session(dir.path(), "command_timeout_ms = 300,", "");
+    let mut child = exec(dir.path(), &["--time-scale", "1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    read_until_event(&mut out, "ACTION_STARTED");
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&child, "KILL");
+    child.wait().unwrap();
+    let log = motors(dir.path());
+    assert!(log.iter().any(|l| l.get("command").is_some()), "it moved");
+    assert_eq!(last_by(dir.path()), "controller: the console is gone");
+    assert_eq!(motors(dir.path()).last().unwrap()["safe_stop"], true);
+
+    // SIGSTOP: the console hangs with the arm commanded; the controller times
+    // it out; SIGCONT, and a stop then ends the run the console's way.
+    let dir = plugin_dir(&["sim-aloha"]);
+    session(dir.path(), "command_timeout_ms = 300,", "");
+    let mut child = exec(dir.path(), &["--time-scale", "1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    read_until_event(&mut out, "ACTION_STARTED");
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&child, "STOP");
+    assert_eq!(last_by(dir.path()), "controller: no command for 0.300 s");
+    signal(&child, "CONT");
+    std::thread::sleep(Duration::from_millis(200));
+    signal(&child, "TERM");
+    read_until_event(&mut out, "RUN_ENDED");
+    assert_eq!(child.wait().unwrap().code(), Some(143));
+    let log = motors(dir.path());
+    let last = log.last().unwrap();
+    assert_eq!(last["safe_stop"], true, "{last}");
+    assert!(
+        last.get("by").is_none(),
+        "the console's own safe stop: {last}"
+    );
+
+    // A checker that aborts the process after an action moved the arm.
+    let dir = plugin_dir(&["sim-aloha", "fixture"]);
+    session(dir.path(), "command_timeout_ms = 300,", "");
+    let text = std::fs::read_to_string(dir.path().join("session.toml"))
+        .unwrap()
+        .replace("default_checker = \"truth\"", "default_checker = \"abort\"");
+    std::fs::write(
+        dir.path().join("session.toml"),
+        format!("{text}\n[checkers.abort]\nplugin = \"fixture\"\nconfig = {{ on = \"check\", do = \"abort\" }}\n"),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("tree.xml"),
+        r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Sequence><Action ID="SwitchBlenderOn"/><Condition ID="IsBlenderOn"/></Sequence></BehaviorTree></root>"#,
+    )
+    .unwrap();
+    let status = exec(dir.path(), &[])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(libc::SIGABRT), "{status:?}");
+    assert!(motors(dir.path())
+        .iter()
+        .any(|l| l.get("command").is_some()));
+    assert_eq!(last_by(dir.path()), "controller: the console is gone");
 }
 
 /// Signals in a burst (a second and third within the safe stop, as a

@@ -3,9 +3,14 @@
 //! safe-stopped however the console is asked to go.
 
 /// Every signal whose default action ends the process and that a process may
-/// catch (SIGKILL and SIGSTOP cannot be; SIGSEGV, SIGILL, SIGFPE and SIGBUS are
-/// faults of the process itself; SIGPIPE is ignored by Rust, and a closed pipe
-/// is reported by the write that meets it).
+/// catch and still act on: SIGABRT, SIGTRAP and SIGSYS too, as another process
+/// sends them (systemd's `WatchdogSec=` sends SIGABRT). Not SIGKILL and SIGSTOP
+/// (they cannot be caught), nor SIGSEGV, SIGILL, SIGFPE and SIGBUS (faults of
+/// the process itself: a handler that returns meets the fault again). An
+/// abort of the process's own (`abort()`, a failed allocation) ends it once
+/// the handler returns, whatever it is: there the robot's controller must
+/// stop the arm (docs/safety.md). SIGPIPE is ignored by Rust, and a closed
+/// pipe is reported by the write that meets it.
 pub fn terminating_signals() -> Vec<i32> {
     let mut s = vec![
         libc::SIGINT,
@@ -18,10 +23,13 @@ pub fn terminating_signals() -> Vec<i32> {
         libc::SIGVTALRM,
         libc::SIGPROF,
         libc::SIGXCPU,
+        libc::SIGABRT,
+        libc::SIGTRAP,
+        libc::SIGSYS,
     ];
     #[cfg(target_os = "linux")]
     {
-        s.extend([libc::SIGIO, libc::SIGPWR]);
+        s.extend([libc::SIGIO, libc::SIGPWR, libc::SIGSTKFLT]);
         s.extend(libc::SIGRTMIN()..=libc::SIGRTMAX());
     }
     s
@@ -37,6 +45,18 @@ pub fn signal_name(sig: i32) -> String {
         libc::SIGUSR1 => "SIGUSR1".into(),
         libc::SIGUSR2 => "SIGUSR2".into(),
         libc::SIGALRM => "SIGALRM".into(),
+        libc::SIGVTALRM => "SIGVTALRM".into(),
+        libc::SIGPROF => "SIGPROF".into(),
+        libc::SIGXCPU => "SIGXCPU".into(),
+        libc::SIGABRT => "SIGABRT".into(),
+        libc::SIGTRAP => "SIGTRAP".into(),
+        libc::SIGSYS => "SIGSYS".into(),
+        #[cfg(target_os = "linux")]
+        libc::SIGIO => "SIGIO".into(),
+        #[cfg(target_os = "linux")]
+        libc::SIGPWR => "SIGPWR".into(),
+        #[cfg(target_os = "linux")]
+        libc::SIGSTKFLT => "SIGSTKFLT".into(),
         n => format!("signal {n}"),
     }
 }

@@ -36,7 +36,14 @@ struct Config {
     /// Every camera's [width, height] (ALOHA's 640×480 by default).
     #[serde(default = "default_resolution")]
     resolution: (u32, u32),
+    /// The arm's controller stops it when no command came for this long, or
+    /// when the console's process is gone, and says so in `command_log`
+    /// (`crate::controller`); none without it.
+    command_timeout_ms: Option<u64>,
 }
+
+/// The command timeouts the controller takes, ms.
+const TIMEOUTS_MS: std::ops::RangeInclusive<u64> = 10..=60_000;
 
 fn default_resolution() -> (u32, u32) {
     render::DEFAULT_RESOLUTION
@@ -69,6 +76,8 @@ pub struct SimRobot {
     resolution: (u32, u32),
     /// Held while this instance drives through its command log.
     _claim: Option<moa_plugin_api::claim::Claim>,
+    /// The arm's own controller, when a command timeout is set.
+    controller: Option<crate::controller::Controller>,
 }
 
 impl SimRobot {
@@ -117,6 +126,29 @@ impl SimRobot {
             }
             None => None,
         };
+        let controller = match (c.command_timeout_ms, &c.command_log) {
+            (None, _) => None,
+            (Some(ms), _) if !TIMEOUTS_MS.contains(&ms) => {
+                return Err(PluginError::invalid_config(format!(
+                    "command_timeout_ms = {ms}: give {} to {}",
+                    TIMEOUTS_MS.start(),
+                    TIMEOUTS_MS.end()
+                )))
+            }
+            (Some(_), None) => {
+                return Err(PluginError::invalid_config(
+                    "command_timeout_ms needs a command_log (where the controller says it stopped the arm)",
+                ))
+            }
+            (Some(ms), Some(p)) => {
+                let path = std::path::Path::new(setup.base_dir.as_str()).join(p);
+                Some(crate::controller::Controller::start(&path, ms).map_err(|e| {
+                    PluginError::invalid_config(format!(
+                        "command_timeout_ms: the arm's controller (bash) cannot start: {e}"
+                    ))
+                })?)
+            }
+        };
         let log = match &c.command_log {
             Some(p) => {
                 let path = std::path::Path::new(setup.base_dir.as_str()).join(p);
@@ -143,6 +175,7 @@ impl SimRobot {
             logged_scene: None,
             resolution: c.resolution,
             _claim: claim,
+            controller,
         })
     }
 }
@@ -244,12 +277,18 @@ impl Robot for SimRobot {
             *q += (t - *q).clamp(-self.max_step, self.max_step);
         }
         self.steps += 1;
+        if let Some(c) = self.controller.as_mut() {
+            c.commanded();
+        }
         Ok(())
     }
 
     fn safe_stop(&mut self) -> Result<(), PluginError> {
         // The sim holds position; a real arm would brake here.
         self.record(&serde_json::json!({ "step": self.steps, "safe_stop": true }));
+        if let Some(c) = self.controller.as_mut() {
+            c.stopped();
+        }
         Ok(())
     }
 }

@@ -236,6 +236,83 @@ fn the_robots_controller_stops_the_arm_when_the_console_cannot() {
     assert_eq!(last_by(dir.path()), "controller: the console is gone");
 }
 
+/// The process's memory, kB (`VmRSS`).
+fn rss_kb(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(0)
+}
+
+/// A reader slower than the run (`--json` into a pipe nobody reads) while a
+/// script rewrites a 1 MiB string every tick: an event carries at most 4 KiB
+/// of a written value, so the queue to stdout stays small (past 10,000 events
+/// waiting, display events are dropped and the drop is said: `session/bus.rs`),
+/// and after SIGTERM the process is gone within 2 s, the robot safe-stopped.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
+    use std::io::{BufRead, Read};
+    let dir = plugin_dir(&["sim-aloha"]);
+    session(dir.path(), "", "");
+    let doubling: String = (0..20).map(|_| "<Script code=\"s := s .. s\"/>").collect();
+    std::fs::write(
+        dir.path().join("tree.xml"),
+        format!(
+            r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Sequence>
+            <Script code="s := 'x'"/>{doubling}
+            <ReactiveSequence><Script code="t := s"/><Repeat num_cycles="10"><Sequence><Action ID="SwitchBlenderOn"/><Action ID="SwitchBlenderOff"/></Sequence></Repeat></ReactiveSequence>
+            </Sequence></BehaviorTree></root>"#
+        ),
+    )
+    .unwrap();
+    let mut child = exec(dir.path(), &["--time-scale", "1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut header = String::new();
+    out.read_line(&mut header).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let before = rss_kb(pid);
+    // Nobody reads for 4 s: 200 ticks of 1 MiB writes.
+    std::thread::sleep(Duration::from_secs(4));
+    let after = rss_kb(pid);
+    assert!(
+        after < before + 100_000,
+        "RSS grew from {before} kB to {after} kB while stdout was not read"
+    );
+    signal(&child, "TERM");
+    let t0 = Instant::now();
+    let mut rest = String::new();
+    out.read_to_string(&mut rest).unwrap();
+    let status = child.wait().unwrap();
+    let took = t0.elapsed();
+    assert_eq!(status.code(), Some(143));
+    assert!(
+        took < Duration::from_secs(2),
+        "the process took {took:?} to leave"
+    );
+    let lines: Vec<Value> = rest
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.iter().any(|e| e["event"] == "STOPPED"));
+    let writes: Vec<&Value> = lines
+        .iter()
+        .filter(|e| e["event"] == "BLACKBOARD_WRITE" && e["key"] == "t")
+        .collect();
+    assert!(writes
+        .iter()
+        .all(|e| e["value"].as_str().unwrap_or_default().len() < 4200));
+
+    assert_eq!(motors(dir.path()).last().unwrap()["safe_stop"], true);
+}
+
 /// Signals in a burst (a second and third within the safe stop, as a
 /// supervisor that sends SIGTERM twice) do not skip the safe stop.
 #[cfg(unix)]

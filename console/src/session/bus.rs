@@ -6,7 +6,7 @@
 //! period.
 
 use super::event::Event;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Instant;
 
@@ -39,6 +39,14 @@ pub struct Sequenced {
 enum Tx {
     Complete(mpsc::Sender<Arc<Sequenced>>),
     Display(mpsc::SyncSender<Arc<Sequenced>>),
+    /// Every event, but those `droppable` says are only for display are
+    /// dropped (and counted) while `backlog` events wait already.
+    Lossy {
+        tx: mpsc::Sender<Arc<Sequenced>>,
+        backlog: Arc<AtomicUsize>,
+        bound: usize,
+        droppable: fn(&Event) -> bool,
+    },
 }
 
 struct Subscriber {
@@ -51,12 +59,27 @@ struct Subscriber {
 pub struct Subscription {
     pub rx: mpsc::Receiver<Arc<Sequenced>>,
     dropped: Arc<AtomicU64>,
+    /// A lossy subscription's events waiting, which its reader takes down.
+    backlog: Option<Arc<AtomicUsize>>,
 }
 
 impl Subscription {
     /// Events that did not reach this subscriber because its queue was full.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// The next event, waiting at most `timeout` (a lossy subscription's
+    /// backlog counts it as taken).
+    pub fn recv_timeout(
+        &self,
+        timeout: std::time::Duration,
+    ) -> Result<Arc<Sequenced>, mpsc::RecvTimeoutError> {
+        let r = self.rx.recv_timeout(timeout);
+        if let (Ok(_), Some(b)) = (&r, &self.backlog) {
+            b.fetch_sub(1, Ordering::Relaxed);
+        }
+        r
     }
 }
 
@@ -99,12 +122,48 @@ impl Bus {
         });
     }
 
-    /// Every event, in order (JSON lines, the store).
+    /// Every event, in order (the store, a recording).
     pub fn subscribe_complete(&self, name: &str) -> Subscription {
         let (tx, rx) = mpsc::channel();
         let dropped = Arc::new(AtomicU64::new(0));
         self.add(name, Tx::Complete(tx), dropped.clone());
-        Subscription { rx, dropped }
+        Subscription {
+            rx,
+            dropped,
+            backlog: None,
+        }
+    }
+
+    /// Every event, in order, except that while `bound` of them wait (a
+    /// reader slower than the run: stdout into a slow pipe), those
+    /// `droppable` says are for display only are dropped and counted: the
+    /// queue stays bounded, the control loop never waits, and what matters
+    /// (prompts, outcomes, verdicts, the dialogue) always comes. Read it with
+    /// [`Subscription::recv_timeout`].
+    pub fn subscribe_lossy(
+        &self,
+        name: &str,
+        bound: usize,
+        droppable: fn(&Event) -> bool,
+    ) -> Subscription {
+        let (tx, rx) = mpsc::channel();
+        let dropped = Arc::new(AtomicU64::new(0));
+        let backlog = Arc::new(AtomicUsize::new(0));
+        self.add(
+            name,
+            Tx::Lossy {
+                tx,
+                backlog: backlog.clone(),
+                bound,
+                droppable,
+            },
+            dropped.clone(),
+        );
+        Subscription {
+            rx,
+            dropped,
+            backlog: Some(backlog),
+        }
     }
 
     /// Events for a view: at most `capacity` waiting; past that they are dropped
@@ -113,7 +172,11 @@ impl Bus {
         let (tx, rx) = mpsc::sync_channel(capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));
         self.add(name, Tx::Display(tx), dropped.clone());
-        Subscription { rx, dropped }
+        Subscription {
+            rx,
+            dropped,
+            backlog: None,
+        }
     }
 
     /// Sends `event` to every subscriber, with the session's secrets
@@ -138,6 +201,19 @@ impl Bus {
                 }
                 Err(mpsc::TrySendError::Disconnected(_)) => false,
             },
+            Tx::Lossy {
+                tx,
+                backlog,
+                bound,
+                droppable,
+            } => {
+                if backlog.load(Ordering::Relaxed) >= *bound && droppable(&e.event) {
+                    s.dropped.fetch_add(1, Ordering::Relaxed);
+                    return true;
+                }
+                backlog.fetch_add(1, Ordering::Relaxed);
+                tx.send(e.clone()).is_ok()
+            }
         });
         inner.seq
     }
@@ -164,6 +240,48 @@ impl Bus {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lossy_subscriber_loses_only_display_events_and_counts_them() {
+        let bus = Bus::new();
+        let is_plugin = |e: &Event| matches!(e, Event::Plugin(_));
+        let sub = bus.subscribe_lossy("slow", 3, is_plugin);
+        let plugin = || {
+            Event::Plugin(crate::plugins::PluginEvent {
+                t: 0.0,
+                plugin: "p".into(),
+                instance: Some("i".into()),
+                uid: None,
+                kind: "k".into(),
+                payload: serde_json::Value::Null,
+                seq: 0,
+            })
+        };
+        for _ in 0..10 {
+            bus.emit(plugin());
+        }
+        bus.emit(Event::warning(None, "kept"));
+        bus.emit(Event::warning(None, "kept too"));
+        bus.close();
+        let mut got = Vec::new();
+        while let Ok(e) = sub.recv_timeout(std::time::Duration::from_millis(10)) {
+            got.push(e.event.clone());
+        }
+        assert_eq!(got.len(), 5, "{got:?}");
+        assert_eq!(sub.dropped(), 7);
+        assert!(matches!(got[3], Event::Warning(_)) && matches!(got[4], Event::Warning(_)));
+        // Once read, the backlog makes room again.
+        let bus = Bus::new();
+        let sub = bus.subscribe_lossy("slow", 1, is_plugin);
+        bus.emit(plugin());
+        sub.recv_timeout(std::time::Duration::from_millis(10))
+            .unwrap();
+        bus.emit(plugin());
+        assert!(sub
+            .recv_timeout(std::time::Duration::from_millis(10))
+            .is_ok());
+        assert_eq!(sub.dropped(), 0);
+    }
 
     #[test]
     fn complete_subscribers_get_everything_in_order_and_a_full_display_drops() {

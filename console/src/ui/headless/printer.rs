@@ -57,7 +57,7 @@ impl Printer {
         calls: Option<crate::session::InFlight>,
         on_closed: impl Fn() + Send + 'static,
     ) -> Printer {
-        let sub = bus.subscribe_complete("stdout");
+        let sub = bus.subscribe_lossy("stdout", BACKLOG, display_only);
         let mut progress = match style {
             Style::Readable { .. } => calls.and_then(super::progress::CallLine::on_terminal),
             Style::Json => None,
@@ -67,7 +67,7 @@ impl Printer {
             let mut out = std::io::LineWriter::new(stdout.lock());
             let mut printed = Printed::default();
             loop {
-                let e = match sub.rx.recv_timeout(PROGRESS_TICK) {
+                let e = match sub.recv_timeout(PROGRESS_TICK) {
                     Ok(e) => e,
                     Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
                         if let Some(p) = &mut progress {
@@ -118,6 +118,21 @@ impl Printer {
             if let Some(p) = &mut progress {
                 p.clear();
             }
+            // Said, not silent: what a slow reader did not get, and where it is.
+            let dropped = sub.dropped();
+            if dropped > 0 && printed.write_error.is_none() {
+                let w = Event::warning(
+                    None,
+                    format!(
+                        "stdout was slower than the run: {dropped} display events (transitions, counters, blackboard writes, loop timing, plugin events) were not printed; the session store keeps every one (sessions replay)"
+                    ),
+                );
+                let line = match style {
+                    Style::Json => w.to_json_line(),
+                    Style::Readable { .. } => readable(&w, None, true).unwrap_or_default(),
+                };
+                let _ = writeln!(out, "{line}");
+            }
             let _ = out.flush();
             printed
         });
@@ -131,6 +146,27 @@ impl Printer {
             return Err(OutputError::Write(e));
         }
         Ok(p)
+    }
+}
+
+/// Events waiting for stdout past which display-only ones are dropped.
+const BACKLOG: usize = 10_000;
+
+/// What a reader slower than the run may miss: the tree's per-node detail, the
+/// loop's timing, checkpoints, and plugins' own events. Never a prompt, an
+/// action, a verdict, an alert, a stop, a run's start or end, or the dialogue.
+fn display_only(e: &Event) -> bool {
+    match e {
+        Event::Exec(s) => matches!(
+            s.event,
+            ExecEvent::Node(_)
+                | ExecEvent::Loop { .. }
+                | ExecEvent::Checkpoint { .. }
+                | ExecEvent::StepDone { .. }
+                | ExecEvent::Clamped { .. }
+        ),
+        Event::Plugin(_) => true,
+        _ => false,
     }
 }
 

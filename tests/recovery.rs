@@ -8,7 +8,9 @@
 //! paper's staff fallback and says so.
 
 use moa_console::session::{read_stream, Store};
-use moa_e2e_tests::recovery::{server, server_planning, server_slow_to_repair, session};
+use moa_e2e_tests::recovery::{
+    server, server_planning, server_slow_to_answer, server_slow_to_repair, session,
+};
 use moa_e2e_tests::{console_in, plugin_dir};
 use serde_json::Value;
 use std::path::Path;
@@ -408,6 +410,77 @@ fn a_session_killed_during_a_repair_round_goes_on_at_the_failed_step() {
     assert_eq!(decided["decision"], "accept");
     let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
     assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+}
+
+/// `[recovery] budget_s` bounds the whole round, its questions and the
+/// experts' answers too: a round whose expert takes 2 s under `budget_s = 1`
+/// is not offered (the repair call itself came at once), and the staff
+/// fallback runs.
+#[test]
+fn the_round_budget_bounds_the_whole_round_not_only_the_repair_call() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server_slow_to_answer(std::time::Duration::from_secs(2));
+    let session = session(dir.path(), &server.url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap();
+    std::fs::write(&session, format!("{text}\n[recovery]\nbudget_s = 1\n")).unwrap();
+    let (_, v, _, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
+    let decided = v
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
+    assert_eq!(decided["decision"], "declined", "{decided}");
+    assert!(
+        decided["why"]
+            .as_str()
+            .is_some_and(|w| w.contains("took longer than [recovery] budget_s = 1")),
+        "{decided}"
+    );
+    assert!(v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
+    assert!(
+        !v.iter()
+            .any(|e| e["event"] == "RUN_RESUMED" && e.get("replaced").is_some()),
+        "no repair went in"
+    );
+}
+
+/// `mode = "auto"` does not keep a repair that drops the failed step's action
+/// (the kiwi for the banana) without the operator: with a word on repairs the
+/// operator is asked (and says so), without one it is not offered.
+#[test]
+fn auto_mode_asks_the_operator_for_a_repair_that_drops_the_failed_action() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = auto_session(dir.path(), &server.url);
+    let (_, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    assert!(
+        v.iter().any(|e| e["event"] == "WARNING"
+            && e["message"].as_str().is_some_and(|m| m
+                .contains("recovery.mode = auto does not keep the repair")
+                && m.contains("it drops") && m.contains("PutOneBananaInBlender"))),
+        "{:?}",
+        outline(&v)
+    );
+    let decided = v.iter().find(|e| e["event"] == "RECOVERY_DECIDED").unwrap();
+    assert_eq!(
+        (decided["decision"].as_str(), decided["by"].as_str()),
+        (Some("accept"), Some("operator"))
+    );
+    // No word on repairs: not offered, the staff fallback runs.
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let session = auto_session(dir.path(), &server.url);
+    let (_, v, _, _) = run(dir.path(), &session, "");
+    let decided = v.iter().find(|e| e["event"] == "RECOVERY_DECIDED").unwrap();
+    assert_eq!(decided["decision"], "declined", "{decided}");
+    assert!(v.iter().any(|e| e["event"] == "OPERATOR_ALERT"));
+}
+
+/// The banana-less session with `mode = "auto"`.
+fn auto_session(dir: &Path, url: &str) -> std::path::PathBuf {
+    let session = session(dir, url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap();
+    std::fs::write(&session, format!("{text}\n[recovery]\nmode = \"auto\"\n")).unwrap();
+    session
 }
 
 /// A tree without staff fallbacks: the banana step's precondition fails and

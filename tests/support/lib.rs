@@ -1039,7 +1039,21 @@ pub mod recovery {
         serve(None, delay)
     }
 
+    /// As `server`, but the round's task expert takes `delay` to answer its
+    /// question (the repair itself comes at once).
+    pub fn server_slow_to_answer(delay: Duration) -> ScriptedServer {
+        serve_with(None, Duration::ZERO, delay)
+    }
+
     fn serve(tree: Option<String>, repair_delay: Duration) -> ScriptedServer {
+        serve_with(tree, repair_delay, Duration::ZERO)
+    }
+
+    fn serve_with(
+        tree: Option<String>,
+        repair_delay: Duration,
+        answer_delay: Duration,
+    ) -> ScriptedServer {
         let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
         ScriptedServer::start(Box::new(move |path, body: &Value| {
             let prompt = &super::message_text(&body["messages"][0]["content"]);
@@ -1064,7 +1078,11 @@ pub mod recovery {
             } else if repairing && prompt.contains("You are the Robot Expert") {
                 format!("a) Analysis\nNot about the robot.\nb) Answer\nNONE\nc) Output of questions not answered\n{QUESTION}")
             } else if repairing && prompt.contains("You are the Task Domain Expert") {
-                "a) Analysis\nThe manual allows a kiwi for a banana.\nb) Answer\nQ1: Yes, a kiwi replaces a banana.\nc) Output of questions not answered\nNONE".to_string()
+                return (
+                    200,
+                    completion("a) Analysis\nThe manual allows a kiwi for a banana.\nb) Answer\nQ1: Yes, a kiwi replaces a banana.\nc) Output of questions not answered\nNONE"),
+                    answer_delay,
+                );
             } else if repairing && prompt.contains("Update the behavior tree") {
                 KIWI_STEP.to_string()
             } else {

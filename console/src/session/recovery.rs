@@ -42,8 +42,9 @@ pub struct RecoverySettings {
     pub max_repairs: u32,
     /// Repairs per failing action in a run.
     pub max_per_node: u32,
-    /// Seconds the planner may take for one repair (its questions' answers
-    /// not counted); over it, the repair is not offered.
+    /// Seconds the round may take (the planner's repair, its questions and
+    /// the experts' answers; the operator's own time not counted); over it,
+    /// the repair is not offered.
     pub budget_s: f64,
     /// Send the camera frames the checkers judged the last attempt on with
     /// the repair prompt (JPEG), for a planner model that reads images.
@@ -245,6 +246,17 @@ impl<'r> SessionRecovery<'r> {
         };
         let started = Instant::now();
         let budget = Duration::from_secs_f64(self.settings.budget_s);
+        // The operator's own time is not the planner's.
+        let mut waited = Duration::ZERO;
+        let over = |waited: Duration| -> Result<(), String> {
+            if started.elapsed().saturating_sub(waited) > budget {
+                return Err(format!(
+                    "the repair round took longer than [recovery] budget_s = {}: not offered",
+                    moa_plugin_api::diagnostics::number(self.settings.budget_s)
+                ));
+            }
+            Ok(())
+        };
         let first_turn = ROUND_TURNS * (round + 1);
         let (mut proposal, repairs) = planner
             .repair_failure(
@@ -255,23 +267,20 @@ impl<'r> SessionRecovery<'r> {
                 &mut |_, _| {},
             )
             .map_err(|e| format!("the planner could not repair {}: {e}", failure.path))?;
+        over(waited)?;
         let task = format!("{instruction} (repairing {}: {summary})", failure.path);
         // A session resumed after a crash: the operator's words on this round
         // stand for the same proposals.
         let recorded = runner.recorded_repair_words(round);
         let mut note: Option<String> = None;
         for notes in 0..=MAX_NOTES {
-            if started.elapsed() > budget {
-                return Err(format!(
-                    "the repair took longer than [recovery] budget_s = {}: not offered",
-                    self.settings.budget_s
-                ));
-            }
+            over(waited)?;
             let turn0 = first_turn + notes * (ROUND_TURNS / (MAX_NOTES + 1));
             let mut journal = runner.journal_for_recovery();
             let mut op = RoundOperator {
                 inner: &mut *self.operator,
                 note: note.take(),
+                waited: &mut waited,
             };
             let outcome = Dialogue {
                 planner,
@@ -301,6 +310,7 @@ impl<'r> SessionRecovery<'r> {
                     ))
                 }
             };
+            over(waited)?;
             let (new_doc, text) = self.spliced(&proposal, at, &vocabulary)?;
             let version = runner.record_repaired_tree(turn0, &text)?;
             let path = runner.repaired_tree_path(version);
@@ -322,7 +332,33 @@ impl<'r> SessionRecovery<'r> {
                 .get(notes as usize)
                 .filter(|(v, _, _)| *v == version)
                 .and_then(|(_, d, why)| recorded_choice(d, why.as_deref()));
-            let choice = match (self.settings.mode, said) {
+            // Auto mode keeps only what keeps the failed step's own work.
+            let refusal = match self.settings.mode {
+                RecoveryMode::Auto => crate::bt::parse_document(&proposal, "repair.xml")
+                    .ok()
+                    .and_then(|d| splice::proposed(&d).ok())
+                    .map_or(Some("it does not read".to_string()), |node| {
+                        auto_refusal(&failed, &node, &vocabulary)
+                    }),
+                _ => None,
+            };
+            let asked = match (&refusal, self.operator.decides_repairs()) {
+                (None, _) => self.settings.mode,
+                (Some(why), true) => {
+                    self.warn(format!(
+                        "recovery.mode = auto does not keep the repair of {} (tree v{version}) without the operator: {why}; the operator is asked",
+                        failure.path
+                    ));
+                    RecoveryMode::Ask
+                }
+                (Some(why), false) => {
+                    return Err(format!(
+                        "recovery.mode = auto does not keep the repair of {} without the operator ({why}), and no operator gives a word on repairs: not offered",
+                        failure.path
+                    ))
+                }
+            };
+            let choice = match (asked, said) {
                 (RecoveryMode::Auto, _) => {
                     self.warn(format!(
                         "recovery.mode = auto: the repair of {} (tree v{version}) is taken without asking",
@@ -352,7 +388,7 @@ impl<'r> SessionRecovery<'r> {
                     })
                     .map_err(|e| format!("operator: {e}"))?,
             };
-            let by = if self.settings.mode == RecoveryMode::Auto {
+            let by = if asked == RecoveryMode::Auto {
                 "auto"
             } else {
                 "operator"
@@ -523,18 +559,29 @@ impl Recovery for SessionRecovery<'_> {
 struct RoundOperator<'o> {
     inner: &'o mut dyn SessionOperator,
     note: Option<String>,
+    /// Time spent waiting for the operator, which the round's budget leaves out.
+    waited: &'o mut Duration,
+}
+
+impl RoundOperator<'_> {
+    fn timed<T>(&mut self, ask: impl FnOnce(&mut dyn SessionOperator) -> T) -> T {
+        let t0 = Instant::now();
+        let r = ask(&mut *self.inner);
+        *self.waited += t0.elapsed();
+        r
+    }
 }
 
 impl Operator for RoundOperator<'_> {
     fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
-        self.inner.answer(turn, q)
+        self.timed(|o| o.answer(turn, q))
     }
     fn answer_batch(
         &mut self,
         turn: u32,
         questions: &[Question],
     ) -> Result<Vec<Option<String>>, String> {
-        self.inner.answer_batch(turn, questions)
+        self.timed(|o| o.answer_batch(turn, questions))
     }
     fn answer_batch_live(
         &mut self,
@@ -542,14 +589,78 @@ impl Operator for RoundOperator<'_> {
         questions: &[Question],
         commit: &mut dyn FnMut(usize, &str) -> Result<(), String>,
     ) -> Result<Vec<Option<String>>, String> {
-        self.inner.answer_batch_live(turn, questions, commit)
+        self.timed(|o| o.answer_batch_live(turn, questions, commit))
     }
     fn review_tree(&mut self, _turn: u32, _tree: &str) -> Result<Option<String>, String> {
         Ok(self.note.take())
     }
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
-        self.inner.confirm(turn, proxies)
+        self.timed(|o| o.confirm(turn, proxies))
     }
+}
+
+/// Why `mode = "auto"` does not keep `repair` of `failed` without the
+/// operator, if it does not: it would drop an action or a condition of the
+/// failed step (the one that failed, or the check that verifies it), or make a
+/// result constant (a node that always succeeds or fails, forces a result, or
+/// decides by a script).
+pub fn auto_refusal(
+    failed: &crate::bt::model::Node,
+    repair: &crate::bt::model::Node,
+    vocabulary: &crate::dialogue::planner::Vocabulary,
+) -> Option<String> {
+    use crate::bt::model::Node;
+    fn walk<'n>(n: &'n Node, out: &mut Vec<&'n Node>) {
+        // The planner's trees are shallow; the validator bounds their depth.
+        out.push(n);
+        for c in &n.children {
+            walk(c, out);
+        }
+    }
+    let (mut old, mut new) = (Vec::new(), Vec::new());
+    walk(failed, &mut old);
+    walk(repair, &mut new);
+    let leaf = |n: &Node| vocabulary.action(&n.id).is_some() || vocabulary.has_condition(&n.id);
+    let mut dropped: Vec<&str> = old
+        .iter()
+        .filter(|n| leaf(n) && !new.iter().any(|m| m.id == n.id))
+        .map(|n| n.id.as_str())
+        .collect();
+    dropped.dedup();
+    if !dropped.is_empty() {
+        return Some(format!(
+            "it drops {} of the failed step",
+            dropped.join(", ")
+        ));
+    }
+    const CONSTANT: [&str; 7] = [
+        "AlwaysSuccess",
+        "AlwaysFailure",
+        "ForceSuccess",
+        "ForceFailure",
+        "ScriptCondition",
+        "Script",
+        "SetBlackboard",
+    ];
+    const DECIDING: [&str; 4] = ["_successIf", "_failureIf", "_skipIf", "_while"];
+    for n in &new {
+        let had = |f: &dyn Fn(&&Node) -> bool| old.iter().any(f);
+        if CONSTANT.contains(&n.id.as_str()) && !had(&|m| m.id == n.id) {
+            return Some(format!(
+                "it adds a {} (a result not made by the robot)",
+                n.id
+            ));
+        }
+        if let Some(a) = n.attrs.iter().find(|a| DECIDING.contains(&a.key.as_str())) {
+            if !had(&|m| m.attr(&a.key).is_some()) {
+                return Some(format!(
+                    "it gives {} a {} script (a result not made by the robot)",
+                    n.id, a.key
+                ));
+            }
+        }
+    }
+    None
 }
 
 /// Builds `doc` with inert leaves, for its horizon estimate.
@@ -563,6 +674,63 @@ pub(super) fn inert_tree(doc: &Document) -> Option<crate::bt::engine::Tree> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn node(xml: &str) -> crate::bt::model::Node {
+        let doc = crate::bt::parse_document(
+            &format!(r#"<root BTCPP_format="4"><BehaviorTree ID="R">{xml}</BehaviorTree></root>"#),
+            "r.xml",
+        )
+        .unwrap();
+        splice::proposed(&doc).unwrap()
+    }
+
+    fn vocabulary() -> crate::dialogue::planner::Vocabulary {
+        super::super::config::SessionConfig::parse(
+            "[vocabulary.actions]\nPutOneBananaInBlender = \"b\"\nPutOneKiwiInBlender = \"k\"\n[vocabulary.conditions]\nIsBananaInBlender = \"b\"\nIsKiwiInBlender = \"k\"\n",
+            "s.toml",
+        )
+        .unwrap()
+        .planner_vocabulary()
+        .unwrap()
+    }
+
+    #[test]
+    fn auto_mode_keeps_only_a_repair_that_keeps_the_failed_steps_own_work() {
+        let v = vocabulary();
+        let failed = node(
+            r#"<RetryUntilSuccessful num_attempts="3"><Sequence><Action ID="PutOneBananaInBlender"/><Condition ID="IsBananaInBlender"/></Sequence></RetryUntilSuccessful>"#,
+        );
+        // More attempts at the same action, verified the same way: kept.
+        let more = node(
+            r#"<RetryUntilSuccessful num_attempts="5"><Sequence><Action ID="PutOneBananaInBlender"/><Condition ID="IsBananaInBlender"/></Sequence></RetryUntilSuccessful>"#,
+        );
+        assert_eq!(auto_refusal(&failed, &more, &v), None);
+        for (repair, why) in [
+            (
+                r#"<Sequence><Action ID="PutOneKiwiInBlender"/><Condition ID="IsKiwiInBlender"/></Sequence>"#,
+                "drops PutOneBananaInBlender",
+            ),
+            (
+                r#"<Sequence><Action ID="PutOneBananaInBlender"/></Sequence>"#,
+                "drops IsBananaInBlender",
+            ),
+            (
+                r#"<Sequence><Action ID="PutOneBananaInBlender"/><ForceSuccess><Condition ID="IsBananaInBlender"/></ForceSuccess></Sequence>"#,
+                "adds a ForceSuccess",
+            ),
+            (
+                r#"<Sequence><Action ID="PutOneBananaInBlender"/><Condition ID="IsBananaInBlender" _successIf="true"/></Sequence>"#,
+                "_successIf",
+            ),
+            (
+                r#"<Sequence><AlwaysSuccess/><Action ID="PutOneBananaInBlender"/><Condition ID="IsBananaInBlender"/></Sequence>"#,
+                "adds a AlwaysSuccess",
+            ),
+        ] {
+            let got = auto_refusal(&failed, &node(repair), &v).unwrap_or_default();
+            assert!(got.contains(why), "{repair}: {got}");
+        }
+    }
 
     fn settings(toml_text: &str) -> Result<(), String> {
         let s: RecoverySettings = toml::from_str(toml_text).map_err(|e| e.to_string())?;

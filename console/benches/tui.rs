@@ -58,6 +58,8 @@ fn start_run(app: &mut App) {
         rate_hz: 50.0,
         time_scale: 1.0,
         nodes: Vec::new(),
+        version: 0,
+        continues: None,
     };
     apply(app, &Event::exec(0.0, started));
 }

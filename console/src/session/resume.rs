@@ -110,11 +110,19 @@ pub fn interrupted(events: &[Event]) -> Option<Interrupted> {
     Some(run)
 }
 
+/// An action under way: its ID and where its counters stood (k of n).
+#[derive(Debug)]
+struct UnderWay {
+    id: String,
+    cycle: Option<(i32, i32)>,
+    attempt: Option<(i32, i32)>,
+}
+
 /// What a run did, as far as its events tell.
 #[derive(Debug, Default)]
 struct Done {
-    /// The action under way: its ID and where its counters stood.
-    current: Option<(String, Option<(i32, i32)>, Option<(i32, i32)>)>,
+    /// The action under way.
+    current: Option<UnderWay>,
     /// The action that ended last (not halted).
     last_ended: Option<String>,
     /// The verdict that follows an action's end verifies it.
@@ -130,7 +138,11 @@ impl Done {
             ExecEvent::ActionStarted {
                 id, cycle, attempt, ..
             } => {
-                self.current = Some((id.clone(), *cycle, *attempt));
+                self.current = Some(UnderWay {
+                    id: id.clone(),
+                    cycle: *cycle,
+                    attempt: *attempt,
+                });
                 self.after_action = false;
             }
             // A halted action was under way, not done.
@@ -140,14 +152,15 @@ impl Done {
                 self.last_ended = Some(id.clone());
                 self.after_action = true;
             }
-            ExecEvent::Verdict { id, verdict, .. } => {
-                if std::mem::take(&mut self.after_action) && *verdict == VerdictKind::Holds {
-                    match self.verified.iter_mut().find(|(c, _)| c == id) {
-                        Some((_, n)) => *n += 1,
-                        None => self.verified.push((id.clone(), 1)),
-                    }
+            ExecEvent::Verdict { id, verdict, .. }
+                if std::mem::take(&mut self.after_action) && *verdict == VerdictKind::Holds =>
+            {
+                match self.verified.iter_mut().find(|(c, _)| c == id) {
+                    Some((_, n)) => *n += 1,
+                    None => self.verified.push((id.clone(), 1)),
                 }
             }
+            ExecEvent::Verdict { .. } => self.after_action = false,
             ExecEvent::OperatorAlert { .. } => self.alerts += 1,
             _ => {}
         }
@@ -157,7 +170,7 @@ impl Done {
         let how = if stopped { "stopped" } else { "interrupted" };
         let mut s = format!("{how} at {at:.1} s");
         match (&self.current, &self.last_ended) {
-            (Some((id, cycle, attempt)), _) => {
+            (Some(UnderWay { id, cycle, attempt }), _) => {
                 s += &format!(" in {id}");
                 let of = |what: &str, c: &Option<(i32, i32)>| {
                     c.filter(|(_, n)| *n > 0)

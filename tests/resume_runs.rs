@@ -11,7 +11,9 @@
 #![cfg(unix)]
 
 use moa_console::session::Store;
-use moa_e2e_tests::{console_in, plugin_dir, read_until_event, recovery, smoothie, ScriptedServer};
+use moa_e2e_tests::{
+    console_in, plugin_dir, read_until_event, recovery, smoothie, strawberries_put, ScriptedServer,
+};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -60,6 +62,10 @@ fn named<'a>(v: &'a [Value], name: &'a str) -> impl Iterator<Item = &'a Value> +
 
 /// The first run, in twice real time so that the stop comes mid-motion.
 fn first_run(dir: &Path, session: &Path) -> Child {
+    first_run_with(dir, session, &["--seed", "3"])
+}
+
+fn first_run_with(dir: &Path, session: &Path, extra: &[&str]) -> Child {
     answers(dir, "answers.toml", "");
     console_in(dir)
         .args([
@@ -74,7 +80,8 @@ fn first_run(dir: &Path, session: &Path) -> Child {
             "--answers",
             "answers.toml",
         ])
-        .args(["--time-scale", "2", "--seed", "3"])
+        .args(["--time-scale", "2"])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -104,25 +111,6 @@ fn signal(child: &Child, sig: &str) {
         .status()
         .unwrap();
     assert!(ok.success());
-}
-
-/// How many times a strawberry went into the blender, by the motors' log:
-/// each process starts a fresh simulated world, so every rise counts.
-fn strawberries_put(dir: &Path) -> usize {
-    let log = std::fs::read_to_string(dir.join("motors.jsonl")).unwrap();
-    let mut last = 0u64;
-    let mut rises = 0;
-    for l in log.lines() {
-        let v: Value = serde_json::from_str(l).unwrap();
-        if let Some(scene) = v.get("scene") {
-            let n = scene["blender"]["strawberry"].as_u64().unwrap_or(0);
-            if n > last {
-                rises += (n - last) as usize;
-            }
-            last = n;
-        }
-    }
-    rises
 }
 
 fn resume(dir: &Path, session: &Path, id: &str, answers: &str) -> std::process::Output {
@@ -346,24 +334,7 @@ fn a_resumed_run_keeps_the_first_runs_out_folder() {
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
     let session = session(dir.path(), &server.url);
-    answers(dir.path(), "answers.toml", "");
-    let mut child = console_in(dir.path())
-        .args([
-            "run",
-            &session.display().to_string(),
-            "--json",
-            "--no-record",
-        ])
-        .args([
-            "--instruction",
-            "Make a smoothie",
-            "--answers",
-            "answers.toml",
-        ])
-        .args(["--time-scale", "2", "--out", "kept-plans"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = first_run_with(dir.path(), &session, &["--out", "kept-plans"]);
     let (id, out) = until_second_strawberry(&mut child);
     signal(&child, "-KILL");
     child.wait().unwrap();

@@ -165,14 +165,7 @@ fn the_robots_controller_stops_the_arm_when_the_console_cannot() {
     // kill -9 mid-motion.
     let dir = plugin_dir(&["sim-aloha"]);
     session(dir.path(), "command_timeout_ms = 300,", "");
-    let mut child = exec(dir.path(), &["--time-scale", "1"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    read_until_event(&mut out, "ACTION_STARTED");
-    std::thread::sleep(Duration::from_millis(300));
+    let (mut child, _out) = moving(dir.path());
     signal(&child, "KILL");
     child.wait().unwrap();
     let log = motors(dir.path());
@@ -184,14 +177,7 @@ fn the_robots_controller_stops_the_arm_when_the_console_cannot() {
     // it out; SIGCONT, and a stop then ends the run the console's way.
     let dir = plugin_dir(&["sim-aloha"]);
     session(dir.path(), "command_timeout_ms = 300,", "");
-    let mut child = exec(dir.path(), &["--time-scale", "1"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    read_until_event(&mut out, "ACTION_STARTED");
-    std::thread::sleep(Duration::from_millis(300));
+    let (mut child, mut out) = moving(dir.path());
     signal(&child, "STOP");
     assert_eq!(last_by(dir.path()), "controller: no command for 0.300 s");
     signal(&child, "CONT");
@@ -313,14 +299,9 @@ fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
     assert_eq!(motors(dir.path()).last().unwrap()["safe_stop"], true);
 }
 
-/// Signals in a burst (a second and third within the safe stop, as a
-/// supervisor that sends SIGTERM twice) do not skip the safe stop.
-#[cfg(unix)]
-#[test]
-fn a_burst_of_signals_does_not_skip_the_safe_stop() {
-    let dir = plugin_dir(&["sim-aloha"]);
-    session(dir.path(), "", "");
-    let mut child = exec(dir.path(), &["--time-scale", "1"])
+/// `exec` in real time, some periods into its first action.
+fn moving(dir: &Path) -> (Child, BufReader<std::process::ChildStdout>) {
+    let mut child = exec(dir, &["--time-scale", "1"])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -328,6 +309,17 @@ fn a_burst_of_signals_does_not_skip_the_safe_stop() {
     let mut out = BufReader::new(child.stdout.take().unwrap());
     read_until_event(&mut out, "ACTION_STARTED");
     std::thread::sleep(Duration::from_millis(300));
+    (child, out)
+}
+
+/// Signals in a burst (a second and third within the safe stop, as a
+/// supervisor that sends SIGTERM twice) do not skip the safe stop.
+#[cfg(unix)]
+#[test]
+fn a_burst_of_signals_does_not_skip_the_safe_stop() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    session(dir.path(), "", "");
+    let (mut child, mut out) = moving(dir.path());
     for _ in 0..3 {
         signal(&child, "TERM");
     }

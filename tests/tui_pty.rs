@@ -474,19 +474,11 @@ fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_succes
     assert!(!s.contains("accept the tree?"), "{s}");
     let s = c.quit();
     assert!(s.contains("EXIT=0"), "{s}");
-    let log = std::fs::read_to_string(dir.path().join("motors.jsonl")).unwrap();
-    let (mut last, mut put) = (0, 0);
-    for l in log.lines() {
-        let v: serde_json::Value = serde_json::from_str(l).unwrap();
-        if let Some(n) = v
-            .get("scene")
-            .map(|s| s["blender"]["strawberry"].as_u64().unwrap_or(0))
-        {
-            put += n.saturating_sub(last);
-            last = n;
-        }
-    }
-    assert_eq!(put, 2, "two strawberries in all, none twice");
+    assert_eq!(
+        moa_e2e_tests::strawberries_put(dir.path()),
+        2,
+        "two strawberries in all, none twice"
+    );
 }
 
 /// Waits for the second strawberry (cycle 2 of 2) to start.
@@ -600,17 +592,9 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
     c.wait_for("run ended: SUCCESS");
     let s = c.quit();
     assert!(s.contains("EXIT=0"), "{s}");
-    let log = std::fs::read_to_string(dir.path().join("motors.jsonl")).unwrap();
-    let (mut last, mut put) = (0, 0);
-    for l in log.lines() {
-        let v: serde_json::Value = serde_json::from_str(l).unwrap();
-        if let Some(n) = v
-            .get("scene")
-            .map(|s| s["blender"]["strawberry"].as_u64().unwrap_or(0))
-        {
-            put += n.saturating_sub(last);
-            last = n;
-        }
-    }
-    assert_eq!(put, 2, "two strawberries in all, none twice");
+    assert_eq!(
+        moa_e2e_tests::strawberries_put(dir.path()),
+        2,
+        "two strawberries in all, none twice"
+    );
 }

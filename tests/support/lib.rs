@@ -642,6 +642,24 @@ pub fn plugin_dir(plugins: &[&str]) -> tempfile::TempDir {
     dir
 }
 
+/// How many strawberries went into sim-aloha's blender, by its command log in
+/// `dir` (`motors.jsonl`): each console process starts a fresh simulated
+/// world, so every rise of the jar's count is one put.
+pub fn strawberries_put(dir: &std::path::Path) -> usize {
+    let log = std::fs::read_to_string(dir.join("motors.jsonl")).expect("a command log");
+    let mut last = 0u64;
+    let mut rises = 0;
+    for l in log.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).expect("a JSON line");
+        if let Some(scene) = v.get("scene") {
+            let n = scene["blender"]["strawberry"].as_u64().unwrap_or(0);
+            rises += n.saturating_sub(last) as usize;
+            last = n;
+        }
+    }
+    rises
+}
+
 /// An execution's events as JSON objects, and its summary.
 pub struct ExecRun {
     pub events: Vec<serde_json::Value>,

@@ -313,19 +313,7 @@ impl Dialogue<'_> {
                 let n = n.map_err(DialogueError::Operator)?;
                 if n.is_none() && self.operator.reviews_trees() {
                     // "Keep it", recorded as an empty note: asked once.
-                    self.record(DialogueEvent::Question {
-                        turn,
-                        label: revise.label.clone(),
-                        text: revise.text.clone(),
-                        allowed: None,
-                    })?;
-                    self.record(DialogueEvent::Answer {
-                        turn,
-                        label: revise.label.clone(),
-                        by: By::Operator.as_str().to_string(),
-                        text: String::new(),
-                        status: AnswerStatus::Given,
-                    })?;
+                    self.record_review(turn, &revise, "")?;
                 }
                 n
             }
@@ -340,6 +328,23 @@ impl Dialogue<'_> {
             );
             return Ok(None);
         }
+        self.record_review(turn, &revise, &note)?;
+        // Not a planner question: ρ counts only those.
+        Ok(Some(vec![Answered {
+            question: revise,
+            by: By::Operator,
+            text: note,
+        }]))
+    }
+
+    /// The operator's word on the planned tree, as their answer to REVISE:
+    /// a note for another round, or empty to keep it.
+    fn record_review(
+        &mut self,
+        turn: u32,
+        revise: &Question,
+        text: &str,
+    ) -> Result<(), DialogueError> {
         self.record(DialogueEvent::Question {
             turn,
             label: revise.label.clone(),
@@ -350,15 +355,9 @@ impl Dialogue<'_> {
             turn,
             label: revise.label.clone(),
             by: By::Operator.as_str().to_string(),
-            text: note.clone(),
+            text: text.to_string(),
             status: AnswerStatus::Given,
-        })?;
-        // Not a planner question: ρ counts only those.
-        Ok(Some(vec![Answered {
-            question: revise,
-            by: By::Operator,
-            text: note,
-        }]))
+        })
     }
 
     /// One turn of questions: recorded, passed down the cascade, the proxy

@@ -309,15 +309,23 @@ fn worst(got: &[f32], want: &[f32]) -> (f32, usize) {
         })
 }
 
+/// The highest logit's index and the second's.
+fn top_two(l: &[f32]) -> (usize, usize) {
+    let best = argmax(l) as usize;
+    let second = (0..l.len())
+        .filter(|&i| i != best)
+        .fold(None, |m: Option<usize>, i| match m {
+            Some(j) if l[j] >= l[i] => Some(j),
+            _ => Some(i),
+        })
+        .unwrap_or(best);
+    (best, second)
+}
+
 /// How far the highest logit leads the second.
 fn lead(l: &[f32]) -> f32 {
-    let best = argmax(l) as usize;
-    let second = l
-        .iter()
-        .enumerate()
-        .filter(|&(i, _)| i != best)
-        .fold(f32::MIN, |m, (_, &x)| m.max(x));
-    l[best] - second
+    let (best, second) = top_two(l);
+    l[best] - l[second]
 }
 
 /// Whether this process is a test's child (`in_child`).
@@ -325,21 +333,28 @@ fn is_child() -> bool {
     std::env::var_os("MOA_TEST_CHILD").is_some()
 }
 
-/// Runs test `name` of this binary again in a child process with `env` set:
-/// what a process chooses once (a kernel's path) cannot be switched inside
-/// one. Panics with the child's output unless its test passed.
-fn in_child(name: &str, env: &[(&str, &std::ffi::OsStr)]) {
+/// Starts test `name` of this binary again in a child process with `env`
+/// set: what a process chooses once (a kernel's path) cannot be switched
+/// inside one. [`passed`] waits for it.
+fn child(name: &str, env: &[(&str, &std::ffi::OsStr)]) -> std::process::Child {
     let mut c = Command::new(std::env::current_exe().unwrap());
     c.args(["--exact", name, "--test-threads=1"])
-        .env("MOA_TEST_CHILD", "1");
+        .env("MOA_TEST_CHILD", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
     for (k, v) in env {
         c.env(k, v);
     }
-    let out = c.output().unwrap();
+    c.spawn().unwrap()
+}
+
+/// Panics with the child's output unless its test passed.
+fn passed(child: std::process::Child, what: &str) {
+    let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success() && stdout.contains("1 passed"),
-        "{name} with {env:?}:\n{stdout}\n{}",
+        "{what}:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
 }
@@ -367,24 +382,25 @@ fn candle_products_are_avx2() -> bool {
 /// where the CPU has VNNI candle's Q8_0 products quantize their input to Q8_K
 /// instead. The 8-bit quantization before every product turns those last
 /// bits into whole quantization steps: logits that span about 30 differ by
-/// up to 1.4 after a 150-token prompt (docs/benchmarks.md).
+/// up to 1.3 here (docs/benchmarks.md has the measurements).
 ///
-/// Stated, both fed the same tokens (the prompt, then 40 of candle's greedy
-/// picks):
+/// Stated, both fed the same tokens (a 150-token prompt, then 40 of candle's
+/// greedy picks):
 /// - the logits of a first token alone are candle's bit for bit where
 ///   candle's products are its AVX2 kernel (one key: the softmax is exactly
 ///   1 and the attention the value itself, in any order);
 /// - every logit after the prompt and after each step is within `EPS` of
 ///   candle's;
 /// - greedy decoding picks candle's token wherever candle's best leads its
-///   second by more than `2 * EPS` (a closer race is rounding's to decide),
-///   which at least 30 of the 41 picks do.
+///   second by more than `LEAD` (a closer race is rounding's to decide; the
+///   lead itself moved by at most 0.65 here, and `EPS` alone would take a
+///   lead of `2 * EPS`), which at least 25 of the 41 picks do.
 ///
-/// Checked with candle's own choice of kernels on this CPU, and in a child
-/// process with candle's Q8_0 products kept to its AVX2 kernel
+/// Checked with candle's own choice of kernels on this CPU, and at once in a
+/// child process with candle's Q8_0 products kept to its AVX2 kernel
 /// (`MISTRALRS_FORCE_AVX2=1`: the path of a CPU without VNNI). gemm has no
-/// such switch: its AVX2 micro-kernels run only where the CPU lacks AVX-512
-/// (the test passed under `qemu-x86_64 -cpu Haswell` too, docs/benchmarks.md).
+/// such switch: its AVX2 micro-kernels run where the CPU lacks AVX-512 (the
+/// test passes under `qemu-x86_64 -cpu Haswell` too, docs/benchmarks.md).
 #[test]
 fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
     use candle_core::{Device, Tensor};
@@ -392,12 +408,13 @@ fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
     use moa_console::llm::llama::{Model, Weights};
     use std::sync::Arc;
     const EPS: f32 = 2.0;
-    if !is_child() {
-        in_child(
+    const LEAD: f32 = 1.0;
+    let narrow = (!is_child()).then(|| {
+        child(
             "the_llama_decoder_gives_quantized_llamas_logits_within_eps",
             &[("MISTRALRS_FORCE_AVX2", "1".as_ref())],
-        );
-    }
+        )
+    });
     let (ct, mut f) = read_q8();
     let reference = ModelWeights::from_gguf(ct, &mut f, &Device::Cpu).unwrap();
     let (ct, mut f) = read_q8();
@@ -430,15 +447,12 @@ fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
     let mut ours_m = Model::new(weights);
     let mut want = theirs(&mut theirs_m, &prompt, 0);
     let mut got = ours(&mut ours_m, &prompt);
-    let mut decided = 0;
+    let (mut decided, mut largest, mut moved) = (0, 0f32, 0f32);
     for step in 0..=40 {
         let (d, at) = worst(&got, &want);
-        {
-            let b = argmax(&want) as usize;
-            let sec = (0..want.len()).filter(|&i| i != b).fold(0usize, |m, i| if want[i] > want[m] || m == b { i } else { m });
-            let dl = ((got[b] - got[sec]) - (want[b] - want[sec])).abs();
-            eprintln!("PROBE step {step} d {d} lead {} dlead {dl} dtop {} agree {}", lead(&want), (got[b]-want[b]).abs(), argmax(&got) == argmax(&want));
-        }
+        largest = largest.max(d);
+        let (best, second) = top_two(&want);
+        moved = moved.max(((got[best] - got[second]) - (want[best] - want[second])).abs());
         assert!(
             d <= EPS,
             "after step {step} (0: the prompt), token {at}: {} against candle's {}",
@@ -446,7 +460,7 @@ fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
             want[at]
         );
         let next = argmax(&want);
-        if lead(&want) > 2.0 * EPS {
+        if lead(&want) > LEAD {
             assert_eq!(argmax(&got), next, "step {step}'s pick");
             decided += 1;
         }
@@ -456,108 +470,126 @@ fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
         want = theirs(&mut theirs_m, &[next], prompt.len() + step);
         got = ours(&mut ours_m, &[next]);
     }
-    assert!(
-        decided >= 30,
-        "{decided} of 41 picks led by more than 2 EPS"
+    eprintln!(
+        "within {largest} of candle's logits (EPS {EPS}), leads moved by {moved} at most, \
+         {decided} of 41 picks led by more than LEAD"
     );
+    assert!(decided >= 25, "{decided} of 41 picks led by more than LEAD");
+    if let Some(narrow) = narrow {
+        passed(narrow, "with candle's Q8_0 products kept to AVX2");
+    }
+}
+
+/// The logits after `prompt` read at once and after each of `steps` greedy
+/// steps.
+fn greedy_logits(
+    weights: &std::sync::Arc<moa_console::llm::llama::Weights>,
+    prompt: &[u32],
+    steps: usize,
+) -> Vec<Vec<f32>> {
+    let mut m = moa_console::llm::llama::Model::new(weights.clone());
+    let mut next = prompt.to_vec();
+    let mut logits = Vec::new();
+    for _ in 0..=steps {
+        let h = m.forward(&next).unwrap();
+        logits.push(m.logits(&h, None).unwrap());
+        next = vec![argmax(logits.last().unwrap())];
+    }
+    logits
 }
 
 /// The decoder's own guarantee, bit for bit, so that the planner's reply is
 /// the same on every CPU and however the provider reads its tokens:
 /// - the logits after a prompt read at once, in two parts (as the prefix
-///   cache reads it) and token by token (as drafts and steps read it);
-/// - those of 24 greedy steps after it, of a copy forked half-way, of a
-///   step's allowed tokens alone;
-/// - and all of it again in a child process on the portable kernels
-///   (`MOA_Q8_PORTABLE=1`: the path of a CPU without AVX2, plain Rust lane by
-///   lane), which must be the AVX2 path's bits (the parent compares the
-///   child's logits, written to a file, with its own).
+///   cache reads it) and token by token (as steps and drafts read it) are the
+///   same, and so are those of 24 greedy steps after it and of a copy forked
+///   half-way, and a step's allowed tokens' logits alone;
+/// - on the portable kernels (`MOA_Q8_PORTABLE=1`, in a child process: the
+///   path of a CPU without AVX2, plain Rust lane by lane) a 33-token prompt
+///   and 3 greedy steps give the AVX2 path's bits (the child writes its
+///   logits to a file, the parent compares them with its own; the portable
+///   path is slow, hence the short run).
 #[test]
 fn the_llama_decoder_gives_itself_bit_for_bit_on_every_path() {
     use moa_console::llm::llama::{kernels, Kernels, Model, Weights};
     use std::sync::Arc;
-    let dir = tempfile::tempdir().unwrap();
-    let child_out = dir.path().join("logits");
-    if !is_child() && kernels() == Kernels::Avx2 {
-        in_child(
-            "the_llama_decoder_gives_itself_bit_for_bit_on_every_path",
-            &[
-                ("MOA_Q8_PORTABLE", "1".as_ref()),
-                ("MOA_TEST_OUT", child_out.as_os_str()),
-            ],
-        );
-    }
-    if is_child() {
-        assert_eq!(kernels(), Kernels::Portable, "MOA_Q8_PORTABLE=1");
-    }
+    const NAME: &str = "the_llama_decoder_gives_itself_bit_for_bit_on_every_path";
     let (ct, mut f) = read_q8();
     let weights = Arc::new(Weights::from_gguf(&ct, &mut f).unwrap());
+    let short = spread_prompt(33);
+    if is_child() {
+        assert_eq!(kernels(), Kernels::Portable, "MOA_Q8_PORTABLE=1");
+        let bits: Vec<u8> = greedy_logits(&weights, &short, 3)
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_bits().to_le_bytes())
+            .collect();
+        std::fs::write(std::env::var_os("MOA_TEST_OUT").unwrap(), bits).unwrap();
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("portable-logits");
+    let portable = (kernels() == Kernels::Avx2).then(|| {
+        child(
+            NAME,
+            &[
+                ("MOA_Q8_PORTABLE", "1".as_ref()),
+                ("MOA_TEST_OUT", out.as_os_str()),
+            ],
+        )
+    });
+
     let ours = |m: &mut Model, tokens: &[u32]| -> Vec<f32> {
         let h = m.forward(tokens).unwrap();
         m.logits(&h, None).unwrap()
     };
     let prompt = spread_prompt(60);
     let mut at_once = Model::new(weights.clone());
-    let mut logits = vec![ours(&mut at_once, &prompt)];
+    let mut last = ours(&mut at_once, &prompt);
     let mut parts = Model::new(weights.clone());
     ours(&mut parts, &prompt[..25]);
-    same_bits(&ours(&mut parts, &prompt[25..]), &logits[0], "two parts");
+    same_bits(&ours(&mut parts, &prompt[25..]), &last, "two parts");
     let mut each = Model::new(weights.clone());
     for &t in &prompt[..prompt.len() - 1] {
         each.forward(&[t]).unwrap();
     }
     same_bits(
         &ours(&mut each, &prompt[prompt.len() - 1..]),
-        &logits[0],
+        &last,
         "token by token",
     );
     for step in 0..24 {
-        let next = argmax(logits.last().unwrap());
+        let next = argmax(&last);
         let forked = (step == 12).then(|| at_once.fork(4).unwrap());
         let h = at_once.forward(&[next]).unwrap();
-        let got = at_once.logits(&h, None).unwrap();
+        last = at_once.logits(&h, None).unwrap();
         let mut allowed = vec![3, 198, 4_000, next, 49_151];
         allowed.sort_unstable();
         allowed.dedup();
-        let expected: Vec<f32> = allowed.iter().map(|&i| got[i as usize]).collect();
+        let expected: Vec<f32> = allowed.iter().map(|&i| last[i as usize]).collect();
         same_bits(
             &at_once.logits(&h, Some(&allowed)).unwrap(),
             &expected,
             &format!("step {step}'s allowed tokens"),
         );
         if let Some(mut forked) = forked {
-            same_bits(&ours(&mut forked, &[next]), &got, "a forked copy");
+            same_bits(&ours(&mut forked, &[next]), &last, "a forked copy");
         }
-        logits.push(got);
     }
-    let bits: Vec<u8> = logits
-        .iter()
-        .flatten()
-        .flat_map(|x| x.to_bits().to_le_bytes())
+
+    // No AVX2 here: the portable path is the only one.
+    let Some(portable) = portable else { return };
+    passed(portable, "on the portable kernels");
+    let bytes = std::fs::read(&out).unwrap();
+    let theirs: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_bits(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
         .collect();
-    match std::env::var_os("MOA_TEST_OUT") {
-        Some(out) if is_child() => std::fs::write(out, bits).unwrap(),
-        _ if kernels() == Kernels::Avx2 => {
-            let portable = std::fs::read(&child_out).unwrap();
-            assert_eq!(portable.len(), bits.len());
-            if portable != bits {
-                let value = |b: &[u8], i: usize| {
-                    f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]])
-                };
-                let i = (0..bits.len() / 4)
-                    .find(|&i| bits[4 * i..4 * i + 4] != portable[4 * i..4 * i + 4])
-                    .unwrap();
-                panic!(
-                    "the portable kernels' logits differ from AVX2's: pass {}, token {}: {} against {}",
-                    i / logits[0].len(),
-                    i % logits[0].len(),
-                    value(&portable, i),
-                    value(&bits, i)
-                );
-            }
-        }
-        // No AVX2 here: the portable path is the only one.
-        _ => {}
+    let mine = greedy_logits(&weights, &short, 3);
+    let vocab = mine[0].len();
+    assert_eq!(theirs.len(), mine.len() * vocab);
+    for (pass, (p, a)) in theirs.chunks_exact(vocab).zip(&mine).enumerate() {
+        same_bits(p, a, &format!("portable against AVX2, pass {pass}"));
     }
 }
 

@@ -1,75 +1,90 @@
-//! The llama decoder the embedded planner runs (SmolLM2 is one), over candle's
-//! kernels, shaped for decoding one token at a time on a small CPU:
+//! The llama decoder the embedded planner runs (SmolLM2 is one), shaped for
+//! decoding one token at a time on a small CPU, and giving the same bits on
+//! every CPU:
 //!
 //! - the quantized matmuls that read the same input run as one (q, k and v;
 //!   gate and up), so each step has fewer parallel regions to start and join;
-//! - the KV cache is written in place, each KV head once per query head that
-//!   reads it, so a step neither concatenates the cache anew nor repeats it
-//!   per query head: it reads it where it lies;
+//! - the Q8_0 products are `moa_q8`'s, which read a weight row once for all
+//!   the rows of the input (a prompt, a drafted run of tokens), and the
+//!   attention is `moa_q8::attention`'s, over a KV cache written in place
+//!   (each KV head once, read by the query heads that share it);
 //! - a constrained step asks for the logits of the tokens the grammar allows
 //!   only, which for most steps is a few rows of the 49,152-row output matrix;
-//! - the Q8_0 products are `moa_q8`'s, which read a weight row once for all
-//!   the rows of the input (a prompt, a drafted run of tokens);
 //! - [`Model::forward_each`] reads a drafted run of tokens in one pass, each
 //!   token attending as its own step would (the embedded provider keeps the
 //!   run while greedy decoding picks it, [`Model::truncate`] forgets the rest).
 //!
-//! Every element is computed by the same candle kernel on the same operands,
-//! laid out alike, as in `candle_transformers::models::quantized_llama` (a
-//! quantized row's dot product does not depend on the rows beside it; each
-//! head's attention is the same matrix product). That matters more than it
-//! seems: the activations are quantized to 8 bits before each matmul, so a
-//! difference in the last bit of an attention score (grouping the query heads
-//! of a KV head into one product gives one) can move a value across a rounding
-//! step and the logits by tenths a few tokens later. So greedy decoding picks
-//! the same tokens; `tests/plan_embedded.rs` compares the logits bit for bit.
+//! The same bits on every CPU, because the planner's reply must not depend on
+//! the machine: the activations are quantized to 8 bits before each matmul, so
+//! a difference in the last bit of an attention score can move a value across
+//! a rounding step, the logits by tenths a few tokens later, and at a near tie
+//! the token greedy decoding picks. candle's own kernels are not that: its f32
+//! matmuls go through `gemm`, which picks AVX-512 or AVX2 micro-kernels at run
+//! time (with other summation orders) and blocks long sums by the cache's
+//! size, and its Q8_0 product takes another kernel on CPUs with VNNI. So the
+//! products and the attention here are `moa_q8`'s (one fixed order of
+//! operations, an AVX2 path and a portable one with the same bits); what is
+//! left of candle (the norms, SiLU, the residual sums) is element-wise or
+//! sums in a fixed order, the same on every CPU. The transcendental functions
+//! (`exp` in the softmax and SiLU, `sin` and `cos` of the rotary tables) are
+//! the C library's: glibc picks the same code for them on every CPU with FMA,
+//! which every CPU with AVX2 has.
+//!
+//! The arithmetic is `candle_transformers::models::quantized_llama`'s, not its
+//! bits: the same products (moa-q8's are candle's AVX2 Q8_0 kernel bit for
+//! bit), norms, rotations and softmax, but attention's sums in moa-q8's order.
+//! `tests/plan_embedded.rs` states what is bit for bit (the decoder against
+//! itself: forced onto the portable kernels, a prompt at once or in parts or
+//! token by token, a fork, a draft) and what within a tolerance (against
+//! `quantized_llama`, whose arithmetic is the CPU's: the logits within ε, the
+//! same greedy tokens).
 
 use candle_core::quantized::{gguf_file, GgmlDType, QMatMul, QStorage, QTensor};
 use candle_core::{DType, Device, IndexOp, Module, Result, Tensor};
+use moa_q8::attention::KvCache;
 use std::borrow::Cow;
 use std::sync::Arc;
+
+/// The kernels' path in this process (AVX2 or portable, the same bits):
+/// `MOA_Q8_PORTABLE=1` forces the portable one, as on a CPU without AVX2.
+pub use moa_q8::{kernels, Kernels};
 
 /// Positions the rotary tables cover: the longest prompt and reply together.
 pub const MAX_POSITIONS: usize = 4096;
 
-/// A quantized weight matrix: ours where it is Q8_0 and the CPU has AVX2
-/// (`moa_q8`: the weights read once for all the input's rows, the same bits),
-/// else candle's.
+/// A quantized weight matrix: ours where it is Q8_0 (`moa_q8`: the weights
+/// read once for all the input's rows, the same bits on every CPU), else
+/// candle's.
 enum Linear {
     Q8(moa_q8::Q8Matrix),
-    Candle(QMatMul),
+    Candle(QMatMul, usize),
 }
 
 impl Linear {
     fn new(t: QTensor) -> Result<Linear> {
+        let (rows, cols) = t.shape().dims2()?;
         if t.dtype() == GgmlDType::Q8_0 {
-            let (rows, cols) = t.shape().dims2()?;
             if let Some(m) = moa_q8::Q8Matrix::new(t.data()?.into_owned(), rows, cols) {
                 return Ok(Linear::Q8(m));
             }
         }
-        Ok(Linear::Candle(QMatMul::from_qtensor(t)?))
+        Ok(Linear::Candle(QMatMul::from_qtensor(t)?, cols))
     }
 
-    /// `x` (`[.., cols]`) times the matrix transposed: `[.., rows]`.
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+    /// `x` (`m` rows of `cols` values) times the matrix transposed: `m` rows
+    /// of the matrix's row count.
+    fn forward(&self, x: &[f32], m: usize) -> Result<Vec<f32>> {
         match self {
-            Linear::Candle(m) => m.forward(x),
-            Linear::Q8(m) => {
-                let dims = x.dims().to_vec();
-                let m_rows = x.elem_count() / m.cols();
-                let lhs = x.flatten_all()?.to_vec1::<f32>()?;
-                let out = m.matmul(&lhs, m_rows).ok_or_else(|| {
-                    candle_core::Error::Msg(format!(
-                        "a product of {dims:?} with a matrix of {} columns",
-                        m.cols()
-                    ))
-                })?;
-                let mut shape = dims;
-                if let Some(last) = shape.last_mut() {
-                    *last = m.rows();
-                }
-                Tensor::from_vec(out, shape, &Device::Cpu)
+            Linear::Q8(q) => q.matmul(x, m).ok_or_else(|| {
+                candle_core::Error::Msg(format!(
+                    "a product of {} values in {m} rows with a matrix of {} columns",
+                    x.len(),
+                    q.cols()
+                ))
+            }),
+            Linear::Candle(q, cols) => {
+                let x = Tensor::from_slice(x, (m, *cols), &Device::Cpu)?;
+                q.forward(&x)?.flatten_all()?.to_vec1::<f32>()
             }
         }
     }
@@ -105,22 +120,27 @@ impl Projections {
         })
     }
 
-    /// Each part's output for `x`.
-    fn forward(&self, x: &Tensor) -> Result<Vec<Tensor>> {
+    /// Each part's output for `x` (`m` rows), `m` rows of the part's width.
+    fn forward(&self, x: &[f32], m: usize) -> Result<Vec<Vec<f32>>> {
         let Some(fused) = &self.fused else {
-            return self.parts.iter().map(|p| p.forward(x)).collect();
+            return self.parts.iter().map(|p| p.forward(x, m)).collect();
         };
-        let all = fused.forward(x)?;
-        let last = all.rank() - 1;
+        let all = fused.forward(x, m)?;
+        let total: usize = self.widths.iter().sum();
         let mut at = 0;
-        self.widths
+        Ok(self
+            .widths
             .iter()
             .map(|&w| {
-                let part = all.narrow(last, at, w);
+                let part = all
+                    .chunks_exact(total)
+                    .flat_map(|row| &row[at..at + w])
+                    .copied()
+                    .collect();
                 at += w;
                 part
             })
-            .collect()
+            .collect())
     }
 }
 
@@ -173,7 +193,7 @@ pub struct Weights {
     embeddings: Tensor,
     layers: Vec<Layer>,
     norm: Tensor,
-    output: QMatMul,
+    output: Linear,
     output_rows: Option<OutputRows>,
     hidden: usize,
     vocab: usize,
@@ -181,9 +201,10 @@ pub struct Weights {
     n_kv_head: usize,
     head_dim: usize,
     eps: f32,
-    cos: Tensor,
-    sin: Tensor,
-    neg_inf: Tensor,
+    /// cos and sin of every position's rotation angles, `[MAX_POSITIONS]
+    /// [head_dim / 2]`.
+    cos: Vec<f32>,
+    sin: Vec<f32>,
 }
 
 impl Weights {
@@ -227,7 +248,10 @@ impl Weights {
             candle_core::bail!("{n_head} heads over {n_kv_head} KV heads of {hidden} values");
         }
         let head_dim = hidden / n_head;
-        let (cos, sin) = rotary_tables(rope_dim, freq_base)?;
+        if rope_dim != head_dim || !head_dim.is_multiple_of(2) {
+            candle_core::bail!("rotary embeddings of {rope_dim} values on heads of {head_dim}");
+        }
+        let (cos, sin) = rotary_tables(rope_dim, freq_base);
         let mut tensor = |name: &str| ct.tensor(reader, name, device);
         let embeddings_q = tensor("token_embd.weight")?;
         let embeddings = embeddings_q.dequantize(device)?;
@@ -242,7 +266,7 @@ impl Weights {
                 dtype,
             }),
         };
-        let output = QMatMul::from_qtensor(output_q)?;
+        let output = Linear::new(output_q)?;
         let mut layers = Vec::with_capacity(blocks);
         for i in 0..blocks {
             let mut w = |name: &str| tensor(&format!("blk.{i}.{name}.weight"));
@@ -269,7 +293,6 @@ impl Weights {
             eps,
             cos,
             sin,
-            neg_inf: Tensor::new(f32::NEG_INFINITY, device)?,
         })
     }
 
@@ -278,41 +301,22 @@ impl Weights {
     }
 }
 
-/// cos and sin of every position's rotation angles, `[MAX_POSITIONS, dim / 2]`.
-fn rotary_tables(dim: usize, freq_base: f32) -> Result<(Tensor, Tensor)> {
+/// cos and sin of every position's rotation angles, `[MAX_POSITIONS][dim /
+/// 2]`: the angle of position `p` and pair `i` is `p * theta_i` rounded once
+/// to f32 (what candle's `[p] x [theta]` matmul of depth one gives).
+fn rotary_tables(dim: usize, freq_base: f32) -> (Vec<f32>, Vec<f32>) {
     let theta: Vec<f32> = (0..dim)
         .step_by(2)
         .map(|i| 1f32 / freq_base.powf(i as f32 / dim as f32))
         .collect();
-    let n = theta.len();
-    let theta = Tensor::new(theta.as_slice(), &Device::Cpu)?;
-    let angles = Tensor::arange(0, MAX_POSITIONS as u32, &Device::Cpu)?
-        .to_dtype(DType::F32)?
-        .reshape((MAX_POSITIONS, 1))?
-        .matmul(&theta.reshape((1, n))?)?;
-    Ok((angles.cos()?, angles.sin()?))
-}
-
-/// How a pass's tokens attend: the prompt's in one masked product, a
-/// draft's one token at a time.
-#[derive(Clone, Copy)]
-enum Attention {
-    Masked,
-    PerToken,
-}
-
-/// One layer's keys and values, `[1, n_head, capacity, head_dim]` (each KV
-/// head repeated for the query heads that read it), of which the first `len`
-/// positions are written.
-struct Cache {
-    k: Tensor,
-    v: Tensor,
+    let angles = (0..MAX_POSITIONS).flat_map(|p| theta.iter().map(move |&t| p as f32 * t));
+    angles.map(|a| (a.cos(), a.sin())).unzip()
 }
 
 /// A model at a position: the shared weights and its own KV cache.
 pub struct Model {
     w: Arc<Weights>,
-    cache: Vec<Cache>,
+    cache: Vec<KvCache>,
     capacity: usize,
     len: usize,
 }
@@ -339,32 +343,25 @@ impl Model {
     /// A copy with its own cache (written in place, so copies must not share
     /// it), with room for `room` positions after those read.
     pub fn fork(&self, room: usize) -> Result<Model> {
-        self.with_capacity((self.len + room).min(MAX_POSITIONS))
+        Ok(self.with_capacity((self.len + room).min(MAX_POSITIONS)))
     }
 
     /// A copy whose cache holds `capacity` positions (at least those read).
-    fn with_capacity(&self, capacity: usize) -> Result<Model> {
+    fn with_capacity(&self, capacity: usize) -> Model {
         let capacity = capacity.max(self.len);
         let w = &self.w;
-        let shape = (1, w.n_head, capacity, w.head_dim);
         let cache = (0..w.layers.len())
-            .map(|i| {
-                let k = Tensor::zeros(shape, DType::F32, &Device::Cpu)?;
-                let v = Tensor::zeros(shape, DType::F32, &Device::Cpu)?;
-                if self.len > 0 {
-                    let old = &self.cache[i];
-                    k.slice_set(&old.k.narrow(2, 0, self.len)?.contiguous()?, 2, 0)?;
-                    v.slice_set(&old.v.narrow(2, 0, self.len)?.contiguous()?, 2, 0)?;
-                }
-                Ok(Cache { k, v })
+            .map(|i| match self.cache.get(i) {
+                Some(c) => c.resized(self.len, capacity),
+                None => KvCache::new(w.n_kv_head, w.head_dim, capacity),
             })
-            .collect::<Result<_>>()?;
-        Ok(Model {
+            .collect();
+        Model {
             w: self.w.clone(),
             cache,
             capacity,
             len: self.len,
-        })
+        }
     }
 
     /// Room for `more` positions after those read: the cache grows by doubling.
@@ -375,9 +372,9 @@ impl Model {
                 "{need} positions are more than the model's {MAX_POSITIONS} (a shorter prompt or a lower max_tokens)"
             );
         }
-        if need > self.capacity {
+        if need > self.capacity || self.cache.len() != self.w.layers.len() {
             let capacity = need.max(self.capacity * 2).min(MAX_POSITIONS);
-            *self = self.with_capacity(capacity)?;
+            *self = self.with_capacity(capacity);
         }
         Ok(())
     }
@@ -385,16 +382,17 @@ impl Model {
     /// Reads `tokens` after the positions read so far; the hidden state after
     /// the last of them, normalised, `[1, hidden]`: [`Model::logits`] of it.
     pub fn forward(&mut self, tokens: &[u32]) -> Result<Tensor> {
-        let x = self.read(tokens, Attention::Masked)?;
+        let x = self.read(tokens)?;
         x.i((.., tokens.len() - 1, ..))
     }
 
     /// Reads `tokens` as if one step each (the same bits as `forward` of one
-    /// token after another, each reading only the keys before it), in one
-    /// pass over the weights; the normalised hidden state after each of them.
-    /// What a drafted run of tokens is verified with.
+    /// token after another: each token attends to the keys up to its own,
+    /// whatever is read beside it), in one pass over the weights; the
+    /// normalised hidden state after each of them. What a drafted run of
+    /// tokens is verified with.
     pub fn forward_each(&mut self, tokens: &[u32]) -> Result<Vec<Tensor>> {
-        let x = self.read(tokens, Attention::PerToken)?;
+        let x = self.read(tokens)?;
         (0..tokens.len()).map(|i| x.i((.., i, ..))).collect()
     }
 
@@ -405,7 +403,7 @@ impl Model {
     }
 
     /// The normalised hidden states after `tokens`, `[1, t, hidden]`.
-    fn read(&mut self, tokens: &[u32], how: Attention) -> Result<Tensor> {
+    fn read(&mut self, tokens: &[u32]) -> Result<Tensor> {
         let t = tokens.len();
         if t == 0 {
             candle_core::bail!("no tokens to read");
@@ -418,82 +416,23 @@ impl Model {
             .embeddings
             .index_select(&ids, 0)?
             .reshape((1, t, w.hidden))?;
-        let how = match how {
-            Attention::Masked if t > 1 => Some(causal_mask(t, pos)?),
-            _ => None,
-        };
-        for (layer, cache) in w.layers.iter().zip(&self.cache) {
+        for (layer, cache) in w.layers.iter().zip(self.cache.iter_mut()) {
             let h = candle_nn::ops::rms_norm(&x, &layer.attn_norm, w.eps)?;
-            let attn = self.attention(&w, layer, cache, &h, pos, how.as_ref())?;
+            let attn = attention(&w, layer, cache, &h, pos)?;
             let x1 = (attn + &x)?;
             let h = candle_nn::ops::rms_norm(&x1, &layer.ffn_norm, w.eps)?;
-            let gu = layer.gate_up.forward(&h)?;
-            let ff = layer
-                .down
-                .forward(&(candle_nn::ops::silu(&gu[0])? * &gu[1])?)?;
-            x = (ff + x1)?;
+            let gu = layer.gate_up.forward(&h.flatten_all()?.to_vec1()?, t)?;
+            let [gate, up] = &gu[..] else {
+                candle_core::bail!("gate and up are two parts");
+            };
+            let gate = Tensor::from_slice(gate, gate.len(), &Device::Cpu)?;
+            let up = Tensor::from_slice(up, up.len(), &Device::Cpu)?;
+            let act = (candle_nn::ops::silu(&gate)? * up)?.to_vec1::<f32>()?;
+            let ff = layer.down.forward(&act, t)?;
+            x = (Tensor::from_vec(ff, (1, t, w.hidden), &Device::Cpu)? + x1)?;
         }
         self.len += t;
         candle_nn::ops::rms_norm(&x, &w.norm, w.eps)
-    }
-
-    fn attention(
-        &self,
-        w: &Weights,
-        layer: &Layer,
-        cache: &Cache,
-        h: &Tensor,
-        pos: usize,
-        mask: Option<&Tensor>,
-    ) -> Result<Tensor> {
-        let t = h.dim(1)?;
-        let (nh, nkv, hd) = (w.n_head, w.n_kv_head, w.head_dim);
-        let qkv = layer.qkv.forward(h)?;
-        let heads = |x: &Tensor, n: usize| {
-            x.contiguous()?
-                .reshape((1, t, n, hd))?
-                .transpose(1, 2)?
-                .contiguous()
-        };
-        let cos = w.cos.narrow(0, pos, t)?;
-        let sin = w.sin.narrow(0, pos, t)?;
-        let q = candle_nn::rotary_emb::rope_i(&heads(&qkv[0], nh)?, &cos, &sin)?;
-        let k = candle_nn::rotary_emb::rope_i(&heads(&qkv[1], nkv)?, &cos, &sin)?;
-        let v = heads(&qkv[2], nkv)?;
-        cache.k.slice_set(&repeat_heads(&k, nh / nkv)?, 2, pos)?;
-        cache.v.slice_set(&repeat_heads(&v, nh / nkv)?, 2, pos)?;
-        let scale = (hd as f64).sqrt();
-        let y = match mask {
-            // The prompt: one product over every position, the causal mask.
-            Some(mask) => {
-                let keys = cache.k.narrow(2, 0, pos + t)?;
-                let values = cache.v.narrow(2, 0, pos + t)?;
-                let att = (q.matmul(&keys.t()?)? / scale)?;
-                let mask = mask.broadcast_as(att.shape())?;
-                let att = mask.where_cond(&w.neg_inf.broadcast_as(att.shape())?, &att)?;
-                candle_nn::ops::softmax_last_dim(&att)?.matmul(&values)?
-            }
-            // One token at a time, each over the keys up to its own: the
-            // products a single step computes, shape for shape.
-            None => {
-                let step = |i: usize, q: &Tensor| {
-                    let keys = cache.k.narrow(2, 0, pos + i + 1)?;
-                    let values = cache.v.narrow(2, 0, pos + i + 1)?;
-                    let att = (q.matmul(&keys.t()?)? / scale)?;
-                    candle_nn::ops::softmax_last_dim(&att)?.matmul(&values)
-                };
-                if t == 1 {
-                    step(0, &q)?
-                } else {
-                    let each = (0..t)
-                        .map(|i| step(i, &q.narrow(2, i, 1)?.contiguous()?))
-                        .collect::<Result<Vec<_>>>()?;
-                    Tensor::cat(&each, 2)?
-                }
-            }
-        };
-        let y = y.transpose(1, 2)?.reshape((1, t, w.hidden))?;
-        layer.out.forward(&y)
     }
 
     /// The logits of `tokens` (ascending ids) for a hidden state from
@@ -516,11 +455,11 @@ impl Model {
             }
             _ => None,
         };
-        let all = match &rows {
-            Some(m) => m.forward(hidden)?,
-            None => w.output.forward(hidden)?,
-        };
-        let all = all.squeeze(0)?.to_dtype(DType::F32)?.to_vec1::<f32>()?;
+        let h = hidden
+            .flatten_all()?
+            .to_dtype(DType::F32)?
+            .to_vec1::<f32>()?;
+        let all = rows.as_ref().unwrap_or(&w.output).forward(&h, 1)?;
         Ok(match (tokens, rows) {
             (Some(_), Some(_)) | (None, _) => all,
             (Some(ids), None) => ids
@@ -535,19 +474,38 @@ impl Model {
     }
 }
 
-/// `x`'s heads, each `n` times in a row: `[1, h, len, d]` to `[1, h * n, len, d]`.
-fn repeat_heads(x: &Tensor, n: usize) -> Result<Tensor> {
-    if n == 1 {
-        return Ok(x.clone());
-    }
-    let (b, h, len, d) = x.dims4()?;
-    Tensor::cat(&vec![x; n], 2)?.reshape((b, h * n, len, d))
-}
-
-/// 1 where query `i` (at `pos + i`) may not see key `j`: `[t, pos + t]`.
-fn causal_mask(t: usize, pos: usize) -> Result<Tensor> {
-    let mask: Vec<u8> = (0..t)
-        .flat_map(|i| (0..pos + t).map(move |j| u8::from(j > pos + i)))
-        .collect();
-    Tensor::from_slice(&mask, (t, pos + t), &Device::Cpu)
+/// One layer's attention for the normalised hidden states `h` (`[1, t,
+/// hidden]`) of the tokens at positions `pos..`: q, k and v, the rotation of
+/// q and k, k and v into the cache, `moa_q8::attention`, the output
+/// projection; `[1, t, hidden]`.
+fn attention(
+    w: &Weights,
+    layer: &Layer,
+    cache: &mut KvCache,
+    h: &Tensor,
+    pos: usize,
+) -> Result<Tensor> {
+    let t = h.dim(1)?;
+    let qkv = layer.qkv.forward(&h.flatten_all()?.to_vec1()?, t)?;
+    let [q, k, v] = &qkv[..] else {
+        candle_core::bail!("q, k and v are three parts");
+    };
+    let (mut q, mut k) = (q.clone(), k.clone());
+    let half = w.head_dim / 2;
+    let tables = (&w.cos[pos * half..], &w.sin[pos * half..]);
+    let shapes = || {
+        candle_core::Error::Msg(format!(
+            "attention of {t} tokens' {} heads over {} KV heads of {} at position {pos}",
+            w.n_head, w.n_kv_head, w.head_dim
+        ))
+    };
+    moa_q8::attention::rotate_pairs(&mut q, w.n_head, w.head_dim, tables.0, tables.1)
+        .ok_or_else(shapes)?;
+    moa_q8::attention::rotate_pairs(&mut k, w.n_kv_head, w.head_dim, tables.0, tables.1)
+        .ok_or_else(shapes)?;
+    cache.write(pos, &k, v).ok_or_else(shapes)?;
+    let scale = (1.0 / (w.head_dim as f64).sqrt()) as f32;
+    let y = moa_q8::attention::attention(cache, &q, w.n_head, pos, scale).ok_or_else(shapes)?;
+    let out = layer.out.forward(&y, t)?;
+    Tensor::from_vec(out, (1, t, w.hidden), &Device::Cpu)
 }

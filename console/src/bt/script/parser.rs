@@ -319,16 +319,28 @@ impl Parser<'_> {
             Tok::Int => {
                 self.advance();
                 let text = self.text(t);
-                // from_chars leaves 0 on overflow, as BT.CPP's literal does.
                 let v = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
-                    Some(hex) => i64::from_str_radix(hex, 16).unwrap_or(0),
-                    None => text.parse().unwrap_or(0),
+                    Some(hex) => i64::from_str_radix(hex, 16),
+                    None => text.parse(),
+                };
+                // 4.10 ignores from_chars' range error and reads 0; 4.8.2 refuses
+                // the literal. A silent 0 would decide a loop count, so refuse.
+                let Ok(v) = v else {
+                    return self.fail(t, format!("integer overflow: {text} is beyond int64"));
                 };
                 self.push(Expr::Lit(Value::Int(v)))
             }
             Tok::Real => {
                 self.advance();
-                let v = self.text(t).parse().unwrap_or(0.0);
+                let text = self.text(t);
+                let v: f64 = text.parse().unwrap_or(0.0);
+                // 4.10's convertFromString<double>: from_chars is out of range when the
+                // value overflows, or underflows to zero from a non-zero mantissa.
+                let mantissa = text.split(['e', 'E']).next().unwrap_or(text);
+                let underflow = v == 0.0 && mantissa.bytes().any(|c| matches!(c, b'1'..=b'9'));
+                if v.is_infinite() || underflow {
+                    return self.fail(t, format!("Can't convert string [{text}] to double"));
+                }
                 self.push(Expr::Lit(Value::Real(v)))
             }
             Tok::Str => {

@@ -84,6 +84,36 @@ fn malformed_numbers_and_strings_do_not_parse() {
 }
 
 #[test]
+fn numbers_beyond_their_type_do_not_parse() {
+    let v = &mut Map::default();
+    assert_eq!(run(v, "9223372036854775807"), Ok(Value::Int(i64::MAX)));
+    assert_eq!(run(v, "0x7FFFFFFFFFFFFFFF"), Ok(Value::Int(i64::MAX)));
+    for (src, at) in [
+        ("n := 99999999999999999999", 5),
+        ("n := 9223372036854775808", 5),
+        ("0x8000000000000000", 0),
+    ] {
+        let e = Script::parse(src).unwrap_err();
+        assert_eq!(e.offset, at, "{src}");
+        assert!(
+            e.message.starts_with("integer overflow: "),
+            "{src}: {}",
+            e.message
+        );
+    }
+    // 4.10's from_chars: out of range when it overflows or underflows to zero; a
+    // subnormal reads.
+    assert_eq!(real(v, "1.5e308"), 1.5e308);
+    assert_eq!(real(v, "1e-310"), 1e-310);
+    assert_eq!(real(v, "0.0e999"), 0.0);
+    for src in ["1e999", "x := 1.7976931348623159e308", "2e-324", "1.5e-999"] {
+        let e = Script::parse(src).unwrap_err();
+        let lit = src.trim_start_matches("x := ");
+        assert_eq!(e.message, format!("Can't convert string [{lit}] to double"));
+    }
+}
+
+#[test]
 fn depth_is_bounded() {
     let deep = format!("{}1{}", "(".repeat(100), ")".repeat(100));
     assert!(Script::parse(&deep)

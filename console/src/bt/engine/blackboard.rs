@@ -5,7 +5,8 @@
 
 use crate::bt::model::Node;
 use crate::bt::schema::EntryType;
-use crate::bt::script::{Value, Vars};
+use crate::bt::script::value::str_len;
+use crate::bt::script::{Bounds, Value, Vars};
 use rustc_hash::FxHashMap as HashMap;
 use std::borrow::Cow;
 
@@ -75,6 +76,11 @@ pub struct Blackboard {
     epoch: u64,
     /// Writes since the engine last collected them, when recording.
     pub(crate) log: Option<Vec<Write>>,
+    /// Bytes of the entries' strings.
+    bytes: usize,
+    /// Bytes the Loop queues read from entries hold ([`Blackboard::hold`]).
+    held: usize,
+    bounds: Bounds,
 }
 
 impl Blackboard {
@@ -92,6 +98,73 @@ impl Blackboard {
             log: Some(Vec::new()),
             ..Blackboard::new()
         }
+    }
+
+    /// What its strings may take (BT.CPP has none: docs/conformance.md).
+    pub fn bounds(&self) -> Bounds {
+        self.bounds
+    }
+
+    /// Sets the bounds; what it holds already stays.
+    pub fn set_bounds(&mut self, bounds: Bounds) {
+        self.bounds = bounds;
+    }
+
+    /// Bytes its entries' strings and the Loop queues read from them take.
+    pub fn bytes(&self) -> usize {
+        self.bytes.saturating_add(self.held)
+    }
+
+    /// Whether `value` may replace what slot `old` holds (`None`: a new entry)
+    /// within the bounds; why not, in one line.
+    fn check(&self, old: Option<u32>, value: &Value) -> Result<(), String> {
+        let new = str_len(Some(value));
+        if new > self.bounds.value_bytes {
+            return Err(format!(
+                "a value of {new} bytes; a blackboard value holds at most {} bytes",
+                self.bounds.value_bytes
+            ));
+        }
+        let old = old.map_or(0, |i| str_len(self.arena[i as usize].value.as_ref()));
+        let total = self.bytes().saturating_sub(old).saturating_add(new);
+        if total > self.bounds.total_bytes {
+            return Err(format!(
+                "the blackboard would hold {total} bytes of strings; the bound is {} bytes",
+                self.bounds.total_bytes
+            ));
+        }
+        Ok(())
+    }
+
+    /// [`Blackboard::set`], refused (nothing written) past the bounds.
+    pub fn try_set(
+        &mut self,
+        scope: usize,
+        key: &str,
+        value: impl Into<Value>,
+    ) -> Result<(), String> {
+        let value = value.into();
+        self.check(self.slot(scope, key), &value)?;
+        self.set(scope, key, value);
+        Ok(())
+    }
+
+    /// Counts `bytes` of a Loop queue parsed from an entry, refused past the total.
+    pub(crate) fn hold(&mut self, bytes: usize) -> Result<(), String> {
+        let total = self.bytes().saturating_add(bytes);
+        if total > self.bounds.total_bytes {
+            return Err(format!(
+                "the queue would take {bytes} bytes, the blackboard {total} with it; the bound is {} bytes",
+                self.bounds.total_bytes
+            ));
+        }
+        self.held += bytes;
+        Ok(())
+    }
+
+    /// Gives back what [`Blackboard::hold`] counted.
+    pub(crate) fn release(&mut self, bytes: usize) {
+        self.held = self.held.saturating_sub(bytes);
     }
 
     /// A scope for a SubTree instance inside `parent`.
@@ -176,6 +249,8 @@ impl Blackboard {
     }
 
     fn write(&mut self, slot: u32, value: Option<Value>) {
+        let old = str_len(self.arena[slot as usize].value.as_ref());
+        self.bytes = self.bytes.saturating_sub(old) + str_len(value.as_ref());
         let e = &mut self.arena[slot as usize];
         if let Some(log) = &mut self.log {
             log.push(Write {
@@ -273,6 +348,9 @@ impl Blackboard {
             return Ok(false);
         }
         let dst = self.slot(scope, key);
+        if let Some(v) = &out {
+            self.check(dst, v)?;
+        }
         if let (Some(d), Some(Value::Str(s))) = (dst, &out) {
             let e = &self.arena[d as usize];
             if e.scripted {
@@ -341,9 +419,7 @@ impl Blackboard {
             None => (scope, key),
         };
         if let Some(slot) = self.scopes[scope].entries.remove(key) {
-            self.arena[slot as usize] = Entry::default();
-            self.free.push(slot);
-            self.epoch += 1;
+            self.drop_slot(slot);
             if let Some(log) = &mut self.log {
                 log.push(Write {
                     scope,
@@ -405,10 +481,15 @@ impl Blackboard {
     /// Removes an entry of this very scope, logging nothing.
     pub(crate) fn unset_quietly(&mut self, scope: usize, key: &str) {
         if let Some(slot) = self.scopes[scope].entries.remove(key) {
-            self.arena[slot as usize] = Entry::default();
-            self.free.push(slot);
-            self.epoch += 1;
+            self.drop_slot(slot);
         }
+    }
+
+    fn drop_slot(&mut self, slot: u32) {
+        let e = std::mem::take(&mut self.arena[slot as usize]);
+        self.bytes = self.bytes.saturating_sub(str_len(e.value.as_ref()));
+        self.free.push(slot);
+        self.epoch += 1;
     }
 
     /// Sets an entry of this very scope as a checkpoint had it (its flags:
@@ -426,6 +507,8 @@ impl Blackboard {
             Some(&i) => i,
             None => self.insert(scope, key.to_string(), scripted),
         };
+        let old = str_len(self.arena[slot as usize].value.as_ref());
+        self.bytes = self.bytes.saturating_sub(old) + str_len(value.as_ref());
         let e = &mut self.arena[slot as usize];
         e.value = value;
         e.seq = seq;
@@ -640,18 +723,24 @@ impl Vars for ScopeVars<'_> {
     }
 
     #[inline]
-    fn put(&mut self, name: usize, names: &[String], value: Value) {
+    fn put(&mut self, name: usize, names: &[String], value: Value) -> Result<(), String> {
         match self.site.slots[name] {
-            MISSING => self.bb.set(self.scope, &names[name], value),
+            MISSING => self.bb.try_set(self.scope, &names[name], value),
             i => {
+                self.bb.check(Some(i), &value)?;
                 let e = &mut self.bb.arena[i as usize];
                 if e.value.is_none() && e.declared.is_some() {
                     // `Any::copyInto` an empty entry: the value keeps its own type.
                     e.own_type = true;
                 }
-                self.bb.write(i, Some(value))
+                self.bb.write(i, Some(value));
+                Ok(())
             }
         }
+    }
+
+    fn bounds(&self) -> Bounds {
+        self.bb.bounds
     }
 
     fn convert(&self, name: usize, _: &[String], s: &str) -> Option<Result<Value, String>> {
@@ -662,11 +751,12 @@ impl Vars for ScopeVars<'_> {
         e.declared.map(|t| convert(t, s))
     }
 
-    fn put_converted(&mut self, name: usize, names: &[String], value: Value) {
-        self.put(name, names, value);
+    fn put_converted(&mut self, name: usize, names: &[String], value: Value) -> Result<(), String> {
+        self.put(name, names, value)?;
         if let Some(&i) = self.site.slots.get(name).filter(|&&i| i != MISSING) {
             self.bb.arena[i as usize].own_type = false;
         }
+        Ok(())
     }
 }
 

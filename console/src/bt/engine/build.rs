@@ -448,6 +448,7 @@ impl<'d> Builder<'d, '_> {
                     if_empty,
                     value,
                     items: Default::default(),
+                    held: 0,
                 });
                 Tag::Loop {
                     slot: self.tree.loops.len() as u32 - 1,

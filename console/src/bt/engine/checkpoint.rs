@@ -6,6 +6,7 @@
 //! (nothing of a plugin's own state outlives its instance), every other node
 //! keeps what it had.
 
+use super::scripted::LoopQueue;
 use super::{Category, Event, State, Status, Tag, Tree};
 use crate::bt::script::Value;
 use serde::{Deserialize, Serialize};
@@ -110,6 +111,8 @@ pub enum RestoreError {
     NoChild(u32),
     #[error("the checkpoint's loop at node {0} is not a Loop node")]
     NoLoop(u32),
+    #[error("the checkpoint's blackboard is past its bounds: {0}")]
+    TooLarge(String),
 }
 
 fn is_zero(v: &u32) -> bool {
@@ -349,6 +352,7 @@ impl Tree {
         {
             return Err(RestoreError::NoScope(e.scope));
         }
+        self.restored_size_fits(cp)?;
         let mut restarted = Vec::new();
         for s in &cp.states {
             let i = s.uid as usize - 1;
@@ -382,6 +386,7 @@ impl Tree {
         for (uid, items) in &cp.loops {
             if let Tag::Loop { slot } = self.nodes[*uid as usize - 1].tag {
                 if let Some(l) = self.loops.get_mut(slot as usize) {
+                    self.blackboard.release(std::mem::take(&mut l.held));
                     l.items = Some(items.iter().map(Value::from).collect::<VecDeque<_>>());
                 }
             }
@@ -411,6 +416,17 @@ impl Tree {
                 e.seq,
                 (e.scripted, e.retyped, e.own_type),
             );
+        }
+        // Counted as when the loops read their queues (checked above).
+        for (uid, items) in &cp.loops {
+            if let Tag::Loop { slot } = self.nodes[*uid as usize - 1].tag {
+                if let Some(l) = self.loops.get_mut(slot as usize) {
+                    if matches!(l.queue, LoopQueue::Key(_)) {
+                        l.held = stored_bytes(items);
+                        let _ = self.blackboard.hold(l.held);
+                    }
+                }
+            }
         }
         if self.recording {
             for (i, n) in self.nodes.iter().enumerate() {
@@ -447,6 +463,61 @@ impl Tree {
             }
             _ => false,
         }
+    }
+}
+
+/// What the queue `items` takes, as [`super::scripted::LoopKind::bytes`] counts it.
+fn stored_bytes(items: &[Stored]) -> usize {
+    items
+        .iter()
+        .map(|v| {
+            std::mem::size_of::<Value>()
+                + match v {
+                    Stored::Str(s) => s.len(),
+                    _ => 0,
+                }
+        })
+        .fold(0, usize::saturating_add)
+}
+
+impl Tree {
+    /// A checkpoint's strings and queues within this blackboard's bounds, as the
+    /// run that wrote it had them.
+    fn restored_size_fits(&self, cp: &Checkpoint) -> Result<(), RestoreError> {
+        let bounds = self.blackboard.bounds();
+        let mut total = 0usize;
+        for e in &cp.entries {
+            if let Some(Stored::Str(s)) = &e.value {
+                if s.len() > bounds.value_bytes {
+                    return Err(RestoreError::TooLarge(format!(
+                        "entry [{}] is {} bytes; a blackboard value holds at most {} bytes",
+                        e.key,
+                        s.len(),
+                        bounds.value_bytes
+                    )));
+                }
+                total = total.saturating_add(s.len());
+            }
+        }
+        for (uid, items) in &cp.loops {
+            let keyed = match self.nodes[*uid as usize - 1].tag {
+                Tag::Loop { slot } => self
+                    .loops
+                    .get(slot as usize)
+                    .is_some_and(|l| matches!(l.queue, LoopQueue::Key(_))),
+                _ => false,
+            };
+            if keyed {
+                total = total.saturating_add(stored_bytes(items));
+            }
+        }
+        if total > bounds.total_bytes {
+            return Err(RestoreError::TooLarge(format!(
+                "it holds {total} bytes of strings and queues; the bound is {} bytes",
+                bounds.total_bytes
+            )));
+        }
+        Ok(())
     }
 }
 

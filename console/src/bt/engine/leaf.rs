@@ -34,6 +34,8 @@ pub struct LeafCtx<'a> {
     pub(super) ports: &'a [(String, String)],
     pub(super) blackboard: &'a mut Blackboard,
     pub(super) scope: usize,
+    /// Why an output was refused: the call then fails with it.
+    pub(super) refused: Option<String>,
 }
 
 impl LeafCtx<'_> {
@@ -51,7 +53,8 @@ impl LeafCtx<'_> {
     }
 
     /// Writes an output port; a port that is not a `{key}` reference is ignored
-    /// (BT.CPP refuses literals on output ports at load time).
+    /// (BT.CPP refuses literals on output ports at load time). A value past the
+    /// blackboard's bounds is not written, and the leaf's call fails with why.
     pub fn set_output(&mut self, port: &str, value: impl Into<String>) -> bool {
         let Some((_, raw)) = self.ports.iter().find(|(k, _)| k == port) else {
             return false;
@@ -61,8 +64,14 @@ impl LeafCtx<'_> {
             Some(key) => key.to_string(),
             None => return false,
         };
-        self.blackboard.set(self.scope, &key, value.into());
-        true
+        match self.blackboard.try_set(self.scope, &key, value.into()) {
+            Ok(()) => true,
+            Err(why) => {
+                self.refused
+                    .get_or_insert(format!("output port [{port}]: {why}"));
+                false
+            }
+        }
     }
 }
 

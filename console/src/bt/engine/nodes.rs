@@ -710,6 +710,7 @@ impl Tree {
             ports: &infos[i].ports,
             blackboard,
             scope,
+            refused: None,
         };
         let leaf = &mut leaves[slot];
         let r = if started {
@@ -717,7 +718,12 @@ impl Tree {
         } else {
             leaf.tick(&mut ctx)
         };
+        let refused = ctx.refused.take();
         let s = r.map_err(|e| self.err(i, e.0))?;
+        if let Some(why) = refused {
+            self.collect_writes(i);
+            return Err(self.err(i, why));
+        }
         if !matches!(s, Status::Running | Status::Success | Status::Failure) {
             return Err(self.err(
                 i,
@@ -829,8 +835,13 @@ impl Tree {
                         ports: &infos[i].ports,
                         blackboard,
                         scope,
+                        refused: None,
                     };
                     leaves[slot].halt(&mut ctx);
+                    if let Some(why) = ctx.refused.take() {
+                        let e = self.err(i, why);
+                        self.halt_error.get_or_insert(e);
+                    }
                 }
             }
         }

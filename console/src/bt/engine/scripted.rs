@@ -29,6 +29,19 @@ impl LoopKind {
         };
         schema::convert_queue(t, s)
     }
+
+    /// What [`LoopKind::parse`] of `s` takes: a value per element, and the
+    /// strings' bytes.
+    pub fn bytes(self, s: &str) -> usize {
+        let elements = if s.is_empty() {
+            0
+        } else {
+            let parts = s.strip_suffix(';').unwrap_or(s);
+            parts.bytes().filter(|&c| c == b';').count() + 1
+        };
+        let strings = if self == LoopKind::Str { s.len() } else { 0 };
+        elements * std::mem::size_of::<Value>() + strings
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -48,6 +61,8 @@ pub(crate) struct LoopRt {
     /// The `value` output port (a `{key}`), if any.
     pub value: Option<Param<u32>>,
     pub items: Option<VecDeque<Value>>,
+    /// Bytes `items` holds on the blackboard's bound, when read from an entry.
+    pub held: usize,
 }
 
 type R = Result<Status, TickError>;
@@ -203,6 +218,7 @@ impl Tree {
         if self.nodes[i].status == Status::Idle {
             self.nodes[i].st.flag = false;
             let lp = &mut self.loops[slot];
+            self.blackboard.release(std::mem::take(&mut lp.held));
             lp.items = match &lp.queue {
                 LoopQueue::Static(q) => Some(q.clone()),
                 LoopQueue::Key(_) => None,
@@ -219,11 +235,16 @@ impl Tree {
                             Some(v) => v.to_string(),
                             None => return Err(self.err(i, "Any::cast failed because it is empty")),
                         };
-                        let items = self.loops[slot]
-                            .kind
-                            .parse(&text)
-                            .map_err(|e| self.err(i, e))?;
+                        // A short string may name many elements: counted before they are made.
+                        let kind = self.loops[slot].kind;
+                        let bytes = kind.bytes(&text);
+                        self.blackboard.hold(bytes).map_err(|e| self.err(i, e))?;
+                        let items = kind.parse(&text).map_err(|e| {
+                            self.blackboard.release(bytes);
+                            self.err(i, e)
+                        })?;
                         self.loops[slot].items = Some(items);
+                        self.loops[slot].held = bytes;
                     }
                 }
             }
@@ -234,7 +255,7 @@ impl Tree {
             {
                 popped = true;
                 if let Some(out) = self.loops[slot].value {
-                    self.write_output(i, out, v);
+                    self.write_output(i, out, v)?;
                 }
             }
         }
@@ -339,13 +360,15 @@ impl Tree {
 
     /// An output port: a `{key}` is written; a literal is ignored, as BT.CPP's
     /// failed `setOutput` is.
-    fn write_output(&mut self, i: usize, port: Param<u32>, v: Value) {
+    fn write_output(&mut self, i: usize, port: Param<u32>, v: Value) -> Result<(), TickError> {
         if let Param::Key(k) = port {
             let scope = self.nodes[i].scope as usize;
             let key = self.keys[k as usize].clone();
-            self.blackboard.set(scope, &key, v);
+            let r = self.blackboard.try_set(scope, &key, v);
             self.collect_writes(i);
+            r.map_err(|e| self.err(i, e))?;
         }
+        Ok(())
     }
 
     /// A NodeStatus port (`else`, `if_empty`), as BT.CPP converts it.

@@ -4,8 +4,8 @@
 //! type of its first value.
 
 use super::parser::{AssignOp, BinOp, CmpOp, Expr, Program, UnOp};
-use super::value::Value;
-use super::Vars;
+use super::value::{str_len, Value};
+use super::{Bounds, Vars};
 
 /// BT.CPP's `IsSame` for reals: equal within float epsilon.
 fn same(a: f64, b: f64) -> bool {
@@ -47,22 +47,71 @@ pub(crate) fn holds(op: CmpOp, a: f64, b: f64) -> bool {
 pub(crate) struct Eval<'p, 'v, V: Vars + ?Sized> {
     pub prog: &'p Program,
     pub vars: &'v mut V,
+    pub bounds: Bounds,
+    /// Bytes of the strings this run built or copied so far.
+    pub used: usize,
+}
+
+fn text(v: &Value) -> std::borrow::Cow<'_, str> {
+    match v {
+        Value::Str(s) => std::borrow::Cow::Borrowed(s.as_str()),
+        v => std::borrow::Cow::Owned(v.to_string()),
+    }
 }
 
 type R = Result<Option<Value>, String>;
 
 impl<V: Vars + ?Sized> Eval<'_, '_, V> {
+    /// Counts a string of `len` bytes that the run is about to build or copy:
+    /// refused before it is allocated when it would pass a bound.
+    fn charge(&mut self, len: usize) -> Result<(), String> {
+        if len > self.bounds.value_bytes {
+            return Err(format!(
+                "the string would be {len} bytes; a value holds at most {} bytes",
+                self.bounds.value_bytes
+            ));
+        }
+        self.used = self.used.saturating_add(len);
+        if self.used > self.bounds.total_bytes {
+            return Err(format!(
+                "the script would build or copy {} bytes of strings in one run; the bound is {} bytes",
+                self.used, self.bounds.total_bytes
+            ));
+        }
+        Ok(())
+    }
+
+    /// `a .. b` as strings (numbers as BT.CPP writes them), its length checked first.
+    fn concat(&mut self, a: &Value, b: &Value) -> Result<Value, String> {
+        let (a, b) = (text(a), text(b));
+        let len = a.len().saturating_add(b.len());
+        self.charge(len)?;
+        let mut s = String::with_capacity(len);
+        s.push_str(&a);
+        s.push_str(&b);
+        Ok(Value::Str(s))
+    }
+
     /// An expression's value; `None` is an entry that exists but holds nothing.
     pub fn expr(&mut self, k: u32) -> R {
-        match &self.prog.exprs[k as usize] {
-            Expr::Lit(v) => Ok(Some(v.clone())),
+        let prog = self.prog;
+        match &prog.exprs[k as usize] {
+            Expr::Lit(v) => {
+                self.charge(str_len(Some(v)))?;
+                Ok(Some(v.clone()))
+            }
             Expr::Name(n) => {
-                let names = &self.prog.names;
+                let names = &prog.names;
                 if let Some(e) = self.enum_at(*n) {
                     return Ok(Some(Value::Real(e as f64)));
                 }
                 match self.vars.get(*n as usize, names) {
                     None => Err(format!("Variable not found: {}", names[*n as usize])),
+                    Some(Some(Value::Str(s))) => {
+                        let len = s.len();
+                        self.charge(len)?;
+                        Ok(self.vars.get(*n as usize, names).flatten().cloned())
+                    }
                     Some(v) => Ok(v.cloned()),
                 }
             }
@@ -178,10 +227,9 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
             };
         }
         match (&l, &r, op) {
-            (Value::Str(x), Value::Str(y), BinOp::Plus | BinOp::Concat) => {
-                Ok(Some(Value::Str(format!("{x}{y}"))))
+            (Value::Str(_), Value::Str(_), BinOp::Plus) | (_, _, BinOp::Concat) => {
+                self.concat(&l, &r).map(Some)
             }
-            (_, _, BinOp::Concat) => Ok(Some(Value::Str(format!("{l}{r}")))),
             _ => Err("Operation not permitted".into()),
         }
     }
@@ -254,7 +302,16 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
         let Some(value) = value else {
             return Err(not_init("right", op.as_str()));
         };
-        let dst = self.vars.get(n, names).flatten().cloned();
+        // Only `+=` reads a string entry's text; the rest its type, so no copy.
+        let dst = match self.vars.get(n, names).flatten() {
+            Some(Value::Str(s)) if op == AssignOp::Plus => {
+                let len = s.len();
+                self.charge(len)?;
+                self.vars.get(n, names).flatten().cloned()
+            }
+            Some(Value::Str(_)) => Some(Value::Str(String::new())),
+            other => other.cloned(),
+        };
         let prefix = |dst: &Value| {
             format!(
                 "Error assigning a value to entry [{key}] with type [{}]. ",
@@ -274,7 +331,7 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
         };
         if let Some(v) = converted {
             let v = v?;
-            self.vars.put_converted(n, names, v.clone());
+            self.vars.put_converted(n, names, v.clone())?;
             return Ok(Some(v));
         }
         let stored = match op {
@@ -307,11 +364,11 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
                     return Err(not_init("left", op.as_str()));
                 };
                 let temp = match &value {
-                    Value::Str(s) => {
+                    Value::Str(_) => {
                         if op != AssignOp::Plus {
                             return Err("Operator not supported for strings".into());
                         }
-                        Value::Str(format!("{dst}{s}"))
+                        self.concat(&dst, &value)?
                     }
                     _ => {
                         if !dst.is_number() {
@@ -332,7 +389,8 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
                 copy_into(&temp, &dst)?
             }
         };
-        self.vars.put(n, names, stored.clone());
+        self.charge(str_len(Some(&stored)))?;
+        self.vars.put(n, names, stored.clone())?;
         Ok(Some(stored))
     }
 }

@@ -11,6 +11,32 @@ pub(crate) mod value;
 pub use parser::{SyntaxError, MAX_DEPTH, MAX_NESTING};
 pub use value::Value;
 
+/// The default bound on one value's string: 16 MiB.
+pub const MAX_VALUE_BYTES: usize = 16 << 20;
+/// The default bound on a blackboard's strings together: 64 MiB.
+pub const MAX_TOTAL_BYTES: usize = 64 << 20;
+
+/// How large strings may grow. BT.CPP has no bound (docs/conformance.md); here a
+/// tree or a script must not decide an allocation unchecked, so what would pass a
+/// bound is refused before it is allocated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Bounds {
+    /// The longest string one value may be: a blackboard entry, or one a script builds.
+    pub value_bytes: usize,
+    /// The strings of a whole blackboard together, with the Loop queues read from
+    /// it; also the strings one run of a script may build or copy in all.
+    pub total_bytes: usize,
+}
+
+impl Default for Bounds {
+    fn default() -> Self {
+        Bounds {
+            value_bytes: MAX_VALUE_BYTES,
+            total_bytes: MAX_TOTAL_BYTES,
+        }
+    }
+}
+
 /// The variables a script reads and writes: a blackboard scope. A variable is
 /// named by its index in the script's names (`names[name]` is its text), so an
 /// implementation may resolve the names once and then index.
@@ -20,8 +46,9 @@ pub trait Vars {
     fn get(&self, name: usize, names: &[String]) -> Option<Option<&Value>>;
     /// Creates an empty entry (`:=` on a new key).
     fn create(&mut self, name: usize, names: &[String]);
-    /// Stores a value and bumps the entry's sequence number.
-    fn put(&mut self, name: usize, names: &[String], value: Value);
+    /// Stores a value and bumps the entry's sequence number; refused (nothing
+    /// stored) when the value would pass the [`Bounds`].
+    fn put(&mut self, name: usize, names: &[String], value: Value) -> Result<(), String>;
     /// The entry's string converter (BT.CPP's `TypeInfo::converter`), which an
     /// assignment of a string to an entry that is empty or holds no string uses:
     /// `None` when the entry has none (one `:=` created), else `s` converted to
@@ -30,8 +57,12 @@ pub trait Vars {
         None
     }
     /// Stores what [`Vars::convert`] gave: the value has the entry's type.
-    fn put_converted(&mut self, name: usize, names: &[String], value: Value) {
-        self.put(name, names, value);
+    fn put_converted(&mut self, name: usize, names: &[String], value: Value) -> Result<(), String> {
+        self.put(name, names, value)
+    }
+    /// The bounds on the strings a script builds.
+    fn bounds(&self) -> Bounds {
+        Bounds::default()
     }
     /// Whether any scripting enum is registered (`registerScriptingEnum`).
     fn has_enums(&self) -> bool {
@@ -125,9 +156,12 @@ impl Script {
     /// Runs every statement; the value of the last one. An error carries BT.CPP's
     /// message for the statement that failed; what earlier statements wrote stays.
     pub fn run<V: Vars + ?Sized>(&self, vars: &mut V) -> Result<Value, String> {
+        let bounds = vars.bounds();
         let mut ev = eval::Eval {
             prog: &self.program,
             vars,
+            bounds,
+            used: 0,
         };
         let mut last = None;
         for &s in &self.program.statements {
@@ -157,6 +191,8 @@ impl Script {
             let ev = eval::Eval {
                 prog: &self.program,
                 vars,
+                bounds: Bounds::default(),
+                used: 0,
             };
             // A comparison of numbers (most pre-conditions) gives its truth directly.
             if let Some(holds) = ev.numeric_comparison(*s) {

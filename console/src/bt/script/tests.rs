@@ -8,6 +8,7 @@ use std::collections::HashMap;
 struct Map {
     entries: HashMap<String, Option<Value>>,
     enums: HashMap<String, i64>,
+    bounds: Option<Bounds>,
 }
 
 impl Vars for Map {
@@ -17,8 +18,12 @@ impl Vars for Map {
     fn create(&mut self, n: usize, names: &[String]) {
         self.entries.insert(names[n].clone(), None);
     }
-    fn put(&mut self, n: usize, names: &[String], value: Value) {
+    fn put(&mut self, n: usize, names: &[String], value: Value) -> Result<(), String> {
         self.entries.insert(names[n].clone(), Some(value));
+        Ok(())
+    }
+    fn bounds(&self) -> Bounds {
+        self.bounds.unwrap_or_default()
     }
     fn has_enums(&self) -> bool {
         !self.enums.is_empty()
@@ -111,6 +116,39 @@ fn numbers_beyond_their_type_do_not_parse() {
         let lit = src.trim_start_matches("x := ");
         assert_eq!(e.message, format!("Can't convert string [{lit}] to double"));
     }
+}
+
+#[test]
+fn strings_are_refused_at_their_bound_before_they_are_built() {
+    let v = &mut Map {
+        bounds: Some(Bounds {
+            value_bytes: 8,
+            total_bytes: 40,
+        }),
+        ..Map::default()
+    };
+    run(v, "s := 'ab'; s = s .. s").unwrap();
+    assert_eq!(run(v, "s = s .. s"), Ok(Value::Str("abababab".into())));
+    assert_eq!(
+        run(v, "s = s .. s"),
+        Err("the string would be 16 bytes; a value holds at most 8 bytes".into())
+    );
+    assert_eq!(v.entries["s"], Some(Value::Str("abababab".into())), "kept");
+    for src in ["s += 'x'", "s + 'x'", "s .. 1", "t := '123456789'"] {
+        assert!(
+            run(v, src).unwrap_err().contains("at most 8 bytes"),
+            "{src}"
+        );
+    }
+    // Every string read or built counts against the run's bound: here 5 × 8.
+    assert!(run(v, "s; s; s; s; s").is_ok());
+    assert_eq!(
+        run(v, "s; s; s; s; s; 'a'"),
+        Err(
+            "the script would build or copy 41 bytes of strings in one run; the bound is 40 bytes"
+                .into()
+        )
+    );
 }
 
 #[test]
@@ -260,7 +298,7 @@ proptest::proptest! {
     fn any_text_parses_and_runs_without_a_panic(src in "[ a-z0-9_@'.:=+*/&|^~!<>?();\\-xé\\n]{0,40}") {
         if let Ok(s) = Script::parse(&src) {
             let mut v = Map::default();
-            v.put(0, &["a".to_string()], Value::Int(3));
+            v.put(0, &["a".to_string()], Value::Int(3)).unwrap();
             let _ = s.run(&mut v);
             let _ = s.test(&mut v);
         }

@@ -95,6 +95,14 @@ fn write_real(f: &mut fmt::Formatter<'_>, v: f64) -> fmt::Result {
     }
 }
 
+/// The bytes of a value's string; a number's are not counted (it holds none).
+pub(crate) fn str_len(v: Option<&Value>) -> usize {
+    match v {
+        Some(Value::Str(s)) => s.len(),
+        _ => 0,
+    }
+}
+
 pub(crate) fn real_to_int(v: f64) -> Result<i64, String> {
     // i64::MAX as f64 rounds up to 2^63, so the upper bound is half-open.
     if v.is_nan() || v >= i64::MAX as f64 || v < i64::MIN as f64 || v != v.round_ties_even() {

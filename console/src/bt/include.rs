@@ -1,7 +1,8 @@
 //! `<include path="…"/>`: the trees (and node models) of another file, read into
 //! the including document as BT.CPP's `loadDocImpl` does. A path is relative to
 //! the including file; each file is read with the same input limits; cycles,
-//! nesting deeper than [`MAX_DEPTH`] and more than [`MAX_FILES`] files are refused.
+//! nesting deeper than [`MAX_DEPTH`], more than [`MAX_FILES`] files and more
+//! bytes in all than the input cap (`MOA_MAX_INPUT_MB`) are refused.
 
 use super::model::Document;
 use super::xml_read::{parse_document, ReadError};
@@ -14,11 +15,36 @@ pub const MAX_DEPTH: usize = 16;
 /// one twice, sixteen deep, would otherwise be read 65,536 times).
 pub const MAX_FILES: usize = 256;
 
-/// Reads every `<include>` of `doc` (read from `path`) and what they include.
+/// What a document's includes took so far, counted over every inclusion: a
+/// file included twice is read, and counted, twice.
+struct Tally {
+    files: usize,
+    bytes: u64,
+    max_bytes: u64,
+}
+
+/// Reads every `<include>` of `doc` (read from `path`) and what they include;
+/// the included files together may be as large as the input cap.
 pub fn resolve(doc: &mut Document, path: &Path) -> Result<(), ReadError> {
+    resolve_within(doc, path, crate::input::max_bytes())
+}
+
+fn size_text(bytes: u64) -> String {
+    if bytes >= 1 << 20 && bytes % (1 << 20) == 0 {
+        format!("{} MiB", bytes >> 20)
+    } else {
+        format!("{bytes} bytes")
+    }
+}
+
+fn resolve_within(doc: &mut Document, path: &Path, max_bytes: u64) -> Result<(), ReadError> {
     let start = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
-    let mut files = 0;
-    resolve_in(doc, path, &mut vec![start], &mut files)
+    let mut tally = Tally {
+        files: 0,
+        bytes: 0,
+        max_bytes,
+    };
+    resolve_in(doc, path, &mut vec![start], &mut tally)
 }
 
 fn err(doc: &Document, span: Span, message: String) -> ReadError {
@@ -33,7 +59,7 @@ fn resolve_in(
     doc: &mut Document,
     path: &Path,
     stack: &mut Vec<PathBuf>,
-    files: &mut usize,
+    tally: &mut Tally,
 ) -> Result<(), ReadError> {
     let dir = path.parent().unwrap_or(Path::new("."));
     for k in 0..doc.includes.len() {
@@ -57,8 +83,8 @@ fn resolve_in(
                 format!("includes nest deeper than {MAX_DEPTH} files"),
             ));
         }
-        *files += 1;
-        if *files > MAX_FILES {
+        tally.files += 1;
+        if tally.files > MAX_FILES {
             return Err(err(
                 doc,
                 span,
@@ -90,6 +116,22 @@ fn resolve_in(
                 format!("include cycle: {}", chain.join(" → ")),
             ));
         }
+        // Refused before the file is read when its size would pass the cap.
+        let over = |bytes: u64| {
+            err(
+                doc,
+                span,
+                format!(
+                    "the included files would total {bytes} bytes, over the {} all of a file's includes may take (the input cap; set {} to raise it)",
+                    size_text(tally.max_bytes),
+                    crate::input::MAX_MB_ENV
+                ),
+            )
+        };
+        let size = std::fs::metadata(&canon).map_or(0, |m| m.len());
+        if tally.bytes.saturating_add(size) > tally.max_bytes {
+            return Err(over(tally.bytes.saturating_add(size)));
+        }
         let text = crate::input::read_text(&target).map_err(|e| {
             err(
                 doc,
@@ -101,9 +143,14 @@ fn resolve_in(
                 ),
             )
         })?;
+        tally.bytes = tally.bytes.saturating_add(text.len() as u64);
+        if tally.bytes > tally.max_bytes {
+            return Err(over(tally.bytes));
+        }
         let mut sub = parse_document(&text, &target.display().to_string())?;
+        drop(text);
         stack.push(canon);
-        resolve_in(&mut sub, &target, stack, files)?;
+        resolve_in(&mut sub, &target, stack, tally)?;
         stack.pop();
         let file = sub.file.clone();
         for mut tree in sub.trees {
@@ -183,6 +230,39 @@ mod tests {
             e.contains("m.xml:1:") && e.contains("cannot read included file"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_bytes_of_every_inclusion_count_against_one_cap() {
+        let dir = tempfile::tempdir().unwrap();
+        let big = write(
+            dir.path(),
+            "big.xml",
+            &format!(
+                r#"<BehaviorTree ID="B"><AlwaysSuccess name="{}"/></BehaviorTree>"#,
+                "n".repeat(910)
+            ),
+        );
+        let size = std::fs::metadata(&big).unwrap().len();
+        assert_eq!(size, 1000);
+        let main = write(
+            dir.path(),
+            "main.xml",
+            &"\n<include path=\"big.xml\"/>".repeat(8),
+        );
+        let text = std::fs::read_to_string(&main).unwrap();
+        let mut doc = parse_document(&text, "main.xml").unwrap();
+        let e = resolve_within(&mut doc, &main, 4500)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "main.xml:6:1: the included files would total 5000 bytes, over the 4500 bytes all of a file's includes may take (the input cap; set MOA_MAX_INPUT_MB to raise it)"
+        );
+        assert_eq!(doc.trees.len(), 4, "refused before the fifth was read");
+        let mut doc = parse_document(&text, "main.xml").unwrap();
+        resolve_within(&mut doc, &main, 8000).unwrap();
+        assert_eq!(doc.trees.len(), 8);
     }
 
     #[test]

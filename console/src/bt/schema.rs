@@ -587,24 +587,34 @@ pub fn convert_queue(
     t: EntryType,
     s: &str,
 ) -> Result<std::collections::VecDeque<crate::bt::script::Value>, String> {
+    queue_elements(t, s).collect()
+}
+
+/// Whether [`convert_queue`] would read `s`, without keeping the elements.
+pub fn check_queue(t: EntryType, s: &str) -> Result<(), String> {
+    queue_elements(t, s).try_for_each(|e| e.map(drop))
+}
+
+fn queue_elements(
+    t: EntryType,
+    s: &str,
+) -> impl Iterator<Item = Result<crate::bt::script::Value, String>> + '_ {
     use crate::bt::script::Value;
-    let mut out = std::collections::VecDeque::new();
-    if s.is_empty() {
-        return Ok(out);
-    }
     let parts = s.strip_suffix(';').unwrap_or(s);
-    for part in parts.split(';') {
-        out.push_back(match t {
-            EntryType::Int => Value::Int(convert_int(part, false)?),
-            EntryType::Real => Value::Real(
-                crate::bt::script::value::real_prefix(part)
-                    .ok_or_else(|| format!("Can't convert string [{part}] to double"))?,
-            ),
-            EntryType::Bool => Value::Int(i64::from(convert_bool(part)?)),
-            _ => Value::Str(part.to_string()),
-        });
-    }
-    Ok(out)
+    parts
+        .split(';')
+        .take(if s.is_empty() { 0 } else { usize::MAX })
+        .map(move |part| {
+            Ok(match t {
+                EntryType::Int => Value::Int(convert_int(part, false)?),
+                EntryType::Real => Value::Real(
+                    crate::bt::script::value::real_prefix(part)
+                        .ok_or_else(|| format!("Can't convert string [{part}] to double"))?,
+                ),
+                EntryType::Bool => Value::Int(i64::from(convert_bool(part)?)),
+                _ => Value::Str(part.to_string()),
+            })
+        })
 }
 
 /// [`EntryType`] of port `port` of built-in `node` (a v4 name).

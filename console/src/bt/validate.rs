@@ -17,6 +17,11 @@ pub const MAX_EXPANDED_NODES: usize = 1_000_000;
 /// level, so the expanded depth is bounded too.
 pub const MAX_EXPANDED_DEPTH: usize = 1024;
 
+/// What building the expanded tree copies, every instance counted: IDs and
+/// attributes, and a value per element of a literal Loop queue. Few nodes with
+/// long attributes, used many times, would otherwise pass the node bound.
+pub const MAX_EXPANDED_BYTES: usize = 64 << 20;
+
 #[derive(Debug, Clone, Default)]
 pub struct Options<'a> {
     /// When set, leaf IDs not listed (nor declared in `<TreeNodesModel>`) are errors.
@@ -357,6 +362,25 @@ impl<'a> Validator<'a> {
                 NodeClass::Leaf { kind, declared } => self.leaf(node, kind, declared),
             }
         }
+        // A SubTree's literal ports and SetBlackboard's value become blackboard values.
+        let stored = match class {
+            NodeClass::SubTree => true,
+            NodeClass::Builtin(b) => b.name == "SetBlackboard",
+            NodeClass::Leaf { .. } => false,
+        };
+        for a in node.attrs.iter().filter(|_| stored) {
+            let max = crate::bt::script::MAX_VALUE_BYTES;
+            if a.value.len() > max && schema::blackboard_key(&a.value).is_none() {
+                self.error(
+                    a.span,
+                    format!(
+                        "{} is {} bytes; a blackboard value holds at most {max} bytes (16 MiB)",
+                        a.key,
+                        a.value.len()
+                    ),
+                );
+            }
+        }
         if node.form == NodeForm::Compact {
             if let Some(a) = node.attr("ID") {
                 let hint = schema::v3_hint(&node.id)
@@ -454,7 +478,7 @@ impl<'a> Validator<'a> {
                 };
                 if schema::blackboard_pointer(&a.value).is_none() {
                     let t = schema::entry_type(b.name, "value");
-                    if let Err(e) = schema::convert_queue(t, &a.value) {
+                    if let Err(e) = schema::check_queue(t, &a.value) {
                         self.error(
                             a.span,
                             format!(
@@ -840,6 +864,11 @@ impl<'a> Validator<'a> {
                 .map(|r| depth_within(r, &per_tree))
                 .max()
                 .unwrap_or(0);
+            let bytes = main
+                .children
+                .iter()
+                .map(|r| bytes_within(r, &per_tree))
+                .fold(0usize, usize::saturating_add);
             if depth > MAX_EXPANDED_DEPTH {
                 self.error(
                     main.span,
@@ -850,6 +879,12 @@ impl<'a> Validator<'a> {
                 self.error(
                     main.span,
                     format!("the main tree expands to {size} nodes through its SubTrees; the limit is {MAX_EXPANDED_NODES}"),
+                );
+            }
+            if bytes > MAX_EXPANDED_BYTES {
+                self.error(
+                    main.span,
+                    format!("building the main tree, its SubTrees expanded, copies {bytes} bytes of attributes and Loop queue elements; the limit is {MAX_EXPANDED_BYTES} (64 MiB)"),
                 );
             }
         }
@@ -865,19 +900,28 @@ fn collect_calls<'d>(node: &'d Node, out: &mut Vec<(&'d str, Span)>) {
     }
 }
 
-/// Per tree, by ID: its node count with SubTrees expanded (saturating) and its
-/// depth, the children of its `<BehaviorTree>` counted. Trees are done callees
+/// A tree with its SubTrees expanded (saturating sums).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Expanded {
+    pub nodes: usize,
+    pub depth: usize,
+    /// What building it copies ([`MAX_EXPANDED_BYTES`]).
+    pub bytes: usize,
+}
+
+/// Per tree, by ID: its node count with SubTrees expanded, its depth and what
+/// building it copies, the children of its `<BehaviorTree>` counted. Trees are done callees
 /// first, with an explicit stack over the call graph, so that a long chain of
 /// SubTrees costs no stack (recursion stays within one tree, whose nesting the
 /// reader bounds); a call back into a tree being done (a cycle, reported
 /// elsewhere) counts as empty.
-pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, (usize, usize)> {
+pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, Expanded> {
     let index: HashMap<&str, &TreeDef> = doc
         .trees
         .iter()
         .filter_map(|t| t.id.as_deref().map(|id| (id, t)))
         .collect();
-    let mut done: HashMap<&str, (usize, usize)> = HashMap::with_capacity(index.len());
+    let mut done: HashMap<&str, Expanded> = HashMap::with_capacity(index.len());
     let mut open: std::collections::HashSet<&str> = std::collections::HashSet::new();
     for &root in index.keys() {
         let mut stack: Vec<(&str, bool)> = vec![(root, false)];
@@ -886,7 +930,7 @@ pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, (usize, usize)> {
                 continue;
             }
             let Some(def) = index.get(t) else {
-                done.insert(t, (0, 0));
+                done.insert(t, Expanded::default());
                 continue;
             };
             if !callees_done {
@@ -916,17 +960,29 @@ pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, (usize, usize)> {
                 .map(|r| depth_within(r, &done))
                 .max()
                 .unwrap_or(0);
+            let bytes = def
+                .children
+                .iter()
+                .map(|r| bytes_within(r, &done))
+                .fold(0usize, usize::saturating_add);
             open.remove(t);
-            done.insert(t, (size, depth));
+            done.insert(
+                t,
+                Expanded {
+                    nodes: size,
+                    depth,
+                    bytes,
+                },
+            );
         }
     }
     done
 }
 
 /// `node`'s expanded size, its SubTrees' from `per_tree`.
-fn size_within(node: &Node, per_tree: &HashMap<&str, (usize, usize)>) -> usize {
+fn size_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
     if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        let callee = per_tree.get(node.id.as_str()).map_or(0, |m| m.0);
+        let callee = per_tree.get(node.id.as_str()).map_or(0, |m| m.nodes);
         return 1usize.saturating_add(callee);
     }
     node.children
@@ -936,9 +992,9 @@ fn size_within(node: &Node, per_tree: &HashMap<&str, (usize, usize)>) -> usize {
 }
 
 /// `node`'s expanded depth, its SubTrees' from `per_tree`.
-fn depth_within(node: &Node, per_tree: &HashMap<&str, (usize, usize)>) -> usize {
+fn depth_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
     if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        return 1usize.saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.1));
+        return 1usize.saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.depth));
     }
     1 + node
         .children
@@ -946,4 +1002,34 @@ fn depth_within(node: &Node, per_tree: &HashMap<&str, (usize, usize)>) -> usize 
         .map(|c| depth_within(c, per_tree))
         .max()
         .unwrap_or(0)
+}
+
+/// What building `node` copies, its SubTrees' from `per_tree`.
+fn bytes_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
+    let own = own_bytes(node);
+    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        return own.saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.bytes));
+    }
+    node.children
+        .iter()
+        .map(|c| bytes_within(c, per_tree))
+        .fold(own, usize::saturating_add)
+}
+
+/// What building one instance of `node` copies: its ID and attributes, and a
+/// value per element of a literal Loop queue (parsed for every instance).
+fn own_bytes(node: &Node) -> usize {
+    let attrs = node
+        .attrs
+        .iter()
+        .map(|a| a.key.len() + a.value.len())
+        .fold(node.id.len(), usize::saturating_add);
+    let queue = match node.attr_value("queue") {
+        Some(q) if node.id.starts_with("Loop") && schema::blackboard_key(q).is_none() => {
+            let elements = q.strip_suffix(';').unwrap_or(q).matches(';').count() + 1;
+            elements.saturating_mul(std::mem::size_of::<crate::bt::script::Value>())
+        }
+        _ => 0,
+    };
+    attrs.saturating_add(queue)
 }

@@ -213,6 +213,31 @@ fn mutations(doc: &Document) -> Vec<(&'static str, Document)> {
             })
             .is_some()
     });
+    // Numbers beyond their type: BT.CPP 4.8.2 refuses them when the Script is
+    // created ("integer overflow", `stod`), as `bt check` does; the largest load.
+    let script = |d: &mut Document, code: &str| {
+        first_in_doc(d, &control)
+            .map(|n| {
+                n.children
+                    .insert(0, element("Script", &[("code", code)], vec![]))
+            })
+            .is_some()
+    };
+    m("a Script with an integer beyond int64", &|d| {
+        script(d, "n := 99999999999999999999")
+    });
+    m("a Script with a hex integer beyond int64", &|d| {
+        script(d, "n := 0x8000000000000000")
+    });
+    m("a Script with int64's largest", &|d| {
+        script(d, "n := 9223372036854775807; m := 0x7FFFFFFFFFFFFFFF")
+    });
+    m("a Script with a real beyond a double", &|d| {
+        script(d, "x := 1e999")
+    });
+    m("a Script with a real near a double's largest", &|d| {
+        script(d, "x := 1.5e308")
+    });
     m("a decorator with two children", &|d| {
         first_in_doc(d, &|n| n.id == "Inverter" || n.id == "RetryUntilSuccessful")
             .map(|n| {

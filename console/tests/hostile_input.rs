@@ -367,3 +367,293 @@ fn a_store_under_a_file_names_the_file() {
         "error: session store afile/sessions.sqlite: cannot create its folder afile: afile is a file, not a folder"
     );
 }
+
+// Issue 36: what a tree or a script decides is bounded, and refused in one line
+// with its place before it is allocated.
+
+use moa_console::bt::engine::{
+    build_tree, BuildOptions, Leaf, LeafCtx, LeafError, LeafSpec, ManualClock, Status, Tree,
+};
+use moa_console::bt::script::{Bounds, Value};
+
+/// Its leaves run what `behave` says (dry-run scripts: `R` is RUNNING forever).
+fn built(xml: &str, behave: &[(&str, &str)]) -> Tree {
+    use moa_console::bt::dry_run::ScriptedFactory;
+    use moa_console::bt::known_leaves::KnownLeaves;
+    use moa_console::bt::schema::LeafKind;
+    let doc = parse_document(xml, "t.xml").unwrap();
+    let scripts = behave
+        .iter()
+        .map(|(k, s)| (k.to_string(), s.parse().unwrap()))
+        .collect();
+    let known = KnownLeaves::from_ids(
+        behave
+            .iter()
+            .map(|(k, _)| (k.to_string(), Some(LeafKind::Action))),
+    );
+    let opts = BuildOptions {
+        known_leaves: Some(&known),
+        clock: Box::new(ManualClock::new()),
+    };
+    build_tree(&doc, &mut ScriptedFactory::new(scripts), opts)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .0
+}
+
+fn str_at(t: &Tree, key: &str) -> usize {
+    match t.blackboard().value(0, key) {
+        Some(Value::Str(s)) => s.len(),
+        other => panic!("{key}: {other:?}"),
+    }
+}
+
+/// `s = s .. s` beside a running action doubled the string every tick until an
+/// allocation of 2 GiB aborted the process. A value now holds at most 16 MiB:
+/// the 25th tick, which would build 32 MiB, fails naming the node, and the
+/// entry keeps its 16 MiB.
+#[test]
+fn a_doubling_string_stops_at_the_value_bound_with_the_scripts_place() {
+    let xml = "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence>\n  <Script code=\"s := 'x'\"/>\n  <ReactiveSequence>\n    <Script code=\"s = s .. s\"/>\n    <DoWork/>\n  </ReactiveSequence>\n</Sequence></BehaviorTree></root>";
+    let mut t = built(xml, &[("DoWork", "R")]);
+    for tick in 1..=24 {
+        assert_eq!(t.tick_exactly_once(), Ok(Status::Running), "tick {tick}");
+    }
+    assert_eq!(str_at(&t, "s"), 16 << 20);
+    let e = t.tick_exactly_once().unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "t.xml:4:5: node 'Script::4' [Script]: Error in script [s = s .. s]: the string would be 33554432 bytes; a value holds at most 16777216 bytes"
+    );
+    assert_eq!(str_at(&t, "s"), 16 << 20, "refused before it was written");
+}
+
+/// Every way a value reaches the blackboard is bounded, by value and in all:
+/// a leaf's output, a copy by SetBlackboard, a Loop's queue read from an entry
+/// (counted before it is parsed: a short string names many elements).
+#[test]
+fn leaf_outputs_copies_and_loop_queues_are_bounded_too() {
+    let small = Bounds {
+        value_bytes: 64,
+        total_bytes: 256,
+    };
+    /// Writes `out` = that many bytes.
+    struct Writes(usize);
+    impl Leaf for Writes {
+        fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+            ctx.set_output("out", "w".repeat(self.0));
+            Ok(Status::Success)
+        }
+        fn tick(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+            self.start(ctx)
+        }
+        fn halt(&mut self, _: &mut LeafCtx<'_>) {}
+    }
+    let writing = |xml: &str, n: usize| {
+        let doc = parse_document(xml, "t.xml").unwrap();
+        let mut f =
+            move |_: &LeafSpec<'_>| -> Result<Box<dyn Leaf>, LeafError> { Ok(Box::new(Writes(n))) };
+        let opts = BuildOptions {
+            known_leaves: None,
+            clock: Box::new(ManualClock::new()),
+        };
+        let mut t = build_tree(&doc, &mut f, opts).unwrap().0;
+        t.blackboard_mut().set_bounds(small);
+        t
+    };
+    let one = "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\">\n<DoWrite out=\"{o}\"/>\n</BehaviorTree></root>";
+    let e = writing(one, 100)
+        .tick_exactly_once()
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "t.xml:2:1: node 'DoWrite::1' [DoWrite]: output port [out]: a value of 100 bytes; a blackboard value holds at most 64 bytes"
+    );
+    assert_eq!(writing(one, 64).tick_exactly_once(), Ok(Status::Success));
+
+    let copies = format!(
+        "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence>\n<DoWrite out=\"{{a}}\"/>\n{}</Sequence></BehaviorTree></root>",
+        (1..=4)
+            .map(|k| format!("<SetBlackboard value=\"{{a}}\" output_key=\"b{k}\"/>\n"))
+            .collect::<String>()
+    );
+    let mut t = writing(&copies, 60);
+    let e = t.tick_exactly_once().unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "t.xml:6:1: node 'SetBlackboard::6' [SetBlackboard]: the blackboard would hold 300 bytes of strings; the bound is 256 bytes"
+    );
+    assert_eq!(str_at(&t, "b3"), 60);
+    assert!(t.blackboard().value(0, "b4").is_none());
+
+    let q = "1;".repeat(20);
+    let xml = format!(
+        "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence>\n<Script code=\"q := '{q}'\"/>\n<LoopInt queue=\"{{q}}\" value=\"{{v}}\"><AlwaysSuccess/></LoopInt>\n</Sequence></BehaviorTree></root>"
+    );
+    let mut t = built(&xml, &[]);
+    t.blackboard_mut().set_bounds(small);
+    let e = t.tick_exactly_once().unwrap_err().to_string();
+    let each = std::mem::size_of::<Value>();
+    assert_eq!(
+        e,
+        format!("t.xml:3:1: node 'LoopInt::3' [LoopInt]: the queue would take {} bytes, the blackboard {} with it; the bound is 256 bytes", 20 * each, 40 + 20 * each)
+    );
+    let mut t = built(&xml, &[]);
+    assert_eq!(
+        t.tick_exactly_once(),
+        Ok(Status::Running),
+        "fits the default"
+    );
+}
+
+/// `n := 99999999999999999999` loaded as 0, so `Repeat num_cycles="{n}"` ran no
+/// cycle and succeeded. BT.CPP 4.8.2 refuses it ("integer overflow"; 4.10 reads
+/// 0): refused at load with the literal's place, as is a real beyond a double
+/// (4.10: "Can't convert string [1e999] to double").
+#[test]
+fn numbers_beyond_their_type_are_refused_where_the_script_is() {
+    let xml = "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence>\n  <Script code=\"n := 99999999999999999999\"/>\n  <Script code=\"x := 1e999\"/>\n  <Repeat num_cycles=\"{n}\"><AlwaysSuccess/></Repeat>\n</Sequence></BehaviorTree></root>";
+    let doc = parse_document(xml, "t.xml").unwrap();
+    let report = validate(&doc, &Options { known_leaves: None });
+    let errors: Vec<String> = report.errors().map(|d| d.to_string()).collect();
+    assert_eq!(
+        errors,
+        [
+            "t.xml:2:22: code: integer overflow: 99999999999999999999 is beyond int64",
+            "t.xml:3:22: code: Can't convert string [1e999] to double",
+        ]
+    );
+    let doc = parse_document(
+        &xml.replace("99999999999999999999", "9223372036854775807")
+            .replace("1e999", "1e308"),
+        "t.xml",
+    )
+    .unwrap();
+    assert_eq!(
+        validate(&doc, &Options { known_leaves: None })
+            .errors()
+            .count(),
+        0
+    );
+}
+
+/// One 58 MB file included 16 times (256 are allowed) read 5.3 GB and aborted:
+/// the included files now total at most the input cap, counted over every
+/// inclusion, and the include that would pass it is refused before it is read.
+#[test]
+fn included_files_together_are_held_to_the_input_cap() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = |id: &str| {
+        format!(
+            "<root BTCPP_format=\"4\"><BehaviorTree ID=\"{id}\"><AlwaysSuccess name=\"{}\"/></BehaviorTree></root>",
+            "n".repeat(600_000)
+        )
+    };
+    std::fs::write(dir.path().join("a.xml"), tree("A")).unwrap();
+    std::fs::write(dir.path().join("b.xml"), tree("B")).unwrap();
+    let main = dir.path().join("main.xml");
+    std::fs::write(
+        &main,
+        "<root BTCPP_format=\"4\" main_tree_to_execute=\"M\">\n<include path=\"a.xml\"/>\n<include path=\"b.xml\"/>\n<BehaviorTree ID=\"M\"><Sequence><SubTree ID=\"A\"/><SubTree ID=\"B\"/></Sequence></BehaviorTree></root>",
+    )
+    .unwrap();
+    let m = main.to_str().unwrap();
+    let (code, text) = console(&["bt", "check", m], &[("MOA_MAX_INPUT_MB", "1")]);
+    assert_eq!(code, 1, "{text}");
+    assert!(
+        text.contains("main.xml:3:1: the included files would total 1200180 bytes,"),
+        "{text}"
+    );
+    assert!(text.contains("over the 1 MiB all of a file's includes may take (the input cap; set MOA_MAX_INPUT_MB to raise it)"), "{text}");
+    assert_eq!(text.trim().lines().count(), 1, "{text}");
+    let (code, text) = console(&["bt", "check", m], &[("MOA_MAX_INPUT_MB", "2")]);
+    assert_eq!(code, 0, "{text}");
+}
+
+/// Few nodes with a long attribute, used through SubTrees many times, pass the
+/// node bound and used to copy the attribute into every instance (4,096 copies
+/// of 20 KB here; the same shape at 2^17 aborted past 8 GB). What building the
+/// expanded tree copies is bounded (64 MiB), as are a literal Loop queue's
+/// elements, a value each.
+#[test]
+fn what_subtree_instances_copy_is_bounded_at_load() {
+    let k = 12;
+    let mut xml = String::from("<root BTCPP_format=\"4\" main_tree_to_execute=\"T0\">\n");
+    for i in 0..k {
+        xml += &format!("<BehaviorTree ID=\"T{i}\"><Sequence><SubTree ID=\"T{n}\"/><SubTree ID=\"T{n}\"/></Sequence></BehaviorTree>\n", n = i + 1);
+    }
+    xml += &format!(
+        "<BehaviorTree ID=\"T{k}\"><SetBlackboard value=\"{}\" output_key=\"k\"/></BehaviorTree>\n</root>",
+        "x".repeat(20_000)
+    );
+    let doc = parse_document(&xml, "fan.xml").unwrap();
+    let errors: Vec<String> = validate(&doc, &Options { known_leaves: None })
+        .errors()
+        .map(|d| d.to_string())
+        .collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].starts_with("fan.xml:2:1: building the main tree, its SubTrees expanded, copies 82095092 bytes of attributes") && errors[0].ends_with("Loop queue elements; the limit is 67108864 (64 MiB)"),
+        "{errors:?}"
+    );
+    let queue = "1;".repeat(3_000_000);
+    let flat = format!("<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><LoopInt queue=\"{queue}\"><AlwaysSuccess/></LoopInt></BehaviorTree></root>");
+    let doc = parse_document(&flat, "q.xml").unwrap();
+    let errors: Vec<String> = validate(&doc, &Options { known_leaves: None })
+        .errors()
+        .map(|d| d.to_string())
+        .collect();
+    assert!(
+        errors.len() == 1 && errors[0].contains("copies 78000025 bytes"),
+        "{errors:?}"
+    );
+}
+
+/// A checkpoint is read from a file: one whose blackboard is past the bounds the
+/// run had is refused whole, before anything changes.
+#[test]
+fn a_checkpoint_past_the_bounds_is_refused() {
+    use moa_console::bt::engine::Stored;
+    let xml = "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence><Script code=\"s := 'a;b;c'\"/><LoopString queue=\"{s}\" value=\"{v}\"><DoWork/></LoopString></Sequence></BehaviorTree></root>";
+    let mut t = built(xml, &[("DoWork", "R")]);
+    assert_eq!(t.tick_exactly_once(), Ok(Status::Running));
+    let cp = t.checkpoint();
+    let bounded = |total_bytes| {
+        let mut t = built(xml, &[("DoWork", "R")]);
+        t.blackboard_mut().set_bounds(Bounds {
+            value_bytes: 64,
+            total_bytes,
+        });
+        t
+    };
+    // s and v (6 bytes), and the queue left: b and c, a value each.
+    let queue = 2 * std::mem::size_of::<Value>() + 2;
+    let mut fits = bounded(6 + queue);
+    assert!(fits.restore(&cp, &[]).is_ok());
+    assert_eq!(fits.blackboard().bytes(), 6 + queue);
+    let e = bounded(5 + queue)
+        .restore(&cp, &[])
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        format!(
+            "the checkpoint's blackboard is past its bounds: it holds {} bytes of strings and queues; the bound is {} bytes",
+            6 + queue,
+            5 + queue
+        )
+    );
+    let mut long = cp.clone();
+    for e in &mut long.entries {
+        if e.key == "s" {
+            e.value = Some(Stored::Str("s".repeat(65)));
+        }
+    }
+    let mut t = bounded(1000);
+    let e = t.restore(&long, &[]).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "the checkpoint's blackboard is past its bounds: entry [s] is 65 bytes; a blackboard value holds at most 64 bytes"
+    );
+    assert_eq!(t.blackboard().value(0, "s"), None, "nothing changed");
+}

@@ -30,7 +30,7 @@ pub fn resolve(doc: &mut Document, path: &Path) -> Result<(), ReadError> {
 }
 
 fn size_text(bytes: u64) -> String {
-    if bytes >= 1 << 20 && bytes % (1 << 20) == 0 {
+    if bytes >= 1 << 20 && bytes.is_multiple_of(1 << 20) {
         format!("{} MiB", bytes >> 20)
     } else {
         format!("{bytes} bytes")

@@ -596,6 +596,24 @@ fn what_subtree_instances_copy_is_bounded_at_load() {
         errors[0].starts_with("fan.xml:2:1: building the main tree, its SubTrees expanded, copies 82095092 bytes of attributes") && errors[0].ends_with("Loop queue elements; the limit is 67108864 (64 MiB)"),
         "{errors:?}"
     );
+    // The same through a model's default, copied into each SubTree's scope.
+    let mut xml = String::from("<root BTCPP_format=\"4\" main_tree_to_execute=\"T0\">\n");
+    for i in 0..k {
+        xml += &format!("<BehaviorTree ID=\"T{i}\"><Sequence><SubTree ID=\"T{n}\"/><SubTree ID=\"T{n}\"/></Sequence></BehaviorTree>\n", n = i + 1);
+    }
+    xml += &format!(
+        "<BehaviorTree ID=\"T{k}\"><SubTree ID=\"B\"/></BehaviorTree><BehaviorTree ID=\"B\"><AlwaysSuccess/></BehaviorTree>\n<TreeNodesModel><SubTree ID=\"B\"><input_port name=\"p\" default=\"{}\"/></SubTree></TreeNodesModel>\n</root>",
+        "x".repeat(20_000)
+    );
+    let doc = parse_document(&xml, "fan.xml").unwrap();
+    let errors: Vec<String> = validate(&doc, &Options { known_leaves: None })
+        .errors()
+        .map(|d| d.to_string())
+        .collect();
+    assert!(
+        errors.len() == 1 && errors[0].contains("copies 82037748 bytes"),
+        "{errors:?}"
+    );
     let queue = "1;".repeat(3_000_000);
     let flat = format!("<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><LoopInt queue=\"{queue}\"><AlwaysSuccess/></LoopInt></BehaviorTree></root>");
     let doc = parse_document(&flat, "q.xml").unwrap();

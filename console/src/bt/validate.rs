@@ -867,7 +867,7 @@ impl<'a> Validator<'a> {
             let bytes = main
                 .children
                 .iter()
-                .map(|r| bytes_within(r, &per_tree))
+                .map(|r| bytes_within(doc, r, &per_tree))
                 .fold(0usize, usize::saturating_add);
             if depth > MAX_EXPANDED_DEPTH {
                 self.error(
@@ -963,7 +963,7 @@ pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, Expanded> {
             let bytes = def
                 .children
                 .iter()
-                .map(|r| bytes_within(r, &done))
+                .map(|r| bytes_within(doc, r, &done))
                 .fold(0usize, usize::saturating_add);
             open.remove(t);
             done.insert(
@@ -1005,14 +1005,24 @@ fn depth_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
 }
 
 /// What building `node` copies, its SubTrees' from `per_tree`.
-fn bytes_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
+fn bytes_within(doc: &Document, node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
     let own = own_bytes(node);
     if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        return own.saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.bytes));
+        // The model's defaults of ports it does not set are copied into its scope.
+        let defaults = doc.model_entry(&node.id).map_or(0, |m| {
+            m.ports
+                .iter()
+                .filter(|p| node.attr(&p.name).is_none())
+                .filter_map(|p| p.default.as_ref().map(|d| p.name.len() + d.len()))
+                .fold(0, usize::saturating_add)
+        });
+        return own
+            .saturating_add(defaults)
+            .saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.bytes));
     }
     node.children
         .iter()
-        .map(|c| bytes_within(c, per_tree))
+        .map(|c| bytes_within(doc, c, per_tree))
         .fold(own, usize::saturating_add)
 }
 

@@ -675,3 +675,57 @@ fn a_checkpoint_past_the_bounds_is_refused() {
     );
     assert_eq!(t.blackboard().value(0, "s"), None, "nothing changed");
 }
+
+/// The event stream copied every write: a tick of scripts rewriting a long
+/// string copied it once per script. A write event now carries at most 64 KiB
+/// of the value (then its length), and the writes of one tick at most the
+/// blackboard's total bound of text.
+#[test]
+fn write_events_carry_at_most_a_bounded_copy_of_the_value() {
+    use moa_console::bt::engine::NodeEvent;
+    let xml = format!(
+        "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence><Script code=\"s := 'x'\"/>{}</Sequence></BehaviorTree></root>",
+        "<Script code=\"s = s .. s\"/>".repeat(18)
+    );
+    let writes = |t: &mut Tree| -> Vec<String> {
+        assert_eq!(t.tick_exactly_once(), Ok(Status::Success));
+        let events: Vec<_> = t.drain_events().collect();
+        events
+            .iter()
+            .filter_map(|e| match t.describe(e) {
+                NodeEvent::BlackboardWrite { value, .. } => value,
+                _ => None,
+            })
+            .collect()
+    };
+    let mut t = built(&xml, &[]);
+    let values = writes(&mut t);
+    assert_eq!(values.len(), 19);
+    assert_eq!(values[16], "x".repeat(65536), "64 KiB is carried whole");
+    assert_eq!(values[17], format!("{}… (131072 bytes)", "x".repeat(65536)));
+    assert_eq!(str_at(&t, "s"), 262144, "the entry has all of it");
+    // The tick's writes share one budget: here 256 bytes of text.
+    let xml = format!(
+        "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence><Script code=\"t := '{}'\"/>{}</Sequence></BehaviorTree></root>",
+        "y".repeat(100),
+        "<Script code=\"s := t\"/>".repeat(4)
+    );
+    let mut t = built(&xml, &[]);
+    t.blackboard_mut().set_bounds(Bounds {
+        value_bytes: 100,
+        total_bytes: 256,
+    });
+    let values = writes(&mut t);
+    let y = |n| "y".repeat(n);
+    assert_eq!(
+        values,
+        [
+            y(100),
+            y(100),
+            format!("{}… (100 bytes)", y(56)),
+            "… (100 bytes)".into(),
+            "… (100 bytes)".into()
+        ]
+    );
+    assert_eq!(writes(&mut t)[0], y(100), "the next tick has its own");
+}

@@ -80,7 +80,33 @@ pub struct Blackboard {
     bytes: usize,
     /// Bytes the Loop queues read from entries hold ([`Blackboard::hold`]).
     held: usize,
+    /// Bytes of value text the write log copied since the engine last drained it.
+    logged: usize,
     bounds: Bounds,
+}
+
+/// The most of one value the write log copies: the event shows its start and length.
+pub const LOG_VALUE_BYTES: usize = 64 << 10;
+
+/// What the write log keeps of `v`: all of it while it is at most
+/// [`LOG_VALUE_BYTES`] and the log's text stays within `budget`, else its start
+/// and its length, so that a tick writing a long string many times does not
+/// copy it each time.
+fn log_copy(v: &Value, logged: &mut usize, budget: usize) -> Value {
+    let Value::Str(s) = v else {
+        return v.clone();
+    };
+    let room = budget.saturating_sub(*logged).min(LOG_VALUE_BYTES);
+    if s.len() <= room {
+        *logged += s.len();
+        return v.clone();
+    }
+    let mut cut = room;
+    while !s.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    *logged += cut;
+    Value::Str(format!("{}… ({} bytes)", &s[..cut], s.len()))
 }
 
 impl Blackboard {
@@ -160,6 +186,11 @@ impl Blackboard {
         }
         self.held += bytes;
         Ok(())
+    }
+
+    /// The engine dropped the writes it had collected from the log.
+    pub(crate) fn log_drained(&mut self) {
+        self.logged = 0;
     }
 
     /// Gives back what [`Blackboard::hold`] counted.
@@ -253,10 +284,11 @@ impl Blackboard {
         self.bytes = self.bytes.saturating_sub(old) + str_len(value.as_ref());
         let e = &mut self.arena[slot as usize];
         if let Some(log) = &mut self.log {
+            let budget = self.bounds.total_bytes;
             log.push(Write {
                 scope: e.scope,
                 key: e.key.clone(),
-                value: value.clone(),
+                value: value.as_ref().map(|v| log_copy(v, &mut self.logged, budget)),
             });
         }
         e.seq += 1;

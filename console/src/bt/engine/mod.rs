@@ -650,6 +650,7 @@ impl Tree {
         self.held = None;
         if self.events.is_empty() {
             self.written.clear();
+            self.blackboard.log_drained();
         }
         // Writes made from outside the tree (the session's config) are not a node's.
         if let Some(log) = &mut self.blackboard.log {

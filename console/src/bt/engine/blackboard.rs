@@ -288,7 +288,9 @@ impl Blackboard {
             log.push(Write {
                 scope: e.scope,
                 key: e.key.clone(),
-                value: value.as_ref().map(|v| log_copy(v, &mut self.logged, budget)),
+                value: value
+                    .as_ref()
+                    .map(|v| log_copy(v, &mut self.logged, budget)),
             });
         }
         e.seq += 1;

@@ -685,7 +685,7 @@ fn write_events_carry_at_most_a_bounded_copy_of_the_value() {
     use moa_console::bt::engine::NodeEvent;
     let xml = format!(
         "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence><Script code=\"s := 'x'\"/>{}</Sequence></BehaviorTree></root>",
-        "<Script code=\"s = s .. s\"/>".repeat(18)
+        "<Script code=\"s = s .. s\"/>".repeat(14)
     );
     let writes = |t: &mut Tree| -> Vec<String> {
         assert_eq!(t.tick_exactly_once(), Ok(Status::Success));
@@ -700,10 +700,10 @@ fn write_events_carry_at_most_a_bounded_copy_of_the_value() {
     };
     let mut t = built(&xml, &[]);
     let values = writes(&mut t);
-    assert_eq!(values.len(), 19);
-    assert_eq!(values[16], "x".repeat(65536), "64 KiB is carried whole");
-    assert_eq!(values[17], format!("{}… (131072 bytes)", "x".repeat(65536)));
-    assert_eq!(str_at(&t, "s"), 262144, "the entry has all of it");
+    assert_eq!(values.len(), 15);
+    assert_eq!(values[12], "x".repeat(4096), "4 KiB is carried whole");
+    assert_eq!(values[13], format!("{}… (8192 bytes)", "x".repeat(4096)));
+    assert_eq!(str_at(&t, "s"), 16384, "the entry has all of it");
     // The tick's writes share one budget: here 256 bytes of text.
     let xml = format!(
         "<root BTCPP_format=\"4\"><BehaviorTree ID=\"M\"><Sequence><Script code=\"t := '{}'\"/>{}</Sequence></BehaviorTree></root>",

@@ -85,8 +85,11 @@ pub struct Blackboard {
     bounds: Bounds,
 }
 
-/// The most of one value the write log copies: the event shows its start and length.
-pub const LOG_VALUE_BYTES: usize = 64 << 10;
+/// The most of one value the write log copies: the event shows its start and
+/// length (the blackboard has it whole). A script that rewrites a long string
+/// every tick must not make the stream, the store and every recording carry
+/// it every tick.
+pub const LOG_VALUE_BYTES: usize = 4 << 10;
 
 /// What the write log keeps of `v`: all of it while it is at most
 /// [`LOG_VALUE_BYTES`] and the log's text stays within `budget`, else its start

@@ -445,20 +445,6 @@ pub(crate) struct NodeRt {
     pub cond: u32,
 }
 
-/// The most of a written value an event carries (the blackboard has it
-/// whole): a script that rewrites a long string every tick must not make the
-/// stream, the store and every recording carry it every tick.
-pub const MAX_SHOWN_VALUE: usize = 4096;
-
-fn shown_value(v: &crate::bt::script::Value) -> String {
-    match v {
-        crate::bt::script::Value::Str(s) => {
-            moa_plugin_api::diagnostics::cut(s, MAX_SHOWN_VALUE).into_owned()
-        }
-        other => other.to_string(),
-    }
-}
-
 /// A built tree, ready to tick.
 pub struct Tree {
     pub(crate) file: String,
@@ -558,7 +544,7 @@ impl Tree {
                     uid,
                     id: id(uid),
                     key: w.map(|w| w.key.to_string()).unwrap_or_default(),
-                    value: w.and_then(|w| w.value.as_ref().map(shown_value)),
+                    value: w.and_then(|w| w.value.as_ref().map(|v| v.to_string())),
                 }
             }
         }

@@ -207,6 +207,10 @@ pub fn run(
     let (done_tx, done_rx) = mpsc::channel();
     let session = std::thread::Builder::new()
         .name("session".into())
+        // The tree ticks here: its depth may reach the engine's bound (1,024
+        // SubTree levels take about 7 MiB of stack in a debug build), as on
+        // the main thread of a headless run (8 MiB).
+        .stack_size(16 << 20)
         .spawn(move || {
             let mut runner = runner;
             let mut operator = TuiOperator { ui: op_tx };

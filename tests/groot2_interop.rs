@@ -11,7 +11,7 @@ use moa_console::exec::{ExecEvent, Observer, RunItem};
 use moa_console::monitor::btlog::FileLogger2;
 use moa_console::monitor::groot2::layout::Snapshot;
 use moa_console::monitor::groot2::Groot2;
-use moa_e2e_tests::groot2::Client;
+use moa_e2e_tests::groot2::{raw, Client};
 use moa_e2e_tests::{reference_python, run_driver, Case, CaseFactory, ACTIONS, CONDITIONS};
 use std::collections::BTreeMap;
 
@@ -511,4 +511,185 @@ fn a_repaired_tree_is_served_and_logged_from_the_swap_on() {
         .and_then(|mut s| s.query_map([], |r| r.get(0))?.collect())
         .expect("definitions");
     assert_eq!(trees, [snapshot.xml.clone(), served], "a session per tree");
+}
+
+/// pyzmq (libzmq, the reference ZeroMQ) as Groot2's client: its REQ is
+/// answered, and its SUB on the publisher hears BREAKPOINT_REACHED when the
+/// tree reaches a breakpoint it set.
+#[test]
+fn libzmq_req_and_sub_peers_are_served_and_told_of_a_reached_breakpoint() {
+    use moa_console::bt::engine::HookVerdict;
+    use std::io::BufRead;
+    let Some(py) = reference_python() else { return };
+    let (case, _) = &cases()[0];
+    let port = 22_000 + (std::process::id() % 1000) as u16 * 2;
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let (doc, tree) = our_tree(case);
+    server
+        .publish(&Snapshot::of(&doc, &tree, None))
+        .expect("published");
+    let hooks = server.hooks();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("btcpp/groot2_peer.py");
+    let mut peer = std::process::Command::new(&py)
+        .arg(script)
+        .arg(port.to_string())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python runs");
+    let mut out = std::io::BufReader::new(peer.stdout.take().expect("stdout"));
+    let mut line = String::new();
+    out.read_line(&mut line).expect("a line");
+    assert_eq!(line.trim(), "ready", "the peer asked and subscribed");
+    // The tick asks the hook the peer set before uid 2: the tree holds there.
+    assert!(hooks.armed());
+    assert_eq!(hooks.before(2), HookVerdict::Hold);
+    line.clear();
+    out.read_line(&mut line).expect("a line");
+    assert!(peer.wait().expect("peer ends").success());
+    let seen: serde_json::Value = serde_json::from_str(&line).expect("JSON");
+    let frames = |k: &str| -> Vec<Vec<u8>> {
+        seen[k]
+            .as_array()
+            .unwrap_or_else(|| panic!("{k}: {seen}"))
+            .iter()
+            .map(|h| {
+                let h = h.as_str().expect("hex");
+                (0..h.len())
+                    .step_by(2)
+                    .map(|i| u8::from_str_radix(&h[i..i + 2], 16).expect("hex"))
+                    .collect()
+            })
+            .collect()
+    };
+    let head = |f: &[Vec<u8>]| f[0][..6].to_vec();
+    let fulltree = frames("fulltree");
+    assert_eq!(head(&fulltree), [2, b'T', 0x44, 0x33, 0x22, 0x11]);
+    assert!(String::from_utf8_lossy(&fulltree[1]).contains("_uid=\"2\""));
+    assert_eq!(frames("status")[1].len() % 3, 0, "3 bytes per node");
+    assert_eq!(frames("insert").len(), 1, "HOOK_INSERT: a header only");
+    let dump: serde_json::Value =
+        serde_json::from_slice(&frames("dump")[1]).expect("HOOKS_DUMP is JSON");
+    assert_eq!(dump[0]["uid"], 2);
+    let reached = frames("reached");
+    assert_eq!(
+        (reached[0][..2].to_vec(), reached[1].clone()),
+        (vec![2, b'N'], b"2".to_vec()),
+        "BREAKPOINT_REACHED: the header, then the uid as text"
+    );
+}
+
+/// Reads until the peer closes (EOF or reset) within 5 s.
+fn closed(s: &mut std::net::TcpStream) -> bool {
+    use std::io::Read;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .expect("timeout");
+    let mut buf = [0u8; 256];
+    loop {
+        match s.read(&mut buf) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e) => {
+                return !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                )
+            }
+        }
+    }
+}
+
+/// A STATUS request on a fresh raw connection: its reply, or None if the
+/// server closed the connection.
+fn raw_status(port: u16) -> Option<Vec<u8>> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    let mut hello = raw::greeting();
+    hello.extend(raw::ready("REQ"));
+    hello.extend(raw::request(&[&[2, b'S', 1, 0, 0, 0]]));
+    s.write_all(&hello).ok()?;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .expect("timeout");
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    // Greeting (64), READY, then the reply's delimiter and header frames.
+    while got.len() < 64 + 30 + 2 + 24 {
+        match s.read(&mut buf) {
+            Ok(0) | Err(_) => return None,
+            Ok(n) => got.extend_from_slice(&buf[..n]),
+        }
+    }
+    Some(got)
+}
+
+#[test]
+fn clients_past_the_most_at_once_are_refused_until_one_leaves() {
+    use moa_console::monitor::groot2::MAX_CLIENTS;
+    use std::io::Read;
+    let (case, _) = &cases()[0];
+    let port = 23_000 + (std::process::id() % 1000) as u16 * 2;
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let (doc, tree) = our_tree(case);
+    server
+        .publish(&Snapshot::of(&doc, &tree, None))
+        .expect("published");
+    // The most at once, on both ports, each greeted back (so accepted).
+    let mut held: Vec<std::net::TcpStream> = (0..MAX_CLIENTS)
+        .map(|k| {
+            let (p, t) = if k % 2 == 0 {
+                (port, "REQ")
+            } else {
+                (port + 1, "SUB")
+            };
+            let mut s = raw::connect(p, t);
+            let mut greeting = [0u8; 64];
+            s.read_exact(&mut greeting).expect("greeted");
+            s
+        })
+        .collect();
+    let mut one_more = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connects");
+    assert!(closed(&mut one_more), "one client past the most is closed");
+    assert!(raw_status(port).is_none(), "and so is the next");
+    drop(held.pop());
+    // The server sees the departure when it reads: a moment.
+    let t0 = std::time::Instant::now();
+    while raw_status(port).is_none() {
+        assert!(
+            t0.elapsed().as_secs() < 10,
+            "a client is served once one left"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_client_of_the_wrong_socket_type_or_silent_after_connecting_is_closed() {
+    let (case, _) = &cases()[0];
+    let port = 23_500 + (std::process::id() % 1000) as u16 * 2;
+    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let (doc, tree) = our_tree(case);
+    server
+        .publish(&Snapshot::of(&doc, &tree, None))
+        .expect("published");
+    let mut wrong = raw::connect(port, "PUB");
+    assert!(closed(&mut wrong), "a PUB cannot talk to REP");
+    let mut wrong = raw::connect(port + 1, "REQ");
+    assert!(closed(&mut wrong), "a REQ cannot talk to PUB");
+    // Connected, then nothing: closed after the handshake's 5 s.
+    let mut silent = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connects");
+    silent
+        .set_read_timeout(Some(std::time::Duration::from_secs(15)))
+        .expect("timeout");
+    let mut buf = [0u8; 256];
+    let mut got = 0;
+    loop {
+        use std::io::Read;
+        match silent.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) => panic!("the silent client was not closed: {e}"),
+        }
+    }
+    assert!(got >= 64, "it was greeted before it was closed");
+    let mut client = Client::connect(port);
+    assert_eq!(client.ask(b'S', None).len(), 2, "another client is served");
 }

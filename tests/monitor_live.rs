@@ -4,11 +4,11 @@
 //! is unlocked, a replace hook fails an action without commanding the robot,
 //! and a client that goes silent loses its hooks after 5 s.
 
-use moa_e2e_tests::groot2::Client;
+use moa_e2e_tests::groot2::{raw, Client};
 use moa_e2e_tests::{
     built, console_in, plugin_dir, read_until_event, reference_python, sim_aloha_session,
 };
-use std::io::BufReader;
+use std::io::{BufReader, Read, Write};
 use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Stdio};
 
@@ -40,22 +40,29 @@ impl Drop for Live {
 }
 
 fn start(port: u16, extra_args: &[&str]) -> Live {
+    launch(port, TREE, "", extra_args, true)
+}
+
+/// The console on `tree`, `session_extra` appended to its session file,
+/// serving Groot2 on `port`; its stdout JSON lines, or the readable trace.
+fn launch(port: u16, tree: &str, session_extra: &str, extra_args: &[&str], json: bool) -> Live {
     let dir = plugin_dir(&["sim-aloha"]);
     // The sim's policy succeeds for sure: the test is about the monitor.
-    let session = sim_aloha_session(dir.path(), "");
+    let session = sim_aloha_session(dir.path(), session_extra);
     let text = std::fs::read_to_string(&session).expect("session").replace(
         "PutOneStrawberryInBlender = 0.3",
         "PutOneStrawberryInBlender = 1.0",
     );
     std::fs::write(&session, text).expect("session written");
-    let tree = dir.path().join("tree.xml");
-    std::fs::write(&tree, TREE).expect("tree written");
+    let tree_file = dir.path().join("tree.xml");
+    std::fs::write(&tree_file, tree).expect("tree written");
     let mut child = console_in(dir.path())
         .arg("exec")
-        .arg(&tree)
+        .arg(&tree_file)
         .arg("--config")
         .arg(&session)
-        .args(["--json", "--speed", "1", "--no-record", "--groot2"])
+        .args(json.then_some("--json"))
+        .args(["--speed", "1", "--no-record", "--groot2"])
         .arg(format!("127.0.0.1:{port}"))
         .args(extra_args)
         .stdout(Stdio::piped())
@@ -509,4 +516,188 @@ fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
     assert_eq!(early.matches("<rect").count(), 4);
     assert!(early.contains("Sleep 1500 ms · RUNNING"), "{early}");
     assert!(picture("100").contains("put (PutOneStrawberryInBlender) · was SUCCESS"));
+}
+
+// Issue 36: what a local peer can do through Groot2's ports.
+
+/// TREE with a sleep long enough for a test's hostile clients to finish
+/// before the run ends (the console exits then, which would close them too).
+fn slow_tree(ms: u32) -> String {
+    TREE.replace("msec=\"1500\"", &format!("msec=\"{ms}\""))
+}
+
+/// The TCP ports process `pid` listens on: its sockets' inodes in
+/// /proc/net/tcp and tcp6 in state LISTEN (0A).
+fn listening_ports(pid: u32) -> std::collections::BTreeSet<u16> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .expect("the console's fds")
+        .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+        .filter_map(|l| {
+            let l = l.to_string_lossy().into_owned();
+            Some(l.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+        })
+        .collect();
+    let mut ports = std::collections::BTreeSet::new();
+    for table in ["/proc/net/tcp", "/proc/net/tcp6"] {
+        let Ok(text) = std::fs::read_to_string(table) else {
+            continue;
+        };
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() > 9 && f[3] == "0A" && inodes.contains(f[9]) {
+                let port = f[1].rsplit(':').next().map(|p| u16::from_str_radix(p, 16));
+                if let Some(Ok(port)) = port {
+                    ports.insert(port);
+                }
+            }
+        }
+    }
+    ports
+}
+
+/// Resident memory of process `pid`, kB.
+fn rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("status");
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("VmRSS")
+}
+
+/// Reads until the peer closes (EOF or reset): true if it did within 10 s.
+fn closed_by_peer(s: &mut std::net::TcpStream) -> bool {
+    s.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+        .expect("timeout");
+    let mut buf = [0u8; 65536];
+    loop {
+        match s.read(&mut buf) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e) => {
+                return !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                )
+            }
+        }
+    }
+}
+
+/// The console is still running and serves a new Groot2 client.
+fn still_serving(live: &mut Live) {
+    assert!(
+        live.child.try_wait().expect("child").is_none(),
+        "the console is still running"
+    );
+    let mut client = Client::connect(live.port);
+    assert_eq!(client.ask(b'S', None).len(), 2, "a new client is served");
+}
+
+#[test]
+fn only_the_ports_asked_for_listen_and_a_huge_frame_on_any_drops_that_client_only() {
+    let mut live = launch(port(10), &slow_tree(4000), "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let ports = listening_ports(live.child.id());
+    // Straight after the greeting, a frame that says it is 2^62 bytes long.
+    let mut hostile = raw::greeting();
+    hostile.push(raw::COMMAND | raw::LONG);
+    hostile.extend_from_slice(&(1u64 << 62).to_be_bytes());
+    for &p in &ports {
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", p)).expect("connects");
+        s.write_all(&hostile).expect("sent");
+        assert!(closed_by_peer(&mut s), "port {p} closed the hostile client");
+    }
+    still_serving(&mut live);
+    assert_eq!(
+        ports,
+        [live.port, live.port + 1].into(),
+        "the console listens on the Groot2 ports it was given, and no other"
+    );
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn a_client_past_a_message_or_subscription_bound_loses_its_connection_and_the_run_goes_on() {
+    let mut live = launch(port(12), &slow_tree(5000), "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let pid = live.child.id();
+    let rss0 = rss_kb(pid);
+    const LIMIT: usize = 64 << 20;
+    // A message that never ends: 128 KiB frames, each flagged MORE.
+    let mut req = raw::connect(live.port, "REQ");
+    let big = raw::frame(raw::MORE, &vec![b'x'; 128 << 10]);
+    let sent = raw::write_until_closed(&mut req, &big, LIMIT);
+    assert!(
+        sent.is_some(),
+        "64 MiB of one message were taken without a close"
+    );
+    // A message of ever more parts: empty frames flagged MORE.
+    let mut req = raw::connect(live.port, "REQ");
+    let tiny = raw::frame(raw::MORE, b"").repeat(4096);
+    let sent = raw::write_until_closed(&mut req, &tiny, 16 << 20);
+    assert!(
+        sent.is_some(),
+        "8 million parts of one message were taken without a close"
+    );
+    // Subscriptions on the publisher: a long one, then ever more short ones.
+    let mut sub = raw::connect(live.port + 1, "SUB");
+    let mut topic = vec![1u8];
+    topic.resize(200 << 10, b't');
+    let sent = raw::write_until_closed(&mut sub, &raw::frame(0, &topic), LIMIT);
+    assert!(
+        sent.is_some(),
+        "64 MiB of subscriptions were taken without a close"
+    );
+    let mut sub = raw::connect(live.port + 1, "SUB");
+    let mut closed = false;
+    for batch in 0..1000u32 {
+        let many: Vec<u8> = (0..100u32)
+            .flat_map(|k| {
+                let mut t = vec![1u8];
+                t.extend(format!("{batch:06}-{k:04}-{}", "s".repeat(180)).into_bytes());
+                raw::frame(0, &t)
+            })
+            .collect();
+        if sub.write_all(&many).is_err() {
+            closed = true;
+            break;
+        }
+    }
+    assert!(closed, "100,000 subscriptions were taken without a close");
+    let rss1 = rss_kb(pid);
+    assert!(
+        rss1 < rss0 + 32 * 1024,
+        "the console's memory went from {rss0} kB to {rss1} kB"
+    );
+    still_serving(&mut live);
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn a_client_that_pipelines_requests_without_reading_stalls_no_other_client() {
+    let mut live = launch(port(14), &slow_tree(12000), "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut pipeliner = raw::connect(live.port, "REQ");
+    let requests = raw::request(&[&[2, b'T', 1, 0, 0, 0]]).repeat(1000);
+    let flood =
+        std::thread::spawn(move || raw::write_until_closed(&mut pipeliner, &requests, 256 << 20));
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    // Groot2 polls as usual: every request is answered (within 5 s, or the
+    // client panics).
+    let mut client = Client::connect(live.port);
+    for _ in 0..30 {
+        assert_eq!(client.ask(b'S', None).len(), 2, "STATUS answered");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let dropped = flood.join().expect("flood thread");
+    assert!(
+        dropped.is_some(),
+        "the client that did not read its replies kept its connection"
+    );
+    still_serving(&mut live);
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
 }

@@ -3,11 +3,13 @@
 //! (btview) watch a moa-console session as they watch a BT.CPP executor, set
 //! breakpoints and inject results.
 
-mod guard;
 pub mod layout;
 pub mod models;
 pub mod protocol;
 mod server;
+pub mod zmtp;
+
+pub use server::{MAX_CLIENTS, MAX_SUBSCRIPTIONS, MAX_TOPIC};
 
 use crate::bt::engine::NodeEvent;
 use crate::bt::engine::{HookVerdict, Status, TickHooks, Tree};

@@ -129,7 +129,7 @@ bench-ted-anchor: btcpp-venv
 # readers. Each target starts from its committed corpus (console/fuzz/corpus) and
 # runs FUZZ_SECONDS (default 300); cargo-fuzz needs nightly flags, which
 # RUSTC_BOOTSTRAP allows on the stable toolchain.
-FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384
+FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384 groot2_framing:65536
 fuzz:
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	cd console/fuzz && for t in $(FUZZ_TARGETS); do \

@@ -10,7 +10,7 @@ use moa_console::bt::schema::LeafKind;
 use moa_console::exec::{ExecEvent, Observer, RunItem};
 use moa_console::monitor::btlog::FileLogger2;
 use moa_console::monitor::groot2::layout::Snapshot;
-use moa_console::monitor::groot2::Groot2;
+use moa_console::monitor::groot2::{Groot2, Options};
 use moa_e2e_tests::groot2::{raw, Client};
 use moa_e2e_tests::{reference_python, run_driver, Case, CaseFactory, ACTIONS, CONDITIONS};
 use std::collections::BTreeMap;
@@ -126,7 +126,9 @@ fn hex(b: &[u8]) -> String {
 /// Our server, asked what the driver asks BT.CPP's; the run logged to `btlog`.
 fn ask_ours(case: &Case, names: &str, port: u16, btlog: &std::path::Path) -> Seen {
     let (doc, mut tree) = our_tree(case);
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    // Hooks on: the comparison inserts and removes one.
+    let server = Groot2::start(([127, 0, 0, 1], port).into(), Options { hooks: true })
+        .expect("server starts");
     let snapshot = Snapshot::of(&doc, &tree, Some(&registered()));
     server.publish(&snapshot).expect("tree published");
     let mut log = FileLogger2::create(btlog, &snapshot).expect("log opens");
@@ -398,7 +400,8 @@ fn a_new_tree_gets_a_new_id_on_the_same_sockets() {
     let (case, _) = &cases()[0];
     let (other, _) = &cases()[1];
     let port = 19_000 + (std::process::id() % 1000) as u16 * 2;
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let server =
+        Groot2::start(([127, 0, 0, 1], port).into(), Options::default()).expect("server starts");
     let (doc, tree) = our_tree(case);
     server
         .publish(&Snapshot::of(&doc, &tree, None))
@@ -420,7 +423,8 @@ fn a_client_declaring_a_huge_frame_is_dropped_and_the_server_goes_on() {
     use std::io::{Read, Write};
     let (case, _) = &cases()[0];
     let port = 19_500 + (std::process::id() % 1000) as u16 * 2;
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let server =
+        Groot2::start(([127, 0, 0, 1], port).into(), Options::default()).expect("server starts");
     let (doc, tree) = our_tree(case);
     server
         .publish(&Snapshot::of(&doc, &tree, None))
@@ -460,7 +464,8 @@ fn a_repaired_tree_is_served_and_logged_from_the_swap_on() {
     let (other, _) = &cases()[1];
     let port = 21_000 + (std::process::id() % 1000) as u16 * 2;
     let dir = tempfile::tempdir().expect("dir");
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let server =
+        Groot2::start(([127, 0, 0, 1], port).into(), Options::default()).expect("server starts");
     let (doc, tree) = our_tree(case);
     let snapshot = Snapshot::of(&doc, &tree, Some(&registered()));
     server.publish(&snapshot).expect("published");
@@ -523,7 +528,8 @@ fn libzmq_req_and_sub_peers_are_served_and_told_of_a_reached_breakpoint() {
     let Some(py) = reference_python() else { return };
     let (case, _) = &cases()[0];
     let port = 22_000 + (std::process::id() % 1000) as u16 * 2;
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let server = Groot2::start(([127, 0, 0, 1], port).into(), Options { hooks: true })
+        .expect("server starts");
     let (doc, tree) = our_tree(case);
     server
         .publish(&Snapshot::of(&doc, &tree, None))
@@ -627,7 +633,8 @@ fn clients_past_the_most_at_once_are_refused_until_one_leaves() {
     use std::io::Read;
     let (case, _) = &cases()[0];
     let port = 23_000 + (std::process::id() % 1000) as u16 * 2;
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let server =
+        Groot2::start(([127, 0, 0, 1], port).into(), Options::default()).expect("server starts");
     let (doc, tree) = our_tree(case);
     server
         .publish(&Snapshot::of(&doc, &tree, None))
@@ -665,7 +672,8 @@ fn clients_past_the_most_at_once_are_refused_until_one_leaves() {
 fn a_client_of_the_wrong_socket_type_or_silent_after_connecting_is_closed() {
     let (case, _) = &cases()[0];
     let port = 23_500 + (std::process::id() % 1000) as u16 * 2;
-    let server = Groot2::start(([127, 0, 0, 1], port).into()).expect("server starts");
+    let server =
+        Groot2::start(([127, 0, 0, 1], port).into(), Options::default()).expect("server starts");
     let (doc, tree) = our_tree(case);
     server
         .publish(&Snapshot::of(&doc, &tree, None))

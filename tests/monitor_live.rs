@@ -78,9 +78,9 @@ fn launch(port: u16, tree: &str, session_extra: &str, extra_args: &[&str], json:
     }
 }
 
-/// A run that has started, with a Groot2 client connected to it.
+/// A run that has started with Groot2's hooks on, a Groot2 client connected.
 fn started(offset: u16) -> (Live, Client) {
-    let mut live = start(port(offset), &[]);
+    let mut live = start(port(offset), &["--groot2-hooks"]);
     read_until_event(&mut live.out, "RUN_STARTED");
     let client = Client::connect(live.port);
     (live, client)
@@ -116,7 +116,7 @@ fn btview(py: &Path) -> Command {
 #[test]
 fn btview_sees_the_held_tree_and_the_robot_waits_at_a_groot2_breakpoint() {
     let Some(py) = reference_python() else { return };
-    let mut live = start(port(0), &[]);
+    let mut live = start(port(0), &["--groot2-hooks"]);
     let mut seen = read_until_event(&mut live.out, "RUN_STARTED");
     let mut client = Client::connect(live.port);
     assert_eq!(
@@ -526,6 +526,19 @@ fn slow_tree(ms: u32) -> String {
     TREE.replace("msec=\"1500\"", &format!("msec=\"{ms}\""))
 }
 
+/// `lid_closed` does not hold on the sim's table (the lid is off): the run
+/// fails there, unless a hook forges the condition.
+const GUARDED: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
+  <BehaviorTree ID="T">
+    <Sequence name="guarded">
+      <Sleep msec="1500"/>
+      <Condition ID="IsBlenderLidClosed" name="lid_closed"/>
+      <PutOneStrawberryInBlender name="put"/>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+const LID: u32 = 3;
+
 /// The TCP ports process `pid` listens on: its sockets' inodes in
 /// /proc/net/tcp and tcp6 in state LISTEN (0A).
 fn listening_ports(pid: u32) -> std::collections::BTreeSet<u16> {
@@ -700,4 +713,242 @@ fn a_client_that_pipelines_requests_without_reading_stalls_no_other_client() {
     still_serving(&mut live);
     let rest = read_until_event(&mut live.out, "RUN_ENDED");
     assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+/// Hooks from every leaf of a run: an error reply for each, saying how to
+/// turn them on, and the run is what the robot and the checker made of it.
+#[test]
+fn without_groot2_hooks_a_client_can_neither_forge_a_condition_nor_hold_the_robot() {
+    let mut live = launch(port(16), GUARDED, "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    for (uid, mode, status) in [
+        (2, 1, "SUCCESS"),
+        (LID, 1, "SUCCESS"),
+        (4, 1, "SUCCESS"),
+        (4, 0, "SKIPPED"),
+    ] {
+        let r = client.insert_hook(uid, 0, mode, status);
+        let said = String::from_utf8_lossy(r.get(1).map_or(&[][..], |f| f));
+        assert!(
+            r[0] == b"error" && said.contains("--groot2-hooks") && said.contains("groot2_hooks"),
+            "HOOK_INSERT on uid {uid} refused, saying how to enable hooks: {r:?}"
+        );
+    }
+    assert_eq!(client.ask(b'D', None)[1], b"[]", "no hook is set");
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert!(
+        rest.iter()
+            .any(|e| e["event"] == "VERDICT" && e["uid"] == LID && e["verdict"] == "does not hold"),
+        "the checker judged the lid"
+    );
+    assert!(
+        !rest.iter().any(|e| e["event"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("HOOK") || n.starts_with("BREAKPOINT"))),
+        "no hook acted"
+    );
+    assert_eq!(rest.last().expect("end")["status"], "FAILURE");
+}
+
+#[test]
+fn with_groot2_hooks_each_hook_and_each_result_it_replaced_is_in_the_stream() {
+    let mut live = launch(port(18), GUARDED, "", &["--groot2-hooks"], true);
+    let mut seen = read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    assert_eq!(client.insert_hook(LID, 0, 1, "SUCCESS").len(), 1, "set");
+    seen.extend(read_until_event(&mut live.out, "RUN_ENDED"));
+    let on = seen
+        .iter()
+        .find(|e| e["event"] == "MONITOR_HOOKS")
+        .expect("MONITOR_HOOKS says a monitor may change results");
+    assert_eq!(on["by"], "Groot2");
+    let at = |name: &str| {
+        seen.iter()
+            .position(|e| e["event"] == name && e["uid"] == LID)
+            .unwrap_or_else(|| panic!("no {name} for the lid: {seen:?}"))
+    };
+    let (set, applied) = (&seen[at("HOOK_SET")], &seen[at("HOOK_APPLIED")]);
+    for e in [set, applied] {
+        assert_eq!(
+            (&e["id"], &e["kind"], &e["status"], &e["by"]),
+            (
+                &"IsBlenderLidClosed".into(),
+                &"replace".into(),
+                &"SUCCESS".into(),
+                &"Groot2".into()
+            ),
+            "{e}"
+        );
+    }
+    assert!(at("HOOK_SET") < at("HOOK_APPLIED"));
+    assert!(
+        !seen
+            .iter()
+            .any(|e| e["event"] == "VERDICT" && e["uid"] == LID),
+        "the checker was not asked"
+    );
+    assert!(seen
+        .iter()
+        .any(|e| e["event"] == "ACTION_STARTED" && e["uid"] == 4));
+    assert_eq!(seen.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn the_closing_table_says_which_results_a_groot2_hook_replaced() {
+    let mut live = launch(port(20), GUARDED, "", &["--groot2-hooks"], false);
+    let mut client = Client::connect(live.port);
+    // The readable trace has no RUN_STARTED to wait for: the served tree says
+    // the run's tree is up.
+    let t0 = std::time::Instant::now();
+    while !String::from_utf8_lossy(client.ask(b'T', None).get(1).map_or(&[][..], |f| f))
+        .contains("_uid=\"3\"")
+    {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the run's tree was never served"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert_eq!(client.insert_hook(LID, 0, 1, "SUCCESS").len(), 1, "set");
+    let mut text = String::new();
+    live.out.read_to_string(&mut text).expect("stdout");
+    assert!(
+        text.contains("lid_closed: result replaced by a Groot2 hook 1 time"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_groot2_breakpoint_holds_the_robot_no_longer_than_groot2_hold_s() {
+    let mut live = launch(
+        port(22),
+        TREE,
+        "[monitor]\ngroot2_hold_s = 2\n",
+        &["--groot2-hooks"],
+        true,
+    );
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    client.insert_hook(PUT, 0, 0, "SKIPPED");
+    let held = read_until_event(&mut live.out, "BREAKPOINT_HELD")
+        .pop()
+        .expect("held");
+    // The client keeps polling, as Groot2 does: only the bound lets go.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let polling = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                client.ask(b'S', None);
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+        })
+    };
+    let mut rest = read_until_event(&mut live.out, "BREAKPOINT_RELEASED");
+    let released = rest.last().expect("released").clone();
+    let why = released["why"].as_str().unwrap_or_default();
+    assert!(why.contains("groot2_hold_s"), "{released}");
+    let dt = released["t"].as_f64().expect("t") - held["t"].as_f64().expect("t");
+    assert!(
+        (1.99..2.1).contains(&dt),
+        "held {dt:.2} s of the run's clock"
+    );
+    rest.extend(read_until_event(&mut live.out, "RUN_ENDED"));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    polling.join().expect("poller");
+    assert!(rest
+        .iter()
+        .any(|e| e["event"] == "HOOK_REMOVED" && e["uid"] == PUT));
+    assert!(rest
+        .iter()
+        .any(|e| e["event"] == "ACTION_STARTED" && e["uid"] == PUT));
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+/// A monitor's hook that holds `uid` before its tick until the console lets go.
+struct HoldUntilLetGo {
+    uid: u32,
+    let_go: std::sync::Mutex<Vec<String>>,
+}
+
+impl moa_console::bt::engine::TickHooks for HoldUntilLetGo {
+    fn armed(&self) -> bool {
+        true
+    }
+    fn before(&self, uid: u32) -> moa_console::bt::engine::HookVerdict {
+        use moa_console::bt::engine::HookVerdict;
+        if uid == self.uid && self.let_go.lock().expect("lock").is_empty() {
+            HookVerdict::Hold
+        } else {
+            HookVerdict::Go
+        }
+    }
+    fn after(
+        &self,
+        _: u32,
+        _: moa_console::bt::engine::Status,
+    ) -> moa_console::bt::engine::HookVerdict {
+        moa_console::bt::engine::HookVerdict::Go
+    }
+    fn release_hold(&self, uid: u32, why: &str) {
+        if uid == self.uid {
+            self.let_go.lock().expect("lock").push(why.to_string());
+        }
+    }
+}
+
+#[test]
+fn a_breakpoint_before_an_action_is_let_go_once_the_actions_budget_is_spent() {
+    use moa_console::exec::{Executor, StopHandle};
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = sim_aloha_session(dir.path(), "");
+    let text = std::fs::read_to_string(&session).expect("session").replace(
+        "instruction = \"put one strawberry in the blender\"",
+        "instruction = \"put one strawberry in the blender\"\nbudget_s = 4",
+    );
+    std::fs::write(&session, text).expect("session written");
+    let config = moa_console::session::config::SessionConfig::load(&session).expect("config");
+    let doc = moa_console::bt::parse_document(TREE, "tree.xml").expect("tree");
+    let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
+    let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 0.0).expect("prepared");
+    let hooks = std::sync::Arc::new(HoldUntilLetGo {
+        uid: PUT,
+        let_go: Default::default(),
+    });
+    ex.set_hooks(
+        "a monitor",
+        hooks.clone(),
+        std::time::Duration::from_secs(60),
+    );
+    let mut events = Vec::new();
+    ex.run(&registry, &StopHandle::new(), &mut |e| {
+        events.push(serde_json::to_value(&e).expect("json"))
+    })
+    .expect("runs");
+    let find = |name: &str| {
+        events
+            .iter()
+            .position(|e| e["event"] == name)
+            .unwrap_or_else(|| panic!("no {name}: {events:?}"))
+    };
+    assert_eq!(events[find("MONITOR_HOOKS")]["by"], "a monitor");
+    let (held, released) = (
+        &events[find("BREAKPOINT_HELD")],
+        &events[find("BREAKPOINT_RELEASED")],
+    );
+    let why = released["why"].as_str().expect("why");
+    assert!(why.contains("the action's budget"), "{released}");
+    assert_eq!(
+        *hooks.let_go.lock().expect("lock"),
+        [why],
+        "the hooks were told"
+    );
+    let dt = released["t"].as_f64().expect("t") - held["t"].as_f64().expect("t");
+    assert!(
+        (4.0..4.05).contains(&dt),
+        "held {dt:.2} s of the run's clock"
+    );
+    assert!(find("ACTION_STARTED") > find("BREAKPOINT_RELEASED"));
+    assert_eq!(events.last().expect("end")["status"], "SUCCESS");
 }

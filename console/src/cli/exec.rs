@@ -58,6 +58,10 @@ pub struct ExecFlags {
     /// 127.0.0.1:1667]; its publisher takes the next port.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:1667")]
     groot2: Option<String>,
+    /// Let Groot2 clients set breakpoints and replace hooks (watching only
+    /// without it); each hook and each result it changes is in the stream.
+    #[arg(long)]
+    groot2_hooks: bool,
     /// Write BT.CPP's FileLogger2 log of each run (FILE.btlog; Groot2 replays it).
     #[arg(long, value_name = "FILE.btlog")]
     btlog: Option<PathBuf>,
@@ -115,6 +119,15 @@ impl ExecFlags {
         if let Some(a) = &self.groot2 {
             monitors.groot2 = Some(addr("groot2", a)?);
         }
+        monitors.groot2_hooks |= self.groot2_hooks;
+        let hooks_from = if self.groot2_hooks {
+            "--groot2-hooks".to_string()
+        } else {
+            format!("{} [monitor] groot2_hooks", config.bindings.file)
+        };
+        monitors
+            .check(&hooks_from)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         if let Some(a) = &self.foxglove {
             monitors.foxglove = Some(addr("foxglove", a)?);
         }

@@ -1,7 +1,7 @@
 //! What an execution reports, in order: the engine's node events interleaved with
 //! what the leaves did (policy started, chunk budget ran out, verdicts, alerts).
 
-use crate::bt::engine::{Category, NodeEvent, Status};
+use crate::bt::engine::{Category, HookKind, HookPosition, NodeEvent, Status};
 use serde::{Deserialize, Serialize};
 
 /// A condition checker's word, as events carry it.
@@ -181,7 +181,46 @@ pub enum ExecEvent {
     /// `uid`: the robot holds its last target, no policy is asked.
     BreakpointHeld { uid: u32, id: String, by: String },
     /// The breakpoint at `uid` was unlocked or removed; the tree goes on.
-    BreakpointReleased { uid: u32, by: String },
+    /// `why` when the console let go (it held as long as it may).
+    BreakpointReleased {
+        uid: u32,
+        by: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        why: Option<String>,
+    },
+    /// The operator let a monitor (`by`: "Groot2") change what the tree does
+    /// in this run: breakpoints, each held at most `hold_s`, and replace hooks.
+    MonitorHooks { by: String, hold_s: f64 },
+    /// A monitor put a hook on `uid`: a breakpoint, or a replace hook that
+    /// returns `status` instead of the node's tick (SKIPPED: it ticks).
+    HookSet {
+        uid: u32,
+        id: String,
+        kind: HookKind,
+        position: HookPosition,
+        status: Status,
+        by: String,
+    },
+    /// A hook came off `uid`; `why` says by whom or what.
+    HookRemoved {
+        uid: u32,
+        id: String,
+        kind: HookKind,
+        position: HookPosition,
+        why: String,
+        by: String,
+    },
+    /// A hook decided a tick of `uid`: `status` instead of the node's own
+    /// (`times` ticks since the last such event; 1 unless the loop fell behind).
+    HookApplied {
+        uid: u32,
+        id: String,
+        kind: HookKind,
+        status: Status,
+        by: String,
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        times: u32,
+    },
     /// A step failed for good (its retries spent, its staff fallback next):
     /// the robot holds while a repair is made.
     RecoveryStarted {
@@ -209,11 +248,17 @@ pub enum ExecEvent {
     /// The tree's state after a step ended (an action completed) or a repair
     /// went in: what a stopped or killed run goes on from, so that no finished
     /// step is done again. Written to the store before the next tick.
-    Checkpoint { state: crate::bt::engine::Checkpoint },
+    Checkpoint {
+        state: crate::bt::engine::Checkpoint,
+    },
     /// An action ended with `status`, said the moment it did (before the tree
     /// goes on, so before its checkpoint) and written to the store at once: a
     /// run killed before the next checkpoint does not do it again.
-    StepDone { uid: u32, id: String, status: Status },
+    StepDone {
+        uid: u32,
+        id: String,
+        status: Status,
+    },
     RunEnded {
         status: Status,
         stopped: bool,
@@ -231,6 +276,14 @@ pub enum ExecEvent {
 
 fn is_zero(v: &u32) -> bool {
     *v == 0
+}
+
+fn one() -> u32 {
+    1
+}
+
+fn is_one(v: &u32) -> bool {
+    *v == 1
 }
 
 /// Where a continued run takes up an earlier one.

@@ -17,6 +17,10 @@ pub struct NodeTally {
     pub time_s: f64,
     /// Times it returned SKIPPED (a `_skipIf`, a `_while`, `SkipUnlessUpdated`).
     pub skipped: u32,
+    /// Ticks whose result a monitor's hook gave instead of the node.
+    pub replaced: u32,
+    /// Times a monitor's breakpoint held the tree at it.
+    pub held: u32,
 }
 
 impl NodeTally {
@@ -27,6 +31,8 @@ impl NodeTally {
         self.failures += o.failures;
         self.time_s += o.time_s;
         self.skipped += o.skipped;
+        self.replaced += o.replaced;
+        self.held += o.held;
     }
 
     pub fn count(&mut self, ok: bool) {
@@ -48,6 +54,8 @@ impl NodeTally {
 pub struct Tallies {
     pub nodes: BTreeMap<u32, NodeTally>,
     pub alerts: u32,
+    /// The monitor whose hooks acted in the run ("Groot2").
+    pub hooks_by: Option<String>,
 }
 
 impl Tallies {
@@ -74,6 +82,15 @@ impl Tallies {
             }
             ExecEvent::Node(crate::bt::engine::NodeEvent::Skipped { uid, .. }) => {
                 self.nodes.entry(*uid).or_default().skipped += 1;
+            }
+            ExecEvent::HookApplied { uid, by, times, .. } => {
+                let t = self.nodes.entry(*uid).or_default();
+                t.replaced = t.replaced.saturating_add(*times);
+                self.hooks_by = Some(by.clone());
+            }
+            ExecEvent::BreakpointHeld { uid, by, .. } => {
+                self.nodes.entry(*uid).or_default().held += 1;
+                self.hooks_by = Some(by.clone());
             }
             _ => {}
         }

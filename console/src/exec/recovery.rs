@@ -280,6 +280,14 @@ impl TickHooks for Chain {
         }
         verdict
     }
+    fn take_notes(&self) -> Vec<crate::bt::engine::HookNote> {
+        self.0.iter().flat_map(|h| h.take_notes()).collect()
+    }
+    fn release_hold(&self, uid: u32, why: &str) {
+        for h in &self.0 {
+            h.release_hold(uid, why);
+        }
+    }
 }
 
 /// Each staff fallback of the tree with the Fallback it is the last child of:

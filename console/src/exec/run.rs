@@ -8,8 +8,8 @@ use super::leaves::ExecFactory;
 use super::record::{Outcome, RecordLine};
 use super::rig::{lock, Budgets, Rig, SharedRig, Snapshot};
 use crate::bt::engine::{
-    build_tree, BuildError, BuildOptions, Category, Counter, Event as EngineEvent, ManualClock,
-    Status, TickError, Tree,
+    build_tree, BuildError, BuildOptions, Category, Counter, Event as EngineEvent, HookNote,
+    ManualClock, Status, TickError, Tree,
 };
 use crate::bt::Document;
 use crate::plugins::{InstanceError, Registry};
@@ -195,6 +195,10 @@ pub struct Executor {
     hooks_by: Option<String>,
     /// The monitor's hooks (Groot2), kept to put on a repaired tree too.
     monitor_hooks: Option<Arc<dyn crate::bt::engine::TickHooks>>,
+    /// The longest a monitor's breakpoint may hold the robot.
+    hold_max: Duration,
+    /// The run's clock when the present monitor's hold began.
+    held_since: f64,
     /// A recovery decides on failures at staff fallbacks in this run.
     recovery_on: bool,
     staff: Arc<super::recovery::StaffHold>,
@@ -393,6 +397,8 @@ impl Executor {
             observers: Vec::new(),
             hooks_by: None,
             monitor_hooks: None,
+            hold_max: Duration::ZERO,
+            held_since: 0.0,
             recovery_on: false,
             staff: Arc::default(),
             history: Default::default(),
@@ -492,11 +498,19 @@ impl Executor {
     }
 
     /// Lets `by` (a monitor: "Groot2") put breakpoints and replace hooks on the
-    /// tree's nodes. While a breakpoint holds, the robot holds its last target
-    /// and no policy is asked.
-    pub fn set_hooks(&mut self, by: &str, hooks: Arc<dyn crate::bt::engine::TickHooks>) {
+    /// tree's nodes, each said in the stream. While a breakpoint holds, the
+    /// robot holds its last target and no policy is asked, for at most
+    /// `hold_max` (an action's budget when that is shorter); then the console
+    /// lets go.
+    pub fn set_hooks(
+        &mut self,
+        by: &str,
+        hooks: Arc<dyn crate::bt::engine::TickHooks>,
+        hold_max: Duration,
+    ) {
         self.monitor_hooks = Some(hooks);
         self.hooks_by = Some(by.to_string());
+        self.hold_max = hold_max;
         self.install_hooks();
     }
 
@@ -705,7 +719,7 @@ impl Executor {
             (Some(uid), _) if !after_events => {
                 sink(RunItem::exec(
                     now,
-                    ExecEvent::BreakpointReleased { uid, by },
+                    ExecEvent::BreakpointReleased { uid, by, why: None },
                 ));
                 *held_before = None;
             }
@@ -721,8 +735,113 @@ impl Executor {
                     ExecEvent::BreakpointHeld { uid, id, by },
                 ));
                 *held_before = held;
+                self.held_since = now;
             }
             _ => {}
+        }
+    }
+
+    /// How long a monitor's breakpoint may hold `uid`, and what says so: an
+    /// action's budget, or the session's most.
+    fn hold_limit(&self, uid: u32) -> (f64, &'static str) {
+        let most = self.hold_max.as_secs_f64();
+        let budget = self
+            .tree
+            .info(uid)
+            .filter(|i| i.category == Category::Action)
+            .map(|i| self.bindings.budget_for(&i.id).as_secs_f64());
+        match budget {
+            Some(b) if b < most => (b, "the action's budget"),
+            _ => (most, "the most [monitor] groot2_hold_s allows"),
+        }
+    }
+
+    /// A monitor's breakpoint that held as long as it may is let go (and
+    /// said): the node ticks from the next tick on.
+    fn hold_bound(&mut self, held_before: &mut Option<u32>, sink: &mut dyn FnMut(RunItem)) {
+        let (Some(uid), Some(hooks)) = (*held_before, self.monitor_hooks.clone()) else {
+            return;
+        };
+        let now = self.clock.now_s();
+        let (limit, what) = self.hold_limit(uid);
+        if now - self.held_since < limit {
+            return;
+        }
+        let why = format!("held {limit:.1} s, {what}: the console let go");
+        tracing::warn!(uid, "breakpoint released: {why}");
+        hooks.release_hold(uid, &why);
+        let by = self.hooks_by.clone().unwrap_or_default();
+        sink(RunItem::exec(
+            now,
+            ExecEvent::BreakpointReleased {
+                uid,
+                by,
+                why: Some(why),
+            },
+        ));
+        *held_before = None;
+    }
+
+    /// What the monitor's hooks did since the last tick, as events.
+    fn hook_notes(&mut self, sink: &mut dyn FnMut(RunItem)) {
+        let Some(hooks) = self.monitor_hooks.clone() else {
+            return;
+        };
+        let by = self.hooks_by.clone().unwrap_or_default();
+        let now = self.clock.now_s();
+        for note in hooks.take_notes() {
+            let by = by.clone();
+            let event = match note {
+                HookNote::Set {
+                    uid,
+                    id,
+                    kind,
+                    position,
+                    status,
+                } => {
+                    tracing::info!(uid, %id, ?kind, %status, %by, "hook set");
+                    ExecEvent::HookSet {
+                        uid,
+                        id,
+                        kind,
+                        position,
+                        status,
+                        by,
+                    }
+                }
+                HookNote::Removed {
+                    uid,
+                    id,
+                    kind,
+                    position,
+                    why,
+                } => {
+                    tracing::info!(uid, %id, ?kind, %by, "hook removed: {why}");
+                    ExecEvent::HookRemoved {
+                        uid,
+                        id,
+                        kind,
+                        position,
+                        why,
+                        by,
+                    }
+                }
+                HookNote::Applied {
+                    uid,
+                    id,
+                    kind,
+                    status,
+                    times,
+                } => ExecEvent::HookApplied {
+                    uid,
+                    id,
+                    kind,
+                    status,
+                    by,
+                    times,
+                },
+            };
+            sink(RunItem::exec(now, event));
         }
     }
 
@@ -947,6 +1066,16 @@ impl Executor {
                 continues: self.continues.clone(),
             },
         ));
+        if self.monitor_hooks.is_some() {
+            // A monitor that can change results is said before anything runs.
+            sink(RunItem::exec(
+                t_start,
+                ExecEvent::MonitorHooks {
+                    by: self.hooks_by.clone().unwrap_or_default(),
+                    hold_s: self.hold_max.as_secs_f64(),
+                },
+            ));
+        }
         let mut window: Vec<f64> = Vec::new();
         let mut last_report = Instant::now();
         let mut counters: HashMap<u32, Counter> = HashMap::new();
@@ -1015,8 +1144,10 @@ impl Executor {
             let interrupted = lock(&self.rig).interrupted_calls;
             let result = self.tree.tick_exactly_once();
             self.hold_changes(&mut held_before, sink, false);
+            self.hook_notes(sink);
             self.forward(&mut counters, sink);
             self.hold_changes(&mut held_before, sink, true);
+            self.hold_bound(&mut held_before, sink);
             self.after_tick(observers);
             // A tick whose plugin call a stop abandoned has no true result to keep.
             if result.is_ok() && lock(&self.rig).interrupted_calls == interrupted {

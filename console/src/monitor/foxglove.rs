@@ -86,6 +86,10 @@ fn topic_of(event: &str) -> Option<&'static str> {
         | "PLUGIN_STATUS"
         | "BREAKPOINT_HELD"
         | "BREAKPOINT_RELEASED"
+        | "MONITOR_HOOKS"
+        | "HOOK_SET"
+        | "HOOK_REMOVED"
+        | "HOOK_APPLIED"
         | "STOPPED" => "/moa/alerts",
         "LOOP" | "RUN_STARTED" | "RUN_ENDED" => "/moa/loop",
         "QUESTION" | "EXPERT_ASKED" | "EXPERT_REPLIED" | "ANSWER" | "PROPOSED" | "TURN" => {

@@ -38,7 +38,13 @@ impl Watchers {
     /// Binds the servers `settings` asks for; a port in use is an error here,
     /// before anything moves.
     pub fn start(settings: Monitors) -> Result<Watchers, MonitorError> {
-        let groot2 = settings.groot2.map(groot2::Groot2::start).transpose()?;
+        let options = groot2::Options {
+            hooks: settings.groot2_hooks,
+        };
+        let groot2 = settings
+            .groot2
+            .map(|a| groot2::Groot2::start(a, options))
+            .transpose()?;
         let foxglove = if settings.foxglove.is_some() || settings.mcap.is_some() {
             let hub = foxglove::Hub::start(settings.foxglove, settings.mcap.as_deref())?;
             Some(std::sync::Arc::new(hub))
@@ -81,7 +87,10 @@ impl Watchers {
         if let Some(g) = &self.groot2 {
             g.publish(&snapshot)?;
             executor.observe(g.watch(registered.clone()));
-            executor.set_hooks("Groot2", g.hooks());
+            // Only the operator's word lets a monitor change what the tree does.
+            if s.groot2_hooks {
+                executor.set_hooks("Groot2", g.hooks(), s.groot2_hold);
+            }
         }
         if let Some(p) = &self.settings.btlog {
             let log =

@@ -4,6 +4,12 @@
 use serde::Deserialize;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// How long a Groot2 breakpoint may hold the robot unless the session says
+/// (`groot2_hold_s`), and the most it may say.
+pub const GROOT2_HOLD_S: f64 = 60.0;
+pub const GROOT2_HOLD_MAX_S: f64 = 600.0;
 
 /// As written in the session file; addresses are checked by [`parse_addr`].
 #[derive(Debug, Clone, Default, Deserialize, PartialEq)]
@@ -11,6 +17,12 @@ use std::path::{Path, PathBuf};
 pub struct MonitorSettings {
     /// Serve Groot2's protocol here ("127.0.0.1:1667", or a bare port).
     pub groot2: Option<String>,
+    /// Let Groot2 clients set breakpoints and replace hooks (off: watching only).
+    #[serde(default)]
+    pub groot2_hooks: bool,
+    /// The longest a Groot2 breakpoint holds the robot, seconds (an action's
+    /// budget when that is shorter) [default: 60, at most 600].
+    pub groot2_hold_s: Option<f64>,
     /// Serve Foxglove's WebSocket protocol here ("127.0.0.1:8765").
     pub foxglove: Option<String>,
     /// Write BT.CPP's FileLogger2 `.btlog` of each run here.
@@ -22,19 +34,65 @@ pub struct MonitorSettings {
 }
 
 /// What a run serves and writes, checked.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Monitors {
     pub groot2: Option<SocketAddr>,
+    /// Groot2 clients may set breakpoints and replace hooks.
+    pub groot2_hooks: bool,
+    /// The longest a Groot2 breakpoint holds the robot.
+    pub groot2_hold: Duration,
     pub foxglove: Option<SocketAddr>,
     pub btlog: Option<PathBuf>,
     pub btdb: Option<PathBuf>,
     pub mcap: Option<PathBuf>,
 }
 
-impl Monitors {
-    pub fn any(&self) -> bool {
-        *self != Monitors::default()
+impl Default for Monitors {
+    fn default() -> Monitors {
+        Monitors {
+            groot2: None,
+            groot2_hooks: false,
+            groot2_hold: Duration::from_secs_f64(GROOT2_HOLD_S),
+            foxglove: None,
+            btlog: None,
+            btdb: None,
+            mcap: None,
+        }
     }
+}
+
+impl Monitors {
+    /// Some server or log file is asked for.
+    pub fn any(&self) -> bool {
+        self.groot2.is_some()
+            || self.foxglove.is_some()
+            || self.btlog.is_some()
+            || self.btdb.is_some()
+            || self.mcap.is_some()
+    }
+
+    /// Hooks asked for with no Groot2 server to take them: an error naming
+    /// `what` (the flag or the key).
+    pub fn check(&self, what: &str) -> Result<(), String> {
+        if self.groot2_hooks && self.groot2.is_none() {
+            return Err(format!(
+                "{what}: Groot2's hooks need its server (--groot2, or [monitor] groot2)"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `groot2_hold_s` checked: a number of seconds above 0 and at most
+/// [`GROOT2_HOLD_MAX_S`].
+pub fn hold(s: f64) -> Result<Duration, String> {
+    if !(s > 0.0 && s <= GROOT2_HOLD_MAX_S) {
+        return Err(format!(
+            "{} s: give a number of seconds above 0 and at most {GROOT2_HOLD_MAX_S}",
+            moa_plugin_api::diagnostics::number(s)
+        ));
+    }
+    Ok(Duration::from_secs_f64(s))
 }
 
 impl MonitorSettings {
@@ -47,8 +105,15 @@ impl MonitorSettings {
                 .transpose()
         };
         let path = |p: &Option<PathBuf>| p.as_ref().map(|p| base.join(p));
+        let groot2_hold = self
+            .groot2_hold_s
+            .map(|s| hold(s).map_err(|e| format!("{what} groot2_hold_s = {e}")))
+            .transpose()?
+            .unwrap_or(Duration::from_secs_f64(GROOT2_HOLD_S));
         Ok(Monitors {
             groot2: addr("groot2", &self.groot2)?,
+            groot2_hooks: self.groot2_hooks,
+            groot2_hold,
             foxglove: addr("foxglove", &self.foxglove)?,
             btlog: path(&self.btlog),
             btdb: path(&self.btdb),
@@ -125,6 +190,30 @@ mod tests {
         };
         let e = s.resolve(Path::new("."), "s.toml [monitor]").unwrap_err();
         assert!(e.starts_with("s.toml [monitor] groot2 = \"x\": "), "{e}");
+    }
+
+    #[test]
+    fn hooks_are_off_unless_asked_for_and_a_hold_is_bounded() {
+        let m = MonitorSettings::default()
+            .resolve(Path::new("."), "[monitor]")
+            .unwrap();
+        assert!(!m.groot2_hooks);
+        assert_eq!(m.groot2_hold, Duration::from_secs(60));
+        for bad in [0.0, -1.0, 601.0, f64::NAN, f64::INFINITY] {
+            let s = MonitorSettings {
+                groot2_hold_s: Some(bad),
+                ..Default::default()
+            };
+            let e = s.resolve(Path::new("."), "[monitor]").unwrap_err();
+            assert!(e.starts_with("[monitor] groot2_hold_s = "), "{e}");
+            assert!(!e.contains('\n'));
+        }
+        let hooks_alone = Monitors {
+            groot2_hooks: true,
+            ..Monitors::default()
+        };
+        assert!(hooks_alone.check("--groot2-hooks").is_err());
+        assert!(!hooks_alone.any(), "hooks alone serve nothing");
     }
 
     #[test]

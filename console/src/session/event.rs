@@ -167,10 +167,7 @@ pub enum SessionEvent {
     },
     /// The word on a run that did not end, before anything moves: `continue`,
     /// `restart` or `leave`; `done` says what the run had done.
-    ResumeDecided {
-        choice: String,
-        done: String,
-    },
+    ResumeDecided { choice: String, done: String },
     /// The plugin directories were read.
     Plugins { plugins: Vec<PluginRow> },
     /// A killed session was resumed at `step`.
@@ -413,7 +410,7 @@ pub fn read_stream(text: &str, file: &str) -> Result<Vec<Event>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bt::engine::{Call, Category, Counter, CounterKind};
+    use crate::bt::engine::{Call, Category, Counter, CounterKind, HookKind, HookPosition};
     use crate::dialogue::events::{AnswerStatus, Asked, Dropped, ProxyAnswer};
     use crate::exec::{ActionEnd, InstanceState, LoopStats, NodeRow, VerdictKind};
     use proptest::prelude::*;
@@ -599,6 +596,24 @@ mod tests {
         ]
     }
 
+    /// A monitor hook's kind and position.
+    fn hook() -> impl Strategy<Value = (HookKind, HookPosition)> {
+        (any::<bool>(), any::<bool>()).prop_map(|(b, after)| {
+            (
+                if b {
+                    HookKind::Breakpoint
+                } else {
+                    HookKind::Replace
+                },
+                if after {
+                    HookPosition::After
+                } else {
+                    HookPosition::Before
+                },
+            )
+        })
+    }
+
     fn exec() -> impl Strategy<Value = ExecEvent> {
         let row = (
             1..100u32,
@@ -728,8 +743,49 @@ mod tests {
             (any::<u32>(), text(), any::<u64>())
                 .prop_map(|(uid, policy, held)| ExecEvent::PolicyLate { uid, policy, held }),
             num().prop_map(|latency_ms| ExecEvent::Stopped { latency_ms }),
-            (any::<u32>(), text(), status())
-                .prop_map(|(uid, id, status)| ExecEvent::StepDone { uid, id, status }),
+            (any::<u32>(), text(), text()).prop_map(|(uid, id, by)| ExecEvent::BreakpointHeld {
+                uid,
+                id,
+                by
+            }),
+            (any::<u32>(), text(), proptest::option::of(text()))
+                .prop_map(|(uid, by, why)| ExecEvent::BreakpointReleased { uid, by, why }),
+            (text(), num()).prop_map(|(by, hold_s)| ExecEvent::MonitorHooks { by, hold_s }),
+            (any::<u32>(), text(), hook(), status(), text()).prop_map(
+                |(uid, id, (kind, position), status, by)| ExecEvent::HookSet {
+                    uid,
+                    id,
+                    kind,
+                    position,
+                    status,
+                    by
+                }
+            ),
+            (any::<u32>(), text(), hook(), text(), text()).prop_map(
+                |(uid, id, (kind, position), why, by)| ExecEvent::HookRemoved {
+                    uid,
+                    id,
+                    kind,
+                    position,
+                    why,
+                    by
+                }
+            ),
+            (any::<u32>(), text(), hook(), status(), text(), 1..5u32).prop_map(
+                |(uid, id, (kind, _), status, by, times)| ExecEvent::HookApplied {
+                    uid,
+                    id,
+                    kind,
+                    status,
+                    by,
+                    times
+                }
+            ),
+            (any::<u32>(), text(), status()).prop_map(|(uid, id, status)| ExecEvent::StepDone {
+                uid,
+                id,
+                status
+            }),
             (
                 any::<u32>(),
                 text(),
@@ -903,7 +959,8 @@ mod tests {
                     can_continue,
                 }
             }),
-            (text(), text()).prop_map(|(choice, done)| SessionEvent::ResumeDecided { choice, done }),
+            (text(), text())
+                .prop_map(|(choice, done)| SessionEvent::ResumeDecided { choice, done }),
             proptest::collection::vec(
                 (
                     text(),

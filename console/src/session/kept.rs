@@ -18,6 +18,11 @@ pub struct KeptOptions {
     pub record: Option<PathBuf>,
     #[serde(default)]
     pub groot2: Option<String>,
+    /// Groot2's hooks were allowed, and a hold's bound (seconds).
+    #[serde(default)]
+    pub groot2_hooks: bool,
+    #[serde(default)]
+    pub groot2_hold_s: Option<f64>,
     #[serde(default)]
     pub foxglove: Option<String>,
     #[serde(default)]
@@ -42,6 +47,8 @@ impl KeptOptions {
             time_scale: opts.time_scale,
             record: opts.record.as_deref().map(absolute),
             groot2: m.groot2.map(|a| a.to_string()),
+            groot2_hooks: m.groot2_hooks,
+            groot2_hold_s: Some(m.groot2_hold.as_secs_f64()),
             foxglove: m.foxglove.map(|a| a.to_string()),
             btlog: m.btlog.as_deref().map(absolute),
             btdb: m.btdb.as_deref().map(absolute),
@@ -61,8 +68,15 @@ impl KeptOptions {
                 })
                 .transpose()
         };
+        let groot2_hold = match self.groot2_hold_s {
+            Some(s) => crate::monitor::settings::hold(s)
+                .map_err(|e| format!("the kept groot2_hold_s {e}"))?,
+            None => Monitors::default().groot2_hold,
+        };
         Ok(Monitors {
             groot2: addr("groot2", &self.groot2)?,
+            groot2_hooks: self.groot2_hooks,
+            groot2_hold,
             foxglove: addr("foxglove", &self.foxglove)?,
             btlog: self.btlog.as_deref().map(not_over),
             btdb: self.btdb.clone(),

@@ -7,4 +7,5 @@
 //! (rendering), `signals`. Never: `llm`, `plugins`.
 
 pub mod headless;
+pub mod hooks;
 pub mod tui;

@@ -21,6 +21,54 @@ pub enum HookVerdict {
     Hold,
 }
 
+/// A breakpoint (holds the tree) or a replace hook (a result instead of the tick).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HookKind {
+    Breakpoint,
+    Replace,
+}
+
+/// Where a hook sits: before the node's tick or after it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HookPosition {
+    Before,
+    After,
+}
+
+/// What a monitor's hooks did, for the run's stream: a monitor that can
+/// change a result says each change. `id` is the node's ID in the tree the
+/// hook was on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HookNote {
+    /// A hook was put on a node (or changed): `status` is what it returns
+    /// (SKIPPED: the node ticks as usual).
+    Set {
+        uid: u32,
+        id: String,
+        kind: HookKind,
+        position: HookPosition,
+        status: Status,
+    },
+    /// A hook was taken off; `why` says by whom or what.
+    Removed {
+        uid: u32,
+        id: String,
+        kind: HookKind,
+        position: HookPosition,
+        why: String,
+    },
+    /// A hook decided `times` ticks of a node: `status` instead of its own.
+    Applied {
+        uid: u32,
+        id: String,
+        kind: HookKind,
+        status: Status,
+        times: u32,
+    },
+}
+
 /// The monitor's side. Called on the ticking thread: must not block.
 pub trait TickHooks: Send + Sync {
     /// Cheap test whether any hook is set; the tick path asks it per node.
@@ -29,6 +77,13 @@ pub trait TickHooks: Send + Sync {
     fn before(&self, uid: u32) -> HookVerdict;
     /// After the node's tick returned `status`.
     fn after(&self, uid: u32, status: Status) -> HookVerdict;
+    /// What the hooks did since the last call, oldest first.
+    fn take_notes(&self) -> Vec<HookNote> {
+        Vec::new()
+    }
+    /// The console lets go of a breakpoint at `uid` that held too long
+    /// (`why`); the node ticks from the next tick on.
+    fn release_hold(&self, _uid: u32, _why: &str) {}
 }
 
 impl Tree {

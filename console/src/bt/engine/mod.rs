@@ -17,7 +17,7 @@ mod scripted;
 
 pub use build::{build_tree, script_span, BuildError, BuildOptions};
 pub use clock::{Clock, ManualClock, SystemClock};
-pub use hooks::{HookVerdict, TickHooks};
+pub use hooks::{HookKind, HookNote, HookPosition, HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
 pub(crate) use nodes::switch_matches;
 pub use checkpoint::{Checkpoint, NodeState, RestoreError, Stored, StoredEntry};

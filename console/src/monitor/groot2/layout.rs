@@ -75,6 +75,8 @@ pub fn instances(doc: &Document, tree: &Tree) -> Vec<Instance> {
 pub struct Snapshot {
     pub instances: Vec<Instance>,
     pub xml: String,
+    /// Each node's ID, by uid − 1 (what the hook events name).
+    pub ids: Vec<String>,
 }
 
 impl Snapshot {
@@ -83,7 +85,12 @@ impl Snapshot {
     pub fn of(doc: &Document, tree: &Tree, registered: Option<&KnownLeaves>) -> Snapshot {
         let instances = instances(doc, tree);
         let xml = full_tree_xml(doc, tree, &instances, registered);
-        Snapshot { instances, xml }
+        let ids = tree.infos().iter().map(|i| i.id.clone()).collect();
+        Snapshot {
+            instances,
+            xml,
+            ids,
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! A Groot2 server for a live run: BT.CPP's `Groot2Publisher` protocol (REP on
 //! the port, PUB on the next), so Groot2 and the terminal monitors that speak it
-//! (btview) watch a moa-console session as they watch a BT.CPP executor, set
-//! breakpoints and inject results.
+//! (btview) watch a moa-console session as they watch a BT.CPP executor, and,
+//! when the operator allows it, set breakpoints and inject results.
 
 pub mod layout;
 pub mod models;
@@ -35,6 +35,14 @@ pub enum Groot2Error {
     TooLarge(usize),
 }
 
+/// What the server lets its clients do.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Options {
+    /// Breakpoints and replace hooks (`--groot2-hooks`); off, HOOK_INSERT is
+    /// answered with an error saying how to turn them on.
+    pub hooks: bool,
+}
+
 /// A running server. Dropping it closes its sockets.
 pub struct Groot2 {
     shared: Arc<Shared>,
@@ -44,8 +52,9 @@ pub struct Groot2 {
 impl Groot2 {
     /// Binds REP on `addr` and PUB on its port + 1. Until a tree is published,
     /// FULLTREE answers an empty tree.
-    pub fn start(addr: SocketAddr) -> Result<Groot2, Groot2Error> {
-        let empty = protocol::State::new("<root BTCPP_format=\"4\"/>\n".into(), Vec::new());
+    pub fn start(addr: SocketAddr, options: Options) -> Result<Groot2, Groot2Error> {
+        let mut empty = protocol::State::new("<root BTCPP_format=\"4\"/>\n".into(), Vec::new());
+        empty.allow_hooks(options.hooks);
         let shared = Arc::new(Shared::new(empty));
         let sockets = server::start(addr, shared.clone())?;
         tracing::info!(%addr, "Groot2 server listening");
@@ -64,7 +73,11 @@ impl Groot2 {
             return Err(Groot2Error::TooLarge(nodes));
         }
         let mut state = self.shared.lock();
-        state.replace_tree(snapshot.xml.clone(), snapshot.instances.clone());
+        state.replace_tree(
+            snapshot.xml.clone(),
+            snapshot.instances.clone(),
+            snapshot.ids.clone(),
+        );
         self.shared.rearm(&state);
         Ok(())
     }
@@ -107,7 +120,7 @@ impl Observer for Feed {
     fn swapped(&mut self, doc: &Document, tree: &Tree) {
         let snapshot = layout::Snapshot::of(doc, tree, self.registered.as_ref());
         let mut state = self.shared.lock();
-        state.replace_tree(snapshot.xml, snapshot.instances);
+        state.replace_tree(snapshot.xml, snapshot.instances, snapshot.ids);
         self.shared.rearm(&state);
         self.dirty = true;
     }
@@ -179,5 +192,15 @@ impl TickHooks for Hooks {
 
     fn after(&self, uid: u32, _status: Status) -> HookVerdict {
         self.run(uid, 1)
+    }
+
+    fn take_notes(&self) -> Vec<crate::bt::engine::HookNote> {
+        self.shared.lock().take_notes()
+    }
+
+    fn release_hold(&self, uid: u32, why: &str) {
+        let mut state = self.shared.lock();
+        state.release(uid, why);
+        self.shared.rearm(&state);
     }
 }

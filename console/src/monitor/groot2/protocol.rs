@@ -3,7 +3,7 @@
 //! No I/O here: `server.rs` moves the frames.
 
 use super::layout::Instance;
-use crate::bt::engine::{HookVerdict, Status};
+use crate::bt::engine::{HookKind, HookNote, HookPosition, HookVerdict, Status};
 use crate::bt::script::Value;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -14,6 +14,14 @@ pub const PROTOCOL_ID: u8 = 2;
 pub const HEARTBEAT: Duration = Duration::from_secs(5);
 /// Transitions kept while recording (BT.CPP keeps the last 1,000).
 const MAX_TRANSITIONS: usize = 1000;
+/// Hook changes from clients not yet said in the run's stream: past this, a
+/// client's HOOK_INSERT is refused until the run drains them (once a tick).
+pub const MAX_NOTES: usize = 4096;
+/// BREAKPOINT_REACHED uids waiting for the publisher.
+const MAX_REACHED: usize = 1024;
+/// The reply to HOOK_INSERT while the operator has not allowed hooks.
+pub const HOOKS_OFF: &str = "breakpoints and replace hooks are off in this console: \
+start it with --groot2-hooks, or set [monitor] groot2_hooks = true, to allow them";
 
 /// One hook, with the JSON fields BT.CPP's `to_json` writes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -34,6 +42,22 @@ pub struct Hook {
 }
 
 impl Hook {
+    fn kind(&self) -> HookKind {
+        if self.mode == 0 {
+            HookKind::Breakpoint
+        } else {
+            HookKind::Replace
+        }
+    }
+
+    fn at(&self) -> HookPosition {
+        if self.position == 0 {
+            HookPosition::Before
+        } else {
+            HookPosition::After
+        }
+    }
+
     fn to_json(&self) -> serde_json::Value {
         // nlohmann's objects are sorted by key; so is this one.
         let mut m = BTreeMap::new();
@@ -65,6 +89,14 @@ pub struct State {
     last_request: Instant,
     /// Uids whose breakpoint was reached, for the PUB socket.
     pub reached: Vec<u16>,
+    /// Clients may set hooks (the operator's `groot2_hooks`).
+    hooks_allowed: bool,
+    /// HOOK_INSERTs refused because hooks are off (said in the log).
+    refused: u64,
+    /// Node IDs by uid − 1, for the notes.
+    ids: Vec<String>,
+    /// What the hooks did, until the run takes it into its stream.
+    notes: VecDeque<HookNote>,
 }
 
 /// A reply: the frames to send.
@@ -129,14 +161,75 @@ impl State {
             hooks: Vec::new(),
             last_request: Instant::now(),
             reached: Vec::new(),
+            hooks_allowed: false,
+            refused: 0,
+            ids: Vec::new(),
+            notes: VecDeque::new(),
         }
     }
 
-    /// A new tree (replanned, resumed): new id, statuses and hooks.
-    pub fn replace_tree(&mut self, xml: String, instances: Vec<Instance>) {
+    /// Lets clients set breakpoints and replace hooks (off: HOOK_INSERT is
+    /// answered with [`HOOKS_OFF`]).
+    pub fn allow_hooks(&mut self, allowed: bool) {
+        self.hooks_allowed = allowed;
+    }
+
+    /// A new tree (replanned, resumed, repaired): new id, statuses, no hooks
+    /// (each said removed). `ids`: node IDs by uid − 1.
+    pub fn replace_tree(&mut self, xml: String, instances: Vec<Instance>, ids: Vec<String>) {
+        self.remove_all("the tree it was on was replaced");
         let last = self.last_request;
+        let (allowed, refused) = (self.hooks_allowed, self.refused);
+        let notes = std::mem::take(&mut self.notes);
         *self = State::new(xml, instances);
         self.last_request = last;
+        (self.hooks_allowed, self.refused) = (allowed, refused);
+        self.notes = notes;
+        self.ids = ids;
+    }
+
+    /// What the hooks did since the last call.
+    pub fn take_notes(&mut self) -> Vec<HookNote> {
+        self.notes.drain(..).collect()
+    }
+
+    fn id(&self, uid: u16) -> String {
+        self.ids
+            .get(usize::from(uid).wrapping_sub(1))
+            .cloned()
+            .unwrap_or_default()
+    }
+
+    fn note_removed(&mut self, h: &Hook, why: &str) {
+        let note = HookNote::Removed {
+            uid: u32::from(h.uid),
+            id: self.id(h.uid),
+            kind: h.kind(),
+            position: h.at(),
+            why: why.to_string(),
+        };
+        self.notes.push_back(note);
+    }
+
+    /// Every hook off, each said.
+    fn remove_all(&mut self, why: &str) {
+        for h in std::mem::take(&mut self.hooks) {
+            if h.enabled {
+                self.note_removed(&h, why);
+            }
+        }
+    }
+
+    /// The console lets go of the breakpoints at `uid`: they are removed.
+    pub fn release(&mut self, uid: u32, why: &str) {
+        let Ok(uid) = u16::try_from(uid) else { return };
+        let (gone, kept): (Vec<Hook>, Vec<Hook>) = std::mem::take(&mut self.hooks)
+            .into_iter()
+            .partition(|h| h.uid == uid && h.mode == 0);
+        self.hooks = kept;
+        for h in gone {
+            self.note_removed(&h, why);
+        }
     }
 
     pub fn instances(&self) -> &[Instance] {
@@ -185,7 +278,7 @@ impl State {
     pub fn expire_hooks(&mut self) -> bool {
         if !self.hooks.is_empty() && self.last_request.elapsed() >= HEARTBEAT {
             tracing::warn!("Groot2 client silent for 5 s: its hooks were removed");
-            self.hooks.clear();
+            self.remove_all("no Groot2 request came for 5 s");
             return true;
         }
         false
@@ -219,10 +312,14 @@ impl State {
             b'U' => need_payload().and_then(|p| self.unlock(p).map(|_| None)),
             b'R' => need_payload().and_then(|p| self.remove_hook(p).map(|_| None)),
             b'A' => {
-                self.hooks.clear();
+                self.remove_all("removed by the client (all hooks)");
                 Ok(None)
             }
             b'X' => {
+                let on: Vec<Hook> = self.hooks.iter().filter(|h| h.enabled).cloned().collect();
+                for h in &on {
+                    self.note_removed(h, "disabled by the client (all hooks)");
+                }
                 for h in &mut self.hooks {
                     h.enabled = false;
                 }
@@ -314,6 +411,23 @@ impl State {
     }
 
     fn insert_hooks(&mut self, payload: &[u8]) -> Result<(), Frames> {
+        if !self.hooks_allowed {
+            // Said to the operator too: the first, then one in 1,000.
+            if self.refused.is_multiple_of(1000) {
+                tracing::warn!(
+                    "a Groot2 client asked for a breakpoint or replace hook: refused, hooks are off \
+                     (--groot2-hooks turns them on); {} refused so far",
+                    self.refused + 1
+                );
+            }
+            self.refused += 1;
+            return Err(error(HOOKS_OFF));
+        }
+        if self.notes.len() >= MAX_NOTES {
+            return Err(error(
+                "too many hook changes the run has not yet said: try again in a moment",
+            ));
+        }
         let json = Self::parse_json(payload)?;
         let list = match json {
             serde_json::Value::Array(a) => a,
@@ -325,24 +439,41 @@ impl State {
                 // BT.CPP's insertHook ignores a node it does not have.
                 continue;
             }
-            match self
+            let before = match self
                 .hooks
                 .iter_mut()
                 .find(|h| h.uid == new.uid && h.position == new.position)
             {
                 Some(h) => {
+                    let before = h.clone();
                     let was_breakpoint = h.mode == 0;
                     let (ready, reached) = (h.ready, h.reached);
                     *h = Hook {
                         ready,
                         reached,
-                        ..new
+                        ..new.clone()
                     };
                     if was_breakpoint && h.mode == 1 {
                         h.ready = true;
                     }
+                    Some(before)
                 }
-                None => self.hooks.push(new),
+                None => {
+                    self.hooks.push(new.clone());
+                    None
+                }
+            };
+            if new.enabled {
+                let note = HookNote::Set {
+                    uid: u32::from(new.uid),
+                    id: self.id(new.uid),
+                    kind: new.kind(),
+                    position: new.at(),
+                    status: new.desired,
+                };
+                self.notes.push_back(note);
+            } else if let Some(b) = before.filter(|b| b.enabled) {
+                self.note_removed(&b, "disabled by the client");
             }
         }
         Ok(())
@@ -392,10 +523,16 @@ impl State {
     fn remove_hook(&mut self, payload: &[u8]) -> Result<(), Frames> {
         let j = Self::parse_json(payload)?;
         let (uid, pos) = Self::uid_position(&j)?;
-        let before = self.hooks.len();
-        self.hooks.retain(|h| !(h.uid == uid && h.position == pos));
-        if self.hooks.len() == before {
+        let Some(at) = self
+            .hooks
+            .iter()
+            .position(|h| h.uid == uid && h.position == pos)
+        else {
             return Err(error("Node ID not found"));
+        };
+        let h = self.hooks.remove(at);
+        if h.enabled {
+            self.note_removed(&h, "removed by the client");
         }
         Ok(())
     }
@@ -417,28 +554,69 @@ impl State {
         if !h.enabled {
             return HookVerdict::Go;
         }
+        let mut reached = false;
         if h.mode == 0 {
             if !h.reached {
                 h.reached = true;
-                self.reached.push(uid);
+                reached = true;
             }
             if !h.ready {
+                if reached && self.reached.len() < MAX_REACHED {
+                    self.reached.push(uid);
+                }
                 return HookVerdict::Hold;
             }
             h.ready = false;
             h.reached = false;
         } else {
+            reached = true;
+        }
+        if reached && self.reached.len() < MAX_REACHED {
             self.reached.push(uid);
         }
-        let desired = h.desired;
+        let h = self.hooks[at].clone();
         if h.once {
             self.hooks.remove(at);
         }
-        if desired.is_completed() {
-            HookVerdict::Return(desired)
+        if h.desired.is_completed() {
+            self.note_applied(&h);
+        }
+        if h.once {
+            self.note_removed(&h, "it was set for once");
+        }
+        if h.desired.is_completed() {
+            HookVerdict::Return(h.desired)
         } else {
             HookVerdict::Go
         }
+    }
+
+    /// A result a hook gave: counted into the last such note not yet taken.
+    fn note_applied(&mut self, h: &Hook) {
+        let (uid, kind) = (u32::from(h.uid), h.kind());
+        for n in self.notes.iter_mut().rev() {
+            if let HookNote::Applied {
+                uid: u,
+                kind: k,
+                status,
+                times,
+                ..
+            } = n
+            {
+                if *u == uid && *k == kind && *status == h.desired {
+                    *times = times.saturating_add(1);
+                    return;
+                }
+            }
+        }
+        let note = HookNote::Applied {
+            uid,
+            id: self.id(h.uid),
+            kind,
+            status: h.desired,
+            times: 1,
+        };
+        self.notes.push_back(note);
     }
 }
 
@@ -508,7 +686,10 @@ mod tests {
             path: String::new(),
             nodes: vec![1, 2, 3],
         };
-        State::new("<root/>".into(), vec![inst])
+        let mut s = State::new("<root/>".into(), vec![inst]);
+        s.ids = vec!["Sequence".into(), "Act".into(), "Check".into()];
+        s.allow_hooks(true);
+        s
     }
 
     fn ask(s: &mut State, letter: u8, payload: &str) -> Frames {
@@ -631,5 +812,93 @@ mod tests {
             &s.handle(&[vec![2, b'B', 0, 0, 0, 0]]),
             "must be 2 parts message"
         ));
+    }
+    #[test]
+    fn hooks_are_refused_saying_how_to_allow_them_until_the_operator_does() {
+        let mut s = state();
+        s.allow_hooks(false);
+        let r = ask(&mut s, b'I', &hook(2, 0, 1, "SUCCESS", false));
+        assert!(is_error(&r, HOOKS_OFF), "{r:?}");
+        assert!(HOOKS_OFF.contains("--groot2-hooks") && HOOKS_OFF.contains("groot2_hooks = true"));
+        assert!(!s.hooks_armed());
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Go);
+        assert!(s.take_notes().is_empty());
+        assert_eq!(ask(&mut s, b'D', "")[1], b"[]");
+    }
+
+    #[test]
+    fn every_hook_set_removed_and_applied_is_noted_with_its_node() {
+        let mut s = state();
+        ask(&mut s, b'I', &hook(3, 1, 1, "SUCCESS", false));
+        ask(&mut s, b'I', &hook(2, 0, 0, "SKIPPED", false));
+        assert_eq!(s.run_hook(3, 1), HookVerdict::Return(Status::Success));
+        assert_eq!(s.run_hook(3, 1), HookVerdict::Return(Status::Success));
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Hold);
+        s.release(2, "held too long");
+        assert_eq!(s.run_hook(2, 0), HookVerdict::Go, "released: it ticks");
+        ask(&mut s, b'R', r#"{"uid":3,"position":1}"#);
+        let notes = s.take_notes();
+        assert_eq!(
+            notes,
+            [
+                HookNote::Set {
+                    uid: 3,
+                    id: "Check".into(),
+                    kind: HookKind::Replace,
+                    position: HookPosition::After,
+                    status: Status::Success
+                },
+                HookNote::Set {
+                    uid: 2,
+                    id: "Act".into(),
+                    kind: HookKind::Breakpoint,
+                    position: HookPosition::Before,
+                    status: Status::Skipped
+                },
+                HookNote::Applied {
+                    uid: 3,
+                    id: "Check".into(),
+                    kind: HookKind::Replace,
+                    status: Status::Success,
+                    times: 2
+                },
+                HookNote::Removed {
+                    uid: 2,
+                    id: "Act".into(),
+                    kind: HookKind::Breakpoint,
+                    position: HookPosition::Before,
+                    why: "held too long".into()
+                },
+                HookNote::Removed {
+                    uid: 3,
+                    id: "Check".into(),
+                    kind: HookKind::Replace,
+                    position: HookPosition::After,
+                    why: "removed by the client".into()
+                },
+            ]
+        );
+        assert!(s.take_notes().is_empty(), "taken once");
+        // A new tree: the hooks on the old one go, said with the old IDs.
+        ask(&mut s, b'I', &hook(1, 0, 1, "FAILURE", false));
+        s.take_notes();
+        s.replace_tree("<root/>".into(), Vec::new(), vec!["Other".into()]);
+        assert!(!s.hooks_armed());
+        assert!(matches!(
+            &s.take_notes()[..],
+            [HookNote::Removed { uid: 1, id, .. }] if id == "Sequence"
+        ));
+    }
+
+    #[test]
+    fn hook_changes_the_run_has_not_said_are_bounded() {
+        let mut s = state();
+        for _ in 0..MAX_NOTES {
+            ask(&mut s, b'I', &hook(1, 0, 1, "SUCCESS", false));
+        }
+        let r = ask(&mut s, b'I', &hook(1, 0, 1, "SUCCESS", false));
+        assert!(r[0] == b"error", "refused while {MAX_NOTES} wait");
+        assert_eq!(s.take_notes().len(), MAX_NOTES);
+        assert_eq!(ask(&mut s, b'I', &hook(1, 0, 1, "SUCCESS", false)).len(), 1);
     }
 }

@@ -269,6 +269,22 @@ impl Trace {
             }
             s.push('\n');
         }
+        // What a monitor's hooks did, under the table: no row says it.
+        let by = self.tallies.hooks_by.as_deref().unwrap_or("monitor");
+        for (label, t) in &rows {
+            if t.replaced > 0 {
+                s += &format!(
+                    "{label}: result replaced by a {by} hook {}\n",
+                    count(t.replaced as usize, "time")
+                );
+            }
+            if t.held > 0 {
+                s += &format!(
+                    "{label}: held at a {by} breakpoint {}\n",
+                    count(t.held as usize, "time")
+                );
+            }
+        }
         s
     }
 }
@@ -590,10 +606,35 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
                     one_line(by),
                     label(*uid)
                 ),
-                ExecEvent::BreakpointReleased { uid, by } => format!(
+                ExecEvent::BreakpointReleased { uid, by, why: None } => format!(
                     "{t:>8.2}s  ▷ breakpoint at {} released by {}",
                     label(*uid),
                     one_line(by)
+                ),
+                ExecEvent::BreakpointReleased { uid, by, why: Some(why) } => format!(
+                    "{t:>8.2}s  ▷ {}'s breakpoint at {} let go: {}",
+                    one_line(by),
+                    label(*uid),
+                    one_line(why)
+                ),
+                ExecEvent::MonitorHooks { by, hold_s } => format!(
+                    "{t:>8.2}s  ⚠ {} may hold the tree at breakpoints (at most {hold_s:.0} s each) and replace node results: the operator allowed its hooks",
+                    one_line(by)
+                ),
+                ExecEvent::HookSet { uid, kind, position, status, by, .. } => format!(
+                    "{t:>8.2}s  ⚠ {}",
+                    super::super::hooks::hook_set(&label(*uid), *kind, *position, *status, &one_line(by))
+                ),
+                ExecEvent::HookRemoved { uid, kind, by, why, .. } => format!(
+                    "{t:>8.2}s  - {}'s {} on {} removed: {}",
+                    one_line(by),
+                    super::super::hooks::hook_kind(*kind),
+                    label(*uid),
+                    one_line(why)
+                ),
+                ExecEvent::HookApplied { uid, kind, status, by, times, .. } => format!(
+                    "{t:>8.2}s  ⚠ {}",
+                    super::super::hooks::hook_applied(&label(*uid), *kind, *status, &one_line(by), *times)
                 ),
                 ExecEvent::RecoveryStarted { failure } => format!(
                     "{t:>8.2}s  ⚠ {}: the robot holds while the plan is repaired at {}",
@@ -632,4 +673,66 @@ fn continued(c: &crate::exec::Continues) -> String {
         ", going on from {:.1} s with the tree as its checkpoint at {:.1} s left it{again}",
         c.stopped_at, c.checkpoint_at
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bt::engine::{HookKind, Status};
+
+    #[test]
+    fn the_closing_table_says_under_its_rows_what_a_monitors_hooks_did() {
+        let row = |uid, kind, id: &str, name: Option<&str>| NodeRow {
+            uid,
+            parent: None,
+            kind,
+            id: id.into(),
+            name: name.map(str::to_string),
+            line: uid,
+        };
+        let nodes = [
+            row(
+                1,
+                Category::Condition,
+                "IsBlenderLidClosed",
+                Some("lid_closed"),
+            ),
+            row(2, Category::Action, "CloseBlenderLid", None),
+        ];
+        let mut t = Trace::new(&nodes);
+        for k in 0..3 {
+            t.observe(
+                f64::from(k),
+                &ExecEvent::HookApplied {
+                    uid: 1,
+                    id: "IsBlenderLidClosed".into(),
+                    kind: HookKind::Replace,
+                    status: Status::Success,
+                    by: "Groot2".into(),
+                    times: 1,
+                },
+            );
+        }
+        t.observe(
+            4.0,
+            &ExecEvent::BreakpointHeld {
+                uid: 2,
+                id: "CloseBlenderLid".into(),
+                by: "Groot2".into(),
+            },
+        );
+        let table = t.table();
+        assert!(
+            table.contains("lid_closed: result replaced by a Groot2 hook 3 times\n"),
+            "{table}"
+        );
+        assert!(
+            table.contains("CloseBlenderLid: held at a Groot2 breakpoint 1 time\n"),
+            "{table}"
+        );
+        assert!(
+            !Trace::new(&nodes).table().contains("Groot2"),
+            "no hook, no line"
+        );
+    }
 }

@@ -22,13 +22,24 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
                 unaided += 1;
             }
         }
+        // A result a monitor's hook gave is no result of the robot's.
+        let replaced: u32 = trace.tallies.nodes.values().map(|t| t.replaced).sum();
+        let hooked = if replaced > 0 {
+            format!(
+                " ({} from a {} hook, not from the nodes)",
+                super::printer::count(replaced as usize, "result"),
+                trace.tallies.hooks_by.as_deref().unwrap_or("monitor")
+            )
+        } else {
+            String::new()
+        };
         if runs == 1 {
             writeln!(w)?;
             write!(w, "{}", trace.table())?;
             let l = &r.loop_stats;
             writeln!(
                 w,
-                "{} after {:.2} s ({} ticks){}",
+                "{}{hooked} after {:.2} s ({} ticks){}",
                 if r.stopped {
                     "stopped by the operator (tree halted, robot safe-stopped)".to_string()
                 } else {
@@ -56,7 +67,7 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
         } else {
             writeln!(
                 w,
-                "run {:>3} (seed {}): {} after {:.1} s, {} staff alert{}",
+                "run {:>3} (seed {}): {}{hooked} after {:.1} s, {} staff alert{}",
                 k + 1,
                 r.seed,
                 if r.stopped {

@@ -191,6 +191,10 @@ pub struct ExecPanel {
     pub robot: Option<String>,
     /// A monitor's breakpoint holds the run: (node id, who set it).
     pub paused: Option<(String, String)>,
+    /// A monitor may change results in this run (its hooks are allowed).
+    pub hooks_by: Option<String>,
+    /// Results a monitor's hooks gave, by node and result.
+    pub replaced: std::collections::HashMap<(u32, crate::bt::engine::Status), u32>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]

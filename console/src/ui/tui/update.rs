@@ -360,6 +360,34 @@ fn llm_line(app: &mut App, c: &crate::session::event::LlmCall) {
 }
 
 /// An alert: logged, listed until acknowledged, and a bell when enabled.
+/// A result a monitor's hook gave: one alert per node and result, its count
+/// kept up to date while it is not acknowledged (a hook may act every tick).
+#[allow(clippy::too_many_arguments)]
+fn replaced(
+    app: &mut App,
+    out: &mut Vec<Command>,
+    uid: u32,
+    id: &str,
+    kind: crate::bt::engine::HookKind,
+    status: crate::bt::engine::Status,
+    by: &str,
+    times: u32,
+) {
+    let n = app.exec.replaced.entry((uid, status)).or_insert(0);
+    *n = n.saturating_add(times);
+    let text = crate::ui::hooks::hook_applied(id, kind, status, by, *n);
+    let key = crate::ui::hooks::hook_applied(id, kind, status, by, 1);
+    match app
+        .alerts
+        .iter_mut()
+        .rev()
+        .find(|a| !a.acked && a.text.starts_with(&key))
+    {
+        Some(a) => a.text = text,
+        None => alert(app, out, text),
+    }
+}
+
 fn alert(app: &mut App, out: &mut Vec<Command>, text: String) {
     app.log_line(format!("ALERT {text}"));
     app.alerts.push(Alert { text, acked: false });
@@ -432,7 +460,9 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
         )),
         SessionEvent::ResumeDecided { choice, done } => app.log_line(match choice.as_str() {
             "continue" => format!("the run that did not end ({done}) goes on from its stop"),
-            "restart" => format!("the run that did not end ({done}) runs again from its first step"),
+            "restart" => {
+                format!("the run that did not end ({done}) runs again from its first step")
+            }
             _ => format!("the run that did not end ({done}) is left as it was"),
         }),
         SessionEvent::AcceptTree { .. }
@@ -564,7 +594,10 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
                         [] => String::new(),
                         r => format!(
                             " ({} starts again)",
-                            r.iter().map(|(_, id)| id.as_str()).collect::<Vec<_>>().join(", ")
+                            r.iter()
+                                .map(|(_, id)| id.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
                         ),
                     }
                 ));
@@ -632,16 +665,12 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.exec.rate_hz = Some(*rate_hz);
             app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
         }
-        ExecEvent::BreakpointHeld { id, by, .. } => {
-            app.log_line(format!(
-                "paused at breakpoint by {by}: {id}; the robot holds"
-            ));
-            app.exec.paused = Some((id.clone(), by.clone()));
-        }
-        ExecEvent::BreakpointReleased { by, .. } => {
-            app.log_line(format!("breakpoint released by {by}; the run goes on"));
-            app.exec.paused = None;
-        }
+        ExecEvent::BreakpointHeld { .. }
+        | ExecEvent::BreakpointReleased { .. }
+        | ExecEvent::MonitorHooks { .. }
+        | ExecEvent::HookSet { .. }
+        | ExecEvent::HookRemoved { .. }
+        | ExecEvent::HookApplied { .. } => apply_monitor(app, &s.event, out),
         ExecEvent::RecoveryStarted { .. } | ExecEvent::RunResumed { .. } => {
             apply_recovery(app, &s.event, out)
         }
@@ -656,6 +685,59 @@ fn apply_exec(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             app.exec.action = None;
             app.tree.running = None;
         }
+    }
+}
+
+/// A monitor's breakpoints and hooks: the pause, and an alert for each hook
+/// set and each result it gave.
+fn apply_monitor(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
+    match e {
+        ExecEvent::BreakpointHeld { id, by, .. } => {
+            app.log_line(format!(
+                "paused at breakpoint by {by}: {id}; the robot holds"
+            ));
+            app.exec.paused = Some((id.clone(), by.clone()));
+        }
+        ExecEvent::BreakpointReleased { by, why, .. } => {
+            match why {
+                None => app.log_line(format!("breakpoint released by {by}; the run goes on")),
+                Some(why) => alert(app, out, format!("{by}'s breakpoint let go: {why}")),
+            }
+            app.exec.paused = None;
+        }
+        ExecEvent::MonitorHooks { by, hold_s } => {
+            app.log_line(format!(
+                "{by} may hold the tree at breakpoints (at most {hold_s:.0} s each) and replace node results: the operator allowed its hooks"
+            ));
+            app.exec.hooks_by = Some(by.clone());
+        }
+        ExecEvent::HookSet {
+            id,
+            kind,
+            position,
+            status,
+            by,
+            ..
+        } => alert(
+            app,
+            out,
+            crate::ui::hooks::hook_set(id, *kind, *position, *status, by),
+        ),
+        ExecEvent::HookRemoved {
+            id, kind, why, by, ..
+        } => app.log_line(format!(
+            "{by}'s {} on {id} removed: {why}",
+            crate::ui::hooks::hook_kind(*kind)
+        )),
+        ExecEvent::HookApplied {
+            uid,
+            id,
+            kind,
+            status,
+            by,
+            times,
+        } => replaced(app, out, *uid, id, *kind, *status, by, *times),
+        _ => {}
     }
 }
 
@@ -1508,6 +1590,49 @@ mod tests {
     }
 
     #[test]
+    fn groot2_hooks_are_alerts_and_a_result_replaced_tick_after_tick_is_one() {
+        use crate::bt::engine::{HookKind, HookPosition, Status};
+        let mut app = App::new("x", false, true);
+        let on = ExecEvent::MonitorHooks {
+            by: "Groot2".into(),
+            hold_s: 60.0,
+        };
+        apply(&mut app, &Event::exec(0.0, on));
+        assert!(super::super::views::exec::lines(&app, 80)
+            .iter()
+            .any(|l| l.contains("Groot2 hooks on")));
+        let set = ExecEvent::HookSet {
+            uid: 3,
+            id: "IsBlenderLidClosed".into(),
+            kind: HookKind::Replace,
+            position: HookPosition::Before,
+            status: Status::Success,
+            by: "Groot2".into(),
+        };
+        assert_eq!(apply(&mut app, &Event::exec(0.5, set)), vec![Command::Bell]);
+        let applied = ExecEvent::HookApplied {
+            uid: 3,
+            id: "IsBlenderLidClosed".into(),
+            kind: HookKind::Replace,
+            status: Status::Success,
+            by: "Groot2".into(),
+            times: 1,
+        };
+        let bells: usize = (0..3)
+            .map(|k| apply(&mut app, &Event::exec(1.0 + f64::from(k), applied.clone())).len())
+            .sum();
+        assert_eq!(bells, 1, "one bell for the first");
+        let alerts: Vec<&str> = app.unacked_alerts().map(|a| a.text.as_str()).collect();
+        assert_eq!(
+            alerts,
+            [
+                "Groot2 set a replace hook on IsBlenderLidClosed (before its tick): SUCCESS instead of its result",
+                "IsBlenderLidClosed: result replaced by a Groot2 hook: SUCCESS, 3 ticks",
+            ]
+        );
+    }
+
+    #[test]
     fn a_groot2_breakpoint_shows_in_the_execution_panel_until_released() {
         let mut app = App::new("x", false, true);
         let held = ExecEvent::BreakpointHeld {
@@ -1524,6 +1649,7 @@ mod tests {
         let released = ExecEvent::BreakpointReleased {
             uid: 3,
             by: "Groot2".into(),
+            why: None,
         };
         apply(&mut app, &Event::exec(2.0, released));
         assert!(!super::super::views::exec::lines(&app, 80)[0].contains("paused"));

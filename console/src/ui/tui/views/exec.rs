@@ -16,6 +16,11 @@ pub fn lines(app: &App, width: usize) -> Vec<String> {
             "⏸ paused at breakpoint by {by}: {id} (the robot holds)"
         ));
     }
+    if let Some(by) = &e.hooks_by {
+        out.push(format!(
+            "⚠ {by} hooks on: it may hold the tree and replace results"
+        ));
+    }
     match &e.action {
         Some(a) => {
             let left = (a.budget_s - (e.t - a.started_t)).max(0.0);

@@ -16,11 +16,11 @@ mod resume;
 mod scripted;
 
 pub use build::{build_tree, script_span, BuildError, BuildOptions};
+pub use checkpoint::{Checkpoint, NodeState, RestoreError, Stored, StoredEntry};
 pub use clock::{Clock, ManualClock, SystemClock};
 pub use hooks::{HookKind, HookNote, HookPosition, HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
 pub(crate) use nodes::switch_matches;
-pub use checkpoint::{Checkpoint, NodeState, RestoreError, Stored, StoredEntry};
 pub use resume::{ResumeError, Splice};
 
 use crate::bt::Span;

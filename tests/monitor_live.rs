@@ -4,11 +4,11 @@
 //! is unlocked, a replace hook fails an action without commanding the robot,
 //! and a client that goes silent loses its hooks after 5 s.
 
-use moa_e2e_tests::groot2::Client;
+use moa_e2e_tests::groot2::{raw, Client};
 use moa_e2e_tests::{
     built, console_in, plugin_dir, read_until_event, reference_python, sim_aloha_session,
 };
-use std::io::BufReader;
+use std::io::{BufReader, Read, Write};
 use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Stdio};
 
@@ -40,22 +40,29 @@ impl Drop for Live {
 }
 
 fn start(port: u16, extra_args: &[&str]) -> Live {
+    launch(port, TREE, "", extra_args, true)
+}
+
+/// The console on `tree`, `session_extra` appended to its session file,
+/// serving Groot2 on `port`; its stdout JSON lines, or the readable trace.
+fn launch(port: u16, tree: &str, session_extra: &str, extra_args: &[&str], json: bool) -> Live {
     let dir = plugin_dir(&["sim-aloha"]);
     // The sim's policy succeeds for sure: the test is about the monitor.
-    let session = sim_aloha_session(dir.path(), "");
+    let session = sim_aloha_session(dir.path(), session_extra);
     let text = std::fs::read_to_string(&session).expect("session").replace(
         "PutOneStrawberryInBlender = 0.3",
         "PutOneStrawberryInBlender = 1.0",
     );
     std::fs::write(&session, text).expect("session written");
-    let tree = dir.path().join("tree.xml");
-    std::fs::write(&tree, TREE).expect("tree written");
+    let tree_file = dir.path().join("tree.xml");
+    std::fs::write(&tree_file, tree).expect("tree written");
     let mut child = console_in(dir.path())
         .arg("exec")
-        .arg(&tree)
+        .arg(&tree_file)
         .arg("--config")
         .arg(&session)
-        .args(["--json", "--speed", "1", "--no-record", "--groot2"])
+        .args(json.then_some("--json"))
+        .args(["--speed", "1", "--no-record", "--groot2"])
         .arg(format!("127.0.0.1:{port}"))
         .args(extra_args)
         .stdout(Stdio::piped())
@@ -71,9 +78,9 @@ fn start(port: u16, extra_args: &[&str]) -> Live {
     }
 }
 
-/// A run that has started, with a Groot2 client connected to it.
+/// A run that has started with Groot2's hooks on, a Groot2 client connected.
 fn started(offset: u16) -> (Live, Client) {
-    let mut live = start(port(offset), &[]);
+    let mut live = start(port(offset), &["--groot2-hooks"]);
     read_until_event(&mut live.out, "RUN_STARTED");
     let client = Client::connect(live.port);
     (live, client)
@@ -109,7 +116,7 @@ fn btview(py: &Path) -> Command {
 #[test]
 fn btview_sees_the_held_tree_and_the_robot_waits_at_a_groot2_breakpoint() {
     let Some(py) = reference_python() else { return };
-    let mut live = start(port(0), &[]);
+    let mut live = start(port(0), &["--groot2-hooks"]);
     let mut seen = read_until_event(&mut live.out, "RUN_STARTED");
     let mut client = Client::connect(live.port);
     assert_eq!(
@@ -509,4 +516,439 @@ fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
     assert_eq!(early.matches("<rect").count(), 4);
     assert!(early.contains("Sleep 1500 ms · RUNNING"), "{early}");
     assert!(picture("100").contains("put (PutOneStrawberryInBlender) · was SUCCESS"));
+}
+
+// Issue 36: what a local peer can do through Groot2's ports.
+
+/// TREE with a sleep long enough for a test's hostile clients to finish
+/// before the run ends (the console exits then, which would close them too).
+fn slow_tree(ms: u32) -> String {
+    TREE.replace("msec=\"1500\"", &format!("msec=\"{ms}\""))
+}
+
+/// `lid_closed` does not hold on the sim's table (the lid is off): the run
+/// fails there, unless a hook forges the condition.
+const GUARDED: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
+  <BehaviorTree ID="T">
+    <Sequence name="guarded">
+      <Sleep msec="1500"/>
+      <Condition ID="IsBlenderLidClosed" name="lid_closed"/>
+      <PutOneStrawberryInBlender name="put"/>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+const LID: u32 = 3;
+
+/// The TCP ports process `pid` listens on: its sockets' inodes in
+/// /proc/net/tcp and tcp6 in state LISTEN (0A).
+fn listening_ports(pid: u32) -> std::collections::BTreeSet<u16> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .expect("the console's fds")
+        .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+        .filter_map(|l| {
+            let l = l.to_string_lossy().into_owned();
+            Some(l.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+        })
+        .collect();
+    let mut ports = std::collections::BTreeSet::new();
+    for table in ["/proc/net/tcp", "/proc/net/tcp6"] {
+        let Ok(text) = std::fs::read_to_string(table) else {
+            continue;
+        };
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() > 9 && f[3] == "0A" && inodes.contains(f[9]) {
+                let port = f[1].rsplit(':').next().map(|p| u16::from_str_radix(p, 16));
+                if let Some(Ok(port)) = port {
+                    ports.insert(port);
+                }
+            }
+        }
+    }
+    ports
+}
+
+/// Resident memory of process `pid`, kB.
+fn rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("status");
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("VmRSS")
+}
+
+/// Reads until the peer closes (EOF or reset): true if it did within 10 s.
+fn closed_by_peer(s: &mut std::net::TcpStream) -> bool {
+    s.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+        .expect("timeout");
+    let mut buf = [0u8; 65536];
+    loop {
+        match s.read(&mut buf) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e) => {
+                return !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                )
+            }
+        }
+    }
+}
+
+/// The console is still running and serves a new Groot2 client.
+fn still_serving(live: &mut Live) {
+    assert!(
+        live.child.try_wait().expect("child").is_none(),
+        "the console is still running"
+    );
+    let mut client = Client::connect(live.port);
+    assert_eq!(client.ask(b'S', None).len(), 2, "a new client is served");
+}
+
+#[test]
+fn only_the_ports_asked_for_listen_and_a_huge_frame_on_any_drops_that_client_only() {
+    let mut live = launch(port(10), &slow_tree(4000), "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let ports = listening_ports(live.child.id());
+    // Straight after the greeting, a frame that says it is 2^62 bytes long.
+    let mut hostile = raw::greeting();
+    hostile.push(raw::COMMAND | raw::LONG);
+    hostile.extend_from_slice(&(1u64 << 62).to_be_bytes());
+    for &p in &ports {
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", p)).expect("connects");
+        s.write_all(&hostile).expect("sent");
+        assert!(closed_by_peer(&mut s), "port {p} closed the hostile client");
+    }
+    still_serving(&mut live);
+    assert_eq!(
+        ports,
+        [live.port, live.port + 1].into(),
+        "the console listens on the Groot2 ports it was given, and no other"
+    );
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn a_client_past_a_message_or_subscription_bound_loses_its_connection_and_the_run_goes_on() {
+    let mut live = launch(port(12), &slow_tree(5000), "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let pid = live.child.id();
+    let rss0 = rss_kb(pid);
+    const LIMIT: usize = 64 << 20;
+    // A message that never ends: 128 KiB frames, each flagged MORE.
+    let mut req = raw::connect(live.port, "REQ");
+    let big = raw::frame(raw::MORE, &vec![b'x'; 128 << 10]);
+    let sent = raw::write_until_closed(&mut req, &big, LIMIT);
+    assert!(
+        sent.is_some(),
+        "64 MiB of one message were taken without a close"
+    );
+    // A message of ever more parts: empty frames flagged MORE.
+    let mut req = raw::connect(live.port, "REQ");
+    let tiny = raw::frame(raw::MORE, b"").repeat(4096);
+    let sent = raw::write_until_closed(&mut req, &tiny, 16 << 20);
+    assert!(
+        sent.is_some(),
+        "8 million parts of one message were taken without a close"
+    );
+    // Subscriptions on the publisher: a long one, then ever more short ones.
+    let mut sub = raw::connect(live.port + 1, "SUB");
+    let mut topic = vec![1u8];
+    topic.resize(200 << 10, b't');
+    let sent = raw::write_until_closed(&mut sub, &raw::frame(0, &topic), LIMIT);
+    assert!(
+        sent.is_some(),
+        "64 MiB of subscriptions were taken without a close"
+    );
+    let mut sub = raw::connect(live.port + 1, "SUB");
+    let mut closed = false;
+    for batch in 0..1000u32 {
+        let many: Vec<u8> = (0..100u32)
+            .flat_map(|k| {
+                let mut t = vec![1u8];
+                t.extend(format!("{batch:06}-{k:04}-{}", "s".repeat(180)).into_bytes());
+                raw::frame(0, &t)
+            })
+            .collect();
+        if sub.write_all(&many).is_err() {
+            closed = true;
+            break;
+        }
+    }
+    assert!(closed, "100,000 subscriptions were taken without a close");
+    let rss1 = rss_kb(pid);
+    assert!(
+        rss1 < rss0 + 32 * 1024,
+        "the console's memory went from {rss0} kB to {rss1} kB"
+    );
+    still_serving(&mut live);
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn a_client_that_pipelines_requests_without_reading_stalls_no_other_client() {
+    let mut live = launch(port(14), &slow_tree(12000), "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut pipeliner = raw::connect(live.port, "REQ");
+    let requests = raw::request(&[&[2, b'T', 1, 0, 0, 0]]).repeat(1000);
+    let flood =
+        std::thread::spawn(move || raw::write_until_closed(&mut pipeliner, &requests, 256 << 20));
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    // Groot2 polls as usual: every request is answered (within 5 s, or the
+    // client panics).
+    let mut client = Client::connect(live.port);
+    for _ in 0..30 {
+        assert_eq!(client.ask(b'S', None).len(), 2, "STATUS answered");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let dropped = flood.join().expect("flood thread");
+    assert!(
+        dropped.is_some(),
+        "the client that did not read its replies kept its connection"
+    );
+    still_serving(&mut live);
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+/// Hooks from every leaf of a run: an error reply for each, saying how to
+/// turn them on, and the run is what the robot and the checker made of it.
+#[test]
+fn without_groot2_hooks_a_client_can_neither_forge_a_condition_nor_hold_the_robot() {
+    let mut live = launch(port(16), GUARDED, "", &[], true);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    for (uid, mode, status) in [
+        (2, 1, "SUCCESS"),
+        (LID, 1, "SUCCESS"),
+        (4, 1, "SUCCESS"),
+        (4, 0, "SKIPPED"),
+    ] {
+        let r = client.insert_hook(uid, 0, mode, status);
+        let said = String::from_utf8_lossy(r.get(1).map_or(&[][..], |f| f));
+        assert!(
+            r[0] == b"error" && said.contains("--groot2-hooks") && said.contains("groot2_hooks"),
+            "HOOK_INSERT on uid {uid} refused, saying how to enable hooks: {r:?}"
+        );
+    }
+    assert_eq!(client.ask(b'D', None)[1], b"[]", "no hook is set");
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert!(
+        rest.iter()
+            .any(|e| e["event"] == "VERDICT" && e["uid"] == LID && e["verdict"] == "does not hold"),
+        "the checker judged the lid"
+    );
+    assert!(
+        !rest.iter().any(|e| e["event"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("HOOK") || n.starts_with("BREAKPOINT"))),
+        "no hook acted"
+    );
+    assert_eq!(rest.last().expect("end")["status"], "FAILURE");
+}
+
+#[test]
+fn with_groot2_hooks_each_hook_and_each_result_it_replaced_is_in_the_stream() {
+    let mut live = launch(port(18), GUARDED, "", &["--groot2-hooks"], true);
+    let mut seen = read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    assert_eq!(client.insert_hook(LID, 0, 1, "SUCCESS").len(), 1, "set");
+    seen.extend(read_until_event(&mut live.out, "RUN_ENDED"));
+    let on = seen
+        .iter()
+        .find(|e| e["event"] == "MONITOR_HOOKS")
+        .expect("MONITOR_HOOKS says a monitor may change results");
+    assert_eq!(on["by"], "Groot2");
+    let at = |name: &str| {
+        seen.iter()
+            .position(|e| e["event"] == name && e["uid"] == LID)
+            .unwrap_or_else(|| panic!("no {name} for the lid: {seen:?}"))
+    };
+    let (set, applied) = (&seen[at("HOOK_SET")], &seen[at("HOOK_APPLIED")]);
+    for e in [set, applied] {
+        assert_eq!(
+            (&e["id"], &e["kind"], &e["status"], &e["by"]),
+            (
+                &"IsBlenderLidClosed".into(),
+                &"replace".into(),
+                &"SUCCESS".into(),
+                &"Groot2".into()
+            ),
+            "{e}"
+        );
+    }
+    assert!(at("HOOK_SET") < at("HOOK_APPLIED"));
+    assert!(
+        !seen
+            .iter()
+            .any(|e| e["event"] == "VERDICT" && e["uid"] == LID),
+        "the checker was not asked"
+    );
+    assert!(seen
+        .iter()
+        .any(|e| e["event"] == "ACTION_STARTED" && e["uid"] == 4));
+    assert_eq!(seen.last().expect("end")["status"], "SUCCESS");
+}
+
+#[test]
+fn the_closing_table_says_which_results_a_groot2_hook_replaced() {
+    let mut live = launch(port(20), GUARDED, "", &["--groot2-hooks"], false);
+    let mut client = Client::connect(live.port);
+    // The readable trace has no RUN_STARTED to wait for: the served tree says
+    // the run's tree is up.
+    let t0 = std::time::Instant::now();
+    while !String::from_utf8_lossy(client.ask(b'T', None).get(1).map_or(&[][..], |f| f))
+        .contains("_uid=\"3\"")
+    {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the run's tree was never served"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert_eq!(client.insert_hook(LID, 0, 1, "SUCCESS").len(), 1, "set");
+    let mut text = String::new();
+    live.out.read_to_string(&mut text).expect("stdout");
+    assert!(
+        text.contains("lid_closed: result replaced by a Groot2 hook 1 time"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_groot2_breakpoint_holds_the_robot_no_longer_than_groot2_hold_s() {
+    let mut live = launch(
+        port(22),
+        TREE,
+        "[monitor]\ngroot2_hold_s = 2\n",
+        &["--groot2-hooks"],
+        true,
+    );
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    client.insert_hook(PUT, 0, 0, "SKIPPED");
+    let held = read_until_event(&mut live.out, "BREAKPOINT_HELD")
+        .pop()
+        .expect("held");
+    // The client keeps polling, as Groot2 does: only the bound lets go.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let polling = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                client.ask(b'S', None);
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+        })
+    };
+    let mut rest = read_until_event(&mut live.out, "BREAKPOINT_RELEASED");
+    let released = rest.last().expect("released").clone();
+    let why = released["why"].as_str().unwrap_or_default();
+    assert!(why.contains("groot2_hold_s"), "{released}");
+    let dt = released["t"].as_f64().expect("t") - held["t"].as_f64().expect("t");
+    assert!(
+        (1.99..2.1).contains(&dt),
+        "held {dt:.2} s of the run's clock"
+    );
+    rest.extend(read_until_event(&mut live.out, "RUN_ENDED"));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    polling.join().expect("poller");
+    assert!(rest
+        .iter()
+        .any(|e| e["event"] == "HOOK_REMOVED" && e["uid"] == PUT));
+    assert!(rest
+        .iter()
+        .any(|e| e["event"] == "ACTION_STARTED" && e["uid"] == PUT));
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+}
+
+/// A monitor's hook that holds `uid` before its tick until the console lets go.
+struct HoldUntilLetGo {
+    uid: u32,
+    let_go: std::sync::Mutex<Vec<String>>,
+}
+
+impl moa_console::bt::engine::TickHooks for HoldUntilLetGo {
+    fn armed(&self) -> bool {
+        true
+    }
+    fn before(&self, uid: u32) -> moa_console::bt::engine::HookVerdict {
+        use moa_console::bt::engine::HookVerdict;
+        if uid == self.uid && self.let_go.lock().expect("lock").is_empty() {
+            HookVerdict::Hold
+        } else {
+            HookVerdict::Go
+        }
+    }
+    fn after(
+        &self,
+        _: u32,
+        _: moa_console::bt::engine::Status,
+    ) -> moa_console::bt::engine::HookVerdict {
+        moa_console::bt::engine::HookVerdict::Go
+    }
+    fn release_hold(&self, uid: u32, why: &str) {
+        if uid == self.uid {
+            self.let_go.lock().expect("lock").push(why.to_string());
+        }
+    }
+}
+
+#[test]
+fn a_breakpoint_before_an_action_is_let_go_once_the_actions_budget_is_spent() {
+    use moa_console::exec::{Executor, StopHandle};
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = sim_aloha_session(dir.path(), "");
+    let text = std::fs::read_to_string(&session).expect("session").replace(
+        "instruction = \"put one strawberry in the blender\"",
+        "instruction = \"put one strawberry in the blender\"\nbudget_s = 4",
+    );
+    std::fs::write(&session, text).expect("session written");
+    let config = moa_console::session::config::SessionConfig::load(&session).expect("config");
+    let doc = moa_console::bt::parse_document(TREE, "tree.xml").expect("tree");
+    let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
+    let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 0.0).expect("prepared");
+    let hooks = std::sync::Arc::new(HoldUntilLetGo {
+        uid: PUT,
+        let_go: Default::default(),
+    });
+    ex.set_hooks(
+        "a monitor",
+        hooks.clone(),
+        std::time::Duration::from_secs(60),
+    );
+    let mut events = Vec::new();
+    ex.run(&registry, &StopHandle::new(), &mut |e| {
+        events.push(serde_json::to_value(&e).expect("json"))
+    })
+    .expect("runs");
+    let find = |name: &str| {
+        events
+            .iter()
+            .position(|e| e["event"] == name)
+            .unwrap_or_else(|| panic!("no {name}: {events:?}"))
+    };
+    assert_eq!(events[find("MONITOR_HOOKS")]["by"], "a monitor");
+    let (held, released) = (
+        &events[find("BREAKPOINT_HELD")],
+        &events[find("BREAKPOINT_RELEASED")],
+    );
+    let why = released["why"].as_str().expect("why");
+    assert!(why.contains("the action's budget"), "{released}");
+    assert_eq!(
+        *hooks.let_go.lock().expect("lock"),
+        [why],
+        "the hooks were told"
+    );
+    let dt = released["t"].as_f64().expect("t") - held["t"].as_f64().expect("t");
+    assert!(
+        (4.0..4.05).contains(&dt),
+        "held {dt:.2} s of the run's clock"
+    );
+    assert!(find("ACTION_STARTED") > find("BREAKPOINT_RELEASED"));
+    assert_eq!(events.last().expect("end")["status"], "SUCCESS");
 }

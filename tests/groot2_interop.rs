@@ -468,9 +468,12 @@ fn a_repaired_tree_is_served_and_logged_from_the_swap_on() {
     let btdb = dir.path().join("runs.btdb");
     let mut watchers: Vec<Box<dyn Observer>> = vec![
         server.watch(Some(registered())),
-        Box::new(FileLogger2::with_repairs(&btlog, &snapshot, Some(registered())).expect("btlog")),
         Box::new(
-            SqliteLogger::with_repairs(&btdb, &tree, &snapshot, Some(registered())).expect("btdb"),
+            FileLogger2::with_repairs(&btlog, &snapshot, Some(registered()), false).expect("btlog"),
+        ),
+        Box::new(
+            SqliteLogger::with_repairs(&btdb, &tree, &snapshot, Some(registered()), false)
+                .expect("btdb"),
         ),
     ];
     for w in &mut watchers {

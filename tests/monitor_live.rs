@@ -359,6 +359,100 @@ fn every_run_writes_btcpp_log_files_and_the_database_appends_sessions() {
     }
 }
 
+#[test]
+fn a_log_is_never_written_through_a_link_nor_over_a_file_from_elsewhere() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = sim_aloha_session(dir.path(), "");
+    let tree = dir.path().join("tree.xml");
+    std::fs::write(&tree, TREE).expect("tree written");
+    let exec = |flags: &[&str]| {
+        console_in(dir.path())
+            .arg("exec")
+            .arg(&tree)
+            .arg("--config")
+            .arg(&session)
+            .args(["--json", "--no-record"])
+            .args(flags)
+            .output()
+            .expect("console runs")
+    };
+    // Refused before anything moves, in one line naming the file.
+    let refused = |flags: &[&str], why: &str| {
+        let out = exec(flags);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{flags:?} refused");
+        assert_eq!(err.lines().count(), 1, "{flags:?}: one line: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(why),
+            "{flags:?}: {err}"
+        );
+        assert!(
+            !String::from_utf8_lossy(&out.stdout).contains("RUN_STARTED"),
+            "{flags:?}: nothing ran"
+        );
+    };
+    let ran = |flags: &[&str]| {
+        let out = exec(flags);
+        assert!(
+            out.status.success(),
+            "{flags:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let notes = dir.path().join("notes.txt");
+    std::fs::write(&notes, "the operator's notes").expect("notes");
+    for (link, kind) in [("run.btlog", "--btlog"), ("runs.db3", "--btdb")] {
+        std::os::unix::fs::symlink(&notes, dir.path().join(link)).expect("link");
+        let why = format!("{link}: a symbolic link; a log is not written through one");
+        refused(&[kind, link], &why);
+        let told = if kind == "--btlog" {
+            "--btlog-overwrite"
+        } else {
+            "--btdb-append"
+        };
+        refused(&[kind, link, told], &why);
+        std::fs::remove_file(dir.path().join(link)).expect("unlinked");
+    }
+    assert_eq!(
+        std::fs::read_to_string(&notes).expect("notes"),
+        "the operator's notes",
+        "the link's target is untouched"
+    );
+    // A file an earlier session wrote: refused unless told.
+    ran(&["--btlog", "run.btlog", "--btdb", "runs.db3"]);
+    let first = std::fs::read(dir.path().join("run.btlog")).expect("btlog");
+    refused(
+        &["--btlog", "run.btlog"],
+        "run.btlog: already exists; --btlog-overwrite",
+    );
+    refused(
+        &["--btdb", "runs.db3"],
+        "runs.db3: already exists; --btdb-append",
+    );
+    assert_eq!(
+        std::fs::read(dir.path().join("run.btlog")).expect("btlog"),
+        first
+    );
+    ran(&[
+        "--btlog",
+        "run.btlog",
+        "--btlog-overwrite",
+        "--btdb",
+        "runs.db3",
+        "--btdb-append",
+    ]);
+    assert_ne!(
+        std::fs::read(dir.path().join("run.btlog")).expect("btlog"),
+        first,
+        "replaced"
+    );
+    let db = rusqlite::Connection::open(dir.path().join("runs.db3")).expect("database");
+    let sessions: i64 = db
+        .query_row("SELECT COUNT(*) FROM Definitions", [], |r| r.get(0))
+        .expect("sessions");
+    assert_eq!(sessions, 2, "the second session added to the first one's");
+}
+
 /// Runs a Python script of tests/btcpp with the reference venv; its JSON out.
 fn python_json(py: &Path, script: &str, args: &[String]) -> serde_json::Value {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -59,11 +59,20 @@ pub struct ExecFlags {
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:1667")]
     groot2: Option<String>,
     /// Write BT.CPP's FileLogger2 log of each run (FILE.btlog; Groot2 replays it).
+    /// A file already there is refused, a symbolic link always.
     #[arg(long, value_name = "FILE.btlog")]
     btlog: Option<PathBuf>,
-    /// Write BT.CPP's SqliteLogger database (FILE.db3 or FILE.btdb; runs append).
+    /// Replace the --btlog files that are already there.
+    #[arg(long)]
+    btlog_overwrite: bool,
+    /// Write BT.CPP's SqliteLogger database (FILE.db3 or FILE.btdb; the
+    /// session's runs append). A file already there is refused, a symbolic link
+    /// always.
     #[arg(long, value_name = "FILE.db3")]
     btdb: Option<PathBuf>,
+    /// Add this session's runs to a --btdb database that is already there.
+    #[arg(long)]
+    btdb_append: bool,
     /// Serve Foxglove's WebSocket protocol on this address [default: 127.0.0.1:8765].
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     foxglove: Option<String>,
@@ -121,6 +130,8 @@ impl ExecFlags {
         monitors.mcap = self.mcap.clone().or(monitors.mcap);
         monitors.btlog = self.btlog.clone().or(monitors.btlog);
         monitors.btdb = self.btdb.clone().or(monitors.btdb);
+        monitors.btlog_overwrite |= self.btlog_overwrite;
+        monitors.btdb_append |= self.btdb_append;
         let record = match (self.no_record, &self.record, kept) {
             (true, _, _) => None,
             (false, Some(r), _) => Some(r.clone()),

@@ -28,6 +28,59 @@ fn file_error(path: &Path, why: impl std::fmt::Display) -> LogError {
     }
 }
 
+/// Why a log file cannot be opened at `path` as asked: a symbolic link never
+/// (a log written through one lands where the link points), a file already
+/// there only when `existing_ok` (`--btlog-overwrite`, `--btdb-append`).
+pub fn refused(path: &Path, existing_ok: bool) -> Option<LogError> {
+    let meta = std::fs::symlink_metadata(path).ok()?;
+    if meta.file_type().is_symlink() {
+        return Some(file_error(
+            path,
+            "a symbolic link; a log is not written through one",
+        ));
+    }
+    match (existing_ok, meta.is_file()) {
+        (true, true) => None,
+        (true, false) => Some(file_error(path, "not a regular file")),
+        (false, _) => Some(file_error(path, already_there(path))),
+    }
+}
+
+/// The flag that lets a log file that is already there be used.
+fn already_there(path: &Path) -> &'static str {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("btlog") => {
+            "already exists; --btlog-overwrite (or [monitor] btlog_overwrite = true) replaces it"
+        }
+        _ => "already exists; --btdb-append (or [monitor] btdb_append = true) adds to it",
+    }
+}
+
+/// Opens `path` for writing without following a symbolic link: a new file, or
+/// with `overwrite` a regular file already there, emptied.
+fn open_log(path: &Path, overwrite: bool) -> Result<std::fs::File, LogError> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).custom_flags(libc::O_NOFOLLOW);
+    if overwrite {
+        o.create(true);
+    } else {
+        o.create_new(true);
+    }
+    let file = o.open(path).map_err(|e| {
+        // Said as `refused` says it (O_NOFOLLOW's ELOOP, O_EXCL's EEXIST).
+        refused(path, overwrite).unwrap_or_else(|| file_error(path, e))
+    })?;
+    if overwrite {
+        let meta = file.metadata().map_err(|e| file_error(path, e))?;
+        if !meta.is_file() {
+            return Err(file_error(path, "not a regular file"));
+        }
+        file.set_len(0).map_err(|e| file_error(path, e))?;
+    }
+    Ok(file)
+}
+
 fn now_us() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -76,20 +129,34 @@ impl FileLogger2 {
     /// Goes on in `name.repairN.btlog` after each repair of the run (a file
     /// holds one tree), with the repaired tree's XML; `registered` as for the
     /// first file's snapshot.
+    /// With `overwrite`, each file that is already there is replaced, else it
+    /// is refused.
     pub fn with_repairs(
         path: &Path,
         snapshot: &Snapshot,
         registered: Option<KnownLeaves>,
+        overwrite: bool,
     ) -> Result<Relogged<FileLogger2>, LogError> {
         Ok(Relogged {
-            log: FileLogger2::create(path, snapshot)?,
+            log: FileLogger2::open(path, snapshot, overwrite)?,
             path: path.to_path_buf(),
             registered,
             repairs: 0,
+            again: overwrite,
         })
     }
 
+    /// A new file: one already at `path` (or a symbolic link) is refused.
     pub fn create(path: &Path, snapshot: &Snapshot) -> Result<FileLogger2, LogError> {
+        FileLogger2::open(path, snapshot, false)
+    }
+
+    /// As `create`; with `overwrite`, a regular file already there is replaced.
+    pub fn open(
+        path: &Path,
+        snapshot: &Snapshot,
+        overwrite: bool,
+    ) -> Result<FileLogger2, LogError> {
         if path.extension().and_then(|e| e.to_str()) != Some("btlog") {
             return Err(file_error(
                 path,
@@ -97,7 +164,7 @@ impl FileLogger2 {
             ));
         }
         let xml = &snapshot.xml;
-        let file = std::fs::File::create(path).map_err(|e| file_error(path, e))?;
+        let file = open_log(path, overwrite)?;
         let mut out = std::io::BufWriter::new(file);
         let first = now_us();
         let head = (|| {
@@ -152,6 +219,8 @@ pub struct Relogged<L> {
     path: PathBuf,
     registered: Option<KnownLeaves>,
     repairs: u32,
+    /// A `.btlog` of a repair may replace one already there.
+    again: bool,
 }
 
 impl<L: Observer> Relogged<L> {
@@ -180,8 +249,9 @@ impl Observer for Relogged<FileLogger2> {
     }
     fn swapped(&mut self, doc: &Document, tree: &Tree) {
         let n = self.repairs + 1;
+        let overwrite = self.again;
         self.swap(doc, tree, |p, s| {
-            FileLogger2::create(&super::settings::after_repair(p, n), s)
+            FileLogger2::open(&super::settings::after_repair(p, n), s, overwrite)
         });
     }
 }
@@ -207,25 +277,32 @@ const SCHEMA: [&str; 3] = [
 
 /// `SqliteLogger`: one `Definitions` row (the tree XML) and its `Nodes` per
 /// run, `Transitions` with strictly increasing µs timestamps and the time each
-/// node spent RUNNING. Runs append to the same file unless `append` is false.
+/// node spent RUNNING. Each run (and each repaired tree) is a new session of
+/// the same file.
 pub struct SqliteLogger(Queue);
 
 impl SqliteLogger {
-    /// Appends a session with the repaired tree after each repair of the run.
+    /// Appends a session with the repaired tree after each repair of the run;
+    /// `append` as for [`SqliteLogger::create`].
     pub fn with_repairs(
         path: &Path,
         tree: &Tree,
         snapshot: &Snapshot,
         registered: Option<KnownLeaves>,
+        append: bool,
     ) -> Result<Relogged<SqliteLogger>, LogError> {
         Ok(Relogged {
-            log: SqliteLogger::create(path, tree, snapshot, true)?,
+            log: SqliteLogger::create(path, tree, snapshot, append)?,
             path: path.to_path_buf(),
             registered,
             repairs: 0,
+            again: true,
         })
     }
 
+    /// A new database at `path`, or with `append` a session added to the one
+    /// there. A symbolic link is refused, and a file already there without
+    /// `append`.
     pub fn create(
         path: &Path,
         tree: &Tree,
@@ -237,15 +314,22 @@ impl SqliteLogger {
             return Err(file_error(path, "the file extension must be .db3 or .btdb"));
         }
         let xml = &snapshot.xml;
-        let db = rusqlite::Connection::open(path).map_err(|e| file_error(path, e))?;
+        if !append {
+            // Made here, so SQLite opens a file no one else had.
+            drop(open_log(path, false)?);
+        } else if let Some(e) = refused(path, true) {
+            return Err(e);
+        }
+        // No URI names (`file:…?mode=…`), and never through a symbolic link.
+        let flags = rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE
+            | rusqlite::OpenFlags::SQLITE_OPEN_CREATE
+            | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX
+            | rusqlite::OpenFlags::SQLITE_OPEN_NOFOLLOW;
+        let db =
+            rusqlite::Connection::open_with_flags(path, flags).map_err(|e| file_error(path, e))?;
         let setup = || -> rusqlite::Result<i64> {
             for sql in SCHEMA {
                 db.execute_batch(sql)?;
-            }
-            if !append {
-                db.execute_batch(
-                    "DELETE from Transitions; DELETE from Definitions; DELETE from Nodes;",
-                )?;
             }
             db.execute(
                 "INSERT into Definitions (date, xml_tree) VALUES (datetime('now','localtime'),?);",
@@ -327,5 +411,93 @@ impl Observer for SqliteLogger {
     }
     fn finished(&mut self) {
         self.0.finish();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snapshot() -> (Tree, Snapshot) {
+        let doc = crate::bt::parse_document(
+            r#"<root BTCPP_format="4"><BehaviorTree ID="T"><AlwaysSuccess/></BehaviorTree></root>"#,
+            "t.xml",
+        )
+        .unwrap();
+        let mut f = crate::bt::dry_run::ScriptedFactory::default();
+        let (tree, _) = crate::bt::engine::build_tree(&doc, &mut f, Default::default()).unwrap();
+        let snapshot = Snapshot::of(&doc, &tree, None);
+        (tree, snapshot)
+    }
+
+    #[test]
+    fn a_log_is_never_written_through_a_symbolic_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("notes.txt");
+        std::fs::write(&target, b"keep me").unwrap();
+        let (tree, snap) = snapshot();
+        for name in ["run.btlog", "runs.db3"] {
+            let link = dir.path().join(name);
+            std::os::unix::fs::symlink(&target, &link).unwrap();
+            let errors = if name.ends_with("btlog") {
+                vec![
+                    FileLogger2::open(&link, &snap, false).err(),
+                    FileLogger2::open(&link, &snap, true).err(),
+                ]
+            } else {
+                vec![
+                    SqliteLogger::create(&link, &tree, &snap, false).err(),
+                    SqliteLogger::create(&link, &tree, &snap, true).err(),
+                ]
+            };
+            for e in errors {
+                let e = e.expect("refused").to_string();
+                assert_eq!(
+                    e,
+                    format!(
+                        "{}: a symbolic link; a log is not written through one",
+                        link.display()
+                    )
+                );
+            }
+        }
+        assert_eq!(std::fs::read(&target).unwrap(), b"keep me");
+    }
+
+    #[test]
+    fn a_file_already_there_is_refused_unless_told_to_replace_or_add_to_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let (tree, snap) = snapshot();
+        let btlog = dir.path().join("run.btlog");
+        std::fs::write(&btlog, b"someone else's").unwrap();
+        let e = FileLogger2::create(&btlog, &snap).err().expect("refused");
+        assert!(
+            e.to_string().contains("already exists; --btlog-overwrite"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read(&btlog).unwrap(), b"someone else's");
+        let mut log = FileLogger2::open(&btlog, &snap, true).expect("replaced");
+        log.finished();
+        assert!(std::fs::read(&btlog)
+            .unwrap()
+            .starts_with(b"BTCPP4-FileLogger2\x01"));
+
+        let btdb = dir.path().join("runs.db3");
+        let mut first = SqliteLogger::create(&btdb, &tree, &snap, false).expect("new");
+        first.finished();
+        let e = SqliteLogger::create(&btdb, &tree, &snap, false)
+            .err()
+            .expect("refused");
+        assert!(
+            e.to_string().contains("already exists; --btdb-append"),
+            "{e}"
+        );
+        let mut second = SqliteLogger::create(&btdb, &tree, &snap, true).expect("added to");
+        second.finished();
+        let db = rusqlite::Connection::open(&btdb).unwrap();
+        let sessions: i64 = db
+            .query_row("SELECT COUNT(*) FROM Definitions", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(sessions, 2, "the refused open left the database as it was");
     }
 }

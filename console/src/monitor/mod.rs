@@ -32,12 +32,22 @@ pub struct Watchers {
     settings: Monitors,
     groot2: Option<groot2::Groot2>,
     foxglove: Option<std::sync::Arc<foxglove::Hub>>,
+    /// The `.btdb` was made (or first added to) by this session: its later
+    /// runs append.
+    btdb_ours: std::sync::atomic::AtomicBool,
 }
 
 impl Watchers {
     /// Binds the servers `settings` asks for; a port in use is an error here,
-    /// before anything moves.
+    /// before anything moves, and so is a log file that may not be written
+    /// (a symbolic link, or a file already there without leave to use it).
     pub fn start(settings: Monitors) -> Result<Watchers, MonitorError> {
+        if let Some(p) = &settings.btlog {
+            btlog::refused(&per_run(p, 0), settings.btlog_overwrite).map_or(Ok(()), Err)?;
+        }
+        if let Some(p) = &settings.btdb {
+            btlog::refused(p, settings.btdb_append).map_or(Ok(()), Err)?;
+        }
         let groot2 = settings.groot2.map(groot2::Groot2::start).transpose()?;
         let foxglove = if settings.foxglove.is_some() || settings.mcap.is_some() {
             let hub = foxglove::Hub::start(settings.foxglove, settings.mcap.as_deref())?;
@@ -49,6 +59,7 @@ impl Watchers {
             settings,
             groot2,
             foxglove,
+            btdb_ours: Default::default(),
         })
     }
 
@@ -84,13 +95,26 @@ impl Watchers {
             executor.set_hooks("Groot2", g.hooks());
         }
         if let Some(p) = &self.settings.btlog {
-            let log =
-                btlog::FileLogger2::with_repairs(&per_run(p, k), &snapshot, registered.clone())?;
+            let log = btlog::FileLogger2::with_repairs(
+                &per_run(p, k),
+                &snapshot,
+                registered.clone(),
+                s.btlog_overwrite,
+            )?;
             executor.observe(Box::new(log));
         }
         if let Some(p) = &self.settings.btdb {
             // One file for the session: each run appends its own session_id.
-            let log = btlog::SqliteLogger::with_repairs(p, executor.tree(), &snapshot, registered)?;
+            use std::sync::atomic::Ordering;
+            let append = s.btdb_append || self.btdb_ours.load(Ordering::Acquire);
+            let log = btlog::SqliteLogger::with_repairs(
+                p,
+                executor.tree(),
+                &snapshot,
+                registered,
+                append,
+            )?;
+            self.btdb_ours.store(true, Ordering::Release);
             executor.observe(Box::new(log));
         }
         Ok(())

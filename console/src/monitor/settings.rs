@@ -15,8 +15,15 @@ pub struct MonitorSettings {
     pub foxglove: Option<String>,
     /// Write BT.CPP's FileLogger2 `.btlog` of each run here.
     pub btlog: Option<PathBuf>,
-    /// Write BT.CPP's SqliteLogger `.db3`/`.btdb` here (runs append).
+    /// Replace a `.btlog` that is already there (else it is refused).
+    #[serde(default)]
+    pub btlog_overwrite: bool,
+    /// Write BT.CPP's SqliteLogger `.db3`/`.btdb` here (the session's runs
+    /// append).
     pub btdb: Option<PathBuf>,
+    /// Add to a `.btdb` that was there before the session (else it is refused).
+    #[serde(default)]
+    pub btdb_append: bool,
     /// Record each run's channels to this MCAP file.
     pub mcap: Option<PathBuf>,
 }
@@ -27,13 +34,21 @@ pub struct Monitors {
     pub groot2: Option<SocketAddr>,
     pub foxglove: Option<SocketAddr>,
     pub btlog: Option<PathBuf>,
+    /// A `.btlog` already there is replaced, not refused.
+    pub btlog_overwrite: bool,
     pub btdb: Option<PathBuf>,
+    /// A `.btdb` already there is added to, not refused.
+    pub btdb_append: bool,
     pub mcap: Option<PathBuf>,
 }
 
 impl Monitors {
     pub fn any(&self) -> bool {
-        *self != Monitors::default()
+        self.groot2.is_some()
+            || self.foxglove.is_some()
+            || self.btlog.is_some()
+            || self.btdb.is_some()
+            || self.mcap.is_some()
     }
 }
 
@@ -51,7 +66,9 @@ impl MonitorSettings {
             groot2: addr("groot2", &self.groot2)?,
             foxglove: addr("foxglove", &self.foxglove)?,
             btlog: path(&self.btlog),
+            btlog_overwrite: self.btlog_overwrite,
             btdb: path(&self.btdb),
+            btdb_append: self.btdb_append,
             mcap: path(&self.mcap),
         })
     }

@@ -51,7 +51,8 @@ impl KeptOptions {
 
     /// The monitors as the first run had them, except that a recording file
     /// the first run wrote is not written over: the resumed one goes to
-    /// `name.resumeN.ext`, the first N free (a BT.CPP SQLite log is appended to).
+    /// `name.resumeN.ext`, the first N free (the session's BT.CPP SQLite log is
+    /// appended to).
     pub fn monitors(&self) -> Result<Monitors, String> {
         let addr = |what: &str, a: &Option<String>| {
             a.as_deref()
@@ -65,7 +66,9 @@ impl KeptOptions {
             groot2: addr("groot2", &self.groot2)?,
             foxglove: addr("foxglove", &self.foxglove)?,
             btlog: self.btlog.as_deref().map(not_over),
+            btlog_overwrite: false,
             btdb: self.btdb.clone(),
+            btdb_append: true,
             mcap: self.mcap.as_deref().map(not_over),
         })
     }
@@ -73,13 +76,15 @@ impl KeptOptions {
 
 /// `path`, or the first `stem.resumeN.ext` that does not exist when it does.
 pub fn not_over(path: &Path) -> PathBuf {
-    if !path.exists() {
+    // A symbolic link, even a dangling one, is taken.
+    let free = |p: &Path| p.symlink_metadata().is_err();
+    if free(path) {
         return path.to_path_buf();
     }
     // Bounded: a folder with this many resumed recordings gets the last name.
     (1..=10_000)
         .map(|n| crate::monitor::settings::with_suffix(path, &format!(".resume{n}")))
-        .find(|p| !p.exists())
+        .find(|p| free(p))
         .unwrap_or_else(|| crate::monitor::settings::with_suffix(path, ".resume"))
 }
 

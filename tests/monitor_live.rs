@@ -2,7 +2,8 @@
 //! client nobody here wrote) sees the statuses our `--json` stream gives at the
 //! same moment; a Groot2 breakpoint holds the robot before an action until it
 //! is unlocked, a replace hook fails an action without commanding the robot,
-//! and a client that goes silent loses its hooks after 5 s.
+//! and a client that goes silent loses its hooks after 5 s. Foxglove clients
+//! over their bounds lose their connection while the run goes on.
 
 use moa_e2e_tests::groot2::Client;
 use moa_e2e_tests::{
@@ -603,4 +604,229 @@ fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
     assert_eq!(early.matches("<rect").count(), 4);
     assert!(early.contains("Sleep 1500 ms · RUNNING"), "{early}");
     assert!(picture("100").contains("put (PutOneStrawberryInBlender) · was SUCCESS"));
+}
+
+/// A run watched by Foxglove only, its tree sleeping `sleep_ms` first.
+fn launch_foxglove(fox: u16, sleep_ms: u32) -> Live {
+    let dir = plugin_dir(&["sim-aloha"]);
+    let session = sim_aloha_session(dir.path(), "");
+    let text = std::fs::read_to_string(&session).expect("session").replace(
+        "PutOneStrawberryInBlender = 0.3",
+        "PutOneStrawberryInBlender = 1.0",
+    );
+    std::fs::write(&session, text).expect("session written");
+    let tree = dir.path().join("tree.xml");
+    let xml = TREE.replace("msec=\"1500\"", &format!("msec=\"{sleep_ms}\""));
+    std::fs::write(&tree, xml).expect("tree written");
+    let mut child = console_in(dir.path())
+        .arg("exec")
+        .arg(&tree)
+        .arg("--config")
+        .arg(&session)
+        .args(["--json", "--speed", "1", "--no-record", "--foxglove"])
+        .arg(format!("127.0.0.1:{fox}"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("console starts");
+    let out = BufReader::new(child.stdout.take().expect("stdout"));
+    Live {
+        child,
+        out,
+        _dir: dir,
+        port: fox,
+    }
+}
+
+/// A raw WebSocket upgrade to Foxglove's subprotocol: the connection and the
+/// status line of the answer.
+fn upgrade(port: u16) -> (std::net::TcpStream, String) {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connects");
+    s.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+        .expect("timeout");
+    let request = format!(
+        "GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n\
+         Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+         Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+    );
+    // A client refused at once may find the connection closed as it writes;
+    // the refusal is there to read all the same.
+    let _ = s.write_all(request.as_bytes());
+    let mut head = Vec::new();
+    let mut b = [0u8; 1];
+    while !head.ends_with(b"\r\n\r\n") {
+        match s.read(&mut b) {
+            Ok(1) => head.push(b[0]),
+            _ => break,
+        }
+    }
+    let status = String::from_utf8_lossy(&head)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    (s, status)
+}
+
+/// One message that never ends: a binary frame, then continuation frames,
+/// none of them final, 64 KiB each (masked, 64-bit lengths), up to `total`
+/// bytes. What was sent before the connection broke.
+fn unfinished_message(s: &mut std::net::TcpStream, total: usize) -> usize {
+    use std::io::Write;
+    const CHUNK: usize = 64 << 10;
+    s.set_write_timeout(Some(std::time::Duration::from_secs(30)))
+        .expect("timeout");
+    let mut sent = 0;
+    while sent < total {
+        let opcode = if sent == 0 { 0x02 } else { 0x00 };
+        let mut frame = vec![opcode, 0x80 | 127];
+        frame.extend_from_slice(&(CHUNK as u64).to_be_bytes());
+        frame.extend_from_slice(&[0, 0, 0, 0]);
+        frame.resize(frame.len() + CHUNK, b'x');
+        match s.write_all(&frame) {
+            Ok(()) => sent += CHUNK,
+            Err(e) => {
+                assert!(
+                    !matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ),
+                    "stalled, not closed, after {sent} bytes"
+                );
+                break;
+            }
+        }
+    }
+    sent
+}
+
+/// The resident memory of process `pid`, in bytes.
+fn resident(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("status");
+    let kb: u64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("VmRSS");
+    kb * 1024
+}
+
+/// The loopback ports process `pid` listens on (its sockets in /proc/net/tcp).
+fn loopback_listeners(pid: u32) -> Vec<u16> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .expect("fds")
+        .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+        .filter_map(|l| {
+            let l = l.to_string_lossy().into_owned();
+            Some(l.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+        })
+        .collect();
+    let table = std::fs::read_to_string(format!("/proc/{pid}/net/tcp")).expect("tcp table");
+    table
+        .lines()
+        .skip(1)
+        .filter_map(|row| {
+            let f: Vec<&str> = row.split_whitespace().collect();
+            let (ip, port) = f.get(1)?.split_once(':')?;
+            let listening = f.get(3) == Some(&"0A") && ip == "0100007F";
+            (listening && inodes.contains(*f.get(9)?))
+                .then(|| u16::from_str_radix(port, 16).ok())?
+        })
+        .collect()
+}
+
+#[test]
+fn foxglove_clients_over_their_bounds_are_cut_and_the_run_goes_on() {
+    let Some(py) = reference_python() else { return };
+    let fox = port(10);
+    let mut live = launch_foxglove(fox, 6000);
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let pid = live.child.id();
+    // A well-behaved client, connected first, watches the run to its end.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("btcpp/foxglove_client.py");
+    let mut watcher = Command::new(&py)
+        .arg(script)
+        .args([fox.to_string(), "30".into()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python runs");
+    let mut said = String::new();
+    std::io::BufRead::read_line(
+        &mut BufReader::new(watcher.stderr.as_mut().expect("stderr")),
+        &mut said,
+    )
+    .expect("the client says");
+    assert_eq!(said.trim(), "connected");
+    let before = resident(pid);
+    // Twelve clients at once, each 32 MiB of one message that never ends:
+    // each is cut after the bound (1 MiB), so its writes fail.
+    const TOTAL: usize = 32 << 20;
+    let floods: Vec<_> = (0..12)
+        .map(|_| {
+            std::thread::spawn(move || {
+                let (mut s, status) = upgrade(fox);
+                assert!(status.starts_with("HTTP/1.1 101"), "upgraded: {status}");
+                let sent = unfinished_message(&mut s, TOTAL);
+                (s, sent)
+            })
+        })
+        .collect();
+    let floods: Vec<_> = floods
+        .into_iter()
+        .map(|t| t.join().expect("flood"))
+        .collect();
+    let grown = resident(pid).saturating_sub(before);
+    for (_, sent) in &floods {
+        assert!(*sent < TOTAL, "cut: {sent} bytes went");
+    }
+    assert!(
+        grown < 64 << 20,
+        "12 unfinished messages grew the console by {} MiB",
+        grown >> 20
+    );
+    drop(floods);
+    // At most 16 clients at once (the watcher is one): more are answered 503.
+    let crowd: Vec<_> = (0..20).map(|_| upgrade(fox)).collect();
+    let upgraded = crowd
+        .iter()
+        .filter(|c| c.1.starts_with("HTTP/1.1 101"))
+        .count();
+    let busy = crowd
+        .iter()
+        .filter(|c| c.1.starts_with("HTTP/1.1 503"))
+        .count();
+    assert!(
+        upgraded <= 15 && upgraded + busy == 20,
+        "{upgraded} upgraded, {busy} refused"
+    );
+    drop(crowd);
+    // The server's own port takes no one but the guard.
+    let inner: Vec<u16> = loopback_listeners(pid)
+        .into_iter()
+        .filter(|p| *p != fox)
+        .collect();
+    assert!(!inner.is_empty(), "the server listens behind its guard");
+    for p in inner {
+        let to = std::net::SocketAddr::from(([127, 0, 0, 1], p));
+        assert!(
+            std::net::TcpStream::connect_timeout(&to, std::time::Duration::from_secs(2)).is_err(),
+            "{to} takes a client past the guard"
+        );
+    }
+    // The run went on, and so did the watcher.
+    let rest = read_until_event(&mut live.out, "RUN_ENDED");
+    assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
+    let seen = watcher.wait_with_output().expect("watcher ends");
+    assert!(seen.status.success());
+    let seen: serde_json::Value = serde_json::from_slice(&seen.stdout).expect("json");
+    assert!(
+        seen["messages"]
+            .as_array()
+            .expect("messages")
+            .iter()
+            .any(|m| m["json"]["event"] == "RUN_ENDED"),
+        "the watcher saw the run end"
+    );
 }

@@ -4,6 +4,7 @@ advertises and prints what came, until a RUN_ENDED arrives or `seconds` pass.
 
 argv: PORT SECONDS
 stdout: {"channels": [topics], "messages": [{"topic", "json"?: obj, "bytes": n}]}
+stderr: "connected" once the server took the connection
 """
 import asyncio
 import json
@@ -18,6 +19,7 @@ async def main(port, seconds):
     channels = {}
     async with websockets.connect("ws://127.0.0.1:%d" % port, subprotocols=["foxglove.sdk.v1"],
                                   max_size=None) as ws:
+        print("connected", file=sys.stderr, flush=True)
         loop = asyncio.get_running_loop()
         end = loop.time() + seconds
         while loop.time() < end:

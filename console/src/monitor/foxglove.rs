@@ -15,6 +15,13 @@
 //!   policies and checkers saw, at most [`MAX_FPS`] per camera, a camera's
 //!   frame dropped while its previous one is still being encoded rather than
 //!   slowing the loop.
+//!
+//! Clients reach the server through a guard (`guard.rs`) that bounds what they
+//! send; the server itself listens on a loopback port of its own that only the
+//! guard may connect to (`lock.rs`).
+
+pub mod guard;
+mod lock;
 
 use crate::exec::RobotTap;
 use foxglove::messages::CompressedImage;
@@ -35,6 +42,8 @@ const MAX_RECORDING: u64 = 2 << 30;
 pub enum FoxgloveError {
     #[error("Foxglove server: cannot listen on {0}: {1}")]
     Bind(SocketAddr, String),
+    #[error("Foxglove server: its guard: {0}")]
+    Guard(String),
     #[error("MCAP recording {0}: {1}")]
     Mcap(String, String),
 }
@@ -45,6 +54,7 @@ type McapFile = foxglove::McapWriterHandle<std::io::BufWriter<std::fs::File>>;
 pub struct Hub {
     ctx: Arc<Context>,
     server: Option<foxglove::WebSocketServerHandle>,
+    guard: Option<Guard>,
     mcap: Mutex<Option<(String, McapFile)>>,
     json: HashMap<&'static str, Arc<RawChannel>>,
     robot: mpsc::Sender<Robot>,
@@ -124,15 +134,12 @@ impl Hub {
     /// (when `mcap`) as its sinks.
     pub fn start(addr: Option<SocketAddr>, mcap: Option<&Path>) -> Result<Hub, FoxgloveError> {
         let ctx = Context::new();
-        let server = match addr {
-            Some(a) => Some(
-                ctx.websocket_server()
-                    .name("moa-console")
-                    .bind(a.ip().to_string(), a.port())
-                    .start_blocking()
-                    .map_err(|e| FoxgloveError::Bind(a, e.to_string()))?,
-            ),
-            None => None,
+        let (server, guard) = match addr {
+            Some(a) => {
+                let (server, guard) = start_guarded(&ctx, a)?;
+                (Some(server), Some(guard))
+            }
+            None => (None, None),
         };
         let mcap = match mcap {
             Some(p) => {
@@ -164,6 +171,7 @@ impl Hub {
         Ok(Hub {
             ctx,
             server,
+            guard,
             mcap: Mutex::new(mcap),
             json,
             robot,
@@ -245,6 +253,110 @@ impl Drop for Hub {
                     SHUTDOWN_WAIT.as_secs()
                 );
             }
+        }
+        // After the server: its close frames pass through the guard.
+        self.guard.take();
+    }
+}
+
+/// The server on a loopback port of its own, locked to the guard, and the
+/// guard listening on `addr`.
+fn start_guarded(
+    ctx: &Arc<Context>,
+    addr: SocketAddr,
+) -> Result<(foxglove::WebSocketServerHandle, Guard), FoxgloveError> {
+    // The public port first: in use, it is an error before anything starts.
+    let front = listen(addr).map_err(|e| FoxgloveError::Bind(addr, e.to_string()))?;
+    let loopback = SocketAddr::from(([127, 0, 0, 1], 0));
+    let server = ctx
+        .websocket_server()
+        .name("moa-console")
+        .bind("127.0.0.1", 0)
+        .start_blocking()
+        .map_err(|e| FoxgloveError::Bind(loopback, e.to_string()))?;
+    let inner = SocketAddr::from(([127, 0, 0, 1], server.port()));
+    let locked = lock::PeerLock::on(inner.port()).map_err(|e| {
+        FoxgloveError::Guard(format!(
+            "cannot lock the inner server on {inner} to it: {e}"
+        ))
+    });
+    let guard = locked.and_then(|lock| Guard::start(front, inner, lock));
+    match guard {
+        Ok(g) => {
+            tracing::info!(%addr, %inner, "Foxglove server listening, through its guard");
+            Ok((server, g))
+        }
+        Err(e) => {
+            // Dropping the shutdown handle aborts the server's tasks.
+            drop(server.stop());
+            Err(e)
+        }
+    }
+}
+
+/// A listening socket as tokio's `bind` makes one (SO_REUSEADDR: a port the
+/// last session left in TIME_WAIT is taken again), bound here so a port in
+/// use is an error in the caller's thread.
+fn listen(addr: SocketAddr) -> std::io::Result<std::net::TcpListener> {
+    let s = socket2::Socket::new(
+        socket2::Domain::for_address(addr),
+        socket2::Type::STREAM,
+        None,
+    )?;
+    s.set_reuse_address(true)?;
+    s.bind(&addr.into())?;
+    s.listen(1024)?;
+    s.set_nonblocking(true)?;
+    Ok(s.into())
+}
+
+/// The guard's thread, with a small runtime of its own; dropping it closes
+/// the guard's port and its clients' connections.
+struct Guard {
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Guard {
+    fn start(
+        front: std::net::TcpListener,
+        inner: SocketAddr,
+        lock: Arc<lock::PeerLock>,
+    ) -> Result<Guard, FoxgloveError> {
+        let fail = |e: std::io::Error| FoxgloveError::Guard(e.to_string());
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(fail)?;
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let thread = std::thread::Builder::new()
+            .name("foxglove-guard".into())
+            .spawn(move || {
+                rt.block_on(async move {
+                    match tokio::net::TcpListener::from_std(front) {
+                        Ok(front) => tokio::select! {
+                            _ = stopped => {}
+                            _ = guard::serve(front, inner, lock) => {}
+                        },
+                        Err(e) => tracing::error!("Foxglove: the guard cannot listen: {e}"),
+                    }
+                });
+            })
+            .map_err(fail)?;
+        Ok(Guard {
+            stop: Some(stop),
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
         }
     }
 }

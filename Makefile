@@ -126,10 +126,10 @@ bench-ted-anchor: btcpp-venv
 # Coverage-guided fuzzing (docs/conformance.md): the XML reader, validator, writer
 # and engine; the expert-reply parser with the cascade partition; the session config
 # loader; the OpenAI/Gemini reply readers; the plugin manifest and layout-report
-# readers. Each target starts from its committed corpus (console/fuzz/corpus) and
+# readers; the Foxglove guard's reading of a client's WebSocket frames. Each target starts from its committed corpus (console/fuzz/corpus) and
 # runs FUZZ_SECONDS (default 300); cargo-fuzz needs nightly flags, which
 # RUSTC_BOOTSTRAP allows on the stable toolchain.
-FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384
+FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384 ws_framing:65536
 fuzz:
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	cd console/fuzz && for t in $(FUZZ_TARGETS); do \

@@ -278,6 +278,26 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// However a client's bytes arrive, the answer is the same (the fuzz
+        /// target `ws_framing` also checks it against a reading by hand).
+        #[test]
+        fn any_bytes_cut_anywhere_get_the_same_answer(
+            bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..300),
+            i in proptest::prelude::any::<proptest::sample::Index>(),
+            j in proptest::prelude::any::<proptest::sample::Index>(),
+        ) {
+            let (i, j) = (i.index(bytes.len() + 1), j.index(bytes.len() + 1));
+            let (i, j) = (i.min(j), i.max(j));
+            let mut f = Framing::default();
+            let cut = f
+                .feed(&bytes[..i])
+                .and_then(|()| f.feed(&bytes[i..j]))
+                .and_then(|()| f.feed(&bytes[j..]));
+            proptest::prop_assert_eq!(Framing::default().feed(&bytes), cut);
+        }
+    }
+
     #[test]
     fn control_frames_are_short_and_whole() {
         assert_eq!(feed(&frame(true, 9, 126)), Err(Refused::Control(126)));

@@ -5,6 +5,7 @@ advertises and prints what came, until a RUN_ENDED arrives or `seconds` pass.
 argv: PORT SECONDS
 stdout: {"channels": [topics], "messages": [{"topic", "json"?: obj, "bytes": n}]}
 stderr: "connected" once the server took the connection
+A close by the server (the session ended) ends it too.
 """
 import asyncio
 import json
@@ -25,7 +26,7 @@ async def main(port, seconds):
         while loop.time() < end:
             try:
                 msg = await asyncio.wait_for(ws.recv(), timeout=max(0.01, end - loop.time()))
-            except asyncio.TimeoutError:
+            except (asyncio.TimeoutError, websockets.exceptions.ConnectionClosedOK):
                 break
             if isinstance(msg, str):
                 m = json.loads(msg)

@@ -186,10 +186,16 @@ async fn relay(
         }
     };
     let down = tokio::io::copy(&mut from_server, &mut to_client);
-    // Either side ending ends the relay.
+    tokio::pin!(up, down);
     tokio::select! {
-        r = up => r,
-        r = down => r.map(drop).map_err(Ended::from),
+        r = &mut down => r.map(drop).map_err(Ended::from),
+        // A client over a bound is cut now. One that left (or whose server
+        // left) still gets what the server sent before it closed: its close
+        // frame, the session's last events.
+        r = &mut up => match r {
+            Err(e @ Ended::Refused(_)) => Err(e),
+            _ => down.await.map(drop).map_err(Ended::from),
+        },
     }
 }
 

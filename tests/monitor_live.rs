@@ -787,6 +787,27 @@ fn foxglove_clients_over_their_bounds_are_cut_and_the_run_goes_on() {
         grown >> 20
     );
     drop(floods);
+    // An upgrade request that does not end within 16 KiB is cut.
+    {
+        use std::io::{Read, Write};
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", fox)).expect("connects");
+        s.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+            .expect("timeout");
+        let mut request = b"GET / HTTP/1.1\r\n".to_vec();
+        while request.len() <= 16 << 10 {
+            request.extend_from_slice(b"X-Padding: aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa\r\n");
+        }
+        let _ = s.write_all(&request);
+        let mut answer = Vec::new();
+        if let Err(e) = s.read_to_end(&mut answer) {
+            assert_eq!(e.kind(), std::io::ErrorKind::ConnectionReset, "cut: {e}");
+        }
+        assert!(
+            answer.is_empty(),
+            "no answer: {}",
+            String::from_utf8_lossy(&answer)
+        );
+    }
     // At most 16 clients at once (the watcher is one): more are answered 503.
     let crowd: Vec<_> = (0..20).map(|_| upgrade(fox)).collect();
     let upgraded = crowd

@@ -233,6 +233,7 @@ impl Drop for Hub {
         if let Err(e) = self.close_recording() {
             tracing::error!("{e}");
         }
+        let deadline = std::time::Instant::now() + SHUTDOWN_WAIT;
         if let Some(s) = self.server.take() {
             // Gracefully: the clients get what is queued for them (the run's
             // last events) and a close frame. Dropping the shutdown handle
@@ -254,8 +255,11 @@ impl Drop for Hub {
                 );
             }
         }
-        // After the server: its close frames pass through the guard.
-        self.guard.take();
+        // After the server, within the same wait: what it sent before it
+        // closed (its close frames) passes through the guard.
+        if let Some(g) = self.guard.take() {
+            g.stop(deadline);
+        }
     }
 }
 
@@ -313,7 +317,7 @@ fn listen(addr: SocketAddr) -> std::io::Result<std::net::TcpListener> {
 /// The guard's thread, with a small runtime of its own; dropping it closes
 /// the guard's port and its clients' connections.
 struct Guard {
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    stop: Option<tokio::sync::oneshot::Sender<std::time::Instant>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -328,16 +332,13 @@ impl Guard {
             .enable_all()
             .build()
             .map_err(fail)?;
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let (stop, stopped) = tokio::sync::oneshot::channel();
         let thread = std::thread::Builder::new()
             .name("foxglove-guard".into())
             .spawn(move || {
                 rt.block_on(async move {
                     match tokio::net::TcpListener::from_std(front) {
-                        Ok(front) => tokio::select! {
-                            _ = stopped => {}
-                            _ = guard::serve(front, inner, lock) => {}
-                        },
+                        Ok(front) => guard::serve(front, inner, lock, stopped).await,
                         Err(e) => tracing::error!("Foxglove: the guard cannot listen: {e}"),
                     }
                 });
@@ -350,10 +351,20 @@ impl Guard {
     }
 }
 
+impl Guard {
+    /// Stops accepting, lets the relays finish until `deadline`, and ends.
+    fn stop(mut self, deadline: std::time::Instant) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(deadline);
+        }
+    }
+}
+
 impl Drop for Guard {
     fn drop(&mut self) {
+        // Dropped without a deadline: at once.
         if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
+            let _ = stop.send(std::time::Instant::now());
         }
         if let Some(t) = self.thread.take() {
             let _ = t.join();

@@ -129,31 +129,50 @@ enum Ended {
 }
 
 /// Accepts clients on `front` and relays each to the server at `inner`
-/// (locked to the guard by `lock`) until it leaves.
-pub async fn serve(front: TcpListener, inner: SocketAddr, lock: Arc<PeerLock>) {
+/// (locked to the guard by `lock`) until `stop` gives a deadline; then lets
+/// the relays finish (a stopped server's last bytes reach its clients) until
+/// that deadline at most.
+pub async fn serve(
+    front: TcpListener,
+    inner: SocketAddr,
+    lock: Arc<PeerLock>,
+    stop: tokio::sync::oneshot::Receiver<std::time::Instant>,
+) {
     let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CLIENTS));
-    loop {
-        let Ok((client, from)) = front.accept().await else {
-            tokio::time::sleep(Duration::from_millis(10)).await;
-            continue;
-        };
-        let Ok(slot) = slots.clone().try_acquire_owned() else {
-            // A fresh socket's empty send buffer takes this at once.
-            let _ = client.try_write(BUSY);
-            tracing::debug!(%from, "Foxglove: {MAX_CLIENTS} clients already, one more refused");
-            continue;
-        };
-        let lock = lock.clone();
-        tokio::spawn(async move {
-            let _slot = slot;
-            match relay(client, inner, &lock).await {
-                Ok(()) => {}
-                Err(e @ (Ended::Refused(_) | Ended::Request | Ended::Slow)) => {
-                    tracing::warn!(%from, "Foxglove client cut: {e}");
+    let accept = async {
+        loop {
+            let Ok((client, from)) = front.accept().await else {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+                continue;
+            };
+            let Ok(slot) = slots.clone().try_acquire_owned() else {
+                // A fresh socket's empty send buffer takes this at once.
+                let _ = client.try_write(BUSY);
+                tracing::debug!(%from, "Foxglove: {MAX_CLIENTS} clients already, one more refused");
+                continue;
+            };
+            let lock = lock.clone();
+            tokio::spawn(async move {
+                let _slot = slot;
+                match relay(client, inner, &lock).await {
+                    Ok(()) => {}
+                    Err(e @ (Ended::Refused(_) | Ended::Request | Ended::Slow)) => {
+                        tracing::warn!(%from, "Foxglove client cut: {e}");
+                    }
+                    Err(e) => tracing::debug!(%from, "Foxglove client gone: {e}"),
                 }
-                Err(e) => tracing::debug!(%from, "Foxglove client gone: {e}"),
-            }
-        });
+            });
+        }
+    };
+    let deadline = tokio::select! {
+        () = accept => return,
+        d = stop => d.ok(),
+    };
+    drop(front);
+    if let Some(d) = deadline {
+        // Every slot back: every relay ended.
+        let all = slots.acquire_many(MAX_CLIENTS as u32);
+        let _ = tokio::time::timeout_at(d.into(), all).await;
     }
 }
 

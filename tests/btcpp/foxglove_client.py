@@ -4,6 +4,8 @@ advertises and prints what came, until a RUN_ENDED arrives or `seconds` pass.
 
 argv: PORT SECONDS
 stdout: {"channels": [topics], "messages": [{"topic", "json"?: obj, "bytes": n}]}
+stderr: "connected" once the server took the connection
+A close by the server (the session ended) ends it too.
 """
 import asyncio
 import json
@@ -18,12 +20,13 @@ async def main(port, seconds):
     channels = {}
     async with websockets.connect("ws://127.0.0.1:%d" % port, subprotocols=["foxglove.sdk.v1"],
                                   max_size=None) as ws:
+        print("connected", file=sys.stderr, flush=True)
         loop = asyncio.get_running_loop()
         end = loop.time() + seconds
         while loop.time() < end:
             try:
                 msg = await asyncio.wait_for(ws.recv(), timeout=max(0.01, end - loop.time()))
-            except asyncio.TimeoutError:
+            except (asyncio.TimeoutError, websockets.exceptions.ConnectionClosedOK):
                 break
             if isinstance(msg, str):
                 m = json.loads(msg)

@@ -27,8 +27,15 @@ pub struct MonitorSettings {
     pub foxglove: Option<String>,
     /// Write BT.CPP's FileLogger2 `.btlog` of each run here.
     pub btlog: Option<PathBuf>,
-    /// Write BT.CPP's SqliteLogger `.db3`/`.btdb` here (runs append).
+    /// Replace a `.btlog` that is already there (else it is refused).
+    #[serde(default)]
+    pub btlog_overwrite: bool,
+    /// Write BT.CPP's SqliteLogger `.db3`/`.btdb` here (the session's runs
+    /// append).
     pub btdb: Option<PathBuf>,
+    /// Add to a `.btdb` that was there before the session (else it is refused).
+    #[serde(default)]
+    pub btdb_append: bool,
     /// Record each run's channels to this MCAP file.
     pub mcap: Option<PathBuf>,
 }
@@ -43,7 +50,11 @@ pub struct Monitors {
     pub groot2_hold: Duration,
     pub foxglove: Option<SocketAddr>,
     pub btlog: Option<PathBuf>,
+    /// A `.btlog` already there is replaced, not refused.
+    pub btlog_overwrite: bool,
     pub btdb: Option<PathBuf>,
+    /// A `.btdb` already there is added to, not refused.
+    pub btdb_append: bool,
     pub mcap: Option<PathBuf>,
 }
 
@@ -55,7 +66,9 @@ impl Default for Monitors {
             groot2_hold: Duration::from_secs_f64(GROOT2_HOLD_S),
             foxglove: None,
             btlog: None,
+            btlog_overwrite: false,
             btdb: None,
+            btdb_append: false,
             mcap: None,
         }
     }
@@ -116,7 +129,9 @@ impl MonitorSettings {
             groot2_hold,
             foxglove: addr("foxglove", &self.foxglove)?,
             btlog: path(&self.btlog),
+            btlog_overwrite: self.btlog_overwrite,
             btdb: path(&self.btdb),
+            btdb_append: self.btdb_append,
             mcap: path(&self.mcap),
         })
     }

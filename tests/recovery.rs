@@ -314,6 +314,17 @@ fn a_session_killed_after_a_kept_repair_restarts_in_the_repaired_tree() {
         .unwrap()
         .clone();
     assert_eq!(kept["decision"], "accept");
+    // Killed once the swap is in the store (its checkpoint is waited for
+    // before the run goes on): printed is not yet recorded.
+    let store = moa_console::session::Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    let t0 = std::time::Instant::now();
+    while !store.events(&id).unwrap().iter().any(|e| {
+        matches!(e, moa_console::session::Event::Exec(s)
+            if matches!(s.event, moa_console::exec::ExecEvent::RunResumed { replaced: Some(_), .. }))
+    }) {
+        assert!(t0.elapsed() < std::time::Duration::from_secs(30), "the swap never reached the store");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
     child.kill().unwrap();
     child.wait().unwrap();
     let _ = out.lines().count();
@@ -457,7 +468,8 @@ fn auto_mode_asks_the_operator_for_a_repair_that_drops_the_failed_action() {
         v.iter().any(|e| e["event"] == "WARNING"
             && e["message"].as_str().is_some_and(|m| m
                 .contains("recovery.mode = auto does not keep the repair")
-                && m.contains("it drops") && m.contains("PutOneBananaInBlender"))),
+                && m.contains("it drops")
+                && m.contains("PutOneBananaInBlender"))),
         "{:?}",
         outline(&v)
     );

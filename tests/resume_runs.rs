@@ -10,7 +10,8 @@
 
 #![cfg(unix)]
 
-use moa_console::session::Store;
+use moa_console::exec::ExecEvent;
+use moa_console::session::{Event, Store};
 use moa_e2e_tests::{
     console_in, plugin_dir, read_until_event, recovery, smoothie, strawberries_put, ScriptedServer,
 };
@@ -32,7 +33,7 @@ fn session(dir: &Path, url: &str) -> PathBuf {
         )
         .replacen(
             "rate_hz = 50.0,",
-            "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+            "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
             1,
         );
     assert!(text.contains("command_log"), "the example's robot changed");
@@ -105,6 +106,19 @@ fn until_second_strawberry(child: &mut Child) -> (String, BufReader<std::process
     }
 }
 
+/// Waits until the session's store has an event `what` is true of.
+fn stored(dir: &Path, id: &str, what: impl Fn(&Event) -> bool) {
+    let store = Store::open(&dir.join("sessions.sqlite")).unwrap();
+    let t0 = std::time::Instant::now();
+    while !store.events(id).unwrap().iter().any(&what) {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(30),
+            "never in the store"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 fn signal(child: &Child, sig: &str) {
     let ok = std::process::Command::new("kill")
         .args([sig, &child.id().to_string()])
@@ -135,6 +149,12 @@ fn stop_and_go_on(sig: &str) {
     let session = session(dir.path(), &server.url);
     let mut child = first_run(dir.path(), &session);
     let (id, out) = until_second_strawberry(&mut child);
+    // What is printed is not yet recorded: the signal comes once the store
+    // has the second strawberry's start (its tick's checkpoint is waited for).
+    stored(dir.path(), &id, |e| {
+        matches!(e, Event::Exec(s) if matches!(&s.event,
+            ExecEvent::ActionStarted { cycle: Some((2, 2)), .. }))
+    });
     signal(&child, sig);
     child.wait().unwrap();
     let _ = out.lines().count();
@@ -277,7 +297,7 @@ fn a_run_stopped_in_a_repair_prompt_goes_on_at_the_failed_step() {
     let session = recovery::session(dir.path(), &server.url, 1.0);
     let text = std::fs::read_to_string(&session).unwrap().replacen(
         "rate_hz = 50.0,",
-        "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
         1,
     );
     std::fs::write(&session, text).unwrap();

@@ -427,7 +427,7 @@ fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_succes
     let session = moa_e2e_tests::recovery::session(dir.path(), &server.url, banana_success);
     let text = std::fs::read_to_string(&session).unwrap().replacen(
         "rate_hz = 50.0,",
-        "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
         1,
     );
     std::fs::write(&session, text).unwrap();
@@ -550,7 +550,7 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
         .replacen("store = \"sessions.sqlite\"\n", "", 1)
         .replacen(
             "rate_hz = 50.0,",
-            "rate_hz = 50.0, command_log = \"motors.jsonl\",",
+            "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
             1,
         );
     assert!(!text.contains("store ="), "the fixture names its store");

@@ -643,8 +643,9 @@ pub fn plugin_dir(plugins: &[&str]) -> tempfile::TempDir {
 }
 
 /// How many strawberries went into sim-aloha's blender, by its command log in
-/// `dir` (`motors.jsonl`): each console process starts a fresh simulated
-/// world, so every rise of the jar's count is one put.
+/// `dir` (`motors.jsonl`): every rise of the jar's count is one put (a console
+/// process without a `world_file` starts a fresh table, whose count starts
+/// again from its own).
 pub fn strawberries_put(dir: &std::path::Path) -> usize {
     let log = std::fs::read_to_string(dir.join("motors.jsonl")).expect("a command log");
     let mut last = 0u64;

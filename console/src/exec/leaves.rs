@@ -163,6 +163,12 @@ impl PolicyLeaf {
             Ok(Some(Ended::Done)) => self.finish(ctx, Status::Success, ActionEnd::Done),
             Ok(Some(Ended::Fault(e))) => {
                 let mut rig = lock(&self.rig);
+                if rig.stopping() {
+                    // The stop cut a call short: not a fault of the policy's,
+                    // and the action is neither done nor failed. The tree is
+                    // halted before the next tick, which ends it as halted.
+                    return Ok(Status::Running);
+                }
                 rig.fault(self.uid, t, e);
                 drop(rig);
                 self.finish(ctx, Status::Failure, ActionEnd::Fault)

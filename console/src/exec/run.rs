@@ -577,7 +577,7 @@ impl Executor {
                 (owner, t, item)
             })
             .collect();
-        if engine.iter().any(|e| self.tree.ends_step(e)) {
+        if engine.iter().any(|e| self.tree.marks_step(e)) {
             self.checkpoint_due = true;
         }
         for e in engine {

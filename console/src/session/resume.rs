@@ -147,7 +147,9 @@ impl Done {
             }
             // A halted action was under way, not done.
             ExecEvent::ActionEnded { end, .. } if *end == ActionEnd::Halted => {}
-            ExecEvent::ActionEnded { id, .. } => {
+            // An action's end as it was said (before its tick's other events,
+            // which a process killed then did not record), or as the tick reported it.
+            ExecEvent::StepDone { id, .. } | ExecEvent::ActionEnded { id, .. } => {
                 self.current = None;
                 self.last_ended = Some(id.clone());
                 self.after_action = true;

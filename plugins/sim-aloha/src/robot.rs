@@ -36,6 +36,10 @@ struct Config {
     /// Every camera's [width, height] (ALOHA's 640×480 by default).
     #[serde(default = "default_resolution")]
     resolution: (u32, u32),
+    /// Where the table is kept (relative to the session config's folder): a
+    /// robot starts from the scene the last one left there, as a real table
+    /// stays as the robot left it when the console stops and comes back.
+    world_file: Option<std::path::PathBuf>,
     /// The arm's controller stops it when no command came for this long, or
     /// when the console's process is gone, and says so in `command_log`
     /// (`crate::controller`); none without it.
@@ -78,6 +82,12 @@ pub struct SimRobot {
     _claim: Option<moa_plugin_api::claim::Claim>,
     /// The arm's own controller, when a command timeout is set.
     controller: Option<crate::controller::Controller>,
+    /// Where the scene is kept between robots, and the last scene kept.
+    world_file: Option<std::path::PathBuf>,
+    kept_scene: Option<Scene>,
+    /// Told once when the table cannot be kept.
+    host: Host,
+    keep_failed: bool,
 }
 
 impl SimRobot {
@@ -103,10 +113,28 @@ impl SimRobot {
                 )));
             }
         }
-        let scene = world::create(&setup.run, &c.world, Scene::kitchen(&c.fruit));
+        let world_file = c
+            .world_file
+            .as_ref()
+            .map(|p| std::path::Path::new(setup.base_dir.as_str()).join(p));
+        let kept = match &world_file {
+            Some(p) if p.exists() => Some(world::read_kept(p).map_err(PluginError::invalid_config)?),
+            _ => None,
+        };
+        let from_file = kept.is_some();
+        let scene = world::create(
+            &setup.run,
+            &c.world,
+            kept.unwrap_or_else(|| Scene::kitchen(&c.fruit)),
+        );
         host.info(&format!(
-            "sim-aloha world '{}' ready at {} Hz",
-            c.world, c.rate_hz
+            "sim-aloha world '{}' ready at {} Hz{}",
+            c.world,
+            c.rate_hz,
+            match (&world_file, from_file) {
+                (Some(p), true) => format!(", the table as {} keeps it", p.display()),
+                _ => String::new(),
+            }
         ));
         // The log stands for the motors: one robot instance at a time drives
         // through it, in this process or any other.
@@ -176,6 +204,10 @@ impl SimRobot {
             resolution: c.resolution,
             _claim: claim,
             controller,
+            world_file,
+            kept_scene: None,
+            host,
+            keep_failed: false,
         })
     }
 }
@@ -266,6 +298,18 @@ impl Robot for SimRobot {
             )));
         }
         self.record(&serde_json::json!({ "step": self.steps, "command": targets }));
+        if let Some(p) = &self.world_file {
+            let scene = world::lock(&self.scene).clone();
+            if self.kept_scene.as_ref() != Some(&scene) {
+                // A table that cannot be kept must not stop the robot: said once.
+                if let Err(e) = world::keep(p, &scene) {
+                    if !std::mem::replace(&mut self.keep_failed, true) {
+                        self.host.warn(&format!("the table is not kept: {e}"));
+                    }
+                }
+                self.kept_scene = Some(scene);
+            }
+        }
         if self.log.is_some() {
             let scene = world::lock(&self.scene).clone();
             if self.logged_scene.as_ref() != Some(&scene) {

@@ -102,6 +102,23 @@ pub fn remove(run: &str, name: &str, scene: &SharedScene) {
     }
 }
 
+/// The scene kept in `path` (by [`keep`]).
+pub fn read_kept(path: &std::path::Path) -> Result<Scene, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("world_file {}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("world_file {}: {e}", path.display()))
+}
+
+/// Keeps `scene` in `path`, whole or not at all (written beside it, then renamed).
+pub fn keep(path: &std::path::Path, scene: &Scene) -> Result<(), String> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".new");
+    let text = serde_json::to_string(scene).map_err(|e| e.to_string())?;
+    std::fs::write(&tmp, text)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| format!("world_file {}: {e}", path.display()))
+}
+
 /// Locks a scene; a poisoned lock (a panic elsewhere) still yields the data.
 pub fn lock(scene: &SharedScene) -> std::sync::MutexGuard<'_, Scene> {
     scene.lock().unwrap_or_else(|e| e.into_inner())

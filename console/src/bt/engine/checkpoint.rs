@@ -450,12 +450,14 @@ impl Tree {
         Ok(restarted)
     }
 
-    /// Whether `e` ends a step: an action leaf served by a plugin completed
-    /// (a checkpoint after it keeps the step done).
-    pub fn ends_step(&self, e: &Event) -> bool {
+    /// Whether `e` starts or ends a step: an action leaf served by a plugin
+    /// began (a checkpoint then has it RUNNING, so that its end, said the
+    /// moment it comes, can be put on it) or completed (a checkpoint after it
+    /// keeps the step done).
+    pub fn marks_step(&self, e: &Event) -> bool {
         match *e {
-            Event::Transition { uid, to, .. } => {
-                to.is_completed()
+            Event::Transition { uid, from, to } => {
+                (to.is_completed() || (from == Status::Idle && to == Status::Running))
                     && self.is_plugin_leaf(uid)
                     && self
                         .info(uid)

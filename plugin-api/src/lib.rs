@@ -12,6 +12,7 @@
 pub mod abi;
 pub mod author;
 pub mod claim;
+pub mod controller;
 pub mod diagnostics;
 pub mod error;
 pub mod rules;

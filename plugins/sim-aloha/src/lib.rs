@@ -3,7 +3,6 @@
 //! simulated-skill policy backend and a ground-truth condition checker.
 
 mod checker;
-mod controller;
 mod render;
 mod robot;
 mod skills;

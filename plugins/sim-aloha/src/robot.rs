@@ -4,6 +4,7 @@
 use crate::render;
 use crate::world::{self, Scene, SharedScene};
 use moa_plugin_api::abi_stable::std_types::{RString, RVec};
+use moa_plugin_api::controller::TIMEOUTS_MS;
 use moa_plugin_api::{
     CameraInfo, Host, Image, ImageEncoding, Observation, PluginError, Robot, RobotInfo, Setup,
 };
@@ -38,12 +39,9 @@ struct Config {
     resolution: (u32, u32),
     /// The arm's controller stops it when no command came for this long, or
     /// when the console's process is gone, and says so in `command_log`
-    /// (`crate::controller`); none without it.
+    /// (`moa_plugin_api::controller`); none without it.
     command_timeout_ms: Option<u64>,
 }
-
-/// The command timeouts the controller takes, ms.
-const TIMEOUTS_MS: std::ops::RangeInclusive<u64> = 10..=60_000;
 
 fn default_resolution() -> (u32, u32) {
     render::DEFAULT_RESOLUTION
@@ -77,7 +75,7 @@ pub struct SimRobot {
     /// Held while this instance drives through its command log.
     _claim: Option<moa_plugin_api::claim::Claim>,
     /// The arm's own controller, when a command timeout is set.
-    controller: Option<crate::controller::Controller>,
+    controller: Option<moa_plugin_api::controller::Controller>,
 }
 
 impl SimRobot {
@@ -142,7 +140,7 @@ impl SimRobot {
             }
             (Some(ms), Some(p)) => {
                 let path = std::path::Path::new(setup.base_dir.as_str()).join(p);
-                Some(crate::controller::Controller::start(&path, ms).map_err(|e| {
+                Some(moa_plugin_api::controller::Controller::start(&path, ms).map_err(|e| {
                     PluginError::invalid_config(format!(
                         "command_timeout_ms: the arm's controller (bash) cannot start: {e}"
                     ))

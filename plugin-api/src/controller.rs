@@ -1,10 +1,12 @@
-//! The simulated arm's controller: a process of its own, as a real robot's
+//! A simulated arm's controller: a process of its own, as a real robot's
 //! controller is a box of its own. The driver sends it a line with every
 //! command; when none comes for `command_timeout_ms`, or the console's process
 //! is gone (SIGKILL, an abort nothing can catch, a fault), it stops the arm and
 //! says so in the command log. This is what every robot driver must have: the
 //! console stops the robot on every way it can end, but it cannot run after
-//! SIGKILL or an abort, and only the robot's side can stop it then.
+//! SIGKILL or an abort, and only the robot's side can stop it then. The
+//! simulated drivers (sim-aloha, mujoco-aloha) run this one; a real driver's
+//! is its robot's controller or firmware (docs/safety.md).
 
 use std::io::Write;
 use std::path::Path;
@@ -35,6 +37,9 @@ while true; do
   exit 0
 done
 "#;
+
+/// The command timeouts a driver's controller takes, ms.
+pub const TIMEOUTS_MS: std::ops::RangeInclusive<u64> = 10..=60_000;
 
 pub struct Controller {
     child: Child,

@@ -91,26 +91,31 @@ impl Default for PolicyConfig {
     }
 }
 
-/// Sends the current joint positions back as targets until `hold_s` has passed.
+/// Sends the joint positions it first observed back as targets until `hold_s`
+/// has passed. (Echoing each new observation instead would let an arm that
+/// sags under gravity sag a little further every period.)
 pub struct HoldStill {
     c: PolicyConfig,
-    started_at: Option<f64>,
+    /// When the hold started, and the pose it holds.
+    started: Option<(f64, Vec<f64>)>,
 }
 
 impl Policy for HoldStill {
     fn start(&mut self, _request: &ActionRequest) -> Result<(), PluginError> {
-        self.started_at = None;
+        self.started = None;
         Ok(())
     }
 
     fn step(&mut self, request: &StepRequest) -> Result<ActionChunk, PluginError> {
         let obs = &request.observation;
-        let t0 = *self.started_at.get_or_insert(obs.timestamp_s);
+        let (t0, pose) = self
+            .started
+            .get_or_insert_with(|| (obs.timestamp_s, obs.joints.to_vec()));
         Ok(ActionChunk {
             horizon: 1,
-            dof: obs.joints.len() as u32,
-            targets: RVec::from(obs.joints.to_vec()),
-            done: obs.timestamp_s - t0 >= self.c.hold_s,
+            dof: pose.len() as u32,
+            targets: RVec::from(pose.clone()),
+            done: obs.timestamp_s - *t0 >= self.c.hold_s,
         })
     }
 
@@ -125,7 +130,7 @@ moa_plugin_api::export_plugin! {
     config_example: r#"[checker]
 plugin = "template"
 config = { camera = "cam_high", threshold = 0.5 }"#,
-    policy: |s: &Setup, _h: Host| config(s).map(|c| HoldStill { c, started_at: None }),
+    policy: |s: &Setup, _h: Host| config(s).map(|c| HoldStill { c, started: None }),
     checker: |s: &Setup, _h: Host| config(s).map(|c| SceneChanged { c }),
 }
 
@@ -154,10 +159,10 @@ mod tests {
     }
 
     #[test]
-    fn hold_still_echoes_the_joints_until_its_time_is_up() {
+    fn hold_still_holds_the_first_pose_until_its_time_is_up() {
         let mut p = HoldStill {
             c: PolicyConfig { hold_s: 0.5 },
-            started_at: None,
+            started: None,
         };
         let mut obs = testing::observation(&testing::aloha());
         obs.timestamp_s = 2.0;
@@ -165,6 +170,13 @@ mod tests {
         let first = p.step(&testing::step_request(obs.clone(), 0)).unwrap();
         assert_eq!(first.targets.as_slice(), obs.joints.as_slice());
         assert!(!first.done);
+        let held = obs.joints.to_vec();
+        // The arm sagged a little: the target stays where it started.
+        obs.joints[0] = 0.49;
+        obs.timestamp_s = 2.3;
+        let second = p.step(&testing::step_request(obs.clone(), 15)).unwrap();
+        assert_eq!(second.targets.as_slice(), held.as_slice());
+        assert!(!second.done);
         obs.timestamp_s = 2.6;
         assert!(p.step(&testing::step_request(obs, 30)).unwrap().done);
     }

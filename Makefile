@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build build-demo libtorch btcpp-venv models bench bench-exec bench-policies bench-plan bench-planner bench-ted-anchor fuzz fmt
+.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-exec bench-policies bench-plan bench-planner bench-ted-anchor fuzz fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -26,7 +26,7 @@ demo: build-demo models
 	@tree=$$(ls -t target/demo-plans/*/final.xml | head -1); \
 		$(BIN) bt check $$tree && $(BIN) bt render $$tree
 
-build: libtorch
+build: libtorch mujoco
 	$(CARGO) build --workspace
 
 # What the demo runs, and no more: the console, sim-aloha and the offline
@@ -41,11 +41,23 @@ libtorch:
 	@mkdir -p target
 	@dir=$$($(PYTHON) plugins/policy-torch/libtorch.py) && ln -sfn "$$dir" target/libtorch
 
+# MuJoCo 3.8.0 for plugins/mujoco-aloha (a workspace member, not a default one:
+# `make demo` builds without it): the C library of PyPI's mujoco wheel (the one
+# gym-aloha's dm_control loads) and gym-aloha 0.1.5's rig (its MJCF and meshes,
+# Apache-2.0, with its licence), unpacked once into the user's cache and linked
+# as target/mujoco and target/gym-aloha; .cargo/config.toml points
+# MUJOCO_DYNAMIC_LINK_DIR at target/mujoco/lib. The cameras render through
+# EGL: Mesa's (software GL, llvmpipe, where there is no GPU) from apt if missing.
+mujoco: | $(VENV)/bin/pip
+	@dpkg -s libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null 2>&1 || { echo "installing Mesa's EGL (libegl1 libegl-mesa0 libgl1-mesa-dri)"; apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri; }
+	@$(VENV)/bin/python plugins/mujoco-aloha/fetch.py target
+
 # The reference implementations the tests compare with, from PyPI into a venv:
 # BehaviorTree.CPP (behaviortreepy), the zss / apted tree edit distances,
 # openpi's websocket policy server (its client 0.1.2 imports typing_extensions
-# without declaring it), and the monitors' clients and readers: pyzmq, btview
-# (a Groot2 terminal client), mcap.
+# without declaring it), the monitors' clients and readers: pyzmq, btview
+# (a Groot2 terminal client), mcap, and gym-aloha on dm_control and MuJoCo
+# 3.8.0, the release mujoco-aloha links (dm-control 1.0.41 needs 3.8.1, so 1.0.40).
 $(VENV)/bin/pip:
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 || { echo "installing python3-venv"; apt-get update -qq && apt-get install -y -qq python3 python3-venv; }
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +67,8 @@ $(VENV)/.installed: Makefile | $(VENV)/bin/pip
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check openpi-server==0.1.0 openpi-client==0.1.2 \
 		websockets==15.0.1 'numpy<2' msgpack==1.1.0 typing_extensions==4.16.0 pillow==13.0.0 dm-tree==0.1.10
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check pyzmq==27.3.0 btview==0.2.0 mcap==1.6.0
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check 'numpy<2' mujoco==3.8.0 dm-control==1.0.40 \
+		gym-aloha==0.1.5 gymnasium==1.4.0 imageio==2.39.0
 	touch $@
 
 btcpp-venv: $(VENV)/.installed

@@ -1,0 +1,405 @@
+//! The robot driver: gym-aloha's rig under the console's 50 Hz joint-position
+//! loop. One `command` is one control period (DT / timestep physics steps);
+//! `observe` reads the joints and the objects and renders the configured
+//! cameras; `safe_stop` holds the arms where they are.
+
+use crate::cameras::Cameras;
+use crate::rig::{Rig, Task, DOF, DT};
+use moa_plugin_api::abi_stable::std_types::{RString, RVec};
+use moa_plugin_api::controller::{Controller, TIMEOUTS_MS};
+use moa_plugin_api::{
+    CameraInfo, Host, Image, ImageEncoding, JointBound, Observation, PluginError, Robot, RobotInfo,
+    Setup,
+};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// gym-aloha's version whose rig this plugin loads (`make mujoco` fetches it).
+pub const GYM_ALOHA: &str = "0.1.5";
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Config {
+    /// `transfer_cube` (AlohaTransferCube-v0) or `insertion` (AlohaInsertion-v0).
+    #[serde(default = "default_task")]
+    task: String,
+    /// Seeds the objects' initial poses as gym-aloha's `env.reset(seed)`
+    /// does (0 to 2³² − 1); default: the session's seed.
+    seed: Option<u64>,
+    /// gym-aloha's assets folder (relative to the session config's folder);
+    /// default: where `make mujoco` unpacks them, in the user's cache.
+    assets: Option<PathBuf>,
+    /// The cameras `observe` renders, by the MJCF's names (default: gym-aloha's
+    /// observation, `top`); `[]` renders none.
+    #[serde(default = "default_cameras")]
+    cameras: Vec<String>,
+    /// Every camera's [width, height] (gym-aloha's 640×480 by default).
+    #[serde(default = "default_resolution")]
+    resolution: (u32, u32),
+    /// Every command and safe stop the robot receives, appended here as JSON
+    /// lines (relative to the session config's folder), and the scene (the
+    /// objects' poses, the reward) when the reward changes and every
+    /// `scene_every` periods.
+    command_log: Option<PathBuf>,
+    #[serde(default = "default_scene_every")]
+    scene_every: u64,
+    /// The arm's controller stops it when no command came for this long, or
+    /// when the console's process is gone (moa_plugin_api::controller).
+    command_timeout_ms: Option<u64>,
+}
+
+fn default_task() -> String {
+    "transfer_cube".into()
+}
+
+fn default_cameras() -> Vec<String> {
+    vec!["top".into()]
+}
+
+fn default_resolution() -> (u32, u32) {
+    (640, 480)
+}
+
+fn default_scene_every() -> u64 {
+    50
+}
+
+/// Where `make mujoco` unpacks gym-aloha's assets.
+pub fn default_assets() -> PathBuf {
+    let cache = std::env::var_os("XDG_CACHE_HOME")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+        .unwrap_or_else(|| PathBuf::from(".cache"));
+    cache
+        .join("moa-console")
+        .join(format!("gym-aloha-{GYM_ALOHA}"))
+        .join("assets")
+}
+
+pub struct MujocoRobot {
+    rig: Rig,
+    cameras: Option<Cameras>,
+    steps: u64,
+    scene_every: u64,
+    logged_reward: Option<u32>,
+    log: Option<std::io::LineWriter<std::fs::File>>,
+    /// Held while this instance drives through its command log.
+    _claim: Option<moa_plugin_api::claim::Claim>,
+    controller: Option<Controller>,
+    bounds: Vec<JointBound>,
+}
+
+fn invalid(instance: &str, what: impl std::fmt::Display) -> PluginError {
+    PluginError::invalid_config(format!("[{instance}] of mujoco-aloha: {what}"))
+}
+
+impl MujocoRobot {
+    pub fn new(setup: &Setup, host: Host) -> Result<MujocoRobot, PluginError> {
+        let c: Config = crate::parse_config(setup)?;
+        let inst = setup.instance.as_str();
+        let task = Task::parse(&c.task).ok_or_else(|| {
+            invalid(
+                inst,
+                format!("task = {:?}: give transfer_cube or insertion", c.task),
+            )
+        })?;
+        let seed = c.seed.unwrap_or(setup.seed);
+        let seed = u32::try_from(seed).map_err(|_| {
+            invalid(
+                inst,
+                format!(
+                    "seed {seed}: gym-aloha's sampler (NumPy's RandomState) takes 0 to 4294967295"
+                ),
+            )
+        })?;
+        let (w, h) = c.resolution;
+        if !((16..=4096).contains(&w) && (16..=4096).contains(&h)) {
+            return Err(invalid(
+                inst,
+                format!("resolution = [{w}, {h}]: give 16 to 4096 pixels each way"),
+            ));
+        }
+        if !(1..=1_000_000).contains(&c.scene_every) {
+            return Err(invalid(
+                inst,
+                format!("scene_every = {}: give 1 to 1000000 periods", c.scene_every),
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        if let Some(dup) = c.cameras.iter().find(|n| !seen.insert(n.as_str())) {
+            return Err(invalid(inst, format!("cameras: '{dup}' is listed twice")));
+        }
+        let base = Path::new(setup.base_dir.as_str());
+        let assets = c
+            .assets
+            .as_ref()
+            .map(|p| base.join(p))
+            .unwrap_or_else(default_assets);
+        let rig = Rig::load(&assets, task, seed).map_err(|e| invalid(inst, e))?;
+        Cameras::ids(rig.model(), &c.cameras)
+            .map_err(|e| invalid(inst, format!("cameras: {e}")))?;
+        let claim = match &c.command_log {
+            Some(p) => {
+                let path = base.join(p);
+                let mut lock = path.clone().into_os_string();
+                lock.push(".lock");
+                Some(moa_plugin_api::claim::claim(Path::new(&lock)).map_err(|e| {
+                    invalid(
+                        inst,
+                        format!(
+                            "command_log {}: the robot is {e}; one robot instance drives it at a time",
+                            path.display()
+                        ),
+                    )
+                })?)
+            }
+            None => None,
+        };
+        let controller = match (c.command_timeout_ms, &c.command_log) {
+            (None, _) => None,
+            (Some(ms), _) if !TIMEOUTS_MS.contains(&ms) => {
+                return Err(invalid(
+                    inst,
+                    format!(
+                        "command_timeout_ms = {ms}: give {} to {}",
+                        TIMEOUTS_MS.start(),
+                        TIMEOUTS_MS.end()
+                    ),
+                ))
+            }
+            (Some(_), None) => {
+                return Err(invalid(
+                    inst,
+                    "command_timeout_ms needs a command_log (where the controller says it stopped the arm)",
+                ))
+            }
+            (Some(ms), Some(p)) => Some(Controller::start(&base.join(p), ms).map_err(|e| {
+                invalid(
+                    inst,
+                    format!("command_timeout_ms: the arm's controller (bash) cannot start: {e}"),
+                )
+            })?),
+        };
+        let log = match &c.command_log {
+            Some(p) => {
+                let path = base.join(p);
+                let file = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(|e| invalid(inst, format!("command_log {}: {e}", path.display())))?;
+                Some(std::io::LineWriter::new(file))
+            }
+            None => None,
+        };
+        let cameras = if c.cameras.is_empty() {
+            None
+        } else {
+            match Cameras::start(rig.model(), &c.cameras, c.resolution) {
+                Ok(cams) => Some(cams),
+                Err(why) => {
+                    let line = format!(
+                        "mujoco-aloha: no cameras ({why}); observations carry joints and the scene only"
+                    );
+                    host.warn(&line);
+                    host.emit(
+                        "no_cameras",
+                        &serde_json::json!({ "cameras": c.cameras, "reason": why }).to_string(),
+                    );
+                    None
+                }
+            }
+        };
+        let bounds = joint_bounds(&rig);
+        host.info(&format!(
+            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}",
+            task.name(),
+            mujoco_rs::mujoco_version(),
+            rig.substeps(),
+            rig.timestep(),
+            match &cameras {
+                Some(c) => format!("{} at {}×{}", c.names().join(", "), w, h),
+                None => "none".into(),
+            }
+        ));
+        let mut robot = MujocoRobot {
+            rig,
+            cameras,
+            steps: 0,
+            scene_every: c.scene_every,
+            logged_reward: None,
+            log,
+            _claim: claim,
+            controller,
+            bounds,
+        };
+        robot.log_scene();
+        Ok(robot)
+    }
+
+    pub fn rig(&self) -> &Rig {
+        &self.rig
+    }
+
+    /// Periods run since the start.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The world's time passing with no command: `periods` control periods
+    /// with the actuators' targets as they are (after a safe stop, holding).
+    pub fn idle(&mut self, periods: u64) -> Result<(), PluginError> {
+        for _ in 0..periods {
+            self.period()?;
+        }
+        Ok(())
+    }
+
+    fn period(&mut self) -> Result<(), PluginError> {
+        let stepped = self.rig.step();
+        self.steps += 1;
+        if stepped.is_err()
+            || self.steps.is_multiple_of(self.scene_every)
+            || self.logged_reward != Some(self.rig.reward())
+        {
+            self.log_scene();
+        }
+        stepped.map_err(PluginError::backend)
+    }
+
+    /// The scene as JSON: task, time, reward, success, each object's pose,
+    /// each gripper's fingertip point.
+    pub fn scene(&self) -> serde_json::Value {
+        let tips = self.rig.fingertips();
+        let objects: serde_json::Map<String, serde_json::Value> = self
+            .rig
+            .objects()
+            .into_iter()
+            .map(|(name, pose)| (name.to_string(), serde_json::json!(pose)))
+            .collect();
+        serde_json::json!({
+            "task": self.rig.task().name(),
+            "t": self.steps as f64 * DT,
+            "reward": self.rig.reward(),
+            "success": self.rig.reward() >= Task::MAX_REWARD,
+            "objects": objects,
+            "fingertips": { "left": tips[0], "right": tips[1] },
+        })
+    }
+
+    fn log_scene(&mut self) {
+        if self.log.is_some() {
+            let line = serde_json::json!({ "step": self.steps, "scene": self.scene() });
+            self.record(&line);
+            self.logged_reward = Some(self.rig.reward());
+        }
+    }
+
+    fn record(&mut self, line: &serde_json::Value) {
+        use std::io::Write;
+        if let Some(w) = self.log.as_mut() {
+            // A log that cannot be written must not stop the robot.
+            let _ = writeln!(w, "{line}");
+        }
+    }
+}
+
+/// The joints' bounds: positions from the model's joint ranges (the arms in
+/// radians, each gripper its finger's range, normalised), speeds from the
+/// ViperX 300 s specification (the MJCF sets none): ALOHA's declared ones.
+pub fn joint_bounds(rig: &Rig) -> Vec<JointBound> {
+    let spec = moa_plugin_api::aloha_joint_bounds();
+    rig.joint_ranges()
+        .iter()
+        .zip(spec)
+        .map(|(&(min, max), s)| JointBound { min, max, ..s })
+        .collect()
+}
+
+impl Robot for MujocoRobot {
+    fn info(&self) -> Result<RobotInfo, PluginError> {
+        let joint_names = moa_plugin_api::aloha_joint_names()
+            .into_iter()
+            .map(RString::from)
+            .collect();
+        let cameras = match &self.cameras {
+            Some(c) => c
+                .names()
+                .iter()
+                .map(|n| CameraInfo {
+                    name: n.as_str().into(),
+                    width: c.size().0,
+                    height: c.size().1,
+                })
+                .collect(),
+            None => RVec::new(),
+        };
+        Ok(RobotInfo {
+            name: "mujoco-aloha".into(),
+            joint_names,
+            rate_hz: 1.0 / DT,
+            cameras,
+            joint_bounds: self.bounds.clone().into(),
+        })
+    }
+
+    fn observe(&mut self) -> Result<Observation, PluginError> {
+        let images = match &self.cameras {
+            Some(c) => {
+                let frames = c
+                    .render(self.rig.snapshot())
+                    .map_err(|e| PluginError::backend(format!("cameras: {e}")))?;
+                let (width, height) = c.size();
+                c.names()
+                    .iter()
+                    .zip(frames.rgb)
+                    .map(|(name, data)| Image {
+                        camera: name.as_str().into(),
+                        width,
+                        height,
+                        encoding: ImageEncoding::Rgb8,
+                        data: data.into(),
+                    })
+                    .collect()
+            }
+            None => RVec::new(),
+        };
+        Ok(Observation {
+            timestamp_s: self.steps as f64 * DT,
+            joints: RVec::from(self.rig.joints().to_vec()),
+            images,
+            sim_state_json: self.scene().to_string().into(),
+        })
+    }
+
+    fn command(&mut self, targets: &[f64]) -> Result<(), PluginError> {
+        let targets: &[f64; DOF] = targets.try_into().map_err(|_| {
+            PluginError::invalid_input(format!(
+                "{} joint targets for a {DOF}-joint robot",
+                targets.len()
+            ))
+        })?;
+        if let Some(i) = targets.iter().position(|t| !t.is_finite()) {
+            return Err(PluginError::invalid_input(format!(
+                "joint target {i} is {}",
+                targets[i]
+            )));
+        }
+        self.record(&serde_json::json!({ "step": self.steps, "command": targets }));
+        self.rig.set_targets(targets);
+        if let Some(c) = self.controller.as_mut() {
+            c.commanded();
+        }
+        self.period()
+    }
+
+    fn safe_stop(&mut self) -> Result<(), PluginError> {
+        self.rig.hold_arms();
+        self.record(&serde_json::json!({ "step": self.steps, "safe_stop": true }));
+        if let Some(c) = self.controller.as_mut() {
+            c.stopped();
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,445 @@
+//! mujoco-aloha on the real rig (gym-aloha 0.1.5's MJCF, `make mujoco`):
+//! its start state, joint bounds against the platform spec, a hold under
+//! gravity after a safe stop, the command log, the cameras with and without
+//! OpenGL, and config errors, through the exported root module where the
+//! console's path matters.
+
+use moa_plugin_api::testing::{FakeHost, Harness};
+use moa_plugin_api::{ErrorKind, Robot, Setup};
+use moa_plugin_mujoco_aloha::rig::{self, normalize_gripper, Task, START_ARM_POSE};
+use moa_plugin_mujoco_aloha::MujocoRobot;
+use std::time::Instant;
+
+fn setup(config: &str) -> Setup {
+    Setup {
+        instance: "robot".into(),
+        config_json: config.into(),
+        seed: 0,
+        base_dir: ".".into(),
+        run: "unit".into(),
+    }
+}
+
+fn robot(config: &str) -> MujocoRobot {
+    MujocoRobot::new(&setup(config), FakeHost::new().host()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn it_starts_where_gym_aloha_starts() {
+    let mut r = robot(r#"{"cameras": [], "seed": 0}"#);
+    let info = r.info().unwrap();
+    assert_eq!(info.dof(), 14);
+    assert_eq!(info.rate_hz, 50.0);
+    let names: Vec<&str> = info.joint_names.iter().map(|n| n.as_str()).collect();
+    assert_eq!(names, moa_plugin_api::aloha_joint_names());
+    assert_eq!(
+        r.rig().substeps(),
+        10,
+        "DT 0.02 s over the MJCF's 0.002 s timestep"
+    );
+    let obs = r.observe().unwrap();
+    let g = normalize_gripper(START_ARM_POSE[6]);
+    let start = [
+        0.0, -0.96, 1.16, 0.0, -0.3, 0.0, g, 0.0, -0.96, 1.16, 0.0, -0.3, 0.0, g,
+    ];
+    assert_eq!(obs.joints.as_slice(), start.as_slice());
+    assert!((g - 0.09984833).abs() < 1e-8, "{g}");
+    assert!(obs.images.is_empty());
+    let scene: serde_json::Value = serde_json::from_str(&obs.sim_state_json).unwrap();
+    // sample_box_pose(0), as NumPy draws it.
+    assert_eq!(
+        scene["objects"]["box"],
+        serde_json::json!([
+            0.10976270078546496,
+            0.5430378732744838,
+            0.05,
+            1.0,
+            0.0,
+            0.0,
+            0.0
+        ])
+    );
+    assert_eq!(scene["reward"], 0);
+    // The cube falls onto the table (its top is z = 0) and rests there.
+    r.idle(50).unwrap();
+    let scene = r.scene();
+    let z = scene["objects"]["box"][2].as_f64().unwrap();
+    assert!(
+        (z - 0.02).abs() < 1e-3,
+        "the 4 cm cube rests on the table: z = {z}"
+    );
+    let obs = r.observe().unwrap();
+    assert!((obs.timestamp_s - 1.0).abs() < 1e-12, "{}", obs.timestamp_s);
+
+    let ins = robot(r#"{"cameras": [], "task": "insertion", "seed": 7}"#);
+    let objects = ins.scene()["objects"].clone();
+    assert_eq!(objects["peg"][0], 0.10763082893739573);
+    assert_eq!(objects["socket"][0], -0.12765348221690587);
+    assert_eq!(ins.rig().task(), Task::Insertion);
+}
+
+/// The bounds come from the MJCF; the arms' are the ViperX 300 s limits that
+/// examples/platforms/aloha.toml has. The grippers differ: the spec's 0..1
+/// is the real follower's travel (0.01844..0.058 m, gym-aloha's normalisation),
+/// the rig's fingers are limited to 0.021..0.057 m, 0.0647..0.9747 of it.
+/// For this robot the rig's are right (a target outside them moves nothing:
+/// MuJoCo clamps the control to the same range); for the real ALOHA the
+/// spec's are.
+#[test]
+fn its_joint_bounds_are_the_models_and_the_arms_agree_with_the_platform_spec() {
+    let r = robot(r#"{"cameras": []}"#);
+    let info = r.info().unwrap();
+    let spec: toml::Value = toml::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/platforms/aloha.toml"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let joints = spec["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 14);
+    for (b, j) in info.joint_bounds.iter().zip(joints) {
+        assert_eq!(b.name.as_str(), j["name"].as_str().unwrap());
+        let (min, max) = (j["min"].as_float().unwrap(), j["max"].as_float().unwrap());
+        assert_eq!(b.max_velocity, j["max_velocity"].as_float().unwrap());
+        if b.name.ends_with("gripper") {
+            assert_eq!((min, max), (0.0, 1.0));
+            assert_eq!(b.min, normalize_gripper(0.021), "{}", b.name);
+            assert_eq!(b.max, normalize_gripper(0.057), "{}", b.name);
+            assert!((b.min - 0.0647).abs() < 1e-4 && (b.max - 0.9747).abs() < 1e-4);
+        } else {
+            assert_eq!((b.min, b.max), (min, max), "{}", b.name);
+        }
+    }
+}
+
+/// A safe stop mid-motion holds the arms where they are: 2 s later, under
+/// gravity, every arm joint is within 0.01 rad of where it stopped (the
+/// position actuators' steady-state sag), the grippers kept their targets,
+/// and the cube still rests on the table.
+#[test]
+fn a_safe_stop_mid_motion_holds_the_pose_under_gravity() {
+    let mut r = robot(r#"{"cameras": []}"#);
+    let start = r.observe().unwrap().joints.to_vec();
+    // Both arms reach forward and down fast: shoulder and elbow 1 rad in 0.4 s.
+    let mut target = start.clone();
+    for a in [0, 7] {
+        target[a + 1] += 1.0;
+        target[a + 2] -= 0.6;
+        target[a] += 0.3;
+    }
+    for k in 1..=20 {
+        let f = k as f64 / 20.0;
+        let row: Vec<f64> = start
+            .iter()
+            .zip(&target)
+            .map(|(s, t)| s + (t - s) * f)
+            .collect();
+        r.command(&row).unwrap();
+    }
+    let before = r.observe().unwrap().joints.to_vec();
+    let moving = max_abs_diff(&before, &target);
+    assert!(moving > 0.05, "the arms were still on their way: {moving}");
+    r.safe_stop().unwrap();
+    let stopped = r.observe().unwrap().joints.to_vec();
+    r.idle(100).unwrap();
+    let after = r.observe().unwrap().joints.to_vec();
+    for i in (0..14).filter(|i| i % 7 != 6) {
+        let d = (after[i] - stopped[i]).abs();
+        assert!(
+            d < 0.01,
+            "joint {i} moved {d} rad in the 2 s after the stop"
+        );
+    }
+    let targets = r.rig().targets();
+    assert!((targets[6] - target[6]).abs() < 1e-12 && (targets[13] - target[13]).abs() < 1e-12);
+    let z = r.scene()["objects"]["box"][2].as_f64().unwrap();
+    assert!(z > 0.019, "nothing falls through the table: z = {z}");
+}
+
+/// What reached the motors, as sim-aloha writes it, and the scene at the
+/// start, when the reward changes and every `scene_every` periods; one robot
+/// at a time drives through a log.
+#[test]
+fn the_command_log_has_every_command_the_stop_and_the_scene() {
+    let dir = tempfile_dir("log");
+    let log = dir.join("motors.jsonl");
+    let config = format!(
+        r#"{{"cameras": [], "command_log": {:?}, "scene_every": 10}}"#,
+        log.display().to_string()
+    );
+    let mut r = robot(&config);
+    let e = MujocoRobot::new(&setup(&config), FakeHost::new().host())
+        .err()
+        .unwrap();
+    assert!(
+        e.message.contains("one robot instance drives it at a time"),
+        "{e}"
+    );
+    let row = r.observe().unwrap().joints.to_vec();
+    for _ in 0..25 {
+        r.command(&row).unwrap();
+    }
+    r.safe_stop().unwrap();
+    drop(r);
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let commands: Vec<u64> = lines
+        .iter()
+        .filter(|l| l.get("command").is_some())
+        .map(|l| l["step"].as_u64().unwrap())
+        .collect();
+    assert_eq!(commands, (0..25).collect::<Vec<_>>());
+    let scenes: Vec<u64> = lines
+        .iter()
+        .filter(|l| l.get("scene").is_some())
+        .map(|l| l["step"].as_u64().unwrap())
+        .collect();
+    assert_eq!(scenes, [0, 10, 20]);
+    assert_eq!(lines[0]["scene"]["task"], "transfer_cube");
+    assert_eq!(lines.last().unwrap()["safe_stop"], true);
+    assert_eq!(lines.last().unwrap()["step"], 25);
+    assert!(MujocoRobot::new(&setup(&config), FakeHost::new().host()).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The arm's controller (a process of its own) stops the arm when commands
+/// stop, and says so in the command log.
+#[test]
+fn the_controller_stops_the_arm_when_commands_stop() {
+    let dir = tempfile_dir("controller");
+    let log = dir.join("motors.jsonl");
+    let config = format!(
+        r#"{{"cameras": [], "command_log": {:?}, "command_timeout_ms": 50}}"#,
+        log.display().to_string()
+    );
+    let mut r = robot(&config);
+    let row = r.observe().unwrap().joints.to_vec();
+    r.command(&row).unwrap();
+    let by = "controller: no command for 0.050 s";
+    let t0 = Instant::now();
+    while !std::fs::read_to_string(&log).unwrap().contains(by) {
+        assert!(
+            t0.elapsed().as_secs() < 10,
+            "the controller never stopped the arm"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    drop(r);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_config_is_refused_naming_the_key() {
+    let refused = |config: &str| -> String {
+        let e = MujocoRobot::new(&setup(config), FakeHost::new().host())
+            .err()
+            .unwrap_or_else(|| panic!("{config} was accepted"));
+        assert_eq!(e.kind, ErrorKind::InvalidConfig, "{e}");
+        assert!(!e.message.contains('\n'), "one line: {e}");
+        e.message.to_string()
+    };
+    let e = refused(r#"{"task": "stack_cups"}"#);
+    assert!(
+        e.contains("task = \"stack_cups\": give transfer_cube or insertion"),
+        "{e}"
+    );
+    let e = refused(r#"{"seed": 4294967296}"#);
+    assert!(e.contains("seed 4294967296: gym-aloha's sampler"), "{e}");
+    let e = refused(r#"{"cameras": ["cam_high"]}"#);
+    assert!(
+        e.contains("the rig has no camera 'cam_high' (it has left_pillar, right_pillar, top, angle, front_close, left_wrist, right_wrist)"),
+        "{e}"
+    );
+    let e = refused(r#"{"cameras": ["top", "top"]}"#);
+    assert!(e.contains("'top' is listed twice"), "{e}");
+    let e = refused(r#"{"resolution": [8, 480]}"#);
+    assert!(e.contains("resolution = [8, 480]: give 16 to 4096"), "{e}");
+    let e = refused(r#"{"scene_every": 0}"#);
+    assert!(e.contains("scene_every = 0"), "{e}");
+    let e = refused(r#"{"command_timeout_ms": 300}"#);
+    assert!(e.contains("command_timeout_ms needs a command_log"), "{e}");
+    let e = refused(r#"{"camras": []}"#);
+    assert!(e.contains("unknown field `camras`"), "{e}");
+    let e = refused(r#"{"assets": "/nonexistent/assets"}"#);
+    assert!(
+        e.contains("/nonexistent/assets/bimanual_viperx_transfer_cube.xml: not found")
+            && e.contains("make mujoco"),
+        "{e}"
+    );
+    let mut r = robot(r#"{"cameras": []}"#);
+    assert_eq!(
+        r.command(&[0.0; 3]).unwrap_err().message.as_str(),
+        "3 joint targets for a 14-joint robot"
+    );
+    let mut row = [0.0; 14];
+    row[4] = f64::NAN;
+    assert_eq!(
+        r.command(&row).unwrap_err().message.as_str(),
+        "joint target 4 is NaN"
+    );
+}
+
+/// Camera `top` at gym-aloha's 480×640, through the exported module as the
+/// console calls it (another thread than the constructor's): a picture that
+/// changes when the arms move, and the frame time per camera.
+#[test]
+fn the_top_camera_renders_on_demand_and_sees_the_arms_move() {
+    if std::env::var_os("MOA_NO_GL_CHILD").is_some() {
+        return;
+    }
+    let h = Harness::new(moa_plugin_mujoco_aloha::root_module());
+    let mut r = h
+        .robot(setup(r#"{"cameras": ["top", "left_wrist"]}"#))
+        .unwrap();
+    let log = h.host().recorded.lock().unwrap().logs.clone();
+    assert!(
+        log.iter()
+            .any(|(_, l)| l.contains("cameras: top, left_wrist at 640×480")),
+        "{log:?}"
+    );
+    let info = r.info().into_result().unwrap();
+    assert_eq!(info.cameras.len(), 2);
+    let t0 = Instant::now();
+    // The console calls a robot from its own worker thread, not the constructor's.
+    let first = std::thread::scope(|s| s.spawn(|| r.observe()).join().unwrap())
+        .into_result()
+        .unwrap();
+    let first_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let top = first.image("top").unwrap();
+    assert!(top.is_consistent() && (top.width, top.height) == (640, 480));
+    let distinct: std::collections::BTreeSet<&[u8]> = top.data.chunks(3).collect();
+    assert!(
+        distinct.len() > 100,
+        "a picture, not a blank: {} colours",
+        distinct.len()
+    );
+    let mut row = first.joints.to_vec();
+    row[7] += 0.4;
+    for _ in 0..25 {
+        r.command(row.clone().into()).into_result().unwrap();
+    }
+    let t0 = Instant::now();
+    let n = 3;
+    let mut last = None;
+    for _ in 0..n {
+        last = Some(r.observe().into_result().unwrap());
+    }
+    let per_observe = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+    let moved = last.unwrap();
+    assert_ne!(
+        moved.image("top").unwrap().data,
+        top.data,
+        "the top camera saw the right arm turn"
+    );
+    eprintln!(
+        "frame time: {first_ms:.0} ms for the first observe (2 cameras), then {per_observe:.0} ms per observe of 2 cameras at 640x480 ({:.0} ms per camera)",
+        per_observe / 2.0
+    );
+}
+
+/// Without OpenGL (no EGL vendor library) the robot runs without cameras and
+/// says so in one line, in the log and as a PLUGIN event. The GL loader is
+/// chosen once per process, so this runs in a child of this test binary.
+#[test]
+fn without_opengl_it_runs_without_cameras_and_says_so_once() {
+    if std::env::var_os("MOA_NO_GL_CHILD").is_some() {
+        let h = Harness::new(moa_plugin_mujoco_aloha::root_module());
+        let mut r = h.robot(setup(r#"{"cameras": ["top"]}"#)).unwrap();
+        assert!(r.info().into_result().unwrap().cameras.is_empty());
+        let obs = r.observe().into_result().unwrap();
+        assert!(obs.images.is_empty() && obs.joints.len() == 14);
+        let rec = h.host().recorded.lock().unwrap();
+        let lines: Vec<&String> = rec
+            .logs
+            .iter()
+            .map(|(_, l)| l)
+            .filter(|l| l.contains("no cameras"))
+            .collect();
+        assert_eq!(lines.len(), 1, "{:?}", rec.logs);
+        assert!(!lines[0].contains('\n'));
+        println!("NO-GL-LINE {}", lines[0]);
+        assert_eq!(rec.events.len(), 1, "{:?}", rec.events);
+        assert_eq!(rec.events[0].0, "no_cameras");
+        return;
+    }
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "without_opengl_it_runs_without_cameras_and_says_so_once",
+            "--nocapture",
+        ])
+        .env("MOA_NO_GL_CHILD", "1")
+        // libglvnd finds no EGL vendor: what a machine without Mesa's EGL sees.
+        .env("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent.json")
+        .env("__EGL_VENDOR_LIBRARY_DIRS", "/nonexistent")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("NO-GL-LINE mujoco-aloha: no cameras ("),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!(
+        "{}",
+        stdout
+            .lines()
+            .find(|l| l.starts_with("NO-GL-LINE"))
+            .unwrap()
+    );
+}
+
+fn tempfile_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("mujoco-aloha-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn the_grippers_map_as_gym_aloha_maps_them() {
+    assert_eq!(rig::unnormalize_gripper(0.0), rig::GRIPPER_CLOSE);
+    // Python's 1 * (0.058 - 0.01844) + 0.01844, to the last bit.
+    assert_eq!(rig::unnormalize_gripper(1.0), 0.057999999999999996);
+    assert_eq!(normalize_gripper(rig::GRIPPER_OPEN), 1.0);
+    assert_eq!(normalize_gripper(rig::GRIPPER_CLOSE), 0.0);
+    let g = 0.37;
+    assert!((normalize_gripper(rig::unnormalize_gripper(g)) - g).abs() < 1e-15);
+}
+
+/// `cargo test -p moa-plugin-mujoco-aloha --test robot -- --ignored --nocapture`:
+/// the time of an observe with camera `top` and of a command (one period).
+#[test]
+#[ignore]
+fn frame_times() {
+    let mut r = robot(r#"{"cameras": ["top"]}"#);
+    let _ = r.observe().unwrap();
+    let t0 = Instant::now();
+    for _ in 0..10 {
+        let _ = r.observe().unwrap();
+    }
+    eprintln!(
+        "observe with top: {:.1} ms",
+        t0.elapsed().as_secs_f64() * 100.0
+    );
+    let row = r.observe().unwrap().joints.to_vec();
+    let t0 = Instant::now();
+    for _ in 0..500 {
+        r.command(&row).unwrap();
+    }
+    eprintln!(
+        "command (10 physics steps): {:.3} ms",
+        t0.elapsed().as_secs_f64() * 2.0
+    );
+}

@@ -14,10 +14,10 @@
 //! Both sides run the same libmujoco file (its SHA-256 is compared), the same
 //! MJCF, the same sequence of MuJoCo calls (the reset's two forward passes
 //! without actuation, then per period mj_step2, nine mj_step, mj_step1) on
-//! the same f64 inputs, so the states should agree to the bit; a MuJoCo
-//! build, a call order or a gripper map that differed would show as a
-//! difference orders of magnitude above 1e-9 within a few steps of contact
-//! (the cube's pose after a grasp is chaotic in the inputs), while 1e-9
+//! the same f64 inputs, so the states should agree to the bit (they do: the
+//! largest difference measured is 0). The grasp makes the state chaotic in
+//! its inputs: 1e-12 rad added to every arm control passes 1e-9 by step 187
+//! of the handover, and a gripper map 1e-7 m off shows at step 0, so 1e-9
 //! leaves room for nothing but the last bits of a sum taken in another order.
 
 use moa_e2e_tests::{plugin_dir, reference_python, run_driver};

@@ -2,7 +2,8 @@
 
 Reads one JSON request on stdin:
 
-    {"task": "transfer_cube" | "insertion", "seed": S, "steps": N, "frames": [k, ...]}
+    {"task": "transfer_cube" | "insertion", "seed": S, "steps": N, "frames": [k, ...],
+     "actions": [[14 floats] x N] (optional: these instead of the scripted ones)}
 
 and prints one JSON object:
 

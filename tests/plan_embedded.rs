@@ -396,11 +396,12 @@ fn candle_products_are_avx2() -> bool {
 ///   lead itself moved by at most 0.65 here, and `EPS` alone would take a
 ///   lead of `2 * EPS`), which at least 25 of the 41 picks do.
 ///
-/// Checked with candle's own choice of kernels on this CPU, and at once in a
-/// child process with candle's Q8_0 products kept to its AVX2 kernel
-/// (`MISTRALRS_FORCE_AVX2=1`: the path of a CPU without VNNI). gemm has no
-/// such switch: its AVX2 micro-kernels run where the CPU lacks AVX-512 (the
-/// test passes under `qemu-x86_64 -cpu Haswell` too, docs/benchmarks.md).
+/// Checked with candle's own choice of kernels on this CPU and, where that is
+/// its VNNI kernel, at once in a child process with candle's Q8_0 products
+/// kept to its AVX2 kernel (`MISTRALRS_FORCE_AVX2=1`: the path of a CPU
+/// without VNNI). gemm has no such switch: its AVX2 micro-kernels run where
+/// the CPU lacks AVX-512 (the test passes under `qemu-x86_64 -cpu Haswell`
+/// too, docs/benchmarks.md).
 #[test]
 fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
     use candle_core::{Device, Tensor};
@@ -409,7 +410,9 @@ fn the_llama_decoder_gives_quantized_llamas_logits_within_eps() {
     use std::sync::Arc;
     const EPS: f32 = 2.0;
     const LEAD: f32 = 1.0;
-    let narrow = (!is_child()).then(|| {
+    // Where candle's products already are its AVX2 kernel, the child would
+    // run what this process runs.
+    let narrow = (!is_child() && !candle_products_are_avx2()).then(|| {
         child(
             "the_llama_decoder_gives_quantized_llamas_logits_within_eps",
             &[("MISTRALRS_FORCE_AVX2", "1".as_ref())],

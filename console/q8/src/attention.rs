@@ -22,16 +22,20 @@
 
 use crate::Kernels;
 
+/// Keys a panel of the key cache holds side by side: one AVX2 vector.
+const PANEL: usize = 8;
+
 /// A layer's keys and values: `n_kv` heads of `head_dim` values, room for
-/// `capacity` positions. The keys are kept transposed (for each head and
-/// dimension, the positions side by side) so that a score's sum runs along
-/// one lane; the values position after position.
+/// `capacity` positions. The keys are kept transposed, in panels: for each
+/// head, each run of 8 positions is `head_dim` rows of 8 (the positions side
+/// by side), so that a score's sum runs along one lane and a run of keys is
+/// read from one place; the values position after position.
 #[derive(Clone)]
 pub struct KvCache {
     n_kv: usize,
     head_dim: usize,
     capacity: usize,
-    /// `[n_kv][head_dim][capacity]`.
+    /// `[n_kv][capacity / 8, rounded up][head_dim][8]`.
     k: Vec<f32>,
     /// `[n_kv][capacity][head_dim]`.
     v: Vec<f32>,
@@ -43,13 +47,18 @@ impl KvCache {
             n_kv,
             head_dim,
             capacity,
-            k: vec![0.0; n_kv * head_dim * capacity],
+            k: vec![0.0; n_kv * capacity.div_ceil(PANEL) * head_dim * PANEL],
             v: vec![0.0; n_kv * capacity * head_dim],
         }
     }
 
     pub fn capacity(&self) -> usize {
         self.capacity
+    }
+
+    /// Values of one head's keys: its panels.
+    fn head_keys(&self) -> usize {
+        self.capacity.div_ceil(PANEL) * self.head_dim * PANEL
     }
 
     /// A cache of room for `capacity` positions (at least `len`) holding this
@@ -59,11 +68,10 @@ impl KvCache {
         let capacity = capacity.max(len);
         let mut c = KvCache::new(self.n_kv, self.head_dim, capacity);
         let hd = self.head_dim;
-        for row in 0..self.n_kv * hd {
-            c.k[row * capacity..row * capacity + len]
-                .copy_from_slice(&self.k[row * self.capacity..row * self.capacity + len]);
-        }
+        let used = len.div_ceil(PANEL) * hd * PANEL;
+        let (from, to) = (self.head_keys(), c.head_keys());
         for g in 0..self.n_kv {
+            c.k[g * to..g * to + used].copy_from_slice(&self.k[g * from..g * from + used]);
             c.v[g * capacity * hd..(g * capacity + len) * hd]
                 .copy_from_slice(&self.v[g * self.capacity * hd..(g * self.capacity + len) * hd]);
         }
@@ -82,12 +90,13 @@ impl KvCache {
         if pos.checked_add(t)? > self.capacity {
             return None;
         }
-        let (hd, cap) = (self.head_dim, self.capacity);
+        let (hd, cap, per_head) = (self.head_dim, self.capacity, self.head_keys());
         for (i, (kr, vr)) in k.chunks_exact(row).zip(v.chunks_exact(row)).enumerate() {
             let p = pos + i;
             for g in 0..self.n_kv {
+                let keys = &mut self.k[g * per_head..(g + 1) * per_head];
                 for d in 0..hd {
-                    self.k[(g * hd + d) * cap + p] = kr[g * hd + d];
+                    keys[key_at(hd, d, p)] = kr[g * hd + d];
                 }
                 self.v[(g * cap + p) * hd..(g * cap + p + 1) * hd]
                     .copy_from_slice(&vr[g * hd..(g + 1) * hd]);
@@ -95,6 +104,12 @@ impl KvCache {
         }
         Some(())
     }
+}
+
+/// Where dimension `d` of the key at position `j` is among a head's panels.
+#[inline(always)]
+fn key_at(hd: usize, d: usize, j: usize) -> usize {
+    ((j / PANEL) * hd + d) * PANEL + j % PANEL
 }
 
 /// Rotary embeddings on interleaved pairs, in place: `x` is `[t][heads]
@@ -179,24 +194,31 @@ fn attention_with(
         for unit in range {
             let (i, g) = (unit / n_kv, unit % n_kv);
             let n = pos + i + 1;
-            p.resize(n, 0.0);
-            for h in g * group..(g + 1) * group {
+            // The group's query heads, up to four at a time (they share
+            // each key they read).
+            let mut h = g * group;
+            while h < (g + 1) * group {
+                let r = ((g + 1) * group - h).min(4);
+                p.resize(r * n, 0.0);
                 let at = i * row + h * hd;
                 // SAFETY: each (token, head) row of `out` is written by the
                 // one worker that holds its unit, and `out` outlives the
                 // pool's call.
-                let y = unsafe { std::slice::from_raw_parts_mut((out_at as *mut f32).add(at), hd) };
-                head(kernels, cache, g, &q[at..at + hd], n, scale, &mut p, y);
+                let y =
+                    unsafe { std::slice::from_raw_parts_mut((out_at as *mut f32).add(at), r * hd) };
+                heads(kernels, cache, g, &q[at..at + r * hd], n, scale, &mut p, y);
+                h += r;
             }
         }
     });
     Some(out)
 }
 
-/// One query head over the first `n` positions of KV head `g`: the scores
-/// into `p`, their softmax, the weighted values into `y`.
+/// Query heads (`q`, one to four rows of `head_dim`) over the first `n`
+/// positions of KV head `g`: each head's scores into its row of `p` (`n`
+/// long), their softmax, the weighted values into its row of `y`.
 #[allow(clippy::too_many_arguments)]
-fn head(
+fn heads(
     kernels: Kernels,
     cache: &KvCache,
     g: usize,
@@ -206,80 +228,129 @@ fn head(
     p: &mut [f32],
     y: &mut [f32],
 ) {
-    let (hd, cap) = (cache.head_dim, cache.capacity);
-    let kt = &cache.k[g * hd * cap..(g + 1) * hd * cap];
+    let (hd, cap, per_head) = (cache.head_dim, cache.capacity, cache.head_keys());
+    let kt = &cache.k[g * per_head..(g + 1) * per_head];
     let v = &cache.v[g * cap * hd..(g * cap + n) * hd];
     match kernels {
         // SAFETY: Avx2 is chosen only where the CPU has AVX2 and FMA.
         #[cfg(target_arch = "x86_64")]
-        Kernels::Avx2 => unsafe { scores_avx2(kt, cap, q, n, scale, p) },
-        _ => scores_portable(kt, cap, q, n, scale, p),
+        Kernels::Avx2 => unsafe { scores_avx2(kt, q, hd, n, scale, p) },
+        _ => {
+            for (qh, ph) in q.chunks_exact(hd).zip(p.chunks_exact_mut(n)) {
+                scores_portable(kt, qh, n, scale, ph);
+            }
+        }
     }
-    softmax(&mut p[..n]);
+    for ph in p.chunks_exact_mut(n) {
+        softmax(ph);
+    }
     match kernels {
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Kernels::Avx2 => unsafe { weighted_avx2(&p[..n], v, y) },
-        _ => weighted_portable(&p[..n], v, y),
+        Kernels::Avx2 => unsafe { weighted_avx2(p, n, v, y) },
+        _ => {
+            for (ph, yh) in p.chunks_exact(n).zip(y.chunks_exact_mut(hd)) {
+                weighted_portable(ph, v, yh);
+            }
+        }
     }
 }
 
-/// `p[j] = (sum over d of q[d] * k[d][j], from 0, d ascending) * scale`.
-fn scores_portable(kt: &[f32], cap: usize, q: &[f32], n: usize, scale: f32, p: &mut [f32]) {
+/// `p[j] = (sum over d of q[d] * k[j][d], from 0, d ascending) * scale`.
+fn scores_portable(kt: &[f32], q: &[f32], n: usize, scale: f32, p: &mut [f32]) {
+    let hd = q.len();
     for (j, s) in p[..n].iter_mut().enumerate() {
         let mut acc = 0f32;
         for (d, &qd) in q.iter().enumerate() {
-            acc = qd.mul_add(kt[d * cap + j], acc);
+            acc = qd.mul_add(kt[key_at(hd, d, j)], acc);
         }
         *s = acc * scale;
     }
 }
 
-/// `scores_portable`, eight keys a vector, four vectors at a time.
+/// `scores_portable` for the one to four heads of `q` (rows of `hd`), into
+/// their rows of `p` (`n` long): a panel's eight keys a vector, each panel
+/// loaded once for all the heads.
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn scores_avx2(kt: &[f32], cap: usize, q: &[f32], n: usize, scale: f32, p: &mut [f32]) {
+unsafe fn scores_avx2(kt: &[f32], q: &[f32], hd: usize, n: usize, scale: f32, p: &mut [f32]) {
+    let r = q.len() / hd;
+    assert!((1..=4).contains(&r) && kt.len() >= n.div_ceil(PANEL) * hd * PANEL && p.len() >= r * n);
+    // SAFETY: as this function's, with the bounds just asserted.
+    let j = unsafe {
+        match r {
+            1 => key_blocks::<1, 4>(kt, q, hd, n, scale, p, 0),
+            2 => key_blocks::<2, 4>(kt, q, hd, n, scale, p, 0),
+            3 => key_blocks::<3, 2>(kt, q, hd, n, scale, p, 0),
+            _ => key_blocks::<4, 2>(kt, q, hd, n, scale, p, 0),
+        }
+    };
+    let j = unsafe {
+        match r {
+            1 => key_blocks::<1, 1>(kt, q, hd, n, scale, p, j),
+            2 => key_blocks::<2, 1>(kt, q, hd, n, scale, p, j),
+            3 => key_blocks::<3, 1>(kt, q, hd, n, scale, p, j),
+            _ => key_blocks::<4, 1>(kt, q, hd, n, scale, p, j),
+        }
+    };
+    for (qh, ph) in q.chunks_exact(hd).zip(p.chunks_exact_mut(n)) {
+        for (j, s) in ph.iter_mut().enumerate().skip(j) {
+            let mut acc = 0f32;
+            for (d, &qd) in qh.iter().enumerate() {
+                acc = qd.mul_add(kt[key_at(hd, d, j)], acc);
+            }
+            *s = acc * scale;
+        }
+    }
+}
+
+/// The scores of `R` heads for keys `j..` (`j` at a panel's start) in runs
+/// of `B` panels, as far as whole runs go; the first key not done.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA; `q` holds `R` rows of `hd`, `kt` the panels of
+/// `n` keys, `p` `R` rows of `n`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn key_blocks<const R: usize, const B: usize>(
+    kt: &[f32],
+    q: &[f32],
+    hd: usize,
+    n: usize,
+    scale: f32,
+    p: &mut [f32],
+    mut j: usize,
+) -> usize {
     use std::arch::x86_64::*;
-    let hd = q.len();
-    assert!(kt.len() >= hd * cap && n <= cap && p.len() >= n);
     let (kp, pp) = (kt.as_ptr(), p.as_mut_ptr());
     let sc = _mm256_set1_ps(scale);
-    let mut j = 0;
-    // SAFETY (loads and stores): j + 8 * B <= n <= cap, so every key column
-    // read is within row d of `kt`, every score written within `p`.
-    while j + 32 <= n {
-        let mut acc = [_mm256_setzero_ps(); 4];
-        for (d, &qd) in q.iter().enumerate() {
-            let qv = _mm256_set1_ps(qd);
-            for (b, acc) in acc.iter_mut().enumerate() {
-                let k = unsafe { _mm256_loadu_ps(kp.add(d * cap + j + 8 * b)) };
-                *acc = _mm256_fmadd_ps(qv, k, *acc);
+    // SAFETY (loads and stores): j + 8 * B <= n, so every panel read holds
+    // keys below n, and every score written is within row r of `p`.
+    while j + PANEL * B <= n {
+        let panels: [*const f32; B] =
+            std::array::from_fn(|b| unsafe { kp.add((j / PANEL + b) * hd * PANEL) });
+        let mut acc = [[_mm256_setzero_ps(); B]; R];
+        for d in 0..hd {
+            let k: [__m256; B] =
+                std::array::from_fn(|b| unsafe { _mm256_loadu_ps(panels[b].add(d * PANEL)) });
+            for (r, acc) in acc.iter_mut().enumerate() {
+                let qv = _mm256_set1_ps(q[r * hd + d]);
+                for (acc, &k) in acc.iter_mut().zip(&k) {
+                    *acc = _mm256_fmadd_ps(qv, k, *acc);
+                }
             }
         }
-        for (b, acc) in acc.iter().enumerate() {
-            unsafe { _mm256_storeu_ps(pp.add(j + 8 * b), _mm256_mul_ps(*acc, sc)) };
+        for (r, acc) in acc.iter().enumerate() {
+            for (b, acc) in acc.iter().enumerate() {
+                unsafe { _mm256_storeu_ps(pp.add(r * n + j + PANEL * b), _mm256_mul_ps(*acc, sc)) };
+            }
         }
-        j += 32;
+        j += PANEL * B;
     }
-    while j + 8 <= n {
-        let mut acc = _mm256_setzero_ps();
-        for (d, &qd) in q.iter().enumerate() {
-            let k = unsafe { _mm256_loadu_ps(kp.add(d * cap + j)) };
-            acc = _mm256_fmadd_ps(_mm256_set1_ps(qd), k, acc);
-        }
-        unsafe { _mm256_storeu_ps(pp.add(j), _mm256_mul_ps(acc, sc)) };
-        j += 8;
-    }
-    for j in j..n {
-        let mut acc = 0f32;
-        for (d, &qd) in q.iter().enumerate() {
-            acc = qd.mul_add(kt[d * cap + j], acc);
-        }
-        p[j] = acc * scale;
-    }
+    j
 }
 
 /// In place: `exp(p[j] - max)`, divided by their sum in candle's `vec_sum`
@@ -320,42 +391,85 @@ fn weighted_portable(p: &[f32], v: &[f32], y: &mut [f32]) {
     }
 }
 
-/// `weighted_portable`, eight dimensions a vector, up to 64 at a time.
+/// `weighted_portable` for the one to four heads of `p` (rows of `n`
+/// weights) into their rows of `y` (`hd` long): eight dimensions a vector,
+/// each value row loaded once for all the heads.
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn weighted_avx2(p: &[f32], v: &[f32], y: &mut [f32]) {
+unsafe fn weighted_avx2(p: &[f32], n: usize, v: &[f32], y: &mut [f32]) {
+    let r = p.len() / n;
+    let hd = y.len() / r;
+    assert!((1..=4).contains(&r) && v.len() >= n * hd && y.len() == r * hd);
+    // SAFETY: as this function's, with the bounds just asserted.
+    let d = unsafe {
+        match r {
+            1 => value_blocks::<1, 8>(p, n, v, y, hd, 0),
+            2 => value_blocks::<2, 4>(p, n, v, y, hd, 0),
+            3 => value_blocks::<3, 4>(p, n, v, y, hd, 0),
+            _ => value_blocks::<4, 2>(p, n, v, y, hd, 0),
+        }
+    };
+    let d = unsafe {
+        match r {
+            1 => value_blocks::<1, 1>(p, n, v, y, hd, d),
+            2 => value_blocks::<2, 1>(p, n, v, y, hd, d),
+            3 => value_blocks::<3, 1>(p, n, v, y, hd, d),
+            _ => value_blocks::<4, 1>(p, n, v, y, hd, d),
+        }
+    };
+    for (ph, yh) in p.chunks_exact(n).zip(y.chunks_exact_mut(hd)) {
+        for (d, y) in yh.iter_mut().enumerate().skip(d) {
+            let mut acc = 0f32;
+            for (j, &pj) in ph.iter().enumerate() {
+                acc = pj.mul_add(v[j * hd + d], acc);
+            }
+            *y = acc;
+        }
+    }
+}
+
+/// The outputs of `R` heads for dimensions `d..` in runs of `B` vectors, as
+/// far as whole runs go; the first dimension not done.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA; `p` holds `R` rows of `n`, `v` `n` rows of
+/// `hd`, `y` `R` rows of `hd`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn value_blocks<const R: usize, const B: usize>(
+    p: &[f32],
+    n: usize,
+    v: &[f32],
+    y: &mut [f32],
+    hd: usize,
+    mut d: usize,
+) -> usize {
     use std::arch::x86_64::*;
-    let hd = y.len();
-    assert!(v.len() >= p.len() * hd);
-    let vp = v.as_ptr();
-    let mut d0 = 0;
-    // SAFETY (loads and stores): d0 + 8 * b + 8 <= hd, so every load is
-    // within row j of `v` and every store within `y`.
-    while d0 + 8 <= hd {
-        let blocks = ((hd - d0) / 8).min(8);
-        let mut acc = [_mm256_setzero_ps(); 8];
-        for (j, &pj) in p.iter().enumerate() {
-            let pv = _mm256_set1_ps(pj);
-            for (b, acc) in acc[..blocks].iter_mut().enumerate() {
-                let x = unsafe { _mm256_loadu_ps(vp.add(j * hd + d0 + 8 * b)) };
-                *acc = _mm256_fmadd_ps(pv, x, *acc);
+    let (vp, yp) = (v.as_ptr(), y.as_mut_ptr());
+    // SAFETY (loads and stores): d + 8 * B <= hd, so every load is within
+    // row j of `v` and every store within row r of `y`.
+    while d + 8 * B <= hd {
+        let mut acc = [[_mm256_setzero_ps(); B]; R];
+        for j in 0..n {
+            let w: [__m256; R] = std::array::from_fn(|r| _mm256_set1_ps(p[r * n + j]));
+            for b in 0..B {
+                let x = unsafe { _mm256_loadu_ps(vp.add(j * hd + d + 8 * b)) };
+                for (acc, &w) in acc.iter_mut().zip(&w) {
+                    acc[b] = _mm256_fmadd_ps(w, x, acc[b]);
+                }
             }
         }
-        for (b, acc) in acc[..blocks].iter().enumerate() {
-            unsafe { _mm256_storeu_ps(y.as_mut_ptr().add(d0 + 8 * b), *acc) };
+        for (r, acc) in acc.iter().enumerate() {
+            for (b, acc) in acc.iter().enumerate() {
+                unsafe { _mm256_storeu_ps(yp.add(r * hd + d + 8 * b), *acc) };
+            }
         }
-        d0 += 8 * blocks;
+        d += 8 * B;
     }
-    for d in d0..hd {
-        let mut acc = 0f32;
-        for (j, &pj) in p.iter().enumerate() {
-            acc = pj.mul_add(v[j * hd + d], acc);
-        }
-        y[d] = acc;
-    }
+    d
 }
 
 #[cfg(test)]

@@ -36,8 +36,10 @@
 //! `tests/plan_embedded.rs` states what is bit for bit (the decoder against
 //! itself: forced onto the portable kernels, a prompt at once or in parts or
 //! token by token, a fork, a draft) and what within a tolerance (against
-//! `quantized_llama`, whose arithmetic is the CPU's: the logits within ε, the
-//! same greedy tokens).
+//! `quantized_llama`, whose arithmetic is the CPU's: the logits within ε, its
+//! greedy picks but at near ties). A matrix of another block type than Q8_0
+//! (the embedded provider loads a Q8_0 copy of its model) is candle's product,
+//! and as much the CPU's as candle's is.
 
 use candle_core::quantized::{gguf_file, GgmlDType, QMatMul, QStorage, QTensor};
 use candle_core::{DType, Device, IndexOp, Module, Result, Tensor};
@@ -132,11 +134,13 @@ impl Projections {
             .widths
             .iter()
             .map(|&w| {
-                let part = all
-                    .chunks_exact(total)
-                    .flat_map(|row| &row[at..at + w])
-                    .copied()
-                    .collect();
+                // A row's slice at a time: this crate is unoptimised in the
+                // dev profile, a copy per value would cost more than the
+                // attention.
+                let mut part = Vec::with_capacity(m * w);
+                for row in all.chunks_exact(total) {
+                    part.extend_from_slice(&row[at..at + w]);
+                }
                 at += w;
                 part
             })

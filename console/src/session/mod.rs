@@ -14,14 +14,17 @@
 pub mod bus;
 pub mod config;
 pub mod event;
+mod execution;
 pub mod kept;
 pub mod lock;
 pub mod operators;
 pub mod outcome;
+mod planning;
 mod recorder;
 pub mod recovery;
 pub mod resume;
 pub mod runner;
+mod services;
 mod store;
 
 /// The model calls in flight, as the runner lists them for a frontend.
@@ -29,11 +32,11 @@ pub use crate::llm::{CallView, InFlight};
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
+pub use kept::KeptOptions;
 pub use outcome::ExecOutcome;
 pub use runner::{
     ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start, Stopper,
 };
-pub use kept::KeptOptions;
 pub use store::{default_path, AnswerRow, SessionRow, Store, StoreError};
 
 /// How session `id`'s first `run` ran, if the store kept it (a store older

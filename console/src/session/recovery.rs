@@ -7,11 +7,10 @@
 
 use super::event::SessionEvent;
 use super::operators::{RepairChoice, RepairReview, SessionOperator};
-use super::runner::Runner;
+use super::services::Services;
 use crate::bt::engine::{build_tree, BuildOptions};
 use crate::bt::{splice, Document, Span};
-use crate::dialogue::planner::{check_tree, Failure, Planner, Scope};
-use crate::dialogue::prompts::Prompts;
+use crate::dialogue::planner::{check_tree, Failure, Scope};
 use crate::dialogue::run::{Decision, Dialogue, Limits, Operator, Outcome, Start};
 use crate::dialogue::{Answered, Question};
 use crate::exec::recovery::{FailureContext, Recovery, RecoveryDecision};
@@ -98,7 +97,7 @@ impl RecoverySettings {
 /// A recovery for one execution of a session: the runner's planner, experts
 /// and store, and the session's operator.
 pub(super) struct SessionRecovery<'r> {
-    pub runner: &'r Runner,
+    pub svc: &'r Services,
     pub operator: &'r mut dyn SessionOperator,
     pub settings: RecoverySettings,
     /// The running tree as a document (the last repair's once one was kept).
@@ -114,16 +113,16 @@ pub(super) struct SessionRecovery<'r> {
 
 impl<'r> SessionRecovery<'r> {
     pub fn new(
-        runner: &'r Runner,
+        svc: &'r Services,
         operator: &'r mut dyn SessionOperator,
         doc: Document,
         rounds_before: u32,
         record: Option<std::path::PathBuf>,
     ) -> Self {
         SessionRecovery {
-            runner,
+            svc,
             operator,
-            settings: runner.config.recovery.clone(),
+            settings: svc.config.recovery.clone(),
             doc,
             rounds_before,
             repairs: 0,
@@ -140,7 +139,7 @@ impl<'r> SessionRecovery<'r> {
 
     fn warn(&self, message: String) {
         tracing::info!("recovery: {message}");
-        self.runner.bus().emit(super::Event::warning(None, message));
+        self.svc.bus.emit(super::Event::warning(None, message));
     }
 
     fn decided(&self, round: u32, decision: &str, version: u32, by: &str, why: Option<String>) {
@@ -151,7 +150,7 @@ impl<'r> SessionRecovery<'r> {
             by: by.to_string(),
             why,
         };
-        if let Err(e) = self.runner.durable_event(event) {
+        if let Err(e) = self.svc.durable(event) {
             tracing::error!("recovery: {e}");
         }
     }
@@ -163,7 +162,7 @@ impl<'r> SessionRecovery<'r> {
         match self.propose(round, &failure) {
             Ok(d) => d,
             // Stopped meanwhile: the run stops, as the operator asked.
-            Err(_) if self.runner.cancel_token().is_cancelled() => {
+            Err(_) if self.svc.cancel.is_cancelled() => {
                 let why = "the session was stopped during the round".to_string();
                 self.decided(round, "stop", 0, "operator", Some(why));
                 RecoveryDecision::Stop
@@ -183,17 +182,14 @@ impl<'r> SessionRecovery<'r> {
         round: u32,
         failure: &FailureContext,
     ) -> Result<RecoveryDecision, String> {
-        let runner = self.runner;
-        let ps = runner
-            .config
-            .planner
-            .clone()
-            .ok_or("no [planner] in the session: nothing can repair the plan")?;
-        let prompts = Prompts::load(ps.prompts_dir.as_deref()).map_err(|e| e.to_string())?;
-        let vocabulary = runner.vocabulary_for_recovery()?;
-        let mut experts = runner.experts_for_recovery()?;
-        let llm = runner.llm_for_recovery()?;
-        let instruction = runner.instruction_for_recovery()?;
+        let svc = self.svc;
+        if svc.config.planner.is_none() {
+            return Err("no [planner] in the session: nothing can repair the plan".into());
+        }
+        let text = |e: super::runner::SessionError| e.to_string();
+        let (kit, mut experts) = svc.planning().map_err(text)?;
+        let vocabulary = &kit.vocabulary;
+        let instruction = svc.opened().map_err(text)?.instruction.clone();
         let at = Span::new(failure.line, failure.col);
         let failed = splice::node_at(&self.doc, at)
             .ok_or_else(|| format!("the failed step {} is not in the main tree", failure.path))?
@@ -234,16 +230,7 @@ impl<'r> SessionRecovery<'r> {
                 .map(|v| v.condition.clone())
                 .collect(),
         };
-        let planner = Planner {
-            llm: llm.as_ref(),
-            model: &ps.model,
-            prompts: &prompts,
-            vocabulary: &vocabulary,
-            max_repairs: ps.max_repairs,
-            max_questions: ps.max_questions,
-            mode: runner.config.plan_mode(),
-            scope: Scope::Repair,
-        };
+        let planner = kit.planner(Scope::Repair);
         let started = Instant::now();
         let budget = Duration::from_secs_f64(self.settings.budget_s);
         // The operator's own time is not the planner's.
@@ -271,12 +258,12 @@ impl<'r> SessionRecovery<'r> {
         let task = format!("{instruction} (repairing {}: {summary})", failure.path);
         // A session resumed after a crash: the operator's words on this round
         // stand for the same proposals.
-        let recorded = runner.recorded_repair_words(round);
+        let recorded = svc.recorded_repair_words(round);
         let mut note: Option<String> = None;
         for notes in 0..=MAX_NOTES {
             over(waited)?;
             let turn0 = first_turn + notes * (ROUND_TURNS / (MAX_NOTES + 1));
-            let mut journal = runner.journal_for_recovery();
+            let mut journal = svc.journal();
             let mut op = RoundOperator {
                 inner: &mut *self.operator,
                 note: note.take(),
@@ -289,9 +276,9 @@ impl<'r> SessionRecovery<'r> {
                 journal: &mut journal,
                 instruction: &task,
                 limits: Limits {
-                    max_turns: ps.max_turns,
+                    max_turns: kit.settings.max_turns,
                 },
-                cancel: runner.cancel_token(),
+                cancel: svc.cancel.clone(),
                 start: Start::Given {
                     tree: proposal.clone(),
                     repairs: if notes == 0 { repairs } else { 0 },
@@ -311,18 +298,18 @@ impl<'r> SessionRecovery<'r> {
                 }
             };
             over(waited)?;
-            let (new_doc, text) = self.spliced(&proposal, at, &vocabulary)?;
-            let version = runner.record_repaired_tree(turn0, &text)?;
-            let path = runner.repaired_tree_path(version);
+            let (new_doc, text) = self.spliced(&proposal, at, vocabulary)?;
+            let version = svc.record_repaired_tree(turn0, &text)?;
+            let path = svc.tree_path(version);
             let new_doc = Document {
                 file: path.display().to_string(),
                 ..new_doc
             };
             let (old_p, new_p) = (
-                runner.estimate_doc(&self.doc, self.record.as_deref()),
-                runner.estimate_doc(&new_doc, self.record.as_deref()),
+                svc.estimate_doc(&self.doc, self.record.as_deref()),
+                svc.estimate_doc(&new_doc, self.record.as_deref()),
             );
-            let min = runner.config.bindings.exec.min_estimate;
+            let min = svc.config.bindings.exec.min_estimate;
             if let Some(p) = new_p.filter(|p| *p < min) {
                 return Err(format!(
                     "the repaired tree's estimate {p:.2} is below exec.min_estimate {min:.2}: not offered"
@@ -338,7 +325,7 @@ impl<'r> SessionRecovery<'r> {
                     .ok()
                     .and_then(|d| splice::proposed(&d).ok())
                     .map_or(Some("it does not read".to_string()), |node| {
-                        auto_refusal(&failed, &node, &vocabulary)
+                        auto_refusal(&failed, &node, vocabulary)
                     }),
                 _ => None,
             };
@@ -511,7 +498,7 @@ impl Recovery for SessionRecovery<'_> {
         let next = self.rounds_before + self.repairs;
         if self.settings.mode == RecoveryMode::Ask
             && !self.operator.decides_repairs()
-            && self.runner.recorded_repair_words(next).is_empty()
+            && self.svc.recorded_repair_words(next).is_empty()
         {
             self.warn(format!(
                 "{}: no repair is asked for (the answers file has no [recovery] decision): the staff fallback runs",

@@ -56,7 +56,7 @@ fn each_folder_imports_only_what_its_mod_rs_allows() {
         ("llm", &["dialogue", "exec", "session", "ui", "plugins"]),
         ("metrics", &["dialogue", "exec", "session", "ui", "plugins"]),
         ("dialogue", &["plugins", "exec", "session", "ui", "monitor"]),
-        ("plugins", &["exec", "session", "ui", "monitor"]),
+        ("plugins", &["dialogue", "exec", "session", "ui", "monitor"]),
         ("exec", &["session", "dialogue", "ui", "monitor"]),
         ("monitor", &["session", "dialogue", "ui", "llm"]),
         ("session", &["ui"]),

@@ -10,4 +10,5 @@ pub mod plugins;
 pub mod secrets;
 pub mod session;
 pub mod signals;
+pub mod text;
 pub mod ui;

@@ -2,6 +2,7 @@
 //! variable), kept in memory so that any text about to be printed, logged or
 //! stored can be cleaned of them: a server that echoes the key it was sent
 //! ("Incorrect API key provided: sk-…") must not put it on a terminal or disk.
+//! A leaf: it imports nothing of the crate.
 
 use std::borrow::Cow;
 use std::sync::RwLock;
@@ -37,7 +38,7 @@ pub fn register_from_config(table: &toml::Table) {
             toml::Value::Table(t) => {
                 for (k, v) in t {
                     if let (Some(name), toml::Value::String(var)) = (k.strip_suffix("_env"), v) {
-                        if crate::session::config::is_secret_key(name) {
+                        if is_secret_key(name) {
                             if let Ok(value) = std::env::var(var) {
                                 register(&value);
                             }
@@ -58,6 +59,57 @@ pub fn register_from_config(table: &toml::Table) {
 /// Whether any secret is registered (nothing to redact otherwise).
 pub fn any() -> bool {
     !SECRETS.read().unwrap_or_else(|e| e.into_inner()).is_empty()
+}
+
+/// Whether a config key names a secret (`api_key`, `token`, `password`, …); a
+/// key ending in `_env` names an environment variable and is kept.
+pub fn is_secret_key(key: &str) -> bool {
+    let k = key.to_ascii_lowercase();
+    if k.ends_with("_env") {
+        return false;
+    }
+    k == "key"
+        || k.ends_with("_key")
+        || [
+            "apikey",
+            "api_key",
+            "secret",
+            "password",
+            "passwd",
+            "token",
+            "bearer",
+            "credential",
+        ]
+        .iter()
+        .any(|s| k.contains(s))
+}
+
+/// The config text as the store keeps it: every value under a secret-like key,
+/// at any depth, replaced by [`REDACTED`] (comments and layout are not kept).
+pub fn redact_config(text: &str) -> String {
+    fn walk(v: &mut toml::Value) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t.iter_mut() {
+                    if is_secret_key(k) {
+                        *v = toml::Value::String(REDACTED.into());
+                    } else {
+                        walk(v);
+                    }
+                }
+            }
+            toml::Value::Array(a) => a.iter_mut().for_each(walk),
+            _ => {}
+        }
+    }
+    match toml::from_str::<toml::Value>(text) {
+        Ok(mut v) => {
+            walk(&mut v);
+            toml::to_string(&v).unwrap_or_default()
+        }
+        // Only validated configs are stored; an unreadable one is not kept at all.
+        Err(_) => String::new(),
+    }
 }
 
 /// `text` with every registered secret replaced by [`REDACTED`].

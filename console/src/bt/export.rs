@@ -4,7 +4,7 @@
 
 use super::engine::{Category, NodeInfo, Status};
 use super::render::{counter_text, label, Mark, Marks};
-use moa_plugin_api::diagnostics::printable;
+use crate::text::printable;
 use std::fmt::Write;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

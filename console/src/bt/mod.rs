@@ -2,7 +2,7 @@
 //! source spans, load-time validation, the tick engine, the horizon estimate and the
 //! text renderer. Nothing here knows about the TUI, tokio or plugins.
 //!
-//! May import: `input` (file limits). Never: anything else of the crate.
+//! May import: `input` (file limits), `text` (a leaf). Never: anything else of the crate.
 
 pub mod diagnostics;
 pub mod dry_run;
@@ -37,4 +37,18 @@ pub fn load_file(path: &std::path::Path) -> Result<Document, ReadError> {
     let mut doc = parse_document(&text, &path.display().to_string())?;
     include::resolve(&mut doc, path)?;
     Ok(doc)
+}
+
+/// The node table of a tree version (as the engine numbers it, so execution
+/// events' uids match), for views of a tree before it runs.
+pub fn tree_nodes(xml: &str, file: &str) -> Result<Vec<crate::bt::engine::NodeInfo>, String> {
+    let doc = crate::bt::parse_document(xml, file).map_err(|e| e.to_string())?;
+    let mut factory = crate::bt::dry_run::ScriptedFactory::default();
+    let (tree, _) = crate::bt::engine::build_tree(
+        &doc,
+        &mut factory,
+        crate::bt::engine::BuildOptions::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(tree.infos().to_vec())
 }

@@ -465,7 +465,7 @@ fn split_id(attrs: Vec<Attr>, fallback: Span) -> (Option<String>, Span, Vec<Attr
 
 /// Whether `c` may not stand in a name: what a terminal would act on.
 fn unsafe_in_name(c: char) -> bool {
-    moa_plugin_api::diagnostics::is_unsafe_char(c)
+    crate::text::is_unsafe_char(c)
 }
 
 #[cfg(test)]

@@ -2,7 +2,6 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use moa_console::bt::diagnostics::did_you_mean;
 use moa_console::bt::dry_run::{parse_behave, Script, ScriptedFactory};
 use moa_console::bt::engine::{
     build_tree, BuildError, BuildOptions, Event, ManualClock, NodeEvent, Status, Tree,
@@ -16,6 +15,7 @@ use moa_console::bt::{self as btlib, Document};
 use moa_console::exec::{ExecEvent, Stamped};
 use moa_console::session::event::{DryRunEvent, DryRunLine};
 use moa_console::session::Event as SessionEvent;
+use moa_console::text::did_you_mean;
 use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -228,10 +228,8 @@ pub fn parse(text: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
             id => match v.step_actions().find(|a| a.id == id) {
                 Some(a) => parse_action(line, a, &words[1..])?,
                 None => {
-                    let hint = crate::bt::diagnostics::did_you_mean(
-                        id,
-                        v.step_actions().map(|a| a.id.as_str()),
-                    );
+                    let hint =
+                        crate::text::did_you_mean(id, v.step_actions().map(|a| a.id.as_str()));
                     return Err(bad(format!(
                         "'{id}' is not a step action of the vocabulary{hint}"
                     )));

@@ -111,8 +111,7 @@ impl Vocabulary {
             for (what, c) in [("verify", &a.verify), ("precondition", &a.precondition)] {
                 if let Some(c) = c {
                     if !self.has_condition(c) {
-                        let hint =
-                            crate::bt::diagnostics::did_you_mean(c, conditions.iter().copied());
+                        let hint = crate::text::did_you_mean(c, conditions.iter().copied());
                         out.push(format!(
                             "vocabulary.actions.{}.{what}: '{c}' is not in [vocabulary.conditions]{hint}",
                             a.id

@@ -163,7 +163,7 @@ impl ExecSettings {
 
 /// `what 'name' is not defined (the defined ones), did you mean …?`
 pub fn unknown(what: &str, name: &str, known: Vec<&str>) -> Invalid {
-    let hint = crate::bt::diagnostics::did_you_mean(name, known.iter().copied());
+    let hint = crate::text::did_you_mean(name, known.iter().copied());
     let list = if known.is_empty() {
         "none is defined".to_string()
     } else {

@@ -193,10 +193,7 @@ impl LlmService for Router {
         let provider = self.providers.get(model).ok_or_else(|| {
             LlmError::Config(format!(
                 "no model '{model}' in the config{}",
-                crate::bt::diagnostics::did_you_mean(
-                    model,
-                    self.providers.keys().map(String::as_str)
-                )
+                crate::text::did_you_mean(model, self.providers.keys().map(String::as_str))
             ))
         })?;
         let purpose = request.purpose.as_deref().unwrap_or_default();

@@ -559,7 +559,7 @@ impl Registry {
                     .map(|f| format!(" ({}: {})", f.path.display(), f.reason))
             };
             let hint = failed.or_else(dir_failed).unwrap_or_else(|| {
-                crate::bt::diagnostics::did_you_mean(
+                crate::text::did_you_mean(
                     name,
                     self.plugins.iter().map(|p| p.manifest.name.as_str()),
                 )

@@ -2,15 +2,13 @@
 //! checks, the services the console offers them, and the worker threads every
 //! call goes through (a plugin that does not answer in time is abandoned).
 //!
-//! May import: `bt`, `llm`, `dialogue` (to serve experts). Never: `exec`,
-//! `session`, `ui`.
+//! May import: `bt`, `llm`. Never: `dialogue` (the session adapts the
+//! plugins' experts to it), `exec`, `session`, `ui`.
 
-mod experts;
 mod host_services;
 mod loader;
 mod worker;
 
-pub use experts::PluginExperts;
 pub use host_services::{ConsoleHost, PluginEvent, PluginEvents, MAX_PLUGIN_TEXT};
 pub use loader::{
     load_dirs, load_dirs_pinned, read_manifest, sha256_hex, summarize_layout_report, InstanceError,

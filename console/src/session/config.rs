@@ -365,57 +365,6 @@ fn names_printable(v: &toml::Value, path: &str) -> Result<(), String> {
     Ok(())
 }
 
-/// Whether a config key names a secret (`api_key`, `token`, `password`, …); a
-/// key ending in `_env` names an environment variable and is kept.
-pub fn is_secret_key(key: &str) -> bool {
-    let k = key.to_ascii_lowercase();
-    if k.ends_with("_env") {
-        return false;
-    }
-    k == "key"
-        || k.ends_with("_key")
-        || [
-            "apikey",
-            "api_key",
-            "secret",
-            "password",
-            "passwd",
-            "token",
-            "bearer",
-            "credential",
-        ]
-        .iter()
-        .any(|s| k.contains(s))
-}
-
-/// The config text as the store keeps it: every value under a secret-like key,
-/// at any depth, replaced by "<redacted>" (comments and layout are not kept).
-pub fn redacted(text: &str) -> String {
-    fn walk(v: &mut toml::Value) {
-        match v {
-            toml::Value::Table(t) => {
-                for (k, v) in t.iter_mut() {
-                    if is_secret_key(k) {
-                        *v = toml::Value::String("<redacted>".into());
-                    } else {
-                        walk(v);
-                    }
-                }
-            }
-            toml::Value::Array(a) => a.iter_mut().for_each(walk),
-            _ => {}
-        }
-    }
-    match toml::from_str::<toml::Value>(text) {
-        Ok(mut v) => {
-            walk(&mut v);
-            toml::to_string(&v).unwrap_or_default()
-        }
-        // Only validated configs are stored; an unreadable one is not kept at all.
-        Err(_) => String::new(),
-    }
-}
-
 impl SessionConfig {
     /// Where the file was read from (paths in it are relative to its folder).
     pub fn file(&self) -> &str {

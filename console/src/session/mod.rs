@@ -15,6 +15,7 @@ pub mod bus;
 pub mod config;
 pub mod event;
 mod execution;
+mod experts;
 pub mod kept;
 pub mod lock;
 pub mod operators;
@@ -50,18 +51,4 @@ pub fn kept_options(config: &SessionConfig, id: &str) -> Result<Option<KeptOptio
     serde_json::from_str(&json)
         .map(Some)
         .map_err(|e| format!("{}: session {id}'s kept run options: {e}", path.display()))
-}
-
-/// The node table of a tree version (as the engine numbers it, so execution
-/// events' uids match), for views of a tree before it runs.
-pub fn tree_nodes(xml: &str, file: &str) -> Result<Vec<crate::bt::engine::NodeInfo>, String> {
-    let doc = crate::bt::parse_document(xml, file).map_err(|e| e.to_string())?;
-    let mut factory = crate::bt::dry_run::ScriptedFactory::default();
-    let (tree, _) = crate::bt::engine::build_tree(
-        &doc,
-        &mut factory,
-        crate::bt::engine::BuildOptions::default(),
-    )
-    .map_err(|e| e.to_string())?;
-    Ok(tree.infos().to_vec())
 }

@@ -224,7 +224,7 @@ impl Runner {
                 let store = self.open_store()?;
                 let id = store.create_session(
                     instruction,
-                    &super::config::redacted(&self.options.config_text),
+                    &crate::secrets::redact_config(&self.options.config_text),
                 )?;
                 (Some((store, id, instruction.clone())), Vec::new())
             }
@@ -242,7 +242,7 @@ impl Runner {
                 let s = store.session(id)?;
                 let new = store.create_session(
                     &s.instruction,
-                    &super::config::redacted(&self.options.config_text),
+                    &crate::secrets::redact_config(&self.options.config_text),
                 )?;
                 self.replaying = Some(id.clone());
                 (Some((store, new, s.instruction)), Vec::new())

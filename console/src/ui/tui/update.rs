@@ -290,7 +290,7 @@ fn changed(
 }
 
 fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
-    match crate::session::tree_nodes(xml, file) {
+    match crate::bt::tree_nodes(xml, file) {
         Ok(nodes) => {
             let before = app
                 .tree

@@ -1,8 +1,9 @@
-//! The cascade's experts as plugin instances, each called on its worker thread.
+//! The cascade's experts as plugin instances, each called on its worker thread:
+//! the dialogue's `Experts` port over the plugins' workers.
 
-use super::Worker;
 use crate::dialogue::run::Experts;
 use crate::dialogue::Question;
+use crate::plugins::Worker;
 use moa_plugin_api::abi_stable::std_types::{RResult, RVec};
 use moa_plugin_api::{ExpertBox, ExpertRequest};
 use std::time::Duration;

@@ -1,0 +1,121 @@
+//! Operators without a screen: an answers file, JSON lines on stdin, and a
+//! recorded session's answers (replay). Each also gives its word on the tree
+//! before it runs, and on restarting an execution that was interrupted.
+
+use crate::dialogue::run::{Decision, Operator};
+
+mod file;
+mod recorded;
+mod stdin;
+
+pub use file::{AnswersFile, FileOperator, RecoveryAnswers, RecoveryWord, RunAnswers};
+pub use recorded::RecordedOperator;
+pub use stdin::{StdinOperator, MAX_LINE_BYTES};
+
+/// What the operator is asked before the robot moves.
+#[derive(Debug, Clone)]
+pub struct TreeReview {
+    pub version: u32,
+    pub path: String,
+    /// End-to-end estimate, when success rates are known.
+    pub estimate: Option<f64>,
+    /// The estimate is below `exec.min_estimate`: accepting means running anyway.
+    pub below_estimate: bool,
+}
+
+/// What the operator is shown when a recovery round proposes a repair.
+#[derive(Debug, Clone)]
+pub struct RepairReview {
+    pub round: u32,
+    /// What failed, how often, why (one line).
+    pub failure: String,
+    /// The failed step's path in the running tree.
+    pub path: String,
+    /// The failed step's subtree and its proposed replacement, as XML lines.
+    pub old: Vec<String>,
+    pub new: Vec<String>,
+    /// Horizon estimates of the running tree and of the repaired one.
+    pub estimate_old: Option<f64>,
+    pub estimate_new: Option<f64>,
+    /// The repaired tree's version and file.
+    pub version: u32,
+    pub tree: String,
+}
+
+/// The operator's word on a repair.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RepairChoice {
+    /// Swap it in and go on.
+    Keep,
+    /// Another round, with this note for the planner.
+    Note(String),
+    /// Stop the run.
+    Stop,
+}
+
+/// A run of the session that did not end (stopped, or the process ended), as
+/// the operator is asked about it when the session is resumed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoppedRun {
+    pub session: String,
+    /// What was done, one line ("stopped at 10.8 s in PutOneStrawberryInBlender,
+    /// cycle 2 of 2; verified so far: IsStrawberryInBlender ×1").
+    pub summary: String,
+    /// Why it cannot go on from where it stopped (only a restart can run it).
+    pub cannot_continue: Option<String>,
+    /// The tree it ran: its version, XML and file.
+    pub tree: Option<(u32, String, String)>,
+}
+
+/// The operator's word on a run that did not end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResumeChoice {
+    /// Go on from where it stopped: finished steps stay done.
+    Continue,
+    /// Run the tree again from its first step.
+    Restart,
+    /// Neither: the session stays as it is, resumable.
+    Leave,
+}
+
+impl ResumeChoice {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ResumeChoice::Continue => "continue",
+            ResumeChoice::Restart => "restart",
+            ResumeChoice::Leave => "leave",
+        }
+    }
+}
+
+/// The operator of a whole session (`run`): the dialogue's operator, plus its
+/// word on the tree, on re-running an interrupted execution and on a repair.
+pub trait SessionOperator: Operator {
+    fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String>;
+    /// A run of the session did not end: go on from its stop, run it again
+    /// from the first step, or leave it?
+    fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String>;
+    /// Whether this operator gives a word on repairs (an answers file
+    /// without `[recovery]` does not: the staff fallback runs).
+    fn decides_repairs(&self) -> bool {
+        true
+    }
+    /// A recovery round's repair: keep it, another round with a note, or stop.
+    fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String>;
+}
+
+pub fn decision(s: &str) -> Result<Decision, String> {
+    match s.trim() {
+        "accept" => Ok(Decision::Accept),
+        "reject" => Ok(Decision::Reject),
+        other => match other.strip_prefix("edit:") {
+            Some(t) => Ok(Decision::Edit(t.trim().to_string())),
+            None => Err(format!(
+                "proxy decision `{other}`: use accept, reject or \"edit: new text\""
+            )),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,243 @@
+//! Recovery rounds: when a step of the running tree fails for good, the
+//! planner proposes a replacement for that step from the failure's context,
+//! the proposal goes through the same validation, questions, expert cascade
+//! and operator as planning (a round of turns of its own, with ρ), the
+//! operator keeps it, asks for another round with a note, or stops, and the
+//! executor swaps it in where the run stood.
+
+use super::event::SessionEvent;
+use super::operators::SessionOperator;
+use super::services::Services;
+use crate::bt::engine::{build_tree, BuildOptions};
+use crate::bt::Document;
+use crate::exec::recovery::{FailureContext, Recovery, RecoveryDecision};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+mod auto;
+mod propose;
+mod round_operator;
+
+pub use auto::auto_refusal;
+
+/// `[recovery] mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RecoveryMode {
+    /// The planner proposes, the operator decides.
+    #[default]
+    Ask,
+    /// The planner's repair is taken when it validates and its estimate
+    /// passes; the operator is told.
+    Auto,
+    /// No repair: the staff fallback runs (the paper's behaviour).
+    Off,
+}
+
+/// `[recovery]` of a session file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecoverySettings {
+    pub mode: RecoveryMode,
+    /// Repairs per run.
+    pub max_repairs: u32,
+    /// Repairs per failing action in a run.
+    pub max_per_node: u32,
+    /// Seconds the round may take (the planner's repair, its questions and
+    /// the experts' answers; the operator's own time not counted); over it,
+    /// the repair is not offered.
+    pub budget_s: f64,
+    /// Send the camera frames the checkers judged the last attempt on with
+    /// the repair prompt (JPEG), for a planner model that reads images.
+    pub images: bool,
+}
+
+impl Default for RecoverySettings {
+    fn default() -> Self {
+        RecoverySettings {
+            mode: RecoveryMode::Ask,
+            max_repairs: 2,
+            max_per_node: 1,
+            budget_s: 300.0,
+            images: false,
+        }
+    }
+}
+
+/// Bounds of `[recovery]`'s numbers: a run is not a planning session.
+const MAX_REPAIRS: u32 = 20;
+const BUDGET_S: std::ops::RangeInclusive<f64> = 1.0..=3600.0;
+/// Camera frames a repair prompt carries at most (a robot's cameras, before
+/// and after), so a plugin's many frames do not make the request huge.
+const MAX_IMAGES: usize = 8;
+/// Rounds an operator may ask for with a note on one failure.
+const MAX_NOTES: u32 = 3;
+/// A recovery round's turns are numbered from this times the round, apart
+/// from the planning's (which stay far below it).
+pub const ROUND_TURNS: u32 = 1000;
+
+impl RecoverySettings {
+    pub fn check(&self) -> Result<(), String> {
+        if self.max_repairs > MAX_REPAIRS || self.max_per_node > MAX_REPAIRS {
+            return Err(format!(
+                "[recovery] max_repairs and max_per_node: at most {MAX_REPAIRS} (got {} and {})",
+                self.max_repairs, self.max_per_node
+            ));
+        }
+        if !BUDGET_S.contains(&self.budget_s) {
+            return Err(format!(
+                "[recovery] budget_s: {} is not in [{}, {}] seconds",
+                crate::text::number(self.budget_s),
+                BUDGET_S.start(),
+                BUDGET_S.end()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A recovery for one execution of a session: the runner's planner, experts
+/// and store, and the session's operator.
+pub(super) struct SessionRecovery<'r> {
+    pub svc: &'r Services,
+    pub operator: &'r mut dyn SessionOperator,
+    pub settings: RecoverySettings,
+    /// The running tree as a document (the last repair's once one was kept).
+    pub doc: Document,
+    /// Recovery rounds of the session before this run's.
+    pub rounds_before: u32,
+    pub repairs: u32,
+    pub per_node: BTreeMap<String, u32>,
+    pending: Option<FailureContext>,
+    /// The outcome record the estimate's rates may come from.
+    record: Option<std::path::PathBuf>,
+}
+
+impl<'r> SessionRecovery<'r> {
+    pub fn new(
+        svc: &'r Services,
+        operator: &'r mut dyn SessionOperator,
+        doc: Document,
+        rounds_before: u32,
+        record: Option<std::path::PathBuf>,
+    ) -> Self {
+        SessionRecovery {
+            svc,
+            operator,
+            settings: svc.config.recovery.clone(),
+            doc,
+            rounds_before,
+            repairs: 0,
+            per_node: BTreeMap::new(),
+            pending: None,
+            record,
+        }
+    }
+
+    /// Rounds this run began (kept or not).
+    pub fn rounds(&self) -> u32 {
+        self.repairs
+    }
+
+    fn warn(&self, message: String) {
+        tracing::info!("recovery: {message}");
+        self.svc.bus.emit(super::Event::warning(None, message));
+    }
+
+    fn decided(&self, round: u32, decision: &str, version: u32, by: &str, why: Option<String>) {
+        let event = SessionEvent::RecoveryDecided {
+            round,
+            decision: decision.to_string(),
+            version,
+            by: by.to_string(),
+            why,
+        };
+        if let Err(e) = self.svc.durable(event) {
+            tracing::error!("recovery: {e}");
+        }
+    }
+
+    /// The whole round: proposal, questions, the operator's word.
+    fn round(&mut self, failure: FailureContext) -> RecoveryDecision {
+        // Counted from 0; `begin` has counted this run's round already.
+        let round = self.rounds_before + self.repairs.saturating_sub(1);
+        match self.propose(round, &failure) {
+            Ok(d) => d,
+            // Stopped meanwhile: the run stops, as the operator asked.
+            Err(_) if self.svc.cancel.is_cancelled() => {
+                let why = "the session was stopped during the round".to_string();
+                self.decided(round, "stop", 0, "operator", Some(why));
+                RecoveryDecision::Stop
+            }
+            Err(why) => {
+                // The reason is said once, in RECOVERY_DECIDED.
+                self.decided(round, "declined", 0, "console", Some(why));
+                RecoveryDecision::Decline {
+                    why: "no repair was kept".into(),
+                }
+            }
+        }
+    }
+}
+
+impl Recovery for SessionRecovery<'_> {
+    fn begin(&mut self, failure: &FailureContext, _tree_file: &str) -> bool {
+        if self.settings.mode == RecoveryMode::Off {
+            return false;
+        }
+        let next = self.rounds_before + self.repairs;
+        if self.settings.mode == RecoveryMode::Ask
+            && !self.operator.decides_repairs()
+            && self.svc.recorded_repair_words(next).is_empty()
+        {
+            self.warn(format!(
+                "{}: no repair is asked for (the answers file has no [recovery] decision): the staff fallback runs",
+                failure.summary()
+            ));
+            return false;
+        }
+        if self.repairs >= self.settings.max_repairs {
+            self.warn(format!(
+                "{}: no repair (recovery.max_repairs = {} this run): the staff fallback runs",
+                failure.summary(),
+                self.settings.max_repairs
+            ));
+            return false;
+        }
+        let node = failure
+            .failed_action
+            .clone()
+            .unwrap_or_else(|| failure.path.clone());
+        let done = self.per_node.get(&node).copied().unwrap_or(0);
+        if done >= self.settings.max_per_node {
+            self.warn(format!(
+                "{}: no repair ({node} was repaired {done} time{} already, recovery.max_per_node = {}): the staff fallback runs",
+                failure.summary(),
+                if done == 1 { "" } else { "s" },
+                self.settings.max_per_node
+            ));
+            return false;
+        }
+        *self.per_node.entry(node).or_default() += 1;
+        self.repairs += 1;
+        self.pending = Some(failure.clone());
+        true
+    }
+
+    fn poll(&mut self, _wait: Duration) -> Option<RecoveryDecision> {
+        let failure = self.pending.take()?;
+        Some(self.round(failure))
+    }
+}
+
+/// Builds `doc` with inert leaves, for its horizon estimate.
+pub(super) fn inert_tree(doc: &Document) -> Option<crate::bt::engine::Tree> {
+    let mut f = crate::bt::dry_run::ScriptedFactory::new(Vec::new());
+    build_tree(doc, &mut f, BuildOptions::default())
+        .ok()
+        .map(|(t, _)| t)
+}
+
+#[cfg(test)]
+mod tests;

@@ -5,35 +5,10 @@
 
 use super::events::{DialogueEvent, Dropped};
 use super::journal::Journal;
+use super::ports::{DialogueError, Experts};
 use super::process;
-use super::questions::Question;
-use super::run::{DialogueError, Experts};
+use super::questions::{Answered, By, Question};
 use crate::cancel::CancelToken;
-use serde::{Deserialize, Serialize};
-
-/// Who answered a question.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum By {
-    Agent(String),
-    Operator,
-}
-
-impl By {
-    pub fn as_str(&self) -> &str {
-        match self {
-            By::Agent(a) => a,
-            By::Operator => "operator",
-        }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Answered {
-    pub question: Question,
-    pub by: By,
-    pub text: String,
-}
 
 /// What was thrown away from one reply, for the log and warning events.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

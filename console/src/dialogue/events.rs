@@ -2,8 +2,7 @@
 //! share of the residual, proxy answers before and after confirmation, the
 //! operator's answers, and each turn's ρ. The session store is fed from these.
 
-use super::cascade::{Answered, By};
-use super::questions::{Allowed, Question};
+use super::questions::{Allowed, Answered, By, Question};
 use serde::{Deserialize, Serialize};
 
 /// Where an answer stands.

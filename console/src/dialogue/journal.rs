@@ -3,9 +3,8 @@
 //! asks nothing twice. The session layer backs it with SQLite; `MemoryJournal`
 //! keeps it in memory (tests, replays).
 
-use super::cascade::Answered;
 use super::events::{AnswerStatus, DialogueEvent};
-use super::questions::Question;
+use super::questions::{Answered, Question};
 
 pub trait Journal {
     /// Records `event`; returns once it is durable (an error stops the dialogue).

@@ -5,10 +5,12 @@
 //! May import: `bt`, `llm`, `metrics`, `cancel`. Never: `plugins`, `exec`,
 //! `session`, `ui` (experts reach it through the `Expert` trait).
 
+pub mod answers;
 pub mod cascade;
 pub mod events;
 pub mod journal;
 pub mod planner;
+pub mod ports;
 pub mod process;
 pub mod prompts;
 pub mod questions;
@@ -19,7 +21,8 @@ mod steps_planner;
 mod tests;
 pub mod vocabulary;
 
-pub use cascade::{apply_reply, proxy_ratio, Answered, By, ReplyNotes};
+pub use cascade::{apply_reply, proxy_ratio, ReplyNotes};
 pub use events::{AnswerStatus, DialogueEvent};
 pub use journal::{Journal, MemoryJournal};
-pub use questions::{parse_questions, Question};
+pub use ports::{Decision, DialogueError, Experts, Operator};
+pub use questions::{parse_questions, Answered, By, Question};

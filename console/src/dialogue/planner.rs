@@ -3,9 +3,8 @@
 //! with the validator's errors for a bounded number of repairs.
 
 use super::prompts::{PromptError, Prompts};
-use super::questions::{parse_questions, Question};
+use super::questions::{parse_questions, Answered, Question};
 pub use super::vocabulary::{Entry, Vocabulary};
-use super::Answered;
 use crate::bt::validate;
 use crate::llm::{LlmError, LlmService, Request};
 use minijinja::context;

@@ -1,6 +1,7 @@
 //! Clarification questions, labelled Q1..Qn as the planner's AnalyzeUncertainty
-//! step lists them.
+//! step lists them, and their answers (who gave them, what they may be).
 
+use super::answers;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -21,6 +22,30 @@ impl Question {
             allowed: None,
         }
     }
+}
+
+/// Who answered a question.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum By {
+    Agent(String),
+    Operator,
+}
+
+impl By {
+    pub fn as_str(&self) -> &str {
+        match self {
+            By::Agent(a) => a,
+            By::Operator => "operator",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Answered {
+    pub question: Question,
+    pub by: By,
+    pub text: String,
 }
 
 /// The answers a question admits: one of the vocabulary's words, or a whole
@@ -59,7 +84,7 @@ impl Allowed {
     pub fn check(&self, answer: &str) -> Result<(), String> {
         let (min, max, what) = match self {
             Allowed::Choice { choices } => {
-                return if choices.iter().any(|c| super::steps::names(answer, c)) {
+                return if choices.iter().any(|c| answers::names(answer, c)) {
                     Ok(())
                 } else {
                     Err(format!("the answer names none of {}", choices.join(", ")))
@@ -69,7 +94,7 @@ impl Allowed {
             Allowed::Seconds { max } => (1, *max, "a number of seconds"),
             Allowed::Number { min, max } => (*min, *max, "a number"),
         };
-        let numbers = super::steps::numbers_named(answer);
+        let numbers = answers::numbers_named(answer);
         if numbers.is_empty() {
             return Err(format!(
                 "the answer names no number; give {what} from {min} to {max}"

@@ -3,60 +3,13 @@
 //! question and answer is recorded in the journal before anything uses it, and
 //! answers already recorded are reused, so a resumed session asks nothing twice.
 
-use super::cascade::{proxy_ratio, Answered, By, Cascade};
+use super::cascade::{proxy_ratio, Cascade};
 use super::events::{AnswerStatus, Asked, DialogueEvent, ProxyAnswer};
 use super::journal::Journal;
 use super::planner::{Planner, PlannerError};
-use super::questions::Question;
+pub use super::ports::{Decision, DialogueError, Experts, Operator};
+use super::questions::{Answered, By, Question};
 use crate::cancel::CancelToken;
-
-/// The operator's word on one proxy answer.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Decision {
-    Accept,
-    Edit(String),
-    /// The question goes to the operator instead.
-    Reject,
-}
-
-pub trait Operator {
-    /// The operator's answer, or None when none can be had now (headless without one).
-    fn answer(&mut self, turn: u32, question: &Question) -> Result<Option<String>, String>;
-    /// All questions of a turn at once (a console shows them together); one
-    /// answer or None per question, in order. Scripts answer one by one.
-    fn answer_batch(
-        &mut self,
-        turn: u32,
-        questions: &[Question],
-    ) -> Result<Vec<Option<String>>, String> {
-        questions.iter().map(|q| self.answer(turn, q)).collect()
-    }
-    /// As `answer_batch`, for an operator who answers one question after another
-    /// (a console): `commit(k, text)` records the answer to `questions[k]` the
-    /// moment it is given, so a crash loses at most the one being typed.
-    fn answer_batch_live(
-        &mut self,
-        turn: u32,
-        questions: &[Question],
-        commit: &mut dyn FnMut(usize, &str) -> Result<(), String>,
-    ) -> Result<Vec<Option<String>>, String> {
-        let _ = commit;
-        self.answer_batch(turn, questions)
-    }
-    /// The planner has no more questions: the operator's note to ask it for
-    /// another round ("the kiwi is out; use two bananas"), or None to keep the tree.
-    fn review_tree(&mut self, turn: u32, tree: &str) -> Result<Option<String>, String> {
-        let _ = (turn, tree);
-        Ok(None)
-    }
-    /// Whether `review_tree` asks someone (the operator console): then their
-    /// word to keep the tree is recorded too, and a resume does not ask again.
-    fn reviews_trees(&self) -> bool {
-        false
-    }
-    /// One decision per proxy answer, in order.
-    fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String>;
-}
 
 /// The question an operator's request for another round answers.
 pub const REVISE: &str = "What should change in the tree?";
@@ -64,13 +17,6 @@ pub const REVISE: &str = "What should change in the tree?";
 pub const REVISE_LABEL: &str = "R1";
 /// Rounds the operator may ask for with a note in one session.
 pub const MAX_REVISIONS: u32 = 20;
-
-/// The experts in cascade order.
-pub trait Experts {
-    fn names(&self) -> Vec<String>;
-    /// Expert `k`'s #Process reply to `residual`.
-    fn ask(&mut self, k: usize, residual: &[Question], context: &str) -> Result<String, String>;
-}
 
 #[derive(Debug, Clone, Copy)]
 pub struct Limits {
@@ -93,19 +39,6 @@ pub enum Outcome {
         rho: Option<f64>,
         turns: u32,
     },
-}
-
-#[derive(Debug, thiserror::Error)]
-pub enum DialogueError {
-    #[error(transparent)]
-    Planner(#[from] PlannerError),
-    /// The journal could not record (its message names the store).
-    #[error("{0}")]
-    Journal(String),
-    #[error("operator: {0}")]
-    Operator(String),
-    #[error("stopped by the operator; resume the session to go on")]
-    Cancelled,
 }
 
 pub struct Dialogue<'a> {

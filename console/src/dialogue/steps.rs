@@ -6,6 +6,7 @@
 //! staff action). A compiled tree reads back into its steps, so a resumed session
 //! or an update starts from the recorded tree.
 
+use super::answers::{choice_of, count_value, mentioned, names, numbers_in, NUMBER_WORDS};
 use super::questions::Allowed;
 use super::vocabulary::{Entry, PortValues, Vocabulary};
 use crate::bt::model::{ExplicitTag, Node, NodeForm};
@@ -762,24 +763,6 @@ pub fn apply(
     Ok(())
 }
 
-/// Counts as words, by value (index 0 is "no").
-pub const NUMBER_WORDS: [&str; 13] = [
-    "no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven",
-    "twelve",
-];
-
-/// A count a model wrote under `value_grammar`: digits, or a number word.
-pub fn count_value(s: &str) -> Option<u32> {
-    let t = s.trim().to_ascii_lowercase();
-    match t.as_str() {
-        "none" | "zero" => Some(0),
-        _ => match t.parse::<u32>() {
-            Ok(n) => Some(n),
-            Err(_) => NUMBER_WORDS.iter().position(|w| *w == t).map(|n| n as u32),
-        },
-    }
-}
-
 /// The words a port parameter takes, when it is a choice.
 pub fn choices(steps: &[Step], c: &Candidate, v: &Vocabulary) -> Option<Vec<String>> {
     let step = match &c.target {
@@ -922,36 +905,9 @@ pub fn apply_values(steps: &mut Vec<Step>, mut edits: Vec<(&Candidate, String)>,
     }
 }
 
-/// The numbers an answer names (digits or number words), in order.
-pub fn numbers_named(answer: &str) -> Vec<u32> {
-    answer
-        .split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|w| !w.is_empty())
-        .filter_map(count_value)
-        .collect()
-}
-
-/// Whether `answer` names the word `choice`, either written with a space for
-/// its `_` ("Lime juice") or as it is (`lime_juice`, picked from the choices).
-pub fn names(answer: &str, choice: &str) -> bool {
-    mentioned(&answer.replace('_', " "), choice).is_some()
-}
-
 /// The counts an answer's text names, as written ("Two", "3", "no"), each once.
 pub fn counts_in(answer: &str) -> Vec<String> {
     numbers_in(answer, MAX_COUNT)
-}
-
-/// The numbers up to `max` an answer's text names, as written, each once.
-fn numbers_in(answer: &str, max: u32) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for w in answer.split(|c: char| !c.is_ascii_alphanumeric()) {
-        let known = count_value(w).is_some_and(|n| n <= max);
-        if !w.is_empty() && known && !out.iter().any(|o| o == w) {
-            out.push(w.to_string());
-        }
-    }
-    out
 }
 
 /// The grammar of one parameter's value given `answer` (what the model may
@@ -1013,34 +969,6 @@ pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) ->
             }
         }
     }
-}
-
-/// Where `answer` names the word `choice` (its `_` read as a space), as a whole
-/// word, ignoring case.
-fn mentioned(answer: &str, choice: &str) -> Option<usize> {
-    let text = answer.to_ascii_lowercase();
-    let phrase = choice.to_ascii_lowercase().replace('_', " ");
-    let bytes = text.as_bytes();
-    let boundary = |i: usize| i >= bytes.len() || !bytes[i].is_ascii_alphanumeric();
-    let mut from = 0;
-    while let Some(k) = text[from..].find(&phrase) {
-        let at = from + k;
-        let end = at + phrase.len();
-        if (at == 0 || boundary(at - 1)) && boundary(end) {
-            return Some(at);
-        }
-        from = at + 1;
-    }
-    None
-}
-
-/// The choice a value written as `surface` stands for ("Lime juice" → lime_juice).
-pub fn choice_of<'c>(choices: &'c [String], surface: &str) -> Option<&'c str> {
-    let norm = |x: &str| x.trim().to_ascii_lowercase().replace('_', " ");
-    choices
-        .iter()
-        .find(|c| norm(c) == norm(surface))
-        .map(String::as_str)
 }
 
 #[cfg(test)]

@@ -8,9 +8,8 @@
 //! that brings its unmet precondition about, or replaced by the first other
 //! step the model chooses among the closest ones.
 
-use super::cascade::Answered;
 use super::planner::{check_tree, Failure, Planner, PlannerError, Scope};
-use super::questions::Question;
+use super::questions::{Answered, Question};
 use super::steps::{self, Candidate, Param, Step, Target};
 use super::vocabulary::Entry;
 use crate::bt::model::Node;

@@ -5,8 +5,9 @@
 use super::events::{AnswerStatus, DialogueEvent};
 use super::journal::{Journal, MemoryJournal};
 use super::planner::{Entry, Planner, Vocabulary};
+use super::ports::{Decision, DialogueError, Experts, Operator};
 use super::prompts::Prompts;
-use super::run::{Decision, Dialogue, DialogueError, Experts, Limits, Operator, Outcome};
+use super::run::{Dialogue, Limits, Outcome};
 use super::{Answered, Question};
 use crate::cancel::CancelToken;
 use crate::llm::{LlmError, LlmService, Reply, Request};

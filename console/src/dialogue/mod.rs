@@ -9,6 +9,7 @@ pub mod answers;
 pub mod cascade;
 pub mod events;
 pub mod journal;
+mod lark;
 pub mod planner;
 pub mod ports;
 pub mod process;

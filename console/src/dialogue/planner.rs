@@ -2,6 +2,7 @@
 //! checked by the bt validator against the session's vocabulary and sent back
 //! with the validator's errors for a bounded number of repairs.
 
+use super::lark::lark_str;
 use super::prompts::{PromptError, Prompts};
 use super::questions::{parse_questions, Answered, Question};
 pub use super::vocabulary::{Entry, Vocabulary};
@@ -102,10 +103,6 @@ pub fn check_tree(xml: &str, vocabulary: &Vocabulary) -> Vec<String> {
 const GRAMMAR_DEPTH: usize = 4;
 const ROOT_WIDTH: usize = 5;
 const WIDTH: usize = 3;
-
-fn lark_str(s: &str) -> String {
-    format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
-}
 
 /// A Lark grammar of BT.CPP trees over the vocabulary, bounded in depth and width
 /// (unbounded, a small model nests forever). Enforced by the embedded model; the
@@ -400,6 +397,7 @@ impl Planner<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dialogue::lark::accepts;
 
     #[test]
     fn xml_comes_out_of_fences_or_prose() {
@@ -408,22 +406,6 @@ mod tests {
             extract_xml("tree: <root a=\"1\"></root> ok"),
             "<root a=\"1\"></root>"
         );
-    }
-
-    /// Feeds `text` byte by byte (a one-byte-per-token vocabulary) through `grammar`.
-    fn accepts(grammar: &str, text: &str) -> bool {
-        let env = toktrie::ApproximateTokEnv::single_byte_env();
-        let factory = llguidance::ParserFactory::new_simple(&env).unwrap();
-        let parser =
-            factory.create_parser(llguidance::api::TopLevelGrammar::from_lark(grammar.into()));
-        let mut m = llguidance::Matcher::new(parser);
-        assert!(m.get_error().is_none(), "{:?}\n{grammar}", m.get_error());
-        for b in text.bytes() {
-            if m.consume_token(b as u32).is_err() {
-                return false;
-            }
-        }
-        m.is_accepting().unwrap_or(false)
     }
 
     fn vocab() -> Vocabulary {

@@ -7,6 +7,7 @@
 //! or an update starts from the recorded tree.
 
 use super::answers::{choice_of, count_value, mentioned, names, numbers_in, NUMBER_WORDS};
+use super::lark::lark_str;
 use super::questions::Allowed;
 use super::vocabulary::{Entry, PortValues, Vocabulary};
 use crate::bt::model::{ExplicitTag, Node, NodeForm};
@@ -48,14 +49,6 @@ pub enum StepsError {
     NotSteps { at: String, message: String },
     #[error("steps mode needs a staff action: add InformStaffProblem to [vocabulary.actions] or set planner.staff_action")]
     NoStaff,
-}
-
-pub(super) fn lark_str(s: &str) -> String {
-    let e = s
-        .replace('\\', "\\\\")
-        .replace('"', "\\\"")
-        .replace('\n', "\\n");
-    format!("\"{e}\"")
 }
 
 /// The numbered lines of `steps`, as the model writes them.

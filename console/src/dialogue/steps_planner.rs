@@ -8,6 +8,7 @@
 //! that brings its unmet precondition about, or replaced by the first other
 //! step the model chooses among the closest ones.
 
+use super::lark::lark_str;
 use super::planner::{check_tree, Failure, Planner, PlannerError, Scope};
 use super::questions::{Answered, Question};
 use super::steps::{self, Candidate, Param, Step, Target};
@@ -399,7 +400,7 @@ impl Planner<'_> {
         )?;
         let grammar = options
             .iter()
-            .map(|e| steps::lark_str(&e.id))
+            .map(|e| lark_str(&e.id))
             .chain(std::iter::once("\"none\"".to_string()))
             .collect::<Vec<_>>()
             .join(" | ");

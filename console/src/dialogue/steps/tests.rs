@@ -1,4 +1,5 @@
 use super::*;
+use crate::dialogue::lark::accepts;
 use crate::dialogue::vocabulary::Port;
 use proptest::prelude::*;
 
@@ -68,21 +69,6 @@ fn step(id: &str, count: Option<u32>) -> Step {
         count,
         ports: vec![],
     }
-}
-
-/// Feeds `text` byte by byte through `grammar`.
-fn accepts(grammar: &str, text: &str) -> bool {
-    let env = toktrie::ApproximateTokEnv::single_byte_env();
-    let factory = llguidance::ParserFactory::new_simple(&env).unwrap();
-    let parser = factory.create_parser(llguidance::api::TopLevelGrammar::from_lark(grammar.into()));
-    let mut m = llguidance::Matcher::new(parser);
-    assert!(m.get_error().is_none(), "{:?}\n{grammar}", m.get_error());
-    for b in text.bytes() {
-        if m.consume_token(b as u32).is_err() {
-            return false;
-        }
-    }
-    m.is_accepting().unwrap_or(false)
 }
 
 #[test]

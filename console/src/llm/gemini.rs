@@ -1,44 +1,18 @@
 //! Gemini's native API: `POST {base_url}/models/{model}:generateContent`, the key
 //! in the `x-goog-api-key` header (never in the URL, so it cannot reach a log).
 
-use super::http::{AttemptError, HttpJson};
-use super::{excerpt, LlmError, Part, Progress, Provider, Reply, Request, RetryPolicy, Role};
+use super::server::{Api, Server};
+use super::{excerpt, LlmError, Part, Request, Role};
 use serde_json::{json, Value};
-use std::time::{Duration, Instant};
 
-pub struct Gemini {
-    pub name: String,
-    pub base_url: String,
-    pub model: String,
-    pub temperature: Option<f64>,
-    pub max_tokens: Option<u32>,
-    pub api_key: Option<String>,
-    pub retry: RetryPolicy,
-    http: HttpJson,
-}
+/// A server of Gemini's native API.
+pub type Gemini = Server<GenerateContent>;
 
-impl Gemini {
-    pub fn new(
-        name: &str,
-        base_url: &str,
-        model: &str,
-        api_key: Option<String>,
-        timeout: Duration,
-    ) -> Result<Gemini, LlmError> {
-        let http = HttpJson::new(name, timeout)?;
-        Ok(Gemini {
-            name: name.into(),
-            base_url: base_url.trim_end_matches('/').into(),
-            model: model.into(),
-            temperature: None,
-            max_tokens: None,
-            api_key,
-            retry: RetryPolicy::default(),
-            http,
-        })
-    }
+/// The `generateContent` API.
+pub struct GenerateContent;
 
-    pub fn body(&self, req: &Request) -> Value {
+impl Api for GenerateContent {
+    fn body(server: &Gemini, req: &Request) -> Value {
         let parts = |m: &super::Message| -> Vec<Value> {
             m.parts
                 .iter()
@@ -70,10 +44,10 @@ impl Gemini {
             })
             .collect();
         let mut config = json!({});
-        if let Some(t) = req.temperature.or(self.temperature) {
+        if let Some(t) = req.temperature.or(server.temperature) {
             config["temperature"] = json!(t);
         }
-        if let Some(n) = req.max_tokens.or(self.max_tokens) {
+        if let Some(n) = req.max_tokens.or(server.max_tokens) {
             config["maxOutputTokens"] = json!(n);
         }
         if let Some(schema) = &req.json_schema {
@@ -87,12 +61,27 @@ impl Gemini {
         body
     }
 
-    fn attempt(&self, body: &Value) -> Result<(String, Value), AttemptError> {
-        let url = format!("{}/models/{}:generateContent", self.base_url, self.model);
-        let auth = self.api_key.as_ref().map(|k| ("x-goog-api-key", k.clone()));
-        let v = self.http.post(&url, auth, body)?;
-        let text = text_of(&self.name, &v).map_err(|e| (e, None))?;
-        Ok((text, v))
+    fn url(server: &Gemini) -> String {
+        format!(
+            "{}/models/{}:generateContent",
+            server.base_url, server.model
+        )
+    }
+
+    fn auth(key: &str) -> (&'static str, String) {
+        ("x-goog-api-key", key.to_string())
+    }
+
+    fn text(provider: &str, reply: &Value) -> Result<String, LlmError> {
+        text_of(provider, reply)
+    }
+
+    fn usage(v: &Value) -> (Option<&str>, Option<u64>, Option<u64>) {
+        (
+            v["modelVersion"].as_str(),
+            v["usageMetadata"]["promptTokenCount"].as_u64(),
+            v["usageMetadata"]["candidatesTokenCount"].as_u64(),
+        )
     }
 }
 
@@ -108,31 +97,4 @@ pub fn text_of(provider: &str, v: &Value) -> Result<String, LlmError> {
             ),
         })?;
     Ok(parts.iter().filter_map(|p| p["text"].as_str()).collect())
-}
-
-impl Provider for Gemini {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn complete_with(&self, req: &Request, progress: &Progress) -> Result<Reply, LlmError> {
-        let body = self.body(req);
-        let t0 = Instant::now();
-        let ((text, v), attempts) = self.retry.run(&self.name, |n| {
-            progress.set_attempt(n);
-            self.attempt(&body)
-        })?;
-        Ok(Reply {
-            text,
-            model: v["modelVersion"]
-                .as_str()
-                .unwrap_or(&self.model)
-                .to_string(),
-            prompt_tokens: v["usageMetadata"]["promptTokenCount"].as_u64(),
-            completion_tokens: v["usageMetadata"]["candidatesTokenCount"].as_u64(),
-            latency_ms: t0.elapsed().as_secs_f64() * 1e3,
-            attempts,
-            first_token_ms: None,
-        })
-    }
 }

@@ -14,15 +14,17 @@ mod progress;
 mod replay;
 mod retry;
 mod router;
+mod server;
 
 pub use config::{build_provider, ModelConfig, ProviderKind};
 pub use embedded::{set_thread_defaults, Embedded, DEFAULT_GGUF};
-pub use gemini::Gemini;
-pub use openai::OpenAi;
+pub use gemini::{Gemini, GenerateContent};
+pub use openai::{Chat, OpenAi};
 pub use progress::{CallView, InFlight, Progress};
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
 pub use router::{CallReport, CallStage, LlmService, Router};
+pub use server::{Api, Server};
 
 /// The readers of what a server sends, each a pure function (the fuzz targets
 /// call them on any bytes).

@@ -1,44 +1,18 @@
 //! OpenAI-compatible chat completions (`POST {base_url}/chat/completions`): OpenAI,
 //! vLLM, Ollama, llama.cpp's server, Gemini's OpenAI endpoint.
 
-use super::http::{AttemptError, HttpJson};
-use super::{excerpt, LlmError, Part, Progress, Provider, Reply, Request, RetryPolicy, Role};
+use super::server::{Api, Server};
+use super::{excerpt, LlmError, Part, Request, Role};
 use serde_json::{json, Value};
-use std::time::{Duration, Instant};
 
-pub struct OpenAi {
-    pub name: String,
-    pub base_url: String,
-    pub model: String,
-    pub temperature: Option<f64>,
-    pub max_tokens: Option<u32>,
-    pub api_key: Option<String>,
-    pub retry: RetryPolicy,
-    http: HttpJson,
-}
+/// An OpenAI-compatible server.
+pub type OpenAi = Server<Chat>;
 
-impl OpenAi {
-    pub fn new(
-        name: &str,
-        base_url: &str,
-        model: &str,
-        api_key: Option<String>,
-        timeout: Duration,
-    ) -> Result<OpenAi, LlmError> {
-        let http = HttpJson::new(name, timeout)?;
-        Ok(OpenAi {
-            name: name.into(),
-            base_url: base_url.trim_end_matches('/').into(),
-            model: model.into(),
-            temperature: None,
-            max_tokens: None,
-            api_key,
-            retry: RetryPolicy::default(),
-            http,
-        })
-    }
+/// The chat completions API.
+pub struct Chat;
 
-    pub fn body(&self, req: &Request) -> Value {
+impl Api for Chat {
+    fn body(server: &OpenAi, req: &Request) -> Value {
         let messages: Vec<Value> = req
             .messages
             .iter()
@@ -65,11 +39,11 @@ impl OpenAi {
                 json!({"role": role, "content": content})
             })
             .collect();
-        let mut body = json!({"model": self.model, "messages": messages});
-        if let Some(t) = req.temperature.or(self.temperature) {
+        let mut body = json!({"model": server.model, "messages": messages});
+        if let Some(t) = req.temperature.or(server.temperature) {
             body["temperature"] = json!(t);
         }
-        if let Some(n) = req.max_tokens.or(self.max_tokens) {
+        if let Some(n) = req.max_tokens.or(server.max_tokens) {
             body["max_tokens"] = json!(n);
         }
         if let Some(schema) = &req.json_schema {
@@ -81,15 +55,24 @@ impl OpenAi {
         body
     }
 
-    fn attempt(&self, body: &Value) -> Result<(String, Value), AttemptError> {
-        let url = format!("{}/chat/completions", self.base_url);
-        let auth = self
-            .api_key
-            .as_ref()
-            .map(|k| ("Authorization", format!("Bearer {k}")));
-        let v = self.http.post(&url, auth, body)?;
-        let content = content_of(&self.name, &v).map_err(|e| (e, None))?;
-        Ok((content, v))
+    fn url(server: &OpenAi) -> String {
+        format!("{}/chat/completions", server.base_url)
+    }
+
+    fn auth(key: &str) -> (&'static str, String) {
+        ("Authorization", format!("Bearer {key}"))
+    }
+
+    fn text(provider: &str, reply: &Value) -> Result<String, LlmError> {
+        content_of(provider, reply)
+    }
+
+    fn usage(v: &Value) -> (Option<&str>, Option<u64>, Option<u64>) {
+        (
+            v["model"].as_str(),
+            v["usage"]["prompt_tokens"].as_u64(),
+            v["usage"]["completion_tokens"].as_u64(),
+        )
     }
 }
 
@@ -105,28 +88,4 @@ pub fn content_of(provider: &str, v: &Value) -> Result<String, LlmError> {
                 excerpt(&v.to_string(), 200)
             ),
         })
-}
-
-impl Provider for OpenAi {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn complete_with(&self, req: &Request, progress: &Progress) -> Result<Reply, LlmError> {
-        let body = self.body(req);
-        let t0 = Instant::now();
-        let ((text, v), attempts) = self.retry.run(&self.name, |n| {
-            progress.set_attempt(n);
-            self.attempt(&body)
-        })?;
-        Ok(Reply {
-            text,
-            model: v["model"].as_str().unwrap_or(&self.model).to_string(),
-            prompt_tokens: v["usage"]["prompt_tokens"].as_u64(),
-            completion_tokens: v["usage"]["completion_tokens"].as_u64(),
-            latency_ms: t0.elapsed().as_secs_f64() * 1e3,
-            attempts,
-            first_token_ms: None,
-        })
-    }
 }

@@ -161,76 +161,101 @@ fn eval(
         .iter()
         .map(|&c| eval(file, infos, c as usize - 1, rates, opts, ps, problems))
         .collect();
-    let where_ = format!("{file}:{}", info.span);
-    let mut int_port = |port: &str, default: i64| -> i64 {
+    let mut at = At {
+        where_: format!("{file}:{}", info.span),
+        info,
+        problems,
+    };
+    let first = child.first().copied().unwrap_or(1.0);
+    let p = match info.category {
+        Category::Action | Category::Condition => at.leaf(rates, opts),
+        Category::SubTree => first,
+        Category::Decorator => at.decorator(first),
+        Category::Control => at.control(&child),
+    };
+    let p = with_conditions(&at.where_, info, p, at.problems);
+    ps[i] = p;
+    p
+}
+
+/// One node being estimated: where it is, and the problems found so far.
+struct At<'a> {
+    where_: String,
+    info: &'a NodeInfo,
+    problems: &'a mut Vec<String>,
+}
+
+impl At<'_> {
+    /// An integer port, `default` when absent or not a number; one read from
+    /// the blackboard is a problem.
+    fn int_port(&mut self, port: &str, default: i64) -> i64 {
+        let (where_, info) = (&self.where_, self.info);
         match info.port(port) {
             None => default,
             Some(v) if blackboard_key(v).is_some() => {
-                problems.push(format!("{where_}: {} takes {port} from the blackboard ({v}); the estimate needs a number", info.id));
+                self.problems.push(format!("{where_}: {} takes {port} from the blackboard ({v}); the estimate needs a number", info.id));
                 default
             }
             // The engine reads a literal as BT.CPP converts it ("3.5" is 3).
             Some(v) => crate::bt::schema::convert_int(v, false).unwrap_or(default),
         }
-    };
-    let n = child.len() as i64;
-    let first = child.first().copied().unwrap_or(1.0);
-    let p = match info.category {
-        Category::Action | Category::Condition => {
-            if opts.escalation.contains(&info.id) {
-                0.0
-            } else {
-                match info.id.as_str() {
-                    "AlwaysSuccess" | "Sleep" | "Script" | "SetBlackboard" | "UnsetBlackboard" => {
-                        1.0
-                    }
-                    "AlwaysFailure" => 0.0,
-                    "ScriptCondition" => match constant(info.port("code")) {
-                        Some(holds) => f64::from(u8::from(holds)),
-                        None => {
-                            problems.push(not_estimable(
-                                &where_,
-                                info,
-                                "its code reads the blackboard",
-                            ));
-                            1.0
-                        }
-                    },
-                    "WasEntryUpdated" => {
-                        problems.push(not_estimable(
-                            &where_,
-                            info,
-                            "it depends on when the entry is written",
+    }
+
+    fn not_estimable(&mut self, why: &str) {
+        self.problems
+            .push(not_estimable(&self.where_, self.info, why));
+    }
+
+    /// An action's or a condition's per-attempt success.
+    fn leaf(&mut self, rates: &Rates, opts: &Options) -> f64 {
+        let info = self.info;
+        if opts.escalation.contains(&info.id) {
+            return 0.0;
+        }
+        match info.id.as_str() {
+            "AlwaysSuccess" | "Sleep" | "Script" | "SetBlackboard" | "UnsetBlackboard" => 1.0,
+            "AlwaysFailure" => 0.0,
+            "ScriptCondition" => match constant(info.port("code")) {
+                Some(holds) => f64::from(u8::from(holds)),
+                None => {
+                    self.not_estimable("its code reads the blackboard");
+                    1.0
+                }
+            },
+            "WasEntryUpdated" => {
+                self.not_estimable("it depends on when the entry is written");
+                1.0
+            }
+            id => match rates.by_id.get(id) {
+                Some(&p) => p,
+                None if info.category == Category::Condition => 1.0,
+                None => match rates.default {
+                    Some(p) => p,
+                    None => {
+                        self.problems.push(format!(
+                            "{}: no success rate for action {id}: add `{id} = P` or `default = P` to the rates file",
+                            self.where_
                         ));
                         1.0
                     }
-                    id => match rates.by_id.get(id) {
-                        Some(&p) => p,
-                        None if info.category == Category::Condition => 1.0,
-                        None => match rates.default {
-                            Some(p) => p,
-                            None => {
-                                problems.push(format!(
-                                    "{where_}: no success rate for action {id}: add `{id} = P` or `default = P` to the rates file"
-                                ));
-                                1.0
-                            }
-                        },
-                    },
-                }
-            }
+                },
+            },
         }
-        Category::SubTree => first,
-        Category::Decorator => match info.id.as_str() {
+    }
+
+    /// A decorator's success, its child's being `first`.
+    fn decorator(&mut self, first: f64) -> f64 {
+        let info = self.info;
+        match info.id.as_str() {
             "Inverter" => 1.0 - first,
             "ForceSuccess" => 1.0,
             "ForceFailure" => 0.0,
-            "Repeat" => match int_port("num_cycles", 1) {
+            "Repeat" => match self.int_port("num_cycles", 1) {
                 // A Repeat without end only ever stops by failing.
                 -1 => 0.0,
                 k => first.powi(k.max(0) as i32),
             },
-            "RetryUntilSuccessful" => match int_port("num_attempts", 1) {
+            "RetryUntilSuccessful" => match self.int_port("num_attempts", 1) {
                 -1 => {
                     if first > 0.0 {
                         1.0
@@ -249,40 +274,36 @@ fn eval(
                 (Some(false), "SUCCESS") => 1.0,
                 (Some(false), "FAILURE") => 0.0,
                 _ => {
-                    problems.push(not_estimable(
-                        &where_,
-                        info,
-                        "its `if` reads the blackboard",
-                    ));
+                    self.not_estimable("its `if` reads the blackboard");
                     first
                 }
             },
             "SkipUnlessUpdated" | "WaitValueUpdate" => {
-                problems.push(not_estimable(
-                    &where_,
-                    info,
-                    "it depends on when the entry is written",
-                ));
+                self.not_estimable("it depends on when the entry is written");
                 first
             }
             _ => first, // RunOnce, Delay, Timeout
-        },
-        Category::Control => match info.id.as_str() {
+        }
+    }
+
+    /// A control node's success, its children's being `child`.
+    fn control(&mut self, child: &[f64]) -> f64 {
+        let n = child.len() as i64;
+        let first = child.first().copied().unwrap_or(1.0);
+        match self.info.id.as_str() {
             "Fallback" | "Selector" | "AsyncFallback" | "ReactiveFallback" => {
                 1.0 - child.iter().map(|p| 1.0 - p).product::<f64>()
             }
             "Parallel" => {
                 let thr = |t: i64| if t < 0 { (n + t + 1).max(0) } else { t };
-                parallel(
-                    &child,
-                    thr(int_port("success_count", -1)),
-                    thr(int_port("failure_count", 1)),
-                )
+                let success = thr(self.int_port("success_count", -1));
+                let failure = thr(self.int_port("failure_count", 1));
+                parallel(child, success, failure)
             }
             "ParallelAll" => {
-                let m = int_port("max_failures", 1);
+                let m = self.int_port("max_failures", 1);
                 let m = if m < 0 { (n + m + 1).max(0) } else { m };
-                at_most_failures(&child, m - 1)
+                at_most_failures(child, m - 1)
             }
             "IfThenElse" | "WhileDoElse" => {
                 let c = first;
@@ -290,13 +311,10 @@ fn eval(
                 let els = child.get(2).copied().unwrap_or(0.0);
                 c * then + (1.0 - c) * els
             }
-            id if id.starts_with("Switch") => switch(info, &child),
+            id if id.starts_with("Switch") => switch(self.info, child),
             _ => child.iter().product(), // the Sequence family
-        },
-    };
-    let p = with_conditions(&where_, info, p, problems);
-    ps[i] = p;
-    p
+        }
+    }
 }
 
 /// The truth of a script known at load (`"true"`, `"0"`); `None` when it reads

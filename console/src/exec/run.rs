@@ -12,9 +12,9 @@ use crate::bt::engine::{
     ManualClock, Status, TickError, Tree,
 };
 use crate::bt::Document;
-use crate::plugins::{InstanceError, Registry};
+use crate::plugins::{InstanceError, Registry, Worker};
 use moa_plugin_api::abi_stable::std_types::RResult;
-use moa_plugin_api::Setup;
+use moa_plugin_api::{RobotBox, RobotInfo, Setup};
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -261,36 +261,11 @@ impl Executor {
         seed: u64,
         time_scale: f64,
     ) -> Result<Executor, ExecError> {
-        let budget = Duration::from_secs_f64(config.exec.constructor_s);
         let robot_cfg = config.robot.as_ref().ok_or_else(|| ExecError::NoRobot {
             file: config.file.clone(),
         })?;
         let run_id = crate::plugins::new_run_id();
-        let setup = Setup {
-            run: run_id.as_str().into(),
-            instance: "robot".into(),
-            config_json: super::bindings::table_json(&robot_cfg.config).into(),
-            seed,
-            base_dir: config.base_dir.display().to_string().into(),
-        };
-        let mut robot = registry.new_robot(&robot_cfg.plugin, setup, budget)?;
-        let info_err = |message: String| ExecError::RobotInfo {
-            plugin: robot_cfg.plugin.clone(),
-            message,
-        };
-        let info = match robot.call("info", budget, |r| r.info()) {
-            Ok(RResult::ROk(i)) => i,
-            Ok(RResult::RErr(e)) => return Err(info_err(e.to_string())),
-            Err(e) => return Err(info_err(e.to_string())),
-        };
-        if !RATES_HZ.contains(&info.rate_hz) {
-            return Err(info_err(format!(
-                "control rate {} Hz is not in [{}, {}]",
-                moa_plugin_api::diagnostics::number(info.rate_hz),
-                RATES_HZ.start(),
-                RATES_HZ.end()
-            )));
-        }
+        let (robot, info) = new_robot(config, robot_cfg, registry, &run_id, seed)?;
         let time_scale = check_time_scale(time_scale).map_err(|why| {
             ExecError::Settings(format!(
                 "time scale {}: {why}",
@@ -299,45 +274,9 @@ impl Executor {
         })?;
         let period = Duration::from_secs_f64(1.0 / info.rate_hz);
         let robot_name = info.name.to_string();
-        let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();
-        let edge = match &config.exec.platform {
-            Some(p) => Some(super::safety::Edge::load(
-                &config.base_dir.join(p),
-                &names,
-                info.rate_hz,
-                config.exec.on_limit,
-            )?),
-            None if !info.joint_bounds.is_empty() => Some(super::safety::Edge::declared(
-                &robot_cfg.plugin,
-                &info.joint_bounds,
-                &names,
-                info.rate_hz,
-                config.exec.on_limit,
-            )?),
-            None => None,
-        };
+        let edge = edge_of(config, robot_cfg, &info)?;
         let unbounded = edge.is_none();
-        let rig: SharedRig = Arc::new(Mutex::new(Rig {
-            robot,
-            robot_info: info,
-            policies: BTreeMap::new(),
-            checkers: BTreeMap::new(),
-            budgets: Budgets::from(&config.exec),
-            snapshot: Snapshot::default(),
-            events: Vec::new(),
-            plugin_events: registry.events().clone(),
-            pending: None,
-            outcomes: Vec::new(),
-            running_action: None,
-            now_s: 0.0,
-            stop_flag: None,
-            edge,
-            last_target: None,
-            fed: Arc::default(),
-            tap: None,
-            interrupted_calls: 0,
-            step_done: None,
-        }));
+        let rig = new_rig(robot, info, edge, config, registry);
         let clock = ManualClock::new();
         let mut factory = ExecFactory {
             config,
@@ -364,18 +303,7 @@ impl Executor {
             });
         }
         if unbounded && !config.exec.unbounded {
-            let driven: Vec<String> = tree
-                .infos()
-                .iter()
-                .filter(|i| i.category == Category::Action && i.id != super::INFORM_STAFF)
-                .map(|i| format!("{} ({}:{}:{})", i.id, doc.file, i.span.line, i.span.col))
-                .collect();
-            if !driven.is_empty() {
-                return Err(ExecError::Unbounded {
-                    robot: robot_cfg.plugin.clone(),
-                    nodes: driven,
-                });
-            }
+            refuse_unbounded(&tree, doc, robot_cfg)?;
         }
         tree.set_recording(true);
         for (key, value) in &config.blackboard {
@@ -1042,8 +970,6 @@ impl Executor {
         sink: &mut dyn FnMut(RunItem),
         observers: &Observers,
     ) -> Result<RunSummary, ExecError> {
-        let mut held_before: Option<u32> = None;
-        let mut recovering = Recovering::No;
         let wall0 = Instant::now();
         let mut driving = Driving::start(stop, self.rig.clone());
         lock(&self.rig).set_interrupt(stop.flag());
@@ -1053,6 +979,75 @@ impl Executor {
         // Until the run ends, plugin events wait to be merged with the engine's.
         plugin_events.hold(true);
         let _release = Release(plugin_events.clone());
+        self.announce(t_start, sink);
+        let mut lp = Loop::new(wall0, self.period, self.time_scale);
+        // A continued run: the restored statuses and counters, as events.
+        self.forward(&mut lp.counters, sink);
+        self.checkpoint_due = false;
+        lp.timing.deadline = Instant::now();
+        // In real time, a stalled loop must not leave the robot on its last
+        // command: the watchdog holds it after two silent periods.
+        let watchdog = lp.timing.pace.map(|p| {
+            let rig = lock(&self.rig);
+            super::watchdog::Watchdog::start(rig.fed.clone(), rig.robot.poster(), p)
+        });
+        loop {
+            if stop.is_stopped() {
+                self.halt_for_stop(stop, &mut lp.counters, sink);
+                lp.stopped = true;
+                break;
+            }
+            lp.timing.tick_starts(self.clock.now_s(), sink);
+            lp.ticks += 1;
+            match self.tick(&plugin_events, &mut lp, sink, observers) {
+                Ok(s) => lp.status = s,
+                Err(e) => {
+                    self.tree.halt_tree();
+                    lock(&self.rig).safe_stop();
+                    driving.completed = true;
+                    self.forward(&mut lp.counters, sink);
+                    return Err(e.into());
+                }
+            }
+            let was_waiting = matches!(lp.recovering, Recovering::Waiting { .. });
+            if let Some(r) = recovery.as_deref_mut() {
+                let Loop {
+                    recovering,
+                    counters,
+                    ..
+                } = &mut lp;
+                if self.recovery_step(r, recovering, registry, counters, sink, observers) {
+                    stop.stop();
+                    continue;
+                }
+                // A repair that went in is kept by a checkpoint of the new tree.
+                self.checkpoint(self.clock.now_s(), sink);
+            }
+            let waiting = matches!(lp.recovering, Recovering::Waiting { .. });
+            if was_waiting && !waiting {
+                // The loop stood while the repair was made: its timing starts again.
+                lp.timing.restart();
+            }
+            if stop.is_stopped() {
+                // A stop that came during this tick (a plugin call it abandoned)
+                // is handled at the top, even if the tree just completed.
+                continue;
+            }
+            if lp.status.is_completed() {
+                break;
+            }
+            self.wait_for_next_tick(&mut lp.timing, waiting, stop);
+        }
+        // Stopped, the robot was safe-stopped above; completed, it holds its
+        // last target as the tree left it.
+        driving.completed = true;
+        drop(driving);
+        Ok(self.finish(lp, watchdog.as_ref(), sink))
+    }
+
+    /// RUN_STARTED, and a monitor that can change results, said before
+    /// anything runs.
+    fn announce(&self, t_start: f64, sink: &mut dyn FnMut(RunItem)) {
         sink(RunItem::exec(
             t_start,
             ExecEvent::RunStarted {
@@ -1067,7 +1062,6 @@ impl Executor {
             },
         ));
         if self.monitor_hooks.is_some() {
-            // A monitor that can change results is said before anything runs.
             sink(RunItem::exec(
                 t_start,
                 ExecEvent::MonitorHooks {
@@ -1076,155 +1070,228 @@ impl Executor {
                 },
             ));
         }
-        let mut window: Vec<f64> = Vec::new();
-        let mut last_report = Instant::now();
-        let mut counters: HashMap<u32, Counter> = HashMap::new();
-        // A continued run: the restored statuses and counters, as events.
-        self.forward(&mut counters, sink);
-        self.checkpoint_due = false;
-        let mut periods: Vec<f64> = Vec::new();
-        let mut last_start: Option<Instant> = None;
-        let mut ticks = 0u64;
-        let mut status = Status::Idle;
-        let mut stopped = false;
-        // Wall-clock pacing: the tick deadline advances by period / time_scale.
-        let pace = (self.time_scale > 0.0)
-            .then(|| Duration::from_secs_f64(self.period.as_secs_f64() / self.time_scale));
-        let mut deadline = Instant::now();
-        let mut pacer = super::watch::Pacer::new();
-        // In real time, a stalled loop must not leave the robot on its last
-        // command: the watchdog holds it after two silent periods.
-        let watchdog = pace.map(|p| {
-            let rig = lock(&self.rig);
-            super::watchdog::Watchdog::start(rig.fed.clone(), rig.robot.poster(), p)
-        });
-        loop {
-            if stop.is_stopped() {
-                self.tree.halt_tree();
-                lock(&self.rig).safe_stop();
-                self.forward(&mut counters, sink);
-                let latency_ms = stop
-                    .requested_at()
-                    .map(|t| t.elapsed().as_secs_f64() * 1e3)
-                    .unwrap_or(0.0);
-                tracing::info!(latency_ms, "operator stop: tree halted, robot stopped");
-                sink(RunItem::exec(
-                    self.clock.now_s(),
-                    ExecEvent::Stopped { latency_ms },
-                ));
-                stopped = true;
-                break;
-            }
-            let start = Instant::now();
-            if let Some(prev) = last_start.replace(start) {
-                if pace.is_some() {
-                    let p = (start - prev).as_secs_f64();
-                    periods.push(p);
-                    window.push(p);
+    }
+
+    /// The operator's stop: the tree halted, the robot safe-stopped, and how
+    /// long that took said.
+    fn halt_for_stop(
+        &mut self,
+        stop: &StopHandle,
+        counters: &mut HashMap<u32, Counter>,
+        sink: &mut dyn FnMut(RunItem),
+    ) {
+        self.tree.halt_tree();
+        lock(&self.rig).safe_stop();
+        self.forward(counters, sink);
+        let latency_ms = stop
+            .requested_at()
+            .map(|t| t.elapsed().as_secs_f64() * 1e3)
+            .unwrap_or(0.0);
+        tracing::info!(latency_ms, "operator stop: tree halted, robot stopped");
+        sink(RunItem::exec(
+            self.clock.now_s(),
+            ExecEvent::Stopped { latency_ms },
+        ));
+    }
+
+    /// One tick of the tree at the clock's time, and what came of it as
+    /// events (breakpoints, hooks, the tree's and the leaves' events), the
+    /// observers told; a checkpoint where a step ended in it.
+    fn tick(
+        &mut self,
+        plugin_events: &crate::plugins::PluginEvents,
+        lp: &mut Loop,
+        sink: &mut dyn FnMut(RunItem),
+        observers: &Observers,
+    ) -> Result<Status, TickError> {
+        let now = self.clock.now_s();
+        plugin_events.set_time(now);
+        lock(&self.rig).now_s = now;
+        let interrupted = lock(&self.rig).interrupted_calls;
+        let result = self.tree.tick_exactly_once();
+        self.hold_changes(&mut lp.held_before, sink, false);
+        self.hook_notes(sink);
+        self.forward(&mut lp.counters, sink);
+        self.hold_changes(&mut lp.held_before, sink, true);
+        self.hold_bound(&mut lp.held_before, sink);
+        self.after_tick(observers);
+        // A tick whose plugin call a stop abandoned has no true result to keep.
+        if result.is_ok() && lock(&self.rig).interrupted_calls == interrupted {
+            self.checkpoint(now, sink);
+        }
+        result
+    }
+
+    /// Until the next tick: on the simulated clock, a period on (watched at
+    /// `watch`'s speed); on the wall clock, the next deadline, the clock set
+    /// to the scaled time since the start.
+    fn wait_for_next_tick(&mut self, timing: &mut Timing, waiting: bool, stop: &StopHandle) {
+        match timing.pace {
+            // While a repair is made the simulated clock stands still
+            // (`poll` waited for it instead).
+            None if waiting => {}
+            None => {
+                self.clock.advance(self.period);
+                if let Some(at) = timing.pacer.next(&self.watch, self.period) {
+                    sleep_until(at, stop);
                 }
             }
-            if pace.is_some() && last_report.elapsed() >= LOOP_REPORT && !window.is_empty() {
-                let nominal = self.period.as_secs_f64() / self.time_scale;
-                let s = LoopStats::from_periods(nominal, &window);
-                sink(RunItem::exec(
-                    self.clock.now_s(),
-                    ExecEvent::Loop {
-                        rate_hz: s.rate_hz,
-                        jitter_p99_ms: s.jitter_p99_ms,
-                        periods: s.periods,
-                    },
-                ));
-                window.clear();
-                last_report = Instant::now();
-            }
-            let now = self.clock.now_s();
-            plugin_events.set_time(now);
-            lock(&self.rig).now_s = now;
-            ticks += 1;
-            let interrupted = lock(&self.rig).interrupted_calls;
-            let result = self.tree.tick_exactly_once();
-            self.hold_changes(&mut held_before, sink, false);
-            self.hook_notes(sink);
-            self.forward(&mut counters, sink);
-            self.hold_changes(&mut held_before, sink, true);
-            self.hold_bound(&mut held_before, sink);
-            self.after_tick(observers);
-            // A tick whose plugin call a stop abandoned has no true result to keep.
-            if result.is_ok() && lock(&self.rig).interrupted_calls == interrupted {
-                self.checkpoint(now, sink);
-            }
-            match result {
-                Ok(s) => status = s,
-                Err(e) => {
-                    self.tree.halt_tree();
-                    lock(&self.rig).safe_stop();
-                    driving.completed = true;
-                    self.forward(&mut counters, sink);
-                    return Err(e.into());
-                }
-            }
-            let was_waiting = matches!(recovering, Recovering::Waiting { .. });
-            if let Some(r) = recovery.as_deref_mut() {
-                if self.recovery_step(r, &mut recovering, registry, &mut counters, sink, observers)
-                {
-                    stop.stop();
-                    continue;
-                }
-                // A repair that went in is kept by a checkpoint of the new tree.
-                self.checkpoint(self.clock.now_s(), sink);
-            }
-            let waiting = matches!(recovering, Recovering::Waiting { .. });
-            if was_waiting && !waiting {
-                // The loop stood while the repair was made: its timing starts again.
-                deadline = Instant::now();
-                last_start = None;
-                window.clear();
-            }
-            if stop.is_stopped() {
-                // A stop that came during this tick (a plugin call it abandoned)
-                // is handled at the top, even if the tree just completed.
-                continue;
-            }
-            if status.is_completed() {
-                break;
-            }
-            match pace {
-                // While a repair is made the simulated clock stands still
-                // (`poll` waited for it instead).
-                None if waiting => {}
-                None => {
-                    self.clock.advance(self.period);
-                    if let Some(at) = pacer.next(&self.watch, self.period) {
-                        sleep_until(at, stop);
-                    }
-                }
-                Some(p) => {
-                    deadline += p;
-                    sleep_until(deadline, stop);
-                    let scaled = wall0.elapsed().as_secs_f64() * self.time_scale;
-                    // Bounded by the time scale's range; saturate rather than panic.
-                    let scaled = Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX);
-                    self.clock.set(self.origin.saturating_add(scaled));
-                }
+            Some(p) => {
+                timing.deadline += p;
+                sleep_until(timing.deadline, stop);
+                let scaled = timing.wall0.elapsed().as_secs_f64() * self.time_scale;
+                // Bounded by the time scale's range; saturate rather than panic.
+                let scaled = Duration::try_from_secs_f64(scaled).unwrap_or(Duration::MAX);
+                self.clock.set(self.origin.saturating_add(scaled));
             }
         }
-        // Stopped, the robot was safe-stopped above; completed, it holds its
-        // last target as the tree left it.
-        driving.completed = true;
-        drop(driving);
+    }
+
+    /// The run's end, the robot no longer driven: the rig settled, what is
+    /// left forwarded, RUN_ENDED said.
+    fn finish(
+        &mut self,
+        mut lp: Loop,
+        watchdog: Option<&super::watchdog::Watchdog>,
+        sink: &mut dyn FnMut(RunItem),
+    ) -> RunSummary {
         let mut rig = lock(&self.rig);
         rig.settle(None);
         let outcomes = std::mem::take(&mut rig.outcomes);
         drop(rig);
         // What the last tick and the settling left, plugins' events included.
-        self.forward(&mut counters, sink);
+        self.forward(&mut lp.counters, sink);
+        let loop_stats = lp.timing.stats(watchdog);
+        let sim_time_s = self.clock.now_s();
+        sink(RunItem::exec(
+            sim_time_s,
+            ExecEvent::RunEnded {
+                status: lp.status,
+                stopped: lp.stopped,
+                ticks: lp.ticks,
+                sim_time_s,
+                wall_time_s: lp.timing.wall0.elapsed().as_secs_f64(),
+                loop_stats: loop_stats.clone(),
+            },
+        ));
+        RunSummary {
+            status: lp.status,
+            stopped: lp.stopped,
+            ticks: lp.ticks,
+            sim_time_s,
+            outcomes,
+            loop_stats,
+        }
+    }
+}
+
+/// Where a run's loop stands: the breakpoint holding, the recovery, the
+/// counters seen, the ticks so far and the last status, and its timing.
+struct Loop {
+    held_before: Option<u32>,
+    recovering: Recovering,
+    counters: HashMap<u32, Counter>,
+    ticks: u64,
+    status: Status,
+    stopped: bool,
+    timing: Timing,
+}
+
+impl Loop {
+    fn new(wall0: Instant, period: Duration, time_scale: f64) -> Loop {
+        Loop {
+            held_before: None,
+            recovering: Recovering::No,
+            counters: HashMap::new(),
+            ticks: 0,
+            status: Status::Idle,
+            stopped: false,
+            timing: Timing::new(wall0, period, time_scale),
+        }
+    }
+}
+
+/// A run's loop timing: its pace on the wall clock (none on the simulated
+/// one), the periods measured, and the window of them reported every
+/// `LOOP_REPORT`.
+struct Timing {
+    wall0: Instant,
+    period: Duration,
+    time_scale: f64,
+    /// Wall-clock pacing: the tick deadline advances by period / time_scale.
+    pace: Option<Duration>,
+    deadline: Instant,
+    pacer: super::watch::Pacer,
+    periods: Vec<f64>,
+    window: Vec<f64>,
+    last_start: Option<Instant>,
+    last_report: Instant,
+}
+
+impl Timing {
+    fn new(wall0: Instant, period: Duration, time_scale: f64) -> Timing {
+        let pace =
+            (time_scale > 0.0).then(|| Duration::from_secs_f64(period.as_secs_f64() / time_scale));
+        Timing {
+            wall0,
+            period,
+            time_scale,
+            pace,
+            deadline: Instant::now(),
+            pacer: super::watch::Pacer::new(),
+            periods: Vec::new(),
+            window: Vec::new(),
+            last_start: None,
+            last_report: Instant::now(),
+        }
+    }
+
+    /// A tick starts (the clock at `now`): in real time its period is
+    /// measured, and once a `LOOP_REPORT` the loop's timing is said.
+    fn tick_starts(&mut self, now: f64, sink: &mut dyn FnMut(RunItem)) {
+        let start = Instant::now();
+        if let Some(prev) = self.last_start.replace(start) {
+            if self.pace.is_some() {
+                let p = (start - prev).as_secs_f64();
+                self.periods.push(p);
+                self.window.push(p);
+            }
+        }
+        if self.pace.is_some()
+            && self.last_report.elapsed() >= LOOP_REPORT
+            && !self.window.is_empty()
+        {
+            let nominal = self.period.as_secs_f64() / self.time_scale;
+            let s = LoopStats::from_periods(nominal, &self.window);
+            sink(RunItem::exec(
+                now,
+                ExecEvent::Loop {
+                    rate_hz: s.rate_hz,
+                    jitter_p99_ms: s.jitter_p99_ms,
+                    periods: s.periods,
+                },
+            ));
+            self.window.clear();
+            self.last_report = Instant::now();
+        }
+    }
+
+    /// The loop stood (a repair was made): its timing starts again.
+    fn restart(&mut self) {
+        self.deadline = Instant::now();
+        self.last_start = None;
+        self.window.clear();
+    }
+
+    /// The whole run's loop timing (on the simulated clock, only its period).
+    fn stats(&self, watchdog: Option<&super::watchdog::Watchdog>) -> LoopStats {
         let loop_stats = LoopStats::from_periods(
             self.period.as_secs_f64() / self.time_scale.max(f64::MIN_POSITIVE),
-            &periods,
+            &self.periods,
         );
-        let loop_stats = if pace.is_some() {
+        if self.pace.is_some() {
             LoopStats {
-                watchdog_holds: watchdog.as_ref().map_or(0, |w| w.holds()),
+                watchdog_holds: watchdog.map_or(0, |w| w.holds()),
                 ..loop_stats
             }
         } else {
@@ -1232,28 +1299,125 @@ impl Executor {
                 nominal_period_ms: self.period.as_secs_f64() * 1e3,
                 ..LoopStats::default()
             }
-        };
-        let sim_time_s = self.clock.now_s();
-        sink(RunItem::exec(
-            sim_time_s,
-            ExecEvent::RunEnded {
-                status,
-                stopped,
-                ticks,
-                sim_time_s,
-                wall_time_s: wall0.elapsed().as_secs_f64(),
-                loop_stats: loop_stats.clone(),
-            },
-        ));
-        Ok(RunSummary {
-            status,
-            stopped,
-            ticks,
-            sim_time_s,
-            outcomes,
-            loop_stats,
-        })
+        }
     }
+}
+
+/// The session's robot, created, and what it says of itself (its control
+/// rate checked).
+fn new_robot(
+    config: &Bindings,
+    robot_cfg: &super::bindings::Instance,
+    registry: &Registry,
+    run_id: &str,
+    seed: u64,
+) -> Result<(Worker<RobotBox>, RobotInfo), ExecError> {
+    let budget = Duration::from_secs_f64(config.exec.constructor_s);
+    let setup = Setup {
+        run: run_id.into(),
+        instance: "robot".into(),
+        config_json: super::bindings::table_json(&robot_cfg.config).into(),
+        seed,
+        base_dir: config.base_dir.display().to_string().into(),
+    };
+    let mut robot = registry.new_robot(&robot_cfg.plugin, setup, budget)?;
+    let info_err = |message: String| ExecError::RobotInfo {
+        plugin: robot_cfg.plugin.clone(),
+        message,
+    };
+    let info = match robot.call("info", budget, |r| r.info()) {
+        Ok(RResult::ROk(i)) => i,
+        Ok(RResult::RErr(e)) => return Err(info_err(e.to_string())),
+        Err(e) => return Err(info_err(e.to_string())),
+    };
+    if !RATES_HZ.contains(&info.rate_hz) {
+        return Err(info_err(format!(
+            "control rate {} Hz is not in [{}, {}]",
+            moa_plugin_api::diagnostics::number(info.rate_hz),
+            RATES_HZ.start(),
+            RATES_HZ.end()
+        )));
+    }
+    Ok((robot, info))
+}
+
+/// The bounds the robot's targets are held to: the session's platform spec,
+/// else the joint limits the robot declares, else none.
+fn edge_of(
+    config: &Bindings,
+    robot_cfg: &super::bindings::Instance,
+    info: &RobotInfo,
+) -> Result<Option<super::safety::Edge>, ExecError> {
+    let names: Vec<String> = info.joint_names.iter().map(|n| n.to_string()).collect();
+    Ok(match &config.exec.platform {
+        Some(p) => Some(super::safety::Edge::load(
+            &config.base_dir.join(p),
+            &names,
+            info.rate_hz,
+            config.exec.on_limit,
+        )?),
+        None if !info.joint_bounds.is_empty() => Some(super::safety::Edge::declared(
+            &robot_cfg.plugin,
+            &info.joint_bounds,
+            &names,
+            info.rate_hz,
+            config.exec.on_limit,
+        )?),
+        None => None,
+    })
+}
+
+/// What the leaves of one run share, before any of them is built.
+fn new_rig(
+    robot: Worker<RobotBox>,
+    info: RobotInfo,
+    edge: Option<super::safety::Edge>,
+    config: &Bindings,
+    registry: &Registry,
+) -> SharedRig {
+    Arc::new(Mutex::new(Rig {
+        robot,
+        robot_info: info,
+        policies: BTreeMap::new(),
+        checkers: BTreeMap::new(),
+        budgets: Budgets::from(&config.exec),
+        snapshot: Snapshot::default(),
+        events: Vec::new(),
+        plugin_events: registry.events().clone(),
+        pending: None,
+        outcomes: Vec::new(),
+        running_action: None,
+        now_s: 0.0,
+        stop_flag: None,
+        edge,
+        last_target: None,
+        fed: Arc::default(),
+        tap: None,
+        interrupted_calls: 0,
+        step_done: None,
+    }))
+}
+
+/// A tree whose actions would drive a robot with no bounds, refused (the
+/// staff action drives nothing).
+fn refuse_unbounded(
+    tree: &Tree,
+    doc: &Document,
+    robot_cfg: &super::bindings::Instance,
+) -> Result<(), ExecError> {
+    let driven: Vec<String> = tree
+        .infos()
+        .iter()
+        .filter(|i| i.category == Category::Action && i.id != super::INFORM_STAFF)
+        .map(|i| format!("{} ({}:{}:{})", i.id, doc.file, i.span.line, i.span.col))
+        .collect();
+    if driven.is_empty() {
+        return Ok(());
+    }
+    Err(ExecError::Unbounded {
+        robot: robot_cfg.plugin.clone(),
+        nodes: driven,
+    })
 }
 
 /// Each action's nearest RetryUntilSuccessful and Repeat ancestors.

@@ -406,10 +406,6 @@ fn is_control(node: &Node, id: &str) -> bool {
 /// The steps of a tree `compile` wrote (names are ignored, structure is not).
 pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
     let staff = v.staff.as_deref().ok_or(StepsError::NoStaff)?;
-    let not = |node: &Node, message: &str| StepsError::NotSteps {
-        at: format!("line {}", node.span.line),
-        message: message.to_string(),
-    };
     let doc = crate::bt::parse_document(xml, "planned.xml").map_err(|e| StepsError::NotSteps {
         at: "the document".into(),
         message: e.to_string(),
@@ -424,8 +420,84 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
     if !is_control(root, "Sequence") {
         return Err(not(root, "the main tree is not one Sequence of steps"));
     }
-    let action_of = |node: &Node| -> Result<Step, StepsError> {
-        let a = v
+    let read = Decompiler { v, staff };
+    let mut steps = Vec::new();
+    for node in &root.children {
+        steps.push(read.step(node)?);
+    }
+    if steps.is_empty() {
+        return Err(StepsError::Empty);
+    }
+    Ok(steps)
+}
+
+/// `node` is not in the steps idiom: `message` says how.
+fn not(node: &Node, message: &str) -> StepsError {
+    StepsError::NotSteps {
+        at: format!("line {}", node.span.line),
+        message: message.to_string(),
+    }
+}
+
+/// Reads the nodes `compile` writes back into steps.
+struct Decompiler<'a> {
+    v: &'a Vocabulary,
+    staff: &'a str,
+}
+
+impl Decompiler<'_> {
+    /// A child of the main Sequence: a repeated action, a wait, or one step.
+    fn step(&self, node: &Node) -> Result<Step, StepsError> {
+        if is_control(node, "Repeat") {
+            let n = node
+                .attr_value("num_cycles")
+                .and_then(|s| s.parse::<u32>().ok())
+                .filter(|n| (1..=MAX_COUNT).contains(n))
+                .ok_or_else(|| not(node, "num_cycles is not a count from 1 to 99"))?;
+            let [inner] = node.children.as_slice() else {
+                return Err(not(node, "a Repeat has one child"));
+            };
+            match self.one(inner)? {
+                Step::Action {
+                    id,
+                    count: Some(_),
+                    ports,
+                } => Ok(Step::Action {
+                    id,
+                    count: Some(n),
+                    ports,
+                }),
+                _ => Err(not(node, "only an action with a count is repeated")),
+            }
+        } else if is_control(node, "Delay") {
+            let ms = node
+                .attr_value("delay_msec")
+                .and_then(|s| s.parse::<u64>().ok())
+                .filter(|ms| ms % 1000 == 0 && (1..=u64::from(MAX_WAIT_S)).contains(&(ms / 1000)))
+                .ok_or_else(|| not(node, "delay_msec is not whole seconds"))?;
+            Ok(Step::Wait {
+                seconds: (ms / 1000) as u32,
+            })
+        } else {
+            self.one(node)
+        }
+    }
+
+    /// An unverified action, or a verified one (or a check) in its Selector.
+    fn one(&self, node: &Node) -> Result<Step, StepsError> {
+        if is(node, ExplicitTag::Action) {
+            self.action_of(node)
+        } else if is_control(node, "Selector") || is_control(node, "Fallback") {
+            self.verified(node)
+        } else {
+            Err(not(node, &format!("<{}> is not a step", node.tag())))
+        }
+    }
+
+    /// A step action's leaf, with the ports it sets.
+    fn action_of(&self, node: &Node) -> Result<Step, StepsError> {
+        let a = self
+            .v
             .step_actions()
             .find(|a| a.id == node.id)
             .ok_or_else(|| not(node, &format!("'{}' is not a step action", node.id)))?;
@@ -440,14 +512,19 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
             count: a.count.as_ref().map(|_| 1),
             ports,
         })
-    };
-    let staff_leaf = |n: &Node| is(n, ExplicitTag::Action) && n.id == staff;
-    // Selector[ (Sequence[pre,] Retry[Sequence[Action, Condition]]) , staff ]
-    let verified = |node: &Node| -> Result<Step, StepsError> {
+    }
+
+    fn staff_leaf(&self, n: &Node) -> bool {
+        is(n, ExplicitTag::Action) && n.id == self.staff
+    }
+
+    /// Selector[ (Sequence[pre,] Retry[Sequence[Action, Condition]]) , staff ],
+    /// or a check: Selector[Condition, staff].
+    fn verified(&self, node: &Node) -> Result<Step, StepsError> {
         let [body, fallback] = node.children.as_slice() else {
             return Err(not(node, "a Selector of a step has two children"));
         };
-        if !staff_leaf(fallback) {
+        if !self.staff_leaf(fallback) {
             return Err(not(fallback, "the step's fallback is not the staff action"));
         }
         if is(body, ExplicitTag::Condition) {
@@ -471,63 +548,13 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
                 [act, check]
                     if is(act, ExplicitTag::Action) && is(check, ExplicitTag::Condition) =>
                 {
-                    action_of(act)
+                    self.action_of(act)
                 }
                 _ => Err(not(seq, "expected an action and its verifying condition")),
             },
             _ => Err(not(retry, "expected one Sequence")),
         }
-    };
-    let one = |node: &Node| -> Result<Step, StepsError> {
-        if is(node, ExplicitTag::Action) {
-            action_of(node)
-        } else if is_control(node, "Selector") || is_control(node, "Fallback") {
-            verified(node)
-        } else {
-            Err(not(node, &format!("<{}> is not a step", node.tag())))
-        }
-    };
-    let mut steps = Vec::new();
-    for node in &root.children {
-        let step = if is_control(node, "Repeat") {
-            let n = node
-                .attr_value("num_cycles")
-                .and_then(|s| s.parse::<u32>().ok())
-                .filter(|n| (1..=MAX_COUNT).contains(n))
-                .ok_or_else(|| not(node, "num_cycles is not a count from 1 to 99"))?;
-            let [inner] = node.children.as_slice() else {
-                return Err(not(node, "a Repeat has one child"));
-            };
-            match one(inner)? {
-                Step::Action {
-                    id,
-                    count: Some(_),
-                    ports,
-                } => Step::Action {
-                    id,
-                    count: Some(n),
-                    ports,
-                },
-                _ => return Err(not(node, "only an action with a count is repeated")),
-            }
-        } else if is_control(node, "Delay") {
-            let ms = node
-                .attr_value("delay_msec")
-                .and_then(|s| s.parse::<u64>().ok())
-                .filter(|ms| ms % 1000 == 0 && (1..=u64::from(MAX_WAIT_S)).contains(&(ms / 1000)))
-                .ok_or_else(|| not(node, "delay_msec is not whole seconds"))?;
-            Step::Wait {
-                seconds: (ms / 1000) as u32,
-            }
-        } else {
-            one(node)?
-        };
-        steps.push(step);
     }
-    if steps.is_empty() {
-        return Err(StepsError::Empty);
-    }
-    Ok(steps)
 }
 
 /// A parameter of one step that a question can set.

@@ -12,7 +12,7 @@ use super::lark::lark_str;
 use super::planner::{check_tree, Failure, Planner, PlannerError, Scope};
 use super::questions::{Answered, Question};
 use super::steps::{self, Candidate, Param, Step, Target};
-use super::vocabulary::Entry;
+use super::vocabulary::{Entry, Vocabulary};
 use crate::bt::model::Node;
 use minijinja::context;
 use std::collections::BTreeSet;
@@ -304,37 +304,7 @@ impl Planner<'_> {
         failure: &Failure<'_>,
     ) -> Result<(String, u32), PlannerError> {
         let v = self.vocabulary;
-        let doc = crate::bt::parse_document(failed_xml, "failed.xml").map_err(|e| {
-            PlannerError::Steps(steps::StepsError::NotSteps {
-                at: failure.path.to_string(),
-                message: e.to_string(),
-            })
-        })?;
-        // The action that failed, else (nothing was tried) the step's action.
-        let root = doc.main_tree().and_then(|t| t.root());
-        let leaf = failure
-            .action
-            .and_then(|want| root.and_then(|r| step_leaf(r, &|id| id == want)))
-            .or_else(|| {
-                root.and_then(|r| step_leaf(r, &|id| v.step_actions().any(|a| a.id == id)))
-            });
-        let no_step = || PlannerError::NoRepair {
-            failed: failure.path.to_string(),
-            why: "it holds no step action of the vocabulary".into(),
-        };
-        let leaf = leaf.ok_or_else(no_step)?;
-        let failed = v
-            .step_actions()
-            .find(|a| a.id == leaf.id)
-            .ok_or_else(no_step)?;
-        let ports: Vec<(String, String)> = failed
-            .ports
-            .iter()
-            .filter_map(|p| {
-                leaf.attr_value(&p.name)
-                    .map(|val| (p.name.clone(), val.to_string()))
-            })
-            .collect();
+        let (failed, ports) = failed_step(v, failed_xml, failure)?;
         for cond in &failure.unmet {
             let enabler = v
                 .step_actions()
@@ -358,30 +328,27 @@ impl Planner<'_> {
                 ),
             });
         };
+        self.replace_step(instruction, failed, &ports, cond)
+    }
+
+    /// The model chooses the step to take the failed one's place (its
+    /// precondition `cond` did not hold) among the closest others, or none.
+    fn replace_step(
+        &self,
+        instruction: &str,
+        failed: &Entry,
+        ports: &[(String, String)],
+        cond: &str,
+    ) -> Result<(String, u32), PlannerError> {
+        let v = self.vocabulary;
         let why = format!(
             "this did not hold: {}",
             v.conditions
                 .iter()
-                .find(|c| &c.id == cond)
-                .map_or(cond.as_str(), |c| c.description.as_str())
+                .find(|c| c.id == cond)
+                .map_or(cond, |c| c.description.as_str())
         );
-        let mut others: Vec<(f64, &Entry)> = v
-            .step_actions()
-            .filter(|e| e.id != failed.id)
-            .map(|e| (closeness(&failed.description, &e.description), e))
-            .filter(|(c, _)| *c > 0.0)
-            .collect();
-        // Stable: ties keep the vocabulary's order. Only steps about as close
-        // as the closest are offered (a kiwi or a strawberry for a banana, not
-        // the lid).
-        others.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let best = others.first().map_or(0.0, |(c, _)| *c);
-        let options: Vec<&Entry> = others
-            .into_iter()
-            .filter(|(c, _)| *c >= best / 2.0)
-            .take(REPAIR_ALTERNATIVES)
-            .map(|(_, e)| e)
-            .collect();
+        let options = alternatives(v, failed);
         if options.is_empty() {
             return Err(PlannerError::NoRepair {
                 failed: failed.id.clone(),
@@ -410,7 +377,7 @@ impl Planner<'_> {
         match chosen {
             Some(e) => {
                 let title = format!("{} for {}", e.id, failed.id);
-                Ok((self.compiled(&[once(e, &ports)], &title)?, 0))
+                Ok((self.compiled(&[once(e, ports)], &title)?, 0))
             }
             None => Err(PlannerError::NoRepair {
                 failed: failed.id.clone(),
@@ -425,6 +392,65 @@ impl Planner<'_> {
             }),
         }
     }
+}
+
+/// The step action that failed in `failed_xml` (the action that failed, else,
+/// nothing tried, the step's action) and the port values it ran with.
+fn failed_step<'v>(
+    v: &'v Vocabulary,
+    failed_xml: &str,
+    failure: &Failure<'_>,
+) -> Result<(&'v Entry, Vec<(String, String)>), PlannerError> {
+    let doc = crate::bt::parse_document(failed_xml, "failed.xml").map_err(|e| {
+        PlannerError::Steps(steps::StepsError::NotSteps {
+            at: failure.path.to_string(),
+            message: e.to_string(),
+        })
+    })?;
+    let root = doc.main_tree().and_then(|t| t.root());
+    let leaf = failure
+        .action
+        .and_then(|want| root.and_then(|r| step_leaf(r, &|id| id == want)))
+        .or_else(|| root.and_then(|r| step_leaf(r, &|id| v.step_actions().any(|a| a.id == id))));
+    let no_step = || PlannerError::NoRepair {
+        failed: failure.path.to_string(),
+        why: "it holds no step action of the vocabulary".into(),
+    };
+    let leaf = leaf.ok_or_else(no_step)?;
+    let failed = v
+        .step_actions()
+        .find(|a| a.id == leaf.id)
+        .ok_or_else(no_step)?;
+    let ports: Vec<(String, String)> = failed
+        .ports
+        .iter()
+        .filter_map(|p| {
+            leaf.attr_value(&p.name)
+                .map(|val| (p.name.clone(), val.to_string()))
+        })
+        .collect();
+    Ok((failed, ports))
+}
+
+/// The other step actions about as close in description to `failed` as the
+/// closest (a kiwi or a strawberry for a banana, not the lid), closest first,
+/// at most `REPAIR_ALTERNATIVES`.
+fn alternatives<'v>(v: &'v Vocabulary, failed: &Entry) -> Vec<&'v Entry> {
+    let mut others: Vec<(f64, &Entry)> = v
+        .step_actions()
+        .filter(|e| e.id != failed.id)
+        .map(|e| (closeness(&failed.description, &e.description), e))
+        .filter(|(c, _)| *c > 0.0)
+        .collect();
+    // Stable: ties keep the vocabulary's order.
+    others.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let best = others.first().map_or(0.0, |(c, _)| *c);
+    others
+        .into_iter()
+        .filter(|(c, _)| *c >= best / 2.0)
+        .take(REPAIR_ALTERNATIVES)
+        .map(|(_, e)| e)
+        .collect()
 }
 
 /// In a repair, only a port the repair's own step leaves unset is asked.

@@ -342,17 +342,7 @@ impl Embedded {
         t0: Instant,
     ) -> Result<Generated, LlmError> {
         let e = |m: String| err(&self.name, m);
-        let mut matcher = req.grammar.as_ref().map(|g| {
-            Matcher::new(
-                self.factory
-                    .create_parser(TopLevelGrammar::from_lark(g.clone())),
-            )
-        });
-        if let Some(m) = &matcher {
-            if let Some(msg) = m.get_error() {
-                return Err(e(format!("grammar: {msg}")));
-            }
-        }
+        let mut matcher = self.matcher(req)?;
         let prompt = self.prompt_tokens(req);
         let max = req.max_tokens.unwrap_or(self.max_tokens) as usize;
         if prompt.len() + max > super::llama::MAX_POSITIONS {
@@ -367,119 +357,149 @@ impl Embedded {
             .after_prefix(&weights, &prompt, max)
             .map_err(|x| e(x.to_string()))?;
         let input_at_start = prompt.len() - pos;
-        // The prompt and the reply so far (from `start`), where drafts are
-        // looked up.
-        let start = prompt.len();
-        let mut history = prompt.clone();
-        let mut allowed_total = 0usize;
-        let mut passes = 0usize;
-        let vocab = weights.vocab() as u32;
-        // The hidden states not yet decoded from, and the drafted token read
-        // after each of them but the last (see `draft`).
-        let mut states = std::collections::VecDeque::from([model
+        let first = model
             .forward(&prompt[pos..])
-            .map_err(|x| e(x.to_string()))?]);
-        let mut drafted = std::collections::VecDeque::new();
-        // How long the next draft may be: a pass reads every drafted token,
-        // right or wrong, so the length follows how far drafts were right.
-        let (mut reach, mut guessed) = (FIRST_DRAFT, 0);
+            .map_err(|x| e(x.to_string()))?;
+        let mut d = Decoding::new(model, prompt, max, weights.vocab() as u32, first);
         // The prompt is read: what follows is decoding.
         let first_token = t0.elapsed();
-        while (history.len() - start) < max {
-            let Some(hidden) = states.pop_front() else {
+        while d.decoded() < max {
+            let Some(hidden) = d.states.pop_front() else {
                 break;
             };
-            // Greedy within what the grammar allows (temperature 0, as the paper plans).
-            let next = match matcher.as_mut() {
-                Some(m) => {
-                    if m.is_stopped() {
-                        break;
-                    }
-                    let mask = m
-                        .compute_mask_or_eos()
-                        .map_err(|x| e(format!("grammar: {x}")))?;
-                    let mut allowed = mask.to_list();
-                    allowed.retain(|&t| t < vocab);
-                    allowed_total += allowed.len();
-                    let logits = model
-                        .logits(&hidden, Some(&allowed))
-                        .map_err(|x| e(x.to_string()))?;
-                    // The first of the highest, as over the whole vocabulary.
-                    let mut best: Option<(TokenId, f32)> = None;
-                    for (&t, &l) in allowed.iter().zip(&logits) {
-                        if best.is_none_or(|(_, b)| l > b) {
-                            best = Some((t, l));
-                        }
-                    }
-                    let Some((t, _)) = best else { break };
-                    if t == self.eos || t == self.im_end {
-                        break;
-                    }
-                    m.consume_token(t).map_err(|x| e(format!("grammar: {x}")))?;
-                    t
-                }
-                None => {
-                    let logits = model.logits(&hidden, None).map_err(|x| e(x.to_string()))?;
-                    let (t, _) =
-                        logits
-                            .iter()
-                            .enumerate()
-                            .fold(
-                                (0usize, f32::MIN),
-                                |acc, (i, &l)| if l > acc.1 { (i, l) } else { acc },
-                            );
-                    let t = t as TokenId;
-                    if t == self.eos || t == self.im_end {
-                        break;
-                    }
-                    t
-                }
+            let Some(next) = self.pick(&mut d, matcher.as_mut(), &hidden)? else {
+                break;
             };
-            history.push(next);
-            progress.set_tokens((history.len() - start) as u64);
+            d.history.push(next);
+            progress.set_tokens(d.decoded() as u64);
             if matcher.as_mut().is_some_and(|m| m.is_stopped()) {
                 break;
             }
-            match drafted.pop_front() {
-                // The draft guessed it: the next state was read with it.
-                Some(d) if d == next => {
-                    guessed += 1;
-                    if drafted.is_empty() {
-                        // All of it: the next may be longer.
-                        reach = (reach * 2).min(MAX_DRAFT);
-                    }
-                    continue;
-                }
-                // Not: what was read after this state is forgotten, and the
-                // next draft is as long as this one's right part and one.
-                Some(_) => {
-                    model.truncate(model.len() - (drafted.len() + 1));
-                    states.clear();
-                    drafted.clear();
-                    reach = guessed + 1;
-                }
-                None => {}
+            if d.draft_held(next) {
+                continue;
             }
-            if states.is_empty() {
-                let limit = reach.min((max - (history.len() - start)).saturating_sub(1));
-                let draft = match matcher.as_mut() {
-                    Some(m) => self.draft(&history, m, limit, vocab),
-                    None => Vec::new(),
-                };
-                guessed = 0;
-                let mut input = Vec::with_capacity(draft.len() + 1);
-                input.push(next);
-                input.extend_from_slice(&draft);
-                states = model
-                    .forward_each(&input)
-                    .map_err(|x| e(x.to_string()))?
-                    .into();
-                drafted = draft.into();
-                passes += 1;
+            if d.states.is_empty() {
+                self.next_pass(&mut d, matcher.as_mut(), next)?;
             }
         }
-        let decoded = &history[start..];
-        if let Some(m) = matcher.as_mut() {
+        self.generated(&d, matcher.as_mut(), input_at_start, t0, first_token)
+    }
+
+    /// The request's grammar as a matcher, or None without one.
+    fn matcher(&self, req: &Request) -> Result<Option<Matcher>, LlmError> {
+        let matcher = req.grammar.as_ref().map(|g| {
+            Matcher::new(
+                self.factory
+                    .create_parser(TopLevelGrammar::from_lark(g.clone())),
+            )
+        });
+        if let Some(m) = &matcher {
+            if let Some(msg) = m.get_error() {
+                return Err(err(&self.name, format!("grammar: {msg}")));
+            }
+        }
+        Ok(matcher)
+    }
+
+    /// The token decoded from `hidden`: greedy within what the grammar allows
+    /// (temperature 0, as the paper plans). None where decoding ends: the
+    /// grammar is done or allows nothing, or the model ends its turn.
+    fn pick(
+        &self,
+        d: &mut Decoding,
+        matcher: Option<&mut Matcher>,
+        hidden: &candle_core::Tensor,
+    ) -> Result<Option<TokenId>, LlmError> {
+        let e = |m: String| err(&self.name, m);
+        let t = match matcher {
+            Some(m) => {
+                if m.is_stopped() {
+                    return Ok(None);
+                }
+                let mask = m
+                    .compute_mask_or_eos()
+                    .map_err(|x| e(format!("grammar: {x}")))?;
+                let mut allowed = mask.to_list();
+                allowed.retain(|&t| t < d.vocab);
+                d.allowed_total += allowed.len();
+                let logits = d
+                    .model
+                    .logits(hidden, Some(&allowed))
+                    .map_err(|x| e(x.to_string()))?;
+                // The first of the highest, as over the whole vocabulary.
+                let mut best: Option<(TokenId, f32)> = None;
+                for (&t, &l) in allowed.iter().zip(&logits) {
+                    if best.is_none_or(|(_, b)| l > b) {
+                        best = Some((t, l));
+                    }
+                }
+                let Some((t, _)) = best else {
+                    return Ok(None);
+                };
+                if t == self.eos || t == self.im_end {
+                    return Ok(None);
+                }
+                m.consume_token(t).map_err(|x| e(format!("grammar: {x}")))?;
+                t
+            }
+            None => {
+                let logits = d.model.logits(hidden, None).map_err(|x| e(x.to_string()))?;
+                let (t, _) = logits
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0usize, f32::MIN),
+                        |acc, (i, &l)| if l > acc.1 { (i, l) } else { acc },
+                    );
+                let t = t as TokenId;
+                if t == self.eos || t == self.im_end {
+                    return Ok(None);
+                }
+                t
+            }
+        };
+        Ok(Some(t))
+    }
+
+    /// One pass over the weights: `next` and a draft of the tokens after it
+    /// (see `draft`), their hidden states kept to decode from.
+    fn next_pass(
+        &self,
+        d: &mut Decoding,
+        matcher: Option<&mut Matcher>,
+        next: TokenId,
+    ) -> Result<(), LlmError> {
+        let limit = d.reach.min((d.max - d.decoded()).saturating_sub(1));
+        let draft = match matcher {
+            Some(m) => self.draft(&d.history, m, limit, d.vocab),
+            None => Vec::new(),
+        };
+        d.guessed = 0;
+        let mut input = Vec::with_capacity(draft.len() + 1);
+        input.push(next);
+        input.extend_from_slice(&draft);
+        d.states = d
+            .model
+            .forward_each(&input)
+            .map_err(|x| err(&self.name, x.to_string()))?
+            .into();
+        d.drafted = draft.into();
+        d.passes += 1;
+        Ok(())
+    }
+
+    /// What a finished decoding gives: its text, once the grammar is complete,
+    /// and the counts the log reports.
+    fn generated(
+        &self,
+        d: &Decoding,
+        matcher: Option<&mut Matcher>,
+        input_at_start: usize,
+        t0: Instant,
+        first_token: std::time::Duration,
+    ) -> Result<Generated, LlmError> {
+        let decoded = &d.history[d.start..];
+        if let Some(m) = matcher {
             if !m.is_accepting().unwrap_or(false) {
                 return Err(LlmError::Garbled {
                     provider: self.name.clone(),
@@ -494,20 +514,98 @@ impl Embedded {
         let decoding = t0.elapsed().saturating_sub(first_token).as_secs_f64();
         tracing::debug!(
             "embedded: {} prompt tokens ({} from the cache) read in {:.0} ms; {} tokens decoded in {} passes, {:.1} tokens/s after the first; {:.0} tokens allowed a step",
-            prompt.len(),
-            prompt.len() - input_at_start,
+            d.start,
+            d.start - input_at_start,
             first_token.as_secs_f64() * 1e3,
             decoded.len(),
-            passes,
+            d.passes,
             if decoding > 0.0 { decoded.len().saturating_sub(1) as f64 / decoding } else { 0.0 },
-            allowed_total as f64 / decoded.len().max(1) as f64
+            d.allowed_total as f64 / decoded.len().max(1) as f64
         );
         Ok(Generated {
             text,
-            prompt_tokens: prompt.len() as u64,
+            prompt_tokens: d.start as u64,
             completion_tokens: decoded.len() as u64,
             first_token,
         })
+    }
+}
+
+/// One call's decoding as it goes: the model with its cache, the prompt and
+/// the reply so far, the hidden states not yet decoded from and the drafted
+/// token read after each of them but the last (see `Embedded::draft`), and
+/// what the log reports.
+struct Decoding {
+    model: Model,
+    /// The prompt and the reply so far (from `start`), where drafts are
+    /// looked up.
+    history: Vec<TokenId>,
+    start: usize,
+    /// The most tokens the reply may have.
+    max: usize,
+    vocab: u32,
+    states: std::collections::VecDeque<candle_core::Tensor>,
+    drafted: std::collections::VecDeque<TokenId>,
+    /// How long the next draft may be: a pass reads every drafted token,
+    /// right or wrong, so the length follows how far drafts were right.
+    reach: usize,
+    /// How many of the present draft's tokens decoding kept so far.
+    guessed: usize,
+    passes: usize,
+    allowed_total: usize,
+}
+
+impl Decoding {
+    fn new(
+        model: Model,
+        prompt: Vec<TokenId>,
+        max: usize,
+        vocab: u32,
+        first: candle_core::Tensor,
+    ) -> Decoding {
+        Decoding {
+            model,
+            start: prompt.len(),
+            history: prompt,
+            max,
+            vocab,
+            states: std::collections::VecDeque::from([first]),
+            drafted: std::collections::VecDeque::new(),
+            reach: FIRST_DRAFT,
+            guessed: 0,
+            passes: 0,
+            allowed_total: 0,
+        }
+    }
+
+    /// The reply's tokens so far.
+    fn decoded(&self) -> usize {
+        self.history.len() - self.start
+    }
+
+    /// Whether the draft guessed `next`, decoded: then the next state was
+    /// read with it. When it did not, what was read after this state is
+    /// forgotten, and the next draft is as long as this one's right part and one.
+    fn draft_held(&mut self, next: TokenId) -> bool {
+        match self.drafted.pop_front() {
+            Some(d) if d == next => {
+                self.guessed += 1;
+                if self.drafted.is_empty() {
+                    // All of it: the next may be longer.
+                    self.reach = (self.reach * 2).min(MAX_DRAFT);
+                }
+                true
+            }
+            Some(_) => {
+                self.model
+                    .truncate(self.model.len() - (self.drafted.len() + 1));
+                self.states.clear();
+                self.drafted.clear();
+                self.reach = self.guessed + 1;
+                false
+            }
+            None => false,
+        }
     }
 }
 

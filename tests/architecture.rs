@@ -1,7 +1,8 @@
 //! The layout keeps its promises: each folder of `console/src` imports only the
 //! folders its `mod.rs` allows, and the central loops stay in stages (no
-//! function over 120 lines in the CLI, the dialogue's Algorithm 1 or the TUI's
-//! update). Read from the sources as rustfmt writes them.
+//! function over 120 lines in the CLI, the dialogue, the models, execution,
+//! the estimate or the TUI's update). Read from the sources as rustfmt writes
+//! them.
 
 use std::path::{Path, PathBuf};
 
@@ -121,7 +122,14 @@ fn functions(text: &str) -> Vec<(String, usize, usize)> {
 #[test]
 fn no_function_in_the_cli_the_dialogue_or_the_tui_update_is_over_120_lines() {
     let mut long = Vec::new();
-    for at in ["cli", "dialogue/run.rs", "ui/tui/update.rs"] {
+    for at in [
+        "cli",
+        "dialogue",
+        "llm",
+        "exec",
+        "bt/estimate.rs",
+        "ui/tui/update.rs",
+    ] {
         for file in rust_files(&src().join(at)) {
             let text = std::fs::read_to_string(&file).unwrap();
             for (name, line, len) in functions(&text) {

@@ -3,7 +3,7 @@
 //! terminal fallback, and the planner that drafts and updates the tree.
 //!
 //! May import: `bt`, `llm`, `metrics`, `cancel`. Never: `plugins`, `exec`,
-//! `session`, `ui` (experts reach it through the `Expert` trait).
+//! `session`, `ui` (experts reach it through the `Experts` port, `ports.rs`).
 
 pub mod answers;
 pub mod cascade;

@@ -394,13 +394,16 @@ impl Planner<'_> {
     }
 }
 
+/// Port values of a step: name, value.
+type Ports = Vec<(String, String)>;
+
 /// The step action that failed in `failed_xml` (the action that failed, else,
 /// nothing tried, the step's action) and the port values it ran with.
 fn failed_step<'v>(
     v: &'v Vocabulary,
     failed_xml: &str,
     failure: &Failure<'_>,
-) -> Result<(&'v Entry, Vec<(String, String)>), PlannerError> {
+) -> Result<(&'v Entry, Ports), PlannerError> {
     let doc = crate::bt::parse_document(failed_xml, "failed.xml").map_err(|e| {
         PlannerError::Steps(steps::StepsError::NotSteps {
             at: failure.path.to_string(),
@@ -421,7 +424,7 @@ fn failed_step<'v>(
         .step_actions()
         .find(|a| a.id == leaf.id)
         .ok_or_else(no_step)?;
-    let ports: Vec<(String, String)> = failed
+    let ports: Ports = failed
         .ports
         .iter()
         .filter_map(|p| {

@@ -6,6 +6,8 @@
 //! staff action). A compiled tree reads back into its steps, so a resumed session
 //! or an update starts from the recorded tree.
 
+use super::answers::{choice_of, count_value, mentioned, names, numbers_in, NUMBER_WORDS};
+use super::lark::lark_str;
 use super::questions::Allowed;
 use super::vocabulary::{Entry, PortValues, Vocabulary};
 use crate::bt::model::{ExplicitTag, Node, NodeForm};
@@ -47,14 +49,6 @@ pub enum StepsError {
     NotSteps { at: String, message: String },
     #[error("steps mode needs a staff action: add InformStaffProblem to [vocabulary.actions] or set planner.staff_action")]
     NoStaff,
-}
-
-pub(super) fn lark_str(s: &str) -> String {
-    let e = s
-        .replace('\\', "\\\\")
-        .replace('"', "\\\"")
-        .replace('\n', "\\n");
-    format!("\"{e}\"")
 }
 
 /// The numbered lines of `steps`, as the model writes them.
@@ -412,10 +406,6 @@ fn is_control(node: &Node, id: &str) -> bool {
 /// The steps of a tree `compile` wrote (names are ignored, structure is not).
 pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
     let staff = v.staff.as_deref().ok_or(StepsError::NoStaff)?;
-    let not = |node: &Node, message: &str| StepsError::NotSteps {
-        at: format!("line {}", node.span.line),
-        message: message.to_string(),
-    };
     let doc = crate::bt::parse_document(xml, "planned.xml").map_err(|e| StepsError::NotSteps {
         at: "the document".into(),
         message: e.to_string(),
@@ -430,8 +420,84 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
     if !is_control(root, "Sequence") {
         return Err(not(root, "the main tree is not one Sequence of steps"));
     }
-    let action_of = |node: &Node| -> Result<Step, StepsError> {
-        let a = v
+    let read = Decompiler { v, staff };
+    let mut steps = Vec::new();
+    for node in &root.children {
+        steps.push(read.step(node)?);
+    }
+    if steps.is_empty() {
+        return Err(StepsError::Empty);
+    }
+    Ok(steps)
+}
+
+/// `node` is not in the steps idiom: `message` says how.
+fn not(node: &Node, message: &str) -> StepsError {
+    StepsError::NotSteps {
+        at: format!("line {}", node.span.line),
+        message: message.to_string(),
+    }
+}
+
+/// Reads the nodes `compile` writes back into steps.
+struct Decompiler<'a> {
+    v: &'a Vocabulary,
+    staff: &'a str,
+}
+
+impl Decompiler<'_> {
+    /// A child of the main Sequence: a repeated action, a wait, or one step.
+    fn step(&self, node: &Node) -> Result<Step, StepsError> {
+        if is_control(node, "Repeat") {
+            let n = node
+                .attr_value("num_cycles")
+                .and_then(|s| s.parse::<u32>().ok())
+                .filter(|n| (1..=MAX_COUNT).contains(n))
+                .ok_or_else(|| not(node, "num_cycles is not a count from 1 to 99"))?;
+            let [inner] = node.children.as_slice() else {
+                return Err(not(node, "a Repeat has one child"));
+            };
+            match self.one(inner)? {
+                Step::Action {
+                    id,
+                    count: Some(_),
+                    ports,
+                } => Ok(Step::Action {
+                    id,
+                    count: Some(n),
+                    ports,
+                }),
+                _ => Err(not(node, "only an action with a count is repeated")),
+            }
+        } else if is_control(node, "Delay") {
+            let ms = node
+                .attr_value("delay_msec")
+                .and_then(|s| s.parse::<u64>().ok())
+                .filter(|ms| ms % 1000 == 0 && (1..=u64::from(MAX_WAIT_S)).contains(&(ms / 1000)))
+                .ok_or_else(|| not(node, "delay_msec is not whole seconds"))?;
+            Ok(Step::Wait {
+                seconds: (ms / 1000) as u32,
+            })
+        } else {
+            self.one(node)
+        }
+    }
+
+    /// An unverified action, or a verified one (or a check) in its Selector.
+    fn one(&self, node: &Node) -> Result<Step, StepsError> {
+        if is(node, ExplicitTag::Action) {
+            self.action_of(node)
+        } else if is_control(node, "Selector") || is_control(node, "Fallback") {
+            self.verified(node)
+        } else {
+            Err(not(node, &format!("<{}> is not a step", node.tag())))
+        }
+    }
+
+    /// A step action's leaf, with the ports it sets.
+    fn action_of(&self, node: &Node) -> Result<Step, StepsError> {
+        let a = self
+            .v
             .step_actions()
             .find(|a| a.id == node.id)
             .ok_or_else(|| not(node, &format!("'{}' is not a step action", node.id)))?;
@@ -446,14 +512,19 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
             count: a.count.as_ref().map(|_| 1),
             ports,
         })
-    };
-    let staff_leaf = |n: &Node| is(n, ExplicitTag::Action) && n.id == staff;
-    // Selector[ (Sequence[pre,] Retry[Sequence[Action, Condition]]) , staff ]
-    let verified = |node: &Node| -> Result<Step, StepsError> {
+    }
+
+    fn staff_leaf(&self, n: &Node) -> bool {
+        is(n, ExplicitTag::Action) && n.id == self.staff
+    }
+
+    /// Selector[ (Sequence[pre,] Retry[Sequence[Action, Condition]]) , staff ],
+    /// or a check: Selector[Condition, staff].
+    fn verified(&self, node: &Node) -> Result<Step, StepsError> {
         let [body, fallback] = node.children.as_slice() else {
             return Err(not(node, "a Selector of a step has two children"));
         };
-        if !staff_leaf(fallback) {
+        if !self.staff_leaf(fallback) {
             return Err(not(fallback, "the step's fallback is not the staff action"));
         }
         if is(body, ExplicitTag::Condition) {
@@ -477,63 +548,13 @@ pub fn decompile(xml: &str, v: &Vocabulary) -> Result<Vec<Step>, StepsError> {
                 [act, check]
                     if is(act, ExplicitTag::Action) && is(check, ExplicitTag::Condition) =>
                 {
-                    action_of(act)
+                    self.action_of(act)
                 }
                 _ => Err(not(seq, "expected an action and its verifying condition")),
             },
             _ => Err(not(retry, "expected one Sequence")),
         }
-    };
-    let one = |node: &Node| -> Result<Step, StepsError> {
-        if is(node, ExplicitTag::Action) {
-            action_of(node)
-        } else if is_control(node, "Selector") || is_control(node, "Fallback") {
-            verified(node)
-        } else {
-            Err(not(node, &format!("<{}> is not a step", node.tag())))
-        }
-    };
-    let mut steps = Vec::new();
-    for node in &root.children {
-        let step = if is_control(node, "Repeat") {
-            let n = node
-                .attr_value("num_cycles")
-                .and_then(|s| s.parse::<u32>().ok())
-                .filter(|n| (1..=MAX_COUNT).contains(n))
-                .ok_or_else(|| not(node, "num_cycles is not a count from 1 to 99"))?;
-            let [inner] = node.children.as_slice() else {
-                return Err(not(node, "a Repeat has one child"));
-            };
-            match one(inner)? {
-                Step::Action {
-                    id,
-                    count: Some(_),
-                    ports,
-                } => Step::Action {
-                    id,
-                    count: Some(n),
-                    ports,
-                },
-                _ => return Err(not(node, "only an action with a count is repeated")),
-            }
-        } else if is_control(node, "Delay") {
-            let ms = node
-                .attr_value("delay_msec")
-                .and_then(|s| s.parse::<u64>().ok())
-                .filter(|ms| ms % 1000 == 0 && (1..=u64::from(MAX_WAIT_S)).contains(&(ms / 1000)))
-                .ok_or_else(|| not(node, "delay_msec is not whole seconds"))?;
-            Step::Wait {
-                seconds: (ms / 1000) as u32,
-            }
-        } else {
-            one(node)?
-        };
-        steps.push(step);
     }
-    if steps.is_empty() {
-        return Err(StepsError::Empty);
-    }
-    Ok(steps)
 }
 
 /// A parameter of one step that a question can set.
@@ -762,24 +783,6 @@ pub fn apply(
     Ok(())
 }
 
-/// Counts as words, by value (index 0 is "no").
-pub const NUMBER_WORDS: [&str; 13] = [
-    "no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven",
-    "twelve",
-];
-
-/// A count a model wrote under `value_grammar`: digits, or a number word.
-pub fn count_value(s: &str) -> Option<u32> {
-    let t = s.trim().to_ascii_lowercase();
-    match t.as_str() {
-        "none" | "zero" => Some(0),
-        _ => match t.parse::<u32>() {
-            Ok(n) => Some(n),
-            Err(_) => NUMBER_WORDS.iter().position(|w| *w == t).map(|n| n as u32),
-        },
-    }
-}
-
 /// The words a port parameter takes, when it is a choice.
 pub fn choices(steps: &[Step], c: &Candidate, v: &Vocabulary) -> Option<Vec<String>> {
     let step = match &c.target {
@@ -922,36 +925,9 @@ pub fn apply_values(steps: &mut Vec<Step>, mut edits: Vec<(&Candidate, String)>,
     }
 }
 
-/// The numbers an answer names (digits or number words), in order.
-pub fn numbers_named(answer: &str) -> Vec<u32> {
-    answer
-        .split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|w| !w.is_empty())
-        .filter_map(count_value)
-        .collect()
-}
-
-/// Whether `answer` names the word `choice`, either written with a space for
-/// its `_` ("Lime juice") or as it is (`lime_juice`, picked from the choices).
-pub fn names(answer: &str, choice: &str) -> bool {
-    mentioned(&answer.replace('_', " "), choice).is_some()
-}
-
 /// The counts an answer's text names, as written ("Two", "3", "no"), each once.
 pub fn counts_in(answer: &str) -> Vec<String> {
     numbers_in(answer, MAX_COUNT)
-}
-
-/// The numbers up to `max` an answer's text names, as written, each once.
-fn numbers_in(answer: &str, max: u32) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for w in answer.split(|c: char| !c.is_ascii_alphanumeric()) {
-        let known = count_value(w).is_some_and(|n| n <= max);
-        if !w.is_empty() && known && !out.iter().any(|o| o == w) {
-            out.push(w.to_string());
-        }
-    }
-    out
 }
 
 /// The grammar of one parameter's value given `answer` (what the model may
@@ -1013,34 +989,6 @@ pub fn value_grammar(choices: Option<&[String]>, param: &Param, answer: &str) ->
             }
         }
     }
-}
-
-/// Where `answer` names the word `choice` (its `_` read as a space), as a whole
-/// word, ignoring case.
-fn mentioned(answer: &str, choice: &str) -> Option<usize> {
-    let text = answer.to_ascii_lowercase();
-    let phrase = choice.to_ascii_lowercase().replace('_', " ");
-    let bytes = text.as_bytes();
-    let boundary = |i: usize| i >= bytes.len() || !bytes[i].is_ascii_alphanumeric();
-    let mut from = 0;
-    while let Some(k) = text[from..].find(&phrase) {
-        let at = from + k;
-        let end = at + phrase.len();
-        if (at == 0 || boundary(at - 1)) && boundary(end) {
-            return Some(at);
-        }
-        from = at + 1;
-    }
-    None
-}
-
-/// The choice a value written as `surface` stands for ("Lime juice" → lime_juice).
-pub fn choice_of<'c>(choices: &'c [String], surface: &str) -> Option<&'c str> {
-    let norm = |x: &str| x.trim().to_ascii_lowercase().replace('_', " ");
-    choices
-        .iter()
-        .find(|c| norm(c) == norm(surface))
-        .map(String::as_str)
 }
 
 #[cfg(test)]

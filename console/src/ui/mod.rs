@@ -8,4 +8,5 @@
 
 pub mod headless;
 pub mod hooks;
+pub mod nodes;
 pub mod tui;

@@ -3,12 +3,14 @@
 //! terminal never holds the session up. It also tallies each run's nodes for
 //! the closing table.
 
-use crate::bt::engine::{path_in, Category, NodeEvent, PathStep};
+use crate::bt::engine::{Call, NodeEvent};
 use crate::bt::render;
 use crate::dialogue::DialogueEvent;
 use crate::exec::record::{NodeTally, Tallies};
-use crate::exec::{ExecEvent, NodeRow};
+use crate::exec::{ExecEvent, Stamped};
+use crate::session::event::{DryRunEvent, DryRunLine};
 use crate::session::{Bus, Event, SessionEvent};
+use crate::ui::nodes::{labels, Label, TableNode};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::thread::JoinHandle;
@@ -88,26 +90,12 @@ impl Printer {
                 if printed.write_error.is_some() {
                     continue;
                 }
-                let r = match style {
-                    // The sanitiser's escapes are JSON's: the line stays the same JSON.
-                    Style::Json => writeln!(
-                        out,
-                        "{}",
-                        crate::secrets::for_terminal(&e.event.to_json_line())
-                    ),
-                    Style::Readable { exec_trace } => {
-                        let labels = printed.runs.last();
-                        match readable(&e.event, labels, exec_trace) {
-                            Some(line) => {
-                                let line = crate::secrets::for_terminal(&line);
-                                match &progress {
-                                    Some(p) => p.suspend(|| writeln!(out, "{line}")),
-                                    None => writeln!(out, "{line}"),
-                                }
-                            }
-                            None => Ok(()),
-                        }
-                    }
+                let r = match line(&e.event, style, printed.runs.last()) {
+                    Some(line) => match &progress {
+                        Some(p) => p.suspend(|| writeln!(out, "{line}")),
+                        None => writeln!(out, "{line}"),
+                    },
+                    None => Ok(()),
                 };
                 if let Err(err) = r {
                     tracing::warn!("stdout: {err}: stopping the session");
@@ -186,52 +174,30 @@ const MAX_FIELD: usize = 2000;
 /// One run as the closing table shows it: each node's label and tally.
 #[derive(Default)]
 pub struct Trace {
-    labels: BTreeMap<u32, String>,
+    labels: BTreeMap<u32, Label>,
     pub tallies: Tallies,
     /// The tallies of trees a repair swapped out, by label (their uids are
     /// not the running tree's).
     earlier: Vec<(String, NodeTally)>,
     /// Each swap's time and the labels of the tree it replaced.
-    swaps: Vec<(f64, BTreeMap<u32, String>)>,
-}
-
-/// Leaves by name, other nodes by their path (as `Tree::path` writes it).
-fn labels(nodes: &[NodeRow]) -> BTreeMap<u32, String> {
-    let by_uid: BTreeMap<u32, &NodeRow> = nodes.iter().map(|n| (n.uid, n)).collect();
-    nodes
-        .iter()
-        .map(|n| {
-            let glyph = render::glyph_of(n.kind, &n.id);
-            let label = if matches!(n.kind, Category::Action | Category::Condition) {
-                n.name.clone().unwrap_or_else(|| n.id.clone())
-            } else {
-                path_in(n.uid, nodes.len(), |u| {
-                    by_uid.get(&u).map(|r| PathStep {
-                        parent: r.parent,
-                        category: r.kind,
-                        id: &r.id,
-                        name: r.name.as_deref(),
-                    })
-                })
-            };
-            (n.uid, format!("{glyph} {label}"))
-        })
-        .collect()
+    swaps: Vec<(f64, BTreeMap<u32, Label>)>,
 }
 
 impl Trace {
-    pub fn new(nodes: &[NodeRow]) -> Trace {
+    /// A run of the tree whose table is `nodes` (a stream's rows, or the
+    /// engine's nodes for `bt run`).
+    pub fn new<N: TableNode>(nodes: &[N]) -> Trace {
         Trace {
             labels: labels(nodes),
             ..Trace::default()
         }
     }
 
+    /// A node as the trace names it: leaves by name, other nodes by path.
     fn label(&self, uid: u32) -> String {
         self.labels
             .get(&uid)
-            .cloned()
-            .unwrap_or_else(|| format!("uid {uid}"))
+            .map_or_else(|| format!("uid {uid}"), Label::short)
     }
 
     pub fn observe(&mut self, t: f64, e: &ExecEvent) {
@@ -258,8 +224,7 @@ impl Trace {
                 Some((_, labels)) => {
                     let label = labels
                         .get(&o.uid)
-                        .cloned()
-                        .unwrap_or_else(|| format!("uid {}", o.uid));
+                        .map_or_else(|| format!("uid {}", o.uid), Label::short);
                     let mut tally = NodeTally {
                         time_s: o.duration_s,
                         ..NodeTally::default()
@@ -330,188 +295,31 @@ pub fn count(n: usize, noun: &str) -> String {
     format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
 }
 
-fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String> {
-    let label = |uid: u32| {
-        trace
-            .map(|t| t.label(uid))
-            .unwrap_or_else(|| format!("uid {uid}"))
+/// One event as the printer writes it in `style` (none: not printed), the
+/// run's `trace` naming its nodes; made safe for a terminal. The session's
+/// printer and `bt run` write every line through here.
+pub fn line(e: &Event, style: Style, trace: Option<&Trace>) -> Option<String> {
+    let line = match style {
+        // The sanitiser's escapes are JSON's: the line stays the same JSON.
+        Style::Json => e.to_json_line(),
+        Style::Readable { exec_trace } => readable(e, trace, exec_trace)?,
     };
+    Some(crate::secrets::for_terminal(&line).into_owned())
+}
+
+/// The readable trace's line for one event, by family.
+fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String> {
     Some(match e {
         // A call in flight is the terminal's progress line, not a printed one.
-        Event::Stream(_) | Event::Llm(_) | Event::LlmStarted(_) | Event::DryRun(_) => return None,
+        Event::Stream(_) | Event::Llm(_) | Event::LlmStarted(_) => return None,
         // The headless stdin protocol is JSON whatever the style.
         Event::Dialogue(DialogueEvent::Ask { .. } | DialogueEvent::Confirm { .. })
         | Event::Session(SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. }) => {
             e.to_json_line()
         }
         Event::Warning(w) => format!("  ! {}", one_line(&w.message)),
-        Event::Dialogue(d) => match d {
-            DialogueEvent::ExpertAsked { .. } => return None,
-            DialogueEvent::Tree {
-                turn,
-                version,
-                path,
-                ..
-            } => format!(
-                "turn {turn}: tree v{version} → {}",
-                path.as_deref().unwrap_or("(not written)")
-            ),
-            DialogueEvent::Question {
-                label,
-                text,
-                allowed,
-                ..
-            } => match allowed {
-                Some(a) => format!("  ? {label}: {} ({})", one_line(text), one_line(&a.hint())),
-                None => format!("  ? {label}: {}", one_line(text)),
-            },
-            DialogueEvent::Answer {
-                label,
-                by,
-                text,
-                status,
-                ..
-            } => format!("  → {label} [{by}, {status}]: {}", one_line(text)),
-            DialogueEvent::Turn {
-                turn,
-                questions,
-                proxy,
-                rho,
-                expert_calls,
-            } => format!(
-                "turn {turn}: {}, {proxy} answered by experts ({}), ρ = {rho:.2}",
-                count(*questions, "question"),
-                count(*expert_calls, "call")
-            ),
-            DialogueEvent::PlannerRepair { attempt, errors, .. } => format!(
-                "  ! the planner's tree does not load; repair {attempt}: {}",
-                one_line(errors.first().map(String::as_str).unwrap_or_default())
-            ),
-            DialogueEvent::NeedOperator {
-                session,
-                turn,
-                questions,
-            } => {
-                let mut s = format!("turn {turn}: the operator must answer (resume with --resume {session} --answers FILE):");
-                for q in questions {
-                    s += &format!("\n  {}: {}", q.label, one_line(&q.text));
-                }
-                s
-            }
-            DialogueEvent::Done {
-                session,
-                rho,
-                turns,
-                tree,
-                turn_cap: false,
-            } => {
-                let rho = rho.map_or("no questions asked".to_string(), |r| format!("ρ = {r:.2}"));
-                format!("planned in {}, {rho}: {tree} (session {session})", count(*turns as usize, "turn"))
-            }
-            DialogueEvent::Done {
-                session,
-                turns,
-                tree,
-                turn_cap: true,
-                ..
-            } => format!(
-                "stopped at the turn cap ({turns} turns, planner.max_turns) with questions still coming; last tree: {tree} (session {session})"
-            ),
-            // One row of the turn's cascade table: what each expert took and passed on.
-            DialogueEvent::ExpertReplied {
-                expert,
-                answered,
-                abstained,
-                dropped,
-                failed,
-                ..
-            } => {
-                let list = |v: &[String]| if v.is_empty() { "–".to_string() } else { v.join(" ") };
-                let mut row = format!(
-                    "  | {expert:<12} answered {:<12} forwarded {}",
-                    list(answered),
-                    list(abstained)
-                );
-                if !dropped.is_empty() {
-                    let d: Vec<String> = dropped.iter().map(|d| format!("{} ({})", d.label, d.why)).collect();
-                    row += &format!("  dropped {}", d.join(", "));
-                }
-                if let Some(f) = failed {
-                    row += &format!("  failed: {f}");
-                }
-                row
-            }
-            DialogueEvent::Proposed { .. }
-            | DialogueEvent::OperatorPending { .. }
-            | DialogueEvent::Ask { .. }
-            | DialogueEvent::Confirm { .. } => return None,
-        },
-        Event::Session(s) => match s {
-            SessionEvent::Estimate {
-                p,
-                threshold,
-                min_estimate,
-                weak,
-                ..
-            } => {
-                let mut s = format!("estimated end-to-end success: {p:.3}");
-                if *p < *min_estimate {
-                    s += &format!(" (below exec.min_estimate {min_estimate:.2}: runs only on explicit confirmation)");
-                }
-                if !weak.is_empty() {
-                    s += &format!("\nnodes below {threshold:.2}, weakest first:");
-                    for n in weak {
-                        s += &format!("\n  {:.3}  uid {:>3} {} ({}, line {})", n.p, n.uid, n.name, n.id, n.line);
-                    }
-                }
-                s
-            }
-            SessionEvent::TreeDecision {
-                version, accepted, ..
-            } => format!(
-                "tree v{version} {}",
-                if *accepted {
-                    "accepted by the operator"
-                } else {
-                    "declined by the operator"
-                }
-            ),
-            SessionEvent::Resumed { session, step, .. } => {
-                format!("resuming session {session} at the {step}")
-            }
-            SessionEvent::ResumeDecided { choice, done } => match choice.as_str() {
-                "continue" => format!("the run that did not end ({}) goes on from its stop", one_line(done)),
-                "restart" => format!("the run that did not end ({}) runs again from its first step", one_line(done)),
-                // Said once, by the closing line (exit 5) that tells how to go on.
-                _ => return None,
-            },
-            SessionEvent::Recording { run, kind, path, .. } => {
-                format!("run {} recorded in {} ({kind})", run + 1, one_line(path))
-            }
-            SessionEvent::RecoveryDecided {
-                round,
-                decision,
-                version,
-                by,
-                why,
-            } => {
-                let mut s = match decision.as_str() {
-                    "accept" => format!("repair round {}: tree v{version} kept ({by}); the run goes on with it", round + 1),
-                    "stop" => format!("repair round {}: tree v{version} not kept ({by}); the run stops", round + 1),
-                    "edit" => format!("repair round {}: tree v{version} sent back with a note ({by})", round + 1),
-                    _ => format!("repair round {}: no repair offered", round + 1),
-                };
-                if let Some(w) = why {
-                    s += &format!(": {}", one_line(w));
-                }
-                s
-            }
-            SessionEvent::SessionStatus { .. }
-            | SessionEvent::Plugins { .. }
-            | SessionEvent::AcceptTree { .. }
-            | SessionEvent::AcceptRepair { .. }
-            | SessionEvent::AskRestart { .. } => return None,
-        },
+        Event::Dialogue(d) => return dialogue(d),
+        Event::Session(s) => return session(s),
         Event::Plugin(p) if exec_trace => {
             format!(
                 "{:>8.2}s  · {} {}: {}",
@@ -524,176 +332,514 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
         Event::Plugin(_) => return None,
         Event::Exec(_) if !exec_trace => return None,
         Event::Exec(s) => {
-            let t = s.t;
-            match &s.event {
-                ExecEvent::RunStarted {
-                    tree: file,
-                    seed,
-                    robot,
-                    rate_hz,
-                    time_scale,
-                    continues,
-                    ..
-                } => format!(
-                    "running {file} on {robot} at {rate_hz} Hz (seed {seed}, {}){}",
-                    if *time_scale == 0.0 {
-                        "simulated clock".to_string()
-                    } else {
-                        format!("time scale {time_scale}")
-                    },
-                    continues.as_ref().map(continued).unwrap_or_default()
-                ),
-                ExecEvent::ActionStarted {
-                    id,
-                    name,
-                    policy,
-                    attempt,
-                    ..
-                } => format!(
-                    "{t:>8.2}s  ▶ {name} [{id} via {policy}]{}",
-                    attempt
-                        .map(|(k, n)| if n < 0 {
-                            format!(" attempt {k}")
-                        } else {
-                            format!(" attempt {k}/{n}")
-                        })
-                        .unwrap_or_default()
-                ),
-                ExecEvent::ActionEnded {
-                    id,
-                    status,
-                    end,
-                    steps,
-                    duration_s,
-                    held,
-                    clamps,
-                    ..
-                } => format!(
-                    "{t:>8.2}s  ■ {id} → {status} ({}, {steps} steps, {duration_s:.2} s{}{})",
-                    serde_json::to_value(end)
-                        .ok()
-                        .and_then(|v| v.as_str().map(str::to_string))
-                        .unwrap_or_default(),
-                    if *held > 0 {
-                        format!(", held {held} periods for late chunks")
-                    } else {
-                        String::new()
-                    },
-                    if *clamps > 0 {
-                        format!(", {clamps} targets clamped")
-                    } else {
-                        String::new()
-                    }
-                ),
-                ExecEvent::Clamped {
-                    joint,
-                    wanted,
-                    sent,
-                    why,
-                    ..
-                } => format!(
-                    "{t:>8.2}s  ⚠ robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
-                ),
-                ExecEvent::Refused { id, reason, .. } => {
-                    format!(
-                        "{t:>8.2}s  ✗ robot edge refused {id}: {}; the robot holds",
-                        one_line(reason)
-                    )
-                }
-                ExecEvent::PolicyLate { policy, held, .. } => format!(
-                    "{t:>8.2}s  ⚠ policy '{policy}' was late: the robot held its last target {held} periods"
-                ),
-                ExecEvent::Verdict {
-                    id,
-                    verdict,
-                    reason,
-                    status,
-                    ..
-                } => format!("{t:>8.2}s  ? {id}: {verdict} ({}) → {status}", one_line(reason)),
-                ExecEvent::OperatorAlert { name, .. } => {
-                    format!("{t:>8.2}s  ! OPERATOR ALERT: {name}")
-                }
-                ExecEvent::PluginFault { uid, error } => {
-                    format!("{t:>8.2}s  ✗ {}: {}", label(*uid), one_line(error))
-                }
-                ExecEvent::PluginStatus {
-                    instance, state, ..
-                } => format!(
-                    "{t:>8.2}s  ✗ {instance}: {}",
-                    serde_json::to_value(state)
-                        .ok()
-                        .and_then(|v| v.as_str().map(str::to_string))
-                        .unwrap_or_default()
-                ),
-                ExecEvent::Node(NodeEvent::Counter { uid, counter, .. }) if counter.done > 0 => format!(
-                    "{t:>8.2}s  ↻ {} {}",
-                    label(*uid),
-                    render::counter_text(*counter, false)
-                ),
-                ExecEvent::Node(NodeEvent::Skipped { uid, .. }) => {
-                    format!("{t:>8.2}s  - {} skipped", label(*uid))
-                }
-                ExecEvent::Node(NodeEvent::BlackboardWrite { uid, key, value, .. }) => match value {
-                    Some(v) => format!("{t:>8.2}s  ✎ {}: {} := {}", label(*uid), one_line(key), one_line(v)),
-                    None => format!("{t:>8.2}s  ✎ {}: {} unset", label(*uid), one_line(key)),
-                },
-                ExecEvent::BreakpointHeld { uid, by, .. } => format!(
-                    "{t:>8.2}s  ⏸ paused at breakpoint by {}: {}; the robot holds",
-                    one_line(by),
-                    label(*uid)
-                ),
-                ExecEvent::BreakpointReleased { uid, by, why: None } => format!(
-                    "{t:>8.2}s  ▷ breakpoint at {} released by {}",
-                    label(*uid),
-                    one_line(by)
-                ),
-                ExecEvent::BreakpointReleased { uid, by, why: Some(why) } => format!(
-                    "{t:>8.2}s  ▷ {}'s breakpoint at {} let go: {}",
-                    one_line(by),
-                    label(*uid),
-                    one_line(why)
-                ),
-                ExecEvent::MonitorHooks { by, hold_s } => format!(
-                    "{t:>8.2}s  ⚠ {} may hold the tree at breakpoints (at most {hold_s:.0} s each) and replace node results: the operator allowed its hooks",
-                    one_line(by)
-                ),
-                ExecEvent::HookSet { uid, kind, position, status, by, .. } => format!(
-                    "{t:>8.2}s  ⚠ {}",
-                    super::super::hooks::hook_set(&label(*uid), *kind, *position, *status, &one_line(by))
-                ),
-                ExecEvent::HookRemoved { uid, kind, by, why, .. } => format!(
-                    "{t:>8.2}s  - {}'s {} on {} removed: {}",
-                    one_line(by),
-                    super::super::hooks::hook_kind(*kind),
-                    label(*uid),
-                    one_line(why)
-                ),
-                ExecEvent::HookApplied { uid, kind, status, by, times, .. } => format!(
-                    "{t:>8.2}s  ⚠ {}",
-                    super::super::hooks::hook_applied(&label(*uid), *kind, *status, &one_line(by), *times)
-                ),
-                ExecEvent::RecoveryStarted { failure } => format!(
-                    "{t:>8.2}s  ⚠ {}: the robot holds while the plan is repaired at {}",
-                    one_line(&failure.summary()),
-                    one_line(&failure.path)
-                ),
-                ExecEvent::RunResumed { at, replaced, version, note, .. } => match (replaced, note) {
-                    (Some(_), _) => format!(
-                        "{t:>8.2}s  ↻ resumed at {} in the repaired tree v{version}",
-                        one_line(&at.path)
-                    ),
-                    (None, note) => format!(
-                        "{t:>8.2}s  ↻ resumed at {} ({})",
-                        one_line(&at.path),
-                        one_line(note.as_deref().unwrap_or("no repair"))
-                    ),
-                },
-                ExecEvent::Stopped { latency_ms } => format!(
-                    "{t:>8.2}s  stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
-                ),
-                _ => return None,
-            }
+            let label = |uid: u32| {
+                trace
+                    .map(|t| t.label(uid))
+                    .unwrap_or_else(|| format!("uid {uid}"))
+            };
+            return exec(s, &label);
         }
+        Event::DryRun(d) => return dry_run(d, trace),
+    })
+}
+
+/// The dialogue: the planner's trees, the questions and who answered them,
+/// each turn's cascade and its end.
+fn dialogue(d: &DialogueEvent) -> Option<String> {
+    Some(match d {
+        DialogueEvent::Tree {
+            turn,
+            version,
+            path,
+            ..
+        } => format!(
+            "turn {turn}: tree v{version} → {}",
+            path.as_deref().unwrap_or("(not written)")
+        ),
+        DialogueEvent::Question {
+            label,
+            text,
+            allowed,
+            ..
+        } => match allowed {
+            Some(a) => format!("  ? {label}: {} ({})", one_line(text), one_line(&a.hint())),
+            None => format!("  ? {label}: {}", one_line(text)),
+        },
+        DialogueEvent::Answer {
+            label,
+            by,
+            text,
+            status,
+            ..
+        } => format!("  → {label} [{by}, {status}]: {}", one_line(text)),
+        DialogueEvent::Turn {
+            turn,
+            questions,
+            proxy,
+            rho,
+            expert_calls,
+        } => format!(
+            "turn {turn}: {}, {proxy} answered by experts ({}), ρ = {rho:.2}",
+            count(*questions, "question"),
+            count(*expert_calls, "call")
+        ),
+        DialogueEvent::PlannerRepair { attempt, errors, .. } => format!(
+            "  ! the planner's tree does not load; repair {attempt}: {}",
+            one_line(errors.first().map(String::as_str).unwrap_or_default())
+        ),
+        DialogueEvent::NeedOperator {
+            session,
+            turn,
+            questions,
+        } => {
+            let mut s = format!("turn {turn}: the operator must answer (resume with --resume {session} --answers FILE):");
+            for q in questions {
+                s += &format!("\n  {}: {}", q.label, one_line(&q.text));
+            }
+            s
+        }
+        DialogueEvent::Done {
+            session,
+            rho,
+            turns,
+            tree,
+            turn_cap: false,
+        } => {
+            let rho = rho.map_or("no questions asked".to_string(), |r| format!("ρ = {r:.2}"));
+            format!(
+                "planned in {}, {rho}: {tree} (session {session})",
+                count(*turns as usize, "turn")
+            )
+        }
+        DialogueEvent::Done {
+            session,
+            turns,
+            tree,
+            turn_cap: true,
+            ..
+        } => format!(
+            "stopped at the turn cap ({turns} turns, planner.max_turns) with questions still coming; last tree: {tree} (session {session})"
+        ),
+        DialogueEvent::ExpertReplied { .. } => cascade_row(d)?,
+        DialogueEvent::ExpertAsked { .. }
+        | DialogueEvent::Proposed { .. }
+        | DialogueEvent::OperatorPending { .. }
+        | DialogueEvent::Ask { .. }
+        | DialogueEvent::Confirm { .. } => return None,
+    })
+}
+
+/// One row of the turn's cascade table: what an expert took and passed on.
+fn cascade_row(d: &DialogueEvent) -> Option<String> {
+    let DialogueEvent::ExpertReplied {
+        expert,
+        answered,
+        abstained,
+        dropped,
+        failed,
+        ..
+    } = d
+    else {
+        return None;
+    };
+    let list = |v: &[String]| {
+        if v.is_empty() {
+            "–".to_string()
+        } else {
+            v.join(" ")
+        }
+    };
+    let mut row = format!(
+        "  | {expert:<12} answered {:<12} forwarded {}",
+        list(answered),
+        list(abstained)
+    );
+    if !dropped.is_empty() {
+        let d: Vec<String> = dropped
+            .iter()
+            .map(|d| format!("{} ({})", d.label, d.why))
+            .collect();
+        row += &format!("  dropped {}", d.join(", "));
+    }
+    if let Some(f) = failed {
+        row += &format!("  failed: {f}");
+    }
+    Some(row)
+}
+
+/// The session's own events: the estimate, the operator's decisions, a
+/// resume, a recording, a repair round's outcome.
+fn session(s: &SessionEvent) -> Option<String> {
+    Some(match s {
+        SessionEvent::Estimate {
+            p,
+            threshold,
+            min_estimate,
+            weak,
+            ..
+        } => {
+            let mut s = format!("estimated end-to-end success: {p:.3}");
+            if *p < *min_estimate {
+                s += &format!(" (below exec.min_estimate {min_estimate:.2}: runs only on explicit confirmation)");
+            }
+            if !weak.is_empty() {
+                s += &format!("\nnodes below {threshold:.2}, weakest first:");
+                for n in weak {
+                    s += &format!(
+                        "\n  {:.3}  uid {:>3} {} ({}, line {})",
+                        n.p, n.uid, n.name, n.id, n.line
+                    );
+                }
+            }
+            s
+        }
+        SessionEvent::TreeDecision {
+            version, accepted, ..
+        } => format!(
+            "tree v{version} {}",
+            if *accepted {
+                "accepted by the operator"
+            } else {
+                "declined by the operator"
+            }
+        ),
+        SessionEvent::Resumed { session, step, .. } => {
+            format!("resuming session {session} at the {step}")
+        }
+        SessionEvent::ResumeDecided { choice, done } => match choice.as_str() {
+            "continue" => format!(
+                "the run that did not end ({}) goes on from its stop",
+                one_line(done)
+            ),
+            "restart" => format!(
+                "the run that did not end ({}) runs again from its first step",
+                one_line(done)
+            ),
+            // Said once, by the closing line (exit 5) that tells how to go on.
+            _ => return None,
+        },
+        SessionEvent::Recording {
+            run, kind, path, ..
+        } => {
+            format!("run {} recorded in {} ({kind})", run + 1, one_line(path))
+        }
+        SessionEvent::RecoveryDecided { .. } => recovery_decided(s)?,
+        SessionEvent::SessionStatus { .. }
+        | SessionEvent::Plugins { .. }
+        | SessionEvent::AcceptTree { .. }
+        | SessionEvent::AcceptRepair { .. }
+        | SessionEvent::AskRestart { .. } => return None,
+    })
+}
+
+/// A repair round's outcome: kept, not kept, sent back, or none offered.
+fn recovery_decided(s: &SessionEvent) -> Option<String> {
+    let SessionEvent::RecoveryDecided {
+        round,
+        decision,
+        version,
+        by,
+        why,
+    } = s
+    else {
+        return None;
+    };
+    let round = round + 1;
+    let mut s = match decision.as_str() {
+        "accept" => {
+            format!("repair round {round}: tree v{version} kept ({by}); the run goes on with it")
+        }
+        "stop" => format!("repair round {round}: tree v{version} not kept ({by}); the run stops"),
+        "edit" => format!("repair round {round}: tree v{version} sent back with a note ({by})"),
+        _ => format!("repair round {round}: no repair offered"),
+    };
+    if let Some(w) = why {
+        s += &format!(": {}", one_line(w));
+    }
+    Some(s)
+}
+
+/// An execution's event, by family; `label` names a node by its uid.
+fn exec(s: &Stamped, label: &dyn Fn(u32) -> String) -> Option<String> {
+    let t = s.t;
+    let what = match &s.event {
+        ExecEvent::RunStarted { .. }
+        | ExecEvent::ActionStarted { .. }
+        | ExecEvent::ActionEnded { .. }
+        | ExecEvent::Stopped { .. } => run(&s.event)?,
+        ExecEvent::Clamped { .. }
+        | ExecEvent::Refused { .. }
+        | ExecEvent::PolicyLate { .. }
+        | ExecEvent::Verdict { .. }
+        | ExecEvent::OperatorAlert { .. }
+        | ExecEvent::PluginFault { .. }
+        | ExecEvent::PluginStatus { .. } => edge(&s.event, label)?,
+        ExecEvent::Node(n) => node(n, label)?,
+        ExecEvent::BreakpointHeld { .. }
+        | ExecEvent::BreakpointReleased { .. }
+        | ExecEvent::MonitorHooks { .. }
+        | ExecEvent::HookSet { .. }
+        | ExecEvent::HookRemoved { .. }
+        | ExecEvent::HookApplied { .. } => monitor(&s.event, label)?,
+        ExecEvent::RecoveryStarted { .. } | ExecEvent::RunResumed { .. } => recovery(&s.event)?,
+        _ => return None,
+    };
+    // A run's start is its heading; every other line is at its time.
+    Some(match &s.event {
+        ExecEvent::RunStarted { .. } => what,
+        _ => format!("{t:>8.2}s  {what}"),
+    })
+}
+
+/// A run's start and stop, and each action it runs.
+fn run(e: &ExecEvent) -> Option<String> {
+    Some(match e {
+        ExecEvent::RunStarted {
+            tree: file,
+            seed,
+            robot,
+            rate_hz,
+            time_scale,
+            continues,
+            ..
+        } => format!(
+            "running {file} on {robot} at {rate_hz} Hz (seed {seed}, {}){}",
+            if *time_scale == 0.0 {
+                "simulated clock".to_string()
+            } else {
+                format!("time scale {time_scale}")
+            },
+            continues.as_ref().map(continued).unwrap_or_default()
+        ),
+        ExecEvent::ActionStarted {
+            id,
+            name,
+            policy,
+            attempt,
+            ..
+        } => format!(
+            "▶ {name} [{id} via {policy}]{}",
+            attempt
+                .map(|(k, n)| if n < 0 {
+                    format!(" attempt {k}")
+                } else {
+                    format!(" attempt {k}/{n}")
+                })
+                .unwrap_or_default()
+        ),
+        ExecEvent::ActionEnded {
+            id,
+            status,
+            end,
+            steps,
+            duration_s,
+            held,
+            clamps,
+            ..
+        } => format!(
+            "■ {id} → {status} ({}, {steps} steps, {duration_s:.2} s{}{})",
+            serde_json::to_value(end)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            if *held > 0 {
+                format!(", held {held} periods for late chunks")
+            } else {
+                String::new()
+            },
+            if *clamps > 0 {
+                format!(", {clamps} targets clamped")
+            } else {
+                String::new()
+            }
+        ),
+        ExecEvent::Stopped { latency_ms } => format!(
+            "stopped by the operator: tree halted and robot stopped {latency_ms:.1} ms after the request"
+        ),
+        _ => return None,
+    })
+}
+
+/// What the robot edge, the checkers and the plugins report.
+fn edge(e: &ExecEvent, label: &dyn Fn(u32) -> String) -> Option<String> {
+    Some(match e {
+        ExecEvent::Clamped {
+            joint,
+            wanted,
+            sent,
+            why,
+            ..
+        } => format!("⚠ robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"),
+        ExecEvent::Refused { id, reason, .. } => format!(
+            "✗ robot edge refused {id}: {}; the robot holds",
+            one_line(reason)
+        ),
+        ExecEvent::PolicyLate { policy, held, .. } => {
+            format!("⚠ policy '{policy}' was late: the robot held its last target {held} periods")
+        }
+        ExecEvent::Verdict {
+            id,
+            verdict,
+            reason,
+            status,
+            ..
+        } => format!("? {id}: {verdict} ({}) → {status}", one_line(reason)),
+        ExecEvent::OperatorAlert { name, .. } => format!("! OPERATOR ALERT: {name}"),
+        ExecEvent::PluginFault { uid, error } => {
+            format!("✗ {}: {}", label(*uid), one_line(error))
+        }
+        ExecEvent::PluginStatus {
+            instance, state, ..
+        } => format!(
+            "✗ {instance}: {}",
+            serde_json::to_value(state)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default()
+        ),
+        _ => return None,
+    })
+}
+
+/// The tree's own events a session's trace shows: a retry or repeat that
+/// moved on, a skip, a blackboard write.
+fn node(n: &NodeEvent, label: &dyn Fn(u32) -> String) -> Option<String> {
+    Some(match n {
+        NodeEvent::Counter { uid, counter, .. } if counter.done > 0 => format!(
+            "↻ {} {}",
+            label(*uid),
+            render::counter_text(*counter, false)
+        ),
+        NodeEvent::Skipped { uid, .. } => format!("- {} skipped", label(*uid)),
+        NodeEvent::BlackboardWrite {
+            uid, key, value, ..
+        } => match value {
+            Some(v) => format!("✎ {}: {} := {}", label(*uid), one_line(key), one_line(v)),
+            None => format!("✎ {}: {} unset", label(*uid), one_line(key)),
+        },
+        _ => return None,
+    })
+}
+
+/// A monitor's breakpoints and hooks.
+fn monitor(e: &ExecEvent, label: &dyn Fn(u32) -> String) -> Option<String> {
+    use super::super::hooks;
+    Some(match e {
+        ExecEvent::BreakpointHeld { uid, by, .. } => format!(
+            "⏸ paused at breakpoint by {}: {}; the robot holds",
+            one_line(by),
+            label(*uid)
+        ),
+        ExecEvent::BreakpointReleased { uid, by, why: None } => format!(
+            "▷ breakpoint at {} released by {}",
+            label(*uid),
+            one_line(by)
+        ),
+        ExecEvent::BreakpointReleased {
+            uid,
+            by,
+            why: Some(why),
+        } => format!(
+            "▷ {}'s breakpoint at {} let go: {}",
+            one_line(by),
+            label(*uid),
+            one_line(why)
+        ),
+        ExecEvent::MonitorHooks { by, hold_s } => format!(
+            "⚠ {} may hold the tree at breakpoints (at most {hold_s:.0} s each) and replace node results: the operator allowed its hooks",
+            one_line(by)
+        ),
+        ExecEvent::HookSet {
+            uid,
+            kind,
+            position,
+            status,
+            by,
+            ..
+        } => format!(
+            "⚠ {}",
+            hooks::hook_set(&label(*uid), *kind, *position, *status, &one_line(by))
+        ),
+        ExecEvent::HookRemoved {
+            uid, kind, by, why, ..
+        } => format!(
+            "- {}'s {} on {} removed: {}",
+            one_line(by),
+            hooks::hook_kind(*kind),
+            label(*uid),
+            one_line(why)
+        ),
+        ExecEvent::HookApplied {
+            uid,
+            kind,
+            status,
+            by,
+            times,
+            ..
+        } => format!(
+            "⚠ {}",
+            hooks::hook_applied(&label(*uid), *kind, *status, &one_line(by), *times)
+        ),
+        _ => return None,
+    })
+}
+
+/// A failed step's repair: the hold, and where the run goes on.
+fn recovery(e: &ExecEvent) -> Option<String> {
+    Some(match e {
+        ExecEvent::RecoveryStarted { failure } => format!(
+            "⚠ {}: the robot holds while the plan is repaired at {}",
+            one_line(&failure.summary()),
+            one_line(&failure.path)
+        ),
+        ExecEvent::RunResumed {
+            at,
+            replaced: Some(_),
+            version,
+            ..
+        } => format!(
+            "↻ resumed at {} in the repaired tree v{version}",
+            one_line(&at.path)
+        ),
+        ExecEvent::RunResumed { at, note, .. } => format!(
+            "↻ resumed at {} ({})",
+            one_line(&at.path),
+            one_line(note.as_deref().unwrap_or("no repair"))
+        ),
+        _ => return None,
+    })
+}
+
+/// A `bt run` line: each tree event at its tick, the node by uid, glyph and
+/// path; what the root returned. A counter back at 0 is a reset, not shown.
+fn dry_run(d: &DryRunLine, trace: Option<&Trace>) -> Option<String> {
+    let n = match &d.event {
+        DryRunEvent::Root { status } => return Some(format!("  root → {status}")),
+        DryRunEvent::Node(n) => n,
+    };
+    let printable = moa_plugin_api::diagnostics::printable;
+    let what = match n {
+        NodeEvent::LeafTick { call, returns, .. } => format!(
+            "{} → {returns}",
+            match call {
+                Call::Start => "start",
+                Call::Tick => "tick",
+            }
+        ),
+        NodeEvent::Halted { .. } => "halted".to_string(),
+        NodeEvent::Counter { counter, .. } if counter.done == 0 => return None,
+        NodeEvent::Counter { counter, .. } => render::counter_text(*counter, false),
+        NodeEvent::Transition { from, to, .. } => format!("{from} → {to}"),
+        NodeEvent::Skipped { .. } => "skipped".to_string(),
+        NodeEvent::BlackboardWrite { key, value, .. } => match value {
+            Some(v) => format!("{} := {}", printable(key), printable(v)),
+            None => format!("{} unset", printable(key)),
+        },
+    };
+    let (t, uid) = (d.tick, n.uid());
+    Some(match trace.and_then(|tr| tr.labels.get(&uid)) {
+        Some(l) => format!("tick {t:>3}  uid {uid:>3} {}  {what}", l.full()),
+        None => format!("tick {t:>3}  uid {uid:>3}  {what}"),
     })
 }
 
@@ -714,7 +860,8 @@ fn continued(c: &crate::exec::Continues) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bt::engine::{HookKind, Status};
+    use crate::bt::engine::{Category, HookKind, Status};
+    use crate::exec::NodeRow;
 
     #[test]
     fn the_closing_table_says_under_its_rows_what_a_monitors_hooks_did() {

@@ -4,7 +4,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use moa_console::bt::dry_run::{parse_behave, Script, ScriptedFactory};
 use moa_console::bt::engine::{
-    build_tree, BuildError, BuildOptions, Event, ManualClock, NodeEvent, Status, Tree,
+    build_tree, BuildError, BuildOptions, Event, ManualClock, Status, Tree,
 };
 use moa_console::bt::estimate::{self, Rates};
 use moa_console::bt::known_leaves::KnownLeaves;
@@ -16,6 +16,7 @@ use moa_console::exec::{ExecEvent, Stamped};
 use moa_console::session::event::{DryRunEvent, DryRunLine};
 use moa_console::session::Event as SessionEvent;
 use moa_console::text::did_you_mean;
+use moa_console::ui::headless::{printer, Style, Trace};
 use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -401,32 +402,36 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut last = Status::Idle;
     let mut ticks = 0;
-    if a.json {
-        writeln!(
-            out,
-            "{}",
-            SessionEvent::header("bt run", None).to_json_line()
-        )?;
-    }
+    // Every line through the session's printer, which names the nodes from
+    // the tree's table, built once.
+    let style = if a.json {
+        Style::Json
+    } else {
+        Style::Readable { exec_trace: true }
+    };
+    let trace = Trace::new(tree.infos());
+    let print = |out: &mut dyn Write, e: SessionEvent| -> std::io::Result<()> {
+        match printer::line(&e, style, Some(&trace)) {
+            Some(line) => writeln!(out, "{line}"),
+            None => Ok(()),
+        }
+    };
+    print(&mut out, SessionEvent::header("bt run", None))?;
     for t in 1..=a.ticks {
         ticks = t;
         let result = tree.tick_exactly_once();
         let events: Vec<Event> = tree.drain_events().collect();
         for e in &events {
-            write_event(&mut out, &tree, t, e, &a)?;
+            // The readable trace shows transitions when asked to.
+            if a.json || a.transitions || !matches!(e, Event::Transition { .. }) {
+                let node = DryRunEvent::Node(tree.describe(e));
+                print(&mut out, dry_run_line(t, node))?;
+            }
         }
         match result {
             Ok(s) => {
                 last = s;
-                if a.json {
-                    let root = SessionEvent::DryRun(DryRunLine {
-                        tick: t,
-                        event: DryRunEvent::Root { status: s },
-                    });
-                    writeln!(out, "{}", root.to_json_line())?;
-                } else {
-                    writeln!(out, "  root → {s}")?;
-                }
+                print(&mut out, dry_run_line(t, DryRunEvent::Root { status: s }))?;
                 if s.is_completed() {
                     break;
                 }
@@ -459,68 +464,9 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn write_event(out: &mut impl Write, tree: &Tree, t: u64, e: &Event, a: &RunArgs) -> Result<()> {
-    if a.json {
-        let line = SessionEvent::DryRun(DryRunLine {
-            tick: t,
-            event: DryRunEvent::Node(tree.describe(e)),
-        });
-        writeln!(out, "{}", line.to_json_line())?;
-        return Ok(());
-    }
-    match *e {
-        Event::LeafTick {
-            uid,
-            started,
-            returns,
-        } => writeln!(
-            out,
-            "{}",
-            tick_line(
-                t,
-                uid,
-                tree,
-                &format!("{} → {returns}", if started { "start" } else { "tick" })
-            )
-        )?,
-        Event::Halted { uid } => writeln!(out, "{}", tick_line(t, uid, tree, "halted"))?,
-        // A counter back at 0 is a reset; the readable trace shows progress only.
-        Event::Counter { counter, .. } if counter.done == 0 => {}
-        Event::Counter { uid, counter } => writeln!(
-            out,
-            "{}",
-            tick_line(t, uid, tree, &render::counter_text(counter, false))
-        )?,
-        Event::Transition { uid, from, to } if a.transitions => writeln!(
-            out,
-            "{}",
-            tick_line(t, uid, tree, &format!("{from} → {to}"))
-        )?,
-        Event::Transition { .. } => {}
-        Event::Skipped { uid } => writeln!(out, "{}", tick_line(t, uid, tree, "skipped"))?,
-        Event::Write { uid, .. } => {
-            if let NodeEvent::BlackboardWrite { key, value, .. } = tree.describe(e) {
-                let printable = moa_plugin_api::diagnostics::printable;
-                let what = match value {
-                    Some(v) => format!("{} := {}", printable(&key), printable(&v)),
-                    None => format!("{} unset", printable(&key)),
-                };
-                writeln!(out, "{}", tick_line(t, uid, tree, &what))?;
-            }
-        }
-    }
-    Ok(())
-}
-
-fn tick_line(t: u64, uid: u32, tree: &Tree, what: &str) -> String {
-    match tree.info(uid) {
-        Some(info) => format!(
-            "tick {t:>3}  uid {uid:>3} {} {}  {what}",
-            render::glyph(info),
-            tree.path(uid)
-        ),
-        None => format!("tick {t:>3}  uid {uid:>3}  {what}"),
-    }
+/// One line of a dry run's stream.
+fn dry_run_line(tick: u64, event: DryRunEvent) -> SessionEvent {
+    SessionEvent::DryRun(DryRunLine { tick, event })
 }
 
 fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {

@@ -1,5 +1,8 @@
 //! A multi-line text input: cursor moves by character and word, word delete,
-//! paste, and a history of this session's answers.
+//! paste, and a history of this session's answers; the keys every input shares.
+
+use super::keys::ctrl;
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Editor {
@@ -135,6 +138,34 @@ impl Editor {
         self.history_at = Some(at);
         self.text = history[at].clone();
         self.cursor = self.text.len();
+    }
+
+    /// Keys every input shares. False when the key is not an editing key.
+    pub fn key(&mut self, k: &KeyEvent, history: &[String]) -> bool {
+        let alt = k.modifiers.contains(KeyModifiers::ALT);
+        let word = k.modifiers.contains(KeyModifiers::CONTROL) || alt;
+        match k.code {
+            KeyCode::Char('w') if ctrl(k, 'w') => self.delete_word(),
+            KeyCode::Char('a') if ctrl(k, 'a') => self.home(),
+            KeyCode::Char('e') if ctrl(k, 'e') => self.end(),
+            // A line break: Ctrl-J or Alt-Enter (Shift-Enter needs the kitty protocol).
+            KeyCode::Char('j') if ctrl(k, 'j') => self.insert('\n'),
+            KeyCode::Enter if alt => self.insert('\n'),
+            KeyCode::Char(c) if !k.modifiers.contains(KeyModifiers::CONTROL) => self.insert(c),
+            KeyCode::Backspace if alt => self.delete_word(),
+            KeyCode::Backspace => self.backspace(),
+            KeyCode::Delete => self.delete(),
+            KeyCode::Left if word => self.word_left(),
+            KeyCode::Right if word => self.word_right(),
+            KeyCode::Left => self.left(),
+            KeyCode::Right => self.right(),
+            KeyCode::Home => self.home(),
+            KeyCode::End => self.end(),
+            KeyCode::Up => self.history(history, true),
+            KeyCode::Down => self.history(history, false),
+            _ => return false,
+        }
+        true
     }
 
     /// (line, column in chars) of the cursor.

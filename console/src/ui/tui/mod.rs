@@ -10,12 +10,17 @@
 //! session's end become one `AppEvent` into the pure `update::update`.
 
 pub mod editor;
+pub mod keys;
 pub mod operator;
+pub mod prompts;
 pub mod sessions;
 pub mod state;
+mod terminal;
 pub mod update;
 pub mod views;
 
+#[cfg(test)]
+mod loop_tests;
 #[cfg(test)]
 mod tests;
 
@@ -48,6 +53,8 @@ use crate::session::runner::{ExecOptions, SessionOutcome};
 use crate::session::{Event, Runner, SessionError, SessionRow, Start, Stopper, Subscription};
 use crossterm::event::{Event as TermEvent, KeyEventKind};
 use operator::{Pending, Reply, TuiOperator};
+use ratatui::backend::Backend;
+use ratatui::Terminal;
 use sessions::Choice;
 use state::App;
 use std::io::Write;
@@ -145,50 +152,6 @@ impl TuiEnd {
             (Some(Err(e)), false) => Err(e),
         }
     }
-}
-
-/// Restores the terminal however the loop is left (an error, a return).
-struct Restore;
-
-impl Drop for Restore {
-    fn drop(&mut self) {
-        give_terminal_back();
-    }
-}
-
-/// The full screen, in raw mode, with bracketed paste. Not `ratatui::try_init`:
-/// its panic hook and `ratatui::restore` report a failed restore with
-/// `eprintln!`, which panics when the terminal is gone (a dropped SSH
-/// connection, `tmux kill-server`), and a panic while panicking aborts the
-/// process before the robot is safe-stopped.
-fn take_terminal() -> std::io::Result<ratatui::DefaultTerminal> {
-    static HOOK: std::sync::Once = std::sync::Once::new();
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            give_terminal_back();
-            previous(info);
-        }));
-    });
-    crossterm::terminal::enable_raw_mode()?;
-    crossterm::execute!(
-        std::io::stdout(),
-        crossterm::terminal::EnterAlternateScreen,
-        crossterm::event::EnableBracketedPaste
-    )?;
-    ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(std::io::stdout()))
-}
-
-/// Gives the terminal back as it was; each step is tried whatever the one
-/// before did, and a terminal that is gone has nothing to give back to.
-fn give_terminal_back() {
-    let _ = crossterm::terminal::disable_raw_mode();
-    let _ = crossterm::execute!(
-        std::io::stdout(),
-        crossterm::event::DisableBracketedPaste,
-        crossterm::terminal::LeaveAlternateScreen,
-        crossterm::cursor::Show
-    );
 }
 
 /// Runs `runner` from `start` with the operator at this terminal until they quit.
@@ -302,7 +265,7 @@ struct Feeds {
 impl Feeds {
     /// What the slow tick brings: the session's events in a batch, the log's
     /// new lines, and the session's end.
-    fn tick(&mut self) -> Vec<AppEvent> {
+    fn tick(&mut self, now: std::time::Instant) -> Vec<AppEvent> {
         let mut out = Vec::new();
         if let Some(sub) = &self.sub {
             while let Ok(e) = sub.rx.try_recv() {
@@ -310,6 +273,7 @@ impl Feeds {
             }
         }
         out.push(AppEvent::Tick {
+            now,
             log: self.tail.as_mut().map(LogTail::poll).unwrap_or_default(),
             dropped: self.sub.as_ref().map_or(0, |s| s.dropped()),
             calls: self.calls.as_ref().map(crate::session::InFlight::snapshot),
@@ -347,120 +311,6 @@ async fn request(
     }
 }
 
-/// Every terminating signal (a hang-up, `kill`, SIGUSR1 …) as one feed: the
-/// console ends the way a stop key ends it.
-fn signal_feed() -> tokio::sync::mpsc::UnboundedReceiver<i32> {
-    let (tx, rx) = tokio::sync::mpsc::unbounded_channel::<i32>();
-    for sig in crate::signals::terminating_signals() {
-        // tokio keeps no slot for SIGRTMAX; the process-wide handler (which
-        // also stops the session) still has it.
-        let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(sig))
-        else {
-            tracing::debug!("the terminal UI does not listen for signal {sig}");
-            continue;
-        };
-        let tx = tx.clone();
-        tokio::spawn(async move {
-            while s.recv().await.is_some() {
-                if tx.send(sig).is_err() {
-                    break;
-                }
-            }
-        });
-    }
-    rx
-}
-
-/// The terminal's input, read on a thread of its own. Not crossterm's
-/// `EventStream`: it reads in the caller's `poll`, and once the terminal is
-/// gone (a dropped SSH connection, `tmux kill-server`) its read loop spins on
-/// end-of-file without returning, so the console's loop never got to the
-/// hang-up and the process never left. This thread looks for the hang-up
-/// itself before each wait for input and says so as the last item it sends.
-struct Keyboard {
-    events: tokio::sync::mpsc::UnboundedReceiver<std::io::Result<TermEvent>>,
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-/// How long the keyboard thread waits for input before it looks again for a
-/// hang-up or the loop's end.
-const KEY_WAIT: Duration = Duration::from_millis(50);
-
-impl Keyboard {
-    fn start() -> Keyboard {
-        let (tx, events) = tokio::sync::mpsc::unbounded_channel();
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let halt = stop.clone();
-        let read = move || {
-            while !halt.load(std::sync::atomic::Ordering::SeqCst) {
-                if terminal_hung_up() {
-                    let gone = std::io::Error::other("the terminal hung up");
-                    let _ = tx.send(Err(gone));
-                    return;
-                }
-                let ev = match crossterm::event::poll(KEY_WAIT) {
-                    Ok(false) => continue,
-                    Ok(true) => crossterm::event::read(),
-                    Err(e) => Err(e),
-                };
-                let failed = ev.is_err();
-                if tx.send(ev).is_err() || failed {
-                    return;
-                }
-            }
-        };
-        let thread = std::thread::Builder::new()
-            .name("keyboard".into())
-            .spawn(read)
-            .ok();
-        Keyboard {
-            events,
-            stop,
-            thread,
-        }
-    }
-}
-
-impl Drop for Keyboard {
-    /// Waits for the thread, so that the next screen's keys are not read by
-    /// this one's; but not for long, since a thread caught in a terminal that
-    /// went away may never come back.
-    fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
-        let Some(thread) = self.thread.take() else {
-            return;
-        };
-        let t0 = std::time::Instant::now();
-        while !thread.is_finished() && t0.elapsed() < KEY_WAIT * 4 {
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        if thread.is_finished() {
-            let _ = thread.join();
-        }
-    }
-}
-
-/// Whether the terminal the keys come from has hung up.
-fn terminal_hung_up() -> bool {
-    use std::os::fd::AsRawFd;
-    // crossterm reads stdin when it is a terminal, else /dev/tty (whose
-    // hang-up the failed draws report).
-    let stdin = std::io::stdin();
-    let fd = stdin.as_raw_fd();
-    if unsafe { libc::isatty(fd) } != 1 {
-        return false;
-    }
-    let mut p = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd, no wait.
-    let n = unsafe { libc::poll(&mut p, 1, 0) };
-    n > 0 && p.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0
-}
-
 /// How the loop was left.
 #[derive(Default)]
 struct Ended {
@@ -470,9 +320,8 @@ struct Ended {
     choice: Option<Choice>,
 }
 
-/// The one loop of every console screen (live, review, browse): each source
-/// becomes an [`AppEvent`], [`update::update`] changes the state, the loop
-/// carries out the commands, and draws when something changed.
+/// The one loop of every console screen (live, review, browse) on the real
+/// terminal: its keys, the session's requests, the tick and the signals.
 fn event_loop(
     app: &mut App,
     feeds: &mut Feeds,
@@ -482,89 +331,174 @@ fn event_loop(
         .enable_all()
         .build()?;
     rt.block_on(async {
-        let _restore = Restore;
-        let mut terminal = take_terminal()?;
-        let mut keys = Keyboard::start();
+        let _restore = terminal::Restore;
+        let mut screen = terminal::take_terminal()?;
+        let mut keys = terminal::Keyboard::start();
+        let mut signals = terminal::signal_feed();
+        let console = Console::new(&mut screen, app, feeds, stopper);
+        console.run(&mut keys.events, &mut signals).await
+    })
+}
+
+/// The loop's part between its sources and the screen, on any backend: it
+/// turns each source into [`AppEvent`]s, [`update::update`] changes the
+/// state, it carries out the commands, and draws when something changed.
+/// Tests drive it on ratatui's `TestBackend`.
+struct Console<'a, B: Backend> {
+    terminal: &'a mut Terminal<B>,
+    app: &'a mut App,
+    feeds: &'a mut Feeds,
+    stopper: Option<&'a Stopper>,
+    /// Where the pending request's reply goes.
+    reply_to: Option<mpsc::SyncSender<Reply>>,
+    ended: Ended,
+}
+
+/// A backend's error as the loop's own: an io error stays what it was.
+fn io_error<E: std::error::Error + Send + Sync + 'static>(e: E) -> std::io::Error {
+    let e: Box<dyn std::error::Error + Send + Sync> = Box::new(e);
+    match e.downcast::<std::io::Error>() {
+        Ok(e) => *e,
+        Err(e) => std::io::Error::other(e),
+    }
+}
+
+impl<'a, B: Backend> Console<'a, B>
+where
+    B::Error: Send + Sync + 'static,
+{
+    fn new(
+        terminal: &'a mut Terminal<B>,
+        app: &'a mut App,
+        feeds: &'a mut Feeds,
+        stopper: Option<&'a Stopper>,
+    ) -> Self {
+        Console {
+            terminal,
+            app,
+            feeds,
+            stopper,
+            reply_to: None,
+            ended: Ended::default(),
+        }
+    }
+
+    /// Until the console is left: `keys` are the terminal's input, `signals`
+    /// the terminating ones. The clock is read here, once a tick.
+    async fn run(
+        mut self,
+        keys: &mut tokio::sync::mpsc::UnboundedReceiver<std::io::Result<TermEvent>>,
+        signals: &mut tokio::sync::mpsc::UnboundedReceiver<i32>,
+    ) -> std::io::Result<Ended> {
         let mut tick = tokio::time::interval(TICK);
-        let mut signals = signal_feed();
-        let mut reply_to: Option<mpsc::SyncSender<Reply>> = None;
-        let mut ended = Ended::default();
         loop {
-            if app.dirty {
-                terminal.draw(|f| views::draw(f, app))?;
-                app.dirty = false;
-            }
+            self.draw()?;
             let events = tokio::select! {
-                ev = keys.events.recv() => match ev {
-                    Some(Ok(TermEvent::Key(k))) if k.kind == KeyEventKind::Press => vec![AppEvent::Key(k)],
-                    Some(Ok(TermEvent::Paste(text))) => vec![AppEvent::Paste(text)],
-                    Some(Ok(TermEvent::Resize(..))) => vec![AppEvent::Resize],
-                    Some(Ok(_)) => Vec::new(),
-                    // The terminal is gone: as a hang-up.
-                    Some(Err(_)) | None => {
-                        ended.signalled = true;
-                        vec![AppEvent::Gone]
-                    }
-                },
-                Some((r, tx)) = request(&mut feeds.requests) => {
-                    reply_to = Some(tx);
-                    vec![AppEvent::Request(r)]
-                }
-                _ = tick.tick() => feeds.tick(),
+                ev = keys.recv() => self.terminal_event(ev),
+                Some(p) = request(&mut self.feeds.requests) => self.request(p),
+                _ = tick.tick() => self.feeds.tick(std::time::Instant::now()),
                 Some(_) = signals.recv() => {
-                    ended.signalled = true;
+                    self.ended.signalled = true;
                     vec![AppEvent::Gone]
                 }
             };
-            let mut quit = false;
-            for e in events {
-                for c in update::update(app, e) {
-                    match c {
-                        Command::Answered(k, text) => {
-                            if let Some(tx) = &reply_to {
-                                let _ = tx.send(Reply::Answer(k, text));
-                            }
-                        }
-                        Command::Reply(r) => {
-                            if let Some(tx) = reply_to.take() {
-                                let _ = tx.send(r);
-                            }
-                        }
-                        Command::Stop => {
-                            if let Some(s) = stopper {
-                                s.stop();
-                            }
-                        }
-                        Command::Bell => {
-                            let _ = std::io::stdout().write_all(b"\x07");
-                        }
-                        Command::Quit => quit = true,
-                        Command::Step(n) => {
-                            let at = app.review.map_or(0, |r| r.0);
-                            for e in feeds.recording.iter().skip(at).take(n).cloned() {
-                                update::update(app, AppEvent::Session(e));
-                            }
-                        }
-                        Command::Open(choice) => {
-                            ended.choice = Some(choice);
-                            quit = true;
-                        }
-                        Command::Speed(s) => {
-                            if let Some(w) = &feeds.watch {
-                                w.set(s);
-                            }
-                        }
-                    }
-                }
-            }
-            if quit {
-                if let Some(tx) = reply_to.take() {
-                    let _ = tx.send(Reply::Gone);
-                }
-                return Ok(ended);
+            if self.handle(events) {
+                return Ok(self.ended);
             }
         }
-    })
+    }
+
+    /// Draws the state when it changed since the last frame.
+    fn draw(&mut self) -> std::io::Result<()> {
+        if self.app.dirty {
+            let app = &*self.app;
+            self.terminal
+                .draw(|f| views::draw(f, app))
+                .map_err(io_error)?;
+            self.app.dirty = false;
+        }
+        Ok(())
+    }
+
+    /// What the terminal sent: a key pressed, a paste, a new size; its end
+    /// is a hang-up.
+    fn terminal_event(&mut self, ev: Option<std::io::Result<TermEvent>>) -> Vec<AppEvent> {
+        match ev {
+            Some(Ok(TermEvent::Key(k))) if k.kind == KeyEventKind::Press => vec![AppEvent::Key(k)],
+            Some(Ok(TermEvent::Paste(text))) => vec![AppEvent::Paste(text)],
+            Some(Ok(TermEvent::Resize(..))) => vec![AppEvent::Resize],
+            Some(Ok(_)) => Vec::new(),
+            // The terminal is gone: as a hang-up.
+            Some(Err(_)) | None => {
+                self.ended.signalled = true;
+                vec![AppEvent::Gone]
+            }
+        }
+    }
+
+    /// The session asks: its reply goes back where it came from.
+    fn request(&mut self, (r, tx): Pending) -> Vec<AppEvent> {
+        self.reply_to = Some(tx);
+        vec![AppEvent::Request(r)]
+    }
+
+    /// A batch of events through [`update::update`], each command carried
+    /// out. True when the console is left (a pending request is told so).
+    fn handle(&mut self, events: Vec<AppEvent>) -> bool {
+        let mut quit = false;
+        for e in events {
+            for c in update::update(self.app, e) {
+                quit |= self.command(c);
+            }
+        }
+        if quit {
+            if let Some(tx) = self.reply_to.take() {
+                let _ = tx.send(Reply::Gone);
+            }
+        }
+        quit
+    }
+
+    /// Carries out one command; true when it leaves the console.
+    fn command(&mut self, c: Command) -> bool {
+        match c {
+            Command::Answered(k, text) => {
+                if let Some(tx) = &self.reply_to {
+                    let _ = tx.send(Reply::Answer(k, text));
+                }
+            }
+            Command::Reply(r) => {
+                if let Some(tx) = self.reply_to.take() {
+                    let _ = tx.send(r);
+                }
+            }
+            Command::Stop => {
+                if let Some(s) = self.stopper {
+                    s.stop();
+                }
+            }
+            Command::Bell => {
+                let _ = std::io::stdout().write_all(b"\x07");
+            }
+            Command::Quit => return true,
+            Command::Step(n) => {
+                let at = self.app.review.map_or(0, |r| r.0);
+                for e in self.feeds.recording.iter().skip(at).take(n).cloned() {
+                    update::update(self.app, AppEvent::Session(e));
+                }
+            }
+            Command::Open(choice) => {
+                self.ended.choice = Some(choice);
+                return true;
+            }
+            Command::Speed(s) => {
+                if let Some(w) = &self.feeds.watch {
+                    w.set(s);
+                }
+            }
+        }
+        false
+    }
 }
 
 /// The bar's closing line for a session that ended.

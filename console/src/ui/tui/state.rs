@@ -1,16 +1,13 @@
 //! Everything the console shows, built from the session's events and the
 //! operator's keys. Plain data: `update` changes it, the views draw it.
 
-use super::editor::Editor;
-use super::operator::Request;
+pub use super::prompts::Prompt;
 use crate::bt::engine::{NodeInfo, Status};
 use crate::bt::render::Marks;
-use crate::dialogue::events::ProxyAnswer;
-use crate::dialogue::run::Decision;
-use crate::dialogue::{AnswerStatus, Question};
-use crate::session::operators::TreeReview;
+use crate::dialogue::AnswerStatus;
 use crate::session::SessionStatus;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum View {
@@ -58,74 +55,6 @@ pub struct TurnRows {
     pub rows: Vec<QuestionRow>,
     pub rho: Option<f64>,
     pub expert_calls: usize,
-}
-
-/// What the operator is being asked now.
-#[derive(Debug, Clone)]
-pub enum Prompt {
-    Answers {
-        turn: u32,
-        questions: Vec<Question>,
-        editors: Vec<Editor>,
-        /// Answers already submitted (each is kept as soon as it is).
-        given: Vec<Option<String>>,
-        focus: usize,
-        /// Why the focused answer was refused (outside what its question allows).
-        refused: Option<String>,
-    },
-    Confirm {
-        turn: u32,
-        proxies: Vec<ProxyAnswer>,
-        decisions: Vec<Decision>,
-        focus: usize,
-        /// Editing the focused proxy's text.
-        editing: Option<Editor>,
-    },
-    /// The planner is done: Enter keeps the tree, `a` writes a note for another round.
-    Review {
-        turn: u32,
-        note: Option<Editor>,
-    },
-    AcceptTree(TreeReview),
-    /// A run of the resumed session did not end: c goes on, r restarts, n leaves it.
-    Restart(crate::session::operators::StoppedRun),
-    /// A repair of the running tree: k keeps it, e writes a note, s stops.
-    Repair {
-        review: crate::session::operators::RepairReview,
-        note: Option<Editor>,
-        /// The diff folded away (`t`), so the tree has the screen.
-        folded: bool,
-    },
-}
-
-impl Prompt {
-    pub fn from_request(r: Request) -> Prompt {
-        match r {
-            Request::Answers { turn, questions } => Prompt::Answers {
-                turn,
-                editors: vec![Editor::default(); questions.len()],
-                given: vec![None; questions.len()],
-                questions,
-                focus: 0,
-                refused: None,
-            },
-            Request::Confirm { turn, proxies } => Prompt::Confirm {
-                turn,
-                decisions: vec![Decision::Accept; proxies.len()],
-                proxies,
-                focus: 0,
-                editing: None,
-            },
-            Request::ReviewTree { turn } => Prompt::Review { turn, note: None },
-            Request::AcceptTree(r) => Prompt::AcceptTree(r),
-            Request::Restart(run) => Prompt::Restart(run),
-            Request::Repair(review) => Prompt::Repair {
-                review,
-                note: None,
-                folded: false,
-            },
-        }
-    }
 }
 
 /// What the tree view shows of one tree.
@@ -244,8 +173,12 @@ pub struct App {
     pub browse: Option<Browse>,
     /// The model calls under way (live: refreshed each tick with their tokens).
     pub calls: Vec<crate::session::CallView>,
-    /// The expert of the cascade being asked now, the labels, since when.
-    pub asking: Option<(String, Vec<String>, std::time::Instant)>,
+    /// The expert of the cascade being asked now, the labels, since when
+    /// (the last tick's time when it was asked).
+    pub asking: Option<(String, Vec<String>, Option<Instant>)>,
+    /// The time of the last tick: what the views measure durations to. The
+    /// loop reads the clock; nothing else does.
+    pub now: Option<Instant>,
     /// The pace a simulated run is watched at (0: max).
     pub speed: f64,
     /// The run's time scale once it started (0: the simulated clock).
@@ -297,6 +230,7 @@ impl App {
             browse: None,
             calls: Vec::new(),
             asking: None,
+            now: None,
             speed: 0.0,
             time_scale: None,
         }
@@ -311,5 +245,13 @@ impl App {
 
     pub fn unacked_alerts(&self) -> impl Iterator<Item = &Alert> {
         self.alerts.iter().filter(|a| !a.acked)
+    }
+
+    /// How long since `then`, by the last tick (zero before the first).
+    pub fn since(&self, then: Option<Instant>) -> std::time::Duration {
+        match (then, self.now) {
+            (Some(then), Some(now)) => now.saturating_duration_since(then),
+            _ => std::time::Duration::ZERO,
+        }
     }
 }

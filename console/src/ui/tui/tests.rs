@@ -314,11 +314,11 @@ fn a_question_shows_its_choices_refuses_others_and_picks_with_the_arrows() {
     let typed: Vec<KeyCode> = "lots".chars().map(KeyCode::Char).collect();
     keys(&mut app, &typed);
     assert!(keys(&mut app, &[KeyCode::Enter]).is_empty());
-    let Some(Prompt::Answers { refused, .. }) = &app.prompt else {
+    let Some(Prompt::Answers(answers)) = &app.prompt else {
         panic!("the prompt stays open")
     };
     assert_eq!(
-        refused.as_deref(),
+        answers.refused.as_deref(),
         Some("the answer names no number; give a count from 0 to 99")
     );
 }
@@ -345,6 +345,7 @@ fn a_model_call_in_flight_shows_who_how_long_and_its_tokens() {
     super::update::update(
         &mut app,
         super::update::AppEvent::Tick {
+            now: std::time::Instant::now(),
             log: Vec::new(),
             dropped: 0,
             calls: Some(vec![live]),
@@ -391,8 +392,8 @@ fn dialogue_batch_confirmation() {
             p("Q3", "commonsense", "Yes, switch it off."),
         ],
     }));
-    if let Some(Prompt::Confirm { decisions, .. }) = &mut app.prompt {
-        decisions[1] = crate::dialogue::run::Decision::Reject;
+    if let Some(Prompt::Confirm(p)) = &mut app.prompt {
+        p.decisions[1] = crate::dialogue::run::Decision::Reject;
     }
     both_sizes("dialogue_confirm", &app);
 }
@@ -414,8 +415,8 @@ fn the_tree_before_it_runs_with_the_estimate_and_the_accept_prompt() {
 fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
     let mut app = session(false);
     executing(&mut app);
-    app.prompt = Some(Prompt::Repair {
-        review: crate::session::operators::RepairReview {
+    app.prompt = Some(Prompt::from_request(Request::Repair(
+        crate::session::operators::RepairReview {
             round: 0,
             failure: "banana_or_staff failed before any attempt (IsBananaAvailable does not hold: 0 banana on the table)".into(),
             path: "banana_or_staff".into(),
@@ -434,14 +435,12 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
             version: 5,
             tree: "plans/s-test/v5.xml".into(),
         },
-        note: None,
-        folded: false,
-    });
+    )));
     both_sizes("recovery_prompt", &app);
     // A whole step each side (the demo's banana and kiwi, 12 lines each): the
     // diff is cut, the key line stays, and the tree stays in view above it.
     let mut long = app.clone();
-    if let Some(Prompt::Repair { review, .. }) = &mut long.prompt {
+    if let Some(Prompt::Repair(super::prompts::Repair { review, .. })) = &mut long.prompt {
         let step = |f: &str| -> Vec<String> {
             (0..12)
                 .map(|i| format!("  <Node n=\"{i}\" of=\"{f}\"/>"))

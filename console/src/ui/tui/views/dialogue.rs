@@ -122,7 +122,7 @@ fn working(app: &App, width: usize, out: &mut Vec<Line<'static>>) {
             &format!(
                 "⋯ asking the {expert} expert about {} ({:.1} s)",
                 labels.join(", "),
-                since.elapsed().as_secs_f64()
+                app.since(*since).as_secs_f64()
             ),
             width,
         )));

@@ -1,6 +1,6 @@
 //! The key bar of the current view, and every key behind `?`.
 
-use super::super::state::{App, Prompt, View};
+use super::super::state::{App, View};
 use super::fit;
 use ratatui::layout::Rect;
 use ratatui::style::{Modifier, Style};
@@ -11,37 +11,9 @@ pub fn bar_text(app: &App) -> String {
     if app.confirm_quit {
         return "quit? y stops the robot, leaves the session resumable and quits · any other key stays".into();
     }
+    // The open prompt's keys, else the view's.
     let context = match (&app.prompt, app.view) {
-        (
-            Some(Prompt::Answers {
-                questions, focus, ..
-            }),
-            _,
-        ) if questions
-            .get(*focus)
-            .and_then(|q| q.allowed.as_ref())
-            .is_some_and(|a| !a.choices().is_empty()) =>
-        {
-            "Enter · Tab · ↑↓ choose"
-        }
-        (Some(Prompt::Answers { .. }), _) => "Enter submit · Tab next · ↑↓ history · Ctrl-W word",
-        (Some(Prompt::Confirm { .. }), _) => "a/r/e accept reject edit · A all · Enter send",
-        (Some(Prompt::Review { .. }), _) => "Enter keep · a ask again · t tree",
-        (
-            Some(Prompt::Repair {
-                note: None,
-                folded: true,
-                ..
-            }),
-            _,
-        ) => "k keep · e note · s stop · t diff",
-        (Some(Prompt::Repair { note: None, .. }), _) => "k keep · e note · s stop · t tree",
-        (Some(Prompt::Repair { .. }), _) => "Enter send the note · Esc back",
-        (Some(Prompt::Restart(r)), _) if r.cannot_continue.is_none() => {
-            "c go on · r restart · n leave · t tree"
-        }
-        (Some(Prompt::Restart(_)), _) => "r restart · n leave · t tree",
-        (Some(_), _) => "y yes · n no · t tree",
+        (Some(p), _) => p.component().hint(),
         (None, View::Tree) => "↑↓ Enter fold · f follow · z zoom · < > speed",
         (None, View::Log) => "↑↓ PgUp PgDn scroll · End newest",
         (None, View::Dialogue) => "o open/fold turns",

@@ -5,9 +5,9 @@ pub mod dialogue;
 pub mod exec;
 pub mod help;
 pub mod lists;
-pub mod prompt;
 pub mod tree;
 
+use super::prompts;
 use super::state::{App, View};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -56,10 +56,10 @@ pub fn draw(f: &mut Frame, app: &App) {
         Some(_) => {
             let [body, prompt] = Layout::vertical([
                 Constraint::Min(3),
-                Constraint::Length(prompt::height(app, main)),
+                Constraint::Length(prompts::height(app, main)),
             ])
             .areas(main);
-            prompt::draw(f, app, prompt);
+            prompts::draw(f, app, prompt);
             body
         }
         None => main,

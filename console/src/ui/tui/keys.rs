@@ -1,0 +1,207 @@
+//! The operator's keys: the stop key and quit from anywhere, the open
+//! prompt's own keys (each prompt's module has them), then the views' keys; a
+//! recording's and the sessions browser's keys. Pure, as `update` is.
+
+use super::state::{App, View};
+use super::update::Command;
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+pub fn ctrl(k: &KeyEvent, c: char) -> bool {
+    k.modifiers.contains(KeyModifiers::CONTROL) && k.code == KeyCode::Char(c)
+}
+
+/// Enter without Alt (Alt-Enter is a line break).
+pub fn plain_enter(k: &KeyEvent) -> bool {
+    k.code == KeyCode::Enter && !k.modifiers.contains(KeyModifiers::ALT)
+}
+
+/// A recording's keys: step, play, jump to the end; views, folds and
+/// scrolling as in a live session, never a reply.
+pub fn review(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    let Some((at, n, playing)) = &mut app.review else {
+        return Vec::new();
+    };
+    app.dirty = true;
+    match k.code {
+        KeyCode::Char('q') | KeyCode::Esc => vec![Command::Quit],
+        KeyCode::Char(' ') | KeyCode::Char('n') => vec![Command::Step(1)],
+        KeyCode::Char('p') => {
+            *playing = !*playing;
+            Vec::new()
+        }
+        KeyCode::Char('G') => vec![Command::Step(n.saturating_sub(*at))],
+        _ => {
+            let cmds = key(app, k);
+            app.confirm_quit = false;
+            if cmds.contains(&Command::Quit) {
+                vec![Command::Quit]
+            } else {
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// The sessions browser's keys.
+pub fn browse(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    let Some(b) = &mut app.browse else {
+        return Vec::new();
+    };
+    app.dirty = true;
+    if ctrl(&k, 'c') {
+        return vec![Command::Quit];
+    }
+    let (selected, choice, quit) = super::sessions::key(k.code, &b.rows, b.selected);
+    b.selected = selected;
+    match (choice, quit) {
+        (_, true) => vec![Command::Quit],
+        (Some(c), _) => vec![Command::Open(c)],
+        (None, false) => Vec::new(),
+    }
+}
+
+/// Pasted text goes to the input that has focus.
+pub fn paste(app: &mut App, text: &str) {
+    app.dirty = true;
+    if let Some(p) = &mut app.prompt {
+        p.component_mut().paste(text);
+    }
+}
+
+/// A key. The stop key (Ctrl-S, or F12) works from every view and prompt.
+pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    app.dirty = true;
+    if ctrl(&k, 's') || k.code == KeyCode::F(12) {
+        app.stop_requested = true;
+        app.log_line("stop requested by the operator".into());
+        return vec![Command::Stop];
+    }
+    if ctrl(&k, 'c') {
+        return quit(app);
+    }
+    if app.confirm_quit {
+        app.confirm_quit = false;
+        return match k.code {
+            KeyCode::Char('y') => vec![Command::Stop, Command::Quit],
+            _ => Vec::new(),
+        };
+    }
+    if app.help {
+        app.help = false;
+        return Vec::new();
+    }
+    if let Some(cmds) = super::prompts::key(app, &k) {
+        return cmds;
+    }
+    match k.code {
+        KeyCode::Char('?') => app.help = true,
+        KeyCode::Char('q') => return quit(app),
+        KeyCode::Char(c @ '1'..='4') => app.view = View::ALL[c as usize - '1' as usize],
+        KeyCode::Tab => {
+            let i = View::ALL.iter().position(|v| *v == app.view).unwrap_or(0);
+            app.view = View::ALL[(i + 1) % View::ALL.len()];
+        }
+        KeyCode::Char('!') => {
+            for a in &mut app.alerts {
+                a.acked = true;
+            }
+        }
+        KeyCode::Char(c @ ('<' | '-' | '>' | '+')) => return speed(app, matches!(c, '>' | '+')),
+        _ if app.view == View::Tree => tree_key(app, &k),
+        _ if app.view == View::Dialogue => dialogue_key(app, &k),
+        _ if app.view == View::Log => log_key(app, &k),
+        _ => {}
+    }
+    Vec::new()
+}
+
+/// The speed keys: the next slower or faster pace for a simulated run; a run
+/// on the wall clock keeps its time scale, and says so.
+fn speed(app: &mut App, up: bool) -> Vec<Command> {
+    if let Some(scale) = app.time_scale.filter(|s| *s > 0.0) {
+        app.log_line(format!(
+            "the run is on the wall clock (time scale {}): the speed keys pace simulated runs only",
+            moa_plugin_api::diagnostics::number(scale)
+        ));
+        return Vec::new();
+    }
+    app.speed = crate::exec::watch::next_speed(app.speed, up);
+    vec![Command::Speed(app.speed)]
+}
+
+fn quit(app: &mut App) -> Vec<Command> {
+    if app.finished.is_some() {
+        return vec![Command::Quit];
+    }
+    // A run in progress, or a question open: ask first.
+    app.confirm_quit = true;
+    Vec::new()
+}
+
+fn dialogue_key(app: &mut App, k: &KeyEvent) {
+    let Some(last) = app.turns.last().map(|t| t.turn) else {
+        return;
+    };
+    if k.code == KeyCode::Char('o') {
+        // Open or fold every earlier turn.
+        if app.open_turns.len() > 1 {
+            app.open_turns = [last].into();
+        } else {
+            app.open_turns = app.turns.iter().map(|t| t.turn).collect();
+        }
+    }
+}
+
+/// Scrolling back through the log (by wrapped lines, roughly: a page is 10).
+fn log_key(app: &mut App, k: &KeyEvent) {
+    let most = app.log.len() * 4;
+    app.log_scroll = match k.code {
+        KeyCode::Up | KeyCode::Char('k') => app.log_scroll + 1,
+        KeyCode::Down | KeyCode::Char('j') => app.log_scroll.saturating_sub(1),
+        KeyCode::PageUp => app.log_scroll + 10,
+        KeyCode::PageDown => app.log_scroll.saturating_sub(10),
+        KeyCode::End => 0,
+        KeyCode::Home => most,
+        _ => return,
+    }
+    .min(most);
+}
+
+fn tree_key(app: &mut App, k: &KeyEvent) {
+    if k.code == KeyCode::Char('z') {
+        app.tree.zoom = !app.tree.zoom;
+        return;
+    }
+    let n = app.tree.nodes.len();
+    if n == 0 {
+        return;
+    }
+    let t = &mut app.tree;
+    match k.code {
+        KeyCode::Down | KeyCode::Char('j') => {
+            t.follow = false;
+            t.selected = (t.selected + 1).min(n - 1);
+        }
+        KeyCode::Up | KeyCode::Char('k') => {
+            t.follow = false;
+            t.selected = t.selected.saturating_sub(1);
+        }
+        KeyCode::PageDown => {
+            t.follow = false;
+            t.selected = (t.selected + 10).min(n - 1);
+        }
+        KeyCode::PageUp => {
+            t.follow = false;
+            t.selected = t.selected.saturating_sub(10);
+        }
+        KeyCode::Char('f') => t.follow = !t.follow,
+        KeyCode::Enter | KeyCode::Char(' ') => {
+            if let Some(uid) = super::views::tree::visible(t).get(t.selected).copied() {
+                if !t.folded.remove(&uid) {
+                    t.folded.insert(uid);
+                }
+            }
+        }
+        _ => {}
+    }
+}

@@ -1,0 +1,361 @@
+//! The execution's events folded into the state: the run and its action,
+//! the tree's marks, verdicts, the robot edge and the plugins, a monitor's
+//! breakpoints and hooks, a failed step's repair. Alerts ring the bell.
+
+use super::super::state::{ActionNow, Alert, App, View};
+use super::Command;
+use crate::bt::engine::NodeEvent;
+use crate::bt::render::Marks;
+use crate::exec::{ExecEvent, Stamped};
+use crate::ui::nodes;
+
+/// An engine event: the tree's marks, and a log line for each blackboard write
+/// (so a script's decision is visible).
+fn apply_node(app: &mut App, n: &NodeEvent) {
+    if let Some(m) = &mut app.tree.marks {
+        m.apply(n);
+    }
+    if let NodeEvent::BlackboardWrite {
+        uid,
+        id,
+        key,
+        value,
+    } = n
+    {
+        let who = (*uid as usize)
+            .checked_sub(1)
+            .and_then(|i| app.tree.nodes.get(i))
+            .map_or(id.as_str(), |i| i.display_name())
+            .to_string();
+        app.log_line(match value {
+            Some(v) => format!("✎ {who}: {key} := {v}"),
+            None => format!("✎ {who}: {key} unset"),
+        });
+    }
+}
+
+/// An alert: logged, listed until acknowledged, and a bell when enabled.
+/// A result a monitor's hook gave: one alert per node and result, its count
+/// kept up to date while it is not acknowledged (a hook may act every tick).
+#[allow(clippy::too_many_arguments)]
+fn replaced(
+    app: &mut App,
+    out: &mut Vec<Command>,
+    uid: u32,
+    id: &str,
+    kind: crate::bt::engine::HookKind,
+    status: crate::bt::engine::Status,
+    by: &str,
+    times: u32,
+) {
+    let n = app.exec.replaced.entry((uid, status)).or_insert(0);
+    *n = n.saturating_add(times);
+    let text = crate::ui::hooks::hook_applied(id, kind, status, by, *n);
+    let key = crate::ui::hooks::hook_applied(id, kind, status, by, 1);
+    match app
+        .alerts
+        .iter_mut()
+        .rev()
+        .find(|a| !a.acked && a.text.starts_with(&key))
+    {
+        Some(a) => a.text = text,
+        None => alert(app, out, text),
+    }
+}
+
+fn alert(app: &mut App, out: &mut Vec<Command>, text: String) {
+    app.log_line(format!("ALERT {text}"));
+    app.alerts.push(Alert { text, acked: false });
+    if app.bell {
+        out.push(Command::Bell);
+    }
+}
+
+/// One event of the execution, at its time.
+pub(super) fn apply(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
+    app.exec.t = s.t;
+    app.exec.tallies.observe(&s.event);
+    match &s.event {
+        ExecEvent::RunStarted { .. } => run_started(app, &s.event),
+        ExecEvent::ActionStarted {
+            uid,
+            id,
+            name,
+            policy,
+            attempt,
+            cycle,
+            budget_s,
+            instruction,
+        } => {
+            app.exec.action = Some(ActionNow {
+                uid: *uid,
+                id: id.clone(),
+                name: name.clone(),
+                policy: policy.clone(),
+                instruction: instruction.clone(),
+                budget_s: *budget_s,
+                started_t: s.t,
+                attempt: *attempt,
+                cycle: *cycle,
+            });
+            app.tree.running = Some(*uid);
+        }
+        ExecEvent::ActionEnded { uid, .. } => {
+            if app.exec.action.as_ref().is_some_and(|a| a.uid == *uid) {
+                app.exec.action = None;
+            }
+        }
+        ExecEvent::Verdict {
+            id,
+            checker,
+            verdict,
+            reason,
+            ..
+        } => {
+            app.exec.last_verdict = Some((
+                id.clone(),
+                verdict.to_string(),
+                reason.clone(),
+                checker.clone(),
+            ));
+        }
+        ExecEvent::OperatorAlert { name, .. } => alert(app, out, format!("staff needed: {name}")),
+        ExecEvent::PluginFault { error, .. } => alert(app, out, format!("plugin fault: {error}")),
+        ExecEvent::Refused { .. }
+        | ExecEvent::Clamped { .. }
+        | ExecEvent::PolicyLate { .. }
+        | ExecEvent::PluginStatus { .. } => apply_edge(app, &s.event, out),
+        ExecEvent::Loop {
+            rate_hz,
+            jitter_p99_ms,
+            ..
+        } => {
+            app.exec.rate_hz = Some(*rate_hz);
+            app.exec.jitter_p99_ms = Some(*jitter_p99_ms);
+        }
+        ExecEvent::BreakpointHeld { .. }
+        | ExecEvent::BreakpointReleased { .. }
+        | ExecEvent::MonitorHooks { .. }
+        | ExecEvent::HookSet { .. }
+        | ExecEvent::HookRemoved { .. }
+        | ExecEvent::HookApplied { .. } => apply_monitor(app, &s.event, out),
+        ExecEvent::RecoveryStarted { .. } | ExecEvent::RunResumed { .. } => {
+            apply_recovery(app, &s.event, out)
+        }
+        ExecEvent::Node(n) => apply_node(app, n),
+        ExecEvent::Stopped { latency_ms } => app.log_line(format!(
+            "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
+        )),
+        ExecEvent::Checkpoint { .. } | ExecEvent::StepDone { .. } => {}
+        ExecEvent::RunEnded { status, .. } => {
+            app.executing = false;
+            app.exec.status = Some(*status);
+            app.exec.action = None;
+            app.tree.running = None;
+        }
+    }
+}
+
+/// A run's start: its tree (the stream's node table where there is no
+/// planned one), its marks, its panel afresh, the tree view.
+fn run_started(app: &mut App, e: &ExecEvent) {
+    let ExecEvent::RunStarted {
+        robot,
+        time_scale,
+        nodes,
+        continues,
+        ..
+    } = e
+    else {
+        return;
+    };
+    // An `exec` stream has no planned tree: its node table stands in; a run
+    // that goes on with a stopped one runs the tree it ran (repaired, perhaps).
+    if app.tree.nodes.is_empty() || continues.is_some() {
+        app.tree.nodes = nodes::infos(nodes);
+    }
+    if let Some(c) = continues {
+        let again = match c.restarted.as_slice() {
+            [] => String::new(),
+            r => format!(
+                " ({} starts again)",
+                r.iter()
+                    .map(|(_, id)| id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        };
+        app.log_line(format!(
+            "the run goes on from {:.1} s, where it stopped; finished steps stay done{again}",
+            c.stopped_at
+        ));
+    }
+    app.executing = true;
+    app.time_scale = Some(*time_scale);
+    app.exec = Default::default();
+    app.exec.robot = Some(robot.clone());
+    app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
+    app.view = View::Tree;
+}
+
+/// A monitor's breakpoints and hooks: the pause, and an alert for each hook
+/// set and each result it gave.
+fn apply_monitor(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
+    match e {
+        ExecEvent::BreakpointHeld { id, by, .. } => {
+            app.log_line(format!(
+                "paused at breakpoint by {by}: {id}; the robot holds"
+            ));
+            app.exec.paused = Some((id.clone(), by.clone()));
+        }
+        ExecEvent::BreakpointReleased { by, why, .. } => {
+            match why {
+                None => app.log_line(format!("breakpoint released by {by}; the run goes on")),
+                Some(why) => alert(app, out, format!("{by}'s breakpoint let go: {why}")),
+            }
+            app.exec.paused = None;
+        }
+        ExecEvent::MonitorHooks { by, hold_s } => {
+            app.log_line(format!(
+                "{by} may hold the tree at breakpoints (at most {hold_s:.0} s each) and replace node results: the operator allowed its hooks"
+            ));
+            app.exec.hooks_by = Some(by.clone());
+        }
+        ExecEvent::HookSet {
+            id,
+            kind,
+            position,
+            status,
+            by,
+            ..
+        } => alert(
+            app,
+            out,
+            crate::ui::hooks::hook_set(id, *kind, *position, *status, by),
+        ),
+        ExecEvent::HookRemoved {
+            id, kind, why, by, ..
+        } => app.log_line(format!(
+            "{by}'s {} on {id} removed: {why}",
+            crate::ui::hooks::hook_kind(*kind)
+        )),
+        ExecEvent::HookApplied {
+            uid,
+            id,
+            kind,
+            status,
+            by,
+            times,
+        } => replaced(app, out, *uid, id, *kind, *status, by, *times),
+        _ => {}
+    }
+}
+
+/// What the robot edge and the plugins report: refusals, clamps, late
+/// policies, instances that stopped or came back.
+fn apply_edge(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
+    match e {
+        ExecEvent::Refused { id, reason, .. } => {
+            alert(app, out, format!("robot edge refused {id}: {reason}"))
+        }
+        ExecEvent::Clamped {
+            joint,
+            wanted,
+            sent,
+            why,
+            ..
+        } => app.log_line(format!(
+            "robot edge: {joint} {wanted:.3} clamped to {sent:.3} ({why})"
+        )),
+        ExecEvent::PolicyLate { policy, held, .. } => app.log_line(format!(
+            "policy '{policy}' late: the robot held {held} periods"
+        )),
+        ExecEvent::PluginStatus {
+            instance,
+            state,
+            reason,
+            ..
+        } => {
+            let line = format!("{instance} {state:?}: {reason}").to_lowercase();
+            app.plugins.push(line.clone());
+            alert(app, out, line);
+        }
+        _ => {}
+    }
+}
+
+/// A failed step's repair: the alert while the robot holds, and the new tree
+/// (its uids from then on) when the run goes on with it.
+fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
+    match e {
+        ExecEvent::RecoveryStarted { failure } => {
+            alert(
+                app,
+                out,
+                format!(
+                    "{}: the plan is being repaired at {} (the robot holds)",
+                    failure.summary(),
+                    failure.path
+                ),
+            );
+            app.exec.paused = Some((failure.path.clone(), "recovery".into()));
+            app.tree.before_repair = Some(super::super::state::Shown {
+                version: app.tree.version,
+                nodes: app.tree.nodes.clone(),
+                marks: app.tree.marks.clone(),
+                changed: app.tree.changed.clone(),
+            });
+        }
+        ExecEvent::RunResumed {
+            at,
+            replaced,
+            nodes,
+            note,
+            version,
+            ..
+        } => {
+            app.exec.paused = None;
+            let before = app.tree.before_repair.take();
+            if replaced.is_some() && !nodes.is_empty() {
+                // The repaired tree: its uids from here on; its new lines
+                // marked against the tree that ran before. The round's last
+                // tree (read from its document, with its ports) is kept when
+                // it is the one the run resumed with.
+                let same = app.tree.nodes.len() == nodes.len()
+                    && app
+                        .tree
+                        .nodes
+                        .iter()
+                        .zip(nodes)
+                        .all(|(n, r)| n.uid == r.uid && n.id == r.id && n.name == r.name);
+                if !same {
+                    app.tree.nodes = nodes::infos(nodes);
+                }
+                if *version > 0 {
+                    app.tree.version = *version;
+                }
+                app.tree.changed = before.as_ref().map_or_else(Default::default, |b| {
+                    nodes::changed(&b.nodes, &app.tree.nodes)
+                });
+                app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
+                app.exec.tallies = Default::default();
+                app.log_line(format!(
+                    "repaired (tree v{version}): the run goes on at {}",
+                    at.path
+                ));
+            } else {
+                // The run goes on with the tree it had: the round's proposals
+                // leave the view.
+                if let Some(b) = before {
+                    app.tree.version = b.version;
+                    app.tree.nodes = b.nodes;
+                    app.tree.marks = b.marks;
+                    app.tree.changed = b.changed;
+                }
+                let why = note.as_deref().unwrap_or("no repair");
+                app.log_line(format!("{why}; the run goes on at {}", at.path));
+            }
+        }
+        _ => {}
+    }
+}

@@ -1,7 +1,8 @@
 //! The layout keeps its promises: each folder of `console/src` imports only the
 //! folders its `mod.rs` allows, and the central loops stay in stages (no
-//! function over 120 lines in the CLI, the dialogue's Algorithm 1 or the TUI's
-//! update). Read from the sources as rustfmt writes them.
+//! function over 120 lines in the CLI, the dialogue's Algorithm 1 or the
+//! frontends, tests aside; the TUI's update under 600 lines). Read from the
+//! sources as rustfmt writes them.
 
 use std::path::{Path, PathBuf};
 
@@ -137,6 +138,54 @@ fn no_function_in_the_cli_the_dialogue_or_the_tui_update_is_over_120_lines() {
     assert!(long.is_empty(), "{}", long.join("\n"));
 }
 
+/// Test code aside: a file of tests, or a file's `#[cfg(test)] mod … {` to its end.
+fn without_tests(file: &Path, text: &str) -> String {
+    let name = file
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default();
+    if name == "tests.rs" || name.ends_with("_tests.rs") {
+        return String::new();
+    }
+    let lines: Vec<&str> = text.lines().collect();
+    let end = (0..lines.len())
+        .find(|&i| {
+            lines[i] == "#[cfg(test)]"
+                && lines
+                    .get(i + 1)
+                    .is_some_and(|l| l.starts_with("mod ") && l.ends_with('{'))
+        })
+        .unwrap_or(lines.len());
+    lines[..end].join("\n")
+}
+
+#[test]
+fn no_function_in_the_frontends_is_over_120_lines() {
+    let mut long = Vec::new();
+    for file in rust_files(&src().join("ui")) {
+        let text = std::fs::read_to_string(&file).unwrap();
+        for (name, line, len) in functions(&without_tests(&file, &text)) {
+            if len > 120 {
+                long.push(format!(
+                    "{}:{line}: fn {name} is {len} lines",
+                    file.display()
+                ));
+            }
+        }
+    }
+    assert!(long.is_empty(), "{}", long.join("\n"));
+}
+
+/// The TUI's update holds the events, the commands and their folding; the
+/// keys and the prompts are modules of their own.
+#[test]
+fn the_tui_update_stays_under_600_lines() {
+    let file = src().join("ui/tui/update.rs");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let n = without_tests(&file, &text).lines().count();
+    assert!(n < 600, "{}: {n} lines", file.display());
+}
+
 /// The checks themselves: they see an import and a long function.
 #[test]
 fn the_checks_find_what_they_look_for() {
@@ -149,4 +198,8 @@ fn the_checks_find_what_they_look_for() {
     let f = functions(&text);
     assert_eq!(f[0], ("big".to_string(), 1, 132));
     assert_eq!(f[1], ("small".to_string(), 134, 2));
+    let with_tests = format!("fn small() {{\n}}\n\n#[cfg(test)]\nmod tests {{\n{text}}}\n");
+    let f = functions(&without_tests(Path::new("a.rs"), &with_tests));
+    assert_eq!(f, [("small".to_string(), 1, 2)]);
+    assert!(without_tests(Path::new("ui/tui/tests.rs"), &text).is_empty());
 }

@@ -193,6 +193,23 @@ fn the_tui_update_stays_under_600_lines() {
     assert!(n < 600, "{}: {n} lines", file.display());
 }
 
+/// One map from outcomes to exit statuses: no other file of the console makes
+/// an `ExitCode` from a number.
+#[test]
+fn exit_statuses_are_mapped_in_one_file() {
+    let bin = Path::new(env!("CARGO_MANIFEST_DIR")).join("../console/src");
+    let mut makers: Vec<String> = rust_files(&bin)
+        .into_iter()
+        .filter(|f| {
+            let text = std::fs::read_to_string(f).unwrap();
+            text.contains("ExitCode::from") || text.contains("process::exit(")
+        })
+        .map(|f| f.strip_prefix(&bin).unwrap().display().to_string())
+        .collect();
+    makers.sort();
+    assert_eq!(makers, ["cli/exit.rs", "cli/interrupt.rs"]);
+}
+
 /// The checks themselves: they see an import and a long function.
 #[test]
 fn the_checks_find_what_they_look_for() {

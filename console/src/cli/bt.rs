@@ -1,5 +1,6 @@
 //! `moa-console bt check|run|estimate|render|fmt`.
 
+use super::exit::Exit;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use moa_console::bt::dry_run::{parse_behave, Script, ScriptedFactory};
@@ -20,7 +21,6 @@ use moa_console::ui::headless::{printer, Style, Trace};
 use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::time::Duration;
 
 #[derive(Subcommand)]
@@ -192,7 +192,7 @@ pub struct FmtArgs {
     output: Option<PathBuf>,
 }
 
-pub fn run(cmd: BtCommand) -> Result<ExitCode> {
+pub fn run(cmd: BtCommand) -> Result<Exit> {
     let (name, tree) = match &cmd {
         BtCommand::Check(a) => ("check", &a.tree),
         BtCommand::Run(a) => ("run", &a.tree),
@@ -215,7 +215,7 @@ pub fn run(cmd: BtCommand) -> Result<ExitCode> {
 }
 
 /// `bt steps`: the step list's tree on stdout; an error names the line.
-fn steps(a: StepsArgs) -> Result<ExitCode> {
+fn steps(a: StepsArgs) -> Result<Exit> {
     use moa_console::dialogue::steps;
     let config = moa_console::session::SessionConfig::load(&a.config)?;
     let v = config.planner_vocabulary().map_err(anyhow::Error::msg)?;
@@ -223,7 +223,7 @@ fn steps(a: StepsArgs) -> Result<ExitCode> {
     let list = steps::parse(&text, &v).with_context(|| a.steps.display().to_string())?;
     let xml = steps::compile(&list, &v, &a.title)?;
     outln!("{}", xml.trim_end())?;
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 fn parse_enum(s: &str) -> std::result::Result<(String, i64), String> {
@@ -296,7 +296,7 @@ fn build(
     }
 }
 
-fn check(a: CheckArgs) -> Result<ExitCode> {
+fn check(a: CheckArgs) -> Result<Exit> {
     let known = a.leaves.load()?;
     let doc = match load(&a.tree)? {
         Ok(doc) => doc,
@@ -309,7 +309,7 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
             } else {
                 outln!("{e}")?;
             }
-            return Ok(ExitCode::from(1));
+            return Ok(Exit::Failed);
         }
     };
     let report = validate::validate(
@@ -355,14 +355,10 @@ fn check(a: CheckArgs) -> Result<ExitCode> {
             errln!("{}: {n} error{}", doc.file, if n == 1 { "" } else { "s" });
         }
     }
-    Ok(if ok {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(Exit::ok_if(ok))
 }
 
-fn dry_run(a: RunArgs) -> Result<ExitCode> {
+fn dry_run(a: RunArgs) -> Result<Exit> {
     let known = a.leaves.load()?;
     let behaves: Vec<(String, Script)> = a
         .behave
@@ -371,12 +367,12 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
         .collect::<std::result::Result<_, _>>()
         .map_err(anyhow::Error::msg)?;
     let Some(doc) = load_or_report(&a.tree)? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     let clock = ManualClock::new();
     let mut factory = ScriptedFactory::new(behaves);
     let Ok((mut tree, report)) = build(&doc, &mut factory, known.as_ref(), clock.clone())? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     tree.set_enums(a.enums.iter().cloned());
     print_warnings(&report);
@@ -461,7 +457,7 @@ fn dry_run(a: RunArgs) -> Result<ExitCode> {
         }
     }
     out.flush()?;
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 /// One line of a dry run's stream.
@@ -469,7 +465,7 @@ fn dry_run_line(tick: u64, event: DryRunEvent) -> SessionEvent {
     SessionEvent::DryRun(DryRunLine { tick, event })
 }
 
-fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
+fn estimate_cmd(a: EstimateArgs) -> Result<Exit> {
     let known = a.leaves.load()?;
     if !(0.0..=1.0).contains(&a.threshold) {
         bail!(
@@ -486,11 +482,11 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
         (None, None) => bail!("give --rates FILE or --from-runs FILE"),
     };
     let Some(doc) = load_or_report(&a.tree)? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     let mut factory = ScriptedFactory::default();
     let Ok((tree, report)) = build(&doc, &mut factory, known.as_ref(), ManualClock::new())? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     print_warnings(&report);
     let opts = estimate::Options {
@@ -500,7 +496,7 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
     let est = estimate::estimate(&tree, &rates, &opts)?;
     if a.json {
         outln!("{}", serde_json::to_string(&est)?)?;
-        return Ok(ExitCode::SUCCESS);
+        return Ok(Exit::Done);
     }
     outln!("estimated end-to-end success: {:.3}", est.estimate)?;
     if est.weak.is_empty() {
@@ -521,7 +517,7 @@ fn estimate_cmd(a: EstimateArgs) -> Result<ExitCode> {
             )?;
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 /// The tree of `path` and the marks `at` asks for; None when it does not load
@@ -544,30 +540,30 @@ fn tree_and_marks(path: &Path, at: &TraceArgs) -> Result<Option<(Tree, Option<Ma
     Ok(Some((tree, marks)))
 }
 
-fn render_cmd(a: RenderArgs) -> Result<ExitCode> {
+fn render_cmd(a: RenderArgs) -> Result<Exit> {
     let Some((tree, marks)) = tree_and_marks(&a.tree, &a.at)? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     if a.svg {
         out!(
             "{}",
             moa_console::bt::export::svg(tree.infos(), marks.as_ref())
         )?;
-        return Ok(ExitCode::SUCCESS);
+        return Ok(Exit::Done);
     }
     for line in render::render(tree.infos(), marks.as_ref()) {
         outln!("{line}")?;
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
-fn export_cmd(a: ExportArgs) -> Result<ExitCode> {
+fn export_cmd(a: ExportArgs) -> Result<Exit> {
     let Some((tree, marks)) = tree_and_marks(&a.tree, &a.at)? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     let text = moa_console::bt::export::export(tree.infos(), marks.as_ref(), a.format);
     out!("{text}")?;
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 /// Replays TRANSITION, HALTED and COUNTER lines of a `bt run --json` trace.
@@ -620,9 +616,9 @@ fn read_trace(
     Ok(marks)
 }
 
-fn fmt(a: FmtArgs) -> Result<ExitCode> {
+fn fmt(a: FmtArgs) -> Result<Exit> {
     let Some(mut doc) = load_or_report(&a.tree)? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     if a.upgrade {
         for note in moa_console::bt::upgrade::v3_to_v4(&mut doc) {
@@ -642,7 +638,7 @@ fn fmt(a: FmtArgs) -> Result<ExitCode> {
         }
         None => out!("{xml}")?,
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 /// Per-action rates from recorded outcomes, pooled over policies unless one is named.

@@ -1,5 +1,6 @@
 //! `moa-console eval ted|table`: the paper's Experiment 1 metrics on tree files.
 
+use super::exit::Exit;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use moa_console::bt::known_leaves::KnownLeaves;
@@ -9,7 +10,6 @@ use moa_console::metrics::ted::{ted, ted_with_script, EditOp};
 use moa_console::metrics::tree::{executable_tree, LabelMode, MetricNode, MetricTree};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 #[derive(Subcommand)]
 pub enum EvalCommand {
@@ -129,7 +129,7 @@ pub struct TableArgs {
     model: ModelArg,
 }
 
-pub fn run(cmd: EvalCommand) -> Result<ExitCode> {
+pub fn run(cmd: EvalCommand) -> Result<Exit> {
     match cmd {
         EvalCommand::Ted(a) => ted_cmd(a),
         EvalCommand::Similarity(a) => similarity_cmd(a),
@@ -150,7 +150,7 @@ fn place(t: &MetricTree, n: &MetricNode) -> String {
     format!("{}:{}", t.file, n.span)
 }
 
-fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
+fn ted_cmd(a: TedArgs) -> Result<Exit> {
     let known = leaves(&a.leaves)?;
     let mode = a.labels.into();
     let (t1, t2) = (
@@ -187,7 +187,7 @@ fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
                 .collect();
         }
         outln!("{v}")?;
-        return Ok(ExitCode::SUCCESS);
+        return Ok(Exit::Done);
     }
     outln!(
         "TED {} (|T1| = {}, |T2| = {}), normalized {:.3}",
@@ -227,7 +227,7 @@ fn ted_cmd(a: TedArgs) -> Result<ExitCode> {
             }
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 fn writeln_stdout(line: &str) -> Result<()> {
@@ -277,7 +277,7 @@ fn embed_all(embedder: &Embedder, trees: &[&MetricTree]) -> Result<Vec<Vec<Vec<f
         .collect())
 }
 
-fn similarity_cmd(a: SimilarityArgs) -> Result<ExitCode> {
+fn similarity_cmd(a: SimilarityArgs) -> Result<Exit> {
     let known = leaves(&a.leaves)?;
     let (t1, t2) = (
         load(&a.a, known.as_ref(), LabelMode::Kind)?,
@@ -298,10 +298,10 @@ fn similarity_cmd(a: SimilarityArgs) -> Result<ExitCode> {
             t2.file
         )?;
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
-fn table_cmd(a: TableArgs) -> Result<ExitCode> {
+fn table_cmd(a: TableArgs) -> Result<Exit> {
     let (baseline, proposed) = match a.dir.as_slice() {
         [b, p] => (xml_files(b)?, xml_files(p)?),
         _ => (a.baseline, a.proposed),
@@ -393,5 +393,5 @@ fn table_cmd(a: TableArgs) -> Result<ExitCode> {
         moa_console::metrics::plot::write_svg(path, &refs).map_err(anyhow::Error::msg)?;
         errln!("wrote {}", path.display());
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }

@@ -1,6 +1,7 @@
 //! `exec`: run a tree on the session's robot, headless; the flags `run` shares.
 
 use super::bt::load_or_report;
+use super::exit::Exit;
 use super::interrupt::{on_interrupt, said_stopped};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -9,7 +10,6 @@ use moa_console::session::runner::ExecOutcome;
 use moa_console::session::{ExecOptions, Runner, RunnerOptions, SessionConfig, Start};
 use moa_console::ui::headless::{self, Printed, Style};
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct ExecArgs {
@@ -197,13 +197,13 @@ fn parse_speed(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Exit status of `exec`: `ExecOutcome::exit_code` (0 the tree succeeded, or
+/// Exit status of `exec`: `Exit::of_exec` (0 the tree succeeded, or
 /// several runs finished; 1 it failed or could not run; 130 stopped).
-pub fn exec(a: ExecArgs) -> Result<ExitCode> {
+pub fn exec(a: ExecArgs) -> Result<Exit> {
     let config = SessionConfig::load(&a.config)?;
     let opts = a.run.options(&config)?;
     let Some(doc) = load_or_report(&a.tree)? else {
-        return Ok(ExitCode::from(1));
+        return Ok(Exit::Failed);
     };
     let config_file = a.config.display().to_string();
     let mut runner = Runner::new(
@@ -233,7 +233,7 @@ pub fn exec(a: ExecArgs) -> Result<ExitCode> {
         said_stopped("the tree was halted and the robot safe-stopped", None);
     }
     closing_lines(&out, driven.printed, &a.run, opts.runs)?;
-    Ok(ExitCode::from(out.exit_code()))
+    Ok(Exit::of_exec(&out))
 }
 
 /// The closing lines of an execution, unless the output is JSON.

@@ -7,8 +7,8 @@
 
 use anyhow::Result;
 use moa_console::session::{Runner, Stopper};
+pub use moa_console::signals::stopped_by;
 use moa_console::signals::{signal_name, terminating_signals};
-pub use moa_console::signals::{stopped_by, stopped_status};
 use std::sync::{Mutex, OnceLock};
 use std::time::Duration;
 
@@ -128,7 +128,7 @@ fn leave() -> ! {
             crossterm::cursor::Show
         );
     }
-    std::process::exit(i32::from(stopped_status()))
+    std::process::exit(i32::from(super::exit::Exit::Stopped.code()))
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ mod out;
 mod bt;
 mod eval;
 mod exec;
+mod exit;
 mod interrupt;
 mod logging;
 mod plan;
@@ -19,13 +20,15 @@ mod sessions;
 mod stats;
 
 use clap::{Parser, Subcommand};
+use exit::Exit;
 use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
     name = "moa-console",
     version,
-    about = "Operator console for LLM-planned BehaviorTree.CPP trees run by learned policies"
+    about = "Operator console for LLM-planned BehaviorTree.CPP trees run by learned policies",
+    after_help = exit::TABLE
 )]
 struct Cli {
     /// Write the log here instead of the default state directory.
@@ -62,8 +65,12 @@ enum Command {
     Plugins(plugins::PluginsCommand),
 }
 
-/// Exit codes: 0 done, 1 the input is invalid or the work failed, 2 usage error (clap).
+/// The one place an outcome becomes the process's status (`exit::TABLE`).
 pub fn main() -> ExitCode {
+    outcome().into()
+}
+
+fn outcome() -> Exit {
     // A file-size limit (RLIMIT_FSIZE) would kill the console mid-write; ignored,
     // the write fails with EFBIG and the store's error says so in one line.
     #[cfg(unix)]
@@ -74,7 +81,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Err(e) = interrupt::install() {
         errln!("error: {e}");
-        return ExitCode::from(1);
+        return Exit::Failed;
     }
     let _guard = logging::init(cli.log_file.as_deref());
     let Some(command) = cli.command else {
@@ -82,7 +89,7 @@ pub fn main() -> ExitCode {
             Ok(code) => code,
             Err(e) => {
                 errln!("error: {}", said_once(&e));
-                ExitCode::from(1)
+                Exit::Failed
             }
         };
     };
@@ -104,13 +111,13 @@ pub fn main() -> ExitCode {
         Err(e) if out::is_broken_pipe(&e) => {
             tracing::warn!("stdout closed: {}", said_once(&e));
             errln!("error: stdout was closed (broken pipe); anything running was stopped");
-            ExitCode::from(141)
+            Exit::BrokenPipe
         }
         Err(e) => {
             let line = said_once(&e);
             tracing::error!("{}", moa_console::secrets::redact(&line));
             errln!("error: {line}");
-            ExitCode::from(1)
+            Exit::Failed
         }
     }
 }

@@ -1,5 +1,6 @@
 //! `plan`: the planning dialogue, headless.
 
+use super::exit::Exit;
 use super::interrupt::{on_interrupt, said_stopped};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -9,7 +10,6 @@ use moa_console::session::operators::{
 use moa_console::session::{PlanOutcome, Runner, RunnerOptions, SessionConfig, Start};
 use moa_console::ui::headless::{self, Style};
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct PlanArgs {
@@ -73,10 +73,10 @@ pub(super) fn headless_operator(
     })
 }
 
-/// Exit status: `PlanOutcome::exit_code` (0 planned, 3 operator questions left
+/// Exit status: `Exit::of_plan` (0 planned, 3 operator questions left
 /// unanswered: resume with more answers, 4 the turn cap was reached, 130
 /// stopped by the operator); 1 an error.
-pub fn plan(a: PlanArgs) -> Result<ExitCode> {
+pub fn plan(a: PlanArgs) -> Result<Exit> {
     let config = SessionConfig::load(&a.config)?;
     let runner = Runner::new(
         config,
@@ -114,5 +114,5 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
             driven.session.as_deref().map(resume).as_deref(),
         );
     }
-    Ok(ExitCode::from(driven.outcome.exit_code()))
+    Ok(Exit::of_plan(&driven.outcome))
 }

@@ -1,12 +1,12 @@
 //! `plugins list`: what loads from the plugin directories, and what is refused
 //! and why.
 
+use super::exit::Exit;
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use moa_console::plugins::Registry;
 use moa_console::session::SessionConfig;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Subcommand)]
 pub enum PluginsCommand {
@@ -29,7 +29,7 @@ pub struct ListArgs {
     allow_refused: bool,
 }
 
-pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
+pub fn plugins(cmd: PluginsCommand) -> Result<Exit> {
     let PluginsCommand::List(a) = cmd;
     let mut dirs = Vec::new();
     let mut pins = None;
@@ -44,11 +44,7 @@ pub fn plugins(cmd: PluginsCommand) -> Result<ExitCode> {
     }
     let reg: Registry = moa_console::plugins::load_dirs_pinned(&dirs, pins.as_ref());
     // A plugin's CI relies on this: a missing directory or a refused library fails.
-    let status = if reg.failures.is_empty() || a.allow_refused {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    };
+    let status = Exit::ok_if(reg.failures.is_empty() || a.allow_refused);
     if a.json {
         let v = serde_json::json!({
             "api_version": moa_console::plugins::api::API_VERSION,

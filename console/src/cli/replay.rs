@@ -1,12 +1,12 @@
 //! `replay RUN.jsonl`: a recorded stream re-emitted through the same types and
 //! printed as the live session was (readable) or as JSON lines.
 
+use super::exit::Exit;
 use anyhow::Result;
 use clap::Args;
 use moa_console::session::{read_stream, Bus, Event};
 use moa_console::ui::headless::{Printer, Style};
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct ReplayArgs {
@@ -18,7 +18,7 @@ pub struct ReplayArgs {
     json: bool,
 }
 
-pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
+pub fn replay(a: ReplayArgs) -> Result<Exit> {
     // A recording holds the stream in its /moa/stream channel.
     let text = if a.stream.extension().is_some_and(|e| e == "mcap") {
         moa_console::monitor::foxglove::stream_lines(&a.stream).map_err(anyhow::Error::msg)?
@@ -31,7 +31,7 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
 
 /// On a terminal (and without --json) the recording opens in the console's
 /// views, read-only; else it is printed.
-pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<ExitCode> {
+pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<Exit> {
     use std::io::IsTerminal;
     if !json && std::io::stdin().is_terminal() && std::io::stdout().is_terminal() {
         moa_console::ui::tui::review(
@@ -39,10 +39,10 @@ pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<ExitCode> {
             &format!("review of {title}"),
             moa_console::ui::tui::TuiOptions::from_env(false),
         )?;
-        return Ok(ExitCode::SUCCESS);
+        return Ok(Exit::Done);
     }
     print(events, json)?;
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }
 
 pub fn print(events: Vec<Event>, json: bool) -> Result<()> {

@@ -1,6 +1,7 @@
 //! `run`: one session from instruction to executed tree, headless.
 
 use super::exec::{closing_lines, ExecFlags};
+use super::exit::Exit;
 use super::interrupt::{on_interrupt, said_stopped, stopped_by};
 use super::plan::{answers_file, headless_operator};
 use anyhow::{bail, Result};
@@ -12,7 +13,6 @@ use moa_console::ui::headless;
 use moa_console::ui::tui::{self, TuiOptions};
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -45,10 +45,10 @@ pub struct RunArgs {
     out: Option<PathBuf>,
 }
 
-/// Exit status: `SessionOutcome::exit_code` (0 the tree ran and succeeded, 1 it
+/// Exit status: `Exit::of_session` (0 the tree ran and succeeded, 1 it
 /// failed or could not run, 3 operator answers are missing, 4 the turn cap was
 /// reached, 5 the operator declined the tree, 130 stopped by the operator).
-pub fn run(a: RunArgs) -> Result<ExitCode> {
+pub fn run(a: RunArgs) -> Result<Exit> {
     let config = SessionConfig::load(&a.config)?;
     // A resumed session runs as its first run did, unless told otherwise.
     let kept = match &a.resume {
@@ -114,10 +114,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         _ => {}
     }
-    Ok(ExitCode::from(driven.outcome.exit_code()))
+    Ok(Exit::of_session(&driven.outcome))
 }
 
-fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<ExitCode> {
+fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<Exit> {
     let instruction = a.instruction.clone().unwrap_or_default();
     let end = tui::run(
         runner,
@@ -139,15 +139,12 @@ fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<E
             ),
         }
     }
-    match end.exit_code() {
-        Ok(code) => Ok(ExitCode::from(code)),
-        Err(e) => Err(anyhow::anyhow!("{e}")),
-    }
+    Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// `moa-console` alone, on a terminal: the stored sessions; review one, or
 /// resume it with the config it last ran with.
-pub fn browse() -> Result<ExitCode> {
+pub fn browse() -> Result<Exit> {
     use moa_console::session::Store;
     use moa_console::ui::tui::sessions::Choice;
     if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
@@ -161,7 +158,7 @@ pub fn browse() -> Result<ExitCode> {
         ..TuiOptions::from_env(true)
     };
     match tui::browse(&rows, &ui)? {
-        None => Ok(ExitCode::SUCCESS),
+        None => Ok(Exit::Done),
         Some(Choice::Review(id)) => {
             super::replay::show(store.events(&id)?, false, &format!("session {id}"))
         }
@@ -185,10 +182,7 @@ pub fn browse() -> Result<ExitCode> {
             runner.start_monitors(&opts.monitors)?;
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
-            match end.exit_code() {
-                Ok(code) => Ok(ExitCode::from(code)),
-                Err(e) => Err(anyhow::anyhow!("{e}")),
-            }
+            Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
         }
     }
 }

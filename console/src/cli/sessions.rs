@@ -1,10 +1,10 @@
 //! `sessions`: what the store holds (list, show, export, replay); read only.
 
+use super::exit::Exit;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use moa_console::session::{self, Store};
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Subcommand)]
 pub enum SessionsCommand {
@@ -43,7 +43,7 @@ pub struct IdArg {
     store: Option<PathBuf>,
 }
 
-pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
+pub fn sessions(cmd: SessionsCommand) -> Result<Exit> {
     // Read only: listing or exporting never creates a store or writes to one.
     let path = |p: &Option<PathBuf>| p.clone().unwrap_or_else(session::default_path);
     let open = |p: &Option<PathBuf>| -> Result<Store> {
@@ -107,5 +107,5 @@ pub fn sessions(cmd: SessionsCommand) -> Result<ExitCode> {
             )?;
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }

@@ -1,11 +1,11 @@
 //! `stats`: per-attempt success rates by action and policy from recorded runs
 //! (the paper's Table IV form).
 
+use super::exit::Exit;
 use anyhow::Result;
 use clap::Args;
 use moa_console::exec::record;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct StatsArgs {
@@ -16,7 +16,7 @@ pub struct StatsArgs {
     json: bool,
 }
 
-pub fn stats(a: StatsArgs) -> Result<ExitCode> {
+pub fn stats(a: StatsArgs) -> Result<Exit> {
     let path = a.record.unwrap_or_else(record::default_path);
     let lines = record::read(&path)?;
     let rows = record::rates(&lines);
@@ -34,5 +34,5 @@ pub fn stats(a: StatsArgs) -> Result<ExitCode> {
         )?;
         out!("{}", record::rates_markdown(&rows))?;
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Done)
 }

@@ -141,19 +141,6 @@ pub struct TuiEnd {
     pub signalled: bool,
 }
 
-impl TuiEnd {
-    /// The session outcome's exit status, as headless gives it; a session that
-    /// a signal or the operator ended before its outcome is a stopped one.
-    /// `Err` is the session's own error, for the frontend to say.
-    pub fn exit_code(&self) -> Result<u8, &SessionError> {
-        match (&self.outcome, self.signalled) {
-            (_, true) | (None, _) => Ok(crate::signals::stopped_status()),
-            (Some(Ok(o)), false) => Ok(o.exit_code()),
-            (Some(Err(e)), false) => Err(e),
-        }
-    }
-}
-
 /// Runs `runner` from `start` with the operator at this terminal until they quit.
 pub fn run(
     runner: Runner,

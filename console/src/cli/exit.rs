@@ -1,0 +1,189 @@
+//! The process's outcomes and their exit statuses, in one place: every command
+//! returns an `Exit`, and `main` alone turns it into the status.
+
+use moa_console::bt::engine::Status;
+use moa_console::session::{ExecOutcome, PlanOutcome, SessionError, SessionOutcome};
+use moa_console::ui::tui::TuiEnd;
+use std::process::ExitCode;
+
+/// The status table `--help` shows (clap's own 2 included).
+pub const TABLE: &str = "\
+Exit status:
+  0    done (a single run succeeded; an evaluation's runs all finished)
+  1    the input is invalid or the work failed (the error says what and where)
+  2    usage error (an unknown flag or a missing argument)
+  3    planning needs the operator (headless, no answer for a question)
+  4    the dialogue reached its turn cap; the tree is the last draft
+  5    not executed: the tree was declined, or an interrupted run was neither
+       continued nor restarted
+  130  stopped (Ctrl-C, q, Ctrl-S); 128+N when signal N stopped it
+  141  stdout was closed (broken pipe); anything running was stopped";
+
+/// How the process ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    Done,
+    Failed,
+    NeedOperator,
+    TurnCap,
+    NotExecuted,
+    /// The operator or a signal stopped the work; the session is resumable.
+    Stopped,
+    BrokenPipe,
+}
+
+impl Exit {
+    pub fn code(self) -> u8 {
+        match self {
+            Exit::Done => 0,
+            Exit::Failed => 1,
+            Exit::NeedOperator => 3,
+            Exit::TurnCap => 4,
+            Exit::NotExecuted => 5,
+            Exit::Stopped => moa_console::signals::stopped_status(),
+            Exit::BrokenPipe => 141,
+        }
+    }
+
+    /// Done when `ok`, else failed: a check's verdict.
+    pub fn ok_if(ok: bool) -> Exit {
+        if ok {
+            Exit::Done
+        } else {
+            Exit::Failed
+        }
+    }
+
+    pub fn of_plan(p: &PlanOutcome) -> Exit {
+        match p {
+            PlanOutcome::Planned { turn_cap: true, .. } => Exit::TurnCap,
+            PlanOutcome::Planned { .. } => Exit::Done,
+            PlanOutcome::NeedOperator { .. } => Exit::NeedOperator,
+            PlanOutcome::Stopped => Exit::Stopped,
+        }
+    }
+
+    /// One run: done only if it succeeded. Several runs are an evaluation:
+    /// done once they all finished, whatever each one's status.
+    pub fn of_exec(out: &ExecOutcome) -> Exit {
+        if out.stopped {
+            return Exit::Stopped;
+        }
+        match out.runs.as_slice() {
+            [one] => Exit::ok_if(one.status == Status::Success),
+            [] => Exit::Failed,
+            _ => Exit::Done,
+        }
+    }
+
+    pub fn of_session(s: &SessionOutcome) -> Exit {
+        match s {
+            SessionOutcome::Planned(p) => Exit::of_plan(p),
+            SessionOutcome::Declined | SessionOutcome::NotRestarted { .. } => Exit::NotExecuted,
+            SessionOutcome::AlreadyExecuted => Exit::Failed,
+            SessionOutcome::Executed(out) => Exit::of_exec(out),
+        }
+    }
+
+    /// The console's end as headless would give it; a session that a signal
+    /// or the operator ended before its outcome is a stopped one. `Err` is the
+    /// session's own error, for `main` to say.
+    pub fn of_tui(end: &TuiEnd) -> Result<Exit, &SessionError> {
+        match (&end.outcome, end.signalled) {
+            (_, true) | (None, _) => Ok(Exit::Stopped),
+            (Some(Ok(o)), false) => Ok(Exit::of_session(o)),
+            (Some(Err(e)), false) => Err(e),
+        }
+    }
+}
+
+impl From<Exit> for ExitCode {
+    fn from(e: Exit) -> ExitCode {
+        ExitCode::from(e.code())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use moa_console::session::outcome::RunResult;
+
+    fn run(status: Status) -> RunResult {
+        RunResult {
+            seed: 0,
+            status,
+            stopped: false,
+            ticks: 1,
+            sim_time_s: 0.0,
+            alerts: 0,
+            outcomes: Vec::new(),
+            loop_stats: Default::default(),
+        }
+    }
+
+    fn executed(runs: Vec<RunResult>, stopped: bool) -> SessionOutcome {
+        SessionOutcome::Executed(ExecOutcome {
+            runs,
+            lines: Vec::new(),
+            stopped,
+        })
+    }
+
+    fn code(s: &SessionOutcome) -> u8 {
+        Exit::of_session(s).code()
+    }
+
+    #[test]
+    fn one_run_exits_0_only_on_success_and_an_evaluation_once_all_runs_finished() {
+        assert_eq!(code(&executed(vec![run(Status::Success)], false)), 0);
+        assert_eq!(code(&executed(vec![run(Status::Failure)], false)), 1);
+        assert_eq!(code(&executed(Vec::new(), false)), 1);
+        let eval = vec![run(Status::Failure), run(Status::Success)];
+        assert_eq!(code(&executed(eval.clone(), false)), 0);
+        // No signal in this process: a stop is Ctrl-C's 130.
+        assert_eq!(code(&executed(eval, true)), 130);
+        assert_eq!(code(&SessionOutcome::Declined), 5);
+        let left = SessionOutcome::NotRestarted {
+            summary: String::new(),
+        };
+        assert_eq!(code(&left), 5);
+        assert_eq!(code(&SessionOutcome::AlreadyExecuted), 1);
+        let asks = PlanOutcome::NeedOperator {
+            turn: 1,
+            questions: Vec::new(),
+        };
+        assert_eq!(code(&SessionOutcome::Planned(asks)), 3);
+    }
+
+    #[test]
+    fn a_console_ended_by_a_signal_or_before_its_outcome_is_stopped() {
+        let done = |outcome, signalled| TuiEnd { outcome, signalled };
+        let ok = || Some(Ok(SessionOutcome::Declined));
+        let ended = |end: TuiEnd| Exit::of_tui(&end).ok();
+        assert_eq!(ended(done(ok(), false)), Some(Exit::NotExecuted));
+        assert_eq!(ended(done(ok(), true)), Some(Exit::Stopped));
+        assert_eq!(ended(done(None, false)), Some(Exit::Stopped));
+    }
+
+    #[test]
+    fn the_help_table_lists_every_code() {
+        let all = [
+            Exit::Done,
+            Exit::Failed,
+            Exit::NeedOperator,
+            Exit::TurnCap,
+            Exit::NotExecuted,
+            Exit::Stopped,
+            Exit::BrokenPipe,
+        ];
+        for e in all {
+            let row = format!("\n  {:<5}", e.code());
+            assert!(
+                TABLE.contains(&row),
+                "{e:?} ({}) is not in the table",
+                e.code()
+            );
+        }
+        assert!(TABLE.contains("\n  2    usage"));
+    }
+}

@@ -1006,7 +1006,14 @@ fn a_breakpoint_before_an_action_is_let_go_once_the_actions_budget_is_spent() {
     let config = moa_console::session::config::SessionConfig::load(&session).expect("config");
     let doc = moa_console::bt::parse_document(TREE, "tree.xml").expect("tree");
     let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
-    let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 0.0).expect("prepared");
+    let mut ex = Executor::prepare(
+        &doc,
+        &config.bindings,
+        &registry,
+        0,
+        moa_console::exec::TimeScale::SIMULATED,
+    )
+    .expect("prepared");
     let hooks = std::sync::Arc::new(HoldUntilLetGo {
         uid: PUT,
         let_go: Default::default(),

@@ -598,7 +598,14 @@ fn a_fault_inside_the_run_safe_stops_the_robot_first() {
     let tree = std::fs::read_to_string(dir.path().join("tree.xml")).unwrap();
     let doc = moa_console::bt::parse_document(&tree, "tree.xml").unwrap();
     let registry = moa_console::plugins::load_dirs(&config.plugin_dirs);
-    let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 0.0).unwrap();
+    let mut ex = Executor::prepare(
+        &doc,
+        &config.bindings,
+        &registry,
+        0,
+        moa_console::exec::TimeScale::SIMULATED,
+    )
+    .unwrap();
     let stop = StopHandle::new();
     let mut commands_at_fault = 0;
     let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

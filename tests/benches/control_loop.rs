@@ -13,7 +13,7 @@
 //!
 //! `make bench-exec` (MOA_BENCH_SECONDS sets each real-time row, default 20).
 
-use moa_console::exec::{Executor, StopHandle};
+use moa_console::exec::{Executor, StopHandle, TimeScale};
 use moa_console::plugins::{load_dirs, Worker};
 use moa_console::session::config::SessionConfig;
 use moa_console::session::{Bus, Event};
@@ -190,7 +190,8 @@ fn main() {
                 xml: TREE.to_string(),
             },
         ));
-        let mut ex = Executor::prepare(&doc, &config.bindings, &registry, 0, 1.0).unwrap();
+        let mut ex =
+            Executor::prepare(&doc, &config.bindings, &registry, 0, TimeScale::REAL).unwrap();
         let files = tempfile::tempdir().unwrap();
         let monitors = row.monitors(files.path());
         let watchers = moa_console::monitor::Watchers::start(monitors.clone()).unwrap();

@@ -703,6 +703,7 @@ pub fn exec_scaled(
     if let Some(f) = registry.failures.first() {
         return Err(format!("{}: {}", f.path.display(), f.reason));
     }
+    let time_scale = moa_console::exec::TimeScale::new(time_scale)?;
     let mut ex = Executor::prepare(&doc, &config.bindings, &registry, seed, time_scale)
         .map_err(|e| e.to_string())?;
     let mut events = Vec::new();

@@ -5,7 +5,7 @@ use super::exit::Exit;
 use super::interrupt::{on_interrupt, said_stopped};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use moa_console::exec::record;
+use moa_console::exec::{record, TimeScale};
 use moa_console::session::runner::ExecOutcome;
 use moa_console::session::{ExecOptions, Runner, RunnerOptions, SessionConfig, Start};
 use moa_console::ui::headless::{self, Printed, Style};
@@ -103,16 +103,25 @@ impl ExecFlags {
         if runs == 0 {
             bail!("--runs must be at least 1");
         }
-        let time_scale = self
-            .time_scale
-            .or(kept.map(|k| k.time_scale))
-            .unwrap_or(config.bindings.exec.time_scale);
-        let time_scale = moa_console::exec::check_time_scale(time_scale).map_err(|why| {
-            anyhow::anyhow!(
-                "--time-scale {}: {why}",
-                moa_plugin_api::diagnostics::number(time_scale)
-            )
-        })?;
+        // Each source is checked where it is read: the config when it
+        // loaded, the flag and a kept run's here; the executor trusts the value.
+        let time_scale = match (self.time_scale, kept) {
+            (Some(flag), _) => TimeScale::new(flag).map_err(|why| {
+                anyhow::anyhow!(
+                    "--time-scale {}: {why}",
+                    moa_plugin_api::diagnostics::number(flag)
+                )
+            })?,
+            (None, Some(k)) => TimeScale::new(k.time_scale).map_err(|why| {
+                anyhow::anyhow!(
+                    "the first run's time scale {}: {why}",
+                    moa_plugin_api::diagnostics::number(k.time_scale)
+                )
+            })?,
+            (None, None) => {
+                TimeScale::new(config.bindings.exec.time_scale).map_err(anyhow::Error::msg)?
+            }
+        };
         // The config's paths are relative to it; a flag's to where it was typed.
         let mut monitors = match kept {
             Some(k) => k.monitors().map_err(|e| anyhow::anyhow!("{e}"))?,

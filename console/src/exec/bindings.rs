@@ -143,7 +143,7 @@ impl ExecSettings {
         ] {
             secs(what, v)?;
         }
-        if let Err(why) = super::check_time_scale(e.time_scale) {
+        if let Err(why) = super::TimeScale::new(e.time_scale) {
             return Err(format!(
                 "exec.time_scale = {}: {why}",
                 moa_plugin_api::diagnostics::number(e.time_scale)

@@ -17,6 +17,7 @@ pub mod recovery;
 mod rig;
 mod run;
 pub mod safety;
+mod time_scale;
 pub mod watch;
 mod watchdog;
 
@@ -27,7 +28,6 @@ pub use events::{
 };
 pub use leaves::INFORM_STAFF;
 pub use observe::{Observer, RobotTap};
-pub use run::{
-    check_time_scale, ExecError, Executor, RunSummary, StopHandle, RATES_HZ, TIME_SCALES,
-};
+pub use run::{ExecError, Executor, RunSummary, StopHandle, RATES_HZ};
+pub use time_scale::{TimeScale, TIME_SCALES};
 pub use watch::WatchSpeed;

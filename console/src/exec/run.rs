@@ -7,6 +7,7 @@ use super::events::{ExecEvent, LoopStats, NodeRow, ResumedAt, RunItem};
 use super::leaves::ExecFactory;
 use super::record::{Outcome, RecordLine};
 use super::rig::{lock, Budgets, Rig, SharedRig, Snapshot};
+use super::time_scale::TimeScale;
 use crate::bt::engine::{
     build_tree, BuildError, BuildOptions, Category, Counter, Event as EngineEvent, HookNote,
     ManualClock, Status, TickError, Tree,
@@ -226,27 +227,8 @@ enum Recovering {
     },
 }
 
-/// The time scales a run accepts besides 0 (the simulated clock): a hundredth
-/// of real time to a hundred times it. Outside them a period becomes a
-/// duration that overflows or a loop that never sleeps.
-pub const TIME_SCALES: std::ops::RangeInclusive<f64> = 0.01..=100.0;
-
 /// The control rates a robot may ask for, Hz.
 pub const RATES_HZ: std::ops::RangeInclusive<f64> = 1.0..=1000.0;
-
-/// `v` as a time scale, or what to give instead (the accepted range); the
-/// caller names where the value came from.
-pub fn check_time_scale(v: f64) -> Result<f64, String> {
-    if v == 0.0 || TIME_SCALES.contains(&v) {
-        Ok(v)
-    } else {
-        Err(format!(
-            "use 0 (the simulated clock, as fast as possible) or a factor from {} to {} (1 is real time)",
-            TIME_SCALES.start(),
-            TIME_SCALES.end()
-        ))
-    }
-}
 
 /// How often a real-time run reports its loop timing.
 const LOOP_REPORT: Duration = Duration::from_secs(1);
@@ -259,19 +241,14 @@ impl Executor {
         config: &Bindings,
         registry: &Registry,
         seed: u64,
-        time_scale: f64,
+        time_scale: TimeScale,
     ) -> Result<Executor, ExecError> {
         let robot_cfg = config.robot.as_ref().ok_or_else(|| ExecError::NoRobot {
             file: config.file.clone(),
         })?;
         let run_id = crate::plugins::new_run_id();
         let (robot, info) = new_robot(config, robot_cfg, registry, &run_id, seed)?;
-        let time_scale = check_time_scale(time_scale).map_err(|why| {
-            ExecError::Settings(format!(
-                "time scale {}: {why}",
-                moa_plugin_api::diagnostics::number(time_scale)
-            ))
-        })?;
+        let time_scale = time_scale.get();
         let period = Duration::from_secs_f64(1.0 / info.rate_hz);
         let robot_name = info.name.to_string();
         let edge = edge_of(config, robot_cfg, &info)?;

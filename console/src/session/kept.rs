@@ -44,7 +44,7 @@ impl KeptOptions {
             out_dir: absolute(out_dir),
             runs: opts.runs,
             seed: opts.seed,
-            time_scale: opts.time_scale,
+            time_scale: opts.time_scale.get(),
             record: opts.record.as_deref().map(absolute),
             groot2: m.groot2.map(|a| a.to_string()),
             groot2_hooks: m.groot2_hooks,
@@ -122,7 +122,7 @@ mod tests {
         let opts = ExecOptions {
             runs: 2,
             seed: 9,
-            time_scale: 1.0,
+            time_scale: crate::exec::TimeScale::REAL,
             record: Some(PathBuf::from("outcomes.jsonl")),
             watch: crate::exec::WatchSpeed::new(1.0),
             monitors: Monitors {

@@ -24,7 +24,7 @@ use sink::RunSink;
 pub struct ExecOptions {
     pub runs: u32,
     pub seed: u64,
-    pub time_scale: f64,
+    pub time_scale: crate::exec::TimeScale,
     /// Outcomes appended here (what `stats` reads); None records nothing there.
     pub record: Option<PathBuf>,
     /// The pace a simulated run is watched at (the TUI's speed keys change it).

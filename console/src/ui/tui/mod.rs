@@ -151,7 +151,7 @@ pub fn run(
 ) -> std::io::Result<TuiEnd> {
     let sub = runner.bus().subscribe_display("tui", QUEUE);
     let calls = runner.calls_in_flight();
-    let (watch, time_scale) = (opts.watch.clone(), opts.time_scale);
+    let (watch, time_scale) = (opts.watch.clone(), opts.time_scale.get());
     let stopper = runner.stopper();
     let (op_tx, op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
     let (done_tx, done_rx) = mpsc::channel();

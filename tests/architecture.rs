@@ -80,6 +80,173 @@ fn each_folder_imports_only_what_its_mod_rs_allows() {
     assert!(broken.is_empty(), "{}", broken.join("\n"));
 }
 
+/// The files at the crate's top (text, secrets, signals, the cancel token,
+/// bounded input, the calls in flight) are leaves: anything may use them, and
+/// they use nothing of the crate, so no arrow runs back up through them.
+#[test]
+fn the_top_files_are_leaves() {
+    let mut broken = Vec::new();
+    for entry in std::fs::read_dir(src()).unwrap() {
+        let file = entry.unwrap().path();
+        let name = file.file_name().unwrap().to_string_lossy().to_string();
+        if file.is_dir() || ["lib.rs", "main.rs"].contains(&name.as_str()) {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file).unwrap();
+        for (line, module) in imports(&text) {
+            broken.push(format!("{name}:{line}: a leaf imports crate::{module}"));
+        }
+    }
+    assert!(broken.is_empty(), "{}", broken.join("\n"));
+}
+
+/// The crate's modules, drawn by their imports, have no circle: every arrow
+/// between two of them runs one way.
+#[test]
+fn no_circle_among_the_crates_modules() {
+    let mut arrows: std::collections::BTreeMap<String, std::collections::BTreeSet<String>> =
+        Default::default();
+    for entry in std::fs::read_dir(src()).unwrap() {
+        let at = entry.unwrap().path();
+        let name = at.file_stem().unwrap().to_string_lossy().to_string();
+        if ["lib", "main", "cli"].contains(&name.as_str()) {
+            continue;
+        }
+        let to = arrows.entry(name.clone()).or_default();
+        for file in rust_files(&at) {
+            let text = std::fs::read_to_string(&file).unwrap();
+            to.extend(
+                imports(&text)
+                    .into_iter()
+                    .map(|(_, m)| m)
+                    .filter(|m| *m != name),
+            );
+        }
+    }
+    let circles = circles(&arrows);
+    assert!(circles.is_empty(), "circles: {circles:?}");
+}
+
+/// Inside each folder, the files (and subfolders) drawn by their imports
+/// have no circle either, tests aside: a file and the one it builds on are
+/// never each other's.
+#[test]
+fn no_circle_inside_any_folder() {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(src()).unwrap() {
+        let folder = entry.unwrap().path();
+        if !folder.is_dir() {
+            continue;
+        }
+        let name = folder.file_name().unwrap().to_string_lossy().to_string();
+        let c = circles(&unit_arrows(&folder, &name));
+        if !c.is_empty() {
+            found.push(format!("{name}: {c:?}"));
+        }
+    }
+    assert!(found.is_empty(), "{}", found.join("\n"));
+}
+
+/// The arrows between the entries of `folder` (files by stem, subfolders by
+/// name): `crate::FOLDER::X`, and `super::X` from the entry's own top.
+fn unit_arrows(
+    folder: &Path,
+    name: &str,
+) -> std::collections::BTreeMap<String, std::collections::BTreeSet<String>> {
+    let units: Vec<(String, PathBuf)> = std::fs::read_dir(folder)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter_map(|p| {
+            let stem = p.file_stem()?.to_string_lossy().to_string();
+            (stem != "mod" && stem != "tests").then_some((stem, p))
+        })
+        .collect();
+    let known: std::collections::BTreeSet<&str> = units.iter().map(|(u, _)| u.as_str()).collect();
+    let mut arrows = std::collections::BTreeMap::new();
+    for (unit, at) in &units {
+        let mut to = std::collections::BTreeSet::new();
+        for file in rust_files(at) {
+            let text = std::fs::read_to_string(&file).unwrap();
+            let text = without_tests(&file, &text);
+            // How many `super::` reach the folder from this file.
+            let inner = file.strip_prefix(at).map_or(0, |r| r.components().count());
+            let up = if at.is_file() || file.ends_with("mod.rs") && inner == 1 {
+                1
+            } else {
+                inner
+            };
+            let prefixes = [format!("crate::{name}::"), "super::".repeat(up)];
+            for line in text.lines() {
+                let code = line.split("//").next().unwrap_or_default();
+                for prefix in &prefixes {
+                    for (i, _) in code.match_indices(prefix.as_str()) {
+                        // `super::super::x` is not `super::x` seen later in it.
+                        if prefix.starts_with("super") && code[..i].ends_with("super::") {
+                            continue;
+                        }
+                        let rest = &code[i + prefix.len()..];
+                        let heads: Vec<String> = match rest.strip_prefix('{') {
+                            Some(list) => list
+                                .split('}')
+                                .next()
+                                .unwrap_or_default()
+                                .split(',')
+                                .map(|h| {
+                                    h.trim().split("::").next().unwrap_or_default().to_string()
+                                })
+                                .collect(),
+                            None => vec![rest
+                                .chars()
+                                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                                .collect()],
+                        };
+                        to.extend(
+                            heads
+                                .into_iter()
+                                .filter(|h| h != unit && known.contains(h.as_str())),
+                        );
+                    }
+                }
+            }
+        }
+        arrows.insert(unit.clone(), to);
+    }
+    arrows
+}
+
+/// Each circle of `arrows` once, as the path that closes it.
+fn circles(
+    arrows: &std::collections::BTreeMap<String, std::collections::BTreeSet<String>>,
+) -> Vec<Vec<String>> {
+    fn walk(
+        at: &str,
+        arrows: &std::collections::BTreeMap<String, std::collections::BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut std::collections::BTreeSet<String>,
+        found: &mut Vec<Vec<String>>,
+    ) {
+        if let Some(i) = path.iter().position(|p| p == at) {
+            let mut c = path[i..].to_vec();
+            c.push(at.to_string());
+            found.push(c);
+            return;
+        }
+        if !done.insert(at.to_string()) {
+            return;
+        }
+        path.push(at.to_string());
+        for next in arrows.get(at).into_iter().flatten() {
+            walk(next, arrows, path, done, found);
+        }
+        path.pop();
+    }
+    let (mut done, mut found) = (Default::default(), Vec::new());
+    for start in arrows.keys() {
+        walk(start, arrows, &mut Vec::new(), &mut done, &mut found);
+    }
+    found
+}
+
 /// (name, first line, length) of every function body in a rustfmt'ed file.
 fn functions(text: &str) -> Vec<(String, usize, usize)> {
     let lines: Vec<&str> = text.lines().collect();
@@ -226,4 +393,13 @@ fn the_checks_find_what_they_look_for() {
     let f = functions(&without_tests(Path::new("a.rs"), &with_tests));
     assert_eq!(f, [("small".to_string(), 1, 2)]);
     assert!(without_tests(Path::new("ui/tui/tests.rs"), &text).is_empty());
+    let arrows = [("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]
+        .iter()
+        .fold(std::collections::BTreeMap::new(), |mut m, (f, t)| {
+            m.entry(f.to_string())
+                .or_insert_with(std::collections::BTreeSet::new)
+                .insert(t.to_string());
+            m
+        });
+    assert_eq!(circles(&arrows), [["a", "b", "c", "a"]]);
 }

@@ -1,4 +1,5 @@
 pub mod bt;
+pub mod calls;
 pub mod cancel;
 pub mod dialogue;
 pub mod exec;

@@ -179,6 +179,15 @@ impl LeafFactory for ScriptedFactory {
     }
 }
 
+/// `doc` built with inert leaves (each answers no status of its own), for
+/// its shape and its horizon estimate; None when it does not build.
+pub fn inert_tree(doc: &super::Document) -> Option<super::engine::Tree> {
+    let mut f = ScriptedFactory::new(Vec::new());
+    super::engine::build_tree(doc, &mut f, super::engine::BuildOptions::default())
+        .ok()
+        .map(|(t, _)| t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

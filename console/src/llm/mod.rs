@@ -10,17 +10,16 @@ mod gemini;
 mod http;
 pub mod llama;
 mod openai;
-mod progress;
 mod replay;
 mod retry;
 mod router;
 mod server;
 
+pub use crate::calls::{CallView, InFlight, Progress};
 pub use config::{build_provider, ModelConfig, ProviderKind};
 pub use embedded::{set_thread_defaults, Embedded, DEFAULT_GGUF};
 pub use gemini::{Gemini, GenerateContent};
 pub use openai::{Chat, OpenAi};
-pub use progress::{CallView, InFlight, Progress};
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
 pub use router::{CallReport, CallStage, LlmService, Router};

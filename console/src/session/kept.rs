@@ -3,7 +3,7 @@
 //! same way without the operator typing the flags again. Paths are absolute:
 //! a resume may be typed in another folder.
 
-use super::runner::ExecOptions;
+use super::options::ExecOptions;
 use crate::monitor::settings::Monitors;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -13,12 +13,14 @@
 
 pub mod bus;
 pub mod config;
+mod error;
 pub mod event;
 mod execution;
 mod experts;
 pub mod kept;
 pub mod lock;
 pub mod operators;
+mod options;
 pub mod outcome;
 mod planning;
 mod recorder;
@@ -29,7 +31,6 @@ mod services;
 mod store;
 
 /// The model calls in flight, as the runner lists them for a frontend.
-pub use crate::llm::{CallView, InFlight};
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};

@@ -2,8 +2,10 @@
 //! operator (`crate::dialogue`), its tree versions written and recorded, the
 //! final tree kept as the operator may have edited it.
 
+use super::error::{kept_hint, SessionError};
 use super::event::SessionStatus;
-use super::runner::{kept_hint, PlanOutcome, Runner, SessionError};
+use super::outcome::PlanOutcome;
+use super::runner::Runner;
 use super::services::{tree_text, write_text};
 use super::store::StoreError;
 use crate::dialogue::run::{Dialogue, DialogueError, Limits, Operator, Outcome};

@@ -8,56 +8,22 @@
 
 use super::bus::Bus;
 use super::config::SessionConfig;
+pub use super::error::SessionError;
 use super::event::{Event, PluginRow, SessionEvent, SessionStatus};
-pub use super::execution::ExecOptions;
 use super::operators::SessionOperator;
+pub use super::options::ExecOptions;
 pub use super::outcome::{ExecOutcome, PlanOutcome, RunResult, SessionOutcome};
 use super::recorder::Recorder;
 use super::services::{Opened, Services};
-use super::store::{Store, StoreError};
+use super::store::Store;
 use crate::cancel::CancelToken;
-use crate::dialogue::run::DialogueError;
-use crate::exec::{ExecError, StopHandle};
+use crate::exec::StopHandle;
 use crate::llm::{build_provider, LlmService, Provider, Replay, Router};
 use crate::plugins::{load_dirs_pinned, Registry};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-
-#[derive(Debug, thiserror::Error)]
-pub enum SessionError {
-    #[error(transparent)]
-    Store(#[from] StoreError),
-    /// The dialogue stopped on a fault; what was recorded is kept.
-    #[error("session {session}: {error}{}", kept(session, error))]
-    Dialogue {
-        session: String,
-        error: DialogueError,
-    },
-    #[error("{0}")]
-    Setup(String),
-    #[error(transparent)]
-    Exec(#[from] ExecError),
-    /// The store could not record an event (its message names the store).
-    #[error("{0}")]
-    Record(String),
-    #[error("operator: {0}")]
-    Operator(String),
-}
-
-/// How to go on after a dialogue's fault (a store fault says it already).
-fn kept(session: &str, e: &DialogueError) -> String {
-    match e {
-        DialogueError::Journal(_) => String::new(),
-        _ => kept_hint(session),
-    }
-}
-
-/// What a fault mid-session leaves: everything acknowledged is in the store.
-pub(super) fn kept_hint(session: &str) -> String {
-    format!(" (the answers recorded before are kept: resume with --resume {session})")
-}
 
 /// How a session begins.
 #[derive(Debug, Clone)]
@@ -132,7 +98,7 @@ pub struct Runner {
     pub(super) options: RunnerOptions,
     replaying: Option<String>,
     pub(super) executing: Arc<AtomicBool>,
-    in_flight: crate::llm::InFlight,
+    in_flight: crate::calls::InFlight,
     /// The monitors' servers, started with the first run that asks for them.
     pub(super) watchers: Option<crate::monitor::Watchers>,
     /// Moves the stream to Foxglove; joined at `finish` so a recording is whole.
@@ -156,7 +122,7 @@ impl Runner {
             options,
             replaying: None,
             executing: Arc::new(AtomicBool::new(false)),
-            in_flight: crate::llm::InFlight::default(),
+            in_flight: crate::calls::InFlight::default(),
             watchers: None,
             forwarder: None,
         }
@@ -167,7 +133,7 @@ impl Runner {
     }
 
     /// The model calls under way, with their tokens so far (for progress lines).
-    pub fn calls_in_flight(&self) -> crate::llm::InFlight {
+    pub fn calls_in_flight(&self) -> crate::calls::InFlight {
         self.in_flight.clone()
     }
 

@@ -7,10 +7,10 @@
 use super::bus::Bus;
 use super::config::PlannerSettings;
 use super::config::SessionConfig;
+use super::error::{kept_hint, SessionError};
 use super::event::{Event, SessionEvent, SessionStatus};
 use super::experts::PluginExperts;
 use super::recorder::Recorder;
-use super::runner::{kept_hint, SessionError};
 use super::store::Store;
 use crate::bt::estimate::{self, Rates};
 use crate::bt::Document;
@@ -154,7 +154,7 @@ impl Services {
     /// The horizon estimate of `doc` from the session's rates, if any.
     pub(super) fn estimate_doc(&self, doc: &Document, record: Option<&Path>) -> Option<f64> {
         let rates = self.rates(record).ok().flatten()?;
-        let tree = super::recovery::inert_tree(doc)?;
+        let tree = crate::bt::dry_run::inert_tree(doc)?;
         let opts = estimate::Options {
             threshold: self.config.bindings.exec.estimate_threshold,
             ..estimate::Options::default()
@@ -169,7 +169,7 @@ impl Services {
     pub(super) fn recovers(&self) -> bool {
         self.session.is_some()
             && self.config.planner.is_some()
-            && self.config.recovery.mode != super::recovery::RecoveryMode::Off
+            && self.config.recovery.mode != super::config::RecoveryMode::Off
     }
 
     /// The operator's recorded words on recovery round `round` of this

@@ -33,9 +33,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 mod names;
+mod recovery;
 mod vocabulary;
 
 use names::names_printable;
+pub use recovery::{RecoveryMode, RecoverySettings};
 pub use vocabulary::{ActionSpec, ActionTable, PortSpec, VocabularyTable};
 
 #[derive(Debug, thiserror::Error)]
@@ -138,7 +140,7 @@ struct SessionFile {
     #[serde(default)]
     monitor: crate::monitor::settings::MonitorSettings,
     #[serde(default)]
-    recovery: super::recovery::RecoverySettings,
+    recovery: RecoverySettings,
 }
 
 /// A session: the plugins it may load, what the execution is bound to, the
@@ -165,7 +167,7 @@ pub struct SessionConfig {
     /// `[monitor]`: Groot2 / Foxglove servers and BT.CPP log files, as written.
     pub monitor: crate::monitor::settings::MonitorSettings,
     /// `[recovery]`: repairing the plan at a step that failed for good.
-    pub recovery: super::recovery::RecoverySettings,
+    pub recovery: RecoverySettings,
 }
 
 impl SessionFile {

@@ -8,7 +8,6 @@ use super::operators::SessionOperator;
 use super::runner::{ExecOutcome, RunResult, Runner, SessionError};
 use crate::bt::Document;
 use crate::exec::{record, Executor, RunSummary};
-use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
@@ -19,19 +18,7 @@ mod sink;
 
 use sink::RunSink;
 
-/// How a tree is executed: runs, seeds, clock and where outcomes go.
-#[derive(Debug, Clone)]
-pub struct ExecOptions {
-    pub runs: u32,
-    pub seed: u64,
-    pub time_scale: crate::exec::TimeScale,
-    /// Outcomes appended here (what `stats` reads); None records nothing there.
-    pub record: Option<PathBuf>,
-    /// The pace a simulated run is watched at (the TUI's speed keys change it).
-    pub watch: crate::exec::WatchSpeed,
-    /// Groot2 / Foxglove servers and BT.CPP log files for the runs.
-    pub monitors: crate::monitor::settings::Monitors,
-}
+pub use super::options::ExecOptions;
 
 impl Runner {
     /// Executes `doc` `runs` times. With `gate`, the operator first sees the

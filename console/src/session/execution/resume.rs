@@ -24,7 +24,7 @@ impl Runner {
             None => (None, None),
             Some((at, cp, v)) => match self.tree_of_run(*v, &run.tree) {
                 Err(e) => (None, Some(e.to_string())),
-                Ok(doc) => match crate::session::recovery::inert_tree(&doc).map(|t| t.shape()) {
+                Ok(doc) => match crate::bt::dry_run::inert_tree(&doc).map(|t| t.shape()) {
                     Some(shape) if shape == cp.shape => {
                         let c = Continuation {
                             checkpoint: cp.clone(),

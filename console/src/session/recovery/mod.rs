@@ -8,10 +8,8 @@
 use super::event::SessionEvent;
 use super::operators::SessionOperator;
 use super::services::Services;
-use crate::bt::engine::{build_tree, BuildOptions};
 use crate::bt::Document;
 use crate::exec::recovery::{FailureContext, Recovery, RecoveryDecision};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -21,53 +19,8 @@ mod round_operator;
 
 pub use auto::auto_refusal;
 
-/// `[recovery] mode`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RecoveryMode {
-    /// The planner proposes, the operator decides.
-    #[default]
-    Ask,
-    /// The planner's repair is taken when it validates and its estimate
-    /// passes; the operator is told.
-    Auto,
-    /// No repair: the staff fallback runs (the paper's behaviour).
-    Off,
-}
+pub use super::config::{RecoveryMode, RecoverySettings};
 
-/// `[recovery]` of a session file.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecoverySettings {
-    pub mode: RecoveryMode,
-    /// Repairs per run.
-    pub max_repairs: u32,
-    /// Repairs per failing action in a run.
-    pub max_per_node: u32,
-    /// Seconds the round may take (the planner's repair, its questions and
-    /// the experts' answers; the operator's own time not counted); over it,
-    /// the repair is not offered.
-    pub budget_s: f64,
-    /// Send the camera frames the checkers judged the last attempt on with
-    /// the repair prompt (JPEG), for a planner model that reads images.
-    pub images: bool,
-}
-
-impl Default for RecoverySettings {
-    fn default() -> Self {
-        RecoverySettings {
-            mode: RecoveryMode::Ask,
-            max_repairs: 2,
-            max_per_node: 1,
-            budget_s: 300.0,
-            images: false,
-        }
-    }
-}
-
-/// Bounds of `[recovery]`'s numbers: a run is not a planning session.
-const MAX_REPAIRS: u32 = 20;
-const BUDGET_S: std::ops::RangeInclusive<f64> = 1.0..=3600.0;
 /// Camera frames a repair prompt carries at most (a robot's cameras, before
 /// and after), so a plugin's many frames do not make the request huge.
 const MAX_IMAGES: usize = 8;
@@ -76,26 +29,6 @@ const MAX_NOTES: u32 = 3;
 /// A recovery round's turns are numbered from this times the round, apart
 /// from the planning's (which stay far below it).
 pub const ROUND_TURNS: u32 = 1000;
-
-impl RecoverySettings {
-    pub fn check(&self) -> Result<(), String> {
-        if self.max_repairs > MAX_REPAIRS || self.max_per_node > MAX_REPAIRS {
-            return Err(format!(
-                "[recovery] max_repairs and max_per_node: at most {MAX_REPAIRS} (got {} and {})",
-                self.max_repairs, self.max_per_node
-            ));
-        }
-        if !BUDGET_S.contains(&self.budget_s) {
-            return Err(format!(
-                "[recovery] budget_s: {} is not in [{}, {}] seconds",
-                crate::text::number(self.budget_s),
-                BUDGET_S.start(),
-                BUDGET_S.end()
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// A recovery for one execution of a session: the runner's planner, experts
 /// and store, and the session's operator.
@@ -229,14 +162,6 @@ impl Recovery for SessionRecovery<'_> {
         let failure = self.pending.take()?;
         Some(self.round(failure))
     }
-}
-
-/// Builds `doc` with inert leaves, for its horizon estimate.
-pub(super) fn inert_tree(doc: &Document) -> Option<crate::bt::engine::Tree> {
-    let mut f = crate::bt::dry_run::ScriptedFactory::new(Vec::new());
-    build_tree(doc, &mut f, BuildOptions::default())
-        .ok()
-        .map(|(t, _)| t)
 }
 
 #[cfg(test)]

@@ -10,9 +10,9 @@ use crate::bt::{splice, Document, Span};
 use crate::dialogue::planner::{check_tree, Failure, Planner, Scope, Vocabulary};
 use crate::dialogue::run::{Dialogue, Limits, Outcome, Start};
 use crate::exec::recovery::{FailureContext, RecoveryDecision};
+use crate::session::error::SessionError;
 use crate::session::experts::PluginExperts;
 use crate::session::operators::{RepairChoice, RepairReview};
-use crate::session::runner::SessionError;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

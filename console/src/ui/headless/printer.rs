@@ -56,7 +56,7 @@ impl Printer {
     pub fn start(
         bus: &Bus,
         style: Style,
-        calls: Option<crate::session::InFlight>,
+        calls: Option<crate::calls::InFlight>,
         on_closed: impl Fn() + Send + 'static,
     ) -> Printer {
         let sub = bus.subscribe_lossy("stdout", BACKLOG, display_only);

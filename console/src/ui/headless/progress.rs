@@ -2,7 +2,7 @@
 //! under way, redrawn in place while they last and cleared when they end. Never
 //! in `--json`, never into a file or pipe.
 
-use crate::session::InFlight;
+use crate::calls::InFlight;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 

@@ -244,7 +244,7 @@ struct Feeds {
     /// A recording under review, shown a `Step` at a time.
     recording: Vec<Event>,
     /// The live session's model calls in flight.
-    calls: Option<crate::session::InFlight>,
+    calls: Option<crate::calls::InFlight>,
     /// The live run's pace, which the speed keys set.
     watch: Option<crate::exec::WatchSpeed>,
 }
@@ -263,7 +263,7 @@ impl Feeds {
             now,
             log: self.tail.as_mut().map(LogTail::poll).unwrap_or_default(),
             dropped: self.sub.as_ref().map_or(0, |s| s.dropped()),
-            calls: self.calls.as_ref().map(crate::session::InFlight::snapshot),
+            calls: self.calls.as_ref().map(crate::calls::InFlight::snapshot),
         });
         let Some(done) = &self.done else {
             return out;

@@ -172,7 +172,7 @@ pub struct App {
     /// The sessions browser, when that is what is shown.
     pub browse: Option<Browse>,
     /// The model calls under way (live: refreshed each tick with their tokens).
-    pub calls: Vec<crate::session::CallView>,
+    pub calls: Vec<crate::calls::CallView>,
     /// The expert of the cascade being asked now, the labels, since when
     /// (the last tick's time when it was asked).
     pub asking: Option<(String, Vec<String>, Option<Instant>)>,

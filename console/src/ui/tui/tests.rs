@@ -334,7 +334,7 @@ fn a_model_call_in_flight_shows_who_how_long_and_its_tokens() {
             purpose: "generate".into(),
         }),
     );
-    let live = crate::session::CallView {
+    let live = crate::calls::CallView {
         call: 1,
         model: "planner".into(),
         purpose: "generate".into(),

@@ -37,7 +37,7 @@ pub enum AppEvent {
         now: Instant,
         log: Vec<String>,
         dropped: u64,
-        calls: Option<Vec<crate::session::CallView>>,
+        calls: Option<Vec<crate::calls::CallView>>,
     },
     /// The session ended, with the bar's closing line.
     End(String),
@@ -200,7 +200,7 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
         Event::Warning(w) => app.log_line(format!("warning: {}", w.message)),
         Event::LlmStarted(c) => {
             if !app.calls.iter().any(|v| v.call == c.call) {
-                app.calls.push(crate::session::CallView {
+                app.calls.push(crate::calls::CallView {
                     call: c.call,
                     model: c.model.clone(),
                     purpose: c.purpose.clone(),

@@ -1,7 +1,10 @@
 //! What an execution reports, in order: the engine's node events interleaved with
 //! what the leaves did (policy started, chunk budget ran out, verdicts, alerts).
 
+mod failure;
+
 use crate::bt::engine::{Category, HookKind, HookPosition, NodeEvent, Status};
+pub use failure::{Attempt, FailureContext, ImageRef, VerdictLine};
 use serde::{Deserialize, Serialize};
 
 /// A condition checker's word, as events carry it.
@@ -223,9 +226,7 @@ pub enum ExecEvent {
     },
     /// A step failed for good (its retries spent, its staff fallback next):
     /// the robot holds while a repair is made.
-    RecoveryStarted {
-        failure: super::recovery::FailureContext,
-    },
+    RecoveryStarted { failure: FailureContext },
     /// The run goes on after a recovery: at the repaired subtree (`replaced`:
     /// the uid it took the place of; `nodes`: the new tree's table, whose
     /// uids the events from here on use), or at the staff fallback when no

@@ -377,6 +377,65 @@ fn exit_statuses_are_mapped_in_one_file() {
     assert_eq!(makers, ["cli/exit.rs", "cli/interrupt.rs"]);
 }
 
+/// docs/architecture.md's module map is the tree's: every file of
+/// `console/src` (tests aside) with the first line of its `//!` comment.
+#[test]
+fn the_module_map_in_the_docs_is_the_tree() {
+    let mut files: Vec<PathBuf> = rust_files(&src())
+        .into_iter()
+        .filter(|f| {
+            let name = f.file_name().unwrap().to_string_lossy();
+            !(name == "tests.rs"
+                || name.ends_with("_tests.rs")
+                || f.strip_prefix(src())
+                    .unwrap()
+                    .components()
+                    .any(|c| c.as_os_str() == "tests"))
+        })
+        .collect();
+    files.sort();
+    let mut map = String::new();
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        let first = first_sentence(&text);
+        let first = first.as_str();
+        let rel = f.strip_prefix(src()).unwrap().display().to_string();
+        assert!(!first.is_empty(), "{rel} has no //! comment");
+        map.push_str(&format!("- `{rel}`: {first}\n"));
+    }
+    let doc_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/architecture.md");
+    let doc = std::fs::read_to_string(&doc_path).unwrap();
+    let (open, close) = ("<!-- module map -->\n", "<!-- end module map -->");
+    let start = doc.find(open).expect("the module map's opening marker") + open.len();
+    let end = doc.find(close).expect("the module map's closing marker");
+    if std::env::var_os("MOA_WRITE_MODULE_MAP").is_some() {
+        let written = format!("{}{map}{}", &doc[..start], &doc[end..]);
+        std::fs::write(&doc_path, written).unwrap();
+        return;
+    }
+    assert!(
+        doc[start..end] == map,
+        "docs/architecture.md's module map differs from console/src; rerun with \
+         MOA_WRITE_MODULE_MAP=1 and read the diff"
+    );
+}
+
+/// The first sentence of a file's `//!` comment, on one line.
+fn first_sentence(text: &str) -> String {
+    let paragraph: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("//!"))
+        .map_while(|l| l.strip_prefix("//!"))
+        .map(str::trim)
+        .take_while(|l| !l.is_empty())
+        .collect();
+    let joined = paragraph.join(" ");
+    match joined.find(". ") {
+        Some(i) => joined[..=i].to_string(),
+        None => joined,
+    }
+}
+
 /// The checks themselves: they see an import and a long function.
 #[test]
 fn the_checks_find_what_they_look_for() {

@@ -1,3 +1,6 @@
+//! moa-console, the library: the tree core, the dialogue, execution, monitors,
+//! sessions and the frontends, layer by layer (docs/architecture.md).
+
 pub mod bt;
 pub mod calls;
 pub mod cancel;

@@ -1,3 +1,7 @@
+//! The session store: one SQLite file (WAL) of sessions, their event streams,
+//! the dialogue's questions and answers, trees, LLM exchanges and run records,
+//! opened by every command and resumed from after any stop.
+
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::Serialize;
 use std::path::{Path, PathBuf};

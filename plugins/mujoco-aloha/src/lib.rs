@@ -5,11 +5,17 @@
 //! the model, rendered cameras, gym-aloha's reward in the scene.
 
 mod cameras;
+pub mod checker;
+pub mod kinematics;
 mod numpy_rng;
+pub mod policy;
 pub mod rig;
 mod robot;
+pub mod tabletop;
 
 pub use cameras::RIG_CAMERAS;
+pub use checker::StateChecker;
+pub use policy::ScriptedPolicy;
 pub use robot::{default_assets, joint_bounds, MujocoRobot, GYM_ALOHA};
 
 use moa_plugin_api::{PluginError, Setup};
@@ -28,9 +34,18 @@ fn parse_config<T: serde::de::DeserializeOwned>(setup: &Setup) -> Result<T, Plug
 
 moa_plugin_api::export_plugin! {
     name: "mujoco-aloha",
-    description: "gym-aloha's bimanual ViperX rig on MuJoCo 3.8.0: robot (50 Hz joint positions, rendered cameras, gym-aloha's reward)",
+    description: "gym-aloha's bimanual ViperX rig on MuJoCo 3.8.0: robot (50 Hz joint positions, rendered cameras, gym-aloha's two tasks and the smoothie tabletop), scripted policy (inverse kinematics), state checker",
     config_example: r#"[robot]
 plugin = "mujoco-aloha"
-config = { task = "transfer_cube", cameras = ["top"], resolution = [640, 480], command_log = "motors.jsonl" }"#,
+config = { task = "smoothie", cameras = ["top"], resolution = [640, 480], command_log = "motors.jsonl", calibration_rad = 0.01, jitter_rad = 0.002 }
+
+[policies.scripted]
+plugin = "mujoco-aloha"
+config = { horizon = 25, aim_noise_m = 0.005 }
+
+[checkers.state]
+plugin = "mujoco-aloha""#,
     robot: MujocoRobot::new,
+    policy: ScriptedPolicy::new,
+    checker: StateChecker::new,
 }

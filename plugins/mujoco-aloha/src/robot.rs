@@ -4,7 +4,8 @@
 //! cameras; `safe_stop` holds the arms where they are.
 
 use crate::cameras::Cameras;
-use crate::rig::{Rig, Task, DOF, DT};
+use crate::rig::{Options, Rig, Task, DOF, DT};
+use crate::tabletop::{self, Fingertips, Scene};
 use moa_plugin_api::abi_stable::std_types::{RString, RVec};
 use moa_plugin_api::controller::{Controller, TIMEOUTS_MS};
 use moa_plugin_api::{
@@ -20,9 +21,26 @@ pub const GYM_ALOHA: &str = "0.1.5";
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Config {
-    /// `transfer_cube` (AlohaTransferCube-v0) or `insertion` (AlohaInsertion-v0).
+    /// `transfer_cube` (AlohaTransferCube-v0), `insertion` (AlohaInsertion-v0)
+    /// or `smoothie` (the paper's tabletop on the same rig).
     #[serde(default = "default_task")]
     task: String,
+    /// smoothie: pieces per fruit on the counter at the start (default 4
+    /// strawberries, 3 bananas, 2 kiwis; at most as many as it has slots).
+    fruit: Option<std::collections::BTreeMap<String, u32>>,
+    /// smoothie: each piece starts within ± this of its slot (m, 0 to 0.03;
+    /// default 0.01), turned at random.
+    placement_jitter_m: Option<f64>,
+    /// smoothie: the blender's switch starts on.
+    #[serde(default)]
+    blender_on: bool,
+    /// Noise in how the arms follow their targets (rad, 0 to 0.1; default 0):
+    /// each arm joint's calibration offset is drawn once from N(0, σ), and
+    /// every period's target is off by N(0, jitter) more.
+    #[serde(default)]
+    calibration_rad: f64,
+    #[serde(default)]
+    jitter_rad: f64,
     /// Seeds the objects' initial poses as gym-aloha's `env.reset(seed)`
     /// does (0 to 2³² − 1); default: the session's seed.
     seed: Option<u64>,
@@ -83,6 +101,8 @@ pub struct MujocoRobot {
     steps: u64,
     scene_every: u64,
     logged_reward: Option<u32>,
+    /// The period whose scene the log has last.
+    logged_step: Option<u64>,
     log: Option<std::io::LineWriter<std::fs::File>>,
     /// Held while this instance drives through its command log.
     _claim: Option<moa_plugin_api::claim::Claim>,
@@ -101,7 +121,7 @@ impl MujocoRobot {
         let task = Task::parse(&c.task).ok_or_else(|| {
             invalid(
                 inst,
-                format!("task = {:?}: give transfer_cube or insertion", c.task),
+                format!("task = {:?}: give {}", c.task, Task::NAMES.join(", ")),
             )
         })?;
         let seed = c.seed.unwrap_or(setup.seed);
@@ -136,7 +156,64 @@ impl MujocoRobot {
             .as_ref()
             .map(|p| base.join(p))
             .unwrap_or_else(default_assets);
-        let rig = Rig::load(&assets, task, seed).map_err(|e| invalid(inst, e))?;
+        let mut options = Options::default();
+        if task == Task::Smoothie {
+            options.placement_jitter_m = 0.01;
+        }
+        if let Some(fruit) = &c.fruit {
+            if task != Task::Smoothie {
+                return Err(invalid(inst, "fruit: only the smoothie task has fruit"));
+            }
+            for (name, &n) in fruit {
+                let slots = tabletop::slots(name).len();
+                if slots == 0 {
+                    return Err(invalid(
+                        inst,
+                        format!(
+                            "fruit.{name}: no such fruit (the counter has {})",
+                            tabletop::FRUITS.join(", ")
+                        ),
+                    ));
+                }
+                if n as usize > slots {
+                    return Err(invalid(
+                        inst,
+                        format!("fruit.{name} = {n}: the counter has room for {slots}"),
+                    ));
+                }
+                options.fruit.insert(name.clone(), n);
+            }
+        }
+        if let Some(j) = c.placement_jitter_m {
+            if task != Task::Smoothie {
+                return Err(invalid(inst, "placement_jitter_m: only the smoothie task places pieces (gym-aloha's tasks sample their own)"));
+            }
+            if !(0.0..=0.03).contains(&j) {
+                return Err(invalid(
+                    inst,
+                    format!("placement_jitter_m = {j}: give 0 to 0.03"),
+                ));
+            }
+            options.placement_jitter_m = j;
+        }
+        if c.blender_on && task != Task::Smoothie {
+            return Err(invalid(
+                inst,
+                "blender_on: only the smoothie task has a blender",
+            ));
+        }
+        options.blender_on = c.blender_on;
+        for (key, v) in [
+            ("calibration_rad", c.calibration_rad),
+            ("jitter_rad", c.jitter_rad),
+        ] {
+            if !(0.0..=0.1).contains(&v) {
+                return Err(invalid(inst, format!("{key} = {v}: give 0 to 0.1")));
+            }
+        }
+        options.calibration_rad = c.calibration_rad;
+        options.jitter_rad = c.jitter_rad;
+        let rig = Rig::load_with(&assets, task, seed, &options).map_err(|e| invalid(inst, e))?;
         Cameras::ids(rig.model(), &c.cameras)
             .map_err(|e| invalid(inst, format!("cameras: {e}")))?;
         let claim = match &c.command_log {
@@ -229,6 +306,7 @@ impl MujocoRobot {
             steps: 0,
             scene_every: c.scene_every,
             logged_reward: None,
+            logged_step: None,
             log,
             _claim: claim,
             controller,
@@ -240,6 +318,11 @@ impl MujocoRobot {
 
     pub fn rig(&self) -> &Rig {
         &self.rig
+    }
+
+    /// The rig, to set a scene up (tests).
+    pub fn rig_mut(&mut self) -> &mut Rig {
+        &mut self.rig
     }
 
     /// Periods run since the start.
@@ -268,24 +351,42 @@ impl MujocoRobot {
         stepped.map_err(PluginError::backend)
     }
 
-    /// The scene as JSON: task, time, reward, success, each object's pose,
-    /// each gripper's fingertip point.
+    /// The scene as JSON: task, time, each object's pose, each gripper's
+    /// fingertip point; gym-aloha's reward and success on its tasks; the
+    /// blender and the counter on the smoothie's.
     pub fn scene(&self) -> serde_json::Value {
+        serde_json::to_value(self.state()).expect("a scene serializes")
+    }
+
+    /// The scene as its type ([`Scene`]).
+    pub fn state(&self) -> Scene {
         let tips = self.rig.fingertips();
-        let objects: serde_json::Map<String, serde_json::Value> = self
-            .rig
-            .objects()
-            .into_iter()
-            .map(|(name, pose)| (name.to_string(), serde_json::json!(pose)))
-            .collect();
-        serde_json::json!({
-            "task": self.rig.task().name(),
-            "t": self.steps as f64 * DT,
-            "reward": self.rig.reward(),
-            "success": self.rig.reward() >= Task::MAX_REWARD,
-            "objects": objects,
-            "fingertips": { "left": tips[0], "right": tips[1] },
-        })
+        let task = self.rig.task();
+        let (blender, counter) = match self.rig.blender() {
+            Some((b, c)) => (Some(b), Some(c)),
+            None => (None, None),
+        };
+        Scene {
+            task: task.name().into(),
+            t: self.steps as f64 * DT,
+            reward: task.has_reward().then(|| self.rig.reward()),
+            max_reward: task.has_reward().then(|| self.rig.max_reward()),
+            success: task
+                .has_reward()
+                .then(|| self.rig.reward() >= Task::MAX_REWARD),
+            objects: self
+                .rig
+                .objects()
+                .into_iter()
+                .map(|(name, pose)| (name.to_string(), pose))
+                .collect(),
+            fingertips: Fingertips {
+                left: tips[0],
+                right: tips[1],
+            },
+            blender,
+            counter,
+        }
     }
 
     fn log_scene(&mut self) {
@@ -293,6 +394,7 @@ impl MujocoRobot {
             let line = serde_json::json!({ "step": self.steps, "scene": self.scene() });
             self.record(&line);
             self.logged_reward = Some(self.rig.reward());
+            self.logged_step = Some(self.steps);
         }
     }
 
@@ -345,6 +447,11 @@ impl Robot for MujocoRobot {
     }
 
     fn observe(&mut self) -> Result<Observation, PluginError> {
+        // What the console saw (a policy's chunk, a checker's before and
+        // after), once a period.
+        if self.logged_step != Some(self.steps) {
+            self.log_scene();
+        }
         let images = match &self.cameras {
             Some(c) => {
                 let frames = c
@@ -396,6 +503,10 @@ impl Robot for MujocoRobot {
 
     fn safe_stop(&mut self) -> Result<(), PluginError> {
         self.rig.hold_arms();
+        // The table as the stop found it, then the stop (the log ends on it).
+        if self.logged_step != Some(self.steps) {
+            self.log_scene();
+        }
         self.record(&serde_json::json!({ "step": self.steps, "safe_stop": true }));
         if let Some(c) = self.controller.as_mut() {
             c.stopped();

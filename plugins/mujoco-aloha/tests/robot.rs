@@ -206,7 +206,8 @@ fn the_command_log_has_every_command_the_stop_and_the_scene() {
         .filter(|l| l.get("scene").is_some())
         .map(|l| l["step"].as_u64().unwrap())
         .collect();
-    assert_eq!(scenes, [0, 10, 20]);
+    // Every 10 periods, and the table as the stop found it.
+    assert_eq!(scenes, [0, 10, 20, 25]);
     assert_eq!(lines[0]["scene"]["task"], "transfer_cube");
     assert_eq!(lines.last().unwrap()["safe_stop"], true);
     assert_eq!(lines.last().unwrap()["step"], 25);
@@ -252,7 +253,7 @@ fn bad_config_is_refused_naming_the_key() {
     };
     let e = refused(r#"{"task": "stack_cups"}"#);
     assert!(
-        e.contains("task = \"stack_cups\": give transfer_cube or insertion"),
+        e.contains("task = \"stack_cups\": give transfer_cube, insertion, smoothie"),
         "{e}"
     );
     let e = refused(r#"{"seed": 4294967296}"#);

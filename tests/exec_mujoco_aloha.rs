@@ -252,3 +252,125 @@ fn the_platform_specs_kinematics_are_the_rigs() {
         worst
     );
 }
+
+/// The last scene a command log holds (the robot logs the table each time
+/// the console observes it: the last is what the last checker saw).
+fn last_scene(log: &Path) -> serde_json::Value {
+    log_lines(log)
+        .into_iter()
+        .rev()
+        .find_map(|l| l.get("scene").cloned())
+        .expect("the log holds a scene")
+}
+
+/// examples/sessions/physical.toml: the smoothie tree on the physical
+/// tabletop (mujoco-aloha's smoothie scene, the scripted policy, the state
+/// checker, the config's noise), one seeded run. Seed 5's run needs no
+/// staff; at its end the jar holds what the tree put in (two strawberries,
+/// two banana pieces, a kiwi piece: each verified by its condition when it
+/// landed), the lid sits on the rim, the switch is off, and every target
+/// stayed inside the platform spec's limits (nothing refused).
+#[test]
+fn the_smoothie_runs_on_the_physical_tabletop() {
+    let dir = plugin_dir(&["mujoco-aloha"]);
+    let log = dir.path().join("motors.jsonl");
+    let config = example("sessions/physical.toml").replace(
+        "config = { task = \"smoothie\", cameras = [],",
+        &format!(
+            "config = {{ task = \"smoothie\", cameras = [], command_log = {:?},",
+            log.display().to_string()
+        ),
+    );
+    assert!(
+        config.contains("command_log"),
+        "the example's robot config changed"
+    );
+    let tree = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
+    )
+    .unwrap();
+    let run = exec_in(dir.path(), &tree, &config, 5).unwrap();
+    assert_eq!(run.summary.status.as_str(), "SUCCESS");
+    assert!(run.of("OPERATOR_ALERT").is_empty(), "no staff was needed");
+    assert!(run.of("REFUSED").is_empty() && run.of("PLUGIN_FAULT").is_empty());
+    let held: Vec<&str> = run
+        .of("VERDICT")
+        .iter()
+        .filter(|v| v["verdict"] == "holds")
+        .filter_map(|v| v["reason"].as_str())
+        .filter(|r| r.contains("in the jar:"))
+        .collect();
+    assert_eq!(
+        held.len(),
+        5,
+        "five pieces verified as they landed: {held:?}"
+    );
+    // The table as the run left it, read as the checker reads it.
+    let scene = last_scene(&log);
+    let b = &scene["blender"];
+    let f = |v: &serde_json::Value, i: usize| v[i].as_f64().unwrap();
+    let in_jar = |p: &serde_json::Value| {
+        (0..3).all(|i| (f(p, i) - f(&b["jar_center"], i)).abs() <= f(&b["jar_half"], i))
+    };
+    let count = |fruit: &str| {
+        scene["objects"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(n, p)| n.starts_with(&format!("{fruit}_")) && in_jar(p))
+            .count()
+    };
+    assert_eq!(
+        (count("strawberry"), count("banana"), count("kiwi")),
+        (2, 2, 1),
+        "{}",
+        scene["objects"]
+    );
+    let lid = &scene["objects"]["lid"];
+    let (dx, dy, dz) = (
+        f(lid, 0) - f(&b["lid_seat"], 0),
+        f(lid, 1) - f(&b["lid_seat"], 1),
+        f(lid, 2) - f(&b["lid_seat"], 2),
+    );
+    assert!(
+        dx.abs() < 0.011 && dy.abs() < 0.011 && dz.abs() < 0.004,
+        "the lid sits on the rim: {lid}"
+    );
+    assert!(
+        b["switch"].as_f64().unwrap() < 0.01,
+        "the blender is off: {b}"
+    );
+}
+
+/// gym-aloha's two tasks as trees (examples/trees/transfer_cube.xml,
+/// insertion.xml) with the scripted policy: seed 0 of each succeeds by the
+/// task's own definition (the state checker reads the reward: 4 reached).
+#[test]
+fn the_gym_aloha_tasks_run_as_trees_with_their_own_success() {
+    let dir = plugin_dir(&["mujoco-aloha"]);
+    for (task, session) in [
+        ("transfer_cube", "transfer-cube"),
+        ("insertion", "insertion"),
+    ] {
+        let tree = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../examples/trees/{task}.xml")),
+        )
+        .unwrap();
+        let run = exec_in(
+            dir.path(),
+            &tree,
+            &example(&format!("sessions/{session}.toml")),
+            0,
+        )
+        .unwrap();
+        assert_eq!(run.summary.status.as_str(), "SUCCESS", "{task}");
+        let verdict = &run.of("VERDICT")[0];
+        assert!(
+            verdict["reason"]
+                .as_str()
+                .unwrap()
+                .contains("4 at best since the start"),
+            "{task}: {verdict}"
+        );
+    }
+}

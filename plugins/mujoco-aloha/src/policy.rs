@@ -161,9 +161,11 @@ impl Policy for ScriptedPolicy {
         }
         let bounds = &request.robot.joint_bounds;
         let grip = match (bounds.get(6), bounds.get(13)) {
+            // A thousandth inside, so that a platform spec's rounded copy of
+            // the bounds does not clamp them.
             (Some(l), Some(r)) => Grip {
-                open: 1.0f64.min(l.max).min(r.max),
-                closed: 0.0f64.max(l.min).max(r.min),
+                open: 1.0f64.min(l.max - 0.001).min(r.max - 0.001),
+                closed: 0.0f64.max(l.min + 0.001).max(r.min + 0.001),
             },
             _ => Grip {
                 open: 1.0,

@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-exec bench-policies bench-plan bench-planner bench-ted-anchor fuzz fmt
+.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-exec bench-policies bench-physics bench-plan bench-planner bench-ted-anchor fuzz fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -121,6 +121,16 @@ bench-exec:
 bench-policies: btcpp-venv libtorch
 	$(CARGO) build --release -p moa-plugin-sim-aloha -p moa-plugin-fixture -p moa-plugin-policy-torch
 	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) bench -p moa-e2e-tests --bench real_policies
+
+# The paper's Table IV and Sec. V-C in physics (docs/benchmarks.md): each
+# smoothie action MOA_BENCH_N times and the smoothie tree MOA_BENCH_M times
+# (default 50 each) on mujoco-aloha's tabletop, the estimate from the measured
+# rates beside the measured end-to-end success, and the repair on physical
+# failures. The dev build, as `make test` builds it (the console drives the
+# physics; no release build of the console's dependencies).
+bench-physics: mujoco
+	$(CARGO) build -p moa-console -p moa-plugin-mujoco-aloha
+	$(CARGO) test -p moa-e2e-tests --bench physical
 
 # LLM calls and wall time per dialogue turn for K = 1..5 experts (scripted server, 200 ms).
 bench-plan:

@@ -44,8 +44,8 @@
         <!-- The floor under the table, where a dropped piece ends up. -->
         <geom name="floor" type="plane" pos="0 0.6 -0.75" size="3 3 0.1" rgba="0.35 0.3 0.25 1"/>
 
-        <!-- The blender: a base on the table, the jar on it (inner 11 x 11 cm,
-             9 cm deep, open at the top), fixed; the switch beside the base. -->
+        <!-- The blender: a base on the table, the jar on it (inner 10.2 x 10.2 cm,
+             8.6 cm deep, open at the top), fixed; the switch beside the base. -->
         <body name="blender" pos="0 0.56 0">
             <geom name="blender_base" class="blender" size="0.075 0.075 0.015" pos="0 0 0.015" rgba="0.2 0.2 0.25 1"/>
             <geom name="jar_floor" class="blender" size="0.059 0.059 0.01" pos="0 0 0.024"/>

@@ -171,20 +171,30 @@ struct Runs {
     declined: Vec<String>,
     /// Repair rounds by the action that had failed.
     repaired: std::collections::BTreeMap<String, usize>,
+    /// Runs with a repair of that action that ended in task success.
+    repaired_ok: std::collections::BTreeMap<String, usize>,
+    /// Staff calls by the fallback's node name.
+    alerts_by: std::collections::BTreeMap<String, usize>,
 }
 
 fn tally(stdout: &str) -> Runs {
     let mut r = Runs::default();
     let mut alerted = false;
+    let mut repaired_here: std::collections::BTreeSet<String> = Default::default();
     for line in stdout.lines() {
         let Ok(e) = serde_json::from_str::<Value>(line) else {
             continue;
         };
         match e["event"].as_str().unwrap_or_default() {
-            "RUN_STARTED" => alerted = false,
+            "RUN_STARTED" => {
+                alerted = false;
+                repaired_here.clear();
+            }
             "OPERATOR_ALERT" => {
                 alerted = true;
                 r.alerts += 1;
+                let name = e["name"].as_str().unwrap_or("(unnamed)");
+                *r.alerts_by.entry(name.to_string()).or_default() += 1;
             }
             "VERDICT" if e["verdict"] != "holds" => {
                 if let Some(reason) = e["reason"].as_str() {
@@ -200,12 +210,16 @@ fn tally(stdout: &str) -> Runs {
                 r.runs += 1;
                 if e["status"] == "SUCCESS" && !alerted {
                     r.successes += 1;
+                    for a in &repaired_here {
+                        *r.repaired_ok.entry(a.clone()).or_default() += 1;
+                    }
                 }
             }
             "RECOVERY_STARTED" => {
                 r.rounds += 1;
                 let action = e["failure"]["failed_action"].as_str().unwrap_or("(none)");
                 *r.repaired.entry(action.to_string()).or_default() += 1;
+                repaired_here.insert(action.to_string());
             }
             "RECOVERY_DECIDED" if e["decision"] == "accept" => r.kept += 1,
             "RECOVERY_DECIDED" => r.declined.push(format!(
@@ -517,8 +531,15 @@ fn main() {
             if !why.is_empty() {
                 println!("rounds that kept nothing ({mode}): {why:?}");
             }
+            if !r.alerts_by.is_empty() {
+                println!("staff calls by step ({mode}): {:?}", r.alerts_by);
+            }
             if !r.repaired.is_empty() {
                 println!("repair rounds by failed action ({mode}): {:?}", r.repaired);
+                println!(
+                    "runs with a repair of that action that ended in task success ({mode}): {:?}",
+                    r.repaired_ok
+                );
             }
         }
     }

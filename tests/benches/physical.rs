@@ -253,7 +253,7 @@ fn kinds(failures: &[String]) -> String {
         } else if f.contains("rests outside the jar") {
             "on the blender, outside the jar"
         } else if f.contains("moved") {
-            "pushed along the counter"
+            "moved along the counter"
         } else if f.contains("the lid is") {
             "lid not seated"
         } else if f.contains("the switch") {
@@ -461,7 +461,7 @@ fn main() {
         // same config and seeds as the smoothie part did: those runs.
         let modes: &[&str] = match smoothie.take() {
             Some(r) => {
-                rows.push(("off", r, smoothie_secs));
+                rows.push(("off (the exec runs above)", r, smoothie_secs));
                 &["auto"]
             }
             None => &["off", "auto"],
@@ -507,10 +507,10 @@ fn main() {
         );
         println!("|---|---:|---:|---:|---:|---:|");
         for (mode, r, secs) in &rows {
-            let name = if *mode == "off" {
-                "off (staff fallback: the smoothie runs above)"
-            } else {
-                "auto (the failed step again)"
+            let name = match *mode {
+                "off" => "off (staff fallback)",
+                "auto" => "auto (the failed step again)",
+                other => other,
             };
             println!(
                 "| {name} | {}/{} = {:.2} ± {:.2} | {} | {} | {} | {secs:.0} s |",

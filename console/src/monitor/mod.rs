@@ -7,6 +7,7 @@
 //! `ui`, `llm`.
 
 pub mod btlog;
+pub mod btlog_read;
 pub mod foxglove;
 pub mod groot2;
 pub mod settings;

@@ -307,6 +307,29 @@ pub fn line(e: &Event, style: Style, trace: Option<&Trace>) -> Option<String> {
     Some(crate::secrets::for_terminal(&line).into_owned())
 }
 
+/// A BT.CPP log's event as `replay` prints it: each transition at its time,
+/// with its uid (a live run leaves them to the tree view), and the root's last
+/// status at the end; every other event as [`line`] prints it.
+pub fn log_line(e: &Event, style: Style, trace: Option<&Trace>) -> Option<String> {
+    let (Style::Readable { .. }, Event::Exec(s)) = (style, e) else {
+        return line(e, style, trace);
+    };
+    let text = match &s.event {
+        ExecEvent::Node(NodeEvent::Transition { uid, from, to, .. }) => {
+            let label = trace.map_or_else(|| format!("uid {uid}"), |t| t.label(*uid));
+            format!("{:>8.2}s  uid {uid:>3} {label}  {from} → {to}", s.t)
+        }
+        ExecEvent::RunEnded { status, .. } => {
+            format!(
+                "{:>8.2}s  end of the log: the root last returned {status}",
+                s.t
+            )
+        }
+        _ => return line(e, style, trace),
+    };
+    Some(crate::secrets::for_terminal(&text).into_owned())
+}
+
 /// The readable trace's line for one event, by family.
 fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String> {
     Some(match e {
@@ -594,6 +617,13 @@ fn exec(s: &Stamped, label: &dyn Fn(u32) -> String) -> Option<String> {
 /// A run's start and stop, and each action it runs.
 fn run(e: &ExecEvent) -> Option<String> {
     Some(match e {
+        // A BT.CPP log read back (`replay FILE.btlog`) has no rate.
+        ExecEvent::RunStarted {
+            tree: file,
+            robot,
+            rate_hz,
+            ..
+        } if *rate_hz == 0.0 => format!("replaying {file}, as {robot} recorded it"),
         ExecEvent::RunStarted {
             tree: file,
             seed,

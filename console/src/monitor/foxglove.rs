@@ -148,8 +148,11 @@ impl Hub {
         let mcap = match mcap {
             Some(p) => {
                 let shown = p.display().to_string();
+                // Uncompressed chunks, as before the reader learned zstd and
+                // lz4: the writer's cost on the session stays what the bench measured.
+                let options = foxglove::McapWriteOptions::default().compression(None);
                 let file = ctx
-                    .mcap_writer()
+                    .mcap_writer_with_options(options)
                     .create_new_buffered_file(p)
                     .map_err(|e| FoxgloveError::Mcap(shown.clone(), e.to_string()))?;
                 Some((shown, file))
@@ -530,6 +533,53 @@ impl RobotTap for Tap {
     }
 }
 
+/// The most one chunk of a recording may unpack to (its header declares it,
+/// and the decoder stops there), and all of them together.
+pub const MAX_CHUNK: u64 = 256 << 20;
+pub const MAX_UNPACKED: u64 = 4 << 30;
+
+/// The recording's chunks as their headers declare them, before any is unpacked
+/// (zstd and lz4, as ROS 2 bags and Foxglove write them): none above
+/// [`MAX_CHUNK`], all together at most [`MAX_UNPACKED`]. A file whose records
+/// cannot be walked is left to the reader to name.
+fn check_chunks(bytes: &[u8]) -> Result<(), String> {
+    const CHUNK: u8 = 0x06;
+    const DATA_END: u8 = 0x0F;
+    let u64_at = |at: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(bytes.get(at..at + 8)?.try_into().ok()?))
+    };
+    let mut at = 8; // the magic
+    let mut total = 0u64;
+    while let (Some(&op), Some(len)) = (bytes.get(at), u64_at(at + 1)) {
+        if op == DATA_END {
+            break;
+        }
+        if op == CHUNK {
+            // Start and end times, then the unpacked size.
+            let Some(size) = u64_at(at + 9 + 16) else {
+                break;
+            };
+            if size > MAX_CHUNK {
+                return Err(format!(
+                    "the chunk at byte {at} declares {size} bytes unpacked; at most {MAX_CHUNK}"
+                ));
+            }
+            total = total.saturating_add(size);
+            if total > MAX_UNPACKED {
+                return Err(format!("the chunks up to byte {at} unpack to {total} bytes; at most {MAX_UNPACKED} in all"));
+            }
+        }
+        let Some(next) = usize::try_from(len)
+            .ok()
+            .and_then(|l| (at + 9).checked_add(l))
+        else {
+            break;
+        };
+        at = next;
+    }
+    Ok(())
+}
+
 /// The session stream recorded in an MCAP file (`/moa/stream`), as JSON lines.
 pub fn stream_lines(path: &Path) -> Result<String, String> {
     let size = std::fs::metadata(path)
@@ -542,6 +592,7 @@ pub fn stream_lines(path: &Path) -> Result<String, String> {
         ));
     }
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    check_chunks(&bytes).map_err(|why| format!("{}: {why}", path.display()))?;
     let mut out = String::new();
     let stream = mcap::MessageStream::new(&bytes)
         .map_err(|e| format!("{}: not an MCAP file: {e}", path.display()))?;
@@ -559,4 +610,90 @@ pub fn stream_lines(path: &Path) -> Result<String, String> {
         ));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod recorded_elsewhere {
+    use super::*;
+
+    /// A recording as another tool writes one: the stream's lines on
+    /// /moa/stream, beside a channel of its own, in chunks `compression` packs.
+    fn recording(compression: Option<mcap::Compression>, lines: &[&str]) -> Vec<u8> {
+        let mut cur = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(Some(64))
+            .create(&mut cur)
+            .unwrap();
+        let schema = w.add_schema("moa", "jsonschema", b"{}").unwrap();
+        let stream = w
+            .add_channel(schema, "/moa/stream", "json", &Default::default())
+            .unwrap();
+        let other = w
+            .add_channel(0, "/rosout", "cdr", &Default::default())
+            .unwrap();
+        for (k, line) in lines.iter().enumerate() {
+            for (channel_id, data) in [(stream, line.as_bytes()), (other, &[0u8; 40][..])] {
+                let header = mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: k as u32,
+                    log_time: k as u64,
+                    publish_time: k as u64,
+                };
+                w.write_to_known_channel(&header, data).unwrap();
+            }
+        }
+        w.finish().unwrap();
+        drop(w);
+        cur.into_inner()
+    }
+
+    const LINES: [&str; 3] = [
+        r#"{"event":"STREAM","version":1,"command":"exec"}"#,
+        r#"{"t":0.0,"event":"TRANSITION","uid":1,"id":"Sequence","from":"IDLE","to":"RUNNING"}"#,
+        r#"{"t":0.5,"event":"TRANSITION","uid":1,"id":"Sequence","from":"RUNNING","to":"SUCCESS"}"#,
+    ];
+
+    #[test]
+    fn zstd_and_lz4_chunks_are_unpacked() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, c) in [
+            ("zstd", Some(mcap::Compression::Zstd)),
+            ("lz4", Some(mcap::Compression::Lz4)),
+            ("none", None),
+        ] {
+            let bytes = recording(c, &LINES);
+            if c.is_some() {
+                let packed = name;
+                assert!(
+                    bytes.windows(packed.len()).any(|w| w == packed.as_bytes()),
+                    "{name}: a {packed} chunk"
+                );
+            }
+            let p = dir.path().join(format!("{name}.mcap"));
+            std::fs::write(&p, &bytes).unwrap();
+            assert_eq!(stream_lines(&p).unwrap(), LINES.join("\n") + "\n", "{name}");
+        }
+    }
+
+    #[test]
+    fn a_chunk_declaring_more_than_the_bound_unpacked_is_refused_before_it_is() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut bytes = recording(Some(mcap::Compression::Zstd), &LINES);
+        // The first chunk record: opcode 0x06 after the magic and the header record.
+        let header_len = u64::from_le_bytes(bytes[9..17].try_into().unwrap()) as usize;
+        let chunk = 8 + 9 + header_len;
+        assert_eq!(bytes[chunk], 0x06, "a chunk follows the header");
+        bytes[chunk + 25..chunk + 33].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let p = dir.path().join("bomb.mcap");
+        std::fs::write(&p, &bytes).unwrap();
+        let e = stream_lines(&p).unwrap_err();
+        assert_eq!(
+            e,
+            format!(
+                "{}: the chunk at byte {chunk} declares 1099511627776 bytes unpacked; at most {MAX_CHUNK}",
+                p.display()
+            )
+        );
+    }
 }

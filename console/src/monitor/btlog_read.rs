@@ -211,7 +211,7 @@ fn read_btlog(path: &Path) -> Result<Vec<Stamped>, LogError> {
             ),
         ));
     }
-    if rest % RECORD != 0 {
+    if !rest.is_multiple_of(RECORD) {
         let cut = start + rest / RECORD * RECORD;
         return Err(err(
             path,

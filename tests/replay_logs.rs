@@ -2,7 +2,8 @@
 //! (behaviortreepy) with its FileLogger2 replays as the (uid, status) sequence
 //! the logger recorded, at its times, and so does the same run in SqliteLogger's
 //! tables; our own `exec --btlog/--btdb` files replay as the run's stream gave
-//! them; hostile files are one-line errors naming the file and where.
+//! them; hostile files are one-line errors naming the file and where. MCAP
+//! recordings the `mcap` package packed with zstd or lz4 replay as unpacked.
 
 use moa_e2e_tests::{
     console_in, json_lines, plugin_dir, reference_python, run_driver, sim_aloha_session, ACTIONS,
@@ -323,5 +324,54 @@ fn our_own_btlog_and_btdb_replay_as_the_run_streamed_them() {
         );
         let (readable, text) = replayed_readable(dir.path(), &dir.path().join(file));
         assert_eq!(readable, streamed, "{file}:\n{text}");
+    }
+}
+
+#[test]
+fn recordings_other_tools_packed_with_zstd_or_lz4_replay() {
+    let Some(py) = reference_python() else { return };
+    let dir = tempfile::tempdir().expect("temp dir");
+    // Lines of a stream of ours, many, so the chunks are several.
+    let lines: Vec<String> = [
+        r#"{"event":"STREAM","version":1,"command":"exec"}"#,
+        r#"{"t":0.0,"event":"TRANSITION","uid":1,"id":"Sequence","from":"IDLE","to":"RUNNING"}"#,
+        r#"{"t":0.25,"event":"TRANSITION","uid":1,"id":"Sequence","from":"RUNNING","to":"SUCCESS"}"#,
+    ]
+    .iter()
+    .cycle()
+    .take(60)
+    .map(|s| s.to_string())
+    .collect();
+    let files = serde_json::json!({
+        "zstd": dir.path().join("zstd.mcap"), "lz4": dir.path().join("lz4.mcap"),
+    });
+    let _: serde_json::Value = run_driver(
+        &py,
+        "btcpp/mcap_compressed.py",
+        &serde_json::json!({"lines": lines, "files": files}),
+    );
+    for kind in ["zstd", "lz4"] {
+        let file = dir.path().join(format!("{kind}.mcap"));
+        let bytes = std::fs::read(&file).expect("written");
+        assert!(
+            bytes.windows(kind.len()).any(|w| w == kind.as_bytes()),
+            "{kind} chunks"
+        );
+        let out = console_in(dir.path())
+            .arg("replay")
+            .arg(&file)
+            .arg("--json")
+            .output()
+            .expect("replay runs");
+        assert!(
+            out.status.success(),
+            "{kind}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let got: Vec<String> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(str::to_string)
+            .collect();
+        assert_eq!(got, lines, "{kind}: the stream as it was packed");
     }
 }

@@ -127,6 +127,22 @@ impl Leaf for ScriptedLeaf {
     fn halt(&mut self, _: &mut LeafCtx<'_>) {}
 }
 
+/// The leaf without a script: SUCCESS on every call. A zero-sized type, so its
+/// box allocates nothing.
+struct AlwaysSucceeds;
+
+impl Leaf for AlwaysSucceeds {
+    fn start(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        Ok(Status::Success)
+    }
+
+    fn tick(&mut self, _: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+        Ok(Status::Success)
+    }
+
+    fn halt(&mut self, _: &mut LeafCtx<'_>) {}
+}
+
 /// Gives each leaf the script of the `--behave` entry matching its `name`
 /// attribute, else its ID, else `S`.
 #[derive(Default)]
@@ -169,13 +185,15 @@ impl LeafFactory for ScriptedFactory {
             .and_then(|n| self.find(n).map(|s| (n.to_string(), s.clone())));
         let chosen =
             by_name.or_else(|| self.find(spec.id).map(|s| (spec.id.to_string(), s.clone())));
-        Ok(Box::new(match chosen {
+        Ok(match chosen {
             Some((key, script)) => {
                 self.used.insert(key);
-                ScriptedLeaf::new(script)
+                Box::new(ScriptedLeaf::new(script))
             }
-            None => ScriptedLeaf::always_success(),
-        }))
+            // Keeps no count (it has nothing to play), so a big tree's leaves
+            // take no memory at all.
+            None => Box::new(AlwaysSucceeds),
+        })
     }
 }
 

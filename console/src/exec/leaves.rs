@@ -144,7 +144,7 @@ impl PolicyLeaf {
         let Some(mut a) = self.active.take() else {
             return Err(LeafError("ticked while not started".into()));
         };
-        if ctx.now.saturating_sub(a.t0) >= self.budget {
+        if ctx.now().saturating_sub(a.t0) >= self.budget {
             self.active = Some(a);
             let status = match self.on_budget {
                 OnBudget::Verify => Status::Success,
@@ -154,7 +154,7 @@ impl PolicyLeaf {
         }
         let rig_handle = self.rig.clone();
         let mut rig = lock(&rig_handle);
-        let t = Self::t(ctx.now);
+        let t = Self::t(ctx.now());
         let ended = self.period(&mut rig, &mut a, t);
         drop(rig);
         self.active = Some(a);
@@ -282,7 +282,7 @@ impl PolicyLeaf {
         };
         let mut rig = lock(&self.rig);
         rig.running_action = None;
-        let t = Self::t(ctx.now);
+        let t = Self::t(ctx.now());
         if matches!(end, ActionEnd::Fault | ActionEnd::Refused) {
             // The robot holds first: the policy's stop may hang.
             rig.safe_stop();
@@ -296,7 +296,7 @@ impl PolicyLeaf {
             before: Some(a.before),
             after: Some(after),
         };
-        let duration_s = ctx.now.saturating_sub(a.t0).as_secs_f64();
+        let duration_s = ctx.now().saturating_sub(a.t0).as_secs_f64();
         rig.settle(None);
         rig.pending = Some(Pending {
             uid: self.uid,
@@ -337,7 +337,7 @@ impl PolicyLeaf {
             };
             if let Some(hook) = hook {
                 hook(
-                    Self::t(ctx.now),
+                    Self::t(ctx.now()),
                     ExecEvent::StepDone {
                         uid: self.uid,
                         id: self.id.clone(),
@@ -350,7 +350,7 @@ impl PolicyLeaf {
     }
 
     fn begin(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
-        let t = Self::t(ctx.now);
+        let t = Self::t(ctx.now());
         let ports = resolve_ports(&self.ports, ctx);
         let mut rig = lock(&self.rig);
         if rig.stopping() {
@@ -421,7 +421,7 @@ impl PolicyLeaf {
         rig.running_action = Some(self.uid);
         drop(rig);
         self.active = Some(Active {
-            t0: ctx.now,
+            t0: ctx.now(),
             before,
             chunker: Chunker::new(self.plan),
             asked: None,
@@ -453,7 +453,7 @@ impl Leaf for PolicyLeaf {
         let Some(a) = self.active.take() else {
             return;
         };
-        let t = Self::t(ctx.now);
+        let t = Self::t(ctx.now());
         let mut rig = lock(&self.rig);
         rig.running_action = None;
         // The robot first: a safe stop must not wait on a policy that hangs.
@@ -463,7 +463,7 @@ impl Leaf for PolicyLeaf {
             tracing::error!(uid = self.uid, "policy stop during halt: {e}");
         }
         // A halted attempt says nothing about the policy: it is not recorded.
-        let duration_s = ctx.now.saturating_sub(a.t0).as_secs_f64();
+        let duration_s = ctx.now().saturating_sub(a.t0).as_secs_f64();
         rig.emit(
             self.uid,
             t,
@@ -493,7 +493,7 @@ pub struct CheckerLeaf {
 
 impl Leaf for CheckerLeaf {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
-        let t = ctx.now.as_secs_f64();
+        let t = ctx.now().as_secs_f64();
         let ports = resolve_ports(&self.ports, ctx);
         let mut rig = lock(&self.rig);
         if rig.stopping() {
@@ -577,7 +577,7 @@ impl Leaf for AlertLeaf {
         rig.settle(None);
         rig.emit(
             self.uid,
-            ctx.now.as_secs_f64(),
+            ctx.now().as_secs_f64(),
             ExecEvent::OperatorAlert {
                 uid: self.uid,
                 name: self.name.clone(),

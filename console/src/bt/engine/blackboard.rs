@@ -485,6 +485,7 @@ impl Blackboard {
 
     /// A scope as a script sees it, its names resolved through `site`, with the
     /// registered scripting enums.
+    #[inline]
     pub fn vars<'a>(
         &'a mut self,
         scope: usize,

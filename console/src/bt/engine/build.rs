@@ -86,6 +86,7 @@ pub fn build_tree(
         tree: Tree {
             file: doc.file.clone(),
             nodes: Vec::with_capacity(capacity),
+            states: Vec::with_capacity(capacity),
             infos: Vec::with_capacity(capacity),
             child_ids: Vec::with_capacity(capacity),
             completed: Vec::new(),
@@ -217,14 +218,14 @@ impl<'d> Builder<'d, '_> {
         self.tree.nodes.push(NodeRt {
             status: Status::Idle,
             tag,
-            st: State {
-                running_child: -1,
-                ..State::default()
-            },
             first,
             len,
             scope,
             cond,
+        });
+        self.tree.states.push(State {
+            running_child: -1,
+            ..State::default()
         });
         self.tree.infos.push(NodeInfo {
             uid,

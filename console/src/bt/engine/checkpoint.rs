@@ -243,9 +243,10 @@ impl Tree {
         let states = self
             .nodes
             .iter()
+            .zip(&self.states)
             .enumerate()
-            .filter(|(_, n)| n.status != Status::Idle || !same_state(&n.st, &BUILT))
-            .map(|(i, n)| NodeState::of(i as u32 + 1, n.status, &n.st))
+            .filter(|(_, (n, st))| n.status != Status::Idle || !same_state(st, &BUILT))
+            .map(|(i, (n, st))| NodeState::of(i as u32 + 1, n.status, st))
             .collect();
         let completed = self
             .completed
@@ -356,11 +357,11 @@ impl Tree {
         let mut restarted = Vec::new();
         for s in &cp.states {
             let i = s.uid as usize - 1;
-            let n = &mut self.nodes[i];
+            let (n, st) = (&mut self.nodes[i], &mut self.states[i]);
             if matches!(n.tag, Tag::Leaf { .. }) && s.status == Status::Running {
                 // Still RUNNING to its parents; started anew at its next tick.
                 n.status = Status::Running;
-                n.st = State {
+                *st = State {
                     fresh: true,
                     ..BUILT
                 };
@@ -368,13 +369,13 @@ impl Tree {
                     // It ended before the process did: its parents get its status.
                     Some(&(_, status)) => {
                         n.status = status;
-                        n.st = BUILT;
+                        *st = BUILT;
                     }
                     None => restarted.push(s.uid),
                 }
             } else {
                 n.status = s.status;
-                n.st = s.state();
+                *st = s.state();
             }
         }
         for c in self.completed.iter_mut() {
@@ -440,7 +441,7 @@ impl Tree {
             }
             for i in 0..self.nodes.len() {
                 let uid = i as u32 + 1;
-                if self.nodes[i].st.count != 0 {
+                if self.states[i].count != 0 {
                     if let Some(counter) = self.counter(uid) {
                         self.events.push(Event::Counter { uid, counter });
                     }

@@ -7,7 +7,7 @@
 //! keeps its period, the robot is held in place by the executor and an operator
 //! stop still works.
 
-use super::{Status, TickError, Tree};
+use super::{Fault, Status, Tree};
 
 /// What a hook decides about one tick of a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -104,9 +104,14 @@ impl Tree {
     }
 
     /// The node's own tick, with the monitor's hooks around it.
-    pub(crate) fn tick_hooked(&mut self, i: usize) -> Result<Status, TickError> {
+    pub(crate) fn tick_hooked(&mut self, i: usize) -> Result<Status, Fault> {
         let Some(hooks) = self.hooks.as_ref().filter(|h| h.armed()).cloned() else {
-            return self.tick_node(i);
+            return match self.nodes[i].tag {
+                // A leaf under a script: its own tick, without the dispatch.
+                super::Tag::AlwaysSuccess => Ok(Status::Success),
+                super::Tag::AlwaysFailure => Ok(Status::Failure),
+                _ => self.tick_node(i),
+            };
         };
         let uid = i as u32 + 1;
         if let Some(parked) = self.parked.iter().position(|(u, _)| *u == uid) {
@@ -141,7 +146,7 @@ impl Tree {
         }
     }
 
-    fn hold(&mut self, uid: u32) -> Result<Status, TickError> {
+    fn hold(&mut self, uid: u32) -> Result<Status, Fault> {
         self.held = Some(uid);
         self.holding = true;
         Ok(Status::Running)

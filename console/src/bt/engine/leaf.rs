@@ -30,8 +30,13 @@ impl LeafSpec<'_> {
 /// What a leaf may use while it runs.
 pub struct LeafCtx<'a> {
     pub uid: u32,
-    pub now: Duration,
-    pub(super) ports: &'a [(String, String)],
+    /// The engine's clock, read when the leaf first asks for the time: most
+    /// calls (a condition, a leaf that just succeeds) never do.
+    pub(super) clock: &'a dyn super::Clock,
+    pub(super) now: std::cell::OnceCell<Duration>,
+    /// Its node, whose ports are read only when the leaf asks for one (a tick
+    /// of a leaf that reads none touches nothing of it).
+    pub(super) node: &'a super::NodeInfo,
     pub(super) blackboard: &'a mut Blackboard,
     pub(super) scope: usize,
     /// Why an output was refused: the call then fails with it.
@@ -39,9 +44,14 @@ pub struct LeafCtx<'a> {
 }
 
 impl LeafCtx<'_> {
+    /// The engine's time at this call (the same value however often asked).
+    pub fn now(&self) -> Duration {
+        *self.now.get_or_init(|| self.clock.now())
+    }
+
     /// An input port: a literal, or the blackboard entry a `{key}` names.
     pub fn input(&self, port: &str) -> Option<String> {
-        let (_, raw) = self.ports.iter().find(|(k, _)| k == port)?;
+        let (_, raw) = self.node.ports.iter().find(|(k, _)| k == port)?;
         match blackboard_key(raw) {
             Some("=") => self
                 .blackboard
@@ -56,7 +66,7 @@ impl LeafCtx<'_> {
     /// (BT.CPP refuses literals on output ports at load time). A value past the
     /// blackboard's bounds is not written, and the leaf's call fails with why.
     pub fn set_output(&mut self, port: &str, value: impl Into<String>) -> bool {
-        let Some((_, raw)) = self.ports.iter().find(|(k, _)| k == port) else {
+        let Some((_, raw)) = self.node.ports.iter().find(|(k, _)| k == port) else {
             return false;
         };
         let key = match blackboard_key(raw) {

@@ -276,6 +276,10 @@ pub struct TickError {
     pub message: String,
 }
 
+/// A [`TickError`] inside the engine: boxed, so that every node's result is 16
+/// bytes instead of 120 (the error is rare).
+pub(crate) type Fault = Box<TickError>;
+
 /// A port value: a literal parsed at build time, or a blackboard key read per tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Param<T> {
@@ -437,7 +441,6 @@ pub(crate) struct State {
 pub(crate) struct NodeRt {
     pub status: Status,
     pub tag: Tag,
-    pub st: State,
     pub first: u32,
     pub len: u32,
     pub scope: u32,
@@ -448,7 +451,10 @@ pub(crate) struct NodeRt {
 /// A built tree, ready to tick.
 pub struct Tree {
     pub(crate) file: String,
+    /// What a tick reads of every node, small so that a big tree's walk stays in cache.
     pub(crate) nodes: Vec<NodeRt>,
+    /// Per-node state, indexed like `nodes`, read only by the nodes that keep some.
+    pub(crate) states: Vec<State>,
     pub(crate) infos: Vec<NodeInfo>,
     pub(crate) child_ids: Vec<u32>,
     /// Parallel / ParallelAll completion flags, indexed like `child_ids`.
@@ -467,7 +473,7 @@ pub struct Tree {
     /// Blackboard writes the events since the last drain refer to.
     pub(crate) written: Vec<(u32, blackboard::Write)>,
     /// An error raised by an `_onHalted` script while halting, returned by the next tick.
-    pub(crate) halt_error: Option<TickError>,
+    pub(crate) halt_error: Option<Fault>,
     pub(crate) blackboard: Blackboard,
     pub(crate) clock: Box<dyn Clock>,
     pub(crate) events: Vec<Event>,
@@ -579,7 +585,7 @@ impl Tree {
         let total = self.int_param(i, p, "").unwrap_or(0);
         Some(Counter {
             kind,
-            done: n.st.count,
+            done: self.states[i].count,
             total,
         })
     }
@@ -621,8 +627,8 @@ impl Tree {
 
     /// BT.CPP `tickExactlyOnce()`: one root tick; a completed root is reset to IDLE.
     pub fn tick_exactly_once(&mut self) -> Result<Status, TickError> {
-        self.begin_tick()?;
-        let s = self.exec(0)?;
+        self.begin_tick().map_err(|e| *e)?;
+        let s = self.exec(0).map_err(|e| *e)?;
         if s.is_completed() {
             self.reset_status(0);
         }
@@ -632,11 +638,11 @@ impl Tree {
     /// BT.CPP `tickOnce()`: one tick, repeated at once while the tree is RUNNING
     /// and some node emitted the wake-up signal.
     pub fn tick_once(&mut self) -> Result<Status, TickError> {
-        self.begin_tick()?;
-        let mut s = self.exec(0)?;
+        self.begin_tick().map_err(|e| *e)?;
+        let mut s = self.exec(0).map_err(|e| *e)?;
         while s == Status::Running && self.wakeup {
             self.wakeup = false;
-            s = self.exec(0)?;
+            s = self.exec(0).map_err(|e| *e)?;
         }
         if s.is_completed() {
             self.reset_status(0);
@@ -644,7 +650,7 @@ impl Tree {
         Ok(s)
     }
 
-    fn begin_tick(&mut self) -> Result<(), TickError> {
+    fn begin_tick(&mut self) -> Result<(), Fault> {
         self.ticks += 1;
         self.wakeup = false;
         self.held = None;
@@ -663,7 +669,16 @@ impl Tree {
     }
 
     /// Moves the blackboard's write log into the event buffer, as writes of `uid`.
+    #[inline]
     pub(crate) fn collect_writes(&mut self, i: usize) {
+        if self.blackboard.log.as_ref().is_some_and(|l| !l.is_empty()) {
+            self.move_writes(i);
+        }
+    }
+
+    // Out of line: most nodes write nothing.
+    #[inline(never)]
+    fn move_writes(&mut self, i: usize) {
         let Some(log) = &mut self.blackboard.log else {
             return;
         };
@@ -714,6 +729,7 @@ impl Tree {
 
     // ---- status bookkeeping shared by every node kind ----
 
+    #[inline(always)]
     pub(crate) fn set_status(&mut self, i: usize, s: Status) {
         let n = &mut self.nodes[i];
         if n.status != s {
@@ -728,6 +744,7 @@ impl Tree {
         }
     }
 
+    #[inline]
     pub(crate) fn reset_status(&mut self, i: usize) {
         self.set_status(i, Status::Idle);
     }
@@ -739,8 +756,14 @@ impl Tree {
     }
 
     /// BT.CPP haltChild/resetChild: halt it if RUNNING, then reset it to IDLE.
+    #[inline(always)]
     pub(crate) fn reset_child_at(&mut self, i: usize, k: u32) {
         let c = self.child(i, k);
+        self.reset_node(c);
+    }
+
+    #[inline(always)]
+    fn reset_node(&mut self, c: usize) {
         if self.nodes[c].status == Status::Running {
             self.halt_node(c);
         }
@@ -748,28 +771,29 @@ impl Tree {
     }
 
     pub(crate) fn reset_children(&mut self, i: usize) {
-        for k in 0..self.nodes[i].len {
-            self.reset_child_at(i, k);
+        let n = &self.nodes[i];
+        for k in n.first as usize..(n.first + n.len) as usize {
+            self.reset_node(self.child_ids[k] as usize);
         }
     }
 
-    pub(crate) fn err(&self, i: usize, message: impl Into<String>) -> TickError {
+    pub(crate) fn err(&self, i: usize, message: impl Into<String>) -> Fault {
         let info = &self.infos[i];
-        TickError {
+        Box::new(TickError {
             file: self.file.clone(),
             span: info.span,
             uid: info.uid,
             path: self.path(info.uid),
             id: info.id.clone(),
             message: message.into(),
-        }
+        })
     }
 
     pub(crate) fn counter_event(&mut self, i: usize, kind: CounterKind, total: i32) {
         if self.recording {
             let counter = Counter {
                 kind,
-                done: self.nodes[i].st.count,
+                done: self.states[i].count,
                 total,
             };
             self.events.push(Event::Counter {
@@ -779,12 +803,7 @@ impl Tree {
         }
     }
 
-    fn read_key(
-        &self,
-        i: usize,
-        key: u32,
-        port: &str,
-    ) -> Result<std::borrow::Cow<'_, str>, TickError> {
+    fn read_key(&self, i: usize, key: u32, port: &str) -> Result<std::borrow::Cow<'_, str>, Fault> {
         let key = &self.keys[key as usize];
         self.blackboard
             .get(self.nodes[i].scope as usize, key)
@@ -796,7 +815,7 @@ impl Tree {
             })
     }
 
-    pub(crate) fn int_param(&self, i: usize, p: Param<i32>, port: &str) -> Result<i32, TickError> {
+    pub(crate) fn int_param(&self, i: usize, p: Param<i32>, port: &str) -> Result<i32, Fault> {
         match p {
             Param::Lit(v) => Ok(v),
             Param::Key(k) => {
@@ -813,7 +832,7 @@ impl Tree {
         }
     }
 
-    pub(crate) fn uint_param(&self, i: usize, p: Param<u32>, port: &str) -> Result<u32, TickError> {
+    pub(crate) fn uint_param(&self, i: usize, p: Param<u32>, port: &str) -> Result<u32, Fault> {
         match p {
             Param::Lit(v) => Ok(v),
             Param::Key(k) => {
@@ -830,12 +849,7 @@ impl Tree {
         }
     }
 
-    pub(crate) fn bool_param(
-        &self,
-        i: usize,
-        p: Param<bool>,
-        port: &str,
-    ) -> Result<bool, TickError> {
+    pub(crate) fn bool_param(&self, i: usize, p: Param<bool>, port: &str) -> Result<bool, Fault> {
         match p {
             Param::Lit(v) => Ok(v),
             Param::Key(k) => {

@@ -3,15 +3,43 @@
 //! the comments name the behaviour where it is easy to get wrong.
 
 use super::leaf::LeafCtx;
-use super::{CounterKind, Event, Status, Tag, TickError, Tree};
+use super::{CounterKind, Event, Fault, Status, Tag, Tree};
 use std::time::Duration;
 
-type R = Result<Status, TickError>;
+type R = Result<Status, Fault>;
 
 impl Tree {
     /// BT.CPP `executeTick()`: tick, then store the result unless SKIPPED (a skipped
     /// node keeps its status, so no transition is emitted).
+    #[inline(always)]
     pub(crate) fn exec(&mut self, i: usize) -> R {
+        let n = &self.nodes[i];
+        if n.cond != 0 || self.hooks.is_some() {
+            return self.exec_guarded(i);
+        }
+        // Without scripts or a monitor, a node is its own tick (no hook can hold
+        // it). Leaves, most of any tree, are done here, inline in their parent's
+        // loop: none returns IDLE or SKIPPED, none is a decorator.
+        let s = match n.tag {
+            Tag::AlwaysSuccess => Status::Success,
+            Tag::AlwaysFailure => Status::Failure,
+            Tag::Leaf { slot, condition } => self.leaf(i, slot as usize, condition)?,
+            _ => return self.exec_node(i),
+        };
+        self.set_status(i, s);
+        Ok(s)
+    }
+
+    /// `exec` of any other node without scripts or hooks.
+    #[inline(never)]
+    fn exec_node(&mut self, i: usize) -> R {
+        let s = self.tick_node(i)?;
+        self.executed(i, s)
+    }
+
+    /// `exec` of a node with pre/post conditions, or under a monitor's hooks.
+    #[inline(never)]
+    fn exec_guarded(&mut self, i: usize) -> R {
         let s = match self.nodes[i].cond {
             0 => self.tick_hooked(i)?,
             c => self.tick_with_conditions(i, c as usize - 1)?,
@@ -20,6 +48,12 @@ impl Tree {
             // Held by a breakpoint before its tick: not ticked, status kept.
             return Ok(Status::Running);
         }
+        self.executed(i, s)
+    }
+
+    /// What `executeTick` does with the status the node's tick returned.
+    #[inline(always)]
+    fn executed(&mut self, i: usize, s: Status) -> R {
         if s == Status::Idle {
             return Err(self.err(i, "a node must not return IDLE"));
         }
@@ -39,6 +73,7 @@ impl Tree {
         Ok(s)
     }
 
+    #[inline]
     pub(crate) fn tick_node(&mut self, i: usize) -> R {
         match self.nodes[i].tag {
             Tag::Sequence { memory, asynch } => self.ordered(i, Status::Success, memory, asynch),
@@ -96,7 +131,7 @@ impl Tree {
             }
             Tag::RunOnce { then_skip } => {
                 let skip = self.bool_param(i, then_skip, "then_skip")?;
-                let st = self.nodes[i].st;
+                let st = self.states[i];
                 if st.done {
                     return Ok(if skip { Status::Skipped } else { st.returned });
                 }
@@ -104,8 +139,8 @@ impl Tree {
                 let c = self.child(i, 0);
                 let s = self.exec(c)?;
                 if s.is_completed() {
-                    self.nodes[i].st.done = true;
-                    self.nodes[i].st.returned = s;
+                    self.states[i].done = true;
+                    self.states[i].returned = s;
                     self.reset_child_at(i, 0);
                 }
                 Ok(s)
@@ -165,11 +200,11 @@ impl Tree {
             Tag::TryCatch { .. } => self.try_catch(i),
             Tag::EntryUpdated { entry, if_not } => {
                 let c = self.child(i, 0);
-                if !self.nodes[i].st.flag && !self.entry_updated(i, entry) {
+                if !self.states[i].flag && !self.entry_updated(i, entry) {
                     return Ok(if_not);
                 }
                 let s = self.exec(c)?;
-                self.nodes[i].st.flag = s == Status::Running;
+                self.states[i].flag = s == Status::Running;
                 Ok(s)
             }
         }
@@ -184,49 +219,66 @@ impl Tree {
         } else {
             Status::Success
         };
-        let n = self.nodes[i].len;
+        let (first, n) = (self.nodes[i].first as usize, self.nodes[i].len);
         if !self.nodes[i].status.is_active() {
-            self.nodes[i].st.skipped = 0;
+            self.states[i].skipped = 0;
         }
         self.set_status(i, Status::Running);
-        while self.nodes[i].st.idx < n {
-            let idx = self.nodes[i].st.idx;
-            let c = self.child(i, idx);
+        // The index lives in a register while the children run (none of them
+        // reads it), and is stored whenever the node returns.
+        let mut idx = self.states[i].idx;
+        while idx < n {
+            let c = self.child_ids[first + idx as usize] as usize;
             let prev = self.nodes[c].status;
-            match self.exec(c)? {
-                Status::Running => return Ok(Status::Running),
+            let s = match self.exec(c) {
+                Ok(s) => s,
+                Err(e) => {
+                    self.states[i].idx = idx;
+                    return Err(e);
+                }
+            };
+            match s {
+                Status::Running => {
+                    self.states[i].idx = idx;
+                    return Ok(Status::Running);
+                }
                 s if s == stop_on => {
                     if memory {
                         // The index is kept: the next tick resumes at the failed child.
+                        self.states[i].idx = idx;
                         for k in idx..n {
                             self.reset_child_at(i, k);
                         }
                     } else {
                         self.reset_children(i);
-                        self.nodes[i].st.idx = 0;
+                        self.states[i].idx = 0;
                     }
                     return Ok(stop_on);
                 }
                 Status::Skipped => {
-                    self.nodes[i].st.idx += 1;
-                    self.nodes[i].st.skipped += 1;
+                    idx += 1;
+                    self.states[i].skipped += 1;
                 }
-                Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
+                Status::Idle => {
+                    self.states[i].idx = idx;
+                    return Err(self.err(i, "a child must not return IDLE"));
+                }
                 _ => {
-                    self.nodes[i].st.idx += 1;
+                    idx += 1;
                     // In a tree, SequenceWithMemory and the Async nodes yield after a
                     // child that completed within this very tick.
-                    if (memory || asynch) && prev == Status::Idle && idx + 1 < n {
+                    if (memory || asynch) && prev == Status::Idle && idx < n {
+                        self.states[i].idx = idx;
                         self.wakeup = true;
                         return Ok(Status::Running);
                     }
                 }
             }
         }
-        let all_skipped = self.nodes[i].st.skipped == n;
+        let all_skipped = self.states[i].skipped == n;
         self.reset_children(i);
-        self.nodes[i].st.idx = 0;
-        self.nodes[i].st.skipped = 0;
+        self.states[i].idx = 0;
+        self.states[i].skipped = 0;
         Ok(if all_skipped {
             Status::Skipped
         } else {
@@ -240,7 +292,7 @@ impl Tree {
         let n = self.nodes[i].len;
         let mut all_skipped = true;
         if self.nodes[i].status == Status::Idle {
-            self.nodes[i].st.running_child = -1;
+            self.states[i].running_child = -1;
         }
         self.set_status(i, Status::Running);
         for k in 0..n {
@@ -254,8 +306,8 @@ impl Tree {
                             self.reset_child_at(i, j);
                         }
                     }
-                    if self.nodes[i].st.running_child == -1 {
-                        self.nodes[i].st.running_child = k as i32;
+                    if self.states[i].running_child == -1 {
+                        self.states[i].running_child = k as i32;
                     }
                     return Ok(Status::Running);
                 }
@@ -279,7 +331,7 @@ impl Tree {
     fn clear_completed(&mut self, i: usize) {
         let (first, len) = (self.nodes[i].first as usize, self.nodes[i].len as usize);
         self.completed[first..first + len].fill(false);
-        let st = &mut self.nodes[i].st;
+        let st = &mut self.states[i];
         st.succ = 0;
         st.fail = 0;
     }
@@ -318,18 +370,18 @@ impl Tree {
                     Status::Skipped => skipped += 1,
                     Status::Success => {
                         self.completed[first + k as usize] = true;
-                        self.nodes[i].st.succ += 1;
+                        self.states[i].succ += 1;
                     }
                     Status::Failure => {
                         self.completed[first + k as usize] = true;
-                        self.nodes[i].st.fail += 1;
+                        self.states[i].fail += 1;
                     }
                     Status::Running => {}
                     Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
                 }
             }
             // Checked after every child, so later children may not be ticked.
-            let (succ, fail) = (self.nodes[i].st.succ as i64, self.nodes[i].st.fail as i64);
+            let (succ, fail) = (self.states[i].succ as i64, self.states[i].fail as i64);
             if succ >= need_s || (raw_s < 0 && succ + skipped >= need_s) {
                 self.clear_completed(i);
                 self.reset_children(i);
@@ -373,12 +425,12 @@ impl Tree {
             match self.exec(c)? {
                 Status::Success => {
                     self.completed[first + k as usize] = true;
-                    self.nodes[i].st.succ += 1;
+                    self.states[i].succ += 1;
                 }
                 Status::Failure => {
                     self.completed[first + k as usize] = true;
-                    self.nodes[i].st.succ += 1;
-                    self.nodes[i].st.fail += 1;
+                    self.states[i].succ += 1;
+                    self.states[i].fail += 1;
                 }
                 Status::Running => {}
                 Status::Skipped => skipped += 1,
@@ -389,9 +441,9 @@ impl Tree {
             return Ok(Status::Skipped);
         }
         // `succ` counts completed children here.
-        if skipped + self.nodes[i].st.succ as i64 >= n {
+        if skipped + self.states[i].succ as i64 >= n {
             self.reset_children(i);
-            let failed = self.nodes[i].st.fail as i64 >= thr;
+            let failed = self.states[i].fail as i64 >= thr;
             self.clear_completed(i);
             return Ok(if failed {
                 Status::Failure
@@ -408,13 +460,13 @@ impl Tree {
             return Err(self.err(i, "IfThenElseNode must have either 2 or 3 children"));
         }
         self.set_status(i, Status::Running);
-        if self.nodes[i].st.idx == 0 {
+        if self.states[i].idx == 0 {
             let c = self.child(i, 0);
             match self.exec(c)? {
                 Status::Running => return Ok(Status::Running),
-                Status::Success => self.nodes[i].st.idx = 1,
+                Status::Success => self.states[i].idx = 1,
                 // With no else branch the condition keeps its FAILURE status, as in BT.CPP.
-                Status::Failure if n == 3 => self.nodes[i].st.idx = 2,
+                Status::Failure if n == 3 => self.states[i].idx = 2,
                 Status::Failure => return Ok(Status::Failure),
                 other => {
                     return Err(self.err(
@@ -426,14 +478,14 @@ impl Tree {
                 }
             }
         }
-        let branch = self.nodes[i].st.idx;
+        let branch = self.states[i].idx;
         let c = self.child(i, branch);
         let s = self.exec(c)?;
         if s == Status::Running {
             return Ok(Status::Running);
         }
         self.reset_children(i);
-        self.nodes[i].st.idx = 0;
+        self.states[i].idx = 0;
         Ok(s)
     }
 
@@ -505,18 +557,18 @@ impl Tree {
             }
         }
         // Switch does not set itself RUNNING first; a previously running branch is halted.
-        let running = self.nodes[i].st.running_child;
+        let running = self.states[i].running_child;
         if running != -1 && running as u32 != matched {
             self.reset_child_at(i, running as u32);
         }
         let c = self.child(i, matched);
         let s = self.exec(c)?;
         match s {
-            Status::Skipped => self.nodes[i].st.running_child = -1,
-            Status::Running => self.nodes[i].st.running_child = matched as i32,
+            Status::Skipped => self.states[i].running_child = -1,
+            Status::Running => self.states[i].running_child = matched as i32,
             _ => {
                 self.reset_children(i);
-                self.nodes[i].st.running_child = -1;
+                self.states[i].running_child = -1;
             }
         }
         Ok(s)
@@ -549,7 +601,7 @@ impl Tree {
             Status::Success
         };
         let mut max = self.int_param(i, param, port)?;
-        let mut do_loop = self.nodes[i].st.count < max || max == -1;
+        let mut do_loop = self.states[i].count < max || max == -1;
         self.set_status(i, Status::Running);
         while do_loop {
             let c = self.child(i, 0);
@@ -557,7 +609,7 @@ impl Tree {
             match self.exec(c)? {
                 s if s == counts => {
                     // Saturating: an endless Repeat (-1) counts a cycle per tick.
-                    self.nodes[i].st.count = self.nodes[i].st.count.saturating_add(1);
+                    self.states[i].count = self.states[i].count.saturating_add(1);
                     // Retry re-reads num_attempts after each failure (BT.CPP PR #905).
                     if kind == CounterKind::Retry {
                         if let Ok(m) = self.int_param(i, param, port) {
@@ -565,7 +617,7 @@ impl Tree {
                         }
                     }
                     self.counter_event(i, kind, max);
-                    do_loop = self.nodes[i].st.count < max || max == -1;
+                    do_loop = self.states[i].count < max || max == -1;
                     self.reset_child_at(i, 0);
                     // Yield after each synchronously completed iteration.
                     if prev == Status::Idle && do_loop {
@@ -592,36 +644,36 @@ impl Tree {
     }
 
     fn set_count(&mut self, i: usize, v: i32, kind: CounterKind, total: i32) {
-        if self.nodes[i].st.count != v {
-            self.nodes[i].st.count = v;
+        if self.states[i].count != v {
+            self.states[i].count = v;
             self.counter_event(i, kind, total);
         }
     }
 
     fn elapsed(&self, i: usize) -> Duration {
-        self.now().saturating_sub(self.nodes[i].st.t0)
+        self.now().saturating_sub(self.states[i].t0)
     }
 
     fn delay(&mut self, i: usize, msec: super::Param<u32>) -> R {
         let ms = self.uint_param(i, msec, "delay_msec")?;
-        if !self.nodes[i].st.started {
+        if !self.states[i].started {
             let now = self.now();
-            let st = &mut self.nodes[i].st;
+            let st = &mut self.states[i];
             st.started = true;
             st.flag = false; // delay complete
             st.t0 = now;
             self.set_status(i, Status::Running);
         }
-        if !self.nodes[i].st.flag && self.elapsed(i) >= Duration::from_millis(ms as u64) {
-            self.nodes[i].st.flag = true;
+        if !self.states[i].flag && self.elapsed(i) >= Duration::from_millis(ms as u64) {
+            self.states[i].flag = true;
         }
-        if !self.nodes[i].st.flag {
+        if !self.states[i].flag {
             return Ok(Status::Running);
         }
         let c = self.child(i, 0);
         let s = self.exec(c)?;
         if s.is_completed() {
-            self.nodes[i].st.started = false;
+            self.states[i].started = false;
             self.reset_child_at(i, 0);
         }
         Ok(s)
@@ -631,9 +683,9 @@ impl Tree {
     /// is checked when the Timeout is next ticked, which gives the same trace.
     fn timeout(&mut self, i: usize, msec: super::Param<u32>) -> R {
         let ms = self.uint_param(i, msec, "msec")?;
-        if !self.nodes[i].st.started {
+        if !self.states[i].started {
             let now = self.now();
-            let st = &mut self.nodes[i].st;
+            let st = &mut self.states[i];
             st.started = true;
             st.flag = false; // child halted by the deadline
             st.t0 = now;
@@ -641,20 +693,20 @@ impl Tree {
         }
         let c = self.child(i, 0);
         if ms > 0
-            && !self.nodes[i].st.flag
+            && !self.states[i].flag
             && self.nodes[c].status == Status::Running
             && self.elapsed(i) >= Duration::from_millis(ms as u64)
         {
-            self.nodes[i].st.flag = true;
+            self.states[i].flag = true;
             self.reset_child_at(i, 0);
         }
-        if self.nodes[i].st.flag {
-            self.nodes[i].st.started = false;
+        if self.states[i].flag {
+            self.states[i].started = false;
             return Ok(Status::Failure);
         }
         let s = self.exec(c)?;
         if s.is_completed() {
-            self.nodes[i].st.started = false;
+            self.states[i].started = false;
             self.reset_child_at(i, 0);
         }
         Ok(s)
@@ -669,14 +721,14 @@ impl Tree {
                     return Ok(Status::Success);
                 }
                 let now = self.now();
-                self.nodes[i].st.started = true;
-                self.nodes[i].st.t0 = now;
+                self.states[i].started = true;
+                self.states[i].t0 = now;
                 Ok(Status::Running)
             }
             Status::Running => {
                 let ms = self.uint_param(i, msec, "msec")?;
                 if self.elapsed(i) >= Duration::from_millis(ms as u64) {
-                    self.nodes[i].st.started = false;
+                    self.states[i].started = false;
                     Ok(Status::Success)
                 } else {
                     Ok(Status::Running)
@@ -686,28 +738,30 @@ impl Tree {
         }
     }
 
+    #[inline(always)]
     fn leaf(&mut self, i: usize, slot: usize, condition: bool) -> R {
         let prev = self.nodes[i].status;
         // Actions follow StatefulActionNode: start() when IDLE, tick() while RUNNING,
         // and a completed action not yet reset by its parent returns its status as is.
         // Conditions are evaluated afresh on every tick they get.
         let started = match (condition, prev) {
-            (_, Status::Running) => std::mem::take(&mut self.nodes[i].st.fresh),
+            (_, Status::Running) => std::mem::take(&mut self.states[i].fresh),
             (true, _) | (false, Status::Idle) => true,
             (false, done) => return Ok(done),
         };
-        let now = self.now();
         let scope = self.nodes[i].scope as usize;
         let Tree {
             leaves,
             infos,
             blackboard,
+            clock,
             ..
         } = self;
         let mut ctx = LeafCtx {
             uid: i as u32 + 1,
-            now,
-            ports: &infos[i].ports,
+            clock: &**clock,
+            now: Default::default(),
+            node: &infos[i],
             blackboard,
             scope,
             refused: None,
@@ -743,6 +797,7 @@ impl Tree {
 
     /// BT.CPP `haltNode()`: the node's own halt(), which halts RUNNING children and
     /// resets every child, then the node is reset to IDLE.
+    #[inline(never)]
     pub(crate) fn halt_node(&mut self, i: usize) {
         let was_running = self.nodes[i].status == Status::Running;
         if !self.parked.is_empty() {
@@ -757,18 +812,18 @@ impl Tree {
             Tag::Sequence { memory, .. } => {
                 // SequenceWithMemory keeps its index across a halt, as BT.CPP does.
                 if !memory {
-                    self.nodes[i].st.idx = 0;
+                    self.states[i].idx = 0;
                 }
-                self.nodes[i].st.skipped = 0;
+                self.states[i].skipped = 0;
                 self.reset_children(i);
             }
             Tag::Fallback { .. } => {
-                self.nodes[i].st.idx = 0;
-                self.nodes[i].st.skipped = 0;
+                self.states[i].idx = 0;
+                self.states[i].skipped = 0;
                 self.reset_children(i);
             }
             Tag::ReactiveSequence | Tag::ReactiveFallback | Tag::Switch { .. } => {
-                self.nodes[i].st.running_child = -1;
+                self.states[i].running_child = -1;
                 self.reset_children(i);
             }
             Tag::Parallel { .. } | Tag::ParallelAll { .. } => {
@@ -776,7 +831,7 @@ impl Tree {
                 self.reset_children(i);
             }
             Tag::IfThenElse => {
-                self.nodes[i].st.idx = 0;
+                self.states[i].idx = 0;
                 self.reset_children(i);
             }
             Tag::WhileDoElse => self.reset_children(i),
@@ -791,7 +846,7 @@ impl Tree {
                 self.reset_child_at(i, 0);
             }
             Tag::Delay { .. } | Tag::Timeout { .. } => {
-                self.nodes[i].st.started = false;
+                self.states[i].started = false;
                 self.reset_child_at(i, 0);
             }
             Tag::Inverter
@@ -800,11 +855,11 @@ impl Tree {
             | Tag::KeepRunningUntilFailure
             | Tag::RunOnce { .. }
             | Tag::SubTree => self.reset_child_at(i, 0),
-            Tag::Sleep { .. } => self.nodes[i].st.started = false,
+            Tag::Sleep { .. } => self.states[i].started = false,
             // Precondition keeps its "child running" flag across a halt, as BT.CPP does.
             Tag::Precondition { .. } => self.reset_child_at(i, 0),
             Tag::EntryUpdated { .. } => {
-                self.nodes[i].st.flag = false;
+                self.states[i].flag = false;
                 self.reset_child_at(i, 0);
             }
             Tag::TryCatch { catch_on_halt } => self.halt_try_catch(i, catch_on_halt),
@@ -819,20 +874,21 @@ impl Tree {
             | Tag::WasEntryUpdated { .. } => {}
             Tag::Leaf { slot, .. } => {
                 // A restored leaf never started here has nothing to halt.
-                if was_running && !std::mem::take(&mut self.nodes[i].st.fresh) {
-                    let now = self.now();
+                if was_running && !std::mem::take(&mut self.states[i].fresh) {
                     let scope = self.nodes[i].scope as usize;
                     let slot = slot as usize;
                     let Tree {
                         leaves,
                         infos,
                         blackboard,
+                        clock,
                         ..
                     } = self;
                     let mut ctx = LeafCtx {
                         uid: i as u32 + 1,
-                        now,
-                        ports: &infos[i].ports,
+                        clock: &**clock,
+                        now: Default::default(),
+                        node: &infos[i],
                         blackboard,
                         scope,
                         refused: None,

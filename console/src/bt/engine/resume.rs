@@ -118,7 +118,7 @@ impl Tree {
             .ok_or_else(|| ResumeError::Shape(old.path(splice.old_target)))?;
         for (from, to) in moves {
             self.nodes[to].status = old.nodes[from].status;
-            self.nodes[to].st = old.nodes[from].st;
+            self.states[to] = old.states[from];
         }
         for (key, entry) in old.blackboard.entries(0) {
             if let Some(v) = &entry.value {
@@ -210,9 +210,9 @@ mod tests {
         assert_eq!(old.tick_exactly_once().unwrap(), Status::Running);
         assert_eq!(calls(&mut old), ["A"]);
         // Pretend the Sleep is done and the sequence moved on to Bad (uid 4).
-        old.nodes[0].st.idx = 2;
+        old.states[0].idx = 2;
         old.nodes[2].status = Status::Success;
-        old.nodes[2].st = Default::default();
+        old.states[2] = Default::default();
         old.blackboard.set(0, "fruit", "banana");
         let mut new = build(NEW);
         new.resume_from(

@@ -5,7 +5,7 @@
 //! `WasEntryUpdated` and the entry-updated decorators.
 
 use super::blackboard::SetValue;
-use super::{Param, Status, TickError, Tree};
+use super::{Fault, Param, Status, Tree};
 use crate::bt::schema::{self, EntryType};
 use crate::bt::script::Value;
 use std::collections::VecDeque;
@@ -65,7 +65,7 @@ pub(crate) struct LoopRt {
     pub held: usize,
 }
 
-type R = Result<Status, TickError>;
+type R = Result<Status, Fault>;
 
 impl Tree {
     /// A node with pre/post conditions: `_failureIf`, `_successIf`, `_skipIf` are
@@ -129,7 +129,7 @@ impl Tree {
     }
 
     /// Runs script `k` in node `i`'s blackboard scope; its writes become events.
-    pub(crate) fn run_script(&mut self, i: usize, k: u32) -> Result<Value, TickError> {
+    pub(crate) fn run_script(&mut self, i: usize, k: u32) -> Result<Value, Fault> {
         let scope = self.nodes[i].scope as usize;
         let script = &self.scripts[k as usize];
         let site = &mut self.sites[k as usize];
@@ -142,22 +142,26 @@ impl Tree {
         r.map_err(|e| self.script_err(i, k, e))
     }
 
-    pub(crate) fn test_script(&mut self, i: usize, k: u32) -> Result<bool, TickError> {
+    #[inline]
+    pub(crate) fn test_script(&mut self, i: usize, k: u32) -> Result<bool, Fault> {
         let scope = self.nodes[i].scope as usize;
         let script = &self.scripts[k as usize];
         let site = &mut self.sites[k as usize];
-        let r = script.test(
-            &mut self
-                .blackboard
-                .vars(scope, script.names(), site, &self.enums),
-        );
+        let mut vars = self
+            .blackboard
+            .vars(scope, script.names(), site, &self.enums);
+        // A comparison of a number reads nothing but it, and writes nothing.
+        if let Some(holds) = script.quick_test(&vars) {
+            return Ok(holds);
+        }
+        let r = script.test(&mut vars);
         if script.writes() {
             self.collect_writes(i);
         }
         r.map_err(|e| self.script_err(i, k, e))
     }
 
-    fn script_err(&self, i: usize, k: u32, message: String) -> TickError {
+    fn script_err(&self, i: usize, k: u32, message: String) -> Fault {
         let source = self.scripts[k as usize].source();
         self.err(i, format!("Error in script [{source}]: {message}"))
     }
@@ -166,12 +170,12 @@ impl Tree {
     /// the child completed), else the `else` status.
     pub(crate) fn precondition(&mut self, i: usize, code: u32, otherwise: Param<u32>) -> R {
         let otherwise = self.status_param(i, otherwise, "else")?;
-        if !self.nodes[i].st.flag {
+        if !self.states[i].flag {
             if code == super::NO_SCRIPT {
                 return Err(self.err(i, "Precondition has an empty if"));
             }
             let holds = self.test_script(i, code)?;
-            self.nodes[i].st.flag = holds;
+            self.states[i].flag = holds;
             if !holds {
                 return Ok(otherwise);
             }
@@ -180,7 +184,7 @@ impl Tree {
         let s = self.exec(c)?;
         if s.is_completed() {
             self.reset_child_at(i, 0);
-            self.nodes[i].st.flag = false;
+            self.states[i].flag = false;
         }
         Ok(s)
     }
@@ -216,7 +220,7 @@ impl Tree {
     /// when the queue was empty from the start); a failing child fails the loop.
     pub(crate) fn loop_node(&mut self, i: usize, slot: usize) -> R {
         if self.nodes[i].status == Status::Idle {
-            self.nodes[i].st.flag = false;
+            self.states[i].flag = false;
             let lp = &mut self.loops[slot];
             self.blackboard.release(std::mem::take(&mut lp.held));
             lp.items = match &lp.queue {
@@ -225,7 +229,7 @@ impl Tree {
             };
         }
         let mut popped = false;
-        if !self.nodes[i].st.flag {
+        if !self.states[i].flag {
             if let LoopQueue::Key(k) = self.loops[slot].queue {
                 if self.loops[slot].items.is_none() {
                     let scope = self.nodes[i].scope as usize;
@@ -259,7 +263,7 @@ impl Tree {
                 }
             }
         }
-        if !popped && !self.nodes[i].st.flag {
+        if !popped && !self.states[i].flag {
             let if_empty = self.loops[slot].if_empty;
             return self.status_param(i, if_empty, "if_empty");
         }
@@ -268,7 +272,7 @@ impl Tree {
         }
         let c = self.child(i, 0);
         let s = self.exec(c)?;
-        self.nodes[i].st.flag = s == Status::Running;
+        self.states[i].flag = s == Status::Running;
         if s.is_completed() {
             self.reset_child_at(i, 0);
         }
@@ -286,35 +290,35 @@ impl Tree {
             return Err(self.err(i, "TryCatch requires at least 2 children"));
         }
         if !self.nodes[i].status.is_active() {
-            self.nodes[i].st.skipped = 0;
-            self.nodes[i].st.flag = false;
+            self.states[i].skipped = 0;
+            self.states[i].flag = false;
         }
         self.set_status(i, Status::Running);
         let tries = n - 1;
-        if !self.nodes[i].st.flag {
-            while self.nodes[i].st.idx < tries {
-                let c = self.child(i, self.nodes[i].st.idx);
+        if !self.states[i].flag {
+            while self.states[i].idx < tries {
+                let c = self.child(i, self.states[i].idx);
                 match self.exec(c)? {
                     Status::Running => return Ok(Status::Running),
                     Status::Failure => {
                         self.reset_children(i);
-                        self.nodes[i].st.idx = 0;
-                        self.nodes[i].st.flag = true;
+                        self.states[i].idx = 0;
+                        self.states[i].flag = true;
                         break;
                     }
                     Status::Skipped => {
-                        self.nodes[i].st.idx += 1;
-                        self.nodes[i].st.skipped += 1;
+                        self.states[i].idx += 1;
+                        self.states[i].skipped += 1;
                     }
-                    Status::Success => self.nodes[i].st.idx += 1,
+                    Status::Success => self.states[i].idx += 1,
                     Status::Idle => return Err(self.err(i, "a child must not return IDLE")),
                 }
             }
-            if !self.nodes[i].st.flag {
-                let all_skipped = self.nodes[i].st.skipped == tries;
+            if !self.states[i].flag {
+                let all_skipped = self.states[i].skipped == tries;
                 self.reset_children(i);
-                self.nodes[i].st.idx = 0;
-                self.nodes[i].st.skipped = 0;
+                self.states[i].idx = 0;
+                self.states[i].skipped = 0;
                 return Ok(if all_skipped {
                     Status::Skipped
                 } else {
@@ -327,8 +331,8 @@ impl Tree {
             return Ok(Status::Running);
         }
         self.reset_children(i);
-        self.nodes[i].st.idx = 0;
-        self.nodes[i].st.flag = false;
+        self.states[i].idx = 0;
+        self.states[i].flag = false;
         Ok(Status::Failure)
     }
 
@@ -339,7 +343,7 @@ impl Tree {
         let catch = self
             .bool_param(i, catch_on_halt, "catch_on_halt")
             .unwrap_or(false);
-        if catch && !self.nodes[i].st.flag && self.nodes[i].status.is_active() && n >= 2 {
+        if catch && !self.states[i].flag && self.nodes[i].status.is_active() && n >= 2 {
             for k in 0..n - 1 {
                 self.reset_child_at(i, k);
             }
@@ -352,15 +356,15 @@ impl Tree {
                 }
             }
         }
-        self.nodes[i].st.idx = 0;
-        self.nodes[i].st.skipped = 0;
-        self.nodes[i].st.flag = false;
+        self.states[i].idx = 0;
+        self.states[i].skipped = 0;
+        self.states[i].flag = false;
         self.reset_children(i);
     }
 
     /// An output port: a `{key}` is written; a literal is ignored, as BT.CPP's
     /// failed `setOutput` is.
-    fn write_output(&mut self, i: usize, port: Param<u32>, v: Value) -> Result<(), TickError> {
+    fn write_output(&mut self, i: usize, port: Param<u32>, v: Value) -> Result<(), Fault> {
         if let Param::Key(k) = port {
             let scope = self.nodes[i].scope as usize;
             let key = self.keys[k as usize].clone();
@@ -394,7 +398,7 @@ impl Tree {
         else {
             return false;
         };
-        let previous = std::mem::replace(&mut self.nodes[i].st.seq, seq);
+        let previous = std::mem::replace(&mut self.states[i].seq, seq);
         previous != seq
     }
 }

@@ -116,7 +116,12 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
                 }
             }
             &Expr::Unary(op, a) => self.unary(op, a),
-            &Expr::Binary(op, a, b) => self.binary(op, a, b),
+            &Expr::Binary(op, a, b) => {
+                if let Some(v) = self.arithmetic(op, a, b) {
+                    return Ok(Some(Value::Real(v)));
+                }
+                self.binary(op, a, b)
+            }
             &Expr::Compare { first, at, len } => self.compare(first, at, len),
             &Expr::If(c, t, e) => {
                 let v = self.expr(c)?;
@@ -172,24 +177,31 @@ impl<V: Vars + ?Sized> Eval<'_, '_, V> {
             }
             _ => return None,
         };
-        match v {
-            Value::Real(r) => Some(*r),
-            Value::Int(i) if i.unsigned_abs() < (1u64 << f64::MANTISSA_DIGITS) => Some(*i as f64),
-            _ => None,
+        v.as_real()
+    }
+
+    /// `a OP b` when both sides are numbers or arithmetic on numbers (`n * 2 + 1`),
+    /// computed as reals without building values, as `binary` would. `None`
+    /// when anything else is involved: reading has no side effect, so `binary`
+    /// then evaluates it in full. The parser bounds the depth.
+    fn arithmetic(&self, op: BinOp, a: u32, b: u32) -> Option<f64> {
+        if !matches!(op, BinOp::Plus | BinOp::Minus | BinOp::Times | BinOp::Div) {
+            return None;
         }
+        let side = |k: u32| match self.prog.exprs[k as usize] {
+            Expr::Binary(op, a, b) => self.arithmetic(op, a, b),
+            _ => self.number_at(k),
+        };
+        let (l, r) = (side(a)?, side(b)?);
+        Some(match op {
+            BinOp::Plus => l + r,
+            BinOp::Minus => l - r,
+            BinOp::Times => l * r,
+            _ => l / r,
+        })
     }
 
     fn binary(&mut self, op: BinOp, a: u32, b: u32) -> R {
-        if matches!(op, BinOp::Plus | BinOp::Minus | BinOp::Times | BinOp::Div) {
-            if let (Some(l), Some(r)) = (self.number_at(a), self.number_at(b)) {
-                return Ok(Some(Value::Real(match op {
-                    BinOp::Plus => l + r,
-                    BinOp::Minus => l - r,
-                    BinOp::Times => l * r,
-                    _ => l / r,
-                })));
-            }
-        }
         let l = self.expr(a)?;
         let r = self.expr(b)?;
         let l = l.ok_or_else(|| not_init("left", op.as_str()))?;

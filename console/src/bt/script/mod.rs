@@ -170,22 +170,27 @@ impl Script {
         last.ok_or_else(|| "the script's value is an empty entry".to_string())
     }
 
+    /// The truth of a `name OP number` script whose name holds a number, read
+    /// in place; `None` for any other script or value (then [`Script::test`]).
+    #[inline]
+    pub fn quick_test<V: Vars + ?Sized>(&self, vars: &V) -> Option<bool> {
+        let f = self.fast.as_ref()?;
+        if vars.has_enums() {
+            return None;
+        }
+        let v = vars.get(f.name, &self.program.names)??.as_real()?;
+        let (a, b) = if f.name_first {
+            (v, f.number)
+        } else {
+            (f.number, v)
+        };
+        Some(eval::holds(f.op, a, b))
+    }
+
     /// Runs the script for its truth: `Any::cast<bool>()` of its value.
     pub fn test<V: Vars + ?Sized>(&self, vars: &mut V) -> Result<bool, String> {
-        if let (Some(f), false) = (self.fast, vars.has_enums()) {
-            let v = match vars.get(f.name, &self.program.names) {
-                Some(Some(Value::Real(r))) => Some(*r),
-                Some(Some(v @ Value::Int(_))) => v.to_real().ok(),
-                _ => None,
-            };
-            if let Some(v) = v {
-                let (a, b) = if f.name_first {
-                    (v, f.number)
-                } else {
-                    (f.number, v)
-                };
-                return Ok(eval::holds(f.op, a, b));
-            }
+        if let Some(holds) = self.quick_test(vars) {
+            return Ok(holds);
         }
         if let [s] = self.program.statements.as_slice() {
             let ev = eval::Eval {

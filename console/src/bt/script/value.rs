@@ -29,6 +29,17 @@ impl Value {
         }
     }
 
+    /// A number as `to_real` reads it, without its errors: `None` for a string
+    /// and an integer beyond a double's exact range.
+    #[inline]
+    pub(crate) fn as_real(&self) -> Option<f64> {
+        match self {
+            Value::Real(v) => Some(*v),
+            Value::Int(v) if v.unsigned_abs() <= MAX_EXACT as u64 => Some(*v as f64),
+            _ => None,
+        }
+    }
+
     /// `Any::cast<double>()`.
     pub fn to_real(&self) -> Result<f64, String> {
         match self {

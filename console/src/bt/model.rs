@@ -259,6 +259,10 @@ impl Document {
     }
 
     pub fn model_entry(&self, id: &str) -> Option<&ModelEntry> {
+        // Most files declare no models: no index to build or hash into.
+        if self.models.iter().all(|m| m.entries.is_empty()) {
+            return None;
+        }
         match self.maps() {
             Some(m) => m
                 .entries

@@ -281,17 +281,57 @@ pub fn v3_hint(id: &str) -> Option<&'static str> {
 }
 
 pub fn builtin(name: &str) -> Option<&'static Builtin> {
-    static INDEX: std::sync::OnceLock<std::collections::HashMap<&'static str, &'static Builtin>> =
-        std::sync::OnceLock::new();
-    let index = INDEX.get_or_init(|| BUILTINS.iter().map(|b| (b.name, b)).collect());
-    let name = if name == SELECTOR_ALIAS {
-        "Fallback"
-    } else if let Some((_, v4)) = V3_ALIASES.iter().find(|(v3, _)| *v3 == name) {
-        v4
-    } else {
-        name
-    };
-    index.get(name).copied()
+    // Every node of every tree is looked up here, more than once: an open
+    // addressed table of the fixed names (and the aliases, keys of their own),
+    // with a hash of the length and three bytes, settles it in one or two
+    // comparisons. Its keys are ours, so no input makes a chain long.
+    const SLOTS: usize = 256;
+    fn slot(b: &[u8]) -> usize {
+        let n = b.len();
+        let x = (n as u32 & 0xff)
+            | (b[0] as u32) << 8
+            | (b[n / 2] as u32) << 16
+            | (b[n - 1] as u32) << 24;
+        (x.wrapping_mul(0x9E37_79B1) >> 24) as usize
+    }
+    type Table = ([u8; SLOTS], Vec<(&'static str, &'static Builtin)>);
+    static TABLE: std::sync::OnceLock<Table> = std::sync::OnceLock::new();
+    let (slots, entries) = TABLE.get_or_init(|| {
+        let find = |v4: &str| BUILTINS.iter().find(|b| b.name == v4);
+        let mut entries: Vec<(&'static str, &'static Builtin)> =
+            BUILTINS.iter().map(|b| (b.name, b)).collect();
+        entries.extend(find("Fallback").map(|b| (SELECTOR_ALIAS, b)));
+        for (v3, v4) in V3_ALIASES {
+            entries.extend(find(v4).map(|b| (*v3, b)));
+        }
+        let mut slots = [0u8; SLOTS];
+        for (k, (name, _)) in entries.iter().enumerate() {
+            let mut s = slot(name.as_bytes());
+            while slots[s] != 0 {
+                s = (s + 1) % SLOTS;
+            }
+            slots[s] = k as u8 + 1;
+        }
+        (slots, entries)
+    });
+    if name.is_empty() {
+        return None;
+    }
+    let mut s = slot(name.as_bytes());
+    // The table is never full: an empty slot ends every probe.
+    for _ in 0..SLOTS {
+        match slots[s] {
+            0 => return None,
+            k => {
+                let (key, b) = entries[k as usize - 1];
+                if key == name {
+                    return Some(b);
+                }
+            }
+        }
+        s = (s + 1) % SLOTS;
+    }
+    None
 }
 
 /// Whether `name` could be within suggestion distance of a built-in name: same
@@ -689,6 +729,20 @@ mod tests {
     #[test]
     fn selector_is_an_alias_of_fallback() {
         assert_eq!(builtin("Selector").unwrap().name, "Fallback");
+        assert_eq!(builtin("SequenceStar").unwrap().name, "SequenceWithMemory");
+        for b in BUILTINS {
+            assert!(std::ptr::eq(builtin(b.name).unwrap(), b), "{}", b.name);
+        }
+        for miss in [
+            "",
+            "S",
+            "Sequence2",
+            "sequence",
+            "AlwaysSuccesss",
+            "Switch7",
+        ] {
+            assert!(builtin(miss).is_none(), "{miss}");
+        }
         assert!(builtin("Switch").is_none());
         assert!(builtin("RetryUntilSuccesful").is_none());
     }

@@ -67,6 +67,7 @@ pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
         hints: 0,
         selectors: Vec::new(),
         in_file: None,
+        any_key: false,
     };
     v.document();
     let mut diagnostics = v.out;
@@ -97,6 +98,9 @@ struct Validator<'a> {
     selectors: Vec<Span>,
     /// The included file of the tree being walked, if it came from one.
     in_file: Option<&'a str>,
+    /// Some attribute of some node is a `{key}`: only then can ports declare
+    /// entries of conflicting types.
+    any_key: bool,
 }
 
 /// Unknown nodes that get a "did you mean" hint; the rest are listed without.
@@ -189,7 +193,7 @@ impl<'a> Validator<'a> {
         }
         self.main_tree();
         self.recursion_and_size();
-        if !self.out.iter().any(Diagnostic::is_error) {
+        if self.any_key && !self.out.iter().any(Diagnostic::is_error) {
             self.port_entry_types();
         }
     }
@@ -393,6 +397,7 @@ impl<'a> Validator<'a> {
             }
         }
         for a in &node.attrs {
+            self.any_key |= schema::blackboard_key(&a.value).is_some();
             if SCRIPT_ATTRS.contains(&a.key.as_str()) {
                 self.script(a);
             } else if a.key == "__shared_blackboard" {
@@ -852,23 +857,12 @@ impl<'a> Validator<'a> {
         }
         if let Some(main) = doc.main_tree() {
             let per_tree = expanded_per_tree(doc);
-            let size = main
-                .children
-                .iter()
-                .map(|r| size_within(r, &per_tree))
-                .fold(0usize, usize::saturating_add);
+            let Expanded {
+                nodes: size,
+                depth,
+                bytes,
+            } = expanded_roots(doc, &main.children, &per_tree);
             self.summary.expanded_nodes = size;
-            let depth = main
-                .children
-                .iter()
-                .map(|r| depth_within(r, &per_tree))
-                .max()
-                .unwrap_or(0);
-            let bytes = main
-                .children
-                .iter()
-                .map(|r| bytes_within(doc, r, &per_tree))
-                .fold(0usize, usize::saturating_add);
             if depth > MAX_EXPANDED_DEPTH {
                 self.error(
                     main.span,
@@ -949,65 +943,33 @@ pub fn expanded_per_tree(doc: &Document) -> HashMap<&str, Expanded> {
                 }
                 continue;
             }
-            let size = def
-                .children
-                .iter()
-                .map(|r| size_within(r, &done))
-                .fold(0usize, usize::saturating_add);
-            let depth = def
-                .children
-                .iter()
-                .map(|r| depth_within(r, &done))
-                .max()
-                .unwrap_or(0);
-            let bytes = def
-                .children
-                .iter()
-                .map(|r| bytes_within(doc, r, &done))
-                .fold(0usize, usize::saturating_add);
+            let e = expanded_roots(doc, &def.children, &done);
             open.remove(t);
-            done.insert(
-                t,
-                Expanded {
-                    nodes: size,
-                    depth,
-                    bytes,
-                },
-            );
+            done.insert(t, e);
         }
     }
     done
 }
 
-/// `node`'s expanded size, its SubTrees' from `per_tree`.
-fn size_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
-    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        let callee = per_tree.get(node.id.as_str()).map_or(0, |m| m.nodes);
-        return 1usize.saturating_add(callee);
-    }
-    node.children
+/// The children of a `<BehaviorTree>` expanded: their sizes and bytes summed,
+/// the deepest's depth.
+fn expanded_roots(doc: &Document, roots: &[Node], per_tree: &HashMap<&str, Expanded>) -> Expanded {
+    roots
         .iter()
-        .map(|c| size_within(c, per_tree))
-        .fold(1usize, usize::saturating_add)
+        .map(|r| expanded_within(doc, r, per_tree))
+        .fold(Expanded::default(), |a, e| Expanded {
+            nodes: a.nodes.saturating_add(e.nodes),
+            depth: a.depth.max(e.depth),
+            bytes: a.bytes.saturating_add(e.bytes),
+        })
 }
 
-/// `node`'s expanded depth, its SubTrees' from `per_tree`.
-fn depth_within(node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
-    if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
-        return 1usize.saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.depth));
-    }
-    1 + node
-        .children
-        .iter()
-        .map(|c| depth_within(c, per_tree))
-        .max()
-        .unwrap_or(0)
-}
-
-/// What building `node` copies, its SubTrees' from `per_tree`.
-fn bytes_within(doc: &Document, node: &Node, per_tree: &HashMap<&str, Expanded>) -> usize {
+/// `node` expanded (its size, depth and what building it copies), its
+/// SubTrees' from `per_tree`: one walk for the three.
+fn expanded_within(doc: &Document, node: &Node, per_tree: &HashMap<&str, Expanded>) -> Expanded {
     let own = own_bytes(node);
     if node.form == NodeForm::Explicit(ExplicitTag::SubTree) {
+        let callee = per_tree.get(node.id.as_str()).copied().unwrap_or_default();
         // The model's defaults of ports it does not set are copied into its scope.
         let defaults = doc.model_entry(&node.id).map_or(0, |m| {
             m.ports
@@ -1016,14 +978,25 @@ fn bytes_within(doc: &Document, node: &Node, per_tree: &HashMap<&str, Expanded>)
                 .filter_map(|p| p.default.as_ref().map(|d| p.name.len() + d.len()))
                 .fold(0, usize::saturating_add)
         });
-        return own
-            .saturating_add(defaults)
-            .saturating_add(per_tree.get(node.id.as_str()).map_or(0, |m| m.bytes));
+        return Expanded {
+            nodes: 1usize.saturating_add(callee.nodes),
+            depth: 1usize.saturating_add(callee.depth),
+            bytes: own.saturating_add(defaults).saturating_add(callee.bytes),
+        };
     }
-    node.children
-        .iter()
-        .map(|c| bytes_within(doc, c, per_tree))
-        .fold(own, usize::saturating_add)
+    let mut e = Expanded {
+        nodes: 1,
+        depth: 0,
+        bytes: own,
+    };
+    for c in &node.children {
+        let x = expanded_within(doc, c, per_tree);
+        e.nodes = e.nodes.saturating_add(x.nodes);
+        e.depth = e.depth.max(x.depth);
+        e.bytes = e.bytes.saturating_add(x.bytes);
+    }
+    e.depth += 1;
+    e
 }
 
 /// What building one instance of `node` copies: its ID and attributes, and a
@@ -1034,8 +1007,12 @@ fn own_bytes(node: &Node) -> usize {
         .iter()
         .map(|a| a.key.len() + a.value.len())
         .fold(node.id.len(), usize::saturating_add);
-    let queue = match node.attr_value("queue") {
-        Some(q) if node.id.starts_with("Loop") && schema::blackboard_key(q).is_none() => {
+    let queue = match node
+        .id
+        .starts_with("Loop")
+        .then(|| node.attr_value("queue"))
+    {
+        Some(Some(q)) if schema::blackboard_key(q).is_none() => {
             let elements = q.strip_suffix(';').unwrap_or(q).matches(';').count() + 1;
             elements.saturating_mul(std::mem::size_of::<crate::bt::script::Value>())
         }

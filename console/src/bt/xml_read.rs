@@ -88,6 +88,8 @@ pub fn parse_document(text: &str, file: &str) -> Result<Document, ReadError> {
         file,
         index: LineIndex::new(text),
         stack: Vec::new(),
+        kids: Vec::new(),
+        marks: Vec::new(),
         doc: None,
         closed: false,
     }
@@ -109,6 +111,12 @@ struct Parser<'t> {
     file: &'t str,
     index: LineIndex<'t>,
     stack: Vec<Frame>,
+    /// The nodes read under the open elements, in order: an element's children
+    /// are moved into a vector of their exact size when it closes (growing each
+    /// parent's vector as its children came copied a big flat tree twice over).
+    kids: Vec<Node>,
+    /// Where each open frame's children start in `kids`.
+    marks: Vec<usize>,
     doc: Option<Document>,
     /// The root element has been closed.
     closed: bool,
@@ -190,18 +198,26 @@ impl<'t> Parser<'t> {
         span: Span,
         name: &str,
     ) -> Result<Vec<Attr>, ReadError> {
-        let mut attrs = Vec::new();
+        let mut attrs: Vec<Attr> = Vec::new();
         let mut cursor = skip_tag_name(raw);
         // quick-xml's own duplicate check compares each attribute with every one
-        // before it (50,000 attributes took seconds): a set does it here.
-        let mut seen = std::collections::HashSet::new();
+        // before it (50,000 attributes took seconds): past a few, a set does it.
+        let mut seen: Option<std::collections::HashSet<String>> = None;
         for a in e.attributes().with_checks(false) {
             let a =
                 a.map_err(|err| self.err(span, format!("malformed attribute in <{name}>: {err}")))?;
             let key = std::str::from_utf8(a.key.as_ref())
                 .map_err(|_| self.err(span, "attribute name is not UTF-8"))?
                 .to_string();
-            if !seen.insert(key.clone()) {
+            let twice = match &mut seen {
+                Some(set) => !set.insert(key.clone()),
+                None if attrs.len() < 16 => attrs.iter().any(|a| a.key == key),
+                None => {
+                    let set = seen.insert(attrs.iter().map(|a| a.key.clone()).collect());
+                    !set.insert(key.clone())
+                }
+            };
+            if twice {
                 return Err(self.err(
                     span,
                     format!(
@@ -220,10 +236,7 @@ impl<'t> Parser<'t> {
                 .unwrap_or(span);
             // `&#x1b;` and its kind are no XML 1.0 characters, and printed raw
             // they drive the operator's terminal.
-            if let Some(c) = value
-                .chars()
-                .find(|c| c.is_control() && !matches!(c, '\t' | '\n' | '\r'))
-            {
+            if let Some(c) = control_char(&value) {
                 return Err(self.err(
                     at,
                     format!(
@@ -235,7 +248,7 @@ impl<'t> Parser<'t> {
             // A name is echoed in every trace, table and error: an escape or a
             // bidi override in it would drive the terminal, a line break in
             // it (`&#10;`) would forge a line of the trace.
-            if let Some(c) = key.chars().find(|&c| unsafe_in_name(c)) {
+            if let Some(c) = unsafe_char(&key) {
                 return Err(self.err(
                     at,
                     format!(
@@ -245,7 +258,7 @@ impl<'t> Parser<'t> {
                 ));
             }
             if matches!(key.as_str(), "name" | "ID") {
-                if let Some(c) = value.chars().find(|&c| unsafe_in_name(c)) {
+                if let Some(c) = unsafe_char(&value) {
                     return Err(self.err(
                         at,
                         format!(
@@ -272,9 +285,14 @@ impl<'t> Parser<'t> {
                 format!("XML nesting deeper than {MAX_DEPTH} levels is rejected (as in BT.CPP)"),
             ));
         }
-        let name = std::str::from_utf8(e.name().into_inner())
-            .map_err(|_| self.err(span, "element name is not UTF-8"))?;
-        if let Some(c) = name.chars().find(|&c| unsafe_in_name(c)) {
+        // The name follows `<` in the text itself: a slice of it is UTF-8 already.
+        let raw_name = e.name().into_inner();
+        let name = match self.text.get(start + 1..start + 1 + raw_name.len()) {
+            Some(n) if n.as_bytes() == raw_name => n,
+            _ => std::str::from_utf8(raw_name)
+                .map_err(|_| self.err(span, "element name is not UTF-8"))?,
+        };
+        if let Some(c) = unsafe_char(name) {
             return Err(self.err(
                 span,
                 format!(
@@ -378,6 +396,7 @@ impl<'t> Parser<'t> {
             }
         };
         self.stack.push(frame);
+        self.marks.push(self.kids.len());
         Ok(())
     }
 
@@ -390,14 +409,19 @@ impl<'t> Parser<'t> {
     }
 
     fn close(&mut self, at: usize) -> Result<(), ReadError> {
-        let Some(frame) = self.stack.pop() else {
+        let Some(mut frame) = self.stack.pop() else {
             return Err(self.err(self.index.span(at), "closing tag without an opening tag"));
         };
+        let mark = self.marks.pop().unwrap_or(self.kids.len());
+        match &mut frame {
+            Frame::Node(n) => n.children = self.kids.drain(mark..).collect(),
+            Frame::Tree(t) => t.children = self.kids.drain(mark..).collect(),
+            _ => {}
+        }
         let parent = self.stack.last_mut();
         match (frame, parent) {
             (Frame::Root, None) => self.closed = true,
-            (Frame::Node(n), Some(Frame::Node(p))) => p.children.push(n),
-            (Frame::Node(n), Some(Frame::Tree(t))) => t.children.push(n),
+            (Frame::Node(n), Some(Frame::Node(_) | Frame::Tree(_))) => self.kids.push(n),
             (Frame::Port(mut port), Some(Frame::Entry(e))) => {
                 let trimmed = port.description.trim();
                 if trimmed.len() != port.description.len() {
@@ -463,9 +487,26 @@ fn split_id(attrs: Vec<Attr>, fallback: Span) -> (Option<String>, Span, Vec<Attr
     (Some(a.value), a.span, attrs)
 }
 
-/// Whether `c` may not stand in a name: what a terminal would act on.
-fn unsafe_in_name(c: char) -> bool {
-    moa_plugin_api::diagnostics::is_unsafe_char(c)
+/// The first character of `s` that may not stand in a name: what a terminal
+/// would act on. Printable ASCII (nearly every name) is settled a byte at a time.
+fn unsafe_char(s: &str) -> Option<char> {
+    if s.bytes().fold(true, |ok, b| ok & (0x20..0x7f).contains(&b)) {
+        return None;
+    }
+    s.chars()
+        .find(|&c| moa_plugin_api::diagnostics::is_unsafe_char(c))
+}
+
+/// The first control character of an attribute value other than tab and line
+/// breaks (XML 1.0 allows no other).
+fn control_char(s: &str) -> Option<char> {
+    if s.bytes().fold(true, |ok, b| {
+        ok & ((0x20..0x7f).contains(&b) | (b == b'\t') | (b == b'\n') | (b == b'\r'))
+    }) {
+        return None;
+    }
+    s.chars()
+        .find(|c| c.is_control() && !matches!(c, '\t' | '\n' | '\r'))
 }
 
 #[cfg(test)]

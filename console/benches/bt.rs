@@ -1,7 +1,8 @@
 //! Criterion benchmarks of the tree core (docs/benchmarks.md):
 //! load (parse + validate + build) of a 10,000-leaf flat Sequence and of a
 //! 10×10×100 nested one, and one tick of a 10,000-leaf always-SUCCESS Sequence
-//! with status-change events recorded. `make bench` also runs the BT.CPP anchor.
+//! with status-change events recorded. `make bench-bt` also runs the BT.CPP
+//! anchor and prints the ratios (`anchor/bt_ratios.py`).
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use moa_console::bt::dry_run::ScriptedFactory;
@@ -10,50 +11,8 @@ use moa_console::bt::parse_document;
 use std::hint::black_box;
 use std::time::Duration;
 
-/// `<Sequence>` of `n` leaves; `leaf` is the element text of one leaf.
-pub fn flat(n: usize, leaf: &str) -> String {
-    let mut s = String::from("<root BTCPP_format=\"4\"><BehaviorTree ID=\"Main\"><Sequence>\n");
-    for _ in 0..n {
-        s.push_str(leaf);
-        s.push('\n');
-    }
-    s.push_str("</Sequence></BehaviorTree></root>\n");
-    s
-}
-
-/// 10 Sequences of 10 Sequences of 100 leaves.
-pub fn nested(leaf: &str) -> String {
-    let mut s = String::from("<root BTCPP_format=\"4\"><BehaviorTree ID=\"Main\"><Sequence>\n");
-    for _ in 0..10 {
-        s.push_str("<Sequence>\n");
-        for _ in 0..10 {
-            s.push_str("<Sequence>\n");
-            for _ in 0..100 {
-                s.push_str(leaf);
-                s.push('\n');
-            }
-            s.push_str("</Sequence>\n");
-        }
-        s.push_str("</Sequence>\n");
-    }
-    s.push_str("</Sequence></BehaviorTree></root>\n");
-    s
-}
-
-/// The scripted shape of docs/benchmarks.md: a Sequence of 999 leaves (1,000
-/// nodes), each with a `_skipIf`, every tenth a `Script` that touches numbers.
-pub fn scripted() -> String {
-    let mut s = String::from("<root BTCPP_format=\"4\"><BehaviorTree ID=\"Main\"><Sequence>\n");
-    for k in 0..999 {
-        if k % 10 == 9 {
-            s.push_str("<Script code=\"m := n * 2 + 1\" _skipIf=\"n &gt; 5\"/>\n");
-        } else {
-            s.push_str("<AlwaysSuccess _skipIf=\"n &gt; 5\"/>\n");
-        }
-    }
-    s.push_str("</Sequence></BehaviorTree></root>\n");
-    s
-}
+mod common;
+use common::{flat, nested, scripted};
 
 fn load(xml: &str) -> Tree {
     let doc = parse_document(xml, "bench.xml").expect("bench XML parses");
@@ -65,9 +24,8 @@ fn load(xml: &str) -> Tree {
     build_tree(&doc, &mut f, opts).expect("bench tree builds").0
 }
 
-fn benches(c: &mut Criterion) {
-    let builtin = "<AlwaysSuccess/>";
-    let custom = "<Action ID=\"PutOneStrawberryInBlender\" name=\"put\"/>";
+fn benches(c: &mut Criterion<common::ThreadCpu>) {
+    let (builtin, custom) = (common::BUILTIN, common::CUSTOM);
     let mut g = c.benchmark_group("load_validate_build");
     for (name, xml) in [
         ("flat_10000_AlwaysSuccess", flat(10_000, builtin)),
@@ -115,7 +73,7 @@ fn benches(c: &mut Criterion) {
 }
 
 fn tick_bench(
-    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    g: &mut criterion::BenchmarkGroup<'_, common::ThreadCpu>,
     name: &str,
     tree: &mut Tree,
 ) {
@@ -135,7 +93,7 @@ fn tick_bench(
 
 criterion_group! {
     name = bt;
-    config = Criterion::default().sample_size(30).measurement_time(Duration::from_secs(4)).warm_up_time(Duration::from_secs(1));
+    config = Criterion::default().with_measurement(common::ThreadCpu).sample_size(30).measurement_time(Duration::from_secs(4)).warm_up_time(Duration::from_secs(1));
     targets = benches
 }
 criterion_main!(bt);

@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-exec bench-policies bench-plan bench-planner bench-ted-anchor fuzz fmt
+.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-bt bench-bt-scaling bench-exec bench-policies bench-plan bench-planner bench-ted-anchor fuzz fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -104,11 +104,25 @@ test: btcpp-venv models build
 	@awk '/^test result:/ { p += $$4; f += $$6 } END { printf "tests: %d passed, %d failed\n", p, f }' target/test-output.log
 
 # Ours (criterion) and the BT.CPP anchor in the same run, on the same machine.
-bench: btcpp-venv models bench-exec bench-plan
-	$(CARGO) bench -p moa-console --bench bt
-	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py
+bench: btcpp-venv models bench-exec bench-plan bench-bt
 	$(CARGO) bench -p moa-console --bench metrics
 	$(CARGO) bench -p moa-console --bench tui
+
+# The tree core (docs/benchmarks.md): criterion's load and tick rows, then the
+# same XML on BT.CPP, then each row's ratio against its target; fails when a row
+# is more than 20 % short. BENCH_BT_ARGS go to criterion (a shared machine:
+# `make bench-bt BENCH_BT_ARGS="--warm-up-time 1 --measurement-time 3"`).
+bench-bt: btcpp-venv
+	$(CARGO) bench -p moa-console --bench bt -- $(BENCH_BT_ARGS)
+	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py > target/bench-btcpp-anchor.json
+	@cat target/bench-btcpp-anchor.json
+	$(PYTHON) console/benches/anchor/bt_ratios.py target/bench-btcpp-anchor.json target/criterion
+
+# Load and tick from 1,000 to 1,000,000 leaves (flat, nested, 1,000 deep), then
+# docs/bt_scaling.svg from the numbers (BT_SCALING_MAX caps the size).
+bench-bt-scaling:
+	$(CARGO) bench -p moa-console --bench bt_scaling
+	$(PYTHON) docs/plot_bt_scaling.py target/bt_scaling.json docs/bt_scaling.svg
 
 # Control-loop jitter at 50 Hz (a real-time run, MOA_BENCH_SECONDS, default 60) and
 # the host's cost per plugin call, on the release build of sim-aloha.

@@ -1,0 +1,97 @@
+"""The tree core's targets (docs/benchmarks.md, issue 42), checked on one run.
+
+`make bench-bt` runs criterion's `console/benches/bt.rs`, then the BT.CPP anchor
+(`btcpp_anchor.py`, whose JSON it passes here), then this script, which reads
+criterion's medians from target/criterion, prints each row beside BT.CPP's and
+its ratio, and exits 1 when a row misses its target by more than 20 %.
+
+Standard library only: `python3 bt_ratios.py ANCHOR.json [CRITERION_DIR]`.
+"""
+import json
+import os
+import sys
+
+# (row, our criterion benchmark, BT.CPP's anchor key or None, target, what the
+# ratio is). A "speedup" ratio is BT.CPP's time over ours (target: at least);
+# a "ratio" one is ours over another of ours (target: at most).
+ROWS = [
+    ("load+validate+build, flat 10,000 AlwaysSuccess",
+     "load_validate_build/flat_10000_AlwaysSuccess", "load_flat_10000_us", 10.0),
+    ("load+validate+build, nested 10x10x100",
+     "load_validate_build/nested_10x10x100_AlwaysSuccess", "load_nested_10x10x100_us", 10.0),
+    ("load+validate+build, flat 10,000 custom leaves",
+     "load_validate_build/flat_10000_custom_leaves", "load_flat_10000_custom_leaves_us", 5.0),
+    ("load+validate+build, scripted 1,000",
+     "load_validate_build/scripted_1000", "load_scripted_1000_us", 10.0),
+    ("tick, flat 10,000, events on",
+     "tick/flat_10000_AlwaysSuccess_events_on", "tick_flat_10000_us", 20.0),
+    ("tick, flat 10,000, events off",
+     "tick/flat_10000_AlwaysSuccess_events_off", "tick_flat_10000_us", 25.0),
+    ("tick, scripted 1,000, events off",
+     "tick/scripted_1000_events_off", "tick_scripted_1000_us", 10.0),
+    ("tick, scripted 1,000, events on",
+     "tick/scripted_1000_events_on", "tick_scripted_1000_us", None),
+]
+# Custom (trait-object) leaves against built-in ones, both ours, events on.
+CUSTOM = ("tick, custom leaves / built-in (ours)",
+          "tick/flat_10000_custom_leaves_events_on",
+          "tick/flat_10000_AlwaysSuccess_events_on", 1.5)
+SLACK = 0.2
+
+
+def median_us(root, bench):
+    path = os.path.join(root, bench, "new", "estimates.json")
+    with open(path) as f:
+        return json.load(f)["median"]["point_estimate"] / 1e3
+
+
+def fmt_us(us):
+    return f"{us / 1e3:,.2f} ms" if us >= 1e3 else f"{us:,.1f} µs"
+
+
+def main():
+    anchor_path = sys.argv[1]
+    root = sys.argv[2] if len(sys.argv) > 2 else "target/criterion"
+    with open(anchor_path) as f:
+        anchor = json.load(f)
+    print(f"\nBT.CPP (behaviortreepy {anchor.get('behaviortreepy', '?')}) against moa-console,"
+          " one run; criterion medians, BT.CPP medians of CPU time")
+    head = f"{'row':<48} {'BT.CPP':>11} {'ours':>11} {'ratio':>8} {'target':>8}  verdict"
+    print(head)
+    print("-" * len(head))
+    failed = []
+    for name, bench, key, target in ROWS:
+        ours = median_us(root, bench)
+        theirs = anchor[key]
+        ratio = theirs / ours
+        if target is None:
+            verdict, tgt = "(no target)", "-"
+        else:
+            tgt = f">={target:g}x"
+            if ratio >= target:
+                verdict = "met"
+            elif ratio >= target * (1 - SLACK):
+                verdict = "NOT MET (within 20%)"
+            else:
+                verdict = "NOT MET, FAIL"
+                failed.append(name)
+        print(f"{name:<48} {fmt_us(theirs):>11} {fmt_us(ours):>11} {ratio:>7.1f}x {tgt:>8}  {verdict}")
+    name, custom, builtin, target = CUSTOM
+    c, b = median_us(root, custom), median_us(root, builtin)
+    ratio = c / b
+    if ratio <= target:
+        verdict = "met"
+    elif ratio <= target * (1 + SLACK):
+        verdict = "NOT MET (within 20%)"
+    else:
+        verdict = "NOT MET, FAIL"
+        failed.append(name)
+    print(f"{name:<48} {fmt_us(b):>11} {fmt_us(c):>11} {ratio:>7.2f}x {'<=' + format(target, 'g') + 'x':>8}  {verdict}")
+    if failed:
+        print(f"\n{len(failed)} row(s) more than 20% short of target: " + "; ".join(failed))
+        sys.exit(1)
+    print("\nevery row within 20% of its target")
+
+
+if __name__ == "__main__":
+    main()

@@ -244,7 +244,11 @@ fn two_strong_types_on_one_entry_are_refused_when_the_tree_is_created() {
   <Script code="m := v + 1"/>
 </Sequence>"#,
     ));
-    assert_eq!(t.ticks.len(), 2, "the second cycle, then the script, in tick 2");
+    assert_eq!(
+        t.ticks.len(),
+        2,
+        "the second cycle, then the script, in tick 2"
+    );
     let e = t.error.as_deref().unwrap_or_default();
     assert!(e.contains("Operation not permitted"), "{e}");
 }

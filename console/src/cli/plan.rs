@@ -41,9 +41,9 @@ pub struct PlanArgs {
 /// read leaves no session behind.
 pub(super) fn answers_file(answers: Option<&str>) -> Result<Option<FileOperator>> {
     match answers {
-        Some(path) if path != "-" => Ok(Some(
-            FileOperator::load(path).map_err(anyhow::Error::msg)?,
-        )),
+        Some(path) if path != "-" => {
+            Ok(Some(FileOperator::load(path).map_err(anyhow::Error::msg)?))
+        }
         _ => Ok(None),
     }
 }

@@ -22,8 +22,8 @@ mod watchdog;
 
 pub use bindings::{Bindings, ExecSettings, OnBudget};
 pub use events::{
-    ActionEnd, Continues, ExecEvent, InstanceState, LoopStats, NodeRow, ResumedAt, RunItem, Stamped,
-    VerdictKind,
+    ActionEnd, Continues, ExecEvent, InstanceState, LoopStats, NodeRow, ResumedAt, RunItem,
+    Stamped, VerdictKind,
 };
 pub use leaves::INFORM_STAFF;
 pub use observe::{Observer, RobotTap};

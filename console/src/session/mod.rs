@@ -29,11 +29,11 @@ pub use crate::llm::{CallView, InFlight};
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
+pub use kept::KeptOptions;
 pub use outcome::ExecOutcome;
 pub use runner::{
     ExecOptions, PlanOutcome, Runner, RunnerOptions, SessionError, SessionOutcome, Start, Stopper,
 };
-pub use kept::KeptOptions;
 pub use store::{default_path, AnswerRow, SessionRow, Store, StoreError};
 
 /// How session `id`'s first `run` ran, if the store kept it (a store older

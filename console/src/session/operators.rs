@@ -424,7 +424,11 @@ impl SessionOperator for StdinOperator {
 /// `{"resume": "continue" | "restart" | "leave"}`; also `{"continue": true}`
 /// and `{"restart": true | false}` (the reply before there was a choice).
 fn resume_choice(v: &serde_json::Value, run: &StoppedRun) -> Result<ResumeChoice, String> {
-    let choice = match (v["resume"].as_str(), v["continue"].as_bool(), v["restart"].as_bool()) {
+    let choice = match (
+        v["resume"].as_str(),
+        v["continue"].as_bool(),
+        v["restart"].as_bool(),
+    ) {
         (Some("continue"), None, None) | (None, Some(true), None) => ResumeChoice::Continue,
         (Some("restart"), None, None) | (None, None, Some(true)) => ResumeChoice::Restart,
         (Some("leave"), None, None) | (None, None, Some(false)) | (None, Some(false), None) => {

@@ -63,7 +63,9 @@ pub enum SessionOutcome {
     /// A run of the resumed session had not ended, and the operator (or an
     /// answers file with neither `continue` nor `restart`) left it; `summary`
     /// says what it had done.
-    NotRestarted { summary: String },
+    NotRestarted {
+        summary: String,
+    },
 }
 
 impl PlanOutcome {
@@ -138,10 +140,13 @@ mod tests {
         // No signal in this process: a stop is Ctrl-C's 130.
         assert_eq!(executed(eval, true).exit_code(), 130);
         assert_eq!(SessionOutcome::Declined.exit_code(), 5);
-        assert_eq!(SessionOutcome::NotRestarted {
+        assert_eq!(
+            SessionOutcome::NotRestarted {
                 summary: String::new()
             }
-            .exit_code(), 5);
+            .exit_code(),
+            5
+        );
         assert_eq!(SessionOutcome::AlreadyExecuted.exit_code(), 1);
         assert_eq!(
             SessionOutcome::Planned(PlanOutcome::NeedOperator {

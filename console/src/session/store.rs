@@ -421,8 +421,9 @@ impl Store {
         Ok(match last {
             Some((event, _)) if event == "RUN_STARTED" => true,
             // A run the operator stopped did not end either.
-            Some((_, json)) => serde_json::from_str::<serde_json::Value>(&json)
-                .is_ok_and(|v| v["stopped"] == true),
+            Some((_, json)) => {
+                serde_json::from_str::<serde_json::Value>(&json).is_ok_and(|v| v["stopped"] == true)
+            }
             None => false,
         })
     }

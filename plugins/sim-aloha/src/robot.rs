@@ -116,7 +116,9 @@ impl SimRobot {
             .as_ref()
             .map(|p| std::path::Path::new(setup.base_dir.as_str()).join(p));
         let kept = match &world_file {
-            Some(p) if p.exists() => Some(world::read_kept(p).map_err(PluginError::invalid_config)?),
+            Some(p) if p.exists() => {
+                Some(world::read_kept(p).map_err(PluginError::invalid_config)?)
+            }
             _ => None,
         };
         let from_file = kept.is_some();

@@ -104,8 +104,8 @@ pub fn remove(run: &str, name: &str, scene: &SharedScene) {
 
 /// The scene kept in `path` (by [`keep`]).
 pub fn read_kept(path: &std::path::Path) -> Result<Scene, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("world_file {}: {e}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("world_file {}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("world_file {}: {e}", path.display()))
 }
 

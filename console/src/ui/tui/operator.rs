@@ -137,7 +137,9 @@ impl SessionOperator for TuiOperator {
     fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String> {
         match self.ask(Request::Restart(run.clone()))? {
             Reply::Resume(c) => Ok(c),
-            other => Err(format!("expected continue, restart or leave, got {other:?}")),
+            other => Err(format!(
+                "expected continue, restart or leave, got {other:?}"
+            )),
         }
     }
 

@@ -86,7 +86,10 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Ctrl-W, Alt-Backspace", "delete the word before the cursor"),
     ("↑ ↓", "answers: choices or earlier answers; tree: select"),
     ("a r e A", "proxies: accept, reject, edit, accept all"),
-    ("y n · c r · t", "accept the tree; a stopped run: go on, restart"),
+    (
+        "y n · c r · t",
+        "accept the tree; a stopped run: go on, restart",
+    ),
     (
         "Enter, a",
         "the planned tree: keep it, or ask again with a note",

@@ -290,7 +290,10 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     w,
                 ))),
                 Some(why) => {
-                    lines.push(Line::from(fit(&format!("it cannot go on from the stop: {why}"), w)));
+                    lines.push(Line::from(fit(
+                        &format!("it cannot go on from the stop: {why}"),
+                        w,
+                    )));
                     lines.push(Line::from(fit(
                         "r run it again from the first step · n leave it",
                         w,

@@ -1,8 +1,10 @@
 //! The layout keeps its promises: each folder of `console/src` imports only the
 //! folders its `mod.rs` allows, and the central loops stay in stages (no
-//! function over 120 lines in the CLI, the dialogue, the models, execution,
-//! the estimate or the frontends, tests aside; the TUI's update under 600
-//! lines). Read from the sources as rustfmt writes them.
+//! function over 120 lines anywhere in `console/src`, tests aside; the TUI's
+//! update under 600 lines), the files at the top are leaves, no circle runs
+//! between modules or between the files of a folder, one file maps exit
+//! statuses, and docs/architecture.md's module map is the tree. Read from the
+//! sources as rustfmt writes them.
 
 use std::path::{Path, PathBuf};
 
@@ -286,39 +288,17 @@ fn functions(text: &str) -> Vec<(String, usize, usize)> {
     out
 }
 
-#[test]
-fn no_function_in_the_cli_the_dialogue_or_the_tui_update_is_over_120_lines() {
-    let mut long = Vec::new();
-    for at in [
-        "cli",
-        "dialogue",
-        "llm",
-        "exec",
-        "bt/estimate.rs",
-        "ui/tui/update.rs",
-    ] {
-        for file in rust_files(&src().join(at)) {
-            let text = std::fs::read_to_string(&file).unwrap();
-            for (name, line, len) in functions(&text) {
-                if len > 120 {
-                    long.push(format!(
-                        "{}:{line}: fn {name} is {len} lines",
-                        file.display()
-                    ));
-                }
-            }
-        }
-    }
-    assert!(long.is_empty(), "{}", long.join("\n"));
-}
-
 /// Test code aside: a file of tests, or a file's `#[cfg(test)] mod … {` to its end.
 fn without_tests(file: &Path, text: &str) -> String {
     let name = file
         .file_name()
         .and_then(|n| n.to_str())
         .unwrap_or_default();
-    if name == "tests.rs" || name.ends_with("_tests.rs") {
+    let in_tests = file
+        .parent()
+        .and_then(|d| d.file_name())
+        .is_some_and(|d| d == "tests");
+    if name == "tests.rs" || name.ends_with("_tests.rs") || in_tests {
         return String::new();
     }
     let lines: Vec<&str> = text.lines().collect();
@@ -333,10 +313,12 @@ fn without_tests(file: &Path, text: &str) -> String {
     lines[..end].join("\n")
 }
 
+/// Every function of `console/src` is at most 120 lines, tests aside: the
+/// long loops are in stages.
 #[test]
-fn no_function_in_the_frontends_is_over_120_lines() {
+fn no_function_in_console_src_is_over_120_lines() {
     let mut long = Vec::new();
-    for file in rust_files(&src().join("ui")) {
+    for file in rust_files(&src()) {
         let text = std::fs::read_to_string(&file).unwrap();
         for (name, line, len) in functions(&without_tests(&file, &text)) {
             if len > 120 {

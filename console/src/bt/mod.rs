@@ -4,6 +4,8 @@
 //!
 //! May import: `input` (file limits), `text` (a leaf). Never: anything else of the crate.
 
+pub mod blackboard;
+pub mod classify;
 pub mod diagnostics;
 pub mod dry_run;
 pub mod engine;

@@ -12,6 +12,24 @@ pub struct Attr {
     pub span: Span,
 }
 
+impl Attr {
+    /// Where byte `offset` of the value is in the file: the value starts after
+    /// `key="`; a newline inside the value moves to the next line.
+    pub fn span_at(&self, offset: usize) -> Span {
+        let before = &self.value[..offset.min(self.value.len())];
+        match before.rfind('\n') {
+            Some(nl) => Span::new(
+                self.span.line + before.matches('\n').count() as u32,
+                (before.len() - nl) as u32,
+            ),
+            None => Span::new(
+                self.span.line,
+                self.span.col + self.key.len() as u32 + 2 + before.chars().count() as u32,
+            ),
+        }
+    }
+}
+
 /// The five explicit tags; `<Action ID="X"/>` selects the node by `ID` only.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum ExplicitTag {

@@ -2,10 +2,11 @@
 //! on a [`Document`] before anything runs. Every finding names file:line:column;
 //! all findings of a file are reported, not just the first.
 
+use super::classify::{classify, NodeClass};
 use super::diagnostics::{did_you_mean, Diagnostic};
 use super::known_leaves::KnownLeaves;
 use super::model::{Document, ExplicitTag, Node, NodeForm, TreeDef};
-use super::schema::{self, Category, NodeClass, SCRIPT_ATTRS};
+use super::schema::{self, Category, SCRIPT_ATTRS};
 use super::Span;
 use std::collections::{BTreeMap, HashMap, HashSet};
 
@@ -206,7 +207,7 @@ impl<'a> Validator<'a> {
     fn port_entry_types(&mut self) {
         let doc = self.doc;
         let Some(main) = doc.main_tree() else { return };
-        let mut bb = crate::bt::engine::blackboard::Blackboard::new();
+        let mut bb = crate::bt::blackboard::Blackboard::new();
         let file = main.file.as_deref().unwrap_or(&doc.file);
         for root in &main.children {
             if let Err(d) = self.entry_types_in(root, &mut bb, 0, file) {
@@ -219,12 +220,12 @@ impl<'a> Validator<'a> {
     fn entry_types_in(
         &self,
         node: &'a Node,
-        bb: &mut crate::bt::engine::blackboard::Blackboard,
+        bb: &mut crate::bt::blackboard::Blackboard,
         scope: usize,
         file: &'a str,
     ) -> Result<(), Diagnostic> {
-        use crate::bt::engine::blackboard::{declare_port_entries, subtree_scope};
-        let class = schema::classify(self.doc, node, self.opts.known_leaves);
+        use crate::bt::blackboard::{declare_port_entries, subtree_scope};
+        let class = classify(self.doc, node, self.opts.known_leaves);
         declare_port_entries(bb, node, &class, scope)
             .map_err(|(span, msg)| Diagnostic::error(file, span, msg))?;
         if let NodeClass::SubTree = class {
@@ -356,7 +357,7 @@ impl<'a> Validator<'a> {
 
     fn node(&mut self, node: &'a Node) {
         self.summary.nodes += 1;
-        let class = schema::classify(self.doc, node, self.opts.known_leaves);
+        let class = classify(self.doc, node, self.opts.known_leaves);
         if node.form != NodeForm::Compact && node.id.is_empty() {
             self.error(node.span, format!("<{}> needs an ID attribute", node.tag()));
         } else {
@@ -431,7 +432,7 @@ impl<'a> Validator<'a> {
             }
         };
         if let Some(e) = result {
-            let span = crate::bt::engine::script_span(a, e.offset);
+            let span = a.span_at(e.offset);
             self.error(span, format!("{}: {}", a.key, e.message));
         }
     }

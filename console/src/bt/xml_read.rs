@@ -277,6 +277,44 @@ impl<'t> Parser<'t> {
         Ok(attrs)
     }
 
+    /// A port of a `<TreeNodesModel>` entry (`entry` its ID).
+    fn port_frame(
+        &self,
+        entry: &str,
+        name: &str,
+        attrs: &[Attr],
+        span: Span,
+    ) -> Result<Frame, ReadError> {
+        let direction = match name {
+            "input_port" => PortDirection::Input,
+            "output_port" => PortDirection::Output,
+            // Groot 1's name for an in/out port, still in Nav2's model file;
+            // BT.CPP skips elements it does not read here.
+            "inout_port" | "bidirectional_port" => PortDirection::InOut,
+            other => {
+                return Err(self.err(
+                    span,
+                    format!(
+                        "unexpected element <{other}> in the model of {} (expected input_port, output_port or inout_port)",
+                        entry
+                    ),
+                ))
+            }
+        };
+        let get = |k: &str| attrs.iter().find(|a| a.key == k).map(|a| a.value.clone());
+        let Some(port_name) = get("name") else {
+            return Err(self.err(span, format!("<{name}> of {} has no name", entry)));
+        };
+        Ok(Frame::Port(PortModel {
+            direction,
+            name: port_name,
+            type_name: get("type"),
+            default: get("default"),
+            description: String::new(),
+            span,
+        }))
+    }
+
     fn open(&mut self, e: &BytesStart<'_>, start: usize, end: usize) -> Result<(), ReadError> {
         let span = self.index.span(start);
         if self.stack.len() >= MAX_DEPTH {
@@ -361,36 +399,7 @@ impl<'t> Parser<'t> {
                 };
                 Frame::Entry(ModelEntry { kind, id, ports: Vec::new(), attrs, span })
             }
-            Some(Frame::Entry(entry)) => {
-                let direction = match name {
-                    "input_port" => PortDirection::Input,
-                    "output_port" => PortDirection::Output,
-                    // Groot 1's name for an in/out port, still in Nav2's model file;
-                    // BT.CPP skips elements it does not read here.
-                    "inout_port" | "bidirectional_port" => PortDirection::InOut,
-                    other => {
-                        return Err(self.err(
-                            span,
-                            format!(
-                                "unexpected element <{other}> in the model of {} (expected input_port, output_port or inout_port)",
-                                entry.id
-                            ),
-                        ))
-                    }
-                };
-                let get = |k: &str| attrs.iter().find(|a| a.key == k).map(|a| a.value.clone());
-                let Some(port_name) = get("name") else {
-                    return Err(self.err(span, format!("<{name}> of {} has no name", entry.id)));
-                };
-                Frame::Port(PortModel {
-                    direction,
-                    name: port_name,
-                    type_name: get("type"),
-                    default: get("default"),
-                    description: String::new(),
-                    span,
-                })
-            }
+            Some(Frame::Entry(entry)) => self.port_frame(&entry.id, name, &attrs, span)?,
             Some(f @ (Frame::Port(_) | Frame::Include(_))) => {
                 return Err(self.err(span, format!("unexpected element <{name}> inside <{}>", f.tag())));
             }

@@ -8,9 +8,10 @@
 //! `Delay(1000)`, `Timeout(500)`. `LabelMode::IdOnly` drops the kind prefix and the
 //! parameters, so only the node IDs are compared.
 
+use crate::bt::classify::{classify, NodeClass};
 use crate::bt::known_leaves::KnownLeaves;
 use crate::bt::model::{Document, ExplicitTag, Node, NodeForm};
-use crate::bt::schema::{self, Category, LeafKind, NodeClass};
+use crate::bt::schema::{Category, LeafKind};
 use crate::bt::validate;
 use crate::bt::Span;
 
@@ -180,7 +181,7 @@ fn add(
         .iter()
         .map(|c| add(doc, known, mode, c, t))
         .collect();
-    let (kind, id, param) = match schema::classify(doc, node, known) {
+    let (kind, id, param) = match classify(doc, node, known) {
         NodeClass::Builtin(b) => {
             let param = match b.name {
                 "Repeat" => node.attr_value("num_cycles"),

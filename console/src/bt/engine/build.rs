@@ -6,10 +6,11 @@ use super::clock::{Clock, SystemClock};
 use super::leaf::{LeafFactory, LeafSpec};
 use super::scripted::{LoopKind, LoopQueue, LoopRt};
 use super::{Category, Conditions, NodeInfo, NodeRt, Param, State, Status, Tag, Tree, NO_SCRIPT};
+use crate::bt::classify::{classify, NodeClass};
 use crate::bt::diagnostics::Diagnostic;
 use crate::bt::known_leaves::KnownLeaves;
 use crate::bt::model::{Document, Node};
-use crate::bt::schema::{self, blackboard_key, LeafKind, NodeClass};
+use crate::bt::schema::{self, blackboard_key, LeafKind};
 use crate::bt::script::Script;
 use crate::bt::validate::{self, Report};
 use crate::bt::Span;
@@ -140,7 +141,7 @@ impl<'d> Builder<'d, '_> {
         let i = self.tree.nodes.len() as u32;
         let uid = i + 1;
         let name = node.attr_value("name");
-        let class = schema::classify(self.doc, node, self.known);
+        let class = classify(self.doc, node, self.known);
         let ports: Vec<(String, String)> = node
             .attrs
             .iter()
@@ -178,34 +179,8 @@ impl<'d> Builder<'d, '_> {
                 )
             }
             NodeClass::Leaf { kind, .. } => {
-                let leaf_ports: Vec<(String, String)> = ports
-                    .iter()
-                    .filter(|(k, _)| !schema::SCRIPT_ATTRS.contains(&k.as_str()))
-                    .cloned()
-                    .collect();
-                let spec = LeafSpec {
-                    uid,
-                    id: &node.id,
-                    name,
-                    kind,
-                    ports: &leaf_ports,
-                    span: node.span,
-                };
-                let leaf = self.factory.create(&spec).map_err(|e| BuildError::Leaf {
-                    file: self.doc.file.clone(),
-                    span: node.span,
-                    id: node.id.clone(),
-                    message: e.0,
-                })?;
-                let slot = self.tree.leaves.len() as u32;
-                self.tree.leaves.push(leaf);
-                let condition = kind == LeafKind::Condition;
-                let category = if condition {
-                    Category::Condition
-                } else {
-                    Category::Action
-                };
-                (Tag::Leaf { slot, condition }, category, Vec::new())
+                let (tag, category) = self.leaf(node, uid, name, kind, &ports)?;
+                (tag, category, Vec::new())
             }
         };
         let cond = self.conditions(node)?;
@@ -252,6 +227,46 @@ impl<'d> Builder<'d, '_> {
         Ok(i)
     }
 
+    /// A leaf the factory creates: its slot among the tree's leaves, action or
+    /// condition.
+    fn leaf(
+        &mut self,
+        node: &'d Node,
+        uid: u32,
+        name: Option<&str>,
+        kind: LeafKind,
+        ports: &[(String, String)],
+    ) -> Result<(Tag, Category), BuildError> {
+        let leaf_ports: Vec<(String, String)> = ports
+            .iter()
+            .filter(|(k, _)| !schema::SCRIPT_ATTRS.contains(&k.as_str()))
+            .cloned()
+            .collect();
+        let spec = LeafSpec {
+            uid,
+            id: &node.id,
+            name,
+            kind,
+            ports: &leaf_ports,
+            span: node.span,
+        };
+        let leaf = self.factory.create(&spec).map_err(|e| BuildError::Leaf {
+            file: self.doc.file.clone(),
+            span: node.span,
+            id: node.id.clone(),
+            message: e.0,
+        })?;
+        let slot = self.tree.leaves.len() as u32;
+        self.tree.leaves.push(leaf);
+        let condition = kind == LeafKind::Condition;
+        let category = if condition {
+            Category::Condition
+        } else {
+            Category::Action
+        };
+        Ok((Tag::Leaf { slot, condition }, category))
+    }
+
     /// BT.CPP creates an empty entry for every `{key}` port when it builds a node,
     /// typed as the port is (see [`declare_port_entries`]); the validator refused
     /// two strong types on one entry already.
@@ -271,7 +286,7 @@ impl<'d> Builder<'d, '_> {
         }
         let script = Script::parse(&attr.value).map_err(|e| BuildError::Script {
             file: self.doc.file.clone(),
-            span: script_span(attr, e.offset),
+            span: attr.span_at(e.offset),
             message: format!("{}: {}", attr.key, e.message),
         })?;
         self.tree.scripts.push(script);
@@ -539,21 +554,5 @@ impl<'d> Builder<'d, '_> {
             // The validator refuses unsupported built-ins before we get here.
             _ => return None,
         })
-    }
-}
-
-/// Where byte `offset` of an attribute's value is in the file: the value starts
-/// after `key="`; a newline inside the value moves to the next line.
-pub fn script_span(attr: &crate::bt::Attr, offset: usize) -> Span {
-    let before = &attr.value[..offset.min(attr.value.len())];
-    match before.rfind('\n') {
-        Some(nl) => Span::new(
-            attr.span.line + before.matches('\n').count() as u32,
-            (before.len() - nl) as u32,
-        ),
-        None => Span::new(
-            attr.span.line,
-            attr.span.col + attr.key.len() as u32 + 2 + before.chars().count() as u32,
-        ),
     }
 }

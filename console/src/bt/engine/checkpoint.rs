@@ -309,6 +309,22 @@ impl Tree {
         cp: &Checkpoint,
         done: &[(u32, Status)],
     ) -> Result<Vec<u32>, RestoreError> {
+        self.check_restorable(cp, done)?;
+        let restarted = self.restore_states(cp, done);
+        self.restore_queues_and_entries(cp);
+        if self.recording {
+            self.queue_restored_events();
+        }
+        Ok(restarted)
+    }
+
+    /// The checkpoint fits this tree (its nodes, completion flags, loops and
+    /// scopes), checked whole before anything changes.
+    fn check_restorable(
+        &self,
+        cp: &Checkpoint,
+        done: &[(u32, Status)],
+    ) -> Result<(), RestoreError> {
         let (ours, our_shape) = (self.nodes.len() as u32, self.shape());
         if cp.nodes != ours || cp.shape != our_shape {
             return Err(RestoreError::OtherTree {
@@ -354,6 +370,13 @@ impl Tree {
             return Err(RestoreError::NoScope(e.scope));
         }
         self.restored_size_fits(cp)?;
+        Ok(())
+    }
+
+    /// Every node's status and run state as checkpointed; a RUNNING action
+    /// restarts at its next tick unless it ended since (`done`). The uids of
+    /// the restarted ones.
+    fn restore_states(&mut self, cp: &Checkpoint, done: &[(u32, Status)]) -> Vec<u32> {
         let mut restarted = Vec::new();
         for s in &cp.states {
             let i = s.uid as usize - 1;
@@ -384,6 +407,11 @@ impl Tree {
         for &c in &cp.completed {
             self.completed[c as usize] = true;
         }
+        restarted
+    }
+
+    /// The loops' queues and the blackboard as checkpointed.
+    fn restore_queues_and_entries(&mut self, cp: &Checkpoint) {
         for (uid, items) in &cp.loops {
             if let Tag::Loop { slot } = self.nodes[*uid as usize - 1].tag {
                 if let Some(l) = self.loops.get_mut(slot as usize) {
@@ -429,26 +457,27 @@ impl Tree {
                 }
             }
         }
-        if self.recording {
-            for (i, n) in self.nodes.iter().enumerate() {
-                if n.status != Status::Idle {
-                    self.events.push(Event::Transition {
-                        uid: i as u32 + 1,
-                        from: Status::Idle,
-                        to: n.status,
-                    });
-                }
+    }
+
+    /// The restored statuses and counters queued as events (from IDLE).
+    fn queue_restored_events(&mut self) {
+        for (i, n) in self.nodes.iter().enumerate() {
+            if n.status != Status::Idle {
+                self.events.push(Event::Transition {
+                    uid: i as u32 + 1,
+                    from: Status::Idle,
+                    to: n.status,
+                });
             }
-            for i in 0..self.nodes.len() {
-                let uid = i as u32 + 1;
-                if self.states[i].count != 0 {
-                    if let Some(counter) = self.counter(uid) {
-                        self.events.push(Event::Counter { uid, counter });
-                    }
+        }
+        for i in 0..self.nodes.len() {
+            let uid = i as u32 + 1;
+            if self.states[i].count != 0 {
+                if let Some(counter) = self.counter(uid) {
+                    self.events.push(Event::Counter { uid, counter });
                 }
             }
         }
-        Ok(restarted)
     }
 
     /// Whether `e` starts or ends a step: an action leaf served by a plugin

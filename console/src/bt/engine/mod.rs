@@ -5,7 +5,7 @@
 //! recursive walk with no allocation. Every status change, leaf call, halt and
 //! retry/repeat counter change is pushed to an event buffer the caller drains.
 
-pub mod blackboard;
+pub use crate::bt::blackboard;
 mod build;
 mod checkpoint;
 pub mod clock;
@@ -15,7 +15,7 @@ mod nodes;
 mod resume;
 mod scripted;
 
-pub use build::{build_tree, script_span, BuildError, BuildOptions};
+pub use build::{build_tree, BuildError, BuildOptions};
 pub use checkpoint::{Checkpoint, NodeState, RestoreError, Stored, StoredEntry};
 pub use clock::{Clock, ManualClock, SystemClock};
 pub use hooks::{HookKind, HookNote, HookPosition, HookVerdict, TickHooks};

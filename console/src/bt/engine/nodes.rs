@@ -3,7 +3,7 @@
 //! the comments name the behaviour where it is easy to get wrong.
 
 use super::leaf::LeafCtx;
-use super::{CounterKind, Event, Fault, Status, Tag, Tree};
+use super::{CounterKind, Event, Fault, Param, Status, Tag, Tree};
 use std::time::Duration;
 
 type R = Result<Status, Fault>;
@@ -114,82 +114,20 @@ impl Tree {
                 "num_attempts",
                 CounterKind::Retry,
             ),
-            Tag::KeepRunningUntilFailure => {
-                self.set_status(i, Status::Running);
-                let c = self.child(i, 0);
-                match self.exec(c)? {
-                    Status::Failure => {
-                        self.reset_child_at(i, 0);
-                        Ok(Status::Failure)
-                    }
-                    Status::Success => {
-                        self.reset_child_at(i, 0);
-                        Ok(Status::Running)
-                    }
-                    _ => Ok(Status::Running),
-                }
-            }
-            Tag::RunOnce { then_skip } => {
-                let skip = self.bool_param(i, then_skip, "then_skip")?;
-                let st = self.states[i];
-                if st.done {
-                    return Ok(if skip { Status::Skipped } else { st.returned });
-                }
-                self.set_status(i, Status::Running);
-                let c = self.child(i, 0);
-                let s = self.exec(c)?;
-                if s.is_completed() {
-                    self.states[i].done = true;
-                    self.states[i].returned = s;
-                    self.reset_child_at(i, 0);
-                }
-                Ok(s)
-            }
+            Tag::KeepRunningUntilFailure => self.keep_running_until_failure(i),
+            Tag::RunOnce { then_skip } => self.run_once(i, then_skip),
             Tag::Delay { msec } => self.delay(i, msec),
             Tag::Timeout { msec } => self.timeout(i, msec),
-            Tag::SubTree => {
-                if self.nodes[i].status == Status::Idle {
-                    self.set_status(i, Status::Running);
-                }
-                let c = self.child(i, 0);
-                let s = self.exec(c)?;
-                if s.is_completed() {
-                    self.reset_child_at(i, 0);
-                }
-                Ok(s)
-            }
+            Tag::SubTree => self.subtree(i),
             // SyncActionNodes: no RUNNING in between.
             Tag::AlwaysSuccess => Ok(Status::Success),
             Tag::AlwaysFailure => Ok(Status::Failure),
             Tag::Sleep { msec } => self.sleep(i, msec),
             Tag::Leaf { slot, condition } => self.leaf(i, slot as usize, condition),
-            Tag::Script { code } => {
-                if code != super::NO_SCRIPT {
-                    self.run_script(i, code)?;
-                }
-                Ok(Status::Success)
-            }
-            Tag::ScriptCondition { code } => {
-                if code == super::NO_SCRIPT {
-                    return Err(self.err(i, "ScriptCondition has an empty code"));
-                }
-                Ok(if self.test_script(i, code)? {
-                    Status::Success
-                } else {
-                    Status::Failure
-                })
-            }
+            Tag::Script { code } => self.script(i, code),
+            Tag::ScriptCondition { code } => self.script_condition(i, code),
             Tag::SetBlackboard { value, key } => self.set_blackboard(i, value, key),
-            Tag::UnsetBlackboard { key } => {
-                let key = self
-                    .str_param(i, key)
-                    .ok_or_else(|| self.err(i, "missing input port [key]"))?
-                    .into_owned();
-                let scope = self.nodes[i].scope as usize;
-                self.blackboard.unset(scope, &key);
-                self.collect_writes(i);
-                Ok(Status::Success)
-            }
+            Tag::UnsetBlackboard { key } => self.unset_blackboard(i, key),
             Tag::Precondition { code, otherwise } => self.precondition(i, code, otherwise),
             Tag::WasEntryUpdated { entry } => Ok(if self.entry_updated(i, entry) {
                 Status::Success
@@ -198,16 +136,102 @@ impl Tree {
             }),
             Tag::Loop { slot } => self.loop_node(i, slot as usize),
             Tag::TryCatch { .. } => self.try_catch(i),
-            Tag::EntryUpdated { entry, if_not } => {
-                let c = self.child(i, 0);
-                if !self.states[i].flag && !self.entry_updated(i, entry) {
-                    return Ok(if_not);
-                }
-                let s = self.exec(c)?;
-                self.states[i].flag = s == Status::Running;
-                Ok(s)
-            }
+            Tag::EntryUpdated { entry, if_not } => self.entry_updated_gate(i, entry, if_not),
         }
+    }
+
+    /// KeepRunningUntilFailure: RUNNING while the child succeeds.
+    #[inline]
+    fn keep_running_until_failure(&mut self, i: usize) -> R {
+        self.set_status(i, Status::Running);
+        let c = self.child(i, 0);
+        match self.exec(c)? {
+            Status::Failure => {
+                self.reset_child_at(i, 0);
+                Ok(Status::Failure)
+            }
+            Status::Success => {
+                self.reset_child_at(i, 0);
+                Ok(Status::Running)
+            }
+            _ => Ok(Status::Running),
+        }
+    }
+
+    /// RunOnce: the child until it completes, then SKIPPED (or its status again).
+    #[inline]
+    fn run_once(&mut self, i: usize, then_skip: Param<bool>) -> R {
+        let skip = self.bool_param(i, then_skip, "then_skip")?;
+        let st = self.states[i];
+        if st.done {
+            return Ok(if skip { Status::Skipped } else { st.returned });
+        }
+        self.set_status(i, Status::Running);
+        let c = self.child(i, 0);
+        let s = self.exec(c)?;
+        if s.is_completed() {
+            self.states[i].done = true;
+            self.states[i].returned = s;
+            self.reset_child_at(i, 0);
+        }
+        Ok(s)
+    }
+
+    #[inline]
+    fn subtree(&mut self, i: usize) -> R {
+        if self.nodes[i].status == Status::Idle {
+            self.set_status(i, Status::Running);
+        }
+        let c = self.child(i, 0);
+        let s = self.exec(c)?;
+        if s.is_completed() {
+            self.reset_child_at(i, 0);
+        }
+        Ok(s)
+    }
+
+    #[inline]
+    fn script(&mut self, i: usize, code: u32) -> R {
+        if code != super::NO_SCRIPT {
+            self.run_script(i, code)?;
+        }
+        Ok(Status::Success)
+    }
+
+    #[inline]
+    fn script_condition(&mut self, i: usize, code: u32) -> R {
+        if code == super::NO_SCRIPT {
+            return Err(self.err(i, "ScriptCondition has an empty code"));
+        }
+        Ok(if self.test_script(i, code)? {
+            Status::Success
+        } else {
+            Status::Failure
+        })
+    }
+
+    #[inline]
+    fn unset_blackboard(&mut self, i: usize, key: Param<u32>) -> R {
+        let key = self
+            .str_param(i, key)
+            .ok_or_else(|| self.err(i, "missing input port [key]"))?
+            .into_owned();
+        let scope = self.nodes[i].scope as usize;
+        self.blackboard.unset(scope, &key);
+        self.collect_writes(i);
+        Ok(Status::Success)
+    }
+
+    /// SkipUnlessUpdated and WaitValueUpdate: the child once the entry changed.
+    #[inline]
+    fn entry_updated_gate(&mut self, i: usize, entry: u32, if_not: Status) -> R {
+        let c = self.child(i, 0);
+        if !self.states[i].flag && !self.entry_updated(i, entry) {
+            return Ok(if_not);
+        }
+        let s = self.exec(c)?;
+        self.states[i].flag = s == Status::Running;
+        Ok(s)
     }
 
     /// Sequence, SequenceWithMemory, AsyncSequence (`advance_on` SUCCESS) and

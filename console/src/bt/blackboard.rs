@@ -564,13 +564,13 @@ impl Blackboard {
 pub(crate) fn declare_port_entries(
     bb: &mut Blackboard,
     node: &Node,
-    class: &crate::bt::schema::NodeClass,
+    class: &crate::bt::classify::NodeClass,
     scope: usize,
 ) -> Result<(), (crate::bt::Span, String)> {
     let builtin = match class {
-        crate::bt::schema::NodeClass::SubTree => return Ok(()),
-        crate::bt::schema::NodeClass::Builtin(b) => Some(b.name),
-        crate::bt::schema::NodeClass::Leaf { .. } => None,
+        crate::bt::classify::NodeClass::SubTree => return Ok(()),
+        crate::bt::classify::NodeClass::Builtin(b) => Some(b.name),
+        crate::bt::classify::NodeClass::Leaf { .. } => None,
     };
     for a in &node.attrs {
         if crate::bt::schema::RESERVED.contains(&a.key.as_str())

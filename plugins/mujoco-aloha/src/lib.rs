@@ -4,7 +4,7 @@
 //! order (grippers normalised 0 closed … 1 open), 50 Hz, the joint bounds of
 //! the model, rendered cameras, gym-aloha's reward in the scene.
 
-mod cameras;
+pub mod cameras;
 pub mod checker;
 pub mod kinematics;
 mod numpy_rng;

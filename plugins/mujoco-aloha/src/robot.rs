@@ -3,7 +3,7 @@
 //! `observe` reads the joints and the objects and renders the configured
 //! cameras; `safe_stop` holds the arms where they are.
 
-use crate::cameras::Cameras;
+use crate::cameras::{Cameras, Quality};
 use crate::rig::{Options, Rig, Task, DOF, DT};
 use crate::tabletop::{self, Fingertips, Scene};
 use moa_plugin_api::abi_stable::std_types::{RString, RVec};
@@ -54,6 +54,13 @@ struct Config {
     /// Every camera's [width, height] (gym-aloha's 640×480 by default).
     #[serde(default = "default_resolution")]
     resolution: (u32, u32),
+    /// What the frames are drawn with (cameras::Quality): `shadows`,
+    /// `reflections`, `skybox` (each default true, as gym-aloha draws them),
+    /// `samples` a pixel (default the MJCF's 4) and `shadow_size` (default
+    /// the MJCF's 4096); off, they cost less on software GL and change the
+    /// picture (not the camera's pose or size).
+    #[serde(default)]
+    render: Quality,
     /// Every command and safe stop the robot receives, appended here as JSON
     /// lines (relative to the session config's folder), and the scene (the
     /// objects' poses, the reward) when the reward changes and every
@@ -138,6 +145,15 @@ impl MujocoRobot {
             return Err(invalid(
                 inst,
                 format!("resolution = [{w}, {h}]: give 16 to 4096 pixels each way"),
+            ));
+        }
+        if let Some(n) = c.render.samples.filter(|n| *n > 16) {
+            return Err(invalid(inst, format!("render.samples = {n}: give 0 to 16")));
+        }
+        if let Some(n) = c.render.shadow_size.filter(|n| !(64..=8192).contains(n)) {
+            return Err(invalid(
+                inst,
+                format!("render.shadow_size = {n}: give 64 to 8192 pixels"),
             ));
         }
         if !(1..=1_000_000).contains(&c.scene_every) {
@@ -273,7 +289,7 @@ impl MujocoRobot {
         let cameras = if c.cameras.is_empty() {
             None
         } else {
-            match Cameras::start(rig.model(), &c.cameras, c.resolution) {
+            match Cameras::start_with(rig.model(), &c.cameras, c.resolution, c.render) {
                 Ok(cams) => Some(cams),
                 Err(why) => {
                     let line = format!(
@@ -290,7 +306,7 @@ impl MujocoRobot {
         };
         let bounds = joint_bounds(&rig);
         host.info(&format!(
-            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}",
+            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}{}",
             task.name(),
             mujoco_rs::mujoco_version(),
             rig.substeps(),
@@ -298,6 +314,10 @@ impl MujocoRobot {
             match &cameras {
                 Some(c) => format!("{} at {}×{}", c.names().join(", "), w, h),
                 None => "none".into(),
+            },
+            match &cameras {
+                Some(c) => format!(" ({})", c.gl()),
+                None => String::new(),
             }
         ));
         let mut robot = MujocoRobot {

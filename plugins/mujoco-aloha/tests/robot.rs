@@ -6,8 +6,10 @@
 
 use moa_plugin_api::testing::{FakeHost, Harness};
 use moa_plugin_api::{ErrorKind, Robot, Setup};
+use moa_plugin_mujoco_aloha::cameras::{Cameras, Phases, Quality};
 use moa_plugin_mujoco_aloha::rig::{self, normalize_gripper, Task, START_ARM_POSE};
 use moa_plugin_mujoco_aloha::MujocoRobot;
+use moa_plugin_mujoco_aloha::RIG_CAMERAS;
 use std::time::Instant;
 
 fn setup(config: &str) -> Setup {
@@ -421,6 +423,296 @@ fn the_grippers_map_as_gym_aloha_maps_them() {
 
 /// `cargo test -p moa-plugin-mujoco-aloha --test robot -- --ignored --nocapture`:
 /// the time of an observe with camera `top` and of a command (one period).
+/// The plugin's own offscreen renderer (a buffer of the frame's size, its
+/// phases timed) draws at gym-aloha's quality what mujoco-rs's renderer drew
+/// before (a buffer of the MJCF's 640×480 or more), to the byte, at a size
+/// smaller than the MJCF's buffer; a state seen again is not drawn again.
+#[test]
+fn its_frames_are_mujoco_rs_renderers_frames_to_the_byte() {
+    if std::env::var_os("MOA_NO_GL_CHILD").is_some() {
+        return;
+    }
+    use mujoco_rs::prelude::{MjData, MjvCamera};
+    use mujoco_rs::renderer::MjRenderer;
+    let assets = moa_plugin_mujoco_aloha::default_assets();
+    let mut rig = rig::Rig::load(&assets, Task::TransferCube, 0).unwrap();
+    for _ in 0..5 {
+        rig.step().unwrap();
+    }
+    let size = (224, 160);
+    let names = ["top".to_string(), "left_wrist".to_string()];
+    let Ok(cams) = Cameras::start(rig.model(), &names, size) else {
+        eprintln!("no OpenGL here: nothing to compare");
+        return;
+    };
+    let ours = cams.render(rig.snapshot()).unwrap();
+    assert!(!ours.reused);
+    let again = cams.render(rig.snapshot()).unwrap();
+    assert!(again.reused);
+    assert_eq!(again.rgb, ours.rgb);
+    let model = rig.model().clone();
+    let mut data = MjData::new(&model);
+    let s = rig.snapshot();
+    data.qpos_mut().copy_from_slice(&s.qpos);
+    data.qvel_mut().copy_from_slice(&s.qvel);
+    data.forward();
+    let mut r = MjRenderer::builder()
+        .width(size.0)
+        .height(size.1)
+        .build(&model)
+        .unwrap();
+    for (name, rgb) in names.iter().zip(&ours.rgb) {
+        let id = model
+            .name_to_id(mujoco_rs::mujoco_c::mjtObj::mjOBJ_CAMERA, name)
+            .unwrap();
+        r.set_camera(MjvCamera::new_fixed(id));
+        r.sync_data(&mut data).unwrap();
+        r.render().unwrap();
+        let theirs = r.rgb_flat().unwrap();
+        let differing = theirs.iter().zip(rgb).filter(|(a, b)| a != b).count();
+        assert_eq!(differing, 0, "camera {name}: {differing} bytes differ");
+    }
+    rig.step().unwrap();
+    assert!(!cams.render(rig.snapshot()).unwrap().reused);
+}
+
+/// The machine's load, to print beside every timing.
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into())
+}
+
+fn ms(d: std::time::Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// Frames of `names` at `size` drawn the way the plugin drew them before
+/// (mujoco-rs's MjRenderer: mjv_updateScene, then mjr_render, mjr_readPixels
+/// and the flip in one call, then a copy out), `n` states: the mean ms of
+/// (update, render + read + flip, copy) per camera.
+fn mjrenderer_frames(
+    rig: &mut rig::Rig,
+    name: &str,
+    size: (u32, u32),
+    n: usize,
+) -> (f64, f64, f64) {
+    use mujoco_rs::prelude::{MjData, MjvCamera};
+    use mujoco_rs::renderer::MjRenderer;
+    let mut model = rig.model().clone();
+    {
+        let g = &mut model.vis_mut().global;
+        g.offwidth = g.offwidth.max(size.0 as i32);
+        g.offheight = g.offheight.max(size.1 as i32);
+    }
+    let id = model
+        .name_to_id(mujoco_rs::mujoco_c::mjtObj::mjOBJ_CAMERA, name)
+        .unwrap();
+    let mut data = MjData::new(&model);
+    let mut r = MjRenderer::builder()
+        .width(size.0)
+        .height(size.1)
+        .build(&model)
+        .unwrap();
+    let mut sums = (0.0, 0.0, 0.0);
+    for i in 0..n + 1 {
+        rig.step().unwrap();
+        let s = rig.snapshot();
+        data.qpos_mut().copy_from_slice(&s.qpos);
+        data.qvel_mut().copy_from_slice(&s.qvel);
+        data.forward();
+        let t0 = Instant::now();
+        r.set_camera(MjvCamera::new_fixed(id));
+        r.sync_data(&mut data).unwrap();
+        let t1 = Instant::now();
+        r.render().unwrap();
+        let t2 = Instant::now();
+        let rgb = r.rgb_flat().unwrap().to_vec();
+        let t3 = Instant::now();
+        std::hint::black_box(rgb);
+        if i > 0 {
+            sums.0 += ms(t1 - t0);
+            sums.1 += ms(t2 - t1);
+            sums.2 += ms(t3 - t2);
+        }
+    }
+    let n = n as f64;
+    (sums.0 / n, sums.1 / n, sums.2 / n)
+}
+
+/// The plugin's cameras (`quality`), one camera at a time, `n` states: the
+/// mean phases per frame.
+fn plugin_frames(
+    rig: &mut rig::Rig,
+    name: &str,
+    size: (u32, u32),
+    quality: Quality,
+    n: usize,
+) -> (Phases, String) {
+    let cams = Cameras::start_with(rig.model(), &[name.to_string()], size, quality).unwrap();
+    let mut sum = Phases::default();
+    for i in 0..n + 1 {
+        rig.step().unwrap();
+        let f = cams.render(rig.snapshot()).unwrap();
+        assert!(!f.reused);
+        if i > 0 {
+            let p = f.phases[0];
+            sum.update += p.update;
+            sum.render += p.render;
+            sum.read += p.read;
+            sum.flip += p.flip;
+        }
+    }
+    let n = n as u32;
+    (
+        Phases {
+            update: sum.update / n,
+            render: sum.render / n,
+            read: sum.read / n,
+            flip: sum.flip / n,
+        },
+        cams.gl().to_string(),
+    )
+}
+
+/// Where a frame's time goes, per camera and size: mujoco-rs's renderer as
+/// the plugin used it before, then the plugin's own at gym-aloha's quality
+/// and with each cost turned off. `MOA_FRAMES` frames a row (default 5).
+#[test]
+#[ignore]
+fn frame_phases() {
+    let n: usize = std::env::var("MOA_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
+    let assets = moa_plugin_mujoco_aloha::default_assets();
+    let mut rig = rig::Rig::load(&assets, Task::TransferCube, 0).unwrap();
+    // The right arm turning, so that no two frames draw the same state.
+    let mut t = rig.joints();
+    t[7] += 0.4;
+    rig.set_targets(&t);
+    let cams = std::env::var("MOA_CAMERAS").unwrap_or_else(|_| RIG_CAMERAS.join(","));
+    let cams: Vec<&str> = cams.split(',').collect();
+    let mut gl = String::new();
+    for size in [(640, 480), (224, 224)] {
+        for &cam in &cams {
+            let (u, rr, c) = mjrenderer_frames(&mut rig, cam, size, n);
+            eprintln!(
+                "{cam} {}x{} MjRenderer (before): update {u:.2} + render,read,flip {rr:.1} + copy {c:.2} = {:.1} ms (load {})",
+                size.0,
+                size.1,
+                u + rr + c,
+                load()
+            );
+            let mut rows = vec![("gym-aloha's", Quality::default())];
+            if cam == cams[0] {
+                rows.extend([
+                    (
+                        "no shadow",
+                        Quality {
+                            shadows: false,
+                            ..Quality::default()
+                        },
+                    ),
+                    (
+                        "shadow map 1024",
+                        Quality {
+                            shadow_size: Some(1024),
+                            ..Quality::default()
+                        },
+                    ),
+                    (
+                        "1 sample",
+                        Quality {
+                            samples: Some(0),
+                            ..Quality::default()
+                        },
+                    ),
+                    (
+                        "no reflection, no skybox",
+                        Quality {
+                            reflections: false,
+                            skybox: false,
+                            ..Quality::default()
+                        },
+                    ),
+                ]);
+            }
+            rows.push(("fast", Quality::fast()));
+            for (what, q) in rows {
+                let (p, g) = plugin_frames(&mut rig, cam, size, q, n);
+                gl = g;
+                eprintln!(
+                    "{cam} {}x{} plugin {what}: update {:.2} + render {:.1} + read {:.2} + flip {:.2} = {:.1} ms (load {})",
+                    size.0,
+                    size.1,
+                    ms(p.update),
+                    ms(p.render),
+                    ms(p.read),
+                    ms(p.flip),
+                    ms(p.total()),
+                    load()
+                );
+            }
+        }
+    }
+    eprintln!("GL: {gl}");
+}
+
+/// Real time with cameras: `MOA_SECONDS` (default 10) simulated seconds of
+/// the 50 Hz loop, a command every period and an observe of the cameras
+/// every 5th (a policy at 10 Hz), as fast as it goes: the real-time factor
+/// (simulated over wall time) and the longest period. `MOA_CAMERAS`
+/// (default top,left_wrist,right_wrist), `MOA_SIZE` (640x480), `MOA_RENDER`
+/// (the `render` table as JSON, default gym-aloha's).
+#[test]
+#[ignore]
+fn real_time_factor() {
+    let secs: f64 = std::env::var("MOA_SECONDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10.0);
+    let cams = std::env::var("MOA_CAMERAS").unwrap_or_else(|_| "top,left_wrist,right_wrist".into());
+    let size = std::env::var("MOA_SIZE").unwrap_or_else(|_| "640x480".into());
+    let (w, h) = size.split_once('x').unwrap();
+    let render = std::env::var("MOA_RENDER").unwrap_or_else(|_| "{}".into());
+    let cams_json: Vec<String> = cams
+        .split(',')
+        .filter(|c| !c.is_empty())
+        .map(|c| format!("{c:?}"))
+        .collect();
+    let mut r = robot(&format!(
+        r#"{{"cameras": [{}], "resolution": [{w}, {h}], "render": {render}}}"#,
+        cams_json.join(", ")
+    ));
+    let mut row = r.observe().unwrap().joints.to_vec();
+    let periods = (secs * 50.0).round() as u64;
+    let (mut worst, mut frames) = (0.0f64, 0.0f64);
+    let t0 = Instant::now();
+    for i in 0..periods {
+        let p0 = Instant::now();
+        if i % 5 == 0 {
+            let f0 = Instant::now();
+            let obs = r.observe().unwrap();
+            frames += ms(f0.elapsed());
+            assert_eq!(obs.images.len(), cams_json.len());
+        }
+        // The right arm sweeping, so every frame is of a new state.
+        row[7] = 0.4 * (i as f64 * 0.02).sin();
+        r.command(&row).unwrap();
+        worst = worst.max(ms(p0.elapsed()));
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let sim = periods as f64 * 0.02;
+    eprintln!(
+        "cameras [{cams}] at {size}, render {render}, an observe every 5th period: {sim:.1} s simulated in {wall:.2} s wall, real-time factor {:.2}; observe {:.1} ms mean, longest period {worst:.1} ms (load {})",
+        sim / wall,
+        frames / (periods as f64 / 5.0).ceil(),
+        load()
+    );
+}
+
 #[test]
 #[ignore]
 fn frame_times() {

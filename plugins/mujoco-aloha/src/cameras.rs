@@ -107,6 +107,9 @@ pub struct Frames {
     pub phases: Vec<Phases>,
     /// The frames are the last ones again: the state had not changed.
     pub reused: bool,
+    /// The frames were drawn ahead ([`Cameras::prefetch`]), while the
+    /// caller went on.
+    pub prefetched: bool,
 }
 
 enum Request {
@@ -119,6 +122,8 @@ pub struct Cameras {
     gl: String,
     requests: Option<SyncSender<Request>>,
     frames: Receiver<Result<Frames, String>>,
+    /// The state of a prefetch whose frames are not taken yet.
+    pending: Option<Snapshot>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -191,6 +196,7 @@ impl Cameras {
                             elapsed: vec![Duration::ZERO; rgb.len()],
                             phases: vec![Phases::default(); rgb.len()],
                             reused: true,
+                            prefetched: false,
                         }),
                         _ => r.draw(&mut data, &s).inspect(|f| {
                             last = Some((s.clone(), f.rgb.clone()));
@@ -207,6 +213,7 @@ impl Cameras {
                 gl,
                 requests: Some(requests),
                 frames,
+                pending: None,
                 thread: Some(thread),
             }),
             Ok(Err(e)) => {
@@ -234,15 +241,42 @@ impl Cameras {
         &self.gl
     }
 
-    /// Every camera's frame of this state.
-    pub fn render(&self, state: Snapshot) -> Result<Frames, String> {
+    /// Every camera's frame of this state: a prefetch's of the same state
+    /// if one was started (waiting for it to end), else drawn now (after
+    /// waiting for a prefetch of another state to end).
+    pub fn render(&mut self, state: Snapshot) -> Result<Frames, String> {
+        let gone = || "the render thread is gone".to_string();
+        if let Some(ahead) = self.pending.take() {
+            let frames = self.frames.recv().map_err(|_| gone())?;
+            if same_state(&ahead, &state) {
+                let mut frames = frames?;
+                frames.prefetched = true;
+                return Ok(frames);
+            }
+        }
+        self.send(state)?;
+        self.frames.recv().map_err(|_| gone())?
+    }
+
+    /// Starts drawing this state's frames on the render thread and returns:
+    /// the next [`Cameras::render`] of the same state takes them. One at a
+    /// time: while one is out, this does nothing.
+    pub fn prefetch(&mut self, state: Snapshot) -> Result<(), String> {
+        if self.pending.is_some() {
+            return Ok(());
+        }
+        self.send(state.clone())?;
+        self.pending = Some(state);
+        Ok(())
+    }
+
+    fn send(&self, state: Snapshot) -> Result<(), String> {
         let gone = || "the render thread is gone".to_string();
         self.requests
             .as_ref()
             .ok_or_else(gone)?
             .send(Request::Draw(state))
-            .map_err(|_| gone())?;
-        self.frames.recv().map_err(|_| gone())?
+            .map_err(|_| gone())
     }
 }
 
@@ -426,6 +460,7 @@ impl Offscreen {
             elapsed: Vec::with_capacity(n),
             phases: Vec::with_capacity(n),
             reused: false,
+            prefetched: false,
         };
         let perturb = MjvPerturb::default();
         for cam in self.cameras.iter_mut() {

@@ -115,6 +115,12 @@ pub struct MujocoRobot {
     _claim: Option<moa_plugin_api::claim::Claim>,
     controller: Option<Controller>,
     bounds: Vec<JointBound>,
+    /// The period of the last observe with cameras, the periods between the
+    /// last two, and whether the two before agreed: a steady cadence, after
+    /// whose next-to-last period's command the frames are drawn ahead.
+    observed_at: Option<u64>,
+    cadence: Option<u64>,
+    steady: bool,
 }
 
 fn invalid(instance: &str, what: impl std::fmt::Display) -> PluginError {
@@ -331,6 +337,9 @@ impl MujocoRobot {
             _claim: claim,
             controller,
             bounds,
+            observed_at: None,
+            cadence: None,
+            steady: false,
         };
         robot.log_scene();
         Ok(robot)
@@ -409,6 +418,23 @@ impl MujocoRobot {
         }
     }
 
+    /// With a steady cadence of observes (a policy's chunks), the frames of
+    /// the period an observe is due at are drawn while the console waits for
+    /// that period's start: the state an observe sees is the last command's.
+    fn draw_ahead(&mut self) {
+        if !self.steady {
+            return;
+        }
+        if let (Some(at), Some(gap), Some(c)) =
+            (self.observed_at, self.cadence, self.cameras.as_mut())
+        {
+            if at + gap == self.steps {
+                // An error here comes again from the observe's render.
+                let _ = c.prefetch(self.rig.snapshot());
+            }
+        }
+    }
+
     fn log_scene(&mut self) {
         if self.log.is_some() {
             let line = serde_json::json!({ "step": self.steps, "scene": self.scene() });
@@ -472,10 +498,21 @@ impl Robot for MujocoRobot {
         if self.logged_step != Some(self.steps) {
             self.log_scene();
         }
-        let images = match &self.cameras {
+        if self.cameras.is_some() {
+            if let Some(at) = self.observed_at {
+                let gap = self.steps - at;
+                if gap > 0 {
+                    self.steady = self.cadence == Some(gap);
+                    self.cadence = Some(gap);
+                }
+            }
+            self.observed_at = Some(self.steps);
+        }
+        let snapshot = self.rig.snapshot();
+        let images = match &mut self.cameras {
             Some(c) => {
                 let frames = c
-                    .render(self.rig.snapshot())
+                    .render(snapshot)
                     .map_err(|e| PluginError::backend(format!("cameras: {e}")))?;
                 let (width, height) = c.size();
                 c.names()
@@ -518,7 +555,9 @@ impl Robot for MujocoRobot {
         if let Some(c) = self.controller.as_mut() {
             c.commanded();
         }
-        self.period()
+        let stepped = self.period();
+        self.draw_ahead();
+        stepped
     }
 
     fn safe_stop(&mut self) -> Result<(), PluginError> {

@@ -441,7 +441,7 @@ fn its_frames_are_mujoco_rs_renderers_frames_to_the_byte() {
     }
     let size = (224, 160);
     let names = ["top".to_string(), "left_wrist".to_string()];
-    let Ok(cams) = Cameras::start(rig.model(), &names, size) else {
+    let Ok(mut cams) = Cameras::start(rig.model(), &names, size) else {
         eprintln!("no OpenGL here: nothing to compare");
         return;
     };
@@ -473,7 +473,22 @@ fn its_frames_are_mujoco_rs_renderers_frames_to_the_byte() {
         assert_eq!(differing, 0, "camera {name}: {differing} bytes differ");
     }
     rig.step().unwrap();
-    assert!(!cams.render(rig.snapshot()).unwrap().reused);
+    let next = cams.render(rig.snapshot()).unwrap();
+    assert!(!next.reused && !next.prefetched);
+    // Drawn ahead: the same frames as drawn on demand; a prefetch of a state
+    // that is not the one observed is not what the observe gets.
+    let mut other = Cameras::start(rig.model(), &names, size).unwrap();
+    rig.step().unwrap();
+    cams.prefetch(rig.snapshot()).unwrap();
+    let ahead = cams.render(rig.snapshot()).unwrap();
+    let now = other.render(rig.snapshot()).unwrap();
+    assert!(ahead.prefetched && !now.prefetched);
+    assert_eq!(ahead.rgb, now.rgb);
+    cams.prefetch(rig.snapshot()).unwrap();
+    rig.step().unwrap();
+    let late = cams.render(rig.snapshot()).unwrap();
+    assert!(!late.prefetched && !late.reused);
+    assert_eq!(late.rgb, other.render(rig.snapshot()).unwrap().rgb);
 }
 
 /// The machine's load, to print beside every timing.
@@ -550,7 +565,7 @@ fn plugin_frames(
     quality: Quality,
     n: usize,
 ) -> (Phases, String) {
-    let cams = Cameras::start_with(rig.model(), &[name.to_string()], size, quality).unwrap();
+    let mut cams = Cameras::start_with(rig.model(), &[name.to_string()], size, quality).unwrap();
     let mut sum = Phases::default();
     for i in 0..n + 1 {
         rig.step().unwrap();
@@ -688,9 +703,16 @@ fn real_time_factor() {
     ));
     let mut row = r.observe().unwrap().joints.to_vec();
     let periods = (secs * 50.0).round() as u64;
-    let (mut worst, mut frames) = (0.0f64, 0.0f64);
+    // MOA_PACE=1: each period starts on its 20 ms tick, as the console's
+    // real-time clock starts it; a period that ends past the next tick is late.
+    let pace = std::env::var_os("MOA_PACE").is_some_and(|v| v == "1");
+    let (mut worst, mut frames, mut late, mut latest) = (0.0f64, 0.0f64, 0u64, 0.0f64);
     let t0 = Instant::now();
     for i in 0..periods {
+        let tick = t0 + std::time::Duration::from_millis(20 * i);
+        if pace {
+            std::thread::sleep(tick.saturating_duration_since(Instant::now()));
+        }
         let p0 = Instant::now();
         if i % 5 == 0 {
             let f0 = Instant::now();
@@ -702,11 +724,17 @@ fn real_time_factor() {
         row[7] = 0.4 * (i as f64 * 0.02).sin();
         r.command(&row).unwrap();
         worst = worst.max(ms(p0.elapsed()));
+        let over = ms(Instant::now().saturating_duration_since(tick)) - 20.0;
+        if over > 0.0 {
+            late += 1;
+            latest = latest.max(over);
+        }
     }
     let wall = t0.elapsed().as_secs_f64();
     let sim = periods as f64 * 0.02;
     eprintln!(
-        "cameras [{cams}] at {size}, render {render}, an observe every 5th period: {sim:.1} s simulated in {wall:.2} s wall, real-time factor {:.2}; observe {:.1} ms mean, longest period {worst:.1} ms (load {})",
+        "cameras [{cams}] at {size}, render {render}, an observe every 5th period{}: {sim:.1} s simulated in {wall:.2} s wall, real-time factor {:.2}; observe {:.1} ms mean, longest period {worst:.1} ms, {late} of {periods} periods ended past their 20 ms (by {latest:.1} ms at most) (load {})",
+        if pace { ", paced at 50 Hz" } else { "" },
         sim / wall,
         frames / (periods as f64 / 5.0).ceil(),
         load()

@@ -3,7 +3,7 @@
 //! `observe` reads the joints and the objects and renders the configured
 //! cameras; `safe_stop` holds the arms where they are.
 
-use crate::cameras::Cameras;
+use crate::cameras::{Cameras, Quality};
 use crate::rig::{Options, Rig, Task, DOF, DT};
 use crate::tabletop::{self, Fingertips, Scene};
 use moa_plugin_api::abi_stable::std_types::{RString, RVec};
@@ -54,6 +54,13 @@ struct Config {
     /// Every camera's [width, height] (gym-aloha's 640×480 by default).
     #[serde(default = "default_resolution")]
     resolution: (u32, u32),
+    /// What the frames are drawn with (cameras::Quality): `shadows`,
+    /// `reflections`, `skybox` (each default true, as gym-aloha draws them),
+    /// `samples` a pixel (default the MJCF's 4) and `shadow_size` (default
+    /// the MJCF's 4096); off, they cost less on software GL and change the
+    /// picture (not the camera's pose or size).
+    #[serde(default)]
+    render: Quality,
     /// Every command and safe stop the robot receives, appended here as JSON
     /// lines (relative to the session config's folder), and the scene (the
     /// objects' poses, the reward) when the reward changes and every
@@ -108,6 +115,12 @@ pub struct MujocoRobot {
     _claim: Option<moa_plugin_api::claim::Claim>,
     controller: Option<Controller>,
     bounds: Vec<JointBound>,
+    /// The period of the last observe with cameras, the periods between the
+    /// last two, and whether the two before agreed: a steady cadence, after
+    /// whose next-to-last period's command the frames are drawn ahead.
+    observed_at: Option<u64>,
+    cadence: Option<u64>,
+    steady: bool,
 }
 
 fn invalid(instance: &str, what: impl std::fmt::Display) -> PluginError {
@@ -138,6 +151,15 @@ impl MujocoRobot {
             return Err(invalid(
                 inst,
                 format!("resolution = [{w}, {h}]: give 16 to 4096 pixels each way"),
+            ));
+        }
+        if let Some(n) = c.render.samples.filter(|n| *n > 16) {
+            return Err(invalid(inst, format!("render.samples = {n}: give 0 to 16")));
+        }
+        if let Some(n) = c.render.shadow_size.filter(|n| !(64..=8192).contains(n)) {
+            return Err(invalid(
+                inst,
+                format!("render.shadow_size = {n}: give 64 to 8192 pixels"),
             ));
         }
         if !(1..=1_000_000).contains(&c.scene_every) {
@@ -273,7 +295,7 @@ impl MujocoRobot {
         let cameras = if c.cameras.is_empty() {
             None
         } else {
-            match Cameras::start(rig.model(), &c.cameras, c.resolution) {
+            match Cameras::start_with(rig.model(), &c.cameras, c.resolution, c.render) {
                 Ok(cams) => Some(cams),
                 Err(why) => {
                     let line = format!(
@@ -290,7 +312,7 @@ impl MujocoRobot {
         };
         let bounds = joint_bounds(&rig);
         host.info(&format!(
-            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}",
+            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}{}",
             task.name(),
             mujoco_rs::mujoco_version(),
             rig.substeps(),
@@ -298,6 +320,10 @@ impl MujocoRobot {
             match &cameras {
                 Some(c) => format!("{} at {}×{}", c.names().join(", "), w, h),
                 None => "none".into(),
+            },
+            match &cameras {
+                Some(c) => format!(" ({})", c.gl()),
+                None => String::new(),
             }
         ));
         let mut robot = MujocoRobot {
@@ -311,6 +337,9 @@ impl MujocoRobot {
             _claim: claim,
             controller,
             bounds,
+            observed_at: None,
+            cadence: None,
+            steady: false,
         };
         robot.log_scene();
         Ok(robot)
@@ -389,6 +418,23 @@ impl MujocoRobot {
         }
     }
 
+    /// With a steady cadence of observes (a policy's chunks), the frames of
+    /// the period an observe is due at are drawn while the console waits for
+    /// that period's start: the state an observe sees is the last command's.
+    fn draw_ahead(&mut self) {
+        if !self.steady {
+            return;
+        }
+        if let (Some(at), Some(gap), Some(c)) =
+            (self.observed_at, self.cadence, self.cameras.as_mut())
+        {
+            if at + gap == self.steps {
+                // An error here comes again from the observe's render.
+                let _ = c.prefetch(self.rig.snapshot());
+            }
+        }
+    }
+
     fn log_scene(&mut self) {
         if self.log.is_some() {
             let line = serde_json::json!({ "step": self.steps, "scene": self.scene() });
@@ -452,10 +498,21 @@ impl Robot for MujocoRobot {
         if self.logged_step != Some(self.steps) {
             self.log_scene();
         }
-        let images = match &self.cameras {
+        if self.cameras.is_some() {
+            if let Some(at) = self.observed_at {
+                let gap = self.steps - at;
+                if gap > 0 {
+                    self.steady = self.cadence == Some(gap);
+                    self.cadence = Some(gap);
+                }
+            }
+            self.observed_at = Some(self.steps);
+        }
+        let snapshot = self.rig.snapshot();
+        let images = match &mut self.cameras {
             Some(c) => {
                 let frames = c
-                    .render(self.rig.snapshot())
+                    .render(snapshot)
                     .map_err(|e| PluginError::backend(format!("cameras: {e}")))?;
                 let (width, height) = c.size();
                 c.names()
@@ -498,7 +555,9 @@ impl Robot for MujocoRobot {
         if let Some(c) = self.controller.as_mut() {
             c.commanded();
         }
-        self.period()
+        let stepped = self.period();
+        self.draw_ahead();
+        stepped
     }
 
     fn safe_stop(&mut self) -> Result<(), PluginError> {

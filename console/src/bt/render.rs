@@ -74,36 +74,15 @@ pub fn glyph(info: &NodeInfo) -> &'static str {
     glyph_of(info.category, &info.id)
 }
 
-/// The glyph of a node of `category` registered as `id`.
+/// The glyph of a node of `category` registered as `id`: a built-in's from
+/// the schema's catalogue.
 pub fn glyph_of(category: Category, id: &str) -> &'static str {
     match category {
         Category::Action => "■",
         Category::Condition => "◆",
         Category::SubTree => "▣",
-        Category::Control => match id {
-            "Sequence" | "AsyncSequence" => "→",
-            "SequenceWithMemory" => "⇢",
-            "ReactiveSequence" => "⟳",
-            "Fallback" | "Selector" | "AsyncFallback" => "?",
-            "ReactiveFallback" => "⁇",
-            "Parallel" | "ParallelAll" => "⇉",
-            "IfThenElse" | "WhileDoElse" => "◇",
-            "TryCatch" => "⚑",
-            _ => "⋔", // Switch2..6
-        },
-        Category::Decorator => match id {
-            "Repeat" => "↻",
-            "RetryUntilSuccessful" => "⟲",
-            "Inverter" => "¬",
-            "ForceSuccess" => "⊤",
-            "ForceFailure" => "⊥",
-            "KeepRunningUntilFailure" => "∞",
-            "RunOnce" => "1",
-            "Precondition" => "⊢",
-            "SkipUnlessUpdated" | "WaitValueUpdate" => "Δ",
-            id if id.starts_with("Loop") => "∀",
-            _ => "◷", // Delay, Timeout
-        },
+        Category::Control => super::schema::builtin(id).map_or("⋔", |b| b.glyph),
+        Category::Decorator => super::schema::builtin(id).map_or("◷", |b| b.glyph),
     }
 }
 

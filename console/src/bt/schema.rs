@@ -81,6 +81,31 @@ pub struct Builtin {
     pub load_children: ChildRule,
     /// Checked by BT.CPP only when the node is ticked; we report it at load time too.
     pub tick_children: Option<ChildRule>,
+    /// How the tree drawings show it (`bt render`, the TUI, SVG).
+    pub glyph: &'static str,
+    /// What it does in words, for the similarity metric: a template with `{}`
+    /// for its parameter and the word used when none is written; empty where
+    /// the ID split into words says it.
+    pub phrase: (&'static str, &'static str),
+}
+
+impl Builtin {
+    /// The same, drawn as `glyph` and said as `phrase`.
+    const fn looks(self, glyph: &'static str, phrase: &'static str) -> Builtin {
+        Builtin {
+            glyph,
+            phrase: (phrase, self.phrase.1),
+            ..self
+        }
+    }
+
+    /// The word a phrase uses for an unwritten parameter.
+    const fn unwritten(self, word: &'static str) -> Builtin {
+        Builtin {
+            phrase: (self.phrase.0, word),
+            ..self
+        }
+    }
 }
 
 const fn p(name: &'static str, ty: PortType, default: Option<&'static str>) -> PortSpec {
@@ -98,6 +123,8 @@ const fn control(name: &'static str) -> Builtin {
         ports: &[],
         load_children: AtLeast(1),
         tick_children: None,
+        glyph: "⋔",
+        phrase: ("", ""),
     }
 }
 const fn decorator(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
@@ -107,6 +134,8 @@ const fn decorator(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
         ports,
         load_children: Exactly(1),
         tick_children: None,
+        glyph: "◷",
+        phrase: ("", ""),
     }
 }
 const fn leaf(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
@@ -116,6 +145,8 @@ const fn leaf(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
         ports,
         load_children: NoChildren,
         tick_children: None,
+        glyph: "■",
+        phrase: ("", ""),
     }
 }
 const fn switch(name: &'static str, ports: &'static [PortSpec], cases: usize) -> Builtin {
@@ -125,6 +156,8 @@ const fn switch(name: &'static str, ports: &'static [PortSpec], cases: usize) ->
         ports,
         load_children: AtLeast(1),
         tick_children: Some(Exactly(cases + 1)),
+        glyph: "⋔",
+        phrase: ("", ""),
     }
 }
 
@@ -140,13 +173,13 @@ const LOOP_PORTS: &[PortSpec] = &[
 ];
 
 pub static BUILTINS: &[Builtin] = &[
-    control("Sequence"),
-    control("SequenceWithMemory"),
-    control("ReactiveSequence"),
-    control("AsyncSequence"),
-    control("Fallback"),
-    control("AsyncFallback"),
-    control("ReactiveFallback"),
+    control("Sequence").looks("→", "do in sequence"),
+    control("SequenceWithMemory").looks("⇢", "do in sequence, resuming where it failed"),
+    control("ReactiveSequence").looks("⟳", "do in sequence while rechecking conditions"),
+    control("AsyncSequence").looks("→", ""),
+    control("Fallback").looks("?", "try alternatives until one succeeds"),
+    control("AsyncFallback").looks("?", ""),
+    control("ReactiveFallback").looks("⁇", "try alternatives while rechecking conditions"),
     Builtin {
         name: "Parallel",
         category: Control,
@@ -156,6 +189,8 @@ pub static BUILTINS: &[Builtin] = &[
         ],
         load_children: AtLeast(1),
         tick_children: None,
+        glyph: "⇉",
+        phrase: ("do in parallel", ""),
     },
     Builtin {
         name: "ParallelAll",
@@ -163,6 +198,8 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[p("max_failures", Int, Some("1"))],
         load_children: AtLeast(1),
         tick_children: None,
+        glyph: "⇉",
+        phrase: ("do in parallel", ""),
     },
     Builtin {
         name: "IfThenElse",
@@ -170,6 +207,8 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[],
         load_children: AtLeast(1),
         tick_children: Some(Between(2, 3)),
+        glyph: "◇",
+        phrase: ("if then else", ""),
     },
     Builtin {
         name: "WhileDoElse",
@@ -177,6 +216,8 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[],
         load_children: AtLeast(1),
         tick_children: Some(Between(2, 3)),
+        glyph: "◇",
+        phrase: ("while do else", ""),
     },
     switch("Switch2", &[SW, case("case_1"), case("case_2")], 2),
     switch(
@@ -226,26 +267,37 @@ pub static BUILTINS: &[Builtin] = &[
         ports: &[p("catch_on_halt", Bool, Some("false"))],
         load_children: AtLeast(1),
         tick_children: Some(AtLeast(2)),
+        glyph: "⚑",
+        phrase: ("", ""),
     },
-    decorator("Inverter", &[]),
-    decorator("ForceSuccess", &[]),
-    decorator("ForceFailure", &[]),
-    decorator("Repeat", &[p("num_cycles", Int, None)]),
-    decorator("RetryUntilSuccessful", &[p("num_attempts", Int, None)]),
-    decorator("KeepRunningUntilFailure", &[]),
-    decorator("RunOnce", &[p("then_skip", Bool, Some("true"))]),
-    decorator("Delay", &[p("delay_msec", UInt, None)]),
-    decorator("Timeout", &[p("msec", UInt, None)]),
+    decorator("Inverter", &[]).looks("¬", "invert the result"),
+    decorator("ForceSuccess", &[]).looks("⊤", "always succeed"),
+    decorator("ForceFailure", &[]).looks("⊥", "always fail"),
+    decorator("Repeat", &[p("num_cycles", Int, None)])
+        .looks("↻", "repeat {} times")
+        .unwritten("several"),
+    decorator("RetryUntilSuccessful", &[p("num_attempts", Int, None)])
+        .looks("⟲", "retry up to {} times until it succeeds")
+        .unwritten("several"),
+    decorator("KeepRunningUntilFailure", &[]).looks("∞", "keep running until it fails"),
+    decorator("RunOnce", &[p("then_skip", Bool, Some("true"))]).looks("1", "run only once"),
+    decorator("Delay", &[p("delay_msec", UInt, None)])
+        .looks("◷", "wait {} milliseconds first")
+        .unwritten("some"),
+    decorator("Timeout", &[p("msec", UInt, None)])
+        .looks("◷", "give up after {} milliseconds")
+        .unwritten("some"),
     decorator(
         "Precondition",
         &[p("if", Str, None), p("else", Str, Some("FAILURE"))],
-    ),
-    decorator("SkipUnlessUpdated", &[p("entry", Str, None)]),
-    decorator("WaitValueUpdate", &[p("entry", Str, None)]),
-    decorator("LoopInt", LOOP_PORTS),
-    decorator("LoopBool", LOOP_PORTS),
-    decorator("LoopDouble", LOOP_PORTS),
-    decorator("LoopString", LOOP_PORTS),
+    )
+    .looks("⊢", ""),
+    decorator("SkipUnlessUpdated", &[p("entry", Str, None)]).looks("Δ", ""),
+    decorator("WaitValueUpdate", &[p("entry", Str, None)]).looks("Δ", ""),
+    decorator("LoopInt", LOOP_PORTS).looks("∀", ""),
+    decorator("LoopBool", LOOP_PORTS).looks("∀", ""),
+    decorator("LoopDouble", LOOP_PORTS).looks("∀", ""),
+    decorator("LoopString", LOOP_PORTS).looks("∀", ""),
     leaf("AlwaysSuccess", &[]),
     leaf("AlwaysFailure", &[]),
     leaf("Sleep", &[p("msec", UInt, None)]),

@@ -200,35 +200,12 @@ fn split_camel(id: &str) -> String {
 /// with parameters spelled out ("repeat 2 times").
 pub fn phrase(n: &MetricNode) -> String {
     let named = n.name.as_deref().map(split_camel).filter(|s| !s.is_empty());
-    let what = match (n.kind, n.id.as_str()) {
-        (NodeKind::Action | NodeKind::Condition, id) => split_camel(id),
-        (_, "Sequence") => "do in sequence".into(),
-        (_, "SequenceWithMemory") => "do in sequence, resuming where it failed".into(),
-        (_, "ReactiveSequence") => "do in sequence while rechecking conditions".into(),
-        (_, "Fallback") => "try alternatives until one succeeds".into(),
-        (_, "ReactiveFallback") => "try alternatives while rechecking conditions".into(),
-        (_, "Parallel" | "ParallelAll") => "do in parallel".into(),
-        (_, "IfThenElse") => "if then else".into(),
-        (_, "WhileDoElse") => "while do else".into(),
-        (_, "Repeat") => format!("repeat {} times", n.param.as_deref().unwrap_or("several")),
-        (_, "RetryUntilSuccessful") => format!(
-            "retry up to {} times until it succeeds",
-            n.param.as_deref().unwrap_or("several")
-        ),
-        (_, "Delay") => format!(
-            "wait {} milliseconds first",
-            n.param.as_deref().unwrap_or("some")
-        ),
-        (_, "Timeout") => format!(
-            "give up after {} milliseconds",
-            n.param.as_deref().unwrap_or("some")
-        ),
-        (_, "Inverter") => "invert the result".into(),
-        (_, "ForceSuccess") => "always succeed".into(),
-        (_, "ForceFailure") => "always fail".into(),
-        (_, "KeepRunningUntilFailure") => "keep running until it fails".into(),
-        (_, "RunOnce") => "run only once".into(),
-        (_, id) => split_camel(id),
+    let what = match (n.kind, crate::bt::schema::builtin(&n.id)) {
+        (NodeKind::Control | NodeKind::Decorator, Some(b)) if !b.phrase.0.is_empty() => {
+            let (template, unwritten) = b.phrase;
+            template.replace("{}", n.param.as_deref().unwrap_or(unwritten))
+        }
+        _ => split_camel(&n.id),
     };
     match (n.kind, named) {
         (NodeKind::Action | NodeKind::Condition, Some(name)) => name,

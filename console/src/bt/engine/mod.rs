@@ -6,9 +6,12 @@
 //! retry/repeat counter change is pushed to an event buffer the caller drains.
 
 pub use crate::bt::blackboard;
+mod actions;
 mod build;
 mod checkpoint;
 pub mod clock;
+mod controls;
+mod decorators;
 pub mod hooks;
 pub mod leaf;
 mod nodes;
@@ -18,9 +21,9 @@ mod scripted;
 pub use build::{build_tree, BuildError, BuildOptions};
 pub use checkpoint::{Checkpoint, NodeState, RestoreError, Stored, StoredEntry};
 pub use clock::{Clock, ManualClock, SystemClock};
+pub(crate) use controls::switch_matches;
 pub use hooks::{HookKind, HookNote, HookPosition, HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
-pub(crate) use nodes::switch_matches;
 pub use resume::{ResumeError, Splice};
 
 use crate::bt::Span;

@@ -268,3 +268,49 @@ pub fn tree_models(doc: &Document, tree: &Tree, registered: Option<&KnownLeaves>
     }
     out.into_values().collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::BUILTIN_MODELS;
+    use crate::bt::schema::{self, Category};
+
+    /// The models Groot2 is sent hold the C++ side of each built-in (port
+    /// directions and types, in BT.CPP's order); which built-ins there are and
+    /// what kind each is, is the schema's: the two lists cannot drift apart.
+    #[test]
+    fn the_models_are_the_schemas_builtins_with_their_kinds() {
+        let mut ours: Vec<(&str, &str)> = schema::BUILTINS
+            .iter()
+            .map(|b| {
+                let kind = match b.category {
+                    Category::Control => "Control",
+                    Category::Decorator => "Decorator",
+                    Category::Leaf if b.name == "ScriptCondition" => "Condition",
+                    Category::Leaf => "Action",
+                };
+                (b.name, kind)
+            })
+            .chain(schema::V3_ALIASES.iter().map(|(v3, _)| (*v3, "Control")))
+            .chain([("SubTree", "SubTree")])
+            .collect();
+        ours.sort();
+        let mut theirs: Vec<(&str, &str)> =
+            BUILTIN_MODELS.iter().map(|(id, k, _)| (*id, *k)).collect();
+        theirs.sort();
+        assert_eq!(ours, theirs);
+        for (id, _, ports) in BUILTIN_MODELS {
+            let Some(b) = schema::builtin(id) else {
+                continue;
+            };
+            let mut named: Vec<&str> = ports
+                .iter()
+                .map(|p| p.1)
+                .filter(|n| !n.starts_with('_'))
+                .collect();
+            let mut checked: Vec<&str> = b.ports.iter().map(|p| p.name).collect();
+            named.sort();
+            checked.sort();
+            assert_eq!(named, checked, "{id}'s ports");
+        }
+    }
+}

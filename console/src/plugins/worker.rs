@@ -33,7 +33,18 @@ pub struct Worker<T: Send + 'static> {
     abandoned: bool,
     /// Set by an operator stop: a call in flight is abandoned at once.
     interrupt: Option<Arc<AtomicBool>>,
+    /// Set by the last job a dropped handle sends: the thread drops the
+    /// instance and ends there, whatever posters still hold the channel.
+    closing: Arc<AtomicBool>,
+    /// Says the instance was dropped on its thread.
+    dropped: mpsc::Receiver<()>,
 }
+
+/// How long dropping a handle waits for its instance to be dropped (a call
+/// still running first): native code torn down while the process exits can
+/// corrupt the heap (a renderer's GL context freed during libc's exit), so the
+/// instance ends before the handle does; a hung instance is not waited for.
+const DROP_WAIT: Duration = Duration::from_secs(5);
 
 impl<T: Send + 'static> fmt::Debug for Worker<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -49,6 +60,9 @@ impl<T: Send + 'static> Worker<T> {
     pub fn spawn(who: impl Into<String>, value: T) -> std::io::Result<Worker<T>> {
         let who = who.into();
         let (tx, rx) = mpsc::channel::<Job<T>>();
+        let closing = Arc::new(AtomicBool::new(false));
+        let (dropped_tx, dropped) = mpsc::sync_channel::<()>(1);
+        let close = closing.clone();
         thread::Builder::new()
             .name(format!(
                 "plugin {}",
@@ -58,13 +72,20 @@ impl<T: Send + 'static> Worker<T> {
                 let mut value = value;
                 while let Some(job) = next_job(&rx) {
                     job(&mut value);
+                    if close.load(Ordering::SeqCst) {
+                        break;
+                    }
                 }
+                drop(value);
+                let _ = dropped_tx.send(());
             })?;
         Ok(Worker {
             who,
             tx,
             abandoned: false,
             interrupt: None,
+            closing,
+            dropped,
         })
     }
 
@@ -91,6 +112,19 @@ impl<T: Send + 'static> Worker<T> {
     ) -> Result<R, CallError> {
         let f = self.submit(call, budget, f)?;
         self.wait(f)
+    }
+}
+
+impl<T: Send + 'static> Drop for Worker<T> {
+    fn drop(&mut self) {
+        // The last job: every call sent before it runs first (a safe stop
+        // included), then the thread drops the instance and ends.
+        let closing = self.closing.clone();
+        let close: Job<T> = Box::new(move |_| closing.store(true, Ordering::SeqCst));
+        if self.tx.send(close).is_err() || self.abandoned {
+            return;
+        }
+        let _ = self.dropped.recv_timeout(DROP_WAIT);
     }
 }
 
@@ -281,6 +315,53 @@ fn recv_spinning<R>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Says when it is dropped.
+    struct Marked(Arc<AtomicBool>);
+
+    impl Drop for Marked {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::SeqCst);
+        }
+    }
+
+    #[test]
+    fn a_dropped_handle_runs_what_was_sent_then_drops_the_instance_before_it_returns() {
+        let dropped = Arc::new(AtomicBool::new(false));
+        let ran = Arc::new(AtomicBool::new(false));
+        let mut w = Worker::spawn("marked", Marked(dropped.clone())).unwrap();
+        let poster = w.poster();
+        let r = ran.clone();
+        let _ = w.submit("slow stop", Duration::from_secs(5), move |_| {
+            thread::sleep(Duration::from_millis(50));
+            r.store(true, Ordering::SeqCst);
+        });
+        drop(w);
+        assert!(
+            ran.load(Ordering::SeqCst),
+            "the call sent before the drop ran"
+        );
+        assert!(
+            dropped.load(Ordering::SeqCst),
+            "the instance was dropped first"
+        );
+        // A poster outliving the handle keeps nothing alive.
+        assert!(!poster.post(|_| {}));
+    }
+
+    #[test]
+    fn a_hung_instance_is_not_waited_for_when_its_handle_drops() {
+        let mut w = Worker::spawn("hung", ()).unwrap();
+        let err = w
+            .call("hang", Duration::from_millis(20), |_| {
+                thread::sleep(Duration::from_secs(30))
+            })
+            .unwrap_err();
+        assert!(matches!(err, CallError::Timeout { .. }), "{err}");
+        let t0 = Instant::now();
+        drop(w);
+        assert!(t0.elapsed() < DROP_WAIT, "{:?}", t0.elapsed());
+    }
 
     #[test]
     fn calls_run_on_the_worker_and_return_their_value() {

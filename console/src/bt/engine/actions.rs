@@ -1,7 +1,7 @@
 //! The leaves BehaviorTree.CPP 4.10 registers (Script, ScriptCondition,
 //! UnsetBlackboard, Sleep) and the plugin leaves, ticked through their contract.
 
-use super::leaf::LeafCtx;
+use super::leaf::{Leaf, LeafCtx};
 use super::{Event, Fault, Param, Status, Tree};
 use std::time::Duration;
 
@@ -78,30 +78,13 @@ impl Tree {
             (true, _) | (false, Status::Idle) => true,
             (false, done) => return Ok(done),
         };
-        let scope = self.nodes[i].scope as usize;
-        let Tree {
-            leaves,
-            infos,
-            blackboard,
-            clock,
-            ..
-        } = self;
-        let mut ctx = LeafCtx {
-            uid: i as u32 + 1,
-            clock: &**clock,
-            now: Default::default(),
-            node: &infos[i],
-            blackboard,
-            scope,
-            refused: None,
-        };
-        let leaf = &mut leaves[slot];
-        let r = if started {
-            leaf.start(&mut ctx)
-        } else {
-            leaf.tick(&mut ctx)
-        };
-        let refused = ctx.refused.take();
+        let (r, refused) = self.with_leaf(i, slot, |leaf, ctx| {
+            if started {
+                leaf.start(ctx)
+            } else {
+                leaf.tick(ctx)
+            }
+        });
         let s = r.map_err(|e| self.err(i, e.0))?;
         if let Some(why) = refused {
             self.collect_writes(i);
@@ -122,5 +105,35 @@ impl Tree {
         }
         self.collect_writes(i);
         Ok(s)
+    }
+
+    /// Calls `f` on leaf `slot` (node `i`) with its context; what the leaf
+    /// refused to do through the context comes back beside the result.
+    #[inline(always)]
+    pub(super) fn with_leaf<R>(
+        &mut self,
+        i: usize,
+        slot: usize,
+        f: impl FnOnce(&mut dyn Leaf, &mut LeafCtx<'_>) -> R,
+    ) -> (R, Option<String>) {
+        let scope = self.nodes[i].scope as usize;
+        let Tree {
+            leaves,
+            infos,
+            blackboard,
+            clock,
+            ..
+        } = self;
+        let mut ctx = LeafCtx {
+            uid: i as u32 + 1,
+            clock: &**clock,
+            now: Default::default(),
+            node: &infos[i],
+            blackboard,
+            scope,
+            refused: None,
+        };
+        let r = f(&mut *leaves[slot], &mut ctx);
+        (r, ctx.refused.take())
     }
 }

@@ -4,7 +4,6 @@
 //! the halt of every kind. Every rule mirrors BehaviorTree.CPP 4.10; the
 //! comments name the behaviour where it is easy to get wrong.
 
-use super::leaf::LeafCtx;
 use super::{CounterKind, Event, Fault, Status, Tag, Tree};
 
 type R = Result<Status, Fault>;
@@ -221,26 +220,8 @@ impl Tree {
             Tag::Leaf { slot, .. } => {
                 // A restored leaf never started here has nothing to halt.
                 if was_running && !std::mem::take(&mut self.states[i].fresh) {
-                    let scope = self.nodes[i].scope as usize;
-                    let slot = slot as usize;
-                    let Tree {
-                        leaves,
-                        infos,
-                        blackboard,
-                        clock,
-                        ..
-                    } = self;
-                    let mut ctx = LeafCtx {
-                        uid: i as u32 + 1,
-                        clock: &**clock,
-                        now: Default::default(),
-                        node: &infos[i],
-                        blackboard,
-                        scope,
-                        refused: None,
-                    };
-                    leaves[slot].halt(&mut ctx);
-                    if let Some(why) = ctx.refused.take() {
+                    let ((), refused) = self.with_leaf(i, slot as usize, |l, ctx| l.halt(ctx));
+                    if let Some(why) = refused {
                         let e = self.err(i, why);
                         self.halt_error.get_or_insert(e);
                     }

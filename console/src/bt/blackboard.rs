@@ -558,7 +558,7 @@ impl Blackboard {
 
 /// Declares in `bb` the entry of every `{key}` port of `node` as BT.CPP does
 /// when it creates the node (4.10 `createNodeFromXML`), with the port's type
-/// ([`crate::bt::schema::entry_type`]; a leaf's ports are untyped here); a SubTree's remaps
+/// ([`crate::bt::schema::Builtin::entry_type`]; a leaf's ports are untyped here); a SubTree's remaps
 /// are links, not entries. The first port that would give an entry a second
 /// strong type is refused with BT.CPP's message.
 pub(crate) fn declare_port_entries(
@@ -569,7 +569,7 @@ pub(crate) fn declare_port_entries(
 ) -> Result<(), (crate::bt::Span, String)> {
     let builtin = match class {
         crate::bt::classify::NodeClass::SubTree => return Ok(()),
-        crate::bt::classify::NodeClass::Builtin(b) => Some(b.name),
+        crate::bt::classify::NodeClass::Builtin(b) => Some(b),
         crate::bt::classify::NodeClass::Leaf { .. } => None,
     };
     for a in &node.attrs {
@@ -583,7 +583,7 @@ pub(crate) fn declare_port_entries(
             Some(k) => k,
             None => continue,
         };
-        let ty = builtin.map(|b| crate::bt::schema::entry_type(b, &a.key));
+        let ty = builtin.map(|b| b.entry_type(&a.key));
         bb.declare(scope, key, ty).map_err(|(first, then)| {
             (
                 a.span,

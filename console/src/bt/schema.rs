@@ -1,14 +1,22 @@
 //! What BT.CPP 4.10 registers by default: every built-in node name, its category,
 //! its ports with types and defaults, and its child-count rules. Plus the name rules
 //! and typed-literal parsing shared by the validator and the engine.
+//!
+//! [`BUILTINS`] is the one catalogue of the built-ins: the validator, the engine's
+//! builder, the Groot2 models, the renderer and the similarity metric all read it.
+
+use super::model::{ExplicitTag, PortDirection};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Category {
     Control,
     Decorator,
-    Leaf,
+    /// An action or a condition (BT.CPP's NodeType: ScriptCondition is a
+    /// Condition, every other built-in leaf an Action).
+    Leaf(LeafKind),
 }
 
+/// What a literal of a port is checked as when the node is created.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PortType {
     Int,
@@ -28,17 +36,109 @@ impl PortType {
     }
 }
 
+/// One port as the node's `providedPorts()` declares it, in its order.
 #[derive(Debug, Clone, Copy)]
 pub struct PortSpec {
     pub name: &'static str,
-    pub ty: PortType,
-    /// Required ports have no default; BT.CPP fails on the first tick without them.
+    pub direction: PortDirection,
+    /// Its C++ type, which is also the type it gives the entry it names.
+    pub cpp: EntryType,
+    /// BT.CPP's default, as its models write it. Required ports have none;
+    /// BT.CPP fails on the first tick without them.
     pub default: Option<&'static str>,
 }
 
 impl PortSpec {
+    /// The same, with BT.CPP's default `default`.
+    const fn or(self, default: &'static str) -> PortSpec {
+        PortSpec {
+            default: Some(default),
+            ..self
+        }
+    }
+
+    /// What [`check_literal`] checks a literal of it as: BT.CPP converts the
+    /// literal of an input port when it creates the node where the type is
+    /// strongly typed and has a converter (numbers, bool; no built-in has a
+    /// `double` input, and `NodeStatus` has no converter there). Output ports
+    /// are not read then.
+    pub fn ty(&self) -> PortType {
+        match (self.direction, self.cpp) {
+            (PortDirection::Output, _) => PortType::Str,
+            (_, EntryType::Int) => PortType::Int,
+            (_, EntryType::UInt) => PortType::UInt,
+            (_, EntryType::Bool) => PortType::Bool,
+            _ => PortType::Str,
+        }
+    }
+
     pub fn required(&self) -> bool {
-        self.default.is_none() && self.ty != PortType::Str
+        self.default.is_none() && self.ty() != PortType::Str
+    }
+}
+
+const fn input(name: &'static str, cpp: EntryType) -> PortSpec {
+    PortSpec {
+        name,
+        direction: PortDirection::Input,
+        cpp,
+        default: None,
+    }
+}
+
+const fn output(name: &'static str, cpp: EntryType) -> PortSpec {
+    PortSpec {
+        direction: PortDirection::Output,
+        ..input(name, cpp)
+    }
+}
+
+const fn inout(name: &'static str, cpp: EntryType) -> PortSpec {
+    PortSpec {
+        direction: PortDirection::InOut,
+        ..input(name, cpp)
+    }
+}
+
+/// A port's C++ type as BT.CPP's `providedPorts()` declares it, and so the type
+/// it gives the entry it names (`port="{key}"`) when the tree is created (4.10
+/// `createNodeFromXML`: `blackboard->createEntry(key, port_info)` for each port
+/// the XML remaps).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum EntryType {
+    /// `AnyTypeAllowed`: an untyped port (SetBlackboard's, ScriptCondition's `code`,
+    /// 4.10's Loop `queue`); the first value written decides, as for a script's `:=`.
+    Untyped,
+    /// `BT::Any` (the entry-updated nodes' `entry`): not strongly typed, and a
+    /// string cannot be converted to it.
+    Any,
+    Int,
+    UInt,
+    Bool,
+    Real,
+    Str,
+    /// `NodeStatus` (`else`, `if_empty`): strongly typed, no string converter.
+    Status,
+}
+
+impl EntryType {
+    /// BT.CPP's `TypeInfo::isStronglyTyped`.
+    pub fn strongly_typed(self) -> bool {
+        !matches!(self, EntryType::Untyped | EntryType::Any)
+    }
+
+    /// The name BT.CPP's messages and models give the type (`BT::demangle`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EntryType::Untyped => "BT::AnyTypeAllowed",
+            EntryType::Any => "BT::Any",
+            EntryType::Int => "int",
+            EntryType::UInt => "unsigned int",
+            EntryType::Bool => "bool",
+            EntryType::Real => "double",
+            EntryType::Str => "std::string",
+            EntryType::Status => "BT::NodeStatus",
+        }
     }
 }
 
@@ -84,12 +184,40 @@ pub struct Builtin {
     /// How the tree drawings show it (`bt render`, the TUI, SVG).
     pub glyph: &'static str,
     /// What it does in words, for the similarity metric: a template with `{}`
-    /// for its parameter and the word used when none is written; empty where
-    /// the ID split into words says it.
+    /// for its parameter (the value of its first port) and the word used when
+    /// none is written; empty where the ID split into words says it.
     pub phrase: (&'static str, &'static str),
 }
 
 impl Builtin {
+    /// The element BT.CPP's `<TreeNodesModel>` writes it as (its NodeType).
+    pub fn tag(&self) -> ExplicitTag {
+        match self.category {
+            Control => ExplicitTag::Control,
+            Decorator => ExplicitTag::Decorator,
+            Leaf(LeafKind::Action) => ExplicitTag::Action,
+            Leaf(LeafKind::Condition) => ExplicitTag::Condition,
+        }
+    }
+
+    pub fn port(&self, name: &str) -> Option<&'static PortSpec> {
+        self.ports.iter().find(|p| p.name == name)
+    }
+
+    /// The [`EntryType`] its port `port` gives the entry it names: the port's
+    /// C++ type; untyped where it has no such port.
+    pub fn entry_type(&self, port: &str) -> EntryType {
+        self.port(port).map_or(EntryType::Untyped, |p| p.cpp)
+    }
+
+    /// The port whose value its phrase says (`{}`): its first.
+    pub fn phrase_port(&self) -> Option<&'static str> {
+        match self.ports.first() {
+            Some(p) if self.phrase.0.contains("{}") => Some(p.name),
+            _ => None,
+        }
+    }
+
     /// The same, drawn as `glyph` and said as `phrase`.
     const fn looks(self, glyph: &'static str, phrase: &'static str) -> Builtin {
         Builtin {
@@ -106,15 +234,19 @@ impl Builtin {
             ..self
         }
     }
-}
 
-const fn p(name: &'static str, ty: PortType, default: Option<&'static str>) -> PortSpec {
-    PortSpec { name, ty, default }
+    /// The same, a condition (BT.CPP's ConditionNode).
+    const fn condition(self) -> Builtin {
+        Builtin {
+            category: Leaf(LeafKind::Condition),
+            ..self
+        }
+    }
 }
 
 use Category::*;
 use ChildRule::*;
-use PortType::*;
+use EntryType::*;
 
 const fn control(name: &'static str) -> Builtin {
     Builtin {
@@ -141,7 +273,7 @@ const fn decorator(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
 const fn leaf(name: &'static str, ports: &'static [PortSpec]) -> Builtin {
     Builtin {
         name,
-        category: Leaf,
+        category: Leaf(LeafKind::Action),
         ports,
         load_children: NoChildren,
         tick_children: None,
@@ -161,17 +293,17 @@ const fn switch(name: &'static str, ports: &'static [PortSpec], cases: usize) ->
     }
 }
 
-const SW: PortSpec = p("variable", Str, None);
+const SW: PortSpec = input("variable", Str);
 const fn case(n: &'static str) -> PortSpec {
-    p(n, Str, None)
+    input(n, Str)
 }
 
-const LOOP_PORTS: &[PortSpec] = &[
-    p("queue", Str, None),
-    p("if_empty", Str, Some("SUCCESS")),
-    p("value", Str, None),
-];
+/// A Loop's `queue` and `if_empty`; its `value` is typed as the queue's elements.
+const QUEUE: PortSpec = inout("queue", Untyped);
+const IF_EMPTY: PortSpec = input("if_empty", Status).or("SUCCESS");
 
+/// BT.CPP's built-ins but SubTree (see [`SUBTREE_PORTS`]) and the v3 names
+/// ([`V3_ALIASES`]), each port as its `providedPorts()` declares it.
 pub static BUILTINS: &[Builtin] = &[
     control("Sequence").looks("→", "do in sequence"),
     control("SequenceWithMemory").looks("⇢", "do in sequence, resuming where it failed"),
@@ -184,8 +316,8 @@ pub static BUILTINS: &[Builtin] = &[
         name: "Parallel",
         category: Control,
         ports: &[
-            p("success_count", Int, Some("-1")),
-            p("failure_count", Int, Some("1")),
+            input("success_count", Int).or("-1"),
+            input("failure_count", Int).or("1"),
         ],
         load_children: AtLeast(1),
         tick_children: None,
@@ -195,7 +327,7 @@ pub static BUILTINS: &[Builtin] = &[
     Builtin {
         name: "ParallelAll",
         category: Control,
-        ports: &[p("max_failures", Int, Some("1"))],
+        ports: &[input("max_failures", Int).or("1")],
         load_children: AtLeast(1),
         tick_children: None,
         glyph: "⇉",
@@ -264,7 +396,7 @@ pub static BUILTINS: &[Builtin] = &[
     Builtin {
         name: "TryCatch",
         category: Control,
-        ports: &[p("catch_on_halt", Bool, Some("false"))],
+        ports: &[input("catch_on_halt", Bool).or("false")],
         load_children: AtLeast(1),
         tick_children: Some(AtLeast(2)),
         glyph: "⚑",
@@ -273,48 +405,52 @@ pub static BUILTINS: &[Builtin] = &[
     decorator("Inverter", &[]).looks("¬", "invert the result"),
     decorator("ForceSuccess", &[]).looks("⊤", "always succeed"),
     decorator("ForceFailure", &[]).looks("⊥", "always fail"),
-    decorator("Repeat", &[p("num_cycles", Int, None)])
+    decorator("Repeat", &[input("num_cycles", Int)])
         .looks("↻", "repeat {} times")
         .unwritten("several"),
-    decorator("RetryUntilSuccessful", &[p("num_attempts", Int, None)])
+    decorator("RetryUntilSuccessful", &[input("num_attempts", Int)])
         .looks("⟲", "retry up to {} times until it succeeds")
         .unwritten("several"),
     decorator("KeepRunningUntilFailure", &[]).looks("∞", "keep running until it fails"),
-    decorator("RunOnce", &[p("then_skip", Bool, Some("true"))]).looks("1", "run only once"),
-    decorator("Delay", &[p("delay_msec", UInt, None)])
+    decorator("RunOnce", &[input("then_skip", Bool).or("true")]).looks("1", "run only once"),
+    decorator("Delay", &[input("delay_msec", UInt)])
         .looks("◷", "wait {} milliseconds first")
         .unwritten("some"),
-    decorator("Timeout", &[p("msec", UInt, None)])
+    decorator("Timeout", &[input("msec", UInt)])
         .looks("◷", "give up after {} milliseconds")
         .unwritten("some"),
     decorator(
         "Precondition",
-        &[p("if", Str, None), p("else", Str, Some("FAILURE"))],
+        &[input("if", Str), input("else", Status).or("FAILURE")],
     )
     .looks("⊢", ""),
-    decorator("SkipUnlessUpdated", &[p("entry", Str, None)]).looks("Δ", ""),
-    decorator("WaitValueUpdate", &[p("entry", Str, None)]).looks("Δ", ""),
-    decorator("LoopInt", LOOP_PORTS).looks("∀", ""),
-    decorator("LoopBool", LOOP_PORTS).looks("∀", ""),
-    decorator("LoopDouble", LOOP_PORTS).looks("∀", ""),
-    decorator("LoopString", LOOP_PORTS).looks("∀", ""),
+    decorator("SkipUnlessUpdated", &[input("entry", Any)]).looks("Δ", ""),
+    decorator("WaitValueUpdate", &[input("entry", Any)]).looks("Δ", ""),
+    decorator("LoopInt", &[QUEUE, IF_EMPTY, output("value", Int)]).looks("∀", ""),
+    decorator("LoopBool", &[QUEUE, IF_EMPTY, output("value", Bool)]).looks("∀", ""),
+    decorator("LoopDouble", &[QUEUE, IF_EMPTY, output("value", Real)]).looks("∀", ""),
+    decorator("LoopString", &[QUEUE, IF_EMPTY, output("value", Str)]).looks("∀", ""),
     leaf("AlwaysSuccess", &[]),
     leaf("AlwaysFailure", &[]),
-    leaf("Sleep", &[p("msec", UInt, None)]),
-    leaf("Script", &[p("code", Str, None)]),
-    leaf("ScriptCondition", &[p("code", Str, None)]),
+    leaf("Sleep", &[input("msec", UInt)]),
+    leaf("Script", &[input("code", Str)]),
+    leaf("ScriptCondition", &[input("code", Untyped)]).condition(),
     leaf(
         "SetBlackboard",
-        &[p("value", Str, None), p("output_key", Str, None)],
+        &[input("value", Untyped), inout("output_key", Untyped)],
     ),
-    leaf("UnsetBlackboard", &[p("key", Str, None)]),
-    leaf("WasEntryUpdated", &[p("entry", Str, None)]),
+    leaf("UnsetBlackboard", &[input("key", Str)]),
+    leaf("WasEntryUpdated", &[input("entry", Any)]),
 ];
 
 /// The paper's planner writes `<Selector>`; BT.CPP 4 only knows `Fallback`.
 pub const SELECTOR_ALIAS: &str = "Selector";
 
-/// v3 names BT.CPP 4.10 still registers, with their v4 names.
+/// The ports BT.CPP's `SubTree` model declares (a `<SubTree>` element's other
+/// attributes are the called tree's ports, from its own model).
+pub static SUBTREE_PORTS: &[PortSpec] = &[input("_autoremap", Bool).or("false")];
+
+/// v3 names BT.CPP 4.10 still registers, with their v4 names (and models).
 pub const V3_ALIASES: &[(&str, &str)] = &[("SequenceStar", "SequenceWithMemory")];
 
 /// What to write instead of a v3 node BT.CPP 4 no longer knows.
@@ -536,16 +672,16 @@ pub fn is_blackboard_literal(value: &str) -> bool {
 /// Checks a literal against a port type as BT.CPP does when it creates the node
 /// (a strongly typed port's converter is run on the literal); the error text follows
 /// BT.CPP's. `NodeStatus` ports (`else`, `if_empty`) have no converter there and are
-/// only read when ticked, so they are `Str` here.
+/// only read when ticked, so they are `Str` here ([`PortSpec::ty`]).
 pub fn check_literal(port: &str, value: &str, ty: PortType) -> Result<(), String> {
     if is_blackboard_literal(value) {
         return Ok(());
     }
     let ok = match ty {
-        Int => convert_int(value, false).is_ok(),
-        UInt => convert_int(value, true).is_ok(),
-        Bool => parse_bool(value).is_some(),
-        Str => true,
+        PortType::Int => convert_int(value, false).is_ok(),
+        PortType::UInt => convert_int(value, true).is_ok(),
+        PortType::Bool => parse_bool(value).is_some(),
+        PortType::Str => true,
     };
     if ok {
         Ok(())
@@ -554,47 +690,6 @@ pub fn check_literal(port: &str, value: &str, ty: PortType) -> Result<(), String
             "the port with name \"{port}\" and value \"{value}\" can not be converted to {}",
             ty.name()
         ))
-    }
-}
-
-/// The type a built-in's port gives the entry it names (`port="{key}"`) when the
-/// tree is created (4.10 `createNodeFromXML`: `blackboard->createEntry(key,
-/// port_info)` for each port the XML remaps), from each node's `providedPorts()`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum EntryType {
-    /// `AnyTypeAllowed`: an untyped port (SetBlackboard's, ScriptCondition's `code`,
-    /// 4.10's Loop `queue`); the first value written decides, as for a script's `:=`.
-    Untyped,
-    /// `BT::Any` (the entry-updated nodes' `entry`): not strongly typed, and a
-    /// string cannot be converted to it.
-    Any,
-    Int,
-    UInt,
-    Bool,
-    Real,
-    Str,
-    /// `NodeStatus` (`else`, `if_empty`): strongly typed, no string converter.
-    Status,
-}
-
-impl EntryType {
-    /// BT.CPP's `TypeInfo::isStronglyTyped`.
-    pub fn strongly_typed(self) -> bool {
-        !matches!(self, EntryType::Untyped | EntryType::Any)
-    }
-
-    /// The name BT.CPP's messages give the type (`BT::demangle`).
-    pub fn name(self) -> &'static str {
-        match self {
-            EntryType::Untyped => "BT::AnyTypeAllowed",
-            EntryType::Any => "BT::Any",
-            EntryType::Int => "int",
-            EntryType::UInt => "unsigned int",
-            EntryType::Bool => "bool",
-            EntryType::Real => "double",
-            EntryType::Str => "std::string",
-            EntryType::Status => "BT::NodeStatus",
-        }
     }
 }
 
@@ -645,29 +740,9 @@ fn queue_elements(
         })
 }
 
-/// [`EntryType`] of port `port` of built-in `node` (a v4 name).
-pub fn entry_type(node: &str, port: &str) -> EntryType {
-    match (node, port) {
-        ("SetBlackboard", _) | ("ScriptCondition", "code") | (_, "queue") => EntryType::Untyped,
-        (_, "entry") => EntryType::Any,
-        (_, "else" | "if_empty") => EntryType::Status,
-        ("LoopInt", "value") => EntryType::Int,
-        ("LoopBool", "value") => EntryType::Bool,
-        ("LoopDouble", "value") => EntryType::Real,
-        _ => match builtin(node).and_then(|b| b.ports.iter().find(|p| p.name == port)) {
-            Some(p) => match p.ty {
-                Int => EntryType::Int,
-                UInt => EntryType::UInt,
-                Bool => EntryType::Bool,
-                Str => EntryType::Str,
-            },
-            None => EntryType::Untyped,
-        },
-    }
-}
-
 #[cfg(test)]
 mod tests {
+    use super::PortType::{Bool, Int, UInt};
     use super::*;
 
     #[test]

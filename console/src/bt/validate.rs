@@ -483,7 +483,7 @@ impl<'a> Validator<'a> {
                     return;
                 };
                 if schema::blackboard_pointer(&a.value).is_none() {
-                    let t = schema::entry_type(b.name, "value");
+                    let t = b.entry_type("value");
                     if let Err(e) = schema::check_queue(t, &a.value) {
                         self.error(
                             a.span,
@@ -518,9 +518,11 @@ impl<'a> Validator<'a> {
             let expected = match b.category {
                 Category::Control => ExplicitTag::Control,
                 Category::Decorator => ExplicitTag::Decorator,
-                Category::Leaf => ExplicitTag::Action,
+                Category::Leaf(_) => ExplicitTag::Action,
             };
-            if tag != expected && !(tag == ExplicitTag::Condition && b.category == Category::Leaf) {
+            if tag != expected
+                && !(tag == ExplicitTag::Condition && matches!(b.category, Category::Leaf(_)))
+            {
                 self.warn(
                     node.span,
                     format!(
@@ -534,7 +536,7 @@ impl<'a> Validator<'a> {
         }
         let n = node.children.len();
         if !b.load_children.accepts(n) {
-            if b.category == Category::Leaf {
+            if matches!(b.category, Category::Leaf(_)) {
                 self.error(
                     node.span,
                     format!("the node '{}' must not have any child", node.id),
@@ -561,9 +563,9 @@ impl<'a> Validator<'a> {
             if self.reserved_attr(node, a) {
                 continue;
             }
-            match b.ports.iter().find(|p| p.name == a.key) {
+            match b.port(&a.key) {
                 Some(port) => {
-                    if let Err(e) = schema::check_literal(&a.key, &a.value, port.ty) {
+                    if let Err(e) = schema::check_literal(&a.key, &a.value, port.ty()) {
                         self.error(a.span, e);
                     }
                 }

@@ -183,17 +183,11 @@ fn add(
         .collect();
     let (kind, id, param) = match classify(doc, node, known) {
         NodeClass::Builtin(b) => {
-            let param = match b.name {
-                "Repeat" => node.attr_value("num_cycles"),
-                "RetryUntilSuccessful" => node.attr_value("num_attempts"),
-                "Delay" => node.attr_value("delay_msec"),
-                "Timeout" => node.attr_value("msec"),
-                _ => None,
-            };
+            let param = b.phrase_port().and_then(|port| node.attr_value(port));
             let kind = match b.category {
                 Category::Control => NodeKind::Control,
                 Category::Decorator => NodeKind::Decorator,
-                Category::Leaf => NodeKind::Action,
+                Category::Leaf(_) => NodeKind::Action,
             };
             (kind, b.name.to_string(), param.map(str::to_string))
         }

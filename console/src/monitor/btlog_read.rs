@@ -428,7 +428,7 @@ fn node_row(doc: &Document, node: &Node, uid: u32, parent: Option<u32>) -> NodeR
             None => match crate::bt::schema::builtin(&node.id).map(|b| b.category) {
                 Some(crate::bt::schema::Category::Control) => Category::Control,
                 Some(crate::bt::schema::Category::Decorator) => Category::Decorator,
-                Some(crate::bt::schema::Category::Leaf) => Category::Action,
+                Some(crate::bt::schema::Category::Leaf(_)) => Category::Action,
                 None => match node.children.len() {
                     0 => Category::Action,
                     1 => Category::Decorator,

@@ -10,7 +10,7 @@ use crate::bt::classify::{classify, NodeClass};
 use crate::bt::diagnostics::Diagnostic;
 use crate::bt::known_leaves::KnownLeaves;
 use crate::bt::model::{Document, Node};
-use crate::bt::schema::{self, blackboard_key, LeafKind};
+use crate::bt::schema::{self, blackboard_key, Builtin, LeafKind};
 use crate::bt::script::Script;
 use crate::bt::validate::{self, Report};
 use crate::bt::Span;
@@ -153,20 +153,18 @@ impl<'d> Builder<'d, '_> {
                 let category = match b.category {
                     schema::Category::Control => Category::Control,
                     schema::Category::Decorator => Category::Decorator,
-                    // ScriptCondition is a ConditionNode in BT.CPP.
-                    schema::Category::Leaf if b.name == "ScriptCondition" => Category::Condition,
-                    schema::Category::Leaf => Category::Action,
+                    schema::Category::Leaf(LeafKind::Action) => Category::Action,
+                    schema::Category::Leaf(LeafKind::Condition) => Category::Condition,
                 };
-                let tag = match self.script_tag(node, b.name)? {
+                let tag = match self.script_tag(node, b)? {
                     Some(tag) => tag,
-                    None => {
-                        self.builtin_tag(node, b.name)
-                            .ok_or_else(|| BuildError::Unsupported {
-                                file: self.doc.file.clone(),
-                                span: node.span,
-                                id: node.id.clone(),
-                            })?
-                    }
+                    None => self
+                        .builtin_tag(node, b)
+                        .ok_or_else(|| BuildError::Unsupported {
+                            file: self.doc.file.clone(),
+                            span: node.span,
+                            id: node.id.clone(),
+                        })?,
                 };
                 (tag, category, node.children.iter().collect())
             }
@@ -344,8 +342,10 @@ impl<'d> Builder<'d, '_> {
     }
 
     // Literals were checked by the validator and are read as BT.CPP converts them
-    // ("3.5" is 3); a default stands in only for absent ports.
-    fn int(&mut self, node: &Node, port: &str, default: i32) -> Param<i32> {
+    // ("3.5" is 3); the catalogue's default stands in only for absent ports (0 or
+    // false where it has none: the validator required the port).
+    fn int(&mut self, node: &Node, b: &Builtin, port: &str) -> Param<i32> {
+        let default = default(b, port).and_then(|d| d.parse().ok()).unwrap_or(0);
         match node.attr_value(port) {
             None => Param::Lit(default),
             Some(v) => match self.key(port, v) {
@@ -375,7 +375,10 @@ impl<'d> Builder<'d, '_> {
         }
     }
 
-    fn boolean(&mut self, node: &Node, port: &str, default: bool) -> Param<bool> {
+    fn boolean(&mut self, node: &Node, b: &Builtin, port: &str) -> Param<bool> {
+        let default = default(b, port)
+            .and_then(schema::parse_bool)
+            .unwrap_or(false);
         match node.attr_value(port) {
             None => Param::Lit(default),
             Some(v) => match self.key(port, v) {
@@ -396,15 +399,24 @@ impl<'d> Builder<'d, '_> {
         })
     }
 
+    /// A `NodeStatus` port, its catalogue default where it is absent.
+    fn status(&mut self, node: &Node, b: &Builtin, port: &str) -> Param<u32> {
+        self.string(node, port).unwrap_or_else(|| {
+            let default = default(b, port).unwrap_or_default();
+            self.tree.strings.push(default.to_string());
+            Param::Lit(self.tree.strings.len() as u32 - 1)
+        })
+    }
+
     /// The built-ins that run scripts or touch the blackboard directly.
-    fn script_tag(&mut self, node: &'d Node, name: &str) -> Result<Option<Tag>, BuildError> {
-        let entry = |b: &mut Self| {
+    fn script_tag(&mut self, node: &'d Node, b: &Builtin) -> Result<Option<Tag>, BuildError> {
+        let entry = |this: &mut Self| {
             let v = node.attr_value("entry").unwrap_or_default();
             let key = blackboard_key(v).unwrap_or(v);
-            b.tree.keys.push(key.to_string());
-            b.tree.keys.len() as u32 - 1
+            this.tree.keys.push(key.to_string());
+            this.tree.keys.len() as u32 - 1
         };
-        Ok(Some(match name {
+        Ok(Some(match b.name {
             "Script" => Tag::Script {
                 code: self.code(node, "code")?,
             },
@@ -413,10 +425,7 @@ impl<'d> Builder<'d, '_> {
             },
             "Precondition" => Tag::Precondition {
                 code: self.code(node, "if")?,
-                otherwise: self.string(node, "else").unwrap_or_else(|| {
-                    self.tree.strings.push("FAILURE".into());
-                    Param::Lit(self.tree.strings.len() as u32 - 1)
-                }),
+                otherwise: self.status(node, b, "else"),
             },
             "SetBlackboard" => {
                 let raw = node.attr_value("value").unwrap_or_default().to_string();
@@ -453,10 +462,7 @@ impl<'d> Builder<'d, '_> {
                         }
                     })?),
                 };
-                let if_empty = self.string(node, "if_empty").unwrap_or_else(|| {
-                    self.tree.strings.push("SUCCESS".into());
-                    Param::Lit(self.tree.strings.len() as u32 - 1)
-                });
+                let if_empty = self.status(node, b, "if_empty");
                 let value = self.string(node, "value");
                 self.tree.loops.push(LoopRt {
                     kind,
@@ -471,7 +477,7 @@ impl<'d> Builder<'d, '_> {
                 }
             }
             "TryCatch" => Tag::TryCatch {
-                catch_on_halt: self.boolean(node, "catch_on_halt", false),
+                catch_on_halt: self.boolean(node, b, "catch_on_halt"),
             },
             "WasEntryUpdated" => Tag::WasEntryUpdated { entry: entry(self) },
             "SkipUnlessUpdated" => Tag::EntryUpdated {
@@ -486,8 +492,9 @@ impl<'d> Builder<'d, '_> {
         }))
     }
 
-    fn builtin_tag(&mut self, node: &Node, name: &str) -> Option<Tag> {
-        Some(match name {
+    /// The other built-ins; an absent port reads as its default in `b`.
+    fn builtin_tag(&mut self, node: &Node, b: &Builtin) -> Option<Tag> {
+        Some(match b.name {
             "Sequence" => Tag::Sequence {
                 memory: false,
                 asynch: false,
@@ -505,11 +512,11 @@ impl<'d> Builder<'d, '_> {
             "ReactiveSequence" => Tag::ReactiveSequence,
             "ReactiveFallback" => Tag::ReactiveFallback,
             "Parallel" => Tag::Parallel {
-                success: self.int(node, "success_count", -1),
-                failure: self.int(node, "failure_count", 1),
+                success: self.int(node, b, "success_count"),
+                failure: self.int(node, b, "failure_count"),
             },
             "ParallelAll" => Tag::ParallelAll {
-                max_failures: self.int(node, "max_failures", 1),
+                max_failures: self.int(node, b, "max_failures"),
             },
             "IfThenElse" => Tag::IfThenElse,
             "WhileDoElse" => Tag::WhileDoElse,
@@ -517,14 +524,14 @@ impl<'d> Builder<'d, '_> {
             "ForceSuccess" => Tag::ForceSuccess,
             "ForceFailure" => Tag::ForceFailure,
             "Repeat" => Tag::Repeat {
-                cycles: self.int(node, "num_cycles", 0),
+                cycles: self.int(node, b, "num_cycles"),
             },
             "RetryUntilSuccessful" => Tag::Retry {
-                attempts: self.int(node, "num_attempts", 0),
+                attempts: self.int(node, b, "num_attempts"),
             },
             "KeepRunningUntilFailure" => Tag::KeepRunningUntilFailure,
             "RunOnce" => Tag::RunOnce {
-                then_skip: self.boolean(node, "then_skip", true),
+                then_skip: self.boolean(node, b, "then_skip"),
             },
             "Delay" => Tag::Delay {
                 msec: self.uint(node, "delay_msec"),
@@ -555,4 +562,9 @@ impl<'d> Builder<'d, '_> {
             _ => return None,
         })
     }
+}
+
+/// Port `port`'s default in the catalogue.
+fn default(b: &Builtin, port: &str) -> Option<&'static str> {
+    b.port(port).and_then(|p| p.default)
 }

@@ -185,7 +185,7 @@ fn registration_id(id: &str) -> &str {
 
 fn model_xml(m: &Model, x: &mut String) {
     indent(2, x);
-    let _ = write!(x, "<{}", m.kind);
+    let _ = write!(x, "<{}", m.kind.as_str());
     attr(x, "ID", &m.id);
     if m.ports.is_empty() {
         x.push_str("/>\n");
@@ -194,7 +194,7 @@ fn model_xml(m: &Model, x: &mut String) {
     x.push_str(">\n");
     for (dir, name, ty, default) in &m.ports {
         indent(3, x);
-        let _ = write!(x, "<{}", dir.element());
+        let _ = write!(x, "<{}", dir.tag());
         attr(x, "name", name);
         if let Some(t) = ty {
             attr(x, "type", t);
@@ -205,5 +205,5 @@ fn model_xml(m: &Model, x: &mut String) {
         x.push_str("/>\n");
     }
     indent(2, x);
-    let _ = writeln!(x, "</{}>", m.kind);
+    let _ = writeln!(x, "</{}>", m.kind.as_str());
 }

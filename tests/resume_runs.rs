@@ -6,7 +6,9 @@
 //! resumed headless with an answers file that says nothing (exit 5, one line
 //! saying what was done), with `continue = true` (it goes on from the stop:
 //! the motors' log shows two strawberries in all), and on stdin with a
-//! restart (from the first step, on the operator's word).
+//! restart (from the first step, on the operator's word). The first run's
+//! monitors are kept: the resumed run records beside the first's files, never
+//! over them, and a resume that moves nothing records nothing.
 
 #![cfg(unix)]
 
@@ -320,6 +322,30 @@ fn a_run_stopped_in_a_repair_prompt_goes_on_at_the_failed_step() {
     let id = v[0]["session"].as_str().unwrap().to_string();
     assert_eq!(strawberries_put(dir.path()), 2);
 
+    // Resumed with answers that say neither continue nor restart: exit 5,
+    // one line saying where it stopped, and nothing moves.
+    let nothing = answers(dir.path(), "nothing.toml", "");
+    let left = console_in(dir.path())
+        .args(["run", &cfg, "--json", "--no-record"])
+        .args(["--resume", &id, "--answers", &nothing])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&left.stderr);
+    assert_eq!(left.status.code(), Some(5), "{err}");
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    assert!(
+        err.contains("stopped at ")
+            && err.contains("PutOneBananaInBlender")
+            && err.contains("verified so far: IsStrawberryInBlender ×2")
+            && err.contains("continue = true under [run]"),
+        "{err}"
+    );
+    let v = events(&left.stdout);
+    assert_eq!(named(&v, "RESUMED").next().unwrap()["step"], "execution");
+    assert_eq!(named(&v, "RUN_STARTED").count(), 0, "nothing moved");
+    assert_eq!(named(&v, "RECOVERY_DECIDED").count(), 0);
+    assert_eq!(strawberries_put(dir.path()), 2);
+
     let go_on = answers(
         dir.path(),
         "go-on.toml",
@@ -375,4 +401,106 @@ fn a_resumed_run_keeps_the_first_runs_out_folder() {
         "{tree}"
     );
     assert!(!dir.path().join("plans").exists(), "no second out folder");
+}
+
+/// The recordings in `dir` whose names start with `F.`, with their bytes.
+fn recordings(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("F."))
+        .map(|e| {
+            let bytes = std::fs::read(e.path()).unwrap();
+            (e.file_name().to_string_lossy().into_owned(), bytes)
+        })
+        .collect()
+}
+
+/// The first run's `--mcap` and `--btlog` are kept, with no flag typed again:
+/// a resume left as it was (exit 5) opens no recording; one that goes on
+/// records in `F.resume1.mcap` / `F.resume1.btlog`, and the first run's files
+/// are as it left them, byte for byte.
+#[test]
+fn a_resumed_run_keeps_the_first_runs_monitors_and_writes_beside_their_files() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    let session = session(dir.path(), &server.url);
+    let flags = ["--seed", "3", "--mcap", "F.mcap", "--btlog", "F.btlog"];
+    let mut child = first_run_with(dir.path(), &session, &flags);
+    let (id, out) = until_second_strawberry(&mut child);
+    stored(dir.path(), &id, |e| {
+        matches!(e, Event::Exec(s) if matches!(&s.event,
+            ExecEvent::ActionStarted { cycle: Some((2, 2)), .. }))
+    });
+    signal(&child, "-INT");
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let _ = out.lines().count();
+    let first = recordings(dir.path());
+    let names: Vec<&str> = first.keys().map(String::as_str).collect();
+    assert_eq!(names, ["F.btlog", "F.mcap"], "the first run's recordings");
+    assert!(first.values().all(|b| !b.is_empty()));
+
+    // Left as it was: nothing moved, and nothing was recorded.
+    let left = resume(dir.path(), &session, &id, "answers.toml");
+    assert_eq!(
+        left.status.code(),
+        Some(5),
+        "{}",
+        String::from_utf8_lossy(&left.stderr)
+    );
+    assert_eq!(named(&events(&left.stdout), "RECORDING").count(), 0);
+    assert_eq!(recordings(dir.path()), first, "a resume that moved nothing");
+
+    answers(dir.path(), "go-on.toml", "[run]\ncontinue = true\n");
+    let on = resume(dir.path(), &session, &id, "go-on.toml");
+    assert!(
+        on.status.success(),
+        "{}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    let v = events(&on.stdout);
+    let mut said: Vec<(String, String)> = named(&v, "RECORDING")
+        .map(|e| {
+            let path = e["path"].as_str().unwrap();
+            let name = Path::new(path).file_name().unwrap().to_string_lossy();
+            (e["kind"].as_str().unwrap().to_string(), name.into_owned())
+        })
+        .collect();
+    said.sort();
+    assert_eq!(
+        said,
+        [
+            ("btlog".to_string(), "F.resume1.btlog".to_string()),
+            ("mcap".to_string(), "F.resume1.mcap".to_string())
+        ]
+    );
+    let now = recordings(dir.path());
+    let names: Vec<&str> = now.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        ["F.btlog", "F.mcap", "F.resume1.btlog", "F.resume1.mcap"]
+    );
+    for (name, bytes) in &first {
+        assert!(now[name] == *bytes, "{name} was written over");
+    }
+    assert!(!now["F.resume1.btlog"].is_empty());
+    // The resumed recording holds the operator's word and the run going on.
+    let replayed = console_in(dir.path())
+        .args(["replay", "F.resume1.mcap", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        replayed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replayed.stderr)
+    );
+    let rec = events(&replayed.stdout);
+    assert_eq!(
+        named(&rec, "RESUME_DECIDED").next().unwrap()["choice"],
+        "continue"
+    );
+    let started: Vec<&Value> = named(&rec, "RUN_STARTED").collect();
+    assert_eq!(started.len(), 1);
+    assert!(started[0].get("continues").is_some(), "{}", started[0]);
+    assert_eq!(strawberries_put(dir.path()), 2);
 }

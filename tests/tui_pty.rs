@@ -598,3 +598,153 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
         "two strawberries in all, none twice"
     );
 }
+
+/// A session whose run was stopped in its repair prompt, headless (its
+/// answers file said stop, after two strawberries), in `dir`'s own store; its
+/// config and id.
+fn stopped_in_a_repair_prompt(dir: &Path, url: &str) -> (PathBuf, String) {
+    let session = moa_e2e_tests::recovery::session(dir, url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap().replacen(
+        "rate_hz = 50.0,",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
+        1,
+    );
+    std::fs::write(&session, text).unwrap();
+    std::fs::write(
+        dir.join("stop.toml"),
+        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"stop\"\n",
+    )
+    .unwrap();
+    let first = moa_e2e_tests::console_in(dir)
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args(["--instruction", "Make a smoothie", "--answers", "stop.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        first.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert_eq!(moa_e2e_tests::strawberries_put(dir), 2);
+    let (store, id) = only_session(dir);
+    assert!(store.execution_interrupted(&id).unwrap());
+    (session, id)
+}
+
+/// `run SESSION --resume ID` in the console, as fast as the robot goes.
+fn resumed_in_the_console(dir: &Path, session: &Path, id: &str) -> Console {
+    let cfg = session.display().to_string();
+    let args = [
+        "run",
+        &cfg,
+        "--resume",
+        id,
+        "--time-scale",
+        "0",
+        "--speed",
+        "max",
+    ];
+    Console::start(dir, &args)
+}
+
+/// The session's RUN_STARTED events: whether each goes on with a stopped run.
+fn runs_started(store: &Store, id: &str) -> Vec<bool> {
+    exec_events(store, id)
+        .into_iter()
+        .filter_map(|e| match e {
+            Event::Exec(s) => match s.event {
+                moa_console::exec::ExecEvent::RunStarted { continues, .. } => {
+                    Some(continues.is_some())
+                }
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+/// `r` in the resume prompt: the tree runs again from its first step (two
+/// more strawberries in the motors' log, as a fresh run puts them), on the
+/// operator's word, without the tree being accepted again.
+#[test]
+fn a_stopped_run_restarts_from_its_first_step_with_r_in_the_console() {
+    let server = moa_e2e_tests::recovery::server();
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let (session, id) = stopped_in_a_repair_prompt(dir.path(), &server.url);
+    let mut c = resumed_in_the_console(dir.path(), &session, &id);
+    let s = c.wait_for("the run did not end");
+    assert!(s.contains("r restart"), "{s}");
+    c.keys("r");
+    // Run again, it meets the missing banana again: its repair is kept.
+    let t0 = Instant::now();
+    loop {
+        let s = c.text();
+        if s.contains("repair round") {
+            break;
+        }
+        if s.contains("confirm the proxy answers") {
+            c.keys(ENTER);
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no repair prompt; the screen:\n{s}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(!c.text().contains("accept the tree?"));
+    c.keys("k");
+    c.wait_for("run ended: SUCCESS");
+    let s = c.quit();
+    assert!(s.contains("EXIT=0"), "{s}");
+    assert_eq!(
+        moa_e2e_tests::strawberries_put(dir.path()),
+        4,
+        "two strawberries before the stop, two more from the first step"
+    );
+    let (store, _) = only_session(dir.path());
+    assert_eq!(runs_started(&store, &id), [false, false], "a fresh run");
+    assert_eq!(store.session(&id).unwrap().status, "executed");
+}
+
+/// `n` in the resume prompt: nothing moves, the console exits 5 saying the
+/// run was left as it was, and the session stays resumable: a later resume
+/// asks again.
+#[test]
+fn a_stopped_run_left_with_n_in_the_console_stays_resumable() {
+    let server = moa_e2e_tests::recovery::server();
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let (session, id) = stopped_in_a_repair_prompt(dir.path(), &server.url);
+    let motors = std::fs::read(dir.path().join("motors.jsonl")).unwrap();
+    let mut c = resumed_in_the_console(dir.path(), &session, &id);
+    let s = c.wait_for("the run did not end");
+    assert!(s.contains("n leave"), "{s}");
+    c.keys("n");
+    c.wait_for("was left as it was");
+    let s = c.quit();
+    assert!(s.contains("EXIT=5"), "{s}");
+    assert!(c.child.wait().is_ok());
+    assert_eq!(
+        std::fs::read(dir.path().join("motors.jsonl")).unwrap(),
+        motors,
+        "the robot was not driven"
+    );
+    let (store, _) = only_session(dir.path());
+    assert_eq!(runs_started(&store, &id), [false], "no run started");
+    assert_eq!(store.session(&id).unwrap().status, "stopped");
+    assert!(store.execution_interrupted(&id).unwrap());
+    drop(store);
+    // Resumed again, it is asked again.
+    let mut c = resumed_in_the_console(dir.path(), &session, &id);
+    let s = c.wait_for("the run did not end");
+    assert!(s.contains("c go on"), "{s}");
+    c.keys("n");
+    c.wait_for("was left as it was");
+    let s = c.quit();
+    assert!(s.contains("EXIT=5"), "{s}");
+}

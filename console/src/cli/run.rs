@@ -63,7 +63,11 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         .unwrap_or_else(|| PathBuf::from("plans"));
     let mut runner = Runner::new(config, RunnerOptions::for_file("run", &a.config, out)?);
     // Before planning: a recording and a Foxglove client see the dialogue too.
-    runner.start_monitors(&opts.monitors)?;
+    // A resumed session's start once it is known that something happens (the
+    // session runner's choice): a resume that moves nothing records nothing.
+    if a.resume.is_none() {
+        runner.start_monitors(&opts.monitors)?;
+    }
     let start = match (&a.resume, &a.instruction) {
         (Some(id), _) => Start::Resume { id: id.clone() },
         (None, Some(i)) => Start::New {
@@ -178,8 +182,8 @@ pub fn browse() -> Result<Exit> {
             let opts = super::exec::ExecFlags::default().options_over(&config, kept.as_ref())?;
             opts.watch.set(1.0);
             let out = kept.map_or_else(|| PathBuf::from("plans"), |k| k.out_dir);
-            let mut runner = Runner::new(config, RunnerOptions::for_file("run", &path, out)?);
-            runner.start_monitors(&opts.monitors)?;
+            // Its monitors start once something happens (as `run --resume`).
+            let runner = Runner::new(config, RunnerOptions::for_file("run", &path, out)?);
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
             Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))

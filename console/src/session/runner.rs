@@ -379,6 +379,10 @@ impl Runner {
         if SessionStatus::parse(&store.session(&id)?.status) == Some(SessionStatus::Executed) {
             return Ok(SessionOutcome::AlreadyExecuted);
         }
+        // A resumed session's monitors start here, where it plans again (a new
+        // one's started before its header); an interrupted run's, once the
+        // operator's word is that it runs.
+        self.start_monitors(&opts.monitors)?;
         let planned = self.plan(operator)?;
         let PlanOutcome::Planned {
             xml,

@@ -9,8 +9,9 @@ use crate::session::runner::{Runner, SessionError};
 
 impl Runner {
     /// Starts the monitors' servers and recordings now (before planning, so a
-    /// recording holds the dialogue too); a port in use is an error here. Every
-    /// event of the stream goes to Foxglove from here on.
+    /// recording holds the dialogue too; a resumed session's where it plans
+    /// again or its run goes on, not before); a port in use is an error here.
+    /// Every event of the stream goes to Foxglove from here on. Once only.
     pub fn start_monitors(
         &mut self,
         monitors: &crate::monitor::settings::Monitors,

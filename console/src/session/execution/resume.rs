@@ -55,6 +55,11 @@ impl Runner {
             )),
         };
         let choice = operator.resume_run(&view).map_err(SessionError::Operator)?;
+        // The monitors start on the operator's word that it runs (the recording
+        // holds that word): a run left as it was binds no port and writes no file.
+        if choice != ResumeChoice::Leave {
+            self.start_monitors(&opts.monitors)?;
+        }
         self.svc.durable(SessionEvent::ResumeDecided {
             choice: choice.as_str().to_string(),
             done: run.summary.clone(),

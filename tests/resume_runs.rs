@@ -323,7 +323,8 @@ fn a_run_stopped_in_a_repair_prompt_goes_on_at_the_failed_step() {
     assert_eq!(strawberries_put(dir.path()), 2);
 
     // Resumed with answers that say neither continue nor restart: exit 5,
-    // one line saying where it stopped, and nothing moves.
+    // one line saying where it stopped (after the last action that ended: the
+    // banana's step failed at its precondition), and nothing moves.
     let nothing = answers(dir.path(), "nothing.toml", "");
     let left = console_in(dir.path())
         .args(["run", &cfg, "--json", "--no-record"])
@@ -334,8 +335,8 @@ fn a_run_stopped_in_a_repair_prompt_goes_on_at_the_failed_step() {
     assert_eq!(left.status.code(), Some(5), "{err}");
     assert_eq!(err.lines().count(), 1, "one line: {err}");
     assert!(
-        err.contains("stopped at ")
-            && err.contains("PutOneBananaInBlender")
+        err.contains("its run did not end (stopped at ")
+            && err.contains(" after PutOneStrawberryInBlender;")
             && err.contains("verified so far: IsStrawberryInBlender ×2")
             && err.contains("continue = true under [run]"),
         "{err}"

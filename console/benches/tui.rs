@@ -44,6 +44,7 @@ fn app_with(xml: &str) -> App {
             repairs: 0,
             path: None,
             xml: xml.to_string(),
+            rows: moa_console::bt::TreeRows::of(xml, "tree.xml"),
         }),
     );
     app

@@ -188,6 +188,7 @@ fn main() {
                 repairs: 0,
                 path: None,
                 xml: TREE.to_string(),
+                rows: moa_console::bt::TreeRows::of(TREE, "tree.xml"),
             },
         ));
         let mut ex =

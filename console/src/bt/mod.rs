@@ -54,3 +54,30 @@ pub fn tree_nodes(xml: &str, file: &str) -> Result<Vec<crate::bt::engine::NodeIn
     .map_err(|e| e.to_string())?;
     Ok(tree.infos().to_vec())
 }
+
+/// A tree version's node rows, computed once where the version is recorded and
+/// carried with its event, so no view parses the XML again. The rows are a
+/// function of the XML, so two are equal whenever their XML is; they are not
+/// part of the JSON stream (a reader of the stream has the XML).
+#[derive(Debug, Clone, Default)]
+pub struct TreeRows(Option<std::sync::Arc<Result<Vec<crate::bt::engine::NodeInfo>, String>>>);
+
+impl TreeRows {
+    pub fn of(xml: &str, file: &str) -> TreeRows {
+        TreeRows(Some(std::sync::Arc::new(tree_nodes(xml, file))))
+    }
+
+    /// The rows, or why the tree cannot be built; `None` where nobody computed them.
+    pub fn get(&self) -> Option<Result<&[crate::bt::engine::NodeInfo], &str>> {
+        self.0.as_deref().map(|r| match r {
+            Ok(rows) => Ok(rows.as_slice()),
+            Err(e) => Err(e.as_str()),
+        })
+    }
+}
+
+impl PartialEq for TreeRows {
+    fn eq(&self, _: &TreeRows) -> bool {
+        true
+    }
+}

@@ -128,6 +128,10 @@ pub enum DialogueEvent {
         path: Option<String>,
         #[serde(default)]
         xml: String,
+        /// Its node rows, filled in where the version is recorded and where a
+        /// stream is read back; not in the JSON stream.
+        #[serde(skip)]
+        rows: crate::bt::TreeRows,
     },
     /// The planner's tree failed validation; it is asked to repair it.
     PlannerRepair {

@@ -121,6 +121,7 @@ impl Dialogue<'_> {
             repairs,
             path: None,
             xml: xml.to_string(),
+            rows: Default::default(),
         })
     }
 

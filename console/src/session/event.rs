@@ -379,12 +379,25 @@ impl Event {
                 Event::Session(serde_json::from_value(v).map_err(read)?)
             }
             _ if is(DialogueEvent::VARIANTS) => {
-                Event::Dialogue(serde_json::from_value(v).map_err(read)?)
+                Event::Dialogue(with_rows(serde_json::from_value(v).map_err(read)?))
             }
             _ if is(ExecEvent::VARIANTS) => Event::Exec(serde_json::from_value(v).map_err(read)?),
             _ => return Err(format!("unknown event {name}")),
         })
     }
+}
+
+/// A tree version read back gets its rows here, as the journal gave them when
+/// it was recorded: whoever reads a stream or the store has them, as a live
+/// subscriber does.
+fn with_rows(mut d: DialogueEvent) -> DialogueEvent {
+    if let DialogueEvent::Tree {
+        xml, path, rows, ..
+    } = &mut d
+    {
+        *rows = crate::bt::TreeRows::of(xml, path.as_deref().unwrap_or("tree.xml"));
+    }
+    d
 }
 
 impl<'de> Deserialize<'de> for Event {

@@ -216,6 +216,7 @@ impl Services {
             repairs: 0,
             path: None,
             xml: xml.to_string(),
+            rows: Default::default(),
         })?;
         Ok(version)
     }
@@ -288,12 +289,19 @@ impl Journal for SessionJournal<'_> {
     fn record(&mut self, mut event: DialogueEvent) -> Result<(), String> {
         let s = self.svc.opened().map_err(|e| e.to_string())?;
         if let DialogueEvent::Tree {
-            version, xml, path, ..
+            version,
+            xml,
+            path,
+            rows,
+            ..
         } = &mut event
         {
             let p = write_tree(&self.svc.out_dir, &s.id, &format!("v{version}.xml"), xml)
                 .map_err(|e| e.to_string())?;
-            *path = Some(p.display().to_string());
+            let file = p.display().to_string();
+            // Once, where the version is accepted: the views take these rows.
+            *rows = crate::bt::TreeRows::of(xml, &file);
+            *path = Some(file);
         }
         self.svc.durable(event).map_err(|e| e.to_string())
     }

@@ -50,8 +50,10 @@ impl Runner {
             cannot_continue,
             tree: Some((
                 run.version,
-                crate::bt::xml_write::write_document(&now, Default::default()),
-                now.file.clone(),
+                crate::bt::TreeRows::of(
+                    &crate::bt::xml_write::write_document(&now, Default::default()),
+                    &now.file,
+                ),
             )),
         };
         let choice = operator.resume_run(&view).map_err(SessionError::Operator)?;

@@ -63,8 +63,8 @@ pub struct StoppedRun {
     pub summary: String,
     /// Why it cannot go on from where it stopped (only a restart can run it).
     pub cannot_continue: Option<String>,
-    /// The tree it ran: its version, XML and file.
-    pub tree: Option<(u32, String, String)>,
+    /// The tree it ran: its version and node rows.
+    pub tree: Option<(u32, crate::bt::TreeRows)>,
 }
 
 /// The operator's word on a run that did not end.

@@ -178,3 +178,42 @@ fn exec_lines_keep_the_names_and_fields_scripts_read() {
     assert_eq!(v["verdict"], "does not hold");
     assert_eq!(v["status"], "FAILURE");
 }
+
+#[test]
+fn a_tree_version_carries_its_rows_but_not_in_its_json_line() {
+    let xml = r#"<root BTCPP_format="4"><BehaviorTree ID="M"><Sequence><Action ID="A"/><Action ID="B"/></Sequence></BehaviorTree></root>"#;
+    let tree = Event::Dialogue(crate::dialogue::DialogueEvent::Tree {
+        turn: 0,
+        version: 1,
+        repairs: 0,
+        path: Some("plans/s/v1.xml".into()),
+        xml: xml.into(),
+        rows: crate::bt::TreeRows::of(xml, "plans/s/v1.xml"),
+    });
+    let line = tree.to_json_line();
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(
+        keys,
+        ["event", "turn", "version", "repairs", "path", "xml"],
+        "the stream's shape is the one scripts read"
+    );
+    // Read back (a replay, the store), the version has its rows again.
+    let Event::Dialogue(crate::dialogue::DialogueEvent::Tree { rows, .. }) =
+        Event::from_json_line(&line).unwrap()
+    else {
+        panic!("not a tree: {line}");
+    };
+    let rows = rows.get().expect("rows filled in when read").unwrap();
+    let ids: Vec<&str> = rows.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(ids, ["Sequence", "A", "B"]);
+    assert_eq!(rows[1].parent, Some(rows[0].uid));
+    // A version that does not build says why, once, in its rows.
+    let Event::Dialogue(crate::dialogue::DialogueEvent::Tree { rows, .. }) =
+        Event::from_json_line(r#"{"event":"TREE","turn":0,"version":2,"repairs":0,"xml":"<root"}"#)
+            .unwrap()
+    else {
+        panic!("not a tree");
+    };
+    assert!(rows.get().unwrap().is_err());
+}

@@ -39,7 +39,8 @@ pub(super) fn dialogue() -> impl Strategy<Value = DialogueEvent> {
                 version,
                 repairs,
                 path,
-                xml
+                xml,
+                rows: Default::default(),
             }),
         (
             any::<u32>(),

@@ -49,6 +49,7 @@ fn session(colour: bool) -> App {
             repairs: 0,
             path: Some("plans/s-test/v1.xml".into()),
             xml: smoothie(),
+            rows: crate::bt::TreeRows::of(&smoothie(), "plans/s-test/v1.xml"),
         }),
     ];
     let qs = [
@@ -783,6 +784,7 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
             line: n.span.line,
         })
         .collect();
+    let kiwi = r#"<root BTCPP_format="4" main_tree_to_execute="R"><BehaviorTree ID="R"><Action ID="PutOneKiwiInBlender"/></BehaviorTree></root>"#;
     let round = |app: &mut App| {
         super::update::apply(
             app,
@@ -801,7 +803,8 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
                 version: version + 1,
                 repairs: 0,
                 path: None,
-                xml: r#"<root BTCPP_format="4" main_tree_to_execute="R"><BehaviorTree ID="R"><Action ID="PutOneKiwiInBlender"/></BehaviorTree></root>"#.into(),
+                xml: kiwi.into(),
+                rows: crate::bt::TreeRows::of(kiwi, "tree.xml"),
             }),
         );
         assert_eq!(
@@ -840,6 +843,7 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
     // the run resumes with; its one new line is marked, its ports are kept.
     let mut kept = app.clone();
     round(&mut kept);
+    let kept_xml = smoothie().replace("strawberry_or_staff", "kiwi_for_strawberry");
     super::update::apply(
         &mut kept,
         &d(DialogueEvent::Tree {
@@ -847,7 +851,8 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
             version: version + 2,
             repairs: 0,
             path: Some("plans/s-test/v3.xml".into()),
-            xml: smoothie().replace("strawberry_or_staff", "kiwi_for_strawberry"),
+            xml: kept_xml.clone(),
+            rows: crate::bt::TreeRows::of(&kept_xml, "plans/s-test/v3.xml"),
         }),
     );
     let mut new_rows = rows.clone();

@@ -92,8 +92,8 @@ pub fn update(app: &mut App, e: AppEvent) -> Vec<Command> {
         AppEvent::Request(r) => {
             // The tree the run that did not end ran, as it left it.
             if let Request::Restart(run) = &r {
-                if let Some((version, xml, file)) = &run.tree {
-                    set_tree(app, *version, xml, file);
+                if let Some((version, rows)) = &run.tree {
+                    set_tree(app, *version, rows);
                 }
             }
             let prompt = Prompt::from_request(r);
@@ -171,9 +171,14 @@ fn row_mut<'a>(app: &'a mut App, turn: u32, label: &str) -> Option<&'a mut Quest
         .find(|r| r.label == label)
 }
 
-fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
-    match crate::bt::tree_nodes(xml, file) {
-        Ok(nodes) => {
+fn set_tree(app: &mut App, version: u32, rows: &crate::bt::TreeRows) {
+    match rows.get() {
+        None => app.log_line(format!(
+            "tree v{version} cannot be shown: it came without its rows"
+        )),
+        Some(Err(e)) => app.log_line(format!("tree v{version} cannot be shown: {e}")),
+        Some(Ok(nodes)) => {
+            let nodes = nodes.to_vec();
             let before = app
                 .tree
                 .before_repair
@@ -187,7 +192,6 @@ fn set_tree(app: &mut App, version: u32, xml: &str, file: &str) {
             app.tree.weak.clear();
             app.tree.p.clear();
         }
-        Err(e) => app.log_line(format!("tree v{version} cannot be shown: {e}")),
     }
 }
 
@@ -324,9 +328,7 @@ fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
         DialogueEvent::ExpertAsked {
             expert, questions, ..
         } => app.asking = Some((expert.clone(), questions.clone(), app.now)),
-        DialogueEvent::Tree {
-            version, xml, path, ..
-        } => set_tree(app, *version, xml, path.as_deref().unwrap_or("tree.xml")),
+        DialogueEvent::Tree { version, rows, .. } => set_tree(app, *version, rows),
         DialogueEvent::Question {
             turn, label, text, ..
         } => {

@@ -101,6 +101,11 @@ fn every_terminating_signal_safe_stops_the_robot_mid_motion() {
         ("TRAP", 133),
         ("SYS", 159),
         ("STKFLT", 144),
+        // Fault signals another process sends (a fault of its own still ends it).
+        ("SEGV", 139),
+        ("BUS", 135),
+        ("FPE", 136),
+        ("ILL", 132),
     ] {
         let dir = plugin_dir(&["sim-aloha"]);
         session(dir.path(), "", "");

@@ -1,6 +1,7 @@
 //! How the process ends: every terminating signal it can catch (SIGINT, SIGTERM
 //! from `kill`, systemd or `docker stop`, SIGHUP from a dropped SSH session,
-//! SIGQUIT, SIGUSR1/2, the timer and real-time signals) takes the operator's stop
+//! SIGQUIT, SIGUSR1/2, the timer and real-time signals, and SIGSEGV, SIGBUS,
+//! SIGFPE and SIGILL when another process sends them) takes the operator's stop
 //! path, and so does a panic on any thread. The first cancels the dialogue and
 //! stops the robot (the session stays resumable); the second says what is
 //! happening; a third leaves, but only once no run drives the robot.
@@ -50,6 +51,8 @@ pub fn install() -> Result<()> {
                     }
                 })
                 .map_err(|e| e.to_string())?;
+            // `kill -SEGV` and the like from another process stop as the others do.
+            moa_console::signals::on_sent_faults(received).map_err(|e| e.to_string())?;
             let previous = std::panic::take_hook();
             std::panic::set_hook(Box::new(move |info| {
                 // An internal fault anywhere: the robot is stopped before the

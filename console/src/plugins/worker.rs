@@ -77,6 +77,9 @@ impl<T: Send + 'static> Worker<T> {
                     }
                 }
                 drop(value);
+                // Closed before the handle is told: a post after the drop
+                // returns false rather than queue a job no one will run.
+                drop(rx);
                 let _ = dropped_tx.send(());
             })?;
         Ok(Worker {

@@ -236,10 +236,34 @@ impl State {
         &self.instances
     }
 
+    /// The entries a `B` reply shows of `instance`, without the session's
+    /// secrets: a plugin's output or a script that put the API key on the
+    /// blackboard does not hand it to a Groot2 client.
     pub fn set_blackboard(&mut self, instance: usize, entries: Vec<(String, Option<Value>)>) {
-        if let Some(b) = self.blackboards.get_mut(instance) {
+        let Some(b) = self.blackboards.get_mut(instance) else {
+            return;
+        };
+        if !crate::secrets::any() {
             *b = entries;
+            return;
         }
+        let clean = |t: String| {
+            let owned = match crate::secrets::redact(&t) {
+                std::borrow::Cow::Owned(c) => Some(c),
+                std::borrow::Cow::Borrowed(_) => None,
+            };
+            owned.unwrap_or(t)
+        };
+        *b = entries
+            .into_iter()
+            .map(|(k, v)| {
+                let v = match v {
+                    Some(Value::Str(s)) => Some(Value::Str(clean(s))),
+                    v => v,
+                };
+                (clean(k), v)
+            })
+            .collect();
     }
 
     /// A status change: "10 + previous" when the node went back to IDLE.
@@ -781,6 +805,26 @@ mod tests {
         assert_eq!(s.run_hook(1, 0), HookVerdict::Go);
         ask(&mut s, b'A', "");
         assert!(!s.hooks_armed());
+    }
+
+    #[test]
+    fn a_secret_on_the_blackboard_is_redacted_in_the_dump() {
+        const KEY: &str = "sk-live-GROOT2-BB-unit-5c1e";
+        crate::secrets::register(KEY);
+        let mut s = state();
+        s.set_blackboard(
+            0,
+            vec![
+                ("token".into(), Some(Value::Str(format!("Bearer {KEY}")))),
+                (format!("k_{KEY}"), Some(Value::Int(1))),
+                ("n".into(), Some(Value::Real(0.5))),
+            ],
+        );
+        let r = ask(&mut s, b'B', "T");
+        assert_eq!(r.len(), 2, "{r:?}");
+        let has = |needle: &str| r[1].windows(needle.len()).any(|w| w == needle.as_bytes());
+        assert!(!has(KEY), "the key is not in the reply");
+        assert!(has("Bearer [redacted]") && has("k_[redacted]"));
     }
 
     #[test]

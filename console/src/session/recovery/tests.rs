@@ -14,7 +14,7 @@ fn node(xml: &str) -> crate::bt::model::Node {
 
 fn vocabulary() -> crate::dialogue::planner::Vocabulary {
     super::super::config::SessionConfig::parse(
-        "[vocabulary.actions]\nPutOneBananaInBlender = \"b\"\nPutOneKiwiInBlender = \"k\"\n[vocabulary.conditions]\nIsBananaInBlender = \"b\"\nIsKiwiInBlender = \"k\"\n",
+        "[vocabulary.actions]\nPutOneBananaInBlender = \"b\"\nPutOneKiwiInBlender = \"k\"\nOpenLid = \"o\"\nInformStaffProblem = \"s\"\n[vocabulary.conditions]\nIsBananaInBlender = \"b\"\nIsKiwiInBlender = \"k\"\nIsLidOpen = \"l\"\n",
         "s.toml",
     )
     .unwrap()
@@ -58,6 +58,147 @@ fn auto_mode_keeps_only_a_repair_that_keeps_the_failed_steps_own_work() {
         let got = auto_refusal(&failed, &node(repair), &v).unwrap_or_default();
         assert!(got.contains(why), "{repair}: {got}");
     }
+}
+
+/// The banana step of the paper's idiom: a precondition, three attempts
+/// verified by a condition, the staff after.
+const BANANA: &str = r#"<Action ID="PutOneBananaInBlender"/><Condition ID="IsBananaInBlender"/>"#;
+
+fn step(inner: &str) -> String {
+    format!(
+        r#"<Fallback><Sequence><Condition ID="IsLidOpen"/><RetryUntilSuccessful num_attempts="3"><Sequence>{inner}</Sequence></RetryUntilSuccessful></Sequence><Action ID="InformStaffProblem"/></Fallback>"#
+    )
+}
+
+/// A repair that keeps the step's leaves but lets the step succeed without
+/// running them, or without their results, goes to the operator; one whose
+/// success still needs theirs is kept.
+#[test]
+fn auto_mode_refuses_a_wrapper_that_lets_the_step_succeed_without_its_own_work() {
+    let v = vocabulary();
+    let failed = node(&step(BANANA));
+    let action = r#"<Action ID="PutOneBananaInBlender"/>"#;
+    let check = r#"<Condition ID="IsBananaInBlender"/>"#;
+    for (inner, why) in [
+        (
+            format!(r#"<Repeat num_cycles="0"><Sequence>{BANANA}</Sequence></Repeat>"#),
+            "under a Repeat with num_cycles=\"0\"",
+        ),
+        (
+            format!(r#"<Repeat num_cycles="{{n}}"><Sequence>{BANANA}</Sequence></Repeat>"#),
+            "num_cycles=\"{n}\" (not a number",
+        ),
+        (
+            format!(
+                r#"<RetryUntilSuccessful num_attempts="0">{action}</RetryUntilSuccessful>{check}"#
+            ),
+            "num_attempts=\"0\"",
+        ),
+        (
+            format!(
+                r#"<Precondition if="false" else="SUCCESS"><Sequence>{BANANA}</Sequence></Precondition>"#
+            ),
+            "under a Precondition",
+        ),
+        (
+            format!(r#"<Fallback><Sequence>{BANANA}</Sequence><Sleep msec="1"/></Fallback>"#),
+            "under a Fallback with another child",
+        ),
+        (
+            format!(
+                r#"<Fallback><Action ID="PutOneKiwiInBlender"/><Sequence>{BANANA}</Sequence></Fallback>"#
+            ),
+            "under a Fallback with another child",
+        ),
+        (
+            format!(
+                r#"<ReactiveFallback><Sequence>{BANANA}</Sequence><Condition ID="IsKiwiInBlender"/></ReactiveFallback>"#
+            ),
+            "under a ReactiveFallback",
+        ),
+        (
+            format!(r#"{action}<Inverter>{check}</Inverter>"#),
+            "puts IsBananaInBlender under an Inverter",
+        ),
+        (
+            format!(r#"<SkipUnlessUpdated entry="{{x}}">{action}</SkipUnlessUpdated>{check}"#),
+            "puts PutOneBananaInBlender under a SkipUnlessUpdated",
+        ),
+        (
+            format!(r#"<RunOnce then_skip="true"><Sequence>{BANANA}</Sequence></RunOnce>"#),
+            "under a RunOnce",
+        ),
+        (
+            format!(
+                r#"<Parallel success_count="1" failure_count="2">{action}<Action ID="PutOneKiwiInBlender"/></Parallel>{check}"#
+            ),
+            "under a Parallel",
+        ),
+        (
+            format!(r#"<KeepRunningUntilFailure>{action}</KeepRunningUntilFailure>{check}"#),
+            "under a KeepRunningUntilFailure",
+        ),
+    ] {
+        let repair = step(&inner);
+        let got = auto_refusal(&failed, &node(&repair), &v).unwrap_or_default();
+        assert!(got.contains(why), "{repair}: {got}");
+        assert!(got.contains("could succeed without it"), "{repair}: {got}");
+    }
+    // A deciding script of a kind the failed step already had elsewhere is
+    // still refused where it changes on one of the step's own leaves.
+    let failed_skip = node(&step(&format!(
+        r#"<Action ID="OpenLid" _skipIf="lid_open"/>{BANANA}"#
+    )));
+    for (inner, why) in [
+        (
+            format!(
+                r#"<Action ID="OpenLid" _skipIf="lid_open"/><Action ID="PutOneBananaInBlender" _skipIf="true"/>{check}"#
+            ),
+            "_skipIf=\"true\" on PutOneBananaInBlender",
+        ),
+        (
+            format!(r#"<Action ID="OpenLid" _skipIf="true"/>{BANANA}"#),
+            "_skipIf=\"true\" on OpenLid",
+        ),
+    ] {
+        let repair = step(&inner);
+        let got = auto_refusal(&failed_skip, &node(&repair), &v).unwrap_or_default();
+        assert!(got.contains(why), "{repair}: {got}");
+    }
+    let same = step(&format!(
+        r#"<Action ID="OpenLid" _skipIf="lid_open"/>{BANANA}"#
+    ));
+    assert_eq!(auto_refusal(&failed_skip, &node(&same), &v), None);
+    let sequence_skip = step(&format!(
+        r#"<Sequence _successIf="true">{BANANA}</Sequence>"#
+    ));
+    let got = auto_refusal(&failed, &node(&sequence_skip), &v).unwrap_or_default();
+    assert!(got.contains("_successIf"), "{got}");
+    // Kept: the same step with more attempts, a Retry or a Repeat of one
+    // around it, a wait first, a time bound, an action inserted before it,
+    // the same leaves in another order.
+    for inner in [
+        BANANA.to_string(),
+        format!(
+            r#"<RetryUntilSuccessful num_attempts="2"><Sequence>{BANANA}</Sequence></RetryUntilSuccessful>"#
+        ),
+        format!(r#"<Repeat num_cycles="1"><Sequence>{BANANA}</Sequence></Repeat>"#),
+        format!(r#"<Delay delay_msec="500"><Sequence>{BANANA}</Sequence></Delay>"#),
+        format!(r#"<Timeout msec="30000">{action}</Timeout>{check}"#),
+        format!(r#"<Action ID="OpenLid"/><SequenceWithMemory>{BANANA}</SequenceWithMemory>"#),
+        format!(r#"<ReactiveSequence>{action}</ReactiveSequence>{check}"#),
+    ] {
+        let repair = step(&inner);
+        assert_eq!(auto_refusal(&failed, &node(&repair), &v), None, "{repair}");
+    }
+    let more = step(BANANA).replace(r#"num_attempts="3""#, r#"num_attempts="5""#);
+    assert_eq!(auto_refusal(&failed, &node(&more), &v), None, "{more}");
+    // An insertion before the whole step: a Sequence holding both.
+    let insertion = format!(
+        r#"<Sequence><Action ID="OpenLid"/>{}</Sequence>"#,
+        step(BANANA)
+    );
+    assert_eq!(auto_refusal(&failed, &node(&insertion), &v), None);
 }
 
 fn settings(toml_text: &str) -> Result<(), String> {

@@ -47,6 +47,18 @@ fn start(port: u16, extra_args: &[&str]) -> Live {
 /// The console on `tree`, `session_extra` appended to its session file,
 /// serving Groot2 on `port`; its stdout JSON lines, or the readable trace.
 fn launch(port: u16, tree: &str, session_extra: &str, extra_args: &[&str], json: bool) -> Live {
+    launch_env(port, tree, session_extra, extra_args, json, &[])
+}
+
+/// As `launch`, with `env` set for the console.
+fn launch_env(
+    port: u16,
+    tree: &str,
+    session_extra: &str,
+    extra_args: &[&str],
+    json: bool,
+    env: &[(&str, &str)],
+) -> Live {
     let dir = plugin_dir(&["sim-aloha"]);
     // The sim's policy succeeds for sure: the test is about the monitor.
     let session = sim_aloha_session(dir.path(), session_extra);
@@ -66,6 +78,7 @@ fn launch(port: u16, tree: &str, session_extra: &str, extra_args: &[&str], json:
         .args(["--speed", "1", "--no-record", "--groot2"])
         .arg(format!("127.0.0.1:{port}"))
         .args(extra_args)
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -784,20 +797,48 @@ fn a_client_past_a_message_or_subscription_bound_loses_its_connection_and_the_ru
     assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
 }
 
+/// A lid check re-ticked for two seconds (a ReactiveSequence beside a
+/// Sleep), two seconds in, then a long Sleep.
+const RECHECKED: &str = r#"<root BTCPP_format="4" main_tree_to_execute="T">
+  <BehaviorTree ID="T">
+    <Sequence>
+      <Sleep msec="2000"/>
+      <ReactiveSequence>
+        <Condition ID="IsBlenderLidClosed" name="lid_closed"/>
+        <Sleep msec="2000"/>
+      </ReactiveSequence>
+      <Sleep msec="8000"/>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+const RECHECKED_LID: u32 = 4;
+
+/// A peer that pipelines requests without reading its replies: the operator's
+/// Groot2 client is answered all along, and the replace hook it inserted
+/// during the flood neither expires nor lets a tick through (every tick of
+/// the lid check is replaced and counted; the checker is never asked).
 #[test]
 fn a_client_that_pipelines_requests_without_reading_stalls_no_other_client() {
-    let mut live = launch(port(14), &slow_tree(12000), "", &[], true);
-    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut live = launch(port(14), RECHECKED, "", &["--groot2-hooks"], true);
+    let mut seen = read_until_event(&mut live.out, "RUN_STARTED");
+    let t0 = std::time::Instant::now();
     let mut pipeliner = raw::connect(live.port, "REQ");
     let requests = raw::request(&[&[2, b'T', 1, 0, 0, 0]]).repeat(1000);
     let flood =
         std::thread::spawn(move || raw::write_until_closed(&mut pipeliner, &requests, 256 << 20));
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    std::thread::sleep(std::time::Duration::from_millis(300));
     // Groot2 polls as usual: every request is answered (within 5 s, or the
-    // client panics).
+    // client panics), the operator's hook inserted among them.
     let mut client = Client::connect(live.port);
-    for _ in 0..30 {
+    assert_eq!(
+        client.insert_hook(RECHECKED_LID, 0, 1, "SUCCESS").len(),
+        1,
+        "the operator's hook is set during the flood"
+    );
+    // Until the flood is over and the lid's section is done (4 s in).
+    while !flood.is_finished() || t0.elapsed() < std::time::Duration::from_millis(4500) {
         assert_eq!(client.ask(b'S', None).len(), 2, "STATUS answered");
+        assert!(t0.elapsed().as_secs() < 60, "the flood never ended");
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
     let dropped = flood.join().expect("flood thread");
@@ -805,7 +846,79 @@ fn a_client_that_pipelines_requests_without_reading_stalls_no_other_client() {
         dropped.is_some(),
         "the client that did not read its replies kept its connection"
     );
+    let hooks = String::from_utf8_lossy(&client.ask(b'D', None)[1]).into_owned();
+    assert!(
+        hooks.contains(&format!("\"uid\":{RECHECKED_LID}")),
+        "the operator's hook is still there: {hooks}"
+    );
     still_serving(&mut live);
+    seen.extend(read_until_event(&mut live.out, "RUN_ENDED"));
+    let replaced: u64 = seen
+        .iter()
+        .filter(|e| e["event"] == "HOOK_APPLIED" && e["uid"] == RECHECKED_LID)
+        .map(|e| e["times"].as_u64().unwrap_or(1))
+        .sum();
+    assert!(
+        replaced >= 10,
+        "two seconds of lid checks were replaced and counted: {replaced}"
+    );
+    assert!(
+        !seen
+            .iter()
+            .any(|e| e["event"] == "VERDICT" && e["uid"] == RECHECKED_LID),
+        "no tick of the lid check got past the hook: it never expired"
+    );
+    assert_eq!(seen.last().expect("end")["status"], "SUCCESS");
+}
+
+/// A key the session names by environment variable, put on the blackboard by
+/// a script (built from two halves, so that the tree's text does not hold it,
+/// as a plugin's output would): the Groot2 client's blackboard dump shows
+/// `[redacted]` where it was.
+#[test]
+fn a_secret_written_on_the_blackboard_never_reaches_a_groot2_client() {
+    const KEY: &str = "sk-live-GROOT2KEY-3e9d1a";
+    let tree = r#"<root BTCPP_format="4" main_tree_to_execute="T">
+  <BehaviorTree ID="T">
+    <Sequence>
+      <Script code="token := 'Bearer sk-live-' .. 'GROOT2KEY-3e9d1a'"/>
+      <Sleep msec="4000"/>
+    </Sequence>
+  </BehaviorTree>
+</root>"#;
+    let keyed = "[models.unused]\nprovider = \"openai\"\nbase_url = \"http://127.0.0.1:9/v1\"\nmodel = \"m\"\napi_key_env = \"MOA_TEST_GROOT2_KEY\"\n";
+    let mut live = launch_env(
+        port(26),
+        tree,
+        keyed,
+        &[],
+        true,
+        &[("MOA_TEST_GROOT2_KEY", KEY)],
+    );
+    read_until_event(&mut live.out, "RUN_STARTED");
+    let mut client = Client::connect(live.port);
+    let has = |hay: &[u8], needle: &str| hay.windows(needle.len()).any(|w| w == needle.as_bytes());
+    let t0 = std::time::Instant::now();
+    let dump = loop {
+        let r = client.ask(b'B', Some(b"T"));
+        assert!(
+            r.iter().all(|f| !has(f, KEY)),
+            "the key reached a Groot2 client"
+        );
+        if r.get(1).is_some_and(|f| has(f, "token")) {
+            break r[1].clone();
+        }
+        assert!(
+            t0.elapsed().as_secs() < 20,
+            "the script's entry never showed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(
+        has(&dump, "Bearer [redacted]"),
+        "{}",
+        String::from_utf8_lossy(&dump)
+    );
     let rest = read_until_event(&mut live.out, "RUN_ENDED");
     assert_eq!(rest.last().expect("end")["status"], "SUCCESS");
 }

@@ -232,20 +232,13 @@ fn rss_kb(pid: u32) -> u64 {
         .unwrap_or(0)
 }
 
-/// A reader slower than the run (`--json` into a pipe nobody reads) while a
-/// script rewrites a 1 MiB string every tick: an event carries at most 4 KiB
-/// of a written value, so the queue to stdout stays small (past 10,000 events
-/// waiting, display events are dropped and the drop is said: `session/bus.rs`),
-/// and after SIGTERM the process is gone within 2 s, the robot safe-stopped.
+/// The slow-reader tree: a script rewrites a 1 MiB string every tick beside
+/// ten cycles of two switches.
 #[cfg(target_os = "linux")]
-#[test]
-fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
-    use std::io::{BufRead, Read};
-    let dir = plugin_dir(&["sim-aloha"]);
-    session(dir.path(), "", "");
+fn slow_reader_tree(dir: &Path) {
     let doubling: String = (0..20).map(|_| "<Script code=\"s := s .. s\"/>").collect();
     std::fs::write(
-        dir.path().join("tree.xml"),
+        dir.join("tree.xml"),
         format!(
             r#"<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M"><Sequence>
             <Script code="s := 'x'"/>{doubling}
@@ -254,7 +247,15 @@ fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
         ),
     )
     .unwrap();
-    let mut child = exec(dir.path(), &["--time-scale", "1"])
+}
+
+/// `exec` run with nobody reading its stdout for 4 s, then SIGTERM: its RSS
+/// grew by less than 100 MB, it was gone within 2 s of the signal, said
+/// STOPPED, and the robot was safe-stopped. Returns every line it printed.
+#[cfg(target_os = "linux")]
+fn unread_then_stopped(mut exec: Command, dir: &Path) -> Vec<String> {
+    use std::io::{BufRead, Read};
+    let mut child = exec
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -283,11 +284,32 @@ fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
         took < Duration::from_secs(2),
         "the process took {took:?} to leave"
     );
-    let lines: Vec<Value> = rest
-        .lines()
+    let lines: Vec<String> = std::iter::once(header.trim_end().to_string())
+        .chain(rest.lines().map(str::to_string))
+        .collect();
+    assert!(lines
+        .iter()
+        .any(|l| serde_json::from_str::<Value>(l).unwrap()["event"] == "STOPPED"));
+    assert_eq!(motors(dir).last().unwrap()["safe_stop"], true);
+    lines
+}
+
+/// A reader slower than the run (`--json` into a pipe nobody reads) while a
+/// script rewrites a 1 MiB string every tick: an event carries at most 4 KiB
+/// of a written value, so the queue to stdout stays small (past 10,000 events
+/// waiting, display events are dropped and the drop is said: `session/bus.rs`),
+/// and after SIGTERM the process is gone within 2 s, the robot safe-stopped.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
+    let dir = plugin_dir(&["sim-aloha"]);
+    session(dir.path(), "", "");
+    slow_reader_tree(dir.path());
+    let lines = unread_then_stopped(exec(dir.path(), &["--time-scale", "1"]), dir.path());
+    let lines: Vec<Value> = lines
+        .iter()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert!(lines.iter().any(|e| e["event"] == "STOPPED"));
     let writes: Vec<&Value> = lines
         .iter()
         .filter(|e| e["event"] == "BLACKBOARD_WRITE" && e["key"] == "t")
@@ -295,8 +317,62 @@ fn a_slow_reader_of_the_stream_costs_bounded_memory_and_a_stop_is_quick() {
     assert!(writes
         .iter()
         .all(|e| e["value"].as_str().unwrap_or_default().len() < 4200));
+}
 
-    assert_eq!(motors(dir.path()).last().unwrap()["safe_stop"], true);
+/// The same slow reader as the reproduction ran it: with a Groot2 server, a
+/// `.btdb`, outcomes recorded and the session store on. Memory stays bounded,
+/// the exit after SIGTERM takes less than 2 s, and the store kept every event
+/// of the run: its stream is gapless, and it holds every event stdout had to
+/// print (all but the display-only ones, which stdout may drop) and more.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_slow_reader_with_groot2_a_btdb_and_the_store_on_loses_no_recorded_event() {
+    use moa_console::session::{Event, Store};
+    use moa_console::ui::headless::printer::display_only;
+    let dir = plugin_dir(&["sim-aloha"]);
+    session(dir.path(), "", "");
+    slow_reader_tree(dir.path());
+    let db = dir.path().join("sessions.sqlite");
+    let id = Store::open(&db)
+        .unwrap()
+        .create_session("a slow reader", "")
+        .unwrap();
+    let groot2 = format!("127.0.0.1:{}", 23_000 + (std::process::id() % 1000) * 4);
+    let mut c = console_in(dir.path());
+    c.args(["exec", "tree.xml", "--config", "session.toml", "--json"])
+        .args(["--record", "outcomes.jsonl", "--time-scale", "1"])
+        .args(["--groot2", &groot2, "--btdb", "run.db3", "--session", &id]);
+    let lines = unread_then_stopped(c, dir.path());
+    assert!(dir.path().join("run.db3").exists(), "the .btdb was written");
+    // The printer's own closing line (what it dropped) is no event of the run.
+    let printed: Vec<Event> = lines
+        .iter()
+        .filter(|l| !l.contains("stdout was slower than the run"))
+        .map(|l| Event::from_json_line(l).unwrap())
+        .collect();
+    let stored = Store::open(&db).unwrap().events(&id).unwrap();
+    let recorded = |v: &[Event]| v.iter().filter(|e| !display_only(e)).count();
+    assert!(recorded(&printed) > 0);
+    assert_eq!(
+        recorded(&stored),
+        recorded(&printed),
+        "the store kept every event that is not display-only"
+    );
+    assert!(stored.len() >= printed.len());
+    let seqs: Vec<i64> = {
+        let c = rusqlite::Connection::open(&db).unwrap();
+        let mut st = c
+            .prepare("SELECT seq FROM events WHERE session = ?1 ORDER BY stream, seq")
+            .unwrap();
+        st.query_map([&id], |r| r.get(0))
+            .unwrap()
+            .map(Result::unwrap)
+            .collect()
+    };
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "the store's stream has no gap"
+    );
 }
 
 /// `exec` in real time, some periods into its first action.

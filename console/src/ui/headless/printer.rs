@@ -143,7 +143,8 @@ const BACKLOG: usize = 10_000;
 /// What a reader slower than the run may miss: the tree's per-node detail, the
 /// loop's timing, checkpoints, and plugins' own events. Never a prompt, an
 /// action, a verdict, an alert, a stop, a run's start or end, or the dialogue.
-fn display_only(e: &Event) -> bool {
+/// (The store records every event; the tests compare what it kept with this.)
+pub fn display_only(e: &Event) -> bool {
     match e {
         Event::Exec(s) => matches!(
             s.event,

@@ -47,7 +47,16 @@ fn exec_json(
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+        .collect::<Vec<serde_json::Value>>()
+        .split_last()
+        .map(|(end, run)| {
+            // Every stream ends by saying how the session ended, with the
+            // exit code the process gave; the run's events come before it.
+            assert_eq!(end["event"], "SESSION_ENDED", "{end}");
+            assert_eq!(end["exit"], 0, "{end}");
+            run.to_vec()
+        })
+        .unwrap_or_default()
 }
 
 #[test]
@@ -197,7 +206,7 @@ fn the_readable_trace_ends_with_a_per_node_table() {
     );
     assert!(
         text.trim_end()
-            .ends_with("SUCCESS after 30.64 s (1533 ticks)"),
+            .ends_with("SUCCESS after 30.64 s (1533 ticks) — every step verified"),
         "{text}"
     );
 }
@@ -270,6 +279,12 @@ fn sigint_halts_the_tree_and_stops_the_robot_within_one_control_period() {
     assert!(
         latency <= 20.0,
         "stopped {latency} ms after the request; the period is 20 ms"
+    );
+    let (said, events) = events.split_last().unwrap();
+    assert_eq!(said["event"], "SESSION_ENDED");
+    assert_eq!(
+        (&said["result"], &said["exit"]),
+        (&"stopped".into(), &130.into())
     );
     let end = events.last().unwrap();
     assert_eq!(end["event"], "RUN_ENDED");

@@ -198,6 +198,14 @@ fn a_tree_below_the_minimum_estimate_runs_only_on_explicit_word() {
     assert_eq!(decision["accepted"], false);
     assert_eq!(decision["below_estimate"], true);
     assert!(!names(&v).contains(&"RUN_STARTED"), "nothing ran");
+    // The stream ends by saying so, with the exit status the process gave.
+    let end = v.last().unwrap();
+    assert_eq!(end["event"], "SESSION_ENDED");
+    assert_eq!(
+        (end["result"].as_str(), end["exit"].as_i64()),
+        (Some("declined"), Some(5))
+    );
+    assert_eq!(end["staff"], 0);
     let id = v[0]["session"].as_str().unwrap();
     // Resumed with the operator's explicit word: no question again, and it runs.
     answers_file(dir.path(), "[run]\nrun_below_estimate = true\n");
@@ -220,6 +228,105 @@ fn a_tree_below_the_minimum_estimate_runs_only_on_explicit_word() {
     assert!(
         live.is_empty(),
         "the resumed dialogue called no model: {live:?}"
+    );
+}
+
+#[test]
+fn the_stream_ends_with_session_ended_naming_the_step_handed_to_staff() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    let session = session_file(dir.path(), &server.url, "");
+    answers_file(dir.path(), "");
+    // Seed 1: the first strawberry misses three times and the staff is asked.
+    let out = console_in(dir.path())
+        .args(run_args(&session))
+        .args(["--instruction", "Make a smoothie"])
+        .args(["--answers", "answers.toml", "--seed", "1"])
+        .output()
+        .unwrap();
+    let text = lines(&out.stdout);
+    let v = values(&text);
+    let end = v.last().unwrap();
+    assert_eq!(end["event"], "SESSION_ENDED", "{}", text.join("\n"));
+    // The exit code is the process's own.
+    assert_eq!(end["exit"].as_i64(), out.status.code().map(i64::from));
+    assert_eq!(
+        (end["result"].as_str(), end["exit"].as_i64()),
+        (Some("SUCCESS"), Some(0))
+    );
+    // One count of staff hand-offs, the stream's alerts.
+    let alerts = v.iter().filter(|e| e["event"] == "OPERATOR_ALERT").count();
+    assert_eq!(alerts, 1);
+    assert_eq!(end["staff"], 1);
+    let handed = &end["handed_to_staff"][0];
+    assert_eq!(handed["step"], "PutOneStrawberryInBlender");
+    assert_eq!(handed["alert"], "ask staff: strawberry");
+    assert_eq!(end["repairs_kept"], 0);
+    let step = |id: &str| {
+        end["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["step"] == id)
+            .unwrap_or_else(|| panic!("no row for {id}: {end}"))
+            .clone()
+    };
+    let s = step("PutOneStrawberryInBlender");
+    assert_eq!(
+        (&s["planned"], &s["verified"], &s["attempts"], &s["staff"]),
+        (
+            &Value::from(2),
+            &Value::from(1),
+            &Value::from(4),
+            &Value::from(1)
+        )
+    );
+    let b = step("PutOneBananaInBlender");
+    assert_eq!(
+        (&b["planned"], &b["verified"]),
+        (&Value::from(2), &Value::from(2))
+    );
+    assert!(
+        !end["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r["step"] == "InformStaffProblem"),
+        "the staff alert is no step"
+    );
+    // The session's tree versions are named.
+    let trees = end["files"]["trees"].as_array().unwrap();
+    assert!(
+        trees
+            .iter()
+            .any(|t| t.as_str().unwrap().ends_with("final.xml")),
+        "{end}"
+    );
+    // The store holds it as the stream's last event, and resume still reads
+    // the run as ended: the session is not resumed into its run again.
+    let id = v[0]["session"].as_str().unwrap();
+    let store = Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    let stored = store.events(id).unwrap();
+    assert!(matches!(
+        stored.last(),
+        Some(Event::Session(
+            moa_console::session::SessionEvent::SessionEnded(_)
+        ))
+    ));
+    assert!(moa_console::session::resume::interrupted(&stored).is_none());
+    // Readable, the end line names the staff hand-off and the step not met.
+    std::fs::write(dir.path().join("run.jsonl"), text.join("\n")).unwrap();
+    let shown = console_in(dir.path())
+        .args(["replay", "run.jsonl"])
+        .output()
+        .unwrap();
+    let shown = String::from_utf8_lossy(&shown.stdout);
+    assert!(
+        shown.contains("session ended: SUCCESS (exit 0)")
+            && shown.contains(
+                "PutOneStrawberryInBlender: 1 of 2 verified (4 attempts), 1 handed to staff"
+            ),
+        "{shown}"
     );
 }
 

@@ -241,7 +241,7 @@ pub fn exec(a: ExecArgs) -> Result<Exit> {
     if out.stopped {
         said_stopped("the tree was halted and the robot safe-stopped", None);
     }
-    closing_lines(&out, driven.printed, &a.run, opts.runs)?;
+    closing_lines(&out, driven.printed, &a.run, opts.runs, &driven.ended)?;
     Ok(Exit::of_exec(&out))
 }
 
@@ -251,9 +251,10 @@ pub(super) fn closing_lines(
     printed: Printed,
     flags: &ExecFlags,
     runs: u32,
+    ended: &moa_console::session::SessionEnded,
 ) -> Result<()> {
     if !flags.json {
-        headless::summary::write(out, printed, runs)?;
+        headless::summary::write(out, printed, runs, ended)?;
     }
     Ok(())
 }

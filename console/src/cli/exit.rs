@@ -1,10 +1,9 @@
-//! The process's outcomes and their exit statuses, in one place: every command
-//! returns an `Exit`, and `main` alone turns it into the status.
+//! The exit statuses as `--help` lists them, and the console's end as one of
+//! them. The map from an outcome to its status is the library's
+//! (`session/exit.rs`): the session's last event carries the same code.
 
-use moa_console::bt::engine::Status;
-use moa_console::session::{ExecOutcome, PlanOutcome, SessionError, SessionOutcome};
+use moa_console::session::SessionError;
 use moa_console::ui::tui::TuiEnd;
-use std::process::ExitCode;
 
 /// The status table `--help` shows (clap's own 2 included).
 pub const TABLE: &str = "\
@@ -19,94 +18,25 @@ Exit status:
   130  stopped (Ctrl-C, q, Ctrl-S); 128+N when signal N stopped it
   141  stdout was closed (broken pipe); anything running was stopped";
 
-/// How the process ends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Exit {
-    Done,
-    Failed,
-    NeedOperator,
-    TurnCap,
-    NotExecuted,
-    /// The operator or a signal stopped the work; the session is resumable.
-    Stopped,
-    BrokenPipe,
-}
+pub use moa_console::session::exit::Exit;
 
-impl Exit {
-    pub fn code(self) -> u8 {
-        match self {
-            Exit::Done => 0,
-            Exit::Failed => 1,
-            Exit::NeedOperator => 3,
-            Exit::TurnCap => 4,
-            Exit::NotExecuted => 5,
-            Exit::Stopped => moa_console::signals::stopped_status(),
-            Exit::BrokenPipe => 141,
-        }
-    }
-
-    /// Done when `ok`, else failed: a check's verdict.
-    pub fn ok_if(ok: bool) -> Exit {
-        if ok {
-            Exit::Done
-        } else {
-            Exit::Failed
-        }
-    }
-
-    pub fn of_plan(p: &PlanOutcome) -> Exit {
-        match p {
-            PlanOutcome::Planned { turn_cap: true, .. } => Exit::TurnCap,
-            PlanOutcome::Planned { .. } => Exit::Done,
-            PlanOutcome::NeedOperator { .. } => Exit::NeedOperator,
-            PlanOutcome::Stopped => Exit::Stopped,
-        }
-    }
-
-    /// One run: done only if it succeeded. Several runs are an evaluation:
-    /// done once they all finished, whatever each one's status.
-    pub fn of_exec(out: &ExecOutcome) -> Exit {
-        if out.stopped {
-            return Exit::Stopped;
-        }
-        match out.runs.as_slice() {
-            [one] => Exit::ok_if(one.status == Status::Success),
-            [] => Exit::Failed,
-            _ => Exit::Done,
-        }
-    }
-
-    pub fn of_session(s: &SessionOutcome) -> Exit {
-        match s {
-            SessionOutcome::Planned(p) => Exit::of_plan(p),
-            SessionOutcome::Declined | SessionOutcome::NotRestarted { .. } => Exit::NotExecuted,
-            SessionOutcome::AlreadyExecuted => Exit::Failed,
-            SessionOutcome::Executed(out) => Exit::of_exec(out),
-        }
-    }
-
-    /// The console's end as headless would give it; a session that a signal
-    /// or the operator ended before its outcome is a stopped one. `Err` is the
-    /// session's own error, for `main` to say.
-    pub fn of_tui(end: &TuiEnd) -> Result<Exit, &SessionError> {
-        match (&end.outcome, end.signalled) {
-            (_, true) | (None, _) => Ok(Exit::Stopped),
-            (Some(Ok(o)), false) => Ok(Exit::of_session(o)),
-            (Some(Err(e)), false) => Err(e),
-        }
-    }
-}
-
-impl From<Exit> for ExitCode {
-    fn from(e: Exit) -> ExitCode {
-        ExitCode::from(e.code())
+/// The console's end as headless would give it; a session that a signal
+/// or the operator ended before its outcome is a stopped one. `Err` is the
+/// session's own error, for `main` to say.
+pub fn of_tui(end: &TuiEnd) -> Result<Exit, &SessionError> {
+    match (&end.outcome, end.signalled) {
+        (_, true) | (None, _) => Ok(Exit::Stopped),
+        (Some(Ok(o)), false) => Ok(Exit::of_session(o)),
+        (Some(Err(e)), false) => Err(e),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use moa_console::bt::engine::Status;
     use moa_console::session::outcome::RunResult;
+    use moa_console::session::{ExecOutcome, PlanOutcome, SessionOutcome};
 
     fn run(status: Status) -> RunResult {
         RunResult {
@@ -159,7 +89,7 @@ mod tests {
     fn a_console_ended_by_a_signal_or_before_its_outcome_is_stopped() {
         let done = |outcome, signalled| TuiEnd { outcome, signalled };
         let ok = || Some(Ok(SessionOutcome::Declined));
-        let ended = |end: TuiEnd| Exit::of_tui(&end).ok();
+        let ended = |end: TuiEnd| of_tui(&end).ok();
         assert_eq!(ended(done(ok(), false)), Some(Exit::NotExecuted));
         assert_eq!(ended(done(ok(), true)), Some(Exit::Stopped));
         assert_eq!(ended(done(None, false)), Some(Exit::Stopped));

@@ -110,7 +110,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
                     driven.session.as_deref().map(resume).as_deref(),
                 );
             }
-            closing_lines(out, driven.printed, &a.run, opts.runs)?;
+            closing_lines(out, driven.printed, &a.run, opts.runs, &driven.ended)?;
         }
         _ => {}
     }
@@ -139,7 +139,7 @@ fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<E
             ),
         }
     }
-    Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
+    super::exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// `moa-console` alone, on a terminal: the stored sessions; review one, or
@@ -182,7 +182,7 @@ pub fn browse() -> Result<Exit> {
             runner.start_monitors(&opts.monitors)?;
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
-            Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
+            super::exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
         }
     }
 }

@@ -210,6 +210,8 @@ pub enum SessionEvent {
         kind: String,
         path: String,
     },
+    /// The stream's last event: how the session ended (docs/session.md).
+    SessionEnded(super::ending::SessionEnded),
 }
 
 /// A live model call goes out (its LLM_CALL follows with the same `call`), so a

@@ -13,9 +13,11 @@
 
 pub mod bus;
 pub mod config;
+pub mod ending;
 mod error;
 pub mod event;
 mod execution;
+pub mod exit;
 mod experts;
 pub mod kept;
 pub mod lock;
@@ -33,6 +35,7 @@ mod store;
 /// The model calls in flight, as the runner lists them for a frontend.
 pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
+pub use ending::{Ending, Ends, SessionEnded};
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
 pub use kept::KeptOptions;
 pub use outcome::ExecOutcome;

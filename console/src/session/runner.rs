@@ -8,6 +8,7 @@
 
 use super::bus::Bus;
 use super::config::SessionConfig;
+use super::ending::{Ending, Files, Ledger, SessionEnded};
 pub use super::error::SessionError;
 use super::event::{Event, PluginRow, SessionEvent, SessionStatus};
 use super::operators::SessionOperator;
@@ -103,16 +104,21 @@ pub struct Runner {
     pub(super) watchers: Option<crate::monitor::Watchers>,
     /// Moves the stream to Foxglove; joined at `finish` so a recording is whole.
     pub(super) forwarder: Option<std::thread::JoinHandle<()>>,
+    /// What `SESSION_ENDED` is read from: the events the ledger tallies.
+    ledger: Option<super::bus::Subscription>,
 }
 
 impl Runner {
     /// A runner with its bus; nothing is loaded or emitted until `begin`, so the
     /// frontend can subscribe first.
     pub fn new(config: SessionConfig, options: RunnerOptions) -> Runner {
+        let bus = Bus::new();
+        // Bound 0: every event the ledger does not read is passed over at once.
+        let ledger = bus.subscribe_lossy("ending", 0, super::ending::unread);
         Runner {
             svc: Services {
                 config,
-                bus: Bus::new(),
+                bus,
                 cancel: CancelToken::new(),
                 registry: Registry::default(),
                 session: None,
@@ -125,6 +131,7 @@ impl Runner {
             in_flight: crate::calls::InFlight::default(),
             watchers: None,
             forwarder: None,
+            ledger: Some(ledger),
         }
     }
 
@@ -399,6 +406,52 @@ impl Runner {
         match self.execute(&doc, opts, Some((operator, *version)))? {
             Some(out) => Ok(SessionOutcome::Executed(out)),
             None => Ok(SessionOutcome::Declined),
+        }
+    }
+
+    /// Ends the stream with `SESSION_ENDED`: how the work ended (its exit
+    /// code by the one map, `exit.rs`) with the ledger's rows and the files
+    /// written. Said once; the frontend shows what it returns.
+    pub fn end(&mut self, how: &Ending<'_>) -> SessionEnded {
+        let mut ledger = Ledger::default();
+        if let Some(sub) = self.ledger.take() {
+            while let Ok(e) = sub.recv_timeout(std::time::Duration::ZERO) {
+                ledger.observe(&e.event);
+            }
+        }
+        let ended = ledger.ended(how, self.files());
+        self.svc.bus.emit(SessionEvent::SessionEnded(ended.clone()));
+        ended
+    }
+
+    /// The session's tree folder and the versions in it.
+    fn files(&self) -> Files {
+        let Some(id) = self.session_id() else {
+            return Files::default();
+        };
+        let dir = self.svc.out_dir.join(id);
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            return Files::default();
+        };
+        let mut trees: Vec<String> = entries
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "xml"))
+            .map(|p| p.display().to_string())
+            .collect();
+        // v2 before v10; final.xml last.
+        trees.sort_by_key(|t| {
+            let name = t.rsplit('/').next().unwrap_or(t);
+            let n: Option<u64> = name
+                .strip_prefix('v')
+                .and_then(|r| r.strip_suffix(".xml"))
+                .and_then(|v| v.parse().ok());
+            (n.is_none(), n, t.clone())
+        });
+        Files {
+            out_dir: Some(dir.display().to_string()),
+            trees,
+            recordings: Vec::new(),
         }
     }
 

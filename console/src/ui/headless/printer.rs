@@ -547,12 +547,42 @@ fn session(s: &SessionEvent) -> Option<String> {
             format!("run {} recorded in {} ({kind})", run + 1, one_line(path))
         }
         SessionEvent::RecoveryDecided { .. } => recovery_decided(s)?,
+        SessionEvent::SessionEnded(e) => ended(e),
         SessionEvent::SessionStatus { .. }
         | SessionEvent::Plugins { .. }
         | SessionEvent::AcceptTree { .. }
         | SessionEvent::AcceptRepair { .. }
         | SessionEvent::AskRestart { .. } => return None,
     })
+}
+
+/// The session's last event: its result and exit code, each step planned
+/// against verified, and the files written (the run's end line, with the
+/// same facts, closes the trace).
+fn ended(e: &crate::session::SessionEnded) -> String {
+    let mut s = format!("session ended: {} (exit {})", e.result, e.exit);
+    if let Some(err) = &e.error {
+        s += &format!(": {}", one_line(err));
+    }
+    if !e.steps.is_empty() {
+        s += "
+steps, planned against verified:";
+        for r in &e.steps {
+            s += &format!(
+                "
+  {}",
+                one_line(&r.line())
+            );
+        }
+    }
+    for f in e.file_lines() {
+        s += &format!(
+            "
+{}",
+            one_line(&f)
+        );
+    }
+    s
 }
 
 /// A repair round's outcome: kept, not kept, sent back, or none offered.

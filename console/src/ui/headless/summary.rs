@@ -4,11 +4,18 @@
 use super::printer::Printed;
 use crate::bt::engine::Status;
 use crate::exec::record;
-use crate::session::ExecOutcome;
+use crate::session::{ExecOutcome, SessionEnded};
 use std::io::Write;
 
-/// Writes the closing lines to stdout (the trace's tallies with the run's outcomes).
-pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<()> {
+/// Writes the closing lines to stdout (the trace's tallies with the run's
+/// outcomes); a single run's end line says what the session's end said of
+/// the staff and the steps not verified.
+pub fn write(
+    out: &ExecOutcome,
+    printed: Printed,
+    runs: u32,
+    ended: &SessionEnded,
+) -> std::io::Result<()> {
     let stdout = std::io::stdout();
     let mut w = stdout.lock();
     let mut traces = printed.runs.into_iter();
@@ -37,9 +44,10 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
             writeln!(w)?;
             write!(w, "{}", trace.table())?;
             let l = &r.loop_stats;
+            let owed = ended.owed();
             writeln!(
                 w,
-                "{}{hooked} after {:.2} s ({} ticks){}",
+                "{}{hooked} after {:.2} s ({} ticks){}{}",
                 if r.stopped {
                     "stopped by the operator (tree halted, robot safe-stopped)".to_string()
                 } else {
@@ -62,6 +70,11 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
                     )
                 } else {
                     String::new()
+                },
+                if owed.is_empty() {
+                    String::new()
+                } else {
+                    format!(" — {owed}")
                 }
             )?;
         } else {
@@ -87,6 +100,10 @@ pub fn write(out: &ExecOutcome, printed: Printed, runs: u32) -> std::io::Result<
             "\n{succeeded}/{runs} runs ended in SUCCESS, {unaided} of them without a staff alert"
         )?;
         write!(w, "{}", record::rates_markdown(&record::rates(&out.lines)))?;
+        let owed = ended.owed();
+        if !owed.is_empty() {
+            writeln!(w, "over the {runs} runs: {owed}")?;
+        }
     }
     Ok(())
 }

@@ -167,10 +167,17 @@ pub fn run(
             let r = runner
                 .begin(start)
                 .and_then(|()| runner.run_session(&mut operator, &opts));
+            let ended = runner.end(&match &r {
+                Ok(o) => crate::session::Ends::ending(o),
+                Err(e) => crate::session::Ending::Failed(e.to_string()),
+            });
             let finished = runner.finish();
-            let _ = done_tx.send(match (r, finished) {
-                (Ok(o), Ok(())) => Ok(o),
-                (Err(e), _) | (Ok(_), Err(e)) => Err(e),
+            let _ = done_tx.send(Done {
+                outcome: match (r, finished) {
+                    (Ok(o), Ok(())) => Ok(o),
+                    (Err(e), _) | (Ok(_), Err(e)) => Err(e),
+                },
+                ended,
             });
         })?;
     let mut app = App::new(instruction, ui.colour, ui.bell);
@@ -194,7 +201,7 @@ pub fn run(
     // written before the process goes.
     if let Some(done) = feeds.done.take() {
         stopper.stop();
-        feeds.outcome = done.recv().ok();
+        feeds.outcome = done.recv().ok().map(|d| d.outcome);
     }
     let _ = session.join();
     Ok(TuiEnd {
@@ -238,7 +245,7 @@ struct Feeds {
     /// The session's requests to the operator.
     requests: Option<tokio::sync::mpsc::UnboundedReceiver<Pending>>,
     /// The session's outcome, until it has come.
-    done: Option<mpsc::Receiver<Result<SessionOutcome, SessionError>>>,
+    done: Option<mpsc::Receiver<Done>>,
     outcome: Option<Result<SessionOutcome, SessionError>>,
     tail: Option<LogTail>,
     /// A recording under review, shown a `Step` at a time.
@@ -269,12 +276,16 @@ impl Feeds {
             return out;
         };
         match done.try_recv() {
-            Ok(r) => {
-                out.push(AppEvent::End(match &r {
-                    Ok(o) => ended(o),
-                    Err(e) => format!("session failed: {e}"),
-                }));
-                self.outcome = Some(r);
+            Ok(Done { outcome, ended: e }) => {
+                let line = match &outcome {
+                    Ok(o) => ended(o, &e),
+                    Err(err) => format!("session failed: {err}"),
+                };
+                // As the stream said it (the display queue may have dropped it).
+                let said = crate::session::SessionEvent::SessionEnded(e);
+                out.push(AppEvent::Session(Event::Session(said)));
+                out.push(AppEvent::End(line));
+                self.outcome = Some(outcome);
                 self.done = None;
             }
             // The session's thread panicked (the panic hook has restored the
@@ -296,6 +307,12 @@ async fn request(
         Some(rx) => rx.recv().await,
         None => std::future::pending().await,
     }
+}
+
+/// What the session's thread hands back when it is over.
+struct Done {
+    outcome: Result<SessionOutcome, SessionError>,
+    ended: crate::session::SessionEnded,
 }
 
 /// How the loop was left.
@@ -488,8 +505,9 @@ where
     }
 }
 
-/// The bar's closing line for a session that ended.
-fn ended(o: &SessionOutcome) -> String {
+/// The bar's closing line for a session that ended (a run's: the session's
+/// end line, with its staff hand-offs and unmet steps).
+fn ended(o: &SessionOutcome, e: &crate::session::SessionEnded) -> String {
     use crate::session::PlanOutcome;
     match o {
         SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => {
@@ -508,13 +526,7 @@ fn ended(o: &SessionOutcome) -> String {
             Some(r) if out.stopped => {
                 format!("stopped by the operator after {:.1} s", r.sim_time_s)
             }
-            Some(r) => format!(
-                "run ended: {} after {:.1} s, {} staff alert{}",
-                r.status,
-                r.sim_time_s,
-                r.alerts,
-                if r.alerts == 1 { "" } else { "s" }
-            ),
+            Some(_) => format!("run ended: {}", e.end_line()),
             None => "no run".into(),
         },
     }

@@ -90,6 +90,9 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
         app.help = false;
         return Vec::new();
     }
+    if let Some(cmds) = end_key(app, &k) {
+        return cmds;
+    }
     if let Some(cmds) = super::prompts::key(app, &k) {
         return cmds;
     }
@@ -100,6 +103,11 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
         KeyCode::Tab => {
             let i = View::ALL.iter().position(|v| *v == app.view).unwrap_or(0);
             app.view = View::ALL[(i + 1) % View::ALL.len()];
+        }
+        KeyCode::Char('e') if app.end.is_some() => {
+            if let Some(p) = &mut app.end {
+                p.open = true;
+            }
         }
         KeyCode::Char('!') => {
             for a in &mut app.alerts {
@@ -127,6 +135,25 @@ fn speed(app: &mut App, up: bool) -> Vec<Command> {
     }
     app.speed = crate::exec::watch::next_speed(app.speed, up);
     vec![Command::Speed(app.speed)]
+}
+
+/// The end panel's keys while it is open: scroll it, close it (`e` opens it
+/// again); `q` leaves as anywhere.
+fn end_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
+    let p = app.end.as_mut().filter(|p| p.open)?;
+    match k.code {
+        KeyCode::Up | KeyCode::Char('k') => p.scroll = p.scroll.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => p.scroll += 1,
+        KeyCode::PageUp => p.scroll = p.scroll.saturating_sub(10),
+        KeyCode::PageDown => p.scroll += 10,
+        KeyCode::Home => p.scroll = 0,
+        KeyCode::End => p.scroll = usize::MAX,
+        KeyCode::Esc | KeyCode::Enter | KeyCode::Char('e') => p.open = false,
+        _ => return None,
+    }
+    // The view shows the last screenful at most; past the end is the end.
+    p.scroll = p.scroll.min(super::views::end::lines(&p.ended).len());
+    Some(Vec::new())
 }
 
 fn quit(app: &mut App) -> Vec<Command> {

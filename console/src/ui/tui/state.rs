@@ -159,6 +159,8 @@ pub struct App {
     pub confirm_quit: bool,
     /// The session thread ended (with this line).
     pub finished: Option<String>,
+    /// How the session ended (its `SESSION_ENDED`), shown as the end panel.
+    pub end: Option<EndPanel>,
     pub executing: bool,
     pub stop_requested: bool,
     /// Display updates the bus dropped because the screen lagged.
@@ -183,6 +185,15 @@ pub struct App {
     pub speed: f64,
     /// The run's time scale once it started (0: the simulated clock).
     pub time_scale: Option<f64>,
+}
+
+/// The end panel: the session's last event, whether it is open, and how far
+/// it is scrolled.
+#[derive(Debug, Clone)]
+pub struct EndPanel {
+    pub ended: crate::session::SessionEnded,
+    pub open: bool,
+    pub scroll: usize,
 }
 
 /// The stored sessions (newest first) and the one selected.
@@ -220,6 +231,7 @@ impl App {
             help: false,
             confirm_quit: false,
             finished: None,
+            end: None,
             executing: false,
             stop_requested: false,
             dropped: 0,

@@ -243,6 +243,7 @@ fn llm_line(app: &mut App, c: &crate::session::event::LlmCall) {
 
 fn apply_session(app: &mut App, s: &SessionEvent) {
     match s {
+        SessionEvent::SessionEnded(e) => super::views::end::open(app, e),
         SessionEvent::SessionStatus {
             session, status, ..
         } => {

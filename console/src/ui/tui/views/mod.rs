@@ -2,6 +2,7 @@
 //! colour: symbols and bold/reverse carry it, colour only adds to it.
 
 pub mod dialogue;
+pub mod end;
 pub mod exec;
 pub mod help;
 pub mod lists;
@@ -88,6 +89,7 @@ pub fn draw(f: &mut Frame, app: &App) {
         );
     }
     help::bar(f, app, bar);
+    end::draw(f, app, main);
     if app.help {
         help::overlay(f, app, main);
     }

@@ -1,0 +1,263 @@
+//! The end panel: how the session ended (its `SESSION_ENDED`), over the
+//! views until the operator closes it — the result and exit code, the steps
+//! handed to staff, the repairs kept, each step planned against verified
+//! (the rows the headless trace prints, from the session's ledger), and the
+//! files written; scrolled when longer than the screen.
+
+use super::super::state::{App, EndPanel};
+use super::fit;
+use crate::session::SessionEnded;
+use ratatui::layout::Rect;
+use ratatui::style::{Color, Modifier};
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Borders, Clear, Paragraph};
+use ratatui::Frame;
+
+/// The session's last event arrived: the panel opens on it.
+pub fn open(app: &mut App, e: &SessionEnded) {
+    app.end = Some(EndPanel {
+        ended: e.clone(),
+        open: true,
+        scroll: 0,
+    });
+}
+
+/// The panel's lines, each fact once.
+pub fn lines(e: &SessionEnded) -> Vec<String> {
+    let safe = |s: &str| crate::text::printable(s).into_owned();
+    let mut head = e.result.clone();
+    if let Some(t) = e.sim_time_s {
+        head += &format!(" after {t:.1} s");
+    }
+    head += &format!(" · exit code {}", e.exit);
+    if e.runs > 1 {
+        head += &format!(" · {} runs", e.runs);
+    }
+    let mut v = vec![safe(&head)];
+    if let Some(err) = &e.error {
+        v.push(safe(err));
+    }
+    // What the end line says after the result, a part a line (none cut).
+    let owed = e.owed_parts();
+    if owed.is_empty() && !e.steps.is_empty() {
+        v.push("every step verified".into());
+    }
+    v.extend(owed.iter().map(|p| safe(p.as_str())));
+    v.push(String::new());
+    v.push(match e.staff {
+        0 => "handed to staff: none".to_string(),
+        1 => "handed to staff: 1 step".to_string(),
+        n => format!("handed to staff: {n} steps"),
+    });
+    for h in &e.handed_to_staff {
+        v.push(safe(&format!(
+            "  {} — \"{}\" at {:.1} s{}",
+            h.step.as_deref().unwrap_or("(step not found)"),
+            h.alert,
+            h.t,
+            if e.runs > 1 {
+                format!(", run {}", h.run)
+            } else {
+                String::new()
+            }
+        )));
+    }
+    v.push(format!("repairs kept: {}", e.repairs_kept));
+    if !e.steps.is_empty() {
+        v.push(String::new());
+        v.push("steps, planned against verified:".into());
+        for r in &e.steps {
+            let mark = if r.unmet() { "✗" } else { "✔" };
+            v.push(safe(&format!("  {mark} {}", r.line())));
+        }
+    }
+    let files = e.file_lines();
+    if !files.is_empty() {
+        v.push(String::new());
+        v.push("files:".into());
+        v.extend(files.iter().map(|f| safe(&format!("  {f}"))));
+    }
+    v
+}
+
+pub fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let Some(p) = app.end.as_ref().filter(|p| p.open) else {
+        return;
+    };
+    let all = lines(&p.ended);
+    let w = area.width.min(110);
+    let h = (all.len() as u16 + 3).min(area.height);
+    let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, h);
+    let inner = h.saturating_sub(3) as usize;
+    let top = p.scroll.min(all.len().saturating_sub(inner));
+    let more = all.len() > inner;
+    let width = w.saturating_sub(2) as usize;
+    let mut shown: Vec<Line> = all
+        .iter()
+        .skip(top)
+        .take(inner)
+        .enumerate()
+        .map(|(i, l)| {
+            let l = Line::from(fit(l, width));
+            if i + top == 0 {
+                l.style(super::accent(app, Color::Cyan))
+            } else {
+                l
+            }
+        })
+        .collect();
+    let hint = if more {
+        format!(
+            "lines {}–{} of {} · ↑↓ PgUp PgDn scroll · Esc close (e opens) · q quit",
+            top + 1,
+            top + inner.min(all.len()),
+            all.len()
+        )
+    } else {
+        "Esc close (e opens it again) · q quit".to_string()
+    };
+    shown
+        .push(Line::from(fit(&hint, width)).style(
+            ratatui::style::Style::default().add_modifier(Modifier::DIM | Modifier::ITALIC),
+        ));
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(shown).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" session ended "),
+        ),
+        r,
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::state::App;
+    use super::super::super::update::{update, AppEvent};
+    use crate::session::ending::{Files, HandOff, StepRow};
+    use crate::session::event::{SessionEvent, StreamHeader};
+    use crate::session::{Event, SessionEnded, STREAM_VERSION};
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    use ratatui::backend::TestBackend;
+    use ratatui::Terminal;
+
+    fn step(id: &str, planned: u32, verified: u32, attempts: u32, staff: u32) -> StepRow {
+        StepRow {
+            step: id.into(),
+            name: id.into(),
+            planned,
+            verified,
+            attempts,
+            staff,
+            replaced_by: Vec::new(),
+        }
+    }
+
+    /// The smoothie of seed 1: the first strawberry handed to staff.
+    fn ended() -> SessionEnded {
+        let dir = "plans/s-test";
+        SessionEnded {
+            result: "SUCCESS".into(),
+            exit: 0,
+            runs: 1,
+            sim_time_s: Some(42.56),
+            staff: 1,
+            handed_to_staff: vec![HandOff {
+                step: Some("PutOneStrawberryInBlender".into()),
+                alert: "ask staff: strawberry".into(),
+                run: 1,
+                t: 8.94,
+            }],
+            repairs_kept: 0,
+            steps: vec![
+                step("PutOneStrawberryInBlender", 2, 1, 4, 1),
+                step("PutOneBananaInBlender", 2, 2, 3, 0),
+                step("PutOneKiwiInBlender", 1, 1, 2, 0),
+                step("CloseBlenderLid", 1, 1, 1, 0),
+                step("SwitchBlenderOn", 1, 1, 1, 0),
+                step("SwitchBlenderOff", 1, 1, 1, 0),
+            ],
+            files: Files {
+                out_dir: Some(dir.into()),
+                trees: vec![
+                    format!("{dir}/v1.xml"),
+                    format!("{dir}/v2.xml"),
+                    format!("{dir}/final.xml"),
+                ],
+                recordings: vec!["run.mcap".into()],
+            },
+            error: None,
+        }
+    }
+
+    fn app() -> App {
+        let mut app = App::new("Make a smoothie", false, false);
+        let header = Event::Stream(StreamHeader {
+            version: STREAM_VERSION,
+            command: "run".into(),
+            session: Some("s-test".into()),
+        });
+        let e = ended();
+        let line = format!("run ended: {}", e.end_line());
+        for ev in [header, Event::Session(SessionEvent::SessionEnded(e))] {
+            update(&mut app, AppEvent::Session(ev));
+        }
+        update(&mut app, AppEvent::End(line));
+        app
+    }
+
+    fn screen(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {
+        let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+        t.draw(|f| super::super::draw(f, app)).unwrap();
+        t
+    }
+
+    fn press(app: &mut App, code: KeyCode) {
+        update(app, AppEvent::Key(KeyEvent::new(code, KeyModifiers::NONE)));
+    }
+
+    #[test]
+    fn the_end_panel_opens_when_the_session_ends_and_scrolls_when_long() {
+        let mut app = app();
+        for (w, h) in [(80, 24), (120, 40), (60, 20)] {
+            insta::assert_snapshot!(format!("end_panel_{w}x{h}"), screen(&app, w, h).backend());
+        }
+        let text = format!("{:?}", screen(&app, 120, 40).backend());
+        for fact in [
+            "SUCCESS after 42.6 s · exit code 0",
+            "1 step handed to staff (PutOneStrawberryInBlender)",
+            "PutOneStrawberryInBlender 1 of 2 verified",
+            "repairs kept: 0",
+            "PutOneStrawberryInBlender: 1 of 2 verified (4 attempts), 1 handed to staff",
+            "plans/s-test/final.xml",
+            "recording run.mcap",
+        ] {
+            assert!(text.contains(fact), "{fact} is not on the panel:\n{text}");
+        }
+        // Longer than 80×24: the last lines come into view by scrolling.
+        press(&mut app, KeyCode::End);
+        insta::assert_snapshot!("end_panel_scrolled_80x24", screen(&app, 80, 24).backend());
+        // Esc closes it, `e` opens it again; q then quits at once.
+        press(&mut app, KeyCode::Esc);
+        assert!(!app.end.as_ref().unwrap().open);
+        press(&mut app, KeyCode::Char('e'));
+        assert!(app.end.as_ref().unwrap().open);
+        let quit = update(
+            &mut app,
+            AppEvent::Key(KeyEvent::new(KeyCode::Char('q'), KeyModifiers::NONE)),
+        );
+        assert!(quit.contains(&super::super::super::update::Command::Quit));
+    }
+
+    #[test]
+    fn without_colour_the_panel_is_read_by_its_words_and_marks() {
+        let app = app();
+        let t = screen(&app, 120, 40);
+        let cells = t.backend().buffer().content();
+        assert!(cells.iter().all(|c| c.fg == ratatui::style::Color::Reset));
+        let text = format!("{:?}", t.backend());
+        assert!(text.contains("✗ PutOneStrawberryInBlender"), "{text}");
+        assert!(text.contains("✔ PutOneBananaInBlender"), "{text}");
+    }
+}

@@ -287,10 +287,10 @@ impl Ledger {
         use super::{Event, SessionEvent};
         match e {
             Event::Exec(s) => self.exec(s.t, &s.event),
-            Event::Session(SessionEvent::Recording { path, .. }) => {
-                if !self.recordings.contains(path) {
-                    self.recordings.push(path.clone());
-                }
+            Event::Session(SessionEvent::Recording { path, .. })
+                if !self.recordings.contains(path) =>
+            {
+                self.recordings.push(path.clone())
             }
             _ => {}
         }
@@ -330,10 +330,9 @@ impl Ledger {
                 }
             }
             ExecEvent::Verdict { uid, verdict, .. } => match self.pending.take() {
+                // The action's own condition: verified when it holds.
                 Some((a, _)) if self.parent(a) == self.parent(*uid) => {
-                    if *verdict == VerdictKind::Holds {
-                        self.verified(a);
-                    }
+                    self.verified_if(a, *verdict == VerdictKind::Holds)
                 }
                 Some(p) => {
                     self.pending = Some(p);
@@ -429,6 +428,12 @@ impl Ledger {
     /// An action whose verifying condition did not come: it counts as it ended.
     fn settle(&mut self) {
         if let Some((uid, true)) = self.pending.take() {
+            self.verified(uid);
+        }
+    }
+
+    fn verified_if(&mut self, uid: u32, holds: bool) {
+        if holds {
             self.verified(uid);
         }
     }

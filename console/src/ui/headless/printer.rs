@@ -565,22 +565,13 @@ fn ended(e: &crate::session::SessionEnded) -> String {
         s += &format!(": {}", one_line(err));
     }
     if !e.steps.is_empty() {
-        s += "
-steps, planned against verified:";
+        s += "\nsteps, planned against verified:";
         for r in &e.steps {
-            s += &format!(
-                "
-  {}",
-                one_line(&r.line())
-            );
+            s += &format!("\n  {}", one_line(&r.line()));
         }
     }
     for f in e.file_lines() {
-        s += &format!(
-            "
-{}",
-            one_line(&f)
-        );
+        s += &format!("\n{}", one_line(&f));
     }
     s
 }

@@ -114,7 +114,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
                     driven.session.as_deref().map(resume).as_deref(),
                 );
             }
-            closing_lines(out, driven.printed, &a.run, opts.runs)?;
+            closing_lines(out, driven.printed, &a.run, opts.runs, &driven.ended)?;
         }
         _ => {}
     }
@@ -143,7 +143,7 @@ fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<E
             ),
         }
     }
-    Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
+    super::exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// `moa-console` alone, on a terminal: the stored sessions; review one, or
@@ -186,7 +186,7 @@ pub fn browse() -> Result<Exit> {
             let runner = Runner::new(config, RunnerOptions::for_file("run", &path, out)?);
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
-            Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
+            super::exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
         }
     }
 }

@@ -356,7 +356,7 @@ fn exit_statuses_are_mapped_in_one_file() {
         .map(|f| f.strip_prefix(&bin).unwrap().display().to_string())
         .collect();
     makers.sort();
-    assert_eq!(makers, ["cli/exit.rs", "cli/interrupt.rs"]);
+    assert_eq!(makers, ["cli/interrupt.rs", "session/exit.rs"]);
 }
 
 /// docs/architecture.md's module map is the tree's: every file of

@@ -1,5 +1,5 @@
 //! How a session ended: what planning and execution give the frontends (the
-//! exit status of each is the CLI's, `cli/exit.rs`).
+//! exit status of each is `session/exit.rs`'s).
 
 use crate::bt::engine::Status;
 use crate::dialogue::Question;

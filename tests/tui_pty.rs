@@ -456,7 +456,9 @@ fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_succes
             "max",
         ],
     );
-    let s = c.wait_for("the run did not end");
+    // The prompt is drawn top to bottom: its key line comes last.
+    c.wait_for("the run did not end");
+    let s = c.wait_for("c go on");
     assert!(
         s.contains("verified so far:") && s.contains("IsStrawberryInBlender ×"),
         "{s}"
@@ -580,7 +582,9 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
     let mut c = Console::start(dir.path(), &[]);
     c.wait_for("r resume");
     c.keys("r");
-    let s = c.wait_for("the run did not end");
+    // The prompt is drawn top to bottom: its key line comes last.
+    c.wait_for("the run did not end");
+    let s = c.wait_for("c go on");
     assert!(
         s.contains("in PutOneBananaInBlender") || s.contains("after "),
         "{s}"
@@ -678,7 +682,9 @@ fn a_stopped_run_restarts_from_its_first_step_with_r_in_the_console() {
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let (session, id) = stopped_in_a_repair_prompt(dir.path(), &server.url);
     let mut c = resumed_in_the_console(dir.path(), &session, &id);
-    let s = c.wait_for("the run did not end");
+    // The prompt is drawn top to bottom: its key line comes last.
+    c.wait_for("the run did not end");
+    let s = c.wait_for("r restart");
     assert!(s.contains("r restart"), "{s}");
     c.keys("r");
     // Run again, it meets the missing banana again: its repair is kept.
@@ -722,7 +728,9 @@ fn a_stopped_run_left_with_n_in_the_console_stays_resumable() {
     let (session, id) = stopped_in_a_repair_prompt(dir.path(), &server.url);
     let motors = std::fs::read(dir.path().join("motors.jsonl")).unwrap();
     let mut c = resumed_in_the_console(dir.path(), &session, &id);
-    let s = c.wait_for("the run did not end");
+    // The prompt is drawn top to bottom: its key line comes last.
+    c.wait_for("the run did not end");
+    let s = c.wait_for("n leave");
     assert!(s.contains("n leave"), "{s}");
     c.keys("n");
     c.wait_for("was left as it was");
@@ -741,7 +749,9 @@ fn a_stopped_run_left_with_n_in_the_console_stays_resumable() {
     drop(store);
     // Resumed again, it is asked again.
     let mut c = resumed_in_the_console(dir.path(), &session, &id);
-    let s = c.wait_for("the run did not end");
+    // The prompt is drawn top to bottom: its key line comes last.
+    c.wait_for("the run did not end");
+    let s = c.wait_for("c go on");
     assert!(s.contains("c go on"), "{s}");
     c.keys("n");
     c.wait_for("was left as it was");

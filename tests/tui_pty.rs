@@ -493,7 +493,7 @@ fn a_run_quit_with_q_goes_on_from_its_stop_when_resumed_in_the_console() {
         |c| {
             second_strawberry(c);
             c.keys("q");
-            c.wait_for("quit? y stops the robot");
+            c.wait_for("quit? y: stop the robot");
             c.keys("y");
         },
         server,

@@ -157,7 +157,11 @@ mod tests {
 
     #[test]
     fn a_console_ended_by_a_signal_or_before_its_outcome_is_stopped() {
-        let done = |outcome, signalled| TuiEnd { outcome, signalled };
+        let done = |outcome, signalled| TuiEnd {
+            outcome,
+            signalled,
+            ..TuiEnd::default()
+        };
         let ok = || Some(Ok(SessionOutcome::Declined));
         let ended = |end: TuiEnd| Exit::of_tui(&end).ok();
         assert_eq!(ended(done(ok(), false)), Some(Exit::NotExecuted));

@@ -61,7 +61,10 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         .clone()
         .or_else(|| kept.as_ref().map(|k| k.out_dir.clone()))
         .unwrap_or_else(|| PathBuf::from("plans"));
-    let mut runner = Runner::new(config, RunnerOptions::for_file("run", &a.config, out)?);
+    let mut runner = Runner::new(
+        config,
+        RunnerOptions::for_file("run", &a.config, out.clone())?,
+    );
     // Before planning: a recording and a Foxglove client see the dialogue too.
     runner.start_monitors(&opts.monitors)?;
     let start = match (&a.resume, &a.instruction) {
@@ -79,7 +82,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         if a.run.speed.is_none() {
             opts.watch.set(1.0);
         }
-        return tui(runner, start, opts, &a);
+        return tui(runner, start, opts, &a, &out);
     }
     let file = answers_file(a.answers.as_deref())?;
     let driven = headless::drive(runner, a.run.style(opts.runs), start, |runner| {
@@ -117,7 +120,13 @@ pub fn run(a: RunArgs) -> Result<Exit> {
     Ok(Exit::of_session(&driven.outcome))
 }
 
-fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<Exit> {
+fn tui(
+    runner: Runner,
+    start: Start,
+    opts: ExecOptions,
+    a: &RunArgs,
+    out: &std::path::Path,
+) -> Result<Exit> {
     let instruction = a.instruction.clone().unwrap_or_default();
     let end = tui::run(
         runner,
@@ -129,6 +138,11 @@ fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<E
             ..TuiOptions::from_env(!a.no_bell)
         },
     )?;
+    let trees = end
+        .session
+        .as_deref()
+        .map_or(out.to_path_buf(), |s| out.join(s));
+    errln!("{}", farewell(&end, &a.config, &trees));
     if end.signalled {
         match stopped_by() {
             Some(sig) => {
@@ -140,6 +154,38 @@ fn tui(runner: Runner, start: Start, opts: ExecOptions, a: &RunArgs) -> Result<E
         }
     }
     Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The one line the terminal keeps once the console has left the screen:
+/// the session, how it ended, the robot's state, the files written, and how
+/// to resume it when it can be.
+fn farewell(end: &tui::TuiEnd, config: &std::path::Path, trees: &std::path::Path) -> String {
+    use moa_console::session::SessionOutcome;
+    let id = end.session.as_deref().unwrap_or("(none)");
+    let result = match (&end.result, end.signalled) {
+        (_, true) => "stopped by a signal or a lost terminal",
+        (Some(r), false) => r.as_str(),
+        (None, false) => "left before its end",
+    };
+    let mut files = vec![format!("{}/", trees.display())];
+    files.extend(end.files.iter().cloned());
+    let mut line = format!(
+        "session {id} · {result} · robot {} · files {}",
+        end.robot.trim_start_matches(['▶', '⏸', '■', '○', ' ']),
+        files.join(", ")
+    );
+    let finished = match &end.outcome {
+        Some(Ok(SessionOutcome::Executed(out))) => !out.stopped,
+        Some(Ok(SessionOutcome::AlreadyExecuted)) => true,
+        _ => false,
+    };
+    if end.session.is_some() && !finished {
+        line += &format!(
+            " · resume: moa-console run {} --resume {id}",
+            config.display()
+        );
+    }
+    line
 }
 
 /// `moa-console` alone, on a terminal: the stored sessions; review one, or
@@ -178,10 +224,13 @@ pub fn browse() -> Result<Exit> {
             let opts = super::exec::ExecFlags::default().options_over(&config, kept.as_ref())?;
             opts.watch.set(1.0);
             let out = kept.map_or_else(|| PathBuf::from("plans"), |k| k.out_dir);
-            let mut runner = Runner::new(config, RunnerOptions::for_file("run", &path, out)?);
+            let mut runner =
+                Runner::new(config, RunnerOptions::for_file("run", &path, out.clone())?);
             runner.start_monitors(&opts.monitors)?;
             on_interrupt(&runner)?;
             let end = tui::run(runner, Start::Resume { id }, opts, &row.instruction, ui)?;
+            let trees = end.session.as_deref().map_or(out.clone(), |s| out.join(s));
+            errln!("{}", farewell(&end, &path, &trees));
             Exit::of_tui(&end).map_err(|e| anyhow::anyhow!("{e}"))
         }
     }

@@ -90,6 +90,14 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
         app.help = false;
         return Vec::new();
     }
+    // The fallback screen takes the stop and quit keys only: a prompt's
+    // keys wait until it can be seen.
+    if app.small {
+        return match k.code {
+            KeyCode::Char('q') => quit(app),
+            _ => Vec::new(),
+        };
+    }
     if let Some(cmds) = super::prompts::key(app, &k) {
         return cmds;
     }

@@ -13,6 +13,7 @@ pub mod editor;
 pub mod keys;
 pub mod operator;
 pub mod prompts;
+pub mod robot;
 pub mod sessions;
 pub mod state;
 mod terminal;
@@ -134,11 +135,20 @@ impl TuiOptions {
 }
 
 /// How the console ended.
+#[derive(Default)]
 pub struct TuiEnd {
     /// The session's result, when it ran to an end.
     pub outcome: Option<Result<SessionOutcome, SessionError>>,
     /// A terminating signal (a hang-up, SIGTERM …) ended it (the session is left resumable).
     pub signalled: bool,
+    /// The session's id, once the stream named it.
+    pub session: Option<String>,
+    /// The robot's state as the console last showed it (`robot::Robot::short`).
+    pub robot: String,
+    /// The files the session said it wrote (recordings).
+    pub files: Vec<String>,
+    /// How the session ended, in the words of the bar's closing line.
+    pub result: Option<String>,
 }
 
 /// Runs `runner` from `start` with the operator at this terminal until they quit.
@@ -152,6 +162,7 @@ pub fn run(
     let sub = runner.bus().subscribe_display("tui", QUEUE);
     let calls = runner.calls_in_flight();
     let (watch, time_scale) = (opts.watch.clone(), opts.time_scale.get());
+    let monitors = robot::monitors(&opts.monitors);
     let stopper = runner.stopper();
     let (op_tx, op_rx) = tokio::sync::mpsc::unbounded_channel::<Pending>();
     let (done_tx, done_rx) = mpsc::channel();
@@ -176,6 +187,7 @@ pub fn run(
     let mut app = App::new(instruction, ui.colour, ui.bell);
     app.speed = watch.get();
     app.time_scale = Some(time_scale);
+    app.monitors = monitors;
     let mut feeds = Feeds {
         sub: Some(sub),
         requests: Some(op_rx),
@@ -197,12 +209,25 @@ pub fn run(
         feeds.outcome = done.recv().ok();
     }
     let _ = session.join();
+    // Events the loop had not taken yet (the stop's, the run's end) count too.
+    if let Some(sub) = &feeds.sub {
+        while let Ok(e) = sub.rx.try_recv() {
+            update::apply(&mut app, &e.event);
+        }
+    }
     Ok(TuiEnd {
         outcome: feeds.outcome,
         signalled: match ended {
             Ok(ended) => ended?.signalled,
             Err(panic) => std::panic::resume_unwind(panic),
         },
+        result: feeds.outcome.as_ref().map(|r| match r {
+            Ok(o) => self::ended(o),
+            Err(e) => format!("session failed: {e}"),
+        }),
+        robot: robot::Robot::of(&app).short(),
+        session: app.session.clone(),
+        files: app.files.clone(),
     })
 }
 
@@ -398,6 +423,8 @@ where
     /// Draws the state when it changed since the last frame.
     fn draw(&mut self) -> std::io::Result<()> {
         if self.app.dirty {
+            let size = self.terminal.size().map_err(io_error)?;
+            self.app.small = size.width < views::MIN.0 || size.height < views::MIN.1;
             let app = &*self.app;
             self.terminal
                 .draw(|f| views::draw(f, app))

@@ -124,6 +124,10 @@ pub struct ExecPanel {
     pub hooks_by: Option<String>,
     /// Results a monitor's hooks gave, by node and result.
     pub replaced: std::collections::HashMap<(u32, crate::bt::engine::Status), u32>,
+    /// The operator's stop took effect this long after the request (`STOPPED`).
+    pub stopped_ms: Option<f64>,
+    /// The tick's time when `t` was last told: the run's clock between its events.
+    pub t_seen: Option<Instant>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -183,6 +187,13 @@ pub struct App {
     pub speed: f64,
     /// The run's time scale once it started (0: the simulated clock).
     pub time_scale: Option<f64>,
+    /// The monitors and recordings on (`groot2 :1667`, `mcap run.mcap`).
+    pub monitors: Vec<String>,
+    /// Files the session said it wrote (recordings).
+    pub files: Vec<String>,
+    /// The screen is below the smallest layout: the fallback is shown, and a
+    /// prompt's keys wait until it is answerable on screen.
+    pub small: bool,
 }
 
 /// The stored sessions (newest first) and the one selected.
@@ -233,6 +244,9 @@ impl App {
             now: None,
             speed: 0.0,
             time_scale: None,
+            monitors: Vec::new(),
+            files: Vec::new(),
+            small: false,
         }
     }
 

@@ -117,7 +117,8 @@ pub fn update(app: &mut App, e: AppEvent) -> Vec<Command> {
                 app.dirty |= !calls.is_empty() || !app.calls.is_empty();
                 app.calls = calls;
             }
-            app.dirty |= app.asking.is_some();
+            // The asking timer and a running action's budget count down.
+            app.dirty |= app.asking.is_some() || app.exec.action.is_some();
             for l in log {
                 app.log_line(l);
             }
@@ -277,7 +278,12 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
         }
         SessionEvent::Recording {
             run, kind, path, ..
-        } => app.log_line(format!("run {} recorded in {path} ({kind})", run + 1)),
+        } => {
+            if !app.files.contains(path) {
+                app.files.push(path.clone());
+            }
+            app.log_line(format!("run {} recorded in {path} ({kind})", run + 1))
+        }
         SessionEvent::Plugins { plugins } => {
             for p in plugins {
                 app.plugins.push(match (&p.refused, &p.name) {

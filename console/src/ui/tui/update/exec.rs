@@ -74,6 +74,7 @@ fn alert(app: &mut App, out: &mut Vec<Command>, text: String) {
 /// One event of the execution, at its time.
 pub(super) fn apply(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
     app.exec.t = s.t;
+    app.exec.t_seen = app.now;
     app.exec.tallies.observe(&s.event);
     match &s.event {
         ExecEvent::RunStarted { .. } => run_started(app, &s.event),
@@ -143,9 +144,12 @@ pub(super) fn apply(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
             apply_recovery(app, &s.event, out)
         }
         ExecEvent::Node(n) => apply_node(app, n),
-        ExecEvent::Stopped { latency_ms } => app.log_line(format!(
-            "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
-        )),
+        ExecEvent::Stopped { latency_ms } => {
+            app.exec.stopped_ms = Some(*latency_ms);
+            app.log_line(format!(
+                "stopped: tree halted and robot safe-stopped {latency_ms:.1} ms after the request"
+            ))
+        }
         ExecEvent::Checkpoint { .. } | ExecEvent::StepDone { .. } => {}
         ExecEvent::RunEnded { status, .. } => {
             app.executing = false;
@@ -293,7 +297,7 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                 app,
                 out,
                 format!(
-                    "{}: the plan is being repaired at {} (the robot holds)",
+                    "{}: a repair was asked for at {}",
                     failure.summary(),
                     failure.path
                 ),

@@ -318,6 +318,7 @@ fn groot2_hooks_are_alerts_and_a_result_replaced_tick_after_tick_is_one() {
 #[test]
 fn a_groot2_breakpoint_shows_in_the_execution_panel_until_released() {
     let mut app = App::new("x", false, true);
+    app.executing = true;
     let held = ExecEvent::BreakpointHeld {
         uid: 3,
         id: "PutOneStrawberryInBlender".into(),
@@ -327,7 +328,7 @@ fn a_groot2_breakpoint_shows_in_the_execution_panel_until_released() {
     let lines = super::super::views::exec::lines(&app, 80);
     assert_eq!(
         lines[0],
-        "⏸ paused at breakpoint by Groot2: PutOneStrawberryInBlender (the robot holds)"
+        "⏸ the robot holds: Groot2's breakpoint at PutOneStrawberryInBlender"
     );
     let released = ExecEvent::BreakpointReleased {
         uid: 3,
@@ -335,5 +336,5 @@ fn a_groot2_breakpoint_shows_in_the_execution_panel_until_released() {
         why: None,
     };
     apply(&mut app, &Event::exec(2.0, released));
-    assert!(!super::super::views::exec::lines(&app, 80)[0].contains("paused"));
+    assert!(!super::super::views::exec::lines(&app, 80)[0].contains("holds"));
 }

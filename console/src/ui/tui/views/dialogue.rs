@@ -10,6 +10,9 @@ use ratatui::text::Line;
 use ratatui::widgets::{Block, Borders, Paragraph};
 use ratatui::Frame;
 
+/// The status column: as wide as its longest word ("confirmed").
+const STATUS_W: usize = 9;
+
 fn part(p: Option<&Part>) -> &'static str {
     match p {
         Some(Part::Answered) => "✔",
@@ -74,8 +77,15 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
             fit(&format!("▾ {}", summary(t)), width),
             Style::default().add_modifier(Modifier::BOLD),
         ));
+        // The question column grows with the screen; the status keeps its
+        // column before the answer, so it is never what is cut.
+        let fixed = 2 + 4 + 1 + heads.chars().count() + 1 + 11 + 1 + STATUS_W + 1 + 1;
+        let qw = (width.saturating_sub(fixed) * 11 / 20).max(16);
         out.push(Line::from(fit(
-            &format!("  {:<4} {:<30} {heads} {:<11} answer", "", "question", "by"),
+            &format!(
+                "  {:<4} {:<qw$} {heads} {:<11} {:<STATUS_W$} answer",
+                "", "question", "by", "status"
+            ),
             width,
         )));
         for r in &t.rows {
@@ -89,9 +99,9 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
                 None => ("", "", "waiting"),
             };
             let line = format!(
-                "  {:<4} {:<30} {cells} {:<11} {text} [{status}]",
+                "  {:<4} {:<qw$} {cells} {:<11} {status:<STATUS_W$} {text}",
                 r.label,
-                fit(&r.text, 30),
+                fit(&r.text, qw),
                 fit(by, 11)
             );
             out.push(Line::from(fit(&line, width)));

@@ -9,7 +9,8 @@ use ratatui::Frame;
 
 pub fn bar_text(app: &App) -> String {
     if app.confirm_quit {
-        return "quit? y stops the robot, leaves the session resumable and quits · any other key stays".into();
+        // Whole at 80 columns.
+        return "quit? y: stop the robot and quit (resumable) · any other key: stay".into();
     }
     // The open prompt's keys, else the view's.
     let context = match (&app.prompt, app.view) {

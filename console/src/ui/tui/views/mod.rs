@@ -8,6 +8,7 @@ pub mod lists;
 pub mod tree;
 
 use super::prompts;
+use super::robot::Robot;
 use super::state::{App, View};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -34,14 +35,7 @@ pub fn draw(f: &mut Frame, app: &App) {
     }
     let area = f.area();
     if area.width < MIN.0 || area.height < MIN.1 {
-        f.render_widget(
-            Paragraph::new(format!(
-                "terminal is {}×{}; moa-console needs at least {}×{}",
-                area.width, area.height, MIN.0, MIN.1
-            )),
-            area,
-        );
-        return;
+        return fallback(f, app, area);
     }
     let alerts = app.unacked_alerts().count();
     let [top, main, alert, bar] = Layout::vertical([
@@ -76,13 +70,16 @@ pub fn draw(f: &mut Frame, app: &App) {
             .last()
             .map(|a| a.text.as_str())
             .unwrap_or_default();
+        // The count and the key stay; the alert's text is cut.
         let more = if alerts > 1 {
             format!(" (+{} more)", alerts - 1)
         } else {
             String::new()
         };
+        let tail = format!("{more} · ! ack");
+        let room = (alert.width as usize).saturating_sub(tail.chars().count() + 2);
         f.render_widget(
-            Paragraph::new(format!("! {last}{more} — ! to acknowledge"))
+            Paragraph::new(format!("! {}{tail}", fit(last, room)))
                 .style(accent(app, Color::Red).add_modifier(Modifier::REVERSED)),
             alert,
         );
@@ -93,33 +90,165 @@ pub fn draw(f: &mut Frame, app: &App) {
     }
 }
 
+/// The top line: the session, the robot's state (a fixed field, never cut),
+/// the session's status, the monitors and recordings on, the run's clock and
+/// the views. What does not fit goes, least needed first: the views' names
+/// (their numbers stay), the clock, the monitors' ports, the status.
 fn header(f: &mut Frame, app: &App, area: Rect) {
-    let mut spans = vec![Span::styled(
-        format!(" {} ", app.session.as_deref().unwrap_or("moa-console")),
-        Style::default().add_modifier(Modifier::REVERSED),
-    )];
-    spans.push(Span::raw(format!(
-        " {} ",
-        app.status.map(|s| s.as_str()).unwrap_or("starting")
-    )));
+    let width = area.width as usize;
+    let session = format!(" {} ", app.session.as_deref().unwrap_or("moa-console"));
+    let robot = format!(" {} ", Robot::of(app).short());
+    let status = format!(" {} ", app.status.map(|s| s.as_str()).unwrap_or("starting"));
     // The run's clock: the pace a simulated run is watched at, or the wall's scale.
-    spans.push(Span::raw(match app.time_scale {
+    let clock = match app.time_scale {
         Some(s) if s > 0.0 => format!(" wall ×{} ", moa_plugin_api::diagnostics::number(s)),
         _ => format!(" sim {} ", crate::exec::watch::label(app.speed)),
-    }));
-    for v in View::ALL {
-        let s = if v == app.view {
-            Style::default().add_modifier(Modifier::REVERSED | Modifier::BOLD)
-        } else {
-            Style::default()
-        };
-        spans.push(Span::raw(" "));
-        spans.push(Span::styled(v.title(), s));
-    }
-    if app.dropped > 0 {
-        spans.push(Span::raw(format!("  ({} updates dropped)", app.dropped)));
-    }
+    };
+    let full = app.monitors.join(" · ");
+    let bare = app
+        .monitors
+        .iter()
+        .map(|m| m.split(' ').next().unwrap_or_default())
+        .collect::<Vec<_>>()
+        .join(" · ");
+    let dropped = match app.dropped {
+        0 => String::new(),
+        n => format!("  ({n} updates dropped)"),
+    };
+    // (status, monitors, clock, view names) in the order they are given up.
+    let tries = [
+        (true, full.as_str(), true, true),
+        (true, full.as_str(), true, false),
+        (true, full.as_str(), false, false),
+        (true, bare.as_str(), false, false),
+        (false, bare.as_str(), false, false),
+        (false, "", false, false),
+    ];
+    let spans = tries
+        .iter()
+        .map(|&(st, mon, cl, names)| {
+            let mut spans = vec![
+                Span::styled(
+                    session.clone(),
+                    Style::default().add_modifier(Modifier::REVERSED),
+                ),
+                Span::styled(robot.clone(), robot_style(app)),
+            ];
+            if st {
+                spans.push(Span::raw(status.clone()));
+            }
+            if !mon.is_empty() {
+                spans.push(Span::raw(format!("│ {mon} ")));
+            }
+            if cl {
+                spans.push(Span::raw(clock.clone()));
+            }
+            spans.push(Span::raw("│"));
+            for v in View::ALL {
+                let s = if v == app.view {
+                    Style::default().add_modifier(Modifier::REVERSED | Modifier::BOLD)
+                } else {
+                    Style::default()
+                };
+                let title = if names { v.title() } else { &v.title()[..1] };
+                spans.push(Span::raw(" "));
+                spans.push(Span::styled(title.to_string(), s));
+            }
+            spans.push(Span::raw(dropped.clone()));
+            spans
+        })
+        .find(|spans| {
+            spans
+                .iter()
+                .map(|s| s.content.chars().count())
+                .sum::<usize>()
+                <= width
+        })
+        .unwrap_or_else(|| {
+            vec![
+                Span::styled(
+                    fit(&session, width.saturating_sub(robot.chars().count())),
+                    Style::default().add_modifier(Modifier::REVERSED),
+                ),
+                Span::styled(robot.clone(), robot_style(app)),
+            ]
+        });
     f.render_widget(Paragraph::new(Line::from(spans)), area);
+}
+
+/// The robot's field: bold always (reversed when it is not moving), coloured
+/// when allowed.
+fn robot_style(app: &App) -> Style {
+    let (colour, still) = match Robot::of(app) {
+        Robot::Moving(_) => (Color::Green, false),
+        Robot::Holding(_) => (Color::Yellow, true),
+        Robot::Stopping | Robot::SafeStopped(_) => (Color::Red, true),
+        Robot::Idle => (Color::Reset, false),
+    };
+    let s = accent(app, colour);
+    if still {
+        s.add_modifier(Modifier::REVERSED)
+    } else {
+        s
+    }
+}
+
+/// Below the smallest layout: what matters still shows (the robot's state,
+/// the action, the stop key), never a blank screen; the keys work as ever,
+/// except a prompt's, which wait until it can be seen.
+fn fallback(f: &mut Frame, app: &App, area: Rect) {
+    let w = area.width as usize;
+    let robot = Robot::of(app);
+    let mut lines = vec![
+        Line::styled(
+            fit(
+                &format!(" {} ", app.session.as_deref().unwrap_or("moa-console")),
+                w,
+            ),
+            Style::default().add_modifier(Modifier::REVERSED),
+        ),
+        Line::styled(fit(&robot.long(), w), robot_style(app)),
+    ];
+    if let Some(a) = &app.exec.action {
+        lines.push(Line::from(fit(
+            &format!("action: {} via {}", a.name, a.policy),
+            w,
+        )));
+    }
+    if let Some(end) = &app.finished {
+        lines.push(Line::from(fit(end, w)));
+    }
+    if let Some(a) = app.unacked_alerts().last() {
+        lines.push(Line::from(fit(&format!("! {}", a.text), w)));
+    }
+    if app.prompt.is_some() {
+        lines.push(Line::from(fit(
+            "a question waits: enlarge the terminal to answer",
+            w,
+        )));
+    }
+    lines.push(Line::from(fit(
+        &format!(
+            "terminal {}×{}: the full console needs {}×{}",
+            area.width, area.height, MIN.0, MIN.1
+        ),
+        w,
+    )));
+    let bar = if app.confirm_quit {
+        "quit? y: stop the robot and quit · other key: stay"
+    } else {
+        "Ctrl-S STOP · q quit"
+    };
+    let keep = (area.height as usize).saturating_sub(1);
+    lines.truncate(keep);
+    while lines.len() < keep {
+        lines.push(Line::from(""));
+    }
+    lines.push(Line::styled(
+        fit(bar, w),
+        Style::default().add_modifier(Modifier::REVERSED),
+    ));
+    f.render_widget(Paragraph::new(lines), area);
 }
 
 /// `s` cut to `n` characters, with … when cut.

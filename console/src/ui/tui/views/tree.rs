@@ -56,11 +56,59 @@ pub fn draw_with_panel(f: &mut Frame, app: &App, area: Rect) {
         draw(f, app, tree);
         exec::draw(f, app, panel);
     } else {
+        // Tall enough for the panel's tally, the tree keeping half at least.
+        let rows = exec::height(app, area.width).clamp(7, (area.height / 2).max(7));
         let [tree, panel] =
-            Layout::vertical([Constraint::Min(5), Constraint::Length(7)]).areas(area);
+            Layout::vertical([Constraint::Min(5), Constraint::Length(rows)]).areas(area);
         draw(f, app, tree);
         exec::draw(f, app, panel);
     }
+}
+
+/// A node's marks for the right-hand columns: its counter, this run's
+/// verdicts on it and its estimate; its status in words.
+fn columns(app: &App, uid: u32) -> [String; 2] {
+    let t = &app.tree;
+    let mut extra: Vec<String> = Vec::new();
+    let mut status = String::new();
+    if let Some(m) = t.marks.as_ref().map(|m| m.get(uid)) {
+        // While it runs, its counter as it is; after, the last value it
+        // reached rather than BT.CPP's reset.
+        let counter = match (m.status, m.counter, m.reached) {
+            (Status::Running, c, _) => c,
+            (_, Some(c), Some(r)) if c.done == 0 => Some(r),
+            (_, c, _) => c,
+        };
+        if let Some(c) = counter {
+            let text = crate::bt::render::counter_text(c, m.status == Status::Running);
+            extra.push(format!("[{text}]"));
+        }
+        status = if m.status != Status::Idle {
+            crate::bt::render::status_mark(m.status).to_string()
+        } else if m.halted {
+            "◌ halted".into()
+        } else if let Some(was) = m.last {
+            format!("(was {})", was.as_str())
+        } else {
+            String::new()
+        };
+    }
+    // This run's verdicts on a condition.
+    let i = (uid as usize).wrapping_sub(1);
+    let condition = t.nodes.get(i).map(|n| n.category) == Some(Category::Condition);
+    if let (Some(tally), true) = (app.exec.tallies.get(uid), condition) {
+        extra.push(format!(
+            "[held {} · not {}]",
+            tally.successes, tally.failures
+        ));
+    }
+    // Before it runs, every node's estimate; the weak ones flagged.
+    match (t.weak.get(&uid), t.p.get(&uid), &t.marks) {
+        (Some(p), _, _) => extra.push(format!("⚠ {p:.2}")),
+        (None, Some(p), None) => extra.push(format!("p {p:.2}")),
+        _ => {}
+    }
+    [extra.join("  "), status]
 }
 
 pub fn draw(f: &mut Frame, app: &App, area: Rect) {
@@ -82,7 +130,9 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         );
         return;
     }
-    let lines = crate::bt::render::render(&t.nodes, t.marks.as_ref());
+    // The tree's own lines (guides, glyph, name) without marks: the marks go
+    // to fixed columns at the right, and the name is cut instead of them.
+    let lines = crate::bt::render::render(&t.nodes, None);
     let shown = visible(t);
     let path = running_path(t);
     let height = inner.height as usize;
@@ -97,44 +147,58 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     let top = focus.saturating_sub(height.saturating_sub(1) / 2);
     let top = top.min(shown.len().saturating_sub(height));
     let width = inner.width as usize;
-    let out: Vec<Line> = shown
+    let rows: Vec<(usize, u32, [String; 2])> = shown
         .iter()
         .enumerate()
         .skip(top)
         .take(height)
-        .map(|(row, uid)| {
-            let i = (*uid as usize).wrapping_sub(1);
+        .map(|(row, uid)| (row, *uid, columns(app, *uid)))
+        .collect();
+    // Each column as wide as its widest cell in view; the marks at most
+    // half the width, the status never cut.
+    let wide = |k: usize| {
+        rows.iter()
+            .map(|r| r.2[k].chars().count())
+            .max()
+            .unwrap_or(0)
+    };
+    let status_w = wide(1);
+    let extra_w = wide(0).min((width / 2).saturating_sub(status_w + 1));
+    let right_w = extra_w + status_w + usize::from(extra_w > 0 && status_w > 0);
+    let left_w = width.saturating_sub(right_w + 1);
+    let out: Vec<Line> = rows
+        .into_iter()
+        .map(|(row, uid, [extra, status_text])| {
+            let i = (uid as usize).wrapping_sub(1);
             let mut text = String::new();
-            // The status first, so a long name cut at the edge never hides it.
-            let status = t.marks.as_ref().map(|m| m.get(*uid).status);
+            // The status first, so it reads at a glance down the left edge.
+            let status = t.marks.as_ref().map(|m| m.get(uid).status);
             text.push(match status {
                 Some(Status::Running) => '●',
                 Some(Status::Success) => '✔',
                 Some(Status::Failure) => '✘',
                 _ => ' ',
             });
-            text.push(if t.changed.contains(uid) { '+' } else { ' ' });
-            text.push(if t.folded.contains(uid) { '▸' } else { ' ' });
+            text.push(if t.changed.contains(&uid) { '+' } else { ' ' });
+            text.push(if t.folded.contains(&uid) { '▸' } else { ' ' });
             text.push_str(lines.get(i).map(String::as_str).unwrap_or_default());
-            // This run's verdicts on the node.
-            let condition = t.nodes.get(i).map(|n| n.category) == Some(Category::Condition);
-            if let (Some(tally), true) = (app.exec.tallies.get(*uid), condition) {
-                text.push_str(&format!(
-                    "  [held {} · not {}]",
-                    tally.successes, tally.failures
-                ));
-            }
-            // Before it runs, every node's estimate; the weak ones flagged.
-            match (t.weak.get(uid), t.p.get(uid), &t.marks) {
-                (Some(p), _, _) => text.push_str(&format!("  ⚠ {p:.2}")),
-                (None, Some(p), None) => text.push_str(&format!("  p {p:.2}")),
-                _ => {}
-            }
+            let text = if right_w == 0 {
+                fit(&text, width)
+            } else {
+                let mut right = format!("{:>extra_w$}", fit(&extra, extra_w));
+                if status_w > 0 {
+                    if extra_w > 0 {
+                        right.push(' ');
+                    }
+                    right += &format!("{status_text:<status_w$}");
+                }
+                format!("{:<left_w$} {right}", fit(&text, left_w))
+            };
             let mut style = Style::default();
-            if path.contains(uid) {
+            if path.contains(&uid) {
                 style = style.add_modifier(Modifier::REVERSED);
             }
-            if t.changed.contains(uid) {
+            if t.changed.contains(&uid) {
                 style = style.add_modifier(Modifier::BOLD);
             }
             if row == selected && !t.follow {
@@ -148,7 +212,7 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     _ => style,
                 };
             }
-            Line::styled(fit(&text, width), style)
+            Line::styled(text, style)
         })
         .collect();
     f.render_widget(Paragraph::new(out), inner);

@@ -108,7 +108,10 @@ fn the_loop_itself_answers_a_request_with_the_keys_typed() {
     );
     assert!(app.prompt.is_none());
     let text = terminal.backend().to_string();
-    assert!(text.contains("quit? y stops the robot"), "{text}");
+    assert!(
+        text.contains("quit? y: stop the robot and quit (resumable)"),
+        "{text}"
+    );
 }
 
 /// The tick brings the time; the expert being asked shows how long by it,

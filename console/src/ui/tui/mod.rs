@@ -215,16 +215,17 @@ pub fn run(
             update::apply(&mut app, &e.event);
         }
     }
+    let result = feeds.outcome.as_ref().map(|r| match r {
+        Ok(o) => self::ended(o),
+        Err(e) => format!("session failed: {e}"),
+    });
     Ok(TuiEnd {
         outcome: feeds.outcome,
         signalled: match ended {
             Ok(ended) => ended?.signalled,
             Err(panic) => std::panic::resume_unwind(panic),
         },
-        result: feeds.outcome.as_ref().map(|r| match r {
-            Ok(o) => self::ended(o),
-            Err(e) => format!("session failed: {e}"),
-        }),
+        result,
         robot: robot::Robot::of(&app).short(),
         session: app.session.clone(),
         files: app.files.clone(),

@@ -213,7 +213,10 @@ pub fn run(
     // written before the process goes.
     if let Some(done) = feeds.done.take() {
         stopper.stop();
-        feeds.outcome = done.recv().ok().map(|d| d.outcome);
+        if let Ok(d) = done.recv() {
+            feeds.outcome = Some(d.outcome);
+            feeds.ended = Some(d.ended);
+        }
     }
     let _ = session.join();
     // Events the loop had not taken yet (the stop's, the run's end) count too.
@@ -222,9 +225,9 @@ pub fn run(
             update::apply(&mut app, &e.event);
         }
     }
-    let result = feeds.outcome.as_ref().map(|r| match r {
-        Ok(o) => self::ended(o),
-        Err(e) => format!("session failed: {e}"),
+    let result = feeds.outcome.as_ref().map(|r| match (r, &feeds.ended) {
+        (Ok(o), e) => self::ended(o, e.as_ref()),
+        (Err(e), _) => format!("session failed: {e}"),
     });
     Ok(TuiEnd {
         outcome: feeds.outcome,
@@ -273,6 +276,8 @@ struct Feeds {
     /// The session's outcome, until it has come.
     done: Option<mpsc::Receiver<Done>>,
     outcome: Option<Result<SessionOutcome, SessionError>>,
+    /// How the session said it ended (`SESSION_ENDED`), once it has.
+    ended: Option<crate::session::SessionEnded>,
     tail: Option<LogTail>,
     /// A recording under review, shown a `Step` at a time.
     recording: Vec<Event>,
@@ -304,14 +309,15 @@ impl Feeds {
         match done.try_recv() {
             Ok(Done { outcome, ended: e }) => {
                 let line = match &outcome {
-                    Ok(o) => ended(o, &e),
+                    Ok(o) => ended(o, Some(&e)),
                     Err(err) => format!("session failed: {err}"),
                 };
                 // As the stream said it (the display queue may have dropped it).
-                let said = crate::session::SessionEvent::SessionEnded(e);
+                let said = crate::session::SessionEvent::SessionEnded(e.clone());
                 out.push(AppEvent::Session(Event::Session(said)));
                 out.push(AppEvent::End(line));
                 self.outcome = Some(outcome);
+                self.ended = Some(e);
                 self.done = None;
             }
             // The session's thread panicked (the panic hook has restored the
@@ -535,7 +541,7 @@ where
 
 /// The bar's closing line for a session that ended (a run's: the session's
 /// end line, with its staff hand-offs and unmet steps).
-fn ended(o: &SessionOutcome, e: &crate::session::SessionEnded) -> String {
+fn ended(o: &SessionOutcome, e: Option<&crate::session::SessionEnded>) -> String {
     use crate::session::PlanOutcome;
     match o {
         SessionOutcome::Planned(PlanOutcome::NeedOperator { .. }) => {
@@ -554,7 +560,12 @@ fn ended(o: &SessionOutcome, e: &crate::session::SessionEnded) -> String {
             Some(r) if out.stopped => {
                 format!("stopped by the operator after {:.1} s", r.sim_time_s)
             }
-            Some(_) => format!("run ended: {}", e.end_line()),
+            // Without the session's last event (its thread did not say it),
+            // the run's own status.
+            Some(r) => match e {
+                Some(e) => format!("run ended: {}", e.end_line()),
+                None => format!("run ended: {}", r.status),
+            },
             None => "no run".into(),
         },
     }

@@ -81,6 +81,7 @@ pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<Exit> {
             events,
             &format!("review of {title}"),
             moa_console::ui::tui::TuiOptions::from_env(false),
+            false,
         )?;
         return Ok(Exit::Done);
     }

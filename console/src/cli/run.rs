@@ -157,11 +157,23 @@ pub fn browse() -> Result<Exit> {
         log: super::logging::path(),
         ..TuiOptions::from_env(true)
     };
-    match tui::browse(&rows, &ui)? {
-        None => Ok(Exit::Done),
-        Some(Choice::Review(id)) => {
-            super::replay::show(store.events(&id)?, false, &format!("session {id}"))
+    // A review goes back to the list (at its session); q there quits.
+    let mut selected = 0;
+    let choice = loop {
+        match tui::browse(&rows, &ui, selected)? {
+            Some(Choice::Review(id)) => {
+                selected = rows.iter().position(|r| r.id == id).unwrap_or(0);
+                let title = format!("review of session {id}");
+                let ui = TuiOptions::from_env(false);
+                if !tui::review(store.events(&id)?, &title, ui, true)? {
+                    return Ok(Exit::Done);
+                }
+            }
+            other => break other,
         }
+    };
+    match choice {
+        None | Some(Choice::Review(_)) => Ok(Exit::Done),
         Some(Choice::Resume(id)) => {
             let row = store.session(&id)?;
             let Some(path) = row.config_path.map(PathBuf::from).filter(|p| p.exists()) else {

@@ -1,6 +1,7 @@
-//! The operator's keys: the stop key and quit from anywhere, the open
-//! prompt's own keys (each prompt's module has them), then the views' keys; a
-//! recording's and the sessions browser's keys. Pure, as `update` is.
+//! The operator's keys: the stop key and quit from anywhere, a search being
+//! typed, the open prompt's own keys (each prompt's module has them), then
+//! the search's and the views' keys; a recording's and the sessions
+//! browser's keys. Pure, as `update` is.
 
 use super::state::{App, View};
 use super::update::Command;
@@ -15,21 +16,43 @@ pub fn plain_enter(k: &KeyEvent) -> bool {
     k.code == KeyCode::Enter && !k.modifiers.contains(KeyModifiers::ALT)
 }
 
-/// A recording's keys: step, play, jump to the end; views, folds and
-/// scrolling as in a live session, never a reply.
+/// A recording's keys: step forward and back, jump to its failures, alerts
+/// and repairs, play, jump to the end; views, folds, search and scrolling as
+/// in a live session, never a reply. `n` steps unless a search is on (then
+/// it goes to the next match, as Space and → step). q and Esc go back to the
+/// sessions browser when it opened the review, else quit; Ctrl-C quits.
 pub fn review(app: &mut App, k: KeyEvent) -> Vec<Command> {
-    let Some((at, n, playing)) = &mut app.review else {
+    let Some((at, n, _)) = app.review else {
         return Vec::new();
     };
     app.dirty = true;
+    if ctrl(&k, 'c') {
+        return vec![Command::Quit];
+    }
+    if app.help {
+        app.help = false;
+        return Vec::new();
+    }
+    if let Some(cmds) = super::nav::typing_key(app, &k) {
+        return cmds;
+    }
+    if super::nav::search_key(app, &k) {
+        return Vec::new();
+    }
+    if let Some(cmds) = super::nav::review_key(app, &k) {
+        return cmds;
+    }
     match k.code {
+        KeyCode::Char('q') | KeyCode::Esc if app.nav.from_browser => vec![Command::Back],
         KeyCode::Char('q') | KeyCode::Esc => vec![Command::Quit],
         KeyCode::Char(' ') | KeyCode::Char('n') => vec![Command::Step(1)],
         KeyCode::Char('p') => {
-            *playing = !*playing;
+            if let Some((_, _, playing)) = &mut app.review {
+                *playing = !*playing;
+            }
             Vec::new()
         }
-        KeyCode::Char('G') => vec![Command::Step(n.saturating_sub(*at))],
+        KeyCode::Char('G') => vec![Command::Step(n.saturating_sub(at))],
         _ => {
             let cmds = key(app, k);
             app.confirm_quit = false;
@@ -42,22 +65,54 @@ pub fn review(app: &mut App, k: KeyEvent) -> Vec<Command> {
     }
 }
 
-/// The sessions browser's keys.
+/// The sessions browser's keys: its list's, search, help.
 pub fn browse(app: &mut App, k: KeyEvent) -> Vec<Command> {
-    let Some(b) = &mut app.browse else {
+    if app.browse.is_none() {
         return Vec::new();
-    };
+    }
     app.dirty = true;
     if ctrl(&k, 'c') {
         return vec![Command::Quit];
     }
-    let (selected, choice, quit) = super::sessions::key(k.code, &b.rows, b.selected);
-    b.selected = selected;
-    match (choice, quit) {
-        (_, true) => vec![Command::Quit],
-        (Some(c), _) => vec![Command::Open(c)],
-        (None, false) => Vec::new(),
+    if app.help {
+        app.help = false;
+        return Vec::new();
     }
+    if let Some(cmds) = super::nav::typing_key(app, &k) {
+        return cmds;
+    }
+    if super::nav::search_key(app, &k) {
+        return Vec::new();
+    }
+    match k.code {
+        KeyCode::Char('?') => app.help = true,
+        KeyCode::Char('/') => {
+            super::nav::start(app);
+        }
+        _ => return browse_list(app, k),
+    }
+    Vec::new()
+}
+
+/// The browser's list keys: move, open, resume, quit.
+fn browse_list(app: &mut App, k: KeyEvent) -> Vec<Command> {
+    let Some(b) = &mut app.browse else {
+        return Vec::new();
+    };
+    match k.code {
+        KeyCode::Home => b.selected = 0,
+        KeyCode::End => b.selected = b.rows.len().saturating_sub(1),
+        _ => {
+            let (selected, choice, quit) = super::sessions::key(k.code, &b.rows, b.selected);
+            b.selected = selected;
+            return match (choice, quit) {
+                (_, true) => vec![Command::Quit],
+                (Some(c), _) => vec![Command::Open(c)],
+                (None, false) => Vec::new(),
+            };
+        }
+    }
+    Vec::new()
 }
 
 /// Pasted text goes to the input that has focus.
@@ -90,11 +145,29 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
         app.help = false;
         return Vec::new();
     }
+    if let Some(cmds) = super::nav::typing_key(app, &k) {
+        return cmds;
+    }
+    // A prompt that takes `n` for "no" without an input: while a search is
+    // on, n N and Esc are the search's (the bar says so).
+    let n_is_no = matches!(
+        app.prompt,
+        Some(super::state::Prompt::AcceptTree(_) | super::state::Prompt::Restart(_))
+    );
+    if n_is_no && super::nav::search_key(app, &k) {
+        return Vec::new();
+    }
     if let Some(cmds) = super::prompts::key(app, &k) {
         return cmds;
     }
+    if super::nav::search_key(app, &k) {
+        return Vec::new();
+    }
     match k.code {
         KeyCode::Char('?') => app.help = true,
+        KeyCode::Char('/') => {
+            super::nav::start(app);
+        }
         KeyCode::Char('q') => return quit(app),
         KeyCode::Char(c @ '1'..='4') => app.view = View::ALL[c as usize - '1' as usize],
         KeyCode::Tab => {
@@ -152,8 +225,26 @@ fn dialogue_key(app: &mut App, k: &KeyEvent) {
     }
 }
 
-/// Scrolling back through the log (by wrapped lines, roughly: a page is 10).
+/// Scrolling back through the log (by wrapped lines, roughly: a page is 10;
+/// from a line a search went to, by lines); `f` the next kind of lines.
 fn log_key(app: &mut App, k: &KeyEvent) {
+    if k.code == KeyCode::Char('f') {
+        app.nav.log_kind = app.nav.log_kind.next();
+        app.nav.log_at = None;
+        app.log_scroll = 0;
+        return;
+    }
+    if let Some(at) = app.nav.log_at {
+        let last = super::nav::log_lines(app).len().saturating_sub(1);
+        app.nav.log_at = match k.code {
+            KeyCode::Up | KeyCode::Char('k') => Some(at.saturating_sub(1)),
+            KeyCode::Down | KeyCode::Char('j') => Some((at + 1).min(last)),
+            KeyCode::PageUp => Some(at.saturating_sub(10)),
+            KeyCode::PageDown => Some((at + 10).min(last)),
+            KeyCode::End | KeyCode::Home => None,
+            _ => return,
+        };
+    }
     let most = app.log.len() * 4;
     app.log_scroll = match k.code {
         KeyCode::Up | KeyCode::Char('k') => app.log_scroll + 1,
@@ -172,12 +263,25 @@ fn tree_key(app: &mut App, k: &KeyEvent) {
         app.tree.zoom = !app.tree.zoom;
         return;
     }
-    let n = app.tree.nodes.len();
+    if k.code == KeyCode::Char('a') {
+        app.tree.active = !app.tree.active;
+        app.tree.selected = 0;
+        return;
+    }
+    let n = super::views::tree::visible(&app.tree).len();
     if n == 0 {
         return;
     }
     let t = &mut app.tree;
     match k.code {
+        KeyCode::Home => {
+            t.follow = false;
+            t.selected = 0;
+        }
+        KeyCode::End => {
+            t.follow = false;
+            t.selected = n - 1;
+        }
         KeyCode::Down | KeyCode::Char('j') => {
             t.follow = false;
             t.selected = (t.selected + 1).min(n - 1);

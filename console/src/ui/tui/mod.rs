@@ -11,6 +11,7 @@
 
 pub mod editor;
 pub mod keys;
+pub mod nav;
 pub mod operator;
 pub mod prompts;
 pub mod sessions;
@@ -21,6 +22,8 @@ pub mod views;
 
 #[cfg(test)]
 mod loop_tests;
+#[cfg(test)]
+mod nav_tests;
 #[cfg(test)]
 mod tests;
 
@@ -207,24 +210,36 @@ pub fn run(
 }
 
 /// A recorded session through the same views, read-only: step through its
-/// events one by one, or play them.
-pub fn review(events: Vec<Event>, title: &str, ui: TuiOptions) -> std::io::Result<()> {
+/// events one by one, back and forth, or play them. Opened `from_browser`,
+/// q and Esc go back to it: true when they did.
+pub fn review(
+    events: Vec<Event>,
+    title: &str,
+    ui: TuiOptions,
+    from_browser: bool,
+) -> std::io::Result<bool> {
     let mut app = App::new(title, ui.colour, false);
     app.review = Some((0, events.len(), false));
+    app.nav.marks = nav::marks(&events);
+    app.nav.from_browser = from_browser;
     let mut feeds = Feeds {
         recording: events,
         ..Feeds::default()
     };
-    event_loop(&mut app, &mut feeds, None)?;
-    Ok(())
+    Ok(event_loop(&mut app, &mut feeds, None)?.back)
 }
 
-/// The stored sessions (newest first) until the operator opens one or quits.
-pub fn browse(rows: &[SessionRow], ui: &TuiOptions) -> std::io::Result<Option<Choice>> {
+/// The stored sessions (newest first), `selected` first, until the operator
+/// opens one or quits.
+pub fn browse(
+    rows: &[SessionRow],
+    ui: &TuiOptions,
+    selected: usize,
+) -> std::io::Result<Option<Choice>> {
     let mut app = App::new("", ui.colour, false);
     app.browse = Some(state::Browse {
         rows: rows.to_vec(),
-        selected: 0,
+        selected: selected.min(rows.len().saturating_sub(1)),
     });
     Ok(event_loop(&mut app, &mut Feeds::default(), None)?.choice)
 }
@@ -305,6 +320,8 @@ struct Ended {
     signalled: bool,
     /// The browser's choice.
     choice: Option<Choice>,
+    /// A review opened from the browser was left for it.
+    back: bool,
 }
 
 /// The one loop of every console screen (live, review, browse) on the real
@@ -473,6 +490,11 @@ where
                 for e in self.feeds.recording.iter().skip(at).take(n).cloned() {
                     update::update(self.app, AppEvent::Session(e));
                 }
+            }
+            Command::Seek(k) => nav::seek(self.app, &self.feeds.recording, k),
+            Command::Back => {
+                self.ended.back = true;
+                return true;
             }
             Command::Open(choice) => {
                 self.ended.choice = Some(choice);

@@ -43,6 +43,18 @@ pub fn date(created: &str) -> String {
 }
 
 pub fn draw(f: &mut Frame, rows: &[SessionRow], selected: usize) {
+    draw_with(f, rows, selected, &Default::default(), KEYS, false);
+}
+
+/// The list with a search's matches marked, and `bar_text` in its bar.
+pub fn draw_with(
+    f: &mut Frame,
+    rows: &[SessionRow],
+    selected: usize,
+    nav: &super::nav::Nav,
+    bar_text: &str,
+    colour: bool,
+) {
     let area = f.area();
     if area.width < super::views::MIN.0 || area.height < super::views::MIN.1 {
         super::views::draw(f, &super::state::App::new("", false, false));
@@ -73,28 +85,41 @@ pub fn draw(f: &mut Frame, rows: &[SessionRow], selected: usize) {
         ));
     }
     for (k, r) in rows.iter().enumerate().skip(top).take(h.saturating_sub(1)) {
-        let text = format!(
-            "{} {:<20} {:<20} {:<10} {:>5}  {}",
-            if k == selected { "▶" } else { " " },
-            r.id,
-            date(&r.created),
-            r.status,
-            r.rho.map_or("–".into(), |v| format!("{v:.2}")),
-            r.instruction
-        );
+        let text = format!("{} {}", if k == selected { "▶" } else { " " }, row_text(r));
         let style = if k == selected {
             Style::default().add_modifier(Modifier::REVERSED)
         } else {
             Style::default()
         };
-        lines.push(Line::styled(super::views::fit(&text, w), style));
+        lines.push(super::nav::marked(
+            super::views::fit(&text, w),
+            nav.shown_query(),
+            style,
+            colour,
+        ));
     }
     f.render_widget(Paragraph::new(lines), inner);
     f.render_widget(
-        Paragraph::new("↑↓ select · Enter review (read-only) · r resume · q quit")
+        Paragraph::new(super::views::fit(bar_text, bar.width as usize))
             .style(Style::default().add_modifier(Modifier::REVERSED)),
         bar,
     );
+}
+
+/// The browser's keys, for its bar.
+pub const KEYS: &str =
+    "↑↓ select · Enter review (read-only) · r resume · / search · ? keys · q quit";
+
+/// A session's row as listed (and searched): id, date, status, ρ, instruction.
+pub fn row_text(r: &SessionRow) -> String {
+    format!(
+        "{:<20} {:<20} {:<10} {:>5}  {}",
+        r.id,
+        date(&r.created),
+        r.status,
+        r.rho.map_or("–".into(), |v| format!("{v:.2}")),
+        r.instruction
+    )
 }
 
 /// The browser's keys: (new selection, the choice when one was made, quit).

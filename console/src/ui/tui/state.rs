@@ -90,6 +90,8 @@ pub struct TreeState {
     pub follow: bool,
     /// The tree alone, without the execution panel.
     pub zoom: bool,
+    /// Active nodes only: running or ticked lately (not IDLE), and their ancestors.
+    pub active: bool,
     pub running: Option<u32>,
 }
 
@@ -183,6 +185,8 @@ pub struct App {
     pub speed: f64,
     /// The run's time scale once it started (0: the simulated clock).
     pub time_scale: Option<f64>,
+    /// Search, the log's filter, a recording's marks.
+    pub nav: super::nav::Nav,
 }
 
 /// The stored sessions (newest first) and the one selected.
@@ -233,6 +237,7 @@ impl App {
             now: None,
             speed: 0.0,
             time_scale: None,
+            nav: Default::default(),
         }
     }
 

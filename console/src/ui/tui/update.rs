@@ -57,6 +57,11 @@ pub enum Command {
     Quit,
     /// Review: show the recording's next `n` events.
     Step(usize),
+    /// Review: show the recording's first `k` events (back: applied again
+    /// from the start).
+    Seek(usize),
+    /// Review opened from the sessions browser: back to it.
+    Back,
     /// Browser: open this session.
     Open(Choice),
     /// Watch the simulated run at this speed (0: max).

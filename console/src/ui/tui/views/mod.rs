@@ -29,10 +29,15 @@ pub fn accent(app: &App, colour: Color) -> Style {
 }
 
 pub fn draw(f: &mut Frame, app: &App) {
-    if let Some(b) = &app.browse {
-        return super::sessions::draw(f, &b.rows, b.selected);
-    }
     let area = f.area();
+    if let Some(b) = &app.browse {
+        let bar = help::browser_bar(app);
+        super::sessions::draw_with(f, &b.rows, b.selected, &app.nav, &bar, app.colour);
+        if app.help && area.width >= MIN.0 && area.height >= MIN.1 {
+            help::overlay(f, app, area);
+        }
+        return;
+    }
     if area.width < MIN.0 || area.height < MIN.1 {
         f.render_widget(
             Paragraph::new(format!(
@@ -41,6 +46,10 @@ pub fn draw(f: &mut Frame, app: &App) {
             )),
             area,
         );
+        // The keys read at any size.
+        if app.help {
+            help::overlay(f, app, area);
+        }
         return;
     }
     let alerts = app.unacked_alerts().count();

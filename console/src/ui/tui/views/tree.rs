@@ -12,9 +12,39 @@ use ratatui::widgets::{Block, Borders, Paragraph};
 use ratatui::Frame;
 use std::collections::BTreeSet;
 
-/// The uids shown, in order: folded subtrees hide their descendants.
+/// With the active filter on: the nodes that are not IDLE (running, or
+/// ticked lately and not yet reset) and their ancestors; none before a run.
+pub fn active(t: &TreeState) -> Option<BTreeSet<u32>> {
+    if !t.active {
+        return None;
+    }
+    let mut set = BTreeSet::new();
+    let Some(m) = &t.marks else {
+        return Some(set);
+    };
+    for n in &t.nodes {
+        if m.get(n.uid).status == Status::Idle || set.contains(&n.uid) {
+            continue;
+        }
+        let mut at = Some(n.uid);
+        for _ in 0..t.nodes.len() {
+            let Some(u) = at.filter(|u| set.insert(*u)) else {
+                break;
+            };
+            at = t
+                .nodes
+                .get((u as usize).wrapping_sub(1))
+                .and_then(|n| n.parent);
+        }
+    }
+    Some(set)
+}
+
+/// The uids shown, in order: folded subtrees hide their descendants; the
+/// active filter hides the nodes it leaves out.
 pub fn visible(t: &TreeState) -> Vec<u32> {
     let mut out = Vec::with_capacity(t.nodes.len());
+    let only = active(t);
     let mut hidden_under: Option<(u32, u32)> = None; // (uid, depth) of a folded node
     for n in &t.nodes {
         if let Some((_, d)) = hidden_under {
@@ -22,6 +52,9 @@ pub fn visible(t: &TreeState) -> Vec<u32> {
                 continue;
             }
             hidden_under = None;
+        }
+        if only.as_ref().is_some_and(|s| !s.contains(&n.uid)) {
+            continue;
         }
         out.push(n.uid);
         if t.folded.contains(&n.uid) {
@@ -72,6 +105,11 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         ),
         None => format!(" tree v{} ", t.version),
     };
+    let title = if t.active {
+        format!("{title}· active only ")
+    } else {
+        title
+    };
     let block = Block::default().borders(Borders::ALL).title(title);
     let inner = block.inner(area);
     f.render_widget(block, area);
@@ -84,6 +122,14 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     }
     let lines = crate::bt::render::render(&t.nodes, t.marks.as_ref());
     let shown = visible(t);
+    if shown.is_empty() {
+        f.render_widget(
+            Paragraph::new("no active node now (none is running or ticked lately): a shows all"),
+            inner,
+        );
+        return;
+    }
+    let query = app.nav.shown_query();
     let path = running_path(t);
     let height = inner.height as usize;
     let selected = t.selected.min(shown.len().saturating_sub(1));
@@ -148,7 +194,7 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
                     _ => style,
                 };
             }
-            Line::styled(fit(&text, width), style)
+            super::super::nav::marked(fit(&text, width), query, style, app.colour)
         })
         .collect();
     f.render_widget(Paragraph::new(out), inner);

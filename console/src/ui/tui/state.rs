@@ -90,6 +90,8 @@ pub struct TreeState {
     pub follow: bool,
     /// The tree alone, without the execution panel.
     pub zoom: bool,
+    /// Active nodes only: running or ticked lately (not IDLE), and their ancestors.
+    pub active: bool,
     pub running: Option<u32>,
 }
 
@@ -196,6 +198,8 @@ pub struct App {
     /// The screen is below the smallest layout: the fallback is shown, and a
     /// prompt's keys wait until it is answerable on screen.
     pub small: bool,
+    /// Search, the log's filter, a recording's marks.
+    pub nav: super::nav::Nav,
 }
 
 /// The end panel: the session's last event, whether it is open, and how far
@@ -259,6 +263,7 @@ impl App {
             monitors: Vec::new(),
             files: Vec::new(),
             small: false,
+            nav: Default::default(),
         }
     }
 

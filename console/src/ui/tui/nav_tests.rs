@@ -283,7 +283,7 @@ fn recording() -> Vec<Event> {
         xml: big_tree_xml(),
     })];
     for i in 0..4 {
-        ev.push(Event::warning(None, &format!("warning {i}")));
+        ev.push(Event::warning(None, format!("warning {i}")));
     }
     ev.push(x(
         1.0,
@@ -301,7 +301,7 @@ fn recording() -> Vec<Event> {
         },
     ));
     for i in 5..8 {
-        ev.push(Event::warning(None, &format!("warning {i}")));
+        ev.push(Event::warning(None, format!("warning {i}")));
     }
     ev
 }

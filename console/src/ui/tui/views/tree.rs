@@ -144,8 +144,8 @@ fn columns(app: &App, uid: u32) -> [String; 2] {
     [extra.join("  "), status]
 }
 
-pub fn draw(f: &mut Frame, app: &App, area: Rect) {
-    let t = &app.tree;
+/// The panel's title: the version, its estimate, whether only active nodes show.
+fn title(t: &TreeState) -> String {
     let title = match t.estimate {
         Some((p, th)) => format!(
             " tree v{} · estimated success {p:.3} · ⚠ nodes below {th:.2} ",
@@ -153,12 +153,16 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         ),
         None => format!(" tree v{} ", t.version),
     };
-    let title = if t.active {
+    if t.active {
         format!("{title}· active only ")
     } else {
         title
-    };
-    let block = Block::default().borders(Borders::ALL).title(title);
+    }
+}
+
+pub fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let t = &app.tree;
+    let block = Block::default().borders(Borders::ALL).title(title(t));
     let inner = block.inner(area);
     f.render_widget(block, area);
     if t.nodes.is_empty() {

@@ -272,6 +272,10 @@ pub struct Ledger {
     planned: BTreeMap<u32, u32>,
     /// Planned counts of steps a swap kept, by ID (the new tree's uids differ).
     carried: BTreeMap<String, u32>,
+    /// The last tree version's steps with the cycles their Repeats ask for
+    /// (literal `num_cycles` multiplied down the path): uid → (ID, count).
+    /// A run of that tree plans them so, before any Repeat has ticked.
+    cycles: BTreeMap<u32, (String, u32)>,
     /// An action that ended, its verifying condition not yet seen: (uid, ok).
     pending: Option<(u32, bool)>,
     handed: Vec<HandOff>,
@@ -287,6 +291,11 @@ impl Ledger {
         use super::{Event, SessionEvent};
         match e {
             Event::Exec(s) => self.exec(s.t, &s.event),
+            Event::Dialogue(crate::dialogue::DialogueEvent::Tree { rows, .. }) => {
+                if let Some(Ok(nodes)) = rows.get() {
+                    self.cycles = repeat_cycles(nodes);
+                }
+            }
             Event::Session(SessionEvent::Recording { path, .. })
                 if !self.recordings.contains(path) =>
             {
@@ -365,7 +374,11 @@ impl Ledger {
         self.nodes = nodes.iter().map(|n| (n.uid, n.clone())).collect();
         self.planned.clear();
         for n in nodes.iter().filter(|n| is_step(n)) {
-            self.planned.insert(n.uid, 1);
+            let cycles = match self.cycles.get(&n.uid) {
+                Some((id, k)) if *id == n.id => *k,
+                _ => 1,
+            };
+            self.planned.insert(n.uid, cycles);
             self.row(&n.id, n.uid);
         }
     }
@@ -548,8 +561,39 @@ pub fn unread(e: &super::Event) -> bool {
                 | ExecEvent::Node(NodeEvent::Counter { .. })
         ),
         Event::Session(_) => false,
+        Event::Dialogue(d) => !matches!(d, crate::dialogue::DialogueEvent::Tree { .. }),
         _ => true,
     }
+}
+
+/// Each action's planned count in a tree as written: the product of the
+/// literal `num_cycles` of the Repeats above it (a blackboard value counts 1;
+/// the product saturates).
+fn repeat_cycles(nodes: &[crate::bt::engine::NodeInfo]) -> BTreeMap<u32, (String, u32)> {
+    let by: BTreeMap<u32, &crate::bt::engine::NodeInfo> =
+        nodes.iter().map(|n| (n.uid, n)).collect();
+    let cycles = |n: &crate::bt::engine::NodeInfo| {
+        n.ports
+            .iter()
+            .find(|(k, _)| k == "num_cycles")
+            .and_then(|(_, v)| v.trim().parse::<u32>().ok())
+            .filter(|_| n.id == "Repeat")
+            .unwrap_or(1)
+    };
+    nodes
+        .iter()
+        .filter(|n| n.category == Category::Action)
+        .map(|n| {
+            let mut k = 1u32;
+            let mut at = n.parent;
+            // A parent chain is as deep as the tree, which the parser bounds.
+            while let Some(p) = at.and_then(|u| by.get(&u)) {
+                k = k.saturating_mul(cycles(p));
+                at = p.parent;
+            }
+            (n.uid, (n.id.clone(), k))
+        })
+        .collect()
 }
 
 /// An action the robot does: every action but the staff alert and the
@@ -695,6 +739,55 @@ mod tests {
             l.observe(e);
         }
         l
+    }
+
+    /// A run stopped before its Repeat ticked still plans the cycles the
+    /// tree asks for (the Repeat's literal `num_cycles`, two nested ones
+    /// multiplied), not one.
+    #[test]
+    fn a_step_not_reached_is_planned_as_often_as_its_repeats_ask() {
+        let xml = r#"<root BTCPP_format="4"><BehaviorTree ID="M"><Sequence>
+            <Repeat num_cycles="2"><PutOneBananaInBlender/></Repeat>
+            <Repeat num_cycles="3"><Repeat num_cycles="2"><PutOneKiwiInBlender/></Repeat></Repeat>
+            <Repeat num_cycles="{n}"><CloseBlenderLid/></Repeat>
+            </Sequence></BehaviorTree></root>"#;
+        let rows = crate::bt::TreeRows::of(xml, "t.xml");
+        let nodes: Vec<NodeRow> = rows
+            .get()
+            .unwrap()
+            .unwrap()
+            .iter()
+            .map(|n| row(n.uid, n.parent, n.category, &n.id))
+            .collect();
+        let tree = Event::Dialogue(crate::dialogue::DialogueEvent::Tree {
+            turn: 1,
+            version: 1,
+            repairs: 0,
+            path: None,
+            rows,
+            xml: xml.into(),
+        });
+        assert!(!unread(&tree), "the ledger reads the tree versions");
+        let mut stopped = run_ended(0.5);
+        if let ExecEvent::RunEnded { stopped: s, .. } = &mut stopped {
+            *s = true;
+        }
+        let run = ExecOutcome::default();
+        let e = ledger(&[tree, ex(0.0, run_started(nodes)), ex(0.5, stopped)])
+            .ended(&Ending::Exec(&run), Files::default());
+        let planned: Vec<(&str, u32, u32)> = e
+            .steps
+            .iter()
+            .map(|r| (r.step.as_str(), r.planned, r.verified))
+            .collect();
+        assert_eq!(
+            planned,
+            [
+                ("PutOneBananaInBlender", 2, 0),
+                ("PutOneKiwiInBlender", 6, 0),
+                ("CloseBlenderLid", 1, 0)
+            ]
+        );
     }
 
     #[test]

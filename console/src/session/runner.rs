@@ -191,6 +191,13 @@ impl Runner {
     /// Opens (or creates) the session, writes the stream header, loads the
     /// plugins and connects models, plugins and store to the bus.
     pub fn begin(&mut self, start: Start) -> Result<(), SessionError> {
+        // A session that could never plan is refused before it is in the store
+        // (it used to stay "planning" there for ever).
+        if matches!(start, Start::New { .. } | Start::Replay { .. })
+            && self.svc.config.planner.is_none()
+        {
+            return Err(super::planning::no_planner(&self.svc.config));
+        }
         let (opened, memo) = match &start {
             Start::Detached => (None, Vec::new()),
             Start::New { instruction } => {
@@ -262,7 +269,11 @@ impl Runner {
                 format!("plugin {}: {}", f.path.display(), f.reason),
             ));
         }
-        let loaded = self.svc.registry.plugins.iter().map(|p| PluginRow {
+        // What the session uses, not every library the folders hold.
+        let used = self.svc.config.plugins_used();
+        let loaded = self.svc.registry.plugins.iter();
+        let loaded = loaded.filter(|p| used.contains(p.manifest.name.as_str()));
+        let loaded = loaded.map(|p| PluginRow {
             file: p.path.display().to_string(),
             name: Some(p.manifest.name.clone()),
             version: Some(p.manifest.version.clone()),
@@ -421,6 +432,15 @@ impl Runner {
         if let Some(sub) = self.ledger.take() {
             while let Ok(e) = sub.recv_timeout(std::time::Duration::ZERO) {
                 ledger.observe(&e.event);
+            }
+        }
+        // Whatever failed, the store does not keep the session "planning".
+        if let (Ending::Failed(why), Some(s)) = (how, &self.svc.session) {
+            let row = s.store.session(&s.id);
+            if row.is_ok_and(|r| SessionStatus::parse(&r.status) == Some(SessionStatus::Planning)) {
+                if let Err(e) = self.svc.status(SessionStatus::Failed, None, None) {
+                    tracing::warn!("session {}: cannot mark it failed ({why}): {e}", s.id);
+                }
             }
         }
         let ended = ledger.ended(how, self.files());

@@ -238,6 +238,19 @@ impl SessionConfig {
         Ok(v)
     }
 
+    /// The plugins (by manifest name) the session's robot, policies,
+    /// checkers and experts are instances of.
+    pub fn plugins_used(&self) -> std::collections::BTreeSet<&str> {
+        let b = &self.bindings;
+        b.robot
+            .iter()
+            .chain(b.policies.values())
+            .chain(b.checkers.values())
+            .map(|i| i.plugin.as_str())
+            .chain(self.experts.iter().map(|e| e.plugin.as_str()))
+            .collect()
+    }
+
     /// The planner's mode: as set, else steps for the embedded model.
     pub fn plan_mode(&self) -> PlanMode {
         let Some(p) = &self.planner else {

@@ -199,6 +199,21 @@ fn unknown_keys_and_bad_numbers_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("unknown field `plugin_dir`"), "{e}");
+    let e = SessionConfig::parse(&format!("plugin_dir = []\n{BASE}"), "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "s.toml:1:1: unknown field `plugin_dir` (did you mean plugin_dirs?)"
+    );
+    // Deeper down too: a section's key, with its place.
+    let e = SessionConfig::parse(&format!("{BASE}\n[exec]\nbudget = 3\n"), "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("s.toml:") && e.ends_with(": unknown field `budget` (did you mean budget_s?)"),
+        "{e}"
+    );
     let e = SessionConfig::parse(&format!("{BASE}\n[exec]\nbudget_s = -1\n"), "s.toml")
         .unwrap_err()
         .to_string();

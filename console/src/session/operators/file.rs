@@ -16,7 +16,8 @@ use std::collections::BTreeMap;
 #[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct AnswersFile {
-    #[serde(default)]
+    /// Text, or a number where a choice or a count is asked (`speed = 3`).
+    #[serde(default, deserialize_with = "answer_texts")]
     pub answers: BTreeMap<String, String>,
     #[serde(default)]
     pub proxy: BTreeMap<String, String>,
@@ -25,6 +26,31 @@ pub struct AnswersFile {
     /// `[recovery]`: the word on every repair (`decision`), and a note for
     /// one more round on the first one (`note`).
     pub recovery: Option<RecoveryAnswers>,
+}
+
+/// An answer as written: text, an integer or a number (kept as the digits
+/// an operator would type); anything else is refused with its place.
+#[derive(Deserialize)]
+#[serde(untagged, expecting = "an answer: text, or a number where a choice or a count is asked")]
+enum AnswerText {
+    Text(String),
+    Integer(i64),
+    Number(f64),
+}
+
+fn answer_texts<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, String>, D::Error> {
+    let raw = BTreeMap::<String, AnswerText>::deserialize(d)?;
+    Ok(raw
+        .into_iter()
+        .map(|(k, v)| {
+            let text = match v {
+                AnswerText::Text(s) => s,
+                AnswerText::Integer(n) => n.to_string(),
+                AnswerText::Number(x) => crate::text::number(x),
+            };
+            (k, text)
+        })
+        .collect())
 }
 
 #[derive(Debug, Deserialize, Clone)]

@@ -49,6 +49,16 @@ pub(super) fn read_json_line_from(input: &mut impl BufRead) -> Result<serde_json
     })
 }
 
+/// An answer line's `text`: a string, or a number where a choice or a count
+/// is asked (`{"label": "Q1", "text": 3}`), as its digits; None: unanswered.
+pub(super) fn answer_text(v: &serde_json::Value) -> Option<String> {
+    match &v["text"] {
+        serde_json::Value::Number(n) => Some(n.to_string()),
+        serde_json::Value::String(s) => Some(s.clone()),
+        _ => None,
+    }
+}
+
 /// Answers outside what a question allows that stdin may send before the
 /// session gives up on it (a script that repeats itself does not loop forever).
 const MAX_REFUSALS: u32 = 3;
@@ -66,9 +76,10 @@ impl Operator for StdinOperator {
             if v["label"] != q.label.as_str() {
                 return Err(format!("expected the answer to {}, got {v}", q.label));
             }
-            let Some(text) = v["text"].as_str() else {
+            let Some(text) = answer_text(&v) else {
                 return Ok(None);
             };
+            let text = text.as_str();
             match q.allowed.as_ref().map(|a| a.check(text)) {
                 Some(Err(why)) if refusals < MAX_REFUSALS => {
                     self.bus.emit(crate::session::Event::warning(

@@ -485,3 +485,51 @@ fn scripts_count_on_the_robot_and_skip_a_step_by_a_configured_value() {
         "the closing table counts the skip: {text}"
     );
 }
+
+/// `exec SESSION.toml TREE.xml`, the session file first as for `run` and
+/// `plan`, runs as `exec TREE.xml --config SESSION.toml` does; the PLUGINS
+/// event lists the libraries the session uses, not every one in its folder.
+#[test]
+fn exec_takes_the_session_file_first_and_lists_only_the_plugins_it_uses() {
+    let dir = plugin_dir(&["sim-aloha", "template"]);
+    let session = session_file(dir.path(), "");
+    let out = console()
+        .arg("exec")
+        .arg(&session)
+        .arg(tree())
+        .args(["--json", "--no-record", "--seed", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let events: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let plugins = events.iter().find(|e| e["event"] == "PLUGINS").unwrap();
+    let names: Vec<&str> = plugins["plugins"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["sim-aloha"], "{plugins}");
+    assert_eq!(events.last().unwrap()["event"], "SESSION_ENDED");
+    // Both ways at once is one error line, before anything runs.
+    let both = console()
+        .arg("exec")
+        .arg(&session)
+        .arg(tree())
+        .arg("--config")
+        .arg(&session)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&both.stderr);
+    assert_eq!(both.status.code(), Some(1), "{err}");
+    assert!(err.starts_with("error: exec: two session files"), "{err}");
+    assert!(both.stdout.is_empty());
+}

@@ -161,7 +161,7 @@ fn a_stopped_plan_says_how_to_resume() {
     assert_eq!(status.code(), Some(130));
     assert_eq!(
         err.trim(),
-        format!("stopped: the answers given so far are kept; resume with: moa-console plan --config session.toml --resume {id}")
+        format!("stopped: the answers given so far are kept; resume with: moa-console plan session.toml --resume {id}")
     );
 }
 
@@ -394,4 +394,118 @@ fn a_trickling_server_is_given_up_on_at_the_timeout() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(waited < Duration::from_secs(10), "waited {waited:?}: {err}");
     assert!(err.contains("no answer within 2s"), "{err}");
+}
+
+/// The statuses of every session in `dir`'s store, as `sessions list --json` gives them.
+fn stored_statuses(dir: &Path) -> Vec<String> {
+    let out = console_in(dir)
+        .args(["sessions", "list", "--store", "sessions.sqlite", "--json"])
+        .output()
+        .unwrap();
+    let rows: Value = serde_json::from_slice(&out.stdout).unwrap();
+    rows.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["status"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// A config that cannot plan (no [planner]), an answers file that does not
+/// read, and `--answers -` without --json each used to leave a session marked
+/// "planning" in the store, or mixed JSON prompts into readable lines: each is
+/// now one error line before a session exists, with stdout in one format.
+#[test]
+fn a_session_that_cannot_begin_leaves_nothing_planning_in_the_store() {
+    let dir = plugin_dir(&["expert-llm"]);
+    let server = ScriptedServer::start(smoothie::respond(Arc::new(AtomicBool::new(false))));
+    planning(dir.path(), &server.url);
+    let text = std::fs::read_to_string(dir.path().join("session.toml")).unwrap();
+    let cut = text.replace("[planner]\nmodel = \"planner\"\nmax_turns = 4\n", "");
+    assert_ne!(cut, text, "the config has a [planner] to take out");
+    std::fs::write(dir.path().join("no-planner.toml"), cut).unwrap();
+    std::fs::write(dir.path().join("broken.toml"), "[answers\nspeed = 3\n").unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["plan", "no-planner.toml", "--instruction", "x", "--json"],
+            "error: no-planner.toml: no [planner] section",
+        ),
+        (
+            &["run", "no-planner.toml", "--instruction", "x", "--headless"],
+            "error: no-planner.toml: no [planner] section",
+        ),
+        (
+            &["plan", "session.toml", "--instruction", "x", "--answers", "broken.toml"],
+            "error: not an answers file: broken.toml:1:9",
+        ),
+        (
+            &["plan", "session.toml", "--instruction", "x", "--answers", "-"],
+            "error: --answers - asks its questions as JSON lines on stdout: add --json",
+        ),
+    ];
+    for (args, said) in cases {
+        let out = console_in(dir.path())
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.starts_with(said), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        // One format on stdout: the stream's end in JSON, or readable lines.
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let json = args.contains(&"--json");
+        assert!(
+            stdout
+                .lines()
+                .all(|l| serde_json::from_str::<Value>(l).is_ok() == json),
+            "{args:?}: {stdout}"
+        );
+        assert!(
+            !stored_statuses(dir.path()).contains(&"planning".to_string()),
+            "{args:?}"
+        );
+    }
+    assert!(stored_statuses(dir.path()).is_empty());
+    // A session that began (here one left "planning" by a killed console)
+    // and then failed is marked failed, not left planning; `plan --config
+    // FILE`, the older spelling, is the same command.
+    let store = moa_console::session::Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    let id = store.create_session("x", "").unwrap();
+    drop(store);
+    assert_eq!(stored_statuses(dir.path()), ["planning"]);
+    let failed = console_in(dir.path())
+        .args(["plan", "--config", "no-planner.toml", "--resume", &id, "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&failed.stderr);
+    assert!(err.contains("no-planner.toml: no [planner] section"), "{err}");
+    assert_eq!(stored_statuses(dir.path()), ["failed"]);
+}
+
+/// `sessions list` was oldest first and without dates while the browser is
+/// newest first: both are newest first now, the list with the date each began.
+#[test]
+fn sessions_list_is_newest_first_with_dates() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = moa_console::session::Store::open(&dir.path().join("sessions.sqlite")).unwrap();
+    let first = store.create_session("the first", "").unwrap();
+    std::thread::sleep(Duration::from_millis(5));
+    let second = store.create_session("the second", "").unwrap();
+    drop(store);
+    let out = console_in(dir.path())
+        .args(["sessions", "list", "--store", "sessions.sqlite"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    assert!(lines[0].starts_with(&second) && lines[0].ends_with("the second"), "{text}");
+    assert!(lines[1].starts_with(&first) && lines[1].ends_with("the first"), "{text}");
+    // `ID  YYYY-MM-DD HH:MM UTC  status …`
+    let date = &lines[0][second.len() + 2..];
+    let (day, rest) = date.split_at(10);
+    assert!(day.chars().filter(|c| *c == '-').count() == 2 && day.starts_with("20"), "{text}");
+    assert!(rest.starts_with(' ') && rest[1..].starts_with(|c: char| c.is_ascii_digit()) && rest.contains(" UTC  planning"), "{text}");
+    assert_eq!(stored_statuses(dir.path()), ["planning", "planning"]);
 }

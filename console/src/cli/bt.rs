@@ -26,32 +26,40 @@ use std::time::Duration;
 #[derive(Subcommand)]
 pub enum BtCommand {
     /// Validate a tree with BT.CPP's load-time rules; every error as file:line:col: message.
+    #[command(after_help = "Example:\n  $ moa-console bt check examples/trees/smoothie.xml")]
     Check(CheckArgs),
     /// Dry-run a tree with scripted leaves, one tick at a time (BT.CPP tickExactlyOnce).
+    #[command(after_help = "Example:\n  $ moa-console bt run examples/trees/smoothie.xml --behave PutOneStrawberryInBlender=F,S --ticks 200")]
     Run(RunArgs),
     /// Estimate end-to-end success from per-attempt success rates (paper Sec. V-C).
+    #[command(after_help = "Example:\n  $ moa-console bt estimate examples/trees/smoothie.xml --rates examples/rates/table_iv_best.toml")]
     Estimate(EstimateArgs),
     /// Draw the tree as unicode, optionally with the statuses of a `bt run --json` trace.
+    #[command(after_help = "Example:\n  $ moa-console bt render examples/trees/smoothie.xml")]
     Render(RenderArgs),
     /// Write a tree as Graphviz DOT, Mermaid or nested JSON (with --trace, each
     /// node's status and counter at that moment).
+    #[command(after_help = "Example:\n  $ moa-console bt export examples/trees/smoothie.xml --format mermaid")]
     Export(ExportArgs),
     /// Rewrite a tree as normalised XML (`--btcpp`: strict BT.CPP, Selector → Fallback).
+    #[command(after_help = "Example:\n  $ moa-console bt fmt examples/trees/smoothie.xml --btcpp -o smoothie.btcpp.xml")]
     Fmt(FmtArgs),
     /// Compile a step list (`- PutOneKiwiInBlender x2`, `- Wait 10`, one per line, as
     /// the steps planner writes it) into the paper's idiom over a session's vocabulary.
+    #[command(after_help = "Example:\n  $ moa-console bt steps examples/sessions/demo.toml steps.txt --title smoothie")]
     Steps(StepsArgs),
 }
 
 #[derive(Args)]
 pub struct StepsArgs {
-    /// The step list.
-    steps: PathBuf,
     /// The session config whose vocabulary the steps use.
-    #[arg(long, value_name = "SESSION.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    session: super::session_file::SessionFile,
+    /// The step list; alone on the line with --config.
+    #[arg(value_name = "STEPS.txt")]
+    steps: Option<PathBuf>,
     /// The tree's name (the root Sequence's).
-    #[arg(long, default_value = "plan")]
+    #[arg(long, default_value = "plan", value_name = "NAME")]
     title: String,
 }
 
@@ -74,6 +82,8 @@ impl LeavesArg {
 
 #[derive(Args)]
 pub struct CheckArgs {
+    /// The tree (BT.CPP v4 XML; `<include>`s are read relative to it).
+    #[arg(value_name = "TREE.xml")]
     tree: PathBuf,
     #[command(flatten)]
     leaves: LeavesArg,
@@ -84,6 +94,8 @@ pub struct CheckArgs {
 
 #[derive(Args)]
 pub struct RunArgs {
+    /// The tree (BT.CPP v4 XML; `<include>`s are read relative to it).
+    #[arg(value_name = "TREE.xml")]
     tree: PathBuf,
     /// KEY=SEQ: the leaf whose name (tried first) or ID is KEY plays SEQ, a comma
     /// list of S|F|R each optionally *N; the last value repeats. Default S.
@@ -111,6 +123,8 @@ pub struct RunArgs {
 
 #[derive(Args)]
 pub struct EstimateArgs {
+    /// The tree (BT.CPP v4 XML; `<include>`s are read relative to it).
+    #[arg(value_name = "TREE.xml")]
     tree: PathBuf,
     /// TOML: leaf ID = per-attempt success probability, optional `default = P`.
     #[arg(
@@ -132,6 +146,7 @@ pub struct EstimateArgs {
     /// Leaf IDs that escalate to staff and so count as task failure.
     #[arg(long, value_name = "ID", default_values_t = [estimate::DEFAULT_ESCALATION.to_string()])]
     escalation: Vec<String>,
+    /// One JSON object: the estimate and the nodes below the threshold.
     #[arg(long)]
     json: bool,
     #[command(flatten)]
@@ -140,6 +155,8 @@ pub struct EstimateArgs {
 
 #[derive(Args)]
 pub struct RenderArgs {
+    /// The tree (BT.CPP v4 XML; `<include>`s are read relative to it).
+    #[arg(value_name = "TREE.xml")]
     tree: PathBuf,
     #[command(flatten)]
     at: TraceArgs,
@@ -166,6 +183,8 @@ pub struct TraceArgs {
 
 #[derive(Args)]
 pub struct ExportArgs {
+    /// The tree (BT.CPP v4 XML; `<include>`s are read relative to it).
+    #[arg(value_name = "TREE.xml")]
     tree: PathBuf,
     /// dot, mermaid or json.
     #[arg(long, value_name = "FORMAT")]
@@ -176,6 +195,8 @@ pub struct ExportArgs {
 
 #[derive(Args)]
 pub struct FmtArgs {
+    /// The tree (BT.CPP v4 XML; `<include>`s are read relative to it).
+    #[arg(value_name = "TREE.xml")]
     tree: PathBuf,
     /// Strict BT.CPP output: Selector becomes Fallback, BTCPP_format="4" is added.
     #[arg(long)]
@@ -194,15 +215,16 @@ pub struct FmtArgs {
 
 pub fn run(cmd: BtCommand) -> Result<Exit> {
     let (name, tree) = match &cmd {
-        BtCommand::Check(a) => ("check", &a.tree),
-        BtCommand::Run(a) => ("run", &a.tree),
-        BtCommand::Estimate(a) => ("estimate", &a.tree),
-        BtCommand::Render(a) => ("render", &a.tree),
-        BtCommand::Export(a) => ("export", &a.tree),
-        BtCommand::Fmt(a) => ("fmt", &a.tree),
-        BtCommand::Steps(a) => ("steps", &a.steps),
+        BtCommand::Check(a) => ("check", Some(&a.tree)),
+        BtCommand::Run(a) => ("run", Some(&a.tree)),
+        BtCommand::Estimate(a) => ("estimate", Some(&a.tree)),
+        BtCommand::Render(a) => ("render", Some(&a.tree)),
+        BtCommand::Export(a) => ("export", Some(&a.tree)),
+        BtCommand::Fmt(a) => ("fmt", Some(&a.tree)),
+        BtCommand::Steps(a) => ("steps", a.steps.as_ref()),
     };
-    tracing::info!(command = name, tree = %tree.display(), "bt");
+    let tree = tree.map(|t| t.display().to_string()).unwrap_or_default();
+    tracing::info!(command = name, tree = %tree, "bt");
     match cmd {
         BtCommand::Check(a) => check(a),
         BtCommand::Run(a) => dry_run(a),
@@ -217,10 +239,11 @@ pub fn run(cmd: BtCommand) -> Result<Exit> {
 /// `bt steps`: the step list's tree on stdout; an error names the line.
 fn steps(a: StepsArgs) -> Result<Exit> {
     use moa_console::dialogue::steps;
-    let config = moa_console::session::SessionConfig::load(&a.config)?;
+    let (file, path) = a.session.and(a.steps.as_deref(), "bt steps", "STEPS.txt")?;
+    let config = moa_console::session::SessionConfig::load(&file)?;
     let v = config.planner_vocabulary().map_err(anyhow::Error::msg)?;
-    let text = moa_console::input::read_text(&a.steps)?;
-    let list = steps::parse(&text, &v).with_context(|| a.steps.display().to_string())?;
+    let text = moa_console::input::read_text(&path)?;
+    let list = steps::parse(&text, &v).with_context(|| path.display().to_string())?;
     let xml = steps::compile(&list, &v, &a.title)?;
     outln!("{}", xml.trim_end())?;
     Ok(Exit::Done)

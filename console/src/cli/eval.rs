@@ -14,20 +14,28 @@ use std::path::{Path, PathBuf};
 #[derive(Subcommand)]
 pub enum EvalCommand {
     /// Normalised tree edit distance (Zhang–Shasha, Li & Zhang normalisation) of two trees.
+    #[command(after_help = "Example:\n  $ moa-console eval ted examples/eval/baseline/A.xml examples/eval/proposed/A2.xml --explain")]
     Ted(TedArgs),
     /// Node similarity (Sentence-BERT, mean best cosine) of A's nodes against B's.
+    #[command(after_help = "Example:\n  $ moa-console eval similarity examples/eval/baseline/A.xml examples/eval/proposed/A2.xml")]
     Similarity(SimilarityArgs),
     /// The paper's Tables II and III from two sets of trees: baseline vs baseline,
     /// proposed vs baseline, with mean ± sample standard deviation per block.
+    #[command(after_help = "Example:\n  $ moa-console eval table --dir examples/eval/baseline examples/eval/proposed --metric ted")]
     Table(TableArgs),
 }
 
 #[derive(Args)]
 pub struct SimilarityArgs {
+    /// The first tree (A).
+    #[arg(value_name = "A.xml")]
     a: PathBuf,
+    /// The second tree (B).
+    #[arg(value_name = "B.xml")]
     b: PathBuf,
     #[command(flatten)]
     model: ModelArg,
+    /// Known action/condition IDs (decides which leaves are conditions).
     #[arg(long, value_name = "FILE")]
     leaves: Option<PathBuf>,
     /// One JSON object: similarity (A against B), reverse (B against A), n1, n2.
@@ -77,8 +85,14 @@ impl From<Labels> for LabelMode {
 
 #[derive(Args)]
 pub struct TedArgs {
+    /// The first tree (A).
+    #[arg(value_name = "A.xml")]
     a: PathBuf,
+    /// The second tree (B).
+    #[arg(value_name = "B.xml")]
     b: PathBuf,
+    /// How nodes are labelled for the comparison: kind (`Action:ID`, controls
+    /// by tag) or id-only.
     #[arg(long, value_enum, default_value = "kind")]
     labels: Labels,
     /// Print an optimal edit script (renames, deletions, insertions with their places).
@@ -113,10 +127,14 @@ pub struct TableArgs {
     /// Take every *.xml of BASELINE_DIR and PROPOSED_DIR instead (sorted by name).
     #[arg(long, num_args = 2, value_names = ["BASELINE_DIR", "PROPOSED_DIR"], conflicts_with_all = ["baseline", "proposed"])]
     dir: Vec<PathBuf>,
+    /// The tables as Markdown, CSV or one JSON object.
     #[arg(long, value_enum, default_value = "md")]
     format: TableFormat,
+    /// How nodes are labelled for the comparison: kind (`Action:ID`, controls
+    /// by tag) or id-only.
     #[arg(long, value_enum, default_value = "kind")]
     labels: Labels,
+    /// Known action/condition IDs (decides which leaves are conditions).
     #[arg(long, value_name = "FILE")]
     leaves: Option<PathBuf>,
     /// Which tables: TED (Table II), node similarity (Table III) or both.

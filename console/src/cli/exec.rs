@@ -13,10 +13,11 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ExecArgs {
-    tree: PathBuf,
-    /// The session config (robot, policies, checkers, bindings).
-    #[arg(long, value_name = "SESSION.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    file: super::session_file::SessionFile,
+    /// The tree to run (BT.CPP v4 XML); alone on the line with --config.
+    #[arg(value_name = "TREE.xml")]
+    tree: Option<PathBuf>,
     #[command(flatten)]
     run: ExecFlags,
     /// More plugin directories, after the config's.
@@ -209,12 +210,13 @@ fn parse_speed(s: &str) -> Result<f64, String> {
 /// Exit status of `exec`: `Exit::of_exec` (0 the tree succeeded, or
 /// several runs finished; 1 it failed or could not run; 130 stopped).
 pub fn exec(a: ExecArgs) -> Result<Exit> {
-    let config = SessionConfig::load(&a.config)?;
+    let (file, tree) = a.file.and(a.tree.as_deref(), "exec", "TREE.xml")?;
+    let config = SessionConfig::load(&file)?;
     let opts = a.run.options(&config)?;
-    let Some(doc) = load_or_report(&a.tree)? else {
+    let Some(doc) = load_or_report(&tree)? else {
         return Ok(Exit::Failed);
     };
-    let config_file = a.config.display().to_string();
+    let config_file = file.display().to_string();
     let mut runner = Runner::new(
         config,
         RunnerOptions {

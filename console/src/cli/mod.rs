@@ -16,6 +16,7 @@ mod plan;
 mod plugins;
 mod replay;
 mod run;
+mod session_file;
 mod sessions;
 mod stats;
 
@@ -28,13 +29,15 @@ use std::process::ExitCode;
     name = "moa-console",
     version,
     about = "Operator console for LLM-planned BehaviorTree.CPP trees run by learned policies",
+    long_about = "Operator console for LLM-planned BehaviorTree.CPP trees run by learned policies.\n\nWith no command, on a terminal: the sessions browser (the stored sessions, newest first, to review one or resume it).",
     after_help = exit::TABLE
 )]
 struct Cli {
     /// Write the log here instead of the default state directory.
     #[arg(long, global = true, value_name = "FILE")]
     log_file: Option<std::path::PathBuf>,
-    /// Without one, on a terminal: the stored sessions, to review or resume.
+    /// Without one, on a terminal: the sessions browser (the stored sessions,
+    /// to review or resume).
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -47,17 +50,31 @@ enum Command {
     /// Compare trees: tree edit distance and the paper's tables.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
-    /// Execute a tree on the session's robot, policies and checkers.
+    /// Execute a tree on the session's robot, policies and checkers (headless).
+    #[command(after_help = "Examples:\n  $ moa-console exec examples/sessions/sim-aloha.toml examples/trees/smoothie.xml --seed 1\n  (the older spelling works too: exec TREE.xml --config SESSION.toml)")]
     Exec(exec::ExecArgs),
     /// Per-action success rates by policy from recorded runs (the paper's Table IV form).
+    #[command(after_help = "Example:\n  $ moa-console stats --record outcomes.jsonl")]
     Stats(stats::StatsArgs),
-    /// One session from instruction to executed tree: plan, accept, estimate, execute.
+    /// One session from instruction to executed tree; on a terminal it opens the operator console.
+    ///
+    /// Plan, accept, estimate, execute. On a terminal it opens the operator
+    /// console (the TUI); with --answers, --json or --headless, or off a
+    /// terminal, it runs headless and prints the readable trace (or JSON lines).
+    #[command(after_help = "Examples:\n  $ moa-console run examples/sessions/demo.toml --instruction \"Make a smoothie\"\n  $ moa-console run examples/sessions/demo.toml --instruction \"Make a smoothie\" --answers examples/sessions/demo-answers.toml\n  $ moa-console run examples/sessions/demo.toml --resume ID")]
     Run(run::RunArgs),
     /// Plan a tree in dialogue: planner, expert cascade, operator answers (headless).
+    #[command(after_help = "Example:\n  $ moa-console plan examples/sessions/plan-smoothie.toml --instruction \"Make a smoothie\" --answers examples/sessions/smoothie-answers.toml")]
     Plan(plan::PlanArgs),
-    /// Print a recorded event stream (JSON lines) as the live session showed it.
+    /// Review a recording (.jsonl, .mcap, .btlog, .db3) in the console's views, or print it.
+    ///
+    /// A JSON-lines stream (any command's --json), an MCAP recording or
+    /// BT.CPP's own log (FileLogger2's .btlog, SqliteLogger's .db3/.btdb): on a
+    /// terminal it opens in the console's views, read-only; else it is printed
+    /// as the live session showed it (JSON lines with --json).
+    #[command(after_help = "Examples:\n  $ moa-console replay run.mcap\n  $ moa-console replay run.jsonl --json")]
     Replay(replay::ReplayArgs),
-    /// The session store: list, show, export.
+    /// The session store: list, show, export, replay.
     #[command(subcommand)]
     Sessions(sessions::SessionsCommand),
     /// Plugin libraries: what loads, what is refused and why.
@@ -133,4 +150,46 @@ fn said_once(e: &anyhow::Error) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Every command and subcommand, by its full name.
+    fn walk(cmd: &clap::Command, name: String, out: &mut Vec<(String, clap::Command)>) {
+        for sub in cmd.get_subcommands() {
+            walk(sub, format!("{name} {}", sub.get_name()), out);
+        }
+        out.push((name, cmd.clone()));
+    }
+
+    /// `--help` of every command says what each argument is for, and every
+    /// command that runs (one without subcommands) shows one example.
+    #[test]
+    fn every_argument_has_help_and_every_command_an_example() {
+        let mut all = Vec::new();
+        walk(&super::Cli::command(), "moa-console".into(), &mut all);
+        let mut missing = Vec::new();
+        for (name, cmd) in &all {
+            for arg in cmd.get_arguments() {
+                let builtin = ["help", "version"].contains(&arg.get_id().as_str());
+                if !builtin && arg.get_help().is_none() && arg.get_long_help().is_none() {
+                    missing.push(format!("{name}: {} has no help", arg.get_id()));
+                }
+            }
+            if cmd.get_about().is_none() && name != "moa-console" {
+                missing.push(format!("{name}: no about"));
+            }
+            let leaf = cmd.get_subcommands().next().is_none();
+            let example = cmd
+                .get_after_help()
+                .is_some_and(|h| h.to_string().contains(&format!("$ {name}")));
+            if leaf && !example {
+                missing.push(format!("{name}: no example (`$ {name} …` in after_help)"));
+            }
+        }
+        assert!(all.len() > 20, "{} commands", all.len());
+        assert!(missing.is_empty(), "{}", missing.join("\n"));
+    }
 }

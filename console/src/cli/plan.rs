@@ -13,8 +13,8 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct PlanArgs {
-    #[arg(long, value_name = "SESSION.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    session: super::session_file::SessionFile,
     /// The task, as the operator would type it.
     #[arg(long, required_unless_present_any = ["resume", "replay"])]
     instruction: Option<String>,
@@ -34,6 +34,15 @@ pub struct PlanArgs {
     /// Where tree versions are written (`DIR/SESSION/vN.xml`, `final.xml`).
     #[arg(long, value_name = "DIR", default_value = "plans")]
     out: PathBuf,
+}
+
+/// `--answers -` asks its questions as JSON events on stdout: without
+/// --json they would be mixed with the readable lines, so it is refused.
+pub(super) fn one_stdout_format(answers: Option<&str>, json: bool) -> Result<()> {
+    if answers == Some("-") && !json {
+        bail!("--answers - asks its questions as JSON lines on stdout: add --json (or give --answers FILE for the readable trace)");
+    }
+    Ok(())
 }
 
 /// The operator a headless frontend has: a recording (replay), stdin, a file, or none.
@@ -77,11 +86,10 @@ pub(super) fn headless_operator(
 /// unanswered: resume with more answers, 4 the turn cap was reached, 130
 /// stopped by the operator); 1 an error.
 pub fn plan(a: PlanArgs) -> Result<Exit> {
-    let config = SessionConfig::load(&a.config)?;
-    let runner = Runner::new(
-        config,
-        RunnerOptions::for_file("plan", &a.config, a.out.clone())?,
-    );
+    let file = a.session.path("plan")?;
+    one_stdout_format(a.answers.as_deref(), a.json)?;
+    let config = SessionConfig::load(&file)?;
+    let runner = Runner::new(config, RunnerOptions::for_file("plan", &file, a.out.clone())?);
     let style = if a.json {
         Style::Json
     } else {
@@ -95,20 +103,15 @@ pub fn plan(a: PlanArgs) -> Result<Exit> {
         },
         (None, None, None) => bail!("give --instruction, --resume ID or --replay ID"),
     };
-    let file = answers_file(a.answers.as_deref())?;
+    let answers = answers_file(a.answers.as_deref())?;
     on_interrupt(&runner)?;
     let driven = headless::drive(runner, style, start, |runner| {
         let mut operator =
-            headless_operator(a.answers.as_deref(), file, a.replay.as_deref(), runner)?;
+            headless_operator(a.answers.as_deref(), answers, a.replay.as_deref(), runner)?;
         anyhow::Ok(runner.plan(operator.as_mut())?)
     })?;
     if let PlanOutcome::Stopped = driven.outcome {
-        let resume = |id: &str| {
-            format!(
-                "moa-console plan --config {} --resume {id}",
-                a.config.display()
-            )
-        };
+        let resume = |id: &str| format!("moa-console plan {} --resume {id}", file.display());
         said_stopped(
             "the answers given so far are kept",
             driven.session.as_deref().map(resume).as_deref(),

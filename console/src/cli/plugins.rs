@@ -11,6 +11,7 @@ use std::path::PathBuf;
 #[derive(Subcommand)]
 pub enum PluginsCommand {
     /// What loaded from the plugin directories, and what was refused and why.
+    #[command(after_help = "Examples:\n  $ moa-console plugins list --dir target/debug\n  $ moa-console plugins list examples/sessions/sim-aloha.toml --json")]
     List(ListArgs),
 }
 
@@ -19,9 +20,10 @@ pub struct ListArgs {
     /// A plugin directory (repeatable).
     #[arg(long = "dir", value_name = "DIR")]
     dirs: Vec<PathBuf>,
-    /// Take the plugin directories of this session config too.
-    #[arg(long, value_name = "SESSION.toml")]
-    config: Option<PathBuf>,
+    /// Take the plugin directories (and pins) of this session config too.
+    #[command(flatten)]
+    session: super::session_file::SessionFile,
+    /// One JSON object: api_version, loaded, failed.
     #[arg(long)]
     json: bool,
     /// Exit 0 even when a directory is missing or a library was refused.
@@ -33,14 +35,14 @@ pub fn plugins(cmd: PluginsCommand) -> Result<Exit> {
     let PluginsCommand::List(a) = cmd;
     let mut dirs = Vec::new();
     let mut pins = None;
-    if let Some(c) = &a.config {
-        let c = SessionConfig::load(c)?;
+    if let Some(c) = a.session.optional("plugins list")? {
+        let c = SessionConfig::load(&c)?;
         dirs.extend(c.plugin_dirs);
         pins = c.plugin_sha256;
     }
     dirs.extend(a.dirs.iter().cloned());
     if dirs.is_empty() {
-        bail!("no plugin directory: give --dir DIR or --config SESSION.toml");
+        bail!("no plugin directory: give --dir DIR or a SESSION.toml");
     }
     let reg: Registry = moa_console::plugins::load_dirs_pinned(&dirs, pins.as_ref());
     // A plugin's CI relies on this: a missing directory or a refused library fails.

@@ -16,9 +16,8 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct RunArgs {
-    /// The session config: models, experts, vocabulary, robot, policies, checkers.
-    #[arg(value_name = "SESSION.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    session: super::session_file::SessionFile,
     /// The task, as the operator would type it.
     #[arg(long, required_unless_present = "resume")]
     instruction: Option<String>,
@@ -49,7 +48,9 @@ pub struct RunArgs {
 /// failed or could not run, 3 operator answers are missing, 4 the turn cap was
 /// reached, 5 the operator declined the tree, 130 stopped by the operator).
 pub fn run(a: RunArgs) -> Result<Exit> {
-    let config = SessionConfig::load(&a.config)?;
+    let file = a.session.path("run")?;
+    super::plan::one_stdout_format(a.answers.as_deref(), a.run.json)?;
+    let config = SessionConfig::load(&file)?;
     // A resumed session runs as its first run did, unless told otherwise.
     let kept = match &a.resume {
         Some(id) => moa_console::session::kept_options(&config, id).map_err(anyhow::Error::msg)?,
@@ -61,7 +62,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         .clone()
         .or_else(|| kept.as_ref().map(|k| k.out_dir.clone()))
         .unwrap_or_else(|| PathBuf::from("plans"));
-    let mut runner = Runner::new(config, RunnerOptions::for_file("run", &a.config, out)?);
+    let mut runner = Runner::new(config, RunnerOptions::for_file("run", &file, out)?);
     // Before planning: a recording and a Foxglove client see the dialogue too.
     // A resumed session's start once it is known that something happens (the
     // session runner's choice): a resume that moves nothing records nothing.
@@ -85,12 +86,12 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         }
         return tui(runner, start, opts, &a);
     }
-    let file = answers_file(a.answers.as_deref())?;
+    let answers = answers_file(a.answers.as_deref())?;
     let driven = headless::drive(runner, a.run.style(opts.runs), start, |runner| {
-        let mut operator = headless_operator(a.answers.as_deref(), file, None, runner)?;
+        let mut operator = headless_operator(a.answers.as_deref(), answers, None, runner)?;
         anyhow::Ok(runner.run_session(operator.as_mut(), &opts)?)
     })?;
-    let resume = |id: &str| format!("moa-console run {} --resume {id}", a.config.display());
+    let resume = |id: &str| format!("moa-console run {} --resume {id}", file.display());
     let id = driven.session.clone().unwrap_or_default();
     match &driven.outcome {
         SessionOutcome::Planned(PlanOutcome::Stopped) => said_stopped(
@@ -155,8 +156,7 @@ pub fn browse() -> Result<Exit> {
         bail!("no command given: see moa-console --help (the sessions browser needs a terminal)");
     }
     let store = Store::open(&moa_console::session::default_path())?;
-    let mut rows = store.sessions()?;
-    rows.reverse();
+    let rows = store.sessions()?;
     let ui = TuiOptions {
         log: super::logging::path(),
         ..TuiOptions::from_env(true)

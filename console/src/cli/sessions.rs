@@ -8,21 +8,29 @@ use std::path::PathBuf;
 
 #[derive(Subcommand)]
 pub enum SessionsCommand {
-    /// Every session in the store.
+    /// Every session in the store, newest first, with the date it began.
+    #[command(after_help = "Example:\n  $ moa-console sessions list --store sessions.sqlite")]
     List(StoreArg),
     /// One session: its answers and trees.
+    #[command(after_help = "Example:\n  $ moa-console sessions show ID")]
     Show(IdArg),
     /// One session as JSON: answers, trees, LLM exchanges.
+    #[command(after_help = "Example:\n  $ moa-console sessions export ID > session.json")]
     Export(IdArg),
-    /// Re-emit a session's recorded event stream (JSON lines with --json).
+    /// A session's recorded events: in the console's views on a terminal,
+    /// else printed (JSON lines with --json).
+    #[command(after_help = "Example:\n  $ moa-console sessions replay ID --json")]
     Replay(ReplayArgs),
 }
 
 #[derive(Args)]
 pub struct ReplayArgs {
+    /// The session's id (`sessions list` shows them).
     id: String,
+    /// The session store (default: the data dir's sessions.sqlite).
     #[arg(long, value_name = "FILE")]
     store: Option<PathBuf>,
+    /// JSON lines out, as the live session's --json wrote them.
     #[arg(long)]
     json: bool,
 }
@@ -32,13 +40,16 @@ pub struct StoreArg {
     /// The session store (default: the data dir's sessions.sqlite).
     #[arg(long, value_name = "FILE")]
     store: Option<PathBuf>,
+    /// One JSON array of the sessions (id, created, instruction, status, …).
     #[arg(long)]
     json: bool,
 }
 
 #[derive(Args)]
 pub struct IdArg {
+    /// The session's id (`sessions list` shows them).
     id: String,
+    /// The session store (default: the data dir's sessions.sqlite).
     #[arg(long, value_name = "FILE")]
     store: Option<PathBuf>,
 }
@@ -64,10 +75,12 @@ pub fn sessions(cmd: SessionsCommand) -> Result<Exit> {
             if a.json {
                 outln!("{}", serde_json::to_string(&s)?)?;
             } else {
+                // Newest first, as the browser shows them.
                 for r in s {
                     outln!(
-                        "{}  {:<9} ρ {:<5} {}",
+                        "{}  {}  {:<9} ρ {:<5} {}",
                         r.id,
+                        moa_console::ui::tui::sessions::date(&r.created),
                         r.status,
                         r.rho
                             .map(|v| format!("{v:.2}"))

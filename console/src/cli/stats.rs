@@ -12,6 +12,8 @@ pub struct StatsArgs {
     /// Recorded outcomes (default: the data dir's outcomes.jsonl).
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
+    /// One JSON array of rows: action_id, policy, successes, attempts, rate,
+    /// std_error.
     #[arg(long)]
     json: bool,
 }

@@ -261,11 +261,12 @@ impl Store {
             .ok_or_else(|| StoreError::NoSession(id.into()))
     }
 
+    /// Every session, newest first (as the browser and `sessions list` show them).
     pub fn sessions(&self) -> Result<Vec<SessionRow>, StoreError> {
         let conn = self.c();
         let mut st = conn
             .prepare(&format!(
-                "SELECT {SESSION_COLUMNS} FROM sessions ORDER BY created"
+                "SELECT {SESSION_COLUMNS} FROM sessions ORDER BY CAST(created AS REAL) DESC, rowid DESC"
             ))
             .map_err(|e| self.sql(e))?;
         let rows = st.query_map([], session_row).map_err(|e| self.sql(e))?;

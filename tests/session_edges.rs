@@ -434,11 +434,25 @@ fn a_session_that_cannot_begin_leaves_nothing_planning_in_the_store() {
             "error: no-planner.toml: no [planner] section",
         ),
         (
-            &["plan", "session.toml", "--instruction", "x", "--answers", "broken.toml"],
+            &[
+                "plan",
+                "session.toml",
+                "--instruction",
+                "x",
+                "--answers",
+                "broken.toml",
+            ],
             "error: not an answers file: broken.toml:1:9",
         ),
         (
-            &["plan", "session.toml", "--instruction", "x", "--answers", "-"],
+            &[
+                "plan",
+                "session.toml",
+                "--instruction",
+                "x",
+                "--answers",
+                "-",
+            ],
             "error: --answers - asks its questions as JSON lines on stdout: add --json",
         ),
     ];
@@ -475,11 +489,21 @@ fn a_session_that_cannot_begin_leaves_nothing_planning_in_the_store() {
     drop(store);
     assert_eq!(stored_statuses(dir.path()), ["planning"]);
     let failed = console_in(dir.path())
-        .args(["plan", "--config", "no-planner.toml", "--resume", &id, "--json"])
+        .args([
+            "plan",
+            "--config",
+            "no-planner.toml",
+            "--resume",
+            &id,
+            "--json",
+        ])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&failed.stderr);
-    assert!(err.contains("no-planner.toml: no [planner] section"), "{err}");
+    assert!(
+        err.contains("no-planner.toml: no [planner] section"),
+        "{err}"
+    );
     assert_eq!(stored_statuses(dir.path()), ["failed"]);
 }
 
@@ -500,12 +524,26 @@ fn sessions_list_is_newest_first_with_dates() {
     let text = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 2, "{text}");
-    assert!(lines[0].starts_with(&second) && lines[0].ends_with("the second"), "{text}");
-    assert!(lines[1].starts_with(&first) && lines[1].ends_with("the first"), "{text}");
+    assert!(
+        lines[0].starts_with(&second) && lines[0].ends_with("the second"),
+        "{text}"
+    );
+    assert!(
+        lines[1].starts_with(&first) && lines[1].ends_with("the first"),
+        "{text}"
+    );
     // `ID  YYYY-MM-DD HH:MM UTC  status …`
     let date = &lines[0][second.len() + 2..];
     let (day, rest) = date.split_at(10);
-    assert!(day.chars().filter(|c| *c == '-').count() == 2 && day.starts_with("20"), "{text}");
-    assert!(rest.starts_with(' ') && rest[1..].starts_with(|c: char| c.is_ascii_digit()) && rest.contains(" UTC  planning"), "{text}");
+    assert!(
+        day.chars().filter(|c| *c == '-').count() == 2 && day.starts_with("20"),
+        "{text}"
+    );
+    assert!(
+        rest.starts_with(' ')
+            && rest[1..].starts_with(|c: char| c.is_ascii_digit())
+            && rest.contains(" UTC  planning"),
+        "{text}"
+    );
     assert_eq!(stored_statuses(dir.path()), ["planning", "planning"]);
 }

@@ -29,24 +29,34 @@ pub enum BtCommand {
     #[command(after_help = "Example:\n  $ moa-console bt check examples/trees/smoothie.xml")]
     Check(CheckArgs),
     /// Dry-run a tree with scripted leaves, one tick at a time (BT.CPP tickExactlyOnce).
-    #[command(after_help = "Example:\n  $ moa-console bt run examples/trees/smoothie.xml --behave PutOneStrawberryInBlender=F,S --ticks 200")]
+    #[command(
+        after_help = "Example:\n  $ moa-console bt run examples/trees/smoothie.xml --behave PutOneStrawberryInBlender=F,S --ticks 200"
+    )]
     Run(RunArgs),
     /// Estimate end-to-end success from per-attempt success rates (paper Sec. V-C).
-    #[command(after_help = "Example:\n  $ moa-console bt estimate examples/trees/smoothie.xml --rates examples/rates/table_iv_best.toml")]
+    #[command(
+        after_help = "Example:\n  $ moa-console bt estimate examples/trees/smoothie.xml --rates examples/rates/table_iv_best.toml"
+    )]
     Estimate(EstimateArgs),
     /// Draw the tree as unicode, optionally with the statuses of a `bt run --json` trace.
     #[command(after_help = "Example:\n  $ moa-console bt render examples/trees/smoothie.xml")]
     Render(RenderArgs),
     /// Write a tree as Graphviz DOT, Mermaid or nested JSON (with --trace, each
     /// node's status and counter at that moment).
-    #[command(after_help = "Example:\n  $ moa-console bt export examples/trees/smoothie.xml --format mermaid")]
+    #[command(
+        after_help = "Example:\n  $ moa-console bt export examples/trees/smoothie.xml --format mermaid"
+    )]
     Export(ExportArgs),
     /// Rewrite a tree as normalised XML (`--btcpp`: strict BT.CPP, Selector → Fallback).
-    #[command(after_help = "Example:\n  $ moa-console bt fmt examples/trees/smoothie.xml --btcpp -o smoothie.btcpp.xml")]
+    #[command(
+        after_help = "Example:\n  $ moa-console bt fmt examples/trees/smoothie.xml --btcpp -o smoothie.btcpp.xml"
+    )]
     Fmt(FmtArgs),
     /// Compile a step list (`- PutOneKiwiInBlender x2`, `- Wait 10`, one per line, as
     /// the steps planner writes it) into the paper's idiom over a session's vocabulary.
-    #[command(after_help = "Example:\n  $ moa-console bt steps examples/sessions/demo.toml steps.txt --title smoothie")]
+    #[command(
+        after_help = "Example:\n  $ moa-console bt steps examples/sessions/demo.toml steps.txt --title smoothie"
+    )]
     Steps(StepsArgs),
 }
 

@@ -14,14 +14,20 @@ use std::path::{Path, PathBuf};
 #[derive(Subcommand)]
 pub enum EvalCommand {
     /// Normalised tree edit distance (Zhang–Shasha, Li & Zhang normalisation) of two trees.
-    #[command(after_help = "Example:\n  $ moa-console eval ted examples/eval/baseline/A.xml examples/eval/proposed/A2.xml --explain")]
+    #[command(
+        after_help = "Example:\n  $ moa-console eval ted examples/eval/baseline/A.xml examples/eval/proposed/A2.xml --explain"
+    )]
     Ted(TedArgs),
     /// Node similarity (Sentence-BERT, mean best cosine) of A's nodes against B's.
-    #[command(after_help = "Example:\n  $ moa-console eval similarity examples/eval/baseline/A.xml examples/eval/proposed/A2.xml")]
+    #[command(
+        after_help = "Example:\n  $ moa-console eval similarity examples/eval/baseline/A.xml examples/eval/proposed/A2.xml"
+    )]
     Similarity(SimilarityArgs),
     /// The paper's Tables II and III from two sets of trees: baseline vs baseline,
     /// proposed vs baseline, with mean ± sample standard deviation per block.
-    #[command(after_help = "Example:\n  $ moa-console eval table --dir examples/eval/baseline examples/eval/proposed --metric ted")]
+    #[command(
+        after_help = "Example:\n  $ moa-console eval table --dir examples/eval/baseline examples/eval/proposed --metric ted"
+    )]
     Table(TableArgs),
 }
 

@@ -51,7 +51,9 @@ enum Command {
     #[command(subcommand)]
     Eval(eval::EvalCommand),
     /// Execute a tree on the session's robot, policies and checkers (headless).
-    #[command(after_help = "Examples:\n  $ moa-console exec examples/sessions/sim-aloha.toml examples/trees/smoothie.xml --seed 1\n  (the older spelling works too: exec TREE.xml --config SESSION.toml)")]
+    #[command(
+        after_help = "Examples:\n  $ moa-console exec examples/sessions/sim-aloha.toml examples/trees/smoothie.xml --seed 1\n  (the older spelling works too: exec TREE.xml --config SESSION.toml)"
+    )]
     Exec(exec::ExecArgs),
     /// Per-action success rates by policy from recorded runs (the paper's Table IV form).
     #[command(after_help = "Example:\n  $ moa-console stats --record outcomes.jsonl")]
@@ -61,10 +63,14 @@ enum Command {
     /// Plan, accept, estimate, execute. On a terminal it opens the operator
     /// console (the TUI); with --answers, --json or --headless, or off a
     /// terminal, it runs headless and prints the readable trace (or JSON lines).
-    #[command(after_help = "Examples:\n  $ moa-console run examples/sessions/demo.toml --instruction \"Make a smoothie\"\n  $ moa-console run examples/sessions/demo.toml --instruction \"Make a smoothie\" --answers examples/sessions/demo-answers.toml\n  $ moa-console run examples/sessions/demo.toml --resume ID")]
+    #[command(
+        after_help = "Examples:\n  $ moa-console run examples/sessions/demo.toml --instruction \"Make a smoothie\"\n  $ moa-console run examples/sessions/demo.toml --instruction \"Make a smoothie\" --answers examples/sessions/demo-answers.toml\n  $ moa-console run examples/sessions/demo.toml --resume ID"
+    )]
     Run(run::RunArgs),
     /// Plan a tree in dialogue: planner, expert cascade, operator answers (headless).
-    #[command(after_help = "Example:\n  $ moa-console plan examples/sessions/plan-smoothie.toml --instruction \"Make a smoothie\" --answers examples/sessions/smoothie-answers.toml")]
+    #[command(
+        after_help = "Example:\n  $ moa-console plan examples/sessions/plan-smoothie.toml --instruction \"Make a smoothie\" --answers examples/sessions/smoothie-answers.toml"
+    )]
     Plan(plan::PlanArgs),
     /// Review a recording (.jsonl, .mcap, .btlog, .db3) in the console's views, or print it.
     ///
@@ -72,7 +78,9 @@ enum Command {
     /// BT.CPP's own log (FileLogger2's .btlog, SqliteLogger's .db3/.btdb): on a
     /// terminal it opens in the console's views, read-only; else it is printed
     /// as the live session showed it (JSON lines with --json).
-    #[command(after_help = "Examples:\n  $ moa-console replay run.mcap\n  $ moa-console replay run.jsonl --json")]
+    #[command(
+        after_help = "Examples:\n  $ moa-console replay run.mcap\n  $ moa-console replay run.jsonl --json"
+    )]
     Replay(replay::ReplayArgs),
     /// The session store: list, show, export, replay.
     #[command(subcommand)]
@@ -191,5 +199,37 @@ mod tests {
         }
         assert!(all.len() > 20, "{} commands", all.len());
         assert!(missing.is_empty(), "{}", missing.join("\n"));
+    }
+
+    fn long_help(path: &[&str]) -> String {
+        let mut cmd = super::Cli::command();
+        for name in path {
+            cmd = cmd.find_subcommand(name).unwrap().clone();
+        }
+        cmd.render_long_help().to_string()
+    }
+
+    /// What an operator has to find in `--help` without reading the docs.
+    #[test]
+    fn the_help_says_where_the_console_opens_and_what_replay_reads() {
+        assert!(long_help(&[]).contains("With no command, on a terminal: the sessions browser"));
+        let run = long_help(&["run"]);
+        assert!(
+            run.contains("on a terminal it opens the operator console"),
+            "{run}"
+        );
+        assert!(run.contains("Usage: run [OPTIONS] [SESSION.toml]"), "{run}");
+        let replay = long_help(&["replay"]);
+        assert!(
+            replay.contains("MCAP") && replay.contains("console's views"),
+            "{replay}"
+        );
+        for cmd in ["plan", "exec"] {
+            let h = long_help(&[cmd]);
+            assert!(
+                h.contains("[SESSION.toml]") && h.contains("--config <SESSION.toml>"),
+                "{h}"
+            );
+        }
     }
 }

@@ -89,7 +89,10 @@ pub fn plan(a: PlanArgs) -> Result<Exit> {
     let file = a.session.path("plan")?;
     one_stdout_format(a.answers.as_deref(), a.json)?;
     let config = SessionConfig::load(&file)?;
-    let runner = Runner::new(config, RunnerOptions::for_file("plan", &file, a.out.clone())?);
+    let runner = Runner::new(
+        config,
+        RunnerOptions::for_file("plan", &file, a.out.clone())?,
+    );
     let style = if a.json {
         Style::Json
     } else {

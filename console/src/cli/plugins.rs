@@ -11,7 +11,9 @@ use std::path::PathBuf;
 #[derive(Subcommand)]
 pub enum PluginsCommand {
     /// What loaded from the plugin directories, and what was refused and why.
-    #[command(after_help = "Examples:\n  $ moa-console plugins list --dir target/debug\n  $ moa-console plugins list examples/sessions/sim-aloha.toml --json")]
+    #[command(
+        after_help = "Examples:\n  $ moa-console plugins list --dir target/debug\n  $ moa-console plugins list examples/sessions/sim-aloha.toml --json"
+    )]
     List(ListArgs),
 }
 

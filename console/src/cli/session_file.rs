@@ -36,7 +36,12 @@ impl SessionFile {
     /// The session file and the one file after it (`exec SESSION.toml
     /// TREE.xml`); with --config, the one file on the line is that other one
     /// (`exec TREE.xml --config SESSION.toml`).
-    pub fn and(&self, other: Option<&Path>, command: &str, what: &str) -> Result<(PathBuf, PathBuf)> {
+    pub fn and(
+        &self,
+        other: Option<&Path>,
+        command: &str,
+        what: &str,
+    ) -> Result<(PathBuf, PathBuf)> {
         match (self.file.as_deref(), self.config.as_deref(), other) {
             (Some(s), None, Some(o)) | (Some(o), Some(s), None) | (None, Some(s), Some(o)) => {
                 Ok((s.to_path_buf(), o.to_path_buf()))
@@ -87,12 +92,18 @@ mod tests {
     #[test]
     fn exec_takes_the_session_then_the_tree_or_the_tree_and_config() {
         let t = Some(Path::new("t.xml"));
-        let both = |f, c, o| given(f, c).and(o, "exec", "TREE.xml").map_err(|e| e.to_string());
+        let both = |f, c, o| {
+            given(f, c)
+                .and(o, "exec", "TREE.xml")
+                .map_err(|e| e.to_string())
+        };
         let want = (PathBuf::from("s.toml"), PathBuf::from("t.xml"));
         assert_eq!(both(Some("s.toml"), None, t).unwrap(), want);
         assert_eq!(both(Some("t.xml"), Some("s.toml"), None).unwrap(), want);
         assert_eq!(both(None, Some("s.toml"), t).unwrap(), want);
-        assert!(both(Some("a"), Some("s.toml"), t).unwrap_err().contains("two session files"));
+        assert!(both(Some("a"), Some("s.toml"), t)
+            .unwrap_err()
+            .contains("two session files"));
         assert_eq!(
             both(Some("s.toml"), None, None).unwrap_err(),
             "exec: give the session file and TREE.xml: moa-console exec SESSION.toml TREE.xml"

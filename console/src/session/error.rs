@@ -5,6 +5,15 @@ use super::store::StoreError;
 use crate::dialogue::run::DialogueError;
 use crate::exec::ExecError;
 
+impl SessionError {
+    /// A config without `[planner]` cannot plan.
+    pub fn no_planner(file: &str) -> SessionError {
+        SessionError::Setup(format!(
+            "{file}: no [planner] section (planner.model names one of [models])"
+        ))
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
     #[error(transparent)]

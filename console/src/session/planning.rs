@@ -13,14 +13,6 @@ use crate::dialogue::DialogueEvent;
 use crate::session::Event;
 use std::path::PathBuf;
 
-/// A config without `[planner]` cannot plan.
-pub(super) fn no_planner(config: &crate::session::SessionConfig) -> SessionError {
-    SessionError::Setup(format!(
-        "{}: no [planner] section (planner.model names one of [models])",
-        config.file()
-    ))
-}
-
 impl Runner {
     /// The planning dialogue (Algorithm 1) of the open session.
     pub fn plan(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
@@ -36,7 +28,7 @@ impl Runner {
 
     fn plan_dialogue(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
         if self.svc.config.planner.is_none() {
-            return Err(no_planner(&self.svc.config));
+            return Err(SessionError::no_planner(self.svc.config.file()));
         }
         let opened = self.svc.opened()?;
         let (id, instruction) = (opened.id.clone(), opened.instruction.clone());

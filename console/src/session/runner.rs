@@ -196,7 +196,7 @@ impl Runner {
         if matches!(start, Start::New { .. } | Start::Replay { .. })
             && self.svc.config.planner.is_none()
         {
-            return Err(super::planning::no_planner(&self.svc.config));
+            return Err(SessionError::no_planner(self.svc.config.file()));
         }
         let (opened, memo) = match &start {
             Start::Detached => (None, Vec::new()),

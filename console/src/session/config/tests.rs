@@ -211,7 +211,8 @@ fn unknown_keys_and_bad_numbers_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.starts_with("s.toml:") && e.ends_with(": unknown field `budget` (did you mean budget_s?)"),
+        e.starts_with("s.toml:")
+            && e.ends_with(": unknown field `budget` (did you mean budget_s?)"),
         "{e}"
     );
     let e = SessionConfig::parse(&format!("{BASE}\n[exec]\nbudget_s = -1\n"), "s.toml")

@@ -31,14 +31,19 @@ pub struct AnswersFile {
 /// An answer as written: text, an integer or a number (kept as the digits
 /// an operator would type); anything else is refused with its place.
 #[derive(Deserialize)]
-#[serde(untagged, expecting = "an answer: text, or a number where a choice or a count is asked")]
+#[serde(
+    untagged,
+    expecting = "an answer: text, or a number where a choice or a count is asked"
+)]
 enum AnswerText {
     Text(String),
     Integer(i64),
     Number(f64),
 }
 
-fn answer_texts<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, String>, D::Error> {
+fn answer_texts<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<BTreeMap<String, String>, D::Error> {
     let raw = BTreeMap::<String, AnswerText>::deserialize(d)?;
     Ok(raw
         .into_iter()
@@ -116,7 +121,7 @@ impl FileOperator {
         toml::from_str(&text).map(FileOperator).map_err(|e| {
             format!(
                 "not an answers file: {}",
-                crate::input::toml_error(&text, path, &e)
+                crate::text::with_did_you_mean(&crate::input::toml_error(&text, path, &e))
             )
         })
     }

@@ -63,9 +63,8 @@ fn a_line_without_end_is_refused_after_its_bound() {
 #[test]
 fn a_number_answers_a_choice_or_a_count_in_a_file_and_on_stdin() {
     use crate::dialogue::questions::Allowed;
-    let mut op = FileOperator(
-        toml::from_str("[answers]\nspeed = 3\nkiwi = 2\nwait = 2.5\n").unwrap(),
-    );
+    let mut op =
+        FileOperator(toml::from_str("[answers]\nspeed = 3\nkiwi = 2\nwait = 2.5\n").unwrap());
     let speed = Question {
         allowed: Some(Allowed::Choice {
             choices: vec!["1".into(), "2".into(), "3".into()],
@@ -85,8 +84,14 @@ fn a_number_answers_a_choice_or_a_count_in_a_file_and_on_stdin() {
 
     let line = |s: &str| serde_json::from_str::<serde_json::Value>(s).unwrap();
     let text = super::stdin::answer_text;
-    assert_eq!(text(&line(r#"{"label":"Q1","text":3}"#)).as_deref(), Some("3"));
-    assert_eq!(text(&line(r#"{"label":"Q1","text":"high"}"#)).as_deref(), Some("high"));
+    assert_eq!(
+        text(&line(r#"{"label":"Q1","text":3}"#)).as_deref(),
+        Some("3")
+    );
+    assert_eq!(
+        text(&line(r#"{"label":"Q1","text":"high"}"#)).as_deref(),
+        Some("high")
+    );
     assert_eq!(text(&line(r#"{"label":"Q1","text":null}"#)), None);
     assert_eq!(text(&line(r#"{"label":"Q1","text":[3]}"#)), None);
 }

@@ -48,9 +48,9 @@ pub struct RunArgs {
 /// failed or could not run, 3 operator answers are missing, 4 the turn cap was
 /// reached, 5 the operator declined the tree, 130 stopped by the operator).
 pub fn run(a: RunArgs) -> Result<Exit> {
-    let file = a.session.path("run")?;
+    let config_path = a.session.path("run")?;
     super::plan::one_stdout_format(a.answers.as_deref(), a.run.json)?;
-    let config = SessionConfig::load(&file)?;
+    let config = SessionConfig::load(&config_path)?;
     // A resumed session runs as its first run did, unless told otherwise.
     let kept = match &a.resume {
         Some(id) => moa_console::session::kept_options(&config, id).map_err(anyhow::Error::msg)?,
@@ -62,7 +62,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         .clone()
         .or_else(|| kept.as_ref().map(|k| k.out_dir.clone()))
         .unwrap_or_else(|| PathBuf::from("plans"));
-    let mut runner = Runner::new(config, RunnerOptions::for_file("run", &file, out)?);
+    let mut runner = Runner::new(config, RunnerOptions::for_file("run", &config_path, out)?);
     // Before planning: a recording and a Foxglove client see the dialogue too.
     // A resumed session's start once it is known that something happens (the
     // session runner's choice): a resume that moves nothing records nothing.
@@ -86,12 +86,12 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         }
         return tui(runner, start, opts, &a);
     }
-    let answers = answers_file(a.answers.as_deref())?;
+    let file = answers_file(a.answers.as_deref())?;
     let driven = headless::drive(runner, a.run.style(opts.runs), start, |runner| {
-        let mut operator = headless_operator(a.answers.as_deref(), answers, None, runner)?;
+        let mut operator = headless_operator(a.answers.as_deref(), file, None, runner)?;
         anyhow::Ok(runner.run_session(operator.as_mut(), &opts)?)
     })?;
-    let resume = |id: &str| format!("moa-console run {} --resume {id}", file.display());
+    let resume = |id: &str| format!("moa-console run {} --resume {id}", config_path.display());
     let id = driven.session.clone().unwrap_or_default();
     match &driven.outcome {
         SessionOutcome::Planned(PlanOutcome::Stopped) => said_stopped(

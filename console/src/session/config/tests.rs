@@ -220,3 +220,18 @@ fn unknown_keys_and_bad_numbers_are_refused() {
         .to_string();
     assert!(e.contains("exec.budget_s = -1"), "{e}");
 }
+
+/// The plugins view lists what the session uses: the libraries its robot,
+/// policies, checkers and experts are instances of, each once.
+#[test]
+fn the_plugins_a_session_uses_are_its_instances_plugins() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/sessions");
+    let c = SessionConfig::load(&dir.join("demo.toml")).unwrap();
+    let used: Vec<&str> = c.plugins_used().into_iter().collect();
+    assert_eq!(used, ["expert-facts", "sim-aloha"]);
+    let c = SessionConfig::load(&dir.join("sim-aloha.toml")).unwrap();
+    assert_eq!(
+        c.plugins_used().into_iter().collect::<Vec<_>>(),
+        ["sim-aloha"]
+    );
+}

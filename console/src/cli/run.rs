@@ -16,9 +16,8 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct RunArgs {
-    /// The session config: models, experts, vocabulary, robot, policies, checkers.
-    #[arg(value_name = "SESSION.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    session: super::session_file::SessionFile,
     /// The task, as the operator would type it.
     #[arg(long, required_unless_present = "resume")]
     instruction: Option<String>,
@@ -49,7 +48,9 @@ pub struct RunArgs {
 /// failed or could not run, 3 operator answers are missing, 4 the turn cap was
 /// reached, 5 the operator declined the tree, 130 stopped by the operator).
 pub fn run(a: RunArgs) -> Result<Exit> {
-    let config = SessionConfig::load(&a.config)?;
+    let config_path = a.session.path("run")?;
+    super::plan::one_stdout_format(a.answers.as_deref(), a.run.json)?;
+    let config = SessionConfig::load(&config_path)?;
     // A resumed session runs as its first run did, unless told otherwise.
     let kept = match &a.resume {
         Some(id) => moa_console::session::kept_options(&config, id).map_err(anyhow::Error::msg)?,
@@ -63,7 +64,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         .unwrap_or_else(|| PathBuf::from("plans"));
     let mut runner = Runner::new(
         config,
-        RunnerOptions::for_file("run", &a.config, out.clone())?,
+        RunnerOptions::for_file("run", &config_path, out.clone())?,
     );
     // Before planning: a recording and a Foxglove client see the dialogue too.
     // A resumed session's start once it is known that something happens (the
@@ -86,14 +87,14 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         if a.run.speed.is_none() {
             opts.watch.set(1.0);
         }
-        return tui(runner, start, opts, &a, &out);
+        return tui(runner, start, opts, &a, (&config_path, &out));
     }
     let file = answers_file(a.answers.as_deref())?;
     let driven = headless::drive(runner, a.run.style(opts.runs), start, |runner| {
         let mut operator = headless_operator(a.answers.as_deref(), file, None, runner)?;
         anyhow::Ok(runner.run_session(operator.as_mut(), &opts)?)
     })?;
-    let resume = |id: &str| format!("moa-console run {} --resume {id}", a.config.display());
+    let resume = |id: &str| format!("moa-console run {} --resume {id}", config_path.display());
     let id = driven.session.clone().unwrap_or_default();
     match &driven.outcome {
         SessionOutcome::Planned(PlanOutcome::Stopped) => said_stopped(
@@ -129,7 +130,7 @@ fn tui(
     start: Start,
     opts: ExecOptions,
     a: &RunArgs,
-    out: &std::path::Path,
+    (config, out): (&std::path::Path, &std::path::Path),
 ) -> Result<Exit> {
     let instruction = a.instruction.clone().unwrap_or_default();
     let end = tui::run(
@@ -146,7 +147,7 @@ fn tui(
         .session
         .as_deref()
         .map_or(out.to_path_buf(), |s| out.join(s));
-    errln!("{}", farewell(&end, &a.config, &trees));
+    errln!("{}", farewell(&end, config, &trees));
     if end.signalled {
         match stopped_by() {
             Some(sig) => {
@@ -201,8 +202,7 @@ pub fn browse() -> Result<Exit> {
         bail!("no command given: see moa-console --help (the sessions browser needs a terminal)");
     }
     let store = Store::open(&moa_console::session::default_path())?;
-    let mut rows = store.sessions()?;
-    rows.reverse();
+    let rows = store.sessions()?;
     let ui = TuiOptions {
         log: super::logging::path(),
         ..TuiOptions::from_env(true)

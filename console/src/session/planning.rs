@@ -28,10 +28,7 @@ impl Runner {
 
     fn plan_dialogue(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
         if self.svc.config.planner.is_none() {
-            return Err(SessionError::Setup(format!(
-                "{}: no [planner] section (planner.model names one of [models])",
-                self.svc.config.file()
-            )));
+            return Err(SessionError::no_planner(self.svc.config.file()));
         }
         let opened = self.svc.opened()?;
         let (id, instruction) = (opened.id.clone(), opened.instruction.clone());

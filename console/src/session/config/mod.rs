@@ -238,6 +238,19 @@ impl SessionConfig {
         Ok(v)
     }
 
+    /// The plugins (by manifest name) the session's robot, policies,
+    /// checkers and experts are instances of.
+    pub fn plugins_used(&self) -> std::collections::BTreeSet<&str> {
+        let b = &self.bindings;
+        b.robot
+            .iter()
+            .chain(b.policies.values())
+            .chain(b.checkers.values())
+            .map(|i| i.plugin.as_str())
+            .chain(self.experts.iter().map(|e| e.plugin.as_str()))
+            .collect()
+    }
+
     /// The planner's mode: as set, else steps for the embedded model.
     pub fn plan_mode(&self) -> PlanMode {
         let Some(p) = &self.planner else {
@@ -304,7 +317,7 @@ impl SessionConfig {
             message,
         };
         let f: SessionFile = toml::from_str(text).map_err(|e| ConfigError::Toml {
-            line: crate::input::toml_error(text, file, &e),
+            line: crate::text::with_did_you_mean(&crate::input::toml_error(text, file, &e)),
         })?;
         let c = f.into_config(file);
         if let Ok(v) = toml::from_str::<toml::Value>(text) {

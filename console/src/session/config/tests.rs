@@ -199,8 +199,39 @@ fn unknown_keys_and_bad_numbers_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("unknown field `plugin_dir`"), "{e}");
+    let e = SessionConfig::parse(&format!("plugin_dir = []\n{BASE}"), "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "s.toml:1:1: unknown field `plugin_dir` (did you mean plugin_dirs?)"
+    );
+    // Deeper down too: a section's key, with its place.
+    let e = SessionConfig::parse(&format!("{BASE}\n[exec]\nbudget = 3\n"), "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("s.toml:")
+            && e.ends_with(": unknown field `budget` (did you mean budget_s?)"),
+        "{e}"
+    );
     let e = SessionConfig::parse(&format!("{BASE}\n[exec]\nbudget_s = -1\n"), "s.toml")
         .unwrap_err()
         .to_string();
     assert!(e.contains("exec.budget_s = -1"), "{e}");
+}
+
+/// The plugins view lists what the session uses: the libraries its robot,
+/// policies, checkers and experts are instances of, each once.
+#[test]
+fn the_plugins_a_session_uses_are_its_instances_plugins() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/sessions");
+    let c = SessionConfig::load(&dir.join("demo.toml")).unwrap();
+    let used: Vec<&str> = c.plugins_used().into_iter().collect();
+    assert_eq!(used, ["expert-facts", "sim-aloha"]);
+    let c = SessionConfig::load(&dir.join("sim-aloha.toml")).unwrap();
+    assert_eq!(
+        c.plugins_used().into_iter().collect::<Vec<_>>(),
+        ["sim-aloha"]
+    );
 }

@@ -92,7 +92,7 @@ fn judge(req: &CheckRequest, before: &Scene, after: &Scene) -> Result<(bool, Str
     };
     if let Some(fruit) = fruit_of(id, "Available") {
         let n = after.on_table(fruit);
-        return Ok((n > 0, format!("{n} {fruit} on the table")));
+        return Ok((n > 0, format!("{fruit} on the table: {n}")));
     }
     if let Some(fruit) = fruit_of(id, "InBlender") {
         let (b, a) = (before.in_blender(fruit), after.in_blender(fruit));
@@ -103,7 +103,7 @@ fn judge(req: &CheckRequest, before: &Scene, after: &Scene) -> Result<(bool, Str
                 format!("{fruit} in the blender: {b} before, {a} after"),
             )
         } else {
-            (a > 0, format!("{a} {fruit} in the blender"))
+            (a > 0, format!("{fruit} in the blender: {a}"))
         });
     }
     let flag = |v: bool, yes: &str, no: &str| Ok((v, if v { yes } else { no }.to_string()));

@@ -30,6 +30,49 @@ const MAX_NOTES: u32 = 3;
 /// from the planning's (which stay far below it).
 pub const ROUND_TURNS: u32 = 1000;
 
+#[cfg(test)]
+#[test]
+fn turns_and_decisions_read_as_the_operator_counts_them() {
+    assert_eq!(turn_words(2), "turn 2");
+    assert_eq!(turn_words(ROUND_TURNS), "repair round 1");
+    assert_eq!(
+        turn_words(2 * ROUND_TURNS + 2 * (ROUND_TURNS / (MAX_NOTES + 1))),
+        "repair round 2, note 2"
+    );
+    assert_eq!(
+        decision_words(0, "declined", 0, "console"),
+        "repair round 1: no repair offered"
+    );
+    assert!(decision_words(1, "accept", 4, "operator").starts_with("repair round 2: tree v4 kept"));
+}
+
+/// A repair round's decision in words, as every frontend says it
+/// (`RECOVERY_DECIDED`'s `round` counts from 0; the operator's from 1).
+pub fn decision_words(round: u32, decision: &str, version: u32, by: &str) -> String {
+    let round = round + 1;
+    match decision {
+        "accept" => {
+            format!("repair round {round}: tree v{version} kept ({by}); the run goes on with it")
+        }
+        "stop" => format!("repair round {round}: tree v{version} not kept ({by}); the run stops"),
+        "edit" => format!("repair round {round}: tree v{version} sent back with a note ({by})"),
+        _ => format!("repair round {round}: no repair offered"),
+    }
+}
+
+/// A dialogue turn as the operator knows it: `turn 2` while planning,
+/// `repair round 1` (`, note 2` after a note) for a repair's turns.
+pub fn turn_words(turn: u32) -> String {
+    if turn < ROUND_TURNS {
+        return format!("turn {turn}");
+    }
+    let note = (turn % ROUND_TURNS) / (ROUND_TURNS / (MAX_NOTES + 1));
+    match note {
+        0 => format!("repair round {}", turn / ROUND_TURNS),
+        n => format!("repair round {}, note {n}", turn / ROUND_TURNS),
+    }
+}
+
 /// A recovery for one execution of a session: the runner's planner, experts
 /// and store, and the session's operator.
 pub(super) struct SessionRecovery<'r> {

@@ -377,7 +377,8 @@ fn dialogue(d: &DialogueEvent) -> Option<String> {
             path,
             ..
         } => format!(
-            "turn {turn}: tree v{version} → {}",
+            "{}: tree v{version} → {}",
+            crate::session::recovery::turn_words(*turn),
             path.as_deref().unwrap_or("(not written)")
         ),
         DialogueEvent::Question {
@@ -403,7 +404,8 @@ fn dialogue(d: &DialogueEvent) -> Option<String> {
             rho,
             expert_calls,
         } => format!(
-            "turn {turn}: {}, {proxy} answered by experts ({}), ρ = {rho:.2}",
+            "{}: {}, {proxy} answered by experts ({}), ρ = {rho:.2}",
+            crate::session::recovery::turn_words(*turn),
             count(*questions, "question"),
             count(*expert_calls, "call")
         ),
@@ -589,15 +591,7 @@ fn recovery_decided(s: &SessionEvent) -> Option<String> {
     else {
         return None;
     };
-    let round = round + 1;
-    let mut s = match decision.as_str() {
-        "accept" => {
-            format!("repair round {round}: tree v{version} kept ({by}); the run goes on with it")
-        }
-        "stop" => format!("repair round {round}: tree v{version} not kept ({by}); the run stops"),
-        "edit" => format!("repair round {round}: tree v{version} sent back with a note ({by})"),
-        _ => format!("repair round {round}: no repair offered"),
-    };
+    let mut s = crate::session::recovery::decision_words(*round, decision, *version, by);
     if let Some(w) = why {
         s += &format!(": {}", one_line(w));
     }

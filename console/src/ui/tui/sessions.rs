@@ -72,8 +72,8 @@ pub fn draw_with(
     let mut lines = vec![Line::styled(
         super::views::fit(
             &format!(
-                "  {:<20} {:<20} {:<10} {:>5}  instruction",
-                "session", "created", "status", "ρ"
+                "  {:<20} {:<20} {:<10} {:>7}  instruction",
+                "session", "created", "status", "experts"
             ),
             w,
         ),
@@ -113,11 +113,12 @@ pub const KEYS: &str =
 /// A session's row as listed (and searched): id, date, status, ρ, instruction.
 pub fn row_text(r: &SessionRow) -> String {
     format!(
-        "{:<20} {:<20} {:<10} {:>5}  {}",
+        "{:<20} {:<20} {:<10} {:>7}  {}",
         r.id,
         date(&r.created),
         r.status,
-        r.rho.map_or("–".into(), |v| format!("{v:.2}")),
+        // The share of questions the experts answered (the paper's ρ).
+        r.rho.map_or("–".into(), |v| format!("{:.0} %", v * 100.0)),
         r.instruction
     )
 }

@@ -39,7 +39,7 @@ pub enum Part {
     Failed,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct QuestionRow {
     pub label: String,
     pub text: String,
@@ -181,6 +181,10 @@ pub struct App {
     pub browse: Option<Browse>,
     /// The model calls under way (live: refreshed each tick with their tokens).
     pub calls: Vec<crate::calls::CallView>,
+    /// The session's model calls so far: each live call's number (1, 2, …)
+    /// and the seconds the finished ones took, so the progress line counts up
+    /// across the planner's several calls instead of restarting with each.
+    pub call_tally: CallTally,
     /// The expert of the cascade being asked now, the labels, since when
     /// (the last tick's time when it was asked).
     pub asking: Option<(String, Vec<String>, Option<Instant>)>,
@@ -209,6 +213,15 @@ pub struct EndPanel {
     pub ended: crate::session::SessionEnded,
     pub open: bool,
     pub scroll: usize,
+}
+
+/// The model calls counted across the session (see `App::call_tally`).
+#[derive(Debug, Clone, Default)]
+pub struct CallTally {
+    pub started: u32,
+    /// Each call in flight and its number; a call leaves when it ends.
+    pub numbers: std::collections::BTreeMap<u64, u32>,
+    pub finished_s: f64,
 }
 
 /// The stored sessions (newest first) and the one selected.
@@ -256,6 +269,7 @@ impl App {
             review: None,
             browse: None,
             calls: Vec::new(),
+            call_tally: CallTally::default(),
             asking: None,
             now: None,
             speed: 0.0,

@@ -209,6 +209,11 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
         Event::Stream(h) => app.session = h.session.clone(),
         Event::Warning(w) => app.log_line(format!("warning: {}", w.message)),
         Event::LlmStarted(c) => {
+            let t = &mut app.call_tally;
+            if !t.numbers.contains_key(&c.call) {
+                t.started += 1;
+                t.numbers.insert(c.call, t.started);
+            }
             if !app.calls.iter().any(|v| v.call == c.call) {
                 app.calls.push(crate::calls::CallView {
                     call: c.call,
@@ -222,6 +227,9 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
         }
         Event::Llm(c) => {
             app.calls.retain(|v| v.call != c.call);
+            if app.call_tally.numbers.remove(&c.call).is_some() {
+                app.call_tally.finished_s += c.latency_ms / 1000.0;
+            }
             llm_line(app, c);
         }
         Event::Plugin(p) => app.log_line(format!("{} {}: {}", p.plugin, p.kind, p.payload)),
@@ -237,7 +245,7 @@ pub fn apply(app: &mut App, e: &Event) -> Vec<Command> {
 fn llm_line(app: &mut App, c: &crate::session::event::LlmCall) {
     let mut s = format!("llm {} {} {:.0} ms", c.model, c.purpose, c.latency_ms);
     if let Some(n) = c.completion_tokens {
-        s += &format!(", {n} tokens");
+        s += &format!(", {n} token{}", if n == 1 { "" } else { "s" });
     }
     if c.retries > 0 {
         s += &format!(", {} retries", c.retries);
@@ -315,8 +323,8 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
             by,
             why,
         } => app.log_line(format!(
-            "repair round {}: {decision} tree v{version} ({by}){}",
-            round + 1,
+            "{}{}",
+            crate::session::recovery::decision_words(*round, decision, *version, by),
             why.as_ref().map(|w| format!(": {w}")).unwrap_or_default()
         )),
         SessionEvent::ResumeDecided { choice, done } => app.log_line(match choice.as_str() {

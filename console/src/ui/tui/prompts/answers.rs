@@ -147,12 +147,10 @@ impl Component for Answers {
     }
 
     fn title(&self, width: u16) -> String {
-        let turn = self.turn;
+        let turn = crate::session::recovery::turn_words(self.turn);
         title_fit(
-            format!(
-                " turn {turn}: your answers · Enter submits one · Tab moves · Ctrl-J new line "
-            ),
-            format!(" turn {turn}: your answers "),
+            format!(" {turn}: your answers · Enter submits one · Tab moves · Ctrl-J new line "),
+            format!(" {turn}: your answers "),
             width,
         )
     }

@@ -64,7 +64,10 @@ impl Component for Proxies {
     }
 
     fn title(&self, _width: u16) -> String {
-        format!(" turn {}: confirm the proxy answers ", self.turn)
+        format!(
+            " {}: confirm the experts' answers ",
+            crate::session::recovery::turn_words(self.turn)
+        )
     }
 
     fn lines(&self, _app: &App, area: Rect) -> Vec<Line<'static>> {

@@ -1,6 +1,7 @@
 //! The cascade answer table: per turn, each question with one column per
 //! expert in cascade order (✔ answered, · abstained, ✗ dropped, ! failed), then
-//! who answered and the answer; ρ and the expert calls. Earlier turns fold.
+//! who answered and the answer; how many the experts answered (the paper's
+//! ρ) and the expert calls. Earlier turns fold.
 
 use super::super::state::{App, Part, TurnRows};
 use super::fit;
@@ -28,14 +29,42 @@ fn count(n: usize, noun: &str) -> String {
     format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
 }
 
+/// `turn 1: 5 questions, answered by experts 80 %, 2 expert calls` (the
+/// paper's ρ, in words).
 fn summary(t: &TurnRows) -> String {
     format!(
-        "turn {}: {}, {}, ρ {}",
-        t.turn,
+        "{}: {}, answered by experts {}, {}",
+        crate::session::recovery::turn_words(t.turn),
         count(t.rows.len(), "question"),
+        t.rho.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
         count(t.expert_calls, "expert call"),
-        t.rho.map_or("–".into(), |r| format!("{r:.2}"))
     )
+}
+
+/// What the expert columns' initials and marks mean, once above the turns
+/// (the marks only where the line has room for them whole).
+fn legend(experts: &[String], width: usize) -> String {
+    let names: Vec<String> = experts
+        .iter()
+        .map(|e| format!("{} {e}", e.chars().take(2).collect::<String>()))
+        .collect();
+    let names = format!("experts: {}", names.join(" · "));
+    let full = format!("{names} — ✔ answered · abstained ✗ dropped ! failed");
+    if full.chars().count() <= width {
+        full
+    } else {
+        format!("{names} (✔ answered)")
+    }
+}
+
+/// Who an unanswered question waits on: the cascade while an expert is
+/// being asked, else the operator.
+fn waiting_on(app: &App) -> &'static str {
+    if app.asking.is_some() {
+        "experts…"
+    } else {
+        "for you"
+    }
 }
 
 pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
@@ -65,6 +94,12 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
         .iter()
         .map(|e| format!("{:^3}", e.chars().take(2).collect::<String>()))
         .collect();
+    if !app.experts.is_empty() {
+        out.push(Line::styled(
+            fit(&legend(&app.experts, width), width),
+            Style::default().add_modifier(Modifier::DIM),
+        ));
+    }
     for t in &app.turns {
         if !app.open_turns.contains(&t.turn) {
             out.push(Line::styled(
@@ -96,7 +131,7 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
                 .collect();
             let (by, text, status) = match &r.answer {
                 Some((by, text, st)) => (by.as_str(), text.as_str(), st.as_str()),
-                None => ("", "", "waiting"),
+                None => ("", "", waiting_on(app)),
             };
             let line = format!(
                 "  {:<4} {:<qw$} {cells} {:<11} {status:<STATUS_W$} {text}",
@@ -124,8 +159,24 @@ fn working(app: &App, width: usize, out: &mut Vec<Line<'static>>) {
     if app.finished.is_some() {
         return;
     }
+    let t = &app.call_tally;
     for c in &app.calls {
-        out.push(Line::from(fit(&format!("⋯ {}", c.line()), width)));
+        // `call 3 · 2.1 s (8.4 s in all)`: the count and the total go on
+        // across the planner's calls, so the line never seems to go back.
+        let line = match t.numbers.get(&c.call) {
+            Some(n) if t.started > 1 => format!(
+                "⋯ call {n}: {} ({:.1} s in all)",
+                c.line(),
+                t.finished_s
+                    + app
+                        .calls
+                        .iter()
+                        .map(|c| c.elapsed.as_secs_f64())
+                        .sum::<f64>()
+            ),
+            _ => format!("⋯ {}", c.line()),
+        };
+        out.push(Line::from(fit(&line, width)));
     }
     if let Some((expert, labels, since)) = &app.asking {
         out.push(Line::from(fit(
@@ -165,6 +216,74 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::super::state::{App, QuestionRow, TurnRows};
+
+    /// An open question says whom it waits on: the cascade while an expert
+    /// is asked, then the operator; a repair's turn is named as one.
+    #[test]
+    fn an_open_question_says_whom_it_waits_on() {
+        let mut app = App::new("t", false, false);
+        app.experts = vec!["robot".into(), "recipe".into()];
+        app.turns.push(TurnRows {
+            turn: 1250,
+            rows: vec![QuestionRow {
+                label: "Q1".into(),
+                text: "How many kiwis?".into(),
+                ..Default::default()
+            }],
+            rho: Some(0.5),
+            expert_calls: 1,
+        });
+        app.open_turns.insert(1250);
+        let text = |app: &App| {
+            super::lines(app, 100)
+                .iter()
+                .map(|l| l.to_string())
+                .collect::<Vec<_>>()
+        };
+        app.asking = Some(("recipe".into(), vec!["Q1".into()], None));
+        let asking = text(&app);
+        assert!(
+            asking[1].starts_with("experts: ro robot · re recipe — ✔ answered"),
+            "{asking:?}"
+        );
+        assert!(
+            asking[2].contains("repair round 1, note 1: 1 question, answered by experts 50 %"),
+            "{asking:?}"
+        );
+        let row = |lines: &[String]| lines.iter().find(|l| l.contains("Q1")).cloned().unwrap();
+        assert!(row(&asking).contains("experts…"), "{asking:?}");
+        app.asking = None;
+        let yours = text(&app);
+        assert!(row(&yours).contains("for you") && !row(&yours).contains("experts…"));
+    }
+
+    /// The planner's third call counts on from the two before it.
+    #[test]
+    fn a_call_line_counts_on_across_the_planners_calls() {
+        let mut app = App::new("t", false, false);
+        app.call_tally.started = 3;
+        app.call_tally.finished_s = 6.3;
+        app.call_tally.numbers.insert(7, 3);
+        app.calls.push(crate::calls::CallView {
+            call: 7,
+            model: "planner".into(),
+            purpose: "analyze".into(),
+            elapsed: std::time::Duration::from_millis(2100),
+            tokens: 0,
+            retries: 0,
+        });
+        let lines: Vec<String> = super::lines(&app, 100)
+            .iter()
+            .map(|l| l.to_string())
+            .collect();
+        assert!(
+            lines.iter().any(|l| l
+                == "⋯ call 3: planner (finding what is still open) 2.1 s (8.4 s in all)"),
+            "{lines:?}"
+        );
+    }
+
     #[test]
     fn one_is_singular() {
         assert_eq!(super::count(1, "question"), "1 question");

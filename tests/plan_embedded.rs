@@ -703,3 +703,51 @@ WORD: /[a-z]{2,9}/
         }
     }
 }
+
+/// The yes-or-no decision through the embedded provider says "yes" where the
+/// model's own scores do, and "no" where they do: "Is Paris the capital of
+/// France?" and a step question of the tea (docs/benchmarks.md). The prompt is
+/// the one llama.cpp 0.3.36 (`llama-cpp-python`) reads for the same chat
+/// template and the same GGUF: the grammar, the tokenization and the masking
+/// are the console's, the answer the model's.
+#[test]
+fn the_embedded_decision_answers_yes_where_the_model_does() {
+    use moa_console::llm::{Embedded, Provider, Request};
+    let model = Embedded::load("planner", &smol_gguf(), 64).unwrap();
+    let paris = Request::user("Is Paris the capital of France? Answer yes or no.");
+    // llama.cpp's tokens for this prompt in SmolLM2's template (`assistant` is
+    // `ass|istant`: the trie's greedy `assis|tan|t` made the model end its turn).
+    assert_eq!(
+        model.prompt_tokens(&paris),
+        [
+            1, 4093, 198, 4182, 7042, 260, 3575, 282, 4649, 47, 19842, 9805, 355, 787, 30, 2, 198,
+            1, 520, 9531, 198
+        ]
+    );
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let step = std::fs::read_to_string(root.join("prompts/include_step.j2"))
+        .unwrap()
+        .trim_end()
+        .replace("{{ instruction }}", "Make a cup of tea with two sugars")
+        .replace("{{ id }}", "AddLemonSlice")
+        .replace("{{ description }}", "drop one lemon slice into the cup");
+    let lemon = Request::user(step);
+    // The planner's grammar (`YES_NO` in dialogue/steps_planner.rs).
+    let decide = |req: &Request| {
+        let mut r = req.clone();
+        r.grammar = Some("start: \"yes\" | \"no\"\n".into());
+        r.max_tokens = Some(4);
+        model.complete(&r).unwrap().text
+    };
+    let scores = |req: &Request| model.choice_logprobs(req, &["yes", "no"]).unwrap();
+    for (name, req, want) in [("Paris", &paris, "yes"), ("the lemon", &lemon, "no")] {
+        let s = scores(req);
+        let by_scores = if s[0] > s[1] { "yes" } else { "no" };
+        assert_eq!(by_scores, want, "{name}: the model's scores {s:?}");
+        assert_eq!(decide(req), want, "{name}: the decision, scores {s:?}");
+    }
+    // Under " yes" | " no" (the grammar before) Paris was " no": a leading
+    // space is not how the model opens its turn.
+    let s = model.choice_logprobs(&paris, &[" yes", " no"]).unwrap();
+    assert!(s[1] > s[0], "{s:?}");
+}

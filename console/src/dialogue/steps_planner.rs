@@ -17,8 +17,10 @@ use crate::bt::model::Node;
 use minijinja::context;
 use std::collections::BTreeSet;
 
-/// A one-word decision.
-const YES_NO: &str = "start: \" yes\" | \" no\"\n";
+/// A one-word decision. The reply opens the assistant's turn, where SmolLM2
+/// writes "yes", not " yes": under `" yes" | " no"` it answered " no" to "Is
+/// Paris the capital of France?", under this grammar "yes" (docs/benchmarks.md).
+const YES_NO: &str = "start: \"yes\" | \"no\"\n";
 
 /// Other steps a repair offers the model to choose from, closest first.
 const REPAIR_ALTERNATIVES: usize = 3;

@@ -63,6 +63,9 @@ pub struct Embedded {
     /// The last call's prompt, to find the prefix the next one shares.
     last_prompt: Mutex<Vec<TokenId>>,
     env: TokEnv,
+    /// The model's own tokenization of prompt text (its BPE merges), where
+    /// the GGUF has them; else the trie's greedy longest match.
+    bpe: Option<tokenizers::Tokenizer>,
     factory: ParserFactory,
     im_start: TokenId,
     im_end: TokenId,
@@ -159,6 +162,64 @@ fn q8_copy(name: &str, src: &Path) -> Result<PathBuf, LlmError> {
     Ok(dst)
 }
 
+/// The GGUF's byte-level BPE (`tokenizer.ggml.model = "gpt2"`: its tokens and
+/// merges) as a tokenizer, pre-tokenized as `tokenizer.ggml.pre` says
+/// (SmolLM2's `smollm`: each digit alone, then GPT-2's split; llama.cpp's
+/// pre-tokenizer of that name). None for a GGUF of another tokenizer model.
+///
+/// The trie's greedy longest match is not the model's tokenization: it read
+/// the chat template's `assistant` as `assis|tan|t`, where SmolLM2 was
+/// trained on `ass|istant`, and the model then mostly wanted to end its turn.
+fn bpe_tokenizer(
+    name: &str,
+    ct: &gguf_file::Content,
+    tokens: &[String],
+) -> Result<Option<tokenizers::Tokenizer>, LlmError> {
+    use tokenizers::models::bpe::{Vocab, BPE};
+    use tokenizers::pre_tokenizers::{
+        byte_level::ByteLevel, digits::Digits, sequence::Sequence, PreTokenizerWrapper,
+    };
+    let text = |k: &str| match ct.metadata.get(k) {
+        Some(gguf_file::Value::String(s)) => Some(s.as_str()),
+        _ => None,
+    };
+    let merges = match ct.metadata.get("tokenizer.ggml.merges") {
+        Some(gguf_file::Value::Array(a)) if text("tokenizer.ggml.model") == Some("gpt2") => a,
+        _ => return Ok(None),
+    };
+    let merges = merges
+        .iter()
+        .map(|v| {
+            let m = v
+                .to_string()
+                .map_err(|e| err(name, format!("tokenizer merges: {e}")))?;
+            m.split_once(' ')
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .ok_or_else(|| err(name, format!("tokenizer merge {m:?} is not two tokens")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let vocab: Vocab = tokens
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.clone(), i as u32))
+        .collect();
+    let bpe = BPE::builder()
+        .vocab_and_merges(vocab, merges)
+        .build()
+        .map_err(|e| err(name, format!("tokenizer: {e}")))?;
+    let byte_level = PreTokenizerWrapper::from(ByteLevel::new(false, true, true));
+    let pre = match text("tokenizer.ggml.pre") {
+        Some("smollm") => PreTokenizerWrapper::from(Sequence::new(vec![
+            PreTokenizerWrapper::from(Digits::new(true)),
+            byte_level,
+        ])),
+        _ => byte_level,
+    };
+    let mut tokenizer = tokenizers::Tokenizer::new(bpe);
+    tokenizer.with_pre_tokenizer(Some(pre));
+    Ok(Some(tokenizer))
+}
+
 impl Embedded {
     pub fn load(name: &str, path: &Path, max_tokens: u32) -> Result<Embedded, LlmError> {
         if !path.exists() {
@@ -214,6 +275,7 @@ impl Embedded {
                 }
             })
             .collect();
+        let bpe = bpe_tokenizer(name, &ct, &tokens)?;
         let info = TokRxInfo::new(words.len() as u32, eos);
         let env: TokEnv = Arc::new(ApproximateTokEnv::new(TokTrie::from(&info, &words)));
         let factory = ParserFactory::new_simple(&env).map_err(|e| err(name, e))?;
@@ -226,6 +288,7 @@ impl Embedded {
             prefix: Mutex::new(None),
             last_prompt: Mutex::new(Vec::new()),
             env,
+            bpe,
             factory,
             im_start,
             im_end,
@@ -242,10 +305,25 @@ impl Embedded {
         self
     }
 
-    /// SmolLM2's chat template, tokenized; text greedily by the trie (the grammar,
-    /// not the tokenization, is what keeps the output well-formed).
-    fn prompt_tokens(&self, req: &Request) -> Vec<TokenId> {
-        let trie = self.env.tok_trie();
+    /// `text` as the model tokenizes it (its BPE; the trie's greedy match for
+    /// a GGUF without merges). Special tokens' names in the text are text.
+    fn tokenize(&self, text: &str) -> Vec<TokenId> {
+        if let Some(bpe) = &self.bpe {
+            match bpe.encode_fast(text, false) {
+                Ok(enc) => return enc.get_ids().to_vec(),
+                Err(e) => {
+                    tracing::warn!("embedded: BPE of the prompt failed ({e}): greedy instead")
+                }
+            }
+        }
+        self.env.tok_trie().greedy_tokenize(text.as_bytes())
+    }
+
+    /// SmolLM2's chat template, tokenized as the model tokenizes it (the
+    /// grammar, not the tokenization, keeps the output well-formed; the
+    /// tokenization is what the model reads). `tests/plan_embedded.rs` holds
+    /// it to llama.cpp's tokenization of the same prompt.
+    pub fn prompt_tokens(&self, req: &Request) -> Vec<TokenId> {
         let mut out = Vec::new();
         for m in &req.messages {
             let role = match m.role {
@@ -262,13 +340,50 @@ impl Embedded {
                 })
                 .collect();
             out.push(self.im_start);
-            out.extend(trie.greedy_tokenize(format!("{role}\n{text}").as_bytes()));
+            out.extend(self.tokenize(&format!("{role}\n{text}")));
             out.push(self.im_end);
-            out.extend(trie.greedy_tokenize(b"\n"));
+            out.extend(self.tokenize("\n"));
         }
         out.push(self.im_start);
-        out.extend(trie.greedy_tokenize(b"assistant\n"));
+        out.extend(self.tokenize("assistant\n"));
         out
+    }
+
+    /// The log-probability of each of `choices` as the start of the reply to
+    /// `req` (its text, tokenized as the model tokenizes it): the model's own
+    /// scores, with no grammar and no decoding.
+    pub fn choice_logprobs(&self, req: &Request, choices: &[&str]) -> Result<Vec<f64>, LlmError> {
+        let e = |m: String| err(&self.name, m);
+        let prompt = self.prompt_tokens(req);
+        let weights = self.model.lock().unwrap_or_else(|p| p.into_inner());
+        let (mut model, pos) = self
+            .after_prefix(&weights, &prompt, 16)
+            .map_err(|x| e(x.to_string()))?;
+        let hidden = model
+            .forward(&prompt[pos..])
+            .map_err(|x| e(x.to_string()))?;
+        let first = log_softmax(&model.logits(&hidden, None).map_err(|x| e(x.to_string()))?);
+        let mut out = Vec::with_capacity(choices.len());
+        for c in choices {
+            let toks = self.tokenize(c);
+            let Some((&t0, rest)) = toks.split_first() else {
+                out.push(0.0);
+                continue;
+            };
+            let mut lp = first.get(t0 as usize).copied().unwrap_or(f64::NEG_INFINITY);
+            if !rest.is_empty() {
+                let mut m = model.fork(toks.len()).map_err(|x| e(x.to_string()))?;
+                let states = m
+                    .forward_each(&toks[..toks.len() - 1])
+                    .map_err(|x| e(x.to_string()))?;
+                for (h, &t) in states.iter().zip(rest) {
+                    let l = log_softmax(&m.logits(h, None).map_err(|x| e(x.to_string()))?);
+                    lp += l.get(t as usize).copied().unwrap_or(f64::NEG_INFINITY);
+                }
+            }
+            out.push(lp);
+        }
+        Ok(out)
     }
 
     /// A model ready to read `prompt` from the returned position: the cached
@@ -624,6 +739,14 @@ fn repeated(history: &[TokenId], limit: usize) -> Vec<TokenId> {
         }
     }
     Vec::new()
+}
+
+/// `logits` as log-probabilities, in f64.
+fn log_softmax(logits: &[f32]) -> Vec<f64> {
+    let max = logits.iter().copied().fold(f32::MIN, f32::max) as f64;
+    let sum: f64 = logits.iter().map(|&l| (l as f64 - max).exp()).sum();
+    let log_z = max + sum.ln();
+    logits.iter().map(|&l| l as f64 - log_z).collect()
 }
 
 /// What one call decoded, and when its first token came.

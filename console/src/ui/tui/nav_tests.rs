@@ -26,6 +26,14 @@ fn typed(app: &mut App, s: &str) {
     press(app, &codes);
 }
 
+/// The screen at each size, one snapshot each (`NAME_WxH`); below 80×24 the
+/// console's compact screen is `tests/top.rs`'s.
+fn sizes(name: &str, app: &App, at: &[(u16, u16)]) {
+    for (w, h) in at {
+        insta::assert_snapshot!(format!("{name}_{w}x{h}"), screen(app, *w, *h).backend());
+    }
+}
+
 fn screen(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {
     let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
     t.draw(|f| views::draw(f, app)).unwrap();
@@ -110,7 +118,7 @@ fn slash_finds_a_node_in_a_200_node_tree_opens_its_fold_and_n_goes_on() {
     let t = text(&app, 80, 24);
     assert!(t.contains("blend the banana"), "{t}");
     assert!(t.contains("/BANANA 2 of 2"), "{t}");
-    insta::assert_snapshot!("tree_search_200_80x24", screen(&app, 80, 24).backend());
+    sizes("tree_search_200", &app, &[(80, 24), (120, 40)]);
     // Round the end, and back.
     press(&mut app, &[KeyCode::Char('n')]);
     assert_eq!(selected_uid(&app), bananas[0]);
@@ -170,7 +178,7 @@ fn home_end_and_active_nodes_only_in_the_tree() {
     assert_eq!(views::tree::visible(&app.tree), vec![1, s1, s2, leaf]);
     let t = text(&app, 80, 24);
     assert!(t.contains("active only"), "{t}");
-    insta::assert_snapshot!("tree_active_80x24", screen(&app, 80, 24).backend());
+    sizes("tree_active", &app, &[(80, 24), (120, 40)]);
     press(&mut app, &[KeyCode::Char('a')]);
     assert_eq!(views::tree::visible(&app.tree).len(), 200);
 }
@@ -211,7 +219,7 @@ fn f_filters_the_log_by_kind_and_slash_finds_in_it() {
         t.contains("alerts only (f)") && !t.contains("llm planner"),
         "{t}"
     );
-    insta::assert_snapshot!("log_alerts_80x24", screen(&app, 80, 24).backend());
+    sizes("log_alerts", &app, &[(80, 24), (120, 40)]);
     press(
         &mut app,
         &[KeyCode::Char('f'), KeyCode::Char('f'), KeyCode::Char('f')],
@@ -265,7 +273,7 @@ fn the_browser_searches_its_list_and_home_end_go_to_its_ends() {
     assert_eq!(app.browse.as_ref().unwrap().selected, 2);
     let t = text(&app, 80, 24);
     assert!(t.contains("/kiwi 2 of 2"), "{t}");
-    insta::assert_snapshot!("browser_search_80x24", screen(&app, 80, 24).backend());
+    sizes("browser_search", &app, &[(80, 24), (120, 40), (60, 20)]);
     press(&mut app, &[KeyCode::Esc]);
     assert!(app.nav.query.is_empty());
     assert_eq!(press(&mut app, &[KeyCode::Esc]), [Command::Quit]);
@@ -351,7 +359,7 @@ fn review_steps_back_and_forth_and_jumps_to_failures_alerts_and_repairs() {
     assert_eq!(text(&app, 80, 24), text(&fresh, 80, 24));
     assert!(!app.log.iter().any(|l| l.contains("gripper lost")));
     assert_eq!(app.view, View::Log);
-    insta::assert_snapshot!("review_stepped_back_80x24", screen(&app, 80, 24).backend());
+    sizes("review_stepped_back", &app, &[(80, 24), (120, 40)]);
     // [ ] go to just after the previous or next mark; none further says so.
     let c = press(&mut app, &[KeyCode::Char(']')]);
     assert_eq!(c, [Command::Seek(8)]);

@@ -57,7 +57,22 @@ pub fn draw_with(
 ) {
     let area = f.area();
     if area.width < super::views::MIN.0 || area.height < super::views::MIN.1 {
-        super::views::draw(f, &super::state::App::new("", false, false));
+        // No robot here: the list's size and the way out, not the run's
+        // compact screen.
+        let (w, h) = super::views::MIN;
+        let lines = [
+            format!("{} in the store", count(rows.len())),
+            format!(
+                "terminal {}×{}: the sessions list needs {w}×{h}",
+                area.width, area.height
+            ),
+            "q quit".to_string(),
+        ];
+        let text: Vec<Line> = lines
+            .iter()
+            .map(|l| Line::from(super::views::fit(l, area.width as usize)))
+            .collect();
+        f.render_widget(Paragraph::new(text), area);
         return;
     }
     let [list, bar] = Layout::vertical([Constraint::Min(3), Constraint::Length(1)]).areas(area);
@@ -144,6 +159,11 @@ pub fn key(code: KeyCode, rows: &[SessionRow], selected: usize) -> (usize, Optio
         KeyCode::Char('q') | KeyCode::Esc => (selected, None, true),
         _ => (selected, None, false),
     }
+}
+
+/// `1 session`, `3 sessions`.
+fn count(n: usize) -> String {
+    format!("{n} session{}", if n == 1 { "" } else { "s" })
 }
 
 #[cfg(test)]

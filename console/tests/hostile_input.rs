@@ -187,7 +187,7 @@ fn an_error_names_its_cause_once_in_one_line() {
     assert_eq!(code, 1, "{text}");
     assert_eq!(text.trim().lines().count(), 1, "{text}");
     assert!(
-        text.contains("s.toml:2:12: models.m.provider: unknown variant `openaii`, expected one of `openai`, `gemini`, `embedded`"),
+        text.contains("s.toml:2:12: models.m.provider: unknown variant `openaii` (did you mean openai?)"),
         "{text}"
     );
 }
@@ -281,6 +281,7 @@ fn a_session_failing_before_its_dialogue_is_marked_failed_and_listing_creates_no
             "go",
             "--answers",
             "-",
+            "--json",
         ],
         &env,
     );
@@ -335,6 +336,7 @@ fn a_session_failing_before_its_dialogue_is_marked_failed_and_listing_creates_no
                 "go",
                 "--answers",
                 "-",
+                "--json",
             ],
         ),
     ] {
@@ -353,7 +355,12 @@ fn a_store_under_a_file_names_the_file() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("afile"), "not a folder").unwrap();
     let config = dir.path().join("s.toml");
-    std::fs::write(&config, "store = \"afile/sessions.sqlite\"\n").unwrap();
+    // A session file that plans (its planner named), so the store is what fails.
+    std::fs::write(
+        &config,
+        "store = \"afile/sessions.sqlite\"\n[models.m]\nprovider = \"openai\"\nbase_url = \"http://127.0.0.1:1/v1\"\nmodel = \"x\"\n[planner]\nmodel = \"m\"\n",
+    )
+    .unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_moa-console"))
         .current_dir(dir.path())
         .env("XDG_STATE_HOME", dir.path().join("state"))

@@ -14,8 +14,10 @@ pub trait Observer: Send {
     /// After each tick, with the tree as the tick left it.
     fn ticked(&mut self, _tree: &Tree) {}
     /// A repair swapped `tree` (built from `doc`) in for the running one: its
-    /// uids from now on (before the run's `RUN_RESUMED`).
-    fn swapped(&mut self, _doc: &Document, _tree: &Tree) {}
+    /// uids from now on (before the run's `RUN_RESUMED`). `carried`: (old uid,
+    /// new uid) of each node outside the replaced subtree, which kept its
+    /// state.
+    fn swapped(&mut self, _doc: &Document, _tree: &Tree, _carried: &[(u32, u32)]) {}
     /// The run ended (however it ended): flush what is buffered.
     fn finished(&mut self) {}
 }

@@ -838,7 +838,7 @@ impl Executor {
                     super::recovery::RecoveryDecision::Decline { why } => Err(why),
                     super::recovery::RecoveryDecision::Swap { doc, version } => {
                         match self.swap(&doc, fallback, registry) {
-                            Ok(first) => Ok((doc, version, first)),
+                            Ok(resumed) => Ok((doc, version, resumed)),
                             Err(why) => {
                                 tracing::warn!("recovery: the repaired tree cannot run: {why}");
                                 Err(format!(
@@ -849,13 +849,19 @@ impl Executor {
                     }
                 };
                 let resumed = match swapped {
-                    Ok((doc, version, first)) => {
-                        counters.clear();
+                    Ok((doc, version, resumed)) => {
+                        // The counters seen above the repair go on in the new uids.
+                        let old = std::mem::take(counters);
+                        for (from, to) in &resumed.uids {
+                            if let Some(c) = old.get(from) {
+                                counters.insert(*to, *c);
+                            }
+                        }
                         for o in observers.borrow_mut().iter_mut() {
-                            o.swapped(&doc, &self.tree);
+                            o.swapped(&doc, &self.tree, &resumed.uids);
                         }
                         ExecEvent::RunResumed {
-                            at: at(&self.tree, first),
+                            at: at(&self.tree, resumed.first),
                             replaced: Some(fallback),
                             tree: doc.file.clone(),
                             version,
@@ -896,8 +902,13 @@ impl Executor {
 
     /// Builds `doc` (the running tree with the subtree at `fallback` replaced)
     /// on the same robot, clock and plugins, and goes on with it where the old
-    /// one stood. The uid it resumes at.
-    fn swap(&mut self, doc: &Document, fallback: u32, registry: &Registry) -> Result<u32, String> {
+    /// one stood: the uid it resumes at, and the nodes that kept their state.
+    fn swap(
+        &mut self,
+        doc: &Document,
+        fallback: u32,
+        registry: &Registry,
+    ) -> Result<crate::bt::engine::Resumed, String> {
         let mut factory = ExecFactory {
             config: &self.bindings,
             registry,
@@ -922,7 +933,7 @@ impl Executor {
             return Err(factory.unsupported.join("; "));
         }
         tree.set_recording(true);
-        let first = tree
+        let resumed = tree
             .resume_from(
                 &self.tree,
                 crate::bt::engine::Splice {
@@ -936,7 +947,7 @@ impl Executor {
         self.history.rebase();
         (self.retry_of, self.repeat_of) = nearest_counters(&self.tree);
         self.install_hooks();
-        Ok(first)
+        Ok(resumed)
     }
 
     fn run_observed(

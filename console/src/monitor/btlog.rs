@@ -247,7 +247,7 @@ impl Observer for Relogged<FileLogger2> {
     fn finished(&mut self) {
         self.log.finished();
     }
-    fn swapped(&mut self, doc: &Document, tree: &Tree) {
+    fn swapped(&mut self, doc: &Document, tree: &Tree, _carried: &[(u32, u32)]) {
         let n = self.repairs + 1;
         let overwrite = self.again;
         self.swap(doc, tree, |p, s| {
@@ -263,7 +263,7 @@ impl Observer for Relogged<SqliteLogger> {
     fn finished(&mut self) {
         self.log.finished();
     }
-    fn swapped(&mut self, doc: &Document, tree: &Tree) {
+    fn swapped(&mut self, doc: &Document, tree: &Tree, _carried: &[(u32, u32)]) {
         self.swap(doc, tree, |p, s| SqliteLogger::create(p, tree, s, true));
     }
 }

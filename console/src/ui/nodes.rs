@@ -180,9 +180,91 @@ pub fn changed(before: &[NodeInfo], nodes: &[NodeInfo]) -> BTreeSet<u32> {
         .collect()
 }
 
+/// Each node's place in `nodes`: its child indices from the root (a table
+/// lists a node after its parent, siblings in order); None for a node whose
+/// parent is not listed before it.
+fn places<N: TableNode>(nodes: &[N]) -> BTreeMap<u32, Vec<u32>> {
+    let mut places: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    let mut next: BTreeMap<Option<u32>, u32> = BTreeMap::new();
+    for n in nodes {
+        let mut place = match n.parent() {
+            None => Vec::new(),
+            Some(p) => match places.get(&p) {
+                Some(at) => at.clone(),
+                None => continue,
+            },
+        };
+        let k = next.entry(n.parent()).or_insert(0);
+        place.push(*k);
+        *k += 1;
+        places.insert(n.uid(), place);
+    }
+    places
+}
+
+/// A repair's uid map, as the engine carries the run state over
+/// (`Tree::resume_from`, one subtree in place of one): (old uid, new uid) of
+/// each node of `old` outside the subtree at `replaced`, found in `new` at the
+/// same place with the same ID (`Selector` ≡ `Fallback`). Empty when the
+/// trees differ outside the subtree (the engine refuses such a swap).
+pub fn carried<A: TableNode, B: TableNode>(old: &[A], new: &[B], replaced: u32) -> Vec<(u32, u32)> {
+    let (before, after) = (places(old), places(new));
+    let Some(repaired) = before.get(&replaced) else {
+        return Vec::new();
+    };
+    let at: BTreeMap<&[u32], &B> = new
+        .iter()
+        .filter_map(|n| Some((after.get(&n.uid())?.as_slice(), n)))
+        .collect();
+    let mut map = Vec::new();
+    for o in old {
+        let Some(place) = before.get(&o.uid()) else {
+            return Vec::new();
+        };
+        if place.starts_with(repaired) {
+            continue;
+        }
+        match at.get(place.as_slice()) {
+            Some(n) if crate::bt::engine::same_kind(o.id(), n.id()) => map.push((o.uid(), n.uid())),
+            _ => return Vec::new(),
+        }
+    }
+    map
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_repair_keeps_the_uids_of_what_lies_outside_it_at_their_places() {
+        use Category::{Action, Control, Decorator};
+        // Root Sequence (1): A (2), Selector (3) [Bad (4)], Repeat (5) [C (6)].
+        let old = [
+            row(1, None, Control, "Sequence", None),
+            row(2, Some(1), Action, "A", None),
+            row(3, Some(1), Control, "Selector", Some("step")),
+            row(4, Some(3), Action, "Bad", None),
+            row(5, Some(1), Decorator, "Repeat", None),
+            row(6, Some(5), Action, "C", None),
+        ];
+        // The step replaced by a Fallback of two: what follows moves on by one.
+        let new = [
+            row(1, None, Control, "Sequence", None),
+            row(2, Some(1), Action, "A", None),
+            row(3, Some(1), Control, "Fallback", Some("step")),
+            row(4, Some(3), Action, "Fix", None),
+            row(5, Some(3), Action, "Good", None),
+            row(6, Some(1), Decorator, "Repeat", None),
+            row(7, Some(6), Action, "C", None),
+        ];
+        assert_eq!(carried(&old, &new, 3), [(1, 1), (2, 2), (5, 6), (6, 7)]);
+        // Another kind of node at a place: another tree, nothing carried.
+        let mut other = new.clone();
+        other[5].id = "Retry".into();
+        assert!(carried(&old, &other, 3).is_empty());
+        assert!(carried(&old, &new, 99).is_empty(), "no such node");
+    }
 
     fn row(uid: u32, parent: Option<u32>, kind: Category, id: &str, name: Option<&str>) -> NodeRow {
         NodeRow {

@@ -460,7 +460,7 @@ impl Tree {
     }
 
     /// The restored statuses and counters queued as events (from IDLE).
-    fn queue_restored_events(&mut self) {
+    pub(super) fn queue_restored_events(&mut self) {
         for (i, n) in self.nodes.iter().enumerate() {
             if n.status != Status::Idle {
                 self.events.push(Event::Transition {

@@ -24,7 +24,7 @@ pub use clock::{Clock, ManualClock, SystemClock};
 pub(crate) use controls::switch_matches;
 pub use hooks::{HookKind, HookNote, HookPosition, HookVerdict, TickHooks};
 pub use leaf::{Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec};
-pub use resume::{ResumeError, Splice};
+pub use resume::{same_kind, ResumeError, Resumed, Splice};
 
 use crate::bt::Span;
 use blackboard::Blackboard;

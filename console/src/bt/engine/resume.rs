@@ -14,6 +14,16 @@ pub struct Splice {
     pub new_count: u32,
 }
 
+/// What a resume took over.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Resumed {
+    /// The first replacing node (where the run goes on), in the new tree.
+    pub first: u32,
+    /// (old uid, new uid) of every node outside the replaced subtree, in the
+    /// old tree's order: the same node at the same place.
+    pub uids: Vec<(u32, u32)>,
+}
+
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ResumeError {
     #[error("node {0} is not in the tree")]
@@ -71,9 +81,11 @@ impl Tree {
     /// Takes over `old`'s run state outside `splice` (statuses, sequence
     /// positions, retry and repeat counts, timers) and its root blackboard.
     /// Refused, changing nothing, when a leaf outside the replaced subtree is
-    /// RUNNING or the subtree sits under a Parallel. The uid of the first
-    /// replacing node, in this tree.
-    pub fn resume_from(&mut self, old: &Tree, splice: Splice) -> Result<u32, ResumeError> {
+    /// RUNNING or the subtree sits under a Parallel. When recording, the
+    /// statuses and counters taken over are queued as events (from IDLE, as a
+    /// restored checkpoint's), so every watcher sees the resume point's
+    /// ancestors RUNNING and the finished steps done in the new uids.
+    pub fn resume_from(&mut self, old: &Tree, splice: Splice) -> Result<Resumed, ResumeError> {
         let target = old
             .info(splice.old_target)
             .ok_or(ResumeError::NoNode(splice.old_target))?;
@@ -116,7 +128,7 @@ impl Tree {
         let first = self
             .at_path(&[parent_path.as_slice(), &[k]].concat())
             .ok_or_else(|| ResumeError::Shape(old.path(splice.old_target)))?;
-        for (from, to) in moves {
+        for &(from, to) in &moves {
             self.nodes[to].status = old.nodes[from].status;
             self.states[to] = old.states[from];
         }
@@ -125,13 +137,20 @@ impl Tree {
                 self.blackboard.set(0, key, v.clone());
             }
         }
-        Ok(first)
+        if self.recording {
+            self.queue_restored_events();
+        }
+        let uids = moves
+            .into_iter()
+            .map(|(from, to)| (from as u32 + 1, to as u32 + 1))
+            .collect();
+        Ok(Resumed { first, uids })
     }
 }
 
 /// The same node kind: `Selector` is BT.CPP's alias of `Fallback` (a tree
 /// written out strictly says Fallback where it was read as Selector).
-fn same_kind(a: &str, b: &str) -> bool {
+pub fn same_kind(a: &str, b: &str) -> bool {
     fn alias(s: &str) -> &str {
         if s == crate::bt::schema::SELECTOR_ALIAS {
             "Fallback"

@@ -117,10 +117,23 @@ impl Observer for Feed {
         self.dirty = true;
     }
 
-    fn swapped(&mut self, doc: &Document, tree: &Tree) {
+    fn swapped(&mut self, doc: &Document, tree: &Tree, carried: &[(u32, u32)]) {
         let snapshot = layout::Snapshot::of(doc, tree, self.registered.as_ref());
         let mut state = self.shared.lock();
+        let before = state.statuses();
         state.replace_tree(snapshot.xml, snapshot.instances, snapshot.ids);
+        // A node outside the repair shows what it showed (a finished step
+        // "was SUCCESS"), and whatever the tree now says of it (the resume
+        // point's ancestors RUNNING); the replacement starts IDLE.
+        for &(from, to) in carried {
+            if let Some(&code) = before.get(&from) {
+                state.set_code(to, code);
+            }
+            match tree.status(to) {
+                Some(Status::Idle) | None => {}
+                Some(s) => state.set_code(to, protocol::status_code(s)),
+            }
+        }
         self.shared.rearm(&state);
         self.dirty = true;
     }

@@ -290,6 +290,23 @@ impl State {
         }
     }
 
+    /// Each node's status code (as STATUS sends it), by uid.
+    pub fn statuses(&self) -> HashMap<u32, u8> {
+        self.offset
+            .iter()
+            .map(|(&uid, &at)| (u32::from(uid), self.status[at]))
+            .collect()
+    }
+
+    /// Sets a node's status code as it stands, recording no transition (a
+    /// repaired tree taking over the old one's).
+    pub fn set_code(&mut self, uid: u32, code: u8) {
+        let Ok(uid) = u16::try_from(uid) else { return };
+        if let Some(&at) = self.offset.get(&uid) {
+            self.status[at] = code;
+        }
+    }
+
     pub fn status_buffer(&self) -> &[u8] {
         &self.status
     }

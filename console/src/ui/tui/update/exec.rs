@@ -15,6 +15,16 @@ fn apply_node(app: &mut App, n: &NodeEvent) {
     if let Some(m) = &mut app.tree.marks {
         m.apply(n);
     }
+    // While a repair is made, the round's trees are shown; the running one's
+    // marks go on being kept for the swap.
+    if let Some(m) = app
+        .tree
+        .before_repair
+        .as_mut()
+        .and_then(|b| b.marks.as_mut())
+    {
+        m.apply(n);
+    }
     if let NodeEvent::BlackboardWrite {
         uid,
         id,
@@ -341,8 +351,7 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                 app.tree.changed = before.as_ref().map_or_else(Default::default, |b| {
                     nodes::changed(&b.nodes, &app.tree.nodes)
                 });
-                app.tree.marks = Some(Marks::new(app.tree.nodes.len()));
-                app.exec.tallies = Default::default();
+                carry(app, before.as_ref(), replaced.unwrap_or_default());
                 app.log_line(format!(
                     "repaired (tree v{version}): the run goes on at {}",
                     at.path
@@ -362,4 +371,30 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
         }
         _ => {}
     }
+}
+
+/// A swap's new tree takes over the marks and tallies of every node outside
+/// the replaced subtree (`replaced`, an old uid), in its new uids; the
+/// replacement starts afresh. The engine's carried statuses follow as events.
+fn carry(app: &mut App, before: Option<&super::super::state::Shown>, replaced: u32) {
+    let mut marks = Marks::new(app.tree.nodes.len());
+    let map = before.map_or_else(Vec::new, |b| {
+        nodes::carried(&b.nodes, &app.tree.nodes, replaced)
+    });
+    if let Some(old) = before.and_then(|b| b.marks.as_ref()) {
+        for &(from, to) in &map {
+            if let Some(slot) = (to as usize)
+                .checked_sub(1)
+                .and_then(|i| marks.0.get_mut(i))
+            {
+                *slot = old.get(from);
+            }
+        }
+    }
+    app.tree.marks = Some(marks);
+    let tallies = std::mem::take(&mut app.exec.tallies.nodes);
+    app.exec.tallies.nodes = map
+        .iter()
+        .filter_map(|(from, to)| Some((*to, tallies.get(from)?.clone())))
+        .collect();
 }

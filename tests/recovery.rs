@@ -292,6 +292,90 @@ fn without_a_word_on_repairs_the_staff_fallback_runs_and_the_console_says_so() {
         .any(|p| p.contains("one step failed for good")));
 }
 
+/// After a kept repair the console's tree view (fed the stream as it came)
+/// and a Groot2 client agree: the resume point's ancestors RUNNING, the
+/// strawberry steps done before the swap still done, with their counter, in
+/// the new tree's uids.
+#[cfg(unix)]
+#[test]
+fn after_a_swap_the_tree_view_and_groot2_keep_the_state_outside_the_repair() {
+    use moa_console::bt::engine::Status;
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = session(dir.path(), &server.url, 1.0);
+    let port = 24_000 + (std::process::id() % 2000) as u16 * 2;
+    let text = std::fs::read_to_string(&session).unwrap();
+    std::fs::write(
+        &session,
+        format!("{text}\n[monitor]\ngroot2 = \"127.0.0.1:{port}\"\n"),
+    )
+    .unwrap();
+    let session = session.display().to_string();
+    let mut child = accepting_in_real_time(dir.path(), &session, std::process::Stdio::null());
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut seen = moa_e2e_tests::read_until_event(&mut out, "RUN_RESUMED");
+    let resumed = seen.last().unwrap().clone();
+    // What the new tree took over comes before its first action.
+    seen.extend(moa_e2e_tests::read_until_event(&mut out, "ACTION_STARTED"));
+    let reply = moa_e2e_tests::groot2::Client::connect(port).ask(b'S', None);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(reply.len(), 2, "STATUS answered");
+    let groot2: std::collections::BTreeMap<u32, u8> = reply[1]
+        .chunks_exact(3)
+        .map(|c| (u32::from(u16::from_le_bytes([c[0], c[1]])), c[2]))
+        .collect();
+    let rows = resumed["nodes"].as_array().unwrap();
+    let uid = |name: &str| {
+        rows.iter()
+            .find(|n| n["name"] == name)
+            .and_then(|n| n["uid"].as_u64())
+            .unwrap_or_else(|| panic!("no {name} in {resumed}")) as u32
+    };
+    let parent = |u: u32| {
+        rows.iter()
+            .find(|n| n["uid"] == u)
+            .and_then(|n| n["parent"].as_u64())
+            .map(|p| p as u32)
+    };
+    let at = resumed["at"]["uid"].as_u64().unwrap() as u32;
+    assert_eq!(at, uid("kiwi_for_banana"), "{resumed}");
+    let mut ancestors = Vec::new();
+    let mut a = parent(at);
+    while let Some(p) = a {
+        ancestors.push(p);
+        a = parent(p);
+    }
+    assert_eq!(ancestors, [uid("add_bananas"), uid("make_smoothie")]);
+    // The console, fed the same events.
+    let lines: Vec<String> = seen.iter().map(|v| v.to_string()).collect();
+    let events = read_stream(&lines.join("\n"), "stdout").unwrap();
+    let mut app = moa_console::ui::tui::state::App::new("Make a smoothie", false, false);
+    for e in &events {
+        moa_console::ui::tui::update::apply(&mut app, e);
+    }
+    let marks = app.tree.marks.clone().expect("the running tree's marks");
+    for &u in &ancestors {
+        assert_eq!(groot2.get(&u), Some(&1), "Groot2: uid {u} RUNNING");
+        assert_eq!(marks.get(u).status, Status::Running, "the console: uid {u}");
+    }
+    // The strawberries' Repeat finished (SUCCESS, 2 of 2); its step was reset
+    // after each cycle, so Groot2 says "was SUCCESS" (12) and the console
+    // shows its last result.
+    let strawberries = uid("add_strawberries");
+    assert_eq!(groot2.get(&strawberries), Some(&2));
+    assert_eq!(marks.get(strawberries).status, Status::Success);
+    let reached = marks.get(strawberries).reached.expect("its counter");
+    assert_eq!((reached.done, reached.total), (2, 2));
+    let put = uid("put one strawberry in the blender");
+    assert_eq!(groot2.get(&put), Some(&12));
+    assert_eq!(marks.get(put).last, Some(Status::Success));
+    // The step that failed is gone; the repair's own steps start afresh.
+    let kiwi = uid("ask staff: kiwi for banana");
+    assert_eq!(groot2.get(&kiwi), Some(&0));
+    assert_eq!(marks.get(kiwi).last, None);
+}
+
 /// Killed after the operator kept a repair: resumed with an answers file that
 /// says restart, the run starts again from its first step in the repaired
 /// tree (the operator's word on the repair stands), so the failed step is not

@@ -850,13 +850,7 @@ impl Executor {
                 };
                 let resumed = match swapped {
                     Ok((doc, version, resumed)) => {
-                        // The counters seen above the repair go on in the new uids.
-                        let old = std::mem::take(counters);
-                        for (from, to) in &resumed.uids {
-                            if let Some(c) = old.get(from) {
-                                counters.insert(*to, *c);
-                            }
-                        }
+                        carry_counters(counters, &resumed.uids);
                         for o in observers.borrow_mut().iter_mut() {
                             o.swapped(&doc, &self.tree, &resumed.uids);
                         }
@@ -1169,6 +1163,16 @@ impl Executor {
             sim_time_s,
             outcomes,
             loop_stats,
+        }
+    }
+}
+
+/// The counters seen above a repair go on in the new tree's uids.
+fn carry_counters(counters: &mut HashMap<u32, Counter>, uids: &[(u32, u32)]) {
+    let old = std::mem::take(counters);
+    for (from, to) in uids {
+        if let Some(c) = old.get(from) {
+            counters.insert(*to, *c);
         }
     }
 }

@@ -395,6 +395,6 @@ fn carry(app: &mut App, before: Option<&super::super::state::Shown>, replaced: u
     let tallies = std::mem::take(&mut app.exec.tallies.nodes);
     app.exec.tallies.nodes = map
         .iter()
-        .filter_map(|(from, to)| Some((*to, tallies.get(from)?.clone())))
+        .filter_map(|(from, to)| Some((*to, *tallies.get(from)?)))
         .collect();
 }

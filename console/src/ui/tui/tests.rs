@@ -424,13 +424,13 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
             failure: "banana_or_staff failed before any attempt (IsBananaAvailable does not hold: 0 banana on the table)".into(),
             path: "banana_or_staff".into(),
             old: vec![
-                "<Fallback name=\"banana_or_staff\">".into(),
-                "  <Sequence>…</Sequence>".into(),
-                "</Fallback>".into(),
+                "<Selector name=\"banana_or_staff\">".into(),
+                "  <Action ID=\"PutOneBananaInBlender\"/>".into(),
+                "</Selector>".into(),
             ],
             new: vec![
                 "<Fallback name=\"kiwi_for_banana\">".into(),
-                "  <Sequence>…</Sequence>".into(),
+                "  <Action ID=\"PutOneKiwiInBlender\"/>".into(),
                 "</Fallback>".into(),
             ],
             estimate_old: Some(0.344),
@@ -443,14 +443,18 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
     // A whole step each side (the demo's banana and kiwi, 12 lines each): the
     // diff is cut, the key line stays, and the tree stays in view above it.
     let mut long = app.clone();
-    if let Some(Prompt::Repair(super::prompts::Repair { review, .. })) = &mut long.prompt {
+    if let Some(Prompt::Repair(r)) = &long.prompt {
         let step = |f: &str| -> Vec<String> {
-            (0..12)
-                .map(|i| format!("  <Node n=\"{i}\" of=\"{f}\"/>"))
+            let leaves = (0..11).map(|i| format!("  <Action ID=\"Node{i}{f}\"/>"));
+            std::iter::once("<Sequence>".to_string())
+                .chain(leaves)
+                .chain(["</Sequence>".to_string()])
                 .collect()
         };
+        let mut review = r.review.clone();
         review.old = step("banana");
         review.new = step("kiwi");
+        long.prompt = Some(Prompt::Repair(super::prompts::Repair::new(review)));
     }
     let text = format!("{:?}", screen(&long, 80, 24).backend());
     assert!(text.contains("k keep it and go on"), "{text}");
@@ -466,7 +470,7 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
     let mut folded = long.clone();
     keys(&mut folded, &[Code::Char('t')]);
     let text = format!("{:?}", screen(&folded, 80, 24).backend());
-    assert!(!text.contains("<Node n="), "{text}");
+    assert!(!text.contains("Node3kiwi"), "{text}");
     assert!(text.contains("t the diff"), "{text}");
     insta::assert_snapshot!(
         "recovery_prompt_folded_80x24",

@@ -7,6 +7,7 @@
 
 pub mod accept;
 pub mod answers;
+pub mod diff;
 pub mod proxies;
 pub mod repair;
 pub mod resume;
@@ -97,11 +98,7 @@ impl Prompt {
             Request::ReviewTree { turn } => Prompt::Review(Review { turn, note: None }),
             Request::AcceptTree(r) => Prompt::AcceptTree(r),
             Request::Restart(run) => Prompt::Restart(run),
-            Request::Repair(review) => Prompt::Repair(Repair {
-                review,
-                note: None,
-                folded: false,
-            }),
+            Request::Repair(review) => Prompt::Repair(Repair::new(review)),
         }
     }
 

@@ -6,6 +6,7 @@ use super::super::editor::Editor;
 use super::super::operator::Reply;
 use super::super::state::App;
 use super::super::views::{accent, fit};
+use super::diff::{Side, TreeDiff};
 use super::{bounded, keys_line, note_key, note_lines, Component, KeyOut};
 use crate::session::operators::{RepairChoice, RepairReview};
 use crossterm::event::{KeyCode, KeyEvent};
@@ -20,23 +21,27 @@ pub struct Repair {
     pub note: Option<Editor>,
     /// The diff folded away (`t`), so the tree has the screen.
     pub folded: bool,
+    /// The failed step and its repair, node by node.
+    pub diff: TreeDiff,
+    /// Why keeping it needs K, once k was pressed.
+    pub caution: Option<String>,
 }
 
 /// Rows the failure of a repair prompt takes at most.
 const FAILURE_ROWS: usize = 2;
 
-/// How many of a diff's removed and added lines fit in `room` rows: all when
-/// they fit, else each side at least one and the added side (the proposal)
-/// the larger share.
-fn diff_rows(old: usize, new: usize, room: usize) -> (usize, usize) {
-    if old + new <= room {
-        return (old, new);
-    }
-    let o = old.min((room / 3).max(1));
-    (o, new.min(room.saturating_sub(o)))
-}
-
 impl Repair {
+    pub fn new(review: RepairReview) -> Repair {
+        let diff = super::diff::diff(&review.old, &review.new);
+        Repair {
+            review,
+            note: None,
+            folded: false,
+            diff,
+            caution: None,
+        }
+    }
+
     /// The failure whole where it fits in two rows (its reason is last), and
     /// the estimates before and after.
     fn head(&self, w: usize) -> Vec<Line<'static>> {
@@ -58,8 +63,10 @@ impl Repair {
             .collect();
         lines.push(Line::from(fit(
             &format!(
-                "tree v{}: estimate {} → {}",
+                "tree v{}: +{} / −{} nodes, estimate {} → {}",
                 r.version,
+                self.diff.added,
+                self.diff.removed,
                 est(r.estimate_old),
                 est(r.estimate_new)
             ),
@@ -68,45 +75,89 @@ impl Repair {
         lines
     }
 
-    /// One side of the diff, `shown` of its lines (the last says how many
-    /// more when they are cut).
-    fn side(
-        app: &App,
-        all: &[String],
-        shown: usize,
-        sign: &str,
-        c: Color,
-        w: usize,
-    ) -> Vec<Line<'static>> {
-        let cut = shown < all.len();
-        let keep = if cut { shown.saturating_sub(1) } else { shown };
-        let mut lines: Vec<Line> = all[..keep]
+    /// The failed step's ancestors in the running tree (as the tree view
+    /// names them), root first: where the diff sits.
+    fn ancestors(app: &App, path: &str) -> Vec<String> {
+        let Some(shown) = app.tree.before_repair.as_ref() else {
+            return Vec::new();
+        };
+        let labels = crate::ui::nodes::labels(&shown.nodes);
+        let Some((&uid, _)) = labels.iter().find(|(_, l)| l.path == path) else {
+            return Vec::new();
+        };
+        let mut up = Vec::new();
+        let mut at = shown.nodes.get(uid as usize - 1).and_then(|n| n.parent);
+        while let Some(p) = at.filter(|_| up.len() < shown.nodes.len()) {
+            let Some(n) = shown.nodes.get(p as usize - 1) else {
+                break;
+            };
+            up.push(format!(
+                "{} {}",
+                crate::bt::render::glyph(n),
+                crate::bt::render::label(n)
+            ));
+            at = n.parent;
+        }
+        up.reverse();
+        up
+    }
+
+    /// The diff in `room` rows: the ancestors, then the step's lines (the last
+    /// row says how many more when they are cut).
+    fn diff_lines(&self, app: &App, room: usize, w: usize) -> Vec<Line<'static>> {
+        let up = Repair::ancestors(app, &self.review.path);
+        // The ancestors give way to the diff itself when rows are short.
+        let up = &up[up.len().saturating_sub(room / 3)..];
+        let mut lines: Vec<Line> = up
             .iter()
-            .map(|l| Line::styled(fit(&format!("{sign} {l}"), w), accent(app, c)))
+            .enumerate()
+            .map(|(d, l)| Line::from(fit(&format!("  {}{l}", "  ".repeat(d)), w)))
             .collect();
-        if cut && shown > 0 {
-            let more = format!(
-                "{sign} … {} more lines (t shows the tree)",
-                all.len() - keep
+        let base = up.len();
+        let all = &self.diff.lines;
+        let room = room.saturating_sub(lines.len());
+        let cut = all.len() > room;
+        let keep = if cut {
+            room.saturating_sub(1)
+        } else {
+            all.len()
+        };
+        for l in &all[..keep] {
+            let (sign, c) = match l.side {
+                Side::Kept => (" ", None),
+                Side::Removed => ("−", Some(Color::Red)),
+                Side::Added => ("+", Some(Color::Green)),
+            };
+            let text = fit(
+                &format!("{sign} {}{}", "  ".repeat(base + l.depth), l.text),
+                w,
             );
-            lines.push(Line::styled(fit(&more, w), accent(app, c)));
+            lines.push(match c {
+                Some(c) => Line::styled(text, accent(app, c)),
+                None => Line::from(text),
+            });
+        }
+        if cut && room > 0 {
+            let more = format!("  … {} more lines (t shows the tree)", all.len() - keep);
+            lines.push(Line::from(fit(&more, w)));
         }
         lines
     }
 }
 
 impl Component for Repair {
-    fn height(&self, _app: &App, area: Rect) -> u16 {
+    fn height(&self, app: &App, area: Rect) -> u16 {
         if self.folded && self.note.is_none() {
             return bounded((FAILURE_ROWS + 2) as u16, area);
         }
-        let r = &self.review;
-        let want = (2 + FAILURE_ROWS + r.old.len() + r.new.len()) as u16
-            + self
-                .note
-                .as_ref()
-                .map_or(0, |e| 1 + e.text.matches('\n').count() as u16)
-            + 2;
+        let note = self
+            .note
+            .as_ref()
+            .map_or(0, |e| 1 + e.text.matches('\n').count());
+        let up = Repair::ancestors(app, &self.review.path).len();
+        // Borders, the failure, the counts, the diff, the key line.
+        let want = 2 + FAILURE_ROWS + 1 + up + self.diff.lines.len() + note + 1;
+        let want = u16::try_from(want).unwrap_or(u16::MAX);
         // The tree and the held robot stay in view above a long diff.
         want.min(area.height * 2 / 3).max(6)
     }
@@ -117,17 +168,26 @@ impl Component for Repair {
 
     fn lines(&self, app: &App, area: Rect) -> Vec<Line<'static>> {
         let w = area.width.saturating_sub(2) as usize;
-        let r = &self.review;
         let mut lines = self.head(w);
         let tail = self
             .note
             .as_ref()
-            .map_or(1, |e| 1 + e.text.split('\n').count());
+            .map_or(1 + usize::from(self.caution.is_some()), |e| {
+                1 + e.text.split('\n').count()
+            });
         let room = (area.height as usize).saturating_sub(2 + lines.len() + tail);
-        let (old, new) = diff_rows(r.old.len(), r.new.len(), room);
         if !self.folded || self.note.is_some() {
-            lines.extend(Repair::side(app, &r.old, old, "-", Color::Red, w));
-            lines.extend(Repair::side(app, &r.new, new, "+", Color::Green, w));
+            lines.extend(self.diff_lines(app, room, w));
+        }
+        if let (Some(why), None) = (&self.caution, &self.note) {
+            let why = format!("⚠ keeping it needs K: {why}");
+            lines.push(Line::styled(fit(&why, w), accent(app, Color::Yellow)));
+            lines.push(keys_line(
+                "K keep it anyway · Esc back · s stop",
+                "K keep · Esc back · s stop",
+                w,
+            ));
+            return lines;
         }
         match &self.note {
             Some(e) => lines.extend(note_lines(
@@ -158,8 +218,28 @@ impl Component for Repair {
                 other => other,
             };
         }
+        if self.caution.is_some() {
+            return match k.code {
+                KeyCode::Char('K') => KeyOut::Reply(Reply::Repair(RepairChoice::Keep)),
+                KeyCode::Esc => {
+                    self.caution = None;
+                    KeyOut::Taken
+                }
+                KeyCode::Char('s') => KeyOut::Reply(Reply::Repair(RepairChoice::Stop)),
+                _ => KeyOut::Taken,
+            };
+        }
         match k.code {
-            KeyCode::Char('k') => KeyOut::Reply(Reply::Repair(RepairChoice::Keep)),
+            KeyCode::Char('k') => {
+                let r = &self.review;
+                match super::diff::caution(&self.diff, r.estimate_old, r.estimate_new) {
+                    Some(why) => {
+                        self.caution = Some(why);
+                        KeyOut::Taken
+                    }
+                    None => KeyOut::Reply(Reply::Repair(RepairChoice::Keep)),
+                }
+            }
             KeyCode::Char('s') => KeyOut::Reply(Reply::Repair(RepairChoice::Stop)),
             KeyCode::Char('e') => {
                 self.note = Some(Editor::default());
@@ -175,6 +255,9 @@ impl Component for Repair {
     }
 
     fn hint(&self) -> &'static str {
+        if self.caution.is_some() && self.note.is_none() {
+            return "K keep it anyway · Esc back · s stop";
+        }
         match (&self.note, self.folded) {
             (None, true) => "k keep · e note · s stop · t diff",
             (None, false) => "k keep · e note · s stop · t tree",

@@ -35,6 +35,15 @@ fn the_box(app: &App, w: u16) -> Terminal<TestBackend> {
     terminal
 }
 
+/// The open prompt's box alone in a `w`×`h` area, as tall as it asks there.
+fn box_in(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {
+    let area = ratatui::layout::Rect::new(0, 0, w, h);
+    let rows = super::height(app, area);
+    let mut terminal = Terminal::new(TestBackend::new(w, rows)).unwrap();
+    terminal.draw(|f| super::draw(f, app, f.area())).unwrap();
+    terminal
+}
+
 fn rows(t: &Terminal<TestBackend>) -> Vec<String> {
     let b = t.backend().buffer();
     (0..b.area.height)
@@ -64,6 +73,38 @@ struct Case {
     keys_line: &'static str,
 }
 
+/// The smoothie's banana step, as the running tree has it (a Selector).
+const BANANA: &str = r#"<Selector name="banana_or_staff">
+  <Sequence>
+    <Condition ID="IsBananaAvailable" name="banana available"/>
+    <RetryUntilSuccessful num_attempts="3">
+      <Sequence>
+        <Action ID="PutOneBananaInBlender" name="put one banana in the blender"/>
+        <Condition ID="IsBananaInBlender" name="banana in the blender"/>
+      </Sequence>
+    </RetryUntilSuccessful>
+  </Sequence>
+  <Action ID="InformStaffProblem" name="ask staff: banana"/>
+</Selector>"#;
+
+/// Its repair: a kiwi in its place, written with Fallback.
+const KIWI: &str = r#"<Fallback name="banana_or_staff">
+  <Sequence>
+    <Condition ID="IsKiwiAvailable" name="kiwi available"/>
+    <RetryUntilSuccessful num_attempts="3">
+      <Sequence>
+        <Action ID="PutOneKiwiInBlender" name="put one kiwi in the blender"/>
+        <Condition ID="IsKiwiInBlender" name="kiwi in the blender"/>
+      </Sequence>
+    </RetryUntilSuccessful>
+  </Sequence>
+  <Action ID="InformStaffProblem" name="ask staff: banana"/>
+</Fallback>"#;
+
+fn xml_lines(xml: &str) -> Vec<String> {
+    xml.lines().map(str::to_string).collect()
+}
+
 fn cases() -> Vec<Case> {
     let q = |l: &str, t: &str| Question::new(l, t);
     let speed = Question {
@@ -89,8 +130,8 @@ fn cases() -> Vec<Case> {
         failure: "banana_or_staff failed before any attempt (IsBananaAvailable does not hold)"
             .into(),
         path: "banana_or_staff".into(),
-        old: vec!["<Fallback name=\"banana_or_staff\">".into()],
-        new: vec!["<Fallback name=\"kiwi_for_banana\">".into()],
+        old: xml_lines(BANANA),
+        new: xml_lines(KIWI),
         estimate_old: Some(0.344),
         estimate_new: Some(0.41),
         version: 5,
@@ -236,4 +277,88 @@ fn a_prompt_in_full_at_eighty_columns_keeps_its_long_key_line() {
     );
     let boxed = rows(&the_box(&app, 60)).join("\n");
     assert!(!boxed.contains("k keep it and go on"), "{boxed}");
+}
+
+/// The repair prompt on a running smoothie: the banana step's ancestors, the
+/// step and its repair as a tree diff (the Selector written as Fallback is the
+/// same node), its counts; one that lowers the estimate asks for K and says
+/// why. At 80×24, 120×40 and 60×20.
+#[test]
+fn a_repair_is_a_tree_diff_and_a_worse_one_takes_a_second_key() {
+    let smoothie = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
+    )
+    .unwrap();
+    let running = crate::bt::tree_nodes(&smoothie, "smoothie.xml").unwrap();
+    let review = match cases()
+        .into_iter()
+        .find(|c| c.name == "repair")
+        .unwrap()
+        .request
+    {
+        Request::Repair(r) => r,
+        _ => unreachable!(),
+    };
+    let worse = RepairReview {
+        estimate_new: Some(0.0),
+        ..review.clone()
+    };
+    for (w, h) in [(80, 24), (120, 40), (60, 20)] {
+        for (name, r, keys) in [
+            ("repair_diff", review.clone(), Vec::new()),
+            ("repair_worse", worse.clone(), vec![key(KeyCode::Char('k'))]),
+        ] {
+            let mut app = App::new("Make a smoothie", false, false);
+            app.tree.before_repair = Some(super::super::state::Shown {
+                version: 4,
+                nodes: running.clone(),
+                marks: None,
+                changed: Default::default(),
+            });
+            let events = [AppEvent::Request(Request::Repair(r))]
+                .into_iter()
+                .chain(keys)
+                .collect();
+            let screen = through_the_loop(&mut app, w, h, events);
+            // Below 80×24 the console shows its compact screen: the prompt's
+            // box alone, in the rows it would have.
+            let screen = if w < 80 { box_in(&app, w, h) } else { screen };
+            let text = rows(&screen).join("\n");
+            assert!(app.prompt.is_some(), "{name}: one k does not keep it");
+            assert!(text.contains("+3 / −3 nodes"), "{name} {w}×{h}\n{text}");
+            if h >= 24 || name == "repair_diff" {
+                assert!(
+                    text.contains("add_bananas"),
+                    "{name}: the ancestors\n{text}"
+                );
+                assert!(text.contains("− "), "{name}\n{text}");
+                assert!(text.contains("+ "), "{name}\n{text}");
+            }
+            if name == "repair_worse" {
+                assert!(
+                    text.contains("lowers the estimate 0.344 → 0.000"),
+                    "{name} {w}×{h}\n{text}"
+                );
+                assert!(text.contains("K keep"), "{name} {w}×{h}\n{text}");
+            }
+            insta::assert_snapshot!(format!("{name}_{w}x{h}"), text);
+        }
+    }
+    // K keeps the worse one; k alone kept nothing.
+    let mut app = App::new("Make a smoothie", false, false);
+    let keys = vec![
+        AppEvent::Request(Request::Repair(worse)),
+        key(KeyCode::Char('k')),
+        key(KeyCode::Char('K')),
+    ];
+    through_the_loop(&mut app, 80, 24, keys);
+    assert!(app.prompt.is_none(), "K keeps it");
+    // A repair that does not lower the estimate is kept with one k.
+    let mut app = App::new("Make a smoothie", false, false);
+    let keys = vec![
+        AppEvent::Request(Request::Repair(review)),
+        key(KeyCode::Char('k')),
+    ];
+    through_the_loop(&mut app, 80, 24, keys);
+    assert!(app.prompt.is_none(), "k keeps it");
 }

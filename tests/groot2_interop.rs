@@ -488,7 +488,8 @@ fn a_repaired_tree_is_served_and_logged_from_the_swap_on() {
     let first = client.ask(b'T', None);
     let (doc2, tree2) = our_tree(other);
     for w in &mut watchers {
-        w.swapped(&doc2, &tree2);
+        // Another tree: nothing carried over.
+        w.swapped(&doc2, &tree2, &[]);
     }
     let second = client.ask(b'T', None);
     assert_ne!(first[0][6..], second[0][6..], "the tree id changed");

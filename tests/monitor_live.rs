@@ -511,7 +511,8 @@ fn foxglove_sees_the_stream_live_and_the_mcap_recording_replays_it() {
             python_json(&py, "foxglove_client.py", &[fox.to_string(), "20".into()])
         })
     };
-    let mut events = read_until_event(&mut live.out, "RUN_ENDED");
+    // The whole stream, to the session's last event, as the recording has it.
+    let mut events = read_until_event(&mut live.out, "SESSION_ENDED");
     let _ = live.child.wait();
     events.retain(|e| e["event"].is_string());
     let seen = client.join().expect("client");

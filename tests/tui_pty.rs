@@ -154,9 +154,9 @@ const CTRL_S: &str = "\x13";
 const DOWN: &str = "\x1b[B";
 
 /// The smoothie dialogue by keys: Q2's robot answer rejected, Q1's edited, the
-/// operator answers Q2 and Q4, the tree accepted.
+/// operator answers Q2 and Q4, up to the planned tree's one review screen.
 fn drive_dialogue(c: &mut Console) {
-    c.wait_for("confirm the proxy answers");
+    c.wait_for("confirm the experts' answers");
     c.keys("r");
     c.keys(DOWN);
     c.keys("e");
@@ -172,10 +172,11 @@ fn drive_dialogue(c: &mut Console) {
     c.keys(ENTER);
     c.keys("the tall glass");
     c.keys(ENTER);
-    // The planner is done: keep its tree.
+    // The planner is done: its tree on one screen with its estimate, the
+    // keys to run it, send it back or decline it (the caller's).
     c.wait_for("the tree as planned");
-    c.keys(ENTER);
-    c.wait_for("accept the tree?");
+    c.wait_for("tree v2 · estimate 0.344");
+    c.wait_for("n decline");
 }
 
 fn setup() -> (tempfile::TempDir, ScriptedServer, PathBuf) {
@@ -214,7 +215,8 @@ fn an_operator_runs_a_smoothie_session_from_the_keyboard() {
     let (dir, _server, session) = setup();
     let mut c = smoothie_run(dir.path(), &session, &[]);
     drive_dialogue(&mut c);
-    c.wait_for("tree v2 (estimate 0.344)");
+    let s = c.wait_for("weakest: ");
+    assert!(!s.contains("accept the tree?"), "one screen, not two: {s}");
     // The tree before it runs, with the weakest node flagged.
     c.keys("t");
     c.wait_for("⚠ nodes below 0.50");
@@ -469,7 +471,7 @@ fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_succes
         // The failed step's repair is offered again (the round's confirmed
         // answer stands: it is not asked again), and kept.
         let s = c.wait_for("repair round");
-        assert!(!s.contains("confirm the proxy answers"), "{s}");
+        assert!(!s.contains("confirm the experts' answers"), "{s}");
         c.keys("k");
     }
     let s = c.wait_for("run ended: SUCCESS");
@@ -525,7 +527,7 @@ fn a_run_stopped_in_its_repair_prompt_goes_on_at_the_failed_step_when_resumed() 
         |c| {
             // No banana: its step fails for good; the round's proxy answer is
             // confirmed, and the repair is offered.
-            c.wait_for("turn 1001: confirm the proxy answers");
+            c.wait_for("repair round 1: confirm the experts' answers");
             c.keys(ENTER);
             c.wait_for("repair round");
             c.keys("s");
@@ -694,7 +696,7 @@ fn a_stopped_run_restarts_from_its_first_step_with_r_in_the_console() {
         if s.contains("repair round") {
             break;
         }
-        if s.contains("confirm the proxy answers") {
+        if s.contains("confirm the experts' answers") {
             c.keys(ENTER);
         }
         assert!(

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 
 impl Runner {
     /// The planning dialogue (Algorithm 1) of the open session.
-    pub fn plan(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
+    pub fn plan(&self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
         let id = self.session_id().map(str::to_string);
         self.plan_dialogue(operator).map_err(|e| match (e, id) {
             // A store that fails mid-dialogue (a full disk) loses nothing it acknowledged.
@@ -26,7 +26,7 @@ impl Runner {
         })
     }
 
-    fn plan_dialogue(&mut self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
+    fn plan_dialogue(&self, operator: &mut dyn Operator) -> Result<PlanOutcome, SessionError> {
         if self.svc.config.planner.is_none() {
             return Err(SessionError::no_planner(self.svc.config.file()));
         }

@@ -401,7 +401,7 @@ impl Runner {
         // one's started before its header); an interrupted run's, once the
         // operator's word is that it runs.
         self.start_monitors(&opts.monitors)?;
-        let planned = self.plan(operator)?;
+        let planned = self.plan_reviewed(operator, opts.record.as_deref())?;
         let PlanOutcome::Planned {
             xml,
             path,

@@ -92,6 +92,25 @@ impl ResumeChoice {
 /// word on the tree, on re-running an interrupted execution and on a repair.
 pub trait SessionOperator: Operator {
     fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String>;
+    /// Whether this operator gives one word on the planned tree: kept and
+    /// run, or a note for another round, on one screen with its estimate (the
+    /// console). The session then estimates the tree before the review and
+    /// calls `review_planned` instead of `review_tree`.
+    fn merges_review(&self) -> bool {
+        false
+    }
+    /// The planner is done: `review` is the tree with its estimate (already
+    /// in the stream as `ESTIMATE`). A note for another round, or None to keep
+    /// the tree; whether it runs is the operator's next word, `accept_tree`.
+    fn review_planned(
+        &mut self,
+        turn: u32,
+        tree: &str,
+        review: &TreeReview,
+    ) -> Result<Option<String>, String> {
+        let _ = review;
+        self.review_tree(turn, tree)
+    }
     /// A run of the session did not end: go on from its stop, run it again
     /// from the first step, or leave it?
     fn resume_run(&mut self, run: &StoppedRun) -> Result<ResumeChoice, String>;

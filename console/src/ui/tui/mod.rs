@@ -177,7 +177,7 @@ pub fn run(
         .stack_size(16 << 20)
         .spawn(move || {
             let mut runner = runner;
-            let mut operator = TuiOperator { ui: op_tx };
+            let mut operator = TuiOperator::new(op_tx);
             let r = runner
                 .begin(start)
                 .and_then(|()| runner.run_session(&mut operator, &opts));

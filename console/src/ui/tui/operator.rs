@@ -20,10 +20,14 @@ pub enum Request {
         turn: u32,
         proxies: Vec<ProxyAnswer>,
     },
-    /// The planner is done: keep the tree, or a note for another round.
+    /// The planner is done: keep the tree, or a note for another round; with
+    /// its review (the estimate), run it or decline it in the same word.
     ReviewTree {
         turn: u32,
+        review: Option<TreeReview>,
     },
+    /// The tree before it runs, when it was not reviewed with its estimate
+    /// (a resumed session whose review was recorded).
     AcceptTree(TreeReview),
     /// A run of the resumed session did not end: go on, run it again, or leave it.
     Restart(StoppedRun),
@@ -50,9 +54,16 @@ pub type Pending = (Request, mpsc::SyncSender<Reply>);
 
 pub struct TuiOperator {
     pub ui: UnboundedSender<Pending>,
+    /// The operator's word on the reviewed tree, run (true) or decline, for
+    /// the gate that asks next: (version, below the estimate, run).
+    said: Option<(u32, bool, bool)>,
 }
 
 impl TuiOperator {
+    pub fn new(ui: UnboundedSender<Pending>) -> TuiOperator {
+        TuiOperator { ui, said: None }
+    }
+
     fn ask(&self, r: Request) -> Result<Reply, String> {
         let (tx, rx) = mpsc::sync_channel(1);
         self.ui
@@ -109,7 +120,7 @@ impl Operator for TuiOperator {
     }
 
     fn review_tree(&mut self, turn: u32, _tree: &str) -> Result<Option<String>, String> {
-        match self.ask(Request::ReviewTree { turn })? {
+        match self.ask(Request::ReviewTree { turn, review: None })? {
             Reply::Note(n) => Ok(n),
             other => Err(format!("expected a note or none, got {other:?}")),
         }
@@ -127,7 +138,39 @@ impl Operator for TuiOperator {
 }
 
 impl SessionOperator for TuiOperator {
+    fn merges_review(&self) -> bool {
+        true
+    }
+
+    fn review_planned(
+        &mut self,
+        turn: u32,
+        _tree: &str,
+        review: &TreeReview,
+    ) -> Result<Option<String>, String> {
+        self.said = None;
+        match self.ask(Request::ReviewTree {
+            turn,
+            review: Some(review.clone()),
+        })? {
+            Reply::Note(n) => Ok(n),
+            Reply::Yes(run) => {
+                self.said = Some((review.version, review.below_estimate, run));
+                Ok(None)
+            }
+            other => Err(format!("expected run, decline or a note, got {other:?}")),
+        }
+    }
+
     fn accept_tree(&mut self, review: &TreeReview) -> Result<bool, String> {
+        // Said on the review screen, of this version and knowing what the
+        // gate knows (a word given above the estimate does not run it below).
+        match self.said.take() {
+            Some((v, below, run)) if v == review.version && (below || !review.below_estimate) => {
+                return Ok(run)
+            }
+            _ => {}
+        }
         match self.ask(Request::AcceptTree(review.clone()))? {
             Reply::Yes(y) => Ok(y),
             other => Err(format!("expected yes or no, got {other:?}")),

@@ -93,6 +93,39 @@ pub struct TreeState {
     /// Active nodes only: running or ticked lately (not IDLE), and their ancestors.
     pub active: bool,
     pub running: Option<u32>,
+    /// Each version's `TREE` as it came: version → (turn, the planner's
+    /// fixes of output that did not load), to say where versions come from.
+    pub versions: BTreeMap<u32, (u32, u32)>,
+}
+
+impl TreeState {
+    /// Where tree `v` came from, in words ("updated after turn 1"; ", fixed
+    /// once to load" when the planner had to fix its output before it loaded).
+    pub fn origin(&self, v: u32) -> String {
+        let Some(&(turn, repairs)) = self.versions.get(&v) else {
+            return "made before this screen opened".into();
+        };
+        let made = match turn {
+            0 => "the planner's draft".to_string(),
+            t if t < crate::session::recovery::ROUND_TURNS => {
+                format!("updated after turn {t}")
+            }
+            t => {
+                let round = crate::session::recovery::turn_words(t);
+                // A round records its proposal first, then the tree it is spliced into.
+                if self.versions.range(..v).any(|(_, o)| o.0 == t) {
+                    format!("{round}: its proposal spliced into the running tree")
+                } else {
+                    format!("{round}: the planner's proposal for the failed step, alone")
+                }
+            }
+        };
+        match repairs {
+            0 => made,
+            1 => format!("{made}, fixed once to load"),
+            n => format!("{made}, fixed {n} times to load"),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default)]

@@ -17,6 +17,7 @@ use ratatui::backend::TestBackend;
 use ratatui::style::Color;
 use ratatui::Terminal;
 
+mod review;
 mod top;
 
 fn smoothie() -> String {

@@ -348,7 +348,20 @@ fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
         DialogueEvent::ExpertAsked {
             expert, questions, ..
         } => app.asking = Some((expert.clone(), questions.clone(), app.now)),
-        DialogueEvent::Tree { version, rows, .. } => set_tree(app, *version, rows),
+        DialogueEvent::Tree {
+            turn,
+            version,
+            repairs,
+            rows,
+            ..
+        } => {
+            app.tree.versions.insert(*version, (*turn, *repairs));
+            // Versions are counted across the session (a repair round makes
+            // two): each said where it came from, so no jump goes unexplained.
+            let said = format!("tree v{version}: {}", app.tree.origin(*version));
+            app.log_line(said);
+            set_tree(app, *version, rows)
+        }
         DialogueEvent::Question {
             turn, label, text, ..
         } => {

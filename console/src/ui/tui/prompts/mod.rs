@@ -80,7 +80,8 @@ pub enum KeyOut {
 pub enum Prompt {
     Answers(Answers),
     Confirm(Proxies),
-    /// The planner is done: Enter keeps the tree, `a` writes a note for another round.
+    /// The planner is done: y runs the tree, `a` writes a note for another
+    /// round, n declines it.
     Review(Review),
     AcceptTree(TreeReview),
     /// A run of the resumed session did not end: c goes on, r restarts, n leaves it.
@@ -94,7 +95,11 @@ impl Prompt {
         match r {
             Request::Answers { turn, questions } => Prompt::Answers(Answers::new(turn, questions)),
             Request::Confirm { turn, proxies } => Prompt::Confirm(Proxies::new(turn, proxies)),
-            Request::ReviewTree { turn } => Prompt::Review(Review { turn, note: None }),
+            Request::ReviewTree { turn, review } => Prompt::Review(Review {
+                turn,
+                review,
+                note: None,
+            }),
             Request::AcceptTree(r) => Prompt::AcceptTree(r),
             Request::Restart(run) => Prompt::Restart(run),
             Request::Repair(review) => Prompt::Repair(Repair {
@@ -158,11 +163,11 @@ pub fn key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
         KeyOut::Taken => Vec::new(),
         KeyOut::Commands(c) => c,
         KeyOut::Close(c) => {
-            app.prompt = None;
+            closed(app);
             c
         }
         KeyOut::Reply(r) => {
-            app.prompt = None;
+            closed(app);
             vec![Command::Reply(r)]
         }
         KeyOut::ShowTree => {
@@ -170,6 +175,13 @@ pub fn key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
             Vec::new()
         }
     })
+}
+
+/// The prompt is answered: its mode ends, and what was set for looking at
+/// it (the tree zoomed to the whole screen) ends with it.
+fn closed(app: &mut App) {
+    app.prompt = None;
+    app.tree.zoom = false;
 }
 
 /// A prompt's height from the rows its lines want: its borders added, the

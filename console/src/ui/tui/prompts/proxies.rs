@@ -150,7 +150,11 @@ impl Component for Proxies {
     }
 
     fn hint(&self) -> &'static str {
-        "a/r/e accept reject edit · A all · Enter send"
+        if self.editing.is_some() {
+            "Enter keep the edit · Esc drop it · Ctrl-W word"
+        } else {
+            "a/r/e accept reject edit · A all · Enter send"
+        }
     }
 
     fn view(&self) -> Option<View> {

@@ -96,6 +96,12 @@ fn cases() -> Vec<Case> {
         version: 5,
         tree: "plans/s-test/v5.xml".into(),
     };
+    let planned = |below: bool| TreeReview {
+        version: 2,
+        path: "plans/s-test/v2.xml".into(),
+        estimate: Some(if below { 0.02 } else { 0.344 }),
+        below_estimate: below,
+    };
     let typed = |s: &str| s.chars().map(|c| key(KeyCode::Char(c))).collect::<Vec<_>>();
     vec![
         Case {
@@ -121,13 +127,37 @@ fn cases() -> Vec<Case> {
         },
         Case {
             name: "review",
-            request: Request::ReviewTree { turn: 2 },
+            request: Request::ReviewTree {
+                turn: 2,
+                review: Some(planned(false)),
+            },
+            keys: Vec::new(),
+            keys_line: "y run · a ask again · n decline · t tree",
+        },
+        Case {
+            name: "review_below",
+            request: Request::ReviewTree {
+                turn: 2,
+                review: Some(planned(true)),
+            },
+            keys: Vec::new(),
+            keys_line: "⚠ below exec.min_estimate: only y runs it anyway",
+        },
+        Case {
+            name: "review_unestimated",
+            request: Request::ReviewTree {
+                turn: 2,
+                review: None,
+            },
             keys: Vec::new(),
             keys_line: "Enter keep · a ask again · t tree",
         },
         Case {
             name: "review_note",
-            request: Request::ReviewTree { turn: 2 },
+            request: Request::ReviewTree {
+                turn: 2,
+                review: Some(planned(false)),
+            },
             keys: [key(KeyCode::Char('a'))]
                 .into_iter()
                 .chain(typed("two bananas"))

@@ -128,7 +128,10 @@ fn below_80x24_a_fallback_with_the_robot_the_action_and_the_stop_key() {
     // a prompt's keys wait.
     app.small = true;
     app.prompt = Some(super::Prompt::from_request(
-        super::super::operator::Request::ReviewTree { turn: 1 },
+        super::super::operator::Request::ReviewTree {
+            turn: 1,
+            review: None,
+        },
     ));
     assert!(key(&mut app, KeyEvent::from(KeyCode::Enter)).is_empty());
     assert!(app.prompt.is_some());

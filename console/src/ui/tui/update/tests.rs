@@ -215,12 +215,18 @@ fn a_proxy_can_be_edited_or_rejected_before_the_batch_goes() {
 #[test]
 fn the_tree_is_kept_or_sent_back_with_a_note() {
     let mut app = App::new("x", false, false);
-    app.prompt = Some(Prompt::from_request(Request::ReviewTree { turn: 2 }));
+    app.prompt = Some(Prompt::from_request(Request::ReviewTree {
+        turn: 2,
+        review: None,
+    }));
     assert_eq!(
         key(&mut app, press(KeyCode::Enter)),
         vec![Command::Reply(Reply::Note(None))]
     );
-    app.prompt = Some(Prompt::from_request(Request::ReviewTree { turn: 2 }));
+    app.prompt = Some(Prompt::from_request(Request::ReviewTree {
+        turn: 2,
+        review: None,
+    }));
     key(&mut app, press(KeyCode::Char('a')));
     typed(&mut app, "use two bananas");
     assert_eq!(

@@ -171,9 +171,14 @@ const PROXIES: Keys = &[
 ];
 
 const PLANNED: Keys = &[
-    ("Enter", "keep the planned tree"),
+    (
+        "y, Enter",
+        "run the planned tree on the robot (below the estimate: y)",
+    ),
     ("a", "ask again, with a note"),
+    ("n", "decline it: nothing runs"),
     ("t", "look at the tree"),
+    ("Enter, Esc", "in a note: send it; back to the tree"),
 ];
 
 const ACCEPT: Keys = &[

@@ -1,7 +1,9 @@
 //! A key never leaves the environment: a whole planning session with its API key
 //! in an environment variable, and one with a key written inline (refused), and
 //! then every artifact (the store, its export, the log, stdout, stderr, the
-//! written trees) searched for either key.
+//! written trees) searched for either key; and a run whose LLM server echoes
+//! the key, each sink it feeds (stdout, the store, MCAP, a live Foxglove
+//! client, a Groot2 client, --btlog, --btdb, the log file) a test of its own.
 
 use moa_e2e_tests::{built, plugin_dir, smoothie, ScriptedServer};
 use std::path::Path;
@@ -132,19 +134,48 @@ fn no_key_reaches_the_store_the_log_the_output_or_a_tree() {
 
 const ECHOED: &str = "sk-live-ECHOED-5d21c0";
 
-/// A server that echoes the key it was sent — in the tree it plans (a node's
-/// name, a blackboard value), in an expert's answer, and in a 401 of one
-/// expert's call — reaches no sink: not the stream, the store, the trees, the
-/// MCAP recording, the live Foxglove stream, the Groot2 tree and blackboard,
-/// nor the BT.CPP log files. The key is redacted before any subscriber sees
-/// the event, and before the planner sees the reply.
+/// What each sink of one run got, the run's planner and expert server echoing
+/// the key it was sent: in the tree it plans (a node's name, a blackboard
+/// value), in an expert's answer, and in a 401 of one expert's call.
+struct Echoed {
+    stdout: Vec<u8>,
+    stderr: Vec<u8>,
+    /// A live Foxglove client's stdout (every message of every channel).
+    foxglove: Vec<u8>,
+    foxglove_stderr: String,
+    /// A Groot2 client's tree (`T`) and blackboard (`B`) replies, mid-run.
+    groot2_tree: Vec<u8>,
+    groot2_blackboard: Vec<u8>,
+    /// Every file the run left under its directory, with its path.
+    files: Vec<(String, Vec<u8>)>,
+}
+
+/// The run, once for all the sink tests (None: no reference Python for the
+/// Foxglove client; Err: the run itself failed, said by every test).
+static ECHOED_RUN: std::sync::OnceLock<Option<Result<Echoed, String>>> = std::sync::OnceLock::new();
+
+fn echoed_run() -> Option<&'static Echoed> {
+    let run = ECHOED_RUN.get_or_init(|| {
+        let py = moa_e2e_tests::reference_python()?;
+        Some(
+            std::panic::catch_unwind(|| run_with_an_echoing_server(py)).map_err(|e| {
+                e.downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_default()
+            }),
+        )
+    });
+    match run {
+        None => None,
+        Some(Ok(r)) => Some(r),
+        Some(Err(e)) => panic!("the run with an echoing server failed: {e}"),
+    }
+}
+
 #[cfg(unix)]
-#[test]
-fn a_key_a_server_echoes_reaches_no_sink() {
+fn run_with_an_echoing_server(py: std::path::PathBuf) -> Echoed {
     use std::io::BufRead;
-    let Some(py) = moa_e2e_tests::reference_python() else {
-        return;
-    };
     let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
     let plan = smoothie::respond(Arc::new(AtomicBool::new(false)));
     let server = ScriptedServer::start(Box::new(move |path, body| {
@@ -226,19 +257,16 @@ fn a_key_a_server_echoes_reaches_no_sink() {
     let mut first = String::new();
     out.read_line(&mut first).unwrap();
     assert!(first.contains("STREAM"), "{first}");
-    let client = {
-        let py = py.clone();
-        std::thread::spawn(move || {
-            let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("btcpp/foxglove_client.py");
-            Command::new(py)
-                .arg(script)
-                .args([fox.to_string(), "60".into()])
-                .output()
-                .unwrap()
-        })
-    };
+    let client = std::thread::spawn(move || {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("btcpp/foxglove_client.py");
+        Command::new(py)
+            .arg(script)
+            .args([fox.to_string(), "60".into()])
+            .output()
+            .unwrap()
+    });
     let mut seen = vec![first.into_bytes()];
-    let mut groot2_seen = Vec::new();
+    let (mut groot2_tree, mut groot2_blackboard) = (Vec::new(), Vec::new());
     let mut lines = (&mut out).lines();
     for line in lines.by_ref() {
         let line = line.unwrap();
@@ -248,8 +276,8 @@ fn a_key_a_server_echoes_reaches_no_sink() {
             // The tree and its blackboard as Groot2 gets them, mid-run.
             std::thread::sleep(std::time::Duration::from_millis(300));
             let mut g = moa_e2e_tests::groot2::Client::connect(groot);
-            groot2_seen.extend(g.ask(b'T', None));
-            groot2_seen.extend(g.ask(b'B', Some(b"MakeSmoothie")));
+            groot2_tree = g.ask(b'T', None).concat();
+            groot2_blackboard = g.ask(b'B', Some(b"MakeSmoothie")).concat();
             break;
         }
     }
@@ -261,34 +289,147 @@ fn a_key_a_server_echoes_reaches_no_sink() {
     std::io::Read::read_to_end(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
     assert!(status.success(), "{}", String::from_utf8_lossy(&stderr));
     let fox_out = client.join().unwrap();
-    // The sinks saw what the key was in: the tree, the fault, the blackboard.
-    let stream = String::from_utf8_lossy(&seen.concat()).into_owned();
-    assert!(
-        stream.contains("[redacted]"),
-        "the echoes reached the stream"
-    );
-    assert!(
-        String::from_utf8_lossy(&fox_out.stdout).contains("[redacted]"),
-        "the fault reached Foxglove: {}",
-        String::from_utf8_lossy(&fox_out.stderr)
-    );
-    assert!(groot2_seen
-        .iter()
-        .any(|f| contains(f, "make_smoothie [redacted]")));
-    let mut outputs: Vec<(String, Vec<u8>)> = vec![
-        ("stdout".into(), seen.concat()),
-        ("stderr".into(), stderr),
-        ("foxglove".into(), fox_out.stdout),
-        ("groot2".into(), groot2_seen.concat()),
-    ];
-    files(dir.path(), &mut outputs);
-    for name in ["run.mcap", "run.btlog", "run.db3", "sessions.sqlite"] {
-        assert!(
-            outputs.iter().any(|(p, _)| p.ends_with(name)),
-            "{name} is among the artifacts"
-        );
+    let mut files_left = Vec::new();
+    files(dir.path(), &mut files_left);
+    Echoed {
+        stdout: seen.concat(),
+        stderr,
+        foxglove: fox_out.stdout,
+        foxglove_stderr: String::from_utf8_lossy(&fox_out.stderr).into_owned(),
+        groot2_tree,
+        groot2_blackboard,
+        files: files_left,
     }
-    for (what, bytes) in &outputs {
-        assert!(!contains(bytes, ECHOED), "the key was found in {what}");
+}
+
+#[cfg(not(unix))]
+fn run_with_an_echoing_server(_: std::path::PathBuf) -> Echoed {
+    panic!("the echoing run needs a Unix host");
+}
+
+/// One sink: it got what the key was in, with `[redacted]` where the key was
+/// (so its bytes are readable, and the search below can fail), and not the key.
+fn redacted_in(sink: &str, bytes: &[u8]) {
+    assert!(!bytes.is_empty(), "{sink}: got nothing");
+    assert!(
+        contains(bytes, "[redacted]"),
+        "{sink}: the echoes did not reach it (no [redacted] in {} bytes)",
+        bytes.len()
+    );
+    assert!(!contains(bytes, ECHOED), "{sink}: the key was found in it");
+}
+
+/// The files of the run whose path ends with one of `names`, as one sink.
+fn file_sink(run: &Echoed, names: &[&str]) -> Vec<u8> {
+    let hits: Vec<&(String, Vec<u8>)> = run
+        .files
+        .iter()
+        .filter(|(p, _)| names.iter().any(|n| p.ends_with(n)))
+        .collect();
+    assert!(
+        !hits.is_empty(),
+        "no file ending in {names:?} among the artifacts"
+    );
+    hits.iter().flat_map(|(_, b)| b.iter().copied()).collect()
+}
+
+// One test per sink of the issue's list (issue 36, Deliver 3): the key is
+// redacted before any subscriber sees an event, and a failing sink is named.
+
+#[test]
+fn an_echoed_key_is_redacted_in_the_stdout_stream() {
+    let Some(run) = echoed_run() else { return };
+    redacted_in("the --json stream on stdout", &run.stdout);
+    assert!(
+        !contains(&run.stderr, ECHOED),
+        "the key was found on stderr"
+    );
+}
+
+#[test]
+fn an_echoed_key_is_redacted_in_the_session_store() {
+    let Some(run) = echoed_run() else { return };
+    let store = file_sink(run, &["sessions.sqlite", "sessions.sqlite-wal"]);
+    redacted_in("the session store (sessions.sqlite)", &store);
+}
+
+#[test]
+fn an_echoed_key_is_redacted_in_the_mcap_recording() {
+    let Some(run) = echoed_run() else { return };
+    redacted_in(
+        "the MCAP recording (--mcap)",
+        &file_sink(run, &["run.mcap"]),
+    );
+}
+
+#[test]
+fn an_echoed_key_is_redacted_for_a_live_foxglove_client() {
+    let Some(run) = echoed_run() else { return };
+    assert!(
+        contains(&run.foxglove, "LLM_CALL"),
+        "the Foxglove client saw the failed call: {}",
+        run.foxglove_stderr
+    );
+    redacted_in(
+        "a live Foxglove client (/moa/stream and the rest)",
+        &run.foxglove,
+    );
+}
+
+#[test]
+fn an_echoed_key_is_redacted_for_a_groot2_client() {
+    let Some(run) = echoed_run() else { return };
+    assert!(
+        contains(&run.groot2_tree, "make_smoothie [redacted]"),
+        "a Groot2 client's tree (T): the node's name without the key"
+    );
+    redacted_in("a Groot2 client's tree (T)", &run.groot2_tree);
+    assert!(
+        contains(&run.groot2_blackboard, "note"),
+        "a Groot2 client's blackboard (B) holds the entry the key was in"
+    );
+    redacted_in("a Groot2 client's blackboard (B)", &run.groot2_blackboard);
+}
+
+#[test]
+fn an_echoed_key_is_redacted_in_the_btlog() {
+    let Some(run) = echoed_run() else { return };
+    redacted_in(
+        "the BT.CPP log file (--btlog)",
+        &file_sink(run, &["run.btlog"]),
+    );
+}
+
+#[test]
+fn an_echoed_key_is_redacted_in_the_btdb() {
+    let Some(run) = echoed_run() else { return };
+    redacted_in(
+        "the BT.CPP SQLite log (--btdb)",
+        &file_sink(run, &["run.db3"]),
+    );
+}
+
+#[test]
+fn an_echoed_key_is_redacted_in_the_log_file() {
+    let Some(run) = echoed_run() else { return };
+    // The log has no line this run's echoes go into (the 401 is a stream
+    // event, not a log line): this one shows the key is absent from a log
+    // that recorded the run, not that a line was redacted.
+    let log = file_sink(run, &[".log"]);
+    assert!(
+        contains(&log, "Groot2 server listening") && contains(&log, "Foxglove server listening"),
+        "the console's log file recorded the run"
+    );
+    assert!(
+        !contains(&log, ECHOED),
+        "the console's log file: the key was found in it"
+    );
+}
+
+#[test]
+fn an_echoed_key_is_in_no_other_file_the_run_left() {
+    let Some(run) = echoed_run() else { return };
+    for (path, bytes) in &run.files {
+        assert!(!contains(bytes, ECHOED), "the key was found in {path}");
     }
 }

@@ -229,13 +229,22 @@ async fn read_request(client: &mut TcpStream, buf: &mut [u8]) -> Result<(usize, 
         if n == 0 {
             return Err(Ended::Request);
         }
-        // The end may straddle two reads.
-        let from = got.saturating_sub(3);
+        let before = got;
         got += n;
-        if let Some(i) = buf[from..got].windows(4).position(|w| w == b"\r\n\r\n") {
-            return Ok((from + i + 4, got));
+        if let Some(end) = head_end(&buf[..got], before) {
+            return Ok((end, got));
         }
     }
+}
+
+/// Where an upgrade request's head ends (just past its blank line) in
+/// `bytes`, of which the first `before` were searched already, by an earlier
+/// read: the end may straddle two reads. Pure, for the `foxglove_client`
+/// fuzz target.
+pub fn head_end(bytes: &[u8], before: usize) -> Option<usize> {
+    let from = before.min(bytes.len()).saturating_sub(3);
+    let i = bytes[from..].windows(4).position(|w| w == b"\r\n\r\n")?;
+    Some(from + i + 4)
 }
 
 #[cfg(test)]
@@ -268,6 +277,19 @@ mod tests {
         let bytewise = bytes.iter().try_for_each(|b| f.feed(&[*b]));
         assert_eq!(whole, bytewise);
         whole
+    }
+
+    #[test]
+    fn the_request_head_ends_where_its_blank_line_does_even_across_reads() {
+        let req = b"GET / HTTP/1.1\r\nHost: x\r\n\r\nFRAMES";
+        let end = req.len() - "FRAMES".len();
+        for cut in 0..=req.len() {
+            let found = head_end(&req[..cut], 0).or_else(|| head_end(req, cut));
+            assert_eq!(found, Some(end), "cut at {cut}");
+        }
+        assert_eq!(head_end(b"GET / HTTP/1.1\r\n\r", 0), None);
+        // More said searched than there are: no panic.
+        assert_eq!(head_end(b"\r\n\r\nx", 9), None);
     }
 
     #[test]

@@ -193,6 +193,12 @@ impl State {
         self.notes.drain(..).collect()
     }
 
+    /// How many hook notes wait for the run (for the `groot2_request` fuzz
+    /// target, which checks that a client cannot push them past [`MAX_NOTES`]).
+    pub fn notes_waiting(&self) -> usize {
+        self.notes.len()
+    }
+
     fn id(&self, uid: u16) -> String {
         self.ids
             .get(usize::from(uid).wrapping_sub(1))
@@ -457,6 +463,15 @@ impl State {
             serde_json::Value::Array(a) => a,
             one => vec![one],
         };
+        // Each hook may add a note: one request of thousands must not pass
+        // the bound either.
+        if self.notes.len() + list.len() > MAX_NOTES {
+            return Err(error(&format!(
+                "{} hooks in one request, with {} hook changes not yet said (at most {MAX_NOTES})",
+                list.len(),
+                self.notes.len()
+            )));
+        }
         for j in list {
             let new = hook_from_json(&j).map_err(|e| error(&e))?;
             if !self.offset.contains_key(&new.uid) {
@@ -944,5 +959,31 @@ mod tests {
         assert!(r[0] == b"error", "refused while {MAX_NOTES} wait");
         assert_eq!(s.take_notes().len(), MAX_NOTES);
         assert_eq!(ask(&mut s, b'I', &hook(1, 0, 1, "SUCCESS", false)).len(), 1);
+    }
+
+    /// Found by the `groot2_request` fuzz target: the bound was checked once
+    /// per request, so one HOOK_INSERT listing thousands of hooks passed it.
+    #[test]
+    fn one_request_listing_many_hooks_does_not_pass_the_bound() {
+        let mut s = state();
+        let many = format!(
+            "[{}]",
+            vec![hook(1, 0, 1, "SUCCESS", false); MAX_NOTES + 1].join(",")
+        );
+        let r = ask(&mut s, b'I', &many);
+        assert!(r[0] == b"error", "refused");
+        assert_eq!(s.notes_waiting(), 0, "and nothing of it applied");
+        assert!(!s.hooks_armed());
+        for _ in 0..MAX_NOTES - 2 {
+            ask(&mut s, b'I', &hook(1, 0, 1, "SUCCESS", false));
+        }
+        let three = format!("[{}]", vec![hook(1, 0, 1, "SUCCESS", false); 3].join(","));
+        assert!(
+            ask(&mut s, b'I', &three)[0] == b"error",
+            "3 more do not fit"
+        );
+        let two = format!("[{}]", vec![hook(1, 0, 1, "SUCCESS", false); 2].join(","));
+        assert_eq!(ask(&mut s, b'I', &two).len(), 1, "2 do");
+        assert_eq!(s.notes_waiting(), MAX_NOTES);
     }
 }

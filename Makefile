@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-bt bench-bt-scaling bench-exec bench-policies bench-physics bench-plan bench-planner bench-ted-anchor fuzz fmt
+.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-bt bench-bt-scaling bench-exec bench-policies bench-physics bench-plan bench-planner bench-ted-anchor fuzz fuzz-monitors fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -164,15 +164,28 @@ bench-ted-anchor: btcpp-venv
 # Coverage-guided fuzzing (docs/conformance.md): the XML reader, validator, writer
 # and engine; the expert-reply parser with the cascade partition; the session config
 # loader; the OpenAI/Gemini reply readers; the plugin manifest and layout-report
-# readers; the Foxglove guard's reading of a client's WebSocket frames. Each target starts from its committed corpus (console/fuzz/corpus) and
+# readers; the Foxglove guard's reading of a client's WebSocket frames and the
+# messages it lets through; the Groot2 server's ZMTP framing and its requests. Each target starts from its committed corpus (console/fuzz/corpus) and
 # runs FUZZ_SECONDS (default 300); cargo-fuzz needs nightly flags, which
 # RUSTC_BOOTSTRAP allows on the stable toolchain.
-FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384 groot2_framing:65536 ws_framing:65536
+FUZZ_TARGETS = read_validate:8192 expert_reply:65536 session_config:16384 llm_reply:65536 plugin_manifest:16384 groot2_framing:65536 ws_framing:65536 groot2_request:65536 foxglove_client:65536
 fuzz:
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	cd console/fuzz && for t in $(FUZZ_TARGETS); do \
 	  RUSTC_BOOTSTRAP=1 cargo fuzz run $${t%%:*} corpus/$${t%%:*} -- \
 	    -max_total_time=$${FUZZ_SECONDS:-300} -max_len=$${t##*:} -timeout=10 -print_final_stats=1 || exit 1; \
+	done
+
+# The monitors' input surfaces only (docs/safety.md): Groot2's framing and
+# requests, Foxglove's frames and client messages; FUZZ_SECONDS each (default
+# 120), 2 GiB of RSS at most. Not part of `make test` (nightly flags, time).
+MONITOR_FUZZ_TARGETS = groot2_framing groot2_request ws_framing foxglove_client
+fuzz-monitors:
+	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
+	cd console/fuzz && for t in $(MONITOR_FUZZ_TARGETS); do \
+	  mkdir -p corpus/$$t && \
+	  RUSTC_BOOTSTRAP=1 cargo fuzz run $$t corpus/$$t -- \
+	    -max_total_time=$${FUZZ_SECONDS:-120} -max_len=65536 -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 || exit 1; \
 	done
 
 fmt:

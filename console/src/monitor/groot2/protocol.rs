@@ -961,8 +961,9 @@ mod tests {
         assert_eq!(ask(&mut s, b'I', &hook(1, 0, 1, "SUCCESS", false)).len(), 1);
     }
 
-    /// Found by the `groot2_request` fuzz target: the bound was checked once
-    /// per request, so one HOOK_INSERT listing thousands of hooks passed it.
+    /// The bound was checked once per request, so one HOOK_INSERT listing
+    /// thousands of hooks passed it (found writing the `groot2_request` fuzz
+    /// target's invariant, which checks it).
     #[test]
     fn one_request_listing_many_hooks_does_not_pass_the_bound() {
         let mut s = state();

@@ -470,7 +470,7 @@ fn stop_then_go_on(stop: fn(&mut Console), server: ScriptedServer, banana_succes
     if banana_success >= 1.0 {
         // The failed step's repair is offered again (the round's confirmed
         // answer stands: it is not asked again), and kept.
-        let s = c.wait_for("repair round");
+        let s = c.wait_for("k keep it and go on");
         assert!(!s.contains("confirm the experts' answers"), "{s}");
         c.keys("k");
     }
@@ -529,7 +529,9 @@ fn a_run_stopped_in_its_repair_prompt_goes_on_at_the_failed_step_when_resumed() 
             // confirmed, and the repair is offered.
             c.wait_for("repair round 1: confirm the experts' answers");
             c.keys(ENTER);
-            c.wait_for("repair round");
+            // The repair prompt's own key line: the confirmation's title
+            // names the round too.
+            c.wait_for("k keep it and go on");
             c.keys("s");
             c.wait_for("stopped by the operator");
             let _ = c.quit();
@@ -592,7 +594,7 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
         "{s}"
     );
     c.keys("c");
-    let s = c.wait_for("repair round");
+    let s = c.wait_for("k keep it and go on");
     assert!(!s.contains("accept the tree?"), "{s}");
     c.keys("k");
     c.wait_for("run ended: SUCCESS");
@@ -693,7 +695,9 @@ fn a_stopped_run_restarts_from_its_first_step_with_r_in_the_console() {
     let t0 = Instant::now();
     loop {
         let s = c.text();
-        if s.contains("repair round") {
+        // The repair prompt's key line (a round's confirmation and the
+        // dialogue name the round too).
+        if s.contains("k keep it and go on") {
             break;
         }
         if s.contains("confirm the experts' answers") {

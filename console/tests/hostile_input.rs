@@ -187,7 +187,9 @@ fn an_error_names_its_cause_once_in_one_line() {
     assert_eq!(code, 1, "{text}");
     assert_eq!(text.trim().lines().count(), 1, "{text}");
     assert!(
-        text.contains("s.toml:2:12: models.m.provider: unknown variant `openaii` (did you mean openai?)"),
+        text.contains(
+            "s.toml:2:12: models.m.provider: unknown variant `openaii` (did you mean openai?)"
+        ),
         "{text}"
     );
 }

@@ -57,10 +57,13 @@ fn legend(experts: &[String], width: usize) -> String {
     }
 }
 
-/// Who an unanswered question waits on: the cascade while an expert is
-/// being asked, else the operator.
-fn waiting_on(app: &App) -> &'static str {
-    if app.asking.is_some() {
+/// Who an unanswered question waits on: the operator's confirmation of an
+/// expert's answer, the cascade while an expert is being asked, else the
+/// operator's own answer.
+fn waiting_on(app: &App, r: &super::super::state::QuestionRow) -> &'static str {
+    if r.parts.values().any(|p| matches!(p, Part::Answered)) {
+        "confirm?"
+    } else if app.asking.is_some() {
         "experts…"
     } else {
         "for you"
@@ -131,7 +134,7 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
                 .collect();
             let (by, text, status) = match &r.answer {
                 Some((by, text, st)) => (by.as_str(), text.as_str(), st.as_str()),
-                None => ("", "", waiting_on(app)),
+                None => ("", "", waiting_on(app, r)),
             };
             let line = format!(
                 "  {:<4} {:<qw$} {cells} {:<11} {status:<STATUS_W$} {text}",
@@ -256,6 +259,11 @@ mod tests {
         app.asking = None;
         let yours = text(&app);
         assert!(row(&yours).contains("for you") && !row(&yours).contains("experts…"));
+        // An expert answered it: the operator's confirmation is what it waits on.
+        app.turns[0].rows[0]
+            .parts
+            .insert("recipe".into(), super::Part::Answered);
+        assert!(row(&text(&app)).contains("confirm?"));
     }
 
     /// The planner's third call counts on from the two before it.

@@ -190,10 +190,13 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
                 p.open = true;
             }
         }
+        // Every alert, in the log filtered to alerts, and acknowledged.
         KeyCode::Char('!') => {
             for a in &mut app.alerts {
                 a.acked = true;
             }
+            app.view = View::Log;
+            app.nav.log_kind = super::nav::LogKind::Alerts;
         }
         KeyCode::Char(c @ ('<' | '-' | '>' | '+')) => return speed(app, matches!(c, '>' | '+')),
         _ if app.view == View::Tree => tree_key(app, &k),

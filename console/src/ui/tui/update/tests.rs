@@ -276,6 +276,13 @@ fn alerts_stay_until_acknowledged_and_ring_the_bell() {
     assert_eq!(app.unacked_alerts().count(), 1);
     key(&mut app, press(KeyCode::Char('!')));
     assert_eq!(app.unacked_alerts().count(), 0);
+    // `!` opens every alert: the log, filtered to them.
+    assert_eq!(app.view, View::Log);
+    assert_eq!(app.nav.log_kind, crate::ui::tui::nav::LogKind::Alerts);
+    let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(80, 24)).unwrap();
+    t.draw(|f| super::super::views::draw(f, &app)).unwrap();
+    let log = format!("{:?}", t.backend());
+    assert!(log.contains("ask staff: strawberry"), "{log}");
 }
 
 #[test]

@@ -85,7 +85,7 @@ pub const GLOBAL: Keys = &[
         "stop: halt the tree, safe-stop the robot (any view)",
     ),
     ("1 2 3 4, Tab", "dialogue, tree, plugins, log"),
-    ("!", "acknowledge the alerts"),
+    ("!", "every alert (the log, alerts only), acknowledged"),
     ("< > (- +)", "a simulated run's pace: ½×, 1×, 4×, max"),
     (
         "q, Ctrl-C",

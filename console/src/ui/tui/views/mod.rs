@@ -82,7 +82,7 @@ pub fn draw(f: &mut Frame, app: &App) {
         } else {
             String::new()
         };
-        let tail = format!("{more} · ! ack");
+        let tail = format!("{more} · ! all");
         let room = (alert.width as usize).saturating_sub(tail.chars().count() + 2);
         f.render_widget(
             Paragraph::new(format!("! {}{tail}", fit(last, room)))

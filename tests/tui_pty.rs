@@ -561,28 +561,7 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
         );
     assert!(!text.contains("store ="), "the fixture names its store");
     std::fs::write(&session, text).unwrap();
-    std::fs::write(
-        dir.path().join("stop.toml"),
-        "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"stop\"\n",
-    )
-    .unwrap();
-    let first = moa_e2e_tests::console_in(dir.path())
-        .env("XDG_DATA_HOME", dir.path().join("data"))
-        .args([
-            "run",
-            &session.display().to_string(),
-            "--json",
-            "--no-record",
-        ])
-        .args(["--instruction", "Make a smoothie", "--answers", "stop.toml"])
-        .output()
-        .unwrap();
-    assert_eq!(
-        first.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
-    );
+    stop_headless_in_the_repair_prompt(dir.path(), &session, Some(&dir.path().join("data")));
     let mut c = Console::start(dir.path(), &[]);
     c.wait_for("r resume");
     c.keys("r");
@@ -607,23 +586,19 @@ fn a_stopped_run_goes_on_from_the_sessions_browser() {
     );
 }
 
-/// A session whose run was stopped in its repair prompt, headless (its
-/// answers file said stop, after two strawberries), in `dir`'s own store; its
-/// config and id.
-fn stopped_in_a_repair_prompt(dir: &Path, url: &str) -> (PathBuf, String) {
-    let session = moa_e2e_tests::recovery::session(dir, url, 1.0);
-    let text = std::fs::read_to_string(&session).unwrap().replacen(
-        "rate_hz = 50.0,",
-        "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
-        1,
-    );
-    std::fs::write(&session, text).unwrap();
+/// Runs `session` headless in `dir` (the data dir `data` where given) with
+/// answers that say stop in the repair prompt: it exits 130.
+fn stop_headless_in_the_repair_prompt(dir: &Path, session: &Path, data: Option<&Path>) {
     std::fs::write(
         dir.join("stop.toml"),
         "[answers]\ncup = \"the tall glass\"\n[recovery]\ndecision = \"stop\"\n",
     )
     .unwrap();
-    let first = moa_e2e_tests::console_in(dir)
+    let mut run = moa_e2e_tests::console_in(dir);
+    if let Some(data) = data {
+        run.env("XDG_DATA_HOME", data);
+    }
+    let first = run
         .args([
             "run",
             &session.display().to_string(),
@@ -639,6 +614,20 @@ fn stopped_in_a_repair_prompt(dir: &Path, url: &str) -> (PathBuf, String) {
         "{}",
         String::from_utf8_lossy(&first.stderr)
     );
+}
+
+/// A session whose run was stopped in its repair prompt, headless (its
+/// answers file said stop, after two strawberries), in `dir`'s own store; its
+/// config and id.
+fn stopped_in_a_repair_prompt(dir: &Path, url: &str) -> (PathBuf, String) {
+    let session = moa_e2e_tests::recovery::session(dir, url, 1.0);
+    let text = std::fs::read_to_string(&session).unwrap().replacen(
+        "rate_hz = 50.0,",
+        "rate_hz = 50.0, command_log = \"motors.jsonl\", world_file = \"table.json\",",
+        1,
+    );
+    std::fs::write(&session, text).unwrap();
+    stop_headless_in_the_repair_prompt(dir, &session, None);
     assert_eq!(moa_e2e_tests::strawberries_put(dir), 2);
     let (store, id) = only_session(dir);
     assert!(store.execution_interrupted(&id).unwrap());

@@ -25,19 +25,8 @@ pub fn review(app: &mut App, k: KeyEvent) -> Vec<Command> {
     let Some((at, n, _)) = app.review else {
         return Vec::new();
     };
-    app.dirty = true;
-    if ctrl(&k, 'c') {
-        return vec![Command::Quit];
-    }
-    if app.help {
-        app.help = false;
-        return Vec::new();
-    }
-    if let Some(cmds) = super::nav::typing_key(app, &k) {
+    if let Some(cmds) = first_keys(app, &k) {
         return cmds;
-    }
-    if super::nav::search_key(app, &k) {
-        return Vec::new();
     }
     if let Some(cmds) = super::nav::review_key(app, &k) {
         return cmds;
@@ -65,24 +54,30 @@ pub fn review(app: &mut App, k: KeyEvent) -> Vec<Command> {
     }
 }
 
+/// What a review and the browser take before their own keys: Ctrl-C quits,
+/// any key closes the help, then a search's typing and its n N Esc.
+fn first_keys(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
+    app.dirty = true;
+    if ctrl(k, 'c') {
+        return Some(vec![Command::Quit]);
+    }
+    if app.help {
+        app.help = false;
+        return Some(Vec::new());
+    }
+    if let Some(cmds) = super::nav::typing_key(app, k) {
+        return Some(cmds);
+    }
+    super::nav::search_key(app, k).then(Vec::new)
+}
+
 /// The sessions browser's keys: its list's, search, help.
 pub fn browse(app: &mut App, k: KeyEvent) -> Vec<Command> {
     if app.browse.is_none() {
         return Vec::new();
     }
-    app.dirty = true;
-    if ctrl(&k, 'c') {
-        return vec![Command::Quit];
-    }
-    if app.help {
-        app.help = false;
-        return Vec::new();
-    }
-    if let Some(cmds) = super::nav::typing_key(app, &k) {
+    if let Some(cmds) = first_keys(app, &k) {
         return cmds;
-    }
-    if super::nav::search_key(app, &k) {
-        return Vec::new();
     }
     match k.code {
         KeyCode::Char('?') => app.help = true,

@@ -533,3 +533,31 @@ fn exec_takes_the_session_file_first_and_lists_only_the_plugins_it_uses() {
     assert!(err.starts_with("error: exec: two session files"), "{err}");
     assert!(both.stdout.is_empty());
 }
+
+/// A misspelt action in a rates file is named beside the action it misses.
+#[test]
+fn a_rates_file_with_a_misspelt_action_says_which_key_it_likely_meant() {
+    let dir = tempfile::tempdir().unwrap();
+    let rates = dir.path().join("rates.toml");
+    let table = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rates/table_iv_best.toml"),
+    )
+    .unwrap()
+    .replace("PutOneKiwiInBlender", "PutOneKiwiInBlnder");
+    std::fs::write(&rates, table).unwrap();
+    let out = console()
+        .args(["bt", "estimate"])
+        .arg(tree())
+        .arg("--rates")
+        .arg(&rates)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "no success rate for action PutOneKiwiInBlender (did you mean PutOneKiwiInBlnder?)"
+        ),
+        "{err}"
+    );
+}

@@ -117,7 +117,7 @@ mod tests {
         let line = toml_error(text, "s.toml", &e);
         assert_eq!(
             line,
-            "s.toml:2:12: models.m.provider: unknown variant `openaii`, expected `openai` or `gemini`"
+            "s.toml:2:12: models.m.provider: unknown variant `openaii` (did you mean openai?)"
         );
         assert!(!line.contains("sk-secret"));
     }

@@ -51,7 +51,10 @@ impl PluginError {
         }
     }
 
+    /// A config the plugin refuses; serde's "unknown field `X`, expected one
+    /// of …" is told the key it is close to, as the console's own files are.
     pub fn invalid_config(message: impl Into<String>) -> Self {
+        let message = crate::diagnostics::with_did_you_mean(&message.into());
         Self::new(ErrorKind::InvalidConfig, message)
     }
 

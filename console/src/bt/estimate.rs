@@ -232,8 +232,11 @@ impl At<'_> {
                 None => match rates.default {
                     Some(p) => p,
                     None => {
+                        // A key of the file close to this ID is likely its typo.
+                        let near =
+                            crate::text::did_you_mean(id, rates.by_id.keys().map(String::as_str));
                         self.problems.push(format!(
-                            "{}: no success rate for action {id}: add `{id} = P` or `default = P` to the rates file",
+                            "{}: no success rate for action {id}{near}: add `{id} = P` or `default = P` to the rates file",
                             self.where_
                         ));
                         1.0

@@ -174,6 +174,14 @@ fn the_plugin_refuses_a_bad_config_at_construction_in_one_line() {
         r#"{"title": "T", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/models/all-MiniLM-L6-v2", "threshold": 1.5}"#,
     );
     assert!(e.contains("threshold = 1.5"), "{e}");
+    // A misspelt key of the plugin's config is told the key it is close to.
+    let e = err(
+        r#"{"title": "T", "facts": "examples/facts/smoothie-recipe.toml", "embeddings": "target/models/all-MiniLM-L6-v2", "treshold": 0.5}"#,
+    );
+    assert!(
+        e.contains("unknown field `treshold` (did you mean threshold?)"),
+        "{e}"
+    );
     assert!(facts::parse(
         "[[facts]]\nid = \"x\"\nanswer = \"a\"\nquestions = []\n",
         "f.toml"
@@ -200,5 +208,16 @@ fn the_plugin_refuses_a_bad_config_at_construction_in_one_line() {
         reply.process.contains("Q1: Blend for 10 seconds"),
         "{}",
         reply.process
+    );
+}
+
+#[test]
+fn a_misspelt_key_in_a_facts_file_is_told_the_key_it_is_close_to() {
+    let text = "[[facts]]\nid = \"a\"\nanswer = \"yes\"\nquestions = [\"q?\"]\nabuot = [\"lid\"]\n";
+    let e = crate::facts::parse(text, "f.toml").unwrap_err();
+    assert!(e.starts_with("f.toml:5:"), "{e}");
+    assert!(
+        e.contains("unknown field `abuot` (did you mean about?)"),
+        "{e}"
     );
 }

@@ -317,7 +317,7 @@ impl SessionConfig {
             message,
         };
         let f: SessionFile = toml::from_str(text).map_err(|e| ConfigError::Toml {
-            line: crate::text::with_did_you_mean(&crate::input::toml_error(text, file, &e)),
+            line: crate::input::toml_error(text, file, &e),
         })?;
         let c = f.into_config(file);
         if let Ok(v) = toml::from_str::<toml::Value>(text) {

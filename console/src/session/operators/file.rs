@@ -121,7 +121,7 @@ impl FileOperator {
         toml::from_str(&text).map(FileOperator).map_err(|e| {
             format!(
                 "not an answers file: {}",
-                crate::text::with_did_you_mean(&crate::input::toml_error(&text, path, &e))
+                crate::input::toml_error(&text, path, &e)
             )
         })
     }

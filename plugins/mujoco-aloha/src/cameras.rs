@@ -258,6 +258,26 @@ impl Cameras {
         self.frames.recv().map_err(|_| gone())?
     }
 
+    /// The frames drawn ahead of a state at most `max_age_s` older than
+    /// `now` (waiting for the draw to end), for a robot whose frames lag its
+    /// joints on purpose (`frame_lag_periods`); None when no draw is out or
+    /// it is older (its frames are then dropped).
+    pub fn take_ahead(&mut self, now: &Snapshot, max_age_s: f64) -> Option<Result<Frames, String>> {
+        let ahead = self.pending.take()?;
+        let frames = match self.frames.recv() {
+            Ok(frames) => frames,
+            Err(_) => return Some(Err("the render thread is gone".to_string())),
+        };
+        // Half a physics step of slack for the float sum of times.
+        let age = now.time - ahead.time;
+        (age >= 0.0 && age <= max_age_s + 1e-4).then(|| {
+            frames.map(|mut f| {
+                f.prefetched = true;
+                f
+            })
+        })
+    }
+
     /// Starts drawing this state's frames on the render thread and returns:
     /// the next [`Cameras::render`] of the same state takes them. One at a
     /// time: while one is out, this does nothing.

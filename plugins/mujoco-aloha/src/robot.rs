@@ -15,6 +15,9 @@ use moa_plugin_api::{
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
+/// The most periods `frame_lag_periods` may say (100 ms at 50 Hz).
+const MAX_FRAME_LAG: u64 = 5;
+
 /// gym-aloha's version whose rig this plugin loads (`make mujoco` fetches it).
 pub const GYM_ALOHA: &str = "0.1.5";
 
@@ -61,6 +64,14 @@ struct Config {
     /// picture (not the camera's pose or size).
     #[serde(default)]
     render: Quality,
+    /// How many periods the frames may lag the joints (0 to 5; default 0,
+    /// every frame of the observed state). With observes at a steady cadence
+    /// (a policy's chunks), the frames an observe takes are drawn this many
+    /// periods before it, off the control loop, as a real camera's lag: on
+    /// software GL a frame that takes longer than a period then holds no
+    /// period up.
+    #[serde(default)]
+    frame_lag_periods: u64,
     /// Every command and safe stop the robot receives, appended here as JSON
     /// lines (relative to the session config's folder), and the scene (the
     /// objects' poses, the reward) when the reward changes and every
@@ -121,6 +132,9 @@ pub struct MujocoRobot {
     observed_at: Option<u64>,
     cadence: Option<u64>,
     steady: bool,
+    /// `frame_lag_periods`: how many periods before an observe its frames
+    /// are drawn.
+    frame_lag: u64,
 }
 
 fn invalid(instance: &str, what: impl std::fmt::Display) -> PluginError {
@@ -160,6 +174,15 @@ impl MujocoRobot {
             return Err(invalid(
                 inst,
                 format!("render.shadow_size = {n}: give 64 to 8192 pixels"),
+            ));
+        }
+        if c.frame_lag_periods > MAX_FRAME_LAG {
+            return Err(invalid(
+                inst,
+                format!(
+                    "frame_lag_periods = {}: give 0 to {MAX_FRAME_LAG}",
+                    c.frame_lag_periods
+                ),
             ));
         }
         if !(1..=1_000_000).contains(&c.scene_every) {
@@ -312,7 +335,7 @@ impl MujocoRobot {
         };
         let bounds = joint_bounds(&rig);
         host.info(&format!(
-            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}{}",
+            "mujoco-aloha {} ready: MuJoCo {}, seed {seed}, {} physics steps of {} s per period, cameras: {}{}{}",
             task.name(),
             mujoco_rs::mujoco_version(),
             rig.substeps(),
@@ -324,6 +347,14 @@ impl MujocoRobot {
             match &cameras {
                 Some(c) => format!(" ({})", c.gl()),
                 None => String::new(),
+            },
+            match (&cameras, c.frame_lag_periods) {
+                (Some(_), lag @ 1..) => format!(
+                    "; frames lag the joints by {lag} period{} ({} ms) once observes come at a steady cadence",
+                    if lag == 1 { "" } else { "s" },
+                    lag * 20
+                ),
+                _ => String::new(),
             }
         ));
         let mut robot = MujocoRobot {
@@ -340,6 +371,7 @@ impl MujocoRobot {
             observed_at: None,
             cadence: None,
             steady: false,
+            frame_lag: c.frame_lag_periods,
         };
         robot.log_scene();
         Ok(robot)
@@ -428,7 +460,9 @@ impl MujocoRobot {
         if let (Some(at), Some(gap), Some(c)) =
             (self.observed_at, self.cadence, self.cameras.as_mut())
         {
-            if at + gap == self.steps {
+            // Drawn `frame_lag` periods before the observe is due (never
+            // before the last observe).
+            if gap > self.frame_lag && at + gap == self.steps + self.frame_lag {
                 // An error here comes again from the observe's render.
                 let _ = c.prefetch(self.rig.snapshot());
             }
@@ -509,10 +543,17 @@ impl Robot for MujocoRobot {
             self.observed_at = Some(self.steps);
         }
         let snapshot = self.rig.snapshot();
+        let lag = self.frame_lag;
         let images = match &mut self.cameras {
             Some(c) => {
-                let frames = c
-                    .render(snapshot)
+                // Frames of a lagging robot: those drawn ahead, of the state
+                // `lag` periods back; else (no steady cadence yet) of now.
+                let ahead = match lag {
+                    0 => None,
+                    _ => c.take_ahead(&snapshot, lag as f64 * DT),
+                };
+                let frames = ahead
+                    .unwrap_or_else(|| c.render(snapshot))
                     .map_err(|e| PluginError::backend(format!("cameras: {e}")))?;
                 let (width, height) = c.size();
                 c.names()

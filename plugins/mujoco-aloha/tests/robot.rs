@@ -491,6 +491,51 @@ fn its_frames_are_mujoco_rs_renderers_frames_to_the_byte() {
     assert_eq!(late.rgb, other.render(rig.snapshot()).unwrap().rgb);
 }
 
+/// With `frame_lag_periods = 1` and observes at a steady cadence, an observe's
+/// frames are those of the state one period before (drawn off the loop); an
+/// observe off the cadence, or later than the lag allows, gets the frames of
+/// now. Against a robot without the lag, driven alike.
+#[test]
+fn lagging_frames_are_of_the_state_the_lag_before_and_never_older() {
+    let config = |lag: u32| {
+        format!(r#"{{"cameras": ["top"], "resolution": [160, 120], "frame_lag_periods": {lag}}}"#)
+    };
+    let (mut lagging, mut exact) = (robot(&config(1)), robot(&config(0)));
+    let mut row = lagging.observe().unwrap().joints.to_vec();
+    let _ = exact.observe().unwrap();
+    let frame = |r: &mut MujocoRobot| r.observe().unwrap().images[0].data.to_vec();
+    // Observed (by both) at periods 0, 5, 10, 15 and 22; `exact` also at 14 and 21.
+    let mut seen = std::collections::BTreeMap::new();
+    for period in 1..=22u64 {
+        row[7] = 0.6 * (period as f64 * 0.1).sin();
+        lagging.command(&row).unwrap();
+        exact.command(&row).unwrap();
+        if period % 5 == 0 || period == 22 {
+            seen.insert(period, frame(&mut lagging));
+        }
+        if period % 5 == 0 || [14, 21, 22].contains(&period) {
+            seen.insert(100 + period, frame(&mut exact));
+        }
+    }
+    // Frames compared whole (not printed: 57,600 bytes each).
+    let same = |a: u64, b: u64| seen[&a] == seen[&b];
+    assert!(!same(114, 115), "the arm moved between periods 14 and 15");
+    // Steady from the third observe (10): the one at 15 is of period 14.
+    assert!(same(15, 114), "the lagging frame at 15 is not period 14's");
+    assert!(same(10, 110), "not yet steady: the frames of now");
+    // Late (22, not 20): what was drawn at 19 is older than the lag allows.
+    assert!(!same(121, 122), "the arm moved between periods 21 and 22");
+    assert!(
+        same(22, 122),
+        "a late observe got frames older than the lag"
+    );
+    let e = MujocoRobot::new(&setup(&config(6)), FakeHost::new().host())
+        .err()
+        .map(|e| e.message.to_string())
+        .unwrap();
+    assert!(e.contains("frame_lag_periods = 6: give 0 to 5"), "{e}");
+}
+
 /// The machine's load, to print beside every timing.
 fn load() -> String {
     std::fs::read_to_string("/proc/loadavg")
@@ -692,13 +737,14 @@ fn real_time_factor() {
     let size = std::env::var("MOA_SIZE").unwrap_or_else(|_| "640x480".into());
     let (w, h) = size.split_once('x').unwrap();
     let render = std::env::var("MOA_RENDER").unwrap_or_else(|_| "{}".into());
+    let lag = std::env::var("MOA_LAG").unwrap_or_else(|_| "0".into());
     let cams_json: Vec<String> = cams
         .split(',')
         .filter(|c| !c.is_empty())
         .map(|c| format!("{c:?}"))
         .collect();
     let mut r = robot(&format!(
-        r#"{{"cameras": [{}], "resolution": [{w}, {h}], "render": {render}}}"#,
+        r#"{{"cameras": [{}], "resolution": [{w}, {h}], "render": {render}, "frame_lag_periods": {lag}}}"#,
         cams_json.join(", ")
     ));
     let mut row = r.observe().unwrap().joints.to_vec();
@@ -733,7 +779,7 @@ fn real_time_factor() {
     let wall = t0.elapsed().as_secs_f64();
     let sim = periods as f64 * 0.02;
     eprintln!(
-        "cameras [{cams}] at {size}, render {render}, an observe every 5th period{}: {sim:.1} s simulated in {wall:.2} s wall, real-time factor {:.2}; observe {:.1} ms mean, longest period {worst:.1} ms, {late} of {periods} periods ended past their 20 ms (by {latest:.1} ms at most) (load {})",
+        "cameras [{cams}] at {size}, render {render}, frame lag {lag}, an observe every 5th period{}: {sim:.1} s simulated in {wall:.2} s wall, real-time factor {:.2}; observe {:.1} ms mean, longest period {worst:.1} ms, {late} of {periods} periods ended past their 20 ms (by {latest:.1} ms at most) (load {})",
         if pace { ", paced at 50 Hz" } else { "" },
         sim / wall,
         frames / (periods as f64 / 5.0).ceil(),

@@ -2,7 +2,8 @@
 //! rig in MuJoCo): the example tree runs through `exec`; wild targets reach
 //! the motors only inside the rig's own declared limits, or are refused and
 //! the robot holds; the platform spec's kinematics are the rig's (the edge's
-//! forward kinematics against MuJoCo's fingertips).
+//! forward kinematics against MuJoCo's fingertips); a SIGTERM mid-grasp
+//! ends the command log on a safe stop.
 
 use moa_console::exec::safety::{Edge, OnLimit};
 use moa_e2e_tests::{example, exec_in, plugin_dir};
@@ -373,4 +374,92 @@ fn the_gym_aloha_tasks_run_as_trees_with_their_own_success() {
             "{task}: {verdict}"
         );
     }
+}
+
+/// SIGTERM while a gripper holds a piece (its target closed), in real time on
+/// the physical tabletop: the process ends as for Ctrl-C (143), and the last
+/// thing the motors got is the safe stop, after the grasp's commands.
+#[cfg(unix)]
+#[test]
+fn a_sigterm_mid_grasp_ends_the_command_log_on_a_safe_stop() {
+    use std::process::Stdio;
+    let dir = plugin_dir(&["mujoco-aloha"]);
+    let log = dir.path().join("motors.jsonl");
+    let config = example("sessions/physical.toml").replace(
+        "config = { task = \"smoothie\", cameras = [],",
+        &format!(
+            "config = {{ task = \"smoothie\", cameras = [], command_log = {:?},",
+            log.display().to_string()
+        ),
+    );
+    // The example's paths (models, facts, plugins) from the test's folder.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let config = config
+        .replace(
+            "plugin_dirs = [\"../../target/debug\"]",
+            &format!("plugin_dirs = [{:?}]", dir.path().display().to_string()),
+        )
+        .replace("\"../../", &format!("\"{}/", root.display()))
+        .replace("\"../", &format!("\"{}/examples/", root.display()));
+    let session = dir.path().join("physical.toml");
+    std::fs::write(&session, config).unwrap();
+    let tree = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml");
+    let mut child = moa_e2e_tests::console_in(dir.path())
+        .arg("exec")
+        .arg(&session)
+        .arg(&tree)
+        .args(["--json", "--no-record", "--time-scale", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // A grasp: a gripper opened (normalised: 0 closed … 1 open; 0.1 at
+    // rest), then closed on the piece (the policy's target: 0.07).
+    let grasping = |rows: &[Vec<f64>]| {
+        [6, 13].iter().any(|&g| {
+            rows.iter()
+                .position(|r| r[g] >= 0.9)
+                .is_some_and(|open| rows[open..].iter().any(|r| r[g] <= 0.08))
+        })
+    };
+    let t0 = std::time::Instant::now();
+    while !grasping(&commands(&log)) {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut err = String::new();
+            std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+            panic!("exec ended before a grasp ({status}): {err}");
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(90),
+            "no grasp within 90 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ok = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(143), "{err}");
+    let lines = log_lines(&log);
+    assert_eq!(
+        lines.last().unwrap()["safe_stop"],
+        true,
+        "{:?}",
+        lines.last()
+    );
+    let last_command = lines
+        .iter()
+        .rev()
+        .find_map(|l| l["command"].as_array())
+        .unwrap();
+    let g = |i: usize| last_command[i].as_f64().unwrap();
+    assert!(
+        g(6) <= 0.08 || g(13) <= 0.08,
+        "stopped while a gripper held: {last_command:?}"
+    );
 }

@@ -142,8 +142,8 @@ impl SessionEnded {
                 }
             }
             parts.push(format!(
-                "{} handed to staff ({})",
-                count(self.staff, "step"),
+                "{} ({})",
+                handed_to_staff(self.staff),
                 by.join(", ")
             ));
         }
@@ -190,6 +190,17 @@ impl SessionEnded {
                 .map(|r| format!("recording {r}")),
         );
         v
+    }
+}
+
+/// The words every frontend counts staff hand-offs in: `1 step handed to
+/// staff`, `no step handed to staff`. Hand-offs are steps, never alerts (an
+/// alert line counts alerts, of which a hand-off's is one kind); the number is
+/// `SessionEnded::staff` or, for a run not ended, its `OPERATOR_ALERT`s.
+pub fn handed_to_staff(n: u32) -> String {
+    match n {
+        0 => "no step handed to staff".into(),
+        n => format!("{} handed to staff", count(n, "step")),
     }
 }
 

@@ -200,7 +200,7 @@ impl Done {
             s += &format!("; verified so far: {}", v.join(", "));
         }
         if self.alerts > 0 {
-            s += &format!("; staff alerted {}×", self.alerts);
+            s += &format!("; {}", super::ending::handed_to_staff(self.alerts));
         }
         s
     }
@@ -396,7 +396,7 @@ mod tests {
         let run = interrupted(&events).unwrap();
         assert_eq!(
             run.summary,
-            "interrupted at 2.0 s after A; nothing verified yet; staff alerted 1×"
+            "interrupted at 2.0 s after A; nothing verified yet; 1 step handed to staff"
         );
     }
 }

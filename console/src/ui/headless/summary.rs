@@ -80,7 +80,7 @@ pub fn write(
         } else {
             writeln!(
                 w,
-                "run {:>3} (seed {}): {}{hooked} after {:.1} s, {} staff alert{}",
+                "run {:>3} (seed {}): {}{hooked} after {:.1} s, {}",
                 k + 1,
                 r.seed,
                 if r.stopped {
@@ -89,15 +89,14 @@ pub fn write(
                     r.status.to_string()
                 },
                 r.sim_time_s,
-                r.alerts,
-                if r.alerts == 1 { "" } else { "s" }
+                crate::session::ending::handed_to_staff(r.alerts),
             )?;
         }
     }
     if runs > 1 {
         writeln!(
             w,
-            "\n{succeeded}/{runs} runs ended in SUCCESS, {unaided} of them without a staff alert"
+            "\n{succeeded}/{runs} runs ended in SUCCESS, {unaided} of them with no step handed to staff"
         )?;
         write!(w, "{}", record::rates_markdown(&record::rates(&out.lines)))?;
         let owed = ended.owed();

@@ -44,10 +44,10 @@ pub fn lines(e: &SessionEnded) -> Vec<String> {
     }
     v.extend(owed.iter().map(|p| safe(p.as_str())));
     v.push(String::new());
+    // The count is the owed line's; here each hand-off with its alert.
     v.push(match e.staff {
-        0 => "handed to staff: none".to_string(),
-        1 => "handed to staff: 1 step".to_string(),
-        n => format!("handed to staff: {n} steps"),
+        0 => crate::session::ending::handed_to_staff(0),
+        _ => "handed to staff, step by step:".into(),
     });
     for h in &e.handed_to_staff {
         v.push(safe(&format!(
@@ -248,6 +248,53 @@ mod tests {
             AppEvent::Key(KeyEvent::new(KeyCode::Char('q'), KeyModifiers::NONE)),
         );
         assert!(quit.contains(&super::super::super::update::Command::Quit));
+    }
+
+    /// The alert line counts alerts and the panel counts hand-offs as steps,
+    /// each named: three alerts (one of them the staff's) are not read as
+    /// three steps handed to staff.
+    #[test]
+    fn alerts_are_counted_as_alerts_and_hand_offs_as_steps() {
+        let mut app = app();
+        let exec = |event| AppEvent::Session(Event::Exec(crate::exec::Stamped { t: 9.0, event }));
+        update(
+            &mut app,
+            exec(crate::exec::ExecEvent::OperatorAlert {
+                uid: 7,
+                name: "ask staff: strawberry".into(),
+            }),
+        );
+        for error in ["gripper timeout", "camera lost"] {
+            update(
+                &mut app,
+                exec(crate::exec::ExecEvent::PluginFault {
+                    uid: 3,
+                    error: error.into(),
+                }),
+            );
+        }
+        for (w, h) in [(80, 24), (120, 40)] {
+            let t = screen(&app, w, h);
+            let rows: Vec<String> = (0..h)
+                .map(|y| {
+                    (0..w)
+                        .map(|x| t.backend().buffer()[(x, y)].symbol())
+                        .collect()
+                })
+                .collect();
+            let alert = rows
+                .iter()
+                .find(|r| r.starts_with("! "))
+                .expect("an alert line");
+            assert!(alert.contains("· 3 alerts · ! all"), "{w}×{h}: {alert}");
+            assert!(!alert.contains("more"), "{w}×{h}: {alert}");
+            let panel = rows.join("\n");
+            assert!(
+                panel.contains("1 step handed to staff (PutOneStrawberryInBlender)"),
+                "{panel}"
+            );
+            assert!(!panel.contains("handed to staff: 1"), "{panel}");
+        }
     }
 
     #[test]

@@ -77,12 +77,7 @@ pub fn draw(f: &mut Frame, app: &App) {
             .map(|a| a.text.as_str())
             .unwrap_or_default();
         // The count and the key stay; the alert's text is cut.
-        let more = if alerts > 1 {
-            format!(" (+{} more)", alerts - 1)
-        } else {
-            String::new()
-        };
-        let tail = format!("{more} · ! all");
+        let tail = format!(" · {} · ! all", alert_count(alerts));
         let room = (alert.width as usize).saturating_sub(tail.chars().count() + 2);
         f.render_widget(
             Paragraph::new(format!("! {}{tail}", fit(last, room)))
@@ -95,6 +90,12 @@ pub fn draw(f: &mut Frame, app: &App) {
     if app.help {
         help::overlay(f, app, main);
     }
+}
+
+/// The alert line's count: alerts, never steps (a staff hand-off is one
+/// kind of alert; the hand-offs are counted as steps, by the end panel).
+fn alert_count(n: usize) -> String {
+    format!("{n} alert{}", if n == 1 { "" } else { "s" })
 }
 
 /// The top line: the session, the robot's state (a fixed field, never cut),

@@ -286,6 +286,37 @@ fn sigint_halts_the_tree_and_stops_the_robot_within_one_control_period() {
         (&said["result"], &said["exit"]),
         (&"stopped".into(), &130.into())
     );
+    // Stopped in the first strawberry, before any banana or kiwi: under `exec`
+    // (no planning, no tree version) the steps not reached are planned as
+    // their Repeats' `num_cycles` say, as under `run`.
+    let planned = |step: &str| {
+        let row = said["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["step"] == step)
+            .unwrap_or_else(|| panic!("{step} is not in {said}"));
+        (row["planned"].as_u64(), row["verified"].as_u64())
+    };
+    assert_eq!(
+        planned("PutOneBananaInBlender"),
+        (Some(2), Some(0)),
+        "{said}"
+    );
+    assert_eq!(planned("PutOneKiwiInBlender"), (Some(1), Some(0)), "{said}");
+    assert_eq!(planned("PutOneStrawberryInBlender").0, Some(2), "{said}");
+    let started = &events[events
+        .iter()
+        .position(|e| e["event"] == "RUN_STARTED")
+        .unwrap()];
+    assert!(
+        started["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n["id"] == "Repeat" && n["num_cycles"] == 2),
+        "{started}"
+    );
     let end = events.last().unwrap();
     assert_eq!(end["event"], "RUN_ENDED");
     assert_eq!(end["stopped"], true);

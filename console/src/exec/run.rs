@@ -379,6 +379,7 @@ impl Executor {
                 id: i.id.clone(),
                 name: i.name.clone(),
                 line: i.span.line,
+                num_cycles: i.literal_cycles(),
             })
             .collect()
     }

@@ -449,6 +449,7 @@ fn node_row(doc: &Document, node: &Node, uid: u32, parent: Option<u32>) -> NodeR
         id: node.id.clone(),
         name,
         line: node.span.line,
+        num_cycles: crate::bt::engine::literal_cycles(&node.id, node.attr_value("num_cycles")),
     }
 }
 

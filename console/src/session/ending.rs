@@ -384,10 +384,17 @@ impl Ledger {
     fn set_tree(&mut self, nodes: &[NodeRow]) {
         self.nodes = nodes.iter().map(|n| (n.uid, n.clone())).collect();
         self.planned.clear();
+        // The rows' own Repeat counts (`exec` has no tree version); a stream
+        // written before rows carried them, the last tree version's.
+        let by: BTreeMap<u32, (Option<u32>, u32)> = nodes
+            .iter()
+            .map(|n| (n.uid, (n.parent, n.num_cycles.unwrap_or(1))))
+            .collect();
         for n in nodes.iter().filter(|n| is_step(n)) {
+            let rows = cycles_above(&by, n.parent);
             let cycles = match self.cycles.get(&n.uid) {
-                Some((id, k)) if *id == n.id => *k,
-                _ => 1,
+                Some((id, k)) if *id == n.id => rows.max(*k),
+                _ => rows,
             };
             self.planned.insert(n.uid, cycles);
             self.row(&n.id, n.uid);
@@ -581,30 +588,30 @@ pub fn unread(e: &super::Event) -> bool {
 /// literal `num_cycles` of the Repeats above it (a blackboard value counts 1;
 /// the product saturates).
 fn repeat_cycles(nodes: &[crate::bt::engine::NodeInfo]) -> BTreeMap<u32, (String, u32)> {
-    let by: BTreeMap<u32, &crate::bt::engine::NodeInfo> =
-        nodes.iter().map(|n| (n.uid, n)).collect();
-    let cycles = |n: &crate::bt::engine::NodeInfo| {
-        n.ports
-            .iter()
-            .find(|(k, _)| k == "num_cycles")
-            .and_then(|(_, v)| v.trim().parse::<u32>().ok())
-            .filter(|_| n.id == "Repeat")
-            .unwrap_or(1)
-    };
+    let by: BTreeMap<u32, (Option<u32>, u32)> = nodes
+        .iter()
+        .map(|n| (n.uid, (n.parent, n.literal_cycles().unwrap_or(1))))
+        .collect();
     nodes
         .iter()
         .filter(|n| n.category == Category::Action)
-        .map(|n| {
-            let mut k = 1u32;
-            let mut at = n.parent;
-            // A parent chain is as deep as the tree, which the parser bounds.
-            while let Some(p) = at.and_then(|u| by.get(&u)) {
-                k = k.saturating_mul(cycles(p));
-                at = p.parent;
-            }
-            (n.uid, (n.id.clone(), k))
-        })
+        .map(|n| (n.uid, (n.id.clone(), cycles_above(&by, n.parent))))
         .collect()
+}
+
+/// The product of the cycles from `at` up to the root, over nodes by uid as
+/// (parent, cycles). The walk stops after as many steps as there are nodes,
+/// so parent links that loop (a stream's rows are input) cannot hold it.
+fn cycles_above(by: &BTreeMap<u32, (Option<u32>, u32)>, mut at: Option<u32>) -> u32 {
+    let mut k = 1u32;
+    for _ in 0..by.len() {
+        let Some((parent, cycles)) = at.and_then(|u| by.get(&u)) else {
+            break;
+        };
+        k = k.saturating_mul(*cycles);
+        at = *parent;
+    }
+    k
 }
 
 /// An action the robot does: every action but the staff alert and the
@@ -629,6 +636,7 @@ mod tests {
             id: id.into(),
             name: None,
             line: uid,
+            num_cycles: None,
         }
     }
 
@@ -744,6 +752,19 @@ mod tests {
         ]
     }
 
+    /// Rows are input: parent links that loop end the walk, not the process.
+    #[test]
+    fn rows_whose_parents_loop_are_planned_without_hanging() {
+        let mut a = row(1, Some(2), Category::Decorator, "Repeat");
+        a.num_cycles = Some(2);
+        let mut b = row(2, Some(1), Category::Decorator, "Repeat");
+        b.num_cycles = Some(3);
+        let step = row(3, Some(1), Category::Action, "PutOneKiwiInBlender");
+        let e = ledger(&[ex(0.0, run_started(vec![a, b, step]))])
+            .ended(&Ending::Exec(&ExecOutcome::default()), Files::default());
+        assert_eq!(e.steps[0].planned, 2 * 3 * 2);
+    }
+
     fn ledger(events: &[Event]) -> Ledger {
         let mut l = Ledger::default();
         for e in events {
@@ -763,13 +784,21 @@ mod tests {
             <Repeat num_cycles="{n}"><CloseBlenderLid/></Repeat>
             </Sequence></BehaviorTree></root>"#;
         let rows = crate::bt::TreeRows::of(xml, "t.xml");
-        let nodes: Vec<NodeRow> = rows
-            .get()
-            .unwrap()
-            .unwrap()
+        let infos = rows.get().unwrap().unwrap();
+        // Rows as a stream written before they carried the Repeat counts.
+        let bare: Vec<NodeRow> = infos
             .iter()
             .map(|n| row(n.uid, n.parent, n.category, &n.id))
             .collect();
+        // Rows as RUN_STARTED has them now: each Repeat with its count.
+        let counted: Vec<NodeRow> = infos
+            .iter()
+            .map(|n| NodeRow {
+                num_cycles: n.literal_cycles(),
+                ..row(n.uid, n.parent, n.category, &n.id)
+            })
+            .collect();
+        assert!(counted.iter().any(|n| n.num_cycles == Some(3)));
         let tree = Event::Dialogue(crate::dialogue::DialogueEvent::Tree {
             turn: 1,
             version: 1,
@@ -784,21 +813,35 @@ mod tests {
             *s = true;
         }
         let run = ExecOutcome::default();
-        let e = ledger(&[tree, ex(0.0, run_started(nodes)), ex(0.5, stopped)])
-            .ended(&Ending::Exec(&run), Files::default());
-        let planned: Vec<(&str, u32, u32)> = e
-            .steps
-            .iter()
-            .map(|r| (r.step.as_str(), r.planned, r.verified))
-            .collect();
-        assert_eq!(
-            planned,
-            [
-                ("PutOneBananaInBlender", 2, 0),
-                ("PutOneKiwiInBlender", 6, 0),
-                ("CloseBlenderLid", 1, 0)
-            ]
-        );
+        // Planned then run (a tree version and bare rows), run as a file
+        // (`exec`: no tree version, counted rows) and both: one plan.
+        for events in [
+            vec![
+                tree.clone(),
+                ex(0.0, run_started(bare)),
+                ex(0.5, stopped.clone()),
+            ],
+            vec![
+                ex(0.0, run_started(counted.clone())),
+                ex(0.5, stopped.clone()),
+            ],
+            vec![tree, ex(0.0, run_started(counted)), ex(0.5, stopped)],
+        ] {
+            let e = ledger(&events).ended(&Ending::Exec(&run), Files::default());
+            let planned: Vec<(&str, u32, u32)> = e
+                .steps
+                .iter()
+                .map(|r| (r.step.as_str(), r.planned, r.verified))
+                .collect();
+            assert_eq!(
+                planned,
+                [
+                    ("PutOneBananaInBlender", 2, 0),
+                    ("PutOneKiwiInBlender", 6, 0),
+                    ("CloseBlenderLid", 1, 0)
+                ]
+            );
+        }
     }
 
     #[test]

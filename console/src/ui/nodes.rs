@@ -274,6 +274,7 @@ mod tests {
             id: id.into(),
             name: name.map(str::to_string),
             line: uid,
+            num_cycles: None,
         }
     }
 

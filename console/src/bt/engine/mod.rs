@@ -265,6 +265,20 @@ impl NodeInfo {
             .find(|(k, _)| k == key)
             .map(|(_, v)| v.as_str())
     }
+
+    /// A Repeat's `num_cycles` as written, when it is a number (not a
+    /// blackboard value).
+    pub fn literal_cycles(&self) -> Option<u32> {
+        literal_cycles(&self.id, self.port("num_cycles"))
+    }
+}
+
+/// The cycles a node with ID `id` and `num_cycles` port `value` repeats its
+/// child: a Repeat's literal count, none for a blackboard value or another node.
+pub fn literal_cycles(id: &str, value: Option<&str>) -> Option<u32> {
+    value
+        .filter(|_| id == "Repeat")
+        .and_then(|v| v.trim().parse::<u32>().ok())
 }
 
 /// An error raised while ticking (BT.CPP throws these from tick()).

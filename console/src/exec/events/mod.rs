@@ -54,6 +54,11 @@ pub struct NodeRow {
     pub name: Option<String>,
     /// Line in the tree file (1-based).
     pub line: u32,
+    /// A Repeat's literal `num_cycles` (absent for a blackboard value and on
+    /// every other node): a stream's reader plans the steps below it from
+    /// the rows alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub num_cycles: Option<u32>,
 }
 
 /// What became of a plugin instance.

@@ -28,15 +28,16 @@ pub(super) fn exec() -> impl Strategy<Value = ExecEvent> {
         proptest::option::of(1..100u32),
         text(),
         proptest::option::of(text()),
-        any::<u32>(),
+        (any::<u32>(), proptest::option::of(any::<u32>())),
     )
-        .prop_map(|(uid, parent, id, name, line)| NodeRow {
+        .prop_map(|(uid, parent, id, name, (line, num_cycles))| NodeRow {
             uid,
             parent,
             kind: Category::Decorator,
             id,
             name,
             line,
+            num_cycles,
         });
     let pair = proptest::option::of((-1..10i32, -1..10i32));
     let verdict = prop_oneof![

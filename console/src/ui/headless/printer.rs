@@ -918,6 +918,7 @@ mod tests {
             id: id.into(),
             name: name.map(str::to_string),
             line: uid,
+            num_cycles: None,
         };
         let nodes = [
             row(

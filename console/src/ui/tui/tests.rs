@@ -719,6 +719,7 @@ fn an_exec_stream_shows_its_node_table_as_the_tree() {
         id: id.into(),
         name: name.map(str::to_string),
         line: uid + 1,
+        num_cycles: None,
     };
     let mut app = App::new("exec", false, false);
     let x = |e: ExecEvent| Event::exec(0.0, e);
@@ -789,6 +790,7 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
             id: n.id.clone(),
             name: n.name.clone(),
             line: n.span.line,
+            num_cycles: n.literal_cycles(),
         })
         .collect();
     let kiwi = r#"<root BTCPP_format="4" main_tree_to_execute="R"><BehaviorTree ID="R"><Action ID="PutOneKiwiInBlender"/></BehaviorTree></root>"#;

@@ -64,7 +64,7 @@ fn big_tree_xml() -> String {
     x + "</Sequence></BehaviorTree></root>"
 }
 
-fn big_tree() -> App {
+pub(super) fn big_tree() -> App {
     let mut app = App::new("two hundred nodes", false, false);
     update(
         &mut app,
@@ -183,7 +183,7 @@ fn home_end_and_active_nodes_only_in_the_tree() {
     assert_eq!(views::tree::visible(&app.tree).len(), 200);
 }
 
-fn log_app() -> App {
+pub(super) fn log_app() -> App {
     let mut app = App::new("log", false, false);
     for l in [
         "llm planner-model plan 812 ms, 420 tokens",

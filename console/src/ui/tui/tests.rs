@@ -18,6 +18,7 @@ use ratatui::style::Color;
 use ratatui::Terminal;
 
 mod review;
+mod screens;
 mod top;
 
 fn smoothie() -> String {

@@ -14,7 +14,7 @@ pub mod resume;
 pub mod review;
 
 #[cfg(test)]
-mod tests;
+pub(super) mod tests;
 
 use super::editor::Editor;
 use super::keys::plain_enter;

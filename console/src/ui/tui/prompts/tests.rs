@@ -309,6 +309,24 @@ fn a_prompt_in_full_at_eighty_columns_keeps_its_long_key_line() {
     assert!(!boxed.contains("k keep it and go on"), "{boxed}");
 }
 
+/// The banana step's repair prompt opened on `app`'s running smoothie, as
+/// the screens' table (`tests/screens.rs`) draws it.
+pub(in crate::ui::tui) fn open_repair(app: &mut App) {
+    let smoothie = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
+    )
+    .unwrap();
+    app.tree.before_repair = Some(super::super::state::Shown {
+        version: 4,
+        nodes: crate::bt::tree_nodes(&smoothie, "smoothie.xml").unwrap(),
+        marks: None,
+        changed: Default::default(),
+    });
+    let repair = cases().into_iter().find(|c| c.name == "repair").unwrap();
+    super::super::update::update(app, AppEvent::Request(repair.request));
+    assert!(app.prompt.is_some());
+}
+
 /// The repair prompt on a running smoothie: the banana step's ancestors, the
 /// step and its repair as a tree diff (the Selector written as Fallback is the
 /// same node), its counts; one that lowers the estimate asks for K and says

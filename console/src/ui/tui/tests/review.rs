@@ -21,7 +21,7 @@ fn planned(below: bool) -> TreeReview {
 
 /// The smoothie session at its review: v2 made after turn 1 (its output
 /// fixed once to load), its estimate, the screen open.
-fn at_review(colour: bool, below: bool) -> super::App {
+pub(super) fn at_review(colour: bool, below: bool) -> super::App {
     let mut app = session(colour);
     super::apply(
         &mut app,

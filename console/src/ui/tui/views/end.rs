@@ -132,7 +132,7 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(in crate::ui::tui) mod tests {
     use super::super::super::state::App;
     use super::super::super::update::{update, AppEvent};
     use crate::session::ending::{Files, HandOff, StepRow};
@@ -191,7 +191,7 @@ mod tests {
         }
     }
 
-    fn app() -> App {
+    pub(in crate::ui::tui) fn app() -> App {
         let mut app = App::new("Make a smoothie", false, false);
         let header = Event::Stream(StreamHeader {
             version: STREAM_VERSION,

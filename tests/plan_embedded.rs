@@ -143,7 +143,10 @@ fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
     );
     let decided = at("RECOVERY_DECIDED").unwrap();
     assert_eq!(ev[decided]["decision"], "accept", "{}", ev[decided]);
-    assert_eq!(ev[decided]["round"], 0);
+    assert_eq!(
+        ev[decided]["round"], 1,
+        "rounds count from 1, as the screens do"
+    );
     let resumed = at("RUN_RESUMED").unwrap();
     let r = &ev[resumed];
     assert_eq!(r["version"], ev[decided]["version"]);

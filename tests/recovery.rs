@@ -203,7 +203,10 @@ fn a_failed_step_is_repaired_with_the_operator_and_the_run_finishes_without_redo
     assert!(tree["xml"].as_str().unwrap().contains("kiwi_for_banana"));
     assert!(tree["xml"].as_str().unwrap().contains("add_strawberries"));
     assert_eq!(v[decided]["decision"], "accept");
-    assert_eq!(v[decided]["round"], 0, "the session's first round");
+    assert_eq!(
+        v[decided]["round"], 1,
+        "the session's first round, counted from 1 as the screens do"
+    );
     assert_eq!(v[decided]["by"], "operator");
     assert_eq!(v[decided]["version"], tree["version"]);
     // The swap: the run resumes at the repaired step, in the new node table.
@@ -747,4 +750,178 @@ fn a_repair_below_the_minimum_estimate_is_not_offered() {
         v.iter().any(|e| e["event"] == "OPERATOR_ALERT"),
         "the staff fallback ran"
     );
+}
+
+/// The banana-less session with rates under which the kiwi for the banana
+/// lowers the estimate: keeping that repair takes the second word.
+fn risky_session(dir: &Path, url: &str) -> std::path::PathBuf {
+    let session = session(dir, url, 1.0);
+    let rates = dir.join("risky-rates.toml");
+    std::fs::write(
+        &rates,
+        "PutOneStrawberryInBlender = 0.9\nPutOneBananaInBlender = 0.9\nPutOneKiwiInBlender = 0.2\nCloseBlenderLid = 0.9\nSwitchBlenderOn = 1.0\nSwitchBlenderOff = 1.0\n",
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(&session).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("rates = "))
+        .expect("the session has rates")
+        .to_string();
+    std::fs::write(
+        &session,
+        text.replace(&line, &format!("rates = {:?}", rates.display().to_string())),
+    )
+    .unwrap();
+    session
+}
+
+/// A kept repair swapped in; the staff not called.
+fn swapped(v: &[Value]) -> bool {
+    v.iter()
+        .any(|e| e["event"] == "RUN_RESUMED" && !e["replaced"].is_null())
+}
+
+/// An answers file's plain `accept` does not keep a repair that lowers the
+/// estimate: the decision says why and which word keeps it, and the staff
+/// fallback runs; `accept_risky` keeps it. The stream counts the round from 1.
+#[test]
+fn a_risky_repair_from_an_answers_file_takes_accept_risky() {
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = risky_session(dir.path(), &server.url);
+    let (_, v, ok, stderr) = run(dir.path(), &session, "[recovery]\ndecision = \"accept\"\n");
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    let decided = v
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
+    assert_eq!(decided["decision"], "declined", "{decided}");
+    assert_eq!(decided["by"], "operator", "{decided}");
+    assert_eq!(decided["round"], 1, "the first round is round 1");
+    assert!(decided["version"].as_u64().unwrap() > 0, "{decided}");
+    let why = decided["why"].as_str().unwrap();
+    assert!(
+        why.contains("it lowers the estimate ") && why.contains("decision = \"accept_risky\""),
+        "{why}"
+    );
+    assert!(!swapped(&v), "{:?}", outline(&v));
+    assert!(
+        v.iter().any(|e| e["event"] == "OPERATOR_ALERT"),
+        "the staff fallback ran: {:?}",
+        outline(&v)
+    );
+
+    let (_, v, ok, stderr) = run(
+        dir.path(),
+        &session,
+        "[recovery]\ndecision = \"accept_risky\"\n",
+    );
+    assert!(ok, "{:?}\n{stderr}", outline(&v));
+    let decided = v
+        .iter()
+        .find(|e| e["event"] == "RECOVERY_DECIDED")
+        .unwrap_or_else(|| panic!("{:?}\n{stderr}", outline(&v)));
+    assert_eq!(
+        (decided["decision"].as_str(), decided["round"].as_u64()),
+        (Some("accept"), Some(1)),
+        "{decided}"
+    );
+    assert!(swapped(&v), "{:?}", outline(&v));
+    let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
+    assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));
+}
+
+/// On stdin a plain `{"recovery": "accept"}` of a risky repair is refused
+/// with the reason and the word that keeps it, and asked again;
+/// `{"recovery": "accept_risky"}` keeps it.
+#[test]
+fn a_risky_repair_on_stdin_is_asked_again_until_accept_risky() {
+    use std::io::{BufRead, Write};
+    let dir = plugin_dir(&["expert-llm", "sim-aloha"]);
+    let server = server();
+    let session = risky_session(dir.path(), &server.url);
+    let mut child = console_in(dir.path())
+        .args([
+            "run",
+            &session.display().to_string(),
+            "--json",
+            "--no-record",
+        ])
+        .args(["--instruction", "Make a smoothie", "--answers", "-"])
+        .args(["--seed", "2"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut v: Vec<Value> = Vec::new();
+    let mut repairs_asked = 0;
+    for line in out.lines() {
+        let Ok(line) = line else { break };
+        let e: Value = serde_json::from_str(&line).unwrap_or_else(|err| panic!("{err}: {line}"));
+        let reply = match e["event"].as_str().unwrap_or_default() {
+            "ASK" => Some(format!(
+                "{{\"label\": {}, \"text\": \"the tall glass\"}}",
+                e["label"]
+            )),
+            "CONFIRM" => Some("{\"accept\": \"all\"}".to_string()),
+            "ACCEPT_TREE" => Some("{\"accept\": true}".to_string()),
+            "ACCEPT_REPAIR" => {
+                repairs_asked += 1;
+                assert_eq!(e["round"], 1, "the first round is round 1: {e}");
+                Some(if repairs_asked == 1 {
+                    "{\"recovery\": \"accept\"}".to_string()
+                } else {
+                    "{\"recovery\": \"accept_risky\"}".to_string()
+                })
+            }
+            _ => None,
+        };
+        if let Some(r) = reply {
+            let _ = writeln!(stdin, "{r}");
+        }
+        v.push(e);
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success(), "{:?}", outline(&v));
+    assert_eq!(repairs_asked, 2, "{:?}", outline(&v));
+    let warning = |part: &str| {
+        v.iter().position(|e| {
+            e["event"] == "WARNING" && e["message"].as_str().is_some_and(|m| m.contains(part))
+        })
+    };
+    let asks: Vec<usize> = (0..v.len())
+        .filter(|&k| v[k]["event"] == "ACCEPT_REPAIR")
+        .collect();
+    // Said before it is asked, and why the plain accept did not keep it.
+    let before = warning("takes {\"recovery\": \"accept_risky\"}: it lowers the estimate")
+        .unwrap_or_else(|| panic!("{:?}", outline(&v)));
+    assert!(before < asks[0]);
+    let refused = warning("is not kept with {\"recovery\": \"accept\"}: it lowers the estimate")
+        .unwrap_or_else(|| panic!("{:?}", outline(&v)));
+    assert!(asks[0] < refused && refused < asks[1], "{:?}", outline(&v));
+    assert!(
+        v[refused]["message"]
+            .as_str()
+            .unwrap()
+            .contains("{\"recovery\": \"accept_risky\"} keeps it; asked again"),
+        "{}",
+        v[refused]
+    );
+    let decided: Vec<&Value> = v
+        .iter()
+        .filter(|e| e["event"] == "RECOVERY_DECIDED")
+        .collect();
+    assert_eq!(decided.len(), 1, "{decided:?}");
+    assert_eq!(
+        (
+            decided[0]["decision"].as_str(),
+            decided[0]["round"].as_u64()
+        ),
+        (Some("accept"), Some(1))
+    );
+    assert!(swapped(&v), "{:?}", outline(&v));
 }

@@ -178,10 +178,13 @@ pub enum SessionEvent {
         #[serde(default, skip_serializing_if = "String::is_empty")]
         instruction: String,
     },
-    /// The word on recovery round `round`'s repair (tree `version`):
+    /// The word on recovery round `round`'s repair (tree `version`; rounds
+    /// count from 1 in the session, as every screen names them):
     /// `accept` (it is swapped in), `edit` (another round with the note in
-    /// `why`), `stop`, or `declined` (none offered; `why` says why, and the
-    /// staff fallback runs). `by`: operator, auto or console.
+    /// `why`), `stop`, or `declined` (the staff fallback runs; `why` says
+    /// why: none offered, `version` 0 and `by` console, or a risky repair the
+    /// operator's plain accept does not keep, `by` operator with its
+    /// version). `by`: operator, auto or console.
     RecoveryDecided {
         round: u32,
         decision: String,
@@ -190,8 +193,10 @@ pub enum SessionEvent {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         why: Option<String>,
     },
-    /// Headless stdin protocol: the console waits for the operator's word on a
-    /// repair: `{"recovery": "accept" | "stop"}` or `{"recovery": "edit", "note": "…"}`.
+    /// Headless stdin protocol: the console waits for the operator's word on
+    /// repair round `round` (from 1): `{"recovery": "accept" | "stop"}`,
+    /// `{"recovery": "edit", "note": "…"}`, or `{"recovery": "accept_risky"}`,
+    /// the only word that keeps a risky repair (a `WARNING` before says why).
     AcceptRepair {
         round: u32,
         version: u32,

@@ -172,9 +172,11 @@ impl Services {
             && self.config.recovery.mode != super::config::RecoveryMode::Off
     }
 
-    /// The operator's recorded words on recovery round `round` of this
-    /// session (an earlier process's, before a crash or a stop), in order: the
-    /// tree version each was said of, the decision, its note.
+    /// The operator's recorded words on recovery round `round` (counted from
+    /// 1, as the stream is; a store an older build wrote is counted up when
+    /// opened, `store::rounds_from_one`) of this session (an earlier
+    /// process's, before a crash or a stop), in order: the tree version each
+    /// was said of, the decision, its note.
     pub(super) fn recorded_repair_words(&self, round: u32) -> Vec<(u32, String, Option<String>)> {
         let Ok(s) = self.opened() else {
             return Vec::new();

@@ -66,10 +66,14 @@ pub struct RecoveryAnswers {
     pub note: Option<String>,
 }
 
+/// `[recovery] decision`: `accept` keeps a repair unless it is risky (it
+/// lowers the estimate or grows the step past its bound), `accept_risky`
+/// keeps that one too, `stop` stops the run.
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum RecoveryWord {
     Accept,
+    AcceptRisky,
     Stop,
 }
 
@@ -183,16 +187,20 @@ impl SessionOperator for FileOperator {
         self.0.recovery.is_some()
     }
 
-    fn decide_repair(&mut self, _review: &RepairReview) -> Result<RepairChoice, String> {
+    fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String> {
         let Some(r) = self.0.recovery.as_mut() else {
             return Err("the answers file has no [recovery] decision".into());
         };
         if let Some(note) = r.note.take().filter(|n| !n.trim().is_empty()) {
             return Ok(RepairChoice::Note(note));
         }
-        Ok(match r.decision {
-            RecoveryWord::Accept => RepairChoice::Keep,
-            RecoveryWord::Stop => RepairChoice::Stop,
+        Ok(match (r.decision, &review.caution) {
+            // A risky repair takes the second word; without it, not kept.
+            (RecoveryWord::Accept, Some(why)) => RepairChoice::Decline(format!(
+                "{why}, and the answers file's [recovery] decision = \"accept\" does not keep that (decision = \"accept_risky\" does)"
+            )),
+            (RecoveryWord::Accept | RecoveryWord::AcceptRisky, _) => RepairChoice::Keep,
+            (RecoveryWord::Stop, _) => RepairChoice::Stop,
         })
     }
 }

@@ -40,6 +40,11 @@ pub struct RepairReview {
     /// The repaired tree's version and file.
     pub version: u32,
     pub tree: String,
+    /// Why keeping it takes a second, explicit word (it lowers the estimate,
+    /// or grows the step past its bound: `session::recovery::diff::caution`):
+    /// the TUI's `K`, `accept_risky` on stdin and in an answers file. None
+    /// when a plain keep keeps it.
+    pub caution: Option<String>,
 }
 
 /// The operator's word on a repair.
@@ -51,6 +56,9 @@ pub enum RepairChoice {
     Note(String),
     /// Stop the run.
     Stop,
+    /// Not kept, and why (a risky repair given a plain keep from an answers
+    /// file): the staff fallback runs, as for a repair not offered.
+    Decline(String),
 }
 
 /// A run of the session that did not end (stopped, or the process ended), as

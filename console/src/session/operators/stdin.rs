@@ -152,15 +152,42 @@ impl SessionOperator for StdinOperator {
     }
 
     fn decide_repair(&mut self, review: &RepairReview) -> Result<RepairChoice, String> {
-        self.bus.emit(SessionEvent::AcceptRepair {
-            round: review.round,
-            version: review.version,
-            path: review.tree.clone(),
-            failure: review.failure.clone(),
-            p_old: review.estimate_old,
-            p_new: review.estimate_new,
-        });
-        repair_choice(&read_json_line()?)
+        let (round, version) = (review.round, review.version);
+        if let Some(why) = &review.caution {
+            self.bus.emit(crate::session::Event::warning(
+                None,
+                format!("repair round {round}: keeping tree v{version} takes {{\"recovery\": \"accept_risky\"}}: {why}"),
+            ));
+        }
+        for refusals in 0.. {
+            self.bus.emit(SessionEvent::AcceptRepair {
+                round,
+                version,
+                path: review.tree.clone(),
+                failure: review.failure.clone(),
+                p_old: review.estimate_old,
+                p_new: review.estimate_new,
+            });
+            let (choice, risky) = repair_choice(&read_json_line()?)?;
+            let Some(why) = review
+                .caution
+                .as_ref()
+                .filter(|_| choice == RepairChoice::Keep && !risky)
+            else {
+                return Ok(choice);
+            };
+            if refusals >= MAX_REFUSALS {
+                return Ok(RepairChoice::Decline(format!(
+                    "{why}, and {} plain accepts in a row do not keep it ({{\"recovery\": \"accept_risky\"}} does)",
+                    MAX_REFUSALS + 1
+                )));
+            }
+            self.bus.emit(crate::session::Event::warning(
+                None,
+                format!("repair round {round}: tree v{version} is not kept with {{\"recovery\": \"accept\"}}: {why}; {{\"recovery\": \"accept_risky\"}} keeps it; asked again"),
+            ));
+        }
+        unreachable!("the loop returns")
     }
 }
 
@@ -191,19 +218,27 @@ fn resume_choice(v: &serde_json::Value, run: &StoppedRun) -> Result<ResumeChoice
     }
 }
 
-/// `{"recovery": "accept" | "stop"}` or `{"recovery": "edit", "note": "…"}`.
-fn repair_choice(v: &serde_json::Value) -> Result<RepairChoice, String> {
-    match v["recovery"].as_str() {
-        Some("accept") => Ok(RepairChoice::Keep),
-        Some("stop") => Ok(RepairChoice::Stop),
+/// `{"recovery": "accept" | "accept_risky" | "stop"}` or `{"recovery":
+/// "edit", "note": "…"}`; with whether the keep was the second, explicit word
+/// a risky repair takes.
+fn repair_choice(v: &serde_json::Value) -> Result<(RepairChoice, bool), String> {
+    let choice = match v["recovery"].as_str() {
+        Some("accept") => RepairChoice::Keep,
+        Some("accept_risky") => return Ok((RepairChoice::Keep, true)),
+        Some("stop") => RepairChoice::Stop,
         Some("edit") => match v["note"].as_str().filter(|n| !n.trim().is_empty()) {
-            Some(n) => Ok(RepairChoice::Note(n.to_string())),
-            None => Err(format!(
-                "an edit needs a note: {{\"recovery\": \"edit\", \"note\": \"…\"}}, got {v}"
-            )),
+            Some(n) => RepairChoice::Note(n.to_string()),
+            None => {
+                return Err(format!(
+                    "an edit needs a note: {{\"recovery\": \"edit\", \"note\": \"…\"}}, got {v}"
+                ))
+            }
         },
-        _ => Err(format!(
-            "expected {{\"recovery\": \"accept\" | \"stop\" | \"edit\"}}, got {v}"
-        )),
-    }
+        _ => {
+            return Err(format!(
+                "expected {{\"recovery\": \"accept\" | \"accept_risky\" | \"stop\" | \"edit\"}}, got {v}"
+            ))
+        }
+    };
+    Ok((choice, false))
 }

@@ -95,3 +95,47 @@ fn a_number_answers_a_choice_or_a_count_in_a_file_and_on_stdin() {
     assert_eq!(text(&line(r#"{"label":"Q1","text":null}"#)), None);
     assert_eq!(text(&line(r#"{"label":"Q1","text":[3]}"#)), None);
 }
+
+#[test]
+fn an_answers_files_plain_accept_does_not_keep_a_risky_repair_and_says_which_word_does() {
+    let review = |caution: Option<&str>| RepairReview {
+        round: 1,
+        failure: "banana_or_staff failed".into(),
+        path: "banana_or_staff".into(),
+        old: Vec::new(),
+        new: Vec::new(),
+        estimate_old: Some(0.344),
+        estimate_new: Some(0.0),
+        version: 5,
+        tree: "v5.xml".into(),
+        caution: caution.map(str::to_string),
+    };
+    let file = |word: &str| {
+        FileOperator(toml::from_str(&format!("[recovery]\ndecision = \"{word}\"\n")).unwrap())
+    };
+    let risky = review(Some("it lowers the estimate 0.344 → 0.000"));
+    match file("accept").decide_repair(&risky).unwrap() {
+        RepairChoice::Decline(why) => assert_eq!(
+            why,
+            "it lowers the estimate 0.344 → 0.000, and the answers file's [recovery] decision = \"accept\" does not keep that (decision = \"accept_risky\" does)"
+        ),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        file("accept_risky").decide_repair(&risky).unwrap(),
+        RepairChoice::Keep
+    );
+    // A repair with nothing to caution about: either word keeps it.
+    for word in ["accept", "accept_risky"] {
+        assert_eq!(
+            file(word).decide_repair(&review(None)).unwrap(),
+            RepairChoice::Keep
+        );
+    }
+    assert_eq!(
+        file("stop").decide_repair(&risky).unwrap(),
+        RepairChoice::Stop
+    );
+    let e = toml::from_str::<AnswersFile>("[recovery]\ndecision = \"keep\"\n").unwrap_err();
+    assert!(e.to_string().contains("accept_risky"), "{e}");
+}

@@ -14,6 +14,7 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 mod auto;
+pub mod diff;
 mod propose;
 mod round_operator;
 
@@ -26,8 +27,8 @@ pub use super::config::{RecoveryMode, RecoverySettings};
 const MAX_IMAGES: usize = 8;
 /// Rounds an operator may ask for with a note on one failure.
 const MAX_NOTES: u32 = 3;
-/// A recovery round's turns are numbered from this times the round, apart
-/// from the planning's (which stay far below it).
+/// A recovery round's turns are numbered from this times the round (counted
+/// from 1), apart from the planning's (which stay far below it).
 pub const ROUND_TURNS: u32 = 1000;
 
 #[cfg(test)]
@@ -40,22 +41,30 @@ fn turns_and_decisions_read_as_the_operator_counts_them() {
         "repair round 2, note 2"
     );
     assert_eq!(
-        decision_words(0, "declined", 0, "console"),
+        decision_words(1, "declined", 0, "console"),
         "repair round 1: no repair offered"
     );
-    assert!(decision_words(1, "accept", 4, "operator").starts_with("repair round 2: tree v4 kept"));
+    assert_eq!(
+        decision_words(1, "declined", 5, "operator"),
+        "repair round 1: tree v5 not kept (operator); the staff fallback runs"
+    );
+    assert!(decision_words(2, "accept", 4, "operator").starts_with("repair round 2: tree v4 kept"));
 }
 
 /// A repair round's decision in words, as every frontend says it
-/// (`RECOVERY_DECIDED`'s `round` counts from 0; the operator's from 1).
+/// (`RECOVERY_DECIDED`'s `round` counts from 1, as the operator does).
 pub fn decision_words(round: u32, decision: &str, version: u32, by: &str) -> String {
-    let round = round + 1;
     match decision {
         "accept" => {
             format!("repair round {round}: tree v{version} kept ({by}); the run goes on with it")
         }
         "stop" => format!("repair round {round}: tree v{version} not kept ({by}); the run stops"),
         "edit" => format!("repair round {round}: tree v{version} sent back with a note ({by})"),
+        // The operator's word kept no offered tree (a risky repair not
+        // confirmed): the staff fallback runs.
+        "declined" if version > 0 => format!(
+            "repair round {round}: tree v{version} not kept ({by}); the staff fallback runs"
+        ),
         _ => format!("repair round {round}: no repair offered"),
     }
 }
@@ -136,8 +145,9 @@ impl<'r> SessionRecovery<'r> {
 
     /// The whole round: proposal, questions, the operator's word.
     fn round(&mut self, failure: FailureContext) -> RecoveryDecision {
-        // Counted from 0; `begin` has counted this run's round already.
-        let round = self.rounds_before + self.repairs.saturating_sub(1);
+        // Counted from 1, as the operator and the stream count them; `begin`
+        // has counted this run's round already.
+        let round = self.rounds_before + self.repairs.max(1);
         match self.propose(round, &failure) {
             Ok(d) => d,
             // Stopped meanwhile: the run stops, as the operator asked.
@@ -162,7 +172,7 @@ impl Recovery for SessionRecovery<'_> {
         if self.settings.mode == RecoveryMode::Off {
             return false;
         }
-        let next = self.rounds_before + self.repairs;
+        let next = self.rounds_before + self.repairs + 1;
         if self.settings.mode == RecoveryMode::Ask
             && !self.operator.decides_repairs()
             && self.svc.recorded_repair_words(next).is_empty()

@@ -115,7 +115,7 @@ impl SessionRecovery<'_> {
         let mut note: Option<String> = None;
         for notes in 0..=MAX_NOTES {
             budget.check()?;
-            let turn0 = ROUND_TURNS * (round + 1) + notes * (ROUND_TURNS / (MAX_NOTES + 1));
+            let turn0 = ROUND_TURNS * round + notes * (ROUND_TURNS / (MAX_NOTES + 1));
             let given = if notes == 0 { repairs } else { 0 };
             proposal =
                 self.converse(&mut talk, proposal, given, turn0, note.take(), &mut budget)?;
@@ -147,6 +147,14 @@ impl SessionRecovery<'_> {
                     return Err(format!(
                         "{MAX_NOTES} rounds with a note on one failure: the staff fallback runs"
                     ))
+                }
+                // The operator's word did not keep it (a risky repair kept
+                // only with its second word): as for a repair not offered.
+                RepairChoice::Decline(why) => {
+                    self.decided(round, "declined", offer.version, by, Some(why));
+                    return Ok(RecoveryDecision::Decline {
+                        why: "no repair was kept".into(),
+                    });
                 }
             }
         }
@@ -325,21 +333,28 @@ impl SessionRecovery<'_> {
         }
         if let Some(c) = said {
             self.warn(format!(
-                "repair round {}: the operator's recorded word on tree v{version} stands; nothing is asked again",
-                round + 1
+                "repair round {round}: the operator's recorded word on tree v{version} stands; nothing is asked again"
             ));
             return Ok((c, "operator"));
         }
+        let (old, new) = (xml_lines(&failed.xml), xml_lines(&offer.proposal));
+        // The one judgement of risk every frontend asks its second word by.
+        let caution = super::diff::caution(
+            &super::diff::diff(&old, &new),
+            offer.estimate_old,
+            offer.estimate_new,
+        );
         let review = RepairReview {
             round,
             failure: failed.summary.clone(),
             path: path.clone(),
-            old: xml_lines(&failed.xml),
-            new: xml_lines(&offer.proposal),
+            old,
+            new,
             estimate_old: offer.estimate_old,
             estimate_new: offer.estimate_new,
             version,
             tree: offer.path.display().to_string(),
+            caution,
         };
         let choice = self
             .operator

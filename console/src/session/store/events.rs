@@ -102,6 +102,12 @@ impl Store {
         rows.iter()
             .enumerate()
             .map(|(k, j)| {
+                // An older build's store, read without migrating it.
+                let counted = self
+                    .rounds_from_zero
+                    .then(|| super::round_counted_up(j))
+                    .flatten();
+                let j = counted.as_deref().unwrap_or(j);
                 Event::from_json_line(j).map_err(|e| StoreError::Other {
                     file: self.file.clone(),
                     message: format!("event {} of session {id}: {e}", k + 1),

@@ -74,7 +74,17 @@ pub struct AnswerRow {
 pub struct Store {
     conn: Mutex<Connection>,
     file: String,
+    /// A store an older build wrote (`user_version` 0), opened read-only so
+    /// it is not migrated: its recovery rounds are counted up as they are read.
+    rounds_from_zero: bool,
 }
+
+/// `PRAGMA user_version` of a store whose recovery events (`RECOVERY_DECIDED`,
+/// `ACCEPT_REPAIR`) count rounds from 1; a store at 0 was written by a build
+/// that counted them from 0, and is migrated when opened for writing.
+const ROUNDS_FROM_ONE: i64 = 1;
+/// The events that carry a recovery round.
+const ROUND_EVENTS: &str = "('RECOVERY_DECIDED', 'ACCEPT_REPAIR')";
 
 const SESSION_COLUMNS: &str = "id, created, instruction, status, rho, tree_path, config_path";
 
@@ -152,9 +162,16 @@ impl Store {
                 file: file.clone(),
                 source,
             })?;
+        let version: i64 = conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(|source| StoreError::Sql {
+                file: file.clone(),
+                source,
+            })?;
         Ok(Some(Store {
             conn: Mutex::new(conn),
             file,
+            rounds_from_zero: version < ROUNDS_FROM_ONE,
         }))
     }
 
@@ -217,9 +234,11 @@ impl Store {
             conn.execute_batch("ALTER TABLE sessions ADD COLUMN run_options TEXT")
                 .map_err(sql)?;
         }
+        rounds_from_one(&conn, &file)?;
         Ok(Store {
             conn: Mutex::new(conn),
             file,
+            rounds_from_zero: false,
         })
     }
 
@@ -310,6 +329,61 @@ impl Store {
     }
 }
 
+/// A store an older build wrote counted recovery rounds from 0 in its
+/// events: they are counted from 1 once, in one transaction with the marker
+/// (`user_version`), so a resumed session finds its recorded words by the
+/// round the stream and the screens name.
+fn rounds_from_one(conn: &Connection, file: &str) -> Result<(), StoreError> {
+    let sql = |source| StoreError::Sql {
+        file: file.to_string(),
+        source,
+    };
+    let version: i64 = conn
+        .query_row("PRAGMA user_version", [], |r| r.get(0))
+        .map_err(sql)?;
+    if version >= ROUNDS_FROM_ONE {
+        return Ok(());
+    }
+    let tx = conn.unchecked_transaction().map_err(sql)?;
+    let rows: Vec<(i64, String)> = {
+        let mut st = tx
+            .prepare(&format!(
+                "SELECT rowid, json FROM events WHERE event IN {ROUND_EVENTS}"
+            ))
+            .map_err(sql)?;
+        let rows = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(sql)?;
+        rows.collect::<Result<_, _>>().map_err(sql)?
+    };
+    for (rowid, json) in rows {
+        let Some(counted) = round_counted_up(&json) else {
+            continue;
+        };
+        tx.execute(
+            "UPDATE events SET json = ?2 WHERE rowid = ?1",
+            params![rowid, counted],
+        )
+        .map_err(sql)?;
+    }
+    tx.pragma_update(None, "user_version", ROUNDS_FROM_ONE)
+        .map_err(sql)?;
+    tx.commit().map_err(sql)
+}
+
+/// A recorded recovery event with its `round` one higher (None when it has
+/// none to count up).
+fn round_counted_up(json: &str) -> Option<String> {
+    let mut v: serde_json::Value = serde_json::from_str(json).ok()?;
+    let kind = v.get("event")?.as_str()?;
+    if !ROUND_EVENTS.contains(&format!("'{kind}'")) {
+        return None;
+    }
+    let round = v.get("round")?.as_u64()?;
+    v["round"] = serde_json::Value::from(round.saturating_add(1));
+    Some(stored_json(&v.to_string()))
+}
+
 fn rand_suffix() -> u16 {
     use std::hash::{BuildHasher, Hasher};
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
@@ -322,4 +396,75 @@ fn rand_suffix() -> u16 {
 /// so the value is the same), so what `sessions export` prints is safe as it is.
 fn stored_json(json: &str) -> String {
     crate::secrets::for_terminal(json).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::event::{Event, SessionEvent};
+
+    /// A session of a store an older build wrote: its `RECOVERY_DECIDED`
+    /// counted from 0, no `user_version`.
+    fn old_store(path: &Path) -> String {
+        let store = Store::open(path).unwrap();
+        let id = store.create_session("Make a smoothie", "").unwrap();
+        let conn = store.c();
+        for (seq, round) in [(1, 0), (2, 1)] {
+            conn.execute(
+                "INSERT INTO events (session, stream, seq, event, json) VALUES (?1, 1, ?2, 'RECOVERY_DECIDED', ?3)",
+                params![
+                    id,
+                    seq,
+                    format!("{{\"event\":\"RECOVERY_DECIDED\",\"round\":{round},\"decision\":\"accept\",\"version\":{},\"by\":\"operator\"}}", seq + 3)
+                ],
+            )
+            .unwrap();
+        }
+        conn.pragma_update(None, "user_version", 0).unwrap();
+        id
+    }
+
+    fn rounds(store: &Store, id: &str) -> Vec<u32> {
+        store
+            .events(id)
+            .unwrap()
+            .into_iter()
+            .filter_map(|e| match e {
+                Event::Session(SessionEvent::RecoveryDecided { round, .. }) => Some(round),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_older_builds_rounds_from_zero_are_read_from_one_migrated_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sessions.sqlite");
+        let id = old_store(&path);
+        // Read-only: counted up as read, the file untouched.
+        let ro = Store::open_read_only(&path).unwrap().unwrap();
+        assert_eq!(rounds(&ro, &id), [1, 2]);
+        drop(ro);
+        // Opened for writing: migrated, and only once.
+        for _ in 0..2 {
+            let store = Store::open(&path).unwrap();
+            assert_eq!(rounds(&store, &id), [1, 2]);
+        }
+        let ro = Store::open_read_only(&path).unwrap().unwrap();
+        assert_eq!(rounds(&ro, &id), [1, 2]);
+        // A new store is marked from the start: what it records stays as is.
+        let fresh = Store::open(&dir.path().join("new.sqlite")).unwrap();
+        let id = fresh.create_session("Make a smoothie", "").unwrap();
+        let e = Event::Session(SessionEvent::RecoveryDecided {
+            round: 1,
+            decision: "accept".into(),
+            version: 4,
+            by: "operator".into(),
+            why: None,
+        });
+        fresh.write_events(&id, 1, &[(1, &e)]).unwrap();
+        drop(fresh);
+        let fresh = Store::open(&dir.path().join("new.sqlite")).unwrap();
+        assert_eq!(rounds(&fresh, &id), [1]);
+    }
 }

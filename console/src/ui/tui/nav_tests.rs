@@ -426,7 +426,7 @@ fn help_shows_the_current_modes_keys_first() {
     // A repair prompt: its keys before the view's.
     app.prompt = Some(Prompt::from_request(super::operator::Request::Repair(
         crate::session::operators::RepairReview {
-            round: 0,
+            round: 1,
             failure: "banana step failed".into(),
             path: "step 3".into(),
             old: vec!["<Sequence name=\"step 3\"/>".into()],
@@ -435,6 +435,7 @@ fn help_shows_the_current_modes_keys_first() {
             estimate_new: Some(0.4),
             version: 2,
             tree: "v2.xml".into(),
+            caution: None,
         },
     )));
     let t = text(&app, 80, 24);

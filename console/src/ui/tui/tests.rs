@@ -421,7 +421,7 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
     executing(&mut app);
     app.prompt = Some(Prompt::from_request(Request::Repair(
         crate::session::operators::RepairReview {
-            round: 0,
+            round: 1,
             failure: "banana_or_staff failed before any attempt (IsBananaAvailable does not hold: 0 banana on the table)".into(),
             path: "banana_or_staff".into(),
             old: vec![
@@ -438,6 +438,7 @@ fn a_repair_of_a_failed_step_with_its_diff_estimates_and_keys() {
             estimate_new: Some(0.41),
             version: 5,
             tree: "plans/s-test/v5.xml".into(),
+            caution: None,
         },
     )));
     both_sizes("recovery_prompt", &app);

@@ -7,7 +7,6 @@
 
 pub mod accept;
 pub mod answers;
-pub mod diff;
 pub mod proxies;
 pub mod repair;
 pub mod resume;

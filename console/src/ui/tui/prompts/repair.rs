@@ -6,9 +6,9 @@ use super::super::editor::Editor;
 use super::super::operator::Reply;
 use super::super::state::App;
 use super::super::views::{accent, fit};
-use super::diff::{Side, TreeDiff};
 use super::{bounded, keys_line, note_key, note_lines, Component, KeyOut};
 use crate::session::operators::{RepairChoice, RepairReview};
+use crate::session::recovery::diff::{Side, TreeDiff};
 use crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::Rect;
 use ratatui::style::Color;
@@ -23,7 +23,7 @@ pub struct Repair {
     pub folded: bool,
     /// The failed step and its repair, node by node.
     pub diff: TreeDiff,
-    /// Why keeping it needs K, once k was pressed.
+    /// Why keeping it needs K (the review's `caution`), once k was pressed.
     pub caution: Option<String>,
 }
 
@@ -32,7 +32,7 @@ const FAILURE_ROWS: usize = 2;
 
 impl Repair {
     pub fn new(review: RepairReview) -> Repair {
-        let diff = super::diff::diff(&review.old, &review.new);
+        let diff = crate::session::recovery::diff::diff(&review.old, &review.new);
         Repair {
             review,
             note: None,
@@ -163,7 +163,7 @@ impl Component for Repair {
     }
 
     fn title(&self, _width: u16) -> String {
-        format!(" repair round {}: the robot holds ", self.review.round + 1)
+        format!(" repair round {}: the robot holds ", self.review.round)
     }
 
     fn lines(&self, app: &App, area: Rect) -> Vec<Line<'static>> {
@@ -231,8 +231,8 @@ impl Component for Repair {
         }
         match k.code {
             KeyCode::Char('k') => {
-                let r = &self.review;
-                match super::diff::caution(&self.diff, r.estimate_old, r.estimate_new) {
+                // The session's judgement (`diff::caution`), as headless has it.
+                match self.review.caution.clone() {
                     Some(why) => {
                         self.caution = Some(why);
                         KeyOut::Taken

@@ -126,7 +126,7 @@ fn cases() -> Vec<Case> {
         tree: None,
     };
     let repair = RepairReview {
-        round: 0,
+        round: 1,
         failure: "banana_or_staff failed before any attempt (IsBananaAvailable does not hold)"
             .into(),
         path: "banana_or_staff".into(),
@@ -136,6 +136,7 @@ fn cases() -> Vec<Case> {
         estimate_new: Some(0.41),
         version: 5,
         tree: "plans/s-test/v5.xml".into(),
+        caution: None,
     };
     let planned = |below: bool| TreeReview {
         version: 2,
@@ -329,10 +330,17 @@ fn a_repair_is_a_tree_diff_and_a_worse_one_takes_a_second_key() {
         Request::Repair(r) => r,
         _ => unreachable!(),
     };
+    // The session's judgement of it, as the session hands it over.
     let worse = RepairReview {
         estimate_new: Some(0.0),
+        caution: crate::session::recovery::diff::caution(
+            &crate::session::recovery::diff::diff(&review.old, &review.new),
+            review.estimate_old,
+            Some(0.0),
+        ),
         ..review.clone()
     };
+    assert!(review.caution.is_none() && worse.caution.is_some());
     for (w, h) in [(80, 24), (120, 40), (60, 20)] {
         for (name, r, keys) in [
             ("repair_diff", review.clone(), Vec::new()),

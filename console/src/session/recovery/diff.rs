@@ -1,7 +1,9 @@
 //! A repair as a tree diff: the failed step's subtree and its replacement
 //! node by node, as the tree view draws them (glyph and label), compared by
 //! meaning: the same kind (`Selector` ≡ `Fallback`), name and ports at the
-//! same depth are the same node, whatever the XML says.
+//! same depth are the same node, whatever the XML says; and the risk every
+//! frontend judges a repair by (`caution`: a lower estimate, a step grown past
+//! its bound), so that keeping such a repair takes a second, explicit word.
 
 use crate::bt::engine::NodeInfo;
 use crate::bt::render;
@@ -132,8 +134,9 @@ pub fn diff(old: &[String], new: &[String]) -> TreeDiff {
 const GROWTH: usize = 3;
 const GROWTH_SLACK: usize = 10;
 
-/// Why keeping this repair takes a second key: it lowers the estimate, or it
-/// grows the step past the bound. None when one `k` may keep it.
+/// Why keeping this repair takes a second, explicit word (the TUI's `K`,
+/// `accept_risky` headless): it lowers the estimate, or it grows the step past
+/// the bound. None when a plain keep keeps it.
 pub fn caution(
     d: &TreeDiff,
     estimate_old: Option<f64>,

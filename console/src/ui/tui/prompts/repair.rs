@@ -21,8 +21,9 @@ pub struct Repair {
     pub note: Option<Editor>,
     /// The diff folded away (`t`), so the tree has the screen.
     pub folded: bool,
-    /// The failed step and its repair, node by node.
-    pub diff: TreeDiff,
+    /// The failed step and its repair, node by node (boxed: the prompt's
+    /// other kinds are far smaller).
+    pub diff: Box<TreeDiff>,
     /// Why keeping it needs K (the review's `caution`), once k was pressed.
     pub caution: Option<String>,
 }
@@ -32,7 +33,10 @@ const FAILURE_ROWS: usize = 2;
 
 impl Repair {
     pub fn new(review: RepairReview) -> Repair {
-        let diff = crate::session::recovery::diff::diff(&review.old, &review.new);
+        let diff = Box::new(crate::session::recovery::diff::diff(
+            &review.old,
+            &review.new,
+        ));
         Repair {
             review,
             note: None,

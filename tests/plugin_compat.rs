@@ -32,7 +32,7 @@ fn build_variant(name: &str, version: &str, edit: impl Fn(String) -> String) -> 
         api.join("Cargo.toml"),
         format!(
             "[package]\nname = \"moa-plugin-api\"\nversion = \"{version}\"\nedition = \"2021\"\n\
-             [dependencies]\nabi_stable = \"=0.11.3\"\n[features]\ntesting = []\n"
+             [dependencies]\nabi_stable = \"=0.11.3\"\nstrsim = \"0.11\"\n[features]\ntesting = []\n"
         ),
     )
     .unwrap();

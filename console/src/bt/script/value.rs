@@ -130,7 +130,9 @@ pub(crate) fn real_prefix(s: &str) -> Option<f64> {
     let mut i = usize::from(b.first() == Some(&b'-'));
     let rest = &s[i..];
     for word in ["infinity", "inf", "nan"] {
-        if rest.len() >= word.len() && rest[..word.len()].eq_ignore_ascii_case(word) {
+        // Bytes, not a str slice: `rest` may hold a multi-byte character there.
+        let head = rest.as_bytes().get(..word.len());
+        if head.is_some_and(|h| h.eq_ignore_ascii_case(word.as_bytes())) {
             let v = if word == "nan" {
                 f64::NAN
             } else {
@@ -204,5 +206,16 @@ mod tests {
         assert!(Value::Int(2).to_bool().is_err());
         assert_eq!(Value::Real(0.5).to_bool(), Ok(true));
         assert!(Value::Str("true".into()).to_bool().is_err());
+    }
+
+    /// A multi-byte character where "inf" or "nan" would end (found by the
+    /// script property test: `0<'0a|~éaé'`) is no number, and no panic.
+    #[test]
+    fn a_string_with_multi_byte_characters_is_no_number_and_no_panic() {
+        for s in ["~éaé", "né", "-iné", "infé", "é", "-"] {
+            let _ = real_prefix(s);
+        }
+        assert!(Value::Str("naé".into()).to_real().is_err());
+        assert_eq!(Value::Str("infé".into()).to_real(), Ok(f64::INFINITY));
     }
 }

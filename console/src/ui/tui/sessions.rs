@@ -4,7 +4,7 @@
 use crate::session::SessionRow;
 use crossterm::event::KeyCode;
 use ratatui::layout::{Constraint, Layout};
-use ratatui::style::{Modifier, Style};
+use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::Line;
 use ratatui::widgets::{Block, Borders, Paragraph};
 use ratatui::Frame;
@@ -101,11 +101,14 @@ pub fn draw_with(
     }
     for (k, r) in rows.iter().enumerate().skip(top).take(h.saturating_sub(1)) {
         let text = format!("{} {}", if k == selected { "▶" } else { " " }, row_text(r));
-        let style = if k == selected {
+        let mut style = if k == selected {
             Style::default().add_modifier(Modifier::REVERSED)
         } else {
             Style::default()
         };
+        if let Some(c) = colour.then(|| status_colour(&r.status)).flatten() {
+            style = style.fg(c);
+        }
         lines.push(super::nav::marked(
             super::views::fit(&text, w),
             nav.shown_query(),
@@ -119,6 +122,20 @@ pub fn draw_with(
             .style(Style::default().add_modifier(Modifier::REVERSED)),
         bar,
     );
+}
+
+/// A stored status's colour, as the other screens colour the same state: done
+/// green (the tree's SUCCESS), failed and stopped red (FAILURE, the robot's
+/// safe stop), under way or awaiting an answer yellow (RUNNING, the robot
+/// holding); the rest none. The status is in words too: colour only adds.
+fn status_colour(status: &str) -> Option<Color> {
+    use crate::session::SessionStatus as S;
+    match S::parse(status)? {
+        S::Executed => Some(Color::Green),
+        S::Failed | S::Stopped => Some(Color::Red),
+        S::Planning | S::Executing | S::Waiting => Some(Color::Yellow),
+        S::Planned | S::TurnCap | S::Accepted | S::Declined => None,
+    }
 }
 
 /// The browser's keys, for its bar.

@@ -5,6 +5,7 @@
 use super::super::editor::Editor;
 use super::super::operator::Reply;
 use super::super::state::App;
+use super::super::views::tree::{no_room_for_panel, TREE_ROWS};
 use super::super::views::{accent, fit};
 use super::diff::{Side, TreeDiff};
 use super::{bounded, keys_line, note_key, note_lines, Component, KeyOut};
@@ -158,8 +159,14 @@ impl Component for Repair {
         // Borders, the failure, the counts, the diff, the key line.
         let want = 2 + FAILURE_ROWS + 1 + up + self.diff.lines.len() + note + 1;
         let want = u16::try_from(want).unwrap_or(u16::MAX);
-        // The tree and the held robot stay in view above a long diff.
-        want.min(area.height * 2 / 3).max(6)
+        // The tree and the held robot stay in view above a long diff; where
+        // what is left could not hold the execution panel under the tree
+        // (80×24), the panel goes and the diff takes its rows.
+        let mut most = area.height * 2 / 3;
+        if no_room_for_panel(area.width, area.height - most) {
+            most = area.height.saturating_sub(TREE_ROWS);
+        }
+        want.min(most).max(6)
     }
 
     fn title(&self, _width: u16) -> String {

@@ -43,6 +43,8 @@ fn table() -> Vec<Screen> {
             &[(60, 20), (40, 8)],
             &[(60, 20), (40, 8)],
         ),
+        // A search begun at full size, open on the compact screen.
+        s("compact_search", compact_search, &[(60, 20), (40, 8)], &[]),
         s("repair_diff", repair, SIZES, &[]),
         s("planned_review", review, SIZES, SIZES),
         s("alerts", alerts, SIZES, &[]),
@@ -56,6 +58,14 @@ fn table() -> Vec<Screen> {
 fn running() -> App {
     let mut app = session(false);
     executing(&mut app);
+    app
+}
+
+/// `/banana` typed during a run, and the terminal then made small.
+fn compact_search() -> App {
+    let mut app = running();
+    keys(&mut app, &[KeyCode::Char('/')]);
+    typed(&mut app, "banana");
     app
 }
 
@@ -189,6 +199,64 @@ fn coloured(b: &Buffer) -> usize {
         .count()
 }
 
+/// No box is drawn as a bare frame: a top border straight over a bottom one
+/// (a panel given no row) is noise.
+fn assert_no_empty_box(b: &Buffer, name: &str) {
+    for y in 1..b.area.height {
+        for x in 0..b.area.width {
+            let (above, here) = (b[(x, y - 1)].symbol(), b[(x, y)].symbol());
+            assert!(
+                !(above == "┌" && here == "└"),
+                "{name}: an empty box at row {}, column {x}",
+                y - 1
+            );
+        }
+    }
+}
+
+/// The compact screen keeps the robot's state, the action and the stop and
+/// quit keys in view, and says a search is open (its keys wait for the
+/// full console), down to 40×8.
+#[test]
+fn the_compact_screen_says_a_search_is_open() {
+    let app = compact_search();
+    for (w, h) in [(60, 20), (40, 8)] {
+        let t = screen(&app, w, h);
+        let b = t.backend().buffer();
+        let rows: Vec<String> = (0..h)
+            .map(|y| (0..w).map(|x| b[(x, y)].symbol()).collect())
+            .collect();
+        let has = |s: &str| rows.iter().any(|r| r.starts_with(s));
+        assert!(has("▶ the robot moves"), "{w}×{h}: {rows:#?}");
+        assert!(has("action: put one"), "{w}×{h}: {rows:#?}");
+        assert!(has("search /banana▏ open"), "{w}×{h}: {rows:#?}");
+        assert!(rows[h as usize - 1].starts_with("Ctrl-S STOP · q quit"));
+    }
+    // Confirmed, it says it is on.
+    let mut app = compact_search();
+    keys(&mut app, &[KeyCode::Enter]);
+    let t = screen(&app, 60, 20);
+    assert!(format!("{:?}", t.backend()).contains("search /banana on (n N Esc at 80×24)"));
+}
+
+/// The sessions list's statuses in the colours the tree and the top line
+/// give the same states; none under NO_COLOR.
+#[test]
+fn the_sessions_list_colours_statuses_as_the_other_screens() {
+    let mut app = sessions();
+    app.colour = true;
+    let t = screen(&app, 120, 40);
+    let b = t.backend().buffer();
+    // Rows 2, 3, 4: executed, stopped, waiting.
+    for (y, want) in [(2, Color::Green), (3, Color::Red), (4, Color::Yellow)] {
+        let row: String = (0..120).map(|x| b[(x, y)].symbol()).collect();
+        assert_eq!(b[(30, y)].fg, want, "{row}");
+    }
+    app.colour = false;
+    let t = screen(&app, 120, 40);
+    assert_eq!(coloured(t.backend().buffer()), 0);
+}
+
 #[test]
 fn every_new_screen_at_three_sizes_with_and_without_colour() {
     let mut with_colour = 0;
@@ -203,9 +271,9 @@ fn every_new_screen_at_three_sizes_with_and_without_colour() {
                 let t = screen(&app, w, h);
                 let b = t.backend().buffer();
                 let name = format!("{}{}_{w}x{h}", s.name, if colour { "_colour" } else { "" });
+                assert_no_empty_box(b, &name);
                 // NO_COLOR: none at all (the states are words, marks and
-                // modifiers); with colour, what a screen has (some, as the
-                // sessions list, have only modifiers).
+                // modifiers); with colour, what a screen has.
                 match colour {
                     true => with_colour += coloured(b),
                     false => assert_eq!(coloured(b), 0, "{name}: NO_COLOR has no colour"),

@@ -136,7 +136,7 @@ pub(in crate::ui::tui) mod tests {
     use super::super::super::state::App;
     use super::super::super::update::{update, AppEvent};
     use crate::session::ending::{Files, HandOff, StepRow};
-    use crate::session::event::{SessionEvent, StreamHeader};
+    use crate::session::event::{SessionEvent, SessionStatus, StreamHeader};
     use crate::session::{Event, SessionEnded, STREAM_VERSION};
     use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
     use ratatui::backend::TestBackend;
@@ -191,7 +191,20 @@ pub(in crate::ui::tui) mod tests {
         }
     }
 
+    /// A session ended as the runner ends one: its status said (executed,
+    /// after its run), then `SESSION_ENDED`, then the console's closing line.
     pub(in crate::ui::tui) fn app() -> App {
+        let status = Event::Session(SessionEvent::SessionStatus {
+            session: "s-test".into(),
+            status: SessionStatus::Executed,
+            rho: None,
+            tree: None,
+        });
+        ended_after(Some(status))
+    }
+
+    /// The header, `status` when one is said, then the end.
+    fn ended_after(status: Option<Event>) -> App {
         let mut app = App::new("Make a smoothie", false, false);
         let header = Event::Stream(StreamHeader {
             version: STREAM_VERSION,
@@ -200,11 +213,35 @@ pub(in crate::ui::tui) mod tests {
         });
         let e = ended();
         let line = format!("run ended: {}", e.end_line());
-        for ev in [header, Event::Session(SessionEvent::SessionEnded(e))] {
+        let end = Event::Session(SessionEvent::SessionEnded(e));
+        for ev in std::iter::once(header).chain(status).chain([end]) {
             update(&mut app, AppEvent::Session(ev));
         }
         update(&mut app, AppEvent::End(line));
         app
+    }
+
+    fn top_line(app: &App) -> String {
+        let t = screen(app, 80, 24);
+        (0..80)
+            .map(|x| t.backend().buffer()[(x, 0)].symbol())
+            .collect()
+    }
+
+    /// After the end the top line says how the session stands, as the panel
+    /// does: its last status, or "ended" where none was said (a session that
+    /// ended before it was opened, as a resume refused because another
+    /// console has it), never "starting".
+    #[test]
+    fn after_the_end_the_top_line_never_says_starting() {
+        let top = top_line(&app());
+        assert!(top.contains("○ idle  executed "), "{top}");
+        let top = top_line(&ended_after(None));
+        assert!(top.contains("○ idle  ended "), "{top}");
+        assert!(!top.contains("starting"), "{top}");
+        // Before any end, nothing said yet reads "starting".
+        let top = top_line(&App::new("Make a smoothie", false, false));
+        assert!(top.contains("starting"), "{top}");
     }
 
     fn screen(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {

@@ -106,7 +106,15 @@ fn header(f: &mut Frame, app: &App, area: Rect) {
     let width = area.width as usize;
     let session = format!(" {} ", app.session.as_deref().unwrap_or("moa-console"));
     let robot = format!(" {} ", Robot::of(app).short());
-    let status = format!(" {} ", app.status.map(|s| s.as_str()).unwrap_or("starting"));
+    // No status said: the session is starting, or it ended before it was
+    // opened (a resume refused as open in another console): then "ended",
+    // as the end panel says, never "starting".
+    let unsaid = if app.end.is_some() {
+        "ended"
+    } else {
+        "starting"
+    };
+    let status = format!(" {} ", app.status.map_or(unsaid, |s| s.as_str()));
     // The run's clock: the pace a simulated run is watched at, or the wall's scale.
     let clock = match app.time_scale {
         Some(s) if s > 0.0 => format!(" wall ×{} ", moa_plugin_api::diagnostics::number(s)),
@@ -232,6 +240,20 @@ fn fallback(f: &mut Frame, app: &App, area: Rect) {
     if app.prompt.is_some() {
         lines.push(Line::from(fit(
             "a question waits: enlarge the terminal to answer",
+            w,
+        )));
+    }
+    // A search begun at full size stays open: the keys after the resize are
+    // its again once the console is whole.
+    let (mw, mh) = MIN;
+    if let Some(q) = &app.nav.typing {
+        lines.push(Line::from(fit(
+            &format!("search /{q}▏ open (type on at {mw}×{mh})"),
+            w,
+        )));
+    } else if app.nav.searching() && super::nav::place(app).is_some() {
+        lines.push(Line::from(fit(
+            &format!("search /{} on (n N Esc at {mw}×{mh})", app.nav.query),
             w,
         )));
     }

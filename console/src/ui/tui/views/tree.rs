@@ -80,10 +80,32 @@ fn running_path(t: &TreeState) -> BTreeSet<u32> {
     path
 }
 
+/// The fewest rows the tree is drawn in under a prompt: its frame and three
+/// nodes.
+pub const TREE_ROWS: u16 = 5;
+
+/// The fewest rows the execution panel is drawn in below the tree: its frame
+/// and its first line.
+pub const PANEL_ROWS: u16 = 3;
+
+/// From this width on the execution panel stands beside the tree.
+pub const PANEL_BESIDE: u16 = 110;
+
+/// The panel does not fit below the tree in `area` (see `draw_with_panel`).
+pub fn no_room_for_panel(width: u16, height: u16) -> bool {
+    width < PANEL_BESIDE && height < TREE_ROWS + PANEL_ROWS
+}
+
 pub fn draw_with_panel(f: &mut Frame, app: &App, area: Rect) {
     if app.tree.zoom {
         draw(f, app, area);
-    } else if area.width >= 110 {
+    } else if no_room_for_panel(area.width, area.height) {
+        // Under a tall prompt (a repair's diff at 80×24): an empty frame
+        // would be noise, and the panel's first line, the robot's state, is
+        // on the top line already; the prompt takes these rows (its diff is
+        // what the operator decides on), the tree the rest.
+        draw(f, app, area);
+    } else if area.width >= PANEL_BESIDE {
         let [tree, panel] =
             Layout::horizontal([Constraint::Min(60), Constraint::Length(44)]).areas(area);
         draw(f, app, tree);

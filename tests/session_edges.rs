@@ -161,7 +161,11 @@ fn a_stopped_plan_says_how_to_resume() {
     assert_eq!(status.code(), Some(130));
     assert_eq!(
         err.trim(),
-        format!("stopped: the answers given so far are kept; resume with: moa-console plan session.toml --resume {id}")
+        // The program as it was started (a path here), so the line can be pasted.
+        format!(
+            "stopped: the answers given so far are kept; resume with: {} plan session.toml --resume {id}",
+            moa_e2e_tests::built("moa-console").display()
+        )
     );
 }
 

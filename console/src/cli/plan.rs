@@ -114,7 +114,7 @@ pub fn plan(a: PlanArgs) -> Result<Exit> {
         anyhow::Ok(runner.plan(operator.as_mut())?)
     })?;
     if let PlanOutcome::Stopped = driven.outcome {
-        let resume = |id: &str| format!("moa-console plan {} --resume {id}", file.display());
+        let resume = |id: &str| super::session_file::resume_command("plan", &file, id);
         said_stopped(
             "the answers given so far are kept",
             driven.session.as_deref().map(resume).as_deref(),

@@ -94,7 +94,7 @@ pub fn run(a: RunArgs) -> Result<Exit> {
         let mut operator = headless_operator(a.answers.as_deref(), file, None, runner)?;
         anyhow::Ok(runner.run_session(operator.as_mut(), &opts)?)
     })?;
-    let resume = |id: &str| format!("moa-console run {} --resume {id}", config_path.display());
+    let resume = |id: &str| super::session_file::resume_command("run", &config_path, id);
     let id = driven.session.clone().unwrap_or_default();
     match &driven.outcome {
         SessionOutcome::Planned(PlanOutcome::Stopped) => said_stopped(
@@ -186,8 +186,8 @@ fn farewell(end: &tui::TuiEnd, config: &std::path::Path, trees: &std::path::Path
     };
     if end.session.is_some() && !finished {
         line += &format!(
-            " · resume: moa-console run {} --resume {id}",
-            config.display()
+            " · resume: {}",
+            super::session_file::resume_command("run", config, &id)
         );
     }
     line

@@ -62,6 +62,30 @@ impl SessionFile {
     }
 }
 
+/// The command that resumes session `id` of `file`, as the user can paste it:
+/// the program as it was started (`./target/debug/moa-console` when it was
+/// started by a path, `moa-console` from PATH) and the file shell-quoted where
+/// it must be.
+pub fn resume_command(command: &str, file: &Path, id: &str) -> String {
+    let program = std::env::args_os()
+        .next()
+        .map(PathBuf::from)
+        .filter(|p| p.components().count() > 1)
+        .map_or_else(|| "moa-console".to_string(), |p| shell_word(&p));
+    format!("{program} {command} {} --resume {id}", shell_word(file))
+}
+
+/// `p` as one shell word: as it is when it holds only safe characters, else
+/// in single quotes (a `'` inside written `'\''`).
+fn shell_word(p: &Path) -> String {
+    let s = p.to_string_lossy();
+    let safe = |c: char| c.is_ascii_alphanumeric() || "/._-+:@%,=".contains(c);
+    if !s.is_empty() && s.chars().all(safe) {
+        return s.into_owned();
+    }
+    format!("'{}'", s.replace('\'', "'\\''"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,5 +132,17 @@ mod tests {
             both(Some("s.toml"), None, None).unwrap_err(),
             "exec: give the session file and TREE.xml: moa-console exec SESSION.toml TREE.xml"
         );
+    }
+
+    #[test]
+    fn a_path_with_spaces_or_quotes_is_one_shell_word() {
+        assert_eq!(
+            shell_word(Path::new("examples/demo.toml")),
+            "examples/demo.toml"
+        );
+        assert_eq!(shell_word(Path::new("my runs/a.toml")), "'my runs/a.toml'");
+        assert_eq!(shell_word(Path::new("it's.toml")), "'it'\\''s.toml'");
+        let line = resume_command("run", Path::new("a b.toml"), "s1");
+        assert!(line.ends_with(" run 'a b.toml' --resume s1"), "{line}");
     }
 }

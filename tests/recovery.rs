@@ -827,6 +827,12 @@ fn a_risky_repair_from_an_answers_file_takes_accept_risky() {
         (Some("accept"), Some(1)),
         "{decided}"
     );
+    // The record says it was kept against the warning, and what it was.
+    let why = decided["why"].as_str().unwrap_or_default();
+    assert!(
+        why.starts_with("kept despite the warning that it lowers the estimate "),
+        "{decided}"
+    );
     assert!(swapped(&v), "{:?}", outline(&v));
     let end = v.iter().rev().find(|e| e["event"] == "RUN_ENDED").unwrap();
     assert_eq!(end["status"], "SUCCESS", "{:?}", outline(&v));

@@ -125,10 +125,14 @@ impl SessionRecovery<'_> {
                 .get(notes as usize)
                 .filter(|(v, _, _)| *v == offer.version)
                 .and_then(|(_, d, why)| recorded_choice(d, why.as_deref()));
-            let (choice, by) = self.choose(round, &failed, &offer, said, &kit.vocabulary)?;
+            let (choice, by, caution) =
+                self.choose(round, &failed, &offer, said, &kit.vocabulary)?;
             match choice {
                 RepairChoice::Keep => {
-                    self.decided(round, "accept", offer.version, by, None);
+                    // A risky repair kept with the second word: the record
+                    // says it was kept against the warning, and what it was.
+                    let why = caution.map(|c| format!("kept despite the warning that {c}"));
+                    self.decided(round, "accept", offer.version, by, why);
                     self.doc = offer.doc.clone();
                     return Ok(RecoveryDecision::Swap {
                         doc: Box::new(offer.doc),
@@ -291,7 +295,8 @@ impl SessionRecovery<'_> {
 
     /// The word on an offer, and whose it is: auto mode's (when the repair
     /// keeps the failed step's own work), the operator's recorded word (a
-    /// resumed session), or the operator's, asked now.
+    /// resumed session), or the operator's, asked now (with the caution the
+    /// operator was shown, when the repair is risky).
     fn choose(
         &mut self,
         round: u32,
@@ -299,7 +304,7 @@ impl SessionRecovery<'_> {
         offer: &Offer,
         said: Option<RepairChoice>,
         vocabulary: &Vocabulary,
-    ) -> Result<(RepairChoice, &'static str), String> {
+    ) -> Result<(RepairChoice, &'static str, Option<String>), String> {
         let (path, version) = (&failed.context.path, offer.version);
         // Auto mode keeps only what keeps the failed step's own work.
         let refusal = match self.settings.mode {
@@ -329,13 +334,13 @@ impl SessionRecovery<'_> {
             self.warn(format!(
                 "recovery.mode = auto: the repair of {path} (tree v{version}) is taken without asking"
             ));
-            return Ok((RepairChoice::Keep, "auto"));
+            return Ok((RepairChoice::Keep, "auto", None));
         }
         if let Some(c) = said {
             self.warn(format!(
                 "repair round {round}: the operator's recorded word on tree v{version} stands; nothing is asked again"
             ));
-            return Ok((c, "operator"));
+            return Ok((c, "operator", None));
         }
         let (old, new) = (xml_lines(&failed.xml), xml_lines(&offer.proposal));
         // The one judgement of risk every frontend asks its second word by.
@@ -354,13 +359,13 @@ impl SessionRecovery<'_> {
             estimate_new: offer.estimate_new,
             version,
             tree: offer.path.display().to_string(),
-            caution,
+            caution: caution.clone(),
         };
         let choice = self
             .operator
             .decide_repair(&review)
             .map_err(|e| format!("operator: {e}"))?;
-        Ok((choice, "operator"))
+        Ok((choice, "operator", caution))
     }
 
     /// The running tree with the failed step replaced by `proposal`, checked

@@ -19,13 +19,18 @@ pub fn plain_enter(k: &KeyEvent) -> bool {
 /// A recording's keys: step forward and back, jump to its failures, alerts
 /// and repairs, play, jump to the end; views, folds, search and scrolling as
 /// in a live session, never a reply. `n` steps unless a search is on (then
-/// it goes to the next match, as Space and → step). q and Esc go back to the
+/// it goes to the next match, as Space and → step). The end panel, while it
+/// is open, takes its keys first (Esc closes it). q and Esc go back to the
 /// sessions browser when it opened the review, else quit; Ctrl-C quits.
 pub fn review(app: &mut App, k: KeyEvent) -> Vec<Command> {
     let Some((at, n, _)) = app.review else {
         return Vec::new();
     };
     if let Some(cmds) = first_keys(app, &k) {
+        return cmds;
+    }
+    // The end panel's keys first, as in a live run: Esc closes it.
+    if let Some(cmds) = end_key(app, &k) {
         return cmds;
     }
     if let Some(cmds) = super::nav::review_key(app, &k) {
@@ -154,13 +159,11 @@ pub fn key(app: &mut App, k: KeyEvent) -> Vec<Command> {
     if let Some(cmds) = end_key(app, &k) {
         return cmds;
     }
-    // A prompt that takes `n` for "no" without an input: while a search is
-    // on, n N and Esc are the search's (the bar says so).
-    let n_is_no = matches!(
-        app.prompt,
-        Some(super::state::Prompt::AcceptTree(_) | super::state::Prompt::Restart(_))
-    );
-    if n_is_no && super::nav::search_key(app, &k) {
+    // While a search is on, n N and Esc are the search's in every mode (the
+    // bar says so), before any prompt's: a prompt's `n` (decline, leave)
+    // waits until Esc ends the search. Only an input being typed in keeps
+    // them as letters.
+    if super::nav::owns_keys(app) && super::nav::search_key(app, &k) {
         return Vec::new();
     }
     if let Some(cmds) = super::prompts::key(app, &k) {

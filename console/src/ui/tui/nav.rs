@@ -341,6 +341,15 @@ pub fn typing_key(app: &mut App, k: &KeyEvent) -> Option<Vec<Command>> {
     Some(Vec::new())
 }
 
+/// A search is on where the operator is, and n N Esc are its: no input of
+/// the open prompt is being typed in (there they are letters and the
+/// input's Esc).
+pub fn owns_keys(app: &App) -> bool {
+    app.nav.searching()
+        && place(app).is_some()
+        && !app.prompt.as_ref().is_some_and(|p| p.component().typing())
+}
+
 /// `n`, `N` and Esc while a search is on: the next or previous match, or the
 /// search's end. False for any other key, or with no search on.
 pub fn search_key(app: &mut App, k: &KeyEvent) -> bool {

@@ -280,7 +280,7 @@ fn the_browser_searches_its_list_and_home_end_go_to_its_ends() {
 }
 
 /// A recording: a tree, warnings, an alert, a failed action, a repair.
-fn recording() -> Vec<Event> {
+pub(super) fn recording() -> Vec<Event> {
     let x = |t: f64, e: ExecEvent| Event::exec(t, e);
     let mut ev = vec![Event::Dialogue(DialogueEvent::Tree {
         turn: 0,
@@ -315,7 +315,7 @@ fn recording() -> Vec<Event> {
 }
 
 /// As the loop carries out a review's commands.
-fn run(app: &mut App, events: &[Event], cmds: Vec<Command>) {
+pub(super) fn run(app: &mut App, events: &[Event], cmds: Vec<Command>) {
     for c in cmds {
         let at = app.review.map_or(0, |r| r.0);
         match c {
@@ -326,7 +326,7 @@ fn run(app: &mut App, events: &[Event], cmds: Vec<Command>) {
     }
 }
 
-fn reviewing(events: &[Event], from_browser: bool) -> App {
+pub(super) fn reviewing(events: &[Event], from_browser: bool) -> App {
     let mut app = App::new("review of session s-1", false, false);
     app.review = Some((0, events.len(), false));
     app.nav.marks = nav::marks(events);
@@ -459,4 +459,26 @@ fn help_shows_the_current_modes_keys_first() {
     });
     press(&mut b, &[KeyCode::Char('?')]);
     insta::assert_snapshot!("help_browser_80x24", screen(&b, 80, 24).backend());
+}
+
+/// A replay that reached its end: the end panel is open, and Esc closes it
+/// as in a live run (the panel says `Esc close`); then Esc and q quit.
+#[test]
+fn esc_on_a_replays_end_panel_closes_it_and_does_not_quit() {
+    let mut app = super::views::end::tests::app();
+    app.review = Some((3, 3, false));
+    assert!(app.end.as_ref().is_some_and(|p| p.open));
+    assert!(press(&mut app, &[KeyCode::Esc]).is_empty());
+    assert!(app.end.as_ref().is_some_and(|p| !p.open), "Esc closed it");
+    // `e` opens it again, Enter closes it; with it closed Esc quits.
+    assert!(press(&mut app, &[KeyCode::Char('e')]).is_empty());
+    assert!(app.end.as_ref().is_some_and(|p| p.open));
+    assert!(press(&mut app, &[KeyCode::Enter]).is_empty());
+    assert_eq!(press(&mut app, &[KeyCode::Esc]), [Command::Quit]);
+    // From the browser: Esc closes the panel, then goes back.
+    let mut app = super::views::end::tests::app();
+    app.review = Some((3, 3, false));
+    app.nav.from_browser = true;
+    assert!(press(&mut app, &[KeyCode::Esc]).is_empty());
+    assert_eq!(press(&mut app, &[KeyCode::Esc]), [Command::Back]);
 }

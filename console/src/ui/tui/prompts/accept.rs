@@ -35,6 +35,7 @@ impl Component for TreeReview {
             )));
         }
         lines.push(keys_line(
+            app,
             "y run it on the robot · n decline · t show the tree",
             "y run it · n decline · t tree",
             w,

@@ -136,6 +136,11 @@ fn rows(q: &Question, e: &Editor) -> u16 {
 }
 
 impl Component for Answers {
+    // Every key goes to the focused answer.
+    fn typing(&self) -> bool {
+        true
+    }
+
     fn height(&self, _app: &App, area: Rect) -> u16 {
         let rows = self
             .questions

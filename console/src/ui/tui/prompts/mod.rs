@@ -49,6 +49,11 @@ pub trait Component {
     }
     /// A key typed into it; `history` is this session's answers (Up/Down).
     fn key(&mut self, k: &KeyEvent, history: &[String]) -> KeyOut;
+    /// An input of it has focus: letters are typed in, not keys (a search's
+    /// n N Esc included).
+    fn typing(&self) -> bool {
+        false
+    }
     /// Pasted text, for the input that has focus.
     fn paste(&mut self, _text: &str) {}
     /// Its keys, for the bar.
@@ -187,12 +192,17 @@ fn bounded(rows: u16, area: Rect) -> u16 {
 }
 
 /// A prompt's key line: in full where it fits in `w` columns, else the
-/// bar's short form.
-fn keys_line(long: &'static str, short: &'static str, w: usize) -> Line<'static> {
+/// bar's short form, as every key bar is fitted (`help::fit_bar`: never
+/// cut, the last keys go first). While a search owns n N Esc, a key on `n`
+/// says it waits for the search's end.
+fn keys_line(app: &App, long: &'static str, short: &'static str, w: usize) -> Line<'static> {
+    let owns = super::nav::owns_keys(app);
+    let items = |s: &str| super::views::help::hint_items(s, 0, owns);
+    let long = super::views::help::fit_bar(vec![items(long)], usize::MAX);
     if long.chars().count() <= w {
         Line::from(long)
     } else {
-        Line::from(fit(short, w))
+        Line::from(super::views::help::fit_bar(vec![items(short)], w))
     }
 }
 

@@ -59,6 +59,10 @@ impl Proxies {
 }
 
 impl Component for Proxies {
+    fn typing(&self) -> bool {
+        self.editing.is_some()
+    }
+
     fn height(&self, _app: &App, area: Rect) -> u16 {
         bounded(2 * self.proxies.len() as u16 + 1, area)
     }
@@ -70,9 +74,10 @@ impl Component for Proxies {
         )
     }
 
-    fn lines(&self, _app: &App, area: Rect) -> Vec<Line<'static>> {
+    fn lines(&self, app: &App, area: Rect) -> Vec<Line<'static>> {
         let w = area.width.saturating_sub(2) as usize;
         let mut lines = vec![keys_line(
+            app,
             "the experts' answers: a accept · r reject · e edit · A accept all · Enter send",
             "a accept · r reject · e edit · A all · Enter send",
             w,

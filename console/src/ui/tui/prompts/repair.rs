@@ -1,6 +1,7 @@
 //! A repair of the running tree while the robot holds: the failure, the
 //! estimates, the diff; k keeps it, e opens a note for another round (Enter
 //! sends it, Esc closes it), s stops the run, t folds the diff away and back.
+//! A risky one says why from the start, and only K keeps it.
 
 use super::super::editor::Editor;
 use super::super::operator::Reply;
@@ -12,7 +13,7 @@ use crate::session::operators::{RepairChoice, RepairReview};
 use crate::session::recovery::diff::{Side, TreeDiff};
 use crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::Rect;
-use ratatui::style::Color;
+use ratatui::style::{Color, Modifier};
 use ratatui::text::Line;
 
 #[derive(Debug, Clone)]
@@ -25,8 +26,8 @@ pub struct Repair {
     /// The failed step and its repair, node by node (boxed: the prompt's
     /// other kinds are far smaller).
     pub diff: Box<TreeDiff>,
-    /// Why keeping it needs K (the review's `caution`), once k was pressed.
-    pub caution: Option<String>,
+    /// `k` was pressed on a risky repair: the reason is said again.
+    pub warned: bool,
 }
 
 /// Rows the failure of a repair prompt takes at most.
@@ -43,7 +44,7 @@ impl Repair {
             note: None,
             folded: false,
             diff,
-            caution: None,
+            warned: false,
         }
     }
 
@@ -151,14 +152,20 @@ impl Repair {
 }
 
 impl Component for Repair {
+    fn typing(&self) -> bool {
+        self.note.is_some()
+    }
+
     fn height(&self, app: &App, area: Rect) -> u16 {
+        // A risky repair's warning takes a row of its own.
+        let warning = usize::from(self.review.caution.is_some() && self.note.is_none());
         if self.folded && self.note.is_none() {
-            return bounded((FAILURE_ROWS + 2) as u16, area);
+            return bounded((FAILURE_ROWS + 2 + warning) as u16, area);
         }
         let note = self
             .note
             .as_ref()
-            .map_or(0, |e| 1 + e.text.matches('\n').count());
+            .map_or(warning, |e| 1 + e.text.matches('\n').count());
         let up = Repair::ancestors(app, &self.review.path).len();
         // Borders, the failure, the counts, the diff, the key line.
         let want = 2 + FAILURE_ROWS + 1 + up + self.diff.lines.len() + note + 1;
@@ -183,21 +190,36 @@ impl Component for Repair {
         let tail = self
             .note
             .as_ref()
-            .map_or(1 + usize::from(self.caution.is_some()), |e| {
+            .map_or(1 + usize::from(self.review.caution.is_some()), |e| {
                 1 + e.text.split('\n').count()
             });
         let room = (area.height as usize).saturating_sub(2 + lines.len() + tail);
         if !self.folded || self.note.is_some() {
             lines.extend(self.diff_lines(app, room, w));
         }
-        if let (Some(why), None) = (&self.caution, &self.note) {
-            let why = format!("⚠ keeping it needs K: {why}");
-            lines.push(Line::styled(fit(&why, w), accent(app, Color::Yellow)));
-            lines.push(keys_line(
-                "K keep it anyway · Esc back · s stop",
-                "K keep · Esc back · s stop",
-                w,
-            ));
+        // A risky repair (the session's judgement, `diff::caution`) says so
+        // from the start; after a k it says again that k does not keep it.
+        if let (Some(why), None) = (&self.review.caution, &self.note) {
+            let why = match self.warned {
+                false => format!("⚠ keeping it needs K: {why}"),
+                true => format!("⚠ only K keeps it: {why}"),
+            };
+            let style = match self.warned {
+                false => accent(app, Color::Yellow),
+                true => accent(app, Color::Yellow).add_modifier(Modifier::REVERSED),
+            };
+            lines.push(Line::styled(fit(&why, w), style));
+            let (long, short) = match self.folded {
+                true => (
+                    "K keep it anyway · e another round with a note · s stop · t the diff",
+                    "K keep anyway · e note · s stop · t diff",
+                ),
+                false => (
+                    "K keep it anyway · e another round with a note · s stop · t tree",
+                    "K keep anyway · e note · s stop · t tree",
+                ),
+            };
+            lines.push(keys_line(app, long, short, w));
             return lines;
         }
         match &self.note {
@@ -207,11 +229,13 @@ impl Component for Repair {
                 w,
             )),
             None if self.folded => lines.push(keys_line(
+                app,
                 "k keep it and go on · e another round with a note · s stop · t the diff",
                 "k keep · e note · s stop · t diff",
                 w,
             )),
             None => lines.push(keys_line(
+                app,
                 "k keep it and go on · e another round with a note · s stop · t tree",
                 "k keep · e note · s stop · t tree",
                 w,
@@ -229,27 +253,16 @@ impl Component for Repair {
                 other => other,
             };
         }
-        if self.caution.is_some() {
-            return match k.code {
-                KeyCode::Char('K') => KeyOut::Reply(Reply::Repair(RepairChoice::Keep)),
-                KeyCode::Esc => {
-                    self.caution = None;
-                    KeyOut::Taken
-                }
-                KeyCode::Char('s') => KeyOut::Reply(Reply::Repair(RepairChoice::Stop)),
-                _ => KeyOut::Taken,
-            };
-        }
+        let risky = self.review.caution.is_some();
         match k.code {
-            KeyCode::Char('k') => {
-                // The session's judgement (`diff::caution`), as headless has it.
-                match self.review.caution.clone() {
-                    Some(why) => {
-                        self.caution = Some(why);
-                        KeyOut::Taken
-                    }
-                    None => KeyOut::Reply(Reply::Repair(RepairChoice::Keep)),
-                }
+            // The session's judgement (`diff::caution`), as headless has it:
+            // a risky repair is kept with K only; k says why again.
+            KeyCode::Char('k') if risky => {
+                self.warned = true;
+                KeyOut::Taken
+            }
+            KeyCode::Char('k') | KeyCode::Char('K') => {
+                KeyOut::Reply(Reply::Repair(RepairChoice::Keep))
             }
             KeyCode::Char('s') => KeyOut::Reply(Reply::Repair(RepairChoice::Stop)),
             KeyCode::Char('e') => {
@@ -266,8 +279,11 @@ impl Component for Repair {
     }
 
     fn hint(&self) -> &'static str {
-        if self.caution.is_some() && self.note.is_none() {
-            return "K keep it anyway · Esc back · s stop";
+        if self.review.caution.is_some() && self.note.is_none() {
+            return match self.folded {
+                true => "K keep anyway · e note · s stop · t diff",
+                false => "K keep anyway · e note · s stop · t tree",
+            };
         }
         match (&self.note, self.folded) {
             (None, true) => "k keep · e note · s stop · t diff",

@@ -38,7 +38,7 @@ impl Component for StoppedRun {
         " the run did not end ".to_string()
     }
 
-    fn lines(&self, _app: &App, area: Rect) -> Vec<Line<'static>> {
+    fn lines(&self, app: &App, area: Rect) -> Vec<Line<'static>> {
         let w = area.width.saturating_sub(2) as usize;
         let mut lines: Vec<Line> = summary(self, width(area))
             .into_iter()
@@ -46,6 +46,7 @@ impl Component for StoppedRun {
             .collect();
         match &self.cannot_continue {
             None => lines.push(keys_line(
+                app,
                 "c go on from the stop · r run it again from the first step · n leave it",
                 "c go on · r restart · n leave · t tree",
                 w,
@@ -56,6 +57,7 @@ impl Component for StoppedRun {
                     w,
                 )));
                 lines.push(keys_line(
+                    app,
                     "r run it again from the first step · n leave it",
                     "r restart · n leave · t tree",
                     w,

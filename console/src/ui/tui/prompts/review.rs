@@ -32,6 +32,10 @@ impl Review {
 }
 
 impl Component for Review {
+    fn typing(&self) -> bool {
+        self.note.is_some()
+    }
+
     fn height(&self, _app: &App, area: Rect) -> u16 {
         let rows = match &self.note {
             Some(e) => 4 + e.text.matches('\n').count() as u16,
@@ -64,11 +68,13 @@ impl Component for Review {
                 w,
             )),
             (None, Some(_)) => lines.push(keys_line(
+                app,
                 "y/Enter run it · a ask again with a note · n decline · t show the tree",
                 "y run · a ask again · n decline · t tree",
                 w,
             )),
             (None, None) => lines.push(keys_line(
+                app,
                 "Enter keep this tree · a ask again with a note · t show the tree",
                 "Enter keep · a ask again · t tree",
                 w,

@@ -362,7 +362,14 @@ fn a_repair_is_a_tree_diff_and_a_worse_one_takes_a_second_key() {
     for (w, h) in [(80, 24), (120, 40), (60, 20)] {
         for (name, r, keys) in [
             ("repair_diff", review.clone(), Vec::new()),
-            ("repair_worse", worse.clone(), vec![key(KeyCode::Char('k'))]),
+            // Risky: the warning and K from the start, before any k.
+            ("repair_worse", worse.clone(), Vec::new()),
+            // k on it keeps nothing and says why again.
+            (
+                "repair_worse_k",
+                worse.clone(),
+                vec![key(KeyCode::Char('k'))],
+            ),
         ] {
             let mut app = App::new("Make a smoothie", false, false);
             app.tree.before_repair = Some(super::super::state::Shown {
@@ -390,13 +397,19 @@ fn a_repair_is_a_tree_diff_and_a_worse_one_takes_a_second_key() {
                 assert!(text.contains("− "), "{name}\n{text}");
                 assert!(text.contains("+ "), "{name}\n{text}");
             }
-            if name == "repair_worse" {
+            if name != "repair_diff" {
                 assert!(
                     text.contains("lowers the estimate 0.344 → 0.000"),
                     "{name} {w}×{h}\n{text}"
                 );
                 assert!(text.contains("K keep"), "{name} {w}×{h}\n{text}");
+                assert!(!text.contains("k keep"), "{name} {w}×{h}\n{text}");
             }
+            assert_eq!(
+                text.contains("⚠ only K keeps it: it lowers"),
+                name == "repair_worse_k",
+                "{name} {w}×{h}\n{text}"
+            );
             insta::assert_snapshot!(format!("{name}_{w}x{h}"), text);
         }
     }

@@ -247,3 +247,66 @@ fn the_word_on_the_review_screen_answers_the_gate_without_asking_again() {
     });
     assert_eq!(asked.len(), 2, "{asked:?}");
 }
+
+/// The review screen with `/kiwi` found in the tree (as an operator does
+/// before deciding).
+pub(super) fn searching_at_review() -> super::App {
+    let mut app = at_review(false, false);
+    let mut codes = vec![KeyCode::Char('/')];
+    codes.extend("kiwi".chars().map(KeyCode::Char));
+    codes.push(KeyCode::Enter);
+    keys(&mut app, &codes);
+    assert!(app.nav.searching());
+    app
+}
+
+/// While a search is on, n and N are the search's on the review screen as
+/// in every mode: n goes to the next match and declines nothing; the bar and
+/// the prompt's key line say that n declines once Esc has ended the search.
+/// A note being written takes n as a letter.
+#[test]
+fn with_a_search_on_n_on_the_review_screen_goes_to_the_next_match_and_declines_nothing() {
+    let mut app = searching_at_review();
+    let first = app.tree.selected;
+    assert!(keys(&mut app, &[KeyCode::Char('n')]).is_empty());
+    assert!(app.prompt.is_some(), "n declined the tree");
+    assert_ne!(app.tree.selected, first, "n goes to the next match");
+    assert!(keys(&mut app, &[KeyCode::Char('N')]).is_empty());
+    assert_eq!(app.tree.selected, first, "N goes back");
+    let t = text(&app, 80, 24);
+    let bar = t.lines().last().unwrap();
+    assert!(
+        bar.contains("/kiwi") && bar.contains("n N next prev"),
+        "{bar}"
+    );
+    assert!(!bar.contains("· n decline"), "{bar}");
+    assert!(t.contains("Esc then n decline"), "{t}");
+    // Esc ends the search; n declines again.
+    assert!(keys(&mut app, &[KeyCode::Esc]).is_empty());
+    assert!(app.prompt.is_some());
+    assert_eq!(
+        keys(&mut app, &[KeyCode::Char('n')]),
+        vec![Command::Reply(Reply::Yes(false))]
+    );
+    // A note open: n is a letter of it, Esc closes the note.
+    let mut app = searching_at_review();
+    keys(&mut app, &[KeyCode::Char('a'), KeyCode::Char('n')]);
+    match &app.prompt {
+        Some(super::super::state::Prompt::Review(r)) => {
+            assert_eq!(r.note.as_ref().map(|e| e.text.as_str()), Some("n"))
+        }
+        other => panic!("{other:?}"),
+    }
+    // The stopped run's `n leave` waits for the search's end as well.
+    let mut app = searching_at_review();
+    app.prompt = Some(super::super::state::Prompt::Restart(
+        crate::session::operators::StoppedRun {
+            session: "s-test".into(),
+            summary: "3 of 9 steps".into(),
+            cannot_continue: None,
+            tree: None,
+        },
+    ));
+    assert!(keys(&mut app, &[KeyCode::Char('n')]).is_empty());
+    assert!(app.prompt.is_some(), "n left the stopped run");
+}

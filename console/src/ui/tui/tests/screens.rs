@@ -52,7 +52,96 @@ fn table() -> Vec<Screen> {
         s("tree_search", tree_search, SIZES, &[(80, 24), (120, 40)]),
         s("browser_search", browser_search, SIZES, SIZES),
         s("sessions", sessions, SIZES, &[]),
+        // Key bars that did not fit 80 columns: whole, the least needed keys
+        // left out (below 80×24, the compact screen's bar).
+        s(
+            "review_search_bar",
+            review_search,
+            &[(80, 24), (60, 20)],
+            &[],
+        ),
+        s("replay_bar", replay, &[(80, 24), (60, 20)], &[]),
     ]
+}
+
+/// The review screen with `/kiwi` on.
+fn review_search() -> App {
+    super::review::searching_at_review()
+}
+
+/// A recording under review (`replay FILE`), four events in, on the tree.
+fn replay() -> App {
+    use super::super::nav_tests::{recording, reviewing, run};
+    let events = recording();
+    let mut app = reviewing(&events, false);
+    run(
+        &mut app,
+        &events,
+        vec![super::super::update::Command::Step(4)],
+    );
+    app.view = super::super::state::View::Tree;
+    app
+}
+
+/// No key bar is cut, down to 60 columns: what does not fit is left out,
+/// least needed first, and `? keys` (which lists every key) and the quit or
+/// back key stay (at 40, too; there only the mode's state may be shortened).
+#[test]
+fn no_key_bar_is_cut_and_each_keeps_its_keys_and_quit() {
+    use super::super::views::help::bar_line;
+    let mut browser = browser_search();
+    let plain_browser = sessions();
+    let mut quitting = running();
+    keys(&mut quitting, &[KeyCode::Char('q')]);
+    let apps = [
+        ("review search", review_search(), "q quit"),
+        ("replay", replay(), "q quit"),
+        ("run", running(), "q quit"),
+        ("repair", repair(), "q quit"),
+        ("review", review(), "q quit"),
+    ];
+    for w in [120, 80, 60, 40] {
+        for (name, app, quit) in &apps {
+            let bar = bar_line(app, w);
+            assert!(bar.chars().count() <= w, "{name} at {w}: {bar}");
+            assert!(w < 60 || !bar.contains('…'), "{name} at {w} is cut: {bar}");
+            assert!(
+                bar.contains("? keys") && bar.contains(quit),
+                "{name} at {w}: {bar}"
+            );
+        }
+        for (name, b) in [
+            ("browser search", &mut browser),
+            ("browser", &mut plain_browser.clone()),
+        ] {
+            let bar = super::super::views::help::browser_bar(b, w);
+            assert!(
+                !bar.contains('…') && bar.chars().count() <= w,
+                "{name} at {w}: {bar}"
+            );
+            assert!(
+                bar.contains("? keys") && bar.contains("q quit"),
+                "{name} at {w}: {bar}"
+            );
+        }
+        let bar = bar_line(&quitting, w);
+        assert!(bar.starts_with("quit? y"), "{bar}");
+    }
+    // At 80 columns the search keeps its keys and the review its first one;
+    // the replay leaves out its last key, not `? keys` or quit.
+    let bar = bar_line(&review_search(), 80);
+    assert!(
+        bar.contains("/kiwi") && bar.contains("n N next prev · Esc ends"),
+        "{bar}"
+    );
+    assert!(bar.contains("y run"), "{bar}");
+    let bar = bar_line(&replay(), 80);
+    assert!(
+        bar.starts_with("review 4/") && bar.contains("← → step"),
+        "{bar}"
+    );
+    assert!(!bar.contains("G end"), "{bar}");
+    assert!(bar_line(&replay(), 120).contains("G end"));
 }
 
 fn running() -> App {

@@ -10,14 +10,129 @@ use ratatui::text::Line;
 use ratatui::widgets::{Block, Borders, Clear, Paragraph};
 use ratatui::Frame;
 
-pub fn bar_text(app: &App) -> String {
+/// How an item of a key bar gives way when the bar is short.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rank {
+    /// Always there, whole: the stop key, `? keys` (it lists every key) and
+    /// the quit or back key.
+    Kept,
+    /// The mode's state (the review's place, the search's matches, the end
+    /// line): always there, its text shortened only when the kept items and
+    /// it alone do not fit.
+    State,
+    /// A key that goes when the bar is short: the highest first, of equal
+    /// ones the later.
+    Drop(u16),
+}
+
+/// One item of a key bar: a key and its word, or the mode's state.
+#[derive(Debug, Clone)]
+pub struct Item {
+    pub text: String,
+    pub rank: Rank,
+}
+
+pub fn kept(text: &str) -> Item {
+    Item {
+        text: text.into(),
+        rank: Rank::Kept,
+    }
+}
+
+pub fn state(text: String) -> Item {
+    Item {
+        text,
+        rank: Rank::State,
+    }
+}
+
+/// A hint's keys (`a b · c d`, most needed first) from rank `from` on.
+/// While a search owns n N Esc, a key on `n` waits for the search's end,
+/// and says so.
+pub fn hint_items(hint: &str, from: u16, search_owns: bool) -> Vec<Item> {
+    hint.split(" · ")
+        .filter(|t| !t.is_empty())
+        .enumerate()
+        .map(|(i, t)| Item {
+            text: match search_owns && t.starts_with("n ") {
+                true => format!("Esc then {t}"),
+                false => t.to_string(),
+            },
+            rank: Rank::Drop(from + i as u16),
+        })
+        .collect()
+}
+
+fn joined(groups: &[Vec<Item>]) -> String {
+    groups
+        .iter()
+        .filter(|g| !g.is_empty())
+        .map(|g| {
+            g.iter()
+                .map(|i| i.text.as_str())
+                .collect::<Vec<_>>()
+                .join(" · ")
+        })
+        .collect::<Vec<_>>()
+        .join(" │ ")
+}
+
+/// The one rule of every key bar (the bottom line and a prompt's key line):
+/// never cut. Its groups are joined by │, their items by ·; when they do not
+/// fit in `width`, the keys go least needed first ([`Rank::Drop`]); the kept
+/// keys and the state stay, and only when they alone do not fit is the
+/// state's text shortened (with …).
+pub fn fit_bar(mut groups: Vec<Vec<Item>>, width: usize) -> String {
+    loop {
+        let s = joined(&groups);
+        if s.chars().count() <= width {
+            return s;
+        }
+        let least = groups
+            .iter()
+            .enumerate()
+            .flat_map(|(g, items)| {
+                items
+                    .iter()
+                    .enumerate()
+                    .filter_map(move |(i, it)| match it.rank {
+                        Rank::Drop(r) => Some((r, g, i)),
+                        _ => None,
+                    })
+            })
+            .max();
+        let Some((_, g, i)) = least else { break };
+        groups[g].remove(i);
+    }
+    let over = joined(&groups).chars().count().saturating_sub(width);
+    if let Some(st) = groups.iter_mut().flatten().find(|i| i.rank == Rank::State) {
+        let n = st.text.chars().count();
+        st.text = fit(&st.text, n.saturating_sub(over).max(1));
+    }
+    fit(&joined(&groups), width)
+}
+
+/// The bar of a live session: stop, quit and `? keys` kept; then the
+/// search's state and keys; then the open prompt's keys, else the view's.
+pub fn bar_text(app: &App, width: usize) -> String {
     if app.confirm_quit {
         // Whole at 80 columns.
-        return "quit? y: stop the robot and quit (resumable) · any other key: stay".into();
+        return fit_bar(
+            vec![vec![
+                state("quit? y: stop the robot and quit (resumable)".into()),
+                Item {
+                    text: "any other key: stay".into(),
+                    rank: Rank::Drop(1),
+                },
+            ]],
+            width,
+        );
     }
-    let search = super::super::nav::bar(app);
+    let owns = super::super::nav::owns_keys(app);
+    let typing = app.prompt.as_ref().is_some_and(|p| p.component().typing());
+    let search = search_items(app).filter(|_| !typing);
     if app.nav.typing.is_some() {
-        return search.unwrap_or_default();
+        return fit_bar(vec![search.unwrap_or_default()], width);
     }
     // The open prompt's keys, else the view's.
     let context = match (&app.prompt, app.view) {
@@ -30,48 +145,99 @@ pub fn bar_text(app: &App) -> String {
         (None, View::Dialogue) => "o open/fold turns".into(),
         (None, _) => String::new(),
     };
-    let context = match search {
-        Some(s) => format!("{s} · {context}"),
-        None => context,
-    };
-    format!("Ctrl-S STOP · q quit · ? keys │ {context}")
-}
-
-/// The bar of a recording under review.
-fn review_bar(app: &App, at: usize, n: usize, playing: bool) -> String {
-    let back = if app.nav.from_browser { "back" } else { "quit" };
-    let keys = match (&app.nav.note, super::super::nav::bar(app)) {
-        (Some(note), _) => note.clone(),
-        (None, Some(s)) => s,
-        (None, None) => format!(
-            "← → step · [ ] fail/alert/repair · p {} · G end · ? keys · q {back}",
-            if playing { "pause" } else { "play" }
-        ),
-    };
-    format!(
-        "review {at}/{n}{} │ {keys}",
-        if playing { " playing" } else { "" }
+    let mut mode = search.unwrap_or_default();
+    mode.extend(hint_items(&context, 10, owns));
+    fit_bar(
+        vec![
+            vec![kept("Ctrl-S STOP"), kept("q quit"), kept("? keys")],
+            mode,
+        ],
+        width,
     )
 }
 
+/// The search's items for a bar: its state kept, its keys the first to stay.
+fn search_items(app: &App) -> Option<Vec<Item>> {
+    let s = super::super::nav::bar(app)?;
+    let mut parts = s.split(" · ");
+    let mut items = vec![state(parts.next().unwrap_or_default().to_string())];
+    items.extend(parts.enumerate().map(|(i, t)| Item {
+        text: t.to_string(),
+        rank: Rank::Drop(1 + i as u16),
+    }));
+    Some(items)
+}
+
+/// The bar of a recording under review.
+fn review_bar(app: &App, at: usize, n: usize, playing: bool, width: usize) -> String {
+    let back = if app.nav.from_browser {
+        "q back"
+    } else {
+        "q quit"
+    };
+    let place = state(format!(
+        "review {at}/{n}{}",
+        if playing { " playing" } else { "" }
+    ));
+    let keys = match (&app.nav.note, search_items(app)) {
+        (Some(note), _) => vec![state(note.clone())],
+        (None, Some(s)) => s,
+        (None, None) => hint_items(
+            &format!(
+                "← → step · [ ] fail/alert/repair · p {} · G end",
+                if playing { "pause" } else { "play" }
+            ),
+            10,
+            false,
+        ),
+    };
+    let mut keys = keys;
+    if app.nav.typing.is_none() {
+        keys.extend([kept("? keys"), kept(back)]);
+    }
+    fit_bar(vec![vec![place], keys], width)
+}
+
 /// The sessions browser's bar.
-pub fn browser_bar(app: &App) -> String {
-    match super::super::nav::bar(app) {
+pub fn browser_bar(app: &App, width: usize) -> String {
+    let keys = match search_items(app) {
         Some(s) if app.nav.typing.is_some() => s,
-        Some(s) => format!("{s} · Enter review · r resume"),
-        None => super::super::sessions::KEYS.into(),
+        Some(mut s) => {
+            s.extend(hint_items("Enter review · r resume", 10, false));
+            s.extend([kept("? keys"), kept("q quit")]);
+            s
+        }
+        None => {
+            let mut s = hint_items(super::super::sessions::KEYS, 10, false);
+            for i in s.iter_mut().rev().take(2) {
+                i.rank = Rank::Kept;
+            }
+            s
+        }
+    };
+    fit_bar(vec![keys], width)
+}
+
+/// The bottom line of a session's screen, `width` columns wide: a review's,
+/// the end's, or the live bar.
+pub fn bar_line(app: &App, width: usize) -> String {
+    match (&app.review, &app.finished) {
+        (Some((at, n, playing)), _) => review_bar(app, *at, *n, *playing, width),
+        (None, Some(end)) => fit_bar(
+            vec![
+                vec![state(end.clone())],
+                vec![kept("? keys"), kept("q quit")],
+            ],
+            width,
+        ),
+        (None, None) => bar_text(app, width),
     }
 }
 
 pub fn bar(f: &mut Frame, app: &App, area: Rect) {
-    let text = match (&app.review, &app.finished) {
-        (Some((at, n, playing)), _) => review_bar(app, *at, *n, *playing),
-        (None, Some(end)) => format!("{end} │ q quit"),
-        (None, None) => bar_text(app),
-    };
+    let text = bar_line(app, area.width as usize);
     f.render_widget(
-        Paragraph::new(fit(&text, area.width as usize))
-            .style(Style::default().add_modifier(Modifier::REVERSED)),
+        Paragraph::new(text).style(Style::default().add_modifier(Modifier::REVERSED)),
         area,
     );
 }
@@ -148,6 +314,7 @@ const DIALOGUE: Keys = &[("o", "open or fold the earlier turns")];
 
 const REPAIR: Keys = &[
     ("k", "keep the repair: the run goes on with it"),
+    ("K", "keep a risky repair (the prompt says why; k does not)"),
     ("e", "write a note for another repair round"),
     ("s", "stop: halt the tree, safe-stop the robot"),
     ("t", "the tree in full, and back to the diff"),
@@ -178,6 +345,10 @@ const PLANNED: Keys = &[
     ("a", "ask again, with a note"),
     ("n", "decline it: nothing runs"),
     ("t", "look at the tree"),
+    (
+        "n N, Esc",
+        "while a search is on: its matches; end it (then n)",
+    ),
     ("Enter, Esc", "in a note: send it; back to the tree"),
 ];
 
@@ -192,6 +363,10 @@ const RESTART: Keys = &[
     ("r", "run it again from its first step"),
     ("n", "leave it as it was"),
     ("t", "look at the tree"),
+    (
+        "n N, Esc",
+        "while a search is on: its matches; end it (then n)",
+    ),
 ];
 
 /// The sections behind `?`: the mode's keys first, the view's, the rest.

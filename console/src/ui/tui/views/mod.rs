@@ -33,7 +33,7 @@ pub fn accent(app: &App, colour: Color) -> Style {
 pub fn draw(f: &mut Frame, app: &App) {
     let area = f.area();
     if let Some(b) = &app.browse {
-        let bar = help::browser_bar(app);
+        let bar = help::browser_bar(app, area.width as usize);
         super::sessions::draw_with(f, &b.rows, b.selected, &app.nav, &bar, app.colour);
         if app.help && area.width >= MIN.0 && area.height >= MIN.1 {
             help::overlay(f, app, area);
@@ -264,10 +264,20 @@ fn fallback(f: &mut Frame, app: &App, area: Rect) {
         ),
         w,
     )));
-    let bar = if app.confirm_quit {
-        "quit? y: stop the robot and quit · other key: stay"
-    } else {
-        "Ctrl-S STOP · q quit"
+    // A recording has no robot to stop: its place and the way out.
+    let bar = match (app.confirm_quit, app.review) {
+        (true, _) => "quit? y: stop the robot and quit · other key: stay".to_string(),
+        (false, Some((at, n, _))) => help::fit_bar(
+            vec![
+                vec![help::state(format!("review {at}/{n}"))],
+                vec![help::kept(match app.nav.from_browser {
+                    true => "q back",
+                    false => "q quit",
+                })],
+            ],
+            w,
+        ),
+        (false, None) => "Ctrl-S STOP · q quit".to_string(),
     };
     let keep = (area.height as usize).saturating_sub(1);
     lines.truncate(keep);
@@ -275,7 +285,7 @@ fn fallback(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from(""));
     }
     lines.push(Line::styled(
-        fit(bar, w),
+        fit(&bar, w),
         Style::default().add_modifier(Modifier::REVERSED),
     ));
     f.render_widget(Paragraph::new(lines), area);

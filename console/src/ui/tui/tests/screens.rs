@@ -135,6 +135,18 @@ fn no_key_bar_is_cut_and_each_keeps_its_keys_and_quit() {
         "{bar}"
     );
     assert!(bar.contains("y run"), "{bar}");
+    // A repair prompt with a search on keeps its first key.
+    let mut holding = repair();
+    holding.view = super::super::state::View::Tree;
+    keys(&mut holding, &[KeyCode::Char('/')]);
+    typed(&mut holding, "banana");
+    keys(&mut holding, &[KeyCode::Enter]);
+    let bar = bar_line(&holding, 80);
+    assert!(
+        bar.contains("/banana") && bar.contains("n N next prev"),
+        "{bar}"
+    );
+    assert!(bar.contains("k keep"), "{bar}");
     let bar = bar_line(&replay(), 80);
     assert!(
         bar.starts_with("review 4/") && bar.contains("← → step"),

@@ -114,6 +114,8 @@ pub fn fit_bar(mut groups: Vec<Vec<Item>>, width: usize) -> String {
 
 /// The bar of a live session: stop, quit and `? keys` kept; then the
 /// search's state and keys; then the open prompt's keys, else the view's.
+/// Least needed first go the mode's keys (a prompt's after its first), then
+/// the search's (`Esc ends`, then `n N`), then a prompt's first.
 pub fn bar_text(app: &App, width: usize) -> String {
     if app.confirm_quit {
         // Whole at 80 columns.
@@ -145,8 +147,14 @@ pub fn bar_text(app: &App, width: usize) -> String {
         (None, View::Dialogue) => "o open/fold turns".into(),
         (None, _) => String::new(),
     };
+    // A prompt's first key stays before the search's keys: its keys never
+    // all go for the search's (k keep, y run).
+    let mut keys = hint_items(&context, 10, owns);
+    if let (Some(first), Some(_)) = (keys.first_mut(), &app.prompt) {
+        first.rank = Rank::Drop(1);
+    }
     let mut mode = search.unwrap_or_default();
-    mode.extend(hint_items(&context, 10, owns));
+    mode.extend(keys);
     fit_bar(
         vec![
             vec![kept("Ctrl-S STOP"), kept("q quit"), kept("? keys")],
@@ -156,14 +164,15 @@ pub fn bar_text(app: &App, width: usize) -> String {
     )
 }
 
-/// The search's items for a bar: its state kept, its keys the first to stay.
+/// The search's items for a bar: its state kept, its keys (ranks 2 on)
+/// before the mode's others.
 fn search_items(app: &App) -> Option<Vec<Item>> {
     let s = super::super::nav::bar(app)?;
     let mut parts = s.split(" · ");
     let mut items = vec![state(parts.next().unwrap_or_default().to_string())];
     items.extend(parts.enumerate().map(|(i, t)| Item {
         text: t.to_string(),
-        rank: Rank::Drop(1 + i as u16),
+        rank: Rank::Drop(2 + i as u16),
     }));
     Some(items)
 }

@@ -178,13 +178,14 @@ fuzz:
 
 # The monitors' input surfaces only (docs/safety.md): Groot2's framing and
 # requests, Foxglove's frames and client messages; FUZZ_SECONDS each (default
-# 120), 2 GiB of RSS at most. Not part of `make test` (nightly flags, time).
+# 120), 2 GiB of RSS at most; new inputs go to target/fuzz-new, the committed
+# corpus is only read. Not part of `make test` (nightly flags, time).
 MONITOR_FUZZ_TARGETS = groot2_framing groot2_request ws_framing foxglove_client
 fuzz-monitors:
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	cd console/fuzz && for t in $(MONITOR_FUZZ_TARGETS); do \
-	  mkdir -p corpus/$$t && \
-	  RUSTC_BOOTSTRAP=1 cargo fuzz run $$t corpus/$$t -- \
+	  mkdir -p corpus/$$t ../../target/fuzz-new/$$t && \
+	  RUSTC_BOOTSTRAP=1 cargo fuzz run $$t ../../target/fuzz-new/$$t corpus/$$t -- \
 	    -max_total_time=$${FUZZ_SECONDS:-120} -max_len=65536 -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 || exit 1; \
 	done
 

@@ -59,6 +59,14 @@ fn events(stdout: &[u8]) -> Vec<Value> {
         .collect()
 }
 
+/// `SESSION_ENDED`'s row of step `id`.
+fn step_row<'a>(ended: &'a Value, id: &str) -> &'a Value {
+    ended["steps"]
+        .as_array()
+        .and_then(|s| s.iter().find(|r| r["step"] == id))
+        .unwrap_or_else(|| panic!("no row {id}: {ended}"))
+}
+
 fn named<'a>(v: &'a [Value], name: &'a str) -> impl Iterator<Item = &'a Value> + 'a {
     v.iter().filter(move |e| e["event"] == name)
 }
@@ -209,6 +217,18 @@ fn stop_and_go_on(sig: &str) {
     assert_eq!(end["status"], "SUCCESS", "{sig}");
     // Two strawberries in all: the first process's and the second's.
     assert_eq!(strawberries_put(dir.path()), 2, "{sig}");
+    // The end counts the whole session: the strawberry verified before the
+    // stop with the one after it, the run going on as the same run (its
+    // steps not planned twice).
+    let ended = named(&v, "SESSION_ENDED").last().unwrap();
+    let strawberry = step_row(ended, "PutOneStrawberryInBlender");
+    assert_eq!(
+        (&strawberry["planned"], &strawberry["verified"]),
+        (&serde_json::json!(2), &serde_json::json!(2)),
+        "{sig}: {ended}"
+    );
+    assert_eq!(ended["runs"], 1, "{sig}: {ended}");
+    assert_eq!(ended["result"], "SUCCESS");
     // The store holds both streams: two RUN_STARTED, the second going on.
     let store = Store::open(&dir.path().join("sessions.sqlite")).unwrap();
     assert_eq!(store.session(&id).unwrap().status, "executed");
@@ -372,6 +392,32 @@ fn a_run_stopped_in_a_repair_prompt_goes_on_at_the_failed_step() {
     assert_eq!(decided.last().unwrap()["decision"], "accept");
     assert_eq!(named(&v, "RUN_ENDED").last().unwrap()["status"], "SUCCESS");
     assert_eq!(strawberries_put(dir.path()), 2, "no strawberry twice");
+    // The end counts the strawberries of the first process, and the kiwi
+    // that the kept repair put in for the bananas.
+    let ended = named(&v, "SESSION_ENDED").last().unwrap();
+    let strawberry = step_row(ended, "PutOneStrawberryInBlender");
+    assert_eq!(strawberry["verified"], strawberry["planned"], "{ended}");
+    assert_eq!(strawberry["verified"], 2, "{ended}");
+    // The world has no banana: the kiwi took over both banana cycles, and
+    // the tree's own kiwi step is planned beside them.
+    let banana = step_row(ended, "PutOneBananaInBlender");
+    assert_eq!(banana["planned"], 2, "{ended}");
+    assert_eq!(
+        banana["replaced_by"],
+        serde_json::json!(["PutOneKiwiInBlender"]),
+        "{ended}"
+    );
+    assert_eq!(
+        banana["replacements"],
+        serde_json::json!([{"step": "PutOneKiwiInBlender", "verified": 2, "planned": 2}]),
+        "{ended}"
+    );
+    let kiwi = step_row(ended, "PutOneKiwiInBlender");
+    assert_eq!(
+        (&kiwi["planned"], &kiwi["verified"]),
+        (&serde_json::json!(3), &serde_json::json!(3)),
+        "{ended}"
+    );
 }
 
 /// A resumed session runs as its first run did: its --out is kept (the tree

@@ -55,6 +55,7 @@ pub struct HandOff {
 
 /// One step (an action ID) over the session's runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "StepWire", from = "StepWire")]
 pub struct StepRow {
     /// The action's ID.
     pub step: String,
@@ -63,21 +64,92 @@ pub struct StepRow {
     pub planned: u32,
     /// Attempts whose verifying condition held (with none after the action: it succeeded).
     pub verified: u32,
+    /// Attempts that ended (a halted one, by the stop or the tree, is none:
+    /// it starts again as the same attempt, as the tree's retry counter says).
     pub attempts: u32,
     /// Staff alerts that stood in for it.
     pub staff: u32,
-    /// The steps a repair put in its place (the step is not in the tree after it).
+    /// The steps a repair put in its place (the step is not in the tree
+    /// after it), each with what it did there.
+    pub replaced_by: Vec<Replacement>,
+}
+
+/// A step a repair put in, with its counts (`replaced by PutOneKiwiInBlender
+/// (1 of 1)`): verified of planned, planned for the cycles it took over.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Replacement {
+    pub step: String,
+    pub verified: u32,
+    pub planned: u32,
+}
+
+/// `StepRow` in the stream: `replaced_by` the IDs (as it always was), their
+/// counts beside them in `replacements`.
+#[derive(Serialize, Deserialize)]
+struct StepWire {
+    step: String,
+    name: String,
+    planned: u32,
+    verified: u32,
+    attempts: u32,
+    staff: u32,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub replaced_by: Vec<String>,
+    replaced_by: Vec<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    replacements: Vec<Replacement>,
+}
+
+impl From<StepRow> for StepWire {
+    fn from(r: StepRow) -> StepWire {
+        StepWire {
+            replaced_by: r.replaced_by.iter().map(|x| x.step.clone()).collect(),
+            replacements: r.replaced_by,
+            step: r.step,
+            name: r.name,
+            planned: r.planned,
+            verified: r.verified,
+            attempts: r.attempts,
+            staff: r.staff,
+        }
+    }
+}
+
+impl From<StepWire> for StepRow {
+    fn from(w: StepWire) -> StepRow {
+        let replaced_by = w
+            .replaced_by
+            .into_iter()
+            .map(
+                |step| match w.replacements.iter().find(|r| r.step == step) {
+                    Some(r) => r.clone(),
+                    None => Replacement {
+                        step,
+                        ..Default::default()
+                    },
+                },
+            )
+            .collect();
+        StepRow {
+            step: w.step,
+            name: w.name,
+            planned: w.planned,
+            verified: w.verified,
+            attempts: w.attempts,
+            staff: w.staff,
+            replaced_by,
+        }
+    }
 }
 
 impl StepRow {
-    /// Verified fewer times than planned.
+    /// Verified fewer times than planned, its replacements' verified counted in.
     pub fn unmet(&self) -> bool {
-        self.verified < self.planned
+        let by: u32 = self.replaced_by.iter().map(|r| r.verified).sum();
+        self.verified.saturating_add(by) < self.planned
     }
 
-    /// `PutOneBananaInBlender: 1 of 2 verified, 1 handed to staff, replaced by …`.
+    /// `PutOneBananaInBlender: 1 of 2 verified, 1 handed to staff, replaced
+    /// by PutOneKiwiInBlender (1 of 1)`.
     pub fn line(&self) -> String {
         let mut s = format!(
             "{}: {} of {} verified",
@@ -90,7 +162,15 @@ impl StepRow {
             s += &format!(", {} handed to staff", self.staff);
         }
         if !self.replaced_by.is_empty() {
-            s += &format!(", replaced by {}", self.replaced_by.join(", "));
+            let by: Vec<String> = self
+                .replaced_by
+                .iter()
+                .map(|r| match r.planned {
+                    0 => r.step.clone(),
+                    m => format!("{} ({} of {m})", r.step, r.verified),
+                })
+                .collect();
+            s += &format!(", replaced by {}", by.join(", "));
         }
         s
     }
@@ -289,6 +369,14 @@ pub struct Ledger {
     cycles: BTreeMap<u32, (String, u32)>,
     /// An action that ended, its verifying condition not yet seen: (uid, ok).
     pending: Option<(u32, bool)>,
+    /// This run's cycles done by ID: verified or handed to staff (a run that
+    /// goes on after a stop is the same run).
+    handled: BTreeMap<String, u32>,
+    /// Steps a repair put in this run (uid → ID, count): planned for the
+    /// cycles it took over, whatever the Repeat above them counts.
+    fixed: BTreeMap<u32, (String, u32)>,
+    /// Those steps' uids → the steps they stand in for.
+    replacing: BTreeMap<u32, Vec<String>>,
     handed: Vec<HandOff>,
     repairs: u32,
     recordings: Vec<String>,
@@ -318,22 +406,37 @@ impl Ledger {
 
     fn exec(&mut self, t: f64, e: &ExecEvent) {
         match e {
+            // A run that goes on after a stop (or a killed process) is the
+            // same run: what it did before stays, its steps are not planned again.
+            ExecEvent::RunStarted {
+                nodes,
+                continues: Some(_),
+                ..
+            } if self.runs > 0 => {
+                self.settle();
+                self.carry();
+                self.open = true;
+                self.set_tree(nodes);
+            }
             ExecEvent::RunStarted { nodes, .. } => {
                 self.close_run();
                 self.runs += 1;
                 self.open = true;
+                self.handled.clear();
+                self.fixed.clear();
+                self.replacing.clear();
                 self.set_tree(nodes);
             }
             ExecEvent::RunResumed {
-                replaced: Some(_),
+                at,
+                replaced: Some(r),
                 nodes,
                 ..
-            } if !nodes.is_empty() => self.swap(nodes),
+            } if !nodes.is_empty() => self.swap(*r, at.uid, nodes),
             ExecEvent::ActionStarted { uid, cycle, .. } => {
                 self.settle();
                 if let Some((_, n)) = cycle.filter(|(_, n)| *n > 0) {
-                    let p = self.planned.entry(*uid).or_insert(1);
-                    *p = (*p).max(n as u32);
+                    self.plan_at_least(*uid, n as u32);
                 }
             }
             ExecEvent::ActionEnded {
@@ -344,8 +447,8 @@ impl Ledger {
                 ..
             } => {
                 self.settle();
-                self.row(id, *uid).attempts += 1;
                 if *end != ActionEnd::Halted {
+                    self.row(id, *uid).attempts += 1;
                     self.pending = Some((*uid, *status == Status::Success));
                 }
             }
@@ -369,15 +472,48 @@ impl Ledger {
             {
                 let steps: Vec<u32> = self.steps_under(*uid);
                 for s in steps {
-                    let p = self.planned.entry(s).or_insert(1);
-                    *p = (*p).max(counter.total as u32);
+                    self.plan_at_least(s, counter.total as u32);
                 }
             }
-            ExecEvent::RunEnded { sim_time_s, .. } => {
+            // A stopped run may go on (`--resume`): its plan stays open
+            // until the next run or the end.
+            ExecEvent::RunEnded {
+                sim_time_s,
+                stopped,
+                ..
+            } => {
                 self.sim_time_s = Some(*sim_time_s);
-                self.close_run();
+                if *stopped {
+                    self.settle();
+                } else {
+                    self.close_run();
+                }
             }
             _ => {}
+        }
+    }
+
+    /// Step `uid` planned at least `n` times this run (a step a repair put
+    /// in keeps the cycles it took over).
+    fn plan_at_least(&mut self, uid: u32, n: u32) {
+        if self.fixed_at(uid).is_none() {
+            let p = self.planned.entry(uid).or_insert(1);
+            *p = (*p).max(n);
+        }
+    }
+
+    /// The count a repair fixed for step `uid` of the running tree.
+    fn fixed_at(&self, uid: u32) -> Option<u32> {
+        let (id, k) = self.fixed.get(&uid)?;
+        (self.nodes.get(&uid)?.id == *id).then_some(*k)
+    }
+
+    /// The planned counts of this run's tree go on under their ID (a new
+    /// tree's uids differ): the larger of the two counts stands.
+    fn carry(&mut self) {
+        for (id, p) in self.planned_by_id() {
+            let c = self.carried.entry(id).or_default();
+            *c = (*c).max(p);
         }
     }
 
@@ -386,14 +522,13 @@ impl Ledger {
         self.planned.clear();
         // The rows' own Repeat counts (`exec` has no tree version); a stream
         // written before rows carried them, the last tree version's.
-        let by: BTreeMap<u32, (Option<u32>, u32)> = nodes
-            .iter()
-            .map(|n| (n.uid, (n.parent, n.num_cycles.unwrap_or(1))))
-            .collect();
+        let by = parents_and_cycles(nodes.iter());
         for n in nodes.iter().filter(|n| is_step(n)) {
             let rows = cycles_above(&by, n.parent);
-            let cycles = match self.cycles.get(&n.uid) {
-                Some((id, k)) if *id == n.id => rows.max(*k),
+            let fixed = self.fixed.get(&n.uid).filter(|(id, _)| *id == n.id);
+            let cycles = match (self.cycles.get(&n.uid), fixed) {
+                (_, Some((_, k))) => *k,
+                (Some((id, k)), _) if *id == n.id => rows.max(*k),
                 _ => rows,
             };
             self.planned.insert(n.uid, cycles);
@@ -401,33 +536,112 @@ impl Ledger {
         }
     }
 
-    /// A repair went in: the steps it took out are told what replaced them;
-    /// the planned counts of those it kept go on under their ID.
-    fn swap(&mut self, nodes: &[NodeRow]) {
+    /// A repair went in (its subtree, from `first` in the new tree, in place
+    /// of `replaced`'s): the steps it took out are told what replaced them,
+    /// the steps it put in are planned for the cycles it took over (the one
+    /// that failed and those after it, of the Repeats above the subtree), and
+    /// the planned counts of the steps it kept go on under their ID.
+    fn swap(&mut self, replaced: u32, first: u32, nodes: &[NodeRow]) {
         self.settle();
         self.repairs += 1;
-        let ids = |ns: &mut dyn Iterator<Item = &NodeRow>| -> Vec<String> {
-            let mut v: Vec<String> = ns.filter(|n| is_step(n)).map(|n| n.id.clone()).collect();
-            v.dedup();
-            v
+        let old_size = self
+            .nodes
+            .keys()
+            .filter(|u| self.within(**u, replaced))
+            .count();
+        let new_size = (nodes.len() + old_size).saturating_sub(self.nodes.len()) as u32;
+        let put_in: Vec<(u32, String)> = {
+            let new = Ledger {
+                nodes: nodes.iter().map(|n| (n.uid, n.clone())).collect(),
+                ..Ledger::default()
+            };
+            let inside = |u: u32| (first..first.saturating_add(new_size)).contains(&u);
+            nodes
+                .iter()
+                .filter(|n| is_step(n) && (inside(n.uid) || new.within(n.uid, first)))
+                .map(|n| (n.uid, n.id.clone()))
+                .collect()
         };
-        let old = ids(&mut self.nodes.values());
-        let new = ids(&mut nodes.iter());
-        let added: Vec<String> = new.iter().filter(|i| !old.contains(i)).cloned().collect();
-        for (id, p) in self.planned_by_id() {
-            if new.contains(&id) {
-                self.carried.insert(id, p);
-            } else {
-                let r = self.row(&id, 0);
-                r.planned += p;
-                for a in &added {
-                    if !r.replaced_by.contains(a) {
-                        r.replaced_by.push(a.clone());
-                    }
+        // The nodes above the subtree stay as they were (they come before it,
+        // so their uids are the same in the new tree).
+        let new_by: BTreeMap<u32, &NodeRow> = nodes.iter().map(|n| (n.uid, n)).collect();
+        let above: Vec<u32> = self
+            .ancestors(replaced)
+            .into_iter()
+            .filter(|u| new_by.get(u).map(|n| &n.id) == self.nodes.get(u).map(|n| &n.id))
+            .collect();
+        let old_cycles = parents_and_cycles(self.nodes.values());
+        let mut left = 1u32;
+        let mut taken_out: BTreeMap<String, u32> = BTreeMap::new();
+        let mut kept: BTreeMap<String, u32> = BTreeMap::new();
+        for (uid, p) in std::mem::take(&mut self.planned) {
+            let Some(n) = self.nodes.get(&uid) else {
+                continue;
+            };
+            if !self.within(uid, replaced) {
+                *kept.entry(n.id.clone()).or_default() += p;
+                continue;
+            }
+            // The cycles of the Repeats above the subtree this step had left.
+            let inner = cycles_within(&old_cycles, n.parent, &above).max(1);
+            let done = self.handled.get(&n.id).copied().unwrap_or(0);
+            left = left.max(p.saturating_sub(done).div_ceil(inner));
+            *taken_out.entry(n.id.clone()).or_default() += p;
+        }
+        for (id, p) in kept {
+            let c = self.carried.entry(id).or_default();
+            *c = (*c).max(p);
+        }
+        let new_cycles = parents_and_cycles(nodes.iter());
+        for (id, p) in &taken_out {
+            // A run gone on carried its plan: the same cycles, said once.
+            let carried = self.carried.remove(id).unwrap_or(0);
+            let r = self.row(id, 0);
+            r.planned += (*p).max(carried);
+        }
+        for (uid, id) in put_in {
+            let k = left.saturating_mul(cycles_within(&new_cycles, new_by[&uid].parent, &above));
+            self.fixed.insert(uid, (id.clone(), k));
+            let by: Vec<String> = taken_out.keys().cloned().collect();
+            for t in &by {
+                let r = self.row(t, 0);
+                match r.replaced_by.iter_mut().find(|x| x.step == id) {
+                    Some(x) => x.planned = x.planned.saturating_add(k),
+                    None => r.replaced_by.push(Replacement {
+                        step: id.clone(),
+                        verified: 0,
+                        planned: k,
+                    }),
                 }
             }
+            self.replacing.insert(uid, by);
         }
         self.set_tree(nodes);
+    }
+
+    /// `uid` is `root` or below it (bounded: rows are input).
+    fn within(&self, mut uid: u32, root: u32) -> bool {
+        for _ in 0..=self.nodes.len() {
+            if uid == root {
+                return true;
+            }
+            match self.parent(uid) {
+                Some(p) => uid = p,
+                None => return false,
+            }
+        }
+        false
+    }
+
+    /// The nodes above `uid`, nearest first (bounded: rows are input).
+    fn ancestors(&self, uid: u32) -> Vec<u32> {
+        let mut v = Vec::new();
+        let mut at = self.parent(uid);
+        while let Some(p) = at.filter(|_| v.len() < self.nodes.len()) {
+            v.push(p);
+            at = self.parent(p);
+        }
+        v
     }
 
     fn planned_by_id(&self) -> BTreeMap<String, u32> {
@@ -472,6 +686,13 @@ impl Ledger {
     fn verified(&mut self, uid: u32) {
         if let Some(id) = self.nodes.get(&uid).map(|n| n.id.clone()) {
             self.row(&id, uid).verified += 1;
+            for t in self.replacing.get(&uid).cloned().unwrap_or_default() {
+                let r = self.row(&t, 0);
+                if let Some(x) = r.replaced_by.iter_mut().find(|x| x.step == id) {
+                    x.verified += 1;
+                }
+            }
+            *self.handled.entry(id).or_default() += 1;
         }
     }
 
@@ -482,6 +703,7 @@ impl Ledger {
             .and_then(|s| self.nodes.get(&s).map(|n| n.id.clone()));
         if let Some(s) = &step {
             self.row(s, 0).staff += 1;
+            *self.handled.entry(s.clone()).or_default() += 1;
         }
         self.handed.push(HandOff {
             step,
@@ -606,6 +828,32 @@ fn cycles_above(by: &BTreeMap<u32, (Option<u32>, u32)>, mut at: Option<u32>) -> 
     let mut k = 1u32;
     for _ in 0..by.len() {
         let Some((parent, cycles)) = at.and_then(|u| by.get(&u)) else {
+            break;
+        };
+        k = k.saturating_mul(*cycles);
+        at = *parent;
+    }
+    k
+}
+
+/// Each node's parent and the cycles it asks for (a Repeat's `num_cycles`, else 1).
+fn parents_and_cycles<'a>(
+    nodes: impl Iterator<Item = &'a NodeRow>,
+) -> BTreeMap<u32, (Option<u32>, u32)> {
+    nodes
+        .map(|n| (n.uid, (n.parent, n.num_cycles.unwrap_or(1))))
+        .collect()
+}
+
+/// The product of the cycles from `at` up to the first node of `stop` (not
+/// counted) or the root; bounded as `cycles_above`.
+fn cycles_within(by: &BTreeMap<u32, (Option<u32>, u32)>, mut at: Option<u32>, stop: &[u32]) -> u32 {
+    let mut k = 1u32;
+    for _ in 0..by.len() {
+        let Some(u) = at.filter(|u| !stop.contains(u)) else {
+            break;
+        };
+        let Some((parent, cycles)) = by.get(&u) else {
             break;
         };
         k = k.saturating_mul(*cycles);
@@ -894,8 +1142,8 @@ mod tests {
             6.0,
             ExecEvent::RunResumed {
                 at: ResumedAt {
-                    uid: 5,
-                    id: "PutOneKiwiInBlender".into(),
+                    uid: 3,
+                    id: "Fallback".into(),
                     path: "root".into(),
                 },
                 replaced: Some(3),
@@ -905,31 +1153,322 @@ mod tests {
                 note: None,
             },
         ));
+        // The state the new tree took over: the Repeat at its second cycle of two.
+        events.push(ex(6.0, repeat_counter(1, 2)));
         events.push(ex(6.0, started(5, "PutOneKiwiInBlender", Some((2, 2)))));
         events.push(ex(9.0, ended(5, "PutOneKiwiInBlender")));
         events.push(ex(9.0, verdict(true)));
         events.push(ex(9.0, run_ended(9.0)));
         let e = ledger(&events).ended(&Ending::Failed("x".into()), Files::default());
         assert_eq!(e.repairs_kept, 1);
-        let banana = e
-            .steps
-            .iter()
-            .find(|r| r.step == "PutOneBananaInBlender")
-            .unwrap();
+        let banana = step(&e, "PutOneBananaInBlender");
         assert_eq!((banana.planned, banana.verified), (2, 1));
-        assert_eq!(banana.replaced_by, ["PutOneKiwiInBlender"]);
-        let kiwi = e
-            .steps
-            .iter()
-            .find(|r| r.step == "PutOneKiwiInBlender")
-            .unwrap();
-        assert_eq!(kiwi.verified, 1);
+        let by: Vec<&str> = banana.replaced_by.iter().map(|r| r.step.as_str()).collect();
+        assert_eq!(by, ["PutOneKiwiInBlender"]);
+        // The kiwi took over one cycle of two (the one that failed), not
+        // the Repeat's two, whatever its counter says.
+        let kiwi = step(&e, "PutOneKiwiInBlender");
+        assert_eq!((kiwi.planned, kiwi.verified, kiwi.attempts), (1, 1, 1));
+        assert_eq!(
+            banana.line(),
+            "PutOneBananaInBlender: 1 of 2 verified (2 attempts), replaced by PutOneKiwiInBlender (1 of 1)"
+        );
+        assert!(
+            !banana.unmet(),
+            "one banana and one kiwi: the two asked for"
+        );
+        assert_eq!(kiwi.line(), "PutOneKiwiInBlender: 1 of 1 verified");
         assert_eq!((e.result.as_str(), e.exit), ("failed", 1));
+        // The stream keeps `replaced_by` as IDs; the counts come beside them,
+        // and read back into the same row.
+        let json = serde_json::to_value(banana).unwrap();
+        assert_eq!(
+            json["replaced_by"],
+            serde_json::json!(["PutOneKiwiInBlender"])
+        );
+        assert_eq!(
+            json["replacements"],
+            serde_json::json!([{"step": "PutOneKiwiInBlender", "verified": 1, "planned": 1}])
+        );
+        assert_eq!(&serde_json::from_value::<StepRow>(json).unwrap(), banana);
         // The replaced step is not owed: what replaced it is its row.
         assert!(
             !e.owed().contains("PutOneBananaInBlender 1 of 2"),
             "{}",
             e.owed()
         );
+    }
+
+    fn step<'a>(e: &'a SessionEnded, id: &str) -> &'a StepRow {
+        e.steps
+            .iter()
+            .find(|r| r.step == id)
+            .unwrap_or_else(|| panic!("no row {id}: {:?}", e.steps))
+    }
+
+    /// The Repeat (uid 2) at `done` cycles of `total`.
+    fn repeat_counter(done: i32, total: i32) -> ExecEvent {
+        ExecEvent::Node(NodeEvent::Counter {
+            uid: 2,
+            id: "Repeat".into(),
+            counter: crate::bt::engine::Counter {
+                kind: CounterKind::Repeat,
+                done,
+                total,
+            },
+        })
+    }
+
+    /// The banana tree with its Repeat's two cycles in the rows.
+    fn counted(step: &str) -> Vec<NodeRow> {
+        let mut t = tree(step);
+        t[1].num_cycles = Some(2);
+        t
+    }
+
+    fn halted(uid: u32, id: &str) -> ExecEvent {
+        match ended(uid, id) {
+            ExecEvent::ActionEnded {
+                uid,
+                id,
+                policy,
+                steps,
+                duration_s,
+                held,
+                clamps,
+                ..
+            } => ExecEvent::ActionEnded {
+                uid,
+                id,
+                policy,
+                status: Status::Failure,
+                end: ActionEnd::Halted,
+                steps,
+                duration_s,
+                held,
+                clamps,
+            },
+            _ => unreachable!(),
+        }
+    }
+
+    fn continues(nodes: Vec<NodeRow>, at: f64) -> ExecEvent {
+        match run_started(nodes) {
+            ExecEvent::RunStarted {
+                tree,
+                seed,
+                robot,
+                rate_hz,
+                time_scale,
+                nodes,
+                version,
+                ..
+            } => ExecEvent::RunStarted {
+                tree,
+                seed,
+                robot,
+                rate_hz,
+                time_scale,
+                nodes,
+                version,
+                continues: Some(crate::exec::Continues {
+                    stopped_at: at,
+                    checkpoint_at: 3.0,
+                    restarted: vec![(5, "PutOneStrawberryInBlender".into())],
+                }),
+            },
+            _ => unreachable!(),
+        }
+    }
+
+    /// The first process: one strawberry verified, the second halted by the
+    /// operator's stop (`stopped`) or the process killed in it.
+    fn before_the_stop(stopped: bool) -> Vec<Event> {
+        let s = "PutOneStrawberryInBlender";
+        let mut v = vec![
+            ex(0.0, run_started(counted(s))),
+            ex(0.0, started(5, s, Some((1, 2)))),
+            ex(3.0, ended(5, s)),
+            ex(3.0, verdict(true)),
+            ex(3.0, started(5, s, Some((2, 2)))),
+        ];
+        if stopped {
+            v.push(ex(4.0, halted(5, s)));
+            v.push(ex(4.0, ExecEvent::Stopped { latency_ms: 3.0 }));
+            let mut end = run_ended(4.0);
+            if let ExecEvent::RunEnded {
+                stopped, status, ..
+            } = &mut end
+            {
+                (*stopped, *status) = (true, Status::Running);
+            }
+            v.push(ex(4.0, end));
+        }
+        v
+    }
+
+    /// The resumed process: the second strawberry again, then the lid.
+    fn after_the_resume() -> Vec<Event> {
+        let s = "PutOneStrawberryInBlender";
+        vec![
+            ex(4.0, continues(counted(s), 4.0)),
+            ex(4.0, repeat_counter(1, 2)),
+            ex(4.0, started(5, s, Some((2, 2)))),
+            ex(7.0, ended(5, s)),
+            ex(7.0, verdict(true)),
+            ex(7.0, started(8, "CloseBlenderLid", None)),
+            ex(9.0, ended(8, "CloseBlenderLid")),
+            ex(9.0, run_ended(9.0)),
+        ]
+    }
+
+    /// A resumed session's ledger counts what the whole session did: the
+    /// strawberry verified before the stop (or the kill) stays verified, the
+    /// run that goes on is the same run (its steps not planned twice), and
+    /// the attempt the stop halted and the resume started again is one.
+    #[test]
+    fn a_resumed_run_counts_what_was_verified_before_its_stop() {
+        for stopped in [true, false] {
+            let mut events = before_the_stop(stopped);
+            events.extend(after_the_resume());
+            let e = ledger(&events).ended(&Ending::Exec(&ExecOutcome::default()), Files::default());
+            let s = step(&e, "PutOneStrawberryInBlender");
+            assert_eq!(
+                (s.planned, s.verified, s.attempts),
+                (2, 2, 2),
+                "stopped {stopped}: {}",
+                s.line()
+            );
+            assert_eq!(s.line(), "PutOneStrawberryInBlender: 2 of 2 verified");
+            let lid = step(&e, "CloseBlenderLid");
+            assert_eq!((lid.planned, lid.verified), (1, 1));
+            assert_eq!((e.runs, e.sim_time_s), (1, Some(9.0)));
+            assert_eq!(e.owed(), "every step verified");
+        }
+        // The resumed process alone (what it used to read) knows one strawberry.
+        let alone = ledger(&after_the_resume())
+            .ended(&Ending::Exec(&ExecOutcome::default()), Files::default());
+        assert_eq!(step(&alone, "PutOneStrawberryInBlender").verified, 1);
+    }
+
+    /// A stopped run not gone on (left as it was) still says what it did.
+    #[test]
+    fn a_stopped_run_says_what_it_verified_and_what_is_owed() {
+        let e = ledger(&before_the_stop(true))
+            .ended(&Ending::Exec(&ExecOutcome::default()), Files::default());
+        let s = step(&e, "PutOneStrawberryInBlender");
+        assert_eq!((s.planned, s.verified, s.attempts), (2, 1, 1));
+        assert_eq!(
+            e.owed(),
+            "PutOneStrawberryInBlender 1 of 2, CloseBlenderLid 0 of 1 verified"
+        );
+    }
+
+    /// A repair at the first of three cycles takes over all three: its step
+    /// is planned three times; one that came at the third, once.
+    #[test]
+    fn a_repair_plans_its_step_for_the_cycles_it_took_over() {
+        let b = "PutOneBananaInBlender";
+        let k = "PutOneKiwiInBlender";
+        let three = |step: &str| {
+            let mut t = tree(step);
+            t[1].num_cycles = Some(3);
+            t
+        };
+        let swap = ExecEvent::RunResumed {
+            at: ResumedAt {
+                uid: 3,
+                id: "Fallback".into(),
+                path: "root".into(),
+            },
+            replaced: Some(3),
+            tree: "v2.xml".into(),
+            version: 2,
+            nodes: three(k),
+            note: None,
+        };
+        for (verified_before, planned) in [(0, 3), (2, 1)] {
+            let mut events = vec![ex(0.0, run_started(three(b)))];
+            for c in 0..verified_before {
+                events.push(ex(0.0, started(5, b, Some((c + 1, 3)))));
+                events.push(ex(1.0, ended(5, b)));
+                events.push(ex(1.0, verdict(true)));
+            }
+            events.push(ex(2.0, started(5, b, Some((verified_before + 1, 3)))));
+            events.push(ex(3.0, ended(5, b)));
+            events.push(ex(3.0, verdict(false)));
+            events.push(ex(3.0, swap.clone()));
+            events.push(ex(3.0, repeat_counter(verified_before, 3)));
+            events.push(ex(3.0, started(5, k, Some((verified_before + 1, 3)))));
+            events.push(ex(4.0, ended(5, k)));
+            events.push(ex(4.0, verdict(true)));
+            let e = ledger(&events).ended(&Ending::Exec(&ExecOutcome::default()), Files::default());
+            let kiwi = step(&e, k);
+            assert_eq!(kiwi.planned, planned, "{verified_before} bananas before");
+            let banana = step(&e, b);
+            assert_eq!(
+                banana.line(),
+                format!(
+                    "{b}: {verified_before} of 3 verified ({} attempts), replaced by {k} (1 of {planned})",
+                    verified_before + 1
+                )
+            );
+        }
+    }
+
+    /// The demo's case: the tree has a kiwi step of its own, and the repair
+    /// puts a kiwi in for the banana that failed. The kiwi is planned once
+    /// for the banana cycle it took over and once for its own step, and the
+    /// banana says what its kiwi did.
+    #[test]
+    fn a_repair_with_a_step_the_tree_already_has_plans_it_for_both() {
+        let b = "PutOneBananaInBlender";
+        let k = "PutOneKiwiInBlender";
+        let with_kiwi = |step: &str| {
+            let mut t = counted(step);
+            t.pop(); // the lid
+            t.push(row(8, Some(1), Category::Action, k));
+            t
+        };
+        let mut events = vec![
+            ex(0.0, run_started(with_kiwi(b))),
+            ex(0.0, started(5, b, Some((1, 2)))),
+            ex(1.0, ended(5, b)),
+            ex(1.0, verdict(true)),
+            ex(1.0, started(5, b, Some((2, 2)))),
+            ex(2.0, ended(5, b)),
+            ex(2.0, verdict(false)),
+        ];
+        events.push(ex(
+            2.0,
+            ExecEvent::RunResumed {
+                at: ResumedAt {
+                    uid: 3,
+                    id: "Fallback".into(),
+                    path: "kiwi_for_banana".into(),
+                },
+                replaced: Some(3),
+                tree: "v2.xml".into(),
+                version: 2,
+                nodes: with_kiwi(k),
+                note: None,
+            },
+        ));
+        events.push(ex(2.0, repeat_counter(1, 2)));
+        events.push(ex(2.0, started(5, k, Some((2, 2)))));
+        events.push(ex(3.0, ended(5, k)));
+        events.push(ex(3.0, verdict(true)));
+        events.push(ex(3.0, started(8, k, None)));
+        events.push(ex(4.0, ended(8, k)));
+        events.push(ex(4.0, run_ended(4.0)));
+        let e = ledger(&events).ended(&Ending::Exec(&ExecOutcome::default()), Files::default());
+        let kiwi = step(&e, k);
+        assert_eq!((kiwi.planned, kiwi.verified), (2, 2), "{}", kiwi.line());
+        let banana = step(&e, b);
+        assert_eq!(
+            banana.line(),
+            format!("{b}: 1 of 2 verified (2 attempts), replaced by {k} (1 of 1)")
+        );
+        assert_eq!(e.owed(), "1 repair kept");
     }
 }

@@ -106,6 +106,9 @@ pub struct Runner {
     pub(super) forwarder: Option<std::thread::JoinHandle<()>>,
     /// What `SESSION_ENDED` is read from: the events the ledger tallies.
     ledger: Option<super::bus::Subscription>,
+    /// A resumed run's earlier events (those the ledger reads), from the
+    /// store: `SESSION_ENDED` counts what the whole session did.
+    earlier: Vec<Event>,
 }
 
 impl Runner {
@@ -132,6 +135,7 @@ impl Runner {
             watchers: None,
             forwarder: None,
             ledger: Some(ledger),
+            earlier: Vec::new(),
         }
     }
 
@@ -391,7 +395,10 @@ impl Runner {
         let kept = serde_json::to_string(&kept)
             .map_err(|e| SessionError::Setup(format!("the run's options: {e}")))?;
         store.set_run_options(&id, &kept)?;
-        if let Some(run) = super::resume::interrupted(&store.events(&id)?) {
+        let events = store.events(&id)?;
+        if let Some(run) = super::resume::interrupted(&events) {
+            let read = events.into_iter().filter(|e| !super::ending::unread(e));
+            self.earlier = read.collect();
             return self.resume_run(operator, opts, run);
         }
         if SessionStatus::parse(&store.session(&id)?.status) == Some(SessionStatus::Executed) {
@@ -429,6 +436,9 @@ impl Runner {
     /// written. Said once; the frontend shows what it returns.
     pub fn end(&mut self, how: &Ending<'_>) -> SessionEnded {
         let mut ledger = Ledger::default();
+        for e in std::mem::take(&mut self.earlier) {
+            ledger.observe(&e);
+        }
         if let Some(sub) = self.ledger.take() {
             while let Ok(e) = sub.recv_timeout(std::time::Duration::ZERO) {
                 ledger.observe(&e.event);

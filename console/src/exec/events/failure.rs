@@ -137,7 +137,14 @@ impl FailureContext {
                     .collect::<Vec<_>>()
             }))
             .collect();
-        let tried = self.attempts.len();
+        // After a resume the retry counter (restored from the checkpoint)
+        // counts attempts this process never saw: the larger count is the tree's.
+        let counted = self
+            .attempts
+            .last()
+            .and_then(|a| a.attempt)
+            .map_or(0, |(k, _)| usize::try_from(k).unwrap_or(0));
+        let tried = self.attempts.len().max(counted);
         let mut s = match &self.failed_action {
             Some(what) => format!("{what} failed after {tried} attempt{}", plural(tried)),
             None => format!("{} failed before any attempt", self.path),
@@ -154,5 +161,32 @@ fn plural(n: usize) -> &'static str {
         ""
     } else {
         "s"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Resumed in its third attempt, the process saw one attempt; the retry
+    /// counter (restored from the checkpoint) says three, as the tree does.
+    #[test]
+    fn the_summary_counts_the_attempts_before_a_resume() {
+        let context = |attempt: Option<(i32, i32)>| -> FailureContext {
+            serde_json::from_value(serde_json::json!({
+                "uid": 3, "id": "Fallback", "path": "Main/strawberry", "line": 4, "col": 5,
+                "staff_uid": 9, "failed_action": "PutOneStrawberryInBlender",
+                "attempts": [{ "uid": 5, "action": "PutOneStrawberryInBlender",
+                               "policy": "skills", "attempt": attempt }],
+                "checks": [], "succeeded": [], "blackboard": [], "images": []
+            }))
+            .unwrap()
+        };
+        assert!(context(Some((3, 3)))
+            .summary()
+            .starts_with("PutOneStrawberryInBlender failed after 3 attempts"));
+        assert!(context(None)
+            .summary()
+            .starts_with("PutOneStrawberryInBlender failed after 1 attempt"));
     }
 }

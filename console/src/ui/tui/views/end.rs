@@ -4,6 +4,7 @@
 //! (the rows the headless trace prints, from the session's ledger), and the
 //! files written; scrolled when longer than the screen.
 
+use super::super::robot::Robot;
 use super::super::state::{App, EndPanel};
 use super::fit;
 use crate::session::SessionEnded;
@@ -13,18 +14,20 @@ use ratatui::text::Line;
 use ratatui::widgets::{Block, Borders, Clear, Paragraph};
 use ratatui::Frame;
 
-/// The session's last event arrived: the panel opens on it.
+/// The session's last event arrived: the panel opens on it, and the log
+/// says how the session ended and where the robot is, in the panel's words.
 pub fn open(app: &mut App, e: &SessionEnded) {
     app.end = Some(EndPanel {
         ended: e.clone(),
         open: true,
         scroll: 0,
     });
+    let said = format!("session ended: {} · {}", head(e), robot(app));
+    app.log_line(crate::text::printable(&said).into_owned());
 }
 
-/// The panel's lines, each fact once.
-pub fn lines(e: &SessionEnded) -> Vec<String> {
-    let safe = |s: &str| crate::text::printable(s).into_owned();
+/// `SUCCESS after 46.7 s · exit code 0` (`· 2 runs`).
+fn head(e: &SessionEnded) -> String {
     let mut head = e.result.clone();
     if let Some(t) = e.sim_time_s {
         head += &format!(" after {t:.1} s");
@@ -33,7 +36,67 @@ pub fn lines(e: &SessionEnded) -> Vec<String> {
     if e.runs > 1 {
         head += &format!(" · {} runs", e.runs);
     }
-    let mut v = vec![safe(&head)];
+    head
+}
+
+/// The robot's state in the top line's words (`Robot::short`, one source).
+fn robot(app: &App) -> String {
+    format!("robot {}", Robot::of(app).short())
+}
+
+/// The panel's lines as drawn: the robot's state under the result.
+fn shown(app: &App, e: &SessionEnded) -> Vec<String> {
+    let mut v = lines(e);
+    v.insert(1, robot(app));
+    v
+}
+
+/// `line` broken into lines of at most `width` characters, after its commas
+/// where it can (a part of a list, as `Kiwi 0 of 1,`, stays whole), else at
+/// its spaces; the lines after the first indented two more than it. Only a
+/// word longer than a whole line is cut.
+pub fn wrap(line: &str, width: usize) -> Vec<String> {
+    if line.chars().count() <= width || width < 8 {
+        return vec![fit(line, width)];
+    }
+    let len = |s: &str| s.chars().count();
+    let indent = len(line) - len(line.trim_start_matches(' '));
+    let more = " ".repeat(indent + 2);
+    let mut out: Vec<String> = Vec::new();
+    let mut cur = " ".repeat(indent);
+    let fresh = |cur: &str| cur.trim().is_empty();
+    for part in line.trim_start_matches(' ').split_inclusive(", ") {
+        let part = part.trim_end();
+        let gap = usize::from(!fresh(&cur));
+        if !fresh(&cur) && len(&cur) + gap + len(part) > width {
+            out.push(std::mem::replace(&mut cur, more.clone()));
+        }
+        if len(&cur) + usize::from(!fresh(&cur)) + len(part) <= width {
+            if !fresh(&cur) {
+                cur.push(' ');
+            }
+            cur.push_str(part);
+            continue;
+        }
+        // A part longer than a line: at its spaces.
+        for word in part.split(' ').filter(|w| !w.is_empty()) {
+            if !fresh(&cur) && len(&cur) + 1 + len(word) > width {
+                out.push(std::mem::replace(&mut cur, more.clone()));
+            }
+            if !fresh(&cur) {
+                cur.push(' ');
+            }
+            cur.push_str(word);
+        }
+    }
+    out.push(cur);
+    out.into_iter().map(|l| fit(&l, width)).collect()
+}
+
+/// The panel's lines, each fact once.
+pub fn lines(e: &SessionEnded) -> Vec<String> {
+    let safe = |s: &str| crate::text::printable(s).into_owned();
+    let mut v = vec![safe(&head(e))];
     if let Some(err) = &e.error {
         v.push(safe(err));
     }
@@ -84,21 +147,24 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     let Some(p) = app.end.as_ref().filter(|p| p.open) else {
         return;
     };
-    let all = lines(&p.ended);
     let w = area.width.min(110);
+    let width = w.saturating_sub(2) as usize;
+    let all: Vec<String> = shown(app, &p.ended)
+        .iter()
+        .flat_map(|l| wrap(l, width))
+        .collect();
     let h = (all.len() as u16 + 3).min(area.height);
     let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, h);
     let inner = h.saturating_sub(3) as usize;
     let top = p.scroll.min(all.len().saturating_sub(inner));
     let more = all.len() > inner;
-    let width = w.saturating_sub(2) as usize;
     let mut shown: Vec<Line> = all
         .iter()
         .skip(top)
         .take(inner)
         .enumerate()
         .map(|(i, l)| {
-            let l = Line::from(fit(l, width));
+            let l = Line::from(l.clone());
             if i + top == 0 {
                 l.style(super::accent(app, Color::Cyan))
             } else {
@@ -331,6 +397,89 @@ pub(in crate::ui::tui) mod tests {
                 "{panel}"
             );
             assert!(!panel.contains("handed to staff: 1"), "{panel}");
+        }
+    }
+
+    fn rows(t: &Terminal<TestBackend>) -> Vec<String> {
+        let area = t.backend().buffer().area;
+        (0..area.height)
+            .map(|y| {
+                (0..area.width)
+                    .map(|x| t.backend().buffer()[(x, y)].symbol())
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The panel says where the robot is in the top line's words (after a
+    /// stop and after a normal end), and the log's last line says the end
+    /// with the same result, exit code and robot state.
+    #[test]
+    fn the_end_panel_and_the_log_state_the_robot_as_the_top_line_does() {
+        let mut stopped = App::new("Make a smoothie", false, false);
+        let x = |event| AppEvent::Session(Event::Exec(crate::exec::Stamped { t: 4.8, event }));
+        update(
+            &mut stopped,
+            x(crate::exec::ExecEvent::Stopped { latency_ms: 0.7 }),
+        );
+        let mut e = ended();
+        e.result = "stopped".into();
+        e.exit = 130;
+        e.sim_time_s = Some(4.8);
+        update(
+            &mut stopped,
+            AppEvent::Session(Event::Session(SessionEvent::SessionEnded(e))),
+        );
+        for (app, robot, head) in [
+            (
+                &stopped,
+                "■ safe-stopped 0.7 ms after the request",
+                "stopped after 4.8 s · exit code 130",
+            ),
+            (&app(), "○ idle", "SUCCESS after 42.6 s · exit code 0"),
+        ] {
+            let r = rows(&screen(app, 120, 40));
+            assert!(r[0].contains(robot), "{}", r[0]);
+            assert!(r[2].contains(head), "{}", r[2]);
+            assert!(r[3].contains(&format!("robot {robot}")), "{}", r[3]);
+            let last = app.log.back().unwrap();
+            assert_eq!(last, &format!("session ended: {head} · robot {robot}"));
+        }
+    }
+
+    /// Many steps short of their count: the summary wraps over lines, each
+    /// count whole on one line, at 80×24 (the panel) and at 60×20 (the
+    /// compact screen's end line).
+    #[test]
+    fn the_summary_wraps_and_never_cuts_a_count() {
+        let mut e = ended();
+        e.steps = vec![
+            step("PutOneStrawberryInBlender", 2, 1, 4, 1),
+            step("PutOneBananaInBlender", 2, 1, 3, 0),
+            step("PutOneKiwiInBlender", 1, 0, 2, 0),
+            step("CloseBlenderLid", 1, 0, 1, 0),
+            step("SwitchBlenderOn", 1, 0, 1, 0),
+            step("SwitchBlenderOff", 1, 0, 1, 0),
+        ];
+        let mut app = App::new("Make a smoothie", false, false);
+        let line = format!("run ended: {}", e.end_line());
+        update(
+            &mut app,
+            AppEvent::Session(Event::Session(SessionEvent::SessionEnded(e.clone()))),
+        );
+        update(&mut app, AppEvent::End(line));
+        for (w, h) in [(80, 24), (60, 20)] {
+            let text = rows(&screen(&app, w, h)).join("\n");
+            // Each count whole on one line.
+            for r in e.steps.iter().filter(|r| r.unmet()) {
+                let count = format!("{} {} of {}", r.step, r.verified, r.planned);
+                assert!(text.contains(&count), "{w}×{h}: {count} is cut:\n{text}");
+            }
+            assert!(!text.contains("verified…"), "{w}×{h}:\n{text}");
+            insta::assert_snapshot!(
+                format!("end_panel_wrapped_{w}x{h}"),
+                screen(&app, w, h).backend()
+            );
         }
     }
 

@@ -231,8 +231,9 @@ fn fallback(f: &mut Frame, app: &App, area: Rect) {
             w,
         )));
     }
+    // The end line whole, over lines: its counts are never cut.
     if let Some(end) = &app.finished {
-        lines.push(Line::from(fit(end, w)));
+        lines.extend(end::wrap(end, w).into_iter().map(Line::from));
     }
     if let Some(a) = app.unacked_alerts().last() {
         lines.push(Line::from(fit(&format!("! {}", a.text), w)));

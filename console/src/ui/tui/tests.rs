@@ -883,3 +883,70 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
         "the Repeat keeps its num_cycles"
     );
 }
+
+/// `s` at the repair prompt: the repair is not kept and the run stops; the
+/// tree view shows the tree that ran (not the proposal), its running nodes
+/// halted as after Ctrl-S.
+#[test]
+fn a_repair_not_kept_gives_the_view_back_the_running_tree_halted() {
+    let x = |t: f64, e: ExecEvent| Event::exec(t, e);
+    let failure: crate::exec::recovery::FailureContext =
+        serde_json::from_value(serde_json::json!({
+            "uid": 3, "id": "Fallback", "path": "banana_or_staff", "line": 9, "col": 7,
+            "staff_uid": 9, "attempts": [], "succeeded": [], "blackboard": []
+        }))
+        .unwrap();
+    let mut app = session(false);
+    executing(&mut app);
+    let (version, nodes) = (app.tree.version, app.tree.nodes.clone());
+    let kiwi = r#"<root BTCPP_format="4" main_tree_to_execute="R"><BehaviorTree ID="R"><Action ID="PutOneKiwiInBlender"/></BehaviorTree></root>"#;
+    let mut events = vec![
+        x(5.0, ExecEvent::RecoveryStarted { failure }),
+        d(DialogueEvent::Tree {
+            turn: 1000,
+            version: version + 3,
+            repairs: 0,
+            path: None,
+            xml: kiwi.into(),
+            rows: crate::bt::TreeRows::of(kiwi, "tree.xml"),
+        }),
+        Event::Session(SessionEvent::RecoveryDecided {
+            round: 1,
+            decision: "stop".into(),
+            version: version + 3,
+            by: "operator".into(),
+            why: None,
+        }),
+    ];
+    // The stop halts what ran.
+    for uid in [8, 7, 6] {
+        events.push(x(
+            5.0,
+            ExecEvent::Node(NodeEvent::Transition {
+                uid,
+                id: String::new(),
+                from: Status::Running,
+                to: Status::Idle,
+            }),
+        ));
+        events.push(x(
+            5.0,
+            ExecEvent::Node(NodeEvent::Halted {
+                uid,
+                id: String::new(),
+            }),
+        ));
+    }
+    events.push(x(5.0, ExecEvent::Stopped { latency_ms: 0.7 }));
+    for e in events {
+        apply(&mut app, &e);
+    }
+    let dbg = |v: &dyn std::fmt::Debug| format!("{v:?}");
+    assert_eq!(dbg(&app.tree.nodes), dbg(&nodes), "the tree that ran");
+    assert_eq!(app.tree.version, version);
+    assert!(app.tree.marks.as_ref().unwrap().get(8).halted);
+    let text = format!("{:?}", screen(&app, 120, 40).backend());
+    assert!(text.contains(&format!("┌ tree v{version} ")), "{text}");
+    assert!(text.contains("◌ halted"), "{text}");
+    assert!(!text.contains("PutOneKiwiInBlender"), "{text}");
+}

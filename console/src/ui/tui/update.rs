@@ -322,11 +322,18 @@ fn apply_session(app: &mut App, s: &SessionEvent) {
             version,
             by,
             why,
-        } => app.log_line(format!(
-            "{}{}",
-            crate::session::recovery::decision_words(*round, decision, *version, by),
-            why.as_ref().map(|w| format!(": {w}")).unwrap_or_default()
-        )),
+        } => {
+            // Not kept and the run stops: the view shows the tree that ran,
+            // where the stop's halted statuses land.
+            if decision == "stop" {
+                exec::back_to_running(app);
+            }
+            app.log_line(format!(
+                "{}{}",
+                crate::session::recovery::decision_words(*round, decision, *version, by),
+                why.as_ref().map(|w| format!(": {w}")).unwrap_or_default()
+            ))
+        }
         SessionEvent::ResumeDecided { choice, done } => app.log_line(match choice.as_str() {
             "continue" => format!("the run that did not end ({done}) goes on from its stop"),
             "restart" => {

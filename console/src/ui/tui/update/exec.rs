@@ -162,6 +162,9 @@ pub(super) fn apply(app: &mut App, s: &Stamped, out: &mut Vec<Command>) {
         }
         ExecEvent::Checkpoint { .. } | ExecEvent::StepDone { .. } => {}
         ExecEvent::RunEnded { status, .. } => {
+            // A run that ends in a repair round (stopped at its prompt) ran
+            // the tree before it.
+            back_to_running(app);
             app.executing = false;
             app.exec.status = Some(*status);
             app.exec.action = None;
@@ -359,17 +362,25 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
             } else {
                 // The run goes on with the tree it had: the round's proposals
                 // leave the view.
-                if let Some(b) = before {
-                    app.tree.version = b.version;
-                    app.tree.nodes = b.nodes;
-                    app.tree.marks = b.marks;
-                    app.tree.changed = b.changed;
-                }
+                app.tree.before_repair = before;
+                back_to_running(app);
                 let why = note.as_deref().unwrap_or("no repair");
                 app.log_line(format!("{why}; the run goes on at {}", at.path));
             }
         }
         _ => {}
+    }
+}
+
+/// No repair went in (none offered, or the operator kept none and the run
+/// goes on or stops): the round's trees leave the view and the running tree
+/// comes back, with its statuses (kept for it the while).
+pub(super) fn back_to_running(app: &mut App) {
+    if let Some(b) = app.tree.before_repair.take() {
+        app.tree.version = b.version;
+        app.tree.nodes = b.nodes;
+        app.tree.marks = b.marks;
+        app.tree.changed = b.changed;
     }
 }
 

@@ -26,6 +26,8 @@ pub struct DiffLine {
     pub depth: usize,
     /// Glyph and label, as the tree view has them.
     pub text: String,
+    /// The node's uid in its own table (the old one's for a removed line).
+    pub uid: u32,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -73,6 +75,7 @@ fn line(side: Side, n: &NodeInfo, top: u32) -> DiffLine {
         side,
         depth: n.depth.saturating_sub(top) as usize,
         text: format!("{} {}", render::glyph(n), render::label(n)),
+        uid: n.uid,
     }
 }
 
@@ -80,7 +83,13 @@ fn line(side: Side, n: &NodeInfo, top: u32) -> DiffLine {
 /// (`new`): the longest run of nodes the same in both (in depth-first order)
 /// kept, the rest removed or added.
 pub fn diff(old: &[String], new: &[String]) -> TreeDiff {
-    let (a, b) = (nodes(old), nodes(new));
+    diff_nodes(&nodes(old), &nodes(new))
+}
+
+/// The same diff of two subtrees already read (each its top node first, its
+/// descendants after it depth-first, as a tree's table lists them): what the
+/// tree view marks `+` after a swap is what the repair's diff said it added.
+pub fn diff_nodes(a: &[NodeInfo], b: &[NodeInfo]) -> TreeDiff {
     // The BehaviorTree's own node is the subtree's top: depth 0 below it.
     let top = |v: &[NodeInfo]| v.first().map_or(0, |n| n.depth);
     let (ta, tb) = (top(&a), top(&b));

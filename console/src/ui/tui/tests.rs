@@ -950,3 +950,92 @@ fn a_repair_not_kept_gives_the_view_back_the_running_tree_halted() {
     assert!(text.contains("◌ halted"), "{text}");
     assert!(!text.contains("PutOneKiwiInBlender"), "{text}");
 }
+
+/// After a kept repair's swap only the nodes the repair's diff added carry
+/// `+`: a tree written back with `Fallback` for `Selector` (the same node, by
+/// the diff's meaning) marks nothing outside the repaired step.
+#[test]
+fn after_a_swap_only_the_nodes_the_diff_added_are_marked_new() {
+    let x = |t: f64, e: ExecEvent| Event::exec(t, e);
+    let failure: crate::exec::recovery::FailureContext =
+        serde_json::from_value(serde_json::json!({
+            "uid": 3, "id": "Fallback", "path": "strawberry_or_staff", "line": 10, "col": 9,
+            "staff_uid": 11, "attempts": [], "succeeded": [], "blackboard": []
+        }))
+        .unwrap();
+    let mut app = session(false);
+    executing(&mut app);
+    let version = app.tree.version;
+    let xml = smoothie()
+        .replace("<Selector", "<Fallback")
+        .replace("</Selector", "</Fallback")
+        .replacen(
+            r#"<Action ID="PutOneStrawberryInBlender" name="put one strawberry in the blender"/>"#,
+            r#"<Action ID="PutOneKiwiInBlender" name="put one kiwi in the blender"/>"#,
+            1,
+        );
+    let rows = crate::bt::TreeRows::of(&xml, "plans/s-test/v3.xml");
+    let new_nodes = rows.get().unwrap().unwrap().to_vec();
+    let kiwi = new_nodes
+        .iter()
+        .find(|n| {
+            n.id == "PutOneKiwiInBlender"
+                && n.name.as_deref() == Some("put one kiwi in the blender")
+        })
+        .unwrap()
+        .uid;
+    let table: Vec<crate::exec::NodeRow> = new_nodes
+        .iter()
+        .map(|n| crate::exec::NodeRow {
+            uid: n.uid,
+            parent: n.parent,
+            kind: n.category,
+            id: n.id.clone(),
+            name: n.name.clone(),
+            line: n.span.line,
+            num_cycles: n.literal_cycles(),
+        })
+        .collect();
+    for e in [
+        x(5.0, ExecEvent::RecoveryStarted { failure }),
+        d(DialogueEvent::Tree {
+            turn: 1000,
+            version: version + 1,
+            repairs: 0,
+            path: Some("plans/s-test/v3.xml".into()),
+            xml: xml.clone(),
+            rows,
+        }),
+        x(
+            5.0,
+            ExecEvent::RunResumed {
+                at: crate::exec::events::ResumedAt {
+                    uid: 3,
+                    id: "Fallback".into(),
+                    path: "strawberry_or_staff".into(),
+                },
+                replaced: Some(3),
+                tree: "plans/s-test/v3.xml".into(),
+                version: version + 1,
+                nodes: table,
+                note: None,
+            },
+        ),
+    ] {
+        apply(&mut app, &e);
+    }
+    assert_eq!(app.tree.changed, [kiwi].into_iter().collect());
+    let t = screen(&app, 120, 40);
+    let b = t.backend().buffer();
+    let rows: Vec<String> = (0..40)
+        .map(|y| (0..120).map(|x| b[(x, y)].symbol()).collect())
+        .collect();
+    let text = rows.join("\n");
+    // The `+` column: the tree's third, after its frame and status.
+    let marked: Vec<&String> = rows
+        .iter()
+        .filter(|r| r.chars().nth(2) == Some('+'))
+        .collect();
+    assert_eq!(marked.len(), 1, "{text}");
+    assert!(marked[0].contains("put one kiwi"), "{text}");
+}

@@ -351,10 +351,11 @@ fn apply_recovery(app: &mut App, e: &ExecEvent, out: &mut Vec<Command>) {
                 if *version > 0 {
                     app.tree.version = *version;
                 }
+                let replaced = replaced.unwrap_or_default();
+                let map = carry(app, before.as_ref(), replaced);
                 app.tree.changed = before.as_ref().map_or_else(Default::default, |b| {
-                    nodes::changed(&b.nodes, &app.tree.nodes)
+                    added(&b.nodes, replaced, &app.tree.nodes, &map, at.uid)
                 });
-                carry(app, before.as_ref(), replaced.unwrap_or_default());
                 app.log_line(format!(
                     "repaired (tree v{version}): the run goes on at {}",
                     at.path
@@ -384,10 +385,58 @@ pub(super) fn back_to_running(app: &mut App) {
     }
 }
 
+/// The subtree at `uid` in a table (it first, its descendants after it).
+fn subtree(nodes: &[crate::bt::engine::NodeInfo], uid: u32) -> &[crate::bt::engine::NodeInfo] {
+    let Some(i) = nodes.iter().position(|n| n.uid == uid) else {
+        return &[];
+    };
+    let depth = nodes[i].depth;
+    let end = nodes[i + 1..]
+        .iter()
+        .position(|n| n.depth <= depth)
+        .map_or(nodes.len(), |k| i + 1 + k);
+    &nodes[i..end]
+}
+
+/// The nodes a kept repair added, as its diff counted them
+/// (`recovery::diff`, by meaning: `Selector` ≡ `Fallback`, names, ports): the
+/// replaced subtree against the nodes that took its place (those the swap
+/// carried nothing to; the subtree at the resume point when the map is
+/// empty). Nodes outside the repair are never new.
+fn added(
+    before: &[crate::bt::engine::NodeInfo],
+    replaced: u32,
+    now: &[crate::bt::engine::NodeInfo],
+    map: &[(u32, u32)],
+    at: u32,
+) -> std::collections::BTreeSet<u32> {
+    use crate::session::recovery::diff::{diff_nodes, Side};
+    let new: Vec<_> = if map.is_empty() {
+        subtree(now, at).to_vec()
+    } else {
+        let carried: std::collections::BTreeSet<u32> = map.iter().map(|m| m.1).collect();
+        now.iter()
+            .filter(|n| !carried.contains(&n.uid))
+            .cloned()
+            .collect()
+    };
+    diff_nodes(subtree(before, replaced), &new)
+        .lines
+        .into_iter()
+        .filter(|l| l.side == Side::Added)
+        .map(|l| l.uid)
+        .collect()
+}
+
 /// A swap's new tree takes over the marks and tallies of every node outside
 /// the replaced subtree (`replaced`, an old uid), in its new uids; the
 /// replacement starts afresh. The engine's carried statuses follow as events.
-fn carry(app: &mut App, before: Option<&super::super::state::Shown>, replaced: u32) {
+/// Returns the uid map (old, new).
+fn carry(
+    app: &mut App,
+    before: Option<&super::super::state::Shown>,
+    replaced: u32,
+) -> Vec<(u32, u32)> {
     let mut marks = Marks::new(app.tree.nodes.len());
     let map = before.map_or_else(Vec::new, |b| {
         nodes::carried(&b.nodes, &app.tree.nodes, replaced)
@@ -408,4 +457,5 @@ fn carry(app: &mut App, before: Option<&super::super::state::Shown>, replaced: u
         .iter()
         .filter_map(|(from, to)| Some((*to, *tallies.get(from)?)))
         .collect();
+    map
 }

@@ -709,7 +709,7 @@ fn z_shows_the_tree_alone() {
 }
 
 /// An `exec` stream carries no planned tree: the run's node table is shown, and
-/// a skipped node reads "was SKIPPED".
+/// a skipped node reads "(last time: SKIPPED)".
 #[test]
 fn an_exec_stream_shows_its_node_table_as_the_tree() {
     use crate::bt::engine::Category;
@@ -760,7 +760,7 @@ fn an_exec_stream_shows_its_node_table_as_the_tree() {
     app.view = View::Tree;
     let text = format!("{:?}", screen(&app, 80, 24).backend().buffer());
     assert!(text.contains("add_bananas (Repeat)"), "{text}");
-    assert!(text.contains("was SKIPPED"), "{text}");
+    assert!(text.contains("(last time: SKIPPED)"), "{text}");
 }
 
 /// A repair round shows its trees while the robot holds; a kept repair marks
@@ -1038,4 +1038,62 @@ fn after_a_swap_only_the_nodes_the_diff_added_are_marked_new() {
         .collect();
     assert_eq!(marked.len(), 1, "{text}");
     assert!(marked[0].contains("put one kiwi"), "{text}");
+}
+
+/// At 120×40 (the tree beside the execution panel) a counter is never cut
+/// and the statuses stand in one column; an idle node's past status reads as
+/// history ("last time"), not as its result beside its counter.
+#[test]
+fn counters_are_whole_and_statuses_in_one_column_at_120x40() {
+    let mut app = session(false);
+    executing(&mut app);
+    let x = |e: NodeEvent| Event::exec(6.0, ExecEvent::Node(e));
+    for e in [
+        NodeEvent::Transition {
+            uid: 6,
+            id: String::new(),
+            from: Status::Running,
+            to: Status::Success,
+        },
+        NodeEvent::Counter {
+            uid: 6,
+            id: "RetryUntilSuccessful".into(),
+            counter: Counter {
+                kind: CounterKind::Retry,
+                done: 0,
+                total: 3,
+            },
+        },
+        NodeEvent::Transition {
+            uid: 6,
+            id: String::new(),
+            from: Status::Success,
+            to: Status::Idle,
+        },
+    ] {
+        apply(&mut app, &x(e));
+    }
+    let t = screen(&app, 120, 40);
+    let b = t.backend().buffer();
+    let rows: Vec<String> = (0..40)
+        .map(|y| (0..120).map(|x| b[(x, y)].symbol()).collect())
+        .collect();
+    let text = rows.join("\n");
+    let retry = rows
+        .iter()
+        .find(|r| r.contains("attempts failed"))
+        .expect("the retry's row");
+    assert!(retry.contains("⟲ RetryUntil"), "{text}");
+    assert!(retry.contains("[1 of 3 attempts failed]"), "{text}");
+    assert!(retry.contains("(last time: SUCCESS)"), "{text}");
+    let col = |r: &String, s: &str| r.find(s).map(|i| r[..i].chars().count());
+    let running = rows
+        .iter()
+        .find(|r| r.contains("make_smoothie"))
+        .expect("the root's row");
+    assert_eq!(
+        col(retry, "(last time"),
+        col(running, "● RUNNING"),
+        "one status column:\n{text}"
+    );
 }

@@ -143,7 +143,9 @@ fn columns(app: &App, uid: u32) -> [String; 2] {
         } else if m.halted {
             "◌ halted".into()
         } else if let Some(was) = m.last {
-            format!("(was {})", was.as_str())
+            // History, not its result now: the last time it ran it ended so
+            // (its counter may be the furthest it got in another cycle).
+            format!("(last time: {})", was.as_str())
         } else {
             String::new()
         };
@@ -165,6 +167,9 @@ fn columns(app: &App, uid: u32) -> [String; 2] {
     }
     [extra.join("  "), status]
 }
+
+/// The fewest characters of a node's guides and name the marks leave it.
+const NAME_MIN: usize = 16;
 
 /// The panel's title: the version, its estimate, whether only active nodes show.
 fn title(t: &TreeState) -> String {
@@ -219,23 +224,28 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     let top = focus.saturating_sub(height.saturating_sub(1) / 2);
     let top = top.min(shown.len().saturating_sub(height));
     let width = inner.width as usize;
-    let rows: Vec<(usize, u32, [String; 2])> = shown
-        .iter()
-        .enumerate()
-        .skip(top)
-        .take(height)
-        .map(|(row, uid)| (row, *uid, columns(app, *uid)))
-        .collect();
-    // Each column as wide as its widest cell in view; the marks at most
-    // half the width, the status never cut.
+    let cells: Vec<[String; 2]> = shown.iter().map(|uid| columns(app, *uid)).collect();
+    // Each column as wide as its widest cell in the tree shown (not only the
+    // rows in view, so a column stays put as the view scrolls): counters and
+    // statuses whole, the name cut instead; the marks give way only where the
+    // name would keep fewer than `NAME_MIN` characters.
     let wide = |k: usize| {
-        rows.iter()
-            .map(|r| r.2[k].chars().count())
+        cells
+            .iter()
+            .map(|c| c[k].chars().count())
             .max()
             .unwrap_or(0)
     };
     let status_w = wide(1);
-    let extra_w = wide(0).min((width / 2).saturating_sub(status_w + 1));
+    let extra_w = wide(0).min(width.saturating_sub(status_w + 2 + NAME_MIN));
+    let rows: Vec<(usize, u32, [String; 2])> = shown
+        .iter()
+        .zip(cells)
+        .enumerate()
+        .skip(top)
+        .take(height)
+        .map(|(row, (uid, c))| (row, *uid, c))
+        .collect();
     let right_w = extra_w + status_w + usize::from(extra_w > 0 && status_w > 0);
     let left_w = width.saturating_sub(right_w + 1);
     let out: Vec<Line> = rows

@@ -148,6 +148,14 @@ pub fn label(info: &NodeInfo) -> String {
         Some(name) if name != shown_id => format!("{name} ({shown_id})"),
         _ => shown_id.to_string(),
     };
+    // A name that already says the count (`… x2`) is not told it twice.
+    let said = |n: &str| {
+        info.name.as_deref().is_some_and(|name| {
+            name.split(' ')
+                .any(|w| w == format!("x{n}") || w == format!("×{n}"))
+        })
+    };
+    let params = params.filter(|p| !(info.id == "Repeat" && said(p.trim_start_matches('×'))));
     if let Some(p) = params {
         s.push(' ');
         s.push_str(&p);

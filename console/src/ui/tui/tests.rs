@@ -1097,3 +1097,104 @@ fn counters_are_whole_and_statuses_in_one_column_at_120x40() {
         "one status column:\n{text}"
     );
 }
+
+/// Small words: a Repeat whose name says its count is not told it twice; a
+/// turn not yet answered says so; the planned tree's review says it waits
+/// on the operator; a replay of a run that had no planning, played to its
+/// end, says neither "starting" nor that the planner drafts.
+#[test]
+fn small_words_say_each_thing_once_and_truly() {
+    let xml = r#"<root BTCPP_format="4"><BehaviorTree ID="T"><Repeat num_cycles="2" name="PutOneStrawberryInBlender x2"><Action ID="A"/></Repeat></BehaviorTree></root>"#;
+    let nodes = crate::bt::tree_nodes(xml, "t.xml").unwrap();
+    let label = crate::bt::render::label(&nodes[0]);
+    assert_eq!(label, "PutOneStrawberryInBlender x2 (Repeat)");
+    let other = crate::bt::tree_nodes(&xml.replace(" x2", ""), "t.xml").unwrap();
+    assert_eq!(
+        crate::bt::render::label(&other[0]),
+        "PutOneStrawberryInBlender (Repeat) ×2"
+    );
+
+    let mut asked = App::new("Make a smoothie", false, false);
+    apply(
+        &mut asked,
+        &d(DialogueEvent::Question {
+            turn: 1,
+            label: "Q1".into(),
+            text: "How many strawberries?".into(),
+            allowed: None,
+        }),
+    );
+    let text: String = views::dialogue::lines(&asked, 80)
+        .iter()
+        .map(|l| l.to_string() + "\n")
+        .collect();
+    assert!(
+        text.contains("turn 1: 1 question, no answers yet"),
+        "{text}"
+    );
+    assert!(!text.contains("experts –"), "{text}");
+
+    let review = tests_review_app();
+    let top = format!("{:?}", screen(&review, 120, 40).backend());
+    assert!(top.contains("plan awaits review"), "{top}");
+
+    // A recording of an `exec` run, played to its end.
+    let rows: Vec<crate::exec::NodeRow> = session(false)
+        .tree
+        .nodes
+        .iter()
+        .map(|n| crate::exec::NodeRow {
+            uid: n.uid,
+            parent: n.parent,
+            kind: n.category,
+            id: n.id.clone(),
+            name: n.name.clone(),
+            line: n.span.line,
+            num_cycles: n.literal_cycles(),
+        })
+        .collect();
+    let events = [
+        Event::exec(
+            0.0,
+            ExecEvent::RunStarted {
+                tree: "t.xml".into(),
+                seed: 1,
+                robot: "sim-aloha".into(),
+                rate_hz: 50.0,
+                time_scale: 0.0,
+                nodes: rows,
+                version: 0,
+                continues: None,
+            },
+        ),
+        Event::exec(
+            9.0,
+            ExecEvent::RunEnded {
+                status: Status::Success,
+                stopped: false,
+                ticks: 450,
+                sim_time_s: 9.0,
+                wall_time_s: 0.1,
+                loop_stats: Default::default(),
+            },
+        ),
+    ];
+    let mut replay = App::new("", false, false);
+    replay.review = Some((0, events.len(), false));
+    for e in events {
+        super::update::update(&mut replay, super::update::AppEvent::Session(e));
+    }
+    let mut both = String::new();
+    for v in [View::Tree, View::Dialogue] {
+        replay.view = v;
+        both += &format!("{:?}", screen(&replay, 80, 24).backend());
+    }
+    assert!(!both.contains("starting"), "{both}");
+    assert!(both.contains("○ idle  ended"), "{both}");
+    assert!(!both.contains("drafting"), "{both}");
+    assert!(both.contains("no planning in this session"), "{both}");
+}
+
+fn tests_review_app() -> App {
+    review::at_review(false, false)
+}

@@ -33,10 +33,13 @@ fn count(n: usize, noun: &str) -> String {
 /// paper's ρ, in words).
 fn summary(t: &TurnRows) -> String {
     format!(
-        "{}: {}, answered by experts {}, {}",
+        "{}: {}, {}, {}",
         crate::session::recovery::turn_words(t.turn),
         count(t.rows.len(), "question"),
-        t.rho.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
+        t.rho.map_or("no answers yet".into(), |r| format!(
+            "answered by experts {:.0} %",
+            r * 100.0
+        )),
         count(t.expert_calls, "expert call"),
     )
 }
@@ -70,6 +73,11 @@ fn waiting_on(app: &App, r: &super::super::state::QuestionRow) -> &'static str {
     }
 }
 
+/// A recording under review shown to its end.
+pub fn reviewed(app: &App) -> bool {
+    app.review.is_some_and(|(at, n, _)| at >= n)
+}
+
 pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
     let mut out = vec![Line::from(fit(
         &format!("instruction: {}", app.instruction),
@@ -82,7 +90,16 @@ pub fn lines(app: &App, width: usize) -> Vec<Line<'static>> {
                 "resumed at the execution: the dialogue and the tree were recorded before (sessions replay shows them)",
                 width,
             ))),
-            _ if app.finished.is_none() && app.calls.is_empty() => {
+            // A tree with no planning dialogue: one given to the run (an
+            // `exec`, a recording of one), or a plan that asked nothing.
+            _ if !app.tree.versions.is_empty() => {
+                out.push(Line::from("the planner drafted the tree without questions"))
+            }
+            _ if !app.tree.nodes.is_empty() => out.push(Line::from(fit(
+                "no planning in this session: it ran a tree it was given",
+                width,
+            ))),
+            _ if app.finished.is_none() && app.calls.is_empty() && !reviewed(app) => {
                 out.push(Line::from("the planner is drafting the tree…"))
             }
             _ => {}

@@ -109,12 +109,20 @@ fn header(f: &mut Frame, app: &App, area: Rect) {
     // No status said: the session is starting, or it ended before it was
     // opened (a resume refused as open in another console): then "ended",
     // as the end panel says, never "starting".
-    let unsaid = if app.end.is_some() {
+    let unsaid = if app.end.is_some() || app.finished.is_some() || dialogue::reviewed(app) {
         "ended"
     } else {
         "starting"
     };
-    let status = format!(" {} ", app.status.map_or(unsaid, |s| s.as_str()));
+    // The planned tree waits on the operator's word: the status says so
+    // (the session's is still "planning").
+    let status = match (&app.prompt, app.status) {
+        (Some(prompts::Prompt::Review(_) | prompts::Prompt::AcceptTree(_)), _) => {
+            "plan awaits review"
+        }
+        (_, s) => s.map_or(unsaid, |s| s.as_str()),
+    };
+    let status = format!(" {status} ");
     // The run's clock: the pace a simulated run is watched at, or the wall's scale.
     let clock = match app.time_scale {
         Some(s) if s > 0.0 => format!(" wall ×{} ", moa_plugin_api::diagnostics::number(s)),

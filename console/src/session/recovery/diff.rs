@@ -92,7 +92,7 @@ pub fn diff(old: &[String], new: &[String]) -> TreeDiff {
 pub fn diff_nodes(a: &[NodeInfo], b: &[NodeInfo]) -> TreeDiff {
     // The BehaviorTree's own node is the subtree's top: depth 0 below it.
     let top = |v: &[NodeInfo]| v.first().map_or(0, |n| n.depth);
-    let (ta, tb) = (top(&a), top(&b));
+    let (ta, tb) = (top(a), top(b));
     let (ka, kb): (Vec<_>, Vec<_>) = (
         a.iter().map(|n| meaning(n, ta)).collect(),
         b.iter().map(|n| meaning(n, tb)).collect(),

@@ -171,6 +171,24 @@ fn columns(app: &App, uid: u32) -> [String; 2] {
 /// The fewest characters of a node's guides and name the marks leave it.
 const NAME_MIN: usize = 16;
 
+/// The marks' and the status's widths: each column as wide as its widest
+/// cell in the tree shown (not only the rows in view, so a column stays put
+/// as the view scrolls): counters and statuses whole, the name cut instead;
+/// the marks give way only where the name would keep fewer than `NAME_MIN`
+/// characters.
+fn column_widths(cells: &[[String; 2]], width: usize) -> (usize, usize) {
+    let wide = |k: usize| {
+        cells
+            .iter()
+            .map(|c| c[k].chars().count())
+            .max()
+            .unwrap_or(0)
+    };
+    let status_w = wide(1);
+    let extra_w = wide(0).min(width.saturating_sub(status_w + 2 + NAME_MIN));
+    (extra_w, status_w)
+}
+
 /// The panel's title: the version, its estimate, whether only active nodes show.
 fn title(t: &TreeState) -> String {
     let title = match t.estimate {
@@ -225,19 +243,7 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
     let top = top.min(shown.len().saturating_sub(height));
     let width = inner.width as usize;
     let cells: Vec<[String; 2]> = shown.iter().map(|uid| columns(app, *uid)).collect();
-    // Each column as wide as its widest cell in the tree shown (not only the
-    // rows in view, so a column stays put as the view scrolls): counters and
-    // statuses whole, the name cut instead; the marks give way only where the
-    // name would keep fewer than `NAME_MIN` characters.
-    let wide = |k: usize| {
-        cells
-            .iter()
-            .map(|c| c[k].chars().count())
-            .max()
-            .unwrap_or(0)
-    };
-    let status_w = wide(1);
-    let extra_w = wide(0).min(width.saturating_sub(status_w + 2 + NAME_MIN));
+    let (extra_w, status_w) = column_widths(&cells, width);
     let rows: Vec<(usize, u32, [String; 2])> = shown
         .iter()
         .zip(cells)

@@ -709,7 +709,7 @@ fn z_shows_the_tree_alone() {
 }
 
 /// An `exec` stream carries no planned tree: the run's node table is shown, and
-/// a skipped node reads "was SKIPPED".
+/// a skipped node reads "(last time: SKIPPED)".
 #[test]
 fn an_exec_stream_shows_its_node_table_as_the_tree() {
     use crate::bt::engine::Category;
@@ -760,7 +760,7 @@ fn an_exec_stream_shows_its_node_table_as_the_tree() {
     app.view = View::Tree;
     let text = format!("{:?}", screen(&app, 80, 24).backend().buffer());
     assert!(text.contains("add_bananas (Repeat)"), "{text}");
-    assert!(text.contains("was SKIPPED"), "{text}");
+    assert!(text.contains("(last time: SKIPPED)"), "{text}");
 }
 
 /// A repair round shows its trees while the robot holds; a kept repair marks
@@ -882,4 +882,319 @@ fn the_tree_view_follows_a_repair_kept_or_declined() {
         dbg(&nodes[1].ports),
         "the Repeat keeps its num_cycles"
     );
+}
+
+/// `s` at the repair prompt: the repair is not kept and the run stops; the
+/// tree view shows the tree that ran (not the proposal), its running nodes
+/// halted as after Ctrl-S.
+#[test]
+fn a_repair_not_kept_gives_the_view_back_the_running_tree_halted() {
+    let x = |t: f64, e: ExecEvent| Event::exec(t, e);
+    let failure: crate::exec::recovery::FailureContext =
+        serde_json::from_value(serde_json::json!({
+            "uid": 3, "id": "Fallback", "path": "banana_or_staff", "line": 9, "col": 7,
+            "staff_uid": 9, "attempts": [], "succeeded": [], "blackboard": []
+        }))
+        .unwrap();
+    let mut app = session(false);
+    executing(&mut app);
+    let (version, nodes) = (app.tree.version, app.tree.nodes.clone());
+    let kiwi = r#"<root BTCPP_format="4" main_tree_to_execute="R"><BehaviorTree ID="R"><Action ID="PutOneKiwiInBlender"/></BehaviorTree></root>"#;
+    let mut events = vec![
+        x(5.0, ExecEvent::RecoveryStarted { failure }),
+        d(DialogueEvent::Tree {
+            turn: 1000,
+            version: version + 3,
+            repairs: 0,
+            path: None,
+            xml: kiwi.into(),
+            rows: crate::bt::TreeRows::of(kiwi, "tree.xml"),
+        }),
+        Event::Session(SessionEvent::RecoveryDecided {
+            round: 1,
+            decision: "stop".into(),
+            version: version + 3,
+            by: "operator".into(),
+            why: None,
+        }),
+    ];
+    // The stop halts what ran.
+    for uid in [8, 7, 6] {
+        events.push(x(
+            5.0,
+            ExecEvent::Node(NodeEvent::Transition {
+                uid,
+                id: String::new(),
+                from: Status::Running,
+                to: Status::Idle,
+            }),
+        ));
+        events.push(x(
+            5.0,
+            ExecEvent::Node(NodeEvent::Halted {
+                uid,
+                id: String::new(),
+            }),
+        ));
+    }
+    events.push(x(5.0, ExecEvent::Stopped { latency_ms: 0.7 }));
+    for e in events {
+        apply(&mut app, &e);
+    }
+    let dbg = |v: &dyn std::fmt::Debug| format!("{v:?}");
+    assert_eq!(dbg(&app.tree.nodes), dbg(&nodes), "the tree that ran");
+    assert_eq!(app.tree.version, version);
+    assert!(app.tree.marks.as_ref().unwrap().get(8).halted);
+    let text = format!("{:?}", screen(&app, 120, 40).backend());
+    assert!(text.contains(&format!("┌ tree v{version} ")), "{text}");
+    assert!(text.contains("◌ halted"), "{text}");
+    assert!(!text.contains("PutOneKiwiInBlender"), "{text}");
+}
+
+/// After a kept repair's swap only the nodes the repair's diff added carry
+/// `+`: a tree written back with `Fallback` for `Selector` (the same node, by
+/// the diff's meaning) marks nothing outside the repaired step.
+#[test]
+fn after_a_swap_only_the_nodes_the_diff_added_are_marked_new() {
+    let x = |t: f64, e: ExecEvent| Event::exec(t, e);
+    let failure: crate::exec::recovery::FailureContext =
+        serde_json::from_value(serde_json::json!({
+            "uid": 3, "id": "Fallback", "path": "strawberry_or_staff", "line": 10, "col": 9,
+            "staff_uid": 11, "attempts": [], "succeeded": [], "blackboard": []
+        }))
+        .unwrap();
+    let mut app = session(false);
+    executing(&mut app);
+    let version = app.tree.version;
+    let xml = smoothie()
+        .replace("<Selector", "<Fallback")
+        .replace("</Selector", "</Fallback")
+        .replacen(
+            r#"<Action ID="PutOneStrawberryInBlender" name="put one strawberry in the blender"/>"#,
+            r#"<Action ID="PutOneKiwiInBlender" name="put one kiwi in the blender"/>"#,
+            1,
+        );
+    let rows = crate::bt::TreeRows::of(&xml, "plans/s-test/v3.xml");
+    let new_nodes = rows.get().unwrap().unwrap().to_vec();
+    let kiwi = new_nodes
+        .iter()
+        .find(|n| {
+            n.id == "PutOneKiwiInBlender"
+                && n.name.as_deref() == Some("put one kiwi in the blender")
+        })
+        .unwrap()
+        .uid;
+    let table: Vec<crate::exec::NodeRow> = new_nodes
+        .iter()
+        .map(|n| crate::exec::NodeRow {
+            uid: n.uid,
+            parent: n.parent,
+            kind: n.category,
+            id: n.id.clone(),
+            name: n.name.clone(),
+            line: n.span.line,
+            num_cycles: n.literal_cycles(),
+        })
+        .collect();
+    for e in [
+        x(5.0, ExecEvent::RecoveryStarted { failure }),
+        d(DialogueEvent::Tree {
+            turn: 1000,
+            version: version + 1,
+            repairs: 0,
+            path: Some("plans/s-test/v3.xml".into()),
+            xml: xml.clone(),
+            rows,
+        }),
+        x(
+            5.0,
+            ExecEvent::RunResumed {
+                at: crate::exec::events::ResumedAt {
+                    uid: 3,
+                    id: "Fallback".into(),
+                    path: "strawberry_or_staff".into(),
+                },
+                replaced: Some(3),
+                tree: "plans/s-test/v3.xml".into(),
+                version: version + 1,
+                nodes: table,
+                note: None,
+            },
+        ),
+    ] {
+        apply(&mut app, &e);
+    }
+    assert_eq!(app.tree.changed, [kiwi].into_iter().collect());
+    let t = screen(&app, 120, 40);
+    let b = t.backend().buffer();
+    let rows: Vec<String> = (0..40)
+        .map(|y| (0..120).map(|x| b[(x, y)].symbol()).collect())
+        .collect();
+    let text = rows.join("\n");
+    // The `+` column: the tree's third, after its frame and status.
+    let marked: Vec<&String> = rows
+        .iter()
+        .filter(|r| r.chars().nth(2) == Some('+'))
+        .collect();
+    assert_eq!(marked.len(), 1, "{text}");
+    assert!(marked[0].contains("put one kiwi"), "{text}");
+}
+
+/// At 120×40 (the tree beside the execution panel) a counter is never cut
+/// and the statuses stand in one column; an idle node's past status reads as
+/// history ("last time"), not as its result beside its counter.
+#[test]
+fn counters_are_whole_and_statuses_in_one_column_at_120x40() {
+    let mut app = session(false);
+    executing(&mut app);
+    let x = |e: NodeEvent| Event::exec(6.0, ExecEvent::Node(e));
+    for e in [
+        NodeEvent::Transition {
+            uid: 6,
+            id: String::new(),
+            from: Status::Running,
+            to: Status::Success,
+        },
+        NodeEvent::Counter {
+            uid: 6,
+            id: "RetryUntilSuccessful".into(),
+            counter: Counter {
+                kind: CounterKind::Retry,
+                done: 0,
+                total: 3,
+            },
+        },
+        NodeEvent::Transition {
+            uid: 6,
+            id: String::new(),
+            from: Status::Success,
+            to: Status::Idle,
+        },
+    ] {
+        apply(&mut app, &x(e));
+    }
+    let t = screen(&app, 120, 40);
+    let b = t.backend().buffer();
+    let rows: Vec<String> = (0..40)
+        .map(|y| (0..120).map(|x| b[(x, y)].symbol()).collect())
+        .collect();
+    let text = rows.join("\n");
+    let retry = rows
+        .iter()
+        .find(|r| r.contains("attempts failed"))
+        .expect("the retry's row");
+    assert!(retry.contains("⟲ RetryUntil"), "{text}");
+    assert!(retry.contains("[1 of 3 attempts failed]"), "{text}");
+    assert!(retry.contains("(last time: SUCCESS)"), "{text}");
+    let col = |r: &String, s: &str| r.find(s).map(|i| r[..i].chars().count());
+    let running = rows
+        .iter()
+        .find(|r| r.contains("make_smoothie"))
+        .expect("the root's row");
+    assert_eq!(
+        col(retry, "(last time"),
+        col(running, "● RUNNING"),
+        "one status column:\n{text}"
+    );
+}
+
+/// Small words: a Repeat whose name says its count is not told it twice; a
+/// turn not yet answered says so; the planned tree's review says it waits
+/// on the operator; a replay of a run that had no planning, played to its
+/// end, says neither "starting" nor that the planner drafts.
+#[test]
+fn small_words_say_each_thing_once_and_truly() {
+    let xml = r#"<root BTCPP_format="4"><BehaviorTree ID="T"><Repeat num_cycles="2" name="PutOneStrawberryInBlender x2"><Action ID="A"/></Repeat></BehaviorTree></root>"#;
+    let nodes = crate::bt::tree_nodes(xml, "t.xml").unwrap();
+    let label = crate::bt::render::label(&nodes[0]);
+    assert_eq!(label, "PutOneStrawberryInBlender x2 (Repeat)");
+    let other = crate::bt::tree_nodes(&xml.replace(" x2", ""), "t.xml").unwrap();
+    assert_eq!(
+        crate::bt::render::label(&other[0]),
+        "PutOneStrawberryInBlender (Repeat) ×2"
+    );
+
+    let mut asked = App::new("Make a smoothie", false, false);
+    apply(
+        &mut asked,
+        &d(DialogueEvent::Question {
+            turn: 1,
+            label: "Q1".into(),
+            text: "How many strawberries?".into(),
+            allowed: None,
+        }),
+    );
+    let text: String = views::dialogue::lines(&asked, 80)
+        .iter()
+        .map(|l| l.to_string() + "\n")
+        .collect();
+    assert!(
+        text.contains("turn 1: 1 question, no answers yet"),
+        "{text}"
+    );
+    assert!(!text.contains("experts –"), "{text}");
+
+    let review = tests_review_app();
+    let top = format!("{:?}", screen(&review, 120, 40).backend());
+    assert!(top.contains("plan awaits review"), "{top}");
+
+    // A recording of an `exec` run, played to its end.
+    let rows: Vec<crate::exec::NodeRow> = session(false)
+        .tree
+        .nodes
+        .iter()
+        .map(|n| crate::exec::NodeRow {
+            uid: n.uid,
+            parent: n.parent,
+            kind: n.category,
+            id: n.id.clone(),
+            name: n.name.clone(),
+            line: n.span.line,
+            num_cycles: n.literal_cycles(),
+        })
+        .collect();
+    let events = [
+        Event::exec(
+            0.0,
+            ExecEvent::RunStarted {
+                tree: "t.xml".into(),
+                seed: 1,
+                robot: "sim-aloha".into(),
+                rate_hz: 50.0,
+                time_scale: 0.0,
+                nodes: rows,
+                version: 0,
+                continues: None,
+            },
+        ),
+        Event::exec(
+            9.0,
+            ExecEvent::RunEnded {
+                status: Status::Success,
+                stopped: false,
+                ticks: 450,
+                sim_time_s: 9.0,
+                wall_time_s: 0.1,
+                loop_stats: Default::default(),
+            },
+        ),
+    ];
+    let mut replay = App::new("", false, false);
+    replay.review = Some((0, events.len(), false));
+    for e in events {
+        super::update::update(&mut replay, super::update::AppEvent::Session(e));
+    }
+    let mut both = String::new();
+    for v in [View::Tree, View::Dialogue] {
+        replay.view = v;
+        both += &format!("{:?}", screen(&replay, 80, 24).backend());
+    }
+    assert!(!both.contains("starting"), "{both}");
+    assert!(both.contains("○ idle  ended"), "{both}");
+    assert!(!both.contains("drafting"), "{both}");
+    assert!(both.contains("no planning in this session"), "{both}");
+}
+
+fn tests_review_app() -> App {
+    review::at_review(false, false)
 }

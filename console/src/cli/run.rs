@@ -187,7 +187,7 @@ fn farewell(end: &tui::TuiEnd, config: &std::path::Path, trees: &std::path::Path
     if end.session.is_some() && !finished {
         line += &format!(
             " · resume: {}",
-            super::session_file::resume_command("run", config, &id)
+            super::session_file::resume_command("run", config, id)
         );
     }
     line

@@ -156,7 +156,8 @@ impl StepRow {
             self.step, self.verified, self.planned
         );
         if self.attempts > self.verified {
-            s += &format!(" ({} attempts)", self.attempts);
+            let plural = if self.attempts == 1 { "" } else { "s" };
+            s += &format!(" ({} attempt{plural})", self.attempts);
         }
         if self.staff > 0 {
             s += &format!(", {} handed to staff", self.staff);
@@ -1409,8 +1410,9 @@ mod tests {
             assert_eq!(
                 banana.line(),
                 format!(
-                    "{b}: {verified_before} of 3 verified ({} attempts), replaced by {k} (1 of {planned})",
-                    verified_before + 1
+                    "{b}: {verified_before} of 3 verified ({} attempt{}), replaced by {k} (1 of {planned})",
+                    verified_before + 1,
+                    if verified_before == 0 { "" } else { "s" }
                 )
             );
         }

@@ -422,8 +422,22 @@ fn a_sigterm_mid_grasp_ends_the_command_log_on_a_safe_stop() {
                 .is_some_and(|open| rows[open..].iter().any(|r| r[g] <= 0.08))
         })
     };
+    // Read while the robot writes: only whole lines (the last may be half written).
+    let written = || -> Vec<Vec<f64>> {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        let whole = text.rfind('\n').map_or("", |end| &text[..end]);
+        whole
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter_map(|l| {
+                l["command"]
+                    .as_array()
+                    .map(|r| r.iter().filter_map(|v| v.as_f64()).collect())
+            })
+            .collect()
+    };
     let t0 = std::time::Instant::now();
-    while !grasping(&commands(&log)) {
+    while !grasping(&written()) {
         if let Some(status) = child.try_wait().unwrap() {
             let mut err = String::new();
             std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();

@@ -254,6 +254,22 @@ fn the_platform_specs_kinematics_are_the_rigs() {
     );
 }
 
+/// examples/sessions/physical.toml with its robot's commands logged to `log`.
+fn physical_config(log: &Path) -> String {
+    let config = example("sessions/physical.toml").replace(
+        "config = { task = \"smoothie\", cameras = [],",
+        &format!(
+            "config = {{ task = \"smoothie\", cameras = [], command_log = {:?},",
+            log.display().to_string()
+        ),
+    );
+    assert!(
+        config.contains("command_log"),
+        "the example's robot config changed"
+    );
+    config
+}
+
 /// The last scene a command log holds (the robot logs the table each time
 /// the console observes it: the last is what the last checker saw).
 fn last_scene(log: &Path) -> serde_json::Value {
@@ -275,17 +291,7 @@ fn last_scene(log: &Path) -> serde_json::Value {
 fn the_smoothie_runs_on_the_physical_tabletop() {
     let dir = plugin_dir(&["mujoco-aloha"]);
     let log = dir.path().join("motors.jsonl");
-    let config = example("sessions/physical.toml").replace(
-        "config = { task = \"smoothie\", cameras = [],",
-        &format!(
-            "config = {{ task = \"smoothie\", cameras = [], command_log = {:?},",
-            log.display().to_string()
-        ),
-    );
-    assert!(
-        config.contains("command_log"),
-        "the example's robot config changed"
-    );
+    let config = physical_config(&log);
     let tree = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/trees/smoothie.xml"),
     )
@@ -385,13 +391,7 @@ fn a_sigterm_mid_grasp_ends_the_command_log_on_a_safe_stop() {
     use std::process::Stdio;
     let dir = plugin_dir(&["mujoco-aloha"]);
     let log = dir.path().join("motors.jsonl");
-    let config = example("sessions/physical.toml").replace(
-        "config = { task = \"smoothie\", cameras = [],",
-        &format!(
-            "config = {{ task = \"smoothie\", cameras = [], command_log = {:?},",
-            log.display().to_string()
-        ),
-    );
+    let config = physical_config(&log);
     // The example's paths (models, facts, plugins) from the test's folder.
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let config = config

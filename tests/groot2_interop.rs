@@ -705,3 +705,70 @@ fn a_client_of_the_wrong_socket_type_or_silent_after_connecting_is_closed() {
     let mut client = Client::connect(port);
     assert_eq!(client.ask(b'S', None).len(), 2, "another client is served");
 }
+
+/// Our client (`attach`) against our own server: the node table it builds
+/// from our FULLTREE is the tree's, and the transitions it prints are the
+/// ones the tree made, in order.
+#[test]
+fn our_attach_client_follows_our_own_server() {
+    use moa_console::monitor::groot2_client::{self as attach, Feed};
+    let (case, _) = &cases()[0];
+    let port = 19_200 + (std::process::id() % 1000) as u16 * 2;
+    let server =
+        Groot2::start(([127, 0, 0, 1], port).into(), Options::default()).expect("server starts");
+    let (doc, mut tree) = our_tree(case);
+    server
+        .publish(&Snapshot::of(&doc, &tree, Some(&registered())))
+        .expect("published");
+    let mut feed = server.observer();
+    feed.started(&tree);
+    let mut options = attach::Options::new("127.0.0.1", port);
+    options.rate_hz = 50.0;
+    let attached = attach::attach(options);
+    let first = attached
+        .feed
+        .recv_timeout(std::time::Duration::from_secs(10));
+    let Ok(Feed::Exec(started)) = first else {
+        panic!("{first:?}")
+    };
+    let ExecEvent::RunStarted { nodes, .. } = &started.event else {
+        panic!("{started:?}")
+    };
+    let ids: Vec<(u32, String)> = nodes.iter().map(|n| (n.uid, n.id.clone())).collect();
+    let want: Vec<(u32, String)> = tree.infos().iter().map(|n| (n.uid, n.id.clone())).collect();
+    assert_eq!(ids, want, "the node table is the tree's");
+    let mut made = Vec::new();
+    for _ in 0..case.ticks {
+        let s = tree.tick_exactly_once().expect("ticks");
+        let events: Vec<_> = tree.drain_events().collect();
+        for e in events {
+            let e = tree.describe(&e);
+            if let moa_console::bt::engine::NodeEvent::Transition { uid, to, .. } = &e {
+                made.push((*uid, *to));
+            }
+            feed.item(&RunItem::exec(0.0, ExecEvent::Node(e)));
+        }
+        feed.ticked(&tree);
+        if s.is_completed() {
+            break;
+        }
+    }
+    let mut seen = Vec::new();
+    let t0 = std::time::Instant::now();
+    while seen.len() < made.len() && t0.elapsed() < std::time::Duration::from_secs(10) {
+        if let Ok(Feed::Exec(s)) = attached
+            .feed
+            .recv_timeout(std::time::Duration::from_millis(100))
+        {
+            if let ExecEvent::Node(moa_console::bt::engine::NodeEvent::Transition {
+                uid, to, ..
+            }) = s.event
+            {
+                seen.push((uid, to));
+            }
+        }
+    }
+    assert!(made.len() > 5, "{made:?}");
+    assert_eq!(seen, made, "the tree's own transitions, in order");
+    attached.remote.close();
+}

@@ -3,6 +3,9 @@
 //! second, drawn the way the console draws (events applied in batches, a frame
 //! at most every 100 ms, ratatui sending only the cells that changed).
 //!
+//! And the watch screen (`replay FILE.btlog`, attach) on a 2,000-node tree:
+//! a frame, and applying a transition to every node.
+//!
 //! `cargo bench -p moa-console --bench tui` (part of `make bench`).
 
 use moa_console::bt::dry_run::{Script, ScriptedFactory};
@@ -82,7 +85,106 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// A 2,000-node tree as an executor's node table: SubTrees of ten actions.
+fn watch_rows(n: u32) -> Vec<moa_console::exec::NodeRow> {
+    use moa_console::bt::engine::Category;
+    let row = |uid, parent, kind, id: &str, name: String| moa_console::exec::NodeRow {
+        uid,
+        parent,
+        kind,
+        id: id.into(),
+        name: Some(name),
+        line: uid,
+        num_cycles: None,
+    };
+    let mut rows = vec![row(1, None, Category::Control, "Sequence", "root".into())];
+    let mut parent = 1;
+    for uid in 2..=n {
+        if uid % 11 == 2 {
+            rows.push(row(
+                uid,
+                Some(1),
+                Category::SubTree,
+                "Step",
+                format!("step{uid}"),
+            ));
+            parent = uid;
+        } else {
+            rows.push(row(
+                uid,
+                Some(parent),
+                Category::Action,
+                "Move",
+                format!("move {uid}"),
+            ));
+        }
+    }
+    rows
+}
+
+/// The watch screen (3.): half the nodes RUNNING (a running time each), the
+/// selection in the middle of the tree.
+fn watch_frames() {
+    use moa_console::bt::engine::{NodeEvent, Status};
+    use moa_console::ui::tui::watch::Screen;
+    let rows = watch_rows(2_000);
+    let n = rows.len() as u32;
+    let started = ExecEvent::RunStarted {
+        tree: "M".into(),
+        seed: 0,
+        robot: "bench".into(),
+        rate_hz: 0.0,
+        time_scale: 1.0,
+        nodes: rows,
+        version: 0,
+        continues: None,
+    };
+    let mut screen = Screen::live("bench", false, None);
+    let now = Instant::now();
+    screen.event(&Event::exec(0.0, started), now);
+    let poll: Vec<Event> = (1..=n)
+        .map(|uid| {
+            let to = if uid % 2 == 0 {
+                Status::Running
+            } else {
+                Status::Success
+            };
+            let e = NodeEvent::Transition {
+                uid,
+                id: "Move".into(),
+                from: Status::Idle,
+                to,
+            };
+            Event::exec(0.5, ExecEvent::Node(e))
+        })
+        .collect();
+    let t0 = Instant::now();
+    for e in &poll {
+        screen.event(e, now);
+    }
+    let applied = t0.elapsed().as_secs_f64() * 1e6;
+    screen.watch.selected = 1_000;
+    for (w, h) in [(80u16, 24u16), (120, 40)] {
+        let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+        let rounds: Vec<f64> = (0..9)
+            .map(|_| {
+                let t0 = Instant::now();
+                for _ in 0..200 {
+                    t.draw(|f| screen.draw(f)).unwrap();
+                }
+                t0.elapsed().as_secs_f64() / 200.0 * 1e6
+            })
+            .collect();
+        println!(
+            "watch screen, {n} nodes, {w}×{h}: {:.0} µs per frame (median of 9 × 200)",
+            median(rounds)
+        );
+    }
+    println!("watch screen, {n} nodes: a transition of every node applied in {applied:.0} µs");
+}
+
 fn main() {
+    watch_frames();
     // 1. Drawing the tree view of a 500-node tree (499 = 1 + 3 × 166 nodes, +1).
     let xml = tree_xml(167);
     let mut app = app_with(&xml);

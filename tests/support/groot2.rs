@@ -1,42 +1,38 @@
-//! A Groot2 client (ZeroMQ REQ), as Groot2 asks a server.
+//! A Groot2 client (ZeroMQ REQ), as Groot2 asks a server: the console's own
+//! (`monitor::groot2_client::wire`), with the fixed request id and panics a
+//! test wants.
 
-/// A REQ client on its own runtime.
+use moa_console::monitor::groot2_client::wire::Req;
+use std::time::Duration;
+
+/// A REQ client; each reply awaited at most 5 s.
 pub struct Client {
-    rt: tokio::runtime::Runtime,
-    sock: zeromq::ReqSocket,
+    req: Req,
 }
 
+const TIMEOUT: Duration = Duration::from_secs(5);
+
 impl Client {
+    /// Connects, trying again for 30 s while nothing listens yet (as a
+    /// ZeroMQ socket's connect does).
     pub fn connect(port: u16) -> Client {
-        use zeromq::Socket;
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .expect("runtime");
-        let mut sock = zeromq::ReqSocket::new();
-        rt.block_on(sock.connect(&format!("tcp://127.0.0.1:{port}")))
-            .expect("connects");
-        Client { rt, sock }
+        let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+        let t0 = std::time::Instant::now();
+        loop {
+            match Req::connect(addr, TIMEOUT) {
+                Ok(req) => return Client { req },
+                Err(_) if t0.elapsed() < Duration::from_secs(30) => {
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                Err(e) => panic!("no Groot2 server at {addr}: {e}"),
+            }
+        }
     }
 
     pub fn ask_raw(&mut self, frames: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
-        use zeromq::{SocketRecv, SocketSend};
-        let msg = zeromq::ZmqMessage::try_from(
-            frames
-                .into_iter()
-                .map(bytes::Bytes::from)
-                .collect::<Vec<_>>(),
-        )
-        .expect("frames");
-        let sock = &mut self.sock;
-        self.rt.block_on(async {
-            sock.send(msg).await.expect("request sent");
-            let reply = tokio::time::timeout(std::time::Duration::from_secs(5), sock.recv())
-                .await
-                .expect("a reply within 5 s")
-                .expect("reply");
-            reply.into_vec().into_iter().map(|b| b.to_vec()).collect()
-        })
+        self.req
+            .ask_raw(frames, TIMEOUT)
+            .expect("a reply within 5 s")
     }
 
     pub fn ask(&mut self, letter: u8, payload: Option<&[u8]>) -> Vec<Vec<u8>> {

@@ -139,11 +139,7 @@ pub fn label(info: &NodeInfo) -> String {
         id if id.starts_with("Loop") => info.port("queue").map(|q| format!("over {q}")),
         _ => None,
     };
-    let shown_id = info
-        .tag
-        .as_deref()
-        .filter(|t| *t == "Selector")
-        .unwrap_or(&info.id);
+    let shown_id = info.tag.filter(|t| *t == "Selector").unwrap_or(&info.id);
     let mut s = match &info.name {
         Some(name) if name != shown_id => format!("{name} ({shown_id})"),
         _ => shown_id.to_string(),

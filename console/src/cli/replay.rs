@@ -1,7 +1,7 @@
 //! `replay FILE`: a recorded stream (`.jsonl`, an MCAP recording) or BT.CPP's
 //! own log (`.btlog`, `.db3`/`.btdb`) re-emitted through the same types and
-//! shown in the console's views, or printed as the live session was (readable)
-//! or as JSON lines.
+//! shown in the console's views (a tree's run on the watch screen's
+//! timeline), or printed as the live session was (readable) or as JSON lines.
 
 use super::exit::Exit;
 use anyhow::Result;
@@ -49,7 +49,7 @@ pub fn replay(a: ReplayArgs) -> Result<Exit> {
 fn show_log(events: Vec<Event>, json: bool, title: &str) -> Result<Exit> {
     use std::io::{IsTerminal, Write};
     if !json && std::io::stdin().is_terminal() && std::io::stdout().is_terminal() {
-        return show(events, json, title);
+        return watch(events, title);
     }
     let style = if json {
         Style::Json
@@ -77,6 +77,9 @@ fn show_log(events: Vec<Event>, json: bool, title: &str) -> Result<Exit> {
 pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<Exit> {
     use std::io::IsTerminal;
     if !json && std::io::stdin().is_terminal() && std::io::stdout().is_terminal() {
+        if is_tree_only(&events) {
+            return watch(events, title);
+        }
         moa_console::ui::tui::review(
             events,
             &format!("review of {title}"),
@@ -86,6 +89,23 @@ pub fn show(events: Vec<Event>, json: bool, title: &str) -> Result<Exit> {
         return Ok(Exit::Done);
     }
     print(events, json)?;
+    Ok(Exit::Done)
+}
+
+/// A stream of a tree's run alone (`exec`, `bt run`, another tool's): its
+/// events hold a run and no planning dialogue (a session's recording opens in
+/// the review, which shows its dialogue and repairs too).
+fn is_tree_only(events: &[Event]) -> bool {
+    let run = events.iter().any(|e| {
+        matches!(e, Event::Exec(s) if matches!(s.event, moa_console::exec::ExecEvent::RunStarted { .. }))
+    });
+    run && !events.iter().any(|e| matches!(e, Event::Dialogue(_)))
+}
+
+/// The watch screen with the recording's timeline (step, jump, play).
+fn watch(events: Vec<Event>, title: &str) -> Result<Exit> {
+    let ui = moa_console::ui::tui::TuiOptions::from_env(false);
+    moa_console::ui::tui::watch::watch_replay(events, &format!("replay {title}"), &ui)?;
     Ok(Exit::Done)
 }
 

@@ -342,7 +342,16 @@ fn session_run(
 /// main tree is the one whose `_fullpath` is empty, each SubTree's children
 /// the tree that carries its `_fullpath`.
 fn log_tree(path: &Path, xml: &str, what: &str) -> Result<LogTree, LogError> {
-    let file = format!("{} ({what})", path.display());
+    let rows = node_table(&path.display().to_string(), xml, what)?;
+    let index = rows.iter().enumerate().map(|(i, r)| (r.uid, i)).collect();
+    Ok(LogTree { rows, index })
+}
+
+/// The node table of a tree XML as BT.CPP writes it with `_uid`s
+/// (`WriteTreeToXML`: a log's header, a Groot2 FULLTREE reply), uid order;
+/// `place` and `what` name it in an error.
+pub fn node_table(place: &str, xml: &str, what: &str) -> Result<Vec<NodeRow>, LogError> {
+    let file = format!("{place} ({what})");
     let doc = crate::bt::parse_document(xml, &file).map_err(|e| LogError::File {
         path: file.clone(),
         why: e
@@ -352,7 +361,10 @@ fn log_tree(path: &Path, xml: &str, what: &str) -> Result<LogTree, LogError> {
             .trim()
             .to_string(),
     })?;
-    let bad = |why: String| err(path, format!("{what}: {why}"));
+    let bad = |why: String| LogError::File {
+        path: place.to_string(),
+        why: format!("{what}: {why}"),
+    };
     let fullpath = |attrs: &[crate::bt::Attr]| {
         attrs
             .iter()
@@ -407,8 +419,7 @@ fn log_tree(path: &Path, xml: &str, what: &str) -> Result<LogTree, LogError> {
     if let Some(w) = rows.windows(2).find(|w| w[0].uid == w[1].uid) {
         return Err(bad(format!("_uid {} is given to two nodes", w[0].uid)));
     }
-    let index = rows.iter().enumerate().map(|(i, r)| (r.uid, i)).collect();
-    Ok(LogTree { rows, index })
+    Ok(rows)
 }
 
 /// A node as the stream's table has it: its category from the tag, else from

@@ -10,6 +10,8 @@ pub mod btlog;
 pub mod btlog_read;
 pub mod foxglove;
 pub mod groot2;
+pub mod groot2_client;
+pub mod remote;
 pub mod settings;
 
 use crate::bt::known_leaves::KnownLeaves;

@@ -34,6 +34,24 @@ impl Limits {
         message: 256 << 10,
         command: 4 << 10,
     };
+
+    /// What an executor may send our client (`attach`): a FULLTREE of at
+    /// most 16 MiB (as a log's tree XML), a STATUS of 65,535 nodes, a
+    /// blackboard dump; nothing else is large.
+    pub const CLIENT: Limits = Limits {
+        frame: 16 << 20,
+        frames: 8,
+        message: 17 << 20,
+        command: 4 << 10,
+    };
+
+    /// A publisher's BREAKPOINT_REACHED: a header and a uid in decimal.
+    pub const SUBSCRIBER: Limits = Limits {
+        frame: 4 << 10,
+        frames: 4,
+        message: 8 << 10,
+        command: 4 << 10,
+    };
 }
 
 /// One thing a peer sent, whole.
@@ -254,6 +272,32 @@ pub fn socket_type(ready: &[u8]) -> Result<Option<Vec<u8>>, ZmtpError> {
         rest = &rest[5 + n + len..];
     }
     Ok(found)
+}
+
+/// A READY from a peer that must be one of `types`: its socket type, or why
+/// not (a command other than READY, or another type).
+pub fn check_peer(name: &[u8], data: &[u8], types: &[&[u8]]) -> Result<(), String> {
+    if name != b"READY" {
+        return Err(format!(
+            "{:?} before READY",
+            String::from_utf8_lossy(name)
+                .chars()
+                .take(20)
+                .collect::<String>()
+        ));
+    }
+    match socket_type(data).map_err(|e| e.to_string())? {
+        Some(t) if types.iter().any(|k| t.eq_ignore_ascii_case(k)) => Ok(()),
+        Some(t) => Err(format!(
+            "a {} socket, not {}",
+            String::from_utf8_lossy(&t)
+                .chars()
+                .take(20)
+                .collect::<String>(),
+            String::from_utf8_lossy(types[0])
+        )),
+        None => Err("a READY without Socket-Type".into()),
+    }
 }
 
 /// Our greeting: ZMTP 3.0, NULL, not as server (NULL has no roles).

@@ -251,7 +251,7 @@ pub fn bar(f: &mut Frame, app: &App, area: Rect) {
     );
 }
 
-type Keys = &'static [(&'static str, &'static str)];
+pub type Keys = &'static [(&'static str, &'static str)];
 
 /// Keys of every screen of a session.
 pub const GLOBAL: Keys = &[
@@ -346,6 +346,13 @@ const PROXIES: Keys = &[
     ("Enter", "send the batch"),
 ];
 
+const STEPS: Keys = &[
+    ("Space, x", "tick or untick the selected step"),
+    ("a n", "tick all; untick all"),
+    ("↑ ↓", "select a step"),
+    ("Enter", "keep the ticked steps, leave the others out"),
+];
+
 const PLANNED: Keys = &[
     (
         "y, Enter",
@@ -389,6 +396,7 @@ pub fn sections(app: &App) -> Vec<(&'static str, Keys)> {
             Prompt::Repair(_) => ("repair prompt", REPAIR),
             Prompt::Answers(_) => ("questions", ANSWERS),
             Prompt::Confirm(_) => ("proxy answers", PROXIES),
+            Prompt::Include(_) => ("steps to keep", STEPS),
             Prompt::Review(_) => ("planned tree", PLANNED),
             Prompt::AcceptTree(_) => ("run the tree?", ACCEPT),
             Prompt::Restart(_) => ("the stopped run", RESTART),
@@ -409,16 +417,22 @@ pub fn sections(app: &App) -> Vec<(&'static str, Keys)> {
 }
 
 pub fn overlay(f: &mut Frame, app: &App, area: Rect) {
+    keys_box(f, &sections(app), area);
+}
+
+/// The keys of `sections` in a box over the screen's top (cut, and said so,
+/// when the screen is too short for them).
+pub fn keys_box(f: &mut Frame, sections: &[(&str, Keys)], area: Rect) {
     let w = area.width.min(78);
     let inner = w as usize - 2;
     let mut lines: Vec<Line> = Vec::new();
-    for (title, keys) in sections(app) {
+    for (title, keys) in sections {
         lines.push(Line::styled(
             fit(title, inner),
             Style::default().add_modifier(Modifier::BOLD | Modifier::UNDERLINED),
         ));
         let kw = if inner < 70 { 16 } else { 22 };
-        for (k, what) in keys {
+        for (k, what) in keys.iter() {
             lines.push(Line::from(fit(&format!("{k:<kw$} {what}"), inner)));
         }
     }

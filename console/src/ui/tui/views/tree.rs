@@ -138,17 +138,7 @@ fn columns(app: &App, uid: u32) -> [String; 2] {
             let text = crate::bt::render::counter_text(c, m.status == Status::Running);
             extra.push(format!("[{text}]"));
         }
-        status = if m.status != Status::Idle {
-            crate::bt::render::status_mark(m.status).to_string()
-        } else if m.halted {
-            "◌ halted".into()
-        } else if let Some(was) = m.last {
-            // History, not its result now: the last time it ran it ended so
-            // (its counter may be the furthest it got in another cycle).
-            format!("(last time: {})", was.as_str())
-        } else {
-            String::new()
-        };
+        status = status_words(&m);
     }
     // This run's verdicts on a condition.
     let i = (uid as usize).wrapping_sub(1);
@@ -166,6 +156,47 @@ fn columns(app: &App, uid: u32) -> [String; 2] {
         _ => {}
     }
     [extra.join("  "), status]
+}
+
+/// A node's status in words for the status column: as it is now, else
+/// halted, else how it ended the last time it ran (history, not its result
+/// now: its counter may be the furthest it got in another cycle).
+pub fn status_words(m: &crate::bt::render::Mark) -> String {
+    if m.status != Status::Idle {
+        crate::bt::render::status_mark(m.status).to_string()
+    } else if m.halted {
+        "◌ halted".into()
+    } else if let Some(was) = m.last {
+        format!("(last time: {})", was.as_str())
+    } else {
+        String::new()
+    }
+}
+
+/// A row's first three characters: its status mark (so it reads at a glance
+/// down the left edge), `+` when the node is new, `▸` when it is folded.
+pub fn lead(status: Option<Status>, new: bool, folded: bool) -> String {
+    let mut text = String::with_capacity(8);
+    text.push(match status {
+        Some(Status::Running) => '●',
+        Some(Status::Success) => '✔',
+        Some(Status::Failure) => '✘',
+        _ => ' ',
+    });
+    text.push(if new { '+' } else { ' ' });
+    text.push(if folded { '▸' } else { ' ' });
+    text
+}
+
+/// A row's colour by its node's status, when colour is allowed (the mark
+/// carries the status without it).
+pub fn status_colour(style: Style, status: Option<Status>, colour: bool) -> Style {
+    match (colour, status) {
+        (true, Some(Status::Success)) => style.fg(Color::Green),
+        (true, Some(Status::Failure)) => style.fg(Color::Red),
+        (true, Some(Status::Running)) => style.fg(Color::Yellow),
+        _ => style,
+    }
 }
 
 /// The fewest characters of a node's guides and name the marks leave it.
@@ -258,17 +289,8 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
         .into_iter()
         .map(|(row, uid, [extra, status_text])| {
             let i = (uid as usize).wrapping_sub(1);
-            let mut text = String::new();
-            // The status first, so it reads at a glance down the left edge.
             let status = t.marks.as_ref().map(|m| m.get(uid).status);
-            text.push(match status {
-                Some(Status::Running) => '●',
-                Some(Status::Success) => '✔',
-                Some(Status::Failure) => '✘',
-                _ => ' ',
-            });
-            text.push(if t.changed.contains(&uid) { '+' } else { ' ' });
-            text.push(if t.folded.contains(&uid) { '▸' } else { ' ' });
+            let mut text = lead(status, t.changed.contains(&uid), t.folded.contains(&uid));
             text.push_str(lines.get(i).map(String::as_str).unwrap_or_default());
             let text = if right_w == 0 {
                 fit(&text, width)
@@ -292,29 +314,24 @@ pub fn draw(f: &mut Frame, app: &App, area: Rect) {
             if row == selected && !t.follow {
                 style = style.add_modifier(Modifier::UNDERLINED);
             }
-            if app.colour {
-                style = match status {
-                    Some(Status::Success) => style.fg(Color::Green),
-                    Some(Status::Failure) => style.fg(Color::Red),
-                    Some(Status::Running) => style.fg(Color::Yellow),
-                    _ => style,
-                };
-            }
+            style = status_colour(style, status, app.colour);
             super::super::nav::marked(text, query, style, app.colour)
         })
         .collect();
     f.render_widget(Paragraph::new(out), inner);
-    if shown.len() > height {
-        let note = format!(
-            " {}-{} of {} ",
-            top + 1,
-            (top + height).min(shown.len()),
-            shown.len()
-        );
-        let x = area.x + area.width.saturating_sub(note.chars().count() as u16 + 1);
-        f.render_widget(
-            Paragraph::new(note).style(accent(app, Color::Cyan)),
-            Rect::new(x, area.y + area.height - 1, area.width.min(20), 1),
-        );
+    scroll_note(f, area, top, height, shown.len(), accent(app, Color::Cyan));
+}
+
+/// Where a list taller than its box stands (" 41-62 of 2000 "), on the box's
+/// bottom border at the right; nothing when every row is in view.
+pub fn scroll_note(f: &mut Frame, area: Rect, top: usize, height: usize, len: usize, style: Style) {
+    if len <= height {
+        return;
     }
+    let note = format!(" {}-{} of {len} ", top + 1, (top + height).min(len));
+    let x = area.x + area.width.saturating_sub(note.chars().count() as u16 + 1);
+    f.render_widget(
+        Paragraph::new(note).style(style),
+        Rect::new(x, area.y + area.height - 1, area.width.min(20), 1),
+    );
 }

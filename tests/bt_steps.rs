@@ -28,7 +28,8 @@ fn steps(root: &Path, list: &Path, task: &str, title: &str) -> std::process::Out
 #[test]
 fn the_unseen_references_are_their_step_lists_compiled() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    for (task, instruction) in TASKS {
+    // The tasks steps mode was not built on, then issue 41's bench tasks.
+    for (task, instruction) in TASKS.into_iter().chain(moa_e2e_tests::BENCH_TASKS) {
         let list = root.join(format!("examples/trees/unseen/{task}.steps"));
         let out = steps(&root, &list, task, instruction);
         assert!(

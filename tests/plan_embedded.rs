@@ -15,6 +15,221 @@ fn events(stdout: &str) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// The tea over a kitchen's fifteen actions (`unseen/tea-kitchen.toml`), eight
+/// of them another task's or unwanted, none with a count: the model decides on
+/// none, the tea's recipe answers what it names, the operator's answers file
+/// the rest in one batch with the guesses preselected; the tree leaves every
+/// distractor out and is the reference.
+#[test]
+fn the_offline_planner_leaves_out_the_steps_the_tea_does_not_need() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(built("moa-console"))
+        .current_dir(dir.path())
+        .env("XDG_STATE_HOME", dir.path())
+        .env("XDG_DATA_HOME", dir.path())
+        .args([
+            "plan",
+            "--json",
+            "--instruction",
+            "Make a cup of tea with two sugars",
+        ])
+        .arg("--config")
+        .arg(root.join("examples/sessions/unseen/tea-kitchen.toml"))
+        .arg("--answers")
+        .arg(root.join("examples/sessions/unseen/tea-answers.toml"))
+        .arg("--out")
+        .arg(dir.path().join("plans"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ev = events(&stdout);
+    let of = |name: &'static str| ev.iter().filter(move |e| e["event"] == name);
+    // One operator batch in the inclusion turn, of inclusion questions only,
+    // none of them one the recipe answered (kettle, sugar: yes; milk, honey: no).
+    let pending: Vec<_> = of("OPERATOR_PENDING").filter(|p| p["turn"] == 1).collect();
+    assert_eq!(pending.len(), 1, "{pending:?}");
+    let asked: Vec<&str> = pending[0]["questions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|q| {
+            q["allowed"]["action"]
+                .as_str()
+                .expect("an inclusion question")
+        })
+        .collect();
+    for answered in ["FillKettle", "AddSugarCube", "AddMilk", "AddHoneySpoon"] {
+        assert!(
+            !asked.contains(&answered),
+            "{answered} reached the operator: {asked:?}"
+        );
+    }
+    assert!(
+        asked.contains(&"AddLemonSlice"),
+        "the guest's lemon is the operator's: {asked:?}"
+    );
+    let by_recipe = of("ANSWER")
+        .filter(|a| a["turn"] == 1 && a["by"] == "recipe")
+        .count();
+    assert_eq!(
+        by_recipe + asked.len(),
+        15,
+        "each of the fifteen step actions asked once"
+    );
+    let done = of("DONE").next().expect("a DONE event");
+    let path = done["tree"].as_str().unwrap();
+    let xml = std::fs::read_to_string(path).unwrap();
+    for left_out in [
+        "AddMilk",
+        "AddHoneySpoon",
+        "ToastBread",
+        "CrackEgg",
+        "WipeCounter",
+        "OpenFridge",
+        "WaterPlant",
+        "FoldTowel",
+        "AddLemonSlice",
+    ] {
+        assert!(
+            !xml.contains(&format!("<Action ID=\"{left_out}\"")),
+            "{left_out} stayed:\n{xml}"
+        );
+    }
+    let ted = Command::new(built("moa-console"))
+        .args(["eval", "ted", path])
+        .arg(root.join("examples/trees/unseen/tea.xml"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&ted.stdout);
+    let n: f64 = said
+        .rsplit("normalized ")
+        .next()
+        .and_then(|x| x.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no N-TED in {said}"));
+    assert!(n <= 0.30, "N-TED {n} to the reference tea:\n{xml}");
+}
+
+/// The action IDs of a session file's vocabulary, or of a tree.
+fn action_ids(text: &str, marker: &str, end: char) -> std::collections::BTreeSet<String> {
+    text.split(marker)
+        .skip(1)
+        .filter_map(|s| s.split(end).next())
+        .filter(|a| *a != "InformStaffProblem")
+        .map(str::to_string)
+        .collect()
+}
+
+/// Two of `make bench-planner`'s tasks (docs/benchmarks.md): the cat's meal,
+/// whose ten actions no expert knows (the operator's one batch decides), and the
+/// buffer plate, whose protocol answers most inclusion questions and the
+/// pipette's volume. Each vocabulary is at least twice what the task needs,
+/// with distractors with and without a count or a wait; the tree leaves every
+/// distractor out, the operator is asked about inclusion once per turn at most,
+/// and the plan is within N-TED 0.30 of the reference.
+#[test]
+fn bench_tasks_plan_with_their_distractors_left_out() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for (task, instruction, expert) in [
+        ("cat", "Feed the cat", None),
+        (
+            "pipetting",
+            "Fill eight wells of the plate with buffer and seal it",
+            Some("protocol"),
+        ),
+    ] {
+        let config = root.join(format!("examples/sessions/unseen/{task}.toml"));
+        let reference = root.join(format!("examples/trees/unseen/{task}.xml"));
+        let vocabulary = action_ids(
+            &std::fs::read_to_string(&config).unwrap(),
+            "[vocabulary.actions.",
+            ']',
+        );
+        let wanted = action_ids(
+            &std::fs::read_to_string(&reference).unwrap(),
+            "<Action ID=\"",
+            '"',
+        );
+        let distractors: Vec<&String> =
+            vocabulary.iter().filter(|a| !wanted.contains(*a)).collect();
+        assert!(
+            vocabulary.len() >= 2 * wanted.len(),
+            "{task}: {} actions for {} needed",
+            vocabulary.len(),
+            wanted.len()
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let out = Command::new(built("moa-console"))
+            .current_dir(dir.path())
+            .env("XDG_STATE_HOME", dir.path())
+            .env("XDG_DATA_HOME", dir.path())
+            .args(["plan", "--json", "--instruction", instruction, "--config"])
+            .arg(&config)
+            .arg("--answers")
+            .arg(root.join(format!("examples/sessions/unseen/{task}-answers.toml")))
+            .arg("--out")
+            .arg(dir.path().join("plans"))
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{task}: {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let ev = events(&stdout);
+        let of = |name: &'static str| ev.iter().filter(move |e| e["event"] == name);
+        let mut batches = std::collections::BTreeMap::<u64, usize>::new();
+        for p in of("OPERATOR_PENDING") {
+            let inclusion = p["questions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|q| q["allowed"]["kind"] == "include");
+            if inclusion {
+                *batches.entry(p["turn"].as_u64().unwrap()).or_default() += 1;
+            }
+        }
+        assert!(
+            batches.values().all(|&n| n == 1) && !batches.is_empty(),
+            "{task}: inclusion batches per turn {batches:?}"
+        );
+        if let Some(expert) = expert {
+            let proxied = of("ANSWER").filter(|a| a["by"] == expert).count();
+            assert!(proxied > 0, "{task}: {expert} answered nothing");
+        }
+        let done = of("DONE").next().expect("a DONE event");
+        let path = done["tree"].as_str().unwrap();
+        let xml = std::fs::read_to_string(path).unwrap();
+        for left_out in &distractors {
+            assert!(
+                !xml.contains(&format!("<Action ID=\"{left_out}\"")),
+                "{task}: {left_out} stayed:\n{xml}"
+            );
+        }
+        for kept in &wanted {
+            assert!(
+                xml.contains(&format!("<Action ID=\"{kept}\"")),
+                "{task}: {kept} was left out:\n{xml}"
+            );
+        }
+        let ted = Command::new(built("moa-console"))
+            .args(["eval", "ted", "--json", path])
+            .arg(&reference)
+            .output()
+            .unwrap();
+        let n = serde_json::from_slice::<serde_json::Value>(&ted.stdout).unwrap()["normalized"]
+            .as_f64()
+            .unwrap();
+        assert!(n <= 0.30, "{task}: N-TED {n} to the reference:\n{xml}");
+    }
+}
+
 #[test]
 fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -65,9 +280,18 @@ fn the_offline_session_asks_the_cascade_and_runs_the_tree_it_planned() {
         }),
         "no turn with both a proxy answer and an operator question: {turns:?}"
     );
-    // Every open parameter in the first turn: one operator round, not one per parameter.
-    assert_eq!(turns.len(), 1, "{turns:?}");
-    assert_eq!(turns[0]["questions"], 5, "{turns:?}");
+    // The model decides on no step, so the first turn asks of each of the six
+    // whether the smoothie needs it: the recipe answers all six (the operator
+    // is asked none); then every open parameter in the second turn, one
+    // operator round, not one per parameter.
+    assert_eq!(turns.len(), 2, "{turns:?}");
+    assert_eq!(turns[0]["questions"], 6, "{turns:?}");
+    assert_eq!(turns[0]["proxy"], 6, "{turns:?}");
+    assert_eq!(turns[1]["questions"], 5, "{turns:?}");
+    assert!(
+        of("OPERATOR_PENDING").all(|p| p["turn"] == 2),
+        "the operator is asked nothing in the inclusion turn"
+    );
     // The speed question says what it allows.
     assert!(
         of("QUESTION")

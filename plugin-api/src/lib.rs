@@ -15,6 +15,7 @@ pub mod claim;
 pub mod controller;
 pub mod diagnostics;
 pub mod error;
+pub mod inclusion;
 pub mod rules;
 #[cfg(feature = "testing")]
 pub mod testing;

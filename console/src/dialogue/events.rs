@@ -107,6 +107,31 @@ impl ProxyAnswer {
     }
 }
 
+/// An inclusion question as the INCLUDE event carries it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct IncludeStep {
+    pub label: String,
+    pub action: String,
+    pub text: String,
+    /// The planner's guess, preselected: the step is needed.
+    pub guess: bool,
+}
+
+impl IncludeStep {
+    /// The step an inclusion question asks of; None for another question.
+    pub fn of(q: &Question) -> Option<IncludeStep> {
+        match &q.allowed {
+            Some(Allowed::Include { action, guess }) => Some(IncludeStep {
+                label: q.label.clone(),
+                action: action.clone(),
+                text: q.text.clone(),
+                guess: *guess,
+            }),
+            _ => None,
+        }
+    }
+}
+
 /// A label an expert answered that the host dropped, and why.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Dropped {
@@ -200,6 +225,10 @@ pub enum DialogueEvent {
         turn: u32,
         answers: Vec<ProxyAnswer>,
     },
+    /// Headless stdin protocol: the steps the planner could not decide on, in
+    /// one batch with its guesses; the console waits for one line
+    /// (`{"steps": "accept"}`, `"+A -B"`, or the list to keep).
+    Include { turn: u32, steps: Vec<IncludeStep> },
     /// The dialogue stopped for operator answers; resume with more.
     NeedOperator {
         session: String,

@@ -8,6 +8,7 @@
 pub mod answers;
 pub mod cascade;
 pub mod events;
+pub mod inclusion;
 pub mod journal;
 mod lark;
 pub mod planner;

@@ -59,6 +59,9 @@ pub struct Planner<'a> {
     pub max_questions: usize,
     pub mode: PlanMode,
     pub scope: Scope,
+    /// Steps mode: the steps the model could not decide on, for the dialogue
+    /// (None: the model's word decides, as before).
+    pub inclusion: Option<&'a super::inclusion::Inclusion>,
 }
 
 /// The XML in a reply: a ```xml block, else from `<root` to `</root>`.
@@ -524,6 +527,7 @@ mod tests {
             max_questions: 5,
             mode,
             scope: Scope::Task,
+            inclusion: None,
         }
     }
 

@@ -38,6 +38,18 @@ pub trait Operator {
         let _ = commit;
         self.answer_batch(turn, questions)
     }
+    /// The turn's inclusion questions (`Allowed::Include`: does the task need
+    /// this step?) in one prompt, each with the planner's guess preselected,
+    /// so the operator toggles what is wrong and accepts the rest at once:
+    /// "yes", "no" or None per question, in order. Asked at most once a turn.
+    /// Default: as `answer_batch`.
+    fn include_batch(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+    ) -> Result<Vec<Option<String>>, String> {
+        self.answer_batch(turn, questions)
+    }
     /// The planner has no more questions: the operator's note to ask it for
     /// another round ("the kiwi is out; use two bananas"), or None to keep the tree.
     fn review_tree(&mut self, turn: u32, tree: &str) -> Result<Option<String>, String> {

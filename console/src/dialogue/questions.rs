@@ -53,10 +53,44 @@ pub struct Answered {
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum Allowed {
-    Choice { choices: Vec<String> },
-    Count { max: u32 },
-    Seconds { max: u32 },
-    Number { min: u32, max: u32 },
+    Choice {
+        choices: Vec<String>,
+    },
+    Count {
+        max: u32,
+    },
+    Seconds {
+        max: u32,
+    },
+    Number {
+        min: u32,
+        max: u32,
+    },
+    /// Whether the plan keeps a step of action `action` (an inclusion
+    /// question, `include.<action>`): yes or no, with the planner's guess,
+    /// which the operator's batch shows preselected.
+    Include {
+        action: String,
+        guess: bool,
+    },
+}
+
+/// The two answers an inclusion question takes.
+static YES_NO: std::sync::LazyLock<[String; 2]> =
+    std::sync::LazyLock::new(|| ["yes".to_string(), "no".to_string()]);
+
+/// What an answer to an inclusion question says: its first word, "yes" (or
+/// "include", "keep") or "no" ("exclude", "leave"); None for anything else.
+pub fn included(answer: &str) -> Option<bool> {
+    let first = answer
+        .split(|c: char| !c.is_alphanumeric())
+        .find(|w| !w.is_empty())?
+        .to_ascii_lowercase();
+    match first.as_str() {
+        "yes" | "include" | "keep" | "needed" | "y" => Some(true),
+        "no" | "exclude" | "leave" | "not" | "n" => Some(false),
+        _ => None,
+    }
 }
 
 impl Allowed {
@@ -67,6 +101,10 @@ impl Allowed {
             Allowed::Count { max } => format!("a count from 0 to {max}"),
             Allowed::Seconds { max } => format!("seconds, from 1 to {max}"),
             Allowed::Number { min, max } => format!("a number from {min} to {max}"),
+            Allowed::Include { guess, .. } => format!(
+                "yes or no (the planner's guess: {})",
+                if *guess { "yes" } else { "no" }
+            ),
         }
     }
 
@@ -74,6 +112,7 @@ impl Allowed {
     pub fn choices(&self) -> &[String] {
         match self {
             Allowed::Choice { choices } => choices,
+            Allowed::Include { .. } => YES_NO.as_slice(),
             _ => &[],
         }
     }
@@ -88,6 +127,12 @@ impl Allowed {
                     Ok(())
                 } else {
                     Err(format!("the answer names none of {}", choices.join(", ")))
+                };
+            }
+            Allowed::Include { .. } => {
+                return match included(answer) {
+                    Some(_) => Ok(()),
+                    None => Err("the answer is neither yes nor no".into()),
                 };
             }
             Allowed::Count { max } => (0, *max, "a count"),
@@ -175,6 +220,21 @@ mod tests {
         assert_eq!(qs[1].text, "Which blender?");
         assert_eq!(qs[3].text, "Speed?");
         assert!(parse_questions("NONE").is_empty());
+    }
+
+    #[test]
+    fn an_inclusion_answer_is_its_first_word() {
+        let a = Allowed::Include {
+            action: "AddLemonSlice".into(),
+            guess: false,
+        };
+        assert_eq!(included("Yes: the recipe uses the lid."), Some(true));
+        assert_eq!(included("No lemon, thanks."), Some(false));
+        assert_eq!(included("Two sugar cubes."), None);
+        assert!(a.check("no").is_ok());
+        assert!(a.check("two").is_err());
+        assert_eq!(a.choices(), ["yes", "no"]);
+        assert!(a.hint().contains("guess: no"), "{}", a.hint());
     }
 
     #[test]

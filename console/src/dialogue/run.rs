@@ -8,7 +8,7 @@ use super::events::{AnswerStatus, Asked, DialogueEvent, ProxyAnswer};
 use super::journal::Journal;
 use super::planner::{Planner, PlannerError};
 pub use super::ports::{Decision, DialogueError, Experts, Operator};
-use super::questions::{Answered, By, Question};
+use super::questions::{Allowed, Answered, By, Question};
 use crate::cancel::CancelToken;
 
 /// The question an operator's request for another round answers.
@@ -414,8 +414,9 @@ impl Dialogue<'_> {
     }
 
     /// The operator, terminal fallback: recorded answers first, then the rest
-    /// of the turn's residual as one batch; answers go to `accepted`. The
-    /// questions still without an answer.
+    /// of the turn's residual as one batch (its inclusion questions as one
+    /// prompt of their own); answers go to `accepted`. The questions still
+    /// without an answer.
     fn ask_operator(
         &mut self,
         turn: u32,
@@ -446,37 +447,8 @@ impl Dialogue<'_> {
                 turn,
                 questions: pending.iter().map(Asked::from).collect(),
             })?;
-            // Answers given one by one are recorded as they come.
-            let mut committed = vec![false; pending.len()];
-            let fresh = {
-                let journal = &mut *self.journal;
-                let mut commit = |k: usize, text: &str| -> Result<(), String> {
-                    let q = pending.get(k).ok_or_else(|| format!("no question {k}"))?;
-                    if text.trim().is_empty() {
-                        return Ok(());
-                    }
-                    journal.record(DialogueEvent::Answer {
-                        turn,
-                        label: q.label.clone(),
-                        by: By::Operator.as_str().to_string(),
-                        text: text.to_string(),
-                        status: AnswerStatus::Given,
-                    })?;
-                    committed[k] = true;
-                    Ok(())
-                };
-                self.operator.answer_batch_live(turn, &pending, &mut commit)
-            };
-            self.check_cancel()?;
-            let fresh = fresh.map_err(DialogueError::Operator)?;
-            if fresh.len() != pending.len() {
-                return Err(DialogueError::Operator(format!(
-                    "{} answers for {} questions",
-                    fresh.len(),
-                    pending.len()
-                )));
-            }
-            let mut fresh = fresh.into_iter().zip(committed);
+            let fresh = self.fresh_answers(turn, &pending)?;
+            let mut fresh = fresh.into_iter();
             for (a, already) in answers.iter_mut().zip(recorded.iter_mut()) {
                 if a.is_none() {
                     if let Some((text, c)) = fresh.next() {
@@ -514,5 +486,77 @@ impl Dialogue<'_> {
             });
         }
         Ok(missing)
+    }
+
+    /// The operator's answers to `pending`, in order, each with whether it was
+    /// recorded already: the inclusion questions in one prompt, then the others
+    /// in one batch, answers given one by one recorded as they come.
+    fn fresh_answers(
+        &mut self,
+        turn: u32,
+        pending: &[Question],
+    ) -> Result<Vec<(Option<String>, bool)>, DialogueError> {
+        let is_step = |q: &Question| matches!(q.allowed, Some(Allowed::Include { .. }));
+        let (steps, rest): (Vec<&Question>, Vec<&Question>) =
+            pending.iter().partition(|q| is_step(q));
+        let steps: Vec<Question> = steps.into_iter().cloned().collect();
+        let rest: Vec<Question> = rest.into_iter().cloned().collect();
+        let mut chosen = Vec::new();
+        if !steps.is_empty() {
+            let got = self.operator.include_batch(turn, &steps);
+            self.check_cancel()?;
+            chosen = got.map_err(DialogueError::Operator)?;
+            if chosen.len() != steps.len() {
+                return Err(DialogueError::Operator(format!(
+                    "{} answers for {} inclusion questions",
+                    chosen.len(),
+                    steps.len()
+                )));
+            }
+        }
+        let mut committed = vec![false; rest.len()];
+        let mut given = Vec::new();
+        if !rest.is_empty() {
+            let fresh = {
+                let journal = &mut *self.journal;
+                let mut commit = |k: usize, text: &str| -> Result<(), String> {
+                    let q = rest.get(k).ok_or_else(|| format!("no question {k}"))?;
+                    if text.trim().is_empty() {
+                        return Ok(());
+                    }
+                    journal.record(DialogueEvent::Answer {
+                        turn,
+                        label: q.label.clone(),
+                        by: By::Operator.as_str().to_string(),
+                        text: text.to_string(),
+                        status: AnswerStatus::Given,
+                    })?;
+                    committed[k] = true;
+                    Ok(())
+                };
+                self.operator.answer_batch_live(turn, &rest, &mut commit)
+            };
+            self.check_cancel()?;
+            given = fresh.map_err(DialogueError::Operator)?;
+            if given.len() != rest.len() {
+                return Err(DialogueError::Operator(format!(
+                    "{} answers for {} questions",
+                    given.len(),
+                    rest.len()
+                )));
+            }
+        }
+        let mut chosen = chosen.into_iter();
+        let mut given = given.into_iter().zip(committed);
+        Ok(pending
+            .iter()
+            .map(|q| {
+                if is_step(q) {
+                    (chosen.next().flatten(), false)
+                } else {
+                    given.next().unwrap_or((None, false))
+                }
+            })
+            .collect())
     }
 }

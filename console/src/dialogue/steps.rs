@@ -896,6 +896,8 @@ pub fn stated(
                 .iter()
                 .find(|(k, _)| said.iter().skip(k + 1).take(2).any(|w| subject(w)))
                 .map(|(_, n)| n.to_string()),
+            // Not a parameter: the dialogue asks it.
+            Allowed::Include { .. } => None,
         };
         if let Some(value) = value {
             out.push((i, value));

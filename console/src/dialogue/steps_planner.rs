@@ -10,7 +10,7 @@
 
 use super::lark::lark_str;
 use super::planner::{check_tree, Failure, Planner, PlannerError, Scope};
-use super::questions::{Answered, Question};
+use super::questions::{included, Allowed, Answered, Question};
 use super::steps::{self, Candidate, Param, Step, Target};
 use super::vocabulary::{Entry, Vocabulary};
 use crate::bt::model::Node;
@@ -121,7 +121,8 @@ impl Planner<'_> {
     /// model writing the list itself copied its first decision down the list,
     /// or stopped after one step of a task it had not seen). Counts start at 1
     /// and every parameter is then a question; a model that wants none of the
-    /// steps gets them all, and the log says so.
+    /// steps gets them all, and the log says so; with `inclusion`, each of
+    /// them is then an inclusion question of the first turn.
     pub(super) fn generate_steps(&self, instruction: &str) -> Result<(String, u32), PlannerError> {
         let step = |a: &super::vocabulary::Entry| Step::Action {
             id: a.id.clone(),
@@ -138,9 +139,31 @@ impl Planner<'_> {
                 list.push(step(a));
             }
         }
+        if let Some(inclusion) = self.inclusion {
+            inclusion.set(Vec::new());
+        }
         if list.is_empty() {
-            tracing::warn!("the planner needed none of the steps: the draft takes them all");
             list = self.vocabulary.step_actions().map(step).collect();
+            match self.inclusion {
+                // No signal: each step is the dialogue's to decide (an
+                // inclusion question each, with the encoder's guess).
+                Some(inclusion) => {
+                    tracing::info!("the planner decided on none of the steps: each is asked whether the task needs it");
+                    let steps: Vec<(&str, &str)> = self
+                        .vocabulary
+                        .step_actions()
+                        .map(|a| (a.id.as_str(), a.description.as_str()))
+                        .collect();
+                    let guesses = inclusion.guess(instruction, &steps);
+                    for u in &guesses {
+                        tracing::info!(step = %u.action, cosine = ?u.cosine, guess = u.guess, "the planner's guess");
+                    }
+                    inclusion.set(guesses);
+                }
+                None => {
+                    tracing::warn!("the planner needed none of the steps: the draft takes them all")
+                }
+            }
         }
         // What the instruction states ("three bananas", "no kiwi") is set on
         // the draft, not asked.
@@ -210,17 +233,19 @@ impl Planner<'_> {
         answers: &[Answered],
     ) -> Result<(Vec<Question>, usize), PlannerError> {
         let list = steps::decompile(tree, self.vocabulary)?;
+        let (mut open, waiting) = self.inclusion_questions(&list, answers);
+        let asked_first = open.len();
         let candidates: Vec<Candidate> = self
             .open_candidates(&list, answers)
             .into_iter()
             .filter(|c| self.scope == Scope::Task || unset_port(&list, c))
+            .filter(|c| !candidate_action(&list, c).is_some_and(|a| waiting.contains(a)))
             .collect();
         let settled: Vec<usize> = self
             .stated(instruction, &list, &candidates, answers)
             .into_iter()
             .map(|(i, _)| i)
             .collect();
-        let mut open: Vec<Question> = Vec::new();
         for (i, c) in candidates.iter().enumerate() {
             if !settled.contains(&i) {
                 open.push(Question {
@@ -231,8 +256,60 @@ impl Planner<'_> {
             }
         }
         let asked = open.len();
-        open.truncate(self.max_questions);
+        // The inclusion questions are one batch, outside the cap.
+        open.truncate(asked_first + self.max_questions);
         Ok((open, asked))
+    }
+
+    /// The draft's undecided steps still in `list` and not answered yet, as
+    /// inclusion questions (Q1..), and every action whose parameters wait: those
+    /// asked now and those answered "no".
+    fn inclusion_questions(
+        &self,
+        list: &[Step],
+        answers: &[Answered],
+    ) -> (Vec<Question>, BTreeSet<String>) {
+        let Some(inclusion) = self.inclusion.filter(|_| self.scope == Scope::Task) else {
+            return (Vec::new(), BTreeSet::new());
+        };
+        let answered = |action: &str| {
+            answers.iter().find_map(|a| match &a.question.allowed {
+                Some(Allowed::Include { action: x, guess }) if x == action => {
+                    Some(included(&a.text).unwrap_or(*guess))
+                }
+                _ => None,
+            })
+        };
+        let listed = |action: &str| {
+            list.iter()
+                .any(|s| matches!(s, Step::Action { id, .. } if id == action))
+        };
+        let mut waiting = BTreeSet::new();
+        let mut open = Vec::new();
+        for u in inclusion.undecided() {
+            match answered(&u.action) {
+                Some(true) => continue,
+                Some(false) => {}
+                None if listed(&u.action) => {
+                    let description = self
+                        .vocabulary
+                        .step_actions()
+                        .find(|a| a.id == u.action)
+                        .map_or("", |a| a.description.as_str());
+                    open.push(Question {
+                        label: format!("Q{}", open.len() + 1),
+                        text: moa_plugin_api::inclusion::question(description, &u.action),
+                        allowed: Some(Allowed::Include {
+                            action: u.action.clone(),
+                            guess: u.guess,
+                        }),
+                    });
+                }
+                None => continue,
+            }
+            waiting.insert(u.action);
+        }
+        (open, waiting)
     }
 
     pub(super) fn update_steps(
@@ -246,7 +323,18 @@ impl Planner<'_> {
         let candidates = steps::candidates(&list, self.vocabulary);
         let mut edits: Vec<(&Candidate, &Answered)> = Vec::new();
         let mut notes: Vec<&Answered> = Vec::new();
+        let mut excluded: BTreeSet<&str> = BTreeSet::new();
         for a in answers {
+            if let Some(Allowed::Include { action, guess }) = &a.question.allowed {
+                let keep = included(&a.text).unwrap_or_else(|| {
+                    tracing::warn!(question = %a.question.text, answer = %a.text, "neither yes nor no: the planner's guess stands");
+                    *guess
+                });
+                if !keep {
+                    excluded.insert(action);
+                }
+                continue;
+            }
             match candidates.iter().find(|c| c.text == a.question.text) {
                 Some(c) => edits.push((c, a)),
                 None => notes.push(a),
@@ -267,6 +355,10 @@ impl Planner<'_> {
                 // keeps its value, and the log says why.
                 tracing::warn!(question = %c.text, "answer not applied: {e}");
             }
+        }
+        // The steps the task does not need leave, each with a wait of its own.
+        if !excluded.is_empty() {
+            leave_out(&mut list, &excluded);
         }
         if list.is_empty() {
             return Err(PlannerError::Steps(steps::StepsError::Empty));
@@ -456,6 +548,35 @@ fn alternatives<'v>(v: &'v Vocabulary, failed: &Entry) -> Vec<&'v Entry> {
         .take(REPAIR_ALTERNATIVES)
         .map(|(_, e)| e)
         .collect()
+}
+
+/// The action a candidate's answer edits.
+fn candidate_action<'l>(list: &'l [Step], c: &'l Candidate) -> Option<&'l str> {
+    match &c.target {
+        Target::Step(i) => match list.get(*i) {
+            Some(Step::Action { id, .. }) => Some(id),
+            _ => None,
+        },
+        Target::Absent(id) => Some(id),
+    }
+}
+
+/// `list` without the steps of the `excluded` actions (and the wait right
+/// after each: the wait of that step).
+fn leave_out(list: &mut Vec<Step>, excluded: &BTreeSet<&str>) {
+    let mut out = Vec::with_capacity(list.len());
+    let mut dropped = false;
+    for s in list.drain(..) {
+        match &s {
+            Step::Action { id, .. } if excluded.contains(id.as_str()) => dropped = true,
+            Step::Wait { .. } if dropped => dropped = false,
+            _ => {
+                dropped = false;
+                out.push(s);
+            }
+        }
+    }
+    *list = out;
 }
 
 /// In a repair, only a port the repair's own step leaves unset is asked.

@@ -155,6 +155,7 @@ fn run(
             max_questions: 8,
             mode: super::planner::PlanMode::Xml,
             scope: super::planner::Scope::Task,
+            inclusion: None,
         },
         experts,
         operator,
@@ -505,6 +506,7 @@ fn a_round_asked_for_with_a_note_does_not_use_up_the_planners_turns() {
             max_questions: 8,
             mode: super::planner::PlanMode::Xml,
             scope: super::planner::Scope::Task,
+            inclusion: None,
         },
         experts: &mut ex,
         operator: &mut op,
@@ -530,4 +532,162 @@ fn a_round_asked_for_with_a_note_does_not_use_up_the_planners_turns() {
     );
     assert_eq!(op.reviews, 2);
     assert_eq!(*model.analyses.lock().unwrap(), 2);
+}
+
+/// A steps-mode model that decides on no step ("no" to each) and reads the
+/// one count asked as 2.
+struct Undeciding;
+
+impl LlmService for Undeciding {
+    fn complete(&self, _model: &str, r: &Request) -> Result<Reply, LlmError> {
+        let text = match r.purpose.as_deref() {
+            Some("generate") => "no",
+            Some("update") => "2",
+            other => return Err(LlmError::Config(format!("unexpected call {other:?}"))),
+        };
+        Ok(Reply {
+            text: text.into(),
+            model: "scripted".into(),
+            prompt_tokens: None,
+            completion_tokens: None,
+            latency_ms: 0.0,
+            attempts: 1,
+            first_token_ms: None,
+        })
+    }
+}
+
+/// The operator's inclusion batches, and what it toggles in them.
+#[derive(Default)]
+struct Toggler {
+    exclude: Vec<String>,
+    include_batches: Vec<Vec<String>>,
+    batches: Vec<Vec<String>>,
+}
+
+impl Operator for Toggler {
+    fn answer(&mut self, _turn: u32, q: &Question) -> Result<Option<String>, String> {
+        Ok(Some(format!("two, for {}", q.label)))
+    }
+
+    fn answer_batch(&mut self, turn: u32, qs: &[Question]) -> Result<Vec<Option<String>>, String> {
+        self.batches
+            .push(qs.iter().map(|q| q.label.clone()).collect());
+        qs.iter().map(|q| self.answer(turn, q)).collect()
+    }
+
+    fn include_batch(
+        &mut self,
+        _turn: u32,
+        qs: &[Question],
+    ) -> Result<Vec<Option<String>>, String> {
+        self.include_batches.push(
+            qs.iter()
+                .filter_map(super::events::IncludeStep::of)
+                .map(|s| s.action)
+                .collect(),
+        );
+        let picked = super::inclusion::decide(qs, &[], &self.exclude, true)?;
+        Ok(picked.into_iter().map(Some).collect())
+    }
+
+    fn confirm(&mut self, _turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
+        Ok(vec![Decision::Accept; proxies.len()])
+    }
+}
+
+#[test]
+fn undecided_steps_reach_the_operator_in_one_batch_after_the_facts_with_the_guess_preselected() {
+    use super::inclusion::Inclusion;
+    let plain = |id: &str, d: &str| Entry::plain(id, d);
+    let v = Vocabulary {
+        actions: vec![
+            plain("InformStaffProblem", "alert the staff"),
+            plain("FillKettle", "fill the kettle with water"),
+            Entry {
+                count: Some("How many sugar cubes?".into()),
+                ..plain("AddSugarCube", "drop one sugar cube into the cup")
+            },
+            plain("AddMilk", "pour a dash of milk into the cup"),
+            plain("AddLemon", "drop one lemon slice into the cup"),
+            plain("ToastBread", "put a slice of bread into the toaster"),
+        ],
+        conditions: vec![],
+        staff: Some("InformStaffProblem".into()),
+        scripts: false,
+    };
+    // The recipe knows the kettle and the milk; the rest it forwards.
+    let mut ex = experts(vec![Box::new(|qs: &[Question]| {
+        let mut said = Vec::new();
+        for q in qs {
+            match moa_plugin_api::inclusion::step_of(&q.text).map(|(_, id)| id) {
+                Some("FillKettle") => {
+                    said.push((q.label.as_str(), "Yes: the tea uses the kettle."))
+                }
+                Some("AddMilk") => {
+                    said.push((q.label.as_str(), "No: the tea is made without milk."))
+                }
+                _ => {}
+            }
+        }
+        Ok(process(&said))
+    })]);
+    // The encoder's guesses: the toast below the threshold, the rest above.
+    let inclusion = Inclusion::with_cosines(&[
+        ("FillKettle", 0.5),
+        ("AddSugarCube", 0.4),
+        ("AddMilk", 0.34),
+        ("AddLemon", 0.33),
+        ("ToastBread", 0.18),
+    ]);
+    let prompts = Prompts::load(None).unwrap();
+    let mut op = Toggler {
+        exclude: vec!["AddLemon".into()],
+        ..Toggler::default()
+    };
+    let mut j = MemoryJournal::default();
+    let out = Dialogue {
+        planner: Planner {
+            llm: &Undeciding,
+            model: "planner",
+            prompts: &prompts,
+            vocabulary: &v,
+            max_repairs: 1,
+            max_questions: 1,
+            mode: super::planner::PlanMode::Steps,
+            scope: super::planner::Scope::Task,
+            inclusion: Some(&inclusion),
+        },
+        experts: &mut ex,
+        operator: &mut op,
+        journal: &mut j,
+        instruction: "Make a cup of tea",
+        limits: Limits { max_turns: 4 },
+        cancel: CancelToken::new(),
+        start: Default::default(),
+    }
+    .run()
+    .unwrap();
+    let Outcome::Done { tree, turns, .. } = out else {
+        panic!("{out:?}")
+    };
+    // One inclusion prompt in all, without the steps the recipe answered, and
+    // all five asked in the first turn despite max_questions = 1.
+    assert_eq!(
+        op.include_batches,
+        [vec!["AddSugarCube", "AddLemon", "ToastBread"]],
+        "{:?}",
+        j.events
+    );
+    // The sugar's count waits for its step's inclusion: the second turn.
+    assert_eq!(turns, 2);
+    assert_eq!(op.batches.len(), 1, "{:?}", op.batches);
+    // Accepted guesses: the sugar stays, the toast leaves; the operator's
+    // toggle leaves the lemon out, the recipe's "no" the milk.
+    let list = super::steps::decompile(&tree, &v).unwrap();
+    assert_eq!(
+        super::steps::render(&list),
+        "1. FillKettle\n2. AddSugarCube x2\n",
+        "{tree}"
+    );
 }

@@ -1,6 +1,6 @@
 //! `[models.NAME]`: which provider, which model, how patient.
 
-use super::{Gemini, LlmError, OpenAi, Provider, RetryPolicy};
+use super::{Constraint, Gemini, LlmError, OpenAi, Provider, RetryPolicy};
 use serde::Deserialize;
 use std::sync::Arc;
 use std::time::Duration;
@@ -44,6 +44,11 @@ pub struct ModelConfig {
     /// the weights (default true); false reads one token a pass. The replies
     /// are the same either way.
     pub drafts: Option<bool>,
+    /// `openai` only: how a request's constraint is sent: `json_schema`
+    /// (default: `response_format`, what every OpenAI-compatible server
+    /// takes), `grammar` (llama.cpp's server: the planner's grammars as GBNF
+    /// too), `none`.
+    pub constraint: Option<Constraint>,
 }
 
 fn default_timeout() -> f64 {
@@ -89,6 +94,11 @@ impl ModelConfig {
         if self.drafts.is_some() && self.provider != ProviderKind::Embedded {
             return Err(format!(
                 "models.{name}.drafts: only the embedded provider drafts tokens"
+            ));
+        }
+        if self.constraint.is_some() && self.provider != ProviderKind::Openai {
+            return Err(format!(
+                "models.{name}.constraint: only the openai provider takes it (gemini sends its schema natively, embedded enforces every grammar)"
             ));
         }
         if self.retries > MAX_RETRIES {
@@ -140,6 +150,7 @@ pub fn build_provider(name: &str, c: &ModelConfig) -> Result<Arc<dyn Provider>, 
             let mut p = OpenAi::new(name, &c.base_url, &c.model, api_key, timeout)?;
             p.temperature = c.temperature;
             p.max_tokens = c.max_tokens;
+            p.constraint = c.constraint.unwrap_or_default();
             p.retry = retry;
             Arc::new(p)
         }

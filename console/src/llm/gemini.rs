@@ -12,7 +12,7 @@ pub type Gemini = Server<GenerateContent>;
 pub struct GenerateContent;
 
 impl Api for GenerateContent {
-    fn body(server: &Gemini, req: &Request) -> Value {
+    fn body(server: &Gemini, req: &Request) -> Result<Value, LlmError> {
         let parts = |m: &super::Message| -> Vec<Value> {
             m.parts
                 .iter()
@@ -58,7 +58,7 @@ impl Api for GenerateContent {
         if !system.is_empty() {
             body["systemInstruction"] = json!({"parts": system});
         }
-        body
+        Ok(body)
     }
 
     fn url(server: &Gemini) -> String {

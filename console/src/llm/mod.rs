@@ -6,6 +6,7 @@
 
 mod config;
 mod embedded;
+mod gbnf;
 mod gemini;
 mod http;
 pub mod llama;
@@ -23,7 +24,7 @@ pub use openai::{Chat, OpenAi};
 pub use replay::{Exchange, Replay};
 pub use retry::RetryPolicy;
 pub use router::{CallReport, CallStage, LlmService, Router};
-pub use server::{Api, Server};
+pub use server::{Api, Constraint, Server};
 
 /// The readers of what a server sends, each a pure function (the fuzz targets
 /// call them on any bytes).
@@ -81,8 +82,9 @@ pub struct Request {
     pub max_tokens: Option<u32>,
     /// Structured output: the reply must be JSON matching this schema.
     pub json_schema: Option<serde_json::Value>,
-    /// A Lark grammar the reply must follow; enforced by the embedded model,
-    /// ignored by servers (the validator still checks what they return).
+    /// A Lark grammar the reply must follow; enforced by the embedded model and,
+    /// as GBNF, by llama.cpp's server (`constraint = "grammar"`); other servers
+    /// ignore it (the validator still checks what they return).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grammar: Option<String>,
     /// What the call is for (`generate`, `analyze`, `update`, `repair`, a plugin's

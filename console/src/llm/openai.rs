@@ -1,7 +1,7 @@
 //! OpenAI-compatible chat completions (`POST {base_url}/chat/completions`): OpenAI,
 //! vLLM, Ollama, llama.cpp's server, Gemini's OpenAI endpoint.
 
-use super::server::{Api, Server};
+use super::server::{Api, Constraint, Server};
 use super::{excerpt, LlmError, Part, Request, Role};
 use serde_json::{json, Value};
 
@@ -12,7 +12,7 @@ pub type OpenAi = Server<Chat>;
 pub struct Chat;
 
 impl Api for Chat {
-    fn body(server: &OpenAi, req: &Request) -> Value {
+    fn body(server: &OpenAi, req: &Request) -> Result<Value, LlmError> {
         let messages: Vec<Value> = req
             .messages
             .iter()
@@ -46,13 +46,27 @@ impl Api for Chat {
         if let Some(n) = req.max_tokens.or(server.max_tokens) {
             body["max_tokens"] = json!(n);
         }
-        if let Some(schema) = &req.json_schema {
-            body["response_format"] = json!({
-                "type": "json_schema",
-                "json_schema": {"name": "reply", "strict": true, "schema": schema}
-            });
+        let grammar = match (server.constraint, &req.grammar) {
+            (Constraint::Grammar, Some(lark)) => {
+                Some(super::gbnf::from_lark(lark).map_err(|e| {
+                    LlmError::Config(format!("{}: constraint = \"grammar\": {e}", server.name))
+                })?)
+            }
+            _ => None,
+        };
+        match (server.constraint, grammar, &req.json_schema) {
+            (Constraint::Off, ..) => {}
+            // llama.cpp's server refuses a grammar and a schema together.
+            (_, Some(gbnf), _) => body["grammar"] = json!(gbnf),
+            (_, None, Some(schema)) => {
+                body["response_format"] = json!({
+                    "type": "json_schema",
+                    "json_schema": {"name": "reply", "strict": true, "schema": schema}
+                });
+            }
+            (_, None, None) => {}
         }
-        body
+        Ok(body)
     }
 
     fn url(server: &OpenAi) -> String {

@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 
 /// One server API: how a request is sent and its reply read.
 pub trait Api: Send + Sync + Sized + 'static {
-    /// The request body for `req` (the server's own shape).
-    fn body(server: &Server<Self>, req: &Request) -> Value;
+    /// The request body for `req` (the server's own shape), or why `req`
+    /// cannot be said in it.
+    fn body(server: &Server<Self>, req: &Request) -> Result<Value, LlmError>;
     /// Where a call is posted.
     fn url(server: &Server<Self>) -> String;
     /// The header carrying `key`: its name and value.
@@ -24,12 +25,31 @@ pub trait Api: Send + Sync + Sized + 'static {
     fn usage(reply: &Value) -> (Option<&str>, Option<u64>, Option<u64>);
 }
 
+/// How a request's constraint reaches an OpenAI-compatible server
+/// (`constraint` under `[models.NAME]`); Gemini sends its schema natively.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
+pub enum Constraint {
+    /// A JSON schema as `response_format: json_schema` (what OpenAI, vLLM,
+    /// Ollama and llama.cpp's server take); a grammar is not sent.
+    #[default]
+    #[serde(rename = "json_schema")]
+    JsonSchema,
+    /// llama.cpp's server: a grammar as GBNF in `grammar` (translated from the
+    /// planner's Lark), a JSON schema as `response_format` when there is no grammar.
+    #[serde(rename = "grammar")]
+    Grammar,
+    /// Neither: the server writes freely and the validator alone checks.
+    #[serde(rename = "none")]
+    Off,
+}
+
 pub struct Server<A: Api> {
     pub name: String,
     pub base_url: String,
     pub model: String,
     pub temperature: Option<f64>,
     pub max_tokens: Option<u32>,
+    pub constraint: Constraint,
     pub api_key: Option<String>,
     pub retry: RetryPolicy,
     http: HttpJson,
@@ -51,6 +71,7 @@ impl<A: Api> Server<A> {
             model: model.into(),
             temperature: None,
             max_tokens: None,
+            constraint: Constraint::default(),
             api_key,
             retry: RetryPolicy::default(),
             http,
@@ -59,7 +80,7 @@ impl<A: Api> Server<A> {
     }
 
     /// The request body for `req`, as the API wants it.
-    pub fn body(&self, req: &Request) -> Value {
+    pub fn body(&self, req: &Request) -> Result<Value, LlmError> {
         A::body(self, req)
     }
 
@@ -78,7 +99,7 @@ impl<A: Api> Provider for Server<A> {
     }
 
     fn complete_with(&self, req: &Request, progress: &Progress) -> Result<Reply, LlmError> {
-        let body = self.body(req);
+        let body = self.body(req)?;
         let t0 = Instant::now();
         let ((text, v), attempts) = self.retry.run(&self.name, |n| {
             progress.set_attempt(n);

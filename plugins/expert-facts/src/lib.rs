@@ -10,7 +10,7 @@ mod embed;
 pub mod facts;
 
 pub use embed::{cosine, Embedder};
-pub use facts::Fact;
+pub use facts::{Fact, Recipe, Verdict};
 use moa_plugin_api::*;
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -49,6 +49,8 @@ pub struct FactsExpert {
     forms: Vec<(usize, Vec<f32>)>,
     embedder: Embedder,
     threshold: f32,
+    /// Answers the planner's inclusion questions, where the file has one.
+    recipe: Option<Recipe>,
 }
 
 fn resolve(base: &str, p: &Path) -> PathBuf {
@@ -75,7 +77,7 @@ impl FactsExpert {
         let c: Config = serde_json::from_str(&setup.config_json).map_err(|e| {
             PluginError::invalid_config(format!("[{}] of expert-facts: {e}", setup.instance))
         })?;
-        let facts = facts::load(&resolve(&setup.base_dir, &c.facts))
+        let (facts, recipe) = facts::load_file(&resolve(&setup.base_dir, &c.facts))
             .map_err(PluginError::invalid_config)?;
         let dir = match &c.embeddings {
             Some(p) => resolve(&setup.base_dir, p),
@@ -98,7 +100,13 @@ impl FactsExpert {
                 setup.instance
             )));
         }
-        FactsExpert::with(c.title, facts, embedder, threshold)
+        Ok(FactsExpert::with(c.title, facts, embedder, threshold)?.with_recipe(recipe))
+    }
+
+    /// The expert with a recipe for the inclusion questions.
+    pub fn with_recipe(mut self, recipe: Option<Recipe>) -> FactsExpert {
+        self.recipe = recipe;
+        self
     }
 
     /// An expert over `facts` (the question forms are embedded now, once).
@@ -120,6 +128,7 @@ impl FactsExpert {
             forms,
             embedder,
             threshold,
+            recipe: None,
         })
     }
 
@@ -158,31 +167,73 @@ impl FactsExpert {
     pub fn reply(&self, questions: &[Question]) -> Result<String, PluginError> {
         let (mut a, mut b, mut c) = (String::new(), String::new(), String::new());
         for q in questions {
+            if let Some((description, _)) = inclusion::step_of(&q.text) {
+                match self.include(description) {
+                    Ok((why, answer)) => {
+                        let _ = writeln!(a, "{}: {why}", q.label);
+                        let _ = writeln!(b, "{}: {answer}", q.label);
+                    }
+                    Err(why) => {
+                        let _ = writeln!(a, "{}: {why}", q.label);
+                        let _ = writeln!(c, "{}: {}", q.label, q.text);
+                    }
+                }
+                continue;
+            }
             let m = self.closest(&q.text)?;
-            let fact = &self.facts[m.fact];
-            if m.similarity >= self.threshold {
-                let _ = writeln!(
-                    a,
-                    "{}: answerable from the {} fact '{}' (cosine {:.2} ≥ {:.2})",
-                    q.label, self.title, fact.id, m.similarity, self.threshold
-                );
-                let _ = writeln!(b, "{}: {}", q.label, fact.answer);
-            } else {
-                if m.similarity < -0.5 {
-                    let _ = writeln!(a, "{}: no fact of mine is about this", q.label);
-                } else {
+            // No fact about it (or none at all: a file of a recipe only).
+            let fact = self.facts.get(m.fact).filter(|_| m.similarity >= -0.5);
+            match fact {
+                Some(fact) if m.similarity >= self.threshold => {
+                    let _ = writeln!(
+                        a,
+                        "{}: answerable from the {} fact '{}' (cosine {:.2} ≥ {:.2})",
+                        q.label, self.title, fact.id, m.similarity, self.threshold
+                    );
+                    let _ = writeln!(b, "{}: {}", q.label, fact.answer);
+                }
+                Some(fact) => {
                     let _ = writeln!(
                         a,
                         "{}: not in my facts (closest '{}', cosine {:.2} < {:.2})",
                         q.label, fact.id, m.similarity, self.threshold
                     );
+                    let _ = writeln!(c, "{}: {}", q.label, q.text);
                 }
-                let _ = writeln!(c, "{}: {}", q.label, q.text);
+                None => {
+                    let _ = writeln!(a, "{}: no fact of mine is about this", q.label);
+                    let _ = writeln!(c, "{}: {}", q.label, q.text);
+                }
             }
         }
         Ok(format!(
             "a) Analysis of answerability\n{a}b) Answer\n{b}c) Output of questions not answered\n{c}"
         ))
+    }
+}
+
+impl FactsExpert {
+    /// An inclusion question's step, described: what the recipe says (the
+    /// analysis and the answer), or why it is forwarded.
+    fn include(&self, description: &str) -> Result<(String, String), String> {
+        let Some(r) = &self.recipe else {
+            return Err("an inclusion question, and I hold no recipe".into());
+        };
+        let name = r.name();
+        match r.verdict(description) {
+            Verdict::Uses(x) => Ok((
+                format!("{name} uses '{x}' ({} recipe)", self.title),
+                format!("Yes: {name} uses {x}."),
+            )),
+            Verdict::Without(x) => Ok((
+                format!("{name} is made without '{x}' ({} recipe)", self.title),
+                format!("No: {name} is made without {x}."),
+            )),
+            Verdict::Optional(x) => Err(format!(
+                "{name} leaves '{x}' to the guest: not mine to answer"
+            )),
+            Verdict::Silent => Err(format!("{name} names nothing this step handles")),
+        }
     }
 }
 

@@ -221,3 +221,66 @@ fn a_misspelt_key_in_a_facts_file_is_told_the_key_it_is_close_to() {
         "{e}"
     );
 }
+
+#[test]
+fn a_recipe_answers_the_inclusion_questions_it_entails_and_forwards_the_rest() {
+    let (tea, recipe) = facts::load_file(&root().join("examples/facts/tea-recipe.toml")).unwrap();
+    let e = Embedder::load(&model_dir()).unwrap();
+    let tea = FactsExpert::with("Task Domain Expert".into(), tea, e, DEFAULT_THRESHOLD)
+        .unwrap()
+        .with_recipe(recipe);
+    let ask = |label: &str, description: &str, id: &str| {
+        question(label, &moa_plugin_api::inclusion::question(description, id))
+    };
+    let qs = vec![
+        ask("Q1", "fill the kettle with water", "FillKettle"),
+        ask("Q2", "pour a dash of milk into the cup", "AddMilk"),
+        ask("Q3", "drop one lemon slice into the cup", "AddLemonSlice"),
+        ask("Q4", "put a slice of bread into the toaster", "ToastBread"),
+        // `without` before `uses`: the honey is stirred in, and still left out.
+        ask("Q5", "stir a spoon of honey into the cup", "AddHoneySpoon"),
+    ];
+    let reply = tea.reply(&qs).unwrap();
+    let residual: Vec<moa_console::dialogue::Question> = qs
+        .iter()
+        .map(|q| moa_console::dialogue::Question::new(q.label.to_string(), q.text.to_string()))
+        .collect();
+    let (answers, rest, notes) = moa_console::dialogue::apply_reply("recipe", &residual, &reply);
+    assert!(!notes.unparseable, "{reply}");
+    let said: Vec<(&str, &str)> = answers
+        .iter()
+        .map(|a| (a.question.label.as_str(), a.text.as_str()))
+        .collect();
+    assert_eq!(
+        said,
+        [
+            ("Q1", "Yes: the tea uses kettle."),
+            ("Q2", "No: the tea is made without milk."),
+            ("Q5", "No: the tea is made without honey."),
+        ],
+        "{reply}"
+    );
+    // The guest's choice and what the recipe does not name go on, as asked.
+    assert_eq!(rest, [residual[2].clone(), residual[3].clone()], "{reply}");
+    // An expert without a recipe (the robot's) forwards every inclusion question.
+    let robot = expert("aloha-robot").reply(&qs).unwrap();
+    let (answers, rest, _) = moa_console::dialogue::apply_reply("robot", &residual, &robot);
+    assert!(answers.is_empty(), "{robot}");
+    assert_eq!(rest, residual, "{robot}");
+}
+
+#[test]
+fn a_recipe_names_a_step_in_the_steps_own_words() {
+    // The smoothie's entry `strawberr` is a prefix; the answer says the word.
+    let (_, recipe) =
+        facts::load_file(&root().join("examples/facts/smoothie-recipe.toml")).unwrap();
+    let recipe = recipe.expect("the smoothie's facts hold a recipe");
+    match recipe.verdict("pick one strawberry and drop it into the blender jar") {
+        facts::Verdict::Uses(x) => assert_eq!(x, "strawberry"),
+        _ => panic!("the recipe uses strawberries"),
+    }
+    assert!(matches!(
+        recipe.verdict("toast a slice of bread"),
+        facts::Verdict::Silent
+    ));
+}

@@ -1,7 +1,8 @@
 //! The operator of an answers file (`--answers FILE`).
 
 use super::*;
-use crate::dialogue::questions::normalize_label;
+use crate::dialogue::inclusion::decide;
+use crate::dialogue::questions::{normalize_label, Allowed};
 use crate::dialogue::run::{Decision, Operator};
 use crate::dialogue::{Answered, Question};
 use serde::Deserialize;
@@ -9,6 +10,8 @@ use std::collections::BTreeMap;
 
 /// `[answers]`: a question label or a text fragment → the answer.
 /// `[proxy]`: a label → "accept", "reject" or "edit: new text" (default accept).
+/// `[steps]`: the planner's inclusion questions: `include` and `exclude` name
+/// actions; every other step keeps the planner's guess (accepted as shown).
 /// `[run]`: the operator's word on the tree (`accept`, default true), on running a
 /// tree below `exec.min_estimate` (`run_below_estimate`, default false) and on
 /// a run that did not end: go on from its stop (`continue`, default false) or
@@ -21,6 +24,8 @@ pub struct AnswersFile {
     pub answers: BTreeMap<String, String>,
     #[serde(default)]
     pub proxy: BTreeMap<String, String>,
+    #[serde(default)]
+    pub steps: StepAnswers,
     #[serde(default)]
     pub run: RunAnswers,
     /// `[recovery]`: the word on every repair (`decision`), and a note for
@@ -56,6 +61,16 @@ fn answer_texts<'de, D: serde::Deserializer<'de>>(
             (k, text)
         })
         .collect())
+}
+
+/// `[steps]`: which of the undecided steps the task needs.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct StepAnswers {
+    #[serde(default)]
+    pub include: Vec<String>,
+    #[serde(default)]
+    pub exclude: Vec<String>,
 }
 
 #[derive(Debug, Deserialize, Clone)]
@@ -147,7 +162,13 @@ impl FileOperator {
 }
 
 impl Operator for FileOperator {
-    fn answer(&mut self, _turn: u32, q: &Question) -> Result<Option<String>, String> {
+    fn answer(&mut self, turn: u32, q: &Question) -> Result<Option<String>, String> {
+        if matches!(q.allowed, Some(Allowed::Include { .. })) {
+            return Ok(self
+                .include_batch(turn, std::slice::from_ref(q))?
+                .pop()
+                .flatten());
+        }
         let Some((key, answer)) = self.entry(q) else {
             return Ok(None);
         };
@@ -161,6 +182,17 @@ impl Operator for FileOperator {
             ));
         }
         Ok(Some(answer.clone()))
+    }
+
+    fn include_batch(
+        &mut self,
+        _turn: u32,
+        questions: &[Question],
+    ) -> Result<Vec<Option<String>>, String> {
+        let s = &self.0.steps;
+        let chosen = decide(questions, &s.include, &s.exclude, false)
+            .map_err(|e| format!("answers file: [steps]: {e}"))?;
+        Ok(chosen.into_iter().map(Some).collect())
     }
 
     fn confirm(&mut self, _turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {

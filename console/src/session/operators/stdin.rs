@@ -2,7 +2,8 @@
 //! JSON lines.
 
 use super::*;
-use crate::dialogue::events::{DialogueEvent, ProxyAnswer};
+use crate::dialogue::events::{DialogueEvent, IncludeStep, ProxyAnswer};
+use crate::dialogue::inclusion::{decide, toggles};
 use crate::dialogue::run::{Decision, Operator};
 use crate::dialogue::{Answered, Question};
 use crate::session::bus::Bus;
@@ -100,6 +101,40 @@ impl Operator for StdinOperator {
         unreachable!("the loop returns")
     }
 
+    /// One INCLUDE event for the batch, one line back: `{"steps": "accept"}`,
+    /// `{"steps": "+A -B"}` (toggles), or `{"steps": ["A", "B"]}` (exactly these).
+    fn include_batch(
+        &mut self,
+        turn: u32,
+        questions: &[Question],
+    ) -> Result<Vec<Option<String>>, String> {
+        for refusals in 0.. {
+            self.bus.emit(DialogueEvent::Include {
+                turn,
+                steps: questions.iter().filter_map(IncludeStep::of).collect(),
+            });
+            let v = read_json_line()?;
+            let picked = steps_reply(&v["steps"], questions)
+                .and_then(|(inc, exc)| decide(questions, &inc, &exc, true));
+            match picked {
+                Ok(d) => return Ok(d.into_iter().map(Some).collect()),
+                Err(why) if refusals < MAX_REFUSALS => {
+                    self.bus.emit(crate::session::Event::warning(
+                        Some(turn),
+                        format!("steps: {why}; asked again"),
+                    ));
+                }
+                Err(why) => {
+                    return Err(format!(
+                        "steps: {} replies refused in a row, the last: {why}",
+                        MAX_REFUSALS + 1
+                    ))
+                }
+            }
+        }
+        unreachable!("the loop returns")
+    }
+
     fn confirm(&mut self, turn: u32, proxies: &[Answered]) -> Result<Vec<Decision>, String> {
         self.bus.emit(DialogueEvent::Confirm {
             turn,
@@ -121,6 +156,33 @@ impl Operator for StdinOperator {
                 },
             })
             .collect()
+    }
+}
+
+/// An INCLUDE reply's `steps`: "accept" or toggles (a string), or the list of
+/// the actions to keep (every other one asked is left out).
+fn steps_reply(
+    v: &serde_json::Value,
+    questions: &[Question],
+) -> Result<(Vec<String>, Vec<String>), String> {
+    match v {
+        serde_json::Value::String(line) => toggles(line),
+        serde_json::Value::Array(items) => {
+            let keep: Vec<String> = items
+                .iter()
+                .map(|i| i.as_str().map(str::to_string))
+                .collect::<Option<_>>()
+                .ok_or_else(|| format!("expected action names, got {v}"))?;
+            let asked = questions
+                .iter()
+                .filter_map(IncludeStep::of)
+                .map(|s| s.action);
+            let drop = asked.filter(|a| !keep.contains(a)).collect();
+            Ok((keep, drop))
+        }
+        _ => Err(format!(
+            "expected {{\"steps\": \"accept\" | \"+Action -Action\" | [\"Action\", …]}}, got {v}"
+        )),
     }
 }
 

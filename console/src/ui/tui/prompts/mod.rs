@@ -1,5 +1,5 @@
 //! What the operator is asked, one component per prompt: the turn's answers,
-//! the proxy answers to confirm, the planned tree to review, the tree to
+//! the steps to keep, the proxy answers to confirm, the planned tree to review, the tree to
 //! accept, a repair to keep, a stopped run to go on with. Each module owns its
 //! prompt's height, lines, keys and key hints; this one holds them together
 //! (the `Prompt` the state keeps, the frame they are drawn in, the key
@@ -11,6 +11,7 @@ pub mod proxies;
 pub mod repair;
 pub mod resume;
 pub mod review;
+pub mod steps;
 
 #[cfg(test)]
 pub(super) mod tests;
@@ -33,6 +34,7 @@ pub use answers::Answers;
 pub use proxies::Proxies;
 pub use repair::Repair;
 pub use review::Review;
+pub use steps::Steps;
 
 /// One prompt: how tall it is, what it shows, the keys it takes.
 pub trait Component {
@@ -85,6 +87,8 @@ pub enum KeyOut {
 pub enum Prompt {
     Answers(Answers),
     Confirm(Proxies),
+    /// The steps the planner could not decide: a checklist, its guess ticked.
+    Include(Steps),
     /// The planner is done: y runs the tree, `a` writes a note for another
     /// round, n declines it.
     Review(Review),
@@ -100,6 +104,7 @@ impl Prompt {
         match r {
             Request::Answers { turn, questions } => Prompt::Answers(Answers::new(turn, questions)),
             Request::Confirm { turn, proxies } => Prompt::Confirm(Proxies::new(turn, proxies)),
+            Request::Include { turn, questions } => Prompt::Include(Steps::new(turn, questions)),
             Request::ReviewTree { turn, review } => Prompt::Review(Review {
                 turn,
                 review,
@@ -115,6 +120,7 @@ impl Prompt {
         match self {
             Prompt::Answers(p) => p,
             Prompt::Confirm(p) => p,
+            Prompt::Include(p) => p,
             Prompt::Review(p) => p,
             Prompt::AcceptTree(p) => p,
             Prompt::Restart(p) => p,
@@ -126,6 +132,7 @@ impl Prompt {
         match self {
             Prompt::Answers(p) => p,
             Prompt::Confirm(p) => p,
+            Prompt::Include(p) => p,
             Prompt::Review(p) => p,
             Prompt::AcceptTree(p) => p,
             Prompt::Restart(p) => p,

@@ -105,6 +105,53 @@ fn xml_lines(xml: &str) -> Vec<String> {
     xml.lines().map(str::to_string).collect()
 }
 
+/// Three steps the planner could not decide, its guess on each.
+fn include_questions() -> Vec<Question> {
+    [
+        ("AddMilk", "pour milk into the cup", false),
+        ("AddSugarCube", "drop one sugar cube into the cup", true),
+        ("ToastBread", "toast a slice of bread", false),
+    ]
+    .into_iter()
+    .map(|(action, what, guess)| Question {
+        allowed: Some(Allowed::Include {
+            action: action.into(),
+            guess,
+        }),
+        ..Question::new(
+            format!("include.{action}"),
+            format!("Is this step needed: {what} ({action})?"),
+        )
+    })
+    .collect()
+}
+
+#[test]
+fn the_steps_checklist_starts_at_the_guess_and_sends_every_toggle_at_once() {
+    use super::super::operator::Reply;
+    use super::{Component, KeyOut, Steps};
+    let mut steps = Steps::new(1, include_questions());
+    assert_eq!(steps.keep, vec![false, true, false], "the guess is ticked");
+    let press = |s: &mut Steps, c: KeyCode| s.key(&KeyEvent::new(c, KeyModifiers::NONE), &[]);
+    // Tick the milk, untick the sugar, then send: one reply for all three.
+    assert!(matches!(
+        press(&mut steps, KeyCode::Char(' ')),
+        KeyOut::Taken
+    ));
+    press(&mut steps, KeyCode::Down);
+    press(&mut steps, KeyCode::Char(' '));
+    let KeyOut::Reply(Reply::Answers(sent)) = press(&mut steps, KeyCode::Enter) else {
+        panic!("Enter sends the checklist");
+    };
+    let words: Vec<_> = sent.iter().map(|a| a.as_deref()).collect();
+    assert_eq!(words, vec![Some("yes"), Some("no"), Some("no")]);
+    // `a` ticks every step, `n` none.
+    press(&mut steps, KeyCode::Char('a'));
+    assert_eq!(steps.keep, vec![true; 3]);
+    press(&mut steps, KeyCode::Char('n'));
+    assert_eq!(steps.keep, vec![false; 3]);
+}
+
 fn cases() -> Vec<Case> {
     let q = |l: &str, t: &str| Question::new(l, t);
     let speed = Question {
@@ -166,6 +213,15 @@ fn cases() -> Vec<Case> {
             },
             keys: vec![key(KeyCode::Down), key(KeyCode::Char('r'))],
             keys_line: "a accept · r reject · e edit · A all · Enter send",
+        },
+        Case {
+            name: "steps",
+            request: Request::Include {
+                turn: 1,
+                questions: include_questions(),
+            },
+            keys: vec![key(KeyCode::Down), key(KeyCode::Char(' '))],
+            keys_line: "Space toggle · a all · n none · Enter keep",
         },
         Case {
             name: "review",

@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the tree core (docs/benchmarks.md):
 //! load (parse + validate + build) of a 10,000-leaf flat Sequence and of a
 //! 10×10×100 nested one, and one tick of a 10,000-leaf always-SUCCESS Sequence
-//! with status-change events recorded. `make bench-bt` also runs the BT.CPP
+//! with status-change events recorded; loads of 100,000 and 990,000 leaves. `make bench-bt` also runs the BT.CPP
 //! anchor and prints the ratios (`anchor/bt_ratios.py`).
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
@@ -12,6 +12,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 mod common;
+
+// The allocator the console binary runs with (console/src/main.rs).
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use common::{flat, nested, scripted};
 
 fn load(xml: &str) -> Tree {
@@ -34,6 +38,18 @@ fn benches(c: &mut Criterion<common::ThreadCpu>) {
         ("scripted_1000", scripted()),
     ] {
         g.bench_function(name, |b| b.iter(|| black_box(load(black_box(&xml)))));
+    }
+    g.finish();
+
+    // The large loads, in process: a few samples of one load each (990,000
+    // leaves is the largest flat tree under the validator's 1,000,000 nodes).
+    let mut g = c.benchmark_group("load_large");
+    g.sample_size(10);
+    for n in [100_000, 990_000] {
+        let xml = flat(n, builtin);
+        g.bench_function(format!("flat_{n}_AlwaysSuccess"), |b| {
+            b.iter(|| black_box(load(black_box(&xml))))
+        });
     }
     g.finish();
 

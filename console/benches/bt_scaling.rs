@@ -9,9 +9,14 @@
 //! `docs/plot_bt_scaling.py` draws. Times are this thread's CPU time, the
 //! median of a few samples, as the BT.CPP anchor counts its own.
 //! `profile WHAT SHAPE N REPS` repeats one phase, for perf or callgrind;
-//! `time WHAT SHAPE N SAMPLES BATCH` times one.
+//! `time WHAT SHAPE N SAMPLES BATCH` times one; `mem SHAPE N` prints the peak
+//! RSS growth of one load (`make bench-bt` runs it for 100k and 990k leaves).
 
 mod common;
+
+// The allocator the console binary runs with (console/src/main.rs).
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use moa_console::bt::dry_run::ScriptedFactory;
 use moa_console::bt::engine::{build_tree, BuildOptions, ManualClock, Tree};
@@ -57,6 +62,15 @@ fn median_us(samples: usize, batch: usize, mut f: impl FnMut()) -> f64 {
         .collect();
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// A field of /proc/self/status (VmRSS, VmHWM) in KiB.
+fn status_kib(field: &str) -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").expect("read /proc/self/status");
+    s.lines()
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .expect("a field of /proc/self/status")
 }
 
 fn main() {
@@ -118,9 +132,23 @@ fn main() {
             };
             println!("{what} {sh} {n}: {us:.2} µs");
         }
+        ["mem", sh, n, ..] => {
+            let xml = shape(sh, n.parse().unwrap());
+            // Reset the peak once the XML is built: only the load's own memory
+            // counts, as `anchor/btcpp_anchor.py` measures BT.CPP's.
+            std::fs::write("/proc/self/clear_refs", "5").expect("reset the peak RSS");
+            let before = status_kib("VmRSS");
+            let t = black_box(load(&xml));
+            let growth = status_kib("VmHWM") - before;
+            println!(
+                "{{\"shape\":\"{sh}\",\"nodes\":{},\"peak_growth_kib\":{growth},\"peak_bytes_per_node\":{:.1}}}",
+                t.len(),
+                growth as f64 * 1024.0 / t.len() as f64
+            );
+        }
         [] | ["--bench", ..] => sweep(),
         _ => eprintln!(
-            "usage: bt_scaling [profile WHAT SHAPE N REPS | time WHAT SHAPE N SAMPLES BATCH]"
+            "usage: bt_scaling [profile WHAT SHAPE N REPS | time WHAT SHAPE N SAMPLES BATCH | mem SHAPE N]"
         ),
     }
 }

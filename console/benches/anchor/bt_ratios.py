@@ -5,7 +5,10 @@
 criterion's medians from target/criterion, prints each row beside BT.CPP's and
 its ratio, and exits 1 when a row misses its target by more than 20 %.
 
-Standard library only: `python3 bt_ratios.py ANCHOR.json [CRITERION_DIR]`.
+With a third argument, the JSON lines of `bt_scaling mem flat N`, it also
+prints the peak memory per node of one large load, ours beside BT.CPP's.
+
+Standard library only: `python3 bt_ratios.py ANCHOR.json [CRITERION_DIR [MEM.jsonl]]`.
 """
 import json
 import os
@@ -23,6 +26,10 @@ ROWS = [
      "load_validate_build/flat_10000_custom_leaves", "load_flat_10000_custom_leaves_us", 5.0),
     ("load+validate+build, scripted 1,000",
      "load_validate_build/scripted_1000", "load_scripted_1000_us", 10.0),
+    ("load+validate+build, flat 100,000 (in process)",
+     "load_large/flat_100000_AlwaysSuccess", "load_flat_100000_us", 10.0),
+    ("load+validate+build, flat 990,000 (in process)",
+     "load_large/flat_990000_AlwaysSuccess", "load_flat_990000_us", 10.0),
     ("tick, flat 10,000, events on",
      "tick/flat_10000_AlwaysSuccess_events_on", "tick_flat_10000_us", 20.0),
     ("tick, flat 10,000, events off",
@@ -47,6 +54,20 @@ def median_us(root, bench):
 
 def fmt_us(us):
     return f"{us / 1e3:,.2f} ms" if us >= 1e3 else f"{us:,.1f} µs"
+
+
+def memory(anchor, path):
+    """Peak RSS growth of one load per node, both sides (no target)."""
+    print(f"\n{'peak memory of one load, per node':<48} {'BT.CPP':>11} {'ours':>11} {'ratio':>8}")
+    with open(path) as f:
+        rows = [json.loads(line) for line in f if line.strip()]
+    for r in rows:
+        n = r["nodes"] - 1
+        theirs = anchor.get(f"peak_bytes_per_node_flat_{n}")
+        ours = r["peak_bytes_per_node"]
+        ratio = f"{theirs / ours:>7.1f}x" if theirs and ours > 0 else f"{'-':>8}"
+        shown = f"{theirs:,.0f} B" if theirs else "-"
+        print(f"{'flat ' + format(n, ',') + ' leaves':<48} {shown:>11} {ours:>9,.0f} B {ratio}")
 
 
 def main():
@@ -87,6 +108,8 @@ def main():
         verdict = "NOT MET, FAIL"
         failed.append(name)
     print(f"{name:<48} {fmt_us(b):>11} {fmt_us(c):>11} {ratio:>7.2f}x {'<=' + format(target, 'g') + 'x':>8}  {verdict}")
+    if len(sys.argv) > 3:
+        memory(anchor, sys.argv[3])
     if failed:
         print(f"\n{len(failed)} row(s) more than 20% short of target: " + "; ".join(failed))
         sys.exit(1)

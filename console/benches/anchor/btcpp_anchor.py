@@ -6,6 +6,8 @@ Leaves are the built-in AlwaysSuccess (C++), so no Python runs inside a tick.
 """
 import json
 import statistics
+import subprocess
+import sys
 import time
 
 import behaviortreepy as bt
@@ -48,6 +50,44 @@ def cpu(fn, reps):
     return statistics.median(samples) / 1e3  # microseconds
 
 
+# The large loads: 100,000 and 990,000 leaves (ours refuses more than 1,000,000
+# expanded nodes), CPU time in process, and the peak memory of one load.
+LARGE = (100_000, 990_000)
+
+
+def status_kib(field):
+    """A field of /proc/self/status (VmRSS, VmHWM) in KiB."""
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith(field + ":"))
+
+
+def peak_growth_kib(n):
+    """Peak RSS growth of one load of `n` flat leaves in a fresh interpreter,
+    in KiB: the peak is reset (/proc/self/clear_refs) once the XML is built,
+    so only the load's own memory counts. `bt_scaling mem` measures ours alike."""
+    code = (
+        "import sys; sys.path.insert(0, %r)\n"
+        "import behaviortreepy as bt\n"
+        "from btcpp_anchor import flat, status_kib\n"
+        "f = bt.BehaviorTreeFactory(); xml = flat(%d)\n"
+        "open('/proc/self/clear_refs', 'w').write('5')\n"
+        "before = status_kib('VmRSS')\n"
+        "t = f.create_tree_from_text(xml)\n"
+        "print(status_kib('VmHWM') - before)\n"
+    ) % (sys.path[0], n)
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    return int(out.stdout.split()[-1])
+
+
+def large(out, factory):
+    for n in LARGE:
+        xml = flat(n)
+        reps = 5 if n <= 100_000 else 3
+        out[f"load_flat_{n}_us"] = cpu(lambda: factory.create_tree_from_text(xml), reps)
+        # Nodes: the leaves and their Sequence (as ours counts them).
+        out[f"peak_bytes_per_node_flat_{n}"] = peak_growth_kib(n) * 1024 / (n + 1)
+
+
 def main():
     factory = bt.BehaviorTreeFactory()
     # A registered custom action; loading never calls into Python.
@@ -66,6 +106,7 @@ def main():
     tree.root_blackboard().set_int("n", 1)
     assert tree.tick_exactly_once() == bt.NodeStatus.SUCCESS
     out["tick_scripted_1000_us"] = cpu(lambda: [tree.tick_exactly_once() for _ in range(100)], 30) / 100
+    large(out, factory)
     print(json.dumps(out))
 
 

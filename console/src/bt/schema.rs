@@ -572,11 +572,20 @@ pub enum LeafKind {
 
 /// BT.CPP's rule for model (node type) names and port names.
 pub fn name_problem(name: &str, is_port: bool) -> Option<String> {
-    // Fast path for the common identifier shape.
+    // Fast path for the common identifier shape: one table lookup a byte, and
+    // no early exit (a name is short; the loop stays branch-free).
+    const IDENT: [bool; 256] = {
+        let mut t = [false; 256];
+        let mut b = 0;
+        while b < 256 {
+            let c = b as u8;
+            t[b] = c.is_ascii_alphanumeric() || c == b'_' || c == b'-';
+            b += 1;
+        }
+        t
+    };
     if !name.is_empty()
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+        && name.bytes().fold(true, |ok, b| ok & IDENT[b as usize])
         && !(is_port && name.as_bytes()[0].is_ascii_digit())
     {
         return None;

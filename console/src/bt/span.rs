@@ -65,7 +65,14 @@ impl<'a> LineIndex<'a> {
         } else {
             (start, 0)
         };
-        let col = col0 + self.text[from..offset].chars().count();
+        let between = &self.text[from..offset];
+        // ASCII (nearly every file) has a character per byte: no count needed.
+        let col = col0
+            + if between.is_ascii() {
+                between.len()
+            } else {
+                between.chars().count()
+            };
         self.last.set((line, offset, col));
         Span::new(line as u32 + 1, col as u32 + 1)
     }

@@ -48,6 +48,9 @@ impl ReadError {
     }
 }
 
+/// An element's `ID` read apart from its other attributes, with its position.
+type Id = (String, Span);
+
 /// What is being read at each open element.
 enum Frame {
     Root,
@@ -190,6 +193,9 @@ impl<'t> Parser<'t> {
         })
     }
 
+    /// The attributes of a start tag in order; with `split_id` (the elements
+    /// whose `ID` selects what they are) the `ID` comes back apart, with its
+    /// position, and is not among them. `ascii`: the tag is printable ASCII.
     fn attrs(
         &self,
         e: &BytesStart<'_>,
@@ -197,8 +203,10 @@ impl<'t> Parser<'t> {
         offset: usize,
         span: Span,
         name: &str,
-    ) -> Result<Vec<Attr>, ReadError> {
+        (split_id, ascii): (bool, bool),
+    ) -> Result<(Vec<Attr>, Option<Id>), ReadError> {
         let mut attrs: Vec<Attr> = Vec::new();
+        let mut id: Option<Id> = None;
         let mut cursor = skip_tag_name(raw);
         // quick-xml's own duplicate check compares each attribute with every one
         // before it (50,000 attributes took seconds): past a few, a set does it.
@@ -206,15 +214,23 @@ impl<'t> Parser<'t> {
         for a in e.attributes().with_checks(false) {
             let a =
                 a.map_err(|err| self.err(span, format!("malformed attribute in <{name}>: {err}")))?;
-            let key = std::str::from_utf8(a.key.as_ref())
-                .map_err(|_| self.err(span, "attribute name is not UTF-8"))?
-                .to_string();
+            let raw_key = a.key.into_inner();
+            // Where the name and value stand in the tag; the text is UTF-8
+            // already, so a slice of it needs no second check.
+            let place = next_attr(raw, &mut cursor);
+            let key = match place.and_then(|(k, _)| slice_at(self.text, offset + k, raw_key)) {
+                Some(k) => k,
+                None => std::str::from_utf8(raw_key)
+                    .map_err(|_| self.err(span, "attribute name is not UTF-8"))?,
+            };
+            let is_id = split_id && key == "ID";
             let twice = match &mut seen {
-                Some(set) => !set.insert(key.clone()),
+                _ if is_id => id.is_some(),
+                Some(set) => !set.insert(key.to_string()),
                 None if attrs.len() < 16 => attrs.iter().any(|a| a.key == key),
                 None => {
                     let set = seen.insert(attrs.iter().map(|a| a.key.clone()).collect());
-                    !set.insert(key.clone())
+                    !set.insert(key.to_string())
                 }
             };
             if twice {
@@ -225,18 +241,31 @@ impl<'t> Parser<'t> {
                     ),
                 ));
             }
-            let value = a
-                .unescape_value()
-                .map_err(|err| {
-                    self.err(span, format!("malformed value of attribute {key}: {err}"))
-                })?
-                .into_owned();
-            let at = next_attr_offset(raw, &mut cursor)
-                .map(|o| self.index.span(offset + o))
+            // Without `&` there is nothing to unescape: the value is its text.
+            let plain = match place {
+                Some((_, v)) if memchr::memchr(b'&', &a.value).is_none() => {
+                    slice_at(self.text, offset + v, &a.value)
+                }
+                _ => None,
+            };
+            // A tag of printable ASCII only holds no character the checks
+            // below look for, in its names nor in a value without escapes.
+            let clean = ascii && plain.is_some();
+            let value = match plain {
+                Some(v) => v.to_string(),
+                None => a
+                    .unescape_value()
+                    .map_err(|err| {
+                        self.err(span, format!("malformed value of attribute {key}: {err}"))
+                    })?
+                    .into_owned(),
+            };
+            let at = place
+                .map(|(k, _)| self.index.span(offset + k))
                 .unwrap_or(span);
             // `&#x1b;` and its kind are no XML 1.0 characters, and printed raw
             // they drive the operator's terminal.
-            if let Some(c) = control_char(&value) {
+            if let Some(c) = (!clean).then(|| control_char(&value)).flatten() {
                 return Err(self.err(
                     at,
                     format!(
@@ -248,7 +277,7 @@ impl<'t> Parser<'t> {
             // A name is echoed in every trace, table and error: an escape or a
             // bidi override in it would drive the terminal, a line break in
             // it (`&#10;`) would forge a line of the trace.
-            if let Some(c) = unsafe_char(&key) {
+            if let Some(c) = (!ascii).then(|| unsafe_char(key)).flatten() {
                 return Err(self.err(
                     at,
                     format!(
@@ -257,7 +286,7 @@ impl<'t> Parser<'t> {
                     ),
                 ));
             }
-            if matches!(key.as_str(), "name" | "ID") {
+            if matches!(key, "name" | "ID") && !clean {
                 if let Some(c) = unsafe_char(&value) {
                     return Err(self.err(
                         at,
@@ -268,13 +297,17 @@ impl<'t> Parser<'t> {
                     ));
                 }
             }
-            attrs.push(Attr {
-                key,
-                value,
-                span: at,
-            });
+            if is_id {
+                id = Some((value, at));
+            } else {
+                attrs.push(Attr {
+                    key: key.to_string(),
+                    value,
+                    span: at,
+                });
+            }
         }
-        Ok(attrs)
+        Ok((attrs, id))
     }
 
     /// A port of a `<TreeNodesModel>` entry (`entry` its ID).
@@ -330,7 +363,9 @@ impl<'t> Parser<'t> {
             _ => std::str::from_utf8(raw_name)
                 .map_err(|_| self.err(span, "element name is not UTF-8"))?,
         };
-        if let Some(c) = unsafe_char(name) {
+        let raw = self.text.as_bytes().get(start..end).unwrap_or_default();
+        let ascii = printable_ascii(raw);
+        if let Some(c) = (!ascii).then(|| unsafe_char(name)).flatten() {
             return Err(self.err(
                 span,
                 format!(
@@ -339,8 +374,18 @@ impl<'t> Parser<'t> {
                 ),
             ));
         }
-        let raw = self.text.as_bytes().get(start..end).unwrap_or_default();
-        let attrs = self.attrs(e, raw, start, span, name)?;
+        let split_id = match self.stack.last() {
+            Some(Frame::Root) => name == "BehaviorTree",
+            Some(Frame::Tree(_) | Frame::Node(_) | Frame::Model(_)) => {
+                ExplicitTag::from_tag(name).is_some()
+            }
+            _ => false,
+        };
+        let (attrs, id) = self.attrs(e, raw, start, span, name, (split_id, ascii))?;
+        let (id, id_span) = match id {
+            Some((id, at)) => (Some(id), at),
+            None => (None, span),
+        };
         let frame = match self.stack.last() {
             None if self.closed => {
                 return Err(self.err(span, "content after the root element: a file has exactly one <root>"));
@@ -362,7 +407,6 @@ impl<'t> Parser<'t> {
             }
             Some(Frame::Root) => match name {
                 "BehaviorTree" => {
-                    let (id, id_span, attrs) = split_id(attrs, span);
                     Frame::Tree(TreeDef { id, id_span, attrs, children: Vec::new(), span, file: None })
                 }
                 "TreeNodesModel" => Frame::Model(NodesModel { entries: Vec::new(), span, file: None }),
@@ -380,7 +424,6 @@ impl<'t> Parser<'t> {
             },
             Some(Frame::Tree(_) | Frame::Node(_)) => Frame::Node(match ExplicitTag::from_tag(name) {
                 Some(tag) => {
-                    let (id, id_span, attrs) = split_id(attrs, span);
                     // A missing ID stays empty here; the validator reports it with the place.
                     Node { form: NodeForm::Explicit(tag), id: id.unwrap_or_default(), id_span, attrs, children: Vec::new(), span }
                 }
@@ -393,7 +436,6 @@ impl<'t> Parser<'t> {
                         format!("unexpected element <{name}> in <TreeNodesModel> (expected Action, Condition, Control, Decorator or SubTree)"),
                     ));
                 };
-                let (id, _, attrs) = split_id(attrs, span);
                 let Some(id) = id else {
                     return Err(self.err(span, format!("<{name}> in <TreeNodesModel> has no ID")));
                 };
@@ -422,10 +464,25 @@ impl<'t> Parser<'t> {
             return Err(self.err(self.index.span(at), "closing tag without an opening tag"));
         };
         let mark = self.marks.pop().unwrap_or(self.kids.len());
-        match &mut frame {
-            Frame::Node(n) => n.children = self.kids.drain(mark..).collect(),
-            Frame::Tree(t) => t.children = self.kids.drain(mark..).collect(),
-            _ => {}
+        // A leaf (most elements) has no children to move.
+        if mark < self.kids.len() {
+            let children = if mark == 0 && self.kids.len() >= 4096 {
+                // The outermost element with many children takes the buffer
+                // itself, its spare capacity given back (a remap): a flat
+                // tree's 10,000 children are not copied again into fresh pages
+                // (a third fewer page faults). Short lists are copied: taking
+                // their buffer made the allocator trim and fault its heap.
+                let mut all = std::mem::take(&mut self.kids);
+                all.shrink_to_fit();
+                all
+            } else {
+                self.kids.drain(mark..).collect()
+            };
+            match &mut frame {
+                Frame::Node(n) => n.children = children,
+                Frame::Tree(t) => t.children = children,
+                _ => {}
+            }
         }
         let parent = self.stack.last_mut();
         match (frame, parent) {
@@ -458,10 +515,11 @@ fn skip_tag_name(b: &[u8]) -> usize {
     i
 }
 
-/// The byte offset of the next attribute name in a raw start tag, moving `i` past
-/// its value. quick-xml does not report attribute positions, so they are re-found
-/// here; the tag is already known to be well formed.
-fn next_attr_offset(b: &[u8], i: &mut usize) -> Option<usize> {
+/// The byte offsets of the next attribute's name and of its value (past the
+/// quote) in a raw start tag, moving `i` past the value. quick-xml does not
+/// report attribute positions, so they are re-found here; the tag is already
+/// known to be well formed.
+fn next_attr(b: &[u8], i: &mut usize) -> Option<(usize, usize)> {
     while *i < b.len() && b[*i].is_ascii_whitespace() {
         *i += 1;
     }
@@ -480,20 +538,23 @@ fn next_attr_offset(b: &[u8], i: &mut usize) -> Option<usize> {
         return None;
     }
     *i += 1;
-    while *i < b.len() && b[*i] != quote {
-        *i += 1;
-    }
+    let value = *i;
+    *i += memchr::memchr(quote, &b[*i..]).unwrap_or(b.len() - *i);
     *i += 1;
-    Some(at)
+    Some((at, value))
 }
 
-fn split_id(attrs: Vec<Attr>, fallback: Span) -> (Option<String>, Span, Vec<Attr>) {
-    let Some(pos) = attrs.iter().position(|a| a.key == "ID") else {
-        return (None, fallback, attrs);
-    };
-    let mut attrs = attrs;
-    let a = attrs.remove(pos);
-    (Some(a.value), a.span, attrs)
+/// `text[at..]` as a `&str` when it starts with exactly `bytes`: a slice of
+/// the text, so no UTF-8 check of its own.
+fn slice_at<'t>(text: &'t str, at: usize, bytes: &[u8]) -> Option<&'t str> {
+    text.get(at..at.checked_add(bytes.len())?)
+        .filter(|s| s.as_bytes() == bytes)
+}
+
+/// Every byte is printable ASCII (no tab nor line break): such a tag holds no
+/// character `unsafe_char` or `control_char` look for.
+fn printable_ascii(b: &[u8]) -> bool {
+    b.iter().fold(true, |ok, &b| ok & (0x20..0x7f).contains(&b))
 }
 
 /// The first character of `s` that may not stand in a name: what a terminal
@@ -600,8 +661,14 @@ mod tests {
     fn attribute_offsets_survive_tricky_values() {
         let raw = r#"<A x="a=b 'c'" y='"q"'   z="">"#;
         let mut cursor = skip_tag_name(raw.as_bytes());
-        let o: Vec<usize> =
-            std::iter::from_fn(|| next_attr_offset(raw.as_bytes(), &mut cursor)).collect();
+        let o: Vec<(usize, usize)> =
+            std::iter::from_fn(|| next_attr(raw.as_bytes(), &mut cursor)).collect();
+        // Each value starts past its quote (the empty one at its closing quote).
+        assert_eq!(
+            o.iter().map(|&(_, v)| &raw[v..v + 1]).collect::<Vec<_>>(),
+            ["a", "\"", "\""]
+        );
+        let o: Vec<usize> = o.into_iter().map(|(k, _)| k).collect();
         assert_eq!(
             o.iter().map(|&i| &raw[i..i + 1]).collect::<Vec<_>>(),
             ["x", "y", "z"]

@@ -9,7 +9,7 @@ use super::{Category, Conditions, NodeInfo, NodeRt, Param, State, Status, Tag, T
 use crate::bt::classify::{classify, NodeClass};
 use crate::bt::diagnostics::Diagnostic;
 use crate::bt::known_leaves::KnownLeaves;
-use crate::bt::model::{Document, Node};
+use crate::bt::model::{Document, Node, NodeForm};
 use crate::bt::schema::{self, blackboard_key, Builtin, LeafKind};
 use crate::bt::script::Script;
 use crate::bt::validate::{self, Report};
@@ -91,7 +91,8 @@ pub fn build_tree(
             infos: Vec::with_capacity(capacity),
             child_ids: Vec::with_capacity(capacity),
             completed: Vec::new(),
-            leaves: Vec::new(),
+            // The document's leaves, a hint (SubTrees repeat theirs, models add none).
+            leaves: Vec::with_capacity(report.summary.leaves.min(capacity)),
             keys: Vec::new(),
             strings: Vec::new(),
             switch_cases: Vec::new(),
@@ -142,13 +143,17 @@ impl<'d> Builder<'d, '_> {
         let uid = i + 1;
         let name = node.attr_value("name");
         let class = classify(self.doc, node, self.known);
-        let ports: Vec<(String, String)> = node
-            .attrs
-            .iter()
-            .filter(|a| a.key != "name" && a.key != "_description")
-            .map(|a| (a.key.clone(), a.value.clone()))
-            .collect();
-        let (tag, category, children): (Tag, Category, Vec<&Node>) = match class {
+        let ports: Vec<(String, String)> = if node.attrs.is_empty() {
+            Vec::new()
+        } else {
+            node.attrs
+                .iter()
+                .filter(|a| a.key != "name" && a.key != "_description")
+                .map(|a| (a.key.clone(), a.value.clone()))
+                .collect()
+        };
+        // A slice, not a vector: a leaf's is empty, a SubTree's its target's root.
+        let (tag, category, children): (Tag, Category, &'d [Node]) = match class {
             NodeClass::Builtin(b) => {
                 let category = match b.category {
                     schema::Category::Control => Category::Control,
@@ -166,19 +171,19 @@ impl<'d> Builder<'d, '_> {
                             id: node.id.clone(),
                         })?,
                 };
-                (tag, category, node.children.iter().collect())
+                (tag, category, &node.children[..])
             }
             NodeClass::SubTree => {
                 let target = self.doc.tree(&node.id).and_then(|t| t.root());
                 (
                     Tag::SubTree,
                     Category::SubTree,
-                    target.into_iter().collect(),
+                    target.map_or(&[][..], std::slice::from_ref),
                 )
             }
             NodeClass::Leaf { kind, .. } => {
                 let (tag, category) = self.leaf(node, uid, name, kind, &ports)?;
-                (tag, category, Vec::new())
+                (tag, category, &[][..])
             }
         };
         let cond = self.conditions(node)?;
@@ -203,7 +208,10 @@ impl<'d> Builder<'d, '_> {
         self.tree.infos.push(NodeInfo {
             uid,
             id: node.id.clone(),
-            tag: (node.tag() != node.id).then(|| node.tag().to_string()),
+            tag: match node.form {
+                NodeForm::Explicit(t) if t.as_str() != node.id => Some(t.as_str()),
+                _ => None,
+            },
             name: name.map(str::to_string),
             category,
             parent: parent.map(|p| p + 1),
@@ -217,7 +225,7 @@ impl<'d> Builder<'d, '_> {
         } else {
             scope
         };
-        for (k, child) in children.into_iter().enumerate() {
+        for (k, child) in children.iter().enumerate() {
             let c = self.add(child, Some(i), depth + 1, child_scope)?;
             self.tree.child_ids[first as usize + k] = c;
             self.tree.infos[i as usize].children.push(c + 1);

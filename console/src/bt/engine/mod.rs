@@ -242,8 +242,9 @@ pub struct NodeInfo {
     pub uid: u32,
     /// Registration ID (`Sequence`, `PutOneStrawberryInBlender`, the tree ID of a SubTree).
     pub id: String,
-    /// The tag as written when it differs from the ID (`Selector`).
-    pub tag: Option<String>,
+    /// The tag as written when it differs from the ID (`Action` of
+    /// `<Action ID="Pick"/>`): one of the five explicit tags, so static.
+    pub tag: Option<&'static str>,
     pub name: Option<String>,
     pub category: Category,
     pub parent: Option<u32>,

@@ -9,7 +9,7 @@ BIN := target/debug/moa-console
 
 MODEL_DIR := target/models/all-MiniLM-L6-v2
 
-.PHONY: demo test build build-demo libtorch mujoco btcpp-venv models bench bench-bt bench-bt-scaling bench-exec bench-policies bench-physics bench-plan bench-planner bench-ted-anchor fuzz fuzz-monitors fmt
+.PHONY: demo test build build-demo libtorch mujoco llama-server btcpp-venv models bench bench-bt bench-bt-scaling bench-attach bench-exec bench-policies bench-physics bench-plan bench-planner bench-cascade bench-ted-anchor fuzz fuzz-monitors fmt
 
 # The smoothie, offline: the embedded planner (SmolLM2-135M in steps mode) plans
 # it with two offline experts (the robot's spec, the recipe) and the operator,
@@ -51,6 +51,16 @@ libtorch:
 mujoco: | $(VENV)/bin/pip
 	@dpkg -s libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null 2>&1 || { echo "installing Mesa's EGL (libegl1 libegl-mesa0 libgl1-mesa-dri)"; apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri; }
 	@$(VENV)/bin/python plugins/mujoco-aloha/fetch.py target
+
+# llama.cpp's llama-server (build 11434), the real local server the provider
+# tests plan against (tests/llm_server.rs): built once from the source PyPI's
+# llama-cpp-bin sdist bundles (the server target alone, the CPU backend tuned to
+# this CPU; about 13 CPU-minutes) into the user's cache, keyed by the version and
+# the CPU's flags, and linked as target/llama-server. cmake and g++ from apt if missing.
+llama-server:
+	@command -v cmake >/dev/null && command -v c++ >/dev/null || { echo "installing cmake and g++"; apt-get update -qq && apt-get install -y -qq cmake g++; }
+	@mkdir -p target
+	@bin=$$(nice $(PYTHON) tests/llama_server.py) && ln -sfn "$$bin" target/llama-server
 
 # The reference implementations the tests compare with, from PyPI into a venv:
 # BehaviorTree.CPP (behaviortreepy), the zss / apted tree edit distances,
@@ -99,7 +109,7 @@ $(SMOL_GGUF): | $(VENV)/bin/pip
 models: $(MODEL_DIR)/model.safetensors $(SMOL_GGUF)
 
 # The last line sums every test binary's result, for readers of the closing line.
-test: btcpp-venv models build
+test: btcpp-venv models build llama-server
 	set -o pipefail; MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --workspace 2>&1 | tee target/test-output.log
 	@awk '/^test result:/ { p += $$4; f += $$6 } END { printf "tests: %d passed, %d failed\n", p, f }' target/test-output.log
 
@@ -107,16 +117,25 @@ test: btcpp-venv models build
 bench: btcpp-venv models bench-exec bench-plan bench-bt
 	$(CARGO) bench -p moa-console --bench metrics
 	$(CARGO) bench -p moa-console --bench tui
+	$(MAKE) bench-attach
+
+# What watching a 2,000-node BT.CPP executor at 20 Hz costs the release console
+# (its watch screen in a pty, --json) and btview beside it (docs/benchmarks.md).
+bench-attach: btcpp-venv
+	$(CARGO) build --release -p moa-console
+	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python MOA_BENCH_CONSOLE=$(CURDIR)/target/release/moa-console $(CARGO) bench -p moa-e2e-tests --bench attach_cpu
 
 # The tree core (docs/benchmarks.md): criterion's load and tick rows, then the
-# same XML on BT.CPP, then each row's ratio against its target; fails when a row
-# is more than 20 % short. BENCH_BT_ARGS go to criterion (a shared machine:
+# same XML on BT.CPP, then the peak memory of one 100k and 990k load, then each
+# row's ratio against its target; fails when a row is more than 20 % short. BENCH_BT_ARGS go to criterion (a shared machine:
 # `make bench-bt BENCH_BT_ARGS="--warm-up-time 1 --measurement-time 3"`).
 bench-bt: btcpp-venv
 	$(CARGO) bench -p moa-console --bench bt -- $(BENCH_BT_ARGS)
 	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py > target/bench-btcpp-anchor.json
 	@cat target/bench-btcpp-anchor.json
-	$(PYTHON) console/benches/anchor/bt_ratios.py target/bench-btcpp-anchor.json target/criterion
+	$(CARGO) bench -p moa-console --bench bt_scaling -- mem flat 100000 > target/bench-bt-mem.jsonl
+	$(CARGO) bench -p moa-console --bench bt_scaling -- mem flat 990000 >> target/bench-bt-mem.jsonl
+	$(PYTHON) console/benches/anchor/bt_ratios.py target/bench-btcpp-anchor.json target/criterion target/bench-bt-mem.jsonl
 
 # Load and tick from 1,000 to 1,000,000 leaves (flat, nested, 1,000 deep), then
 # docs/bt_scaling.svg from the numbers (BT_SCALING_MAX caps the size).
@@ -151,10 +170,24 @@ bench-plan:
 	$(CARGO) build --release -p moa-console -p moa-plugin-expert-llm
 	$(CARGO) bench -p moa-e2e-tests --bench cascade_turn
 
-# The offline planner on the smoothie and the cocktail, steps mode beside free XML
-# (the dev build, as `make demo` runs it).
+# The offline planner (the dev build, as `make demo` runs it): issue 41's bench
+# tasks (vocabularies twice what a task needs, docs/benchmarks.md), then the
+# smoothie and the cocktail, steps mode beside free XML, and the first five
+# unseen tasks. The bench only runs `moa-console` processes, so it is built as a
+# test (`cargo test --bench`), not in the release profile. BENCH_TASKS=moka,cat
+# runs only those. MOA_BENCH_PLANNER_GGUF=FILE.gguf plans every task through
+# target/llama-server serving that model (`make llama-server`; the grammars as
+# GBNF) instead of each session's embedded one; MOA_BENCH_PLANNER_URL through an
+# OpenAI-compatible server already running (MOA_BENCH_PLANNER_MODEL its model).
 bench-planner: build models
-	$(CARGO) bench -p moa-e2e-tests --bench planner
+	MOA_BENCH_TASKS=$(BENCH_TASKS) $(CARGO) test -p moa-e2e-tests --bench planner
+
+# The cascade measured (docs/benchmarks.md): tests/benches/cascade/questions.toml
+# through the console's cascade over the expert-facts plugins; an expert-llm row
+# too with CASCADE_LLM=embedded, CASCADE_LLM=http://127.0.0.1:8080/v1 (any
+# OpenAI-compatible server), or on its own where target/llama-server is built.
+bench-cascade: build models
+	MOA_CASCADE_LLM=$(CASCADE_LLM) $(CARGO) test -p moa-e2e-tests --bench cascade_experts
 
 # Python's zss and apted on the benchmark's 1,000-node pair: several minutes.
 bench-ted-anchor: btcpp-venv

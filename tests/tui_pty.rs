@@ -9,8 +9,8 @@
 #![cfg(unix)]
 
 use moa_console::session::{Event, Store};
-use moa_e2e_tests::{built, plugin_dir, smoothie, ScriptedServer};
-use portable_pty::{native_pty_system, Child, CommandBuilder, MasterPty, PtySize};
+use moa_e2e_tests::{console_line, open_pty, plugin_dir, smoothie, ScriptedServer, TestPty};
+use portable_pty::{Child, MasterPty, PtySize};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -35,32 +35,15 @@ struct Console {
 impl Console {
     /// `sh -c 'moa-console ARGS; stty -a'`: after the console, the terminal's modes.
     fn start(dir: &Path, args: &[&str]) -> Console {
-        let pty = native_pty_system()
-            .openpty(PtySize {
-                rows: 24,
-                cols: 80,
-                pixel_width: 0,
-                pixel_height: 0,
-            })
-            .unwrap();
-        let quoted: Vec<String> = args.iter().map(|a| format!("'{a}'")).collect();
-        let mut cmd = CommandBuilder::new("sh");
-        cmd.arg("-c");
-        cmd.arg(format!(
-            "'{}' {}; echo \"EXIT=$?\"; stty -a",
-            built("moa-console").display(),
-            quoted.join(" ")
-        ));
-        cmd.cwd(dir);
-        cmd.env("NO_COLOR", "1");
-        cmd.env("TERM", "xterm-256color");
-        cmd.env("XDG_STATE_HOME", dir.join("state"));
-        // The default session store (the sessions browser's) is the test's own.
-        cmd.env("XDG_DATA_HOME", dir.join("data"));
-        let child = pty.slave.spawn_command(cmd).unwrap();
-        drop(pty.slave);
-        let mut reader = pty.master.try_clone_reader().unwrap();
-        let writer = pty.master.take_writer().unwrap();
+        let TestPty {
+            master,
+            writer,
+            mut reader,
+            child,
+        } = open_pty(
+            dir,
+            &format!("{}; echo \"EXIT=$?\"; stty -a", console_line(args)),
+        );
         let screen = Arc::new(Mutex::new(vt100::Parser::new(24, 80, 0)));
         let bytes = Arc::new(Mutex::new(0usize));
         let hang_up = Arc::new(AtomicBool::new(false));
@@ -76,7 +59,7 @@ impl Console {
             }
         });
         Console {
-            master: pty.master,
+            master,
             writer,
             child,
             screen,
@@ -752,4 +735,111 @@ fn a_stopped_run_left_with_n_in_the_console_stays_resumable() {
     c.wait_for("was left as it was");
     let s = c.quit();
     assert!(s.contains("EXIT=5"), "{s}");
+}
+
+/// `replay FILE.btlog` of a run BT.CPP's own FileLogger2 recorded
+/// (behaviortreepy), on the watch screen at 80×24 NO_COLOR: a step to
+/// transition k shows, node by node, the statuses the log recorded by then
+/// (IDLE nodes what they were last), and a step back the ones before.
+#[test]
+fn a_btcpp_log_replays_on_the_watch_screen_step_by_step() {
+    let Some(py) = moa_e2e_tests::reference_python() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let btlog = dir.path().join("ref.btlog");
+    let xml = r#"<root BTCPP_format="4" main_tree_to_execute="MainTree">
+  <BehaviorTree ID="MainTree">
+    <Sequence name="seq">
+      <Script code="count := 2"/>
+      <SubTree ID="Go"/>
+      <Fallback><C0/><A1 name="grab"/></Fallback>
+      <Inverter><AlwaysFailure/></Inverter>
+    </Sequence>
+  </BehaviorTree>
+  <BehaviorTree ID="Go">
+    <RetryUntilSuccessful num_attempts="3"><A0/></RetryUntilSuccessful>
+  </BehaviorTree>
+</root>"#;
+    let request = serde_json::json!({
+        "actions": moa_e2e_tests::ACTIONS, "conditions": moa_e2e_tests::CONDITIONS,
+        "xml": xml, "ticks": 30,
+        "scripts": {"5": ["R", "F", "R", "S"], "7": ["F"], "8": ["R", "R", "S"]},
+        "btlog": btlog, "db3": dir.path().join("ref.db3"),
+    });
+    #[derive(serde::Deserialize)]
+    struct Recorded {
+        transitions: Vec<(u32, u8)>,
+    }
+    let theirs: Recorded = moa_e2e_tests::run_driver(&py, "btcpp/log_driver.py", &request);
+    let n = theirs.transitions.len();
+    let mut c = Console::start(dir.path(), &["replay", "ref.btlog"]);
+    c.wait_for(&format!("transition 0 of {n},"));
+    // Each node's line by its label, in uid order.
+    let labels = [
+        "seq (Sequence)",
+        "■ Script",
+        "▣ Go",
+        "RetryUntilSuccessful",
+        "■ A0",
+        "Fallback",
+        "◆ C0",
+        "grab (A1)",
+        "Inverter",
+        "AlwaysFailure",
+    ];
+    let check = |c: &Console, k: usize| {
+        let screen = c.wait_for(&format!("transition {k} of {n},"));
+        let (mut now, mut last) = ([0u8; 11], [0u8; 11]);
+        for &(uid, s) in &theirs.transitions[..k] {
+            now[uid as usize] = s;
+            if s != 0 {
+                last[uid as usize] = s;
+            }
+        }
+        for (i, label) in labels.iter().enumerate() {
+            let uid = i + 1;
+            let line = screen
+                .lines()
+                .find(|l| l.contains(label))
+                .unwrap_or_else(|| panic!("no line for {label}:\n{screen}"));
+            let (mark, words) = match (now[uid], last[uid]) {
+                (1, _) => ('●', "● RUNNING".to_string()),
+                (2, _) => ('✔', "✔ SUCCESS".into()),
+                (3, _) => ('✘', "✘ FAILURE".into()),
+                (0, 0) => (' ', String::new()),
+                (0, l) => (
+                    ' ',
+                    format!(
+                        "(last time: {})",
+                        ["", "RUNNING", "SUCCESS", "FAILURE"][l as usize]
+                    ),
+                ),
+                (s, _) => panic!("status {s}"),
+            };
+            let first = line.chars().nth(1).unwrap_or(' ');
+            assert_eq!(first, mark, "uid {uid} at {k}: {line}\n{screen}");
+            assert!(
+                line.contains(&words),
+                "uid {uid} at {k}: `{words}`: {line}\n{screen}"
+            );
+            if words.is_empty() {
+                assert!(
+                    !line.contains("RUNNING") && !line.contains("last time"),
+                    "{line}"
+                );
+            }
+        }
+    };
+    let k = n / 2;
+    for _ in 0..k {
+        c.keys("\x1b[C");
+    }
+    check(&c, k);
+    c.keys("\x1b[D");
+    check(&c, k - 1);
+    c.keys("\x1b[F"); // End
+    check(&c, n);
+    let text = c.quit();
+    assert!(text.contains("EXIT=0"), "{text}");
 }

@@ -592,6 +592,68 @@ pub fn console_in(dir: &std::path::Path) -> std::process::Command {
     c
 }
 
+/// Issue 41's bench tasks (`examples/sessions/unseen/NAME.toml`, over
+/// vocabularies at least twice what each needs) and their instructions.
+pub const BENCH_TASKS: [(&str, &str); 8] = [
+    ("moka", "Make a black coffee with the moka pot"),
+    ("cat", "Feed the cat"),
+    ("lunchbox", "Pack a lunch box with a sandwich and an apple"),
+    (
+        "pipetting",
+        "Fill eight wells of the plate with buffer and seal it",
+    ),
+    ("recycling", "Sort the recycling into its bins"),
+    ("towels", "Fold the towels and put them away"),
+    ("dishwasher", "Load the dishwasher and start it"),
+    ("salad", "Prepare a salad"),
+];
+
+/// A pseudo-terminal of 80×24 whose shell runs `sh -c LINE` in `dir` as an
+/// operator's terminal would: NO_COLOR, xterm-256color, the console's state
+/// and session store the test's own (`dir/state`, `dir/data`).
+pub struct TestPty {
+    pub master: Box<dyn portable_pty::MasterPty + Send>,
+    pub writer: Box<dyn std::io::Write + Send>,
+    pub reader: Box<dyn std::io::Read + Send>,
+    pub child: Box<dyn portable_pty::Child + Send + Sync>,
+}
+
+pub fn open_pty(dir: &std::path::Path, line: &str) -> TestPty {
+    use portable_pty::{native_pty_system, CommandBuilder, PtySize};
+    let pty = native_pty_system()
+        .openpty(PtySize {
+            rows: 24,
+            cols: 80,
+            pixel_width: 0,
+            pixel_height: 0,
+        })
+        .expect("a pseudo-terminal");
+    let mut cmd = CommandBuilder::new("sh");
+    cmd.arg("-c");
+    cmd.arg(line);
+    cmd.cwd(dir);
+    cmd.env("NO_COLOR", "1");
+    cmd.env("TERM", "xterm-256color");
+    cmd.env("XDG_STATE_HOME", dir.join("state"));
+    cmd.env("XDG_DATA_HOME", dir.join("data"));
+    let child = pty.slave.spawn_command(cmd).expect("sh in the pty");
+    drop(pty.slave);
+    let reader = pty.master.try_clone_reader().expect("the pty's reader");
+    let writer = pty.master.take_writer().expect("the pty's writer");
+    TestPty {
+        master: pty.master,
+        writer,
+        reader,
+        child,
+    }
+}
+
+/// The built console with `args`, each quoted, as a shell command line.
+pub fn console_line(args: &[&str]) -> String {
+    let quoted: Vec<String> = args.iter().map(|a| format!("'{a}'")).collect();
+    format!("'{}' {}", built("moa-console").display(), quoted.join(" "))
+}
+
 /// A `--json` run's stdout as its events, one per line.
 pub fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(stdout)

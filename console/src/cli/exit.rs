@@ -15,6 +15,7 @@ Exit status:
   4    the dialogue reached its turn cap; the tree is the last draft
   5    not executed: the tree was declined, or an interrupted run was neither
        continued nor restarted
+  6    attach: the executor never answered
   130  stopped (Ctrl-C, q, Ctrl-S); 128+N when signal N stopped it
   141  stdout was closed (broken pipe); anything running was stopped";
 
@@ -109,6 +110,7 @@ mod tests {
             Exit::NotExecuted,
             Exit::Stopped,
             Exit::BrokenPipe,
+            Exit::NotAnswering,
         ];
         for e in all {
             let row = format!("\n  {:<5}", e.code());

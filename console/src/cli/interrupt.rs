@@ -10,7 +10,8 @@ use anyhow::Result;
 use moa_console::session::{Runner, Stopper};
 pub use moa_console::signals::stopped_by;
 use moa_console::signals::{signal_name, terminating_signals};
-use std::sync::{Mutex, OnceLock};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 /// The session a signal stops, and the signals counted since it was set.
@@ -20,6 +21,10 @@ struct Interrupt {
 }
 
 static INTERRUPT: Mutex<Option<Interrupt>> = Mutex::new(None);
+
+/// A command without a session (`attach`): the first signal raises this flag
+/// (the command leaves on its own, tidily), a second leaves at once.
+static FLAG: Mutex<Option<(Arc<AtomicBool>, u32)>> = Mutex::new(None);
 
 /// How long a process that is asked to leave waits for a safe stop in
 /// progress: more than any robot call budget a lab would give a stop.
@@ -76,6 +81,13 @@ pub fn on_interrupt(runner: &Runner) -> Result<()> {
     Ok(())
 }
 
+/// Signals raise `flag` from now on (a command that runs no session).
+pub fn on_interrupt_flag(flag: Arc<AtomicBool>) -> Result<()> {
+    install()?;
+    *FLAG.lock().unwrap_or_else(|e| e.into_inner()) = Some((flag, 0));
+    Ok(())
+}
+
 /// Stops the session, if one is set (from the panic hook).
 pub fn stop_session() {
     // try_lock: a panic while the slot is held must not deadlock its own hook.
@@ -88,6 +100,14 @@ pub fn stop_session() {
 
 fn received(sig: i32) {
     moa_console::signals::received(sig);
+    if let Some((flag, count)) = FLAG.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
+        *count += 1;
+        if *count == 1 {
+            flag.store(true, Ordering::Release);
+            return;
+        }
+        leave()
+    }
     let mut slot = INTERRUPT.lock().unwrap_or_else(|e| e.into_inner());
     let Some(i) = slot.as_mut() else {
         // No session yet: nothing moves, nothing to record.

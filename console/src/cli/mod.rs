@@ -6,6 +6,7 @@
 
 #[macro_use]
 mod out;
+mod attach;
 mod bt;
 mod eval;
 mod exec;
@@ -82,6 +83,17 @@ enum Command {
         after_help = "Examples:\n  $ moa-console replay run.mcap\n  $ moa-console replay run.jsonl --json"
     )]
     Replay(replay::ReplayArgs),
+    /// Watch a BehaviorTree.CPP executor (its Groot2Publisher) from the terminal.
+    ///
+    /// Connects to the executor's Groot2 port (REQ; its publisher on PORT + 1),
+    /// fetches its tree, polls its statuses and recorded transitions, and
+    /// prints them as the readable trace, as JSON lines (--json, the events of
+    /// `exec --json`) or as one snapshot of the tree (--once). Hooks set
+    /// through it are removed when it leaves. Over SSH: forward both ports.
+    #[command(
+        after_help = "Examples:\n  $ moa-console attach 1667 --once\n  $ moa-console attach robot:1667 --json --for 10\n  (over SSH: ssh -L 1667:localhost:1667 -L 1668:localhost:1668 robot, then attach 1667)"
+    )]
+    Attach(attach::AttachArgs),
     /// The session store: list, show, export, replay.
     #[command(subcommand)]
     Sessions(sessions::SessionsCommand),
@@ -127,6 +139,7 @@ fn outcome() -> Exit {
         Command::Run(a) => run::run(a),
         Command::Plan(a) => plan::plan(a),
         Command::Replay(a) => replay::replay(a),
+        Command::Attach(a) => attach::attach(a),
         Command::Sessions(cmd) => sessions::sessions(cmd),
     };
     match result {

@@ -19,6 +19,8 @@ pub enum Exit {
     /// The operator or a signal stopped the work; the session is resumable.
     Stopped,
     BrokenPipe,
+    /// `attach`: the executor never answered.
+    NotAnswering,
 }
 
 impl Exit {
@@ -31,6 +33,7 @@ impl Exit {
             Exit::NotExecuted => 5,
             Exit::Stopped => crate::signals::stopped_status(),
             Exit::BrokenPipe => 141,
+            Exit::NotAnswering => 6,
         }
     }
 

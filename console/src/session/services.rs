@@ -15,6 +15,7 @@ use super::store::Store;
 use crate::bt::estimate::{self, Rates};
 use crate::bt::Document;
 use crate::cancel::CancelToken;
+use crate::dialogue::inclusion::Inclusion;
 use crate::dialogue::journal::Journal;
 use crate::dialogue::planner::{PlanMode, Planner, Scope, Vocabulary};
 use crate::dialogue::prompts::Prompts;
@@ -244,7 +245,14 @@ impl Services {
         };
         let prompts = Prompts::load(settings.prompts_dir.as_deref())
             .map_err(|e| SessionError::Setup(e.to_string()))?;
+        let inclusion = Inclusion::new(
+            settings
+                .embeddings
+                .clone()
+                .or_else(|| Some(crate::metrics::similarity::model_dir(None))),
+        );
         let planning = Planning {
+            inclusion,
             prompts,
             vocabulary: self.vocabulary()?,
             llm: self.llm()?,
@@ -258,6 +266,8 @@ impl Services {
 /// The planner's parts, owned; `planner` lends them.
 pub(super) struct Planning {
     pub settings: PlannerSettings,
+    /// Steps mode: the steps the model left undecided, and the guesses' encoder.
+    pub inclusion: Inclusion,
     pub prompts: Prompts,
     pub vocabulary: Vocabulary,
     pub llm: Arc<dyn LlmService>,
@@ -276,6 +286,7 @@ impl Planning {
             max_questions: self.settings.max_questions,
             mode: self.mode,
             scope,
+            inclusion: (self.mode == PlanMode::Steps).then_some(&self.inclusion),
         }
     }
 }

@@ -76,6 +76,10 @@ pub struct PlannerSettings {
     /// The action a failed step falls back to in steps mode.
     #[serde(default = "default_staff")]
     pub staff_action: String,
+    /// Steps mode: the all-MiniLM-L6-v2 directory whose cosines guess the
+    /// steps the model could not decide on (default: as `eval similarity`
+    /// finds it); relative to this file.
+    pub embeddings: Option<PathBuf>,
 }
 
 fn default_staff() -> String {
@@ -286,6 +290,11 @@ impl SessionConfig {
         for d in &mut c.plugin_dirs {
             if d.is_relative() {
                 *d = base.join(&*d);
+            }
+        }
+        if let Some(e) = c.planner.as_mut().and_then(|p| p.embeddings.as_mut()) {
+            if e.is_relative() {
+                *e = base.join(&*e);
             }
         }
         for m in c.models.values_mut() {

@@ -337,7 +337,11 @@ fn readable(e: &Event, trace: Option<&Trace>, exec_trace: bool) -> Option<String
         // A call in flight is the terminal's progress line, not a printed one.
         Event::Stream(_) | Event::Llm(_) | Event::LlmStarted(_) => return None,
         // The headless stdin protocol is JSON whatever the style.
-        Event::Dialogue(DialogueEvent::Ask { .. } | DialogueEvent::Confirm { .. })
+        Event::Dialogue(
+            DialogueEvent::Ask { .. }
+            | DialogueEvent::Confirm { .. }
+            | DialogueEvent::Include { .. },
+        )
         | Event::Session(SessionEvent::AcceptTree { .. } | SessionEvent::AskRestart { .. }) => {
             e.to_json_line()
         }
@@ -451,7 +455,8 @@ fn dialogue(d: &DialogueEvent) -> Option<String> {
         | DialogueEvent::Proposed { .. }
         | DialogueEvent::OperatorPending { .. }
         | DialogueEvent::Ask { .. }
-        | DialogueEvent::Confirm { .. } => return None,
+        | DialogueEvent::Confirm { .. }
+        | DialogueEvent::Include { .. } => return None,
     })
 }
 

@@ -20,6 +20,7 @@ pub mod state;
 mod terminal;
 pub mod update;
 pub mod views;
+pub mod watch;
 
 #[cfg(test)]
 mod loop_tests;

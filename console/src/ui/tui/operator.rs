@@ -20,6 +20,11 @@ pub enum Request {
         turn: u32,
         proxies: Vec<ProxyAnswer>,
     },
+    /// The turn's inclusion questions, in one checklist.
+    Include {
+        turn: u32,
+        questions: Vec<Question>,
+    },
     /// The planner is done: keep the tree, or a note for another round; with
     /// its review (the estimate), run it or decline it in the same word.
     ReviewTree {
@@ -112,6 +117,16 @@ impl Operator for TuiOperator {
                 Ok(Reply::Gone) | Err(_) => return Err("the operator left the console".into()),
                 Ok(other) => return Err(format!("expected answers, got {other:?}")),
             }
+        }
+    }
+
+    fn include_batch(&mut self, turn: u32, qs: &[Question]) -> Result<Vec<Option<String>>, String> {
+        match self.ask(Request::Include {
+            turn,
+            questions: qs.to_vec(),
+        })? {
+            Reply::Answers(a) => Ok(a),
+            other => Err(format!("expected the steps to keep, got {other:?}")),
         }
     }
 

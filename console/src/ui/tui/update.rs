@@ -452,6 +452,7 @@ fn apply_dialogue(app: &mut App, d: &DialogueEvent) {
         | DialogueEvent::Proposed { .. }
         | DialogueEvent::OperatorPending { .. }
         | DialogueEvent::Ask { .. }
-        | DialogueEvent::Confirm { .. } => {}
+        | DialogueEvent::Confirm { .. }
+        | DialogueEvent::Include { .. } => {}
     }
 }

@@ -34,10 +34,14 @@ ROWS = [
      "tick/flat_10000_AlwaysSuccess_events_on", "tick_flat_10000_us", 20.0),
     ("tick, flat 10,000, events off",
      "tick/flat_10000_AlwaysSuccess_events_off", "tick_flat_10000_us", 25.0),
-    ("tick, scripted 1,000, events off",
-     "tick/scripted_1000_events_off", "tick_scripted_1000_us", 10.0),
+    # Issue 42: the scripted tick with events on, against BT.CPP's fastest of
+    # three runs (its median run beside it, and ours with events off, untargeted).
+    ("tick, scripted 1,000, events on (BT.CPP fastest of 3)",
+     "tick/scripted_1000_events_on", "tick_scripted_1000_fastest_us", 10.0),
     ("tick, scripted 1,000, events on",
      "tick/scripted_1000_events_on", "tick_scripted_1000_us", None),
+    ("tick, scripted 1,000, events off",
+     "tick/scripted_1000_events_off", "tick_scripted_1000_us", None),
 ]
 # Custom (trait-object) leaves against built-in ones, both ours, events on.
 CUSTOM = ("tick, custom leaves / built-in (ours)",
@@ -58,7 +62,7 @@ def fmt_us(us):
 
 def memory(anchor, path):
     """Peak RSS growth of one load per node, both sides (no target)."""
-    print(f"\n{'peak memory of one load, per node':<48} {'BT.CPP':>11} {'ours':>11} {'ratio':>8}")
+    print(f"\n{'peak memory of one load, per node':<54} {'BT.CPP':>11} {'ours':>11} {'ratio':>8}")
     with open(path) as f:
         rows = [json.loads(line) for line in f if line.strip()]
     for r in rows:
@@ -67,7 +71,7 @@ def memory(anchor, path):
         ours = r["peak_bytes_per_node"]
         ratio = f"{theirs / ours:>7.1f}x" if theirs and ours > 0 else f"{'-':>8}"
         shown = f"{theirs:,.0f} B" if theirs else "-"
-        print(f"{'flat ' + format(n, ',') + ' leaves':<48} {shown:>11} {ours:>9,.0f} B {ratio}")
+        print(f"{'flat ' + format(n, ',') + ' leaves':<54} {shown:>11} {ours:>9,.0f} B {ratio}")
 
 
 def main():
@@ -77,7 +81,7 @@ def main():
         anchor = json.load(f)
     print(f"\nBT.CPP (behaviortreepy {anchor.get('behaviortreepy', '?')}) against moa-console,"
           " one run; criterion medians, BT.CPP medians of CPU time")
-    head = f"{'row':<48} {'BT.CPP':>11} {'ours':>11} {'ratio':>8} {'target':>8}  verdict"
+    head = f"{'row':<54} {'BT.CPP':>11} {'ours':>11} {'ratio':>8} {'target':>8}  verdict"
     print(head)
     print("-" * len(head))
     failed = []
@@ -96,7 +100,7 @@ def main():
             else:
                 verdict = "NOT MET, FAIL"
                 failed.append(name)
-        print(f"{name:<48} {fmt_us(theirs):>11} {fmt_us(ours):>11} {ratio:>7.1f}x {tgt:>8}  {verdict}")
+        print(f"{name:<54} {fmt_us(theirs):>11} {fmt_us(ours):>11} {ratio:>7.1f}x {tgt:>8}  {verdict}")
     name, custom, builtin, target = CUSTOM
     c, b = median_us(root, custom), median_us(root, builtin)
     ratio = c / b
@@ -107,7 +111,7 @@ def main():
     else:
         verdict = "NOT MET, FAIL"
         failed.append(name)
-    print(f"{name:<48} {fmt_us(b):>11} {fmt_us(c):>11} {ratio:>7.2f}x {'<=' + format(target, 'g') + 'x':>8}  {verdict}")
+    print(f"{name:<54} {fmt_us(b):>11} {fmt_us(c):>11} {ratio:>7.2f}x {'<=' + format(target, 'g') + 'x':>8}  {verdict}")
     if len(sys.argv) > 3:
         memory(anchor, sys.argv[3])
     if failed:

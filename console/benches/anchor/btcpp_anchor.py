@@ -105,7 +105,10 @@ def main():
     tree = factory.create_tree_from_text(xml)
     tree.root_blackboard().set_int("n", 1)
     assert tree.tick_exactly_once() == bt.NodeStatus.SUCCESS
-    out["tick_scripted_1000_us"] = cpu(lambda: [tree.tick_exactly_once() for _ in range(100)], 30) / 100
+    # Three runs of 30 samples: issue 42 holds ours to BT.CPP's fastest run.
+    runs = [cpu(lambda: [tree.tick_exactly_once() for _ in range(100)], 30) / 100 for _ in range(3)]
+    out["tick_scripted_1000_us"] = statistics.median(runs)
+    out["tick_scripted_1000_fastest_us"] = min(runs)
     large(out, factory)
     print(json.dumps(out))
 

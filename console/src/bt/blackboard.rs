@@ -74,8 +74,10 @@ pub struct Blackboard {
     /// Bumped whenever an entry is created or removed; starts at 1 so that a
     /// fresh [`Site`] (epoch 0) is resolved on first use.
     epoch: u64,
-    /// Writes since the engine last collected them, when recording.
-    pub(crate) log: Option<Vec<Write>>,
+    /// Writes since the engine last collected them, kept while `logging`
+    /// (a plain vector: the engine's test after every leaf is one length).
+    pub(crate) log: Vec<Write>,
+    pub(crate) logging: bool,
     /// Bytes of the entries' strings.
     bytes: usize,
     /// Bytes the Loop queues read from entries hold ([`Blackboard::hold`]).
@@ -124,7 +126,7 @@ impl Blackboard {
     /// A blackboard that logs its writes for the engine's event stream.
     pub(crate) fn recording() -> Self {
         Blackboard {
-            log: Some(Vec::new()),
+            logging: true,
             ..Blackboard::new()
         }
     }
@@ -286,7 +288,8 @@ impl Blackboard {
         let old = str_len(self.arena[slot as usize].value.as_ref());
         self.bytes = self.bytes.saturating_sub(old) + str_len(value.as_ref());
         let e = &mut self.arena[slot as usize];
-        if let Some(log) = &mut self.log {
+        if self.logging {
+            let log = &mut self.log;
             let budget = self.bounds.total_bytes;
             log.push(Write {
                 scope: e.scope,
@@ -457,8 +460,8 @@ impl Blackboard {
         };
         if let Some(slot) = self.scopes[scope].entries.remove(key) {
             self.drop_slot(slot);
-            if let Some(log) = &mut self.log {
-                log.push(Write {
+            if self.logging {
+                self.log.push(Write {
                     scope,
                     key: key.into(),
                     value: None,

@@ -142,7 +142,7 @@ impl PolicyLeaf {
     /// the robot.
     fn control_step(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
         let Some(mut a) = self.active.take() else {
-            return Err(LeafError("ticked while not started".into()));
+            return Err(LeafError::new("ticked while not started"));
         };
         if ctx.now().saturating_sub(a.t0) >= self.budget {
             self.active = Some(a);
@@ -359,7 +359,7 @@ impl PolicyLeaf {
             return Ok(Status::Running);
         }
         if let Some(other) = rig.running_action.filter(|u| *u != self.uid) {
-            return Err(LeafError(format!(
+            return Err(LeafError::new(format!(
                 "action uid {other} is still running; one robot runs one action at a time (parallel actions are not supported)"
             )));
         }
@@ -661,7 +661,7 @@ impl ExecFactory<'_> {
             return Ok(());
         }
         let inst = self.config.policies.get(name).ok_or_else(|| {
-            LeafError(format!(
+            LeafError::new(format!(
                 "policy '{name}' is not defined in {}",
                 self.config.file
             ))
@@ -670,7 +670,7 @@ impl ExecFactory<'_> {
         let w = self
             .registry
             .new_policy(&inst.plugin, self.setup(name, &inst.config), budget)
-            .map_err(|e| LeafError(e.to_string()))?;
+            .map_err(|e| LeafError::new(e.to_string()))?;
         lock(&self.rig).policies.insert(name.to_string(), w);
         Ok(())
     }
@@ -680,7 +680,7 @@ impl ExecFactory<'_> {
             return Ok(());
         }
         let inst = self.config.checkers.get(name).ok_or_else(|| {
-            LeafError(format!(
+            LeafError::new(format!(
                 "checker '{name}' is not defined in {}",
                 self.config.file
             ))
@@ -689,7 +689,7 @@ impl ExecFactory<'_> {
         let w = self
             .registry
             .new_checker(&inst.plugin, self.setup(name, &inst.config), budget)
-            .map_err(|e| LeafError(e.to_string()))?;
+            .map_err(|e| LeafError::new(e.to_string()))?;
         lock(&self.rig).checkers.insert(name.to_string(), w);
         Ok(())
     }
@@ -711,7 +711,7 @@ impl LeafFactory for ExecFactory<'_> {
                     }));
                 }
                 let Some((policy, binding)) = bound else {
-                    return Err(LeafError(format!(
+                    return Err(LeafError::new(format!(
                         "no policy for action {}: add [actions.{}] policy = \"...\" (or default_policy) to {file}",
                         spec.id, spec.id
                     )));
@@ -741,7 +741,7 @@ impl LeafFactory for ExecFactory<'_> {
             }
             LeafKind::Condition => {
                 let Some(checker) = self.config.checker_for(spec.id) else {
-                    return Err(LeafError(format!(
+                    return Err(LeafError::new(format!(
                         "no checker for condition {}: add [conditions.{}] checker = \"...\" (or default_checker) to {file}",
                         spec.id, spec.id
                     )));

@@ -154,16 +154,16 @@ impl Rig {
         let budget = self.budgets.robot;
         let who = self.robot.who().to_string();
         let obs = flatten(self.robot.call("observe", budget, |r| r.observe()))
-            .map_err(|e| LeafError(format!("robot observe failed: {e}")))?;
+            .map_err(|e| LeafError::new(format!("robot observe failed: {e}")))?;
         let dof = self.robot_info.dof();
         if obs.joints.len() != dof {
-            return Err(LeafError(format!(
+            return Err(LeafError::new(format!(
                 "{who} returned {} joint positions for a {dof}-joint robot",
                 obs.joints.len()
             )));
         }
         if let Some(img) = obs.images.iter().find(|i| !i.is_consistent()) {
-            return Err(LeafError(format!(
+            return Err(LeafError::new(format!(
                 "{who}: image '{}' has {} bytes for {}×{} {:?}",
                 img.camera,
                 img.data.len(),
@@ -198,7 +198,7 @@ impl Rig {
     pub fn hold(&mut self, at: &[f64]) -> Result<(), LeafError> {
         let row = self.last_target.clone().unwrap_or_else(|| at.to_vec());
         self.send(row).map_err(|e| match e {
-            Sent::NonFinite(r) => LeafError(format!("the robot cannot hold: {r}")),
+            Sent::NonFinite(r) => LeafError::new(format!("the robot cannot hold: {r}")),
             Sent::Robot(e) => e,
         })
     }
@@ -231,7 +231,7 @@ impl Rig {
             self.robot
                 .call("command", budget, move |r| r.command(RVec::from(row))),
         )
-        .map_err(|e| LeafError(format!("robot command failed: {e}")))?;
+        .map_err(|e| LeafError::new(format!("robot command failed: {e}")))?;
         if let Some(tap) = &self.tap {
             tap.commanded(self.now_s, &kept);
         }

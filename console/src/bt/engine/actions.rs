@@ -67,9 +67,17 @@ impl Tree {
         }
     }
 
+    /// A plugin leaf's tick; `prev` and `scope` are its node's, as its
+    /// caller read them.
     #[inline(always)]
-    pub(super) fn leaf(&mut self, i: usize, slot: usize, condition: bool) -> R {
-        let prev = self.nodes[i].status;
+    pub(super) fn leaf(
+        &mut self,
+        i: usize,
+        slot: usize,
+        condition: bool,
+        prev: Status,
+        scope: u32,
+    ) -> R {
         // Actions follow StatefulActionNode: start() when IDLE, tick() while RUNNING,
         // and a completed action not yet reset by its parent returns its status as is.
         // Conditions are evaluated afresh on every tick they get.
@@ -78,24 +86,44 @@ impl Tree {
             (true, _) | (false, Status::Idle) => true,
             (false, done) => return Ok(done),
         };
-        let (r, refused) = self.with_leaf(i, slot, |leaf, ctx| {
-            if started {
-                leaf.start(ctx)
+        // One test for the usual call (a status a leaf may return, nothing
+        // refused); what went wrong is worked out out of line.
+        let outcome = {
+            let Tree {
+                leaves,
+                infos,
+                blackboard,
+                clock,
+                ..
+            } = self;
+            let mut ctx = LeafCtx {
+                uid: i as u32 + 1,
+                clock: &**clock,
+                now: Default::default(),
+                infos,
+                blackboard,
+                scope: scope as usize,
+                refused: None,
+            };
+            let leaf = &mut *leaves[slot];
+            let r = if started {
+                leaf.start(&mut ctx)
             } else {
-                leaf.tick(ctx)
+                leaf.tick(&mut ctx)
+            };
+            match r {
+                Ok(s @ (Status::Running | Status::Success | Status::Failure))
+                    if ctx.refused.is_none() =>
+                {
+                    Ok(s)
+                }
+                r => Err((r, ctx.refused)),
             }
-        });
-        let s = r.map_err(|e| self.err(i, e.0))?;
-        if let Some(why) = refused {
-            self.collect_writes(i);
-            return Err(self.err(i, why));
-        }
-        if !matches!(s, Status::Running | Status::Success | Status::Failure) {
-            return Err(self.err(
-                i,
-                format!("a leaf must return SUCCESS, FAILURE or RUNNING, not {s}"),
-            ));
-        }
+        };
+        let s = match outcome {
+            Ok(s) => s,
+            Err((r, refused)) => return Err(self.leaf_fault(i, r, refused)),
+        };
         if self.recording {
             self.events.push(Event::LeafTick {
                 uid: i as u32 + 1,
@@ -107,9 +135,33 @@ impl Tree {
         Ok(s)
     }
 
+    /// Why a leaf's call failed: its error, else an output it was refused
+    /// (its other writes are kept, as they happened), else a status a leaf may
+    /// not return.
+    #[cold]
+    #[inline(never)]
+    #[allow(clippy::box_collection)] // LeafCtx::refused, as it is
+    fn leaf_fault(
+        &mut self,
+        i: usize,
+        r: Result<Status, super::LeafError>,
+        refused: Option<Box<String>>,
+    ) -> Fault {
+        match (r, refused) {
+            (Err(e), _) => self.err(i, e.message()),
+            (Ok(_), Some(why)) => {
+                self.collect_writes(i);
+                self.err(i, *why)
+            }
+            (Ok(s), None) => self.err(
+                i,
+                format!("a leaf must return SUCCESS, FAILURE or RUNNING, not {s}"),
+            ),
+        }
+    }
+
     /// Calls `f` on leaf `slot` (node `i`) with its context; what the leaf
     /// refused to do through the context comes back beside the result.
-    #[inline(always)]
     pub(super) fn with_leaf<R>(
         &mut self,
         i: usize,
@@ -128,12 +180,121 @@ impl Tree {
             uid: i as u32 + 1,
             clock: &**clock,
             now: Default::default(),
-            node: &infos[i],
+            infos,
             blackboard,
             scope,
             refused: None,
         };
         let r = f(&mut *leaves[slot], &mut ctx);
-        (r, ctx.refused.take())
+        (r, ctx.refused.map(|why| *why))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::bt::engine::{
+        build_tree, BuildOptions, Event, Leaf, LeafCtx, LeafError, LeafFactory, LeafSpec, Status,
+        Tree,
+    };
+    use crate::bt::script::Bounds;
+
+    /// What the test leaf does on its call.
+    #[derive(Clone, Copy)]
+    enum Does {
+        Return(Status),
+        Fail,
+        /// Writes `a` within the bounds, then `b` past them; returns SUCCESS.
+        WriteTooMuch,
+    }
+
+    struct Probe(Does);
+    impl Leaf for Probe {
+        fn start(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+            match self.0 {
+                Does::Return(s) => Ok(s),
+                Does::Fail => Err(LeafError::new("the gripper is jammed")),
+                Does::WriteTooMuch => {
+                    assert!(ctx.set_output("a", "ok"));
+                    assert!(!ctx.set_output("b", "x".repeat(64)));
+                    Ok(Status::Success)
+                }
+            }
+        }
+        fn tick(&mut self, ctx: &mut LeafCtx<'_>) -> Result<Status, LeafError> {
+            self.start(ctx)
+        }
+        fn halt(&mut self, _: &mut LeafCtx<'_>) {}
+    }
+    struct F(Does);
+    impl LeafFactory for F {
+        fn create(&mut self, _: &LeafSpec<'_>) -> Result<Box<dyn Leaf>, LeafError> {
+            Ok(Box::new(Probe(self.0)))
+        }
+    }
+
+    fn tree(does: Does) -> Tree {
+        let doc = crate::bt::parse_document(
+            r#"<root BTCPP_format="4"><BehaviorTree ID="T"><Sequence><Act a="{a}" b="{b}"/></Sequence></BehaviorTree></root>"#,
+            "t.xml",
+        )
+        .unwrap();
+        let (mut t, _) = build_tree(&doc, &mut F(does), BuildOptions::default()).unwrap();
+        t.blackboard_mut().set_bounds(Bounds {
+            value_bytes: 16,
+            total_bytes: 1 << 20,
+        });
+        t
+    }
+
+    #[test]
+    fn a_leaf_may_not_return_idle_or_skipped() {
+        for s in [Status::Idle, Status::Skipped] {
+            let e = tree(Does::Return(s)).tick_exactly_once().unwrap_err();
+            assert_eq!(
+                e.message,
+                format!("a leaf must return SUCCESS, FAILURE or RUNNING, not {s}")
+            );
+            assert_eq!(e.id, "Act");
+        }
+    }
+
+    #[test]
+    fn a_leaf_error_fails_the_tick_at_its_node() {
+        let e = tree(Does::Fail).tick_exactly_once().unwrap_err();
+        assert_eq!((e.message.as_str(), e.uid), ("the gripper is jammed", 2));
+    }
+
+    #[test]
+    fn a_refused_output_fails_the_call_and_keeps_the_writes_before_it() {
+        let mut t = tree(Does::WriteTooMuch);
+        let e = t.tick_exactly_once().unwrap_err();
+        assert!(e.message.starts_with("output port [b]: "), "{}", e.message);
+        let writes = t
+            .drain_events()
+            .filter(|e| matches!(e, Event::Write { uid: 2, .. }))
+            .count();
+        assert_eq!(writes, 1, "the write of [a] is an event");
+        let a = t.root_entries().into_iter().find(|(k, _)| k == "a");
+        assert_eq!(a, Some(("a".into(), Some("ok".into()))));
+    }
+
+    #[test]
+    fn every_status_a_leaf_may_return_is_its_nodes() {
+        for s in [Status::Success, Status::Failure, Status::Running] {
+            let mut t = tree(Does::Return(s));
+            assert_eq!(t.tick_exactly_once().unwrap(), s);
+            let tick = t
+                .drain_events()
+                .find_map(|e| match e {
+                    Event::LeafTick {
+                        uid: 2,
+                        started,
+                        returns,
+                    } => Some((started, returns)),
+                    _ => None,
+                })
+                .expect("a LeafTick event");
+            assert_eq!(tick, (true, s));
+        }
     }
 }

@@ -260,7 +260,7 @@ impl<'d> Builder<'d, '_> {
             file: self.doc.file.clone(),
             span: node.span,
             id: node.id.clone(),
-            message: e.0,
+            message: e.message().to_string(),
         })?;
         let slot = self.tree.leaves.len() as u32;
         self.tree.leaves.push(leaf);

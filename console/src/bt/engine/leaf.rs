@@ -34,16 +34,24 @@ pub struct LeafCtx<'a> {
     /// calls (a condition, a leaf that just succeeds) never do.
     pub(super) clock: &'a dyn super::Clock,
     pub(super) now: std::cell::OnceCell<Duration>,
-    /// Its node, whose ports are read only when the leaf asks for one (a tick
-    /// of a leaf that reads none touches nothing of it).
-    pub(super) node: &'a super::NodeInfo,
+    /// The tree's nodes, its own at `uid - 1`: looked up only when the leaf
+    /// asks for a port (a tick of a leaf that reads none touches nothing of it).
+    pub(super) infos: &'a [super::NodeInfo],
     pub(super) blackboard: &'a mut Blackboard,
     pub(super) scope: usize,
-    /// Why an output was refused: the call then fails with it.
-    pub(super) refused: Option<String>,
+    /// Why an output was refused: the call then fails with it. Boxed, so that
+    /// "nothing refused" is one null word to set and test on every call.
+    #[allow(clippy::box_collection)] // a thin pointer, on purpose
+    pub(super) refused: Option<Box<String>>,
 }
 
 impl LeafCtx<'_> {
+    fn ports(&self) -> &[(String, String)] {
+        self.infos
+            .get((self.uid as usize).wrapping_sub(1))
+            .map_or(&[], |n| &n.ports[..])
+    }
+
     /// The engine's time at this call (the same value however often asked).
     pub fn now(&self) -> Duration {
         *self.now.get_or_init(|| self.clock.now())
@@ -51,7 +59,7 @@ impl LeafCtx<'_> {
 
     /// An input port: a literal, or the blackboard entry a `{key}` names.
     pub fn input(&self, port: &str) -> Option<String> {
-        let (_, raw) = self.node.ports.iter().find(|(k, _)| k == port)?;
+        let (_, raw) = self.ports().iter().find(|(k, _)| k == port)?;
         match blackboard_key(raw) {
             Some("=") => self
                 .blackboard
@@ -66,7 +74,7 @@ impl LeafCtx<'_> {
     /// (BT.CPP refuses literals on output ports at load time). A value past the
     /// blackboard's bounds is not written, and the leaf's call fails with why.
     pub fn set_output(&mut self, port: &str, value: impl Into<String>) -> bool {
-        let Some((_, raw)) = self.node.ports.iter().find(|(k, _)| k == port) else {
+        let Some((_, raw)) = self.ports().iter().find(|(k, _)| k == port) else {
             return false;
         };
         let key = match blackboard_key(raw) {
@@ -78,16 +86,35 @@ impl LeafCtx<'_> {
             Ok(()) => true,
             Err(why) => {
                 self.refused
-                    .get_or_insert(format!("output port [{port}]: {why}"));
+                    .get_or_insert_with(|| Box::new(format!("output port [{port}]: {why}")));
                 false
             }
         }
     }
 }
 
+/// Why a leaf's call failed. One thin pointer, so that a call's
+/// `Result<Status, LeafError>` comes back in registers.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]
-pub struct LeafError(pub String);
+#[allow(clippy::box_collection)] // a thin pointer, on purpose
+pub struct LeafError(Box<String>);
+
+impl LeafError {
+    pub fn new(message: impl Into<String>) -> Self {
+        LeafError(Box::new(message.into()))
+    }
+
+    pub fn message(&self) -> &str {
+        &self.0
+    }
+}
+
+impl From<String> for LeafError {
+    fn from(message: String) -> Self {
+        LeafError::new(message)
+    }
+}
 
 /// One leaf instance. `start` is called when the node is IDLE, `tick` while it is
 /// RUNNING, `halt` only when a RUNNING node is interrupted. Conditions get `start`

@@ -625,7 +625,8 @@ impl Tree {
     /// Turn event recording off (benchmarks of the bare engine) or on (the default).
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
-        self.blackboard.log = on.then(Vec::new);
+        self.blackboard.logging = on;
+        self.blackboard.log = Vec::new();
     }
 
     /// Events since the last drain, in the order they happened.
@@ -677,9 +678,7 @@ impl Tree {
             self.blackboard.log_drained();
         }
         // Writes made from outside the tree (the session's config) are not a node's.
-        if let Some(log) = &mut self.blackboard.log {
-            log.clear();
-        }
+        self.blackboard.log.clear();
         match self.halt_error.take() {
             Some(e) => Err(e),
             None => Ok(()),
@@ -689,7 +688,7 @@ impl Tree {
     /// Moves the blackboard's write log into the event buffer, as writes of `uid`.
     #[inline]
     pub(crate) fn collect_writes(&mut self, i: usize) {
-        if self.blackboard.log.as_ref().is_some_and(|l| !l.is_empty()) {
+        if !self.blackboard.log.is_empty() {
             self.move_writes(i);
         }
     }
@@ -697,10 +696,7 @@ impl Tree {
     // Out of line: most nodes write nothing.
     #[inline(never)]
     fn move_writes(&mut self, i: usize) {
-        let Some(log) = &mut self.blackboard.log else {
-            return;
-        };
-        for w in log.drain(..) {
+        for w in self.blackboard.log.drain(..) {
             let slot = self.written.len() as u32;
             self.written.push((i as u32 + 1, w));
             self.events.push(Event::Write {

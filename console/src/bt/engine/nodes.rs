@@ -23,7 +23,10 @@ impl Tree {
         let s = match n.tag {
             Tag::AlwaysSuccess => Status::Success,
             Tag::AlwaysFailure => Status::Failure,
-            Tag::Leaf { slot, condition } => self.leaf(i, slot as usize, condition)?,
+            Tag::Leaf { slot, condition } => {
+                let (prev, scope) = (n.status, n.scope);
+                self.leaf(i, slot as usize, condition, prev, scope)?
+            }
             _ => return self.exec_node(i),
         };
         self.set_status(i, s);
@@ -123,7 +126,10 @@ impl Tree {
             Tag::AlwaysSuccess => Ok(Status::Success),
             Tag::AlwaysFailure => Ok(Status::Failure),
             Tag::Sleep { msec } => self.sleep(i, msec),
-            Tag::Leaf { slot, condition } => self.leaf(i, slot as usize, condition),
+            Tag::Leaf { slot, condition } => {
+                let n = &self.nodes[i];
+                self.leaf(i, slot as usize, condition, n.status, n.scope)
+            }
             Tag::Script { code } => self.script(i, code),
             Tag::ScriptCondition { code } => self.script_condition(i, code),
             Tag::SetBlackboard { value, key } => self.set_blackboard(i, value, key),

@@ -478,7 +478,7 @@ impl moa_console::bt::engine::Leaf for PortLeaf {
         ctx: &mut moa_console::bt::engine::LeafCtx<'_>,
     ) -> Result<Status, moa_console::bt::engine::LeafError> {
         self.0.lock().unwrap().push(ctx.input("to"));
-        ctx.set_output("done", ctx.uid.to_string());
+        ctx.set_output("done", ctx.uid().to_string());
         Ok(Status::Success)
     }
     fn tick(

@@ -29,7 +29,8 @@ impl LeafSpec<'_> {
 
 /// What a leaf may use while it runs.
 pub struct LeafCtx<'a> {
-    pub uid: u32,
+    /// Its node's uid (read with [`LeafCtx::uid`]: its ports are found by it).
+    pub(super) uid: u32,
     /// The engine's clock, read when the leaf first asks for the time: most
     /// calls (a condition, a leaf that just succeeds) never do.
     pub(super) clock: &'a dyn super::Clock,
@@ -46,6 +47,11 @@ pub struct LeafCtx<'a> {
 }
 
 impl LeafCtx<'_> {
+    /// The uid of the node this call is for.
+    pub fn uid(&self) -> u32 {
+        self.uid
+    }
+
     fn ports(&self) -> &[(String, String)] {
         self.infos
             .get((self.uid as usize).wrapping_sub(1))
@@ -94,7 +100,7 @@ impl LeafCtx<'_> {
 }
 
 /// Why a leaf's call failed. One thin pointer, so that a call's
-/// `Result<Status, LeafError>` comes back in registers.
+/// `Result<Status, LeafError>` is 16 bytes, not 24.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]
 #[allow(clippy::box_collection)] // a thin pointer, on purpose

@@ -89,23 +89,7 @@ impl Tree {
         // One test for the usual call (a status a leaf may return, nothing
         // refused); what went wrong is worked out out of line.
         let outcome = {
-            let Tree {
-                leaves,
-                infos,
-                blackboard,
-                clock,
-                ..
-            } = self;
-            let mut ctx = LeafCtx {
-                uid: i as u32 + 1,
-                clock: &**clock,
-                now: Default::default(),
-                infos,
-                blackboard,
-                scope: scope as usize,
-                refused: None,
-            };
-            let leaf = &mut *leaves[slot];
+            let (leaf, mut ctx) = self.leaf_and_ctx(i, slot, scope as usize);
             let r = if started {
                 leaf.start(&mut ctx)
             } else {
@@ -169,6 +153,19 @@ impl Tree {
         f: impl FnOnce(&mut dyn Leaf, &mut LeafCtx<'_>) -> R,
     ) -> (R, Option<String>) {
         let scope = self.nodes[i].scope as usize;
+        let (leaf, mut ctx) = self.leaf_and_ctx(i, slot, scope);
+        let r = f(leaf, &mut ctx);
+        (r, ctx.refused.map(|why| *why))
+    }
+
+    /// Leaf `slot` of node `i`, and its context in blackboard scope `scope`.
+    #[inline(always)]
+    fn leaf_and_ctx(
+        &mut self,
+        i: usize,
+        slot: usize,
+        scope: usize,
+    ) -> (&mut dyn Leaf, LeafCtx<'_>) {
         let Tree {
             leaves,
             infos,
@@ -176,7 +173,7 @@ impl Tree {
             clock,
             ..
         } = self;
-        let mut ctx = LeafCtx {
+        let ctx = LeafCtx {
             uid: i as u32 + 1,
             clock: &**clock,
             now: Default::default(),
@@ -185,8 +182,7 @@ impl Tree {
             scope,
             refused: None,
         };
-        let r = f(&mut *leaves[slot], &mut ctx);
-        (r, ctx.refused.map(|why| *why))
+        (&mut *leaves[slot], ctx)
     }
 }
 

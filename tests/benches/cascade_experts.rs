@@ -24,8 +24,8 @@ use moa_console::dialogue::cascade::Cascade;
 use moa_console::dialogue::{By, Experts, MemoryJournal, Question};
 use moa_console::llm::{build_provider, ModelConfig, Provider, Router};
 use moa_console::plugins::{load_dirs, new_run_id, Registry, Worker};
-use moa_plugin_api::abi_stable::std_types::{RResult, RVec};
-use moa_plugin_api::{ExpertBox, ExpertRequest, Setup};
+use moa_console::session::PluginExperts;
+use moa_plugin_api::{ExpertBox, Setup};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -58,38 +58,6 @@ struct Labelled {
     expect: String,
     #[serde(default)]
     answer: Vec<String>,
-}
-
-/// The experts of one cascade as plugin workers (the console's
-/// `PluginExperts`, which is the session's own).
-struct Workers(Vec<(String, Worker<ExpertBox>)>);
-
-impl Experts for Workers {
-    fn names(&self) -> Vec<String> {
-        self.0.iter().map(|(n, _)| n.clone()).collect()
-    }
-
-    fn ask(&mut self, k: usize, residual: &[Question], context: &str) -> Result<String, String> {
-        let request = ExpertRequest {
-            questions: residual
-                .iter()
-                .map(|q| moa_plugin_api::Question {
-                    label: q.label.as_str().into(),
-                    text: q.text.as_str().into(),
-                })
-                .collect::<RVec<_>>(),
-            context: context.into(),
-        };
-        match self.0[k]
-            .1
-            .call("answer", Duration::from_secs(600), move |e| {
-                e.answer(request)
-            }) {
-            Ok(RResult::ROk(reply)) => Ok(reply.process.to_string()),
-            Ok(RResult::RErr(e)) => Err(e.to_string()),
-            Err(e) => Err(e.to_string()),
-        }
-    }
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -159,12 +127,15 @@ fn run<'s>(
             .enumerate()
             .map(|(i, q)| Question::new(format!("Q{}", i + 1), q.text.clone()))
             .collect();
-        let mut experts = Workers(
-            spec.experts
+        // The session's own adapter over the plugin workers.
+        let mut experts = PluginExperts {
+            experts: spec
+                .experts
                 .iter()
                 .map(|e| (e.name.clone(), expert(registry, root, kind, e)))
                 .collect(),
-        );
+            budget: Duration::from_secs(600),
+        };
         let mut journal = MemoryJournal::default();
         let cancel = CancelToken::new();
         let passed = Cascade {

@@ -37,6 +37,7 @@ pub use bus::{Bus, Sequenced, Subscription};
 pub use config::SessionConfig;
 pub use ending::{Ending, Ends, SessionEnded};
 pub use event::{read_stream, Event, SessionEvent, SessionStatus, STREAM_VERSION};
+pub use experts::PluginExperts;
 pub use kept::KeptOptions;
 pub use outcome::ExecOutcome;
 pub use runner::{

@@ -63,7 +63,7 @@ pub fn validate(doc: &Document, opts: &Options<'_>) -> Report {
         out: Vec::new(),
         summary: Summary::default(),
         hint_cache: HashMap::new(),
-        script_cache: HashMap::new(),
+        script_cache: Default::default(),
         known_cache: None,
         hints: 0,
         selectors: Vec::new(),
@@ -87,8 +87,9 @@ struct Validator<'a> {
     summary: Summary,
     /// Leaf ID → "did you mean" against built-ins; big flat trees repeat IDs.
     hint_cache: HashMap<String, String>,
-    /// Scripts parsed so far and their syntax error, if any.
-    script_cache: HashMap<&'a str, Option<crate::bt::script::SyntaxError>>,
+    /// Scripts parsed so far and their syntax error, if any (a seeded fast
+    /// hash: SipHash of each `_skipIf` was a third of a scripted leaf's check).
+    script_cache: foldhash::HashMap<&'a str, Option<crate::bt::script::SyntaxError>>,
     /// Every name a leaf may have, built once for "did you mean" (it used to
     /// be rebuilt for each unknown node).
     known_cache: Option<Vec<&'a str>>,

@@ -9,6 +9,7 @@ use super::span::LineIndex;
 use super::Span;
 use quick_xml::events::{BytesStart, Event};
 use quick_xml::Reader;
+use std::borrow::Cow;
 
 /// BT.CPP rejects deeper XML; so do we, before anything recurses over it.
 pub const MAX_DEPTH: usize = 256;
@@ -253,12 +254,23 @@ impl<'t> Parser<'t> {
             let clean = ascii && plain.is_some();
             let value = match plain {
                 Some(v) => v.to_string(),
-                None => a
-                    .unescape_value()
-                    .map_err(|err| {
-                        self.err(span, format!("malformed value of attribute {key}: {err}"))
-                    })?
-                    .into_owned(),
+                // The value's own text is UTF-8 already: unescaped in place, it
+                // skips the decoder's second check (a `&gt;` in every `_skipIf`).
+                None => match place.and_then(|(_, v)| slice_at(self.text, offset + v, &a.value)) {
+                    Some(text) => match unescape_predefined(text) {
+                        Some(v) => Ok(v),
+                        None => quick_xml::escape::unescape(text)
+                            .map(Cow::into_owned)
+                            .map_err(|err| err.to_string()),
+                    },
+                    None => a
+                        .unescape_value()
+                        .map(Cow::into_owned)
+                        .map_err(|err| err.to_string()),
+                }
+                .map_err(|err| {
+                    self.err(span, format!("malformed value of attribute {key}: {err}"))
+                })?,
             };
             let at = place
                 .map(|(k, _)| self.index.span(offset + k))
@@ -546,6 +558,32 @@ fn next_attr(b: &[u8], i: &mut usize) -> Option<(usize, usize)> {
 
 /// `text[at..]` as a `&str` when it starts with exactly `bytes`: a slice of
 /// the text, so no UTF-8 check of its own.
+/// `text` with XML's five predefined entities replaced, the escapes a script
+/// needs (`&gt;`, `&lt;`, `&amp;&amp;`); `None` at any other `&` (a character
+/// reference, an unknown or unterminated entity), which quick-xml's
+/// `unescape` then decodes or refuses. quick-xml's general path cost about 400
+/// instructions on `n &gt; 5`, more than the rest of the element.
+fn unescape_predefined(text: &str) -> Option<String> {
+    const ENTITIES: [(&str, char); 5] = [
+        ("&gt;", '>'),
+        ("&lt;", '<'),
+        ("&amp;", '&'),
+        ("&quot;", '"'),
+        ("&apos;", '\''),
+    ];
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = memchr::memchr(b'&', rest.as_bytes()) {
+        out.push_str(&rest[..at]);
+        let tail = &rest[at..];
+        let (entity, c) = ENTITIES.iter().find(|(e, _)| tail.starts_with(e))?;
+        out.push(*c);
+        rest = &tail[entity.len()..];
+    }
+    out.push_str(rest);
+    Some(out)
+}
+
 fn slice_at<'t>(text: &'t str, at: usize, bytes: &[u8]) -> Option<&'t str> {
     text.get(at..at.checked_add(bytes.len())?)
         .filter(|s| s.as_bytes() == bytes)
@@ -594,6 +632,45 @@ mod tests {
     <Action ID="Pick"><input_port name="obj" type="std::string">what to pick</input_port></Action>
   </TreeNodesModel>
 </root>"#;
+
+    proptest::proptest! {
+        /// The fast path decodes as quick-xml does, and leaves to it every `&`
+        /// it does not know (character references, broken entities).
+        #[test]
+        fn predefined_entities_decode_as_quick_xml_does(
+            text in "(n|5| |&|;|gt|lt|amp|quot|apos|#|x|3E|62|é|'|\")*"
+        ) {
+            let reference = quick_xml::escape::unescape(&text).map(Cow::into_owned);
+            match unescape_predefined(&text) {
+                Some(fast) => proptest::prop_assert_eq!(Ok(fast), reference.map_err(|_| ())),
+                None => proptest::prop_assert!(text.contains('&')),
+            }
+        }
+    }
+
+    #[test]
+    fn an_escaped_value_reads_the_same_by_either_path() {
+        let xml = |v: &str| {
+            format!(
+                r#"<root BTCPP_format="4"><BehaviorTree ID="T"><AlwaysSuccess _skipIf="{v}"/></BehaviorTree></root>"#
+            )
+        };
+        for (raw, want) in [
+            ("n &gt; 5 &amp;&amp; m &lt; 2", "n > 5 && m < 2"),
+            ("&quot;a&apos;", "\"a'"),
+            ("&#62;&#x3E;", ">>"),
+        ] {
+            let doc = parse_document(&xml(raw), "t.xml").unwrap();
+            let leaf = doc.trees[0].root().unwrap();
+            assert_eq!(leaf.attr_value("_skipIf"), Some(want), "{raw}");
+        }
+        let err = parse_document(&xml("n &foo; 5"), "t.xml").unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("malformed value of attribute _skipIf"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn reads_both_leaf_forms_with_positions() {

@@ -126,8 +126,9 @@ struct Builder<'d, 'f> {
     factory: &'f mut dyn LeafFactory,
     tree: Tree,
     /// Source → index in `tree.scripts`: a script written many times is parsed
-    /// once and shared (scripts are immutable).
-    parsed: std::collections::HashMap<&'d str, u32>,
+    /// once and shared (scripts are immutable). Hashed with a seeded fast hash:
+    /// the keys are the file's, SipHash cost as much as the rest of the lookup.
+    parsed: foldhash::HashMap<&'d str, u32>,
 }
 
 impl<'d> Builder<'d, '_> {

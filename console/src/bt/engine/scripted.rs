@@ -73,27 +73,20 @@ impl Tree {
     /// (false then halts it); the first that decides replaces the tick. After a
     /// completed status, `_onSuccess` or `_onFailure`, then `_post`.
     pub(crate) fn tick_with_conditions(&mut self, i: usize, c: usize) -> R {
-        let conds = self.conditions[c];
-        let status = self.nodes[i].status;
-        let mut decided = None;
-        for (k, script) in conds.pre.iter().enumerate() {
-            let Some(script) = *script else { continue };
-            if matches!(status, Status::Idle | Status::Skipped) {
-                let holds = self.test_script(i, script)?;
-                decided = match (k, holds) {
-                    (0, true) => Some(Status::Failure),
-                    (1, true) => Some(Status::Success),
-                    (2, true) | (3, false) => Some(Status::Skipped),
-                    _ => None,
-                };
-            } else if status == Status::Running && k == 3 && !self.test_script(i, script)? {
-                self.halt_node(i);
-                decided = Some(Status::Skipped);
-            }
-            if decided.is_some() {
-                break;
-            }
-        }
+        // Only what this tick reads is copied out (the post scripts are read
+        // after the tick, and most nodes have one pre script).
+        let pre = self.conditions[c].pre;
+        let decided = match self.nodes[i].status {
+            Status::Idle | Status::Skipped => self.pre_conditions(i, pre)?,
+            Status::Running => match pre[3] {
+                Some(script) if !self.test_script(i, script)? => {
+                    self.halt_node(i);
+                    Some(Status::Skipped)
+                }
+                _ => None,
+            },
+            _ => None,
+        };
         let s = match decided {
             Some(s) => s,
             None => self.tick_hooked(i)?,
@@ -102,16 +95,34 @@ impl Tree {
             return Ok(Status::Running);
         }
         if s.is_completed() {
-            let on = if s == Status::Success {
-                conds.post[0]
-            } else {
-                conds.post[1]
-            };
-            for script in [on, conds.post[2]].into_iter().flatten() {
+            let post = &self.conditions[c].post;
+            let (on, after) = (post[if s == Status::Success { 0 } else { 1 }], post[2]);
+            if let Some(script) = on {
+                self.run_script(i, script)?;
+            }
+            if let Some(script) = after {
                 self.run_script(i, script)?;
             }
         }
         Ok(s)
+    }
+
+    /// The first of `_failureIf`, `_successIf`, `_skipIf`, `_while` that
+    /// decides the tick of an IDLE (or skipped) node, and how.
+    #[inline]
+    fn pre_conditions(&mut self, i: usize, pre: [Option<u32>; 4]) -> Result<Option<Status>, Fault> {
+        for (k, script) in pre.into_iter().enumerate() {
+            let Some(script) = script else { continue };
+            let holds = self.test_script(i, script)?;
+            let decided = match (k, holds) {
+                (0, true) => Status::Failure,
+                (1, true) => Status::Success,
+                (2, true) | (3, false) => Status::Skipped,
+                _ => continue,
+            };
+            return Ok(Some(decided));
+        }
+        Ok(None)
     }
 
     /// `_onHalted`, after a node was halted. An error is kept for the next tick:

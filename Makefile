@@ -125,17 +125,24 @@ bench-attach: btcpp-venv
 	$(CARGO) build --release -p moa-console
 	MOA_BTCPP_PYTHON=$(CURDIR)/$(VENV)/bin/python MOA_BENCH_CONSOLE=$(CURDIR)/target/release/moa-console $(CARGO) bench -p moa-e2e-tests --bench attach_cpu
 
-# The tree core (docs/benchmarks.md): criterion's load and tick rows, then the
-# same XML on BT.CPP, then the peak memory of one 100k and 990k load, then each
-# row's ratio against its target; fails when a row is more than 20 % short. BENCH_BT_ARGS go to criterion (a shared machine:
+# The tree core (docs/benchmarks.md): BT_ROUNDS rounds, each criterion's load
+# and tick rows (saved as baseline roundN) right before the same XML on BT.CPP,
+# then the peak memory of one 100k and 990k load, then each row's ratio against
+# its target, each side's fastest median of the rounds; fails when a row is more
+# than 20 % short. Rounds interleave the two sides, so that a shared machine's
+# slow minutes reach both. BENCH_BT_ARGS go to criterion (a shared machine:
 # `make bench-bt BENCH_BT_ARGS="--warm-up-time 1 --measurement-time 3"`).
+BT_ROUNDS ?= 3
 bench-bt: btcpp-venv
-	$(CARGO) bench -p moa-console --bench bt -- $(BENCH_BT_ARGS)
-	$(VENV)/bin/python console/benches/anchor/btcpp_anchor.py > target/bench-btcpp-anchor.json
-	@cat target/bench-btcpp-anchor.json
+	@for r in $$(seq 1 $(BT_ROUNDS)); do \
+	  echo "== round $$r of $(BT_ROUNDS)"; \
+	  $(CARGO) bench -p moa-console --bench bt -- --save-baseline round$$r $(BENCH_BT_ARGS) || exit 1; \
+	  $(VENV)/bin/python console/benches/anchor/btcpp_anchor.py > target/bench-btcpp-anchor-$$r.json || exit 1; \
+	  cat target/bench-btcpp-anchor-$$r.json; \
+	done
 	$(CARGO) bench -p moa-console --bench bt_scaling -- mem flat 100000 > target/bench-bt-mem.jsonl
 	$(CARGO) bench -p moa-console --bench bt_scaling -- mem flat 990000 >> target/bench-bt-mem.jsonl
-	$(PYTHON) console/benches/anchor/bt_ratios.py target/bench-btcpp-anchor.json target/criterion target/bench-bt-mem.jsonl
+	$(PYTHON) console/benches/anchor/bt_ratios.py --rounds $(BT_ROUNDS) target/bench-btcpp-anchor target/criterion target/bench-bt-mem.jsonl
 
 # Load and tick from 1,000 to 1,000,000 leaves (flat, nested, 1,000 deep), then
 # docs/bt_scaling.svg from the numbers (BT_SCALING_MAX caps the size).

@@ -1,14 +1,20 @@
 """The tree core's targets (docs/benchmarks.md, issue 42), checked on one run.
 
-`make bench-bt` runs criterion's `console/benches/bt.rs`, then the BT.CPP anchor
-(`btcpp_anchor.py`, whose JSON it passes here), then this script, which reads
-criterion's medians from target/criterion, prints each row beside BT.CPP's and
-its ratio, and exits 1 when a row misses its target by more than 20 %.
+`make bench-bt` runs BT_ROUNDS rounds, each criterion's `console/benches/bt.rs`
+(saved as baseline `roundN`) and right after it the BT.CPP anchor
+(`btcpp_anchor.py`, its JSON in PREFIX-N.json), then this script. Each side is
+read as its fastest median of the rounds (a shared machine's slow minutes come
+and go, and the rounds interleave the two sides), each row printed beside
+BT.CPP's with its ratio and the spread of the rounds' own ratios, and the
+script exits 1 when a row misses its target by more than 20 %.
 
-With a third argument, the JSON lines of `bt_scaling mem flat N`, it also
+With a last argument, the JSON lines of `bt_scaling mem flat N`, it also
 prints the peak memory per node of one large load, ours beside BT.CPP's.
 
-Standard library only: `python3 bt_ratios.py ANCHOR.json [CRITERION_DIR [MEM.jsonl]]`.
+Standard library only:
+`python3 bt_ratios.py --rounds N PREFIX [CRITERION_DIR [MEM.jsonl]]`, or, for
+one run, `python3 bt_ratios.py ANCHOR.json [CRITERION_DIR [MEM.jsonl]]`
+(criterion's latest run, `new`).
 """
 import json
 import os
@@ -50,10 +56,29 @@ CUSTOM = ("tick, custom leaves / built-in (ours)",
 SLACK = 0.2
 
 
-def median_us(root, bench):
-    path = os.path.join(root, bench, "new", "estimates.json")
+def median_us(root, bench, baseline="new"):
+    path = os.path.join(root, bench, baseline, "estimates.json")
     with open(path) as f:
         return json.load(f)["median"]["point_estimate"] / 1e3
+
+
+class Rounds:
+    """Each round's anchor JSON and criterion baseline; a side's value is its
+    fastest of the rounds."""
+
+    def __init__(self, anchors, root, baselines):
+        self.anchors, self.root, self.baselines = anchors, root, baselines
+
+    def ours(self, bench):
+        return [median_us(self.root, bench, b) for b in self.baselines]
+
+    def theirs(self, key):
+        return [a[key] for a in self.anchors]
+
+
+def spread(ratios, digits=1):
+    lo, hi = min(ratios), max(ratios)
+    return f"{lo:.{digits}f}" if len(ratios) == 1 else f"{lo:.{digits}f}-{hi:.{digits}f}"
 
 
 def fmt_us(us):
@@ -74,21 +99,41 @@ def memory(anchor, path):
         print(f"{'flat ' + format(n, ',') + ' leaves':<54} {shown:>11} {ours:>9,.0f} B {ratio}")
 
 
+def parse_args(argv):
+    if argv and argv[0] == "--rounds":
+        n, prefix, rest = int(argv[1]), argv[2], argv[3:]
+        anchors = []
+        for r in range(1, n + 1):
+            with open(f"{prefix}-{r}.json") as f:
+                anchors.append(json.load(f))
+        baselines = [f"round{r}" for r in range(1, n + 1)]
+    else:
+        prefix, rest = argv[0], argv[1:]
+        with open(prefix) as f:
+            anchors = [json.load(f)]
+        baselines = ["new"]
+    root = rest[0] if rest else "target/criterion"
+    mem = rest[1] if len(rest) > 1 else None
+    return Rounds(anchors, root, baselines), mem
+
+
 def main():
-    anchor_path = sys.argv[1]
-    root = sys.argv[2] if len(sys.argv) > 2 else "target/criterion"
-    with open(anchor_path) as f:
-        anchor = json.load(f)
+    rounds, mem = parse_args(sys.argv[1:])
+    anchor = rounds.anchors[0]
+    n = len(rounds.baselines)
+    how = "one run" if n == 1 else f"each side's fastest median of {n} interleaved rounds"
     print(f"\nBT.CPP (behaviortreepy {anchor.get('behaviortreepy', '?')}) against moa-console,"
-          " one run; criterion medians, BT.CPP medians of CPU time")
-    head = f"{'row':<54} {'BT.CPP':>11} {'ours':>11} {'ratio':>8} {'target':>8}  verdict"
+          f" {how}; criterion medians, BT.CPP medians of CPU time")
+    head = (f"{'row':<54} {'BT.CPP':>11} {'ours':>11} {'ratio':>8} {'target':>8}"
+            f" {'rounds':>11}  verdict")
     print(head)
     print("-" * len(head))
     failed = []
     for name, bench, key, target in ROWS:
-        ours = median_us(root, bench)
-        theirs = anchor[key]
+        ours_r, theirs_r = rounds.ours(bench), rounds.theirs(key)
+        ours, theirs = min(ours_r), min(theirs_r)
         ratio = theirs / ours
+        each = spread([t / o for t, o in zip(theirs_r, ours_r)])
         if target is None:
             verdict, tgt = "(no target)", "-"
         else:
@@ -100,10 +145,13 @@ def main():
             else:
                 verdict = "NOT MET, FAIL"
                 failed.append(name)
-        print(f"{name:<54} {fmt_us(theirs):>11} {fmt_us(ours):>11} {ratio:>7.1f}x {tgt:>8}  {verdict}")
+        print(f"{name:<54} {fmt_us(theirs):>11} {fmt_us(ours):>11} {ratio:>7.1f}x {tgt:>8}"
+              f" {each:>10}x  {verdict}")
     name, custom, builtin, target = CUSTOM
-    c, b = median_us(root, custom), median_us(root, builtin)
+    c_r, b_r = rounds.ours(custom), rounds.ours(builtin)
+    c, b = min(c_r), min(b_r)
     ratio = c / b
+    each = spread([x / y for x, y in zip(c_r, b_r)], 2)
     if ratio <= target:
         verdict = "met"
     elif ratio <= target * (1 + SLACK):
@@ -111,9 +159,10 @@ def main():
     else:
         verdict = "NOT MET, FAIL"
         failed.append(name)
-    print(f"{name:<54} {fmt_us(b):>11} {fmt_us(c):>11} {ratio:>7.2f}x {'<=' + format(target, 'g') + 'x':>8}  {verdict}")
-    if len(sys.argv) > 3:
-        memory(anchor, sys.argv[3])
+    print(f"{name:<54} {fmt_us(b):>11} {fmt_us(c):>11} {ratio:>7.2f}x"
+          f" {'<=' + format(target, 'g') + 'x':>8} {each:>10}x  {verdict}")
+    if mem:
+        memory(anchor, mem)
     if failed:
         print(f"\n{len(failed)} row(s) more than 20% short of target: " + "; ".join(failed))
         sys.exit(1)

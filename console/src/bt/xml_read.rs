@@ -254,23 +254,11 @@ impl<'t> Parser<'t> {
             let clean = ascii && plain.is_some();
             let value = match plain {
                 Some(v) => v.to_string(),
-                // The value's own text is UTF-8 already: unescaped in place, it
-                // skips the decoder's second check (a `&gt;` in every `_skipIf`).
-                None => match place.and_then(|(_, v)| slice_at(self.text, offset + v, &a.value)) {
-                    Some(text) => match unescape_predefined(text) {
-                        Some(v) => Ok(v),
-                        None => quick_xml::escape::unescape(text)
-                            .map(Cow::into_owned)
-                            .map_err(|err| err.to_string()),
-                    },
-                    None => a
-                        .unescape_value()
-                        .map(Cow::into_owned)
-                        .map_err(|err| err.to_string()),
-                }
-                .map_err(|err| {
-                    self.err(span, format!("malformed value of attribute {key}: {err}"))
-                })?,
+                None => self
+                    .unescaped(&a, place.map(|(_, v)| offset + v))
+                    .map_err(|err| {
+                        self.err(span, format!("malformed value of attribute {key}: {err}"))
+                    })?,
             };
             let at = place
                 .map(|(k, _)| self.index.span(offset + k))
@@ -358,6 +346,28 @@ impl<'t> Parser<'t> {
             description: String::new(),
             span,
         }))
+    }
+
+    /// An attribute's value with its escapes decoded. Its own text (from `at`
+    /// in the file) is UTF-8 already: unescaped in place, it skips the
+    /// decoder's second check (a `&gt;` in every `_skipIf`).
+    fn unescaped(
+        &self,
+        a: &quick_xml::events::attributes::Attribute<'_>,
+        at: Option<usize>,
+    ) -> Result<String, String> {
+        match at.and_then(|at| slice_at(self.text, at, &a.value)) {
+            Some(text) => match unescape_predefined(text) {
+                Some(v) => Ok(v),
+                None => quick_xml::escape::unescape(text)
+                    .map(Cow::into_owned)
+                    .map_err(|err| err.to_string()),
+            },
+            None => a
+                .unescape_value()
+                .map(Cow::into_owned)
+                .map_err(|err| err.to_string()),
+        }
     }
 
     fn open(&mut self, e: &BytesStart<'_>, start: usize, end: usize) -> Result<(), ReadError> {
@@ -556,8 +566,6 @@ fn next_attr(b: &[u8], i: &mut usize) -> Option<(usize, usize)> {
     Some((at, value))
 }
 
-/// `text[at..]` as a `&str` when it starts with exactly `bytes`: a slice of
-/// the text, so no UTF-8 check of its own.
 /// `text` with XML's five predefined entities replaced, the escapes a script
 /// needs (`&gt;`, `&lt;`, `&amp;&amp;`); `None` at any other `&` (a character
 /// reference, an unknown or unterminated entity), which quick-xml's
@@ -584,6 +592,8 @@ fn unescape_predefined(text: &str) -> Option<String> {
     Some(out)
 }
 
+/// `text[at..]` as a `&str` when it starts with exactly `bytes`: a slice of
+/// the text, so no UTF-8 check of its own.
 fn slice_at<'t>(text: &'t str, at: usize, bytes: &[u8]) -> Option<&'t str> {
     text.get(at..at.checked_add(bytes.len())?)
         .filter(|s| s.as_bytes() == bytes)
@@ -649,7 +659,7 @@ mod tests {
     }
 
     #[test]
-    fn an_escaped_value_reads_the_same_by_either_path() {
+    fn escaped_values_decode_and_a_broken_entity_is_refused() {
         let xml = |v: &str| {
             format!(
                 r#"<root BTCPP_format="4"><BehaviorTree ID="T"><AlwaysSuccess _skipIf="{v}"/></BehaviorTree></root>"#
